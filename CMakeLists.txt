@@ -1,0 +1,28 @@
+cmake_minimum_required(VERSION 3.18)
+project(twinbody LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
+
+# Eigen comes from the cmeel-eigen build requirement (PyPI): ask cmeel where its prefix is.
+execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
+                OUTPUT_VARIABLE _cmeel_prefix OUTPUT_STRIP_TRAILING_WHITESPACE
+                RESULT_VARIABLE _cmeel_rc)
+if(_cmeel_rc EQUAL 0 AND _cmeel_prefix)
+  list(APPEND CMAKE_PREFIX_PATH ${_cmeel_prefix})
+endif()
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+file(GLOB TWINBODY_SOURCES CONFIGURE_DEPENDS cpp/src/*.cpp cpp/bindings/*.cpp)
+pybind11_add_module(_core MODULE ${TWINBODY_SOURCES})
+target_include_directories(_core PRIVATE cpp/include)
+target_link_libraries(_core PRIVATE Eigen3::Eigen)
+target_compile_definitions(_core PRIVATE EIGEN_NO_DEBUG TWINBODY_VERSION="${SKBUILD_PROJECT_VERSION}")
+target_compile_options(_core PRIVATE -O3 -Wall -Wextra -Wno-unused-parameter)
+install(TARGETS _core LIBRARY DESTINATION twinbody)

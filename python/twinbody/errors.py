@@ -1,0 +1,44 @@
+"""The package's own error types. Every failure a user can provoke is one of these."""
+from __future__ import annotations
+
+
+class TwinbodyError(Exception):
+    """Base class of every error twinbody raises on purpose."""
+
+
+class SceneError(TwinbodyError, ValueError):
+    """A scene file or a scene built in Python is malformed or inconsistent.
+
+    The message names the file (when there is one), the key path of the offending field, the value
+    found and what is allowed.
+    """
+
+    def __init__(self, message: str, *, path: str | None = None, file: str | None = None):
+        self.key_path = path
+        self.file = file
+        where = ""
+        if file:
+            where += f"{file}: "
+        if path:
+            where += f"{path}: "
+        super().__init__(where + message)
+
+
+class ExpressionError(SceneError):
+    """A time-law expression does not parse or uses an unknown name."""
+
+
+class AssemblyError(TwinbodyError):
+    """The initial configuration cannot be brought onto the constraints."""
+
+
+class SolverError(TwinbodyError, RuntimeError):
+    """A solver could not meet its tolerance or went unstable.
+
+    ``partial`` holds the Result computed up to the failure (or None).
+    """
+
+    def __init__(self, message: str, *, time: float | None = None, partial=None):
+        self.time = time
+        self.partial = partial
+        super().__init__(message)
