@@ -1,3 +1,298 @@
+// Bindings of the model and the MBD path's DAE: thin wrappers, no physics.
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <stdexcept>
+
+#include "twinbody/dae.hpp"
+#include "twinbody/joint_list.hpp"
+#include "twinbody/outputs.hpp"
+
 namespace py = pybind11;
-void bind_system(py::module_& m) {}
+using namespace twinbody;
+
+namespace {
+
+using DArr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+Vec3 vec3(const py::handle& h) {
+  auto v = h.cast<std::vector<double>>();
+  Vec3 out = Vec3::Zero();
+  for (size_t i = 0; i < v.size() && i < 3; ++i) out[i] = v[i];
+  return out;
+}
+
+// Builds a Model from the plain dict that twinbody.model.compile_scene() produces (names resolved
+// to indices there, ground = -1).
+Model model_from_dict(const py::dict& d) {
+  Model m;
+  m.dim = d["dim"].cast<int>();
+  m.gravity = vec3(d["gravity"]);
+  for (auto law : d["laws"].cast<py::list>()) {
+    auto l = law.cast<py::dict>();
+    m.laws.push_back(make_time_law(l["seg_t0"].cast<std::vector<double>>(), l["seg_begin"].cast<std::vector<int>>(),
+                                   l["op"].cast<std::vector<int>>(), l["arg"].cast<std::vector<double>>()));
+  }
+  for (auto b : d["bodies"].cast<py::list>()) {
+    auto bd = b.cast<py::dict>();
+    Body body;
+    body.name = bd["name"].cast<std::string>();
+    body.mass = bd["mass"].cast<double>();
+    body.inertia = bd["inertia"].cast<double>();
+    m.bodies.push_back(body);
+  }
+  const int nb = static_cast<int>(m.bodies.size());
+  auto body_index = [nb](const py::handle& h, const char* what) {
+    int i = h.cast<int>();
+    if (i < kGround || i >= nb) throw std::invalid_argument(std::string(what) + ": body index out of range");
+    return i;
+  };
+  for (auto j : d["joints"].cast<py::list>()) {
+    auto jd = j.cast<py::dict>();
+    JointDef def;
+    def.name = jd["name"].cast<std::string>();
+    def.type = jd["type"].cast<int>();
+    auto bodies = jd["body"].cast<py::list>();
+    def.body[0] = body_index(bodies[0], "joint");
+    def.body[1] = body_index(bodies[1], "joint");
+    auto pts = jd["s"].cast<py::list>();
+    def.s[0] = vec3(pts[0]);
+    def.s[1] = vec3(pts[1]);
+    auto par = jd["par"].cast<std::vector<double>>();
+    for (size_t i = 0; i < par.size() && i < 8; ++i) def.par[i] = par[i];
+    m.joints.push_back(def);
+  }
+  for (auto s : d["springs"].cast<py::list>()) {
+    auto sd = s.cast<py::dict>();
+    Spring sp;
+    sp.name = sd["name"].cast<std::string>();
+    auto bodies = sd["body"].cast<py::list>();
+    sp.body[0] = body_index(bodies[0], "spring");
+    sp.body[1] = body_index(bodies[1], "spring");
+    auto pts = sd["s"].cast<py::list>();
+    sp.s[0] = vec3(pts[0]);
+    sp.s[1] = vec3(pts[1]);
+    sp.k = sd["k"].cast<double>();
+    sp.c = sd["c"].cast<double>();
+    sp.L0 = sd["L0"].cast<double>();
+    sp.length_law = sd["length_law"].cast<int>();
+    m.springs.push_back(sp);
+  }
+  for (auto t : d["torques"].cast<py::list>()) {
+    auto td = t.cast<py::dict>();
+    Torque tq;
+    tq.name = td["name"].cast<std::string>();
+    tq.body = body_index(td["body"], "torque");
+    tq.reaction = body_index(td["reaction"], "torque");
+    tq.law = td["law"].cast<int>();
+    m.torques.push_back(tq);
+  }
+  for (auto f : d["forces"].cast<py::list>()) {
+    auto fd = f.cast<py::dict>();
+    PointForce pf;
+    pf.name = fd["name"].cast<std::string>();
+    pf.body = body_index(fd["body"], "force");
+    pf.s = vec3(fd["s"]);
+    auto laws = fd["law"].cast<std::vector<int>>();
+    for (size_t i = 0; i < laws.size() && i < 3; ++i) pf.law[i] = laws[i];
+    m.forces.push_back(pf);
+  }
+  const int nl = static_cast<int>(m.laws.size());
+  auto check_law = [nl](int i) {
+    if (i < -1 || i >= nl) throw std::invalid_argument("time law index out of range");
+  };
+  for (auto& s : m.springs) check_law(s.length_law);
+  for (auto& t : m.torques) check_law(t.law);
+  for (auto& f : m.forces)
+    for (int i : f.law) check_law(i);
+  m.finalize();
+  return m;
+}
+
+// The MBD path's system: Model + Data + DAE layout + step bookkeeping.
+struct DaeSystem {
+  Model model;
+  Data data;
+  DaeLayout layout;
+  StepCounter counter;
+  std::vector<int> colptr, rowind;  // CSC pattern of the Jacobian (after sparsity())
+
+  DaeSystem(const py::dict& d, int form, double alpha, double beta)
+      : model(model_from_dict(d)), data(model), layout(make_layout(model, static_cast<Formulation>(form), alpha, beta)) {}
+
+  void check(const py::array& a, const char* what) const {
+    if (a.ndim() != 1 || a.shape(0) != layout.n)
+      throw std::invalid_argument(std::string(what) + " must be a 1-D array of length " + std::to_string(layout.n));
+  }
+};
+
+const double* rd(const py::array& a) { return static_cast<const double*>(a.data()); }
+double* wr(py::array& a) { return static_cast<double*>(a.mutable_data()); }
+
+}  // namespace
+
+void bind_system(py::module_& m) {
+  py::dict types;
+#define TB_JOINT_TYPE(id, T, kw, dim) types[py::str(std::string(kw) + "/" + std::to_string(dim))] = py::make_tuple(id, joints::T::kRows);
+  TWINBODY_JOINT_TYPES(TB_JOINT_TYPE)
+#undef TB_JOINT_TYPE
+  m.attr("joint_types") = types;
+
+  py::class_<DaeSystem>(m, "DaeSystem")
+      .def(py::init<const py::dict&, int, double, double>(), py::arg("model"), py::arg("formulation") = 0,
+           py::arg("alpha") = 0.0, py::arg("beta") = 0.0)
+      .def_property_readonly("n", [](const DaeSystem& s) { return s.layout.n; })
+      .def_property_readonly("nq", [](const DaeSystem& s) { return s.model.nq; })
+      .def_property_readonly("nv", [](const DaeSystem& s) { return s.model.nv; })
+      .def_property_readonly("nc", [](const DaeSystem& s) { return s.model.nc; })
+      .def_property_readonly("layout",
+                             [](const DaeSystem& s) {
+                               py::dict d;
+                               d["iq"] = s.layout.iq;
+                               d["iv"] = s.layout.iv;
+                               d["il"] = s.layout.il;
+                               d["im"] = s.layout.im;
+                               d["iw"] = s.layout.iw;
+                               d["id"] = s.layout.id;
+                               d["n"] = s.layout.n;
+                               return d;
+                             })
+      .def("joint_rows",
+           [](const DaeSystem& s) {
+             py::list out;
+             for (const auto& j : s.model.joints) out.append(py::make_tuple(j.row, j.rows));
+             return out;
+           })
+      // hot path: IDA's residual, written in place into res (no checks, no copies)
+      .def("residual",
+           [](DaeSystem& s, double t, const py::array& y, const py::array& yp, py::array& res) {
+             s.counter.on_residual(t);
+             dae_residual(s.model, s.data, s.layout, t, rd(y), rd(yp), wr(res));
+           })
+      .def("jacobian",
+           [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, py::array& JJ) {
+             ++s.counter.jacobians;
+             double* J = wr(JJ);
+             std::fill(J, J + static_cast<long>(s.layout.n) * s.layout.n, 0.0);
+             DenseAcc acc{J, s.layout.n};
+             dae_jacobian(s.model, s.data, s.layout, t, rd(y), rd(yp), cj, acc);
+           })
+      .def("jacobian_sparse",
+           [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, py::array& data) {
+             ++s.counter.jacobians;
+             if (s.colptr.empty()) throw std::runtime_error("call sparsity() before jacobian_sparse()");
+             double* D = wr(data);
+             std::fill(D, D + s.rowind.size(), 0.0);
+             SparseAcc acc{s.colptr.data(), s.rowind.data(), D};
+             dae_jacobian(s.model, s.data, s.layout, t, rd(y), rd(yp), cj, acc);
+           })
+      .def("sparsity",
+           [](DaeSystem& s) {
+             // record the pattern at a generic state (all entries are added regardless of values)
+             const int n = s.layout.n;
+             Vec y = Vec::Constant(n, 0.3), yp = Vec::Constant(n, 0.2);
+             PatternAcc pat;
+             dae_jacobian(s.model, s.data, s.layout, 0.0, y.data(), yp.data(), 1.0, pat);
+             auto& e = pat.entries;
+             std::sort(e.begin(), e.end(), [](auto& a, auto& b) { return a.second != b.second ? a.second < b.second : a.first < b.first; });
+             e.erase(std::unique(e.begin(), e.end()), e.end());
+             s.colptr.assign(n + 1, 0);
+             s.rowind.clear();
+             for (auto& rc : e) {
+               s.colptr[rc.second + 1]++;
+               s.rowind.push_back(rc.first);
+             }
+             for (int c = 0; c < n; ++c) s.colptr[c + 1] += s.colptr[c];
+             return py::make_tuple(py::array_t<int>(s.colptr.size(), s.colptr.data()),
+                                   py::array_t<int>(s.rowind.size(), s.rowind.data()));
+           })
+      .def("start_counter", [](DaeSystem& s, double t0) { s.counter.start(t0); })
+      .def("settle_counter", [](DaeSystem& s, double t) { s.counter.settle(t); })
+      .def("reset_counter", [](DaeSystem& s) { s.counter = StepCounter{}; })
+      .def_property_readonly("last_attempt_step", [](const DaeSystem& s) { return s.counter.last_step(); })
+      .def_property_readonly("counts",
+                             [](const DaeSystem& s) {
+                               py::dict d;
+                               d["steps"] = s.counter.steps;
+                               d["failed_steps"] = s.counter.failures;
+                               d["residual_evals"] = s.counter.residuals;
+                               d["jacobian_evals"] = s.counter.jacobians;
+                               return d;
+                             })
+      // not hot: kernels for set-up and analysis, with checks and fresh arrays
+      .def("constraints",
+           [](DaeSystem& s, DArr q) {
+             update_frames(s.model, s.data, q.data(), nullptr);
+             eval_joints(s.model, s.data);
+             py::array_t<double> C(s.model.nc);
+             for (size_t j = 0; j < s.model.joints.size(); ++j)
+               for (int r = 0; r < s.model.joints[j].rows; ++r) C.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].C[r];
+             return C;
+           })
+      .def("constraint_jacobian",
+           [](DaeSystem& s, DArr q) {
+             update_frames(s.model, s.data, q.data(), nullptr);
+             eval_joints(s.model, s.data);
+             py::array_t<double> G({s.model.nc, s.model.nv});
+             auto g = G.mutable_unchecked<2>();
+             for (int i = 0; i < s.model.nc; ++i)
+               for (int k = 0; k < s.model.nv; ++k) g(i, k) = 0.0;
+             for (size_t j = 0; j < s.model.joints.size(); ++j) {
+               const auto& def = s.model.joints[j];
+               for (int k = 0; k < 2; ++k) {
+                 if (def.body[k] == kGround) continue;
+                 const int iv = s.model.bodies[def.body[k]].iv;
+                 const auto& B = s.data.joints[j].G[k];
+                 for (int r = 0; r < def.rows; ++r)
+                   for (int c = 0; c < B.cols(); ++c) g(def.row + r, iv + c) += B(r, c);
+               }
+             }
+             return G;
+           })
+      .def("gamma",
+           [](DaeSystem& s, DArr q, DArr v) {
+             update_frames(s.model, s.data, q.data(), v.data());
+             eval_joints(s.model, s.data);
+             py::array_t<double> g(s.model.nc);
+             for (size_t j = 0; j < s.model.joints.size(); ++j)
+               for (int r = 0; r < s.model.joints[j].rows; ++r) g.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].gamma[r];
+             return g;
+           })
+      .def("applied_forces",
+           [](DaeSystem& s, double t, DArr q, DArr v) {
+             update_frames(s.model, s.data, q.data(), v.data());
+             eval_forces(s.model, s.data, t);
+             py::array_t<double> Q(s.model.nv);
+             std::copy(s.data.Q.data(), s.data.Q.data() + s.model.nv, Q.mutable_data());
+             return py::make_tuple(Q, s.data.power, s.data.dissipation);
+           })
+      .def("mass", [](const DaeSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
+      .def("outputs",
+           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L) {
+             const auto n = t.shape(0);
+             const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
+             const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
+             const auto nt = static_cast<py::ssize_t>(s.model.torques.size());
+             if (Q.ndim() != 2 || Q.shape(0) != n || Q.shape(1) != s.model.nq || V.shape(0) != n ||
+                 V.shape(1) != s.model.nv || L.shape(0) != n || L.shape(1) != s.model.nc)
+               throw std::invalid_argument("outputs: array shapes do not match the model");
+             py::array_t<double> rf({n, nj, py::ssize_t(2)}), rt({n, nj}), vi({n, nj}), vv({n, nj}),
+                 sp({n, ns, py::ssize_t(4)}), dr({n, nt}), en({n, py::ssize_t(4)});
+             for (py::ssize_t i = 0; i < n; ++i) {
+               OutputRow row{rf.mutable_data(i), rt.mutable_data(i), vi.mutable_data(i), vv.mutable_data(i),
+                             sp.mutable_data(i), dr.mutable_data(i), en.mutable_data(i)};
+               eval_outputs(s.model, s.data, t.at(i), Q.data(i), V.data(i), L.data(i), row);
+             }
+             py::dict d;
+             d["reaction_force"] = rf;
+             d["reaction_torque"] = rt;
+             d["violation"] = vi;
+             d["velocity_violation"] = vv;
+             d["spring"] = sp;
+             d["drive"] = dr;
+             d["energy"] = en;
+             return d;
+           });
+}

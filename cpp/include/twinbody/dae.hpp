@@ -1,0 +1,69 @@
+// The MBD path's DAE F(t, y, y') = 0 in the form IDA wants, and its Jacobian dF/dy + cj dF/dy'.
+//
+// Unknowns y = [q | v | lambda | mu (GGL only) | drive work, damper dissipation (when present)].
+//   kinematics   q' - v (+ G^T mu)                         = 0
+//   dynamics     M v' - Q(t, q, v) + G^T lambda             = 0
+//   constraints  GGL:     C(q) = 0  and  G v = 0            (stabilized index 2, Gear-Gupta-Leimkuhler)
+//                index-1: G v' - gamma + 2 alpha G v + beta^2 C = 0   (acceleration level, Baumgarte)
+//                index-3: C(q) = 0
+//   energy       work' - P(t, q, v) = 0,  dissipated' - D(q, v) = 0
+// Reaction convention: the generalized constraint force on the bodies is -G^T lambda.
+#pragma once
+#include "kernels.hpp"
+
+namespace twinbody {
+
+enum class Formulation : int { GGL = 0, Index1 = 1, Index3 = 2 };
+
+struct DaeLayout {
+  Formulation form = Formulation::GGL;
+  double alpha = 0.0, beta = 0.0;  // Baumgarte parameters (index-1 only)
+  int iq = 0, iv = 0, il = 0, im = -1, iw = -1, id = -1, n = 0;
+};
+
+DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta);
+
+// Infers accepted and failed steps from the times IDA evaluates the residual at: every step attempt
+// evaluates at one new time t_n + h; a later attempt at a larger time means the previous one was
+// accepted, at a smaller time that it failed (IDA retries from t_n with a smaller h).
+struct StepCounter {
+  double t_attempt = 0.0, t_accepted = 0.0;
+  bool pending = false;
+  long steps = 0, failures = 0, residuals = 0, jacobians = 0;
+  void start(double t0) {
+    t_attempt = t_accepted = t0;
+    pending = false;
+  }
+  void on_residual(double t) {
+    ++residuals;
+    if (t == t_attempt) return;
+    if (pending) {
+      if (t > t_attempt) {
+        ++steps;
+        t_accepted = t_attempt;
+      } else {
+        ++failures;
+      }
+    }
+    t_attempt = t;
+    pending = true;
+  }
+  double last_step() const { return t_attempt - t_accepted; }
+  // the integrator reached t: the pending attempt (if it ended at or before t) was accepted
+  void settle(double t) {
+    if (pending && t_attempt <= t) {
+      ++steps;
+      t_accepted = t_attempt;
+      pending = false;
+    }
+  }
+};
+
+void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
+                  double* r);
+
+template <class Acc>
+void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
+                  double cj, Acc& acc);
+
+}  // namespace twinbody

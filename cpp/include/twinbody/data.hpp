@@ -1,0 +1,57 @@
+// Data: every buffer a kernel writes, sized once from a Model (nothing is allocated after that).
+#pragma once
+#include <vector>
+
+#include "model.hpp"
+
+namespace twinbody {
+
+// Kinematic state of one planar body, cached once per evaluation: p_W = r + R(theta) s_B.
+struct BodyFrame {
+  Vec2 r = Vec2::Zero();  // centre of mass, world
+  double c = 1.0, s = 0.0;  // cos, sin of the body angle
+  Vec2 v = Vec2::Zero();  // velocity of the centre of mass, world
+  double w = 0.0;         // angular velocity
+  // world offset of a body-frame point: R s
+  Vec2 offset(const Vec3& sB) const { return {c * sB.x() - s * sB.y(), s * sB.x() + c * sB.y()}; }
+};
+
+// What a joint type writes for one joint at one state: rows, Jacobian blocks per body, -Gdot v.
+struct JointEval {
+  double C[kMaxJointRows] = {0};
+  double Cd[kMaxJointRows] = {0};     // G v
+  double gamma[kMaxJointRows] = {0};  // -Gdot v, so that G a = gamma on the constraint manifold
+  JointBlock G[2];                    // dC/dv of body[0] and body[1] (rows x nv of that body)
+};
+
+// Second-order terms of a joint's rows, for the IDA Jacobian (all blocks rows|nv x nq of a body).
+struct JointSecond {
+  JointBlock Hw[2][2];  // d(G_k^T w)/dq_l
+  JointBlock Du[2];     // d(G u)/dq_l
+  JointBlock Dgq[2];    // d(gamma)/dq_l
+  JointBlock Dgv[2];    // d(gamma)/dv_l
+};
+
+struct Data {
+  std::vector<BodyFrame> frames;  // one per body
+  BodyFrame ground;               // identity frame at rest
+  std::vector<JointEval> joints;  // one per joint
+  Vec Q;                          // generalized applied forces (nv)
+  double power = 0.0;             // power of drives (torques, point forces): d(work)/dt
+  double dissipation = 0.0;       // power dissipated by dampers
+  Vec tmp_v;                      // nv scratch
+
+  explicit Data(const Model& m)
+      : frames(m.bodies.size()), joints(m.joints.size()), Q(Vec::Zero(m.nv)), tmp_v(Vec::Zero(m.nv)) {
+    for (size_t j = 0; j < m.joints.size(); ++j) {
+      const auto& def = m.joints[j];
+      for (int k = 0; k < 2; ++k) {
+        int nv = def.body[k] == kGround ? 0 : m.bodies[def.body[k]].nv;
+        joints[j].G[k].setZero(def.rows, nv);
+      }
+    }
+  }
+  const BodyFrame& frame(int body) const { return body == kGround ? ground : frames[body]; }
+};
+
+}  // namespace twinbody

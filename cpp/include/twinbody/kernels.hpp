@@ -1,0 +1,40 @@
+// Stage kernels of the core, free functions over (const Model&, Data&). None of them allocates.
+#pragma once
+#include "accum.hpp"
+#include "data.hpp"
+
+namespace twinbody {
+
+// (q, v) => Data.frames            (v may be null: velocities set to zero)
+void update_frames(const Model& m, Data& d, const double* q, const double* v);
+
+// (frames) => Data.joints: C, G blocks, G v, gamma
+void eval_joints(const Model& m, Data& d);
+
+// out(nv) += scale * G^T w         (w: nc multipliers)
+void add_GT(const Model& m, const Data& d, const double* w, double scale, double* out);
+
+// out(nc) = G u                    (u: nv)
+void apply_G(const Model& m, const Data& d, const double* u, double* out);
+
+// (frames, w, u) => joint second-order blocks of joint j (w: that joint's rows, u: nv vector or null)
+void joint_second(const Model& m, const Data& d, int j, const double* w, const double* u, JointSecond& o);
+
+// (t, frames) => Data.Q (applied generalized forces), Data.power, Data.dissipation
+void eval_forces(const Model& m, Data& d, double t);
+
+// diagonal of the (constant) mass matrix in velocity coordinates
+void mass_diagonal(const Model& m, double* out);
+
+// (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)
+double kinetic_energy(const Model& m, const Data& d);
+double potential_energy(const Model& m, const Data& d, double t);
+
+// Spring state: length, rate, tension f = k (L - L0(t)) + c Ldot; unit vector from point 0 to 1.
+struct SpringState {
+  double L, Ld, f, L0;
+  Vec2 u, P0, P1;
+};
+SpringState spring_state(const Model& m, const Data& d, int i, double t);
+
+}  // namespace twinbody

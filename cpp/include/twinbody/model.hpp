@@ -1,0 +1,82 @@
+// Model: the scene as numbers, immutable once built (bodies, joints, forces, sizes).
+// Built once from Python (bind_system.cpp); every kernel takes `const Model&`.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "timefn.hpp"
+#include "types.hpp"
+
+namespace twinbody {
+
+enum class BodyKind : int { Planar = 0 };
+
+struct Body {
+  std::string name;
+  BodyKind kind = BodyKind::Planar;
+  int iq = 0, iv = 0;    // offsets of the body's coordinates in q and velocities in v
+  int nq = 3, nv = 3;    // planar rigid body: (x, y, theta), (vx, vy, omega)
+  double mass = 0.0;
+  double inertia = 0.0;  // planar: about the centre of mass
+};
+
+// One joint: its type comes from the joint list (joint_list.hpp); the meaning of s/par is the type's.
+struct JointDef {
+  std::string name;
+  int type = 0;
+  int body[2] = {kGround, kGround};  // body[0] is the "first" body: reactions are body[0] on body[1]
+  int row = 0;                        // first constraint row in the global C
+  int rows = 0;
+  Vec3 s[2] = {Vec3::Zero(), Vec3::Zero()};  // attachment points: body frame (ground: world frame)
+  double par[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+};
+
+// Point-to-point linear spring-damper: f = k (L - L0(t)) + c dL/dt, tension positive.
+struct Spring {
+  std::string name;
+  int body[2] = {kGround, kGround};
+  Vec3 s[2] = {Vec3::Zero(), Vec3::Zero()};
+  double k = 0.0, c = 0.0, L0 = 0.0;
+  int length_law = -1;  // optional time law for the free length (replaces L0)
+};
+
+// Torque law(t) on `body`; the reaction -law(t) on `reaction` (or nowhere).
+struct Torque {
+  std::string name;
+  int body = kGround, reaction = kGround;
+  int law = -1;
+};
+
+// Force (law_x(t), law_y(t)) in the world frame at a body point.
+struct PointForce {
+  std::string name;
+  int body = kGround;
+  Vec3 s = Vec3::Zero();
+  int law[3] = {-1, -1, -1};
+};
+
+struct Model {
+  int dim = 2;
+  std::vector<Body> bodies;
+  std::vector<JointDef> joints;
+  std::vector<Spring> springs;
+  std::vector<Torque> torques;
+  std::vector<PointForce> forces;
+  std::vector<TimeLaw> laws;
+  Vec3 gravity = Vec3::Zero();
+  int nq = 0, nv = 0, nc = 0;
+  Vec mass;  // diagonal of the (constant) mass matrix in velocity coordinates, set by finalize()
+
+  // offsets, row numbers and sizes from the lists above
+  void finalize();
+
+  double law(int i, double t) const { return i < 0 ? 0.0 : laws[i].eval(t); }
+  bool has_drives() const { return !torques.empty() || !forces.empty(); }
+  bool has_dampers() const {
+    for (const auto& s : springs)
+      if (s.c != 0.0) return true;
+    return false;
+  }
+};
+
+}  // namespace twinbody

@@ -1,0 +1,139 @@
+// The DAE residual and Jacobian of the MBD path (see dae.hpp for the equations).
+#include "twinbody/dae.hpp"
+
+#include "twinbody/forces_jacobian.hpp"
+
+namespace twinbody {
+
+DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta) {
+  DaeLayout L;
+  L.form = f;
+  L.alpha = alpha;
+  L.beta = beta;
+  L.iq = 0;
+  L.iv = m.nq;
+  L.il = m.nq + m.nv;
+  int n = L.il + m.nc;
+  if (f == Formulation::GGL) {
+    L.im = n;
+    n += m.nc;
+  }
+  if (m.has_drives()) L.iw = n++;
+  if (m.has_dampers()) L.id = n++;
+  L.n = n;
+  return L;
+}
+
+// (t, y, y') => F
+void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
+                  double* r) {
+  const double* q = y + L.iq;
+  const double* v = y + L.iv;
+  update_frames(m, d, q, v);
+  eval_joints(m, d);
+  eval_forces(m, d, t);
+  for (int i = 0; i < m.nq; ++i) r[L.iq + i] = yp[L.iq + i] - v[i];
+  if (L.im >= 0) add_GT(m, d, y + L.im, 1.0, r + L.iq);
+  const double* mass = m.mass.data();
+  for (int i = 0; i < m.nv; ++i) r[L.iv + i] = mass[i] * yp[L.iv + i] - d.Q[i];
+  add_GT(m, d, y + L.il, 1.0, r + L.iv);
+  if (L.form == Formulation::Index1) apply_G(m, d, yp + L.iv, r + L.il);
+  const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const JointDef& def = m.joints[j];
+    const JointEval& e = d.joints[j];
+    for (int i = 0; i < def.rows; ++i) {
+      const int row = def.row + i;
+      switch (L.form) {
+        case Formulation::GGL:
+          r[L.il + row] = e.C[i];
+          r[L.im + row] = e.Cd[i];
+          break;
+        case Formulation::Index1:
+          r[L.il + row] += -e.gamma[i] + a2 * e.Cd[i] + b2 * e.C[i];
+          break;
+        case Formulation::Index3:
+          r[L.il + row] = e.C[i];
+          break;
+      }
+    }
+  }
+  if (L.iw >= 0) r[L.iw] = yp[L.iw] - d.power;
+  if (L.id >= 0) r[L.id] = yp[L.id] - d.dissipation;
+}
+
+// (t, y, y', cj) => dF/dy + cj dF/dy'
+template <class Acc>
+void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
+                  double cj, Acc& acc) {
+  const double* q = y + L.iq;
+  const double* v = y + L.iv;
+  const double* a = yp + L.iv;
+  update_frames(m, d, q, v);
+  eval_joints(m, d);
+  const double* mass = m.mass.data();
+  for (int i = 0; i < m.nq; ++i) {
+    acc.add(L.iq + i, L.iq + i, cj);
+    acc.add(L.iq + i, L.iv + i, -1.0);
+  }
+  for (int i = 0; i < m.nv; ++i) acc.add(L.iv + i, L.iv + i, cj * mass[i]);
+  add_force_jacobian(m, d, t, L.iv, L.iq, L.iv, L.iw, L.id, -1.0, acc);
+  if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
+  if (L.id >= 0) acc.add(L.id, L.id, cj);
+
+  const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
+  JointSecond s1, s2;
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const JointDef& def = m.joints[j];
+    const JointEval& e = d.joints[j];
+    const double* lam = y + L.il + def.row;
+    joint_second(m, d, static_cast<int>(j), lam, L.form == Formulation::Index1 ? a : v, s1);
+    if (L.form == Formulation::GGL) joint_second(m, d, static_cast<int>(j), y + L.im + def.row, nullptr, s2);
+    if (L.form == Formulation::Index1) joint_second(m, d, static_cast<int>(j), lam, v, s2);
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& bk = m.bodies[def.body[k]];
+      const JointBlock& G = e.G[k];
+      for (int r = 0; r < def.rows; ++r) {
+        const int row = def.row + r;
+        for (int c = 0; c < bk.nv; ++c) {
+          acc.add(L.iv + bk.iv + c, L.il + row, G(r, c));  // G^T lambda in the dynamics
+          switch (L.form) {
+            case Formulation::GGL:
+              acc.add(L.il + row, L.iq + bk.iq + c, G(r, c));        // dC/dq
+              acc.add(L.iq + bk.iq + c, L.im + row, G(r, c));        // G^T mu in the kinematics
+              acc.add(L.im + row, L.iv + bk.iv + c, G(r, c));        // d(G v)/dv
+              acc.add(L.im + row, L.iq + bk.iq + c, s1.Du[k](r, c));  // d(G v)/dq
+              break;
+            case Formulation::Index3:
+              acc.add(L.il + row, L.iq + bk.iq + c, G(r, c));
+              break;
+            case Formulation::Index1:
+              acc.add(L.il + row, L.iv + bk.iv + c, (cj + a2) * G(r, c) - s1.Dgv[k](r, c));
+              acc.add(L.il + row, L.iq + bk.iq + c,
+                      s1.Du[k](r, c) - s1.Dgq[k](r, c) + a2 * s2.Du[k](r, c) + b2 * G(r, c));
+              break;
+          }
+        }
+      }
+      for (int l = 0; l < 2; ++l) {  // d(G^T w)/dq terms
+        if (def.body[l] == kGround) continue;
+        const Body& bl = m.bodies[def.body[l]];
+        for (int r = 0; r < bk.nv; ++r)
+          for (int c = 0; c < bl.nq; ++c) {
+            acc.add(L.iv + bk.iv + r, L.iq + bl.iq + c, s1.Hw[k][l](r, c));
+            if (L.form == Formulation::GGL) acc.add(L.iq + bk.iv + r, L.iq + bl.iq + c, s2.Hw[k][l](r, c));
+          }
+      }
+    }
+  }
+}
+
+template void dae_jacobian<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,
+                                     double, DenseAcc&);
+template void dae_jacobian<SparseAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,
+                                      double, SparseAcc&);
+template void dae_jacobian<PatternAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
+                                       const double*, double, PatternAcc&);
+
+}  // namespace twinbody

@@ -1,0 +1,84 @@
+// Applied forces: springs-dampers, body torques, point forces, gravity.
+#include <cmath>
+
+#include "twinbody/kernels.hpp"
+
+namespace twinbody {
+
+SpringState spring_state(const Model& m, const Data& d, int i, double t) {
+  const Spring& sp = m.springs[i];
+  const BodyFrame& f0 = d.frame(sp.body[0]);
+  const BodyFrame& f1 = d.frame(sp.body[1]);
+  SpringState s;
+  s.P0 = f0.offset(sp.s[0]);
+  s.P1 = f1.offset(sp.s[1]);
+  const Vec2 dvec = f1.r + s.P1 - f0.r - s.P0;
+  const Vec2 dd = f1.v + Vec2(-s.P1.y(), s.P1.x()) * f1.w - f0.v - Vec2(-s.P0.y(), s.P0.x()) * f0.w;
+  s.L = dvec.norm();
+  s.u = s.L > 0.0 ? Vec2(dvec / s.L) : Vec2(1.0, 0.0);
+  s.Ld = s.u.dot(dd);
+  s.L0 = sp.length_law >= 0 ? m.laws[sp.length_law].eval(t) : sp.L0;
+  s.f = sp.k * (s.L - s.L0) + sp.c * s.Ld;
+  return s;
+}
+
+// add a world force F at world offset P (from the centre of mass) to body b's generalized forces
+static inline void add_point_force(const Model& m, Data& d, int b, const Vec2& P, const Vec2& F) {
+  if (b == kGround) return;
+  double* Q = d.Q.data() + m.bodies[b].iv;
+  Q[0] += F.x();
+  Q[1] += F.y();
+  Q[2] += P.x() * F.y() - P.y() * F.x();
+}
+
+// (t, frames) => Q, power of drives, dissipation
+void eval_forces(const Model& m, Data& d, double t) {
+  d.Q.setZero();
+  d.power = 0.0;
+  d.dissipation = 0.0;
+  for (size_t b = 0; b < m.bodies.size(); ++b) {
+    double* Q = d.Q.data() + m.bodies[b].iv;
+    Q[0] += m.bodies[b].mass * m.gravity.x();
+    Q[1] += m.bodies[b].mass * m.gravity.y();
+  }
+  for (size_t i = 0; i < m.springs.size(); ++i) {
+    const Spring& sp = m.springs[i];
+    const SpringState s = spring_state(m, d, static_cast<int>(i), t);
+    // tension pulls point 1 towards point 0: force -f u on body 1, +f u on body 0
+    add_point_force(m, d, sp.body[0], s.P0, s.f * s.u);
+    add_point_force(m, d, sp.body[1], s.P1, -s.f * s.u);
+    d.dissipation += sp.c * s.Ld * s.Ld;
+  }
+  for (const Torque& tq : m.torques) {
+    const double T = m.law(tq.law, t);
+    if (tq.body != kGround) {
+      d.Q[m.bodies[tq.body].iv + 2] += T;
+      d.power += T * d.frames[tq.body].w;
+    }
+    if (tq.reaction != kGround) {
+      d.Q[m.bodies[tq.reaction].iv + 2] -= T;
+      d.power -= T * d.frames[tq.reaction].w;
+    }
+  }
+  for (const PointForce& pf : m.forces) {
+    if (pf.body == kGround) continue;
+    const BodyFrame& f = d.frames[pf.body];
+    const Vec2 F(m.law(pf.law[0], t), m.law(pf.law[1], t));
+    const Vec2 P = f.offset(pf.s);
+    add_point_force(m, d, pf.body, P, F);
+    d.power += F.dot(f.v + Vec2(-P.y(), P.x()) * f.w);
+  }
+}
+
+double potential_energy(const Model& m, const Data& d, double t) {
+  double V = 0.0;
+  for (size_t b = 0; b < m.bodies.size(); ++b)
+    V -= m.bodies[b].mass * (m.gravity.x() * d.frames[b].r.x() + m.gravity.y() * d.frames[b].r.y());
+  for (size_t i = 0; i < m.springs.size(); ++i) {
+    const SpringState s = spring_state(m, d, static_cast<int>(i), t);
+    V += 0.5 * m.springs[i].k * (s.L - s.L0) * (s.L - s.L0);
+  }
+  return V;
+}
+
+}  // namespace twinbody

@@ -1,0 +1,45 @@
+// Body frames and the mass matrix.
+#include <cmath>
+
+#include "twinbody/kernels.hpp"
+
+namespace twinbody {
+
+// (q, v) => frames
+void update_frames(const Model& m, Data& d, const double* q, const double* v) {
+  for (size_t b = 0; b < m.bodies.size(); ++b) {
+    const Body& body = m.bodies[b];
+    BodyFrame& f = d.frames[b];
+    const double* qb = q + body.iq;
+    f.r = Vec2(qb[0], qb[1]);
+    f.c = std::cos(qb[2]);
+    f.s = std::sin(qb[2]);
+    if (v) {
+      const double* vb = v + body.iv;
+      f.v = Vec2(vb[0], vb[1]);
+      f.w = vb[2];
+    } else {
+      f.v.setZero();
+      f.w = 0.0;
+    }
+  }
+}
+
+void mass_diagonal(const Model& m, double* out) {
+  for (const Body& b : m.bodies) {
+    out[b.iv] = b.mass;
+    out[b.iv + 1] = b.mass;
+    out[b.iv + 2] = b.inertia;
+  }
+}
+
+double kinetic_energy(const Model& m, const Data& d) {
+  double T = 0.0;
+  for (size_t b = 0; b < m.bodies.size(); ++b) {
+    const BodyFrame& f = d.frames[b];
+    T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + m.bodies[b].inertia * f.w * f.w);
+  }
+  return T;
+}
+
+}  // namespace twinbody

@@ -1,0 +1,38 @@
+// Model sizes: body offsets, joint rows, the mass diagonal.
+#include <stdexcept>
+
+#include "twinbody/joint_list.hpp"
+#include "twinbody/kernels.hpp"
+
+namespace twinbody {
+
+static int joint_rows(int type) {
+  switch (type) {
+#define TB_JOINT_ROWS(id, T, kw, dim) \
+  case id:                             \
+    return joints::T::kRows;
+    TWINBODY_JOINT_TYPES(TB_JOINT_ROWS)
+#undef TB_JOINT_ROWS
+    default:
+      throw std::invalid_argument("unknown joint type id " + std::to_string(type));
+  }
+}
+
+void Model::finalize() {
+  nq = nv = nc = 0;
+  for (Body& b : bodies) {
+    b.iq = nq;
+    b.iv = nv;
+    nq += b.nq;
+    nv += b.nv;
+  }
+  for (JointDef& j : joints) {
+    j.rows = joint_rows(j.type);
+    j.row = nc;
+    nc += j.rows;
+  }
+  mass.resize(nv);
+  mass_diagonal(*this, mass.data());
+}
+
+}  // namespace twinbody

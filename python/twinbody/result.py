@@ -1,0 +1,241 @@
+"""The Result both solution paths return, and its HDF5 and CSV files.
+
+Everything is an array over the output times ``t`` (n,). Reaction forces are the force the joint's
+first body (or the ground) exerts on its second body at the joint point, world frame; spring
+tension is positive when the spring pulls its ends together. Units are SI and every CSV column
+names its unit.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import TwinbodyError
+
+
+@dataclass
+class BodyView:
+    position: np.ndarray          # (n, 2) m, centre of mass
+    angle: np.ndarray             # (n,) rad
+    velocity: np.ndarray          # (n, 2) m/s
+    angular_velocity: np.ndarray  # (n,) rad/s
+    acceleration: np.ndarray      # (n, 2) m/s^2
+    angular_acceleration: np.ndarray  # (n,) rad/s^2
+
+
+@dataclass
+class JointView:
+    force: np.ndarray        # (n, 2) N: first body (or ground) on second body, at the joint point, world
+    torque: np.ndarray       # (n,) N m about the joint point
+    violation: np.ndarray    # (n,) max |C| of the joint's rows (m)
+    velocity_violation: np.ndarray  # (n,) max |dC/dt| (m/s)
+    multipliers: np.ndarray  # (n, rows) raw multipliers (MBD) or penalty forces (FE)
+
+
+@dataclass
+class SpringView:
+    length: np.ndarray   # (n,) m
+    rate: np.ndarray     # (n,) m/s
+    force: np.ndarray    # (n,) N, tension positive
+    free_length: np.ndarray  # (n,) m
+
+
+@dataclass
+class Energy:
+    kinetic: np.ndarray
+    potential: np.ndarray
+    work: np.ndarray       # work done by the drives since t0
+    dissipated: np.ndarray  # energy dissipated by dampers since t0
+
+    @property
+    def total(self) -> np.ndarray:
+        """Kinetic + potential energy (J)."""
+        return self.kinetic + self.potential
+
+    @property
+    def balance(self) -> np.ndarray:
+        """total - work + dissipated: constant in an exact solution (J)."""
+        return self.total - self.work + self.dissipated
+
+
+class Result:
+    """Outputs of one run (either path). See the module docstring for conventions."""
+
+    def __init__(self, *, t, q, v, a, multipliers, outputs: dict, work, dissipated, names: dict,
+                 joint_rows, stats: dict, meta: dict):
+        self.t = np.asarray(t, float)
+        self.q = np.asarray(q, float)
+        self.v = np.asarray(v, float)
+        self.a = np.asarray(a, float)
+        self.multipliers = np.asarray(multipliers, float)
+        self.reaction_force = outputs["reaction_force"]
+        self.reaction_torque = outputs["reaction_torque"]
+        self.joint_violation = outputs["violation"]
+        self.joint_velocity_violation = outputs["velocity_violation"]
+        self.spring_values = outputs["spring"]
+        self.drive_values = outputs["drive"]
+        en = outputs["energy"]
+        self.energy = Energy(en[:, 0], en[:, 1], np.asarray(work, float), np.asarray(dissipated, float))
+        self.names = {k: list(v) for k, v in names.items()}
+        self.joint_rows = [tuple(r) for r in joint_rows]
+        self.stats = dict(stats)
+        self.meta = dict(meta)
+
+    # ---- views by name ---------------------------------------------------------------------------
+    def _index(self, kind: str, name: str) -> int:
+        try:
+            return self.names[kind].index(name)
+        except ValueError:
+            raise TwinbodyError(f"no {kind[:-1]} named {name!r} in this result; "
+                                f"{kind}: {self.names[kind]}") from None
+
+    def body(self, name: str) -> BodyView:
+        i = 3 * self._index("bodies", name)
+        return BodyView(self.q[:, i:i + 2], self.q[:, i + 2], self.v[:, i:i + 2], self.v[:, i + 2],
+                        self.a[:, i:i + 2], self.a[:, i + 2])
+
+    def joint(self, name: str) -> JointView:
+        j = self._index("joints", name)
+        r0, n = self.joint_rows[j]
+        return JointView(self.reaction_force[:, j], self.reaction_torque[:, j], self.joint_violation[:, j],
+                         self.joint_velocity_violation[:, j], self.multipliers[:, r0:r0 + n])
+
+    def spring(self, name: str) -> SpringView:
+        s = self._index("springs", name)
+        sv = self.spring_values[:, s]
+        return SpringView(sv[:, 0], sv[:, 1], sv[:, 2], sv[:, 3])
+
+    def drive(self, name: str) -> np.ndarray:
+        """Value of a torque drive (N m) over time."""
+        return self.drive_values[:, self._index("drives", name)]
+
+    @property
+    def constraint_violation(self) -> np.ndarray:
+        """(n,) largest position-level constraint violation over all joints (m)."""
+        return self.joint_violation.max(axis=1) if self.joint_violation.shape[1] else np.zeros(len(self.t))
+
+    @property
+    def velocity_violation(self) -> np.ndarray:
+        """(n,) largest velocity-level constraint violation over all joints (m/s)."""
+        vv = self.joint_velocity_violation
+        return vv.max(axis=1) if vv.shape[1] else np.zeros(len(self.t))
+
+    def at(self, time: float) -> int:
+        """Index of the output time nearest to ``time``."""
+        return int(np.argmin(np.abs(self.t - time)))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def __repr__(self) -> str:
+        return (f"Result({self.meta.get('method')}, scene {self.meta.get('scene')!r}, {len(self.t)} outputs "
+                f"t = {self.t[0]:g}..{self.t[-1]:g} s, cpu {self.stats.get('cpu_time', float('nan')):.4g} s)")
+
+    # ---- tables ----------------------------------------------------------------------------------
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat columns with units in their names (the CSV layout)."""
+        cols: dict[str, np.ndarray] = {"t [s]": self.t}
+        for b in self.names["bodies"]:
+            v = self.body(b)
+            cols[f"{b}.x [m]"], cols[f"{b}.y [m]"] = v.position[:, 0], v.position[:, 1]
+            cols[f"{b}.angle [rad]"] = v.angle
+            cols[f"{b}.vx [m/s]"], cols[f"{b}.vy [m/s]"] = v.velocity[:, 0], v.velocity[:, 1]
+            cols[f"{b}.angular_velocity [rad/s]"] = v.angular_velocity
+            cols[f"{b}.ax [m/s^2]"], cols[f"{b}.ay [m/s^2]"] = v.acceleration[:, 0], v.acceleration[:, 1]
+            cols[f"{b}.angular_acceleration [rad/s^2]"] = v.angular_acceleration
+        for j in self.names["joints"]:
+            v = self.joint(j)
+            cols[f"joint {j}.Fx [N]"], cols[f"joint {j}.Fy [N]"] = v.force[:, 0], v.force[:, 1]
+            cols[f"joint {j}.violation [m]"] = v.violation
+        for s in self.names["springs"]:
+            v = self.spring(s)
+            cols[f"spring {s}.length [m]"] = v.length
+            cols[f"spring {s}.force [N]"] = v.force
+        for d in self.names["drives"]:
+            cols[f"drive {d} [N m]"] = self.drive(d)
+        e = self.energy
+        cols["energy.kinetic [J]"], cols["energy.potential [J]"] = e.kinetic, e.potential
+        cols["energy.work [J]"], cols["energy.dissipated [J]"] = e.work, e.dissipated
+        cols["energy.total [J]"] = e.total
+        cols["constraint_violation [m]"] = self.constraint_violation
+        return cols
+
+    def save(self, path: str | Path) -> Path:
+        """Write to ``.h5`` (everything, with metadata) or ``.csv`` (the columns, units in names)."""
+        path = Path(path)
+        if path.suffix in (".h5", ".hdf5"):
+            self.to_hdf5(path)
+        elif path.suffix == ".csv":
+            self.to_csv(path)
+        else:
+            raise TwinbodyError(f"unknown output format {path.suffix!r} for {path}: use .h5 or .csv")
+        return path
+
+    def to_csv(self, path: str | Path) -> None:
+        cols = self.columns()
+        tmp = Path(str(path) + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            for row in np.column_stack(list(cols.values())):
+                w.writerow([repr(float(x)) for x in row])
+        tmp.replace(path)
+
+    _ARRAYS = ("t", "q", "v", "a", "multipliers", "reaction_force", "reaction_torque", "joint_violation",
+               "joint_velocity_violation", "spring_values", "drive_values")
+
+    def to_hdf5(self, path: str | Path) -> None:
+        import h5py
+
+        tmp = Path(str(path) + ".tmp")
+        with h5py.File(tmp, "w") as f:
+            for k in self._ARRAYS:
+                f.create_dataset(k, data=getattr(self, k))
+            g = f.create_group("energy")
+            for k in ("kinetic", "potential", "work", "dissipated"):
+                g.create_dataset(k, data=getattr(self.energy, k))
+            f.attrs["names"] = json.dumps(self.names)
+            f.attrs["joint_rows"] = json.dumps(self.joint_rows)
+            f.attrs["stats"] = json.dumps(_jsonable(self.stats))
+            f.attrs["meta"] = json.dumps(_jsonable(self.meta))
+            f.attrs["units"] = json.dumps({"t": "s", "q": "m, rad", "v": "m/s, rad/s", "a": "m/s^2, rad/s^2",
+                                           "reaction_force": "N", "reaction_torque": "N m",
+                                           "joint_violation": "m", "spring_values": "m, m/s, N, m",
+                                           "drive_values": "N m", "energy": "J"})
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Result":
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            arr = {k: f[k][()] for k in cls._ARRAYS}
+            en = {k: f["energy"][k][()] for k in ("kinetic", "potential", "work", "dissipated")}
+            names = json.loads(f.attrs["names"])
+            rows = json.loads(f.attrs["joint_rows"])
+            stats = json.loads(f.attrs["stats"])
+            meta = json.loads(f.attrs["meta"])
+        outputs = {"reaction_force": arr["reaction_force"], "reaction_torque": arr["reaction_torque"],
+                   "violation": arr["joint_violation"], "velocity_violation": arr["joint_velocity_violation"],
+                   "spring": arr["spring_values"], "drive": arr["drive_values"],
+                   "energy": np.column_stack([en["kinetic"], en["potential"]])}
+        return cls(t=arr["t"], q=arr["q"], v=arr["v"], a=arr["a"], multipliers=arr["multipliers"],
+                   outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,
+                   joint_rows=rows, stats=stats, meta=meta)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    return x

@@ -1,0 +1,508 @@
+"""The scene model: bodies, joints, springs and drives, described once for both solution paths.
+
+A scene is built in Python (:class:`Scene` and its ``add_*`` methods) or read from a TOML file
+(:func:`load_scene`); both give the same :class:`Scene`, and ``Scene.to_dict()`` is exactly the
+TOML layout (docs/scene-format.md explains it key by key). Validation collects every problem in a
+scene and raises one :class:`~twinbody.errors.SceneError` that lists them all, each with its key
+path (``body[2].mass``), the value found and what is allowed.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .errors import SceneError
+from .timelaw import compile_law
+
+GROUND = "ground"
+
+# Joint keywords a scene may use, and the fields each one takes besides name/body1/body2.
+JOINT_FIELDS: dict[str, dict[str, tuple[str, ...]]] = {
+    "revolute": {"required": ("point1", "point2"), "optional": ()},
+}
+
+
+@dataclass
+class Body:
+    name: str
+    mass: float
+    inertia: Any
+    position: list
+    angle: float = 0.0
+    velocity: list = field(default_factory=lambda: [0.0, 0.0])
+    angular_velocity: float = 0.0
+    points: dict = field(default_factory=dict)
+
+
+@dataclass
+class Joint:
+    name: str
+    type: str
+    body1: str
+    body2: str
+    point1: Any = None
+    point2: Any = None
+
+
+@dataclass
+class Spring:
+    name: str
+    body1: str
+    point1: Any
+    body2: str
+    point2: Any
+    stiffness: float
+    damping: float = 0.0
+    free_length: float | None = None
+
+
+@dataclass
+class Torque:
+    name: str
+    body: str
+    value: Any
+    reaction_body: str | None = None
+
+
+@dataclass
+class Force:
+    name: str
+    body: str
+    point: Any
+    value: list
+
+
+class _Problems:
+    """Collects validation problems; raises them together."""
+
+    def __init__(self, file: str | None):
+        self.file = file
+        self.items: list[str] = []
+
+    def add(self, path: str, message: str) -> None:
+        self.items.append(f"{path}: {message}")
+
+    def raise_if_any(self) -> None:
+        if self.items:
+            head = f"{len(self.items)} problem(s) in scene" + (f" {self.file}" if self.file else "")
+            err = SceneError(head + ":\n  - " + "\n  - ".join(self.items), file=None)
+            err.problems = list(self.items)
+            err.file = self.file
+            raise err
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+class Scene:
+    """A multibody scene. Build it with the ``add_*`` methods or load it with :func:`load_scene`."""
+
+    def __init__(self, name: str, *, dimension: int = 2, gravity=None, t_end: float = 1.0,
+                 description: str = "", output_interval: float | None = None):
+        self.name = name
+        self.description = description
+        self.dimension = dimension
+        self.t_end = t_end
+        self.gravity = list(gravity) if gravity is not None else [0.0] * dimension
+        self.output_interval = output_interval
+        self.ground_points: dict[str, list] = {}
+        self.bodies: list[Body] = []
+        self.joints: list[Joint] = []
+        self.springs: list[Spring] = []
+        self.torques: list[Torque] = []
+        self.forces: list[Force] = []
+        self.source: str | None = None  # file the scene was read from, if any
+
+    # ---- builder -------------------------------------------------------------------------------
+    def add_ground_point(self, name: str, position) -> "Scene":
+        self.ground_points[name] = list(position)
+        return self
+
+    def add_body(self, name: str, *, mass: float, inertia, position, angle: float = 0.0,
+                 velocity=None, angular_velocity: float = 0.0, points: dict | None = None) -> Body:
+        b = Body(name, mass, inertia, list(position), angle,
+                 list(velocity) if velocity is not None else [0.0] * self.dimension,
+                 angular_velocity, {k: list(v) for k, v in (points or {}).items()})
+        self.bodies.append(b)
+        return b
+
+    def add_joint(self, name: str, type: str, body1: str, body2: str, **fields) -> Joint:
+        j = Joint(name, type, body1, body2, **fields)
+        self.joints.append(j)
+        return j
+
+    def add_revolute(self, name: str, body1: str, point1, body2: str, point2) -> Joint:
+        return self.add_joint(name, "revolute", body1, body2, point1=point1, point2=point2)
+
+    def add_spring(self, name: str, body1: str, point1, body2: str, point2, *, stiffness: float,
+                   damping: float = 0.0, free_length: float | None = None) -> Spring:
+        s = Spring(name, body1, point1, body2, point2, stiffness, damping, free_length)
+        self.springs.append(s)
+        return s
+
+    def add_torque(self, name: str, body: str, value, reaction_body: str | None = None) -> Torque:
+        t = Torque(name, body, value, reaction_body)
+        self.torques.append(t)
+        return t
+
+    def add_force(self, name: str, body: str, point, value) -> Force:
+        f = Force(name, body, point, list(value))
+        self.forces.append(f)
+        return f
+
+    # ---- look-ups ------------------------------------------------------------------------------
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise SceneError(f"no body named {name!r}; bodies: {[b.name for b in self.bodies]}")
+
+    def body_index(self, name: str) -> int:
+        if name == GROUND:
+            return -1
+        for i, b in enumerate(self.bodies):
+            if b.name == name:
+                return i
+        raise SceneError(f"no body named {name!r}")
+
+    def point(self, body: str, point) -> list:
+        """A body-frame point (ground: world frame), by name or as coordinates."""
+        if isinstance(point, str):
+            table = self.ground_points if body == GROUND else self.body(body).points
+            if point not in table:
+                raise SceneError(f"body {body!r} has no point {point!r}; points: {sorted(table)}")
+            return list(table[point])
+        return list(point)
+
+    # ---- dict / TOML round trip ------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        scene = {"name": self.name, "description": self.description, "dimension": self.dimension,
+                 "t_end": self.t_end, "gravity": list(self.gravity)}
+        if self.output_interval is not None:
+            scene["output_interval"] = self.output_interval
+        d: dict[str, Any] = {"scene": scene}
+        if self.ground_points:
+            d["ground"] = {"points": copy.deepcopy(self.ground_points)}
+        d["body"] = []
+        for b in self.bodies:
+            d["body"].append({"name": b.name, "mass": b.mass, "inertia": b.inertia, "position": b.position,
+                              "angle": b.angle, "velocity": b.velocity,
+                              "angular_velocity": b.angular_velocity, "points": copy.deepcopy(b.points)})
+        if self.joints:
+            d["joint"] = [{k: v for k, v in vars(j).items() if v is not None} for j in self.joints]
+        if self.springs:
+            d["spring"] = [{k: v for k, v in vars(s).items() if v is not None} for s in self.springs]
+        if self.torques:
+            d["torque"] = [{k: v for k, v in vars(t).items() if v is not None} for t in self.torques]
+        if self.forces:
+            d["force"] = [dict(vars(f)) for f in self.forces]
+        return copy.deepcopy(d)
+
+    @classmethod
+    def from_dict(cls, d: dict, *, file: str | None = None) -> "Scene":
+        """Build and validate a scene from the TOML layout; all problems are reported together."""
+        p = _Problems(file)
+        if not isinstance(d, dict):
+            raise SceneError("a scene must be a table", file=file)
+        known_top = {"scene", "ground", "body", "joint", "spring", "torque", "force"}
+        for k in d:
+            if k not in known_top:
+                p.add(k, f"unknown section; allowed: {sorted(known_top)}")
+        head = d.get("scene", {})
+        if not isinstance(head, dict):
+            p.add("scene", "must be a table")
+            head = {}
+        _check_keys(p, "scene", head, required=("name",),
+                    optional=("description", "dimension", "t_end", "gravity", "output_interval"))
+        dim = head.get("dimension", 2)
+        if dim != 2:
+            p.add("scene.dimension", f"{dim!r}: only planar scenes (2) are supported so far")
+            dim = 2
+        t_end = head.get("t_end", 1.0)
+        if not _finite(t_end) or t_end <= 0:
+            p.add("scene.t_end", f"{t_end!r}: must be a positive number of seconds")
+        gravity = head.get("gravity", [0.0] * dim)
+        _check_vector(p, "scene.gravity", gravity, dim)
+        interval = head.get("output_interval")
+        if interval is not None and (not _finite(interval) or interval <= 0):
+            p.add("scene.output_interval", f"{interval!r}: must be a positive number of seconds")
+        s = cls(str(head.get("name", "unnamed")), dimension=dim, gravity=gravity, t_end=t_end,
+                description=str(head.get("description", "")), output_interval=interval)
+        s.source = file
+        ground = d.get("ground", {})
+        if not isinstance(ground, dict):
+            p.add("ground", "must be a table")
+            ground = {}
+        _check_keys(p, "ground", ground, required=(), optional=("points",))
+        for name, pos in (ground.get("points") or {}).items():
+            if _check_vector(p, f"ground.points.{name}", pos, dim):
+                s.ground_points[name] = list(pos)
+
+        def tables(key: str) -> list:
+            v = d.get(key, [])
+            if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+                p.add(key, f"must be an array of tables ([[{key}]])")
+                return []
+            return v
+
+        for i, b in enumerate(tables("body")):
+            path = f"body[{i}]"
+            _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
+                        optional=("angle", "velocity", "angular_velocity", "points"))
+            s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
+                                 b.get("position", [0.0] * dim), b.get("angle", 0.0),
+                                 b.get("velocity", [0.0] * dim), b.get("angular_velocity", 0.0),
+                                 dict(b.get("points") or {})))
+        for i, j in enumerate(tables("joint")):
+            path = f"joint[{i}]"
+            jtype = j.get("type")
+            spec = JOINT_FIELDS.get(jtype)
+            if spec is None:
+                p.add(f"{path}.type", f"{jtype!r}: unknown joint type; allowed: {sorted(JOINT_FIELDS)}")
+                spec = {"required": (), "optional": tuple(k for k in j if k not in ("name", "type", "body1", "body2"))}
+            _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
+                        optional=spec["optional"])
+            s.joints.append(Joint(str(j.get("name", f"joint{i}")), str(jtype), str(j.get("body1", "")),
+                                  str(j.get("body2", "")),
+                                  **{k: j.get(k) for k in spec["required"] + spec["optional"]}))
+        for i, sp in enumerate(tables("spring")):
+            path = f"spring[{i}]"
+            _check_keys(p, path, sp, required=("name", "body1", "point1", "body2", "point2", "stiffness"),
+                        optional=("damping", "free_length"))
+            s.springs.append(Spring(str(sp.get("name", f"spring{i}")), str(sp.get("body1", "")), sp.get("point1"),
+                                    str(sp.get("body2", "")), sp.get("point2"), sp.get("stiffness", 0.0),
+                                    sp.get("damping", 0.0), sp.get("free_length")))
+        for i, t in enumerate(tables("torque")):
+            path = f"torque[{i}]"
+            _check_keys(p, path, t, required=("name", "body", "value"), optional=("reaction_body",))
+            s.torques.append(Torque(str(t.get("name", f"torque{i}")), str(t.get("body", "")), t.get("value", 0.0),
+                                    t.get("reaction_body")))
+        for i, f in enumerate(tables("force")):
+            path = f"force[{i}]"
+            _check_keys(p, path, f, required=("name", "body", "point", "value"), optional=())
+            s.forces.append(Force(str(f.get("name", f"force{i}")), str(f.get("body", "")), f.get("point"),
+                                  f.get("value", [0.0] * dim)))
+        s._validate(p)
+        return s
+
+    def validate(self) -> "Scene":
+        """Check the whole scene; raise one SceneError listing every problem."""
+        self._validate(_Problems(self.source))
+        return self
+
+    def _validate(self, p: _Problems) -> None:
+        dim = self.dimension
+        names: dict[str, str] = {}
+
+        def unique(kind: str, path: str, name: str) -> None:
+            if name == GROUND:
+                p.add(f"{path}.name", f"{name!r} is reserved for the ground")
+            elif (kind, name) in names:
+                p.add(f"{path}.name", f"duplicate {kind} name {name!r} (also {names[(kind, name)]})")
+            else:
+                names[(kind, name)] = path
+
+        bodies = {}
+        for i, b in enumerate(self.bodies):
+            path = f"body[{i}]"
+            unique("body", path, b.name)
+            bodies[b.name] = b
+            if not _finite(b.mass) or b.mass <= 0:
+                p.add(f"{path}.mass", f"{b.mass!r} (body {b.name!r}): must be a positive number of kg")
+            if not _finite(b.inertia) or b.inertia <= 0:
+                p.add(f"{path}.inertia", f"{b.inertia!r} (body {b.name!r}): must be a positive number of kg m^2 "
+                      "(planar: the moment of inertia about the centre of mass)")
+            _check_vector(p, f"{path}.position", b.position, dim)
+            _check_vector(p, f"{path}.velocity", b.velocity, dim)
+            if not _finite(b.angle):
+                p.add(f"{path}.angle", f"{b.angle!r}: must be a finite number of radians")
+            if not _finite(b.angular_velocity):
+                p.add(f"{path}.angular_velocity", f"{b.angular_velocity!r}: must be a finite number of rad/s")
+            if not isinstance(b.points, dict):
+                p.add(f"{path}.points", "must be a table of name = [x, y]")
+            else:
+                for pn, pv in b.points.items():
+                    _check_vector(p, f"{path}.points.{pn}", pv, dim)
+
+        def ref_body(path: str, name: Any) -> bool:
+            if name == GROUND or name in bodies:
+                return True
+            p.add(path, f"{name!r}: no such body; bodies: {sorted(bodies)} or 'ground'")
+            return False
+
+        def ref_point(path: str, body: str, point: Any) -> None:
+            if isinstance(point, str):
+                table = self.ground_points if body == GROUND else bodies[body].points
+                if point not in table:
+                    p.add(path, f"{point!r}: body {body!r} has no such point; points: {sorted(table)}")
+            else:
+                _check_vector(p, path, point, dim)
+
+        for i, j in enumerate(self.joints):
+            path = f"joint[{i}]"
+            unique("joint", path, j.name)
+            if j.type not in JOINT_FIELDS:
+                continue
+            ok1 = ref_body(f"{path}.body1", j.body1)
+            ok2 = ref_body(f"{path}.body2", j.body2)
+            if ok1 and ok2 and j.body1 == j.body2:
+                p.add(f"{path}.body2", f"{j.body2!r}: a joint needs two different bodies (joint {j.name!r})")
+            if ok1:
+                ref_point(f"{path}.point1", j.body1, j.point1)
+            if ok2:
+                ref_point(f"{path}.point2", j.body2, j.point2)
+        for i, s in enumerate(self.springs):
+            path = f"spring[{i}]"
+            unique("spring", path, s.name)
+            if ref_body(f"{path}.body1", s.body1):
+                ref_point(f"{path}.point1", s.body1, s.point1)
+            if ref_body(f"{path}.body2", s.body2):
+                ref_point(f"{path}.point2", s.body2, s.point2)
+            if not _finite(s.stiffness) or s.stiffness < 0:
+                p.add(f"{path}.stiffness", f"{s.stiffness!r}: must be a number >= 0 N/m")
+            if not _finite(s.damping) or s.damping < 0:
+                p.add(f"{path}.damping", f"{s.damping!r}: must be a number >= 0 N s/m")
+            if s.free_length is not None and (not _finite(s.free_length) or s.free_length < 0):
+                p.add(f"{path}.free_length", f"{s.free_length!r}: must be a number >= 0 m (omit it to use the "
+                      "initial length)")
+        for i, t in enumerate(self.torques):
+            path = f"torque[{i}]"
+            unique("drive", path, t.name)
+            ref_body(f"{path}.body", t.body)
+            if t.reaction_body is not None:
+                ref_body(f"{path}.reaction_body", t.reaction_body)
+            _check_law(p, f"{path}.value", t.value)
+        for i, f in enumerate(self.forces):
+            path = f"force[{i}]"
+            unique("drive", path, f.name)
+            if ref_body(f"{path}.body", f.body) and f.body != GROUND:
+                ref_point(f"{path}.point", f.body, f.point)
+            if not isinstance(f.value, list) or len(f.value) != dim:
+                p.add(f"{path}.value", f"{f.value!r}: must be a list of {dim} time laws (world components)")
+            else:
+                for k, law in enumerate(f.value):
+                    _check_law(p, f"{path}.value[{k}]", law)
+        p.raise_if_any()
+
+    # ---- identity --------------------------------------------------------------------------------
+    def to_toml(self) -> str:
+        return _dump_toml(self.to_dict())
+
+    def content_hash(self) -> str:
+        return hashlib.sha256(self.to_toml().encode()).hexdigest()[:16]
+
+    def copy(self) -> "Scene":
+        return copy.deepcopy(self)
+
+    def __repr__(self) -> str:
+        return (f"Scene({self.name!r}: {len(self.bodies)} bodies, {len(self.joints)} joints, "
+                f"{len(self.springs)} springs, {len(self.torques) + len(self.forces)} drives)")
+
+
+def _check_keys(p: _Problems, path: str, table: dict, *, required, optional) -> None:
+    for k in required:
+        if k not in table:
+            p.add(f"{path}.{k}", "missing (required)")
+    allowed = set(required) | set(optional)
+    for k in table:
+        if k not in allowed:
+            p.add(f"{path}.{k}", f"unknown key; allowed: {sorted(allowed)}")
+
+
+def _check_vector(p: _Problems, path: str, v: Any, n: int) -> bool:
+    if not isinstance(v, (list, tuple)) or len(v) != n or not all(_finite(x) for x in v):
+        p.add(path, f"{v!r}: must be a list of {n} finite numbers")
+        return False
+    return True
+
+
+def _check_law(p: _Problems, path: str, law: Any) -> None:
+    try:
+        compile_law(law, path=path)
+    except SceneError as e:
+        p.add(path, str(e).split(": ", 1)[-1] if str(e).startswith(path) else str(e))
+
+
+# ---- files ---------------------------------------------------------------------------------------
+
+def builtin_scenes() -> dict[str, str]:
+    """Built-in scene names and their descriptions."""
+    out = {}
+    for f in sorted(resources.files("twinbody.scenes").iterdir(), key=lambda f: f.name):
+        if f.name.endswith(".toml"):
+            d = tomllib.loads(f.read_text())
+            out[f.name[:-5]] = d.get("scene", {}).get("description", "")
+    return out
+
+
+def load_scene(name_or_path: str | Path) -> Scene:
+    """A built-in scene by name (``twinbody scenes`` lists them) or a scene file by path."""
+    if isinstance(name_or_path, Scene):
+        return name_or_path
+    text = None
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.exists():
+            raise SceneError(f"scene file not found: {path}")
+        file = str(path)
+        text = path.read_text()
+    else:
+        res = resources.files("twinbody.scenes") / f"{name_or_path}.toml"
+        if not res.is_file():
+            raise SceneError(f"unknown scene {str(name_or_path)!r}: not a file and not a built-in scene; "
+                             f"built-in: {sorted(builtin_scenes())}")
+        file = f"<built-in {name_or_path}>"
+        text = res.read_text()
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"not valid TOML: {e}", file=file) from None
+    return Scene.from_dict(d, file=file)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if isinstance(v, int) or math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else _toml_value(k)
+
+
+def _dump_toml(d: dict) -> str:
+    lines = []
+    for section, body in d.items():
+        if isinstance(body, dict):
+            subtables = {k: v for k, v in body.items() if isinstance(v, dict)}
+            lines.append(f"[{section}]")
+            lines += [f"{_key(k)} = {_toml_value(v)}" for k, v in body.items() if k not in subtables]
+            for k, v in subtables.items():
+                lines.append(f"[{section}.{k}]")
+                lines += [f"{_key(kk)} = {_toml_value(vv)}" for kk, vv in v.items()]
+            lines.append("")
+        else:
+            for item in body:
+                lines.append(f"[[{section}]]")
+                subtables = {k: v for k, v in item.items() if k == "points"}
+                lines += [f"{_key(k)} = {_toml_value(v)}" for k, v in item.items() if k not in subtables]
+                for k, v in subtables.items():
+                    lines.append(f"[{section}.{k}]")
+                    lines += [f"{_key(kk)} = {_toml_value(vv)}" for kk, vv in v.items()]
+                lines.append("")
+    return "\n".join(lines)

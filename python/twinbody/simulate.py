@@ -1,0 +1,25 @@
+"""simulate(): one entry point for both solution paths."""
+from __future__ import annotations
+
+from .errors import SolverError
+from .model import compile_scene
+from .scene import Scene, load_scene
+
+
+def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = None, output_times=None,
+             progress=None, **options):
+    """Run a scene on the MBD path (``method="mbd"``, options of :func:`twinbody.solvers.ida.solve`:
+    rtol, atol, formulation, baumgarte, linear_solver, max_order, max_step) or the FE path
+    (``method="fe"``). Returns a :class:`twinbody.Result`."""
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    if method == "mbd":
+        from .solvers import ida
+
+        cs = compile_scene(scene)
+        return ida.solve(cs, t_end=t_end, output_times=output_times, progress=progress, **options)
+    if method == "fe":
+        from .solvers import explicit
+
+        return explicit.solve(scene, t_end=t_end, output_times=output_times, progress=progress, **options)
+    raise SolverError(f"unknown method {method!r}: use 'mbd' (constraints + IDA) or 'fe' (penalty + explicit)")

@@ -1,0 +1,288 @@
+"""The MBD path: joints as algebraic constraints with multipliers, integrated by SUNDIALS IDA
+(variable-order BDF) through scikit-sundae. Residual and Jacobian are one call into C++ each.
+
+Formulations (``formulation=``):
+
+* ``"ggl"`` (default): stabilized index 2 (Gear-Gupta-Leimkuhler): C(q) = 0 and G v = 0, with a
+  second multiplier mu in q' = v - G^T mu. No drift at either level.
+* ``"index1"``: acceleration level, the paper's eq. 8, G v' = gamma; optional Baumgarte terms
+  ``baumgarte=(alpha, beta)``: G v' - gamma + 2 alpha G v + beta^2 C = 0. Drifts without them.
+* ``"index3"``: position level C(q) = 0. scikit-sundae cannot suppress the error test of algebraic
+  variables, so velocities and multipliers get an absolute tolerance of 1e10 (effectively out of the
+  error test): positions are accurate, velocities come from the BDF formula of positions.
+
+In every formulation the multipliers are out of the error test (absolute tolerance 1e10): they are
+algebraic, and their accuracy follows from that of positions and velocities.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .. import _core
+from ..errors import AssemblyError, SolverError
+from ..model import FORMULATIONS, CompiledScene
+from ..result import Result
+
+ALGEBRAIC_ATOL = 1e10
+
+
+def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray,
+                     *, tol: float = 1e-12, max_iter: int = 50):
+    """Project (q, v) onto the position and velocity constraints (mass-weighted least change) and
+    solve the accelerations and multipliers at t. Returns q, v, a, lambda."""
+    m = sys.mass()
+    minv = 1.0 / m
+    q = np.array(q, float)
+    C = sys.constraints(q)
+    worst0 = _worst_joint(cs, C)
+    scale = 1.0 + float(np.max(np.abs(q[:2 * len(q) // 3]))) if len(q) else 1.0
+    for _ in range(max_iter):
+        C = sys.constraints(q)
+        if not np.all(np.isfinite(C)):
+            break
+        if np.max(np.abs(C), initial=0.0) <= tol * scale:
+            break
+        G = sys.constraint_jacobian(q)
+        A = (G * minv) @ G.T
+        y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
+        q = q - minv * (G.T @ y)
+    else:
+        C = sys.constraints(q)
+    if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) > max(tol * scale, 1e-9):
+        name, val = _worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0)))
+        raise AssemblyError(
+            f"the configuration at t = {t:g} s cannot be assembled: after {max_iter} Newton iterations joint "
+            f"{name!r} is still violated by {val:.3g} m (initially the worst was joint {worst0[0]!r}, "
+            f"{worst0[1]:.3g} m). Check that joint's points and the initial body positions and angles.")
+    G = sys.constraint_jacobian(q)
+    v = np.array(v, float)
+    if G.shape[0]:
+        A = (G * minv) @ G.T
+        v = v - minv * (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
+    a, lam = accelerations(sys, t, q, v, G)
+    return q, v, a, lam
+
+
+def accelerations(sys, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
+    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant)."""
+    if G is None:
+        G = sys.constraint_jacobian(q)
+    Q, _, _ = sys.applied_forces(t, q, v)
+    nv, nc = len(v), G.shape[0]
+    K = np.zeros((nv + nc, nv + nc))
+    K[:nv, :nv] = np.diag(sys.mass())
+    K[:nv, nv:] = G.T
+    K[nv:, :nv] = G
+    rhs = np.concatenate([Q, sys.gamma(q, v)])
+    try:
+        x = np.linalg.solve(K, rhs)
+    except np.linalg.LinAlgError:
+        x = np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
+    return x[:nv], x[nv:]
+
+
+def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
+    best = ("-", 0.0)
+    for name, (r0, n) in zip(cs.joint_names, cs.joint_rows):
+        val = float(np.max(np.abs(C[r0:r0 + n]))) if n else 0.0
+        if val >= best[1]:
+            best = (name, val)
+    return best
+
+
+def output_grid(t0: float, t_end: float, output_times: Sequence[float] | None, interval: float | None,
+                breakpoints: Sequence[float]) -> np.ndarray:
+    """Output times: the requested ones (or a uniform grid), plus t0, t_end and every breakpoint."""
+    if output_times is None:
+        n = max(1, int(round((t_end - t0) / interval))) if interval else 500
+        ts = np.linspace(t0, t_end, n + 1)
+    else:
+        ts = np.asarray(output_times, float)
+        if ts.ndim != 1 or not np.all(np.isfinite(ts)):
+            raise SolverError("output_times must be a 1-D list of finite times")
+        if np.any(ts < t0) or np.any(ts > t_end):
+            raise SolverError(f"output_times must lie in [{t0:g}, {t_end:g}] s (t_end is the run's end time)")
+    extra = [t0, t_end] + [b for b in breakpoints if t0 < b < t_end]
+    return np.unique(np.concatenate([ts, extra]))
+
+
+def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
+          baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
+          output_times: Sequence[float] | None = None, linear_solver: str = "dense",
+          max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
+    """Integrate a compiled scene on the MBD path; see the module docstring."""
+    if formulation not in FORMULATIONS:
+        raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
+    if linear_solver not in ("dense", "sparse"):
+        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'dense' or 'sparse'")
+    if not (rtol > 0 and math.isfinite(rtol)):
+        raise SolverError(f"rtol must be a positive number, got {rtol!r}")
+    import sksundae
+
+    t0 = 0.0
+    t_end = float(cs.scene.t_end if t_end is None else t_end)
+    if not t_end > t0:
+        raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
+    alpha, beta = baumgarte
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
+    L = sys.layout
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+
+    q, v, a, lam = consistent_state(sys, cs, t0, cs.q0, cs.v0)
+    y0, yp0 = _pack(sys, t0, q, v, a, lam)
+
+    atol_arr = np.full(L["n"], rtol * 1e-3 if atol is None else float(atol))
+    atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
+    if L["im"] >= 0:
+        atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
+    if formulation == "index3":
+        atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+
+    def resfn(t, y, yp, res):
+        sys.residual(t, y, yp, res)
+
+    opts = dict(rtol=rtol, atol=atol_arr, max_order=max_order, max_num_steps=10 ** 7, max_step=max_step)
+    if linear_solver == "dense":
+        def jacfn(t, y, yp, res, cj, JJ):
+            sys.jacobian(t, y, yp, cj, JJ)
+        opts.update(linsolver="dense", jacfn=jacfn)
+    else:
+        import scipy.sparse as sp
+
+        colptr, rowind = sys.sparsity()
+        pattern = sp.csc_matrix((np.ones(len(rowind)), rowind, colptr), shape=(L["n"], L["n"]))
+
+        def jacfn(t, y, yp, res, cj, JJ):
+            sys.jacobian_sparse(t, y, yp, cj, JJ)
+        opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
+    solver = sksundae.ida.IDA(resfn, **opts)
+
+    bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
+    grid = output_grid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
+    jumps = {b for b, jump in bps if jump}
+    bounds = [b for b, _ in bps] + [t_end]
+
+    T, Y, YP = [t0], [y0], [yp0]
+    init = solver.init_step(t0, y0, yp0)
+    if not init.success:
+        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}")
+    sys.start_counter(t0)
+    reinits, hit = 0, []
+    k = 0  # index of the next output in grid
+    while k < len(grid) and grid[k] <= t0:
+        k += 1
+    seg_start = t0
+    for b in bounds:
+        while k < len(grid) and grid[k] <= b:
+            r = solver.step(float(grid[k]), tstop=b)
+            if not r.success:
+                _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
+            T.append(float(r.t))
+            Y.append(r.y)
+            YP.append(r.yp)
+            k += 1
+            if progress:
+                progress((T[-1] - t0) / (t_end - t0))
+        sys.settle_counter(b)
+        if b < t_end:
+            hit.append((b, T[-1]))
+            if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
+                yb = Y[-1]
+                qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
+                ab, lb = accelerations(sys, b, qb, vb)
+                y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
+                r = solver.init_step(b, y1, yp1)
+                if not r.success:
+                    raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
+                sys.start_counter(b)
+                reinits += 1
+        seg_start = b
+    cpu = time.process_time() - cpu0
+    wall = time.perf_counter() - wall0
+    stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
+                 breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit])
+    return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
+                   dict(method="mbd", formulation=formulation, rtol=rtol,
+                        atol=(rtol * 1e-3 if atol is None else atol), linear_solver=linear_solver,
+                        baumgarte=list(baumgarte), t_end=t_end, status="ok"))
+
+
+def _pack(sys, t, q, v, a, lam, energy=None):
+    L = sys.layout
+    y, yp = np.zeros(L["n"]), np.zeros(L["n"])
+    y[L["iq"]:L["iq"] + sys.nq], yp[L["iq"]:L["iq"] + sys.nq] = q, v
+    y[L["iv"]:L["iv"] + sys.nv], yp[L["iv"]:L["iv"] + sys.nv] = v, a
+    y[L["il"]:L["il"] + sys.nc] = lam
+    if energy is not None:  # carry the work / dissipation integrals across a restart
+        for key in ("iw", "id"):
+            if L[key] >= 0:
+                y[L[key]] = energy[L[key]]
+    if L["iw"] >= 0 or L["id"] >= 0:
+        _, power, dissipation = sys.applied_forces(t, q, v)
+        if L["iw"] >= 0:
+            yp[L["iw"]] = power
+        if L["id"] >= 0:
+            yp[L["id"]] = dissipation
+    return y, yp
+
+
+def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0):
+    """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
+    carrying the Result up to the last good output."""
+    counts = sys.counts
+    t_fail = float(r.t)
+    res = np.zeros(sys.n)
+    sys.residual(t_fail, np.asarray(r.y, float), np.asarray(r.yp, float), res)
+    worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
+    names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
+    y = np.asarray(r.y, float)
+    L = sys.layout
+    C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
+    jname, jval = _worst_joint(cs, C)
+    h = sys.last_attempt_step
+    partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
+                      dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
+                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message))
+    raise SolverError(
+        f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
+        f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components: {names}; largest "
+        f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
+        f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial).",
+        time=t_fail, partial=partial)
+
+
+def _component_name(sys, cs: CompiledScene, i: int) -> str:
+    L = sys.layout
+    if i < L["iv"]:
+        return "kinematics of " + cs.coordinate_name(i - L["iq"])
+    if i < L["il"]:
+        return "dynamics of " + cs.coordinate_name(i - L["iv"])
+    if i < L["il"] + sys.nc:
+        return "constraint " + cs.row_name(i - L["il"])
+    if L["im"] >= 0 and i < L["im"] + sys.nc:
+        return "velocity constraint " + cs.row_name(i - L["im"])
+    return "energy integral"
+
+
+def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
+    L = sys.layout
+    q = Y[:, L["iq"]:L["iq"] + sys.nq]
+    v = Y[:, L["iv"]:L["iv"] + sys.nv]
+    a = YP[:, L["iv"]:L["iv"] + sys.nv]
+    lam = Y[:, L["il"]:L["il"] + sys.nc]
+    outs = sys.outputs(T, q, v, lam)
+    zeros = np.zeros(len(T))
+    work = Y[:, L["iw"]] if L["iw"] >= 0 else zeros
+    diss = Y[:, L["id"]] if L["id"] >= 0 else zeros
+    from .. import __version__
+
+    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
+                version=__version__)
+    return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
+                  names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
+                             drives=cs.drive_names),
+                  joint_rows=cs.joint_rows, stats=stats, meta=meta)
