@@ -110,10 +110,32 @@ def output_grid(t0: float, t_end: float, output_times: Sequence[float] | None, i
     return np.unique(np.concatenate([ts, extra]))
 
 
+def length_scale(cs: CompiledScene) -> float:
+    """A characteristic length of the scene: the largest distance of a body centre or ground point
+    from their centroid (at least 1 mm)."""
+    pts = [b.position for b in cs.scene.bodies] + list(cs.scene.ground_points.values())
+    P = np.array(pts, float)
+    return max(1e-3, float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)))) if len(P) else 1.0
+
+
+def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None, velocity_scale: float):
+    """Per-component absolute tolerances: ``atol`` (default rtol x the scene's length scale) for
+    positions in m, ``atol / length scale`` for angles in rad, and ``velocity_scale`` (1/s) times
+    those for the velocities; the energy integrals get rtol x the initial energy scale."""
+    L = sys.layout
+    ell = length_scale(cs)
+    a_pos = rtol * ell if atol is None else float(atol)
+    per_q = np.tile([a_pos, a_pos, a_pos / ell], len(cs.scene.bodies))
+    out = np.full(L["n"], a_pos)
+    out[L["iq"]:L["iq"] + sys.nq] = per_q
+    out[L["iv"]:L["iv"] + sys.nv] = per_q * velocity_scale
+    return out
+
+
 def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
           output_times: Sequence[float] | None = None, linear_solver: str = "dense",
-          max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
+          velocity_scale: float = 100.0, max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -135,7 +157,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     q, v, a, lam = consistent_state(sys, cs, t0, cs.q0, cs.v0)
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
-    atol_arr = np.full(L["n"], rtol * 1e-3 if atol is None else float(atol))
+    atol_arr = absolute_tolerances(cs, sys, rtol, atol, velocity_scale)
     atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
     if L["im"] >= 0:
         atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
@@ -207,7 +229,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit])
     return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
                    dict(method="mbd", formulation=formulation, rtol=rtol,
-                        atol=(rtol * 1e-3 if atol is None else atol), linear_solver=linear_solver,
+                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver,
                         baumgarte=list(baumgarte), t_end=t_end, status="ok"))
 
 
