@@ -50,12 +50,17 @@ class Energy:
     kinetic: np.ndarray
     potential: np.ndarray
     work: np.ndarray       # work done by the drives since t0
-    dissipated: np.ndarray  # energy dissipated by dampers since t0
+    dissipated: np.ndarray  # energy dissipated by dampers (and penalty dampers) since t0
+    penalty: np.ndarray | None = None  # energy stored in penalty springs (FE path; zero on the MBD path)
+
+    def __post_init__(self):
+        if self.penalty is None:
+            self.penalty = np.zeros_like(self.kinetic)
 
     @property
     def total(self) -> np.ndarray:
-        """Kinetic + potential energy (J)."""
-        return self.kinetic + self.potential
+        """Kinetic + potential (springs, gravity) + penalty energy (J)."""
+        return self.kinetic + self.potential + self.penalty
 
     @property
     def balance(self) -> np.ndarray:
@@ -67,7 +72,7 @@ class Result:
     """Outputs of one run (either path). See the module docstring for conventions."""
 
     def __init__(self, *, t, q, v, a, multipliers, outputs: dict, work, dissipated, names: dict,
-                 joint_rows, stats: dict, meta: dict):
+                 joint_rows, stats: dict, meta: dict, penalty_energy=None):
         self.t = np.asarray(t, float)
         self.q = np.asarray(q, float)
         self.v = np.asarray(v, float)
@@ -80,7 +85,8 @@ class Result:
         self.spring_values = outputs["spring"]
         self.drive_values = outputs["drive"]
         en = outputs["energy"]
-        self.energy = Energy(en[:, 0], en[:, 1], np.asarray(work, float), np.asarray(dissipated, float))
+        self.energy = Energy(en[:, 0], en[:, 1], np.asarray(work, float), np.asarray(dissipated, float),
+                             None if penalty_energy is None else np.asarray(penalty_energy, float))
         self.names = {k: list(v) for k, v in names.items()}
         self.joint_rows = [tuple(r) for r in joint_rows]
         self.stats = dict(stats)
@@ -161,6 +167,7 @@ class Result:
         e = self.energy
         cols["energy.kinetic [J]"], cols["energy.potential [J]"] = e.kinetic, e.potential
         cols["energy.work [J]"], cols["energy.dissipated [J]"] = e.work, e.dissipated
+        cols["energy.penalty [J]"] = e.penalty
         cols["energy.total [J]"] = e.total
         cols["constraint_violation [m]"] = self.constraint_violation
         return cols
@@ -197,7 +204,7 @@ class Result:
             for k in self._ARRAYS:
                 f.create_dataset(k, data=getattr(self, k))
             g = f.create_group("energy")
-            for k in ("kinetic", "potential", "work", "dissipated"):
+            for k in ("kinetic", "potential", "work", "dissipated", "penalty"):
                 g.create_dataset(k, data=getattr(self.energy, k))
             f.attrs["names"] = json.dumps(self.names)
             f.attrs["joint_rows"] = json.dumps(self.joint_rows)
@@ -215,7 +222,7 @@ class Result:
 
         with h5py.File(path, "r") as f:
             arr = {k: f[k][()] for k in cls._ARRAYS}
-            en = {k: f["energy"][k][()] for k in ("kinetic", "potential", "work", "dissipated")}
+            en = {k: f["energy"][k][()] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
             names = json.loads(f.attrs["names"])
             rows = json.loads(f.attrs["joint_rows"])
             stats = json.loads(f.attrs["stats"])
@@ -226,7 +233,7 @@ class Result:
                    "energy": np.column_stack([en["kinetic"], en["potential"]])}
         return cls(t=arr["t"], q=arr["q"], v=arr["v"], a=arr["a"], multipliers=arr["multipliers"],
                    outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,
-                   joint_rows=rows, stats=stats, meta=meta)
+                   joint_rows=rows, stats=stats, meta=meta, penalty_energy=en["penalty"])
 
 
 def _jsonable(x: Any) -> Any:

@@ -121,7 +121,7 @@ def length_scale(cs: CompiledScene) -> float:
 def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None, velocity_scale: float):
     """Per-component absolute tolerances: ``atol`` (default rtol x the scene's length scale) for
     positions in m, ``atol / length scale`` for angles in rad, and ``velocity_scale`` (1/s) times
-    those for the velocities; the energy integrals get rtol x the initial energy scale."""
+    those for the velocities; the energy integrals get ``atol`` (J)."""
     L = sys.layout
     ell = length_scale(cs)
     a_pos = rtol * ell if atol is None else float(atol)
@@ -135,7 +135,7 @@ def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None,
 def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
           output_times: Sequence[float] | None = None, linear_solver: str = "dense",
-          velocity_scale: float = 100.0, max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
+          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
