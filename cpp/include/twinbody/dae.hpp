@@ -47,8 +47,10 @@ struct StepCounter {
     }
     t_attempt = t;
     pending = true;
+    if (t > t_accepted) h_attempt = t - t_accepted;
   }
-  double last_step() const { return t_attempt - t_accepted; }
+  double h_attempt = 0.0;  // step size of the latest attempt
+  double last_step() const { return h_attempt; }
   // the integrator reached t: the pending attempt (if it ended at or before t) was accepted
   void settle(double t) {
     if (pending && t_attempt <= t) {
