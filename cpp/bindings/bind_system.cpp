@@ -40,7 +40,14 @@ Model model_from_dict(const py::dict& d) {
     Body body;
     body.name = bd["name"].cast<std::string>();
     body.mass = bd["mass"].cast<double>();
-    body.inertia = bd["inertia"].cast<double>();
+    if (m.dim == 3) {
+      body.kind = BodyKind::Spatial;
+      auto J = bd["inertia"].cast<std::vector<std::vector<double>>>();
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) body.inertia3(r, c) = J.at(r).at(c);
+    } else {
+      body.inertia = bd["inertia"].cast<double>();
+    }
     m.bodies.push_back(body);
   }
   const int nb = static_cast<int>(m.bodies.size());
@@ -60,6 +67,14 @@ Model model_from_dict(const py::dict& d) {
     auto pts = jd["s"].cast<py::list>();
     def.s[0] = vec3(pts[0]);
     def.s[1] = vec3(pts[1]);
+    if (jd.contains("u")) {
+      auto u = jd["u"].cast<py::list>(), n = jd["n"].cast<py::list>();
+      def.u[0] = vec3(u[0]);
+      def.u[1] = vec3(u[1]);
+      def.n[0] = vec3(n[0]);
+      def.n[1] = vec3(n[1]);
+      def.m1 = vec3(jd["m1"]);
+    }
     auto par = jd["par"].cast<std::vector<double>>();
     for (size_t i = 0; i < par.size() && i < 8; ++i) def.par[i] = par[i];
     m.joints.push_back(def);
@@ -87,6 +102,7 @@ Model model_from_dict(const py::dict& d) {
     tq.body = body_index(td["body"], "torque");
     tq.reaction = body_index(td["reaction"], "torque");
     tq.law = td["law"].cast<int>();
+    if (td.contains("axis")) tq.axis = vec3(td["axis"]);
     m.torques.push_back(tq);
   }
   for (auto f : d["forces"].cast<py::list>()) {
@@ -99,12 +115,24 @@ Model model_from_dict(const py::dict& d) {
     for (size_t i = 0; i < laws.size() && i < 3; ++i) pf.law[i] = laws[i];
     m.forces.push_back(pf);
   }
+  for (auto a : d["actuators"].cast<py::list>()) {
+    auto ad = a.cast<py::dict>();
+    Actuator act;
+    act.name = ad["name"].cast<std::string>();
+    act.joint = ad["joint"].cast<int>();
+    act.kind = ad["kind"].cast<int>();
+    act.law = ad["law"].cast<int>();
+    if (act.joint < 0 || act.joint >= static_cast<int>(m.joints.size()))
+      throw std::invalid_argument("actuator: joint index out of range");
+    m.actuators.push_back(act);
+  }
   const int nl = static_cast<int>(m.laws.size());
   auto check_law = [nl](int i) {
     if (i < -1 || i >= nl) throw std::invalid_argument("time law index out of range");
   };
   for (auto& s : m.springs) check_law(s.length_law);
   for (auto& t : m.torques) check_law(t.law);
+  for (auto& a : m.actuators) check_law(a.law);
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
   m.finalize();
@@ -154,6 +182,7 @@ void bind_system(py::module_& m) {
                                d["iv"] = s.layout.iv;
                                d["il"] = s.layout.il;
                                d["im"] = s.layout.im;
+                               d["in"] = s.layout.in;
                                d["iw"] = s.layout.iw;
                                d["id"] = s.layout.id;
                                d["n"] = s.layout.n;
@@ -269,25 +298,59 @@ void bind_system(py::module_& m) {
              return py::make_tuple(Q, s.data.power, s.data.dissipation);
            })
       .def("mass", [](const DaeSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
+      .def("mass_matrix",
+           [](DaeSystem& s) {
+             py::array_t<double> M({s.model.nv, s.model.nv});
+             auto a = M.mutable_unchecked<2>();
+             for (int i = 0; i < s.model.nv; ++i)
+               for (int k = 0; k < s.model.nv; ++k) a(i, k) = i == k ? s.model.mass[i] : 0.0;
+             for (const auto& b : s.model.bodies)
+               if (b.kind == BodyKind::Spatial)
+                 for (int r = 0; r < 3; ++r)
+                   for (int c = 0; c < 3; ++c) a(b.iv + 3 + r, b.iv + 3 + c) = b.inertia3(r, c);
+             return M;
+           })
+      .def("qdot",
+           [](DaeSystem& s, DArr q, DArr v) {  // N(q) v
+             py::array_t<double> out(s.model.nq);
+             double* o = out.mutable_data();
+             for (const auto& b : s.model.bodies) {
+               if (b.kind == BodyKind::Planar) {
+                 for (int i = 0; i < 3; ++i) o[b.iq + i] = v.at(b.iv + i);
+                 continue;
+               }
+               for (int i = 0; i < 3; ++i) o[b.iq + i] = v.at(b.iv + i);
+               const Eigen::Vector4d e(q.at(b.iq + 3), q.at(b.iq + 4), q.at(b.iq + 5), q.at(b.iq + 6));
+               const Eigen::Vector4d ed = 0.5 * spatial::Lmat<double>(e).transpose() * Vec3(v.at(b.iv + 3), v.at(b.iv + 4), v.at(b.iv + 5));
+               for (int i = 0; i < 4; ++i) o[b.iq + 3 + i] = ed[i];
+             }
+             return out;
+           })
       .def("outputs",
            [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L) {
              const auto n = t.shape(0);
              const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
-             const auto nt = static_cast<py::ssize_t>(s.model.torques.size());
+             const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size());
+             const py::ssize_t dim = s.model.dim, nt = dim == 3 ? 3 : 1;
              if (Q.ndim() != 2 || Q.shape(0) != n || Q.shape(1) != s.model.nq || V.shape(0) != n ||
                  V.shape(1) != s.model.nv || L.shape(0) != n || L.shape(1) != s.model.nc)
                throw std::invalid_argument("outputs: array shapes do not match the model");
-             py::array_t<double> rf({n, nj, py::ssize_t(2)}), rt({n, nj}), vi({n, nj}), vv({n, nj}),
-                 sp({n, ns, py::ssize_t(4)}), dr({n, nt}), en({n, py::ssize_t(4)});
+             py::array_t<double> rf({n, nj, dim}), rt({n, nj, nt}), af({n, nj, dim}), at({n, nj, nt}),
+                 co({n, nj, py::ssize_t(4)}), vi({n, nj}), vv({n, nj}), sp({n, ns, py::ssize_t(4)}), dr({n, nd}),
+                 en({n, py::ssize_t(4)});
              for (py::ssize_t i = 0; i < n; ++i) {
-               OutputRow row{rf.mutable_data(i), rt.mutable_data(i), vi.mutable_data(i), vv.mutable_data(i),
-                             sp.mutable_data(i), dr.mutable_data(i), en.mutable_data(i)};
+               OutputRow row{rf.mutable_data(i), rt.mutable_data(i), af.mutable_data(i), at.mutable_data(i),
+                             co.mutable_data(i), vi.mutable_data(i), vv.mutable_data(i), sp.mutable_data(i),
+                             dr.mutable_data(i), en.mutable_data(i)};
                eval_outputs(s.model, s.data, t.at(i), Q.data(i), V.data(i), L.data(i), row);
              }
              py::dict d;
              d["reaction_force"] = rf;
              d["reaction_torque"] = rt;
+             d["actuator_force"] = af;
+             d["actuator_torque"] = at;
+             d["coordinates"] = co;
              d["violation"] = vi;
              d["velocity_violation"] = vv;
              d["spring"] = sp;

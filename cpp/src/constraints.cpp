@@ -8,17 +8,32 @@ namespace twinbody {
 
 using namespace joints;
 
+template <class J>
+static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
+  if constexpr (J::kDim == 2) {
+    J::eval(def, d.frame(def.body[0]), d.frame(def.body[1]), e);
+  } else {
+    spatial::Rows<double> o;
+    J::eval(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);
+    for (int i = 0; i < J::kRows; ++i) {
+      e.C[i] = o.C[i];
+      e.Cd[i] = o.Cd[i];
+      e.gamma[i] = o.gamma[i];
+    }
+    if (e.G[0].cols()) e.G[0] = o.G0.topRows(J::kRows);
+    if (e.G[1].cols()) e.G[1] = o.G1.topRows(J::kRows);
+  }
+}
+
 // (frames) => C, G, G v, gamma of every joint
 void eval_joints(const Model& m, Data& d) {
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
-    const BodyFrame& f0 = d.frame(def.body[0]);
-    const BodyFrame& f1 = d.frame(def.body[1]);
     JointEval& e = d.joints[j];
     switch (def.type) {
 #define TB_JOINT_EVAL(id, T, kw, dim) \
   case id:                             \
-    T::eval(def, f0, f1, e);           \
+    eval_one<T>(def, d, e);            \
     break;
       TWINBODY_JOINT_TYPES(TB_JOINT_EVAL)
 #undef TB_JOINT_EVAL
@@ -26,6 +41,13 @@ void eval_joints(const Model& m, Data& d) {
         break;
     }
   }
+}
+
+// planar joint types only: spatial joints get their second-order terms by automatic differentiation
+template <class J>
+static void second_one(const JointDef& def, const BodyFrame& f0, const BodyFrame& f1, const double* w,
+                       const double* u0, const double* u1, JointSecond& o) {
+  if constexpr (J::kDim == 2) J::second(def, f0, f1, w, u0, u1, o);
 }
 
 void joint_second(const Model& m, const Data& d, int j, const double* w, const double* u, JointSecond& o) {
@@ -45,9 +67,9 @@ void joint_second(const Model& m, const Data& d, int j, const double* w, const d
     o.Dgv[k].setZero(def.rows, nvk);
   }
   switch (def.type) {
-#define TB_JOINT_SECOND(id, T, kw, dim)     \
-  case id:                                   \
-    T::second(def, f0, f1, w, u0, u1, o);    \
+#define TB_JOINT_SECOND(id, T, kw, dim)         \
+  case id:                                       \
+    second_one<T>(def, f0, f1, w, u0, u1, o);    \
     break;
     TWINBODY_JOINT_TYPES(TB_JOINT_SECOND)
 #undef TB_JOINT_SECOND

@@ -18,24 +18,77 @@ DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta) 
     L.im = n;
     n += m.nc;
   }
+  if (m.nnorm > 0) {
+    L.in = n;
+    n += m.nnorm;
+  }
   if (m.has_drives()) L.iw = n++;
   if (m.has_dampers()) L.id = n++;
   L.n = n;
   return L;
 }
 
+// kinematic rows q' - N(q) v (+ B^T mu) and dynamic rows M v' - Q, per body
+static void body_rows(const Model& m, const Data& d, const DaeLayout& L, const double* y, const double* yp,
+                      double* r) {
+  for (const Body& b : m.bodies) {
+    const double* qd = yp + L.iq + b.iq;
+    const double* v = y + L.iv + b.iv;
+    const double* a = yp + L.iv + b.iv;
+    double* rq = r + L.iq + b.iq;
+    double* rv = r + L.iv + b.iv;
+    if (b.kind == BodyKind::Planar) {
+      for (int i = 0; i < 3; ++i) rq[i] = qd[i] - v[i];
+      for (int i = 0; i < 3; ++i) rv[i] = m.mass[b.iv + i] * a[i] - d.Q[b.iv + i];
+      continue;
+    }
+    // spatial: r' = rdot, e' = 1/2 L(e)^T w_B - 2 e mu_norm;  m a = F, J w' = M_B - w x J w (in Q)
+    const Eigen::Map<const Eigen::Vector4d> e(y + L.iq + b.iq + 3);
+    const Eigen::Map<const Vec3> w(v + 3), wd(a + 3);
+    const double mu_n = y[L.in + b.inorm];
+    const Eigen::Vector4d ke = Eigen::Map<const Eigen::Vector4d>(qd + 3) - 0.5 * spatial::Lmat<double>(e).transpose() * w + 2.0 * mu_n * e;
+    for (int i = 0; i < 3; ++i) rq[i] = qd[i] - v[i];
+    for (int i = 0; i < 4; ++i) rq[3 + i] = ke[i];
+    for (int i = 0; i < 3; ++i) rv[i] = b.mass * a[i] - d.Q[b.iv + i];
+    const Vec3 Jwd = b.inertia3 * wd;
+    for (int i = 0; i < 3; ++i) rv[3 + i] = Jwd[i] - d.Q[b.iv + 3 + i];
+    r[L.in + b.inorm] = e.squaredNorm() - 1.0;
+  }
+}
+
+// GGL: kinematic rows += B^T mu, B = dC/dq in the q coordinates (spatial: B_e = G_w 2 L(e))
+static void add_BT(const Model& m, const Data& d, const DaeLayout& L, const double* y, double* r) {
+  const double* mu = y + L.im;
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const JointDef& def = m.joints[j];
+    const JointEval& e = d.joints[j];
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& b = m.bodies[def.body[k]];
+      double g[6] = {0, 0, 0, 0, 0, 0};
+      for (int c = 0; c < b.nv; ++c)
+        for (int row = 0; row < def.rows; ++row) g[c] += e.G[k](row, c) * mu[def.row + row];
+      double* rq = r + L.iq + b.iq;
+      if (b.kind == BodyKind::Planar) {
+        for (int c = 0; c < 3; ++c) rq[c] += g[c];
+        continue;
+      }
+      for (int c = 0; c < 3; ++c) rq[c] += g[c];
+      const Eigen::Map<const Eigen::Vector4d> eq(y + L.iq + b.iq + 3);
+      const Eigen::Vector4d ge = 2.0 * spatial::Lmat<double>(eq).transpose() * Vec3(g[3], g[4], g[5]);
+      for (int c = 0; c < 4; ++c) rq[3 + c] += ge[c];
+    }
+  }
+}
+
 // (t, y, y') => F
 void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                   double* r) {
-  const double* q = y + L.iq;
-  const double* v = y + L.iv;
-  update_frames(m, d, q, v);
+  update_frames(m, d, y + L.iq, y + L.iv);
   eval_joints(m, d);
   eval_forces(m, d, t);
-  for (int i = 0; i < m.nq; ++i) r[L.iq + i] = yp[L.iq + i] - v[i];
-  if (L.im >= 0) add_GT(m, d, y + L.im, 1.0, r + L.iq);
-  const double* mass = m.mass.data();
-  for (int i = 0; i < m.nv; ++i) r[L.iv + i] = mass[i] * yp[L.iv + i] - d.Q[i];
+  body_rows(m, d, L, y, yp, r);
+  if (L.im >= 0) add_BT(m, d, L, y, r);
   add_GT(m, d, y + L.il, 1.0, r + L.iv);
   if (L.form == Formulation::Index1) apply_G(m, d, yp + L.iv, r + L.il);
   const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
@@ -66,6 +119,7 @@ void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const d
 template <class Acc>
 void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                   double cj, Acc& acc) {
+  if (m.dim == 3) return dae_jacobian_spatial(m, d, L, t, y, yp, cj, acc);
   const double* q = y + L.iq;
   const double* v = y + L.iv;
   const double* a = yp + L.iv;

@@ -33,6 +33,7 @@ static inline void add_point_force(const Model& m, Data& d, int b, const Vec2& P
 
 // (t, frames) => Q, power of drives, dissipation
 void eval_forces(const Model& m, Data& d, double t) {
+  if (m.dim == 3) return eval_forces_spatial(m, d, t);
   d.Q.setZero();
   d.power = 0.0;
   d.dissipation = 0.0;
@@ -60,6 +61,16 @@ void eval_forces(const Model& m, Data& d, double t) {
       d.power -= T * d.frames[tq.reaction].w;
     }
   }
+  for (const Actuator& a : m.actuators) {  // planar: a torque about a revolute joint, body[0] on body[1]
+    const JointDef& j = m.joints[a.joint];
+    const double T = m.law(a.law, t);
+    for (int k = 0; k < 2; ++k) {
+      if (j.body[k] == kGround) continue;
+      const double s = k == 1 ? T : -T;
+      d.Q[m.bodies[j.body[k]].iv + 2] += s;
+      d.power += s * d.frames[j.body[k]].w;
+    }
+  }
   for (const PointForce& pf : m.forces) {
     if (pf.body == kGround) continue;
     const BodyFrame& f = d.frames[pf.body];
@@ -71,6 +82,7 @@ void eval_forces(const Model& m, Data& d, double t) {
 }
 
 double potential_energy(const Model& m, const Data& d, double t) {
+  if (m.dim == 3) return potential_energy_spatial(m, d, t);
   double V = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b)
     V -= m.bodies[b].mass * (m.gravity.x() * d.frames[b].r.x() + m.gravity.y() * d.frames[b].r.y());

@@ -9,6 +9,10 @@ namespace twinbody {
 void update_frames(const Model& m, Data& d, const double* q, const double* v) {
   for (size_t b = 0; b < m.bodies.size(); ++b) {
     const Body& body = m.bodies[b];
+    if (body.kind == BodyKind::Spatial) {
+      d.frames3[b] = spatial::make_frame<double>(q + body.iq, v ? v + body.iv : nullptr);
+      continue;
+    }
     BodyFrame& f = d.frames[b];
     const double* qb = q + body.iq;
     f.r = Vec2(qb[0], qb[1]);
@@ -27,6 +31,11 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
 
 void mass_diagonal(const Model& m, double* out) {
   for (const Body& b : m.bodies) {
+    if (b.kind == BodyKind::Spatial) {  // diagonal of diag(m I3, J): J's off-diagonal terms are added apart
+      for (int i = 0; i < 3; ++i) out[b.iv + i] = b.mass;
+      for (int i = 0; i < 3; ++i) out[b.iv + 3 + i] = b.inertia3(i, i);
+      continue;
+    }
     out[b.iv] = b.mass;
     out[b.iv + 1] = b.mass;
     out[b.iv + 2] = b.inertia;
@@ -36,6 +45,11 @@ void mass_diagonal(const Model& m, double* out) {
 double kinetic_energy(const Model& m, const Data& d) {
   double T = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b) {
+    if (m.bodies[b].kind == BodyKind::Spatial) {
+      const auto& f = d.frames3[b];
+      T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + f.w.dot(m.bodies[b].inertia3 * f.w));
+      continue;
+    }
     const BodyFrame& f = d.frames[b];
     T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + m.bodies[b].inertia * f.w * f.w);
   }

@@ -19,8 +19,13 @@ static int joint_rows(int type) {
 }
 
 void Model::finalize() {
-  nq = nv = nc = 0;
+  nq = nv = nc = nnorm = 0;
   for (Body& b : bodies) {
+    if (b.kind == BodyKind::Spatial) {
+      b.nq = 7;
+      b.nv = 6;
+      b.inorm = nnorm++;
+    }
     b.iq = nq;
     b.iv = nv;
     nq += b.nq;

@@ -5,11 +5,34 @@
 
 namespace twinbody {
 
+// joint coordinates of a planar joint: relative rotation theta1 - theta0 and its rate
+static void planar_coordinates(const Data& d, const JointDef& def, double* c) {
+  const BodyFrame &f0 = d.frame(def.body[0]), &f1 = d.frame(def.body[1]);
+  c[0] = 0.0;
+  c[1] = std::atan2(f0.c * f1.s - f0.s * f1.c, f0.c * f1.c + f0.s * f1.s);
+  c[2] = 0.0;
+  c[3] = f1.w - f0.w;
+}
+
+// spatial: translation (R0 u0) . (p1 - p0), rotation from R0 n0 to R1 n1 about R0 u0, rates
+static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
+  const auto &f0 = d.frame3(def.body[0]), &f1 = d.frame3(def.body[1]);
+  const auto p0 = spatial::point(f0, Vec3(def.s[0])), p1 = spatial::point(f1, Vec3(def.s[1]));
+  const auto u = spatial::vector(f0, Vec3(def.u[0]));
+  const Vec3 a = f0.R * def.n[0], b = f1.R * def.n[1];
+  const Vec3 dp = p1.x - p0.x;
+  c[0] = u.x.dot(dp);
+  c[1] = std::atan2(u.x.dot(a.cross(b)), a.dot(b));
+  c[2] = u.xd.dot(dp) + u.x.dot(p1.xd - p0.xd);
+  c[3] = u.x.dot(f1.R * f1.w - f0.R * f0.w);
+}
+
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out) {
   update_frames(m, d, q, v);
   eval_joints(m, d);
   eval_forces(m, d, t);
+  const int dim = m.dim, nt = dim == 3 ? 3 : 1;
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
     const JointEval& e = d.joints[j];
@@ -17,13 +40,28 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     const int k = def.body[1] != kGround ? 1 : 0;
     const double sign = k == 1 ? -1.0 : 1.0;
     const JointBlock& G = e.G[k];
-    double R[3] = {0, 0, 0};
-    for (int c = 0; c < 3; ++c)
+    double R[6] = {0, 0, 0, 0, 0, 0};
+    for (int c = 0; c < G.cols(); ++c)
       for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
-    const Vec2 P = d.frame(def.body[k]).offset(def.s[k]);
-    out.reaction_force[2 * j] = R[0];
-    out.reaction_force[2 * j + 1] = R[1];
-    out.reaction_torque[j] = R[2] - (P.x() * R[1] - P.y() * R[0]);
+    double* F = out.reaction_force + dim * j;
+    double* M = out.reaction_torque + nt * j;
+    double* c4 = out.coordinates + 4 * j;
+    if (dim == 2) {
+      const Vec2 P = d.frame(def.body[k]).offset(def.s[k]);
+      F[0] = R[0], F[1] = R[1];
+      M[0] = R[2] - (P.x() * R[1] - P.y() * R[0]);
+      planar_coordinates(d, def, c4);
+    } else {
+      const auto& f = d.frame3(def.body[k]);
+      const Vec3 Fw(R[0], R[1], R[2]);
+      const Vec3 Mw = f.R * Vec3(R[3], R[4], R[5]) - (f.R * def.s[k]).cross(Fw);
+      for (int i = 0; i < 3; ++i) F[i] = Fw[i], M[i] = Mw[i];
+      spatial_coordinates(d, def, c4);
+    }
+    double* AF = out.actuator_force + dim * j;
+    double* AM = out.actuator_torque + nt * j;
+    std::fill(AF, AF + dim, 0.0);
+    std::fill(AM, AM + nt, 0.0);
     double vmax = 0.0, vdmax = 0.0;
     for (int r = 0; r < def.rows; ++r) {
       vmax = std::max(vmax, std::abs(e.C[r]));
@@ -32,13 +70,20 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     out.violation[j] = vmax;
     out.velocity_violation[j] = vdmax;
   }
-  for (size_t i = 0; i < m.springs.size(); ++i) {
-    const SpringState s = spring_state(m, d, static_cast<int>(i), t);
-    out.spring[4 * i] = s.L;
-    out.spring[4 * i + 1] = s.Ld;
-    out.spring[4 * i + 2] = s.f;
-    out.spring[4 * i + 3] = s.L0;
+  for (size_t i = 0; i < m.actuators.size(); ++i) {
+    const Actuator& a = m.actuators[i];
+    const JointDef& def = m.joints[a.joint];
+    const double val = m.law(a.law, t);
+    out.drive[m.torques.size() + i] = val;
+    if (dim == 3) {
+      const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
+      double* X = a.kind == 0 ? out.actuator_force + 3 * a.joint : out.actuator_torque + 3 * a.joint;
+      for (int c = 0; c < 3; ++c) X[c] += val * u[c];
+    } else if (a.kind == 1) {
+      out.actuator_torque[a.joint] += val;
+    }
   }
+  for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
   for (size_t i = 0; i < m.torques.size(); ++i) out.drive[i] = m.law(m.torques[i].law, t);
   out.energy[0] = kinetic_energy(m, d);
   out.energy[1] = potential_energy(m, d, t);

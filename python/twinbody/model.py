@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scene import GROUND, Scene
+from .scene import GROUND, Scene, inertia_matrix
 from .timelaw import CompiledLaw, compile_law
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -28,16 +28,32 @@ class CompiledScene:
     joint_names: list[str]
     joint_rows: list[tuple[int, int]]  # (first row, number of rows) per joint
     spring_names: list[str]
-    drive_names: list[str]
+    drive_names: list[str]          # torques, then actuators
     breakpoints: list[tuple[float, bool]] = field(default_factory=list)  # (time, is_jump), sorted
+
+    @property
+    def dim(self) -> int:
+        return self.scene.dimension
 
     @property
     def nq(self) -> int:
         return len(self.q0)
 
-    def coordinate_name(self, i: int) -> str:
-        b, k = divmod(i, 3)
-        return f"body {self.body_names[b]!r} {('x', 'y', 'angle')[k]}"
+    @property
+    def body_nq(self) -> int:
+        return 7 if self.dim == 3 else 3
+
+    @property
+    def body_nv(self) -> int:
+        return 6 if self.dim == 3 else 3
+
+    def coordinate_name(self, i: int, velocity: bool = False) -> str:
+        n = self.body_nv if velocity else self.body_nq
+        b, k = divmod(i, n)
+        names = {(2, False): ("x", "y", "angle"), (2, True): ("vx", "vy", "omega"),
+                 (3, False): ("x", "y", "z", "e0", "e1", "e2", "e3"),
+                 (3, True): ("vx", "vy", "vz", "wx", "wy", "wz")}[(self.dim, velocity)]
+        return f"body {self.body_names[b]!r} {names[k]}"
 
     def row_name(self, row: int) -> str:
         for name, (r0, n) in zip(self.joint_names, self.joint_rows):
@@ -71,8 +87,13 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
         laws.append(c)
         return len(laws) - 1
 
-    q0 = np.array([c for b in scene.bodies for c in (*b.position, b.angle)], float)
-    v0 = np.array([c for b in scene.bodies for c in (*b.velocity, b.angular_velocity)], float)
+    spatial = scene.dimension == 3
+    if spatial:
+        q0 = np.array([c for b in scene.bodies for c in (*b.position, *_unit(b.orientation))], float)
+        v0 = np.array([c for b in scene.bodies for c in (*b.velocity, *b.angular_velocity)], float)
+    else:
+        q0 = np.array([c for b in scene.bodies for c in (*b.position, b.angle)], float)
+        v0 = np.array([c for b in scene.bodies for c in (*b.velocity, b.angular_velocity)], float)
 
     joints = []
     for j in scene.joints:
@@ -81,9 +102,11 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
             raise SceneError(f"joint type {j.type!r} is not available in {scene.dimension}-D scenes",
                              path=f"joint {j.name!r}.type")
         type_id, _rows = _core.joint_types[key]
-        joints.append({"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]],
-                       "s": [_pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))],
-                       "par": []})
+        jd = {"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]],
+              "s": [_pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))], "par": []}
+        if spatial:
+            jd.update(_axis_frames(scene, j))
+        joints.append(jd)
     springs = []
     for i, s in enumerate(scene.springs):
         s0, s1 = _pt(scene.point(s.body1, s.point1)), _pt(scene.point(s.body2, s.point2))
@@ -98,14 +121,19 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
                         "k": float(s.stiffness), "c": float(s.damping), "L0": L0, "length_law": length_law})
     torques = [{"name": t.name, "body": bidx[t.body],
                 "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
-                "law": law(t.value, f"torque[{i}].value")} for i, t in enumerate(scene.torques)]
+                "law": law(t.value, f"torque[{i}].value"), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
+               for i, t in enumerate(scene.torques)]
+    jidx = {j.name: i for i, j in enumerate(scene.joints)}
+    actuators = [{"name": a.name, "joint": jidx[a.joint], "kind": 0 if a.kind == "force" else 1,
+                  "law": law(a.value, f"actuator[{i}].value")} for i, a in enumerate(scene.actuators)]
     forces = [{"name": f.name, "body": bidx[f.body], "s": _pt(scene.point(f.body, f.point)),
                "law": [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)]}
               for i, f in enumerate(scene.forces)]
     model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
              "laws": [c.to_arrays() for c in laws],
-             "bodies": [{"name": b.name, "mass": float(b.mass), "inertia": float(b.inertia)} for b in scene.bodies],
-             "joints": joints, "springs": springs, "torques": torques, "forces": forces}
+             "bodies": [{"name": b.name, "mass": float(b.mass),
+                         "inertia": inertia_matrix(b.inertia) if spatial else float(b.inertia)} for b in scene.bodies],
+             "joints": joints, "springs": springs, "torques": torques, "forces": forces, "actuators": actuators}
     rows, r = [], 0
     for j in joints:
         n = _core.joint_types[f"{scene.joints[len(rows)].type}/{scene.dimension}"][1]
@@ -117,12 +145,60 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
             bps[bp.t] = bps.get(bp.t, False) or bp.is_jump
     return CompiledScene(scene, model, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
-                         [t.name for t in scene.torques], sorted(bps.items()))
+                         [t.name for t in scene.torques] + [a.name for a in scene.actuators], sorted(bps.items()))
+
+
+def _unit(e) -> list[float]:
+    e = np.asarray(e, float)
+    return list(e / np.linalg.norm(e))
+
+
+def quat_to_matrix(e) -> np.ndarray:
+    """Rotation matrix (body to world) of a unit quaternion [e0, e1, e2, e3], e0 the scalar part."""
+    e0, e1, e2, e3 = _unit(e)
+    eps = np.array([e1, e2, e3])
+    S = np.array([[0, -e3, e2], [e3, 0, -e1], [-e2, e1, 0]])
+    return (e0 * e0 - eps @ eps) * np.eye(3) + 2 * np.outer(eps, eps) + 2 * e0 * S
+
+
+def body_rotation(scene: Scene, body: str) -> np.ndarray:
+    """Initial rotation matrix of a body (identity for the ground); planar bodies about z."""
+    if body == GROUND:
+        return np.eye(3)
+    b = scene.body(body)
+    if scene.dimension == 3:
+        return quat_to_matrix(b.orientation)
+    c, s = np.cos(b.angle), np.sin(b.angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _world(scene: Scene, body: str, s: list[float]) -> np.ndarray:
+    s = np.asarray(_pt(s))
     if body == GROUND:
-        return np.array(s[:2])
+        return s[:scene.dimension]
     b = scene.body(body)
-    c, sn = np.cos(b.angle), np.sin(b.angle)
-    return np.array(b.position, float) + np.array([c * s[0] - sn * s[1], sn * s[0] + c * s[1]])
+    return (np.asarray(_pt(b.position)) + body_rotation(scene, body) @ s)[:scene.dimension]
+
+
+def _perpendicular(u: np.ndarray) -> np.ndarray:
+    """The body axis least aligned with u (first of x, y, z on a tie), made perpendicular to u."""
+    k = int(np.argmin(np.abs(u)))
+    e = np.eye(3)[k]
+    n = e - (e @ u) * u
+    return n / np.linalg.norm(n)
+
+
+def _axis_frames(scene: Scene, j) -> dict:
+    """Axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp)."""
+    R0, R1 = body_rotation(scene, j.body1), body_rotation(scene, j.body2)
+    if getattr(j, "axis", None) is not None:
+        uw = np.asarray(j.axis, float)
+    elif getattr(j, "axis1", None) is not None:
+        uw = R0 @ np.asarray(j.axis1, float)
+    else:
+        uw = np.array([0.0, 0.0, 1.0])
+    uw = uw / np.linalg.norm(uw)
+    u0, u1 = R0.T @ uw, R1.T @ uw
+    n0, n1 = _perpendicular(u0), _perpendicular(u1)
+    m1 = R1.T @ (R0 @ np.cross(u0, n0))
+    return {"u": [list(u0), list(u1)], "n": [list(n0), list(n1)], "m1": list(m1)}

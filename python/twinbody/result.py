@@ -20,21 +20,39 @@ from .errors import TwinbodyError
 
 @dataclass
 class BodyView:
-    position: np.ndarray          # (n, 2) m, centre of mass
-    angle: np.ndarray             # (n,) rad
-    velocity: np.ndarray          # (n, 2) m/s
-    angular_velocity: np.ndarray  # (n,) rad/s
-    acceleration: np.ndarray      # (n, 2) m/s^2
-    angular_acceleration: np.ndarray  # (n,) rad/s^2
+    position: np.ndarray          # (n, dim) m, centre of mass, world
+    angle: np.ndarray | None      # planar: (n,) rad; spatial: None (see orientation)
+    velocity: np.ndarray          # (n, dim) m/s, world
+    angular_velocity: np.ndarray  # planar: (n,) rad/s; spatial: (n, 3) rad/s in the body frame
+    acceleration: np.ndarray      # (n, dim) m/s^2
+    angular_acceleration: np.ndarray  # planar (n,); spatial (n, 3) body frame, rad/s^2
+    orientation: np.ndarray | None = None  # spatial: (n, 4) unit quaternion [e0, e1, e2, e3], body to world
 
 
 @dataclass
 class JointView:
-    force: np.ndarray        # (n, 2) N: first body (or ground) on second body, at the joint point, world
-    torque: np.ndarray       # (n,) N m about the joint point
+    force: np.ndarray        # (n, dim) N: constraint reaction of body1 (or ground) on body2 at the joint point, world
+    torque: np.ndarray       # planar (n,), spatial (n, 3) N m: its moment about the joint point, world
     violation: np.ndarray    # (n,) max |C| of the joint's rows (m)
     velocity_violation: np.ndarray  # (n,) max |dC/dt| (m/s)
     multipliers: np.ndarray  # (n, rows) raw multipliers (MBD) or penalty forces (FE)
+    coordinates: np.ndarray  # (n, k) relative coordinates along/about the axis (m, rad; rotation unwrapped)
+    coordinate_rates: np.ndarray  # (n, k) their rates
+    actuator_force: np.ndarray   # like force: the actuators acting across the joint, body1 on body2
+    actuator_torque: np.ndarray  # like torque
+
+    @property
+    def total_force(self) -> np.ndarray:
+        """Constraint reaction plus actuator force: the whole load body1 puts on body2 through the joint."""
+        return self.force + self.actuator_force
+
+    @property
+    def total_torque(self) -> np.ndarray:
+        return self.torque + self.actuator_torque
+
+
+# which joint coordinates each joint type has: indices into (translation, rotation)
+JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": ()}
 
 
 @dataclass
@@ -79,7 +97,15 @@ class Result:
         self.a = np.asarray(a, float)
         self.multipliers = np.asarray(multipliers, float)
         self.reaction_force = outputs["reaction_force"]
-        self.reaction_torque = outputs["reaction_torque"]
+        self.dim = self.reaction_force.shape[2] if self.reaction_force.ndim == 3 else 2
+        squeeze = (lambda a: a[..., 0] if a.ndim == 3 and a.shape[2] == 1 else a)
+        self.reaction_torque = squeeze(np.asarray(outputs["reaction_torque"]))
+        n, nj = self.reaction_force.shape[:2]
+        self.actuator_force = outputs.get("actuator_force", np.zeros_like(self.reaction_force))
+        self.actuator_torque = squeeze(np.asarray(outputs.get("actuator_torque", np.zeros_like(self.reaction_torque))))
+        self.joint_coordinates = np.asarray(outputs.get("coordinates", np.zeros((n, nj, 4))), float).copy()
+        if len(self.joint_coordinates):
+            self.joint_coordinates[:, :, 1] = np.unwrap(self.joint_coordinates[:, :, 1], axis=0)
         self.joint_violation = outputs["violation"]
         self.joint_velocity_violation = outputs["velocity_violation"]
         self.spring_values = outputs["spring"]
@@ -101,15 +127,24 @@ class Result:
                                 f"{kind}: {self.names[kind]}") from None
 
     def body(self, name: str) -> BodyView:
-        i = 3 * self._index("bodies", name)
+        b = self._index("bodies", name)
+        if self.dim == 3:
+            i, k = 7 * b, 6 * b
+            return BodyView(self.q[:, i:i + 3], None, self.v[:, k:k + 3], self.v[:, k + 3:k + 6],
+                            self.a[:, k:k + 3], self.a[:, k + 3:k + 6], self.q[:, i + 3:i + 7])
+        i = 3 * b
         return BodyView(self.q[:, i:i + 2], self.q[:, i + 2], self.v[:, i:i + 2], self.v[:, i + 2],
                         self.a[:, i:i + 2], self.a[:, i + 2])
 
     def joint(self, name: str) -> JointView:
         j = self._index("joints", name)
         r0, n = self.joint_rows[j]
+        types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
+        idx = list(JOINT_COORDINATES.get(types[j], ()))
+        c = self.joint_coordinates[:, j]
         return JointView(self.reaction_force[:, j], self.reaction_torque[:, j], self.joint_violation[:, j],
-                         self.joint_velocity_violation[:, j], self.multipliers[:, r0:r0 + n])
+                         self.joint_velocity_violation[:, j], self.multipliers[:, r0:r0 + n],
+                         c[:, idx], c[:, [2 + i for i in idx]], self.actuator_force[:, j], self.actuator_torque[:, j])
 
     def spring(self, name: str) -> SpringView:
         s = self._index("springs", name)
@@ -117,7 +152,7 @@ class Result:
         return SpringView(sv[:, 0], sv[:, 1], sv[:, 2], sv[:, 3])
 
     def drive(self, name: str) -> np.ndarray:
-        """Value of a torque drive (N m) over time."""
+        """Value of a drive over time: a torque (N m) or an actuator (N or N m)."""
         return self.drive_values[:, self._index("drives", name)]
 
     @property
@@ -146,24 +181,43 @@ class Result:
     def columns(self) -> dict[str, np.ndarray]:
         """Flat columns with units in their names (the CSV layout)."""
         cols: dict[str, np.ndarray] = {"t [s]": self.t}
+        xyz = "xyz"[:self.dim]
         for b in self.names["bodies"]:
             v = self.body(b)
-            cols[f"{b}.x [m]"], cols[f"{b}.y [m]"] = v.position[:, 0], v.position[:, 1]
-            cols[f"{b}.angle [rad]"] = v.angle
-            cols[f"{b}.vx [m/s]"], cols[f"{b}.vy [m/s]"] = v.velocity[:, 0], v.velocity[:, 1]
-            cols[f"{b}.angular_velocity [rad/s]"] = v.angular_velocity
-            cols[f"{b}.ax [m/s^2]"], cols[f"{b}.ay [m/s^2]"] = v.acceleration[:, 0], v.acceleration[:, 1]
-            cols[f"{b}.angular_acceleration [rad/s^2]"] = v.angular_acceleration
+            for k, c in enumerate(xyz):
+                cols[f"{b}.{c} [m]"] = v.position[:, k]
+            if self.dim == 2:
+                cols[f"{b}.angle [rad]"] = v.angle
+            else:
+                for k in range(4):
+                    cols[f"{b}.e{k} [-]"] = v.orientation[:, k]
+            for k, c in enumerate(xyz):
+                cols[f"{b}.v{c} [m/s]"] = v.velocity[:, k]
+            if self.dim == 2:
+                cols[f"{b}.angular_velocity [rad/s]"] = v.angular_velocity
+            else:
+                for k, c in enumerate(xyz):
+                    cols[f"{b}.w{c} (body frame) [rad/s]"] = v.angular_velocity[:, k]
+            for k, c in enumerate(xyz):
+                cols[f"{b}.a{c} [m/s^2]"] = v.acceleration[:, k]
+            if self.dim == 2:
+                cols[f"{b}.angular_acceleration [rad/s^2]"] = v.angular_acceleration
         for j in self.names["joints"]:
             v = self.joint(j)
-            cols[f"joint {j}.Fx [N]"], cols[f"joint {j}.Fy [N]"] = v.force[:, 0], v.force[:, 1]
+            for k, c in enumerate(xyz):
+                cols[f"joint {j}.F{c} [N]"] = v.force[:, k]
+            if self.dim == 3:
+                for k, c in enumerate(xyz):
+                    cols[f"joint {j}.M{c} [N m]"] = v.torque[:, k]
+            for k in range(v.coordinates.shape[1]):
+                cols[f"joint {j}.coordinate{k} [m or rad]"] = v.coordinates[:, k]
             cols[f"joint {j}.violation [m]"] = v.violation
         for s in self.names["springs"]:
             v = self.spring(s)
             cols[f"spring {s}.length [m]"] = v.length
             cols[f"spring {s}.force [N]"] = v.force
         for d in self.names["drives"]:
-            cols[f"drive {d} [N m]"] = self.drive(d)
+            cols[f"drive {d} [N or N m]"] = self.drive(d)
         e = self.energy
         cols["energy.kinetic [J]"], cols["energy.potential [J]"] = e.kinetic, e.potential
         cols["energy.work [J]"], cols["energy.dissipated [J]"] = e.work, e.dissipated
@@ -194,7 +248,8 @@ class Result:
         tmp.replace(path)
 
     _ARRAYS = ("t", "q", "v", "a", "multipliers", "reaction_force", "reaction_torque", "joint_violation",
-               "joint_velocity_violation", "spring_values", "drive_values")
+               "joint_velocity_violation", "spring_values", "drive_values", "actuator_force", "actuator_torque",
+               "joint_coordinates")
 
     def to_hdf5(self, path: str | Path) -> None:
         import h5py
@@ -228,6 +283,8 @@ class Result:
             stats = json.loads(f.attrs["stats"])
             meta = json.loads(f.attrs["meta"])
         outputs = {"reaction_force": arr["reaction_force"], "reaction_torque": arr["reaction_torque"],
+                   "actuator_force": arr["actuator_force"], "actuator_torque": arr["actuator_torque"],
+                   "coordinates": arr["joint_coordinates"],
                    "violation": arr["joint_violation"], "velocity_violation": arr["joint_velocity_violation"],
                    "spring": arr["spring_values"], "drive": arr["drive_values"],
                    "energy": np.column_stack([en["kinetic"], en["potential"]])}

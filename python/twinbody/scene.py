@@ -22,10 +22,17 @@ from .timelaw import compile_law
 
 GROUND = "ground"
 
-# Joint keywords a scene may use, and the fields each one takes besides name/body1/body2.
-JOINT_FIELDS: dict[str, dict[str, tuple[str, ...]]] = {
-    "revolute": {"required": ("point1", "point2"), "optional": ()},
+# Joint keywords a scene may use per dimension, and the fields each takes besides name/body1/body2.
+# Spatial joints with an axis take it in the world frame at t = 0 (``axis``) or in body1's frame
+# (``axis1``).
+_AXIS = {"required": ("point1", "point2"), "optional": ("axis", "axis1")}
+JOINT_FIELDS: dict[int, dict[str, dict[str, tuple[str, ...]]]] = {
+    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}},
+    3: {"revolute": _AXIS, "cylindrical": _AXIS, "prismatic": _AXIS,
+        "spherical": {"required": ("point1", "point2"), "optional": ()},
+        "fixed": {"required": ("point1", "point2"), "optional": ()}},
 }
+AXIS_JOINTS = {"revolute", "cylindrical", "prismatic"}
 
 
 @dataclass
@@ -36,8 +43,9 @@ class Body:
     position: list
     angle: float = 0.0
     velocity: list = field(default_factory=lambda: [0.0, 0.0])
-    angular_velocity: float = 0.0
+    angular_velocity: Any = 0.0      # planar: rad/s; spatial: [wx, wy, wz] in the body frame
     points: dict = field(default_factory=dict)
+    orientation: list | None = None  # spatial: unit quaternion [e0, e1, e2, e3] (e0 scalar), body to world
 
 
 @dataclass
@@ -48,6 +56,8 @@ class Joint:
     body2: str
     point1: Any = None
     point2: Any = None
+    axis: Any = None    # spatial: joint axis, world frame at t = 0
+    axis1: Any = None   # spatial: joint axis in body1's frame (instead of axis)
 
 
 @dataclass
@@ -68,6 +78,7 @@ class Torque:
     body: str
     value: Any
     reaction_body: str | None = None
+    axis: list | None = None  # spatial: world axis of the torque (default z)
 
 
 @dataclass
@@ -76,6 +87,14 @@ class Force:
     body: str
     point: Any
     value: list
+
+
+@dataclass
+class Actuator:
+    name: str
+    joint: str
+    kind: str   # "force" along or "torque" about the joint axis
+    value: Any
 
 
 class _Problems:
@@ -118,6 +137,7 @@ class Scene:
         self.springs: list[Spring] = []
         self.torques: list[Torque] = []
         self.forces: list[Force] = []
+        self.actuators: list[Actuator] = []
         self.source: str | None = None  # file the scene was read from, if any
 
     # ---- builder -------------------------------------------------------------------------------
@@ -126,10 +146,16 @@ class Scene:
         return self
 
     def add_body(self, name: str, *, mass: float, inertia, position, angle: float = 0.0,
-                 velocity=None, angular_velocity: float = 0.0, points: dict | None = None) -> Body:
+                 velocity=None, angular_velocity=None, points: dict | None = None,
+                 orientation=None) -> Body:
+        spatial = self.dimension == 3
+        if angular_velocity is None:
+            angular_velocity = [0.0, 0.0, 0.0] if spatial else 0.0
         b = Body(name, mass, inertia, list(position), angle,
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
-                 angular_velocity, {k: list(v) for k, v in (points or {}).items()})
+                 list(angular_velocity) if spatial else angular_velocity,
+                 {k: list(v) for k, v in (points or {}).items()},
+                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None)
         self.bodies.append(b)
         return b
 
@@ -156,6 +182,11 @@ class Scene:
         f = Force(name, body, point, list(value))
         self.forces.append(f)
         return f
+
+    def add_actuator(self, name: str, joint: str, kind: str, value) -> Actuator:
+        a = Actuator(name, joint, kind, value)
+        self.actuators.append(a)
+        return a
 
     # ---- look-ups ------------------------------------------------------------------------------
     def body(self, name: str) -> Body:
@@ -192,8 +223,9 @@ class Scene:
             d["ground"] = {"points": copy.deepcopy(self.ground_points)}
         d["body"] = []
         for b in self.bodies:
+            pose = {"orientation": b.orientation} if self.dimension == 3 else {"angle": b.angle}
             d["body"].append({"name": b.name, "mass": b.mass, "inertia": b.inertia, "position": b.position,
-                              "angle": b.angle, "velocity": b.velocity,
+                              **pose, "velocity": b.velocity,
                               "angular_velocity": b.angular_velocity, "points": copy.deepcopy(b.points)})
         if self.joints:
             d["joint"] = [{k: v for k, v in vars(j).items() if v is not None} for j in self.joints]
@@ -203,6 +235,8 @@ class Scene:
             d["torque"] = [{k: v for k, v in vars(t).items() if v is not None} for t in self.torques]
         if self.forces:
             d["force"] = [dict(vars(f)) for f in self.forces]
+        if self.actuators:
+            d["actuator"] = [dict(vars(a)) for a in self.actuators]
         return copy.deepcopy(d)
 
     @classmethod
@@ -211,7 +245,7 @@ class Scene:
         p = _Problems(file)
         if not isinstance(d, dict):
             raise SceneError("a scene must be a table", file=file)
-        known_top = {"scene", "ground", "body", "joint", "spring", "torque", "force"}
+        known_top = {"scene", "ground", "body", "joint", "spring", "torque", "force", "actuator"}
         for k in d:
             if k not in known_top:
                 p.add(k, f"unknown section; allowed: {sorted(known_top)}")
@@ -222,8 +256,8 @@ class Scene:
         _check_keys(p, "scene", head, required=("name",),
                     optional=("description", "dimension", "t_end", "gravity", "output_interval"))
         dim = head.get("dimension", 2)
-        if dim != 2:
-            p.add("scene.dimension", f"{dim!r}: only planar scenes (2) are supported so far")
+        if dim not in (2, 3):
+            p.add("scene.dimension", f"{dim!r}: must be 2 (planar) or 3 (spatial)")
             dim = 2
         t_end = head.get("t_end", 1.0)
         if not _finite(t_end) or t_end <= 0:
@@ -254,18 +288,22 @@ class Scene:
 
         for i, b in enumerate(tables("body")):
             path = f"body[{i}]"
+            pose_key = "orientation" if dim == 3 else "angle"
             _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
-                        optional=("angle", "velocity", "angular_velocity", "points"))
+                        optional=(pose_key, "velocity", "angular_velocity", "points"))
             s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
                                  b.get("position", [0.0] * dim), b.get("angle", 0.0),
-                                 b.get("velocity", [0.0] * dim), b.get("angular_velocity", 0.0),
-                                 dict(b.get("points") or {})))
+                                 b.get("velocity", [0.0] * dim),
+                                 b.get("angular_velocity", [0.0] * 3 if dim == 3 else 0.0),
+                                 dict(b.get("points") or {}),
+                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None))
         for i, j in enumerate(tables("joint")):
             path = f"joint[{i}]"
             jtype = j.get("type")
-            spec = JOINT_FIELDS.get(jtype)
+            spec = JOINT_FIELDS[dim].get(jtype)
             if spec is None:
-                p.add(f"{path}.type", f"{jtype!r}: unknown joint type; allowed: {sorted(JOINT_FIELDS)}")
+                p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
+                      f"allowed: {sorted(JOINT_FIELDS[dim])}")
                 spec = {"required": (), "optional": tuple(k for k in j if k not in ("name", "type", "body1", "body2"))}
             _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
                         optional=spec["optional"])
@@ -281,14 +319,20 @@ class Scene:
                                     sp.get("damping", 0.0), sp.get("free_length")))
         for i, t in enumerate(tables("torque")):
             path = f"torque[{i}]"
-            _check_keys(p, path, t, required=("name", "body", "value"), optional=("reaction_body",))
+            _check_keys(p, path, t, required=("name", "body", "value"),
+                        optional=("reaction_body",) + (("axis",) if dim == 3 else ()))
             s.torques.append(Torque(str(t.get("name", f"torque{i}")), str(t.get("body", "")), t.get("value", 0.0),
-                                    t.get("reaction_body")))
+                                    t.get("reaction_body"), t.get("axis")))
         for i, f in enumerate(tables("force")):
             path = f"force[{i}]"
             _check_keys(p, path, f, required=("name", "body", "point", "value"), optional=())
             s.forces.append(Force(str(f.get("name", f"force{i}")), str(f.get("body", "")), f.get("point"),
                                   f.get("value", [0.0] * dim)))
+        for i, a in enumerate(tables("actuator")):
+            path = f"actuator[{i}]"
+            _check_keys(p, path, a, required=("name", "joint", "kind", "value"), optional=())
+            s.actuators.append(Actuator(str(a.get("name", f"actuator{i}")), str(a.get("joint", "")),
+                                        str(a.get("kind", "")), a.get("value", 0.0)))
         s._validate(p)
         return s
 
@@ -316,15 +360,24 @@ class Scene:
             bodies[b.name] = b
             if not _finite(b.mass) or b.mass <= 0:
                 p.add(f"{path}.mass", f"{b.mass!r} (body {b.name!r}): must be a positive number of kg")
-            if not _finite(b.inertia) or b.inertia <= 0:
-                p.add(f"{path}.inertia", f"{b.inertia!r} (body {b.name!r}): must be a positive number of kg m^2 "
-                      "(planar: the moment of inertia about the centre of mass)")
+            if dim == 2:
+                if not _finite(b.inertia) or b.inertia <= 0:
+                    p.add(f"{path}.inertia", f"{b.inertia!r} (body {b.name!r}): must be a positive number of "
+                          "kg m^2 (planar: the moment of inertia about the centre of mass)")
+                if not _finite(b.angle):
+                    p.add(f"{path}.angle", f"{b.angle!r}: must be a finite number of radians")
+                if not _finite(b.angular_velocity):
+                    p.add(f"{path}.angular_velocity", f"{b.angular_velocity!r}: must be a finite number of rad/s")
+            else:
+                _check_inertia3(p, f"{path}.inertia", b.inertia, b.name)
+                if _check_vector(p, f"{path}.orientation", b.orientation, 4):
+                    nrm = math.sqrt(sum(x * x for x in b.orientation))
+                    if abs(nrm - 1.0) > 1e-6:
+                        p.add(f"{path}.orientation", f"{b.orientation!r}: a unit quaternion [e0, e1, e2, e3] is "
+                              f"required (its norm is {nrm:.9g})")
+                _check_vector(p, f"{path}.angular_velocity", b.angular_velocity, 3)
             _check_vector(p, f"{path}.position", b.position, dim)
             _check_vector(p, f"{path}.velocity", b.velocity, dim)
-            if not _finite(b.angle):
-                p.add(f"{path}.angle", f"{b.angle!r}: must be a finite number of radians")
-            if not _finite(b.angular_velocity):
-                p.add(f"{path}.angular_velocity", f"{b.angular_velocity!r}: must be a finite number of rad/s")
             if not isinstance(b.points, dict):
                 p.add(f"{path}.points", "must be a table of name = [x, y]")
             else:
@@ -348,8 +401,17 @@ class Scene:
         for i, j in enumerate(self.joints):
             path = f"joint[{i}]"
             unique("joint", path, j.name)
-            if j.type not in JOINT_FIELDS:
+            if j.type not in JOINT_FIELDS[dim]:
                 continue
+            if j.type in AXIS_JOINTS and dim == 3:
+                given = [k for k in ("axis", "axis1") if getattr(j, k) is not None]
+                if len(given) != 1:
+                    p.add(f"{path}.axis", f"joint {j.name!r} ({j.type}) needs exactly one of axis (world frame at "
+                          "t = 0) or axis1 (body1's frame)")
+                elif _check_vector(p, f"{path}.{given[0]}", getattr(j, given[0]), 3):
+                    nrm = math.sqrt(sum(x * x for x in getattr(j, given[0])))
+                    if abs(nrm - 1.0) > 1e-9:
+                        p.add(f"{path}.{given[0]}", f"{getattr(j, given[0])!r}: must be a unit vector (norm {nrm:.9g})")
             ok1 = ref_body(f"{path}.body1", j.body1)
             ok2 = ref_body(f"{path}.body2", j.body2)
             if ok1 and ok2 and j.body1 == j.body2:
@@ -378,7 +440,27 @@ class Scene:
             ref_body(f"{path}.body", t.body)
             if t.reaction_body is not None:
                 ref_body(f"{path}.reaction_body", t.reaction_body)
+            if t.axis is not None and _check_vector(p, f"{path}.axis", t.axis, 3):
+                if abs(math.sqrt(sum(x * x for x in t.axis)) - 1.0) > 1e-9:
+                    p.add(f"{path}.axis", f"{t.axis!r}: must be a unit vector")
             _check_law(p, f"{path}.value", t.value)
+        joints = {j.name: j for j in self.joints}
+        for i, a in enumerate(self.actuators):
+            path = f"actuator[{i}]"
+            unique("drive", path, a.name)
+            j = joints.get(a.joint)
+            if j is None:
+                p.add(f"{path}.joint", f"{a.joint!r}: no such joint; joints: {sorted(joints)}")
+            elif a.kind not in ("force", "torque"):
+                p.add(f"{path}.kind", f"{a.kind!r}: must be 'force' (along the joint axis) or 'torque' (about it)")
+            else:
+                allowed = {2: {"revolute": ("torque",)},
+                           3: {"revolute": ("torque",), "cylindrical": ("force", "torque"),
+                               "prismatic": ("force",)}}[dim].get(j.type, ())
+                if a.kind not in allowed:
+                    p.add(f"{path}.kind", f"{a.kind!r}: a {j.type} joint ({a.joint!r}) takes "
+                          f"{' or '.join(allowed) or 'no'} actuators")
+            _check_law(p, f"{path}.value", a.value)
         for i, f in enumerate(self.forces):
             path = f"force[{i}]"
             unique("drive", path, f.name)
@@ -403,7 +485,7 @@ class Scene:
 
     def __repr__(self) -> str:
         return (f"Scene({self.name!r}: {len(self.bodies)} bodies, {len(self.joints)} joints, "
-                f"{len(self.springs)} springs, {len(self.torques) + len(self.forces)} drives)")
+                f"{len(self.springs)} springs, {len(self.torques) + len(self.forces) + len(self.actuators)} drives)")
 
 
 def _check_keys(p: _Problems, path: str, table: dict, *, required, optional) -> None:
@@ -421,6 +503,40 @@ def _check_vector(p: _Problems, path: str, v: Any, n: int) -> bool:
         p.add(path, f"{v!r}: must be a list of {n} finite numbers")
         return False
     return True
+
+
+def _check_inertia3(p: _Problems, path: str, J: Any, body: str) -> None:
+    """Spatial inertia: [Ixx, Iyy, Izz] (principal) or a 3x3 symmetric positive-definite matrix
+    whose principal moments satisfy the triangle inequality."""
+    import numpy as np
+
+    ok = False
+    if isinstance(J, (list, tuple)) and len(J) == 3 and all(_finite(x) for x in J):
+        M = np.diag(J).astype(float)
+        ok = True
+    elif (isinstance(J, (list, tuple)) and len(J) == 3
+          and all(isinstance(r, (list, tuple)) and len(r) == 3 and all(_finite(x) for x in r) for r in J)):
+        M = np.array(J, float)
+        ok = True
+    if not ok:
+        p.add(path, f"{J!r} (body {body!r}): must be [Ixx, Iyy, Izz] or a 3x3 matrix of finite numbers, kg m^2")
+        return
+    if not np.allclose(M, M.T, rtol=1e-12, atol=0.0):
+        p.add(path, f"{J!r} (body {body!r}): must be symmetric")
+        return
+    ev = np.linalg.eigvalsh(M)
+    if ev[0] <= 0:
+        p.add(path, f"{J!r} (body {body!r}): must be positive definite (principal moments {ev.tolist()})")
+    elif ev[2] > ev[0] + ev[1] + 1e-12 * ev[2]:
+        p.add(path, f"{J!r} (body {body!r}): principal moments {ev.tolist()} violate the triangle inequality "
+              "(no rigid body has them)")
+
+
+def inertia_matrix(J) -> list[list[float]]:
+    """A spatial body's inertia as a 3x3 list (from [Ixx, Iyy, Izz] or a 3x3 matrix)."""
+    if all(not isinstance(x, (list, tuple)) for x in J):
+        return [[float(J[0]), 0.0, 0.0], [0.0, float(J[1]), 0.0], [0.0, 0.0, float(J[2])]]
+    return [[float(x) for x in r] for r in J]
 
 
 def _check_law(p: _Problems, path: str, law: Any) -> None:

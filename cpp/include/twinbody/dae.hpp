@@ -1,7 +1,10 @@
 // The MBD path's DAE F(t, y, y') = 0 in the form IDA wants, and its Jacobian dF/dy + cj dF/dy'.
 //
-// Unknowns y = [q | v | lambda | mu (GGL only) | drive work, damper dissipation (when present)].
-//   kinematics   q' - v (+ G^T mu)                         = 0
+// Unknowns y = [q | v | lambda | mu (GGL only) | mu_norm (spatial bodies) | drive work, damper
+// dissipation (when present)].
+//   kinematics   q' - N(q) v (+ B^T mu)                    = 0   planar N = I; spatial e' = 1/2 L(e)^T w_B
+//                                                                 - 2 e mu_norm, with e.e - 1 = 0
+//                                                                 (B = dC/dq: spatial B_e = G_w 2 L(e))
 //   dynamics     M v' - Q(t, q, v) + G^T lambda             = 0
 //   constraints  GGL:     C(q) = 0  and  G v = 0            (stabilized index 2, Gear-Gupta-Leimkuhler)
 //                index-1: G v' - gamma + 2 alpha G v + beta^2 C = 0   (acceleration level, Baumgarte)
@@ -18,7 +21,7 @@ enum class Formulation : int { GGL = 0, Index1 = 1, Index3 = 2 };
 struct DaeLayout {
   Formulation form = Formulation::GGL;
   double alpha = 0.0, beta = 0.0;  // Baumgarte parameters (index-1 only)
-  int iq = 0, iv = 0, il = 0, im = -1, iw = -1, id = -1, n = 0;
+  int iq = 0, iv = 0, il = 0, im = -1, in = -1, iw = -1, id = -1, n = 0;  // in: quaternion normalizations
 };
 
 DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta);
@@ -63,6 +66,12 @@ struct StepCounter {
 
 void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                   double* r);
+
+// spatial scenes (dae_spatial.cpp): the Jacobian by forward-mode automatic differentiation of the
+// same templated joint and force code the residual runs
+template <class Acc>
+void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
+                          double cj, Acc& acc);
 
 template <class Acc>
 void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,

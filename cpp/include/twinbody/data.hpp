@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "model.hpp"
+#include "spatial.hpp"
 
 namespace twinbody {
 
@@ -33,8 +34,10 @@ struct JointSecond {
 };
 
 struct Data {
-  std::vector<BodyFrame> frames;  // one per body
+  std::vector<BodyFrame> frames;  // one per body (planar bodies)
   BodyFrame ground;               // identity frame at rest
+  std::vector<spatial::Frame<double>> frames3;  // one per body (spatial bodies)
+  spatial::Frame<double> ground3;
   std::vector<JointEval> joints;  // one per joint
   Vec Q;                          // generalized applied forces (nv)
   double power = 0.0;             // power of drives (torques, point forces): d(work)/dt
@@ -42,7 +45,11 @@ struct Data {
   Vec tmp_v;                      // nv scratch
 
   explicit Data(const Model& m)
-      : frames(m.bodies.size()), joints(m.joints.size()), Q(Vec::Zero(m.nv)), tmp_v(Vec::Zero(m.nv)) {
+      : frames(m.bodies.size()),
+        frames3(m.bodies.size()),
+        joints(m.joints.size()),
+        Q(Vec::Zero(m.nv)),
+        tmp_v(Vec::Zero(m.nv)) {
     for (size_t j = 0; j < m.joints.size(); ++j) {
       const auto& def = m.joints[j];
       for (int k = 0; k < 2; ++k) {
@@ -52,6 +59,7 @@ struct Data {
     }
   }
   const BodyFrame& frame(int body) const { return body == kGround ? ground : frames[body]; }
+  const spatial::Frame<double>& frame3(int body) const { return body == kGround ? ground3 : frames3[body]; }
 };
 
 }  // namespace twinbody

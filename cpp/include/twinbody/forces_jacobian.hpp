@@ -84,6 +84,12 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
     }
   }
   if (row_power >= 0) {
+    for (const Actuator& a : m.actuators) {
+      const JointDef& j = m.joints[a.joint];
+      const double T = m.law(a.law, t);
+      for (int k = 0; k < 2; ++k)
+        if (j.body[k] != kGround) acc.add(row_power, col_v + m.bodies[j.body[k]].iv + 2, scale * (k == 1 ? T : -T));
+    }
     for (const Torque& tq : m.torques) {
       const double T = m.law(tq.law, t);
       if (tq.body != kGround) acc.add(row_power, col_v + m.bodies[tq.body].iv + 2, scale * T);

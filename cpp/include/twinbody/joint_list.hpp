@@ -1,10 +1,17 @@
 // The one list of joint types. Adding a joint type: write joints/<name>.hpp (a struct with kRows,
-// eval() and second(), its equations in the header comment) and add one line here. Bindings, the
-// scene keyword table and the generic finite-difference tests pick it up from this list.
+// kDim and eval(); planar types also second(), spatial types are templated on the scalar so the
+// IDA Jacobian differentiates them automatically; the equations in the header comment) and add one
+// line here. Bindings, the scene keyword table and the generic finite-difference tests pick it up.
 //
 //   X(id, C++ type, scene keyword, dimension)
 #pragma once
 #include "joints/revolute2d.hpp"
+#include "joints/spatial_joints.hpp"
 
-#define TWINBODY_JOINT_TYPES(X) \
-  X(0, Revolute2D, "revolute", 2)
+#define TWINBODY_JOINT_TYPES(X)             \
+  X(0, Revolute2D, "revolute", 2)           \
+  X(1, Spherical, "spherical", 3)           \
+  X(2, Revolute3D, "revolute", 3)           \
+  X(3, Cylindrical, "cylindrical", 3)       \
+  X(4, Prismatic, "prismatic", 3)           \
+  X(5, Fixed, "fixed", 3)

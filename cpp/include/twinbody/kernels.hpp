@@ -23,6 +23,12 @@ void joint_second(const Model& m, const Data& d, int j, const double* w, const d
 // (t, frames) => Data.Q (applied generalized forces), Data.power, Data.dissipation
 void eval_forces(const Model& m, Data& d, double t);
 
+// spatial scenes: the same two kernels (spatial.cpp)
+void eval_forces_spatial(const Model& m, Data& d, double t);
+double potential_energy_spatial(const Model& m, const Data& d, double t);
+// spring i's length, rate, tension and free length at t (either dimension)
+void spring_values(const Model& m, const Data& d, int i, double t, double out[4]);
+
 // diagonal of the (constant) mass matrix in velocity coordinates
 void mass_diagonal(const Model& m, double* out);
 

@@ -9,15 +9,17 @@
 
 namespace twinbody {
 
-enum class BodyKind : int { Planar = 0 };
+enum class BodyKind : int { Planar = 0, Spatial = 1 };
 
 struct Body {
   std::string name;
   BodyKind kind = BodyKind::Planar;
   int iq = 0, iv = 0;    // offsets of the body's coordinates in q and velocities in v
-  int nq = 3, nv = 3;    // planar rigid body: (x, y, theta), (vx, vy, omega)
+  int nq = 3, nv = 3;    // planar: (x, y, theta), (vx, vy, omega); spatial: (r, e), (rdot, w_B)
   double mass = 0.0;
   double inertia = 0.0;  // planar: about the centre of mass
+  Eigen::Matrix3d inertia3 = Eigen::Matrix3d::Zero();  // spatial: about the centre of mass, body frame
+  int inorm = -1;        // spatial: row of its quaternion normalization (e.e = 1) among the bodies'
 };
 
 // One joint: its type comes from the joint list (joint_list.hpp); the meaning of s/par is the type's.
@@ -28,6 +30,9 @@ struct JointDef {
   int row = 0;                        // first constraint row in the global C
   int rows = 0;
   Vec3 s[2] = {Vec3::Zero(), Vec3::Zero()};  // attachment points: body frame (ground: world frame)
+  Vec3 u[2] = {Vec3::UnitZ(), Vec3::UnitZ()};  // spatial: joint axis in each body frame
+  Vec3 n[2] = {Vec3::UnitX(), Vec3::UnitX()};  // spatial: reference vectors perpendicular to the axis
+  Vec3 m1 = Vec3::UnitY();                      // spatial: body-1 vector along R0 (u0 x n0) at t0
   double par[8] = {0, 0, 0, 0, 0, 0, 0, 0};
 };
 
@@ -40,10 +45,21 @@ struct Spring {
   int length_law = -1;  // optional time law for the free length (replaces L0)
 };
 
-// Torque law(t) on `body`; the reaction -law(t) on `reaction` (or nowhere).
+// Torque law(t) on `body` (spatial: about the world axis `axis`); the reaction -law(t) on
+// `reaction` (or nowhere).
 struct Torque {
   std::string name;
   int body = kGround, reaction = kGround;
+  int law = -1;
+  Vec3 axis = Vec3::UnitZ();
+};
+
+// A force along (kind 0) or a torque about (kind 1) a joint's axis, law(t), acting on the joint's
+// second body, with the reaction on its first body.
+struct Actuator {
+  std::string name;
+  int joint = 0;
+  int kind = 0;
   int law = -1;
 };
 
@@ -62,16 +78,18 @@ struct Model {
   std::vector<Spring> springs;
   std::vector<Torque> torques;
   std::vector<PointForce> forces;
+  std::vector<Actuator> actuators;
   std::vector<TimeLaw> laws;
   Vec3 gravity = Vec3::Zero();
   int nq = 0, nv = 0, nc = 0;
+  int nnorm = 0;  // spatial bodies: one quaternion normalization row each
   Vec mass;  // diagonal of the (constant) mass matrix in velocity coordinates, set by finalize()
 
   // offsets, row numbers and sizes from the lists above
   void finalize();
 
   double law(int i, double t) const { return i < 0 ? 0.0 : laws[i].eval(t); }
-  bool has_drives() const { return !torques.empty() || !forces.empty(); }
+  bool has_drives() const { return !torques.empty() || !forces.empty() || !actuators.empty(); }
   bool has_dampers() const {
     for (const auto& s : springs)
       if (s.c != 0.0) return true;

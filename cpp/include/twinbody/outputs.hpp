@@ -1,18 +1,22 @@
-// Derived outputs at stored states: joint reactions, constraint violation, spring and drive values,
-// energies. Used by both paths (the FE path passes its penalty forces as multipliers).
+// Derived outputs at stored states: joint reactions, joint coordinates, constraint violation,
+// spring and drive values, energies. Used by both paths (the FE path passes its penalty forces as
+// multipliers). Planar scenes: forces have 2 components and torques 1; spatial: 3 and 3.
 #pragma once
 #include "kernels.hpp"
 
 namespace twinbody {
 
 struct OutputRow {  // pointers into the caller's arrays for one output time
-  double* reaction_force;   // nj x 2: force body[0] exerts on body[1] at the joint point, world
-  double* reaction_torque;  // nj: torque of that reaction about the joint point
-  double* violation;        // nj: max |C| over the joint's rows
+  double* reaction_force;      // nj x dim: force body[0] exerts on body[1] at the joint point, world
+  double* reaction_torque;     // nj x (1 | 3): moment of that reaction about the joint point, world
+  double* actuator_force;      // nj x dim: actuators acting across the joint, body[0] on body[1]
+  double* actuator_torque;     // nj x (1 | 3)
+  double* coordinates;         // nj x 4: translation along, rotation about the axis, and their rates
+  double* violation;           // nj: max |C| over the joint's rows
   double* velocity_violation;  // nj: max |G v|
-  double* spring;           // ns x 4: length, rate, tension, free length
-  double* drive;            // nt: torque values
-  double* energy;           // 4: kinetic, potential, drive power, dissipation power
+  double* spring;              // ns x 4: length, rate, tension, free length
+  double* drive;               // nt + na: torque values, then actuator values
+  double* energy;              // 4: kinetic, potential, drive power, dissipation power
 };
 
 // (t, q, v, lambda) => one output row

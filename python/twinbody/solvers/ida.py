@@ -30,16 +30,43 @@ from ..result import Result
 ALGEBRAIC_ATOL = 1e10
 
 
+def mass_matrix(sys, cs: CompiledScene) -> np.ndarray:
+    """The (constant) mass matrix in velocity coordinates, dense."""
+    return sys.mass_matrix() if cs.dim == 3 else np.diag(sys.mass())
+
+
+def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
+    """q moved by a displacement dv given in velocity coordinates (spatial bodies: dr in the world,
+    a rotation vector in the body frame, applied as e <- e * exp(dpi / 2))."""
+    if cs.dim == 2:
+        return q + dv
+    q = np.array(q, float)
+    for b in range(len(cs.body_names)):
+        iq, iv = 7 * b, 6 * b
+        q[iq:iq + 3] += dv[iv:iv + 3]
+        phi = dv[iv + 3:iv + 6]
+        ang = float(np.linalg.norm(phi))
+        d = np.concatenate([[np.cos(ang / 2)], np.sinc(ang / (2 * np.pi)) * 0.5 * phi])
+        e = q[iq + 3:iq + 7]
+        w0, x0, y0, z0 = e
+        w1, x1, y1, z1 = d
+        e = np.array([w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1, w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+                      w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1])
+        q[iq + 3:iq + 7] = e / np.linalg.norm(e)
+    return q
+
+
 def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray,
                      *, tol: float = 1e-12, max_iter: int = 50):
     """Project (q, v) onto the position and velocity constraints (mass-weighted least change) and
     solve the accelerations and multipliers at t. Returns q, v, a, lambda."""
-    m = sys.mass()
-    minv = 1.0 / m
-    q = np.array(q, float)
+    M = mass_matrix(sys, cs)
+    Minv = np.linalg.inv(M)
+    q = displace(cs, np.array(q, float), np.zeros(len(v)))  # spatial: unit quaternions
     C = sys.constraints(q)
     worst0 = _worst_joint(cs, C)
-    scale = 1.0 + float(np.max(np.abs(q[:2 * len(q) // 3]))) if len(q) else 1.0
+    pos = np.concatenate([q[k * cs.body_nq:k * cs.body_nq + cs.dim] for k in range(len(cs.body_names))])
+    scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
     for _ in range(max_iter):
         C = sys.constraints(q)
         if not np.all(np.isfinite(C)):
@@ -47,9 +74,9 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
         if np.max(np.abs(C), initial=0.0) <= tol * scale:
             break
         G = sys.constraint_jacobian(q)
-        A = (G * minv) @ G.T
+        A = G @ Minv @ G.T
         y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
-        q = q - minv * (G.T @ y)
+        q = displace(cs, q, -Minv @ (G.T @ y))
     else:
         C = sys.constraints(q)
     if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) > max(tol * scale, 1e-9):
@@ -61,20 +88,20 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     G = sys.constraint_jacobian(q)
     v = np.array(v, float)
     if G.shape[0]:
-        A = (G * minv) @ G.T
-        v = v - minv * (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
-    a, lam = accelerations(sys, t, q, v, G)
+        A = G @ Minv @ G.T
+        v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
+    a, lam = accelerations(sys, cs, t, q, v, G)
     return q, v, a, lam
 
 
-def accelerations(sys, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
+def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
     """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant)."""
     if G is None:
         G = sys.constraint_jacobian(q)
     Q, _, _ = sys.applied_forces(t, q, v)
     nv, nc = len(v), G.shape[0]
     K = np.zeros((nv + nc, nv + nc))
-    K[:nv, :nv] = np.diag(sys.mass())
+    K[:nv, :nv] = mass_matrix(sys, cs)
     K[:nv, nv:] = G.T
     K[nv:, :nv] = G
     rhs = np.concatenate([Q, sys.gamma(q, v)])
@@ -120,15 +147,20 @@ def length_scale(cs: CompiledScene) -> float:
 
 def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None, velocity_scale: float):
     """Per-component absolute tolerances: ``atol`` (default rtol x the scene's length scale) for
-    positions in m, ``atol / length scale`` for angles in rad, and ``velocity_scale`` (1/s) times
-    those for the velocities; the energy integrals get ``atol`` (J)."""
+    positions in m, ``atol / length scale`` for angles (planar) and quaternion components (spatial),
+    and ``velocity_scale`` (1/s) times those for the velocities; the energy integrals get ``atol`` (J)."""
     L = sys.layout
     ell = length_scale(cs)
     a_pos = rtol * ell if atol is None else float(atol)
-    per_q = np.tile([a_pos, a_pos, a_pos / ell], len(cs.scene.bodies))
+    nb = len(cs.scene.bodies)
+    if cs.dim == 3:
+        per_q = np.tile([a_pos] * 3 + [a_pos / ell] * 4, nb)
+        per_v = np.tile([a_pos] * 3 + [a_pos / ell] * 3, nb)
+    else:
+        per_q = per_v = np.tile([a_pos, a_pos, a_pos / ell], nb)
     out = np.full(L["n"], a_pos)
     out[L["iq"]:L["iq"] + sys.nq] = per_q
-    out[L["iv"]:L["iv"] + sys.nv] = per_q * velocity_scale
+    out[L["iv"]:L["iv"] + sys.nv] = per_v * velocity_scale
     return out
 
 
@@ -161,6 +193,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
     if L["im"] >= 0:
         atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
+    if L["in"] >= 0:
+        atol_arr[L["in"]:L["in"] + len(cs.body_names)] = ALGEBRAIC_ATOL
     if formulation == "index3":
         atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
 
@@ -215,7 +249,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
                 yb = Y[-1]
                 qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
-                ab, lb = accelerations(sys, b, qb, vb)
+                ab, lb = accelerations(sys, cs, b, qb, vb)
                 y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
                 r = solver.init_step(b, y1, yp1)
                 if not r.success:
@@ -236,7 +270,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 def _pack(sys, t, q, v, a, lam, energy=None):
     L = sys.layout
     y, yp = np.zeros(L["n"]), np.zeros(L["n"])
-    y[L["iq"]:L["iq"] + sys.nq], yp[L["iq"]:L["iq"] + sys.nq] = q, v
+    y[L["iq"]:L["iq"] + sys.nq], yp[L["iq"]:L["iq"] + sys.nq] = q, sys.qdot(q, v)
     y[L["iv"]:L["iv"] + sys.nv], yp[L["iv"]:L["iv"] + sys.nv] = v, a
     y[L["il"]:L["il"] + sys.nc] = lam
     if energy is not None:  # carry the work / dissipation integrals across a restart
@@ -282,11 +316,13 @@ def _component_name(sys, cs: CompiledScene, i: int) -> str:
     if i < L["iv"]:
         return "kinematics of " + cs.coordinate_name(i - L["iq"])
     if i < L["il"]:
-        return "dynamics of " + cs.coordinate_name(i - L["iv"])
+        return "dynamics of " + cs.coordinate_name(i - L["iv"], velocity=True)
     if i < L["il"] + sys.nc:
         return "constraint " + cs.row_name(i - L["il"])
-    if L["im"] >= 0 and i < L["im"] + sys.nc:
+    if L["im"] >= 0 and L["im"] <= i < L["im"] + sys.nc:
         return "velocity constraint " + cs.row_name(i - L["im"])
+    if L["in"] >= 0 and L["in"] <= i < L["in"] + len(cs.body_names):
+        return f"quaternion normalization of body {cs.body_names[i - L['in']]!r}"
     return "energy integral"
 
 
@@ -306,5 +342,6 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
                 version=__version__)
     return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
+                             joint_types=[j.type for j in cs.scene.joints],
                              drives=cs.drive_names),
                   joint_rows=cs.joint_rows, stats=stats, meta=meta)

@@ -13,7 +13,7 @@
 namespace twinbody::joints {
 
 struct Revolute2D {
-  static constexpr int kRows = 2;
+  static constexpr int kRows = 2, kDim = 2;
 
   // (frames, v) => C, G, G v, gamma
   static void eval(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, JointEval& e) {

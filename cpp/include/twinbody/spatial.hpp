@@ -1,0 +1,185 @@
+// Spatial rigid-body kinematics, templated on the scalar so that the IDA Jacobian can differentiate
+// the same code with forward-mode automatic differentiation (Eigen's AutoDiffScalar).
+//
+// Coordinates of a spatial body: q = (r_W (3), e (4)), e = (e0, e1, e2, e3) a unit quaternion with
+// scalar part e0; velocities v = (rdot_W (3), w_B (3)), the angular velocity in the BODY frame.
+//   R(e)    = (e0^2 - eps.eps) I + 2 eps eps^T + 2 e0 [eps]x           (body to world)
+//   edot    = 1/2 L(e)^T w_B,   w_B = 2 L(e) edot,   L(e) = [-e1  e0  e3 -e2; -e2 -e3  e0  e1; -e3  e2 -e1  e0]
+// Body point p_W = r + R s_B:   dp = dr - R [s]x dpi,   pdot = rdot + R (w x s),
+//   Gdot v = R (w x (w x s))  (what gamma = -Gdot v collects)
+// Body vector u_W = R u_B: the same without dr.
+#pragma once
+#include <Eigen/Dense>
+
+namespace twinbody::spatial {
+
+template <class T>
+using V3 = Eigen::Matrix<T, 3, 1>;
+template <class T>
+using M3 = Eigen::Matrix<T, 3, 3>;
+template <class T>
+using Q4 = Eigen::Matrix<T, 4, 1>;
+template <class T>
+using J36 = Eigen::Matrix<T, 3, 6>;  // Jacobian of a world vector with respect to (rdot, w_B)
+
+template <class T>
+M3<T> skew(const V3<T>& a) {
+  M3<T> S;
+  S << T(0), -a.z(), a.y(), a.z(), T(0), -a.x(), -a.y(), a.x(), T(0);
+  return S;
+}
+
+template <class T>
+M3<T> rotation(const Q4<T>& e) {
+  const V3<T> eps = e.template tail<3>();
+  M3<T> R = (e[0] * e[0] - eps.dot(eps)) * M3<T>::Identity() + T(2) * eps * eps.transpose() + T(2) * e[0] * skew(eps);
+  return R;
+}
+
+template <class T>
+Eigen::Matrix<T, 3, 4> Lmat(const Q4<T>& e) {
+  Eigen::Matrix<T, 3, 4> L;
+  L << -e[1], e[0], e[3], -e[2], -e[2], -e[3], e[0], e[1], -e[3], e[2], -e[1], e[0];
+  return L;
+}
+
+// Kinematic state of one spatial body (ground: identity at rest).
+template <class T>
+struct Frame {
+  V3<T> r = V3<T>::Zero();
+  M3<T> R = M3<T>::Identity();
+  V3<T> v = V3<T>::Zero();  // world
+  V3<T> w = V3<T>::Zero();  // body frame
+};
+
+template <class T>
+Frame<T> make_frame(const T* q, const T* v) {
+  Frame<T> f;
+  f.r = V3<T>(q[0], q[1], q[2]);
+  f.R = rotation(Q4<T>(q[3], q[4], q[5], q[6]));
+  if (v) {
+    f.v = V3<T>(v[0], v[1], v[2]);
+    f.w = V3<T>(v[3], v[4], v[5]);
+  }
+  return f;
+}
+
+// A world vector attached to a body (a point or a direction) with its velocity Jacobian,
+// its rate and the velocity-product term Gdot v.
+template <class T>
+struct Attached {
+  V3<T> x;       // world value
+  J36<T> J;      // d x / d(rdot, w_B)
+  V3<T> xd;      // rate
+  V3<T> Jdv;     // Gdot v
+};
+
+template <class T>
+Attached<T> point(const Frame<T>& f, const V3<T>& sB) {
+  Attached<T> a;
+  const V3<T> Rs = f.R * sB;
+  a.x = f.r + Rs;
+  a.J.template leftCols<3>().setIdentity();
+  a.J.template rightCols<3>() = -f.R * skew(sB);
+  const V3<T> wxs = f.w.cross(sB);
+  a.xd = f.v + f.R * wxs;
+  a.Jdv = f.R * f.w.cross(wxs);
+  return a;
+}
+
+template <class T>
+Attached<T> vector(const Frame<T>& f, const V3<T>& uB) {
+  Attached<T> a;
+  a.x = f.R * uB;
+  a.J.template leftCols<3>().setZero();
+  a.J.template rightCols<3>() = -f.R * skew(uB);
+  const V3<T> wxu = f.w.cross(uB);
+  a.xd = f.R * wxu;
+  a.Jdv = f.R * f.w.cross(wxu);
+  return a;
+}
+
+// One scalar constraint row and its derivatives with respect to the two bodies' velocities.
+template <class T>
+struct Row {
+  T C, Cd, gamma;
+  Eigen::Matrix<T, 1, 6> G0, G1;
+};
+
+// C = a . b with a attached to body 0 and b to body 1 (or a difference of attached vectors)
+// Cd = ad . b + a . bd;  gamma = -(b . Gdot_a v + a . Gdot_b v + 2 ad . bd)
+template <class T>
+Row<T> dot(const Attached<T>& a, int body_a, const Attached<T>& b, int body_b) {
+  Row<T> r;
+  r.C = a.x.dot(b.x);
+  r.Cd = a.xd.dot(b.x) + a.x.dot(b.xd);
+  r.gamma = -(b.x.dot(a.Jdv) + a.x.dot(b.Jdv) + T(2) * a.xd.dot(b.xd));
+  r.G0.setZero();
+  r.G1.setZero();
+  (body_a == 0 ? r.G0 : r.G1) += b.x.transpose() * a.J;
+  (body_b == 0 ? r.G0 : r.G1) += a.x.transpose() * b.J;
+  return r;
+}
+
+// Difference of two attached vectors d = x1 - x0 (x0 on body 0, x1 on body 1), as an attached
+// quantity whose Jacobian is split by body.
+template <class T>
+struct Diff {
+  V3<T> x, xd, Jdv;
+  J36<T> J0, J1;  // dd/dv0, dd/dv1
+};
+
+template <class T>
+Diff<T> diff(const Attached<T>& x1, const Attached<T>& x0) {
+  Diff<T> d;
+  d.x = x1.x - x0.x;
+  d.xd = x1.xd - x0.xd;
+  d.Jdv = x1.Jdv - x0.Jdv;
+  d.J0 = -x0.J;
+  d.J1 = x1.J;
+  return d;
+}
+
+// C = a . d with a attached to body 0 and d a difference (body 1 minus body 0)
+template <class T>
+Row<T> dot(const Attached<T>& a, const Diff<T>& d) {
+  Row<T> r;
+  r.C = a.x.dot(d.x);
+  r.Cd = a.xd.dot(d.x) + a.x.dot(d.xd);
+  r.gamma = -(d.x.dot(a.Jdv) + a.x.dot(d.Jdv) + T(2) * a.xd.dot(d.xd));
+  r.G0 = d.x.transpose() * a.J + a.x.transpose() * d.J0;
+  r.G1 = a.x.transpose() * d.J1;
+  return r;
+}
+
+// the i-th component of a difference: C = d_i
+template <class T>
+Row<T> component(const Diff<T>& d, int i) {
+  Row<T> r;
+  r.C = d.x[i];
+  r.Cd = d.xd[i];
+  r.gamma = -d.Jdv[i];
+  r.G0 = d.J0.row(i);
+  r.G1 = d.J1.row(i);
+  return r;
+}
+
+}  // namespace twinbody::spatial
+
+namespace twinbody::spatial {
+
+// The rows one spatial joint writes (at most 6), with Jacobian blocks per body.
+template <class T>
+struct Rows {
+  T C[6], Cd[6], gamma[6];
+  Eigen::Matrix<T, 6, 6> G0, G1;
+  void set(int i, const Row<T>& r) {
+    C[i] = r.C;
+    Cd[i] = r.Cd;
+    gamma[i] = r.gamma;
+    G0.row(i) = r.G0;
+    G1.row(i) = r.G1;
+  }
+};
+
+}  // namespace twinbody::spatial

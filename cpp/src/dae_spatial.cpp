@@ -1,0 +1,226 @@
+// The IDA Jacobian of spatial scenes. Element by element (body, joint, force element), the same
+// templated code the residual runs is evaluated with forward-mode automatic differentiation over
+// the coordinates and velocities of the element's (at most two) bodies, x = [q0, v0, q1, v1]
+// (26 seeds); terms linear in multipliers and in y' are added directly.
+#include <unsupported/Eigen/AutoDiff>
+
+#include "twinbody/dae.hpp"
+#include "twinbody/joint_list.hpp"
+#include "twinbody/spatial_forces.hpp"
+
+namespace twinbody {
+
+namespace {
+
+constexpr int kSeeds = 26;
+using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, kSeeds, 1>>;
+namespace sp = spatial;
+
+// The seeded state of an element's bodies, and where each seed lives in y.
+struct Element {
+  int body[2];
+  sp::Frame<AD> f[2];
+  sp::Q4<AD> e[2];  // quaternions (ground: unused)
+  int col[kSeeds];  // column in y of seed k, -1 for ground seeds
+
+  Element(const Model& m, const DaeLayout& L, int b0, int b1, const double* y) : body{b0, b1} {
+    for (int k = 0; k < 2; ++k) {
+      const int off = 13 * k;
+      for (int i = 0; i < 13; ++i) col[off + i] = -1;
+      if (body[k] == kGround) continue;
+      const Body& b = m.bodies[body[k]];
+      AD q[7], v[6];
+      for (int i = 0; i < 7; ++i) {
+        q[i] = AD(y[L.iq + b.iq + i], kSeeds, off + i);
+        col[off + i] = L.iq + b.iq + i;
+      }
+      for (int i = 0; i < 6; ++i) {
+        v[i] = AD(y[L.iv + b.iv + i], kSeeds, off + 7 + i);
+        col[off + 7 + i] = L.iv + b.iv + i;
+      }
+      f[k] = sp::make_frame<AD>(q, v);
+      e[k] = sp::Q4<AD>(q[3], q[4], q[5], q[6]);
+    }
+  }
+
+  // add scale * d(value)/dx to row `row`
+  template <class Acc>
+  void add(Acc& acc, int row, const AD& value, double scale = 1.0) const {
+    for (int k = 0; k < kSeeds; ++k)
+      if (col[k] >= 0) acc.add(row, col[k], scale * value.derivatives()[k]);
+  }
+};
+
+template <class J>
+void eval_rows(const JointDef& def, const Element& el, sp::Rows<AD>& o) {
+  if constexpr (J::kDim == 3) J::eval(def, el.f[0], el.f[1], o);
+}
+
+void joint_rows_ad(const JointDef& def, const Element& el, sp::Rows<AD>& o) {
+  switch (def.type) {
+#define TB_JOINT_AD(id, T, kw, dim) \
+  case id:                           \
+    eval_rows<joints::T>(def, el, o); \
+    break;
+    TWINBODY_JOINT_TYPES(TB_JOINT_AD)
+#undef TB_JOINT_AD
+    default:
+      break;
+  }
+}
+
+// the generalized forces of one force element, as a function of its bodies' states
+template <class Acc>
+void add_gen_force(const Model& m, const DaeLayout& L, const Element& el, const sp::GenForce<AD>& g, Acc& acc) {
+  for (int k = 0; k < 2; ++k) {
+    if (el.body[k] == kGround) continue;
+    const int iv = m.bodies[el.body[k]].iv;
+    for (int c = 0; c < 6; ++c) el.add(acc, L.iv + iv + c, g.Q[k][c], -1.0);
+  }
+  if (L.iw >= 0) el.add(acc, L.iw, g.power, -1.0);
+  if (L.id >= 0) el.add(acc, L.id, g.dissipation, -1.0);
+}
+
+}  // namespace
+
+template <class Acc>
+void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
+                          double cj, Acc& acc) {
+  // bodies: kinematics, inertia, gyroscopic terms, normalization (by hand: simple and exact)
+  for (const Body& b : m.bodies) {
+    const int rq = L.iq + b.iq, rv = L.iv + b.iv;
+    for (int i = 0; i < 3; ++i) {
+      acc.add(rq + i, rq + i, cj);
+      acc.add(rq + i, rv + i, -1.0);
+      acc.add(rv + i, rv + i, cj * b.mass);
+    }
+    const Eigen::Map<const Eigen::Vector4d> e(y + rq + 3);
+    const Eigen::Map<const Vec3> w(y + rv + 3);
+    const double mu_n = y[L.in + b.inorm];
+    const Eigen::Matrix<double, 3, 4> Le = sp::Lmat<double>(e);
+    for (int i = 0; i < 4; ++i) {
+      // ke = e' - 1/2 L(e)^T w + 2 mu_n e;  L(e)^T w is linear in e
+      Eigen::Vector4d ei = Eigen::Vector4d::Zero();
+      ei[i] = 1.0;
+      const Eigen::Vector4d col = -0.5 * sp::Lmat<double>(ei).transpose() * w;
+      for (int r = 0; r < 4; ++r) acc.add(rq + 3 + r, rq + 3 + i, col[r] + (r == i ? cj + 2.0 * mu_n : 0.0));
+      acc.add(rq + 3 + i, L.in + b.inorm, 2.0 * e[i]);
+      acc.add(L.in + b.inorm, rq + 3 + i, 2.0 * e[i]);
+      for (int c = 0; c < 3; ++c) acc.add(rq + 3 + i, rv + 3 + c, -0.5 * Le(c, i));
+    }
+    // J w' + w x J w: d/dw = [w]x J - [J w]x
+    const Eigen::Matrix3d Dg = sp::skew<double>(w) * b.inertia3 - sp::skew<double>(Vec3(b.inertia3 * w));
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) acc.add(rv + 3 + r, rv + 3 + c, cj * b.inertia3(r, c) + Dg(r, c));
+  }
+
+  // joints
+  const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
+  for (const JointDef& def : m.joints) {
+    const Element el(m, L, def.body[0], def.body[1], y);
+    sp::Rows<AD> o;
+    joint_rows_ad(def, el, o);
+    const double* lam = y + L.il + def.row;
+    const double* mu = L.im >= 0 ? y + L.im + def.row : nullptr;
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& b = m.bodies[def.body[k]];
+      const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
+      for (int c = 0; c < 6; ++c) {  // dynamics: G^T lambda
+        AD s(0.0);
+        for (int r = 0; r < def.rows; ++r) {
+          s += G(r, c) * lam[r];
+          acc.add(L.iv + b.iv + c, L.il + def.row + r, G(r, c).value());
+        }
+        el.add(acc, L.iv + b.iv + c, s);
+      }
+      if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)]
+        const sp::Q4<AD>& e = el.e[k];
+        const Eigen::Matrix<AD, 3, 4> Lk = sp::Lmat<AD>(e);
+        for (int c = 0; c < 3; ++c) {
+          AD s(0.0);
+          for (int r = 0; r < def.rows; ++r) {
+            s += G(r, c) * mu[r];
+            acc.add(L.iq + b.iq + c, L.im + def.row + r, G(r, c).value());
+          }
+          el.add(acc, L.iq + b.iq + c, s);
+        }
+        for (int i = 0; i < 4; ++i) {
+          AD s(0.0);
+          for (int r = 0; r < def.rows; ++r) {
+            AD Bri(0.0);
+            for (int c = 0; c < 3; ++c) Bri += G(r, 3 + c) * 2.0 * Lk(c, i);
+            s += Bri * mu[r];
+            acc.add(L.iq + b.iq + 3 + i, L.im + def.row + r, Bri.value());
+          }
+          el.add(acc, L.iq + b.iq + 3 + i, s);
+        }
+      }
+    }
+    for (int r = 0; r < def.rows; ++r) {
+      const int row = def.row + r;
+      switch (L.form) {
+        case Formulation::GGL:
+          el.add(acc, L.il + row, o.C[r]);
+          el.add(acc, L.im + row, o.Cd[r]);
+          break;
+        case Formulation::Index3:
+          el.add(acc, L.il + row, o.C[r]);
+          break;
+        case Formulation::Index1: {
+          AD s = -o.gamma[r] + a2 * o.Cd[r] + b2 * o.C[r];
+          for (int k = 0; k < 2; ++k) {
+            if (def.body[k] == kGround) continue;
+            const Body& b = m.bodies[def.body[k]];
+            const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
+            for (int c = 0; c < 6; ++c) {
+              s += G(r, c) * yp[L.iv + b.iv + c];
+              acc.add(L.il + row, L.iv + b.iv + c, cj * G(r, c).value());
+            }
+          }
+          el.add(acc, L.il + row, s);
+          break;
+        }
+      }
+    }
+  }
+
+  // force elements
+  for (const Spring& s : m.springs) {
+    const Element el(m, L, s.body[0], s.body[1], y);
+    sp::GenForce<AD> g;
+    sp::spring_force(s, el.f[0], el.f[1], s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, g);
+    add_gen_force(m, L, el, g, acc);
+  }
+  for (const Torque& tq : m.torques) {
+    const Element el(m, L, tq.body, tq.reaction, y);
+    sp::GenForce<AD> g;
+    sp::torque_force(tq.axis, el.f[0], el.f[1], m.law(tq.law, t), g);
+    add_gen_force(m, L, el, g, acc);
+  }
+  for (const PointForce& pf : m.forces) {
+    const Element el(m, L, pf.body, kGround, y);
+    sp::GenForce<AD> g;
+    sp::point_force(pf.s, Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), el.f[0], g);
+    add_gen_force(m, L, el, g, acc);
+  }
+  for (const Actuator& a : m.actuators) {
+    const JointDef& j = m.joints[a.joint];
+    const Element el(m, L, j.body[0], j.body[1], y);
+    sp::GenForce<AD> g;
+    sp::actuator_force(j, a.kind, el.f[0], el.f[1], m.law(a.law, t), g);
+    add_gen_force(m, L, el, g, acc);
+  }
+  if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
+  if (L.id >= 0) acc.add(L.id, L.id, cj);
+  (void)d;
+}
+
+template void dae_jacobian_spatial<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
+                                             const double*, double, DenseAcc&);
+template void dae_jacobian_spatial<SparseAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
+                                              const double*, double, SparseAcc&);
+template void dae_jacobian_spatial<PatternAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
+                                               const double*, double, PatternAcc&);
+
+}  // namespace twinbody
