@@ -24,8 +24,10 @@ Vec3 vec3(const py::handle& h) {
   return out;
 }
 
+}  // namespace
+
 // Builds a Model from the plain dict that twinbody.model.compile_scene() produces (names resolved
-// to indices there, ground = -1).
+// to indices there, ground = -1). Shared with bind_explicit.cpp (the FE path's system).
 Model model_from_dict(const py::dict& d) {
   Model m;
   m.dim = d["dim"].cast<int>();
@@ -110,6 +112,8 @@ Model model_from_dict(const py::dict& d) {
   m.finalize();
   return m;
 }
+
+namespace {
 
 // The MBD path's system: Model + Data + DAE layout + step bookkeeping.
 struct DaeSystem {

@@ -5,10 +5,12 @@ namespace py = pybind11;
 
 void bind_timefn(py::module_& m);
 void bind_system(py::module_& m);
+void bind_explicit(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "twinbody C++ core (Eigen): kinematics, constraints, forces, IDA residual/Jacobian, explicit stepper";
   m.attr("__version__") = TWINBODY_VERSION;
   bind_timefn(m);
   bind_system(m);
+  bind_explicit(m);
 }

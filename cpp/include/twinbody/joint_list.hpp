@@ -1,6 +1,7 @@
 // The one list of joint types. Adding a joint type: write joints/<name>.hpp (a struct with kRows,
-// eval() and second(), its equations in the header comment) and add one line here. Bindings, the
-// scene keyword table and the generic finite-difference tests pick it up from this list.
+// kPointRows (how many leading rows are a point coincidence p1 - p0, else 0), eval() and second(),
+// its equations in the header comment) and add one line here. Bindings, the scene keyword table
+// and the generic finite-difference tests pick it up from this list.
 //
 //   X(id, C++ type, scene keyword, dimension)
 #pragma once

@@ -14,6 +14,8 @@ namespace twinbody::joints {
 
 struct Revolute2D {
   static constexpr int kRows = 2;
+  // leading rows that are a point coincidence C = p1 - p0 (world): the FE path's penalty uses eq. 6 on them
+  static constexpr int kPointRows = 2;
 
   // (frames, v) => C, G, G v, gamma
   static void eval(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, JointEval& e) {

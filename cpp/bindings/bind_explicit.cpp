@@ -1,0 +1,200 @@
+// Bindings of the FE path's stepper (explicit.hpp): thin wrappers, no physics. The stepping calls
+// release the GIL, as MuJoCo's mj_step(m, d, nstep) does.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <stdexcept>
+#include <string>
+
+#include "twinbody/explicit.hpp"
+
+namespace py = pybind11;
+using namespace twinbody;
+
+Model model_from_dict(const py::dict& d);  // bind_system.cpp
+
+namespace {
+
+using DArr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using LArr = py::array_t<long long, py::array::c_style | py::array::forcecast>;
+using OutArr = py::array_t<double, py::array::c_style>;
+
+struct ExplicitSystem {
+  Model model;
+  Data data;  // for the set-up kernels (linearization, effective masses)
+  ExplicitStepper stepper;
+  explicit ExplicitSystem(const py::dict& d) : model(model_from_dict(d)), data(model), stepper(model) {}
+
+  void need(const py::array& a, py::ssize_t n, const char* what) const {
+    if (a.ndim() != 1 || a.shape(0) != n)
+      throw std::invalid_argument(std::string(what) + " must be a 1-D array of length " + std::to_string(n));
+  }
+  void need2(const py::array& a, py::ssize_t n, py::ssize_t m, const char* what) const {
+    if (a.ndim() != 2 || a.shape(0) < n || a.shape(1) != m)
+      throw std::invalid_argument(std::string(what) + " must be a C-contiguous array of at least " + std::to_string(n) +
+                                  " x " + std::to_string(m));
+  }
+};
+
+py::dict totals(const ExTotals& t) {
+  py::dict d;
+  d["work"] = t.work;
+  d["dissipated"] = t.dissipated;
+  d["penalty_energy"] = t.penalty_energy;
+  d["kinetic"] = t.kinetic;
+  d["potential"] = t.potential;
+  return d;
+}
+
+py::tuple triplets(const Triplets& T, int n) {
+  py::array_t<int> r(T.r.size(), T.r.data()), c(T.c.size(), T.c.data());
+  py::array_t<double> v(T.v.size(), T.v.data());
+  return py::make_tuple(r, c, v, n);
+}
+
+}  // namespace
+
+void bind_explicit(py::module_& m) {
+  py::class_<ExplicitSystem>(m, "ExplicitSystem")
+      .def(py::init<const py::dict&>(), py::arg("model"))
+      .def_property_readonly("nq", [](const ExplicitSystem& s) { return s.model.nq; })
+      .def_property_readonly("nv", [](const ExplicitSystem& s) { return s.model.nv; })
+      .def_property_readonly("nc", [](const ExplicitSystem& s) { return s.model.nc; })
+      .def_property_readonly("nj", [](const ExplicitSystem& s) { return s.model.joints.size(); })
+      .def("mass", [](const ExplicitSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
+      .def(
+          "set_penalty",
+          [](ExplicitSystem& s, DArr kp, DArr cp, DArr offset, bool generic) {
+            const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
+            s.need(kp, nj, "kp");
+            s.need(cp, nj, "cp");
+            s.need(offset, s.model.nc, "offset");
+            s.stepper.set_penalty(kp.data(), cp.data(), offset.data(), generic);
+          },
+          py::arg("kp"), py::arg("cp"), py::arg("offset"), py::arg("generic") = false)
+      .def("set_limits",
+           [](ExplicitSystem& s, double sep, double growth) { s.stepper.set_limits(sep, growth); },
+           py::arg("max_separation"), py::arg("energy_growth"))
+      .def(
+          "reset",
+          [](ExplicitSystem& s, double t0, DArr q, DArr v, double dt) {
+            s.need(q, s.model.nq, "q");
+            s.need(v, s.model.nv, "v");
+            s.stepper.reset(t0, q.data(), v.data(), dt);
+          },
+          py::arg("t0"), py::arg("q"), py::arg("v"), py::arg("dt"))
+      .def(
+          "advance", [](ExplicitSystem& s, long n) { return s.stepper.advance(n); },
+          py::arg("nsteps"), py::call_guard<py::gil_scoped_release>())
+      // hot path: advance steps[k] steps and record output row k, for k = 0.. (stops at a failure);
+      // returns the number of rows written. Arrays are checked before the GIL is released.
+      .def(
+          "run",
+          [](ExplicitSystem& s, LArr steps, OutArr Q, OutArr V, OutArr A, OutArr L, OutArr E, OutArr T) {
+            const py::ssize_t k = steps.shape(0);
+            const auto& m = s.model;
+            if (steps.ndim() != 1) throw std::invalid_argument("steps must be a 1-D integer array");
+            s.need2(Q, k, m.nq, "q");
+            s.need2(V, k, m.nv, "v");
+            s.need2(A, k, m.nv, "a");
+            s.need2(L, k, m.nc, "lam");
+            s.need2(E, k, m.nc, "e");
+            s.need2(T, k, 5, "totals");
+            const long long* st = steps.data();
+            double *q = Q.mutable_data(), *v = V.mutable_data(), *a = A.mutable_data(), *l = L.mutable_data(),
+                   *e = E.mutable_data(), *t = T.mutable_data();
+            py::ssize_t rows = 0;
+            {
+              py::gil_scoped_release release;
+              for (py::ssize_t i = 0; i < k; ++i) {
+                const long want = static_cast<long>(st[i]);
+                const long done = s.stepper.advance(want);
+                if (done < want || s.stepper.status() != ExStatus::Ok) break;
+                const ExTotals tot = s.stepper.record(q + i * m.nq, v + i * m.nv, a + i * m.nv, l + i * m.nc, e + i * m.nc);
+                double* ti = t + 5 * i;
+                ti[0] = tot.work;
+                ti[1] = tot.dissipated;
+                ti[2] = tot.penalty_energy;
+                ti[3] = tot.kinetic;
+                ti[4] = tot.potential;
+                rows = i + 1;
+              }
+            }
+            return rows;
+          },
+          py::arg("steps"), py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("e"), py::arg("totals"))
+      .def("record",
+           [](ExplicitSystem& s) {
+             const auto& m = s.model;
+             py::array_t<double> q(m.nq), v(m.nv), a(m.nv), l(m.nc), e(m.nc);
+             const ExTotals t = s.stepper.record(q.mutable_data(), v.mutable_data(), a.mutable_data(), l.mutable_data(),
+                                                 e.mutable_data());
+             py::dict d = totals(t);
+             d["t"] = s.stepper.time();
+             d["q"] = q;
+             d["v"] = v;
+             d["a"] = a;
+             d["lam"] = l;
+             d["e"] = e;
+             return d;
+           })
+      .def_property_readonly("time", [](const ExplicitSystem& s) { return s.stepper.time(); })
+      .def_property_readonly("steps", [](const ExplicitSystem& s) { return s.stepper.step_count(); })
+      .def_property_readonly("dt", [](const ExplicitSystem& s) { return s.stepper.dt(); })
+      .def_property_readonly("status", [](const ExplicitSystem& s) { return static_cast<int>(s.stepper.status()); })
+      .def_property_readonly("fail_joint", [](const ExplicitSystem& s) { return s.stepper.fail_joint(); })
+      .def_property_readonly("fail_value", [](const ExplicitSystem& s) { return s.stepper.fail_value(); })
+      .def("energy_balance", [](ExplicitSystem& s) { return s.stepper.energy_balance(); })
+      // set-up kernels: linearized stiffness and damping, effective masses, joint rows and rates
+      .def(
+          "linearization",
+          [](ExplicitSystem& s, double t, DArr q, DArr v, DArr kp, DArr cp, DArr offset) {
+            const auto& m = s.model;
+            s.need(q, m.nq, "q");
+            s.need(v, m.nv, "v");
+            s.need(kp, static_cast<py::ssize_t>(m.joints.size()), "kp");
+            s.need(cp, static_cast<py::ssize_t>(m.joints.size()), "cp");
+            s.need(offset, m.nc, "offset");
+            Triplets K, C;
+            penalty_linearization(m, s.data, t, q.data(), v.data(), kp.data(), cp.data(), offset.data(), K, C);
+            return py::make_tuple(triplets(K, m.nv), triplets(C, m.nv));
+          },
+          py::arg("t"), py::arg("q"), py::arg("v"), py::arg("kp"), py::arg("cp"), py::arg("offset"))
+      .def(
+          "inverse_effective_masses",
+          [](ExplicitSystem& s, DArr q) {
+            s.need(q, s.model.nq, "q");
+            std::vector<double> W, ws;
+            inverse_effective_masses(s.model, s.data, q.data(), W, ws);
+            py::list out;
+            size_t at = 0;
+            for (const auto& j : s.model.joints) {
+              py::array_t<double> w({j.rows, j.rows});
+              std::copy(W.begin() + at, W.begin() + at + j.rows * j.rows, w.mutable_data());
+              at += j.rows * j.rows;
+              out.append(w);
+            }
+            return py::make_tuple(out, py::array_t<double>(ws.size(), ws.data()));
+          },
+          py::arg("q"))
+      .def(
+          "joint_values",
+          [](ExplicitSystem& s, DArr q, DArr v) {
+            const auto& m = s.model;
+            s.need(q, m.nq, "q");
+            s.need(v, m.nv, "v");
+            update_frames(m, s.data, q.data(), v.data());
+            eval_joints(m, s.data);
+            py::array_t<double> C(m.nc), Cd(m.nc), Ld(m.springs.size());
+            for (size_t j = 0; j < m.joints.size(); ++j)
+              for (int r = 0; r < m.joints[j].rows; ++r) {
+                C.mutable_at(m.joints[j].row + r) = s.data.joints[j].C[r];
+                Cd.mutable_at(m.joints[j].row + r) = s.data.joints[j].Cd[r];
+              }
+            for (size_t i = 0; i < m.springs.size(); ++i)
+              Ld.mutable_at(i) = spring_state(m, s.data, static_cast<int>(i), 0.0).Ld;
+            return py::make_tuple(C, Cd, Ld);
+          },
+          py::arg("q"), py::arg("v"));
+}

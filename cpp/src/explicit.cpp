@@ -1,0 +1,575 @@
+// The FE path's stepper: penalty joints and central-difference stepping (see explicit.hpp).
+#include "twinbody/explicit.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "twinbody/forces_jacobian.hpp"
+#include "twinbody/joint_list.hpp"
+
+namespace twinbody {
+
+namespace {
+
+int joint_point_rows(int type) {
+  switch (type) {
+#define TB_JOINT_PROWS(id, T, kw, dim) \
+  case id:                              \
+    return joints::T::kPointRows;
+    TWINBODY_JOINT_TYPES(TB_JOINT_PROWS)
+#undef TB_JOINT_PROWS
+    default:
+      return 0;
+  }
+}
+
+// Planar rigid body update rules (explicit.hpp: a spatial kind supplies the same two functions).
+struct PlanarRigid {
+  // v_{n+1/2} = v_{n-1/2} + dt M^-1 F_n; returns F_drive . v_n and F_damp . v_n
+  static inline void kick(ExBody& B, double dt, double& drive_power, double& damp_power) {
+    const double ax = B.im * B.fx, ay = B.im * B.fy, al = B.iI * B.tq;
+    const double h = 0.5 * dt;
+    const double vmx = B.vx + h * ax, vmy = B.vy + h * ay, wm = B.w + h * al;  // v_n
+    drive_power += B.pfx * vmx + B.pfy * vmy + B.ptq * wm;
+    damp_power += B.dfx * vmx + B.dfy * vmy + B.dtq * wm;
+    B.vx += dt * ax;
+    B.vy += dt * ay;
+    B.w += dt * al;
+  }
+  // q_{n+1} = q_n + dt v_{n+1/2}, and the rotation at q_{n+1}
+  static inline void drift(ExBody& B, double dt) {
+    B.x += dt * B.vx;
+    B.y += dt * B.vy;
+    B.th += dt * B.w;
+    B.c = std::cos(B.th);
+    B.s = std::sin(B.th);
+  }
+};
+
+inline void add_force(ExBody& B, double Px, double Py, double Fx, double Fy) {
+  B.fx += Fx;
+  B.fy += Fy;
+  B.tq += Px * Fy - Py * Fx;
+}
+
+}  // namespace
+
+ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
+  if (m.dim != 2) throw std::invalid_argument("the FE path supports planar models only");
+  const int nb = static_cast<int>(m.bodies.size());
+  ground_ = nb;
+  b_.assign(nb + 1, ExBody{});
+  for (int i = 0; i < nb; ++i) {
+    const Body& body = m.bodies[i];
+    if (body.kind != BodyKind::Planar) throw std::invalid_argument("the FE path supports planar bodies only");
+    b_[i].im = 1.0 / body.mass;
+    b_[i].iI = 1.0 / body.inertia;
+    b_[i].gx = body.mass * m.gravity.x();
+    b_[i].gy = body.mass * m.gravity.y();
+  }
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  for (const Spring& sp : m.springs) {
+    ExSpring s;
+    s.b0 = slot(sp.body[0]);
+    s.b1 = slot(sp.body[1]);
+    s.law = sp.length_law;
+    s.s0x = sp.s[0].x();
+    s.s0y = sp.s[0].y();
+    s.s1x = sp.s[1].x();
+    s.s1y = sp.s[1].y();
+    s.k = sp.k;
+    s.c = sp.c;
+    s.L0 = s.L0_prev = sp.L0;
+    springs_.push_back(s);
+  }
+  for (const Torque& tq : m.torques) torques_.push_back(ExTorque{slot(tq.body), slot(tq.reaction), tq.law});
+  for (const PointForce& pf : m.forces) {
+    if (pf.body == kGround) continue;
+    ExForce f;
+    f.b = pf.body;
+    f.law[0] = pf.law[0];
+    f.law[1] = pf.law[1];
+    f.sx = pf.s.x();
+    f.sy = pf.s.y();
+    forces_.push_back(f);
+  }
+  kp_.assign(m.joints.size(), 0.0);
+  cp_.assign(m.joints.size(), 0.0);
+  off_.assign(m.nc, 0.0);
+  lam_tmp_.assign(m.nc, 0.0);
+  e_tmp_.assign(m.nc, 0.0);
+  set_penalty(kp_.data(), cp_.data(), off_.data(), false);
+}
+
+void ExplicitStepper::set_penalty(const double* kp, const double* cp, const double* offset, bool generic) {
+  const size_t nj = m_.joints.size();
+  kp_.assign(kp, kp + nj);
+  cp_.assign(cp, cp + nj);
+  off_.assign(offset, offset + m_.nc);
+  pts_.clear();
+  generic_.clear();
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  for (size_t j = 0; j < nj; ++j) {
+    const JointDef& def = m_.joints[j];
+    const bool point_only = joint_point_rows(def.type) == 2 && def.rows == 2;
+    if (generic || !point_only) {
+      generic_.push_back(static_cast<int>(j));
+      continue;
+    }
+    ExPoint p;
+    p.j = static_cast<int>(j);
+    p.b0 = slot(def.body[0]);
+    p.b1 = slot(def.body[1]);
+    p.row = def.row;
+    p.s0x = def.s[0].x();
+    p.s0y = def.s[0].y();
+    p.s1x = def.s[1].x();
+    p.s1y = def.s[1].y();
+    p.ox = off_[def.row];
+    p.oy = off_[def.row + 1];
+    p.kp = kp_[j];
+    p.cp = cp_[j];
+    pts_.push_back(p);
+  }
+}
+
+void ExplicitStepper::set_limits(double max_separation, double energy_growth) {
+  max_sep2_ = max_separation * max_separation;
+  energy_growth_ = energy_growth;
+}
+
+// (t, bodies) => forces F_n with their damper and drive parts; in record mode also lambda, e and
+// the energies. Springs with a free-length law add their actuator work (hot mode only).
+template <bool kRecord>
+void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* tot) {
+  ExBody* B = b_.data();
+  const int nb1 = static_cast<int>(b_.size());
+  for (int i = 0; i < nb1; ++i) {
+    B[i].fx = B[i].gx;
+    B[i].fy = B[i].gy;
+    B[i].tq = 0.0;
+    B[i].dfx = B[i].dfy = B[i].dtq = 0.0;
+    B[i].pfx = B[i].pfy = B[i].ptq = 0.0;
+  }
+  double vpen = 0.0;
+  int flag = -1;
+  double flag_val = 0.0;
+  const double lim2 = max_sep2_;
+  for (const ExPoint& p : pts_) {
+    ExBody& A = B[p.b0];
+    ExBody& C = B[p.b1];
+    const double P0x = A.c * p.s0x - A.s * p.s0y, P0y = A.s * p.s0x + A.c * p.s0y;
+    const double P1x = C.c * p.s1x - C.s * p.s1y, P1y = C.s * p.s1x + C.c * p.s1y;
+    const double ex = C.x + P1x - A.x - P0x - p.ox;
+    const double ey = C.y + P1y - A.y - P0y - p.oy;
+    const double ddx = C.vx - C.w * P1y - A.vx + A.w * P0y;
+    const double ddy = C.vy + C.w * P1x - A.vy - A.w * P0x;
+    const double e2 = ex * ex + ey * ey;
+    if (!(e2 <= lim2)) {
+      if (!(e2 <= flag_val)) flag_val = e2;
+      flag = p.j;
+    }
+    // eq. 6: lambda = kp e + cp (e_hat . d_dot) e_hat
+    const double g = e2 > 0.0 ? p.cp * (ex * ddx + ey * ddy) / e2 : 0.0;
+    const double ldx = g * ex, ldy = g * ey;
+    const double lx = p.kp * ex + ldx, ly = p.kp * ey + ldy;
+    // -G^T lambda: -lambda at P1 on body 1, +lambda at P0 on body 0
+    C.fx -= lx;
+    C.fy -= ly;
+    C.tq -= P1x * ly - P1y * lx;
+    A.fx += lx;
+    A.fy += ly;
+    A.tq += P0x * ly - P0y * lx;
+    C.dfx -= ldx;
+    C.dfy -= ldy;
+    C.dtq -= P1x * ldy - P1y * ldx;
+    A.dfx += ldx;
+    A.dfy += ldy;
+    A.dtq += P0x * ldy - P0y * ldx;
+    if constexpr (kRecord) {
+      lam[p.row] = lx;
+      lam[p.row + 1] = ly;
+      e[p.row] = ex;
+      e[p.row + 1] = ey;
+      vpen += 0.5 * p.kp * e2;
+    }
+  }
+  if (!generic_.empty()) {
+    double vg = 0.0;
+    eval_generic(lam, e, vg, kRecord, flag, flag_val);
+    vpen += vg;
+  }
+  double V = 0.0;
+  for (ExSpring& s : springs_) {
+    ExBody& A = B[s.b0];
+    ExBody& C = B[s.b1];
+    const double P0x = A.c * s.s0x - A.s * s.s0y, P0y = A.s * s.s0x + A.c * s.s0y;
+    const double P1x = C.c * s.s1x - C.s * s.s1y, P1y = C.s * s.s1x + C.c * s.s1y;
+    const double dx = C.x + P1x - A.x - P0x, dy = C.y + P1y - A.y - P0y;
+    const double ddx = C.vx - C.w * P1y - A.vx + A.w * P0y;
+    const double ddy = C.vy + C.w * P1x - A.vy - A.w * P0x;
+    const double L = std::sqrt(dx * dx + dy * dy);
+    const double ux = L > 0.0 ? dx / L : 1.0, uy = L > 0.0 ? dy / L : 0.0;
+    const double Ld = ux * ddx + uy * ddy;
+    double L0 = s.L0;
+    if (s.law >= 0) {
+      L0 = m_.laws[s.law].eval(t);
+      if constexpr (!kRecord) {  // work of the free-length actuator over the last step, at q_{n+1}
+        work_ += 0.5 * s.k * ((L - L0) * (L - L0) - (L - s.L0_prev) * (L - s.L0_prev));
+        s.L0_prev = L0;
+      }
+    }
+    const double f = s.k * (L - L0) + s.c * Ld;  // tension
+    const double fd = s.c * Ld;
+    // tension pulls point 1 towards point 0: +f u on body 0, -f u on body 1
+    add_force(A, P0x, P0y, f * ux, f * uy);
+    add_force(C, P1x, P1y, -f * ux, -f * uy);
+    A.dfx += fd * ux;
+    A.dfy += fd * uy;
+    A.dtq += fd * (P0x * uy - P0y * ux);
+    C.dfx -= fd * ux;
+    C.dfy -= fd * uy;
+    C.dtq -= fd * (P1x * uy - P1y * ux);
+    if constexpr (kRecord) V += 0.5 * s.k * (L - L0) * (L - L0);
+  }
+  for (const ExTorque& tq : torques_) {
+    const double T = m_.law(tq.law, t);
+    B[tq.b].tq += T;
+    B[tq.b].ptq += T;
+    B[tq.r].tq -= T;
+    B[tq.r].ptq -= T;
+  }
+  for (const ExForce& pf : forces_) {
+    ExBody& A = B[pf.b];
+    const double Fx = m_.law(pf.law[0], t), Fy = m_.law(pf.law[1], t);
+    const double Px = A.c * pf.sx - A.s * pf.sy, Py = A.s * pf.sx + A.c * pf.sy;
+    add_force(A, Px, Py, Fx, Fy);
+    A.pfx += Fx;
+    A.pfy += Fy;
+    A.ptq += Px * Fy - Py * Fx;
+  }
+  sep_flag_ = flag;
+  sep_val_ = flag_val;
+  if constexpr (kRecord) {
+    for (int i = 0; i < ground_; ++i) V -= B[i].gx * B[i].x + B[i].gy * B[i].y;
+    tot->potential = V;
+    tot->penalty_energy = vpen;
+  }
+}
+
+// Every joint type through the core: eval_joints() (C, G blocks, G v) and -G^T lambda.
+void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
+  const int nb = ground_;
+  for (int i = 0; i < nb; ++i) {
+    BodyFrame& f = d_.frames[i];
+    const ExBody& B = b_[i];
+    f.r = Vec2(B.x, B.y);
+    f.c = B.c;
+    f.s = B.s;
+    f.v = Vec2(B.vx, B.vy);
+    f.w = B.w;
+  }
+  eval_joints(m_, d_);
+  const int dim = m_.dim;
+  for (int j : generic_) {
+    const JointDef& def = m_.joints[j];
+    const JointEval& ev = d_.joints[j];
+    const double kp = kp_[j], cp = cp_[j];
+    const int pr = joint_point_rows(def.type);
+    double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
+    double e2 = 0.0;
+    for (int r = 0; r < def.rows; ++r) {
+      ee[r] = ev.C[r] - off_[def.row + r];
+      e2 += ee[r] * ee[r];
+    }
+    for (int r0 = 0; r0 < pr; r0 += dim) {  // eq. 6 on each point-coincidence group
+      double n2 = 0.0, dot = 0.0;
+      for (int r = r0; r < r0 + dim; ++r) {
+        n2 += ee[r] * ee[r];
+        dot += ee[r] * ev.Cd[r];
+      }
+      const double g = n2 > 0.0 ? cp * dot / n2 : 0.0;
+      for (int r = r0; r < r0 + dim; ++r) {
+        ld[r] = g * ee[r];
+        l[r] = kp * ee[r] + ld[r];
+      }
+    }
+    for (int r = pr; r < def.rows; ++r) {
+      ld[r] = cp * ev.Cd[r];
+      l[r] = kp * ee[r] + ld[r];
+    }
+    if (!(e2 <= max_sep2_)) {
+      if (!(e2 <= flag_val)) flag_val = e2;
+      flag = j;
+    }
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      ExBody& B = b_[def.body[k]];
+      const JointBlock& G = ev.G[k];
+      double f[3] = {0, 0, 0}, fd[3] = {0, 0, 0};
+      for (int c = 0; c < 3; ++c)
+        for (int r = 0; r < def.rows; ++r) {
+          f[c] -= G(r, c) * l[r];
+          fd[c] -= G(r, c) * ld[r];
+        }
+      B.fx += f[0];
+      B.fy += f[1];
+      B.tq += f[2];
+      B.dfx += fd[0];
+      B.dfy += fd[1];
+      B.dtq += fd[2];
+    }
+    if (record) {
+      for (int r = 0; r < def.rows; ++r) {
+        lam[def.row + r] = l[r];
+        e[def.row + r] = ee[r];
+      }
+      vpen += 0.5 * kp * e2;
+    }
+  }
+}
+
+void ExplicitStepper::reset(double t0, const double* q, const double* v, double dt) {
+  if (!(dt > 0.0) || !std::isfinite(dt)) throw std::invalid_argument("dt must be a positive finite number");
+  t0_ = t0;
+  dt_ = dt;
+  n_ = 0;
+  status_ = ExStatus::Ok;
+  fail_joint_ = -1;
+  fail_value_ = 0.0;
+  for (int i = 0; i < ground_; ++i) {
+    const Body& body = m_.bodies[i];
+    ExBody& B = b_[i];
+    B.x = q[body.iq];
+    B.y = q[body.iq + 1];
+    B.th = q[body.iq + 2];
+    B.c = std::cos(B.th);
+    B.s = std::sin(B.th);
+    B.vx = v[body.iv];
+    B.vy = v[body.iv + 1];
+    B.w = v[body.iv + 2];
+  }
+  for (ExSpring& s : springs_) s.L0_prev = s.law >= 0 ? m_.laws[s.law].eval(t0) : s.L0;
+  work_ = diss_ = 0.0;
+  eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 with v_0 in the dampers
+  // v_{-1/2} = v_0 - dt/2 M^-1 F_0; the integrals start at minus the first half kick
+  double drive = 0.0, damp = 0.0;
+  const double h = 0.5 * dt;
+  for (int i = 0; i < ground_; ++i) {
+    ExBody& B = b_[i];
+    const double vmx = B.vx - 0.5 * h * B.im * B.fx;  // (v_{-1/2} + v_0) / 2
+    const double vmy = B.vy - 0.5 * h * B.im * B.fy;
+    const double wm = B.w - 0.5 * h * B.iI * B.tq;
+    drive += B.pfx * vmx + B.pfy * vmy + B.ptq * wm;
+    damp += B.dfx * vmx + B.dfy * vmy + B.dtq * wm;
+    B.vx -= h * B.im * B.fx;
+    B.vy -= h * B.im * B.fy;
+    B.w -= h * B.iI * B.tq;
+  }
+  work_ = -h * drive;
+  diss_ = h * damp;  // dissipated = - damper work
+  const ExTotals tot = record(nullptr, nullptr, nullptr, nullptr, nullptr);
+  e_ref_ = tot.kinetic + tot.potential + tot.penalty_energy - tot.work + tot.dissipated;
+  e_scale_ = std::abs(tot.kinetic) + std::abs(tot.potential) + tot.penalty_energy;
+}
+
+long ExplicitStepper::advance(long nsteps) {
+  if (status_ != ExStatus::Ok) return 0;
+  ExBody* B = b_.data();
+  const int nb = ground_;
+  const double dt = dt_;
+  for (long k = 0; k < nsteps; ++k) {
+    double drive = 0.0, damp = 0.0;
+    for (int i = 0; i < nb; ++i) {
+      PlanarRigid::kick(B[i], dt, drive, damp);
+      PlanarRigid::drift(B[i], dt);
+    }
+    work_ += dt * drive;
+    diss_ -= dt * damp;
+    ++n_;
+    eval_forces<false>(t0_ + static_cast<double>(n_) * dt, nullptr, nullptr, nullptr);
+    if (sep_flag_ >= 0) {
+      status_ = ExStatus::Separation;
+      fail_joint_ = worst_joint(&fail_value_);
+      if (fail_joint_ < 0) fail_joint_ = sep_flag_;
+      return k + 1;
+    }
+    if (n_ % kCheckEvery == 0) {
+      check_energy();
+      if (status_ != ExStatus::Ok) return k + 1;
+    }
+  }
+  return nsteps;
+}
+
+ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, double* e) {
+  ExTotals tot;
+  eval_forces<true>(time(), lam ? lam : lam_tmp_.data(), e ? e : e_tmp_.data(), &tot);
+  const double h = 0.5 * dt_;
+  double drive = 0.0, damp = 0.0, K = 0.0;
+  for (int i = 0; i < ground_; ++i) {
+    const ExBody& B = b_[i];
+    const Body& body = m_.bodies[i];
+    const double ax = B.im * B.fx, ay = B.im * B.fy, al = B.iI * B.tq;
+    const double vx = B.vx + h * ax, vy = B.vy + h * ay, w = B.w + h * al;  // v_n
+    const double mx = 0.5 * (B.vx + vx), my = 0.5 * (B.vy + vy), mw = 0.5 * (B.w + w);
+    drive += B.pfx * mx + B.pfy * my + B.ptq * mw;
+    damp += B.dfx * mx + B.dfy * my + B.dtq * mw;
+    K += 0.5 * (body.mass * (vx * vx + vy * vy) + body.inertia * w * w);
+    if (q) {
+      q[body.iq] = B.x;
+      q[body.iq + 1] = B.y;
+      q[body.iq + 2] = B.th;
+    }
+    if (v) {
+      v[body.iv] = vx;
+      v[body.iv + 1] = vy;
+      v[body.iv + 2] = w;
+    }
+    if (a) {
+      a[body.iv] = ax;
+      a[body.iv + 1] = ay;
+      a[body.iv + 2] = al;
+    }
+  }
+  tot.kinetic = K;
+  tot.work = work_ + h * drive;
+  tot.dissipated = diss_ - h * damp;
+  return tot;
+}
+
+double ExplicitStepper::energy_balance() {
+  const ExTotals t = record(nullptr, nullptr, nullptr, nullptr, nullptr);
+  return t.kinetic + t.potential + t.penalty_energy - t.work + t.dissipated;
+}
+
+void ExplicitStepper::check_energy() {
+  const ExTotals t = record(nullptr, nullptr, nullptr, nullptr, nullptr);
+  const double eb = t.kinetic + t.potential + t.penalty_energy - t.work + t.dissipated;
+  const double scale = e_scale_ + std::abs(t.work) + std::abs(t.dissipated) + std::abs(t.kinetic) +
+                       std::abs(t.potential) + t.penalty_energy;
+  if (!std::isfinite(eb)) {
+    status_ = ExStatus::NotFinite;
+  } else if (!(std::abs(eb - e_ref_) <= energy_growth_ * scale)) {
+    status_ = ExStatus::Energy;
+  }
+  if (status_ != ExStatus::Ok) {
+    fail_joint_ = worst_joint(&fail_value_);
+    if (status_ == ExStatus::Energy) fail_value_ = eb - e_ref_;
+  }
+}
+
+// the joint with the largest penalty deflection |e| at the current step (value: |e|)
+int ExplicitStepper::worst_joint(double* value) {
+  ExTotals tot;
+  const int keep = sep_flag_;
+  const double keep_val = sep_val_;
+  eval_forces<true>(time(), lam_tmp_.data(), e_tmp_.data(), &tot);
+  sep_flag_ = keep;
+  sep_val_ = keep_val;
+  int best = -1;
+  double bv = -1.0;
+  for (size_t j = 0; j < m_.joints.size(); ++j) {
+    const JointDef& def = m_.joints[j];
+    double e2 = 0.0;
+    for (int r = 0; r < def.rows; ++r) e2 += e_tmp_[def.row + r] * e_tmp_[def.row + r];
+    if (!std::isfinite(e2)) e2 = HUGE_VAL;
+    if (e2 > bv) {
+      bv = e2;
+      best = static_cast<int>(j);
+    }
+  }
+  *value = std::sqrt(bv < 0 ? 0.0 : bv);
+  return best;
+}
+
+template void ExplicitStepper::eval_forces<true>(double, double*, double*, ExTotals*);
+template void ExplicitStepper::eval_forces<false>(double, double*, double*, ExTotals*);
+
+// ---- linearization and effective masses (set-up, not hot) ------------------------------------
+
+namespace {
+// splits add_force_jacobian's columns: [0, nv) are q-derivatives (K), [nv, 2nv) v-derivatives (C)
+struct SplitAcc {
+  Triplets& K;
+  Triplets& C;
+  int nv;
+  void add(int r, int c, double v) {
+    if (c < nv)
+      K.add(r, c, v);
+    else
+      C.add(r, c - nv, v);
+  }
+};
+}  // namespace
+
+void penalty_linearization(const Model& m, Data& d, double t, const double* q, const double* v, const double* kp,
+                           const double* cp, const double* offset, Triplets& K, Triplets& C) {
+  update_frames(m, d, q, v);
+  eval_joints(m, d);
+  JointSecond o;
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const JointDef& def = m.joints[j];
+    const JointEval& e = d.joints[j];
+    double w[kMaxJointRows];
+    for (int r = 0; r < def.rows; ++r) w[r] = kp[j] * (e.C[r] - offset[def.row + r]);
+    joint_second(m, d, static_cast<int>(j), w, nullptr, o);
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& bk = m.bodies[def.body[k]];
+      for (int l = 0; l < 2; ++l) {
+        if (def.body[l] == kGround) continue;
+        const Body& bl = m.bodies[def.body[l]];
+        const JointBlock& Gk = e.G[k];
+        const JointBlock& Gl = e.G[l];
+        for (int a = 0; a < Gk.cols(); ++a)
+          for (int b = 0; b < Gl.cols(); ++b) {
+            double gg = 0.0;
+            for (int r = 0; r < def.rows; ++r) gg += Gk(r, a) * Gl(r, b);
+            K.add(bk.iv + a, bl.iv + b, kp[j] * gg + o.Hw[k][l](a, b));
+            C.add(bk.iv + a, bl.iv + b, cp[j] * gg);
+          }
+      }
+    }
+  }
+  SplitAcc acc{K, C, m.nv};
+  add_force_jacobian(m, d, t, 0, 0, m.nv, -1, -1, -1.0, acc);
+}
+
+void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vector<double>& W,
+                              std::vector<double>& ws) {
+  update_frames(m, d, q, nullptr);
+  eval_joints(m, d);
+  W.clear();
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const JointDef& def = m.joints[j];
+    const JointEval& e = d.joints[j];
+    for (int r = 0; r < def.rows; ++r)
+      for (int s = 0; s < def.rows; ++s) {
+        double acc = 0.0;
+        for (int k = 0; k < 2; ++k) {
+          if (def.body[k] == kGround) continue;
+          const int iv = m.bodies[def.body[k]].iv;
+          const JointBlock& G = e.G[k];
+          for (int c = 0; c < G.cols(); ++c) acc += G(r, c) * G(s, c) / m.mass[iv + c];
+        }
+        W.push_back(acc);
+      }
+  }
+  ws.clear();
+  for (size_t i = 0; i < m.springs.size(); ++i) {
+    const SpringState s = spring_state(m, d, static_cast<int>(i), 0.0);
+    const Vec2 P[2] = {s.P0, s.P1};
+    double w = 0.0;
+    for (int k = 0; k < 2; ++k) {
+      const int b = m.springs[i].body[k];
+      if (b == kGround) continue;
+      const double uq = s.u.dot(Vec2(-P[k].y(), P[k].x()));
+      w += 1.0 / m.bodies[b].mass + uq * uq / m.bodies[b].inertia;
+    }
+    ws.push_back(w);
+  }
+}
+
+}  // namespace twinbody
