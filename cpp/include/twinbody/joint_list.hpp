@@ -1,7 +1,8 @@
 // The one list of joint types. Adding a joint type: write joints/<name>.hpp (a struct with kRows,
-// kDim and eval(); planar types also second(), spatial types are templated on the scalar so the
-// IDA Jacobian differentiates them automatically; the equations in the header comment) and add one
-// line here. Bindings, the scene keyword table and the generic finite-difference tests pick it up.
+// kDim, kPointRows (how many leading rows are a point coincidence p1 - p0, else 0) and eval();
+// planar types also second(), spatial types are templated on the scalar so that the IDA Jacobian
+// differentiates them automatically; the equations in the header comment) and add one line here.
+// Bindings, the scene keyword table and the generic finite-difference tests pick it up.
 //
 //   X(id, C++ type, scene keyword, dimension)
 #pragma once

@@ -35,6 +35,7 @@ struct SpatialJointGeometry {
 };
 
 struct Spherical {
+  static constexpr int kPointRows = 3;
   static constexpr int kRows = 3, kDim = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
@@ -44,6 +45,7 @@ struct Spherical {
 };
 
 struct Revolute3D {
+  static constexpr int kPointRows = 3;
   static constexpr int kRows = 5, kDim = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
@@ -55,6 +57,7 @@ struct Revolute3D {
 };
 
 struct Cylindrical {
+  static constexpr int kPointRows = 0;
   static constexpr int kRows = 4, kDim = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
@@ -67,6 +70,7 @@ struct Cylindrical {
 };
 
 struct Prismatic {
+  static constexpr int kPointRows = 0;
   static constexpr int kRows = 5, kDim = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
@@ -80,6 +84,7 @@ struct Prismatic {
 };
 
 struct Fixed {
+  static constexpr int kPointRows = 3;
   static constexpr int kRows = 6, kDim = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
