@@ -1,0 +1,243 @@
+"""Spatial bodies and joints on the MBD path: the generic joint checks over the joint list, the IDA
+Jacobian, the robot manipulator against its independent oracle (tests/oracles/robot.py), and
+spatial problems with analytic answers."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody import _core
+from twinbody.model import FORMULATIONS, compile_scene, quat_to_matrix
+from twinbody.solvers import ida
+
+from oracles import robot as robot_oracle
+
+ROBOT_TIMES = [0.5, 1.0, 1.5, 2.0]
+
+
+def _rand_quat(rng):
+    e = rng.normal(size=4)
+    return list(e / np.linalg.norm(e))
+
+
+def _two_body_scene(jtype: str, rng, dim: int) -> tb.Scene:
+    """Two bodies at random poses joined by one joint of the given type (not assembled: the
+    generic checks below do not need the constraint satisfied)."""
+    s = tb.Scene(f"two-{jtype}", dimension=dim, gravity=[0.0] * dim)
+    for name in ("A", "B"):
+        if dim == 3:
+            s.add_body(name, mass=1.0 + rng.random(), inertia=[1.0, 1.5, 2.0], position=list(rng.normal(size=3)),
+                       orientation=_rand_quat(rng), points={"p": list(rng.normal(size=3))})
+        else:
+            s.add_body(name, mass=1.0 + rng.random(), inertia=0.3, position=list(rng.normal(size=2)),
+                       angle=float(rng.normal()), points={"p": list(rng.normal(size=2))})
+    fields = {"axis": list(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))} \
+        if dim == 3 and jtype in ("revolute", "cylindrical", "prismatic") else {}
+    s.add_joint("j", jtype, "A", "B", point1="p", point2="p", **fields)
+    return s
+
+
+JOINT_TYPES = sorted(_core.joint_types)  # "keyword/dim" for every type of the one joint list
+
+
+@pytest.mark.parametrize("key", JOINT_TYPES)
+def test_joint_rows_jacobian_and_gamma_match_finite_differences(key):
+    """For every joint type of the list: G v = dC/dt and gamma = -(dG/dt) v, by central differences
+    along q(t) = q + t N(q) v (N maps velocities to coordinate rates)."""
+    jtype, dim = key.split("/")
+    rng = np.random.default_rng(sum(map(ord, key)))
+    cs = compile_scene(_two_body_scene(jtype, rng, int(dim)))
+    sys = _core.DaeSystem(cs.model, 0, 0.0, 0.0)
+    q = ida.displace(cs, cs.q0, np.zeros(sys.nv))
+    v = rng.normal(size=sys.nv)
+    qd = sys.qdot(q, v)
+    G = sys.constraint_jacobian(q)
+    h = 1e-6
+    Cdot_fd = (sys.constraints(q + h * qd) - sys.constraints(q - h * qd)) / (2 * h)
+    np.testing.assert_allclose(G @ v, Cdot_fd, rtol=1e-7, atol=1e-8)
+    Gdot_v = (sys.constraint_jacobian(q + h * qd) @ v - sys.constraint_jacobian(q - h * qd) @ v) / (2 * h)
+    if int(dim) == 3:
+        # spatial: G is taken with respect to the body-frame angular velocity; moving along q(t)
+        # also changes the frame in which v's angular part is expressed only through R(e(t)),
+        # which the finite difference captures; the quaternion stays unit to O(h^2).
+        pass
+    np.testing.assert_allclose(sys.gamma(q, v), -Gdot_v, rtol=1e-6, atol=1e-7)
+    assert G.shape[0] == _core.joint_types[key][1]
+
+
+def _robot_state(cs, rng):
+    sys = _core.DaeSystem(cs.model, 0, 0.0, 0.0)
+    q, v, a, lam = ida.consistent_state(sys, cs, 0.0, cs.q0, cs.v0)
+    return q + 0.01 * rng.normal(size=len(q)), rng.normal(size=len(v))
+
+
+@pytest.mark.parametrize("form", ["ggl", "index1", "index3"])
+def test_spatial_ida_jacobian_matches_finite_differences(form):
+    """The robot's IDA Jacobian (automatic differentiation of the same templated code the residual
+    runs) against central differences of the residual, at a random state and cj; the sparse data
+    equal the dense matrix on the pattern and the pattern holds every non-zero."""
+    cs = compile_scene(tb.load_scene("robot"))
+    rng = np.random.default_rng(7)
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
+    n = sys.n
+    y, yp = rng.normal(size=n), rng.normal(size=n)
+    q, v = _robot_state(cs, rng)
+    y[:sys.nq], y[sys.nq:sys.nq + sys.nv] = q, v
+    cj, t = 13.7, 0.7
+    J = np.zeros((n, n))
+    sys.jacobian(t, y, yp, cj, J)
+
+    def F(y_, yp_):
+        r = np.zeros(n)
+        sys.residual(t, y_, yp_, r)
+        return r
+
+    Jfd = np.zeros((n, n))
+    for j in range(n):
+        h = 1e-6 * (1 + abs(y[j]))
+        e = np.zeros(n)
+        e[j] = h
+        Jfd[:, j] = (F(y + e, yp) - F(y - e, yp)) / (2 * h) + cj * (F(y, yp + e) - F(y, yp - e)) / (2 * h)
+    scale = np.maximum(1.0, np.abs(Jfd))
+    assert np.max(np.abs(J - Jfd) / scale) < 1e-6
+    colptr, rowind = sys.sparsity()
+    data = np.zeros(len(rowind))
+    sys.jacobian_sparse(t, y, yp, cj, data)
+    Js = np.zeros((n, n))
+    for c in range(n):
+        Js[rowind[colptr[c]:colptr[c + 1]], c] = data[colptr[c]:colptr[c + 1]]
+    np.testing.assert_allclose(Js, J, rtol=0, atol=1e-12)
+    mask = np.zeros((n, n), bool)
+    for c in range(n):
+        mask[rowind[colptr[c]:colptr[c + 1]], c] = True
+    assert not np.any((np.abs(J) > 0) & ~mask)
+
+
+@pytest.fixture(scope="module")
+def oracle():
+    return robot_oracle.solve([0.0] + ROBOT_TIMES)
+
+
+@pytest.fixture(scope="module")
+def robot_mbd():
+    return tb.simulate("robot", method="mbd", rtol=1e-8, output_times=ROBOT_TIMES)
+
+
+def _joint_coordinates(res):
+    base, arm, wrist = (res.joint(n) for n in ("base", "arm", "wrist"))
+    q = np.column_stack([base.coordinates[:, 0], base.coordinates[:, 1], arm.coordinates[:, 0],
+                         arm.coordinates[:, 1], wrist.coordinates[:, 0]])
+    qd = np.column_stack([base.coordinate_rates[:, 0], base.coordinate_rates[:, 1], arm.coordinate_rates[:, 0],
+                          arm.coordinate_rates[:, 1], wrist.coordinate_rates[:, 0]])
+    return q, qd
+
+
+def test_robot_joint_coordinates_match_the_oracle(robot_mbd, oracle):
+    """Z1, GA1, Y2, BE2, AL3 and their rates at 0.5, 1, 1.5, 2 s within 1e-6 (absolute, SI) of the
+    minimal-coordinate oracle (scipy DOP853 at rtol 1e-12, restarted at the breakpoints)."""
+    q, qd = _joint_coordinates(robot_mbd)
+    assert np.allclose(robot_mbd.t, [0.0] + ROBOT_TIMES)
+    np.testing.assert_allclose(q, oracle.q, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(qd, oracle.qd, rtol=0, atol=1e-6)
+    assert robot_mbd.stats["breakpoints_reached"] == [0.5, 1.5]
+
+
+def test_robot_motion_is_the_published_one():
+    """Z1' is a trapezoid (about 1.44 m/s from 0.5 to 1.5 s, about 0 at 2 s), Z1 ends near 4.41 m
+    (benchmark file), and the wrist point P moves along a nearly straight line: measured 2.9 cm at
+    most from the chord of 3.77 m (the oracle gives 0.0288 m)."""
+    res = tb.simulate("robot", rtol=1e-8)
+    base = res.joint("base")
+    z1d = base.coordinate_rates[:, 0]
+    plateau = (res.t >= 0.5) & (res.t <= 1.5)
+    assert np.all(np.abs(z1d[plateau] - 1.443) < 2e-3)
+    assert abs(z1d[-1]) < 1e-3
+    assert base.coordinates[-1, 0] == pytest.approx(4.4145, abs=1e-3)
+    # P: body3's centre minus C along body3's y axis
+    b3 = res.body("body3")
+    R = np.array([quat_to_matrix(e) for e in b3.orientation])
+    P = b3.position - 0.05 * R[:, :, 1]
+    chord = P[-1] - P[0]
+    u = chord / np.linalg.norm(chord)
+    rel = P - P[0]
+    dist = np.linalg.norm(rel - np.outer(rel @ u, u), axis=1)
+    assert np.linalg.norm(chord) == pytest.approx(3.769, abs=2e-3)
+    assert 0.02 < dist.max() < 0.035
+
+
+def test_robot_total_base_load_is_a_free_body_balance(oracle):
+    """The whole load of the ground on the robot through the base joint (constraint reaction plus
+    actuators) equals sum_i m_i (a_i + g e_z) computed from the oracle's motion; the constraint
+    reaction alone carries no force along z (cylindrical joint) and the actuator force is F1Z."""
+    res = tb.simulate("robot", rtol=1e-9, output_times=ROBOT_TIMES)
+    base = res.joint("base")
+    np.testing.assert_allclose(base.total_force, oracle.ground_force, rtol=0, atol=1e-3)
+    np.testing.assert_allclose(base.force[:, 2], 0.0, atol=1e-6)
+    np.testing.assert_allclose(base.actuator_force[:, 2], oracle.actuators[:, 0], rtol=1e-12)
+
+
+def test_robot_energy_balance():
+    """Kinetic + potential - actuator work constant: the balance moves by less than 1e-7 of the
+    potential-energy scale (about 1.1e4 J) at rtol 1e-8."""
+    res = tb.simulate("robot", rtol=1e-8)
+    b = res.energy.balance
+    assert np.ptp(b) < 1e-7 * np.abs(res.energy.potential).max()
+
+
+def _free_body(omega):
+    s = tb.Scene("dzhanibekov", dimension=3, t_end=20.0)
+    s.add_body("T", mass=1.0, inertia=[1.0, 2.0, 3.0], position=[0.0, 0.0, 0.0], angular_velocity=omega)
+    return s
+
+
+def test_free_body_spinning_about_the_intermediate_axis():
+    """Dzhanibekov effect: a free body spinning nearly about its intermediate axis flips. Kinetic
+    energy and the world angular momentum R J w are conserved (analytic); measured at rtol 1e-9:
+    |H - H0| 3.2e-7 (8e-8 of |H| = 4), energy 6.9e-8 relative; asserted to 1e-6 and 1e-7. The spin
+    about the intermediate axis reverses."""
+    res = tb.simulate(_free_body([1e-3, 2.0, 1e-3]), rtol=1e-9, output_times=np.linspace(0, 20, 2001))
+    b = res.body("T")
+    R = np.array([quat_to_matrix(e) for e in b.orientation])
+    H = np.einsum("nij,jk,nk->ni", R, np.diag([1.0, 2.0, 3.0]), b.angular_velocity)
+    np.testing.assert_allclose(H, np.broadcast_to(H[0], H.shape), rtol=0, atol=1e-6 * np.linalg.norm(H[0]))
+    E = res.energy.kinetic
+    assert np.ptp(E) < 1e-7 * E[0]
+    assert b.angular_velocity[:, 1].min() < -1.9  # the flip
+    np.testing.assert_allclose(np.linalg.norm(b.orientation, axis=1), 1.0, atol=1e-10)
+
+
+def _double_pendulum(dim: int) -> tb.Scene:
+    """Two 1 m rods (1 kg, I = 1/12 kg m^2 about the axis) hanging from revolute joints, gravity
+    along -y; the spatial twin has revolute axes along z."""
+    s = tb.Scene(f"double-pendulum-{dim}d", dimension=dim, gravity=[0.0, -9.81] + [0.0] * (dim - 2), t_end=3.0)
+    z = [0.0] * (dim - 2)
+    s.add_ground_point("O", [0.0, 0.0] + z)
+    th = 0.7
+    c, sn = np.cos(th), np.sin(th)
+    for k, (name, centre) in enumerate((("L1", [0.5 * c, 0.5 * sn]), ("L2", [1.5 * c, 1.5 * sn]))):
+        kw = dict(mass=1.0, position=centre + z, points={"a": [-0.5, 0.0] + z, "b": [0.5, 0.0] + z})
+        if dim == 3:
+            s.add_body(name, inertia=[1e-3, 1.0 / 12, 1.0 / 12], orientation=[np.cos(th / 2), 0, 0, np.sin(th / 2)], **kw)
+        else:
+            s.add_body(name, inertia=1.0 / 12, angle=th, **kw)
+    axis = {"axis": [0.0, 0.0, 1.0]} if dim == 3 else {}
+    s.add_joint("pivot", "revolute", "ground", "L1", point1="O", point2="a", **axis)
+    s.add_joint("knee", "revolute", "L1", "L2", point1="b", point2="a", **axis)
+    return s
+
+
+def test_spatial_double_pendulum_equals_its_planar_twin():
+    """The same double pendulum as a planar scene and as a spatial one with z-axis revolutes gives
+    the same motion and reactions: two independent integrations at rtol 1e-9 of a chaotic system,
+    measured to differ by < 1e-6 m in positions and ~1e-6 relative in rates and forces over 3 s."""
+    times = np.linspace(0, 3, 31)
+    r2 = tb.simulate(_double_pendulum(2), rtol=1e-9, output_times=times)
+    r3 = tb.simulate(_double_pendulum(3), rtol=1e-9, output_times=times)
+    for b in ("L1", "L2"):
+        np.testing.assert_allclose(r3.body(b).position[:, :2], r2.body(b).position, atol=1e-6)
+        np.testing.assert_allclose(r3.body(b).position[:, 2], 0.0, atol=1e-9)
+        np.testing.assert_allclose(r3.body(b).angular_velocity[:, 2], r2.body(b).angular_velocity, rtol=1e-5,
+                                   atol=1e-5)
+    np.testing.assert_allclose(r3.joint("knee").force[:, :2], r2.joint("knee").force, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(r3.joint("knee").coordinates[:, 0], r2.joint("knee").coordinates[:, 0], atol=1e-6)
