@@ -12,55 +12,68 @@ namespace twinbody {
 
 namespace {
 
-constexpr int kSeeds = 26;
-using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, kSeeds, 1>>;
 namespace sp = spatial;
 
-// The seeded state of an element's bodies, and where each seed lives in y.
+// The seeded state of an element's bodies, and where each seed lives in y: N = 13 seeds
+// (7 coordinates + 6 velocities) per body that is not the ground.
+template <int N>
 struct Element {
+  using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, N, 1>>;
+  static constexpr int kSeeds = N;
   int body[2];
   sp::Frame<AD> f[2];
   sp::Q4<AD> e[2];  // quaternions (ground: unused)
   int col[kSeeds];  // column in y of seed k, -1 for ground seeds
 
+  int nseeds = 0;
+
   Element(const Model& m, const DaeLayout& L, int b0, int b1, const double* y) : body{b0, b1} {
+    nseeds = N;
+    int off = 0;
     for (int k = 0; k < 2; ++k) {
-      const int off = 13 * k;
-      for (int i = 0; i < 13; ++i) col[off + i] = -1;
       if (body[k] == kGround) continue;
       const Body& b = m.bodies[body[k]];
       AD q[7], v[6];
       for (int i = 0; i < 7; ++i) {
-        q[i] = AD(y[L.iq + b.iq + i], kSeeds, off + i);
+        q[i] = AD(y[L.iq + b.iq + i], nseeds, off + i);
         col[off + i] = L.iq + b.iq + i;
       }
       for (int i = 0; i < 6; ++i) {
-        v[i] = AD(y[L.iv + b.iv + i], kSeeds, off + 7 + i);
+        v[i] = AD(y[L.iv + b.iv + i], nseeds, off + 7 + i);
         col[off + 7 + i] = L.iv + b.iv + i;
       }
       f[k] = sp::make_frame<AD>(q, v);
       e[k] = sp::Q4<AD>(q[3], q[4], q[5], q[6]);
+      off += 13;
     }
   }
 
-  // add scale * d(value)/dx to row `row`
+  // an active zero: sums start from it so that they always carry nseeds derivatives
+  AD zero() const {
+    AD z(0.0);
+    z.derivatives().setZero(nseeds);
+    return z;
+  }
+
+  // add scale * d(value)/dx to row `row` (a value with no derivatives is a constant: zeros)
   template <class Acc>
   void add(Acc& acc, int row, const AD& value, double scale = 1.0) const {
-    for (int k = 0; k < kSeeds; ++k)
-      if (col[k] >= 0) acc.add(row, col[k], scale * value.derivatives()[k]);
+    const bool has = value.derivatives().size() == nseeds;
+    for (int k = 0; k < nseeds; ++k) acc.add(row, col[k], has ? scale * value.derivatives()[k] : 0.0);
   }
 };
 
-template <class J>
-void eval_rows(const JointDef& def, const Element& el, sp::Rows<AD>& o) {
+template <class J, class E>
+void eval_rows(const JointDef& def, const E& el, sp::Rows<typename E::AD>& o) {
   if constexpr (J::kDim == 3) J::eval(def, el.f[0], el.f[1], o);
 }
 
-void joint_rows_ad(const JointDef& def, const Element& el, sp::Rows<AD>& o) {
+template <class E>
+void joint_rows_ad(const JointDef& def, const E& el, sp::Rows<typename E::AD>& o) {
   switch (def.type) {
-#define TB_JOINT_AD(id, T, kw, dim) \
-  case id:                           \
-    eval_rows<joints::T>(def, el, o); \
+#define TB_JOINT_AD(id, T, kw, dim)    \
+  case id:                              \
+    eval_rows<joints::T, E>(def, el, o); \
     break;
     TWINBODY_JOINT_TYPES(TB_JOINT_AD)
 #undef TB_JOINT_AD
@@ -70,8 +83,8 @@ void joint_rows_ad(const JointDef& def, const Element& el, sp::Rows<AD>& o) {
 }
 
 // the generalized forces of one force element, as a function of its bodies' states
-template <class Acc>
-void add_gen_force(const Model& m, const DaeLayout& L, const Element& el, const sp::GenForce<AD>& g, Acc& acc) {
+template <class E, class Acc>
+void add_gen_force(const Model& m, const DaeLayout& L, const E& el, const sp::GenForce<typename E::AD>& g, Acc& acc) {
   for (int k = 0; k < 2; ++k) {
     if (el.body[k] == kGround) continue;
     const int iv = m.bodies[el.body[k]].iv;
@@ -79,6 +92,121 @@ void add_gen_force(const Model& m, const DaeLayout& L, const Element& el, const 
   }
   if (L.iw >= 0) el.add(acc, L.iw, g.power, -1.0);
   if (L.id >= 0) el.add(acc, L.id, g.dissipation, -1.0);
+}
+
+// the generalized forces of one force element
+template <class E, class Acc>
+void force_element_n(const Model& m, const DaeLayout& L, double t, const Spring& s, const E& el, Acc& acc) {
+  sp::GenForce<typename E::AD> g;
+  sp::spring_force(s, el.f[0], el.f[1], s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, g);
+  add_gen_force(m, L, el, g, acc);
+}
+template <class E, class Acc>
+void force_element_n(const Model& m, const DaeLayout& L, double t, const Torque& tq, const E& el, Acc& acc) {
+  sp::GenForce<typename E::AD> g;
+  sp::torque_force(tq.axis, el.f[0], el.f[1], m.law(tq.law, t), g);
+  add_gen_force(m, L, el, g, acc);
+}
+template <class E, class Acc>
+void force_element_n(const Model& m, const DaeLayout& L, double t, const PointForce& pf, const E& el, Acc& acc) {
+  sp::GenForce<typename E::AD> g;
+  sp::point_force(pf.s, Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), el.f[0], g);
+  add_gen_force(m, L, el, g, acc);
+}
+template <class E, class Acc>
+void force_element_n(const Model& m, const DaeLayout& L, double t, const Actuator& a, const E& el, Acc& acc) {
+  sp::GenForce<typename E::AD> g;
+  sp::actuator_force(m.joints[a.joint], a.kind, el.f[0], el.f[1], m.law(a.law, t), g);
+  add_gen_force(m, L, el, g, acc);
+}
+
+// one joint: G^T lambda in the dynamics, B^T mu in the kinematics (GGL), its constraint rows
+template <class E, class Acc>
+void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, const E& el, const double* y,
+                   const double* yp, double cj, Acc& acc) {
+  const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
+  using AD = typename E::AD;
+  {
+    sp::Rows<AD> o;
+    joint_rows_ad(def, el, o);
+    const double* lam = y + L.il + def.row;
+    const double* mu = L.im >= 0 ? y + L.im + def.row : nullptr;
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& b = m.bodies[def.body[k]];
+      const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
+      for (int c = 0; c < 6; ++c) {  // dynamics: G^T lambda
+        AD s = el.zero();
+        for (int r = 0; r < def.rows; ++r) {
+          s += G(r, c) * lam[r];
+          acc.add(L.iv + b.iv + c, L.il + def.row + r, G(r, c).value());
+        }
+        el.add(acc, L.iv + b.iv + c, s);
+      }
+      if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)]
+        const sp::Q4<AD>& e = el.e[k];
+        const Eigen::Matrix<AD, 3, 4> Lk = sp::Lmat<AD>(e);
+        for (int c = 0; c < 3; ++c) {
+          AD s = el.zero();
+          for (int r = 0; r < def.rows; ++r) {
+            s += G(r, c) * mu[r];
+            acc.add(L.iq + b.iq + c, L.im + def.row + r, G(r, c).value());
+          }
+          el.add(acc, L.iq + b.iq + c, s);
+        }
+        for (int i = 0; i < 4; ++i) {
+          AD s = el.zero();
+          for (int r = 0; r < def.rows; ++r) {
+            AD Bri = el.zero();
+            for (int c = 0; c < 3; ++c) Bri += G(r, 3 + c) * 2.0 * Lk(c, i);
+            s += Bri * mu[r];
+            acc.add(L.iq + b.iq + 3 + i, L.im + def.row + r, Bri.value());
+          }
+          el.add(acc, L.iq + b.iq + 3 + i, s);
+        }
+      }
+    }
+    for (int r = 0; r < def.rows; ++r) {
+      const int row = def.row + r;
+      switch (L.form) {
+        case Formulation::GGL:
+          el.add(acc, L.il + row, o.C[r]);
+          el.add(acc, L.im + row, o.Cd[r]);
+          break;
+        case Formulation::Index3:
+          el.add(acc, L.il + row, o.C[r]);
+          break;
+        case Formulation::Index1: {
+          AD s = el.zero();
+          s += -o.gamma[r];
+          s += a2 * o.Cd[r];
+          s += b2 * o.C[r];
+          for (int k = 0; k < 2; ++k) {
+            if (def.body[k] == kGround) continue;
+            const Body& b = m.bodies[def.body[k]];
+            const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
+            for (int c = 0; c < 6; ++c) {
+              s += G(r, c) * yp[L.iv + b.iv + c];
+              acc.add(L.il + row, L.iv + b.iv + c, cj * G(r, c).value());
+            }
+          }
+          el.add(acc, L.il + row, s);
+          break;
+        }
+      }
+    }
+  }
+
+}
+
+template <class Elem, class Acc>
+void force_element(const Model& m, const DaeLayout& L, double t, const Elem& x, int b0, int b1, const double* y,
+                   Acc& acc) {
+  if (b0 == kGround && b1 == kGround) return;
+  if (b0 == kGround || b1 == kGround)
+    force_element_n(m, L, t, x, Element<13>(m, L, b0, b1, y), acc);
+  else
+    force_element_n(m, L, t, x, Element<26>(m, L, b0, b1, y), acc);
 }
 
 }  // namespace
@@ -114,103 +242,17 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
       for (int c = 0; c < 3; ++c) acc.add(rv + 3 + r, rv + 3 + c, cj * b.inertia3(r, c) + Dg(r, c));
   }
 
-  // joints
-  const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
   for (const JointDef& def : m.joints) {
-    const Element el(m, L, def.body[0], def.body[1], y);
-    sp::Rows<AD> o;
-    joint_rows_ad(def, el, o);
-    const double* lam = y + L.il + def.row;
-    const double* mu = L.im >= 0 ? y + L.im + def.row : nullptr;
-    for (int k = 0; k < 2; ++k) {
-      if (def.body[k] == kGround) continue;
-      const Body& b = m.bodies[def.body[k]];
-      const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-      for (int c = 0; c < 6; ++c) {  // dynamics: G^T lambda
-        AD s(0.0);
-        for (int r = 0; r < def.rows; ++r) {
-          s += G(r, c) * lam[r];
-          acc.add(L.iv + b.iv + c, L.il + def.row + r, G(r, c).value());
-        }
-        el.add(acc, L.iv + b.iv + c, s);
-      }
-      if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)]
-        const sp::Q4<AD>& e = el.e[k];
-        const Eigen::Matrix<AD, 3, 4> Lk = sp::Lmat<AD>(e);
-        for (int c = 0; c < 3; ++c) {
-          AD s(0.0);
-          for (int r = 0; r < def.rows; ++r) {
-            s += G(r, c) * mu[r];
-            acc.add(L.iq + b.iq + c, L.im + def.row + r, G(r, c).value());
-          }
-          el.add(acc, L.iq + b.iq + c, s);
-        }
-        for (int i = 0; i < 4; ++i) {
-          AD s(0.0);
-          for (int r = 0; r < def.rows; ++r) {
-            AD Bri(0.0);
-            for (int c = 0; c < 3; ++c) Bri += G(r, 3 + c) * 2.0 * Lk(c, i);
-            s += Bri * mu[r];
-            acc.add(L.iq + b.iq + 3 + i, L.im + def.row + r, Bri.value());
-          }
-          el.add(acc, L.iq + b.iq + 3 + i, s);
-        }
-      }
-    }
-    for (int r = 0; r < def.rows; ++r) {
-      const int row = def.row + r;
-      switch (L.form) {
-        case Formulation::GGL:
-          el.add(acc, L.il + row, o.C[r]);
-          el.add(acc, L.im + row, o.Cd[r]);
-          break;
-        case Formulation::Index3:
-          el.add(acc, L.il + row, o.C[r]);
-          break;
-        case Formulation::Index1: {
-          AD s = -o.gamma[r] + a2 * o.Cd[r] + b2 * o.C[r];
-          for (int k = 0; k < 2; ++k) {
-            if (def.body[k] == kGround) continue;
-            const Body& b = m.bodies[def.body[k]];
-            const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-            for (int c = 0; c < 6; ++c) {
-              s += G(r, c) * yp[L.iv + b.iv + c];
-              acc.add(L.il + row, L.iv + b.iv + c, cj * G(r, c).value());
-            }
-          }
-          el.add(acc, L.il + row, s);
-          break;
-        }
-      }
-    }
+    if (def.body[0] == kGround || def.body[1] == kGround)
+      joint_element(m, L, def, Element<13>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+    else
+      joint_element(m, L, def, Element<26>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
   }
-
-  // force elements
-  for (const Spring& s : m.springs) {
-    const Element el(m, L, s.body[0], s.body[1], y);
-    sp::GenForce<AD> g;
-    sp::spring_force(s, el.f[0], el.f[1], s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, g);
-    add_gen_force(m, L, el, g, acc);
-  }
-  for (const Torque& tq : m.torques) {
-    const Element el(m, L, tq.body, tq.reaction, y);
-    sp::GenForce<AD> g;
-    sp::torque_force(tq.axis, el.f[0], el.f[1], m.law(tq.law, t), g);
-    add_gen_force(m, L, el, g, acc);
-  }
-  for (const PointForce& pf : m.forces) {
-    const Element el(m, L, pf.body, kGround, y);
-    sp::GenForce<AD> g;
-    sp::point_force(pf.s, Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), el.f[0], g);
-    add_gen_force(m, L, el, g, acc);
-  }
-  for (const Actuator& a : m.actuators) {
-    const JointDef& j = m.joints[a.joint];
-    const Element el(m, L, j.body[0], j.body[1], y);
-    sp::GenForce<AD> g;
-    sp::actuator_force(j, a.kind, el.f[0], el.f[1], m.law(a.law, t), g);
-    add_gen_force(m, L, el, g, acc);
-  }
+  for (const Spring& sp_ : m.springs) force_element(m, L, t, sp_, sp_.body[0], sp_.body[1], y, acc);
+  for (const Torque& tq : m.torques) force_element(m, L, t, tq, tq.body, tq.reaction, y, acc);
+  for (const PointForce& pf : m.forces) force_element(m, L, t, pf, pf.body, kGround, y, acc);
+  for (const Actuator& a : m.actuators)
+    force_element(m, L, t, a, m.joints[a.joint].body[0], m.joints[a.joint].body[1], y, acc);
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);
   (void)d;
