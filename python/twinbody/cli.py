@@ -36,7 +36,7 @@ def _solver_options(args) -> dict:
         if args.atol is not None:
             opts["atol"] = args.atol
     else:
-        for key in ("dt", "kp", "damping_ratio", "safety", "smoothing", "equilibrium_start"):
+        for key in ("dt", "kp", "damping_ratio", "safety", "smoothing", "smoothing_shape", "equilibrium_start"):
             val = getattr(args, key, None)
             if val is not None and val is not False:
                 opts[key] = val
@@ -109,6 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
         sp.add_argument("--safety", type=float, default=None, help="FE: fraction of the critical step")
         sp.add_argument("--smoothing", type=float, default=None, help="FE: ramp drives and springs over this time")
+        sp.add_argument("--smoothing-shape", dest="smoothing_shape", choices=("linear", "cosine"), default=None,
+                        help="FE: shape of the smoothing ramp (default linear, as in the paper)")
         sp.add_argument("--equilibrium-start", dest="equilibrium_start", action="store_true",
                         help="FE: preload penalty joints with the MBD reactions at t0")
 

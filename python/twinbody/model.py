@@ -52,14 +52,18 @@ def _pt(p) -> list[float]:
 
 
 def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
-                  spring_ramp: float | None = None) -> CompiledScene:
+                  spring_ramp: float | None = None, ramp_shape: str = "linear") -> CompiledScene:
     """Resolve a validated scene to core numbers.
 
     ``startup_ramp``: multiply every drive law by clamp(t / startup_ramp, 0, 1).
     ``spring_ramp``: springs' free length goes linearly from the initial length (no load) to the
     scene's free length over that time.
+    ``ramp_shape="cosine"``: both ramps follow (1 - cos(pi s)) / 2 of the linear fraction s instead
+    (zero slope at both ends).
     """
     scene.validate()
+    if ramp_shape not in ("linear", "cosine"):
+        raise SceneError(f"ramp_shape must be 'linear' or 'cosine', got {ramp_shape!r}")
     bidx = {b.name: i for i, b in enumerate(scene.bodies)}
     bidx[GROUND] = -1
     laws: list[CompiledLaw] = []
@@ -67,7 +71,7 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     def law(spec, path: str) -> int:
         c = compile_law(spec, path=path)
         if startup_ramp:
-            c = c.with_startup_ramp(startup_ramp)
+            c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
         laws.append(c)
         return len(laws) - 1
 
@@ -91,8 +95,11 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
         L0 = L_init if s.free_length is None else float(s.free_length)
         length_law = -1
         if spring_ramp:
-            laws.append(compile_law({"ramp": {"t0": 0.0, "t1": float(spring_ramp), "from": L_init, "to": L0}},
-                                    path=f"spring[{i}].free_length"))
+            T1 = float(spring_ramp)
+            spec = ({"ramp": {"t0": 0.0, "t1": T1, "from": L_init, "to": L0}} if ramp_shape == "linear" else
+                    {"piecewise": [[0.0, f"{L_init!r} + ({L0 - L_init!r})*(1 - cos({np.pi / T1!r}*t))*0.5"],
+                                   [T1, L0]]})
+            laws.append(compile_law(spec, path=f"spring[{i}].free_length"))
             length_law = len(laws) - 1
         springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1],
                         "k": float(s.stiffness), "c": float(s.damping), "L0": L0, "length_law": length_law})

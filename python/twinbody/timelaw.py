@@ -538,12 +538,20 @@ class CompiledLaw:
         a = self.to_arrays()
         return _core.TimeLaw(a["seg_t0"], a["seg_begin"], a["op"], a["arg"])
 
-    def with_startup_ramp(self, t_ramp: float) -> "CompiledLaw":
-        """This law times clamp(t / t_ramp, 0, 1); 0 and t_ramp become segment boundaries."""
+    def with_startup_ramp(self, t_ramp: float, shape: str = "linear") -> "CompiledLaw":
+        """This law times clamp(t / t_ramp, 0, 1); 0 and t_ramp become segment boundaries.
+
+        ``shape="cosine"``: times (1 - cos(pi t / t_ramp)) / 2 instead, the same ramp with zero
+        slope at both ends (its residual vibration falls off as 1/(f t_ramp)^2, not 1/(f t_ramp))."""
         t_ramp = _number(t_ramp, self._sub("startup_ramp"))
         if not t_ramp > 0.0:
             raise ExpressionError(f"startup ramp time must be > 0, got {t_ramp!r}",
                                   path=self._sub("startup_ramp"))
+        if shape not in ("linear", "cosine"):
+            raise ExpressionError(f"startup ramp shape must be 'linear' or 'cosine', got {shape!r}",
+                                  path=self._sub("startup_ramp"))
+        ramp = (((T, 0.0), (PUSH, t_ramp), (DIV, 0.0)) if shape == "linear" else
+                compile_expression(f"(1 - cos({math.pi / t_ramp!r}*t))*0.5"))
         starts = list(self.seg_t0)
         progs = list(self.programs)
         for cut in (0.0, t_ramp):  # split the segment that holds the cut
@@ -556,7 +564,7 @@ class CompiledLaw:
             if a >= t_ramp:
                 new.append(p)
             elif a >= 0.0:
-                new.append(_fold_mul(p, ((T, 0.0), (PUSH, t_ramp), (DIV, 0.0))))
+                new.append(_fold_mul(p, ramp))
             else:
                 new.append(_fold_mul(p, _const(0.0)))
         return CompiledLaw(self.spec, tuple(starts), tuple(new), self.path, t_ramp)

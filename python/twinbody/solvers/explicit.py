@@ -1,0 +1,265 @@
+"""The FE path: joints as penalty spring-dampers, an explicit central-difference stepper in C++.
+
+The same scene as the MBD path; every joint row becomes a penalty spring-damper (paper, eq. 6 for
+point coincidence: F = (kp |d| + cp d_hat . d_dot) d_hat, d = x_p1 - x_p2; -G^T (kp C + cp C_dot)
+for other rows), the bodies are advanced by central differences with half-step velocities and
+lumped masses (paper, eqs. 1-2; the C++ header cpp/include/twinbody/explicit.hpp states the scheme,
+the choice of the damping velocity and the energy bookkeeping). Python only plans the penalties
+(solvers/penalty.py), drives the C++ loop between output times and builds the Result.
+
+Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
+
+* ``dt``: time step (s). Without ``kp`` the penalties follow from it: the largest stable ones for
+  that step with the safety factor (the paper's FE code: "the maximum allowable for a stable
+  solution for the time-step used").
+* ``kp``: penalty stiffness (N/m; one number or a dict per joint). Then dt = ``safety`` x the
+  model's critical step, or the given ``dt``, which must not exceed the critical step.
+* ``damping_ratio`` (default 0.1): penalty damping as a fraction of each joint's critical damping,
+  cp = 2 zeta sqrt(kp m_eff).
+* ``safety`` (default 0.9): the fraction of the critical step used.
+* ``smoothing``: ramp time (s): drive laws ramp up from 0 and springs' free lengths from their
+  initial lengths over that time (the paper's Fig. 8 run, which used 0.0005 s).
+  ``smoothing_shape``: "linear" (default, the paper's ramp) or "cosine" ((1 - cos(pi t/T))/2: the
+  same duration with zero slope at both ends). A linear ramp of duration T leaves
+  |sin(pi f T) / (pi f T)| of a step's oscillation in a mode of frequency f, the cosine ramp a
+  fraction falling off as 1/(f T)^2.
+* ``equilibrium_start``: pre-load every penalty joint with the reaction the MBD path's consistent
+  start computes at t0 (a constant penalty offset -lambda0 / kp), so that step inputs excite no
+  penalty oscillation and nothing is delayed.
+* ``allow_unstable``: skip the dt <= critical step check (to test the estimate; the instability
+  detector still stops the run).
+* ``max_separation`` (m, default 0.1 x the scene's length scale) and ``energy_growth`` (default
+  0.5): the instability criterion. The run stops with a SolverError when a joint's penalty deflection
+  exceeds ``max_separation``, when the energy balance K + V + V_pen - W + D has moved by more than
+  ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D + |K| + |V| + V_pen) (checked every 256 steps),
+  or when the state is not finite. The Result up to the last output before that is in ``.partial``.
+
+Output times are rounded to the nearest step (times in the Result are the step times, at most
+dt/2 from the requested ones; on a grid of multiples of dt they coincide). Velocities in the Result
+are full-step velocities v_n = (v_{n-1/2} + v_{n+1/2}) / 2; multipliers are the penalty forces
+actually applied at that step (damping on the lagged half-step velocity), so ``res.joint(name).force``
+is the raw penalty reaction; ``res.joint(name).violation`` is the penalty deflection |C - c| (m,
+Euclidean over the joint's rows: the distance between the joint's points when c = 0).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .. import _core
+from ..errors import SolverError
+from ..model import CompiledScene, compile_scene
+from ..result import Result
+from ..scene import Scene, load_scene
+from .ida import consistent_state, length_scale, output_grid
+from .penalty import PenaltyPlan, plan_penalties
+
+DEFAULT_DAMPING_RATIO = 0.1
+DEFAULT_SAFETY = 0.9
+DEFAULT_ENERGY_GROWTH = 0.5
+SEPARATION_FRACTION = 0.1  # default max_separation as a fraction of the scene's length scale
+_STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
+           3: "the state is no longer finite (NaN or inf)"}
+
+
+class _Setup:
+    """Everything a run needs before the first step (shared by solve() and describe())."""
+
+    def __init__(self, scene, *, dt, kp, damping_ratio, safety, smoothing, equilibrium_start, method=None,
+                 smoothing_shape="linear"):
+        if not isinstance(scene, Scene):
+            scene = load_scene(scene)
+        if smoothing is not None and not (smoothing > 0 and math.isfinite(smoothing)):
+            raise SolverError(f"smoothing must be a ramp time > 0 s (or None), got {smoothing!r}")
+        if smoothing_shape not in ("linear", "cosine"):
+            raise SolverError(f"smoothing_shape must be 'linear' (the paper's ramp) or 'cosine', got {smoothing_shape!r}")
+        self.cs: CompiledScene = compile_scene(scene, startup_ramp=smoothing, spring_ramp=smoothing,
+                                               ramp_shape=smoothing_shape)
+        self.sys = _core.ExplicitSystem(self.cs.model)
+        self.t0 = 0.0
+        self.q0, self.v0, self.lam0 = initial_state(self.cs, self.sys, self.t0, need_lambda=equilibrium_start)
+        self.plan: PenaltyPlan = plan_penalties(
+            self.sys, self.cs, self.q0, self.v0, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety,
+            lam0=self.lam0 if equilibrium_start else None, t0=self.t0, method=method)
+
+
+def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, tol: float = 1e-12):
+    """The scene's initial state, projected onto the joints (as the MBD path does) only when it does
+    not close them already; with ``need_lambda`` also the MBD multipliers at t0 (consistent_state)."""
+    q0, v0 = np.asarray(cs.q0, float), np.asarray(cs.v0, float)
+    C, Cd, _ = sys.joint_values(q0, v0)
+    scale = length_scale(cs)
+    closed = np.max(np.abs(C), initial=0.0) <= tol * scale and np.max(np.abs(Cd), initial=0.0) <= tol * scale
+    if closed and not need_lambda:
+        return q0, v0, None
+    dae = _core.DaeSystem(cs.model)
+    q, v, _, lam = consistent_state(dae, cs, t0, q0, v0)
+    return q, v, (lam if need_lambda else None)
+
+
+def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO,
+          safety: float = DEFAULT_SAFETY, smoothing: float | None = None, smoothing_shape: str = "linear",
+          equilibrium_start: bool = False, t_end: float | None = None, output_times: Sequence[float] | None = None,
+          progress: Callable[[float], None] | None = None, allow_unstable: bool = False,
+          max_separation: float | None = None, energy_growth: float = DEFAULT_ENERGY_GROWTH,
+          generic: bool = False, critical_method: str | None = None) -> Result:
+    """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
+    core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
+               equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape)
+    cs, sys, plan = S.cs, S.sys, S.plan
+    if dt is not None and kp is not None and dt > plan.critical_dt and not allow_unstable:
+        raise SolverError(
+            f"dt = {dt:.4g} s is above the critical time step of scene {cs.scene.name!r} with these penalties "
+            f"(kp = {_kp_text(kp)}, damping ratio {plan.damping_ratio:g}): the largest stable dt is "
+            f"{plan.critical_dt:.4g} s ({plan.limiting} limits it; with the safety factor {plan.safety:g}: "
+            f"{plan.safety * plan.critical_dt:.4g} s). Use a smaller dt, a smaller kp, or give only dt so "
+            f"that kp follows from it.", time=S.t0)
+    t0 = S.t0
+    t_end = float(cs.scene.t_end if t_end is None else t_end)
+    if not t_end > t0:
+        raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
+    sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
+    sys.set_penalty(plan.kp, plan.cp, plan.offset, bool(generic))
+    sys.set_limits(sep, float(energy_growth))
+    h = plan.dt
+    sys.reset(t0, S.q0, S.v0, h)
+
+    grid = output_grid(t0, t_end, output_times, cs.scene.output_interval,
+                       [b for b, _ in cs.breakpoints if t0 < b < t_end])
+    steps_at = np.unique(np.rint((grid - t0) / h).astype(np.int64))
+    n_total = int(steps_at[-1])
+    n_out = len(steps_at)
+    nq, nv, nc = sys.nq, sys.nv, sys.nc
+    Q, V, A = np.empty((n_out, nq)), np.empty((n_out, nv)), np.empty((n_out, nv))
+    L, E, T = np.empty((n_out, nc)), np.empty((n_out, nc)), np.empty((n_out, 5))
+    first = sys.record()
+    Q[0], V[0], A[0], L[0], E[0] = first["q"], first["v"], first["a"], first["lam"], first["e"]
+    T[0] = [first[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]
+    deltas = np.diff(steps_at)
+    # chunks of about 1 % of the run each (progress and responsiveness), each one C++ call
+    bounds = np.searchsorted(np.cumsum(deltas), np.linspace(0, n_total, 101)[1:], side="left")
+    bounds = np.unique(np.minimum(bounds + 1, len(deltas)))
+    rows, start, cpu_step = 1, 0, 0.0
+    for stop in bounds:
+        if stop <= start:
+            continue
+        c0 = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
+        got = sys.run(deltas[start:stop], Q[rows:], V[rows:], A[rows:], L[rows:], E[rows:], T[rows:])
+        cpu_step += time.thread_time() - c0
+        rows += got
+        if got < stop - start:
+            break
+        start = stop
+        if progress:
+            progress(float(steps_at[rows - 1]) / max(n_total, 1))
+    failed = sys.status != 0
+    times = t0 + steps_at[:rows] * h
+    stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
+                 wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
+                 us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
+                 energy_growth=float(energy_growth), **plan.as_stats())
+    meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
+                safety=plan.safety, smoothing=smoothing,
+                smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
+                generic=bool(generic), t_end=t_end, status="failed" if failed else "ok",
+                penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
+                velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
+                output_times="nearest step times (at most dt/2 from the requested ones)")
+    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta)
+    if failed:
+        t_fail = float(sys.time)
+        j = sys.fail_joint
+        jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
+        what = _STATUS.get(sys.status, "unstable")
+        detail = (f"joint {jname!r} has the largest penalty deflection, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
+                  if sys.status != 2 else
+                  f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
+                  f"penalty deflection")
+        res.meta["error"] = what
+        raise SolverError(
+            f"the FE run of scene {cs.scene.name!r} went unstable at t = {t_fail:.6g} s (step {sys.steps}, "
+            f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
+            f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
+            f"are in .partial.", time=t_fail, partial=res)
+    return res
+
+
+def _advice(dt, kp, plan: PenaltyPlan) -> str:
+    if kp is not None and dt is not None:
+        return (f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the "
+                f"critical step) or a smaller kp")
+    if kp is not None:
+        return f"Try a smaller safety factor (now {plan.safety:g}) or a smaller kp"
+    return (f"Try a smaller safety factor (now {plan.safety:g}; kp follows from dt and it) or a smaller dt; "
+            f"if the configuration changes a lot during the run, the critical step at t0 may not hold later")
+
+
+def _kp_text(kp) -> str:
+    if isinstance(kp, dict):
+        return "{" + ", ".join(f"{k}: {float(v):.4g}" for k, v in kp.items()) + "}"
+    return f"{float(kp):.4g} N/m"
+
+
+def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta) -> Result:
+    outs = _core.DaeSystem(cs.model).outputs(t, Q, V, L)
+    sep = np.zeros((len(t), len(cs.joint_names)))
+    for j, (r0, n) in enumerate(cs.joint_rows):
+        sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + n] ** 2, axis=1))
+    outs["violation"] = sep
+    from .. import __version__
+
+    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
+                version=__version__)
+    return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
+                  names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
+                             drives=cs.drive_names),
+                  joint_rows=cs.joint_rows, stats=stats, meta=meta, penalty_energy=T[:, 2])
+
+
+def plan(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO, safety: float = DEFAULT_SAFETY,
+         smoothing=None, smoothing_shape: str = "linear", equilibrium_start: bool = False,
+         critical_method: str | None = None) -> PenaltyPlan:
+    """The penalty parameters and time step a run with these options would use."""
+    return _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
+                  equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape).plan
+
+
+def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO,
+             safety: float = DEFAULT_SAFETY, smoothing=None, smoothing_shape: str = "linear",
+             equilibrium_start: bool = False, **_ignored) -> str:
+    """A report of the FE path's penalties and critical step (``twinbody check SCENE --method fe``)."""
+    S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
+               equilibrium_start=equilibrium_start, smoothing_shape=smoothing_shape)
+    p, cs = S.plan, S.cs
+    lines = [f"FE path (penalty joints, central differences), policy: "
+             + ("kp from dt" if p.policy == "dt" else "dt from kp"),
+             f"  damping ratio {p.damping_ratio:g} of critical, safety factor {p.safety:g}"
+             + (f", {smoothing_shape} smoothing ramp {smoothing:g} s" if smoothing else "")
+             + (", equilibrium start (penalty offsets -lambda0/kp)" if equilibrium_start else ""),
+             f"  {'joint':<10s} {'m_eff [kg]':>11s} {'kp [N/m]':>11s} {'cp [N s/m]':>11s} "
+             f"{'own dt [s]':>11s} {'offset [m]':>11s} {'mode share':>10s}"]
+    for j, name in enumerate(cs.joint_names):
+        r0, n = cs.joint_rows[j]
+        off = float(np.linalg.norm(p.offset[r0:r0 + n]))
+        share = p.shares.get(f"joint {name!r}", 0.0)
+        lines.append(f"  {name:<10s} {p.m_eff[j]:11.4g} {p.kp[j]:11.4g} {p.cp[j]:11.4g} {p.joint_dt[j]:11.4g} "
+                     f"{off:11.3g} {share:10.3f}")
+    for i, name in enumerate(cs.spring_names):
+        sp = cs.model["springs"][i]
+        share = p.shares.get(f"spring {name!r}", 0.0)
+        lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {sp['k']:11.4g} {sp['c']:11.4g} "
+                     f"{p.spring_dt[i]:11.4g} {'':11s} {share:10.3f}")
+    lines.append(f"  critical time step of the model at t0: {p.critical_dt:.5g} s ({p.method}); "
+                 f"limited by {p.limiting} ({100 * p.limiting_share:.0f} % of the critical mode)")
+    lines.append(f"  time step used: {p.dt:.5g} s = {p.dt / p.critical_dt:.3f} x critical"
+                 + (f"; kp = {p.scale:.3f} x each joint's solo maximum (coupling)" if p.policy == "dt" else ""))
+    if dt is not None and kp is not None and dt > p.critical_dt:
+        raise SolverError("\n".join(lines) + f"\ndt = {dt:g} s is above the critical time step: the largest stable "
+                          f"dt is {p.critical_dt:.4g} s (with the safety factor {p.safety:g}: "
+                          f"{p.safety * p.critical_dt:.4g} s); use a smaller dt or a smaller kp", time=S.t0)
+    return "\n".join(lines)
