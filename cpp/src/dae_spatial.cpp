@@ -14,37 +14,42 @@ namespace {
 
 namespace sp = spatial;
 
-// The seeded state of an element's bodies, and where each seed lives in y: N = 13 seeds
-// (7 coordinates + 6 velocities) per body that is not the ground.
-template <int N>
+// The seeded state of an element's bodies, and where each seed lives in y. PerBody seeds per body
+// that is not the ground: 13 (7 coordinates + 6 velocities) or 7 (coordinates only, for quantities
+// whose velocity dependence is linear and known, such as G v).
+template <int N, int PerBody = 13>
 struct Element {
   using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, N, 1>>;
   static constexpr int kSeeds = N;
+  static constexpr bool kSeedsV = PerBody == 13;
   int body[2];
   sp::Frame<AD> f[2];
   sp::Q4<AD> e[2];  // quaternions (ground: unused)
-  int col[kSeeds];  // column in y of seed k, -1 for ground seeds
-
-  int nseeds = 0;
+  int col[kSeeds];  // column in y of seed k
+  int nseeds = N;
 
   Element(const Model& m, const DaeLayout& L, int b0, int b1, const double* y) : body{b0, b1} {
-    nseeds = N;
     int off = 0;
     for (int k = 0; k < 2; ++k) {
       if (body[k] == kGround) continue;
       const Body& b = m.bodies[body[k]];
       AD q[7], v[6];
       for (int i = 0; i < 7; ++i) {
-        q[i] = AD(y[L.iq + b.iq + i], nseeds, off + i);
+        q[i] = AD(y[L.iq + b.iq + i], N, off + i);
         col[off + i] = L.iq + b.iq + i;
       }
       for (int i = 0; i < 6; ++i) {
-        v[i] = AD(y[L.iv + b.iv + i], nseeds, off + 7 + i);
-        col[off + 7 + i] = L.iv + b.iv + i;
+        if constexpr (kSeedsV) {
+          v[i] = AD(y[L.iv + b.iv + i], N, off + 7 + i);
+          col[off + 7 + i] = L.iv + b.iv + i;
+        } else {
+          v[i] = AD(y[L.iv + b.iv + i]);
+          v[i].derivatives().setZero(N);
+        }
       }
       f[k] = sp::make_frame<AD>(q, v);
       e[k] = sp::Q4<AD>(q[3], q[4], q[5], q[6]);
-      off += 13;
+      off += PerBody;
     }
   }
 
@@ -171,7 +176,15 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
       switch (L.form) {
         case Formulation::GGL:
           el.add(acc, L.il + row, o.C[r]);
-          el.add(acc, L.im + row, o.Cd[r]);
+          el.add(acc, L.im + row, o.Cd[r]);  // d/dq (and d/dv when v is seeded)
+          if constexpr (!E::kSeedsV) {       // d(G v)/dv = G
+            for (int k = 0; k < 2; ++k) {
+              if (def.body[k] == kGround) continue;
+              const Body& b = m.bodies[def.body[k]];
+              const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
+              for (int c = 0; c < 6; ++c) acc.add(L.im + row, L.iv + b.iv + c, G(r, c).value());
+            }
+          }
           break;
         case Formulation::Index3:
           el.add(acc, L.il + row, o.C[r]);
@@ -242,11 +255,20 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
       for (int c = 0; c < 3; ++c) acc.add(rv + 3 + r, rv + 3 + c, cj * b.inertia3(r, c) + Dg(r, c));
   }
 
+  // joints: index-1 rows depend non-linearly on v (gamma): seed q and v; otherwise q only
   for (const JointDef& def : m.joints) {
-    if (def.body[0] == kGround || def.body[1] == kGround)
-      joint_element(m, L, def, Element<13>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
-    else
-      joint_element(m, L, def, Element<26>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+    const bool one = def.body[0] == kGround || def.body[1] == kGround;
+    if (L.form == Formulation::Index1) {
+      if (one)
+        joint_element(m, L, def, Element<13>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+      else
+        joint_element(m, L, def, Element<26>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+    } else {
+      if (one)
+        joint_element(m, L, def, Element<7, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+      else
+        joint_element(m, L, def, Element<14, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+    }
   }
   for (const Spring& sp_ : m.springs) force_element(m, L, t, sp_, sp_.body[0], sp_.body[1], y, acc);
   for (const Torque& tq : m.torques) force_element(m, L, t, tq, tq.body, tq.reaction, y, acc);
