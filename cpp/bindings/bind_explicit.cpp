@@ -74,8 +74,8 @@ void bind_explicit(py::module_& m) {
           },
           py::arg("kp"), py::arg("cp"), py::arg("offset"), py::arg("generic") = false)
       .def("set_limits",
-           [](ExplicitSystem& s, double sep, double growth) { s.stepper.set_limits(sep, growth); },
-           py::arg("max_separation"), py::arg("energy_growth"))
+           [](ExplicitSystem& s, double sep, double growth, double floor) { s.stepper.set_limits(sep, growth, floor); },
+           py::arg("max_separation"), py::arg("energy_growth"), py::arg("direction_floor") = 0.0)
       .def(
           "reset",
           [](ExplicitSystem& s, double t0, DArr q, DArr v, double dt) {

@@ -56,7 +56,9 @@ inline void add_force(ExBody& B, double Px, double Py, double Fx, double Fy) {
 }  // namespace
 
 ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
-  if (m.dim != 2) throw std::invalid_argument("the FE path supports planar models only");
+  if (m.dim != 2) throw std::invalid_argument("the FE path supports planar models only (spatial bodies: not yet)");
+  if (!m.actuators.empty())
+    throw std::invalid_argument("the FE path does not support joint actuators yet (actuator '" + m.actuators[0].name + "')");
   const int nb = static_cast<int>(m.bodies.size());
   ground_ = nb;
   b_.assign(nb + 1, ExBody{});
@@ -134,9 +136,10 @@ void ExplicitStepper::set_penalty(const double* kp, const double* cp, const doub
   }
 }
 
-void ExplicitStepper::set_limits(double max_separation, double energy_growth) {
+void ExplicitStepper::set_limits(double max_separation, double energy_growth, double direction_floor) {
   max_sep2_ = max_separation * max_separation;
   energy_growth_ = energy_growth;
+  eps2_ = direction_floor * direction_floor;
 }
 
 // (t, bodies) => forces F_n with their damper and drive parts; in record mode also lambda, e and
@@ -155,7 +158,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   double vpen = 0.0;
   int flag = -1;
   double flag_val = 0.0;
-  const double lim2 = max_sep2_;
+  const double lim2 = max_sep2_, eps2 = eps2_;
   for (const ExPoint& p : pts_) {
     ExBody& A = B[p.b0];
     ExBody& C = B[p.b1];
@@ -171,7 +174,8 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
       flag = p.j;
     }
     // eq. 6: lambda = kp e + cp (e_hat . d_dot) e_hat
-    const double g = e2 > 0.0 ? p.cp * (ex * ddx + ey * ddy) / e2 : 0.0;
+    const double den = e2 + eps2;
+    const double g = den > 0.0 ? p.cp * (ex * ddx + ey * ddy) / den : 0.0;
     const double ldx = g * ex, ldy = g * ey;
     const double lx = p.kp * ex + ldx, ly = p.kp * ey + ldy;
     // -G^T lambda: -lambda at P1 on body 1, +lambda at P0 on body 0
@@ -289,7 +293,7 @@ void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool re
         n2 += ee[r] * ee[r];
         dot += ee[r] * ev.Cd[r];
       }
-      const double g = n2 > 0.0 ? cp * dot / n2 : 0.0;
+      const double g = n2 + eps2_ > 0.0 ? cp * dot / (n2 + eps2_) : 0.0;
       for (int r = r0; r < r0 + dim; ++r) {
         ld[r] = g * ee[r];
         l[r] = kp * ee[r] + ld[r];
@@ -352,20 +356,39 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
   }
   for (ExSpring& s : springs_) s.L0_prev = s.law >= 0 ? m_.laws[s.law].eval(t0) : s.L0;
   work_ = diss_ = 0.0;
-  eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 with v_0 in the dampers
-  // v_{-1/2} = v_0 - dt/2 M^-1 F_0; the integrals start at minus the first half kick
-  double drive = 0.0, damp = 0.0;
+  // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}): fixed point, a contraction while the dampers
+  // are stable (dt/2 c/m < 1); the first pass has v_0 in the dampers
   const double h = 0.5 * dt;
+  v0_.assign(3 * ground_, 0.0);
+  for (int i = 0; i < ground_; ++i) {
+    v0_[3 * i] = b_[i].vx;
+    v0_[3 * i + 1] = b_[i].vy;
+    v0_[3 * i + 2] = b_[i].w;
+  }
+  for (int it = 0; it < 100; ++it) {
+    eval_forces<false>(t0, nullptr, nullptr, nullptr);
+    double change = 0.0, size = 0.0;
+    for (int i = 0; i < ground_; ++i) {
+      ExBody& B = b_[i];
+      const double v[3] = {v0_[3 * i] - h * B.im * B.fx, v0_[3 * i + 1] - h * B.im * B.fy, v0_[3 * i + 2] - h * B.iI * B.tq};
+      change = std::max({change, std::abs(v[0] - B.vx), std::abs(v[1] - B.vy), std::abs(v[2] - B.w)});
+      size = std::max({size, std::abs(v[0]), std::abs(v[1]), std::abs(v[2])});
+      B.vx = v[0];
+      B.vy = v[1];
+      B.w = v[2];
+    }
+    if (!(change > 1e-15 * size)) break;
+  }
+  eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 at v_{-1/2}
+  // the integrals start at minus the first half kick, dt/2 F_0 . (v_{-1/2} + v_0)/2
+  double drive = 0.0, damp = 0.0;
   for (int i = 0; i < ground_; ++i) {
     ExBody& B = b_[i];
-    const double vmx = B.vx - 0.5 * h * B.im * B.fx;  // (v_{-1/2} + v_0) / 2
-    const double vmy = B.vy - 0.5 * h * B.im * B.fy;
-    const double wm = B.w - 0.5 * h * B.iI * B.tq;
+    const double vmx = B.vx + 0.5 * h * B.im * B.fx;
+    const double vmy = B.vy + 0.5 * h * B.im * B.fy;
+    const double wm = B.w + 0.5 * h * B.iI * B.tq;
     drive += B.pfx * vmx + B.pfy * vmy + B.ptq * wm;
     damp += B.dfx * vmx + B.dfy * vmy + B.dtq * wm;
-    B.vx -= h * B.im * B.fx;
-    B.vy -= h * B.im * B.fy;
-    B.w -= h * B.iI * B.tq;
   }
   work_ = -h * drive;
   diss_ = h * damp;  // dissipated = - damper work

@@ -9,7 +9,10 @@
 //   other rows:   lambda = kp e + cp C_dot
 // and the generalized force on the bodies is -G^T lambda, exactly as for the MBD multipliers, so
 // eval_outputs() turns either into the same reaction (body[0] on body[1] at the joint point).
-// Penalty energy 1/2 kp |e|^2. At e = 0 the eq. 6 damping has no direction and is taken as zero.
+// Penalty energy 1/2 kp |e|^2. At e = 0 the eq. 6 damping has no direction: it is computed as
+// cp (e . d_dot) e / (|e|^2 + eps^2) with eps a length floor far below any penalty deflection
+// (set_limits; 1e-10 x the scene's length scale from Python), so that a joint closed to rounding
+// (|e| ~ 1e-17 m at t0) gets no damping force in a random direction.
 //
 // Stepping n -> n+1 from (q_n, v_{n-1/2}, F_n = F(t_n, q_n, v_{n-1/2})):
 //   v_{n+1/2} = v_{n-1/2} + dt M^-1 F_n       kick (translation in the world frame, rotation in
@@ -18,13 +21,17 @@
 //   F_{n+1}   = F(t_{n+1}, q_{n+1}, v_{n+1/2})  the velocity in every damping term (penalty and
 //                                             spring dampers) is the half step before: explicit
 // Full-step velocities (outputs): v_n = v_{n-1/2} + dt/2 M^-1 F_n = (v_{n-1/2} + v_{n+1/2}) / 2.
-// Start: F_0 with v_0 in the dampers, v_{-1/2} = v_0 - dt/2 M^-1 F_0.
+// Start: v_{-1/2} = v_0 - dt/2 M^-1 F(t_0, q_0, v_{-1/2}), by fixed-point iteration (the dampers
+// see v_{-1/2} as at every other step, and the reported v_0 is the given one).
 // Energy bookkeeping: kick n changes the kinetic energy by exactly dt F_n . v_n, so the drive work
 // and the damper dissipation use the same rule, W += dt F_drive,n . v_n, D -= dt F_damp,n . v_n,
 // and at an output at step n they include the first half of kick n (dt/2 F_n . (v_{n-1/2} + v_n)/2),
 // matching the reported v_n. A spring free length that follows a time law does work
 // V(q_{n+1}, t_{n+1}) - V(q_{n+1}, t_n) per step, counted in W. The balance K + V + V_pen - W + D
-// is then constant up to the scheme's bounded O(dt^2) energy error (no drift).
+// is then constant up to the scheme's bounded O(dt^2) energy error; with penalty damping it also
+// drifts slowly, because a penalty mode near the stability limit (omega dt ~ 1.6) has a discrete
+// energy differing from K + V_pen by O((omega dt)^2 / 4): the damper work counted differs from what
+// K + V_pen loses by that fraction (squeezer, dt = 4e-6: -32 uJ over 0.5 s, 7e-6 of the energy).
 //
 // Body update rules. A body kind supplies kick (velocity from its generalized force) and drift
 // (position and orientation); the stepper calls them per body. Planar: I w' = T, theta += dt w.
@@ -96,7 +103,7 @@ class ExplicitStepper {
   // Penalty parameters per joint (kp, cp) and offsets per row (nc); generic = route every joint
   // through eval_joints() and its G blocks instead of the specialised point-coincidence loop.
   void set_penalty(const double* kp, const double* cp, const double* offset, bool generic);
-  void set_limits(double max_separation, double energy_growth);
+  void set_limits(double max_separation, double energy_growth, double direction_floor);
   // (t0, q0, v0, dt) => F_0, v_{-1/2}; resets counters and energy integrals
   void reset(double t0, const double* q, const double* v, double dt);
   // advance up to nsteps steps; returns the number done (fewer when the run went unstable)
@@ -134,7 +141,8 @@ class ExplicitStepper {
   double t0_ = 0, dt_ = 0;
   long n_ = 0;
   double work_ = 0, diss_ = 0;  // through the whole kick n-1 (plus the start correction)
-  double max_sep2_ = 1e300, energy_growth_ = 0.5, e_ref_ = 0, e_scale_ = 0;
+  double max_sep2_ = 1e300, energy_growth_ = 0.5, e_ref_ = 0, e_scale_ = 0, eps2_ = 0;
+  std::vector<double> v0_;  // reset(): the given velocities (3 per body)
   int sep_flag_ = -1;  // joint whose deflection exceeded the limit in the last force evaluation
   double sep_val_ = 0;
   ExStatus status_ = ExStatus::Ok;

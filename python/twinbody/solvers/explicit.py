@@ -61,6 +61,7 @@ DEFAULT_DAMPING_RATIO = 0.1
 DEFAULT_SAFETY = 0.9
 DEFAULT_ENERGY_GROWTH = 0.5
 SEPARATION_FRACTION = 0.1  # default max_separation as a fraction of the scene's length scale
+DIRECTION_FLOOR = 1e-10    # eq. 6's damping direction: |e|^2 + eps^2, eps this x the length scale
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
            3: "the state is no longer finite (NaN or inf)"}
 
@@ -78,7 +79,10 @@ class _Setup:
             raise SolverError(f"smoothing_shape must be 'linear' (the paper's ramp) or 'cosine', got {smoothing_shape!r}")
         self.cs: CompiledScene = compile_scene(scene, startup_ramp=smoothing, spring_ramp=smoothing,
                                                ramp_shape=smoothing_shape)
-        self.sys = _core.ExplicitSystem(self.cs.model)
+        try:
+            self.sys = _core.ExplicitSystem(self.cs.model)
+        except ValueError as e:  # what the stepper does not support (spatial bodies, actuators)
+            raise SolverError(f"scene {self.cs.scene.name!r}: {e}; use method='mbd'") from None
         self.t0 = 0.0
         self.q0, self.v0, self.lam0 = initial_state(self.cs, self.sys, self.t0, need_lambda=equilibrium_start)
         self.plan: PenaltyPlan = plan_penalties(
@@ -125,7 +129,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
     sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
     sys.set_penalty(plan.kp, plan.cp, plan.offset, bool(generic))
-    sys.set_limits(sep, float(energy_growth))
+    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs))
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
 

@@ -1,0 +1,249 @@
+"""The FE path's machinery: the critical-step estimate and the instability error, the penalty
+parameters, the equilibrium start, the generic joint path, the energy bookkeeping, describe/CLI.
+
+Sources of the expected values: the benchmark file (/work/shared/benchmarks/andrews-squeezer.md:
+t0 reactions and accelerations), the MBD path's consistent start, finite differences of the
+stepper's own forces, and the amplification matrix of the central-difference scheme.
+"""
+import io
+import math
+from contextlib import redirect_stdout
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody import _core
+from twinbody.cli import main as cli_main
+from twinbody.scenes.builders import chain_scene
+from twinbody.solvers import explicit, penalty
+
+KP = 1e8  # N/m, one stiffness for every joint: the "dt from kp" policy
+
+
+@pytest.fixture(scope="module")
+def plan_kp():
+    return explicit.plan("squeezer", kp=KP)
+
+
+@pytest.fixture(scope="module")
+def setup_dt():
+    return explicit._Setup("squeezer", dt=4e-6, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None,
+                           equilibrium_start=False)
+
+
+# ----------------------------------------------------------------------------- critical step
+def test_plan_from_dt(setup_dt):
+    """kp from dt: every joint starts at the largest kp it could have alone, then one common factor
+    (0.630 here: joints that share bodies couple) brings the model's critical step to dt / 0.9."""
+    p = setup_dt.plan
+    assert p.policy == "dt" and p.dt == 4e-6
+    assert p.critical_dt == pytest.approx(4e-6 / 0.9, rel=1e-9)
+    assert 0.55 < p.scale < 0.7
+    # each joint alone would be stable up to dt / (0.9 sqrt(alpha)), the same for all joints
+    assert np.allclose(p.joint_dt, p.joint_dt[0], rtol=1e-12)
+    assert p.joint_dt[0] == pytest.approx(p.critical_dt / math.sqrt(p.scale), rel=1e-9)
+    # damping ratio 0.1 of each joint's critical damping
+    assert np.allclose(p.cp / (2 * np.sqrt(p.kp * p.m_eff)), 0.1, rtol=1e-12)
+    assert p.limiting == "joint 'B'"
+
+
+def test_effective_masses(setup_dt):
+    """m_eff = 1 / lambda_max(G M^-1 G^T). The ground joint O on K1 at (-ra, 0): 1/m1 + ra^2/I1
+    along the direction normal to the arm (benchmark data m1 = 0.04325, I1 = 2.194e-6, ra = 0.00092)."""
+    m_eff = setup_dt.plan.m_eff
+    j = setup_dt.cs.joint_names.index("O")
+    assert m_eff[j] == pytest.approx(1 / (1 / 0.04325 + 0.00092 ** 2 / 2.194e-6), rel=1e-9)
+
+
+def test_linearization_against_finite_differences(setup_dt):
+    """K = -dF/dq of the C++ linearization equals central differences of the stepper's own forces
+    (reset() then record() gives a = M^-1 F at any state)."""
+    S, p = setup_dt, setup_dt.plan
+    sys = S.sys
+    sys.set_penalty(p.kp, 0 * p.cp, p.offset, False)   # no dampers: a = M^-1 F(q) exactly
+    m = sys.mass()
+    K, _ = penalty._matrices(sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset)
+    K = K.toarray()
+    h = 1e-9
+    Kfd = np.zeros_like(K)
+    for i in range(len(S.q0)):
+        a = []
+        for sgn in (1, -1):
+            q = S.q0.copy()
+            q[i] += sgn * h
+            sys.reset(0.0, q, S.v0, 4e-6)
+            a.append(sys.record()["a"] * m)
+        Kfd[:, i] = -(a[0] - a[1]) / (2 * h)
+    assert np.max(np.abs(0.5 * (Kfd + Kfd.T) - K)) < 1e-6 * np.max(np.abs(K))
+
+
+def test_critical_step_is_where_the_scheme_goes_unstable(setup_dt):
+    """Spectral radius of the half-step scheme's amplification matrix (state q_n, v_{n-1/2}) over
+    its eigenvalues with negative real part (the flutter ones): below 1 at 0.99 of the estimate,
+    above 1 at 1.01; and the modal (Lanczos) estimate for big models agrees with the dense one."""
+    S, p = setup_dt, setup_dt.plan
+    K, C = penalty._matrices(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset)
+    K, C = K.toarray(), C.toarray()
+    mi = 1 / S.sys.mass()
+    n = len(mi)
+
+    def rho(dt):
+        Vv = np.eye(n) - dt * mi[:, None] * C
+        Vq = -dt * mi[:, None] * K
+        A = np.block([[np.eye(n) + dt * Vq, dt * Vv], [Vq, Vv]])
+        w = np.linalg.eigvals(A)
+        return np.max(np.abs(w[w.real < 0]))
+
+    assert rho(0.99 * p.critical_dt) < 1.0
+    assert rho(1.01 * p.critical_dt) > 1.0 + 1e-3
+    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="modal")
+    assert modal.dt == pytest.approx(p.critical_dt, rel=1e-6)
+
+
+def test_run_at_0p9_critical_is_stable(plan_kp):
+    """kp = 1e8 N/m everywhere: critical step 5.66e-6 s (joint E23 limits it). 0.5 s at 0.9 x it."""
+    assert plan_kp.critical_dt == pytest.approx(5.66e-6, rel=1e-3)
+    assert plan_kp.limiting == "joint 'E23'"
+    r = tb.simulate("squeezer", method="fe", kp=KP, dt=0.9 * plan_kp.critical_dt)
+    assert r.t[-1] == pytest.approx(0.5, abs=plan_kp.critical_dt)
+    assert r.constraint_violation.max() < 1e-4          # measured 8.2e-6 m
+    assert np.ptp(r.energy.balance) < 1e-4               # J, measured 4e-5
+
+
+def test_run_at_1p5_critical_blows_up_and_is_caught(plan_kp):
+    dt = 1.5 * plan_kp.critical_dt
+    times = np.arange(0, 1e-3, 1e-5)
+    with pytest.raises(tb.SolverError) as ei:
+        tb.simulate("squeezer", method="fe", kp=KP, dt=dt, allow_unstable=True, output_times=times, t_end=0.01)
+    e = ei.value
+    msg = str(e)
+    assert "went unstable at t = " in msg and "joint 'E23'" in msg and f"{plan_kp.critical_dt:.4g}" in msg
+    assert 0 < e.time < 2e-4                               # measured 6.8e-5 s (step 8)
+    part = e.partial
+    assert part is not None and part.meta["status"] == "failed"
+    assert len(part.t) >= 3 and part.t[-1] <= e.time       # the outputs before the blow-up are kept
+    assert np.all(np.isfinite(part.q)) and part.t[0] == 0.0
+
+
+def test_blow_up_is_caught_by_the_energy_check_too(plan_kp):
+    """With the separation limit out of the way, the energy criterion (or the finiteness check)
+    stops the run."""
+    with pytest.raises(tb.SolverError, match="energy balance grew|not finite") as ei:
+        tb.simulate("squeezer", method="fe", kp=KP, dt=1.5 * plan_kp.critical_dt, allow_unstable=True,
+                    max_separation=1e300, t_end=0.01)
+    assert ei.value.time < 5e-3
+
+
+def test_dt_above_critical_is_an_error(plan_kp):
+    with pytest.raises(tb.SolverError, match=f"the largest stable dt is {plan_kp.critical_dt:.4g} s"):
+        tb.simulate("squeezer", method="fe", kp=KP, dt=1.01 * plan_kp.critical_dt)
+    r = tb.simulate("squeezer", method="fe", kp=KP, t_end=1e-3)  # no dt: 0.9 x critical
+    assert r.stats["dt"] == pytest.approx(0.9 * plan_kp.critical_dt, rel=1e-12)
+
+
+def test_bad_options():
+    for kw, match in ((dict(), "needs dt= "), (dict(dt=4e-6, safety=1.5), "safety"),
+                      (dict(dt=-1.0), "dt must be"), (dict(dt=4e-6, damping_ratio=-0.1), "damping_ratio"),
+                      (dict(kp={"O": 1e8}), "missing"), (dict(dt=4e-6, smoothing_shape="square"), "smoothing_shape")):
+        with pytest.raises(tb.SolverError, match=match):
+            tb.simulate("squeezer", method="fe", t_end=1e-4, **kw)
+
+
+# ----------------------------------------------------------------------------- forces and starts
+def test_start_accelerations_are_the_unconstrained_ones():
+    """At t0 the joints are closed (to 1e-17 m): the penalty forces vanish and a = M^-1 Q, with Q
+    from the core's eval_forces (the MBD path's applied forces)."""
+    r = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=1e-4)
+    cs = tb.model.compile_scene(tb.load_scene("squeezer"))
+    dae = _core.DaeSystem(cs.model)
+    Q, _, _ = dae.applied_forces(0.0, r.q[0], r.v[0])
+    assert np.max(np.abs(r.a[0] - Q / dae.mass())) < 1e-9 * np.max(np.abs(Q / dae.mass()))
+
+
+def test_equilibrium_start_carries_the_mbd_reactions():
+    """Preloaded penalty joints: at t0 the FE reactions are the benchmark's (ground on K3 at B,
+    K2 on K3 at E, ground on K1 at O) and the accelerations the constrained ones (beta'' =
+    14222.44 rad/s^2, K2: 3555.611 rad/s^2, all others zero: dead centre)."""
+    r = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=1e-4, equilibrium_start=True)
+    assert r.joint("B").force[0] == pytest.approx([-45.576, 107.119], abs=5e-4)
+    assert r.joint("E23").force[0] == pytest.approx([98.5669, -6.1227], abs=5e-5)
+    assert r.joint("O").force[0] == pytest.approx([98.615, -5.344], abs=5e-4)
+    alpha = r.a[0, 2::3]
+    assert alpha[0] == pytest.approx(14222.4439199541, rel=1e-7)
+    assert alpha[1] == pytest.approx(3555.611, abs=2e-3)
+    assert np.max(np.abs(alpha[2:])) < 1e-6 * alpha[0]
+    # the offsets are -lambda0 / kp (0.14 um at B): the penalty deflection at t0 is the preload
+    off = r.meta["penalty_offset"]["B"]
+    assert np.linalg.norm(off) * r.stats["kp"]["B"] == pytest.approx(np.hypot(45.576, 107.119), rel=1e-5)
+    assert r.joint("B").violation[0] == pytest.approx(np.linalg.norm(off), rel=1e-9)
+
+
+def test_generic_joint_path_matches_the_fast_loop():
+    """Every joint through the core's eval_joints() and G blocks gives the same run as the
+    specialised point-coincidence loop (rounding only)."""
+    a = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.005)
+    b = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.005, generic=True)
+    assert np.max(np.abs(a.q - b.q)) < 1e-12
+    assert np.max(np.abs(a.multipliers - b.multipliers)) < 1e-6 * np.max(np.abs(a.multipliers))
+    assert np.max(np.abs(a.energy.balance - b.energy.balance)) < 1e-12
+
+
+def test_smoothing_ramps_and_their_work():
+    """The ramped spring does work (its free length moves): counted in work, so the balance holds
+    through the ramp; the drive law is ramped too (0 at t0, full at 0.5 ms)."""
+    for shape in ("linear", "cosine"):
+        r = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=2e-3, smoothing=5e-4, smoothing_shape=shape,
+                        output_times=np.arange(0, 2e-3 + 1e-12, 4e-5))
+        d = r.drive("drive")
+        assert d[0] == 0.0 and d[r.at(5e-4)] == pytest.approx(0.033) and d[r.at(2.4e-4)] < 0.033 * 0.6
+        sp = r.spring("spring")
+        assert sp.force[0] == pytest.approx(0.0, abs=1e-9)        # no load at t0
+        assert sp.free_length[r.at(1e-3)] == pytest.approx(0.07785)
+        assert r.energy.work[-1] > 1.4                              # the spring's 1.44 J went in as work
+        assert np.ptp(r.energy.balance) < 1e-5 * r.energy.work[-1]
+
+
+def test_output_times_round_to_steps_and_progress():
+    seen = []
+    r = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=1e-3, output_times=[0.0, 1.1e-5, 5e-4],
+                    progress=seen.append)
+    assert np.allclose(r.t, [0.0, 1.2e-5, 5e-4, 1e-3], rtol=0, atol=1e-15)
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+    st = r.stats
+    for key in ("steps", "dt", "cpu_time", "wall_time", "kp", "cp", "critical_dt", "limiting", "us_per_step"):
+        assert key in st
+    assert st["steps"] == 250 and set(st["kp"]) == set(r.names["joints"])
+
+
+def test_describe_and_cli_check(plan_kp):
+    text = explicit.describe("squeezer", dt=4e-6)
+    assert "critical time step of the model at t0: 4.4444e-06 s" in text and "limited by joint 'B'" in text
+    for name in ("O", "F", "E23", "E34", "E36", "G", "H", "A5", "A7", "B"):
+        assert f"\n  {name} " in text
+    out = io.StringIO()
+    with redirect_stdout(out):
+        rc = cli_main(["check", "squeezer", "--method", "fe", "--kp", "1e8"])
+    assert rc == 0 and "limited by joint 'E23'" in out.getvalue() and "kp [N/m]" in out.getvalue()
+    with redirect_stdout(io.StringIO()):
+        rc = cli_main(["check", "squeezer", "--method", "fe", "--kp", "1e8", "--dt", "1e-5"])
+    assert rc == 1
+
+
+# ----------------------------------------------------------------------------- chains
+def test_chain_scene_and_its_energy():
+    """The chain builder, and a falling chain on the FE path: no drives, no physical dampers, so
+    K + V + V_pen + dissipated is constant (measured spread 9e-11 J for 10 links over 0.05 s)."""
+    s = chain_scene(10)
+    assert len(s.bodies) == 10 and len(s.joints) == 10 and s.joints[0].body1 == "ground"
+    r = tb.simulate(s, method="fe", dt=1e-5, t_end=0.05)
+    assert r.energy.kinetic[-1] > 0.1                       # it falls
+    assert np.ptp(r.energy.balance) < 1e-8
+    assert r.constraint_violation.max() < 1e-6
+    big = explicit.plan(chain_scene(150), dt=1e-5)          # 450 dofs: the modal estimate
+    assert big.method == "modal (Lanczos)" and big.critical_dt == pytest.approx(1e-5 / 0.9, rel=1e-6)
+    S = explicit._Setup(chain_scene(40), dt=1e-5, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None,
+                        equilibrium_start=False)
+    p = S.plan
+    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="modal")
+    assert p.method.startswith("quadratic") and modal.dt == pytest.approx(p.critical_dt, rel=1e-4)
