@@ -247,3 +247,19 @@ def test_chain_scene_and_its_energy():
     p = S.plan
     modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="modal")
     assert p.method.startswith("quadratic") and modal.dt == pytest.approx(p.critical_dt, rel=1e-4)
+
+
+def test_inner_loop_does_not_allocate():
+    """malloc/calloc/realloc counted (LD_PRELOAD shim) around advance(1000) and advance(100000)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "check_fe_noalloc.py"
+    spec = importlib.util.spec_from_file_location("check_fe_noalloc", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = io.StringIO()
+    with redirect_stdout(out):
+        rc = mod.main(["squeezer"])
+    assert rc == 0, out.getvalue()
+    assert "advance(100000): 0" in out.getvalue()
