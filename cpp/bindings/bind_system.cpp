@@ -42,7 +42,12 @@ Model model_from_dict(const py::dict& d) {
     Body body;
     body.name = bd["name"].cast<std::string>();
     body.mass = bd["mass"].cast<double>();
-    if (m.dim == 3) {
+    const std::string kind = bd.contains("kind") ? bd["kind"].cast<std::string>() : "rigid";
+    if (kind == "particle") {
+      body.kind = BodyKind::Particle;  // no inertia, no orientation
+    } else if (kind != "rigid") {
+      throw std::invalid_argument("body '" + body.name + "': unknown kind '" + kind + "' (rigid or particle)");
+    } else if (m.dim == 3) {
       body.kind = BodyKind::Spatial;
       auto J = bd["inertia"].cast<std::vector<std::vector<double>>>();
       for (int r = 0; r < 3; ++r)
@@ -151,8 +156,10 @@ struct DaeSystem {
   StepCounter counter;
   std::vector<int> colptr, rowind;  // CSC pattern of the Jacobian (after sparsity())
 
-  DaeSystem(const py::dict& d, int form, double alpha, double beta)
-      : model(model_from_dict(d)), data(model), layout(make_layout(model, static_cast<Formulation>(form), alpha, beta)) {}
+  DaeSystem(const py::dict& d, int form, double alpha, double beta, const std::vector<int>& removed)
+      : model(model_from_dict(d)),
+        data(model),
+        layout(make_layout(model, static_cast<Formulation>(form), alpha, beta, removed)) {}
 
   void check(const py::array& a, const char* what) const {
     if (a.ndim() != 1 || a.shape(0) != layout.n)
@@ -173,8 +180,23 @@ void bind_system(py::module_& m) {
   m.attr("joint_types") = types;
 
   py::class_<DaeSystem>(m, "DaeSystem")
-      .def(py::init<const py::dict&, int, double, double>(), py::arg("model"), py::arg("formulation") = 0,
-           py::arg("alpha") = 0.0, py::arg("beta") = 0.0)
+      .def(py::init<const py::dict&, int, double, double, const std::vector<int>&>(), py::arg("model"),
+           py::arg("formulation") = 0, py::arg("alpha") = 0.0, py::arg("beta") = 0.0,
+           py::arg("removed_rows") = std::vector<int>{})
+      .def_property_readonly("removed_rows",
+                             [](const DaeSystem& s) {
+                               std::vector<int> out;
+                               for (int r = 0; r < static_cast<int>(s.layout.removed.size()); ++r)
+                                 if (s.layout.removed[r]) out.push_back(r);
+                               return out;
+                             })
+      .def_property_readonly("nnorm", [](const DaeSystem& s) { return s.model.nnorm; })
+      .def("bodies",
+           [](const DaeSystem& s) {  // (iq, nq, iv, nv) per body
+             py::list out;
+             for (const auto& b : s.model.bodies) out.append(py::make_tuple(b.iq, b.nq, b.iv, b.nv));
+             return out;
+           })
       .def_property_readonly("n", [](const DaeSystem& s) { return s.layout.n; })
       .def_property_readonly("nq", [](const DaeSystem& s) { return s.model.nq; })
       .def_property_readonly("nv", [](const DaeSystem& s) { return s.model.nv; })
@@ -319,8 +341,8 @@ void bind_system(py::module_& m) {
              py::array_t<double> out(s.model.nq);
              double* o = out.mutable_data();
              for (const auto& b : s.model.bodies) {
-               if (b.kind == BodyKind::Planar) {
-                 for (int i = 0; i < 3; ++i) o[b.iq + i] = v.at(b.iv + i);
+               if (b.kind != BodyKind::Spatial) {  // planar bodies, particles: q' = v
+                 for (int i = 0; i < b.nq; ++i) o[b.iq + i] = v.at(b.iv + i);
                  continue;
                }
                for (int i = 0; i < 3; ++i) o[b.iq + i] = v.at(b.iv + i);

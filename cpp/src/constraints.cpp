@@ -1,5 +1,8 @@
 // Joint rows: the only switch on joint type lives here, generated from the joint list.
 #include <stdexcept>
+#include <type_traits>
+
+#include <unsupported/Eigen/AutoDiff>
 
 #include "twinbody/joint_list.hpp"
 #include "twinbody/kernels.hpp"
@@ -11,7 +14,16 @@ using namespace joints;
 template <class J>
 static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
   if constexpr (J::kDim == 2) {
-    J::eval(def, d.frame(def.body[0]), d.frame(def.body[1]), e);
+    PlanarRows<double> o;
+    J::eval(def, d.frame(def.body[0]), d.frame(def.body[1]), o);
+    for (int i = 0; i < J::kRows; ++i) {
+      e.C[i] = o.C[i];
+      e.Cd[i] = o.Cd[i];
+      e.gamma[i] = o.gamma[i];
+    }
+    // the columns each body has: 3 (x, y, theta), 2 (a particle), 0 (the ground)
+    if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
+    if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
   } else {
     spatial::Rows<double> o;
     J::eval(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);
@@ -20,8 +32,8 @@ static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
       e.Cd[i] = o.Cd[i];
       e.gamma[i] = o.gamma[i];
     }
-    if (e.G[0].cols()) e.G[0] = o.G0.topRows(J::kRows);
-    if (e.G[1].cols()) e.G[1] = o.G1.topRows(J::kRows);
+    if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
+    if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
   }
 }
 
@@ -43,11 +55,97 @@ void eval_joints(const Model& m, Data& d) {
   }
 }
 
-// planar joint types only: spatial joints get their second-order terms by automatic differentiation
+// Does a planar joint type hand-code its second-order terms (a static second())?
+template <class J, class = void>
+struct HasSecond : std::false_type {};
 template <class J>
-static void second_one(const JointDef& def, const BodyFrame& f0, const BodyFrame& f1, const double* w,
-                       const double* u0, const double* u1, JointSecond& o) {
-  if constexpr (J::kDim == 2) J::second(def, f0, f1, w, u0, u1, o);
+struct HasSecond<J, std::void_t<decltype(&J::second)>> : std::true_type {};
+
+// Second-order blocks of a templated planar joint type by forward-mode automatic differentiation
+// of its eval(): 12 fixed seeds, (x, y, theta, vx, vy, w) of body 0 then of body 1 (unused for the
+// ground; a particle's theta and w are constants). The frames' c = cos(theta), s = sin(theta) are
+// seeded with their derivatives (-s, c), so theta itself is not needed.
+using AD12 = Eigen::AutoDiffScalar<Eigen::Matrix<double, 12, 1>>;
+
+static PlanarFrame<AD12> seeded_frame(const BodyFrame& f, int k, bool moving, bool rigid) {
+  using Der = Eigen::Matrix<double, 12, 1>;
+  PlanarFrame<AD12> F;
+  const int o = 6 * k;
+  if (!moving) {
+    F.r = PlanarFrame<AD12>::V2(AD12(f.r.x()), AD12(f.r.y()));
+    F.c = AD12(f.c);
+    F.s = AD12(f.s);
+    F.v = PlanarFrame<AD12>::V2(AD12(f.v.x()), AD12(f.v.y()));
+    F.w = AD12(f.w);
+    return F;
+  }
+  F.r = PlanarFrame<AD12>::V2(AD12(f.r.x(), 12, o), AD12(f.r.y(), 12, o + 1));
+  F.v = PlanarFrame<AD12>::V2(AD12(f.v.x(), 12, o + 3), AD12(f.v.y(), 12, o + 4));
+  if (rigid) {
+    F.c = AD12(f.c, Der(-f.s * Der::Unit(o + 2)));
+    F.s = AD12(f.s, Der(f.c * Der::Unit(o + 2)));
+    F.w = AD12(f.w, 12, o + 5);
+  } else {
+    F.c = AD12(1.0);
+    F.s = AD12(0.0);
+    F.w = AD12(0.0);
+  }
+  return F;
+}
+
+template <class J>
+static void second_ad(const Model& m, const JointDef& def, const BodyFrame& f0, const BodyFrame& f1,
+                      const double* w, const double* u0, const double* u1, JointSecond& o) {
+  const BodyFrame* f[2] = {&f0, &f1};
+  PlanarFrame<AD12> F[2];
+  for (int k = 0; k < 2; ++k) {
+    const bool moving = def.body[k] != kGround;
+    F[k] = seeded_frame(*f[k], k, moving, moving && m.bodies[def.body[k]].rigid());
+  }
+  PlanarRows<AD12> e;
+  J::eval(def, F[0], F[1], e);
+  const double* u[2] = {u0, u1};
+  const int rows = J::kRows;
+  // G u as a function of the coordinates
+  Eigen::Matrix<double, 12, 1> Gu[kMaxJointRows];
+  for (int r = 0; r < rows; ++r) {
+    Gu[r].setZero();
+    for (int l = 0; l < 2; ++l) {
+      if (!u[l]) continue;
+      const auto& G = l == 0 ? e.G0 : e.G1;
+      for (int c = 0; c < o.Du[l].cols(); ++c) Gu[r] += G(r, c).derivatives() * u[l][c];
+    }
+  }
+  for (int k = 0; k < 2; ++k) {
+    const int nvk = o.Du[k].cols();
+    const auto& Gk = k == 0 ? e.G0 : e.G1;
+    for (int l = 0; l < 2; ++l) {
+      const int nql = o.Hw[k][l].cols();
+      for (int c = 0; c < nvk; ++c) {
+        Eigen::Matrix<double, 12, 1> h = Eigen::Matrix<double, 12, 1>::Zero();
+        for (int r = 0; r < rows; ++r) h += Gk(r, c).derivatives() * w[r];
+        for (int i = 0; i < nql; ++i) o.Hw[k][l](c, i) = h[6 * l + i];
+      }
+    }
+    for (int r = 0; r < rows; ++r)
+      for (int i = 0; i < nvk; ++i) {
+        o.Du[k](r, i) = Gu[r][6 * k + i];
+        o.Dgq[k](r, i) = e.gamma[r].derivatives()[6 * k + i];
+        o.Dgv[k](r, i) = e.gamma[r].derivatives()[6 * k + 3 + i];
+      }
+  }
+}
+
+// planar joint types only: spatial joints get their second-order terms in dae_spatial.cpp
+template <class J>
+static void second_one(const Model& m, const JointDef& def, const BodyFrame& f0, const BodyFrame& f1,
+                       const double* w, const double* u0, const double* u1, JointSecond& o) {
+  if constexpr (J::kDim == 2) {
+    if constexpr (HasSecond<J>::value)
+      J::second(def, f0, f1, w, u0, u1, o);
+    else
+      second_ad<J>(m, def, f0, f1, w, u0, u1, o);
+  }
 }
 
 void joint_second(const Model& m, const Data& d, int j, const double* w, const double* u, JointSecond& o) {
@@ -69,7 +167,7 @@ void joint_second(const Model& m, const Data& d, int j, const double* w, const d
   switch (def.type) {
 #define TB_JOINT_SECOND(id, T, kw, dim)         \
   case id:                                       \
-    second_one<T>(def, f0, f1, w, u0, u1, o);    \
+    second_one<T>(m, def, f0, f1, w, u0, u1, o);    \
     break;
     TWINBODY_JOINT_TYPES(TB_JOINT_SECOND)
 #undef TB_JOINT_SECOND

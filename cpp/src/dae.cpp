@@ -1,12 +1,22 @@
 // The DAE residual and Jacobian of the MBD path (see dae.hpp for the equations).
 #include "twinbody/dae.hpp"
 
+#include <stdexcept>
+#include <string>
+
 #include "twinbody/forces_jacobian.hpp"
 
 namespace twinbody {
 
-DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta) {
+DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta, const std::vector<int>& removed_rows) {
   DaeLayout L;
+  if (!removed_rows.empty()) {
+    L.removed.assign(m.nc, 0);
+    for (int r : removed_rows) {
+      if (r < 0 || r >= m.nc) throw std::invalid_argument("removed constraint row " + std::to_string(r) + " out of range");
+      L.removed[r] = 1;
+    }
+  }
   L.form = f;
   L.alpha = alpha;
   L.beta = beta;
@@ -37,9 +47,9 @@ static void body_rows(const Model& m, const Data& d, const DaeLayout& L, const d
     const double* a = yp + L.iv + b.iv;
     double* rq = r + L.iq + b.iq;
     double* rv = r + L.iv + b.iv;
-    if (b.kind == BodyKind::Planar) {
-      for (int i = 0; i < 3; ++i) rq[i] = qd[i] - v[i];
-      for (int i = 0; i < 3; ++i) rv[i] = m.mass[b.iv + i] * a[i] - d.Q[b.iv + i];
+    if (b.kind != BodyKind::Spatial) {  // planar rigid bodies and particles: q' = v, M v' = Q
+      for (int i = 0; i < b.nq; ++i) rq[i] = qd[i] - v[i];
+      for (int i = 0; i < b.nv; ++i) rv[i] = m.mass[b.iv + i] * a[i] - d.Q[b.iv + i];
       continue;
     }
     // spatial: r' = rdot, e' = 1/2 L(e)^T w_B - 2 e mu_norm;  m a = F, J w' = M_B - w x J w (in Q)
@@ -69,8 +79,8 @@ static void add_BT(const Model& m, const Data& d, const DaeLayout& L, const doub
       for (int c = 0; c < b.nv; ++c)
         for (int row = 0; row < def.rows; ++row) g[c] += e.G[k](row, c) * mu[def.row + row];
       double* rq = r + L.iq + b.iq;
-      if (b.kind == BodyKind::Planar) {
-        for (int c = 0; c < 3; ++c) rq[c] += g[c];
+      if (b.kind != BodyKind::Spatial) {  // N = I
+        for (int c = 0; c < b.nv; ++c) rq[c] += g[c];
         continue;
       }
       for (int c = 0; c < 3; ++c) rq[c] += g[c];
@@ -97,6 +107,11 @@ void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const d
     const JointEval& e = d.joints[j];
     for (int i = 0; i < def.rows; ++i) {
       const int row = def.row + i;
+      if (L.is_removed(row)) {
+        r[L.il + row] = y[L.il + row];
+        if (L.im >= 0) r[L.im + row] = y[L.im + row];
+        continue;
+      }
       switch (L.form) {
         case Formulation::GGL:
           r[L.il + row] = e.C[i];
@@ -150,8 +165,13 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
       const JointBlock& G = e.G[k];
       for (int r = 0; r < def.rows; ++r) {
         const int row = def.row + r;
+        const bool removed = L.is_removed(row);
         for (int c = 0; c < bk.nv; ++c) {
           acc.add(L.iv + bk.iv + c, L.il + row, G(r, c));  // G^T lambda in the dynamics
+          if (removed) {
+            if (L.form == Formulation::GGL) acc.add(L.iq + bk.iq + c, L.im + row, G(r, c));
+            continue;
+          }
           switch (L.form) {
             case Formulation::GGL:
               acc.add(L.il + row, L.iq + bk.iq + c, G(r, c));        // dC/dq
@@ -176,11 +196,12 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
         for (int r = 0; r < bk.nv; ++r)
           for (int c = 0; c < bl.nq; ++c) {
             acc.add(L.iv + bk.iv + r, L.iq + bl.iq + c, s1.Hw[k][l](r, c));
-            if (L.form == Formulation::GGL) acc.add(L.iq + bk.iv + r, L.iq + bl.iq + c, s2.Hw[k][l](r, c));
+            if (L.form == Formulation::GGL) acc.add(L.iq + bk.iq + r, L.iq + bl.iq + c, s2.Hw[k][l](r, c));
           }
       }
     }
   }
+  add_removed_rows(L, acc);
 }
 
 template void dae_jacobian<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,

@@ -14,9 +14,10 @@ namespace {
 
 namespace sp = spatial;
 
-// The seeded state of an element's bodies, and where each seed lives in y. PerBody seeds per body
-// that is not the ground: 13 (7 coordinates + 6 velocities) or 7 (coordinates only, for quantities
-// whose velocity dependence is linear and known, such as G v).
+// The seeded state of an element's bodies, and where each seed lives in y. Seeds per rigid body
+// that is not the ground: 13 (7 coordinates + 6 velocities) or 7 (coordinates only, for
+// quantities whose velocity dependence is linear and known, such as G v); per particle 6 or 3.
+// N is the largest count (two rigid bodies); nseeds the count in use (the rest stay zero).
 template <int N, int PerBody = 13>
 struct Element {
   using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, N, 1>>;
@@ -24,15 +25,29 @@ struct Element {
   static constexpr bool kSeedsV = PerBody == 13;
   int body[2];
   sp::Frame<AD> f[2];
-  sp::Q4<AD> e[2];  // quaternions (ground: unused)
+  sp::Q4<AD> e[2];  // quaternions (ground, particles: unused)
   int col[kSeeds];  // column in y of seed k
-  int nseeds = N;
+  int nseeds = 0;
 
   Element(const Model& m, const DaeLayout& L, int b0, int b1, const double* y) : body{b0, b1} {
     int off = 0;
     for (int k = 0; k < 2; ++k) {
       if (body[k] == kGround) continue;
       const Body& b = m.bodies[body[k]];
+      if (!b.rigid()) {  // particle: (r, rdot), identity rotation, zero angular velocity
+        for (int i = 0; i < 3; ++i) {
+          f[k].r[i] = AD(y[L.iq + b.iq + i], N, off + i);
+          col[off + i] = L.iq + b.iq + i;
+          if constexpr (kSeedsV) {
+            f[k].v[i] = AD(y[L.iv + b.iv + i], N, off + 3 + i);
+            col[off + 3 + i] = L.iv + b.iv + i;
+          } else {
+            f[k].v[i] = AD(y[L.iv + b.iv + i]);
+          }
+        }
+        off += kSeedsV ? 6 : 3;
+        continue;
+      }
       AD q[7], v[6];
       for (int i = 0; i < 7; ++i) {
         q[i] = AD(y[L.iq + b.iq + i], N, off + i);
@@ -44,27 +59,22 @@ struct Element {
           col[off + 7 + i] = L.iv + b.iv + i;
         } else {
           v[i] = AD(y[L.iv + b.iv + i]);
-          v[i].derivatives().setZero(N);
         }
       }
       f[k] = sp::make_frame<AD>(q, v);
       e[k] = sp::Q4<AD>(q[3], q[4], q[5], q[6]);
       off += PerBody;
     }
+    nseeds = off;
   }
 
-  // an active zero: sums start from it so that they always carry nseeds derivatives
-  AD zero() const {
-    AD z(0.0);
-    z.derivatives().setZero(nseeds);
-    return z;
-  }
+  // an active zero: sums start from it (fixed-size derivatives: all zero)
+  AD zero() const { return AD(0.0); }
 
-  // add scale * d(value)/dx to row `row` (a value with no derivatives is a constant: zeros)
+  // add scale * d(value)/dx to row `row` (fixed-size derivatives: a constant has zeros)
   template <class Acc>
   void add(Acc& acc, int row, const AD& value, double scale = 1.0) const {
-    const bool has = value.derivatives().size() == nseeds;
-    for (int k = 0; k < nseeds; ++k) acc.add(row, col[k], has ? scale * value.derivatives()[k] : 0.0);
+    for (int k = 0; k < nseeds; ++k) acc.add(row, col[k], scale * value.derivatives()[k]);
   }
 };
 
@@ -92,8 +102,8 @@ template <class E, class Acc>
 void add_gen_force(const Model& m, const DaeLayout& L, const E& el, const sp::GenForce<typename E::AD>& g, Acc& acc) {
   for (int k = 0; k < 2; ++k) {
     if (el.body[k] == kGround) continue;
-    const int iv = m.bodies[el.body[k]].iv;
-    for (int c = 0; c < 6; ++c) el.add(acc, L.iv + iv + c, g.Q[k][c], -1.0);
+    const Body& b = m.bodies[el.body[k]];
+    for (int c = 0; c < b.nv; ++c) el.add(acc, L.iv + b.iv + c, g.Q[k][c], -1.0);
   }
   if (L.iw >= 0) el.add(acc, L.iw, g.power, -1.0);
   if (L.id >= 0) el.add(acc, L.id, g.dissipation, -1.0);
@@ -140,7 +150,7 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
       if (def.body[k] == kGround) continue;
       const Body& b = m.bodies[def.body[k]];
       const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-      for (int c = 0; c < 6; ++c) {  // dynamics: G^T lambda
+      for (int c = 0; c < b.nv; ++c) {  // dynamics: G^T lambda
         AD s = el.zero();
         for (int r = 0; r < def.rows; ++r) {
           s += G(r, c) * lam[r];
@@ -148,7 +158,16 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
         }
         el.add(acc, L.iv + b.iv + c, s);
       }
-      if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)]
+      if (mu && !b.rigid()) {  // GGL kinematics of a particle: B = G
+        for (int c = 0; c < 3; ++c) {
+          AD s = el.zero();
+          for (int r = 0; r < def.rows; ++r) {
+            s += G(r, c) * mu[r];
+            acc.add(L.iq + b.iq + c, L.im + def.row + r, G(r, c).value());
+          }
+          el.add(acc, L.iq + b.iq + c, s);
+        }
+      } else if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)]
         const sp::Q4<AD>& e = el.e[k];
         const Eigen::Matrix<AD, 3, 4> Lk = sp::Lmat<AD>(e);
         for (int c = 0; c < 3; ++c) {
@@ -173,6 +192,7 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
     }
     for (int r = 0; r < def.rows; ++r) {
       const int row = def.row + r;
+      if (L.is_removed(row)) continue;  // lambda_row = 0 (add_removed_rows)
       switch (L.form) {
         case Formulation::GGL:
           el.add(acc, L.il + row, o.C[r]);
@@ -182,7 +202,7 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
               if (def.body[k] == kGround) continue;
               const Body& b = m.bodies[def.body[k]];
               const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-              for (int c = 0; c < 6; ++c) acc.add(L.im + row, L.iv + b.iv + c, G(r, c).value());
+              for (int c = 0; c < b.nv; ++c) acc.add(L.im + row, L.iv + b.iv + c, G(r, c).value());
             }
           }
           break;
@@ -198,7 +218,7 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
             if (def.body[k] == kGround) continue;
             const Body& b = m.bodies[def.body[k]];
             const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-            for (int c = 0; c < 6; ++c) {
+            for (int c = 0; c < b.nv; ++c) {
               s += G(r, c) * yp[L.iv + b.iv + c];
               acc.add(L.il + row, L.iv + b.iv + c, cj * G(r, c).value());
             }
@@ -235,6 +255,7 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
       acc.add(rq + i, rv + i, -1.0);
       acc.add(rv + i, rv + i, cj * b.mass);
     }
+    if (!b.rigid()) continue;  // a particle: r' = rdot, m rdot' = F
     const Eigen::Map<const Eigen::Vector4d> e(y + rq + 3);
     const Eigen::Map<const Vec3> w(y + rv + 3);
     const double mu_n = y[L.in + b.inorm];
@@ -277,6 +298,7 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
     force_element(m, L, t, a, m.joints[a.joint].body[0], m.joints[a.joint].body[1], y, acc);
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);
+  add_removed_rows(L, acc);
   (void)d;
 }
 

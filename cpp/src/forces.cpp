@@ -28,7 +28,7 @@ static inline void add_point_force(const Model& m, Data& d, int b, const Vec2& P
   double* Q = d.Q.data() + m.bodies[b].iv;
   Q[0] += F.x();
   Q[1] += F.y();
-  Q[2] += P.x() * F.y() - P.y() * F.x();
+  if (m.bodies[b].nv == 3) Q[2] += P.x() * F.y() - P.y() * F.x();  // particles: no moment (P = 0)
 }
 
 // (t, frames) => Q, power of drives, dissipation
@@ -52,11 +52,12 @@ void eval_forces(const Model& m, Data& d, double t) {
   }
   for (const Torque& tq : m.torques) {
     const double T = m.law(tq.law, t);
-    if (tq.body != kGround) {
+    // torques and actuators act on rigid bodies only (the scene validation refuses particles)
+    if (tq.body != kGround && m.bodies[tq.body].rigid()) {
       d.Q[m.bodies[tq.body].iv + 2] += T;
       d.power += T * d.frames[tq.body].w;
     }
-    if (tq.reaction != kGround) {
+    if (tq.reaction != kGround && m.bodies[tq.reaction].rigid()) {
       d.Q[m.bodies[tq.reaction].iv + 2] -= T;
       d.power -= T * d.frames[tq.reaction].w;
     }
@@ -65,7 +66,7 @@ void eval_forces(const Model& m, Data& d, double t) {
     const JointDef& j = m.joints[a.joint];
     const double T = m.law(a.law, t);
     for (int k = 0; k < 2; ++k) {
-      if (j.body[k] == kGround) continue;
+      if (j.body[k] == kGround || !m.bodies[j.body[k]].rigid()) continue;
       const double s = k == 1 ? T : -T;
       d.Q[m.bodies[j.body[k]].iv + 2] += s;
       d.power += s * d.frames[j.body[k]].w;

@@ -13,6 +13,20 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
       d.frames3[b] = spatial::make_frame<double>(q + body.iq, v ? v + body.iv : nullptr);
       continue;
     }
+    if (body.kind == BodyKind::Particle) {  // identity rotation, zero angular velocity
+      const double* qb = q + body.iq;
+      const double* vb = v ? v + body.iv : nullptr;
+      if (m.dim == 3) {
+        auto& f = d.frames3[b];
+        f.r = Vec3(qb[0], qb[1], qb[2]);
+        f.v = vb ? Vec3(vb[0], vb[1], vb[2]) : Vec3::Zero();
+      } else {
+        BodyFrame& f = d.frames[b];
+        f.r = Vec2(qb[0], qb[1]);
+        f.v = vb ? Vec2(vb[0], vb[1]) : Vec2::Zero();
+      }
+      continue;
+    }
     BodyFrame& f = d.frames[b];
     const double* qb = q + body.iq;
     f.r = Vec2(qb[0], qb[1]);
@@ -31,6 +45,10 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
 
 void mass_diagonal(const Model& m, double* out) {
   for (const Body& b : m.bodies) {
+    if (b.kind == BodyKind::Particle) {
+      for (int i = 0; i < b.nv; ++i) out[b.iv + i] = b.mass;
+      continue;
+    }
     if (b.kind == BodyKind::Spatial) {  // diagonal of diag(m I3, J): J's off-diagonal terms are added apart
       for (int i = 0; i < 3; ++i) out[b.iv + i] = b.mass;
       for (int i = 0; i < 3; ++i) out[b.iv + 3 + i] = b.inertia3(i, i);
@@ -45,6 +63,10 @@ void mass_diagonal(const Model& m, double* out) {
 double kinetic_energy(const Model& m, const Data& d) {
   double T = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b) {
+    if (m.bodies[b].kind == BodyKind::Particle) {
+      T += 0.5 * m.bodies[b].mass * (m.dim == 3 ? d.frames3[b].v.squaredNorm() : d.frames[b].v.squaredNorm());
+      continue;
+    }
     if (m.bodies[b].kind == BodyKind::Spatial) {
       const auto& f = d.frames3[b];
       T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + f.w.dot(m.bodies[b].inertia3 * f.w));

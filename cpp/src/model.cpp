@@ -25,6 +25,11 @@ void Model::finalize() {
       b.nq = 7;
       b.nv = 6;
       b.inorm = nnorm++;
+    } else if (b.kind == BodyKind::Particle) {
+      b.nq = b.nv = dim;
+      b.inorm = -1;
+    } else {
+      b.nq = b.nv = 3;
     }
     b.iq = nq;
     b.iv = nv;

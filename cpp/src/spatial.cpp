@@ -8,7 +8,10 @@ using spatial::GenForce;
 
 static void add_gen(const Model& m, Data& d, int body, const spatial::V6<double>& Q) {
   if (body == kGround) return;
-  d.Q.segment<6>(m.bodies[body].iv) += Q;
+  if (m.bodies[body].rigid())
+    d.Q.segment<6>(m.bodies[body].iv) += Q;
+  else  // a particle: the force only (its moment about the centre is zero)
+    d.Q.segment<3>(m.bodies[body].iv) += Q.head<3>();
 }
 
 static double free_length(const Model& m, const Spring& sp, double t) {
@@ -24,7 +27,7 @@ void eval_forces_spatial(const Model& m, Data& d, double t) {
     const Body& body = m.bodies[b];
     const auto& f = d.frames3[b];
     d.Q.segment<3>(body.iv) += body.mass * m.gravity;
-    d.Q.segment<3>(body.iv + 3) -= f.w.cross(body.inertia3 * f.w);
+    if (body.rigid()) d.Q.segment<3>(body.iv + 3) -= f.w.cross(body.inertia3 * f.w);
   }
   for (const Spring& sp : m.springs) {
     GenForce<double> g;

@@ -30,6 +30,10 @@ class CompiledScene:
     spring_names: list[str]
     drive_names: list[str]          # torques, then actuators
     breakpoints: list[tuple[float, bool]] = field(default_factory=list)  # (time, is_jump), sorted
+    body_kinds: list[str] = field(default_factory=list)  # "rigid" or "particle", per body
+    # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (the C++
+    # Model::finalize() layout: planar rigid 3/3, spatial rigid 7/6, particle dim/dim)
+    body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
 
     @property
     def dim(self) -> int:
@@ -39,21 +43,26 @@ class CompiledScene:
     def nq(self) -> int:
         return len(self.q0)
 
-    @property
-    def body_nq(self) -> int:
-        return 7 if self.dim == 3 else 3
-
-    @property
-    def body_nv(self) -> int:
-        return 6 if self.dim == 3 else 3
+    def body_slices(self, b: int) -> tuple[slice, slice]:
+        """(coordinates, velocities) slices of body b in q and v."""
+        iq, nq, iv, nv = self.body_layout[b]
+        return slice(iq, iq + nq), slice(iv, iv + nv)
 
     def coordinate_name(self, i: int, velocity: bool = False) -> str:
-        n = self.body_nv if velocity else self.body_nq
-        b, k = divmod(i, n)
-        names = {(2, False): ("x", "y", "angle"), (2, True): ("vx", "vy", "omega"),
-                 (3, False): ("x", "y", "z", "e0", "e1", "e2", "e3"),
-                 (3, True): ("vx", "vy", "vz", "wx", "wy", "wz")}[(self.dim, velocity)]
-        return f"body {self.body_names[b]!r} {names[k]}"
+        for b, (iq, nq, iv, nv) in enumerate(self.body_layout):
+            start, n = (iv, nv) if velocity else (iq, nq)
+            if start <= i < start + n:
+                k = i - start
+                break
+        else:
+            return f"{'velocity' if velocity else 'coordinate'} {i}"
+        kind = "particle" if self.body_kinds[b] == "particle" else "rigid"
+        names = {(2, False, "rigid"): ("x", "y", "angle"), (2, True, "rigid"): ("vx", "vy", "omega"),
+                 (3, False, "rigid"): ("x", "y", "z", "e0", "e1", "e2", "e3"),
+                 (3, True, "rigid"): ("vx", "vy", "vz", "wx", "wy", "wz"),
+                 (2, False, "particle"): ("x", "y"), (2, True, "particle"): ("vx", "vy"),
+                 (3, False, "particle"): ("x", "y", "z"), (3, True, "particle"): ("vx", "vy", "vz")}
+        return f"body {self.body_names[b]!r} {names[(self.dim, velocity, kind)][k]}"
 
     def row_name(self, row: int) -> str:
         for name, (r0, n) in zip(self.joint_names, self.joint_rows):
@@ -92,12 +101,22 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
         return len(laws) - 1
 
     spatial = scene.dimension == 3
-    if spatial:
-        q0 = np.array([c for b in scene.bodies for c in (*b.position, *_unit(b.orientation))], float)
-        v0 = np.array([c for b in scene.bodies for c in (*b.velocity, *b.angular_velocity)], float)
-    else:
-        q0 = np.array([c for b in scene.bodies for c in (*b.position, b.angle)], float)
-        v0 = np.array([c for b in scene.bodies for c in (*b.velocity, b.angular_velocity)], float)
+    q0l: list[float] = []
+    v0l: list[float] = []
+    layout = []
+    for b in scene.bodies:
+        iq, iv = len(q0l), len(v0l)
+        if b.is_particle:
+            q0l += list(b.position)
+            v0l += list(b.velocity)
+        elif spatial:
+            q0l += [*b.position, *_unit(b.orientation)]
+            v0l += [*b.velocity, *b.angular_velocity]
+        else:
+            q0l += [*b.position, b.angle]
+            v0l += [*b.velocity, b.angular_velocity]
+        layout.append((iq, len(q0l) - iq, iv, len(v0l) - iv))
+    q0, v0 = np.array(q0l, float), np.array(v0l, float)
 
     joints = []
     for j in scene.joints:
@@ -106,8 +125,16 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
             raise SceneError(f"joint type {j.type!r} is not available in {scene.dimension}-D scenes",
                              path=f"joint {j.name!r}.type")
         type_id, _rows = _core.joint_types[key]
-        jd = {"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]],
-              "s": [_pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))], "par": []}
+        s0, s1 = _pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))
+        jd = {"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]], "s": [s0, s1], "par": []}
+        if j.type == "distance":
+            L_init = float(np.linalg.norm(_world(scene, j.body2, s1) - _world(scene, j.body1, s0)))
+            length = L_init if j.length is None else float(j.length)
+            if not length > 0:
+                raise SceneError(f"the two points of distance joint {j.name!r} coincide at t = 0: give a "
+                                 "positive length (a rod of zero length has no direction)",
+                                 path=f"joint {j.name!r}.length")
+            jd["par"] = [length]
         if spatial:
             jd.update(_axis_frames(scene, j))
         joints.append(jd)
@@ -138,8 +165,9 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
               for i, f in enumerate(scene.forces)]
     model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
              "laws": [c.to_arrays() for c in laws],
-             "bodies": [{"name": b.name, "mass": float(b.mass),
-                         "inertia": inertia_matrix(b.inertia) if spatial else float(b.inertia)} for b in scene.bodies],
+             "bodies": [{"name": b.name, "mass": float(b.mass), "kind": b.kind,
+                         "inertia": 0.0 if b.is_particle else
+                         (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],
              "joints": joints, "springs": springs, "torques": torques, "forces": forces, "actuators": actuators}
     rows, r = [], 0
     for j in joints:
@@ -152,7 +180,8 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
             bps[bp.t] = bps.get(bp.t, False) or bp.is_jump
     return CompiledScene(scene, model, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
-                         [t.name for t in scene.torques] + [a.name for a in scene.actuators], sorted(bps.items()))
+                         [t.name for t in scene.torques] + [a.name for a in scene.actuators], sorted(bps.items()),
+                         [b.kind for b in scene.bodies], layout)
 
 
 def _unit(e) -> list[float]:
@@ -173,6 +202,8 @@ def body_rotation(scene: Scene, body: str) -> np.ndarray:
     if body == GROUND:
         return np.eye(3)
     b = scene.body(body)
+    if b.is_particle:
+        return np.eye(3)
     if scene.dimension == 3:
         return quat_to_matrix(b.orientation)
     c, s = np.cos(b.angle), np.sin(b.angle)

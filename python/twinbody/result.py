@@ -21,12 +21,13 @@ from .errors import TwinbodyError
 @dataclass
 class BodyView:
     position: np.ndarray          # (n, dim) m, centre of mass, world
-    angle: np.ndarray | None      # planar: (n,) rad; spatial: None (see orientation)
+    angle: np.ndarray | None      # planar: (n,) rad; spatial and particles: None (see orientation)
     velocity: np.ndarray          # (n, dim) m/s, world
-    angular_velocity: np.ndarray  # planar: (n,) rad/s; spatial: (n, 3) rad/s in the body frame
+    angular_velocity: np.ndarray | None  # planar: (n,) rad/s; spatial: (n, 3) rad/s in the body frame; particles: None
     acceleration: np.ndarray      # (n, dim) m/s^2
-    angular_acceleration: np.ndarray  # planar (n,); spatial (n, 3) body frame, rad/s^2
+    angular_acceleration: np.ndarray | None  # planar (n,); spatial (n, 3) body frame, rad/s^2; particles: None
     orientation: np.ndarray | None = None  # spatial: (n, 4) unit quaternion [e0, e1, e2, e3], body to world
+    kind: str = "rigid"           # "rigid" or "particle" (a point mass: position and velocity only)
 
 
 @dataclass
@@ -52,7 +53,8 @@ class JointView:
 
 
 # which joint coordinates each joint type has: indices into (translation, rotation)
-JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": ()}
+JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": (),
+                     "distance": ()}
 
 
 @dataclass
@@ -90,7 +92,7 @@ class Result:
     """Outputs of one run (either path). See the module docstring for conventions."""
 
     def __init__(self, *, t, q, v, a, multipliers, outputs: dict, work, dissipated, names: dict,
-                 joint_rows, stats: dict, meta: dict, penalty_energy=None):
+                 joint_rows, stats: dict, meta: dict, penalty_energy=None, body_layout=None, body_kinds=None):
         self.t = np.asarray(t, float)
         self.q = np.asarray(q, float)
         self.v = np.asarray(v, float)
@@ -114,6 +116,13 @@ class Result:
         self.energy = Energy(en[:, 0], en[:, 1], np.asarray(work, float), np.asarray(dissipated, float),
                              None if penalty_energy is None else np.asarray(penalty_energy, float))
         self.names = {k: list(v) for k, v in names.items()}
+        nb = len(self.names.get("bodies", []))
+        if body_layout is None:  # every body rigid: the fixed layout of the dimension
+            nq, nv = (7, 6) if self.dim == 3 else (3, 3)
+            body_layout = [(nq * b, nq, nv * b, nv) for b in range(nb)]
+        # (iq, nq, iv, nv) per body: its coordinates in q, its velocities in v
+        self.body_layout = [tuple(int(x) for x in r) for r in body_layout]
+        self.body_kinds = list(body_kinds) if body_kinds is not None else ["rigid"] * nb
         self.joint_rows = [tuple(r) for r in joint_rows]
         self.stats = dict(stats)
         self.meta = dict(meta)
@@ -128,13 +137,16 @@ class Result:
 
     def body(self, name: str) -> BodyView:
         b = self._index("bodies", name)
+        i, _, k, _ = self.body_layout[b]
+        d = self.dim
+        if self.body_kinds[b] == "particle":
+            return BodyView(self.q[:, i:i + d], None, self.v[:, k:k + d], None, self.a[:, k:k + d], None,
+                            kind="particle")
         if self.dim == 3:
-            i, k = 7 * b, 6 * b
             return BodyView(self.q[:, i:i + 3], None, self.v[:, k:k + 3], self.v[:, k + 3:k + 6],
                             self.a[:, k:k + 3], self.a[:, k + 3:k + 6], self.q[:, i + 3:i + 7])
-        i = 3 * b
-        return BodyView(self.q[:, i:i + 2], self.q[:, i + 2], self.v[:, i:i + 2], self.v[:, i + 2],
-                        self.a[:, i:i + 2], self.a[:, i + 2])
+        return BodyView(self.q[:, i:i + 2], self.q[:, i + 2], self.v[:, k:k + 2], self.v[:, k + 2],
+                        self.a[:, k:k + 2], self.a[:, k + 2])
 
     def joint(self, name: str) -> JointView:
         j = self._index("joints", name)
@@ -184,6 +196,14 @@ class Result:
         xyz = "xyz"[:self.dim]
         for b in self.names["bodies"]:
             v = self.body(b)
+            if v.kind == "particle":
+                for k, c in enumerate(xyz):
+                    cols[f"{b}.{c} [m]"] = v.position[:, k]
+                for k, c in enumerate(xyz):
+                    cols[f"{b}.v{c} [m/s]"] = v.velocity[:, k]
+                for k, c in enumerate(xyz):
+                    cols[f"{b}.a{c} [m/s^2]"] = v.acceleration[:, k]
+                continue
             for k, c in enumerate(xyz):
                 cols[f"{b}.{c} [m]"] = v.position[:, k]
             if self.dim == 2:
@@ -263,6 +283,8 @@ class Result:
                 g.create_dataset(k, data=getattr(self.energy, k))
             f.attrs["names"] = json.dumps(self.names)
             f.attrs["joint_rows"] = json.dumps(self.joint_rows)
+            f.attrs["body_layout"] = json.dumps(self.body_layout)
+            f.attrs["body_kinds"] = json.dumps(self.body_kinds)
             f.attrs["stats"] = json.dumps(_jsonable(self.stats))
             f.attrs["meta"] = json.dumps(_jsonable(self.meta))
             f.attrs["units"] = json.dumps({"t": "s", "q": "m, rad", "v": "m/s, rad/s", "a": "m/s^2, rad/s^2",
@@ -282,6 +304,8 @@ class Result:
             rows = json.loads(f.attrs["joint_rows"])
             stats = json.loads(f.attrs["stats"])
             meta = json.loads(f.attrs["meta"])
+            layout = json.loads(f.attrs["body_layout"]) if "body_layout" in f.attrs else None
+            kinds = json.loads(f.attrs["body_kinds"]) if "body_kinds" in f.attrs else None
         outputs = {"reaction_force": arr["reaction_force"], "reaction_torque": arr["reaction_torque"],
                    "actuator_force": arr["actuator_force"], "actuator_torque": arr["actuator_torque"],
                    "coordinates": arr["joint_coordinates"],
@@ -290,7 +314,8 @@ class Result:
                    "energy": np.column_stack([en["kinetic"], en["potential"]])}
         return cls(t=arr["t"], q=arr["q"], v=arr["v"], a=arr["a"], multipliers=arr["multipliers"],
                    outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,
-                   joint_rows=rows, stats=stats, meta=meta, penalty_energy=en["penalty"])
+                   joint_rows=rows, stats=stats, meta=meta, penalty_energy=en["penalty"], body_layout=layout,
+                   body_kinds=kinds)
 
 
 def _jsonable(x: Any) -> Any:

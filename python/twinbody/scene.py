@@ -26,26 +26,37 @@ GROUND = "ground"
 # Spatial joints with an axis take it in the world frame at t = 0 (``axis``) or in body1's frame
 # (``axis1``).
 _AXIS = {"required": ("point1", "point2"), "optional": ("axis", "axis1")}
+_DISTANCE = {"required": ("point1", "point2"), "optional": ("length",)}
 JOINT_FIELDS: dict[int, dict[str, dict[str, tuple[str, ...]]]] = {
-    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}},
+    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE},
     3: {"revolute": _AXIS, "cylindrical": _AXIS, "prismatic": _AXIS,
         "spherical": {"required": ("point1", "point2"), "optional": ()},
-        "fixed": {"required": ("point1", "point2"), "optional": ()}},
+        "fixed": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE},
 }
 AXIS_JOINTS = {"revolute", "cylindrical", "prismatic"}
+# Joint types that constrain only points, so that they may attach to particles (point masses
+# without orientation). A planar revolute qualifies too: on a particle it is a point coincidence.
+POINT_JOINTS = {2: {"revolute", "distance"}, 3: {"spherical", "distance"}}
+BODY_KINDS = ("rigid", "particle")
+CENTRE = "centre"  # the implicit point at every body's centre of mass (a particle's only point)
 
 
 @dataclass
 class Body:
     name: str
     mass: float
-    inertia: Any
+    inertia: Any             # particles: None
     position: list
     angle: float = 0.0
     velocity: list = field(default_factory=lambda: [0.0, 0.0])
     angular_velocity: Any = 0.0      # planar: rad/s; spatial: [wx, wy, wz] in the body frame
     points: dict = field(default_factory=dict)
     orientation: list | None = None  # spatial: unit quaternion [e0, e1, e2, e3] (e0 scalar), body to world
+    kind: str = "rigid"              # "rigid" or "particle" (a point mass: no inertia, no orientation)
+
+    @property
+    def is_particle(self) -> bool:
+        return self.kind == "particle"
 
 
 @dataclass
@@ -58,6 +69,7 @@ class Joint:
     point2: Any = None
     axis: Any = None    # spatial: joint axis, world frame at t = 0
     axis1: Any = None   # spatial: joint axis in body1's frame (instead of axis)
+    length: Any = None  # distance joint: rod length, m (default: the initial distance)
 
 
 @dataclass
@@ -159,6 +171,19 @@ class Scene:
         self.bodies.append(b)
         return b
 
+    def add_particle(self, name: str, *, mass: float, position, velocity=None) -> Body:
+        """A point mass: ``dimension`` coordinates, no inertia and no orientation. Its only point
+        is its centre (``"centre"`` or zero coordinates)."""
+        b = Body(name, mass, None, list(position), 0.0,
+                 list(velocity) if velocity is not None else [0.0] * self.dimension,
+                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle")
+        self.bodies.append(b)
+        return b
+
+    def add_distance(self, name: str, body1: str, point1, body2: str, point2, *, length: float | None = None) -> Joint:
+        """A massless rigid rod between two points (default length: their initial distance)."""
+        return self.add_joint(name, "distance", body1, body2, point1=point1, point2=point2, length=length)
+
     def add_joint(self, name: str, type: str, body1: str, body2: str, **fields) -> Joint:
         j = Joint(name, type, body1, body2, **fields)
         self.joints.append(j)
@@ -204,12 +229,19 @@ class Scene:
         raise SceneError(f"no body named {name!r}")
 
     def point(self, body: str, point) -> list:
-        """A body-frame point (ground: world frame), by name or as coordinates."""
+        """A body-frame point (ground: world frame), by name or as coordinates. Every body has the
+        implicit point ``"centre"`` (its centre of mass) unless it names a point so itself; a
+        particle has no other point."""
         if isinstance(point, str):
+            if body != GROUND and point == CENTRE and point not in self.body(body).points:
+                return [0.0] * self.dimension
             table = self.ground_points if body == GROUND else self.body(body).points
             if point not in table:
                 raise SceneError(f"body {body!r} has no point {point!r}; points: {sorted(table)}")
             return list(table[point])
+        if body != GROUND and self.body(body).is_particle and any(float(x) != 0.0 for x in point):
+            raise SceneError(f"{point!r}: particle {body!r} has no extent: its only point is its centre "
+                             f"({CENTRE!r} or {[0.0] * self.dimension})")
         return list(point)
 
     # ---- dict / TOML round trip ------------------------------------------------------------------
@@ -223,6 +255,10 @@ class Scene:
             d["ground"] = {"points": copy.deepcopy(self.ground_points)}
         d["body"] = []
         for b in self.bodies:
+            if b.is_particle:
+                d["body"].append({"name": b.name, "kind": "particle", "mass": b.mass, "position": b.position,
+                                  "velocity": b.velocity})
+                continue
             pose = {"orientation": b.orientation} if self.dimension == 3 else {"angle": b.angle}
             d["body"].append({"name": b.name, "mass": b.mass, "inertia": b.inertia, "position": b.position,
                               **pose, "velocity": b.velocity,
@@ -288,9 +324,25 @@ class Scene:
 
         for i, b in enumerate(tables("body")):
             path = f"body[{i}]"
+            kind = b.get("kind", "rigid")
+            if kind not in BODY_KINDS:
+                p.add(f"{path}.kind", f"{kind!r}: must be one of {list(BODY_KINDS)}")
+                kind = "rigid"
+            if kind == "particle":
+                for k in ("inertia", "angle", "orientation", "angular_velocity", "points"):
+                    if k in b:
+                        p.add(f"{path}.{k}", f"a particle (body {b.get('name')!r}) has no {k}: it is a point mass "
+                              f"with no orientation, and its only point is its centre ({CENTRE!r})")
+                _check_keys(p, path, {k: v for k, v in b.items()
+                                      if k not in ("inertia", "angle", "orientation", "angular_velocity", "points")},
+                            required=("name", "mass", "position"), optional=("kind", "velocity"))
+                s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), None,
+                                     b.get("position", [0.0] * dim), 0.0, b.get("velocity", [0.0] * dim),
+                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle"))
+                continue
             pose_key = "orientation" if dim == 3 else "angle"
             _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
-                        optional=(pose_key, "velocity", "angular_velocity", "points"))
+                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind"))
             s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
                                  b.get("position", [0.0] * dim), b.get("angle", 0.0),
                                  b.get("velocity", [0.0] * dim),
@@ -360,7 +412,12 @@ class Scene:
             bodies[b.name] = b
             if not _finite(b.mass) or b.mass <= 0:
                 p.add(f"{path}.mass", f"{b.mass!r} (body {b.name!r}): must be a positive number of kg")
-            if dim == 2:
+            if b.kind not in BODY_KINDS:
+                p.add(f"{path}.kind", f"{b.kind!r}: must be one of {list(BODY_KINDS)}")
+            if b.is_particle:
+                if b.points:
+                    p.add(f"{path}.points", f"particle {b.name!r} has no points besides its centre ({CENTRE!r})")
+            elif dim == 2:
                 if not _finite(b.inertia) or b.inertia <= 0:
                     p.add(f"{path}.inertia", f"{b.inertia!r} (body {b.name!r}): must be a positive number of "
                           "kg m^2 (planar: the moment of inertia about the centre of mass)")
@@ -391,12 +448,22 @@ class Scene:
             return False
 
         def ref_point(path: str, body: str, point: Any) -> None:
+            particle = body != GROUND and bodies[body].is_particle
             if isinstance(point, str):
+                if body != GROUND and point == CENTRE:
+                    return
                 table = self.ground_points if body == GROUND else bodies[body].points
-                if point not in table:
+                if particle:
+                    p.add(path, f"{point!r}: particle {body!r} has no extent: its only point is its centre "
+                          f"({CENTRE!r} or {[0.0] * dim})")
+                elif point not in table:
                     p.add(path, f"{point!r}: body {body!r} has no such point; points: {sorted(table)}")
-            else:
-                _check_vector(p, path, point, dim)
+            elif _check_vector(p, path, point, dim) and particle and any(x != 0 for x in point):
+                p.add(path, f"{point!r}: particle {body!r} has no extent: its only point is its centre "
+                      f"({CENTRE!r} or {[0.0] * dim})")
+
+        def particle(name: Any) -> bool:
+            return name in bodies and bodies[name].is_particle
 
         for i, j in enumerate(self.joints):
             path = f"joint[{i}]"
@@ -420,6 +487,13 @@ class Scene:
                 ref_point(f"{path}.point1", j.body1, j.point1)
             if ok2:
                 ref_point(f"{path}.point2", j.body2, j.point2)
+            for k, bn in (("body1", j.body1), ("body2", j.body2)):
+                if particle(bn) and j.type not in POINT_JOINTS[dim]:
+                    p.add(f"{path}.{k}", f"{bn!r} is a particle (no orientation): a {j.type} joint constrains "
+                          f"rotations; particles take {' or '.join(sorted(POINT_JOINTS[dim]))} joints")
+            if j.type == "distance" and j.length is not None and (not _finite(j.length) or j.length <= 0):
+                p.add(f"{path}.length", f"{j.length!r}: must be a positive number of m (omit it to use the "
+                      "initial distance between the two points)")
         for i, s in enumerate(self.springs):
             path = f"spring[{i}]"
             unique("spring", path, s.name)
@@ -440,6 +514,9 @@ class Scene:
             ref_body(f"{path}.body", t.body)
             if t.reaction_body is not None:
                 ref_body(f"{path}.reaction_body", t.reaction_body)
+            for k, bn in (("body", t.body), ("reaction_body", t.reaction_body)):
+                if particle(bn):
+                    p.add(f"{path}.{k}", f"{bn!r} is a particle: a torque needs a body that can rotate")
             if t.axis is not None and _check_vector(p, f"{path}.axis", t.axis, 3):
                 if abs(math.sqrt(sum(x * x for x in t.axis)) - 1.0) > 1e-9:
                     p.add(f"{path}.axis", f"{t.axis!r}: must be a unit vector")
@@ -451,6 +528,8 @@ class Scene:
             j = joints.get(a.joint)
             if j is None:
                 p.add(f"{path}.joint", f"{a.joint!r}: no such joint; joints: {sorted(joints)}")
+            elif particle(j.body1) or particle(j.body2):
+                p.add(f"{path}.joint", f"{a.joint!r} attaches a particle: actuators act on rigid bodies only")
             elif a.kind not in ("force", "torque"):
                 p.add(f"{path}.kind", f"{a.kind!r}: must be 'force' (along the joint axis) or 'torque' (about it)")
             else:

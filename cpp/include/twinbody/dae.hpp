@@ -10,8 +10,11 @@
 //                index-1: G v' - gamma + 2 alpha G v + beta^2 C = 0   (acceleration level, Baumgarte)
 //                index-3: C(q) = 0
 //   energy       work' - P(t, q, v) = 0,  dissipated' - D(q, v) = 0
+//   removed rows lambda_row = 0 (and mu_row = 0) in place of that row's constraint equations
 // Reaction convention: the generalized constraint force on the bodies is -G^T lambda.
 #pragma once
+#include <vector>
+
 #include "kernels.hpp"
 
 namespace twinbody {
@@ -22,9 +25,15 @@ struct DaeLayout {
   Formulation form = Formulation::GGL;
   double alpha = 0.0, beta = 0.0;  // Baumgarte parameters (index-1 only)
   int iq = 0, iv = 0, il = 0, im = -1, in = -1, iw = -1, id = -1, n = 0;  // in: quaternion normalizations
+  // Redundant constraint rows taken out of the DAE (empty: none). A removed row keeps its place
+  // in y, but its equations become lambda_row = 0 (and mu_row = 0): the multipliers of the
+  // remaining, independent rows carry the whole reaction (one admissible distribution of it).
+  std::vector<unsigned char> removed;
+  bool is_removed(int row) const { return !removed.empty() && removed[row]; }
 };
 
-DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta);
+DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta,
+                      const std::vector<int>& removed_rows = {});
 
 // Infers accepted and failed steps from the times IDA evaluates the residual at: every step attempt
 // evaluates at one new time t_n + h; a later attempt at a larger time means the previous one was
@@ -66,6 +75,16 @@ struct StepCounter {
 
 void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                   double* r);
+
+// the removed rows' equations lambda_row = 0 (and mu_row = 0): unit diagonal entries
+template <class Acc>
+void add_removed_rows(const DaeLayout& L, Acc& acc) {
+  for (int r = 0; r < static_cast<int>(L.removed.size()); ++r) {
+    if (!L.removed[r]) continue;
+    acc.add(L.il + r, L.il + r, 1.0);
+    if (L.im >= 0) acc.add(L.im + r, L.im + r, 1.0);
+  }
+}
 
 // spatial scenes (dae_spatial.cpp): the Jacobian by forward-mode automatic differentiation of the
 // same templated joint and force code the residual runs

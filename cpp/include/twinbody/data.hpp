@@ -8,13 +8,28 @@
 namespace twinbody {
 
 // Kinematic state of one planar body, cached once per evaluation: p_W = r + R(theta) s_B.
-struct BodyFrame {
-  Vec2 r = Vec2::Zero();  // centre of mass, world
-  double c = 1.0, s = 0.0;  // cos, sin of the body angle
-  Vec2 v = Vec2::Zero();  // velocity of the centre of mass, world
-  double w = 0.0;         // angular velocity
+// Templated on the scalar so that planar joint types written as templates get their second-order
+// terms by automatic differentiation (constraints.cpp); the kernels use PlanarFrame<double>.
+// A planar particle is a frame with c = 1, s = 0, w = 0.
+template <class T>
+struct PlanarFrame {
+  using V2 = Eigen::Matrix<T, 2, 1>;
+  V2 r = V2::Zero();      // centre of mass, world
+  T c = T(1), s = T(0);   // cos, sin of the body angle
+  V2 v = V2::Zero();      // velocity of the centre of mass, world
+  T w = T(0);             // angular velocity
   // world offset of a body-frame point: R s
-  Vec2 offset(const Vec3& sB) const { return {c * sB.x() - s * sB.y(), s * sB.x() + c * sB.y()}; }
+  V2 offset(const Vec3& sB) const { return V2(c * sB.x() - s * sB.y(), s * sB.x() + c * sB.y()); }
+};
+using BodyFrame = PlanarFrame<double>;
+
+// What a planar joint type's eval() writes: rows, and Jacobian blocks with all three columns
+// (x, y, theta) of each body; the dispatcher (constraints.cpp) copies the columns a body has
+// (a particle has no theta column).
+template <class T>
+struct PlanarRows {
+  T C[kMaxJointRows], Cd[kMaxJointRows], gamma[kMaxJointRows];
+  Eigen::Matrix<T, kMaxJointRows, 3, Eigen::RowMajor> G0, G1;
 };
 
 // What a joint type writes for one joint at one state: rows, Jacobian blocks per body, -Gdot v.

@@ -5,6 +5,7 @@
 //   dF = Kd dd + Kv d(dd/dt),  Kd = (f/L)(I - u u^T) + k u u^T + c u ((I - u u^T) dd/dt / L)^T,  Kv = c u u^T
 //   Q0 = (F, Q0 . F), Q1 = (-F, -Q1 . F);  dQ_k/dtheta_k gets the extra term -+P_k . F.
 //   dd/dq_k = +-G_k, d(dd/dt)/dtheta_k = -+P_k w_k, d(dd/dt)/dv_k = +-G_k   (upper sign body 1)
+// A particle's blocks are the first two rows / columns (its P is zero, it has no theta).
 #pragma once
 #include "kernels.hpp"
 
@@ -52,8 +53,8 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
         dQv.topRows<2>() = sk * dFv;
         dQv.row(2) = sk * Qv[k].transpose() * dFv;
         if (k == l) dQq(2, 2) += sk * (-P[k].dot(F));
-        for (int r = 0; r < 3; ++r)
-          for (int c = 0; c < 3; ++c) {
+        for (int r = 0; r < bk.nv; ++r)  // a particle has no theta row / column (its P is zero)
+          for (int c = 0; c < bl.nv; ++c) {
             acc.add(row_v + bk.iv + r, col_q + bl.iq + c, scale * dQq(r, c));
             acc.add(row_v + bk.iv + r, col_v + bl.iv + c, scale * dQv(r, c));
           }
@@ -61,7 +62,7 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
       if (row_diss >= 0 && sp.c != 0.0) {  // D = c Ld^2
         const Eigen::Matrix<double, 1, 3> dLdq = dLd_dd.transpose() * Dq + s.u.transpose() * Ddq;
         const Eigen::Matrix<double, 1, 3> dLdv = s.u.transpose() * Ddv;
-        for (int c = 0; c < 3; ++c) {
+        for (int c = 0; c < bl.nv; ++c) {
           acc.add(row_diss, col_q + bl.iq + c, scale * 2.0 * sp.c * s.Ld * dLdq(c));
           acc.add(row_diss, col_v + bl.iv + c, scale * 2.0 * sp.c * s.Ld * dLdv(c));
         }
@@ -75,12 +76,13 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
     const Vec2 F(m.law(pf.law[0], t), m.law(pf.law[1], t));
     const Vec2 P = f.offset(pf.s);
     const Vec2 Qp(-P.y(), P.x());
-    acc.add(row_v + b.iv + 2, col_q + b.iq + 2, scale * (-P.dot(F)));
+    const bool rot = b.nv == 3;  // particles: no theta column
+    if (rot) acc.add(row_v + b.iv + 2, col_q + b.iq + 2, scale * (-P.dot(F)));
     if (row_power >= 0) {  // P = F . (v + Qp w)
-      acc.add(row_power, col_q + b.iq + 2, scale * (-P.dot(F) * f.w));
+      if (rot) acc.add(row_power, col_q + b.iq + 2, scale * (-P.dot(F) * f.w));
       acc.add(row_power, col_v + b.iv, scale * F.x());
       acc.add(row_power, col_v + b.iv + 1, scale * F.y());
-      acc.add(row_power, col_v + b.iv + 2, scale * F.dot(Qp));
+      if (rot) acc.add(row_power, col_v + b.iv + 2, scale * F.dot(Qp));
     }
   }
   if (row_power >= 0) {
@@ -88,12 +90,12 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
       const JointDef& j = m.joints[a.joint];
       const double T = m.law(a.law, t);
       for (int k = 0; k < 2; ++k)
-        if (j.body[k] != kGround) acc.add(row_power, col_v + m.bodies[j.body[k]].iv + 2, scale * (k == 1 ? T : -T));
+        if (j.body[k] != kGround && m.bodies[j.body[k]].rigid()) acc.add(row_power, col_v + m.bodies[j.body[k]].iv + 2, scale * (k == 1 ? T : -T));
     }
     for (const Torque& tq : m.torques) {
       const double T = m.law(tq.law, t);
-      if (tq.body != kGround) acc.add(row_power, col_v + m.bodies[tq.body].iv + 2, scale * T);
-      if (tq.reaction != kGround) acc.add(row_power, col_v + m.bodies[tq.reaction].iv + 2, -scale * T);
+      if (tq.body != kGround && m.bodies[tq.body].rigid()) acc.add(row_power, col_v + m.bodies[tq.body].iv + 2, scale * T);
+      if (tq.reaction != kGround && m.bodies[tq.reaction].rigid()) acc.add(row_power, col_v + m.bodies[tq.reaction].iv + 2, -scale * T);
     }
   }
 }

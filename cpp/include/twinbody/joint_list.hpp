@@ -1,11 +1,14 @@
 // The one list of joint types. Adding a joint type: write joints/<name>.hpp (a struct with kRows,
-// kDim, kPointRows (how many leading rows are a point coincidence p1 - p0, else 0) and eval();
-// planar types also second(), spatial types are templated on the scalar so that the IDA Jacobian
-// differentiates them automatically; the equations in the header comment) and add one line here.
+// kDim, kPointRows (how many leading rows are a point coincidence p1 - p0, else 0) and eval(),
+// templated on the scalar (planar: over PlanarFrame<T> into PlanarRows<T>; spatial: over
+// spatial::Frame<T> into spatial::Rows<T>) so that the IDA Jacobian differentiates it
+// automatically; a planar type may instead give a double eval() and hand-coded second-order terms
+// second() (Revolute2D does); the equations in the header comment) and add one line here.
 // Bindings, the scene keyword table and the generic finite-difference tests pick it up.
 //
 //   X(id, C++ type, scene keyword, dimension)
 #pragma once
+#include "joints/distance.hpp"
 #include "joints/revolute2d.hpp"
 #include "joints/spatial_joints.hpp"
 
@@ -15,4 +18,6 @@
   X(2, Revolute3D, "revolute", 3)           \
   X(3, Cylindrical, "cylindrical", 3)       \
   X(4, Prismatic, "prismatic", 3)           \
-  X(5, Fixed, "fixed", 3)
+  X(5, Fixed, "fixed", 3)                   \
+  X(6, Distance2D, "distance", 2)           \
+  X(7, Distance3D, "distance", 3)

@@ -9,13 +9,18 @@
 
 namespace twinbody {
 
-enum class BodyKind : int { Planar = 0, Spatial = 1 };
+// Planar and Spatial: rigid bodies of a 2-D or 3-D scene. Particle: a point mass with no
+// orientation and no inertia (in a 2-D scene (x, y), in a 3-D scene (x, y, z)); its only point is
+// its centre, its frame has the identity rotation and zero angular velocity.
+enum class BodyKind : int { Planar = 0, Spatial = 1, Particle = 2 };
 
 struct Body {
   std::string name;
   BodyKind kind = BodyKind::Planar;
   int iq = 0, iv = 0;    // offsets of the body's coordinates in q and velocities in v
-  int nq = 3, nv = 3;    // planar: (x, y, theta), (vx, vy, omega); spatial: (r, e), (rdot, w_B)
+  int nq = 3, nv = 3;    // planar: (x, y, theta), (vx, vy, omega); spatial: (r, e), (rdot, w_B);
+                         // particle: (x, y[, z]) and their rates
+  bool rigid() const { return kind != BodyKind::Particle; }
   double mass = 0.0;
   double inertia = 0.0;  // planar: about the centre of mass
   Eigen::Matrix3d inertia3 = Eigen::Matrix3d::Zero();  // spatial: about the centre of mass, body frame

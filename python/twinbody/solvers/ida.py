@@ -36,13 +36,16 @@ def mass_matrix(sys, cs: CompiledScene) -> np.ndarray:
 
 
 def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
-    """q moved by a displacement dv given in velocity coordinates (spatial bodies: dr in the world,
-    a rotation vector in the body frame, applied as e <- e * exp(dpi / 2))."""
+    """q moved by a displacement dv given in velocity coordinates (spatial rigid bodies: dr in the
+    world, a rotation vector in the body frame, applied as e <- e * exp(dpi / 2); planar bodies and
+    particles: q + dv)."""
     if cs.dim == 2:
         return q + dv
     q = np.array(q, float)
-    for b in range(len(cs.body_names)):
-        iq, iv = 7 * b, 6 * b
+    for b, (iq, nq, iv, nv) in enumerate(cs.body_layout):
+        if cs.body_kinds[b] == "particle":
+            q[iq:iq + nq] += dv[iv:iv + nv]
+            continue
         q[iq:iq + 3] += dv[iv:iv + 3]
         phi = dv[iv + 3:iv + 6]
         ang = float(np.linalg.norm(phi))
@@ -65,7 +68,7 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     q = displace(cs, np.array(q, float), np.zeros(len(v)))  # spatial: unit quaternions
     C = sys.constraints(q)
     worst0 = _worst_joint(cs, C)
-    pos = np.concatenate([q[k * cs.body_nq:k * cs.body_nq + cs.dim] for k in range(len(cs.body_names))])
+    pos = np.concatenate([q[iq:iq + cs.dim] for iq, _, _, _ in cs.body_layout]) if cs.body_layout else np.zeros(0)
     scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
     for _ in range(max_iter):
         C = sys.constraints(q)
@@ -152,12 +155,18 @@ def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None,
     L = sys.layout
     ell = length_scale(cs)
     a_pos = rtol * ell if atol is None else float(atol)
-    nb = len(cs.scene.bodies)
-    if cs.dim == 3:
-        per_q = np.tile([a_pos] * 3 + [a_pos / ell] * 4, nb)
-        per_v = np.tile([a_pos] * 3 + [a_pos / ell] * 3, nb)
-    else:
-        per_q = per_v = np.tile([a_pos, a_pos, a_pos / ell], nb)
+    per_q, per_v = [], []
+    for kind in cs.body_kinds:
+        if kind == "particle":
+            per_q += [a_pos] * cs.dim
+            per_v += [a_pos] * cs.dim
+        elif cs.dim == 3:
+            per_q += [a_pos] * 3 + [a_pos / ell] * 4
+            per_v += [a_pos] * 3 + [a_pos / ell] * 3
+        else:
+            per_q += [a_pos, a_pos, a_pos / ell]
+            per_v += [a_pos, a_pos, a_pos / ell]
+    per_q, per_v = np.array(per_q), np.array(per_v)
     out = np.full(L["n"], a_pos)
     out[L["iq"]:L["iq"] + sys.nq] = per_q
     out[L["iv"]:L["iv"] + sys.nv] = per_v * velocity_scale
@@ -194,7 +203,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if L["im"] >= 0:
         atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
     if L["in"] >= 0:
-        atol_arr[L["in"]:L["in"] + len(cs.body_names)] = ALGEBRAIC_ATOL
+        atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
     if formulation == "index3":
         atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
 
@@ -321,8 +330,9 @@ def _component_name(sys, cs: CompiledScene, i: int) -> str:
         return "constraint " + cs.row_name(i - L["il"])
     if L["im"] >= 0 and L["im"] <= i < L["im"] + sys.nc:
         return "velocity constraint " + cs.row_name(i - L["im"])
-    if L["in"] >= 0 and L["in"] <= i < L["in"] + len(cs.body_names):
-        return f"quaternion normalization of body {cs.body_names[i - L['in']]!r}"
+    if L["in"] >= 0 and L["in"] <= i < L["in"] + sys.nnorm:
+        rigid = [n for n, k in zip(cs.body_names, cs.body_kinds) if k != "particle"]
+        return f"quaternion normalization of body {rigid[i - L['in']]!r}"
     return "energy integral"
 
 
@@ -344,4 +354,5 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints],
                              drives=cs.drive_names),
-                  joint_rows=cs.joint_rows, stats=stats, meta=meta)
+                  joint_rows=cs.joint_rows, stats=stats, meta=meta, body_layout=cs.body_layout,
+                  body_kinds=cs.body_kinds)

@@ -6,7 +6,10 @@
 //   second order: d(G_k^T w)/dtheta_k = -+(P_k . w),  d(G u)/dtheta_k = -+P_k u_theta_k,
 //                 d(gamma)/dtheta_k = +-Q_k w_k^2,     d(gamma)/dw_k = +-2 P_k w_k
 //   (upper signs body 1, lower signs body 0). Multipliers: the force body 0 exerts on body 1 at the
-//   joint point is -lambda.
+//   joint point is -lambda. On a particle the joint point is its centre (P = 0): only the x, y
+//   columns remain.
+// This type keeps hand-coded second-order terms (second()): it is the hot joint of planar scenes.
+// New planar types need not: a templated eval() gets them by automatic differentiation.
 #pragma once
 #include "../data.hpp"
 
@@ -17,8 +20,8 @@ struct Revolute2D {
   // leading rows that are a point coincidence C = p1 - p0 (world): the FE path's penalty uses eq. 6 on them
   static constexpr int kPointRows = 2;
 
-  // (frames, v) => C, G, G v, gamma
-  static void eval(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, JointEval& e) {
+  // (frames, v) => C, G (all three columns of each body), G v, gamma
+  static void eval(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, PlanarRows<double>& e) {
     const Vec2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
     const Vec2 Q0(-P0.y(), P0.x()), Q1(-P1.y(), P1.x());
     const Vec2 C = f1.r + P1 - f0.r - P0;
@@ -29,8 +32,8 @@ struct Revolute2D {
       e.Cd[i] = Cd[i];
       e.gamma[i] = g[i];
     }
-    if (e.G[0].cols()) e.G[0] << -1, 0, -Q0.x(), 0, -1, -Q0.y();
-    if (e.G[1].cols()) e.G[1] << 1, 0, Q1.x(), 0, 1, Q1.y();
+    e.G0.topRows<2>() << -1, 0, -Q0.x(), 0, -1, -Q0.y();
+    e.G1.topRows<2>() << 1, 0, Q1.x(), 0, 1, Q1.y();
   }
 
   // (frames, w, u) => second-order blocks (only the theta columns are non-zero)
@@ -40,7 +43,7 @@ struct Revolute2D {
     const double* u[2] = {u0, u1};
     const Vec2 wv(w[0], w[1]);
     for (int k = 0; k < 2; ++k) {
-      if (o.Du[k].cols() == 0) continue;
+      if (o.Du[k].cols() != 3) continue;  // the ground, or a particle (its P is zero: no terms)
       const double sg = k == 1 ? 1.0 : -1.0;
       const Vec2 P = f[k]->offset(j.s[k]);
       const Vec2 Qk(-P.y(), P.x());
