@@ -11,6 +11,18 @@ namespace twinbody {
 
 using namespace joints;
 
+template <int Rows, class Src>
+static inline void copy_block(const Src& src, JointBlock& dst) {
+  const int cols = static_cast<int>(dst.cols());
+  if (cols == 3) {
+    for (int r = 0; r < Rows; ++r)
+      for (int c = 0; c < 3; ++c) dst.coeffRef(r, c) = src.coeff(r, c);
+  } else if (cols) {
+    for (int r = 0; r < Rows; ++r)
+      for (int c = 0; c < cols; ++c) dst.coeffRef(r, c) = src.coeff(r, c);
+  }
+}
+
 template <class J>
 static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
   if constexpr (J::kDim == 2) {
@@ -21,9 +33,10 @@ static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
       e.Cd[i] = o.Cd[i];
       e.gamma[i] = o.gamma[i];
     }
-    // the columns each body has: 3 (x, y, theta), 2 (a particle), 0 (the ground)
-    if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
-    if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
+    // the columns each body has: 3 (x, y, theta), 2 (a particle), 0 (the ground); the blocks are
+    // sized once (Data), so copy entry by entry with compile-time row counts
+    copy_block<J::kRows>(o.G0, e.G[0]);
+    copy_block<J::kRows>(o.G1, e.G[1]);
   } else {
     spatial::Rows<double> o;
     J::eval(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);

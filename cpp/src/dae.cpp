@@ -47,9 +47,14 @@ static void body_rows(const Model& m, const Data& d, const DaeLayout& L, const d
     const double* a = yp + L.iv + b.iv;
     double* rq = r + L.iq + b.iq;
     double* rv = r + L.iv + b.iv;
-    if (b.kind != BodyKind::Spatial) {  // planar rigid bodies and particles: q' = v, M v' = Q
+    if (b.kind == BodyKind::Planar) {  // q' = v, M v' = Q (fixed trip counts: the hot planar path)
+      for (int i = 0; i < 3; ++i) rq[i] = qd[i] - v[i];
+      for (int i = 0; i < 3; ++i) rv[i] = m.mass[b.iv + i] * a[i] - d.Q[b.iv + i];
+      continue;
+    }
+    if (b.kind == BodyKind::Particle) {
       for (int i = 0; i < b.nq; ++i) rq[i] = qd[i] - v[i];
-      for (int i = 0; i < b.nv; ++i) rv[i] = m.mass[b.iv + i] * a[i] - d.Q[b.iv + i];
+      for (int i = 0; i < b.nv; ++i) rv[i] = b.mass * a[i] - d.Q[b.iv + i];
       continue;
     }
     // spatial: r' = rdot, e' = 1/2 L(e)^T w_B - 2 e mu_norm;  m a = F, J w' = M_B - w x J w (in Q)
@@ -75,14 +80,18 @@ static void add_BT(const Model& m, const Data& d, const DaeLayout& L, const doub
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
       const Body& b = m.bodies[def.body[k]];
+      double* rq = r + L.iq + b.iq;
+      if (b.kind != BodyKind::Spatial) {  // planar bodies, particles: N = I, accumulate in place
+        for (int c = 0; c < b.nv; ++c) {
+          double acc = rq[c];
+          for (int row = 0; row < def.rows; ++row) acc += e.G[k](row, c) * mu[def.row + row];
+          rq[c] = acc;
+        }
+        continue;
+      }
       double g[6] = {0, 0, 0, 0, 0, 0};
       for (int c = 0; c < b.nv; ++c)
         for (int row = 0; row < def.rows; ++row) g[c] += e.G[k](row, c) * mu[def.row + row];
-      double* rq = r + L.iq + b.iq;
-      if (b.kind != BodyKind::Spatial) {  // N = I
-        for (int c = 0; c < b.nv; ++c) rq[c] += g[c];
-        continue;
-      }
       for (int c = 0; c < 3; ++c) rq[c] += g[c];
       const Eigen::Map<const Eigen::Vector4d> eq(y + L.iq + b.iq + 3);
       const Eigen::Vector4d ge = 2.0 * spatial::Lmat<double>(eq).transpose() * Vec3(g[3], g[4], g[5]);
