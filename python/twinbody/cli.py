@@ -32,7 +32,8 @@ def _progress_bar(label: str, enabled: bool):
 def _solver_options(args) -> dict:
     opts = {}
     if args.method == "mbd":
-        opts.update(rtol=args.rtol, formulation=args.formulation, linear_solver=args.linear_solver)
+        opts.update(rtol=args.rtol, formulation=args.formulation, linear_solver=args.linear_solver,
+                    redundant=args.redundant)
         if args.atol is not None:
             opts["atol"] = args.atol
     else:
@@ -80,10 +81,12 @@ def cmd_run(args) -> int:
 
 
 def cmd_check(args) -> int:
+    from . import dof
     from .scene import load_scene
 
     scene = load_scene(args.scene)
     print(f"{scene}: valid")
+    print(dof.analyse(scene).describe())
     if args.method == "fe":
         from .solvers import explicit
 
@@ -103,7 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--rtol", type=float, default=1e-6, help="MBD: relative tolerance (default 1e-6)")
         sp.add_argument("--atol", type=float, default=None, help="MBD: absolute tolerance of positions, m")
         sp.add_argument("--formulation", choices=("ggl", "index1", "index3"), default="ggl")
-        sp.add_argument("--linear-solver", dest="linear_solver", choices=("dense", "sparse"), default="dense")
+        sp.add_argument("--linear-solver", dest="linear_solver", choices=("auto", "dense", "sparse"), default="auto",
+                        help="MBD: IDA's linear solver (auto: sparse for large scenes)")
+        sp.add_argument("--redundant", choices=("remove", "error"), default="remove",
+                        help="MBD: take redundant constraint rows out (default) or refuse such scenes")
         sp.add_argument("--dt", type=float, default=None, help="FE: time step, s")
         sp.add_argument("--kp", type=float, default=None, help="FE: penalty stiffness (then dt follows)")
         sp.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
@@ -121,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
 
-    chk = sub.add_parser("check", help="validate a scene; with --method fe report penalties and critical step")
+    chk = sub.add_parser("check", help="validate a scene, count its degrees of freedom (Grubler, rank, mobility, "
+                         "redundant rows); with --method fe report penalties and critical step")
     solver_args(chk)
     chk.set_defaults(func=cmd_check)
     return p

@@ -628,19 +628,26 @@ def _check_law(p: _Problems, path: str, law: Any) -> None:
 # ---- files ---------------------------------------------------------------------------------------
 
 def builtin_scenes() -> dict[str, str]:
-    """Built-in scene names and their descriptions."""
+    """Built-in scene names and their descriptions (``chain-N`` stands for every N >= 1)."""
     out = {}
     for f in sorted(resources.files("twinbody.scenes").iterdir(), key=lambda f: f.name):
         if f.name.endswith(".toml"):
             d = tomllib.loads(f.read_text())
             out[f.name[:-5]] = d.get("scene", {}).get("description", "")
+    out["chain-N"] = "planar chain of N rods pinned at the origin, released horizontal (any N >= 1, e.g. chain-100)"
     return out
 
 
 def load_scene(name_or_path: str | Path) -> Scene:
-    """A built-in scene by name (``twinbody scenes`` lists them) or a scene file by path."""
+    """A built-in scene by name (``twinbody scenes`` lists them; ``chain-N`` for any N >= 1 is
+    built by :func:`twinbody.scenes.builders.chain_scene`) or a scene file by path."""
     if isinstance(name_or_path, Scene):
         return name_or_path
+    from .scenes import builders
+
+    m = builders.CHAIN_NAME.match(str(name_or_path))
+    if m and not Path(name_or_path).exists():
+        return builders.chain_scene(int(m.group(1)))
     text = None
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():

@@ -9,8 +9,12 @@ from .scene import Scene, load_scene
 def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = None, output_times=None,
              progress=None, **options):
     """Run a scene on the MBD path (``method="mbd"``, options of :func:`twinbody.solvers.ida.solve`:
-    rtol, atol, formulation, baumgarte, linear_solver, max_order, max_step) or the FE path
-    (``method="fe"``). Returns a :class:`twinbody.Result`."""
+    rtol, atol, formulation, baumgarte, linear_solver ("auto" (default): dense below
+    ``ida.SPARSE_CROSSOVER`` DAE unknowns, sparse above; "dense"; "sparse"), redundant ("remove"
+    (default): redundant constraint rows are taken out of the DAE, the Result's
+    ``meta["redundant_rows"]`` names them and those joints' reactions are not unique; "error":
+    refuse such scenes), max_order, max_step) or the FE path (``method="fe"``). Returns a
+    :class:`twinbody.Result`."""
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     if method == "mbd":

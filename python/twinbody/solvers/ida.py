@@ -98,21 +98,28 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
 
 
 def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
-    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant)."""
+    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant). Rows
+    the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
     if G is None:
         G = sys.constraint_jacobian(q)
     Q, _, _ = sys.applied_forces(t, q, v)
     nv, nc = len(v), G.shape[0]
-    K = np.zeros((nv + nc, nv + nc))
+    keep = np.ones(nc, bool)
+    keep[list(getattr(sys, "removed_rows", []))] = False
+    Gk = G[keep]
+    nk = Gk.shape[0]
+    K = np.zeros((nv + nk, nv + nk))
     K[:nv, :nv] = mass_matrix(sys, cs)
-    K[:nv, nv:] = G.T
-    K[nv:, :nv] = G
-    rhs = np.concatenate([Q, sys.gamma(q, v)])
+    K[:nv, nv:] = Gk.T
+    K[nv:, :nv] = Gk
+    rhs = np.concatenate([Q, sys.gamma(q, v)[keep]])
     try:
         x = np.linalg.solve(K, rhs)
     except np.linalg.LinAlgError:
         x = np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
-    return x[:nv], x[nv:]
+    lam = np.zeros(nc)
+    lam[keep] = x[nv:]
+    return x[:nv], lam
 
 
 def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
@@ -173,15 +180,62 @@ def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None,
     return out
 
 
+# DAE size (unknowns) from which the sparse linear solver (SuperLU_MT) is faster than the dense
+# one: measured on chain-N scenes by benchmarks/hard_cases.py (see the report there).
+SPARSE_CROSSOVER = 200
+
+REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their multipliers are zero); the "
+                  "reactions of the joints they belong to are one admissible distribution of the load, not unique")
+
+
+def choose_linear_solver(linear_solver: str, n: int) -> str:
+    """'auto': dense below SPARSE_CROSSOVER unknowns, sparse from there on."""
+    if linear_solver == "auto":
+        return "sparse" if n >= SPARSE_CROSSOVER else "dense"
+    return linear_solver
+
+
+def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[list[int], dict]:
+    """The rows to take out of the DAE at the assembled initial state q (rule "remove"), or a
+    SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
+    from .. import dof
+
+    G = sys.constraint_jacobian(q)
+    if dof.clearly_full_rank(G):
+        return [], {}
+    if G.shape[0] > dof.DENSE_LIMIT:
+        return [], {"redundancy": f"not analysed ({G.shape[0]} rows > {dof.DENSE_LIMIT}): run `twinbody check` "
+                                  "if IDA fails to start"}
+    rep = dof.analyse(cs, q=q)
+    if rep.singular:
+        return [], {"singular_start": f"the initial configuration is singular (rank {rep.rank} here, "
+                                      f"{rep.generic_rank} nearby)"}
+    if not rep.redundant_rows:
+        return [], {}
+    if rule == "error":
+        raise SolverError(
+            f"scene {cs.scene.name!r} has redundant constraints: Grubler count {rep.grubler}, rank {rep.rank}, "
+            f"true mobility {rep.mobility}; rows {', '.join(rep.row_names)} depend on the others in every "
+            "configuration near the initial one, and the MBD equations are singular with them. Use "
+            "redundant='remove' (the default) to take them out: the motion is unique, but the reactions of "
+            f"joints {', '.join(map(repr, rep.redundant_joints))} are then one admissible distribution, not unique.")
+    return rep.redundant_rows, {"redundant_rows": rep.row_names, "redundant_note": REDUNDANT_NOTE,
+                                "grubler": rep.grubler, "mobility": rep.mobility}
+
+
 def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
-          output_times: Sequence[float] | None = None, linear_solver: str = "dense",
-          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
+          output_times: Sequence[float] | None = None, linear_solver: str = "auto",
+          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
+          redundant: str = "remove", progress: Callable[[float], None] | None = None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
-    if linear_solver not in ("dense", "sparse"):
-        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'dense' or 'sparse'")
+    if linear_solver not in ("auto", "dense", "sparse"):
+        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'auto', 'dense' or 'sparse'")
+    if redundant not in ("remove", "error"):
+        raise SolverError(f"unknown redundant={redundant!r}: 'remove' (take redundant rows out of the DAE) or "
+                          "'error' (refuse scenes that have them)")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise SolverError(f"rtol must be a positive number, got {rtol!r}")
     import sksundae
@@ -191,11 +245,17 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if not t_end > t0:
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
     alpha, beta = baumgarte
-    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
-    L = sys.layout
     wall0, cpu0 = time.perf_counter(), time.process_time()
-
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
     q, v, a, lam = consistent_state(sys, cs, t0, cs.q0, cs.v0)
+    cpu_check = time.process_time()
+    removed, red_meta = redundant_rows(sys, cs, q, redundant)
+    cpu_check = time.process_time() - cpu_check
+    if removed:
+        sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
+        a, lam = accelerations(sys, cs, t0, q, v)
+    L = sys.layout
+    linear_solver_used = choose_linear_solver(linear_solver, L["n"])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
     atol_arr = absolute_tolerances(cs, sys, rtol, atol, velocity_scale)
@@ -211,7 +271,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         sys.residual(t, y, yp, res)
 
     opts = dict(rtol=rtol, atol=atol_arr, max_order=max_order, max_num_steps=10 ** 7, max_step=max_step)
-    if linear_solver == "dense":
+    if linear_solver_used == "dense":
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian(t, y, yp, cj, JJ)
         opts.update(linsolver="dense", jacfn=jacfn)
@@ -234,7 +294,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     T, Y, YP = [t0], [y0], [yp0]
     init = solver.init_step(t0, y0, yp0)
     if not init.success:
-        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}")
+        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}"
+                          + (f" ({red_meta['redundancy']})" if "redundancy" in red_meta else ""))
     sys.start_counter(t0)
     reinits, hit = 0, []
     k = 0  # index of the next output in grid
@@ -269,11 +330,14 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
-                 breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit])
+                 breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
+                 redundancy_check_cpu=cpu_check)
     return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
                    dict(method="mbd", formulation=formulation, rtol=rtol,
-                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver,
-                        baumgarte=list(baumgarte), t_end=t_end, status="ok"))
+                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
+                        linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="ok",
+                        redundant_rows=red_meta.get("redundant_rows", []),
+                        **{k: v for k, v in red_meta.items() if k != "redundant_rows"}))
 
 
 def _pack(sys, t, q, v, a, lam, energy=None):
