@@ -284,7 +284,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian_sparse(t, y, yp, cj, JJ)
         opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
-    solver = sksundae.ida.IDA(resfn, **opts)
+    import warnings
+
+    with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
+        warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
+        solver = sksundae.ida.IDA(resfn, **opts)
 
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
     grid = output_grid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
@@ -373,15 +377,48 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
     jname, jval = _worst_joint(cs, C)
     h = sys.last_attempt_step
+    singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
     partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
                       dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
-                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message))
+                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
+                           **({"singular_passage": t_fail} if singular else {})))
+    if singular:
+        raise SolverError(
+            f"IDA stalled at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}) in a singular configuration "
+            f"of scene {cs.scene.name!r}: {singular}. There the multipliers are not unique and the mechanism may "
+            f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {T[-1]:.6g} s are in "
+            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design.",
+            time=t_fail, partial=partial)
     raise SolverError(
         f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
         f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components: {names}; largest "
         f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
         f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial).",
         time=t_fail, partial=partial)
+
+
+def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray) -> str:
+    """'' unless q is (close to) a singular configuration: the constraint Jacobian's rank there is
+    below its rank nearby (twinbody.dof); then a sentence that says by how much."""
+    from .. import dof
+
+    try:
+        G = sys.constraint_jacobian(np.asarray(q, float))
+        if not np.all(np.isfinite(G)) or G.shape[0] > dof.DENSE_LIMIT:
+            return ""
+        s = np.linalg.svd(G, compute_uv=False)
+        if not len(s):
+            return ""
+        # ranks at a looser cut: near (not only at) the singular point
+        rank_here = int(np.sum(s > 1e-4 * s[0]))
+        generic = G.shape[0] - len(getattr(sys, "removed_rows", []))
+        if rank_here < generic:
+            return (f"the constraint Jacobian has {generic - rank_here} singular values below 1e-4 of the largest "
+                    f"({s[rank_here]:.2g} of {s[0]:.3g}), so the mobility jumps from {sys.nv - generic} to about "
+                    f"{sys.nv - rank_here}")
+    except Exception:  # a diagnosis must never hide the original failure
+        return ""
+    return ""
 
 
 def _component_name(sys, cs: CompiledScene, i: int) -> str:
