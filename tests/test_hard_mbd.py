@@ -1,0 +1,264 @@
+"""Hard cases on the MBD path (issue "hard cases"): the pendulum against its exact solution, the
+N-four-bar chain through its singular passages against a 1-DOF oracle, Bricard's redundant loop,
+the degree-of-freedom analysis, a stiff squeezer, chain-N scenes and the automatic sparse solver.
+
+The long runs (the pendulum over 2000 s, the scaling study) are in benchmarks/hard_cases.py: the
+pendulum's 2000 s take 14 s of CPU at rtol 1e-10 (measured), too long for the suite; the tests
+below assert the same quantities over 100 s. FE-side checks of these scenes come with the FE path
+(marked "FE hook" in benchmarks/hard_cases.py)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody import _core, cli, dof
+from twinbody.model import compile_scene
+from twinbody.scenes import builders
+from twinbody.solvers import ida
+
+from oracles import four_bar, pendulum
+
+# ---- pendulum ------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def pendulum_runs():
+    times = [10.0, 100.0]
+    return {rtol: tb.simulate("pendulum", rtol=rtol, t_end=100.0, output_times=times) for rtol in (1e-6, 1e-8, 1e-10)}
+
+
+def test_pendulum_scene_is_the_specified_one():
+    s = tb.load_scene("pendulum")
+    (b,), (j,) = s.bodies, s.joints
+    assert (b.name, b.kind, b.mass, b.position, b.velocity) == ("P1", "particle", 1.0, [-1.0, 0.0], [0.0, 0.0])
+    assert (j.type, j.body1, j.body2, j.length) == ("distance", "ground", "P1", 1.0)
+    assert s.gravity == [0.0, -9.81] and s.t_end == 2000.0
+    assert 2000.0 / pendulum.period() == pytest.approx(844.7, abs=0.1)  # about 845 periods
+
+
+def test_pendulum_matches_the_elliptic_solution(pendulum_runs):
+    """Position error against sin(th/2) = -k sn(K - w0 t, k) (tests/oracles/pendulum.py) and energy
+    drift (exact: constant, E = 0 J with the pivot as reference), measured at rtol 1e-6 / 1e-8 /
+    1e-10 (GGL, dense):
+        error at 10 s  3.1e-4 / 4.9e-6 / 9.5e-8 m,  at 100 s 4.4e-2 / 6.2e-4 / 8.6e-6 m;
+        |E(100 s) - E0| 8.3e-3 / 1.2e-4 / 1.6e-6 J.
+    The error grows about linearly in time (a phase error from the energy drift); 2000 s at
+    1e-10: 2.8e-3 m, 3.6e-5 J (benchmarks/hard_cases.py). Asserted at rtol 1e-10 with a factor 2
+    of margin, and the order of the errors across tolerances."""
+    errs, drifts = {}, {}
+    for rtol, r in pendulum_runs.items():
+        _, _, p, _ = pendulum.solve(r.t)
+        errs[rtol] = np.linalg.norm(r.body("P1").position - p, axis=1)
+        drifts[rtol] = abs(r.energy.total[-1] - r.energy.total[0])
+        np.testing.assert_allclose(np.linalg.norm(r.body("P1").position, axis=1), 1.0, atol=1e-9)
+    r10 = pendulum_runs[1e-10]
+    assert list(r10.t) == [0.0, 10.0, 100.0]
+    assert errs[1e-10][1] < 2e-7 and errs[1e-10][2] < 2e-5
+    assert drifts[1e-10] < 3.2e-6
+    assert errs[1e-6][2] > errs[1e-8][2] > errs[1e-10][2]
+    assert drifts[1e-6] > drifts[1e-8] > drifts[1e-10]
+
+
+def test_pendulum_rod_force_is_the_multiplier(pendulum_runs):
+    """The multiplier is the rod tension: m (g cos th + |v|^2 / l) from the radial free-body
+    diagram of the computed state (to 1e-8 N), and 3 m g cos th of the exact motion at 10 s (a
+    release at rest from the horizontal: |v|^2 = 2 g l cos th) to 1e-5 N at rtol 1e-10 (at 100 s
+    the 8.6e-6 m phase error alone moves it by 2.6e-4 N)."""
+    r = pendulum_runs[1e-10]
+    p, v = r.body("P1").position, r.body("P1").velocity
+    lam = r.joint("rod").multipliers[:, 0]
+    np.testing.assert_allclose(lam, 9.81 * -p[:, 1] + np.sum(v ** 2, axis=1), atol=1e-8)
+    th, _, _, _ = pendulum.solve(r.t)
+    assert abs(lam[1] - 3 * 9.81 * np.cos(th[1])) < 1e-5
+
+
+# ---- N-four-bar chain --------------------------------------------------------------------------
+
+FB_TIMES = np.linspace(0.0, 20.0, 2001)
+
+
+@pytest.fixture(scope="module")
+def four_bar_oracle():
+    return four_bar.solve(FB_TIMES)
+
+
+def test_four_bar_chain_scene_names_and_counts():
+    s = tb.load_scene("four-bar-chain")
+    names = [b.name for b in s.bodies]
+    assert names == [f"V{k}" for k in range(41)] + [f"H{k}" for k in range(40)]
+    assert s.t_end == 20.0 and len(s.joints) == 121
+    rep = dof.analyse("four-bar-chain")
+    assert (rep.grubler, rep.rank, rep.mobility, rep.redundant_rows) == (1, 242, 1, [])
+
+
+def test_four_bar_chain_passes_its_singular_configurations_on_the_physical_branch(four_bar_oracle):
+    """GGL at rtol 1e-7 runs the 20 s through the 20 passages of the horizontal position (the
+    oracle counts them): all 41 vertical links keep one angle (measured spread 6.9e-9 rad: no
+    branch change), B0 = V0's top follows the 1-DOF oracle (tests/oracles/four_bar.py, DOP853 at
+    1e-12) within 0.021 m (measured 0.0205 m max over 20 s, a phase error: 0.0064 m at 20 s) and
+    the energy (620.3 J of motion) is conserved to 0.068 J (measured)."""
+    th, _, B0 = four_bar_oracle
+    assert np.sum(np.diff(np.floor(th / np.pi)) != 0) == 20
+    r = tb.simulate("four-bar-chain", rtol=1e-7, output_times=FB_TIMES)
+    v0 = r.body("V0")
+    P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+    assert np.max(np.linalg.norm(P - B0, axis=1)) < 0.03
+    spread = max(np.max(np.abs(np.unwrap(r.body(f"V{k}").angle) - np.unwrap(v0.angle))) for k in range(41))
+    assert spread < 1e-6
+    E = r.energy.total
+    assert np.max(np.abs(E - E[0])) < 0.1
+    assert r.meta["linear_solver"] == "sparse"  # 970 unknowns: above the crossover
+
+
+def test_four_bar_chain_stall_at_a_singular_passage_is_reported_with_its_time(four_bar_oracle):
+    """At rtol 1e-8 the steps shrink near a passage until IDA's corrector stalls (measured: at
+    t = 6.618 s): the SolverError says it is a singular configuration and when; the oracle's
+    angle is then within 0.01 rad of a multiple of pi (the horizontal position), and the partial
+    Result up to there is on the physical branch."""
+    with pytest.raises(tb.SolverError, match="singular configuration") as e:
+        tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
+    t = e.value.time
+    assert 0.5 < t < 20.0
+    th, _, _ = four_bar.solve(np.array([0.0, t]))
+    assert abs(th[-1] / np.pi - np.round(th[-1] / np.pi)) * np.pi < 0.01
+    part = e.value.partial
+    assert part.meta["singular_passage"] == pytest.approx(t)
+    _, _, B0 = four_bar.solve(part.t)
+    v0 = part.body("V0")
+    P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+    assert np.max(np.linalg.norm(P - B0, axis=1)) < 1e-3
+
+
+def test_flat_four_bar_is_singular_not_redundant():
+    """A 3-loop chain stretched flat (vertical links along the ground line): G loses N = 3 ranks
+    there but not nearby, so dof reports a singular configuration and no redundant rows."""
+    cs = compile_scene(builders.four_bar_chain(3))
+    q = cs.q0.copy()
+    for b, name in enumerate(cs.body_names):
+        iq = cs.body_layout[b][0]
+        k = int(name[1:])
+        q[iq:iq + 3] = [k + 0.5, 0.0, 0.0] if name[0] == "V" else [k + 1.5, 0.0, 0.0]
+    rep = dof.analyse(cs, q=q)
+    assert (rep.grubler, rep.rank, rep.mobility) == (1, 20 - 3, 4)
+    assert rep.redundant_rows == [] and len(rep.singular_rows) == 3 and rep.generic_rank == 20
+
+
+# ---- Bricard -----------------------------------------------------------------------------------
+
+
+def test_bricard_degrees_of_freedom(capsys):
+    """Grubler 5 x 6 - 6 x 5 = 0, rank 29 (SVD: the 30th singular value 2.8e-17 of 1.96), true
+    mobility 1, one redundant row: the last row of the loop-closing joint j6."""
+    rep = dof.analyse("bricard")
+    assert (rep.grubler, rep.rank, rep.mobility) == (0, 29, 1)
+    assert rep.row_names == ["joint 'j6' row 4"] and not rep.singular
+    assert cli.main(["check", "bricard"]) == 0
+    out = capsys.readouterr().out
+    assert "Grubler count      0" in out and "true mobility      1" in out and "joint 'j6' row 4" in out
+
+
+@pytest.fixture(scope="module")
+def bricard_run():
+    return tb.simulate("bricard", rtol=1e-9, output_times=np.linspace(0, 10, 1001))
+
+
+def _p3(res):
+    """World position of the point (1, -1, 0): rod2's end."""
+    from twinbody.model import quat_to_matrix
+
+    b = res.body("rod2")
+    R = np.array([quat_to_matrix(e) for e in b.orientation])
+    return b.position + R @ np.array([0.0, -0.5, 0.0])
+
+
+def test_bricard_runs_with_its_redundant_row_removed_and_conserves_energy(bricard_run):
+    """10 s from rest; the Result names the removed row and says the reactions are not unique;
+    energy conserved to 2e-6 J (measured 5e-7 J at rtol 1e-9; potential-energy scale 29 J), joints
+    closed to 1e-8 m; the mechanism does move (P3 travels more than 0.5 m)."""
+    r = bricard_run
+    assert r.meta["redundant_rows"] == ["joint 'j6' row 4"] and "not unique" in r.meta["redundant_note"]
+    E = r.energy.total
+    assert np.ptp(E) < 2e-6
+    assert r.constraint_violation.max() < 1e-8
+    p = _p3(r)
+    np.testing.assert_allclose(p[0], [1.0, -1.0, 0.0], atol=1e-12)
+    assert np.ptp(p, axis=0).max() > 0.5
+    with pytest.raises(tb.SolverError, match="redundant constraints.*j6"):
+        tb.simulate("bricard", redundant="error", t_end=0.1)
+
+
+def test_bricard_motion_does_not_depend_on_which_row_is_removed(bricard_run):
+    """Listing the joints in another order makes the analysis remove a row of another joint; the
+    motion of P3 = (1, -1, 0) is the same to 1e-6 m (two independent integrations at rtol 1e-9)."""
+    s = tb.load_scene("bricard")
+    s.joints = s.joints[-1:] + s.joints[:-1]
+    r = tb.simulate(s, rtol=1e-9, output_times=np.linspace(0, 10, 1001))
+    assert r.meta["redundant_rows"] and r.meta["redundant_rows"] != bricard_run.meta["redundant_rows"]
+    np.testing.assert_allclose(_p3(r), _p3(bricard_run), atol=1e-6)
+
+
+# ---- stiffness, chains, sparse -----------------------------------------------------------------
+
+
+def _stiff_squeezer(factor: float) -> tb.Scene:
+    """The squeezer with its spring `factor` times stiffer and the same force at t = 0 (free length
+    moved towards the initial length by 1/factor): only the stiffness changes, not the load."""
+    s = tb.load_scene("squeezer")
+    L_init = 0.052672516  # initial spring length (tests/test_scene_files_derived.py)
+    sp, = s.springs
+    sp.free_length = L_init + (0.07785 - L_init) / factor
+    sp.stiffness *= factor
+    return s
+
+
+def test_stiff_squeezer_costs_the_mbd_path_little():
+    """BDF does not resolve the spring's fast mode: with the spring 1000 times stiffer (same
+    preload) the MBD CPU time at rtol 1e-6 does not grow (measured ratio 0.18: the stiffer spring
+    also slows the mechanism). Asserted within wide bounds: ratio < 2. (With the free length kept
+    instead, the preload grows 1000-fold, the mechanism spins far faster and the cost grows with
+    the motion: benchmarks/hard_cases.py.)"""
+    cpu = {}
+    for f in (1.0, 1000.0):
+        cpu[f] = min(tb.simulate(_stiff_squeezer(f), rtol=1e-6).stats["cpu_time"] for _ in range(2))
+    assert cpu[1000.0] / cpu[1.0] < 2.0
+
+
+def test_chain_n_names_resolve_through_the_builder(tmp_path):
+    s = tb.load_scene("chain-100")
+    assert len(s.bodies) == 100 and s.name == "chain-100"
+    assert "chain-N" in tb.builtin_scenes()
+    assert cli.main(["run", "chain-3", "-q", "--t-end", "0.05", "-o", str(tmp_path / "c.csv")]) == 0
+    with pytest.raises(tb.SceneError, match="unknown scene"):
+        tb.load_scene("chain-0")
+
+
+def test_auto_linear_solver_switches_at_the_measured_crossover():
+    assert ida.choose_linear_solver("auto", ida.SPARSE_CROSSOVER - 1) == "dense"
+    assert ida.choose_linear_solver("auto", ida.SPARSE_CROSSOVER) == "sparse"
+    assert ida.choose_linear_solver("dense", 10 ** 6) == "dense"
+    small = tb.simulate("squeezer-testset", rtol=1e-6)
+    assert small.meta["linear_solver"] == "dense" and small.meta["linear_solver_option"] == "auto"
+
+
+def test_four_bar_chain_file_is_what_the_builder_writes():
+    """python/twinbody/scenes/four-bar-chain.toml = tools/derive_four_bar_chain.py's output (the
+    script's --check also verifies that every joint closes in position and velocity)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parents[1] / "tools" / "derive_four_bar_chain.py"
+    r = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_bricard_file_joints_close():
+    """Each joint's two points coincide at t = 0 and the axes are y, z, x, y, z, x (the issue's
+    geometry); rods are 1 m, 1 kg."""
+    cs = compile_scene(tb.load_scene("bricard"))
+    sys_ = _core.DaeSystem(cs.model)
+    np.testing.assert_allclose(sys_.constraints(cs.q0), 0.0, atol=1e-15)
+    s = tb.load_scene("bricard")
+    assert [j.axis for j in s.joints] == [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]] * 2
+    assert [b.name for b in s.bodies] == [f"rod{k}" for k in range(1, 6)] and all(b.mass == 1.0 for b in s.bodies)
