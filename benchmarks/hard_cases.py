@@ -79,11 +79,12 @@ def four_bar_section(repeats: int):
     ts = np.linspace(0.0, 20.0, 2001)
     th, _, B0 = four_bar.solve(ts)
     traj = {}
-    for form, rtol in (("ggl", 1e-6), ("ggl", 1e-7), ("ggl", 1e-8), ("ggl", 1e-10), ("index1", 1e-6),
+    for form, rtol in (("ggl", 1e-6), ("ggl", 1e-7), ("ggl", 1e-8), ("ggl", 1e-9), ("index1", 1e-6),
                        ("index3", 1e-6)):
         try:
             r = tb.simulate("four-bar-chain", rtol=rtol, formulation=form, output_times=ts)
-            outcome = "20 s"
+            npass = len(r.stats.get("singular_passages", []))
+            outcome = "20 s" + (f", {npass} stalls crossed at rtol {ida.SINGULAR_RTOL:g}" if npass else "")
         except tb.SolverError as e:
             r = e.partial
             outcome = f"stalled at t = {e.time:.4g} s (reported: singular configuration)" \

@@ -111,13 +111,33 @@ def test_four_bar_chain_passes_its_singular_configurations_on_the_physical_branc
     assert r.meta["linear_solver"] == "sparse"  # 970 unknowns: above the crossover
 
 
+def test_four_bar_chain_at_rtol_1e8_crosses_its_stalls_at_the_looser_rtol(four_bar_oracle):
+    """At rtol 1e-8 IDA stalls at 3 of the 20 passages (measured: the first at t = 6.618 s); each
+    time the stretch from the last output is redone at ida.SINGULAR_RTOL = 1e-7 until G is regular
+    again, then the run goes on at 1e-8 (stats["singular_passages"]). Measured: B0 within 1.95e-3 m
+    of the oracle over 20 s (6.3e-4 m at 20 s), branch spread 1.9e-9 rad, energy to 9.8e-3 J."""
+    th, _, B0 = four_bar_oracle
+    r = tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
+    passages = r.stats["singular_passages"]
+    assert len(passages) >= 1 and passages[0][0] == pytest.approx(6.618, abs=0.01)
+    for t_stall, t_resume, rtol in passages:  # each stall sits at a horizontal position
+        th_s = four_bar.solve(np.array([0.0, t_stall]))[0][-1]
+        assert abs(th_s / np.pi - np.round(th_s / np.pi)) * np.pi < 0.01 and t_resume - t_stall < 0.05
+    v0 = r.body("V0")
+    P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+    assert np.max(np.linalg.norm(P - B0, axis=1)) < 3e-3
+    spread = max(np.max(np.abs(np.unwrap(r.body(f"V{k}").angle) - np.unwrap(v0.angle))) for k in range(41))
+    assert spread < 1e-6
+    assert np.max(np.abs(r.energy.total - r.energy.total[0])) < 0.02
+
+
 def test_four_bar_chain_stall_at_a_singular_passage_is_reported_with_its_time(four_bar_oracle):
-    """At rtol 1e-8 the steps shrink near a passage until IDA's corrector stalls (measured: at
-    t = 6.618 s): the SolverError says it is a singular configuration and when; the oracle's
-    angle is then within 0.01 rad of a multiple of pi (the horizontal position), and the partial
-    Result up to there is on the physical branch."""
+    """With singular="error" the stall is an error: at rtol 1e-8 the steps shrink near a passage
+    until IDA's corrector stalls (measured: at t = 6.618 s); the SolverError says it is a singular
+    configuration and when; the oracle's angle is then within 0.01 rad of a multiple of pi (the
+    horizontal position), and the partial Result up to there is on the physical branch."""
     with pytest.raises(tb.SolverError, match="singular configuration") as e:
-        tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
+        tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES, singular="error")
     t = e.value.time
     assert 0.5 < t < 20.0
     th, _, _ = four_bar.solve(np.array([0.0, t]))

@@ -13,7 +13,9 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     ``ida.SPARSE_CROSSOVER`` DAE unknowns, sparse above; "dense"; "sparse"), redundant ("remove"
     (default): redundant constraint rows are taken out of the DAE, the Result's
     ``meta["redundant_rows"]`` names them and those joints' reactions are not unique; "error":
-    refuse such scenes), max_order, max_step) or the FE path (``method="fe"``). Returns a
+    refuse such scenes), singular ("relax" (default): where IDA stalls in a singular configuration
+    the stretch is redone at ``ida.SINGULAR_RTOL`` and the run goes on, listed in
+    ``stats["singular_passages"]``; "error": raise there), max_order, max_step) or the FE path (``method="fe"``). Returns a
     :class:`twinbody.Result`."""
     if not isinstance(scene, Scene):
         scene = load_scene(scene)

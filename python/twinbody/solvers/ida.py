@@ -184,6 +184,14 @@ def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None,
 # one: measured on chain-N scenes by benchmarks/hard_cases.py (see the report there).
 SPARSE_CROSSOVER = 200
 
+# Where IDA stalls in a singular configuration (the constraint Jacobian loses rank, e.g. the
+# N-four-bar chain lying flat), the stretch from the last output is redone at this rtol, whose
+# larger steps cross the passage (measured on four-bar-chain: GGL at rtol <= 1e-7 crosses all 20
+# passages of 20 s on the physical branch, at 1e-8 and below it stalls), then the run goes on at
+# the requested rtol. Result.stats["singular_passages"] lists (stall time, resume time, rtol).
+SINGULAR_RTOL = 1e-7
+RESUME_CUT = 1e-3  # back to the requested rtol once no singular value of G is below this x the largest (as detected)
+
 REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their multipliers are zero); the "
                   "reactions of the joints they belong to are one admissible distribution of the load, not unique")
 
@@ -227,12 +235,16 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
           output_times: Sequence[float] | None = None, linear_solver: str = "auto",
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
-          redundant: str = "remove", progress: Callable[[float], None] | None = None) -> Result:
+          redundant: str = "remove", singular: str = "relax",
+          progress: Callable[[float], None] | None = None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
     if linear_solver not in ("auto", "dense", "sparse"):
         raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'auto', 'dense' or 'sparse'")
+    if singular not in ("relax", "error"):
+        raise SolverError(f"unknown singular={singular!r}: 'relax' (cross a singular passage where IDA stalls at "
+                          f"rtol {SINGULAR_RTOL:g}, then go on) or 'error' (raise there)")
     if redundant not in ("remove", "error"):
         raise SolverError(f"unknown redundant={redundant!r}: 'remove' (take redundant rows out of the DAE) or "
                           "'error' (refuse scenes that have them)")
@@ -258,19 +270,21 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     linear_solver_used = choose_linear_solver(linear_solver, L["n"])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
-    atol_arr = absolute_tolerances(cs, sys, rtol, atol, velocity_scale)
-    atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
-    if L["im"] >= 0:
-        atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
-    if L["in"] >= 0:
-        atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
-    if formulation == "index3":
-        atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+    def atols(rtol_):
+        atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
+        atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["im"] >= 0:
+            atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["in"] >= 0:
+            atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
+        if formulation == "index3":
+            atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+        return atol_arr
 
     def resfn(t, y, yp, res):
         sys.residual(t, y, yp, res)
 
-    opts = dict(rtol=rtol, atol=atol_arr, max_order=max_order, max_num_steps=10 ** 7, max_step=max_step)
+    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=10 ** 7, max_step=max_step)
     if linear_solver_used == "dense":
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian(t, y, yp, cj, JJ)
@@ -286,9 +300,49 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
     import warnings
 
-    with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
-        warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
-        solver = sksundae.ida.IDA(resfn, **opts)
+    def make_solver(rtol_):
+        with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
+            warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
+            return sksundae.ida.IDA(resfn, **dict(opts, rtol=rtol_, atol=atols(rtol_)))
+
+    solver = make_solver(rtol)
+    passages = []  # (t_stall, t_resumed, rtol of the crossing)
+
+    def cross_singular(r, k, b):
+        """IDA stalled in a singular configuration: redo the stretch from the last output with the
+        looser rtol SINGULAR_RTOL (larger steps step across the passage) until G is regular again
+        past the stall, then go on at rtol. Returns the next output index."""
+        t_fail = float(r.t)
+        loose = make_solver(SINGULAR_RTOL)
+        r0 = loose.init_step(T[-1], Y[-1], YP[-1])
+        if not r0.success:
+            return None
+        sys.start_counter(T[-1])
+        delta = max(t_fail - T[-1], 1e-9 * (t_end - t0))
+        target = t_fail
+        for _ in range(1000):
+            target = min(b, target + delta)
+            is_out = k < len(grid) and grid[k] <= target
+            tout = float(grid[k]) if is_out else target
+            r2 = loose.step(tout, tstop=b)
+            if not r2.success:
+                _fail(sys, cs, r2, T[-1], T, Y, YP, SINGULAR_RTOL, formulation, cpu0, wall0)
+            if is_out:
+                T.append(float(r2.t))
+                Y.append(r2.y)
+                YP.append(r2.yp)
+                k += 1
+            q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
+            if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
+                break
+            if r2.t >= b:
+                break
+        r3 = solver.init_step(float(r2.t), r2.y, r2.yp)
+        if not r3.success:
+            return None
+        sys.start_counter(float(r2.t))
+        passages.append((t_fail, float(r2.t), SINGULAR_RTOL))
+        return k
 
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
     grid = output_grid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
@@ -310,6 +364,12 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         while k < len(grid) and grid[k] <= b:
             r = solver.step(float(grid[k]), tstop=b)
             if not r.success:
+                if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
+                        _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
+                    k_next = cross_singular(r, k, b)
+                    if k_next is not None:
+                        k = k_next
+                        continue
                 _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
             T.append(float(r.t))
             Y.append(r.y)
@@ -335,7 +395,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
-                 redundancy_check_cpu=cpu_check)
+                 redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages])
     return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
                    dict(method="mbd", formulation=formulation, rtol=rtol,
                         atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
@@ -397,9 +457,9 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
         time=t_fail, partial=partial)
 
 
-def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray) -> str:
-    """'' unless q is (close to) a singular configuration: the constraint Jacobian's rank there is
-    below its rank nearby (twinbody.dof); then a sentence that says by how much."""
+def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray, cut: float = 1e-3) -> str:
+    """'' unless q is (close to) a singular configuration: G has singular values below ``cut`` x
+    the largest beyond the rows the DAE removed; then a sentence that says how many."""
     from .. import dof
 
     try:
@@ -410,10 +470,10 @@ def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray) -> str:
         if not len(s):
             return ""
         # ranks at a looser cut: near (not only at) the singular point
-        rank_here = int(np.sum(s > 1e-4 * s[0]))
+        rank_here = int(np.sum(s > cut * s[0]))
         generic = G.shape[0] - len(getattr(sys, "removed_rows", []))
         if rank_here < generic:
-            return (f"the constraint Jacobian has {generic - rank_here} singular values below 1e-4 of the largest "
+            return (f"the constraint Jacobian has {generic - rank_here} singular values below {cut:g} of the largest "
                     f"({s[rank_here]:.2g} of {s[0]:.3g}), so the mobility jumps from {sys.nv - generic} to about "
                     f"{sys.nv - rank_here}")
     except Exception:  # a diagnosis must never hide the original failure
