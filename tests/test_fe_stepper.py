@@ -263,3 +263,33 @@ def test_inner_loop_does_not_allocate():
         rc = mod.main(["squeezer"])
     assert rc == 0, out.getvalue()
     assert "advance(100000): 0" in out.getvalue()
+
+
+def test_reactions_follow_the_convention_free_body():
+    """Reaction = force of the joint's first body (or the ground) on its second body: Newton's law
+    for K1 (joints O: ground-K1, F: K1-K2) and K5 (G: K4-K5, A5: ground-K5), which carry no other
+    forces, holds with the reported reactions and accelerations to rounding."""
+    r = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.02)
+    m1, m5 = 0.04325, 0.07050
+    lhs1 = m1 * r.body("K1").acceleration
+    rhs1 = r.joint("O").force - r.joint("F").force
+    lhs5 = m5 * r.body("K5").acceleration
+    rhs5 = r.joint("G").force + r.joint("A5").force
+    scale = np.max(np.abs(rhs1))
+    assert np.max(np.abs(lhs1 - rhs1)) < 1e-9 * scale and np.max(np.abs(lhs5 - rhs5)) < 1e-9 * scale
+
+
+def test_no_joints_a_mass_on_a_spring():
+    """No joints: the spring alone sets the critical step, 2 sqrt(m/k) for an undamped oscillator
+    (m = 2 kg, k = 800 N/m: 0.1 s); the FE path is then plain leapfrog: energy to (omega dt)^2."""
+    s = tb.Scene("oscillator", t_end=1.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("m", mass=2.0, inertia=0.1, position=[0.3, 0.0])
+    s.add_spring("k", "ground", "O", "m", [0.0, 0.0], stiffness=800.0, free_length=0.2)
+    p = explicit.plan(s, dt=1e-3)
+    assert p.critical_dt == pytest.approx(0.1, rel=1e-9) and p.limiting == "spring 'k'"
+    r = tb.simulate(s, method="fe", dt=1e-3)
+    E = r.energy.total
+    assert np.ptp(E) < 2e-4 * E[0]                          # (omega dt)^2 / 8 = 5e-5 of the energy
+    with pytest.raises(tb.SolverError, match="above the critical time step 0.1 s"):
+        tb.simulate(s, method="fe", dt=0.15)

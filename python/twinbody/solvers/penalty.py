@@ -207,13 +207,16 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
             kpv, cpv = alpha * kp0, math.sqrt(alpha) * cp0
             crit = critical_step(sys, t0, q0, v0, kpv, cpv, offsets(kpv), method=method)
             ratio = crit.dt * safety / dt
-            if abs(ratio - 1.0) < 1e-10:
-                break
+            if abs(ratio - 1.0) < 1e-10 or nj == 0 or not math.isfinite(crit.dt):
+                break  # (no joints: nothing to fit; dt is checked against the springs' step below)
             alpha *= ratio ** 2
         else:
             raise SolverError(f"could not fit the penalties to dt = {dt:g} s (critical-step iteration did not "
                               "converge); give kp= instead")
         dt_run = float(dt)
+        if nj == 0 and dt_run > crit.dt:
+            raise SolverError(f"dt = {dt_run:g} s is above the critical time step {crit.dt:.4g} s of this model "
+                              "(it has no joints to soften: its springs set the step); use a smaller dt")
     else:
         policy = "kp"
         alpha = 1.0
