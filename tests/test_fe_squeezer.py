@@ -267,3 +267,19 @@ def test_penalty_diagnostics(fe):
     kp = r4.stats["kp"]["B"]
     k = r4.at(0.25)
     assert np.linalg.norm(jb.force[k]) == pytest.approx(kp * jb.violation[k], rel=0.05)
+
+
+def test_critical_step_along_the_motion(mbd):
+    """The critical step is estimated at t0, but the effective masses of joints between two moving
+    bodies depend on their relative angle. With the penalties of dt = 4e-6 (critical 4.444e-6 s at
+    t0), evaluated at 100 states of the MBD motion (velocities' terms left out): it stays within
+    4.35e-6 .. 4.45e-6 s (-2.1 % .. +0.1 %), well inside the default safety factor 0.9."""
+    from twinbody.solvers import explicit, penalty
+
+    S = explicit._Setup("squeezer", dt=4e-6, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None,
+                        equilibrium_start=False)
+    p = S.plan
+    idx = np.linspace(0, len(mbd.t) - 1, 100).astype(int)
+    crit = np.array([penalty.critical_step(S.sys, 0.0, mbd.q[i], 0 * mbd.v[i], p.kp, p.cp, p.offset).dt
+                     for i in idx])
+    assert crit.min() > 0.97 * p.critical_dt and crit.max() < 1.01 * p.critical_dt
