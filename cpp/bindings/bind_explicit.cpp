@@ -18,7 +18,7 @@ namespace {
 
 using DArr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using LArr = py::array_t<long long, py::array::c_style | py::array::forcecast>;
-using OutArr = py::array_t<double, py::array::c_style>;
+using OutArr = py::array;  // written in place: checked to be C-contiguous, writeable float64 (no silent copy)
 
 struct ExplicitSystem {
   Model model;
@@ -31,9 +31,10 @@ struct ExplicitSystem {
       throw std::invalid_argument(std::string(what) + " must be a 1-D array of length " + std::to_string(n));
   }
   void need2(const py::array& a, py::ssize_t n, py::ssize_t m, const char* what) const {
-    if (a.ndim() != 2 || a.shape(0) < n || a.shape(1) != m)
+    if (a.ndim() != 2 || a.shape(0) < n || a.shape(1) != m || !a.dtype().is(py::dtype::of<double>()) ||
+        !(a.flags() & py::array::c_style) || !a.writeable())
       throw std::invalid_argument(std::string(what) + " must be a C-contiguous array of at least " + std::to_string(n) +
-                                  " x " + std::to_string(m));
+                                  " x " + std::to_string(m) + " of float64");
   }
 };
 
@@ -102,8 +103,9 @@ void bind_explicit(py::module_& m) {
             s.need2(E, k, m.nc, "e");
             s.need2(T, k, 5, "totals");
             const long long* st = steps.data();
-            double *q = Q.mutable_data(), *v = V.mutable_data(), *a = A.mutable_data(), *l = L.mutable_data(),
-                   *e = E.mutable_data(), *t = T.mutable_data();
+            double *q = static_cast<double*>(Q.mutable_data()), *v = static_cast<double*>(V.mutable_data()),
+                   *a = static_cast<double*>(A.mutable_data()), *l = static_cast<double*>(L.mutable_data()),
+                   *e = static_cast<double*>(E.mutable_data()), *t = static_cast<double*>(T.mutable_data());
             py::ssize_t rows = 0;
             {
               py::gil_scoped_release release;
