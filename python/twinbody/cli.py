@@ -1,7 +1,7 @@
-"""The ``twinbody`` command line: ``scenes``, ``run``, ``check`` (and later ``compare``, ``bench``).
+"""The ``twinbody`` command line: ``scenes``, ``run``, ``check``, ``compare``, ``bench``.
 
-Exit codes: 0 success, 1 a solver failed (partial results are still written), 2 bad input
-(scene file, options).
+Exit codes: 0 success, 1 a solver failed (partial results are still written; ``compare`` and
+``bench`` write their report with the failure recorded), 2 bad input (scene file, options).
 """
 from __future__ import annotations
 
@@ -91,6 +91,114 @@ def cmd_check(args) -> int:
     return 0
 
 
+class _Bars:
+    """Progress bars on the terminal (rich), one per run; a no-op elsewhere."""
+
+    def __init__(self, enabled: bool):
+        self.prog = None
+        self.tasks = {}
+        if enabled:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.prog = Progress(TextColumn("{task.description:<48}"), BarColumn(),
+                                 TextColumn("{task.percentage:>5.1f}%"), TimeElapsedColumn(), transient=False)
+            self.prog.start()
+
+    def plan(self, labels) -> None:
+        if self.prog:
+            for lab in labels:
+                lab = getattr(lab, "label", lab)
+                self.tasks[lab] = self.prog.add_task(lab[:48], total=1.0)
+
+    def __call__(self, label: str, fraction: float) -> None:
+        if self.prog:
+            if label not in self.tasks:
+                self.tasks[label] = self.prog.add_task(label[:48], total=1.0)
+            self.prog.update(self.tasks[label], completed=min(max(fraction, 0.0), 1.0))
+
+    def stop(self) -> None:
+        if self.prog:
+            self.prog.stop()
+            self.prog = None
+
+
+def _command_line(argv) -> str:
+    import shlex
+
+    return "twinbody " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+
+
+def cmd_compare(args) -> int:
+    import time
+
+    from . import bench as bm
+    from .compare import compare, comparison_report
+    from .report import write_report
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    out = args.out or Path("reports") / scene.name
+    bars = _Bars(sys.stderr.isatty() and not args.quiet)
+    try:
+        cmp = compare(scene, rtol=args.rtol, formulation=args.formulation, dts=args.dt, kp=args.kp,
+                      damping_ratio=args.damping_ratio, safety=args.safety, smoothing=args.smoothing,
+                      equilibrium_start=args.equilibrium_start, t_end=args.t_end, repeats=args.repeats,
+                      progress=bars, on_plan=bars.plan)
+        study = None
+        if args.bench:
+            cfg = bm.BenchConfig.for_profile(cmp.profile, repeats=args.repeats)
+            study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan)
+    finally:
+        bars.stop()
+    report = comparison_report(cmp, command=_command_line(args.argv))
+    if study is not None:
+        report.sections += bm.bench_sections(study)
+        report.notes += [f"Failed: {r.label}: {r.message}" for r in study.failed]
+    w0 = time.perf_counter()
+    write_report(report, out)
+    for r in cmp.runs.values():
+        state = f"CPU {r.cpu_median:.4g} s (median of {len(r.cpu)})" if r.ok else f"FAILED: {r.error}"
+        print(f"  {r.label:<52s} {state}")
+    failed = len(cmp.failed) + (len(study.failed) if study else 0)
+    print(f"{scene.name}: runs took {cmp.wall:.3g} s wall; report written to {out}/index.html "
+          f"({time.perf_counter() - w0:.3g} s)" + (f"; {failed} run(s) failed" if failed else ""))
+    return 1 if failed else 0
+
+
+def cmd_bench(args) -> int:
+    import time
+
+    from . import bench as bm
+    from .profiles import profile_for
+    from .report import write_report
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    out = args.out or Path("reports") / f"{scene.name}-bench"
+    cfg = bm.BenchConfig.for_profile(profile_for(scene), rtols=args.rtols, formulations=args.formulations,
+                                     dts=args.dts, repeats=args.repeats, ref_rtol=args.reference_rtol,
+                                     windows=args.windows)
+    fe = {k: getattr(args, k) for k in ("damping_ratio", "safety") if getattr(args, k) is not None}
+    cfg.fe_options = fe
+    bars = _Bars(sys.stderr.isatty() and not args.quiet)
+    try:
+        study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan)
+    finally:
+        bars.stop()
+    w0 = time.perf_counter()
+    write_report(bm.bench_report(study, command=_command_line(args.argv)), out)
+    for r in study.runs:
+        state = (f"CPU {r.cpu_median:.4g} s  motion {r.motion:.3g}  reaction {r.reaction:.3g} N  energy {r.energy:.3g}"
+                 if r.ok else f"FAILED: {r.message}")
+        print(f"  {r.label:<28s} {state}")
+    ref = study.reference_info
+    how = "cached" if ref["cached"] else f"computed, CPU {ref['cpu']:.3g} s"
+    print(f"{scene.name}: reference rtol {ref['rtol']:g} ({how}); study took {study.wall:.3g} s wall; report written "
+          f"to {out}/index.html ({time.perf_counter() - w0:.3g} s)"
+          + (f"; {len(study.failed)} run(s) failed" if study.failed else ""))
+    return 1 if study.failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="twinbody", description="Rigid multibody systems two ways: "
                                 "constraints + IDA (mbd) and penalty joints + explicit stepping (fe).")
@@ -124,11 +232,52 @@ def build_parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="validate a scene; with --method fe report penalties and critical step")
     solver_args(chk)
     chk.set_defaults(func=cmd_check)
+
+    cmp = sub.add_parser("compare", help="solve a scene on both paths and write the comparison report")
+    cmp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    cmp.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE/)")
+    cmp.add_argument("--t-end", dest="t_end", type=float, default=None, help="end time, s (default: the scene's)")
+    cmp.add_argument("--rtol", type=float, default=None, help="MBD: relative tolerance (default 1e-6)")
+    cmp.add_argument("--formulation", choices=("ggl", "index1", "index3"), default="ggl")
+    cmp.add_argument("--dt", type=float, nargs="+", default=None,
+                     help="FE: time step(s), s; the first is the main run (squeezer default: 4e-6 1e-6)")
+    cmp.add_argument("--kp", type=float, default=None, help="FE: penalty stiffness, N/m (then dt follows)")
+    cmp.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
+    cmp.add_argument("--safety", type=float, default=None, help="FE: fraction of the critical step")
+    cmp.add_argument("--smoothing", type=float, default=None,
+                     help="FE: the Fig. 8 run ramps drives and springs over this time, s (squeezer default "
+                          "5e-4, the paper's; 0: no such run)")
+    cmp.add_argument("--equilibrium-start", dest="equilibrium_start", action="store_true",
+                     help="FE: a Fig. 8 run with penalty joints preloaded with the MBD reactions at t0")
+    cmp.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (median, spread)")
+    cmp.add_argument("--bench", action="store_true", help="add the speed-against-error study (twinbody bench)")
+    cmp.add_argument("--cache", type=Path, default=None, help="reference cache folder (with --bench)")
+    cmp.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    cmp.set_defaults(func=cmd_compare)
+
+    bn = sub.add_parser("bench", help="speed against error: MBD over tolerances, FE over time steps")
+    bn.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    bn.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE-bench/)")
+    bn.add_argument("--t-end", dest="t_end", type=float, default=None, help="end time, s (default: the scene's)")
+    bn.add_argument("--rtols", type=float, nargs="+", default=None, help="MBD tolerances")
+    bn.add_argument("--formulations", nargs="+", choices=("ggl", "index1", "index3"), default=None)
+    bn.add_argument("--dts", type=float, nargs="+", default=None, help="FE time steps, s")
+    bn.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (median, spread)")
+    bn.add_argument("--reference-rtol", dest="reference_rtol", type=float, default=None,
+                    help="tolerance of the MBD reference solution (squeezer default 1e-11)")
+    bn.add_argument("--windows", type=int, default=None, help="number of reaction averaging windows (20)")
+    bn.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
+    bn.add_argument("--safety", type=float, default=None, help="FE: fraction of the critical step")
+    bn.add_argument("--cache", type=Path, default=None,
+                    help="reference cache folder (default $TWINBODY_CACHE or ~/.cache/twinbody)")
+    bn.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    bn.set_defaults(func=cmd_bench)
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    args.argv = argv
     try:
         return args.func(args)
     except SceneError as e:

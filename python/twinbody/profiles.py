@@ -1,0 +1,240 @@
+"""What the comparison shows for a scene: the paper's figures and tables for its two benchmarks
+(Jayakumar & Wasfy; the squeezer and the robot), and a generic choice for any other scene.
+
+A profile names quantities of a Result as channels, tuples that :func:`channel` reads:
+
+* ``("body", name, attr)``: a :class:`~twinbody.result.BodyView` field (``angle``, ``angular_velocity``);
+* ``("spring", name, attr)``: a :class:`~twinbody.result.SpringView` field (``force``, ``length``);
+* ``("joint", name, attr)``: a :class:`~twinbody.result.JointView` field (``force``, ``total_force``);
+* ``("coord", joint, k)`` / ``("rate", joint, k)``: joint coordinate k (m or rad) and its rate;
+* ``("energy", attr)``: an :class:`~twinbody.result.Energy` field (``potential``, ``total``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .scene import Scene
+
+PAPER_MACHINE = "Dell Optiplex 760, Intel Core 2 Duo 3.16 GHz (2009)"
+
+
+@dataclass
+class PlotSpec:
+    """A figure of time histories: one panel per (channel, component, y label)."""
+    key: str
+    title: str
+    caption: str
+    panels: list
+    roles: tuple = ("mbd", "fe")       # which runs it shows (those that exist)
+
+
+@dataclass
+class ReactionSpec:
+    """The reaction figures (raw and time-averaged FE against MBD) of one joint."""
+    joint: str
+    quantity: str = "force"            # or "total_force" (constraint + actuators)
+    what: str = "reaction"
+    figures: tuple = ()                # (key, title, roles, caption) per figure
+
+
+@dataclass
+class Handbook:
+    """Paper, Table 2: the crank angle at the Handbook's times (Kane's method) and the paper's values."""
+    channel: tuple = ("body", "K1", "angle")
+    times: tuple = (0.0, 0.005, 0.010, 0.015)
+    values: tuple = (-6.1994e-02, 2.10881e-01, 2.16040e+00, 5.65556e+00)
+    paper_mbd: tuple = (-6.2017e-02, 2.06715e-01, 2.14057e+00, 5.64598e+00)
+    paper_fe: tuple = (-6.19953e-02, 2.10215e-01, 2.15981e+00, 5.65841e+00)
+
+
+@dataclass
+class Profile:
+    name: str
+    fe_dts: tuple                      # FE time steps of `compare` (the first is the main one)
+    window: float                      # moving-average window for FE reactions (s)
+    plots: list
+    reaction: ReactionSpec | None
+    motion: tuple                      # channels of the bench's motion error
+    rtol: float = 1e-6                 # MBD tolerance of `compare`
+    zoom: tuple | None = None          # time window of the reaction figures' right column
+    line_zoom: float | None = 0.04     # the time histories' right column: the last fraction of the run
+    osc: tuple | None = None           # window where oscillation amplitudes are measured
+    smoothing: float | None = None     # default ramp of the Fig. 8 run (None: no such run by default)
+    energy_from: float | None = None   # the total energy must be constant after this time
+    handbook: Handbook | None = None
+    paper_timing: dict = field(default_factory=dict)   # role -> (time step, CPU s, tolerance)
+    paper_timing_of: float | None = None               # the paper's numbers hold for this t_end
+    timing_key: str = "table1"
+    timing_title: str = "Time step and CPU time per path (paper, Table 1)"
+    bench_rtols: tuple = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+    bench_formulations: tuple = ("ggl", "index1", "index3")
+    bench_dts: tuple = ()
+    ref_rtol: float = 1e-11
+    report_points: int = 5000          # intervals of the report grid ...
+    min_report_step: float = 0.0       # ... but not closer than this (s)
+    generic: bool = False
+
+
+def channel(res, ch: tuple) -> np.ndarray:
+    kind = ch[0]
+    if kind == "body":
+        return getattr(res.body(ch[1]), ch[2])
+    if kind == "spring":
+        return getattr(res.spring(ch[1]), ch[2])
+    if kind == "joint":
+        return getattr(res.joint(ch[1]), ch[2])
+    if kind == "coord":
+        return res.joint(ch[1]).coordinates[:, int(ch[2])]
+    if kind == "rate":
+        return res.joint(ch[1]).coordinate_rates[:, int(ch[2])]
+    if kind == "energy":
+        return getattr(res.energy, ch[1])
+    raise ValueError(f"unknown channel {ch!r}")
+
+
+def values_at(res, ch: tuple, times) -> np.ndarray:
+    """Channel values at ``times``: the nearest output, moved to the exact time with its rate (and
+    acceleration for body angles) when they differ (FE outputs are step times, up to dt/2 away)."""
+    times = np.asarray(times, float)
+    k = np.clip(np.searchsorted(res.t, times), 1, len(res.t) - 1)
+    k = np.where(np.abs(res.t[k - 1] - times) <= np.abs(res.t[k] - times), k - 1, k)
+    d = times - res.t[k]
+    x = np.asarray(channel(res, ch))[k]
+    if not np.any(d):
+        return x
+    if ch[0] == "body" and ch[2] == "angle":
+        b = res.body(ch[1])
+        return x + b.angular_velocity[k] * d + 0.5 * b.angular_acceleration[k] * d * d
+    if ch[0] == "body" and ch[2] == "angular_velocity":
+        return x + res.body(ch[1]).angular_acceleration[k] * d
+    if ch[0] == "coord":
+        return x + res.joint(ch[1]).coordinate_rates[k, int(ch[2])] * d
+    return x
+
+
+def _squeezer(name: str) -> Profile:
+    full = name == "squeezer"
+    bodies = ("K1", "K3", "K5")
+    plots = [
+        PlotSpec("fig03-angles", "Rotation angles of K1, K3, K5 (paper, Fig. 3)",
+                 "Absolute angles of the links; K1 is the crank (beta).",
+                 [(("body", b, "angle"), None, f"{b} angle [rad]") for b in bodies]),
+        PlotSpec("fig04-angular-velocities", "Angular velocities of K1, K3, K5 (paper, Fig. 4)", "",
+                 [(("body", b, "angular_velocity"), None, f"{b} angular velocity [rad/s]") for b in bodies]),
+        PlotSpec("fig05-spring-force", "Spring force (paper, Fig. 5)", "Tension positive (the spring is "
+                 "compressed, so the force is negative).", [(("spring", "spring", "force"), None, "spring force [N]")]),
+        PlotSpec("fig09-potential-energy", "Potential energy (paper, Fig. 9)", "Spring potential energy (no gravity).",
+                 [(("energy", "potential"), None, "potential energy [J]")]),
+        PlotSpec("fig10-total-energy", "Total energy (paper, Fig. 10)",
+                 "Kinetic + potential (+ penalty energy on the FE path). After the drive torque is removed "
+                 "(0.1 s) it must stay constant; the FE path's penalty dampers take some out.",
+                 [(("energy", "total"), None, "total energy [J]")], roles=("mbd", "fe", "fe2")),
+    ]
+    reaction = ReactionSpec("B", figures=(
+        ("fig06-reaction-B", "Reaction at joint B, ground on K3 (paper, Fig. 6)", ("fe",),
+         "Raw FE penalty force (light) and its moving time average (dark) against MBD."),
+        ("fig07-reaction-B-two-dt", "Reaction at joint B for two FE time steps (paper, Fig. 7)", ("fe", "fe2"),
+         "The oscillation is smaller, dies out faster and has a higher frequency at the smaller time step."),
+        ("fig08-reaction-B-smoothed", "Reaction at joint B with smoothed inputs or equilibrium start (paper, Fig. 8)",
+         ("fe-smooth", "fe-eq"), "Ramped drive and spring preload (shifted in time by half the ramp), or penalty "
+                                 "joints preloaded with the MBD reactions at t0."),
+    ))
+    return Profile(
+        name=name, fe_dts=(4e-6, 1e-6), window=5e-4, plots=plots, reaction=reaction,
+        motion=(("body", "K1", "angle"),), zoom=(0.0, 0.01), osc=(0.75e-3, 9.5e-3), smoothing=5e-4,
+        energy_from=0.1 if full else None, handbook=Handbook(),
+        paper_timing={"mbd": (1.0e-5, 20.875, "1e-3 (position/velocity)"), ("fe", 4e-6): (4e-6, 4.955, None),
+                      ("fe", 1e-6): (1e-6, 19.820, None)} if full else {},
+        paper_timing_of=0.5 if full else None,
+        bench_rtols=(1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10) if full else (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10),
+        bench_dts=(8e-6, 4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7, 1.25e-7, 6.25e-8) if full else
+        (8e-6, 4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7, 1.25e-7),
+        ref_rtol=1e-11, min_report_step=1e-5)
+
+
+def _robot() -> Profile:
+    coords = [(("coord", "base", 1), None, "GA1 [rad]"), (("coord", "base", 0), None, "Z1 [m]"),
+              (("coord", "arm", 0), None, "Y2 [m]")]
+    rates = [(("rate", "base", 1), None, "GA1 rate [rad/s]"), (("rate", "base", 0), None, "Z1 rate [m/s]"),
+             (("rate", "arm", 0), None, "Y2 rate [m/s]")]
+    plots = [
+        PlotSpec("fig13-15-joint-coordinates", "GA1, Z1, Y2 (paper, Figs. 13-15)",
+                 "Rotation of body 1 about z, height of body 1, extension of body 2 along body 1's y axis.", coords),
+        PlotSpec("fig16-18-joint-rates", "GA1, Z1, Y2 rates (paper, Figs. 16-18)", "", rates),
+        PlotSpec("energy-potential", "Potential energy", "Gravity.", [(("energy", "potential"), None, "potential energy [J]")]),
+        PlotSpec("energy-total", "Total energy", "Kinetic + potential (+ penalty on the FE path); the drives work on "
+                 "the arm throughout.", [(("energy", "total"), None, "total energy [J]")]),
+    ]
+    reaction = ReactionSpec("base", quantity="total_force", what="load on the base", figures=(
+        ("fig19-base-reaction", "Load on the base, ground on body 1 (paper, Fig. 19)", ("fe",),
+         "Constraint reaction plus actuator force F1Z (the cylindrical joint itself carries no z force)."),))
+    return Profile(
+        name="robot", fe_dts=(3.75e-5,), window=0.01, plots=plots, reaction=reaction,
+        motion=(("coord", "base", 0), ("coord", "base", 1), ("coord", "arm", 0), ("coord", "arm", 1),
+                ("coord", "wrist", 0)),
+        zoom=(0.45, 0.6), osc=(0.02, 0.45), energy_from=None, line_zoom=None,
+        paper_timing={"mbd": (0.01, 0.172, None), ("fe", 3.75e-5): (3.75e-5, 1.29, None)}, paper_timing_of=2.0,
+        timing_key="table3", timing_title="Time step and CPU time per path (paper, Table 3)",
+        bench_rtols=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8),
+        bench_dts=(1.5e-4, 7.5e-5, 3.75e-5, 1.875e-5, 9.375e-6), ref_rtol=1e-11, report_points=2000)
+
+
+def generic(scene: Scene) -> Profile:
+    """Any scene: angles of the first bodies (planar) or all joint coordinates (spatial), the first
+    joint's reaction, spring forces and the energies."""
+    planar = scene.dimension == 2
+    bodies = [b.name for b in scene.bodies][:3]
+    plots = []
+    if planar and bodies:
+        plots.append(PlotSpec("angles", "Body angles", "", [(("body", b, "angle"), None, f"{b} angle [rad]") for b in bodies]))
+        plots.append(PlotSpec("angular-velocities", "Body angular velocities", "",
+                              [(("body", b, "angular_velocity"), None, f"{b} angular velocity [rad/s]") for b in bodies]))
+    from .result import JOINT_COORDINATES
+
+    coords = [(j.name, k, "m" if c == 0 else "rad") for j in scene.joints
+              for k, c in enumerate(JOINT_COORDINATES.get(j.type, ()))]
+    if not planar and coords:
+        plots.append(PlotSpec("joint-coordinates", "Joint coordinates", "",
+                              [(("coord", j, k), None, f"{j} coordinate {k} [{u}]") for j, k, u in coords[:6]]))
+        plots.append(PlotSpec("joint-rates", "Joint coordinate rates", "",
+                              [(("rate", j, k), None, f"{j} rate {k} [{u}/s]") for j, k, u in coords[:6]]))
+    if scene.springs:
+        plots.append(PlotSpec("spring-forces", "Spring forces", "Tension positive.",
+                              [(("spring", s.name, "force"), None, f"spring {s.name} force [N]") for s in scene.springs[:4]]))
+    plots.append(PlotSpec("energy-potential", "Potential energy", "", [(("energy", "potential"), None, "potential energy [J]")]))
+    plots.append(PlotSpec("energy-total", "Total energy", "", [(("energy", "total"), None, "total energy [J]")]))
+    reaction = None
+    if scene.joints:
+        j = scene.joints[0].name
+        reaction = ReactionSpec(j, quantity="force" if planar else "total_force", figures=(
+            (f"reaction-{_slug(j)}", f"Reaction at joint {j}", ("fe",), "Raw FE penalty force (light) and its moving "
+             "time average (dark) against MBD."),))
+    if planar:
+        motion = tuple(("body", b.name, "angle") for b in scene.bodies)
+    else:
+        motion = tuple(("coord", j, k) for j, k, _ in coords)
+    T = float(scene.t_end)
+    dt = T / 2e5
+    return Profile(name=scene.name, fe_dts=(dt,), window=T / 200, plots=plots, reaction=reaction, motion=motion,
+                   osc=(T / 100, T / 2), bench_dts=tuple(dt * 2.0 ** k for k in (2, 1, 0, -1, -2)),
+                   bench_rtols=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8), ref_rtol=1e-10, generic=True)
+
+
+def _slug(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "-" for c in s)
+
+
+def profile_for(scene: Scene) -> Profile:
+    """The paper's profile when the scene is one of its benchmarks (by name, with the bodies and
+    joints the figures use), else the generic one."""
+    bodies = {b.name for b in scene.bodies}
+    joints = {j.name for j in scene.joints}
+    springs = {s.name for s in scene.springs}
+    if scene.name in ("squeezer", "squeezer-testset") and {"K1", "K3", "K5"} <= bodies and "B" in joints \
+            and "spring" in springs:
+        return _squeezer(scene.name)
+    if scene.name == "robot" and {"base", "arm", "wrist"} <= joints:
+        return _robot()
+    return generic(scene)

@@ -1,0 +1,230 @@
+"""`twinbody compare`: the side-by-side report of both paths, run from the CLI on short settings.
+
+What is checked: the report folder's files exist; the HTML page embeds its images (no external
+file, style sheet or script); the CSV tables hold the numbers the saved Results hold; the paper's
+Table 2 is reproduced (crank angle at the Handbook's times with the percentage difference); a
+rendered figure holds drawn data (a blank plot fails); failures are recorded and give exit code 1;
+a failed write leaves the previous report in place.
+"""
+from __future__ import annotations
+
+import csv
+import re
+import statistics
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody import cli, report
+from twinbody.profiles import Handbook
+
+SHORT = ["--repeats", "2", "-q"]
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def num(s: str) -> float:
+    return float(s) if s != "" else float("nan")
+
+
+@pytest.fixture(scope="module")
+def testset_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "squeezer-testset"
+    code = cli.main(["compare", "squeezer-testset", "--t-end", "0.016", "--out", str(out), *SHORT])
+    return code, out
+
+
+@pytest.fixture(scope="module")
+def squeezer_report(tmp_path_factory):
+    """The paper's scene (0.5 s, drive switched off at 0.1 s) cut to 0.02 s, with both Fig. 8 runs."""
+    out = tmp_path_factory.mktemp("rep") / "squeezer"
+    code = cli.main(["compare", "squeezer", "--t-end", "0.02", "--smoothing", "5e-4", "--equilibrium-start",
+                     "--out", str(out), *SHORT])
+    return code, out
+
+
+SQUEEZER_FIGURES = ["fig03-angles", "fig04-angular-velocities", "fig05-spring-force", "fig06-reaction-B",
+                    "fig07-reaction-B-two-dt", "fig08-reaction-B-smoothed", "fig09-potential-energy",
+                    "fig10-total-energy"]
+SQUEEZER_TABLES = ["table1-timing", "table2-crank-angle", "reaction-B", "energy", "differences", "machine"]
+
+
+@pytest.mark.parametrize("which", ["testset_report", "squeezer_report"])
+def test_report_files_exist(which, request):
+    code, out = request.getfixturevalue(which)
+    assert code == 0
+    for f in SQUEEZER_FIGURES:
+        assert (out / "figures" / f"{f}.png").stat().st_size > 10_000, f
+    for t in SQUEEZER_TABLES:
+        assert (out / "tables" / f"{t}.csv").exists() and (out / "tables" / f"{t}.md").exists(), t
+    for r in ("mbd", "fe", "fe2", "fe-smooth"):
+        assert (out / "results" / f"{r}.h5").exists(), r
+    assert (out / "index.html").exists() and (out / "report.md").exists() and (out / "report.json").exists()
+    # nothing left over from the atomic write
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_html_is_self_contained(testset_report):
+    _, out = testset_report
+    page = (out / "index.html").read_text()
+    srcs = re.findall(r"""src\s*=\s*['"]([^'"]*)['"]""", page)
+    assert len(srcs) == len(SQUEEZER_FIGURES)
+    assert all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert "<link" not in page and "<script" not in page and "url(" not in page and "@import" not in page
+    assert not re.search(r"""href\s*=\s*['"]https?:""", page)
+    # every table is on the page
+    for t in SQUEEZER_TABLES:
+        assert f"id='{t}'" in page
+
+
+def test_timing_table_holds_the_results_numbers(testset_report):
+    _, out = testset_report
+    rows = {r["run"]: r for r in read_csv(out / "tables" / "table1-timing.csv")}
+    for stem in ("mbd", "fe", "fe2", "fe-smooth"):
+        res = tb.Result.load(out / "results" / f"{stem}.h5")
+        label = next(k for k in rows if k.startswith("MBD" if stem == "mbd" else "FE"))  # noqa: F841
+        row = next(r for r in rows.values() if num(r["steps"]) == res.stats["steps"]
+                   and num(r["CPU median [s]"]) == statistics.median(res.stats["cpu_time_repeats"]))
+        assert row["status"] == "ok"
+        assert int(row["repeats"]) == len(res.stats["cpu_time_repeats"]) == 2
+        assert num(row["CPU min [s]"]) == min(res.stats["cpu_time_repeats"])
+        if stem == "mbd":
+            assert num(row["function evaluations"]) == res.stats["residual_evals"]
+            assert num(row["time step [s]"]) == pytest.approx(0.016 / res.stats["steps"], rel=1e-12)
+        else:
+            assert num(row["time step [s]"]) == res.stats["dt"]
+
+
+def test_table2_holds_the_results_numbers(testset_report):
+    _, out = testset_report
+    rows = read_csv(out / "tables" / "table2-crank-angle.csv")
+    mbd = tb.Result.load(out / "results" / "mbd.h5")
+    fe = tb.Result.load(out / "results" / "fe.h5")
+    mcol = next(c for c in rows[0] if c.startswith("MBD") and c.endswith("[rad]"))
+    fcol = next(c for c in rows[0] if c.startswith("FE dt 4e-06") and c.endswith("[rad]"))
+    for r in rows:
+        t = float(r["t [s]"])
+        for res, col in ((mbd, mcol), (fe, fcol)):
+            k = res.at(t)
+            assert res.t[k] == pytest.approx(t, abs=1e-12)          # 4e-6 divides the Handbook's times
+            assert float(r[col]) == res.body("K1").angle[k]        # the same number, to the last bit
+
+
+def test_table2_reproduces_the_paper(testset_report):
+    """Paper, Table 2: beta at 0, 5, 10, 15 ms next to the Handbook (Kane's method) with the
+    percentage difference. Ours from the consistent start (beta0 = -0.0617139 against the Handbook's
+    -0.061994: -0.45 % at t = 0 and most of the +0.09 % at 5 ms); measured, MBD rtol 1e-6: +0.093,
+    -0.013, -0.0024 %; FE dt 4e-6: -0.016, -0.075, -0.020 %. The paper's own columns are reproduced
+    with its rounding: MBD -1.98, -0.92, -0.17 %, FE -0.32, -0.03, 0.05 %."""
+    _, out = testset_report
+    rows = read_csv(out / "tables" / "table2-crank-angle.csv")
+    hb = Handbook()
+    assert [float(r["t [s]"]) for r in rows] == list(hb.times)
+    assert [float(r["Handbook beta [rad]"]) for r in rows] == list(hb.values)
+    cols = list(rows[0])
+    for c in [c for c in cols if c.endswith("[rad]") and c not in ("Handbook beta [rad]",) and not c.startswith("paper")]:
+        d = c[:-len(" [rad]")] + " diff [%]"
+        for r in rows:
+            h = float(r["Handbook beta [rad]"])
+            assert float(r[d]) == pytest.approx(100 * (float(r[c]) - h) / h, rel=1e-12)
+        diffs = [float(r[d]) for r in rows]
+        assert abs(diffs[0] + 0.452) < 0.01                       # the start value, not the solution
+        assert abs(diffs[1]) < 0.15 and abs(diffs[2]) < 0.1 and abs(diffs[3]) < 0.03, (c, diffs)
+    assert [round(float(r["paper MBD diff [%]"]), 2) for r in rows[1:]] == [-1.98, -0.92, -0.17]
+    assert [round(float(r["paper FE diff [%]"]), 2) for r in rows[1:]] == [-0.32, -0.03, 0.05]
+
+
+def drawn_fraction(png: Path) -> tuple[float, float]:
+    """(pixel variance, fraction of coloured pixels): axes, text and grid are grey or black, the
+    FE curves are coloured."""
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(png)[..., :3]
+    sat = img.max(axis=2) - img.min(axis=2)
+    return float(img.var()), float(np.mean(sat > 0.25))
+
+
+def test_figures_contain_drawn_data(testset_report, tmp_path):
+    _, out = testset_report
+    for f in ("fig06-reaction-B", "fig03-angles"):
+        var, coloured = drawn_fraction(out / "figures" / f"{f}.png")
+        assert var > 1e-3 and coloured > 0.001, (f, var, coloured)
+    # the same measure on a plot with axes but no data: it must fail
+    blank = report.Figure("blank", "blank", "", [[report.Panel("F [N]", [])]])
+    p = tmp_path / "blank.png"
+    p.write_bytes(report.render(blank))
+    assert drawn_fraction(p)[1] < 1e-4
+
+
+def test_reaction_and_energy_tables(squeezer_report):
+    """Joint B (paper, Figs. 6-8): the FE time average is close to MBD, the oscillation is smaller
+    at dt = 1e-6 than at 4e-6, and smaller still with the equilibrium start (measured over 0.75-9.5
+    ms: (7.7, 14.9) N, (2.0, 3.8) N, equilibrium start (0.04, 0.15) N)."""
+    code, out = squeezer_report
+    rows = {r["run"]: r for r in read_csv(out / "tables" / "reaction-B.csv")}
+    amp = {k: np.array([num(r["oscillation amplitude Fx [N]"]), num(r["oscillation amplitude Fy [N]"])])
+           for k, r in rows.items()}
+    fe4 = next(k for k in rows if k == "FE dt 4e-06 s")
+    fe1 = next(k for k in rows if k == "FE dt 1e-06 s")
+    eq = next(k for k in rows if "equilibrium" in k)
+    assert np.all(amp[fe1] < amp[fe4] / 3) and np.all(amp[eq] < amp[fe4] / 10)
+    assert num(rows[fe4]["RMS |time-averaged FE - MBD| [N]"]) < 0.05 * num(rows[fe4]["RMS |MBD| [N]"])
+    assert num(rows[fe1]["dominant frequency [Hz]"]) > 3.5 * num(rows[fe4]["dominant frequency [Hz]"])
+    en = read_csv(out / "tables" / "energy.csv")
+    assert all(num(r["balance drift (relative)"]) < 1e-4 for r in en)
+
+
+def test_failed_runs_are_recorded_and_exit_1(tmp_path):
+    """An FE run with dt above the critical step of the given kp fails: the other runs go on, the
+    report is written with the failure, the exit code is 1."""
+    out = tmp_path / "r"
+    code = cli.main(["compare", "squeezer-testset", "--t-end", "0.004", "--kp", "1e9", "--dt", "1e-4",
+                     "--smoothing", "0", "--out", str(out), "--repeats", "1", "-q"])
+    assert code == 1
+    rows = read_csv(out / "tables" / "table1-timing.csv")
+    assert rows[0]["status"] == "ok" and rows[1]["status"].startswith("failed: dt = 0.0001 s is above the critical")
+    assert "Failed: FE kp 1e+09 N/m, dt 0.0001 s" in (out / "index.html").read_text()
+    assert (out / "results" / "mbd.h5").exists() and not (out / "results" / "fe.h5").exists()
+
+
+def test_a_failed_write_keeps_the_old_report(tmp_path, monkeypatch):
+    out = tmp_path / "r"
+    assert cli.main(["compare", "squeezer-testset", "--t-end", "0.002", "--out", str(out), "--repeats", "1",
+                     "--smoothing", "0", "--dt", "4e-6", "-q"]) == 0
+    before = (out / "index.html").read_bytes()
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full (simulated)")
+    monkeypatch.setattr(report, "render", boom)
+    with pytest.raises(RuntimeError):
+        cli.main(["compare", "squeezer-testset", "--t-end", "0.003", "--out", str(out), "--repeats", "1", "-q"])
+    assert (out / "index.html").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_robot(tmp_path):
+    """The robot (spatial): MBD figures always; the FE runs fail with a clear message while the FE
+    path has no spatial bodies (exit code 1), and appear when it has."""
+    try:
+        tb.simulate("robot", method="fe", dt=3.75e-5, t_end=0.01)
+        fe_works = True
+    except tb.SolverError as e:
+        assert "planar" in str(e) or "spatial" in str(e)
+        fe_works = False
+    out = tmp_path / "robot"
+    code = cli.main(["compare", "robot", "--t-end", "0.6", "--out", str(out), "--repeats", "1", "-q"])
+    rows = read_csv(out / "tables" / "table3-timing.csv")
+    assert rows[0]["path"] == "MBD" and rows[0]["status"] == "ok"
+    for f in ("fig13-15-joint-coordinates", "fig16-18-joint-rates", "fig19-base-reaction"):
+        assert drawn_fraction(out / "figures" / f"{f}.png")[0] > 1e-3
+    if fe_works:
+        assert code == 0 and rows[1]["status"] == "ok"
+    else:
+        assert code == 1 and rows[1]["status"].startswith("failed:")
+        mbd = tb.Result.load(out / "results" / "mbd.h5")
+        assert mbd.joint("base").coordinates[-1, 0] > 2.25       # Z1 rises
