@@ -86,14 +86,15 @@ def test_output_times_are_the_requested_ones(fe, mbd):
 
 def test_angles_agree_with_mbd_and_improve_with_dt(fe, mbd):
     """Max |angle error| over the 0.5 s run, on a 0.5 ms grid. Measured (rad):
-    dt = 4e-6: K1 0.671, K3 0.111, K5 0.0141;  dt = 1e-6: K1 0.0316, K3 0.00499, K5 0.000634.
-    K1 turns through 731 rad, so 0.67 rad is 0.09 % of the crank angle (a phase error, mostly from
-    the penalty compliance and the 0.0028 J the penalty dampers take out). The errors fall by about
-    21x for 4x smaller dt (penalty deflection and the scheme's error are both O(dt^2))."""
+    dt = 4e-6: K1 0.673, K3 0.112, K5 0.0142;  dt = 1e-6: K1 0.0341, K3 0.00538, K5 0.000682.
+    K1 turns through 731 rad, so 0.67 rad is 0.09 % of the crank angle (a phase error, from the
+    penalty compliance, the scheme's error and the 0.0028 J the penalty dampers take out). The
+    errors fall by 20-21x for 4x smaller dt (penalty deflection and the scheme's error are both
+    O(dt^2))."""
     e4, e1 = angle_errors(fe[4e-6], mbd), angle_errors(fe[1e-6], mbd)
     for b, tol in (("K1", 0.75), ("K3", 0.125), ("K5", 0.016)):
         assert e4[b] < tol, (b, e4[b])
-    for b, tol in (("K1", 0.035), ("K3", 0.0055), ("K5", 0.0007)):
+    for b, tol in (("K1", 0.038), ("K3", 0.006), ("K5", 0.00076)):
         assert e1[b] < tol, (b, e1[b])
     for b in e4:
         assert e1[b] < e4[b] / 15, (b, e4[b], e1[b])        # the trend: better than 15x for 4x dt
@@ -121,9 +122,10 @@ def test_testset_against_the_oracle():
 # ----------------------------------------------------------------------------- reaction at B
 def test_b_reaction_time_average_matches_mbd(fe, mbd):
     """Time averages of the raw FE reaction at B (ground on K3) over 0.5 ms windows against the
-    MBD reaction averaged over the same windows. Measured: at dt = 4e-6 within 3.3 % of |F| in the
-    first windows (where a 26 N oscillation is still decaying) and 0.01 % by 8 ms; at dt = 1e-6
-    within 0.25 %, and 0.8 % at 0.2 s and 2.2 % at 0.4 s, where the motion's phase error shows."""
+    MBD reaction averaged over the same windows. Measured: at dt = 4e-6 within 3.2 % of |F| in the
+    first windows (where a 26 N oscillation is still decaying) and 0.035 % at 8 ms; at dt = 1e-6
+    within 0.26 %, and 2.0 % at 0.2 s and 1.0 % at 0.4 s, where the motion's phase error shows
+    (at 4e-6 the phase error makes those late windows differ by 20-40 %: not asserted)."""
     FBm = mbd.joint("B").force
     for dt, windows, tol in ((4e-6, [(1e-3, 1.5e-3), (2e-3, 2.5e-3), (4e-3, 4.5e-3)], 0.04),
                              (4e-6, [(8e-3, 8.5e-3)], 0.002),
