@@ -2,9 +2,8 @@
 // templated code the residual runs is evaluated with forward-mode automatic differentiation over
 // the coordinates and velocities of the element's (at most two) bodies, x = [q0, v0, q1, v1]
 // (26 seeds); terms linear in multipliers and in y' are added directly.
-#include <unsupported/Eigen/AutoDiff>
-
 #include "twinbody/dae.hpp"
+#include "twinbody/dual.hpp"
 #include "twinbody/joint_list.hpp"
 #include "twinbody/spatial_forces.hpp"
 
@@ -19,7 +18,7 @@ namespace sp = spatial;
 // whose velocity dependence is linear and known, such as G v).
 template <int N, int PerBody = 13>
 struct Element {
-  using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, N, 1>>;
+  using AD = Dual<N>;
   static constexpr int kSeeds = N;
   static constexpr bool kSeedsV = PerBody == 13;
   int body[2];
