@@ -288,9 +288,13 @@ def timing_table(cmp: Comparison) -> Table:
             tol = f"rtol {o['rtol']:g}" + (f", atol {o['atol']:g} m" if o.get("atol") else "")
         else:
             st = res.stats if res is not None else {}
-            tol = (f"kp from dt (x{st.get('kp_scale', float('nan')):.3g} of each joint's solo maximum)"
-                   if "kp" not in o else f"kp {o['kp']:g} N/m") + \
-                  f", damping ratio {st.get('damping_ratio', o.get('damping_ratio', 0.1)):g}"
+            if "kp" in o:
+                tol = f"kp {o['kp']:g} N/m"
+            elif "kp_scale" in st:
+                tol = f"kp from dt (x{st['kp_scale']:.3g} of each joint's solo maximum)"
+            else:
+                tol = "kp from dt"
+            tol += f", damping ratio {st.get('damping_ratio', o.get('damping_ratio', 0.1)):g}"
         if res is None:
             rows.append([r.spec.method.upper(), r.label, tol, None, None, None, None, None, None, None, len(r.cpu),
                          None, r.wall, f"failed: {r.error}", *(paper or (None, None, None))])
@@ -503,7 +507,8 @@ def reaction_figures(cmp: Comparison) -> list[Figure]:
                     if not r.ok:
                         continue
                     c = _color(ro)
-                    series.append(Series(f"{r.label}, raw", r.dense_t, r.dense_f[:, k], color=c, lw=0.5, alpha=0.35, z=1))
+                    te, ye = _envelope(r.dense_t, r.dense_f[:, k], 1500, xl)
+                    series.append(Series(f"{r.label}, raw", te, ye, color=c, lw=0.5, alpha=0.35, z=1))
                     avg = _averaged(r.dense_t, r.dense_f[:, k], w)
                     ts, ys = _thin(r.dense_t, avg, 20000, xl)
                     series.append(Series(f"{r.label}, averaged over {1e3 * w:g} ms", ts, ys, color=c, lw=1.3, z=2))
@@ -515,6 +520,26 @@ def reaction_figures(cmp: Comparison) -> list[Figure]:
             rows.append(cols)
         figs.append(Figure(key, title, caption + _failures_note(cmp, present), rows))
     return figs
+
+
+def _envelope(t, y, bins, xlim):
+    """A dense oscillating signal as it looks at figure resolution: its minimum and maximum in each
+    of ``bins`` time bins, alternately (all samples when there are not many more than that)."""
+    if xlim is not None:
+        sel = (t >= xlim[0]) & (t <= xlim[1])
+        t, y = t[sel], y[sel]
+    if len(t) <= 4 * bins:
+        return t, y
+    edges = np.linspace(t[0], t[-1], bins + 1)
+    idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, bins - 1)
+    starts = np.searchsorted(idx, np.arange(bins))
+    starts = starts[starts < len(t)]
+    lo, hi = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+    tc = 0.5 * (edges[idx[starts]] + edges[idx[starts] + 1])
+    out_t = np.repeat(tc, 2)
+    out_y = np.empty(2 * len(starts))
+    out_y[0::2], out_y[1::2] = lo, hi
+    return out_t, out_y
 
 
 def _thin(t, y, n, xlim):
