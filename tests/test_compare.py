@@ -228,3 +228,11 @@ def test_robot(tmp_path):
         assert code == 1 and rows[1]["status"].startswith("failed:")
         mbd = tb.Result.load(out / "results" / "mbd.h5")
         assert mbd.joint("base").coordinates[-1, 0] > 2.25       # Z1 rises
+
+
+def test_both_paths_name_the_joint_types():
+    """Result.joint(name).coordinates picks a joint's coordinates by its type; without the types a
+    Result takes every joint for revolute (a cylindrical joint would lose its translation)."""
+    m = tb.simulate("squeezer-testset", method="mbd", t_end=1e-3)
+    f = tb.simulate("squeezer-testset", method="fe", dt=4e-6, t_end=1e-3)
+    assert f.names["joint_types"] == m.names["joint_types"] == ["revolute"] * 10

@@ -221,7 +221,7 @@ def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta) -> Result:
                 version=__version__)
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
-                             drives=cs.drive_names),
+                             joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),
                   joint_rows=cs.joint_rows, stats=stats, meta=meta, penalty_energy=T[:, 2])
 
 
