@@ -201,7 +201,13 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     def resfn(t, y, yp, res):
         sys.residual(t, y, yp, res)
 
-    opts = dict(rtol=rtol, atol=atol_arr, max_order=max_order, max_num_steps=10 ** 7, max_step=max_step)
+    # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
+    # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
+    # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
+    min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
+    opts = dict(rtol=rtol, atol=atol_arr, max_order=max_order, max_num_steps=10 ** 7,
+                max_step=max_step if max_step > 0 else math.inf,
+                min_step=min(min_step, max_step) if max_step > 0 else min_step)
     if linear_solver == "dense":
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian(t, y, yp, cj, JJ)
@@ -291,21 +297,29 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
     carrying the Result up to the last good output."""
     counts = sys.counts
     t_fail = float(r.t)
-    res = np.zeros(sys.n)
-    sys.residual(t_fail, np.asarray(r.y, float), np.asarray(r.yp, float), res)
-    worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
-    names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
     y = np.asarray(r.y, float)
     L = sys.layout
+    h = sys.last_attempt_step
+    # The y' IDA hands back after a failure is not consistent with y (its kinematics rows fail):
+    # rebuild it from the state, and evaluate the residual where IDA was trying to step to, t + h.
+    q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
+    try:
+        a, _ = accelerations(sys, cs, t_fail, q, v)
+        _, yp = _pack(sys, t_fail, q, v, a, y[L["il"]:L["il"] + sys.nc], energy=y)
+    except (np.linalg.LinAlgError, ValueError):
+        yp = np.asarray(r.yp, float)
+    res = np.zeros(sys.n)
+    sys.residual(t_fail + h, y, yp, res)
+    worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
+    names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
     jname, jval = _worst_joint(cs, C)
-    h = sys.last_attempt_step
     partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
                       dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
                       dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message))
     raise SolverError(
         f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
-        f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components: {names}; largest "
+        f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components at t + h: {names}; largest "
         f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
         f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial).",
         time=t_fail, partial=partial)

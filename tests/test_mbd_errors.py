@@ -1,0 +1,136 @@
+"""Failures of the MBD path: each raises the package's own error with a message that says where
+and what (the scene-file errors are in test_scene.py)."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody import _core
+from twinbody.model import compile_scene
+
+GRID = [k / 10000 for k in range(301)]
+JOINTS = ["O", "F", "E23", "E34", "E36", "G", "H", "A5", "A7", "B"]
+
+
+def _initial_worst_joints(scene):
+    """Joints with the largest initial violation (ties: all of them), and that violation."""
+    cs = compile_scene(scene)
+    C = _core.DaeSystem(cs.model, 0, 0.0, 0.0).constraints(cs.q0)
+    v = {name: np.max(np.abs(C[r0:r0 + n])) for name, (r0, n) in zip(cs.joint_names, cs.joint_rows)}
+    top = max(v.values())
+    return [k for k, x in v.items() if x >= top * (1 - 1e-9)], top
+
+
+@pytest.mark.parametrize("edit", ["ground point A 5 m away", "K5's point G 1 m out"])
+def test_assembly_error_names_the_joint(edit):
+    """A configuration no motion of the bodies can close: AssemblyError naming the joint that is
+    still violated most after the Newton projection, and the one violated most at first."""
+    scene = tb.load_scene("squeezer-testset")
+    if edit.startswith("ground"):
+        scene.ground_points["A"] = [5.0, 5.0]
+    else:
+        scene.body("K5").points["G"] = [1.0, 0.0]
+    worst0, val0 = _initial_worst_joints(scene)
+    with pytest.raises(tb.AssemblyError) as ei:
+        tb.simulate(scene, t_end=0.001)
+    msg = str(ei.value)
+    m = re.search(r"joint '(\w+)' is still violated by ([0-9.e+-]+) m", msg)
+    assert m and m.group(1) in JOINTS and float(m.group(2)) > 1e-3, msg
+    m0 = re.search(r"initially the worst was joint '(\w+)', ([0-9.e+-]+) m", msg)
+    assert m0 and m0.group(1) in worst0 and m0.group(2) == f"{val0:.3g}", (msg, worst0)
+    assert "t = 0 s" in msg
+
+
+def test_body_far_away_is_assembled():
+    """Moving one body far away is NOT an assembly failure: positions enter the constraints
+    linearly, so the mass-weighted projection puts K5 back where the mechanism holds it."""
+    scene = tb.load_scene("squeezer-testset")
+    original = list(scene.body("K5").position)
+    scene.body("K5").position = [5.0, 5.0]
+    res = tb.simulate(scene, t_end=1e-4, output_times=[0.0])
+    assert res.constraint_violation[0] < 1e-12
+    assert np.max(np.abs(res.body("K5").position[0] - original)) < 1e-12
+
+
+@pytest.fixture(scope="module")
+def nan_failure(time_limit):
+    """A drive law that is 0.033 N m up to t = 0.01 s and NaN after (sqrt of a negative number):
+    IDA cannot step past 0.01 s. (Without a minimum step IDA used to loop for ever there, taking
+    steps too small to change t; solvers/ida.py now sets one.)"""
+    scene = tb.load_scene("squeezer-testset")
+    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
+    with time_limit(60), pytest.raises(tb.SolverError) as ei:
+        tb.simulate(scene, rtol=1e-8, output_times=GRID)
+    return ei.value
+
+
+def test_solver_error_message(nan_failure):
+    e, msg = nan_failure, str(nan_failure)
+    assert e.time == pytest.approx(0.01, abs=1e-12)
+    assert "IDA failed at t = 0.01 s" in msg
+    h = float(re.search(r"step size ([0-9.e+-]+) s", msg).group(1))
+    assert 0 < h < 1e-12                                   # IDA shrank its step to nothing
+    assert re.search(r"flag -\d+: ", msg)
+    assert "formulation 'ggl', rtol 1e-08" in msg
+    # worst components by name: the NaN enters through the drive on K1 (and the work integral)
+    worst = msg.split("Largest residual components at t + h: ")[1].split(";")[0]
+    assert worst.startswith("dynamics of body 'K1' omega (nan)"), worst
+    m = re.search(r"largest constraint violation: joint '(\w+)' \(([0-9.e+-]+) m\)", msg)
+    assert m and m.group(1) in JOINTS and float(m.group(2)) < 1e-9
+    assert "results up to t = 0.0099 s are in .partial" in msg
+
+
+def test_solver_error_partial_result(mbd_run, nan_failure):
+    """.partial holds every output up to the failure, equal to the run of the plain constant
+    torque (the law is exactly 0.033 before 0.01 s)."""
+    p = nan_failure.partial
+    assert isinstance(p, tb.Result)
+    assert p.meta["status"] == "failed" and p.meta["scene"] == "squeezer-testset"
+    assert p.t[0] == 0.0 and p.t[-1] == 0.0099 and len(p.t) == 100
+    ok = mbd_run("squeezer-testset", output_times=tuple(GRID), rtol=1e-8)
+    assert np.array_equal(p.t, ok.t[:100])
+    assert np.max(np.abs(p.q - ok.q[:100])) < 1e-12
+    assert np.max(np.abs(p.joint("B").force - ok.joint("B").force[:100])) < 1e-9
+    assert p.stats["steps"] > 0
+
+
+def test_solver_error_impossible_tolerance(time_limit):
+    """rtol 1e-16 cannot be met in double precision: IDA fails at once, with a SolverError."""
+    with time_limit(60), pytest.raises(tb.SolverError, match=r"IDA failed at t = 0 s .*flag -\d+") as ei:
+        tb.simulate("squeezer-testset", rtol=1e-16)
+    assert ei.value.time == 0.0 and len(ei.value.partial.t) == 1
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(formulation="index2"), r"unknown formulation 'index2'; choose one of \['ggl', 'index1', 'index3'\]"),
+    (dict(method="rk4"), r"unknown method 'rk4'"),
+    (dict(linear_solver="lu"), r"unknown linear_solver 'lu'"),
+    (dict(rtol=0.0), r"rtol must be a positive number"),
+    (dict(rtol=float("nan")), r"rtol must be a positive number"),
+    (dict(t_end=-1.0), r"t_end must be > 0 s"),
+    (dict(output_times=[0.0, 0.05]), r"output_times must lie in \[0, 0.03\] s"),
+    (dict(output_times=[-0.001, 0.01]), r"output_times must lie in \[0, 0.03\] s"),
+    (dict(output_times=[0.0, 0.02], t_end=0.01), r"output_times must lie in \[0, 0.01\] s"),
+    (dict(output_times=[[0.0, 0.01]]), r"output_times must be a 1-D list of finite times"),
+    (dict(output_times=[0.0, float("nan")]), r"output_times must be a 1-D list of finite times"),
+])
+def test_bad_options(kwargs, match):
+    with pytest.raises(tb.SolverError, match=match):
+        tb.simulate("squeezer-testset", **kwargs)
+
+
+def test_errors_are_twinbody_errors():
+    assert issubclass(tb.SceneError, tb.TwinbodyError) and issubclass(tb.SceneError, ValueError)
+    assert issubclass(tb.SolverError, tb.TwinbodyError) and issubclass(tb.SolverError, RuntimeError)
+    assert issubclass(tb.AssemblyError, tb.TwinbodyError)
+    assert issubclass(tb.ExpressionError, tb.SceneError)
+
+
+def test_unknown_names_in_a_result(mbd_run):
+    res = mbd_run("squeezer-testset", output_times=(0.0,), t_end=1e-4, rtol=1e-8, formulation="ggl")
+    for view, name in ((res.body, "K9"), (res.joint, "E"), (res.spring, "D"), (res.drive, "motor")):
+        with pytest.raises(tb.TwinbodyError, match=f"named '{name}'"):
+            view(name)
