@@ -12,6 +12,9 @@ import os as _os
 # SuperLU_MT (scikit-sundae's sparse solver) opens an OpenMP team on every factorisation: one
 # thread is faster here and does not stall when the other core is busy. Must precede the import.
 _os.environ.setdefault("OMP_NUM_THREADS", "1")
+# The same for OpenBLAS (numpy's small set-up solves): its idle helper threads spin and would be
+# counted in the process CPU time of a solve. Effective when twinbody is imported before numpy.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from importlib.metadata import PackageNotFoundError as _PNF, version as _version  # noqa: E402
 
