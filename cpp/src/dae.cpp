@@ -82,10 +82,10 @@ static void add_BT(const Model& m, const Data& d, const DaeLayout& L, const doub
       const Body& b = m.bodies[def.body[k]];
       double* rq = r + L.iq + b.iq;
       if (b.kind != BodyKind::Spatial) {  // planar bodies, particles: N = I, accumulate in place
-        for (int c = 0; c < b.nv; ++c) {
-          double acc = rq[c];
-          for (int row = 0; row < def.rows; ++row) acc += e.G[k](row, c) * mu[def.row + row];
-          rq[c] = acc;
+        for (int c = 0; c < b.nv; ++c) {  // same arithmetic order as the spatial branch below
+          double g = 0.0;
+          for (int row = 0; row < def.rows; ++row) g += e.G[k](row, c) * mu[def.row + row];
+          rq[c] += g;
         }
         continue;
       }
