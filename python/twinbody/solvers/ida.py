@@ -181,8 +181,10 @@ def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None,
 
 
 # DAE size (unknowns) from which the sparse linear solver (SuperLU_MT) is faster than the dense
-# one: measured on chain-N scenes by benchmarks/hard_cases.py (see the report there).
-SPARSE_CROSSOVER = 200
+# one, measured on chain-N scenes by benchmarks/hard_cases.py (chain-N at rtol 1e-6, 1 s):
+# sparse/dense CPU 1.29 at 100 unknowns, 0.86 at 120 and 150, 0.50 at 200, 0.25 at 500 (dense
+# grows as nq^2.4, sparse as nq^1.3). 150 is inside the band where sparse wins.
+SPARSE_CROSSOVER = 150
 
 # Where IDA stalls in a singular configuration (the constraint Jacobian loses rank, e.g. the
 # N-four-bar chain lying flat), the stretch from the last output is redone at this rtol, whose
