@@ -59,14 +59,34 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene)
     show = sys.stderr.isatty() and not args.quiet
     prog, update = _progress_bar(f"{scene.name} ({args.method})", show)
+    from .stream import RunInterrupted
+
+    # an .h5 output is streamed while the run goes on (it survives a kill); a .csv one is written at the end
+    stream = args.output is not None and args.output.suffix in (".h5", ".hdf5")
+    opts = _solver_options(args)
+    if stream:
+        opts["output"] = args.output
+    if stream and args.flush_seconds is not None:
+        opts["flush_seconds"] = args.flush_seconds
+    if getattr(args, "max_steps", None) is not None and args.method == "fe":
+        opts["max_steps"] = args.max_steps
     try:
-        res = simulate(scene, method=args.method, t_end=args.t_end, progress=update, **_solver_options(args))
+        res = simulate(scene, method=args.method, t_end=args.t_end, progress=update, **opts)
+    except RunInterrupted as e:
+        if prog:
+            prog.stop()
+        print(f"interrupted: {e}", file=sys.stderr)
+        if not stream and args.output and e.partial is not None:
+            e.partial.save(args.output)
+            print(f"partial results up to t = {e.partial.t[-1]:.6g} s written to {args.output}", file=sys.stderr)
+        return 130
     except SolverError as e:
         if prog:
             prog.stop()
         print(f"error: {e}", file=sys.stderr)
         if e.partial is not None and args.output:
-            e.partial.save(args.output)
+            if not stream:
+                e.partial.save(args.output)
             print(f"partial results up to t = {e.partial.t[-1]:.6g} s written to {args.output}", file=sys.stderr)
         return 1
     if prog:
@@ -75,7 +95,8 @@ def cmd_run(args) -> int:
     print(f"{scene.name}: {args.method} t = 0..{res.t[-1]:g} s, {len(res.t)} outputs, {st.get('steps')} steps, "
           f"cpu {st['cpu_time']:.4g} s")
     if args.output:
-        res.save(args.output)
+        if not stream:
+            res.save(args.output)
         print(f"written {args.output}")
     return 0
 
@@ -233,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--t-end", dest="t_end", type=float, default=None, help="end time, s (default: the scene's)")
     run.add_argument("-o", "--output", type=Path, default=None, help="results file (.h5 or .csv)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--flush-seconds", dest="flush_seconds", type=float, default=None,
+                     help="with -o run.h5: write a chunk of outputs to the file at least this often (default 1 s)")
+    run.add_argument("--max-steps", dest="max_steps", type=float, default=None,
+                     help="FE: refuse runs of more steps than this (default 1e9)")
     run.set_defaults(func=cmd_run)
 
     chk = sub.add_parser("check", help="validate a scene, count its degrees of freedom (Grubler, rank, mobility, "

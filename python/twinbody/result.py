@@ -297,9 +297,16 @@ class Result:
     def load(cls, path: str | Path) -> "Result":
         import h5py
 
-        with h5py.File(path, "r") as f:
-            arr = {k: f[k][()] for k in cls._ARRAYS}
-            en = {k: f["energy"][k][()] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
+        try:
+            f = h5py.File(path, "r")
+        except OSError as e:
+            raise TwinbodyError(f"cannot read results file {path}: {e}") from None
+        with f:
+            # a streamed file (twinbody.stream) counts its complete outputs in attrs["rows"]: a file
+            # read after a kill holds exactly those (and its meta says status "running")
+            n = int(f.attrs["rows"]) if "rows" in f.attrs else None
+            arr = {k: f[k][:n] for k in cls._ARRAYS}
+            en = {k: f["energy"][k][:n] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
             names = json.loads(f.attrs["names"])
             rows = json.loads(f.attrs["joint_rows"])
             stats = json.loads(f.attrs["stats"])

@@ -62,6 +62,9 @@ DEFAULT_SAFETY = 0.9
 DEFAULT_ENERGY_GROWTH = 0.5
 SEPARATION_FRACTION = 0.1  # default max_separation as a fraction of the scene's length scale
 DIRECTION_FLOOR = 1e-10    # eq. 6's damping direction: |e|^2 + eps^2, eps this x the length scale
+MAX_STEPS = 1e9          # runs of more steps are refused unless max_steps is raised (guard rails)
+MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory than this
+LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
            3: "the state is no longer finite (NaN or inf)"}
 
@@ -109,7 +112,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           equilibrium_start: bool = False, t_end: float | None = None, output_times: Sequence[float] | None = None,
           progress: Callable[[float], None] | None = None, allow_unstable: bool = False,
           max_separation: float | None = None, energy_growth: float = DEFAULT_ENERGY_GROWTH,
-          generic: bool = False, critical_method: str | None = None) -> Result:
+          generic: bool = False, critical_method: str | None = None, output=None,
+          flush_seconds: float | None = None, max_steps: float = MAX_STEPS,
+          max_output_bytes: float = MAX_OUTPUT_BYTES) -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -139,6 +144,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     n_total = int(steps_at[-1])
     n_out = len(steps_at)
     nq, nv, nc = sys.nq, sys.nv, sys.nc
+    guard_rails(cs, n_total, n_out, h, nq, nv, nc, max_steps=max_steps, max_output_bytes=max_output_bytes)
     Q, V, A = np.empty((n_out, nq)), np.empty((n_out, nv)), np.empty((n_out, nv))
     L, E, T = np.empty((n_out, nc)), np.empty((n_out, nc)), np.empty((n_out, 5))
     first = sys.record()
@@ -148,33 +154,80 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     # chunks of about 1 % of the run each (progress and responsiveness), each one C++ call
     bounds = np.searchsorted(np.cumsum(deltas), np.linspace(0, n_total, 101)[1:], side="left")
     bounds = np.unique(np.minimum(bounds + 1, len(deltas)))
+    meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
+                safety=plan.safety, smoothing=smoothing,
+                smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
+                generic=bool(generic), t_end=t_end, status="running",
+                options=dict(dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
+                             smoothing_shape=smoothing_shape, equilibrium_start=equilibrium_start, t_end=t_end,
+                             output_times=None if output_times is None else np.asarray(output_times).tolist(),
+                             allow_unstable=allow_unstable, max_separation=max_separation,
+                             energy_growth=energy_growth, generic=generic, critical_method=critical_method),
+                penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
+                velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
+                output_times="nearest step times (at most dt/2 from the requested ones)")
+    dae = _core.DaeSystem(cs.model)
+    sink = None
+    if output is not None:
+        from ..stream import Sink
+
+        sink = Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    written = 0
+
+    def write(upto: int) -> None:
+        nonlocal written
+        if sink is not None and (upto > written or sink.file is None):
+            sl = slice(written, upto)
+            sink.append(_result(cs, t0 + steps_at[sl] * h, Q[sl], V[sl], A[sl], L[sl], E[sl], T[sl], {}, meta,
+                                dae=dae))
+            written = upto
+
+    from ..stream import catch_interrupt
+
     rows, start, cpu_step = 1, 0, 0.0
-    for stop in bounds:
-        if stop <= start:
-            continue
-        c0 = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
-        got = sys.run(deltas[start:stop], Q[rows:], V[rows:], A[rows:], L[rows:], E[rows:], T[rows:])
-        cpu_step += time.thread_time() - c0
-        rows += got
-        if got < stop - start:
-            break
-        start = stop
-        if progress:
-            progress(float(steps_at[rows - 1]) / max(n_total, 1))
+    interrupted = False
+    try:
+        with catch_interrupt() as stop_flag:
+            write(1)  # the file exists, with its metadata and the initial state, before the first step
+            for stop in bounds:
+                if stop <= start:
+                    continue
+                c0 = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
+                got = sys.run(deltas[start:stop], Q[rows:], V[rows:], A[rows:], L[rows:], E[rows:], T[rows:])
+                cpu_step += time.thread_time() - c0
+                rows += got
+                if got < stop - start:
+                    break
+                start = stop
+                if progress:
+                    progress(float(steps_at[rows - 1]) / max(n_total, 1))
+                if stop_flag.requested:
+                    interrupted = True
+                    break
+                if sink is not None and sink.due(rows - written):
+                    write(rows)
+    except BaseException:
+        if sink is not None:
+            sink.abort()
+        raise
     failed = sys.status != 0
     times = t0 + steps_at[:rows] * h
     stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
                  wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
                  us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
                  energy_growth=float(energy_growth), **plan.as_stats())
-    meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
-                safety=plan.safety, smoothing=smoothing,
-                smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
-                generic=bool(generic), t_end=t_end, status="failed" if failed else "ok",
-                penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
-                velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
-                output_times="nearest step times (at most dt/2 from the requested ones)")
-    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta)
+    meta["status"] = "failed" if failed else ("interrupted" if interrupted else "ok")
+    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta, dae=dae)
+    if sink is not None:
+        res.meta["output"] = str(sink.path)
+    if interrupted:
+        from ..stream import RunInterrupted, interrupted_message
+
+        write(rows)
+        msg = interrupted_message(cs.scene.name, "FE", float(times[-1]), rows, sink and sink.path)
+        if sink is not None:
+            sink.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=float(times[-1]), partial=res, output=sink and sink.path)
     if failed:
         t_fail = float(sys.time)
         j = sys.fail_joint
@@ -185,12 +238,42 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                   f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
                   f"penalty deflection")
         res.meta["error"] = what
-        raise SolverError(
-            f"the FE run of scene {cs.scene.name!r} went unstable at t = {t_fail:.6g} s (step {sys.steps}, "
-            f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-            f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
-            f"are in .partial.", time=t_fail, partial=res)
+        res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
+        msg = (f"the FE run of scene {cs.scene.name!r} went unstable at t = {t_fail:.6g} s (step {sys.steps}, "
+               f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
+               f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
+               f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
+        if sink is not None:
+            write(rows)
+            sink.close(res, "failed", msg)
+        raise SolverError(msg, time=t_fail, partial=res)
+    if sink is not None:
+        write(rows)
+        sink.close(res, "ok")
     return res
+
+
+def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, nv: int, nc: int, *,
+                max_steps: float, max_output_bytes: float) -> None:
+    """Refuse absurd requests (more than ``max_steps`` steps, outputs above ``max_output_bytes``)
+    with the estimate and how to override; print an estimate for long runs (stderr)."""
+    import sys as _sys
+
+    nj, ns = len(cs.joint_names), len(cs.spring_names)
+    per_row = 8 * (2 * nq + 2 * nv + 2 * nc + 5) + 8 * (nj * 12 + ns * 4 + 16)
+    out_bytes = float(n_out) * per_row * 2  # the run's arrays and the derived outputs built from them
+    est = (f"{n_steps:.3g} steps of dt = {h:.3g} s (about {n_steps * 0.3e-6 * max(1, nq / 12):.3g} s of CPU at "
+           f"0.3 us per step and 12 coordinates), {n_out} outputs (about {out_bytes / 1e6:.3g} MB)")
+    if n_steps > max_steps:
+        raise SolverError(f"scene {cs.scene.name!r}: the FE run would take {est}: more than max_steps = "
+                          f"{max_steps:.3g}. Use a larger dt, a shorter t_end, or pass max_steps= (CLI "
+                          f"--max-steps) to run it anyway.")
+    if out_bytes > max_output_bytes:
+        raise SolverError(f"scene {cs.scene.name!r}: the outputs of the FE run would not fit: {est}, above "
+                          f"max_output_bytes = {max_output_bytes:.3g} B. Ask for fewer output times, or pass "
+                          f"max_output_bytes= to run it anyway.")
+    if n_steps > LONG_STEPS:
+        print(f"twinbody: FE run of scene {cs.scene.name!r}: {est}", file=_sys.stderr)
 
 
 def _advice(dt, kp, plan: PenaltyPlan) -> str:
@@ -209,16 +292,18 @@ def _kp_text(kp) -> str:
     return f"{float(kp):.4g} N/m"
 
 
-def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta) -> Result:
-    outs = _core.DaeSystem(cs.model).outputs(t, Q, V, L)
+def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, dae=None) -> Result:
+    outs = (dae or _core.DaeSystem(cs.model)).outputs(t, Q, V, L)
     sep = np.zeros((len(t), len(cs.joint_names)))
     for j, (r0, n) in enumerate(cs.joint_rows):
         sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + n] ** 2, axis=1))
     outs["violation"] = sep
     from .. import __version__
 
+    from ..provenance import provenance
+
     meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
-                version=__version__)
+                version=__version__, provenance=provenance())
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),

@@ -238,7 +238,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           output_times: Sequence[float] | None = None, linear_solver: str = "auto",
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
-          progress: Callable[[float], None] | None = None) -> Result:
+          progress: Callable[[float], None] | None = None, output=None,
+          flush_seconds: float | None = None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -367,49 +368,111 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     k = 0  # index of the next output in grid
     while k < len(grid) and grid[k] <= t0:
         k += 1
-    seg_start = t0
-    for b in bounds:
-        while k < len(grid) and grid[k] <= b:
-            r = solver.step(float(grid[k]), tstop=b)
-            if not r.success:
-                if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
-                        _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
-                    k_next = cross_singular(r, k, b)
-                    if k_next is not None:
-                        k = k_next
-                        continue
-                _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
-            T.append(float(r.t))
-            Y.append(r.y)
-            YP.append(r.yp)
-            k += 1
-            if progress:
-                progress((T[-1] - t0) / (t_end - t0))
-        sys.settle_counter(b)
-        if b < t_end:
-            hit.append((b, T[-1]))
-            if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
-                yb = Y[-1]
-                qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
-                ab, lb = accelerations(sys, cs, b, qb, vb)
-                y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
-                r = solver.init_step(b, y1, yp1)
-                if not r.success:
-                    raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
-                sys.start_counter(b)
-                reinits += 1
-        seg_start = b
+    meta = dict(method="mbd", formulation=formulation, rtol=rtol,
+                atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
+                linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
+                options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
+                             output_times=None if output_times is None else np.asarray(output_times).tolist(),
+                             linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
+                             max_step=max_step, redundant=redundant, singular=singular),
+                redundant_rows=red_meta.get("redundant_rows", []),
+                **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
+    sink = None
+    if output is not None:
+        from ..stream import Sink
+
+        sink = Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    written = 0
+
+    def write(upto: int) -> None:
+        nonlocal written
+        if sink is not None and (upto > written or sink.file is None):
+            sl = slice(written, upto)
+            sink.append(_result(sys, cs, np.array(T[sl]), np.array(Y[sl]), np.array(YP[sl]), {}, meta))
+            written = upto
+
+    from ..stream import RunInterrupted, catch_interrupt, interrupted_message
+
+    interrupted = False
+    try:
+        with catch_interrupt() as stop_flag:
+            write(1)
+            try:
+                seg_start = t0
+                for b in bounds:
+                    while k < len(grid) and grid[k] <= b:
+                        r = solver.step(float(grid[k]), tstop=b)
+                        if not r.success:
+                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
+                                    _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
+                                k_next = cross_singular(r, k, b)
+                                if k_next is not None:
+                                    k = k_next
+                                    continue
+                            _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
+                        T.append(float(r.t))
+                        Y.append(r.y)
+                        YP.append(r.yp)
+                        k += 1
+                        if progress:
+                            progress((T[-1] - t0) / (t_end - t0))
+                        if stop_flag.requested:
+                            raise _Stop
+                        if sink is not None and sink.due(len(T) - written):
+                            write(len(T))
+                    sys.settle_counter(b)
+                    if b < t_end:
+                        hit.append((b, T[-1]))
+                        if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
+                            yb = Y[-1]
+                            qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
+                            ab, lb = accelerations(sys, cs, b, qb, vb)
+                            y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
+                            r = solver.init_step(b, y1, yp1)
+                            if not r.success:
+                                raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
+                            sys.start_counter(b)
+                            reinits += 1
+                    seg_start = b
+            except _Stop:
+                interrupted = True
+    except SolverError as e:
+        if sink is not None:
+            write(len(T))
+            part = e.partial if e.partial is not None else _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
+                                                                     {}, meta)
+            sink.close(part, "failed", str(e))
+            if e.partial is not None:
+                e.partial.meta["output"] = str(sink.path)
+        raise
+    except BaseException:
+        if sink is not None:
+            sink.abort()
+        raise
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages])
-    return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
-                   dict(method="mbd", formulation=formulation, rtol=rtol,
-                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
-                        linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="ok",
-                        redundant_rows=red_meta.get("redundant_rows", []),
-                        **{k: v for k, v in red_meta.items() if k != "redundant_rows"}))
+    meta["status"] = "interrupted" if interrupted else "ok"
+    res = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats, meta)
+    if sink is not None:
+        res.meta["output"] = str(sink.path)
+        write(len(T))
+    if interrupted:
+        msg = interrupted_message(cs.scene.name, "MBD", T[-1], len(T), sink and sink.path)
+        if sink is not None:
+            sink.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
+    if sink is not None:
+        sink.close(res, "ok")
+    return res
+
+
+class _Stop(Exception):
+    """Ctrl-C was pressed: leave the output loop."""
+
+
 
 
 def _pack(sys, t, q, v, a, lam, energy=None):
@@ -525,8 +588,10 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
     diss = Y[:, L["id"]] if L["id"] >= 0 else zeros
     from .. import __version__
 
+    from ..provenance import provenance
+
     meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
-                version=__version__)
+                version=__version__, provenance=provenance())
     return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints],

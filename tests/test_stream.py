@@ -1,0 +1,148 @@
+"""Results that survive (twinbody.stream): outputs streamed to HDF5 in flushed chunks, read back
+after SIGKILL, Ctrl-C stops a run cleanly, a failure keeps what came before on disk."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody.stream import RunInterrupted
+
+
+def _status(path):
+    with h5py.File(path, "r") as f:
+        return json.loads(f.attrs["meta"])
+
+
+def test_streamed_file_equals_the_in_memory_result(tmp_path):
+    """A streamed run (chunks every output: flush_seconds=0) writes the same numbers the in-memory
+    Result holds, status 'ok'; both paths."""
+    for method, opts in (("fe", dict(dt=1e-6, t_end=0.002)), ("mbd", dict(t_end=0.003))):
+        out = tmp_path / f"{method}.h5"
+        res = tb.simulate("squeezer", method=method, output_times=np.linspace(0, opts["t_end"], 41),
+                          output=out, flush_seconds=0.0, **opts)
+        back = tb.Result.load(out)
+        assert back.meta["status"] == "ok" and back.meta["streamed"] and back.meta["chunks"] > 5
+        assert np.array_equal(back.t, res.t) and np.array_equal(back.q, res.q)
+        assert np.array_equal(back.joint("B").force, res.joint("B").force)
+        assert np.array_equal(back.energy.kinetic, res.energy.kinetic)
+        assert np.array_equal(back.joint_coordinates, res.joint_coordinates)  # unwrapped across chunks
+        assert back.stats["cpu_time"] == res.stats["cpu_time"]
+
+
+def _start(tmp_path, *extra):
+    out = tmp_path / "run.h5"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "twinbody.cli", "run", "squeezer", "--method", "fe", "--dt", "1e-7",
+                          "--t-end", "5", "-q", "-o", str(out), "--flush-seconds", "0", *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+    return p, out
+
+
+def _wait_rows(p, out, rows: int, timeout: float = 60.0) -> int:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        assert p.poll() is None, p.communicate()
+        if out.exists():
+            try:
+                with h5py.File(out, "r", locking=False) as f:
+                    n = int(f.attrs.get("rows", 0))
+                if n >= rows:
+                    return n
+            except (OSError, KeyError):
+                pass  # the file is being created
+        time.sleep(0.05)
+    p.kill()
+    raise AssertionError("the run wrote no chunks in time")
+
+
+def test_sigkill_keeps_every_flushed_chunk(tmp_path):
+    """Kill -9 part-way: the file holds every chunk flushed before (t increasing from 0, all
+    arrays of that length, the right shapes) and its meta says status 'running'."""
+    p, out = _start(tmp_path)
+    seen = _wait_rows(p, out, 3)  # the initial state and >= 2 chunks
+    p.send_signal(signal.SIGKILL)
+    p.wait(10)
+    res = tb.Result.load(out)
+    assert res.meta["status"] == "running" and res.meta["method"] == "fe" and res.meta["scene"] == "squeezer"
+    n = len(res.t)
+    assert n >= seen >= 3
+    assert res.t[0] == 0.0 and np.all(np.diff(res.t) > 0) and res.t[-1] < 5.0
+    assert res.q.shape == (n, 21) and res.v.shape == (n, 21) and res.reaction_force.shape[:2] == (n, 10)
+    assert res.energy.kinetic.shape == (n,) and np.all(np.isfinite(res.q))
+    # the surviving outputs are those of an uninterrupted run (to the last bit: the same steps)
+    ref = tb.simulate("squeezer", method="fe", dt=1e-7, t_end=float(res.t[min(n - 1, 3)]),
+                      output_times=res.t[:min(n, 4)])
+    assert np.array_equal(ref.q, res.q[:len(ref.t)])
+
+
+def test_sigint_stops_cleanly_and_says_so(tmp_path):
+    p, out = _start(tmp_path)
+    _wait_rows(p, out, 3)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "interrupted (Ctrl-C) at t = " in err and f"written to {out}" in err
+    res = tb.Result.load(out)
+    assert res.meta["status"] == "interrupted" and "interrupted" in res.meta["error"]
+    assert len(res.t) >= 3 and np.all(np.diff(res.t) > 0) and res.stats["steps"] > 0
+    assert res.t[-1] == pytest.approx(float(err.split("at t = ")[1].split(" s")[0]), rel=1e-5)
+
+
+def test_sigint_in_process_raises_run_interrupted(tmp_path):
+    """In Python: RunInterrupted (a TwinbodyError and a KeyboardInterrupt) with .partial."""
+    import threading
+
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(RunInterrupted) as ei:
+            tb.simulate("squeezer", method="fe", dt=1e-7, t_end=5.0, output=tmp_path / "i.h5", flush_seconds=0.0)
+    finally:
+        timer.cancel()
+    e = ei.value
+    assert isinstance(e, tb.TwinbodyError) and isinstance(e, KeyboardInterrupt)
+    assert e.partial.meta["status"] == "interrupted" and 0 < e.time < 5.0
+    back = tb.Result.load(tmp_path / "i.h5")
+    assert np.array_equal(back.t, e.partial.t) and back.meta["status"] == "interrupted"
+
+
+def test_fe_blow_up_keeps_results_on_disk(tmp_path):
+    """dt above the critical step: SolverError; the file holds the outputs before, status
+    'failed', and the failure (joint, time) in its metadata."""
+    plan = tb.solvers.explicit.plan("squeezer", kp=1e6)
+    out = tmp_path / "blow.h5"
+    with pytest.raises(tb.SolverError) as ei:
+        tb.simulate("squeezer", method="fe", kp=1e6, dt=1.2 * plan.critical_dt, allow_unstable=True, t_end=0.05,
+                    output_times=np.linspace(0, 0.05, 501), output=out, flush_seconds=0.0)
+    back = tb.Result.load(out)
+    assert back.meta["status"] == "failed" and "went unstable" in back.meta["error"]
+    assert back.meta["fail_joint"] in back.names["joints"] and back.meta["fail_time"] == ei.value.time
+    assert np.array_equal(back.t, ei.value.partial.t) and len(back.t) > 1
+
+
+def test_mbd_failure_keeps_results_on_disk(tmp_path, time_limit):
+    scene = tb.load_scene("squeezer-testset")
+    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"  # NaN past t = 0.01 s (test_mbd_errors.py)
+    out = tmp_path / "nan.h5"
+    with time_limit(60), pytest.raises(tb.SolverError) as ei:
+        tb.simulate(scene, rtol=1e-8, output_times=[k / 10000 for k in range(301)], output=out)
+    back = tb.Result.load(out)
+    assert back.meta["status"] == "failed" and "IDA failed at t = 0.01 s" in back.meta["error"]
+    assert len(back.t) == 100 and back.t[-1] == 0.0099
+    assert np.array_equal(back.q, ei.value.partial.q)
+
+
+def test_load_refuses_a_broken_file(tmp_path):
+    bad = tmp_path / "x.h5"
+    bad.write_bytes(b"not hdf5")
+    with pytest.raises(tb.TwinbodyError, match="cannot read results file"):
+        tb.Result.load(bad)
