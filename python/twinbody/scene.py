@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -110,22 +111,78 @@ class Actuator:
 
 
 class _Problems:
-    """Collects validation problems; raises them together."""
+    """Collects validation problems; raises them together. With ``lines`` (key path -> line of a
+    TOML file, :func:`key_lines`) each problem in the message also names its line."""
 
-    def __init__(self, file: str | None):
+    def __init__(self, file: str | None, lines: dict[str, int] | None = None):
         self.file = file
+        self.lines = lines or {}
         self.items: list[str] = []
+        self.paths: list[str] = []
 
     def add(self, path: str, message: str) -> None:
         self.items.append(f"{path}: {message}")
+        self.paths.append(path)
+
+    def line(self, path: str) -> int | None:
+        """The line of ``path`` or of its nearest enclosing key that the file has."""
+        while path:
+            if path in self.lines:
+                return self.lines[path]
+            cut = max(path.rfind("."), path.rfind("["))
+            path = path[:cut] if cut > 0 else ""
+        return None
 
     def raise_if_any(self) -> None:
         if self.items:
             head = f"{len(self.items)} problem(s) in scene" + (f" {self.file}" if self.file else "")
-            err = SceneError(head + ":\n  - " + "\n  - ".join(self.items), file=None)
+            shown, lines = [], []
+            for path, item in zip(self.paths, self.items):
+                ln = self.line(path)
+                lines.append(ln)
+                shown.append(item if ln is None else f"{path} (line {ln}){item[len(path):]}")
+            err = SceneError(head + ":\n  - " + "\n  - ".join(shown), file=None)
             err.problems = list(self.items)
+            err.paths = list(self.paths)
+            err.lines = lines
             err.file = self.file
             raise err
+
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-]+)\s*\]\]?")
+_KEYLINE = re.compile(r'^\s*([A-Za-z0-9_\-]+|"[^"]*")\s*=')
+
+
+def key_lines(text: str) -> dict[str, int]:
+    """Key paths of a TOML text (``body[2].mass``, ``ground.points.A``) -> their line (1-based), by
+    a light scan of the headers and ``key =`` lines (tomllib gives no positions)."""
+    out: dict[str, int] = {}
+    counts: dict[str, int] = {}
+    table = ""
+    depth = 0  # open brackets of a multi-line value
+    for no, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0] if '"' not in raw else raw
+        if depth > 0:
+            depth += line.count("[") - line.count("]")
+            continue
+        m = _HEADER.match(line)
+        if m:
+            name = m.group(2)
+            if m.group(1) == "[[":
+                counts[name] = counts.get(name, -1) + 1
+                table = f"{name}[{counts[name]}]"
+            else:
+                head, _, rest = name.partition(".")
+                table = f"{head}[{counts[head]}].{rest}" if head in counts and rest else name
+            out.setdefault(table, no)
+            continue
+        k = _KEYLINE.match(line)
+        if k:
+            key = k.group(1).strip('"')
+            out.setdefault(f"{table}.{key}" if table else key, no)
+            value = line[k.end():]
+            depth = max(0, value.count("[") - value.count("]"))
+    return out
 
 
 def _finite(x: Any) -> bool:
@@ -276,9 +333,10 @@ class Scene:
         return copy.deepcopy(d)
 
     @classmethod
-    def from_dict(cls, d: dict, *, file: str | None = None) -> "Scene":
-        """Build and validate a scene from the TOML layout; all problems are reported together."""
-        p = _Problems(file)
+    def from_dict(cls, d: dict, *, file: str | None = None, text: str | None = None) -> "Scene":
+        """Build and validate a scene from the TOML layout; all problems are reported together
+        (with ``text``, the TOML the dict came from, each with its line too)."""
+        p = _Problems(file, key_lines(text) if text is not None else None)
         if not isinstance(d, dict):
             raise SceneError("a scene must be a table", file=file)
         known_top = {"scene", "ground", "body", "joint", "spring", "torque", "force", "actuator"}
@@ -303,6 +361,12 @@ class Scene:
         interval = head.get("output_interval")
         if interval is not None and (not _finite(interval) or interval <= 0):
             p.add("scene.output_interval", f"{interval!r}: must be a positive number of seconds")
+        elif interval is not None and _finite(t_end) and interval > t_end:
+            p.add("scene.output_interval", f"{interval!r}: must be at most t_end = {t_end!r} s")
+        if "name" in head:
+            _check_name(p, "scene.name", head["name"])
+        if "description" in head and not isinstance(head["description"], str):
+            p.add("scene.description", f"{head['description']!r}: must be a string")
         s = cls(str(head.get("name", "unnamed")), dimension=dim, gravity=gravity, t_end=t_end,
                 description=str(head.get("description", "")), output_interval=interval)
         s.source = file
@@ -315,13 +379,24 @@ class Scene:
             if _check_vector(p, f"ground.points.{name}", pos, dim):
                 s.ground_points[name] = list(pos)
 
+        bad_tables: set[str] = set()
+
         def tables(key: str) -> list:
             v = d.get(key, [])
             if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
-                p.add(key, f"must be an array of tables ([[{key}]])")
+                if key not in bad_tables:
+                    p.add(key, f"must be an array of tables ([[{key}]])")
+                    bad_tables.add(key)
                 return []
             return v
 
+        for key in ("body", "joint", "spring", "torque", "force", "actuator"):
+            for i, item in enumerate(tables(key)):
+                if "name" in item:
+                    _check_name(p, f"{key}[{i}].name", item["name"])
+                for ref in ("body", "body1", "body2", "reaction_body", "joint", "type", "kind"):
+                    if ref in item and not isinstance(item[ref], str):
+                        p.add(f"{key}[{i}].{ref}", f"{item[ref]!r}: must be a string (a name)")
         for i, b in enumerate(tables("body")):
             path = f"body[{i}]"
             kind = b.get("kind", "rigid")
@@ -501,6 +576,9 @@ class Scene:
                 ref_point(f"{path}.point1", s.body1, s.point1)
             if ref_body(f"{path}.body2", s.body2):
                 ref_point(f"{path}.point2", s.body2, s.point2)
+            if s.body1 == s.body2 and s.point1 == s.point2:
+                p.add(f"{path}.point2", f"{s.point2!r}: spring {s.name!r} joins a point of body {s.body1!r} to "
+                      "itself (it has no length and no direction)")
             if not _finite(s.stiffness) or s.stiffness < 0:
                 p.add(f"{path}.stiffness", f"{s.stiffness!r}: must be a number >= 0 N/m")
             if not _finite(s.damping) or s.damping < 0:
@@ -514,6 +592,9 @@ class Scene:
             ref_body(f"{path}.body", t.body)
             if t.reaction_body is not None:
                 ref_body(f"{path}.reaction_body", t.reaction_body)
+            if t.reaction_body is not None and t.reaction_body == t.body:
+                p.add(f"{path}.reaction_body", f"{t.reaction_body!r}: must differ from the body the torque acts on "
+                      "(omit it for a torque against the ground)")
             for k, bn in (("body", t.body), ("reaction_body", t.reaction_body)):
                 if particle(bn):
                     p.add(f"{path}.{k}", f"{bn!r} is a particle: a torque needs a body that can rotate")
@@ -565,6 +646,13 @@ class Scene:
     def __repr__(self) -> str:
         return (f"Scene({self.name!r}: {len(self.bodies)} bodies, {len(self.joints)} joints, "
                 f"{len(self.springs)} springs, {len(self.torques) + len(self.forces) + len(self.actuators)} drives)")
+
+
+def _check_name(p: _Problems, path: str, name: Any) -> None:
+    if not isinstance(name, str) or not name.strip():
+        p.add(path, f"{name!r}: must be a non-empty string")
+    elif name != name.strip():
+        p.add(path, f"{name!r}: must not begin or end with spaces")
 
 
 def _check_keys(p: _Problems, path: str, table: dict, *, required, optional) -> None:
@@ -666,7 +754,7 @@ def load_scene(name_or_path: str | Path) -> Scene:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"not valid TOML: {e}", file=file) from None
-    return Scene.from_dict(d, file=file)
+    return Scene.from_dict(d, file=file, text=text)
 
 
 def _toml_value(v: Any) -> str:
