@@ -1,0 +1,276 @@
+"""Fuzzing (hypothesis): generated and mutated time-law expressions, scene files and TOML text.
+Loading and a short simulation either succeed with finite numbers or raise the package's own
+error (TwinbodyError): never another exception (a C++ exception leaking, a TypeError from a field
+of the wrong type), a hang, or a NaN result returned as success.
+
+The CI run is bounded (FUZZ_EXAMPLES examples per property, default 40); benchmarks/fuzz.py runs
+the same properties long (TWINBODY_FUZZ_EXAMPLES=...) and reports what ran and what it found.
+Regressions found by fuzzing are pinned as explicit examples (@example) and in test_fuzz_regressions.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+import twinbody as tb
+from twinbody.scene import _dump_toml
+from twinbody.timelaw import FUNCTIONS_1, FUNCTIONS_2, compile_law, eval_law
+
+N = int(os.environ.get("TWINBODY_FUZZ_EXAMPLES", "40"))
+SIM_N = max(10, N // 2)
+FUZZ = settings(max_examples=N, deadline=None, derandomize="TWINBODY_FUZZ_SEED" not in os.environ,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                       HealthCheck.filter_too_much])
+SIM = settings(FUZZ, max_examples=SIM_N)
+BASE = "squeezer-testset"
+TEXT = (resources.files("twinbody.scenes") / f"{BASE}.toml").read_text()
+DATA = tomllib.loads(TEXT)
+TIMES = [0.0, 1e-3, 0.01, 0.5, 1.0, 2.0, -1.0, 1e300]
+
+
+# ---------------------------------------------------------------------------- expressions
+NUMBERS = st.one_of(st.integers(0, 10 ** 6).map(str), st.floats(0, 1e6, allow_nan=False).map(repr),
+                    st.sampled_from(["1e308", "1e309", "1e-320", "0", "0.0", ".5", "5.", "1e400", "9" * 400,
+                                     "0x10", "1_000", "1e", "inf", "nan"]))
+NAMES = st.sampled_from(["t", "pi", "e", "t", "t", "T", "x", "tt", "Pi", "sinh", "foo"])
+
+
+def _expr(depth: int):
+    leaf = st.one_of(NUMBERS, NAMES)
+    if depth <= 0:
+        return leaf
+    sub = st.deferred(lambda: _expr(depth - 1))
+    return st.one_of(
+        leaf,
+        st.tuples(sub, st.sampled_from(["+", "-", "*", "/", "^", "**", "//", "%"]), sub).map(" ".join),
+        st.tuples(st.sampled_from(FUNCTIONS_1 + ("log", "sqrt", "foo")), sub).map(lambda a: f"{a[0]}({a[1]})"),
+        st.tuples(st.sampled_from(FUNCTIONS_2), sub, sub).map(lambda a: f"{a[0]}({a[1]}, {a[2]})"),
+        sub.map(lambda s: f"({s})"), sub.map(lambda s: f"-{s}"), sub.map(lambda s: f"1/({s} - t)"),
+    )
+
+
+EXPRESSIONS = st.one_of(_expr(4),
+                        st.integers(1, 400).map(lambda n: "(" * n + "t" + ")" * n),        # deep nesting
+                        st.integers(1, 400).map(lambda n: "-" * n + "t"),
+                        st.integers(1, 200).map(lambda n: "sin(" * n + "t" + ")" * n),
+                        st.integers(1, 80).map(lambda n: "+".join(["t*t"] * n)),          # long programs
+                        st.integers(1, 80).map(lambda n: "t" + "*(t+1" * n + ")" * n),     # deep stacks
+                        st.text(alphabet="t0123456789.+-*/^()e, sinpqrcoaxm", max_size=40))  # noise
+
+
+def _same(a: float, b: float) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    if math.isinf(a) or math.isinf(b):
+        return a == b
+    return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-300)
+
+
+@FUZZ
+@given(EXPRESSIONS)
+@example("1/(t - 1)")                # division by zero at t = 1
+@example("(" * 101 + "t" + ")" * 101)  # deeper than MAX_NESTING
+@example("9" * 400)                  # a number beyond double
+def test_expression_compiles_or_raises_expression_error(expr):
+    """Any text: compiles, or ExpressionError (a SceneError). Compiled, the Python and the C++
+    evaluators agree at every t (NaN and inf included: division by zero at some t is a value)."""
+    try:
+        law = compile_law(expr, path="torque[0].value")
+    except tb.SceneError:
+        return
+    ts = np.array(TIMES)
+    cpp = eval_law(law, ts)
+    for t, c in zip(TIMES, cpp):
+        py = law.eval_py(t)
+        assert isinstance(py, float)
+        assert _same(py, float(c)), (expr, t, py, c)
+
+
+LAW_SPECS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10 ** 30, 10 ** 30), st.booleans(),
+    EXPRESSIONS, st.none(), st.lists(st.floats(), max_size=3),
+    st.fixed_dictionaries({"piecewise": st.lists(st.tuples(st.floats(-1, 2), st.one_of(st.floats(), EXPRESSIONS))
+                                                .map(list), max_size=4)}),
+    st.fixed_dictionaries({"ramp": st.dictionaries(st.sampled_from(["t0", "t1", "from", "to", "x"]),
+                                                   st.one_of(st.floats(), st.text(max_size=3)), max_size=5)}),
+    st.fixed_dictionaries({"table": st.fixed_dictionaries(
+        {"t": st.lists(st.floats(-1, 2), max_size=5), "value": st.lists(st.floats(), max_size=5)},
+        optional={"interpolation": st.sampled_from(["linear", "step", "cubic"])})}),
+    st.dictionaries(st.text(max_size=8), st.integers(), max_size=2),
+)
+
+
+@FUZZ
+@given(LAW_SPECS)
+def test_law_spec_compiles_or_raises_scene_error(spec):
+    spec = None if spec is None else spec
+    try:
+        law = compile_law(spec, path="torque[0].value")
+    except tb.SceneError:
+        return
+    vals = eval_law(law, np.array(TIMES))
+    assert vals.shape == (len(TIMES),)
+
+
+# ---------------------------------------------------------------------------- short simulations
+def _check_run(scene, method: str, time_limit):
+    """A short run: a Result whose numbers are all finite, or a TwinbodyError."""
+    opts = dict(t_end=2e-3, output_times=[0.0, 1e-3, 2e-3])
+    if method == "fe":
+        opts["dt"] = 1e-5
+    try:
+        with time_limit(60):
+            res = tb.simulate(scene, method=method, **opts)
+    except tb.TwinbodyError:
+        return None
+    for name in ("t", "q", "v", "a", "multipliers", "reaction_force", "joint_violation", "spring_values",
+                 "drive_values"):
+        arr = np.asarray(getattr(res, name))
+        assert np.all(np.isfinite(arr)), f"{method}: {name} not finite in a Result returned as success"
+    assert np.all(np.isfinite(res.energy.total))
+    return res
+
+
+@SIM
+@given(st.one_of(EXPRESSIONS, st.sampled_from(["0.033/(t - 0.001)", "sqrt(0.001 - t)", "log(t)", "1e308*t*t",
+                                                "0.033*sin(1e6*t)", "tan(pi/2 + 0*t)", "0/0 + t"])),
+       st.sampled_from(["mbd", "fe"]))
+@example("sqrt(0.001 - t)", "fe")   # NaN from t = 1 ms on: the FE stepper must refuse it
+@example("0.033/(t - 0.001)", "mbd")
+def test_drive_law_in_a_short_run(time_limit, expr, method):
+    scene = tb.load_scene(BASE)
+    scene.torques[0].value = expr
+    try:
+        scene.validate()
+    except tb.SceneError:
+        return
+    _check_run(scene, method, time_limit)
+
+
+# ---------------------------------------------------------------------------- mutated scenes
+def _paths(x, prefix=()):
+    out = [prefix] if prefix else []
+    if isinstance(x, dict):
+        for k, v in x.items():
+            out += _paths(v, prefix + (k,))
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            out += _paths(v, prefix + (i,))
+    return out
+
+
+PATHS = _paths(DATA)
+VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -1.0, 1e300, -1e300, 1e-300, 5e-324]),
+    st.integers(-10 ** 20, 10 ** 20), st.booleans(), st.text(max_size=6),
+    st.sampled_from(["K1", "K2", "ground", "O", "centre", "t", "revolute", "distance", "spherical", ""]),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4),
+    st.lists(st.floats(-1, 1), min_size=2, max_size=2), st.lists(st.text(max_size=2), max_size=3),
+    st.dictionaries(st.text(max_size=4), st.floats(), max_size=2), st.just([]), st.just({}),
+    st.lists(st.lists(st.floats(-1, 1), min_size=3, max_size=3), min_size=3, max_size=3),
+)
+
+
+def _mutate(d, path, op, value):
+    x = d
+    for k in path[:-1]:
+        x = x[k]
+    key = path[-1]
+    if op == "set":
+        x[key] = value
+    elif op == "delete":
+        del x[key]
+    elif op == "duplicate" and isinstance(x, list):
+        x.append(copy.deepcopy(x[key]))
+    elif op == "add":
+        if isinstance(x, dict):
+            x[str(value)[:8] or "k"] = value
+        else:
+            x.append(value)
+
+
+MUTATIONS = st.lists(st.tuples(st.sampled_from(PATHS), st.sampled_from(["set", "set", "set", "delete",
+                                                                        "duplicate", "add"]), VALUES),
+                     min_size=1, max_size=3)
+
+
+def _apply(mutations):
+    d = copy.deepcopy(DATA)
+    for path, op, value in mutations:
+        try:
+            _mutate(d, path, op, value)
+        except (KeyError, IndexError, TypeError):
+            pass  # an earlier mutation removed or replaced the parent
+    return d
+
+
+@FUZZ
+@given(MUTATIONS)
+@example([(("body", 0, "points", "O"), "set", [[0.0, 1.0]])])     # unhashable / nested where a vector goes
+@example([(("joint", 0, "body1"), "set", ["K1"])])               # a list where a name goes
+@example([(("body", 1, "name"), "set", {"a": 1.0})])
+def test_mutated_scene_loads_or_raises_scene_error(mutations):
+    d = _apply(mutations)
+    try:
+        tb.Scene.from_dict(d, file="fuzz.toml")
+    except tb.SceneError as e:
+        assert e.problems and all(isinstance(p, str) for p in e.problems)
+
+
+@SIM
+@given(MUTATIONS, st.sampled_from(["mbd", "fe"]))
+def test_mutated_scene_in_a_short_run(time_limit, mutations, method):
+    d = _apply(mutations)
+    try:
+        scene = tb.Scene.from_dict(d, file="fuzz.toml")
+    except tb.SceneError:
+        return
+    _check_run(scene, method, time_limit)
+
+
+# ---------------------------------------------------------------------------- malformed TOML
+EDITS = st.lists(st.tuples(st.integers(0, len(TEXT) - 1), st.integers(0, 8),
+                           st.text(alphabet='[]{}="\',.#\n 0123456789abcnetrue-+', max_size=6)),
+                 min_size=1, max_size=4)
+
+
+@FUZZ
+@given(EDITS)
+def test_edited_toml_loads_or_raises_scene_error(tmp_path_factory, edits):
+    text = TEXT
+    for pos, cut, ins in edits:
+        pos = min(pos, len(text))
+        text = text[:pos] + ins + text[pos + cut:]
+    f = tmp_path_factory.mktemp("toml") / "edited.toml"
+    f.write_text(text)
+    try:
+        tb.load_scene(f)
+    except tb.SceneError as e:
+        assert str(f) in str(e)
+
+
+@FUZZ
+@given(st.text(max_size=200))
+def test_any_text_loads_or_raises_scene_error(tmp_path_factory, text):
+    f = tmp_path_factory.mktemp("toml") / "any.toml"
+    f.write_text(text, encoding="utf-8", errors="surrogatepass") if False else f.write_bytes(
+        text.encode("utf-8", "surrogatepass"))
+    try:
+        tb.load_scene(f)
+    except tb.SceneError:
+        pass
+
+
+def test_round_trip_of_a_mutated_valid_scene():
+    """A scene that validates writes TOML that loads to the same scene (what fuzzing relies on)."""
+    s = tb.load_scene(BASE)
+    back = tb.Scene.from_dict(tomllib.loads(_dump_toml(s.to_dict())))
+    assert back.to_toml() == s.to_toml()
