@@ -17,7 +17,7 @@ from importlib import resources
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import twinbody as tb
@@ -29,7 +29,9 @@ SIM_N = max(10, N // 2)
 FUZZ = settings(max_examples=N, deadline=None, derandomize="TWINBODY_FUZZ_SEED" not in os.environ,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.filter_too_much])
-SIM = settings(FUZZ, max_examples=SIM_N)
+# no shrinking of the simulation properties: a failing case can take the time limit per attempt
+SIM = settings(FUZZ, max_examples=SIM_N, phases=[Phase.explicit, Phase.reuse, Phase.generate])
+RUN_LIMIT = 20  # s: a short run still going after this is a hang
 BASE = "squeezer-testset"
 TEXT = (resources.files("twinbody.scenes") / f"{BASE}.toml").read_text()
 DATA = tomllib.loads(TEXT)
@@ -126,11 +128,16 @@ def _check_run(scene, method: str, time_limit):
     opts = dict(t_end=2e-3, output_times=[0.0, 1e-3, 2e-3])
     if method == "fe":
         opts["dt"] = 1e-5
+    else:  # a violent but legitimate scene (a 5e4 N m torque on the crank) takes millions of steps:
+        opts["max_num_steps"] = 20000  # the step budget turns it into a SolverError (fuzz finding 1)
     try:
-        with time_limit(60):
+        with time_limit(RUN_LIMIT):
             res = tb.simulate(scene, method=method, **opts)
     except tb.TwinbodyError:
         return None
+    except TimeoutError:
+        raise AssertionError(f"{method} run still going after {RUN_LIMIT} s (a hang): torque law "
+                             f"{scene.torques[0].value if scene.torques else None!r}\n{scene.to_toml()}") from None
     for name in ("t", "q", "v", "a", "multipliers", "reaction_force", "joint_violation", "spring_values",
                  "drive_values"):
         arr = np.asarray(getattr(res, name))
@@ -145,6 +152,7 @@ def _check_run(scene, method: str, time_limit):
        st.sampled_from(["mbd", "fe"]))
 @example("sqrt(0.001 - t)", "fe")   # NaN from t = 1 ms on: the FE stepper must refuse it
 @example("0.033/(t - 0.001)", "mbd")
+@example("---(54355)", "mbd")       # fuzz finding 1: minutes of IDA steps; max_num_steps bounds them
 def test_drive_law_in_a_short_run(time_limit, expr, method):
     scene = tb.load_scene(BASE)
     scene.torques[0].value = expr

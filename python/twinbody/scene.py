@@ -375,7 +375,11 @@ class Scene:
             p.add("ground", "must be a table")
             ground = {}
         _check_keys(p, "ground", ground, required=(), optional=("points",))
-        for name, pos in (ground.get("points") or {}).items():
+        gpoints = ground.get("points") or {}
+        if not isinstance(gpoints, dict):
+            p.add("ground.points", f"{gpoints!r}: must be a table of name = [x, y(, z)]")
+            gpoints = {}
+        for name, pos in gpoints.items():
             if _check_vector(p, f"ground.points.{name}", pos, dim):
                 s.ground_points[name] = list(pos)
 
@@ -416,18 +420,22 @@ class Scene:
                                      [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle"))
                 continue
             pose_key = "orientation" if dim == 3 else "angle"
+            points = b.get("points") or {}
+            if not isinstance(points, dict):
+                p.add(f"{path}.points", f"{points!r}: must be a table of name = [x, y(, z)]")
+                points = {}
             _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
                         optional=(pose_key, "velocity", "angular_velocity", "points", "kind"))
             s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
                                  b.get("position", [0.0] * dim), b.get("angle", 0.0),
                                  b.get("velocity", [0.0] * dim),
                                  b.get("angular_velocity", [0.0] * 3 if dim == 3 else 0.0),
-                                 dict(b.get("points") or {}),
+                                 dict(points),
                                  b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None))
         for i, j in enumerate(tables("joint")):
             path = f"joint[{i}]"
             jtype = j.get("type")
-            spec = JOINT_FIELDS[dim].get(jtype)
+            spec = JOINT_FIELDS[dim].get(jtype) if isinstance(jtype, str) else None
             if spec is None:
                 p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
                       f"allowed: {sorted(JOINT_FIELDS[dim])}")

@@ -239,7 +239,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
-          flush_seconds: float | None = None) -> Result:
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -291,7 +291,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
     # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
     min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
-    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=10 ** 7,
+    if not (isinstance(max_num_steps, int) and max_num_steps > 0):
+        raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
+    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=int(max_num_steps),
                 max_step=max_step if max_step > 0 else math.inf,
                 min_step=min(min_step, max_step) if max_step > 0 else min_step)
     if linear_solver_used == "dense":
@@ -374,7 +376,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                 options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
-                             max_step=max_step, redundant=redundant, singular=singular),
+                             max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps),
                 redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     sink = None
