@@ -118,7 +118,9 @@ def test_sigint_in_process_raises_run_interrupted(tmp_path):
 def test_fe_blow_up_keeps_results_on_disk(tmp_path):
     """dt above the critical step: SolverError; the file holds the outputs before, status
     'failed', and the failure (joint, time) in its metadata."""
-    plan = tb.solvers.explicit.plan("squeezer", kp=1e6)
+    from twinbody.solvers import explicit
+
+    plan = explicit.plan("squeezer", kp=1e6)
     out = tmp_path / "blow.h5"
     with pytest.raises(tb.SolverError) as ei:
         tb.simulate("squeezer", method="fe", kp=1e6, dt=1.2 * plan.critical_dt, allow_unstable=True, t_end=0.05,
