@@ -215,7 +215,7 @@ def _apply(mutations):
     for path, op, value in mutations:
         try:
             _mutate(d, path, op, value)
-        except (KeyError, IndexError, TypeError):
+        except (KeyError, IndexError, TypeError, AttributeError):
             pass  # an earlier mutation removed or replaced the parent
     return d
 

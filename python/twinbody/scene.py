@@ -357,7 +357,8 @@ class Scene:
         if not _finite(t_end) or t_end <= 0:
             p.add("scene.t_end", f"{t_end!r}: must be a positive number of seconds")
         gravity = head.get("gravity", [0.0] * dim)
-        _check_vector(p, "scene.gravity", gravity, dim)
+        if not _check_vector(p, "scene.gravity", gravity, dim):
+            gravity = [0.0] * dim
         interval = head.get("output_interval")
         if interval is not None and (not _finite(interval) or interval <= 0):
             p.add("scene.output_interval", f"{interval!r}: must be a positive number of seconds")
@@ -439,7 +440,8 @@ class Scene:
             if spec is None:
                 p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
                       f"allowed: {sorted(JOINT_FIELDS[dim])}")
-                spec = {"required": (), "optional": tuple(k for k in j if k not in ("name", "type", "body1", "body2"))}
+                # an unknown type: check only the keys no joint type has (the fields of Joint)
+                spec = {"required": (), "optional": ("point1", "point2", "axis", "axis1", "length")}
             _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
                         optional=spec["optional"])
             s.joints.append(Joint(str(j.get("name", f"joint{i}")), str(jtype), str(j.get("body1", "")),
@@ -525,6 +527,9 @@ class Scene:
                     _check_vector(p, f"{path}.points.{pn}", pv, dim)
 
         def ref_body(path: str, name: Any) -> bool:
+            if not isinstance(name, str):
+                p.add(path, f"{name!r}: must be a body name (a string); bodies: {sorted(bodies)} or 'ground'")
+                return False
             if name == GROUND or name in bodies:
                 return True
             p.add(path, f"{name!r}: no such body; bodies: {sorted(bodies)} or 'ground'")
@@ -546,7 +551,7 @@ class Scene:
                       f"({CENTRE!r} or {[0.0] * dim})")
 
         def particle(name: Any) -> bool:
-            return name in bodies and bodies[name].is_particle
+            return isinstance(name, str) and name in bodies and bodies[name].is_particle
 
         for i, j in enumerate(self.joints):
             path = f"joint[{i}]"

@@ -77,8 +77,14 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
         if np.max(np.abs(C), initial=0.0) <= tol * scale:
             break
         G = sys.constraint_jacobian(q)
-        A = G @ Minv @ G.T
-        y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
+        with np.errstate(all="ignore"):
+            A = G @ Minv @ G.T
+        if not np.all(np.isfinite(A)):  # a point or a body out at 1e300 m: overflow, not a configuration
+            break
+        try:
+            y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
+        except np.linalg.LinAlgError:
+            break
         q = displace(cs, q, -Minv @ (G.T @ y))
     else:
         C = sys.constraints(q)
@@ -92,7 +98,11 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     v = np.array(v, float)
     if G.shape[0]:
         A = G @ Minv @ G.T
-        v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
+        try:
+            v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
+        except np.linalg.LinAlgError:
+            raise AssemblyError(f"the initial velocities at t = {t:g} s cannot be projected onto the joints (the "
+                                "constraint Jacobian is not finite): check the scene's velocities and points") from None
     a, lam = accelerations(sys, cs, t, q, v, G)
     return q, v, a, lam
 
