@@ -26,9 +26,13 @@ def main() -> None:
                        env=env, capture_output=True, text=True, cwd=ROOT)
     wall = time.perf_counter() - t0
     out = p.stdout + p.stderr
-    stats = re.findall(r"tests/test_fuzz.py::(\w+)(?:\[.*?\])?:\n\n  - during generate phase \(([\d.]+) seconds\):\n"
-                       r"    - Typical runtimes: [^\n]*\n    - (\d+) passing examples, (\d+) failing examples, (\d+) invalid",
-                       out)
+    stats = []
+    for block in re.split(r"\n(?=tests/test_fuzz.py::)", out)[1:]:
+        name = block.split("::", 1)[1].split(":", 1)[0]
+        sec = sum(float(x) for x in re.findall(r"during \w+ phase \(([\d.]+) seconds\)", block))
+        counts = [tuple(map(int, m)) for m in re.findall(r"(\d+) passing, (\d+) failing, and (\d+) invalid", block)]
+        ok, bad, inv = (sum(c[i] for c in counts) for i in range(3))
+        stats.append((name, sec, ok, bad, inv))
     lines = [f"# Fuzzing campaign ({n} examples per property)", "", f"wall time {wall:.0f} s, pytest exit {p.returncode}",
              "", "| property | seconds | passing | failing | invalid |", "|---|---:|---:|---:|---:|"]
     total = 0
