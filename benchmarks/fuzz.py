@@ -31,6 +31,8 @@ def main() -> None:
         name = block.split("::", 1)[1].split(":", 1)[0]
         sec = sum(float(x) for x in re.findall(r"during \w+ phase \(([\d.]+) seconds\)", block))
         counts = [tuple(map(int, m)) for m in re.findall(r"(\d+) passing, (\d+) failing, and (\d+) invalid", block)]
+        if not counts:  # a warning that names the test, not its statistics
+            continue
         ok, bad, inv = (sum(c[i] for c in counts) for i in range(3))
         stats.append((name, sec, ok, bad, inv))
     lines = [f"# Fuzzing campaign ({n} examples per property)", "", f"wall time {wall:.0f} s, pytest exit {p.returncode}",
