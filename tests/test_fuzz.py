@@ -269,8 +269,7 @@ def test_edited_toml_loads_or_raises_scene_error(tmp_path_factory, edits):
 @given(st.text(max_size=200))
 def test_any_text_loads_or_raises_scene_error(tmp_path_factory, text):
     f = tmp_path_factory.mktemp("toml") / "any.toml"
-    f.write_text(text, encoding="utf-8", errors="surrogatepass") if False else f.write_bytes(
-        text.encode("utf-8", "surrogatepass"))
+    f.write_bytes(text.encode("utf-8", "surrogatepass"))  # lone surrogates too: invalid UTF-8 on disk
     try:
         tb.load_scene(f)
     except tb.SceneError:
