@@ -48,3 +48,16 @@ def test_redundant_constraints_name_the_joints():
         tb.simulate("bricard", redundant="error", t_end=0.1)
     msg = str(ei.value)
     assert "has redundant constraints" in msg and "rows joint 'j6' row 4" in msg and "joints 'j6'" in msg
+
+
+def test_large_dense_mbd_run_gets_a_cost_note(capsys):
+    """Guard rail (reliability issue, point 5): a large scene forced onto the dense linear solver
+    prints a cost note naming the scene, the size and the sparse alternative before it runs."""
+    import twinbody as tb
+
+    res = tb.simulate("chain-60", method="mbd", rtol=1e-4, t_end=1e-3, linear_solver="dense")
+    err = capsys.readouterr().err
+    assert "chain-60" in err and "dense linear solver" in err and "sparse" in err
+    assert res.t[-1] == 1e-3
+    tb.simulate("chain-60", method="mbd", rtol=1e-4, t_end=1e-3)  # auto picks sparse: no note
+    assert "dense linear solver" not in capsys.readouterr().err

@@ -215,6 +215,23 @@ def choose_linear_solver(linear_solver: str, n: int) -> str:
     return linear_solver
 
 
+LARGE_DENSE = 300  # DAE unknowns above which a dense IDA run gets a cost note before it starts
+
+
+def large_dense_note(cs: CompiledScene, n: int, linear_solver: str) -> str | None:
+    """Guard rail before long work: a large scene on the dense linear solver costs about n^3/3
+    flops per factorization and n^2 per Newton iteration; say so on stderr before the run."""
+    if linear_solver != "dense" or n <= LARGE_DENSE:
+        return None
+    import sys as _sys
+
+    note = (f"twinbody: MBD run of scene {cs.scene.name!r}: {n} DAE unknowns on the dense linear solver: "
+            f"each Jacobian factorization costs about {n ** 3 / 3:.2g} flops and the run may take long; "
+            f"linear_solver='sparse' (or 'auto') scales far better here")
+    print(note, file=_sys.stderr)
+    return note
+
+
 def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[list[int], dict]:
     """The rows to take out of the DAE at the assembled initial state q (rule "remove"), or a
     SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
@@ -281,6 +298,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         a, lam = accelerations(sys, cs, t0, q, v)
     L = sys.layout
     linear_solver_used = choose_linear_solver(linear_solver, L["n"])
+    large_dense_note(cs, L["n"], linear_solver_used)
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
     def atols(rtol_):
