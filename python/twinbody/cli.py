@@ -1,4 +1,4 @@
-"""The ``twinbody`` command line: ``scenes``, ``run``, ``check`` (and later ``compare``, ``bench``).
+"""The ``twinbody`` command line: ``scenes``, ``run``, ``check``, ``sweep`` (and later ``compare``, ``bench``).
 
 Exit codes: 0 success, 1 a solver failed (partial results are still written), 2 bad input
 (scene file, options).
@@ -124,6 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="validate a scene; with --method fe report penalties and critical step")
     solver_args(chk)
     chk.set_defaults(func=cmd_check)
+
+    from .sweep_cli import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 

@@ -24,6 +24,11 @@ class SceneError(TwinbodyError, ValueError):
         super().__init__(where + message)
 
 
+class SweepError(SceneError):
+    """A sweep file (or a sweep built in Python) is malformed: the message names the key path in the
+    sweep file (``grid."body.K9.mass"``), the value found and what is allowed."""
+
+
 class ExpressionError(SceneError):
     """A time-law expression does not parse or uses an unknown name."""
 

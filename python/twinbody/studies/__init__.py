@@ -1,0 +1,1 @@
+"""Built-in sweep files (studies): `twinbody sweep NAME`."""
