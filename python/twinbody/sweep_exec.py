@@ -177,7 +177,7 @@ class DaskCluster:
 
         futures = {self.client.submit(fn, p, pure=False): i for i, p in enumerate(payloads)}
         try:
-            for f in as_completed(futures):
+            for f in as_completed(futures, loop=self.client.loop):
                 i = futures[f]
                 try:
                     yield i, f.result()
