@@ -320,3 +320,16 @@ def test_sweep_file_examples_in_the_docs_run(text, tmp_path):
     table = tb.sweep(f, tmp_path / "example.h5", workers=1)
     assert len(table) == len(tb.sweep.load(f).runs) > 1
     assert all(r["status"] == "ok" for r in table.rows())
+
+
+def test_map_runs_gives_whole_results_from_workers():
+    """The hook for compare/bench: (scene, options) pairs on the pool; Results come back whole."""
+    scene = tb.load_scene("squeezer-testset")
+    runs = [(scene, {"method": "mbd", "rtol": 1e-7, "t_end": 0.005}),
+            (scene.to_dict(), {"method": "fe", "dt": 2e-6, "t_end": 0.005}),
+            (scene, {"method": "fe", "dt": 1e-5, "kp": 1e8, "t_end": 0.005})]
+    got = dict(tb.sweep.map_runs(runs, workers=2))
+    direct = tb.simulate(scene, method="fe", dt=2e-6, t_end=0.005)
+    assert np.array_equal(got[1].q, direct.q) and np.array_equal(got[1].reaction_force, direct.reaction_force)
+    assert got[0].meta["method"] == "mbd" and got[0].t[-1] == 0.005
+    assert isinstance(got[2], tb.SolverError) and "above the critical time step" in str(got[2])

@@ -730,6 +730,34 @@ def run(sweep: Sweep | str | Path | dict, output: str | Path | None = None, *, w
     return writer.table()
 
 
+def _simulate(payload: tuple) -> Any:
+    from .scene import Scene
+    from .simulate import simulate
+
+    scene, options, reduce = payload
+    opts = dict(options)
+    res = simulate(Scene.from_dict(copy.deepcopy(scene)), method=opts.pop("method", "mbd"), **opts)
+    return reduce(res) if reduce is not None else res
+
+
+def map_runs(runs: list, *, workers: int | None = None, scheduler: str | None = None, client=None,
+             reduce: Callable | None = None):
+    """Run ``(scene, options)`` pairs (a Scene or its dict; options of tb.simulate with ``method``) on
+    the sweep's executors and yield ``(index, Result or the exception it raised)`` as they finish,
+    in any order. ``reduce``: a picklable function of the Result, applied in the worker, whose value
+    is yielded instead (to send back less). For callers that need whole Results (compare, bench)."""
+    from .scene import Scene
+
+    payloads = [(s.to_dict() if isinstance(s, Scene) else _plain(s), _plain(o), reduce) for s, o in runs]
+    executor = make_executor(workers, scheduler, client, len(payloads))
+    stream = executor.map(_simulate, payloads)
+    try:
+        yield from stream
+    finally:
+        stream.close()
+        executor.close()
+
+
 class _CallableModule(types.ModuleType):
     """``tb.sweep(...)`` runs a sweep; ``tb.sweep.load`` etc. are this module's functions."""
 
