@@ -35,6 +35,7 @@ This module is callable: ``tb.sweep(path_or_spec, output=..., workers=..., sched
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import inspect
 import itertools
@@ -248,6 +249,7 @@ def _lookup(scene: dict, options: dict, toks: list) -> Any:
     return node
 
 
+@functools.lru_cache(maxsize=None)
 def solver_options(method: str) -> list[str]:
     """The options ``tb.simulate`` takes for a method (from the solvers' signatures)."""
     from .solvers import explicit, ida
@@ -294,7 +296,7 @@ class Sweep:
 
     # parsing ------------------------------------------------------------------------------------
     def _parse(self, d: dict, base_dir: Path | None) -> None:
-        from .scene import Scene, load_scene
+        from .scene import load_scene
 
         if not isinstance(d, dict):
             raise SweepError("a sweep must be a table")
@@ -333,7 +335,7 @@ class Sweep:
         if any(m.kind == "error" for m in self.metrics) and self.reference is None:
             raise SweepError("error metrics compare with a reference run: add a [reference] table, e.g. "
                              "\"options.method\" = \"mbd\", \"options.rtol\" = 1e-10", path="reference")
-        top = _Part("", self._fixed(d.get("set"), "set"), self._axes(d, ""), )
+        top = _Part("", self._fixed(d.get("set"), "set"), self._axes(d, ""))
         parts = d.get("part")
         if parts is None:
             parts_parsed = [_Part("", [], [])]
@@ -349,9 +351,9 @@ class Sweep:
                 parts_parsed.append(_Part(str(p.get("name", f"part{i}")), self._fixed(p.get("set"), f"{where}.set"),
                                           self._axes(p, f"{where}.")))
         override = self._fixed(self.overrides, "--set")
-        self.runs = self._expand(top, parts_parsed, override, Scene)
+        self.runs = self._expand(top, parts_parsed, override)
         self._check_metric_times()
-        self._columns(parts_parsed, top)
+        self._columns(parts_parsed)
 
     def _fixed(self, table: Any, where: str) -> list:
         if table is None:
@@ -411,7 +413,9 @@ class Sweep:
                 seen[k] = where
         return axes
 
-    def _expand(self, top: _Part, parts: list, override: list, Scene) -> list[Run]:
+    def _expand(self, top: _Part, parts: list, override: list) -> list[Run]:
+        from .scene import Scene
+
         runs: list[Run] = []
         by_key: dict[str, Run] = {}
         self.varied: list[str] = []
@@ -428,13 +432,11 @@ class Sweep:
                 assignments = [(w, k, t, v) for w, k, t, v in top.fixed + part.fixed]
                 assignments += [(w, k, t, v) for a in combo for k, (w, t, v) in a.items()]
                 assignments += override
-                params = {}
-                for where, k, toks, v in assignments:
+                for where, _, toks, v in assignments:
                     try:
                         _assign(scene, options, toks, v)
                     except SweepError as e:
                         raise SweepError(str(e), path=where) from None
-                    params[k] = v
                 self._check_options(options, assignments)
                 index = len(runs)
                 label = ", ".join(f"{k} = {v!r}" for a in combo for k, (_, _, v) in a.items()) or "the only run"
@@ -442,7 +444,7 @@ class Sweep:
                     Scene.from_dict(copy.deepcopy(scene))
                 except SceneError as e:
                     raise SweepError(f"run {index} ({label}): the scene is not valid: {e}") from None
-                run = Run(index, part.name, params, scene, options, run_key(scene, options))
+                run = Run(index, part.name, {}, scene, options, run_key(scene, options))
                 if run.key in by_key:
                     raise SweepError(f"run {index} ({label}) is the same run as run {by_key[run.key].index} "
                                      "(same scene and options): remove the duplicate")
@@ -485,7 +487,7 @@ class Sweep:
                         raise SweepError(f"{label} = {t:g} s is outside run {r.index}'s time span 0..{t_end:g} s",
                                          path=f"metric[{i}].{label}")
 
-    def _columns(self, parts: list, top: _Part) -> None:
+    def _columns(self, parts: list) -> None:
         params = list(self.varied)
         for part in parts:  # values a part fixes differ between parts: they are parameters too
             for _, k, _, _ in part.fixed:
