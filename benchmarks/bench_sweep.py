@@ -13,8 +13,9 @@ overhead of the Dask path over it.
    per run that goes to dispatching, pickling, the table and idle workers, for the local pool and
    for Dask; their difference is the Dask path's per-run overhead over the local pool.
 
-Medians over --repeats (default 3). Other load on the machine slows the parallel runs (the load
-average is printed); the ratio is only meaningful on an otherwise idle machine.
+Medians over --repeats (default 3). Other load on the machine slows the parallel runs more than
+the serial one; the load average and the cores the runs obtained (sum of their CPU times / wall
+time: 1 and 2 on an idle machine) are printed, and the ratio is only meaningful when they are.
 
     python benchmarks/bench_sweep.py [--repeats 3] [--tiny 200] [--out table.md]
 """
@@ -78,7 +79,7 @@ def main(argv=None) -> int:
         lines.append(s)
 
     spec = fe_sweep(args.runs, args.dt)
-    serial, local, dask = [], [], []
+    serial, local, dask, cores = [], [], [], {"serial": [], "local": [], "dask": []}
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) \
         if args.dask else None
     try:
@@ -88,12 +89,15 @@ def main(argv=None) -> int:
             w2, t2 = timed(spec, workers=2)
             serial.append(w1)
             local.append(w2)
+            cores["serial"].append(float(sum(t1["cpu_time"])) / w1)
+            cores["local"].append(float(sum(t2["cpu_time"])) / w2)
             assert t2.differences(t1) == []
             ref = t1
             msg = f"repeat {k + 1}: serial {w1:.2f} s, 2 local workers {w2:.2f} s (ratio {w2 / w1:.3f})"
             if cluster is not None:
                 w3, t3 = timed(spec, scheduler=cluster.scheduler_address)
                 dask.append(w3)
+                cores["dask"].append(float(sum(t3["cpu_time"])) / w3)
                 assert t3.differences(t1) == []
                 msg += f", Dask 2 workers {w3:.2f} s (ratio {w3 / w1:.3f})"
             print(msg, flush=True)
@@ -101,14 +105,14 @@ def main(argv=None) -> int:
         say(f"## {args.runs}-run FE sweep (squeezer 0.5 s, dt = {args.dt:g} s, {per_run:.2f} s per run), "
             f"medians of {args.repeats}")
         say("")
-        say("| executor | wall s | ratio to serial |")
-        say("|---|---|---|")
+        say("| executor | wall s | ratio to serial | cores used (sum of run CPU times / wall) |")
+        say("|---|---|---|---|")
         ms = statistics.median(serial)
-        say(f"| serial (workers=1) | {ms:.2f} | 1 |")
-        say(f"| local pool, 2 workers | {statistics.median(local):.2f} | {statistics.median(local) / ms:.3f} |")
+        med = statistics.median
+        say(f"| serial (workers=1) | {ms:.2f} | 1 | {med(cores['serial']):.2f} |")
+        say(f"| local pool, 2 workers | {med(local):.2f} | {med(local) / ms:.3f} | {med(cores['local']):.2f} |")
         if dask:
-            say(f"| Dask LocalCluster, 2 workers | {statistics.median(dask):.2f} | "
-                f"{statistics.median(dask) / ms:.3f} |")
+            say(f"| Dask LocalCluster, 2 workers | {med(dask):.2f} | {med(dask) / ms:.3f} | {med(cores['dask']):.2f} |")
         say("")
         tiny = tiny_sweep(args.tiny)
         ov_local, ov_dask, wl, wd = [], [], [], []

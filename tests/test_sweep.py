@@ -233,11 +233,19 @@ def slow_sweep(path: Path) -> Path:
     return path
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/status").exists() and "zombie" not in Path(f"/proc/{pid}/status").read_text()
+
+
 def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path):
     f = slow_sweep(tmp_path / "slow.toml")
     out = tmp_path / "slow.h5"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    proc = subprocess.Popen([sys.executable, "-m", "twinbody.cli", "sweep", str(f), "-o", str(out), "--workers", "1",
+    proc = subprocess.Popen([sys.executable, "-m", "twinbody.cli", "sweep", str(f), "-o", str(out), "--workers", "2",
                              "-q"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
@@ -253,7 +261,13 @@ def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path):
     partial = tb.sweep.read_table(out)                         # the table and its journal
     done = {r["run_key"] for r in partial.rows()}
     assert 3 <= len(done) < 8, "the sweep should have been killed part-way"
-    assert all(r["worker"].endswith(f":{proc.pid}") for r in partial.rows())
+    workers = {int(r["worker"].rsplit(":", 1)[1]) for r in partial.rows()}
+    assert proc.pid not in workers and os.getpid() not in workers
+    deadline = time.monotonic() + 20                           # the pool's workers leave with their parent
+    while workers and time.monotonic() < deadline:
+        workers = {p for p in workers if _alive(p)}
+        time.sleep(0.1)
+    assert not workers, f"worker processes {workers} outlived the killed sweep"
     assert cli.main(["sweep", str(f), "-o", str(out), "--resume", "--workers", "1", "-q"]) == 0
     final = tb.sweep.read_table(out)
     mine = [r for r in final.rows() if r["worker"].endswith(f":{os.getpid()}")]

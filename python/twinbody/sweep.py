@@ -285,6 +285,7 @@ class Sweep:
     def __init__(self, spec: dict, *, file: str | None = None, base_dir: str | Path | None = None,
                  overrides: dict | None = None):
         self.file = file
+        self.base_dir = base_dir
         self.spec = _plain(spec)
         self.overrides = _plain(overrides or {})
         try:
@@ -559,7 +560,8 @@ def load(source: str | Path | dict, *, overrides: dict | None = None) -> Sweep:
     """A sweep from a file, a built-in study (``studies()``) or a dict in the file's layout.
     ``overrides`` (key path -> value) apply to every run last, as ``--set`` does."""
     if isinstance(source, Sweep):
-        return source if not overrides else Sweep(source.spec, file=source.file, overrides=overrides)
+        return source if not overrides else Sweep(source.spec, file=source.file, base_dir=source.base_dir,
+                                                  overrides={**source.overrides, **overrides})
     if isinstance(source, dict):
         return Sweep(source, overrides=overrides)
     path = Path(source)

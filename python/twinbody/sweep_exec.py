@@ -71,62 +71,91 @@ class Serial:
 def _init_worker() -> None:
     # Ctrl-C goes to the whole process group: the parent stops the sweep and ends the workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a parent killed outright cannot end its workers, and the pool's queues do not tell them (every
+    # worker holds both ends): watch the parent and leave with it
+    import multiprocessing
+    import threading
+    from multiprocessing.connection import wait
+
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        threading.Thread(target=lambda: (wait([parent.sentinel]), os._exit(1)), daemon=True,
+                         name="twinbody-parent-watch").start()
 
 
 class LocalPool:
+    """``workers`` spawned processes, kept for every ``map`` until ``close``."""
     name = "local"
 
     def __init__(self, workers: int):
         self.workers = int(workers)
+        self._pool = None
+        self._saved_env: dict | None = None
+
+    def _get_pool(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        if self._pool is None:
+            if self._saved_env is None:  # inherited by the spawned workers: one thread each
+                self._saved_env = {k: os.environ.get(k) for k in _THREAD_VARS}
+                for k in _THREAD_VARS:
+                    os.environ.setdefault(k, "1")
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_init_worker)
+        return self._pool
+
+    def _drop_pool(self, clean: bool) -> None:
+        if self._pool is not None:
+            _shutdown(self._pool, clean)
+            self._pool = None
 
     def map(self, fn: Callable, payloads: list) -> Iterator[tuple[int, object]]:
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
-        ctx = multiprocessing.get_context("spawn")
         pending = deque(range(len(payloads)))
         crashes: Counter = Counter()
-        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-        for k in _THREAD_VARS:  # inherited by the spawned workers: one thread each
-            os.environ.setdefault(k, "1")
-        try:
-            while pending:
-                pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
-                inflight: dict = {}
-                clean = False
-                try:
-                    broken = False
-                    while (pending or inflight) and not broken:
-                        while pending and len(inflight) < 2 * self.workers:
-                            i = pending.popleft()
-                            inflight[pool.submit(fn, payloads[i])] = i
-                        done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                        for f in done:
-                            exc = f.exception()
-                            if isinstance(exc, BrokenProcessPool):
-                                broken = True
-                                continue
-                            i = inflight.pop(f)
-                            yield i, (exc if exc is not None else f.result())
-                    for i in inflight.values():  # the pool broke: these were running or queued
+        while pending:
+            pool = self._get_pool()
+            inflight: dict = {}
+            finished = False
+            try:
+                broken = False
+                while (pending or inflight) and not broken:
+                    while pending and len(inflight) < 2 * self.workers:
+                        i = pending.popleft()
+                        inflight[pool.submit(fn, payloads[i])] = i
+                    done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        exc = f.exception()
+                        if isinstance(exc, BrokenProcessPool):
+                            broken = True
+                            continue
+                        i = inflight.pop(f)
+                        yield i, (exc if exc is not None else f.result())
+                if broken:
+                    self._drop_pool(clean=False)
+                    for i in inflight.values():  # these were running or queued when a worker died
                         crashes[i] += 1
                         if crashes[i] >= 2:
                             yield i, WorkerDied("the worker process died while running this run (twice)")
                         else:
                             pending.appendleft(i)
-                    clean = not broken
-                finally:
-                    _shutdown(pool, clean)
-        finally:
-            for k, v in saved.items():
+                finished = True
+            finally:
+                if not finished:  # interrupted (Ctrl-C, or the caller stopped): do not wait for the runs
+                    self._drop_pool(clean=False)
+
+    def close(self) -> None:
+        self._drop_pool(clean=True)
+        if self._saved_env is not None:
+            for k, v in self._saved_env.items():
                 if v is None:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-
-    def close(self) -> None:
-        pass
+            self._saved_env = None
 
 
 def _shutdown(pool, clean: bool) -> None:
