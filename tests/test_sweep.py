@@ -347,3 +347,15 @@ def test_map_runs_gives_whole_results_from_workers():
     assert np.array_equal(got[1].q, direct.q) and np.array_equal(got[1].reaction_force, direct.reaction_force)
     assert got[0].meta["method"] == "mbd" and got[0].t[-1] == 0.005
     assert isinstance(got[2], tb.SolverError) and "above the critical time step" in str(got[2])
+
+
+def test_a_failed_reference_fails_only_the_error_metrics():
+    d = {"sweep": {"scene": "squeezer-testset"}, "set": {"options.t_end": 0.002},
+         "grid": {"options.rtol": [1e-5, 1e-6]}, "reference": {"options.rtol": -1.0},
+         "metric": [{"final": "body.K1.angle"}, {"name": "err", "error": "body.K1.angle"}]}
+    table = tb.sweep(d, workers=1)
+    beta = ao.solve([0.002]).phi[0, 0]                                                  # -0.0311 rad
+    for r in table.rows():
+        assert r["status"] == "failed" and math.isnan(r["err"])
+        assert r["error"] == "reference run failed: SolverError: rtol must be a positive number, got -1.0"
+        assert abs(r["final(body.K1.angle)"] - beta) < 1e-5                          # the run itself is there

@@ -54,7 +54,7 @@ import numpy as np
 
 from .errors import SceneError, SweepError
 from .sweep_exec import make_executor, worker_id
-from .sweep_metrics import Metric, evaluate, parse_metric, parse_path, reference_signals
+from .sweep_metrics import Metric, error_signals, error_value, evaluate, parse_metric, parse_path
 from .sweep_table import TIMING_COLUMNS, Column, SweepTable, TableWriter, column_kind, read_table  # noqa: F401
 
 SCENE_SECTIONS = ("scene", "ground", "body", "joint", "spring", "torque", "force", "actuator")
@@ -530,11 +530,12 @@ class Sweep:
                 f"{len(self.metrics)} metrics)")
 
     # payloads -----------------------------------------------------------------------------------
-    def payload(self, run: Run, reference: dict | None = None) -> dict:
+    def payload(self, run: Run) -> dict:
         return {"scene": run.scene, "options": run.options, "metrics": self.metrics,
-                "times": sorted({t for m in self.metrics for t in m.times}), "reference": reference}
+                "times": sorted({t for m in self.metrics for t in m.times})}
 
     def reference_payloads(self, runs: list[Run]) -> dict[str, dict]:
+        """The distinct reference runs of these runs, by reference key."""
         out = {}
         for r in runs:
             if r.reference_key is not None and r.reference_key not in out:
@@ -606,8 +607,8 @@ def output_times(scene, options: dict, extra: list[float]) -> list[float] | None
 
 
 def execute(payload: dict) -> dict:
-    """Run one payload (plain data) and return its part of a row (or, for a reference run, the
-    signals its runs' error metrics need). Never raises: a failure is a row with its message."""
+    """Run one payload (plain data) and return its part of a row, with the signals that the error
+    metrics compare (for a reference run only those). Never raises: a failure is a row with its message."""
     from .scene import Scene
     from .simulate import simulate
 
@@ -625,33 +626,57 @@ def execute(payload: dict) -> dict:
         out.update(status="failed", error=f"{type(e).__name__}: {e}")
         out["wall_time"] = time.perf_counter() - wall0
         return out
-    if payload.get("reference_run"):
-        out["signals"] = reference_signals(payload["metrics"], res)
-    else:
-        ref = payload.get("reference") or {}
-        problems = []
-        if "error" in ref:
-            problems.append(f"reference run failed: {ref['error']}")
-        for m in payload["metrics"]:
-            if m.kind == "error" and "signals" not in ref:
-                out["metrics"][m.name] = math.nan
-                continue
-            try:
-                out["metrics"][m.name] = evaluate(m, res, ref.get("signals"))
-            except Exception as e:  # noqa: BLE001
-                out["metrics"][m.name] = math.nan
-                problems.append(f"metric {m.name!r}: {type(e).__name__}: {e}")
-        if problems:
-            out.update(status="failed", error="; ".join(problems))
+    # error metrics need the reference run, which may still be running: the signals they compare go
+    # back with the row and the sweep evaluates them when both are there (finish_errors)
+    out["signals"] = error_signals(payload["metrics"], res)
+    problems = []
+    for m in [] if payload.get("reference_run") else payload["metrics"]:
+        if m.kind == "error":
+            continue
+        try:
+            out["metrics"][m.name] = evaluate(m, res)
+        except Exception as e:  # noqa: BLE001
+            out["metrics"][m.name] = math.nan
+            problems.append(f"metric {m.name!r}: {type(e).__name__}: {e}")
+    if problems:
+        out.update(status="failed", error="; ".join(problems))
     out["steps"] = res.stats.get("steps")
     out["cpu_time"] = res.stats.get("cpu_time")
     out["wall_time"] = time.perf_counter() - wall0
     return out
 
 
-def _row(sweep: Sweep, run: Run, out: Any) -> dict:
-    if isinstance(out, BaseException):  # the executor lost the run (a worker died, a task was cancelled)
-        out = {"status": "failed", "error": f"{type(out).__name__}: {out}", "metrics": {}}
+def _lost(out: Any) -> dict:
+    """What the executor gave for a run: its output, or the exception that lost it (a worker that
+    died, a cancelled task) as a failed run."""
+    if isinstance(out, BaseException):
+        return {"status": "failed", "error": f"{type(out).__name__}: {out}", "metrics": {}}
+    return out
+
+
+def finish_errors(sweep: Sweep, out: dict, reference: dict) -> dict:
+    """The run's error metrics, from its signals and its reference run's output."""
+    errors = [m for m in sweep.metrics if m.kind == "error"]
+    if not errors or "signals" not in out:  # no error metrics, or the run itself failed
+        return out
+    out = dict(out, metrics=dict(out["metrics"]))
+    problems = [out["error"]] if out["error"] else []
+    if reference["status"] != "ok":
+        problems.append(f"reference run failed: {reference['error']}")
+    for m in errors:
+        out["metrics"][m.name] = math.nan
+        if reference["status"] == "ok":
+            try:
+                out["metrics"][m.name] = error_value(m, out["signals"][m.signal.text],
+                                                     reference["signals"][m.signal.text])
+            except Exception as e:  # noqa: BLE001
+                problems.append(f"metric {m.name!r}: {type(e).__name__}: {e}")
+    if problems:
+        out.update(status="failed", error="; ".join(problems))
+    return out
+
+
+def _row(sweep: Sweep, run: Run, out: dict) -> dict:
     row = {"index": run.index, "run_key": run.key, "part": run.part, **run.params, "status": out["status"]}
     row.update({m.name: out["metrics"].get(m.name, math.nan) for m in sweep.metrics})
     row.update(steps=out.get("steps"), cpu_time=out.get("cpu_time"), wall_time=out.get("wall_time"),
@@ -703,32 +728,40 @@ def run(sweep: Sweep | str | Path | dict, output: str | Path | None = None, *, w
         writer.close()
         return writer.table()
     executor = make_executor(workers, scheduler, client, len(pending))
-    stream = None
+    refs = sw.reference_payloads(pending)
+    ref_keys = list(refs)          # submitted first, so that they start first
+    payloads = [refs[k] for k in ref_keys] + [sw.payload(r) for r in pending]
+    ref_out: dict[str, dict] = {}
+    waiting: dict[str, list] = {}  # reference key -> [(run, output)] of runs done before their reference
+
+    def finish(run_: Run, out: dict) -> None:
+        if run_.reference_key is not None:
+            out = finish_errors(sw, out, ref_out[run_.reference_key])
+        row = _row(sw, run_, out)
+        writer.add(row)
+        if row["status"] == "ok":
+            state.ok += 1
+        else:
+            state.failed += 1
+        if progress:
+            progress(state)
+
+    stream = executor.map(execute, payloads)
     try:
-        refs = sw.reference_payloads(pending)
-        ref_data: dict[str, dict] = {}
-        if refs:
-            keys = list(refs)
-            stream = executor.map(execute, [refs[k] for k in keys])
-            for i, out in stream:
-                if isinstance(out, BaseException):
-                    out = {"status": "failed", "error": f"{type(out).__name__}: {out}"}
-                ref_data[keys[i]] = ({"signals": out["signals"]} if out["status"] == "ok" else
-                                     {"error": out["error"]})
-        payloads = [sw.payload(r, ref_data.get(r.reference_key)) for r in pending]
-        stream = executor.map(execute, payloads)
         for i, out in stream:
-            row = _row(sw, pending[i], out)
-            writer.add(row)
-            if row["status"] == "ok":
-                state.ok += 1
+            out = _lost(out)
+            if i < len(ref_keys):
+                ref_out[ref_keys[i]] = out
+                for run_, o in waiting.pop(ref_keys[i], []):
+                    finish(run_, o)
+                continue
+            run_ = pending[i - len(ref_keys)]
+            if run_.reference_key is not None and run_.reference_key not in ref_out:
+                waiting.setdefault(run_.reference_key, []).append((run_, out))
             else:
-                state.failed += 1
-            if progress:
-                progress(state)
+                finish(run_, out)
     finally:
-        if stream is not None:
-            stream.close()
+        stream.close()
         executor.close()
         writer.close()
     return writer.table()

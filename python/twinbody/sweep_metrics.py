@@ -265,26 +265,29 @@ def evaluate(m: Metric, res, reference: dict | None = None) -> float:
     if m.kind == "error":
         if reference is None or m.signal.text not in reference:
             raise SweepError(f"metric {m.name!r} needs the reference run's {m.signal.text}")
-        from scipy.interpolate import CubicSpline
-
-        t_ref, x_ref = (np.asarray(a, float) for a in reference[m.signal.text])
-        x = m.signal.raw(res)
-        if m.window is not None:
-            x = analysis.moving_average(t, x, m.window)
-            x_ref = analysis.moving_average(t_ref, x_ref, m.window)
-        sel = _window(m, t)
-        inside = (t >= t_ref[0] - 1e-12) & (t <= t_ref[-1] + 1e-12)
-        sel &= inside
-        r = CubicSpline(t_ref, x_ref, axis=0)(np.clip(t[sel], t_ref[0], t_ref[-1]))
-        err = float(np.max(np.abs(scalar(x[sel] - r))))
-        if m.relative:
-            return err / float(np.max(np.abs(scalar(r))))
-        return err
+        return error_value(m, (t, m.signal.raw(res)), reference[m.signal.text])
     raise SweepError(f"unknown metric kind {m.kind!r}")  # pragma: no cover - parse_metric checks
 
 
-def reference_signals(metrics: list[Metric], res) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """What the error metrics need from a reference run: signal text -> (t, raw values)."""
+def error_value(m: Metric, run: tuple, reference: tuple) -> float:
+    """An error metric from the run's and the reference's (t, raw values) of its signal."""
+    from scipy.interpolate import CubicSpline
+
+    t, x = (np.asarray(a, float) for a in run)
+    t_ref, x_ref = (np.asarray(a, float) for a in reference)
+    if m.window is not None:
+        x = analysis.moving_average(t, x, m.window)
+        x_ref = analysis.moving_average(t_ref, x_ref, m.window)
+    sel = _window(m, t) & (t >= t_ref[0] - 1e-12) & (t <= t_ref[-1] + 1e-12)
+    r = CubicSpline(t_ref, x_ref, axis=0)(np.clip(t[sel], t_ref[0], t_ref[-1]))
+    err = float(np.max(np.abs(scalar(x[sel] - r))))
+    if m.relative:
+        return err / float(np.max(np.abs(scalar(r))))
+    return err
+
+
+def error_signals(metrics: list[Metric], res) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """What the error metrics need from a run (and from its reference run): signal text -> (t, raw values)."""
     out = {}
     for m in metrics:
         if m.kind == "error" and m.signal.text not in out:
