@@ -359,3 +359,21 @@ def test_a_failed_reference_fails_only_the_error_metrics():
         assert r["status"] == "failed" and math.isnan(r["err"])
         assert r["error"] == "reference run failed: SolverError: rtol must be a positive number, got -1.0"
         assert abs(r["final(body.K1.angle)"] - beta) < 1e-5                          # the run itself is there
+
+
+def test_bench_runs_its_study_on_the_sweep_executors(tmp_path):
+    """twinbody bench --workers 2: the same work-precision numbers as the serial study (CPU times aside)."""
+    from twinbody import bench as bm
+    from twinbody.profiles import profile_for
+
+    scene = tb.load_scene("squeezer-testset")
+    cfg = bm.BenchConfig.for_profile(profile_for(scene), rtols=(1e-5, 1e-7), formulations=("ggl",),
+                                     dts=(4e-6, 1e-5), repeats=2, fe_options={"kp": 1e8})
+    serial = bm.bench(scene, cfg, t_end=0.01, cache_dir=tmp_path)
+    par = bm.bench(scene, cfg, t_end=0.01, cache_dir=tmp_path, workers=2)
+    for a, b in zip(serial.runs, par.runs):
+        assert (a.label, a.status, a.steps, a.fevals) == (b.label, b.status, b.steps, b.fevals)
+        assert (a.motion, a.reaction, a.energy) == (b.motion, b.reaction, b.energy) or not a.ok
+        assert len(b.cpu) == (2 if b.ok else 0)
+    assert [r.ok for r in par.runs] == [True, True, True, False]    # dt = 1e-5 s is above kp = 1e8's 5.66e-6 s
+    assert "above the critical time step" in par.runs[-1].message

@@ -242,9 +242,48 @@ def _nearest(t, times):
 
 
 # ------------------------------------------------------------------------------------ the study
+def _record(r: BenchRun, res: Result, ref: Result, grids: Grids, profile: Profile) -> None:
+    """Counts and errors of a run's first repeat."""
+    st = res.stats
+    r.steps = int(st["steps"])
+    r.fevals = int(st["residual_evals"]) if r.path == "MBD" else int(st["steps"])
+    r.jevals = int(st["jacobian_evals"]) if r.path == "MBD" else None
+    e = errors(res, ref, grids, profile)
+    r.motion, r.reaction, r.reaction_rel, r.energy = e["motion"], e["reaction"], e["reaction_rel"], e["energy"]
+
+
+def _run_parallel(scene: Scene, runs: list, cfg: BenchConfig, t_end: float, grids: Grids, ref: Result,
+                  profile: Profile, workers, scheduler, progress) -> None:
+    """Every repeat of every run on the sweep executors (twinbody.sweep.map_runs): local worker
+    processes or a Dask cluster. CPU times are each worker's process time of its solve."""
+    from .sweep import map_runs
+
+    reps = max(1, cfg.repeats)
+    jobs = [(r, i) for r in runs for i in range(reps)]
+    pairs = [(scene, dict(r.options, method=r.path.lower(), t_end=t_end, output_times=grids.times(r.dt)))
+             for r, _ in jobs]
+    done: dict[int, int] = {}
+    for j, res in map_runs(pairs, workers=workers, scheduler=scheduler):
+        r, i = jobs[j]
+        done[id(r)] = done.get(id(r), 0) + 1
+        if isinstance(res, BaseException):
+            if r.status == "ok":
+                r.status = "failed"
+                r.message = str(res) if isinstance(res, (SolverError, AssemblyError)) else f"{type(res).__name__}: {res}"
+        elif r.status == "ok":
+            r.cpu.append(res.stats["cpu_time"])
+            if r.steps is None:
+                _record(r, res, ref, grids, profile)
+        if progress:
+            progress(r.label, done[id(r)] / reps)
+
+
 def bench(scene: Scene | str, config: BenchConfig | None = None, *, t_end: float | None = None,
           cache_dir: Path | None = None, progress: Callable[[str, float], None] | None = None,
-          on_plan: Callable[[list], None] | None = None) -> Bench:
+          on_plan: Callable[[list], None] | None = None, workers: int | None = None,
+          scheduler: str | None = None) -> Bench:
+    """The study (module docstring). With ``workers`` (local processes) or ``scheduler`` (a Dask
+    scheduler address) the runs go to the sweep executors, in parallel; otherwise one after another."""
     wall0 = time.perf_counter()
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
@@ -261,6 +300,9 @@ def bench(scene: Scene | str, config: BenchConfig | None = None, *, t_end: float
     ref, info = reference(scene, profile, cfg, t_end, grids, cache_dir, progress)
     if progress:
         progress("reference", 1.0)
+    if workers is not None or scheduler is not None:
+        _run_parallel(scene, runs, cfg, t_end, grids, ref, profile, workers, scheduler, progress)
+        return Bench(scene, profile, cfg, t_end, grids, ref, info, runs, time.perf_counter() - wall0)
     for r in runs:
         times = grids.times(r.dt)
         for i in range(max(1, cfg.repeats)):
@@ -273,12 +315,7 @@ def bench(scene: Scene | str, config: BenchConfig | None = None, *, t_end: float
                 break
             r.cpu.append(res.stats["cpu_time"])
             if i == 0:
-                st = res.stats
-                r.steps = int(st["steps"])
-                r.fevals = int(st["residual_evals"]) if r.path == "MBD" else int(st["steps"])
-                r.jevals = int(st["jacobian_evals"]) if r.path == "MBD" else None
-                e = errors(res, ref, grids, profile)
-                r.motion, r.reaction, r.reaction_rel, r.energy = e["motion"], e["reaction"], e["reaction_rel"], e["energy"]
+                _record(r, res, ref, grids, profile)
             del res
         if progress:
             progress(r.label, 1.0)

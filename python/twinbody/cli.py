@@ -147,7 +147,8 @@ def cmd_compare(args) -> int:
         study = None
         if args.bench:
             cfg = bm.BenchConfig.for_profile(cmp.profile, repeats=args.repeats)
-            study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan)
+            study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan,
+                         workers=args.workers, scheduler=args.scheduler)
     finally:
         bars.stop()
     report = comparison_report(cmp, command=_command_line(args.argv))
@@ -182,7 +183,8 @@ def cmd_bench(args) -> int:
     cfg.fe_options = fe
     bars = _Bars(sys.stderr.isatty() and not args.quiet)
     try:
-        study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan)
+        study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan,
+                         workers=args.workers, scheduler=args.scheduler)
     finally:
         bars.stop()
     w0 = time.perf_counter()
@@ -271,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--cache", type=Path, default=None,
                     help="reference cache folder (default $TWINBODY_CACHE or ~/.cache/twinbody)")
     bn.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    bn.add_argument("--workers", type=int, default=None,
+                    help="run the study on N local worker processes (twinbody sweep's executors; default: serial)")
+    bn.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the study on a Dask cluster")
     bn.set_defaults(func=cmd_bench)
 
     from .sweep_cli import add_parser as add_sweep_parser
