@@ -13,9 +13,11 @@ overhead of the Dask path over it.
    per run that goes to dispatching, pickling, the table and idle workers, for the local pool and
    for Dask; their difference is the Dask path's per-run overhead over the local pool.
 
-Medians over --repeats (default 3). Other load on the machine slows the parallel runs more than
-the serial one; the load average and the cores the runs obtained (sum of their CPU times / wall
-time: 1 and 2 on an idle machine) are printed, and the ratio is only meaningful when they are.
+Medians over --repeats (default 3). On a shared machine other processes take CPU time from the
+parallel runs (and, with the kernel's autogroup scheduling, a session gets one share however many
+processes it runs), so each repeat waits until other processes use less than 0.15 cores, measures
+the cores they used meanwhile (from /proc/stat minus this process tree) and only undisturbed repeats
+count; the cores the runs obtained (sum of their CPU times / wall time) are printed too.
 
     python benchmarks/bench_sweep.py [--repeats 3] [--tiny 200] [--out table.md]
 """
@@ -46,11 +48,56 @@ def tiny_sweep(runs: int) -> dict:
             "metric": [{"final": "body.K1.angle"}]}
 
 
+def _busy() -> float:
+    """CPU seconds all processes of the machine have used (from /proc/stat)."""
+    with open("/proc/stat") as f:
+        v = [int(x) for x in f.readline().split()[1:9]]
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _mine() -> float:
+    """CPU seconds of this process, its live descendants and its finished children."""
+    import psutil
+
+    me = psutil.Process()
+    total = sum(me.cpu_times()[:2])
+    for p in me.children(recursive=True):
+        try:
+            total += sum(p.cpu_times()[:2])
+        except psutil.Error:
+            pass
+    t = os.times()
+    return total + t.children_user + t.children_system
+
+
+class Foreign:
+    """Cores used by other processes while a measurement runs (another user's work on the machine)."""
+
+    def __enter__(self):
+        self.t, self.busy, self.mine = time.perf_counter(), _busy(), _mine()
+        return self
+
+    def __exit__(self, *exc):
+        self.cores = max(0.0, (_busy() - self.busy) - (_mine() - self.mine)) / (time.perf_counter() - self.t)
+
+
+def wait_until_quiet(limit: float = 0.15, patience: float = 900.0) -> float:
+    """Wait (at most ``patience`` s) until other processes use less than ``limit`` cores for 3 s."""
+    t0 = time.monotonic()
+    while True:
+        with Foreign() as f:
+            time.sleep(3.0)
+        if f.cores < limit or time.monotonic() - t0 > patience:
+            return f.cores
+
+
 def timed(spec, **kw):
-    t0 = time.perf_counter()
-    table = tb.sweep(spec, **kw)
-    wall = time.perf_counter() - t0
+    with Foreign() as f:
+        t0 = time.perf_counter()
+        table = tb.sweep(spec, **kw)
+        wall = time.perf_counter() - t0
     assert all(s == "ok" for s in table["status"]), table.failed
+    table.foreign = f.cores
     return wall, table
 
 
@@ -84,9 +131,12 @@ def main(argv=None) -> int:
         if args.dask else None
     try:
         ref = None
+        foreign = []
         for k in range(args.repeats):
+            wait_until_quiet()
             w1, t1 = timed(spec, workers=1)
             w2, t2 = timed(spec, workers=2)
+            foreign.append(max(t1.foreign, t2.foreign))
             serial.append(w1)
             local.append(w2)
             cores["serial"].append(float(sum(t1["cpu_time"])) / w1)
@@ -96,14 +146,20 @@ def main(argv=None) -> int:
             msg = f"repeat {k + 1}: serial {w1:.2f} s, 2 local workers {w2:.2f} s (ratio {w2 / w1:.3f})"
             if cluster is not None:
                 w3, t3 = timed(spec, scheduler=cluster.scheduler_address)
+                foreign[-1] = max(foreign[-1], t3.foreign)
                 dask.append(w3)
                 cores["dask"].append(float(sum(t3["cpu_time"])) / w3)
                 assert t3.differences(t1) == []
                 msg += f", Dask 2 workers {w3:.2f} s (ratio {w3 / w1:.3f})"
-            print(msg, flush=True)
+            print(msg + f"; other processes used up to {foreign[-1]:.2f} cores", flush=True)
         per_run = float(sum(ref["wall_time"])) / len(ref)
+        clean = [k for k, f in enumerate(foreign) if f < 0.15]
+        if clean:  # repeats during which other processes took CPU time do not measure this machine
+            serial, local, dask = ([x[k] for k in clean] if x else x for x in (serial, local, dask))
+            cores = {n: [v[k] for k in clean] if v else v for n, v in cores.items()}
         say(f"## {args.runs}-run FE sweep (squeezer 0.5 s, dt = {args.dt:g} s, {per_run:.2f} s per run), "
-            f"medians of {args.repeats}")
+            f"medians of {len(serial)} repeats" + ("" if clean else " (all disturbed by other processes: "
+                                                 f"they used up to {max(foreign):.2f} cores)"))
         say("")
         say("| executor | wall s | ratio to serial | cores used (sum of run CPU times / wall) |")
         say("|---|---|---|---|")
@@ -117,6 +173,7 @@ def main(argv=None) -> int:
         tiny = tiny_sweep(args.tiny)
         ov_local, ov_dask, wl, wd = [], [], [], []
         for _ in range(args.repeats):
+            wait_until_quiet()
             w, t = timed(tiny, workers=2)
             wl.append(w)
             ov_local.append(overhead(w, 2, t))

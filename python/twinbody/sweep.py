@@ -42,7 +42,6 @@ import itertools
 import json
 import math
 import sys
-import time
 import tomllib
 import types
 from dataclasses import asdict, dataclass
@@ -53,8 +52,8 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import SceneError, SweepError
-from .sweep_exec import make_executor, worker_id
-from .sweep_metrics import Metric, error_signals, error_value, evaluate, parse_metric, parse_path
+from .sweep_exec import execute, make_executor, simulate_payload
+from .sweep_metrics import Metric, error_value, parse_metric, parse_path
 from .sweep_table import TIMING_COLUMNS, Column, SweepTable, TableWriter, column_kind, read_table  # noqa: F401
 
 SCENE_SECTIONS = ("scene", "ground", "body", "joint", "spring", "torque", "force", "actuator")
@@ -592,60 +591,6 @@ def studies() -> dict[str, str]:
     return out
 
 
-# ---- one run (in a worker) ----------------------------------------------------------------------
-
-def output_times(scene, options: dict, extra: list[float]) -> list[float] | None:
-    """The run's output times with the metrics' times added (None: leave the solver's default)."""
-    if not extra:
-        return options.get("output_times")
-    from .solvers.ida import output_grid
-
-    t_end = float(scene.t_end if options.get("t_end") is None else options["t_end"])
-    base = options.get("output_times")
-    grid = (np.asarray(base, float) if base is not None else output_grid(0.0, t_end, None, scene.output_interval, []))
-    return np.union1d(grid, np.asarray(extra, float)).tolist()
-
-
-def execute(payload: dict) -> dict:
-    """Run one payload (plain data) and return its part of a row, with the signals that the error
-    metrics compare (for a reference run only those). Never raises: a failure is a row with its message."""
-    from .scene import Scene
-    from .simulate import simulate
-
-    wall0 = time.perf_counter()
-    out: dict = {"worker": worker_id(), "status": "ok", "error": "", "metrics": {}}
-    try:
-        scene = Scene.from_dict(copy.deepcopy(payload["scene"]))
-        opts = dict(payload["options"])
-        method = opts.pop("method", "mbd")
-        times = output_times(scene, opts, payload.get("times") or [])
-        if times is not None:
-            opts["output_times"] = times
-        res = simulate(scene, method=method, **opts)
-    except Exception as e:  # noqa: BLE001 - the row says what went wrong
-        out.update(status="failed", error=f"{type(e).__name__}: {e}")
-        out["wall_time"] = time.perf_counter() - wall0
-        return out
-    # error metrics need the reference run, which may still be running: the signals they compare go
-    # back with the row and the sweep evaluates them when both are there (finish_errors)
-    out["signals"] = error_signals(payload["metrics"], res)
-    problems = []
-    for m in [] if payload.get("reference_run") else payload["metrics"]:
-        if m.kind == "error":
-            continue
-        try:
-            out["metrics"][m.name] = evaluate(m, res)
-        except Exception as e:  # noqa: BLE001
-            out["metrics"][m.name] = math.nan
-            problems.append(f"metric {m.name!r}: {type(e).__name__}: {e}")
-    if problems:
-        out.update(status="failed", error="; ".join(problems))
-    out["steps"] = res.stats.get("steps")
-    out["cpu_time"] = res.stats.get("cpu_time")
-    out["wall_time"] = time.perf_counter() - wall0
-    return out
-
-
 def _lost(out: Any) -> dict:
     """What the executor gave for a run: its output, or the exception that lost it (a worker that
     died, a cancelled task) as a failed run."""
@@ -767,16 +712,6 @@ def run(sweep: Sweep | str | Path | dict, output: str | Path | None = None, *, w
     return writer.table()
 
 
-def _simulate(payload: tuple) -> Any:
-    from .scene import Scene
-    from .simulate import simulate
-
-    scene, options, reduce = payload
-    opts = dict(options)
-    res = simulate(Scene.from_dict(copy.deepcopy(scene)), method=opts.pop("method", "mbd"), **opts)
-    return reduce(res) if reduce is not None else res
-
-
 def map_runs(runs: list, *, workers: int | None = None, scheduler: str | None = None, client=None,
              reduce: Callable | None = None):
     """Run ``(scene, options)`` pairs (a Scene or its dict; options of tb.simulate with ``method``) on
@@ -787,7 +722,7 @@ def map_runs(runs: list, *, workers: int | None = None, scheduler: str | None = 
 
     payloads = [(s.to_dict() if isinstance(s, Scene) else _plain(s), _plain(o), reduce) for s, o in runs]
     executor = make_executor(workers, scheduler, client, len(payloads))
-    stream = executor.map(_simulate, payloads)
+    stream = executor.map(simulate_payload, payloads)
     try:
         yield from stream
     finally:

@@ -6,7 +6,6 @@ run the same command with --resume to finish).
 """
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 import tomllib

@@ -16,15 +16,21 @@ failed rows, so nothing an executor meets ends the sweep.
 """
 from __future__ import annotations
 
+import copy
+import math
 import os
 import signal
 import socket
 import sys
+import time
 import warnings
 from collections import Counter, deque
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
+
+import numpy as np
 
 from .errors import SweepError
+from .sweep_metrics import error_signals, evaluate
 
 MAX_LOCAL_WORKERS = 32
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -221,6 +227,71 @@ class DaskCluster:
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+
+# ---- what runs in a worker ----------------------------------------------------------------------
+
+def output_times(scene, options: dict, extra: list[float]) -> list[float] | None:
+    """The run's output times with the metrics' times added (None: leave the solver's default)."""
+    if not extra:
+        return options.get("output_times")
+    from .solvers.ida import output_grid
+
+    t_end = float(scene.t_end if options.get("t_end") is None else options["t_end"])
+    base = options.get("output_times")
+    grid = (np.asarray(base, float) if base is not None else output_grid(0.0, t_end, None, scene.output_interval, []))
+    return np.union1d(grid, np.asarray(extra, float)).tolist()
+
+
+def execute(payload: dict) -> dict:
+    """Run one payload (plain data) and return its part of a row, with the signals that the error
+    metrics compare (for a reference run only those). Never raises: a failure is a row with its message."""
+    from .scene import Scene
+    from .simulate import simulate
+
+    wall0 = time.perf_counter()
+    out: dict = {"worker": worker_id(), "status": "ok", "error": "", "metrics": {}}
+    try:
+        scene = Scene.from_dict(copy.deepcopy(payload["scene"]))
+        opts = dict(payload["options"])
+        method = opts.pop("method", "mbd")
+        times = output_times(scene, opts, payload.get("times") or [])
+        if times is not None:
+            opts["output_times"] = times
+        res = simulate(scene, method=method, **opts)
+    except Exception as e:  # noqa: BLE001 - the row says what went wrong
+        out.update(status="failed", error=f"{type(e).__name__}: {e}")
+        out["wall_time"] = time.perf_counter() - wall0
+        return out
+    # error metrics need the reference run, which may still be running: the signals they compare go
+    # back with the row and the sweep evaluates them when both are there (finish_errors)
+    out["signals"] = error_signals(payload["metrics"], res)
+    problems = []
+    for m in [] if payload.get("reference_run") else payload["metrics"]:
+        if m.kind == "error":
+            continue
+        try:
+            out["metrics"][m.name] = evaluate(m, res)
+        except Exception as e:  # noqa: BLE001
+            out["metrics"][m.name] = math.nan
+            problems.append(f"metric {m.name!r}: {type(e).__name__}: {e}")
+    if problems:
+        out.update(status="failed", error="; ".join(problems))
+    out["steps"] = res.stats.get("steps")
+    out["cpu_time"] = res.stats.get("cpu_time")
+    out["wall_time"] = time.perf_counter() - wall0
+    return out
+
+
+def simulate_payload(payload: tuple) -> Any:
+    """(scene dict, options with method, reduce or None) -> the Result, or reduce(Result)."""
+    from .scene import Scene
+    from .simulate import simulate
+
+    scene, options, reduce = payload
+    opts = dict(options)
+    res = simulate(Scene.from_dict(copy.deepcopy(scene)), method=opts.pop("method", "mbd"), **opts)
+    return reduce(res) if reduce is not None else res
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None, client=None, runs: int = 1):
