@@ -171,18 +171,27 @@ def main(argv=None) -> int:
             say(f"| Dask LocalCluster, 2 workers | {med(dask):.2f} | {med(dask) / ms:.3f} | {med(cores['dask']):.2f} |")
         say("")
         tiny = tiny_sweep(args.tiny)
-        ov_local, ov_dask, wl, wd = [], [], [], []
+        ov_local, ov_dask, wl, wd, start = [], [], [], [], []
         for _ in range(args.repeats):
             wait_until_quiet()
+            w0, t0 = timed(tiny_sweep(2), workers=2)      # the pool's start-up: 2 runs of a few ms
             w, t = timed(tiny, workers=2)
+            f = max(t0.foreign, t.foreign)
+            if cluster is not None:
+                w_d, t_d = timed(tiny, scheduler=cluster.scheduler_address)
+                f = max(f, t_d.foreign)
+            print(f"overhead repeat: local {w:.2f} s, dask {w_d if cluster else float('nan'):.2f} s; other "
+                  f"processes used up to {f:.2f} cores", flush=True)
+            if f >= 0.15 and not (_ == args.repeats - 1 and not wl):
+                continue
+            start.append(w0)
             wl.append(w)
             ov_local.append(overhead(w, 2, t))
             if cluster is not None:
-                w, t = timed(tiny, scheduler=cluster.scheduler_address)
-                wd.append(w)
-                ov_dask.append(overhead(w, 2, t))
+                wd.append(w_d)
+                ov_dask.append(overhead(w_d, 2, t_d))
         say(f"## per-run overhead, {args.tiny} tiny FE runs (0.1 ms of the test-set problem), 2 workers, "
-            f"medians of {args.repeats}")
+            f"medians of {len(wl)} undisturbed repeats")
         say("")
         say("| executor | wall s | wall per run ms | overhead per run ms |")
         say("|---|---|---|---|")
@@ -192,6 +201,8 @@ def main(argv=None) -> int:
             say(f"| Dask LocalCluster (running) | {statistics.median(wd):.2f} | "
                 f"{1e3 * statistics.median(wd) / args.tiny:.1f} | {1e3 * statistics.median(ov_dask):.1f} |")
             say("")
+            say(f"local pool start-up (a 2-run sweep): {statistics.median(start):.2f} s, i.e. "
+                f"{1e3 * statistics.median(start) / args.tiny:.1f} ms of the local pool's per-run overhead above")
             say(f"Dask per-run overhead over the local pool: "
                 f"{1e3 * (statistics.median(ov_dask) - statistics.median(ov_local)):.1f} ms per run")
         say(f"load average after: {os.getloadavg()[0]:.2f}")

@@ -145,7 +145,9 @@ class LocalPool:
                     for i in inflight.values():  # these were running or queued when a worker died
                         crashes[i] += 1
                         if crashes[i] >= 2:
-                            yield i, WorkerDied("the worker process died while running this run (twice)")
+                            yield i, WorkerDied("the worker process died while running this run (twice). If every "
+                                                "run fails so: a script that starts a sweep with workers > 1 needs "
+                                                "'if __name__ == \"__main__\":' (worker processes import it)")
                         else:
                             pending.appendleft(i)
                 finished = True
