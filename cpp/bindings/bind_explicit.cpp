@@ -30,6 +30,19 @@ struct ExplicitSystem {
     if (a.ndim() != 1 || a.shape(0) != n)
       throw std::invalid_argument(std::string(what) + " must be a 1-D array of length " + std::to_string(n));
   }
+  // per-row values (nc) from per-row or per-joint (nj: every row of a joint the same) arrays
+  std::vector<double> rows(const DArr& a, const char* what) const {
+    const auto nj = static_cast<py::ssize_t>(model.joints.size());
+    if (a.ndim() != 1 || (a.shape(0) != model.nc && a.shape(0) != nj))
+      throw std::invalid_argument(std::string(what) + " must be a 1-D array of length nc = " +
+                                  std::to_string(model.nc) + " (per row) or nj = " + std::to_string(nj) +
+                                  " (per joint)");
+    if (a.shape(0) == model.nc) return std::vector<double>(a.data(), a.data() + model.nc);
+    std::vector<double> out(model.nc);
+    for (size_t j = 0; j < model.joints.size(); ++j)
+      for (int r = 0; r < model.joints[j].rows; ++r) out[model.joints[j].row + r] = a.at(j);
+    return out;
+  }
   void need2(const py::array& a, py::ssize_t n, py::ssize_t m, const char* what) const {
     if (a.ndim() != 2 || a.shape(0) < n || a.shape(1) != m || !a.dtype().is(py::dtype::of<double>()) ||
         !(a.flags() & py::array::c_style) || !a.writeable())
@@ -64,19 +77,43 @@ void bind_explicit(py::module_& m) {
       .def_property_readonly("nc", [](const ExplicitSystem& s) { return s.model.nc; })
       .def_property_readonly("nj", [](const ExplicitSystem& s) { return s.model.joints.size(); })
       .def("mass", [](const ExplicitSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
+      // the mass matrix in velocity coordinates: its diagonal plus, for spatial bodies, the 3x3
+      // inertia blocks as (first velocity index, block) pairs (off-diagonal inertia included)
+      .def("inertia_blocks",
+           [](const ExplicitSystem& s) {
+             py::list out;
+             for (const auto& b : s.model.bodies) {
+               if (b.kind != BodyKind::Spatial) continue;
+               py::array_t<double> J({3, 3});
+               for (int r = 0; r < 3; ++r)
+                 for (int c = 0; c < 3; ++c) J.mutable_at(r, c) = b.inertia3(r, c);
+               out.append(py::make_tuple(b.iv + 3, J));
+             }
+             return out;
+           })
+      .def_property_readonly("dim", [](const ExplicitSystem& s) { return s.model.dim; })
+      // per joint: (number of rows, leading point-coincidence rows, trailing rotational rows)
+      .def("row_groups",
+           [](const ExplicitSystem& s) {
+             py::list out;
+             for (const auto& j : s.model.joints)
+               out.append(py::make_tuple(j.rows, joint_point_rows(j.type), joint_rot_rows(j.type)));
+             return out;
+           })
       .def(
           "set_penalty",
           [](ExplicitSystem& s, DArr kp, DArr cp, DArr offset, bool generic) {
-            const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
-            s.need(kp, nj, "kp");
-            s.need(cp, nj, "cp");
+            const auto k = s.rows(kp, "kp"), c = s.rows(cp, "cp");
             s.need(offset, s.model.nc, "offset");
-            s.stepper.set_penalty(kp.data(), cp.data(), offset.data(), generic);
+            s.stepper.set_penalty(k.data(), c.data(), offset.data(), generic);
           },
           py::arg("kp"), py::arg("cp"), py::arg("offset"), py::arg("generic") = false)
       .def("set_limits",
-           [](ExplicitSystem& s, double sep, double growth, double floor) { s.stepper.set_limits(sep, growth, floor); },
-           py::arg("max_separation"), py::arg("energy_growth"), py::arg("direction_floor") = 0.0)
+           [](ExplicitSystem& s, double sep, double growth, double floor, double angle) {
+             s.stepper.set_limits(sep, growth, floor, angle);
+           },
+           py::arg("max_separation"), py::arg("energy_growth"), py::arg("direction_floor") = 0.0,
+           py::arg("max_angle") = 1e300)
       .def(
           "reset",
           [](ExplicitSystem& s, double t0, DArr q, DArr v, double dt) {
@@ -141,6 +178,13 @@ void bind_explicit(py::module_& m) {
              d["e"] = e;
              return d;
            })
+      .def("set_follow", [](ExplicitSystem& s, bool follow, double threshold) { s.stepper.set_follow(follow, threshold); },
+           py::arg("follow"), py::arg("threshold"))
+      .def("penalty_in_use",
+           [](const ExplicitSystem& s) {
+             const auto &k = s.stepper.kp(), &c = s.stepper.cp();
+             return py::make_tuple(py::array_t<double>(k.size(), k.data()), py::array_t<double>(c.size(), c.data()));
+           })
       .def_property_readonly("time", [](const ExplicitSystem& s) { return s.stepper.time(); })
       .def_property_readonly("steps", [](const ExplicitSystem& s) { return s.stepper.step_count(); })
       .def_property_readonly("dt", [](const ExplicitSystem& s) { return s.stepper.dt(); })
@@ -155,11 +199,10 @@ void bind_explicit(py::module_& m) {
             const auto& m = s.model;
             s.need(q, m.nq, "q");
             s.need(v, m.nv, "v");
-            s.need(kp, static_cast<py::ssize_t>(m.joints.size()), "kp");
-            s.need(cp, static_cast<py::ssize_t>(m.joints.size()), "cp");
+            const auto kr = s.rows(kp, "kp"), cr = s.rows(cp, "cp");
             s.need(offset, m.nc, "offset");
             Triplets K, C;
-            penalty_linearization(m, s.data, t, q.data(), v.data(), kp.data(), cp.data(), offset.data(), K, C);
+            penalty_linearization(m, s.data, t, q.data(), v.data(), kr.data(), cr.data(), offset.data(), K, C);
             return py::make_tuple(triplets(K, m.nv), triplets(C, m.nv));
           },
           py::arg("t"), py::arg("q"), py::arg("v"), py::arg("kp"), py::arg("cp"), py::arg("offset"))
@@ -194,8 +237,11 @@ void bind_explicit(py::module_& m) {
                 C.mutable_at(m.joints[j].row + r) = s.data.joints[j].C[r];
                 Cd.mutable_at(m.joints[j].row + r) = s.data.joints[j].Cd[r];
               }
-            for (size_t i = 0; i < m.springs.size(); ++i)
-              Ld.mutable_at(i) = spring_state(m, s.data, static_cast<int>(i), 0.0).Ld;
+            for (size_t i = 0; i < m.springs.size(); ++i) {
+              double sv[4];
+              spring_values(m, s.data, static_cast<int>(i), 0.0, sv);
+              Ld.mutable_at(i) = sv[1];
+            }
             return py::make_tuple(C, Cd, Ld);
           },
           py::arg("q"), py::arg("v"));

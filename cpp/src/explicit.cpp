@@ -1,6 +1,7 @@
 // The FE path's stepper: penalty joints and central-difference stepping (see explicit.hpp).
 #include "twinbody/explicit.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -9,8 +10,6 @@
 #include "twinbody/joint_list.hpp"
 
 namespace twinbody {
-
-namespace {
 
 int joint_point_rows(int type) {
   switch (type) {
@@ -23,6 +22,50 @@ int joint_point_rows(int type) {
       return 0;
   }
 }
+
+int joint_rot_rows(int type) {
+  switch (type) {
+#define TB_JOINT_RROWS(id, T, kw, dim) \
+  case id:                              \
+    return joints::RotRowsOf<joints::T>::value;
+    TWINBODY_JOINT_TYPES(TB_JOINT_RROWS)
+#undef TB_JOINT_RROWS
+    default:
+      return 0;
+  }
+}
+
+// ---- drive laws as the kicks apply them -------------------------------------------------------
+
+void KickLaws::init(const std::vector<TimeLaw>& laws) {
+  laws_ = &laws;
+  next_.assign(laws.size(), 1);
+}
+
+void KickLaws::rewind() { std::fill(next_.begin(), next_.end(), 1); }
+
+double KickLaws::value(int i, double t, double h) {
+  if (i < 0) return 0.0;
+  const TimeLaw& L = (*laws_)[i];
+  const std::vector<double>& T0 = L.seg_t0;
+  const int nseg = static_cast<int>(T0.size());
+  const double lo = t - h, hi = left_ ? t : t + h;
+  int& k = next_[i];
+  if (k > 1 && T0[k - 1] > lo) k = 1;   // time went back (a new run)
+  while (k < nseg && T0[k] <= lo) ++k;  // boundaries at or before the interval start are behind
+  auto inside = [&](int kk) { return kk < nseg && (left_ ? T0[kk] <= hi : T0[kk] < hi); };
+  if (!inside(k)) return L.eval(t);
+  // the mean over [lo, hi], midpoint rule on each piece between boundaries
+  double a = lo, sum = 0.0;
+  for (int kk = k; inside(kk); ++kk) {
+    sum += (T0[kk] - a) * L.eval(0.5 * (a + T0[kk]));
+    a = T0[kk];
+  }
+  if (hi > a) sum += (hi - a) * L.eval(0.5 * (a + hi));
+  return sum / (hi - lo);
+}
+
+namespace {
 
 // Planar rigid body update rules (explicit.hpp: a spatial kind supplies the same two functions).
 struct PlanarRigid {
@@ -56,11 +99,21 @@ inline void add_force(ExBody& B, double Px, double Py, double Fx, double Fy) {
 }  // namespace
 
 ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
-  if (m.dim != 2) throw std::invalid_argument("the FE path supports planar models only (spatial bodies: not yet)");
-  if (!m.actuators.empty())
-    throw std::invalid_argument("the FE path does not support joint actuators yet (actuator '" + m.actuators[0].name + "')");
+  laws_.init(m.laws);
   const int nb = static_cast<int>(m.bodies.size());
   ground_ = nb;
+  kp_.assign(m.nc, 0.0);
+  cp_.assign(m.nc, 0.0);
+  off_.assign(m.nc, 0.0);
+  lam_tmp_.assign(m.nc, 0.0);
+  e_tmp_.assign(m.nc, 0.0);
+  for (const JointDef& def : m.joints) nrot_.push_back(joint_rot_rows(def.type));
+  if (m.dim == 3) {
+    spatial_ = true;
+    init_spatial();
+    set_penalty(kp_.data(), cp_.data(), off_.data(), false);
+    return;
+  }
   b_.assign(nb + 1, ExBody{});
   for (int i = 0; i < nb; ++i) {
     const Body& body = m.bodies[i];
@@ -85,7 +138,22 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
     s.L0 = s.L0_prev = sp.L0;
     springs_.push_back(s);
   }
-  for (const Torque& tq : m.torques) torques_.push_back(ExTorque{slot(tq.body), slot(tq.reaction), tq.law});
+  for (const Torque& tq : m.torques) {
+    ExTorque t;
+    t.b = slot(tq.body);
+    t.r = slot(tq.reaction);
+    t.law = tq.law;
+    torques_.push_back(t);
+  }
+  for (const Actuator& a : m.actuators) {  // planar: a torque about a revolute joint, body[0] on body[1]
+    if (a.kind != 1) throw std::invalid_argument("planar actuator '" + a.name + "': only torques about a revolute joint");
+    const JointDef& j = m.joints[a.joint];
+    ExTorque t;
+    t.b = slot(j.body[1]);
+    t.r = slot(j.body[0]);
+    t.law = a.law;
+    torques_.push_back(t);
+  }
   for (const PointForce& pf : m.forces) {
     if (pf.body == kGround) continue;
     ExForce f;
@@ -96,19 +164,17 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
     f.sy = pf.s.y();
     forces_.push_back(f);
   }
-  kp_.assign(m.joints.size(), 0.0);
-  cp_.assign(m.joints.size(), 0.0);
-  off_.assign(m.nc, 0.0);
-  lam_tmp_.assign(m.nc, 0.0);
-  e_tmp_.assign(m.nc, 0.0);
   set_penalty(kp_.data(), cp_.data(), off_.data(), false);
 }
 
 void ExplicitStepper::set_penalty(const double* kp, const double* cp, const double* offset, bool generic) {
   const size_t nj = m_.joints.size();
-  kp_.assign(kp, kp + nj);
-  cp_.assign(cp, cp + nj);
+  kp_.assign(kp, kp + m_.nc);
+  cp_.assign(cp, cp + m_.nc);
+  kp_set_ = kp_;
+  cp_set_ = cp_;
   off_.assign(offset, offset + m_.nc);
+  if (spatial_) return set_penalty3(generic);
   pts_.clear();
   generic_.clear();
   auto slot = [this](int b) { return b == kGround ? ground_ : b; };
@@ -130,14 +196,16 @@ void ExplicitStepper::set_penalty(const double* kp, const double* cp, const doub
     p.s1y = def.s[1].y();
     p.ox = off_[def.row];
     p.oy = off_[def.row + 1];
-    p.kp = kp_[j];
-    p.cp = cp_[j];
+    p.kp = kp_[def.row];
+    p.cp = cp_[def.row];
     pts_.push_back(p);
   }
 }
 
-void ExplicitStepper::set_limits(double max_separation, double energy_growth, double direction_floor) {
+void ExplicitStepper::set_limits(double max_separation, double energy_growth, double direction_floor,
+                                 double max_angle) {
   max_sep2_ = max_separation * max_separation;
+  max_ang2_ = max_angle * max_angle;
   energy_growth_ = energy_growth;
   eps2_ = direction_floor * direction_floor;
 }
@@ -146,6 +214,7 @@ void ExplicitStepper::set_limits(double max_separation, double energy_growth, do
 // the energies. Springs with a free-length law add their actuator work (hot mode only).
 template <bool kRecord>
 void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* tot) {
+  if (spatial_) return eval_forces3<kRecord>(t, lam, e, tot);
   ExBody* B = b_.data();
   const int nb1 = static_cast<int>(b_.size());
   for (int i = 0; i < nb1; ++i) {
@@ -237,8 +306,9 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
     C.dtq -= fd * (P1x * uy - P1y * ux);
     if constexpr (kRecord) V += 0.5 * s.k * (L - L0) * (L - L0);
   }
+  const double h = 0.5 * dt_;
   for (const ExTorque& tq : torques_) {
-    const double T = m_.law(tq.law, t);
+    const double T = laws_.value(tq.law, t, h);
     B[tq.b].tq += T;
     B[tq.b].ptq += T;
     B[tq.r].tq -= T;
@@ -246,7 +316,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
   for (const ExForce& pf : forces_) {
     ExBody& A = B[pf.b];
-    const double Fx = m_.law(pf.law[0], t), Fy = m_.law(pf.law[1], t);
+    const double Fx = laws_.value(pf.law[0], t, h), Fy = laws_.value(pf.law[1], t, h);
     const double Px = A.c * pf.sx - A.s * pf.sy, Py = A.s * pf.sx + A.c * pf.sy;
     add_force(A, Px, Py, Fx, Fy);
     A.pfx += Fx;
@@ -279,7 +349,8 @@ void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool re
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
     const JointEval& ev = d_.joints[j];
-    const double kp = kp_[j], cp = cp_[j];
+    const double* kp = kp_.data() + def.row;
+    const double* cp = cp_.data() + def.row;
     const int pr = joint_point_rows(def.type);
     double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
     double e2 = 0.0;
@@ -293,15 +364,15 @@ void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool re
         n2 += ee[r] * ee[r];
         dot += ee[r] * ev.Cd[r];
       }
-      const double g = n2 + eps2_ > 0.0 ? cp * dot / (n2 + eps2_) : 0.0;
+      const double g = n2 + eps2_ > 0.0 ? cp[r0] * dot / (n2 + eps2_) : 0.0;
       for (int r = r0; r < r0 + dim; ++r) {
         ld[r] = g * ee[r];
-        l[r] = kp * ee[r] + ld[r];
+        l[r] = kp[r] * ee[r] + ld[r];
       }
     }
     for (int r = pr; r < def.rows; ++r) {
-      ld[r] = cp * ev.Cd[r];
-      l[r] = kp * ee[r] + ld[r];
+      ld[r] = cp[r] * ev.Cd[r];
+      l[r] = kp[r] * ee[r] + ld[r];
     }
     if (!(e2 <= max_sep2_)) {
       if (!(e2 <= flag_val)) flag_val = e2;
@@ -328,8 +399,8 @@ void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool re
       for (int r = 0; r < def.rows; ++r) {
         lam[def.row + r] = l[r];
         e[def.row + r] = ee[r];
+        vpen += 0.5 * kp[r] * ee[r] * ee[r];
       }
-      vpen += 0.5 * kp * e2;
     }
   }
 }
@@ -342,56 +413,73 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
   status_ = ExStatus::Ok;
   fail_joint_ = -1;
   fail_value_ = 0.0;
-  for (int i = 0; i < ground_; ++i) {
-    const Body& body = m_.bodies[i];
-    ExBody& B = b_[i];
-    B.x = q[body.iq];
-    B.y = q[body.iq + 1];
-    B.th = q[body.iq + 2];
-    B.c = std::cos(B.th);
-    B.s = std::sin(B.th);
-    B.vx = v[body.iv];
-    B.vy = v[body.iv + 1];
-    B.w = v[body.iv + 2];
-  }
+  laws_.rewind();
   for (ExSpring& s : springs_) s.L0_prev = s.law >= 0 ? m_.laws[s.law].eval(t0) : s.L0;
   work_ = diss_ = 0.0;
-  // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}): fixed point, a contraction while the dampers
-  // are stable (dt/2 c/m < 1); the first pass has v_0 in the dampers
   const double h = 0.5 * dt;
-  v0_.assign(3 * ground_, 0.0);
-  for (int i = 0; i < ground_; ++i) {
-    v0_[3 * i] = b_[i].vx;
-    v0_[3 * i + 1] = b_[i].vy;
-    v0_[3 * i + 2] = b_[i].w;
-  }
-  for (int it = 0; it < 100; ++it) {
-    eval_forces<false>(t0, nullptr, nullptr, nullptr);
-    double change = 0.0, size = 0.0;
+  kp_ = kp_set_;
+  cp_ = cp_set_;
+  push_penalty();
+  if (spatial_) {
+    reset3(q, v, h);
+  } else {
+    for (int i = 0; i < ground_; ++i) {
+      const Body& body = m_.bodies[i];
+      ExBody& B = b_[i];
+      B.x = q[body.iq];
+      B.y = q[body.iq + 1];
+      B.th = q[body.iq + 2];
+      B.c = std::cos(B.th);
+      B.s = std::sin(B.th);
+      B.vx = v[body.iv];
+      B.vy = v[body.iv + 1];
+      B.w = v[body.iv + 2];
+    }
+    // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}): fixed point, a contraction while the dampers
+    // are stable (dt/2 c/m < 1); the first pass has v_0 in the dampers
+    v0_.assign(3 * ground_, 0.0);
+    for (int i = 0; i < ground_; ++i) {
+      v0_[3 * i] = b_[i].vx;
+      v0_[3 * i + 1] = b_[i].vy;
+      v0_[3 * i + 2] = b_[i].w;
+    }
+    laws_.set_left(true);  // the first half of kick 0: v_0 = v_{-1/2} + dt/2 M^-1 F_0 (left mode)
+    for (int it = 0; it < 100; ++it) {
+      eval_forces<false>(t0, nullptr, nullptr, nullptr);
+      double change = 0.0, size = 0.0;
+      for (int i = 0; i < ground_; ++i) {
+        ExBody& B = b_[i];
+        const double vv[3] = {v0_[3 * i] - h * B.im * B.fx, v0_[3 * i + 1] - h * B.im * B.fy,
+                              v0_[3 * i + 2] - h * B.iI * B.tq};
+        change = std::max({change, std::abs(vv[0] - B.vx), std::abs(vv[1] - B.vy), std::abs(vv[2] - B.w)});
+        size = std::max({size, std::abs(vv[0]), std::abs(vv[1]), std::abs(vv[2])});
+        B.vx = vv[0];
+        B.vy = vv[1];
+        B.w = vv[2];
+      }
+      if (!(change > 1e-15 * size)) break;
+    }
+    eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 at v_{-1/2}
+    // the integrals start at minus the first half kick, dt/2 F_0 . (v_{-1/2} + v_0)/2
+    double drive = 0.0, damp = 0.0;
     for (int i = 0; i < ground_; ++i) {
       ExBody& B = b_[i];
-      const double v[3] = {v0_[3 * i] - h * B.im * B.fx, v0_[3 * i + 1] - h * B.im * B.fy, v0_[3 * i + 2] - h * B.iI * B.tq};
-      change = std::max({change, std::abs(v[0] - B.vx), std::abs(v[1] - B.vy), std::abs(v[2] - B.w)});
-      size = std::max({size, std::abs(v[0]), std::abs(v[1]), std::abs(v[2])});
-      B.vx = v[0];
-      B.vy = v[1];
-      B.w = v[2];
+      const double vmx = B.vx + 0.5 * h * B.im * B.fx;
+      const double vmy = B.vy + 0.5 * h * B.im * B.fy;
+      const double wm = B.w + 0.5 * h * B.iI * B.tq;
+      drive += B.pfx * vmx + B.pfy * vmy + B.ptq * wm;
+      damp += B.dfx * vmx + B.dfy * vmy + B.dtq * wm;
     }
-    if (!(change > 1e-15 * size)) break;
+    work_ = -h * drive;
+    diss_ = h * damp;  // dissipated = - damper work
+    laws_.set_left(false);
+    eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 of the whole kick
   }
-  eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 at v_{-1/2}
-  // the integrals start at minus the first half kick, dt/2 F_0 . (v_{-1/2} + v_0)/2
-  double drive = 0.0, damp = 0.0;
-  for (int i = 0; i < ground_; ++i) {
-    ExBody& B = b_[i];
-    const double vmx = B.vx + 0.5 * h * B.im * B.fx;
-    const double vmy = B.vy + 0.5 * h * B.im * B.fy;
-    const double wm = B.w + 0.5 * h * B.iI * B.tq;
-    drive += B.pfx * vmx + B.pfy * vmy + B.ptq * wm;
-    damp += B.dfx * vmx + B.dfy * vmy + B.dtq * wm;
+  if (follow_) {
+    m_ref_.assign(2 * m_.joints.size(), 0.0);
+    m_now_.assign(2 * m_.joints.size(), 0.0);
+    group_masses(m_ref_.data(), m_ref_.data() + m_.joints.size());
   }
-  work_ = -h * drive;
-  diss_ = h * damp;  // dissipated = - damper work
   const ExTotals tot = record(nullptr, nullptr, nullptr, nullptr, nullptr);
   e_ref_ = tot.kinetic + tot.potential + tot.penalty_energy - tot.work + tot.dissipated;
   e_scale_ = std::abs(tot.kinetic) + std::abs(tot.potential) + tot.penalty_energy;
@@ -399,6 +487,7 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
 
 long ExplicitStepper::advance(long nsteps) {
   if (status_ != ExStatus::Ok) return 0;
+  if (spatial_) return advance3(nsteps);
   ExBody* B = b_.data();
   const int nb = ground_;
   const double dt = dt_;
@@ -419,6 +508,7 @@ long ExplicitStepper::advance(long nsteps) {
       return k + 1;
     }
     if (n_ % kCheckEvery == 0) {
+      if (follow_) follow_masses();
       check_energy();
       if (status_ != ExStatus::Ok) return k + 1;
     }
@@ -428,7 +518,20 @@ long ExplicitStepper::advance(long nsteps) {
 
 ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, double* e) {
   ExTotals tot;
+  laws_.set_left(true);
   eval_forces<true>(time(), lam ? lam : lam_tmp_.data(), e ? e : e_tmp_.data(), &tot);
+  laws_.set_left(false);
+  struct Restore {  // F_n of the whole kick back for the next kick (the drive laws may differ)
+    ExplicitStepper& s;
+    ~Restore() { s.eval_forces<false>(s.time(), nullptr, nullptr, nullptr); }
+  } restore{*this};
+  if (spatial_) {
+    const ExTotals b = record3(q, v, a);
+    tot.kinetic = b.kinetic;
+    tot.work = b.work;
+    tot.dissipated = b.dissipated;
+    return tot;
+  }
   const double h = 0.5 * dt_;
   double drive = 0.0, damp = 0.0, K = 0.0;
   for (int i = 0; i < ground_; ++i) {
@@ -462,6 +565,120 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
   return tot;
 }
 
+void ExplicitStepper::push_penalty() {
+  for (ExPoint& p : pts_) {
+    p.kp = kp_[m_.joints[p.j].row];
+    p.cp = cp_[m_.joints[p.j].row];
+  }
+  for (ExJoint3& x : j3_)
+    for (int r = 0; r < m_.joints[x.j].rows; ++r) {
+      x.kp[r] = kp_[x.row + r];
+      x.cp[r] = cp_[x.row + r];
+    }
+}
+
+namespace {
+// largest eigenvalue of a symmetric n x n block (n <= 3 exactly; larger: the Gershgorin bound,
+// an upper bound, so that the effective mass is a lower bound)
+double lambda_max(const double* W, int n, int ld) {
+  if (n <= 0) return 0.0;
+  if (n == 1) return W[0];
+  if (n <= 3) {
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+    for (int r = 0; r < n; ++r)
+      for (int c = 0; c < n; ++c) A(r, c) = 0.5 * (W[r * ld + c] + W[c * ld + r]);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+    es.computeDirect(A, Eigen::EigenvaluesOnly);
+    return es.eigenvalues().maxCoeff();
+  }
+  double g = 0.0;
+  for (int r = 0; r < n; ++r) {
+    double s = 0.0;
+    for (int c = 0; c < n; ++c) s += std::abs(W[r * ld + c]);
+    g = std::max(g, s);
+  }
+  return g;
+}
+}  // namespace
+
+// (stepper state) => per joint m_eff = 1 / lambda_max(W_tt), I_eff = 1 / lambda_max(W_rr) (0: none);
+// leaves d_.joints evaluated at the current state
+void ExplicitStepper::group_masses(double* mt, double* mr) {
+  const int nb = ground_;
+  if (spatial_) {
+    for (int i = 0; i < nb; ++i) {
+      const ExBody3& B = b3_[i];
+      auto& f = d_.frames3[i];
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
+      f.r = Vec3(B.r[0], B.r[1], B.r[2]);
+      f.R = Rp * P_[i].transpose();
+    }
+  } else {
+    for (int i = 0; i < nb; ++i) {
+      BodyFrame& f = d_.frames[i];
+      f.r = Vec2(b_[i].x, b_[i].y);
+      f.c = b_[i].c;
+      f.s = b_[i].s;
+    }
+  }
+  eval_joints(m_, d_);
+  for (size_t j = 0; j < m_.joints.size(); ++j) {
+    const JointDef& def = m_.joints[j];
+    const JointEval& e = d_.joints[j];
+    double W[kMaxJointRows * kMaxJointRows] = {};
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& b = m_.bodies[def.body[k]];
+      const JointBlock& G = e.G[k];
+      for (int r = 0; r < def.rows; ++r)
+        for (int s = 0; s < def.rows; ++s) {
+          double acc = 0.0;
+          if (spatial_) {
+            for (int c = 0; c < 3; ++c) acc += G(r, c) * G(s, c) / b.mass;
+            const Eigen::Matrix3d& Ji = Jinv_[def.body[k]];
+            for (int c = 0; c < 3; ++c)
+              for (int c2 = 0; c2 < 3; ++c2) acc += G(r, 3 + c) * Ji(c, c2) * G(s, 3 + c2);
+          } else {
+            for (int c = 0; c < G.cols(); ++c) acc += G(r, c) * G(s, c) / m_.mass[b.iv + c];
+          }
+          W[r * kMaxJointRows + s] += acc;
+        }
+    }
+    const int nt = def.rows - nrot_[j];
+    const double lt = lambda_max(W, nt, kMaxJointRows);
+    const double lr = lambda_max(W + nt * kMaxJointRows + nt, nrot_[j], kMaxJointRows);
+    mt[j] = lt > 0.0 ? 1.0 / lt : 0.0;
+    mr[j] = lr > 0.0 ? 1.0 / lr : 0.0;
+  }
+}
+
+// kp, cp of every row group scaled by min(1, m_eff(q) / (tau m_eff(q0))); F_n again; the penalty
+// energy that changes booked as dissipated
+void ExplicitStepper::follow_masses() {
+  const size_t nj = m_.joints.size();
+  group_masses(m_now_.data(), m_now_.data() + nj);
+  double dV = 0.0;
+  for (size_t j = 0; j < nj; ++j) {
+    const JointDef& def = m_.joints[j];
+    const int nt = def.rows - nrot_[j];
+    for (int r = 0; r < def.rows; ++r) {
+      const int g = r < nt ? 0 : 1;
+      const double ref = m_ref_[g * nj + j], now = m_now_[g * nj + j];
+      if (!(ref > 0.0) || !(now > 0.0)) continue;
+      const double ratio = std::min(1.0, now / (ref * follow_tau_));
+      const int row = def.row + r;
+      const double kp = kp_set_[row] * ratio;
+      const double e = d_.joints[j].C[r] - off_[row];
+      dV += 0.5 * (kp - kp_[row]) * e * e;
+      kp_[row] = kp;
+      cp_[row] = cp_set_[row] * ratio;
+    }
+  }
+  push_penalty();
+  diss_ -= dV;
+  eval_forces<false>(time(), nullptr, nullptr, nullptr);
+}
+
 double ExplicitStepper::energy_balance() {
   const ExTotals t = record(nullptr, nullptr, nullptr, nullptr, nullptr);
   return t.kinetic + t.potential + t.penalty_energy - t.work + t.dissipated;
@@ -491,19 +708,25 @@ int ExplicitStepper::worst_joint(double* value) {
   eval_forces<true>(time(), lam_tmp_.data(), e_tmp_.data(), &tot);
   sep_flag_ = keep;
   sep_val_ = keep_val;
+  // the largest deflection relative to its limit (translational rows: max_separation, rotational
+  // rows: max_angle); value: the translational deflection (m), or the angle for a rotational one
+  const bool lim = max_sep2_ < 1e299 && max_ang2_ < 1e299;
   int best = -1;
-  double bv = -1.0;
+  double bv = -1.0, val = 0.0;
   for (size_t j = 0; j < m_.joints.size(); ++j) {
     const JointDef& def = m_.joints[j];
-    double e2 = 0.0;
-    for (int r = 0; r < def.rows; ++r) e2 += e_tmp_[def.row + r] * e_tmp_[def.row + r];
-    if (!std::isfinite(e2)) e2 = HUGE_VAL;
-    if (e2 > bv) {
-      bv = e2;
+    const int nt = def.rows - nrot_[j];
+    double et = 0.0, er = 0.0;
+    for (int r = 0; r < def.rows; ++r) (r < nt ? et : er) += e_tmp_[def.row + r] * e_tmp_[def.row + r];
+    double score = lim ? std::max(et / max_sep2_, er / max_ang2_) : et + er;
+    if (!std::isfinite(score)) score = HUGE_VAL;
+    if (score > bv) {
+      bv = score;
       best = static_cast<int>(j);
+      val = std::sqrt((lim ? et / max_sep2_ >= er / max_ang2_ : et >= er) ? et : er);
     }
   }
-  *value = std::sqrt(bv < 0 ? 0.0 : bv);
+  *value = val;
   return best;
 }
 
@@ -529,6 +752,7 @@ struct SplitAcc {
 
 void penalty_linearization(const Model& m, Data& d, double t, const double* q, const double* v, const double* kp,
                            const double* cp, const double* offset, Triplets& K, Triplets& C) {
+  if (m.dim == 3) return penalty_linearization3(m, d, t, q, v, kp, cp, offset, K, C);
   update_frames(m, d, q, v);
   eval_joints(m, d);
   JointSecond o;
@@ -536,7 +760,7 @@ void penalty_linearization(const Model& m, Data& d, double t, const double* q, c
     const JointDef& def = m.joints[j];
     const JointEval& e = d.joints[j];
     double w[kMaxJointRows];
-    for (int r = 0; r < def.rows; ++r) w[r] = kp[j] * (e.C[r] - offset[def.row + r]);
+    for (int r = 0; r < def.rows; ++r) w[r] = kp[def.row + r] * (e.C[r] - offset[def.row + r]);
     joint_second(m, d, static_cast<int>(j), w, nullptr, o);
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
@@ -548,10 +772,13 @@ void penalty_linearization(const Model& m, Data& d, double t, const double* q, c
         const JointBlock& Gl = e.G[l];
         for (int a = 0; a < Gk.cols(); ++a)
           for (int b = 0; b < Gl.cols(); ++b) {
-            double gg = 0.0;
-            for (int r = 0; r < def.rows; ++r) gg += Gk(r, a) * Gl(r, b);
-            K.add(bk.iv + a, bl.iv + b, kp[j] * gg + o.Hw[k][l](a, b));
-            C.add(bk.iv + a, bl.iv + b, cp[j] * gg);
+            double gk = 0.0, gc = 0.0;
+            for (int r = 0; r < def.rows; ++r) {
+              gk += kp[def.row + r] * Gk(r, a) * Gl(r, b);
+              gc += cp[def.row + r] * Gk(r, a) * Gl(r, b);
+            }
+            K.add(bk.iv + a, bl.iv + b, gk + o.Hw[k][l](a, b));
+            C.add(bk.iv + a, bl.iv + b, gc);
           }
       }
     }
@@ -562,6 +789,7 @@ void penalty_linearization(const Model& m, Data& d, double t, const double* q, c
 
 void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vector<double>& W,
                               std::vector<double>& ws) {
+  if (m.dim == 3) return inverse_effective_masses3(m, d, q, W, ws);
   update_frames(m, d, q, nullptr);
   eval_joints(m, d);
   W.clear();

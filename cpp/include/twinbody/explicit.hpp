@@ -33,16 +33,52 @@
 // energy differing from K + V_pen by O((omega dt)^2 / 4): the damper work counted differs from what
 // K + V_pen loses by that fraction (squeezer, dt = 4e-6: -32 uJ over 0.5 s, 7e-6 of the energy).
 //
+// Drive laws (torques, point forces, actuators) are applied as their mean over the kick interval
+// [t_n - dt/2, t_n + dt/2] when a segment boundary of the law (a jump such as the robot's at 0.5 s
+// and 1.5 s) falls inside it (midpoint rule on each side of the boundary), else at t_n: the
+// impulse of a jump then lands in the right kick whatever the step grid, an O(dt^2) error in the
+// positions instead of O(dt). Outputs (v_n, a_n, the work through t_n) and the start (v_{-1/2})
+// use the mean over the first half [t_n - dt/2, t_n] (KickLaws' left mode), so that a jump at an
+// output time is seen as its left limit and the second half of the kick carries the rest.
+//
 // Body update rules. A body kind supplies kick (velocity from its generalized force) and drift
 // (position and orientation); the stepper calls them per body. Planar: I w' = T, theta += dt w.
-// A spatial body (unit quaternion, body-frame angular velocity w_B, paper eq. 2) would kick by
-//   w_B += dt I^-1 (R^T T_W - w_B x (I w_B))    and drift by   quat <- quat * exp(dt w_B / 2)
-// (renormalized), its penalty and force loops taking the rotation matrix instead of (cos, sin).
+// Spatial (paper eq. 2; explicit_spatial.cpp): the state is r, v_{n-1/2} (world), the unit
+// quaternion e of the body's principal frame and the body-frame angular momentum Pi = I w_B (the
+// stepper diagonalizes a non-principal inertia once and converts at reset/record). The rotation
+// is split as the symplectic "NO_SQUISH" / Dullweber-Reich-Leimkuhler scheme used by explicit MD
+// codes: the kick adds only the applied torque, Pi += dt R^T T_W (kinetic energy changes by
+// exactly dt T . w_n, as for translation); the gyroscopic term w x I w is the free rigid body
+// itself, integrated in the drift by the symmetric composition of exact rotations about the
+// principal axes 1, 2, 3, 2, 1 for dt/2, dt/2, dt, dt/2, dt/2 (each one the exact flow of
+// Pi_k^2 / 2 I_k: Pi rotates about e_k by -dt_k w_k, e <- e * (cos, sin e_k) of dt_k w_k / 2, so
+// |e| = 1 and |Pi| and the world angular momentum R Pi are kept exactly, up to rounding; e is
+// renormalized). Second order, time reversible, symplectic: the energy error of the free body is
+// bounded, O(dt^2), no drift. Measured on the Dzhanibekov body (I = 1, 2, 3, w = (1e-3, 2, 1e-3),
+// 20 s, dt = 1e-3): energy 2.8e-8 relative, |H - H0| 4e-13 relative; the plain explicit update
+// (w += dt I^-1 (T - w x I w) with the lagged w, e <- e * exp(dt w / 2)) drifts 2.3e-3 in energy
+// and 1.3e-3 in H, first order. A spatial scene's rows: the point-coincidence group (eq. 6, as in
+// 2-D), a . d rows (m) and a . u perpendicularity rows (dimensionless), each with its own kp, cp
+// (per row: translational rows one value, rotational rows another; Python plans them).
+//
+// Penalties that follow the effective masses (set_follow; the default when kp comes from dt):
+// joint j's effective masses m_eff (translational rows) and I_eff (rotational rows) change with
+// the configuration (the robot's arm: its transverse rows act at body 2's centre, at the lever
+// arm Y2 from body 1's centre, so m_eff falls from 59 to 6 kg as Y2 goes from 0.75 to 3.8 m and the
+// critical step at t0's kp from 4.2e-5 to 1.5e-5 s). Every kCheckEvery steps each group's kp and cp
+// are scaled by min(1, ratio / tau), ratio = m_eff(q) / m_eff(q0), tau = the safety factor: a
+// joint softens only where its effective mass fell below tau of its t0 value, its frequency then
+// staying within 1/sqrt(tau) of the planned one (stable: safety / sqrt(tau) < 1), and never gets
+// stiffer than planned (the squeezer's masses move by a few % both ways: it is left alone). The
+// robot's coupled critical step then stays within 4.13e-5 .. 4.21e-5 s (0.9 x: 3.75e-5). F_n is
+// recomputed, and the penalty energy the change moves, 1/2 (kp' - kp) e^2, is booked as
+// dissipated (energy the penalty model takes out), so the balance stays exact.
 //
 // Instability criterion (checked every step for separation, every kCheckEvery steps for energy):
-// the run stops when a joint's penalty deflection |e| exceeds max_separation, when the energy
-// balance has moved by more than energy_growth x (|K0| + |V0| + V_pen0 + |W| + D) from its start
-// value, or when a state value is not finite. The state stays at the failing step.
+// the run stops when a joint's penalty deflection exceeds max_separation (translational rows, m)
+// or max_angle (rotational rows, rad), when the energy balance has moved by more than
+// energy_growth x (|K0| + |V0| + V_pen0 + |W| + D) from its start value, or when a state value is
+// not finite. The state stays at the failing step.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -64,6 +100,19 @@ struct ExBody {
   double gx = 0, gy = 0;           // m g
 };
 
+// A spatial body (principal frame; see the header comment). Forces and torques are accumulated in
+// the world frame, torques about the centre of mass; the kick takes them to the body frame.
+struct ExBody3 {
+  double r[3] = {0, 0, 0}, v[3] = {0, 0, 0};  // q_n, v_{n-1/2}
+  double e[4] = {1, 0, 0, 0};                 // principal frame to world
+  double p[3] = {0, 0, 0};                    // body-frame angular momentum I w (before the kick)
+  double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // R(e), row-major
+  double wW[3] = {0, 0, 0};                   // world angular velocity R I^-1 p
+  double f[3], t[3], df[3], dt[3], pf[3], pt[3];  // F_n: total, damper part, drive part (world)
+  double im = 0, iI[3] = {0, 0, 0}, I[3] = {0, 0, 0};  // 1/m, principal 1/I and I (ground: 0)
+  double mg[3] = {0, 0, 0};
+};
+
 // A planar point-coincidence joint (revolute): the fast path of the penalty loop.
 struct ExPoint {
   int j = 0, b0 = 0, b1 = 0, row = 0;  // joint index, stepper body slots, first row
@@ -72,19 +121,41 @@ struct ExPoint {
   double kp = 0, cp = 0;
 };
 
+// A spatial joint on the fast path, as a composition of row kinds (the rows of
+// joints/spatial_joints.hpp, in their order): np = 3 point-coincidence rows (eq. 6), nd rows
+// a_k . d (a_k on body 0), nr rows a_k . u_k (a_k on body 0, u_k on body 1). Vectors in the
+// bodies' principal frames (ground: world).
+struct ExJoint3 {
+  int j = 0, b0 = 0, b1 = 0, row = 0, np = 0, nd = 0, nr = 0;
+  double s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
+  double ad[2][3] = {};
+  double ra[3][3] = {}, ru[3][3] = {};
+  double kp[kMaxJointRows] = {}, cp[kMaxJointRows] = {}, off[kMaxJointRows] = {};
+};
+
 struct ExSpring {
   int b0 = 0, b1 = 0, law = -1;
   double s0x = 0, s0y = 0, s1x = 0, s1y = 0;
+  double s03[3] = {0, 0, 0}, s13[3] = {0, 0, 0};  // spatial: principal frames
   double k = 0, c = 0, L0 = 0, L0_prev = 0;
 };
 
-struct ExTorque {
+struct ExTorque {  // planar: torque law on b, reaction on r (also planar revolute actuators)
   int b = 0, r = 0, law = -1;
+  double axis[3] = {0, 0, 1};  // spatial: world axis
 };
 
 struct ExForce {
-  int b = 0, law[2] = {-1, -1};
+  int b = 0, law[3] = {-1, -1, -1};
   double sx = 0, sy = 0;
+  double s3[3] = {0, 0, 0};
+};
+
+// A spatial actuator: force (kind 0) along or torque (kind 1) about u = R0 u0, law(t) on body 1
+// (at its joint point), the reaction on body 0.
+struct ExActuator3 {
+  int b0 = 0, b1 = 0, kind = 0, law = -1;
+  double u0[3] = {0, 0, 1}, s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
 };
 
 enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3 };
@@ -94,16 +165,41 @@ struct ExTotals {
   double work = 0, dissipated = 0, penalty_energy = 0, kinetic = 0, potential = 0;
 };
 
+// Drive law values as the kicks apply them (header comment): the mean over the kick interval
+// [t - h, t + h] where a segment boundary falls inside, else the value at t. In left mode (the
+// outputs: v_n is half a kick after v_{n-1/2}) the mean over [t - h, t] instead, so that v_n, a_n
+// and the work up to t_n are those of the first half of the kick.
+class KickLaws {
+ public:
+  void init(const std::vector<TimeLaw>& laws);
+  void rewind();
+  double value(int i, double t, double h);  // law i (i < 0: 0)
+  void set_left(bool left) { left_ = left; }
+
+ private:
+  const std::vector<TimeLaw>* laws_ = nullptr;
+  std::vector<int> next_;  // per law: the first boundary not yet behind
+  bool left_ = false;
+};
+
 class ExplicitStepper {
  public:
   static constexpr int kCheckEvery = 256;
 
   explicit ExplicitStepper(const Model& m);
 
-  // Penalty parameters per joint (kp, cp) and offsets per row (nc); generic = route every joint
-  // through eval_joints() and its G blocks instead of the specialised point-coincidence loop.
+  // Penalty parameters per row (kp, cp, offset c: nc each); generic = route every joint through
+  // eval_joints() and its G blocks instead of the specialised loops.
   void set_penalty(const double* kp, const double* cp, const double* offset, bool generic);
-  void set_limits(double max_separation, double energy_growth, double direction_floor);
+  void set_limits(double max_separation, double energy_growth, double direction_floor, double max_angle = 1e300);
+  // penalties follow the effective masses (header comment); takes effect at the next reset()
+  void set_follow(bool follow, double threshold) {
+    follow_ = follow;
+    follow_tau_ = threshold;
+  }
+  // the kp, cp in use (per row; they differ from set_penalty's when following)
+  const std::vector<double>& kp() const { return kp_; }
+  const std::vector<double>& cp() const { return cp_; }
   // (t0, q0, v0, dt) => F_0, v_{-1/2}; resets counters and energy integrals
   void reset(double t0, const double* q, const double* v, double dt);
   // advance up to nsteps steps; returns the number done (fewer when the run went unstable)
@@ -119,30 +215,55 @@ class ExplicitStepper {
   double fail_value() const { return fail_value_; }
   double energy_balance();  // K(v_n) + V + V_pen - W + D at the current step
   const Model& model() const { return m_; }
+  bool spatial() const { return spatial_; }
 
  private:
   template <bool kRecord>
   void eval_forces(double t, double* lam, double* e, ExTotals* tot);
+  template <bool kRecord>
+  void eval_forces3(double t, double* lam, double* e, ExTotals* tot);  // explicit_spatial.cpp
   void eval_generic(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
+  void eval_generic3(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
+  void init_spatial();                                                  // explicit_spatial.cpp
+  void set_penalty3(bool generic);
+  void reset3(const double* q, const double* v, double h);
+  long advance3(long nsteps);
+  ExTotals record3(double* q, double* v, double* a);
   void check_energy();
   int worst_joint(double* value);
+  void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)
+  void follow_masses();
+  void push_penalty();  // kp_, cp_ into the fast-path structs
 
   const Model& m_;
   Data d_;
+  bool spatial_ = false;
   std::vector<ExBody> b_;  // bodies, then the ground slot
+  std::vector<ExBody3> b3_;
+  std::vector<Eigen::Matrix3d> P_;    // spatial: principal axes (original body frame <- principal)
+  std::vector<Eigen::Vector4d> pq_;   // their quaternions (e_principal = e_body * pq)
   std::vector<ExPoint> pts_;
+  std::vector<ExJoint3> j3_;
   std::vector<int> generic_;  // joints on the generic path
-  std::vector<double> kp_, cp_, off_;  // per joint, per joint, per row
+  std::vector<int> nrot_;     // per joint: trailing rotational rows
+  std::vector<double> kp_, cp_, off_;  // per row, in use
+  std::vector<double> kp_set_, cp_set_;  // per row, as set (at q0)
+  std::vector<double> m_ref_, m_now_;    // per joint: m_eff, I_eff at q0 and now (2 each)
+  std::vector<Eigen::Matrix3d> Jinv_;    // spatial bodies: inverse inertia (body frame)
+  bool follow_ = false;
+  double follow_tau_ = 1.0;
   std::vector<ExSpring> springs_;
   std::vector<ExTorque> torques_;
   std::vector<ExForce> forces_;
+  std::vector<ExActuator3> act3_;
   std::vector<double> lam_tmp_, e_tmp_;  // nc scratch (generic path)
+  KickLaws laws_;
   int ground_ = 0;
   double t0_ = 0, dt_ = 0;
   long n_ = 0;
   double work_ = 0, diss_ = 0;  // through the whole kick n-1 (plus the start correction)
-  double max_sep2_ = 1e300, energy_growth_ = 0.5, e_ref_ = 0, e_scale_ = 0, eps2_ = 0;
-  std::vector<double> v0_;  // reset(): the given velocities (3 per body)
+  double max_sep2_ = 1e300, max_ang2_ = 1e300, energy_growth_ = 0.5, e_ref_ = 0, e_scale_ = 0, eps2_ = 0;
+  std::vector<double> v0_;  // reset(): the given velocities
   int sep_flag_ = -1;  // joint whose deflection exceeded the limit in the last force evaluation
   double sep_val_ = 0;
   ExStatus status_ = ExStatus::Ok;
@@ -150,10 +271,12 @@ class ExplicitStepper {
   double fail_value_ = 0;
 };
 
-// (t, q, v, kp, cp, offsets) => the linearized model at that state, as triplets in velocity
-// coordinates: K = -dF/dq (penalty kp G^T G plus the geometric term d(G^T lambda)/dq, springs and
-// point forces from add_force_jacobian) and C = -dF/dv (penalty cp G^T G: the isotropic bound of the
-// eq. 6 damping, which acts only along d_hat; spring dampers).
+// (t, q, v, kp, cp, offsets: per row) => the linearized model at that state, as triplets in
+// velocity coordinates: K = -dF/dq (penalty G^T kp G plus the geometric term d(G^T lambda)/dq,
+// springs and point forces from add_force_jacobian) and C = -dF/dv (penalty G^T cp G: the
+// isotropic bound of the eq. 6 damping, which acts only along d_hat; spring dampers). Spatial
+// bodies: q-derivatives along (dr_W, dtheta_B), R <- R exp([dtheta_B]x), the coordinates whose
+// rates are the velocities (rdot_W, w_B), so that M = diag(m, J) (explicit_spatial_setup.cpp).
 struct Triplets {
   std::vector<int> r, c;
   std::vector<double> v;
@@ -167,8 +290,16 @@ void penalty_linearization(const Model& m, Data& d, double t, const double* q, c
                            const double* cp, const double* offset, Triplets& K, Triplets& C);
 
 // (q) => per joint W_j = sum_k G_k M_k^-1 G_k^T (rows x rows, row-major, concatenated) and per
-// spring w_s = G_s M^-1 G_s^T along the spring (inverse effective masses)
+// spring w_s = G_s M^-1 G_s^T along the spring (inverse effective masses; spatial: full J^-1)
 void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vector<double>& W,
                               std::vector<double>& ws);
+void penalty_linearization3(const Model& m, Data& d, double t, const double* q, const double* v, const double* kp,
+                            const double* cp, const double* offset, Triplets& K, Triplets& C);
+void inverse_effective_masses3(const Model& m, Data& d, const double* q, std::vector<double>& W,
+                               std::vector<double>& ws);
+
+// trailing rotational (dimensionless) rows of a joint type (joint_list.hpp)
+int joint_rot_rows(int type);
+int joint_point_rows(int type);
 
 }  // namespace twinbody

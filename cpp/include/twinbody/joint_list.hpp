@@ -2,12 +2,27 @@
 // kDim, kPointRows (how many leading rows are a point coincidence p1 - p0, else 0) and eval();
 // planar types also second(), spatial types are templated on the scalar so that the IDA Jacobian
 // differentiates them automatically; the equations in the header comment) and add one line here.
+// Optional: kRotRows, how many trailing rows are dimensionless (rotational) rather than lengths
+// (the FE path's penalty stiffness per row group); types that do not say have none.
 // Bindings, the scene keyword table and the generic finite-difference tests pick it up.
 //
 //   X(id, C++ type, scene keyword, dimension)
 #pragma once
 #include "joints/revolute2d.hpp"
 #include "joints/spatial_joints.hpp"
+
+#include <type_traits>
+
+namespace twinbody::joints {
+template <class J, class = void>
+struct RotRowsOf {
+  static constexpr int value = 0;
+};
+template <class J>
+struct RotRowsOf<J, std::void_t<decltype(J::kRotRows)>> {
+  static constexpr int value = J::kRotRows;
+};
+}  // namespace twinbody::joints
 
 #define TWINBODY_JOINT_TYPES(X)             \
   X(0, Revolute2D, "revolute", 2)           \

@@ -7,13 +7,22 @@ lumped masses (paper, eqs. 1-2; the C++ header cpp/include/twinbody/explicit.hpp
 the choice of the damping velocity and the energy bookkeeping). Python only plans the penalties
 (solvers/penalty.py), drives the C++ loop between output times and builds the Result.
 
+Spatial scenes: bodies carry a unit quaternion and their body-frame angular momentum; the rotation
+is the symplectic NO_SQUISH splitting (kick: applied torque; drift: the free rigid body by exact
+rotations about the principal axes), which keeps |e| = 1, the free body's angular momentum
+exactly and its energy to a bounded O(dt^2). Spatial joints' translational rows (m) and
+rotational rows (dimensionless) have their own kp and cp (penalty.py, "Row groups"). Drive laws
+are averaged over the kick interval where a jump falls inside it (explicit.hpp).
+
 Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
 
 * ``dt``: time step (s). Without ``kp`` the penalties follow from it: the largest stable ones for
   that step with the safety factor (the paper's FE code: "the maximum allowable for a stable
   solution for the time-step used").
 * ``kp``: penalty stiffness (N/m; one number or a dict per joint). Then dt = ``safety`` x the
-  model's critical step, or the given ``dt``, which must not exceed the critical step.
+  model's critical step, or the given ``dt``, which must not exceed the critical step. A spatial
+  joint's rotational rows get kp I_eff / m_eff (N m/rad: the same penalty frequency), or give the
+  joint a pair (kp, kp_rot).
 * ``damping_ratio`` (default 0.1): penalty damping as a fraction of each joint's critical damping,
   cp = 2 zeta sqrt(kp m_eff).
 * ``safety`` (default 0.9): the fraction of the critical step used.
@@ -23,14 +32,21 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
   same duration with zero slope at both ends). A linear ramp of duration T leaves
   |sin(pi f T) / (pi f T)| of a step's oscillation in a mode of frequency f, the cosine ramp a
   fraction falling off as 1/(f T)^2.
+* ``follow_masses`` (default: True when kp comes from dt, False when kp is given): the penalties
+  soften where a joint's effective mass falls as the configuration changes (every 256 steps, each
+  row group's kp and cp scaled by min(1, m_eff(q) / (safety m_eff(q0)))), so that the critical step
+  stays above dt; the penalty energy this changes is counted as dissipated (explicit.hpp). The
+  robot needs it: its arm's effective mass falls 10x as the arm extends; the squeezer's stays
+  within a few % and is left alone. ``stats["kp_end"]`` has the final kp.
 * ``equilibrium_start``: pre-load every penalty joint with the reaction the MBD path's consistent
   start computes at t0 (a constant penalty offset -lambda0 / kp), so that step inputs excite no
   penalty oscillation and nothing is delayed.
 * ``allow_unstable``: skip the dt <= critical step check (to test the estimate; the instability
   detector still stops the run).
-* ``max_separation`` (m, default 0.1 x the scene's length scale) and ``energy_growth`` (default
-  0.5): the instability criterion. The run stops with a SolverError when a joint's penalty deflection
-  exceeds ``max_separation``, when the energy balance K + V + V_pen - W + D has moved by more than
+* ``max_separation`` (m, default 0.1 x the scene's length scale), ``max_angle`` (rad, default 0.1,
+  spatial joints' rotational rows) and ``energy_growth`` (default 0.5): the instability criterion.
+  The run stops with a SolverError when a joint's penalty deflection exceeds ``max_separation`` or
+  ``max_angle``, when the energy balance K + V + V_pen - W + D has moved by more than
   ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D + |K| + |V| + V_pen) (checked every 256 steps),
   or when the state is not finite. The Result up to the last output before that is in ``.partial``.
 
@@ -39,7 +55,8 @@ dt/2 from the requested ones; on a grid of multiples of dt they coincide). Veloc
 are full-step velocities v_n = (v_{n-1/2} + v_{n+1/2}) / 2; multipliers are the penalty forces
 actually applied at that step (damping on the lagged half-step velocity), so ``res.joint(name).force``
 is the raw penalty reaction; ``res.joint(name).violation`` is the penalty deflection |C - c| (m,
-Euclidean over the joint's rows: the distance between the joint's points when c = 0).
+Euclidean over the joint's translational rows: the distance between the joint's points when c = 0);
+``res.stats["max_angle_deflection"]`` holds the largest rotational deflection per spatial joint (rad).
 """
 from __future__ import annotations
 
@@ -55,6 +72,7 @@ from ..model import CompiledScene, compile_scene
 from ..result import Result
 from ..scene import Scene, load_scene
 from .ida import consistent_state, length_scale, output_grid
+from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
 
 DEFAULT_DAMPING_RATIO = 0.1
@@ -62,6 +80,7 @@ DEFAULT_SAFETY = 0.9
 DEFAULT_ENERGY_GROWTH = 0.5
 SEPARATION_FRACTION = 0.1  # default max_separation as a fraction of the scene's length scale
 DIRECTION_FLOOR = 1e-10    # eq. 6's damping direction: |e|^2 + eps^2, eps this x the length scale
+MAX_ANGLE = 0.1            # rad: default limit of a spatial joint's rotational penalty deflection
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
            3: "the state is no longer finite (NaN or inf)"}
 
@@ -109,7 +128,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           equilibrium_start: bool = False, t_end: float | None = None, output_times: Sequence[float] | None = None,
           progress: Callable[[float], None] | None = None, allow_unstable: bool = False,
           max_separation: float | None = None, energy_growth: float = DEFAULT_ENERGY_GROWTH,
-          generic: bool = False, critical_method: str | None = None) -> Result:
+          generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
+          follow_masses: bool | None = None) -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -128,8 +148,10 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     if not t_end > t0:
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
     sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
-    sys.set_penalty(plan.kp, plan.cp, plan.offset, bool(generic))
-    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs))
+    follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
+    sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
+    sys.set_follow(follow, plan.safety)
+    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle))
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
 
@@ -167,14 +189,24 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                  wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
                  us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
                  energy_growth=float(energy_growth), **plan.as_stats())
+    stats["follow_masses"] = follow
+    kp_end, _ = sys.penalty_in_use()
+    stats["kp_end"] = {name: float(kp_end[r0]) for name, (r0, _) in zip(cs.joint_names, cs.joint_rows)}
+    groups = penalty.row_groups(sys)
+    if any(nr for _, nr in groups):
+        stats["max_angle"] = float(max_angle)
+        stats["max_angle_deflection"] = {
+            name: float(np.max(np.linalg.norm(E[:rows, r0 + nt:r0 + n], axis=1), initial=0.0))
+            for name, (r0, n), (nt, nr) in zip(cs.joint_names, cs.joint_rows, groups) if nr}
     meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
                 safety=plan.safety, smoothing=smoothing,
                 smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
-                generic=bool(generic), t_end=t_end, status="failed" if failed else "ok",
+                generic=bool(generic), follow_masses=follow, t_end=t_end, status="failed" if failed else "ok",
                 penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
-    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta)
+    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta,
+                  groups)
     if failed:
         t_fail = float(sys.time)
         j = sys.fail_joint
@@ -204,16 +236,19 @@ def _advice(dt, kp, plan: PenaltyPlan) -> str:
 
 
 def _kp_text(kp) -> str:
+    def one(v):
+        return f"({float(v[0]):.4g}, {float(v[1]):.4g})" if isinstance(v, (tuple, list)) else f"{float(v):.4g}"
+
     if isinstance(kp, dict):
-        return "{" + ", ".join(f"{k}: {float(v):.4g}" for k, v in kp.items()) + "}"
-    return f"{float(kp):.4g} N/m"
+        return "{" + ", ".join(f"{k}: {one(v)}" for k, v in kp.items()) + "}"
+    return f"{one(kp)} N/m"
 
 
-def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta) -> Result:
+def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups) -> Result:
     outs = _core.DaeSystem(cs.model).outputs(t, Q, V, L)
     sep = np.zeros((len(t), len(cs.joint_names)))
-    for j, (r0, n) in enumerate(cs.joint_rows):
-        sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + n] ** 2, axis=1))
+    for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
+        sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + nt] ** 2, axis=1))
     outs["violation"] = sep
     from .. import __version__
 
@@ -221,7 +256,7 @@ def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta) -> Result:
                 version=__version__)
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
-                             drives=cs.drive_names),
+                             joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),
                   joint_rows=cs.joint_rows, stats=stats, meta=meta, penalty_energy=T[:, 2])
 
 
@@ -247,12 +282,19 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
              + (", equilibrium start (penalty offsets -lambda0/kp)" if equilibrium_start else ""),
              f"  {'joint':<10s} {'m_eff [kg]':>11s} {'kp [N/m]':>11s} {'cp [N s/m]':>11s} "
              f"{'own dt [s]':>11s} {'offset [m]':>11s} {'mode share':>10s}"]
+    rot = [j for j in range(len(cs.joint_names)) if np.isfinite(p.kp_rot[j])]
     for j, name in enumerate(cs.joint_names):
         r0, n = cs.joint_rows[j]
         off = float(np.linalg.norm(p.offset[r0:r0 + n]))
         share = p.shares.get(f"joint {name!r}", 0.0)
         lines.append(f"  {name:<10s} {p.m_eff[j]:11.4g} {p.kp[j]:11.4g} {p.cp[j]:11.4g} {p.joint_dt[j]:11.4g} "
                      f"{off:11.3g} {share:10.3f}")
+    if rot:
+        lines.append(f"  rotational rows: {'joint':<10s} {'I_eff [kg m^2]':>14s} {'kp [N m/rad]':>13s} "
+                     f"{'cp [N m s/rad]':>14s}")
+        for j in rot:
+            lines.append(f"                   {cs.joint_names[j]:<10s} {p.i_eff[j]:14.4g} {p.kp_rot[j]:13.4g} "
+                         f"{p.cp_rot[j]:14.4g}")
     for i, name in enumerate(cs.spring_names):
         sp = cs.model["springs"][i]
         share = p.shares.get(f"spring {name!r}", 0.0)

@@ -8,6 +8,14 @@ central-difference step (damping on the lagged half-step velocity) is stable for
 
     dt <= dt_j = 2 (sqrt(1 + zeta^2) - zeta) / omega_j.
 
+Row groups. A spatial joint's rows are lengths (point coincidence, a . d: m) and then
+dimensionless perpendicularity rows (a . u, about the misalignment angle in rad); one kp for both
+would compare N/m with N m/rad. Each group has its own block of W_j and so its own effective mass:
+m_eff (kg) from the translational rows, I_eff (kg m^2) from the rotational ones, and its own
+kp (N/m, N m/rad) and cp. Planned from dt, both groups of every joint start at the same penalty
+frequency (kp = m_eff omega^2, kp_rot = I_eff omega^2); given kp (N/m), the rotational rows get
+kp_rot = kp I_eff / m_eff (the same frequency) unless a pair (kp, kp_rot) is given for the joint.
+
 The model. Joints that share a body couple (three joints meet at E on the squeezer's K3), so the
 critical step is that of the whole linearized model at t0: M x'' + C x' + K x = 0 with K the
 penalty stiffness kp G^T G plus its geometric term plus the springs' stiffness, and C the penalty
@@ -60,9 +68,9 @@ class PenaltyPlan:
     """The FE path's penalty parameters and time step, with what they were derived from."""
     policy: str                       # "dt" (kp from dt) or "kp" (dt from kp)
     dt: float
-    kp: np.ndarray                    # per joint, N/m
-    cp: np.ndarray                    # per joint, N s/m
-    offset: np.ndarray                # per row, m (equilibrium start: -lambda0 / kp)
+    kp: np.ndarray                    # per joint, translational rows, N/m
+    cp: np.ndarray                    # per joint, translational rows, N s/m
+    offset: np.ndarray                # per row, m or rad (equilibrium start: -lambda0 / kp)
     damping_ratio: float
     safety: float
     critical_dt: float                # of the whole model with these kp, cp (s)
@@ -77,31 +85,85 @@ class PenaltyPlan:
     scale: float = 1.0                # policy "dt": the common factor applied to the solo kp
     joint_names: list = field(default_factory=list)
     spring_names: list = field(default_factory=list)
+    kp_rot: np.ndarray = None         # per joint, rotational rows, N m/rad (nan: the joint has none)
+    cp_rot: np.ndarray = None         # per joint, N m s/rad
+    i_eff: np.ndarray = None          # per joint, kg m^2 (nan: no rotational rows)
+    kp_rows: np.ndarray = None        # per row: what the stepper takes
+    cp_rows: np.ndarray = None
 
     def as_stats(self) -> dict:
-        return dict(policy=self.policy, dt=self.dt, critical_dt=self.critical_dt, limiting=self.limiting,
-                    limiting_share=self.limiting_share, damping_ratio=self.damping_ratio, safety=self.safety,
-                    critical_step_method=self.method, kp_scale=self.scale,
-                    kp=dict(zip(self.joint_names, map(float, self.kp))),
-                    cp=dict(zip(self.joint_names, map(float, self.cp))),
-                    m_eff=dict(zip(self.joint_names, map(float, self.m_eff))),
+        rot = [k for k, x in enumerate(self.kp_rot) if np.isfinite(x)] if self.kp_rot is not None else []
+        out = dict(policy=self.policy, dt=self.dt, critical_dt=self.critical_dt, limiting=self.limiting,
+                   limiting_share=self.limiting_share, damping_ratio=self.damping_ratio, safety=self.safety,
+                   critical_step_method=self.method, kp_scale=self.scale,
+                   kp=dict(zip(self.joint_names, map(float, self.kp))),
+                   cp=dict(zip(self.joint_names, map(float, self.cp))),
+                   m_eff=dict(zip(self.joint_names, map(float, self.m_eff))),
                     joint_dt=dict(zip(self.joint_names, map(float, self.joint_dt))),
-                    spring_m_eff=dict(zip(self.spring_names, map(float, self.spring_m_eff))),
-                    spring_dt=dict(zip(self.spring_names, map(float, self.spring_dt))))
+                   spring_m_eff=dict(zip(self.spring_names, map(float, self.spring_m_eff))),
+                   spring_dt=dict(zip(self.spring_names, map(float, self.spring_dt))))
+        if rot:  # spatial joints with rotational rows
+            out.update(kp_rotation={self.joint_names[k]: float(self.kp_rot[k]) for k in rot},
+                       cp_rotation={self.joint_names[k]: float(self.cp_rot[k]) for k in rot},
+                       i_eff={self.joint_names[k]: float(self.i_eff[k]) for k in rot})
+        return out
 
 
-def effective_masses(sys, cs, q) -> tuple[np.ndarray, np.ndarray]:
-    """m_eff per joint (its stiffest row direction) and per spring (along the spring), kg."""
+def row_groups(sys) -> list[tuple[int, int]]:
+    """Per joint: (translational rows, rotational rows); the rotational ones come last."""
+    return [(n - nr, nr) for n, _np, nr in sys.row_groups()]
+
+
+def effective_masses(sys, cs, q, *, rotational: bool = False):
+    """m_eff per joint (its stiffest translational row direction) and per spring (along the
+    spring), kg; with ``rotational`` also I_eff per joint (kg m^2, from its rotational rows; nan
+    where it has none)."""
     W, ws = sys.inverse_effective_masses(q)
+    groups = row_groups(sys)
     m_eff = np.empty(len(W))
+    i_eff = np.full(len(W), np.nan)
+
+    def inv_lmax(Wb):
+        return float(np.linalg.eigvalsh(0.5 * (Wb + Wb.T)).max()) if Wb.size else 0.0
+
     for j, Wj in enumerate(W):
-        lmax = float(np.linalg.eigvalsh(0.5 * (Wj + Wj.T)).max()) if Wj.size else 0.0
+        nt, nr = groups[j]
+        lmax = inv_lmax(Wj[:nt, :nt])
         if not lmax > 0:
             raise SolverError(f"joint {cs.joint_names[j]!r} connects no moving body: it has no effective mass")
         m_eff[j] = 1.0 / lmax
+        if nr:
+            lr = inv_lmax(Wj[nt:, nt:])
+            if not lr > 0:
+                raise SolverError(f"joint {cs.joint_names[j]!r}: its rotational rows move no body")
+            i_eff[j] = 1.0 / lr
     with np.errstate(divide="ignore"):
         m_s = np.where(ws > 0, 1.0 / np.where(ws > 0, ws, 1.0), np.inf)
-    return m_eff, m_s
+    return (m_eff, m_s, i_eff) if rotational else (m_eff, m_s)
+
+
+def mass_matrix(sys):
+    """The mass matrix in velocity coordinates (sparse): diagonal plus the spatial inertia blocks."""
+    import scipy.sparse as sp
+
+    M = sp.lil_matrix((sys.nv, sys.nv))
+    M.setdiag(np.asarray(sys.mass(), float))
+    for i0, J in sys.inertia_blocks():
+        M[i0:i0 + 3, i0:i0 + 3] = np.asarray(J)
+    return M.tocsr()
+
+
+def _inv_sqrt_mass(sys):
+    """M^-1/2 (sparse, block diagonal): 1/sqrt(m) on the diagonal, J^-1/2 on the inertia blocks."""
+    import scipy.sparse as sp
+
+    d = 1.0 / np.sqrt(np.asarray(sys.mass(), float))
+    S = sp.lil_matrix((sys.nv, sys.nv))
+    S.setdiag(d)
+    for i0, J in sys.inertia_blocks():
+        w, V = np.linalg.eigh(np.asarray(J))
+        S[i0:i0 + 3, i0:i0 + 3] = (V / np.sqrt(w)) @ V.T
+    return S.tocsr()
 
 
 def _matrices(sys, t, q, v, kp, cp, offset):
@@ -118,14 +180,20 @@ def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) ->
     K, C = _matrices(sys, t, q, v, kp, cp, offset)
     m = np.asarray(sys.mass(), float)
     n = len(m)
+    blocks = sys.inertia_blocks()
     if method is None:
         method = "dense" if n <= DENSE_MAX_DOFS else "modal"
     if method == "dense":
         Kd, Cd = K.toarray(), C.toarray()
         A = np.zeros((2 * n, 2 * n))
         A[:n, n:] = np.eye(n)
-        A[n:, :n] = Kd / (4.0 * m[:, None])
-        A[n:, n:] = Cd / (2.0 * m[:, None])
+        if blocks:  # spatial bodies: M^-1 with the full inertia blocks
+            Minv = np.linalg.inv(mass_matrix(sys).toarray())
+            A[n:, :n] = Minv @ Kd / 4.0
+            A[n:, n:] = Minv @ Cd / 2.0
+        else:
+            A[n:, :n] = Kd / (4.0 * m[:, None])
+            A[n:, n:] = Cd / (2.0 * m[:, None])
         w, V = np.linalg.eig(A)
         scale = max(float(np.max(np.abs(w))), 1e-300)
         real = np.flatnonzero((np.abs(w.imag) <= 1e-7 * scale) & (w.real > 0))
@@ -138,7 +206,7 @@ def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) ->
     import scipy.sparse as sp
     from scipy.sparse.linalg import eigsh
 
-    s = sp.diags(1.0 / np.sqrt(m))
+    s = _inv_sqrt_mass(sys) if blocks else sp.diags(1.0 / np.sqrt(m))
     Ks = (s @ K @ s).tocsc()
     Cs = (s @ C @ s).tocsc()
     k = min(8, n - 1)
@@ -151,19 +219,20 @@ def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) ->
         zeta = float(phi[:, i] @ (Cs @ phi[:, i])) / (2.0 * om)
         dti = stable_omega_dt(zeta) / om
         if dti < best[0]:
-            best = (dti, phi[:, i] / np.sqrt(m), 1.0 / dti)
+            best = (dti, s @ phi[:, i], 1.0 / dti)
     x = best[1] if best[1] is not None else np.zeros(n)
     return CriticalStep(best[0], x / (np.linalg.norm(x) or 1.0), best[2], "modal (Lanczos)")
 
 
 def energy_shares(sys, cs, q, x, kp, cp, mu) -> dict[str, float]:
-    """Share of each joint and spring in the mode x's x^T (K + 2 mu C) x (penalty and spring terms)."""
+    """Share of each joint and spring in the mode x's x^T (K + 2 mu C) x (penalty and spring terms);
+    kp, cp per row."""
     model = cs.model
     _, Gx, Ld = sys.joint_values(q, x)
     out = {}
     for j, (name, (r0, nr)) in enumerate(zip(cs.joint_names, cs.joint_rows)):
-        g2 = float(np.sum(Gx[r0:r0 + nr] ** 2))
-        out[f"joint {name!r}"] = (kp[j] + 2 * mu * cp[j]) * g2
+        sl = slice(r0, r0 + nr)
+        out[f"joint {name!r}"] = float(np.sum((kp[sl] + 2 * mu * cp[sl]) * Gx[sl] ** 2))
     for i, name in enumerate(cs.spring_names):
         sp = model["springs"][i]
         out[f"spring {name!r}"] = (sp["k"] + 2 * mu * sp["c"]) * float(Ld[i]) ** 2
@@ -187,25 +256,34 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
     if dt is not None and not (dt > 0 and math.isfinite(dt)):
         raise SolverError(f"dt must be a positive number of seconds, got {dt!r}")
     nj = len(cs.joint_names)
-    m_eff, m_s = effective_masses(sys, cs, q0)
+    m_eff, m_s, i_eff = effective_masses(sys, cs, q0, rotational=True)
     rows = cs.joint_rows
+    groups = row_groups(sys)
+    has_rot = np.array([nr > 0 for _, nr in groups], bool)
 
-    def offsets(kpv):
+    def per_row(trans, rot):
+        out = np.zeros(sys.nc)
+        for j, ((r0, n), (nt, nr)) in enumerate(zip(rows, groups)):
+            out[r0:r0 + nt] = trans[j]
+            out[r0 + nt:r0 + n] = rot[j]
+        return out
+
+    def offsets(kp_rows):
         off = np.zeros(sys.nc)
         if lam0 is not None:
-            for j, (r0, nr) in enumerate(rows):
-                off[r0:r0 + nr] = -np.asarray(lam0[r0:r0 + nr]) / kpv[j]
+            off[:] = -np.asarray(lam0[:sys.nc]) / kp_rows
         return off
 
+    i_eff0 = np.where(has_rot, i_eff, 0.0)
     if kp is None:
         policy = "dt"
         om = safety * stable_omega_dt(zeta) / dt
-        kp0 = m_eff * om ** 2
-        cp0 = 2.0 * zeta * m_eff * om
+        kp0 = per_row(m_eff * om ** 2, i_eff0 * om ** 2)
+        cp0 = per_row(2.0 * zeta * m_eff * om, 2.0 * zeta * i_eff0 * om)
         alpha = 1.0
         for _ in range(30):
-            kpv, cpv = alpha * kp0, math.sqrt(alpha) * cp0
-            crit = critical_step(sys, t0, q0, v0, kpv, cpv, offsets(kpv), method=method)
+            kpr, cpr = alpha * kp0, math.sqrt(alpha) * cp0
+            crit = critical_step(sys, t0, q0, v0, kpr, cpr, offsets(kpr), method=method)
             ratio = crit.dt * safety / dt
             if abs(ratio - 1.0) < 1e-10 or nj == 0 or not math.isfinite(crit.dt):
                 break  # (no joints: nothing to fit; dt is checked against the springs' step below)
@@ -213,6 +291,9 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         else:
             raise SolverError(f"could not fit the penalties to dt = {dt:g} s (critical-step iteration did not "
                               "converge); give kp= instead")
+        kpv, cpv = alpha * m_eff * om ** 2, math.sqrt(alpha) * 2.0 * zeta * m_eff * om
+        kprot = np.where(has_rot, alpha * i_eff0 * om ** 2, np.nan)
+        cprot = np.where(has_rot, math.sqrt(alpha) * 2.0 * zeta * i_eff0 * om, np.nan)
         dt_run = float(dt)
         if nj == 0 and dt_run > crit.dt:
             raise SolverError(f"dt = {dt_run:g} s is above the critical time step {crit.dt:.4g} s of this model "
@@ -220,26 +301,20 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
     else:
         policy = "kp"
         alpha = 1.0
-        if isinstance(kp, dict):
-            unknown = set(kp) - set(cs.joint_names)
-            if unknown:
-                raise SolverError(f"kp given for unknown joints {sorted(unknown)}; joints: {cs.joint_names}")
-            missing = [n for n in cs.joint_names if n not in kp]
-            if missing:
-                raise SolverError(f"kp must be given for every joint (missing {missing}) or as one number")
-            kpv = np.array([float(kp[n]) for n in cs.joint_names])
-        else:
-            kpv = np.full(nj, float(kp))
-        if not np.all((kpv > 0) & np.isfinite(kpv)):
-            raise SolverError(f"kp must be positive numbers (N/m), got {kp!r}")
+        kpv, kprot = _given_kp(kp, cs, m_eff, i_eff, has_rot)
         cpv = 2.0 * zeta * np.sqrt(kpv * m_eff)
-        crit = critical_step(sys, t0, q0, v0, kpv, cpv, offsets(kpv), method=method)
+        cprot = np.where(has_rot, 2.0 * zeta * np.sqrt(np.where(has_rot, kprot, 0.0) * i_eff0), np.nan)
+        kpr, cpr = per_row(kpv, np.nan_to_num(kprot)), per_row(cpv, np.nan_to_num(cprot))
+        crit = critical_step(sys, t0, q0, v0, kpr, cpr, offsets(kpr), method=method)
         dt_run = safety * crit.dt if dt is None else float(dt)
-    shares = energy_shares(sys, cs, q0, crit.mode, kpv, cpv, crit.mu) if math.isfinite(crit.dt) else {}
+    shares = energy_shares(sys, cs, q0, crit.mode, kpr, cpr, crit.mu) if math.isfinite(crit.dt) else {}
     lim, share = max(shares.items(), key=lambda kv: kv[1]) if shares else ("-", 0.0)
     om_j = np.sqrt(kpv / m_eff)
     zeta_j = cpv / (2.0 * np.sqrt(kpv * m_eff))
     joint_dt = np.array([stable_omega_dt(z) for z in zeta_j]) / om_j
+    for j in np.flatnonzero(has_rot):  # a joint's own step: the smaller of its two groups'
+        om_r = math.sqrt(kprot[j] / i_eff[j])
+        joint_dt[j] = min(joint_dt[j], stable_omega_dt(cprot[j] / (2.0 * math.sqrt(kprot[j] * i_eff[j]))) / om_r)
     spring_dt = []
     for i, sp in enumerate(cs.model["springs"]):
         if sp["k"] > 0 and math.isfinite(m_s[i]):
@@ -247,6 +322,35 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
             spring_dt.append(stable_omega_dt(sp["c"] / (2 * math.sqrt(sp["k"] * m_s[i]))) / om_s)
         else:
             spring_dt.append(math.inf)
-    return PenaltyPlan(policy, dt_run, kpv, cpv, offsets(kpv), zeta, float(safety), crit.dt, crit.method, lim,
+    return PenaltyPlan(policy, dt_run, kpv, cpv, offsets(kpr), zeta, float(safety), crit.dt, crit.method, lim,
                        share, shares, m_eff, joint_dt, m_s, np.array(spring_dt), alpha,
-                       list(cs.joint_names), list(cs.spring_names))
+                       list(cs.joint_names), list(cs.spring_names), kprot, cprot, i_eff, kpr, cpr)
+
+
+def _given_kp(kp, cs, m_eff, i_eff, has_rot):
+    """kp given by the user: one number, or a dict per joint of numbers or (kp, kp_rot) pairs
+    (N/m, N m/rad); a number alone gives the rotational rows kp I_eff / m_eff (the same frequency)."""
+    names = cs.joint_names
+    if isinstance(kp, dict):
+        unknown = set(kp) - set(names)
+        if unknown:
+            raise SolverError(f"kp given for unknown joints {sorted(unknown)}; joints: {names}")
+        missing = [n for n in names if n not in kp]
+        if missing:
+            raise SolverError(f"kp must be given for every joint (missing {missing}) or as one number")
+        vals = [kp[n] for n in names]
+    else:
+        vals = [kp] * len(names)
+    kpv, kprot = np.empty(len(names)), np.full(len(names), np.nan)
+    for j, x in enumerate(vals):
+        try:
+            pair = isinstance(x, (tuple, list))
+            kt = float(x[0] if pair else x)
+            kr = (float(x[1]) if pair else kt * i_eff[j] / m_eff[j]) if has_rot[j] else np.nan
+        except (TypeError, ValueError, IndexError):
+            raise SolverError(f"kp for joint {names[j]!r} must be a number (N/m) or a pair (N/m, N m/rad), "
+                              f"got {x!r}") from None
+        if not (kt > 0 and math.isfinite(kt)) or (has_rot[j] and not (kr > 0 and math.isfinite(kr))):
+            raise SolverError(f"kp must be positive numbers (N/m, N m/rad), got {kp!r}")
+        kpv[j], kprot[j] = kt, kr
+    return kpv, kprot

@@ -10,6 +10,9 @@
 //   prismatic    cylindrical + a0 . m1w = 0                          5 rows
 //   fixed        d = 0, a0 . u1w = 0, b0 . u1w = 0, a0 . m1w = 0     6 rows
 //
+// The rows are lengths (m) first, then kRotRows dimensionless perpendicularity rows (a . u), which
+// the FE path gives their own penalty stiffness (N m per rad).
+//
 // Joint coordinates (outputs, actuators): translation (R0 u0) . d, rotation
 // atan2(u . (a0 x R1 n1), a0 . R1 n1) about u = R0 u0.
 #pragma once
@@ -47,6 +50,7 @@ struct Spherical {
 struct Revolute3D {
   static constexpr int kPointRows = 3;
   static constexpr int kRows = 5, kDim = 3;
+  static constexpr int kRotRows = 2;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
     const SpatialJointGeometry<T> g(j, f0, f1);
@@ -59,6 +63,7 @@ struct Revolute3D {
 struct Cylindrical {
   static constexpr int kPointRows = 0;
   static constexpr int kRows = 4, kDim = 3;
+  static constexpr int kRotRows = 2;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
     const SpatialJointGeometry<T> g(j, f0, f1);
@@ -72,6 +77,7 @@ struct Cylindrical {
 struct Prismatic {
   static constexpr int kPointRows = 0;
   static constexpr int kRows = 5, kDim = 3;
+  static constexpr int kRotRows = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
     const SpatialJointGeometry<T> g(j, f0, f1);
@@ -86,6 +92,7 @@ struct Prismatic {
 struct Fixed {
   static constexpr int kPointRows = 3;
   static constexpr int kRows = 6, kDim = 3;
+  static constexpr int kRotRows = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
     const SpatialJointGeometry<T> g(j, f0, f1);

@@ -1,0 +1,758 @@
+// The FE path's stepper for spatial scenes (explicit.hpp): bodies with a unit quaternion and a
+// body-frame angular momentum, the rotation split as NO_SQUISH (kick: applied torque only; drift:
+// the free rigid body by exact rotations about the principal axes 1, 2, 3, 2, 1), penalty joints
+// as compositions of three row kinds (point coincidence with eq. 6, a . d, a . u), springs,
+// torques, point forces and joint actuators. Forces are accumulated in the world frame.
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <type_traits>
+
+#include "twinbody/explicit.hpp"
+#include "twinbody/joint_list.hpp"
+
+namespace twinbody {
+
+namespace {
+
+// ---- small fixed-size helpers (row-major 3x3) --------------------------------------------------
+inline void mul(const double* R, const double* x, double* y) {  // y = R x
+  y[0] = R[0] * x[0] + R[1] * x[1] + R[2] * x[2];
+  y[1] = R[3] * x[0] + R[4] * x[1] + R[5] * x[2];
+  y[2] = R[6] * x[0] + R[7] * x[1] + R[8] * x[2];
+}
+inline void mul_t(const double* R, const double* x, double* y) {  // y = R^T x
+  y[0] = R[0] * x[0] + R[3] * x[1] + R[6] * x[2];
+  y[1] = R[1] * x[0] + R[4] * x[1] + R[7] * x[2];
+  y[2] = R[2] * x[0] + R[5] * x[1] + R[8] * x[2];
+}
+inline void cross(const double* a, const double* b, double* c) {
+  c[0] = a[1] * b[2] - a[2] * b[1];
+  c[1] = a[2] * b[0] - a[0] * b[2];
+  c[2] = a[0] * b[1] - a[1] * b[0];
+}
+inline double dot(const double* a, const double* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+// R(e), body (principal) to world, spatial.hpp's formula
+inline void rotation(const double* e, double* R) {
+  const double e0 = e[0], e1 = e[1], e2 = e[2], e3 = e[3];
+  const double d = e0 * e0 - e1 * e1 - e2 * e2 - e3 * e3;
+  R[0] = d + 2 * e1 * e1;
+  R[1] = 2 * (e1 * e2 - e0 * e3);
+  R[2] = 2 * (e1 * e3 + e0 * e2);
+  R[3] = 2 * (e1 * e2 + e0 * e3);
+  R[4] = d + 2 * e2 * e2;
+  R[5] = 2 * (e2 * e3 - e0 * e1);
+  R[6] = 2 * (e1 * e3 - e0 * e2);
+  R[7] = 2 * (e2 * e3 + e0 * e1);
+  R[8] = d + 2 * e3 * e3;
+}
+
+// Hamilton product c = a * b (R(a * b) = R(a) R(b))
+inline void qmul(const double* a, const double* b, double* c) {
+  c[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+  c[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+  c[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+  c[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+}
+
+// cos and sin of a half angle b (Taylor to b^9 below 0.05: error < 1e-19, no libm call)
+inline void half_cos_sin(double b, double& c, double& s) {
+  if (std::abs(b) < 0.05) {
+    const double b2 = b * b;
+    c = 1.0 - 0.5 * b2 * (1.0 - b2 / 12.0 * (1.0 - b2 / 30.0 * (1.0 - b2 / 56.0)));
+    s = b * (1.0 - b2 / 6.0 * (1.0 - b2 / 20.0 * (1.0 - b2 / 42.0 * (1.0 - b2 / 72.0))));
+  } else {
+    c = std::cos(b);
+    s = std::sin(b);
+  }
+}
+
+// The exact flow of Pi_k^2 / (2 I_k) for time tau: rotation about the principal axis k by
+// a = tau w_k; Pi turns about e_k by -a (body frame), e <- e * (cos a/2, sin a/2 e_k).
+template <int K>
+inline void axis_flow(double* p, double* e, const double* iI, double tau) {
+  constexpr int I = (K + 1) % 3, J = (K + 2) % 3;
+  const double a = tau * p[K] * iI[K];
+  double c2, s2;
+  half_cos_sin(0.5 * a, c2, s2);
+  const double c = c2 * c2 - s2 * s2, s = 2.0 * s2 * c2;
+  const double pi = p[I], pj = p[J];
+  p[I] = c * pi + s * pj;
+  p[J] = -s * pi + c * pj;
+  const double e0 = e[0], ek = e[1 + K], ei = e[1 + I], ej = e[1 + J];
+  e[0] = c2 * e0 - s2 * ek;
+  e[1 + K] = c2 * ek + s2 * e0;
+  e[1 + I] = c2 * ei + s2 * ej;
+  e[1 + J] = c2 * ej - s2 * ei;
+}
+
+struct SpatialRigid {
+  // kick: v += dt F/m, Pi += dt R^T T (applied torque only); returns F_drive . v_n, F_damp . v_n
+  static inline void kick(ExBody3& B, double dt, double& drive_power, double& damp_power) {
+    const double h = 0.5 * dt;
+    double TB[3];
+    mul_t(B.R, B.t, TB);
+    double vm[3], wm[3], wWm[3];
+    for (int i = 0; i < 3; ++i) {
+      vm[i] = B.v[i] + h * B.im * B.f[i];
+      wm[i] = B.iI[i] * (B.p[i] + h * TB[i]);
+    }
+    mul(B.R, wm, wWm);
+    drive_power += dot(B.pf, vm) + dot(B.pt, wWm);
+    damp_power += dot(B.df, vm) + dot(B.dt, wWm);
+    for (int i = 0; i < 3; ++i) {
+      B.v[i] += dt * B.im * B.f[i];
+      B.p[i] += dt * TB[i];
+    }
+  }
+  // drift: r += dt v; the free rigid body for dt (symmetric splitting 1, 2, 3, 2, 1); R and wW at q_{n+1}
+  static inline void drift(ExBody3& B, double dt) {
+    for (int i = 0; i < 3; ++i) B.r[i] += dt * B.v[i];
+    const double h = 0.5 * dt;
+    axis_flow<0>(B.p, B.e, B.iI, h);
+    axis_flow<1>(B.p, B.e, B.iI, h);
+    axis_flow<2>(B.p, B.e, B.iI, dt);
+    axis_flow<1>(B.p, B.e, B.iI, h);
+    axis_flow<0>(B.p, B.e, B.iI, h);
+    const double n2 = B.e[0] * B.e[0] + B.e[1] * B.e[1] + B.e[2] * B.e[2] + B.e[3] * B.e[3];
+    const double sc = 1.5 - 0.5 * n2;  // 1/sqrt(n2) to O((n2 - 1)^2): n2 - 1 is rounding
+    for (int i = 0; i < 4; ++i) B.e[i] *= sc;
+    rotation(B.e, B.R);
+    const double w[3] = {B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]};
+    mul(B.R, w, B.wW);
+  }
+};
+
+// add a world force F at world offset P (from the centre) to a body's total, with part accumulators
+inline void add_at(double* f, double* t, const double* P, const double* F) {
+  double m[3];
+  cross(P, F, m);
+  for (int i = 0; i < 3; ++i) {
+    f[i] += F[i];
+    t[i] += m[i];
+  }
+}
+
+// Row composition of the spatial joint types that have a fast kernel (spatial_joints.hpp).
+struct Shape {
+  int np = 0, nd = 0, nr = 0;
+  bool fast = false;
+};
+template <class J>
+Shape shape_of() {
+  if constexpr (std::is_same_v<J, joints::Spherical>) return {3, 0, 0, true};
+  if constexpr (std::is_same_v<J, joints::Revolute3D>) return {3, 0, 2, true};
+  if constexpr (std::is_same_v<J, joints::Cylindrical>) return {0, 2, 2, true};
+  if constexpr (std::is_same_v<J, joints::Prismatic>) return {0, 2, 3, true};
+  if constexpr (std::is_same_v<J, joints::Fixed>) return {3, 0, 3, true};
+  return {};
+}
+Shape joint_shape(int type) {
+  switch (type) {
+#define TB_JOINT_SHAPE(id, T, kw, dim) \
+  case id:                              \
+    return shape_of<joints::T>();
+    TWINBODY_JOINT_TYPES(TB_JOINT_SHAPE)
+#undef TB_JOINT_SHAPE
+    default:
+      return {};
+  }
+}
+
+struct Flags {
+  double eps2, lim2, ang2;
+  int flag = -1;
+  double flag_val = 0.0;
+};
+
+// One spatial penalty joint: rows, multipliers, forces on both bodies (explicit.hpp, ExJoint3).
+template <int NP, int ND, int NR, bool kRecord>
+inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
+  ExBody3& A = B[J.b0];
+  ExBody3& C = B[J.b1];
+  double P0[3], P1[3], d[3], dd[3];
+  mul(A.R, J.s0, P0);
+  mul(C.R, J.s1, P1);
+  {
+    double w0[3], w1[3];
+    cross(A.wW, P0, w0);
+    cross(C.wW, P1, w1);
+    for (int i = 0; i < 3; ++i) {
+      d[i] = C.r[i] + P1[i] - A.r[i] - P0[i];
+      dd[i] = C.v[i] + w1[i] - A.v[i] - w0[i];
+    }
+  }
+  double F[3] = {0, 0, 0}, Fd[3] = {0, 0, 0};      // on body 1 at P1 (body 0: minus, at P0)
+  double T0[3] = {0, 0, 0}, Td0[3] = {0, 0, 0};    // couples on body 0
+  double T1[3] = {0, 0, 0}, Td1[3] = {0, 0, 0};    // couples on body 1
+  double et2 = 0.0, er2 = 0.0;
+  int r = 0;
+  if constexpr (NP == 3) {  // eq. 6: lambda = kp e + cp (e_hat . d_dot) e_hat
+    double ee[3];
+    for (int i = 0; i < 3; ++i) ee[i] = d[i] - J.off[i];
+    const double n2 = dot(ee, ee);
+    const double den = n2 + fl.eps2;
+    const double g = den > 0.0 ? J.cp[0] * dot(ee, dd) / den : 0.0;
+    for (int i = 0; i < 3; ++i) {
+      const double ld = g * ee[i], l = J.kp[0] * ee[i] + ld;
+      F[i] -= l;
+      Fd[i] -= ld;
+      if constexpr (kRecord) {
+        lam[J.row + i] = l;
+        e[J.row + i] = ee[i];
+      }
+    }
+    et2 += n2;
+    if constexpr (kRecord) vpen += 0.5 * J.kp[0] * n2;
+    r = 3;
+  }
+  for (int k = 0; k < ND; ++k, ++r) {  // a . d, a on body 0
+    double a[3], ad[3], axd[3];
+    mul(A.R, J.ad[k], a);
+    cross(A.wW, a, ad);
+    cross(a, d, axd);
+    const double ee = dot(a, d) - J.off[r];
+    const double ld = J.cp[r] * (dot(ad, d) + dot(a, dd)), l = J.kp[r] * ee + ld;
+    for (int i = 0; i < 3; ++i) {
+      F[i] -= l * a[i];
+      Fd[i] -= ld * a[i];
+      T0[i] -= l * axd[i];
+      Td0[i] -= ld * axd[i];
+    }
+    et2 += ee * ee;
+    if constexpr (kRecord) {
+      lam[J.row + r] = l;
+      e[J.row + r] = ee;
+      vpen += 0.5 * J.kp[r] * ee * ee;
+    }
+  }
+  if constexpr (NR > 0) {
+    const double dw[3] = {C.wW[0] - A.wW[0], C.wW[1] - A.wW[1], C.wW[2] - A.wW[2]};
+    for (int k = 0; k < NR; ++k, ++r) {  // a . u, a on body 0, u on body 1
+      double a[3], u[3], axu[3];
+      mul(A.R, J.ra[k], a);
+      mul(C.R, J.ru[k], u);
+      cross(a, u, axu);
+      const double ee = dot(a, u) - J.off[r];
+      const double ld = -J.cp[r] * dot(dw, axu), l = J.kp[r] * ee + ld;
+      for (int i = 0; i < 3; ++i) {
+        T0[i] -= l * axu[i];
+        T1[i] += l * axu[i];
+        Td0[i] -= ld * axu[i];
+        Td1[i] += ld * axu[i];
+      }
+      er2 += ee * ee;
+      if constexpr (kRecord) {
+        lam[J.row + r] = l;
+        e[J.row + r] = ee;
+        vpen += 0.5 * J.kp[r] * ee * ee;
+      }
+    }
+  }
+  double m1[3], m0[3], md1[3], md0[3];
+  cross(P1, F, m1);
+  cross(P0, F, m0);
+  cross(P1, Fd, md1);
+  cross(P0, Fd, md0);
+  for (int i = 0; i < 3; ++i) {
+    C.f[i] += F[i];
+    C.t[i] += m1[i] + T1[i];
+    A.f[i] -= F[i];
+    A.t[i] += T0[i] - m0[i];
+    C.df[i] += Fd[i];
+    C.dt[i] += md1[i] + Td1[i];
+    A.df[i] -= Fd[i];
+    A.dt[i] += Td0[i] - md0[i];
+  }
+  if (!(et2 <= fl.lim2) || !(er2 <= fl.ang2)) {
+    const double v = std::max(et2 / fl.lim2, er2 / fl.ang2);
+    if (!(v <= fl.flag_val)) fl.flag_val = v;
+    fl.flag = J.j;
+  }
+}
+
+template <bool kRecord>
+inline void penalty3_dispatch(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
+  switch (J.np * 100 + J.nd * 10 + J.nr) {
+    case 300: return penalty3<3, 0, 0, kRecord>(J, B, fl, lam, e, vpen);
+    case 302: return penalty3<3, 0, 2, kRecord>(J, B, fl, lam, e, vpen);
+    case 22: return penalty3<0, 2, 2, kRecord>(J, B, fl, lam, e, vpen);
+    case 23: return penalty3<0, 2, 3, kRecord>(J, B, fl, lam, e, vpen);
+    case 303: return penalty3<3, 0, 3, kRecord>(J, B, fl, lam, e, vpen);
+    default: return;
+  }
+}
+
+inline void set3(double* dst, const Vec3& x) {
+  dst[0] = x.x();
+  dst[1] = x.y();
+  dst[2] = x.z();
+}
+
+}  // namespace
+
+// ---- set-up ----------------------------------------------------------------------------------
+
+void ExplicitStepper::init_spatial() {
+  const Model& m = m_;
+  const int nb = ground_;
+  b3_.assign(nb + 1, ExBody3{});
+  P_.assign(nb + 1, Eigen::Matrix3d::Identity());
+  pq_.assign(nb + 1, Eigen::Vector4d(1, 0, 0, 0));
+  for (int i = 0; i < nb; ++i) {
+    const Body& body = m.bodies[i];
+    if (body.kind != BodyKind::Spatial)
+      throw std::invalid_argument("the FE path supports rigid bodies only (body '" + body.name + "')");
+    const Eigen::Matrix3d& J = body.inertia3;
+    Eigen::Vector3d Ip = J.diagonal();
+    const bool diagonal = J(0, 1) == 0.0 && J(0, 2) == 0.0 && J(1, 2) == 0.0 && J(1, 0) == 0.0 && J(2, 0) == 0.0 &&
+                          J(2, 1) == 0.0;
+    if (!diagonal) {  // principal axes: J = P diag(Ip) P^T, det P = +1
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(0.5 * (J + J.transpose()));
+      Eigen::Matrix3d P = es.eigenvectors();
+      if (P.determinant() < 0) P.col(2) = -P.col(2);
+      P_[i] = P;
+      Ip = es.eigenvalues();
+      const Eigen::Quaterniond qP(P);
+      pq_[i] = Eigen::Vector4d(qP.w(), qP.x(), qP.y(), qP.z());
+    }
+    Jinv_.push_back(J.inverse());
+    ExBody3& B = b3_[i];
+    B.im = 1.0 / body.mass;
+    for (int k = 0; k < 3; ++k) {
+      B.I[k] = Ip[k];
+      B.iI[k] = 1.0 / Ip[k];
+      B.mg[k] = body.mass * m.gravity[k];
+    }
+  }
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  auto prin = [this](int b, const Vec3& x) -> Vec3 { return b == kGround ? x : Vec3(P_[b].transpose() * x); };
+  for (const Spring& sp : m.springs) {
+    ExSpring s;
+    s.b0 = slot(sp.body[0]);
+    s.b1 = slot(sp.body[1]);
+    s.law = sp.length_law;
+    set3(s.s03, prin(sp.body[0], sp.s[0]));
+    set3(s.s13, prin(sp.body[1], sp.s[1]));
+    s.k = sp.k;
+    s.c = sp.c;
+    s.L0 = s.L0_prev = sp.L0;
+    springs_.push_back(s);
+  }
+  for (const Torque& tq : m.torques) {
+    ExTorque t;
+    t.b = slot(tq.body);
+    t.r = slot(tq.reaction);
+    t.law = tq.law;
+    set3(t.axis, tq.axis);
+    torques_.push_back(t);
+  }
+  for (const PointForce& pf : m.forces) {
+    if (pf.body == kGround) continue;
+    ExForce f;
+    f.b = pf.body;
+    for (int k = 0; k < 3; ++k) f.law[k] = pf.law[k];
+    set3(f.s3, prin(pf.body, pf.s));
+    forces_.push_back(f);
+  }
+  for (const Actuator& a : m.actuators) {
+    const JointDef& j = m.joints[a.joint];
+    ExActuator3 x;
+    x.b0 = slot(j.body[0]);
+    x.b1 = slot(j.body[1]);
+    x.kind = a.kind;
+    x.law = a.law;
+    set3(x.u0, prin(j.body[0], j.u[0]));
+    set3(x.s0, prin(j.body[0], j.s[0]));
+    set3(x.s1, prin(j.body[1], j.s[1]));
+    act3_.push_back(x);
+  }
+}
+
+void ExplicitStepper::set_penalty3(bool generic) {
+  j3_.clear();
+  generic_.clear();
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  auto prin = [this](int b, const Vec3& x) -> Vec3 { return b == kGround ? x : Vec3(P_[b].transpose() * x); };
+  for (size_t j = 0; j < m_.joints.size(); ++j) {
+    const JointDef& def = m_.joints[j];
+    const Shape sh = joint_shape(def.type);
+    if (generic || !sh.fast) {
+      generic_.push_back(static_cast<int>(j));
+      continue;
+    }
+    ExJoint3 x;
+    x.j = static_cast<int>(j);
+    x.b0 = slot(def.body[0]);
+    x.b1 = slot(def.body[1]);
+    x.row = def.row;
+    x.np = sh.np;
+    x.nd = sh.nd;
+    x.nr = sh.nr;
+    set3(x.s0, prin(def.body[0], def.s[0]));
+    set3(x.s1, prin(def.body[1], def.s[1]));
+    // spatial_joints.hpp: a0 = R0 n0, b0 = R0 (u0 x n0); u1, m1 on body 1
+    const Vec3 a0 = prin(def.body[0], def.n[0]), b0 = prin(def.body[0], def.u[0].cross(def.n[0]));
+    const Vec3 u1 = prin(def.body[1], def.u[1]), m1 = prin(def.body[1], def.m1);
+    set3(x.ad[0], a0);
+    set3(x.ad[1], b0);
+    set3(x.ra[0], a0);
+    set3(x.ra[1], b0);
+    set3(x.ra[2], a0);
+    set3(x.ru[0], u1);
+    set3(x.ru[1], u1);
+    set3(x.ru[2], m1);
+    for (int r = 0; r < def.rows; ++r) {
+      x.kp[r] = kp_[def.row + r];
+      x.cp[r] = cp_[def.row + r];
+      x.off[r] = off_[def.row + r];
+    }
+    j3_.push_back(x);
+  }
+}
+
+// ---- forces ----------------------------------------------------------------------------------
+
+template <bool kRecord>
+void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* tot) {
+  ExBody3* B = b3_.data();
+  const int nb1 = ground_ + 1;
+  for (int i = 0; i < nb1; ++i) {
+    ExBody3& b = B[i];
+    for (int k = 0; k < 3; ++k) {
+      b.f[k] = b.mg[k];
+      b.t[k] = b.df[k] = b.dt[k] = b.pf[k] = b.pt[k] = 0.0;
+    }
+  }
+  double vpen = 0.0;
+  Flags fl{eps2_, max_sep2_, max_ang2_};
+  for (const ExJoint3& J : j3_) penalty3_dispatch<kRecord>(J, B, fl, lam, e, vpen);
+  int flag = fl.flag;
+  double flag_val = fl.flag_val;
+  if (!generic_.empty()) {
+    double vg = 0.0;
+    eval_generic3(lam, e, vg, kRecord, flag, flag_val);
+    vpen += vg;
+  }
+  double V = 0.0;
+  for (ExSpring& s : springs_) {
+    ExBody3& A = B[s.b0];
+    ExBody3& C = B[s.b1];
+    double P0[3], P1[3], w0[3], w1[3], dv[3], dd[3];
+    mul(A.R, s.s03, P0);
+    mul(C.R, s.s13, P1);
+    cross(A.wW, P0, w0);
+    cross(C.wW, P1, w1);
+    for (int i = 0; i < 3; ++i) {
+      dv[i] = C.r[i] + P1[i] - A.r[i] - P0[i];
+      dd[i] = C.v[i] + w1[i] - A.v[i] - w0[i];
+    }
+    const double L = std::sqrt(dot(dv, dv));
+    double u[3] = {1.0, 0.0, 0.0};
+    if (L > 0.0)
+      for (int i = 0; i < 3; ++i) u[i] = dv[i] / L;
+    const double Ld = dot(u, dd);
+    double L0 = s.L0;
+    if (s.law >= 0) {
+      L0 = m_.laws[s.law].eval(t);
+      if constexpr (!kRecord) {  // work of the free-length actuator over the last step, at q_{n+1}
+        work_ += 0.5 * s.k * ((L - L0) * (L - L0) - (L - s.L0_prev) * (L - s.L0_prev));
+        s.L0_prev = L0;
+      }
+    }
+    const double f = s.k * (L - L0) + s.c * Ld, fd = s.c * Ld;
+    // tension pulls point 1 towards point 0: +f u on body 0, -f u on body 1
+    const double F[3] = {f * u[0], f * u[1], f * u[2]}, mF[3] = {-F[0], -F[1], -F[2]};
+    const double D[3] = {fd * u[0], fd * u[1], fd * u[2]}, mD[3] = {-D[0], -D[1], -D[2]};
+    add_at(A.f, A.t, P0, F);
+    add_at(C.f, C.t, P1, mF);
+    add_at(A.df, A.dt, P0, D);
+    add_at(C.df, C.dt, P1, mD);
+    if constexpr (kRecord) V += 0.5 * s.k * (L - L0) * (L - L0);
+  }
+  const double h = 0.5 * dt_;
+  for (const ExTorque& tq : torques_) {
+    const double T = laws_.value(tq.law, t, h);
+    for (int i = 0; i < 3; ++i) {
+      const double x = T * tq.axis[i];
+      B[tq.b].t[i] += x;
+      B[tq.b].pt[i] += x;
+      B[tq.r].t[i] -= x;
+      B[tq.r].pt[i] -= x;
+    }
+  }
+  for (const ExForce& pf : forces_) {
+    ExBody3& A = B[pf.b];
+    const double F[3] = {laws_.value(pf.law[0], t, h), laws_.value(pf.law[1], t, h), laws_.value(pf.law[2], t, h)};
+    double P[3];
+    mul(A.R, pf.s3, P);
+    add_at(A.f, A.t, P, F);
+    add_at(A.pf, A.pt, P, F);
+  }
+  for (const ExActuator3& a : act3_) {
+    ExBody3& A = B[a.b0];
+    ExBody3& C = B[a.b1];
+    const double val = laws_.value(a.law, t, h);
+    double u[3];
+    mul(A.R, a.u0, u);
+    const double X[3] = {val * u[0], val * u[1], val * u[2]}, mX[3] = {-X[0], -X[1], -X[2]};
+    if (a.kind == 0) {  // force along u: on body 1 at its joint point, the reaction on body 0 at its
+      double P0[3], P1[3];
+      mul(A.R, a.s0, P0);
+      mul(C.R, a.s1, P1);
+      add_at(C.f, C.t, P1, X);
+      add_at(C.pf, C.pt, P1, X);
+      add_at(A.f, A.t, P0, mX);
+      add_at(A.pf, A.pt, P0, mX);
+    } else {  // torque about u
+      for (int i = 0; i < 3; ++i) {
+        C.t[i] += X[i];
+        C.pt[i] += X[i];
+        A.t[i] -= X[i];
+        A.pt[i] -= X[i];
+      }
+    }
+  }
+  sep_flag_ = flag;
+  sep_val_ = flag_val;
+  if constexpr (kRecord) {
+    for (int i = 0; i < ground_; ++i) V -= dot(B[i].mg, B[i].r);
+    tot->potential = V;
+    tot->penalty_energy = vpen;
+  }
+}
+
+// Every joint type through the core: eval_joints() (C, G blocks in (rdot, w_B), G v) and -G^T lambda.
+void ExplicitStepper::eval_generic3(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
+  const int nb = ground_;
+  for (int i = 0; i < nb; ++i) {
+    const ExBody3& B = b3_[i];
+    auto& f = d_.frames3[i];
+    const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
+    f.r = Vec3(B.r[0], B.r[1], B.r[2]);
+    f.R = Rp * P_[i].transpose();
+    f.v = Vec3(B.v[0], B.v[1], B.v[2]);
+    f.w = P_[i] * Vec3(B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]);
+  }
+  eval_joints(m_, d_);
+  for (int j : generic_) {
+    const JointDef& def = m_.joints[j];
+    const JointEval& ev = d_.joints[j];
+    const double* kp = kp_.data() + def.row;
+    const double* cp = cp_.data() + def.row;
+    const int pr = joint_point_rows(def.type), nt = def.rows - nrot_[j];
+    double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
+    double et2 = 0.0, er2 = 0.0;
+    for (int r = 0; r < def.rows; ++r) {
+      ee[r] = ev.C[r] - off_[def.row + r];
+      (r < nt ? et2 : er2) += ee[r] * ee[r];
+    }
+    for (int r0 = 0; r0 < pr; r0 += 3) {  // eq. 6 on each point-coincidence group
+      double n2 = 0.0, dt = 0.0;
+      for (int r = r0; r < r0 + 3; ++r) {
+        n2 += ee[r] * ee[r];
+        dt += ee[r] * ev.Cd[r];
+      }
+      const double g = n2 + eps2_ > 0.0 ? cp[r0] * dt / (n2 + eps2_) : 0.0;
+      for (int r = r0; r < r0 + 3; ++r) {
+        ld[r] = g * ee[r];
+        l[r] = kp[r] * ee[r] + ld[r];
+      }
+    }
+    for (int r = pr; r < def.rows; ++r) {
+      ld[r] = cp[r] * ev.Cd[r];
+      l[r] = kp[r] * ee[r] + ld[r];
+    }
+    if (!(et2 <= max_sep2_) || !(er2 <= max_ang2_)) {
+      const double v = std::max(et2 / max_sep2_, er2 / max_ang2_);
+      if (!(v <= flag_val)) flag_val = v;
+      flag = j;
+    }
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      ExBody3& B = b3_[def.body[k]];
+      const JointBlock& G = ev.G[k];
+      double f[6] = {0, 0, 0, 0, 0, 0}, fd[6] = {0, 0, 0, 0, 0, 0};
+      for (int c = 0; c < 6; ++c)
+        for (int r = 0; r < def.rows; ++r) {
+          f[c] -= G(r, c) * l[r];
+          fd[c] -= G(r, c) * ld[r];
+        }
+      // body-frame generalized torque tau_B (conjugate to w_B) is the world torque R tau_B
+      const Eigen::Matrix3d& R = d_.frames3[def.body[k]].R;
+      const Vec3 tw = R * Vec3(f[3], f[4], f[5]), tdw = R * Vec3(fd[3], fd[4], fd[5]);
+      for (int i = 0; i < 3; ++i) {
+        B.f[i] += f[i];
+        B.t[i] += tw[i];
+        B.df[i] += fd[i];
+        B.dt[i] += tdw[i];
+      }
+    }
+    if (record) {
+      for (int r = 0; r < def.rows; ++r) {
+        lam[def.row + r] = l[r];
+        e[def.row + r] = ee[r];
+        vpen += 0.5 * kp[r] * ee[r] * ee[r];
+      }
+    }
+  }
+}
+
+template void ExplicitStepper::eval_forces3<true>(double, double*, double*, ExTotals*);
+template void ExplicitStepper::eval_forces3<false>(double, double*, double*, ExTotals*);
+
+// ---- reset, steps, records -------------------------------------------------------------------
+
+void ExplicitStepper::reset3(const double* q, const double* v, double h) {
+  const int nb = ground_;
+  v0_.assign(6 * nb, 0.0);
+  for (int i = 0; i < nb; ++i) {
+    const Body& body = m_.bodies[i];
+    ExBody3& B = b3_[i];
+    const double* qb = q + body.iq;
+    const double* vb = v + body.iv;
+    double eb[4] = {qb[3], qb[4], qb[5], qb[6]};
+    const double n = std::sqrt(eb[0] * eb[0] + eb[1] * eb[1] + eb[2] * eb[2] + eb[3] * eb[3]);
+    for (double& x : eb) x /= n;
+    const double pq[4] = {pq_[i][0], pq_[i][1], pq_[i][2], pq_[i][3]};
+    qmul(eb, pq, B.e);
+    rotation(B.e, B.R);
+    const Vec3 wp = P_[i].transpose() * Vec3(vb[3], vb[4], vb[5]);
+    for (int k = 0; k < 3; ++k) {
+      B.r[k] = qb[k];
+      B.v[k] = vb[k];
+      B.p[k] = B.I[k] * wp[k];
+      v0_[6 * i + k] = B.v[k];
+      v0_[6 * i + 3 + k] = B.p[k];
+    }
+    const double w[3] = {wp[0], wp[1], wp[2]};
+    mul(B.R, w, B.wW);
+  }
+  // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}) (Pi: in the body frame at q0), by fixed point;
+  // the drive laws of the first half kick (left mode)
+  laws_.set_left(true);
+  for (int it = 0; it < 100; ++it) {
+    eval_forces3<false>(t0_, nullptr, nullptr, nullptr);
+    double change = 0.0, size = 0.0;
+    for (int i = 0; i < nb; ++i) {
+      ExBody3& B = b3_[i];
+      double TB[3];
+      mul_t(B.R, B.t, TB);
+      for (int k = 0; k < 3; ++k) {
+        const double vk = v0_[6 * i + k] - h * B.im * B.f[k];
+        const double pk = v0_[6 * i + 3 + k] - h * TB[k];
+        change = std::max({change, std::abs(vk - B.v[k]), std::abs(B.iI[k] * (pk - B.p[k]))});
+        size = std::max({size, std::abs(vk), std::abs(B.iI[k] * pk)});
+        B.v[k] = vk;
+        B.p[k] = pk;
+      }
+      const double w[3] = {B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]};
+      mul(B.R, w, B.wW);
+    }
+    if (!(change > 1e-15 * size)) break;
+  }
+  eval_forces3<false>(t0_, nullptr, nullptr, nullptr);  // F_0 at v_{-1/2}
+  // the integrals start at minus the first half kick, dt/2 F_0 . (v_{-1/2} + v_0)/2
+  double drive = 0.0, damp = 0.0;
+  for (int i = 0; i < nb; ++i) {
+    const ExBody3& B = b3_[i];
+    double TB[3], vm[3], wm[3], wWm[3];
+    mul_t(B.R, B.t, TB);
+    for (int k = 0; k < 3; ++k) {
+      vm[k] = B.v[k] + 0.5 * h * B.im * B.f[k];
+      wm[k] = B.iI[k] * (B.p[k] + 0.5 * h * TB[k]);
+    }
+    mul(B.R, wm, wWm);
+    drive += dot(B.pf, vm) + dot(B.pt, wWm);
+    damp += dot(B.df, vm) + dot(B.dt, wWm);
+  }
+  work_ = -h * drive;
+  diss_ = h * damp;
+  laws_.set_left(false);
+  eval_forces3<false>(t0_, nullptr, nullptr, nullptr);  // F_0 of the whole kick
+}
+
+long ExplicitStepper::advance3(long nsteps) {
+  ExBody3* B = b3_.data();
+  const int nb = ground_;
+  const double dt = dt_;
+  for (long k = 0; k < nsteps; ++k) {
+    double drive = 0.0, damp = 0.0;
+    for (int i = 0; i < nb; ++i) {
+      SpatialRigid::kick(B[i], dt, drive, damp);
+      SpatialRigid::drift(B[i], dt);
+    }
+    work_ += dt * drive;
+    diss_ -= dt * damp;
+    ++n_;
+    eval_forces3<false>(t0_ + static_cast<double>(n_) * dt, nullptr, nullptr, nullptr);
+    if (sep_flag_ >= 0) {
+      status_ = ExStatus::Separation;
+      fail_joint_ = worst_joint(&fail_value_);
+      if (fail_joint_ < 0) fail_joint_ = sep_flag_;
+      return k + 1;
+    }
+    if (n_ % kCheckEvery == 0) {
+      if (follow_) follow_masses();
+      check_energy();
+      if (status_ != ExStatus::Ok) return k + 1;
+    }
+  }
+  return nsteps;
+}
+
+// after eval_forces3<true>: q_n, v_n, a_n in the model's coordinates (body frames, not principal),
+// the kinetic energy and the integrals through the first half of kick n
+ExTotals ExplicitStepper::record3(double* q, double* v, double* a) {
+  ExTotals tot;
+  const double h = 0.5 * dt_;
+  double drive = 0.0, damp = 0.0, K = 0.0;
+  for (int i = 0; i < ground_; ++i) {
+    const ExBody3& B = b3_[i];
+    const Body& body = m_.bodies[i];
+    double TB[3], vn[3], pn[3], wn[3], vmid[3], wmid[3], wWmid[3];
+    mul_t(B.R, B.t, TB);
+    for (int k = 0; k < 3; ++k) {
+      vn[k] = B.v[k] + h * B.im * B.f[k];
+      pn[k] = B.p[k] + h * TB[k];
+      wn[k] = B.iI[k] * pn[k];
+      vmid[k] = 0.5 * (B.v[k] + vn[k]);
+      wmid[k] = B.iI[k] * 0.5 * (B.p[k] + pn[k]);
+    }
+    mul(B.R, wmid, wWmid);
+    drive += dot(B.pf, vmid) + dot(B.pt, wWmid);
+    damp += dot(B.df, vmid) + dot(B.dt, wWmid);
+    K += 0.5 * (body.mass * dot(vn, vn) + dot(pn, wn));
+    if (q) {
+      const double pc[4] = {pq_[i][0], -pq_[i][1], -pq_[i][2], -pq_[i][3]};
+      double eb[4];
+      qmul(B.e, pc, eb);
+      for (int k = 0; k < 3; ++k) q[body.iq + k] = B.r[k];
+      for (int k = 0; k < 4; ++k) q[body.iq + 3 + k] = eb[k];
+    }
+    if (v) {
+      const Vec3 w = P_[i] * Vec3(wn[0], wn[1], wn[2]);
+      for (int k = 0; k < 3; ++k) {
+        v[body.iv + k] = vn[k];
+        v[body.iv + 3 + k] = w[k];
+      }
+    }
+    if (a) {  // Euler: J w' = T_B - w x J w, at v_n
+      double g[3];
+      cross(wn, pn, g);
+      const Vec3 al = P_[i] * Vec3(B.iI[0] * (TB[0] - g[0]), B.iI[1] * (TB[1] - g[1]), B.iI[2] * (TB[2] - g[2]));
+      for (int k = 0; k < 3; ++k) {
+        a[body.iv + k] = B.im * B.f[k];
+        a[body.iv + 3 + k] = al[k];
+      }
+    }
+  }
+  tot.kinetic = K;
+  tot.work = work_ + h * drive;
+  tot.dissipated = diss_ - h * damp;
+  return tot;
+}
+
+}  // namespace twinbody
