@@ -39,25 +39,79 @@ int joint_rot_rows(int type) {
 
 void KickLaws::init(const std::vector<TimeLaw>& laws) {
   laws_ = &laws;
-  next_.assign(laws.size(), 1);
+  cur_.assign(laws.size(), Cursor{});
+  segs_.clear();
+  for (size_t i = 0; i < laws.size(); ++i) {
+    const TimeLaw& L = laws[i];
+    const int nseg = static_cast<int>(L.seg_t0.size());
+    cur_[i].seg0 = static_cast<int>(segs_.size());
+    for (int k = 0; k < nseg; ++k) {  // the program on affine forms a + b t
+      double A[kLawMaxStack], Bc[kLawMaxStack];
+      int n = 0;
+      bool ok = true;
+      for (int q = L.seg_begin[k]; q < L.seg_begin[k + 1] && ok; ++q) {
+        switch (static_cast<Op>(L.op[q])) {
+          case Op::PUSH: A[n] = L.arg[q], Bc[n++] = 0.0; break;
+          case Op::T: A[n] = 0.0, Bc[n++] = 1.0; break;
+          case Op::NEG: A[n - 1] = -A[n - 1], Bc[n - 1] = -Bc[n - 1]; break;
+          case Op::ADD: --n, A[n - 1] += A[n], Bc[n - 1] += Bc[n]; break;
+          case Op::SUB: --n, A[n - 1] -= A[n], Bc[n - 1] -= Bc[n]; break;
+          case Op::MUL:
+            --n;
+            if (Bc[n - 1] == 0.0) {
+              Bc[n - 1] = A[n - 1] * Bc[n];
+              A[n - 1] *= A[n];
+            } else if (Bc[n] == 0.0) {
+              Bc[n - 1] *= A[n];
+              A[n - 1] *= A[n];
+            } else {
+              ok = false;
+            }
+            break;
+          case Op::DIV:
+            --n;
+            if (Bc[n] == 0.0) {
+              A[n - 1] /= A[n];
+              Bc[n - 1] /= A[n];
+            } else {
+              ok = false;
+            }
+            break;
+          default: ok = false; break;
+        }
+      }
+      segs_.push_back(Seg{ok && n == 1, ok ? A[0] : 0.0, ok ? Bc[0] : 0.0});
+    }
+  }
+  rewind();
 }
 
-void KickLaws::rewind() { std::fill(next_.begin(), next_.end(), 1); }
+void KickLaws::rewind() {
+  for (size_t i = 0; i < cur_.size(); ++i) {
+    const std::vector<double>& T0 = (*laws_)[i].seg_t0;
+    cur_[i] = Cursor{1, cur_[i].seg0, -HUGE_VAL, T0.size() > 1 ? T0[1] : HUGE_VAL};
+  }
+}
 
-double KickLaws::value(int i, double t, double h) {
-  if (i < 0) return 0.0;
+// cursor i to the first boundary after lo
+void KickLaws::seek(int i, double lo) {
+  const std::vector<double>& T0 = (*laws_)[i].seg_t0;
+  const int nseg = static_cast<int>(T0.size());
+  Cursor& c = cur_[i];
+  if (c.k > 1 && T0[c.k - 1] > lo) c.k = 1;   // time went back (a new run)
+  while (c.k < nseg && T0[c.k] <= lo) ++c.k;  // boundaries at or before the interval start are behind
+  c.t_prev = c.k > 1 ? T0[c.k - 1] : -HUGE_VAL;
+  c.t_next = c.k < nseg ? T0[c.k] : HUGE_VAL;
+}
+
+// the mean of law i over [lo, hi] with boundaries inside: midpoint rule on each piece
+double KickLaws::mean(int i, double lo, double hi) const {
   const TimeLaw& L = (*laws_)[i];
   const std::vector<double>& T0 = L.seg_t0;
   const int nseg = static_cast<int>(T0.size());
-  const double lo = t - h, hi = left_ ? t : t + h;
-  int& k = next_[i];
-  if (k > 1 && T0[k - 1] > lo) k = 1;   // time went back (a new run)
-  while (k < nseg && T0[k] <= lo) ++k;  // boundaries at or before the interval start are behind
   auto inside = [&](int kk) { return kk < nseg && (left_ ? T0[kk] <= hi : T0[kk] < hi); };
-  if (!inside(k)) return L.eval(t);
-  // the mean over [lo, hi], midpoint rule on each piece between boundaries
   double a = lo, sum = 0.0;
-  for (int kk = k; inside(kk); ++kk) {
+  for (int kk = cur_[i].k; inside(kk); ++kk) {
     sum += (T0[kk] - a) * L.eval(0.5 * (a + T0[kk]));
     a = T0[kk];
   }

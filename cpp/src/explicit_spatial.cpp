@@ -57,12 +57,20 @@ inline void qmul(const double* a, const double* b, double* c) {
   c[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
 }
 
-// cos and sin of a half angle b (Taylor to b^9 below 0.05: error < 1e-19, no libm call)
+// cos and sin of a half angle b without a libm call where b is small: Taylor to b^2 / b^3 below
+// 1e-4 (next terms < 5e-18 of 1, 1e-22), to b^4 / b^5 below 1e-3 (< 2e-21), to b^8 / b^9 below
+// 0.05 (< 3e-20)
 inline void half_cos_sin(double b, double& c, double& s) {
-  if (std::abs(b) < 0.05) {
-    const double b2 = b * b;
-    c = 1.0 - 0.5 * b2 * (1.0 - b2 / 12.0 * (1.0 - b2 / 30.0 * (1.0 - b2 / 56.0)));
-    s = b * (1.0 - b2 / 6.0 * (1.0 - b2 / 20.0 * (1.0 - b2 / 42.0 * (1.0 - b2 / 72.0))));
+  const double b2 = b * b, ab = std::abs(b);
+  if (ab < 1e-4) {
+    c = 1.0 - 0.5 * b2;
+    s = b * (1.0 - b2 * (1.0 / 6.0));
+  } else if (ab < 1e-3) {
+    c = 1.0 - b2 * (0.5 - b2 * (1.0 / 24.0));
+    s = b * (1.0 - b2 * ((1.0 / 6.0) - b2 * (1.0 / 120.0)));
+  } else if (ab < 0.05) {
+    c = 1.0 - b2 * (1.0 / 2) * (1.0 - b2 * (1.0 / 12) * (1.0 - b2 * (1.0 / 30) * (1.0 - b2 * (1.0 / 56))));
+    s = b * (1.0 - b2 * (1.0 / 6) * (1.0 - b2 * (1.0 / 20) * (1.0 - b2 * (1.0 / 42) * (1.0 - b2 * (1.0 / 72)))));
   } else {
     c = std::cos(b);
     s = std::sin(b);
@@ -168,28 +176,55 @@ struct Flags {
 };
 
 // One spatial penalty joint: rows, multipliers, forces on both bodies (explicit.hpp, ExJoint3).
-template <int NP, int ND, int NR, bool kRecord>
+// G0: body 0 is the ground (identity, at rest: its vectors are the world ones).
+//   point rows:  e = d - c, lambda = kp e + cp (e . d_dot) e / (|e|^2 + eps^2)     (eq. 6)
+//   a . d rows:  C_dot = a . (d_dot + d x w0)  (since (w0 x a) . d = a . (d x w0))
+//   a . u rows:  C_dot = (w0 - w1) . (a x u)
+// Forces: -lambda (G^T) gives, on body 1, F = -sum lambda_r (point and a . d directions) at p1 and
+// the couples +lambda (a x u); on body 0, -F_point at p0, -F_ad at p1 (the a . d rows' force acts
+// where the rows measure, hence the couple), and -lambda (a x u).
+template <int NP, int ND, int NR, bool G0, bool kRecord>
 inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
   ExBody3& A = B[J.b0];
   ExBody3& C = B[J.b1];
-  double P0[3], P1[3], d[3], dd[3];
-  mul(A.R, J.s0, P0);
-  mul(C.R, J.s1, P1);
-  {
-    double w0[3], w1[3];
-    cross(A.wW, P0, w0);
+  double P0[3] = {0, 0, 0}, P1[3] = {0, 0, 0}, d[3], dd[3];
+  double w1[3] = {0, 0, 0};
+  if (!J.z1) {
+    mul(C.R, J.s1, P1);
     cross(C.wW, P1, w1);
+  }
+  if constexpr (G0) {
+    for (int i = 0; i < 3; ++i) {
+      P0[i] = J.s0[i];
+      d[i] = C.r[i] + P1[i] - P0[i];
+      dd[i] = C.v[i] + w1[i];
+    }
+  } else {
+    double w0[3] = {0, 0, 0};
+    if (!J.z0) {
+      mul(A.R, J.s0, P0);
+      cross(A.wW, P0, w0);
+    }
     for (int i = 0; i < 3; ++i) {
       d[i] = C.r[i] + P1[i] - A.r[i] - P0[i];
       dd[i] = C.v[i] + w1[i] - A.v[i] - w0[i];
     }
   }
-  double F[3] = {0, 0, 0}, Fd[3] = {0, 0, 0};      // on body 1 at P1 (body 0: minus, at P0)
-  double T0[3] = {0, 0, 0}, Td0[3] = {0, 0, 0};    // couples on body 0
-  double T1[3] = {0, 0, 0}, Td1[3] = {0, 0, 0};    // couples on body 1
+  double a0[3], b0[3];
+  if constexpr (ND > 0 || NR > 0) {
+    if constexpr (G0) {
+      for (int i = 0; i < 3; ++i) a0[i] = J.n0[i], b0[i] = J.c0[i];
+    } else {
+      mul(A.R, J.n0, a0);
+      mul(A.R, J.c0, b0);
+    }
+  }
+  double Fp[3] = {0, 0, 0}, Fpd[3] = {0, 0, 0};  // point rows: on body 1 at p1, minus on body 0 at p0
+  double Fa[3] = {0, 0, 0}, Fad[3] = {0, 0, 0};  // a . d rows: on body 1, minus on body 0, both at p1
+  double Tc[3] = {0, 0, 0}, Tcd[3] = {0, 0, 0};  // a . u rows: couple on body 1, minus on body 0
   double et2 = 0.0, er2 = 0.0;
   int r = 0;
-  if constexpr (NP == 3) {  // eq. 6: lambda = kp e + cp (e_hat . d_dot) e_hat
+  if constexpr (NP == 3) {
     double ee[3];
     for (int i = 0; i < 3; ++i) ee[i] = d[i] - J.off[i];
     const double n2 = dot(ee, ee);
@@ -197,8 +232,8 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
     const double g = den > 0.0 ? J.cp[0] * dot(ee, dd) / den : 0.0;
     for (int i = 0; i < 3; ++i) {
       const double ld = g * ee[i], l = J.kp[0] * ee[i] + ld;
-      F[i] -= l;
-      Fd[i] -= ld;
+      Fp[i] = -l;
+      Fpd[i] = -ld;
       if constexpr (kRecord) {
         lam[J.row + i] = l;
         e[J.row + i] = ee[i];
@@ -208,40 +243,47 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
     if constexpr (kRecord) vpen += 0.5 * J.kp[0] * n2;
     r = 3;
   }
-  for (int k = 0; k < ND; ++k, ++r) {  // a . d, a on body 0
-    double a[3], ad[3], axd[3];
-    mul(A.R, J.ad[k], a);
-    cross(A.wW, a, ad);
-    cross(a, d, axd);
-    const double ee = dot(a, d) - J.off[r];
-    const double ld = J.cp[r] * (dot(ad, d) + dot(a, dd)), l = J.kp[r] * ee + ld;
-    for (int i = 0; i < 3; ++i) {
-      F[i] -= l * a[i];
-      Fd[i] -= ld * a[i];
-      T0[i] -= l * axd[i];
-      Td0[i] -= ld * axd[i];
+  if constexpr (ND == 2) {
+    double vr[3];
+    if constexpr (G0) {
+      for (int i = 0; i < 3; ++i) vr[i] = dd[i];
+    } else {
+      cross(d, A.wW, vr);
+      for (int i = 0; i < 3; ++i) vr[i] += dd[i];
     }
-    et2 += ee * ee;
-    if constexpr (kRecord) {
-      lam[J.row + r] = l;
-      e[J.row + r] = ee;
-      vpen += 0.5 * J.kp[r] * ee * ee;
+    const double* ax[2] = {a0, b0};
+    for (int k = 0; k < 2; ++k, ++r) {
+      const double* av = ax[k];
+      const double ee = dot(av, d) - J.off[r];
+      const double ld = J.cp[r] * dot(av, vr), l = J.kp[r] * ee + ld;
+      for (int i = 0; i < 3; ++i) {
+        Fa[i] -= l * av[i];
+        Fad[i] -= ld * av[i];
+      }
+      et2 += ee * ee;
+      if constexpr (kRecord) {
+        lam[J.row + r] = l;
+        e[J.row + r] = ee;
+        vpen += 0.5 * J.kp[r] * ee * ee;
+      }
     }
   }
   if constexpr (NR > 0) {
-    const double dw[3] = {C.wW[0] - A.wW[0], C.wW[1] - A.wW[1], C.wW[2] - A.wW[2]};
-    for (int k = 0; k < NR; ++k, ++r) {  // a . u, a on body 0, u on body 1
-      double a[3], u[3], axu[3];
-      mul(A.R, J.ra[k], a);
-      mul(C.R, J.ru[k], u);
-      cross(a, u, axu);
-      const double ee = dot(a, u) - J.off[r];
-      const double ld = -J.cp[r] * dot(dw, axu), l = J.kp[r] * ee + ld;
+    double u1[3], m1[3];
+    mul(C.R, J.u1, u1);
+    if constexpr (NR == 3) mul(C.R, J.m1, m1);
+    double dw[3];
+    for (int i = 0; i < 3; ++i) dw[i] = G0 ? -C.wW[i] : A.wW[i] - C.wW[i];
+    const double* av[3] = {a0, b0, a0};
+    const double* uv[3] = {u1, u1, m1};
+    for (int k = 0; k < NR; ++k, ++r) {
+      double axu[3];
+      cross(av[k], uv[k], axu);
+      const double ee = dot(av[k], uv[k]) - J.off[r];
+      const double ld = J.cp[r] * dot(dw, axu), l = J.kp[r] * ee + ld;
       for (int i = 0; i < 3; ++i) {
-        T0[i] -= l * axu[i];
-        T1[i] += l * axu[i];
-        Td0[i] -= ld * axu[i];
-        Td1[i] += ld * axu[i];
+        Tc[i] += l * axu[i];
+        Tcd[i] += ld * axu[i];
       }
       er2 += ee * ee;
       if constexpr (kRecord) {
@@ -251,20 +293,41 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
       }
     }
   }
-  double m1[3], m0[3], md1[3], md0[3];
-  cross(P1, F, m1);
-  cross(P0, F, m0);
-  cross(P1, Fd, md1);
-  cross(P0, Fd, md0);
+  // body 1: F = Fp + Fa at P1 plus Tc; body 0: -Fp at P0, -Fa at P0 + d, -Tc
+  double F[3], Fd[3];
+  for (int i = 0; i < 3; ++i) {
+    F[i] = Fp[i] + Fa[i];
+    Fd[i] = Fpd[i] + Fad[i];
+  }
+  double m1[3] = {0, 0, 0}, md1[3] = {0, 0, 0};
+  if (!J.z1) {
+    cross(P1, F, m1);
+    cross(P1, Fd, md1);
+  }
   for (int i = 0; i < 3; ++i) {
     C.f[i] += F[i];
-    C.t[i] += m1[i] + T1[i];
-    A.f[i] -= F[i];
-    A.t[i] += T0[i] - m0[i];
+    C.t[i] += m1[i] + Tc[i];
     C.df[i] += Fd[i];
-    C.dt[i] += md1[i] + Td1[i];
-    A.df[i] -= Fd[i];
-    A.dt[i] += Td0[i] - md0[i];
+    C.dt[i] += md1[i] + Tcd[i];
+  }
+  if constexpr (!G0) {
+    double Q[3], m0[3] = {0, 0, 0}, md0[3] = {0, 0, 0};
+    for (int i = 0; i < 3; ++i) Q[i] = P0[i] + d[i];  // p1 relative to body 0's centre
+    if (NP > 0 && !J.z0) {
+      cross(P0, Fp, m0);
+      cross(P0, Fpd, md0);
+    }
+    double ma[3] = {0, 0, 0}, mad[3] = {0, 0, 0};
+    if constexpr (ND > 0) {
+      cross(Q, Fa, ma);
+      cross(Q, Fad, mad);
+    }
+    for (int i = 0; i < 3; ++i) {
+      A.f[i] -= F[i];
+      A.t[i] -= m0[i] + ma[i] + Tc[i];
+      A.df[i] -= Fd[i];
+      A.dt[i] -= md0[i] + mad[i] + Tcd[i];
+    }
   }
   if (!(et2 <= fl.lim2) || !(er2 <= fl.ang2)) {
     const double v = std::max(et2 / fl.lim2, er2 / fl.ang2);
@@ -273,16 +336,24 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
   }
 }
 
-template <bool kRecord>
-inline void penalty3_dispatch(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
+template <bool kRecord, bool G0>
+inline void penalty3_shape(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
   switch (J.np * 100 + J.nd * 10 + J.nr) {
-    case 300: return penalty3<3, 0, 0, kRecord>(J, B, fl, lam, e, vpen);
-    case 302: return penalty3<3, 0, 2, kRecord>(J, B, fl, lam, e, vpen);
-    case 22: return penalty3<0, 2, 2, kRecord>(J, B, fl, lam, e, vpen);
-    case 23: return penalty3<0, 2, 3, kRecord>(J, B, fl, lam, e, vpen);
-    case 303: return penalty3<3, 0, 3, kRecord>(J, B, fl, lam, e, vpen);
+    case 300: return penalty3<3, 0, 0, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 302: return penalty3<3, 0, 2, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 22: return penalty3<0, 2, 2, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 23: return penalty3<0, 2, 3, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 303: return penalty3<3, 0, 3, G0, kRecord>(J, B, fl, lam, e, vpen);
     default: return;
   }
+}
+
+template <bool kRecord>
+inline void penalty3_dispatch(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
+  if (J.g0)
+    penalty3_shape<kRecord, true>(J, B, fl, lam, e, vpen);
+  else
+    penalty3_shape<kRecord, false>(J, B, fl, lam, e, vpen);
 }
 
 inline void set3(double* dst, const Vec3& x) {
@@ -367,6 +438,9 @@ void ExplicitStepper::init_spatial() {
     set3(x.u0, prin(j.body[0], j.u[0]));
     set3(x.s0, prin(j.body[0], j.s[0]));
     set3(x.s1, prin(j.body[1], j.s[1]));
+    x.g0 = j.body[0] == kGround;
+    x.z0 = j.s[0].isZero(0.0);
+    x.z1 = j.s[1].isZero(0.0);
     act3_.push_back(x);
   }
 }
@@ -394,16 +468,13 @@ void ExplicitStepper::set_penalty3(bool generic) {
     set3(x.s0, prin(def.body[0], def.s[0]));
     set3(x.s1, prin(def.body[1], def.s[1]));
     // spatial_joints.hpp: a0 = R0 n0, b0 = R0 (u0 x n0); u1, m1 on body 1
-    const Vec3 a0 = prin(def.body[0], def.n[0]), b0 = prin(def.body[0], def.u[0].cross(def.n[0]));
-    const Vec3 u1 = prin(def.body[1], def.u[1]), m1 = prin(def.body[1], def.m1);
-    set3(x.ad[0], a0);
-    set3(x.ad[1], b0);
-    set3(x.ra[0], a0);
-    set3(x.ra[1], b0);
-    set3(x.ra[2], a0);
-    set3(x.ru[0], u1);
-    set3(x.ru[1], u1);
-    set3(x.ru[2], m1);
+    x.g0 = def.body[0] == kGround;
+    x.z0 = def.s[0].isZero(0.0);
+    x.z1 = def.s[1].isZero(0.0);
+    set3(x.n0, prin(def.body[0], def.n[0]));
+    set3(x.c0, prin(def.body[0], def.u[0].cross(def.n[0])));
+    set3(x.u1, prin(def.body[1], def.u[1]));
+    set3(x.m1, prin(def.body[1], def.m1));
     for (int r = 0; r < def.rows; ++r) {
       x.kp[r] = kp_[def.row + r];
       x.cp[r] = cp_[def.row + r];
@@ -496,16 +567,28 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
     ExBody3& C = B[a.b1];
     const double val = laws_.value(a.law, t, h);
     double u[3];
-    mul(A.R, a.u0, u);
+    if (a.g0)
+      for (int i = 0; i < 3; ++i) u[i] = a.u0[i];
+    else
+      mul(A.R, a.u0, u);
     const double X[3] = {val * u[0], val * u[1], val * u[2]}, mX[3] = {-X[0], -X[1], -X[2]};
     if (a.kind == 0) {  // force along u: on body 1 at its joint point, the reaction on body 0 at its
-      double P0[3], P1[3];
-      mul(A.R, a.s0, P0);
-      mul(C.R, a.s1, P1);
-      add_at(C.f, C.t, P1, X);
-      add_at(C.pf, C.pt, P1, X);
-      add_at(A.f, A.t, P0, mX);
-      add_at(A.pf, A.pt, P0, mX);
+      if (a.z1) {
+        for (int i = 0; i < 3; ++i) C.f[i] += X[i], C.pf[i] += X[i];
+      } else {
+        double P1[3];
+        mul(C.R, a.s1, P1);
+        add_at(C.f, C.t, P1, X);
+        add_at(C.pf, C.pt, P1, X);
+      }
+      if (a.z0 || a.g0) {  // the ground's point: no torque to account for
+        for (int i = 0; i < 3; ++i) A.f[i] += mX[i], A.pf[i] += mX[i];
+      } else {
+        double P0[3];
+        mul(A.R, a.s0, P0);
+        add_at(A.f, A.t, P0, mX);
+        add_at(A.pf, A.pt, P0, mX);
+      }
     } else {  // torque about u
       for (int i = 0; i < 3; ++i) {
         C.t[i] += X[i];

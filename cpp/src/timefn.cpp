@@ -26,8 +26,11 @@ int TimeLaw::segment(double t) const {
   return it == seg_t0.begin() ? 0 : static_cast<int>(it - seg_t0.begin()) - 1;
 }
 
-double TimeLaw::eval(double t) const {
-  const int k = segment(t);
+double TimeLaw::eval(double t) const { return eval_segment(segment(t), t); }
+
+double TimeLaw::eval_segment(int k, double t) const {
+  if (seg_begin[k + 1] - seg_begin[k] == 1 && op[seg_begin[k]] == static_cast<int>(Op::PUSH))
+    return arg[seg_begin[k]];  // a constant segment
   double s[kLawMaxStack];
   int n = 0;  // number of values on the stack
   const int end = seg_begin[k + 1];

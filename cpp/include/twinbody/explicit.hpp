@@ -80,6 +80,7 @@
 // energy_growth x (|K0| + |V0| + V_pen0 + |W| + D) from its start value, or when a state value is
 // not finite. The state stays at the failing step.
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -122,14 +123,15 @@ struct ExPoint {
 };
 
 // A spatial joint on the fast path, as a composition of row kinds (the rows of
-// joints/spatial_joints.hpp, in their order): np = 3 point-coincidence rows (eq. 6), nd rows
-// a_k . d (a_k on body 0), nr rows a_k . u_k (a_k on body 0, u_k on body 1). Vectors in the
-// bodies' principal frames (ground: world).
+// joints/spatial_joints.hpp, in their order): np = 3 point-coincidence rows d = p1 - p0 (eq. 6),
+// nd = 2 rows a0 . d, b0 . d, nr = 2 rows a0 . u1, b0 . u1 (+ a0 . m1 when 3), with a0 = R0 n0,
+// b0 = R0 (u0 x n0), u1 = R1 u1, m1 = R1 m1. Body-frame vectors in the bodies' principal frames;
+// on the ground (body 0 only: g0) they are world vectors, used as they are.
 struct ExJoint3 {
   int j = 0, b0 = 0, b1 = 0, row = 0, np = 0, nd = 0, nr = 0;
+  bool g0 = false, z0 = false, z1 = false;  // body 0 is the ground; s0, s1 are the centres
   double s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
-  double ad[2][3] = {};
-  double ra[3][3] = {}, ru[3][3] = {};
+  double n0[3] = {1, 0, 0}, c0[3] = {0, 1, 0}, u1[3] = {0, 0, 1}, m1[3] = {0, 1, 0};
   double kp[kMaxJointRows] = {}, cp[kMaxJointRows] = {}, off[kMaxJointRows] = {};
 };
 
@@ -155,6 +157,7 @@ struct ExForce {
 // (at its joint point), the reaction on body 0.
 struct ExActuator3 {
   int b0 = 0, b1 = 0, kind = 0, law = -1;
+  bool g0 = false, z0 = false, z1 = false;  // body 0 is the ground; s0, s1 are the centres
   double u0[3] = {0, 0, 1}, s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
 };
 
@@ -169,16 +172,40 @@ struct ExTotals {
 // [t - h, t + h] where a segment boundary falls inside, else the value at t. In left mode (the
 // outputs: v_n is half a kick after v_{n-1/2}) the mean over [t - h, t] instead, so that v_n, a_n
 // and the work up to t_n are those of the first half of the kick.
+// Segments whose program is affine in t (constants, a t + b: found once by running the program on
+// affine forms) are evaluated as a + b t, the others by the law's interpreter.
 class KickLaws {
  public:
   void init(const std::vector<TimeLaw>& laws);
   void rewind();
-  double value(int i, double t, double h);  // law i (i < 0: 0)
+  // law i (i < 0: 0) at step time t, half step h; inline: the common case (no boundary inside)
+  double value(int i, double t, double h) {
+    if (i < 0) return 0.0;
+    const double lo = t - h, hi = left_ ? t : t + h;
+    Cursor& c = cur_[i];
+    if (!(lo >= c.t_prev && lo < c.t_next)) seek(i, lo);
+    const bool split = left_ ? c.t_next <= hi : c.t_next < hi;
+    if (split) return mean(i, lo, hi);
+    const Seg& s = segs_[c.seg0 + c.k - 1];  // T0[k-1] <= lo < t < T0[k]: segment k-1 holds t
+    return s.affine ? s.a + s.b * t : (*laws_)[i].eval_segment(c.k - 1, t);
+  }
   void set_left(bool left) { left_ = left; }
 
  private:
+  struct Seg {
+    bool affine = false;
+    double a = 0, b = 0;
+  };
+  struct Cursor {
+    int k = 1;     // the first boundary after the interval start
+    int seg0 = 0;  // the law's first segment in segs_
+    double t_prev = -HUGE_VAL, t_next = HUGE_VAL;  // boundaries k-1 (or -inf) and k (or +inf)
+  };
+  void seek(int i, double lo);
+  double mean(int i, double lo, double hi) const;  // boundaries inside (lo, hi)
   const std::vector<TimeLaw>* laws_ = nullptr;
-  std::vector<int> next_;  // per law: the first boundary not yet behind
+  std::vector<Cursor> cur_;
+  std::vector<Seg> segs_;
   bool left_ = false;
 };
 

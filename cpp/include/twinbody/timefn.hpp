@@ -41,6 +41,7 @@ struct TimeLaw {
 
   int segment(double t) const;  // index of the segment holding t
   double eval(double t) const;  // value at t: no allocation, no throw
+  double eval_segment(int k, double t) const;  // segment k's program at t (k from segment(t) or a cursor)
 };
 
 // Arity of an opcode number, or -1 when it is not one.

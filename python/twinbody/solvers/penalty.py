@@ -166,6 +166,21 @@ def _inv_sqrt_mass(sys):
     return S.tocsr()
 
 
+def _dense_matrices(sys, t, q, v, kp, cp, offset):
+    """K, C of the linearization as symmetric dense arrays (small models: no sparse overhead)."""
+    (Kr, Kc, Kv, n), (Cr, Cc, Cv, _) = sys.linearization(t, q, v, kp, cp, offset)
+    K = np.bincount(np.asarray(Kr) * n + np.asarray(Kc), weights=Kv, minlength=n * n).reshape(n, n)
+    C = np.bincount(np.asarray(Cr) * n + np.asarray(Cc), weights=Cv, minlength=n * n).reshape(n, n)
+    return 0.5 * (K + K.T), 0.5 * (C + C.T)
+
+
+def _dense_mass(sys) -> np.ndarray:
+    M = np.diag(np.asarray(sys.mass(), float))
+    for i0, J in sys.inertia_blocks():
+        M[i0:i0 + 3, i0:i0 + 3] = np.asarray(J)
+    return M
+
+
 def _matrices(sys, t, q, v, kp, cp, offset):
     import scipy.sparse as sp
 
@@ -177,18 +192,17 @@ def _matrices(sys, t, q, v, kp, cp, offset):
 
 def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) -> CriticalStep:
     """Critical step of the linearized model at (t, q, v) with these penalties (module docstring)."""
-    K, C = _matrices(sys, t, q, v, kp, cp, offset)
     m = np.asarray(sys.mass(), float)
     n = len(m)
     blocks = sys.inertia_blocks()
     if method is None:
         method = "dense" if n <= DENSE_MAX_DOFS else "modal"
     if method == "dense":
-        Kd, Cd = K.toarray(), C.toarray()
+        Kd, Cd = _dense_matrices(sys, t, q, v, kp, cp, offset)
         A = np.zeros((2 * n, 2 * n))
         A[:n, n:] = np.eye(n)
         if blocks:  # spatial bodies: M^-1 with the full inertia blocks
-            Minv = np.linalg.inv(mass_matrix(sys).toarray())
+            Minv = np.linalg.inv(_dense_mass(sys))
             A[n:, :n] = Minv @ Kd / 4.0
             A[n:, n:] = Minv @ Cd / 2.0
         else:
@@ -206,6 +220,7 @@ def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) ->
     import scipy.sparse as sp
     from scipy.sparse.linalg import eigsh
 
+    K, C = _matrices(sys, t, q, v, kp, cp, offset)
     s = _inv_sqrt_mass(sys) if blocks else sp.diags(1.0 / np.sqrt(m))
     Ks = (s @ K @ s).tocsc()
     Cs = (s @ C @ s).tocsc()
