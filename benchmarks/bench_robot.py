@@ -1,7 +1,8 @@
 """The spatial robot (benchmark 2), 2 s: CPU time (median of --repeats) and the largest error in
-Z1, GA1, Y2 over the run (201 output times) against the minimal-coordinate oracle
-(tests/oracles/robot.py, scipy DOP853 at rtol 1e-12), for the MBD path at rtol 1e-4 .. 1e-10 and
-the FE path at dt = 3.75e-5 and smaller.
+Z1, GA1, Y2 over the run (201 output times; the FE path's at the nearest step times, compared with
+the oracle at those times) against the minimal-coordinate oracle (tests/oracles/robot.py, scipy
+DOP853 at rtol 1e-12), for the MBD path at rtol 1e-4 .. 1e-10 and the FE path at dt = 3.75e-5 and
+smaller.
 
     python benchmarks/bench_robot.py [--repeats 5] [--out table.md]
 """
@@ -36,6 +37,10 @@ def run(reference, repeats, **opts):
         except (tb.SolverError, NotImplementedError) as e:
             return dict(error=str(e).splitlines()[0][:80])
         cpu.append(res.stats["cpu_time"])
+    # the FE path reports its outputs at the nearest step times (up to dt/2 from TIMES: 1.9e-5 s,
+    # 2.7e-5 m in Z1 at dt = 3.75e-5): the oracle at the times the Result holds
+    if not np.allclose(res.t, TIMES, rtol=0, atol=1e-12):
+        reference = robot.solve(res.t).q[:, :3]
     err = float(np.max(np.abs(coordinates(res) - reference)))
     return dict(cpu_ms=1e3 * statistics.median(cpu), spread_ms=1e3 * (max(cpu) - min(cpu)), err=err,
                 steps=res.stats.get("steps"), jac=res.stats.get("jacobian_evals", "-"))

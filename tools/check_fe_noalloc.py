@@ -35,7 +35,8 @@ count.restype = ctypes.c_long
 S = explicit._Setup(sys.argv[1], dt=float(sys.argv[2]), kp=None, damping_ratio=0.1, safety=0.9, smoothing=None,
                     equilibrium_start=False)
 p, s = S.plan, S.sys
-s.set_penalty(p.kp, p.cp, p.offset, False)
+s.set_penalty(p.kp_rows, p.cp_rows, p.offset, False)
+s.set_follow(True, p.safety)  # the effective-mass update every 256 steps is in the loop too
 s.set_limits(1e300, 1e300, 0.0)
 s.reset(0.0, S.q0, S.v0, p.dt)
 s.advance(10)

@@ -104,6 +104,22 @@ void KickLaws::seek(int i, double lo) {
   c.t_next = c.k < nseg ? T0[c.k] : HUGE_VAL;
 }
 
+// law i's mean over [t, t + h] where boundaries fall in [t, t + h), else its value at t (outputs)
+double KickLaws::right_mean(int i, double t, double h) const {
+  const TimeLaw& L = (*laws_)[i];
+  const std::vector<double>& T0 = L.seg_t0;
+  const int nseg = static_cast<int>(T0.size());
+  int k = static_cast<int>(std::lower_bound(T0.begin() + 1, T0.end(), t) - T0.begin());  // first >= t
+  if (!(k < nseg && T0[k] < t + h)) return L.eval(t);
+  double a = t, sum = 0.0;
+  for (; k < nseg && T0[k] < t + h; ++k) {
+    sum += (T0[k] - a) * L.eval(0.5 * (a + T0[k]));
+    a = T0[k];
+  }
+  sum += (t + h - a) * L.eval(0.5 * (a + t + h));
+  return sum / h;
+}
+
 // the mean of law i over [lo, hi] with boundaries inside: midpoint rule on each piece
 double KickLaws::mean(int i, double lo, double hi) const {
   const TimeLaw& L = (*laws_)[i];
@@ -161,6 +177,7 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   off_.assign(m.nc, 0.0);
   lam_tmp_.assign(m.nc, 0.0);
   e_tmp_.assign(m.nc, 0.0);
+  drive_tmp_.assign(6 * nb, 0.0);
   for (const JointDef& def : m.joints) nrot_.push_back(joint_rot_rows(def.type));
   if (m.dim == 3) {
     spatial_ = true;
@@ -497,7 +514,7 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
       v0_[3 * i + 1] = b_[i].vy;
       v0_[3 * i + 2] = b_[i].w;
     }
-    laws_.set_left(true);  // the first half of kick 0: v_0 = v_{-1/2} + dt/2 M^-1 F_0 (left mode)
+    laws_.set_mode(KickLaws::Mode::Left);  // the first half of kick 0: v_0 = v_{-1/2} + dt/2 M^-1 F_0 (left mode)
     for (int it = 0; it < 100; ++it) {
       eval_forces<false>(t0, nullptr, nullptr, nullptr);
       double change = 0.0, size = 0.0;
@@ -526,7 +543,7 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
     }
     work_ = -h * drive;
     diss_ = h * damp;  // dissipated = - damper work
-    laws_.set_left(false);
+    laws_.set_mode(KickLaws::Mode::Kick);
     eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 of the whole kick
   }
   if (follow_) {
@@ -572,13 +589,17 @@ long ExplicitStepper::advance(long nsteps) {
 
 ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, double* e) {
   ExTotals tot;
-  laws_.set_left(true);
+  laws_.set_mode(KickLaws::Mode::Left);
   eval_forces<true>(time(), lam ? lam : lam_tmp_.data(), e ? e : e_tmp_.data(), &tot);
-  laws_.set_left(false);
-  struct Restore {  // F_n of the whole kick back for the next kick (the drive laws may differ)
+  laws_.set_mode(KickLaws::Mode::Kick);
+  struct Restore {  // a_n with the drive laws' right limits; F_n of the whole kick for the next kick
     ExplicitStepper& s;
-    ~Restore() { s.eval_forces<false>(s.time(), nullptr, nullptr, nullptr); }
-  } restore{*this};
+    double* a;
+    ~Restore() {
+      if (a) s.right_accelerations(a);
+      s.eval_forces<false>(s.time(), nullptr, nullptr, nullptr);
+    }
+  } restore{*this, a};
   if (spatial_) {
     const ExTotals b = record3(q, v, a);
     tot.kinetic = b.kinetic;
@@ -617,6 +638,42 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
   tot.work = work_ + h * drive;
   tot.dissipated = diss_ - h * damp;
   return tot;
+}
+
+// a (from the left-mode forces) += M^-1 (drive forces of the right mode - of the left mode)
+void ExplicitStepper::right_accelerations(double* a) {
+  const int nb = ground_;
+  drive_tmp_.resize(6 * nb);  // sized once (reset), no allocation here after that
+  for (int i = 0; i < nb; ++i) {
+    double* d = drive_tmp_.data() + 6 * i;
+    if (spatial_) {
+      for (int k = 0; k < 3; ++k) d[k] = b3_[i].pf[k], d[3 + k] = b3_[i].pt[k];
+    } else {
+      d[0] = b_[i].pfx, d[1] = b_[i].pfy, d[2] = b_[i].ptq;
+    }
+  }
+  laws_.set_mode(KickLaws::Mode::Right);
+  eval_forces<false>(time(), nullptr, nullptr, nullptr);
+  laws_.set_mode(KickLaws::Mode::Kick);
+  for (int i = 0; i < nb; ++i) {
+    const double* d = drive_tmp_.data() + 6 * i;
+    const Body& body = m_.bodies[i];
+    if (spatial_) {
+      const ExBody3& B = b3_[i];
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(B.R);
+      const Vec3 dT = R.transpose() * Vec3(B.pt[0] - d[3], B.pt[1] - d[4], B.pt[2] - d[5]);
+      const Vec3 al = P_[i] * Vec3(B.iI[0] * dT[0], B.iI[1] * dT[1], B.iI[2] * dT[2]);
+      for (int k = 0; k < 3; ++k) {
+        a[body.iv + k] += B.im * (B.pf[k] - d[k]);
+        a[body.iv + 3 + k] += al[k];
+      }
+    } else {
+      const ExBody& B = b_[i];
+      a[body.iv] += B.im * (B.pfx - d[0]);
+      a[body.iv + 1] += B.im * (B.pfy - d[1]);
+      a[body.iv + 2] += B.iI * (B.ptq - d[2]);
+    }
+  }
 }
 
 void ExplicitStepper::push_penalty() {

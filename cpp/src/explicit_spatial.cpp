@@ -715,7 +715,7 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
   }
   // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}) (Pi: in the body frame at q0), by fixed point;
   // the drive laws of the first half kick (left mode)
-  laws_.set_left(true);
+  laws_.set_mode(KickLaws::Mode::Left);
   for (int it = 0; it < 100; ++it) {
     eval_forces3<false>(t0_, nullptr, nullptr, nullptr);
     double change = 0.0, size = 0.0;
@@ -753,7 +753,7 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
   }
   work_ = -h * drive;
   diss_ = h * damp;
-  laws_.set_left(false);
+  laws_.set_mode(KickLaws::Mode::Kick);
   eval_forces3<false>(t0_, nullptr, nullptr, nullptr);  // F_0 of the whole kick
 }
 

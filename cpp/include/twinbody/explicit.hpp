@@ -169,9 +169,10 @@ struct ExTotals {
 };
 
 // Drive law values as the kicks apply them (header comment): the mean over the kick interval
-// [t - h, t + h] where a segment boundary falls inside, else the value at t. In left mode (the
-// outputs: v_n is half a kick after v_{n-1/2}) the mean over [t - h, t] instead, so that v_n, a_n
-// and the work up to t_n are those of the first half of the kick.
+// [t - h, t + h] where a segment boundary falls inside, else the value at t. Outputs: in left
+// mode the mean over [t - h, t] (v_n is half a kick after v_{n-1/2}: v_n and the work up to t_n
+// are those of the first half of the kick), in right mode over [t, t + h] (a_n: the right limit
+// at a jump, as the MBD path and the drive outputs report it).
 // Segments whose program is affine in t (constants, a t + b: found once by running the program on
 // affine forms) are evaluated as a + b t, the others by the law's interpreter.
 class KickLaws {
@@ -181,6 +182,7 @@ class KickLaws {
   // law i (i < 0: 0) at step time t, half step h; inline: the common case (no boundary inside)
   double value(int i, double t, double h) {
     if (i < 0) return 0.0;
+    if (mode_ == Mode::Right) return right_mean(i, t, h);
     const double lo = t - h, hi = left_ ? t : t + h;
     Cursor& c = cur_[i];
     if (!(lo >= c.t_prev && lo < c.t_next)) seek(i, lo);
@@ -189,7 +191,11 @@ class KickLaws {
     const Seg& s = segs_[c.seg0 + c.k - 1];  // T0[k-1] <= lo < t < T0[k]: segment k-1 holds t
     return s.affine ? s.a + s.b * t : (*laws_)[i].eval_segment(c.k - 1, t);
   }
-  void set_left(bool left) { left_ = left; }
+  enum class Mode { Kick, Left, Right };
+  void set_mode(Mode m) {
+    mode_ = m;
+    left_ = m == Mode::Left;
+  }
 
  private:
   struct Seg {
@@ -203,10 +209,12 @@ class KickLaws {
   };
   void seek(int i, double lo);
   double mean(int i, double lo, double hi) const;  // boundaries inside (lo, hi)
+  double right_mean(int i, double t, double h) const;
   const std::vector<TimeLaw>* laws_ = nullptr;
   std::vector<Cursor> cur_;
   std::vector<Seg> segs_;
   bool left_ = false;
+  Mode mode_ = Mode::Kick;
 };
 
 class ExplicitStepper {
@@ -261,6 +269,7 @@ class ExplicitStepper {
   void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)
   void follow_masses();
   void push_penalty();  // kp_, cp_ into the fast-path structs
+  void right_accelerations(double* a);
 
   const Model& m_;
   Data d_;
@@ -284,6 +293,7 @@ class ExplicitStepper {
   std::vector<ExForce> forces_;
   std::vector<ExActuator3> act3_;
   std::vector<double> lam_tmp_, e_tmp_;  // nc scratch (generic path)
+  std::vector<double> drive_tmp_;        // 6 per body: drive forces of the left mode (record)
   KickLaws laws_;
   int ground_ = 0;
   double t0_ = 0, dt_ = 0;

@@ -51,7 +51,9 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
   or when the state is not finite. The Result up to the last output before that is in ``.partial``.
 
 Output times are rounded to the nearest step (times in the Result are the step times, at most
-dt/2 from the requested ones; on a grid of multiples of dt they coincide). Velocities in the Result
+dt/2 from the requested ones; on a grid of multiples of dt they coincide, and are reported as
+requested). At a drive law's jump, v_n is continuous and a_n and the drive values are the right
+limits, as on the MBD path. Velocities in the Result
 are full-step velocities v_n = (v_{n-1/2} + v_{n+1/2}) / 2; multipliers are the penalty forces
 actually applied at that step (damping on the lagged half-step velocity), so ``res.joint(name).force``
 is the raw penalty reaction; ``res.joint(name).violation`` is the penalty deflection |C - c| (m,
@@ -185,6 +187,17 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
             progress(float(steps_at[rows - 1]) / max(n_total, 1))
     failed = sys.status != 0
     times = t0 + steps_at[:rows] * h
+    # a requested time that is a step time up to rounding (t0 + n dt in floating point) is reported
+    # as requested, so that outputs at breakpoints carry the law's right limit as on the MBD path
+    # (a breakpoint first: several requested times may round to its step)
+    for cands in (np.array([b for b, _ in cs.breakpoints if t0 < b < t_end]), grid):
+        if len(cands) == 0:
+            continue
+        near = np.clip(np.searchsorted(cands, times), 1, max(len(cands) - 1, 1))
+        near = np.minimum(near, len(cands) - 1)
+        near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
+        snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps_at[:rows] * h)
+        times = np.where(snap, cands[near], times)
     stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
                  wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
                  us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
