@@ -37,9 +37,11 @@
 // [t_n - dt/2, t_n + dt/2] when a segment boundary of the law (a jump such as the robot's at 0.5 s
 // and 1.5 s) falls inside it (midpoint rule on each side of the boundary), else at t_n: the
 // impulse of a jump then lands in the right kick whatever the step grid, an O(dt^2) error in the
-// positions instead of O(dt). Outputs (v_n, a_n, the work through t_n) and the start (v_{-1/2})
-// use the mean over the first half [t_n - dt/2, t_n] (KickLaws' left mode), so that a jump at an
-// output time is seen as its left limit and the second half of the kick carries the rest.
+// positions instead of O(dt) (a free body under a jumping force: exact half-step velocities, the
+// only error the drift's midpoint rule over the kink, <= |jump| dt^2 / 8 / m). v_n, the work
+// through t_n and the start (v_{-1/2}) use the mean over the first half [t_n - dt/2, t_n]
+// (KickLaws' left mode), a_n the mean over [t_n, t_n + dt/2] (right mode: at a jump, the right
+// limit, as the MBD path reports it); the second half of the kick carries the rest.
 //
 // Body update rules. A body kind supplies kick (velocity from its generalized force) and drift
 // (position and orientation); the stepper calls them per body. Planar: I w' = T, theta += dt w.
@@ -55,7 +57,7 @@
 // |e| = 1 and |Pi| and the world angular momentum R Pi are kept exactly, up to rounding; e is
 // renormalized). Second order, time reversible, symplectic: the energy error of the free body is
 // bounded, O(dt^2), no drift. Measured on the Dzhanibekov body (I = 1, 2, 3, w = (1e-3, 2, 1e-3),
-// 20 s, dt = 1e-3): energy 2.8e-8 relative, |H - H0| 4e-13 relative; the plain explicit update
+// 20 s, dt = 1e-3): energy 2.8e-8 relative, |H - H0| 5e-13 relative; the plain explicit update
 // (w += dt I^-1 (T - w x I w) with the lagged w, e <- e * exp(dt w / 2)) drifts 2.3e-3 in energy
 // and 1.3e-3 in H, first order. A spatial scene's rows: the point-coincidence group (eq. 6, as in
 // 2-D), a . d rows (m) and a . u perpendicularity rows (dimensionless), each with its own kp, cp
