@@ -188,7 +188,8 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   b_.assign(nb + 1, ExBody{});
   for (int i = 0; i < nb; ++i) {
     const Body& body = m.bodies[i];
-    if (body.kind != BodyKind::Planar) throw std::invalid_argument("the FE path supports planar bodies only");
+    if (body.kind != BodyKind::Planar)
+      throw std::invalid_argument("the FE path supports rigid bodies only (body '" + body.name + "')");
     b_[i].im = 1.0 / body.mass;
     b_[i].iI = 1.0 / body.inertia;
     b_[i].gx = body.mass * m.gravity.x();

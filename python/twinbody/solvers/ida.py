@@ -36,13 +36,16 @@ def mass_matrix(sys, cs: CompiledScene) -> np.ndarray:
 
 
 def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
-    """q moved by a displacement dv given in velocity coordinates (spatial bodies: dr in the world,
-    a rotation vector in the body frame, applied as e <- e * exp(dpi / 2))."""
+    """q moved by a displacement dv given in velocity coordinates (spatial rigid bodies: dr in the
+    world, a rotation vector in the body frame, applied as e <- e * exp(dpi / 2); planar bodies and
+    particles: q + dv)."""
     if cs.dim == 2:
         return q + dv
     q = np.array(q, float)
-    for b in range(len(cs.body_names)):
-        iq, iv = 7 * b, 6 * b
+    for b, (iq, nq, iv, nv) in enumerate(cs.body_layout):
+        if cs.body_kinds[b] == "particle":
+            q[iq:iq + nq] += dv[iv:iv + nv]
+            continue
         q[iq:iq + 3] += dv[iv:iv + 3]
         phi = dv[iv + 3:iv + 6]
         ang = float(np.linalg.norm(phi))
@@ -65,7 +68,7 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     q = displace(cs, np.array(q, float), np.zeros(len(v)))  # spatial: unit quaternions
     C = sys.constraints(q)
     worst0 = _worst_joint(cs, C)
-    pos = np.concatenate([q[k * cs.body_nq:k * cs.body_nq + cs.dim] for k in range(len(cs.body_names))])
+    pos = np.concatenate([q[iq:iq + cs.dim] for iq, _, _, _ in cs.body_layout]) if cs.body_layout else np.zeros(0)
     scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
     for _ in range(max_iter):
         C = sys.constraints(q)
@@ -95,21 +98,28 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
 
 
 def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
-    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant)."""
+    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant). Rows
+    the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
     if G is None:
         G = sys.constraint_jacobian(q)
     Q, _, _ = sys.applied_forces(t, q, v)
     nv, nc = len(v), G.shape[0]
-    K = np.zeros((nv + nc, nv + nc))
+    keep = np.ones(nc, bool)
+    keep[list(getattr(sys, "removed_rows", []))] = False
+    Gk = G[keep]
+    nk = Gk.shape[0]
+    K = np.zeros((nv + nk, nv + nk))
     K[:nv, :nv] = mass_matrix(sys, cs)
-    K[:nv, nv:] = G.T
-    K[nv:, :nv] = G
-    rhs = np.concatenate([Q, sys.gamma(q, v)])
+    K[:nv, nv:] = Gk.T
+    K[nv:, :nv] = Gk
+    rhs = np.concatenate([Q, sys.gamma(q, v)[keep]])
     try:
         x = np.linalg.solve(K, rhs)
     except np.linalg.LinAlgError:
         x = np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
-    return x[:nv], x[nv:]
+    lam = np.zeros(nc)
+    lam[keep] = x[nv:]
+    return x[:nv], lam
 
 
 def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
@@ -152,27 +162,94 @@ def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None,
     L = sys.layout
     ell = length_scale(cs)
     a_pos = rtol * ell if atol is None else float(atol)
-    nb = len(cs.scene.bodies)
-    if cs.dim == 3:
-        per_q = np.tile([a_pos] * 3 + [a_pos / ell] * 4, nb)
-        per_v = np.tile([a_pos] * 3 + [a_pos / ell] * 3, nb)
-    else:
-        per_q = per_v = np.tile([a_pos, a_pos, a_pos / ell], nb)
+    per_q, per_v = [], []
+    for kind in cs.body_kinds:
+        if kind == "particle":
+            per_q += [a_pos] * cs.dim
+            per_v += [a_pos] * cs.dim
+        elif cs.dim == 3:
+            per_q += [a_pos] * 3 + [a_pos / ell] * 4
+            per_v += [a_pos] * 3 + [a_pos / ell] * 3
+        else:
+            per_q += [a_pos, a_pos, a_pos / ell]
+            per_v += [a_pos, a_pos, a_pos / ell]
+    per_q, per_v = np.array(per_q), np.array(per_v)
     out = np.full(L["n"], a_pos)
     out[L["iq"]:L["iq"] + sys.nq] = per_q
     out[L["iv"]:L["iv"] + sys.nv] = per_v * velocity_scale
     return out
 
 
+# DAE size (unknowns) from which the sparse linear solver (SuperLU_MT) is faster than the dense
+# one, measured on chain-N scenes by benchmarks/hard_cases.py (chain-N at rtol 1e-6, 1 s):
+# sparse/dense CPU 1.29 at 100 unknowns, 0.86 at 120 and 150, 0.50 at 200, 0.25 at 500 (dense
+# grows as nq^2.4, sparse as nq^1.3). 150 is inside the band where sparse wins.
+SPARSE_CROSSOVER = 150
+
+# Where IDA stalls in a singular configuration (the constraint Jacobian loses rank, e.g. the
+# N-four-bar chain lying flat), the stretch from the last output is redone at this rtol, whose
+# larger steps cross the passage (measured on four-bar-chain: GGL at rtol <= 1e-7 crosses all 20
+# passages of 20 s on the physical branch, at 1e-8 and below it stalls), then the run goes on at
+# the requested rtol. Result.stats["singular_passages"] lists (stall time, resume time, rtol).
+SINGULAR_RTOL = 1e-7
+RESUME_CUT = 1e-3  # back to the requested rtol once no singular value of G is below this x the largest (as detected)
+
+REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their multipliers are zero); the "
+                  "reactions of the joints they belong to are one admissible distribution of the load, not unique")
+
+
+def choose_linear_solver(linear_solver: str, n: int) -> str:
+    """'auto': dense below SPARSE_CROSSOVER unknowns, sparse from there on."""
+    if linear_solver == "auto":
+        return "sparse" if n >= SPARSE_CROSSOVER else "dense"
+    return linear_solver
+
+
+def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[list[int], dict]:
+    """The rows to take out of the DAE at the assembled initial state q (rule "remove"), or a
+    SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
+    from .. import dof
+
+    G = sys.constraint_jacobian(q)
+    if dof.clearly_full_rank(G):
+        return [], {}
+    if G.shape[0] > dof.DENSE_LIMIT:
+        return [], {"redundancy": f"not analysed ({G.shape[0]} rows > {dof.DENSE_LIMIT}): run `twinbody check` "
+                                  "if IDA fails to start"}
+    rep = dof.analyse(cs, q=q)
+    if rep.singular:
+        return [], {"singular_start": f"the initial configuration is singular (rank {rep.rank} here, "
+                                      f"{rep.generic_rank} nearby)"}
+    if not rep.redundant_rows:
+        return [], {}
+    if rule == "error":
+        raise SolverError(
+            f"scene {cs.scene.name!r} has redundant constraints: Grubler count {rep.grubler}, rank {rep.rank}, "
+            f"true mobility {rep.mobility}; rows {', '.join(rep.row_names)} depend on the others in every "
+            "configuration near the initial one, and the MBD equations are singular with them. Use "
+            "redundant='remove' (the default) to take them out: the motion is unique, but the reactions of "
+            f"joints {', '.join(map(repr, rep.redundant_joints))} are then one admissible distribution, not unique.")
+    return rep.redundant_rows, {"redundant_rows": rep.row_names, "redundant_note": REDUNDANT_NOTE,
+                                "grubler": rep.grubler, "mobility": rep.mobility}
+
+
 def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
-          output_times: Sequence[float] | None = None, linear_solver: str = "dense",
-          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0, progress: Callable[[float], None] | None = None) -> Result:
+          output_times: Sequence[float] | None = None, linear_solver: str = "auto",
+          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
+          redundant: str = "remove", singular: str = "relax",
+          progress: Callable[[float], None] | None = None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
-    if linear_solver not in ("dense", "sparse"):
-        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'dense' or 'sparse'")
+    if linear_solver not in ("auto", "dense", "sparse"):
+        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'auto', 'dense' or 'sparse'")
+    if singular not in ("relax", "error"):
+        raise SolverError(f"unknown singular={singular!r}: 'relax' (cross a singular passage where IDA stalls at "
+                          f"rtol {SINGULAR_RTOL:g}, then go on) or 'error' (raise there)")
+    if redundant not in ("remove", "error"):
+        raise SolverError(f"unknown redundant={redundant!r}: 'remove' (take redundant rows out of the DAE) or "
+                          "'error' (refuse scenes that have them)")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise SolverError(f"rtol must be a positive number, got {rtol!r}")
     import sksundae
@@ -182,27 +259,41 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if not t_end > t0:
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
     alpha, beta = baumgarte
-    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
-    L = sys.layout
     wall0, cpu0 = time.perf_counter(), time.process_time()
-
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
     q, v, a, lam = consistent_state(sys, cs, t0, cs.q0, cs.v0)
+    cpu_check = time.process_time()
+    removed, red_meta = redundant_rows(sys, cs, q, redundant)
+    cpu_check = time.process_time() - cpu_check
+    if removed:
+        sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
+        a, lam = accelerations(sys, cs, t0, q, v)
+    L = sys.layout
+    linear_solver_used = choose_linear_solver(linear_solver, L["n"])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
-    atol_arr = absolute_tolerances(cs, sys, rtol, atol, velocity_scale)
-    atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
-    if L["im"] >= 0:
-        atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
-    if L["in"] >= 0:
-        atol_arr[L["in"]:L["in"] + len(cs.body_names)] = ALGEBRAIC_ATOL
-    if formulation == "index3":
-        atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+    def atols(rtol_):
+        atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
+        atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["im"] >= 0:
+            atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["in"] >= 0:
+            atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
+        if formulation == "index3":
+            atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+        return atol_arr
 
     def resfn(t, y, yp, res):
         sys.residual(t, y, yp, res)
 
-    opts = dict(rtol=rtol, atol=atol_arr, max_order=max_order, max_num_steps=10 ** 7, max_step=max_step)
-    if linear_solver == "dense":
+    # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
+    # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
+    # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
+    min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
+    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=10 ** 7,
+                max_step=max_step if max_step > 0 else math.inf,
+                min_step=min(min_step, max_step) if max_step > 0 else min_step)
+    if linear_solver_used == "dense":
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian(t, y, yp, cj, JJ)
         opts.update(linsolver="dense", jacfn=jacfn)
@@ -215,7 +306,51 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian_sparse(t, y, yp, cj, JJ)
         opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
-    solver = sksundae.ida.IDA(resfn, **opts)
+    import warnings
+
+    def make_solver(rtol_):
+        with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
+            warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
+            return sksundae.ida.IDA(resfn, **dict(opts, rtol=rtol_, atol=atols(rtol_)))
+
+    solver = make_solver(rtol)
+    passages = []  # (t_stall, t_resumed, rtol of the crossing)
+
+    def cross_singular(r, k, b):
+        """IDA stalled in a singular configuration: redo the stretch from the last output with the
+        looser rtol SINGULAR_RTOL (larger steps step across the passage) until G is regular again
+        past the stall, then go on at rtol. Returns the next output index."""
+        t_fail = float(r.t)
+        loose = make_solver(SINGULAR_RTOL)
+        r0 = loose.init_step(T[-1], Y[-1], YP[-1])
+        if not r0.success:
+            return None
+        sys.start_counter(T[-1])
+        delta = max(t_fail - T[-1], 1e-9 * (t_end - t0))
+        target = t_fail
+        for _ in range(1000):
+            target = min(b, target + delta)
+            is_out = k < len(grid) and grid[k] <= target
+            tout = float(grid[k]) if is_out else target
+            r2 = loose.step(tout, tstop=b)
+            if not r2.success:
+                _fail(sys, cs, r2, T[-1], T, Y, YP, SINGULAR_RTOL, formulation, cpu0, wall0)
+            if is_out:
+                T.append(float(r2.t))
+                Y.append(r2.y)
+                YP.append(r2.yp)
+                k += 1
+            q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
+            if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
+                break
+            if r2.t >= b:
+                break
+        r3 = solver.init_step(float(r2.t), r2.y, r2.yp)
+        if not r3.success:
+            return None
+        sys.start_counter(float(r2.t))
+        passages.append((t_fail, float(r2.t), SINGULAR_RTOL))
+        return k
 
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
     grid = output_grid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
@@ -225,7 +360,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     T, Y, YP = [t0], [y0], [yp0]
     init = solver.init_step(t0, y0, yp0)
     if not init.success:
-        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}")
+        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}"
+                          + (f" ({red_meta['redundancy']})" if "redundancy" in red_meta else ""))
     sys.start_counter(t0)
     reinits, hit = 0, []
     k = 0  # index of the next output in grid
@@ -236,6 +372,12 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         while k < len(grid) and grid[k] <= b:
             r = solver.step(float(grid[k]), tstop=b)
             if not r.success:
+                if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
+                        _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
+                    k_next = cross_singular(r, k, b)
+                    if k_next is not None:
+                        k = k_next
+                        continue
                 _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
             T.append(float(r.t))
             Y.append(r.y)
@@ -260,11 +402,14 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
-                 breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit])
+                 breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
+                 redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages])
     return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
                    dict(method="mbd", formulation=formulation, rtol=rtol,
-                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver,
-                        baumgarte=list(baumgarte), t_end=t_end, status="ok"))
+                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
+                        linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="ok",
+                        redundant_rows=red_meta.get("redundant_rows", []),
+                        **{k: v for k, v in red_meta.items() if k != "redundant_rows"}))
 
 
 def _pack(sys, t, q, v, a, lam, energy=None):
@@ -291,24 +436,65 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
     carrying the Result up to the last good output."""
     counts = sys.counts
     t_fail = float(r.t)
-    res = np.zeros(sys.n)
-    sys.residual(t_fail, np.asarray(r.y, float), np.asarray(r.yp, float), res)
-    worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
-    names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
     y = np.asarray(r.y, float)
     L = sys.layout
+    h = sys.last_attempt_step
+    # The y' IDA hands back after a failure is not consistent with y (its kinematics rows fail):
+    # rebuild it from the state, and evaluate the residual where IDA was trying to step to, t + h.
+    q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
+    try:
+        a, _ = accelerations(sys, cs, t_fail, q, v)
+        _, yp = _pack(sys, t_fail, q, v, a, y[L["il"]:L["il"] + sys.nc], energy=y)
+    except (np.linalg.LinAlgError, ValueError):
+        yp = np.asarray(r.yp, float)
+    res = np.zeros(sys.n)
+    sys.residual(t_fail + h, y, yp, res)
+    worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
+    names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
     jname, jval = _worst_joint(cs, C)
-    h = sys.last_attempt_step
+    singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
     partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
                       dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
-                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message))
+                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
+                           **({"singular_passage": t_fail} if singular else {})))
+    if singular:
+        raise SolverError(
+            f"IDA stalled at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}) in a singular configuration "
+            f"of scene {cs.scene.name!r}: {singular}. There the multipliers are not unique and the mechanism may "
+            f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {T[-1]:.6g} s are in "
+            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design.",
+            time=t_fail, partial=partial)
     raise SolverError(
         f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
-        f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components: {names}; largest "
+        f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components at t + h: {names}; largest "
         f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
         f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial).",
         time=t_fail, partial=partial)
+
+
+def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray, cut: float = 1e-3) -> str:
+    """'' unless q is (close to) a singular configuration: G has singular values below ``cut`` x
+    the largest beyond the rows the DAE removed; then a sentence that says how many."""
+    from .. import dof
+
+    try:
+        G = sys.constraint_jacobian(np.asarray(q, float))
+        if not np.all(np.isfinite(G)) or G.shape[0] > dof.DENSE_LIMIT:
+            return ""
+        s = np.linalg.svd(G, compute_uv=False)
+        if not len(s):
+            return ""
+        # ranks at a looser cut: near (not only at) the singular point
+        rank_here = int(np.sum(s > cut * s[0]))
+        generic = G.shape[0] - len(getattr(sys, "removed_rows", []))
+        if rank_here < generic:
+            return (f"the constraint Jacobian has {generic - rank_here} singular values below {cut:g} of the largest "
+                    f"({s[rank_here]:.2g} of {s[0]:.3g}), so the mobility jumps from {sys.nv - generic} to about "
+                    f"{sys.nv - rank_here}")
+    except Exception:  # a diagnosis must never hide the original failure
+        return ""
+    return ""
 
 
 def _component_name(sys, cs: CompiledScene, i: int) -> str:
@@ -321,8 +507,9 @@ def _component_name(sys, cs: CompiledScene, i: int) -> str:
         return "constraint " + cs.row_name(i - L["il"])
     if L["im"] >= 0 and L["im"] <= i < L["im"] + sys.nc:
         return "velocity constraint " + cs.row_name(i - L["im"])
-    if L["in"] >= 0 and L["in"] <= i < L["in"] + len(cs.body_names):
-        return f"quaternion normalization of body {cs.body_names[i - L['in']]!r}"
+    if L["in"] >= 0 and L["in"] <= i < L["in"] + sys.nnorm:
+        rigid = [n for n, k in zip(cs.body_names, cs.body_kinds) if k != "particle"]
+        return f"quaternion normalization of body {rigid[i - L['in']]!r}"
     return "energy integral"
 
 
@@ -344,4 +531,5 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints],
                              drives=cs.drive_names),
-                  joint_rows=cs.joint_rows, stats=stats, meta=meta)
+                  joint_rows=cs.joint_rows, stats=stats, meta=meta, body_layout=cs.body_layout,
+                  body_kinds=cs.body_kinds)
