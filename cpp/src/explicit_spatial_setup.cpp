@@ -1,5 +1,6 @@
-// Set-up kernels of the FE path for spatial scenes (not hot): the linearized penalty model and the
-// inverse effective masses, in the velocity coordinates (rdot_W, w_B) of each body.
+// Set-up of the FE path for spatial scenes (not hot): the stepper's bodies (principal axes), force
+// elements and fast-path joint kernels; the linearized penalty model and the inverse effective
+// masses, in the velocity coordinates (rdot_W, w_B) of each body.
 //
 // Linearization. Each element (joint, spring, torque, point force, actuator) is evaluated with
 // forward-mode dual numbers whose 24 seeds are, per body of the element, the position and rotation
@@ -11,6 +12,10 @@
 //   force elements: K and C of their Q as written in spatial_forces.hpp.
 // The free body's gyroscopic term is not linearized: the drift integrates it exactly (NO_SQUISH),
 // it sets no stability limit.
+#include <Eigen/Eigenvalues>
+#include <stdexcept>
+#include <type_traits>
+
 #include "twinbody/dual.hpp"
 #include "twinbody/explicit.hpp"
 #include "twinbody/joint_list.hpp"
@@ -86,7 +91,162 @@ void add_element(const Model& m, const int body[2], const sp::V6<AD> Q[2], bool 
   }
 }
 
+// Row composition of the spatial joint types that have a fast kernel (spatial_joints.hpp).
+struct Shape {
+  int np = 0, nd = 0, nr = 0;
+  bool fast = false;
+};
+template <class J>
+Shape shape_of() {
+  if constexpr (std::is_same_v<J, joints::Spherical>) return {3, 0, 0, true};
+  if constexpr (std::is_same_v<J, joints::Revolute3D>) return {3, 0, 2, true};
+  if constexpr (std::is_same_v<J, joints::Cylindrical>) return {0, 2, 2, true};
+  if constexpr (std::is_same_v<J, joints::Prismatic>) return {0, 2, 3, true};
+  if constexpr (std::is_same_v<J, joints::Fixed>) return {3, 0, 3, true};
+  return {};
+}
+Shape joint_shape(int type) {
+  switch (type) {
+#define TB_JOINT_SHAPE(id, T, kw, dim) \
+  case id:                              \
+    return shape_of<joints::T>();
+    TWINBODY_JOINT_TYPES(TB_JOINT_SHAPE)
+#undef TB_JOINT_SHAPE
+    default:
+      return {};
+  }
+}
+
+inline void set3(double* dst, const Vec3& x) {
+  dst[0] = x.x();
+  dst[1] = x.y();
+  dst[2] = x.z();
+}
+
 }  // namespace
+
+// ---- the stepper's spatial set-up: bodies in principal axes, force elements, fast-path joints ---
+
+void ExplicitStepper::init_spatial() {
+  const Model& m = m_;
+  const int nb = ground_;
+  b3_.assign(nb + 1, ExBody3{});
+  P_.assign(nb + 1, Eigen::Matrix3d::Identity());
+  pq_.assign(nb + 1, Eigen::Vector4d(1, 0, 0, 0));
+  for (int i = 0; i < nb; ++i) {
+    const Body& body = m.bodies[i];
+    if (body.kind != BodyKind::Spatial)
+      throw std::invalid_argument("the FE path supports rigid bodies only (body '" + body.name + "')");
+    const Eigen::Matrix3d& J = body.inertia3;
+    Eigen::Vector3d Ip = J.diagonal();
+    const bool diagonal = J(0, 1) == 0.0 && J(0, 2) == 0.0 && J(1, 2) == 0.0 && J(1, 0) == 0.0 && J(2, 0) == 0.0 &&
+                          J(2, 1) == 0.0;
+    if (!diagonal) {  // principal axes: J = P diag(Ip) P^T, det P = +1
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(0.5 * (J + J.transpose()));
+      Eigen::Matrix3d P = es.eigenvectors();
+      if (P.determinant() < 0) P.col(2) = -P.col(2);
+      P_[i] = P;
+      Ip = es.eigenvalues();
+      const Eigen::Quaterniond qP(P);
+      pq_[i] = Eigen::Vector4d(qP.w(), qP.x(), qP.y(), qP.z());
+    }
+    Jinv_.push_back(J.inverse());
+    ExBody3& B = b3_[i];
+    B.im = 1.0 / body.mass;
+    for (int k = 0; k < 3; ++k) {
+      B.I[k] = Ip[k];
+      B.iI[k] = 1.0 / Ip[k];
+      B.mg[k] = body.mass * m.gravity[k];
+    }
+  }
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  auto prin = [this](int b, const Vec3& x) -> Vec3 { return b == kGround ? x : Vec3(P_[b].transpose() * x); };
+  for (const Spring& sp : m.springs) {
+    ExSpring s;
+    s.b0 = slot(sp.body[0]);
+    s.b1 = slot(sp.body[1]);
+    s.law = sp.length_law;
+    set3(s.s03, prin(sp.body[0], sp.s[0]));
+    set3(s.s13, prin(sp.body[1], sp.s[1]));
+    s.k = sp.k;
+    s.c = sp.c;
+    s.L0 = s.L0_prev = sp.L0;
+    springs_.push_back(s);
+  }
+  for (const Torque& tq : m.torques) {
+    ExTorque t;
+    t.b = slot(tq.body);
+    t.r = slot(tq.reaction);
+    t.law = tq.law;
+    set3(t.axis, tq.axis);
+    torques_.push_back(t);
+  }
+  for (const PointForce& pf : m.forces) {
+    if (pf.body == kGround) continue;
+    ExForce f;
+    f.b = pf.body;
+    for (int k = 0; k < 3; ++k) f.law[k] = pf.law[k];
+    set3(f.s3, prin(pf.body, pf.s));
+    forces_.push_back(f);
+  }
+  for (const Actuator& a : m.actuators) {
+    const JointDef& j = m.joints[a.joint];
+    ExActuator3 x;
+    x.b0 = slot(j.body[0]);
+    x.b1 = slot(j.body[1]);
+    x.kind = a.kind;
+    x.law = a.law;
+    set3(x.u0, prin(j.body[0], j.u[0]));
+    set3(x.s0, prin(j.body[0], j.s[0]));
+    set3(x.s1, prin(j.body[1], j.s[1]));
+    x.g0 = j.body[0] == kGround;
+    x.z0 = j.s[0].isZero(0.0);
+    x.z1 = j.s[1].isZero(0.0);
+    act3_.push_back(x);
+  }
+}
+
+void ExplicitStepper::set_penalty3(bool generic) {
+  j3_.clear();
+  generic_.clear();
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  auto prin = [this](int b, const Vec3& x) -> Vec3 { return b == kGround ? x : Vec3(P_[b].transpose() * x); };
+  for (size_t j = 0; j < m_.joints.size(); ++j) {
+    const JointDef& def = m_.joints[j];
+    const Shape sh = joint_shape(def.type);
+    if (generic || !sh.fast) {
+      generic_.push_back(static_cast<int>(j));
+      continue;
+    }
+    ExJoint3 x;
+    x.j = static_cast<int>(j);
+    x.b0 = slot(def.body[0]);
+    x.b1 = slot(def.body[1]);
+    x.row = def.row;
+    x.np = sh.np;
+    x.nd = sh.nd;
+    x.nr = sh.nr;
+    set3(x.s0, prin(def.body[0], def.s[0]));
+    set3(x.s1, prin(def.body[1], def.s[1]));
+    // spatial_joints.hpp: a0 = R0 n0, b0 = R0 (u0 x n0); u1, m1 on body 1
+    x.g0 = def.body[0] == kGround;
+    x.z0 = def.s[0].isZero(0.0);
+    x.z1 = def.s[1].isZero(0.0);
+    set3(x.n0, prin(def.body[0], def.n[0]));
+    set3(x.c0, prin(def.body[0], def.u[0].cross(def.n[0])));
+    set3(x.u1, prin(def.body[1], def.u[1]));
+    set3(x.m1, prin(def.body[1], def.m1));
+    for (int r = 0; r < def.rows; ++r) {
+      x.kp[r] = kp_[def.row + r];
+      x.cp[r] = cp_[def.row + r];
+      x.off[r] = off_[def.row + r];
+    }
+    j3_.push_back(x);
+  }
+}
+
+
+// ---- linearization and effective masses ------------------------------------------------------
 
 void penalty_linearization3(const Model& m, Data& d, double t, const double* q, const double* v, const double* kp,
                             const double* cp, const double* offset, Triplets& K, Triplets& C) {

@@ -1,0 +1,126 @@
+// The FE path's penalties that follow the effective masses (explicit.hpp, "Penalties that follow
+// the effective masses"): per joint m_eff and I_eff at the stepper's state, kp and cp scaled, the
+// penalty energy the change moves booked as dissipated.
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+
+#include "twinbody/explicit.hpp"
+
+namespace twinbody {
+
+void ExplicitStepper::push_penalty() {
+  for (ExPoint& p : pts_) {
+    p.kp = kp_[m_.joints[p.j].row];
+    p.cp = cp_[m_.joints[p.j].row];
+  }
+  for (ExJoint3& x : j3_)
+    for (int r = 0; r < m_.joints[x.j].rows; ++r) {
+      x.kp[r] = kp_[x.row + r];
+      x.cp[r] = cp_[x.row + r];
+    }
+}
+
+namespace {
+// largest eigenvalue of a symmetric n x n block (n <= 3 exactly; larger: the Gershgorin bound,
+// an upper bound, so that the effective mass is a lower bound)
+double lambda_max(const double* W, int n, int ld) {
+  if (n <= 0) return 0.0;
+  if (n == 1) return W[0];
+  if (n <= 3) {
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+    for (int r = 0; r < n; ++r)
+      for (int c = 0; c < n; ++c) A(r, c) = 0.5 * (W[r * ld + c] + W[c * ld + r]);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+    es.computeDirect(A, Eigen::EigenvaluesOnly);
+    return es.eigenvalues().maxCoeff();
+  }
+  double g = 0.0;
+  for (int r = 0; r < n; ++r) {
+    double s = 0.0;
+    for (int c = 0; c < n; ++c) s += std::abs(W[r * ld + c]);
+    g = std::max(g, s);
+  }
+  return g;
+}
+}  // namespace
+
+// (stepper state) => per joint m_eff = 1 / lambda_max(W_tt), I_eff = 1 / lambda_max(W_rr) (0: none);
+// leaves d_.joints evaluated at the current state
+void ExplicitStepper::group_masses(double* mt, double* mr) {
+  const int nb = ground_;
+  if (spatial_) {
+    for (int i = 0; i < nb; ++i) {
+      const ExBody3& B = b3_[i];
+      auto& f = d_.frames3[i];
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
+      f.r = Vec3(B.r[0], B.r[1], B.r[2]);
+      f.R = Rp * P_[i].transpose();
+    }
+  } else {
+    for (int i = 0; i < nb; ++i) {
+      BodyFrame& f = d_.frames[i];
+      f.r = Vec2(b_[i].x, b_[i].y);
+      f.c = b_[i].c;
+      f.s = b_[i].s;
+    }
+  }
+  eval_joints(m_, d_);
+  for (size_t j = 0; j < m_.joints.size(); ++j) {
+    const JointDef& def = m_.joints[j];
+    const JointEval& e = d_.joints[j];
+    double W[kMaxJointRows * kMaxJointRows] = {};
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const Body& b = m_.bodies[def.body[k]];
+      const JointBlock& G = e.G[k];
+      for (int r = 0; r < def.rows; ++r)
+        for (int s = 0; s < def.rows; ++s) {
+          double acc = 0.0;
+          if (spatial_) {
+            for (int c = 0; c < 3; ++c) acc += G(r, c) * G(s, c) / b.mass;
+            const Eigen::Matrix3d& Ji = Jinv_[def.body[k]];
+            for (int c = 0; c < 3; ++c)
+              for (int c2 = 0; c2 < 3; ++c2) acc += G(r, 3 + c) * Ji(c, c2) * G(s, 3 + c2);
+          } else {
+            for (int c = 0; c < G.cols(); ++c) acc += G(r, c) * G(s, c) / m_.mass[b.iv + c];
+          }
+          W[r * kMaxJointRows + s] += acc;
+        }
+    }
+    const int nt = def.rows - nrot_[j];
+    const double lt = lambda_max(W, nt, kMaxJointRows);
+    const double lr = lambda_max(W + nt * kMaxJointRows + nt, nrot_[j], kMaxJointRows);
+    mt[j] = lt > 0.0 ? 1.0 / lt : 0.0;
+    mr[j] = lr > 0.0 ? 1.0 / lr : 0.0;
+  }
+}
+
+// kp, cp of every row group scaled by min(1, m_eff(q) / (tau m_eff(q0))); F_n again; the penalty
+// energy that changes booked as dissipated
+void ExplicitStepper::follow_masses() {
+  const size_t nj = m_.joints.size();
+  group_masses(m_now_.data(), m_now_.data() + nj);
+  double dV = 0.0;
+  for (size_t j = 0; j < nj; ++j) {
+    const JointDef& def = m_.joints[j];
+    const int nt = def.rows - nrot_[j];
+    for (int r = 0; r < def.rows; ++r) {
+      const int g = r < nt ? 0 : 1;
+      const double ref = m_ref_[g * nj + j], now = m_now_[g * nj + j];
+      if (!(ref > 0.0) || !(now > 0.0)) continue;
+      const double ratio = std::min(1.0, now / (ref * follow_tau_));
+      const int row = def.row + r;
+      const double kp = kp_set_[row] * ratio;
+      const double e = d_.joints[j].C[r] - off_[row];
+      dV += 0.5 * (kp - kp_[row]) * e * e;
+      kp_[row] = kp;
+      cp_[row] = cp_set_[row] * ratio;
+    }
+  }
+  push_penalty();
+  diss_ -= dV;
+  eval_forces<false>(time(), nullptr, nullptr, nullptr);
+}
+
+}  // namespace twinbody
