@@ -127,7 +127,14 @@ def bricard_section(repeats: int):
         E = r.energy.total
         out(f"| mbd | {rtol:g} | {', '.join(r.meta['redundant_rows'])} | ({p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}) | "
             f"{np.abs(E - E[0]).max():.2e} | {r.constraint_violation.max():.1e} | {cpu:.3f} |")
-    out("| fe | | | FE hook: spatial bodies on the FE path | | | |")
+    for dt in (1e-4, 5e-5):  # penalties: the redundant row is just one more spring (no rank to lose)
+        cpu, r = cpu_of(lambda: tb.simulate("bricard", method="fe", dt=dt), repeats)
+        b = r.body("rod2")
+        R = quat_to_matrix(b.orientation[-1])
+        p = b.position[-1] + R @ np.array([0.0, -0.5, 0.0])
+        E = r.energy
+        out(f"| fe | dt {dt:g} | (penalties: none) | ({p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}) | "
+            f"{np.abs(E.balance - E.balance[0]).max():.2e} (balance) | {r.constraint_violation.max():.1e} | {cpu:.3f} |")
     out("")
 
 

@@ -427,3 +427,24 @@ def test_spatial_spring_sets_the_critical_step():
     r = tb.simulate(s, method="fe", dt=1e-3)
     E = r.energy.total
     assert np.ptp(E) < 2e-4 * E[0]
+
+
+def test_redundant_loop_on_the_fe_path():
+    """Bricard's loop (Grubler 0, mobility 1; the MBD path has to drop a redundant row): on the FE
+    path every row is a penalty spring and the redundancy costs nothing. P3 (rod2's far end) at
+    10 s against the MBD path at rtol 1e-10: measured 1.1e-4 m at dt = 1e-4, 2.8e-5 at 5e-5
+    (second order); energy balance spread 1.1e-6 J."""
+    from twinbody.model import quat_to_matrix as q2m
+
+    def p3(r):
+        b = r.body("rod2")
+        return b.position[-1] + q2m(b.orientation[-1]) @ np.array([0.0, -0.5, 0.0])
+
+    ref = p3(tb.simulate("bricard", rtol=1e-10, output_times=[0.0, 10.0]))
+    err = {}
+    for dt in (1e-4, 5e-5):
+        r = tb.simulate("bricard", method="fe", dt=dt, output_times=[0.0, 5.0, 10.0])
+        err[dt] = np.max(np.abs(p3(r) - ref))
+        assert np.ptp(r.energy.balance) < 3e-6
+    assert err[1e-4] < 2e-4 and err[5e-5] < 5e-5
+    assert 3.0 < err[1e-4] / err[5e-5] < 5.0
