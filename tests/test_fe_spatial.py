@@ -448,3 +448,32 @@ def test_redundant_loop_on_the_fe_path():
         assert np.ptp(r.energy.balance) < 3e-6
     assert err[1e-4] < 2e-4 and err[5e-5] < 5e-5
     assert 3.0 < err[1e-4] / err[5e-5] < 5.0
+
+
+def test_critical_step_of_a_spatial_chain_dense_and_modal():
+    """A chain of 24 spatial bodies on spherical joints at random orientations, every other one
+    with a non-principal inertia (full 3x3 blocks in M): the modal (Lanczos, for big models)
+    estimate of the critical step equals the dense quadratic eigenproblem's (measured to 1e-14;
+    70 bodies, 420 dofs, the same), and a run at the planned step is stable."""
+    from twinbody.model import quat_to_matrix as q2m
+
+    rng = np.random.default_rng(1)
+    s = tb.Scene("chain3", dimension=3, gravity=[0.0, -9.81, 0.0], t_end=0.01)
+    s.add_ground_point("O", [0.0, 0.0, 0.0])
+    Q = q2m([0.9, 0.1, 0.3, 0.2])
+    for i in range(24):
+        e = rng.normal(size=4)
+        R = q2m(e / np.linalg.norm(e))
+        J = np.diag([0.01, 0.08, 0.085]) if i % 2 else Q @ np.diag([0.01, 0.08, 0.085]) @ Q.T
+        s.add_body(f"B{i}", mass=1.0, inertia=J.tolist(), position=[i + 0.5, 0.0, 0.0],
+                   orientation=list(e / np.linalg.norm(e)),
+                   points={"a": list(R.T @ [-0.5, 0.0, 0.0]), "b": list(R.T @ [0.5, 0.0, 0.0])})
+        s.add_joint(f"j{i}", "spherical", "ground" if i == 0 else f"B{i - 1}", f"B{i}",
+                    point1="O" if i == 0 else "b", point2="a")
+    S = explicit._Setup(s, dt=1e-5, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None, equilibrium_start=False)
+    p = S.plan
+    assert p.critical_dt == pytest.approx(1e-5 / 0.9, rel=1e-9)
+    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp_rows, p.cp_rows, p.offset, method="modal")
+    assert modal.dt == pytest.approx(p.critical_dt, rel=1e-8)
+    r = tb.simulate(s, method="fe", dt=1e-5)
+    assert r.constraint_violation.max() < 1e-6 and np.ptp(r.energy.balance) < 1e-8
