@@ -17,7 +17,8 @@ frequency (kp = m_eff omega^2, kp_rot = I_eff omega^2); given kp (N/m), the rota
 kp_rot = kp I_eff / m_eff (the same frequency) unless a pair (kp, kp_rot) is given for the joint.
 
 The model. Joints that share a body couple (three joints meet at E on the squeezer's K3), so the
-critical step is that of the whole linearized model at t0: M x'' + C x' + K x = 0 with K the
+critical step is that of the whole linearized model at t0: M x'' + C x' + K x = 0 (velocity
+coordinates; spatial bodies: (rdot_W, w_B), M with their full inertia blocks) with K the
 penalty stiffness kp G^T G plus its geometric term plus the springs' stiffness, and C the penalty
 damping cp G^T G (the isotropic bound of eq. 6's radial damping: more damping lowers the limit) plus
 the springs' dampers. For the half-step scheme the amplification matrix reaches the eigenvalue -1,
