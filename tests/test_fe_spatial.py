@@ -37,9 +37,10 @@ def test_robot_joint_coordinates_against_the_oracle(robot_fe):
     dt = 3.75e-5: 1.74e-6, 2.2e-7, 1.08e-5, 2.2e-6, 5.2e-6 (the benchmark target: 1e-4 for Z1, GA1,
     Y2); dt = 1.875e-5: 4.3e-7, 5.4e-8, 2.7e-6, 5.4e-7, 1.3e-6: second order, 4.0x for 2x dt.
     The rates carry the penalty model's ringing: after the jumps at 1.5 s the whole robot rocks on
-    the base joint's rotational penalty rows (the lowest penalty mode, about 380 Hz, with the
-    extended arm's inertia about the base and so only about 0.7 % of critical damping): Z1' 8.3e-4
-    m/s, AL3' 1.6e-3 rad/s at 3.75e-5, half that at dt / 2 (the other rates: < 1e-4)."""
+    the base joint's rotational penalty rows (the lowest penalty mode of the linearized model at
+    1.5 s: 359 Hz, damping ratio 0.0074, its damping planned for body 1's own 10 kg m^2 but
+    carrying the extended arm; the rates' error spectrum peaks at 360 Hz): Z1' 8.3e-4 m/s, AL3'
+    1.6e-3 rad/s at 3.75e-5, half that at dt / 2 (the other rates: < 1e-4)."""
     err, rate = {}, {}
     for dt, r in robot_fe.items():
         ref = robot_oracle.solve(r.t)

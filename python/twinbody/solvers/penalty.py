@@ -143,17 +143,6 @@ def effective_masses(sys, cs, q, *, rotational: bool = False):
     return (m_eff, m_s, i_eff) if rotational else (m_eff, m_s)
 
 
-def mass_matrix(sys):
-    """The mass matrix in velocity coordinates (sparse): diagonal plus the spatial inertia blocks."""
-    import scipy.sparse as sp
-
-    M = sp.lil_matrix((sys.nv, sys.nv))
-    M.setdiag(np.asarray(sys.mass(), float))
-    for i0, J in sys.inertia_blocks():
-        M[i0:i0 + 3, i0:i0 + 3] = np.asarray(J)
-    return M.tocsr()
-
-
 def _inv_sqrt_mass(sys):
     """M^-1/2 (sparse, block diagonal): 1/sqrt(m) on the diagonal, J^-1/2 on the inertia blocks."""
     import scipy.sparse as sp
