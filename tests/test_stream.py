@@ -148,3 +148,15 @@ def test_load_refuses_a_broken_file(tmp_path):
     bad.write_bytes(b"not hdf5")
     with pytest.raises(tb.TwinbodyError, match="cannot read results file"):
         tb.Result.load(bad)
+
+
+def test_streamed_spatial_scene_without_springs(tmp_path):
+    """Regression: a scene with no springs (empty trailing dimension of the spring arrays), here the
+    spatial robot on both paths, streams and reads back equal to the in-memory Result."""
+    for method, opts in (("mbd", dict(rtol=1e-6)), ("fe", dict(dt=3.75e-5))):
+        out = tmp_path / f"robot-{method}.h5"
+        res = tb.simulate("robot", method=method, t_end=0.2, output_times=np.linspace(0, 0.2, 21),
+                          output=out, flush_seconds=0.0, **opts)
+        back = tb.Result.load(out)
+        assert back.meta["status"] == "ok" and back.spring_values.shape == (len(res.t), 0, 4)
+        assert np.array_equal(back.t, res.t) and np.array_equal(back.joint("base").force, res.joint("base").force)

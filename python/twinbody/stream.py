@@ -86,8 +86,10 @@ class Sink:
             shape = (0,) + a.shape[1:]
             rowbytes = max(8 * int(np.prod(a.shape[1:], dtype=np.int64)), 8)
             chunk_rows = int(max(1, min(4096, (1 << 16) // rowbytes)))
-            f.create_dataset(k, shape=shape, maxshape=(None,) + a.shape[1:], dtype="f8",
-                             chunks=(chunk_rows,) + a.shape[1:])
+            # an empty trailing dimension (a scene without springs, say) needs a positive chunk
+            # size, which HDF5 allows only along a resizable dimension
+            f.create_dataset(k, shape=shape, maxshape=(None,) + tuple(d if d else None for d in a.shape[1:]),
+                             dtype="f8", chunks=(chunk_rows,) + tuple(max(d, 1) for d in a.shape[1:]))
         f.attrs["names"] = json.dumps(res.names)
         f.attrs["joint_rows"] = json.dumps(res.joint_rows)
         f.attrs["body_layout"] = json.dumps(res.body_layout)
