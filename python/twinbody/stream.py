@@ -187,3 +187,10 @@ def interrupted_message(scene: str, method: str, t_stop: float, rows: int, outpu
     where = f"written to {output}" if output else "in .partial"
     return (f"the {method} run of scene {scene!r} was interrupted (Ctrl-C) at t = {t_stop:.6g} s; the "
             f"{rows} outputs computed up to then are {where} (status 'interrupted')")
+
+
+def open_sink(output, flush_seconds: float | None = None) -> "Sink | None":
+    """The sink a solver streams to when the caller asked for a file (``output``), else None."""
+    if output is None:
+        return None
+    return Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))

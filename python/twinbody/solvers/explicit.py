@@ -209,11 +209,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
             times = np.where(snap, cands[near], times)
         return times
 
-    sink = None
-    if output is not None:
-        from ..stream import Sink
+    from ..stream import open_sink
 
-        sink = Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    sink = open_sink(output, flush_seconds)
     written = 0
 
     def write(upto: int) -> None:

@@ -407,11 +407,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps),
                 redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
-    sink = None
-    if output is not None:
-        from ..stream import Sink
+    from ..stream import open_sink
 
-        sink = Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    sink = open_sink(output, flush_seconds)
     written = 0
 
     def write(upto: int) -> None:

@@ -34,7 +34,6 @@ struct SpatialJointGeometry {
         b0(sp::vector(f0, sp::V3<T>(j.u[0].cross(j.n[0]).cast<T>()))),
         u1(sp::vector(f1, sp::V3<T>(j.u[1].cast<T>()))),
         d(sp::diff(p1, p0)) {}
-  sp::Attached<T> m1(const JointDef& j, const sp::Frame<T>& f1) const { return sp::vector(f1, sp::V3<T>(j.m1.cast<T>())); }
 };
 
 struct Spherical {
@@ -74,32 +73,31 @@ struct Cylindrical {
   }
 };
 
-struct Prismatic {
+// rotation lock about the axis: a0 . m1w = 0 (prismatic and fixed joints)
+template <class T>
+sp::Row<T> rotation_lock(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1) {
+  return sp::dot(sp::vector(f0, sp::V3<T>(j.n[0].cast<T>())), 0, sp::vector(f1, sp::V3<T>(j.m1.cast<T>())), 1);
+}
+
+struct Prismatic {  // cylindrical + rotation lock
   static constexpr int kPointRows = 0;
   static constexpr int kRows = 5, kDim = 3;
   static constexpr int kRotRows = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    const SpatialJointGeometry<T> g(j, f0, f1);
-    o.set(0, sp::dot(g.a0, g.d));
-    o.set(1, sp::dot(g.b0, g.d));
-    o.set(2, sp::dot(g.a0, 0, g.u1, 1));
-    o.set(3, sp::dot(g.b0, 0, g.u1, 1));
-    o.set(4, sp::dot(g.a0, 0, g.m1(j, f1), 1));
+    Cylindrical::eval(j, f0, f1, o);
+    o.set(4, rotation_lock(j, f0, f1));
   }
 };
 
-struct Fixed {
+struct Fixed {  // revolute + rotation lock
   static constexpr int kPointRows = 3;
   static constexpr int kRows = 6, kDim = 3;
   static constexpr int kRotRows = 3;
   template <class T>
   static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    const SpatialJointGeometry<T> g(j, f0, f1);
-    for (int i = 0; i < 3; ++i) o.set(i, sp::component(g.d, i));
-    o.set(3, sp::dot(g.a0, 0, g.u1, 1));
-    o.set(4, sp::dot(g.b0, 0, g.u1, 1));
-    o.set(5, sp::dot(g.a0, 0, g.m1(j, f1), 1));
+    Revolute3D::eval(j, f0, f1, o);
+    o.set(5, rotation_lock(j, f0, f1));
   }
 };
 
