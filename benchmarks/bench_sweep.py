@@ -19,7 +19,9 @@ processes it runs), so each repeat waits until other processes use less than 0.1
 the cores they used meanwhile (from /proc/stat minus this process tree) and only undisturbed repeats
 count; the cores the runs obtained (sum of their CPU times / wall time) are printed too.
 
-    python benchmarks/bench_sweep.py [--repeats 3] [--tiny 200] [--out table.md]
+    python benchmarks/bench_sweep.py [--repeats 5] [--tiny 200] [--out benchmarks/bench_sweep.md]
+
+benchmarks/bench_sweep.md is the report of the last run on the development machine.
 """
 from __future__ import annotations
 
@@ -151,7 +153,8 @@ def main(argv=None) -> int:
                 cores["dask"].append(float(sum(t3["cpu_time"])) / w3)
                 assert t3.differences(t1) == []
                 msg += f", Dask 2 workers {w3:.2f} s (ratio {w3 / w1:.3f})"
-            print(msg + f"; other processes used up to {foreign[-1]:.2f} cores", flush=True)
+            say(msg + f"; other processes used up to {foreign[-1]:.2f} cores")
+        say("")
         per_run = float(sum(ref["wall_time"])) / len(ref)
         clean = [k for k, f in enumerate(foreign) if f < 0.15]
         if clean:  # repeats during which other processes took CPU time do not measure this machine
@@ -180,8 +183,8 @@ def main(argv=None) -> int:
             if cluster is not None:
                 w_d, t_d = timed(tiny, scheduler=cluster.scheduler_address)
                 f = max(f, t_d.foreign)
-            print(f"overhead repeat: local {w:.2f} s, dask {w_d if cluster else float('nan'):.2f} s; other "
-                  f"processes used up to {f:.2f} cores", flush=True)
+            say(f"overhead repeat: local {w:.2f} s, dask {w_d if cluster else float('nan'):.2f} s; other "
+                f"processes used up to {f:.2f} cores")
             if f >= 0.15 and not (_ == args.repeats - 1 and not wl):
                 continue
             start.append(w0)
