@@ -4,6 +4,8 @@
 // spatial::Frame<T> into spatial::Rows<T>) so that the IDA Jacobian differentiates it
 // automatically; a planar type may instead give a double eval() and hand-coded second-order terms
 // second() (Revolute2D does); the equations in the header comment) and add one line here.
+// Optional: kRotRows, how many trailing rows are dimensionless (rotational) rather than lengths
+// (the FE path's penalty stiffness per row group); types that do not say have none.
 // Bindings, the scene keyword table and the generic finite-difference tests pick it up.
 //
 //   X(id, C++ type, scene keyword, dimension)
@@ -11,6 +13,19 @@
 #include "joints/distance.hpp"
 #include "joints/revolute2d.hpp"
 #include "joints/spatial_joints.hpp"
+
+#include <type_traits>
+
+namespace twinbody::joints {
+template <class J, class = void>
+struct RotRowsOf {
+  static constexpr int value = 0;
+};
+template <class J>
+struct RotRowsOf<J, std::void_t<decltype(J::kRotRows)>> {
+  static constexpr int value = J::kRotRows;
+};
+}  // namespace twinbody::joints
 
 #define TWINBODY_JOINT_TYPES(X)             \
   X(0, Revolute2D, "revolute", 2)           \

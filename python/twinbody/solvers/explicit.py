@@ -7,13 +7,22 @@ lumped masses (paper, eqs. 1-2; the C++ header cpp/include/twinbody/explicit.hpp
 the choice of the damping velocity and the energy bookkeeping). Python only plans the penalties
 (solvers/penalty.py), drives the C++ loop between output times and builds the Result.
 
+Spatial scenes: bodies carry a unit quaternion and their body-frame angular momentum; the rotation
+is the symplectic NO_SQUISH splitting (kick: applied torque; drift: the free rigid body by exact
+rotations about the principal axes), which keeps |e| = 1, the free body's angular momentum
+exactly and its energy to a bounded O(dt^2). Spatial joints' translational rows (m) and
+rotational rows (dimensionless) have their own kp and cp (penalty.py, "Row groups"). Drive laws
+are averaged over the kick interval where a jump falls inside it (explicit.hpp).
+
 Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
 
 * ``dt``: time step (s). Without ``kp`` the penalties follow from it: the largest stable ones for
   that step with the safety factor (the paper's FE code: "the maximum allowable for a stable
   solution for the time-step used").
 * ``kp``: penalty stiffness (N/m; one number or a dict per joint). Then dt = ``safety`` x the
-  model's critical step, or the given ``dt``, which must not exceed the critical step.
+  model's critical step, or the given ``dt``, which must not exceed the critical step. A spatial
+  joint's rotational rows get kp I_eff / m_eff (N m/rad: the same penalty frequency), or give the
+  joint a pair (kp, kp_rot).
 * ``damping_ratio`` (default 0.1): penalty damping as a fraction of each joint's critical damping,
   cp = 2 zeta sqrt(kp m_eff).
 * ``safety`` (default 0.9): the fraction of the critical step used.
@@ -23,23 +32,33 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
   same duration with zero slope at both ends). A linear ramp of duration T leaves
   |sin(pi f T) / (pi f T)| of a step's oscillation in a mode of frequency f, the cosine ramp a
   fraction falling off as 1/(f T)^2.
+* ``follow_masses`` (default: True when kp comes from dt, False when kp is given): the penalties
+  soften where a joint's effective mass falls as the configuration changes (every 256 steps, each
+  row group's kp and cp scaled by min(1, m_eff(q) / (safety m_eff(q0)))), so that the critical step
+  stays above dt; the penalty energy this changes is counted as dissipated (explicit.hpp). The
+  robot needs it: its arm's effective mass falls 10x as the arm extends; the squeezer's stays
+  within a few % and is left alone. ``stats["kp_end"]`` has the final kp.
 * ``equilibrium_start``: pre-load every penalty joint with the reaction the MBD path's consistent
   start computes at t0 (a constant penalty offset -lambda0 / kp), so that step inputs excite no
   penalty oscillation and nothing is delayed.
 * ``allow_unstable``: skip the dt <= critical step check (to test the estimate; the instability
   detector still stops the run).
-* ``max_separation`` (m, default 0.1 x the scene's length scale) and ``energy_growth`` (default
-  0.5): the instability criterion. The run stops with a SolverError when a joint's penalty deflection
-  exceeds ``max_separation``, when the energy balance K + V + V_pen - W + D has moved by more than
+* ``max_separation`` (m, default 0.1 x the scene's length scale), ``max_angle`` (rad, default 0.1,
+  spatial joints' rotational rows) and ``energy_growth`` (default 0.5): the instability criterion.
+  The run stops with a SolverError when a joint's penalty deflection exceeds ``max_separation`` or
+  ``max_angle``, when the energy balance K + V + V_pen - W + D has moved by more than
   ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D + |K| + |V| + V_pen) (checked every 256 steps),
   or when the state is not finite. The Result up to the last output before that is in ``.partial``.
 
 Output times are rounded to the nearest step (times in the Result are the step times, at most
-dt/2 from the requested ones; on a grid of multiples of dt they coincide). Velocities in the Result
+dt/2 from the requested ones; on a grid of multiples of dt they coincide, and are reported as
+requested). At a drive law's jump, v_n is continuous and a_n and the drive values are the right
+limits, as on the MBD path. Velocities in the Result
 are full-step velocities v_n = (v_{n-1/2} + v_{n+1/2}) / 2; multipliers are the penalty forces
 actually applied at that step (damping on the lagged half-step velocity), so ``res.joint(name).force``
 is the raw penalty reaction; ``res.joint(name).violation`` is the penalty deflection |C - c| (m,
-Euclidean over the joint's rows: the distance between the joint's points when c = 0).
+Euclidean over the joint's translational rows: the distance between the joint's points when c = 0);
+``res.stats["max_angle_deflection"]`` holds the largest rotational deflection per spatial joint (rad).
 """
 from __future__ import annotations
 
@@ -55,6 +74,7 @@ from ..model import CompiledScene, compile_scene
 from ..result import Result
 from ..scene import Scene, load_scene
 from .ida import consistent_state, length_scale, output_grid
+from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
 
 DEFAULT_DAMPING_RATIO = 0.1
@@ -62,6 +82,10 @@ DEFAULT_SAFETY = 0.9
 DEFAULT_ENERGY_GROWTH = 0.5
 SEPARATION_FRACTION = 0.1  # default max_separation as a fraction of the scene's length scale
 DIRECTION_FLOOR = 1e-10    # eq. 6's damping direction: |e|^2 + eps^2, eps this x the length scale
+MAX_ANGLE = 0.1            # rad: default limit of a spatial joint's rotational penalty deflection
+MAX_STEPS = 1e9          # runs of more steps are refused unless max_steps is raised (guard rails)
+MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory than this
+LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
            3: "the state is no longer finite (NaN or inf)"}
 
@@ -109,7 +133,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           equilibrium_start: bool = False, t_end: float | None = None, output_times: Sequence[float] | None = None,
           progress: Callable[[float], None] | None = None, allow_unstable: bool = False,
           max_separation: float | None = None, energy_growth: float = DEFAULT_ENERGY_GROWTH,
-          generic: bool = False, critical_method: str | None = None) -> Result:
+          generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
+          follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
+          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES) -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -128,8 +154,10 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     if not t_end > t0:
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
     sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
-    sys.set_penalty(plan.kp, plan.cp, plan.offset, bool(generic))
-    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs))
+    follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
+    sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
+    sys.set_follow(follow, plan.safety)
+    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle))
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
 
@@ -139,6 +167,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     n_total = int(steps_at[-1])
     n_out = len(steps_at)
     nq, nv, nc = sys.nq, sys.nv, sys.nc
+    guard_rails(cs, n_total, n_out, h, nq, nv, nc, max_steps=max_steps, max_output_bytes=max_output_bytes)
     Q, V, A = np.empty((n_out, nq)), np.empty((n_out, nv)), np.empty((n_out, nv))
     L, E, T = np.empty((n_out, nc)), np.empty((n_out, nc)), np.empty((n_out, 5))
     first = sys.record()
@@ -148,33 +177,108 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     # chunks of about 1 % of the run each (progress and responsiveness), each one C++ call
     bounds = np.searchsorted(np.cumsum(deltas), np.linspace(0, n_total, 101)[1:], side="left")
     bounds = np.unique(np.minimum(bounds + 1, len(deltas)))
+    meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
+                safety=plan.safety, smoothing=smoothing,
+                smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
+                generic=bool(generic), follow_masses=follow, t_end=t_end, status="running",
+                options=dict(dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
+                             smoothing_shape=smoothing_shape, equilibrium_start=equilibrium_start, t_end=t_end,
+                             output_times=None if output_times is None else np.asarray(output_times).tolist(),
+                             allow_unstable=allow_unstable, max_separation=max_separation,
+                             energy_growth=energy_growth, generic=generic, critical_method=critical_method,
+                             max_angle=max_angle, follow_masses=follow_masses),
+                penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
+                velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
+                output_times="nearest step times (at most dt/2 from the requested ones)")
+    dae = _core.DaeSystem(cs.model)
+    groups = penalty.row_groups(sys)
+    bps = np.array([b for b, _ in cs.breakpoints if t0 < b < t_end])
+
+    def out_times(i0: int, i1: int) -> np.ndarray:
+        """Output times of rows i0..i1: the step times, except that a requested time (a breakpoint
+        first: several requested times may round to its step) that is a step time up to rounding
+        (t0 + n dt in floating point) is reported as requested, so that outputs at breakpoints
+        carry the laws' right limits as on the MBD path."""
+        times = t0 + steps_at[i0:i1] * h
+        for cands in (bps, grid):
+            if len(cands) == 0:
+                continue
+            near = np.minimum(np.clip(np.searchsorted(cands, times), 1, max(len(cands) - 1, 1)), len(cands) - 1)
+            near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
+            snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps_at[i0:i1] * h)
+            times = np.where(snap, cands[near], times)
+        return times
+
+    sink = None
+    if output is not None:
+        from ..stream import Sink
+
+        sink = Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    written = 0
+
+    def write(upto: int) -> None:
+        nonlocal written
+        if sink is not None and (upto > written or sink.file is None):
+            sl = slice(written, upto)
+            sink.append(_result(cs, out_times(written, upto), Q[sl], V[sl], A[sl], L[sl], E[sl], T[sl], {}, meta,
+                                groups, dae=dae))
+            written = upto
+
+    from ..stream import catch_interrupt
+
     rows, start, cpu_step = 1, 0, 0.0
-    for stop in bounds:
-        if stop <= start:
-            continue
-        c0 = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
-        got = sys.run(deltas[start:stop], Q[rows:], V[rows:], A[rows:], L[rows:], E[rows:], T[rows:])
-        cpu_step += time.thread_time() - c0
-        rows += got
-        if got < stop - start:
-            break
-        start = stop
-        if progress:
-            progress(float(steps_at[rows - 1]) / max(n_total, 1))
+    interrupted = False
+    try:
+        with catch_interrupt() as stop_flag:
+            write(1)  # the file exists, with its metadata and the initial state, before the first step
+            for stop in bounds:
+                if stop <= start:
+                    continue
+                c0 = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
+                got = sys.run(deltas[start:stop], Q[rows:], V[rows:], A[rows:], L[rows:], E[rows:], T[rows:])
+                cpu_step += time.thread_time() - c0
+                rows += got
+                if got < stop - start:
+                    break
+                start = stop
+                if progress:
+                    progress(float(steps_at[rows - 1]) / max(n_total, 1))
+                if stop_flag.requested:
+                    interrupted = True
+                    break
+                if sink is not None and sink.due(rows - written):
+                    write(rows)
+    except BaseException:
+        if sink is not None:
+            sink.abort()
+        raise
     failed = sys.status != 0
-    times = t0 + steps_at[:rows] * h
+    times = out_times(0, rows)
     stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
                  wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
                  us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
                  energy_growth=float(energy_growth), **plan.as_stats())
-    meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
-                safety=plan.safety, smoothing=smoothing,
-                smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
-                generic=bool(generic), t_end=t_end, status="failed" if failed else "ok",
-                penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
-                velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
-                output_times="nearest step times (at most dt/2 from the requested ones)")
-    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta)
+    stats["follow_masses"] = follow
+    kp_end, _ = sys.penalty_in_use()
+    stats["kp_end"] = {name: float(kp_end[r0]) for name, (r0, _) in zip(cs.joint_names, cs.joint_rows)}
+    if any(nr for _, nr in groups):
+        stats["max_angle"] = float(max_angle)
+        stats["max_angle_deflection"] = {
+            name: float(np.max(np.linalg.norm(E[:rows, r0 + nt:r0 + n], axis=1), initial=0.0))
+            for name, (r0, n), (nt, nr) in zip(cs.joint_names, cs.joint_rows, groups) if nr}
+    meta["status"] = "failed" if failed else ("interrupted" if interrupted else "ok")
+    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta, groups,
+                  dae=dae)
+    if sink is not None:
+        res.meta["output"] = str(sink.path)
+    if interrupted:
+        from ..stream import RunInterrupted, interrupted_message
+
+        write(rows)
+        msg = interrupted_message(cs.scene.name, "FE", float(times[-1]), rows, sink and sink.path)
+        if sink is not None:
+            sink.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=float(times[-1]), partial=res, output=sink and sink.path)
     if failed:
         t_fail = float(sys.time)
         j = sys.fail_joint
@@ -185,12 +289,42 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                   f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
                   f"penalty deflection")
         res.meta["error"] = what
-        raise SolverError(
-            f"the FE run of scene {cs.scene.name!r} went unstable at t = {t_fail:.6g} s (step {sys.steps}, "
-            f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-            f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
-            f"are in .partial.", time=t_fail, partial=res)
+        res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
+        msg = (f"the FE run of scene {cs.scene.name!r} went unstable at t = {t_fail:.6g} s (step {sys.steps}, "
+               f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
+               f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
+               f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
+        if sink is not None:
+            write(rows)
+            sink.close(res, "failed", msg)
+        raise SolverError(msg, time=t_fail, partial=res)
+    if sink is not None:
+        write(rows)
+        sink.close(res, "ok")
     return res
+
+
+def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, nv: int, nc: int, *,
+                max_steps: float, max_output_bytes: float) -> None:
+    """Refuse absurd requests (more than ``max_steps`` steps, outputs above ``max_output_bytes``)
+    with the estimate and how to override; print an estimate for long runs (stderr)."""
+    import sys as _sys
+
+    nj, ns = len(cs.joint_names), len(cs.spring_names)
+    per_row = 8 * (2 * nq + 2 * nv + 2 * nc + 5) + 8 * (nj * 12 + ns * 4 + 16)
+    out_bytes = float(n_out) * per_row * 2  # the run's arrays and the derived outputs built from them
+    est = (f"{n_steps:.3g} steps of dt = {h:.3g} s (about {n_steps * 0.3e-6 * max(1, nq / 12):.3g} s of CPU at "
+           f"0.3 us per step and 12 coordinates), {n_out} outputs (about {out_bytes / 1e6:.3g} MB)")
+    if n_steps > max_steps:
+        raise SolverError(f"scene {cs.scene.name!r}: the FE run would take {est}: more than max_steps = "
+                          f"{max_steps:.3g}. Use a larger dt, a shorter t_end, or pass max_steps= (CLI "
+                          f"--max-steps) to run it anyway.")
+    if out_bytes > max_output_bytes:
+        raise SolverError(f"scene {cs.scene.name!r}: the outputs of the FE run would not fit: {est}, above "
+                          f"max_output_bytes = {max_output_bytes:.3g} B. Ask for fewer output times, or pass "
+                          f"max_output_bytes= to run it anyway.")
+    if n_steps > LONG_STEPS:
+        print(f"twinbody: FE run of scene {cs.scene.name!r}: {est}", file=_sys.stderr)
 
 
 def _advice(dt, kp, plan: PenaltyPlan) -> str:
@@ -204,21 +338,26 @@ def _advice(dt, kp, plan: PenaltyPlan) -> str:
 
 
 def _kp_text(kp) -> str:
+    def one(v):
+        return f"({float(v[0]):.4g}, {float(v[1]):.4g})" if isinstance(v, (tuple, list)) else f"{float(v):.4g}"
+
     if isinstance(kp, dict):
-        return "{" + ", ".join(f"{k}: {float(v):.4g}" for k, v in kp.items()) + "}"
-    return f"{float(kp):.4g} N/m"
+        return "{" + ", ".join(f"{k}: {one(v)}" for k, v in kp.items()) + "}"
+    return f"{one(kp)} N/m"
 
 
-def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta) -> Result:
-    outs = _core.DaeSystem(cs.model).outputs(t, Q, V, L)
+def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=None) -> Result:
+    outs = (dae or _core.DaeSystem(cs.model)).outputs(t, Q, V, L)
     sep = np.zeros((len(t), len(cs.joint_names)))
-    for j, (r0, n) in enumerate(cs.joint_rows):
-        sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + n] ** 2, axis=1))
+    for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
+        sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + nt] ** 2, axis=1))
     outs["violation"] = sep
     from .. import __version__
 
+    from ..provenance import provenance
+
     meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
-                version=__version__)
+                version=__version__, provenance=provenance())
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),
@@ -247,12 +386,19 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
              + (", equilibrium start (penalty offsets -lambda0/kp)" if equilibrium_start else ""),
              f"  {'joint':<10s} {'m_eff [kg]':>11s} {'kp [N/m]':>11s} {'cp [N s/m]':>11s} "
              f"{'own dt [s]':>11s} {'offset [m]':>11s} {'mode share':>10s}"]
+    rot = [j for j in range(len(cs.joint_names)) if np.isfinite(p.kp_rot[j])]
     for j, name in enumerate(cs.joint_names):
         r0, n = cs.joint_rows[j]
         off = float(np.linalg.norm(p.offset[r0:r0 + n]))
         share = p.shares.get(f"joint {name!r}", 0.0)
         lines.append(f"  {name:<10s} {p.m_eff[j]:11.4g} {p.kp[j]:11.4g} {p.cp[j]:11.4g} {p.joint_dt[j]:11.4g} "
                      f"{off:11.3g} {share:10.3f}")
+    if rot:
+        lines.append(f"  rotational rows: {'joint':<10s} {'I_eff [kg m^2]':>14s} {'kp [N m/rad]':>13s} "
+                     f"{'cp [N m s/rad]':>14s}")
+        for j in rot:
+            lines.append(f"                   {cs.joint_names[j]:<10s} {p.i_eff[j]:14.4g} {p.kp_rot[j]:13.4g} "
+                         f"{p.cp_rot[j]:14.4g}")
     for i, name in enumerate(cs.spring_names):
         sp = cs.model["springs"][i]
         share = p.shares.get(f"spring {name!r}", 0.0)

@@ -77,8 +77,14 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
         if np.max(np.abs(C), initial=0.0) <= tol * scale:
             break
         G = sys.constraint_jacobian(q)
-        A = G @ Minv @ G.T
-        y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
+        with np.errstate(all="ignore"):
+            A = G @ Minv @ G.T
+        if not np.all(np.isfinite(A)):  # a point or a body out at 1e300 m: overflow, not a configuration
+            break
+        try:
+            y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
+        except np.linalg.LinAlgError:
+            break
         q = displace(cs, q, -Minv @ (G.T @ y))
     else:
         C = sys.constraints(q)
@@ -92,7 +98,11 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     v = np.array(v, float)
     if G.shape[0]:
         A = G @ Minv @ G.T
-        v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
+        try:
+            v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
+        except np.linalg.LinAlgError:
+            raise AssemblyError(f"the initial velocities at t = {t:g} s cannot be projected onto the joints (the "
+                                "constraint Jacobian is not finite): check the scene's velocities and points") from None
     a, lam = accelerations(sys, cs, t, q, v, G)
     return q, v, a, lam
 
@@ -205,6 +215,23 @@ def choose_linear_solver(linear_solver: str, n: int) -> str:
     return linear_solver
 
 
+LARGE_DENSE = 300  # DAE unknowns above which a dense IDA run gets a cost note before it starts
+
+
+def large_dense_note(cs: CompiledScene, n: int, linear_solver: str) -> str | None:
+    """Guard rail before long work: a large scene on the dense linear solver costs about n^3/3
+    flops per factorization and n^2 per Newton iteration; say so on stderr before the run."""
+    if linear_solver != "dense" or n <= LARGE_DENSE:
+        return None
+    import sys as _sys
+
+    note = (f"twinbody: MBD run of scene {cs.scene.name!r}: {n} DAE unknowns on the dense linear solver: "
+            f"each Jacobian factorization costs about {n ** 3 / 3:.2g} flops and the run may take long; "
+            f"linear_solver='sparse' (or 'auto') scales far better here")
+    print(note, file=_sys.stderr)
+    return note
+
+
 def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[list[int], dict]:
     """The rows to take out of the DAE at the assembled initial state q (rule "remove"), or a
     SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
@@ -238,7 +265,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           output_times: Sequence[float] | None = None, linear_solver: str = "auto",
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
-          progress: Callable[[float], None] | None = None) -> Result:
+          progress: Callable[[float], None] | None = None, output=None,
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -270,6 +298,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         a, lam = accelerations(sys, cs, t0, q, v)
     L = sys.layout
     linear_solver_used = choose_linear_solver(linear_solver, L["n"])
+    large_dense_note(cs, L["n"], linear_solver_used)
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
     def atols(rtol_):
@@ -290,7 +319,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
     # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
     min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
-    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=10 ** 7,
+    if not (isinstance(max_num_steps, int) and max_num_steps > 0):
+        raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
+    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=int(max_num_steps),
                 max_step=max_step if max_step > 0 else math.inf,
                 min_step=min(min_step, max_step) if max_step > 0 else min_step)
     if linear_solver_used == "dense":
@@ -367,49 +398,111 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     k = 0  # index of the next output in grid
     while k < len(grid) and grid[k] <= t0:
         k += 1
-    seg_start = t0
-    for b in bounds:
-        while k < len(grid) and grid[k] <= b:
-            r = solver.step(float(grid[k]), tstop=b)
-            if not r.success:
-                if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
-                        _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
-                    k_next = cross_singular(r, k, b)
-                    if k_next is not None:
-                        k = k_next
-                        continue
-                _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
-            T.append(float(r.t))
-            Y.append(r.y)
-            YP.append(r.yp)
-            k += 1
-            if progress:
-                progress((T[-1] - t0) / (t_end - t0))
-        sys.settle_counter(b)
-        if b < t_end:
-            hit.append((b, T[-1]))
-            if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
-                yb = Y[-1]
-                qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
-                ab, lb = accelerations(sys, cs, b, qb, vb)
-                y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
-                r = solver.init_step(b, y1, yp1)
-                if not r.success:
-                    raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
-                sys.start_counter(b)
-                reinits += 1
-        seg_start = b
+    meta = dict(method="mbd", formulation=formulation, rtol=rtol,
+                atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
+                linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
+                options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
+                             output_times=None if output_times is None else np.asarray(output_times).tolist(),
+                             linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
+                             max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps),
+                redundant_rows=red_meta.get("redundant_rows", []),
+                **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
+    sink = None
+    if output is not None:
+        from ..stream import Sink
+
+        sink = Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    written = 0
+
+    def write(upto: int) -> None:
+        nonlocal written
+        if sink is not None and (upto > written or sink.file is None):
+            sl = slice(written, upto)
+            sink.append(_result(sys, cs, np.array(T[sl]), np.array(Y[sl]), np.array(YP[sl]), {}, meta))
+            written = upto
+
+    from ..stream import RunInterrupted, catch_interrupt, interrupted_message
+
+    interrupted = False
+    try:
+        with catch_interrupt() as stop_flag:
+            write(1)
+            try:
+                seg_start = t0
+                for b in bounds:
+                    while k < len(grid) and grid[k] <= b:
+                        r = solver.step(float(grid[k]), tstop=b)
+                        if not r.success:
+                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
+                                    _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
+                                k_next = cross_singular(r, k, b)
+                                if k_next is not None:
+                                    k = k_next
+                                    continue
+                            _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
+                        T.append(float(r.t))
+                        Y.append(r.y)
+                        YP.append(r.yp)
+                        k += 1
+                        if progress:
+                            progress((T[-1] - t0) / (t_end - t0))
+                        if stop_flag.requested:
+                            raise _Stop
+                        if sink is not None and sink.due(len(T) - written):
+                            write(len(T))
+                    sys.settle_counter(b)
+                    if b < t_end:
+                        hit.append((b, T[-1]))
+                        if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
+                            yb = Y[-1]
+                            qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
+                            ab, lb = accelerations(sys, cs, b, qb, vb)
+                            y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
+                            r = solver.init_step(b, y1, yp1)
+                            if not r.success:
+                                raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
+                            sys.start_counter(b)
+                            reinits += 1
+                    seg_start = b
+            except _Stop:
+                interrupted = True
+    except SolverError as e:
+        if sink is not None:
+            write(len(T))
+            part = e.partial if e.partial is not None else _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
+                                                                     {}, meta)
+            sink.close(part, "failed", str(e))
+            if e.partial is not None:
+                e.partial.meta["output"] = str(sink.path)
+        raise
+    except BaseException:
+        if sink is not None:
+            sink.abort()
+        raise
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages])
-    return _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats,
-                   dict(method="mbd", formulation=formulation, rtol=rtol,
-                        atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
-                        linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="ok",
-                        redundant_rows=red_meta.get("redundant_rows", []),
-                        **{k: v for k, v in red_meta.items() if k != "redundant_rows"}))
+    meta["status"] = "interrupted" if interrupted else "ok"
+    res = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats, meta)
+    if sink is not None:
+        res.meta["output"] = str(sink.path)
+        write(len(T))
+    if interrupted:
+        msg = interrupted_message(cs.scene.name, "MBD", T[-1], len(T), sink and sink.path)
+        if sink is not None:
+            sink.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
+    if sink is not None:
+        sink.close(res, "ok")
+    return res
+
+
+class _Stop(Exception):
+    """Ctrl-C was pressed: leave the output loop."""
+
+
 
 
 def _pack(sys, t, q, v, a, lam, energy=None):
@@ -525,8 +618,10 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
     diss = Y[:, L["id"]] if L["id"] >= 0 else zeros
     from .. import __version__
 
+    from ..provenance import provenance
+
     meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
-                version=__version__)
+                version=__version__, provenance=provenance())
     return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints],
