@@ -458,32 +458,8 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
 long ExplicitStepper::advance(long nsteps) {
   if (status_ != ExStatus::Ok) return 0;
   if (spatial_) return advance3(nsteps);
-  ExBody* B = b_.data();
-  const int nb = ground_;
-  const double dt = dt_;
-  for (long k = 0; k < nsteps; ++k) {
-    double drive = 0.0, damp = 0.0;
-    for (int i = 0; i < nb; ++i) {
-      PlanarRigid::kick(B[i], dt, drive, damp);
-      PlanarRigid::drift(B[i], dt);
-    }
-    work_ += dt * drive;
-    diss_ -= dt * damp;
-    ++n_;
-    eval_forces<false>(t0_ + static_cast<double>(n_) * dt, nullptr, nullptr, nullptr);
-    if (sep_flag_ >= 0) {
-      status_ = ExStatus::Separation;
-      fail_joint_ = worst_joint(&fail_value_);
-      if (fail_joint_ < 0) fail_joint_ = sep_flag_;
-      return k + 1;
-    }
-    if (n_ % kCheckEvery == 0) {
-      if (follow_) follow_masses();
-      check_energy();
-      if (status_ != ExStatus::Ok) return k + 1;
-    }
-  }
-  return nsteps;
+  return step_loop<PlanarRigid>(b_.data(), nsteps,
+                                [this](double t) { eval_forces<false>(t, nullptr, nullptr, nullptr); });
 }
 
 ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, double* e) {

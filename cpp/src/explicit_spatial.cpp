@@ -603,32 +603,8 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
 }
 
 long ExplicitStepper::advance3(long nsteps) {
-  ExBody3* B = b3_.data();
-  const int nb = ground_;
-  const double dt = dt_;
-  for (long k = 0; k < nsteps; ++k) {
-    double drive = 0.0, damp = 0.0;
-    for (int i = 0; i < nb; ++i) {
-      SpatialRigid::kick(B[i], dt, drive, damp);
-      SpatialRigid::drift(B[i], dt);
-    }
-    work_ += dt * drive;
-    diss_ -= dt * damp;
-    ++n_;
-    eval_forces3<false>(t0_ + static_cast<double>(n_) * dt, nullptr, nullptr, nullptr);
-    if (sep_flag_ >= 0) {
-      status_ = ExStatus::Separation;
-      fail_joint_ = worst_joint(&fail_value_);
-      if (fail_joint_ < 0) fail_joint_ = sep_flag_;
-      return k + 1;
-    }
-    if (n_ % kCheckEvery == 0) {
-      if (follow_) follow_masses();
-      check_energy();
-      if (status_ != ExStatus::Ok) return k + 1;
-    }
-  }
-  return nsteps;
+  return step_loop<SpatialRigid>(b3_.data(), nsteps,
+                                 [this](double t) { eval_forces3<false>(t, nullptr, nullptr, nullptr); });
 }
 
 // after eval_forces3<true>: q_n, v_n, a_n in the model's coordinates (body frames, not principal),

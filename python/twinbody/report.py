@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .errors import TwinbodyError
+from .result import _jsonable
 
 # colours of the runs (the same run has the same colour in every figure)
 COLORS = {"mbd": "black", "fe": "tab:red", "fe2": "tab:blue", "fe-smooth": "tab:green", "fe-eq": "tab:purple"}
@@ -314,23 +315,9 @@ def _write_into(report: Report, d: Path) -> None:
         for stem, res in report.results.items():
             res.save(d / "results" / f"{stem}.h5")
             files.append(f"results/{stem}.h5")
-    (d / "report.json").write_text(json.dumps(_jsonable(report.meta), indent=1))
+    (d / "report.json").write_text(json.dumps(_jsonable(report.meta, nonfinite_to_none=True), indent=1))
     files.append("report.json")
     (d / "index.html").write_text(_html_page(report, images, files))
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 # ------------------------------------------------------------------------------------ machine

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -325,13 +326,17 @@ class Result:
                    body_kinds=kinds)
 
 
-def _jsonable(x: Any) -> Any:
+def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:
+    """Plain JSON types for metadata (numpy arrays and scalars converted); with
+    ``nonfinite_to_none`` non-finite float scalars become null (strict JSON)."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): _jsonable(v, nonfinite_to_none) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [_jsonable(v, nonfinite_to_none) for v in x]
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, np.generic):
-        return x.item()
+        x = x.item()
+    if nonfinite_to_none and isinstance(x, float) and not math.isfinite(x):
+        return None
     return x

@@ -265,6 +265,9 @@ class ExplicitStepper {
   void set_penalty3(bool generic);
   void reset3(const double* q, const double* v, double h);
   long advance3(long nsteps);
+  // the stepping loop of both body kinds: kick and drift every body, forces at t_{n+1}, checks
+  template <class Rigid, class Body, class Forces>
+  long step_loop(Body* B, long nsteps, Forces forces);
   ExTotals record3(double* q, double* v, double* a);
   void check_energy();
   int worst_joint(double* value);
@@ -336,6 +339,35 @@ void penalty_linearization3(const Model& m, Data& d, double t, const double* q, 
                             const double* cp, const double* offset, Triplets& K, Triplets& C);
 void inverse_effective_masses3(const Model& m, Data& d, const double* q, std::vector<double>& W,
                                std::vector<double>& ws);
+
+template <class Rigid, class Body, class Forces>
+long ExplicitStepper::step_loop(Body* B, long nsteps, Forces forces) {
+  const int nb = ground_;
+  const double dt = dt_;
+  for (long k = 0; k < nsteps; ++k) {
+    double drive = 0.0, damp = 0.0;
+    for (int i = 0; i < nb; ++i) {
+      Rigid::kick(B[i], dt, drive, damp);
+      Rigid::drift(B[i], dt);
+    }
+    work_ += dt * drive;
+    diss_ -= dt * damp;
+    ++n_;
+    forces(t0_ + static_cast<double>(n_) * dt);
+    if (sep_flag_ >= 0) {
+      status_ = ExStatus::Separation;
+      fail_joint_ = worst_joint(&fail_value_);
+      if (fail_joint_ < 0) fail_joint_ = sep_flag_;
+      return k + 1;
+    }
+    if (n_ % kCheckEvery == 0) {
+      if (follow_) follow_masses();
+      check_energy();
+      if (status_ != ExStatus::Ok) return k + 1;
+    }
+  }
+  return nsteps;
+}
 
 // trailing rotational (dimensionless) rows of a joint type (joint_list.hpp)
 int joint_rot_rows(int type);
