@@ -2,10 +2,9 @@
 N-four-bar chain through its singular passages against a 1-DOF oracle, Bricard's redundant loop,
 the degree-of-freedom analysis, a stiff squeezer, chain-N scenes and the automatic sparse solver.
 
-The long runs (the pendulum over 2000 s, the scaling study) are in benchmarks/hard_cases.py: the
-pendulum's 2000 s take 14 s of CPU at rtol 1e-10 (measured), too long for the suite; the tests
-below assert the same quantities over 100 s. FE-side checks of these scenes come with the FE path
-(marked "FE hook" in benchmarks/hard_cases.py)."""
+The pendulum's 2000 s are asserted at rtol 1e-12 (one run, 22 s of CPU); the other tolerances'
+2000 s runs and the scaling study are in benchmarks/hard_cases.py. FE-side checks: tests/test_fe_particles.py
+(pendulum), tests/test_hard_fe.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -28,6 +27,21 @@ def pendulum_runs():
     return {rtol: tb.simulate("pendulum", rtol=rtol, t_end=100.0, output_times=times) for rtol in (1e-6, 1e-8, 1e-10)}
 
 
+def test_pendulum_over_2000_s_at_rtol_1e_12():
+    """The issue's long run: 2000 s (845 periods) at rtol 1e-12 (GGL, dense, 3.4e6 steps). Measured
+    against the elliptic solution: error 2.0e-9 m at 10 s, 9.2e-6 m at 1000 s, 3.15e-5 m at 2000 s
+    (the 1e-4 m of the issue's example needs rtol 1e-12 here: rtol 1e-10 gives 2.8e-3 m, 1e-11
+    3.9e-4 m); energy drift 2.0e-7 J at 1000 s and 4.0e-7 J at 2000 s: linear in time."""
+    r = tb.simulate("pendulum", rtol=1e-12, output_times=[0.0, 10.0, 1000.0, 2000.0])
+    _, _, p, _ = pendulum.solve(r.t)
+    err = np.linalg.norm(r.body("P1").position - p, axis=1)
+    dE = np.abs(r.energy.total - r.energy.total[0])
+    assert err[1] < 4e-9 and err[2] < 1.5e-5 and err[3] < 5e-5
+    assert err[3] < 1e-4
+    assert dE[3] < 6e-7
+    assert 1.6 < dE[3] / dE[2] < 2.4
+
+
 def test_pendulum_scene_is_the_specified_one():
     s = tb.load_scene("pendulum")
     (b,), (j,) = s.bodies, s.joints
@@ -43,8 +57,9 @@ def test_pendulum_matches_the_elliptic_solution(pendulum_runs):
     1e-10 (GGL, dense):
         error at 10 s  3.1e-4 / 4.9e-6 / 9.5e-8 m,  at 100 s 4.4e-2 / 6.2e-4 / 8.6e-6 m;
         |E(100 s) - E0| 8.3e-3 / 1.2e-4 / 1.6e-6 J.
-    The error grows about linearly in time (a phase error from the energy drift); 2000 s at
-    1e-10: 2.8e-3 m, 3.6e-5 J (benchmarks/hard_cases.py). Asserted at rtol 1e-10 with a factor 2
+    The energy drifts linearly (BDF's numerical dissipation), so the frequency does and the phase
+    error grows faster than linearly (about t^2); 2000 s at 1e-10: 2.8e-3 m, 3.6e-5 J
+    (benchmarks/hard_cases.py). Asserted at rtol 1e-10 with a factor 2
     of margin, and the order of the errors across tolerances."""
     errs, drifts = {}, {}
     for rtol, r in pendulum_runs.items():

@@ -86,10 +86,10 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   b_.assign(nb + 1, ExBody{});
   for (int i = 0; i < nb; ++i) {
     const Body& body = m.bodies[i];
-    if (body.kind != BodyKind::Planar)
-      throw std::invalid_argument("the FE path supports rigid bodies only (body '" + body.name + "')");
+    if (body.kind == BodyKind::Spatial)
+      throw std::invalid_argument("spatial body '" + body.name + "' in a planar scene");
     b_[i].im = 1.0 / body.mass;
-    b_[i].iI = 1.0 / body.inertia;
+    b_[i].iI = body.rigid() ? 1.0 / body.inertia : 0.0;  // a particle: no rotation (th = 0, w = 0)
     b_[i].gx = body.mass * m.gravity.x();
     b_[i].gy = body.mass * m.gravity.y();
   }
@@ -352,8 +352,8 @@ void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool re
       if (def.body[k] == kGround) continue;
       ExBody& B = b_[def.body[k]];
       const JointBlock& G = ev.G[k];
-      double f[3] = {0, 0, 0}, fd[3] = {0, 0, 0};
-      for (int c = 0; c < 3; ++c)
+      double f[3] = {0, 0, 0}, fd[3] = {0, 0, 0};  // a particle's block has 2 columns: no torque
+      for (int c = 0; c < G.cols(); ++c)
         for (int r = 0; r < def.rows; ++r) {
           f[c] -= G(r, c) * l[r];
           fd[c] -= G(r, c) * ld[r];
@@ -396,14 +396,15 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
     for (int i = 0; i < ground_; ++i) {
       const Body& body = m_.bodies[i];
       ExBody& B = b_[i];
+      const bool rigid = body.rigid();
       B.x = q[body.iq];
       B.y = q[body.iq + 1];
-      B.th = q[body.iq + 2];
+      B.th = rigid ? q[body.iq + 2] : 0.0;
       B.c = std::cos(B.th);
       B.s = std::sin(B.th);
       B.vx = v[body.iv];
       B.vy = v[body.iv + 1];
-      B.w = v[body.iv + 2];
+      B.w = rigid ? v[body.iv + 2] : 0.0;
     }
     // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}): fixed point, a contraction while the dampers
     // are stable (dt/2 c/m < 1); the first pass has v_0 in the dampers
@@ -493,20 +494,21 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
     drive += B.pfx * mx + B.pfy * my + B.ptq * mw;
     damp += B.dfx * mx + B.dfy * my + B.dtq * mw;
     K += 0.5 * (body.mass * (vx * vx + vy * vy) + body.inertia * w * w);
+    const bool rigid = body.rigid();  // a particle has no angle, rate or angular acceleration
     if (q) {
       q[body.iq] = B.x;
       q[body.iq + 1] = B.y;
-      q[body.iq + 2] = B.th;
+      if (rigid) q[body.iq + 2] = B.th;
     }
     if (v) {
       v[body.iv] = vx;
       v[body.iv + 1] = vy;
-      v[body.iv + 2] = w;
+      if (rigid) v[body.iv + 2] = w;
     }
     if (a) {
       a[body.iv] = ax;
       a[body.iv + 1] = ay;
-      a[body.iv + 2] = al;
+      if (rigid) a[body.iv + 2] = al;
     }
   }
   tot.kinetic = K;
@@ -546,7 +548,7 @@ void ExplicitStepper::right_accelerations(double* a) {
       const ExBody& B = b_[i];
       a[body.iv] += B.im * (B.pfx - d[0]);
       a[body.iv + 1] += B.im * (B.pfy - d[1]);
-      a[body.iv + 2] += B.iI * (B.ptq - d[2]);
+      if (body.rigid()) a[body.iv + 2] += B.iI * (B.ptq - d[2]);
     }
   }
 }

@@ -86,8 +86,10 @@ void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vec
     for (int k = 0; k < 2; ++k) {
       const int b = m.springs[i].body[k];
       if (b == kGround) continue;
+      w += 1.0 / m.bodies[b].mass;
+      if (!m.bodies[b].rigid()) continue;  // a particle: its point is its centre
       const double uq = s.u.dot(Vec2(-P[k].y(), P[k].x()));
-      w += 1.0 / m.bodies[b].mass + uq * uq / m.bodies[b].inertia;
+      w += uq * uq / m.bodies[b].inertia;
     }
     ws.push_back(w);
   }

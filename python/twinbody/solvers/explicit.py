@@ -359,7 +359,8 @@ def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=Non
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),
-                  joint_rows=cs.joint_rows, stats=stats, meta=meta, penalty_energy=T[:, 2])
+                  joint_rows=cs.joint_rows, stats=stats, meta=meta, penalty_energy=T[:, 2],
+                  body_layout=cs.body_layout, body_kinds=cs.body_kinds)
 
 
 def plan(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO, safety: float = DEFAULT_SAFETY,
