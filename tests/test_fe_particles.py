@@ -4,9 +4,9 @@
   (tests/oracles/pendulum.py, Jacobi elliptic functions) and the energy over the whole 2000 s
   (about 845 periods). Central differences are symplectic: without penalty damping the energy
   error is bounded (the same largest deviation in the first and the last 10 s), O(dt^2), no drift.
-- a mixed planar scene (rigid bar, two particles, distance and revolute joints, a spring, a force)
-  against the MBD path at tight tolerance: second order in dt; the specialised point loop and the
-  generic joint evaluation give the same numbers.
+- mixed planar and spatial scenes (rigid bar, two particles, distance, revolute / spherical joints,
+  a spring, a force) against the MBD path at tight tolerance: second order in dt; the specialised
+  joint loops and the generic joint evaluation give the same numbers.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import pytest
 
 import twinbody as tb
 from oracles import pendulum
-from test_particles import _mixed_planar
+from test_particles import _mixed_planar, _mixed_spatial
 
 T_END = 2000.0
 
@@ -86,9 +86,9 @@ def test_pendulum_fe_default_damping_dissipates_little():
     assert 0.0 < r.energy.dissipated[-1] < 3e-5
 
 
-@pytest.fixture(scope="module")
-def mixed():
-    s = _mixed_planar()
+@pytest.fixture(scope="module", params=[2, 3], ids=["planar", "spatial"])
+def mixed(request):
+    s = _mixed_planar() if request.param == 2 else _mixed_spatial()
     s.springs[0].damping = 0.0  # a physical damper sees the lagged half-step velocity: first order
     ts = np.linspace(0.0, 1.0, 101)
     ref = tb.simulate(s, rtol=1e-11, output_times=ts)
@@ -100,20 +100,22 @@ def _max_error(r, ref):
 
 
 def test_particles_fe_match_mbd_to_second_order(mixed):
-    """Measured against MBD GGL rtol 1e-11: max position error 4.93e-6 m (dt 1e-4), 1.23e-6 m
-    (5e-5), 3.08e-7 m (2.5e-5): 4.0x per halving."""
+    """Measured against MBD GGL rtol 1e-11: max position error, planar 4.93e-6 m (dt 1e-4),
+    1.23e-6 m (5e-5), 3.08e-7 m (2.5e-5); spatial 1.28e-5, 3.19e-6, 7.96e-7 m: 4.0x per halving."""
     s, ts, ref = mixed
     e = [_max_error(tb.simulate(s, method="fe", dt=dt, output_times=ts), ref) for dt in (1e-4, 5e-5)]
-    assert e[0] < 6e-6
+    assert e[0] < (6e-6 if s.dimension == 2 else 1.5e-5)
     assert 3.6 < e[0] / e[1] < 4.4
 
 
 def test_particles_fe_fast_and_generic_joint_paths_agree(mixed):
+    """Same arithmetic up to rounding (planar: bit-identical; spatial: q within 3e-14 m measured):
+    the penalty forces kp e then agree to kp x that rounding (kp ~ 1e8 N/m: 2.2e-7 N measured)."""
     s, ts, _ = mixed
     a = tb.simulate(s, method="fe", dt=1e-4, output_times=ts)
     b = tb.simulate(s, method="fe", dt=1e-4, output_times=ts, generic=True)
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a.multipliers, b.multipliers, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.multipliers, b.multipliers, rtol=0, atol=2e-6)
 
 
 def test_particle_fe_result_has_positions_and_no_angle(mixed):
@@ -122,6 +124,7 @@ def test_particle_fe_result_has_positions_and_no_angle(mixed):
     r = tb.simulate(s, method="fe", dt=1e-4, output_times=ts)
     p = r.body("P1")
     assert p.kind == "particle" and p.angle is None and p.angular_velocity is None
-    assert p.position.shape == (len(ts), 2) and p.velocity.shape == (len(ts), 2)
+    d = s.dimension
+    assert p.position.shape == (len(ts), d) and p.velocity.shape == (len(ts), d)
     np.testing.assert_allclose(p.position[0], ref.body("P1").position[0], atol=1e-12)
     np.testing.assert_allclose(p.velocity[0], ref.body("P1").velocity[0], atol=1e-12)

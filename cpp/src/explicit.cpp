@@ -542,7 +542,7 @@ void ExplicitStepper::right_accelerations(double* a) {
       const Vec3 al = P_[i] * Vec3(B.iI[0] * dT[0], B.iI[1] * dT[1], B.iI[2] * dT[2]);
       for (int k = 0; k < 3; ++k) {
         a[body.iv + k] += B.im * (B.pf[k] - d[k]);
-        a[body.iv + 3 + k] += al[k];
+        if (body.rigid()) a[body.iv + 3 + k] += al[k];
       }
     } else {
       const ExBody& B = b_[i];

@@ -80,7 +80,8 @@ void ExplicitStepper::group_masses(double* mt, double* mr) {
           if (spatial_) {
             for (int c = 0; c < 3; ++c) acc += G(r, c) * G(s, c) / b.mass;
             const Eigen::Matrix3d& Ji = Jinv_[def.body[k]];
-            for (int c = 0; c < 3; ++c)
+            if (b.rigid())
+              for (int c = 0; c < 3; ++c)
               for (int c2 = 0; c2 < 3; ++c2) acc += G(r, 3 + c) * Ji(c, c2) * G(s, 3 + c2);
           } else {
             for (int c = 0; c < G.cols(); ++c) acc += G(r, c) * G(s, c) / m_.mass[b.iv + c];

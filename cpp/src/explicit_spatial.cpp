@@ -502,8 +502,8 @@ void ExplicitStepper::eval_generic3(double* lam, double* e, double& vpen, bool r
       if (def.body[k] == kGround) continue;
       ExBody3& B = b3_[def.body[k]];
       const JointBlock& G = ev.G[k];
-      double f[6] = {0, 0, 0, 0, 0, 0}, fd[6] = {0, 0, 0, 0, 0, 0};
-      for (int c = 0; c < 6; ++c)
+      double f[6] = {0, 0, 0, 0, 0, 0}, fd[6] = {0, 0, 0, 0, 0, 0};  // a particle's block: 3 columns
+      for (int c = 0; c < G.cols(); ++c)
         for (int r = 0; r < def.rows; ++r) {
           f[c] -= G(r, c) * l[r];
           fd[c] -= G(r, c) * ld[r];
@@ -541,6 +541,14 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
     ExBody3& B = b3_[i];
     const double* qb = q + body.iq;
     const double* vb = v + body.iv;
+    if (!body.rigid()) {  // a particle: identity orientation, no angular momentum
+      for (int k = 0; k < 3; ++k) {
+        B.r[k] = qb[k];
+        B.v[k] = vb[k];
+        v0_[6 * i + k] = B.v[k];
+      }
+      continue;
+    }
     double eb[4] = {qb[3], qb[4], qb[5], qb[6]};
     const double n = std::sqrt(eb[0] * eb[0] + eb[1] * eb[1] + eb[2] * eb[2] + eb[3] * eb[3]);
     for (double& x : eb) x /= n;
@@ -629,6 +637,14 @@ ExTotals ExplicitStepper::record3(double* q, double* v, double* a) {
     drive += dot(B.pf, vmid) + dot(B.pt, wWmid);
     damp += dot(B.df, vmid) + dot(B.dt, wWmid);
     K += 0.5 * (body.mass * dot(vn, vn) + dot(pn, wn));
+    if (!body.rigid()) {  // a particle: position, velocity, acceleration only
+      for (int k = 0; k < 3; ++k) {
+        if (q) q[body.iq + k] = B.r[k];
+        if (v) v[body.iv + k] = vn[k];
+        if (a) a[body.iv + k] = B.im * B.f[k];
+      }
+      continue;
+    }
     if (q) {
       const double pc[4] = {pq_[i][0], -pq_[i][1], -pq_[i][2], -pq_[i][3]};
       double eb[4];

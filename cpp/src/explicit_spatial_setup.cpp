@@ -78,12 +78,12 @@ void add_element(const Model& m, const int body[2], const sp::V6<AD> Q[2], bool 
                  Triplets& C) {
   for (int k = 0; k < 2; ++k) {
     if (body[k] == kGround) continue;
-    const int rk = m.bodies[body[k]].iv;
+    const int rk = m.bodies[body[k]].iv, nk = m.bodies[body[k]].nv;  // a particle: 3 (no rotation)
     for (int l = 0; l < 2; ++l) {
       if (body[l] == kGround) continue;
-      const int cl = m.bodies[body[l]].iv;
-      for (int a = 0; a < 6; ++a)
-        for (int s = 0; s < 6; ++s) {
+      const int cl = m.bodies[body[l]].iv, nl = m.bodies[body[l]].nv;
+      for (int a = 0; a < nk; ++a)
+        for (int s = 0; s < nl; ++s) {
           if (want_K) K.add(rk + a, cl + s, -Q[k][a].d[12 * l + s]);
           if (want_C) C.add(rk + a, cl + s, -Q[k][a].d[12 * l + 6 + s]);
         }
@@ -135,8 +135,15 @@ void ExplicitStepper::init_spatial() {
   pq_.assign(nb + 1, Eigen::Vector4d(1, 0, 0, 0));
   for (int i = 0; i < nb; ++i) {
     const Body& body = m.bodies[i];
-    if (body.kind != BodyKind::Spatial)
-      throw std::invalid_argument("the FE path supports rigid bodies only (body '" + body.name + "')");
+    if (body.kind == BodyKind::Planar)
+      throw std::invalid_argument("planar body '" + body.name + "' in a spatial scene");
+    ExBody3& B = b3_[i];
+    B.im = 1.0 / body.mass;
+    for (int k = 0; k < 3; ++k) B.mg[k] = body.mass * m.gravity[k];
+    if (!body.rigid()) {  // a particle: no inertia (1/I = 0: Pi and the orientation stay as they are)
+      Jinv_.push_back(Eigen::Matrix3d::Zero());
+      continue;
+    }
     const Eigen::Matrix3d& J = body.inertia3;
     Eigen::Vector3d Ip = J.diagonal();
     const bool diagonal = J(0, 1) == 0.0 && J(0, 2) == 0.0 && J(1, 2) == 0.0 && J(1, 0) == 0.0 && J(2, 0) == 0.0 &&
@@ -151,12 +158,9 @@ void ExplicitStepper::init_spatial() {
       pq_[i] = Eigen::Vector4d(qP.w(), qP.x(), qP.y(), qP.z());
     }
     Jinv_.push_back(J.inverse());
-    ExBody3& B = b3_[i];
-    B.im = 1.0 / body.mass;
     for (int k = 0; k < 3; ++k) {
       B.I[k] = Ip[k];
       B.iI[k] = 1.0 / Ip[k];
-      B.mg[k] = body.mass * m.gravity[k];
     }
   }
   auto slot = [this](int b) { return b == kGround ? ground_ : b; };
@@ -300,8 +304,9 @@ void inverse_effective_masses3(const Model& m, Data& d, const double* q, std::ve
                                std::vector<double>& ws) {
   update_frames(m, d, q, nullptr);
   eval_joints(m, d);
-  std::vector<Eigen::Matrix3d> Jinv(m.bodies.size());
-  for (size_t b = 0; b < m.bodies.size(); ++b) Jinv[b] = m.bodies[b].inertia3.inverse();
+  std::vector<Eigen::Matrix3d> Jinv(m.bodies.size(), Eigen::Matrix3d::Zero());  // particles: no rotation
+  for (size_t b = 0; b < m.bodies.size(); ++b)
+    if (m.bodies[b].rigid()) Jinv[b] = m.bodies[b].inertia3.inverse();
   W.clear();
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
@@ -312,7 +317,7 @@ void inverse_effective_masses3(const Model& m, Data& d, const double* q, std::ve
       const Body& b = m.bodies[def.body[k]];
       const Eigen::MatrixXd G = e.G[k];
       Wj += G.leftCols(3) * G.leftCols(3).transpose() / b.mass;
-      Wj += G.rightCols(3) * Jinv[def.body[k]] * G.rightCols(3).transpose();
+      if (b.rigid()) Wj += G.rightCols(3) * Jinv[def.body[k]] * G.rightCols(3).transpose();
     }
     for (int r = 0; r < def.rows; ++r)
       for (int s = 0; s < def.rows; ++s) W.push_back(Wj(r, s));
