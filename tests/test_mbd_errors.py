@@ -134,3 +134,27 @@ def test_unknown_names_in_a_result(mbd_run):
     for view, name in ((res.body, "K9"), (res.joint, "E"), (res.spring, "D"), (res.drive, "motor")):
         with pytest.raises(tb.TwinbodyError, match=f"named '{name}'"):
             view(name)
+
+
+def test_errors_pickle_with_their_attributes():
+    """Errors cross process pools and Dask (twinbody.sweep): their time, partial Result and key
+    path must survive pickling, not only the message."""
+    import pickle
+
+    from twinbody.errors import SceneError, SolverError
+
+    try:
+        # 1.5 x the critical step (5.66e-6 s at kp = 1e8): blows up at 6.8e-5 s (tests/test_fe_squeezer.py)
+        tb.simulate("squeezer", method="fe", kp=1e8, dt=8.5e-6, allow_unstable=True, t_end=0.01)
+        raise AssertionError("expected a blow-up")
+    except SolverError as e:
+        err = e
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is SolverError and str(back) == str(err) and back.time == err.time > 0
+    assert np.array_equal(back.partial.t, err.partial.t) and len(back.partial.t) > 0
+    s = SceneError("must be > 0", path="body[2].mass", file="x.toml")
+    back = pickle.loads(pickle.dumps(s))
+    assert (str(back), back.key_path, back.file) == ("x.toml: body[2].mass: must be > 0", "body[2].mass", "x.toml")
+    r = tb.simulate("pendulum", t_end=0.1)
+    e = pickle.loads(pickle.dumps(SolverError("stalled", time=0.05, partial=r)))
+    assert e.time == 0.05 and np.array_equal(e.partial.q, r.q)

@@ -2,8 +2,19 @@
 from __future__ import annotations
 
 
+def _restore(cls, args, state):
+    e = cls.__new__(cls)
+    Exception.__init__(e, *args)
+    e.__dict__.update(state)
+    return e
+
+
 class TwinbodyError(Exception):
-    """Base class of every error twinbody raises on purpose."""
+    """Base class of every error twinbody raises on purpose. Errors pickle with their attributes
+    (``time``, ``partial``, ``key_path``, ...), so they cross process pools and Dask intact."""
+
+    def __reduce__(self):
+        return _restore, (type(self), self.args, dict(self.__dict__))
 
 
 class SceneError(TwinbodyError, ValueError):
