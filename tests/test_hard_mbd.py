@@ -161,6 +161,66 @@ def test_four_bar_chain_failure_after_a_passage_is_reported_with_its_time(four_b
     assert np.max(np.linalg.norm(P - B0, axis=1)) < 1e-4
 
 
+def _oracle_passages(th, t):
+    """Times where the oracle's crank angle crosses a multiple of pi (the chain lies flat)."""
+    i = np.nonzero(np.diff(np.floor(th / np.pi)) != 0)[0]
+    c = np.pi * np.maximum(np.floor(th[i] / np.pi), np.floor(th[i + 1] / np.pi))  # the multiple crossed
+    return t[i] + (c - th[i]) / (th[i + 1] - th[i]) * (t[i + 1] - t[i])
+
+
+def test_every_singular_passage_is_seen_and_reported_with_its_time():
+    """The passage monitor (twinbody.solvers.singular): GGL at rtol 1e-8 passes the flat position
+    without a stall (G loses N = 40 ranks there: a maximal minor dips like |t - t*|^40, no sign
+    change), and the monitor lists all 20 passages in stats["singular_configurations"], each
+    within 6.6e-5 s of the oracle's (measured; asserted 2e-4 s: the run's phase error and the
+    chord estimate between outputs 0.01 s apart; DOP853 oracle at 1e-12, tests/oracles/four_bar.py),
+    with one SingularPassageWarning."""
+    t = np.linspace(0.0, 20.0, 200001)
+    th, _, _ = four_bar.solve(t)
+    ref = _oracle_passages(th, t)
+    assert len(ref) == 20
+    with pytest.warns(tb.SingularPassageWarning, match="passed 20 singular configuration"):
+        r = tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
+    got = np.array([p[0] for p in r.stats["singular_configurations"]])
+    assert len(got) == 20
+    assert np.max(np.abs(got - ref)) < 2e-4
+    for tp, ta, tb_ in r.stats["singular_configurations"]:
+        assert ta <= tp <= tb_ and tb_ - ta <= 0.02 + 1e-12  # between the outputs around it
+    assert "singular_note" in r.meta
+
+
+def test_index1_branch_change_is_no_longer_silent():
+    """Index-1 at rtol 1e-6 leaves the physical branch at the second passage (measured: the links'
+    angles spread 3.2 rad by 20 s) without stalling: the monitor reports the passages it crosses
+    (42 measured, the first at 0.72 s = the oracle's first) with the warning, and singular='error'
+    stops there with a SolverError, its time and the partial Result."""
+    with pytest.warns(tb.SingularPassageWarning):
+        r = tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301])
+    first = r.stats["singular_configurations"][0][0]
+    assert abs(first - 0.7216) < 2e-3
+    with pytest.raises(tb.SolverError, match="singular configuration at t = 0.72") as e:
+        tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301],
+                    singular="error")
+    assert abs(e.value.time - first) < 1e-9
+    assert e.value.partial.t[-1] == pytest.approx(0.73) and e.value.partial.meta["status"] == "failed"
+
+
+def test_passage_monitor_rejects_singularities_of_its_coordinate_partition():
+    """Regular scenes report nothing: the pendulum's minor (one coordinate of the particle)
+    changes sign whenever the rod passes the axes (4 candidates in 10 s, measured), but G = u^T
+    never loses rank there (the SVD check at the chord point rejects them and the partition is
+    re-chosen); the squeezer and the robot give no candidates at all."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", tb.SingularPassageWarning)
+        r = tb.simulate("pendulum", t_end=10.0)
+        assert r.stats["singular_configurations"] == [] and r.stats["singular_candidates"] >= 4
+        for scene in ("squeezer-testset", "robot"):
+            r = tb.simulate(scene)
+            assert r.stats["singular_configurations"] == [] and r.stats["singular_candidates"] == 0
+
+
 def test_flat_four_bar_is_singular_not_redundant():
     """A 3-loop chain stretched flat (vertical links along the ground line): G loses N = 3 ranks
     there but not nearby, so dof reports a singular configuration and no redundant rows."""

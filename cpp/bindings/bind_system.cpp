@@ -4,10 +4,12 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <memory>
 #include <stdexcept>
 
 #include "twinbody/dae.hpp"
 #include "twinbody/joint_list.hpp"
+#include "twinbody/minor.hpp"
 #include "twinbody/outputs.hpp"
 
 namespace py = pybind11;
@@ -155,6 +157,7 @@ struct DaeSystem {
   DaeLayout layout;
   StepCounter counter;
   std::vector<int> colptr, rowind;  // CSC pattern of the Jacobian (after sparsity())
+  std::unique_ptr<MinorSign> minor;  // the singular-passage monitor's minor (set_minor())
 
   DaeSystem(const py::dict& d, int form, double alpha, double beta, const std::vector<int>& removed)
       : model(model_from_dict(d)),
@@ -285,6 +288,19 @@ void bind_system(py::module_& m) {
              for (size_t j = 0; j < s.model.joints.size(); ++j)
                for (int r = 0; r < s.model.joints[j].rows; ++r) C.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].C[r];
              return C;
+           })
+      .def(
+          "set_minor",
+          [](DaeSystem& s, const std::vector<int>& rows, const std::vector<int>& cols) {
+            s.minor = std::make_unique<MinorSign>(s.model, rows, cols);
+          },
+          "the square minor G[rows, cols] whose determinant minor() evaluates")
+      .def("minor",
+           [](DaeSystem& s, DArr q) {
+             if (!s.minor) throw std::invalid_argument("minor: call set_minor(rows, cols) first");
+             if (q.ndim() != 1 || q.shape(0) != s.model.nq)
+               throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
+             return s.minor->eval(q.data());  // (sign, log |det|)
            })
       .def("constraint_jacobian",
            [](DaeSystem& s, DArr q) {

@@ -23,7 +23,8 @@ try:
 except _PNF:  # pragma: no cover - running from a source tree without installation
     __version__ = "0+unknown"
 
-from .errors import TwinbodyError, SceneError, SweepError, ExpressionError, AssemblyError, SolverError  # noqa: E402,F401
+from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, AssemblyError, SolverError,  # noqa: E402,F401
+                     SingularPassageWarning)
 from .scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401
 from .simulate import simulate  # noqa: E402,F401

@@ -58,3 +58,9 @@ class SolverError(TwinbodyError, RuntimeError):
         self.time = time
         self.partial = partial
         super().__init__(message)
+
+
+class SingularPassageWarning(UserWarning):
+    """An MBD run passed one or more singular configurations of the constraint Jacobian (the
+    mobility jumps there and the branch after it is not guaranteed); the Result's
+    ``stats["singular_configurations"]`` lists them (twinbody.solvers.singular)."""

@@ -15,7 +15,8 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     ``meta["redundant_rows"]`` names them and those joints' reactions are not unique; "error":
     refuse such scenes), singular ("relax" (default): where IDA stalls in a singular configuration
     the stretch is redone at ``ida.SINGULAR_RTOL`` and the run goes on, listed in
-    ``stats["singular_passages"]``; "error": raise there), max_order, max_step, max_num_steps (IDA steps between two outputs, default 1e7), output (an .h5 file streamed while the run goes on, twinbody.stream)) or the FE path (``method="fe"``). Returns a
+    ``stats["singular_passages"]``; every passage, stalled or not, is listed in
+    ``stats["singular_configurations"]`` with a SingularPassageWarning; "error": raise at the first), max_order, max_step, max_num_steps (IDA steps between two outputs, default 1e7), output (an .h5 file streamed while the run goes on, twinbody.stream)) or the FE path (``method="fe"``). Returns a
     :class:`twinbody.Result`."""
     if not isinstance(scene, Scene):
         scene = load_scene(scene)

@@ -346,6 +346,22 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
     solver = make_solver(rtol)
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
+    from .. import dof
+    from .singular import PassageMonitor
+
+    monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
+
+    def watch() -> None:
+        """After each output: did the run pass a singular configuration since the one before?"""
+        tp = monitor.check(T[-1], np.asarray(Y[-1])[L["iq"]:L["iq"] + sys.nq])
+        if tp is not None and singular == "error":
+            part = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), {}, dict(meta, status="failed"))
+            raise SolverError(
+                f"scene {cs.scene.name!r} passed a singular configuration at t = {tp:.6g} s (seen at the output "
+                f"{T[-1]:.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
+                f"motion may change branch (formulation {formulation!r}, rtol {rtol:g}); singular='error' stops here. "
+                "Results up to that output are in .partial; singular='relax' (the default) goes on and lists the "
+                "passages in stats['singular_configurations'].", time=tp, partial=part)
 
     def cross_singular(r, k, b):
         """IDA stalled in a singular configuration: redo the stretch from the last output with the
@@ -370,6 +386,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                 T.append(float(r2.t))
                 Y.append(r2.y)
                 YP.append(r2.yp)
+                watch()
                 k += 1
             q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
             if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
@@ -441,6 +458,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                         T.append(float(r.t))
                         Y.append(r.y)
                         YP.append(r.yp)
+                        watch()
                         k += 1
                         if progress:
                             progress((T[-1] - t0) / (t_end - t0))
@@ -481,8 +499,15 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
-                 redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages])
+                 redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages],
+                 singular_configurations=[list(p) for p in monitor.passages],
+                 singular_candidates=monitor.candidates)
     meta["status"] = "interrupted" if interrupted else "ok"
+    if monitor.passages:
+        from ..errors import SingularPassageWarning
+
+        meta["singular_note"] = monitor.message(cs.scene.name, formulation)
+        warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
     res = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats, meta)
     if sink is not None:
         res.meta["output"] = str(sink.path)

@@ -1,0 +1,54 @@
+// The singular-passage monitor's minor sign (minor.hpp).
+#include "twinbody/minor.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "twinbody/kernels.hpp"
+
+namespace twinbody {
+
+MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols)
+    : m_(m), d_(m), rmap_(m.nc, -1), cmap_(m.nv, -1), n_(static_cast<int>(rows.size())) {
+  if (rows.size() != cols.size()) throw std::invalid_argument("MinorSign: as many columns as rows");
+  for (int i = 0; i < n_; ++i) {
+    if (rows[i] < 0 || rows[i] >= m.nc || cols[i] < 0 || cols[i] >= m.nv)
+      throw std::invalid_argument("MinorSign: row or column out of range");
+    rmap_[rows[i]] = i;
+    cmap_[cols[i]] = i;
+  }
+  A_.resize(n_, n_);
+}
+
+std::pair<int, double> MinorSign::eval(const double* q) {
+  if (n_ == 0) return {1, 0.0};
+  update_frames(m_, d_, q, nullptr);
+  eval_joints(m_, d_);
+  trip_.clear();
+  for (size_t j = 0; j < m_.joints.size(); ++j) {
+    const JointDef& def = m_.joints[j];
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const int iv = m_.bodies[def.body[k]].iv;
+      const JointBlock& B = d_.joints[j].G[k];
+      for (int r = 0; r < def.rows; ++r) {
+        const int i = rmap_[def.row + r];
+        if (i < 0) continue;
+        for (int c = 0; c < B.cols(); ++c) {
+          const int l = cmap_[iv + c];
+          if (l >= 0) trip_.emplace_back(i, l, B(r, c));  // explicit zeros kept: a fixed pattern
+        }
+      }
+    }
+  }
+  A_.setFromTriplets(trip_.begin(), trip_.end());
+  if (!analysed_) {
+    lu_.analyzePattern(A_);
+    analysed_ = true;
+  }
+  lu_.factorize(A_);
+  if (lu_.info() != Eigen::Success) return {0, -HUGE_VAL};
+  return {static_cast<int>(lu_.signDeterminant()), lu_.logAbsDeterminant()};
+}
+
+}  // namespace twinbody

@@ -1,0 +1,136 @@
+"""Singular passages on the MBD path: the monitor that sees the run pass a configuration where the
+constraint Jacobian G loses rank, whatever the formulation and the output spacing.
+
+Where IDA stalls at such a configuration, ida.solve() crosses it at a looser rtol (ida.SINGULAR_RTOL)
+and lists it in ``stats["singular_passages"]``. A formulation that does not stall there (index-1
+at loose tolerances steps straight over the N-four-bar chain's flat position) may come out on
+another branch of the motion with nothing to show for it. The monitor makes every passage visible:
+
+* At the start it picks a square minor of G (the active rows, and as many velocity coordinates:
+  the pivot columns of a QR with column pivoting, the best-conditioned coordinate partition).
+* At every output it evaluates the minor's determinant (C++ MinorSign, sparse LU: sign and
+  log-magnitude). Where G loses rank by m, every maximal minor vanishes like |s - s*|^m along the
+  path: the sign changes between two outputs (m odd), or log|det| dips at an output (m even, as
+  the four-bar chain's flat position, m = N = 40) by far more than it moves between outputs
+  elsewhere. A candidate is a sign change, or an output whose log|det| is the least of it and its
+  two neighbours and at least ``DEPTH`` (natural log units) below one of them.
+* A candidate is confirmed where G itself is singular, not only the chosen partition: log|det| is
+  minimized along the chord through the outputs around it (golden section), and there G's
+  smallest singular value must be below ``CUT`` of the largest. Otherwise the partition is
+  re-chosen at the newest output.
+
+Passages are listed in ``stats["singular_configurations"]`` (estimated time, and the two output
+times around it); ``singular="error"`` raises a SolverError at the first one; otherwise one
+:class:`SingularPassageWarning` per run says how many there were and where, and that the branch
+after a passage is not guaranteed (GGL at the requested tolerance keeps the physical branch of the
+four-bar chain in the tests; index-1 may not).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SingularPassageWarning  # noqa: F401  (raised by ida.solve with message())
+
+CUT = 1e-2     # singular where the smallest singular value of G is below this x the largest (at the chord point)
+DEPTH = 4.6    # a dip of log|det| by this much (a factor 100) below a neighbouring output is a candidate
+GOLDEN = 30    # golden-section steps along the chord
+
+
+class PassageMonitor:
+    """Watches a maximal minor of G along a run (module docstring)."""
+
+    def __init__(self, sys, q0: np.ndarray, dense_limit: int):
+        removed = set(getattr(sys, "removed_rows", []))
+        self.rows = [r for r in range(sys.nc) if r not in removed]
+        self.sys = sys
+        self.active = 0 < len(self.rows) <= dense_limit and len(self.rows) <= sys.nv
+        self.passages: list[tuple[float, float, float]] = []
+        self.candidates = 0
+        self.hist: list[tuple[float, np.ndarray, int, float]] = []  # the last outputs: (t, q, sign, log|det|)
+        if self.active:
+            self.active = self._choose(np.asarray(q0, float), 0.0)
+
+    def _choose(self, q, t) -> bool:
+        import scipy.linalg as sl
+
+        G = self.sys.constraint_jacobian(q)[self.rows]
+        if not np.all(np.isfinite(G)):
+            return False
+        _, R, P = sl.qr(G, pivoting=True, mode="economic")
+        d = np.abs(np.diag(R))
+        if not len(d) or d[-1] <= 1e-12 * d[0]:  # singular already here: nothing to watch from
+            return False
+        self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]))
+        sg, ld = self.sys.minor(q)
+        self.hist = [(t, q, sg, ld)]
+        return sg != 0
+
+    def _logdet(self, q) -> float:
+        return self.sys.minor(np.ascontiguousarray(q, dtype=float))[1]
+
+    def check(self, t1: float, q1: np.ndarray) -> float | None:
+        """After the output (t1, q1): the estimated time of a singular configuration passed since
+        the output before it (or at it), or None."""
+        if not self.active:
+            return None
+        q1 = np.array(q1, float)
+        sg, ld = self.sys.minor(q1)
+        self.hist = (self.hist + [(t1, q1, sg, ld)])[-3:]
+        h = self.hist
+        if h[-1][2] != h[-2][2]:  # sign change between the last two outputs
+            pts = h[-2:]
+        elif len(h) == 3 and h[1][3] < h[0][3] and h[1][3] <= h[2][3] and max(h[0][3], h[2][3]) - h[1][3] > DEPTH:
+            # a dip at the middle one (the least of the three, well below one neighbour: the dip may
+            # straddle two outputs)
+            pts = h
+        else:
+            return None
+        self.candidates += 1
+        f, qs = self._minimize(pts)
+        G = self.sys.constraint_jacobian(qs)[self.rows]
+        s = np.linalg.svd(G, compute_uv=False)
+        singular = len(s) > 0 and bool(np.all(np.isfinite(s))) and s[-1] < CUT * s[0]
+        if not (singular and h[-1][2] == h[-2][2]):  # re-chosen after a sign change or a partition singularity
+            self.active = self._choose(q1, t1)
+        if not singular:
+            return None
+        ts = [p[0] for p in pts]
+        t = float(np.interp(f, np.linspace(0.0, 1.0, len(ts)), ts))
+        self.passages.append((t, ts[0], ts[-1]))
+        self.hist = self.hist[-1:]  # the next candidate needs new outputs
+        return t
+
+    def _minimize(self, pts):
+        """The point of least log|det| along the piecewise-linear chord through pts (parameter
+        f in [0, 1]): golden section (a dip is unimodal there)."""
+        qs = [p[1] for p in pts]
+        m = len(qs) - 1
+
+        def at(f):
+            x = min(max(f, 0.0), 1.0) * m
+            i = min(int(x), m - 1)
+            return qs[i] + (x - i) * (qs[i + 1] - qs[i])
+
+        g = (np.sqrt(5.0) - 1.0) / 2.0
+        a, b = 0.0, 1.0
+        c, d = b - g * (b - a), a + g * (b - a)
+        fc, fd = self._logdet(at(c)), self._logdet(at(d))
+        for _ in range(GOLDEN):
+            if fc < fd:
+                b, d, fd = d, c, fc
+                c = b - g * (b - a)
+                fc = self._logdet(at(c))
+            else:
+                a, c, fc = c, d, fd
+                d = a + g * (b - a)
+                fd = self._logdet(at(d))
+        f = 0.5 * (a + b)
+        return f, at(f)
+
+    def message(self, scene: str, formulation: str) -> str:
+        ts = ", ".join(f"{t:.4g}" for t, _, _ in self.passages[:5]) + (", ..." if len(self.passages) > 5 else "")
+        return (f"scene {scene!r}: the run passed {len(self.passages)} singular configuration(s) of the constraint "
+                f"Jacobian (G loses rank; the mobility jumps there) at t = {ts} s (formulation {formulation!r}). "
+                "The branch of the motion after a passage is not guaranteed: check the result, e.g. against the "
+                "GGL formulation at a tighter rtol or the FE path; stats['singular_configurations'] lists them, "
+                "singular='error' stops at the first one.")
