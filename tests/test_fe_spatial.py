@@ -20,6 +20,7 @@ from twinbody.solvers import explicit, penalty
 
 from oracles import robot as robot_oracle
 from test_spatial_mbd import _double_pendulum, _free_body, _joint_coordinates
+from helpers import fe_allocations
 
 DT = 3.75e-5              # the paper's FE step for the robot
 ROBOT_T = np.linspace(0.0, 2.0, 201)
@@ -239,19 +240,8 @@ def test_robot_describe_has_both_row_groups():
 
 
 def test_inner_loop_does_not_allocate_on_spatial_scenes():
-    import importlib.util
-    import io
-    from contextlib import redirect_stdout
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "tools" / "check_fe_noalloc.py"
-    spec = importlib.util.spec_from_file_location("check_fe_noalloc", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out = io.StringIO()
-    with redirect_stdout(out):
-        rc = mod.main(["robot", "--dt", str(DT)])
-    assert rc == 0 and "advance(100000): 0" in out.getvalue(), out.getvalue()
+    rc, out = fe_allocations(["robot", "--dt", str(DT)])
+    assert rc == 0 and "advance(100000): 0" in out, out
 
 
 # ----------------------------------------------------------------------------- analytic answers

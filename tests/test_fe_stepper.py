@@ -17,6 +17,7 @@ from twinbody import _core
 from twinbody.cli import main as cli_main
 from twinbody.scenes.builders import chain_scene
 from twinbody.solvers import explicit, penalty
+from helpers import fe_allocations
 
 KP = 1e8  # N/m, one stiffness for every joint: the "dt from kp" policy
 
@@ -251,18 +252,8 @@ def test_chain_scene_and_its_energy():
 
 def test_inner_loop_does_not_allocate():
     """malloc/calloc/realloc counted (LD_PRELOAD shim) around advance(1000) and advance(100000)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "tools" / "check_fe_noalloc.py"
-    spec = importlib.util.spec_from_file_location("check_fe_noalloc", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out = io.StringIO()
-    with redirect_stdout(out):
-        rc = mod.main(["squeezer"])
-    assert rc == 0, out.getvalue()
-    assert "advance(100000): 0" in out.getvalue()
+    rc, out = fe_allocations(["squeezer"])
+    assert rc == 0 and "advance(100000): 0" in out, out
 
 
 def test_reactions_follow_the_convention_free_body():

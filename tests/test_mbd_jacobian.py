@@ -18,6 +18,8 @@ import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
 
+from helpers import check_ida_jacobian
+
 
 def _forces_scene() -> tb.Scene:
     s = tb.Scene("forces", gravity=[0.3, -9.81], t_end=1.0)
@@ -52,52 +54,14 @@ def _random_state(cs, sys, rng):
     return t, y, yp, cj
 
 
-def _fd_jacobian(sys, t, y, yp, cj):
-    n = sys.n
-    J = np.empty((n, n))
-    rp, rm = np.empty(n), np.empty(n)
-    for j in range(n):
-        h = 1e-6 * max(abs(y[j]), 1e-2)
-        e = np.zeros(n)
-        e[j] = h
-        sys.residual(t, y + e, yp + cj * e, rp)
-        sys.residual(t, y - e, yp - cj * e, rm)
-        J[:, j] = (rp - rm) / (2 * h)
-    return J
-
-
 @pytest.mark.parametrize("scene,formulation,baumgarte", CASES)
 def test_jacobian_matches_finite_differences(scene, formulation, baumgarte):
     cs = compile_scene(SCENES[scene]())
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], *BAUMGARTE[baumgarte])
-    n = sys.n
-    colptr, rowind = sys.sparsity()
     rng = np.random.default_rng(zlib.crc32(f"{scene}/{formulation}/{baumgarte}".encode()))
     for _ in range(3):
         t, y, yp, cj = _random_state(cs, sys, rng)
-        J = np.full((n, n), np.nan)          # scikit-sundae reuses JJ without clearing it
-        sys.jacobian(t, y, yp, cj, J)
-        Jfd = _fd_jacobian(sys, t, y, yp, cj)
-        row_scale = np.max(np.abs(Jfd), axis=1, keepdims=True)
-        assert np.all(row_scale > 0)
-        err = np.abs(J - Jfd) / row_scale
-        i, j = np.unravel_index(np.argmax(err), err.shape)
-        assert err[i, j] < 1e-6, (i, j, J[i, j], Jfd[i, j], sys.layout)
-
-        # sparse: the same numbers on the recorded pattern, and the pattern holds every non-zero
-        data = np.full(len(rowind), np.nan)
-        sys.jacobian_sparse(t, y, yp, cj, data)
-        S = np.zeros((n, n))
-        mask = np.zeros((n, n), bool)
-        for c in range(n):
-            rows = rowind[colptr[c]:colptr[c + 1]]
-            S[rows, c] = data[colptr[c]:colptr[c + 1]]
-            mask[rows, c] = True
-        assert np.array_equal(S, J)
-        assert not np.any(J[~mask]), "a non-zero of the dense Jacobian is outside the sparsity pattern"
-        assert np.all(np.diff(colptr) >= 0) and colptr[-1] == len(rowind)
-        for c in range(n):  # sorted, unique row indices per column (CSC as scipy/SuperLU want it)
-            assert np.all(np.diff(rowind[colptr[c]:colptr[c + 1]]) > 0)
+        check_ida_jacobian(sys, t, y, yp, cj)
 
 
 # scikit-sundae's notice that our jacfn is used rather than its own sparse approximation

@@ -12,6 +12,8 @@ from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import ida
 
+from helpers import check_ida_jacobian
+
 
 def _mixed_planar() -> tb.Scene:
     """A rigid bar hanging from the ground by a revolute joint, a particle on a distance joint
@@ -53,33 +55,7 @@ def _fd_check(cs, form, rng):
     y, yp = rng.normal(size=n), rng.normal(size=n)
     q = ida.displace(cs, cs.q0 + 0.05 * rng.normal(size=len(cs.q0)), np.zeros(sys.nv))
     y[:sys.nq] = q
-    cj, t = 13.7, 0.7
-    J = np.zeros((n, n))
-    sys.jacobian(t, y, yp, cj, J)
-
-    def F(y_, yp_):
-        r = np.zeros(n)
-        sys.residual(t, y_, yp_, r)
-        return r
-
-    Jfd = np.zeros((n, n))
-    for j in range(n):
-        h = 1e-6 * (1 + abs(y[j]))
-        e = np.zeros(n)
-        e[j] = h
-        Jfd[:, j] = (F(y + e, yp) - F(y - e, yp)) / (2 * h) + cj * (F(y, yp + e) - F(y, yp - e)) / (2 * h)
-    scale = np.maximum(1.0, np.abs(Jfd))
-    assert np.max(np.abs(J - Jfd) / scale) < 1e-6
-    colptr, rowind = sys.sparsity()
-    data = np.zeros(len(rowind))
-    sys.jacobian_sparse(t, y, yp, cj, data)
-    Js = np.zeros((n, n))
-    mask = np.zeros((n, n), bool)
-    for c in range(n):
-        Js[rowind[colptr[c]:colptr[c + 1]], c] = data[colptr[c]:colptr[c + 1]]
-        mask[rowind[colptr[c]:colptr[c + 1]], c] = True
-    np.testing.assert_allclose(Js, J, rtol=0, atol=1e-12)
-    assert not np.any((np.abs(J) > 0) & ~mask)
+    check_ida_jacobian(sys, 0.7, y, yp, 13.7)
 
 
 @pytest.mark.parametrize("form", ["ggl", "index1", "index3"])
@@ -102,24 +78,11 @@ def test_ida_jacobian_with_removed_rows_matches_finite_differences(form):
     rng = np.random.default_rng(5)
     n = sys.n
     y, yp = rng.normal(size=n), rng.normal(size=n)
-    J = np.zeros((n, n))
-    sys.jacobian(0.3, y, yp, 7.0, J)
-
-    def F(y_, yp_):
-        r = np.zeros(n)
-        sys.residual(0.3, y_, yp_, r)
-        return r
-
     L = sys.layout
-    r = F(y, yp)
+    r = np.zeros(n)
+    sys.residual(0.3, y, yp, r)
     assert r[L["il"] + 1] == y[L["il"] + 1] and r[L["il"] + 3] == y[L["il"] + 3]
-    Jfd = np.zeros((n, n))
-    for j in range(n):
-        h = 1e-6 * (1 + abs(y[j]))
-        e = np.zeros(n)
-        e[j] = h
-        Jfd[:, j] = (F(y + e, yp) - F(y - e, yp)) / (2 * h) + 7.0 * (F(y, yp + e) - F(y, yp - e)) / (2 * h)
-    assert np.max(np.abs(J - Jfd) / np.maximum(1.0, np.abs(Jfd))) < 1e-6
+    check_ida_jacobian(sys, 0.3, y, yp, 7.0)
 
 
 POINT_TYPES = [("revolute", 2), ("distance", 2), ("spherical", 3), ("distance", 3)]

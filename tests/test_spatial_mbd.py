@@ -11,6 +11,7 @@ from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene, quat_to_matrix
 from twinbody.solvers import ida
 
+from helpers import check_ida_jacobian
 from oracles import robot as robot_oracle
 
 ROBOT_TIMES = [0.5, 1.0, 1.5, 2.0]
@@ -84,34 +85,7 @@ def test_spatial_ida_jacobian_matches_finite_differences(form):
     y, yp = rng.normal(size=n), rng.normal(size=n)
     q, v = _robot_state(cs, rng)
     y[:sys.nq], y[sys.nq:sys.nq + sys.nv] = q, v
-    cj, t = 13.7, 0.7
-    J = np.zeros((n, n))
-    sys.jacobian(t, y, yp, cj, J)
-
-    def F(y_, yp_):
-        r = np.zeros(n)
-        sys.residual(t, y_, yp_, r)
-        return r
-
-    Jfd = np.zeros((n, n))
-    for j in range(n):
-        h = 1e-6 * (1 + abs(y[j]))
-        e = np.zeros(n)
-        e[j] = h
-        Jfd[:, j] = (F(y + e, yp) - F(y - e, yp)) / (2 * h) + cj * (F(y, yp + e) - F(y, yp - e)) / (2 * h)
-    scale = np.maximum(1.0, np.abs(Jfd))
-    assert np.max(np.abs(J - Jfd) / scale) < 1e-6
-    colptr, rowind = sys.sparsity()
-    data = np.zeros(len(rowind))
-    sys.jacobian_sparse(t, y, yp, cj, data)
-    Js = np.zeros((n, n))
-    for c in range(n):
-        Js[rowind[colptr[c]:colptr[c + 1]], c] = data[colptr[c]:colptr[c + 1]]
-    np.testing.assert_allclose(Js, J, rtol=0, atol=1e-12)
-    mask = np.zeros((n, n), bool)
-    for c in range(n):
-        mask[rowind[colptr[c]:colptr[c + 1]], c] = True
-    assert not np.any((np.abs(J) > 0) & ~mask)
+    check_ida_jacobian(sys, 0.7, y, yp, 13.7)
 
 
 @pytest.fixture(scope="module")
