@@ -62,13 +62,22 @@ class Sink:
         self.extra_meta = dict(extra_meta or {})
         self.file = None
         self.rows = 0          # rows on disk
+        self.written = 0       # outputs of the run written so far (write_upto)
         self.chunks = 0        # flushes that wrote rows
         self._last = time.perf_counter()
         self.closed = False
 
-    def due(self, pending: int) -> bool:
-        """Whether ``pending`` rows waiting in memory should be written now."""
+    def due(self, rows: int) -> bool:
+        """Whether the outputs computed so far (``rows``) beyond those written should be written now."""
+        pending = rows - self.written
         return pending > 0 and (pending >= self.flush_rows or time.perf_counter() - self._last >= self.flush_seconds)
+
+    def write_upto(self, rows: int, chunk) -> None:
+        """Append outputs [written, rows), ``chunk(slice)`` building their Result; the first call
+        creates the file (metadata and the initial state) even with nothing new."""
+        if rows > self.written or self.file is None:
+            self.append(chunk(slice(self.written, rows)))
+            self.written = rows
 
     def _open(self, res) -> None:
         import h5py

@@ -212,15 +212,11 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     from ..stream import open_sink
 
     sink = open_sink(output, flush_seconds)
-    written = 0
 
     def write(upto: int) -> None:
-        nonlocal written
-        if sink is not None and (upto > written or sink.file is None):
-            sl = slice(written, upto)
-            sink.append(_result(cs, out_times(written, upto), Q[sl], V[sl], A[sl], L[sl], E[sl], T[sl], {}, meta,
-                                groups, dae=dae))
-            written = upto
+        if sink is not None:
+            sink.write_upto(upto, lambda sl: _result(cs, out_times(sl.start, sl.stop), Q[sl], V[sl], A[sl], L[sl], E[sl],
+                                                     T[sl], {}, meta, groups, dae=dae))
 
     from ..stream import catch_interrupt
 
@@ -244,7 +240,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                 if stop_flag.requested:
                     interrupted = True
                     break
-                if sink is not None and sink.due(rows - written):
+                if sink is not None and sink.due(rows):
                     write(rows)
     except BaseException:
         if sink is not None:

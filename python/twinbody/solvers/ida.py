@@ -427,14 +427,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     from ..stream import open_sink
 
     sink = open_sink(output, flush_seconds)
-    written = 0
 
     def write(upto: int) -> None:
-        nonlocal written
-        if sink is not None and (upto > written or sink.file is None):
-            sl = slice(written, upto)
-            sink.append(_result(sys, cs, np.array(T[sl]), np.array(Y[sl]), np.array(YP[sl]), {}, meta))
-            written = upto
+        if sink is not None:
+            sink.write_upto(upto, lambda sl: _result(sys, cs, np.array(T[sl]), np.array(Y[sl]), np.array(YP[sl]), {},
+                                                     meta))
 
     from ..stream import RunInterrupted, catch_interrupt, interrupted_message
 
@@ -464,7 +461,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                             progress((T[-1] - t0) / (t_end - t0))
                         if stop_flag.requested:
                             raise _Stop
-                        if sink is not None and sink.due(len(T) - written):
+                        if sink is not None and sink.due(len(T)):
                             write(len(T))
                     sys.settle_counter(b)
                     if b < t_end:
