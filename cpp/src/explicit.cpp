@@ -93,47 +93,7 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
     b_[i].gx = body.mass * m.gravity.x();
     b_[i].gy = body.mass * m.gravity.y();
   }
-  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
-  for (const Spring& sp : m.springs) {
-    ExSpring s;
-    s.b0 = slot(sp.body[0]);
-    s.b1 = slot(sp.body[1]);
-    s.law = sp.length_law;
-    s.s0x = sp.s[0].x();
-    s.s0y = sp.s[0].y();
-    s.s1x = sp.s[1].x();
-    s.s1y = sp.s[1].y();
-    s.k = sp.k;
-    s.c = sp.c;
-    s.L0 = s.L0_prev = sp.L0;
-    springs_.push_back(s);
-  }
-  for (const Torque& tq : m.torques) {
-    ExTorque t;
-    t.b = slot(tq.body);
-    t.r = slot(tq.reaction);
-    t.law = tq.law;
-    torques_.push_back(t);
-  }
-  for (const Actuator& a : m.actuators) {  // planar: a torque about a revolute joint, body[0] on body[1]
-    if (a.kind != 1) throw std::invalid_argument("planar actuator '" + a.name + "': only torques about a revolute joint");
-    const JointDef& j = m.joints[a.joint];
-    ExTorque t;
-    t.b = slot(j.body[1]);
-    t.r = slot(j.body[0]);
-    t.law = a.law;
-    torques_.push_back(t);
-  }
-  for (const PointForce& pf : m.forces) {
-    if (pf.body == kGround) continue;
-    ExForce f;
-    f.b = pf.body;
-    f.law[0] = pf.law[0];
-    f.law[1] = pf.law[1];
-    f.sx = pf.s.x();
-    f.sy = pf.s.y();
-    forces_.push_back(f);
-  }
+  init_elements();
   set_penalty(kp_.data(), cp_.data(), off_.data(), false);
 }
 

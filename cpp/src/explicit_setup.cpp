@@ -1,9 +1,84 @@
-// Set-up kernels of the FE path for planar scenes (not hot): the linearized penalty model and the
-// inverse effective masses (explicit.hpp); spatial scenes: explicit_spatial_setup.cpp.
+// Set-up of the FE path (not hot): the stepper's force elements (both dimensions); for planar
+// scenes the linearized penalty model and the inverse effective masses (explicit.hpp); the
+// spatial ones: explicit_spatial_setup.cpp.
+#include <stdexcept>
+
 #include "twinbody/explicit.hpp"
 #include "twinbody/forces_jacobian.hpp"
 
 namespace twinbody {
+
+// Springs, torques, point forces and actuators as the stepper holds them. Spatial scenes: body
+// points and axes in the bodies' principal frames (P_, set by init_spatial() before).
+void ExplicitStepper::init_elements() {
+  const Model& m = m_;
+  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
+  auto prin = [this](int b, const Vec3& x) -> Vec3 {
+    return !spatial_ || b == kGround ? x : Vec3(P_[b].transpose() * x);
+  };
+  auto set3 = [](double* dst, const Vec3& x) {
+    for (int k = 0; k < 3; ++k) dst[k] = x[k];
+  };
+  for (const Spring& sp : m.springs) {
+    ExSpring s;
+    s.b0 = slot(sp.body[0]);
+    s.b1 = slot(sp.body[1]);
+    s.law = sp.length_law;
+    s.s0x = sp.s[0].x();
+    s.s0y = sp.s[0].y();
+    s.s1x = sp.s[1].x();
+    s.s1y = sp.s[1].y();
+    set3(s.s03, prin(sp.body[0], sp.s[0]));
+    set3(s.s13, prin(sp.body[1], sp.s[1]));
+    s.k = sp.k;
+    s.c = sp.c;
+    s.L0 = s.L0_prev = sp.L0;
+    springs_.push_back(s);
+  }
+  for (const Torque& tq : m.torques) {
+    ExTorque t;
+    t.b = slot(tq.body);
+    t.r = slot(tq.reaction);
+    t.law = tq.law;
+    set3(t.axis, tq.axis);
+    torques_.push_back(t);
+  }
+  for (const PointForce& pf : m.forces) {
+    if (pf.body == kGround) continue;
+    ExForce f;
+    f.b = pf.body;
+    for (int k = 0; k < m.dim; ++k) f.law[k] = pf.law[k];
+    f.sx = pf.s.x();
+    f.sy = pf.s.y();
+    set3(f.s3, prin(pf.body, pf.s));
+    forces_.push_back(f);
+  }
+  for (const Actuator& a : m.actuators) {
+    const JointDef& j = m.joints[a.joint];
+    if (!spatial_) {  // planar: a torque about a revolute joint, body[0] on body[1]
+      if (a.kind != 1)
+        throw std::invalid_argument("planar actuator '" + a.name + "': only torques about a revolute joint");
+      ExTorque t;
+      t.b = slot(j.body[1]);
+      t.r = slot(j.body[0]);
+      t.law = a.law;
+      torques_.push_back(t);
+      continue;
+    }
+    ExActuator3 x;
+    x.b0 = slot(j.body[0]);
+    x.b1 = slot(j.body[1]);
+    x.kind = a.kind;
+    x.law = a.law;
+    set3(x.u0, prin(j.body[0], j.u[0]));
+    set3(x.s0, prin(j.body[0], j.s[0]));
+    set3(x.s1, prin(j.body[1], j.s[1]));
+    x.g0 = j.body[0] == kGround;
+    x.z0 = j.s[0].isZero(0.0);
+    x.z1 = j.s[1].isZero(0.0);
+    act3_.push_back(x);
+  }
+}
 
 namespace {
 // splits add_force_jacobian's columns: [0, nv) are q-derivatives (K), [nv, 2nv) v-derivatives (C)

@@ -163,51 +163,7 @@ void ExplicitStepper::init_spatial() {
       B.iI[k] = 1.0 / Ip[k];
     }
   }
-  auto slot = [this](int b) { return b == kGround ? ground_ : b; };
-  auto prin = [this](int b, const Vec3& x) -> Vec3 { return b == kGround ? x : Vec3(P_[b].transpose() * x); };
-  for (const Spring& sp : m.springs) {
-    ExSpring s;
-    s.b0 = slot(sp.body[0]);
-    s.b1 = slot(sp.body[1]);
-    s.law = sp.length_law;
-    set3(s.s03, prin(sp.body[0], sp.s[0]));
-    set3(s.s13, prin(sp.body[1], sp.s[1]));
-    s.k = sp.k;
-    s.c = sp.c;
-    s.L0 = s.L0_prev = sp.L0;
-    springs_.push_back(s);
-  }
-  for (const Torque& tq : m.torques) {
-    ExTorque t;
-    t.b = slot(tq.body);
-    t.r = slot(tq.reaction);
-    t.law = tq.law;
-    set3(t.axis, tq.axis);
-    torques_.push_back(t);
-  }
-  for (const PointForce& pf : m.forces) {
-    if (pf.body == kGround) continue;
-    ExForce f;
-    f.b = pf.body;
-    for (int k = 0; k < 3; ++k) f.law[k] = pf.law[k];
-    set3(f.s3, prin(pf.body, pf.s));
-    forces_.push_back(f);
-  }
-  for (const Actuator& a : m.actuators) {
-    const JointDef& j = m.joints[a.joint];
-    ExActuator3 x;
-    x.b0 = slot(j.body[0]);
-    x.b1 = slot(j.body[1]);
-    x.kind = a.kind;
-    x.law = a.law;
-    set3(x.u0, prin(j.body[0], j.u[0]));
-    set3(x.s0, prin(j.body[0], j.s[0]));
-    set3(x.s1, prin(j.body[1], j.s[1]));
-    x.g0 = j.body[0] == kGround;
-    x.z0 = j.s[0].isZero(0.0);
-    x.z1 = j.s[1].isZero(0.0);
-    act3_.push_back(x);
-  }
+  init_elements();
 }
 
 void ExplicitStepper::set_penalty3(bool generic) {

@@ -261,6 +261,7 @@ class ExplicitStepper {
   void eval_forces3(double t, double* lam, double* e, ExTotals* tot);  // explicit_spatial.cpp
   void eval_generic(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
   void eval_generic3(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
+  void init_elements();                                                 // explicit_setup.cpp
   void init_spatial();                                                  // explicit_spatial.cpp
   void set_penalty3(bool generic);
   void reset3(const double* q, const double* v, double h);
