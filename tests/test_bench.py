@@ -29,7 +29,8 @@ def study(tmp_path_factory):
 
 
 def test_mbd_error_falls_with_rtol(study):
-    """Measured (rad, crank angle, max over 0.03 s): 1.9e-3, 2.6e-5, 1.7e-5, 2.9e-6, 3.9e-7, 2.4e-8.
+    """Measured (rad, crank angle, max over 0.03 s): 1.9e-3, 2.6e-5, 1.7e-5, 2.9e-6, 3.9e-7, 2.4e-8
+    (-march=native build: 2.2e-3, 1.2e-4, 1.8e-5, 2.3e-6, 4.0e-7, 2.4e-8).
     (At rtol 1e-4 the error is 1.8e-3, below the 1e-5 run's: loose tolerances are not ordered.)"""
     b, _ = study
     mbd = [r for r in b.runs if r.path == "MBD"]
@@ -58,9 +59,12 @@ def test_matching_answers_the_papers_question(study):
     """Which FE dt gives the MBD motion accuracy at a given rtol, and what each costs."""
     b, _ = study
     rows = {m["rtol"]: m for m in bm.matching(b)}
-    m = rows[1e-6]                     # MBD error 2.6e-5: below FE 5e-7 (5.9e-5), the smallest dt here
+    # MBD rtol 1e-8: 2.3e-6 .. 2.9e-6 rad, 20x below FE 5e-7 (5.9e-5), the smallest dt here. (At
+    # rtol 1e-6 the error is 2.6e-5 or 1.2e-4 depending on the build's rounding (FMA contraction
+    # changes IDA's step sequence): not a stable example.)
+    m = rows[1e-8]
     assert m["fe_dt"] is None and "more accurate" in m["note"]
-    m = rows[1e-5]                     # 1.9e-3: between FE 4e-6 (4.1e-3) and 2e-6 (9.8e-4)
+    m = rows[1e-5]                     # 1.9e-3 .. 2.2e-3: between FE 4e-6 (4.1e-3) and 2e-6 (9.8e-4)
     assert 2e-6 < m["fe_dt"] < 4e-6 and m["fe_cpu"] > 0 and m["ratio"] == pytest.approx(m["mbd_cpu"] / m["fe_cpu"])
 
 

@@ -17,13 +17,20 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
     rmap_[rows[i]] = i;
     cmap_[cols[i]] = i;
   }
-  A_.resize(n_, n_);
+  if (n_ <= kDenseMax) {
+    D_.setZero(n_, n_);
+    dlu_ = Eigen::PartialPivLU<Eigen::MatrixXd>(n_);
+  } else {
+    A_.resize(n_, n_);
+  }
 }
 
 std::pair<int, double> MinorSign::eval(const double* q) {
   if (n_ == 0) return {1, 0.0};
   update_frames(m_, d_, q, nullptr);
   eval_joints(m_, d_);
+  const bool dense = n_ <= kDenseMax;
+  if (dense) D_.setZero();
   trip_.clear();
   for (size_t j = 0; j < m_.joints.size(); ++j) {
     const JointDef& def = m_.joints[j];
@@ -36,10 +43,27 @@ std::pair<int, double> MinorSign::eval(const double* q) {
         if (i < 0) continue;
         for (int c = 0; c < B.cols(); ++c) {
           const int l = cmap_[iv + c];
-          if (l >= 0) trip_.emplace_back(i, l, B(r, c));  // explicit zeros kept: a fixed pattern
+          if (l < 0) continue;
+          if (dense)
+            D_(i, l) += B(r, c);
+          else
+            trip_.emplace_back(i, l, B(r, c));  // explicit zeros kept: a fixed pattern
         }
       }
     }
+  }
+  if (dense) {
+    dlu_.compute(D_);
+    const auto& U = dlu_.matrixLU();
+    int sg = static_cast<int>(dlu_.permutationP().determinant());
+    double ld = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      const double u = U(i, i);
+      if (u == 0.0 || !std::isfinite(u)) return {0, -HUGE_VAL};
+      if (u < 0.0) sg = -sg;
+      ld += std::log(std::abs(u));
+    }
+    return {sg, ld};
   }
   A_.setFromTriplets(trip_.begin(), trip_.end());
   if (!analysed_) {
