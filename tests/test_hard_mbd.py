@@ -99,12 +99,11 @@ def test_four_bar_chain_passes_its_singular_configurations_on_the_physical_branc
     1e-12) within 0.021 m (measured 0.0205 m max over 20 s, a phase error: 0.0064 m at 20 s) and
     the energy (620.3 J of motion) is conserved to 0.068 J (measured)."""
     th, _, B0 = four_bar_oracle
-    assert np.sum(np.diff(np.floor(th / np.pi)) != 0) == 20
+    assert four_bar.passages(th) == 20
     r = tb.simulate("four-bar-chain", rtol=1e-7, output_times=FB_TIMES)
-    v0 = r.body("V0")
-    P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+    P = four_bar.b0_of(r)
     assert np.max(np.linalg.norm(P - B0, axis=1)) < 0.03
-    spread = max(np.max(np.abs(np.unwrap(r.body(f"V{k}").angle) - np.unwrap(v0.angle))) for k in range(41))
+    spread = four_bar.branch_spread(r).max()
     assert spread < 1e-6
     E = r.energy.total
     assert np.max(np.abs(E - E[0])) < 0.1
@@ -122,10 +121,9 @@ def test_four_bar_chain_at_rtol_1e8_stays_on_the_physical_branch(four_bar_oracle
     for t_stall, t_resume, rtol in r.stats["singular_passages"]:  # each stall sits at a horizontal position
         th_s = four_bar.solve(np.array([0.0, t_stall]))[0][-1]
         assert abs(th_s / np.pi - np.round(th_s / np.pi)) * np.pi < 0.01 and t_resume - t_stall < 0.05
-    v0 = r.body("V0")
-    P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+    P = four_bar.b0_of(r)
     assert np.max(np.linalg.norm(P - B0, axis=1)) < 3e-3
-    spread = max(np.max(np.abs(np.unwrap(r.body(f"V{k}").angle) - np.unwrap(v0.angle))) for k in range(41))
+    spread = four_bar.branch_spread(r).max()
     assert spread < 1e-6
     assert np.max(np.abs(r.energy.total - r.energy.total[0])) < 0.02
 
@@ -141,8 +139,7 @@ def test_four_bar_chain_failure_after_a_passage_is_reported_with_its_time(four_b
     assert t_pass - 0.02 < e.value.time < t_pass + 0.05
     part = e.value.partial
     _, _, B0 = four_bar.solve(part.t)
-    v0 = part.body("V0")
-    P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+    P = four_bar.b0_of(part)
     assert np.max(np.linalg.norm(P - B0, axis=1)) < 1e-4
 
 
@@ -217,17 +214,6 @@ def test_bricard_motion_does_not_depend_on_which_row_is_removed(bricard_run):
 # ---- stiffness, chains, sparse -----------------------------------------------------------------
 
 
-def _stiff_squeezer(factor: float) -> tb.Scene:
-    """The squeezer with its spring `factor` times stiffer and the same force at t = 0 (free length
-    moved towards the initial length by 1/factor): only the stiffness changes, not the load."""
-    s = tb.load_scene("squeezer")
-    L_init = 0.052672516  # initial spring length (tests/test_scene_files_derived.py)
-    sp, = s.springs
-    sp.free_length = L_init + (0.07785 - L_init) / factor
-    sp.stiffness *= factor
-    return s
-
-
 def test_stiff_squeezer_costs_the_mbd_path_little():
     """BDF does not resolve the spring's fast mode: with the spring 1000 times stiffer (same
     preload) the MBD CPU time at rtol 1e-6 does not grow (measured ratio 0.18: the stiffer spring
@@ -236,7 +222,7 @@ def test_stiff_squeezer_costs_the_mbd_path_little():
     the motion: benchmarks/hard_cases.py.)"""
     cpu = {}
     for f in (1.0, 1000.0):
-        cpu[f] = min(tb.simulate(_stiff_squeezer(f), rtol=1e-6).stats["cpu_time"] for _ in range(2))
+        cpu[f] = min(tb.simulate(builders.stiff_squeezer(f), rtol=1e-6).stats["cpu_time"] for _ in range(2))
     assert cpu[1000.0] / cpu[1.0] < 2.0
 
 

@@ -38,3 +38,22 @@ def solve(t, *, n: int = 40, g: float = 9.81, speed: float = 1.0):
 def energy(th, thd, *, n: int = 40, g: float = 9.81):
     I, K = constants(n, g)
     return 0.5 * I * thd ** 2 + K * np.sin(th)
+
+
+def b0_of(res) -> np.ndarray:
+    """B0 (V0's top, m) of a four-bar-chain Result of either path, per output time."""
+    v0 = res.body("V0")
+    return v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+
+
+def branch_spread(res, n: int = 40) -> np.ndarray:
+    """Per output time, the largest difference (rad) between the unwrapped angles of the vertical
+    links V0..Vn and V0's: 0 on the physical branch (all vertical links parallel)."""
+    a0 = np.unwrap(res.body("V0").angle)
+    return np.max([np.abs(np.unwrap(res.body(f"V{k}").angle) - a0) for k in range(n + 1)], axis=0)
+
+
+def passages(angle) -> int:
+    """Number of passages of the horizontal (singular) position: crossings of a multiple of pi by
+    the unwrapped angle of the vertical links (rad)."""
+    return int(np.sum(np.diff(np.floor(np.unwrap(angle) / np.pi)) != 0))
