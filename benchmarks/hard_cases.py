@@ -6,14 +6,19 @@ redundant loop; the stiff squeezer's CPU ratio; chain-N scaling with the dense a
 linear solver, the fitted exponent of CPU time against the number of coordinates and the
 sparse/dense crossover (which sets twinbody.solvers.ida.SPARSE_CROSSOVER).
 
-FE side: every section has an "FE hook" where the FE path's columns go once it supports the scene
-(particles and distance joints (pendulum), spatial bodies (Bricard)); the four-bar chain, the
-squeezer and the chains are planar rigid scenes it can already run.
+FE side: the four-bar chain at four step sizes (kp planned from dt) against the oracle and MBD,
+with its deflections and branch spread at the singular passages and the energy its penalty dampers
+take; the stiff squeezer's FE critical step and CPU ratios (kp from dt, and a sweep of given kp
+showing where the spring, not the penalties, sets the step); the FE column of the chain-N study
+(kp = CHAIN_KP at every N, dt = 0.9 x critical), its exponents and the FE/MBD crossover. The
+pendulum (particles, distance joints) and Bricard's penalties keep their "FE hook" / own rows.
 
     python benchmarks/hard_cases.py [--quick] [--out benchmarks/hard_cases.md] [--figures DIR]
 
 CPU times are process times of the solve alone (Result.stats["cpu_time"]), minimum of --repeats
-runs. --quick shortens the pendulum to 100 s and the scaling study to N <= 300.
+runs; the FE path's CPU per simulated second is that of its stepping loop (stats["cpu_time_stepping"]),
+its setup (planning the penalties) is listed apart. --quick shortens the pendulum to 100 s, the
+scaling study to N <= 300 and the four-bar chain's FE runs to two step sizes.
 """
 from __future__ import annotations
 
@@ -30,7 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 warnings.filterwarnings("ignore")
 
 import twinbody as tb  # noqa: E402
-from twinbody.solvers import ida  # noqa: E402
+from twinbody.scenes import builders  # noqa: E402
+from twinbody.solvers import explicit, ida  # noqa: E402
 from oracles import four_bar, pendulum  # noqa: E402
 
 LINES: list[str] = []
@@ -70,10 +76,14 @@ def pendulum_section(t_end: float):
     return times, rows
 
 
-def four_bar_section(repeats: int):
+FB_FE_DTS = (1e-4, 5e-5, 2.5e-5, 1.25e-5)  # s: FE steps of the four-bar chain (kp planned from each)
+FB_SINGULAR = 0.05  # |sin th| below this (within 2.9 deg of the horizontal): a singular passage
+
+
+def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
     out("## four-bar-chain (N = 40): 20 s through the horizontal (singular) position, B0 vs the 1-DOF oracle")
     out("")
-    out("| method | formulation | rtol | outcome | max B0 error (m) | B0 error at 20 s (m) | branch spread (rad) | "
+    out("| method | formulation | rtol / dt | outcome | max B0 error (m) | B0 error at 20 s (m) | branch spread (rad) | "
         "max energy error (J) | CPU (s) |")
     out("|---|---|---|---|---|---|---|---|---|")
     ts = np.linspace(0.0, 20.0, 2001)
@@ -89,18 +99,53 @@ def four_bar_section(repeats: int):
             r = e.partial
             outcome = f"stalled at t = {e.time:.4g} s (reported: singular configuration)" \
                 if "singular" in str(e) else f"failed at t = {e.time:.4g} s"
-        v0 = r.body("V0")
-        P = v0.position + 0.5 * np.column_stack([np.cos(v0.angle), np.sin(v0.angle)])
+        P = four_bar.b0_of(r)
         err = np.linalg.norm(P - B0[:len(P)], axis=1)
-        spread = max(np.max(np.abs(np.unwrap(r.body(f"V{k}").angle) - np.unwrap(v0.angle))) for k in range(41))
         E = r.energy.total
         traj[(form, rtol)] = (r.t, P)
-        out(f"| mbd | {form} | {rtol:g} | {outcome} | {err.max():.3g} | {err[-1]:.3g} | {spread:.2g} | "
-            f"{np.abs(E - E[0]).max():.3g} | {r.stats['cpu_time']:.2f} |")
-    out("| fe | | | FE hook: run four-bar-chain on the FE path, compare B0 and the branch spread | | | | | |")
+        out(f"| mbd | {form} | {rtol:g} | {outcome} | {err.max():.3g} | {err[-1]:.3g} | "
+            f"{four_bar.branch_spread(r).max():.2g} | {np.abs(E - E[0]).max():.3g} | {r.stats['cpu_time']:.2f} |")
+    fe = {}
+    for dt in fe_dts:  # kp from dt (the planner's largest stable penalties at 0.9 of the critical step)
+        cpu, r = cpu_of(lambda: tb.simulate("four-bar-chain", method="fe", dt=dt, output_times=ts), repeats)
+        fe[dt] = r
+        P = four_bar.b0_of(r)
+        err = np.linalg.norm(P - B0, axis=1)
+        Eb = r.energy.balance
+        traj[("fe", dt)] = (r.t, P)
+        out(f"| fe | penalty, kp from dt | dt {dt:g} | 20 s, {four_bar.passages(r.body('V0').angle)} passages | "
+            f"{err.max():.3g} | {err[-1]:.3g} | {four_bar.branch_spread(r).max():.2g} | {np.abs(Eb - Eb[0]).max():.3g} "
+            f"(balance) | {cpu:.2f} |")
     out("")
-    out(f"Oracle: {int(np.sum(np.diff(np.floor(th / np.pi)) != 0))} passages of the horizontal position in 20 s; "
-        "branch spread = largest difference between the angles of the 41 vertical links (0 on the physical branch).")
+    out(f"Oracle: {four_bar.passages(th)} passages of the horizontal position in 20 s; "
+        "branch spread = largest difference between the angles of the 41 vertical links (0 on the physical branch). "
+        "FE energy error: of the balance K + V + V_pen - W + D (the penalty dampers' dissipation D counted).")
+    out("")
+    ref_t, ref_P = traj[("ggl", 1e-8)]
+    sing = np.abs(np.sin(th)) < FB_SINGULAR
+    out(f"FE path in detail (MBD reference: GGL at rtol 1e-8; singular passages: the output times where the oracle's "
+        f"|sin th| < {FB_SINGULAR:g}, {int(sing.sum())} of {len(ts)}):")
+    out("")
+    out("| dt (s) | critical dt (s) | kp O / L,R (N/m) | max B0 vs oracle (m) | order | max B0 vs MBD (m) | "
+        "max deflection (m) | at passages (m) | spread at passages (rad) | dissipated D at 20 s (J) | "
+        "balance error (J) | steps | us/step |")
+    out("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    prev = None
+    for dt, r in fe.items():
+        P = four_bar.b0_of(r)
+        err = np.linalg.norm(P - B0, axis=1).max()
+        vs_mbd = np.linalg.norm(P[:len(ref_P)] - ref_P, axis=1).max()
+        order = f"{math.log(prev[1] / err) / math.log(prev[0] / dt):.2f}" if prev else ""
+        prev = (dt, err)
+        d = r.constraint_violation
+        spread = four_bar.branch_spread(r)
+        Eb = r.energy.balance
+        st = r.stats
+        out(f"| {dt:g} | {st['critical_dt']:.3g} | {st['kp']['O0']:.3g} / {st['kp']['L0']:.3g} | {err:.3g} | {order} | "
+            f"{vs_mbd:.3g} | {d.max():.2g} | {d[sing].max():.2g} | {spread[sing].max():.2g} | "
+            f"{r.energy.dissipated[-1]:.3g} | {np.abs(Eb - Eb[0]).max():.2g} | {st['steps']} | {st['us_per_step']:.3g} |")
+    out("")
+    out("Order: log(error ratio) / log(dt ratio) of the max B0 error against the oracle between successive steps.")
     out("")
     return ts, B0, traj
 
@@ -138,39 +183,111 @@ def bricard_section(repeats: int):
     out("")
 
 
+STIFF_FE_DT = 4e-6           # s: the squeezer's FE step (tests/test_fe_squeezer.py); kp planned from it
+STIFF_KP_SWEEP = (1e9, 1e8, 1e7, 1e6, 1e5, 1e4, 1e3, 1e2)  # N/m: given penalties, every joint
+
+
 def stiff_section(repeats: int):
     out("## stiff squeezer: spring 1000 times stiffer")
     out("")
-    out("| variant | rtol | CPU k (s) | CPU 1000 k (s) | ratio | steps k | steps 1000 k | crank angle at 0.5 s, k / 1000 k (rad) |")
+    out("| variant | rtol / dt | CPU k (s) | CPU 1000 k (s) | ratio | steps k | steps 1000 k | crank angle at 0.5 s, k / 1000 k (rad) |")
     out("|---|---|---|---|---|---|---|---|")
-    L_init, L0 = 0.052672516, 0.07785
-
-    def scene(f, keep_preload):
-        s = tb.load_scene("squeezer")
-        sp, = s.springs
-        sp.stiffness *= f
-        if keep_preload:
-            sp.free_length = L_init + (L0 - L_init) / f
-        return s
-
-    for keep in (True, False):
-        for rtol in (1e-6,):
-            c1, r1 = cpu_of(lambda: tb.simulate(scene(1.0, keep), rtol=rtol), repeats)
-            c2, r2 = cpu_of(lambda: tb.simulate(scene(1000.0, keep), rtol=rtol), repeats)
+    scene = builders.stiff_squeezer
+    fe = {}
+    for method in ("mbd", "fe"):
+        for keep in (True, False):
+            opts = dict(rtol=1e-6) if method == "mbd" else dict(method="fe", dt=STIFF_FE_DT)
+            c1, r1 = cpu_of(lambda: tb.simulate(scene(1.0, keep_preload=keep), **opts), repeats)
+            c2, r2 = cpu_of(lambda: tb.simulate(scene(1000.0, keep_preload=keep), **opts), repeats)
             name = "same preload (free length moved)" if keep else "same free length (preload x1000)"
-            out(f"| mbd, {name} | {rtol:g} | {c1:.3f} | {c2:.3f} | {c2 / c1:.2f} | {r1.stats['steps']} | "
+            fe[keep] = (r1, r2)
+            step = f"{opts['rtol']:g}" if method == "mbd" else f"dt {STIFF_FE_DT:g}, kp from dt"
+            out(f"| {method}, {name} | {step} | {c1:.3f} | {c2:.3f} | {c2 / c1:.2f} | {r1.stats['steps']} | "
                 f"{r2.stats['steps']} | {r1.body('K1').angle[-1]:.4g} / {r2.body('K1').angle[-1]:.4g} |")
-    out("| fe | | | | FE hook: critical step ratio (expect about 1/sqrt(1000) where the spring sets it) and CPU ratio | | | |")
+    out("")
+    m = tb.simulate(scene(1000.0, keep_preload=False), rtol=1e-8, t_end=0.05, output_times=[0.0, 0.01, 0.05])
+    cells = []
+    for dt in (4e-6, 1e-6, 2.5e-7, 1e-7):
+        r = tb.simulate(scene(1000.0, keep_preload=False), method="fe", dt=dt, t_end=0.05,
+                        output_times=[0.0, 0.01, 0.05])
+        cells.append(f"dt {dt:g}: {r.body('K1').angle[-1]:.4g} rad, {r.energy.dissipated[-1]:.3g} J dissipated")
+    out(f"Same free length (1000 k, preload x1000, {m.energy.total[0]:.4g} J of spring energy): crank angle at 0.05 s, "
+        f"MBD rtol 1e-8: {m.body('K1').angle[-1]:.4g} rad; FE (kp from dt): " + "; ".join(cells) + ".")
+    out("")
+    r1, r2 = fe[True]
+    s1, s2 = r1.stats, r2.stats
+    out(f"FE critical step (same preload, kp planned from dt = {STIFF_FE_DT:g} s): {s1['critical_dt']:.4g} s with k, "
+        f"{s2['critical_dt']:.4g} s with 1000 k (ratio {s2['critical_dt'] / s1['critical_dt']:.4f}), limited by "
+        f"{s1['limiting']} / {s2['limiting']}; the spring's own stable step 2 / sqrt(k / m_eff) (m_eff "
+        f"{s1['spring_m_eff']['spring']:.4g} kg along the spring): {s1['spring_dt']['spring']:.4g} s -> "
+        f"{s2['spring_dt']['spring']:.4g} s (ratio {s2['spring_dt']['spring'] / s1['spring_dt']['spring']:.4f}; "
+        f"1/sqrt(1000) = {1 / math.sqrt(1000):.4f}). The penalties that hold the joints are stiffer than even the "
+        "1000 k spring, so the spring does not set the FE step and the FE cost does not change.")
+    out("")
+    out("Given kp (same at every joint, same preload): the model's critical step with k and with 1000 k, and the "
+        "joints' largest penalty deflection over the first 0.03 s with 1000 k at 0.9 of the critical step:")
+    out("")
+    out("| kp (N/m) | critical dt k (s) | limited by | critical dt 1000 k (s) | limited by (share) | ratio | "
+        "max deflection 1000 k (m) |")
+    out("|---|---|---|---|---|---|---|")
+    for kp in STIFF_KP_SWEEP:
+        p1, p2 = explicit.plan(scene(1.0), kp=kp), explicit.plan(scene(1000.0), kp=kp)
+        try:
+            dev = f"{tb.simulate(scene(1000.0), method='fe', kp=kp, t_end=0.03).constraint_violation.max():.2g}"
+        except tb.SolverError as e:
+            dev = f"unstable at t = {e.time:.3g} s ({e.partial.meta.get('error', '')})"
+        out(f"| {kp:g} | {p1.critical_dt:.3g} | {p1.limiting} | {p2.critical_dt:.3g} | {p2.limiting} "
+            f"({p2.limiting_share:.2f}) | {p2.critical_dt / p1.critical_dt:.4f} | {dev} |")
+    out("")
+    out("The sqrt(1000) shrink of the critical step (and the cost growing by 31.6) appears only where the spring "
+        "sets the step in both models, i.e. with penalties too soft to hold the joints (kp <= 1e2 N/m here).")
     out("")
 
 
-def scaling_section(Ns, repeats: int, t_end: float, dense_max: int):
+CHAIN_KP = 1e9  # N/m, every joint of every chain-N on the FE path: a physical joint stiffness, the same for all N;
+# dt = 0.9 x the model's critical step. At N = 10 this kp gives the FE path about the accuracy of the MBD path at
+# rtol 1e-6 (chain_accuracy below: 2.1e-6 m vs 2.9e-6 m, measured).
+
+
+def fit_exponent(data: dict, nmin: int = 30):
+    """Least-squares exponent p of data[N] ~ nq^p, nq = 3 N, over N >= nmin; (p, the Ns used) or None."""
+    ns = sorted(data)
+    big = [n for n in ns if n >= nmin] or ns
+    if len(big) < 2:
+        return None
+    return np.polyfit(np.log([3 * n for n in big]), np.log([data[n] for n in big]), 1)[0], big
+
+
+def chain_fe(n: int, t_end: float, repeats: int, **kw):
+    """The FE path on chain-n with kp = CHAIN_KP: (CPU per simulated second of the stepping, Result of
+    the fastest run)."""
+    best, res = math.inf, None
+    for _ in range(repeats):
+        r = tb.simulate(f"chain-{n}", method="fe", kp=CHAIN_KP, t_end=t_end, **kw)
+        if r.stats["cpu_time_stepping"] < best:
+            best, res = r.stats["cpu_time_stepping"], r
+    return best / t_end, res
+
+
+def chain_accuracy(n: int):
+    """Largest position error (m, any link centre, 101 outputs over 1 s) of the FE path (kp = CHAIN_KP) and of
+    the MBD path at rtol 1e-6 against the MBD path at rtol 1e-10, all at the FE run's output times."""
+    pos = lambda r: np.stack([r.body(f"L{i}").position for i in range(n)], axis=1)  # noqa: E731
+    fe = tb.simulate(f"chain-{n}", method="fe", kp=CHAIN_KP, output_times=np.linspace(0.0, 1.0, 101))
+    ref = tb.simulate(f"chain-{n}", rtol=1e-10, output_times=fe.t, t_end=fe.t[-1])
+    mbd = tb.simulate(f"chain-{n}", rtol=1e-6, output_times=fe.t, t_end=fe.t[-1])
+    return np.abs(pos(fe) - pos(ref)).max(), np.abs(pos(mbd) - pos(ref)).max()
+
+
+def scaling_section(Ns, repeats: int, t_end: float, dense_max: int, accuracy_ns=(10, 100)):
     out(f"## chain-N scaling: planar chain of N rods (0.1 m, 0.1 kg) falling from the horizontal, {t_end:g} s, "
-        "rtol 1e-6, GGL")
+        f"MBD at rtol 1e-6 (GGL), FE with kp = {CHAIN_KP:g} N/m at 0.9 x its critical step")
     out("")
-    out("| N | coordinates | DAE unknowns | dense CPU/s (s) | sparse CPU/s (s) | steps | Jacobians | FE CPU/s |")
-    out("|---|---|---|---|---|---|---|---|")
-    data = {"dense": {}, "sparse": {}}
+    out("| N | coordinates | DAE unknowns | dense CPU/s (s) | sparse CPU/s (s) | steps | Jacobians | FE CPU/s (s) | "
+        "FE / best MBD |")
+    out("|---|---|---|---|---|---|---|---|---|")
+    data = {"dense": {}, "sparse": {}, "fe": {}}
+    fe_runs = {}
     for n in Ns:
         cells = []
         steps = jacs = None
@@ -182,16 +299,52 @@ def scaling_section(Ns, repeats: int, t_end: float, dense_max: int):
             data[ls][n] = cpu / t_end
             steps, jacs = r.stats["steps"], r.stats["jacobian_evals"]
             cells.append(f"{cpu / t_end:.4g}")
-        out(f"| {n} | {3 * n} | {10 * n} | {cells[0]} | {cells[1]} | {steps} | {jacs} | FE hook |")
+        data["fe"][n], fe_runs[n] = chain_fe(n, t_end, repeats)
+        best = min(data[ls][n] for ls in ("dense", "sparse") if n in data[ls])
+        out(f"| {n} | {3 * n} | {10 * n} | {cells[0]} | {cells[1]} | {steps} | {jacs} | {data['fe'][n]:.4g} | "
+            f"{data['fe'][n] / best:.2f} |")
     out("")
+    us = {n: r.stats["us_per_step"] for n, r in fe_runs.items()}
+    for name, d in (("dense", data["dense"]), ("sparse", data["sparse"]), ("FE", data["fe"]), ("FE per step", us)):
+        fit = fit_exponent(d)
+        if fit:
+            what = "CPU per step" if name == "FE per step" else "CPU per simulated second"
+            out(f"- {name.split()[0]}: {what} ~ nq^{fit[0]:.2f} (least-squares fit over N = {fit[1]})")
+    out("")
+    out("FE path in detail (FE CPU/s: the stepping loop's CPU per simulated second; setup: planning the penalties "
+        "and the critical step (dense quadratic eigenproblem up to 400 coordinates, Lanczos above) and building "
+        "the Result):")
+    out("")
+    out("| N | critical dt (s) | dt (s) | limited by | steps | us/step | ns per step and link | FE CPU/s (s) | "
+        "setup CPU (s) | max deflection (m) |")
+    out("|---|---|---|---|---|---|---|---|---|---|")
+    for n, r in fe_runs.items():
+        st = r.stats
+        out(f"| {n} | {st['critical_dt']:.4g} | {st['dt']:.4g} | {st['limiting']} | {st['steps']} | "
+            f"{st['us_per_step']:.3g} | {1e3 * st['us_per_step'] / n:.3g} | {data['fe'][n]:.4g} | "
+            f"{st['cpu_time'] - st['cpu_time_stepping']:.3g} | {r.constraint_violation.max():.2g} |")
+    out("")
+    cross = []
     for ls in ("dense", "sparse"):
-        ns = sorted(data[ls])
-        big = [n for n in ns if n >= 30] or ns
-        if len(big) >= 2:
-            x, y = np.log([3 * n for n in big]), np.log([data[ls][n] for n in big])
-            p = np.polyfit(x, y, 1)
-            out(f"- {ls}: CPU per simulated second ~ nq^{p[0]:.2f} (least-squares fit over N = {big})")
+        ns = sorted(set(data[ls]) & set(data["fe"]))
+        below = [n for n in ns if data["fe"][n] < data[ls][n]]
+        ratios = ", ".join(f"N = {n}: {data['fe'][n] / data[ls][n]:.2f}" for n in ns)
+        where = (f"FE cheaper from N = {below[0]}" if below and all(n in below for n in ns if n >= below[0])
+                 else (f"FE cheaper at N = {below}" if below else "MBD cheaper at every N"))
+        cross.append(f"- FE / MBD {ls} CPU per simulated second: {ratios} ({where})")
+    for line in cross:
+        out(line)
     out("")
+    if accuracy_ns:
+        out("Accuracy of the two paths compared (largest link-centre position error over 1 s against MBD at rtol "
+            "1e-10, at the FE output times):")
+        out("")
+        out("| N | FE, kp 1e9 (m) | MBD, rtol 1e-6 (m) |")
+        out("|---|---|---|")
+        for n in accuracy_ns:
+            e_fe, e_mbd = chain_accuracy(n)
+            out(f"| {n} | {e_fe:.2g} | {e_mbd:.2g} |")
+        out("")
     return data
 
 
@@ -214,39 +367,53 @@ def crossover_section(repeats: int):
 
 
 def figures(fdir: Path, pend, fb, scaling):
+    """PNG figures of the sections that were run (pend, fb, scaling: their return values, or None)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fdir.mkdir(parents=True, exist_ok=True)
-    times, rows = pend
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for rtol, err, E in rows:
-        ax[0].semilogy(times, np.maximum(err, 1e-16), label=f"rtol {rtol:g}")
-        ax[1].semilogy(times, np.maximum(np.abs(E - E[0]), 1e-16), label=f"rtol {rtol:g}")
-    ax[0].set(xlabel="t (s)", ylabel="position error (m)", title="pendulum vs exact (MBD)")
-    ax[1].set(xlabel="t (s)", ylabel="|E - E0| (J)", title="energy error (MBD)")
-    ax[0].legend()
-    fig.tight_layout()
-    fig.savefig(fdir / "pendulum.png", dpi=100)
-    ts, B0, traj = fb
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(ts, B0[:, 0], "k-", lw=2, label="1-DOF oracle")
-    for (form, rtol), (t, P) in traj.items():
-        ax.plot(t, P[:, 0], label=f"{form} {rtol:g}")
-    ax.set(xlabel="t (s)", ylabel="x of B0 (m)", title="four-bar-chain: B0")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(fdir / "four_bar_B0.png", dpi=100)
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for ls, d in scaling.items():
-        ns = sorted(d)
-        ax.loglog([3 * n for n in ns], [d[n] for n in ns], "o-", label=f"MBD {ls}")
-    ax.set(xlabel="coordinates", ylabel="CPU s per simulated s", title="chain-N scaling")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(fdir / "scaling.png", dpi=100)
+    if pend:
+        times, rows = pend
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        for rtol, err, E in rows:
+            ax[0].semilogy(times, np.maximum(err, 1e-16), label=f"rtol {rtol:g}")
+            ax[1].semilogy(times, np.maximum(np.abs(E - E[0]), 1e-16), label=f"rtol {rtol:g}")
+        ax[0].set(xlabel="t (s)", ylabel="position error (m)", title="pendulum vs exact (MBD)")
+        ax[1].set(xlabel="t (s)", ylabel="|E - E0| (J)", title="energy error (MBD)")
+        ax[0].legend()
+        fig.tight_layout()
+        fig.savefig(fdir / "pendulum.png", dpi=100)
+        plt.close(fig)
+    if fb:
+        ts, B0, traj = fb
+        fig, ax = plt.subplots(1, 2, figsize=(12, 4))
+        ax[0].plot(ts, B0[:, 0], "k-", lw=2, label="1-DOF oracle")
+        for (form, rtol), (t, P) in traj.items():
+            label = f"FE dt {rtol:g}" if form == "fe" else f"MBD {form} {rtol:g}"
+            ax[0].plot(t, P[:, 0], "--" if form == "fe" else "-", label=label)
+            if form == "fe" or (form, rtol) == ("ggl", 1e-8):
+                err = np.linalg.norm(P - B0[:len(P)], axis=1)
+                ax[1].semilogy(t, np.maximum(err, 1e-12), label=label)
+        ax[0].set(xlabel="t (s)", ylabel="x of B0 (m)", title="four-bar-chain: B0")
+        ax[1].set(xlabel="t (s)", ylabel="|B0 - oracle| (m)", title="four-bar-chain: B0 error")
+        ax[0].legend(fontsize=7)
+        ax[1].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(fdir / "four_bar_B0.png", dpi=100)
+        plt.close(fig)
+    if scaling:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for key, d in scaling.items():
+            ns = sorted(d)
+            label = f"FE (kp {CHAIN_KP:g} N/m)" if key == "fe" else f"MBD {key}"
+            ax.loglog([3 * n for n in ns], [d[n] for n in ns], "s--" if key == "fe" else "o-", label=label)
+        ax.set(xlabel="coordinates", ylabel="CPU s per simulated s", title="chain-N scaling")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(fdir / "scaling.png", dpi=100)
+        plt.close(fig)
 
 
 def main(argv=None):
@@ -263,7 +430,7 @@ def main(argv=None):
     if "pendulum" in args.sections:
         pend = pendulum_section(100.0 if args.quick else 2000.0)
     if "four-bar" in args.sections:
-        fb = four_bar_section(args.repeats)
+        fb = four_bar_section(args.repeats, FB_FE_DTS[:2] if args.quick else FB_FE_DTS)
     if "bricard" in args.sections:
         bricard_section(args.repeats)
     if "stiff" in args.sections:
@@ -273,7 +440,7 @@ def main(argv=None):
         scal = scaling_section(Ns, 1 if not args.quick else args.repeats, 1.0, dense_max=300)
     if "crossover" in args.sections:
         crossover_section(args.repeats)
-    if args.figures and pend and fb and scal:
+    if args.figures:
         figures(args.figures, pend, fb, scal)
     if args.out:
         args.out.write_text("\n".join(LINES) + "\n")
