@@ -242,6 +242,25 @@ def stiff_section(repeats: int):
     out("The sqrt(1000) shrink of the critical step (and the cost growing by 31.6) appears only where the spring "
         "sets the step in both models, i.e. with penalties too soft to hold the joints (kp <= 1e2 N/m here).")
     out("")
+    out("Accuracy at a given cost (same preload): largest error of the crank angle K1 over 0.5 s (101 outputs) "
+        "against MBD at rtol 1e-10:")
+    out("")
+    out("| run | error k (rad) | CPU k (s) | error 1000 k (rad) | CPU 1000 k (s) |")
+    out("|---|---|---|---|---|")
+    ts = np.linspace(0.0, 0.5, 101)
+    ref = {f: tb.simulate(scene(f), rtol=1e-10, output_times=ts).body("K1").angle for f in (1.0, 1000.0)}
+    for name, opts in [(f"mbd rtol {rt:g}", dict(rtol=rt)) for rt in (1e-6, 1e-8)] + \
+                      [(f"fe dt {dt:g}", dict(method="fe", dt=dt)) for dt in (4e-6, 1e-6, 2.5e-7)]:
+        cells = []
+        for f in (1.0, 1000.0):
+            cpu, r = cpu_of(lambda: tb.simulate(scene(f), output_times=ts, **opts), repeats)
+            cells.append(f"{np.abs(r.body('K1').angle - ref[f]).max():.2g} | {cpu:.3f}")
+        out(f"| {name} | {' | '.join(cells)} |")
+    out("")
+    out(f"K1's range over the 0.5 s: {np.ptp(ref[1.0]):.4g} rad with k (the crank spins), {np.ptp(ref[1000.0]):.3g} "
+        "rad with 1000 k (the crank rocks): with 1000 k the FE error at dt 4e-6 is as large as the motion; the penalties' compliance "
+        "(kp 1e8..4e9 N/m against the spring's 4.5e6 N/m) is no longer negligible.")
+    out("")
 
 
 CHAIN_KP = 1e9  # N/m, every joint of every chain-N on the FE path: a physical joint stiffness, the same for all N;
