@@ -37,7 +37,7 @@ warnings.filterwarnings("ignore")
 import twinbody as tb  # noqa: E402
 from twinbody.scenes import builders  # noqa: E402
 from twinbody.solvers import explicit, ida  # noqa: E402
-from oracles import four_bar, pendulum  # noqa: E402
+from oracles import chain, four_bar, pendulum  # noqa: E402
 
 LINES: list[str] = []
 
@@ -77,7 +77,6 @@ def pendulum_section(t_end: float):
 
 
 FB_FE_DTS = (1e-4, 5e-5, 2.5e-5, 1.25e-5)  # s: FE steps of the four-bar chain (kp planned from each)
-FB_SINGULAR = 0.05  # |sin th| below this (within 2.9 deg of the horizontal): a singular passage
 
 
 def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
@@ -122,9 +121,9 @@ def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
         "FE energy error: of the balance K + V + V_pen - W + D (the penalty dampers' dissipation D counted).")
     out("")
     ref_t, ref_P = traj[("ggl", 1e-8)]
-    sing = np.abs(np.sin(th)) < FB_SINGULAR
+    sing = four_bar.near_singular(th)
     out(f"FE path in detail (MBD reference: GGL at rtol 1e-8; singular passages: the output times where the oracle's "
-        f"|sin th| < {FB_SINGULAR:g}, {int(sing.sum())} of {len(ts)}):")
+        f"|sin th| < {four_bar.SINGULAR_SIN:g}, {int(sing.sum())} of {len(ts)}):")
     out("")
     out("| dt (s) | critical dt (s) | kp O / L,R (N/m) | max B0 vs oracle (m) | order | max B0 vs MBD (m) | "
         "max deflection (m) | at passages (m) | spread at passages (rad) | dissipated D at 20 s (J) | "
@@ -263,9 +262,7 @@ def stiff_section(repeats: int):
     out("")
 
 
-CHAIN_KP = 1e9  # N/m, every joint of every chain-N on the FE path: a physical joint stiffness, the same for all N;
-# dt = 0.9 x the model's critical step. At N = 10 this kp gives the FE path about the accuracy of the MBD path at
-# rtol 1e-6 (chain_accuracy below: 2.1e-6 m vs 2.9e-6 m, measured).
+CHAIN_KP = chain.FE_KP  # N/m at every joint and every N (tests/oracles/chain.py says why)
 
 
 def fit_exponent(data: dict, nmin: int = 30):
@@ -286,16 +283,6 @@ def chain_fe(n: int, t_end: float, repeats: int, **kw):
         if r.stats["cpu_time_stepping"] < best:
             best, res = r.stats["cpu_time_stepping"], r
     return best / t_end, res
-
-
-def chain_accuracy(n: int):
-    """Largest position error (m, any link centre, 101 outputs over 1 s) of the FE path (kp = CHAIN_KP) and of
-    the MBD path at rtol 1e-6 against the MBD path at rtol 1e-10, all at the FE run's output times."""
-    pos = lambda r: np.stack([r.body(f"L{i}").position for i in range(n)], axis=1)  # noqa: E731
-    fe = tb.simulate(f"chain-{n}", method="fe", kp=CHAIN_KP, output_times=np.linspace(0.0, 1.0, 101))
-    ref = tb.simulate(f"chain-{n}", rtol=1e-10, output_times=fe.t, t_end=fe.t[-1])
-    mbd = tb.simulate(f"chain-{n}", rtol=1e-6, output_times=fe.t, t_end=fe.t[-1])
-    return np.abs(pos(fe) - pos(ref)).max(), np.abs(pos(mbd) - pos(ref)).max()
 
 
 def scaling_section(Ns, repeats: int, t_end: float, dense_max: int, accuracy_ns=(10, 100)):
@@ -361,7 +348,7 @@ def scaling_section(Ns, repeats: int, t_end: float, dense_max: int, accuracy_ns=
         out("| N | FE, kp 1e9 (m) | MBD, rtol 1e-6 (m) |")
         out("|---|---|---|")
         for n in accuracy_ns:
-            e_fe, e_mbd = chain_accuracy(n)
+            e_fe, e_mbd = chain.errors(n, CHAIN_KP)
             out(f"| {n} | {e_fe:.2g} | {e_mbd:.2g} |")
         out("")
     return data

@@ -15,15 +15,16 @@ import numpy as np
 import pytest
 
 import twinbody as tb
+from twinbody import _core
+from twinbody.model import compile_scene
 from twinbody.scenes import builders
 from twinbody.solvers import explicit, penalty
 
-from oracles import four_bar
+from oracles import chain, four_bar
 
 # ---- N-four-bar chain --------------------------------------------------------------------------
 
 FB_TIMES = np.linspace(0.0, 20.0, 2001)  # multiples of both FE steps: outputs at the requested times
-SINGULAR = 0.05                          # |sin th| below this: within 2.9 deg of the horizontal position
 
 
 @pytest.fixture(scope="module")
@@ -65,17 +66,16 @@ def test_four_bar_chain_fe_at_its_singular_passages(fb):
     would exceed; follow_masses softens kp (to 0.90 of its t0 value at 20 s, measured)."""
     th, _, fe, mbd = fb
     r = fe[1e-4]
-    sing = np.abs(np.sin(th)) < SINGULAR
+    sing = four_bar.near_singular(th)
     d = r.constraint_violation
     assert d[sing].max() < 5e-6 and d[sing].max() < d[~sing].max() < 8e-6
     assert four_bar.branch_spread(r)[sing].max() < 4e-4
     D = np.diff(r.energy.dissipated)
     assert D[sing[1:]].sum() < 1e-3 * r.energy.dissipated[-1]
-    S = explicit._Setup("four-bar-chain", dt=1e-4, kp=None, damping_ratio=explicit.DEFAULT_DAMPING_RATIO,
-                        safety=explicit.DEFAULT_SAFETY, smoothing=None, equilibrium_start=False)
+    p = explicit.plan("four-bar-chain", dt=1e-4)
+    sys_ = _core.ExplicitSystem(compile_scene(tb.load_scene("four-bar-chain")).model)
     i = int(np.argmax(np.diff(np.floor(th / np.pi)) != 0))  # last output before the first passage
-    p = S.plan
-    crit = penalty.critical_step(S.sys, mbd.t[i], mbd.q[i], mbd.v[i], p.kp_rows, p.cp_rows, p.offset)
+    crit = penalty.critical_step(sys_, mbd.t[i], mbd.q[i], mbd.v[i], p.kp_rows, p.cp_rows, p.offset)
     assert 0.84 < crit.dt / p.critical_dt < 0.88
     assert r.stats["follow_masses"] and 0.85 < min(r.stats["kp_end"][k] / r.stats["kp"][k] for k in r.stats["kp"]) < 0.95
 
@@ -149,18 +149,14 @@ def test_stiff_squeezer_costs_the_fe_path_the_same_at_the_same_step():
 
 # ---- chain-N -----------------------------------------------------------------------------------
 
-CHAIN_KP = 1e9  # N/m (benchmarks/hard_cases.py: the FE column of the chain-N study)
+CHAIN_KP = chain.FE_KP  # N/m: the FE column of the chain-N study (benchmarks/hard_cases.py)
 
 
 def test_chain_fe_accuracy_matches_mbd_at_rtol_1e6():
     """chain-10 over 1 s, kp = 1e9 N/m at 0.9 x the critical step (dt 4.64e-6 s): the largest
     link-centre position error against MBD at rtol 1e-10 is 2.1e-6 m, that of MBD at rtol 1e-6
     2.9e-6 m (measured): the accuracy at which the scaling study compares the two paths' costs."""
-    pos = lambda r: np.stack([r.body(f"L{i}").position for i in range(10)], axis=1)  # noqa: E731
-    fe = tb.simulate("chain-10", method="fe", kp=CHAIN_KP, output_times=np.linspace(0.0, 1.0, 101))
-    ref = tb.simulate("chain-10", rtol=1e-10, output_times=fe.t, t_end=fe.t[-1])
-    mbd = tb.simulate("chain-10", rtol=1e-6, output_times=fe.t, t_end=fe.t[-1])
-    e_fe, e_mbd = np.abs(pos(fe) - pos(ref)).max(), np.abs(pos(mbd) - pos(ref)).max()
+    e_fe, e_mbd = chain.errors(10, CHAIN_KP)
     assert e_fe < 3e-6 and e_mbd < 4e-6 and 0.3 < e_fe / e_mbd < 3.0
 
 

@@ -4,8 +4,9 @@ the degree-of-freedom analysis, a stiff squeezer, chain-N scenes and the automat
 
 The long runs (the pendulum over 2000 s, the scaling study) are in benchmarks/hard_cases.py: the
 pendulum's 2000 s take 14 s of CPU at rtol 1e-10 (measured), too long for the suite; the tests
-below assert the same quantities over 100 s. FE-side checks of these scenes come with the FE path
-(marked "FE hook" in benchmarks/hard_cases.py)."""
+below assert the same quantities over 100 s. The FE path on the four-bar chain, the stiff squeezer
+and chain-N: tests/test_hard_fe.py (the pendulum and Bricard keep an "FE hook" in
+benchmarks/hard_cases.py)."""
 from __future__ import annotations
 
 import numpy as np

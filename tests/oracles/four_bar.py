@@ -57,3 +57,11 @@ def passages(angle) -> int:
     """Number of passages of the horizontal (singular) position: crossings of a multiple of pi by
     the unwrapped angle of the vertical links (rad)."""
     return int(np.sum(np.diff(np.floor(np.unwrap(angle) / np.pi)) != 0))
+
+
+SINGULAR_SIN = 0.05  # |sin th| below this: within 2.9 deg of the horizontal (singular) position
+
+
+def near_singular(th) -> np.ndarray:
+    """True where the vertical links are within 2.9 deg of the horizontal position (th in rad)."""
+    return np.abs(np.sin(th)) < SINGULAR_SIN
