@@ -146,6 +146,15 @@ def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
     out("")
     out("Order: log(error ratio) / log(dt ratio) of the max B0 error against the oracle between successive steps.")
     out("")
+    for zeta in (0.3, 0.0):  # where the dissipated energy comes from: the penalty damping ratio (default 0.1)
+        r = tb.simulate("four-bar-chain", method="fe", dt=fe_dts[0], damping_ratio=zeta, safety=0.5, output_times=ts)
+        err = np.linalg.norm(four_bar.b0_of(r) - B0, axis=1)
+        pen = r.energy.penalty
+        grow = [f"{r.t[np.argmax(pen > x)]:.3g} s" if (pen > x).any() else "-" for x in (1e-2, 1e-1, 1.0, 10.0)]
+        out(f"- dt {fe_dts[0]:g}, safety 0.5, damping ratio {zeta:g}: max B0 error {err.max():.3g} m, dissipated "
+            f"{r.energy.dissipated[-1]:.3g} J, penalty energy at 20 s {pen[-1]:.3g} J (max {pen.max():.3g} J; first "
+            f"above 0.01 / 0.1 / 1 / 10 J at {' / '.join(grow)}), branch spread {four_bar.branch_spread(r).max():.2g} rad")
+    out("")
     return ts, B0, traj
 
 
@@ -343,13 +352,20 @@ def scaling_section(Ns, repeats: int, t_end: float, dense_max: int, accuracy_ns=
     out("")
     if accuracy_ns:
         out("Accuracy of the two paths compared (largest link-centre position error over 1 s against MBD at rtol "
-            "1e-10, at the FE output times):")
+            "1e-10, at the FE output times). The FE error goes like 1/kp (dt^2, dt = 0.9 x critical ~ 1/sqrt(kp)); "
+            "'matched' is the kp that brings it to the MBD error, kp x (FE error / MBD error):")
         out("")
-        out("| N | FE, kp 1e9 (m) | MBD, rtol 1e-6 (m) |")
-        out("|---|---|---|")
+        out(f"| N | FE, kp {CHAIN_KP:g} (m) | MBD, rtol 1e-6 (m) | matched kp (N/m) | FE error, matched (m) | "
+            "FE CPU/s, matched (s) | MBD sparse CPU/s (s) | FE / MBD sparse, matched |")
+        out("|---|---|---|---|---|---|---|---|")
         for n in accuracy_ns:
-            e_fe, e_mbd = chain.errors(n, CHAIN_KP)
-            out(f"| {n} | {e_fe:.2g} | {e_mbd:.2g} |")
+            e_fe, e_mbd, _ = chain.errors(n, CHAIN_KP)
+            kp_m = CHAIN_KP * max(e_fe / e_mbd, 1.0)
+            e_m, _, r = chain.errors(n, kp_m)
+            cpu = r.stats["cpu_time_stepping"] / r.t[-1]
+            sp = data["sparse"].get(n)
+            out(f"| {n} | {e_fe:.2g} | {e_mbd:.2g} | {kp_m:.3g} | {e_m:.2g} | {cpu:.4g} | "
+                f"{'' if sp is None else f'{sp:.4g}'} | {'' if sp is None else f'{cpu / sp:.2f}'} |")
         out("")
     return data
 
@@ -443,7 +459,8 @@ def main(argv=None):
         stiff_section(args.repeats)
     if "scaling" in args.sections:
         Ns = [10, 30, 100, 300] if args.quick else [10, 30, 100, 300, 1000]
-        scal = scaling_section(Ns, 1 if not args.quick else args.repeats, 1.0, dense_max=300)
+        scal = scaling_section(Ns, 1 if not args.quick else args.repeats, 1.0, dense_max=300,
+                               accuracy_ns=(10, 100) if args.quick else (10, 100, 300))
     if "crossover" in args.sections:
         crossover_section(args.repeats)
     if args.figures:

@@ -156,7 +156,7 @@ def test_chain_fe_accuracy_matches_mbd_at_rtol_1e6():
     """chain-10 over 1 s, kp = 1e9 N/m at 0.9 x the critical step (dt 4.64e-6 s): the largest
     link-centre position error against MBD at rtol 1e-10 is 2.1e-6 m, that of MBD at rtol 1e-6
     2.9e-6 m (measured): the accuracy at which the scaling study compares the two paths' costs."""
-    e_fe, e_mbd = chain.errors(10, CHAIN_KP)
+    e_fe, e_mbd, _ = chain.errors(10, CHAIN_KP)
     assert e_fe < 3e-6 and e_mbd < 4e-6 and 0.3 < e_fe / e_mbd < 3.0
 
 

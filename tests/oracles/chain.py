@@ -20,9 +20,9 @@ def link_positions(res, n: int) -> np.ndarray:
 def errors(n: int, kp: float, *, rtol: float = 1e-6, t_end: float = 1.0, outputs: int = 101):
     """Largest link-centre position error (m) of the FE path with ``kp`` (N/m, every joint; dt = 0.9 x
     critical) and of the MBD path at ``rtol``, against MBD at rtol 1e-10, all at the FE run's output
-    times (step times, so that no interpolation enters)."""
+    times (step times, so that no interpolation enters); and the FE Result."""
     fe = tb.simulate(f"chain-{n}", method="fe", kp=kp, t_end=t_end, output_times=np.linspace(0.0, t_end, outputs))
     ref = tb.simulate(f"chain-{n}", rtol=1e-10, output_times=fe.t, t_end=fe.t[-1])
     mbd = tb.simulate(f"chain-{n}", rtol=rtol, output_times=fe.t, t_end=fe.t[-1])
     P = link_positions(ref, n)
-    return np.abs(link_positions(fe, n) - P).max(), np.abs(link_positions(mbd, n) - P).max()
+    return np.abs(link_positions(fe, n) - P).max(), np.abs(link_positions(mbd, n) - P).max(), fe
