@@ -133,7 +133,8 @@ void ExplicitStepper::set_penalty(const double* kp, const double* cp, const doub
 }
 
 void ExplicitStepper::set_limits(double max_separation, double energy_growth, double direction_floor,
-                                 double max_angle) {
+                                 double max_angle, double max_dissipation) {
+  max_diss_ = max_dissipation;
   max_sep2_ = max_separation * max_separation;
   max_ang2_ = max_angle * max_angle;
   energy_growth_ = energy_growth;
@@ -414,6 +415,7 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
   const ExTotals tot = record(nullptr, nullptr, nullptr, nullptr, nullptr);
   e_ref_ = tot.kinetic + tot.potential + tot.penalty_energy - tot.work + tot.dissipated;
   e_scale_ = std::abs(tot.kinetic) + std::abs(tot.potential) + tot.penalty_energy;
+  e_peak_ = 0.0;
 }
 
 long ExplicitStepper::advance(long nsteps) {
@@ -527,10 +529,15 @@ void ExplicitStepper::check_energy() {
     status_ = ExStatus::NotFinite;
   } else if (!(std::abs(eb - e_ref_) <= energy_growth_ * scale)) {
     status_ = ExStatus::Energy;
+  } else {
+    e_peak_ = std::max(e_peak_, std::abs(t.kinetic) + std::abs(t.potential) + t.penalty_energy);
+    if (!physical_dampers_ && !(t.dissipated <= max_diss_ * (e_scale_ + std::abs(t.work) + e_peak_)))
+      status_ = ExStatus::Dissipation;
   }
   if (status_ != ExStatus::Ok) {
     fail_joint_ = worst_joint(&fail_value_);
     if (status_ == ExStatus::Energy) fail_value_ = eb - e_ref_;
+    if (status_ == ExStatus::Dissipation) fail_value_ = t.dissipated;
   }
 }
 

@@ -20,6 +20,7 @@ void ExplicitStepper::init_elements() {
     for (int k = 0; k < 3; ++k) dst[k] = x[k];
   };
   for (const Spring& sp : m.springs) {
+    if (sp.c != 0.0) physical_dampers_ = true;
     ExSpring s;
     s.b0 = slot(sp.body[0]);
     s.b1 = slot(sp.body[1]);

@@ -80,7 +80,12 @@
 // the run stops when a joint's penalty deflection exceeds max_separation (translational rows, m)
 // or max_angle (rotational rows, rad), when the energy balance has moved by more than
 // energy_growth x (|K0| + |V0| + V_pen0 + |W| + D) from its start value, or when a state value is
-// not finite. The state stays at the failing step.
+// not finite. The state stays at the failing step. In a scene without physical dampers every
+// joule dissipated went into the penalty dampers: when that exceeds max_dissipation x
+// (|K0| + |V0| + V_pen0 + |W| + max(|K| + |V| + V_pen)) (checked with the energy) the penalties have
+// absorbed the motion (a jammed mechanism: the stiff squeezer's preload at dt = 4e-6 loses 902 of
+// 1436 J in 0.05 s), and the run stops too. (|K| + |V| + V_pen: the largest value seen so far, so
+// that a pendulum at rest at its turning point does not look like a small energy.)
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -163,7 +168,7 @@ struct ExActuator3 {
   double u0[3] = {0, 0, 1}, s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
 };
 
-enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3 };
+enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3, Dissipation = 4 };
 
 // What an output row holds besides q, v, a, lambda, e.
 struct ExTotals {
@@ -228,7 +233,8 @@ class ExplicitStepper {
   // Penalty parameters per row (kp, cp, offset c: nc each); generic = route every joint through
   // eval_joints() and its G blocks instead of the specialised loops.
   void set_penalty(const double* kp, const double* cp, const double* offset, bool generic);
-  void set_limits(double max_separation, double energy_growth, double direction_floor, double max_angle = 1e300);
+  void set_limits(double max_separation, double energy_growth, double direction_floor, double max_angle = 1e300,
+                  double max_dissipation = 1e300);
   // penalties follow the effective masses (header comment); takes effect at the next reset()
   void set_follow(bool follow, double threshold) {
     follow_ = follow;
@@ -306,6 +312,9 @@ class ExplicitStepper {
   long n_ = 0;
   double work_ = 0, diss_ = 0;  // through the whole kick n-1 (plus the start correction)
   double max_sep2_ = 1e300, max_ang2_ = 1e300, energy_growth_ = 0.5, e_ref_ = 0, e_scale_ = 0, eps2_ = 0;
+  double max_diss_ = 1e300;  // dissipation limit (fraction of the energy scale), scenes without physical dampers
+  double e_peak_ = 0;        // largest |K| + |V| + V_pen seen by the energy checks
+  bool physical_dampers_ = false;
   std::vector<double> v0_;  // reset(): the given velocities
   int sep_flag_ = -1;  // joint whose deflection exceeded the limit in the last force evaluation
   double sep_val_ = 0;

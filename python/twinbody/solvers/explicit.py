@@ -43,6 +43,11 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
   penalty oscillation and nothing is delayed.
 * ``allow_unstable``: skip the dt <= critical step check (to test the estimate; the instability
   detector still stops the run).
+* ``max_dissipation`` (default 0.1; None: off): in a scene without physical dampers, the run also
+  stops when the penalty dampers have taken more than this fraction of the energy scale (|K0| +
+  |V0| + V_pen0 + |W| + the largest |K| + |V| + V_pen so far): the joints then absorb the motion instead of guiding it
+  (the stiff squeezer's 1436 J preload at dt = 4e-6 loses 902 J in 0.05 s and jams; the squeezer,
+  robot and four-bar chain lose 5e-4 or less of it).
 * ``max_separation`` (m, default 0.1 x the scene's length scale), ``max_angle`` (rad, default 0.1,
   spatial joints' rotational rows) and ``energy_growth`` (default 0.5): the instability criterion.
   The run stops with a SolverError when a joint's penalty deflection exceeds ``max_separation`` or
@@ -87,7 +92,9 @@ MAX_STEPS = 1e9          # runs of more steps are refused unless max_steps is ra
 MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory than this
 LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
-           3: "the state is no longer finite (NaN or inf)"}
+           3: "the state is no longer finite (NaN or inf)",
+           4: "the penalty dampers absorbed more than max_dissipation of the energy (the joints jammed the motion)"}
+DEFAULT_MAX_DISSIPATION = 0.1  # of the energy scale; scenes with physical dampers are not checked
 
 
 class _Setup:
@@ -133,6 +140,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           equilibrium_start: bool = False, t_end: float | None = None, output_times: Sequence[float] | None = None,
           progress: Callable[[float], None] | None = None, allow_unstable: bool = False,
           max_separation: float | None = None, energy_growth: float = DEFAULT_ENERGY_GROWTH,
+          max_dissipation: float | None = DEFAULT_MAX_DISSIPATION,
           generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
           follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
           max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES) -> Result:
@@ -157,7 +165,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
     sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
     sys.set_follow(follow, plan.safety)
-    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle))
+    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
+                   1e300 if max_dissipation is None else float(max_dissipation))
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
 
@@ -186,7 +195,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              allow_unstable=allow_unstable, max_separation=max_separation,
                              energy_growth=energy_growth, generic=generic, critical_method=critical_method,
-                             max_angle=max_angle, follow_masses=follow_masses),
+                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation),
                 penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
@@ -278,13 +287,19 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         j = sys.fail_joint
         jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
         what = _STATUS.get(sys.status, "unstable")
-        detail = (f"joint {jname!r} has the largest penalty deflection, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
-                  if sys.status != 2 else
-                  f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
-                  f"penalty deflection")
+        if sys.status == 2:
+            detail = (f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
+                      f"penalty deflection")
+        elif sys.status == 4:
+            detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
+                      f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
+                      f"max_dissipation=None to go on)")
+        else:
+            detail = f"joint {jname!r} has the largest penalty deflection, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
         res.meta["error"] = what
         res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
-        msg = (f"the FE run of scene {cs.scene.name!r} went unstable at t = {t_fail:.6g} s (step {sys.steps}, "
+        msg = (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
+               f"t = {t_fail:.6g} s (step {sys.steps}, "
                f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
                f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
                f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
