@@ -48,7 +48,10 @@ import numpy as np
 
 from ..errors import SolverError
 
-DENSE_MAX_DOFS = 400
+# The dense companion-form eigenproblem costs (2n)^3: 0.36 s at n = 300 (chain-100) against 0.017 s
+# for Lanczos, which gave the same critical step to 1e-15 on chain-30/100, the four-bar chain and
+# Bricard (classically damped penalties): dense only for small models.
+DENSE_MAX_DOFS = 120
 
 
 def stable_omega_dt(zeta: float) -> float:
