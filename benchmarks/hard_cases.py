@@ -109,7 +109,8 @@ def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
         try:
             r = tb.simulate("four-bar-chain", rtol=rtol, formulation=form, output_times=ts)
             npass = len(r.stats.get("singular_passages", []))
-            outcome = "20 s" + (f", {npass} stalls crossed at rtol {ida.SINGULAR_RTOL:g}" if npass else "")
+            outcome = (f"20 s, {len(r.stats['singular_configurations'])} passages reported"
+                       + (f", {npass} stalls crossed at rtol {ida.SINGULAR_RTOL:g}" if npass else ""))
         except tb.SolverError as e:
             r = e.partial
             outcome = f"stalled at t = {e.time:.4g} s (reported: singular configuration)" \

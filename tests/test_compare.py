@@ -208,26 +208,30 @@ def test_a_failed_write_keeps_the_old_report(tmp_path, monkeypatch):
 
 
 def test_robot(tmp_path):
-    """The robot (spatial): MBD figures always; the FE runs fail with a clear message while the FE
-    path has no spatial bodies (exit code 1), and appear when it has."""
-    try:
-        tb.simulate("robot", method="fe", dt=3.75e-5, t_end=0.01)
-        fe_works = True
-    except tb.SolverError as e:
-        assert "planar" in str(e) or "spatial" in str(e)
-        fe_works = False
+    """The robot (spatial): the paper's figures 13-19 and Table 3 from both paths."""
     out = tmp_path / "robot"
     code = cli.main(["compare", "robot", "--t-end", "0.6", "--out", str(out), "--repeats", "1", "-q"])
+    assert code == 0
     rows = read_csv(out / "tables" / "table3-timing.csv")
-    assert rows[0]["path"] == "MBD" and rows[0]["status"] == "ok"
+    assert [r["path"] for r in rows[:2]] == ["MBD", "FE"] and rows[0]["status"] == rows[1]["status"] == "ok"
     for f in ("fig13-15-joint-coordinates", "fig16-18-joint-rates", "fig19-base-reaction"):
         assert drawn_fraction(out / "figures" / f"{f}.png")[0] > 1e-3
-    if fe_works:
-        assert code == 0 and rows[1]["status"] == "ok"
-    else:
-        assert code == 1 and rows[1]["status"].startswith("failed:")
-        mbd = tb.Result.load(out / "results" / "mbd.h5")
-        assert mbd.joint("base").coordinates[-1, 0] > 2.25       # Z1 rises
+    mbd = tb.Result.load(out / "results" / "mbd.h5")
+    assert mbd.joint("base").coordinates[-1, 0] > 2.25       # Z1 rises
+
+
+def test_generic_report_of_a_particle_scene(tmp_path):
+    """Scenes outside the paper get the generic profile; a particle has no angle, so the pendulum's
+    report shows its position and velocity components, each its own column of the differences
+    table (measured over 5 s, FE dt 1e-3 against MBD rtol 1e-6: |dx| 4.6e-5 m, |dy| 5.0e-5 m)."""
+    out = tmp_path / "pendulum"
+    assert cli.main(["compare", "pendulum", "--t-end", "5", "--dt", "1e-3", "--out", str(out), "--repeats", "1",
+                     "-q"]) == 0
+    for f in ("positions", "velocities", "reaction-rod", "energy-total"):
+        assert drawn_fraction(out / "figures" / f"{f}.png")[0] > 1e-3
+    row, = read_csv(out / "tables" / "differences.csv")
+    dx, dy = num(row["max |FE - MBD| P1 x [m]"]), num(row["max |FE - MBD| P1 y [m]"])
+    assert 0 < dx < 1e-4 and 0 < dy < 1e-4 and dx != dy
 
 
 def test_both_paths_name_the_joint_types():

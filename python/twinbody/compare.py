@@ -424,15 +424,16 @@ def difference_table(cmp: Comparison) -> Table | None:
     mbd = cmp.run("mbd")
     if mbd is None:
         return None
-    chans = [(ch, lab) for ps in cmp.profile.plots for ch, _, lab in ps.panels if ch[0] != "energy"]
-    cols = ["run"] + [f"max |FE - MBD| {lab}" for _, lab in chans]
+    chans = [(ch, comp, lab) for ps in cmp.profile.plots for ch, comp, lab in ps.panels if ch[0] != "energy"]
+    cols = ["run"] + [f"max |FE - MBD| {lab}" for _, _, lab in chans]
     rows = []
     for r in cmp.runs.values():
         if r.role == "mbd" or not r.ok:
             continue
         row = [r.label]
-        for ch, _ in chans:
-            row.append(float(np.max(np.abs(values_at(r.result, ch, mbd.result.t) - channel(mbd.result, ch)))))
+        for ch, comp, _ in chans:
+            d = np.abs(values_at(r.result, ch, mbd.result.t) - channel(mbd.result, ch))
+            row.append(float(np.max(d if comp is None else d[:, comp])))
         rows.append(row)
     return Table("differences", "Largest differences between the paths", cols, rows,
                  caption="Over the report grid; FE values moved to the exact output times with their rates.")

@@ -185,12 +185,20 @@ def generic(scene: Scene) -> Profile:
     """Any scene: angles of the first bodies (planar) or all joint coordinates (spatial), the first
     joint's reaction, spring forces and the energies."""
     planar = scene.dimension == 2
-    bodies = [b.name for b in scene.bodies][:3]
+    bodies = [b.name for b in scene.bodies if not b.is_particle][:3] if planar else []
+    particles = [b.name for b in scene.bodies if b.is_particle][:3]
+    axes = "xyz"[:scene.dimension]
     plots = []
-    if planar and bodies:
+    if bodies:
         plots.append(PlotSpec("angles", "Body angles", "", [(("body", b, "angle"), None, f"{b} angle [rad]") for b in bodies]))
         plots.append(PlotSpec("angular-velocities", "Body angular velocities", "",
                               [(("body", b, "angular_velocity"), None, f"{b} angular velocity [rad/s]") for b in bodies]))
+    if particles:  # point masses: position and velocity components
+        plots.append(PlotSpec("positions", "Particle positions", "",
+                              [(("body", b, "position"), k, f"{b} {a} [m]") for b in particles for k, a in enumerate(axes)]))
+        plots.append(PlotSpec("velocities", "Particle velocities", "",
+                              [(("body", b, "velocity"), k, f"{b} v{a} [m/s]") for b in particles
+                               for k, a in enumerate(axes)]))
     from .result import JOINT_COORDINATES
 
     coords = [(j.name, k, "m" if c == 0 else "rad") for j in scene.joints
@@ -212,9 +220,9 @@ def generic(scene: Scene) -> Profile:
             (f"reaction-{_slug(j)}", f"Reaction at joint {j}", ("fe",), "Raw FE penalty force (light) and its moving "
              "time average (dark) against MBD."),))
     if planar:
-        motion = tuple(("body", b.name, "angle") for b in scene.bodies)
+        motion = tuple(("body", b.name, "position" if b.is_particle else "angle") for b in scene.bodies)
     else:
-        motion = tuple(("coord", j, k) for j, k, _ in coords)
+        motion = tuple(("coord", j, k) for j, k, _ in coords) + tuple(("body", b, "position") for b in particles)
     T = float(scene.t_end)
     dt = T / 2e5
     return Profile(name=scene.name, fe_dts=(dt,), window=T / 200, plots=plots, reaction=reaction, motion=motion,
