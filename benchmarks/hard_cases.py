@@ -222,11 +222,16 @@ def stiff_section(repeats: int):
     for method in ("mbd", "fe"):
         for keep in (True, False):
             opts = dict(rtol=1e-6) if method == "mbd" else dict(method="fe", dt=STIFF_FE_DT)
-            c1, r1 = cpu_of(lambda: tb.simulate(scene(1.0, keep_preload=keep), **opts), repeats)
-            c2, r2 = cpu_of(lambda: tb.simulate(scene(1000.0, keep_preload=keep), **opts), repeats)
             name = "same preload (free length moved)" if keep else "same free length (preload x1000)"
-            fe[keep] = (r1, r2)
             step = f"{opts['rtol']:g}" if method == "mbd" else f"dt {STIFF_FE_DT:g}, kp from dt"
+            c1, r1 = cpu_of(lambda: tb.simulate(scene(1.0, keep_preload=keep), **opts), repeats)
+            try:
+                c2, r2 = cpu_of(lambda: tb.simulate(scene(1000.0, keep_preload=keep), **opts), repeats)
+            except tb.SolverError as e:  # the FE path stops where its penalties jam the preloaded mechanism
+                out(f"| {method}, {name} | {step} | {c1:.3f} | stopped at t = {e.time:.3g} s: "
+                    f"{str(e).split(': ', 1)[1].split(';')[0]} | | {r1.stats['steps']} | | |")
+                continue
+            fe[keep] = (r1, r2)
             out(f"| {method}, {name} | {step} | {c1:.3f} | {c2:.3f} | {c2 / c1:.2f} | {r1.stats['steps']} | "
                 f"{r2.stats['steps']} | {r1.body('K1').angle[-1]:.4g} / {r2.body('K1').angle[-1]:.4g} |")
     out("")
@@ -234,10 +239,11 @@ def stiff_section(repeats: int):
     cells = []
     for dt in (4e-6, 1e-6, 2.5e-7, 1e-7):
         r = tb.simulate(scene(1000.0, keep_preload=False), method="fe", dt=dt, t_end=0.05,
-                        output_times=[0.0, 0.01, 0.05])
+                        output_times=[0.0, 0.01, 0.05], max_dissipation=None)  # to see the jam, not stop at it
         cells.append(f"dt {dt:g}: {r.body('K1').angle[-1]:.4g} rad, {r.energy.dissipated[-1]:.3g} J dissipated")
     out(f"Same free length (1000 k, preload x1000, {m.energy.total[0]:.4g} J of spring energy): crank angle at 0.05 s, "
-        f"MBD rtol 1e-8: {m.body('K1').angle[-1]:.4g} rad; FE (kp from dt): " + "; ".join(cells) + ".")
+        f"MBD rtol 1e-8: {m.body('K1').angle[-1]:.4g} rad; FE (kp from dt, max_dissipation off): " + "; ".join(cells)
+        + ". With the default max_dissipation = 0.1 the FE runs that jam stop with a SolverError.")
     out("")
     r1, r2 = fe[True]
     s1, s2 = r1.stats, r2.stats

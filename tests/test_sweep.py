@@ -221,7 +221,9 @@ def test_local_pool_gives_the_serial_table(serial, tmp_path):
     _, table = serial
     pool = tb.sweep(twelve_runs(), tmp_path / "pool.h5", workers=2)
     assert pool.differences(table) == []
-    assert len(set(pool["worker"])) == 2 and str(os.getpid()) not in " ".join(pool["worker"])
+    # the runs went to worker processes (which of the 2 takes how many is the pool's affair: on a busy
+    # machine one worker can take all 12)
+    assert 1 <= len(set(pool["worker"])) <= 2 and str(os.getpid()) not in " ".join(pool["worker"])
 
 
 # ----------------------------------------------------------------------------- interruption

@@ -64,3 +64,8 @@ class SingularPassageWarning(UserWarning):
     """An MBD run passed one or more singular configurations of the constraint Jacobian (the
     mobility jumps there and the branch after it is not guaranteed); the Result's
     ``stats["singular_configurations"]`` lists them (twinbody.solvers.singular)."""
+
+
+class AccuracyWarning(UserWarning):
+    """A run's a-posteriori check (the MBD path's energy balance) found more error than its
+    tolerance suggests, but not so much that the run raises; ``stats["energy_balance_error"]``."""

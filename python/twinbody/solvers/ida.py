@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from typing import Callable, Sequence
 
 import numpy as np
@@ -266,7 +267,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
-          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7) -> Result:
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise") -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -275,6 +276,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if singular not in ("relax", "error"):
         raise SolverError(f"unknown singular={singular!r}: 'relax' (cross a singular passage where IDA stalls at "
                           f"rtol {SINGULAR_RTOL:g}, then go on) or 'error' (raise there)")
+    if energy not in ("raise", "warn", "off"):
+        raise SolverError(f"unknown energy={energy!r}: 'raise' (a SolverError when the energy balance drifts by more "
+                          f"than {ENERGY_RAISE:g} of the energy scale, a warning above {ENERGY_WARN:g}), 'warn' or 'off'")
     if redundant not in ("remove", "error"):
         raise SolverError(f"unknown redundant={redundant!r}: 'remove' (take redundant rows out of the DAE) or "
                           "'error' (refuse scenes that have them)")
@@ -337,7 +341,6 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         def jacfn(t, y, yp, res, cj, JJ):
             sys.jacobian_sparse(t, y, yp, cj, JJ)
         opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
-    import warnings
 
     def make_solver(rtol_):
         with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
@@ -421,7 +424,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                 options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
-                             max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps),
+                             max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
+                             energy=energy),
                 redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     from ..stream import open_sink
@@ -514,9 +518,51 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         if sink is not None:
             sink.close(res, "interrupted", msg)
         raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
+    msg = energy_check(res, cs, formulation, rtol, energy)
+    if msg:
+        res.meta.update(status="failed", error=msg)
+        if sink is not None:
+            sink.close(res, "failed", msg)
+        raise SolverError(msg, time=res.stats["energy_balance_worst_time"], partial=res)
     if sink is not None:
         sink.close(res, "ok")
     return res
+
+
+# The a-posteriori check of every MBD run: the energy balance K + V - W + D (drive work W and
+# damper dissipation D integrated with the DAE) is constant in an exact solution, whatever the
+# scene. Measured (largest drift / energy scale): GGL 2.4e-6 .. 4e-4 at rtol 1e-6 on the built-in
+# scenes, 0.14 on the squeezer at the paper's 1e-3; index-3 0.34 on the squeezer at rtol 1e-6 (its
+# velocities are not error-controlled through scikit-sundae), index-1 0.94 on the pendulum at 1e-3.
+ENERGY_WARN = 0.01    # an AccuracyWarning above this share of the energy scale
+ENERGY_RAISE = 0.25   # a SolverError above this one (energy="raise", the default)
+
+
+def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, mode: str) -> str:
+    """stats["energy_balance_error"] (largest |balance - balance(t0)| / energy scale, the scale being
+    max|K| + max|V - V0| + max|W| + max|D|) and its time; a warning or the message of a SolverError."""
+    E = res.energy
+    b = np.abs(E.balance - E.balance[0])
+    scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
+             + np.max(np.abs(E.dissipated)))
+    share = float(np.max(b) / scale) if scale > 0 and len(b) else 0.0
+    k = int(np.argmax(b)) if len(b) else 0
+    res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(b) else 0.0)
+    if mode == "off" or share <= ENERGY_WARN:
+        return ""
+    hint = {"index3": "index-3 does not control the velocities' error through scikit-sundae: use formulation 'ggl'",
+            "index1": "index-1 drifts off the position constraints: use formulation 'ggl' (or Baumgarte terms)"}.get(
+        formulation, "tighten rtol")
+    msg = (f"the MBD run of scene {cs.scene.name!r} (formulation {formulation!r}, rtol {rtol:g}) does not keep its "
+           f"energy balance: K + V - W + D moved by {np.max(b):.3g} J = {share:.1%} of the energy scale "
+           f"({scale:.3g} J), the most at t = {res.t[k]:.6g} s, so the integration did not meet its tolerance; "
+           f"{hint}")
+    if mode == "raise" and share > ENERGY_RAISE:
+        return msg + ". The results are in .partial; energy='warn' returns them."
+    from ..errors import AccuracyWarning
+
+    warnings.warn(msg + ".", AccuracyWarning, stacklevel=4)
+    return ""
 
 
 class _Stop(Exception):
