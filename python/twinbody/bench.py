@@ -292,7 +292,9 @@ def bench(scene: Scene | str, config: BenchConfig | None = None, *, t_end: float
     t_end = float(scene.t_end if t_end is None else t_end)
     cs = compile_scene(scene)
     grids = bench_grids(profile, t_end, cfg.windows, [b for b, _ in cs.breakpoints])
-    runs = [BenchRun("MBD", f, float(r), None, dict(rtol=float(r), formulation=f))
+    # energy="off": the study measures every run's energy drift itself (an index-3 run that fails the
+    # MBD path's own energy check is a data point here, not a failure)
+    runs = [BenchRun("MBD", f, float(r), None, dict(rtol=float(r), formulation=f, energy="off"))
             for f in cfg.formulations for r in cfg.rtols]
     runs += [BenchRun("FE", None, None, float(d), dict(cfg.fe_options, dt=float(d))) for d in cfg.dts]
     if on_plan:
