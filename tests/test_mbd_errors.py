@@ -158,3 +158,24 @@ def test_errors_pickle_with_their_attributes():
     r = tb.simulate("pendulum", t_end=0.1)
     e = pickle.loads(pickle.dumps(SolverError("stalled", time=0.05, partial=r)))
     assert e.time == 0.05 and np.array_equal(e.partial.q, r.q)
+
+
+def test_energy_balance_check_refuses_a_wrong_answer():
+    """The squeezer (0.5 s) on index-3 at rtol 1e-6: the energy balance K + V - W + D drifts by
+    0.34 of the energy scale (measured; its velocities are not error-controlled): a SolverError
+    naming the formulation, with the whole run in .partial; energy='warn' returns it with an
+    AccuracyWarning. GGL at the same rtol keeps it to 1.8e-4 (measured), and says nothing."""
+    import warnings
+
+    with pytest.raises(tb.SolverError, match="formulation 'index3'.*energy balance") as e:
+        tb.simulate("squeezer", rtol=1e-6, formulation="index3")
+    part = e.value.partial
+    assert part.t[-1] == pytest.approx(0.5) and 0.25 < part.stats["energy_balance_error"] < 0.45
+    assert part.meta["status"] == "failed" and e.value.time == part.stats["energy_balance_worst_time"]
+    with pytest.warns(tb.AccuracyWarning, match="index-3"):
+        r = tb.simulate("squeezer", rtol=1e-6, formulation="index3", energy="warn")
+    assert r.stats["energy_balance_error"] == part.stats["energy_balance_error"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", tb.AccuracyWarning)
+        r = tb.simulate("squeezer", rtol=1e-6)
+    assert 0 < r.stats["energy_balance_error"] < 5e-4
