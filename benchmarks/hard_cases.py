@@ -37,7 +37,7 @@ warnings.filterwarnings("ignore")
 
 import twinbody as tb  # noqa: E402
 from twinbody.scenes import builders  # noqa: E402
-from twinbody.solvers import explicit, ida  # noqa: E402
+from twinbody.solvers import explicit, ida, penalty  # noqa: E402
 from oracles import chain, four_bar, pendulum  # noqa: E402
 
 LINES: list[str] = []
@@ -113,8 +113,13 @@ def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
                        + (f", {npass} stalls crossed at rtol {ida.SINGULAR_RTOL:g}" if npass else ""))
         except tb.SolverError as e:
             r = e.partial
-            outcome = f"stalled at t = {e.time:.4g} s (reported: singular configuration)" \
-                if "singular" in str(e) else f"failed at t = {e.time:.4g} s"
+            if "energy balance" in str(e):
+                outcome = (f"20 s, refused by the energy check ({r.stats['energy_balance_error']:.1%} of the energy "
+                           f"scale), {len(r.stats['singular_configurations'])} passages reported")
+            elif "singular" in str(e):
+                outcome = f"stalled at t = {e.time:.4g} s (reported: singular configuration)"
+            else:
+                outcome = f"failed at t = {e.time:.4g} s"
         P = four_bar.b0_of(r)
         err = np.linalg.norm(P - B0[:len(P)], axis=1)
         E = r.energy.total
@@ -266,7 +271,7 @@ def stiff_section(repeats: int):
         try:
             dev = f"{tb.simulate(scene(1000.0), method='fe', kp=kp, t_end=0.03).constraint_violation.max():.2g}"
         except tb.SolverError as e:
-            dev = f"unstable at t = {e.time:.3g} s ({e.partial.meta.get('error', '')})"
+            dev = f"stopped at t = {e.time:.3g} s ({e.partial.meta.get('error', '')})"
         out(f"| {kp:g} | {p1.critical_dt:.3g} | {p1.limiting} | {p2.critical_dt:.3g} | {p2.limiting} "
             f"({p2.limiting_share:.2f}) | {p2.critical_dt / p1.critical_dt:.4f} | {dev} |")
     out("")
@@ -350,8 +355,8 @@ def scaling_section(Ns, repeats: int, t_end: float, dense_max: int, accuracy_ns=
             out(f"- {name.split()[0]}: {what} ~ nq^{fit[0]:.2f} (least-squares fit over N = {fit[1]})")
     out("")
     out("FE path in detail (FE CPU/s: the stepping loop's CPU per simulated second; setup: planning the penalties "
-        "and the critical step (dense quadratic eigenproblem up to 400 coordinates, Lanczos above) and building "
-        "the Result):")
+        f"and the critical step (dense quadratic eigenproblem up to {penalty.DENSE_MAX_DOFS} coordinates, Lanczos "
+        "above) and building the Result):")
     out("")
     out("| N | critical dt (s) | dt (s) | limited by | steps | us/step | ns per step and link | FE CPU/s (s) | "
         "setup CPU (s) | max deflection (m) |")

@@ -182,14 +182,17 @@ def test_every_singular_passage_is_seen_and_reported_with_its_time():
 def test_index1_branch_change_is_no_longer_silent():
     """Index-1 at rtol 1e-6 leaves the physical branch at the second passage (measured: the links'
     angles spread 3.2 rad by 20 s) without stalling: the monitor reports the passages it crosses
-    (42 measured, the first at 0.72 s = the oracle's first) with the warning, and singular='error'
-    stops there with a SolverError, its time and the partial Result."""
+    (5 in 3 s, 42 in 20 s, measured; the first at 0.72 s = the oracle's first) with the warning, and
+    singular='error' stops there with a SolverError, its time and the partial Result."""
     with pytest.warns(tb.SingularPassageWarning):
-        r = tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301])
+        r = tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0)
     first = r.stats["singular_configurations"][0][0]
-    assert abs(first - 0.7216) < 2e-3
+    assert abs(first - 0.7216) < 2e-3 and len(r.stats["singular_configurations"]) == 5
+    # its energy balance drifts as it wanders (0.6 % of the energy scale by 3 s, 8.5 % by 20 s: the
+    # energy check refuses the 20 s run, benchmarks/hard_cases.py)
+    assert 0.003 < r.stats["energy_balance_error"] < 0.01
     with pytest.raises(tb.SolverError, match="singular configuration at t = 0.72") as e:
-        tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301],
+        tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0,
                     singular="error")
     assert abs(e.value.time - first) < 1e-9
     assert e.value.partial.t[-1] == pytest.approx(0.73) and e.value.partial.meta["status"] == "failed"

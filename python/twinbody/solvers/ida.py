@@ -518,7 +518,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         if sink is not None:
             sink.close(res, "interrupted", msg)
         raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
-    msg = energy_check(res, cs, formulation, rtol, energy)
+    msg = energy_check(res, cs, formulation, rtol, atol, energy)
     if msg:
         res.meta.update(status="failed", error=msg)
         if sink is not None:
@@ -532,23 +532,34 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 # The a-posteriori check of every MBD run: the energy balance K + V - W + D (drive work W and
 # damper dissipation D integrated with the DAE) is constant in an exact solution, whatever the
 # scene. Measured (largest drift / energy scale): GGL 2.4e-6 .. 4e-4 at rtol 1e-6 on the built-in
-# scenes, 0.14 on the squeezer at the paper's 1e-3; index-3 0.34 on the squeezer at rtol 1e-6 (its
-# velocities are not error-controlled through scikit-sundae), index-1 0.94 on the pendulum at 1e-3.
+# scenes (the four-bar chain 2.7e-4), 0.14 on the squeezer at the paper's 1e-3 (63 rad of phase
+# error over 0.5 s); index-3 0.34 on the squeezer at rtol 1e-6 (its velocities are not
+# error-controlled through scikit-sundae), index-1 and index-3 0.084 on the four-bar chain at 1e-6
+# (B0 2 m off, the oracle's chain moves 20 m), index-1 0.94 on the pendulum at 1e-3.
 ENERGY_WARN = 0.01    # an AccuracyWarning above this share of the energy scale
-ENERGY_RAISE = 0.25   # a SolverError above this one (energy="raise", the default)
+ENERGY_RAISE = 0.05   # a SolverError above this one (energy="raise", the default)
 
 
-def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, mode: str) -> str:
+def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, atol: float | None,
+                 mode: str) -> str:
     """stats["energy_balance_error"] (largest |balance - balance(t0)| / energy scale, the scale being
-    max|K| + max|V - V0| + max|W| + max|D|) and its time; a warning or the message of a SolverError."""
+    max|K| + max|V - V0| + max|W| + max|D|) and its time; a warning or the message of a SolverError.
+    A drift within 10 x what the position tolerance allows (atol x (sum m |g| + the springs'
+    largest forces): a short run whose motion is below the tolerance) is not reported."""
     E = res.energy
     b = np.abs(E.balance - E.balance[0])
     scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
              + np.max(np.abs(E.dissipated)))
     share = float(np.max(b) / scale) if scale > 0 and len(b) else 0.0
     k = int(np.argmax(b)) if len(b) else 0
-    res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(b) else 0.0)
-    if mode == "off" or share <= ENERGY_WARN:
+    a_pos = rtol * length_scale(cs) if atol is None else float(atol)
+    g = float(np.linalg.norm(cs.model["gravity"]))
+    forces = g * sum(float(bd["mass"]) for bd in cs.model["bodies"])
+    forces += sum(float(np.max(np.abs(res.spring(n).force))) for n in res.names["springs"])
+    e_tol = a_pos * forces
+    res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(b) else 0.0,
+                     energy_balance_tolerance=e_tol)
+    if mode == "off" or share <= ENERGY_WARN or float(np.max(b, initial=0.0)) <= 10.0 * e_tol:
         return ""
     hint = {"index3": "index-3 does not control the velocities' error through scikit-sundae: use formulation 'ggl'",
             "index1": "index-1 drifts off the position constraints: use formulation 'ggl' (or Baumgarte terms)"}.get(
