@@ -75,3 +75,15 @@ def test_bad_option_is_an_argparse_error(capsys):
         cli.main(["run", "squeezer", "--formulation", "index2"])
     assert ei.value.code == 2
     assert "invalid choice: 'index2'" in capsys.readouterr().err
+
+
+def test_run_prints_twinbody_warnings_as_one_line(tmp_path, capsys):
+    """The MBD path's warnings (here: the four-bar chain's first 2 singular passages, at 0.7216 and
+    1.244 s by the passage monitor) reach the terminal as one 'warning:' line, without a traceback
+    location."""
+    out = tmp_path / "fb.csv"
+    assert cli.main(["run", "four-bar-chain", "--t-end", "2", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    line, = [ln for ln in err.splitlines() if ln.startswith("warning:")]
+    assert "passed 2 singular configuration(s)" in line and "0.7216, 1.244 s" in line
+    assert "cli.py" not in err and out.exists()

@@ -316,11 +316,28 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_python_showwarning = __import__("warnings").showwarning
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """twinbody's own warnings as one line on stderr ("warning: ..."), the others as Python prints them."""
+    from .errors import AccuracyWarning, SingularPassageWarning
+
+    if issubclass(category, (AccuracyWarning, SingularPassageWarning)):
+        print(f"warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
+
 def main(argv=None) -> int:
+    import warnings
+
     args = build_parser().parse_args(argv)
     args.argv = argv
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except SceneError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
