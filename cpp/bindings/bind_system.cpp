@@ -302,6 +302,30 @@ void bind_system(py::module_& m) {
                throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
              return s.minor->eval(q.data());  // (sign, log |det|)
            })
+      .def("minor_restart",
+           [](DaeSystem& s, double t, DArr q) {
+             if (!s.minor) throw std::invalid_argument("minor_restart: call set_minor(rows, cols) first");
+             if (q.ndim() != 1 || q.shape(0) != s.model.nq)
+               throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
+             s.minor->restart(t, q.data());
+           })
+      .def(
+          "minor_push",
+          [](DaeSystem& s, double t, DArr y, int offset, double depth) {
+            if (!s.minor) throw std::invalid_argument("minor_push: call set_minor(rows, cols) first");
+            if (y.ndim() != 1 || offset < 0 || y.shape(0) < offset + s.model.nq)
+              throw std::invalid_argument("y must hold q at the offset");
+            return s.minor->push(t, y.data() + offset, depth);
+          },
+          "after an output: 0, or 1 (sign change) / 2 (dip) for a candidate singular passage")
+      .def("minor_history",
+           [](const DaeSystem& s) {
+             py::list out;
+             if (!s.minor) return out;
+             for (const auto* e : s.minor->history())
+               out.append(py::make_tuple(e->t, py::array_t<double>(e->q.size(), e->q.data()), e->sign, e->logdet));
+             return out;
+           })
       .def("constraint_jacobian",
            [](DaeSystem& s, DArr q) {
              update_frames(s.model, s.data, q.data(), nullptr);

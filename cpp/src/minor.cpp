@@ -1,6 +1,7 @@
 // The singular-passage monitor's minor sign (minor.hpp).
 #include "twinbody/minor.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -73,6 +74,37 @@ std::pair<int, double> MinorSign::eval(const double* q) {
   lu_.factorize(A_);
   if (lu_.info() != Eigen::Success) return {0, -HUGE_VAL};
   return {static_cast<int>(lu_.signDeterminant()), lu_.logAbsDeterminant()};
+}
+
+void MinorSign::restart(double t, const double* q) {
+  nhist_ = 0;
+  head_ = 0;
+  push(t, q, HUGE_VAL);
+}
+
+int MinorSign::push(double t, const double* q, double depth) {
+  const auto [sg, ld] = eval(q);
+  Entry& e = hist_[(head_ + nhist_) % 3];  // the next free slot, or the oldest when full
+  if (nhist_ == 3) head_ = (head_ + 1) % 3;
+  else ++nhist_;
+  e.t = t;
+  e.q.assign(q, q + m_.nq);  // capacity kept after the first outputs: no allocation
+  e.sign = sg;
+  e.logdet = ld;
+  if (nhist_ < 2) return 0;
+  const Entry& last = hist_[(head_ + nhist_ - 1) % 3];
+  const Entry& prev = hist_[(head_ + nhist_ - 2) % 3];
+  if (last.sign != prev.sign) return 1;
+  if (nhist_ < 3) return 0;
+  const Entry& first = hist_[head_];
+  const double a = first.logdet, b = prev.logdet, c = last.logdet;
+  return b < a && b <= c && std::max(a, c) - b > depth ? 2 : 0;
+}
+
+std::vector<const MinorSign::Entry*> MinorSign::history() const {
+  std::vector<const Entry*> out;
+  for (int i = 0; i < nhist_; ++i) out.push_back(&hist_[(head_ + i) % 3]);
+  return out;
 }
 
 }  // namespace twinbody

@@ -23,6 +23,21 @@ class MinorSign {
   // (+1 or -1, log |det|) of G[rows, cols](q); (0, -inf): numerically singular (the LU failed)
   std::pair<int, double> eval(const double* q);
 
+  // The monitor's per-output test, allocation-free: evaluate at (t, q), keep the last three
+  // outputs, and return 1 for a sign change between the last two, 2 for a dip of log |det| at the
+  // middle one of three (the least of them and more than `depth` below one neighbour), else 0.
+  int push(double t, const double* q, double depth);
+  // forget the history but (t, q)
+  void restart(double t, const double* q);
+  struct Entry {
+    double t = 0.0;
+    std::vector<double> q;
+    int sign = 0;
+    double logdet = 0.0;
+  };
+  // the kept outputs, oldest first
+  std::vector<const Entry*> history() const;
+
  private:
   const Model& m_;
   Data d_;
@@ -34,6 +49,8 @@ class MinorSign {
   Eigen::SparseMatrix<double> A_;
   Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> lu_;
   bool analysed_ = false;
+  Entry hist_[3];
+  int nhist_ = 0, head_ = 0;  // entries in use; index of the oldest
 };
 
 }  // namespace twinbody

@@ -356,7 +356,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
     def watch() -> None:
         """After each output: did the run pass a singular configuration since the one before?"""
-        tp = monitor.check(T[-1], np.asarray(Y[-1])[L["iq"]:L["iq"] + sys.nq])
+        tp = monitor.check(T[-1], Y[-1], L["iq"])
         if tp is not None and singular == "error":
             part = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), {}, dict(meta, status="failed"))
             raise SolverError(

@@ -46,11 +46,11 @@ class PassageMonitor:
         self.active = 0 < len(self.rows) <= dense_limit and len(self.rows) <= sys.nv
         self.passages: list[tuple[float, float, float]] = []
         self.candidates = 0
-        self.hist: list[tuple[float, np.ndarray, int, float]] = []  # the last outputs: (t, q, sign, log|det|)
         if self.active:
             self.active = self._choose(np.asarray(q0, float), 0.0)
 
     def _choose(self, q, t) -> bool:
+        """A new partition (the best-conditioned at q); the history restarts at (t, q)."""
         import scipy.linalg as sl
 
         G = self.sys.constraint_jacobian(q)[self.rows]
@@ -61,43 +61,38 @@ class PassageMonitor:
         if not len(d) or d[-1] <= 1e-12 * d[0]:  # singular already here: nothing to watch from
             return False
         self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]))
-        sg, ld = self.sys.minor(q)
-        self.hist = [(t, q, sg, ld)]
-        return sg != 0
+        self.sys.minor_restart(t, q)
+        return self.sys.minor(q)[0] != 0
 
     def _logdet(self, q) -> float:
         return self.sys.minor(np.ascontiguousarray(q, dtype=float))[1]
 
-    def check(self, t1: float, q1: np.ndarray) -> float | None:
-        """After the output (t1, q1): the estimated time of a singular configuration passed since
-        the output before it (or at it), or None."""
+    def check(self, t1: float, y: np.ndarray, offset: int = 0) -> float | None:
+        """After the output at t1 (q1 = y[offset:offset + nq]): the estimated time of a singular
+        configuration passed since the output before it (or at it), or None. The per-output test
+        runs in C++ (MinorSign::push); only candidates come back here."""
         if not self.active:
             return None
-        q1 = np.array(q1, float)
-        sg, ld = self.sys.minor(q1)
-        self.hist = (self.hist + [(t1, q1, sg, ld)])[-3:]
-        h = self.hist
-        if h[-1][2] != h[-2][2]:  # sign change between the last two outputs
-            pts = h[-2:]
-        elif len(h) == 3 and h[1][3] < h[0][3] and h[1][3] <= h[2][3] and max(h[0][3], h[2][3]) - h[1][3] > DEPTH:
-            # a dip at the middle one (the least of the three, well below one neighbour: the dip may
-            # straddle two outputs)
-            pts = h
-        else:
+        code = self.sys.minor_push(t1, y, offset, DEPTH)
+        if not code:
             return None
+        h = self.sys.minor_history()  # (t, q, sign, log|det|), oldest first
+        pts = h[-2:] if code == 1 else h
+        q1 = np.array(h[-1][1])
         self.candidates += 1
         f, qs = self._minimize(pts)
         G = self.sys.constraint_jacobian(qs)[self.rows]
         s = np.linalg.svd(G, compute_uv=False)
         singular = len(s) > 0 and bool(np.all(np.isfinite(s))) and s[-1] < CUT * s[0]
-        if not (singular and h[-1][2] == h[-2][2]):  # re-chosen after a sign change or a partition singularity
+        if not singular or code == 1:  # a new partition after a sign change or a partition singularity
             self.active = self._choose(q1, t1)
+        else:
+            self.sys.minor_restart(t1, q1)  # the next candidate needs new outputs
         if not singular:
             return None
         ts = [p[0] for p in pts]
         t = float(np.interp(f, np.linspace(0.0, 1.0, len(ts)), ts))
         self.passages.append((t, ts[0], ts[-1]))
-        self.hist = self.hist[-1:]  # the next candidate needs new outputs
         return t
 
     def _minimize(self, pts):
