@@ -16,11 +16,14 @@ namespace sp = spatial;
 // The seeded state of an element's bodies, and where each seed lives in y. Seeds per rigid body
 // that is not the ground: 13 (7 coordinates + 6 velocities) or 7 (coordinates only, for
 // quantities whose velocity dependence is linear and known, such as G v); per particle 6 or 3.
-// N is the largest count (two rigid bodies); nseeds the count in use (the rest stay zero).
-template <int N, int PerBody = 13>
+// The derivative vectors hold Bodies x PerBody seeds rounded up to a multiple of 4 (whole AVX
+// registers: the robot's Jacobian 72 -> 42 us against 14 and 26); nseeds the count in use (the
+// rest stay zero).
+template <int Bodies, int PerBody = 13>
 struct Element {
+  static constexpr int kSeeds = (Bodies * PerBody + 3) / 4 * 4;
+  static constexpr int N = kSeeds;
   using AD = Dual<N>;
-  static constexpr int kSeeds = N;
   static constexpr bool kSeedsV = PerBody == 13;
   int body[2];
   sp::Frame<AD> f[2];
@@ -236,9 +239,9 @@ void force_element(const Model& m, const DaeLayout& L, double t, const Elem& x, 
                    Acc& acc) {
   if (b0 == kGround && b1 == kGround) return;
   if (b0 == kGround || b1 == kGround)
-    force_element_n(m, L, t, x, Element<13>(m, L, b0, b1, y), acc);
+    force_element_n(m, L, t, x, Element<1>(m, L, b0, b1, y), acc);
   else
-    force_element_n(m, L, t, x, Element<26>(m, L, b0, b1, y), acc);
+    force_element_n(m, L, t, x, Element<2>(m, L, b0, b1, y), acc);
 }
 
 }  // namespace
@@ -280,14 +283,14 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
     const bool one = def.body[0] == kGround || def.body[1] == kGround;
     if (L.form == Formulation::Index1) {
       if (one)
-        joint_element(m, L, def, Element<13>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+        joint_element(m, L, def, Element<1>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
       else
-        joint_element(m, L, def, Element<26>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+        joint_element(m, L, def, Element<2>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
     } else {
       if (one)
-        joint_element(m, L, def, Element<7, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+        joint_element(m, L, def, Element<1, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
       else
-        joint_element(m, L, def, Element<14, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
+        joint_element(m, L, def, Element<2, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
     }
   }
   for (const Spring& sp_ : m.springs) force_element(m, L, t, sp_, sp_.body[0], sp_.body[1], y, acc);
