@@ -88,8 +88,7 @@ def test_pendulum_fe_default_damping_dissipates_little():
 
 @pytest.fixture(scope="module", params=[2, 3], ids=["planar", "spatial"])
 def mixed(request):
-    s = _mixed_planar() if request.param == 2 else _mixed_spatial()
-    s.springs[0].damping = 0.0  # a physical damper sees the lagged half-step velocity: first order
+    s = _mixed_planar() if request.param == 2 else _mixed_spatial()  # its spring has a 0.7 N s/m damper
     ts = np.linspace(0.0, 1.0, 101)
     ref = tb.simulate(s, rtol=1e-11, output_times=ts)
     return s, ts, ref
@@ -100,11 +99,13 @@ def _max_error(r, ref):
 
 
 def test_particles_fe_match_mbd_to_second_order(mixed):
-    """Measured against MBD GGL rtol 1e-11: max position error, planar 4.93e-6 m (dt 1e-4),
-    1.23e-6 m (5e-5), 3.08e-7 m (2.5e-5); spatial 1.28e-5, 3.19e-6, 7.96e-7 m: 4.0x per halving."""
+    """Measured against MBD GGL rtol 1e-11: max position error, planar 4.84e-6 m (dt 1e-4),
+    1.21e-6 m (5e-5), 3.02e-7 m (2.5e-5); spatial 5.49e-6, 1.37e-6, 3.43e-7 m: 4.0x per halving,
+    with the spring's damper (the physical dampers see the predicted full-step velocity; with the
+    half-step one it was first order: planar 1.79e-5, 9.2e-6, 4.6e-6 m)."""
     s, ts, ref = mixed
     e = [_max_error(tb.simulate(s, method="fe", dt=dt, output_times=ts), ref) for dt in (1e-4, 5e-5)]
-    assert e[0] < (6e-6 if s.dimension == 2 else 1.5e-5)
+    assert e[0] < 6e-6
     assert 3.6 < e[0] / e[1] < 4.4
 
 

@@ -47,6 +47,9 @@ struct PlanarRigid {
     B.vx += dt * ax;
     B.vy += dt * ay;
     B.w += dt * al;
+    B.pvx = B.vx + h * ax;  // v~_{n+1} for the physical dampers of F_{n+1}
+    B.pvy = B.vy + h * ay;
+    B.pw = B.w + h * al;
   }
   // q_{n+1} = q_n + dt v_{n+1/2}, and the rotation at q_{n+1}
   static inline void drift(ExBody& B, double dt) {
@@ -211,8 +214,8 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
     const double P0x = A.c * s.s0x - A.s * s.s0y, P0y = A.s * s.s0x + A.c * s.s0y;
     const double P1x = C.c * s.s1x - C.s * s.s1y, P1y = C.s * s.s1x + C.c * s.s1y;
     const double dx = C.x + P1x - A.x - P0x, dy = C.y + P1y - A.y - P0y;
-    const double ddx = C.vx - C.w * P1y - A.vx + A.w * P0y;
-    const double ddy = C.vy + C.w * P1x - A.vy - A.w * P0x;
+    const double ddx = C.pvx - C.pw * P1y - A.pvx + A.pw * P0y;  // the predicted full-step velocities
+    const double ddy = C.pvy + C.pw * P1x - A.pvy - A.pw * P0x;
     const double L = std::sqrt(dx * dx + dy * dy);
     const double ux = L > 0.0 ? dx / L : 1.0, uy = L > 0.0 ? dy / L : 0.0;
     const double Ld = ux * ddx + uy * ddy;
@@ -366,6 +369,9 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
       B.vx = v[body.iv];
       B.vy = v[body.iv + 1];
       B.w = rigid ? v[body.iv + 2] : 0.0;
+      B.pvx = B.vx;  // the physical dampers of F_0 see v_0
+      B.pvy = B.vy;
+      B.pw = B.w;
     }
     // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}): fixed point, a contraction while the dampers
     // are stable (dt/2 c/m < 1); the first pass has v_0 in the dampers

@@ -110,6 +110,8 @@ struct SpatialRigid {
     for (int i = 0; i < 3; ++i) {
       B.v[i] += dt * B.im * B.f[i];
       B.p[i] += dt * TB[i];
+      B.pv[i] = B.v[i] + h * B.im * B.f[i];  // v~_{n+1} for the physical dampers of F_{n+1}
+      B.dp[i] = h * TB[i];
     }
   }
   // drift: r += dt v; the free rigid body for dt (symmetric splitting 1, 2, 3, 2, 1); R and wW at q_{n+1}
@@ -127,6 +129,10 @@ struct SpatialRigid {
     rotation(B.e, B.R);
     const double w[3] = {B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]};
     mul(B.R, w, B.wW);
+    // predicted w_{n+1} (physical dampers): half a kick of the torque further (dp in the frame
+    // before the drift's rotation: an O(dt^2) difference)
+    const double wp[3] = {B.iI[0] * (B.p[0] + B.dp[0]), B.iI[1] * (B.p[1] + B.dp[1]), B.iI[2] * (B.p[2] + B.dp[2])};
+    mul(B.R, wp, B.pwW);
   }
 };
 
@@ -359,11 +365,11 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
     double P0[3], P1[3], w0[3], w1[3], dv[3], dd[3];
     mul(A.R, s.s03, P0);
     mul(C.R, s.s13, P1);
-    cross(A.wW, P0, w0);
-    cross(C.wW, P1, w1);
+    cross(A.pwW, P0, w0);  // the predicted full-step velocities
+    cross(C.pwW, P1, w1);
     for (int i = 0; i < 3; ++i) {
       dv[i] = C.r[i] + P1[i] - A.r[i] - P0[i];
-      dd[i] = C.v[i] + w1[i] - A.v[i] - w0[i];
+      dd[i] = C.pv[i] + w1[i] - A.pv[i] - w0[i];
     }
     const double L = std::sqrt(dot(dv, dv));
     double u[3] = {1.0, 0.0, 0.0};
@@ -544,7 +550,7 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
     if (!body.rigid()) {  // a particle: identity orientation, no angular momentum
       for (int k = 0; k < 3; ++k) {
         B.r[k] = qb[k];
-        B.v[k] = vb[k];
+        B.v[k] = B.pv[k] = vb[k];
         v0_[6 * i + k] = B.v[k];
       }
       continue;
@@ -565,6 +571,10 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
     }
     const double w[3] = {wp[0], wp[1], wp[2]};
     mul(B.R, w, B.wW);
+    for (int k = 0; k < 3; ++k) {  // the physical dampers of F_0 see v_0
+      B.pv[k] = B.v[k];
+      B.pwW[k] = B.wW[k];
+    }
   }
   // v_{-1/2} = v_0 - dt/2 M^-1 F(t0, q0, v_{-1/2}) (Pi: in the body frame at q0), by fixed point;
   // the drive laws of the first half kick (left mode)

@@ -18,11 +18,18 @@
 //   v_{n+1/2} = v_{n-1/2} + dt M^-1 F_n       kick (translation in the world frame, rotation in
 //                                             the body frame: planar I w' = T, eq. 2 in 2-D)
 //   q_{n+1}   = q_n + dt v_{n+1/2}            drift
-//   F_{n+1}   = F(t_{n+1}, q_{n+1}, v_{n+1/2})  the velocity in every damping term (penalty and
-//                                             spring dampers) is the half step before: explicit
+//   F_{n+1}   = F(t_{n+1}, q_{n+1}, v~_{n+1})  penalty dampers see the half step before, v_{n+1/2}
+//                                             (explicit, the paper's scheme); physical (spring)
+//                                             dampers the predicted full step v~_{n+1} = v_{n+1/2} +
+//                                             dt/2 M^-1 F_n, so that a damped scene stays second
+//                                             order (with v_{n+1/2} a damper's force is O(dt) off
+//                                             and the scheme first order: measured on a particle
+//                                             scene with a 0.7 N s/m damper, 1.8e-5 -> 9.2e-6 m per
+//                                             halving of dt; with v~: 4x per halving)
 // Full-step velocities (outputs): v_n = v_{n-1/2} + dt/2 M^-1 F_n = (v_{n-1/2} + v_{n+1/2}) / 2.
-// Start: v_{-1/2} = v_0 - dt/2 M^-1 F(t_0, q_0, v_{-1/2}), by fixed-point iteration (the dampers
-// see v_{-1/2} as at every other step, and the reported v_0 is the given one).
+// Start: v_{-1/2} = v_0 - dt/2 M^-1 F(t_0, q_0, v_{-1/2}), by fixed-point iteration (the penalty
+// dampers see v_{-1/2} as at every other step, the physical ones v_0; the reported v_0 is the
+// given one).
 // Energy bookkeeping: kick n changes the kinetic energy by exactly dt F_n . v_n, so the drive work
 // and the damper dissipation use the same rule, W += dt F_drive,n . v_n, D -= dt F_damp,n . v_n,
 // and at an output at step n they include the first half of kick n (dt/2 F_n . (v_{n-1/2} + v_n)/2),
@@ -100,6 +107,7 @@ namespace twinbody {
 struct ExBody {
   double x = 0, y = 0, th = 0;     // q_n
   double vx = 0, vy = 0, w = 0;    // v_{n-1/2} (after the kick: v_{n+1/2})
+  double pvx = 0, pvy = 0, pw = 0; // predicted v_n = v_{n-1/2} + dt/2 a_{n-1} (physical dampers)
   double c = 1, s = 0;             // cos, sin of th
   double fx = 0, fy = 0, tq = 0;   // F_n, total (world force, torque)
   double dfx = 0, dfy = 0, dtq = 0;  // damper part of F_n (penalty and spring dampers)
@@ -112,6 +120,8 @@ struct ExBody {
 // the world frame, torques about the centre of mass; the kick takes them to the body frame.
 struct ExBody3 {
   double r[3] = {0, 0, 0}, v[3] = {0, 0, 0};  // q_n, v_{n-1/2}
+  double pv[3] = {0, 0, 0}, pwW[3] = {0, 0, 0};  // predicted v_n, world w_n (physical dampers)
+  double dp[3] = {0, 0, 0};                   // dt/2 R^T T_{n-1}: the predictor's angular momentum step
   double e[4] = {1, 0, 0, 0};                 // principal frame to world
   double p[3] = {0, 0, 0};                    // body-frame angular momentum I w (before the kick)
   double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // R(e), row-major
