@@ -160,16 +160,20 @@ def test_errors_pickle_with_their_attributes():
     assert e.time == 0.05 and np.array_equal(e.partial.q, r.q)
 
 
-def test_energy_balance_check_refuses_a_wrong_answer():
+def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     """The squeezer (0.5 s) on index-3 at rtol 1e-6: the energy balance K + V - W + D drifts by
     0.34 of the energy scale (measured; its velocities are not error-controlled): a SolverError
     naming the formulation, with the whole run in .partial; energy='warn' returns it with an
     AccuracyWarning. GGL at the same rtol keeps it to 1.8e-4 (measured), and says nothing."""
     import warnings
 
+    out = tmp_path / "run.h5"
     with pytest.raises(tb.SolverError, match="formulation 'index3'.*energy balance") as e:
-        tb.simulate("squeezer", rtol=1e-6, formulation="index3")
+        tb.simulate("squeezer", rtol=1e-6, formulation="index3", output=out)
     part = e.value.partial
+    streamed = tb.Result.load(out)  # the streamed file: every output, marked failed with the message
+    assert streamed.meta["status"] == "failed" and "energy balance" in streamed.meta["error"]
+    assert np.array_equal(streamed.q, part.q)
     assert part.t[-1] == pytest.approx(0.5) and 0.25 < part.stats["energy_balance_error"] < 0.45
     assert part.meta["status"] == "failed" and e.value.time == part.stats["energy_balance_worst_time"]
     with pytest.warns(tb.AccuracyWarning, match="index-3"):
