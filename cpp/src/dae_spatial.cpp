@@ -160,7 +160,7 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
         }
         el.add(acc, L.iv + b.iv + c, s);
       }
-      if (mu && !b.rigid()) {  // GGL kinematics of a particle: B = G
+      if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)] (a particle: B = G_r)
         for (int c = 0; c < 3; ++c) {
           AD s = el.zero();
           for (int r = 0; r < def.rows; ++r) {
@@ -169,17 +169,10 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
           }
           el.add(acc, L.iq + b.iq + c, s);
         }
-      } else if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)]
+      }
+      if (mu && b.rigid()) {
         const sp::Q4<AD>& e = el.e[k];
         const Eigen::Matrix<AD, 3, 4> Lk = sp::Lmat<AD>(e);
-        for (int c = 0; c < 3; ++c) {
-          AD s = el.zero();
-          for (int r = 0; r < def.rows; ++r) {
-            s += G(r, c) * mu[r];
-            acc.add(L.iq + b.iq + c, L.im + def.row + r, G(r, c).value());
-          }
-          el.add(acc, L.iq + b.iq + c, s);
-        }
         for (int i = 0; i < 4; ++i) {
           AD s = el.zero();
           for (int r = 0; r < def.rows; ++r) {

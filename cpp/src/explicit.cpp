@@ -268,16 +268,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
 
 // Every joint type through the core: eval_joints() (C, G blocks, G v) and -G^T lambda.
 void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
-  const int nb = ground_;
-  for (int i = 0; i < nb; ++i) {
-    BodyFrame& f = d_.frames[i];
-    const ExBody& B = b_[i];
-    f.r = Vec2(B.x, B.y);
-    f.c = B.c;
-    f.s = B.s;
-    f.v = Vec2(B.vx, B.vy);
-    f.w = B.w;
-  }
+  sync_frames();
   eval_joints(m_, d_);
   const int dim = m_.dim;
   for (int j : generic_) {

@@ -45,26 +45,34 @@ double lambda_max(const double* W, int n, int ld) {
 }
 }  // namespace
 
-// (stepper state) => per joint m_eff = 1 / lambda_max(W_tt), I_eff = 1 / lambda_max(W_rr) (0: none);
-// leaves d_.joints evaluated at the current state
-void ExplicitStepper::group_masses(double* mt, double* mr) {
-  const int nb = ground_;
-  if (spatial_) {
-    for (int i = 0; i < nb; ++i) {
+// (stepper state) => the core's frames (positions, rotations; velocities v_{n-1/2}, w of Pi), so
+// that eval_joints() sees the stepper's bodies
+void ExplicitStepper::sync_frames() {
+  for (int i = 0; i < ground_; ++i) {
+    if (spatial_) {
       const ExBody3& B = b3_[i];
       auto& f = d_.frames3[i];
       const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
       f.r = Vec3(B.r[0], B.r[1], B.r[2]);
       f.R = Rp * P_[i].transpose();
-    }
-  } else {
-    for (int i = 0; i < nb; ++i) {
+      f.v = Vec3(B.v[0], B.v[1], B.v[2]);
+      f.w = P_[i] * Vec3(B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]);
+    } else {
+      const ExBody& B = b_[i];
       BodyFrame& f = d_.frames[i];
-      f.r = Vec2(b_[i].x, b_[i].y);
-      f.c = b_[i].c;
-      f.s = b_[i].s;
+      f.r = Vec2(B.x, B.y);
+      f.c = B.c;
+      f.s = B.s;
+      f.v = Vec2(B.vx, B.vy);
+      f.w = B.w;
     }
   }
+}
+
+// (stepper state) => per joint m_eff = 1 / lambda_max(W_tt), I_eff = 1 / lambda_max(W_rr) (0: none);
+// leaves d_.joints evaluated at the current state
+void ExplicitStepper::group_masses(double* mt, double* mr) {
+  sync_frames();
   eval_joints(m_, d_);
   for (size_t j = 0; j < m_.joints.size(); ++j) {
     const JointDef& def = m_.joints[j];

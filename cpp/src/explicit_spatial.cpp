@@ -460,16 +460,7 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
 
 // Every joint type through the core: eval_joints() (C, G blocks in (rdot, w_B), G v) and -G^T lambda.
 void ExplicitStepper::eval_generic3(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
-  const int nb = ground_;
-  for (int i = 0; i < nb; ++i) {
-    const ExBody3& B = b3_[i];
-    auto& f = d_.frames3[i];
-    const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
-    f.r = Vec3(B.r[0], B.r[1], B.r[2]);
-    f.R = Rp * P_[i].transpose();
-    f.v = Vec3(B.v[0], B.v[1], B.v[2]);
-    f.w = P_[i] * Vec3(B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]);
-  }
+  sync_frames();
   eval_joints(m_, d_);
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];

@@ -288,6 +288,7 @@ class ExplicitStepper {
   ExTotals record3(double* q, double* v, double* a);
   void check_energy();
   int worst_joint(double* value);
+  void sync_frames();                          // stepper state => d_.frames / frames3 (explicit_follow.cpp)
   void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)
   void follow_masses();
   void push_penalty();  // kp_, cp_ into the fast-path structs
