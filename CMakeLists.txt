@@ -25,16 +25,24 @@ target_include_directories(_core PRIVATE cpp/include)
 target_link_libraries(_core PRIVATE Eigen3::Eigen)
 target_compile_definitions(_core PRIVATE EIGEN_NO_DEBUG TWINBODY_VERSION="${SKBUILD_PROJECT_VERSION}")
 target_compile_options(_core PRIVATE -O3 -Wall -Wextra -Wno-unused-parameter)
-# The package is built where it runs (pip install . compiles it): use that CPU's vector units
-# (AVX2 where present: the spatial IDA Jacobian's dual numbers 108 -> 72 us for the robot).
-# -ffp-contract=off: no fused multiply-adds, so that the dense and sparse Jacobians and the FE
-# path's fast and generic joint loops stay bit-identical (tests/test_mbd_jacobian.py,
-# tests/test_fe_*.py compare them exactly). Turn off for a wheel meant for other machines:
-#   pip install . --config-settings=cmake.define.TWINBODY_NATIVE=OFF
-option(TWINBODY_NATIVE "optimise for the CPU of the building machine (-march=native)" ON)
+# Portable by default: the baseline instruction set of the target (x86-64: SSE2), so that a wheel
+# or an install runs, and gives the same numbers, on any machine of the same OS and architecture.
+#   TWINBODY_NATIVE=ON      tune for the building CPU (-march=native: AVX2 on this project's machines)
+#   TWINBODY_FP_CONTRACT=ON let the compiler fuse multiply-adds (other floating-point code: CI's
+#                           second pass builds this way to catch tests tuned to one set of bits)
+# Without contraction the dense and sparse Jacobians and the FE path's fast and generic joint loops
+# are bit-identical (tests marked `bitwise` compare them exactly); with it they agree to rounding.
+#   pip install . --config-settings=cmake.define.TWINBODY_NATIVE=ON
+option(TWINBODY_NATIVE "optimise for the CPU of the building machine (-march=native)" OFF)
+option(TWINBODY_FP_CONTRACT "allow fused multiply-add contraction (-ffp-contract=fast)" OFF)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native TWINBODY_HAS_MARCH_NATIVE)
 if(TWINBODY_NATIVE AND TWINBODY_HAS_MARCH_NATIVE)
-  target_compile_options(_core PRIVATE -march=native -ffp-contract=off)
+  target_compile_options(_core PRIVATE -march=native)
+endif()
+if(TWINBODY_FP_CONTRACT)
+  target_compile_options(_core PRIVATE -ffp-contract=fast)
+else()
+  target_compile_options(_core PRIVATE -ffp-contract=off)
 endif()
 install(TARGETS _core LIBRARY DESTINATION twinbody)
