@@ -48,3 +48,48 @@ def _time_limit(seconds: int):
 def time_limit():
     """``with time_limit(seconds): ...`` fails a block that hangs instead of waiting for ever."""
     return _time_limit
+
+
+# ---- perturbed runs: the spread that a test's bound must sit outside ---------------------------------
+#
+# `python -m pytest --perturb K` (K a small nonzero integer) runs the suite with every MBD run's rtol
+# scaled by (1 + K 1e-7) and every FE run's penalty damping ratio by (1 + K 1e-9): changes far below
+# anything a test asserts, which move IDA's step sequence and the FE trajectory the way another CPU's
+# or compiler's rounding does. A test that passes with K = 0 but fails for some K asserts a value
+# that only one set of bits gives (docs/testing.md). Not part of CI's passes: a study for reviews.
+
+
+def pytest_addoption(parser):
+    parser.addoption("--perturb", type=int, default=0,
+                     help="scale MBD rtol by (1 + K 1e-7) and the FE damping ratio by (1 + K 1e-9) (docs/testing.md)")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _perturbed_runs(request):
+    k = request.config.getoption("--perturb")
+    if not k:
+        yield
+        return
+    import inspect
+
+    from twinbody.solvers import explicit, ida
+
+    mbd, fe = ida.solve, explicit.solve
+    rtol0 = inspect.signature(mbd).parameters["rtol"].default
+    zeta0 = inspect.signature(fe).parameters["damping_ratio"].default
+
+    def mbd_perturbed(cs, **options):
+        rtol = options.get("rtol", rtol0)
+        if isinstance(rtol, (int, float)) and rtol > 0:
+            options["rtol"] = rtol * (1 + k * 1e-7)
+        return mbd(cs, **options)
+
+    def fe_perturbed(scene, **options):
+        zeta = options.get("damping_ratio", zeta0)
+        if isinstance(zeta, (int, float)) and zeta > 0:
+            options["damping_ratio"] = zeta * (1 + k * 1e-9)
+        return fe(scene, **options)
+
+    ida.solve, explicit.solve = mbd_perturbed, fe_perturbed
+    yield
+    ida.solve, explicit.solve = mbd, fe

@@ -9,6 +9,32 @@ from pathlib import Path
 
 import numpy as np
 
+from twinbody import _core
+
+# Two code paths that do the same arithmetic (the dense and the sparse Jacobian, the FE path's fast
+# and generic joint loops, a law in Python and in C++) are bit-identical in the default build,
+# which forbids fused multiply-adds (CMakeLists.txt, -ffp-contract=off). A build that allows them
+# (CI's second pass) may fuse a product into a sum in one path and not in the other: then they agree
+# to a few roundings of the magnitudes involved, not to the bit.
+CONTRACTED = bool(_core.build_info["fp_contract"])
+ROUNDINGS = 64  # a few roundings of each of the terms summed: 64 eps of the scale (1.4e-14 relative)
+
+
+def assert_same_arithmetic(a, b, scale=None):
+    """a == b bit for bit in the default build; within ROUNDINGS eps of ``scale`` (default: the
+    largest magnitude in a and b, per row for 2-D arrays) where FMA contraction is allowed."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if not CONTRACTED:
+        assert np.array_equal(a, b, equal_nan=True), np.max(np.abs(a - b))
+        return
+    if scale is None:
+        m = np.maximum(np.abs(a), np.abs(b))
+        scale = np.max(m, axis=-1, keepdims=True) if a.ndim > 1 else np.max(m, initial=0.0)
+    tol = ROUNDINGS * np.finfo(float).eps * np.asarray(scale)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    d = np.abs(np.nan_to_num(a) - np.nan_to_num(b))
+    assert np.all(d <= tol), np.max(d - tol)
+
 
 def fd_jacobian(sys, t, y, yp, cj):
     """dF/dy + cj dF/dy' by central differences, h = 1e-6 max(|y_j|, 0.01)."""
@@ -46,7 +72,7 @@ def check_ida_jacobian(sys, t, y, yp, cj, tol=1e-6):
         rows = rowind[colptr[c]:colptr[c + 1]]
         S[rows, c] = data[colptr[c]:colptr[c + 1]]
         mask[rows, c] = True
-    assert np.array_equal(S, J)
+    assert_same_arithmetic(S, J)
     assert not np.any(J[~mask]), "a non-zero of the dense Jacobian is outside the sparsity pattern"
     assert np.all(np.diff(colptr) >= 0) and colptr[-1] == len(rowind)
     for c in range(n):  # sorted, unique row indices per column (CSC as scipy/SuperLU want it)

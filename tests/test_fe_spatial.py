@@ -291,21 +291,30 @@ def test_spatial_double_pendulum_equals_its_planar_twin():
     """The double pendulum as a planar scene and as a spatial one with z-axis revolutes, both on
     the FE path at dt = 1e-5 with the same kp for the point rows (the planar plan's): the in-plane
     penalty dynamics are the same equations, the rotational rows stay unloaded by symmetry and
-    the rotation about z is exact in both, so the runs agree to rounding (measured 8e-13 m over
+    the rotation about z is exact in both, so the runs agree to rounding (seen 8e-13 m over
     3 s of a chaotic motion; the penalty forces to 1.7e-5 N of up to 51 N: kp = 2.4e9 N/m times
-    differences of rounding size in the joints' 1e-8 m deflections); both are within 2e-6 m of
-    the MBD path (penalty compliance)."""
+    differences of rounding size in the joints' 1e-8 m deflections). Both converge to the MBD
+    path's motion at the scheme's order: against MBD at rtol 1e-11 (itself within 2e-8 m of a
+    1e-12 run) the error at dt = 1e-5 (seen 2.3e-6 m) drops by the factor 4 of a second-order
+    scheme when dt halves (kp planned from dt, so the penalty compliance shrinks as dt^2 too),
+    asserted within [3, 5.3] (order 2 +- 0.4), and equals the Richardson estimate 4/3 |p(dt) -
+    p(dt/2)| within 30 %."""
     times = np.linspace(0, 3, 31)
     p2 = tb.simulate(_double_pendulum(2), method="fe", dt=1e-5, output_times=times)
     kp = {j: (p2.stats["kp"][j], 1e6) for j in ("pivot", "knee")}
     p3 = tb.simulate(_double_pendulum(3), method="fe", dt=1e-5, output_times=times, kp=kp)
-    m2 = tb.simulate(_double_pendulum(2), rtol=1e-9, output_times=times)
+    half = tb.simulate(_double_pendulum(2), method="fe", dt=5e-6, output_times=times)
+    m2 = tb.simulate(_double_pendulum(2), rtol=1e-11, output_times=times)
     for b in ("L1", "L2"):
         np.testing.assert_allclose(p3.body(b).position[:, :2], p2.body(b).position, rtol=0, atol=1e-10)
         np.testing.assert_allclose(p3.body(b).position[:, 2], 0.0, atol=1e-14)
         np.testing.assert_allclose(p3.body(b).angular_velocity[:, 2], p2.body(b).angular_velocity, rtol=0, atol=1e-8)
-        np.testing.assert_allclose(p2.body(b).position, m2.body(b).position, rtol=0, atol=2e-6)
     np.testing.assert_allclose(p3.joint("knee").force[:, :2], p2.joint("knee").force, rtol=0, atol=1e-4)
+    err = np.max(np.abs(p2.body("L2").position - m2.body("L2").position))
+    err_half = np.max(np.abs(half.body("L2").position - m2.body("L2").position))
+    richardson = 4 / 3 * np.max(np.abs(p2.body("L2").position - half.body("L2").position))
+    assert 3.0 < err / err_half < 5.3, (err, err_half)
+    assert abs(err - richardson) < 0.3 * err, (err, richardson)
 
 
 def test_drive_jump_between_steps_is_applied_as_its_impulse():

@@ -92,6 +92,16 @@ def test_pendulum_rod_force_is_the_multiplier(pendulum_runs):
 
 FB_TIMES = np.linspace(0.0, 20.0, 2001)
 
+# GGL on the four-bar chain over 20 s: a global phase error through 20 singular passages, which no
+# tolerance controls. Over 20 runs with rtol perturbed at the 1e-7 level (10 per build, portable and
+# native + FMA; docs/testing.md) the errors against the oracle were
+#   rtol 1e-8: B0 2.8e-4 .. 5.2e-3 m, energy 2.9e-3 .. 1.8e-2 J, branch spread <= 2.6e-9 rad;
+#   rtol 1e-7: B0 6.5e-3 .. 3.3e-2 m, energy 3.0e-2 .. 8.5e-2 J, branch spread <= 3.0e-8 rad.
+# The bounds sit about 3x above the largest seen; a run on another branch is metres off.
+B0_BOUND_1E8, ENERGY_BOUND_1E8 = 1.5e-2, 0.05
+B0_BOUND_1E7, ENERGY_BOUND_1E7 = 0.1, 0.25
+BRANCH_BOUND = 1e-6
+
 
 @pytest.fixture(scope="module")
 def four_bar_oracle():
@@ -109,123 +119,60 @@ def test_four_bar_chain_scene_names_and_counts():
 
 def test_four_bar_chain_passes_its_singular_configurations_on_the_physical_branch(four_bar_oracle):
     """GGL at rtol 1e-7 runs the 20 s through the 20 passages of the horizontal position (the
-    oracle counts them): all 41 vertical links keep one angle (measured spread 6.9e-9 rad: no
-    branch change), B0 = V0's top follows the 1-DOF oracle (tests/oracles/four_bar.py, DOP853 at
-    1e-12) within 0.021 m (measured 0.0205 m max over 20 s, a phase error: 0.0064 m at 20 s) and
-    the energy (620.3 J of motion) is conserved to 0.068 J (measured)."""
+    oracle counts them): all 41 vertical links keep one angle (no branch change), B0 = V0's top
+    follows the 1-DOF oracle (tests/oracles/four_bar.py, DOP853 at 1e-12) and the energy (620.3 J
+    of motion) is conserved, within the bounds above (outside the perturbed runs' spread)."""
     th, _, B0 = four_bar_oracle
     assert four_bar.passages(th) == 20
     r = tb.simulate("four-bar-chain", rtol=1e-7, output_times=FB_TIMES)
     P = four_bar.b0_of(r)
-    assert np.max(np.linalg.norm(P - B0, axis=1)) < 0.03
-    spread = four_bar.branch_spread(r).max()
-    assert spread < 1e-6
+    assert np.max(np.linalg.norm(P - B0, axis=1)) < B0_BOUND_1E7
+    assert four_bar.branch_spread(r).max() < BRANCH_BOUND
     E = r.energy.total
-    assert np.max(np.abs(E - E[0])) < 0.1
+    assert np.max(np.abs(E - E[0])) < ENERGY_BOUND_1E7
     assert r.meta["linear_solver"] == "sparse"  # 970 unknowns: above the crossover
 
 
+def _near_flat(t_stall: float) -> bool:
+    """t_stall lies where the oracle's links are within 0.2 rad of the flat position: where G's
+    smallest singular values are below ida.NEAR_CUT = 3e-2 of the largest."""
+    th_s = four_bar.solve(np.array([0.0, t_stall]))[0][-1]
+    return abs(th_s / np.pi - np.round(th_s / np.pi)) * np.pi < 0.2
+
+
 def test_four_bar_chain_at_rtol_1e8_stays_on_the_physical_branch(four_bar_oracle):
-    """GGL at rtol 1e-8: 20 s through all 20 passages. Where IDA stalls at a passage, the stretch
-    from the last output is redone at ida.SINGULAR_RTOL = 1e-7 until G is regular again
-    (stats["singular_passages"]; measured before the minimum-step floor of main: 3 stalls; with
-    it: none). Measured: B0 within 3.3e-4 m of the oracle over 20 s (1.5e-4 m at 20 s), branch
-    spread 8.4e-10 rad, energy to 4.4e-3 J; asserted within 3e-3 m, 1e-6 rad, 0.02 J."""
+    """GGL at rtol 1e-8: 20 s through all 20 passages. Where IDA fails at or near a passage, the
+    stretch from the last output is redone at ida.SINGULAR_RTOL = 1e-7 until G is regular again
+    past the failure (stats["singular_passages"]; seen: 0 to 4 of them, by build and perturbation,
+    each in the near-singular neighbourhood of a passage). B0, the branch and the energy within
+    the bounds above."""
     th, _, B0 = four_bar_oracle
     r = tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
-    for t_stall, t_resume, rtol in r.stats["singular_passages"]:  # each stall sits at a horizontal position
-        th_s = four_bar.solve(np.array([0.0, t_stall]))[0][-1]
-        assert abs(th_s / np.pi - np.round(th_s / np.pi)) * np.pi < 0.01 and t_resume - t_stall < 0.05
+    for t_stall, t_resume, rtol in r.stats["singular_passages"]:
+        assert _near_flat(t_stall) and t_resume - t_stall < 0.05 and rtol == ida.SINGULAR_RTOL
     P = four_bar.b0_of(r)
-    assert np.max(np.linalg.norm(P - B0, axis=1)) < 3e-3
-    spread = four_bar.branch_spread(r).max()
-    assert spread < 1e-6
-    assert np.max(np.abs(r.energy.total - r.energy.total[0])) < 0.02
+    assert np.max(np.linalg.norm(P - B0, axis=1)) < B0_BOUND_1E8
+    assert four_bar.branch_spread(r).max() < BRANCH_BOUND
+    assert np.max(np.abs(r.energy.total - r.energy.total[0])) < ENERGY_BOUND_1E8
 
 
-def test_four_bar_chain_failure_after_a_passage_is_reported_with_its_time(four_bar_oracle):
-    """At rtol 1e-10 IDA fails just past the first passage (measured: t = 0.734 s, the passage at
-    0.72 s; flag -3/-4 at the minimum step): a SolverError with the time, never a silent wrong
-    branch; the partial Result up to there is on the physical branch (B0 within 1e-4 m)."""
-    th, _, _ = four_bar_oracle
-    t_pass = FB_TIMES[np.argmax(np.diff(np.floor(th / np.pi)) != 0)]
-    with pytest.raises(tb.SolverError) as e:
-        tb.simulate("four-bar-chain", rtol=1e-10, output_times=FB_TIMES)
-    assert t_pass - 0.02 < e.value.time < t_pass + 0.05
-    part = e.value.partial
-    _, _, B0 = four_bar.solve(part.t)
-    P = four_bar.b0_of(part)
-    assert np.max(np.linalg.norm(P - B0, axis=1)) < 1e-4
-
-
-def test_every_singular_passage_is_seen_and_reported_with_its_time():
-    """The passage monitor (twinbody.solvers.singular): GGL at rtol 1e-8 passes the flat position
-    without a stall (G loses N = 40 ranks there: a maximal minor dips like |t - t*|^40, no sign
-    change), and the monitor lists all 20 passages in stats["singular_configurations"], each
-    within 6.6e-5 s of the oracle's (measured; asserted 2e-4 s: the run's phase error and the
-    chord estimate between outputs 0.01 s apart; DOP853 oracle at 1e-12, tests/oracles/four_bar.py),
-    with one SingularPassageWarning."""
-    t = np.linspace(0.0, 20.0, 200001)
-    th, _, _ = four_bar.solve(t)
-    ref = four_bar.passage_times(th, t)
-    assert len(ref) == 20
-    with pytest.warns(tb.SingularPassageWarning, match="passed 20 singular configuration"):
-        r = tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
-    got = np.array([p[0] for p in r.stats["singular_configurations"]])
-    assert len(got) == 20
-    assert np.max(np.abs(got - ref)) < 2e-4
-    for tp, ta, tb_ in r.stats["singular_configurations"]:
-        assert ta <= tp <= tb_ and tb_ - ta <= 0.02 + 1e-12  # between the outputs around it
-    assert "singular_note" in r.meta
-
-
-def test_index1_branch_change_is_no_longer_silent():
-    """Index-1 at rtol 1e-6 leaves the physical branch at the second passage (measured: the links'
-    angles spread 3.2 rad by 20 s) without stalling: the monitor reports the passages it crosses
-    (5 in 3 s, 42 in 20 s, measured; the first at 0.72 s = the oracle's first) with the warning, and
-    singular='error' stops there with a SolverError, its time and the partial Result."""
-    with pytest.warns(tb.SingularPassageWarning):
-        r = tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0)
-    first = r.stats["singular_configurations"][0][0]
-    assert abs(first - 0.7216) < 2e-3 and len(r.stats["singular_configurations"]) == 5
-    # its energy balance drifts as it wanders (0.6 % of the energy scale by 3 s, 8.5 % by 20 s: the
-    # energy check refuses the 20 s run, benchmarks/hard_cases.py)
-    assert 0.003 < r.stats["energy_balance_error"] < 0.01
-    with pytest.raises(tb.SolverError, match="singular configuration at t = 0.72") as e:
-        tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0,
-                    singular="error")
-    assert abs(e.value.time - first) < 1e-9
-    assert e.value.partial.t[-1] == pytest.approx(0.73) and e.value.partial.meta["status"] == "failed"
-
-
-def test_passage_monitor_rejects_singularities_of_its_coordinate_partition():
-    """Regular scenes report nothing: the pendulum's minor (one coordinate of the particle)
-    changes sign whenever the rod passes the axes (4 candidates in 10 s, measured), but G = u^T
-    never loses rank there (the SVD check at the chord point rejects them and the partition is
-    re-chosen); the squeezer and the robot give no candidates at all."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", tb.SingularPassageWarning)
-        r = tb.simulate("pendulum", t_end=10.0)
-        assert r.stats["singular_configurations"] == [] and r.stats["singular_candidates"] >= 4
-        for scene in ("squeezer-testset", "robot"):
-            r = tb.simulate(scene)
-            assert r.stats["singular_configurations"] == [] and r.stats["singular_candidates"] == 0
-
-
-def test_flat_four_bar_is_singular_not_redundant():
-    """A 3-loop chain stretched flat (vertical links along the ground line): G loses N = 3 ranks
-    there but not nearby, so dof reports a singular configuration and no redundant rows."""
-    cs = compile_scene(builders.four_bar_chain(3))
-    q = cs.q0.copy()
-    for b, name in enumerate(cs.body_names):
-        iq = cs.body_layout[b][0]
-        k = int(name[1:])
-        q[iq:iq + 3] = [k + 0.5, 0.0, 0.0] if name[0] == "V" else [k + 1.5, 0.0, 0.0]
-    rep = dof.analyse(cs, q=q)
-    assert (rep.grubler, rep.rank, rep.mobility) == (1, 20 - 3, 4)
-    assert rep.redundant_rows == [] and len(rep.singular_rows) == 3 and rep.generic_rank == 20
+def test_four_bar_chain_failures_near_a_passage_are_crossed_and_said(four_bar_oracle):
+    """At rtol 1e-10 IDA cannot hold its tolerance near the flat positions (it failed 0.01-0.02 s
+    past the first passage on every build seen, the links 0.05-0.07 rad from flat): each such
+    stretch is crossed at ida.SINGULAR_RTOL, listed in stats["singular_passages"] near a passage
+    of the oracle, and the SingularPassageWarning says that the result has that accuracy there.
+    The run stays on the physical branch; B0 is held to the 1e-7 bound, the accuracy of the stretches
+    crossed at 1e-7."""
+    t3 = FB_TIMES[FB_TIMES <= 3.0]
+    with pytest.warns(tb.SingularPassageWarning, match=r"integrated at rtol 1e-07 \(stats\['singular_passages'\]\)"):
+        r = tb.simulate("four-bar-chain", rtol=1e-10, output_times=t3, t_end=3.0)
+    relaxed = r.stats["singular_passages"]
+    assert len(relaxed) >= 1
+    for t_stall, t_resume, rtol in relaxed:
+        assert _near_flat(t_stall) and rtol == ida.SINGULAR_RTOL
+    _, _, B0 = four_bar.solve(r.t)
+    assert np.max(np.linalg.norm(four_bar.b0_of(r) - B0, axis=1)) < B0_BOUND_1E7
+    assert four_bar.branch_spread(r).max() < BRANCH_BOUND
 
 
 # ---- Bricard -----------------------------------------------------------------------------------

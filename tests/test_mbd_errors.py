@@ -57,11 +57,13 @@ def test_body_far_away_is_assembled():
 
 @pytest.fixture(scope="module")
 def nan_failure(time_limit):
-    """A drive law that is 0.033 N m up to t = 0.01 s and NaN after (sqrt of a negative number):
-    IDA cannot step past 0.01 s. (Without a minimum step IDA used to loop for ever there, taking
+    """A drive law that is 0.033 N m up to t = 0.00995 s and NaN after (sqrt of a negative number):
+    IDA cannot step past 0.00995 s. The time lies between two outputs, so the last output IDA reaches
+    is 0.0099 s on any build (a law that fails at an output time, 0.01 s, is reached exactly or not
+    by the last bits). (Without a minimum step IDA used to loop for ever there, taking
     steps too small to change t; solvers/ida.py now sets one.)"""
     scene = tb.load_scene("squeezer-testset")
-    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
+    scene.torques[0].value = "0.033 + 0*sqrt(0.00995 - t)"
     with time_limit(60), pytest.raises(tb.SolverError) as ei:
         tb.simulate(scene, rtol=1e-8, output_times=GRID)
     return ei.value
@@ -69,8 +71,8 @@ def nan_failure(time_limit):
 
 def test_solver_error_message(nan_failure):
     e, msg = nan_failure, str(nan_failure)
-    assert e.time == pytest.approx(0.01, abs=1e-12)
-    assert "IDA failed at t = 0.01 s" in msg
+    assert e.time == pytest.approx(0.00995, abs=1e-12)
+    assert "IDA failed at t = 0.00995 s" in msg
     h = float(re.search(r"step size ([0-9.e+-]+) s", msg).group(1))
     assert 0 < h < 1e-12                                   # IDA shrank its step to nothing
     assert re.search(r"flag -\d+: ", msg)
@@ -85,7 +87,7 @@ def test_solver_error_message(nan_failure):
 
 def test_solver_error_partial_result(mbd_run, nan_failure):
     """.partial holds every output up to the failure, equal to the run of the plain constant
-    torque (the law is exactly 0.033 before 0.01 s)."""
+    torque (the law is exactly 0.033 before 0.00995 s)."""
     p = nan_failure.partial
     assert isinstance(p, tb.Result)
     assert p.meta["status"] == "failed" and p.meta["scene"] == "squeezer-testset"
@@ -98,10 +100,13 @@ def test_solver_error_partial_result(mbd_run, nan_failure):
 
 
 def test_solver_error_impossible_tolerance(time_limit):
-    """rtol 1e-16 cannot be met in double precision: IDA fails at once, with a SolverError."""
-    with time_limit(60), pytest.raises(tb.SolverError, match=r"IDA failed at t = 0 s .*flag -\d+") as ei:
+    """rtol 1e-16 cannot be met in double precision (the machine epsilon is 2.2e-16): refused before
+    IDA starts. (Handed to IDA, it failed at t = 0 on one build and crawled to 0.027 s in a minute on
+    another: the outcome depended on the last bits.) 1e-12 is accepted: the pendulum runs at it."""
+    with time_limit(60), pytest.raises(tb.SolverError, match=r"rtol 1e-16 is below what double-precision .* "
+                                                              r"use rtol >= 2.2e-14"):
         tb.simulate("squeezer-testset", rtol=1e-16)
-    assert ei.value.time == 0.0 and len(ei.value.partial.t) == 1
+    assert tb.simulate("squeezer-testset", rtol=1e-12, t_end=1e-4).meta["status"] == "ok"
 
 
 @pytest.mark.parametrize("kwargs,match", [
@@ -161,12 +166,20 @@ def test_errors_pickle_with_their_attributes():
 
 
 def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
-    """The squeezer (0.5 s) on index-3 at rtol 1e-6: the energy balance K + V - W + D drifts by
-    0.34 of the energy scale (measured; its velocities are not error-controlled): a SolverError
-    naming the formulation, with the whole run in .partial; energy='warn' returns it with an
-    AccuracyWarning. GGL at the same rtol keeps it to 1.8e-4 (measured), and says nothing."""
+    """The squeezer (0.5 s) on index-3 at rtol 1e-6: its velocities are not error-controlled, so the
+    energy balance K + V - W + D drifts (seen: 0.15 to 0.34 of the energy scale, by build and output
+    grid) and the crank angle at 0.5 s is far off the oracle's (tests/oracles/andrews.py, DOP853 at
+    1e-12: seen 85 rad off, where GGL at the same rtol is 0.08 rad off). Asserted: the answer is
+    wrong (more than 10x GGL's error), and the check refuses it, because its drift is above
+    ENERGY_RAISE (0.05 of the energy scale): a SolverError naming the formulation, with the whole
+    run in .partial and in the streamed file; energy='warn' returns it with an AccuracyWarning. GGL
+    says nothing: its drift (seen 1.8e-4) is below the warning level, 0.01."""
     import warnings
 
+    from oracles import andrews as ao
+    from twinbody.solvers import ida
+
+    beta = ao.solve([0.5], switch_off=0.1).phi[0, 0]
     out = tmp_path / "run.h5"
     with pytest.raises(tb.SolverError, match="formulation 'index3'.*energy balance") as e:
         tb.simulate("squeezer", rtol=1e-6, formulation="index3", output=out)
@@ -174,12 +187,14 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     streamed = tb.Result.load(out)  # the streamed file: every output, marked failed with the message
     assert streamed.meta["status"] == "failed" and "energy balance" in streamed.meta["error"]
     assert np.array_equal(streamed.q, part.q)
-    assert part.t[-1] == pytest.approx(0.5) and 0.25 < part.stats["energy_balance_error"] < 0.45
+    assert part.t[-1] == pytest.approx(0.5) and part.stats["energy_balance_error"] > ida.ENERGY_RAISE
     assert part.meta["status"] == "failed" and e.value.time == part.stats["energy_balance_worst_time"]
     with pytest.warns(tb.AccuracyWarning, match="index-3"):
         r = tb.simulate("squeezer", rtol=1e-6, formulation="index3", energy="warn")
     assert r.stats["energy_balance_error"] == part.stats["energy_balance_error"]
     with warnings.catch_warnings():
         warnings.simplefilter("error", tb.AccuracyWarning)
-        r = tb.simulate("squeezer", rtol=1e-6)
-    assert 0 < r.stats["energy_balance_error"] < 5e-4
+        g = tb.simulate("squeezer", rtol=1e-6)
+    assert 0 < g.stats["energy_balance_error"] < ida.ENERGY_WARN
+    err3, errg = abs(r.body("K1").angle[-1] - beta), abs(g.body("K1").angle[-1] - beta)
+    assert err3 > 10 * errg, (err3, errg)

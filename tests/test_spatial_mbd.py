@@ -202,16 +202,25 @@ def _double_pendulum(dim: int) -> tb.Scene:
 
 
 def test_spatial_double_pendulum_equals_its_planar_twin():
-    """The same double pendulum as a planar scene and as a spatial one with z-axis revolutes gives
-    the same motion and reactions: two independent integrations at rtol 1e-9 of a chaotic system,
-    measured to differ by < 1e-6 m in positions and ~1e-6 relative in rates and forces over 3 s."""
+    """The same double pendulum as a planar scene and as a spatial one with z-axis revolutes solves
+    the same equations, so the two converge to one motion as the tolerance tightens. Over 3 s of a
+    chaotic system two integrations at rtol 1e-9 differ by about their own global errors (each
+    estimated by a run at 1e-11: seen 2e-6 to 4e-6 in the knee angle, and a difference of 1.8e-6),
+    which depend on the build's bits; a formulation error would not shrink with the tolerance.
+    Asserted for positions, rates, the knee angle and its reaction: the difference at rtol 1e-11
+    is below a tenth of the two runs' error estimates at 1e-9 (BDF's error scales with the
+    tolerance: a factor 100 expected, seen 230 in the knee angle), and the motion stays in the plane."""
     times = np.linspace(0, 3, 31)
-    r2 = tb.simulate(_double_pendulum(2), rtol=1e-9, output_times=times)
-    r3 = tb.simulate(_double_pendulum(3), rtol=1e-9, output_times=times)
+    runs = {(d, rtol): tb.simulate(_double_pendulum(d), rtol=rtol, output_times=times)
+            for d in (2, 3) for rtol in (1e-9, 1e-11)}
+    quantities = {f"{b} position": (lambda r, b=b: r.body(b).position[:, :2]) for b in ("L1", "L2")}
+    quantities.update({f"{b} rate": (lambda r, b=b: r.body(b).angular_velocity.reshape(len(times), -1)[:, -1])
+                       for b in ("L1", "L2")})
+    quantities["knee angle"] = lambda r: r.joint("knee").coordinates[:, 0]
+    quantities["knee force"] = lambda r: r.joint("knee").force[:, :2]
+    for name, f in quantities.items():
+        err9 = np.max(np.abs(f(runs[2, 1e-9]) - f(runs[2, 1e-11]))) + np.max(np.abs(f(runs[3, 1e-9]) - f(runs[3, 1e-11])))
+        diff11 = np.max(np.abs(f(runs[3, 1e-11]) - f(runs[2, 1e-11])))
+        assert diff11 < 0.1 * err9, (name, diff11, err9)
     for b in ("L1", "L2"):
-        np.testing.assert_allclose(r3.body(b).position[:, :2], r2.body(b).position, atol=1e-6)
-        np.testing.assert_allclose(r3.body(b).position[:, 2], 0.0, atol=1e-9)
-        np.testing.assert_allclose(r3.body(b).angular_velocity[:, 2], r2.body(b).angular_velocity, rtol=1e-5,
-                                   atol=1e-5)
-    np.testing.assert_allclose(r3.joint("knee").force[:, :2], r2.joint("knee").force, rtol=1e-5, atol=1e-4)
-    np.testing.assert_allclose(r3.joint("knee").coordinates[:, 0], r2.joint("knee").coordinates[:, 0], atol=1e-6)
+        np.testing.assert_allclose(runs[3, 1e-9].body(b).position[:, 2], 0.0, atol=1e-9)

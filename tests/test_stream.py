@@ -133,12 +133,12 @@ def test_fe_blow_up_keeps_results_on_disk(tmp_path):
 
 def test_mbd_failure_keeps_results_on_disk(tmp_path, time_limit):
     scene = tb.load_scene("squeezer-testset")
-    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"  # NaN past t = 0.01 s (test_mbd_errors.py)
+    scene.torques[0].value = "0.033 + 0*sqrt(0.00995 - t)"  # NaN past t = 0.00995 s (test_mbd_errors.py)
     out = tmp_path / "nan.h5"
     with time_limit(60), pytest.raises(tb.SolverError) as ei:
         tb.simulate(scene, rtol=1e-8, output_times=[k / 10000 for k in range(301)], output=out)
     back = tb.Result.load(out)
-    assert back.meta["status"] == "failed" and "IDA failed at t = 0.01 s" in back.meta["error"]
+    assert back.meta["status"] == "failed" and "IDA failed at t = 0.00995 s" in back.meta["error"]
     assert len(back.t) == 100 and back.t[-1] == 0.0099
     assert np.array_equal(back.q, ei.value.partial.q)
 

@@ -19,7 +19,13 @@ def _cached() -> dict:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = None
-    return dict(versions=versions, python=sys.version.split()[0], implementation=platform.python_implementation(),
+    try:
+        from . import _core
+
+        build = dict(_core.build_info)
+    except ImportError:  # pragma: no cover - the package always has its core
+        build = None
+    return dict(versions=versions, build=build, python=sys.version.split()[0], implementation=platform.python_implementation(),
                 platform=platform.platform(), machine=platform.machine(), processor=platform.processor(),
                 node=platform.node())
 
@@ -27,4 +33,4 @@ def _cached() -> dict:
 def provenance() -> dict:
     """A fresh copy of the provenance record (versions, Python, machine)."""
     c = _cached()
-    return dict(c, versions=dict(c["versions"]))
+    return dict(c, versions=dict(c["versions"]), build=dict(c["build"] or {}))

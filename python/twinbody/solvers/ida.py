@@ -203,7 +203,16 @@ SPARSE_CROSSOVER = 150
 # passages of 20 s on the physical branch, at 1e-8 and below it stalls), then the run goes on at
 # the requested rtol. Result.stats["singular_passages"] lists (stall time, resume time, rtol).
 SINGULAR_RTOL = 1e-7
+RTOL_FLOOR = 100 * float(np.finfo(float).eps)  # 2.2e-14: the smallest rtol a run accepts
 RESUME_CUT = 1e-3  # back to the requested rtol once no singular value of G is below this x the largest (as detected)
+# A failure NEAR such a configuration is the same ill-conditioning: on the four-bar chain at rtol
+# 1e-8 IDA also fails 0.01-0.02 s past a passage (the links 0.05-0.07 rad from flat, G's smallest
+# singular values 0.8-1.2e-2 of the largest), in 2 of 10 runs perturbed at the bit level
+# (docs/testing.md). Such a failure is crossed the same way when the passage monitor has seen the
+# run pass a singular configuration and G has singular values below NEAR_CUT of the largest:
+# 0.2 rad from flat there (a regular scene may sit below it everywhere: the squeezer's G does, so
+# the monitor's passage is required).
+NEAR_CUT = 3e-2
 
 REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their multipliers are zero); the "
                   "reactions of the joints they belong to are one admissible distribution of the load, not unique")
@@ -284,6 +293,10 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                           "'error' (refuse scenes that have them)")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise SolverError(f"rtol must be a positive number, got {rtol!r}")
+    if rtol < RTOL_FLOOR:
+        raise SolverError(f"rtol {rtol:g} is below what double-precision arithmetic can resolve ({RTOL_FLOOR:.2g}, "
+                          "100 x the machine epsilon: IDA's error estimates are rounding there, and whether it fails at "
+                          f"once or crawls depends on the last bits); use rtol >= {RTOL_FLOOR:.2g}")
     import sksundae
 
     t0 = 0.0
@@ -384,7 +397,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             tout = float(grid[k]) if is_out else target
             r2 = loose.step(tout, tstop=b)
             if not r2.success:
-                _fail(sys, cs, r2, T[-1], T, Y, YP, SINGULAR_RTOL, formulation, cpu0, wall0)
+                _fail(sys, cs, r2, T[-1], T, Y, YP, SINGULAR_RTOL, formulation, cpu0, wall0, monitor)
             if is_out:
                 T.append(float(r2.t))
                 Y.append(r2.y)
@@ -449,13 +462,15 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                     while k < len(grid) and grid[k] <= b:
                         r = solver.step(float(grid[k]), tstop=b)
                         if not r.success:
-                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
-                                    _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
+                            q_fail = np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]
+                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and (
+                                    _singular_diagnosis(sys, cs, q_fail) or
+                                    (monitor.passages and _singular_diagnosis(sys, cs, q_fail, cut=NEAR_CUT))):
                                 k_next = cross_singular(r, k, b)
                                 if k_next is not None:
                                     k = k_next
                                     continue
-                            _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
+                            _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0, monitor)
                         T.append(float(r.t))
                         Y.append(r.y)
                         YP.append(r.yp)
@@ -507,7 +522,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if monitor.passages:
         from ..errors import SingularPassageWarning
 
-        meta["singular_note"] = monitor.message(cs.scene.name, formulation)
+        meta["singular_note"] = monitor.message(cs.scene.name, formulation, passages)
         warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
     res = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats, meta)
     if sink is not None:
@@ -601,9 +616,10 @@ def _pack(sys, t, q, v, a, lam, energy=None):
     return y, yp
 
 
-def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0):
+def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0, monitor):
     """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
-    carrying the Result up to the last good output."""
+    carrying the Result up to the last good output (with the singular passages seen before it:
+    after one, the branch the run failed on is not guaranteed to be the physical one)."""
     counts = sys.counts
     t_fail = float(r.t)
     y = np.asarray(r.y, float)
@@ -625,21 +641,30 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
     jname, jval = _worst_joint(cs, C)
     singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
     partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
-                      dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
+                      dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0,
+                           singular_configurations=[list(p) for p in monitor.passages],
+                           singular_candidates=monitor.candidates),
                       dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
-                           **({"singular_passage": t_fail} if singular else {})))
+                           **({"singular_passage": t_fail} if singular else {}),
+                           **({"singular_note": monitor.message(cs.scene.name, formulation)} if monitor.passages
+                              else {})))
+    before = ""
+    if monitor.passages:
+        ts = ", ".join(f"{p[0]:.4g}" for p in monitor.passages[:5]) + (", ..." if len(monitor.passages) > 5 else "")
+        before = (f" The run had passed {len(monitor.passages)} singular configuration(s) before (t = {ts} s): the "
+                  "branch it failed on is not guaranteed to be the physical one.")
     if singular:
         raise SolverError(
             f"IDA stalled at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}) in a singular configuration "
             f"of scene {cs.scene.name!r}: {singular}. There the multipliers are not unique and the mechanism may "
             f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {T[-1]:.6g} s are in "
-            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design.",
-            time=t_fail, partial=partial)
+            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design."
+            + before, time=t_fail, partial=partial)
     raise SolverError(
         f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
         f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components at t + h: {names}; largest "
         f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
-        f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial).",
+        f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial)." + before,
         time=t_fail, partial=partial)
 
 

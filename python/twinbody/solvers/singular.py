@@ -122,10 +122,16 @@ class PassageMonitor:
         f = 0.5 * (a + b)
         return f, at(f)
 
-    def message(self, scene: str, formulation: str) -> str:
+    def message(self, scene: str, formulation: str, relaxed: list | None = None) -> str:
+        """The warning's text; ``relaxed``: the stretches ida.solve crossed at a looser rtol
+        (stats["singular_passages"]: stall time, resume time, rtol)."""
         ts = ", ".join(f"{t:.4g}" for t, _, _ in self.passages[:5]) + (", ..." if len(self.passages) > 5 else "")
+        loose = ""
+        if relaxed:
+            loose = (f" {len(relaxed)} stretch(es) near them, where IDA failed at the requested rtol, were integrated at "
+                     f"rtol {relaxed[0][2]:g} (stats['singular_passages']): there the result has that accuracy.")
         return (f"scene {scene!r}: the run passed {len(self.passages)} singular configuration(s) of the constraint "
                 f"Jacobian (G loses rank; the mobility jumps there) at t = {ts} s (formulation {formulation!r}). "
                 "The branch of the motion after a passage is not guaranteed: check the result, e.g. against the "
                 "GGL formulation at a tighter rtol or the FE path; stats['singular_configurations'] lists them, "
-                "singular='error' stops at the first one.")
+                "singular='error' stops at the first one." + loose)
