@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
+from ..linalg import start_vector
 
 # The dense companion-form eigenproblem costs (2n)^3: 0.36 s at n = 300 (chain-100) against 0.017 s
 # for Lanczos, which gave the same critical step to 1e-15 on chain-30/100, the four-bar chain and
@@ -218,7 +219,7 @@ def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) ->
     Ks = (s @ K @ s).tocsc()
     Cs = (s @ C @ s).tocsc()
     k = min(8, n - 1)
-    lam, phi = eigsh(Ks, k=k, which="LA", tol=1e-8)
+    lam, phi = eigsh(Ks, k=k, which="LA", tol=1e-8, v0=start_vector(n))
     best = (math.inf, None, 0.0)
     for i in range(len(lam)):
         if lam[i] <= 0:
