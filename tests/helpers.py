@@ -64,3 +64,39 @@ def fe_allocations(args: list[str]) -> tuple[int, str]:
     with redirect_stdout(out):
         rc = mod.main(args)
     return rc, out.getvalue()
+
+
+def amplification_matrix(sys, q, v, kp, cp, offset, dt, t=0.0) -> np.ndarray:
+    """The FE scheme's linearized one-step map on (x_n, v_{n-1/2}, a_n), built from the stepper's
+    rules as explicit.hpp states them (not from the planner's crossing condition):
+        v_{n+1/2} = v_{n-1/2} + dt a_n,  x_{n+1} = x_n + dt v_{n+1/2},
+        M a_{n+1} = -K x_{n+1} - C_p v_{n+1/2} - C_d (v_{n+1/2} + dt/2 a_n),
+    K, C_p (penalty dampers) and C_d (physical dampers) from the C++ linearization at (t, q, v)."""
+    def dense(tr):
+        r, c, val, n = tr
+        A = np.zeros((n, n))
+        np.add.at(A, (np.asarray(r), np.asarray(c)), np.asarray(val))
+        return A
+
+    Kt, Ct = sys.linearization(t, q, v, kp, cp, offset)
+    _, Dt = sys.linearization(t, q, v, kp, 0.0 * np.asarray(cp, float), offset)
+    K, C, Cd = dense(Kt), dense(Ct), dense(Dt)
+    n = K.shape[0]
+    M = np.diag(np.asarray(sys.mass(), float))
+    for i0, J in sys.inertia_blocks():
+        M[i0:i0 + 3, i0:i0 + 3] = np.asarray(J)
+    Mi = np.linalg.inv(M)
+    I, Z = np.eye(n), np.zeros((n, n))
+    # rows: x' = x + dt v + dt^2 a; v' = v + dt a; a' = -M^-1 (K x' + C v' + C_d dt/2 a)
+    X = np.hstack([I, dt * I, dt * dt * I])
+    Vr = np.hstack([Z, I, dt * I])
+    Ar = -Mi @ (K @ X + C @ Vr + np.hstack([Z, Z, 0.5 * dt * Cd]))
+    return np.vstack([X, Vr, Ar])
+
+
+def flutter_radius(A: np.ndarray) -> float:
+    """The largest |lambda| over the eigenvalues of A with negative real part: the ones that leave
+    the unit circle through -1 as the step grows (the physical motion's stay near +1)."""
+    w = np.linalg.eigvals(A)
+    w = w[w.real < 0]
+    return float(np.max(np.abs(w))) if len(w) else 0.0

@@ -20,7 +20,7 @@ from twinbody.solvers import explicit, penalty
 
 from oracles import robot as robot_oracle
 from test_spatial_mbd import _double_pendulum, _free_body, _joint_coordinates
-from helpers import fe_allocations
+from helpers import amplification_matrix, fe_allocations, flutter_radius
 
 DT = 3.75e-5              # the paper's FE step for the robot
 ROBOT_T = np.linspace(0.0, 2.0, 201)
@@ -188,8 +188,8 @@ def test_spatial_linearization_against_finite_differences():
                 q[7 * b + 3:7 * b + 7] = _rotate(q0[7 * b + 3:7 * b + 7], dth)
             F.append(force(q))
         Kfd[:, i] = -(F[0] - F[1]) / (2 * h)
-    K, _ = penalty._dense_matrices(sys, 0.0, q0, np.zeros(sys.nv), kp, 0 * kp, np.zeros(sys.nc))
-    G = K - penalty._dense_matrices(sys, 0.0, S.q0, np.zeros(sys.nv), kp, 0 * kp, np.zeros(sys.nc))[0]
+    K, _ = penalty._matrices(sys, 0.0, q0, np.zeros(sys.nv), kp, 0 * kp, np.zeros(sys.nc), dense=True)
+    G = K - penalty._matrices(sys, 0.0, S.q0, np.zeros(sys.nv), kp, 0 * kp, np.zeros(sys.nc), dense=True)[0]
     assert np.max(np.abs(G)) > 1e-3 * np.max(np.abs(K))  # the state-dependent part is tested too
     assert np.max(np.abs(0.5 * (Kfd + Kfd.T) - K)) < 1e-6 * np.max(np.abs(K))
 
@@ -205,7 +205,7 @@ def _rotate(e, dth):
 def test_robot_critical_step_is_where_the_scheme_goes_unstable():
     """The robot's penalties for dt = 3.75e-5 given as kp (pairs per joint: N/m, N m/rad), so that
     dt follows: the critical step 4.167e-5 s (the arm limits it). The amplification matrix of the
-    half-step scheme (M with the inertia blocks) has spectral radius < 1 at 0.99 x and > 1 at
+    scheme (helpers.amplification_matrix, M with the inertia blocks) has spectral radius < 1 at 0.99 x and > 1 at
     1.01 x; the stepper runs 50 ms at 0.9 x without trouble and blows up at 1.5 x, caught within
     a few steps (measured: step 10)."""
     p = explicit.plan("robot", dt=DT)
@@ -214,16 +214,8 @@ def test_robot_critical_step_is_where_the_scheme_goes_unstable():
                         equilibrium_start=False)
     pk = S.plan
     assert pk.critical_dt == pytest.approx(DT / 0.9, rel=1e-6) and pk.limiting == "joint 'arm'"
-    K, C = penalty._dense_matrices(S.sys, 0.0, S.q0, S.v0, pk.kp_rows, pk.cp_rows, pk.offset)
-    Mi = np.linalg.inv(penalty._dense_mass(S.sys))
-    n = len(K)
-
     def rho(dt):
-        Vv = np.eye(n) - dt * Mi @ C
-        Vq = -dt * Mi @ K
-        A = np.block([[np.eye(n) + dt * Vq, dt * Vv], [Vq, Vv]])
-        w = np.linalg.eigvals(A)
-        return np.max(np.abs(w[w.real < 0]))
+        return flutter_radius(amplification_matrix(S.sys, S.q0, S.v0, pk.kp_rows, pk.cp_rows, pk.offset, dt))
 
     assert rho(0.99 * pk.critical_dt) < 1.0 < rho(1.01 * pk.critical_dt) - 1e-3
     r = tb.simulate("robot", method="fe", kp=kp, dt=0.9 * pk.critical_dt, t_end=0.05)
@@ -464,7 +456,7 @@ def test_critical_step_of_a_spatial_chain_dense_and_modal():
     S = explicit._Setup(s, dt=1e-5, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None, equilibrium_start=False)
     p = S.plan
     assert p.critical_dt == pytest.approx(1e-5 / 0.9, rel=1e-9)
-    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp_rows, p.cp_rows, p.offset, method="modal")
+    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp_rows, p.cp_rows, p.offset, method="lanczos")
     assert modal.dt == pytest.approx(p.critical_dt, rel=1e-8)
     r = tb.simulate(s, method="fe", dt=1e-5)
     assert r.constraint_violation.max() < 1e-6 and np.ptp(r.energy.balance) < 1e-8

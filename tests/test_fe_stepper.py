@@ -17,7 +17,7 @@ from twinbody import _core
 from twinbody.cli import main as cli_main
 from twinbody.scenes.builders import chain_scene
 from twinbody.solvers import explicit, penalty
-from helpers import fe_allocations
+from helpers import amplification_matrix, fe_allocations, flutter_radius
 
 KP = 1e8  # N/m, one stiffness for every joint: the "dt from kp" policy
 
@@ -64,8 +64,7 @@ def test_linearization_against_finite_differences(setup_dt):
     sys = S.sys
     sys.set_penalty(p.kp, 0 * p.cp, p.offset, False)   # no dampers: a = M^-1 F(q) exactly
     m = sys.mass()
-    K, _ = penalty._matrices(sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset)
-    K = K.toarray()
+    K, _ = penalty._matrices(sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, dense=True)
     h = 1e-9
     Kfd = np.zeros_like(K)
     for i in range(len(S.q0)):
@@ -80,26 +79,15 @@ def test_linearization_against_finite_differences(setup_dt):
 
 
 def test_critical_step_is_where_the_scheme_goes_unstable(setup_dt):
-    """Spectral radius of the half-step scheme's amplification matrix (state q_n, v_{n-1/2}) over
-    its eigenvalues with negative real part (the flutter ones): below 1 at 0.99 of the estimate,
-    above 1 at 1.01; and the modal (Lanczos) estimate for big models agrees with the dense one."""
+    """Spectral radius of the scheme's amplification matrix (helpers.amplification_matrix: state
+    q_n, v_{n-1/2}, a_n) over its eigenvalues with negative real part (the flutter ones): below 1 at
+    0.99 of the estimate, above 1 at 1.01; and the Lanczos estimate for big models agrees with the
+    dense one (to the iteration's 1e-13 and the dense eigensolver's rounding)."""
     S, p = setup_dt, setup_dt.plan
-    K, C = penalty._matrices(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset)
-    K, C = K.toarray(), C.toarray()
-    mi = 1 / S.sys.mass()
-    n = len(mi)
-
-    def rho(dt):
-        Vv = np.eye(n) - dt * mi[:, None] * C
-        Vq = -dt * mi[:, None] * K
-        A = np.block([[np.eye(n) + dt * Vq, dt * Vv], [Vq, Vv]])
-        w = np.linalg.eigvals(A)
-        return np.max(np.abs(w[w.real < 0]))
-
-    assert rho(0.99 * p.critical_dt) < 1.0
-    assert rho(1.01 * p.critical_dt) > 1.0 + 1e-3
-    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="modal")
-    assert modal.dt == pytest.approx(p.critical_dt, rel=1e-6)
+    assert flutter_radius(amplification_matrix(S.sys, S.q0, S.v0, p.kp, p.cp, p.offset, 0.99 * p.critical_dt)) < 1.0
+    assert flutter_radius(amplification_matrix(S.sys, S.q0, S.v0, p.kp, p.cp, p.offset, 1.01 * p.critical_dt)) > 1.001
+    big = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="lanczos")
+    assert big.dt == pytest.approx(p.critical_dt, rel=1e-10)
 
 
 def test_run_at_0p9_critical_is_stable(plan_kp):
@@ -242,11 +230,11 @@ def test_chain_scene_and_its_energy():
     assert np.ptp(r.energy.balance) < 1e-8
     assert r.constraint_violation.max() < 1e-6
     big = explicit.plan(chain_scene(150), dt=1e-5)          # 450 dofs: the modal estimate
-    assert big.method == "modal (Lanczos)" and big.critical_dt == pytest.approx(1e-5 / 0.9, rel=1e-6)
+    assert big.method.endswith("(Lanczos, safeguarded iteration)") and big.critical_dt == pytest.approx(1e-5 / 0.9, rel=1e-6)
     S = explicit._Setup(chain_scene(40), dt=1e-5, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None,
                         equilibrium_start=False)
     p = S.plan
-    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="modal")
+    modal = penalty.critical_step(S.sys, 0.0, S.q0, S.v0, p.kp, p.cp, p.offset, method="lanczos")
     assert p.method.startswith("quadratic") and modal.dt == pytest.approx(p.critical_dt, rel=1e-4)
 
 

@@ -184,7 +184,7 @@ def test_chain_fe_cost_per_step_is_linear_and_its_step_does_not_shrink():
     3 runs of 0.05 s each (10870 steps); critical step by Lanczos for both (cheap setup)."""
     us, crit = {}, {}
     for n in (100, 1000):
-        runs = [tb.simulate(f"chain-{n}", method="fe", kp=CHAIN_KP, t_end=0.05, critical_method="modal")
+        runs = [tb.simulate(f"chain-{n}", method="fe", kp=CHAIN_KP, t_end=0.05, critical_method="lanczos")
                 for _ in range(3)]
         us[n] = min(r.stats["us_per_step"] for r in runs)
         crit[n] = runs[0].stats["critical_dt"]

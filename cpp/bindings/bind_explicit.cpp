@@ -151,6 +151,8 @@ void bind_explicit(py::module_& m) {
                 const long done = s.stepper.advance(want);
                 if (done < want || s.stepper.status() != ExStatus::Ok) break;
                 const ExTotals tot = s.stepper.record(q + i * m.nq, v + i * m.nv, a + i * m.nv, l + i * m.nc, e + i * m.nc);
+                s.stepper.check_output(tot, q + i * m.nq, v + i * m.nv);
+                if (s.stepper.status() != ExStatus::Ok) break;  // the row stays unreported
                 double* ti = t + 5 * i;
                 ti[0] = tot.work;
                 ti[1] = tot.dissipated;

@@ -517,24 +517,39 @@ double ExplicitStepper::energy_balance() {
   return t.kinetic + t.potential + t.penalty_energy - t.work + t.dissipated;
 }
 
-void ExplicitStepper::check_energy() {
-  const ExTotals t = record(nullptr, nullptr, nullptr, nullptr, nullptr);
+void ExplicitStepper::check_energy() { check_totals(record(nullptr, nullptr, nullptr, nullptr, nullptr)); }
+
+void ExplicitStepper::check_output(const ExTotals& t, const double* q, const double* v) {
+  bool finite = true;
+  for (int i = 0; i < m_.nq; ++i) finite = finite && std::isfinite(q[i]);
+  for (int i = 0; i < m_.nv; ++i) finite = finite && std::isfinite(v[i]);
+  if (!finite) {
+    status_ = ExStatus::NotFinite;
+    fail_joint_ = worst_joint(&fail_value_);
+    return;
+  }
+  check_totals(t);
+}
+
+void ExplicitStepper::check_totals(const ExTotals& t) {
   const double eb = t.kinetic + t.potential + t.penalty_energy - t.work + t.dissipated;
-  const double scale = e_scale_ + std::abs(t.work) + std::abs(t.dissipated) + std::abs(t.kinetic) +
-                       std::abs(t.potential) + t.penalty_energy;
+  const double now = std::abs(t.kinetic) + std::abs(t.potential) + t.penalty_energy;
+  const double scale = e_scale_ + std::abs(t.work) + std::abs(t.dissipated) + now;
   if (!std::isfinite(eb)) {
     status_ = ExStatus::NotFinite;
   } else if (!(std::abs(eb - e_ref_) <= energy_growth_ * scale)) {
     status_ = ExStatus::Energy;
+  } else if (!(t.dissipated >= -energy_growth_ * (e_scale_ + std::abs(t.work) + std::max(e_peak_, now)))) {
+    status_ = ExStatus::Injection;  // dampers feeding the motion: the balance holds, the energy runs away
   } else {
-    e_peak_ = std::max(e_peak_, std::abs(t.kinetic) + std::abs(t.potential) + t.penalty_energy);
+    e_peak_ = std::max(e_peak_, now);
     if (!physical_dampers_ && !(t.dissipated <= max_diss_ * (e_scale_ + std::abs(t.work) + e_peak_)))
       status_ = ExStatus::Dissipation;
   }
   if (status_ != ExStatus::Ok) {
     fail_joint_ = worst_joint(&fail_value_);
     if (status_ == ExStatus::Energy) fail_value_ = eb - e_ref_;
-    if (status_ == ExStatus::Dissipation) fail_value_ = t.dissipated;
+    if (status_ == ExStatus::Dissipation || status_ == ExStatus::Injection) fail_value_ = t.dissipated;
   }
 }
 

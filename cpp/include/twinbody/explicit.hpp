@@ -83,11 +83,16 @@
 // recomputed, and the penalty energy the change moves, 1/2 (kp' - kp) e^2, is booked as
 // dissipated (energy the penalty model takes out), so the balance stays exact.
 //
-// Instability criterion (checked every step for separation, every kCheckEvery steps for energy):
-// the run stops when a joint's penalty deflection exceeds max_separation (translational rows, m)
-// or max_angle (rotational rows, rad), when the energy balance has moved by more than
-// energy_growth x (|K0| + |V0| + V_pen0 + |W| + D) from its start value, or when a state value is
-// not finite. The state stays at the failing step. In a scene without physical dampers every
+// Instability criterion (checked every step for separation; every kCheckEvery steps and at every
+// output for energy and finiteness, so that runs of any length are covered): the run stops when a
+// joint's penalty deflection exceeds max_separation (translational rows, m) or max_angle
+// (rotational rows, rad), when the energy balance has moved by more than energy_growth x
+// (|K0| + |V0| + V_pen0 + |W| + |D| + |K| + |V| + V_pen) from its start value, when the dampers
+// have fed more than energy_growth x (|K0| + |V0| + V_pen0 + |W| + max(|K| + |V| + V_pen)) into the
+// motion (D < 0: a damper above its stability limit, e.g. a 1 kg particle on a 1000 N s/m damper
+// at dt > m/c = 1e-3 s, keeps the balance exact while K and -D grow together by 1e9 per 0.02 s,
+// which the balance test alone never sees), or when a state value is not finite. The state stays
+// at the failing step. In a scene without physical dampers every
 // joule dissipated went into the penalty dampers: when that exceeds max_dissipation x
 // (|K0| + |V0| + V_pen0 + |W| + max(|K| + |V| + V_pen)) (checked with the energy) the penalties have
 // absorbed the motion (a jammed mechanism: the stiff squeezer's preload at dt = 4e-6 loses 902 of
@@ -178,7 +183,7 @@ struct ExActuator3 {
   double u0[3] = {0, 0, 1}, s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
 };
 
-enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3, Dissipation = 4 };
+enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3, Dissipation = 4, Injection = 5 };
 
 // What an output row holds besides q, v, a, lambda, e.
 struct ExTotals {
@@ -267,6 +272,10 @@ class ExplicitStepper {
   int fail_joint() const { return fail_joint_; }  // joint with the largest deflection at failure
   double fail_value() const { return fail_value_; }
   double energy_balance();  // K(v_n) + V + V_pen - W + D at the current step
+  // after recording an output (its totals, q_n, v_n): finiteness and the energy checks, so that a
+  // run of any length is checked at every output (the last one included), not only every
+  // kCheckEvery steps; sets status() as the step loop does
+  void check_output(const ExTotals& t, const double* q, const double* v);
   const Model& model() const { return m_; }
   bool spatial() const { return spatial_; }
 
@@ -287,6 +296,7 @@ class ExplicitStepper {
   long step_loop(Body* B, long nsteps, Forces forces);
   ExTotals record3(double* q, double* v, double* a);
   void check_energy();
+  void check_totals(const ExTotals& t);
   int worst_joint(double* value);
   void sync_frames();                          // stepper state => d_.frames / frames3 (explicit_follow.cpp)
   void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)

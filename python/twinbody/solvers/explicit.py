@@ -93,7 +93,8 @@ MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory tha
 LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
            3: "the state is no longer finite (NaN or inf)",
-           4: "the penalty dampers absorbed more than max_dissipation of the energy (the joints jammed the motion)"}
+           4: "the penalty dampers absorbed more than max_dissipation of the energy (the joints jammed the motion)",
+           5: "the dampers fed energy into the motion (negative dissipation: the step is above a damper's stability limit)"}
 DEFAULT_MAX_DISSIPATION = 0.1  # of the energy scale; scenes with physical dampers are not checked
 
 
@@ -154,7 +155,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise SolverError(
             f"dt = {dt:.4g} s is above the critical time step of scene {cs.scene.name!r} with these penalties "
             f"(kp = {_kp_text(kp)}, damping ratio {plan.damping_ratio:g}): the largest stable dt is "
-            f"{plan.critical_dt:.4g} s ({plan.limiting} limits it; with the safety factor {plan.safety:g}: "
+            f"{plan.critical_dt:.4g} s ({plan.limit_text}; with the safety factor {plan.safety:g}: "
             f"{plan.safety * plan.critical_dt:.4g} s). Use a smaller dt, a smaller kp, or give only dt so "
             f"that kp follows from it.", time=S.t0)
     t0 = S.t0
@@ -287,21 +288,25 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         j = sys.fail_joint
         jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
         what = _STATUS.get(sys.status, "unstable")
+        worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
         if sys.status == 2:
-            detail = (f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
-                      f"penalty deflection")
+            detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
+        elif sys.status == 5:
+            detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
         elif sys.status == 4:
             detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
                       f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
                       f"max_dissipation=None to go on)")
+        elif jname == "-":
+            detail = worst
         else:
-            detail = f"joint {jname!r} has the largest penalty deflection, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
+            detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
         res.meta["error"] = what
         res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
         msg = (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
                f"t = {t_fail:.6g} s (step {sys.steps}, "
                f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-               f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
+               f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
                f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
         if sink is not None:
             write(rows)
@@ -337,6 +342,8 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
 
 
 def _advice(dt, kp, plan: PenaltyPlan) -> str:
+    if not plan.joint_names:
+        return f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the critical step)"
     if kp is not None and dt is not None:
         return (f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the "
                 f"critical step) or a smaller kp")

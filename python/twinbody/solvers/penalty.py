@@ -17,20 +17,53 @@ frequency (kp = m_eff omega^2, kp_rot = I_eff omega^2); given kp (N/m), the rota
 kp_rot = kp I_eff / m_eff (the same frequency) unless a pair (kp, kp_rot) is given for the joint.
 
 The model. Joints that share a body couple (three joints meet at E on the squeezer's K3), so the
-critical step is that of the whole linearized model at t0: M x'' + C x' + K x = 0 (velocity
-coordinates; spatial bodies: (rdot_W, w_B), M with their full inertia blocks) with K the
-penalty stiffness kp G^T G plus its geometric term plus the springs' stiffness, and C the penalty
-damping cp G^T G (the isotropic bound of eq. 6's radial damping: more damping lowers the limit) plus
-the springs' dampers. For the half-step scheme the amplification matrix reaches the eigenvalue -1,
-the first instability as dt grows, exactly when (dt^2 K + 2 dt C - 4 M) x = 0, so
+critical step is that of the whole linearized model at t0: M x'' + (C_p + C_d) x' + K x = 0
+(velocity coordinates; spatial bodies: (rdot_W, w_B), M with their full inertia blocks) with K the
+penalty stiffness kp G^T G plus its geometric term plus the springs' stiffness, C_p the penalty
+damping cp G^T G (the isotropic bound of eq. 6's radial damping: more damping lowers the limit) and
+C_d the physical dampers (the springs' damping; the scene has no other damping element).
 
-    critical dt = 1 / mu_max,   mu_max the largest real root of (4 mu^2 M - 2 mu C - K) x = 0,
+The scheme as it is stepped (explicit.hpp): the penalty dampers see the half-step velocity
+v_{n+1/2}, the physical ones the predicted full step v_{n+1/2} + dt/2 a_n, so the linearized one-step
+map acts on (x_n, v_{n-1/2}, a_n):
 
-a quadratic eigenvalue problem, solved densely (companion form) for models with up to
-DENSE_MAX_DOFS velocity coordinates. Larger models use the largest eigenvalues of M^-1/2 K M^-1/2
-(Lanczos) with each mode's damping ratio from its Rayleigh quotient (exact for classical damping).
+    v_{n+1/2} = v_{n-1/2} + dt a_n,   x_{n+1} = x_n + dt v_{n+1/2},
+    M a_{n+1} = -K x_{n+1} - C_p v_{n+1/2} - C_d (v_{n+1/2} + dt/2 a_n).
+
+Its eigenvalues lambda (the amplification matrix's; x_n = lambda^n X) solve
+
+    2 lambda (lambda - 1)^2 M + 2 dt^2 lambda^2 K + 2 dt lambda (lambda - 1) C_p + dt (lambda - 1)(3 lambda - 1) C_d = 0.
+
+On the unit circle, lambda = e^(i th), X^H (...) X / (2 lambda^2) has the imaginary part
+dt sin(th) (X^H C_p X + (2 - cos th) X^H C_d X): with symmetric positive semi-definite dampers an
+eigenvalue leaves the unit circle only at lambda = +1 (K X = 0, whatever dt: rigid motion) or
+lambda = -1, and as dt -> 0 they all lie in the closed unit disc (0 and the pairs near 1). The
+first instability as dt grows is therefore where lambda = -1 is an eigenvalue:
+
+    (4 mu^2 M - 2 mu (C_p + 2 C_d) - K) X = 0,   critical dt = 1 / mu_max,
+
+mu_max the largest real root: a physical damper counts twice, as the predicted velocity doubles
+its feedback at the highest frequency. A single oscillator (mass m, stiffness k, damper c,
+omega^2 = k/m, zeta = c / (2 sqrt(k m))) is stable under the scheme for
+
+    omega dt <= 2 (sqrt(1 + 4 zeta^2) - 2 zeta)   (physical damper; dt <= m/c for k = 0),
+    omega dt <= 2 (sqrt(1 + zeta^2) - zeta)       (penalty damper; dt <= 2 m/c for k = 0),
+
+the first the bound the undamped frequency alone overestimates by 2x at high damping (a 1 kg
+particle on a 1000 N s/m damper: 1e-3 s, not 2e-3 s).
+
+Solving for mu_max. Models with up to DENSE_MAX_DOFS velocity coordinates: the companion form of
+the quadratic eigenproblem, densely. Larger ones: mu_max is the largest root of
+4 mu^2 = theta(mu), theta(mu) the largest eigenvalue of M^-1/2 (K + 2 mu C_e) M^-1/2 with
+C_e = C_p + 2 C_d, and for any vector x the positive root p(x) of x^T (4 mu^2 M - 2 mu C_e - K) x = 0
+is a lower bound of mu_max (the matrix is positive definite for mu > mu_max, and p(x) makes it
+not). The safeguarded iteration x_k = top eigenvector at mu_k (Lanczos, from the previous x),
+mu_{k+1} = p(x_k) increases monotonically to mu_max; it converges in a few steps (one when the
+damping is classical) and needs no modal damping assumption, so a damper with no stiffness of its
+own (a mode only the damping limits) is found as the dense solution finds it.
 The element (joint or spring) that holds the largest share of the critical mode's
-x^T (K + 2 mu C) x is the one that limits the step.
+x^T (K + 2 mu C_e) x is the one that limits the step; its damping limits it when its share of
+2 mu x^T C_e x is larger than that of x^T K x.
 
 Policies:
 * given dt: every joint first gets omega_j = safety * 2 (sqrt(1 + zeta^2) - zeta) / dt, i.e. the
@@ -50,9 +83,15 @@ from ..errors import SolverError
 from ..linalg import start_vector
 
 # The dense companion-form eigenproblem costs (2n)^3: 0.36 s at n = 300 (chain-100) against 0.017 s
-# for Lanczos, which gave the same critical step to 1e-15 on chain-30/100, the four-bar chain and
-# Bricard (classically damped penalties): dense only for small models.
+# for Lanczos: dense only for small models (tests/test_thresholds.py: both sides agree to 1e-10).
 DENSE_MAX_DOFS = 120
+ITERATION_RTOL = 1e-13  # the safeguarded iteration stops when mu grows by less than this (relative)
+ITERATION_MAX = 60
+# ARPACK's relative accuracy of the top eigenvalue (its Ritz vector's p(x) is then as accurate: it
+# is stationary there), with 40 Lanczos vectors: chain-1000's clustered penalty modes converge in
+# 0.6 s (1.0 s at tol = 0 and 20 vectors, the same mu to 1e-16)
+EIGSH_TOL = 1e-10
+_SMALL = 16            # the iteration's eigenproblems below this size: dense (ARPACK needs k < n)
 
 
 def stable_omega_dt(zeta: float) -> float:
@@ -60,12 +99,21 @@ def stable_omega_dt(zeta: float) -> float:
     return 2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta)
 
 
+def solo_dt(m: float, k: float, c_eff: float) -> float:
+    """Critical step of one oscillator (mass m, stiffness k) under the scheme: the root of
+    4 mu^2 m - 2 mu c_eff - k = 0, with c_eff = c for a penalty damper and 2 c for a physical one
+    (module docstring); inf without stiffness and damping."""
+    if not (k > 0 or c_eff > 0) or not math.isfinite(m):
+        return math.inf
+    return 4.0 * m / (c_eff + math.sqrt(c_eff * c_eff + 4.0 * m * k))
+
+
 @dataclass
 class CriticalStep:
     dt: float                 # critical time step of the linearized model (s)
     mode: np.ndarray          # displacement shape of the critical mode (nv)
     mu: float                 # 1 / dt
-    method: str               # "quadratic eigenproblem (dense)" or "modal (Lanczos)"
+    method: str               # "quadratic eigenproblem (dense)" or "... (Lanczos, safeguarded iteration)"
 
 
 @dataclass
@@ -82,11 +130,12 @@ class PenaltyPlan:
     method: str
     limiting: str                     # e.g. "joint 'B'" or "spring 'spring'"
     limiting_share: float             # its share of the critical mode's energy
+    limited_by: str = "stiffness"     # "stiffness" or "damping": which term of the element dominates
     shares: dict = field(default_factory=dict)
     m_eff: np.ndarray = None          # per joint, kg
     joint_dt: np.ndarray = None       # per joint alone: its own stable step (s)
     spring_m_eff: np.ndarray = None   # per spring, kg
-    spring_dt: np.ndarray = None      # per spring alone (s), inf without stiffness
+    spring_dt: np.ndarray = None      # per spring alone (s), with its damper; inf with neither
     scale: float = 1.0                # policy "dt": the common factor applied to the solo kp
     joint_names: list = field(default_factory=list)
     spring_names: list = field(default_factory=list)
@@ -99,7 +148,7 @@ class PenaltyPlan:
     def as_stats(self) -> dict:
         rot = [k for k, x in enumerate(self.kp_rot) if np.isfinite(x)] if self.kp_rot is not None else []
         out = dict(policy=self.policy, dt=self.dt, critical_dt=self.critical_dt, limiting=self.limiting,
-                   limiting_share=self.limiting_share, damping_ratio=self.damping_ratio, safety=self.safety,
+                   limiting_share=self.limiting_share, limited_by=self.limited_by, damping_ratio=self.damping_ratio, safety=self.safety,
                    critical_step_method=self.method, kp_scale=self.scale,
                    kp=dict(zip(self.joint_names, map(float, self.kp))),
                    cp=dict(zip(self.joint_names, map(float, self.cp))),
@@ -112,6 +161,11 @@ class PenaltyPlan:
                        cp_rotation={self.joint_names[k]: float(self.cp_rot[k]) for k in rot},
                        i_eff={self.joint_names[k]: float(self.i_eff[k]) for k in rot})
         return out
+
+    @property
+    def limit_text(self) -> str:
+        """ "joint 'B' limits it" or "spring 'd' limits it by its damping", for messages."""
+        return f"{self.limiting} limits it" + (" by its damping" if self.limited_by == "damping" else "")
 
 
 def row_groups(sys) -> list[tuple[int, int]]:
@@ -160,12 +214,24 @@ def _inv_sqrt_mass(sys):
     return S.tocsr()
 
 
-def _dense_matrices(sys, t, q, v, kp, cp, offset):
-    """K, C of the linearization as symmetric dense arrays (small models: no sparse overhead)."""
+def _matrices(sys, t, q, v, kp, cp, offset, *, dense: bool):
+    """K and C_e = C_p + 2 C_d of the linearization (module docstring), symmetric, dense or sparse.
+    C_d, the physical dampers, is the damping of the linearization without the penalty dampers."""
     (Kr, Kc, Kv, n), (Cr, Cc, Cv, _) = sys.linearization(t, q, v, kp, cp, offset)
-    K = np.bincount(np.asarray(Kr) * n + np.asarray(Kc), weights=Kv, minlength=n * n).reshape(n, n)
-    C = np.bincount(np.asarray(Cr) * n + np.asarray(Cc), weights=Cv, minlength=n * n).reshape(n, n)
-    return 0.5 * (K + K.T), 0.5 * (C + C.T)
+    _, (Dr, Dc, Dv, _) = sys.linearization(t, q, v, kp, np.zeros_like(np.asarray(cp, float)), offset)
+    rows = [np.asarray(Kr), np.asarray(Cr), np.asarray(Dr)]
+    cols = [np.asarray(Kc), np.asarray(Cc), np.asarray(Dc)]
+    vals = [np.asarray(Kv), np.asarray(Cv), np.asarray(Dv)]
+    if dense:
+        K = np.bincount(rows[0] * n + cols[0], weights=vals[0], minlength=n * n).reshape(n, n)
+        Ce = np.bincount(np.concatenate(rows[1:]) * n + np.concatenate(cols[1:]), weights=np.concatenate(vals[1:]),
+                         minlength=n * n).reshape(n, n)
+        return 0.5 * (K + K.T), 0.5 * (Ce + Ce.T)
+    import scipy.sparse as sp
+
+    K = sp.csr_matrix((vals[0], (rows[0], cols[0])), shape=(n, n))
+    Ce = sp.csr_matrix((np.concatenate(vals[1:]), (np.concatenate(rows[1:]), np.concatenate(cols[1:]))), shape=(n, n))
+    return 0.5 * (K + K.T), 0.5 * (Ce + Ce.T)
 
 
 def _dense_mass(sys) -> np.ndarray:
@@ -175,78 +241,167 @@ def _dense_mass(sys) -> np.ndarray:
     return M
 
 
-def _matrices(sys, t, q, v, kp, cp, offset):
-    import scipy.sparse as sp
-
-    (Kr, Kc, Kv, n), (Cr, Cc, Cv, _) = sys.linearization(t, q, v, kp, cp, offset)
-    K = sp.csr_matrix((Kv, (Kr, Kc)), shape=(n, n))
-    C = sp.csr_matrix((Cv, (Cr, Cc)), shape=(n, n))
-    return 0.5 * (K + K.T), 0.5 * (C + C.T)
-
-
 def critical_step(sys, t, q, v, kp, cp, offset, *, method: str | None = None) -> CriticalStep:
-    """Critical step of the linearized model at (t, q, v) with these penalties (module docstring)."""
+    """Critical step of the scheme linearized at (t, q, v) with these penalties (module docstring):
+    ``method`` "dense" (companion form) or "lanczos" (safeguarded iteration); default by size."""
     m = np.asarray(sys.mass(), float)
     n = len(m)
-    blocks = sys.inertia_blocks()
     if method is None:
-        method = "dense" if n <= DENSE_MAX_DOFS else "modal"
+        method = "dense" if n <= DENSE_MAX_DOFS else "lanczos"
     if method == "dense":
-        Kd, Cd = _dense_matrices(sys, t, q, v, kp, cp, offset)
-        A = np.zeros((2 * n, 2 * n))
-        A[:n, n:] = np.eye(n)
-        if blocks:  # spatial bodies: M^-1 with the full inertia blocks
-            Minv = np.linalg.inv(_dense_mass(sys))
-            A[n:, :n] = Minv @ Kd / 4.0
-            A[n:, n:] = Minv @ Cd / 2.0
-        else:
-            A[n:, :n] = Kd / (4.0 * m[:, None])
-            A[n:, n:] = Cd / (2.0 * m[:, None])
-        w, V = np.linalg.eig(A)
-        scale = max(float(np.max(np.abs(w))), 1e-300)
-        real = np.flatnonzero((np.abs(w.imag) <= 1e-7 * scale) & (w.real > 0))
-        if len(real) == 0:
-            return CriticalStep(math.inf, np.zeros(n), 0.0, "quadratic eigenproblem (dense)")
-        i = real[np.argmax(w.real[real])]
-        x = np.real(V[:n, i])
-        mu = float(w.real[i])
-        return CriticalStep(1.0 / mu, x / (np.linalg.norm(x) or 1.0), mu, "quadratic eigenproblem (dense)")
+        return _critical_dense(sys, t, q, v, kp, cp, offset)
+    if method == "lanczos":
+        return _critical_iterative(sys, t, q, v, kp, cp, offset)
+    raise SolverError(f"critical_method must be 'dense' or 'lanczos' (default: dense up to {DENSE_MAX_DOFS} "
+                      f"velocity coordinates), got {method!r}")
+
+
+def _critical_dense(sys, t, q, v, kp, cp, offset) -> CriticalStep:
+    """(4 mu^2 M - 2 mu C_e - K) x = 0 as mu z = A z, z = (x, mu x): its largest real root."""
+    n = sys.nv
+    K, Ce = _matrices(sys, t, q, v, kp, cp, offset, dense=True)
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    if sys.inertia_blocks():  # spatial bodies: M^-1 with the full inertia blocks
+        Minv = np.linalg.inv(_dense_mass(sys))
+        A[n:, :n] = Minv @ K / 4.0
+        A[n:, n:] = Minv @ Ce / 2.0
+    else:
+        m = np.asarray(sys.mass(), float)
+        A[n:, :n] = K / (4.0 * m[:, None])
+        A[n:, n:] = Ce / (2.0 * m[:, None])
+    w, V = np.linalg.eig(A)
+    scale = max(float(np.max(np.abs(w))), 1e-300)
+    real = np.flatnonzero((np.abs(w.imag) <= 1e-7 * scale) & (w.real > 0))
+    name = "quadratic eigenproblem (dense)"
+    if len(real) == 0:
+        return CriticalStep(math.inf, np.zeros(n), 0.0, name)
+    i = real[np.argmax(w.real[real])]
+    x = np.real(V[:n, i])
+    mu = float(w.real[i])
+    return CriticalStep(1.0 / mu, x / (np.linalg.norm(x) or 1.0), mu, name)
+
+
+def _inv_sqrt_mass(sys):
+    """M^-1/2 (sparse, block diagonal): 1/sqrt(m) on the diagonal, J^-1/2 on the inertia blocks."""
     import scipy.sparse as sp
+
+    d = 1.0 / np.sqrt(np.asarray(sys.mass(), float))
+    blocks = sys.inertia_blocks()
+    if not blocks:
+        return sp.diags(d).tocsr()
+    S = sp.lil_matrix((sys.nv, sys.nv))
+    S.setdiag(d)
+    for i0, J in blocks:
+        w, V = np.linalg.eigh(np.asarray(J))
+        S[i0:i0 + 3, i0:i0 + 3] = (V / np.sqrt(w)) @ V.T
+    return S.tocsr()
+
+
+def _top_eigenpair(A, x0):
+    """Largest eigenvalue of the symmetric A and its unit eigenvector: Lanczos (ARPACK) from x0,
+    or dense for small A."""
+    n = A.shape[0]
+    if not np.any(A.data):  # nothing couples (no springs, dampers or penalties): no positive eigenvalue
+        return 0.0, x0 / np.linalg.norm(x0)
+    if n < _SMALL:
+        w, V = np.linalg.eigh(A.toarray())
+        return float(w[-1]), V[:, -1]
     from scipy.sparse.linalg import eigsh
 
-    K, C = _matrices(sys, t, q, v, kp, cp, offset)
-    s = _inv_sqrt_mass(sys) if blocks else sp.diags(1.0 / np.sqrt(m))
-    Ks = (s @ K @ s).tocsc()
-    Cs = (s @ C @ s).tocsc()
-    k = min(8, n - 1)
-    lam, phi = eigsh(Ks, k=k, which="LA", tol=1e-8, v0=start_vector(n))
-    best = (math.inf, None, 0.0)
-    for i in range(len(lam)):
-        if lam[i] <= 0:
-            continue
-        om = math.sqrt(lam[i])
-        zeta = float(phi[:, i] @ (Cs @ phi[:, i])) / (2.0 * om)
-        dti = stable_omega_dt(zeta) / om
-        if dti < best[0]:
-            best = (dti, s @ phi[:, i], 1.0 / dti)
-    x = best[1] if best[1] is not None else np.zeros(n)
-    return CriticalStep(best[0], x / (np.linalg.norm(x) or 1.0), best[2], "modal (Lanczos)")
+    w, V = eigsh(A, k=1, which="LA", v0=x0, tol=EIGSH_TOL, ncv=min(n, 40))
+    x = V[:, 0]
+    return float(w[0]), x / np.linalg.norm(x)
 
 
-def energy_shares(sys, cs, q, x, kp, cp, mu) -> dict[str, float]:
-    """Share of each joint and spring in the mode x's x^T (K + 2 mu C) x (penalty and spring terms);
+def _critical_iterative(sys, t, q, v, kp, cp, offset) -> CriticalStep:
+    """mu_max by the safeguarded iteration (module docstring): x_k the top eigenvector of
+    M^-1/2 (K + 2 mu_k C_e) M^-1/2, mu_{k+1} = p(x_k), from mu_0 = 0 and the fixed start vector."""
+    n = sys.nv
+    K, Ce = _matrices(sys, t, q, v, kp, cp, offset, dense=False)
+    S = _inv_sqrt_mass(sys)
+    Ks, Cs = (S @ K @ S).tocsc(), (S @ Ce @ S).tocsc()
+    name = "quadratic eigenproblem (Lanczos, safeguarded iteration)"
+    x, mu = start_vector(n), 0.0
+    for _ in range(ITERATION_MAX):
+        _, x = _top_eigenpair(Ks + (2.0 * mu) * Cs, x)
+        k, c = float(x @ (Ks @ x)), float(x @ (Cs @ x))
+        disc = c * c + 4.0 * k
+        mu_new = 0.25 * (c + math.sqrt(disc)) if disc >= 0 and (c > 0 or k > 0) else 0.0
+        if mu_new <= mu * (1.0 + ITERATION_RTOL):
+            break
+        mu = mu_new
+    else:
+        raise SolverError(f"the critical step did not converge in {ITERATION_MAX} safeguarded iterations "
+                          f"(mu = {mu:.6g} 1/s); use critical_method='dense'")
+    if not mu > 0:
+        return CriticalStep(math.inf, np.zeros(n), 0.0, name)
+    y = S @ x
+    return CriticalStep(1.0 / mu, y / (np.linalg.norm(y) or 1.0), mu, name)
+
+
+def energy_shares(sys, cs, q, x, kp, cp, mu) -> tuple[dict[str, float], dict[str, float]]:
+    """Share of each joint and spring in the mode x's x^T (K + 2 mu C_e) x (penalty and spring terms;
+    a spring's damper counts twice in C_e), and the fraction of each element's term that is damping;
     kp, cp per row."""
     model = cs.model
     _, Gx, Ld = sys.joint_values(q, x)
-    out = {}
+    stiff, damp = {}, {}
     for j, (name, (r0, nr)) in enumerate(zip(cs.joint_names, cs.joint_rows)):
         sl = slice(r0, r0 + nr)
-        out[f"joint {name!r}"] = float(np.sum((kp[sl] + 2 * mu * cp[sl]) * Gx[sl] ** 2))
+        stiff[f"joint {name!r}"] = float(np.sum(kp[sl] * Gx[sl] ** 2))
+        damp[f"joint {name!r}"] = float(np.sum(2 * mu * cp[sl] * Gx[sl] ** 2))
     for i, name in enumerate(cs.spring_names):
         sp = model["springs"][i]
-        out[f"spring {name!r}"] = (sp["k"] + 2 * mu * sp["c"]) * float(Ld[i]) ** 2
-    tot = sum(out.values()) or 1.0
-    return {k: v / tot for k, v in out.items()}
+        stiff[f"spring {name!r}"] = sp["k"] * float(Ld[i]) ** 2
+        damp[f"spring {name!r}"] = 4 * mu * sp["c"] * float(Ld[i]) ** 2
+    tot = sum(stiff.values()) + sum(damp.values()) or 1.0
+    shares = {k: (stiff[k] + damp[k]) / tot for k in stiff}
+    damping = {k: damp[k] / ((stiff[k] + damp[k]) or 1.0) for k in stiff}
+    return shares, damping
+
+
+def _limiting(sys, cs, q, crit: CriticalStep, kp_rows, cp_rows) -> tuple[str, float, str, dict]:
+    """(element, its share, "stiffness" or "damping", all shares) of the critical mode."""
+    if not math.isfinite(crit.dt):
+        return "-", 0.0, "stiffness", {}
+    shares, damping = energy_shares(sys, cs, q, crit.mode, kp_rows, cp_rows, crit.mu)
+    if not shares:
+        return "-", 0.0, "stiffness", {}
+    lim, share = max(shares.items(), key=lambda kv: kv[1])
+    return lim, share, "damping" if damping[lim] > 0.5 else "stiffness", shares
+
+
+def _fit_scale(crit_of, target: float, floor_dt: float):
+    """The factor alpha with crit_of(alpha).dt = target (relative 1e-10): the critical step falls
+    as alpha grows (stiffer, more damped penalties), from floor_dt (the physical elements alone,
+    > target) at alpha = 0; secant steps on log dt against log alpha (slope -1/2 when the
+    penalties alone set the step: one step then), kept inside the bracket found so far."""
+    lo, hi = 0.0, math.inf
+    a, prev = 1.0, None
+    for _ in range(80):
+        crit = crit_of(a)
+        if not math.isfinite(crit.dt):
+            return a, crit
+        ratio = crit.dt / target
+        if abs(ratio - 1.0) < 1e-10:
+            return a, crit
+        if ratio > 1.0:
+            lo = a
+        else:
+            hi = a
+        slope = -0.5
+        if prev is not None and prev[0] != a:
+            sl = (math.log(crit.dt) - math.log(prev[1])) / (math.log(a) - math.log(prev[0]))
+            if -10.0 < sl < -1e-3:
+                slope = sl
+        prev = (a, crit.dt)
+        nxt = a * math.exp(math.log(ratio) / -slope)
+        if not (lo < nxt < hi):
+            nxt = math.sqrt(lo * hi) if lo > 0 and math.isfinite(hi) else (a * 16.0 if ratio > 1 else a / 16.0)
+        a = nxt
+    raise SolverError(f"could not fit the penalties to the critical step {target:g} s (iteration did not converge; "
+                      f"the physical elements alone allow {floor_dt:.4g} s); give kp= instead")
 
 
 def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, safety: float,
@@ -284,29 +439,37 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         return off
 
     i_eff0 = np.where(has_rot, i_eff, 0.0)
+    spring_dt = np.array([solo_dt(m_s[i], sp["k"], 2.0 * sp["c"]) for i, sp in enumerate(cs.model["springs"])])
     if kp is None:
         policy = "dt"
         om = safety * stable_omega_dt(zeta) / dt
         kp0 = per_row(m_eff * om ** 2, i_eff0 * om ** 2)
         cp0 = per_row(2.0 * zeta * m_eff * om, 2.0 * zeta * i_eff0 * om)
-        alpha = 1.0
-        for _ in range(30):
-            kpr, cpr = alpha * kp0, math.sqrt(alpha) * cp0
-            crit = critical_step(sys, t0, q0, v0, kpr, cpr, offsets(kpr), method=method)
-            ratio = crit.dt * safety / dt
-            if abs(ratio - 1.0) < 1e-10 or nj == 0 or not math.isfinite(crit.dt):
-                break  # (no joints: nothing to fit; dt is checked against the springs' step below)
-            alpha *= ratio ** 2
+        zero = np.zeros(sys.nc)
+        phys = critical_step(sys, t0, q0, v0, zero, zero, zero, method=method)  # springs and dampers alone
+        if nj == 0:
+            alpha, crit = 1.0, phys
+            if dt > crit.dt:
+                lim, _, by, _ = _limiting(sys, cs, q0, crit, zero, zero)
+                raise SolverError(f"dt = {dt:g} s is above the critical time step {crit.dt:.4g} s of scene "
+                                  f"{cs.scene.name!r} ({_element_text(lim, by, cs, spring_dt)}; the scene has no "
+                                  "joints to soften: its springs and dampers set the step); use a smaller dt")
         else:
-            raise SolverError(f"could not fit the penalties to dt = {dt:g} s (critical-step iteration did not "
-                              "converge); give kp= instead")
+            if not phys.dt * safety > dt:
+                lim, _, by, _ = _limiting(sys, cs, q0, phys, zero, zero)
+                raise SolverError(
+                    f"dt = {dt:g} s cannot be met with any penalty stiffness in scene {cs.scene.name!r}: without "
+                    f"the joints the critical step is already {phys.dt:.4g} s ({_element_text(lim, by, cs, spring_dt)}), "
+                    f"and with the safety factor {safety:g} the step must stay below {safety * phys.dt:.4g} s "
+                    f"whatever kp is. Use dt < {safety * phys.dt:.4g} s, or less "
+                    f"{'damping' if by == 'damping' else 'stiffness'} in {lim}.")
+            alpha, crit = _fit_scale(lambda a: critical_step(sys, t0, q0, v0, a * kp0, math.sqrt(a) * cp0,
+                                                             offsets(a * kp0), method=method), dt / safety, phys.dt)
+        kpr, cpr = alpha * kp0, math.sqrt(alpha) * cp0
         kpv, cpv = alpha * m_eff * om ** 2, math.sqrt(alpha) * 2.0 * zeta * m_eff * om
         kprot = np.where(has_rot, alpha * i_eff0 * om ** 2, np.nan)
         cprot = np.where(has_rot, math.sqrt(alpha) * 2.0 * zeta * i_eff0 * om, np.nan)
         dt_run = float(dt)
-        if nj == 0 and dt_run > crit.dt:
-            raise SolverError(f"dt = {dt_run:g} s is above the critical time step {crit.dt:.4g} s of this model "
-                              "(it has no joints to soften: its springs set the step); use a smaller dt")
     else:
         policy = "kp"
         alpha = 1.0
@@ -316,24 +479,22 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         kpr, cpr = per_row(kpv, np.nan_to_num(kprot)), per_row(cpv, np.nan_to_num(cprot))
         crit = critical_step(sys, t0, q0, v0, kpr, cpr, offsets(kpr), method=method)
         dt_run = safety * crit.dt if dt is None else float(dt)
-    shares = energy_shares(sys, cs, q0, crit.mode, kpr, cpr, crit.mu) if math.isfinite(crit.dt) else {}
-    lim, share = max(shares.items(), key=lambda kv: kv[1]) if shares else ("-", 0.0)
-    om_j = np.sqrt(kpv / m_eff)
-    zeta_j = cpv / (2.0 * np.sqrt(kpv * m_eff))
-    joint_dt = np.array([stable_omega_dt(z) for z in zeta_j]) / om_j
+    lim, share, by, shares = _limiting(sys, cs, q0, crit, kpr, cpr)
+    joint_dt = np.array([solo_dt(m_eff[j], kpv[j], cpv[j]) for j in range(nj)])
     for j in np.flatnonzero(has_rot):  # a joint's own step: the smaller of its two groups'
-        om_r = math.sqrt(kprot[j] / i_eff[j])
-        joint_dt[j] = min(joint_dt[j], stable_omega_dt(cprot[j] / (2.0 * math.sqrt(kprot[j] * i_eff[j]))) / om_r)
-    spring_dt = []
-    for i, sp in enumerate(cs.model["springs"]):
-        if sp["k"] > 0 and math.isfinite(m_s[i]):
-            om_s = math.sqrt(sp["k"] / m_s[i])
-            spring_dt.append(stable_omega_dt(sp["c"] / (2 * math.sqrt(sp["k"] * m_s[i]))) / om_s)
-        else:
-            spring_dt.append(math.inf)
+        joint_dt[j] = min(joint_dt[j], solo_dt(i_eff[j], kprot[j], cprot[j]))
     return PenaltyPlan(policy, dt_run, kpv, cpv, offsets(kpr), zeta, float(safety), crit.dt, crit.method, lim,
-                       share, shares, m_eff, joint_dt, m_s, np.array(spring_dt), alpha,
+                       share, by, shares, m_eff, joint_dt, m_s, spring_dt, alpha,
                        list(cs.joint_names), list(cs.spring_names), kprot, cprot, i_eff, kpr, cpr)
+
+
+def _element_text(lim: str, by: str, cs, spring_dt) -> str:
+    """ "spring 'd' limits it by its damping; that spring-damper alone allows 0.001 s" """
+    text = f"{lim} limits it" + (" by its damping" if by == "damping" else "")
+    if lim.startswith("spring "):
+        i = [f"spring {n!r}" for n in cs.spring_names].index(lim)
+        text += f"; {'that damper' if by == 'damping' else 'that spring'} alone allows {spring_dt[i]:.4g} s"
+    return text
 
 
 def _given_kp(kp, cs, m_eff, i_eff, has_rot):
