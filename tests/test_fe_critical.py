@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import strategies as st
 
 import twinbody as tb
 from twinbody.solvers import explicit, penalty
@@ -106,7 +107,7 @@ def test_the_damped_particle_is_refused_or_caught():
         with pytest.raises(tb.SolverError) as ei:
             tb.simulate(s, method="fe", dt=dt, kp=1.0, allow_unstable=True)
         msg = str(ei.value)
-        assert "went unstable" in msg and f"dt = {dt:.4g} s" in msg and "the dampers fed energy" in msg
+        assert "went unstable" in msg and f"dt = {dt:.4g} s" in msg
         assert "spring 'sd' limits it by its damping" in msg
         assert ei.value.time < 0.1 and np.all(np.isfinite(ei.value.partial.q))
         assert np.max(np.abs(ei.value.partial.q)) < 10.0  # caught long before x = -6e26 m
@@ -132,3 +133,70 @@ def test_no_penalty_fits_when_a_damper_caps_the_step():
     assert f"{phys:.4g} s" in str(ei.value)
     ok = explicit.plan(s, dt=0.5 * phys)                # below it the penalties fit
     assert ok.critical_dt == pytest.approx(0.5 * phys / 0.9, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------- the property
+def damped_chain(case: dict, speed: float = 1e-3) -> tb.Scene:
+    """A chain of rods (planar: revolute joints; spatial: spherical), the first pinned to the ground
+    at the origin, with spring-dampers between link ends and the ground or other links. ``case``:
+    dim 2 or 3; links [(log10 mass kg, log10 length m, angle rad)]; springs [(link, other link or
+    -1 for the ground, log10 k N/m, log10 c N s/m, "kc" | "k" | "c")]; seed (ground points,
+    initial velocities). No gravity and initial velocities of about ``speed`` (m/s, rad/s x the
+    shortest link): small enough (_run) that the chain stays near its initial configuration,
+    where the critical step is planned, for the whole run."""
+    dim, links = case["dim"], case["links"]
+    rng = np.random.default_rng(case["seed"])
+    s = tb.Scene("damped-chain", dimension=dim, gravity=[0.0] * dim, t_end=1.0)
+    s.add_ground_point("O", [0.0] * dim)
+    tip = np.zeros(dim)
+    ends = []
+    for i, (lm, ll, ang) in enumerate(links):
+        m, L = 10.0 ** lm, 10.0 ** ll
+        u = np.zeros(dim)
+        u[0], u[1] = math.cos(ang), math.sin(ang)
+        centre = tip + 0.5 * L * u
+        v = speed * rng.normal(size=dim)
+        if dim == 2:
+            R = np.array([[u[0], -u[1]], [u[1], u[0]]])
+            pts = {"a": [-0.5 * L, 0.0], "b": [0.5 * L, 0.0]}
+            s.add_body(f"L{i}", mass=m, inertia=m * L * L / 12.0, position=centre.tolist(), angle=ang,
+                       velocity=v.tolist(), points=pts)
+        else:  # a box 0.3 L wide along its x axis, rotated by ang about z
+            w = 0.3 * L
+            J = [m * 2 * w * w / 12.0, m * (L * L + w * w) / 12.0, m * (L * L + w * w) / 12.0]
+            e = [math.cos(ang / 2), 0.0, 0.0, math.sin(ang / 2)]
+            pts = {"a": [-0.5 * L, 0.0, 0.0], "b": [0.5 * L, 0.0, 0.0]}
+            s.add_body(f"L{i}", mass=m, inertia=J, position=centre.tolist(), orientation=e, velocity=v.tolist(),
+                       angular_velocity=(speed / L * rng.normal(size=3)).tolist(), points=pts)
+        s.add_joint(f"J{i}", "revolute" if dim == 2 else "spherical", "ground" if i == 0 else f"L{i - 1}",
+                    f"L{i}", point1="O" if i == 0 else "b", point2="a")
+        tip = centre + 0.5 * L * u
+        ends.append((tip.copy(), L))
+    for k, (i, j, lk, lc, kind) in enumerate(case["springs"]):
+        i %= len(links)
+        j = -1 if j < 0 or j % len(links) == i else j % len(links)
+        stiff = 10.0 ** lk if "k" in kind else 0.0
+        damp = 10.0 ** lc if "c" in kind else 0.0
+        if j < 0:
+            p, L = ends[i]
+            off = rng.normal(size=dim)
+            s.add_ground_point(f"G{k}", (p + 0.5 * L * off / np.linalg.norm(off)).tolist())
+            s.add_spring(f"s{k}", "ground", f"G{k}", f"L{i}", "b", stiffness=stiff, damping=damp)
+        else:
+            s.add_spring(f"s{k}", f"L{i}", "b", f"L{j}", "b", stiffness=stiff, damping=damp)
+    return s
+
+
+LINKS = st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 0), st.floats(-0.5, 0.5)), min_size=1, max_size=4)
+SPRINGS = st.lists(st.tuples(st.integers(0, 3), st.integers(-1, 3), st.floats(0, 6), st.floats(-2, 4),
+                             st.sampled_from(["kc", "kc", "k", "c"])), min_size=1, max_size=3)
+CASES = st.fixed_dictionaries(dict(dim=st.sampled_from([2, 3]), links=LINKS, springs=SPRINGS,
+                                   log_kp=st.floats(2, 8), zeta=st.floats(0, 1), seed=st.integers(0, 2 ** 16)))
+STEPS = 100_000
+
+
+def _run(case, dt, n_steps, **kw):
+    """n_steps of dt, initial speeds that move the chain by about 1e-3 of its shortest link."""
+    speed = 1e-3 * min(10.0 ** ll for _, ll, _ in case["links"]) / (n_steps * dt)
+    return tb.simulate(damped_chain(case, speed), method="fe", kp=10.0 ** case["log_kp"], damping_ratio=case["zeta"],
+                       dt=dt, t_end=n_steps * dt, output_times=[0.0, 0.5 * n_steps * dt, n_steps * dt], **kw)

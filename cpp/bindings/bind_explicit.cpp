@@ -109,11 +109,11 @@ void bind_explicit(py::module_& m) {
           },
           py::arg("kp"), py::arg("cp"), py::arg("offset"), py::arg("generic") = false)
       .def("set_limits",
-           [](ExplicitSystem& s, double sep, double growth, double floor, double angle, double diss) {
-             s.stepper.set_limits(sep, growth, floor, angle, diss);
+           [](ExplicitSystem& s, double sep, double growth, double floor, double angle, double diss, double efloor) {
+             s.stepper.set_limits(sep, growth, floor, angle, diss, efloor);
            },
            py::arg("max_separation"), py::arg("energy_growth"), py::arg("direction_floor") = 0.0,
-           py::arg("max_angle") = 1e300, py::arg("max_dissipation") = 1e300)
+           py::arg("max_angle") = 1e300, py::arg("max_dissipation") = 1e300, py::arg("energy_floor") = 0.0)
       .def(
           "reset",
           [](ExplicitSystem& s, double t0, DArr q, DArr v, double dt) {

@@ -136,8 +136,9 @@ void ExplicitStepper::set_penalty(const double* kp, const double* cp, const doub
 }
 
 void ExplicitStepper::set_limits(double max_separation, double energy_growth, double direction_floor,
-                                 double max_angle, double max_dissipation) {
+                                 double max_angle, double max_dissipation, double energy_floor) {
   max_diss_ = max_dissipation;
+  e_floor_ = energy_floor;
   max_sep2_ = max_separation * max_separation;
   max_ang2_ = max_angle * max_angle;
   energy_growth_ = energy_growth;
@@ -260,8 +261,10 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   sep_flag_ = flag;
   sep_val_ = flag_val;
   if constexpr (kRecord) {
-    for (int i = 0; i < ground_; ++i) V -= B[i].gx * B[i].x + B[i].gy * B[i].y;
-    tot->potential = V;
+    double Vg = 0.0;
+    for (int i = 0; i < ground_; ++i) Vg -= B[i].gx * B[i].x + B[i].gy * B[i].y;
+    tot->potential = V + Vg;
+    tot->gravity = Vg;
     tot->penalty_energy = vpen;
   }
 }
@@ -410,8 +413,9 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
     group_masses(m_ref_.data(), m_ref_.data() + m_.joints.size());
   }
   const ExTotals tot = record(nullptr, nullptr, nullptr, nullptr, nullptr);
-  e_ref_ = tot.kinetic + tot.potential + tot.penalty_energy - tot.work + tot.dissipated;
+  e_ref_ = tot.kinetic_shadow + tot.potential + tot.penalty_energy - tot.work + tot.dissipated;
   e_scale_ = std::abs(tot.kinetic) + std::abs(tot.potential) + tot.penalty_energy;
+  v_grav0_ = tot.gravity;
   e_peak_ = 0.0;
 }
 
@@ -438,12 +442,13 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
   if (spatial_) {
     const ExTotals b = record3(q, v, a);
     tot.kinetic = b.kinetic;
+    tot.kinetic_shadow = b.kinetic_shadow;
     tot.work = b.work;
     tot.dissipated = b.dissipated;
     return tot;
   }
   const double h = 0.5 * dt_;
-  double drive = 0.0, damp = 0.0, K = 0.0;
+  double drive = 0.0, damp = 0.0, K = 0.0, Ks = 0.0;
   for (int i = 0; i < ground_; ++i) {
     const ExBody& B = b_[i];
     const Body& body = m_.bodies[i];
@@ -453,6 +458,8 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
     drive += B.pfx * mx + B.pfy * my + B.ptq * mw;
     damp += B.dfx * mx + B.dfy * my + B.dtq * mw;
     K += 0.5 * (body.mass * (vx * vx + vy * vy) + body.inertia * w * w);
+    Ks += 0.5 * (body.mass * (B.vx * (B.vx + dt_ * ax) + B.vy * (B.vy + dt_ * ay)) +
+                 body.inertia * B.w * (B.w + dt_ * al));
     const bool rigid = body.rigid();  // a particle has no angle, rate or angular acceleration
     if (q) {
       q[body.iq] = B.x;
@@ -471,6 +478,7 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
     }
   }
   tot.kinetic = K;
+  tot.kinetic_shadow = Ks;
   tot.work = work_ + h * drive;
   tot.dissipated = diss_ - h * damp;
   return tot;
@@ -532,12 +540,14 @@ void ExplicitStepper::check_output(const ExTotals& t, const double* q, const dou
 }
 
 void ExplicitStepper::check_totals(const ExTotals& t) {
-  const double eb = t.kinetic + t.potential + t.penalty_energy - t.work + t.dissipated;
+  const double eb = t.kinetic_shadow + t.potential + t.penalty_energy - t.work + t.dissipated;
   const double now = std::abs(t.kinetic) + std::abs(t.potential) + t.penalty_energy;
   const double scale = e_scale_ + std::abs(t.work) + std::abs(t.dissipated) + now;
+  const double supplied = e_scale_ + std::abs(t.work) + std::abs(t.dissipated) + std::abs(t.gravity - v_grav0_) + e_floor_;
   if (!std::isfinite(eb)) {
     status_ = ExStatus::NotFinite;
-  } else if (!(std::abs(eb - e_ref_) <= energy_growth_ * scale)) {
+  } else if (!(std::abs(eb - e_ref_) <= energy_growth_ * scale) ||
+             !(t.kinetic + t.penalty_energy + (t.potential - t.gravity) <= kRunaway * supplied)) {
     status_ = ExStatus::Energy;
   } else if (!(t.dissipated >= -energy_growth_ * (e_scale_ + std::abs(t.work) + std::max(e_peak_, now)))) {
     status_ = ExStatus::Injection;  // dampers feeding the motion: the balance holds, the energy runs away

@@ -452,8 +452,10 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
   sep_flag_ = flag;
   sep_val_ = flag_val;
   if constexpr (kRecord) {
-    for (int i = 0; i < ground_; ++i) V -= dot(B[i].mg, B[i].r);
-    tot->potential = V;
+    double Vg = 0.0;
+    for (int i = 0; i < ground_; ++i) Vg -= dot(B[i].mg, B[i].r);
+    tot->potential = V + Vg;
+    tot->gravity = Vg;
     tot->penalty_energy = vpen;
   }
 }
@@ -621,7 +623,7 @@ long ExplicitStepper::advance3(long nsteps) {
 ExTotals ExplicitStepper::record3(double* q, double* v, double* a) {
   ExTotals tot;
   const double h = 0.5 * dt_;
-  double drive = 0.0, damp = 0.0, K = 0.0;
+  double drive = 0.0, damp = 0.0, K = 0.0, Ks = 0.0;
   for (int i = 0; i < ground_; ++i) {
     const ExBody3& B = b3_[i];
     const Body& body = m_.bodies[i];
@@ -638,6 +640,8 @@ ExTotals ExplicitStepper::record3(double* q, double* v, double* a) {
     drive += dot(B.pf, vmid) + dot(B.pt, wWmid);
     damp += dot(B.df, vmid) + dot(B.dt, wWmid);
     K += 0.5 * (body.mass * dot(vn, vn) + dot(pn, wn));
+    for (int k = 0; k < 3; ++k)  // 1/2 v_{n-1/2} . M v_{n+1/2}, rotation with the momenta around the kick
+      Ks += 0.5 * (body.mass * B.v[k] * (B.v[k] + dt_ * B.im * B.f[k]) + B.iI[k] * B.p[k] * (B.p[k] + dt_ * TB[k]));
     if (!body.rigid()) {  // a particle: position, velocity, acceleration only
       for (int k = 0; k < 3; ++k) {
         if (q) q[body.iq + k] = B.r[k];
@@ -671,6 +675,7 @@ ExTotals ExplicitStepper::record3(double* q, double* v, double* a) {
     }
   }
   tot.kinetic = K;
+  tot.kinetic_shadow = Ks;
   tot.work = work_ + h * drive;
   tot.dissipated = diss_ - h * damp;
   return tot;

@@ -86,8 +86,12 @@
 // Instability criterion (checked every step for separation; every kCheckEvery steps and at every
 // output for energy and finiteness, so that runs of any length are covered): the run stops when a
 // joint's penalty deflection exceeds max_separation (translational rows, m) or max_angle
-// (rotational rows, rad), when the energy balance has moved by more than energy_growth x
-// (|K0| + |V0| + V_pen0 + |W| + |D| + |K| + |V| + V_pen) from its start value, when the dampers
+// (rotational rows, rad), when the energy balance (with the shadow kinetic energy, ExTotals) has
+// moved by more than energy_growth x (|K0| + |V0| + V_pen0 + |W| + |D| + |K| + |V| + V_pen) from its
+// start value, when K + V_pen + V_springs exceeds kRunaway x (|K0| + |V0| + V_pen0 + |W| + |D| +
+// |V_gravity - V_gravity0| + the energy floor) (a linear mode above its limit keeps the shadow
+// balance: its energy grows instead; a legitimate run at 0.9995 of the critical step swings by
+// 1e3 at most), when the dampers
 // have fed more than energy_growth x (|K0| + |V0| + V_pen0 + |W| + max(|K| + |V| + V_pen)) into the
 // motion (D < 0: a damper above its stability limit, e.g. a 1 kg particle on a 1000 N s/m damper
 // at dt > m/c = 1e-3 s, keeps the balance exact while K and -D grow together by 1e9 per 0.02 s,
@@ -188,6 +192,11 @@ enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3, D
 // What an output row holds besides q, v, a, lambda, e.
 struct ExTotals {
   double work = 0, dissipated = 0, penalty_energy = 0, kinetic = 0, potential = 0;
+  // for the instability checks only: the shadow kinetic energy 1/2 v_{n-1/2} . M v_{n+1/2}
+  // (= K(v_n) - dt^2/8 a_n . M a_n; with it K + V is exactly conserved by the scheme for linear
+  // springs, also near the stability limit where K(v_n) + V swings by 1 / (1 - (omega dt / 2)^2)),
+  // and the gravity part of the potential
+  double kinetic_shadow = 0, gravity = 0;
 };
 
 // Drive law values as the kicks apply them (header comment): the mean over the kick interval
@@ -242,6 +251,7 @@ class KickLaws {
 class ExplicitStepper {
  public:
   static constexpr int kCheckEvery = 256;
+  static constexpr double kRunaway = 1e3;
 
   explicit ExplicitStepper(const Model& m);
 
@@ -249,7 +259,7 @@ class ExplicitStepper {
   // eval_joints() and its G blocks instead of the specialised loops.
   void set_penalty(const double* kp, const double* cp, const double* offset, bool generic);
   void set_limits(double max_separation, double energy_growth, double direction_floor, double max_angle = 1e300,
-                  double max_dissipation = 1e300);
+                  double max_dissipation = 1e300, double energy_floor = 0.0);
   // penalties follow the effective masses (header comment); takes effect at the next reset()
   void set_follow(bool follow, double threshold) {
     follow_ = follow;
@@ -334,6 +344,8 @@ class ExplicitStepper {
   double work_ = 0, diss_ = 0;  // through the whole kick n-1 (plus the start correction)
   double max_sep2_ = 1e300, max_ang2_ = 1e300, energy_growth_ = 0.5, e_ref_ = 0, e_scale_ = 0, eps2_ = 0;
   double max_diss_ = 1e300;  // dissipation limit (fraction of the energy scale), scenes without physical dampers
+  double e_floor_ = 0;       // energy scale floor (J): total mass x |g| x the scene's length scale
+  double v_grav0_ = 0;       // gravity potential at t0
   double e_peak_ = 0;        // largest |K| + |V| + V_pen seen by the energy checks
   bool physical_dampers_ = false;
   std::vector<double> v0_;  // reset(): the given velocities

@@ -166,8 +166,11 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
     sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
     sys.set_follow(follow, plan.safety)
+    # the energy scale's floor: lifting the scene by its length scale (a pendulum released at rest
+    # at its potential's datum starts with no energy, yet moves)
+    floor = sum(b.mass for b in cs.scene.bodies) * float(np.linalg.norm(cs.scene.gravity)) * length_scale(cs)
     sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
-                   1e300 if max_dissipation is None else float(max_dissipation))
+                   1e300 if max_dissipation is None else float(max_dissipation), floor)
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
 
