@@ -195,7 +195,7 @@ CASES = st.fixed_dictionaries(dict(dim=st.sampled_from([2, 3]), links=LINKS, spr
 STEPS = 100_000
 
 
-def _run(case, dt, n_steps, **kw):
+def run(case, dt, n_steps, **kw):
     """n_steps of dt, initial speeds that move the chain by about 1e-3 of its shortest link."""
     speed = 1e-3 * min(10.0 ** ll for _, ll, _ in case["links"]) / (n_steps * dt)
     return tb.simulate(damped_chain(case, speed), method="fe", kp=10.0 ** case["log_kp"], damping_ratio=case["zeta"],

@@ -22,7 +22,10 @@ from hypothesis import strategies as st
 
 import twinbody as tb
 from twinbody.scene import _dump_toml
+from twinbody.solvers import explicit
 from twinbody.timelaw import FUNCTIONS_1, FUNCTIONS_2, compile_law, eval_law
+
+from test_fe_critical import CASES, STEPS as CRITICAL_STEPS, damped_chain, run as fe_chain_run
 
 N = int(os.environ.get("TWINBODY_FUZZ_EXAMPLES", "40"))
 SIM_N = max(10, N // 2)
@@ -281,3 +284,33 @@ def test_round_trip_of_a_mutated_valid_scene():
     s = tb.load_scene(BASE)
     back = tb.Scene.from_dict(tomllib.loads(_dump_toml(s.to_dict())))
     assert back.to_toml() == s.to_toml()
+
+
+# ---------------------------------------------------------------------------- the FE critical step
+@SIM
+@given(CASES)
+def test_fe_critical_step_holds_on_random_damped_chains(case):
+    """Random planar and spatial chains with spring-dampers of stiffness 1..1e6 N/m and damping
+    0.01..1e4 N s/m (or none), penalties 1e2..1e8 N/m with damping ratios 0..1 (test_fe_critical.
+    damped_chain): at 0.95 x the reported critical step a run of 1e5 steps is stable (status ok,
+    finite, the energy checks quiet at every output and every 256 steps); at 1.2 x it is refused up
+    front, and run anyway (allow_unstable) it is caught, or stays bounded because the step is below
+    the critical step of the same model without penalty damping (eq. 6 damps along the deflection
+    only, and not at all below the direction floor: a joint closed to rounding, as here, swings
+    undamped, stable up to its undamped limit). About 0.2 s per example (the 1e5 steps)."""
+    scene = damped_chain(case)
+    kp = 10.0 ** case["log_kp"]
+    crit = explicit.plan(scene, kp=kp, damping_ratio=case["zeta"]).critical_dt
+    assert 0 < crit < math.inf
+    res = fe_chain_run(case, 0.95 * crit, CRITICAL_STEPS)
+    assert res.meta["status"] == "ok" and res.stats["steps"] == CRITICAL_STEPS
+    assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.energy.total))
+    with pytest.raises(tb.SolverError, match="above the critical time step"):
+        fe_chain_run(case, 1.2 * crit, 10)
+    try:
+        res = fe_chain_run(case, 1.2 * crit, CRITICAL_STEPS, allow_unstable=True)
+    except tb.SolverError as e:
+        assert "went unstable" in str(e) or "stopped" in str(e)
+        return
+    assert np.all(np.isfinite(res.q))
+    assert 1.2 * crit < explicit.plan(scene, kp=kp, damping_ratio=0.0).critical_dt

@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scene import GROUND, Scene, inertia_matrix
+from .scene import CENTRE, GROUND, Scene, inertia_matrix
 from .timelaw import CompiledLaw, compile_law
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -89,6 +89,7 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     scene.validate()
     if ramp_shape not in ("linear", "cosine"):
         raise SceneError(f"ramp_shape must be 'linear' or 'cosine', got {ramp_shape!r}")
+    source, scene = scene, composite_bodies(scene)
     bidx = {b.name: i for i, b in enumerate(scene.bodies)}
     bidx[GROUND] = -1
     laws: list[CompiledLaw] = []
@@ -178,10 +179,64 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     for c in laws:
         for bp in c.breakpoints:
             bps[bp.t] = bps.get(bp.t, False) or bp.is_jump
-    return CompiledScene(scene, model, laws, q0, v0, [b.name for b in scene.bodies],
+    return CompiledScene(source, model, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
                          [t.name for t in scene.torques] + [a.name for a in scene.actuators], sorted(bps.items()),
                          [b.kind for b in scene.bodies], layout)
+
+
+def composite_bodies(scene: Scene) -> Scene:
+    """The scene as the core sees it: every body with point masses merged into one rigid body (mass
+    m + sum m_i, centre of mass c = sum m_i s_i / (m + sum m_i) in its frame, inertia about c by the
+    parallel-axis rule: J + sum m_i (|s_i|^2 E - s_i s_i^T) - M (|c|^2 E - c c^T); planar
+    I + sum m_i |s_i|^2 - M |c|^2), its position and velocity moved to c (v + w x R c), its points
+    kept where they are on the body (so shifted by -c in the new frame; "centre" stays at the
+    given position), and spatial angular velocities given in the world frame taken to the body
+    frame (R^T w). The scene itself when there is nothing to do."""
+    if not any(b.point_masses or b.angular_velocity_frame == "world" for b in scene.bodies):
+        return scene
+    out = scene.copy()
+    spatial = scene.dimension == 3
+    shift = {}  # body -> c (its frame): points given as coordinates move with the named ones
+    for b in out.bodies:
+        R = body_rotation(scene, b.name)
+        if b.angular_velocity_frame == "world":
+            b.angular_velocity = list(R.T @ np.asarray(b.angular_velocity, float))
+            b.angular_velocity_frame = "body"
+        if not b.point_masses:
+            continue
+        m = np.array([float(pm["mass"]) for pm in b.point_masses])
+        S = np.array([_pt(scene.point(b.name, pm["point"])) for pm in b.point_masses])
+        M = float(b.mass) + float(m.sum())
+        c = (m[:, None] * S).sum(axis=0) / M
+        E = np.eye(3)
+        if spatial:
+            J = np.asarray(inertia_matrix(b.inertia), float)
+            J = J + sum(mi * (si @ si * E - np.outer(si, si)) for mi, si in zip(m, S)) - M * (c @ c * E - np.outer(c, c))
+            b.inertia = (0.5 * (J + J.T)).tolist()
+            w = R @ np.asarray(b.angular_velocity, float)
+        else:
+            b.inertia = float(b.inertia) + float(sum(mi * (si @ si) for mi, si in zip(m, S))) - M * float(c @ c)
+            w = np.array([0.0, 0.0, float(b.angular_velocity)])
+        Rc = R @ c
+        d = scene.dimension
+        b.position = list(np.asarray(_pt(b.position))[:d] + Rc[:d])
+        b.velocity = list(np.asarray(_pt(b.velocity))[:d] + np.cross(w, Rc)[:d])
+        pts = {CENTRE: [0.0] * d} if CENTRE not in b.points else {}
+        pts.update(b.points)
+        b.points = {k: list(np.asarray(_pt(v))[:d] - c[:d]) for k, v in pts.items()}
+        b.mass = M
+        b.point_masses = []
+        shift[b.name] = c[:d]
+
+    def moved(body, point):
+        return list(np.asarray(point, float) - shift[body]) if body in shift and not isinstance(point, str) else point
+
+    for e in out.joints + out.springs:
+        e.point1, e.point2 = moved(e.body1, e.point1), moved(e.body2, e.point2)
+    for f in out.forces:
+        f.point = moved(f.body, f.point)
+    return out
 
 
 def _unit(e) -> list[float]:

@@ -54,6 +54,10 @@ class Body:
     points: dict = field(default_factory=dict)
     orientation: list | None = None  # spatial: unit quaternion [e0, e1, e2, e3] (e0 scalar), body to world
     kind: str = "rigid"              # "rigid" or "particle" (a point mass: no inertia, no orientation)
+    # point masses fixed to the body: [{"point": name or [x, y(, z)], "mass": kg}], merged into its
+    # mass, centre of mass and inertia when the scene is compiled (model.composite_bodies)
+    point_masses: list = field(default_factory=list)
+    angular_velocity_frame: str = "body"  # spatial: "body" or "world", the frame angular_velocity is given in
 
     @property
     def is_particle(self) -> bool:
@@ -216,7 +220,7 @@ class Scene:
 
     def add_body(self, name: str, *, mass: float, inertia, position, angle: float = 0.0,
                  velocity=None, angular_velocity=None, points: dict | None = None,
-                 orientation=None) -> Body:
+                 orientation=None, point_masses=None, angular_velocity_frame: str = "body") -> Body:
         spatial = self.dimension == 3
         if angular_velocity is None:
             angular_velocity = [0.0, 0.0, 0.0] if spatial else 0.0
@@ -224,7 +228,8 @@ class Scene:
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
                  list(angular_velocity) if spatial else angular_velocity,
                  {k: list(v) for k, v in (points or {}).items()},
-                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None)
+                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None,
+                 point_masses=[dict(pm) for pm in (point_masses or [])], angular_velocity_frame=angular_velocity_frame)
         self.bodies.append(b)
         return b
 
@@ -320,6 +325,10 @@ class Scene:
             d["body"].append({"name": b.name, "mass": b.mass, "inertia": b.inertia, "position": b.position,
                               **pose, "velocity": b.velocity,
                               "angular_velocity": b.angular_velocity, "points": copy.deepcopy(b.points)})
+            if b.angular_velocity_frame != "body":
+                d["body"][-1]["angular_velocity_frame"] = b.angular_velocity_frame
+            if b.point_masses:
+                d["body"][-1]["point_masses"] = copy.deepcopy(b.point_masses)
         if self.joints:
             d["joint"] = [{k: v for k, v in vars(j).items() if v is not None} for j in self.joints]
         if self.springs:
@@ -426,13 +435,22 @@ class Scene:
                 p.add(f"{path}.points", f"{points!r}: must be a table of name = [x, y(, z)]")
                 points = {}
             _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
-                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind"))
+                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind", "point_masses")
+                        + (("angular_velocity_frame",) if dim == 3 else ()))
+            pms = b.get("point_masses", [])
+            if not isinstance(pms, list) or not all(isinstance(pm, dict) for pm in pms):
+                p.add(f"{path}.point_masses", f"{pms!r}: must be a list of tables {{point = ..., mass = ...}}")
+                pms = []
+            for k, pm in enumerate(pms):
+                _check_keys(p, f"{path}.point_masses[{k}]", pm, required=("point", "mass"), optional=())
             s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
                                  b.get("position", [0.0] * dim), b.get("angle", 0.0),
                                  b.get("velocity", [0.0] * dim),
                                  b.get("angular_velocity", [0.0] * 3 if dim == 3 else 0.0),
                                  dict(points),
-                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None))
+                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None,
+                                 point_masses=[dict(pm) for pm in pms],
+                                 angular_velocity_frame=b.get("angular_velocity_frame", "body")))
         for i, j in enumerate(tables("joint")):
             path = f"joint[{i}]"
             jtype = j.get("type")
@@ -552,6 +570,21 @@ class Scene:
 
         def particle(name: Any) -> bool:
             return isinstance(name, str) and name in bodies and bodies[name].is_particle
+
+        for i, b in enumerate(self.bodies):
+            path = f"body[{i}]"
+            if b.angular_velocity_frame not in ("body", "world") or (dim == 2 and b.angular_velocity_frame != "body"):
+                p.add(f"{path}.angular_velocity_frame", f"{b.angular_velocity_frame!r}: must be 'body' (the default) "
+                      "or 'world' (spatial bodies: the frame the angular velocity is given in)")
+            if b.point_masses and b.is_particle:
+                p.add(f"{path}.point_masses", f"particle {b.name!r} has no extent: add the mass to its own")
+                continue
+            for k, pm in enumerate(b.point_masses):
+                m = pm.get("mass")
+                if not _finite(m) or m <= 0:
+                    p.add(f"{path}.point_masses[{k}].mass", f"{m!r} (body {b.name!r}): must be a positive number of kg")
+                if "point" in pm:
+                    ref_point(f"{path}.point_masses[{k}].point", b.name, pm["point"])
 
         for i, j in enumerate(self.joints):
             path = f"joint[{i}]"
