@@ -64,7 +64,9 @@ def test_pendulum_with_a_tip_mass_swings_at_the_compound_frequency(method):
     period = 2 * np.mean(np.diff(tz))
     assert period == pytest.approx(2 * math.pi / omega, rel=1e-4)
     same = tb.simulate(_pendulum(0.01, merged_by_hand=True), method=method, **kw)
-    assert np.max(np.abs(same.q - r.q)) < 1e-9  # the same model up to the rounding of its numbers
+    # the same model up to the rounding of its numbers: FE (fixed steps) to rounding; MBD's adaptive
+    # steps may differ, so to its integration accuracy (100 rtol x the 1 m length)
+    assert np.max(np.abs(same.q - r.q)) < (1e-9 if method == "fe" else 100 * kw["rtol"])
 
 
 def _spinner(frame: str, w) -> tb.Scene:
