@@ -156,13 +156,18 @@ def test_stiff_squeezer_with_its_preload_x1000_jams_the_fe_path_and_it_stops():
     """Same free length, spring 1000 x stiffer (1436 J of spring energy): at dt = 4e-6 the penalty
     dampers take 424 J in the first 1 ms (902 J by 0.05 s, measured with the check off) and the
     crank jams (-2.6 rad at 0.5 s where MBD turns 545 rad): the run stops at the first energy check
-    past max_dissipation = 0.1 with a SolverError and .partial; with the check off it runs on into
-    that wrong answer. At dt = 1e-7 the dampers take 0.064 J in 0.05 s and it runs."""
+    past max_dissipation = 0.1 with a SolverError and .partial; with that check off the accuracy
+    check refuses the run at its end (joint E23 opens by 1.8 % of the length scale: the limit is 1 %);
+    with both off (accuracy='warn') it runs on into that wrong answer, with an AccuracyWarning.
+    At dt = 1e-7 the dampers take 0.064 J in 0.05 s and it runs."""
     scene = builders.stiff_squeezer(1000.0, keep_preload=False)
     with pytest.raises(tb.SolverError, match="penalty dampers absorbed more than max_dissipation") as e:
         tb.simulate(scene, method="fe", dt=4e-6)
     assert 0.0 < e.value.time <= 2e-3 and e.value.partial is not None
-    r = tb.simulate(scene, method="fe", dt=4e-6, t_end=0.05, max_dissipation=None)
+    with pytest.raises(tb.SolverError, match="did not hold its joints: joint 'E23' opened by 0.018"):
+        tb.simulate(scene, method="fe", dt=4e-6, t_end=0.05, max_dissipation=None)
+    with pytest.warns(tb.AccuracyWarning, match="did not hold its joints"):
+        r = tb.simulate(scene, method="fe", dt=4e-6, t_end=0.05, max_dissipation=None, accuracy="warn")
     assert r.energy.dissipated[-1] > 800.0
     r = tb.simulate(scene, method="fe", dt=1e-7, t_end=0.05)
     assert 0.0 < r.energy.dissipated[-1] < 0.1

@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from typing import Callable, Sequence
 
 import numpy as np
@@ -144,7 +145,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           max_dissipation: float | None = DEFAULT_MAX_DISSIPATION,
           generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
           follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
-          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES) -> Result:
+          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES,
+          accuracy: str = "raise") -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -162,6 +164,13 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     t_end = float(cs.scene.t_end if t_end is None else t_end)
     if not t_end > t0:
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
+    if accuracy not in ("raise", "warn", "off"):
+        raise SolverError(f"unknown accuracy={accuracy!r}: 'raise' (a SolverError when the joints open or the "
+                          "penalties hold too much energy, the default), 'warn' (an AccuracyWarning) or 'off'")
+    if plan.dt > t_end - t0:
+        raise SolverError(f"dt = {plan.dt:.4g} s is longer than the run of scene {cs.scene.name!r} (t_end - t0 = "
+                          f"{t_end - t0:g} s): it would not take a single step. Use a dt below the run's length "
+                          f"(the critical step is {plan.critical_dt:.4g} s).", time=t0)
     sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
     follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
     sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
@@ -199,7 +208,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              allow_unstable=allow_unstable, max_separation=max_separation,
                              energy_growth=energy_growth, generic=generic, critical_method=critical_method,
-                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation),
+                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation,
+                             accuracy=accuracy),
                 penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
@@ -315,10 +325,78 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
             write(rows)
             sink.close(res, "failed", msg)
         raise SolverError(msg, time=t_fail, partial=res)
+    msg = accuracy_check(res, cs, groups, E[:rows], accuracy, h)
+    if msg:
+        res.meta.update(status="failed", error=msg)
+        if sink is not None:
+            write(rows)
+            sink.close(res, "failed", msg)
+        raise SolverError(msg, time=float(times[-1]), partial=res)
     if sink is not None:
         write(rows)
         sink.close(res, "ok")
     return res
+
+
+# The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
+# soft for the motion (kp planned from a coarse dt), the joints open, the penalty springs hold a
+# share of the energy, and the run is a compliant mechanism, not the rigid one. Two measures: the
+# largest joint deflection over the scene's length scale L (rotational rows: rad), and the largest
+# penalty energy over the energy scale max K + max|V - V0| + max|W| + max D + L x the largest joint
+# reaction (the work the joint loads do over the scene's size, so that the reactions a short run
+# builds up do not look like a large share; then V_pen ~ 1/2 load x deflection: about half the
+# deflection ratio). Measured on the squeezer over 0.05 s (crank angle error against MBD at rtol
+# 1e-9; deflection ratio; energy share): dt = 4e-6: 0.0077 rad, 3.7e-5, 2.4e-5; 1e-5: 0.050 rad,
+# 2.3e-4, 1.5e-4; 2e-5: 0.21 rad, 9.9e-4, 6.5e-4; 3e-5: 0.53 rad, 2.3e-3, 1.5e-3; 1e-4 (the issue's
+# 22.7 rad against 33.8): 1.9e-2, 1.3e-2; the pendulum at dt 1e-2: 0.034 m, 2.0e-3. The built-in
+# scenes at their usual steps: below 2.1e-4 (Bricard at 1e-4), robot 9e-7, four-bar chain 2.7e-7.
+DEFLECTION_WARN = 1e-3   # largest joint deflection / length scale (rotational rows: rad): an AccuracyWarning
+DEFLECTION_RAISE = 1e-2  # ... a SolverError: the joints no longer hold the geometry to 1 %
+PENALTY_WARN = 1e-3      # largest penalty energy / energy scale: an AccuracyWarning
+PENALTY_RAISE = 1e-2     # ... a SolverError
+
+
+def accuracy_check(res: Result, cs: CompiledScene, groups, e: np.ndarray, mode: str, dt: float) -> str:
+    """stats["max_deflection_ratio"] (the largest penalty deflection of any joint over the run over
+    the scene's length scale; rotational rows: their deflection in rad), stats["penalty_energy_share"]
+    (the largest penalty energy over the energy scale max K + max|V - V0| + max|W| + max D +
+    L x the largest joint reaction); an AccuracyWarning above DEFLECTION_WARN / PENALTY_WARN, the message of a SolverError
+    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). e: the penalty deflections per output and row."""
+    L = length_scale(cs)
+    E = res.energy
+    viol = res.joint_violation / L
+    ang = np.zeros_like(viol)
+    for j, ((r0, n), (nt, nr)) in enumerate(zip(cs.joint_rows, groups)):
+        if nr:
+            ang[:, j] = np.linalg.norm(e[:, r0 + nt:r0 + n], axis=1)
+    ratio = np.maximum(viol, ang)
+    d_max = float(np.max(ratio, initial=0.0))
+    j, k = (np.unravel_index(int(np.argmax(ratio)), ratio.shape)[::-1] if ratio.size else (0, 0))
+    loads = L * float(np.max(np.linalg.norm(res.reaction_force, axis=-1), initial=0.0))
+    scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
+             + np.max(np.abs(E.dissipated)) + loads)
+    share = float(np.max(E.penalty) / scale) if scale > 0 else 0.0
+    kp = int(np.argmax(E.penalty))
+    res.stats.update(max_deflection_ratio=d_max, penalty_energy_share=share)
+    if mode == "off" or (d_max <= DEFLECTION_WARN and share <= PENALTY_WARN):
+        return ""
+    what = []
+    if d_max > DEFLECTION_WARN:
+        what.append(f"joint {cs.joint_names[j]!r} opened by {d_max:.3g} of the scene's length scale ({L:.3g} m; "
+                    f"rotational rows: rad) at t = {res.t[k]:.6g} s (limits {DEFLECTION_WARN:g} for a warning, "
+                    f"{DEFLECTION_RAISE:g} for an error)")
+    if share > PENALTY_WARN:
+        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at t = {res.t[kp]:.6g} s "
+                    f"(limits {PENALTY_WARN:g}, {PENALTY_RAISE:g})")
+    msg = (f"the FE run of scene {cs.scene.name!r} (dt = {dt:.4g} s) did not hold its joints: " + "; ".join(what)
+           + ", so the positions are not better than that: the penalties are too soft for this motion. Use a "
+           "smaller dt (kp follows from it) or a larger kp")
+    if mode == "raise" and (d_max > DEFLECTION_RAISE or share > PENALTY_RAISE):
+        return msg + ". The results are in .partial; accuracy='warn' returns them."
+    from ..errors import AccuracyWarning
+
+    warnings.warn(msg + ".", AccuracyWarning, stacklevel=3)
+    return ""
 
 
 def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, nv: int, nc: int, *,
