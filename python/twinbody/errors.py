@@ -67,5 +67,7 @@ class SingularPassageWarning(UserWarning):
 
 
 class AccuracyWarning(UserWarning):
-    """A run's a-posteriori check (the MBD path's energy balance) found more error than its
-    tolerance suggests, but not so much that the run raises; ``stats["energy_balance_error"]``."""
+    """A run's a-posteriori check (the MBD path's energy balance, ``stats["energy_balance_error"]``;
+    the FE path's joint deflections and penalty energy, ``stats["max_deflection_ratio"]``,
+    ``stats["penalty_energy_share"]``) found more error than its tolerance suggests, but not so much
+    that the run raises."""

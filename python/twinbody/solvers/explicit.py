@@ -51,9 +51,15 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
 * ``max_separation`` (m, default 0.1 x the scene's length scale), ``max_angle`` (rad, default 0.1,
   spatial joints' rotational rows) and ``energy_growth`` (default 0.5): the instability criterion.
   The run stops with a SolverError when a joint's penalty deflection exceeds ``max_separation`` or
-  ``max_angle``, when the energy balance K + V + V_pen - W + D has moved by more than
-  ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D + |K| + |V| + V_pen) (checked every 256 steps),
-  or when the state is not finite. The Result up to the last output before that is in ``.partial``.
+  ``max_angle``, when the energy balance K~ + V + V_pen - W + D (K~ the scheme's shadow kinetic
+  energy, explicit.hpp) has moved by more than ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D +
+  |K| + |V| + V_pen), when the dampers feed energy in or the energy runs away, or when the state is
+  not finite (checked every 256 steps and at every output: runs of any length). The Result up to
+  the last output before that is in ``.partial``.
+* ``accuracy`` (default "raise"; "warn", "off"): the a-posteriori check of the run (accuracy_check:
+  the joints' largest deflection and the penalties' largest energy against the scene's length and
+  energy scales; an AccuracyWarning above 1e-3, a SolverError with ``.partial`` above 1e-2).
+* ``critical_method``: "dense" or "lanczos" (penalty.py; default by the model's size).
 
 Output times are rounded to the nearest step (times in the Result are the step times, at most
 dt/2 from the requested ones; on a grid of multiples of dt they coincide, and are reported as
@@ -503,7 +509,7 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
         lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {sp['k']:11.4g} {sp['c']:11.4g} "
                      f"{p.spring_dt[i]:11.4g} {'':11s} {share:10.3f}")
     lines.append(f"  critical time step of the model at t0: {p.critical_dt:.5g} s ({p.method}); "
-                 f"limited by {p.limiting} ({100 * p.limiting_share:.0f} % of the critical mode)")
+                 f"limited by {p.limiting}, its {p.limited_by} ({100 * p.limiting_share:.0f} % of the critical mode)")
     lines.append(f"  time step used: {p.dt:.5g} s = {p.dt / p.critical_dt:.3f} x critical"
                  + (f"; kp = {p.scale:.3f} x each joint's solo maximum (coupling)" if p.policy == "dt" else ""))
     if dt is not None and kp is not None and dt > p.critical_dt:
