@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 
 import twinbody as tb
+from twinbody import dof
 
 RUN = ["run", "squeezer", "-q", "--t-end", "0.005"]
 
@@ -77,6 +78,10 @@ def _large_runs() -> dict:
             out[f"{scene}/fe/critical_dt"] = np.array(r.stats["critical_dt"])
         else:
             out[f"{scene}/mbd/linear_solver"] = np.array(r.meta["linear_solver"])
+    for scene in ("chain-200", "four-bar-chain"):  # the redundancy analysis (rank, singular values)
+        rep = dof.analyse(scene)
+        out[f"{scene}/dof/singular_values"] = np.asarray(rep.singular_values)
+        out[f"{scene}/dof/rank"] = np.array(rep.rank)
     return out
 
 
@@ -89,9 +94,10 @@ def _same_bits(a: dict, b: dict, what: str) -> None:
 
 def test_large_scenes_repeat_bitwise_in_one_process_and_across_processes(tmp_path):
     """Past every size threshold (LARGE above): two runs in this process and two fresh processes
-    give the same bits: kp, the critical step, t, q, v, multipliers. (Before the start vectors of
+    give the same bits: kp, the critical step, t, q, v, multipliers, and the degree-of-freedom
+    analysis (rank and singular values of G). (Before the start vectors of
     the Lanczos planner were fixed, the second run in a process differed: ARPACK's random start.)
-    About 6 s: the planner's Lanczos and the sparse IDA path need these sizes."""
+    About 8 s (two runs here, two processes in parallel): the sizes past the thresholds are the point."""
     from twinbody.solvers import ida, penalty
 
     files = [tmp_path / f"p{k}.npz" for k in range(2)]
