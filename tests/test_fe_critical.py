@@ -196,7 +196,9 @@ STEPS = 100_000
 
 
 def run(case, dt, n_steps, **kw):
-    """n_steps of dt, initial speeds that move the chain by about 1e-3 of its shortest link."""
+    """n_steps of dt, initial speeds that move the chain by about 1e-3 of its shortest link; the
+    accuracy check off (this is about stability: soft random penalties may open the joints)."""
     speed = 1e-3 * min(10.0 ** ll for _, ll, _ in case["links"]) / (n_steps * dt)
     return tb.simulate(damped_chain(case, speed), method="fe", kp=10.0 ** case["log_kp"], damping_ratio=case["zeta"],
-                       dt=dt, t_end=n_steps * dt, output_times=[0.0, 0.5 * n_steps * dt, n_steps * dt], **kw)
+                       dt=dt, t_end=n_steps * dt, output_times=[0.0, 0.5 * n_steps * dt, n_steps * dt],
+                       accuracy="off", **kw)
