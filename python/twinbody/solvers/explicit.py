@@ -51,9 +51,15 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
 * ``max_separation`` (m, default 0.1 x the scene's length scale), ``max_angle`` (rad, default 0.1,
   spatial joints' rotational rows) and ``energy_growth`` (default 0.5): the instability criterion.
   The run stops with a SolverError when a joint's penalty deflection exceeds ``max_separation`` or
-  ``max_angle``, when the energy balance K + V + V_pen - W + D has moved by more than
-  ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D + |K| + |V| + V_pen) (checked every 256 steps),
-  or when the state is not finite. The Result up to the last output before that is in ``.partial``.
+  ``max_angle``, when the energy balance K~ + V + V_pen - W + D (K~ the scheme's shadow kinetic
+  energy, explicit.hpp) has moved by more than ``energy_growth`` x (|K0| + |V0| + V_pen0 + |W| + D +
+  |K| + |V| + V_pen), when the dampers feed energy in or the energy runs away, or when the state is
+  not finite (checked every 256 steps and at every output: runs of any length). The Result up to
+  the last output before that is in ``.partial``.
+* ``accuracy`` (default "raise"; "warn", "off"): the a-posteriori check of the run (accuracy_check:
+  the joints' largest deflection and the penalties' largest energy against the scene's length and
+  energy scales; an AccuracyWarning above 1e-3, a SolverError with ``.partial`` above 1e-2).
+* ``critical_method``: "dense" or "lanczos" (penalty.py; default by the model's size).
 
 Output times are rounded to the nearest step (times in the Result are the step times, at most
 dt/2 from the requested ones; on a grid of multiples of dt they coincide, and are reported as
@@ -69,6 +75,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from typing import Callable, Sequence
 
 import numpy as np
@@ -93,7 +100,8 @@ MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory tha
 LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
 _STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
            3: "the state is no longer finite (NaN or inf)",
-           4: "the penalty dampers absorbed more than max_dissipation of the energy (the joints jammed the motion)"}
+           4: "the penalty dampers absorbed more than max_dissipation of the energy (the joints jammed the motion)",
+           5: "the dampers fed energy into the motion (negative dissipation: the step is above a damper's stability limit)"}
 DEFAULT_MAX_DISSIPATION = 0.1  # of the energy scale; scenes with physical dampers are not checked
 
 
@@ -143,7 +151,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           max_dissipation: float | None = DEFAULT_MAX_DISSIPATION,
           generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
           follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
-          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES) -> Result:
+          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES,
+          accuracy: str = "raise") -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -154,19 +163,29 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise SolverError(
             f"dt = {dt:.4g} s is above the critical time step of scene {cs.scene.name!r} with these penalties "
             f"(kp = {_kp_text(kp)}, damping ratio {plan.damping_ratio:g}): the largest stable dt is "
-            f"{plan.critical_dt:.4g} s ({plan.limiting} limits it; with the safety factor {plan.safety:g}: "
+            f"{plan.critical_dt:.4g} s ({plan.limit_text}; with the safety factor {plan.safety:g}: "
             f"{plan.safety * plan.critical_dt:.4g} s). Use a smaller dt, a smaller kp, or give only dt so "
             f"that kp follows from it.", time=S.t0)
     t0 = S.t0
     t_end = float(cs.scene.t_end if t_end is None else t_end)
     if not t_end > t0:
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
+    if accuracy not in ("raise", "warn", "off"):
+        raise SolverError(f"unknown accuracy={accuracy!r}: 'raise' (a SolverError when the joints open or the "
+                          "penalties hold too much energy, the default), 'warn' (an AccuracyWarning) or 'off'")
+    if plan.dt > t_end - t0:
+        raise SolverError(f"dt = {plan.dt:.4g} s is longer than the run of scene {cs.scene.name!r} (t_end - t0 = "
+                          f"{t_end - t0:g} s): it would not take a single step. Use a dt below the run's length "
+                          f"(the critical step is {plan.critical_dt:.4g} s).", time=t0)
     sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
     follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
     sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
     sys.set_follow(follow, plan.safety)
+    # the energy scale's floor: lifting the scene by its length scale (a pendulum released at rest
+    # at its potential's datum starts with no energy, yet moves)
+    floor = sum(b.mass for b in cs.scene.bodies) * float(np.linalg.norm(cs.scene.gravity)) * length_scale(cs)
     sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
-                   1e300 if max_dissipation is None else float(max_dissipation))
+                   1e300 if max_dissipation is None else float(max_dissipation), floor)
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
 
@@ -195,7 +214,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              allow_unstable=allow_unstable, max_separation=max_separation,
                              energy_growth=energy_growth, generic=generic, critical_method=critical_method,
-                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation),
+                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation,
+                             accuracy=accuracy),
                 penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
@@ -287,30 +307,102 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         j = sys.fail_joint
         jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
         what = _STATUS.get(sys.status, "unstable")
+        worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
         if sys.status == 2:
-            detail = (f"the energy balance moved by {sys.fail_value:.3g} J; joint {jname!r} has the largest "
-                      f"penalty deflection")
+            detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
+        elif sys.status == 5:
+            detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
         elif sys.status == 4:
             detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
                       f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
                       f"max_dissipation=None to go on)")
+        elif jname == "-":
+            detail = worst
         else:
-            detail = f"joint {jname!r} has the largest penalty deflection, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
+            detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
         res.meta["error"] = what
         res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
         msg = (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
                f"t = {t_fail:.6g} s (step {sys.steps}, "
                f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-               f"({plan.limiting} limits it). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
+               f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
                f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
         if sink is not None:
             write(rows)
             sink.close(res, "failed", msg)
         raise SolverError(msg, time=t_fail, partial=res)
+    msg = accuracy_check(res, cs, groups, E[:rows], accuracy, h)
+    if msg:
+        res.meta.update(status="failed", error=msg)
+        if sink is not None:
+            write(rows)
+            sink.close(res, "failed", msg)
+        raise SolverError(msg, time=float(times[-1]), partial=res)
     if sink is not None:
         write(rows)
         sink.close(res, "ok")
     return res
+
+
+# The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
+# soft for the motion (kp planned from a coarse dt), the joints open, the penalty springs hold a
+# share of the energy, and the run is a compliant mechanism, not the rigid one. Two measures: the
+# largest joint deflection over the scene's length scale L (rotational rows: rad), and the largest
+# penalty energy over the energy scale max K + max|V - V0| + max|W| + max D + L x the largest joint
+# reaction (the work the joint loads do over the scene's size, so that the reactions a short run
+# builds up do not look like a large share; then V_pen ~ 1/2 load x deflection: about half the
+# deflection ratio). Measured on the squeezer over 0.05 s (crank angle error against MBD at rtol
+# 1e-9; deflection ratio; energy share): dt = 4e-6: 0.0077 rad, 3.7e-5, 2.4e-5; 1e-5: 0.050 rad,
+# 2.3e-4, 1.5e-4; 2e-5: 0.21 rad, 9.9e-4, 6.5e-4; 3e-5: 0.53 rad, 2.3e-3, 1.5e-3; 1e-4 (the issue's
+# 22.7 rad against 33.8): 1.9e-2, 1.3e-2; the pendulum at dt 1e-2: 0.034 m, 2.0e-3. The built-in
+# scenes at their usual steps: below 2.1e-4 (Bricard at 1e-4), robot 9e-7, four-bar chain 2.7e-7.
+DEFLECTION_WARN = 1e-3   # largest joint deflection / length scale (rotational rows: rad): an AccuracyWarning
+DEFLECTION_RAISE = 1e-2  # ... a SolverError: the joints no longer hold the geometry to 1 %
+PENALTY_WARN = 1e-3      # largest penalty energy / energy scale: an AccuracyWarning
+PENALTY_RAISE = 1e-2     # ... a SolverError
+
+
+def accuracy_check(res: Result, cs: CompiledScene, groups, e: np.ndarray, mode: str, dt: float) -> str:
+    """stats["max_deflection_ratio"] (the largest penalty deflection of any joint over the run over
+    the scene's length scale; rotational rows: their deflection in rad), stats["penalty_energy_share"]
+    (the largest penalty energy over the energy scale max K + max|V - V0| + max|W| + max D +
+    L x the largest joint reaction); an AccuracyWarning above DEFLECTION_WARN / PENALTY_WARN, the message of a SolverError
+    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). e: the penalty deflections per output and row."""
+    L = length_scale(cs)
+    E = res.energy
+    viol = res.joint_violation / L
+    ang = np.zeros_like(viol)
+    for j, ((r0, n), (nt, nr)) in enumerate(zip(cs.joint_rows, groups)):
+        if nr:
+            ang[:, j] = np.linalg.norm(e[:, r0 + nt:r0 + n], axis=1)
+    ratio = np.maximum(viol, ang)
+    d_max = float(np.max(ratio, initial=0.0))
+    j, k = (np.unravel_index(int(np.argmax(ratio)), ratio.shape)[::-1] if ratio.size else (0, 0))
+    loads = L * float(np.max(np.linalg.norm(res.reaction_force, axis=-1), initial=0.0))
+    scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
+             + np.max(np.abs(E.dissipated)) + loads)
+    share = float(np.max(E.penalty) / scale) if scale > 0 else 0.0
+    kp = int(np.argmax(E.penalty))
+    res.stats.update(max_deflection_ratio=d_max, penalty_energy_share=share)
+    if mode == "off" or (d_max <= DEFLECTION_WARN and share <= PENALTY_WARN):
+        return ""
+    what = []
+    if d_max > DEFLECTION_WARN:
+        what.append(f"joint {cs.joint_names[j]!r} opened by {d_max:.3g} of the scene's length scale ({L:.3g} m; "
+                    f"rotational rows: rad) at t = {res.t[k]:.6g} s (limits {DEFLECTION_WARN:g} for a warning, "
+                    f"{DEFLECTION_RAISE:g} for an error)")
+    if share > PENALTY_WARN:
+        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at t = {res.t[kp]:.6g} s "
+                    f"(limits {PENALTY_WARN:g}, {PENALTY_RAISE:g})")
+    msg = (f"the FE run of scene {cs.scene.name!r} (dt = {dt:.4g} s) did not hold its joints: " + "; ".join(what)
+           + ", so the positions are not better than that: the penalties are too soft for this motion. Use a "
+           "smaller dt (kp follows from it) or a larger kp")
+    if mode == "raise" and (d_max > DEFLECTION_RAISE or share > PENALTY_RAISE):
+        return msg + ". The results are in .partial; accuracy='warn' returns them."
+    from ..errors import AccuracyWarning
+
+    warnings.warn(msg + ".", AccuracyWarning, stacklevel=3)
+    return ""
 
 
 def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, nv: int, nc: int, *,
@@ -337,6 +429,8 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
 
 
 def _advice(dt, kp, plan: PenaltyPlan) -> str:
+    if not plan.joint_names:
+        return f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the critical step)"
     if kp is not None and dt is not None:
         return (f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the "
                 f"critical step) or a smaller kp")
@@ -415,7 +509,7 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
         lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {sp['k']:11.4g} {sp['c']:11.4g} "
                      f"{p.spring_dt[i]:11.4g} {'':11s} {share:10.3f}")
     lines.append(f"  critical time step of the model at t0: {p.critical_dt:.5g} s ({p.method}); "
-                 f"limited by {p.limiting} ({100 * p.limiting_share:.0f} % of the critical mode)")
+                 f"limited by {p.limiting}, its {p.limited_by} ({100 * p.limiting_share:.0f} % of the critical mode)")
     lines.append(f"  time step used: {p.dt:.5g} s = {p.dt / p.critical_dt:.3f} x critical"
                  + (f"; kp = {p.scale:.3f} x each joint's solo maximum (coupling)" if p.policy == "dt" else ""))
     if dt is not None and kp is not None and dt > p.critical_dt:
