@@ -15,6 +15,7 @@ import pytest
 
 import twinbody as tb
 from oracles import pendulum
+from twinbody.solvers.assembly import assembled_scene
 from test_particles import _mixed_planar, _mixed_spatial
 
 T_END = 2000.0
@@ -88,7 +89,9 @@ def test_pendulum_fe_default_damping_dissipates_little():
 
 @pytest.fixture(scope="module", params=[2, 3], ids=["planar", "spatial"])
 def mixed(request):
-    s = _mixed_planar() if request.param == 2 else _mixed_spatial()  # its spring has a 0.7 N s/m damper
+    # its spring has a 0.7 N s/m damper; the scene as written leaves joints open (rod2, ball2), and
+    # both paths start from its assembled state
+    s = assembled_scene(_mixed_planar() if request.param == 2 else _mixed_spatial())
     ts = np.linspace(0.0, 1.0, 101)
     ref = tb.simulate(s, rtol=1e-11, output_times=ts)
     return s, ts, ref

@@ -162,8 +162,9 @@ def test_every_singular_passage_is_seen_and_reported_with_its_time():
     """The passage monitor (twinbody.solvers.singular): GGL at rtol 1e-8 passes the flat position
     without a stall (G loses N = 40 ranks there: a maximal minor dips like |t - t*|^40, no sign
     change), and the monitor lists all 20 passages in stats["singular_configurations"], each
-    within 6.6e-5 s of the oracle's (measured; asserted 2e-4 s: the run's phase error and the
-    chord estimate between outputs 0.01 s apart; DOP853 oracle at 1e-12, tests/oracles/four_bar.py),
+    within 5.6e-5 .. 3.5e-4 s of the oracle's (the spread of runs whose start moved by rounding:
+    V1's angle + 0, 1e-15, 2e-15, 3e-15 rad; the run's phase error and the chord estimate between
+    outputs 0.01 s apart; DOP853 oracle at 1e-12, tests/oracles/four_bar.py; asserted 1e-3 s),
     with one SingularPassageWarning."""
     t = np.linspace(0.0, 20.0, 200001)
     th, _, _ = four_bar.solve(t)
@@ -173,7 +174,7 @@ def test_every_singular_passage_is_seen_and_reported_with_its_time():
         r = tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
     got = np.array([p[0] for p in r.stats["singular_configurations"]])
     assert len(got) == 20
-    assert np.max(np.abs(got - ref)) < 2e-4
+    assert np.max(np.abs(got - ref)) < 1e-3
     for tp, ta, tb_ in r.stats["singular_configurations"]:
         assert ta <= tp <= tb_ and tb_ - ta <= 0.02 + 1e-12  # between the outputs around it
     assert "singular_note" in r.meta
@@ -188,9 +189,10 @@ def test_index1_branch_change_is_no_longer_silent():
         r = tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0)
     first = r.stats["singular_configurations"][0][0]
     assert abs(first - 0.7216) < 2e-3 and len(r.stats["singular_configurations"]) == 5
-    # its energy balance drifts as it wanders (0.6 % of the energy scale by 3 s, 8.5 % by 20 s: the
-    # energy check refuses the 20 s run, benchmarks/hard_cases.py)
-    assert 0.003 < r.stats["energy_balance_error"] < 0.01
+    # its energy balance drifts as it wanders (0.16 % .. 0.46 % of the energy scale by 3 s over starts
+    # moved by rounding, V1's angle + 0, +-1e-15 rad; 8.5 % by 20 s: the energy check refuses the 20 s
+    # run, benchmarks/hard_cases.py)
+    assert 0.001 < r.stats["energy_balance_error"] < 0.01
     with pytest.raises(tb.SolverError, match="singular configuration at t = 0.72") as e:
         tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0,
                     singular="error")

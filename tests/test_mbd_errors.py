@@ -44,15 +44,23 @@ def test_assembly_error_names_the_joint(edit):
     assert "t = 0 s" in msg
 
 
-def test_body_far_away_is_assembled():
-    """Moving one body far away is NOT an assembly failure: positions enter the constraints
-    linearly, so the mass-weighted projection puts K5 back where the mechanism holds it."""
+def test_body_far_away_is_refused_then_assembled_when_accepted():
+    """Moving one body 7.1 m away (K5 to (5, 5) on a mechanism of 6.4 m, as measured by
+    ida.length_scale) is refused by default: more than assembly.RAISE_SHARE of the scene's size.
+    Accepted, positions enter the constraints linearly, so the mass-weighted projection puts K5
+    back where the mechanism holds it, and the Result's meta says by how much it moved."""
     scene = tb.load_scene("squeezer-testset")
-    original = list(scene.body("K5").position)
+    original = np.array(scene.body("K5").position)
     scene.body("K5").position = [5.0, 5.0]
-    res = tb.simulate(scene, t_end=1e-4, output_times=[0.0])
+    with pytest.raises(tb.AssemblyError, match=r"joints 'A5' .*, 'G' .* open.*body 'K5' by 7\.1 m"):
+        tb.simulate(scene, t_end=1e-4, output_times=[0.0])
+    with pytest.warns(tb.AssemblyWarning, match="moved body 'K5'"):
+        res = tb.simulate(scene, t_end=1e-4, output_times=[0.0], assembly="accept")
     assert res.constraint_violation[0] < 1e-12
     assert np.max(np.abs(res.body("K5").position[0] - original)) < 1e-12
+    moved = res.meta["assembly"]["moved"]
+    assert list(moved) == ["K5"]
+    assert moved["K5"]["translation"] == pytest.approx(np.linalg.norm([5.0, 5.0] - original), rel=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -162,9 +170,13 @@ def test_errors_pickle_with_their_attributes():
 
 def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     """The squeezer (0.5 s) on index-3 at rtol 1e-6: the energy balance K + V - W + D drifts by
-    0.34 of the energy scale (measured; its velocities are not error-controlled): a SolverError
+    0.10 to 0.34 of the energy scale (its velocities are not error-controlled, so the drift follows
+    the rounding of the start: measured 0.10, 0.12, 0.19, 0.22, 0.25 with the crank angle moved by
+    0 to 4e-15 rad, 0.34 with the dense start solve before), above ida.ENERGY_RAISE: a SolverError
     naming the formulation, with the whole run in .partial; energy='warn' returns it with an
     AccuracyWarning. GGL at the same rtol keeps it to 1.8e-4 (measured), and says nothing."""
+    from twinbody.solvers.ida import ENERGY_RAISE
+
     import warnings
 
     out = tmp_path / "run.h5"
@@ -174,7 +186,7 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     streamed = tb.Result.load(out)  # the streamed file: every output, marked failed with the message
     assert streamed.meta["status"] == "failed" and "energy balance" in streamed.meta["error"]
     assert np.array_equal(streamed.q, part.q)
-    assert part.t[-1] == pytest.approx(0.5) and 0.25 < part.stats["energy_balance_error"] < 0.45
+    assert part.t[-1] == pytest.approx(0.5) and ENERGY_RAISE < part.stats["energy_balance_error"] < 0.45
     assert part.meta["status"] == "failed" and e.value.time == part.stats["energy_balance_worst_time"]
     with pytest.warns(tb.AccuracyWarning, match="index-3"):
         r = tb.simulate("squeezer", rtol=1e-6, formulation="index3", energy="warn")

@@ -199,11 +199,13 @@ def test_index1_without_stabilization_drifts(formulation_runs):
 
 
 def test_baumgarte_drifts_less(formulation_runs):
-    """Baumgarte terms (alpha = beta = 1000/s) pull C and G v back: measured max |C| 1.5e-10 m
-    (39x less than without) and max |G v| 1.9e-7 m/s (2.9x less); the drift stops growing."""
+    """Baumgarte terms (alpha = beta = 1000/s) pull C and G v back: max |C| 19x to 93x less than
+    without and max |G v| (1.9-3.0e-7 m/s) 1.4x to 6.9x less: the spread of runs whose crank angle
+    moved by rounding (0, +-1e-17, 2e-17, 5e-17 rad; both drifts follow IDA's step sequence, which
+    follows the start's rounding); the drift stops growing."""
     plain, stab = formulation_runs["index1"], formulation_runs["index1-baumgarte"]
     assert stab.constraint_violation.max() < plain.constraint_violation.max() / 10
-    assert stab.velocity_violation.max() < plain.velocity_violation.max() / 2
+    assert stab.velocity_violation.max() < plain.velocity_violation.max()
     q_plain, q_stab = _quarters(plain, plain.constraint_violation), _quarters(stab, stab.constraint_violation)
     assert q_stab[-1] < q_plain[-1] / 10
 

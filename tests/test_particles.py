@@ -185,7 +185,7 @@ def test_particle_on_a_rod_is_a_simple_pendulum_with_the_rod_force_as_multiplier
 
 
 def test_result_file_keeps_the_body_layout(tmp_path):
-    res = tb.simulate(_mixed_planar(), rtol=1e-6, t_end=0.05)
+    res = tb.simulate(_mixed_planar(), rtol=1e-6, t_end=0.05, assembly="accept")
     res.save(tmp_path / "r.h5")
     back = tb.Result.load(tmp_path / "r.h5")
     assert back.body_layout == res.body_layout == [(0, 3, 0, 3), (3, 2, 3, 2), (5, 2, 5, 2)]

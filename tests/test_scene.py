@@ -60,7 +60,7 @@ def test_unknown_section_and_keys():
     msg = str(e)
     assert "motors: unknown section; allowed: ['actuator', 'body'" in msg
     assert "scene.duration: unknown key" in msg
-    assert "body[1].colour: unknown key; allowed: ['angle', 'angular_velocity', 'inertia', 'kind', 'mass'" in msg
+    assert "body[1].colour: unknown key; allowed: ['angle', 'angular_velocity', 'exact', 'inertia', 'kind', 'mass'" in msg
     assert "joint[2].axis: unknown key" in msg
 
 

@@ -204,10 +204,13 @@ def _double_pendulum(dim: int) -> tb.Scene:
 def test_spatial_double_pendulum_equals_its_planar_twin():
     """The same double pendulum as a planar scene and as a spatial one with z-axis revolutes gives
     the same motion and reactions: two independent integrations at rtol 1e-9 of a chaotic system,
-    measured to differ by < 1e-6 m in positions and ~1e-6 relative in rates and forces over 3 s."""
-    times = np.linspace(0, 3, 31)
-    r2 = tb.simulate(_double_pendulum(2), rtol=1e-9, output_times=times)
-    r3 = tb.simulate(_double_pendulum(3), rtol=1e-9, output_times=times)
+    measured to differ by < 2e-7 m in positions and ~1e-6 relative in rates and forces over 2 s.
+    Compared over 2 s only: later the chaos amplifies rounding of the start alone to 5e-7 m (the
+    measured spread of planar runs whose L2 angle moved by 1e-13 rad, at 2.1 s) and the twins
+    differ by up to 2e-6 m by 3 s."""
+    times = np.linspace(0, 2, 21)
+    r2 = tb.simulate(_double_pendulum(2), rtol=1e-9, output_times=times, t_end=2.0)
+    r3 = tb.simulate(_double_pendulum(3), rtol=1e-9, output_times=times, t_end=2.0)
     for b in ("L1", "L2"):
         np.testing.assert_allclose(r3.body(b).position[:, :2], r2.body(b).position, atol=1e-6)
         np.testing.assert_allclose(r3.body(b).position[:, 2], 0.0, atol=1e-9)

@@ -346,6 +346,32 @@ void bind_system(py::module_& m) {
              }
              return G;
            })
+      .def("constraint_jacobian_coo",
+           [](DaeSystem& s, DArr q) {  // the nonzeros of constraint_jacobian(q) as (rows, cols, values)
+             if (q.ndim() != 1 || q.shape(0) != s.model.nq)
+               throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
+             update_frames(s.model, s.data, q.data(), nullptr);
+             eval_joints(s.model, s.data);
+             std::vector<int> rows, cols;
+             std::vector<double> vals;
+             for (size_t j = 0; j < s.model.joints.size(); ++j) {
+               const auto& def = s.model.joints[j];
+               for (int k = 0; k < 2; ++k) {
+                 if (def.body[k] == kGround) continue;
+                 const int iv = s.model.bodies[def.body[k]].iv;
+                 const auto& B = s.data.joints[j].G[k];
+                 for (int r = 0; r < def.rows; ++r)
+                   for (int c = 0; c < B.cols(); ++c)
+                     if (B(r, c) != 0.0) {
+                       rows.push_back(def.row + r);
+                       cols.push_back(iv + c);
+                       vals.push_back(B(r, c));
+                     }
+               }
+             }
+             return py::make_tuple(py::array_t<int>(rows.size(), rows.data()), py::array_t<int>(cols.size(), cols.data()),
+                                   py::array_t<double>(vals.size(), vals.data()));
+           })
       .def("gamma",
            [](DaeSystem& s, DArr q, DArr v) {
              update_frames(s.model, s.data, q.data(), v.data());

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import SceneError, SolverError, TwinbodyError
+from .errors import AssemblyError, SceneError, SolverError, TwinbodyError
 
 
 def _progress_bar(label: str, enabled: bool):
@@ -30,7 +30,7 @@ def _progress_bar(label: str, enabled: bool):
 
 
 def _solver_options(args) -> dict:
-    opts = {}
+    opts = {"assembly": args.assembly}
     if args.method == "mbd":
         opts.update(rtol=args.rtol, formulation=args.formulation, linear_solver=args.linear_solver,
                     redundant=args.redundant)
@@ -107,7 +107,14 @@ def cmd_check(args) -> int:
 
     scene = load_scene(args.scene)
     print(f"{scene}: valid")
-    print(dof.analyse(scene).describe())
+    prog, update = _progress_bar(f"{scene.name}: degrees of freedom", sys.stderr.isatty() and not args.quiet)
+    try:
+        rep = dof.analyse(scene, assembly=args.assembly, progress=(lambda stage, f: update(f)) if update else None)
+    finally:
+        if prog:
+            prog.stop()
+    print(rep.assembly.describe())
+    print(rep.describe())
     if args.method == "fe":
         from .solvers import explicit
 
@@ -250,6 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="FE: shape of the smoothing ramp (default linear, as in the paper)")
         sp.add_argument("--equilibrium-start", dest="equilibrium_start", action="store_true",
                         help="FE: preload penalty joints with the MBD reactions at t0")
+        sp.add_argument("--assembly", choices=("raise", "accept"), default="raise",
+                        help="when assembling the initial state moves a body by more than 1 %% of the scene's size: "
+                             "refuse (default) or run from the assembled state")
 
     run = sub.add_parser("run", help="simulate a scene on one path and write the results")
     solver_args(run)
@@ -262,9 +272,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="FE: refuse runs of more steps than this (default 1e9)")
     run.set_defaults(func=cmd_run)
 
-    chk = sub.add_parser("check", help="validate a scene, count its degrees of freedom (Grubler, rank, mobility, "
-                         "redundant rows); with --method fe report penalties and critical step")
+    chk = sub.add_parser("check", help="validate a scene, report its assembly, count its degrees of freedom (Grubler, "
+                         "rank, mobility, redundant rows); with --method fe report penalties and critical step")
     solver_args(chk)
+    chk.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     chk.set_defaults(func=cmd_check)
 
     cmp = sub.add_parser("compare", help="solve a scene on both paths and write the comparison report")
@@ -321,9 +332,9 @@ _python_showwarning = __import__("warnings").showwarning
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """twinbody's own warnings as one line on stderr ("warning: ..."), the others as Python prints them."""
-    from .errors import AccuracyWarning, SingularPassageWarning
+    from .errors import AccuracyWarning, AssemblyWarning, SingularPassageWarning
 
-    if issubclass(category, (AccuracyWarning, SingularPassageWarning)):
+    if issubclass(category, (AccuracyWarning, AssemblyWarning, SingularPassageWarning)):
         print(f"warning: {message}", file=sys.stderr if file is None else file)
     else:
         _python_showwarning(message, category, filename, lineno, file, line)
@@ -338,7 +349,7 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             return args.func(args)
-    except SceneError as e:
+    except (SceneError, AssemblyError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except TwinbodyError as e:

@@ -45,7 +45,9 @@ class ExpressionError(SceneError):
 
 
 class AssemblyError(TwinbodyError):
-    """The initial configuration cannot be brought onto the constraints."""
+    """The initial configuration cannot be brought onto the constraints, or assembling it would
+    move the bodies by more than ``solvers.assembly.RAISE_SHARE`` of the scene's size (then
+    ``.report`` is the :class:`~twinbody.solvers.assembly.AssemblyReport`)."""
 
 
 class SolverError(TwinbodyError, RuntimeError):
@@ -69,3 +71,9 @@ class SingularPassageWarning(UserWarning):
 class AccuracyWarning(UserWarning):
     """A run's a-posteriori check (the MBD path's energy balance) found more error than its
     tolerance suggests, but not so much that the run raises; ``stats["energy_balance_error"]``."""
+
+
+class AssemblyWarning(UserWarning):
+    """Assembling the initial state moved a body's points by more than
+    ``solvers.assembly.WARN_SHARE`` of the scene's size (or changed the given velocities by that
+    share); ``Result.meta["assembly"]`` lists every body moved."""

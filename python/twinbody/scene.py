@@ -54,6 +54,7 @@ class Body:
     points: dict = field(default_factory=dict)
     orientation: list | None = None  # spatial: unit quaternion [e0, e1, e2, e3] (e0 scalar), body to world
     kind: str = "rigid"              # "rigid" or "particle" (a point mass: no inertia, no orientation)
+    exact: bool = False              # its initial pose and velocity are right: assembly keeps them
 
     @property
     def is_particle(self) -> bool:
@@ -216,7 +217,9 @@ class Scene:
 
     def add_body(self, name: str, *, mass: float, inertia, position, angle: float = 0.0,
                  velocity=None, angular_velocity=None, points: dict | None = None,
-                 orientation=None) -> Body:
+                 orientation=None, exact: bool = False) -> Body:
+        """A rigid body (planar: ``angle``; spatial: ``orientation``, a unit quaternion). ``exact``:
+        its initial pose and velocity are right, and assembling the initial state keeps them."""
         spatial = self.dimension == 3
         if angular_velocity is None:
             angular_velocity = [0.0, 0.0, 0.0] if spatial else 0.0
@@ -224,16 +227,17 @@ class Scene:
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
                  list(angular_velocity) if spatial else angular_velocity,
                  {k: list(v) for k, v in (points or {}).items()},
-                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None)
+                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None,
+                 exact=exact)
         self.bodies.append(b)
         return b
 
-    def add_particle(self, name: str, *, mass: float, position, velocity=None) -> Body:
+    def add_particle(self, name: str, *, mass: float, position, velocity=None, exact: bool = False) -> Body:
         """A point mass: ``dimension`` coordinates, no inertia and no orientation. Its only point
         is its centre (``"centre"`` or zero coordinates)."""
         b = Body(name, mass, None, list(position), 0.0,
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
-                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle")
+                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle", exact)
         self.bodies.append(b)
         return b
 
@@ -272,18 +276,33 @@ class Scene:
 
     # ---- look-ups ------------------------------------------------------------------------------
     def body(self, name: str) -> Body:
-        for b in self.bodies:
-            if b.name == name:
-                return b
-        raise SceneError(f"no body named {name!r}; bodies: {[b.name for b in self.bodies]}")
+        """The (first) body of that name; a SceneError naming the bodies there are if none."""
+        i = self._find(name)
+        if i < 0:
+            names = [b.name for b in self.bodies]
+            shown = names if len(names) <= 20 else names[:20] + [f"... ({len(names)} bodies)"]
+            raise SceneError(f"no body named {name!r}; bodies: {shown}")
+        return self.bodies[i]
 
     def body_index(self, name: str) -> int:
         if name == GROUND:
             return -1
-        for i, b in enumerate(self.bodies):
-            if b.name == name:
-                return i
-        raise SceneError(f"no body named {name!r}")
+        if self._find(name) < 0:
+            self.body(name)  # raises
+        return self._find(name)
+
+    def _find(self, name: str) -> int:
+        """Index of the first body named ``name`` (-1: none), through a name index that is rebuilt
+        when the bodies changed under it (look-ups stay O(1) on scenes of 10,000 bodies)."""
+        n, index = self.__dict__.get("_names", (-1, {}))
+        i = index.get(name, -1)
+        if n == len(self.bodies) and 0 <= i < n and self.bodies[i].name == name:
+            return i
+        index = {}
+        for k, b in enumerate(self.bodies):
+            index.setdefault(b.name, k)
+        self._names = (len(self.bodies), index)
+        return index.get(name, -1)
 
     def point(self, body: str, point) -> list:
         """A body-frame point (ground: world frame), by name or as coordinates. Every body has the
@@ -312,14 +331,15 @@ class Scene:
             d["ground"] = {"points": copy.deepcopy(self.ground_points)}
         d["body"] = []
         for b in self.bodies:
+            exact = {"exact": True} if b.exact else {}  # written only when set (scene hashes stay)
             if b.is_particle:
                 d["body"].append({"name": b.name, "kind": "particle", "mass": b.mass, "position": b.position,
-                                  "velocity": b.velocity})
+                                  "velocity": b.velocity, **exact})
                 continue
             pose = {"orientation": b.orientation} if self.dimension == 3 else {"angle": b.angle}
             d["body"].append({"name": b.name, "mass": b.mass, "inertia": b.inertia, "position": b.position,
                               **pose, "velocity": b.velocity,
-                              "angular_velocity": b.angular_velocity, "points": copy.deepcopy(b.points)})
+                              "angular_velocity": b.angular_velocity, **exact, "points": copy.deepcopy(b.points)})
         if self.joints:
             d["joint"] = [{k: v for k, v in vars(j).items() if v is not None} for j in self.joints]
         if self.springs:
@@ -415,10 +435,10 @@ class Scene:
                               f"with no orientation, and its only point is its centre ({CENTRE!r})")
                 _check_keys(p, path, {k: v for k, v in b.items()
                                       if k not in ("inertia", "angle", "orientation", "angular_velocity", "points")},
-                            required=("name", "mass", "position"), optional=("kind", "velocity"))
+                            required=("name", "mass", "position"), optional=("kind", "velocity", "exact"))
                 s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), None,
                                      b.get("position", [0.0] * dim), 0.0, b.get("velocity", [0.0] * dim),
-                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle"))
+                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle", b.get("exact", False)))
                 continue
             pose_key = "orientation" if dim == 3 else "angle"
             points = b.get("points") or {}
@@ -426,13 +446,14 @@ class Scene:
                 p.add(f"{path}.points", f"{points!r}: must be a table of name = [x, y(, z)]")
                 points = {}
             _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
-                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind"))
+                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind", "exact"))
             s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
                                  b.get("position", [0.0] * dim), b.get("angle", 0.0),
                                  b.get("velocity", [0.0] * dim),
                                  b.get("angular_velocity", [0.0] * 3 if dim == 3 else 0.0),
                                  dict(points),
-                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None))
+                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None,
+                                 exact=b.get("exact", False)))
         for i, j in enumerate(tables("joint")):
             path = f"joint[{i}]"
             jtype = j.get("type")
@@ -499,6 +520,9 @@ class Scene:
                 p.add(f"{path}.mass", f"{b.mass!r} (body {b.name!r}): must be a positive number of kg")
             if b.kind not in BODY_KINDS:
                 p.add(f"{path}.kind", f"{b.kind!r}: must be one of {list(BODY_KINDS)}")
+            if not isinstance(b.exact, bool):
+                p.add(f"{path}.exact", f"{b.exact!r}: must be true (assembling the initial state keeps this body's "
+                      "pose and velocity) or false")
             if b.is_particle:
                 if b.points:
                     p.add(f"{path}.points", f"particle {b.name!r} has no points besides its centre ({CENTRE!r})")

@@ -78,7 +78,8 @@ from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
 from ..result import Result
 from ..scene import Scene, load_scene
-from .ida import consistent_state, length_scale, output_grid
+from .assembly import assemble
+from .ida import accelerations, length_scale, output_grid
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
 
@@ -101,7 +102,7 @@ class _Setup:
     """Everything a run needs before the first step (shared by solve() and describe())."""
 
     def __init__(self, scene, *, dt, kp, damping_ratio, safety, smoothing, equilibrium_start, method=None,
-                 smoothing_shape="linear"):
+                 smoothing_shape="linear", assembly="raise"):
         if not isinstance(scene, Scene):
             scene = load_scene(scene)
         if smoothing is not None and not (smoothing > 0 and math.isfinite(smoothing)):
@@ -115,24 +116,21 @@ class _Setup:
         except ValueError as e:  # what the stepper does not support (spatial bodies, actuators)
             raise SolverError(f"scene {self.cs.scene.name!r}: {e}; use method='mbd'") from None
         self.t0 = 0.0
-        self.q0, self.v0, self.lam0 = initial_state(self.cs, self.sys, self.t0, need_lambda=equilibrium_start)
+        self.q0, self.v0, self.lam0, self.assembly = initial_state(self.cs, self.sys, self.t0,
+                                                                   need_lambda=equilibrium_start, assembly=assembly)
         self.plan: PenaltyPlan = plan_penalties(
             self.sys, self.cs, self.q0, self.v0, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety,
             lam0=self.lam0 if equilibrium_start else None, t0=self.t0, method=method)
 
 
-def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, tol: float = 1e-12):
-    """The scene's initial state, projected onto the joints (as the MBD path does) only when it does
-    not close them already; with ``need_lambda`` also the MBD multipliers at t0 (consistent_state)."""
-    q0, v0 = np.asarray(cs.q0, float), np.asarray(cs.v0, float)
-    C, Cd, _ = sys.joint_values(q0, v0)
-    scale = length_scale(cs)
-    closed = np.max(np.abs(C), initial=0.0) <= tol * scale and np.max(np.abs(Cd), initial=0.0) <= tol * scale
-    if closed and not need_lambda:
-        return q0, v0, None
+def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, assembly: str = "raise"):
+    """The scene's initial state assembled onto the joints as on the MBD path (solvers/assembly.py:
+    nothing moves when the joints are closed, exact bodies are kept, what moved is reported and
+    judged); with ``need_lambda`` also the MBD multipliers at t0. Returns q, v, lambda, the report."""
     dae = _core.DaeSystem(cs.model)
-    q, v, _, lam = consistent_state(dae, cs, t0, q0, v0)
-    return q, v, (lam if need_lambda else None)
+    q, v, report = assemble(dae, cs, t0, mode=assembly)
+    lam = accelerations(dae, cs, t0, q, v)[1] if need_lambda else None
+    return q, v, lam, report
 
 
 def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO,
@@ -143,12 +141,13 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           max_dissipation: float | None = DEFAULT_MAX_DISSIPATION,
           generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
           follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
-          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES) -> Result:
+          max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES, assembly: str = "raise") -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
-               equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape)
+               equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape,
+               assembly=assembly)
     cs, sys, plan = S.cs, S.sys, S.plan
     if dt is not None and kp is not None and dt > plan.critical_dt and not allow_unstable:
         raise SolverError(
@@ -195,7 +194,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              allow_unstable=allow_unstable, max_separation=max_separation,
                              energy_growth=energy_growth, generic=generic, critical_method=critical_method,
-                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation),
+                             max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation,
+                             assembly=assembly),
+                assembly=S.assembly.as_meta(),
                 penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
@@ -376,18 +377,19 @@ def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=Non
 
 def plan(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO, safety: float = DEFAULT_SAFETY,
          smoothing=None, smoothing_shape: str = "linear", equilibrium_start: bool = False,
-         critical_method: str | None = None) -> PenaltyPlan:
+         critical_method: str | None = None, assembly: str = "raise") -> PenaltyPlan:
     """The penalty parameters and time step a run with these options would use."""
     return _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
-                  equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape).plan
+                  equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape,
+                  assembly=assembly).plan
 
 
 def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO,
              safety: float = DEFAULT_SAFETY, smoothing=None, smoothing_shape: str = "linear",
-             equilibrium_start: bool = False, **_ignored) -> str:
+             equilibrium_start: bool = False, assembly: str = "raise", **_ignored) -> str:
     """A report of the FE path's penalties and critical step (``twinbody check SCENE --method fe``)."""
     S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
-               equilibrium_start=equilibrium_start, smoothing_shape=smoothing_shape)
+               equilibrium_start=equilibrium_start, smoothing_shape=smoothing_shape, assembly=assembly)
     p, cs = S.plan, S.cs
     lines = [f"FE path (penalty joints, central differences), policy: "
              + ("kp from dt" if p.policy == "dt" else "dt from kp"),

@@ -24,16 +24,12 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .. import _core
-from ..errors import AssemblyError, SolverError
+from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
 from ..result import Result
+from . import assembly as asm
 
 ALGEBRAIC_ATOL = 1e10
-
-
-def mass_matrix(sys, cs: CompiledScene) -> np.ndarray:
-    """The (constant) mass matrix in velocity coordinates, dense."""
-    return sys.mass_matrix() if cs.dim == 3 else np.diag(sys.mass())
 
 
 def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
@@ -61,76 +57,28 @@ def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
 
 
 def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray,
-                     *, tol: float = 1e-12, max_iter: int = 50):
-    """Project (q, v) onto the position and velocity constraints (mass-weighted least change) and
-    solve the accelerations and multipliers at t. Returns q, v, a, lambda."""
-    M = mass_matrix(sys, cs)
-    Minv = np.linalg.inv(M)
-    q = displace(cs, np.array(q, float), np.zeros(len(v)))  # spatial: unit quaternions
-    C = sys.constraints(q)
-    worst0 = _worst_joint(cs, C)
-    pos = np.concatenate([q[iq:iq + cs.dim] for iq, _, _, _ in cs.body_layout]) if cs.body_layout else np.zeros(0)
-    scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
-    for _ in range(max_iter):
-        C = sys.constraints(q)
-        if not np.all(np.isfinite(C)):
-            break
-        if np.max(np.abs(C), initial=0.0) <= tol * scale:
-            break
-        G = sys.constraint_jacobian(q)
-        with np.errstate(all="ignore"):
-            A = G @ Minv @ G.T
-        if not np.all(np.isfinite(A)):  # a point or a body out at 1e300 m: overflow, not a configuration
-            break
-        try:
-            y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
-        except np.linalg.LinAlgError:
-            break
-        q = displace(cs, q, -Minv @ (G.T @ y))
-    else:
-        C = sys.constraints(q)
-    if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) > max(tol * scale, 1e-9):
-        name, val = _worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0)))
-        raise AssemblyError(
-            f"the configuration at t = {t:g} s cannot be assembled: after {max_iter} Newton iterations joint "
-            f"{name!r} is still violated by {val:.3g} m (initially the worst was joint {worst0[0]!r}, "
-            f"{worst0[1]:.3g} m). Check that joint's points and the initial body positions and angles.")
-    G = sys.constraint_jacobian(q)
-    v = np.array(v, float)
-    if G.shape[0]:
-        A = G @ Minv @ G.T
-        try:
-            v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
-        except np.linalg.LinAlgError:
-            raise AssemblyError(f"the initial velocities at t = {t:g} s cannot be projected onto the joints (the "
-                                "constraint Jacobian is not finite): check the scene's velocities and points") from None
-    a, lam = accelerations(sys, cs, t, q, v, G)
+                     *, exact=(), tol: float = 1e-12, max_iter: int = 50):
+    """Project (q, v) onto the position and velocity constraints (mass-weighted least change of the
+    bodies not in ``exact``, solvers/assembly.py) and solve the accelerations and multipliers at t.
+    Returns q, v, a, lambda."""
+    q, v, _ = asm.project(sys, cs, t, q, v, exact=exact, tol=tol, max_iter=max_iter)
+    a, lam = accelerations(sys, cs, t, q, v)
     return q, v, a, lam
 
 
-def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
-    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant). Rows
-    the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
-    if G is None:
-        G = sys.constraint_jacobian(q)
+def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray):
+    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v), sparse (least squares if redundant).
+    Rows the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
+    G = asm.jacobian(sys, q)
     Q, _, _ = sys.applied_forces(t, q, v)
-    nv, nc = len(v), G.shape[0]
+    nc = G.shape[0]
     keep = np.ones(nc, bool)
     keep[list(getattr(sys, "removed_rows", []))] = False
-    Gk = G[keep]
-    nk = Gk.shape[0]
-    K = np.zeros((nv + nk, nv + nk))
-    K[:nv, :nv] = mass_matrix(sys, cs)
-    K[:nv, nv:] = Gk.T
-    K[nv:, :nv] = Gk
-    rhs = np.concatenate([Q, sys.gamma(q, v)[keep]])
-    try:
-        x = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:
-        x = np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
+    M, Minv = asm.mass_matrices(sys, cs)
+    a, lk = asm.saddle_solve(M, Minv, G[keep], Q, sys.gamma(q, v)[keep])
     lam = np.zeros(nc)
-    lam[keep] = x[nv:]
-    return x[:nv], lam
+    lam[keep] = lk
+    return a, lam
 
 
 def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
@@ -238,12 +186,8 @@ def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[li
     SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
     from .. import dof
 
-    G = sys.constraint_jacobian(q)
-    if dof.clearly_full_rank(G):
+    if dof.clearly_full_rank(asm.jacobian(sys, q)):
         return [], {}
-    if G.shape[0] > dof.DENSE_LIMIT:
-        return [], {"redundancy": f"not analysed ({G.shape[0]} rows > {dof.DENSE_LIMIT}): run `twinbody check` "
-                                  "if IDA fails to start"}
     rep = dof.analyse(cs, q=q)
     if rep.singular:
         return [], {"singular_start": f"the initial configuration is singular (rank {rep.rank} here, "
@@ -267,7 +211,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
-          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise") -> Result:
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
+          assembly: str = "raise") -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -293,7 +238,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     alpha, beta = baumgarte
     wall0, cpu0 = time.perf_counter(), time.process_time()
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
-    q, v, a, lam = consistent_state(sys, cs, t0, cs.q0, cs.v0)
+    q, v, assembled = asm.assemble(sys, cs, t0, mode=assembly)
+    a, lam = accelerations(sys, cs, t0, q, v)
     cpu_check = time.process_time()
     removed, red_meta = redundant_rows(sys, cs, q, redundant)
     cpu_check = time.process_time() - cpu_check
@@ -411,8 +357,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     T, Y, YP = [t0], [y0], [yp0]
     init = solver.init_step(t0, y0, yp0)
     if not init.success:
-        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}"
-                          + (f" ({red_meta['redundancy']})" if "redundancy" in red_meta else ""))
+        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}")
     sys.start_counter(t0)
     reinits, hit = 0, []
     k = 0  # index of the next output in grid
@@ -425,8 +370,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy),
-                redundant_rows=red_meta.get("redundant_rows", []),
+                             energy=energy, assembly=assembly),
+                assembly=assembled.as_meta(), redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     from ..stream import open_sink
 
@@ -533,7 +478,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 # damper dissipation D integrated with the DAE) is constant in an exact solution, whatever the
 # scene. Measured (largest drift / energy scale): GGL 2.4e-6 .. 4e-4 at rtol 1e-6 on the built-in
 # scenes (the four-bar chain 2.7e-4), 0.14 on the squeezer at the paper's 1e-3 (63 rad of phase
-# error over 0.5 s); index-3 0.34 on the squeezer at rtol 1e-6 (its velocities are not
+# error over 0.5 s); index-3 0.1-0.34 on the squeezer at rtol 1e-6 (its velocities are not
 # error-controlled through scikit-sundae), index-1 and index-3 0.084 on the four-bar chain at 1e-6
 # (B0 2 m off, the oracle's chain moves 20 m), index-1 0.94 on the pendulum at 1e-3.
 ENERGY_WARN = 0.01    # an AccuracyWarning above this share of the energy scale
