@@ -248,9 +248,6 @@ def _body_points(cs: CompiledScene) -> list[np.ndarray]:
     for f in cs.model["forces"]:
         if f["body"] >= 0:
             pts[f["body"]].append(np.asarray(f["s"], float))
-    for b, body in enumerate(cs.scene.bodies):
-        for p in body.points.values():
-            pts[b].append(np.asarray(list(p) + [0.0] * (3 - len(p)), float))
     return [np.unique(np.array(p), axis=0) for p in pts]
 
 
@@ -401,6 +398,7 @@ def assembled_scene(scene, *, mode: str = "accept"):
     from .. import _core
     from ..model import compile_scene
     from ..scene import load_scene
+    from .ida import displace
 
     scene = load_scene(scene)
     cs = compile_scene(scene)
@@ -409,8 +407,13 @@ def assembled_scene(scene, *, mode: str = "accept"):
         q, v, _ = assemble(_core.DaeSystem(cs.model), cs, 0.0, mode=mode)
     out = scene.copy()
     d = cs.dim
-    for body, kind, (iq, _, iv, _) in zip(out.bodies, cs.body_kinds, cs.body_layout):
-        body.position, body.velocity = q[iq:iq + d].tolist(), v[iv:iv + d].tolist()
+    q0 = displace(cs, np.array(cs.q0, float), np.zeros(len(v)))
+    for b, (body, kind, (iq, _, iv, _)) in enumerate(zip(out.bodies, cs.body_kinds, cs.body_layout)):
+        # the written position is the body frame's origin; the compiled one its centre of mass (they
+        # differ by a body-fixed offset when the model moves the centre): carry that offset along
+        R0, R1 = _rotation(cs, q0, b)[:d, :d], _rotation(cs, q, b)[:d, :d]
+        offset = R0.T @ (q0[iq:iq + d] - np.asarray(body.position, float))
+        body.position, body.velocity = (q[iq:iq + d] - R1 @ offset).tolist(), v[iv:iv + d].tolist()
         if kind == "particle":
             continue
         if d == 3:
