@@ -58,7 +58,7 @@ def test_bad_scene_exits_2(tmp_path, capsys):
 
 def test_solver_failure_exits_1_and_writes_partial(tmp_path, capsys, time_limit):
     scene = tb.load_scene("squeezer-testset")
-    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"        # NaN after 0.01 s
+    scene.torques[0].value = {"piecewise": [[0.0, 0.033], [0.01, 1e12]]}  # IDA cannot restart past the jump
     path = tmp_path / "nan.toml"
     path.write_text(scene.to_toml())
     out = tmp_path / "partial.h5"
@@ -67,7 +67,7 @@ def test_solver_failure_exits_1_and_writes_partial(tmp_path, capsys, time_limit)
     err = capsys.readouterr().err
     assert "error: IDA failed at t = 0.01 s" in err and "partial results up to t = " in err
     part = tb.Result.load(out)
-    assert part.meta["status"] == "failed" and 0.0095 < part.t[-1] < 0.01
+    assert part.meta["status"] == "failed" and 0.0095 < part.t[-1] <= 0.01
 
 
 def test_bad_option_is_an_argparse_error(capsys):

@@ -14,10 +14,15 @@ import twinbody as tb
 
 
 def test_ida_failure_names_time_step_flag_and_worst_residuals(time_limit):
+    from twinbody.model import compile_scene
+    from twinbody.solvers import ida
+
     s = tb.load_scene("squeezer-testset")
     s.torques[0].value = "0.033*log(0.005 - t)/log(0.005)"   # -inf at 5 ms, NaN after
+    with pytest.raises(tb.SceneError, match=r"torque\[0\].value: .* is inf at t = 0.005 s"):
+        tb.simulate(s, t_end=0.01)  # refused before the run; the solver, called directly, meets it:
     with time_limit(60), pytest.raises(tb.SolverError) as ei:
-        tb.simulate(s, t_end=0.01, output_times=np.linspace(0, 0.01, 101))
+        ida.solve(compile_scene(s), t_end=0.01, output_times=np.linspace(0, 0.01, 101))
     msg = str(ei.value)
     m = re.search(r"IDA failed at t = ([0-9.e-]+) s \(step size ([0-9.e+-]+) s, flag (-\d+)", msg)
     assert m, msg

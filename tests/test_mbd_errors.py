@@ -10,6 +10,7 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import compile_scene
+from twinbody.solvers import ida
 
 GRID = [k / 10000 for k in range(301)]
 JOINTS = ["O", "F", "E23", "E34", "E36", "G", "H", "A5", "A7", "B"]
@@ -70,8 +71,10 @@ def nan_failure(time_limit):
     steps too small to change t; solvers/ida.py now sets one.)"""
     scene = tb.load_scene("squeezer-testset")
     scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
-    with time_limit(60), pytest.raises(tb.SolverError) as ei:
-        tb.simulate(scene, rtol=1e-8, output_times=GRID)
+    with pytest.raises(tb.SceneError, match=r"torque\[0\].value: .* is nan at t = 0.01"):
+        tb.simulate(scene)  # refused before the run (Scene.check_laws); the solver itself, called
+    with time_limit(60), pytest.raises(tb.SolverError) as ei:  # directly, meets the NaN state
+        ida.solve(compile_scene(scene), rtol=1e-8, output_times=GRID)
     return ei.value
 
 
@@ -118,7 +121,8 @@ def test_solver_error_impossible_tolerance(time_limit):
     (dict(linear_solver="lu"), r"unknown linear_solver 'lu'"),
     (dict(rtol=0.0), r"rtol must be a positive number"),
     (dict(rtol=float("nan")), r"rtol must be a positive number"),
-    (dict(t_end=-1.0), r"t_end must be > 0 s"),
+    (dict(t_end=-1.0), r"t_end must be a finite number of seconds > 0, got -1.0"),
+    (dict(t_end=float("inf")), r"t_end must be a finite number of seconds > 0, got inf"),
     (dict(output_times=[0.0, 0.05]), r"output_times must lie in \[0, 0.03\] s"),
     (dict(output_times=[-0.001, 0.01]), r"output_times must lie in \[0, 0.03\] s"),
     (dict(output_times=[0.0, 0.02], t_end=0.01), r"output_times must lie in \[0, 0.01\] s"),

@@ -135,8 +135,12 @@ def test_mbd_failure_keeps_results_on_disk(tmp_path, time_limit):
     scene = tb.load_scene("squeezer-testset")
     scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"  # NaN past t = 0.01 s (test_mbd_errors.py)
     out = tmp_path / "nan.h5"
+    from twinbody.model import compile_scene
+    from twinbody.solvers import ida
+
+    # simulate() refuses the law before the run (Scene.check_laws): the solver meets the NaN itself
     with time_limit(60), pytest.raises(tb.SolverError) as ei:
-        tb.simulate(scene, rtol=1e-8, output_times=[k / 10000 for k in range(301)], output=out)
+        ida.solve(compile_scene(scene), rtol=1e-8, output_times=[k / 10000 for k in range(301)], output=out)
     back = tb.Result.load(out)
     assert back.meta["status"] == "failed" and "IDA failed at t = 0.01 s" in back.meta["error"]
     assert len(back.t) == 100 and back.t[-1] == 0.0099

@@ -288,6 +288,27 @@ def test_runtime_non_finite_values_do_not_throw():
         assert (math.isnan(a) and math.isnan(b)) or a == b
 
 
+@pytest.mark.parametrize("law,t0,t1,expected", [
+    ("1/t", 0.0, 0.2, (0.0, math.inf)),                        # at the start
+    ("log(t - 1)", 0.0, 0.2, (0.0, math.nan)),                 # NaN all along
+    ("0.033 + 0*sqrt(0.01 - t)", 0.0, 0.03, (0.01002, math.nan)),  # the first grid point past 0.01 s
+    ({"piecewise": [[0.0, "1/(t - 0.5)"], [0.5, 0.0]]}, 0.0, 1.0, (0.5, math.inf)),  # a left limit: 1/+0
+    ("log(t - 1)", 1.5, 2.0, None),                            # finite over [1.5, 2]
+    ({"piecewise": [[0.0, 0.0], [0.5, "1/(t - 0.6)"]]}, 0.0, 0.4, None),  # the bad segment after the run
+    ("0.033*sin(2*pi*t)", 0.0, 100.0, None),
+])
+def test_first_nonfinite_over_an_interval(law, t0, t1, expected):
+    """Checked at t0, t1, both sides of every breakpoint and on tl.LAW_GRID intervals: the
+    earliest time there where the law is not finite, with its value (the grid point past 0.01 s
+    is 0.03 x 334/1000), or None."""
+    got = tl.first_nonfinite(law, t0, t1)
+    if expected is None:
+        assert got is None
+    else:
+        assert got[0] == pytest.approx(expected[0], abs=1e-12)
+        assert (math.isnan(got[1]) and math.isnan(expected[1])) or got[1] == expected[1]
+
+
 def test_stack_depth_limit():
     def right_nested(n):  # t+(t+(t+...)): needs n values on the stack at once
         return "+".join(["(t"] * (n - 1)) + "+t" + ")" * (n - 1)
@@ -494,3 +515,39 @@ def test_random_expressions_cpp_vs_python_vs_tree():
             checked_tree += 1
         assert np.array_equal(np.isnan(cpp), np.isnan(py)), expr
     assert checked_tree > 300
+
+
+@pytest.mark.parametrize("method", ["mbd", "fe"])
+def test_runs_refuse_a_law_that_is_not_finite_over_the_run(method):
+    """Issue 18: '1/t' and 'log(t - 1)' passed check, and the runs then failed with 'kinematics of
+    body ... (nan)' (MBD) or 'went unstable ... try a smaller safety factor' (FE). Now both paths
+    refuse before running, naming the law's key path, its value and the time; the law is fine
+    when the run ends before it goes bad (sqrt(0.01 - t) over 0.005 s)."""
+    import twinbody as tb
+
+    opts = dict(dt=1e-5) if method == "fe" else {}
+    s = tb.load_scene("squeezer-testset")
+    s.torques[0].value = "log(t - 1)"
+    with pytest.raises(SceneError, match=r"torque\[0\]\.value: 'log\(t - 1\)' is nan at t = 0 s, inside the run's "
+                                         r"interval \[0, 0\.03\] s"):
+        tb.simulate(s, method=method, **opts)
+    s.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
+    with pytest.raises(SceneError, match=r"is nan at t = 0.01002 s, inside the run's interval \[0, 0.02\] s"):
+        tb.simulate(s, method=method, t_end=0.02, **opts)
+    res = tb.simulate(s, method=method, t_end=0.005, output_times=[0.0, 0.005], **opts)
+    assert np.all(np.isfinite(res.q))
+
+
+def test_check_and_run_refuse_a_law_with_exit_code_2(tmp_path, capsys):
+    import twinbody as tb
+    from twinbody import cli
+
+    s = tb.load_scene("squeezer-testset")
+    s.torques[0].value = "1/t"
+    path = tmp_path / "inf.toml"
+    path.write_text(s.to_toml())
+    for cmd in (["check", str(path)], ["run", str(path), "-q"], ["run", str(path), "-q", "--method", "fe",
+                                                                  "--dt", "1e-5"]):
+        assert cli.main(cmd) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: 1 problem(s) in scene") and "torque[0].value: '1/t' is inf at t = 0 s" in err

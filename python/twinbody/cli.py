@@ -105,7 +105,7 @@ def cmd_check(args) -> int:
     from . import dof
     from .scene import load_scene
 
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene).check_laws()
     print(f"{scene}: valid")
     prog, update = _progress_bar(f"{scene.name}: degrees of freedom", sys.stderr.isatty() and not args.quiet)
     try:

@@ -638,7 +638,6 @@ class Scene:
             if t.axis is not None and _check_vector(p, f"{path}.axis", t.axis, 3):
                 if abs(math.sqrt(sum(x * x for x in t.axis)) - 1.0) > 1e-9:
                     p.add(f"{path}.axis", f"{t.axis!r}: must be a unit vector")
-            _check_law(p, f"{path}.value", t.value)
         joints = {j.name: j for j in self.joints}
         for i, a in enumerate(self.actuators):
             path = f"actuator[{i}]"
@@ -657,7 +656,6 @@ class Scene:
                 if a.kind not in allowed:
                     p.add(f"{path}.kind", f"{a.kind!r}: a {j.type} joint ({a.joint!r}) takes "
                           f"{' or '.join(allowed) or 'no'} actuators")
-            _check_law(p, f"{path}.value", a.value)
         for i, f in enumerate(self.forces):
             path = f"force[{i}]"
             unique("drive", path, f.name)
@@ -665,10 +663,37 @@ class Scene:
                 ref_point(f"{path}.point", f.body, f.point)
             if not isinstance(f.value, list) or len(f.value) != dim:
                 p.add(f"{path}.value", f"{f.value!r}: must be a list of {dim} time laws (world components)")
-            else:
-                for k, law in enumerate(f.value):
-                    _check_law(p, f"{path}.value[{k}]", law)
+        for path, law in self.laws():
+            _check_law(p, path, law)
         p.raise_if_any()
+
+    def laws(self) -> list[tuple[str, Any]]:
+        """(key path, law as written) of every drive law: the torques', the actuators', then each
+        component of the forces' (those given as a list of ``dimension`` laws)."""
+        out = [(f"torque[{i}].value", t.value) for i, t in enumerate(self.torques)]
+        out += [(f"actuator[{i}].value", a.value) for i, a in enumerate(self.actuators)]
+        out += [(f"force[{i}].value[{k}]", law) for i, f in enumerate(self.forces)
+                if isinstance(f.value, list) and len(f.value) == self.dimension for k, law in enumerate(f.value)]
+        return out
+
+    def check_laws(self, t0: float = 0.0, t_end: float | None = None) -> "Scene":
+        """Every drive law finite over the run's interval [t0, t_end] (default: the scene's t_end),
+        by :func:`twinbody.timelaw.first_nonfinite` (t0, t_end, both sides of every breakpoint and
+        a grid of 1000 intervals); one SceneError naming each law that is not, by its key path."""
+        from .timelaw import LAW_GRID, first_nonfinite
+
+        t1 = float(self.t_end if t_end is None else t_end)
+        p = _Problems(self.source)
+        for path, law in self.laws():
+            bad = first_nonfinite(law, t0, t1)
+            if bad is not None:
+                t, value = bad
+                p.add(path, f"{_short(law)} is {value!r} at t = {t:.6g} s, inside the run's interval [{t0:g}, {t1:g}] s "
+                      f"(laws are checked at the start, the end, both sides of every breakpoint and on {LAW_GRID} "
+                      "intervals): a drive must stay finite over the run; guard the expression (e.g. max(t, 1e-3) "
+                      "for t in 1/t, or a piecewise law that starts later) or end the run before")
+        p.raise_if_any()
+        return self
 
     # ---- identity --------------------------------------------------------------------------------
     def to_toml(self) -> str:
@@ -741,6 +766,12 @@ def inertia_matrix(J) -> list[list[float]]:
     if all(not isinstance(x, (list, tuple)) for x in J):
         return [[float(J[0]), 0.0, 0.0], [0.0, float(J[1]), 0.0], [0.0, 0.0, float(J[2])]]
     return [[float(x) for x in r] for r in J]
+
+
+def _short(law: Any, limit: int = 60) -> str:
+    """A law as written, for messages: its repr, cut to ``limit`` characters."""
+    text = repr(law)
+    return text if len(text) <= limit else text[:limit - 5] + " ...'"
 
 
 def _check_law(p: _Problems, path: str, law: Any) -> None:

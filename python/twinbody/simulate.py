@@ -1,6 +1,8 @@
 """simulate(): one entry point for both solution paths."""
 from __future__ import annotations
 
+import math
+
 from .errors import SolverError
 from .model import compile_scene
 from .scene import Scene, load_scene
@@ -20,6 +22,10 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     :class:`twinbody.Result`."""
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
+    t_run = scene.t_end if t_end is None else t_end
+    if not (isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0):
+        raise SolverError(f"t_end must be a finite number of seconds > 0, got {t_end!r}")
+    scene.check_laws(0.0, float(t_run))
     if method == "mbd":
         from .solvers import ida
 

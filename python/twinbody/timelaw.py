@@ -37,7 +37,7 @@ import numpy as np
 from .errors import ExpressionError
 
 __all__ = [
-    "CompiledLaw", "Breakpoint", "compile_law", "compile_expression", "eval_law",
+    "CompiledLaw", "Breakpoint", "compile_law", "compile_expression", "eval_law", "first_nonfinite",
     "OPCODES", "MAX_STACK",
 ]
 
@@ -719,6 +719,28 @@ def _table(body: Any, path: str):
     progs = (_const(vs[0]), *(_lerp(ts[i], ts[i + 1], vs[i], vs[i + 1])
                               for i in range(len(ts) - 1)), _const(vs[-1]))
     return starts, progs
+
+
+LAW_GRID = 1000  # intervals of the uniform grid on which first_nonfinite looks over a run
+
+
+def first_nonfinite(law: CompiledLaw | Any, t0: float, t1: float, n: int = LAW_GRID) -> tuple[float, float] | None:
+    """The earliest (t, value) in [t0, t1] where the law is NaN or infinite, or None. The law is
+    evaluated (by the C++ evaluator, as the solvers do) at t0, t1, every segment boundary inside and
+    on a uniform grid of n intervals, and each boundary's left limit (the segment before, at its
+    end) too. A check, not a proof: a law finite at all those times may still blow up between
+    them (1/(t - 0.123456789))."""
+    law = compile_law(law)
+    cuts = [b for b in law.seg_t0[1:] if t0 <= b <= t1]
+    ts = np.unique(np.concatenate([[t0, t1], np.linspace(t0, t1, n + 1), cuts]))
+    vals = np.asarray(eval_law(law, ts), float)
+    bad = [(float(ts[i]), float(vals[i])) for i in np.flatnonzero(~np.isfinite(vals))[:1]]
+    for b in cuts:
+        left = run_program(law.programs[law.segment(b) - 1], b)
+        if b > t0 and not math.isfinite(left):
+            bad.append((float(b), left))
+            break
+    return min(bad, key=lambda tv: tv[0]) if bad else None
 
 
 def eval_law(compiled: CompiledLaw | Any, t):
