@@ -87,3 +87,57 @@ def test_run_prints_twinbody_warnings_as_one_line(tmp_path, capsys):
     line, = [ln for ln in err.splitlines() if ln.startswith("warning:")]
     assert "passed 2 singular configuration(s)" in line and "0.7216, 1.244 s" in line
     assert "cli.py" not in err and out.exists()
+
+
+@pytest.mark.parametrize("args,option", [
+    (["run", "squeezer", "--t-end", "-1"], "--t-end"), (["run", "squeezer", "--t-end", "inf"], "--t-end"),
+    (["run", "squeezer", "--rtol", "-1"], "--rtol"), (["run", "squeezer", "--atol", "nan"], "--atol"),
+    (["run", "squeezer", "--method", "fe", "--dt", "0"], "--dt"),
+    (["run", "squeezer", "--method", "fe", "--kp", "-5"], "--kp"),
+    (["run", "squeezer", "--method", "fe", "--safety", "5"], "--safety"),
+    (["run", "squeezer", "--method", "fe", "--damping-ratio", "-0.1"], "--damping-ratio"),
+    (["run", "squeezer", "-o", "x.h5", "--flush-seconds", "-1"], "--flush-seconds"),
+    (["run", "squeezer", "--method", "fe", "--max-steps", "0"], "--max-steps"),
+    (["compare", "squeezer", "--dt", "4e-6", "-0.5"], "--dt"), (["compare", "squeezer", "--repeats", "0"], "--repeats"),
+    (["bench", "squeezer", "--rtols", "1e-6", "0"], "--rtols"), (["bench", "squeezer", "--workers", "0"], "--workers"),
+])
+def test_bad_numbers_exit_2_naming_the_option(args, option, capsys):
+    """Issue 18: these exited 1 from inside a solver, or ran (--t-end inf into an IDA failure,
+    --flush-seconds -1 accepted); docs/cli.md says bad input is exit code 2."""
+    with pytest.raises(SystemExit) as ei:
+        cli.main(args)
+    assert ei.value.code == 2
+    assert f"argument {option}" in capsys.readouterr().err
+
+
+def test_unreadable_scenes_exit_2_without_a_traceback(tmp_path, capsys):
+    """A non-UTF-8 file, a folder, a scene with no bodies: one 'error:' line each, exit 2 (before:
+    UnicodeDecodeError, IsADirectoryError, 'Cannot create cython.array from NULL pointer')."""
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe[scene]\n")
+    empty = tmp_path / "empty.toml"
+    empty.write_text('[scene]\nname = "empty"\n')
+    cases = {binary: "not a text file in UTF-8", tmp_path: "is a folder, not a scene file",
+             empty: "body: the scene has no bodies"}
+    for path, what in cases.items():
+        for cmd in ("check", "run"):
+            assert cli.main([cmd, str(path), "-q"]) == 2
+            err = capsys.readouterr().err
+            assert err.startswith("error: ") and what in err and "Traceback" not in err
+
+
+def test_outputs_are_checked_before_the_run(tmp_path, capsys):
+    """-o with an unknown extension, in a folder that does not exist or cannot be written (/proc),
+    --out on a file: exit 2 before anything runs (before: the run went, then the write failed and
+    lost it)."""
+    (tmp_path / "file").write_text("x")
+    for args, what in ((["run", "squeezer-testset", "-o", str(tmp_path / "out.txt")], "unknown output format '.txt'"),
+                       (["run", "squeezer-testset", "-o", str(tmp_path / "no" / "x.csv")], "does not exist"),
+                       (["run", "squeezer-testset", "-o", "/proc/x.csv"], "cannot write the results file x.csv in /proc"),
+                       (["run", "squeezer-testset", "-o", str(tmp_path)], "is a folder"),
+                       (["compare", "squeezer-testset", "--out", str(tmp_path / "file")], "exists and is not a folder"),
+                       (["compare", "squeezer-testset", "--out", "/proc/report"], "cannot write the report folder"),
+                       (["bench", "squeezer-testset", "--cache", "/proc/cache"], "cannot write the reference cache")):
+        assert cli.main(args + ["-q"]) == 2
+        out = capsys.readouterr()
+        assert out.err.startswith("error: ") and what in out.err and out.out == "", (args, out)

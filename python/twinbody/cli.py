@@ -6,10 +6,87 @@ Exit codes: 0 success, 1 a solver failed (partial results are still written; ``c
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 from .errors import AssemblyError, SceneError, SolverError, TwinbodyError
+
+
+_WHAT = {"positive": "a finite number > 0", "nonnegative": "a finite number >= 0",
+         "fraction": "a number in (0, 1] (a fraction of the critical step)"}
+
+
+def _number(kind: str):
+    """An argparse type: a float that is finite and positive, non-negative or a fraction in (0, 1]
+    (argparse turns the refusal into exit code 2 with the option's name)."""
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        ok = math.isfinite(x) and {"positive": x > 0, "nonnegative": x >= 0, "fraction": 0 < x <= 1}[kind]
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be {_WHAT[kind]}")
+        return x
+    parse.__name__ = kind
+    return parse
+
+
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be 1 or more")
+    return n
+
+
+POSITIVE, NONNEGATIVE, FRACTION = _number("positive"), _number("nonnegative"), _number("fraction")
+RESULT_SUFFIXES = (".h5", ".hdf5", ".csv")
+
+
+class BadOutput(Exception):
+    """An output place that cannot be written (checked before a run, exit code 2)."""
+
+
+def _probe(folder: Path, what: str) -> None:
+    """Create and remove a temporary file in ``folder``: the one test of writability that also holds
+    for root and read-only or virtual file systems."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".twinbody-probe-"):
+            pass
+    except OSError as e:
+        raise BadOutput(f"cannot write {what} in {folder}: {e.strerror or e}; choose another place") from None
+
+
+def check_output_file(path: Path) -> None:
+    """-o before a run: a known format and a folder that exists and can be written."""
+    if path.is_dir():
+        raise BadOutput(f"-o {path}: is a folder; give a file name ending in .h5 or .csv")
+    if path.suffix not in RESULT_SUFFIXES:
+        raise BadOutput(f"-o {path}: unknown output format {path.suffix or '(no extension)'!r}: use .h5 (everything, "
+                        "streamed while the run goes on) or .csv (columns with units)")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise BadOutput(f"-o {path}: the folder {folder} does not exist")
+    _probe(folder, f"the results file {path.name}")
+
+
+def check_output_folder(path: Path, what: str) -> None:
+    """--out / --cache before a run: not a file, and the nearest existing folder above can be written."""
+    if path.exists() and not path.is_dir():
+        raise BadOutput(f"{what} {path} exists and is not a folder; choose another")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise BadOutput(f"{what} {path}: {probe} is a file, not a folder")
+    _probe(probe, what)
 
 
 def _progress_bar(label: str, enabled: bool):
@@ -56,6 +133,8 @@ def cmd_run(args) -> int:
     from .scene import load_scene
     from .simulate import simulate
 
+    if args.output is not None:
+        check_output_file(args.output)
     scene = load_scene(args.scene)
     show = sys.stderr.isatty() and not args.quiet
     prog, update = _progress_bar(f"{scene.name} ({args.method})", show)
@@ -96,7 +175,12 @@ def cmd_run(args) -> int:
           f"cpu {st['cpu_time']:.4g} s")
     if args.output:
         if not stream:
-            res.save(args.output)
+            try:
+                res.save(args.output)
+            except OSError as e:
+                print(f"error: the run succeeded but {args.output} could not be written: {e.strerror or e}",
+                      file=sys.stderr)
+                return 1
         print(f"written {args.output}")
     return 0
 
@@ -169,6 +253,9 @@ def cmd_compare(args) -> int:
 
     scene = load_scene(args.scene)
     out = args.out or Path("reports") / scene.name
+    check_output_folder(out, "the report folder")
+    if args.bench and args.cache is not None:
+        check_output_folder(args.cache, "the reference cache")
     bars = _Bars(sys.stderr.isatty() and not args.quiet)
     try:
         cmp = compare(scene, rtol=args.rtol, formulation=args.formulation, dts=args.dt, kp=args.kp,
@@ -207,6 +294,9 @@ def cmd_bench(args) -> int:
 
     scene = load_scene(args.scene)
     out = args.out or Path("reports") / f"{scene.name}-bench"
+    check_output_folder(out, "the report folder")
+    if args.cache is not None:
+        check_output_folder(args.cache, "the reference cache")
     cfg = bm.BenchConfig.for_profile(profile_for(scene), rtols=args.rtols, formulations=args.formulations,
                                      dts=args.dts, repeats=args.repeats, ref_rtol=args.reference_rtol,
                                      windows=args.windows)
@@ -241,18 +331,18 @@ def build_parser() -> argparse.ArgumentParser:
     def solver_args(sp):
         sp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
         sp.add_argument("--method", choices=("mbd", "fe"), default="mbd")
-        sp.add_argument("--rtol", type=float, default=1e-6, help="MBD: relative tolerance (default 1e-6)")
-        sp.add_argument("--atol", type=float, default=None, help="MBD: absolute tolerance of positions, m")
+        sp.add_argument("--rtol", type=POSITIVE, default=1e-6, help="MBD: relative tolerance (default 1e-6)")
+        sp.add_argument("--atol", type=POSITIVE, default=None, help="MBD: absolute tolerance of positions, m")
         sp.add_argument("--formulation", choices=("ggl", "index1", "index3"), default="ggl")
         sp.add_argument("--linear-solver", dest="linear_solver", choices=("auto", "dense", "sparse"), default="auto",
                         help="MBD: IDA's linear solver (auto: sparse for large scenes)")
         sp.add_argument("--redundant", choices=("remove", "error"), default="remove",
                         help="MBD: take redundant constraint rows out (default) or refuse such scenes")
-        sp.add_argument("--dt", type=float, default=None, help="FE: time step, s")
-        sp.add_argument("--kp", type=float, default=None, help="FE: penalty stiffness (then dt follows)")
-        sp.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
-        sp.add_argument("--safety", type=float, default=None, help="FE: fraction of the critical step")
-        sp.add_argument("--smoothing", type=float, default=None, help="FE: ramp drives and springs over this time")
+        sp.add_argument("--dt", type=POSITIVE, default=None, help="FE: time step, s")
+        sp.add_argument("--kp", type=POSITIVE, default=None, help="FE: penalty stiffness (then dt follows)")
+        sp.add_argument("--damping-ratio", dest="damping_ratio", type=NONNEGATIVE, default=None)
+        sp.add_argument("--safety", type=FRACTION, default=None, help="FE: fraction of the critical step")
+        sp.add_argument("--smoothing", type=POSITIVE, default=None, help="FE: ramp drives and springs over this time")
         sp.add_argument("--smoothing-shape", dest="smoothing_shape", choices=("linear", "cosine"), default=None,
                         help="FE: shape of the smoothing ramp (default linear, as in the paper)")
         sp.add_argument("--equilibrium-start", dest="equilibrium_start", action="store_true",
@@ -263,12 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="simulate a scene on one path and write the results")
     solver_args(run)
-    run.add_argument("--t-end", dest="t_end", type=float, default=None, help="end time, s (default: the scene's)")
+    run.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
     run.add_argument("-o", "--output", type=Path, default=None, help="results file (.h5 or .csv)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--flush-seconds", dest="flush_seconds", type=float, default=None,
+    run.add_argument("--flush-seconds", dest="flush_seconds", type=NONNEGATIVE, default=None,
                      help="with -o run.h5: write a chunk of outputs to the file at least this often (default 1 s)")
-    run.add_argument("--max-steps", dest="max_steps", type=float, default=None,
+    run.add_argument("--max-steps", dest="max_steps", type=POSITIVE, default=None,
                      help="FE: refuse runs of more steps than this (default 1e9)")
     run.set_defaults(func=cmd_run)
 
@@ -281,20 +371,20 @@ def build_parser() -> argparse.ArgumentParser:
     cmp = sub.add_parser("compare", help="solve a scene on both paths and write the comparison report")
     cmp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
     cmp.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE/)")
-    cmp.add_argument("--t-end", dest="t_end", type=float, default=None, help="end time, s (default: the scene's)")
-    cmp.add_argument("--rtol", type=float, default=None, help="MBD: relative tolerance (default 1e-6)")
+    cmp.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
+    cmp.add_argument("--rtol", type=POSITIVE, default=None, help="MBD: relative tolerance (default 1e-6)")
     cmp.add_argument("--formulation", choices=("ggl", "index1", "index3"), default="ggl")
-    cmp.add_argument("--dt", type=float, nargs="+", default=None,
+    cmp.add_argument("--dt", type=POSITIVE, nargs="+", default=None,
                      help="FE: time step(s), s; the first is the main run (squeezer default: 4e-6 1e-6)")
-    cmp.add_argument("--kp", type=float, default=None, help="FE: penalty stiffness, N/m (then dt follows)")
-    cmp.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
-    cmp.add_argument("--safety", type=float, default=None, help="FE: fraction of the critical step")
-    cmp.add_argument("--smoothing", type=float, default=None,
+    cmp.add_argument("--kp", type=POSITIVE, default=None, help="FE: penalty stiffness, N/m (then dt follows)")
+    cmp.add_argument("--damping-ratio", dest="damping_ratio", type=NONNEGATIVE, default=None)
+    cmp.add_argument("--safety", type=FRACTION, default=None, help="FE: fraction of the critical step")
+    cmp.add_argument("--smoothing", type=NONNEGATIVE, default=None,
                      help="FE: the Fig. 8 run ramps drives and springs over this time, s (squeezer default "
                           "5e-4, the paper's; 0: no such run)")
     cmp.add_argument("--equilibrium-start", dest="equilibrium_start", action="store_true",
                      help="FE: a Fig. 8 run with penalty joints preloaded with the MBD reactions at t0")
-    cmp.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (median, spread)")
+    cmp.add_argument("--repeats", type=_count, default=3, help="timed runs per configuration (median, spread)")
     cmp.add_argument("--bench", action="store_true", help="add the speed-against-error study (twinbody bench)")
     cmp.add_argument("--cache", type=Path, default=None, help="reference cache folder (with --bench)")
     cmp.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
@@ -303,20 +393,20 @@ def build_parser() -> argparse.ArgumentParser:
     bn = sub.add_parser("bench", help="speed against error: MBD over tolerances, FE over time steps")
     bn.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
     bn.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE-bench/)")
-    bn.add_argument("--t-end", dest="t_end", type=float, default=None, help="end time, s (default: the scene's)")
-    bn.add_argument("--rtols", type=float, nargs="+", default=None, help="MBD tolerances")
+    bn.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
+    bn.add_argument("--rtols", type=POSITIVE, nargs="+", default=None, help="MBD tolerances")
     bn.add_argument("--formulations", nargs="+", choices=("ggl", "index1", "index3"), default=None)
-    bn.add_argument("--dts", type=float, nargs="+", default=None, help="FE time steps, s")
-    bn.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (median, spread)")
-    bn.add_argument("--reference-rtol", dest="reference_rtol", type=float, default=None,
+    bn.add_argument("--dts", type=POSITIVE, nargs="+", default=None, help="FE time steps, s")
+    bn.add_argument("--repeats", type=_count, default=3, help="timed runs per configuration (median, spread)")
+    bn.add_argument("--reference-rtol", dest="reference_rtol", type=POSITIVE, default=None,
                     help="tolerance of the MBD reference solution (squeezer default 1e-11)")
-    bn.add_argument("--windows", type=int, default=None, help="number of reaction averaging windows (20)")
-    bn.add_argument("--damping-ratio", dest="damping_ratio", type=float, default=None)
-    bn.add_argument("--safety", type=float, default=None, help="FE: fraction of the critical step")
+    bn.add_argument("--windows", type=_count, default=None, help="number of reaction averaging windows (20)")
+    bn.add_argument("--damping-ratio", dest="damping_ratio", type=NONNEGATIVE, default=None)
+    bn.add_argument("--safety", type=FRACTION, default=None, help="FE: fraction of the critical step")
     bn.add_argument("--cache", type=Path, default=None,
                     help="reference cache folder (default $TWINBODY_CACHE or ~/.cache/twinbody)")
     bn.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
-    bn.add_argument("--workers", type=int, default=None,
+    bn.add_argument("--workers", type=_count, default=None,
                     help="run the study on N local worker processes (twinbody sweep's executors; default: serial)")
     bn.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the study on a Dask cluster")
     bn.set_defaults(func=cmd_bench)
@@ -349,7 +439,7 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             return args.func(args)
-    except (SceneError, AssemblyError) as e:
+    except (SceneError, AssemblyError, BadOutput) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except TwinbodyError as e:

@@ -512,6 +512,8 @@ class Scene:
                 names[(kind, name)] = path
 
         bodies = {}
+        if not self.bodies:
+            p.add("body", "the scene has no bodies: it needs at least one [[body]] (a rigid body or a particle) to move")
         for i, b in enumerate(self.bodies):
             path = f"body[{i}]"
             unique("body", path, b.name)
@@ -685,7 +687,10 @@ class Scene:
         t1 = float(self.t_end if t_end is None else t_end)
         p = _Problems(self.source)
         for path, law in self.laws():
-            bad = first_nonfinite(law, t0, t1)
+            try:
+                bad = first_nonfinite(law, t0, t1)
+            except SceneError:  # a law that does not compile: validation reports it with the rest
+                continue
             if bad is not None:
                 t, value = bad
                 p.add(path, f"{_short(law)} is {value!r} at t = {t:.6g} s, inside the run's interval [{t0:g}, {t1:g}] s "
@@ -809,8 +814,16 @@ def load_scene(name_or_path: str | Path) -> Scene:
     if path.suffix == ".toml" or path.exists():
         if not path.exists():
             raise SceneError(f"scene file not found: {path}")
+        if path.is_dir():
+            raise SceneError(f"{path} is a folder, not a scene file: give a .toml file (or a built-in scene name)")
         file = str(path)
-        text = path.read_text()
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise SceneError(f"not a text file in UTF-8 (byte {e.object[e.start:e.start + 1]!r} at offset {e.start}): a "
+                             "scene file is TOML text; save it as UTF-8", file=file) from None
+        except OSError as e:
+            raise SceneError(f"cannot read the file: {e.strerror or e}", file=file) from None
     else:
         res = resources.files("twinbody.scenes") / f"{name_or_path}.toml"
         if not res.is_file():
