@@ -141,3 +141,29 @@ def test_outputs_are_checked_before_the_run(tmp_path, capsys):
         assert cli.main(args + ["-q"]) == 2
         out = capsys.readouterr()
         assert out.err.startswith("error: ") and what in out.err and out.out == "", (args, out)
+
+
+def test_check_fe_without_dt_recommends_one(tmp_path, capsys):
+    """Issue 18: `check SCENE --method fe` without --dt exited 1 ('e.g. dt=4e-6 for the squeezer').
+    Now it prints the step compare would take, and with it the critical step and the limiting joint:
+    the squeezer the paper's 4e-6 s (critical 4.4444e-6 s by the dense quadratic eigenproblem, joint
+    B), a scene of one's own the planned step (profiles.plan_fe, from an MBD run)."""
+    assert cli.main(["check", "squeezer", "--method", "fe", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "recommended dt = 4e-06 s, the step `twinbody compare` takes (the paper's step" in out
+    assert "critical time step of the model at t0: 4.4444e-06 s" in out and "limited by joint 'B'" in out
+    s = tb.Scene("dp", gravity=[0.0, -9.81], t_end=2.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("bar", mass=1.0, inertia=1 / 12, position=[0.5, 0.0], points={"a": [-0.5, 0.0], "b": [0.5, 0.0]})
+    s.add_body("bar2", mass=1.0, inertia=1 / 12, position=[1.5, 0.0], points={"a": [-0.5, 0.0]})
+    s.add_revolute("j1", "ground", "O", "bar", "a")
+    s.add_revolute("j2", "bar", "b", "bar2", "a")
+    path = tmp_path / "dp.toml"
+    path.write_text(s.to_toml())
+    assert cli.main(["check", str(path), "--method", "fe", "-q"]) == 0
+    out = capsys.readouterr().out
+    from twinbody.profiles import profile_for_run
+
+    dt = profile_for_run(s, 2.0).fe_dts[0]
+    assert f"recommended dt = {dt:.3g} s, the step `twinbody compare` takes (FE time step" in out
+    assert f"time step used: {dt:.5g} s = 0.900 x critical" in out and "limited by joint" in out

@@ -240,3 +240,56 @@ def test_both_paths_name_the_joint_types():
     m = tb.simulate("squeezer-testset", method="mbd", t_end=1e-3)
     f = tb.simulate("squeezer-testset", method="fe", dt=4e-6, t_end=1e-3)
     assert f.names["joint_types"] == m.names["joint_types"] == ["revolute"] * 10
+
+
+def _double_pendulum(t_end: float) -> tb.Scene:
+    """Issue 18's scene: two 1 m bars (1 kg), pinned at the origin and at the first bar's tip."""
+    s = tb.Scene("dp", gravity=[0.0, -9.81], t_end=t_end)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("bar", mass=1.0, inertia=1 / 12, position=[0.5, 0.0], points={"a": [-0.5, 0.0], "b": [0.5, 0.0]})
+    s.add_body("bar2", mass=1.0, inertia=1 / 12, position=[1.5, 0.0], points={"a": [-0.5, 0.0]})
+    s.add_revolute("j1", "ground", "O", "bar", "a")
+    s.add_revolute("j2", "bar", "b", "bar2", "a")
+    return s
+
+
+def test_generic_fe_step_and_window_follow_the_scene():
+    """Issue 18: compare took dt = t_end/2e5 (1e-5 s here: 100,000 steps) whatever the scene. Now
+    the generic profile plans it from the MBD run (profiles.plan_fe): 1.2e-4 s, set by the reactions'
+    time scale (20 penalty periods within 0.15 of it), with the joints held to 8e-6 of the size,
+    below DEFLECTION_TARGET. The plan's predicted deflection is what the FE run measures (the
+    penalty law: |lambda| / kp; measured 7.7e-6 against 8.0e-6 predicted), and the time-averaged FE
+    reaction follows MBD's to 1e-4 of its RMS (measured 9e-5)."""
+    from twinbody import profiles
+    from twinbody.compare import compare, reaction_table
+    from twinbody.model import compile_scene
+    from twinbody.solvers import ida
+
+    cmp = compare(_double_pendulum(2.0), repeats=1)
+    plan, fe = cmp.profile.plan, cmp.runs["fe"].result
+    assert fe.stats["dt"] == plan.dt == cmp.profile.fe_dts[0] and fe.stats["steps"] < 20000
+    assert plan.dt_reason == "the reactions' time scale" and plan.deflection < profiles.DEFLECTION_TARGET
+    measured = fe.joint_violation.max() / ida.length_scale(compile_scene(cmp.scene))
+    assert measured == pytest.approx(plan.deflection, rel=0.2)
+    omega = fe.stats["safety"] * 2 * (np.sqrt(1 + fe.stats["damping_ratio"] ** 2) - fe.stats["damping_ratio"]) / plan.dt
+    assert profiles.PENALTY_PERIODS * 2 * np.pi / omega <= plan.window * (1 + 1e-9)
+    assert plan.window == pytest.approx(profiles.DISTORTION * min(plan.reaction_time, plan.motion_time), rel=1e-12)
+    row = dict(zip(*[reaction_table(cmp).columns, reaction_table(cmp).rows[1]]))
+    assert row["RMS |time-averaged FE - MBD| [N]"] < 1e-4 * row["RMS |MBD| [N]"]
+
+
+def test_a_short_run_of_a_long_scene_gets_its_statistics(recwarn):
+    """Issue 18: a scene of t_end = 100 s compared over 0.2 s got the window t_end/200 = 0.5 s,
+    longer than the run: every reaction statistic '-' and numpy's 'Mean of empty slice'. Planned from
+    the run, the window fits (at most a tenth of it), every statistic is a number, nothing warns."""
+    import warnings
+
+    from twinbody.compare import compare, energy_table, reaction_table
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        cmp = compare(_double_pendulum(100.0), t_end=0.2, repeats=1)
+        rt, et = reaction_table(cmp), energy_table(cmp)
+    assert cmp.profile.window <= 0.02 and cmp.profile.osc == pytest.approx((0.02, 0.18))
+    for row in rt.rows + et.rows:
+        assert all(x is not None and (not isinstance(x, float) or np.isfinite(x)) for x in row[1:5]), row

@@ -42,7 +42,7 @@ from . import analysis as an
 from .compare import report_grid
 from .errors import AssemblyError, SolverError
 from .model import compile_scene
-from .profiles import Profile, profile_for, values_at
+from .profiles import Profile, profile_for_run, values_at
 from .report import Figure, Panel, Section, Series, Table, machine_info, machine_table
 from .result import Result
 from .scene import Scene, load_scene
@@ -281,15 +281,17 @@ def _run_parallel(scene: Scene, runs: list, cfg: BenchConfig, t_end: float, grid
 def bench(scene: Scene | str, config: BenchConfig | None = None, *, t_end: float | None = None,
           cache_dir: Path | None = None, progress: Callable[[str, float], None] | None = None,
           on_plan: Callable[[list], None] | None = None, workers: int | None = None,
-          scheduler: str | None = None) -> Bench:
+          scheduler: str | None = None, profile: Profile | None = None) -> Bench:
     """The study (module docstring). With ``workers`` (local processes) or ``scheduler`` (a Dask
-    scheduler address) the runs go to the sweep executors, in parallel; otherwise one after another."""
+    scheduler address) the runs go to the sweep executors, in parallel; otherwise one after another.
+    ``profile``: the scene's (profiles.profile_for_run when None: a generic one is planned from an
+    MBD run of its own)."""
     wall0 = time.perf_counter()
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    profile = profile_for(scene)
-    cfg = config or BenchConfig.for_profile(profile)
     t_end = float(scene.t_end if t_end is None else t_end)
+    profile = profile if profile is not None else profile_for_run(scene, t_end)
+    cfg = config or BenchConfig.for_profile(profile)
     cs = compile_scene(scene)
     grids = bench_grids(profile, t_end, cfg.windows, [b for b, _ in cs.breakpoints])
     # energy="off": the study measures every run's energy drift itself (an index-3 run that fails the

@@ -202,7 +202,24 @@ def cmd_check(args) -> int:
     if args.method == "fe":
         from .solvers import explicit
 
-        print(explicit.describe(scene, **_solver_options(args)))
+        opts = _solver_options(args)
+        if args.dt is None and args.kp is None:  # the step `twinbody compare` would take
+            from .profiles import profile_for_run
+
+            fe = {k: getattr(args, k) for k in ("safety", "damping_ratio") if getattr(args, k) is not None}
+            prog, update = _progress_bar(f"{scene.name}: MBD run to plan the FE step",
+                                         sys.stderr.isatty() and not args.quiet)
+            try:
+                profile = profile_for_run(scene, scene.t_end, progress=update, **fe)
+            finally:
+                if prog:
+                    prog.stop()
+            opts["dt"] = profile.fe_dts[0]
+            why = (profile.plan.describe() + ", from an MBD run over the scene's t_end" if profile.plan else
+                   "the paper's step for this benchmark")
+            print(f"no --dt or --kp: recommended dt = {opts['dt']:.3g} s, the step `twinbody compare` takes ({why}). "
+                  "With it:")
+        print(explicit.describe(scene, **opts))
     return 0
 
 
@@ -261,12 +278,12 @@ def cmd_compare(args) -> int:
         cmp = compare(scene, rtol=args.rtol, formulation=args.formulation, dts=args.dt, kp=args.kp,
                       damping_ratio=args.damping_ratio, safety=args.safety, smoothing=args.smoothing,
                       equilibrium_start=args.equilibrium_start, t_end=args.t_end, repeats=args.repeats,
-                      progress=bars, on_plan=bars.plan)
+                      progress=bars, on_plan=bars.plan, assembly=args.assembly)
         study = None
         if args.bench:
             cfg = bm.BenchConfig.for_profile(cmp.profile, repeats=args.repeats)
             study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan,
-                         workers=args.workers, scheduler=args.scheduler)
+                             workers=args.workers, scheduler=args.scheduler, profile=cmp.profile)
     finally:
         bars.stop()
     report = comparison_report(cmp, command=_command_line(args.argv))
@@ -288,7 +305,7 @@ def cmd_bench(args) -> int:
     import time
 
     from . import bench as bm
-    from .profiles import profile_for
+    from .profiles import profile_for_run
     from .report import write_report
     from .scene import load_scene
 
@@ -297,15 +314,16 @@ def cmd_bench(args) -> int:
     check_output_folder(out, "the report folder")
     if args.cache is not None:
         check_output_folder(args.cache, "the reference cache")
-    cfg = bm.BenchConfig.for_profile(profile_for(scene), rtols=args.rtols, formulations=args.formulations,
+    fe = {k: getattr(args, k) for k in ("damping_ratio", "safety") if getattr(args, k) is not None}
+    profile = profile_for_run(scene, scene.t_end if args.t_end is None else args.t_end, **fe)
+    cfg = bm.BenchConfig.for_profile(profile, rtols=args.rtols, formulations=args.formulations,
                                      dts=args.dts, repeats=args.repeats, ref_rtol=args.reference_rtol,
                                      windows=args.windows)
-    fe = {k: getattr(args, k) for k in ("damping_ratio", "safety") if getattr(args, k) is not None}
     cfg.fe_options = fe
     bars = _Bars(sys.stderr.isatty() and not args.quiet)
     try:
         study = bm.bench(scene, cfg, t_end=args.t_end, cache_dir=args.cache, progress=bars, on_plan=bars.plan,
-                         workers=args.workers, scheduler=args.scheduler)
+                         workers=args.workers, scheduler=args.scheduler, profile=profile)
     finally:
         bars.stop()
     w0 = time.perf_counter()
@@ -384,6 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "5e-4, the paper's; 0: no such run)")
     cmp.add_argument("--equilibrium-start", dest="equilibrium_start", action="store_true",
                      help="FE: a Fig. 8 run with penalty joints preloaded with the MBD reactions at t0")
+    cmp.add_argument("--assembly", choices=("raise", "accept"), default="raise",
+                     help="when assembling the initial state moves a body by more than 1 %% of the scene's size: "
+                          "refuse (default) or run from the assembled state")
     cmp.add_argument("--repeats", type=_count, default=3, help="timed runs per configuration (median, spread)")
     cmp.add_argument("--bench", action="store_true", help="add the speed-against-error study (twinbody bench)")
     cmp.add_argument("--cache", type=Path, default=None, help="reference cache folder (with --bench)")

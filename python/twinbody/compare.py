@@ -31,9 +31,10 @@ from typing import Callable
 import numpy as np
 
 from . import analysis as an
-from .errors import AssemblyError, SolverError
+from . import _core
+from .errors import SolverError
 from .model import compile_scene
-from .profiles import PAPER_MACHINE, Profile, channel, profile_for, values_at
+from .profiles import PAPER_MACHINE, Profile, channel, planned, profile_for, values_at
 from .report import COLORS, Figure, Panel, Report, Section, Series, Table, machine_info, machine_table
 from .result import Energy, Result
 from .scene import Scene, load_scene
@@ -145,14 +146,14 @@ def nearest_rows(t: np.ndarray, times) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------ runs
 def plan_runs(profile: Profile, *, rtol=None, formulation="ggl", dts=None, kp=None, damping_ratio=None,
-              safety=None, smoothing=None, equilibrium_start=False) -> list[RunSpec]:
+              safety=None, smoothing=None, equilibrium_start=False, assembly: str = "raise") -> list[RunSpec]:
     """The runs of a comparison. ``smoothing``: the Fig. 8 run's ramp time (None: the profile's
     default, 0: no such run); ``equilibrium_start``: add the equilibrium-start run (then the ramped
     run only when ``smoothing`` is given)."""
     rtol = profile.rtol if rtol is None else rtol
+    base = {"assembly": assembly} if assembly != "raise" else {}
     specs = [RunSpec("mbd", f"MBD (IDA, {formulation}, rtol {rtol:g})", "mbd",
-                     dict(rtol=rtol, formulation=formulation))]
-    base = {}
+                     dict(base, rtol=rtol, formulation=formulation))]
     if damping_ratio is not None:
         base["damping_ratio"] = damping_ratio
     if safety is not None:
@@ -228,7 +229,7 @@ def execute(scene: Scene, spec: RunSpec, profile: Profile, t_end: float, grid: n
         keep.stats["cpu_time_repeats"] = list(run.cpu)
         keep.stats["cpu_time_median"] = run.cpu_median
         run.result = keep
-    except (SolverError, AssemblyError) as e:
+    except SolverError as e:  # bad input (SceneError, AssemblyError) was refused before any run
         run.error = str(e)
         run.result = None
     run.wall = time.perf_counter() - wall0
@@ -240,8 +241,10 @@ def execute(scene: Scene, spec: RunSpec, profile: Profile, t_end: float, grid: n
 def compare(scene: Scene | str, *, rtol=None, formulation: str = "ggl", dts=None, kp=None, damping_ratio=None,
             safety=None, smoothing=None, equilibrium_start: bool = False, t_end: float | None = None,
             repeats: int = 3, progress: Callable[[str, float], None] | None = None,
-            on_plan: Callable[[list], None] | None = None) -> Comparison:
-    """Run ``scene`` on both paths (see :func:`plan_runs` for the runs) and return the Comparison."""
+            on_plan: Callable[[list], None] | None = None, assembly: str = "raise") -> Comparison:
+    """Run ``scene`` on both paths (see :func:`plan_runs` for the runs) and return the Comparison.
+    Bad input (a law that is not finite over the run, an initial state that does not assemble or
+    moves too much: ``assembly`` as for tb.simulate) raises before any run."""
     wall0 = time.perf_counter()
     c0 = time.process_time()
     if not isinstance(scene, Scene):
@@ -250,21 +253,37 @@ def compare(scene: Scene | str, *, rtol=None, formulation: str = "ggl", dts=None
     build_cpu = time.process_time() - c0
     profile = profile_for(scene)
     t_end = float(scene.t_end if t_end is None else t_end)
-    if not t_end > 0:
-        raise SolverError(f"t_end must be > 0 s, got {t_end!r}")
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise SolverError(f"t_end must be a finite number of seconds > 0, got {t_end!r}")
+    scene.check_laws(0.0, t_end)  # bad input: refused before any run (SceneError, AssemblyError)
+    from .solvers.assembly import assemble
+
+    assemble(_core.DaeSystem(cs.model), cs, 0.0, mode=assembly)
     extra = [b for b, _ in cs.breakpoints]
     if profile.handbook:
         extra += list(profile.handbook.times)
     grid = report_grid(t_end, profile.report_points, extra, profile.min_report_step)
     specs = plan_runs(profile, rtol=rtol, formulation=formulation, dts=dts, kp=kp, damping_ratio=damping_ratio,
-                      safety=safety, smoothing=smoothing, equilibrium_start=equilibrium_start)
+                      safety=safety, smoothing=smoothing, equilibrium_start=equilibrium_start, assembly=assembly)
+    runs = {}
+    if profile.generic:  # the FE step and the window are planned from the MBD run (profiles.planned)
+        if on_plan:
+            on_plan(specs[:1])
+        runs["mbd"] = execute(scene, specs[0], profile, t_end, grid, repeats=repeats, progress=progress)
+        fe = {k: v for k, v in (("dt", dts[0] if dts else None), ("kp", kp), ("safety", safety),
+                                ("damping_ratio", damping_ratio)) if v is not None}
+        profile = planned(profile, scene, t_end, runs["mbd"].result, **fe)
+        specs = plan_runs(profile, rtol=rtol, formulation=formulation, dts=dts, kp=kp, damping_ratio=damping_ratio,
+                          safety=safety, smoothing=smoothing, equilibrium_start=equilibrium_start,
+                          assembly=assembly)[1:]
     if on_plan:
         on_plan(specs)
-    runs = {}
     for spec in specs:
-        runs[spec.role] = execute(scene, spec, profile, t_end, grid, repeats=repeats, progress=progress)
+        if spec.role not in runs:
+            runs[spec.role] = execute(scene, spec, profile, t_end, grid, repeats=repeats, progress=progress)
     opts = dict(rtol=rtol, formulation=formulation, dts=dts, kp=kp, damping_ratio=damping_ratio, safety=safety,
-                smoothing=smoothing, equilibrium_start=equilibrium_start, t_end=t_end, repeats=repeats)
+                smoothing=smoothing, equilibrium_start=equilibrium_start, t_end=t_end, repeats=repeats,
+                assembly=assembly)
     return Comparison(scene, profile, t_end, grid, runs, build_cpu, time.perf_counter() - wall0, opts)
 
 
@@ -563,6 +582,8 @@ def comparison_report(cmp: Comparison, *, command: str | None = None) -> Report:
     if cmp.profile.generic:
         lines.append("This scene is not one of the paper's benchmarks: generic figures (first bodies or joint "
                      "coordinates, the first joint's reaction, the energies).")
+        if cmp.profile.plan is not None:
+            lines.append("Planned from the scene and the MBD run (docs/report.md): " + cmp.profile.plan.describe() + ".")
     tables = [timing_table(cmp)]
     info = machine_info()
     tables.append(machine_table(info, {"scene load + compile CPU [s]": cmp.build_cpu,

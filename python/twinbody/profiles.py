@@ -8,16 +8,47 @@ A profile names quantities of a Result as channels, tuples that :func:`channel` 
 * ``("joint", name, attr)``: a :class:`~twinbody.result.JointView` field (``force``, ``total_force``);
 * ``("coord", joint, k)`` / ``("rate", joint, k)``: joint coordinate k (m or rad) and its rate;
 * ``("energy", attr)``: an :class:`~twinbody.result.Energy` field (``potential``, ``total``).
+
+The generic profile (any scene that is not one of the paper's benchmarks) plans its FE time step
+and its averaging window from the scene and the run (:func:`planned`, from the MBD run of the
+comparison; docs/report.md):
+
+* FE time step: the largest step (two significant digits, rounded down) at which the penalty
+  joints planned from it (kp from dt, the FE path's default) hold every joint to
+  ``DEFLECTION_TARGET`` of the scene's length scale under the largest MBD reactions of the run
+  (deflection = |lambda| / kp per row group; kp grows as 1/dt^2, so one plan at a trial step and
+  one correction at the result give it). The paper's squeezer step, 4e-6 s, holds its joints to
+  3.7e-5 of its size (predicted so from the MBD reactions: 3.72e-5; the FE run measures 3.72e-5),
+  and the FE path's own accuracy check warns at 1e-3: the target is 3e-5. The step is also at
+  most: the motion's time scale T_m over ``MOTION_STEPS`` (central differences lose (dt/T)^2/24 of
+  a motion's frequency: 4e-6 at T/100); the step whose penalty oscillation fits
+  ``PENALTY_PERIODS`` periods into the averaging window below (so that the time average separates
+  the oscillation from the reactions); the springs' own stable step (x safety); the run over
+  ``MIN_STEPS``. T_m = max |v|_M / max |a|_M over the run (M-norms: the time in which the motion
+  changes by its own size; a harmonic oscillator's 1/omega).
+* Averaging window of the FE reactions: at least ``PENALTY_PERIODS`` periods of the penalty
+  oscillation (2 pi / omega_p, omega_p dt = the planned 2 safety (sqrt(1 + zeta^2) - zeta)), so that
+  it averages out, and otherwise ``DISTORTION`` of the reactions' own time scale T_r = RMS |F| /
+  RMS |dF/dt| (a centred average of width w moves a smooth curve by about (w/T_r)^2/24 of itself:
+  1e-3 at 0.15 T_r), at most a tenth of the run. The oscillation amplitudes are measured over the
+  run's second to last tenth.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .scene import Scene
 
 PAPER_MACHINE = "Dell Optiplex 760, Intel Core 2 Duo 3.16 GHz (2009)"
+
+DEFLECTION_TARGET = 3e-5   # planned joint deflection / length scale (module docstring)
+MOTION_STEPS = 100         # FE steps per motion time scale, at least
+MIN_STEPS = 1000           # FE steps per run, at least
+PENALTY_PERIODS = 20       # penalty oscillation periods per averaging window, at least
+DISTORTION = 0.15          # the window's largest share of the reactions' time scale
 
 
 @dataclass
@@ -75,7 +106,25 @@ class Profile:
     report_points: int = 5000          # intervals of the report grid ...
     min_report_step: float = 0.0       # ... but not closer than this (s)
     generic: bool = False
+    plan: "FePlan | None" = None       # generic profiles: how the FE step and the window were chosen
 
+
+@dataclass
+class FePlan:
+    """The generic profile's FE time step and averaging window, with what set them (module docstring)."""
+    dt: float                  # s
+    dt_reason: str             # "joint 'j2' deflection", "motion time scale", "the run's length", "given"
+    deflection: float          # predicted largest joint deflection at dt / length scale (rad for rotational rows)
+    window: float              # s
+    window_reason: str
+    motion_time: float         # T_m, s (inf: nothing moves)
+    reaction_time: float       # T_r of the reaction channel, s (inf: no reaction)
+    reactions_from: str        # "the MBD run" or "the initial state"
+
+    def describe(self) -> str:
+        return (f"FE time step {self.dt:.3g} s ({self.dt_reason}; the penalties hold the joints to "
+                f"{self.deflection:.2g} of the scene's size under {self.reactions_from}'s largest reactions), averaging "
+                f"window {self.window:.3g} s ({self.window_reason}); motion time scale {self.motion_time:.3g} s")
 
 def channel(res, ch: tuple) -> np.ndarray:
     kind = ch[0]
@@ -223,11 +272,145 @@ def generic(scene: Scene) -> Profile:
         motion = tuple(("body", b.name, "position" if b.is_particle else "angle") for b in scene.bodies)
     else:
         motion = tuple(("coord", j, k) for j, k, _ in coords) + tuple(("body", b, "position") for b in particles)
-    T = float(scene.t_end)
-    dt = T / 2e5
-    return Profile(name=scene.name, fe_dts=(dt,), window=T / 200, plots=plots, reaction=reaction, motion=motion,
-                   osc=(T / 100, T / 2), bench_dts=tuple(dt * 2.0 ** k for k in (2, 1, 0, -1, -2)),
+    # FE steps and the window: planned from the run (planned())
+    return Profile(name=scene.name, fe_dts=(), window=math.nan, plots=plots, reaction=reaction, motion=motion,
                    bench_rtols=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8), ref_rtol=1e-10, generic=True)
+
+
+def _round_down(x: float, digits: int = 2) -> float:
+    """x rounded down to ``digits`` significant digits (a float as written in decimal: 1.2e-4)."""
+    e = math.floor(math.log10(x)) - digits + 1
+    return float(f"{math.floor(x / 10.0 ** e * (1 + 1e-12))}e{e}")
+
+
+def _largest_reactions(cs, mbd, t_end: float) -> tuple[np.ndarray, str]:
+    """Per constraint row, the largest |multiplier| over the MBD run (or at the assembled start)."""
+    if mbd is not None and len(mbd.t) > 1:
+        return np.max(np.abs(mbd.multipliers), axis=0), "the MBD run"
+    from . import _core
+    from .solvers import assembly, ida
+
+    sys = _core.DaeSystem(cs.model)
+    q, v, _ = assembly.assemble(sys, cs, 0.0, mode="accept")
+    return np.abs(ida.accelerations(sys, cs, 0.0, q, v)[1]), "the initial state"
+
+
+def _deflection(plan, lam_rows: np.ndarray, groups, ell: float) -> tuple[float, str]:
+    """Largest joint deflection under the reactions lam_rows with the plan's kp, over the length
+    scale (translational rows: their Euclidean deflection; rotational rows: rad), and the joint."""
+    worst, name = 0.0, "-"
+    e = lam_rows / plan.kp_rows
+    for j, ((nt, nr), jname) in enumerate(zip(groups, plan.joint_names)):
+        r0 = sum(a + b for a, b in groups[:j])
+        d = max(float(np.linalg.norm(e[r0:r0 + nt])) / ell, float(np.max(np.abs(e[r0 + nt:r0 + nt + nr]), initial=0.0)))
+        if d > worst:
+            worst, name = d, jname
+    return worst, name
+
+
+def motion_time(cs, mbd) -> float:
+    """T_m = max |v|_M / max |a|_M over the run (module docstring); inf when nothing moves."""
+    from . import _core
+    from .solvers import assembly
+
+    M, _ = assembly.mass_matrices(_core.DaeSystem(cs.model), cs)
+    vn = np.sqrt(np.max(np.einsum("ij,ij->i", mbd.v, (M @ mbd.v.T).T), initial=0.0))
+    an = np.sqrt(np.max(np.einsum("ij,ij->i", mbd.a, (M @ mbd.a.T).T), initial=0.0))
+    return float(vn / an) if an > 0 else math.inf
+
+
+def plan_fe(scene: Scene, t_end: float, mbd=None, *, dt: float | None = None, kp=None, safety: float | None = None,
+            damping_ratio: float | None = None, reaction: tuple | None = None) -> FePlan:
+    """The FE time step (unless ``dt`` or ``kp`` is given) and the averaging window for the
+    generic profile, from the MBD Result ``mbd`` of the run (None: the reactions at the assembled
+    start, and no motion time scale). Module docstring."""
+    import warnings
+
+    from .errors import AssemblyWarning
+
+    with warnings.catch_warnings():  # the run itself reports its assembly; planning repeats it
+        warnings.simplefilter("ignore", AssemblyWarning)
+        return _plan_fe(scene, t_end, mbd, dt=dt, kp=kp, safety=safety, damping_ratio=damping_ratio,
+                        reaction=reaction)
+
+
+def _plan_fe(scene, t_end, mbd, *, dt, kp, safety, damping_ratio, reaction) -> FePlan:
+    from . import _core
+    from .model import compile_scene
+    from .solvers import explicit, ida, penalty
+
+    cs = compile_scene(scene)
+    ell = ida.length_scale(cs)
+    opts = {k: v for k, v in (("safety", safety), ("damping_ratio", damping_ratio)) if v is not None}
+    opts["assembly"] = "accept"  # judged by the runs (and compare) themselves
+    groups = penalty.row_groups(_core.ExplicitSystem(cs.model))
+    lam, source = _largest_reactions(cs, mbd, t_end)
+    t_m = motion_time(cs, mbd) if mbd is not None and len(mbd.t) > 1 else math.inf
+    t_r = reaction_time(mbd, reaction) if mbd is not None and reaction is not None else math.inf
+    smooth = DISTORTION * min(t_r, t_m)  # the longest window that leaves the reactions as they are
+    omega_dt = (explicit.DEFAULT_SAFETY if safety is None else safety) * penalty.stable_omega_dt(
+        explicit.DEFAULT_DAMPING_RATIO if damping_ratio is None else damping_ratio)
+    if kp is not None or dt is not None:
+        p = explicit.plan(scene, dt=dt, kp=kp, **opts)
+        step, why = p.dt, "given" if dt is not None else "from the given kp"
+        defl, _ = _deflection(p, lam, groups, ell)
+    else:
+        caps = {"the run's length": t_end / MIN_STEPS, "the motion's time scale": t_m / MOTION_STEPS,
+                # PENALTY_PERIODS of the penalty oscillation fit in that window
+                "the reactions' time scale": smooth * omega_dt / (PENALTY_PERIODS * 2 * math.pi)}
+        springs = explicit.plan(scene, kp=1.0, **opts)  # the springs' own stable steps (soft penalties)
+        if len(springs.spring_dt) and np.isfinite(np.min(springs.spring_dt)):
+            k = int(np.argmin(springs.spring_dt))
+            caps[f"spring {springs.spring_names[k]!r}'s own stable step"] = springs.safety * float(springs.spring_dt[k])
+        trial = min(caps.values())
+        p = explicit.plan(scene, dt=trial, **opts)
+        step, why = trial, min(caps, key=caps.get)
+        for _ in range(2):  # kp ~ 1/dt^2: scale to the target, then correct for the coupling once
+            defl, jname = _deflection(p, lam, groups, ell)
+            if not defl > 0:
+                break
+            target = step * math.sqrt(DEFLECTION_TARGET / defl)
+            if target >= min(caps.values()):
+                break
+            step, why = target, f"joint {jname!r} held to {DEFLECTION_TARGET:g} of the size"
+            p = explicit.plan(scene, dt=step, **opts)
+        step = _round_down(min(step, min(caps.values())))
+        p = explicit.plan(scene, dt=step, **opts)
+        defl, _ = _deflection(p, lam, groups, ell)
+    omega = p.safety * penalty.stable_omega_dt(p.damping_ratio) / p.dt
+    periods = PENALTY_PERIODS * 2 * math.pi / omega
+    if not math.isfinite(smooth):
+        smooth = t_end / 10
+    if smooth >= periods:
+        window, wwhy = min(smooth, t_end / 10), f"{DISTORTION:g} of the reactions' time scale"
+    else:
+        window, wwhy = periods, (f"{PENALTY_PERIODS} penalty periods: longer than {DISTORTION:g} of the reactions' "
+                                 f"time scale ({smooth:.3g} s), so the average also smooths the reactions")
+    window = min(window, t_end / 10)
+    return FePlan(float(step), why, float(defl), float(window), wwhy, t_m, t_r, source)
+
+
+def reaction_time(mbd, channel_: tuple) -> float:
+    """T_r = RMS |F| / RMS |dF/dt| of a reaction channel over the run (module docstring)."""
+    F = np.asarray(channel(mbd, channel_), float)
+    F = F.reshape(len(mbd.t), -1)
+    if len(mbd.t) < 3:
+        return math.inf
+    dF = np.gradient(F, mbd.t, axis=0)
+    num, den = np.mean(np.sum(F ** 2, axis=1)), np.mean(np.sum(dF ** 2, axis=1))
+    return float(math.sqrt(num / den)) if den > 0 else math.inf
+
+
+def planned(profile: Profile, scene: Scene, t_end: float, mbd=None, **options) -> Profile:
+    """The generic profile with its FE step(s), bench steps, averaging window and oscillation
+    window planned for a run to ``t_end`` (plan_fe; ``options``: dt, kp, safety, damping_ratio);
+    the paper's profiles unchanged."""
+    if not profile.generic:
+        return profile
+    reaction = (("joint", profile.reaction.joint, profile.reaction.quantity) if profile.reaction else None)
+    p = plan_fe(scene, t_end, mbd, reaction=reaction, **options)
+    return replace(profile, fe_dts=(p.dt,), window=p.window, plan=p, osc=(t_end / 10, 0.9 * t_end),
+                   bench_dts=tuple(_round_down(p.dt * 2.0 ** k) for k in (2, 1, 0, -1, -2)))
 
 
 def _slug(s: str) -> str:
@@ -246,3 +429,20 @@ def profile_for(scene: Scene) -> Profile:
     if scene.name == "robot" and {"base", "arm", "wrist"} <= joints:
         return _robot()
     return generic(scene)
+
+
+def profile_for_run(scene: Scene, t_end: float, progress=None, **options) -> Profile:
+    """profile_for(scene), planned for a run to ``t_end``: a generic profile from an MBD run of its
+    own (rtol of the profile, ``progress`` as for tb.simulate; ``options`` as for :func:`planned`).
+    ``twinbody bench`` and ``check --method fe`` use it; ``compare`` plans from its own MBD run."""
+    profile = profile_for(scene)
+    if not profile.generic:
+        return profile
+    from .errors import SolverError
+    from .simulate import simulate
+
+    try:
+        mbd = simulate(scene, t_end=t_end, rtol=profile.rtol, progress=progress)
+    except SolverError as e:  # plan from the initial state: the study will report the failure itself
+        mbd = e.partial
+    return planned(profile, scene, t_end, mbd, **options)
