@@ -199,3 +199,17 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
         warnings.simplefilter("error", tb.AccuracyWarning)
         r = tb.simulate("squeezer", rtol=1e-6)
     assert 0 < r.stats["energy_balance_error"] < 5e-4
+
+
+@pytest.mark.parametrize("method,option,hint", [("mbd", "tolerance", ""), ("mbd", "rtl", " ('rtl': did you mean 'rtol'?)"),
+                                                ("fe", "time_step", "")])
+def test_unknown_options_list_the_valid_ones(method, option, hint):
+    """Issue 18: an unknown option gave "TypeError: solve() got an unexpected keyword argument
+    'tolerance'"; now a SolverError that names it, suggests a near one and lists the valid ones."""
+    from twinbody.simulate import solver_options
+
+    with pytest.raises(tb.SolverError) as e:
+        tb.simulate("squeezer-testset", method=method, **{option: 1e-6})
+    msg = str(e.value)
+    assert msg.startswith(f"unknown option {option!r} for method {method!r}{hint}; its options: ")
+    assert all(o in msg for o in solver_options(method)) and ("rtol" in msg) == (method == "mbd")

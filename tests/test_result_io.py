@@ -81,3 +81,50 @@ def test_csv_has_units_and_the_same_numbers(res, tmp_path):
 def test_unknown_format(res, tmp_path):
     with pytest.raises(tb.TwinbodyError, match=r"unknown output format '.txt'"):
         res.save(tmp_path / "run.txt")
+
+
+@pytest.mark.parametrize("case", ["squeezer-mbd", "robot-fe", "particles"])
+def test_csv_reads_back(case, tmp_path):
+    """Issue 18: Result.load('x.csv') failed. It reads back what the columns hold, exactly (repr
+    floats): bodies of every kind, joint reactions (spatial: moments too), joint coordinates (the
+    joint types follow from them), violations, springs, drives and energies; the rest is NaN (no
+    multiplier rows) and named in meta['not_in_csv']."""
+    import warnings
+
+    from test_particles import _mixed_planar
+
+    if case == "squeezer-mbd":
+        res = tb.simulate("squeezer-testset", rtol=1e-6, t_end=0.005, output_times=np.linspace(0, 0.005, 11))
+    elif case == "robot-fe":
+        res = tb.simulate("robot", method="fe", dt=3.75e-5, t_end=0.01, output_times=np.linspace(0, 0.01, 11))
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", tb.AssemblyWarning)
+            res = tb.simulate(_mixed_planar(), t_end=0.05, assembly="accept")
+    back = tb.Result.load(res.save(tmp_path / "run.csv"))
+    assert back.names["bodies"] == res.names["bodies"] and back.body_kinds == res.body_kinds
+    assert back.body_layout == res.body_layout and back.names["drives"] == res.names["drives"]
+    assert back.names["joint_types"] == [t if t in ("cylindrical", "revolute", "prismatic") else "unknown"
+                                         for t in res.names["joint_types"]]
+    assert np.array_equal(back.t, res.t) and np.array_equal(back.q, res.q) and np.array_equal(back.v, res.v)
+    for j in res.names["joints"]:
+        for attr in ("force", "torque", "violation", "coordinates"):
+            assert np.array_equal(getattr(back.joint(j), attr), getattr(res.joint(j), attr)), (j, attr)
+        assert back.joint(j).multipliers.shape == (len(res.t), 0)
+    for sp in res.names["springs"]:
+        assert np.array_equal(back.spring(sp).force, res.spring(sp).force)
+        assert np.all(np.isnan(back.spring(sp).rate))
+    for k in ("kinetic", "potential", "work", "dissipated", "penalty", "total", "balance"):
+        assert np.array_equal(getattr(back.energy, k), getattr(res.energy, k)), k
+    assert back.meta["format"] == "csv" and "multipliers" in back.meta["not_in_csv"]
+    assert np.array_equal(back.columns()["t [s]"], res.columns()["t [s]"])
+    with pytest.raises(tb.TwinbodyError, match="not a twinbody results file"):
+        (tmp_path / "other.csv").write_text("a,b\n1,2\n")
+        tb.Result.load(tmp_path / "other.csv")
+
+
+def test_no_body_named_says_body(res):
+    with pytest.raises(tb.TwinbodyError, match=r"no body named 'K9' in this result; bodies: \['K1'"):
+        res.body("K9")
+    with pytest.raises(tb.TwinbodyError, match=r"no spring named 'x'"):
+        res.spring("x")

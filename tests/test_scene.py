@@ -225,3 +225,29 @@ def test_toml_round_trip(make, tmp_path):
     path = tmp_path / "scene.toml"
     path.write_text(text)
     assert tb.load_scene(path).to_dict() == s.to_dict()
+
+
+def test_messages_say_each_problem_once_and_briefly():
+    """Issue 18: a law of 10,000 nested parentheses echoed its 20,001 characters twice (40 KB);
+    joint type = 3 was reported twice (not a string; unknown type); a repeated body name added
+    follow-on errors for what referred to it. Now: the expression by its length and a window of
+    timelaw.SHOWN characters around the column, each problem once, and the repeated name with the
+    name no body has."""
+    s = tb.load_scene("squeezer-testset")
+    s.torques[0].value = "(" * 10000 + "t" + ")" * 10000
+    with pytest.raises(tb.SceneError) as e:
+        s.validate()
+    msg = str(e.value)
+    assert len(msg) < 600 and "bad expression of 20001 characters: expression nested more than 100 levels" in msg
+    d = tb.load_scene("squeezer-testset").to_dict()
+    d["joint"][0]["type"] = 3
+    with pytest.raises(tb.SceneError) as e:
+        tb.Scene.from_dict(d)
+    assert e.value.problems == ["joint[0].type: 3: must be a string (a name)"]
+    d = tb.load_scene("squeezer-testset").to_dict()
+    d["body"][1]["name"] = d["body"][0]["name"]   # K2 written as K1
+    with pytest.raises(tb.SceneError) as e:
+        tb.Scene.from_dict(d)
+    assert len(e.value.problems) == 1, e.value.problems
+    assert e.value.problems[0].startswith("body[1].name: duplicate body name 'K1' (also body[0]); the scene refers "
+                                          "to 'K2' (") and "was body[1] meant to be 'K2'?" in e.value.problems[0]

@@ -56,6 +56,7 @@ class JointView:
 # which joint coordinates each joint type has: indices into (translation, rotation)
 JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": (),
                      "distance": ()}
+_COORDINATE = {0: "translation [m]", 1: "rotation [rad]"}  # their CSV columns
 
 
 @dataclass
@@ -133,8 +134,8 @@ class Result:
         try:
             return self.names[kind].index(name)
         except ValueError:
-            raise TwinbodyError(f"no {kind[:-1]} named {name!r} in this result; "
-                                f"{kind}: {self.names[kind]}") from None
+            one = {"bodies": "body", "joints": "joint", "springs": "spring", "drives": "drive"}[kind]
+            raise TwinbodyError(f"no {one} named {name!r} in this result; {kind}: {self.names[kind]}") from None
 
     def body(self, name: str) -> BodyView:
         b = self._index("bodies", name)
@@ -187,7 +188,7 @@ class Result:
         return len(self.t)
 
     def __repr__(self) -> str:
-        return (f"Result({self.meta.get('method')}, scene {self.meta.get('scene')!r}, {len(self.t)} outputs "
+        return (f"Result({self.meta.get('method') or self.meta.get('format')}, scene {self.meta.get('scene')!r}, {len(self.t)} outputs "
                 f"t = {self.t[0]:g}..{self.t[-1]:g} s, cpu {self.stats.get('cpu_time', float('nan')):.4g} s)")
 
     # ---- tables ----------------------------------------------------------------------------------
@@ -230,8 +231,9 @@ class Result:
             if self.dim == 3:
                 for k, c in enumerate(xyz):
                     cols[f"joint {j}.M{c} [N m]"] = v.torque[:, k]
-            for k in range(v.coordinates.shape[1]):
-                cols[f"joint {j}.coordinate{k} [m or rad]"] = v.coordinates[:, k]
+            types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
+            for k, c in enumerate(JOINT_COORDINATES.get(types[self.names["joints"].index(j)], ())):
+                cols[f"joint {j}.{_COORDINATE[c]}"] = v.coordinates[:, k]
             cols[f"joint {j}.violation [m]"] = v.violation
         for s in self.names["springs"]:
             v = self.spring(s)
@@ -296,8 +298,12 @@ class Result:
 
     @classmethod
     def load(cls, path: str | Path) -> "Result":
+        """Read a Result back: an .h5 file (everything, finished or streamed and partial) or a .csv
+        file (what its columns hold: :meth:`from_csv`)."""
         import h5py
 
+        if Path(path).suffix == ".csv":
+            return cls.from_csv(path)
         try:
             f = h5py.File(path, "r")
         except OSError as e:
@@ -324,6 +330,90 @@ class Result:
                    outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,
                    joint_rows=rows, stats=stats, meta=meta, penalty_energy=en["penalty"], body_layout=layout,
                    body_kinds=kinds)
+
+
+    # the columns a body may have in a CSV file (Result.columns), by suffix
+    _BODY_COLUMNS = {"x [m]": ("q", 0), "y [m]": ("q", 1), "z [m]": ("q", 2), "angle [rad]": ("q", 2),
+                     **{f"e{k} [-]": ("q", 3 + k) for k in range(4)},
+                     "vx [m/s]": ("v", 0), "vy [m/s]": ("v", 1), "vz [m/s]": ("v", 2),
+                     "angular_velocity [rad/s]": ("v", 2),
+                     **{f"w{c} (body frame) [rad/s]": ("v", 3 + k) for k, c in enumerate("xyz")},
+                     "ax [m/s^2]": ("a", 0), "ay [m/s^2]": ("a", 1), "az [m/s^2]": ("a", 2),
+                     "angular_acceleration [rad/s^2]": ("a", 2)}
+    CSV_MISSING = ("multipliers", "velocity_violation", "joint coordinate rates", "actuator loads",
+                   "spring rates and free lengths", "spatial angular accelerations", "stats")
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> "Result":
+        """A Result from a CSV file that :meth:`save` wrote: the motion, reactions, joint
+        coordinates and violations, spring lengths and forces, drives and energies it holds. What a
+        CSV does not carry (``CSV_MISSING``) is NaN (multipliers: no rows) and listed in
+        ``meta["not_in_csv"]``; joint types come from the coordinate columns (cylindrical,
+        revolute, prismatic, else "unknown"). The .h5 file keeps everything."""
+        try:
+            with open(path, newline="") as f:
+                header = next(csv.reader(f))
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, StopIteration, ValueError) as e:
+            raise TwinbodyError(f"cannot read results file {path}: {e}") from None
+        col = {name: data[:, i] for i, name in enumerate(header)}
+        if "t [s]" not in col:
+            raise TwinbodyError(f"{path} is not a twinbody results file (no 't [s]' column)")
+        n = len(data)
+        nan = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
+        rest = ("joint ", "spring ", "drive ", "energy.", "constraint_violation")
+        bodies = []
+        for name in header[1:]:
+            if name.startswith(rest):
+                break
+            b = name.rsplit(".", 2)[0] if name.endswith(" (body frame) [rad/s]") else name.rsplit(".", 1)[0]
+            if b not in bodies:
+                bodies.append(b)
+        dim = 3 if any(f"{b}.z [m]" in col for b in bodies) else 2
+        kinds, layout, q, v, a = [], [], [], [], []
+        for b in bodies:
+            rigid = f"{b}.angle [rad]" in col or f"{b}.e0 [-]" in col
+            nq, nv = (7, 6) if rigid and dim == 3 else (3, 3) if rigid else (dim, dim)
+            blocks = {"q": nan(nq), "v": nan(nv), "a": nan(nv)}
+            for suffix, (which, k) in cls._BODY_COLUMNS.items():
+                if f"{b}.{suffix}" in col and k < blocks[which].shape[1]:
+                    blocks[which][:, k] = col[f"{b}.{suffix}"]
+            layout.append((sum(x.shape[1] for x in q), nq, sum(x.shape[1] for x in v), nv))
+            kinds.append("rigid" if rigid else "particle")
+            q.append(blocks["q"]), v.append(blocks["v"]), a.append(blocks["a"])
+        xyz = "xyz"[:dim]
+        joints = [h[len("joint "):-len(".Fx [N]")] for h in header if h.startswith("joint ") and h.endswith(".Fx [N]")]
+        force = np.stack([np.column_stack([col[f"joint {j}.F{c} [N]"] for c in xyz]) for j in joints], axis=1) \
+            if joints else np.zeros((n, 0, dim))
+        torque = (np.stack([np.column_stack([col[f"joint {j}.M{c} [N m]"] for c in xyz]) for j in joints], axis=1)
+                  if dim == 3 and joints else np.zeros((n, len(joints), 3 if dim == 3 else 1)))
+        coords, types = nan(len(joints), 4), []
+        for i, j in enumerate(joints):
+            have = [c for c, label in _COORDINATE.items() if f"joint {j}.{label}" in col]
+            for c in have:
+                coords[:, i, c] = col[f"joint {j}.{_COORDINATE[c]}"]
+            types.append({(0, 1): "cylindrical", (1,): "revolute", (0,): "prismatic"}.get(tuple(have), "unknown"))
+        springs = [h[len("spring "):-len(".length [m]")] for h in header if h.startswith("spring ") and h.endswith(".length [m]")]
+        sv = nan(len(springs), 4)
+        for i, sname in enumerate(springs):
+            sv[:, i, 0], sv[:, i, 2] = col[f"spring {sname}.length [m]"], col[f"spring {sname}.force [N]"]
+        drives = [h[len("drive "):-len(" [N or N m]")] for h in header if h.startswith("drive ")]
+        energy = {k: col[f"energy.{k} [J]"] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
+        outputs = {"reaction_force": force, "reaction_torque": torque, "actuator_force": nan(len(joints), dim),
+                   "actuator_torque": nan(*((len(joints), 3) if dim == 3 else (len(joints), 1))),
+                   "coordinates": coords,
+                   "violation": np.column_stack([col[f"joint {j}.violation [m]"] for j in joints]) if joints
+                   else np.zeros((n, 0)),
+                   "velocity_violation": nan(len(joints)), "spring": sv,
+                   "drive": np.column_stack([col[f"drive {d} [N or N m]"] for d in drives]) if drives else np.zeros((n, 0)),
+                   "energy": np.column_stack([energy["kinetic"], energy["potential"]])}
+        stack = lambda xs: np.concatenate(xs, axis=1) if xs else np.zeros((n, 0))  # noqa: E731
+        return cls(t=col["t [s]"], q=stack(q), v=stack(v), a=stack(a), multipliers=np.zeros((n, 0)), outputs=outputs,
+                   work=energy["work"], dissipated=energy["dissipated"],
+                   names=dict(bodies=bodies, joints=joints, springs=springs, drives=drives, joint_types=types),
+                   joint_rows=[(0, 0)] * len(joints), stats={},
+                   meta=dict(format="csv", file=str(path), not_in_csv=list(cls.CSV_MISSING)),
+                   penalty_energy=energy["penalty"], body_layout=layout, body_kinds=kinds)
 
 
 def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:

@@ -426,7 +426,8 @@ class Scene:
             path = f"body[{i}]"
             kind = b.get("kind", "rigid")
             if kind not in BODY_KINDS:
-                p.add(f"{path}.kind", f"{kind!r}: must be one of {list(BODY_KINDS)}")
+                if isinstance(kind, str):  # (not a string: reported above)
+                    p.add(f"{path}.kind", f"{kind!r}: must be one of {list(BODY_KINDS)}")
                 kind = "rigid"
             if kind == "particle":
                 for k in ("inertia", "angle", "orientation", "angular_velocity", "points"):
@@ -459,8 +460,9 @@ class Scene:
             jtype = j.get("type")
             spec = JOINT_FIELDS[dim].get(jtype) if isinstance(jtype, str) else None
             if spec is None:
-                p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
-                      f"allowed: {sorted(JOINT_FIELDS[dim])}")
+                if isinstance(jtype, str):  # (not a string, or missing: reported above)
+                    p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
+                          f"allowed: {sorted(JOINT_FIELDS[dim])}")
                 # an unknown type: check only the keys no joint type has (the fields of Joint)
                 spec = {"required": (), "optional": ("point1", "point2", "axis", "axis1", "length")}
             _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
@@ -502,12 +504,17 @@ class Scene:
     def _validate(self, p: _Problems) -> None:
         dim = self.dimension
         names: dict[str, str] = {}
+        repeated: list[tuple[str, str, str]] = []   # (path, body name, path of the first) of repeated body names
+        unresolved: list[tuple[str, str]] = []      # (path, name) of references to no body, with repeated names
 
         def unique(kind: str, path: str, name: str) -> None:
             if name == GROUND:
                 p.add(f"{path}.name", f"{name!r} is reserved for the ground")
             elif (kind, name) in names:
-                p.add(f"{path}.name", f"duplicate {kind} name {name!r} (also {names[(kind, name)]})")
+                if kind == "body":  # reported at the end, with the references it leaves unresolved
+                    repeated.append((path, name, names[(kind, name)]))
+                else:
+                    p.add(f"{path}.name", f"duplicate {kind} name {name!r} (also {names[(kind, name)]})")
             else:
                 names[(kind, name)] = path
 
@@ -517,7 +524,7 @@ class Scene:
         for i, b in enumerate(self.bodies):
             path = f"body[{i}]"
             unique("body", path, b.name)
-            bodies[b.name] = b
+            bodies.setdefault(b.name, b)  # the first of a name, as Scene.body() finds it
             if not _finite(b.mass) or b.mass <= 0:
                 p.add(f"{path}.mass", f"{b.mass!r} (body {b.name!r}): must be a positive number of kg")
             if b.kind not in BODY_KINDS:
@@ -557,8 +564,11 @@ class Scene:
                 p.add(path, f"{name!r}: must be a body name (a string); bodies: {sorted(bodies)} or 'ground'")
                 return False
             if name == GROUND or name in bodies:
-                return True
-            p.add(path, f"{name!r}: no such body; bodies: {sorted(bodies)} or 'ground'")
+                return name not in {r[1] for r in repeated}  # a repeated name: which body is meant is unknown
+            if repeated:  # most likely the body whose name was repeated: said once, with the repetition
+                unresolved.append((path, name))
+            else:
+                p.add(path, f"{name!r}: no such body; bodies: {sorted(bodies)} or 'ground'")
             return False
 
         def ref_point(path: str, body: str, point: Any) -> None:
@@ -667,6 +677,11 @@ class Scene:
                 p.add(f"{path}.value", f"{f.value!r}: must be a list of {dim} time laws (world components)")
         for path, law in self.laws():
             _check_law(p, path, law)
+        for path, name, first in repeated:
+            missing = sorted({n for _, n in unresolved})
+            also = (f"; the scene refers to {', '.join(map(repr, missing))} ({', '.join(q for q, _ in unresolved)}), "
+                    f"which no body is named: was {path} meant to be {missing[0]!r}?") if missing else ""
+            p.add(f"{path}.name", f"duplicate body name {name!r} (also {first}){also}")
         p.raise_if_any()
 
     def laws(self) -> list[tuple[str, Any]]:

@@ -1,6 +1,8 @@
 """simulate(): one entry point for both solution paths."""
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 
 from .errors import SolverError
@@ -20,6 +22,17 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     ``stats["singular_passages"]``; every passage, stalled or not, is listed in
     ``stats["singular_configurations"]`` with a SingularPassageWarning; "error": raise at the first), max_order, max_step, max_num_steps (IDA steps between two outputs, default 1e7), output (an .h5 file streamed while the run goes on, twinbody.stream)) or the FE path (``method="fe"``). Returns a
     :class:`twinbody.Result`."""
+    if method not in ("mbd", "fe"):
+        raise SolverError(f"unknown method {method!r}: use 'mbd' (constraints + IDA) or 'fe' (penalty + explicit)")
+    unknown = sorted(set(options) - set(solver_options(method)))
+    if unknown:
+        import difflib
+
+        near = {u: difflib.get_close_matches(u, solver_options(method), n=1, cutoff=0.75) for u in unknown}
+        hints = "".join(f" ('{u}': did you mean {m[0]!r}?)" for u, m in near.items() if m)
+        raise SolverError(f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))} for "
+                          f"method {method!r}{hints}; its options: {', '.join(solver_options(method))} "
+                          "(docs/python-api.md)")
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     t_run = scene.t_end if t_end is None else t_end
@@ -31,8 +44,15 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
 
         cs = compile_scene(scene)
         return ida.solve(cs, t_end=t_end, output_times=output_times, progress=progress, **options)
-    if method == "fe":
-        from .solvers import explicit
+    from .solvers import explicit
 
-        return explicit.solve(scene, t_end=t_end, output_times=output_times, progress=progress, **options)
-    raise SolverError(f"unknown method {method!r}: use 'mbd' (constraints + IDA) or 'fe' (penalty + explicit)")
+    return explicit.solve(scene, t_end=t_end, output_times=output_times, progress=progress, **options)
+
+
+@functools.lru_cache(maxsize=None)
+def solver_options(method: str) -> list[str]:
+    """The options ``simulate`` takes for a method (from the solvers' signatures)."""
+    from .solvers import explicit, ida
+
+    fn = ida.solve if method == "mbd" else explicit.solve
+    return [p for p in inspect.signature(fn).parameters if p not in ("cs", "scene", "progress")]

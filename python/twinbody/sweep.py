@@ -35,9 +35,7 @@ This module is callable: ``tb.sweep(path_or_spec, output=..., workers=..., sched
 from __future__ import annotations
 
 import copy
-import functools
 import hashlib
-import inspect
 import itertools
 import json
 import math
@@ -52,6 +50,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import SceneError, SweepError
+from .simulate import solver_options
 from .sweep_exec import execute, make_executor, simulate_payload
 from .sweep_metrics import Metric, error_value, parse_metric, parse_path
 from .sweep_table import TIMING_COLUMNS, Column, SweepTable, TableWriter, column_kind, read_table  # noqa: F401
@@ -246,15 +245,6 @@ def _lookup(scene: dict, options: dict, toks: list) -> Any:
         except SweepError:
             return None
     return node
-
-
-@functools.lru_cache(maxsize=None)
-def solver_options(method: str) -> list[str]:
-    """The options ``tb.simulate`` takes for a method (from the solvers' signatures)."""
-    from .solvers import explicit, ida
-
-    fn = ida.solve if method == "mbd" else explicit.solve
-    return [p for p in inspect.signature(fn).parameters if p not in ("cs", "scene", "progress")]
 
 
 # ---- the sweep ----------------------------------------------------------------------------------

@@ -173,17 +173,29 @@ class _Tok(NamedTuple):
     value: float = 0.0
 
 
+SHOWN = 60  # an expression longer than this is quoted in part (around the error), not whole
+
+
+def _quoted(expr: str) -> str:
+    """The expression for a message's first line: quoted whole, or by its length when long."""
+    return repr(expr) if len(expr) <= SHOWN else f"of {len(expr)} characters"
+
+
 def _error(expr: str, pos: int, what: str, path: str | None, detail: str | None = None,
            hint: str | None = None) -> ExpressionError:
-    """'bad expression ...: WHAT at column N (DETAIL)', the expression, a caret, what is allowed."""
-    shown = "".join(" " if c.isspace() else c for c in expr)
-    msg = f"bad expression {expr!r}: {what}"
+    """'bad expression ...: WHAT at column N (DETAIL)', the expression (a window of SHOWN characters
+    around the column when it is longer), a caret, what is allowed."""
+    msg = f"bad expression {_quoted(expr)}: {what}"
     if expr.strip():
         msg += f" at column {pos + 1}"
     if detail:
         msg += f" ({detail})"
     if expr.strip():
-        msg += f"\n    {shown}\n    {' ' * pos}^"
+        lo = max(0, min(pos - SHOWN // 2, len(expr) - SHOWN)) if len(expr) > SHOWN else 0
+        hi = min(len(expr), lo + SHOWN)
+        shown = "".join(" " if c.isspace() else c for c in expr[lo:hi])
+        pre, post = ("..." if lo else ""), ("..." if hi < len(expr) else "")
+        msg += f"\n    {pre}{shown}{post}\n    {' ' * (len(pre) + pos - lo)}^"
     return ExpressionError(f"{msg}\n{hint or ALLOWED}", path=path)
 
 
@@ -432,14 +444,14 @@ def compile_expression(expr: str, path: str | None = None) -> Program:
     try:
         code = _Parser(expr, path).parse()
     except RecursionError:
-        raise ExpressionError(f"bad expression {expr!r}: nested too deeply", path=path) from None
+        raise ExpressionError(f"bad expression {_quoted(expr)}: nested too deeply", path=path) from None
     if len(code) == 1 and code[0][0] == PUSH and not math.isfinite(code[0][1]):
-        raise ExpressionError(f"bad expression {expr!r}: it is constant and not finite "
+        raise ExpressionError(f"bad expression {_quoted(expr)}: it is constant and not finite "
                               f"({code[0][1]!r})", path=path)
     depth = stack_depth(code)
     if depth > MAX_STACK:
         raise ExpressionError(
-            f"bad expression {expr!r}: it needs a stack of {depth} values, more than the "
+            f"bad expression {_quoted(expr)}: it needs a stack of {depth} values, more than the "
             f"{MAX_STACK} the C++ evaluator holds; reorder it so that deep subexpressions come "
             f"first (e.g. '(t+1)+t' rather than 't+(t+1)') or split it", path=path)
     return tuple(code)
