@@ -50,8 +50,9 @@ def squeezer_report(tmp_path_factory):
 
 SQUEEZER_FIGURES = ["fig03-angles", "fig04-angular-velocities", "fig05-spring-force", "fig06-reaction-B",
                     "fig07-reaction-B-two-dt", "fig08-reaction-B-smoothed", "fig09-potential-energy",
-                    "fig10-total-energy"]
-SQUEEZER_TABLES = ["table1-timing", "table2-crank-angle", "reaction-B", "energy", "differences", "machine"]
+                    "fig10-total-energy", "energy-balance"]
+SQUEEZER_TABLES = ["table1-timing", "solver-work", "table2-crank-angle", "reaction-B", "energy", "differences",
+                   "machine"]
 
 
 @pytest.mark.parametrize("which", ["testset_report", "squeezer_report"])
@@ -85,16 +86,19 @@ def test_html_is_self_contained(testset_report):
 def test_timing_table_holds_the_results_numbers(testset_report):
     _, out = testset_report
     rows = {r["run"]: r for r in read_csv(out / "tables" / "table1-timing.csv")}
+    work = {r["run"]: r for r in read_csv(out / "tables" / "solver-work.csv")}
+    assert list(rows) == list(work) and len(next(iter(rows.values()))) <= 11  # fits the page (was 17 columns)
     for stem in ("mbd", "fe", "fe2", "fe-smooth"):
         res = tb.Result.load(out / "results" / f"{stem}.h5")
-        label = next(k for k in rows if k.startswith("MBD" if stem == "mbd" else "FE"))  # noqa: F841
-        row = next(r for r in rows.values() if num(r["steps"]) == res.stats["steps"]
-                   and num(r["CPU median [s]"]) == statistics.median(res.stats["cpu_time_repeats"]))
+        label, row = next((k, r) for k, r in rows.items() if num(r["steps"]) == res.stats["steps"]
+                          and num(r["CPU median [s]"]) == statistics.median(res.stats["cpu_time_repeats"]))
         assert row["status"] == "ok"
-        assert int(row["repeats"]) == len(res.stats["cpu_time_repeats"]) == 2
+        assert int(work[label]["repeats"]) == len(res.stats["cpu_time_repeats"]) == 2
         assert num(row["CPU min [s]"]) == min(res.stats["cpu_time_repeats"])
+        if stem != "mbd":  # the stepping loop's CPU is part of the same timed runs' CPU
+            assert 0 < num(work[label]["FE stepping CPU median [s]"]) <= num(row["CPU max [s]"])
         if stem == "mbd":
-            assert num(row["function evaluations"]) == res.stats["residual_evals"]
+            assert num(work[label]["function evaluations"]) == res.stats["residual_evals"]
             assert num(row["time step [s]"]) == pytest.approx(0.016 / res.stats["steps"], rel=1e-12)
         else:
             assert num(row["time step [s]"]) == res.stats["dt"]
@@ -293,3 +297,44 @@ def test_a_short_run_of_a_long_scene_gets_its_statistics(recwarn):
     assert cmp.profile.window <= 0.02 and cmp.profile.osc == pytest.approx((0.02, 0.18))
     for row in rt.rows + et.rows:
         assert all(x is not None and (not isinstance(x, float) or np.isfinite(x)) for x in row[1:5]), row
+
+
+def test_generic_report_of_a_spatial_scene_with_spherical_joints():
+    """Issue 18: a spatial scene whose joints are all spherical had an empty 'Body motion' section
+    and a differences table with only its 'run' column; generic scenes were titled '(paper, Table 1)'
+    with three empty paper columns; 'Energy conservation' was both a section and its table; curves on
+    top of each other had no difference plot, and the energy balance was not shown. Now: the bodies'
+    centres are plotted and compared, the timing table has no paper columns, every figure row ends in
+    an 'FE - MBD' panel that holds FE minus MBD at the MBD outputs, the energy balance is a figure."""
+    from twinbody.compare import compare, comparison_report
+    from twinbody.profiles import channel, values_at
+
+    s = tb.Scene("spherical-pendulum", dimension=3, gravity=[0.0, 0.0, -9.81], t_end=0.2)
+    s.add_ground_point("O", [0.0, 0.0, 0.0])
+    s.add_body("L1", mass=1.0, inertia=[0.08, 0.08, 0.01], position=[0.3, 0.0, -0.4], velocity=[0.0, 0.6, 0.0],
+               orientation=[0.9486833, 0.0, 0.3162278, 0.0], points={"a": [0.0, 0.0, 0.25], "b": [0.0, 0.0, -0.25]})
+    s.bodies[0].orientation = list(np.array(s.bodies[0].orientation) / np.linalg.norm(s.bodies[0].orientation))
+    from twinbody.solvers.assembly import assembled_scene
+
+    s.add_joint("top", "spherical", "ground", "L1", point1="O", point2="a")
+    s = assembled_scene(s)
+    cmp = compare(s, repeats=1)
+    rep = comparison_report(cmp)
+    sections = {sec.title: sec for sec in rep.sections}
+    motion = sections["Body motion"]
+    assert [f.key for f in motion.figures] == ["body-positions"]
+    diff = next(t for t in motion.tables if t.key == "differences")
+    assert diff.columns[1:] == [f"max |FE - MBD| L1 {a} [m]" for a in "xyz"] and all(0 < x < 1e-3 for x in diff.rows[0][1:])
+    timing = sections["Runs and CPU time"].tables[0]
+    assert timing.title == "Time step and CPU time per path" and not any(c.startswith("paper") for c in timing.columns)
+    titles = [sec.title for sec in rep.sections]
+    assert not {t.title for sec in rep.sections for t in sec.tables} & set(titles)
+    fig = motion.figures[0]
+    mbd, fe = cmp.runs["mbd"].result, cmp.runs["fe"].result
+    for k, row in enumerate(fig.rows):
+        panel = row[-1]
+        assert panel.title == ("FE - MBD" if k == 0 else None) and len(panel.series) == 1
+        expect = (values_at(fe, ("body", "L1", "position"), mbd.t) - channel(mbd, ("body", "L1", "position")))[:, k]
+        np.testing.assert_array_equal(panel.series[0].y, expect)
+    energy = [f.key for f in sections["Energy conservation"].figures]
+    assert "energy-balance" in energy

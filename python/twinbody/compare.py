@@ -222,12 +222,17 @@ def execute(scene: Scene, spec: RunSpec, profile: Profile, t_end: float, grid: n
             run.dense_t = np.array(dense.t)
             run.dense_f = np.array(channel(dense, ("joint", profile.reaction.joint, profile.reaction.quantity)))
         del dense
+        stepping = []
         for _ in range(nrep - len(run.cpu)):
             stage["k"] += 1
             r = simulate(scene, method=spec.method, t_end=t_end, output_times=grid, progress=prog, **spec.options)
             run.cpu.append(r.stats["cpu_time"])
+            if "cpu_time_stepping" in r.stats:
+                stepping.append(r.stats["cpu_time_stepping"])
         keep.stats["cpu_time_repeats"] = list(run.cpu)
         keep.stats["cpu_time_median"] = run.cpu_median
+        if stepping:  # of the timed runs (the densely sampled run's own count includes its recording)
+            keep.stats["cpu_time_stepping_median"] = statistics.median(stepping)
         run.result = keep
     except SolverError as e:  # bad input (SceneError, AssemblyError) was refused before any run
         run.error = str(e)
@@ -289,12 +294,13 @@ def compare(scene: Scene | str, *, rtol=None, formulation: str = "ggl", dts=None
 
 # ------------------------------------------------------------------------------------ tables
 def timing_table(cmp: Comparison) -> Table:
+    """Time step and CPU time per run, with the paper's numbers beside ours where it has them
+    (the solver's work per run is in work_table)."""
     p = cmp.profile
     paper_ok = p.paper_timing_of is not None and abs(cmp.t_end - p.paper_timing_of) < 1e-12
-    cols = ["path", "run", "tolerance or penalty", "time step [s]", "steps", "function evaluations",
-            "Jacobian evaluations", "CPU median [s]", "CPU min [s]", "CPU max [s]", "repeats",
-            "FE stepping CPU [s]", "wall, all repeats [s]", "status",
-            "paper time step [s]", "paper CPU [s]", "paper tolerance"]
+    cols = ["path", "run", "time step [s]", "steps", "CPU median [s]", "CPU min [s]", "CPU max [s]", "status"]
+    if p.paper_timing:
+        cols += ["paper time step [s]", "paper CPU [s]", "paper tolerance"]
     rows = []
     for r in cmp.runs.values():
         o, res = r.spec.options, r.result
@@ -303,10 +309,35 @@ def timing_table(cmp: Comparison) -> Table:
             key = "mbd" if r.spec.method == "mbd" else ("fe", o.get("dt"))
             if r.spec.method == "mbd" or not any(k in o for k in ("smoothing", "equilibrium_start", "kp")):
                 paper = p.paper_timing.get(key)
+        extra = list(paper or (None, None, None)) if p.paper_timing else []
+        if res is None:
+            rows.append([r.spec.method.upper(), r.label, None, None, None, None, None, f"failed: {r.error}", *extra])
+            continue
+        st = res.stats
+        step = cmp.t_end / max(st["steps"], 1) if r.spec.method == "mbd" else st["dt"]
+        rows.append([r.spec.method.upper(), r.label, step, st["steps"], r.cpu_median, min(r.cpu), max(r.cpu), "ok",
+                     *extra])
+    n = max((len(r.cpu) for r in cmp.runs.values()), default=0)
+    cap = (f"CPU: process CPU time of the solve alone, median (min, max) of {n} repeats; MBD time step: the mean "
+           f"step t_end/steps of IDA's variable step. Scene load and compile: {1e3 * cmp.build_cpu:.3g} ms CPU.")
+    if p.paper_timing:
+        cap += (f" The paper's columns: its runs on a {PAPER_MACHINE}, " + ("same scenario." if paper_ok else
+                f"given only for the paper's {p.paper_timing_of} s scenario."))
+    return Table(p.timing_key + "-timing", p.timing_title, cols, rows, caption=cap)
+
+
+def work_table(cmp: Comparison) -> Table:
+    """What each run's solver did: tolerance or penalty, evaluations, the FE stepping loop's share
+    of the CPU time, repeats and the wall time of all of them."""
+    cols = ["run", "tolerance or penalty", "steps", "function evaluations", "Jacobian evaluations",
+            "FE stepping CPU median [s]", "repeats", "wall, all repeats [s]"]
+    rows = []
+    for r in cmp.runs.values():
+        o, res = r.spec.options, r.result
+        st = res.stats if res is not None else {}
         if r.spec.method == "mbd":
             tol = f"rtol {o['rtol']:g}" + (f", atol {o['atol']:g} m" if o.get("atol") else "")
         else:
-            st = res.stats if res is not None else {}
             if "kp" in o:
                 tol = f"kp {o['kp']:g} N/m"
             elif "kp_scale" in st:
@@ -315,23 +346,16 @@ def timing_table(cmp: Comparison) -> Table:
                 tol = "kp from dt"
             tol += f", damping ratio {st.get('damping_ratio', o.get('damping_ratio', 0.1)):g}"
         if res is None:
-            rows.append([r.spec.method.upper(), r.label, tol, None, None, None, None, None, None, None, len(r.cpu),
-                         None, r.wall, f"failed: {r.error}", *(paper or (None, None, None))])
-            continue
-        st = res.stats
-        if r.spec.method == "mbd":
-            step, fev, jev, stepping = cmp.t_end / max(st["steps"], 1), st["residual_evals"], st["jacobian_evals"], None
+            rows.append([r.label, tol, None, None, None, None, len(r.cpu), r.wall])
+        elif r.spec.method == "mbd":
+            rows.append([r.label, tol, st["steps"], st["residual_evals"], st["jacobian_evals"], None, len(r.cpu), r.wall])
         else:
-            step, fev, jev, stepping = st["dt"], st["steps"], None, st.get("cpu_time_stepping")
-        rows.append([r.spec.method.upper(), r.label, tol, step, st["steps"], fev, jev, r.cpu_median, min(r.cpu),
-                     max(r.cpu), len(r.cpu), stepping, r.wall, "ok", *(paper or (None, None, None))])
-    cap = (f"CPU: process CPU time of the solve alone, median (min, max) of the repeats; MBD time step: the "
-           f"mean step t_end/steps of IDA's variable step; FE function evaluations: one force evaluation per "
-           f"step. Scene load and compile: {1e3 * cmp.build_cpu:.3g} ms CPU. The paper's columns: its runs on a "
-           f"{PAPER_MACHINE}, " + ("same scenario." if paper_ok else
-                                   f"given only for the paper's {p.paper_timing_of} s scenario."
-                                   if p.paper_timing_of else "none for this scene."))
-    return Table(p.timing_key + "-timing", p.timing_title, cols, rows, caption=cap)
+            rows.append([r.label, tol, st["steps"], st["steps"], None, st.get("cpu_time_stepping_median"), len(r.cpu),
+                         r.wall])
+    return Table("solver-work", "Solver work per run", cols, rows,
+                 caption="FE function evaluations: one force evaluation per step. FE stepping CPU: the part of the CPU "
+                         "median spent in the C++ stepping loop (the rest: penalty planning, outputs). Wall time: "
+                         "every repeat plus, on the FE path, the densely sampled run that feeds the figures.")
 
 
 def handbook_table(cmp: Comparison) -> Table | None:
@@ -436,7 +460,7 @@ def energy_table(cmp: Comparison) -> Table:
            "(constant in an exact solution), its largest change over the run relative to max |total| + max |work|.")
     if tf is not None:
         cap += f" After {tf:g} s nothing works on the mechanism: the total energy must stay constant (paper, Fig. 10)."
-    return Table("energy", "Energy conservation", cols, rows, caption=cap)
+    return Table("energy", "Energy balance of each run", cols, rows, caption=cap)
 
 
 def difference_table(cmp: Comparison) -> Table | None:
@@ -464,14 +488,17 @@ def _color(role: str) -> str | None:
 
 
 def line_figures(cmp: Comparison) -> list[Figure]:
+    """One figure per PlotSpec: each channel's whole run (and its end), and the difference of each
+    FE run from MBD at the MBD outputs (curves that lie on top of each other differ there)."""
     figs = []
+    mbd = cmp.run("mbd")
     for ps in cmp.profile.plots:
         roles = [ro for ro in ps.roles if ro in cmp.runs]
         panels = []
         lz = cmp.profile.line_zoom
         xls = (None, ((1 - lz) * cmp.t_end, cmp.t_end)) if lz else (None,)
         for i, (ch, comp, lab) in enumerate(ps.panels):
-            series = []
+            series, diffs = [], []
             for ro in roles:
                 r = cmp.runs[ro]
                 if not r.ok:
@@ -479,13 +506,21 @@ def line_figures(cmp: Comparison) -> list[Figure]:
                 y = channel(r.result, ch)
                 if comp is not None:
                     y = y[:, comp]
-                mbd = ro == "mbd"
-                series.append(Series(r.label, r.result.t, y, color=_color(ro), lw=1.6 if mbd else 1.0,
-                                     ls="--" if mbd else "-", z=3 if mbd else 2))
+                is_mbd = ro == "mbd"
+                series.append(Series(r.label, r.result.t, y, color=_color(ro), lw=1.6 if is_mbd else 1.0,
+                                     ls="--" if is_mbd else "-", z=3 if is_mbd else 2))
+                if mbd is not None and not is_mbd:
+                    d = values_at(r.result, ch, mbd.result.t) - channel(mbd.result, ch)
+                    diffs.append(Series(r.label, mbd.result.t, d if comp is None else d[:, comp], color=_color(ro),
+                                        lw=1.0))
             msg = None if series else "no successful run to show"
-            panels.append([Panel(lab, series, xlim=xl, message=msg,
-                                 title=(None if i else ("end of the run" if xl else "whole run")) if lz else None)
-                           for xl in xls])
+            row = [Panel(lab, series, xlim=xl, message=msg,
+                         title=(None if i else ("end of the run" if xl else "whole run")) if lz else None)
+                   for xl in xls]
+            if mbd is not None and len(roles) > 1:
+                row.append(Panel(f"FE - MBD, {lab}", diffs, title=None if i else "FE - MBD", legend=i == 0,
+                                 message=None if diffs else "no FE run to compare"))
+            panels.append(row)
         cap = ps.caption + _failures_note(cmp, roles)
         figs.append(Figure(ps.key, ps.title, cap, panels))
     return figs
@@ -584,7 +619,7 @@ def comparison_report(cmp: Comparison, *, command: str | None = None) -> Report:
                      "coordinates, the first joint's reaction, the energies).")
         if cmp.profile.plan is not None:
             lines.append("Planned from the scene and the MBD run (docs/report.md): " + cmp.profile.plan.describe() + ".")
-    tables = [timing_table(cmp)]
+    tables = [timing_table(cmp), work_table(cmp)]
     info = machine_info()
     tables.append(machine_table(info, {"scene load + compile CPU [s]": cmp.build_cpu,
                                        "wall time of all runs [s]": cmp.wall}))

@@ -163,6 +163,14 @@ def values_at(res, ch: tuple, times) -> np.ndarray:
     return x
 
 
+def _energy_balance() -> PlotSpec:
+    """The energy balance of every run, the quantity an exact solution keeps constant."""
+    return PlotSpec("energy-balance", "Energy balance", "Kinetic + potential (+ penalty) energy - drive work + "
+                    "energy dissipated: constant in an exact solution, so its change is the run's error (on the FE "
+                    "path, with the penalty dampers' dissipation counted).",
+                    [(("energy", "balance"), None, "energy balance [J]")], roles=("mbd", "fe", "fe2"))
+
+
 def _squeezer(name: str) -> Profile:
     full = name == "squeezer"
     bodies = ("K1", "K3", "K5")
@@ -180,6 +188,7 @@ def _squeezer(name: str) -> Profile:
                  "Kinetic + potential (+ penalty energy on the FE path). After the drive torque is removed "
                  "(0.1 s) it must stay constant; the FE path's penalty dampers take some out.",
                  [(("energy", "total"), None, "total energy [J]")], roles=("mbd", "fe", "fe2")),
+        _energy_balance(),
     ]
     reaction = ReactionSpec("B", figures=(
         ("fig06-reaction-B", "Reaction at joint B, ground on K3 (paper, Fig. 6)", ("fe",),
@@ -215,6 +224,7 @@ def _robot() -> Profile:
         PlotSpec("energy-potential", "Potential energy", "Gravity.", [(("energy", "potential"), None, "potential energy [J]")]),
         PlotSpec("energy-total", "Total energy", "Kinetic + potential (+ penalty on the FE path); the drives work on "
                  "the arm throughout.", [(("energy", "total"), None, "total energy [J]")]),
+        _energy_balance(),
     ]
     reaction = ReactionSpec("base", quantity="total_force", what="load on the base", figures=(
         ("fig19-base-reaction", "Load on the base, ground on body 1 (paper, Fig. 19)", ("fe",),
@@ -257,11 +267,16 @@ def generic(scene: Scene) -> Profile:
                               [(("coord", j, k), None, f"{j} coordinate {k} [{u}]") for j, k, u in coords[:6]]))
         plots.append(PlotSpec("joint-rates", "Joint coordinate rates", "",
                               [(("rate", j, k), None, f"{j} rate {k} [{u}/s]") for j, k, u in coords[:6]]))
+    rigid3 = [b.name for b in scene.bodies if not b.is_particle][:2] if not planar and len(coords) < 2 else []
+    if rigid3:  # spatial joints without coordinates (spherical, fixed, distance): the bodies' centres
+        plots.append(PlotSpec("body-positions", "Body positions", "Centres of mass, world frame.",
+                              [(("body", b, "position"), k, f"{b} {a} [m]") for b in rigid3 for k, a in enumerate(axes)]))
     if scene.springs:
         plots.append(PlotSpec("spring-forces", "Spring forces", "Tension positive.",
                               [(("spring", s.name, "force"), None, f"spring {s.name} force [N]") for s in scene.springs[:4]]))
     plots.append(PlotSpec("energy-potential", "Potential energy", "", [(("energy", "potential"), None, "potential energy [J]")]))
     plots.append(PlotSpec("energy-total", "Total energy", "", [(("energy", "total"), None, "total energy [J]")]))
+    plots.append(_energy_balance())
     reaction = None
     if scene.joints:
         j = scene.joints[0].name
@@ -271,10 +286,12 @@ def generic(scene: Scene) -> Profile:
     if planar:
         motion = tuple(("body", b.name, "position" if b.is_particle else "angle") for b in scene.bodies)
     else:
-        motion = tuple(("coord", j, k) for j, k, _ in coords) + tuple(("body", b, "position") for b in particles)
+        motion = (tuple(("coord", j, k) for j, k, _ in coords)
+                  + tuple(("body", b, "position") for b in particles + rigid3))
     # FE steps and the window: planned from the run (planned())
     return Profile(name=scene.name, fe_dts=(), window=math.nan, plots=plots, reaction=reaction, motion=motion,
-                   bench_rtols=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8), ref_rtol=1e-10, generic=True)
+                   bench_rtols=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8), ref_rtol=1e-10, generic=True,
+                   timing_key="timing", timing_title="Time step and CPU time per path")
 
 
 def _round_down(x: float, digits: int = 2) -> float:
