@@ -173,6 +173,23 @@ struct DaeSystem {
 const double* rd(const py::array& a) { return static_cast<const double*>(a.data()); }
 double* wr(py::array& a) { return static_cast<double*>(a.mutable_data()); }
 
+// (q) => G = dC/dv: f(row, column, value) for every entry of the joints' blocks
+template <class F>
+void for_each_jacobian_entry(DaeSystem& s, const double* q, F&& f) {
+  update_frames(s.model, s.data, q, nullptr);
+  eval_joints(s.model, s.data);
+  for (size_t j = 0; j < s.model.joints.size(); ++j) {
+    const auto& def = s.model.joints[j];
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const int iv = s.model.bodies[def.body[k]].iv;
+      const auto& B = s.data.joints[j].G[k];
+      for (int r = 0; r < def.rows; ++r)
+        for (int c = 0; c < B.cols(); ++c) f(def.row + r, iv + c, B(r, c));
+    }
+  }
+}
+
 }  // namespace
 
 void bind_system(py::module_& m) {
@@ -328,47 +345,25 @@ void bind_system(py::module_& m) {
            })
       .def("constraint_jacobian",
            [](DaeSystem& s, DArr q) {
-             update_frames(s.model, s.data, q.data(), nullptr);
-             eval_joints(s.model, s.data);
              py::array_t<double> G({s.model.nc, s.model.nv});
              auto g = G.mutable_unchecked<2>();
              for (int i = 0; i < s.model.nc; ++i)
                for (int k = 0; k < s.model.nv; ++k) g(i, k) = 0.0;
-             for (size_t j = 0; j < s.model.joints.size(); ++j) {
-               const auto& def = s.model.joints[j];
-               for (int k = 0; k < 2; ++k) {
-                 if (def.body[k] == kGround) continue;
-                 const int iv = s.model.bodies[def.body[k]].iv;
-                 const auto& B = s.data.joints[j].G[k];
-                 for (int r = 0; r < def.rows; ++r)
-                   for (int c = 0; c < B.cols(); ++c) g(def.row + r, iv + c) += B(r, c);
-               }
-             }
+             for_each_jacobian_entry(s, q.data(), [&](int r, int c, double x) { g(r, c) += x; });
              return G;
            })
       .def("constraint_jacobian_coo",
            [](DaeSystem& s, DArr q) {  // the nonzeros of constraint_jacobian(q) as (rows, cols, values)
              if (q.ndim() != 1 || q.shape(0) != s.model.nq)
                throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
-             update_frames(s.model, s.data, q.data(), nullptr);
-             eval_joints(s.model, s.data);
              std::vector<int> rows, cols;
              std::vector<double> vals;
-             for (size_t j = 0; j < s.model.joints.size(); ++j) {
-               const auto& def = s.model.joints[j];
-               for (int k = 0; k < 2; ++k) {
-                 if (def.body[k] == kGround) continue;
-                 const int iv = s.model.bodies[def.body[k]].iv;
-                 const auto& B = s.data.joints[j].G[k];
-                 for (int r = 0; r < def.rows; ++r)
-                   for (int c = 0; c < B.cols(); ++c)
-                     if (B(r, c) != 0.0) {
-                       rows.push_back(def.row + r);
-                       cols.push_back(iv + c);
-                       vals.push_back(B(r, c));
-                     }
-               }
-             }
+             for_each_jacobian_entry(s, q.data(), [&](int r, int c, double x) {
+               if (x == 0.0) return;
+               rows.push_back(r);
+               cols.push_back(c);
+               vals.push_back(x);
+             });
              return py::make_tuple(py::array_t<int>(rows.size(), rows.data()), py::array_t<int>(cols.size(), cols.data()),
                                    py::array_t<double>(vals.size(), vals.data()));
            })
