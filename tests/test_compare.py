@@ -50,8 +50,9 @@ def squeezer_report(tmp_path_factory):
 
 SQUEEZER_FIGURES = ["fig03-angles", "fig04-angular-velocities", "fig05-spring-force", "fig06-reaction-B",
                     "fig07-reaction-B-two-dt", "fig08-reaction-B-smoothed", "fig09-potential-energy",
-                    "fig10-total-energy"]
-SQUEEZER_TABLES = ["table1-timing", "table2-crank-angle", "reaction-B", "energy", "differences", "machine"]
+                    "fig10-total-energy", "energy-balance"]
+SQUEEZER_TABLES = ["table1-timing", "solver-work", "table2-crank-angle", "reaction-B", "energy", "differences",
+                   "machine"]
 
 
 @pytest.mark.parametrize("which", ["testset_report", "squeezer_report"])
@@ -85,16 +86,19 @@ def test_html_is_self_contained(testset_report):
 def test_timing_table_holds_the_results_numbers(testset_report):
     _, out = testset_report
     rows = {r["run"]: r for r in read_csv(out / "tables" / "table1-timing.csv")}
+    work = {r["run"]: r for r in read_csv(out / "tables" / "solver-work.csv")}
+    assert list(rows) == list(work) and len(next(iter(rows.values()))) <= 11  # fits the page (was 17 columns)
     for stem in ("mbd", "fe", "fe2", "fe-smooth"):
         res = tb.Result.load(out / "results" / f"{stem}.h5")
-        label = next(k for k in rows if k.startswith("MBD" if stem == "mbd" else "FE"))  # noqa: F841
-        row = next(r for r in rows.values() if num(r["steps"]) == res.stats["steps"]
-                   and num(r["CPU median [s]"]) == statistics.median(res.stats["cpu_time_repeats"]))
+        label, row = next((k, r) for k, r in rows.items() if num(r["steps"]) == res.stats["steps"]
+                          and num(r["CPU median [s]"]) == statistics.median(res.stats["cpu_time_repeats"]))
         assert row["status"] == "ok"
-        assert int(row["repeats"]) == len(res.stats["cpu_time_repeats"]) == 2
+        assert int(work[label]["repeats"]) == len(res.stats["cpu_time_repeats"]) == 2
         assert num(row["CPU min [s]"]) == min(res.stats["cpu_time_repeats"])
+        if stem != "mbd":  # the stepping loop's CPU is part of the same timed runs' CPU
+            assert 0 < num(work[label]["FE stepping CPU median [s]"]) <= num(row["CPU max [s]"])
         if stem == "mbd":
-            assert num(row["function evaluations"]) == res.stats["residual_evals"]
+            assert num(work[label]["function evaluations"]) == res.stats["residual_evals"]
             assert num(row["time step [s]"]) == pytest.approx(0.016 / res.stats["steps"], rel=1e-12)
         else:
             assert num(row["time step [s]"]) == res.stats["dt"]
@@ -240,3 +244,97 @@ def test_both_paths_name_the_joint_types():
     m = tb.simulate("squeezer-testset", method="mbd", t_end=1e-3)
     f = tb.simulate("squeezer-testset", method="fe", dt=4e-6, t_end=1e-3)
     assert f.names["joint_types"] == m.names["joint_types"] == ["revolute"] * 10
+
+
+def _double_pendulum(t_end: float) -> tb.Scene:
+    """Issue 18's scene: two 1 m bars (1 kg), pinned at the origin and at the first bar's tip."""
+    s = tb.Scene("dp", gravity=[0.0, -9.81], t_end=t_end)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("bar", mass=1.0, inertia=1 / 12, position=[0.5, 0.0], points={"a": [-0.5, 0.0], "b": [0.5, 0.0]})
+    s.add_body("bar2", mass=1.0, inertia=1 / 12, position=[1.5, 0.0], points={"a": [-0.5, 0.0]})
+    s.add_revolute("j1", "ground", "O", "bar", "a")
+    s.add_revolute("j2", "bar", "b", "bar2", "a")
+    return s
+
+
+def test_generic_fe_step_and_window_follow_the_scene():
+    """Issue 18: compare took dt = t_end/2e5 (1e-5 s here: 100,000 steps) whatever the scene. Now
+    the generic profile plans it from the MBD run (profiles.plan_fe): 1.2e-4 s, set by the reactions'
+    time scale (20 penalty periods within 0.15 of it), with the joints held to 8e-6 of the size,
+    below DEFLECTION_TARGET. The plan's predicted deflection is what the FE run measures (the
+    penalty law: |lambda| / kp; measured 7.7e-6 against 8.0e-6 predicted), and the time-averaged FE
+    reaction follows MBD's to 1e-4 of its RMS (measured 9e-5)."""
+    from twinbody import profiles
+    from twinbody.compare import compare, reaction_table
+    from twinbody.model import compile_scene
+    from twinbody.solvers import ida
+
+    cmp = compare(_double_pendulum(2.0), repeats=1)
+    plan, fe = cmp.profile.plan, cmp.runs["fe"].result
+    assert fe.stats["dt"] == plan.dt == cmp.profile.fe_dts[0] and fe.stats["steps"] < 20000
+    assert plan.dt_reason == "the reactions' time scale" and plan.deflection < profiles.DEFLECTION_TARGET
+    measured = fe.joint_violation.max() / ida.length_scale(compile_scene(cmp.scene))
+    assert measured == pytest.approx(plan.deflection, rel=0.2)
+    omega = fe.stats["safety"] * 2 * (np.sqrt(1 + fe.stats["damping_ratio"] ** 2) - fe.stats["damping_ratio"]) / plan.dt
+    assert profiles.PENALTY_PERIODS * 2 * np.pi / omega <= plan.window * (1 + 1e-9)
+    assert plan.window == pytest.approx(profiles.DISTORTION * min(plan.reaction_time, plan.motion_time), rel=1e-12)
+    row = dict(zip(*[reaction_table(cmp).columns, reaction_table(cmp).rows[1]]))
+    assert row["RMS |time-averaged FE - MBD| [N]"] < 1e-4 * row["RMS |MBD| [N]"]
+
+
+def test_a_short_run_of_a_long_scene_gets_its_statistics(recwarn):
+    """Issue 18: a scene of t_end = 100 s compared over 0.2 s got the window t_end/200 = 0.5 s,
+    longer than the run: every reaction statistic '-' and numpy's 'Mean of empty slice'. Planned from
+    the run, the window fits (at most a tenth of it), every statistic is a number, nothing warns."""
+    import warnings
+
+    from twinbody.compare import compare, energy_table, reaction_table
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        cmp = compare(_double_pendulum(100.0), t_end=0.2, repeats=1)
+        rt, et = reaction_table(cmp), energy_table(cmp)
+    assert cmp.profile.window <= 0.02 and cmp.profile.osc == pytest.approx((0.02, 0.18))
+    for row in rt.rows + et.rows:
+        assert all(x is not None and (not isinstance(x, float) or np.isfinite(x)) for x in row[1:5]), row
+
+
+def test_generic_report_of_a_spatial_scene_with_spherical_joints():
+    """Issue 18: a spatial scene whose joints are all spherical had an empty 'Body motion' section
+    and a differences table with only its 'run' column; generic scenes were titled '(paper, Table 1)'
+    with three empty paper columns; 'Energy conservation' was both a section and its table; curves on
+    top of each other had no difference plot, and the energy balance was not shown. Now: the bodies'
+    centres are plotted and compared, the timing table has no paper columns, every figure row ends in
+    an 'FE - MBD' panel that holds FE minus MBD at the MBD outputs, the energy balance is a figure."""
+    from twinbody.compare import compare, comparison_report
+    from twinbody.profiles import channel, values_at
+
+    s = tb.Scene("spherical-pendulum", dimension=3, gravity=[0.0, 0.0, -9.81], t_end=0.2)
+    s.add_ground_point("O", [0.0, 0.0, 0.0])
+    s.add_body("L1", mass=1.0, inertia=[0.08, 0.08, 0.01], position=[0.3, 0.0, -0.4], velocity=[0.0, 0.6, 0.0],
+               orientation=[0.9486833, 0.0, 0.3162278, 0.0], points={"a": [0.0, 0.0, 0.25], "b": [0.0, 0.0, -0.25]})
+    s.bodies[0].orientation = list(np.array(s.bodies[0].orientation) / np.linalg.norm(s.bodies[0].orientation))
+    from twinbody.solvers.assembly import assembled_scene
+
+    s.add_joint("top", "spherical", "ground", "L1", point1="O", point2="a")
+    s = assembled_scene(s)
+    cmp = compare(s, repeats=1)
+    rep = comparison_report(cmp)
+    sections = {sec.title: sec for sec in rep.sections}
+    motion = sections["Body motion"]
+    assert [f.key for f in motion.figures] == ["body-positions"]
+    diff = next(t for t in motion.tables if t.key == "differences")
+    assert diff.columns[1:] == [f"max |FE - MBD| L1 {a} [m]" for a in "xyz"] and all(0 < x < 1e-3 for x in diff.rows[0][1:])
+    timing = sections["Runs and CPU time"].tables[0]
+    assert timing.title == "Time step and CPU time per path" and not any(c.startswith("paper") for c in timing.columns)
+    titles = [sec.title for sec in rep.sections]
+    assert not {t.title for sec in rep.sections for t in sec.tables} & set(titles)
+    fig = motion.figures[0]
+    mbd, fe = cmp.runs["mbd"].result, cmp.runs["fe"].result
+    for k, row in enumerate(fig.rows):
+        panel = row[-1]
+        assert panel.title == ("FE - MBD" if k == 0 else None) and len(panel.series) == 1
+        expect = (values_at(fe, ("body", "L1", "position"), mbd.t) - channel(mbd, ("body", "L1", "position")))[:, k]
+        np.testing.assert_array_equal(panel.series[0].y, expect)
+    energy = [f.key for f in sections["Energy conservation"].figures]
+    assert "energy-balance" in energy

@@ -175,6 +175,117 @@ def test_four_bar_chain_failures_near_a_passage_are_crossed_and_said(four_bar_or
     assert four_bar.branch_spread(r).max() < BRANCH_BOUND
 
 
+def test_every_singular_passage_is_seen_and_reported_with_its_time():
+    """The passage monitor (twinbody.solvers.singular): GGL at rtol 1e-8 passes the flat position
+    (G loses N = 40 ranks there: a maximal minor dips like |t - t*|^40, no sign change), and the
+    monitor lists all 20 passages in stats["singular_configurations"], with one
+    SingularPassageWarning.
+
+    Each reported time is where the run's own trajectory passes (its V0 angle, Hermite-interpolated
+    from the outputs' angles and rates, crosses the multiple of pi) within the chord error: the
+    monitor minimizes along the straight chord between outputs h = 0.01 s apart, whose angle
+    deviates from the path by at most h^2/8 |th''| (th'' = -K cos th / I = K / I at the flat
+    position, tests/oracles/four_bar.py), i.e. a time error of at most h^2 K / (8 I |th'|), 2.9e-5 s
+    here (the bound is attained when a passage falls mid-interval). Against the oracle's times
+    (DOP853 at 1e-12) they differ further by the run's phase error over the angular rate, which
+    test_four_bar_chain_at_rtol_1e8_stays_on_the_physical_branch bounds by B0_BOUND_1E8 (B0 is
+    l = 1 m from V0's pivot: a B0 error of e m is a phase error of about e rad)."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    t = np.linspace(0.0, 20.0, 200001)
+    th, thd, _ = four_bar.solve(t)
+    ref = four_bar.passage_times(th, t)
+    assert len(ref) == 20
+    with pytest.warns(tb.SingularPassageWarning, match="passed 20 singular configuration"):
+        r = tb.simulate("four-bar-chain", rtol=1e-8, output_times=FB_TIMES)
+    got = np.array([p[0] for p in r.stats["singular_configurations"]])
+    assert len(got) == 20
+    for tp, ta, tb_ in r.stats["singular_configurations"]:
+        assert ta <= tp <= tb_ and tb_ - ta <= 0.02 + 1e-12  # between the outputs around it
+    assert "singular_note" in r.meta
+    # where the run itself crosses: Newton on the Hermite interpolant of its V0 angle
+    a = np.unwrap(r.body("V0").angle)
+    a += 2 * np.pi * np.round((th[0] - a[0]) / (2 * np.pi))
+    path = CubicHermiteSpline(r.t, a, r.body("V0").angular_velocity)
+    crossed = np.pi * np.round(np.interp(ref, t, th) / np.pi)
+    own = ref.copy()
+    for _ in range(8):
+        own -= (path(own) - crossed) / path(own, 1)
+    assert np.max(np.abs(path(own) - crossed)) < 1e-12
+    I, K = four_bar.constants()
+    rate = np.abs(np.interp(ref, t, thd))
+    chord = 0.01 ** 2 / 8 * K / I / rate
+    # 1 % for the variation of th'' over the interval; 1e-7 s for the golden section's bracket
+    assert np.all(np.abs(got - own) <= 1.01 * chord + 1e-7)
+    assert np.all(np.abs(got - ref) <= B0_BOUND_1E8 / rate + 1.01 * chord + 1e-7)
+
+
+def test_index1_branch_change_is_no_longer_silent():
+    """Index-1 at rtol 1e-6 steps over the first flat position (0.72 s, the oracle's first passage)
+    onto a motion its error test does not hold to the physical branch (the position constraints
+    are not enforced). What follows depends on the last bits of the build: seen on one build,
+    5 passages in 3 s and a returned run; on another, IDA stalls at t = 1.406 s at a singularity of
+    the wandering motion (and for 3 of 6 starts moved by rounding). Both are honest outcomes and
+    both are accepted: the run returns with a SingularPassageWarning listing the first passage, or
+    it raises a SolverError whose message says that it had passed singular configurations before
+    and whose partial Result lists them. A silent return fails. singular='error' does not depend on
+    the bits: it stops at the first passage, which every run crosses on the physical branch, with
+    its time and the partial Result."""
+    import warnings
+
+    t = np.linspace(0.0, 3.0, 30001)
+    oracle_first = four_bar.passage_times(four_bar.solve(t)[0], t)[0]
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        try:
+            r = tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0)
+        except tb.SolverError as e:
+            passages = e.partial.stats["singular_configurations"]
+            assert "singular configuration(s) before" in str(e) and e.partial.meta["singular_note"], str(e)
+            assert e.time > passages[-1][0]
+        else:
+            passages = r.stats["singular_configurations"]
+            assert any(issubclass(w.category, tb.SingularPassageWarning) for w in seen)
+    # the chord error (2.9e-5 s, test above) and index-1's phase error at 1e-6 by 0.72 s
+    first = passages[0][0]
+    assert abs(first - oracle_first) < 2e-3
+    with pytest.raises(tb.SolverError, match="singular configuration at t = 0.72") as e:
+        tb.simulate("four-bar-chain", rtol=1e-6, formulation="index1", output_times=FB_TIMES[:301], t_end=3.0,
+                    singular="error")
+    assert abs(e.value.time - first) < 1e-9
+    assert e.value.partial.t[-1] == pytest.approx(0.73) and e.value.partial.meta["status"] == "failed"
+
+
+def test_passage_monitor_rejects_singularities_of_its_coordinate_partition():
+    """Regular scenes report nothing: the pendulum's minor (one coordinate of the particle)
+    changes sign whenever the rod passes the axes (4 candidates in 10 s, measured), but G = u^T
+    never loses rank there (the SVD check at the chord point rejects them and the partition is
+    re-chosen); the squeezer and the robot give no candidates at all."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", tb.SingularPassageWarning)
+        r = tb.simulate("pendulum", t_end=10.0)
+        assert r.stats["singular_configurations"] == [] and r.stats["singular_candidates"] >= 4
+        for scene in ("squeezer-testset", "robot"):
+            r = tb.simulate(scene)
+            assert r.stats["singular_configurations"] == [] and r.stats["singular_candidates"] == 0
+
+
+def test_flat_four_bar_is_singular_not_redundant():
+    """A 3-loop chain stretched flat (vertical links along the ground line): G loses N = 3 ranks
+    there but not nearby, so dof reports a singular configuration and no redundant rows."""
+    cs = compile_scene(builders.four_bar_chain(3))
+    q = cs.q0.copy()
+    for b, name in enumerate(cs.body_names):
+        iq = cs.body_layout[b][0]
+        k = int(name[1:])
+        q[iq:iq + 3] = [k + 0.5, 0.0, 0.0] if name[0] == "V" else [k + 1.5, 0.0, 0.0]
+    rep = dof.analyse(cs, q=q)
+    assert (rep.grubler, rep.rank, rep.mobility) == (1, 20 - 3, 4)
+    assert rep.redundant_rows == [] and len(rep.singular_rows) == 3 and rep.generic_rank == 20
+
+
 # ---- Bricard -----------------------------------------------------------------------------------
 
 

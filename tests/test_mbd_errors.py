@@ -10,6 +10,7 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import compile_scene
+from twinbody.solvers import ida
 
 GRID = [k / 10000 for k in range(301)]
 JOINTS = ["O", "F", "E23", "E34", "E36", "G", "H", "A5", "A7", "B"]
@@ -44,15 +45,23 @@ def test_assembly_error_names_the_joint(edit):
     assert "t = 0 s" in msg
 
 
-def test_body_far_away_is_assembled():
-    """Moving one body far away is NOT an assembly failure: positions enter the constraints
-    linearly, so the mass-weighted projection puts K5 back where the mechanism holds it."""
+def test_body_far_away_is_refused_then_assembled_when_accepted():
+    """Moving one body 7.1 m away (K5 to (5, 5) on a mechanism of 6.4 m, as measured by
+    ida.length_scale) is refused by default: more than assembly.RAISE_SHARE of the scene's size.
+    Accepted, positions enter the constraints linearly, so the mass-weighted projection puts K5
+    back where the mechanism holds it, and the Result's meta says by how much it moved."""
     scene = tb.load_scene("squeezer-testset")
-    original = list(scene.body("K5").position)
+    original = np.array(scene.body("K5").position)
     scene.body("K5").position = [5.0, 5.0]
-    res = tb.simulate(scene, t_end=1e-4, output_times=[0.0])
+    with pytest.raises(tb.AssemblyError, match=r"joints 'A5' .*, 'G' .* open.*body 'K5' by 7\.1 m"):
+        tb.simulate(scene, t_end=1e-4, output_times=[0.0])
+    with pytest.warns(tb.AssemblyWarning, match="moved body 'K5'"):
+        res = tb.simulate(scene, t_end=1e-4, output_times=[0.0], assembly="accept")
     assert res.constraint_violation[0] < 1e-12
     assert np.max(np.abs(res.body("K5").position[0] - original)) < 1e-12
+    moved = res.meta["assembly"]["moved"]
+    assert list(moved) == ["K5"]
+    assert moved["K5"]["translation"] == pytest.approx(np.linalg.norm([5.0, 5.0] - original), rel=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +72,12 @@ def nan_failure(time_limit):
     by the last bits). (Without a minimum step IDA used to loop for ever there, taking
     steps too small to change t; solvers/ida.py now sets one.)"""
     scene = tb.load_scene("squeezer-testset")
-    scene.torques[0].value = "0.033 + 0*sqrt(0.00995 - t)"
+    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
+    with pytest.raises(tb.SceneError, match=r"torque\[0\].value: .* is nan at t = 0.01"):
+        tb.simulate(scene)  # refused before the run (Scene.check_laws); the solver itself, called
+    scene.torques[0].value = "0.033 + 0*sqrt(0.00995 - t)"  # directly, meets the NaN state
     with time_limit(60), pytest.raises(tb.SolverError) as ei:
-        tb.simulate(scene, rtol=1e-8, output_times=GRID)
+        ida.solve(compile_scene(scene), rtol=1e-8, output_times=GRID)
     return ei.value
 
 
@@ -115,7 +127,8 @@ def test_solver_error_impossible_tolerance(time_limit):
     (dict(linear_solver="lu"), r"unknown linear_solver 'lu'"),
     (dict(rtol=0.0), r"rtol must be a positive number"),
     (dict(rtol=float("nan")), r"rtol must be a positive number"),
-    (dict(t_end=-1.0), r"t_end must be > 0 s"),
+    (dict(t_end=-1.0), r"t_end must be a finite number of seconds > 0, got -1.0"),
+    (dict(t_end=float("inf")), r"t_end must be a finite number of seconds > 0, got inf"),
     (dict(output_times=[0.0, 0.05]), r"output_times must lie in \[0, 0.03\] s"),
     (dict(output_times=[-0.001, 0.01]), r"output_times must lie in \[0, 0.03\] s"),
     (dict(output_times=[0.0, 0.02], t_end=0.01), r"output_times must lie in \[0, 0.01\] s"),
@@ -198,3 +211,17 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     assert 0 < g.stats["energy_balance_error"] < ida.ENERGY_WARN
     err3, errg = abs(r.body("K1").angle[-1] - beta), abs(g.body("K1").angle[-1] - beta)
     assert err3 > 10 * errg, (err3, errg)
+
+
+@pytest.mark.parametrize("method,option,hint", [("mbd", "tolerance", ""), ("mbd", "rtl", " ('rtl': did you mean 'rtol'?)"),
+                                                ("fe", "time_step", "")])
+def test_unknown_options_list_the_valid_ones(method, option, hint):
+    """Issue 18: an unknown option gave "TypeError: solve() got an unexpected keyword argument
+    'tolerance'"; now a SolverError that names it, suggests a near one and lists the valid ones."""
+    from twinbody.simulate import solver_options
+
+    with pytest.raises(tb.SolverError) as e:
+        tb.simulate("squeezer-testset", method=method, **{option: 1e-6})
+    msg = str(e.value)
+    assert msg.startswith(f"unknown option {option!r} for method {method!r}{hint}; its options: ")
+    assert all(o in msg for o in solver_options(method)) and ("rtol" in msg) == (method == "mbd")

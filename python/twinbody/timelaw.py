@@ -37,7 +37,7 @@ import numpy as np
 from .errors import ExpressionError
 
 __all__ = [
-    "CompiledLaw", "Breakpoint", "compile_law", "compile_expression", "eval_law",
+    "CompiledLaw", "Breakpoint", "compile_law", "compile_expression", "eval_law", "first_nonfinite",
     "OPCODES", "MAX_STACK",
 ]
 
@@ -173,17 +173,29 @@ class _Tok(NamedTuple):
     value: float = 0.0
 
 
+SHOWN = 60  # an expression longer than this is quoted in part (around the error), not whole
+
+
+def _quoted(expr: str) -> str:
+    """The expression for a message's first line: quoted whole, or by its length when long."""
+    return repr(expr) if len(expr) <= SHOWN else f"of {len(expr)} characters"
+
+
 def _error(expr: str, pos: int, what: str, path: str | None, detail: str | None = None,
            hint: str | None = None) -> ExpressionError:
-    """'bad expression ...: WHAT at column N (DETAIL)', the expression, a caret, what is allowed."""
-    shown = "".join(" " if c.isspace() else c for c in expr)
-    msg = f"bad expression {expr!r}: {what}"
+    """'bad expression ...: WHAT at column N (DETAIL)', the expression (a window of SHOWN characters
+    around the column when it is longer), a caret, what is allowed."""
+    msg = f"bad expression {_quoted(expr)}: {what}"
     if expr.strip():
         msg += f" at column {pos + 1}"
     if detail:
         msg += f" ({detail})"
     if expr.strip():
-        msg += f"\n    {shown}\n    {' ' * pos}^"
+        lo = max(0, min(pos - SHOWN // 2, len(expr) - SHOWN)) if len(expr) > SHOWN else 0
+        hi = min(len(expr), lo + SHOWN)
+        shown = "".join(" " if c.isspace() else c for c in expr[lo:hi])
+        pre, post = ("..." if lo else ""), ("..." if hi < len(expr) else "")
+        msg += f"\n    {pre}{shown}{post}\n    {' ' * (len(pre) + pos - lo)}^"
     return ExpressionError(f"{msg}\n{hint or ALLOWED}", path=path)
 
 
@@ -432,14 +444,14 @@ def compile_expression(expr: str, path: str | None = None) -> Program:
     try:
         code = _Parser(expr, path).parse()
     except RecursionError:
-        raise ExpressionError(f"bad expression {expr!r}: nested too deeply", path=path) from None
+        raise ExpressionError(f"bad expression {_quoted(expr)}: nested too deeply", path=path) from None
     if len(code) == 1 and code[0][0] == PUSH and not math.isfinite(code[0][1]):
-        raise ExpressionError(f"bad expression {expr!r}: it is constant and not finite "
+        raise ExpressionError(f"bad expression {_quoted(expr)}: it is constant and not finite "
                               f"({code[0][1]!r})", path=path)
     depth = stack_depth(code)
     if depth > MAX_STACK:
         raise ExpressionError(
-            f"bad expression {expr!r}: it needs a stack of {depth} values, more than the "
+            f"bad expression {_quoted(expr)}: it needs a stack of {depth} values, more than the "
             f"{MAX_STACK} the C++ evaluator holds; reorder it so that deep subexpressions come "
             f"first (e.g. '(t+1)+t' rather than 't+(t+1)') or split it", path=path)
     return tuple(code)
@@ -719,6 +731,28 @@ def _table(body: Any, path: str):
     progs = (_const(vs[0]), *(_lerp(ts[i], ts[i + 1], vs[i], vs[i + 1])
                               for i in range(len(ts) - 1)), _const(vs[-1]))
     return starts, progs
+
+
+LAW_GRID = 1000  # intervals of the uniform grid on which first_nonfinite looks over a run
+
+
+def first_nonfinite(law: CompiledLaw | Any, t0: float, t1: float, n: int = LAW_GRID) -> tuple[float, float] | None:
+    """The earliest (t, value) in [t0, t1] where the law is NaN or infinite, or None. The law is
+    evaluated (by the C++ evaluator, as the solvers do) at t0, t1, every segment boundary inside and
+    on a uniform grid of n intervals, and each boundary's left limit (the segment before, at its
+    end) too. A check, not a proof: a law finite at all those times may still blow up between
+    them (1/(t - 0.123456789))."""
+    law = compile_law(law)
+    cuts = [b for b in law.seg_t0[1:] if t0 <= b <= t1]
+    ts = np.unique(np.concatenate([[t0, t1], np.linspace(t0, t1, n + 1), cuts]))
+    vals = np.asarray(eval_law(law, ts), float)
+    bad = [(float(ts[i]), float(vals[i])) for i in np.flatnonzero(~np.isfinite(vals))[:1]]
+    for b in cuts:
+        left = run_program(law.programs[law.segment(b) - 1], b)
+        if b > t0 and not math.isfinite(left):
+            bad.append((float(b), left))
+            break
+    return min(bad, key=lambda tv: tv[0]) if bad else None
 
 
 def eval_law(compiled: CompiledLaw | Any, t):
