@@ -132,3 +132,22 @@ def test_energy_gain_equals_drive_work(run8, run10, oracle_at_switch_off):
     # rtol 1e-8: the same identity holds to its (looser) accuracy, within 1e-5 (measured 1.8e-6)
     e8, before8 = run8.energy, run8.t <= T_OFF
     assert np.max(np.abs(e8.total[before8] - e8.total[0] - e8.work[before8])) <= 1e-5 * e8.work[before8][-1]
+
+
+def test_energy_check_accepts_a_scene_at_rest():
+    """A bar pinned at one end, no gravity, no springs, no drives, at rest: the exact motion is rest,
+    and every joule of the balance is rounding (about 1e-24 J), which is 100 % of an energy scale that is
+    rounding too. The check compares it with the kinetic energy the velocity tolerance cannot
+    resolve (sum m x atol_v^2 = 1 kg x (1e-6 m/s)^2 = 1e-12 J at rtol 1e-6): no error, no warning,
+    and the bar does not move."""
+    import warnings
+
+    s = tb.Scene("rest", gravity=[0.0, 0.0], t_end=1.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("bar", mass=1.0, inertia=1.0 / 12, position=[0.5, 0.0], points={"a": [-0.5, 0.0]})
+    s.add_revolute("pin", "ground", "O", "bar", "a")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = tb.simulate(s)
+    assert r.meta["status"] == "ok" and r.stats["energy_balance_tolerance"] >= 1e-12
+    assert np.max(np.abs(r.body("bar").angle)) < 1e-9  # atol on the angle: rtol x 1 rad = 1e-6

@@ -13,7 +13,7 @@ import hashlib
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -54,6 +54,7 @@ class Body:
     points: dict = field(default_factory=dict)
     orientation: list | None = None  # spatial: unit quaternion [e0, e1, e2, e3] (e0 scalar), body to world
     kind: str = "rigid"              # "rigid" or "particle" (a point mass: no inertia, no orientation)
+    _: KW_ONLY                       # the options below by name only (they were added one by one)
     # point masses fixed to the body: [{"point": name or [x, y(, z)], "mass": kg}], merged into its
     # mass, centre of mass and inertia when the scene is compiled (model.composite_bodies)
     point_masses: list = field(default_factory=list)
@@ -242,7 +243,7 @@ class Scene:
         is its centre (``"centre"`` or zero coordinates)."""
         b = Body(name, mass, None, list(position), 0.0,
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
-                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle", exact)
+                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle", exact=exact)
         self.bodies.append(b)
         return b
 
@@ -448,7 +449,7 @@ class Scene:
                             required=("name", "mass", "position"), optional=("kind", "velocity", "exact"))
                 s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), None,
                                      b.get("position", [0.0] * dim), 0.0, b.get("velocity", [0.0] * dim),
-                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle", b.get("exact", False)))
+                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle", exact=b.get("exact", False)))
                 continue
             pose_key = "orientation" if dim == 3 else "angle"
             points = b.get("points") or {}

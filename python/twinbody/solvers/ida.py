@@ -478,7 +478,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         if sink is not None:
             sink.close(res, "interrupted", msg)
         raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
-    msg = energy_check(res, cs, formulation, rtol, atol, energy)
+    msg = energy_check(res, cs, formulation, rtol, atol, energy, velocity_scale)
     if msg:
         res.meta.update(status="failed", error=msg)
         if sink is not None:
@@ -501,11 +501,13 @@ ENERGY_RAISE = 0.05   # a SolverError above this one (energy="raise", the defaul
 
 
 def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, atol: float | None,
-                 mode: str) -> str:
+                 mode: str, velocity_scale: float = 1.0) -> str:
     """stats["energy_balance_error"] (largest |balance - balance(t0)| / energy scale, the scale being
     max|K| + max|V - V0| + max|W| + max|D|) and its time; a warning or the message of a SolverError.
-    A drift within 10 x what the position tolerance allows (atol x (sum m |g| + the springs'
-    largest forces): a short run whose motion is below the tolerance) is not reported."""
+    A drift within 10 x what the tolerances allow is not reported: the position tolerance times the
+    forces (atol x (sum m |g| + the springs' largest forces): a short run whose motion is below the
+    tolerance) plus the kinetic energy the velocity tolerance cannot resolve (sum m x atol_v^2: a
+    scene at rest without gravity or springs, whose balance is all rounding)."""
     E = res.energy
     b = np.abs(E.balance - E.balance[0])
     scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
@@ -516,7 +518,7 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     g = float(np.linalg.norm(cs.model["gravity"]))
     forces = g * sum(float(bd["mass"]) for bd in cs.model["bodies"])
     forces += sum(float(np.max(np.abs(res.spring(n).force))) for n in res.names["springs"])
-    e_tol = a_pos * forces
+    e_tol = a_pos * forces + sum(float(bd["mass"]) for bd in cs.model["bodies"]) * (a_pos * velocity_scale) ** 2
     res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(b) else 0.0,
                      energy_balance_tolerance=e_tol)
     if mode == "off" or share <= ENERGY_WARN or float(np.max(b, initial=0.0)) <= 10.0 * e_tol:
