@@ -7,9 +7,8 @@
 #include <memory>
 #include <stdexcept>
 
-#include "twinbody/dae.hpp"
+#include "twinbody/dae_system.hpp"
 #include "twinbody/joint_list.hpp"
-#include "twinbody/minor.hpp"
 #include "twinbody/outputs.hpp"
 
 namespace py = pybind11;
@@ -150,26 +149,6 @@ Model model_from_dict(const py::dict& d) {
 
 namespace {
 
-// The MBD path's system: Model + Data + DAE layout + step bookkeeping.
-struct DaeSystem {
-  Model model;
-  Data data;
-  DaeLayout layout;
-  StepCounter counter;
-  std::vector<int> colptr, rowind;  // CSC pattern of the Jacobian (after sparsity())
-  std::unique_ptr<MinorSign> minor;  // the singular-passage monitor's minor (set_minor())
-
-  DaeSystem(const py::dict& d, int form, double alpha, double beta, const std::vector<int>& removed)
-      : model(model_from_dict(d)),
-        data(model),
-        layout(make_layout(model, static_cast<Formulation>(form), alpha, beta, removed)) {}
-
-  void check(const py::array& a, const char* what) const {
-    if (a.ndim() != 1 || a.shape(0) != layout.n)
-      throw std::invalid_argument(std::string(what) + " must be a 1-D array of length " + std::to_string(layout.n));
-  }
-};
-
 const double* rd(const py::array& a) { return static_cast<const double*>(a.data()); }
 double* wr(py::array& a) { return static_cast<double*>(a.mutable_data()); }
 
@@ -183,7 +162,11 @@ void bind_system(py::module_& m) {
   m.attr("joint_types") = types;
 
   py::class_<DaeSystem>(m, "DaeSystem")
-      .def(py::init<const py::dict&, int, double, double, const std::vector<int>&>(), py::arg("model"),
+      .def(py::init([](const py::dict& d, int form, double alpha, double beta, const std::vector<int>& removed) {
+             return std::make_unique<DaeSystem>(model_from_dict(d), static_cast<Formulation>(form), alpha, beta,
+                                                removed);
+           }),
+           py::arg("model"),
            py::arg("formulation") = 0, py::arg("alpha") = 0.0, py::arg("beta") = 0.0,
            py::arg("removed_rows") = std::vector<int>{})
       .def_property_readonly("removed_rows",
@@ -226,43 +209,26 @@ void bind_system(py::module_& m) {
       // hot path: IDA's residual, written in place into res (no checks, no copies)
       .def("residual",
            [](DaeSystem& s, double t, const py::array& y, const py::array& yp, py::array& res) {
-             s.counter.on_residual(t);
-             dae_residual(s.model, s.data, s.layout, t, rd(y), rd(yp), wr(res));
+             s.residual(t, rd(y), rd(yp), wr(res));
            })
       .def("jacobian",
            [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, py::array& JJ) {
-             ++s.counter.jacobians;
              double* J = wr(JJ);
              std::fill(J, J + static_cast<long>(s.layout.n) * s.layout.n, 0.0);
              DenseAcc acc{J, s.layout.n};
-             dae_jacobian(s.model, s.data, s.layout, t, rd(y), rd(yp), cj, acc);
+             s.jacobian(t, rd(y), rd(yp), cj, acc);
            })
       .def("jacobian_sparse",
            [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, py::array& data) {
-             ++s.counter.jacobians;
              if (s.colptr.empty()) throw std::runtime_error("call sparsity() before jacobian_sparse()");
              double* D = wr(data);
              std::fill(D, D + s.rowind.size(), 0.0);
              SparseAcc acc{s.colptr.data(), s.rowind.data(), D};
-             dae_jacobian(s.model, s.data, s.layout, t, rd(y), rd(yp), cj, acc);
+             s.jacobian(t, rd(y), rd(yp), cj, acc);
            })
       .def("sparsity",
            [](DaeSystem& s) {
-             // record the pattern at a generic state (all entries are added regardless of values)
-             const int n = s.layout.n;
-             Vec y = Vec::Constant(n, 0.3), yp = Vec::Constant(n, 0.2);
-             PatternAcc pat;
-             dae_jacobian(s.model, s.data, s.layout, 0.0, y.data(), yp.data(), 1.0, pat);
-             auto& e = pat.entries;
-             std::sort(e.begin(), e.end(), [](auto& a, auto& b) { return a.second != b.second ? a.second < b.second : a.first < b.first; });
-             e.erase(std::unique(e.begin(), e.end()), e.end());
-             s.colptr.assign(n + 1, 0);
-             s.rowind.clear();
-             for (auto& rc : e) {
-               s.colptr[rc.second + 1]++;
-               s.rowind.push_back(rc.first);
-             }
-             for (int c = 0; c < n; ++c) s.colptr[c + 1] += s.colptr[c];
+             s.analyse_sparsity();
              return py::make_tuple(py::array_t<int>(s.colptr.size(), s.colptr.data()),
                                    py::array_t<int>(s.rowind.size(), s.rowind.data()));
            })

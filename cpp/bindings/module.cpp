@@ -6,6 +6,7 @@ namespace py = pybind11;
 void bind_timefn(py::module_& m);
 void bind_system(py::module_& m);
 void bind_explicit(py::module_& m);
+void bind_ida(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "twinbody C++ core (Eigen): kinematics, constraints, forces, IDA residual/Jacobian, explicit stepper";
@@ -13,4 +14,5 @@ PYBIND11_MODULE(_core, m) {
   bind_timefn(m);
   bind_system(m);
   bind_explicit(m);
+  bind_ida(m);
 }

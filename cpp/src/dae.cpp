@@ -1,9 +1,11 @@
 // The DAE residual and Jacobian of the MBD path (see dae.hpp for the equations).
 #include "twinbody/dae.hpp"
 
+#include <algorithm>
 #include <stdexcept>
 #include <string>
 
+#include "twinbody/dae_system.hpp"
 #include "twinbody/forces_jacobian.hpp"
 
 namespace twinbody {
@@ -215,9 +217,30 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
 
 template void dae_jacobian<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,
                                      double, DenseAcc&);
+template void dae_jacobian<DenseColAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,
+                                        double, DenseColAcc&);
 template void dae_jacobian<SparseAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,
                                       double, SparseAcc&);
 template void dae_jacobian<PatternAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
                                        const double*, double, PatternAcc&);
+
+void DaeSystem::analyse_sparsity() {
+  // the pattern at a generic state (every structural entry is added regardless of its value)
+  const int n = layout.n;
+  Vec y = Vec::Constant(n, 0.3), yp = Vec::Constant(n, 0.2);
+  PatternAcc pat;
+  dae_jacobian(model, data, layout, 0.0, y.data(), yp.data(), 1.0, pat);
+  auto& e = pat.entries;
+  std::sort(e.begin(), e.end(),
+            [](auto& a, auto& b) { return a.second != b.second ? a.second < b.second : a.first < b.first; });
+  e.erase(std::unique(e.begin(), e.end()), e.end());
+  colptr.assign(n + 1, 0);
+  rowind.clear();
+  for (auto& rc : e) {
+    colptr[rc.second + 1]++;
+    rowind.push_back(rc.first);
+  }
+  for (int c = 0; c < n; ++c) colptr[c + 1] += colptr[c];
+}
 
 }  // namespace twinbody

@@ -299,6 +299,8 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
 
 template void dae_jacobian_spatial<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
                                              const double*, double, DenseAcc&);
+template void dae_jacobian_spatial<DenseColAcc>(const Model&, Data&, const DaeLayout&, double, const double*, const double*,
+                                                double, DenseColAcc&);
 template void dae_jacobian_spatial<SparseAcc>(const Model&, Data&, const DaeLayout&, double, const double*,
                                               const double*, double, SparseAcc&);
 template void dae_jacobian_spatial<PatternAcc>(const Model&, Data&, const DaeLayout&, double, const double*,

@@ -69,3 +69,8 @@ class SingularPassageWarning(UserWarning):
 class AccuracyWarning(UserWarning):
     """A run's a-posteriori check (the MBD path's energy balance) found more error than its
     tolerance suggests, but not so much that the run raises; ``stats["energy_balance_error"]``."""
+
+
+class BackendWarning(UserWarning):
+    """The MBD path's native IDA driver cannot use the SUNDIALS installed with scikit-sundae (the
+    message says why) and the run goes through scikit-sundae instead: same results, slower."""

@@ -15,6 +15,13 @@ struct DenseAcc {
   void add(int r, int c, double v) { J[static_cast<long>(r) * n + c] += v; }
 };
 
+// Column-major N x N storage (SUNDIALS' dense matrix, Eigen's default): the native IDA driver.
+struct DenseColAcc {
+  double* J;
+  int n;
+  void add(int r, int c, double v) { J[static_cast<long>(c) * n + r] += v; }
+};
+
 // Records (row, col) pairs.
 struct PatternAcc {
   std::vector<std::pair<int, int>> entries;

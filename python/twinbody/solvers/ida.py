@@ -27,6 +27,8 @@ from .. import _core
 from ..errors import AssemblyError, SolverError
 from ..model import FORMULATIONS, CompiledScene
 from ..result import Result
+from .ida_backends import (CANDIDATE, LINEAR_SOLVERS, STRUCTURE, Outputs, choose_backend, implementation,
+                           make_integrator)
 
 ALGEBRAIC_ATOL = 1e10
 
@@ -209,11 +211,43 @@ REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their mu
                   "reactions of the joints they belong to are one admissible distribution of the load, not unique")
 
 
-def choose_linear_solver(linear_solver: str, n: int) -> str:
-    """'auto': dense below SPARSE_CROSSOVER unknowns, sparse from there on."""
+def choose_linear_solver(linear_solver: str, n: int, backend: str = "native") -> str:
+    """The linear solver a run uses (ida_backends.STRUCTURE gives its structure). 'auto': dense
+    below SPARSE_CROSSOVER unknowns, sparse from there on; 'dense'/'sparse': the backend's own
+    (native: Eigen, sksundae: SUNDIALS dense / SuperLU_MT); 'sundials-dense', 'superlumt': those."""
     if linear_solver == "auto":
-        return "sparse" if n >= SPARSE_CROSSOVER else "dense"
-    return linear_solver
+        linear_solver = "sparse" if n >= SPARSE_CROSSOVER else "dense"
+    return implementation(backend, linear_solver)
+
+
+# What IDA's error test covers (error_test=): "auto" and "atol" keep the multipliers (and the
+# index-3 velocities) in the test with an absolute tolerance of ALGEBRAIC_ATOL, which takes them
+# out in effect (both backends, bit-identical); the others need the native backend:
+# "suppress" leaves the same components out exactly (IDASetId + suppress-alg), "velocities"
+# (index-3) keeps the velocities in the test at the velocity tolerance and suppresses the multipliers.
+ERROR_TESTS = ("auto", "atol", "suppress", "velocities")
+
+
+def error_test_components(sys, formulation: str, error_test: str, backend: str):
+    """(indices IDA should leave out of its error test, or None; the names of those groups)."""
+    if error_test in ("auto", "atol"):
+        return None, set()
+    if backend != "native":
+        raise SolverError(f"error_test={error_test!r} needs backend='native' (scikit-sundae cannot suppress the "
+                          "error test of algebraic components)")
+    if error_test == "velocities" and formulation != "index3":
+        raise SolverError("error_test='velocities' is for formulation 'index3' (the others control velocities)")
+    L = sys.layout
+    idx = list(range(L["il"], L["il"] + sys.nc))
+    if L["im"] >= 0:
+        idx += range(L["im"], L["im"] + sys.nc)
+    if L["in"] >= 0:
+        idx += range(L["in"], L["in"] + sys.nnorm)
+    groups = {"multipliers"}
+    if formulation == "index3" and error_test == "suppress":
+        idx += range(L["iv"], L["iv"] + sys.nv)
+        groups.add("velocities")
+    return np.array(sorted(idx), int), groups
 
 
 LARGE_DENSE = 300  # DAE unknowns above which a dense IDA run gets a cost note before it starts
@@ -267,12 +301,13 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
-          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise") -> Result:
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
+          backend: str = "native", error_test: str = "auto") -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
-    if linear_solver not in ("auto", "dense", "sparse"):
-        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'auto', 'dense' or 'sparse'")
+    if linear_solver not in LINEAR_SOLVERS:
+        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose one of {', '.join(map(repr, LINEAR_SOLVERS))}")
     if singular not in ("relax", "error"):
         raise SolverError(f"unknown singular={singular!r}: 'relax' (cross a singular passage where IDA stalls at "
                           f"rtol {SINGULAR_RTOL:g}, then go on) or 'error' (raise there)")
@@ -282,9 +317,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if redundant not in ("remove", "error"):
         raise SolverError(f"unknown redundant={redundant!r}: 'remove' (take redundant rows out of the DAE) or "
                           "'error' (refuse scenes that have them)")
+    if error_test not in ERROR_TESTS:
+        raise SolverError(f"unknown error_test={error_test!r}; choose one of {', '.join(map(repr, ERROR_TESTS))}")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise SolverError(f"rtol must be a positive number, got {rtol!r}")
-    import sksundae
+    backend_used = choose_backend(backend)
 
     t0 = 0.0
     t_end = float(cs.scene.t_end if t_end is None else t_end)
@@ -301,9 +338,10 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
         a, lam = accelerations(sys, cs, t0, q, v)
     L = sys.layout
-    linear_solver_used = choose_linear_solver(linear_solver, L["n"])
-    large_dense_note(cs, L["n"], linear_solver_used)
+    linear_solver_used = choose_linear_solver(linear_solver, L["n"], backend_used)
+    large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
+    algebraic, suppressed = error_test_components(sys, formulation, error_test, backend_used)
 
     def atols(rtol_):
         atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
@@ -312,12 +350,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
         if L["in"] >= 0:
             atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
-        if formulation == "index3":
+        if formulation == "index3" and error_test in ("auto", "atol"):
             atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
         return atol_arr
-
-    def resfn(t, y, yp, res):
-        sys.residual(t, y, yp, res)
 
     # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
     # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
@@ -325,43 +360,27 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
     if not (isinstance(max_num_steps, int) and max_num_steps > 0):
         raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
-    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=int(max_num_steps),
-                max_step=max_step if max_step > 0 else math.inf,
-                min_step=min(min_step, max_step) if max_step > 0 else min_step)
-    if linear_solver_used == "dense":
-        def jacfn(t, y, yp, res, cj, JJ):
-            sys.jacobian(t, y, yp, cj, JJ)
-        opts.update(linsolver="dense", jacfn=jacfn)
-    else:
-        import scipy.sparse as sp
-
-        colptr, rowind = sys.sparsity()
-        pattern = sp.csc_matrix((np.ones(len(rowind)), rowind, colptr), shape=(L["n"], L["n"]))
-
-        def jacfn(t, y, yp, res, cj, JJ):
-            sys.jacobian_sparse(t, y, yp, cj, JJ)
-        opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
+    ida_opts = dict(impl=linear_solver_used, max_order=max_order, max_num_steps=int(max_num_steps),
+                    max_step=max_step if max_step > 0 else math.inf,
+                    min_step=min(min_step, max_step) if max_step > 0 else min_step, algebraic=algebraic)
 
     def make_solver(rtol_):
-        with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
-            warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
-            return sksundae.ida.IDA(resfn, **dict(opts, rtol=rtol_, atol=atols(rtol_)))
+        return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
 
     solver = make_solver(rtol)
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
     from .. import dof
-    from .singular import PassageMonitor
+    from .singular import DEPTH, PassageMonitor
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
 
-    def watch() -> None:
-        """After each output: did the run pass a singular configuration since the one before?"""
-        tp = monitor.check(T[-1], Y[-1], L["iq"])
+    def on_candidate(tp) -> None:
+        """The monitor confirmed a singular passage at tp since the output before the last one."""
         if tp is not None and singular == "error":
-            part = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), {}, dict(meta, status="failed"))
+            part = _result(sys, cs, *out.views(), {}, dict(meta, status="failed"))
             raise SolverError(
                 f"scene {cs.scene.name!r} passed a singular configuration at t = {tp:.6g} s (seen at the output "
-                f"{T[-1]:.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
+                f"{out.T[out.count - 1]:.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
                 f"motion may change branch (formulation {formulation!r}, rtol {rtol:g}); singular='error' stops here. "
                 "Results up to that output are in .partial; singular='relax' (the default) goes on and lists the "
                 "passages in stats['singular_configurations'].", time=tp, partial=part)
@@ -372,31 +391,31 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         past the stall, then go on at rtol. Returns the next output index."""
         t_fail = float(r.t)
         loose = make_solver(SINGULAR_RTOL)
-        r0 = loose.init_step(T[-1], Y[-1], YP[-1])
+        i = out.count - 1
+        t_last, y_last, yp_last = float(out.T[i]), out.Y[i].copy(), out.YP[i].copy()
+        r0 = loose.init(t_last, y_last, yp_last)
         if not r0.success:
             return None
-        sys.start_counter(T[-1])
-        delta = max(t_fail - T[-1], 1e-9 * (t_end - t0))
+        sys.start_counter(t_last)
+        delta = max(t_fail - t_last, 1e-9 * (t_end - t0))
         target = t_fail
         for _ in range(1000):
             target = min(b, target + delta)
             is_out = k < len(grid) and grid[k] <= target
             tout = float(grid[k]) if is_out else target
-            r2 = loose.step(tout, tstop=b)
+            r2 = loose.step(tout, b)
             if not r2.success:
-                _fail(sys, cs, r2, T[-1], T, Y, YP, SINGULAR_RTOL, formulation, cpu0, wall0)
+                _fail(sys, cs, r2, out, SINGULAR_RTOL, formulation, cpu0, wall0)
             if is_out:
-                T.append(float(r2.t))
-                Y.append(r2.y)
-                YP.append(r2.yp)
-                watch()
+                out.append(r2.t, r2.y, r2.yp)
+                on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
                 k += 1
             q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
             if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
                 break
             if r2.t >= b:
                 break
-        r3 = solver.init_step(float(r2.t), r2.y, r2.yp)
+        r3 = solver.init(float(r2.t), r2.y, r2.yp)
         if not r3.success:
             return None
         sys.start_counter(float(r2.t))
@@ -408,8 +427,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     jumps = {b for b, jump in bps if jump}
     bounds = [b for b, _ in bps] + [t_end]
 
-    T, Y, YP = [t0], [y0], [yp0]
-    init = solver.init_step(t0, y0, yp0)
+    out = Outputs(len(grid) + 1, L["n"])
+    out.append(t0, y0, yp0)
+    init = solver.init(t0, y0, yp0)
     if not init.success:
         raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}"
                           + (f" ({red_meta['redundancy']})" if "redundancy" in red_meta else ""))
@@ -419,13 +439,15 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     while k < len(grid) and grid[k] <= t0:
         k += 1
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
-                atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
+                atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
+                linear_solver_impl=linear_solver_used, backend=backend_used,
+                error_test=error_test, error_test_suppressed=sorted(suppressed),
                 linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
                 options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy),
+                             energy=energy, backend=backend, error_test=error_test),
                 redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     from ..stream import open_sink
@@ -434,8 +456,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
     def write(upto: int) -> None:
         if sink is not None:
-            sink.write_upto(upto, lambda sl: _result(sys, cs, np.array(T[sl]), np.array(Y[sl]), np.array(YP[sl]), {},
-                                                     meta))
+            sink.write_upto(upto, lambda sl: _result(sys, cs, out.T[sl], out.Y[sl], out.YP[sl], {}, meta))
 
     from ..stream import RunInterrupted, catch_interrupt, interrupted_message
 
@@ -444,50 +465,45 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         with catch_interrupt() as stop_flag:
             write(1)
             try:
-                seg_start = t0
                 for b in bounds:
-                    while k < len(grid) and grid[k] <= b:
-                        r = solver.step(float(grid[k]), tstop=b)
-                        if not r.success:
+                    kend = int(np.searchsorted(grid, b, side="right"))  # the outputs up to b
+                    while k < kend:
+                        k, status, code, r = solver.advance(grid, k, kend, b, out, monitor.active, DEPTH)
+                        if status < 0:
                             if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
                                     _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
                                 k_next = cross_singular(r, k, b)
                                 if k_next is not None:
                                     k = k_next
                                     continue
-                            _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
-                        T.append(float(r.t))
-                        Y.append(r.y)
-                        YP.append(r.yp)
-                        watch()
-                        k += 1
+                            _fail(sys, cs, r, out, rtol, formulation, cpu0, wall0)
+                        if status == CANDIDATE:
+                            on_candidate(monitor.confirm(code, float(out.T[out.count - 1])))
                         if progress:
-                            progress((T[-1] - t0) / (t_end - t0))
+                            progress((out.T[out.count - 1] - t0) / (t_end - t0))
                         if stop_flag.requested:
                             raise _Stop
-                        if sink is not None and sink.due(len(T)):
-                            write(len(T))
+                        if sink is not None and sink.due(out.count):
+                            write(out.count)
                     sys.settle_counter(b)
                     if b < t_end:
-                        hit.append((b, T[-1]))
+                        hit.append((b, float(out.T[out.count - 1])))
                         if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
-                            yb = Y[-1]
+                            yb = out.Y[out.count - 1]
                             qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
                             ab, lb = accelerations(sys, cs, b, qb, vb)
                             y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
-                            r = solver.init_step(b, y1, yp1)
+                            r = solver.init(b, y1, yp1)
                             if not r.success:
                                 raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
                             sys.start_counter(b)
                             reinits += 1
-                    seg_start = b
             except _Stop:
                 interrupted = True
     except SolverError as e:
         if sink is not None:
-            write(len(T))
-            part = e.partial if e.partial is not None else _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
-                                                                     {}, meta)
+            write(out.count)
+            part = e.partial if e.partial is not None else _result(sys, cs, *out.views(), {}, meta)
             sink.close(part, "failed", str(e))
             if e.partial is not None:
                 e.partial.meta["output"] = str(sink.path)
@@ -502,22 +518,22 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages],
                  singular_configurations=[list(p) for p in monitor.passages],
-                 singular_candidates=monitor.candidates)
+                 singular_candidates=monitor.candidates, **solver.stats())
     meta["status"] = "interrupted" if interrupted else "ok"
     if monitor.passages:
         from ..errors import SingularPassageWarning
 
         meta["singular_note"] = monitor.message(cs.scene.name, formulation)
         warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
-    res = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats, meta)
+    res = _result(sys, cs, *out.views(), stats, meta)
     if sink is not None:
         res.meta["output"] = str(sink.path)
-        write(len(T))
+        write(out.count)
     if interrupted:
-        msg = interrupted_message(cs.scene.name, "MBD", T[-1], len(T), sink and sink.path)
+        msg = interrupted_message(cs.scene.name, "MBD", float(out.T[out.count - 1]), out.count, sink and sink.path)
         if sink is not None:
             sink.close(res, "interrupted", msg)
-        raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
+        raise RunInterrupted(msg, time=float(out.T[out.count - 1]), partial=res, output=sink and sink.path)
     msg = energy_check(res, cs, formulation, rtol, atol, energy)
     if msg:
         res.meta.update(status="failed", error=msg)
@@ -601,7 +617,7 @@ def _pack(sys, t, q, v, a, lam, energy=None):
     return y, yp
 
 
-def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0):
+def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0):
     """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
     carrying the Result up to the last good output."""
     counts = sys.counts
@@ -624,7 +640,8 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
     jname, jval = _worst_joint(cs, C)
     singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
-    partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
+    T = out.T[:out.count]
+    partial = _result(sys, cs, *out.views(),
                       dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
                       dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
                            **({"singular_passage": t_fail} if singular else {})))

@@ -74,8 +74,11 @@ class PassageMonitor:
         if not self.active:
             return None
         code = self.sys.minor_push(t1, y, offset, DEPTH)
-        if not code:
-            return None
+        return self.confirm(code, t1) if code else None
+
+    def confirm(self, code: int, t1: float) -> float | None:
+        """The per-output test (C++) flagged the output at t1 (code 1: a sign change, 2: a dip):
+        the estimated time of the singular configuration, or None if G is regular there."""
         h = self.sys.minor_history()  # (t, q, sign, log|det|), oldest first
         pts = h[-2:] if code == 1 else h
         q1 = np.array(h[-1][1])

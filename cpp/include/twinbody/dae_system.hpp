@@ -1,0 +1,39 @@
+// The MBD path's system: Model + Data + DAE layout + step bookkeeping, and the two calls IDA makes
+// (residual, Jacobian), shared by the scikit-sundae binding and the native IDA driver so that both
+// run the same arithmetic in the same order.
+#pragma once
+#include <memory>
+#include <vector>
+
+#include "dae.hpp"
+#include "minor.hpp"
+
+namespace twinbody {
+
+struct DaeSystem {
+  Model model;
+  Data data;
+  DaeLayout layout;
+  StepCounter counter;
+  std::vector<int> colptr, rowind;   // CSC pattern of the Jacobian (after analyse_sparsity())
+  std::unique_ptr<MinorSign> minor;  // the singular-passage monitor's minor (set by Python)
+
+  DaeSystem(Model m, Formulation form, double alpha, double beta, const std::vector<int>& removed)
+      : model(std::move(m)), data(model), layout(make_layout(model, form, alpha, beta, removed)) {}
+
+  // (t, y, y') => F (IDA's residual)
+  void residual(double t, const double* y, const double* yp, double* r) {
+    counter.on_residual(t);
+    dae_residual(model, data, layout, t, y, yp, r);
+  }
+  // (t, y, y', cj) => dF/dy + cj dF/dy' added into acc (the matrix behind it zeroed by the caller)
+  template <class Acc>
+  void jacobian(double t, const double* y, const double* yp, double cj, Acc& acc) {
+    ++counter.jacobians;
+    dae_jacobian(model, data, layout, t, y, yp, cj, acc);
+  }
+  // records the Jacobian's CSC pattern (colptr, rowind) at a generic state
+  void analyse_sparsity();
+};
+
+}  // namespace twinbody

@@ -1,0 +1,105 @@
+// The native IDA driver of the MBD path: SUNDIALS IDA (loaded at run time, sundials_api.hpp) calls
+// the DaeSystem's residual and Jacobian directly, and the outputs of a whole stretch of the output
+// grid are interpolated from IDA's history (IDAGetSolution, the interpolation IDA_NORMAL returns)
+// straight into the caller's arrays. Python keeps driving (ida.py): consistent start, restarts,
+// breakpoints, the singular-passage monitor's confirmation, Ctrl-C between calls, the Result.
+//
+// The driver reproduces, bit for bit, what scikit-sundae's IDA.step(tout, tstop=b) does per output
+// (same options, same calls, same linear solver): it steps with IDA_ONE_STEP, and before each step
+// emits every output the last step passed; IDA's step sequence does not depend on the return mode
+// (the stop time clamps the step identically), and max_num_steps counts steps since the last
+// output as IDA_NORMAL's per-call count does.
+#pragma once
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include "dae_system.hpp"
+#include "sundials_api.hpp"
+
+namespace twinbody {
+
+enum class LinearSolverKind : int { SundialsDense = 0, SuperLUMT = 1, EigenDense = 2, EigenSparse = 3 };
+
+struct IdaOptions {
+  double rtol = 1e-6;
+  std::vector<double> atol;  // per component
+  std::vector<double> id;    // 1 differential, 0 algebraic (used with suppress_alg)
+  bool suppress_alg = false;  // leave the algebraic components (id 0) out of the error test
+  int max_order = 5;
+  long max_num_steps = 500;  // steps between two outputs
+  double max_step = 0.0, min_step = 0.0;
+  LinearSolverKind linear_solver = LinearSolverKind::SundialsDense;
+  double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
+  double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
+};
+
+struct IdaStats {  // IDA's counters, summed over restarts
+  long steps = 0, residuals = 0, jacobians = 0, setups = 0, error_test_fails = 0, nonlin_iters = 0,
+       nonlin_fails = 0;
+  IdaStats& operator+=(const IdaStats& o);
+};
+
+class IdaNative {
+ public:
+  // status of advance(): >= 0 as below, < 0 IDA's failure flag (the state is then state())
+  static constexpr int kDone = 0, kCandidate = 1, kBudget = 2;
+
+  IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& libdir);
+  ~IdaNative();
+  IdaNative(const IdaNative&) = delete;
+  IdaNative& operator=(const IdaNative&) = delete;
+
+  // start, or restart after a discontinuity, at (t0, y0, yp0); returns IDA's flag
+  int init(double t0, const double* y0, const double* yp0);
+
+  struct Advance {
+    int k;           // the next output index
+    int status;      // kDone (k == kend), kCandidate (the monitor flagged the last output), kBudget, < 0
+    int candidate;   // the monitor's code (MinorSign::push) when status == kCandidate
+    double t;        // IDA's time on return (the failure time when status < 0)
+  };
+  // Outputs grid[k], ..., grid[kend - 1] (all <= tstop), written to T[row], Y[row * n], YP[row * n],
+  // row, row + 1, ...; after each output the monitor's push(depth) when monitor is set. Returns
+  // early after budget_s seconds of wall time (kBudget) or at a monitor candidate. Call without
+  // the GIL: nothing here touches Python.
+  Advance advance(const double* grid, int k, int kend, double tstop, double* T, double* Y, double* YP, long row,
+                  bool monitor, double depth, double budget_s);
+
+  // IDA's current solution y(tn), y'(tn) (after a failure: where IDA stopped)
+  void state(double* y, double* yp) const;
+  double current_time() const;
+  IdaStats stats() const;
+  // what SUNDIALS said since the last init()/advance() (errors are captured, never printed)
+  const std::string& message() const { return message_; }
+  int n() const { return n_; }
+
+ private:
+  static int res_fn(double t, sun::N_Vector yy, sun::N_Vector yp, sun::N_Vector rr, void* self);
+  static int jac_fn(double t, double cj, sun::N_Vector yy, sun::N_Vector yp, sun::N_Vector rr, sun::SUNMatrix J,
+                    void* self, sun::N_Vector, sun::N_Vector, sun::N_Vector);
+  static void err_fn(int line, const char* func, const char* file, const char* msg, int code, void* self,
+                     sun::SUNContext);
+  void check(int flag, const char* what);
+  void emit(double tout, double* T, double* Y, double* YP, long row);
+  IdaStats raw_stats() const;  // since the last (re)initialization
+
+  const sun::Api& a_;
+  DaeSystem& sys_;
+  IdaOptions o_;
+  int n_ = 0;
+  bool sparse_ = false;
+  bool initialized_ = false;
+  long steps_since_output_ = 0;
+  std::string message_;
+  IdaStats before_;  // of the segments before the last restart
+  // SUNDIALS objects, freed in reverse order (destructor, on every path out)
+  sun::SUNContext ctx_ = nullptr;
+  sun::N_Vector yy_ = nullptr, yp_ = nullptr, atol_ = nullptr, id_ = nullptr, yout_ = nullptr, ypout_ = nullptr;
+  double *yout_own_ = nullptr, *ypout_own_ = nullptr;
+  sun::SUNMatrix J_ = nullptr;
+  sun::SUNLinearSolver LS_ = nullptr;
+  void* mem_ = nullptr;
+};
+
+}  // namespace twinbody

@@ -1,0 +1,256 @@
+// The native IDA driver (ida_native.hpp).
+#include "twinbody/ida_native.hpp"
+
+#include <algorithm>
+#include <cstdio>
+#include <stdexcept>
+
+#include "twinbody/linsol_eigen.hpp"
+
+namespace twinbody {
+
+using namespace sun;
+
+IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& libdir)
+    : a_(api(libdir)), sys_(sys), o_(o), n_(sys.layout.n) {
+  if (static_cast<int>(o_.atol.size()) != n_) throw std::invalid_argument("IdaNative: atol must have one entry per unknown");
+  if (!o_.id.empty() && static_cast<int>(o_.id.size()) != n_)
+    throw std::invalid_argument("IdaNative: id must have one entry per unknown");
+  sparse_ = o_.linear_solver == LinearSolverKind::SuperLUMT || o_.linear_solver == LinearSolverKind::EigenSparse;
+  if (o_.linear_solver == LinearSolverKind::SuperLUMT && !a_.SUNLinSol_SuperLUMT)
+    throw std::runtime_error("the SUNDIALS in " + a_.libdir + " has no SuperLU_MT solver");
+  if (sparse_ && sys_.colptr.empty()) sys_.analyse_sparsity();
+  // (the destructor frees whatever was made if a step below throws)
+  check(a_.SUNContext_Create(0, &ctx_), "SUNContext_Create");
+  a_.SUNContext_ClearErrHandlers(ctx_);
+  a_.SUNContext_PushErrHandler(ctx_, &IdaNative::err_fn, this);
+  yy_ = a_.N_VNew_Serial(n_, ctx_);
+  yp_ = a_.N_VNew_Serial(n_, ctx_);
+  atol_ = a_.N_VNew_Serial(n_, ctx_);
+  id_ = a_.N_VNew_Serial(n_, ctx_);
+  yout_ = a_.N_VNew_Serial(n_, ctx_);
+  ypout_ = a_.N_VNew_Serial(n_, ctx_);
+  if (!yy_ || !yp_ || !atol_ || !id_ || !yout_ || !ypout_) throw std::runtime_error("N_VNew_Serial failed");
+  yout_own_ = a_.N_VGetArrayPointer(yout_);
+  ypout_own_ = a_.N_VGetArrayPointer(ypout_);
+  std::copy(o_.atol.begin(), o_.atol.end(), a_.N_VGetArrayPointer(atol_));
+  double* id = a_.N_VGetArrayPointer(id_);
+  if (o_.id.empty())
+    std::fill(id, id + n_, 1.0);
+  else
+    std::copy(o_.id.begin(), o_.id.end(), id);
+  if (sparse_) {
+    J_ = a_.SUNSparseMatrix(n_, n_, static_cast<int>(sys_.rowind.size()), CSC_MAT, ctx_);
+  } else {
+    J_ = a_.SUNDenseMatrix(n_, n_, ctx_);
+  }
+  if (!J_) throw std::runtime_error("creating the SUNDIALS matrix failed");
+  switch (o_.linear_solver) {
+    case LinearSolverKind::SundialsDense:
+      LS_ = a_.SUNLinSol_Dense(yy_, J_, ctx_);
+      break;
+    case LinearSolverKind::SuperLUMT:
+      LS_ = a_.SUNLinSol_SuperLUMT(yy_, J_, 1, ctx_);
+      break;
+    case LinearSolverKind::EigenDense:
+      LS_ = make_eigen_linsol(a_, ctx_, n_, nullptr, nullptr);
+      break;
+    case LinearSolverKind::EigenSparse:
+      LS_ = make_eigen_linsol(a_, ctx_, n_, &sys_.colptr, &sys_.rowind);
+      break;
+  }
+  if (!LS_) throw std::runtime_error("creating the linear solver failed: " + message_);
+  mem_ = a_.IDACreate(ctx_);
+  if (!mem_) throw std::runtime_error("IDACreate failed: " + message_);
+  check(a_.IDASetUserData(mem_, this), "IDASetUserData");
+}
+
+IdaNative::~IdaNative() {
+  if (mem_) a_.IDAFree(&mem_);
+  if (LS_) a_.SUNLinSolFree(LS_);
+  if (J_) a_.SUNMatDestroy(J_);
+  if (yout_) a_.N_VSetArrayPointer(yout_own_, yout_);  // it may point into a caller's array
+  if (ypout_) a_.N_VSetArrayPointer(ypout_own_, ypout_);
+  for (N_Vector v : {yy_, yp_, atol_, id_, yout_, ypout_})
+    if (v) a_.N_VDestroy(v);
+  if (ctx_) a_.SUNContext_Free(&ctx_);
+}
+
+void IdaNative::check(int flag, const char* what) {
+  if (flag < 0) throw std::runtime_error(std::string(what) + " failed (flag " + std::to_string(flag) + ")" +
+                                         (message_.empty() ? "" : ": " + message_));
+}
+
+void IdaNative::err_fn(int, const char* func, const char*, const char* msg, int code, void* self, SUNContext) {
+  // never throws, never prints: the text goes into the SolverError the caller raises
+  auto* s = static_cast<IdaNative*>(self);
+  try {
+    if (!s->message_.empty()) s->message_ += "; ";
+    s->message_ += std::string(func ? func : "?") + ": " + (msg ? msg : "") + " (" + std::to_string(code) + ")";
+  } catch (...) {
+  }
+}
+
+int IdaNative::res_fn(double t, N_Vector yy, N_Vector yp, N_Vector rr, void* self) {
+  auto* s = static_cast<IdaNative*>(self);
+  try {
+    s->sys_.residual(t, s->a_.N_VGetArrayPointer(yy), s->a_.N_VGetArrayPointer(yp), s->a_.N_VGetArrayPointer(rr));
+    return 0;
+  } catch (const std::exception& e) {
+    s->message_ += std::string("residual: ") + e.what();
+  } catch (...) {
+    s->message_ += "residual: unknown C++ exception";
+  }
+  return -1;
+}
+
+int IdaNative::jac_fn(double t, double cj, N_Vector yy, N_Vector yp, N_Vector, SUNMatrix J, void* self, N_Vector,
+                      N_Vector, N_Vector) {
+  auto* s = static_cast<IdaNative*>(self);
+  try {
+    const double* y = s->a_.N_VGetArrayPointer(yy);
+    const double* ypd = s->a_.N_VGetArrayPointer(yp);
+    if (!s->sparse_) {  // IDA has zeroed J
+      DenseColAcc acc{s->a_.SUNDenseMatrix_Data(J), s->n_};
+      s->sys_.jacobian(t, y, ypd, cj, acc);
+    } else {  // IDA has zeroed J, pattern included: write the fixed pattern, then the values
+      DaeSystem& d = s->sys_;
+      std::copy(d.colptr.begin(), d.colptr.end(), s->a_.SUNSparseMatrix_IndexPointers(J));
+      std::copy(d.rowind.begin(), d.rowind.end(), s->a_.SUNSparseMatrix_IndexValues(J));
+      SparseAcc acc{d.colptr.data(), d.rowind.data(), s->a_.SUNSparseMatrix_Data(J)};
+      d.jacobian(t, y, ypd, cj, acc);
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    s->message_ += std::string("Jacobian: ") + e.what();
+  } catch (...) {
+    s->message_ += "Jacobian: unknown C++ exception";
+  }
+  return -1;
+}
+
+int IdaNative::init(double t0, const double* y0, const double* yp0) {
+  message_.clear();
+  std::copy(y0, y0 + n_, a_.N_VGetArrayPointer(yy_));
+  std::copy(yp0, yp0 + n_, a_.N_VGetArrayPointer(yp_));
+  steps_since_output_ = 0;
+  if (initialized_) {  // IDAReInit zeroes IDA's counters
+    before_ += raw_stats();
+    return a_.IDAReInit(mem_, t0, yy_, yp_);
+  }
+  // the calls and their order of scikit-sundae's IDA._setup
+  int flag = a_.IDAInit(mem_, &IdaNative::res_fn, t0, yy_, yp_);
+  if (flag < 0) return flag;
+  initialized_ = true;
+  check(a_.IDASVtolerances(mem_, o_.rtol, atol_), "IDASVtolerances");
+  check(a_.IDASetLinearSolver(mem_, LS_, J_), "IDASetLinearSolver");
+  check(a_.IDASetJacFn(mem_, &IdaNative::jac_fn), "IDASetJacFn");
+  check(a_.IDASetMaxNonlinIters(mem_, 4), "IDASetMaxNonlinIters");
+  check(a_.IDASetMaxConvFails(mem_, 10), "IDASetMaxConvFails");
+  check(a_.IDASetId(mem_, id_), "IDASetId");
+  if (o_.suppress_alg) check(a_.IDASetSuppressAlg(mem_, 1), "IDASetSuppressAlg");
+  check(a_.IDASetInitStep(mem_, 0.0), "IDASetInitStep");
+  check(a_.IDASetMinStep(mem_, o_.min_step), "IDASetMinStep");
+  check(a_.IDASetMaxStep(mem_, o_.max_step), "IDASetMaxStep");
+  check(a_.IDASetMaxOrd(mem_, o_.max_order), "IDASetMaxOrd");
+  check(a_.IDASetMaxNumSteps(mem_, o_.max_num_steps), "IDASetMaxNumSteps");
+  if (o_.dcj_lsetup >= 0.0) check(a_.IDASetDeltaCjLSetup(mem_, o_.dcj_lsetup), "IDASetDeltaCjLSetup");
+  if (o_.eta_min_fx >= 0.0 || o_.eta_max_fx >= 0.0)
+    check(a_.IDASetEtaFixedStepBounds(mem_, std::max(o_.eta_min_fx, 0.0), std::max(o_.eta_max_fx, 0.0)),
+          "IDASetEtaFixedStepBounds");
+  return flag;
+}
+
+void IdaNative::emit(double tout, double* T, double* Y, double* YP, long row) {
+  a_.N_VSetArrayPointer(Y + row * n_, yout_);
+  a_.N_VSetArrayPointer(YP + row * n_, ypout_);
+  a_.IDAGetSolution(mem_, tout, yout_, ypout_);
+  T[row] = tout;
+}
+
+IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, double tstop, double* T, double* Y,
+                                      double* YP, long row, bool monitor, double depth, double budget_s) {
+  using clock = std::chrono::steady_clock;
+  message_.clear();
+  const auto t_start = clock::now();
+  const auto over = [&] { return std::chrono::duration<double>(clock::now() - t_start).count() > budget_s; };
+  double tn = 0.0;
+  a_.IDAGetCurrentTime(mem_, &tn);
+  int flag = a_.IDASetStopTime(mem_, tstop);
+  if (flag < 0) return {k, flag, 0, tn};
+  MinorSign* minor = monitor ? sys_.minor.get() : nullptr;
+  const int iq = sys_.layout.iq;
+  int outputs = 0;
+  while (k < kend) {
+    const double tout = grid[k];
+    if (tn >= tout) {  // the last step passed tout: interpolate (what IDA_NORMAL returns there)
+      emit(tout, T, Y, YP, row);
+      steps_since_output_ = 0;
+      ++k;
+      if (minor) {
+        const int code = minor->push(tout, Y + row * n_ + iq, depth);
+        if (code) return {k, kCandidate, code, tn};
+      }
+      ++row;
+      if ((++outputs & 31) == 0 && over()) return {k, kBudget, 0, tn};
+      continue;
+    }
+    if (steps_since_output_ >= o_.max_num_steps) {  // IDA_NORMAL's per-call limit
+      char buf[160];
+      std::snprintf(buf, sizeof(buf), "IDASolve: At t = %g, mxstep steps taken before reaching tout.", tn);
+      message_ = buf;
+      return {k, IDA_TOO_MUCH_WORK, 0, tn};
+    }
+    double tret = tn;
+    flag = a_.IDASolve(mem_, tout, &tret, yy_, yp_, IDA_ONE_STEP);
+    if (flag < 0) return {k, flag, 0, tret};
+    ++steps_since_output_;
+    a_.IDAGetCurrentTime(mem_, &tn);
+    if (over()) return {k, kBudget, 0, tn};
+  }
+  return {k, kDone, 0, tn};
+}
+
+void IdaNative::state(double* y, double* yp) const {
+  const double* a = a_.N_VGetArrayPointer(yy_);
+  const double* b = a_.N_VGetArrayPointer(yp_);
+  std::copy(a, a + n_, y);
+  std::copy(b, b + n_, yp);
+}
+
+double IdaNative::current_time() const {
+  double t = 0.0;
+  a_.IDAGetCurrentTime(mem_, &t);
+  return t;
+}
+
+IdaStats& IdaStats::operator+=(const IdaStats& o) {
+  steps += o.steps;
+  residuals += o.residuals;
+  jacobians += o.jacobians;
+  setups += o.setups;
+  error_test_fails += o.error_test_fails;
+  nonlin_iters += o.nonlin_iters;
+  nonlin_fails += o.nonlin_fails;
+  return *this;
+}
+
+IdaStats IdaNative::stats() const {
+  IdaStats s = before_;
+  s += raw_stats();
+  return s;
+}
+
+IdaStats IdaNative::raw_stats() const {
+  IdaStats s;
+  a_.IDAGetNumSteps(mem_, &s.steps);
+  a_.IDAGetNumResEvals(mem_, &s.residuals);
+  a_.IDAGetNumJacEvals(mem_, &s.jacobians);
+  a_.IDAGetNumLinSolvSetups(mem_, &s.setups);
+  a_.IDAGetNumErrTestFails(mem_, &s.error_test_fails);
+  a_.IDAGetNumNonlinSolvIters(mem_, &s.nonlin_iters);
+  a_.IDAGetNumNonlinSolvConvFails(mem_, &s.nonlin_fails);
+  return s;
+}
+
+}  // namespace twinbody

@@ -1,0 +1,235 @@
+"""The two ways ida.solve() drives SUNDIALS IDA, behind one small interface.
+
+* ``"native"`` (default): :class:`NativeIntegrator`, the C++ driver ``twinbody._core.IdaNative``.
+  IDA calls the C++ residual and Jacobian directly and the outputs of a stretch of the output grid
+  are interpolated from IDA's history into preallocated arrays in one call without the GIL. The
+  SUNDIALS is the one scikit-sundae ships, loaded at run time; where it does not fit (another
+  major version, 64-bit indices, MPI) the run falls back to scikit-sundae with a
+  :class:`~twinbody.errors.BackendWarning` that says why.
+* ``"sksundae"``: :class:`SksundaeIntegrator`, scikit-sundae's ``IDA`` with Python callbacks and
+  one ``step()`` per output: the reference path. With the same options and linear solver both give
+  bit-identical results and step counts (tests/test_ida_native.py).
+
+Linear solvers (``linear_solver=``): ``"dense"`` and ``"sparse"`` are Eigen's dense LU and sparse
+LU (pattern analysed once, factorized per Jacobian) in the native backend, SUNDIALS' dense LU and
+SuperLU_MT through scikit-sundae; ``"sundials-dense"`` and ``"superlumt"`` name SUNDIALS' own in
+either backend.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _core
+
+BACKENDS = ("native", "sksundae")
+LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt")
+# the implementation of each structure per backend
+_IMPL = {"native": {"dense": "eigen-dense", "sparse": "eigen-sparse"},
+         "sksundae": {"dense": "sundials-dense", "sparse": "superlumt"}}
+_NATIVE_KIND = {"sundials-dense": 0, "superlumt": 1, "eigen-dense": 2, "eigen-sparse": 3}
+STRUCTURE = {"eigen-dense": "dense", "sundials-dense": "dense", "eigen-sparse": "sparse", "superlumt": "sparse"}
+
+# A native advance() returns to Python after this much wall time at the latest (Ctrl-C, progress,
+# streaming are served between calls).
+BUDGET_SECONDS = 0.05
+
+DONE, CANDIDATE, BUDGET = 0, 1, 2  # advance() statuses (< 0: IDA's failure flag)
+
+
+def implementation(backend: str, structure_or_name: str) -> str:
+    """The linear solver a backend runs for linear_solver='dense'/'sparse' or an explicit name."""
+    return _IMPL[backend].get(structure_or_name, structure_or_name)
+
+
+@dataclass
+class StepResult:
+    """What one IDA call left (the fields of scikit-sundae's IDAResult that ida.py reads)."""
+    success: bool
+    status: int
+    message: str
+    t: float
+    y: np.ndarray
+    yp: np.ndarray
+
+
+class Outputs:
+    """The run's outputs, preallocated: rows 0 .. count-1 of T, Y, YP are final."""
+
+    def __init__(self, rows: int, n: int):
+        self.T = np.empty(rows)
+        self.Y = np.empty((rows, n))
+        self.YP = np.empty((rows, n))
+        self.count = 0
+
+    def append(self, t, y, yp) -> None:
+        i = self.count
+        self.T[i], self.Y[i], self.YP[i] = t, y, yp
+        self.count = i + 1
+
+    def views(self, upto: int | None = None):
+        n = self.count if upto is None else upto
+        return self.T[:n], self.Y[:n], self.YP[:n]
+
+
+_NATIVE_PROBLEM: list = []  # [reason] once the native driver was found not to fit this install
+
+
+def native_problem() -> str:
+    """'' when the native driver can load scikit-sundae's SUNDIALS here, else why not."""
+    if not _NATIVE_PROBLEM:
+        try:
+            import importlib.util
+            import os
+
+            spec = importlib.util.find_spec("sksundae")
+            libdir = os.path.join(os.path.dirname(os.path.dirname(spec.origin)), "scikit_sundae.libs") if spec else ""
+            import sksundae.ida  # noqa: F401  (maps the libraries: the driver uses that copy)
+
+            _core.sundials_info(libdir)
+            _NATIVE_PROBLEM.append("")
+        except (RuntimeError, ImportError, OSError) as e:
+            _NATIVE_PROBLEM.append(str(e) or type(e).__name__)
+    return _NATIVE_PROBLEM[0]
+
+
+def choose_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        from ..errors import SolverError
+
+        raise SolverError(f"unknown backend {backend!r}; choose 'native' (IDA driven from C++, the default) or "
+                          "'sksundae' (through scikit-sundae's Python interface)")
+    if backend == "native":
+        why = native_problem()
+        if why:
+            from ..errors import BackendWarning
+
+            warnings.warn(f"the native IDA driver cannot use the SUNDIALS installed with scikit-sundae ({why}); "
+                          "running through scikit-sundae instead (backend='sksundae': same results, slower)",
+                          BackendWarning, stacklevel=4)
+            return "sksundae"
+    return backend
+
+
+class NativeIntegrator:
+    """IDA driven from C++ (twinbody._core.IdaNative)."""
+
+    def __init__(self, sys, *, rtol, atol, impl, max_order, max_num_steps, max_step, min_step,
+                 algebraic=None, dcj=-1.0, eta_fixed=(-1.0, -1.0)):
+        self.sys = sys
+        n = sys.n
+        ident = np.ones(n)
+        if algebraic is not None:
+            ident[np.asarray(algebraic, int)] = 0.0
+        self._ida = _core.IdaNative(sys, float(rtol), np.asarray(atol, float), ident, algebraic is not None,
+                                    int(max_order), int(max_num_steps), float(max_step), float(min_step),
+                                    _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]))
+        self._scratch = Outputs(1, n)
+        self._one = np.empty(1)
+
+    def init(self, t0, y0, yp0) -> StepResult:
+        flag = self._ida.init(float(t0), y0, yp0)
+        return StepResult(flag >= 0, flag, self._ida.message or "IDA (re)initialized", float(t0), y0, yp0)
+
+    def _failure(self, status: int, t: float) -> StepResult:
+        y, yp = self._ida.state()
+        return StepResult(False, status, self._ida.message or f"IDA returned flag {status}", t, y, yp)
+
+    def advance(self, grid, k: int, kend: int, tstop: float, out: Outputs, monitor: bool, depth: float):
+        """Outputs grid[k:kend] into out; (next k, status, monitor code, failure StepResult or None)."""
+        row = out.count
+        k1, status, code, t = self._ida.advance(grid, k, kend, float(tstop), out.T, out.Y, out.YP, row,
+                                                bool(monitor), float(depth), BUDGET_SECONDS)
+        out.count = row + (k1 - k)
+        return k1, status, code, (self._failure(status, t) if status < 0 else None)
+
+    def step(self, tout: float, tstop: float) -> StepResult:
+        """One output at tout, not recorded (scikit-sundae's step(tout, tstop=...))."""
+        self._one[0] = tout
+        s = self._scratch
+        s.count = 0
+        while True:
+            k, status, _, t = self._ida.advance(self._one, 0, 1, float(tstop), s.T, s.Y, s.YP, 0, False, 0.0,
+                                                math.inf)
+            if status < 0:
+                return self._failure(status, t)
+            if k == 1:
+                return StepResult(True, 0, "", float(s.T[0]), s.Y[0].copy(), s.YP[0].copy())
+
+    def stats(self) -> dict:
+        return self._ida.stats()
+
+
+class SksundaeIntegrator:
+    """IDA through scikit-sundae (one Python step() per output)."""
+
+    def __init__(self, sys, *, rtol, atol, impl, max_order, max_num_steps, max_step, min_step, algebraic=None,
+                 dcj=-1.0, eta_fixed=(-1.0, -1.0)):
+        import sksundae
+
+        if algebraic is not None or dcj >= 0 or max(eta_fixed) >= 0:
+            from ..errors import SolverError
+
+            raise SolverError("backend='sksundae' has no suppress-alg error test, Jacobian set-up or step-bound "
+                              "options: use backend='native'")
+        self.sys = sys
+
+        def resfn(t, y, yp, res):
+            sys.residual(t, y, yp, res)
+
+        opts = dict(rtol=rtol, atol=atol, max_order=max_order, max_num_steps=int(max_num_steps),
+                    max_step=max_step if max_step > 0 else math.inf,
+                    min_step=min_step)
+        if STRUCTURE[impl] == "dense":
+            def jacfn(t, y, yp, res, cj, JJ):
+                sys.jacobian(t, y, yp, cj, JJ)
+            opts.update(linsolver="dense", jacfn=jacfn)
+        else:
+            import scipy.sparse as sp
+
+            colptr, rowind = sys.sparsity()
+            pattern = sp.csc_matrix((np.ones(len(rowind)), rowind, colptr), shape=(sys.n, sys.n))
+
+            def jacfn(t, y, yp, res, cj, JJ):
+                sys.jacobian_sparse(t, y, yp, cj, JJ)
+            opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
+        with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
+            warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
+            self._ida = sksundae.ida.IDA(resfn, **opts)
+
+    def init(self, t0, y0, yp0) -> StepResult:
+        r = self._ida.init_step(t0, y0, yp0)
+        return StepResult(bool(r.success), int(r.status), r.message, float(r.t), r.y, r.yp)
+
+    def step(self, tout: float, tstop: float) -> StepResult:
+        r = self._ida.step(float(tout), tstop=tstop)
+        return StepResult(bool(r.success), int(r.status), r.message, float(r.t), r.y, r.yp)
+
+    def advance(self, grid, k: int, kend: int, tstop: float, out: Outputs, monitor: bool, depth: float):
+        iq = self.sys.layout["iq"]
+        t_start = time.perf_counter()
+        while k < kend:
+            r = self.step(float(grid[k]), tstop)
+            if not r.success:
+                return k, r.status, 0, r
+            out.append(r.t, r.y, r.yp)
+            k += 1
+            if monitor:
+                code = self.sys.minor_push(r.t, r.y, iq, depth)
+                if code:
+                    return k, CANDIDATE, code, None
+            if time.perf_counter() - t_start > BUDGET_SECONDS:
+                return k, BUDGET, 0, None
+        return k, DONE, 0, None
+
+    def stats(self) -> dict:
+        return {}
+
+
+def make_integrator(backend: str, sys, **options):
+    cls = NativeIntegrator if backend == "native" else SksundaeIntegrator
+    return cls(sys, **options)
