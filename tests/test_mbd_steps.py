@@ -68,7 +68,8 @@ def onestep_reference(scene: str, *, rtol: float, formulation: str, t_end: float
 ])
 def test_step_count_equals_onestep_count(mbd_run, scene, formulation, t_end):
     end = tb.load_scene(scene).t_end if t_end is None else t_end
-    res = mbd_run(scene, output_times=(end,), t_end=t_end, rtol=1e-8, formulation=formulation)
+    res = mbd_run(scene, output_times=(end,), t_end=t_end, rtol=1e-8, formulation=formulation,
+                  linear_solver="sundials-dense")  # the reference's linear solver
     steps, nfev, njev = onestep_reference(scene, rtol=1e-8, formulation=formulation, t_end=t_end)
     assert steps > 500
     assert res.stats["steps"] == steps

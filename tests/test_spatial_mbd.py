@@ -203,11 +203,13 @@ def _double_pendulum(dim: int) -> tb.Scene:
 
 def test_spatial_double_pendulum_equals_its_planar_twin():
     """The same double pendulum as a planar scene and as a spatial one with z-axis revolutes gives
-    the same motion and reactions: two independent integrations at rtol 1e-9 of a chaotic system,
-    measured to differ by < 1e-6 m in positions and ~1e-6 relative in rates and forces over 3 s."""
+    the same motion and reactions: two independent integrations at rtol 1e-10 of a chaotic system
+    over 3 s. Measured: the planar run moves by 4e-7 m from rtol 1e-9 to 1e-10 (its global error at
+    1e-9), and rounding alone (another LU of the same Newton matrices) moves either run by up to
+    1.4e-7 m at 1e-10 (7e-7 at 1e-9): 1e-6 m in positions leaves a factor 4 over both."""
     times = np.linspace(0, 3, 31)
-    r2 = tb.simulate(_double_pendulum(2), rtol=1e-9, output_times=times)
-    r3 = tb.simulate(_double_pendulum(3), rtol=1e-9, output_times=times)
+    r2 = tb.simulate(_double_pendulum(2), rtol=1e-10, output_times=times)
+    r3 = tb.simulate(_double_pendulum(3), rtol=1e-10, output_times=times)
     for b in ("L1", "L2"):
         np.testing.assert_allclose(r3.body(b).position[:, :2], r2.body(b).position, atol=1e-6)
         np.testing.assert_allclose(r3.body(b).position[:, 2], 0.0, atol=1e-9)

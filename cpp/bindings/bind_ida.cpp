@@ -43,7 +43,7 @@ void bind_ida(py::module_& m) {
   py::class_<IdaNative>(m, "IdaNative")
       .def(py::init([](DaeSystem& sys, double rtol, const DArr& atol, const DArr& id, bool suppress_alg, int max_order,
                        long max_num_steps, double max_step, double min_step, int linear_solver, double dcj,
-                       double eta_min_fx, double eta_max_fx, const std::string& libdir) {
+                       double eta_min_fx, double eta_max_fx, bool profile, const std::string& libdir) {
              IdaOptions o;
              o.rtol = rtol;
              o.atol = vec(atol);
@@ -58,12 +58,14 @@ void bind_ida(py::module_& m) {
              o.dcj_lsetup = dcj;
              o.eta_min_fx = eta_min_fx;
              o.eta_max_fx = eta_max_fx;
+             o.profile = profile;
              return std::make_unique<IdaNative>(sys, o, libdir);
            }),
            py::arg("system"), py::arg("rtol"), py::arg("atol"), py::arg("id"), py::arg("suppress_alg"),
            py::arg("max_order"), py::arg("max_num_steps"), py::arg("max_step"), py::arg("min_step"),
            py::arg("linear_solver"), py::arg("dcj") = -1.0, py::arg("eta_min_fx") = -1.0,
-           py::arg("eta_max_fx") = -1.0, py::arg("libdir") = "", py::keep_alive<1, 2>())
+           py::arg("eta_max_fx") = -1.0, py::arg("profile") = false, py::arg("libdir") = "",
+           py::keep_alive<1, 2>())
       .def("init",
            [](IdaNative& s, double t0, const DArr& y0, const DArr& yp0) {
              if (y0.size() != s.n() || yp0.size() != s.n()) throw std::invalid_argument("init: y0, yp0 of length n");
@@ -92,6 +94,23 @@ void bind_ida(py::module_& m) {
            })
       .def_property_readonly("t", &IdaNative::current_time)
       .def_property_readonly("message", &IdaNative::message)
+      .def("profile",
+           [](const IdaNative& s) {
+             const IdaProfile& p = s.profile();
+             py::dict d;
+             d["total"] = p.total;
+             d["residual"] = p.residual;
+             d["jacobian"] = p.jacobian;
+             d["setup"] = p.setup;
+             d["solve"] = p.solve;
+             d["outputs"] = p.outputs;
+             d["residual_calls"] = p.residual_calls;
+             d["jacobian_calls"] = p.jacobian_calls;
+             d["setup_calls"] = p.setup_calls;
+             d["solve_calls"] = p.solve_calls;
+             d["output_calls"] = p.output_calls;
+             return d;
+           })
       .def("stats", [](const IdaNative& s) {
         const IdaStats st = s.stats();
         py::dict d;

@@ -11,6 +11,12 @@ namespace twinbody {
 
 using namespace sun;
 
+namespace {
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+thread_local IdaNative* profiled = nullptr;  // the driver whose advance() runs on this thread (profile mode)
+}  // namespace
+
 IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& libdir)
     : a_(api(libdir)), sys_(sys), o_(o), n_(sys.layout.n) {
   if (static_cast<int>(o_.atol.size()) != n_) throw std::invalid_argument("IdaNative: atol must have one entry per unknown");
@@ -60,6 +66,13 @@ IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& lib
       break;
   }
   if (!LS_) throw std::runtime_error("creating the linear solver failed: " + message_);
+  if (o_.profile) {  // wrap the solver's setup and solve with timers
+    void** ops = ls_ops(LS_, a_.slots);
+    ls_setup_ = ops[a_.slots.setup];
+    ls_solve_ = ops[a_.slots.solve];
+    ops[a_.slots.setup] = reinterpret_cast<void*>(&IdaNative::prof_setup);
+    ops[a_.slots.solve] = reinterpret_cast<void*>(&IdaNative::prof_solve);
+  }
   mem_ = a_.IDACreate(ctx_);
   if (!mem_) throw std::runtime_error("IDACreate failed: " + message_);
   check(a_.IDASetUserData(mem_, this), "IDASetUserData");
@@ -91,9 +104,35 @@ void IdaNative::err_fn(int, const char* func, const char*, const char* msg, int 
   }
 }
 
+int IdaNative::prof_setup(SUNLinearSolver S, SUNMatrix A) {
+  IdaNative* s = profiled;
+  const auto t0 = Clock::now();
+  const int flag = reinterpret_cast<int (*)(SUNLinearSolver, SUNMatrix)>(s->ls_setup_)(S, A);
+  s->prof_.setup += since(t0);
+  ++s->prof_.setup_calls;
+  return flag;
+}
+
+int IdaNative::prof_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, double tol) {
+  IdaNative* s = profiled;
+  const auto t0 = Clock::now();
+  const int flag =
+      reinterpret_cast<int (*)(SUNLinearSolver, SUNMatrix, N_Vector, N_Vector, double)>(s->ls_solve_)(S, A, x, b, tol);
+  s->prof_.solve += since(t0);
+  ++s->prof_.solve_calls;
+  return flag;
+}
+
 int IdaNative::res_fn(double t, N_Vector yy, N_Vector yp, N_Vector rr, void* self) {
   auto* s = static_cast<IdaNative*>(self);
   try {
+    if (s->o_.profile) {
+      const auto t0 = Clock::now();
+      s->sys_.residual(t, s->a_.N_VGetArrayPointer(yy), s->a_.N_VGetArrayPointer(yp), s->a_.N_VGetArrayPointer(rr));
+      s->prof_.residual += since(t0);
+      ++s->prof_.residual_calls;
+      return 0;
+    }
     s->sys_.residual(t, s->a_.N_VGetArrayPointer(yy), s->a_.N_VGetArrayPointer(yp), s->a_.N_VGetArrayPointer(rr));
     return 0;
   } catch (const std::exception& e) {
@@ -107,6 +146,7 @@ int IdaNative::res_fn(double t, N_Vector yy, N_Vector yp, N_Vector rr, void* sel
 int IdaNative::jac_fn(double t, double cj, N_Vector yy, N_Vector yp, N_Vector, SUNMatrix J, void* self, N_Vector,
                       N_Vector, N_Vector) {
   auto* s = static_cast<IdaNative*>(self);
+  const auto t0 = Clock::now();
   try {
     const double* y = s->a_.N_VGetArrayPointer(yy);
     const double* ypd = s->a_.N_VGetArrayPointer(yp);
@@ -119,6 +159,10 @@ int IdaNative::jac_fn(double t, double cj, N_Vector yy, N_Vector yp, N_Vector, S
       std::copy(d.rowind.begin(), d.rowind.end(), s->a_.SUNSparseMatrix_IndexValues(J));
       SparseAcc acc{d.colptr.data(), d.rowind.data(), s->a_.SUNSparseMatrix_Data(J)};
       d.jacobian(t, y, ypd, cj, acc);
+    }
+    if (s->o_.profile) {
+      s->prof_.jacobian += since(t0);
+      ++s->prof_.jacobian_calls;
     }
     return 0;
   } catch (const std::exception& e) {
@@ -170,10 +214,18 @@ void IdaNative::emit(double tout, double* T, double* Y, double* YP, long row) {
 
 IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, double tstop, double* T, double* Y,
                                       double* YP, long row, bool monitor, double depth, double budget_s) {
-  using clock = std::chrono::steady_clock;
   message_.clear();
-  const auto t_start = clock::now();
-  const auto over = [&] { return std::chrono::duration<double>(clock::now() - t_start).count() > budget_s; };
+  const auto t_start = Clock::now();
+  const auto over = [&] { return since(t_start) > budget_s; };
+  struct Total {  // profile mode: the wall time of this call, on every way out
+    IdaNative* s;
+    Clock::time_point t0;
+    ~Total() {
+      if (s) s->prof_.total += since(t0);
+      profiled = nullptr;
+    }
+  } total{o_.profile ? this : nullptr, t_start};
+  if (o_.profile) profiled = this;
   double tn = 0.0;
   a_.IDAGetCurrentTime(mem_, &tn);
   int flag = a_.IDASetStopTime(mem_, tstop);
@@ -184,13 +236,16 @@ IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, doubl
   while (k < kend) {
     const double tout = grid[k];
     if (tn >= tout) {  // the last step passed tout: interpolate (what IDA_NORMAL returns there)
+      const auto t_out = o_.profile ? Clock::now() : t_start;
       emit(tout, T, Y, YP, row);
       steps_since_output_ = 0;
       ++k;
-      if (minor) {
-        const int code = minor->push(tout, Y + row * n_ + iq, depth);
-        if (code) return {k, kCandidate, code, tn};
+      const int code = minor ? minor->push(tout, Y + row * n_ + iq, depth) : 0;
+      if (o_.profile) {
+        prof_.outputs += since(t_out);
+        ++prof_.output_calls;
       }
+      if (code) return {k, kCandidate, code, tn};
       ++row;
       if ((++outputs & 31) == 0 && over()) return {k, kBudget, 0, tn};
       continue;

@@ -72,6 +72,13 @@ class Sink:
         pending = rows - self.written
         return pending > 0 and (pending >= self.flush_rows or time.perf_counter() - self._last >= self.flush_seconds)
 
+    def room(self, rows: int) -> int:
+        """How many more outputs a solver may compute in one go before the sink is due by its row
+        count (at least 1; flush_seconds <= 0, write every output: 1)."""
+        if self.flush_seconds <= 0:
+            return 1
+        return max(1, self.flush_rows - (rows - self.written))
+
     def write_upto(self, rows: int, chunk) -> None:
         """Append outputs [written, rows), ``chunk(slice)`` building their Result; the first call
         creates the file (metadata and the initial state) even with nothing new."""

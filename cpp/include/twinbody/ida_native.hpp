@@ -32,6 +32,14 @@ struct IdaOptions {
   LinearSolverKind linear_solver = LinearSolverKind::SundialsDense;
   double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
+  bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
+};
+
+// Where the time of advance() went (profile mode; seconds). "own" = total - the rest: IDA's own
+// work (predictor, error test, vector operations) and the driver's loop.
+struct IdaProfile {
+  double total = 0, residual = 0, jacobian = 0, setup = 0, solve = 0, outputs = 0;
+  long residual_calls = 0, jacobian_calls = 0, setup_calls = 0, solve_calls = 0, output_calls = 0;
 };
 
 struct IdaStats {  // IDA's counters, summed over restarts
@@ -70,6 +78,7 @@ class IdaNative {
   void state(double* y, double* yp) const;
   double current_time() const;
   IdaStats stats() const;
+  const IdaProfile& profile() const { return prof_; }
   // what SUNDIALS said since the last init()/advance() (errors are captured, never printed)
   const std::string& message() const { return message_; }
   int n() const { return n_; }
@@ -93,6 +102,11 @@ class IdaNative {
   long steps_since_output_ = 0;
   std::string message_;
   IdaStats before_;  // of the segments before the last restart
+  IdaProfile prof_;
+  void* ls_setup_ = nullptr;  // the linear solver's own setup and solve (profile mode wraps them)
+  void* ls_solve_ = nullptr;
+  static int prof_setup(sun::SUNLinearSolver S, sun::SUNMatrix A);
+  static int prof_solve(sun::SUNLinearSolver S, sun::SUNMatrix A, sun::N_Vector x, sun::N_Vector b, double tol);
   // SUNDIALS objects, freed in reverse order (destructor, on every path out)
   sun::SUNContext ctx_ = nullptr;
   sun::N_Vector yy_ = nullptr, yp_ = nullptr, atol_ = nullptr, id_ = nullptr, yout_ = nullptr, ypout_ = nullptr;

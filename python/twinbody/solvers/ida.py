@@ -211,13 +211,12 @@ REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their mu
                   "reactions of the joints they belong to are one admissible distribution of the load, not unique")
 
 
-def choose_linear_solver(linear_solver: str, n: int, backend: str = "native") -> str:
-    """The linear solver a run uses (ida_backends.STRUCTURE gives its structure). 'auto': dense
-    below SPARSE_CROSSOVER unknowns, sparse from there on; 'dense'/'sparse': the backend's own
-    (native: Eigen, sksundae: SUNDIALS dense / SuperLU_MT); 'sundials-dense', 'superlumt': those."""
+def choose_linear_solver(linear_solver: str, n: int) -> str:
+    """'auto': 'dense' below SPARSE_CROSSOVER unknowns, 'sparse' from there on; other values as
+    given (ida_backends.implementation() says which solver a backend runs for each)."""
     if linear_solver == "auto":
-        linear_solver = "sparse" if n >= SPARSE_CROSSOVER else "dense"
-    return implementation(backend, linear_solver)
+        return "sparse" if n >= SPARSE_CROSSOVER else "dense"
+    return linear_solver
 
 
 # What IDA's error test covers (error_test=): "auto" and "atol" keep the multipliers (and the
@@ -338,7 +337,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
         a, lam = accelerations(sys, cs, t0, q, v)
     L = sys.layout
-    linear_solver_used = choose_linear_solver(linear_solver, L["n"], backend_used)
+    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
     large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
     algebraic, suppressed = error_test_components(sys, formulation, error_test, backend_used)
@@ -468,7 +467,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                 for b in bounds:
                     kend = int(np.searchsorted(grid, b, side="right"))  # the outputs up to b
                     while k < kend:
-                        k, status, code, r = solver.advance(grid, k, kend, b, out, monitor.active, DEPTH)
+                        upto = kend if sink is None else min(kend, k + sink.room(out.count))
+                        k, status, code, r = solver.advance(grid, k, upto, b, out, monitor.active, DEPTH)
                         if status < 0:
                             if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
                                     _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):

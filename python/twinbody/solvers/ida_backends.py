@@ -27,9 +27,11 @@ import numpy as np
 from .. import _core
 
 BACKENDS = ("native", "sksundae")
-LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt")
-# the implementation of each structure per backend
-_IMPL = {"native": {"dense": "eigen-dense", "sparse": "eigen-sparse"},
+LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt", "eigen-dense", "eigen-sparse")
+# The solver each backend runs for linear_solver="dense" / "sparse": the fastest measured
+# (benchmarks/native_ida.py); "eigen-dense" and "eigen-sparse" (ours, linsol_eigen.hpp) are
+# selectable by name in the native backend.
+_IMPL = {"native": {"dense": "sundials-dense", "sparse": "superlumt"},
          "sksundae": {"dense": "sundials-dense", "sparse": "superlumt"}}
 _NATIVE_KIND = {"sundials-dense": 0, "superlumt": 1, "eigen-dense": 2, "eigen-sparse": 3}
 STRUCTURE = {"eigen-dense": "dense", "sundials-dense": "dense", "eigen-sparse": "sparse", "superlumt": "sparse"}
@@ -40,10 +42,19 @@ BUDGET_SECONDS = 0.05
 
 DONE, CANDIDATE, BUDGET = 0, 1, 2  # advance() statuses (< 0: IDA's failure flag)
 
+# benchmarks/native_ida.py sets this: native runs time their residual, Jacobian, linear solver and
+# outputs, and the Result's stats get "ida_profile" (seconds and call counts)
+PROFILE = False
+
 
 def implementation(backend: str, structure_or_name: str) -> str:
     """The linear solver a backend runs for linear_solver='dense'/'sparse' or an explicit name."""
-    return _IMPL[backend].get(structure_or_name, structure_or_name)
+    name = _IMPL[backend].get(structure_or_name, structure_or_name)
+    if backend == "sksundae" and name.startswith("eigen"):
+        from ..errors import SolverError
+
+        raise SolverError(f"linear_solver={structure_or_name!r} is the native backend's: use backend='native'")
+    return name
 
 
 @dataclass
@@ -127,7 +138,8 @@ class NativeIntegrator:
             ident[np.asarray(algebraic, int)] = 0.0
         self._ida = _core.IdaNative(sys, float(rtol), np.asarray(atol, float), ident, algebraic is not None,
                                     int(max_order), int(max_num_steps), float(max_step), float(min_step),
-                                    _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]))
+                                    _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]),
+                                    PROFILE)
         self._scratch = Outputs(1, n)
         self._one = np.empty(1)
 
@@ -161,7 +173,10 @@ class NativeIntegrator:
                 return StepResult(True, 0, "", float(s.T[0]), s.Y[0].copy(), s.YP[0].copy())
 
     def stats(self) -> dict:
-        return self._ida.stats()
+        out = self._ida.stats()
+        if PROFILE:
+            out["ida_profile"] = self._ida.profile()
+        return out
 
 
 class SksundaeIntegrator:
