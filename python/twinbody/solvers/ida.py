@@ -404,7 +404,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             tout = float(grid[k]) if is_out else target
             r2 = loose.step(tout, b)
             if not r2.success:
-                _fail(sys, cs, r2, out, SINGULAR_RTOL, formulation, cpu0, wall0)
+                _fail(sys, cs, r2, out, SINGULAR_RTOL, formulation, cpu0, wall0, meta)
             if is_out:
                 out.append(r2.t, r2.y, r2.yp)
                 on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
@@ -476,7 +476,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                                 if k_next is not None:
                                     k = k_next
                                     continue
-                            _fail(sys, cs, r, out, rtol, formulation, cpu0, wall0)
+                            _fail(sys, cs, r, out, rtol, formulation, cpu0, wall0, meta)
                         if status == CANDIDATE:
                             on_candidate(monitor.confirm(code, float(out.T[out.count - 1])))
                         if progress:
@@ -617,7 +617,7 @@ def _pack(sys, t, q, v, a, lam, energy=None):
     return y, yp
 
 
-def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0):
+def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0, meta):
     """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
     carrying the Result up to the last good output."""
     counts = sys.counts
@@ -643,7 +643,7 @@ def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0):
     T = out.T[:out.count]
     partial = _result(sys, cs, *out.views(),
                       dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
-                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
+                      dict(meta, method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
                            **({"singular_passage": t_fail} if singular else {})))
     if singular:
         raise SolverError(

@@ -1,0 +1,108 @@
+"""The native IDA driver (C++ over the SUNDIALS that scikit-sundae ships) against the scikit-sundae
+path: the same IDA with the same options, calls and linear solver must give the same bits, and
+what only the native driver does (errors captured, a fallback, Ctrl-C between calls, our own
+linear solvers) must hold."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+from twinbody import _core
+from twinbody.solvers import ida_backends
+
+from oracles import andrews as ao
+
+ARRAYS = ("t", "q", "v", "a", "multipliers")
+COUNTS = ("steps", "failed_steps", "residual_evals", "jacobian_evals")
+
+
+@pytest.mark.parametrize("scene,t_end,rtol,linear_solver", [
+    ("squeezer", 0.15, 1e-6, "sundials-dense"),   # planar, through the torque's jump at 0.1 s (a restart)
+    ("squeezer", 0.15, 1e-6, "superlumt"),
+    ("robot", None, 1e-7, "sundials-dense"),      # spatial: quaternions, the AD Jacobian
+    ("robot", None, 1e-7, "superlumt"),
+])
+def test_backends_give_the_same_bits_and_step_counts(scene, t_end, rtol, linear_solver):
+    """Same options and linear solver: every output array equal bit for bit, and equal step,
+    failure, residual and Jacobian counts; the native driver's step count is IDA's own."""
+    runs = {be: tb.simulate(scene, t_end=t_end, rtol=rtol, linear_solver=linear_solver, backend=be)
+            for be in ("native", "sksundae")}
+    nat, sks = runs["native"], runs["sksundae"]
+    assert (nat.meta["backend"], sks.meta["backend"]) == ("native", "sksundae")
+    for k in ARRAYS:
+        assert np.array_equal(getattr(nat, k), getattr(sks, k)), k
+    assert np.array_equal(nat.joint(nat.names["joints"][0]).force, sks.joint(sks.names["joints"][0]).force)
+    for k in COUNTS:
+        assert nat.stats[k] == sks.stats[k], k
+    assert nat.stats["ida_steps"] == nat.stats["steps"] and nat.stats["ida_jacobian_evals"] == nat.stats["jacobian_evals"]
+    assert nat.stats["reinitializations"] == sks.stats["reinitializations"] > 0  # restarts at drive-law jumps
+
+
+def test_chunked_advance_gives_the_same_bits(monkeypatch):
+    """Returning to Python after every IDA step (a zero time budget: what a slow stretch between
+    two outputs does every 50 ms, so that Ctrl-C and progress are served) changes nothing."""
+    ref = tb.simulate("squeezer-testset", rtol=1e-6, output_times=[0.0, 0.03])
+    calls = []
+    monkeypatch.setattr(ida_backends, "BUDGET_SECONDS", 0.0)
+    res = tb.simulate("squeezer-testset", rtol=1e-6, output_times=[0.0, 0.03], progress=calls.append)
+    assert len(calls) >= res.stats["steps"] > 100  # control came back after every step
+    for k in ARRAYS:
+        assert np.array_equal(getattr(res, k), getattr(ref, k)), k
+
+
+def test_ida_failure_is_captured_not_printed(capfd):
+    """A drive law that turns NaN at 0.01 s: IDA's own text ends up in the SolverError, nothing
+    of SUNDIALS reaches the terminal (scikit-sundae prints it)."""
+    scene = tb.load_scene("squeezer-testset")
+    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
+    capfd.readouterr()
+    with pytest.raises(tb.SolverError, match=r"flag -[34]: IDAHandleFailure: At t = 0.01") as e:
+        tb.simulate(scene, rtol=1e-8, output_times=[k / 10000 for k in range(301)])
+    out, err = capfd.readouterr()
+    assert "IDA" not in out + err and e.value.time == pytest.approx(0.01, abs=1e-12)
+    assert e.value.partial.meta["backend"] == "native"
+
+
+def test_falls_back_to_scikit_sundae_with_the_reason(monkeypatch):
+    """Where the native driver cannot use the installed SUNDIALS, the run goes through
+    scikit-sundae with a BackendWarning saying why, and gives that path's numbers."""
+    monkeypatch.setattr(ida_backends, "_NATIVE_PROBLEM", ["it uses 64-bit indices (sunindextype int64)"])
+    with pytest.warns(tb.BackendWarning, match="64-bit indices.*scikit-sundae instead"):
+        res = tb.simulate("pendulum", t_end=0.1)
+    ref = tb.simulate("pendulum", t_end=0.1, backend="sksundae")
+    assert res.meta["backend"] == "sksundae" and np.array_equal(res.q, ref.q)
+    with pytest.raises(tb.SolverError, match="unknown backend 'cvode'"):
+        tb.simulate("pendulum", t_end=0.1, backend="cvode")
+
+
+def test_loader_says_why_it_cannot_load(tmp_path):
+    """With no SUNDIALS mapped and a directory without it, the loader's error names what it
+    looked for and where (a fresh process: the libraries are loaded once per process)."""
+    code = ("from twinbody import _core\n"
+            "try:\n"
+            f"    _core.sundials_info({str(tmp_path)!r})\n"
+            "except RuntimeError as e:\n"
+            "    print('refused:', e)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout
+    assert f"refused: libsundials_core not found in {tmp_path}" in out
+    info = _core.sundials_info()
+    assert info["version"].startswith("7.") and info["superlumt"]
+
+
+@pytest.mark.parametrize("linear_solver", ["eigen-dense", "eigen-sparse"])
+def test_eigen_linear_solvers_meet_the_oracle(linear_solver):
+    """Our Eigen LU solvers (dense; sparse with the pattern analysed once): the squeezer test set's
+    7 angles at 0.005, 0.01, 0.015, 0.03 s, GGL at rtol 1e-10, each within 1e-6 relative of the
+    minimal-coordinate oracle: the bound test_mbd_squeezer holds SUNDIALS' dense LU to (measured
+    there 1.2e-7; another LU changes rounding only)."""
+    times = [0.005, 0.01, 0.015, 0.03]
+    res = tb.simulate("squeezer-testset", rtol=1e-10, output_times=[0.0] + times, linear_solver=linear_solver)
+    assert res.meta["linear_solver_impl"] == linear_solver
+    o = ao.solve([0.0] + times)
+    phi = np.column_stack([res.body(b).angle for b in ("K1", "K2", "K3", "K4", "K5", "K6", "K7")])[1:]
+    ref = o.phi[1:]
+    assert np.all(np.abs(phi - ref) / np.abs(ref) < 1e-6)
