@@ -284,6 +284,11 @@ void bind_system(py::module_& m) {
             return s.minor->push(t, y.data() + offset, depth);
           },
           "after an output: 0, or 1 (sign change) / 2 (dip) for a candidate singular passage")
+      .def("minor_counts",
+           [](const DaeSystem& s) {  // (outputs evaluated exactly, outputs certified by the bound)
+             return s.minor ? py::make_tuple(s.minor->exact_evaluations(), s.minor->certified_outputs())
+                            : py::make_tuple(0L, 0L);
+           })
       .def("minor_history",
            [](const DaeSystem& s) {
              py::list out;

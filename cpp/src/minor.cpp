@@ -26,8 +26,7 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
   }
 }
 
-std::pair<int, double> MinorSign::eval(const double* q) {
-  if (n_ == 0) return {1, 0.0};
+void MinorSign::assemble(const double* q) {
   update_frames(m_, d_, q, nullptr);
   eval_joints(m_, d_);
   const bool dense = n_ <= kDenseMax;
@@ -53,7 +52,10 @@ std::pair<int, double> MinorSign::eval(const double* q) {
       }
     }
   }
-  if (dense) {
+}
+
+std::pair<int, double> MinorSign::factor() {
+  if (n_ <= kDenseMax) {
     dlu_.compute(D_);
     const auto& U = dlu_.matrixLU();
     int sg = static_cast<int>(dlu_.permutationP().determinant());
@@ -76,21 +78,30 @@ std::pair<int, double> MinorSign::eval(const double* q) {
   return {static_cast<int>(lu_.signDeterminant()), lu_.logAbsDeterminant()};
 }
 
+std::pair<int, double> MinorSign::eval(const double* q) {
+  if (n_ == 0) return {1, 0.0};
+  assemble(q);
+  return factor();
+}
+
 void MinorSign::restart(double t, const double* q) {
   nhist_ = 0;
   head_ = 0;
+  have_ref_ = have_skipped_ = false;
+  wait_ = 0;
+  backoff_ = 1;
   push(t, q, HUGE_VAL);
 }
 
-int MinorSign::push(double t, const double* q, double depth) {
-  const auto [sg, ld] = eval(q);
+int MinorSign::keep(double t, const double* q, std::pair<int, double> sl, double depth) {
+  ++exact_;
   Entry& e = hist_[(head_ + nhist_) % 3];  // the next free slot, or the oldest when full
   if (nhist_ == 3) head_ = (head_ + 1) % 3;
   else ++nhist_;
   e.t = t;
   e.q.assign(q, q + m_.nq);  // capacity kept after the first outputs: no allocation
-  e.sign = sg;
-  e.logdet = ld;
+  e.sign = sl.first;
+  e.logdet = sl.second;
   if (nhist_ < 2) return 0;
   const Entry& last = hist_[(head_ + nhist_ - 1) % 3];
   const Entry& prev = hist_[(head_ + nhist_ - 2) % 3];
@@ -99,6 +110,54 @@ int MinorSign::push(double t, const double* q, double depth) {
   const Entry& first = hist_[head_];
   const double a = first.logdet, b = prev.logdet, c = last.logdet;
   return b < a && b <= c && std::max(a, c) - b > depth ? 2 : 0;
+}
+
+int MinorSign::push(double t, const double* q, double depth) {
+  const bool dense = n_ > 0 && n_ <= kDenseMax;
+  if (!dense) return keep(t, q, eval(q), depth);
+  assemble(q);
+  // the last two kept outputs far apart (a dip may be forming): evaluate exactly, as without the bound
+  const bool steep = nhist_ >= 2 && std::abs(hist_[(head_ + nhist_ - 1) % 3].logdet -
+                                             hist_[(head_ + nhist_ - 2) % 3].logdet) > depth / 2;
+  if (have_ref_ && !steep && wait_ == 0 && std::isfinite(depth)) {
+    if (!have_inv_) {
+      ref_inv_ = dlu_.solve(Eigen::MatrixXd::Identity(n_, n_));  // dlu_ still holds the factors of ref_
+      ref_inv_norm_ = ref_inv_.norm();
+      have_inv_ = std::isfinite(ref_inv_norm_);
+    }
+    if (have_inv_) {
+      E_ = D_ - ref_;
+      const double rho = ref_inv_norm_ * E_.norm();
+      if (rho <= 0.5 && std::abs(ref_inv_.transpose().cwiseProduct(E_).sum()) + rho * rho <= depth / 4) {
+        ++certified_;
+        skipped_t_ = t;
+        skipped_q_.assign(q, q + m_.nq);
+        have_skipped_ = true;
+        backoff_ = 1;
+        return 0;
+      }
+      backoff_ = std::min(2 * backoff_, 16);  // motion too fast for the bound: try again later
+      wait_ = backoff_;
+    }
+  } else if (wait_ > 0) {
+    --wait_;
+  }
+  if (have_skipped_) {  // the last certified output first, then this one
+    have_skipped_ = false;
+    H_ = D_;
+    assemble(skipped_q_.data());
+    const int code = keep(skipped_t_, skipped_q_.data(), factor(), depth);
+    D_ = H_;
+    if (code) {
+      have_ref_ = false;  // the caller re-chooses or restarts
+      return code;
+    }
+  }
+  const int code = keep(t, q, factor(), depth);
+  ref_ = D_;  // dlu_ holds its factors
+  have_ref_ = true;
+  have_inv_ = false;
+  return code;
 }
 
 std::vector<const MinorSign::Entry*> MinorSign::history() const {

@@ -26,7 +26,18 @@ class MinorSign {
   // The monitor's per-output test, allocation-free: evaluate at (t, q), keep the last three
   // outputs, and return 1 for a sign change between the last two, 2 for a dip of log |det| at the
   // middle one of three (the least of them and more than `depth` below one neighbour), else 0.
+  //
+  // Bounded test (dense path): an output whose minor G = R + E is provably close to the last
+  // exactly evaluated one R is certified and not kept: with X = R^-1 E and rho = |R^-1|_F |E|_F
+  // <= 1/2, I + X is nonsingular (same sign of det) and |log|det G| - log|det R|| <= |tr X| +
+  // |X|_F^2 <= |<R^-T, E>| + rho^2 (for |lambda| <= 1/2, |log|1 + lambda| - Re lambda| <=
+  // |lambda|^2, and sum |lambda_i|^2 <= |X|_F^2); certified where that is <= depth / 4, so no
+  // sign change and no dip of `depth` can hide among certified outputs. When an output fails the
+  // bound, the last certified one is evaluated exactly first (the kept outputs stay adjacent).
+  // Near a passage det -> 0 and every output is evaluated, as without the bound.
   int push(double t, const double* q, double depth);
+  long exact_evaluations() const { return exact_; }
+  long certified_outputs() const { return certified_; }
   // forget the history but (t, q)
   void restart(double t, const double* q);
   struct Entry {
@@ -51,6 +62,17 @@ class MinorSign {
   bool analysed_ = false;
   Entry hist_[3];
   int nhist_ = 0, head_ = 0;  // entries in use; index of the oldest
+  // the bounded test: the last exact minor R (ref_), its inverse when computed, the last certified output
+  void assemble(const double* q);               // G[rows, cols](q) into D_ (dense) or trip_ (sparse)
+  std::pair<int, double> factor();              // (sign, log |det|) of what assemble() left
+  int keep(double t, const double* q, std::pair<int, double> sl, double depth);  // the window test
+  Eigen::MatrixXd ref_, ref_inv_, E_, H_;
+  double ref_inv_norm_ = 0.0;
+  bool have_ref_ = false, have_inv_ = false, have_skipped_ = false;
+  std::vector<double> skipped_q_;
+  double skipped_t_ = 0.0;
+  int wait_ = 0, backoff_ = 1;  // outputs to evaluate exactly before the next certification attempt
+  long exact_ = 0, certified_ = 0;
 };
 
 }  // namespace twinbody

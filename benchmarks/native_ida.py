@@ -1,0 +1,124 @@
+"""The MBD path's cost per IDA step and per output, native driver against scikit-sundae, in one process.
+
+For each case (scene, formulation GGL, rtol) and each (backend, linear solver):
+
+* per step: (CPU of a full run - CPU of a run to a tenth of its end time) / (difference of their
+  steps), both with two outputs: the fixed cost of a run (set-up, consistent start, the Result)
+  cancels;
+* per output: (CPU with --outputs outputs - CPU with two - the per-step cost times the
+  difference of steps) / (difference of outputs): outputs are interpolated, but the first output
+  after a restart sets IDA's first step there, so a dense grid can change the steps slightly;
+* the native driver's breakdown per step (profile mode, steady clock in C++, the cost of reading
+  the clock subtracted): residual, Jacobian, linear solver set-up and solve, outputs, and "own",
+  what is left: IDA's own work (predictor, error test, vector operations) and the driver's loop.
+
+CPU is process time; every figure is the median over --repeats runs.
+
+    python benchmarks/native_ida.py [--repeats 5] [--outputs 3000] [--cases squeezer-testset robot chain-20]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import twinbody as tb
+from twinbody.solvers import ida_backends
+
+CASES = {  # scene: (t_end, rtol)
+    "squeezer-testset": (0.03, 1e-8),
+    "squeezer": (0.5, 1e-6),
+    "robot": (2.0, 1e-8),
+    "chain-20": (1.0, 1e-6),
+    "chain-100": (1.0, 1e-6),
+}
+CONFIGS = [("sksundae", "sundials-dense"), ("native", "sundials-dense"), ("native", "eigen-dense"),
+           ("sksundae", "superlumt"), ("native", "superlumt"), ("native", "eigen-sparse")]
+
+
+def cpu_of(scene, backend, ls, t_end, rtol, outputs):
+    res = tb.simulate(scene, t_end=t_end, rtol=rtol, backend=backend, linear_solver=ls,
+                      output_times=None if outputs is None else [t_end * k / (outputs - 1) for k in range(outputs)],
+                      energy="off")
+    return res.stats["cpu_time"], res.stats["steps"], res
+
+
+def clock_cost() -> float:
+    """Seconds per read of the steady clock (Python's monotonic is the same clock; the C++ read
+    is cheaper, so this over-subtracts slightly)."""
+    n = 200000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        time.monotonic()
+    return (time.perf_counter() - t0) / n
+
+
+def measure(scene, backend, ls, repeats, n_out):
+    t_end, rtol = CASES[scene]
+    per_step, per_out, steps = [], [], None
+    for _ in range(repeats):
+        c_full, s_full, _ = cpu_of(scene, backend, ls, t_end, rtol, 2)
+        c_short, s_short, _ = cpu_of(scene, backend, ls, t_end / 10, rtol, 2)
+        c_dense, s_dense, _ = cpu_of(scene, backend, ls, t_end, rtol, n_out)
+        ps = (c_full - c_short) / (s_full - s_short)
+        per_step.append(ps)
+        per_out.append((c_dense - c_full - ps * (s_dense - s_full)) / (n_out - 2))
+        steps = s_full
+    return steps, statistics.median(per_step), statistics.median(per_out)
+
+
+def breakdown(scene, ls, repeats, n_out):
+    t_end, rtol = CASES[scene]
+    ida_backends.PROFILE = True
+    try:
+        rows = []
+        for _ in range(repeats):
+            _, steps, res = cpu_of(scene, "native", ls, t_end, rtol, n_out)
+            p = res.stats["ida_profile"]
+            reads = 2 * (p["residual_calls"] + p["jacobian_calls"] + p["setup_calls"] + p["solve_calls"]
+                         + p["output_calls"])
+            parts = {k: p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs")}
+            parts["own"] = p["total"] - sum(parts.values()) - reads * CLOCK
+            rows.append({k: v / steps for k, v in parts.items()})
+        return {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    finally:
+        ida_backends.PROFILE = False
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--outputs", type=int, default=3000)
+    ap.add_argument("--cases", nargs="+", default=["squeezer-testset", "robot", "chain-20"], choices=sorted(CASES))
+    args = ap.parse_args(argv)
+    global CLOCK
+    CLOCK = clock_cost()
+    tb.simulate("pendulum", t_end=0.01)  # imports, library loading
+    print(f"CPU per IDA step and per output (median of {args.repeats}); us")
+    print(f"{'case':34s} {'backend':9s} {'linear solver':15s} {'steps':>6s} {'us/step':>8s} {'us/output':>9s}")
+    for scene in args.cases:
+        t_end, rtol = CASES[scene]
+        label = f"{scene} GGL rtol {rtol:g}"
+        for backend, ls in CONFIGS:
+            if scene.startswith("chain-100") and "dense" in ls:
+                continue
+            steps, ps, po = measure(scene, backend, ls, args.repeats, args.outputs)
+            print(f"{label:34s} {backend:9s} {ls:15s} {steps:6d} {1e6 * ps:8.2f} {1e6 * po:9.2f}", flush=True)
+    print("\nnative driver, per step (profile mode, wall clock; us): where the time goes")
+    print(f"{'case':34s} {'linear solver':15s} {'residual':>8s} {'Jacobian':>8s} {'LS setup':>8s} {'LS solve':>8s} "
+          f"{'outputs':>8s} {'own':>8s}")
+    for scene in args.cases:
+        t_end, rtol = CASES[scene]
+        for _, ls in CONFIGS[1:3] + CONFIGS[4:]:
+            if scene.startswith("chain-100") and "dense" in ls:
+                continue
+            b = breakdown(scene, ls, args.repeats, args.outputs)
+            print(f"{scene + ' GGL rtol ' + format(rtol, 'g'):34s} {ls:15s} " +
+                  " ".join(f"{1e6 * b[k]:8.2f}" for k in ("residual", "jacobian", "setup", "solve", "outputs", "own")),
+                  flush=True)
+
+
+CLOCK = 0.0
+
+if __name__ == "__main__":
+    main()
