@@ -106,3 +106,28 @@ def test_eigen_linear_solvers_meet_the_oracle(linear_solver):
     phi = np.column_stack([res.body(b).angle for b in ("K1", "K2", "K3", "K4", "K5", "K6", "K7")])[1:]
     ref = o.phi[1:]
     assert np.all(np.abs(phi - ref) / np.abs(ref) < 1e-6)
+
+
+def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
+    """The monitor's bound between outputs (MinorSign::push) certifies outputs without a
+    factorization only where no sign change and no dip can hide: on the 8-link four-bar chain
+    (GGL, rtol 1e-7, outputs every 1 ms over 10 s: 10 passages, a dense 26-row minor) it reports
+    the same passages as factorizing at every output, bit for bit. Measured: about 45 % of the
+    outputs certified (near the passages, where log|det| falls like 8 log|t - t*|, the bound fails
+    and the output is factorized, as it must); asserted a quarter, so the comparison is not
+    vacuous. (Two runs: ~4 s.)"""
+    from twinbody.scenes import builders
+    from twinbody.solvers import singular
+
+    t = np.linspace(0.0, 10.0, 10001)
+    runs = {}
+    for bounded in (False, True):
+        monkeypatch.setattr(singular, "BOUNDED", bounded)
+        with pytest.warns(tb.SingularPassageWarning, match="passed 10 singular configuration"):
+            runs[bounded] = tb.simulate(builders.four_bar_chain(8, t_end=10.0), rtol=1e-7, output_times=t)
+    exact, bounded = runs[False], runs[True]
+    assert bounded.stats["singular_configurations"] == exact.stats["singular_configurations"]
+    assert bounded.stats["singular_candidates"] == exact.stats["singular_candidates"] == 10
+    n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
+    assert exact.stats["singular_monitor_evaluations"][1] == 0
+    assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1

@@ -257,10 +257,11 @@ void bind_system(py::module_& m) {
            })
       .def(
           "set_minor",
-          [](DaeSystem& s, const std::vector<int>& rows, const std::vector<int>& cols) {
-            s.minor = std::make_unique<MinorSign>(s.model, rows, cols);
+          [](DaeSystem& s, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded) {
+            s.minor = std::make_unique<MinorSign>(s.model, rows, cols, bounded);
           },
-          "the square minor G[rows, cols] whose determinant minor() evaluates")
+          py::arg("rows"), py::arg("cols"), py::arg("bounded") = true,
+          "the square minor G[rows, cols] whose determinant minor() evaluates (bounded: minor_push may certify outputs)")
       .def("minor",
            [](DaeSystem& s, DArr q) {
              if (!s.minor) throw std::invalid_argument("minor: call set_minor(rows, cols) first");

@@ -9,8 +9,8 @@
 
 namespace twinbody {
 
-MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols)
-    : m_(m), d_(m), rmap_(m.nc, -1), cmap_(m.nv, -1), n_(static_cast<int>(rows.size())) {
+MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded)
+    : m_(m), d_(m), rmap_(m.nc, -1), cmap_(m.nv, -1), n_(static_cast<int>(rows.size())), bounded_(bounded) {
   if (rows.size() != cols.size()) throw std::invalid_argument("MinorSign: as many columns as rows");
   for (int i = 0; i < n_; ++i) {
     if (rows[i] < 0 || rows[i] >= m.nc || cols[i] < 0 || cols[i] >= m.nv)
@@ -114,7 +114,7 @@ int MinorSign::keep(double t, const double* q, std::pair<int, double> sl, double
 
 int MinorSign::push(double t, const double* q, double depth) {
   const bool dense = n_ > 0 && n_ <= kDenseMax;
-  if (!dense) return keep(t, q, eval(q), depth);
+  if (!dense || !bounded_) return keep(t, q, eval(q), depth);
   assemble(q);
   // the last two kept outputs far apart (a dip may be forming): evaluate exactly, as without the bound
   const bool steep = nhist_ >= 2 && std::abs(hist_[(head_ + nhist_ - 1) % 3].logdet -

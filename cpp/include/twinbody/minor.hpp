@@ -19,7 +19,8 @@ class MinorSign {
  public:
   static constexpr int kDenseMax = 64;
   // rows: constraint rows (the DAE's active ones), cols: as many velocity coordinates
-  MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols);
+  // bounded: push() may certify outputs by the bound below instead of factorizing (dense minors)
+  MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded = true);
   // (+1 or -1, log |det|) of G[rows, cols](q); (0, -inf): numerically singular (the LU failed)
   std::pair<int, double> eval(const double* q);
 
@@ -68,7 +69,7 @@ class MinorSign {
   int keep(double t, const double* q, std::pair<int, double> sl, double depth);  // the window test
   Eigen::MatrixXd ref_, ref_inv_, E_, H_;
   double ref_inv_norm_ = 0.0;
-  bool have_ref_ = false, have_inv_ = false, have_skipped_ = false;
+  bool bounded_ = true, have_ref_ = false, have_inv_ = false, have_skipped_ = false;
   std::vector<double> skipped_q_;
   double skipped_t_ = 0.0;
   int wait_ = 0, backoff_ = 1;  // outputs to evaluate exactly before the next certification attempt

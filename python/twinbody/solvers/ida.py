@@ -518,7 +518,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages],
                  singular_configurations=[list(p) for p in monitor.passages],
-                 singular_candidates=monitor.candidates, **solver.stats())
+                 singular_candidates=monitor.candidates, singular_monitor_evaluations=list(monitor.evaluations()),
+                 **solver.stats())
     meta["status"] = "interrupted" if interrupted else "ok"
     if monitor.passages:
         from ..errors import SingularPassageWarning

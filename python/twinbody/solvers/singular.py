@@ -34,6 +34,7 @@ from ..errors import SingularPassageWarning  # noqa: F401  (raised by ida.solve 
 CUT = 1e-2     # singular where the smallest singular value of G is below this x the largest (at the chord point)
 DEPTH = 4.6    # a dip of log|det| by this much (a factor 100) below a neighbouring output is a candidate
 GOLDEN = 30    # golden-section steps along the chord
+BOUNDED = True  # certify outputs by the bound of MinorSign::push (minor.hpp) instead of factorizing each
 
 
 class PassageMonitor:
@@ -46,6 +47,7 @@ class PassageMonitor:
         self.active = 0 < len(self.rows) <= dense_limit and len(self.rows) <= sys.nv
         self.passages: list[tuple[float, float, float]] = []
         self.candidates = 0
+        self._counts = [0, 0]  # outputs evaluated exactly / certified by the bound, of minors replaced
         if self.active:
             self.active = self._choose(np.asarray(q0, float), 0.0)
 
@@ -60,9 +62,15 @@ class PassageMonitor:
         d = np.abs(np.diag(R))
         if not len(d) or d[-1] <= 1e-12 * d[0]:  # singular already here: nothing to watch from
             return False
-        self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]))
+        self._counts = list(self.evaluations())
+        self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]), BOUNDED)
         self.sys.minor_restart(t, q)
         return self.sys.minor(q)[0] != 0
+
+    def evaluations(self) -> tuple[int, int]:
+        """(outputs whose minor was factorized, outputs certified by the bound) so far."""
+        exact, certified = self.sys.minor_counts()
+        return self._counts[0] + exact, self._counts[1] + certified
 
     def _logdet(self, q) -> float:
         return self.sys.minor(np.ascontiguousarray(q, dtype=float))[1]
