@@ -131,3 +131,19 @@ def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
     assert exact.stats["singular_monitor_evaluations"][1] == 0
     assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
+
+
+def test_index3_velocities_cannot_be_in_the_error_test(monkeypatch):
+    """Item 4 of the native-IDA issue, measured (benchmarks/index3_error_test.py): the index-3
+    velocities are index-2 variables; with them in IDA's error test at their tolerance the step
+    is driven to nothing at the first step (h ~ 1e-15 s, convergence failures) - a SolverError
+    at t = 0, never a result - so index 3 keeps them out (INDEX3_ERROR_TEST 'off')."""
+    from twinbody.solvers import ida
+
+    assert ida.INDEX3_ERROR_TEST == "off"
+    monkeypatch.setattr(ida, "INDEX3_ERROR_TEST", "velocities")
+    with pytest.raises(tb.SolverError, match=r"IDA failed at t = 0 s \(step size [0-9.]+e-1[5-9] s") as e:
+        tb.simulate("squeezer-testset", rtol=1e-6, formulation="index3")
+    assert e.value.time == 0.0
+    with pytest.raises(tb.SolverError, match="needs backend='native'"):
+        tb.simulate("squeezer-testset", rtol=1e-6, formulation="index3", backend="sksundae")

@@ -1,5 +1,8 @@
 """The MBD path: joints as algebraic constraints with multipliers, integrated by SUNDIALS IDA
-(variable-order BDF) through scikit-sundae. Residual and Jacobian are one call into C++ each.
+(variable-order BDF), driven from C++ (``backend="native"``, the default) or through
+scikit-sundae's Python interface (``backend="sksundae"``): ida_backends.py. Residual and
+Jacobian are one call into C++ each; this module drives the run (consistent start, redundant
+rows, breakpoints and restarts, singular passages, the energy check, streaming, Ctrl-C, the Result).
 
 Formulations (``formulation=``):
 
@@ -7,9 +10,10 @@ Formulations (``formulation=``):
   second multiplier mu in q' = v - G^T mu. No drift at either level.
 * ``"index1"``: acceleration level, the paper's eq. 8, G v' = gamma; optional Baumgarte terms
   ``baumgarte=(alpha, beta)``: G v' - gamma + 2 alpha G v + beta^2 C = 0. Drifts without them.
-* ``"index3"``: position level C(q) = 0. scikit-sundae cannot suppress the error test of algebraic
-  variables, so velocities and multipliers get an absolute tolerance of 1e10 (effectively out of the
-  error test): positions are accurate, velocities come from the BDF formula of positions.
+* ``"index3"``: position level C(q) = 0. Velocities and multipliers get an absolute tolerance of
+  1e10 (out of the error test and of the Newton convergence test): positions are accurate,
+  velocities come from the BDF formula of positions. IDA cannot control them: with the velocities
+  in its error test it fails at the first step (INDEX3_ERROR_TEST below, measured).
 
 In every formulation the multipliers are out of the error test (absolute tolerance 1e10): they are
 algebraic, and their accuracy follows from that of positions and velocities.
@@ -219,34 +223,33 @@ def choose_linear_solver(linear_solver: str, n: int) -> str:
     return linear_solver
 
 
-# What IDA's error test covers (error_test=): "auto" and "atol" keep the multipliers (and the
-# index-3 velocities) in the test with an absolute tolerance of ALGEBRAIC_ATOL, which takes them
-# out in effect (both backends, bit-identical); the others need the native backend:
-# "suppress" leaves the same components out exactly (IDASetId + suppress-alg), "velocities"
-# (index-3) keeps the velocities in the test at the velocity tolerance and suppresses the multipliers.
-ERROR_TESTS = ("auto", "atol", "suppress", "velocities")
+# What IDA's error test covers on index 3. The velocities and multipliers of the index-3 form are
+# index-2 and index-3 variables: their BDF error estimates do not shrink with the step (they
+# carry 1/h, 1/h^2 factors), so in the error test they drive the step to zero. Measured with the
+# native driver (benchmarks/index3_error_test.py): with the velocities in the test at their
+# tolerance (multipliers suppressed, IDASetId + suppress-alg) IDA fails at t = 0 with h ~ 1e-15 s
+# on the squeezer and its test set at rtol 1e-6 and 1e-8; with both suppressed exactly (instead
+# of an absolute tolerance of ALGEBRAIC_ATOL, which also takes them out of the Newton
+# convergence test) it runs at 1e-6 but with 16x the test set's angle error, and fails at 1e-8.
+# So index 3 keeps positions-only error control ("off"); the energy check flags what that costs.
+# The other values exist for that benchmark; they need the native backend.
+INDEX3_ERROR_TEST = "off"   # "off" | "velocities" | "suppress"
 
 
-def error_test_components(sys, formulation: str, error_test: str, backend: str):
-    """(indices IDA should leave out of its error test, or None; the names of those groups)."""
-    if error_test in ("auto", "atol"):
-        return None, set()
+def index3_error_test(sys, formulation: str, backend: str):
+    """The components the index-3 error test leaves out via suppress-alg (None: none), per
+    INDEX3_ERROR_TEST."""
+    mode = INDEX3_ERROR_TEST
+    if formulation != "index3" or mode == "off":
+        return None
     if backend != "native":
-        raise SolverError(f"error_test={error_test!r} needs backend='native' (scikit-sundae cannot suppress the "
-                          "error test of algebraic components)")
-    if error_test == "velocities" and formulation != "index3":
-        raise SolverError("error_test='velocities' is for formulation 'index3' (the others control velocities)")
+        raise SolverError("INDEX3_ERROR_TEST needs backend='native' (scikit-sundae cannot suppress the error test "
+                          "of algebraic components)")
     L = sys.layout
     idx = list(range(L["il"], L["il"] + sys.nc))
-    if L["im"] >= 0:
-        idx += range(L["im"], L["im"] + sys.nc)
-    if L["in"] >= 0:
-        idx += range(L["in"], L["in"] + sys.nnorm)
-    groups = {"multipliers"}
-    if formulation == "index3" and error_test == "suppress":
+    if mode == "suppress":
         idx += range(L["iv"], L["iv"] + sys.nv)
-        groups.add("velocities")
-    return np.array(sorted(idx), int), groups
+    return np.array(sorted(idx), int)
 
 
 LARGE_DENSE = 300  # DAE unknowns above which a dense IDA run gets a cost note before it starts
@@ -301,7 +304,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
           flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
-          backend: str = "native", error_test: str = "auto") -> Result:
+          backend: str = "native") -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
@@ -316,8 +319,6 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if redundant not in ("remove", "error"):
         raise SolverError(f"unknown redundant={redundant!r}: 'remove' (take redundant rows out of the DAE) or "
                           "'error' (refuse scenes that have them)")
-    if error_test not in ERROR_TESTS:
-        raise SolverError(f"unknown error_test={error_test!r}; choose one of {', '.join(map(repr, ERROR_TESTS))}")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise SolverError(f"rtol must be a positive number, got {rtol!r}")
     backend_used = choose_backend(backend)
@@ -340,7 +341,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
     large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
-    algebraic, suppressed = error_test_components(sys, formulation, error_test, backend_used)
+    algebraic = index3_error_test(sys, formulation, backend_used)
 
     def atols(rtol_):
         atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
@@ -349,7 +350,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
         if L["in"] >= 0:
             atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
-        if formulation == "index3" and error_test in ("auto", "atol"):
+        if formulation == "index3" and INDEX3_ERROR_TEST == "off":
             atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
         return atol_arr
 
@@ -440,13 +441,12 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
                 atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
                 linear_solver_impl=linear_solver_used, backend=backend_used,
-                error_test=error_test, error_test_suppressed=sorted(suppressed),
                 linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
                 options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy, backend=backend, error_test=error_test),
+                             energy=energy, backend=backend),
                 redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     from ..stream import open_sink
@@ -578,7 +578,8 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
                      energy_balance_tolerance=e_tol)
     if mode == "off" or share <= ENERGY_WARN or float(np.max(b, initial=0.0)) <= 10.0 * e_tol:
         return ""
-    hint = {"index3": "index-3 does not control the velocities' error through scikit-sundae: use formulation 'ggl'",
+    hint = {"index3": "index-3 does not control the velocities' error (IDA cannot: with them in its error test it "
+                      "fails at the first step): use formulation 'ggl'",
             "index1": "index-1 drifts off the position constraints: use formulation 'ggl' (or Baumgarte terms)"}.get(
         formulation, "tighten rtol")
     msg = (f"the MBD run of scene {cs.scene.name!r} (formulation {formulation!r}, rtol {rtol:g}) does not keep its "
