@@ -251,8 +251,11 @@ IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, doubl
       continue;
     }
     if (steps_since_output_ >= o_.max_num_steps) {  // IDA_NORMAL's per-call limit
-      char buf[160];
-      std::snprintf(buf, sizeof(buf), "IDASolve: At t = %g, mxstep steps taken before reaching tout.", tn);
+      char buf[200];
+      std::snprintf(buf, sizeof(buf),
+                    "IDASolve: At t = %g, max_num_steps = %ld steps taken since the last output before reaching tout "
+                    "= %g.",
+                    tn, o_.max_num_steps, tout);
       message_ = buf;
       return {k, IDA_TOO_MUCH_WORK, 0, tn};
     }
