@@ -3,7 +3,8 @@
 // solver's ops table.
 //   dense:  J in a SUNDenseMatrix (column-major), Eigen's blocked partial-pivoting LU
 //   sparse: J in a SUNSparseMatrix (CSC) with the fixed pattern of DaeSystem::analyse_sparsity();
-//           Eigen's SparseLU with a COLAMD ordering, the pattern analysed once, factorized per setup
+//           a left-looking sparse LU (COLAMD ordering from Eigen, threshold partial pivoting) whose
+//           pivots and patterns are found once and reused by a numeric refactorization per setup
 #pragma once
 #include <vector>
 

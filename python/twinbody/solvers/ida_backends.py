@@ -10,10 +10,11 @@
   one ``step()`` per output: the reference path. With the same options and linear solver both give
   bit-identical results and step counts (tests/test_ida_native.py).
 
-Linear solvers (``linear_solver=``): ``"dense"`` and ``"sparse"`` are Eigen's dense LU and sparse
-LU (pattern analysed once, factorized per Jacobian) in the native backend, SUNDIALS' dense LU and
-SuperLU_MT through scikit-sundae; ``"sundials-dense"`` and ``"superlumt"`` name SUNDIALS' own in
-either backend.
+Linear solvers (``linear_solver=``): ``"dense"`` is SUNDIALS' dense LU and ``"sparse"``
+SuperLU_MT in both backends; ``"sundials-dense"``, ``"superlumt"`` name those, and with the native
+backend ``"eigen-dense"`` (Eigen's partial-pivoting LU) and ``"eigen-sparse"`` (our sparse LU:
+COLAMD ordering, pivots and patterns found once, then one numeric refactorization per Jacobian)
+are ours.
 """
 from __future__ import annotations
 
@@ -28,9 +29,15 @@ from .. import _core
 
 BACKENDS = ("native", "sksundae")
 LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt", "eigen-dense", "eigen-sparse")
-# The solver each backend runs for linear_solver="dense" / "sparse": the fastest measured
-# (benchmarks/native_ida.py); "eigen-dense" and "eigen-sparse" (ours, linsol_eigen.hpp) are
-# selectable by name in the native backend.
+# The solver each backend runs for linear_solver="dense" / "sparse" (benchmarks/native_ida.py):
+# SUNDIALS' dense LU (our Eigen dense LU is no faster at these sizes) and SuperLU_MT. Our
+# refactorizing sparse LU ("eigen-sparse", linsol_eigen.hpp) is faster than both from about 100
+# unknowns (chain-20, 200 unknowns: 141 ms against SuperLU_MT's 193 and the dense LU's 280;
+# chain-100: 986 against 1190; squeezer test set, 83 unknowns, rtol 1e-8: 33 % fewer instructions
+# per step than the dense LU) but is not the default yet: on the 81-link four-bar chain at rtol
+# 1e-8, a case on the edge where IDA stalls after a singular passage, its rounding makes IDA stall
+# (and be carried across at ida.SINGULAR_RTOL, 4.4e-3 m off the oracle) or fail where SuperLU_MT's
+# rounding does not, depending even on the process (BLAS threads at import).
 _IMPL = {"native": {"dense": "sundials-dense", "sparse": "superlumt"},
          "sksundae": {"dense": "sundials-dense", "sparse": "superlumt"}}
 _NATIVE_KIND = {"sundials-dense": 0, "superlumt": 1, "eigen-dense": 2, "eigen-sparse": 3}
