@@ -92,7 +92,6 @@ void bind_ida(py::module_& m) {
              s.state(y.mutable_data(), yp.mutable_data());
              return py::make_tuple(y, yp);
            })
-      .def_property_readonly("t", &IdaNative::current_time)
       .def_property_readonly("message", &IdaNative::message)
       .def("profile",
            [](const IdaNative& s) {

@@ -276,12 +276,6 @@ void IdaNative::state(double* y, double* yp) const {
   std::copy(b, b + n_, yp);
 }
 
-double IdaNative::current_time() const {
-  double t = 0.0;
-  a_.IDAGetCurrentTime(mem_, &t);
-  return t;
-}
-
 IdaStats& IdaStats::operator+=(const IdaStats& o) {
   steps += o.steps;
   residuals += o.residuals;

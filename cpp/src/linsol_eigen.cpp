@@ -76,8 +76,6 @@ class RefactorLU {
     for (int k = 0; k < n_; ++k) x[q_[k]] = y[k];
   }
 
-  long nnz() const { return static_cast<long>(Li_.size() + Ui_.size()); }
-
  private:
   // rows reachable from column col of A through the columns of L found so far, in topological
   // order: out_[top..n-1] (depth-first search, as cs_reach / cs_dfs)

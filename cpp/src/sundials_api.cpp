@@ -161,9 +161,6 @@ struct Loader {
     get(a.IDAGetNumNonlinSolvIters, 6, "IDAGetNumNonlinSolvIters");
     get(a.IDAGetNumNonlinSolvConvFails, 6, "IDAGetNumNonlinSolvConvFails");
     get(a.IDAGetCurrentTime, 6, "IDAGetCurrentTime");
-    get(a.IDAGetCurrentStep, 6, "IDAGetCurrentStep");
-    get(a.IDAGetLastStep, 6, "IDAGetLastStep");
-    get(a.IDAGetReturnFlagName, 6, "IDAGetReturnFlagName");
     get(a.IDAFree, 6, "IDAFree");
     probe();
   }

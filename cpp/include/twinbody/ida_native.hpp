@@ -76,7 +76,6 @@ class IdaNative {
 
   // IDA's current solution y(tn), y'(tn) (after a failure: where IDA stopped)
   void state(double* y, double* yp) const;
-  double current_time() const;
   IdaStats stats() const;
   const IdaProfile& profile() const { return prof_; }
   // what SUNDIALS said since the last init()/advance() (errors are captured, never printed)

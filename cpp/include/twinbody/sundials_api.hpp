@@ -35,9 +35,8 @@ using SUNErrHandlerFn = void (*)(int line, const char* func, const char* file, c
                                  void* user_data, SUNContext ctx);
 
 // constants of ida.h / sundials_linearsolver.h / sunmatrix_sparse.h
-constexpr int IDA_NORMAL = 1, IDA_ONE_STEP = 2;
-constexpr int IDA_SUCCESS = 0, IDA_TSTOP_RETURN = 1, IDA_TOO_MUCH_WORK = -1;
-constexpr int IDA_RES_FAIL = -8, IDA_LSETUP_FAIL = -6, IDA_LSOLVE_FAIL = -7;
+constexpr int IDA_ONE_STEP = 2;
+constexpr int IDA_TOO_MUCH_WORK = -1;
 constexpr int SUNLINEARSOLVER_DIRECT = 0;
 constexpr int SUNLS_LUFACT_FAIL = 808;  // recoverable: IDA retries with a smaller step
 constexpr int CSC_MAT = 0;
@@ -110,9 +109,6 @@ struct Api {
   int (*IDAGetNumNonlinSolvIters)(void*, long*);
   int (*IDAGetNumNonlinSolvConvFails)(void*, long*);
   int (*IDAGetCurrentTime)(void*, sunrealtype*);
-  int (*IDAGetCurrentStep)(void*, sunrealtype*);
-  int (*IDAGetLastStep)(void*, sunrealtype*);
-  char* (*IDAGetReturnFlagName)(long);
   void (*IDAFree)(void**);
 };
 
