@@ -79,3 +79,8 @@ class AssemblyWarning(UserWarning):
     """Assembling the initial state moved a body's points by more than
     ``solvers.assembly.WARN_SHARE`` of the scene's size (or changed the given velocities by that
     share); ``Result.meta["assembly"]`` lists every body moved."""
+
+
+class BackendWarning(UserWarning):
+    """The MBD path's native IDA driver cannot use the SUNDIALS installed with scikit-sundae (the
+    message says why) and the run goes through scikit-sundae instead: same results, slower."""

@@ -34,6 +34,7 @@ from ..errors import SingularPassageWarning  # noqa: F401  (raised by ida.solve 
 CUT = 1e-2     # singular where the smallest singular value of G is below this x the largest (at the chord point)
 DEPTH = 4.6    # a dip of log|det| by this much (a factor 100) below a neighbouring output is a candidate
 GOLDEN = 30    # golden-section steps along the chord
+BOUNDED = True  # certify outputs by the bound of MinorSign::push (minor.hpp) instead of factorizing each
 
 
 class PassageMonitor:
@@ -46,6 +47,7 @@ class PassageMonitor:
         self.active = 0 < len(self.rows) <= dense_limit and len(self.rows) <= sys.nv
         self.passages: list[tuple[float, float, float]] = []
         self.candidates = 0
+        self._counts = [0, 0]  # outputs evaluated exactly / certified by the bound, of minors replaced
         if self.active:
             self.active = self._choose(np.asarray(q0, float), 0.0)
 
@@ -60,9 +62,15 @@ class PassageMonitor:
         d = np.abs(np.diag(R))
         if not len(d) or d[-1] <= 1e-12 * d[0]:  # singular already here: nothing to watch from
             return False
-        self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]))
+        self._counts = list(self.evaluations())
+        self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]), BOUNDED)
         self.sys.minor_restart(t, q)
         return self.sys.minor(q)[0] != 0
+
+    def evaluations(self) -> tuple[int, int]:
+        """(outputs whose minor was factorized, outputs certified by the bound) so far."""
+        exact, certified = self.sys.minor_counts()
+        return self._counts[0] + exact, self._counts[1] + certified
 
     def _logdet(self, q) -> float:
         return self.sys.minor(np.ascontiguousarray(q, dtype=float))[1]
@@ -74,8 +82,11 @@ class PassageMonitor:
         if not self.active:
             return None
         code = self.sys.minor_push(t1, y, offset, DEPTH)
-        if not code:
-            return None
+        return self.confirm(code, t1) if code else None
+
+    def confirm(self, code: int, t1: float) -> float | None:
+        """The per-output test (C++) flagged the output at t1 (code 1: a sign change, 2: a dip):
+        the estimated time of the singular configuration, or None if G is regular there."""
         h = self.sys.minor_history()  # (t, q, sign, log|det|), oldest first
         pts = h[-2:] if code == 1 else h
         q1 = np.array(h[-1][1])
