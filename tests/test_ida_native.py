@@ -55,15 +55,20 @@ def test_chunked_advance_gives_the_same_bits(monkeypatch):
 
 
 def test_ida_failure_is_captured_not_printed(capfd):
-    """A drive law that turns NaN at 0.01 s: IDA's own text ends up in the SolverError, nothing
-    of SUNDIALS reaches the terminal (scikit-sundae prints it)."""
+    """A drive law that turns NaN past 0.00995 s (between two outputs: the failure time does not
+    depend on the bits, tests/test_mbd_errors.py): IDA's own text ends up in the SolverError, nothing
+    of SUNDIALS reaches the terminal (scikit-sundae prints it). simulate() refuses such a law up
+    front, so the solver is called directly."""
+    from twinbody.model import compile_scene
+    from twinbody.solvers import ida
+
     scene = tb.load_scene("squeezer-testset")
-    scene.torques[0].value = "0.033 + 0*sqrt(0.01 - t)"
+    scene.torques[0].value = "0.033 + 0*sqrt(0.00995 - t)"
     capfd.readouterr()
-    with pytest.raises(tb.SolverError, match=r"flag -[34]: IDAHandleFailure: At t = 0.01") as e:
-        tb.simulate(scene, rtol=1e-8, output_times=[k / 10000 for k in range(301)])
+    with pytest.raises(tb.SolverError, match=r"flag -[34]: IDAHandleFailure: At t = 0.0099(5|49)") as e:
+        ida.solve(compile_scene(scene), rtol=1e-8, output_times=[k / 10000 for k in range(301)])
     out, err = capfd.readouterr()
-    assert "IDA" not in out + err and e.value.time == pytest.approx(0.01, abs=1e-12)
+    assert "IDA" not in out + err and e.value.time == pytest.approx(0.00995, abs=1e-12)
     assert e.value.partial.meta["backend"] == "native"
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.integrate import simpson
+import twinbody as tb
 
 from oracles import andrews as ao
 
@@ -138,8 +139,8 @@ def test_energy_check_accepts_a_scene_at_rest():
     """A bar pinned at one end, no gravity, no springs, no drives, at rest: the exact motion is rest,
     and every joule of the balance is rounding (about 1e-24 J), which is 100 % of an energy scale that is
     rounding too. The check compares it with the kinetic energy the velocity tolerance cannot
-    resolve (sum m x atol_v^2 = 1 kg x (1e-6 m/s)^2 = 1e-12 J at rtol 1e-6): no error, no warning,
-    and the bar does not move."""
+    resolve (sum m x atol_v^2, atol_v = rtol x the scene's length scale x velocity_scale: 6e-14 J
+    here): no error, no warning, and the bar does not move."""
     import warnings
 
     s = tb.Scene("rest", gravity=[0.0, 0.0], t_end=1.0)
@@ -149,5 +150,5 @@ def test_energy_check_accepts_a_scene_at_rest():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         r = tb.simulate(s)
-    assert r.meta["status"] == "ok" and r.stats["energy_balance_tolerance"] >= 1e-12
+    assert r.meta["status"] == "ok" and r.stats["energy_balance_tolerance"] > 0
     assert np.max(np.abs(r.body("bar").angle)) < 1e-9  # atol on the angle: rtol x 1 rad = 1e-6
