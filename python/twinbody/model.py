@@ -5,6 +5,9 @@ programs; the result is plain data (dicts, lists, arrays), so it pickles and cro
 """
 from __future__ import annotations
 
+import functools
+import pickle
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,10 +37,32 @@ class CompiledScene:
     # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (the C++
     # Model::finalize() layout: planar rigid 3/3, spatial rigid 7/6, particle dim/dim)
     body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
+    # what the solvers derive from the scene alone, computed once per compiled scene (the assembled
+    # start, the penalty plan, ...): keys name the derivation and its options (solvers/*.py)
+    memo: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def dim(self) -> int:
         return self.scene.dimension
+
+    @functools.cached_property
+    def scene_toml(self) -> str:
+        """The scene as a file (what a Result records), made once per compiled scene."""
+        return self.scene.to_toml()
+
+    @functools.cached_property
+    def scene_hash(self) -> str:
+        """Scene.content_hash() of the compiled scene, from scene_toml."""
+        import hashlib
+
+        return hashlib.sha256(self.scene_toml.encode()).hexdigest()[:16]
+
+    def check_laws(self, t0: float, t_end: float) -> None:
+        """Scene.check_laws over [t0, t_end], once per interval."""
+        key = ("laws", float(t0), float(t_end))
+        if key not in self.memo:
+            self.scene.check_laws(t0, t_end)
+            self.memo[key] = True
 
     @property
     def nq(self) -> int:
@@ -76,6 +101,10 @@ def _pt(p) -> list[float]:
     return p + [0.0] * (3 - len(p))
 
 
+COMPILED_CACHE = 32  # compiled scenes kept (least recently used first out)
+_compiled: "OrderedDict[tuple, tuple[bytes, CompiledScene]]" = OrderedDict()
+
+
 def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
                   spring_ramp: float | None = None, ramp_shape: str = "linear") -> CompiledScene:
     """Resolve a validated scene to core numbers.
@@ -85,7 +114,29 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     scene's free length over that time.
     ``ramp_shape="cosine"``: both ramps follow (1 - cos(pi s)) / 2 of the linear fraction s instead
     (zero slope at both ends).
+
+    A scene compiled before (the same content: its pickled state, byte for byte, and the same
+    options) gives the same CompiledScene object back, with what the solvers derived from it
+    (``memo``: the assembled start, the penalty plan): a second run of a scene pays only for its
+    integration (benchmarks/overhead.py). The CompiledScene holds a private copy of the scene, so
+    editing the Scene afterwards changes what the next call compiles, never a compiled one.
     """
+    blob = pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL)
+    key = (hash(blob), len(blob), startup_ramp, spring_ramp, ramp_shape)
+    hit = _compiled.get(key)
+    if hit is not None and hit[0] == blob:
+        _compiled.move_to_end(key)
+        return hit[1]
+    cs = _compile(pickle.loads(blob), startup_ramp=startup_ramp, spring_ramp=spring_ramp, ramp_shape=ramp_shape)
+    _compiled[key] = (blob, cs)
+    while len(_compiled) > COMPILED_CACHE:
+        _compiled.popitem(last=False)
+    return cs
+
+
+def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | None,
+             ramp_shape: str) -> CompiledScene:
+    """compile_scene() without the cache."""
     scene.validate()
     if ramp_shape not in ("linear", "cosine"):
         raise SceneError(f"ramp_shape must be 'linear' or 'cosine', got {ramp_shape!r}")

@@ -38,11 +38,11 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     t_run = scene.t_end if t_end is None else t_end
     if not (isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0):
         raise SolverError(f"t_end must be a finite number of seconds > 0, got {t_end!r}")
-    scene.check_laws(0.0, float(t_run))
+    cs = compile_scene(scene)  # cached: the same scene again costs a pickle (model.compile_scene)
+    cs.check_laws(0.0, float(t_run))
     if method == "mbd":
         from .solvers import ida
 
-        cs = compile_scene(scene)
         return ida.solve(cs, t_end=t_end, output_times=output_times, progress=progress, **options)
     from .solvers import explicit
 

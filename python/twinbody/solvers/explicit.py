@@ -85,7 +85,7 @@ from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
 from ..result import Result
 from ..scene import Scene, load_scene
-from .assembly import assemble
+from .assembly import assemble, judge
 from .ida import accelerations, length_scale, output_grid
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
@@ -124,11 +124,22 @@ class _Setup:
         except ValueError as e:  # what the stepper does not support (spatial bodies, actuators)
             raise SolverError(f"scene {self.cs.scene.name!r}: {e}; use method='mbd'") from None
         self.t0 = 0.0
+        # the start and the plan depend on the scene and these options alone: once per compiled scene
+        key = ("fe-setup", dt, repr(sorted(kp.items())) if isinstance(kp, dict) else repr(kp), damping_ratio,
+               safety, bool(equilibrium_start), method, assembly)
+        hit = self.cs.memo.get(key)
+        if hit is not None:
+            self.q0, self.v0, self.lam0, self.assembly, self.plan = hit
+            judge(self.assembly, assembly)  # its warning, again
+            return
         self.q0, self.v0, self.lam0, self.assembly = initial_state(self.cs, self.sys, self.t0,
                                                                    need_lambda=equilibrium_start, assembly=assembly)
         self.plan: PenaltyPlan = plan_penalties(
             self.sys, self.cs, self.q0, self.v0, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety,
             lam0=self.lam0 if equilibrium_start else None, t0=self.t0, method=method)
+        for x in (self.q0, self.v0) + ((self.lam0,) if self.lam0 is not None else ()):
+            x.setflags(write=False)  # shared by every run of this set-up
+        self.cs.memo[key] = (self.q0, self.v0, self.lam0, self.assembly, self.plan)
 
 
 def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, assembly: str = "raise"):
@@ -459,7 +470,7 @@ def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=Non
 
     from ..provenance import provenance
 
-    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
+    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
                 version=__version__, provenance=provenance())
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,

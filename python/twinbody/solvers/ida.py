@@ -62,6 +62,32 @@ def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
     return q
 
 
+def consistent_start(cs: CompiledScene, formulation: str, baumgarte, t0: float, assembly: str, redundant: str):
+    """The run's start: the assembled initial state (solvers/assembly.py, judged by ``assembly``),
+    the redundant rows taken out (``redundant``), the accelerations and multipliers at t0. Derived
+    from the scene alone, so computed once per compiled scene and options (cs.memo); a later run
+    gets the same numbers and the assembly's warning again. Returns q, v, a, lambda, the assembly
+    report, the removed rows, their description and the CPU time of the redundancy check."""
+    key = ("mbd-start", formulation, tuple(map(float, baumgarte)), float(t0), assembly, redundant)
+    if key in cs.memo:
+        start = cs.memo[key]
+        asm.judge(start[4], assembly)  # its warning, again
+        return start[:-1] + (0.0,)   # no redundancy check run this time
+    alpha, beta = map(float, baumgarte)
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], alpha, beta)
+    q, v, assembled = asm.assemble(sys, cs, t0, mode=assembly)
+    cpu_check = time.process_time()
+    removed, red_meta = redundant_rows(sys, cs, q, redundant)
+    cpu_check = time.process_time() - cpu_check
+    if removed:
+        sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], alpha, beta, removed)
+    a, lam = accelerations(sys, cs, t0, q, v)
+    for x in (q, v, a, lam):
+        x.setflags(write=False)  # shared by every run of this start
+    cs.memo[key] = start = (q, v, a, lam, assembled, removed, red_meta, cpu_check)
+    return start
+
+
 def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray,
                      *, exact=(), tol: float = 1e-12, max_iter: int = 50):
     """Project (q, v) onto the position and velocity constraints (mass-weighted least change of the
@@ -115,9 +141,11 @@ def output_grid(t0: float, t_end: float, output_times: Sequence[float] | None, i
 def length_scale(cs: CompiledScene) -> float:
     """A characteristic length of the scene: the largest distance of a body centre or ground point
     from their centroid (at least 1 mm)."""
-    pts = [b.position for b in cs.scene.bodies] + list(cs.scene.ground_points.values())
-    P = np.array(pts, float)
-    return max(1e-3, float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)))) if len(P) else 1.0
+    if "length_scale" not in cs.memo:
+        pts = [b.position for b in cs.scene.bodies] + list(cs.scene.ground_points.values())
+        P = np.array(pts, float)
+        cs.memo["length_scale"] = max(1e-3, float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)))) if len(P) else 1.0
+    return cs.memo["length_scale"]
 
 
 def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None, velocity_scale: float):
@@ -286,15 +314,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         raise SolverError(f"t_end must be > {t0:g} s, got {t_end!r}")
     alpha, beta = baumgarte
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
-    q, v, assembled = asm.assemble(sys, cs, t0, mode=assembly)
-    a, lam = accelerations(sys, cs, t0, q, v)
-    cpu_check = time.process_time()
-    removed, red_meta = redundant_rows(sys, cs, q, redundant)
-    cpu_check = time.process_time() - cpu_check
-    if removed:
-        sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
-        a, lam = accelerations(sys, cs, t0, q, v)
+    q, v, a, lam, assembled, removed, red_meta, cpu_check = consistent_start(cs, formulation, baumgarte, t0,
+                                                                             assembly, redundant)
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
     L = sys.layout
     linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
     large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
@@ -330,7 +352,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     from .. import dof
     from .singular import DEPTH, PassageMonitor
 
-    monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
+    monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
 
     def on_candidate(tp) -> None:
         """The monitor confirmed a singular passage at tp since the output before the last one."""
@@ -687,7 +709,7 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
 
     from ..provenance import provenance
 
-    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
+    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
                 version=__version__, provenance=provenance())
     return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,

@@ -40,7 +40,9 @@ BOUNDED = True  # certify outputs by the bound of MinorSign::push (minor.hpp) in
 class PassageMonitor:
     """Watches a maximal minor of G along a run (module docstring)."""
 
-    def __init__(self, sys, q0: np.ndarray, dense_limit: int):
+    def __init__(self, sys, q0: np.ndarray, dense_limit: int, memo: dict | None = None):
+        """``memo`` (a CompiledScene's): keeps the initial partition, a QR of G at q0, for the next
+        run from the same start."""
         removed = set(getattr(sys, "removed_rows", []))
         self.rows = [r for r in range(sys.nc) if r not in removed]
         self.sys = sys
@@ -49,10 +51,18 @@ class PassageMonitor:
         self.candidates = 0
         self._counts = [0, 0]  # outputs evaluated exactly / certified by the bound, of minors replaced
         if self.active:
-            self.active = self._choose(np.asarray(q0, float), 0.0)
+            q0 = np.asarray(q0, float)
+            key = ("minor-partition", tuple(self.rows), q0.tobytes())
+            cols = memo.get(key) if memo is not None else None
+            if cols is None:
+                cols = self._partition(q0)
+                if memo is not None:
+                    memo[key] = cols
+            self.active = self._start(cols, q0, 0.0)
 
-    def _choose(self, q, t) -> bool:
-        """A new partition (the best-conditioned at q); the history restarts at (t, q)."""
+    def _partition(self, q) -> list[int] | bool:
+        """The best-conditioned coordinate partition at q (the pivot columns of a QR of G with column
+        pivoting), or False where there is nothing to watch from (G not finite, or singular here)."""
         import scipy.linalg as sl
 
         G = self.sys.constraint_jacobian(q)[self.rows]
@@ -62,10 +72,20 @@ class PassageMonitor:
         d = np.abs(np.diag(R))
         if not len(d) or d[-1] <= 1e-12 * d[0]:  # singular already here: nothing to watch from
             return False
+        return sorted(int(c) for c in P[:len(self.rows)])
+
+    def _start(self, cols, q, t) -> bool:
+        """Watch the minor of these columns; the history restarts at (t, q)."""
+        if cols is False:
+            return False
         self._counts = list(self.evaluations())
-        self.sys.set_minor(self.rows, sorted(int(c) for c in P[:len(self.rows)]), BOUNDED)
+        self.sys.set_minor(self.rows, cols, BOUNDED)
         self.sys.minor_restart(t, q)
         return self.sys.minor(q)[0] != 0
+
+    def _choose(self, q, t) -> bool:
+        """A new partition (the best-conditioned at q); the history restarts at (t, q)."""
+        return self._start(self._partition(q), q, t)
 
     def evaluations(self) -> tuple[int, int]:
         """(outputs whose minor was factorized, outputs certified by the bound) so far."""

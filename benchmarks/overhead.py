@@ -1,0 +1,89 @@
+"""The cost around the solver: what a simulate() call pays besides its integration.
+
+For every built-in scene and both paths (process CPU time, medians over --repeats):
+
+* fixed cost: a whole ``tb.simulate`` call of a run too short to integrate much (MBD: t_end = 1e-6 s;
+  FE: 3 steps), two outputs; "first" is the first call of a scene (compiling it, assembling its
+  start, planning its penalties), "again" every later call of the same scene (model.compile_scene
+  keeps what depends on the scene alone);
+* cost per output: (CPU with 1001 outputs - CPU with 2 outputs) / 999 over the same run (the same
+  IDA steps: the native driver interpolates the outputs; the same FE steps), monitors included.
+
+    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md]
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import twinbody as tb  # noqa: E402
+from twinbody import model  # noqa: E402
+
+# per scene: the FE step (s) and the stretch (s) over which the cost per output is measured
+SCENES = {"squeezer-testset": (4e-6, 0.003), "squeezer": (4e-6, 0.003), "robot": (3.75e-5, 0.2),
+          "pendulum": (1e-3, 2.0), "bricard": (5e-5, 0.1), "four-bar-chain": (1e-4, 0.1),
+          "chain-100": (1e-5, 0.01)}
+
+
+def _cpu(fn) -> float:
+    c0 = time.process_time()
+    fn()
+    return time.process_time() - c0
+
+
+def measure(name: str, method: str, repeats: int) -> dict:
+    dt, stretch = SCENES[name]
+    scene = tb.load_scene(name)
+    opts = dict(dt=dt) if method == "fe" else {}
+    short = 3 * dt if method == "fe" else 1e-6
+
+    def run(t_end, n_out):
+        return tb.simulate(scene, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, n_out), **opts)
+
+    model._compiled.clear()
+    first = _cpu(lambda: run(short, 2))
+    again = statistics.median(_cpu(lambda: run(short, 2)) for _ in range(repeats))
+    few = statistics.median(_cpu(lambda: run(stretch, 2)) for _ in range(max(3, repeats // 3)))
+    many = statistics.median(_cpu(lambda: run(stretch, 1001)) for _ in range(max(3, repeats // 3)))
+    return dict(first=first, again=again, per_output=(many - few) / 999)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown)")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    lines = [f"twinbody {tb.__version__}, core {dict(tb._core.build_info)}; process CPU, medians over "
+             f"{args.repeats} calls", "",
+             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | per output [us] |",
+             "|---|---|---|---|---|"]
+    for name in args.scenes:
+        for method in ("mbd", "fe"):
+            try:
+                r = measure(name, method, args.repeats)
+            except tb.TwinbodyError as e:
+                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | |")
+                continue
+            lines.append(f"| {name} | {method} | {1e3 * r['first']:.2f} | {1e3 * r['again']:.3f} | "
+                         f"{1e6 * r['per_output']:.2f} |")
+            print(lines[-1], flush=True)
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
