@@ -73,23 +73,28 @@ def _perturbed_runs(request):
     import inspect
 
     from twinbody.solvers import explicit, ida
+    from twinbody.simulate import solver_options
 
     mbd, fe = ida.solve, explicit.solve
     rtol0 = inspect.signature(mbd).parameters["rtol"].default
     zeta0 = inspect.signature(fe).parameters["damping_ratio"].default
 
+    @functools.wraps(mbd)  # simulate() reads the options from the signature
     def mbd_perturbed(cs, **options):
         rtol = options.get("rtol", rtol0)
         if isinstance(rtol, (int, float)) and rtol > 0:
             options["rtol"] = rtol * (1 + k * 1e-7)
         return mbd(cs, **options)
 
+    @functools.wraps(fe)
     def fe_perturbed(scene, **options):
         zeta = options.get("damping_ratio", zeta0)
         if isinstance(zeta, (int, float)) and zeta > 0:
             options["damping_ratio"] = zeta * (1 + k * 1e-9)
         return fe(scene, **options)
 
+    solver_options.cache_clear()
     ida.solve, explicit.solve = mbd_perturbed, fe_perturbed
     yield
     ida.solve, explicit.solve = mbd, fe
+    solver_options.cache_clear()
