@@ -69,3 +69,8 @@ class SingularPassageWarning(UserWarning):
 class AccuracyWarning(UserWarning):
     """A run's a-posteriori check (the MBD path's energy balance) found more error than its
     tolerance suggests, but not so much that the run raises; ``stats["energy_balance_error"]``."""
+
+
+class ModelImportWarning(UserWarning):
+    """A model imported from URDF or MJCF (twinbody.importers) has elements twinbody does not model
+    (joint limits, damping, geometry, ...): one warning per import lists them all."""

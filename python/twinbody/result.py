@@ -155,6 +155,13 @@ class Result:
         types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
         idx = list(JOINT_COORDINATES.get(types[j], ()))
         c = self.joint_coordinates[:, j]
+        model = self.meta.get("joint_coordinates", {}).get(name)
+        if model is not None and len(c):  # an imported model's joint: in the file's coordinates
+            c = c.copy()
+            off, start = model["offset"], model["start"]
+            c[:, 0] += off[0]
+            c[:, 1] += off[1]
+            c[:, 1] += 2 * math.pi * round((start[1] - c[0, 1]) / (2 * math.pi))  # the branch it starts on
         return JointView(self.reaction_force[:, j], self.reaction_torque[:, j], self.joint_violation[:, j],
                          self.joint_velocity_violation[:, j], self.multipliers[:, r0:r0 + n],
                          c[:, idx], c[:, [2 + i for i in idx]], self.actuator_force[:, j], self.actuator_torque[:, j])
@@ -324,6 +331,19 @@ class Result:
                    outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,
                    joint_rows=rows, stats=stats, meta=meta, penalty_energy=en["penalty"], body_layout=layout,
                    body_kinds=kinds)
+
+
+def scene_meta(scene) -> dict:
+    """What every Result's meta says about the scene that ran (both solvers): name, hash, TOML,
+    version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
+    from . import __version__
+    from .provenance import provenance
+
+    meta = dict(scene=scene.name, scene_hash=scene.content_hash(), scene_toml=scene.to_toml(),
+                version=__version__, provenance=provenance())
+    if getattr(scene, "joint_space", None) is not None:
+        meta["joint_coordinates"] = scene.joint_space.coordinate_meta()
+    return meta
 
 
 def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:

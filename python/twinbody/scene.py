@@ -208,6 +208,7 @@ class Scene:
         self.forces: list[Force] = []
         self.actuators: list[Actuator] = []
         self.source: str | None = None  # file the scene was read from, if any
+        self.joint_space = None  # a model imported from URDF/MJCF: its joints (twinbody.importers.tree.JointSpace)
 
     # ---- builder -------------------------------------------------------------------------------
     def add_ground_point(self, name: str, position) -> "Scene":
@@ -336,6 +337,10 @@ class Scene:
     def from_dict(cls, d: dict, *, file: str | None = None, text: str | None = None) -> "Scene":
         """Build and validate a scene from the TOML layout; all problems are reported together
         (with ``text``, the TOML the dict came from, each with its line too)."""
+        if isinstance(d, dict) and "model" in d:  # a URDF/MJCF model with additions (docs/models.md)
+            from .importers import scene_from_toml
+
+            return scene_from_toml(d, file=file, text=text)
         p = _Problems(file, key_lines(text) if text is not None else None)
         if not isinstance(d, dict):
             raise SceneError("a scene must be a table", file=file)
@@ -741,9 +746,14 @@ def builtin_scenes() -> dict[str, str]:
 
 def load_scene(name_or_path: str | Path) -> Scene:
     """A built-in scene by name (``twinbody scenes`` lists them; ``chain-N`` for any N >= 1 is
-    built by :func:`twinbody.scenes.builders.chain_scene`) or a scene file by path."""
+    built by :func:`twinbody.scenes.builders.chain_scene`), a scene file by path, or a URDF
+    (``.urdf``) or MJCF (``.xml``, ``.mjcf``) model (:func:`twinbody.importers.load_model`)."""
     if isinstance(name_or_path, Scene):
         return name_or_path
+    from . import importers
+
+    if Path(name_or_path).suffix.lower() in importers.SUFFIXES:
+        return importers.load_model(name_or_path)
     from .scenes import builders
 
     m = builders.CHAIN_NAME.match(str(name_or_path))

@@ -76,7 +76,7 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
-from ..result import Result
+from ..result import Result, scene_meta
 from ..scene import Scene, load_scene
 from .ida import consistent_state, length_scale, output_grid
 from . import penalty
@@ -361,12 +361,7 @@ def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=Non
     for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
         sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + nt] ** 2, axis=1))
     outs["violation"] = sep
-    from .. import __version__
-
-    from ..provenance import provenance
-
-    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
-                version=__version__, provenance=provenance())
+    meta = dict(meta, **scene_meta(cs.scene))
     return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),

@@ -26,7 +26,7 @@ import numpy as np
 from .. import _core
 from ..errors import AssemblyError, SolverError
 from ..model import FORMULATIONS, CompiledScene
-from ..result import Result
+from ..result import Result, scene_meta
 
 ALGEBRAIC_ATOL = 1e10
 
@@ -693,12 +693,7 @@ def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
     zeros = np.zeros(len(T))
     work = Y[:, L["iw"]] if L["iw"] >= 0 else zeros
     diss = Y[:, L["id"]] if L["id"] >= 0 else zeros
-    from .. import __version__
-
-    from ..provenance import provenance
-
-    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene.content_hash(), scene_toml=cs.scene.to_toml(),
-                version=__version__, provenance=provenance())
+    meta = dict(meta, **scene_meta(cs.scene))
     return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
                   names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
                              joint_types=[j.type for j in cs.scene.joints],
