@@ -59,7 +59,8 @@ class TreeJoint:
     axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))  # unit, child frame
     anchor: np.ndarray = field(default_factory=lambda: np.zeros(3))            # child frame
     line: int | None = None
-    offset: float = 0.0  # the file's coordinate at the joint's zero (MJCF ref), for the joint view
+    # the file's [translation, rotation] at the joint's zero (MJCF's qpos0 of hinges and slides)
+    offset: list = field(default_factory=lambda: [0.0, 0.0])
 
 
 @dataclass
@@ -82,6 +83,8 @@ class Tree:
     actuators: list[Actuator] = field(default_factory=list)
     positions: dict[str, list[float]] = field(default_factory=dict)  # the file's own initial state
     t_end: float = 1.0
+    # closing joints (MJCF equality constraints): (name, type, link1, point in link1, link2, point in link2)
+    loops: list = field(default_factory=list)
 
 
 def where(kind: str, name: str, line: int | None) -> str:
@@ -124,7 +127,7 @@ def matrix_quat(R: np.ndarray) -> list[float]:
         q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
     q = np.array(q)
     q = q / np.linalg.norm(q)
-    return list(q if q[0] >= 0 else -q)
+    return [float(x) for x in (q if q[0] >= 0 else -q)]
 
 
 def axis_angle(a: np.ndarray, angle: float) -> np.ndarray:
@@ -309,7 +312,9 @@ class JointSpace:
             parent = out.get(j.parent, (np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)))
             Rp, xp, wp, vp = parent
             Rj, xj = Rp @ j.R, xp + Rp @ j.p
-            qj = self.positions.get(j.name, [0.0] * NQ[j.type])
+            qj = self.file_positions(j)
+            if j.type in ("revolute", "prismatic", "cylindrical"):  # the file's coordinates -> from the zero
+                qj = [x - o for x, o in zip(qj, _offset(j))]
             dq = self.rates.get(j.name, [0.0] * NV[j.type])
             a, s = j.axis, j.anchor
             if j.type == "free":
@@ -339,6 +344,14 @@ class JointSpace:
             out[j.child] = (R, x, w, v)
         return out
 
+    def file_positions(self, j: TreeJoint) -> list[float]:
+        """Joint j's position in the file's coordinates: as set, else the file's value at the zero."""
+        if j.name in self.positions:
+            return list(self.positions[j.name])
+        if j.type in ("revolute", "prismatic", "cylindrical"):
+            return _offset(j)
+        return {"spherical": [1.0, 0.0, 0.0, 0.0], "free": [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]}.get(j.type, [])
+
     def coordinate_meta(self) -> dict:
         """What a Result needs to show these joints in the file's coordinates: per scene joint,
         the file's value at the twinbody zero (offset) and the initial value (start, which picks
@@ -348,10 +361,9 @@ class JointSpace:
             jt, sj, _ = self.joints[j.name]
             if sj is None or jt not in ("revolute", "prismatic", "cylindrical"):
                 continue
-            q = self.positions.get(j.name, [0.0] * NQ[jt])
+            q = self.file_positions(j)
             start = {"revolute": [0.0, q[0]], "prismatic": [q[0], 0.0], "cylindrical": [q[0], q[1]]}[jt]
-            off = {"revolute": [0.0, j.offset], "prismatic": [j.offset, 0.0], "cylindrical": [0.0, j.offset]}[jt]
-            out[sj] = {"offset": off, "start": [s + o for s, o in zip(start, off)]}
+            out[sj] = {"offset": list(j.offset), "start": start}
         return out
 
     def joint_positions(self, res, name: str) -> np.ndarray:
@@ -389,6 +401,10 @@ class JointSpace:
             else:  # spherical
                 out[k] = matrix_quat(Rrel)
         return out
+
+
+def _offset(j: TreeJoint) -> list[float]:
+    return {"revolute": j.offset[1:], "prismatic": j.offset[:1], "cylindrical": list(j.offset)}[j.type]
 
 
 def _topological(joints: list[TreeJoint], root: str) -> list[TreeJoint]:
@@ -508,6 +524,12 @@ def build_scene(tree: Tree, *, merge_fixed: bool = True, base: str = "fixed", po
         scene.add_joint(j.name, j.type, b1, Cg.root, **fields)
         scene_joints[j.name] = j.name
     js = JointSpace(tree, root, groups, group_of, zero, scene_joints, base)
+    for name, jtype, l1, x1, l2, x2 in tree.loops:
+        (b1, s1), (b2, s2) = js.link_point(l1, x1), js.link_point(l2, x2)
+        if b1 == b2:
+            tree.ignored.setdefault("closing joints within one rigid body (merged links)", []).append(name)
+            continue
+        scene.add_joint(name, jtype, b1, b2, point1=s1, point2=s2)
     for a in tree.actuators:
         jt, sj, _ = js.joints[a.joint]
         scene.add_actuator(a.name, sj, "force" if jt == "prismatic" else "torque", 0.0)
