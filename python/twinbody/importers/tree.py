@@ -219,11 +219,13 @@ class JointSpace:
         self._zero = zero
         self.joints: dict[str, tuple[str, str | None, str]] = {}
         for j in self._tree_joints():
-            g = groups[group_of[j.child]]
-            self.joints[j.name] = (j.type, scene_joints.get(j.name), GROUND if g.ground else g.root)
+            g = groups.get(group_of[j.child])  # None: a massless leaf, dropped
+            self.joints[j.name] = (j.type, scene_joints.get(j.name), None if g is None else GROUND if g.ground else g.root)
         self.links: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
         for name in tree.links:
-            g = groups[group_of[name]]
+            g = groups.get(group_of[name])
+            if g is None:
+                continue
             R0, p0 = zero[name]
             self.links[name] = (GROUND if g.ground else g.root, R0, p0 - g.com)
         self.positions: dict[str, list[float]] = {}
@@ -362,7 +364,7 @@ class JointSpace:
             if sj is None or jt not in ("revolute", "prismatic", "cylindrical"):
                 continue
             q = self.file_positions(j)
-            start = {"revolute": [0.0, q[0]], "prismatic": [q[0], 0.0], "cylindrical": [q[0], q[1]]}[jt]
+            start = [0.0, q[0]] if jt == "revolute" else [q[0], 0.0] if jt == "prismatic" else q[:2]
             out[sj] = {"offset": list(j.offset), "start": start}
         return out
 
