@@ -538,8 +538,20 @@ def build_scene(tree: Tree, *, merge_fixed: bool = True, base: str = "fixed", po
     scene.joint_space = js
     js.set_state(scene, {**tree.positions, **(positions or {})}, rates)
     if tree.ignored:
-        warnings.warn(ignored_message(tree), ModelImportWarning, stacklevel=3)
+        warnings.warn(ignored_message(tree), ModelImportWarning, stacklevel=_caller_level())
     return scene
+
+
+def _caller_level() -> int:
+    """warnings.warn's stacklevel of the first frame outside the twinbody package."""
+    import sys
+    from pathlib import Path
+
+    package = str(Path(__file__).resolve().parents[1])
+    f, level = sys._getframe(1), 1
+    while f is not None and str(Path(f.f_code.co_filename).resolve()).startswith(package):
+        f, level = f.f_back, level + 1
+    return level
 
 
 def ignored_message(tree: Tree) -> str:

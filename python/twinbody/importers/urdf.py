@@ -17,7 +17,7 @@ import numpy as np
 
 from ..scene import _Problems
 from . import xmlsafe
-from .tree import Link, Tree, TreeJoint, rpy_matrix
+from .tree import Link, Tree, TreeJoint, check_structure, lines_of, rpy_matrix
 
 JOINT_TYPES = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic", "fixed": "fixed",
                "floating": "free"}
@@ -152,9 +152,11 @@ def parse(data: bytes | str, file: str = "<urdf>") -> Tree:
         found = root.findall(tag)
         if found:
             ignored[what] = [t.get("name") or t.get("reference") or f"line {t.line}" for t in found]
-    p.lines = lines
+    tree = Tree(root.get("name") or Path(file).stem, file, "URDF", links, joints, list(GRAVITY), ignored)
+    p.lines = {**lines_of(tree), **lines}
+    check_structure(tree, p)  # so that every problem of the file is reported at once
     p.raise_if_any()
-    return Tree(root.get("name") or Path(file).stem, file, "URDF", links, joints, list(GRAVITY), ignored)
+    return tree
 
 
 def _is_number(s) -> bool:
