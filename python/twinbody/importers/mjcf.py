@@ -25,6 +25,9 @@ from .tree import Actuator, Link, Tree, TreeJoint, quat_matrix
 
 _TYPES = {0: "free", 1: "spherical", 2: "prismatic", 3: "revolute"}
 _NAMES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
+_TAGS = {"motor": ("motor", "general", "position", "velocity", "intvelocity", "damper", "cylinder", "muscle",
+                   "adhesion", "plugin"),
+         "tendon": ("spatial", "fixed"), "joint": ("joint", "freejoint")}
 
 
 def _mujoco():
@@ -70,9 +73,14 @@ def read(path: str | Path, *, actuators: str = "import") -> Tree:
         return mujoco.mj_id2name(m, objtype, i) or f"{fallback}{i}"
 
     def add(tag: str, nm: str, message: str, line: int | None = None) -> None:
+        """A problem of element <tag name=nm> (an actuator or tendon under its own XML tag)."""
+        for t in _TAGS.get(tag, (tag,)):
+            if (t, nm) in lines:
+                tag, line = t, line or lines[(t, nm)]
+                break
         path_ = nm if nm.startswith("<") else f"<{tag} name={nm!r}>"
-        if line or (tag, nm) in lines:
-            p.lines[path_] = line or lines[(tag, nm)]
+        if line:
+            p.lines[path_] = line
         p.add(path_, message)
 
     def geom(g: int) -> tuple[str, int | None]:
@@ -194,8 +202,7 @@ def read(path: str | Path, *, actuators: str = "import") -> Tree:
             continue
         if m.actuator_ctrllimited[i] or m.actuator_forcelimited[i]:
             ignored.setdefault("actuator control and force limits", []).append(an)
-        acts.append(Actuator(an, joints_of[jid], float(m.actuator_gear[i, 0] * m.actuator_gainprm[i, 0]),
-                             lines.get(("motor", an)) or lines.get(("general", an))))
+        acts.append(Actuator(an, joints_of[jid], float(m.actuator_gear[i, 0] * m.actuator_gainprm[i, 0])))
 
     # contacts twinbody cannot model
     if not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT and m.ngeom:

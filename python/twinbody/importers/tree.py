@@ -67,8 +67,7 @@ class TreeJoint:
 class Actuator:
     name: str
     joint: str
-    gear: float
-    line: int | None = None
+    gear: float  # force or torque per unit of control
 
 
 @dataclass
