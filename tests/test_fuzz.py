@@ -281,3 +281,117 @@ def test_round_trip_of_a_mutated_valid_scene():
     s = tb.load_scene(BASE)
     back = tb.Scene.from_dict(tomllib.loads(_dump_toml(s.to_dict())))
     assert back.to_toml() == s.to_toml()
+
+
+# ---------------------------------------------------------------------------- imported models
+URDF = """<?xml version="1.0"?>
+<robot name="fuzz">
+  <link name="world"/>
+  <link name="base"><inertial><origin xyz="0 0 0.1" rpy="0 0 0"/><mass value="2"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial></link>
+  <link name="arm"><inertial><origin xyz="0.2 0 0" rpy="0.1 0.2 0.3"/><mass value="1"/>
+    <inertia ixx="0.001" ixy="0.0001" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <visual><geometry><mesh filename="package://fuzz/arm.stl"/></geometry></visual></link>
+  <link name="tip"><inertial><mass value="0.2"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+  <link name="slider"><inertial><mass value="0.5"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>
+  <joint name="weld" type="fixed"><parent link="world"/><child link="base"/></joint>
+  <joint name="shoulder" type="revolute"><origin xyz="0 0 0.2" rpy="0 0 0"/><parent link="base"/><child link="arm"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="1"/><dynamics damping="0.1"/></joint>
+  <joint name="tool" type="fixed"><origin xyz="0.4 0 0"/><parent link="arm"/><child link="tip"/></joint>
+  <joint name="rail" type="prismatic"><origin xyz="0.1 0 0" rpy="0 1.57 0"/><parent link="arm"/><child link="slider"/>
+    <axis xyz="1 0 0"/></joint>
+</robot>
+"""
+URDF_EDITS = st.lists(st.tuples(st.integers(0, len(URDF) - 1), st.integers(0, 6),
+                                st.text(alphabet='<>/="\' 0123456789.-eaxyzrplinkjotfd&;!', max_size=6)),
+                      min_size=1, max_size=4)
+ATTRIBUTES = sorted(set(__import__("re").findall(r'(\w+)="', URDF)))
+ATTRIBUTE_VALUES = st.one_of(st.sampled_from(["", "nan", "inf", "-1", "0", "1e308", "1 2", "0 0 0", "1 1 1 1",
+                                              "world", "base", "arm", "tip", "planar", "floating", "continuous",
+                                              "fixed", "revolute", "prismatic", "ground"]),
+                             st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=5))
+
+
+def _load_model(tmp_path_factory, text: str, suffix: str, time_limit, run: bool):
+    """An edited model file: loads (then a short run: finite numbers or a TwinbodyError) or raises a
+    SceneError. Never another exception."""
+    import warnings
+
+    f = tmp_path_factory.mktemp("model") / f"edited{suffix}"
+    f.write_text(text)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", tb.ModelImportWarning)
+            scene = tb.load_scene(f)
+    except tb.SceneError as e:
+        assert str(f) in str(e) or "MuJoCo" in str(e)
+        return
+    if run:
+        _check_run(scene, "mbd", time_limit)
+
+
+@FUZZ
+@given(URDF_EDITS)
+def test_edited_urdf_loads_or_raises_scene_error(tmp_path_factory, time_limit, edits):
+    text = URDF
+    for pos, cut, ins in edits:
+        text = text[:pos] + ins + text[pos + cut:]
+    _load_model(tmp_path_factory, text, ".urdf", time_limit, run=False)
+
+
+@SIM
+@given(st.lists(st.tuples(st.sampled_from(ATTRIBUTES), st.integers(0, 5), ATTRIBUTE_VALUES), min_size=1, max_size=3),
+       st.sampled_from(["fixed", "free"]))
+@example([("value", 1, "0")], "fixed")           # a massless link that carries others
+@example([("type", 2, "planar")], "fixed")
+@example([("link", 3, "arm")], "free")           # a link its own parent
+def test_urdf_with_odd_attributes_in_a_short_run(tmp_path_factory, time_limit, changes, base):
+    """Attribute values replaced by odd ones (non-numbers, non-finite, wrong lengths, names of other
+    links, other joint types), base fixed or free."""
+    import re
+
+    text = URDF
+    for attr, k, value in changes:
+        hits = list(re.finditer(rf'{attr}="[^"]*"', text))
+        m = hits[k % len(hits)]
+        text = text[:m.start()] + f'{attr}="{value.replace(chr(34), "")}"' + text[m.end():]
+    f = tmp_path_factory.mktemp("model") / "odd.urdf"
+    f.write_text(text)
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", tb.ModelImportWarning)
+            scene = tb.importers.load_urdf(f, base=base)
+    except tb.SceneError:
+        return
+    _check_run(scene, "mbd", time_limit)
+
+
+MJCF = """<mujoco model="fuzz">
+  <option><flag contact="disable"/></option>
+  <worldbody>
+    <body name="a" pos="0 0 1"><joint name="h" type="hinge" axis="0 1 0" ref="5"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>
+      <body name="b" pos="0.3 0 0"><joint name="s" type="slide" axis="1 0 0"/><geom type="sphere" size="0.05"/>
+        <body name="c" pos="0.1 0 0"><joint name="ball" type="ball"/><geom type="box" size="0.05 0.02 0.01"/></body>
+      </body>
+    </body>
+    <body name="free" pos="1 0 0"><freejoint/><geom type="sphere" size="0.1"/></body>
+  </worldbody>
+  <equality><connect body1="c" body2="free" anchor="0.1 0 0"/></equality>
+  <actuator><motor name="m" joint="h" gear="3"/></actuator>
+</mujoco>
+"""
+MJCF_EDITS = st.lists(st.tuples(st.integers(0, len(MJCF) - 1), st.integers(0, 6),
+                                st.text(alphabet='<>/="\' 0123456789.-abcdefghijklmnopqrstuvwxyz', max_size=6)),
+                      min_size=1, max_size=3)
+
+
+@FUZZ
+@given(MJCF_EDITS)
+def test_edited_mjcf_loads_or_raises_scene_error(tmp_path_factory, time_limit, edits):
+    text = MJCF
+    for pos, cut, ins in edits:
+        text = text[:pos] + ins + text[pos + cut:]
+    _load_model(tmp_path_factory, text, ".xml", time_limit, run=True)
