@@ -95,6 +95,12 @@ def test_accelerations_and_reactions_match_pinocchio(name, free):
             acc, alpha = ref[body]
             expect[sv] = np.concatenate([acc, quat_matrix(cs.q0[sq][3:]).T @ alpha])
         assert np.max(np.abs(a - expect)) <= REL * np.max(np.abs(expect)), name
+        # twinbody's joint coordinates at the state are the URDF's (bodies parallel at the zero)
+        out = sys.outputs(np.zeros(1), cs.q0[None], cs.v0[None], lam[None])
+        for j, jn in enumerate(cs.joint_names):
+            k = 0 if js_oracle.is_prismatic(m, jn) else 1
+            assert abs(np.angle(np.exp(1j * (out["coordinates"][0, j, k] - positions[jn])))) < 1e-12, (name, jn)
+            assert out["coordinates"][0, j, 2 + k] == pytest.approx(rates[jn], abs=1e-12), (name, jn)
 
         # whole-robot mass and centre of mass (the fixed links merged by the parallel-axis rule)
         masses = np.array([b.mass for b in scene.bodies])
@@ -107,7 +113,6 @@ def test_accelerations_and_reactions_match_pinocchio(name, free):
         # reactions: the total load of body1 on body2 at the joint point, against RNEA's joint forces
         pin.rnea(m, d, q, v, ddq)
         wrench = js_oracle.joint_wrenches(m, d)
-        out = sys.outputs(np.zeros(1), cs.q0[None], cs.v0[None], lam[None])
         F = out["reaction_force"][0] + out["actuator_force"][0]
         M = out["reaction_torque"][0] + out["actuator_torque"][0]
         scale = max(np.abs(w).max() for pair in wrench.values() for w in pair)

@@ -219,8 +219,11 @@ def _world(scene: Scene, body: str, s: list[float]) -> np.ndarray:
 
 
 def _perpendicular(u: np.ndarray) -> np.ndarray:
-    """The body axis least aligned with u (first of x, y, z on a tie), made perpendicular to u."""
-    k = int(np.argmin(np.abs(u)))
+    """The body axis least aligned with u (first of x, y, z on a tie), made perpendicular to u. A tie
+    is within 1e-9: an axis rotated into a body frame carries rounding noise (1e-17 instead of 0),
+    and both bodies of a joint must pick the same axis for its rotation to start at 0."""
+    a = np.abs(u)
+    k = int(np.flatnonzero(a <= a.min() + 1e-9)[0])
     e = np.eye(3)[k]
     n = e - (e @ u) * u
     return n / np.linalg.norm(n)
