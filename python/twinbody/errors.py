@@ -45,7 +45,9 @@ class ExpressionError(SceneError):
 
 
 class AssemblyError(TwinbodyError):
-    """The initial configuration cannot be brought onto the constraints."""
+    """The initial configuration cannot be brought onto the constraints, or assembling it would
+    move the bodies by more than ``solvers.assembly.RAISE_SHARE`` of the scene's size (then
+    ``.report`` is the :class:`~twinbody.solvers.assembly.AssemblyReport`)."""
 
 
 class SolverError(TwinbodyError, RuntimeError):
@@ -67,8 +69,21 @@ class SingularPassageWarning(UserWarning):
 
 
 class AccuracyWarning(UserWarning):
-    """A run's a-posteriori check (the MBD path's energy balance) found more error than its
-    tolerance suggests, but not so much that the run raises; ``stats["energy_balance_error"]``."""
+    """A run's a-posteriori check (the MBD path's energy balance, ``stats["energy_balance_error"]``;
+    the FE path's joint deflections and penalty energy, ``stats["max_deflection_ratio"]``,
+    ``stats["penalty_energy_share"]``) found more error than its tolerance suggests, but not so much
+    that the run raises."""
+
+
+class AssemblyWarning(UserWarning):
+    """Assembling the initial state moved a body's points by more than
+    ``solvers.assembly.WARN_SHARE`` of the scene's size (or changed the given velocities by that
+    share); ``Result.meta["assembly"]`` lists every body moved."""
+
+
+class BackendWarning(UserWarning):
+    """The MBD path's native IDA driver cannot use the SUNDIALS installed with scikit-sundae (the
+    message says why) and the run goes through scikit-sundae instead: same results, slower."""
 
 
 class ModelImportWarning(UserWarning):

@@ -13,7 +13,7 @@ import hashlib
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -54,6 +54,12 @@ class Body:
     points: dict = field(default_factory=dict)
     orientation: list | None = None  # spatial: unit quaternion [e0, e1, e2, e3] (e0 scalar), body to world
     kind: str = "rigid"              # "rigid" or "particle" (a point mass: no inertia, no orientation)
+    _: KW_ONLY                       # the options below by name only (they were added one by one)
+    # point masses fixed to the body: [{"point": name or [x, y(, z)], "mass": kg}], merged into its
+    # mass, centre of mass and inertia when the scene is compiled (model.composite_bodies)
+    point_masses: list = field(default_factory=list)
+    angular_velocity_frame: str = "body"  # spatial: "body" or "world", the frame angular_velocity is given in
+    exact: bool = False              # its initial pose and velocity are right: assembly keeps them
 
     @property
     def is_particle(self) -> bool:
@@ -217,7 +223,9 @@ class Scene:
 
     def add_body(self, name: str, *, mass: float, inertia, position, angle: float = 0.0,
                  velocity=None, angular_velocity=None, points: dict | None = None,
-                 orientation=None) -> Body:
+                 orientation=None, point_masses=None, angular_velocity_frame: str = "body", exact: bool = False) -> Body:
+        """A rigid body (planar: ``angle``; spatial: ``orientation``, a unit quaternion). ``exact``:
+        its initial pose and velocity are right, and assembling the initial state keeps them."""
         spatial = self.dimension == 3
         if angular_velocity is None:
             angular_velocity = [0.0, 0.0, 0.0] if spatial else 0.0
@@ -225,16 +233,18 @@ class Scene:
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
                  list(angular_velocity) if spatial else angular_velocity,
                  {k: list(v) for k, v in (points or {}).items()},
-                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None)
+                 (list(orientation) if orientation is not None else [1.0, 0.0, 0.0, 0.0]) if spatial else None,
+                 point_masses=[dict(pm) for pm in (point_masses or [])], angular_velocity_frame=angular_velocity_frame,
+                 exact=exact)
         self.bodies.append(b)
         return b
 
-    def add_particle(self, name: str, *, mass: float, position, velocity=None) -> Body:
+    def add_particle(self, name: str, *, mass: float, position, velocity=None, exact: bool = False) -> Body:
         """A point mass: ``dimension`` coordinates, no inertia and no orientation. Its only point
         is its centre (``"centre"`` or zero coordinates)."""
         b = Body(name, mass, None, list(position), 0.0,
                  list(velocity) if velocity is not None else [0.0] * self.dimension,
-                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle")
+                 [0.0, 0.0, 0.0] if self.dimension == 3 else 0.0, {}, None, "particle", exact=exact)
         self.bodies.append(b)
         return b
 
@@ -273,18 +283,33 @@ class Scene:
 
     # ---- look-ups ------------------------------------------------------------------------------
     def body(self, name: str) -> Body:
-        for b in self.bodies:
-            if b.name == name:
-                return b
-        raise SceneError(f"no body named {name!r}; bodies: {[b.name for b in self.bodies]}")
+        """The (first) body of that name; a SceneError naming the bodies there are if none."""
+        i = self._find(name)
+        if i < 0:
+            names = [b.name for b in self.bodies]
+            shown = names if len(names) <= 20 else names[:20] + [f"... ({len(names)} bodies)"]
+            raise SceneError(f"no body named {name!r}; bodies: {shown}")
+        return self.bodies[i]
 
     def body_index(self, name: str) -> int:
         if name == GROUND:
             return -1
-        for i, b in enumerate(self.bodies):
-            if b.name == name:
-                return i
-        raise SceneError(f"no body named {name!r}")
+        if self._find(name) < 0:
+            self.body(name)  # raises
+        return self._find(name)
+
+    def _find(self, name: str) -> int:
+        """Index of the first body named ``name`` (-1: none), through a name index that is rebuilt
+        when the bodies changed under it (look-ups stay O(1) on scenes of 10,000 bodies)."""
+        n, index = self.__dict__.get("_names", (-1, {}))
+        i = index.get(name, -1)
+        if n == len(self.bodies) and 0 <= i < n and self.bodies[i].name == name:
+            return i
+        index = {}
+        for k, b in enumerate(self.bodies):
+            index.setdefault(b.name, k)
+        self._names = (len(self.bodies), index)
+        return index.get(name, -1)
 
     def point(self, body: str, point) -> list:
         """A body-frame point (ground: world frame), by name or as coordinates. Every body has the
@@ -313,14 +338,19 @@ class Scene:
             d["ground"] = {"points": copy.deepcopy(self.ground_points)}
         d["body"] = []
         for b in self.bodies:
+            exact = {"exact": True} if b.exact else {}  # written only when set (scene hashes stay)
             if b.is_particle:
                 d["body"].append({"name": b.name, "kind": "particle", "mass": b.mass, "position": b.position,
-                                  "velocity": b.velocity})
+                                  "velocity": b.velocity, **exact})
                 continue
             pose = {"orientation": b.orientation} if self.dimension == 3 else {"angle": b.angle}
             d["body"].append({"name": b.name, "mass": b.mass, "inertia": b.inertia, "position": b.position,
                               **pose, "velocity": b.velocity,
-                              "angular_velocity": b.angular_velocity, "points": copy.deepcopy(b.points)})
+                              "angular_velocity": b.angular_velocity, **exact, "points": copy.deepcopy(b.points)})
+            if b.angular_velocity_frame != "body":
+                d["body"][-1]["angular_velocity_frame"] = b.angular_velocity_frame
+            if b.point_masses:
+                d["body"][-1]["point_masses"] = copy.deepcopy(b.point_masses)
         if self.joints:
             d["joint"] = [{k: v for k, v in vars(j).items() if v is not None} for j in self.joints]
         if self.springs:
@@ -411,7 +441,8 @@ class Scene:
             path = f"body[{i}]"
             kind = b.get("kind", "rigid")
             if kind not in BODY_KINDS:
-                p.add(f"{path}.kind", f"{kind!r}: must be one of {list(BODY_KINDS)}")
+                if isinstance(kind, str):  # (not a string: reported above)
+                    p.add(f"{path}.kind", f"{kind!r}: must be one of {list(BODY_KINDS)}")
                 kind = "rigid"
             if kind == "particle":
                 for k in ("inertia", "angle", "orientation", "angular_velocity", "points"):
@@ -420,10 +451,10 @@ class Scene:
                               f"with no orientation, and its only point is its centre ({CENTRE!r})")
                 _check_keys(p, path, {k: v for k, v in b.items()
                                       if k not in ("inertia", "angle", "orientation", "angular_velocity", "points")},
-                            required=("name", "mass", "position"), optional=("kind", "velocity"))
+                            required=("name", "mass", "position"), optional=("kind", "velocity", "exact"))
                 s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), None,
                                      b.get("position", [0.0] * dim), 0.0, b.get("velocity", [0.0] * dim),
-                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle"))
+                                     [0.0] * 3 if dim == 3 else 0.0, {}, None, "particle", exact=b.get("exact", False)))
                 continue
             pose_key = "orientation" if dim == 3 else "angle"
             points = b.get("points") or {}
@@ -431,20 +462,31 @@ class Scene:
                 p.add(f"{path}.points", f"{points!r}: must be a table of name = [x, y(, z)]")
                 points = {}
             _check_keys(p, path, b, required=("name", "mass", "inertia", "position"),
-                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind"))
+                        optional=(pose_key, "velocity", "angular_velocity", "points", "kind", "point_masses", "exact")
+                        + (("angular_velocity_frame",) if dim == 3 else ()))
+            pms = b.get("point_masses", [])
+            if not isinstance(pms, list) or not all(isinstance(pm, dict) for pm in pms):
+                p.add(f"{path}.point_masses", f"{pms!r}: must be a list of tables {{point = ..., mass = ...}}")
+                pms = []
+            for k, pm in enumerate(pms):
+                _check_keys(p, f"{path}.point_masses[{k}]", pm, required=("point", "mass"), optional=())
             s.bodies.append(Body(str(b.get("name", f"body{i}")), b.get("mass", 1.0), b.get("inertia", 1.0),
                                  b.get("position", [0.0] * dim), b.get("angle", 0.0),
                                  b.get("velocity", [0.0] * dim),
                                  b.get("angular_velocity", [0.0] * 3 if dim == 3 else 0.0),
                                  dict(points),
-                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None))
+                                 b.get("orientation", [1.0, 0.0, 0.0, 0.0]) if dim == 3 else None,
+                                 point_masses=[dict(pm) for pm in pms],
+                                 angular_velocity_frame=b.get("angular_velocity_frame", "body"),
+                                 exact=b.get("exact", False)))
         for i, j in enumerate(tables("joint")):
             path = f"joint[{i}]"
             jtype = j.get("type")
             spec = JOINT_FIELDS[dim].get(jtype) if isinstance(jtype, str) else None
             if spec is None:
-                p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
-                      f"allowed: {sorted(JOINT_FIELDS[dim])}")
+                if isinstance(jtype, str):  # (not a string, or missing: reported above)
+                    p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
+                          f"allowed: {sorted(JOINT_FIELDS[dim])}")
                 # an unknown type: check only the keys no joint type has (the fields of Joint)
                 spec = {"required": (), "optional": ("point1", "point2", "axis", "axis1", "length")}
             _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
@@ -486,24 +528,34 @@ class Scene:
     def _validate(self, p: _Problems) -> None:
         dim = self.dimension
         names: dict[str, str] = {}
+        repeated: list[tuple[str, str, str]] = []   # (path, body name, path of the first) of repeated body names
+        unresolved: list[tuple[str, str]] = []      # (path, name) of references to no body, with repeated names
 
         def unique(kind: str, path: str, name: str) -> None:
             if name == GROUND:
                 p.add(f"{path}.name", f"{name!r} is reserved for the ground")
             elif (kind, name) in names:
-                p.add(f"{path}.name", f"duplicate {kind} name {name!r} (also {names[(kind, name)]})")
+                if kind == "body":  # reported at the end, with the references it leaves unresolved
+                    repeated.append((path, name, names[(kind, name)]))
+                else:
+                    p.add(f"{path}.name", f"duplicate {kind} name {name!r} (also {names[(kind, name)]})")
             else:
                 names[(kind, name)] = path
 
         bodies = {}
+        if not self.bodies:
+            p.add("body", "the scene has no bodies: it needs at least one [[body]] (a rigid body or a particle) to move")
         for i, b in enumerate(self.bodies):
             path = f"body[{i}]"
             unique("body", path, b.name)
-            bodies[b.name] = b
+            bodies.setdefault(b.name, b)  # the first of a name, as Scene.body() finds it
             if not _finite(b.mass) or b.mass <= 0:
                 p.add(f"{path}.mass", f"{b.mass!r} (body {b.name!r}): must be a positive number of kg")
             if b.kind not in BODY_KINDS:
                 p.add(f"{path}.kind", f"{b.kind!r}: must be one of {list(BODY_KINDS)}")
+            if not isinstance(b.exact, bool):
+                p.add(f"{path}.exact", f"{b.exact!r}: must be true (assembling the initial state keeps this body's "
+                      "pose and velocity) or false")
             if b.is_particle:
                 if b.points:
                     p.add(f"{path}.points", f"particle {b.name!r} has no points besides its centre ({CENTRE!r})")
@@ -536,8 +588,11 @@ class Scene:
                 p.add(path, f"{name!r}: must be a body name (a string); bodies: {sorted(bodies)} or 'ground'")
                 return False
             if name == GROUND or name in bodies:
-                return True
-            p.add(path, f"{name!r}: no such body; bodies: {sorted(bodies)} or 'ground'")
+                return name not in {r[1] for r in repeated}  # a repeated name: which body is meant is unknown
+            if repeated:  # most likely the body whose name was repeated: said once, with the repetition
+                unresolved.append((path, name))
+            else:
+                p.add(path, f"{name!r}: no such body; bodies: {sorted(bodies)} or 'ground'")
             return False
 
         def ref_point(path: str, body: str, point: Any) -> None:
@@ -557,6 +612,21 @@ class Scene:
 
         def particle(name: Any) -> bool:
             return isinstance(name, str) and name in bodies and bodies[name].is_particle
+
+        for i, b in enumerate(self.bodies):
+            path = f"body[{i}]"
+            if b.angular_velocity_frame not in ("body", "world") or (dim == 2 and b.angular_velocity_frame != "body"):
+                p.add(f"{path}.angular_velocity_frame", f"{b.angular_velocity_frame!r}: must be 'body' (the default) "
+                      "or 'world' (spatial bodies: the frame the angular velocity is given in)")
+            if b.point_masses and b.is_particle:
+                p.add(f"{path}.point_masses", f"particle {b.name!r} has no extent: add the mass to its own")
+                continue
+            for k, pm in enumerate(b.point_masses):
+                m = pm.get("mass")
+                if not _finite(m) or m <= 0:
+                    p.add(f"{path}.point_masses[{k}].mass", f"{m!r} (body {b.name!r}): must be a positive number of kg")
+                if "point" in pm:
+                    ref_point(f"{path}.point_masses[{k}].point", b.name, pm["point"])
 
         for i, j in enumerate(self.joints):
             path = f"joint[{i}]"
@@ -619,7 +689,6 @@ class Scene:
             if t.axis is not None and _check_vector(p, f"{path}.axis", t.axis, 3):
                 if abs(math.sqrt(sum(x * x for x in t.axis)) - 1.0) > 1e-9:
                     p.add(f"{path}.axis", f"{t.axis!r}: must be a unit vector")
-            _check_law(p, f"{path}.value", t.value)
         joints = {j.name: j for j in self.joints}
         for i, a in enumerate(self.actuators):
             path = f"actuator[{i}]"
@@ -638,7 +707,6 @@ class Scene:
                 if a.kind not in allowed:
                     p.add(f"{path}.kind", f"{a.kind!r}: a {j.type} joint ({a.joint!r}) takes "
                           f"{' or '.join(allowed) or 'no'} actuators")
-            _check_law(p, f"{path}.value", a.value)
         for i, f in enumerate(self.forces):
             path = f"force[{i}]"
             unique("drive", path, f.name)
@@ -646,10 +714,45 @@ class Scene:
                 ref_point(f"{path}.point", f.body, f.point)
             if not isinstance(f.value, list) or len(f.value) != dim:
                 p.add(f"{path}.value", f"{f.value!r}: must be a list of {dim} time laws (world components)")
-            else:
-                for k, law in enumerate(f.value):
-                    _check_law(p, f"{path}.value[{k}]", law)
+        for path, law in self.laws():
+            _check_law(p, path, law)
+        for path, name, first in repeated:
+            missing = sorted({n for _, n in unresolved})
+            also = (f"; the scene refers to {', '.join(map(repr, missing))} ({', '.join(q for q, _ in unresolved)}), "
+                    f"which no body is named: was {path} meant to be {missing[0]!r}?") if missing else ""
+            p.add(f"{path}.name", f"duplicate body name {name!r} (also {first}){also}")
         p.raise_if_any()
+
+    def laws(self) -> list[tuple[str, Any]]:
+        """(key path, law as written) of every drive law: the torques', the actuators', then each
+        component of the forces' (those given as a list of ``dimension`` laws)."""
+        out = [(f"torque[{i}].value", t.value) for i, t in enumerate(self.torques)]
+        out += [(f"actuator[{i}].value", a.value) for i, a in enumerate(self.actuators)]
+        out += [(f"force[{i}].value[{k}]", law) for i, f in enumerate(self.forces)
+                if isinstance(f.value, list) and len(f.value) == self.dimension for k, law in enumerate(f.value)]
+        return out
+
+    def check_laws(self, t0: float = 0.0, t_end: float | None = None) -> "Scene":
+        """Every drive law finite over the run's interval [t0, t_end] (default: the scene's t_end),
+        by :func:`twinbody.timelaw.first_nonfinite` (t0, t_end, both sides of every breakpoint and
+        a grid of 1000 intervals); one SceneError naming each law that is not, by its key path."""
+        from .timelaw import LAW_GRID, first_nonfinite
+
+        t1 = float(self.t_end if t_end is None else t_end)
+        p = _Problems(self.source)
+        for path, law in self.laws():
+            try:
+                bad = first_nonfinite(law, t0, t1)
+            except SceneError:  # a law that does not compile: validation reports it with the rest
+                continue
+            if bad is not None:
+                t, value = bad
+                p.add(path, f"{_short(law)} is {value!r} at t = {t:.6g} s, inside the run's interval [{t0:g}, {t1:g}] s "
+                      f"(laws are checked at the start, the end, both sides of every breakpoint and on {LAW_GRID} "
+                      "intervals): a drive must stay finite over the run; guard the expression (e.g. max(t, 1e-3) "
+                      "for t in 1/t, or a piecewise law that starts later) or end the run before")
+        p.raise_if_any()
+        return self
 
     # ---- identity --------------------------------------------------------------------------------
     def to_toml(self) -> str:
@@ -724,6 +827,12 @@ def inertia_matrix(J) -> list[list[float]]:
     return [[float(x) for x in r] for r in J]
 
 
+def _short(law: Any, limit: int = 60) -> str:
+    """A law as written, for messages: its repr, cut to ``limit`` characters."""
+    text = repr(law)
+    return text if len(text) <= limit else text[:limit - 5] + " ...'"
+
+
 def _check_law(p: _Problems, path: str, law: Any) -> None:
     try:
         compile_law(law, path=path)
@@ -764,8 +873,16 @@ def load_scene(name_or_path: str | Path) -> Scene:
     if path.suffix == ".toml" or path.exists():
         if not path.exists():
             raise SceneError(f"scene file not found: {path}")
+        if path.is_dir():
+            raise SceneError(f"{path} is a folder, not a scene file: give a .toml file (or a built-in scene name)")
         file = str(path)
-        text = path.read_text()
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise SceneError(f"not a text file in UTF-8 (byte {e.object[e.start:e.start + 1]!r} at offset {e.start}): a "
+                             "scene file is TOML text; save it as UTF-8", file=file) from None
+        except OSError as e:
+            raise SceneError(f"cannot read the file: {e.strerror or e}", file=file) from None
     else:
         res = resources.files("twinbody.scenes") / f"{name_or_path}.toml"
         if not res.is_file():

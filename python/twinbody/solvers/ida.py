@@ -1,5 +1,8 @@
 """The MBD path: joints as algebraic constraints with multipliers, integrated by SUNDIALS IDA
-(variable-order BDF) through scikit-sundae. Residual and Jacobian are one call into C++ each.
+(variable-order BDF), driven from C++ (``backend="native"``, the default) or through
+scikit-sundae's Python interface (``backend="sksundae"``): ida_backends.py. Residual and
+Jacobian are one call into C++ each; this module drives the run (consistent start, redundant
+rows, breakpoints and restarts, singular passages, the energy check, streaming, Ctrl-C, the Result).
 
 Formulations (``formulation=``):
 
@@ -7,9 +10,10 @@ Formulations (``formulation=``):
   second multiplier mu in q' = v - G^T mu. No drift at either level.
 * ``"index1"``: acceleration level, the paper's eq. 8, G v' = gamma; optional Baumgarte terms
   ``baumgarte=(alpha, beta)``: G v' - gamma + 2 alpha G v + beta^2 C = 0. Drifts without them.
-* ``"index3"``: position level C(q) = 0. scikit-sundae cannot suppress the error test of algebraic
-  variables, so velocities and multipliers get an absolute tolerance of 1e10 (effectively out of the
-  error test): positions are accurate, velocities come from the BDF formula of positions.
+* ``"index3"``: position level C(q) = 0. Velocities and multipliers get an absolute tolerance of
+  1e10 (out of the error test and of the Newton convergence test): positions are accurate,
+  velocities come from the BDF formula of positions. IDA cannot control them: with the velocities
+  in its error test it fails at the first step (INDEX3_ERROR_TEST below, measured).
 
 In every formulation the multipliers are out of the error test (absolute tolerance 1e10): they are
 algebraic, and their accuracy follows from that of positions and velocities.
@@ -24,16 +28,14 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .. import _core
-from ..errors import AssemblyError, SolverError
+from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
 from ..result import Result, scene_meta
+from . import assembly as asm
+from .ida_backends import (CANDIDATE, LINEAR_SOLVERS, STRUCTURE, Outputs, choose_backend, implementation,
+                           make_integrator)
 
 ALGEBRAIC_ATOL = 1e10
-
-
-def mass_matrix(sys, cs: CompiledScene) -> np.ndarray:
-    """The (constant) mass matrix in velocity coordinates, dense."""
-    return sys.mass_matrix() if cs.dim == 3 else np.diag(sys.mass())
 
 
 def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
@@ -61,76 +63,28 @@ def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
 
 
 def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray,
-                     *, tol: float = 1e-12, max_iter: int = 50):
-    """Project (q, v) onto the position and velocity constraints (mass-weighted least change) and
-    solve the accelerations and multipliers at t. Returns q, v, a, lambda."""
-    M = mass_matrix(sys, cs)
-    Minv = np.linalg.inv(M)
-    q = displace(cs, np.array(q, float), np.zeros(len(v)))  # spatial: unit quaternions
-    C = sys.constraints(q)
-    worst0 = _worst_joint(cs, C)
-    pos = np.concatenate([q[iq:iq + cs.dim] for iq, _, _, _ in cs.body_layout]) if cs.body_layout else np.zeros(0)
-    scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
-    for _ in range(max_iter):
-        C = sys.constraints(q)
-        if not np.all(np.isfinite(C)):
-            break
-        if np.max(np.abs(C), initial=0.0) <= tol * scale:
-            break
-        G = sys.constraint_jacobian(q)
-        with np.errstate(all="ignore"):
-            A = G @ Minv @ G.T
-        if not np.all(np.isfinite(A)):  # a point or a body out at 1e300 m: overflow, not a configuration
-            break
-        try:
-            y = np.linalg.lstsq(A, C, rcond=1e-12)[0]
-        except np.linalg.LinAlgError:
-            break
-        q = displace(cs, q, -Minv @ (G.T @ y))
-    else:
-        C = sys.constraints(q)
-    if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) > max(tol * scale, 1e-9):
-        name, val = _worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0)))
-        raise AssemblyError(
-            f"the configuration at t = {t:g} s cannot be assembled: after {max_iter} Newton iterations joint "
-            f"{name!r} is still violated by {val:.3g} m (initially the worst was joint {worst0[0]!r}, "
-            f"{worst0[1]:.3g} m). Check that joint's points and the initial body positions and angles.")
-    G = sys.constraint_jacobian(q)
-    v = np.array(v, float)
-    if G.shape[0]:
-        A = G @ Minv @ G.T
-        try:
-            v = v - Minv @ (G.T @ np.linalg.lstsq(A, G @ v, rcond=1e-12)[0])
-        except np.linalg.LinAlgError:
-            raise AssemblyError(f"the initial velocities at t = {t:g} s cannot be projected onto the joints (the "
-                                "constraint Jacobian is not finite): check the scene's velocities and points") from None
-    a, lam = accelerations(sys, cs, t, q, v, G)
+                     *, exact=(), tol: float = 1e-12, max_iter: int = 50):
+    """Project (q, v) onto the position and velocity constraints (mass-weighted least change of the
+    bodies not in ``exact``, solvers/assembly.py) and solve the accelerations and multipliers at t.
+    Returns q, v, a, lambda."""
+    q, v, _ = asm.project(sys, cs, t, q, v, exact=exact, tol=tol, max_iter=max_iter)
+    a, lam = accelerations(sys, cs, t, q, v)
     return q, v, a, lam
 
 
-def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, G: np.ndarray | None = None):
-    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) (least squares if redundant). Rows
-    the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
-    if G is None:
-        G = sys.constraint_jacobian(q)
+def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray):
+    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v), sparse (least squares if redundant).
+    Rows the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
+    G = asm.jacobian(sys, q)
     Q, _, _ = sys.applied_forces(t, q, v)
-    nv, nc = len(v), G.shape[0]
+    nc = G.shape[0]
     keep = np.ones(nc, bool)
     keep[list(getattr(sys, "removed_rows", []))] = False
-    Gk = G[keep]
-    nk = Gk.shape[0]
-    K = np.zeros((nv + nk, nv + nk))
-    K[:nv, :nv] = mass_matrix(sys, cs)
-    K[:nv, nv:] = Gk.T
-    K[nv:, :nv] = Gk
-    rhs = np.concatenate([Q, sys.gamma(q, v)[keep]])
-    try:
-        x = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:
-        x = np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
+    M, Minv = asm.mass_matrices(sys, cs)
+    a, lk = asm.saddle_solve(M, Minv, G[keep], Q, sys.gamma(q, v)[keep])
     lam = np.zeros(nc)
-    lam[keep] = x[nv:]
-    return x[:nv], lam
+    lam[keep] = lk
+    return a, lam
 
 
 def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
@@ -203,17 +157,56 @@ SPARSE_CROSSOVER = 150
 # passages of 20 s on the physical branch, at 1e-8 and below it stalls), then the run goes on at
 # the requested rtol. Result.stats["singular_passages"] lists (stall time, resume time, rtol).
 SINGULAR_RTOL = 1e-7
+RTOL_FLOOR = 100 * float(np.finfo(float).eps)  # 2.2e-14: the smallest rtol a run accepts
 RESUME_CUT = 1e-3  # back to the requested rtol once no singular value of G is below this x the largest (as detected)
+# A failure NEAR such a configuration is the same ill-conditioning: on the four-bar chain at rtol
+# 1e-8 IDA also fails 0.01-0.02 s past a passage (the links 0.05-0.07 rad from flat, G's smallest
+# singular values 0.8-1.2e-2 of the largest), in 2 of 10 runs perturbed at the bit level
+# (docs/testing.md). Such a failure is crossed the same way when the passage monitor has seen the
+# run pass a singular configuration and G has singular values below NEAR_CUT of the largest:
+# 0.2 rad from flat there (a regular scene may sit below it everywhere: the squeezer's G does, so
+# the monitor's passage is required).
+NEAR_CUT = 3e-2
 
 REDUNDANT_NOTE = ("redundant constraint rows were removed from the DAE (their multipliers are zero); the "
                   "reactions of the joints they belong to are one admissible distribution of the load, not unique")
 
 
 def choose_linear_solver(linear_solver: str, n: int) -> str:
-    """'auto': dense below SPARSE_CROSSOVER unknowns, sparse from there on."""
+    """'auto': 'dense' below SPARSE_CROSSOVER unknowns, 'sparse' from there on; other values as
+    given (ida_backends.implementation() says which solver a backend runs for each)."""
     if linear_solver == "auto":
         return "sparse" if n >= SPARSE_CROSSOVER else "dense"
     return linear_solver
+
+
+# What IDA's error test covers on index 3. The velocities and multipliers of the index-3 form are
+# index-2 and index-3 variables: their BDF error estimates do not shrink with the step (they
+# carry 1/h, 1/h^2 factors), so in the error test they drive the step to zero. Measured with the
+# native driver (benchmarks/index3_error_test.py): with the velocities in the test at their
+# tolerance (multipliers suppressed, IDASetId + suppress-alg) IDA fails at t = 0 with h ~ 1e-15 s
+# on the squeezer and its test set at rtol 1e-6 and 1e-8; with both suppressed exactly (instead
+# of an absolute tolerance of ALGEBRAIC_ATOL, which also takes them out of the Newton
+# convergence test) it runs at 1e-6 but with 16x the test set's angle error, and fails at 1e-8.
+# So index 3 keeps positions-only error control ("off"); the energy check flags what that costs.
+# The other values exist for that benchmark; they need the native backend.
+INDEX3_ERROR_TEST = "off"   # "off" | "velocities" | "suppress"
+
+
+def index3_error_test(sys, formulation: str, backend: str):
+    """The components the index-3 error test leaves out via suppress-alg (None: none), per
+    INDEX3_ERROR_TEST."""
+    mode = INDEX3_ERROR_TEST
+    if formulation != "index3" or mode == "off":
+        return None
+    if backend != "native":
+        raise SolverError("INDEX3_ERROR_TEST needs backend='native' (scikit-sundae cannot suppress the error test "
+                          "of algebraic components)")
+    L = sys.layout
+    idx = list(range(L["il"], L["il"] + sys.nc))
+    if mode == "suppress":
+        idx += range(L["iv"], L["iv"] + sys.nv)
+    return np.array(sorted(idx), int)
 
 
 LARGE_DENSE = 300  # DAE unknowns above which a dense IDA run gets a cost note before it starts
@@ -238,12 +231,8 @@ def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[li
     SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
     from .. import dof
 
-    G = sys.constraint_jacobian(q)
-    if dof.clearly_full_rank(G):
+    if dof.clearly_full_rank(asm.jacobian(sys, q)):
         return [], {}
-    if G.shape[0] > dof.DENSE_LIMIT:
-        return [], {"redundancy": f"not analysed ({G.shape[0]} rows > {dof.DENSE_LIMIT}): run `twinbody check` "
-                                  "if IDA fails to start"}
     rep = dof.analyse(cs, q=q)
     if rep.singular:
         return [], {"singular_start": f"the initial configuration is singular (rank {rep.rank} here, "
@@ -267,12 +256,13 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
-          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise") -> Result:
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
+          assembly: str = "raise", backend: str = "native") -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
-    if linear_solver not in ("auto", "dense", "sparse"):
-        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose 'auto', 'dense' or 'sparse'")
+    if linear_solver not in LINEAR_SOLVERS:
+        raise SolverError(f"unknown linear_solver {linear_solver!r}; choose one of {', '.join(map(repr, LINEAR_SOLVERS))}")
     if singular not in ("relax", "error"):
         raise SolverError(f"unknown singular={singular!r}: 'relax' (cross a singular passage where IDA stalls at "
                           f"rtol {SINGULAR_RTOL:g}, then go on) or 'error' (raise there)")
@@ -284,7 +274,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                           "'error' (refuse scenes that have them)")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise SolverError(f"rtol must be a positive number, got {rtol!r}")
-    import sksundae
+    if rtol < RTOL_FLOOR:
+        raise SolverError(f"rtol {rtol:g} is below what double-precision arithmetic can resolve ({RTOL_FLOOR:.2g}, "
+                          "100 x the machine epsilon: IDA's error estimates are rounding there, and whether it fails at "
+                          f"once or crawls depends on the last bits); use rtol >= {RTOL_FLOOR:.2g}")
+    backend_used = choose_backend(backend)
 
     t0 = 0.0
     t_end = float(cs.scene.t_end if t_end is None else t_end)
@@ -293,7 +287,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     alpha, beta = baumgarte
     wall0, cpu0 = time.perf_counter(), time.process_time()
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta))
-    q, v, a, lam = consistent_state(sys, cs, t0, cs.q0, cs.v0)
+    q, v, assembled = asm.assemble(sys, cs, t0, mode=assembly)
+    a, lam = accelerations(sys, cs, t0, q, v)
     cpu_check = time.process_time()
     removed, red_meta = redundant_rows(sys, cs, q, redundant)
     cpu_check = time.process_time() - cpu_check
@@ -301,9 +296,10 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
         a, lam = accelerations(sys, cs, t0, q, v)
     L = sys.layout
-    linear_solver_used = choose_linear_solver(linear_solver, L["n"])
-    large_dense_note(cs, L["n"], linear_solver_used)
+    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
+    large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
+    algebraic = index3_error_test(sys, formulation, backend_used)
 
     def atols(rtol_):
         atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
@@ -312,12 +308,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
         if L["in"] >= 0:
             atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
-        if formulation == "index3":
+        if formulation == "index3" and INDEX3_ERROR_TEST == "off":
             atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
         return atol_arr
-
-    def resfn(t, y, yp, res):
-        sys.residual(t, y, yp, res)
 
     # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
     # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
@@ -325,43 +318,27 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
     if not (isinstance(max_num_steps, int) and max_num_steps > 0):
         raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
-    opts = dict(rtol=rtol, atol=atols(rtol), max_order=max_order, max_num_steps=int(max_num_steps),
-                max_step=max_step if max_step > 0 else math.inf,
-                min_step=min(min_step, max_step) if max_step > 0 else min_step)
-    if linear_solver_used == "dense":
-        def jacfn(t, y, yp, res, cj, JJ):
-            sys.jacobian(t, y, yp, cj, JJ)
-        opts.update(linsolver="dense", jacfn=jacfn)
-    else:
-        import scipy.sparse as sp
-
-        colptr, rowind = sys.sparsity()
-        pattern = sp.csc_matrix((np.ones(len(rowind)), rowind, colptr), shape=(L["n"], L["n"]))
-
-        def jacfn(t, y, yp, res, cj, JJ):
-            sys.jacobian_sparse(t, y, yp, cj, JJ)
-        opts.update(linsolver="sparse", jacfn=jacfn, sparsity=pattern)
+    ida_opts = dict(impl=linear_solver_used, max_order=max_order, max_num_steps=int(max_num_steps),
+                    max_step=max_step if max_step > 0 else math.inf,
+                    min_step=min(min_step, max_step) if max_step > 0 else min_step, algebraic=algebraic)
 
     def make_solver(rtol_):
-        with warnings.catch_warnings():  # "custom sparse Jacobian approximation ignored": we give jacfn
-            warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
-            return sksundae.ida.IDA(resfn, **dict(opts, rtol=rtol_, atol=atols(rtol_)))
+        return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
 
     solver = make_solver(rtol)
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
     from .. import dof
-    from .singular import PassageMonitor
+    from .singular import DEPTH, PassageMonitor
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
 
-    def watch() -> None:
-        """After each output: did the run pass a singular configuration since the one before?"""
-        tp = monitor.check(T[-1], Y[-1], L["iq"])
+    def on_candidate(tp) -> None:
+        """The monitor confirmed a singular passage at tp since the output before the last one."""
         if tp is not None and singular == "error":
-            part = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), {}, dict(meta, status="failed"))
+            part = _result(sys, cs, *out.views(), {}, dict(meta, status="failed"))
             raise SolverError(
                 f"scene {cs.scene.name!r} passed a singular configuration at t = {tp:.6g} s (seen at the output "
-                f"{T[-1]:.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
+                f"{out.T[out.count - 1]:.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
                 f"motion may change branch (formulation {formulation!r}, rtol {rtol:g}); singular='error' stops here. "
                 "Results up to that output are in .partial; singular='relax' (the default) goes on and lists the "
                 "passages in stats['singular_configurations'].", time=tp, partial=part)
@@ -372,31 +349,31 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         past the stall, then go on at rtol. Returns the next output index."""
         t_fail = float(r.t)
         loose = make_solver(SINGULAR_RTOL)
-        r0 = loose.init_step(T[-1], Y[-1], YP[-1])
+        i = out.count - 1
+        t_last, y_last, yp_last = float(out.T[i]), out.Y[i].copy(), out.YP[i].copy()
+        r0 = loose.init(t_last, y_last, yp_last)
         if not r0.success:
             return None
-        sys.start_counter(T[-1])
-        delta = max(t_fail - T[-1], 1e-9 * (t_end - t0))
+        sys.start_counter(t_last)
+        delta = max(t_fail - t_last, 1e-9 * (t_end - t0))
         target = t_fail
         for _ in range(1000):
             target = min(b, target + delta)
             is_out = k < len(grid) and grid[k] <= target
             tout = float(grid[k]) if is_out else target
-            r2 = loose.step(tout, tstop=b)
+            r2 = loose.step(tout, b)
             if not r2.success:
-                _fail(sys, cs, r2, T[-1], T, Y, YP, SINGULAR_RTOL, formulation, cpu0, wall0)
+                _fail(sys, cs, r2, out, SINGULAR_RTOL, formulation, cpu0, wall0, meta, monitor)
             if is_out:
-                T.append(float(r2.t))
-                Y.append(r2.y)
-                YP.append(r2.yp)
-                watch()
+                out.append(r2.t, r2.y, r2.yp)
+                on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
                 k += 1
             q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
             if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
                 break
             if r2.t >= b:
                 break
-        r3 = solver.init_step(float(r2.t), r2.y, r2.yp)
+        r3 = solver.init(float(r2.t), r2.y, r2.yp)
         if not r3.success:
             return None
         sys.start_counter(float(r2.t))
@@ -408,25 +385,26 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     jumps = {b for b, jump in bps if jump}
     bounds = [b for b, _ in bps] + [t_end]
 
-    T, Y, YP = [t0], [y0], [yp0]
-    init = solver.init_step(t0, y0, yp0)
+    out = Outputs(len(grid) + 1, L["n"])
+    out.append(t0, y0, yp0)
+    init = solver.init(t0, y0, yp0)
     if not init.success:
-        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}"
-                          + (f" ({red_meta['redundancy']})" if "redundancy" in red_meta else ""))
+        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}")
     sys.start_counter(t0)
     reinits, hit = 0, []
     k = 0  # index of the next output in grid
     while k < len(grid) and grid[k] <= t0:
         k += 1
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
-                atol=atol, velocity_scale=velocity_scale, linear_solver=linear_solver_used,
+                atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
+                linear_solver_impl=linear_solver_used, backend=backend_used,
                 linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
                 options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
                              output_times=None if output_times is None else np.asarray(output_times).tolist(),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy),
-                redundant_rows=red_meta.get("redundant_rows", []),
+                             energy=energy, assembly=assembly, backend=backend),
+                assembly=assembled.as_meta(), redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     from ..stream import open_sink
 
@@ -434,8 +412,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
     def write(upto: int) -> None:
         if sink is not None:
-            sink.write_upto(upto, lambda sl: _result(sys, cs, np.array(T[sl]), np.array(Y[sl]), np.array(YP[sl]), {},
-                                                     meta))
+            sink.write_upto(upto, lambda sl: _result(sys, cs, out.T[sl], out.Y[sl], out.YP[sl], {}, meta))
 
     from ..stream import RunInterrupted, catch_interrupt, interrupted_message
 
@@ -444,50 +421,48 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         with catch_interrupt() as stop_flag:
             write(1)
             try:
-                seg_start = t0
                 for b in bounds:
-                    while k < len(grid) and grid[k] <= b:
-                        r = solver.step(float(grid[k]), tstop=b)
-                        if not r.success:
-                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and \
-                                    _singular_diagnosis(sys, cs, np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]):
+                    kend = int(np.searchsorted(grid, b, side="right"))  # the outputs up to b
+                    while k < kend:
+                        upto = kend if sink is None else min(kend, k + sink.room(out.count))
+                        k, status, code, r = solver.advance(grid, k, upto, b, out, monitor.active, DEPTH)
+                        if status < 0:
+                            q_fail = np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]
+                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and (
+                                    _singular_diagnosis(sys, cs, q_fail) or
+                                    (monitor.passages and _singular_diagnosis(sys, cs, q_fail, cut=NEAR_CUT))):
                                 k_next = cross_singular(r, k, b)
                                 if k_next is not None:
                                     k = k_next
                                     continue
-                            _fail(sys, cs, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0)
-                        T.append(float(r.t))
-                        Y.append(r.y)
-                        YP.append(r.yp)
-                        watch()
-                        k += 1
+                            _fail(sys, cs, r, out, rtol, formulation, cpu0, wall0, meta, monitor)
+                        if status == CANDIDATE:
+                            on_candidate(monitor.confirm(code, float(out.T[out.count - 1])))
                         if progress:
-                            progress((T[-1] - t0) / (t_end - t0))
+                            progress((out.T[out.count - 1] - t0) / (t_end - t0))
                         if stop_flag.requested:
                             raise _Stop
-                        if sink is not None and sink.due(len(T)):
-                            write(len(T))
+                        if sink is not None and sink.due(out.count):
+                            write(out.count)
                     sys.settle_counter(b)
                     if b < t_end:
-                        hit.append((b, T[-1]))
+                        hit.append((b, float(out.T[out.count - 1])))
                         if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
-                            yb = Y[-1]
+                            yb = out.Y[out.count - 1]
                             qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
                             ab, lb = accelerations(sys, cs, b, qb, vb)
                             y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
-                            r = solver.init_step(b, y1, yp1)
+                            r = solver.init(b, y1, yp1)
                             if not r.success:
                                 raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
                             sys.start_counter(b)
                             reinits += 1
-                    seg_start = b
             except _Stop:
                 interrupted = True
     except SolverError as e:
         if sink is not None:
-            write(len(T))
-            part = e.partial if e.partial is not None else _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
-                                                                     {}, meta)
+            write(out.count)
+            part = e.partial if e.partial is not None else _result(sys, cs, *out.views(), {}, meta)
             sink.close(part, "failed", str(e))
             if e.partial is not None:
                 e.partial.meta["output"] = str(sink.path)
@@ -502,23 +477,24 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                  breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages],
                  singular_configurations=[list(p) for p in monitor.passages],
-                 singular_candidates=monitor.candidates)
+                 singular_candidates=monitor.candidates, singular_monitor_evaluations=list(monitor.evaluations()),
+                 **solver.stats())
     meta["status"] = "interrupted" if interrupted else "ok"
     if monitor.passages:
         from ..errors import SingularPassageWarning
 
-        meta["singular_note"] = monitor.message(cs.scene.name, formulation)
+        meta["singular_note"] = monitor.message(cs.scene.name, formulation, passages)
         warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
-    res = _result(sys, cs, np.array(T), np.array(Y), np.array(YP), stats, meta)
+    res = _result(sys, cs, *out.views(), stats, meta)
     if sink is not None:
         res.meta["output"] = str(sink.path)
-        write(len(T))
+        write(out.count)
     if interrupted:
-        msg = interrupted_message(cs.scene.name, "MBD", T[-1], len(T), sink and sink.path)
+        msg = interrupted_message(cs.scene.name, "MBD", float(out.T[out.count - 1]), out.count, sink and sink.path)
         if sink is not None:
             sink.close(res, "interrupted", msg)
-        raise RunInterrupted(msg, time=T[-1], partial=res, output=sink and sink.path)
-    msg = energy_check(res, cs, formulation, rtol, atol, energy)
+        raise RunInterrupted(msg, time=float(out.T[out.count - 1]), partial=res, output=sink and sink.path)
+    msg = energy_check(res, cs, formulation, rtol, atol, energy, velocity_scale)
     if msg:
         res.meta.update(status="failed", error=msg)
         if sink is not None:
@@ -533,7 +509,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 # damper dissipation D integrated with the DAE) is constant in an exact solution, whatever the
 # scene. Measured (largest drift / energy scale): GGL 2.4e-6 .. 4e-4 at rtol 1e-6 on the built-in
 # scenes (the four-bar chain 2.7e-4), 0.14 on the squeezer at the paper's 1e-3 (63 rad of phase
-# error over 0.5 s); index-3 0.34 on the squeezer at rtol 1e-6 (its velocities are not
+# error over 0.5 s); index-3 0.1-0.34 on the squeezer at rtol 1e-6 (its velocities are not
 # error-controlled through scikit-sundae), index-1 and index-3 0.084 on the four-bar chain at 1e-6
 # (B0 2 m off, the oracle's chain moves 20 m), index-1 0.94 on the pendulum at 1e-3.
 ENERGY_WARN = 0.01    # an AccuracyWarning above this share of the energy scale
@@ -541,11 +517,13 @@ ENERGY_RAISE = 0.05   # a SolverError above this one (energy="raise", the defaul
 
 
 def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, atol: float | None,
-                 mode: str) -> str:
+                 mode: str, velocity_scale: float = 1.0) -> str:
     """stats["energy_balance_error"] (largest |balance - balance(t0)| / energy scale, the scale being
     max|K| + max|V - V0| + max|W| + max|D|) and its time; a warning or the message of a SolverError.
-    A drift within 10 x what the position tolerance allows (atol x (sum m |g| + the springs'
-    largest forces): a short run whose motion is below the tolerance) is not reported."""
+    A drift within 10 x what the tolerances allow is not reported: the position tolerance times the
+    forces (atol x (sum m |g| + the springs' largest forces): a short run whose motion is below the
+    tolerance) plus the kinetic energy the velocity tolerance cannot resolve (sum m x atol_v^2: a
+    scene at rest without gravity or springs, whose balance is all rounding)."""
     E = res.energy
     b = np.abs(E.balance - E.balance[0])
     scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
@@ -556,12 +534,13 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     g = float(np.linalg.norm(cs.model["gravity"]))
     forces = g * sum(float(bd["mass"]) for bd in cs.model["bodies"])
     forces += sum(float(np.max(np.abs(res.spring(n).force))) for n in res.names["springs"])
-    e_tol = a_pos * forces
+    e_tol = a_pos * forces + sum(float(bd["mass"]) for bd in cs.model["bodies"]) * (a_pos * velocity_scale) ** 2
     res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(b) else 0.0,
                      energy_balance_tolerance=e_tol)
     if mode == "off" or share <= ENERGY_WARN or float(np.max(b, initial=0.0)) <= 10.0 * e_tol:
         return ""
-    hint = {"index3": "index-3 does not control the velocities' error through scikit-sundae: use formulation 'ggl'",
+    hint = {"index3": "index-3 does not control the velocities' error (IDA cannot: with them in its error test it "
+                      "fails at the first step): use formulation 'ggl'",
             "index1": "index-1 drifts off the position constraints: use formulation 'ggl' (or Baumgarte terms)"}.get(
         formulation, "tighten rtol")
     msg = (f"the MBD run of scene {cs.scene.name!r} (formulation {formulation!r}, rtol {rtol:g}) does not keep its "
@@ -601,9 +580,10 @@ def _pack(sys, t, q, v, a, lam, energy=None):
     return y, yp
 
 
-def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu0, wall0):
+def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0, meta, monitor):
     """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
-    carrying the Result up to the last good output."""
+    carrying the Result up to the last good output (with the singular passages seen before it:
+    after one, the branch the run failed on is not guaranteed to be the physical one)."""
     counts = sys.counts
     t_fail = float(r.t)
     y = np.asarray(r.y, float)
@@ -624,22 +604,32 @@ def _fail(sys, cs: CompiledScene, r, seg_start, T, Y, YP, rtol, formulation, cpu
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
     jname, jval = _worst_joint(cs, C)
     singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
-    partial = _result(sys, cs, np.array(T), np.array(Y), np.array(YP),
-                      dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0),
-                      dict(method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
-                           **({"singular_passage": t_fail} if singular else {})))
+    T = out.T[:out.count]
+    partial = _result(sys, cs, *out.views(),
+                      dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0,
+                           singular_configurations=[list(p) for p in monitor.passages],
+                           singular_candidates=monitor.candidates),
+                      dict(meta, method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
+                           **({"singular_passage": t_fail} if singular else {}),
+                           **({"singular_note": monitor.message(cs.scene.name, formulation)} if monitor.passages
+                              else {})))
+    before = ""
+    if monitor.passages:
+        ts = ", ".join(f"{p[0]:.4g}" for p in monitor.passages[:5]) + (", ..." if len(monitor.passages) > 5 else "")
+        before = (f" The run had passed {len(monitor.passages)} singular configuration(s) before (t = {ts} s): the "
+                  "branch it failed on is not guaranteed to be the physical one.")
     if singular:
         raise SolverError(
             f"IDA stalled at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}) in a singular configuration "
             f"of scene {cs.scene.name!r}: {singular}. There the multipliers are not unique and the mechanism may "
             f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {T[-1]:.6g} s are in "
-            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design.",
-            time=t_fail, partial=partial)
+            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design."
+            + before, time=t_fail, partial=partial)
     raise SolverError(
         f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
         f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components at t + h: {names}; largest "
         f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
-        f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial).",
+        f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial)." + before,
         time=t_fail, partial=partial)
 
 
