@@ -131,9 +131,8 @@ def test_continuous_joint_reports_the_branch_it_starts_on(tmp_path):
     res = tb.simulate(s, "mbd", rtol=1e-8, output_times=[0.0, 0.5, 1.0], t_end=1.0)
     # IDA at rtol 1e-8 over 1 s: errors of order 1e-8 rad; the branch would be off by 2 pi
     np.testing.assert_allclose(res.joint("hinge").coordinates[:, 0], [4.0, 5.0, 6.0], rtol=0, atol=1e-6)
-    csv = tmp_path / "r.csv"
-    res.save(csv)
-    assert "joint hinge.coordinate0 [m or rad]" in csv.read_text().splitlines()[0]
+    csv = res.save(tmp_path / "r.csv")  # the CSV carries the joint view, and reads back as it
+    np.testing.assert_array_equal(tb.Result.from_csv(csv).joint("hinge").coordinates, res.joint("hinge").coordinates)
     h5 = res.save(tmp_path / "r.h5")
     np.testing.assert_allclose(tb.Result.load(h5).joint("hinge").coordinates, res.joint("hinge").coordinates,
                                rtol=0, atol=0)
