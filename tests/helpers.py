@@ -126,3 +126,21 @@ def flutter_radius(A: np.ndarray) -> float:
     w = np.linalg.eigvals(A)
     w = w[w.real < 0]
     return float(np.max(np.abs(w))) if len(w) else 0.0
+
+
+def imported(path, **opts):
+    """A URDF or MJCF model (twinbody.importers.load_model) without its ModelImportWarning, for
+    tests that check something else."""
+    import warnings
+
+    import twinbody as tb
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", tb.ModelImportWarning)
+        return tb.importers.load_model(path, **opts)
+
+
+def write_file(folder: Path, text: str, name: str) -> Path:
+    path = Path(folder) / name
+    path.write_text(text)
+    return path

@@ -315,6 +315,13 @@ ATTRIBUTE_VALUES = st.one_of(st.sampled_from(["", "nan", "inf", "-1", "0", "1e30
                              st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=5))
 
 
+def _edited(text: str, edits) -> str:
+    for pos, cut, ins in edits:
+        pos = min(pos, len(text))
+        text = text[:pos] + ins + text[pos + cut:]
+    return text
+
+
 def _load_model(tmp_path_factory, text: str, suffix: str, time_limit, run: bool):
     """An edited model file: loads (then a short run: finite numbers or a TwinbodyError) or raises a
     SceneError. Never another exception."""
@@ -336,10 +343,7 @@ def _load_model(tmp_path_factory, text: str, suffix: str, time_limit, run: bool)
 @FUZZ
 @given(URDF_EDITS)
 def test_edited_urdf_loads_or_raises_scene_error(tmp_path_factory, time_limit, edits):
-    text = URDF
-    for pos, cut, ins in edits:
-        text = text[:pos] + ins + text[pos + cut:]
-    _load_model(tmp_path_factory, text, ".urdf", time_limit, run=False)
+    _load_model(tmp_path_factory, _edited(URDF, edits), ".urdf", time_limit, run=False)
 
 
 @SIM
@@ -394,10 +398,7 @@ MJCF_EDITS = st.lists(st.tuples(st.integers(0, len(MJCF) - 1), st.integers(0, 6)
 @FUZZ
 @given(MJCF_EDITS)
 def test_edited_mjcf_loads_or_raises_scene_error(tmp_path_factory, time_limit, edits):
-    text = MJCF
-    for pos, cut, ins in edits:
-        text = text[:pos] + ins + text[pos + cut:]
-    _load_model(tmp_path_factory, text, ".xml", time_limit, run=True)
+    _load_model(tmp_path_factory, _edited(MJCF, edits), ".xml", time_limit, run=True)
 
 
 # ---------------------------------------------------------------------------- the FE critical step

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 
 import mujoco
 import numpy as np
 import pytest
 
 import twinbody as tb
+from helpers import imported, write_file
 from twinbody import _core
 from twinbody.importers.tree import quat_matrix
 from twinbody.model import compile_scene
@@ -55,15 +55,10 @@ TREE = """<mujoco model="tree">
 
 
 def write(tmp_path, text, name="m.xml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return p
+    return write_file(tmp_path, text, name)
 
 
-def load(path, **opts):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", tb.ModelImportWarning)
-        return tb.importers.load_mjcf(path, **opts)
+load = imported
 
 
 def _random_state(m, d, rng):

@@ -12,13 +12,12 @@
 """
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import twinbody as tb
+from helpers import imported
 from oracles import joint_space as js_oracle
 from twinbody import _core
 from twinbody.importers.tree import quat_matrix
@@ -29,9 +28,7 @@ REL = 1e-9
 
 
 def _load(name: str, **opts) -> tb.Scene:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", tb.ModelImportWarning)
-        return tb.importers.load_urdf(js_oracle.urdf_path(name), **opts)
+    return imported(js_oracle.urdf_path(name), **opts)
 
 
 def _random_state(m: pin.Model, rng, free: bool):
@@ -124,9 +121,8 @@ def test_accelerations_and_reactions_match_pinocchio(name, free):
 
 def test_keeping_fixed_links_gives_the_same_dynamics():
     """merge_fixed=False keeps ur5's fixed links (base, tool0, ...) as bodies on fixed joints: the
-    accelerations of the moving links are the same as merged (and Pinocchio's)."""
+    accelerations of the moving links are the same as merged (which match Pinocchio's, above)."""
     m = js_oracle.model("ur5")
-    d = m.createData()
     merged, kept = _load("ur5"), _load("ur5", merge_fixed=False)
     assert len(kept.bodies) > len(merged.bodies)
     assert any(j.type == "fixed" for j in kept.joints)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import twinbody as tb
+from helpers import imported, write_file
 from twinbody import cli
 from twinbody.importers.tree import quat_matrix
 
@@ -37,15 +38,10 @@ def robot(*parts, name="r"):
 
 
 def write(tmp_path, text, name="r.urdf"):
-    p = tmp_path / name
-    p.write_text(text)
-    return p
+    return write_file(tmp_path, text, name)
 
 
-def load(path, **opts):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", tb.ModelImportWarning)
-        return tb.importers.load_urdf(path, **opts)
+load = imported
 
 
 PENDULUM = robot(link("world", m=None), link("arm", m=2.0, com="0 0 -0.5", ixx=0.2, iyy=0.2, izz=0.01),

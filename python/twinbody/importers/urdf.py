@@ -69,13 +69,22 @@ def parse(data: bytes | str, file: str = "<urdf>") -> Tree:
 
     ignored: dict[str, list[str]] = {}
     links: dict[str, Link] = {}
-    for e in root.findall("link"):
+    def named(kind: str, e, seen: dict[str, int]) -> str | None:
+        """The element's name, or None (a problem) when it has none or repeats one."""
         name = e.get("name")
         if not name:
-            add("link", None, e.line, "a <link> needs a name")
-            continue
-        if name in links:
-            add("link", name, e.line, f"duplicate link name (also line {links[name].line})")
+            add(kind, None, e.line, f"a <{kind}> needs a name")
+        elif name in seen:
+            add(kind, name, e.line, f"duplicate {kind} name (also line {seen[name]})")
+        else:
+            seen[name] = e.line
+            return name
+        return None
+
+    link_lines: dict[str, int] = {}
+    for e in root.findall("link"):
+        name = named("link", e, link_lines)
+        if name is None:
             continue
         ln = Link(name, line=e.line)
         links[name] = ln
@@ -108,14 +117,9 @@ def parse(data: bytes | str, file: str = "<urdf>") -> Tree:
     joints: list[TreeJoint] = []
     seen: dict[str, int] = {}
     for e in root.findall("joint"):
-        name = e.get("name")
-        if not name:
-            add("joint", None, e.line, "a <joint> needs a name")
+        name = named("joint", e, seen)
+        if name is None:
             continue
-        if name in seen:
-            add("joint", name, e.line, f"duplicate joint name (also line {seen[name]})")
-            continue
-        seen[name] = e.line
         jt = e.get("type")
         if jt not in JOINT_TYPES:
             hint = (": twinbody has no spatial planar joint; model it in a TOML scene (e.g. a prismatic and a "
