@@ -9,6 +9,8 @@ twinbody does not model them, so neither run may) and saved as MJCF; a motor is 
 joint, contacts are off. twinbody imports that MJCF (twinbody.importers.load_mjcf), so both run
 the same model.
 
+twinbody's MBD path runs with its default options and with the fastest found here (MBD above).
+
 Motion: 1 s from INITIAL (panda's ready pose, solo12 crouched, at rest) under gravity with
 constant controls (TORQUE on every revolute joint, the fingers free): MuJoCo can then step with mj_step(m, d, nstep) between outputs (no Python
 per step). Reference: MuJoCo RK4 at dt 1e-5 (its difference to dt 2e-5 is printed: a fourth-order
@@ -41,6 +43,9 @@ INITIAL = {"panda": {**{f"panda_joint{k + 1}": v for k, v in enumerate(READY)},
            "solo12": {**{f"{leg}_HFE": 0.8 for leg in ("FL", "FR", "HL", "HR")},
                       **{f"{leg}_KFE": -1.6 for leg in ("FL", "FR", "HL", "HR")}}}
 TORQUE = {"panda": 0.05, "solo12": 0.02}
+# the MBD path as a user gets it, and its fastest options here (index-1, our sparse LU: measured on
+# the panda at rtol 1e-8, 0.25 s against 0.44 s for the default)
+MBD = {"twinbody MBD": {}, "twinbody MBD index1 eigen-sparse": {"formulation": "index1", "linear_solver": "eigen-sparse"}}
 T_END = 1.0
 T_OUT = np.linspace(0.0, T_END, 21)
 REPEATS = 3
@@ -135,13 +140,13 @@ def bench_model(name: str, quick: bool, tmp: Path) -> dict:
         scene = tb.importers.load_mjcf(xml, positions=INITIAL[name],
                                        controls={f"m_{m.joint(i).name}": control(name, m.joint(i).name)
                                                  for i in range(m.njnt) if m.jnt_type[i] != 0})
-    for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
-        def run(rtol=rtol):
-            res = tb.simulate(scene, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END)
-            return res, res.stats["cpu_time"]
-        res, cpu = median_run(run)
-        rows.append(("twinbody MBD", f"rtol {rtol:g}", float(np.max(np.abs(twinbody_coordinates(m, scene, res) - ref))),
-                     cpu))
+    for label, opts in MBD.items():
+        for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
+            def run(rtol=rtol, opts=opts):
+                res = tb.simulate(scene, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **opts)
+                return res, res.stats["cpu_time"]
+            res, cpu = median_run(run)
+            rows.append((label, f"rtol {rtol:g}", float(np.max(np.abs(twinbody_coordinates(m, scene, res) - ref))), cpu))
     for dt in ([2e-5] if quick else [4e-5, 2e-5, 1e-5]):
         def run(dt=dt):
             res = tb.simulate(scene, "fe", dt=dt, output_times=T_OUT, t_end=T_END)
@@ -153,15 +158,16 @@ def bench_model(name: str, quick: bool, tmp: Path) -> dict:
             err, cpu = float("nan"), float("nan")
             print(f"  FE dt {dt:g}: {str(e).splitlines()[0][:120]}", file=sys.stderr)
         rows.append(("twinbody FE", f"dt {dt:g}", err, cpu))
-    mbd = sorted((e, c) for s, _, e, c in rows if s == "twinbody MBD" and np.isfinite(e) and e > 0)
     ratios = []
     for s, setting, e, c in rows:
         if s != "MuJoCo RK4":
             continue
-        es, cs = np.log([x[0] for x in mbd]), np.log([x[1] for x in mbd])
-        inside = es[0] <= np.log(e) <= es[-1]
-        cpu_at = float(np.exp(np.interp(np.log(e), es, cs))) if inside else float("nan")
-        ratios.append((setting, e, c, cpu_at, cpu_at / c))
+        at = []
+        for label in MBD:
+            curve = sorted((x, y) for s2, _, x, y in rows if s2 == label and np.isfinite(x) and x > 0)
+            es, cs = np.log([x[0] for x in curve]), np.log([x[1] for x in curve])
+            at.append(float(np.exp(np.interp(np.log(e), es, cs))) if es[0] <= np.log(e) <= es[-1] else float("nan"))
+        ratios.append((setting, e, c, *at, *(a / c for a in at)))
     return {"name": name, "free": free, "nq": m.nq, "nv": m.nv, "nbody": len(scene.bodies), "ref_err": ref_err,
             "rows": rows, "ratios": ratios}
 
@@ -176,9 +182,13 @@ def report(results: list[dict]) -> str:
                 f"Reference MuJoCo RK4 dt 1e-5; its difference to dt 2e-5: {r['ref_err']:.2g}.", "",
                 "| solver | setting | max error (rad, m) | CPU s |", "|---|---|---:|---:|"]
         out += [f"| {s} | {setting} | {e:.3g} | {c:.4g} |" for s, setting, e, c in r["rows"]]
-        out += ["", "| MuJoCo RK4 | its error | its CPU s | twinbody MBD CPU at that error | ratio MBD / MuJoCo |",
-                "|---|---:|---:|---:|---:|"]
-        out += [f"| {s} | {e:.3g} | {c:.4g} | {ca:.4g} | {ratio:.3g} |" for s, e, c, ca, ratio in r["ratios"]]
+        out += ["", "| MuJoCo RK4 | its error | its CPU s | " + " | ".join(f"{k} CPU at that error" for k in MBD)
+                + " | " + " | ".join(f"ratio {k} / MuJoCo" for k in MBD) + " |",
+                "|---|---:|---:|" + "---:|" * (2 * len(MBD))]
+        out += [f"| {x[0]} | {x[1]:.3g} | {x[2]:.4g} | " + " | ".join(f"{v:.4g}" for v in x[3:3 + len(MBD)]) + " | "
+                + " | ".join(f"{v:.3g}" for v in x[3 + len(MBD):]) + " |" for x in r["ratios"]]
+        out.append("")
+        out.append("Ratios only where MuJoCo's error lies inside the MBD curve's range (else nan).")
         out.append("")
     return "\n".join(out)
 

@@ -19,6 +19,8 @@ _WHAT = {"positive": "a finite number > 0", "nonnegative": "a finite number >= 0
          "fraction": "a number in (0, 1] (a fraction of the critical step)"}
 
 
+SCENE_HELP = "a built-in scene name, a scene file (.toml) or a URDF (.urdf) or MJCF (.xml) model"
+
 def _number(kind: str):
     """An argparse type: a float that is finite and positive, non-negative or a fraction in (0, 1]
     (argparse turns the refusal into exit code 2 with the option's name)."""
@@ -347,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
 
     def solver_args(sp):
-        sp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+        sp.add_argument("scene", help=SCENE_HELP)
         sp.add_argument("--method", choices=("mbd", "fe"), default="mbd")
         sp.add_argument("--rtol", type=POSITIVE, default=1e-6, help="MBD: relative tolerance (default 1e-6)")
         sp.add_argument("--atol", type=POSITIVE, default=None, help="MBD: absolute tolerance of positions, m")
@@ -387,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.set_defaults(func=cmd_check)
 
     cmp = sub.add_parser("compare", help="solve a scene on both paths and write the comparison report")
-    cmp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    cmp.add_argument("scene", help=SCENE_HELP)
     cmp.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE/)")
     cmp.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
     cmp.add_argument("--rtol", type=POSITIVE, default=None, help="MBD: relative tolerance (default 1e-6)")
@@ -412,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.set_defaults(func=cmd_compare)
 
     bn = sub.add_parser("bench", help="speed against error: MBD over tolerances, FE over time steps")
-    bn.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    bn.add_argument("scene", help=SCENE_HELP)
     bn.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE-bench/)")
     bn.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
     bn.add_argument("--rtols", type=POSITIVE, nargs="+", default=None, help="MBD tolerances")
