@@ -209,7 +209,6 @@ class JointSpace:
     def __init__(self, tree: Tree, root: str, groups: dict[str, _Group], group_of: dict[str, str],
                  zero: dict[str, tuple[np.ndarray, np.ndarray]], scene_joints: dict[str, str], base: str):
         self.tree = tree
-        self.kind = tree.kind
         self.file = tree.file
         self.root = root
         self.base = base
@@ -235,9 +234,6 @@ class JointSpace:
         if self.base == "free":
             js.insert(0, TreeJoint(ROOT_JOINT, "free", GROUND, self.root, np.eye(3), np.zeros(3)))
         return js
-
-    def nq(self, name: str) -> int:
-        return NQ[self.joints[name][0]]
 
     def link_point(self, link: str, x) -> tuple[str, list[float]]:
         """(body, point in the body frame) of a point given in a link's frame."""
