@@ -423,16 +423,16 @@ class Result:
                    penalty_energy=energy["penalty"], body_layout=layout, body_kinds=kinds)
 
 
-def scene_meta(scene) -> dict:
-    """What every Result's meta says about the scene that ran (both solvers): name, hash, TOML,
-    version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
+def scene_meta(cs) -> dict:
+    """What every Result's meta says about the compiled scene that ran (both solvers): name, hash,
+    TOML, version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
     from . import __version__
     from .provenance import provenance
 
-    meta = dict(scene=scene.name, scene_hash=scene.content_hash(), scene_toml=scene.to_toml(),
-                version=__version__, provenance=provenance())
-    if getattr(scene, "joint_space", None) is not None:
-        meta["joint_coordinates"] = scene.joint_space.coordinate_meta()
+    meta = dict(scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml, version=__version__,
+                provenance=provenance())
+    if cs.scene.joint_space is not None:
+        meta["joint_coordinates"] = cs.scene.joint_space.coordinate_meta()
     return meta
 
 
