@@ -84,3 +84,8 @@ class AssemblyWarning(UserWarning):
 class BackendWarning(UserWarning):
     """The MBD path's native IDA driver cannot use the SUNDIALS installed with scikit-sundae (the
     message says why) and the run goes through scikit-sundae instead: same results, slower."""
+
+
+class ModelImportWarning(UserWarning):
+    """A model imported from URDF or MJCF (twinbody.importers) has elements twinbody does not model
+    (joint limits, damping, geometry, ...): one warning per import lists them all."""

@@ -156,6 +156,13 @@ class Result:
         types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
         idx = list(JOINT_COORDINATES.get(types[j], ()))
         c = self.joint_coordinates[:, j]
+        model = self.meta.get("joint_coordinates", {}).get(name)
+        if model is not None and len(c):  # an imported model's joint: in the file's coordinates
+            c = c.copy()
+            off, start = model["offset"], model["start"]
+            c[:, 0] += off[0]
+            c[:, 1] += off[1]
+            c[:, 1] += 2 * math.pi * round((start[1] - c[0, 1]) / (2 * math.pi))  # the branch it starts on
         return JointView(self.reaction_force[:, j], self.reaction_torque[:, j], self.joint_violation[:, j],
                          self.joint_velocity_violation[:, j], self.multipliers[:, r0:r0 + n],
                          c[:, idx], c[:, [2 + i for i in idx]], self.actuator_force[:, j], self.actuator_torque[:, j])
@@ -414,6 +421,19 @@ class Result:
                    joint_rows=[(0, 0)] * len(joints), stats={},
                    meta=dict(format="csv", file=str(path), not_in_csv=list(cls.CSV_MISSING)),
                    penalty_energy=energy["penalty"], body_layout=layout, body_kinds=kinds)
+
+
+def scene_meta(cs) -> dict:
+    """What every Result's meta says about the compiled scene that ran (both solvers): name, hash,
+    TOML, version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
+    from . import __version__
+    from .provenance import provenance
+
+    meta = dict(scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml, version=__version__,
+                provenance=provenance())
+    if cs.scene.joint_space is not None:
+        meta["joint_coordinates"] = cs.scene.joint_space.coordinate_meta()
+    return meta
 
 
 def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:
