@@ -167,3 +167,18 @@ def test_check_fe_without_dt_recommends_one(tmp_path, capsys):
     dt = profile_for_run(s, 2.0).fe_dts[0]
     assert f"recommended dt = {dt:.3g} s, the step `twinbody compare` takes (FE time step" in out
     assert f"time step used: {dt:.5g} s = 0.900 x critical" in out and "limited by joint" in out
+
+
+@pytest.mark.parametrize("name", ["SingularPassageWarning", "AccuracyWarning", "AssemblyWarning", "BackendWarning",
+                                  "ModelImportWarning"])
+def test_every_twinbody_warning_is_one_line(name, capsys):
+    """All of twinbody's warnings derive from tb.TwinbodyWarning, which the CLI prints as one
+    'warning:' line without Python's file and source line (an importer's warning showed the
+    console script's sys.exit(main()) line)."""
+    import io
+
+    category = getattr(tb, name)
+    assert issubclass(category, tb.TwinbodyWarning)
+    buf = io.StringIO()
+    cli._show_warning(category("what happened"), category, "/some/file.py", 12, file=buf)
+    assert buf.getvalue() == "warning: what happened\n"

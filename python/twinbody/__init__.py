@@ -24,7 +24,7 @@ except _PNF:  # pragma: no cover - running from a source tree without installati
     __version__ = "0+unknown"
 
 from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, AssemblyError, SolverError,  # noqa: E402,F401
-                     SingularPassageWarning, AccuracyWarning, AssemblyWarning, BackendWarning,
+                     TwinbodyWarning, SingularPassageWarning, AccuracyWarning, AssemblyWarning, BackendWarning,
                      ModelImportWarning)
 from .scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -445,9 +444,9 @@ _python_showwarning = __import__("warnings").showwarning
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """twinbody's own warnings as one line on stderr ("warning: ..."), the others as Python prints them."""
-    from .errors import AccuracyWarning, AssemblyWarning, SingularPassageWarning
+    from .errors import TwinbodyWarning
 
-    if issubclass(category, (AccuracyWarning, AssemblyWarning, SingularPassageWarning)):
+    if issubclass(category, TwinbodyWarning):
         print(f"warning: {message}", file=sys.stderr if file is None else file)
     else:
         _python_showwarning(message, category, filename, lineno, file, line)

@@ -62,30 +62,34 @@ class SolverError(TwinbodyError, RuntimeError):
         super().__init__(message)
 
 
-class SingularPassageWarning(UserWarning):
+class TwinbodyWarning(UserWarning):
+    """Base of twinbody's own warnings (the CLI prints them as one "warning:" line)."""
+
+
+class SingularPassageWarning(TwinbodyWarning):
     """An MBD run passed one or more singular configurations of the constraint Jacobian (the
     mobility jumps there and the branch after it is not guaranteed); the Result's
     ``stats["singular_configurations"]`` lists them (twinbody.solvers.singular)."""
 
 
-class AccuracyWarning(UserWarning):
+class AccuracyWarning(TwinbodyWarning):
     """A run's a-posteriori check (the MBD path's energy balance, ``stats["energy_balance_error"]``;
     the FE path's joint deflections and penalty energy, ``stats["max_deflection_ratio"]``,
     ``stats["penalty_energy_share"]``) found more error than its tolerance suggests, but not so much
     that the run raises."""
 
 
-class AssemblyWarning(UserWarning):
+class AssemblyWarning(TwinbodyWarning):
     """Assembling the initial state moved a body's points by more than
     ``solvers.assembly.WARN_SHARE`` of the scene's size (or changed the given velocities by that
     share); ``Result.meta["assembly"]`` lists every body moved."""
 
 
-class BackendWarning(UserWarning):
+class BackendWarning(TwinbodyWarning):
     """The MBD path's native IDA driver cannot use the SUNDIALS installed with scikit-sundae (the
     message says why) and the run goes through scikit-sundae instead: same results, slower."""
 
 
-class ModelImportWarning(UserWarning):
+class ModelImportWarning(TwinbodyWarning):
     """A model imported from URDF or MJCF (twinbody.importers) has elements twinbody does not model
     (joint limits, damping, geometry, ...): one warning per import lists them all."""
