@@ -11,8 +11,8 @@ modified Newton at relative tolerance 1e-8, absolute 1e-10) at a fixed step.
   (F1Z, L1Z in world z on body 1; F2Y along body 1's y on body 2 and its reaction on body 1; L3X
   about body 2's x on body 3 and its reaction on body 2). The law jumps need a restart (three
   SolveDynamic calls, the end state copied): stepped across, the error grows 1e2-3e5 times (O(h)
-  from the algorithmic accelerations). The time-dependent laws (L1Z, F2Y) are Python load
-  user functions; outputs by sensors every 0.05 s.
+  from the algorithmic accelerations). The time-dependent laws (L1Z, F2Y) are symbolic load
+  user functions (evaluated in C++); outputs by sensors every 0.05 s.
 """
 from __future__ import annotations
 
@@ -154,18 +154,31 @@ def _robot(exu, ei, sc, mbs, h, t_end, label):
                                                        rigid(objs[2], [0.0, -ROBOT_C, 0.0])],
                                         constrainedAxes=[1, 1, 1, 0, 1, 1],
                                         rotationMarker0=np.eye(3), rotationMarker1=np.eye(3)))
-    phase = [0]
-    f1z = mbs.AddLoad(ei.Force(markerNumber=c1, loadVector=[0.0, 0.0, 0.0],
-                               loadVectorUserFunction=lambda mbs_, t, v: [0.0, 0.0, float(robot_laws(t, phase[0])[0])]))
-    l1z = mbs.AddLoad(ei.Torque(markerNumber=c1, loadVector=[0.0, 0.0, 0.0],
-                                loadVectorUserFunction=lambda mbs_, t, v: [0.0, 0.0, float(robot_laws(t, phase[0])[1])]))
-    f2y_2 = mbs.AddLoad(ei.Force(markerNumber=c2, bodyFixed=True, loadVector=[0.0, 0.0, 0.0],
-                                 loadVectorUserFunction=lambda mbs_, t, v: [0.0, float(robot_laws(t, phase[0])[2]), 0.0]))
-    f2y_1 = mbs.AddLoad(ei.Force(markerNumber=c1, bodyFixed=True, loadVector=[0.0, 0.0, 0.0],
-                                 loadVectorUserFunction=lambda mbs_, t, v: [0.0, -float(robot_laws(t, phase[0])[2]), 0.0]))
+    # the drives: constant loads set per law segment; the time-dependent laws (L1Z in segments 0
+    # and 1, F2Y in segment 0) as symbolic user functions (evaluated in C++), one per segment
+    f1z = mbs.AddLoad(ei.Force(markerNumber=c1, loadVector=[0.0, 0.0, 0.0]))
+    l1z = mbs.AddLoad(ei.Torque(markerNumber=c1, loadVector=[0.0, 0.0, 0.0]))
+    f2y_2 = mbs.AddLoad(ei.Force(markerNumber=c2, bodyFixed=True, loadVector=[0.0, 0.0, 0.0]))
+    f2y_1 = mbs.AddLoad(ei.Force(markerNumber=c1, bodyFixed=True, loadVector=[0.0, 0.0, 0.0]))
     l3x_3 = mbs.AddLoad(ei.Torque(markerNumber=c3, bodyFixed=True, loadVector=[0.0, 0.0, 0.0]))
     l3x_2 = mbs.AddLoad(ei.Torque(markerNumber=c2, bodyFixed=True, loadVector=[0.0, 0.0, 0.0]))
-    del f1z, l1z, f2y_2, f2y_1
+    from exudyn.advancedUtilities import CreateSymbolicUserFunction
+
+    esym = exu.symbolic
+    symbolic = {  # (segment, load) -> symbolic user function
+        (0, l1z): lambda mbs_, t, v: [0.0, 0.0, 673.0 * t - 508.0],
+        (1, l1z): lambda mbs_, t, v: [0.0, 0.0, 148.0 * esym.exp(-5.5 * (t - 0.5)) + 8.0],
+        (0, f2y_2): lambda mbs_, t, v: [0.0, 36.0 * t + 986.0, 0.0],
+        (0, f2y_1): lambda mbs_, t, v: [0.0, -(36.0 * t + 986.0), 0.0],
+    }
+    symbolic = {k: CreateSymbolicUserFunction(mbs, f, "loadVectorUserFunction", k[1]) for k, f in symbolic.items()}
+
+    def set_segment(i: int, t: float) -> None:
+        F1Z, L1Z, F2Y, _, L3X = (float(x) for x in robot_laws(t, i))
+        for ld, vec in ((f1z, [0.0, 0.0, F1Z]), (l1z, [0.0, 0.0, L1Z]), (f2y_2, [0.0, F2Y, 0.0]),
+                        (f2y_1, [0.0, -F2Y, 0.0]), (l3x_3, [L3X, 0.0, 0.0]), (l3x_2, [-L3X, 0.0, 0.0])):
+            mbs.SetLoadParameter(ld, "loadVector", vec)
+            mbs.SetLoadParameter(ld, "loadVectorUserFunction", symbolic.get((i, ld), 0))
     sens = [(mbs.AddSensor(ei.SensorNode(nodeNumber=n, storeInternal=True, writeToFile=False,
                                          outputVariableType=exu.OutputVariableType.Position)),
              mbs.AddSensor(ei.SensorNode(nodeNumber=n, storeInternal=True, writeToFile=False,
@@ -180,10 +193,7 @@ def _robot(exu, ei, sc, mbs, h, t_end, label):
         pos = [[], [], []]
         rot = [[], [], []]
         for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-            phase[0] = i
-            l3 = float(robot_laws(a, i)[4])
-            mbs.SetLoadParameter(l3x_3, "loadVector", [l3, 0.0, 0.0])
-            mbs.SetLoadParameter(l3x_2, "loadVector", [-l3, 0.0, 0.0])
+            set_segment(i, a)
             exu.SolveDynamic(mbs, _settings(exu, h, a, b, 0.05))
             for k, (sp, sr) in enumerate(sens):
                 dp, dr = mbs.GetSensorStoredData(sp), mbs.GetSensorStoredData(sr)
