@@ -147,6 +147,9 @@ class Bench:
     reference_info: dict
     runs: list
     wall: float = float("nan")
+    peers: list = field(default_factory=list)   # PeerPoint (add_peers)
+    peer_note: str = ""                          # why there are no peer points, if there are none
+
 
     @property
     def failed(self) -> list:
@@ -326,6 +329,68 @@ def bench(scene: Scene | str, config: BenchConfig | None = None, *, t_end: float
     return Bench(scene, profile, cfg, t_end, grids, ref, info, runs, time.perf_counter() - wall0)
 
 
+# ------------------------------------------------------------------------------------ peers
+@dataclass
+class PeerPoint:
+    """One peer at one setting (twinbody.peers), measured like the study's runs: CPU median, the
+    motion error against the study's reference on the peer's own output times."""
+    peer: str
+    setting: str
+    cpu: list
+    motion: float
+    steps: int | None = None
+
+    @property
+    def cpu_median(self) -> float:
+        return statistics.median(self.cpu)
+
+
+PEER_STYLE = {"mujoco": ("tab:blue", "v"), "exudyn": ("tab:green", "P"), "drake": ("tab:purple", "*")}
+
+
+def add_peers(b: Bench, progress: Callable[[str, float], None] | None = None) -> None:
+    """The installed peers' points (``pip install ".[peers]"``) for a built-in scene they model, or
+    b.peer_note saying why there are none."""
+    from . import peers
+    from .scene import load_scene as _builtin
+
+    name = b.scene.name
+    if name not in peers.CHANNELS:
+        b.peer_note = f"no peer models scene {name!r} (they model {', '.join(sorted(peers.CHANNELS))})"
+        return
+    try:
+        same = _builtin(name).content_hash() == b.scene.content_hash()
+    except Exception:
+        same = False
+    if not same:
+        b.peer_note = f"scene {name!r} differs from the built-in scene the peers model: no peer points"
+        return
+    have = peers.available()
+    if not have:
+        b.peer_note = 'no peer package installed (pip install "twinbody[peers]": mujoco, exudyn, drake)'
+        return
+    chans = peers.CHANNELS[name]
+    for p in have:
+        for st in peers.settings(p, name):
+            r = peers.run(p, name, st, repeats=b.config.repeats, t_end=b.t_end)
+            motion = max(float(np.max(np.abs(r.y[:, i] - values_at(b.reference, ch, r.t))))
+                         for i, ch in enumerate(chans) if ch in b.profile.motion)
+            b.peers.append(PeerPoint(p, r.setting, r.cpu, motion, r.steps))
+            if progress:
+                progress(r.setting, 1.0)
+    missing = [p for p in peers.PEERS if p not in have]
+    if missing:
+        b.peer_note = f"not installed: {', '.join(missing)}"
+
+
+def peers_table(b: Bench) -> Table:
+    cols = ["peer", "setting", "CPU median [s]", "motion error", "steps"]
+    rows = [[p.peer, p.setting, p.cpu_median, p.motion, p.steps] for p in b.peers]
+    return Table("bench-peers", "Peers", cols, rows,
+                 caption="Other codes on the same scene (twinbody/peers/): CPU of their solve only, the motion "
+                         "error against this study's reference on their own output times. " + b.peer_note)
+
+
 # ------------------------------------------------------------------------------------ matching
 def _loginterp(x, xs, ys):
     """y at x, log-log interpolation along the polyline (xs, ys) (first crossing); None outside."""
@@ -431,6 +496,13 @@ def wp_figure(b: Bench) -> Figure:
             series.append(Series("FE (dt, s)", [getattr(r, key) for r in rs], [r.cpu_median for r in rs],
                                  color="tab:red", marker="D", lw=1.0,
                                  notes=[(getattr(r, key), r.cpu_median, f"{r.dt:.3g}") for r in rs]))
+        if key == "motion":
+            for peer in dict.fromkeys(p.peer for p in b.peers):
+                pts = [p for p in b.peers if p.peer == peer and p.motion > 0]
+                color, marker = PEER_STYLE.get(peer, ("tab:brown", "x"))
+                series.append(Series(pts[0].setting.split()[0] if pts else peer, [p.motion for p in pts],
+                                     [p.cpu_median for p in pts], color=color, marker=marker, lw=0.0,
+                                     notes=[(p.motion, p.cpu_median, " ".join(p.setting.split()[1:])) for p in pts]))
         panels.append(Panel("CPU time [s]", series, xlabel=lab, loglog=True,
                             message=None if series else "no successful run"))
     return Figure("bench-work-precision", f"Speed against error: {b.scene.name}",
@@ -456,8 +528,13 @@ def summary_text(b: Bench) -> str:
 
 
 def bench_sections(b: Bench) -> list[Section]:
-    return [Section("Speed against error", summary_text(b), [wp_figure(b)],
-                    [matching_table(b), runs_table(b), reference_table(b)])]
+    tables = [matching_table(b), runs_table(b), reference_table(b)]
+    if b.peers:
+        tables.insert(2, peers_table(b))
+    text = summary_text(b)
+    if b.peer_note and not b.peers:
+        text += "\n\nPeers: " + b.peer_note + "."
+    return [Section("Speed against error", text, [wp_figure(b)], tables)]
 
 
 def bench_report(b: Bench, *, command: str | None = None):
@@ -471,6 +548,8 @@ def bench_report(b: Bench, *, command: str | None = None):
                 config=dict(rtols=b.config.rtols, formulations=b.config.formulations, dts=b.config.dts,
                             repeats=b.config.repeats, ref_rtol=b.config.ref_rtol, windows=b.config.windows),
                 runs=[dict(label=r.label, path=r.path, options=r.options, status=r.status, message=r.message,
-                           cpu=r.cpu, motion=r.motion, reaction=r.reaction, energy=r.energy) for r in b.runs])
+                           cpu=r.cpu, motion=r.motion, reaction=r.reaction, energy=r.energy) for r in b.runs],
+                peers=[dict(peer=p.peer, setting=p.setting, cpu=p.cpu, motion=p.motion, steps=p.steps) for p in b.peers],
+                peer_note=b.peer_note)
     notes = [f"Failed: {r.label}: {r.message}" for r in b.failed]
     return Report(f"twinbody: {b.scene.name}, speed against error", secs, {"reference": b.reference}, meta, notes)

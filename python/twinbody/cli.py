@@ -326,6 +326,12 @@ def cmd_bench(args) -> int:
                          workers=args.workers, scheduler=args.scheduler, profile=profile)
     finally:
         bars.stop()
+    if args.peers:
+        bm.add_peers(study)
+        for p in study.peers:
+            print(f"  {p.setting:<28s} CPU {p.cpu_median:.4g} s  motion {p.motion:.3g}")
+        if study.peer_note:
+            print(f"twinbody bench: peers: {study.peer_note}", file=sys.stderr)
     w0 = time.perf_counter()
     write_report(bm.bench_report(study, command=_command_line(args.argv)), out)
     for r in study.runs:
@@ -430,6 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--workers", type=_count, default=None,
                     help="run the study on N local worker processes (twinbody sweep's executors; default: serial)")
     bn.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the study on a Dask cluster")
+    bn.add_argument("--peers", action="store_true",
+                    help="add the points of the installed peers (pip install \"twinbody[peers]\": MuJoCo, Exudyn, "
+                         "Drake) on the built-in squeezer, squeezer-testset and robot")
     bn.set_defaults(func=cmd_bench)
 
     from .sweep_cli import add_parser as add_sweep_parser
