@@ -80,6 +80,37 @@ def test_reference_against_the_oracle(study):
     assert b.reference_info["rtol"] == 1e-11 and not b.reference_info["cached"]
 
 
+def test_peers_on_the_work_precision_plot(study):
+    """bench.add_peers (twinbody bench --peers): every installed peer at its settings for the scene,
+    its motion error against the study's reference on its own output times. That reference is
+    within 5e-8 rad of the oracle (above), so the peer's error against the oracle is the same
+    to 5e-8; the plot's motion panel gets one series per peer."""
+    from twinbody import peers
+
+    b, _ = study
+    b.peers, b.peer_note = [], ""
+    bm.add_peers(b)
+    want = [(p, st) for p in peers.available() for st in peers.settings(p, "squeezer-testset")]
+    assert [pt.peer for pt in b.peers] == [p for p, _ in want] == ["mujoco", "mujoco", "exudyn", "exudyn"]
+    assert b.peer_note == ""
+    r = peers.run("mujoco", "squeezer-testset", ("RK4", 3e-5), repeats=1)
+    against_oracle = float(np.max(np.abs(r.y[:, 0] - ao.solve(r.t).phi[:, 0])))
+    assert abs(b.peers[0].motion - against_oracle) < 5e-8
+    assert all(len(pt.cpu) == 2 and pt.motion > 0 for pt in b.peers)
+    fig = bm.wp_figure(b)
+    labels = [s.label for s in fig.rows[0][0].series]
+    assert "MuJoCo" in labels and "Exudyn" in labels
+    assert any(t.key == "bench-peers" for t in bm.bench_sections(b)[0].tables)
+
+
+def test_peers_need_a_builtin_scene(study):
+    b, _ = study
+    other = bm.Bench(tb.load_scene("pendulum"), b.profile, b.config, b.t_end, b.grids, b.reference,
+                     b.reference_info, [])
+    bm.add_peers(other)
+    assert other.peers == [] and "no peer models scene 'pendulum'" in other.peer_note
+
+
 def test_reference_is_cached(study):
     b, cache = study
     files = list(cache.glob("reference-squeezer-testset-*.h5"))

@@ -49,10 +49,10 @@ def _settings(exu, h: float, t0: float, t1: float, out_dt: float):
     ti.newton.useModifiedNewton = True
     ti.newton.relativeTolerance = 1e-8
     ti.newton.absoluteTolerance = 1e-10
-    s.solutionSettings.writeSolutionToFile = False
-    s.solutionSettings.sensorsWritePeriod = out_dt
-    s.displayComputationTime = False
-    s.displayStatistics = False
+    s.solution.file.write = False
+    s.solution.sensors.writePeriod = out_dt
+    s.show.computationTime = False
+    s.show.statistics = False
     return s
 
 
@@ -77,7 +77,7 @@ def build(scene: str, setting, t_end: float | None = None):
     nodes, objs = {}, {}
     for name, b in bodies.items():
         n = mbs.AddNode(ei.NodeRigidBody2D(referenceCoordinates=[*b.position, b.angle]))
-        o = mbs.AddObject(ei.ObjectRigidBody2D(physicsMass=float(b.mass), physicsInertia=float(b.inertia), nodeNumber=n))
+        o = mbs.AddObject(ei.ObjectRigidBody2D(mass=float(b.mass), inertia=float(b.inertia), nodeNumber=n))
         nodes[name], objs[name] = n, o
 
     def marker(body, point):
@@ -135,7 +135,7 @@ def _robot(exu, ei, sc, mbs, h, t_end, label):
     objs, nodes = [], []
     for r, m, I in zip((r1, r2, r3), ROBOT_MASSES, ROBOT_INERTIAS):
         n = mbs.AddNode(ei.NodeRigidBodyEP(referenceCoordinates=[*r, *ep]))
-        o = mbs.AddObject(ei.ObjectRigidBody(physicsMass=m, physicsInertia=[*I, 0.0, 0.0, 0.0], nodeNumber=n))
+        o = mbs.AddObject(ei.ObjectRigidBody(mass=m, inertia=[*I, 0.0, 0.0, 0.0], nodeNumber=n))
         objs.append(o)
         nodes.append(n)
 
@@ -144,16 +144,13 @@ def _robot(exu, ei, sc, mbs, h, t_end, label):
     c1, c2, c3 = (rigid(o, [0.0, 0.0, 0.0]) for o in objs)
     for c, m in zip((c1, c2, c3), ROBOT_MASSES):
         mbs.AddLoad(ei.Force(markerNumber=c, loadVector=[0.0, 0.0, -m * GRAVITY]))
-    g0 = rigid(ground, [0.0, 0.0, 0.0])
-    # joint frames: marker 0's body frame (the ground's at the start: Rz(GA1); body 1's)
-    mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[g0, c1], constrainedAxes=[1, 1, 0, 1, 1, 0],
-                                        rotationMarker0=R, rotationMarker1=np.eye(3)))
-    mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[c1, c2], constrainedAxes=[1, 0, 1, 1, 0, 1],
-                                        rotationMarker0=np.eye(3), rotationMarker1=np.eye(3)))
+    # joint frames: marker 0's (the ground's turned to body 1's start orientation Rz(GA1); body 1's; body 2's)
+    g0 = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=ground, localHT=exu.HT(rotation=R, translation=[0.0, 0.0, 0.0])))
+    mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[g0, c1], constrainedAxes=[1, 1, 0, 1, 1, 0]))
+    mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[c1, c2], constrainedAxes=[1, 0, 1, 1, 0, 1]))
     mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[rigid(objs[1], [0.0, ROBOT_L, 0.0]),
                                                        rigid(objs[2], [0.0, -ROBOT_C, 0.0])],
-                                        constrainedAxes=[1, 1, 1, 0, 1, 1],
-                                        rotationMarker0=np.eye(3), rotationMarker1=np.eye(3)))
+                                        constrainedAxes=[1, 1, 1, 0, 1, 1]))
     # the drives: constant loads set per law segment; the time-dependent laws (L1Z in segments 0
     # and 1, F2Y in segment 0) as symbolic user functions (evaluated in C++), one per segment
     f1z = mbs.AddLoad(ei.Force(markerNumber=c1, loadVector=[0.0, 0.0, 0.0]))
