@@ -15,6 +15,12 @@ For each case (scene, formulation GGL, rtol) and each (backend, linear solver):
 CPU is process time; every figure is the median over --repeats runs.
 
     python benchmarks/native_ida.py [--repeats 5] [--outputs 3000] [--cases squeezer-testset robot chain-20]
+    python benchmarks/native_ida.py --per-tolerance robot [--rtols 1e-6 1e-8 1e-10] [--formulations ggl index1]
+
+--per-tolerance SCENE: for each formulation and rtol, IDA's counts (steps, residuals, Jacobians,
+Newton iterations, error-test failures) and the profile-mode cost per step of the residual, the
+Jacobian, the linear solver's set-up and solve and the rest ("own"), and the CPU of the whole
+``tb.simulate`` call, with the scene's default linear solver and outputs every 0.05 s.
 """
 from __future__ import annotations
 
@@ -85,8 +91,47 @@ def breakdown(scene, ls, repeats, n_out):
         ida_backends.PROFILE = False
 
 
+def per_tolerance(scene, rtols, formulations, repeats, linear_solver="auto"):
+    sc = tb.load_scene(scene)
+    t_end = sc.t_end
+    times = [0.05 * k for k in range(int(round(t_end / 0.05)) + 1)]
+    print(f"{scene}: IDA's counts and the cost per step (profile mode, us; CPU: whole simulate call, median of "
+          f"{repeats}, ms)")
+    print(f"{'formulation':11s} {'rtol':>7s} {'steps':>6s} {'res':>6s} {'Jac':>5s} {'Newton':>6s} {'ETF':>4s} "
+          f"{'res/st':>7s} {'Jac/st':>7s} {'LSset/st':>8s} {'LSsol/st':>8s} {'own/st':>7s} {'us/Jac':>7s} {'CPU':>7s}")
+    for form in formulations:
+        for rtol in rtols:
+            cpu = []
+            for _ in range(repeats):
+                c0 = time.process_time()
+                tb.simulate(sc, rtol=rtol, formulation=form, output_times=times, energy="off",
+                            linear_solver=linear_solver)
+                cpu.append(time.process_time() - c0)
+            ida_backends.PROFILE = True
+            try:
+                res = tb.simulate(sc, rtol=rtol, formulation=form, output_times=times, energy="off",
+                                  linear_solver=linear_solver)
+            finally:
+                ida_backends.PROFILE = False
+            st, p = res.stats, res.stats["ida_profile"]
+            n = st["steps"]
+            reads = 2 * (p["residual_calls"] + p["jacobian_calls"] + p["setup_calls"] + p["solve_calls"]
+                         + p["output_calls"])
+            own = p["total"] - sum(p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs")) - reads * CLOCK
+            print(f"{form:11s} {rtol:7.0e} {n:6d} {st['residual_evals']:6d} {st['jacobian_evals']:5d} "
+                  f"{st.get('ida_newton_iterations', '-')!s:>6s} {st.get('ida_error_test_fails', '-')!s:>4s} "
+                  + " ".join(f"{1e6 * x / n:{w}.2f}" for x, w in ((p["residual"], 7), (p["jacobian"], 7),
+                                                                  (p["setup"], 8), (p["solve"], 8), (own, 7)))
+                  + f" {1e6 * p['jacobian'] / max(1, p['jacobian_calls']):7.1f} {1e3 * statistics.median(cpu):7.2f}",
+                  flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--per-tolerance", dest="per_tolerance", default=None, metavar="SCENE")
+    ap.add_argument("--rtols", nargs="+", type=float, default=[1e-4, 1e-6, 1e-8, 1e-10])
+    ap.add_argument("--formulations", nargs="+", default=["ggl", "index1"])
+    ap.add_argument("--linear-solver", dest="linear_solver", default="auto")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--outputs", type=int, default=3000)
     ap.add_argument("--cases", nargs="+", default=["squeezer-testset", "robot", "chain-20"], choices=sorted(CASES))
@@ -94,6 +139,9 @@ def main(argv=None):
     global CLOCK
     CLOCK = clock_cost()
     tb.simulate("pendulum", t_end=0.01)  # imports, library loading
+    if args.per_tolerance:
+        per_tolerance(args.per_tolerance, args.rtols, args.formulations, args.repeats, args.linear_solver)
+        return
     print(f"CPU per IDA step and per output (median of {args.repeats}); us")
     print(f"{'case':34s} {'backend':9s} {'linear solver':15s} {'steps':>6s} {'us/step':>8s} {'us/output':>9s}")
     for scene in args.cases:
