@@ -152,3 +152,17 @@ def test_index3_velocities_cannot_be_in_the_error_test(monkeypatch):
     assert e.value.time == 0.0
     with pytest.raises(tb.SolverError, match="needs backend='native'"):
         tb.simulate("squeezer-testset", rtol=1e-6, formulation="index3", backend="sksundae")
+
+
+def test_sparse_is_our_sparse_lu_with_the_native_driver():
+    """linear_solver='sparse' (and 'auto' from SPARSE_CROSSOVER unknowns) runs our refactorizing
+    sparse LU with the native driver, SuperLU_MT through scikit-sundae; the two agree to the
+    tolerance (different rounding, so not bitwise): rtol 1e-8 with the 1 m chain's atol 1e-8 m over
+    ~100 steps of 0.05 s accumulates at most ~1e-6 m; the bound is 10x that."""
+    sc = "chain-20"
+    nat = tb.simulate(sc, t_end=0.05, rtol=1e-8, output_times=[0.0, 0.05])
+    sks = tb.simulate(sc, t_end=0.05, rtol=1e-8, output_times=[0.0, 0.05], linear_solver="sparse",
+                      backend="sksundae")
+    assert nat.meta["linear_solver_option"] == "auto" and nat.meta["linear_solver"] == "sparse"
+    assert nat.meta["linear_solver_impl"] == "eigen-sparse" and sks.meta["linear_solver_impl"] == "superlumt"
+    assert np.max(np.abs(nat.q[-1] - sks.q[-1])) < 1e-5

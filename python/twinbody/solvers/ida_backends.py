@@ -10,11 +10,11 @@
   one ``step()`` per output: the reference path. With the same options and linear solver both give
   bit-identical results and step counts (tests/test_ida_native.py).
 
-Linear solvers (``linear_solver=``): ``"dense"`` is SUNDIALS' dense LU and ``"sparse"``
-SuperLU_MT in both backends; ``"sundials-dense"``, ``"superlumt"`` name those, and with the native
-backend ``"eigen-dense"`` (Eigen's partial-pivoting LU) and ``"eigen-sparse"`` (our sparse LU:
-COLAMD ordering, pivots and patterns found once, then one numeric refactorization per Jacobian)
-are ours.
+Linear solvers (``linear_solver=``): ``"dense"`` is SUNDIALS' dense LU in both backends;
+``"sparse"`` is our sparse LU ``"eigen-sparse"`` (COLAMD ordering, pivots and patterns found once,
+then one numeric refactorization per Jacobian) in the native backend and SuperLU_MT
+(``"superlumt"``) in scikit-sundae's; by name also ``"sundials-dense"``, ``"superlumt"`` (both
+backends) and ``"eigen-dense"`` (Eigen's partial-pivoting LU, native).
 """
 from __future__ import annotations
 
@@ -30,15 +30,15 @@ from .. import _core
 BACKENDS = ("native", "sksundae")
 LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt", "eigen-dense", "eigen-sparse")
 # The solver each backend runs for linear_solver="dense" / "sparse" (benchmarks/native_ida.py):
-# SUNDIALS' dense LU (our Eigen dense LU is no faster at these sizes) and SuperLU_MT. Our
-# refactorizing sparse LU ("eigen-sparse", linsol_eigen.hpp) is faster than both from about 100
-# unknowns (chain-20, 200 unknowns: 141 ms against SuperLU_MT's 193 and the dense LU's 280;
-# chain-100: 986 against 1190; squeezer test set, 83 unknowns, rtol 1e-8: 33 % fewer instructions
-# per step than the dense LU) but is not the default yet: on the 81-link four-bar chain at rtol
-# 1e-8, a case on the edge where IDA stalls after a singular passage, its rounding makes IDA stall
-# (and be carried across at ida.SINGULAR_RTOL, 4.4e-3 m off the oracle) or fail where SuperLU_MT's
-# rounding does not, depending even on the process (BLAS threads at import).
-_IMPL = {"native": {"dense": "sundials-dense", "sparse": "superlumt"},
+# SUNDIALS' dense LU (our Eigen dense LU is no faster at these sizes) and, for "sparse", our
+# refactorizing sparse LU ("eigen-sparse", linsol_eigen.hpp) in the native backend, SuperLU_MT in
+# scikit-sundae's. Ours is faster than both from about 100 unknowns (chain-20, 200 unknowns: 141 ms
+# against SuperLU_MT's 193 and the dense LU's 280; chain-100: 986 against 1190). It was held back
+# because on the 81-link four-bar chain at rtol 1e-8 its rounding made IDA fail shortly past a
+# singular passage; such failures are now crossed at ida.SINGULAR_RTOL when the monitor has seen a
+# passage (ida.NEAR_CUT), and the four-bar chain's tests (tests/test_hard_mbd.py: the physical
+# branch at rtol 1e-7 and 1e-8 against the oracle, the crossings said) pass with it.
+_IMPL = {"native": {"dense": "sundials-dense", "sparse": "eigen-sparse"},
          "sksundae": {"dense": "sundials-dense", "sparse": "superlumt"}}
 _NATIVE_KIND = {"sundials-dense": 0, "superlumt": 1, "eigen-dense": 2, "eigen-sparse": 3}
 STRUCTURE = {"eigen-dense": "dense", "sundials-dense": "dense", "eigen-sparse": "sparse", "superlumt": "sparse"}
