@@ -3,8 +3,8 @@ at their own settings, timed and compared with this package's paths (``benchmark
 ``twinbody bench SCENE --peers``). Optional: ``pip install ".[peers]"``.
 
 Each peer module has ``available()`` (its package imports), ``SETTINGS`` (scene name -> the
-settings it is run at) and ``run(scene, setting, t_end=None) -> PeerRun``. What the models are and
-what they reach: /work/shared/notes/peers.md and benchmarks/peers.md.
+settings it is run at) and ``build(scene, setting, t_end) -> solve()``; ``run()`` times it. What the
+models are: each module's docstring; what they reach: benchmarks/peers.md.
 
 CPU time is the process time around the peer's solve only (the model is built before the clock
 starts); outputs are the joint coordinates the comparison reads (``CHANNELS``):

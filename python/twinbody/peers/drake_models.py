@@ -8,7 +8,9 @@ actuated axis, so the joint force is the actuator value); the law jumps by stopp
 AdvanceTo at 0.5 and 1.5 s and switching the parameters; outputs by a VectorLogSink every 0.05 s.
 
 Error-controlled RK5 and BS3 lose accuracy after rejected steps in Drake 1.51 (a stale
-kinematics cache, shared/notes/peers.md): the fixed-step settings are the ones compared.
+kinematics cache: RK5 at accuracy 1e-8 gives 2.8e-7 where 2.1e-9 is due): the fixed-step settings
+are the ones compared, with error-controlled RK3. A fixed step is cut at every 0.05 s log event,
+so h above 0.05 steps at 0.05.
 """
 from __future__ import annotations
 
