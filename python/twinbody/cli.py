@@ -1,4 +1,4 @@
-"""The ``twinbody`` command line: ``scenes``, ``run``, ``check``, ``compare``, ``bench``, ``sweep``.
+"""The ``twinbody`` command line: ``scenes``, ``run``, ``check``, ``compare``, ``bench``, ``sweep``, ``view``.
 
 Exit codes: 0 success, 1 a solver failed (partial results are still written; ``compare`` and
 ``bench`` write their report with the failure recorded), 2 bad input (scene file, options).
@@ -435,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep_cli import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
+    from .view.cli import add_parser as add_view_parser
+
+    add_view_parser(sub)
     return p
 
 

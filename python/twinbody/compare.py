@@ -39,6 +39,7 @@ from .report import COLORS, Figure, Panel, Report, Section, Series, Table, machi
 from .result import Energy, Result
 from .scene import Scene, load_scene
 from .simulate import simulate
+from .view import report_view
 
 SAMPLE_EVERY = 2           # FE: record every 2nd step (see the module docstring)
 MAX_DENSE_ROWS = 300_000   # FE: at most this many recorded samples per run (then fewer per step)
@@ -645,4 +646,5 @@ def comparison_report(cmp: Comparison, *, command: str | None = None) -> Report:
                 runs={r.role: dict(label=r.label, method=r.spec.method, options=r.spec.options, ok=r.ok,
                                    error=r.error, cpu=r.cpu, cpu_median=r.cpu_median, wall=r.wall)
                       for r in cmp.runs.values()})
-    return Report(f"twinbody: {s.name}, MBD against FE", sections, results, meta, notes)
+    head, files = report_view(s, results, {r.role: r.label for r in cmp.runs.values()})
+    return Report(f"twinbody: {s.name}, MBD against FE", sections, results, meta, notes, head, files)

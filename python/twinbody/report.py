@@ -7,7 +7,8 @@
   it opens offline and can be mailed alone), the tables, the machine and the package versions;
 * ``figures/*.png``: the same figures as files;
 * ``tables/*.csv`` (numbers at full precision, units in the column names) and ``tables/*.md``;
-* ``results/*.h5``: the Results (:meth:`twinbody.Result.save`), and ``report.json`` (meta data).
+* ``results/*.h5``: the Results (:meth:`twinbody.Result.save`), and ``report.json`` (meta data);
+* ``Report.attachments``: files a report adds (compare: ``view.html``, the mechanism view).
 
 :func:`write_report` builds the folder next to its target and renames it into place only when it
 is complete, so an interrupted or failed write never replaces a good report.
@@ -128,6 +129,8 @@ class Report:
     results: dict = field(default_factory=dict)     # file stem -> Result
     meta: dict = field(default_factory=dict)        # machine, versions, options, timings
     notes: list[str] = field(default_factory=list)  # shown at the top (failures first)
+    head_html: str = ""                             # HTML above the sections (compare: the mechanism, twinbody.view)
+    attachments: dict = field(default_factory=dict)  # more files of the folder: relative path -> bytes
 
 
 def _fmt(x: Any, digits: int) -> str:
@@ -238,6 +241,7 @@ def _html_page(report: Report, images: dict[str, bytes], files: list[str]) -> st
     for n in report.notes:
         cls = "note fail" if n.lower().startswith(("failed", "error")) else "note"
         out.append(f"<p class='{cls}'>{html.escape(n)}</p>")
+    out.append(report.head_html)
     toc = "".join(f"<li><a href='#s{i}'>{html.escape(s.title)}</a></li>" for i, s in enumerate(report.sections))
     out.append(f"<ul>{toc}</ul>")
     for i, s in enumerate(report.sections):
@@ -315,6 +319,10 @@ def _write_into(report: Report, d: Path) -> None:
         for stem, res in report.results.items():
             res.save(d / "results" / f"{stem}.h5")
             files.append(f"results/{stem}.h5")
+    for rel, data in report.attachments.items():
+        (d / rel).parent.mkdir(parents=True, exist_ok=True)
+        (d / rel).write_bytes(data)
+        files.append(rel)
     (d / "report.json").write_text(json.dumps(_jsonable(report.meta, nonfinite_to_none=True), indent=1))
     files.append("report.json")
     (d / "index.html").write_text(_html_page(report, images, files))
