@@ -84,25 +84,44 @@ def test_rotations_match_scipy():
     np.testing.assert_allclose(rotations(e), ref, atol=1e-14)
 
 
-@pytest.mark.parametrize("name", ["squeezer", "robot"])
+@pytest.mark.parametrize("name", ["squeezer", "robot", "bricard"])
 def test_drawn_joint_points_agree_with_the_solvers_violation(name, mbd_run):
     """Over an MBD run, the gap between each joint's two drawn points (the drawing's own transform
-    of the body-frame points) is the joint's violation the C++ rows report: per component, max |dx|
-    is the violation (rows of a point coincidence), to 1e-12 m of round-off."""
-    res = mbd_run(name, t_end=0.01 if name == "squeezer" else 0.2)
+    of the body-frame points) is what the joint's C++ rows report as its violation: planar
+    revolute, max |dx| is the violation (its rows are the point coincidence), to 1e-12 m of
+    round-off; spatial revolute, the gap is at most the violation (its other rows are angular);
+    cylindrical (the robot's base and arm), the gap is along the drawn axis, its part across the
+    axis at most sqrt(2) x the violation (two rows across the axis)."""
+    res = mbd_run(name, t_end=0.01 if name.startswith("squeezer") else 0.2)
     d = drawing(tb.load_scene(name))
     W = d.world(d.result_poses(res))
+    frames = [None if b.kind == "particle" else d.result_poses(res)[:, o + 3:o + 7] for b, (o, _) in zip(d.bodies, d.layout)]
+    checked = set()
     for j in d.joints:
-        if j["type"] not in ("revolute", "spherical") and name == "squeezer":
-            continue
         a, b = j["a"], j["b"]
         pa = np.array(a["world"])[None] if a["body"] < 0 else W[a["body"]][:, a["vertex"]]
         pb = np.array(b["world"])[None] if b["body"] < 0 else W[b["body"]][:, b["vertex"]]
-        gap = np.abs(pa - pb).max(axis=1)
+        viol = res.joint(j["name"]).violation
         if j["type"] == "revolute" and d.dim == 2:
-            np.testing.assert_allclose(gap, res.joint(j["name"]).violation, atol=1e-12)
-        else:  # spatial joints add orientation rows to the violation: the points' gap is at most it
-            assert np.all(gap <= res.joint(j["name"]).violation + 1e-12), j["name"]
+            np.testing.assert_allclose(np.abs(pa - pb).max(axis=1), viol, atol=1e-12)
+        elif j["type"] == "revolute":  # + the drawing's normalising of each body's quaternion, off the unit
+            # sphere by |e| - 1 = delta: R(e) is quadratic in e, so a point r from the centre moves 2 |delta| r
+            allow = sum(2 * np.abs(np.linalg.norm(frames[x["body"]], axis=1) - 1) * np.linalg.norm(d.bodies[x["body"]].verts[x["vertex"]])
+                        for x in (a, b) if x["body"] >= 0)
+            assert np.all(np.linalg.norm(pa - pb, axis=1) <= np.sqrt(3) * viol + allow + 1e-12), j["name"]
+        elif j["type"] == "cylindrical":
+            ax = (np.array(j["axis"])[None] if a["body"] < 0 else
+                  np.einsum("nij,j->ni", rotations(frames[a["body"]]), j["axis"]))
+            gap = pb - pa
+            across = gap - np.sum(gap * ax, axis=1, keepdims=True) * ax
+            allow = sum(2 * np.abs(np.linalg.norm(frames[x["body"]], axis=1) - 1) * np.linalg.norm(d.bodies[x["body"]].verts[x["vertex"]])
+                        for x in (a, b) if x["body"] >= 0)
+            assert np.all(np.linalg.norm(across, axis=1) <= np.sqrt(2) * viol + allow + 1e-12), j["name"]
+            assert np.abs(np.sum(gap * ax, axis=1)).max() > 0.1  # the robot's joints slide
+        else:
+            continue
+        checked.add(j["type"])
+    assert checked == {"squeezer": {"revolute"}, "robot": {"revolute", "cylindrical"}, "bricard": {"revolute"}}[name]
 
 
 def test_subsample_keeps_the_ends_and_spreads_evenly():
@@ -133,7 +152,7 @@ def test_page_is_self_contained_and_holds_the_poses(tmp_path, mbd_run):
     res = mbd_run("squeezer", t_end=0.01)
     d = drawing(tb.load_scene("squeezer"))
     data = view_data(d, tracks([res]), max_frames=50)
-    html = page.page(data)
+    html = page.html_page(data)
     assert not re.search(r"""(src|href)\s*=""", html) and "<link" not in html.lower()
     assert "http://" not in html and "https://" not in html and "@import" not in html
     m = re.search(r"<script type='application/json' id='tbv-data'>(.*?)</script>", html, re.S)

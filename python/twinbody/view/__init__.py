@@ -15,7 +15,7 @@ import base64
 import html
 
 from .geometry import Drawing, drawing, subsample  # noqa: F401
-from .page import MAX_FRAMES, MAX_NUMBERS, Track, fragment, page, tracks, view_data, write_page  # noqa: F401
+from .page import MAX_FRAMES, MAX_NUMBERS, Track, fragment, html_page, tracks, view_data, write_page  # noqa: F401
 from .still import animated_gif, still_png  # noqa: F401
 
 VISIBLE_ROLES = ("mbd", "fe")  # the runs a report's view shows at first (the others can be switched on)
@@ -42,6 +42,6 @@ def report_view(scene, results: dict, labels: dict | None = None) -> tuple[str, 
             + f"<figure id='scene-t0'><img alt='the scene at t0' src='data:image/png;base64,{b64}'>"
             f"<figcaption><b>The scene {html.escape(scene.name)} at t0</b> (its initial pose as written), with the "
             "names of its bodies, joints, springs and ground points.</figcaption></figure>")
-    files = {"view.html": page(data, title=f"twinbody: {scene.name}, the runs overlaid").encode("utf-8"),
+    files = {"view.html": html_page(data, title=f"twinbody: {scene.name}, the runs overlaid").encode("utf-8"),
              "figures/scene-t0.png": png}
     return head, files

@@ -173,7 +173,7 @@ def fragment(data: dict, element_id: str = "tbv") -> str:
             f"JSON.parse(document.getElementById('{element_id}-data').textContent));</script>")
 
 
-def page(data: dict, *, title: str | None = None, footer: str = "") -> str:
+def html_page(data: dict, *, title: str | None = None, footer: str = "") -> str:
     """The standalone page: one file, no network needed to open it."""
     title = title or f"twinbody: {data['name']}"
     hint = ("drag: orbit, shift-drag: pan" if data["dim"] == 3 else "drag: pan") + \
@@ -188,6 +188,6 @@ def write_page(path: str | Path, data: dict, **kw) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(page(data, **kw), encoding="utf-8")
+    tmp.write_text(html_page(data, **kw), encoding="utf-8")
     tmp.replace(path)
     return path

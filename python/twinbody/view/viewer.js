@@ -107,6 +107,12 @@
         forces: r.forces ? decode(r.forces, Float32Array) : null,
       }));
       this.initial = Float64Array.from(data.initial);
+      // each body's size (its vertices' span): symbols shrink when bodies are only a few pixels long
+      this.sizes = data.bodies.map((b) => {
+        let m = 0;
+        for (const a of b.verts) for (const c of b.verts) m = Math.max(m, Math.hypot(a[0] - c[0], a[1] - c[1], (a[2] || 0) - (c[2] || 0)));
+        return m;
+      }).filter((m) => m > 0).sort((a, b) => a - b);
       this.nforces = data.drives.filter((d) => d.kind === "force").length;
       const lens = this.results.map((r) => r.t.length);
       this.master = this.results.length ? this.results[lens.indexOf(Math.max(...lens))].t : null;
@@ -324,16 +330,15 @@
     }
 
     // every body's rotation (row-major 3x3) and origin for a pose
-    frames(pose) {
-      return this.data.bodies.map((b, bi) => {
-        const o = this.data.layout[bi][0];
-        if (b.kind === "particle") return { R: null, p: three([pose[o], pose[o + 1], this.dim === 3 ? pose[o + 2] : 0]) };
-        if (this.dim === 2) {
-          const c = Math.cos(pose[o + 2]), s = Math.sin(pose[o + 2]);
-          return { R: [c, -s, 0, s, c, 0, 0, 0, 1], p: [pose[o], pose[o + 1], 0] };
-        }
-        return { R: quatMatrix(pose, o + 3), p: [pose[o], pose[o + 1], pose[o + 2]] };
-      });
+    frames(pose) { return this.data.bodies.map((b, bi) => this.bodyFrame(pose, bi)); }
+    bodyFrame(pose, bi) {
+      const b = this.data.bodies[bi], o = this.data.layout[bi][0];
+      if (b.kind === "particle") return { R: null, p: three([pose[o], pose[o + 1], this.dim === 3 ? pose[o + 2] : 0]) };
+      if (this.dim === 2) {
+        const c = Math.cos(pose[o + 2]), s = Math.sin(pose[o + 2]);
+        return { R: [c, -s, 0, s, c, 0, 0, 0, 1], p: [pose[o], pose[o + 1], 0] };
+      }
+      return { R: quatMatrix(pose, o + 3), p: [pose[o], pose[o + 1], pose[o + 2]] };
     }
     static apply(F, v) {
       if (!F.R) return F.p.slice();
@@ -348,10 +353,10 @@
       const ck = ri + "|" + key;
       if (this.traceCache.has(ck)) return this.traceCache.get(ck);
       const r = this.results[ri], [bi, vi] = key.split(":").map(Number), np = this.data.npose, n = r.t.length;
-      const out = new Float64Array(3 * n), pose = new Float64Array(np);
+      const out = new Float64Array(3 * n), pose = new Float64Array(np), [o, m] = this.data.layout[bi];
       for (let i = 0; i < n; i++) {
-        for (let k = 0; k < np; k++) pose[k] = r.poses[i * np + k];
-        const F = this.frames(pose), w = this.vertex(F, bi, vi);
+        for (let k = o; k < o + m; k++) pose[k] = r.poses[i * np + k];
+        const w = View.apply(this.bodyFrame(pose, bi), this.data.bodies[bi].verts[vi]);
         out[3 * i] = w[0]; out[3 * i + 1] = w[1]; out[3 * i + 2] = w[2];
       }
       this.traceCache.set(ck, out);
@@ -368,6 +373,8 @@
       g.fillRect(0, 0, W, H);
       const cam = this.cam;
       cam.frame(W, H);
+      const typical = this.sizes.length ? this.sizes[this.sizes.length >> 1] : 0.05 * cam.size;
+      this.sym = Math.max(0.3, Math.min(1, typical * cam.s / 40));
       this.hits = [];
       const prims = [];
       const P = (p) => cam.project(p);
@@ -394,7 +401,7 @@
           for (let i = 0; i < n; i++) pts.push(P([path[3 * i], path[3 * i + 1], path[3 * i + 2]]));
           const [bi, vi] = key.split(":").map(Number);
           pts.push(P(this.vertex(F, bi, vi)));
-          prims.push({ z: -1e300, layer: 0.5, fn: () => this.polyline(pts, rgba(color, 0.8), 1.3) });
+          prims.push({ z: -1e300, layer: 0.5, fn: () => this.polyline(pts, rgba(color, 0.6), 1) });
         }
       });
       if (this.dim === 3) prims.sort((a, b) => (a.layer >= 9) - (b.layer >= 9) || a.z - b.z || a.layer - b.layer);
@@ -430,7 +437,7 @@
         if (ol.kind === "dot") {
           prims.push({ z: qc[2], layer: 1, fn: () => this.dot(qc, 6, color, "#222") });
         } else if (ol.kind === "rod") {
-          prims.push({ z: (Q[0][2] + Q[1][2]) / 2, layer: 1, fn: () => this.rod(Q[0], Q[1], color) });
+          prims.push({ z: (Q[0][2] + Q[1][2]) / 2, layer: first ? 1 : 1.05, fn: () => this.rod(Q[0], Q[1], color, first) });
         } else if (this.dim === 2) {
           prims.push({ z: 0, layer: 1, fn: () => this.polygon(ol.faces[0].map((i) => Q[i]), rgba(color, 0.22), color, dash) });
         } else {
@@ -483,7 +490,7 @@
           prims.push({ z: qa[2], layer: 3, fn: () => { this.dot(qa, 5.5, "#888", ink); this.dot([qa[0] - 1.5, qa[1] - 1.5], 1.6, "#fff", null); } });
           this.hits.push([qa[0], qa[1], tip]);
         } else {  // fixed
-          prims.push({ z: qa[2], layer: 3, fn: () => { const g = this.ctx; g.fillStyle = ink; g.fillRect(qa[0] - 3.5, qa[1] - 3.5, 7, 7); } });
+          prims.push({ z: qa[2], layer: 3, fn: () => { const g = this.ctx; const h = Math.max(1.5, 3.5 * this.sym); g.fillStyle = ink; g.fillRect(qa[0] - h, qa[1] - h, 2 * h, 2 * h); } });
           this.hits.push([qa[0], qa[1], tip]);
         }
         if (this.labels && first) prims.push({ z: qa[2], layer: 9, fn: () => this.label(qa, j.name, "#333", 7, 12) });
@@ -571,25 +578,27 @@
       if (fill) { g.fillStyle = fill; g.fill(); }
       if (stroke) { g.strokeStyle = stroke; g.lineWidth = 1.5; g.setLineDash(dash || []); g.stroke(); g.setLineDash([]); }
     }
-    rod(a, b, color) {
-      const g = this.ctx;
+    rod(a, b, color, first) {  // the first result's rods wide and light, the others' thin on top
+      const g = this.ctx, w = Math.max(1.5, 6 * this.sym);
       g.lineCap = "round";
-      this.line(a, b, "#222", 8, null);
-      this.line(a, b, color, 6, null);
-      this.line(a, b, rgba("#ffffff", 0.55), 6, null);
+      if (first) {
+        this.line(a, b, "#222", w + 2, null);
+        this.line(a, b, color, w, null);
+        this.line(a, b, rgba("#ffffff", 0.55), w, null);
+      } else this.line(a, b, color, Math.max(1.2, 0.45 * w), null);
       g.lineCap = "butt";
     }
-    dot(q, r, fill, stroke) {
+    dot(q, r, fill, stroke) {  // r in pixels at full symbol size
       const g = this.ctx;
-      g.beginPath(); g.arc(q[0], q[1], r, 0, 2 * Math.PI);
+      g.beginPath(); g.arc(q[0], q[1], Math.max(1, r * this.sym), 0, 2 * Math.PI);
       if (fill) { g.fillStyle = fill; g.fill(); }
       if (stroke) { g.strokeStyle = stroke; g.lineWidth = 1.2; g.stroke(); }
     }
     ring(q, r, ink) { this.dot(q, r, "#ffffff", ink); }
     com(q, color) {
-      const g = this.ctx;
+      const g = this.ctx, r = Math.max(1, 3.5 * this.sym);
       this.dot(q, 3.5, "#ffffff", color);
-      g.beginPath(); g.moveTo(q[0] - 3.5, q[1]); g.lineTo(q[0] + 3.5, q[1]); g.moveTo(q[0], q[1] - 3.5); g.lineTo(q[0], q[1] + 3.5);
+      g.beginPath(); g.moveTo(q[0] - r, q[1]); g.lineTo(q[0] + r, q[1]); g.moveTo(q[0], q[1] - r); g.lineTo(q[0], q[1] + r);
       g.strokeStyle = color; g.lineWidth = 1; g.stroke();
     }
     head(a, b, color) {  // an arrowhead at b, pointing from a
@@ -604,7 +613,7 @@
       g.beginPath(); g.moveTo(a[0], a[1]);
       if (coil) {
         for (let i = 1; i < n; i++) {
-          const f = 0.15 + 0.7 * (i - 0.5) / (n - 1), s = i % 2 ? 5 : -5;
+          const f = 0.15 + 0.7 * (i - 0.5) / (n - 1), s = (i % 2 ? 5 : -5) * Math.max(0.4, this.sym);
           g.lineTo(a[0] + f * dx + s * nx, a[1] + f * dy + s * ny);
         }
       }
@@ -618,12 +627,14 @@
       }
     }
     groundSymbol(q) {
-      const g = this.ctx;
-      g.beginPath(); g.moveTo(q[0], q[1]); g.lineTo(q[0] - 7, q[1] + 10); g.lineTo(q[0] + 7, q[1] + 10); g.closePath();
+      const g = this.ctx, k = Math.max(0.4, this.sym);
+      g.save(); g.translate(q[0], q[1]); g.scale(k, k);
+      g.beginPath(); g.moveTo(0, 0); g.lineTo(-7, 10); g.lineTo(7, 10); g.closePath();
       g.fillStyle = "#dddddd"; g.fill(); g.strokeStyle = "#555"; g.lineWidth = 1.2; g.stroke();
       g.beginPath();
-      for (let k = -6; k <= 6; k += 4) { g.moveTo(q[0] + k, q[1] + 10); g.lineTo(q[0] + k - 3, q[1] + 14); }
+      for (let x = -6; x <= 6; x += 4) { g.moveTo(x, 10); g.lineTo(x - 3, 14); }
       g.stroke();
+      g.restore();
     }
     label(q, text, color, dx, dy) {
       const g = this.ctx;
