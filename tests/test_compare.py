@@ -9,6 +9,7 @@ a failed write leaves the previous report in place.
 from __future__ import annotations
 
 import csv
+import json
 import re
 import statistics
 from pathlib import Path
@@ -74,9 +75,15 @@ def test_html_is_self_contained(testset_report):
     _, out = testset_report
     page = (out / "index.html").read_text()
     srcs = re.findall(r"""src\s*=\s*['"]([^'"]*)['"]""", page)
-    assert len(srcs) == len(SQUEEZER_FIGURES)
+    assert len(srcs) == len(SQUEEZER_FIGURES) + 1  # and the still of the scene at t0 (twinbody.view)
     assert all(s.startswith("data:image/png;base64,") for s in srcs)
-    assert "<link" not in page and "<script" not in page and "url(" not in page and "@import" not in page
+    assert "<link" not in page and "url(" not in page and "@import" not in page
+    # its scripts are the mechanism view's, inline (no src: checked above): data, viewer, mount
+    assert page.count("<script") == 3 and page.index("id='mechanism'") < page.index("id='s0'")
+    data = json.loads(re.search(r"id='tbv-report-data'>(.*?)</script>", page, re.S).group(1))
+    assert [(r["label"].split(" ")[0], r["visible"]) for r in data["results"]] == \
+        [("MBD", True), ("FE", True), ("FE", False), ("FE", False)]
+    assert (out / "view.html").stat().st_size > 10_000 and (out / "figures" / "scene-t0.png").exists()
     assert not re.search(r"""href\s*=\s*['"]https?:""", page)
     # every table is on the page
     for t in SQUEEZER_TABLES:

@@ -163,7 +163,7 @@ def test_page_is_self_contained_and_holds_the_poses(tmp_path, mbd_run):
     idx = subsample(res.t, 50)
     np.testing.assert_array_equal(t, res.t[idx])
     np.testing.assert_allclose(poses, d.result_poses(res)[idx], rtol=1e-7, atol=1e-7 * 0.1)
-    assert f"50 of {len(res.t)} outputs" in r["note"] or len(idx) < 50
+    assert len(res.t) > 50 and r["note"].startswith(f"{len(idx)} of {len(res.t)} outputs, evenly spread")
 
 
 def test_a_result_of_another_scene_is_refused(mbd_run):
@@ -211,7 +211,7 @@ def test_cli_view_writes_page_png_and_gif(tmp_path, mbd_run):
     assert code == 0
     html = (tmp_path / "v" / "view.html").read_text()
     data = json.loads(re.search(r"id='tbv-data'>(.*?)</script>", html, re.S).group(1))
-    assert [r["label"] for r in data["results"]] == ["from h5", "MBD (p.csv)"] or data["results"][1]["label"].endswith("(p.csv)")
+    assert [(r["label"], r["color"]) for r in data["results"]] == [("from h5", "#000000"), ("CSV (p.csv)", "#8c564b")]
     assert data["traces"] == [[0, drawing(tb.load_scene("pendulum")).bodies[0].centre]]
     assert Image.open(tmp_path / "s.png").size == (960, 600) and Image.open(tmp_path / "a.gif").n_frames == 4
 

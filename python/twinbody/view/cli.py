@@ -93,7 +93,9 @@ def cmd_view(args) -> int:
             raise BadOutput(f"--result {f}: not a twinbody results file ({e})") from None
     if len(args.labels) > len(items):
         raise BadOutput(f"{len(args.labels)} --label for {len(items)} result(s): give one --label per --result")
-    labels = [args.labels[i] if i < len(args.labels) else lab for i, (_, _, lab) in enumerate(items)]
+    labels = [args.labels[i] if i < len(args.labels) else
+              lab or f"{str(r.meta.get('method') or r.meta.get('format') or 'result').upper()} ({f.name})"
+              for i, ((f, _, lab), r) in enumerate(zip(items, results))]
     roles = [role for _, role, _ in items]
     if None in roles:
         roles = None
@@ -118,5 +120,5 @@ def cmd_view(args) -> int:
         kw = {k: v for k, v in (("frames", args.gif_frames), ("seconds", args.gif_seconds)) if v is not None}
         animated_gif(d, shown, args.gif, **kw)
         print(f"animation written to {args.gif}")
-    print(f"({time.perf_counter() - w0:.2g} s)")
+    print(f"took {time.perf_counter() - w0:.2g} s")
     return 0

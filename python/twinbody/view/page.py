@@ -40,15 +40,14 @@ class Track:
 
 def tracks(results: Sequence, labels: Sequence[str] | None = None, roles: Sequence[str] | None = None) -> list[Track]:
     """Tracks for results with the report's colours: MBD black, the first FE red, then blue, green,
-    purple. Labels default to the method and, for results read from a file, its name."""
+    purple (by ``roles``, default the results' methods). Labels default to the method."""
     out, used = [], set()
     for i, r in enumerate(results):
-        method = str(r.meta.get("method") or "result")
+        method = str(r.meta.get("method") or r.meta.get("format") or "result")
         role = roles[i] if roles else (method if method not in used else f"{method}{sum(1 for u in used if u.startswith(method)) + 1}")
         used.add(role)
         color = PALETTE.get(role) or MORE[i % len(MORE)]
-        label = labels[i] if labels and i < len(labels) and labels[i] else method.upper() + (f" ({Path(r.meta['file']).name})"
-                                                                                if r.meta.get("file") else "")
+        label = labels[i] if labels and i < len(labels) and labels[i] else method.upper()
         out.append(Track(label, r, color))
     return out
 

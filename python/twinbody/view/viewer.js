@@ -72,14 +72,26 @@
         const w = Math.max(this.extent[0], 1e-9 * this.size), h = Math.max(this.extent[1], 1e-9 * this.size);
         this.fit = 0.9 * Math.min(W / w, H / h);
       } else {
-        const c = Math.cos(this.el);
-        this.d = add(add(mul(this.e1, c * Math.cos(this.az)), mul(this.e2, c * Math.sin(this.az))), mul(this.up, Math.sin(this.el)));
-        this.r = unit(cross(mul(this.d, -1), this.up));
-        this.u = cross(this.r, mul(this.d, -1));
-        this.fit = 0.9 * Math.min(W, H) / this.size;
+        if (this.fitFor !== W + "x" + H) {  // fit the box's corners as the default camera sees them
+          this.orient(this.az0, this.el0);
+          let wx = 0, wy = 0;
+          for (let k = 0; k < 8; k++) {
+            const p = sub([k & 1 ? this.extent[0] : 0, k & 2 ? this.extent[1] : 0, k & 4 ? this.extent[2] : 0], mul(this.extent, 0.5));
+            wx = Math.max(wx, Math.abs(dot(p, this.r))); wy = Math.max(wy, Math.abs(dot(p, this.u)));
+          }
+          this.fit = 0.9 * Math.min(W / (2 * Math.max(wx, 1e-9 * this.size)), H / (2 * Math.max(wy, 1e-9 * this.size)));
+          this.fitFor = W + "x" + H;
+        }
+        this.orient(this.az, this.el);
       }
       this.s = this.fit * this.zoom;
       this.dist = 2.5 * this.size;  // eye distance of the perspective camera
+    }
+    orient(az, el) {
+      const c = Math.cos(el);
+      this.d = add(add(mul(this.e1, c * Math.cos(az)), mul(this.e2, c * Math.sin(az))), mul(this.up, Math.sin(el)));
+      this.r = unit(cross(mul(this.d, -1), this.up));
+      this.u = cross(this.r, mul(this.d, -1));
     }
     project(p) {  // world -> [screen x, screen y, depth (larger: nearer), pixels per metre there]
       const q = sub(p, this.target);
@@ -420,7 +432,7 @@
     timeLabel() {
       const ts = this.master, n = ts.length;
       const dt = n > 1 ? (ts[n - 1] - ts[0]) / (n - 1) : 1;
-      const dec = Math.max(0, Math.min(9, Math.ceil(-Math.log10(dt)) + 1));
+      const dec = Math.max(0, Math.min(9, Math.ceil(-Math.log10(dt) - 1e-9)));  // the frames' spacing resolved
       return `t = ${this.time.toFixed(dec)} s / ${ts[n - 1].toFixed(dec)} s`;
     }
 
