@@ -187,11 +187,12 @@ def test_still_png_is_drawn(name):
     assert ink > 0.02 and px.var() > 100.0, (ink, px.var())
 
 
-def test_animated_gif_moves(tmp_path, mbd_run):
+@pytest.mark.parametrize("name, t_end", [("pendulum", 1.0), ("robot", 2.0)])
+def test_animated_gif_moves(name, t_end, tmp_path, mbd_run):
     """The GIF has the frames asked for, of the size asked for (6.4 x 4 in at 100 dpi), and the
-    pendulum moves: its first and middle frames differ."""
-    res = mbd_run("pendulum", t_end=1.0)
-    path = still.animated_gif(drawing(tb.load_scene("pendulum")), tracks([res]), tmp_path / "p.gif", frames=8)
+    mechanism moves (planar and spatial): its first and middle frames differ."""
+    res = mbd_run(name, t_end=t_end)
+    path = still.animated_gif(drawing(tb.load_scene(name)), tracks([res]), tmp_path / "p.gif", frames=8)
     im = Image.open(path)
     assert im.n_frames == 8 and im.size == (640, 400)
     im.seek(0)
@@ -221,8 +222,26 @@ def test_cli_view_writes_page_png_and_gif(tmp_path, mbd_run):
     (["--trace", "K9"], "no body 'K9'"),
     (["--trace", "K3.Z"], "no point 'Z'"),
     (["--result", "nothere.h5"], "no such file"),
+    (["--time", "1"], "--time picks an output of a result"),
 ])
 def test_cli_view_refuses_bad_input(args, message, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["view", "squeezer", "--out", "v", *args]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_cli_view_refuses_a_time_outside_the_results_and_another_scenes_result(tmp_path, mbd_run, capsys):
+    mbd_run("pendulum", t_end=1.0).save(tmp_path / "p.h5")
+    assert cli.main(["view", "pendulum", "-r", str(tmp_path / "p.h5"), "--png", str(tmp_path / "s.png"),
+                     "--time", "3"]) == 2
+    assert "--time 3: outside the results' times 0..1 s" in capsys.readouterr().err
+    assert cli.main(["view", "squeezer", "-r", str(tmp_path / "p.h5"), "--out", str(tmp_path / "v")]) == 2
+    assert "was not made from scene 'squeezer'" in capsys.readouterr().err
+
+
+def test_names_are_shown_for_small_scenes_only():
+    """Names by default up to NAMES_UP_TO (40) named elements: the squeezer (7 bodies, 10 joints, 1
+    spring, 4 ground points: 22) has them, the four-bar chain (81 + 121 + 41) not."""
+    sq, fb = drawing(tb.load_scene("squeezer")), drawing(tb.load_scene("four-bar-chain"))
+    assert page.named_elements(sq) <= page.NAMES_UP_TO < page.named_elements(fb) == 81 + 121 + 41
+    assert view_data(sq)["labels"] is True and view_data(fb)["labels"] is False

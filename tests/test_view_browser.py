@@ -72,10 +72,24 @@ def redraw_ms(tab, n: int = 30) -> float:
         out.sort((a, b) => a - b); return out[{n // 2}]; }})()""")
 
 
+@pytest.mark.parametrize("name", [n for n in tb.builtin_scenes() if n != "chain-N"] + ["chain-100"])
+def test_every_builtin_scene_draws_without_errors(name, browser, tmp_path):
+    tab = open_page(browser, tmp_path, name)
+    assert drawn_share(canvas_pixels(tab)) > 0.003
+    assert tab.problems() == []
+
+
 def test_planar_scene_alone_is_drawn(browser, tmp_path):
     tab = open_page(browser, tmp_path, "squeezer")
     px = canvas_pixels(tab)
     assert drawn_share(px) > 0.01
+    # hovering a joint names it: the mouse over where joint B (ground - K3) is drawn
+    x, y = tab.eval("TwinbodyView.views[0].hits.find(h => h[2].startsWith('joint B ')).slice(0, 2)")
+    c = tab.rect(".tbv-canvas")
+    tab.mouse("mouseMoved", c["x"] + x, c["y"] + y)
+    time.sleep(0.1)
+    assert tab.eval("document.querySelector('.tbv-tip').textContent") == "joint B (revolute): ground \u2013 K3"
+    assert tab.eval("getComputedStyle(document.querySelector('.tbv-tip')).display") == "block"
     # the names switch: off removes the labels
     r = tab.rect(".tbv-check input")
     tab.click(r["x"] + r["w"] / 2, r["y"] + r["h"] / 2)
@@ -153,6 +167,8 @@ def test_four_bar_chain_plays_and_stays_responsive(browser, tmp_path, mbd_run):
     time.sleep(0.6)
     assert tab.eval("TwinbodyView.views[0].draws") > draws + 3  # animation frames were drawn
     assert tab.eval("TwinbodyView.views[0].time") > 0.0
+    c = tab.rect(".tbv-canvas")
+    tab.click(c["x"] + 5, c["y"] + 5)  # the picture takes the keys
     tab.key(" ", "Space", 32)  # pause
     assert tab.eval("TwinbodyView.views[0].playing") is False
     assert changed_share(before, canvas_pixels(tab)) > 1e-3

@@ -15,7 +15,8 @@ import base64
 import html
 
 from .geometry import Drawing, drawing, subsample  # noqa: F401
-from .page import MAX_FRAMES, MAX_NUMBERS, Track, fragment, html_page, tracks, view_data, write_page  # noqa: F401
+from .page import (MAX_FRAMES, MAX_NUMBERS, NAMES_UP_TO, Track, fragment, html_page, named_elements, tracks,  # noqa: F401
+                   view_data, write_page)
 from .still import animated_gif, still_png  # noqa: F401
 
 VISIBLE_ROLES = ("mbd", "fe")  # the runs a report's view shows at first (the others can be switched on)
@@ -32,7 +33,8 @@ def report_view(scene, results: dict, labels: dict | None = None) -> tuple[str, 
     for tr, role in zip(shown, roles):
         tr.visible = role in VISIBLE_ROLES
     data = view_data(d, shown)
-    png = still_png(d, (), labels=True)
+    png = still_png(d, ())
+    named = named_elements(d) <= NAMES_UP_TO
     b64 = base64.b64encode(png).decode("ascii")
     head = ("<h2 id='mechanism'>The mechanism</h2>"
             "<p>The runs overlaid (switch them on and off below the picture); drag, wheel and hover as in "
@@ -40,8 +42,10 @@ def report_view(scene, results: dict, labels: dict | None = None) -> tuple[str, 
             "attachment points (a dashed box: from its inertia, where its points do not span it).</p>"
             + fragment(data, "tbv-report")
             + f"<figure id='scene-t0'><img alt='the scene at t0' src='data:image/png;base64,{b64}'>"
-            f"<figcaption><b>The scene {html.escape(scene.name)} at t0</b> (its initial pose as written), with the "
-            "names of its bodies, joints, springs and ground points.</figcaption></figure>")
+            f"<figcaption><b>The scene {html.escape(scene.name)} at t0</b> (its initial pose as written)"
+            + (", with the names of its bodies, joints, springs and ground points" if named else
+               f" (names on hover in the view above: {named_elements(d)} are too many to print)")
+            + ".</figcaption></figure>")
     files = {"view.html": html_page(data, title=f"twinbody: {scene.name}, the runs overlaid").encode("utf-8"),
              "figures/scene-t0.png": png}
     return head, files

@@ -37,8 +37,9 @@ def add_parser(sub) -> None:
     sp.add_argument("--gif-frames", dest="gif_frames", type=_count, default=None, help="pictures in the GIF (60)")
     sp.add_argument("--gif-seconds", dest="gif_seconds", type=POSITIVE, default=None,
                     help="playing time of the GIF, s (6)")
-    sp.add_argument("--no-names", dest="names", action="store_false",
-                    help="no names in the --png still (the page has a switch)")
+    sp.add_argument("--no-names", dest="names", action="store_const", const=False, default=None,
+                    help="no names in the --png still (default: names when the scene has at most 40 named "
+                         "elements; the page has a switch)")
     sp.set_defaults(func=cmd_view)
 
 
@@ -101,6 +102,10 @@ def cmd_view(args) -> int:
         roles = None
     if args.time is not None and not results:
         raise BadOutput("--time picks an output of a result: give --result RUN.h5 too")
+    if args.time is not None:
+        lo, hi = min(float(r.t[0]) for r in results), max(float(r.t[-1]) for r in results)
+        if not lo <= args.time <= hi:
+            raise BadOutput(f"--time {args.time:g}: outside the results' times {lo:g}..{hi:g} s")
     shown = tracks(results, labels=labels, roles=roles)
     if roles:
         for tr, role in zip(shown, roles):

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SceneError
+from ..model import body_rotation
 from ..scene import AXIS_JOINTS, GROUND, Scene, inertia_matrix
 from ..timelaw import compile_law
 
@@ -295,11 +296,8 @@ def drawing(scene: Scene) -> Drawing:
         if dim == 3 and j.type in AXIS_JOINTS:
             if j.axis1 is not None:
                 axis = np.asarray(j.axis1, float)
-            else:  # world frame at t = 0 -> body1's frame
-                axis = np.asarray(j.axis, float)
-                if j.body1 != GROUND:
-                    b1 = scene.body(j.body1)
-                    axis = rotations(np.asarray([b1.orientation], float))[0].T @ axis
+            else:  # world frame at t = 0 -> body1's frame (as the model compiles it)
+                axis = body_rotation(scene, j.body1).T @ np.asarray(j.axis, float)
             axis = (axis / np.linalg.norm(axis)).tolist()
         joints.append({"name": j.name, "type": j.type, "a": at(j.body1, j.point1), "b": at(j.body2, j.point2),
                        "body1": j.body1, "body2": j.body2, "axis": axis})

@@ -27,6 +27,12 @@ MAX_NUMBERS = 1_000_000    # pose numbers kept in one page (all results)
 PALETTE = {"mbd": "#000000", "fe": "#d62728", "fe2": "#1f77b4", "fe-smooth": "#2ca02c", "fe-eq": "#9467bd"}
 MORE = ("#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 SCENE_COLOR = "#1f5fa8"    # the scene drawn alone (no result)
+NAMES_UP_TO = 40           # names drawn by default when the scene has at most this many named elements
+
+
+def named_elements(drawing: Drawing) -> int:
+    """Bodies, joints, springs and ground points: what would be labelled."""
+    return len(drawing.bodies) + len(drawing.joints) + len(drawing.springs) + len(drawing.ground)
 
 
 @dataclass
@@ -146,13 +152,12 @@ def view_data(drawing: Drawing, shown: Sequence[Track] = (), *, traces: Sequence
             fi += 1
         drives.append(x)
     s = d.scene
-    n_items = len(d.bodies) + len(d.joints) + len(d.springs) + len(d.ground)
     return {"v": 1, "name": s.name, "description": s.description, "dim": dim, "gravity": [float(x) for x in s.gravity],
             "t_end": float(s.t_end), "bounds": [lo.tolist(), hi.tolist()], "camera": camera(d),
             "bodies": bodies, "ground": d.ground, "joints": d.joints, "springs": d.springs, "drives": drives,
             "layout": [list(x) for x in d.layout], "npose": d.npose, "initial": initial.tolist(),
             "results": results, "traces": [list(x) for x in resolve_traces(d, traces)],
-            "labels": bool(n_items <= 40 if labels is None else labels),
+            "labels": bool(named_elements(d) <= NAMES_UP_TO if labels is None else labels),
             "limits": {"max_frames": int(max_frames), "max_numbers": int(max_numbers), "frames_kept": keep}}
 
 

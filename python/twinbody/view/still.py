@@ -13,8 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .geometry import Drawing, subsample
-from .page import SCENE_COLOR, Track, camera, padded_bounds
+from .geometry import Drawing, rotations, subsample
+from .page import NAMES_UP_TO, SCENE_COLOR, Track, camera, named_elements, padded_bounds
 
 GIF_FRAMES = 60   # frames of an animated GIF (default)
 GIF_SECONDS = 6.0  # its playing time (default)
@@ -111,6 +111,13 @@ def _draw(ax, drawing: Drawing, layers: list, proj: Projector, *, labels: bool, 
         jx = []
         for j in drawing.joints:
             pa, pb = where(j["a"]), where(j["b"])
+            if j["axis"] is not None:  # spatial axis joints: the axis, dashed (world: body1 turns it)
+                b1 = j["a"]["body"]
+                u = (np.asarray(j["axis"]) if b1 < 0 else
+                     rotations(pose[None, drawing.layout[b1][0] + 3:drawing.layout[b1][0] + 7])[0] @ j["axis"])
+                w0 = np.array(j["a"]["world"]) if b1 < 0 else W[b1][j["a"]["vertex"]]
+                ends = proj(np.stack([w0 - 0.06 * L * u, w0 + 0.06 * L * u]))[:, :2]
+                ax.plot(*ends.T, color=ink, lw=0.9, ls="--", zorder=3.65)
             if j["type"] == "distance":
                 ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color=ink, lw=1.2, zorder=3.6)
                 jx += [pa, pb]
@@ -135,7 +142,8 @@ def _draw(ax, drawing: Drawing, layers: list, proj: Projector, *, labels: bool, 
         ax.scatter(*g.T, marker="^", s=55, c="#dddddd", edgecolors="#555555", zorder=1.5)
         if labels:
             for (name, _), q in zip(drawing.ground, g):
-                ax.annotate(name, q, xytext=(5, -11), textcoords="offset points", fontsize=6.5, color="#555555")
+                ax.annotate(name, q, xytext=(-6, -12), textcoords="offset points", fontsize=6.5, color="#555555",
+                            ha="right")
 
 
 def _zigzag(a: np.ndarray, b: np.ndarray, amp: float, n: int = 12) -> np.ndarray:
@@ -227,11 +235,14 @@ class _Canvas:
 
 
 def still_png(drawing: Drawing, shown: Sequence[Track] = (), path: str | Path | None = None, *, time: float | None = None,
-              labels: bool = True, size=(8.0, 5.0), dpi: int = 120) -> bytes:
+              labels: bool | None = None, size=(8.0, 5.0), dpi: int = 120) -> bytes:
     """The mechanism at ``time`` (default: the first output; the scene's initial pose without
-    results) as PNG bytes, written to ``path`` when given."""
+    results) as PNG bytes, written to ``path`` when given. ``labels``: the names (default: when the
+    scene has at most NAMES_UP_TO named elements)."""
     if shown and time is None:
         time = float(min(tr.result.t[0] for tr in shown))
+    if labels is None:
+        labels = named_elements(drawing) <= NAMES_UP_TO
     cv = _Canvas(drawing, shown, size, dpi, labels)
     cv.render(time if shown else None)
     png = cv.png()

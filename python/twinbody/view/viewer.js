@@ -224,7 +224,9 @@
     bind() {
       const cv = this.canvas;
       let drag = null;
+      cv.tabIndex = 0;
       cv.addEventListener("pointerdown", (e) => {
+        cv.focus({ preventScroll: true });
         drag = { x: e.clientX, y: e.clientY, pan: e.shiftKey || e.button !== 0 || this.dim === 2 };
         cv.setPointerCapture(e.pointerId);
       });
@@ -261,7 +263,8 @@
       this.slider.addEventListener("input", () => { this.pause(); this.time = this.master[+this.slider.value]; this.draw(); });
       this.root.tabIndex = 0;
       this.root.addEventListener("keydown", (e) => {
-        if (e.target.tagName === "SELECT") return;
+        // keys on the picture (or the view around it); a focused control keeps its own keys
+        if (e.target !== this.root && e.target !== this.canvas) return;
         if (e.key === " ") { e.preventDefault(); this.toggle(); } else if (e.key === "ArrowRight") { e.preventDefault(); this.step(1); } else if (e.key === "ArrowLeft") { e.preventDefault(); this.step(-1); }
       });
     }
@@ -396,7 +399,7 @@
         const q = P(three(p));
         prims.push({ z: q[2], layer: 0, fn: () => this.groundSymbol(q) });
         this.hits.push([q[0], q[1], `ground point ${name} [${p.map((x) => +x.toPrecision(4)).join(", ")}]`]);
-        if (this.labels) prims.push({ z: q[2], layer: 9, fn: () => this.label(q, name, "#555", 6, 14) });
+        if (this.labels) prims.push({ z: q[2], layer: 9, fn: () => this.label(q, name, "#555", -8, 16, "right") });
       }
       const shown = this.results.length ? this.results.map((r, i) => [r, i]).filter(([r]) => r.visible) : [[null, -1]];
       shown.forEach(([r, ri], k) => {
@@ -648,11 +651,13 @@
       g.stroke();
       g.restore();
     }
-    label(q, text, color, dx, dy) {
+    label(q, text, color, dx, dy, align) {
       const g = this.ctx;
       g.font = "11px system-ui, sans-serif";
+      g.textAlign = align || "left";
       g.lineWidth = 3; g.strokeStyle = "rgba(255,255,255,0.85)"; g.strokeText(text, q[0] + dx, q[1] + dy);
       g.fillStyle = color; g.fillText(text, q[0] + dx, q[1] + dy);
+      g.textAlign = "left";
     }
 
     overlays(W, H) {
