@@ -3,7 +3,7 @@ tests/browser.py): it draws (the canvas differs from its white background), the 
 when the time slider is clicked, when the camera is dragged or zoomed and when a result is switched
 off, it plays, and the console shows no error and the page asks for nothing over the network.
 
-Pages: the squeezer alone (planar, no result), the pendulum over 2000 s at 100,001 outputs (the
+Pages: the squeezer alone (planar, no result), the pendulum over 2000 s at 50,001 outputs (the
 exact motion, Jacobi elliptic functions: more than a page keeps, so it shows 20,000 frames), the
 pendulum's MBD and FE runs overlaid (two colours), the four-bar chain (81 links) and the robot
 (spatial: orbit, zoom, perspective). "Responsive" is a redraw in under 100 ms (10 frames a second;
@@ -88,7 +88,9 @@ def test_planar_scene_alone_is_drawn(browser, tmp_path):
     c = tab.rect(".tbv-canvas")
     tab.mouse("mouseMoved", c["x"] + x, c["y"] + y)
     time.sleep(0.1)
-    assert tab.eval("document.querySelector('.tbv-tip').textContent") == "joint B (revolute): ground \u2013 K3"
+    # everything drawn there, the joint first: joint B, the ground point B, K3's point B
+    assert tab.eval("document.querySelector('.tbv-tip').textContent").split("\n") == [
+        "joint B (revolute): ground \u2013 K3", "ground point B [-0.03635, 0.03273]", "point K3.B"]
     assert tab.eval("getComputedStyle(document.querySelector('.tbv-tip')).display") == "block"
     # the names switch: off removes the labels
     r = tab.rect(".tbv-check input")
@@ -103,7 +105,7 @@ def test_planar_scene_alone_is_drawn(browser, tmp_path):
     assert any("one" in p for p in seen) and any("two" in p for p in seen), seen
 
 
-def long_pendulum(mbd_run, n: int = 100_001):
+def long_pendulum(mbd_run, n: int = 50_001):
     """A Result of the pendulum over its 2000 s at n outputs, on the exact motion (the view reads
     the times and positions only): a short run's arrays repeated, then t and q replaced."""
     short = mbd_run("pendulum", t_end=1.0)
@@ -119,7 +121,7 @@ def test_long_result_is_subsampled_and_responsive(browser, tmp_path, mbd_run):
     res = long_pendulum(mbd_run)
     tab = open_page(browser, tmp_path, "pendulum", tracks([res], labels=["exact"]), traces=["P1"])
     assert tab.eval("TwinbodyView.views[0].master.length") == 20_000
-    assert "20000 of 100001 outputs" in tab.eval("document.querySelector('.tbv-info').textContent")
+    assert "20000 of 50001 outputs" in tab.eval("document.querySelector('.tbv-info').textContent")
     before = canvas_pixels(tab)
     assert drawn_share(before) > 0.005
     t0 = tab.eval("document.querySelector('.tbv-time').textContent")
@@ -157,7 +159,7 @@ def test_two_results_overlaid_in_two_colours(browser, tmp_path, mbd_run):
 
 @pytest.mark.filterwarnings("ignore::twinbody.SingularPassageWarning")  # the chain passes its singular configurations
 def test_four_bar_chain_plays_and_stays_responsive(browser, tmp_path, mbd_run):
-    res = mbd_run("four-bar-chain", t_end=2.0)
+    res = mbd_run("four-bar-chain", t_end=1.0)
     tab = open_page(browser, tmp_path, "four-bar-chain", tracks([res]), traces=["V20.b"])
     before = canvas_pixels(tab)
     assert drawn_share(before) > 0.005

@@ -698,13 +698,14 @@
 
     hover(e) {
       const rect = this.canvas.getBoundingClientRect(), x = e.clientX - rect.left, y = e.clientY - rect.top;
-      let best = null, bd = 12;
-      for (const h of this.hits || []) {
-        const d = Math.hypot(h[0] - x, h[1] - y);
-        if (d < bd) { bd = d; best = h; }
-      }
-      if (!best) { this.tip.style.display = "none"; return; }
-      this.tip.textContent = best[2];
+      let bd = 12;
+      const hits = this.hits || [];
+      for (const h of hits) bd = Math.min(bd, Math.hypot(h[0] - x, h[1] - y));
+      // everything drawn there (a joint, the points it joins, a ground point), joints first
+      const near = hits.filter((h) => Math.hypot(h[0] - x, h[1] - y) <= bd + 1.5).map((h) => h[2]);
+      if (!near.length || bd >= 12) { this.tip.style.display = "none"; return; }
+      const rank = (t) => (t.startsWith("joint") ? 0 : t.startsWith("body") ? 2 : 1);
+      this.tip.textContent = [...new Set(near)].sort((a, b) => rank(a) - rank(b)).slice(0, 6).join("\n");
       this.tip.style.display = "block";
       this.tip.style.left = Math.min(x + 12, rect.width - 180) + "px";
       this.tip.style.top = (y + 12) + "px";
