@@ -175,10 +175,13 @@ def test_stiff_squeezer_with_its_preload_x1000_jams_the_fe_path_and_it_stops():
 
 def test_chain_fe_accuracy_matches_mbd_at_rtol_1e6():
     """chain-10 over 1 s, kp = 1e9 N/m at 0.9 x the critical step (dt 4.64e-6 s): the largest
-    link-centre position error against MBD at rtol 1e-10 is 2.1e-6 m, that of MBD at rtol 1e-6
-    2.9e-6 m (measured): the accuracy at which the scaling study compares the two paths' costs."""
+    link-centre position error against MBD at rtol 1e-10 is 2.1e-6 m (the same in every perturbed
+    run: the FE step is fixed), that of MBD at rtol 1e-6 2.9e-6 .. 7.9e-6 m (a global error no
+    tolerance bounds: the spread of 10 runs with rtol perturbed at the 1e-7 level, docs/testing.md):
+    the same order, the accuracy at which the scaling study compares the two paths' costs. Bounds
+    3x above the largest seen; the ratio within a decade either way."""
     e_fe, e_mbd, _ = chain.errors(10, CHAIN_KP)
-    assert e_fe < 3e-6 and e_mbd < 4e-6 and 0.3 < e_fe / e_mbd < 3.0
+    assert e_fe < 3e-6 and e_mbd < 2.4e-5 and 0.1 < e_fe / e_mbd < 10.0
 
 
 def test_chain_fe_cost_per_step_is_linear_and_its_step_does_not_shrink():

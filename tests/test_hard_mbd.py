@@ -77,15 +77,19 @@ def test_pendulum_matches_the_elliptic_solution(pendulum_runs):
 
 def test_pendulum_rod_force_is_the_multiplier(pendulum_runs):
     """The multiplier is the rod tension: m (g cos th + |v|^2 / l) from the radial free-body
-    diagram of the computed state (to 1e-8 N), and 3 m g cos th of the exact motion at 10 s (a
-    release at rest from the horizontal: |v|^2 = 2 g l cos th) to 1e-5 N at rtol 1e-10 (at 100 s
-    the 8.6e-6 m phase error alone moves it by 2.6e-4 N)."""
+    diagram of the computed state, and 3 m g cos th of the exact motion at 10 s (a release at rest
+    from the horizontal: |v|^2 = 2 g l cos th) at rtol 1e-10. The multipliers are not in IDA's error
+    test (atol 1e10: ida.ALGEBRAIC_ATOL), so their accuracy is that of the Newton iterations on the
+    accelerations: over 10 runs with rtol perturbed at the 1e-7 level (docs/testing.md) they met the
+    free-body value to 3e-9 .. 1.4e-7 relative and the exact tension at 10 s to 1e-8 .. 4.1e-6 N
+    (at 100 s the 8.6e-6 m phase error alone moves it by 2.6e-4 N). Asserted 1e-6 relative and
+    2e-5 N, above the largest seen."""
     r = pendulum_runs[1e-10]
     p, v = r.body("P1").position, r.body("P1").velocity
     lam = r.joint("rod").multipliers[:, 0]
-    np.testing.assert_allclose(lam, 9.81 * -p[:, 1] + np.sum(v ** 2, axis=1), atol=1e-8)
+    np.testing.assert_allclose(lam, 9.81 * -p[:, 1] + np.sum(v ** 2, axis=1), rtol=1e-6, atol=1e-8)
     th, _, _, _ = pendulum.solve(r.t)
-    assert abs(lam[1] - 3 * 9.81 * np.cos(th[1])) < 1e-5
+    assert abs(lam[1] - 3 * 9.81 * np.cos(th[1])) < 2e-5
 
 
 # ---- N-four-bar chain --------------------------------------------------------------------------

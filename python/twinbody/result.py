@@ -238,6 +238,8 @@ class Result:
             if self.dim == 3:
                 for k, c in enumerate(xyz):
                     cols[f"joint {j}.M{c} [N m]"] = v.torque[:, k]
+            else:  # planar: the moment about z (a revolute joint's is zero to rounding; a prismatic joint's is not)
+                cols[f"joint {j}.Mz [N m]"] = v.torque
             types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
             for k, c in enumerate(JOINT_COORDINATES.get(types[self.names["joints"].index(j)], ())):
                 cols[f"joint {j}.{_COORDINATE[c]}"] = v.coordinates[:, k]
@@ -392,8 +394,9 @@ class Result:
         joints = [h[len("joint "):-len(".Fx [N]")] for h in header if h.startswith("joint ") and h.endswith(".Fx [N]")]
         force = np.stack([np.column_stack([col[f"joint {j}.F{c} [N]"] for c in xyz]) for j in joints], axis=1) \
             if joints else np.zeros((n, 0, dim))
-        torque = (np.stack([np.column_stack([col[f"joint {j}.M{c} [N m]"] for c in xyz]) for j in joints], axis=1)
-                  if dim == 3 and joints else np.zeros((n, len(joints), 3 if dim == 3 else 1)))
+        mz = ("xyz" if dim == 3 else "z")
+        torque = (np.stack([np.column_stack([col[f"joint {j}.M{c} [N m]"] for c in mz]) for j in joints], axis=1)
+                  if joints else np.zeros((n, 0, 3 if dim == 3 else 1)))
         coords, types = nan(len(joints), 4), []
         for i, j in enumerate(joints):
             have = [c for c, label in _COORDINATE.items() if f"joint {j}.{label}" in col]
