@@ -75,7 +75,7 @@ def test_unknown_names():
     msg = str(e)
     assert "joint[0].body2: 'K9': no such body; bodies: ['K1', 'K2', 'K3', 'K4', 'K5', 'K6', 'K7'] or 'ground'" in msg
     assert "joint[1].point1: 'Z': body 'K1' has no such point; points: ['F', 'O']" in msg
-    assert "joint[3].type: 'hinge': unknown joint type" in msg and "allowed: ['distance', 'revolute']" in msg
+    assert "joint[3].type: 'hinge': unknown joint type" in msg and "allowed: ['distance', 'prismatic', 'revolute']" in msg
     assert "spring[0].point2: 'Q': body 'ground' has no such point; points: ['A', 'B', 'C', 'O']" in msg
     assert "torque[0].body: 'crank': no such body" in msg
     assert len(e.problems) == 5

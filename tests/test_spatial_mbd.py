@@ -9,6 +9,7 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene, quat_to_matrix
+from twinbody.scene import AXIS_JOINTS
 from twinbody.solvers import ida
 
 from helpers import check_ida_jacobian
@@ -22,9 +23,20 @@ def _rand_quat(rng):
     return list(e / np.linalg.norm(e))
 
 
+# a motion row type's joint: one that has its coordinate (motion-rotation/3 on a cylindrical joint)
+MOTION_BASE = {("motion-rotation", 2): "revolute", ("motion-translation", 2): "prismatic",
+               ("motion-rotation", 3): "cylindrical", ("motion-translation", 3): "cylindrical"}
+
+
 def _two_body_scene(jtype: str, rng, dim: int) -> tb.Scene:
     """Two bodies at random poses joined by one joint of the given type (not assembled: the
-    generic checks below do not need the constraint satisfied)."""
+    generic checks below do not need the constraint satisfied); a motion row type: a joint that
+    has its coordinate, prescribed by a law of zero acceleration (gamma has no L'' then)."""
+    motion = MOTION_BASE.get((jtype, dim))
+    if motion:
+        s = _two_body_scene(motion, rng, dim)
+        s.add_motion("m", "j", "0.3 + 0.7*t", coordinate=jtype.split("-")[1])
+        return s
     s = tb.Scene(f"two-{jtype}", dimension=dim, gravity=[0.0] * dim)
     for name in ("A", "B"):
         if dim == 3:
@@ -33,8 +45,8 @@ def _two_body_scene(jtype: str, rng, dim: int) -> tb.Scene:
         else:
             s.add_body(name, mass=1.0 + rng.random(), inertia=0.3, position=list(rng.normal(size=2)),
                        angle=float(rng.normal()), points={"p": list(rng.normal(size=2))})
-    fields = {"axis": list(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))} \
-        if dim == 3 and jtype in ("revolute", "cylindrical", "prismatic") else {}
+    axis = [0.3, -0.5, 0.8][:dim]
+    fields = {"axis": list(np.array(axis) / np.linalg.norm(axis))} if jtype in AXIS_JOINTS[dim] else {}
     s.add_joint("j", jtype, "A", "B", point1="p", point2="p", **fields)
     return s
 
@@ -64,7 +76,8 @@ def test_joint_rows_jacobian_and_gamma_match_finite_differences(key):
         # which the finite difference captures; the quaternion stays unit to O(h^2).
         pass
     np.testing.assert_allclose(sys.gamma(q, v), -Gdot_v, rtol=1e-6, atol=1e-7)
-    assert G.shape[0] == _core.joint_types[key][1]
+    base = MOTION_BASE.get((jtype, int(dim)))
+    assert G.shape[0] == _core.joint_types[key][1] + (_core.joint_types[f"{base}/{dim}"][1] if base else 0)
 
 
 def _robot_state(cs, rng):

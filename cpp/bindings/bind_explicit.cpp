@@ -227,12 +227,12 @@ void bind_explicit(py::module_& m) {
           py::arg("q"))
       .def(
           "joint_values",
-          [](ExplicitSystem& s, DArr q, DArr v) {
+          [](ExplicitSystem& s, DArr q, DArr v, double t) {
             const auto& m = s.model;
             s.need(q, m.nq, "q");
             s.need(v, m.nv, "v");
             update_frames(m, s.data, q.data(), v.data());
-            eval_joints(m, s.data);
+            eval_joints(m, s.data, t);
             py::array_t<double> C(m.nc), Cd(m.nc), Ld(m.springs.size());
             for (size_t j = 0; j < m.joints.size(); ++j)
               for (int r = 0; r < m.joints[j].rows; ++r) {
@@ -246,5 +246,5 @@ void bind_explicit(py::module_& m) {
             }
             return py::make_tuple(C, Cd, Ld);
           },
-          py::arg("q"), py::arg("v"));
+          py::arg("q"), py::arg("v"), py::arg("t") = 0.0);
 }

@@ -141,6 +141,9 @@ Model model_from_dict(const py::dict& d) {
   for (auto& s : m.springs) check_law(s.length_law);
   for (auto& t : m.torques) check_law(t.law);
   for (auto& a : m.actuators) check_law(a.law);
+  for (auto& j : m.joints)
+    if (joint_motion(j.type))
+      for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
   m.finalize();
@@ -156,7 +159,7 @@ double* wr(py::array& a) { return static_cast<double*>(a.mutable_data()); }
 template <class F>
 void for_each_jacobian_entry(DaeSystem& s, const double* q, F&& f) {
   update_frames(s.model, s.data, q, nullptr);
-  eval_joints(s.model, s.data);
+  eval_joints(s.model, s.data, 0.0);  // G only
   for (size_t j = 0; j < s.model.joints.size(); ++j) {
     const auto& def = s.model.joints[j];
     for (int k = 0; k < 2; ++k) {
@@ -264,14 +267,26 @@ void bind_system(py::module_& m) {
                              })
       // not hot: kernels for set-up and analysis, with checks and fresh arrays
       .def("constraints",
-           [](DaeSystem& s, DArr q) {
+           [](DaeSystem& s, DArr q, double t) {  // C(q, t)
              update_frames(s.model, s.data, q.data(), nullptr);
-             eval_joints(s.model, s.data);
+             eval_joints(s.model, s.data, t);
              py::array_t<double> C(s.model.nc);
              for (size_t j = 0; j < s.model.joints.size(); ++j)
                for (int r = 0; r < s.model.joints[j].rows; ++r) C.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].C[r];
              return C;
-           })
+           },
+           py::arg("q"), py::arg("t") = 0.0)
+      .def(
+          "constraint_rates",
+          [](DaeSystem& s, DArr q, DArr v, double t) {  // dC/dt = G v + C_t (motions: G v - L'(t))
+            update_frames(s.model, s.data, q.data(), v.data());
+            eval_joints(s.model, s.data, t);
+            py::array_t<double> Cd(s.model.nc);
+            for (size_t j = 0; j < s.model.joints.size(); ++j)
+              for (int r = 0; r < s.model.joints[j].rows; ++r) Cd.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].Cd[r];
+            return Cd;
+          },
+          py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
       .def(
           "set_minor",
           [](DaeSystem& s, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded) {
@@ -340,14 +355,15 @@ void bind_system(py::module_& m) {
                                    py::array_t<double>(vals.size(), vals.data()));
            })
       .def("gamma",
-           [](DaeSystem& s, DArr q, DArr v) {
+           [](DaeSystem& s, DArr q, DArr v, double t) {  // G a = gamma on the constraint manifold (motions: + L''(t))
              update_frames(s.model, s.data, q.data(), v.data());
-             eval_joints(s.model, s.data);
+             eval_joints(s.model, s.data, t);
              py::array_t<double> g(s.model.nc);
              for (size_t j = 0; j < s.model.joints.size(); ++j)
                for (int r = 0; r < s.model.joints[j].rows; ++r) g.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].gamma[r];
              return g;
-           })
+           },
+           py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
       .def("applied_forces",
            [](DaeSystem& s, double t, DArr q, DArr v) {
              update_frames(s.model, s.data, q.data(), v.data());
@@ -388,20 +404,20 @@ void bind_system(py::module_& m) {
       .def("outputs",
            [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L) {
              const auto n = t.shape(0);
-             const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
+             const auto nj = static_cast<py::ssize_t>(s.model.scene_joints());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
-             const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size());
+             const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size() + s.model.nmotions);
              const py::ssize_t dim = s.model.dim, nt = dim == 3 ? 3 : 1;
              if (Q.ndim() != 2 || Q.shape(0) != n || Q.shape(1) != s.model.nq || V.shape(0) != n ||
                  V.shape(1) != s.model.nv || L.shape(0) != n || L.shape(1) != s.model.nc)
                throw std::invalid_argument("outputs: array shapes do not match the model");
              py::array_t<double> rf({n, nj, dim}), rt({n, nj, nt}), af({n, nj, dim}), at({n, nj, nt}),
                  co({n, nj, py::ssize_t(4)}), vi({n, nj}), vv({n, nj}), sp({n, ns, py::ssize_t(4)}), dr({n, nd}),
-                 en({n, py::ssize_t(4)});
+                 dp({n, nd}), en({n, py::ssize_t(4)});
              for (py::ssize_t i = 0; i < n; ++i) {
                OutputRow row{rf.mutable_data(i), rt.mutable_data(i), af.mutable_data(i), at.mutable_data(i),
                              co.mutable_data(i), vi.mutable_data(i), vv.mutable_data(i), sp.mutable_data(i),
-                             dr.mutable_data(i), en.mutable_data(i)};
+                             dr.mutable_data(i), dp.mutable_data(i), en.mutable_data(i)};
                eval_outputs(s.model, s.data, t.at(i), Q.data(i), V.data(i), L.data(i), row);
              }
              py::dict d;
@@ -414,6 +430,7 @@ void bind_system(py::module_& m) {
              d["velocity_violation"] = vv;
              d["spring"] = sp;
              d["drive"] = dr;
+             d["drive_power"] = dp;
              d["energy"] = en;
              return d;
            });

@@ -1,4 +1,4 @@
-// Joint rows: the only switch on joint type lives here, generated from the joint list.
+// Joint rows: the switch on joint type, generated from the joint list.
 #include <stdexcept>
 #include <type_traits>
 
@@ -24,7 +24,7 @@ static inline void copy_block(const Src& src, JointBlock& dst) {
 }
 
 template <class J>
-static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
+static void eval_one(const Model& m, const JointDef& def, const Data& d, double t, JointEval& e) {
   if constexpr (J::kDim == 2) {
     PlanarRows<double> o;
     J::eval(def, d.frame(def.body[0]), d.frame(def.body[1]), o);
@@ -48,23 +48,40 @@ static void eval_one(const JointDef& def, const Data& d, JointEval& e) {
     if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
     if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
   }
+  if constexpr (MotionOf<J>::value != 0) {
+    const double L[3] = {m.law(static_cast<int>(def.par[0]), t), m.law(static_cast<int>(def.par[1]), t),
+                         m.law(static_cast<int>(def.par[2]), t)};
+    apply_motion(MotionOf<J>::value, L, e.C[0], e.Cd[0], e.gamma[0]);
+  }
 }
 
-// (frames) => C, G, G v, gamma of every joint
-void eval_joints(const Model& m, Data& d) {
+// (t, frames) => C, G, G v, gamma of every joint (t: the motions' laws)
+void eval_joints(const Model& m, Data& d, double t) {
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
     JointEval& e = d.joints[j];
     switch (def.type) {
 #define TB_JOINT_EVAL(id, T, kw, dim) \
   case id:                             \
-    eval_one<T>(def, d, e);            \
+    eval_one<T>(m, def, d, t, e);      \
     break;
       TWINBODY_JOINT_TYPES(TB_JOINT_EVAL)
 #undef TB_JOINT_EVAL
       default:
         break;
     }
+  }
+}
+
+int joint_motion(int type) {
+  switch (type) {
+#define TB_JOINT_MOTION(id, T, kw, dim) \
+  case id:                               \
+    return MotionOf<T>::value;
+    TWINBODY_JOINT_TYPES(TB_JOINT_MOTION)
+#undef TB_JOINT_MOTION
+    default:
+      return 0;
   }
 }
 

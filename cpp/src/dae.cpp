@@ -40,6 +40,21 @@ DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta, 
   return L;
 }
 
+// minus the motions' power: sum over motion rows of lambda (G v) (the motion exerts -G^T lambda)
+static double motion_work_rate(const Model& m, const Data& d, const double* lam, const double* v) {
+  double s = 0.0;
+  for (int j = m.scene_joints(); j < static_cast<int>(m.joints.size()); ++j) {
+    const JointDef& def = m.joints[j];
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const double* vk = v + m.bodies[def.body[k]].iv;
+      const JointBlock& G = d.joints[j].G[k];
+      for (int c = 0; c < G.cols(); ++c) s += lam[def.row] * G(0, c) * vk[c];
+    }
+  }
+  return s;
+}
+
 // kinematic rows q' - N(q) v (+ B^T mu) and dynamic rows M v' - Q, per body
 static void body_rows(const Model& m, const Data& d, const DaeLayout& L, const double* y, const double* yp,
                       double* r) {
@@ -106,7 +121,7 @@ static void add_BT(const Model& m, const Data& d, const DaeLayout& L, const doub
 void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                   double* r) {
   update_frames(m, d, y + L.iq, y + L.iv);
-  eval_joints(m, d);
+  eval_joints(m, d, t);
   eval_forces(m, d, t);
   body_rows(m, d, L, y, yp, r);
   if (L.im >= 0) add_BT(m, d, L, y, r);
@@ -137,7 +152,7 @@ void dae_residual(const Model& m, Data& d, const DaeLayout& L, double t, const d
       }
     }
   }
-  if (L.iw >= 0) r[L.iw] = yp[L.iw] - d.power;
+  if (L.iw >= 0) r[L.iw] = yp[L.iw] - d.power + motion_work_rate(m, d, y + L.il, y + L.iv);
   if (L.id >= 0) r[L.id] = yp[L.id] - d.dissipation;
 }
 
@@ -150,7 +165,7 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
   const double* v = y + L.iv;
   const double* a = yp + L.iv;
   update_frames(m, d, q, v);
-  eval_joints(m, d);
+  eval_joints(m, d, t);
   const double* mass = m.mass.data();
   for (int i = 0; i < m.nq; ++i) {
     acc.add(L.iq + i, L.iq + i, cj);
@@ -170,10 +185,24 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
     joint_second(m, d, static_cast<int>(j), lam, L.form == Formulation::Index1 ? a : v, s1);
     if (L.form == Formulation::GGL) joint_second(m, d, static_cast<int>(j), y + L.im + def.row, nullptr, s2);
     if (L.form == Formulation::Index1) joint_second(m, d, static_cast<int>(j), lam, v, s2);
+    const bool motion_work = L.iw >= 0 && static_cast<int>(j) >= m.scene_joints();
+    if (motion_work) {  // the work row's lambda (G v): d/dlambda = G v, d/dv = lambda G, d/dq = lambda d(G v)/dq
+      double Gv = 0.0;
+      for (int k = 0; k < 2; ++k)
+        if (def.body[k] != kGround)
+          for (int c = 0; c < e.G[k].cols(); ++c) Gv += e.G[k](0, c) * v[m.bodies[def.body[k]].iv + c];
+      acc.add(L.iw, L.il + def.row, Gv);
+    }
+    const JointSecond& sv = L.form == Formulation::Index1 ? s2 : s1;  // u = v
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
       const Body& bk = m.bodies[def.body[k]];
       const JointBlock& G = e.G[k];
+      if (motion_work)
+        for (int c = 0; c < bk.nv; ++c) {
+          acc.add(L.iw, L.iv + bk.iv + c, lam[0] * G(0, c));
+          acc.add(L.iw, L.iq + bk.iq + c, lam[0] * sv.Du[k](0, c));
+        }
       for (int r = 0; r < def.rows; ++r) {
         const int row = def.row + r;
         const bool removed = L.is_removed(row);

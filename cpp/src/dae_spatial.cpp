@@ -185,6 +185,18 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
         }
       }
     }
+    if (L.iw >= 0 && joint_motion(def.type)) {  // the work row's lambda (G v) (dae.cpp)
+      el.add(acc, L.iw, o.Cd[0] * lam[0]);
+      acc.add(L.iw, L.il + def.row, o.Cd[0].value());
+      if constexpr (!E::kSeedsV) {
+        for (int k = 0; k < 2; ++k) {
+          if (def.body[k] == kGround) continue;
+          const Body& b = m.bodies[def.body[k]];
+          const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
+          for (int c = 0; c < b.nv; ++c) acc.add(L.iw, L.iv + b.iv + c, lam[0] * G(0, c).value());
+        }
+      }
+    }
     for (int r = 0; r < def.rows; ++r) {
       const int row = def.row + r;
       if (L.is_removed(row)) continue;  // lambda_row = 0 (add_removed_rows)

@@ -79,7 +79,10 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   lam_tmp_.assign(m.nc, 0.0);
   e_tmp_.assign(m.nc, 0.0);
   drive_tmp_.assign(6 * nb, 0.0);
-  for (const JointDef& def : m.joints) nrot_.push_back(joint_rot_rows(def.type));
+  for (const JointDef& def : m.joints) {
+    nrot_.push_back(joint_rot_rows(def.type));
+    motion_.push_back(joint_motion(def.type));
+  }
   if (m.dim == 3) {
     spatial_ = true;
     init_spatial();
@@ -205,7 +208,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
   if (!generic_.empty()) {
     double vg = 0.0;
-    eval_generic(lam, e, vg, kRecord, flag, flag_val);
+    eval_generic(t, lam, e, vg, kRecord, flag, flag_val);
     vpen += vg;
   }
   double V = 0.0;
@@ -270,9 +273,10 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
 }
 
 // Every joint type through the core: eval_joints() (C, G blocks, G v) and -G^T lambda.
-void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
+void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
   sync_frames();
-  eval_joints(m_, d_);
+  eval_joints(m_, d_, t);
+  anchor_power_ = 0.0;
   const int dim = m_.dim;
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
@@ -286,6 +290,7 @@ void ExplicitStepper::eval_generic(double* lam, double* e, double& vpen, bool re
       ee[r] = ev.C[r] - off_[def.row + r];
       e2 += ee[r] * ee[r];
     }
+    if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
     for (int r0 = 0; r0 < pr; r0 += dim) {  // eq. 6 on each point-coincidence group
       double n2 = 0.0, dot = 0.0;
       for (int r = r0; r < r0 + dim; ++r) {
@@ -402,7 +407,7 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
       drive += B.pfx * vmx + B.pfy * vmy + B.ptq * wm;
       damp += B.dfx * vmx + B.dfy * vmy + B.dtq * wm;
     }
-    work_ = -h * drive;
+    work_ = -h * (drive + anchor_power_);
     diss_ = h * damp;  // dissipated = - damper work
     laws_.set_mode(KickLaws::Mode::Kick);
     eval_forces<false>(t0, nullptr, nullptr, nullptr);  // F_0 of the whole kick
@@ -479,7 +484,7 @@ ExTotals ExplicitStepper::record(double* q, double* v, double* a, double* lam, d
   }
   tot.kinetic = K;
   tot.kinetic_shadow = Ks;
-  tot.work = work_ + h * drive;
+  tot.work = work_ + h * (drive + anchor_power_);
   tot.dissipated = diss_ - h * damp;
   return tot;
 }

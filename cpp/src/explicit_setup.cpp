@@ -100,7 +100,7 @@ void penalty_linearization(const Model& m, Data& d, double t, const double* q, c
                            const double* cp, const double* offset, Triplets& K, Triplets& C) {
   if (m.dim == 3) return penalty_linearization3(m, d, t, q, v, kp, cp, offset, K, C);
   update_frames(m, d, q, v);
-  eval_joints(m, d);
+  eval_joints(m, d, t);
   JointSecond o;
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
@@ -137,7 +137,7 @@ void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vec
                               std::vector<double>& ws) {
   if (m.dim == 3) return inverse_effective_masses3(m, d, q, W, ws);
   update_frames(m, d, q, nullptr);
-  eval_joints(m, d);
+  eval_joints(m, d, 0.0);  // G only
   W.clear();
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];

@@ -355,7 +355,7 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
   double flag_val = fl.flag_val;
   if (!generic_.empty()) {
     double vg = 0.0;
-    eval_generic3(lam, e, vg, kRecord, flag, flag_val);
+    eval_generic3(t, lam, e, vg, kRecord, flag, flag_val);
     vpen += vg;
   }
   double V = 0.0;
@@ -461,9 +461,10 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
 }
 
 // Every joint type through the core: eval_joints() (C, G blocks in (rdot, w_B), G v) and -G^T lambda.
-void ExplicitStepper::eval_generic3(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
+void ExplicitStepper::eval_generic3(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
   sync_frames();
-  eval_joints(m_, d_);
+  eval_joints(m_, d_, t);
+  anchor_power_ = 0.0;
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
     const JointEval& ev = d_.joints[j];
@@ -476,6 +477,7 @@ void ExplicitStepper::eval_generic3(double* lam, double* e, double& vpen, bool r
       ee[r] = ev.C[r] - off_[def.row + r];
       (r < nt ? et2 : er2) += ee[r] * ee[r];
     }
+    if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
     for (int r0 = 0; r0 < pr; r0 += 3) {  // eq. 6 on each point-coincidence group
       double n2 = 0.0, dt = 0.0;
       for (int r = r0; r < r0 + 3; ++r) {
@@ -607,7 +609,7 @@ void ExplicitStepper::reset3(const double* q, const double* v, double h) {
     drive += dot(B.pf, vm) + dot(B.pt, wWm);
     damp += dot(B.df, vm) + dot(B.dt, wWm);
   }
-  work_ = -h * drive;
+  work_ = -h * (drive + anchor_power_);
   diss_ = h * damp;
   laws_.set_mode(KickLaws::Mode::Kick);
   eval_forces3<false>(t0_, nullptr, nullptr, nullptr);  // F_0 of the whole kick
@@ -676,7 +678,7 @@ ExTotals ExplicitStepper::record3(double* q, double* v, double* a) {
   }
   tot.kinetic = K;
   tot.kinetic_shadow = Ks;
-  tot.work = work_ + h * drive;
+  tot.work = work_ + h * (drive + anchor_power_);
   tot.dissipated = diss_ - h * damp;
   return tot;
 }

@@ -259,7 +259,7 @@ void penalty_linearization3(const Model& m, Data& d, double t, const double* q, 
 void inverse_effective_masses3(const Model& m, Data& d, const double* q, std::vector<double>& W,
                                std::vector<double>& ws) {
   update_frames(m, d, q, nullptr);
-  eval_joints(m, d);
+  eval_joints(m, d, 0.0);  // G only
   std::vector<Eigen::Matrix3d> Jinv(m.bodies.size(), Eigen::Matrix3d::Zero());  // particles: no rotation
   for (size_t b = 0; b < m.bodies.size(); ++b)
     if (m.bodies[b].rigid()) Jinv[b] = m.bodies[b].inertia3.inverse();

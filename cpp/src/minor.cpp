@@ -28,7 +28,7 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
 
 void MinorSign::assemble(const double* q) {
   update_frames(m_, d_, q, nullptr);
-  eval_joints(m_, d_);
+  eval_joints(m_, d_, 0.0);  // G only
   const bool dense = n_ <= kDenseMax;
   if (dense) D_.setZero();
   trip_.clear();

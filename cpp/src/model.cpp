@@ -36,10 +36,16 @@ void Model::finalize() {
     nq += b.nq;
     nv += b.nv;
   }
+  nmotions = 0;
   for (JointDef& j : joints) {
     j.rows = joint_rows(j.type);
     j.row = nc;
     nc += j.rows;
+    if (joint_motion(j.type)) {
+      ++nmotions;
+    } else if (nmotions) {
+      throw std::invalid_argument("joint '" + j.name + "' after a motion row: motions come after the joints");
+    }
   }
   mass.resize(nv);
   mass_diagonal(*this, mass.data());

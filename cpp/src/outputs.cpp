@@ -5,12 +5,18 @@
 
 namespace twinbody {
 
-// joint coordinates of a planar joint: relative rotation theta1 - theta0 and its rate
+// joint coordinates of a planar joint: translation u . (p1 - p0) along its axis u = R0 u0 (a
+// prismatic joint's; the others have u0 = z, no planar part: 0), relative rotation theta1 - theta0,
+// and their rates
 static void planar_coordinates(const Data& d, const JointDef& def, double* c) {
   const BodyFrame &f0 = d.frame(def.body[0]), &f1 = d.frame(def.body[1]);
-  c[0] = 0.0;
+  const Vec2 P0 = f0.offset(def.s[0]), P1 = f1.offset(def.s[1]);
+  const Vec2 u = f0.offset(def.u[0]), n(-u.y(), u.x());
+  const Vec2 dp = f1.r + P1 - f0.r - P0;
+  const Vec2 dd = f1.v + Vec2(-P1.y(), P1.x()) * f1.w - f0.v - Vec2(-P0.y(), P0.x()) * f0.w;
+  c[0] = u.dot(dp);
   c[1] = std::atan2(f0.c * f1.s - f0.s * f1.c, f0.c * f1.c + f0.s * f1.s);
-  c[2] = 0.0;
+  c[2] = u.dot(dd) + f0.w * n.dot(dp);
   c[3] = f1.w - f0.w;
 }
 
@@ -30,10 +36,24 @@ static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out) {
   update_frames(m, d, q, v);
-  eval_joints(m, d);
+  eval_joints(m, d, t);
   eval_forces(m, d, t);
   const int dim = m.dim, nt = dim == 3 ? 3 : 1;
-  for (size_t j = 0; j < m.joints.size(); ++j) {
+  const int nj = m.scene_joints(), na = static_cast<int>(m.actuators.size()), ntq = static_cast<int>(m.torques.size());
+  double motion_power = 0.0;
+  for (int j = nj; j < static_cast<int>(m.joints.size()); ++j) {  // motions: -lambda along their coordinate
+    const JointDef& def = m.joints[j];
+    const JointEval& e = d.joints[j];
+    double Gv = 0.0;
+    for (int k = 0; k < 2; ++k)
+      if (def.body[k] != kGround)
+        for (int c = 0; c < e.G[k].cols(); ++c) Gv += e.G[k](0, c) * v[m.bodies[def.body[k]].iv + c];
+    const int i = ntq + na + (j - nj);
+    out.drive[i] = -lambda[def.row];
+    out.drive_power[i] = -lambda[def.row] * Gv;
+    motion_power += out.drive_power[i];
+  }
+  for (int j = 0; j < nj; ++j) {
     const JointDef& def = m.joints[j];
     const JointEval& e = d.joints[j];
     // generalized constraint force on body k is -G_k^T lambda; report body[0] on body[1]
@@ -75,6 +95,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     const JointDef& def = m.joints[a.joint];
     const double val = m.law(a.law, t);
     out.drive[m.torques.size() + i] = val;
+    out.drive_power[m.torques.size() + i] = val * out.coordinates[4 * a.joint + (a.kind == 0 ? 2 : 3)];
     if (dim == 3) {
       const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
       double* X = a.kind == 0 ? out.actuator_force + 3 * a.joint : out.actuator_torque + 3 * a.joint;
@@ -84,10 +105,22 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     }
   }
   for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
-  for (size_t i = 0; i < m.torques.size(); ++i) out.drive[i] = m.law(m.torques[i].law, t);
+  for (size_t i = 0; i < m.torques.size(); ++i) {
+    const Torque& tq = m.torques[i];
+    out.drive[i] = m.law(tq.law, t);
+    double w = 0.0;  // the rate of the body's rotation against the reaction body, about the torque's axis
+    if (dim == 3) {
+      const Vec3 wb = tq.body == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.body).R * d.frame3(tq.body).w);
+      const Vec3 wr = tq.reaction == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.reaction).R * d.frame3(tq.reaction).w);
+      w = tq.axis.dot(wb - wr);
+    } else {
+      w = d.frame(tq.body).w - d.frame(tq.reaction).w;
+    }
+    out.drive_power[i] = out.drive[i] * w;
+  }
   out.energy[0] = kinetic_energy(m, d);
   out.energy[1] = potential_energy(m, d, t);
-  out.energy[2] = d.power;
+  out.energy[2] = d.power + motion_power;
   out.energy[3] = d.dissipation;
 }
 

@@ -14,8 +14,8 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scene import CENTRE, GROUND, Scene, inertia_matrix
-from .timelaw import CompiledLaw, compile_law
+from .scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
+from .timelaw import CompiledLaw, compile_law, derivative
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
 
@@ -31,12 +31,14 @@ class CompiledScene:
     joint_names: list[str]
     joint_rows: list[tuple[int, int]]  # (first row, number of rows) per joint
     spring_names: list[str]
-    drive_names: list[str]          # torques, then actuators
+    drive_names: list[str]          # torques, then actuators, then motions
     breakpoints: list[tuple[float, bool]] = field(default_factory=list)  # (time, is_jump), sorted
     body_kinds: list[str] = field(default_factory=list)  # "rigid" or "particle", per body
     # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (the C++
     # Model::finalize() layout: planar rigid 3/3, spatial rigid 7/6, particle dim/dim)
     body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
+    # (name, constraint row) per [[motion]]: its one row follows the joints' rows
+    motion_rows: list[tuple[str, int]] = field(default_factory=list)
     # what the solvers derive from the scene alone, computed once per compiled scene (the assembled
     # start, the penalty plan, ...): keys name the derivation and its options (solvers/*.py)
     memo: dict = field(default_factory=dict, repr=False, compare=False)
@@ -89,10 +91,28 @@ class CompiledScene:
                  (3, False, "particle"): ("x", "y", "z"), (3, True, "particle"): ("vx", "vy", "vz")}
         return f"body {self.body_names[b]!r} {names[(self.dim, velocity, kind)][k]}"
 
+    @property
+    def element_names(self) -> list[str]:
+        """The constraint elements in row order: the joints, then the motions (one row each)."""
+        return self.joint_names + [name for name, _ in self.motion_rows]
+
+    @property
+    def element_rows(self) -> list[tuple[int, int]]:
+        """(first row, number of rows) of each of element_names."""
+        return self.joint_rows + [(r, 1) for _, r in self.motion_rows]
+
+    def element_label(self, j: int) -> str:
+        """'joint NAME' or 'motion NAME' of element j."""
+        kind = "joint" if j < len(self.joint_names) else "motion"
+        return f"{kind} {self.element_names[j]!r}"
+
     def row_name(self, row: int) -> str:
         for name, (r0, n) in zip(self.joint_names, self.joint_rows):
             if r0 <= row < r0 + n:
                 return f"joint {name!r} row {row - r0}"
+        for name, r0 in self.motion_rows:
+            if row == r0:
+                return f"motion {name!r}"
         return f"row {row}"
 
 
@@ -170,7 +190,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         layout.append((iq, len(q0l) - iq, iv, len(v0l) - iv))
     q0, v0 = np.array(q0l, float), np.array(v0l, float)
 
-    joints = []
+    joints, motion_joints = [], []
     for j in scene.joints:
         key = f"{j.type}/{scene.dimension}"
         if key not in _core.joint_types:
@@ -187,9 +207,20 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                                  "positive length (a rod of zero length has no direction)",
                                  path=f"joint {j.name!r}.length")
             jd["par"] = [length]
-        if spatial:
+        if spatial or j.type in AXIS_JOINTS[2]:
             jd.update(_axis_frames(scene, j))
         joints.append(jd)
+    jidx = {j.name: i for i, j in enumerate(scene.joints)}
+    for i, mo in enumerate(scene.motions):  # one row each, after the joints' (joints/motion.hpp)
+        base = dict(joints[jidx[mo.joint]])
+        coordinate = mo.coordinate or MOTION_COORDINATES[scene.dimension][scene.joints[jidx[mo.joint]].type][0]
+        path = f"motion[{i}].value"
+        L = compile_law(mo.value, path=path)  # never under the startup ramp: a ramp would make its rate jump
+        rate = derivative(L)
+        laws.extend([L, rate, derivative(rate)])
+        motion_joints.append(dict(base, name=mo.name, type=_core.joint_types[f"motion-{coordinate}/{scene.dimension}"][0],
+                                  par=[len(laws) - 3, len(laws) - 2, len(laws) - 1]))
+    joints += motion_joints
     springs = []
     for i, s in enumerate(scene.springs):
         s0, s1 = _pt(scene.point(s.body1, s.point1)), _pt(scene.point(s.body2, s.point2))
@@ -209,7 +240,6 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                 "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
                 "law": law(t.value, f"torque[{i}].value"), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
                for i, t in enumerate(scene.torques)]
-    jidx = {j.name: i for i, j in enumerate(scene.joints)}
     actuators = [{"name": a.name, "joint": jidx[a.joint], "kind": 0 if a.kind == "force" else 1,
                   "law": law(a.value, f"actuator[{i}].value")} for i, a in enumerate(scene.actuators)]
     forces = [{"name": f.name, "body": bidx[f.body], "s": _pt(scene.point(f.body, f.point)),
@@ -222,18 +252,20 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                          (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],
              "joints": joints, "springs": springs, "torques": torques, "forces": forces, "actuators": actuators}
     rows, r = [], 0
-    for j in joints:
-        n = _core.joint_types[f"{scene.joints[len(rows)].type}/{scene.dimension}"][1]
+    for j in scene.joints:
+        n = _core.joint_types[f"{j.type}/{scene.dimension}"][1]
         rows.append((r, n))
         r += n
+    motion_rows = [(mo.name, r + i) for i, mo in enumerate(scene.motions)]
     bps: dict[float, bool] = {}
     for c in laws:
         for bp in c.breakpoints:
             bps[bp.t] = bps.get(bp.t, False) or bp.is_jump
     return CompiledScene(source, model, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
-                         [t.name for t in scene.torques] + [a.name for a in scene.actuators], sorted(bps.items()),
-                         [b.kind for b in scene.bodies], layout)
+                         [t.name for t in scene.torques] + [a.name for a in scene.actuators]
+                         + [mo.name for mo in scene.motions], sorted(bps.items()),
+                         [b.kind for b in scene.bodies], layout, motion_rows)
 
 
 def composite_bodies(scene: Scene) -> Scene:
@@ -336,16 +368,20 @@ def _perpendicular(u: np.ndarray) -> np.ndarray:
 
 
 def _axis_frames(scene: Scene, j) -> dict:
-    """Axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp)."""
+    """Axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp;
+    planar joints: prismatic2d.hpp)."""
     R0, R1 = body_rotation(scene, j.body1), body_rotation(scene, j.body2)
     if getattr(j, "axis", None) is not None:
-        uw = np.asarray(j.axis, float)
+        uw = np.asarray(_pt(j.axis), float)
     elif getattr(j, "axis1", None) is not None:
-        uw = R0 @ np.asarray(j.axis1, float)
+        uw = R0 @ np.asarray(_pt(j.axis1), float)
     else:
         uw = np.array([0.0, 0.0, 1.0])
     uw = uw / np.linalg.norm(uw)
     u0, u1 = R0.T @ uw, R1.T @ uw
+    if scene.dimension == 2:  # planar (prismatic2d.hpp): m1 along the in-plane normal z x u at t = 0
+        z = np.array([0.0, 0.0, 1.0])
+        return {"u": [list(u0), list(u1)], "n": [list(z), list(z)], "m1": list(R1.T @ (R0 @ np.cross(z, u0)))}
     n0, n1 = _perpendicular(u0), _perpendicular(u1)
     m1 = R1.T @ (R0 @ np.cross(u0, n0))
     return {"u": [list(u0), list(u1)], "n": [list(n0), list(n1)], "m1": list(m1)}

@@ -114,6 +114,7 @@ class Result:
         self.joint_velocity_violation = outputs["velocity_violation"]
         self.spring_values = outputs["spring"]
         self.drive_values = outputs["drive"]
+        self.drive_power = np.asarray(outputs.get("drive_power", np.zeros_like(self.drive_values)), float)
         en = outputs["energy"]
         self.energy = Energy(en[:, 0], en[:, 1], np.asarray(work, float), np.asarray(dissipated, float),
                              None if penalty_energy is None else np.asarray(penalty_energy, float))
@@ -173,8 +174,14 @@ class Result:
         return SpringView(sv[:, 0], sv[:, 1], sv[:, 2], sv[:, 3])
 
     def drive(self, name: str) -> np.ndarray:
-        """Value of a drive over time: a torque (N m) or an actuator (N or N m)."""
+        """Value of a drive over time: a torque (N m), an actuator (N or N m), or the force (N) or
+        torque (N m) a motion takes (on the joint's body2 along or about the axis, as an actuator's)."""
         return self.drive_values[:, self._index("drives", name)]
+
+    def power(self, name: str) -> np.ndarray:
+        """Power of a drive over time (W): its value times the rate of what it drives (a torque: the
+        body's rotation against its reaction body; an actuator or a motion: its joint coordinate)."""
+        return self.drive_power[:, self._index("drives", name)]
 
     @property
     def constraint_violation(self) -> np.ndarray:
@@ -281,7 +288,7 @@ class Result:
 
     _ARRAYS = ("t", "q", "v", "a", "multipliers", "reaction_force", "reaction_torque", "joint_violation",
                "joint_velocity_violation", "spring_values", "drive_values", "actuator_force", "actuator_torque",
-               "joint_coordinates")
+               "joint_coordinates", "drive_power")
 
     def to_hdf5(self, path: str | Path) -> None:
         import h5py
@@ -321,7 +328,7 @@ class Result:
             # a streamed file (twinbody.stream) counts its complete outputs in attrs["rows"]: a file
             # read after a kill holds exactly those (and its meta says status "running")
             n = int(f.attrs["rows"]) if "rows" in f.attrs else None
-            arr = {k: f[k][:n] for k in cls._ARRAYS}
+            arr = {k: f[k][:n] for k in cls._ARRAYS if k in f}  # (files before drive_power lack it)
             en = {k: f["energy"][k][:n] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
             names = json.loads(f.attrs["names"])
             rows = json.loads(f.attrs["joint_rows"])
@@ -334,6 +341,7 @@ class Result:
                    "coordinates": arr["joint_coordinates"],
                    "violation": arr["joint_violation"], "velocity_violation": arr["joint_velocity_violation"],
                    "spring": arr["spring_values"], "drive": arr["drive_values"],
+                   **({"drive_power": arr["drive_power"]} if "drive_power" in arr else {}),
                    "energy": np.column_stack([en["kinetic"], en["potential"]])}
         return cls(t=arr["t"], q=arr["q"], v=arr["v"], a=arr["a"], multipliers=arr["multipliers"],
                    outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,

@@ -24,17 +24,23 @@ from .timelaw import compile_law
 GROUND = "ground"
 
 # Joint keywords a scene may use per dimension, and the fields each takes besides name/body1/body2.
-# Spatial joints with an axis take it in the world frame at t = 0 (``axis``) or in body1's frame
-# (``axis1``).
+# Joints with an axis (spatial ones, the planar prismatic) take it in the world frame at t = 0
+# (``axis``) or in body1's frame (``axis1``).
 _AXIS = {"required": ("point1", "point2"), "optional": ("axis", "axis1")}
 _DISTANCE = {"required": ("point1", "point2"), "optional": ("length",)}
 JOINT_FIELDS: dict[int, dict[str, dict[str, tuple[str, ...]]]] = {
-    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE},
+    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE,
+        "prismatic": _AXIS},
     3: {"revolute": _AXIS, "cylindrical": _AXIS, "prismatic": _AXIS,
         "spherical": {"required": ("point1", "point2"), "optional": ()},
         "fixed": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE},
 }
-AXIS_JOINTS = {"revolute", "cylindrical", "prismatic"}
+AXIS_JOINTS = {2: {"prismatic"}, 3: {"revolute", "cylindrical", "prismatic"}}
+# The joint coordinates a [[motion]] may prescribe, per dimension and joint type (the first is the
+# default when the motion names none)
+MOTION_COORDINATES = {2: {"revolute": ("rotation",), "prismatic": ("translation",)},
+                      3: {"revolute": ("rotation",), "cylindrical": ("translation", "rotation"),
+                          "prismatic": ("translation",)}}
 # Joint types that constrain only points, so that they may attach to particles (point masses
 # without orientation). A planar revolute qualifies too: on a particle it is a point coincidence.
 POINT_JOINTS = {2: {"revolute", "distance"}, 3: {"spherical", "distance"}}
@@ -114,6 +120,16 @@ class Actuator:
     joint: str
     kind: str   # "force" along or "torque" about the joint axis
     value: Any
+
+
+@dataclass
+class Motion:
+    """A joint coordinate prescribed in time (a rheonomic constraint: the solver reports the force
+    or torque it takes)."""
+    name: str
+    joint: str
+    value: Any                    # the coordinate's law (m or rad); its rate and acceleration are derived
+    coordinate: str | None = None  # "translation" or "rotation" (default: the joint's only one)
 
 
 class _Problems:
@@ -213,6 +229,7 @@ class Scene:
         self.torques: list[Torque] = []
         self.forces: list[Force] = []
         self.actuators: list[Actuator] = []
+        self.motions: list[Motion] = []
         self.source: str | None = None  # file the scene was read from, if any
         self.joint_space = None  # a model imported from URDF/MJCF: its joints (twinbody.importers.tree.JointSpace)
 
@@ -280,6 +297,19 @@ class Scene:
         a = Actuator(name, joint, kind, value)
         self.actuators.append(a)
         return a
+
+    def add_motion(self, name: str, joint: str, value, coordinate: str | None = None) -> Motion:
+        """Prescribe a joint's coordinate by a time law (m or rad from the joint's zero, as the
+        Result's joint coordinates); ``coordinate`` "translation" or "rotation" where the joint has
+        both (cylindrical)."""
+        m = Motion(name, joint, value, coordinate)
+        self.motions.append(m)
+        return m
+
+    def add_prismatic(self, name: str, body1: str, point1, body2: str, point2, *, axis=None, axis1=None) -> Joint:
+        """A prismatic (translational) joint: point2 slides along the line through point1 with
+        direction ``axis`` (world frame at t = 0) or ``axis1`` (body1's frame); no relative rotation."""
+        return self.add_joint(name, "prismatic", body1, body2, point1=point1, point2=point2, axis=axis, axis1=axis1)
 
     # ---- look-ups ------------------------------------------------------------------------------
     def body(self, name: str) -> Body:
@@ -361,6 +391,8 @@ class Scene:
             d["force"] = [dict(vars(f)) for f in self.forces]
         if self.actuators:
             d["actuator"] = [dict(vars(a)) for a in self.actuators]
+        if self.motions:
+            d["motion"] = [{k: v for k, v in vars(m).items() if v is not None} for m in self.motions]
         return copy.deepcopy(d)
 
     @classmethod
@@ -374,7 +406,7 @@ class Scene:
         p = _Problems(file, key_lines(text) if text is not None else None)
         if not isinstance(d, dict):
             raise SceneError("a scene must be a table", file=file)
-        known_top = {"scene", "ground", "body", "joint", "spring", "torque", "force", "actuator"}
+        known_top = {"scene", "ground", "body", "joint", "spring", "torque", "force", "actuator", "motion"}
         for k in d:
             if k not in known_top:
                 p.add(k, f"unknown section; allowed: {sorted(known_top)}")
@@ -430,7 +462,7 @@ class Scene:
                 return []
             return v
 
-        for key in ("body", "joint", "spring", "torque", "force", "actuator"):
+        for key in ("body", "joint", "spring", "torque", "force", "actuator", "motion"):
             for i, item in enumerate(tables(key)):
                 if "name" in item:
                     _check_name(p, f"{key}[{i}].name", item["name"])
@@ -517,6 +549,10 @@ class Scene:
             _check_keys(p, path, a, required=("name", "joint", "kind", "value"), optional=())
             s.actuators.append(Actuator(str(a.get("name", f"actuator{i}")), str(a.get("joint", "")),
                                         str(a.get("kind", "")), a.get("value", 0.0)))
+        for i, m in enumerate(tables("motion")):
+            _check_keys(p, f"motion[{i}]", m, required=("name", "joint", "value"), optional=("coordinate",))
+            s.motions.append(Motion(str(m.get("name", f"motion{i}")), str(m.get("joint", "")), m.get("value", 0.0),
+                                    m.get("coordinate")))
         s._validate(p)
         return s
 
@@ -633,12 +669,12 @@ class Scene:
             unique("joint", path, j.name)
             if j.type not in JOINT_FIELDS[dim]:
                 continue
-            if j.type in AXIS_JOINTS and dim == 3:
+            if j.type in AXIS_JOINTS[dim]:
                 given = [k for k in ("axis", "axis1") if getattr(j, k) is not None]
                 if len(given) != 1:
                     p.add(f"{path}.axis", f"joint {j.name!r} ({j.type}) needs exactly one of axis (world frame at "
                           "t = 0) or axis1 (body1's frame)")
-                elif _check_vector(p, f"{path}.{given[0]}", getattr(j, given[0]), 3):
+                elif _check_vector(p, f"{path}.{given[0]}", getattr(j, given[0]), dim):
                     nrm = math.sqrt(sum(x * x for x in getattr(j, given[0])))
                     if abs(nrm - 1.0) > 1e-9:
                         p.add(f"{path}.{given[0]}", f"{getattr(j, given[0])!r}: must be a unit vector (norm {nrm:.9g})")
@@ -707,6 +743,34 @@ class Scene:
                 if a.kind not in allowed:
                     p.add(f"{path}.kind", f"{a.kind!r}: a {j.type} joint ({a.joint!r}) takes "
                           f"{' or '.join(allowed) or 'no'} actuators")
+        prescribed: dict[tuple[str, str], str] = {}
+        for i, mo in enumerate(self.motions):
+            path = f"motion[{i}]"
+            unique("drive", path, mo.name)
+            j = joints.get(mo.joint)
+            allowed = MOTION_COORDINATES[dim].get(j.type, ()) if j is not None else ()
+            if j is None:
+                p.add(f"{path}.joint", f"{mo.joint!r} (motion {mo.name!r}): no such joint; joints: {sorted(joints)}")
+            elif not allowed:
+                kinds = ", ".join(sorted(MOTION_COORDINATES[dim]))
+                p.add(f"{path}.joint", f"{mo.joint!r} (motion {mo.name!r}) is a {j.type} joint: motions prescribe the "
+                      f"coordinate of a {kinds} joint in a {dim}-D scene")
+            elif mo.coordinate is None and len(allowed) > 1:
+                p.add(f"{path}.coordinate", f"motion {mo.name!r}: joint {mo.joint!r} ({j.type}) has two coordinates: "
+                      f"give coordinate = {' or '.join(map(repr, allowed))}")
+            elif mo.coordinate is not None and mo.coordinate not in allowed:
+                p.add(f"{path}.coordinate", f"{mo.coordinate!r} (motion {mo.name!r}): joint {mo.joint!r} ({j.type}) "
+                      f"has the coordinate{'s' if len(allowed) > 1 else ''} {' or '.join(map(repr, allowed))}")
+            elif particle(j.body1) or particle(j.body2):
+                p.add(f"{path}.joint", f"{mo.joint!r} (motion {mo.name!r}) attaches a particle, which has no rotation: "
+                      "a motion drives a joint between rigid bodies")
+            else:
+                key = (mo.joint, mo.coordinate or allowed[0])
+                if key in prescribed:
+                    p.add(f"{path}.joint", f"motion {mo.name!r} prescribes the {key[1]} of joint {mo.joint!r}, which "
+                          f"{prescribed[key]} prescribes already (one motion per coordinate)")
+                prescribed.setdefault(key, f"{path} ({mo.name!r})")
+            _check_motion_law(p, f"{path}.value", mo)
         for i, f in enumerate(self.forces):
             path = f"force[{i}]"
             unique("drive", path, f.name)
@@ -724,10 +788,11 @@ class Scene:
         p.raise_if_any()
 
     def laws(self) -> list[tuple[str, Any]]:
-        """(key path, law as written) of every drive law: the torques', the actuators', then each
+        """(key path, law as written) of every drive law: the torques', the actuators', the motions', then each
         component of the forces' (those given as a list of ``dimension`` laws)."""
         out = [(f"torque[{i}].value", t.value) for i, t in enumerate(self.torques)]
         out += [(f"actuator[{i}].value", a.value) for i, a in enumerate(self.actuators)]
+        out += [(f"motion[{i}].value", m.value) for i, m in enumerate(self.motions)]
         out += [(f"force[{i}].value[{k}]", law) for i, f in enumerate(self.forces)
                 if isinstance(f.value, list) and len(f.value) == self.dimension for k, law in enumerate(f.value)]
         return out
@@ -766,7 +831,8 @@ class Scene:
 
     def __repr__(self) -> str:
         return (f"Scene({self.name!r}: {len(self.bodies)} bodies, {len(self.joints)} joints, "
-                f"{len(self.springs)} springs, {len(self.torques) + len(self.forces) + len(self.actuators)} drives)")
+                f"{len(self.springs)} springs, "
+                f"{len(self.torques) + len(self.forces) + len(self.actuators) + len(self.motions)} drives)")
 
 
 def _check_name(p: _Problems, path: str, name: Any) -> None:
@@ -831,6 +897,31 @@ def _short(law: Any, limit: int = 60) -> str:
     """A law as written, for messages: its repr, cut to ``limit`` characters."""
     text = repr(law)
     return text if len(text) <= limit else text[:limit - 5] + " ...'"
+
+
+def _check_motion_law(p: _Problems, path: str, mo: "Motion") -> None:
+    """A motion's law has a rate and an acceleration (timelaw.derivative), and its value and rate are
+    continuous at every segment boundary (a jump in either would need an impulse)."""
+    from .timelaw import derivative, run_program
+
+    try:
+        law = compile_law(mo.value, path=path)
+        rate = derivative(law)
+        derivative(rate)
+    except SceneError as e:
+        msg = str(e).split(": ", 1)[-1] if str(e).startswith(path) else str(e)
+        if "has no derivative" in msg or "derivative of" in msg:  # (a law that does not compile: _check_law says so)
+            p.add(path, f"motion {mo.name!r} (joint {mo.joint!r}): {msg}")
+        return
+    for what, c in (("value", law), ("rate", rate)):
+        for k in range(1, c.nseg):
+            tb = c.seg_t0[k]
+            a, b = run_program(c.programs[k - 1], tb), run_program(c.programs[k], tb)
+            if not abs(a - b) <= 1e-9 * (1.0 + max(abs(a), abs(b))):
+                p.add(path, f"motion {mo.name!r} (joint {mo.joint!r}): its {what} jumps at t = {tb:g} s ({a:.6g} to "
+                      f"{b:.6g}): a prescribed coordinate must have a continuous value and rate (a jump needs an "
+                      "impulse); blend the segments (e.g. a cosine ramp) or start the motion where the last one ends")
+                return
 
 
 def _check_law(p: _Problems, path: str, law: Any) -> None:

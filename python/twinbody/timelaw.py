@@ -764,3 +764,150 @@ def eval_law(compiled: CompiledLaw | Any, t):
     out = _core.eval_law(a["seg_t0"], a["seg_begin"], a["op"], a["arg"],
                          np.asarray(t, dtype=np.float64))
     return float(out) if np.ndim(t) == 0 else out
+
+
+# ---------------------------------------------------------------------------------------------
+# Derivatives (motion drives prescribe a coordinate by a law L and need L' and L'' exactly): each
+# segment's postfix program is read back into its expression tree, differentiated by the chain
+# rule, simplified (constants folded, 0 and 1 terms dropped) and written out as a postfix program
+# again. min, max and abs have no derivative at their switch, so a law that uses them is refused
+# (write the switch as a piecewise law: its boundary is then a breakpoint).
+NOT_DIFFERENTIABLE = {OPCODES["MIN"]: "min", OPCODES["MAX"]: "max", OPCODES["ABS"]: "abs"}
+_OP = OPCODES
+
+
+def _tree(program: Program):
+    """The expression tree of a postfix program: (PUSH, value), (T,) or (op, child, ...)."""
+    stack: list = []
+    for op, arg in program:
+        if op == PUSH:
+            stack.append((PUSH, arg))
+        elif op == T:
+            stack.append((T,))
+        else:
+            n = ARITY[op]
+            kids = stack[-n:]
+            del stack[-n:]
+            stack.append((op, *kids))
+    return stack[0]
+
+
+def _num(x) -> float | None:
+    return x[1] if x[0] == PUSH else None
+
+
+def _mk(op: int, *kids):
+    """A node with constants folded and the neutral terms (x + 0, x * 1, x * 0, ...) dropped."""
+    vals = [_num(k) for k in kids]
+    if all(v is not None for v in vals):
+        return (PUSH, float(_UNARY[op](*vals) if len(kids) == 1 else _BINARY[op](*vals)))
+    if op in (ADD, SUB):
+        a, b = kids
+        if vals[1] == 0.0:
+            return a
+        if vals[0] == 0.0:
+            return b if op == ADD else _mk(NEG, b)
+    elif op == MUL:
+        a, b = kids
+        if vals[0] == 0.0 or vals[1] == 0.0:
+            return (PUSH, 0.0)
+        if vals[0] == 1.0:
+            return b
+        if vals[1] == 1.0:
+            return a
+    elif op == DIV and vals[1] == 1.0:
+        return kids[0]
+    elif op == NEG and kids[0][0] == NEG:
+        return kids[0][1]
+    return (op, *kids)
+
+
+def _d(x):
+    """d x / d t of an expression tree."""
+    op = x[0]
+    if op == PUSH:
+        return (PUSH, 0.0)
+    if op == T:
+        return (PUSH, 1.0)
+    if op in NOT_DIFFERENTIABLE:
+        raise ValueError(NOT_DIFFERENTIABLE[op])
+    a = x[1]
+    da = _d(a)
+    if op in (ADD, SUB):
+        return _mk(op, da, _d(x[2]))
+    if op == NEG:
+        return _mk(NEG, da)
+    if op == MUL:
+        b = x[2]
+        return _mk(ADD, _mk(MUL, da, b), _mk(MUL, a, _d(b)))
+    if op == DIV:  # a'/b - a b'/b^2
+        b = x[2]
+        return _mk(SUB, _mk(DIV, da, b), _mk(DIV, _mk(MUL, a, _d(b)), _mk(MUL, b, b)))
+    if op == POW:
+        b = x[2]
+        db = _d(b)
+        if _num(db) == 0.0:  # b constant: b a^(b-1) a'
+            return _mk(MUL, _mk(MUL, b, _mk(POW, a, _mk(SUB, b, (PUSH, 1.0)))), da)
+        # a^b (b' log a + b a'/a)
+        return _mk(MUL, x, _mk(ADD, _mk(MUL, db, _mk(_OP["LOG"], a)), _mk(DIV, _mk(MUL, b, da), a)))
+    if op == _OP["ATAN2"]:  # (x y' - y x') / (x^2 + y^2), y = a, x = b
+        b = x[2]
+        return _mk(DIV, _mk(SUB, _mk(MUL, b, da), _mk(MUL, a, _d(b))), _mk(ADD, _mk(MUL, b, b), _mk(MUL, a, a)))
+    inner = {
+        _OP["SIN"]: lambda: _mk(_OP["COS"], a),
+        _OP["COS"]: lambda: _mk(NEG, _mk(_OP["SIN"], a)),
+        _OP["TAN"]: lambda: _mk(DIV, (PUSH, 1.0), _mk(MUL, _mk(_OP["COS"], a), _mk(_OP["COS"], a))),
+        _OP["ASIN"]: lambda: _mk(DIV, (PUSH, 1.0), _mk(_OP["SQRT"], _mk(SUB, (PUSH, 1.0), _mk(MUL, a, a)))),
+        _OP["ACOS"]: lambda: _mk(DIV, (PUSH, -1.0), _mk(_OP["SQRT"], _mk(SUB, (PUSH, 1.0), _mk(MUL, a, a)))),
+        _OP["ATAN"]: lambda: _mk(DIV, (PUSH, 1.0), _mk(ADD, (PUSH, 1.0), _mk(MUL, a, a))),
+        _OP["EXP"]: lambda: x,
+        _OP["LOG"]: lambda: _mk(DIV, (PUSH, 1.0), a),
+        _OP["SQRT"]: lambda: _mk(DIV, (PUSH, 0.5), x),
+        _OP["TANH"]: lambda: _mk(SUB, (PUSH, 1.0), _mk(MUL, x, x)),
+        _OP["SINH"]: lambda: _mk(_OP["COSH"], a),
+        _OP["COSH"]: lambda: _mk(_OP["SINH"], a),
+    }[op]()
+    return _mk(MUL, inner, da)
+
+
+def _postfix(x) -> Program:
+    out: list[tuple[int, float]] = []
+
+    def emit(n):
+        if n[0] == PUSH:
+            out.append((PUSH, float(n[1])))
+        elif n[0] == T:
+            out.append((T, 0.0))
+        else:
+            for k in n[1:]:
+                emit(k)
+            out.append((n[0], 0.0))
+    emit(x)
+    return tuple(out)
+
+
+def derivative(law: CompiledLaw | Any, path: str | None = None) -> CompiledLaw:
+    """The law's time derivative, segment by segment (the same segment boundaries): exact, by the
+    chain rule on each segment's expression tree. Raises ExpressionError for min, max or abs (no
+    derivative at their switch) and for a derivative that needs more than MAX_STACK values."""
+    law = compile_law(law, path)
+    where = path or law.path
+    progs = []
+    for k, p in enumerate(law.programs):
+        try:
+            d = _postfix(_d(_tree(p)))
+        except ValueError as e:
+            raise ExpressionError(f"{_short_spec(law.spec)} uses {e}(), which has no derivative where it switches: "
+                                  "a law whose rate is needed must be smooth inside each segment; write the "
+                                  "switch as a piecewise law instead", path=where) from None
+        if stack_depth(d) > MAX_STACK:
+            raise ExpressionError(f"the derivative of {_short_spec(law.spec)} needs a stack of {stack_depth(d)} values, "
+                                  f"more than the {MAX_STACK} the C++ evaluator holds: split the law into simpler "
+                                  "segments", path=where)
+        progs.append(d)
+    return CompiledLaw(("d/dt", law.spec), law.seg_t0, tuple(progs), where)
+
+
+def _short_spec(spec: Any, limit: int = 60) -> str:
+    text = repr(spec)
+    return text if len(text) <= limit else text[:limit - 5] + " ...'"

@@ -294,8 +294,8 @@ class ExplicitStepper {
   void eval_forces(double t, double* lam, double* e, ExTotals* tot);
   template <bool kRecord>
   void eval_forces3(double t, double* lam, double* e, ExTotals* tot);  // explicit_spatial.cpp
-  void eval_generic(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
-  void eval_generic3(double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
+  void eval_generic(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
+  void eval_generic3(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
   void init_elements();                                                 // explicit_setup.cpp
   void init_spatial();                                                  // explicit_spatial.cpp
   void set_penalty3(bool generic);
@@ -325,6 +325,9 @@ class ExplicitStepper {
   std::vector<ExJoint3> j3_;
   std::vector<int> generic_;  // joints on the generic path
   std::vector<int> nrot_;     // per joint: trailing rotational rows
+  std::vector<int> motion_;   // per joint: joint_motion() of its type
+  // the motions' anchor power at the last force evaluation (a work rate like F_drive . v_n)
+  double anchor_power_ = 0.0;
   std::vector<double> kp_, cp_, off_;  // per row, in use
   std::vector<double> kp_set_, cp_set_;  // per row, as set (at q0)
   std::vector<double> m_ref_, m_now_;    // per joint: m_eff, I_eff at q0 and now (2 each)
@@ -383,6 +386,14 @@ void penalty_linearization3(const Model& m, Data& d, double t, const double* q, 
 void inverse_effective_masses3(const Model& m, Data& d, const double* q, std::vector<double>& W,
                                std::vector<double>& ws);
 
+// A motion's penalty row is a spring kp e^2 / 2 on its joint coordinate, e = c(q) - L(t) - offset,
+// whose anchor moves with the law: the anchor feeds it the power -kp e L'(t) (d/dt of the spring's
+// energy at fixed q; its damper's part is counted with the bodies' as penalty damping), summed
+// into anchor_power_ and integrated with the drives' power (F_n . v_n per kick).
+inline double anchor_power(const Model& m, const JointDef& def, double kp, double e, double t) {
+  return -kp * e * m.law(static_cast<int>(def.par[1]), t);
+}
+
 template <class Rigid, class Body, class Forces>
 long ExplicitStepper::step_loop(Body* B, long nsteps, Forces forces) {
   const int nb = ground_;
@@ -393,7 +404,7 @@ long ExplicitStepper::step_loop(Body* B, long nsteps, Forces forces) {
       Rigid::kick(B[i], dt, drive, damp);
       Rigid::drift(B[i], dt);
     }
-    work_ += dt * drive;
+    work_ += dt * (drive + anchor_power_);  // anchor_power_: of F_n (forces() below makes F_{n+1})
     diss_ -= dt * damp;
     ++n_;
     forces(t0_ + static_cast<double>(n_) * dt);

@@ -6,11 +6,16 @@
 // second() (Revolute2D does); the equations in the header comment) and add one line here.
 // Optional: kRotRows, how many trailing rows are dimensionless (rotational) rather than lengths
 // (the FE path's penalty stiffness per row group); types that do not say have none.
-// Bindings, the scene keyword table and the generic finite-difference tests pick it up.
+// Bindings and the generic finite-difference tests pick it up; the scene's keyword table
+// (scene.py JOINT_FIELDS) names the keys a scene gives it.
+// Motion types (kMotion, joints/motion.hpp) are the rows of [[motion]] drives, not scene keywords:
+// model.py appends one per motion after the scene's joints.
 //
 //   X(id, C++ type, scene keyword, dimension)
 #pragma once
 #include "joints/distance.hpp"
+#include "joints/motion.hpp"
+#include "joints/prismatic2d.hpp"
 #include "joints/revolute2d.hpp"
 #include "joints/spatial_joints.hpp"
 
@@ -35,4 +40,9 @@ struct RotRowsOf<J, std::void_t<decltype(J::kRotRows)>> {
   X(4, Prismatic, "prismatic", 3)           \
   X(5, Fixed, "fixed", 3)                   \
   X(6, Distance2D, "distance", 2)           \
-  X(7, Distance3D, "distance", 3)
+  X(7, Distance3D, "distance", 3)           \
+  X(8, Prismatic2D, "prismatic", 2)         \
+  X(9, MotionRotation2D, "motion-rotation", 2)       \
+  X(10, MotionTranslation2D, "motion-translation", 2) \
+  X(11, MotionRotation3D, "motion-rotation", 3)       \
+  X(12, MotionTranslation3D, "motion-translation", 3)

@@ -88,13 +88,15 @@ struct Model {
   Vec3 gravity = Vec3::Zero();
   int nq = 0, nv = 0, nc = 0;
   int nnorm = 0;  // spatial bodies: one quaternion normalization row each
+  int nmotions = 0;  // the last nmotions joints are motion rows (joints/motion.hpp), one per [[motion]]
   Vec mass;  // diagonal of the (constant) mass matrix in velocity coordinates, set by finalize()
 
   // offsets, row numbers and sizes from the lists above
   void finalize();
 
   double law(int i, double t) const { return i < 0 ? 0.0 : laws[i].eval(t); }
-  bool has_drives() const { return !torques.empty() || !forces.empty() || !actuators.empty(); }
+  bool has_drives() const { return !torques.empty() || !forces.empty() || !actuators.empty() || nmotions > 0; }
+  int scene_joints() const { return static_cast<int>(joints.size()) - nmotions; }
   bool has_dampers() const {
     for (const auto& s : springs)
       if (s.c != 0.0) return true;

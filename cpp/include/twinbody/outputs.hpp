@@ -15,11 +15,13 @@ struct OutputRow {  // pointers into the caller's arrays for one output time
   double* violation;           // nj: max |C| over the joint's rows
   double* velocity_violation;  // nj: max |G v|
   double* spring;              // ns x 4: length, rate, tension, free length
-  double* drive;               // nt + na: torque values, then actuator values
-  double* energy;              // 4: kinetic, potential, drive power, dissipation power
+  double* drive;               // nt + na + nm: torque values, actuator values, then the motions' force or
+                               // torque (-lambda of the motion row: on body 1 along/about the axis)
+  double* drive_power;         // nt + na + nm: each drive's power (value times its coordinate's rate)
+  double* energy;              // 4: kinetic, potential, drive power (motions included), dissipation power
 };
 
-// (t, q, v, lambda) => one output row
+// (t, q, v, lambda) => one output row (the joint arrays: the scene's joints, Model::scene_joints())
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out);
 

@@ -125,13 +125,13 @@ def project(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, *, e
     free = _free_velocities(cs, exact)
     Mf = Minv[free][:, free]
     q = displace(cs, np.array(q, float), np.zeros(sys.nv))  # spatial: unit quaternions
-    C = sys.constraints(q)
+    C = sys.constraints(q, t)
     worst0 = _worst_joint(cs, C)
     pos = np.concatenate([q[iq:iq + cs.dim] for iq, _, _, _ in cs.body_layout]) if cs.body_layout else np.zeros(0)
     scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
     it = 0
     for it in range(max_iter + 1):
-        C = sys.constraints(q)
+        C = sys.constraints(q, t)
         if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) <= tol * scale or it == max_iter:
             break
         Gf = jacobian(sys, q)[:, free]
@@ -148,7 +148,7 @@ def project(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, *, e
             break
         q = displace(cs, q, dv)
     if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) > max(tol * scale, 1e-9):
-        name, val = _worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0)))
+        name, val = _worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0), t))
         held = (f" Bodies held exact: {', '.join(map(repr, sorted(exact)))}; a joint between exact bodies (or an "
                 "exact body and the ground) must close as written.") if exact else ""
         raise AssemblyError(
@@ -164,7 +164,7 @@ def project(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, *, e
             with np.errstate(all="ignore"):
                 solve = _regularized(Gf @ Mf @ Gf.T)
                 for _ in range(2):  # the second pass takes out what the regularization left (1e-12 of it)
-                    v[free] -= Mf @ (Gf.T @ solve(G @ v))
+                    v[free] -= Mf @ (Gf.T @ solve(sys.constraint_rates(q, v, t)))  # G v + C_t (motions)
             ok = np.all(np.isfinite(v))
         if not ok:
             raise AssemblyError(f"the initial velocities at t = {t:g} s cannot be projected onto the joints (the "
@@ -306,10 +306,10 @@ def measure(cs: CompiledScene, q0, v0, q, v, *, open_joints: dict, exact, iterat
     return AssemblyReport(cs.scene.name, ell, open_joints, listed, sorted(exact), iterations, vscale)
 
 
-def _open_joints(sys, cs: CompiledScene, q, v, tol_pos: float) -> dict:
-    C, Cd = sys.constraints(q), jacobian(sys, q) @ v
+def _open_joints(sys, cs: CompiledScene, t: float, q, v, tol_pos: float) -> dict:
+    C, Cd = sys.constraints(q, t), sys.constraint_rates(q, v, t)
     out = {}
-    for name, (r0, n) in zip(cs.joint_names, cs.joint_rows):
+    for name, (r0, n) in zip(cs.element_names, cs.element_rows):
         c = float(np.max(np.abs(C[r0:r0 + n]), initial=0.0))
         cd = float(np.max(np.abs(Cd[r0:r0 + n]), initial=0.0))
         if c > tol_pos or cd > tol_pos:
@@ -331,7 +331,7 @@ def assemble(sys, cs: CompiledScene, t0: float, *, mode: str = "raise", tol: flo
     exact = exact_bodies(cs)
     q0n = displace(cs, np.array(cs.q0, float), np.zeros(sys.nv))  # spatial: unit quaternions
     tol_pos = tol * length_scale(cs)
-    opened = _open_joints(sys, cs, q0n, v0, tol_pos)
+    opened = _open_joints(sys, cs, t0, q0n, v0, tol_pos)
     if not opened:
         return q0n, v0.copy(), AssemblyReport(cs.scene.name, length_scale(cs), {}, {}, sorted(exact), 0, 0.0)
     q, v, its = project(sys, cs, t0, q0n, v0, exact=exact, tol=tol)

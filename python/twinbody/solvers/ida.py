@@ -107,7 +107,7 @@ def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray
     keep = np.ones(nc, bool)
     keep[list(getattr(sys, "removed_rows", []))] = False
     M, Minv = asm.mass_matrices(sys, cs)
-    a, lk = asm.saddle_solve(M, Minv, G[keep], Q, sys.gamma(q, v)[keep])
+    a, lk = asm.saddle_solve(M, Minv, G[keep], Q, sys.gamma(q, v, t)[keep])
     lam = np.zeros(nc)
     lam[keep] = lk
     return a, lam
@@ -115,7 +115,7 @@ def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray
 
 def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
     best = ("-", 0.0)
-    for name, (r0, n) in zip(cs.joint_names, cs.joint_rows):
+    for name, (r0, n) in zip(cs.element_names, cs.element_rows):
         val = float(np.max(np.abs(C[r0:r0 + n]))) if n else 0.0
         if val >= best[1]:
             best = (name, val)
@@ -332,6 +332,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
         if formulation == "index3" and INDEX3_ERROR_TEST == "off":
             atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+            if cs.motion_rows and L["iw"] >= 0:  # a motion's work rate is lambda (G v): out of the test as lambda is
+                atol_arr[L["iw"]] = ALGEBRAIC_ATOL
         return atol_arr
 
     # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
@@ -623,7 +625,7 @@ def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0, meta, 
     sys.residual(t_fail + h, y, yp, res)
     worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
     names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
-    C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
+    C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq], t_fail)
     jname, jval = _worst_joint(cs, C)
     singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
     T = out.T[:out.count]

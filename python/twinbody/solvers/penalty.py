@@ -188,13 +188,16 @@ def effective_masses(sys, cs, q, *, rotational: bool = False):
     for j, Wj in enumerate(W):
         nt, nr = groups[j]
         lmax = inv_lmax(Wj[:nt, :nt])
-        if not lmax > 0:
-            raise SolverError(f"joint {cs.joint_names[j]!r} connects no moving body: it has no effective mass")
-        m_eff[j] = 1.0 / lmax
+        if nt == 0:  # rotational rows only (a rotation motion): no translational group
+            m_eff[j] = np.nan
+        elif not lmax > 0:
+            raise SolverError(f"{cs.element_label(j)} connects no moving body: it has no effective mass")
+        else:
+            m_eff[j] = 1.0 / lmax
         if nr:
             lr = inv_lmax(Wj[nt:, nt:])
             if not lr > 0:
-                raise SolverError(f"joint {cs.joint_names[j]!r}: its rotational rows move no body")
+                raise SolverError(f"{cs.element_label(j)}: its rotational rows move no body")
             i_eff[j] = 1.0 / lr
     with np.errstate(divide="ignore"):
         m_s = np.where(ws > 0, 1.0 / np.where(ws > 0, ws, 1.0), np.inf)
@@ -347,10 +350,10 @@ def energy_shares(sys, cs, q, x, kp, cp, mu) -> tuple[dict[str, float], dict[str
     model = cs.model
     _, Gx, Ld = sys.joint_values(q, x)
     stiff, damp = {}, {}
-    for j, (name, (r0, nr)) in enumerate(zip(cs.joint_names, cs.joint_rows)):
+    for j, (r0, nr) in enumerate(cs.element_rows):
         sl = slice(r0, r0 + nr)
-        stiff[f"joint {name!r}"] = float(np.sum(kp[sl] * Gx[sl] ** 2))
-        damp[f"joint {name!r}"] = float(np.sum(2 * mu * cp[sl] * Gx[sl] ** 2))
+        stiff[cs.element_label(j)] = float(np.sum(kp[sl] * Gx[sl] ** 2))
+        damp[cs.element_label(j)] = float(np.sum(2 * mu * cp[sl] * Gx[sl] ** 2))
     for i, name in enumerate(cs.spring_names):
         sp = model["springs"][i]
         stiff[f"spring {name!r}"] = sp["k"] * float(Ld[i]) ** 2
@@ -419,9 +422,9 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
                           "from the critical step); e.g. dt=4e-6 for the squeezer")
     if dt is not None and not (dt > 0 and math.isfinite(dt)):
         raise SolverError(f"dt must be a positive number of seconds, got {dt!r}")
-    nj = len(cs.joint_names)
+    nj = len(cs.element_names)
     m_eff, m_s, i_eff = effective_masses(sys, cs, q0, rotational=True)
-    rows = cs.joint_rows
+    rows = cs.element_rows
     groups = row_groups(sys)
     has_rot = np.array([nr > 0 for _, nr in groups], bool)
 
@@ -480,12 +483,12 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         crit = critical_step(sys, t0, q0, v0, kpr, cpr, offsets(kpr), method=method)
         dt_run = safety * crit.dt if dt is None else float(dt)
     lim, share, by, shares = _limiting(sys, cs, q0, crit, kpr, cpr)
-    joint_dt = np.array([solo_dt(m_eff[j], kpv[j], cpv[j]) for j in range(nj)])
+    joint_dt = np.array([solo_dt(m_eff[j], kpv[j], cpv[j]) if np.isfinite(m_eff[j]) else np.inf for j in range(nj)])
     for j in np.flatnonzero(has_rot):  # a joint's own step: the smaller of its two groups'
         joint_dt[j] = min(joint_dt[j], solo_dt(i_eff[j], kprot[j], cprot[j]))
     return PenaltyPlan(policy, dt_run, kpv, cpv, offsets(kpr), zeta, float(safety), crit.dt, crit.method, lim,
                        share, by, shares, m_eff, joint_dt, m_s, spring_dt, alpha,
-                       list(cs.joint_names), list(cs.spring_names), kprot, cprot, i_eff, kpr, cpr)
+                       list(cs.element_names), list(cs.spring_names), kprot, cprot, i_eff, kpr, cpr)
 
 
 def _element_text(lim: str, by: str, cs, spring_dt) -> str:
@@ -497,10 +500,18 @@ def _element_text(lim: str, by: str, cs, spring_dt) -> str:
     return text
 
 
+def _driven_m_eff(cs, m_eff, j: int) -> float:
+    """m_eff of the joint a rotation motion (element j, rotational rows only) drives: a kp given in
+    N/m reaches the motion's row at that joint's penalty frequency."""
+    motion = cs.scene.motions[j - len(cs.joint_names)]
+    return float(m_eff[cs.joint_names.index(motion.joint)])
+
+
 def _given_kp(kp, cs, m_eff, i_eff, has_rot):
     """kp given by the user: one number, or a dict per joint of numbers or (kp, kp_rot) pairs
-    (N/m, N m/rad); a number alone gives the rotational rows kp I_eff / m_eff (the same frequency)."""
-    names = cs.joint_names
+    (N/m, N m/rad); a number alone gives the rotational rows kp I_eff / m_eff (the same frequency).
+    Motions are penalty rows too: a dict names them beside the joints."""
+    names = cs.element_names
     if isinstance(kp, dict):
         unknown = set(kp) - set(names)
         if unknown:
@@ -516,7 +527,8 @@ def _given_kp(kp, cs, m_eff, i_eff, has_rot):
         try:
             pair = isinstance(x, (tuple, list))
             kt = float(x[0] if pair else x)
-            kr = (float(x[1]) if pair else kt * i_eff[j] / m_eff[j]) if has_rot[j] else np.nan
+            m_ref = m_eff[j] if np.isfinite(m_eff[j]) else _driven_m_eff(cs, m_eff, j)
+            kr = (float(x[1]) if pair else kt * i_eff[j] / m_ref) if has_rot[j] else np.nan
         except (TypeError, ValueError, IndexError):
             raise SolverError(f"kp for joint {names[j]!r} must be a number (N/m) or a pair (N/m, N m/rad), "
                               f"got {x!r}") from None

@@ -293,7 +293,7 @@ def drawing(scene: Scene) -> Drawing:
     joints = []
     for j in scene.joints:
         axis = None
-        if dim == 3 and j.type in AXIS_JOINTS:
+        if dim == 3 and j.type in AXIS_JOINTS[3]:
             if j.axis1 is not None:
                 axis = np.asarray(j.axis1, float)
             else:  # world frame at t = 0 -> body1's frame (as the model compiles it)

@@ -1,0 +1,137 @@
+// Motion drives: one rheonomic constraint row that prescribes a joint coordinate in time,
+//
+//   C(q, t) = c(q) - L(t)        (rotations: wrapped to (-pi, pi], so an angle law may grow without bound)
+//   C_t = -L'(t),  C_tt = -L''(t)   =>   G v - L' = 0,   G a = gamma + L''
+//
+// where c is the coordinate outputs.cpp reports for the driven joint (translation along its axis,
+// rotation about it) and L, L', L'' are three time laws compiled by timelaw.py (L' and L'' by
+// differentiating L's expression tree): JointDef.par[0..2] hold their indices, s/u/n/m1 are the
+// driven joint's. The types below give c's row (C, G, G v, gamma = -Gdot v) like any joint, so the
+// residual, the Jacobian (L does not depend on q or v) and the FE penalty rows treat a motion as
+// a one-row joint; eval_joints() then applies L (apply_motion). The multiplier is the drive's
+// generalized force: the motion exerts -lambda (force along, or torque about, the axis) on body
+// 1, +lambda on body 0, with power -lambda (G v).
+//
+//   planar rotation      c = theta1 - theta0 = atan2(c0 s1 - s0 c1, c0 c1 + s0 s1);  G = (0, 0, -+1), gamma = 0
+//   planar translation   c = u . d, u = R0 u0, n = J u:  G0 = (-u, n . d - u . Q0), G1 = (u, u . Q1),
+//                        gamma = w0^2 c - 2 w0 (n . d') - u . (P0 w0^2 - P1 w1^2)
+//   spatial translation  c = (R0 u0) . (p1 - p0)
+//   spatial rotation     c = atan2(y, x), y = (R0 (u0 x n0)) . (R1 n1), x = (R0 n0) . (R1 n1):
+//                        G = (x G_y - y G_x) / r^2,  gamma = (x gamma_y - y gamma_x) / r^2
+//                        + 2 (x y' - y x') (x x' + y y') / r^4,  r^2 = x^2 + y^2
+#pragma once
+#include <cmath>
+#include <type_traits>
+
+#include "../data.hpp"
+#include "../spatial.hpp"
+
+namespace twinbody::joints {
+
+inline double value_of(double x) { return x; }
+template <class T>
+double value_of(const T& x) {
+  return value_of(x.value());
+}
+
+// atan2(y, x) as a scalar with first derivatives (the Jacobian needs no more of C): the value of
+// std::atan2, the derivative (x dy - y dx) / r^2
+template <class T>
+T atan2_first(const T& y, const T& x) {
+  const double yv = value_of(y), xv = value_of(x), r2 = xv * xv + yv * yv;
+  if constexpr (std::is_same_v<T, double>) {
+    return std::atan2(yv, xv);
+  } else {
+    return T(std::atan2(yv, xv)) + (xv * (y - T(yv)) - yv * (x - T(xv))) * (1.0 / r2);
+  }
+}
+
+struct MotionRotation2D {
+  static constexpr int kRows = 1, kDim = 2, kPointRows = 0, kRotRows = 1;
+  static constexpr int kMotion = 2;  // 1 translation, 2 rotation
+  template <class T>
+  static void eval(const JointDef&, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
+    const T sr = f0.c * f1.s - f0.s * f1.c, cr = f0.c * f1.c + f0.s * f1.s;
+    e.C[0] = atan2_first<T>(sr, cr);
+    e.Cd[0] = f1.w - f0.w;
+    e.gamma[0] = T(0);
+    e.G0.row(0) << T(0), T(0), T(-1);
+    e.G1.row(0) << T(0), T(0), T(1);
+  }
+};
+
+struct MotionTranslation2D {
+  static constexpr int kRows = 1, kDim = 2, kPointRows = 0;
+  static constexpr int kMotion = 1;
+  template <class T>
+  static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
+    using V2 = Eigen::Matrix<T, 2, 1>;
+    const V2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
+    const V2 Q0(-P0.y(), P0.x()), Q1(-P1.y(), P1.x());
+    const V2 u = f0.offset(j.u[0]), n(-u.y(), u.x());
+    const V2 d = f1.r + P1 - f0.r - P0;
+    const V2 dd = f1.v + Q1 * f1.w - f0.v - Q0 * f0.w;
+    const V2 jdv = P0 * (f0.w * f0.w) - P1 * (f1.w * f1.w);
+    e.C[0] = u.dot(d);
+    e.G0(0, 0) = -u.x();
+    e.G0(0, 1) = -u.y();
+    e.G0(0, 2) = n.dot(d) - u.dot(Q0);
+    e.G1(0, 0) = u.x();
+    e.G1(0, 1) = u.y();
+    e.G1(0, 2) = u.dot(Q1);
+    e.Cd[0] = u.dot(dd) + f0.w * n.dot(d);
+    e.gamma[0] = f0.w * f0.w * e.C[0] - T(2) * f0.w * n.dot(dd) - u.dot(jdv);
+  }
+};
+
+struct MotionTranslation3D {
+  static constexpr int kRows = 1, kDim = 3, kPointRows = 0;
+  static constexpr int kMotion = 1;
+  template <class T>
+  static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1, spatial::Rows<T>& o) {
+    namespace sp = twinbody::spatial;
+    const auto d = sp::diff(sp::point(f1, sp::V3<T>(j.s[1].cast<T>())), sp::point(f0, sp::V3<T>(j.s[0].cast<T>())));
+    o.set(0, sp::dot(sp::vector(f0, sp::V3<T>(j.u[0].cast<T>())), d));
+  }
+};
+
+struct MotionRotation3D {
+  static constexpr int kRows = 1, kDim = 3, kPointRows = 0, kRotRows = 1;
+  static constexpr int kMotion = 2;
+  template <class T>
+  static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1, spatial::Rows<T>& o) {
+    namespace sp = twinbody::spatial;
+    const auto b = sp::vector(f1, sp::V3<T>(j.n[1].cast<T>()));
+    const sp::Row<T> y = sp::dot(sp::vector(f0, sp::V3<T>(j.u[0].cross(j.n[0]).cast<T>())), 0, b, 1);
+    const sp::Row<T> x = sp::dot(sp::vector(f0, sp::V3<T>(j.n[0].cast<T>())), 0, b, 1);
+    const T r2 = x.C * x.C + y.C * y.C, k = T(1) / r2;
+    const T rate = (x.C * y.Cd - y.C * x.Cd) * k;
+    sp::Row<T> r;
+    r.C = atan2_first<T>(y.C, x.C);
+    r.Cd = rate;
+    r.G0 = (x.C * y.G0 - y.C * x.G0) * k;
+    r.G1 = (x.C * y.G1 - y.C * x.G1) * k;
+    r.gamma = (x.C * y.gamma - y.C * x.gamma) * k + T(2) * rate * (x.C * x.Cd + y.C * y.Cd) * k;
+    o.set(0, r);
+  }
+};
+
+template <class J, class = void>
+struct MotionOf {
+  static constexpr int value = 0;
+};
+template <class J>
+struct MotionOf<J, std::void_t<decltype(J::kMotion)>> {
+  static constexpr int value = J::kMotion;
+};
+
+// the time law's part of a motion row (see the top): C -= L (wrapped for rotations), G v -= L',
+// gamma += L''; L, L', L'' the values of the laws par[0..2] at t
+inline void apply_motion(int kind, const double L[3], double& C, double& Cd, double& gamma) {
+  constexpr double kTwoPi = 6.283185307179586476925286766559;
+  C = kind == 2 ? std::remainder(C - L[0], kTwoPi) : C - L[0];
+  Cd -= L[1];
+  gamma += L[2];
+}
+
+}  // namespace twinbody::joints

@@ -1,0 +1,55 @@
+// Planar prismatic (translational) joint: point s1 on body 1 slides along the line through point
+// s0 of body 0 with direction u0 (a unit vector in body 0's frame, joint axis), and the two bodies
+// keep their relative rotation of t = 0.
+//
+//   u = R0 u0,  n = J u = (-u.y, u.x)  (the axis and its normal, world),  d = p1 - p0
+//   m = R1 m1,  m1 the body-1 vector that coincides with n at t = 0 (model.py _axis_frames)
+//   C_0   = n . d          perpendicular offset (m)                      rows: 1 length,
+//   C_1   = u . m          relative rotation (about sin of its change)         1 dimensionless
+//   G     from du/dtheta0 = n, dn/dtheta0 = -u, dp_k/dtheta_k = Q_k = J P_k, dm/dtheta1 = J m:
+//     C_0: body 0 (-n, -u . d - n . Q0), body 1 (n, n . Q1);  C_1: body 0 (0, 0, n . m), body 1 (0, 0, u . J m)
+//   gamma = -Gdot v:  C_0: w0^2 (n . d) + 2 w0 (u . d') - n . (P0 w0^2 - P1 w1^2),
+//                     C_1: (w1 - w0)^2 (u . m)
+// (d' = v1 + Q1 w1 - v0 - Q0 w0.) Templated on the scalar: the IDA Jacobian's second-order terms
+// come from automatic differentiation (constraints.cpp). Joint coordinate (outputs, motions): the
+// translation u . d along the axis (outputs.cpp).
+#pragma once
+#include "../data.hpp"
+
+namespace twinbody::joints {
+
+struct Prismatic2D {
+  static constexpr int kRows = 2, kDim = 2;
+  static constexpr int kPointRows = 0;
+  static constexpr int kRotRows = 1;
+
+  template <class T>
+  static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
+    using V2 = Eigen::Matrix<T, 2, 1>;
+    const V2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
+    const V2 Q0(-P0.y(), P0.x()), Q1(-P1.y(), P1.x());
+    const V2 u = f0.offset(j.u[0]), n(-u.y(), u.x());
+    const V2 m = f1.offset(j.m1), Jm(-m.y(), m.x());
+    const V2 d = f1.r + P1 - f0.r - P0;
+    const V2 dd = f1.v + Q1 * f1.w - f0.v - Q0 * f0.w;
+    e.C[0] = n.dot(d);
+    e.C[1] = u.dot(m);
+    e.G0(0, 0) = -n.x();
+    e.G0(0, 1) = -n.y();
+    e.G0(0, 2) = -u.dot(d) - n.dot(Q0);
+    e.G1(0, 0) = n.x();
+    e.G1(0, 1) = n.y();
+    e.G1(0, 2) = n.dot(Q1);
+    e.G0(1, 0) = e.G0(1, 1) = e.G1(1, 0) = e.G1(1, 1) = T(0);
+    e.G0(1, 2) = n.dot(m);
+    e.G1(1, 2) = u.dot(Jm);
+    e.Cd[0] = -n.dot(f0.v) + e.G0(0, 2) * f0.w + n.dot(f1.v) + e.G1(0, 2) * f1.w;
+    e.Cd[1] = e.G0(1, 2) * f0.w + e.G1(1, 2) * f1.w;
+    const V2 jdv = P0 * (f0.w * f0.w) - P1 * (f1.w * f1.w);  // velocity-product part of d''
+    e.gamma[0] = f0.w * f0.w * e.C[0] + T(2) * f0.w * u.dot(dd) - n.dot(jdv);
+    const T wr = f1.w - f0.w;
+    e.gamma[1] = wr * wr * e.C[1];
+  }
+};
+
+}  // namespace twinbody::joints
