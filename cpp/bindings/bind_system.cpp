@@ -172,6 +172,17 @@ void for_each_jacobian_entry(DaeSystem& s, const double* q, F&& f) {
   }
 }
 
+// (q, v, t) => one per-row quantity of every joint (C, G v + C_t or gamma) as an array of nc
+py::array_t<double> row_values(DaeSystem& s, const double* q, const double* v, double t,
+                               double (JointEval::*field)[kMaxJointRows]) {
+  update_frames(s.model, s.data, q, v);
+  eval_joints(s.model, s.data, t);
+  py::array_t<double> out(s.model.nc);
+  for (size_t j = 0; j < s.model.joints.size(); ++j)
+    for (int r = 0; r < s.model.joints[j].rows; ++r) out.mutable_at(s.model.joints[j].row + r) = (s.data.joints[j].*field)[r];
+  return out;
+}
+
 }  // namespace
 
 void bind_system(py::module_& m) {
@@ -267,24 +278,12 @@ void bind_system(py::module_& m) {
                              })
       // not hot: kernels for set-up and analysis, with checks and fresh arrays
       .def("constraints",
-           [](DaeSystem& s, DArr q, double t) {  // C(q, t)
-             update_frames(s.model, s.data, q.data(), nullptr);
-             eval_joints(s.model, s.data, t);
-             py::array_t<double> C(s.model.nc);
-             for (size_t j = 0; j < s.model.joints.size(); ++j)
-               for (int r = 0; r < s.model.joints[j].rows; ++r) C.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].C[r];
-             return C;
-           },
+           [](DaeSystem& s, DArr q, double t) { return row_values(s, q.data(), nullptr, t, &JointEval::C); },  // C(q, t)
            py::arg("q"), py::arg("t") = 0.0)
       .def(
           "constraint_rates",
           [](DaeSystem& s, DArr q, DArr v, double t) {  // dC/dt = G v + C_t (motions: G v - L'(t))
-            update_frames(s.model, s.data, q.data(), v.data());
-            eval_joints(s.model, s.data, t);
-            py::array_t<double> Cd(s.model.nc);
-            for (size_t j = 0; j < s.model.joints.size(); ++j)
-              for (int r = 0; r < s.model.joints[j].rows; ++r) Cd.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].Cd[r];
-            return Cd;
+            return row_values(s, q.data(), v.data(), t, &JointEval::Cd);
           },
           py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
       .def(
@@ -356,12 +355,7 @@ void bind_system(py::module_& m) {
            })
       .def("gamma",
            [](DaeSystem& s, DArr q, DArr v, double t) {  // G a = gamma on the constraint manifold (motions: + L''(t))
-             update_frames(s.model, s.data, q.data(), v.data());
-             eval_joints(s.model, s.data, t);
-             py::array_t<double> g(s.model.nc);
-             for (size_t j = 0; j < s.model.joints.size(); ++j)
-               for (int r = 0; r < s.model.joints[j].rows; ++r) g.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].gamma[r];
-             return g;
+             return row_values(s, q.data(), v.data(), t, &JointEval::gamma);
            },
            py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
       .def("applied_forces",

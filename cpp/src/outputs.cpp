@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "twinbody/joints/prismatic2d.hpp"
+
 namespace twinbody {
 
 // joint coordinates of a planar joint: translation u . (p1 - p0) along its axis u = R0 u0 (a
@@ -10,13 +12,10 @@ namespace twinbody {
 // and their rates
 static void planar_coordinates(const Data& d, const JointDef& def, double* c) {
   const BodyFrame &f0 = d.frame(def.body[0]), &f1 = d.frame(def.body[1]);
-  const Vec2 P0 = f0.offset(def.s[0]), P1 = f1.offset(def.s[1]);
-  const Vec2 u = f0.offset(def.u[0]), n(-u.y(), u.x());
-  const Vec2 dp = f1.r + P1 - f0.r - P0;
-  const Vec2 dd = f1.v + Vec2(-P1.y(), P1.x()) * f1.w - f0.v - Vec2(-P0.y(), P0.x()) * f0.w;
-  c[0] = u.dot(dp);
+  const joints::PlanarSlide<double> g(def, f0, f1);
+  c[0] = g.u.dot(g.d);
   c[1] = std::atan2(f0.c * f1.s - f0.s * f1.c, f0.c * f1.c + f0.s * f1.s);
-  c[2] = u.dot(dd) + f0.w * n.dot(dp);
+  c[2] = g.u.dot(g.dd) + f0.w * g.n.dot(g.d);
   c[3] = f1.w - f0.w;
 }
 

@@ -311,7 +311,8 @@ class Sweep:
         self.base_scene = scene.to_dict()
         names = {"body": [b.name for b in scene.bodies], "joint": [j.name for j in scene.joints],
                  "spring": [s.name for s in scene.springs],
-                 "drive": [t.name for t in scene.torques] + [a.name for a in scene.actuators]}
+                 "drive": [t.name for t in scene.torques] + [a.name for a in scene.actuators]
+                 + [m.name for m in scene.motions]}
         metrics = d.get("metric", [])
         if not isinstance(metrics, list):
             raise SweepError("metrics are an array of tables: [[metric]]", path="metric")

@@ -25,6 +25,7 @@
 
 #include "../data.hpp"
 #include "../spatial.hpp"
+#include "prismatic2d.hpp"
 
 namespace twinbody::joints {
 
@@ -65,22 +66,16 @@ struct MotionTranslation2D {
   static constexpr int kMotion = 1;
   template <class T>
   static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
-    using V2 = Eigen::Matrix<T, 2, 1>;
-    const V2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
-    const V2 Q0(-P0.y(), P0.x()), Q1(-P1.y(), P1.x());
-    const V2 u = f0.offset(j.u[0]), n(-u.y(), u.x());
-    const V2 d = f1.r + P1 - f0.r - P0;
-    const V2 dd = f1.v + Q1 * f1.w - f0.v - Q0 * f0.w;
-    const V2 jdv = P0 * (f0.w * f0.w) - P1 * (f1.w * f1.w);
-    e.C[0] = u.dot(d);
-    e.G0(0, 0) = -u.x();
-    e.G0(0, 1) = -u.y();
-    e.G0(0, 2) = n.dot(d) - u.dot(Q0);
-    e.G1(0, 0) = u.x();
-    e.G1(0, 1) = u.y();
-    e.G1(0, 2) = u.dot(Q1);
-    e.Cd[0] = u.dot(dd) + f0.w * n.dot(d);
-    e.gamma[0] = f0.w * f0.w * e.C[0] - T(2) * f0.w * n.dot(dd) - u.dot(jdv);
+    const PlanarSlide<T> g(j, f0, f1);
+    e.C[0] = g.u.dot(g.d);
+    e.G0(0, 0) = -g.u.x();
+    e.G0(0, 1) = -g.u.y();
+    e.G0(0, 2) = g.n.dot(g.d) - g.u.dot(g.Q0);
+    e.G1(0, 0) = g.u.x();
+    e.G1(0, 1) = g.u.y();
+    e.G1(0, 2) = g.u.dot(g.Q1);
+    e.Cd[0] = g.u.dot(g.dd) + f0.w * g.n.dot(g.d);
+    e.gamma[0] = f0.w * f0.w * e.C[0] - T(2) * f0.w * g.n.dot(g.dd) - g.u.dot(g.jdv);
   }
 };
 

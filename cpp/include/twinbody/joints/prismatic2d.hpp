@@ -18,6 +18,19 @@
 
 namespace twinbody::joints {
 
+// The geometry of a planar slide (this joint, a translation motion, the joint coordinate): the
+// joint points' offsets P_k = R_k s_k and Q_k = J P_k, the axis u = R0 u0 and its normal n = J u,
+// d = p1 - p0, its rate d' and the velocity-product part of d'' (P0 w0^2 - P1 w1^2)
+template <class T>
+struct PlanarSlide {
+  using V2 = Eigen::Matrix<T, 2, 1>;
+  V2 P0, P1, Q0, Q1, u, n, d, dd, jdv;
+  PlanarSlide(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1)
+      : P0(f0.offset(j.s[0])), P1(f1.offset(j.s[1])), Q0(-P0.y(), P0.x()), Q1(-P1.y(), P1.x()),
+        u(f0.offset(j.u[0])), n(-u.y(), u.x()), d(f1.r + P1 - f0.r - P0),
+        dd(f1.v + Q1 * f1.w - f0.v - Q0 * f0.w), jdv(P0 * (f0.w * f0.w) - P1 * (f1.w * f1.w)) {}
+};
+
 struct Prismatic2D {
   static constexpr int kRows = 2, kDim = 2;
   static constexpr int kPointRows = 0;
@@ -26,27 +39,23 @@ struct Prismatic2D {
   template <class T>
   static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
     using V2 = Eigen::Matrix<T, 2, 1>;
-    const V2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
-    const V2 Q0(-P0.y(), P0.x()), Q1(-P1.y(), P1.x());
-    const V2 u = f0.offset(j.u[0]), n(-u.y(), u.x());
+    const PlanarSlide<T> g(j, f0, f1);
+    const V2 &u = g.u, &n = g.n, &d = g.d;
     const V2 m = f1.offset(j.m1), Jm(-m.y(), m.x());
-    const V2 d = f1.r + P1 - f0.r - P0;
-    const V2 dd = f1.v + Q1 * f1.w - f0.v - Q0 * f0.w;
     e.C[0] = n.dot(d);
     e.C[1] = u.dot(m);
     e.G0(0, 0) = -n.x();
     e.G0(0, 1) = -n.y();
-    e.G0(0, 2) = -u.dot(d) - n.dot(Q0);
+    e.G0(0, 2) = -u.dot(d) - n.dot(g.Q0);
     e.G1(0, 0) = n.x();
     e.G1(0, 1) = n.y();
-    e.G1(0, 2) = n.dot(Q1);
+    e.G1(0, 2) = n.dot(g.Q1);
     e.G0(1, 0) = e.G0(1, 1) = e.G1(1, 0) = e.G1(1, 1) = T(0);
     e.G0(1, 2) = n.dot(m);
     e.G1(1, 2) = u.dot(Jm);
     e.Cd[0] = -n.dot(f0.v) + e.G0(0, 2) * f0.w + n.dot(f1.v) + e.G1(0, 2) * f1.w;
     e.Cd[1] = e.G0(1, 2) * f0.w + e.G1(1, 2) * f1.w;
-    const V2 jdv = P0 * (f0.w * f0.w) - P1 * (f1.w * f1.w);  // velocity-product part of d''
-    e.gamma[0] = f0.w * f0.w * e.C[0] + T(2) * f0.w * u.dot(dd) - n.dot(jdv);
+    e.gamma[0] = f0.w * f0.w * e.C[0] + T(2) * f0.w * u.dot(g.dd) - n.dot(g.jdv);
     const T wr = f1.w - f0.w;
     e.gamma[1] = wr * wr * e.C[1];
   }
