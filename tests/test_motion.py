@@ -123,6 +123,10 @@ def test_slider_crank_fe_converges_to_the_closed_form():
         assert 3.0 < errs[0][k] / errs[1][k] < 5.0
     assert errs[1][0] < 1e-7
     assert terr[0] / terr[1] > 3.0 and terr[1] < 1e-6
+    # follow_masses rescales kp as the effective masses change, booking the penalty energy it
+    # releases as dissipated: the motion row's deflection there is taken at the current time
+    f = tb.simulate("slider-crank", method="fe", dt=2e-5, output_times=T, equilibrium_start=True, follow_masses=True)
+    assert np.ptp(f.energy.balance) < 4e-8 * np.abs(f.energy.work).max()
 
 
 def _quintic(T, b, bd, bdd):

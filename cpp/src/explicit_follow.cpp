@@ -73,7 +73,7 @@ void ExplicitStepper::sync_frames() {
 // leaves d_.joints evaluated at the current state
 void ExplicitStepper::group_masses(double* mt, double* mr) {
   sync_frames();
-  eval_joints(m_, d_, 0.0);  // G only
+  eval_joints(m_, d_, time());  // G, and C at the current time for follow_masses()
   for (size_t j = 0; j < m_.joints.size(); ++j) {
     const JointDef& def = m_.joints[j];
     const JointEval& e = d_.joints[j];
