@@ -2,7 +2,7 @@
 mobility and the redundant constraint rows.
 
 * Grubler's count: the bodies' velocity coordinates (planar rigid body 3, spatial rigid body 6,
-  particle 2 or 3) minus the joints' constraint rows.
+  particle 2 or 3) minus the joints' constraint rows (and one row per motion).
 * Redundant rows: going through the rows in scene order (joint by joint), a row is redundant when
   its distance from the span of the rows kept before it is at most ``tol`` x ||G||_2 (Gram-Schmidt
   with dropping). It is computed as a Q-less QR of the sparse G^T by Givens rotations (the core's
