@@ -250,7 +250,8 @@ def test_law_derivatives_match_finite_differences(law):
 
 def test_motion_validation_names_the_motion_and_the_joint():
     """Bad motions: unknown joint, a joint type without that coordinate, a cylindrical joint with no
-    coordinate given, two motions on one coordinate, min() in the law, a rate that jumps."""
+    coordinate given, two motions on one coordinate, min() in the law, a rate that jumps, a rate
+    that is not finite over the run."""
     def problems(edit):
         s = tb.load_scene("slider-crank")
         edit(s)
@@ -267,6 +268,11 @@ def test_motion_validation_names_the_motion_and_the_joint():
     assert "motion[0].value: motion 'crank-speed' (joint 'crank'):" in msg and "uses min()" in msg
     msg = problems(lambda s: setattr(s.motions[0], "value", {"ramp": {"t1": 0.5, "to": 1.0}}))
     assert "motion[0].value: motion 'crank-speed' (joint 'crank'): its rate jumps at t = 0 s" in msg
+    s = tb.load_scene("slider-crank")
+    s.motions[0].value = "sqrt(t)"  # compiles and is finite, but its rate is not at t = 0
+    with pytest.raises(SceneError, match=r"motion\[0\].value: the rate of 'sqrt\(t\)' \(motion 'crank-speed'\) is inf "
+                                         r"at t = 0 s"):
+        tb.simulate(s, t_end=0.1)
     s3 = _spatial_scene("cylindrical", "translation", "t")
     s3.motions[-1].coordinate = None
     with pytest.raises(SceneError, match=r"motion\[0\].coordinate: motion 'm': joint 'j' \(cylindrical\) has two"):

@@ -801,17 +801,31 @@ class Scene:
         """Every drive law finite over the run's interval [t0, t_end] (default: the scene's t_end),
         by :func:`twinbody.timelaw.first_nonfinite` (t0, t_end, both sides of every breakpoint and
         a grid of 1000 intervals); one SceneError naming each law that is not, by its key path."""
-        from .timelaw import LAW_GRID, first_nonfinite
+        from .timelaw import LAW_GRID, derivative, first_nonfinite
 
         t1 = float(self.t_end if t_end is None else t_end)
         p = _Problems(self.source)
-        for path, law in self.laws():
+        checked = [(path, law, None) for path, law in self.laws()]
+        for i, mo in enumerate(self.motions):  # a motion's rate and acceleration enter the run too
+            try:
+                rate = derivative(mo.value)
+                checked += [(f"motion[{i}].value", rate, ("rate", mo)), (f"motion[{i}].value", derivative(rate),
+                                                                          ("acceleration", mo))]
+            except SceneError:  # validation says why
+                continue
+        for path, law, derived in checked:
             try:
                 bad = first_nonfinite(law, t0, t1)
             except SceneError:  # a law that does not compile: validation reports it with the rest
                 continue
             if bad is not None:
                 t, value = bad
+                if derived:
+                    what, mo = derived
+                    p.add(path, f"the {what} of {_short(mo.value)} (motion {mo.name!r}) is {value!r} at t = {t:.6g} s, "
+                          f"inside the run's interval [{t0:g}, {t1:g}] s: a motion needs a finite rate and acceleration "
+                          "(sqrt(t) has neither at 0); shift or smooth the law")
+                    continue
                 p.add(path, f"{_short(law)} is {value!r} at t = {t:.6g} s, inside the run's interval [{t0:g}, {t1:g}] s "
                       f"(laws are checked at the start, the end, both sides of every breakpoint and on {LAW_GRID} "
                       "intervals): a drive must stay finite over the run; guard the expression (e.g. max(t, 1e-3) "
