@@ -300,3 +300,42 @@ def test_prismatic_and_motion_in_the_builder_and_the_file():
     assert (rep.n_coordinates, rep.n_rows, rep.grubler, rep.mobility) == (9, 9, 0, 0)
     s.motions = []
     assert dof.analyse(s).mobility == 1
+
+
+def _bead_on_a_spinning_rod() -> tb.Scene:
+    """A rod spun about the ground pivot at omega = 3 rad/s by a motion (horizontal plane), and a
+    bead (a rigid body) on a planar prismatic joint along the rod (axis1: the rod's x axis),
+    released 0.2 m out with no sliding speed."""
+    w, r0 = 3.0, 0.2
+    s = tb.Scene("bead", dimension=2, t_end=0.5)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("rod", mass=1.0, inertia=0.1, position=[0.5, 0.0], angular_velocity=w,
+               velocity=[0.0, 0.5 * w], points={"O": [-0.5, 0.0]})
+    s.add_body("bead", mass=0.3, inertia=1e-3, position=[r0, 0.0], velocity=[0.0, r0 * w], angular_velocity=w)
+    s.add_revolute("pivot", "ground", "O", "rod", "O")
+    s.add_prismatic("slide", "rod", "O", "bead", "centre", axis1=[1.0, 0.0])
+    s.add_motion("spin", "pivot", f"{w!r}*t")
+    return s
+
+
+def test_bead_on_a_spinning_rod():
+    """The prismatic joint on a moving body: in the rod's frame the bead obeys r'' = omega^2 r, so
+    r = r0 cosh(omega t), and the motion's torque is the rate of the angular momentum
+    (J_rod + J_bead + m r^2) omega about O: tau = 2 m r r' omega. The bead has a degree of freedom,
+    so IDA's error follows rtol (r: measured 6.2e-8, 1.6e-9, 2.5e-12 at rtol 1e-8, 1e-10, 1e-12);
+    at 1e-12 the joint coordinate and its rate within 1e-10 (measured 2.5e-12, 1.2e-11), the
+    torque within 1e-8 (3.9e-10), and the joint's reaction is the Coriolis force 2 m r' omega
+    normal to the rod. FE (dt 1e-4 s, equilibrium start): r within 1e-6."""
+    w, r0, m = 3.0, 0.2, 0.3
+    times = np.linspace(0, 0.5, 11)
+    r_exact, rd_exact = r0 * np.cosh(w * times), r0 * w * np.sinh(w * times)
+    res = tb.simulate(_bead_on_a_spinning_rod(), method="mbd", rtol=1e-12, output_times=times)
+    j = res.joint("slide")
+    np.testing.assert_allclose(j.coordinates[:, 0], r_exact, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(j.coordinate_rates[:, 0], rd_exact, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res.drive("spin"), 2 * m * r_exact * rd_exact * w, rtol=0, atol=1e-8)
+    th = w * times
+    normal = np.column_stack([-np.sin(th), np.cos(th)])
+    np.testing.assert_allclose(np.sum(j.force * normal, axis=1), 2 * m * rd_exact * w, rtol=0, atol=1e-6)
+    f = tb.simulate(_bead_on_a_spinning_rod(), method="fe", dt=1e-4, output_times=times, equilibrium_start=True)
+    np.testing.assert_allclose(f.joint("slide").coordinates[:, 0], r_exact, rtol=0, atol=1e-6)
