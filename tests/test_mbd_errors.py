@@ -192,7 +192,7 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     from oracles import andrews as ao
     from twinbody.solvers import ida
 
-    beta = ao.solve([0.5], switch_off=0.1).phi[0, 0]
+    beta = ao.solve([k / 100 for k in range(51)], switch_off=0.1).phi[-1, 0]  # the paper scenario's outputs: one oracle run for both tests
     out = tmp_path / "run.h5"
     with pytest.raises(tb.SolverError, match="formulation 'index3'.*energy balance") as e:
         tb.simulate("squeezer", rtol=1e-6, formulation="index3", output=out)

@@ -229,3 +229,22 @@ def test_torque_callable_and_switch():
     assert c.q[k] == pytest.approx(a.q[1], abs=1e-13)       # identical up to the switch
     assert np.all(np.diff(c.drive_work[1:]) == 0.0)
     assert c.q[3, 0] < a.q[2, 0]                           # no more drive: less rotation
+
+
+def test_the_oracle_cache_returns_what_the_oracle_computes(tmp_path, monkeypatch):
+    """tests/oracles.cached: a solution read back (from memory, from the file) is the oracle's own
+    result bit for bit, a mutated copy does not leak into the next call, and other arguments miss."""
+    import oracles
+
+    monkeypatch.setattr(oracles, "CACHE_DIR", tmp_path)
+    monkeypatch.setattr(oracles, "_memory", {})
+    t = [0.0, 0.001, 0.002]
+    direct = ao.solve.__wrapped__(t)
+    first = ao.solve(t)
+    assert len(list(tmp_path.glob("*.pickle"))) == 1 and first.q.tobytes() == direct.q.tobytes()
+    first.q[:] = 0.0
+    oracles._memory.clear()  # from the file now
+    again = ao.solve(t)
+    assert again.q.tobytes() == direct.q.tobytes() and again.lam.tobytes() == direct.lam.tobytes()
+    other = ao.solve(t, switch_off=0.001)
+    assert len(list(tmp_path.glob("*.pickle"))) == 2 and other.q[-1, 0] != again.q[-1, 0]

@@ -36,6 +36,8 @@ from math import cos, sin, hypot
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from . import cached
+
 # --------------------------------------------------------------------------- parameters (SI)
 m1, m2, m3, m4, m5, m6, m7 = 0.04325, 0.00365, 0.02373, 0.00706, 0.07050, 0.00706, 0.05498
 I1, I2, I3, I4, I5, I6, I7 = 2.194e-6, 4.410e-7, 5.255e-6, 5.667e-7, 1.169e-5, 5.667e-7, 1.912e-5
@@ -348,6 +350,7 @@ def _post(t_eval, Y, taus, nfev):
         reactions=reactions, g_max=float(gres.max()), gd_max=float(gdres.max()), nfev=nfev)
 
 
+@cached
 def solve(t_eval, torque=MOM, switch_off=None, rtol=1e-12, atol=1e-14, method="DOP853",
           baumgarte=1000.0, q0=None):
     """Integrate from the consistent rest state at t = 0 and report at the times t_eval (>= 0).

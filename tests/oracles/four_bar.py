@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from . import cached
+
 
 def constants(n: int = 40, g: float = 9.81):
     I = (n + 1) / 3.0 + n
@@ -25,6 +27,7 @@ def constants(n: int = 40, g: float = 9.81):
     return I, K
 
 
+@cached
 def solve(t, *, n: int = 40, g: float = 9.81, speed: float = 1.0):
     t = np.asarray(t, float)
     I, K = constants(n, g)

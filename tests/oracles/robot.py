@@ -78,6 +78,8 @@ from math import cos, sin, exp
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from . import cached
+
 # --------------------------------------------------------------------------- parameters (SI)
 G = 9.81
 L = 0.50
@@ -342,6 +344,7 @@ def initial_state():
     return Q0.copy(), QD0.copy()
 
 
+@cached
 def solve(t_eval, rtol=1e-12, atol=1e-12, method="DOP853", q0=None, qd0=None):
     """Integrate from the benchmark's rest state at t = 0 and report at the times t_eval (>= 0,
     sorted). Segments [0, 0.5], [0.5, 1.5], [1.5, ...] each use their own drive law; every
