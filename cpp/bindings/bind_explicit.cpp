@@ -180,6 +180,15 @@ void bind_explicit(py::module_& m) {
              d["e"] = e;
              return d;
            })
+      // the stepper's whole state (explicit.hpp: snapshot, restore): a resumed run continues bit for bit
+      .def("snapshot",
+           [](const ExplicitSystem& s) {
+             const std::vector<double> v = s.stepper.snapshot();
+             return py::array_t<double>(v.size(), v.data());
+           })
+      .def(
+          "restore", [](ExplicitSystem& s, DArr state) { s.stepper.restore(state.data(), state.size()); },
+          py::arg("state"))
       .def("set_follow", [](ExplicitSystem& s, bool follow, double threshold) { s.stepper.set_follow(follow, threshold); },
            py::arg("follow"), py::arg("threshold"))
       .def("penalty_in_use",

@@ -40,6 +40,9 @@ void bind_ida(py::module_& m) {
       py::arg("libdir") = "",
       "load the SUNDIALS shipped by scikit-sundae (its mapped copy, else libdir); RuntimeError: why it does not fit");
 
+  m.def("ida_live_objects", &IdaNative::live_objects,
+        "SUNDIALS objects the native drivers made and have not freed (0 when no driver is alive)");
+
   py::class_<IdaNative>(m, "IdaNative")
       .def(py::init([](DaeSystem& sys, double rtol, const DArr& atol, const DArr& id, bool suppress_alg, int max_order,
                        long max_num_steps, double max_step, double min_step, int linear_solver, double dcj,

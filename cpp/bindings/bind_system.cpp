@@ -177,6 +177,16 @@ void bind_system(py::module_& m) {
   TWINBODY_JOINT_TYPES(TB_JOINT_TYPE)
 #undef TB_JOINT_TYPE
   m.attr("joint_types") = types;
+  py::dict groups;  // DaeSystem.outputs(groups=...): the bits of outputs.hpp's OutputGroup
+  groups["reactions"] = unsigned(kOutReactions);
+  groups["actuators"] = unsigned(kOutActuators);
+  groups["coordinates"] = unsigned(kOutCoordinates);
+  groups["violations"] = unsigned(kOutViolations);
+  groups["springs"] = unsigned(kOutSprings);
+  groups["drives"] = unsigned(kOutDrives);
+  groups["energy"] = unsigned(kOutEnergy);
+  groups["power"] = unsigned(kOutPower);
+  m.attr("OUTPUT_GROUPS") = groups;
 
   py::class_<DaeSystem>(m, "DaeSystem")
       .def(py::init([](const py::dict& d, int form, double alpha, double beta, const std::vector<int>& removed) {
@@ -386,7 +396,7 @@ void bind_system(py::module_& m) {
              return out;
            })
       .def("outputs",
-           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L) {
+           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L, unsigned groups) {
              const auto n = t.shape(0);
              const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
@@ -395,26 +405,44 @@ void bind_system(py::module_& m) {
              if (Q.ndim() != 2 || Q.shape(0) != n || Q.shape(1) != s.model.nq || V.shape(0) != n ||
                  V.shape(1) != s.model.nv || L.shape(0) != n || L.shape(1) != s.model.nc)
                throw std::invalid_argument("outputs: array shapes do not match the model");
-             py::array_t<double> rf({n, nj, dim}), rt({n, nj, nt}), af({n, nj, dim}), at({n, nj, nt}),
-                 co({n, nj, py::ssize_t(4)}), vi({n, nj}), vv({n, nj}), sp({n, ns, py::ssize_t(4)}), dr({n, nd}),
-                 en({n, py::ssize_t(4)});
-             for (py::ssize_t i = 0; i < n; ++i) {
-               OutputRow row{rf.mutable_data(i), rt.mutable_data(i), af.mutable_data(i), at.mutable_data(i),
-                             co.mutable_data(i), vi.mutable_data(i), vv.mutable_data(i), sp.mutable_data(i),
-                             dr.mutable_data(i), en.mutable_data(i)};
-               eval_outputs(s.model, s.data, t.at(i), Q.data(i), V.data(i), L.data(i), row);
-             }
+             groups &= kOutAll;
              py::dict d;
-             d["reaction_force"] = rf;
-             d["reaction_torque"] = rt;
-             d["actuator_force"] = af;
-             d["actuator_torque"] = at;
-             d["coordinates"] = co;
-             d["violation"] = vi;
-             d["velocity_violation"] = vv;
-             d["spring"] = sp;
-             d["drive"] = dr;
-             d["energy"] = en;
+             // the arrays of the groups asked for, and a row of pointers into them
+             auto make = [&](unsigned bit, const char* key, std::vector<py::ssize_t> shape) -> double* {
+               if (!(groups & bit)) return nullptr;
+               shape.insert(shape.begin(), n);
+               py::array_t<double> a(shape);
+               d[key] = a;
+               return a.mutable_data();
+             };
+             double* rf = make(kOutReactions, "reaction_force", {nj, dim});
+             double* rt = make(kOutReactions, "reaction_torque", {nj, nt});
+             double* af = make(kOutActuators, "actuator_force", {nj, dim});
+             double* at = make(kOutActuators, "actuator_torque", {nj, nt});
+             double* co = make(kOutCoordinates, "coordinates", {nj, 4});
+             double* vi = make(kOutViolations, "violation", {nj});
+             double* vv = make(kOutViolations, "velocity_violation", {nj});
+             double* sp = make(kOutSprings, "spring", {ns, 4});
+             double* dr = make(kOutDrives, "drive", {nd});
+             double* en = make(kOutEnergy, "energy", {2});
+             double* pw = make(kOutPower, "power", {2});
+             double e4[4];
+             const double* tt = t.data();
+             const double *q = Q.data(), *v = V.data(), *l = L.data();
+             {  // (the GIL stays held: s.data is this system's scratch)
+               for (py::ssize_t i = 0; i < n; ++i) {
+                 auto at_row = [i](double* p, py::ssize_t width) { return p ? p + i * width : nullptr; };
+                 OutputRow row{at_row(rf, nj * dim), at_row(rt, nj * nt), at_row(af, nj * dim), at_row(at, nj * nt),
+                               at_row(co, nj * 4), at_row(vi, nj), at_row(vv, nj), at_row(sp, ns * 4),
+                               at_row(dr, nd), e4};
+                 eval_outputs(s.model, s.data, tt[i], q + i * s.model.nq, v + i * s.model.nv, l + i * s.model.nc, row,
+                              groups);
+                 if (en) en[2 * i] = e4[0], en[2 * i + 1] = e4[1];
+                 if (pw) pw[2 * i] = e4[2], pw[2 * i + 1] = e4[3];
+               }
+             }
              return d;
-           });
+           },
+           py::arg("t"), py::arg("q"), py::arg("v"), py::arg("lam"), py::arg("groups") = unsigned(kOutAll),
+           "derived outputs at stored states (outputs.hpp): the groups of the mask ``groups`` (OUTPUT_GROUPS)");
 }

@@ -2,6 +2,7 @@
 #include "twinbody/ida_native.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cstdio>
 #include <stdexcept>
 
@@ -15,7 +16,16 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 thread_local IdaNative* profiled = nullptr;  // the driver whose advance() runs on this thread (profile mode)
+std::atomic<long> live{0};  // SUNDIALS objects made and not freed (IdaNative::live_objects)
+// a SUNDIALS constructor's result, counted when it is an object
+template <class T>
+T counted(T obj) {
+  if (obj) ++live;
+  return obj;
+}
 }  // namespace
+
+long IdaNative::live_objects() { return live.load(); }
 
 IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& libdir)
     : a_(api(libdir)), sys_(sys), o_(o), n_(sys.layout.n) {
@@ -26,16 +36,26 @@ IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& lib
   if (o_.linear_solver == LinearSolverKind::SuperLUMT && !a_.SUNLinSol_SuperLUMT)
     throw std::runtime_error("the SUNDIALS in " + a_.libdir + " has no SuperLU_MT solver");
   if (sparse_ && sys_.colptr.empty()) sys_.analyse_sparsity();
-  // (the destructor frees whatever was made if a step below throws)
-  check(a_.SUNContext_Create(0, &ctx_), "SUNContext_Create");
+  try {  // no destructor runs for a constructor that throws: free what was made
+    make();
+  } catch (...) {
+    release();
+    throw;
+  }
+}
+
+void IdaNative::make() {
+  const int flag = a_.SUNContext_Create(0, &ctx_);
+  if (ctx_) ++live;
+  check(flag, "SUNContext_Create");
   a_.SUNContext_ClearErrHandlers(ctx_);
   a_.SUNContext_PushErrHandler(ctx_, &IdaNative::err_fn, this);
-  yy_ = a_.N_VNew_Serial(n_, ctx_);
-  yp_ = a_.N_VNew_Serial(n_, ctx_);
-  atol_ = a_.N_VNew_Serial(n_, ctx_);
-  id_ = a_.N_VNew_Serial(n_, ctx_);
-  yout_ = a_.N_VNew_Serial(n_, ctx_);
-  ypout_ = a_.N_VNew_Serial(n_, ctx_);
+  yy_ = counted(a_.N_VNew_Serial(n_, ctx_));
+  yp_ = counted(a_.N_VNew_Serial(n_, ctx_));
+  atol_ = counted(a_.N_VNew_Serial(n_, ctx_));
+  id_ = counted(a_.N_VNew_Serial(n_, ctx_));
+  yout_ = counted(a_.N_VNew_Serial(n_, ctx_));
+  ypout_ = counted(a_.N_VNew_Serial(n_, ctx_));
   if (!yy_ || !yp_ || !atol_ || !id_ || !yout_ || !ypout_) throw std::runtime_error("N_VNew_Serial failed");
   yout_own_ = a_.N_VGetArrayPointer(yout_);
   ypout_own_ = a_.N_VGetArrayPointer(ypout_);
@@ -46,9 +66,9 @@ IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& lib
   else
     std::copy(o_.id.begin(), o_.id.end(), id);
   if (sparse_) {
-    J_ = a_.SUNSparseMatrix(n_, n_, static_cast<int>(sys_.rowind.size()), CSC_MAT, ctx_);
+    J_ = counted(a_.SUNSparseMatrix(n_, n_, static_cast<int>(sys_.rowind.size()), CSC_MAT, ctx_));
   } else {
-    J_ = a_.SUNDenseMatrix(n_, n_, ctx_);
+    J_ = counted(a_.SUNDenseMatrix(n_, n_, ctx_));
   }
   if (!J_) throw std::runtime_error("creating the SUNDIALS matrix failed");
   switch (o_.linear_solver) {
@@ -66,6 +86,7 @@ IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& lib
       break;
   }
   if (!LS_) throw std::runtime_error("creating the linear solver failed: " + message_);
+  ++live;
   if (o_.profile) {  // wrap the solver's setup and solve with timers
     void** ops = ls_ops(LS_, a_.slots);
     ls_setup_ = ops[a_.slots.setup];
@@ -73,20 +94,25 @@ IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& lib
     ops[a_.slots.setup] = reinterpret_cast<void*>(&IdaNative::prof_setup);
     ops[a_.slots.solve] = reinterpret_cast<void*>(&IdaNative::prof_solve);
   }
-  mem_ = a_.IDACreate(ctx_);
+  mem_ = counted(a_.IDACreate(ctx_));
   if (!mem_) throw std::runtime_error("IDACreate failed: " + message_);
   check(a_.IDASetUserData(mem_, this), "IDASetUserData");
 }
 
-IdaNative::~IdaNative() {
-  if (mem_) a_.IDAFree(&mem_);
-  if (LS_) a_.SUNLinSolFree(LS_);
-  if (J_) a_.SUNMatDestroy(J_);
+IdaNative::~IdaNative() { release(); }
+
+void IdaNative::release() {
+  if (mem_) a_.IDAFree(&mem_), --live;
+  if (LS_) a_.SUNLinSolFree(LS_), --live;
+  LS_ = nullptr;
+  if (J_) a_.SUNMatDestroy(J_), --live;
+  J_ = nullptr;
   if (yout_) a_.N_VSetArrayPointer(yout_own_, yout_);  // it may point into a caller's array
   if (ypout_) a_.N_VSetArrayPointer(ypout_own_, ypout_);
-  for (N_Vector v : {yy_, yp_, atol_, id_, yout_, ypout_})
-    if (v) a_.N_VDestroy(v);
-  if (ctx_) a_.SUNContext_Free(&ctx_);
+  for (N_Vector* v : {&yy_, &yp_, &atol_, &id_, &yout_, &ypout_})
+    if (*v) a_.N_VDestroy(*v), *v = nullptr, --live;
+  if (ctx_) a_.SUNContext_Free(&ctx_), --live;
+  ctx_ = nullptr;
 }
 
 void IdaNative::check(int flag, const char* what) {

@@ -28,67 +28,90 @@ static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
 }
 
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
-                  OutputRow& out) {
+                  OutputRow& out, unsigned mask) {
   update_frames(m, d, q, v);
-  eval_joints(m, d);
-  eval_forces(m, d, t);
+  const bool joints = mask & (kOutReactions | kOutViolations);
+  if (joints) eval_joints(m, d);
+  if (mask & kOutPower) eval_forces(m, d, t);
   const int dim = m.dim, nt = dim == 3 ? 3 : 1;
-  for (size_t j = 0; j < m.joints.size(); ++j) {
-    const JointDef& def = m.joints[j];
-    const JointEval& e = d.joints[j];
-    // generalized constraint force on body k is -G_k^T lambda; report body[0] on body[1]
-    const int k = def.body[1] != kGround ? 1 : 0;
-    const double sign = k == 1 ? -1.0 : 1.0;
-    const JointBlock& G = e.G[k];
-    double R[6] = {0, 0, 0, 0, 0, 0};
-    for (int c = 0; c < G.cols(); ++c)
-      for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
-    double* F = out.reaction_force + dim * j;
-    double* M = out.reaction_torque + nt * j;
-    double* c4 = out.coordinates + 4 * j;
-    if (dim == 2) {
-      const Vec2 P = d.frame(def.body[k]).offset(def.s[k]);
-      F[0] = R[0], F[1] = R[1];
-      M[0] = R[2] - (P.x() * R[1] - P.y() * R[0]);
-      planar_coordinates(d, def, c4);
-    } else {
-      const auto& f = d.frame3(def.body[k]);
-      const Vec3 Fw(R[0], R[1], R[2]);
-      const Vec3 Mw = f.R * Vec3(R[3], R[4], R[5]) - (f.R * def.s[k]).cross(Fw);
-      for (int i = 0; i < 3; ++i) F[i] = Fw[i], M[i] = Mw[i];
-      spatial_coordinates(d, def, c4);
+  if (mask & (kOutReactions | kOutCoordinates | kOutViolations | kOutActuators)) {
+    for (size_t j = 0; j < m.joints.size(); ++j) {
+      const JointDef& def = m.joints[j];
+      const int k = def.body[1] != kGround ? 1 : 0;
+      if (mask & kOutReactions) {
+        // generalized constraint force on body k is -G_k^T lambda; report body[0] on body[1]
+        const JointEval& e = d.joints[j];
+        const double sign = k == 1 ? -1.0 : 1.0;
+        const JointBlock& G = e.G[k];
+        double R[6] = {0, 0, 0, 0, 0, 0};
+        for (int c = 0; c < G.cols(); ++c)
+          for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
+        double* F = out.reaction_force + dim * j;
+        double* M = out.reaction_torque + nt * j;
+        if (dim == 2) {
+          const Vec2 P = d.frame(def.body[k]).offset(def.s[k]);
+          F[0] = R[0], F[1] = R[1];
+          M[0] = R[2] - (P.x() * R[1] - P.y() * R[0]);
+        } else {
+          const auto& f = d.frame3(def.body[k]);
+          const Vec3 Fw(R[0], R[1], R[2]);
+          const Vec3 Mw = f.R * Vec3(R[3], R[4], R[5]) - (f.R * def.s[k]).cross(Fw);
+          for (int i = 0; i < 3; ++i) F[i] = Fw[i], M[i] = Mw[i];
+        }
+      }
+      if (mask & kOutCoordinates) {
+        double* c4 = out.coordinates + 4 * j;
+        if (dim == 2)
+          planar_coordinates(d, def, c4);
+        else
+          spatial_coordinates(d, def, c4);
+      }
+      if (mask & kOutActuators) {
+        double* AF = out.actuator_force + dim * j;
+        double* AM = out.actuator_torque + nt * j;
+        std::fill(AF, AF + dim, 0.0);
+        std::fill(AM, AM + nt, 0.0);
+      }
+      if (mask & kOutViolations) {
+        const JointEval& e = d.joints[j];
+        double vmax = 0.0, vdmax = 0.0;
+        for (int r = 0; r < def.rows; ++r) {
+          vmax = std::max(vmax, std::abs(e.C[r]));
+          vdmax = std::max(vdmax, std::abs(e.Cd[r]));
+        }
+        out.violation[j] = vmax;
+        out.velocity_violation[j] = vdmax;
+      }
     }
-    double* AF = out.actuator_force + dim * j;
-    double* AM = out.actuator_torque + nt * j;
-    std::fill(AF, AF + dim, 0.0);
-    std::fill(AM, AM + nt, 0.0);
-    double vmax = 0.0, vdmax = 0.0;
-    for (int r = 0; r < def.rows; ++r) {
-      vmax = std::max(vmax, std::abs(e.C[r]));
-      vdmax = std::max(vdmax, std::abs(e.Cd[r]));
-    }
-    out.violation[j] = vmax;
-    out.velocity_violation[j] = vdmax;
   }
-  for (size_t i = 0; i < m.actuators.size(); ++i) {
-    const Actuator& a = m.actuators[i];
-    const JointDef& def = m.joints[a.joint];
-    const double val = m.law(a.law, t);
-    out.drive[m.torques.size() + i] = val;
-    if (dim == 3) {
-      const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
-      double* X = a.kind == 0 ? out.actuator_force + 3 * a.joint : out.actuator_torque + 3 * a.joint;
-      for (int c = 0; c < 3; ++c) X[c] += val * u[c];
-    } else if (a.kind == 1) {
-      out.actuator_torque[a.joint] += val;
+  if (mask & (kOutActuators | kOutDrives)) {
+    for (size_t i = 0; i < m.actuators.size(); ++i) {
+      const Actuator& a = m.actuators[i];
+      const JointDef& def = m.joints[a.joint];
+      const double val = m.law(a.law, t);
+      if (mask & kOutDrives) out.drive[m.torques.size() + i] = val;
+      if (!(mask & kOutActuators)) continue;
+      if (dim == 3) {
+        const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
+        double* X = a.kind == 0 ? out.actuator_force + 3 * a.joint : out.actuator_torque + 3 * a.joint;
+        for (int c = 0; c < 3; ++c) X[c] += val * u[c];
+      } else if (a.kind == 1) {
+        out.actuator_torque[a.joint] += val;
+      }
     }
   }
-  for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
-  for (size_t i = 0; i < m.torques.size(); ++i) out.drive[i] = m.law(m.torques[i].law, t);
-  out.energy[0] = kinetic_energy(m, d);
-  out.energy[1] = potential_energy(m, d, t);
-  out.energy[2] = d.power;
-  out.energy[3] = d.dissipation;
+  if (mask & kOutSprings)
+    for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
+  if (mask & kOutDrives)
+    for (size_t i = 0; i < m.torques.size(); ++i) out.drive[i] = m.law(m.torques[i].law, t);
+  if (mask & kOutEnergy) {
+    out.energy[0] = kinetic_energy(m, d);
+    out.energy[1] = potential_energy(m, d, t);
+  }
+  if (mask & kOutPower) {
+    out.energy[2] = d.power;
+    out.energy[3] = d.dissipation;
+  }
 }
 
 }  // namespace twinbody

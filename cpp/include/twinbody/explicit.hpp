@@ -135,7 +135,7 @@ struct ExBody3 {
   double p[3] = {0, 0, 0};                    // body-frame angular momentum I w (before the kick)
   double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // R(e), row-major
   double wW[3] = {0, 0, 0};                   // world angular velocity R I^-1 p
-  double f[3], t[3], df[3], dt[3], pf[3], pt[3];  // F_n: total, damper part, drive part (world)
+  double f[3] = {}, t[3] = {}, df[3] = {}, dt[3] = {}, pf[3] = {}, pt[3] = {};  // F_n: total, damper part, drive part (world)
   double im = 0, iI[3] = {0, 0, 0}, I[3] = {0, 0, 0};  // 1/m, principal 1/I and I (ground: 0)
   double mg[3] = {0, 0, 0};
 };
@@ -288,6 +288,12 @@ class ExplicitStepper {
   void check_output(const ExTotals& t, const double* q, const double* v);
   const Model& model() const { return m_; }
   bool spatial() const { return spatial_; }
+  // The whole state that stepping changes (explicit_state.cpp): bodies with their half-step
+  // velocities and forces F_n, the penalties in use (following the masses), the energy integrals,
+  // the step count, the check references and status, as doubles; restore() after a reset() with
+  // the same model, penalties, limits and dt continues bit for bit as the stepper it came from.
+  std::vector<double> snapshot() const;
+  void restore(const double* s, size_t n);
 
  private:
   template <bool kRecord>

@@ -81,6 +81,9 @@ class IdaNative {
   // what SUNDIALS said since the last init()/advance() (errors are captured, never printed)
   const std::string& message() const { return message_; }
   int n() const { return n_; }
+  // SUNDIALS objects (context, vectors, matrix, linear solver, IDA memory) made by drivers and
+  // not freed yet, over the process: 0 whenever no driver is alive (the leak test)
+  static long live_objects();
 
  private:
   static int res_fn(double t, sun::N_Vector yy, sun::N_Vector yp, sun::N_Vector rr, void* self);
@@ -89,6 +92,8 @@ class IdaNative {
   static void err_fn(int line, const char* func, const char* file, const char* msg, int code, void* self,
                      sun::SUNContext);
   void check(int flag, const char* what);
+  void make();     // the SUNDIALS objects (constructor)
+  void release();  // free every SUNDIALS object made so far, in reverse order (destructor, failed constructor)
   void emit(double tout, double* T, double* Y, double* YP, long row);
   IdaStats raw_stats() const;  // since the last (re)initialization
 
@@ -106,7 +111,8 @@ class IdaNative {
   void* ls_solve_ = nullptr;
   static int prof_setup(sun::SUNLinearSolver S, sun::SUNMatrix A);
   static int prof_solve(sun::SUNLinearSolver S, sun::SUNMatrix A, sun::N_Vector x, sun::N_Vector b, double tol);
-  // SUNDIALS objects, freed in reverse order (destructor, on every path out)
+  // SUNDIALS objects, freed in reverse order by release() on every path out: the destructor, or a
+  // constructor that throws part-way (a destructor does not run then)
   sun::SUNContext ctx_ = nullptr;
   sun::N_Vector yy_ = nullptr, yp_ = nullptr, atol_ = nullptr, id_ = nullptr, yout_ = nullptr, ypout_ = nullptr;
   double *yout_own_ = nullptr, *ypout_own_ = nullptr;
