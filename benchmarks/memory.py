@@ -1,45 +1,90 @@
-"""Peak memory of a long FE run against the number of outputs (guard rails, point 5): the squeezer,
-0.5 s at dt = 1e-6 (500,000 steps), with 1,000 and with 100,000 outputs, each in a fresh process
-(ru_maxrss). Memory grows with the outputs requested, not with the steps taken.
+"""Peak memory of long runs against the number of outputs, each run in a fresh process (ru_maxrss):
 
-    python benchmarks/memory.py [--steps-too]   # writes benchmarks/memory.md
+* in memory (keep="memory", the default): the FE squeezer over 0.5 s at dt = 1e-6 (500,000 steps)
+  with 1,000 and 100,000 outputs: memory grows with the outputs requested, not with the steps;
+* streamed to a file, the Result reading from it (``output="run.h5", keep="file"``): 10 million
+  outputs on both paths (an output every step of the FE run; the MBD run interpolates them), with
+  the file's size. Memory then holds one chunk of outputs, whatever the run's length.
+
+    python benchmarks/memory.py [--outputs 10000000] [--scenes pendulum squeezer] [--quick]
+                                [--dir /tmp]            # writes benchmarks/memory.md
 """
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 CHILD = r"""
-import json, resource, sys, time
+import json, os, resource, sys, time
 import numpy as np
 import twinbody as tb
-n, t_end, dt = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+scene, method, n, t_end, dt, keep, path = sys.argv[1:8]
+n, t_end, dt = int(n), float(t_end), float(dt)
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-t0 = time.perf_counter()
-res = tb.simulate("squeezer", method="fe", dt=dt, t_end=t_end, output_times=np.linspace(0, t_end, n))
-print(json.dumps(dict(outputs=len(res.t), steps=res.stats["steps"], wall=time.perf_counter() - t0,
-                      rss_before_mb=base / 1024, peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+t0, c0 = time.perf_counter(), time.process_time()
+opts = dict(dt=dt) if method == "fe" else dict(rtol=1e-6)
+sc = tb.load_scene(scene)
+sc.output_interval = t_end / (n - 1)  # a uniform grid of n outputs, made as the run goes
+kw = dict(output=path, keep=keep) if keep == "file" else {}
+res = tb.simulate(sc, method=method, t_end=t_end, **opts, **kw)
+out = dict(scene=scene, method=method, keep=keep, outputs=len(res), steps=res.stats.get("steps"),
+           wall=time.perf_counter() - t0, cpu=time.process_time() - c0, rss_before_mb=base / 1024,
+           peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           file_mb=os.path.getsize(path) / 1e6 if keep == "file" else None,
+           last_t=float(res.t[len(res) - 1]), status=res.meta["status"])
+res.close()
+print(json.dumps(out))
 """
 
+# per scene: FE step (s)
+DT = {"pendulum": 1e-4, "squeezer": 1e-6, "robot": 3.75e-5}
 
-def measure(n: int, t_end: float = 0.5, dt: float = 1e-6) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(n), str(t_end), str(dt)], check=True,
-                         capture_output=True, text=True).stdout
+
+def measure(scene: str, method: str, n: int, t_end: float, dt: float, keep: str, folder: Path) -> dict:
+    path = folder / f"{scene}-{method}-{n}.h5"
+    try:
+        out = subprocess.run([sys.executable, "-c", CHILD, scene, method, str(n), str(t_end), str(dt), keep, str(path)],
+                             check=True, capture_output=True, text=True).stdout
+    finally:
+        if path.exists():
+            path.unlink()
     return json.loads(out.strip().splitlines()[-1])
 
 
-def main() -> None:
-    rows = [measure(n) for n in (1000, 100_000)]
-    if "--steps-too" in sys.argv:
-        rows.append(measure(1000, t_end=2.0))
-    lines = ["# Peak memory of FE runs (squeezer, dt = 1e-6)", "",
-             "| t_end [s] | steps | outputs | peak RSS [MB] | RSS after import [MB] | wall [s] |",
-             "|---:|---:|---:|---:|---:|---:|"]
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--outputs", type=int, default=10_000_000, help="outputs of the streamed runs")
+    ap.add_argument("--scenes", nargs="+", default=["pendulum", "squeezer"], help="scenes of the streamed runs")
+    ap.add_argument("--quick", action="store_true", help="skip the in-memory runs")
+    ap.add_argument("--dir", type=Path, default=None, help="where the files go (default: a temporary folder)")
+    args = ap.parse_args(argv)
+    folder = args.dir or Path(tempfile.mkdtemp(prefix="twinbody-memory-"))
+    rows = []
+    if not args.quick:
+        for n in (1001, 100_001):
+            rows.append(measure("squeezer", "fe", n, 0.5, 1e-6, "memory", folder))
+            print(rows[-1], flush=True)
+    for scene in args.scenes:
+        dt = DT.get(scene, 1e-5)
+        for method in ("fe", "mbd"):
+            t_end = dt * (args.outputs - 1)  # FE: an output every step
+            rows.append(measure(scene, method, args.outputs, t_end, dt, "file", folder))
+            print(rows[-1], flush=True)
+    lines = ["# Peak memory of long runs (fresh process each, ru_maxrss)", "",
+             f"{os.cpu_count()} cores; `python benchmarks/memory.py`", "",
+             "| scene | path | keep | outputs | steps | t_end [s] | peak RSS [MB] | RSS after import [MB] | file [MB] | "
+             "wall [s] | CPU [s] |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['steps'] * 1e-6:g} | {r['steps']} | {r['outputs']} | {r['peak_mb']:.1f} | "
-                     f"{r['rss_before_mb']:.1f} | {r['wall']:.2f} |")
+        lines.append(f"| {r['scene']} | {r['method']} | {r['keep']} | {r['outputs']:,} | {r['steps'] or '-'} | "
+                     f"{r['last_t']:g} | {r['peak_mb']:.1f} | {r['rss_before_mb']:.1f} | "
+                     f"{'-' if r['file_mb'] is None else format(r['file_mb'], '.0f')} | {r['wall']:.1f} | "
+                     f"{r['cpu']:.1f} |")
     text = "\n".join(lines) + "\n"
     Path(__file__).with_name("memory.md").write_text(text)
     print(text)

@@ -53,11 +53,11 @@ def _wait_rows(p, out, rows: int, timeout: float = 60.0) -> int:
         assert p.poll() is None, p.communicate()
         if out.exists():
             try:
-                with h5py.File(out, "r", locking=False) as f:
-                    n = int(f.attrs.get("rows", 0))
+                with tb.Result.open(out) as r:  # a reader of the running file (SWMR)
+                    n = len(r)
                 if n >= rows:
                     return n
-            except (OSError, KeyError):
+            except tb.TwinbodyError:
                 pass  # the file is being created
         time.sleep(0.05)
     p.kill()

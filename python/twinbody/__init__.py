@@ -27,5 +27,5 @@ from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, Ass
                      SingularPassageWarning, AccuracyWarning, AssemblyWarning, BackendWarning)
 from .scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401
-from .simulate import simulate  # noqa: E402,F401
+from .simulate import open_result, resume, simulate  # noqa: E402,F401
 from . import sweep  # noqa: E402,F401  (callable: tb.sweep(...) runs a sweep)

@@ -1,4 +1,4 @@
-"""The ``twinbody`` command line: ``scenes``, ``run``, ``check``, ``compare``, ``bench``, ``sweep``.
+"""The ``twinbody`` command line: ``scenes``, ``run``, ``status``, ``check``, ``compare``, ``bench``, ``sweep``.
 
 Exit codes: 0 success, 1 a solver failed (partial results are still written; ``compare`` and
 ``bench`` write their report with the failure recorded), 2 bad input (scene file, options).
@@ -131,26 +131,42 @@ def cmd_scenes(args) -> int:
 
 def cmd_run(args) -> int:
     from .scene import load_scene
-    from .simulate import simulate
+    from .simulate import resume, simulate
 
-    if args.output is not None:
-        check_output_file(args.output)
-    scene = load_scene(args.scene)
+    if args.resume is not None:
+        if args.scene is not None or args.output is not None:
+            raise BadOutput("--resume FILE continues the run in FILE: give no scene and no -o")
+        if not args.resume.is_file():
+            raise BadOutput(f"--resume {args.resume}: no such file")
+        scene_name, stream, args.output = str(args.resume), True, args.resume
+    else:
+        if args.scene is None:
+            raise BadOutput("give a scene (a built-in name or a .toml file), or --resume FILE")
+        if args.output is not None:
+            check_output_file(args.output)
+        scene = load_scene(args.scene)
+        scene_name = scene.name
+        # an .h5 output is streamed while the run goes on (it survives a kill); a .csv one is written at the end
+        stream = args.output is not None and args.output.suffix in (".h5", ".hdf5")
     show = sys.stderr.isatty() and not args.quiet
-    prog, update = _progress_bar(f"{scene.name} ({args.method})", show)
+    prog, update = _progress_bar(f"{scene_name} ({'resumed' if args.resume else args.method})", show)
     from .stream import RunInterrupted
 
-    # an .h5 output is streamed while the run goes on (it survives a kill); a .csv one is written at the end
-    stream = args.output is not None and args.output.suffix in (".h5", ".hdf5")
     opts = _solver_options(args)
     if stream:
         opts["output"] = args.output
+        if args.keep is not None:
+            opts["keep"] = args.keep
     if stream and args.flush_seconds is not None:
         opts["flush_seconds"] = args.flush_seconds
     if getattr(args, "max_steps", None) is not None and args.method == "fe":
         opts["max_steps"] = args.max_steps
     try:
-        res = simulate(scene, method=args.method, t_end=args.t_end, progress=update, **opts)
+        if args.resume is not None:
+            res = resume(args.resume, progress=update, keep=args.keep or "file",
+                         **({} if args.flush_seconds is None else {"flush_seconds": args.flush_seconds}))
+        else:
+            res = simulate(scene, method=args.method, t_end=args.t_end, progress=update, **opts)
     except RunInterrupted as e:
         if prog:
             prog.stop()
@@ -171,8 +187,9 @@ def cmd_run(args) -> int:
     if prog:
         prog.stop()
     st = res.stats
-    print(f"{scene.name}: {args.method} t = 0..{res.t[-1]:g} s, {len(res.t)} outputs, {st.get('steps')} steps, "
-          f"cpu {st['cpu_time']:.4g} s")
+    print(f"{res.meta.get('scene', scene_name)}: {res.meta.get('method', args.method)} t = 0..{res.t[-1]:g} s, "
+          f"{len(res)} outputs, {st.get('steps')} steps, cpu {st['cpu_time']:.4g} s"
+          + (f" (resumed at t = {res.meta['resumed'][-1]['time']:.6g} s)" if res.meta.get("resumed") else ""))
     if args.output:
         if not stream:
             try:
@@ -182,6 +199,31 @@ def cmd_run(args) -> int:
                       file=sys.stderr)
                 return 1
         print(f"written {args.output}")
+    return 0
+
+
+def cmd_status(args) -> int:
+    """What a results file says now: also a file a run is writing, or one a killed run left."""
+    import json
+
+    from .stream import status
+
+    if not args.file.is_file():
+        raise BadOutput(f"{args.file}: no such file")
+    st = status(args.file)
+    if args.json:
+        print(json.dumps(st, indent=1))
+        return 0
+    reached = "no outputs yet" if st["time"] is None else f"t = {st['time']:.6g} s of {st['t_end']:g} s"
+    print(f"{st['path']}: {st['method']} run of scene {st['scene']!r}, status {st['status']}; {reached}, "
+          f"{st['outputs']} outputs on disk")
+    if st["error"]:
+        print(f"  error: {st['error']}")
+    for k, v in st["latest"].items():
+        print(f"  {k:<32s} {v}")
+    if st["status"] in ("running", "interrupted"):
+        print(f"  continue it with: twinbody run --resume {st['path']}" if st["status"] == "interrupted" else
+              "  (still running, or killed: if its process is gone, twinbody run --resume continues it)")
     return 0
 
 
@@ -346,8 +388,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
 
-    def solver_args(sp):
-        sp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    def solver_args(sp, optional_scene=False):
+        sp.add_argument("scene", nargs="?" if optional_scene else None,
+                        help="a built-in scene name or a scene file (.toml)")
         sp.add_argument("--method", choices=("mbd", "fe"), default="mbd")
         sp.add_argument("--rtol", type=POSITIVE, default=1e-6, help="MBD: relative tolerance (default 1e-6)")
         sp.add_argument("--atol", type=POSITIVE, default=None, help="MBD: absolute tolerance of positions, m")
@@ -370,7 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "refuse (default) or run from the assembled state")
 
     run = sub.add_parser("run", help="simulate a scene on one path and write the results")
-    solver_args(run)
+    solver_args(run, optional_scene=True)
+    run.add_argument("--resume", type=Path, default=None, metavar="FILE",
+                     help="continue the killed or interrupted run in FILE (.h5) to its end time (no scene, no -o)")
+    run.add_argument("--keep", choices=("memory", "file"), default=None,
+                     help="with -o run.h5: keep the outputs in memory too (default) or only in the file (memory "
+                          "then stays bounded however long the run)")
     run.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
     run.add_argument("-o", "--output", type=Path, default=None, help="results file (.h5 or .csv)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -379,6 +427,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-steps", dest="max_steps", type=POSITIVE, default=None,
                      help="FE: refuse runs of more steps than this (default 1e9)")
     run.set_defaults(func=cmd_run)
+
+    stp = sub.add_parser("status", help="what a results file says now (a running, killed or finished run): status, "
+                         "simulated time reached, the latest values")
+    stp.add_argument("file", type=Path, help="a results file (.h5)")
+    stp.add_argument("--json", action="store_true", help="as JSON")
+    stp.set_defaults(func=cmd_status)
 
     chk = sub.add_parser("check", help="validate a scene, report its assembly, count its degrees of freedom (Grubler, "
                          "rank, mobility, redundant rows); with --method fe report penalties and critical step")

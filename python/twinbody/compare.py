@@ -21,7 +21,6 @@ compiling the scene is timed apart (``Comparison.build_cpu``).
 """
 from __future__ import annotations
 
-import copy
 import math
 import statistics
 import time
@@ -36,7 +35,7 @@ from .errors import SolverError
 from .model import compile_scene
 from .profiles import PAPER_MACHINE, Profile, channel, planned, profile_for, values_at
 from .report import COLORS, Figure, Panel, Report, Section, Series, Table, machine_info, machine_table
-from .result import Energy, Result
+from .result import Result
 from .scene import Scene, load_scene
 from .simulate import simulate
 
@@ -126,18 +125,6 @@ def fe_grid(grid: np.ndarray, t_end: float, dt: float) -> tuple[np.ndarray, int]
 
 
 # ------------------------------------------------------------------------------------ results
-def take(res: Result, idx) -> Result:
-    """A copy of ``res`` holding only the outputs ``idx``."""
-    idx = np.asarray(idx)
-    new = copy.copy(res)
-    for k in Result._ARRAYS:
-        setattr(new, k, np.asarray(getattr(res, k))[idx])
-    e = res.energy
-    new.energy = Energy(e.kinetic[idx], e.potential[idx], e.work[idx], e.dissipated[idx], e.penalty[idx])
-    new.stats, new.meta = dict(res.stats), dict(res.meta)
-    return new
-
-
 def nearest_rows(t: np.ndarray, times) -> np.ndarray:
     times = np.asarray(times, float)
     k = np.clip(np.searchsorted(t, times), 1, len(t) - 1)
@@ -214,7 +201,7 @@ def execute(scene: Scene, spec: RunSpec, profile: Profile, t_end: float, grid: n
             if profile.zoom is not None:
                 z = np.nonzero((dense.t >= profile.zoom[0]) & (dense.t <= profile.zoom[1]))[0]
                 rows = np.union1d(rows, z)
-            keep = take(dense, rows)
+            keep = dense.take(rows)
             keep.meta["sampling"] = (f"report grid (nearest steps) and every {k} steps over "
                                      f"{profile.zoom} s" if profile.zoom else "report grid (nearest steps)")
             keep.meta["dense_sampling_steps"] = k

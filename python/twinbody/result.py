@@ -4,19 +4,50 @@ Everything is an array over the output times ``t`` (n,). Reaction forces are the
 first body (or the ground) exerts on its second body at the joint point, world frame; spring
 tension is positive when the spring pulls its ends together. Units are SI and every CSV column
 names its unit.
+
+A solver records per output the state (``STORED``: t, q, v, a, the multipliers, the energy
+integrals; the FE path also its penalty deflections as ``joint_violation``); everything else
+(reactions, joint coordinates, violations, springs, drives, kinetic and potential energy) is
+derived from it through the core model (``DaeSystem.outputs``) when first read, one group of
+``DERIVED`` at a time, and kept: a run pays only for the outputs it reads. A Result holds its
+columns in memory, or reads them from its HDF5 file (``Result.open``, ``simulate(...,
+keep="file")``): then every column is a :class:`Column` whose slices load (and derive) only their
+rows, and ``np.asarray(column)`` loads it whole. A pickled Result carries every array (derived
+ones computed first): it needs neither the file nor the scene where it is unpickled.
 """
 from __future__ import annotations
 
 import csv
 import json
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from .errors import TwinbodyError
+
+# the columns a solver records; names as in the HDF5 file
+STORED = ("t", "q", "v", "a", "multipliers", "energy/work", "energy/dissipated", "energy/penalty")
+# derived columns: (output group of DaeSystem.outputs, its key, the component of that key or None)
+DERIVED = {"reaction_force": ("reactions", "reaction_force", None),
+           "reaction_torque": ("reactions", "reaction_torque", None),
+           "actuator_force": ("actuators", "actuator_force", None),
+           "actuator_torque": ("actuators", "actuator_torque", None),
+           "joint_coordinates": ("coordinates", "coordinates", None),
+           "joint_violation": ("violations", "violation", None),
+           "joint_velocity_violation": ("violations", "velocity_violation", None),
+           "spring_values": ("springs", "spring", None),
+           "drive_values": ("drives", "drive", None),
+           "energy/kinetic": ("energy", "energy", 0),
+           "energy/potential": ("energy", "energy", 1)}
+ENERGY_KEYS = ("kinetic", "potential", "work", "dissipated", "penalty")
+UNITS = {"t": "s", "q": "m, rad", "v": "m/s, rad/s", "a": "m/s^2, rad/s^2", "reaction_force": "N",
+         "reaction_torque": "N m", "joint_violation": "m", "spring_values": "m, m/s, N, m", "drive_values": "N m",
+         "energy": "J"}
+BLOCK = 1 << 15  # rows a file-backed column loads and derives at a time
 
 
 @dataclass
@@ -31,17 +62,63 @@ class BodyView:
     kind: str = "rigid"           # "rigid" or "particle" (a point mass: position and velocity only)
 
 
-@dataclass
 class JointView:
-    force: np.ndarray        # (n, dim) N: constraint reaction of body1 (or ground) on body2 at the joint point, world
-    torque: np.ndarray       # planar (n,), spatial (n, 3) N m: its moment about the joint point, world
-    violation: np.ndarray    # (n,) max |C| of the joint's rows (m)
-    velocity_violation: np.ndarray  # (n,) max |dC/dt| (m/s)
-    multipliers: np.ndarray  # (n, rows) raw multipliers (MBD) or penalty forces (FE)
-    coordinates: np.ndarray  # (n, k) relative coordinates along/about the axis (m, rad; rotation unwrapped)
-    coordinate_rates: np.ndarray  # (n, k) their rates
-    actuator_force: np.ndarray   # like force: the actuators acting across the joint, body1 on body2
-    actuator_torque: np.ndarray  # like torque
+    """One joint's columns, each derived when first read (a Result pays only for what it reads)."""
+
+    def __init__(self, res: "Result", j: int):
+        self._res, self._j = res, j
+        r0, n = res.joint_rows[j]
+        self._rows = slice(r0, r0 + n)
+        types = res.names.get("joint_types") or ["revolute"] * len(res.names["joints"])
+        self._idx = list(JOINT_COORDINATES.get(types[j], ()))
+
+    def _get(self, name: str, *key):
+        return _sub(self._res._col(name), (self._j,) + key)
+
+    @property
+    def force(self) -> np.ndarray:
+        """(n, dim) N: constraint reaction of body1 (or ground) on body2 at the joint point, world."""
+        return self._get("reaction_force")
+
+    @property
+    def torque(self) -> np.ndarray:
+        """planar (n,), spatial (n, 3) N m: its moment about the joint point, world."""
+        return self._get("reaction_torque")
+
+    @property
+    def violation(self) -> np.ndarray:
+        """(n,) max |C| of the joint's rows (m)."""
+        return self._get("joint_violation")
+
+    @property
+    def velocity_violation(self) -> np.ndarray:
+        """(n,) max |dC/dt| (m/s)."""
+        return self._get("joint_velocity_violation")
+
+    @property
+    def multipliers(self) -> np.ndarray:
+        """(n, rows) raw multipliers (MBD) or penalty forces (FE)."""
+        return _sub(self._res.multipliers, (self._rows,))
+
+    @property
+    def coordinates(self) -> np.ndarray:
+        """(n, k) relative coordinates along/about the axis (m, rad; rotation unwrapped)."""
+        return self._get("joint_coordinates", self._idx)
+
+    @property
+    def coordinate_rates(self) -> np.ndarray:
+        """(n, k) their rates."""
+        return self._get("joint_coordinates", [2 + i for i in self._idx])
+
+    @property
+    def actuator_force(self) -> np.ndarray:
+        """Like force: the actuators acting across the joint, body1 on body2."""
+        return self._get("actuator_force")
+
+    @property
+    def actuator_torque(self) -> np.ndarray:
+        """Like torque."""
+        return self._get("actuator_torque")
 
     @property
     def total_force(self) -> np.ndarray:
@@ -67,58 +144,262 @@ class SpringView:
     free_length: np.ndarray  # (n,) m
 
 
-@dataclass
 class Energy:
-    kinetic: np.ndarray
-    potential: np.ndarray
-    work: np.ndarray       # work done by the drives since t0
-    dissipated: np.ndarray  # energy dissipated by dampers (and penalty dampers) since t0
-    penalty: np.ndarray | None = None  # energy stored in penalty springs (FE path; zero on the MBD path)
+    """The energies of a Result (J, over the output times), read when asked for."""
 
-    def __post_init__(self):
-        if self.penalty is None:
-            self.penalty = np.zeros_like(self.kinetic)
+    def __init__(self, res: "Result"):
+        self._res = res
+
+    kinetic = property(lambda self: self._res._col("energy/kinetic"))
+    potential = property(lambda self: self._res._col("energy/potential"))
+    work = property(lambda self: self._res._col("energy/work"), doc="work done by the drives since t0")
+    dissipated = property(lambda self: self._res._col("energy/dissipated"),
+                          doc="energy dissipated by dampers (and penalty dampers) since t0")
+    penalty = property(lambda self: self._res._col("energy/penalty"),
+                       doc="energy stored in penalty springs (FE path; zero on the MBD path)")
 
     @property
     def total(self) -> np.ndarray:
         """Kinetic + potential (springs, gravity) + penalty energy (J)."""
-        return self.kinetic + self.potential + self.penalty
+        return _combine(lambda k, v, p: k + v + p, self.kinetic, self.potential, self.penalty)
 
     @property
     def balance(self) -> np.ndarray:
         """total - work + dissipated: constant in an exact solution (J)."""
-        return self.total - self.work + self.dissipated
+        return _combine(lambda k, v, p, w, d: k + v + p - w + d, self.kinetic, self.potential, self.penalty,
+                        self.work, self.dissipated)
+
+
+class Column(np.lib.mixins.NDArrayOperatorsMixin):
+    """A column of a file-backed Result: ``col[i]``, ``col[a:b]``, ``col[a:b, k]`` load only those
+    rows (``fetch(lo, hi)`` gives rows lo .. hi - 1); ``np.asarray(col)``, arithmetic and numpy
+    functions load it whole."""
+
+    dtype = np.dtype(float)
+
+    def __init__(self, rows: int, row_shape: tuple, fetch: Callable[[int, int], np.ndarray], name: str = ""):
+        self.shape = (int(rows), *row_shape)
+        self._fetch = fetch
+        self.name = name
+
+    ndim = property(lambda self: len(self.shape))
+    size = property(lambda self: int(np.prod(self.shape, dtype=np.int64)))
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __repr__(self) -> str:
+        return f"Column({self.name!r}, shape {self.shape}, read from the file when indexed)"
+
+    def rows(self, lo: int, hi: int) -> np.ndarray:
+        lo, hi = max(0, int(lo)), min(self.shape[0], int(hi))
+        if hi <= lo:
+            return np.empty((0, *self.shape[1:]))
+        return np.asarray(self._fetch(lo, hi), float)
+
+    def __getitem__(self, key):
+        if not isinstance(key, tuple):
+            key = (key,)
+        rk, rest = key[0], key[1:]
+        n = self.shape[0]
+        if rk is Ellipsis or rk is None:
+            return np.asarray(self)[key]
+        if isinstance(rk, (int, np.integer)):
+            i = int(rk) + (n if rk < 0 else 0)
+            if not 0 <= i < n:
+                raise IndexError(f"row {int(rk)} out of range for {n} rows")
+            row = self.rows(i, i + 1)[0]
+            return row[rest] if rest else row
+        if isinstance(rk, slice):
+            r = range(n)[rk]
+            if len(r) == 0:
+                out = np.empty((0, *self.shape[1:]))
+            else:
+                lo, hi = min(r[0], r[-1]), max(r[0], r[-1]) + 1
+                block = self.rows(lo, hi)
+                out = block if r.step == 1 else block[np.arange(len(r)) * r.step + (r[0] - lo)]
+        else:
+            idx = np.asarray(rk)
+            if idx.dtype == bool:
+                idx = np.flatnonzero(idx)
+            idx = np.where(idx < 0, idx + n, idx).astype(np.int64)
+            if len(idx) and (idx.min() < 0 or idx.max() >= n):
+                raise IndexError(f"row index out of range for {n} rows")
+            uniq, inv = np.unique(idx, return_inverse=True)
+            parts = [self.rows(a, b) for a, b in _runs(uniq)]
+            out = (np.concatenate(parts) if parts else np.empty((0, *self.shape[1:])))[inv]
+        return out[(slice(None),) + rest] if rest else out
+
+    def __array__(self, dtype=None, copy=None):
+        a = self.rows(0, self.shape[0])
+        return a if dtype is None else a.astype(dtype)
+
+    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+        inputs = tuple(np.asarray(x) if isinstance(x, Column) else x for x in inputs)
+        if "out" in kwargs:
+            kwargs["out"] = tuple(np.asarray(x) if isinstance(x, Column) else x for x in kwargs["out"])
+        return getattr(ufunc, method)(*inputs, **kwargs)
+
+    def __iter__(self):
+        for lo in range(0, self.shape[0], BLOCK):
+            yield from self.rows(lo, lo + BLOCK)
+
+    def blocks(self, size: int = BLOCK):
+        """(first row, rows) over the column in blocks."""
+        for lo in range(0, self.shape[0], size):
+            yield lo, self.rows(lo, lo + size)
+
+    def copy(self) -> np.ndarray:
+        return np.asarray(self).copy()
+
+    def tolist(self) -> list:
+        return np.asarray(self).tolist()
+
+    def __getattr__(self, name):  # max, min, mean, sum, astype, ... of the loaded array
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(np.asarray(self), name)
+
+
+def _runs(sorted_idx: np.ndarray):
+    """Contiguous runs (lo, hi) of sorted unique row indices."""
+    if not len(sorted_idx):
+        return []
+    cut = np.flatnonzero(np.diff(sorted_idx) != 1) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [len(sorted_idx)]])
+    return [(int(sorted_idx[a]), int(sorted_idx[b - 1]) + 1) for a, b in zip(starts, ends)]
+
+
+def _combine(fn, *cols):
+    """fn of columns row by row: arrays in memory, a Column of a file-backed Result."""
+    if not any(isinstance(c, Column) for c in cols):
+        return fn(*cols)
+    c0 = cols[0]
+    return Column(len(c0), c0.shape[1:], lambda lo, hi: fn(*(np.asarray(c[lo:hi]) for c in cols)), "energy")
+
+
+def unwrap_rows(p: np.ndarray, prev: np.ndarray | None = None, carry: np.ndarray | None = None):
+    """np.unwrap(p, axis=0) (its arithmetic, bit for bit), continued from the row before (``prev``,
+    raw) whose accumulated correction was ``carry``: unwrapping a column block by block equals
+    unwrapping it whole. Returns (unwrapped, the accumulated correction at the last row)."""
+    period = 2 * np.pi
+    high = period / 2
+    low = -high
+    full = p if prev is None else np.concatenate([prev[None], p])
+    dd = np.diff(full, axis=0)
+    ddmod = np.mod(dd - low, period) + low
+    np.copyto(ddmod, high, where=(ddmod == low) & (dd > 0))
+    ph = ddmod - dd
+    np.copyto(ph, 0, where=abs(dd) < high)
+    up = np.array(p, copy=True, dtype=float)
+    if prev is None:
+        acc = ph.cumsum(axis=0)
+        up[1:] = p[1:] + acc
+    else:
+        acc = np.concatenate([carry[None], ph]).cumsum(axis=0)[1:]
+        up = p + acc
+    last = acc[-1] if len(acc) else (np.zeros(p.shape[1:]) if carry is None else carry)
+    return up, last
+
+
+def _sub(col, key: tuple):
+    """col[:, *key]: a numpy view, or a Column of those components (loaded when indexed)."""
+    if not isinstance(col, Column):
+        return col[(slice(None),) + key]
+    probe = np.empty((1, *col.shape[1:]))[(slice(None),) + key]
+    return Column(len(col), probe.shape[1:], lambda lo, hi: col.rows(lo, hi)[(slice(None),) + key], col.name)
+
+
+class Deriver:
+    """The derived groups of stored rows, through the core model: ``system`` (a DaeSystem of the
+    run), else one made from the compiled ``model`` dict, else from ``recipe`` (the scene text and
+    the compile options a Result's meta records: a file read in another process)."""
+
+    def __init__(self, system=None, model: dict | None = None, recipe: tuple[str, dict] | None = None):
+        self._system, self._model, self._recipe = system, model, recipe
+
+    def system(self):
+        if self._system is None:
+            from . import _core
+
+            if self._model is None:
+                import tomllib
+
+                from .model import compile_scene
+                from .scene import Scene
+
+                text, opts = self._recipe
+                self._model = compile_scene(Scene.from_dict(tomllib.loads(text)), **opts).model
+            self._system = _core.DaeSystem(self._model)
+        return self._system
+
+    def __call__(self, groups: tuple[str, ...], t, q, v, lam) -> dict:
+        from . import _core
+
+        mask = 0
+        for g in groups:
+            mask |= _core.OUTPUT_GROUPS[g]
+        return self.system().outputs(t, q, v, lam, mask)
+
+
+def _planar_squeeze(a: np.ndarray) -> np.ndarray:
+    return a[..., 0] if a.ndim == 3 and a.shape[2] == 1 else a
+
+
+def _from_outputs(name: str, outs: dict) -> np.ndarray | None:
+    """Column ``name`` from a dict of DaeSystem.outputs arrays (None: not there)."""
+    _, key, comp = DERIVED[name]
+    a = outs.get(key)
+    if a is None:
+        return None
+    a = np.asarray(a, float)
+    if comp is not None:
+        return a[:, comp]
+    return _planar_squeeze(a) if name in ("reaction_torque", "actuator_torque") else a
 
 
 class Result:
     """Outputs of one run (either path). See the module docstring for conventions."""
 
-    def __init__(self, *, t, q, v, a, multipliers, outputs: dict, work, dissipated, names: dict,
-                 joint_rows, stats: dict, meta: dict, penalty_energy=None, body_layout=None, body_kinds=None):
-        self.t = np.asarray(t, float)
-        self.q = np.asarray(q, float)
-        self.v = np.asarray(v, float)
-        self.a = np.asarray(a, float)
-        self.multipliers = np.asarray(multipliers, float)
-        self.reaction_force = outputs["reaction_force"]
-        self.dim = self.reaction_force.shape[2] if self.reaction_force.ndim == 3 else 2
-        squeeze = (lambda a: a[..., 0] if a.ndim == 3 and a.shape[2] == 1 else a)
-        self.reaction_torque = squeeze(np.asarray(outputs["reaction_torque"]))
-        n, nj = self.reaction_force.shape[:2]
-        self.actuator_force = outputs.get("actuator_force", np.zeros_like(self.reaction_force))
-        self.actuator_torque = squeeze(np.asarray(outputs.get("actuator_torque", np.zeros_like(self.reaction_torque))))
-        self.joint_coordinates = np.asarray(outputs.get("coordinates", np.zeros((n, nj, 4))), float).copy()
-        if len(self.joint_coordinates):
-            self.joint_coordinates[:, :, 1] = np.unwrap(self.joint_coordinates[:, :, 1], axis=0)
-        self.joint_violation = outputs["violation"]
-        self.joint_velocity_violation = outputs["velocity_violation"]
-        self.spring_values = outputs["spring"]
-        self.drive_values = outputs["drive"]
-        en = outputs["energy"]
-        self.energy = Energy(en[:, 0], en[:, 1], np.asarray(work, float), np.asarray(dissipated, float),
-                             None if penalty_energy is None else np.asarray(penalty_energy, float))
+    _ARRAYS = ("t", "q", "v", "a", "multipliers", "reaction_force", "reaction_torque", "joint_violation",
+               "joint_velocity_violation", "spring_values", "drive_values", "actuator_force", "actuator_torque",
+               "joint_coordinates")
+
+    def __init__(self, *, t, q, v, a, multipliers, work, dissipated, names: dict, joint_rows, stats: dict, meta: dict,
+                 outputs: dict | None = None, penalty_energy=None, body_layout=None, body_kinds=None,
+                 derive: Deriver | None = None, dim: int | None = None, store=None):
+        """Arrays in memory (``store`` None): the stored columns, ``outputs`` any derived ones
+        (DaeSystem.outputs keys; joint coordinates raw, unwrapped here), the rest through
+        ``derive``. ``store`` (twinbody.stream.FileStore): the columns are the file's."""
+        self._store = store
+        self._deriver = derive
+        self._lazy: dict[str, Column] = {}
+        self._blocks: OrderedDict = OrderedDict()  # file-backed: recently derived blocks
+        self._carries = None  # file-backed: unwrap state at each block start
+        cols = {"t": t, "q": q, "v": v, "a": a, "multipliers": multipliers, "energy/work": work,
+                "energy/dissipated": dissipated}
+        if store is None:
+            cols = {k: np.asarray(x, float) for k, x in cols.items()}
+            n = len(cols["t"])
+            cols["energy/penalty"] = np.zeros(n) if penalty_energy is None else np.asarray(penalty_energy, float)
+            for name in DERIVED:
+                x = _from_outputs(name, outputs or {})
+                if x is not None:
+                    cols[name] = x
+            if "joint_coordinates" in cols and len(cols["joint_coordinates"]):
+                c = cols["joint_coordinates"].copy()
+                c[:, :, 1] = unwrap_rows(c[:, :, 1])[0]
+                cols["joint_coordinates"] = c
+        else:
+            cols = dict(store.columns)
+        self._src = cols
         self.names = {k: list(v) for k, v in names.items()}
         nb = len(self.names.get("bodies", []))
+        if dim is None:
+            rf = cols.get("reaction_force")
+            dim = rf.shape[2] if rf is not None and rf.ndim == 3 else 2
+        self.dim = int(dim)
         if body_layout is None:  # every body rigid: the fixed layout of the dimension
             nq, nv = (7, 6) if self.dim == 3 else (3, 3)
             body_layout = [(nq * b, nq, nv * b, nv) for b in range(nb)]
@@ -128,6 +409,168 @@ class Result:
         self.joint_rows = [tuple(r) for r in joint_rows]
         self.stats = dict(stats)
         self.meta = dict(meta)
+        self.energy = Energy(self)
+
+    # ---- columns ---------------------------------------------------------------------------------
+    t = property(lambda self: self._col("t"))
+    q = property(lambda self: self._col("q"))
+    v = property(lambda self: self._col("v"))
+    a = property(lambda self: self._col("a"))
+    multipliers = property(lambda self: self._col("multipliers"))
+    reaction_force = property(lambda self: self._col("reaction_force"))
+    reaction_torque = property(lambda self: self._col("reaction_torque"))
+    actuator_force = property(lambda self: self._col("actuator_force"))
+    actuator_torque = property(lambda self: self._col("actuator_torque"))
+    joint_coordinates = property(lambda self: self._col("joint_coordinates"))
+    joint_violation = property(lambda self: self._col("joint_violation"))
+    joint_velocity_violation = property(lambda self: self._col("joint_velocity_violation"))
+    spring_values = property(lambda self: self._col("spring_values"))
+    drive_values = property(lambda self: self._col("drive_values"))
+
+    @property
+    def file_backed(self) -> bool:
+        """Whether the columns are read from the Result's file (Result.open, keep="file")."""
+        return self._store is not None
+
+    def _col(self, name: str):
+        got = self._src.get(name)
+        if got is not None:
+            return got
+        if name not in DERIVED:
+            raise KeyError(name)
+        if self._deriver is None:
+            raise TwinbodyError(f"this result has no {name.replace('_', ' ')} and no model to derive it from")
+        if self._store is None:
+            self._derive_all(DERIVED[name][0])
+            return self._src[name]
+        if name not in self._lazy:
+            self._lazy[name] = Column(len(self), self._row_shape(name), lambda lo, hi: self._derived_rows(name, lo, hi),
+                                      name)
+        return self._lazy[name]
+
+    def __len__(self) -> int:
+        return len(self._src["t"])
+
+    def _row_shape(self, name: str) -> tuple:
+        nj, ns, nd = (len(self.names.get(k, [])) for k in ("joints", "springs", "drives"))
+        nt = 3 if self.dim == 3 else None
+        return {"reaction_force": (nj, self.dim), "actuator_force": (nj, self.dim),
+                "reaction_torque": (nj, nt) if nt else (nj,), "actuator_torque": (nj, nt) if nt else (nj,),
+                "joint_coordinates": (nj, 4), "joint_violation": (nj,), "joint_velocity_violation": (nj,),
+                "spring_values": (ns, 4), "drive_values": (nd,), "energy/kinetic": (), "energy/potential": ()}[name]
+
+    def _derive_all(self, *groups: str) -> None:
+        """Memory: compute derived groups over every row (one pass through the model) and keep them."""
+        s = self._src
+        outs = self._deriver(groups, s["t"], s["q"], s["v"], s["multipliers"])
+        for name, (g, _, _) in DERIVED.items():
+            if g in groups and name not in s:
+                x = _from_outputs(name, outs)
+                if name == "joint_coordinates" and len(x):
+                    x[:, :, 1] = unwrap_rows(x[:, :, 1])[0]
+                s[name] = x
+
+    def _derive_block(self, group: str, b: int) -> dict:
+        """File-backed: the derived group over block b (rows b BLOCK ..), kept while recently used."""
+        key = (group, b)
+        hit = self._blocks.get(key)
+        if hit is not None:
+            self._blocks.move_to_end(key)
+            return hit
+        lo, hi = b * BLOCK, min(len(self), (b + 1) * BLOCK)
+        s = self._src
+        rows = [np.asarray(s[k].rows(lo, hi)) for k in ("t", "q", "v", "multipliers")]
+        outs = self._deriver((group,), *rows)
+        block = {name: _from_outputs(name, outs) for name, (g, _, _) in DERIVED.items() if g == group}
+        if group == "coordinates" and block["joint_coordinates"].shape[1]:
+            prev, carry = self._unwrap_state(b)
+            x = block["joint_coordinates"]
+            x[:, :, 1] = unwrap_rows(x[:, :, 1], prev, carry)[0]
+        self._blocks[key] = block
+        while len(self._blocks) > 8:
+            self._blocks.popitem(last=False)
+        return block
+
+    def _unwrap_state(self, b: int):
+        """(raw rotation of the row before block b, the correction accumulated there): one pass over
+        the file's joint coordinates the first time they are read."""
+        if b == 0:
+            return None, None
+        if self._carries is None:
+            states = [(None, None)]
+            s = self._src
+            for k in range(1, (len(self) + BLOCK - 1) // BLOCK):
+                lo, hi = (k - 1) * BLOCK, k * BLOCK
+                rows = [np.asarray(s[c].rows(lo, hi)) for c in ("t", "q", "v", "multipliers")]
+                raw = _from_outputs("joint_coordinates", self._deriver(("coordinates",), *rows))[:, :, 1]
+                prev, carry = states[-1]
+                _, last = unwrap_rows(raw, prev, carry if carry is not None else np.zeros(raw.shape[1]))
+                states.append((raw[-1].copy(), last))
+            self._carries = states
+        prev, carry = self._carries[b]
+        return prev, carry
+
+    def _derived_rows(self, name: str, lo: int, hi: int) -> np.ndarray:
+        group = DERIVED[name][0]
+        parts = []
+        for b in range(lo // BLOCK, (hi - 1) // BLOCK + 1):
+            x = self._derive_block(group, b)[name]
+            parts.append(x[max(lo - b * BLOCK, 0):hi - b * BLOCK])
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def derived(self, *groups: str) -> "Result":
+        """Compute these derived groups now (all: no argument) in one pass, in memory; returns self."""
+        if self._store is None and self._deriver is not None:
+            todo = [g for g in dict.fromkeys(groups or [g for g, _, _ in DERIVED.values()])
+                    if any(gg == g and n not in self._src for n, (gg, _, _) in DERIVED.items())]
+            if todo:
+                self._derive_all(*todo)
+        return self
+
+    def in_memory(self) -> "Result":
+        """This Result with every column in memory (a file-backed one read whole); self if it is."""
+        if self._store is None:
+            return self
+        return self._with_columns({k: np.asarray(x) for k, x in self._src.items()})
+
+    def _with_columns(self, cols: dict) -> "Result":
+        new = Result.__new__(Result)
+        new.__dict__.update(self.__dict__)
+        new._store, new._src, new._lazy, new._blocks, new._carries = None, cols, {}, OrderedDict(), None
+        new.stats, new.meta, new.energy = dict(self.stats), dict(self.meta), Energy(new)
+        return new
+
+    def take(self, idx) -> "Result":
+        """A Result holding only the outputs ``idx`` (every column computed first: joint rotations
+        are unwrapped over the whole run)."""
+        full = self.in_memory().derived()
+        idx = np.asarray(idx)
+        return full._with_columns({k: np.asarray(x)[idx] for k, x in full._src.items()})
+
+    def close(self) -> None:
+        """Close the file of a file-backed Result (its columns cannot be read after)."""
+        if self._store is not None:
+            self._store.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __getstate__(self):
+        """Pickles carry every array (a file-backed Result is read whole, derived columns computed):
+        the unpickled Result needs neither the file nor the model."""
+        full = self.in_memory().derived()
+        state = dict(full.__dict__)
+        state.update(_deriver=None, _store=None, _lazy={}, _blocks=OrderedDict(), _carries=None)
+        state["_src"] = {k: np.asarray(x) for k, x in full._src.items()}
+        del state["energy"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.energy = Energy(self)
 
     # ---- views by name ---------------------------------------------------------------------------
     def _index(self, kind: str, name: str) -> int:
@@ -141,59 +584,78 @@ class Result:
         b = self._index("bodies", name)
         i, _, k, _ = self.body_layout[b]
         d = self.dim
+        q, v, a = self.q, self.v, self.a
         if self.body_kinds[b] == "particle":
-            return BodyView(self.q[:, i:i + d], None, self.v[:, k:k + d], None, self.a[:, k:k + d], None,
-                            kind="particle")
+            return BodyView(_sub(q, (slice(i, i + d),)), None, _sub(v, (slice(k, k + d),)), None,
+                            _sub(a, (slice(k, k + d),)), None, kind="particle")
         if self.dim == 3:
-            return BodyView(self.q[:, i:i + 3], None, self.v[:, k:k + 3], self.v[:, k + 3:k + 6],
-                            self.a[:, k:k + 3], self.a[:, k + 3:k + 6], self.q[:, i + 3:i + 7])
-        return BodyView(self.q[:, i:i + 2], self.q[:, i + 2], self.v[:, k:k + 2], self.v[:, k + 2],
-                        self.a[:, k:k + 2], self.a[:, k + 2])
+            return BodyView(_sub(q, (slice(i, i + 3),)), None, _sub(v, (slice(k, k + 3),)),
+                            _sub(v, (slice(k + 3, k + 6),)), _sub(a, (slice(k, k + 3),)),
+                            _sub(a, (slice(k + 3, k + 6),)), _sub(q, (slice(i + 3, i + 7),)))
+        return BodyView(_sub(q, (slice(i, i + 2),)), _sub(q, (i + 2,)), _sub(v, (slice(k, k + 2),)), _sub(v, (k + 2,)),
+                        _sub(a, (slice(k, k + 2),)), _sub(a, (k + 2,)))
 
     def joint(self, name: str) -> JointView:
-        j = self._index("joints", name)
-        r0, n = self.joint_rows[j]
-        types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
-        idx = list(JOINT_COORDINATES.get(types[j], ()))
-        c = self.joint_coordinates[:, j]
-        return JointView(self.reaction_force[:, j], self.reaction_torque[:, j], self.joint_violation[:, j],
-                         self.joint_velocity_violation[:, j], self.multipliers[:, r0:r0 + n],
-                         c[:, idx], c[:, [2 + i for i in idx]], self.actuator_force[:, j], self.actuator_torque[:, j])
+        return JointView(self, self._index("joints", name))
 
     def spring(self, name: str) -> SpringView:
         s = self._index("springs", name)
-        sv = self.spring_values[:, s]
-        return SpringView(sv[:, 0], sv[:, 1], sv[:, 2], sv[:, 3])
+        sv = self.spring_values
+        return SpringView(*(_sub(sv, (s, k)) for k in range(4)))
 
     def drive(self, name: str) -> np.ndarray:
         """Value of a drive over time: a torque (N m) or an actuator (N or N m)."""
-        return self.drive_values[:, self._index("drives", name)]
+        return _sub(self.drive_values, (self._index("drives", name),))
 
     @property
     def constraint_violation(self) -> np.ndarray:
         """(n,) largest position-level constraint violation over all joints (m)."""
-        return self.joint_violation.max(axis=1) if self.joint_violation.shape[1] else np.zeros(len(self.t))
+        return self._worst(self.joint_violation)
 
     @property
     def velocity_violation(self) -> np.ndarray:
         """(n,) largest velocity-level constraint violation over all joints (m/s)."""
-        vv = self.joint_velocity_violation
-        return vv.max(axis=1) if vv.shape[1] else np.zeros(len(self.t))
+        return self._worst(self.joint_velocity_violation)
+
+    def _worst(self, x):
+        if not x.shape[1]:
+            return np.zeros(len(self))
+        return _combine(lambda a: a.max(axis=1), x) if isinstance(x, Column) else x.max(axis=1)
 
     def at(self, time: float) -> int:
         """Index of the output time nearest to ``time``."""
-        return int(np.argmin(np.abs(self.t - time)))
+        t = self.t
+        if not isinstance(t, Column):
+            return int(np.argmin(np.abs(t - time)))
+        lo, hi = 0, len(t)  # t increases: the first of the two nearest, as argmin takes it
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if t[mid] < time:
+                lo = mid + 1
+            else:
+                hi = mid
+        cands = [i for i in (lo - 1, lo) if 0 <= i < len(t)]
+        return min(cands, key=lambda i: (abs(t[i] - time), i))
 
-    def __len__(self) -> int:
-        return len(self.t)
+    def row_blocks(self, size: int = BLOCK):
+        """(lo, hi) row ranges covering the Result: one for a Result in memory, blocks of a
+        file-backed one (reductions over a run then hold one block at a time)."""
+        n = len(self)
+        if self._store is None:
+            return [(0, n)]
+        return [(lo, min(n, lo + size)) for lo in range(0, n, size)]
 
     def __repr__(self) -> str:
-        return (f"Result({self.meta.get('method') or self.meta.get('format')}, scene {self.meta.get('scene')!r}, {len(self.t)} outputs "
-                f"t = {self.t[0]:g}..{self.t[-1]:g} s, cpu {self.stats.get('cpu_time', float('nan')):.4g} s)")
+        t = self.t
+        span = f"t = {t[0]:g}..{t[-1]:g} s" if len(t) else "no outputs"
+        return (f"Result({self.meta.get('method') or self.meta.get('format')}, scene {self.meta.get('scene')!r}, "
+                f"{len(t)} outputs {span}, cpu {self.stats.get('cpu_time', float('nan')):.4g} s"
+                + (", file-backed" if self._store is not None else "") + ")")
 
     # ---- tables ----------------------------------------------------------------------------------
     def columns(self) -> dict[str, np.ndarray]:
-        """Flat columns with units in their names (the CSV layout)."""
+        """Flat columns with units in their names (the CSV layout; a file-backed Result is read whole)."""
+        self = self.in_memory()
         cols: dict[str, np.ndarray] = {"t [s]": self.t}
         xyz = "xyz"[:self.dim]
         for b in self.names["bodies"]:
@@ -270,67 +732,61 @@ class Result:
                 w.writerow([repr(float(x)) for x in row])
         tmp.replace(path)
 
-    _ARRAYS = ("t", "q", "v", "a", "multipliers", "reaction_force", "reaction_torque", "joint_violation",
-               "joint_velocity_violation", "spring_values", "drive_values", "actuator_force", "actuator_torque",
-               "joint_coordinates")
-
     def to_hdf5(self, path: str | Path) -> None:
+        """Every column (derived ones computed; a file-backed Result block by block) and the
+        metadata, in a file that h5py (or any HDF5 reader) opens as it is."""
         import h5py
+
+        from .stream import meta_json
 
         tmp = Path(str(path) + ".tmp")
         with h5py.File(tmp, "w") as f:
-            for k in self._ARRAYS:
-                f.create_dataset(k, data=getattr(self, k))
-            g = f.create_group("energy")
-            for k in ("kinetic", "potential", "work", "dissipated", "penalty"):
-                g.create_dataset(k, data=getattr(self.energy, k))
-            f.attrs["names"] = json.dumps(self.names)
-            f.attrs["joint_rows"] = json.dumps(self.joint_rows)
-            f.attrs["body_layout"] = json.dumps(self.body_layout)
-            f.attrs["body_kinds"] = json.dumps(self.body_kinds)
+            for k in self._ARRAYS + tuple("energy/" + e for e in ENERGY_KEYS):
+                x = self._col(k)
+                if isinstance(x, Column):
+                    d = f.create_dataset(k, shape=x.shape, dtype="f8")
+                    for lo, block in x.blocks():
+                        d[lo:lo + len(block)] = block
+                else:
+                    f.create_dataset(k, data=np.asarray(x))
+            for k, val in layout_attrs(self.names, self.joint_rows, self.body_layout, self.body_kinds,
+                                       self.dim).items():
+                f.attrs[k] = val
             f.attrs["stats"] = json.dumps(_jsonable(self.stats))
-            f.attrs["meta"] = json.dumps(_jsonable(self.meta))
-            f.attrs["units"] = json.dumps({"t": "s", "q": "m, rad", "v": "m/s, rad/s", "a": "m/s^2, rad/s^2",
-                                           "reaction_force": "N", "reaction_torque": "N m",
-                                           "joint_violation": "m", "spring_values": "m, m/s, N, m",
-                                           "drive_values": "N m", "energy": "J"})
+            f.attrs["meta"] = meta_json(f, self.meta)
         tmp.replace(path)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Result":
-        """Read a Result back: an .h5 file (everything, finished or streamed and partial) or a .csv
-        file (what its columns hold: :meth:`from_csv`)."""
-        import h5py
+    def open(cls, path: str | Path) -> "Result":
+        """A Result that reads its columns from an HDF5 results file when they are indexed (the
+        file stays open until :meth:`close`); also a file a run is still writing (the rows on
+        disk when opened: ``Result.open`` again sees more). Derived columns the file does not hold
+        are computed from its rows through the scene it records."""
+        from .stream import FileStore
 
+        store = FileStore(path)
+        derive = None
+        if any(k not in store.columns for k in DERIVED) and store.meta.get("scene_toml"):
+            derive = Deriver(recipe=(store.meta["scene_toml"], store.meta.get("model_options") or {}))
+        return cls(t=None, q=None, v=None, a=None, multipliers=None, work=None, dissipated=None,
+                   names=store.attrs["names"], joint_rows=store.attrs["joint_rows"], stats=store.stats,
+                   meta=store.meta, body_layout=store.attrs.get("body_layout"),
+                   body_kinds=store.attrs.get("body_kinds"), dim=store.attrs.get("dim"), derive=derive, store=store)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Result":
+        """Read a Result back into memory: an .h5 file (finished, or streamed and partial: the
+        outputs on disk) or a .csv file (what its columns hold: :meth:`from_csv`)."""
         if Path(path).suffix == ".csv":
             return cls.from_csv(path)
-        try:
-            f = h5py.File(path, "r")
-        except OSError as e:
-            raise TwinbodyError(f"cannot read results file {path}: {e}") from None
-        with f:
-            # a streamed file (twinbody.stream) counts its complete outputs in attrs["rows"]: a file
-            # read after a kill holds exactly those (and its meta says status "running")
-            n = int(f.attrs["rows"]) if "rows" in f.attrs else None
-            arr = {k: f[k][:n] for k in cls._ARRAYS}
-            en = {k: f["energy"][k][:n] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
-            names = json.loads(f.attrs["names"])
-            rows = json.loads(f.attrs["joint_rows"])
-            stats = json.loads(f.attrs["stats"])
-            meta = json.loads(f.attrs["meta"])
-            layout = json.loads(f.attrs["body_layout"]) if "body_layout" in f.attrs else None
-            kinds = json.loads(f.attrs["body_kinds"]) if "body_kinds" in f.attrs else None
-        outputs = {"reaction_force": arr["reaction_force"], "reaction_torque": arr["reaction_torque"],
-                   "actuator_force": arr["actuator_force"], "actuator_torque": arr["actuator_torque"],
-                   "coordinates": arr["joint_coordinates"],
-                   "violation": arr["joint_violation"], "velocity_violation": arr["joint_velocity_violation"],
-                   "spring": arr["spring_values"], "drive": arr["drive_values"],
-                   "energy": np.column_stack([en["kinetic"], en["potential"]])}
-        return cls(t=arr["t"], q=arr["q"], v=arr["v"], a=arr["a"], multipliers=arr["multipliers"],
-                   outputs=outputs, work=en["work"], dissipated=en["dissipated"], names=names,
-                   joint_rows=rows, stats=stats, meta=meta, penalty_energy=en["penalty"], body_layout=layout,
-                   body_kinds=kinds)
-
+        with cls.open(path) as lazy:
+            res = lazy.in_memory()
+        c = res._src.get("joint_coordinates")
+        if c is not None and len(c):  # files of earlier versions unwrapped chunk by chunk
+            c = c.copy()
+            c[:, :, 1] = unwrap_rows(c[:, :, 1])[0]
+            res._src["joint_coordinates"] = c
+        return res
 
     # the columns a body may have in a CSV file (Result.columns), by suffix
     _BODY_COLUMNS = {"x [m]": ("q", 0), "y [m]": ("q", 1), "z [m]": ("q", 2), "angle [rad]": ("q", 2),
@@ -414,6 +870,13 @@ class Result:
                    joint_rows=[(0, 0)] * len(joints), stats={},
                    meta=dict(format="csv", file=str(path), not_in_csv=list(cls.CSV_MISSING)),
                    penalty_energy=energy["penalty"], body_layout=layout, body_kinds=kinds)
+
+
+def layout_attrs(names: dict, joint_rows, body_layout, body_kinds, dim: int) -> dict:
+    """The HDF5 attributes that describe a results file's columns (names, layout, units)."""
+    return {"names": json.dumps(names), "joint_rows": json.dumps([list(r) for r in joint_rows]),
+            "body_layout": json.dumps([list(r) for r in body_layout]), "body_kinds": json.dumps(list(body_kinds)),
+            "dim": int(dim), "units": json.dumps(UNITS)}
 
 
 def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:

@@ -5,6 +5,8 @@ import functools
 import inspect
 import math
 
+import numpy as np
+
 from .errors import SolverError
 from .model import compile_scene
 from .scene import Scene, load_scene
@@ -55,4 +57,129 @@ def solver_options(method: str) -> list[str]:
     from .solvers import explicit, ida
 
     fn = ida.solve if method == "mbd" else explicit.solve
-    return [p for p in inspect.signature(fn).parameters if p not in ("cs", "scene", "progress")]
+    return [p for p in inspect.signature(fn).parameters if p not in ("cs", "scene", "progress") and not p.startswith("_")]
+
+
+def open_result(path):
+    """The Result in a results file, its columns read when indexed (``Result.open``): also while
+    a run writes the file, and after the process writing it was killed."""
+    from .result import Result
+
+    return Result.open(path)
+
+
+def resume(path, *, keep: str | None = None, progress=None, flush_seconds: float | None = None):
+    """Continue the run a results file holds (killed, or stopped by Ctrl-C) from its last chunk
+    on disk to the end time it asked for, appending to the same file; returns the whole run's
+    Result. The FE path continues bit for bit: the file holds the stepper's whole state at every
+    chunk (half-step velocities, penalties that followed the masses, energy integrals), so the
+    result equals an uninterrupted run's. The MBD path restarts IDA at the last output's state
+    (positions, velocities and energy integrals; accelerations and multipliers solved there, BDF
+    from order 1), so the result agrees with an uninterrupted run within the tolerance;
+    ``meta["resumed"]`` says where the history restarted. ``keep`` (default: the run's own):
+    "memory" or "file" (the Result reads from the file)."""
+    import tomllib
+
+    from .errors import TwinbodyError
+    from .scene import Scene
+    from .stream import FileStore
+
+    store = FileStore(path)
+    meta = store.meta
+    status = meta.get("status")
+    if status == "ok":
+        store.close()
+        raise TwinbodyError(f"the run in {path} finished (status 'ok'): there is nothing to resume")
+    if status == "failed":
+        store.close()
+        raise TwinbodyError(f"the run in {path} failed ({meta.get('error', '?')}); resuming it would meet the same "
+                            "failure: run it again with other options")
+    if status not in ("running", "interrupted") or "options" not in meta or "scene_toml" not in meta:
+        store.close()
+        raise TwinbodyError(f"{path} is not the file of a streamed run that can be resumed (status {status!r})")
+    method = meta["method"]
+    opts = {k: v for k, v in meta["options"].items() if k != "keep"}
+    keep = keep or meta["options"].get("keep", "memory")
+    scene = Scene.from_dict(tomllib.loads(meta["scene_toml"]))
+    if store.rows == 0:  # nothing on disk yet: the run again
+        store.close()
+        return simulate(scene, method, output=path, keep=keep, progress=progress, flush_seconds=flush_seconds,
+                        **opts)
+    point = _ResumeFE(store) if method == "fe" else _ResumeMBD(store)
+    run = dict(opts, output=path, keep="file", progress=progress, flush_seconds=flush_seconds, _resume=point)
+    if method == "fe":
+        from .solvers import explicit
+
+        res = explicit.solve(scene, **run)
+    else:
+        from .solvers import ida
+
+        res = ida.solve(compile_scene(scene), **run)
+    return res.in_memory() if keep == "memory" else res
+
+
+class _Resume:
+    """Where a resumed run starts: the file's last complete row."""
+
+    def __init__(self, store):
+        self.store = store
+        n = self.rows = store.rows
+        self.time = float(store.columns["t"][n - 1])
+        before = store.meta.get("resumed") or []
+        self.note = list(before) + [dict(from_row=n, time=self.time, how=self.how)]
+
+
+class _ResumeFE(_Resume):
+    how = "the stepper's whole state restored from the file: bit for bit the uninterrupted run"
+
+    def __init__(self, store):
+        from .errors import TwinbodyError
+
+        super().__init__(store)
+        cp = store.checkpoints()
+        if cp is None or not len(cp) or cp[-1, 0] != self.rows - 1:
+            store.close()
+            raise TwinbodyError(f"{store.path} holds no stepper state for its last chunk (a file of an earlier "
+                                "version?): the FE run cannot be continued bit for bit; run it again")
+        self.state = cp[-1, 1:]
+
+    def skip(self, sys, defl, first_steps, first_times, rows_iter) -> list:
+        """Restore the stepper and the deflection maxima; the rows after the file's: (steps,
+        times, step before) pieces."""
+        from .errors import TwinbodyError
+
+        k = len(sys.snapshot())
+        sys.restore(self.state[:k])
+        defl.restore(self.state[k:])
+        n, done = self.rows, 0
+        chunk = (first_steps, first_times)
+        while chunk is not None and done + len(chunk[0]) < n:
+            done += len(chunk[0])
+            chunk = next(rows_iter, None)
+        if chunk is None:
+            return []
+        steps, times = chunk
+        i = n - done  # the file's last row is chunk row i - 1
+        if times[i - 1] != self.time or int(steps[i - 1]) != sys.steps:
+            raise TwinbodyError(f"{self.store.path}: the run's output grid and the file's rows do not match "
+                                f"(row {n - 1}: t = {self.time!r} s in the file, {float(times[i - 1])!r} s now)")
+        return [(steps[i:], times[i:], int(steps[i - 1]))]
+
+
+class _ResumeMBD(_Resume):
+    how = "IDA restarted at this output's state (BDF history restarted)"
+
+    def __init__(self, store):
+        super().__init__(store)
+        c, n = store.columns, self.rows
+        self.q, self.v = np.asarray(c["q"][n - 1]), np.asarray(c["v"][n - 1])
+        self.work, self.dissipated = float(c["energy/work"][n - 1]), float(c["energy/dissipated"][n - 1])
+
+    def energy(self, L) -> np.ndarray:
+        """A state vector holding the energy integrals where layout L puts them (ida._pack)."""
+        y = np.zeros(L["n"])
+        if L["iw"] >= 0:
+            y[L["iw"]] = self.work
+        if L["id"] >= 0:
+            y[L["id"]] = self.dissipated
+        return y

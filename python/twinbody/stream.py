@@ -1,18 +1,29 @@
-"""Results that survive: an HDF5 sink the solvers append to while they run, and Ctrl-C handling.
+"""Results files a run writes while it goes on, that another process reads meanwhile, and that
+survive a kill; and Ctrl-C handling.
 
-``simulate(..., output="run.h5")`` opens a :class:`Sink`; the solver hands it a Result for every
-few completed outputs (a chunk: its derived outputs computed from that chunk's (t, q, v, lambda)).
-Each chunk is appended to resizable datasets (the layout of :meth:`Result.to_hdf5`) and the file is
-flushed, so a file read after the process was killed (SIGKILL) holds every completed chunk and its
-metadata. ``meta["status"]`` is "running" while the run goes on, then "ok", "failed" (with
-``meta["error"]``) or "interrupted" (Ctrl-C). The attribute ``rows`` counts the complete outputs.
+``simulate(..., output="run.h5")`` streams the run to an HDF5 file in HDF5's single-writer /
+multiple-reader mode (SWMR): the recorder (twinbody.recorder) appends a chunk of outputs every
+``flush_seconds`` (and every ``FLUSH_ROWS`` outputs), each stored column (result.STORED: the
+state the derived quantities come from) to a resizable dataset, then the count of complete rows
+to the dataset ``_rows``; SWMR flushes HDF5's metadata in dependency order, so the file on disk is
+always consistent: a reader (:class:`FileStore`, ``Result.open``, ``twinbody status``) opened at
+any moment sees every chunk up to ``_rows`` whole and never a half-written one, holds no lock and
+never writes, and a file left by a killed process (SIGKILL) holds every chunk written before. The
+run's metadata is in the attribute ``meta`` from the start (``status`` "running") and in the
+dataset ``_meta`` as it changes ("ok", "failed" with ``error``, "interrupted"); at the end of the
+run the attributes ``meta``, ``stats`` and ``rows`` get their final values and the datasets only a
+running file needs go, so that a finished file reads like one :meth:`Result.save` wrote. FE runs also append the stepper's whole state at
+the end of every chunk (``_checkpoint``: the output row, then ExplicitSystem.snapshot()), which
+``resume`` continues from bit for bit.
 
-Nothing is touched between two flushes (rows are buffered in memory and written together), so the
-file on disk is always the state of the last flush.
+A file a killed process was writing keeps HDF5's "open for writing" mark: h5py opens it only in
+SWMR read mode (``h5py.File(path, "r", libver="latest", swmr=True)``), which FileStore does by
+itself; ``resume`` copies it to a fresh file (which clears the mark).
 """
 from __future__ import annotations
 
 import json
+import os
 import signal
 import threading
 import time
@@ -25,8 +36,8 @@ from .errors import TwinbodyError
 
 FLUSH_SECONDS = 1.0   # a chunk is written at least this often (wall clock) while outputs come in
 FLUSH_ROWS = 10000    # ... and whenever this many outputs are waiting
-
-ENERGY_KEYS = ("kinetic", "potential", "work", "dissipated", "penalty")
+FORMAT = "twinbody-results-2"
+BIG_LIST = 10000      # meta lists longer than this (the output times) go to datasets of their own
 
 
 class RunInterrupted(TwinbodyError, KeyboardInterrupt):
@@ -40,17 +51,44 @@ class RunInterrupted(TwinbodyError, KeyboardInterrupt):
         super().__init__(message)
 
 
-def _arrays(res) -> dict:
-    from .result import Result
+def _h5open(path, mode: str, **kw):
+    import h5py
 
-    out = {k: np.asarray(getattr(res, k)) for k in Result._ARRAYS}
-    for k in ENERGY_KEYS:
-        out["energy/" + k] = np.asarray(getattr(res.energy, k))
-    return out
+    try:
+        return h5py.File(path, mode, locking=False, **kw)
+    except TypeError:  # h5py < 3.5: no locking argument
+        return h5py.File(path, mode, **kw)
+
+
+def meta_json(f, meta: dict) -> str:
+    """The meta as JSON for file ``f``: a list of more than BIG_LIST numbers (the output times of
+    a long run) goes to the dataset ``_meta_<key>`` and the JSON holds ``"@_meta_<key>"`` instead
+    (FileStore puts it back), so that attributes stay small."""
+    from .result import _jsonable
+
+    def big(path: str, x):
+        if isinstance(x, dict):
+            return {k: big(f"{path}_{k}", v) for k, v in x.items()}
+        if isinstance(x, (list, tuple, np.ndarray)) and len(x) > BIG_LIST:
+            name = "_meta" + path
+            if name not in f:
+                f.create_dataset(name, data=np.asarray(x, float))
+            return "@" + name
+        return x
+
+    return json.dumps(_jsonable(big("", meta)))
+
+
+def _unbig(f, x):
+    if isinstance(x, dict):
+        return {k: _unbig(f, v) for k, v in x.items()}
+    if isinstance(x, str) and x.startswith("@_meta") and x[1:] in f:
+        return f[x[1:]][()]
+    return x
 
 
 class Sink:
-    """Appends Result chunks to an HDF5 file; see the module docstring."""
+    """Appends chunks of a run's stored columns to an HDF5 file in SWMR mode (module docstring)."""
 
     def __init__(self, path, *, flush_seconds: float = FLUSH_SECONDS, flush_rows: int = FLUSH_ROWS,
                  extra_meta: dict | None = None):
@@ -61,15 +99,16 @@ class Sink:
         self.flush_rows = int(flush_rows)
         self.extra_meta = dict(extra_meta or {})
         self.file = None
+        self.header = None     # what start() was given
         self.rows = 0          # rows on disk
-        self.written = 0       # outputs of the run written so far (write_upto)
         self.chunks = 0        # flushes that wrote rows
         self._last = time.perf_counter()
         self.closed = False
+        self._readers = []     # FileStores reading through this file while it is open
 
     def due(self, rows: int) -> bool:
         """Whether the outputs computed so far (``rows``) beyond those written should be written now."""
-        pending = rows - self.written
+        pending = rows - self.rows
         return pending > 0 and (pending >= self.flush_rows or time.perf_counter() - self._last >= self.flush_seconds)
 
     def room(self, rows: int) -> int:
@@ -77,85 +116,137 @@ class Sink:
         count (at least 1; flush_seconds <= 0, write every output: 1)."""
         if self.flush_seconds <= 0:
             return 1
-        return max(1, self.flush_rows - (rows - self.written))
+        return max(1, self.flush_rows - (rows - self.rows))
 
-    def write_upto(self, rows: int, chunk) -> None:
-        """Append outputs [written, rows), ``chunk(slice)`` building their Result; the first call
-        creates the file (metadata and the initial state) even with nothing new."""
-        if rows > self.written or self.file is None:
-            self.append(chunk(slice(self.written, rows)))
-            self.written = rows
+    def start(self, *, attrs: dict, meta: dict, columns: dict[str, tuple], snapshot_size: int = 0,
+              copy_from: "FileStore | None" = None) -> None:
+        """Create the file: the layout attributes, the metadata (status "running"), an empty
+        resizable dataset per stored column (``columns``: name -> row shape), the FE checkpoint
+        rows (``snapshot_size`` values each); ``copy_from``: first copy that file's rows and
+        checkpoints (resume). Then SWMR mode: from here on only appends."""
+        self.header = dict(attrs=attrs, meta=meta, columns=columns, snapshot_size=snapshot_size)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp") if copy_from is not None else self.path
+        f = _h5open(tmp, "w", libver="latest")
+        try:
+            for k, v in attrs.items():
+                f.attrs[k] = v
+            f.attrs["format"] = FORMAT
+            start_meta = dict(meta, **self.extra_meta, status="running", streamed=True)
+            f.attrs["meta"] = meta_json(f, start_meta)
+            f.attrs["stats"] = json.dumps({})
+            f.attrs["rows"] = 0
+            for k, shape in columns.items():
+                rowbytes = max(8 * int(np.prod(shape, dtype=np.int64)), 8)
+                chunk_rows = int(max(1, min(4096, (1 << 16) // rowbytes)))
+                # an empty trailing dimension (a scene without springs, say) needs a positive chunk
+                # size, which HDF5 allows only along a resizable dimension
+                f.create_dataset(k, shape=(0, *shape), maxshape=(None,) + tuple(d if d else None for d in shape),
+                                 dtype="f8", chunks=(chunk_rows,) + tuple(max(d, 1) for d in shape))
+            if snapshot_size:
+                f.create_dataset("_checkpoint", shape=(0, 1 + snapshot_size), maxshape=(None, 1 + snapshot_size),
+                                 dtype="f8", chunks=(4, 1 + snapshot_size))
+            f.create_dataset("_rows", data=np.zeros(1, np.int64))
+            for k in ("_meta", "_stats"):
+                f.create_dataset(k, shape=(0,), maxshape=(None,), dtype="u1", chunks=(1 << 14,))
+            self.file = f
+            if copy_from is not None:
+                self._copy(copy_from)
+            f.swmr_mode = True
+            self._write_json("_meta", start_meta)
+            self._commit()
+        except BaseException:
+            f.close()
+            self.file = None
+            raise
+        if copy_from is not None:
+            copy_from.close()
+            os.replace(tmp, self.path)  # the open file follows its inode: the path now holds the copy
 
-    def _open(self, res) -> None:
-        import h5py
+    def _copy(self, src: "FileStore") -> None:
+        n = src.rows
+        for k in self.header["columns"]:
+            d = self.file[k]
+            d.resize(n, axis=0)
+            for lo in range(0, n, 1 << 15):
+                d[lo:min(n, lo + (1 << 15))] = src.columns[k].rows(lo, lo + (1 << 15))
+        cp = src.checkpoints()
+        if cp is not None and "_checkpoint" in self.file:
+            cp = cp[cp[:, 0] < n]
+            self.file["_checkpoint"].resize(len(cp), axis=0)
+            self.file["_checkpoint"][:] = cp
+        self.rows = n
 
+    def _write_json(self, key: str, value: dict) -> None:
         from .result import _jsonable
 
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # default (earliest) format: readable after a kill, no h5clear needed; no file lock, so that the
-        # file can be read while the run goes on (h5py.File(path, "r", locking=False))
-        try:
-            f = h5py.File(self.path, "w", locking=False)
-        except TypeError:  # h5py < 3.5
-            f = h5py.File(self.path, "w")
-        for k, a in _arrays(res).items():
-            shape = (0,) + a.shape[1:]
-            rowbytes = max(8 * int(np.prod(a.shape[1:], dtype=np.int64)), 8)
-            chunk_rows = int(max(1, min(4096, (1 << 16) // rowbytes)))
-            # an empty trailing dimension (a scene without springs, say) needs a positive chunk
-            # size, which HDF5 allows only along a resizable dimension
-            f.create_dataset(k, shape=shape, maxshape=(None,) + tuple(d if d else None for d in a.shape[1:]),
-                             dtype="f8", chunks=(chunk_rows,) + tuple(max(d, 1) for d in a.shape[1:]))
-        f.attrs["names"] = json.dumps(res.names)
-        f.attrs["joint_rows"] = json.dumps(res.joint_rows)
-        f.attrs["body_layout"] = json.dumps(res.body_layout)
-        f.attrs["body_kinds"] = json.dumps(res.body_kinds)
-        f.attrs["units"] = json.dumps({"t": "s", "q": "m, rad", "v": "m/s, rad/s", "a": "m/s^2, rad/s^2",
-                                       "reaction_force": "N", "reaction_torque": "N m",
-                                       "joint_violation": "m", "spring_values": "m, m/s, N, m",
-                                       "drive_values": "N m", "energy": "J"})
-        f.attrs["stats"] = json.dumps({})
-        f.attrs["meta"] = json.dumps(_jsonable(dict(res.meta, **self.extra_meta, status="running",
-                                                    streamed=True)))
-        f.attrs["rows"] = 0
-        self.file = f
+        b = np.frombuffer(json.dumps(_jsonable(value)).encode(), np.uint8)
+        d = self.file[key]
+        d.resize(len(b), axis=0)
+        d[:] = b
+        d.flush()
 
-    def append(self, res) -> None:
-        """Write the rows of ``res`` (a Result of the new outputs only) and flush."""
+    def _commit(self) -> None:
+        self.file["_rows"][0] = self.rows
+        self.file["_rows"].flush()
+
+    def append(self, cols: dict, snapshot: np.ndarray | None = None) -> None:
+        """Append rows (``cols``: name -> the new rows of every stored column), the stepper's state
+        after the last of them (FE), then the new row count; flushed in that order."""
         if self.closed:
             return
-        if self.file is None:
-            self._open(res)
-        n = len(res.t)
+        f = self.file
+        n = len(cols["t"])
         if n:
-            f = self.file
-            for k, a in _arrays(res).items():
+            for k in self.header["columns"]:
                 d = f[k]
                 d.resize(self.rows + n, axis=0)
-                d[self.rows:self.rows + n] = a
+                d[self.rows:] = cols[k]
+                d.flush()
+            if snapshot is not None and "_checkpoint" in f:
+                d = f["_checkpoint"]
+                d.resize(d.shape[0] + 1, axis=0)
+                d[-1] = np.concatenate([[self.rows + n - 1], snapshot])
+                d.flush()
             self.rows += n
-            f.attrs["rows"] = self.rows
             self.chunks += 1
-        self.file.flush()
+            self._commit()
         self._last = time.perf_counter()
 
-    def close(self, res, status: str, error: str | None = None) -> None:
-        """Final metadata and statistics of the whole run (``res`` is the full Result or the last
-        chunk's; only its meta and stats are used)."""
+    def reader(self) -> "FileStore":
+        """A FileStore reading through this open file (the same process: checks at the end of a
+        run); after close() it opens the file read-only itself."""
+        store = FileStore(self.path, file=self.file)
+        self._readers.append(store)
+        return store
+
+    def close(self, meta: dict, stats: dict, status: str, error: str | None = None) -> None:
+        """Final metadata and statistics of the whole run, also as the file's attributes."""
         from .result import _jsonable
 
-        if self.closed:
+        if self.closed or self.file is None:
             return
-        if self.file is None:
-            self._open(res)
-        meta = dict(res.meta, **self.extra_meta, status=status, streamed=True, chunks=self.chunks)
+        meta = dict(meta, **self.extra_meta, status=status, streamed=True, chunks=self.chunks)
         if error:
             meta["error"] = error
-        self.file.attrs["meta"] = json.dumps(_jsonable(meta))
-        self.file.attrs["stats"] = json.dumps(_jsonable(res.stats))
-        self.file.flush()
+        self._write_json("_meta", meta)
+        self._write_json("_stats", stats)
         self.file.close()
+        for r in self._readers:
+            r.detach()
         self.closed = True
+        f = _h5open(self.path, "r+")  # the run is over: the attributes plain readers look at
+        try:
+            f.attrs["meta"] = meta_json(f, meta)
+            f.attrs["stats"] = json.dumps(_jsonable(stats))
+            f.attrs["rows"] = self.rows
+            # what only a running file needs goes (the datasets left are the results); the checkpoints
+            # stay in an interrupted one, which resume continues
+            for k in ("_meta", "_stats") + (() if status == "interrupted" else ("_checkpoint",)):
+                if k in f:
+                    del f[k]
+        finally:
+            f.close()
 
     def abort(self) -> None:
         """Close the file without new metadata (an unexpected exception: status stays "running")."""
@@ -164,6 +255,127 @@ class Sink:
                 self.file.close()
             finally:
                 self.closed = True
+                for r in self._readers:
+                    r.detach()
+
+
+class FileStore:
+    """Reads a results file (streamed, finished, killed, or written by Result.save): its layout
+    attributes, metadata, statistics and columns (result.Column, loaded when indexed). Opens
+    without a lock and, for a file still (or last) open for writing, in SWMR read mode."""
+
+    def __init__(self, path, file=None):
+        from .result import DERIVED, STORED, Column
+
+        self.path = Path(path)
+        self._f = file
+        self._borrowed = file is not None
+        f = self.file
+        try:
+            a = f.attrs
+            self.attrs = {k: json.loads(a[k]) for k in ("names", "joint_rows", "body_layout", "body_kinds") if k in a}
+            if "dim" in a:
+                self.attrs["dim"] = int(a["dim"])
+            if "names" not in self.attrs or "t" not in f:
+                raise TwinbodyError(f"{path} is not a twinbody results file (no names or no t)")
+            self.meta = self._json("_meta", "meta")
+            self.stats = self._json("_stats", "stats")
+            self.rows = self._count()
+            self.columns = {}
+            for k in STORED + tuple(DERIVED):
+                if k in f:
+                    ds = f[k]
+                    self.columns[k] = Column(self.rows, ds.shape[1:], self._fetcher(k), k)
+        except Exception:
+            self.close()
+            raise
+
+    @property
+    def file(self):
+        if self._f is None:
+            try:
+                try:
+                    self._f = _h5open(self.path, "r")
+                except OSError:  # open for writing, or killed while it was: SWMR read
+                    self._f = _h5open(self.path, "r", libver="latest", swmr=True)
+            except OSError as e:
+                raise TwinbodyError(f"cannot read results file {self.path}: {e}") from None
+        return self._f
+
+    def _json(self, dset: str, attr: str) -> dict:
+        f = self.file
+        if dset in f and f[dset].shape[0]:
+            d = f[dset]
+            if self.swmr:
+                d.refresh()
+            return _unbig(f, json.loads(bytes(d[:]).decode()))
+        return _unbig(f, json.loads(f.attrs[attr])) if attr in f.attrs else {}
+
+    @property
+    def swmr(self) -> bool:
+        return bool(getattr(self.file, "swmr_mode", False))
+
+    def _count(self) -> int:
+        f = self.file
+        if "_rows" in f:
+            if self.swmr:
+                f["_rows"].refresh()
+            return int(f["_rows"][0])
+        return int(f.attrs["rows"]) if "rows" in f.attrs else len(f["t"])
+
+    def _fetcher(self, name: str):
+        def fetch(lo: int, hi: int) -> np.ndarray:
+            d = self.file[name]
+            if self.swmr and d.shape[0] < hi:
+                d.refresh()
+            return d[lo:hi]
+        return fetch
+
+    def checkpoints(self) -> np.ndarray | None:
+        """The FE checkpoints (row, state...) of rows on disk, or None."""
+        f = self.file
+        if "_checkpoint" not in f:
+            return None
+        d = f["_checkpoint"]
+        if self.swmr:
+            d.refresh()
+        cp = d[:]
+        return cp[cp[:, 0] < self.rows] if len(cp) else cp
+
+    def detach(self) -> None:
+        """The writer closed the file this store borrowed: open it read-only from now on."""
+        if self._borrowed:
+            self._f, self._borrowed = None, False
+
+    def close(self) -> None:
+        if self._f is not None and not self._borrowed:
+            try:
+                self._f.close()
+            except Exception:  # already closed by h5py
+                pass
+        self._f, self._borrowed = None, False
+
+
+def status(path) -> dict:
+    """What a results file says right now (also while a run writes it): status, simulated time
+    reached, outputs on disk, the latest values, the error, the scene and method."""
+    from .result import Result
+
+    with Result.open(path) as res:
+        n = len(res)
+        out = dict(path=str(path), status=res.meta.get("status", "?"), scene=res.meta.get("scene"),
+                   method=res.meta.get("method"), t_end=res.meta.get("t_end"), outputs=n,
+                   time=float(res.t[n - 1]) if n else None, error=res.meta.get("error"), latest={})
+        if n:
+            for b in res.names["bodies"]:
+                view = res.body(b)
+                out["latest"][f"{b}.position [m]"] = np.asarray(view.position[n - 1]).tolist()
+                if view.angle is not None:
+                    out["latest"][f"{b}.angle [rad]"] = float(view.angle[n - 1])
+            e = res.energy
+            for k in ("kinetic", "potential", "work", "dissipated"):
+                out["latest"][f"energy.{k} [J]"] = float(getattr(e, k)[n - 1])
+    return out
 
 
 class Interrupt:

@@ -237,11 +237,12 @@ def output_times(scene, options: dict, extra: list[float]) -> list[float] | None
     """The run's output times with the metrics' times added (None: leave the solver's default)."""
     if not extra:
         return options.get("output_times")
-    from .solvers.ida import output_grid
+    from .recorder import OutputGrid
 
     t_end = float(scene.t_end if options.get("t_end") is None else options["t_end"])
     base = options.get("output_times")
-    grid = (np.asarray(base, float) if base is not None else output_grid(0.0, t_end, None, scene.output_interval, []))
+    grid = (np.asarray(base, float) if base is not None else
+            OutputGrid(0.0, t_end, None, scene.output_interval).values())
     return np.union1d(grid, np.asarray(extra, float)).tolist()
 
 

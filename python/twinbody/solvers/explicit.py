@@ -83,10 +83,11 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
-from ..result import Result
+from ..recorder import OutputGrid, RunRecorder, requested_times, stored_shapes
+from ..result import Deriver, Result
 from ..scene import Scene, load_scene
 from .assembly import assemble, judge
-from .ida import accelerations, length_scale, output_grid
+from .ida import accelerations, length_scale
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
 
@@ -161,9 +162,10 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           generic: bool = False, critical_method: str | None = None, max_angle: float = MAX_ANGLE,
           follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
           max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES,
-          accuracy: str = "raise", assembly: str = "raise") -> Result:
+          accuracy: str = "raise", assembly: str = "raise", keep: str = "memory", _resume=None) -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
-    core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check)."""
+    core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check).
+    ``output``, ``keep``: twinbody.recorder (``keep="file"``: the Result reads from the file)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
                equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape,
@@ -198,96 +200,105 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                    1e300 if max_dissipation is None else float(max_dissipation), floor)
     h = plan.dt
     sys.reset(t0, S.q0, S.v0, h)
-
-    grid = output_grid(t0, t_end, output_times, cs.scene.output_interval,
-                       [b for b, _ in cs.breakpoints if t0 < b < t_end])
-    steps_at = np.unique(np.rint((grid - t0) / h).astype(np.int64))
-    n_total = int(steps_at[-1])
-    n_out = len(steps_at)
+    bps = np.array([b for b, _ in cs.breakpoints if t0 < b < t_end])
+    grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, bps)
+    n_total = int(np.rint((t_end - t0) / h))  # the step of the last output (t_end is one)
+    n_out = min(len(grid), n_total + 1)       # rows at most: one per requested time, one per step
     nq, nv, nc = sys.nq, sys.nv, sys.nc
-    guard_rails(cs, n_total, n_out, h, nq, nv, nc, max_steps=max_steps, max_output_bytes=max_output_bytes)
-    Q, V, A = np.empty((n_out, nq)), np.empty((n_out, nv)), np.empty((n_out, nv))
-    L, E, T = np.empty((n_out, nc)), np.empty((n_out, nc)), np.empty((n_out, 5))
-    first = sys.record()
-    Q[0], V[0], A[0], L[0], E[0] = first["q"], first["v"], first["a"], first["lam"], first["e"]
-    T[0] = [first[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]
-    deltas = np.diff(steps_at)
-    # chunks of about 1 % of the run each (progress and responsiveness), each one C++ call
-    bounds = np.searchsorted(np.cumsum(deltas), np.linspace(0, n_total, 101)[1:], side="left")
-    bounds = np.unique(np.minimum(bounds + 1, len(deltas)))
+    guard_rails(cs, n_total, n_out, h, nq, nv, nc, max_steps=max_steps, max_output_bytes=max_output_bytes, keep=keep,
+                output=output)
     meta = dict(method="fe", dt=h, kp=None if kp is None else _kp_text(kp), damping_ratio=plan.damping_ratio,
                 safety=plan.safety, smoothing=smoothing,
                 smoothing_shape=smoothing_shape if smoothing else None, equilibrium_start=bool(equilibrium_start),
                 generic=bool(generic), follow_masses=follow, t_end=t_end, status="running",
                 options=dict(dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
                              smoothing_shape=smoothing_shape, equilibrium_start=equilibrium_start, t_end=t_end,
-                             output_times=None if output_times is None else np.asarray(output_times).tolist(),
+                             output_times=requested_times(output_times),
                              allow_unstable=allow_unstable, max_separation=max_separation,
                              energy_growth=energy_growth, generic=generic, critical_method=critical_method,
                              max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation,
-                             accuracy=accuracy, assembly=assembly),
+                             accuracy=accuracy, assembly=assembly, keep=keep),
                 assembly=S.assembly.as_meta(),
                 penalty_offset=dict(zip(cs.joint_names, [plan.offset[r0:r0 + n].tolist() for r0, n in cs.joint_rows])),
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
-    dae = _core.DaeSystem(cs.model)
     groups = penalty.row_groups(sys)
-    bps = np.array([b for b, _ in cs.breakpoints if t0 < b < t_end])
+    defl = _Deflections(cs, groups, length_scale(cs))
+    nj = len(cs.joint_names)
 
-    def out_times(i0: int, i1: int) -> np.ndarray:
-        """Output times of rows i0..i1: the step times, except that a requested time (a breakpoint
-        first: several requested times may round to its step) that is a step time up to rounding
-        (t0 + n dt in floating point) is reported as requested, so that outputs at breakpoints
-        carry the laws' right limits as on the MBD path."""
-        times = t0 + steps_at[i0:i1] * h
-        for cands in (bps, grid):
-            if len(cands) == 0:
-                continue
-            near = np.minimum(np.clip(np.searchsorted(cands, times), 1, max(len(cands) - 1, 1)), len(cands) - 1)
-            near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
-            snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps_at[i0:i1] * h)
-            times = np.where(snap, cands[near], times)
-        return times
+    def columns(lo: int, hi: int) -> dict:
+        B = rec.buf
+        return {"t": B["t"][lo:hi], "q": B["q"][lo:hi], "v": B["v"][lo:hi], "a": B["a"][lo:hi],
+                "multipliers": B["lam"][lo:hi], "energy/work": B["tot"][lo:hi, 0],
+                "energy/dissipated": B["tot"][lo:hi, 1], "energy/penalty": B["tot"][lo:hi, 2],
+                "joint_violation": B["sep"][lo:hi]}
 
-    from ..stream import open_sink
+    rec = RunRecorder(cs, buffers={"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,),
+                                   "tot": (5,), "sep": (nj,)},
+                      rows=n_out, columns=columns, shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
+                      output=output, flush_seconds=flush_seconds, keep=keep,
+                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state()]), derive=Deriver(model=cs.model),
+                      model_options=dict(startup_ramp=smoothing, spring_ramp=smoothing, ramp_shape=smoothing_shape))
+    B = rec.buf
 
-    sink = open_sink(output, flush_seconds)
-
-    def write(upto: int) -> None:
-        if sink is not None:
-            sink.write_upto(upto, lambda sl: _result(cs, out_times(sl.start, sl.stop), Q[sl], V[sl], A[sl], L[sl], E[sl],
-                                                     T[sl], {}, meta, groups, dae=dae))
+    def recorded(c0: int, c1: int, times: np.ndarray) -> None:
+        """Rows c0 .. c1 - 1 of the buffers were stepped to: their times, deflections, checks."""
+        B["t"][c0:c1] = times
+        for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
+            B["sep"][c0:c1, j] = np.sqrt(np.sum(B["e"][c0:c1, r0:r0 + nt] ** 2, axis=1))
+        defl.update(B["sep"][c0:c1], B["e"][c0:c1])
+        rec.commit(c1 - c0)
 
     from ..stream import catch_interrupt
 
-    rows, start, cpu_step = 1, 0, 0.0
+    rows_iter = _step_rows(grid, t0, h, bps)
+    first_steps, first_times = next(rows_iter)
+    if _resume is None:
+        first = sys.record()
+        B["q"][0], B["v"][0], B["a"][0], B["lam"][0], B["e"][0] = first["q"], first["v"], first["a"], first["lam"], first["e"]
+        B["tot"][0] = [first[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]
+        recorded(0, 1, first_times[:1])
+        pending = [(first_steps[1:], first_times[1:], int(first_steps[0]))]
+    else:
+        pending = _resume.skip(sys, defl, first_steps, first_times, rows_iter)
+        rec.seed_last({"t": _resume.time})
+    cpu_step = 0.0
     interrupted = False
+    per_call = max(1, n_total // 100)  # steps per C++ call: progress and Ctrl-C within 1 % of the run
     try:
         with catch_interrupt() as stop_flag:
-            write(1)  # the file exists, with its metadata and the initial state, before the first step
-            for stop in bounds:
-                if stop <= start:
-                    continue
-                c0 = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
-                got = sys.run(deltas[start:stop], Q[rows:], V[rows:], A[rows:], L[rows:], E[rows:], T[rows:])
-                cpu_step += time.thread_time() - c0
-                rows += got
-                if got < stop - start:
+            rec.interrupt = stop_flag
+            rec.start(snapshot_size=len(sys.snapshot()) + defl.size,
+                      copy_from=None if _resume is None else _resume.store)  # before the first step
+            failed = False
+            for steps, times, prev in _chunks(pending, rows_iter):
+                j = 0
+                while j < len(steps) and not failed:
+                    if rec.room() <= 0:
+                        rec.make_room()
+                    k = min(rec.room(), len(steps) - j,
+                            max(1, int(np.searchsorted(steps, steps[j] + per_call, side="right")) - j))
+                    deltas = np.diff(np.concatenate([[prev if j == 0 else steps[j - 1]], steps[j:j + k]]))
+                    c0 = rec.count
+                    t_c = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
+                    got = sys.run(deltas, B["q"][c0:], B["v"][c0:], B["a"][c0:], B["lam"][c0:], B["e"][c0:],
+                                  B["tot"][c0:])
+                    cpu_step += time.thread_time() - t_c
+                    recorded(c0, c0 + got, times[j:j + got])
+                    j += got
+                    failed = got < k
+                    if progress:
+                        progress(float(steps[j - 1]) / max(n_total, 1) if j else 0.0)
+                    if stop_flag.requested:
+                        interrupted = True
+                        break
+                    rec.make_room()
+                if failed or interrupted:
                     break
-                start = stop
-                if progress:
-                    progress(float(steps_at[rows - 1]) / max(n_total, 1))
-                if stop_flag.requested:
-                    interrupted = True
-                    break
-                if sink is not None and sink.due(rows):
-                    write(rows)
     except BaseException:
-        if sink is not None:
-            sink.abort()
+        rec.abort()
         raise
     failed = sys.status != 0
-    times = out_times(0, rows)
     stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
                  wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
                  us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
@@ -297,22 +308,18 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     stats["kp_end"] = {name: float(kp_end[r0]) for name, (r0, _) in zip(cs.joint_names, cs.joint_rows)}
     if any(nr for _, nr in groups):
         stats["max_angle"] = float(max_angle)
-        stats["max_angle_deflection"] = {
-            name: float(np.max(np.linalg.norm(E[:rows, r0 + nt:r0 + n], axis=1), initial=0.0))
-            for name, (r0, n), (nt, nr) in zip(cs.joint_names, cs.joint_rows, groups) if nr}
+        stats["max_angle_deflection"] = defl.angle_maxima()
     meta["status"] = "failed" if failed else ("interrupted" if interrupted else "ok")
-    res = _result(cs, times, Q[:rows], V[:rows], A[:rows], L[:rows], E[:rows], T[:rows], stats, meta, groups,
-                  dae=dae)
-    if sink is not None:
-        res.meta["output"] = str(sink.path)
+    if _resume is not None:
+        meta["resumed"] = _resume.note
+    res = rec.result(stats, meta)
+    t_last = float(rec.last("t")[()])
     if interrupted:
         from ..stream import RunInterrupted, interrupted_message
 
-        write(rows)
-        msg = interrupted_message(cs.scene.name, "FE", float(times[-1]), rows, sink and sink.path)
-        if sink is not None:
-            sink.close(res, "interrupted", msg)
-        raise RunInterrupted(msg, time=float(times[-1]), partial=res, output=sink and sink.path)
+        msg = interrupted_message(cs.scene.name, "FE", t_last, rec.rows, rec.output)
+        rec.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=t_last, partial=res, output=rec.output)
     if failed:
         t_fail = float(sys.time)
         j = sys.fail_joint
@@ -336,22 +343,16 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         msg = (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
                f"t = {t_fail:.6g} s (step {sys.steps}, "
                f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-               f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
-               f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
-        if sink is not None:
-            write(rows)
-            sink.close(res, "failed", msg)
+               f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {t_last:.6g} s "
+               f"are in .partial" + (f" and in {rec.output}" if rec.output is not None else "") + ".")
+        rec.close(res, "failed", msg)
         raise SolverError(msg, time=t_fail, partial=res)
-    msg = accuracy_check(res, cs, groups, E[:rows], accuracy, h)
+    msg = accuracy_check(res, cs, defl, accuracy, h)
     if msg:
         res.meta.update(status="failed", error=msg)
-        if sink is not None:
-            write(rows)
-            sink.close(res, "failed", msg)
-        raise SolverError(msg, time=float(times[-1]), partial=res)
-    if sink is not None:
-        write(rows)
-        sink.close(res, "ok")
+        rec.close(res, "failed", msg)
+        raise SolverError(msg, time=t_last, partial=res)
+    rec.close(res, "ok")
     return res
 
 
@@ -373,27 +374,32 @@ PENALTY_WARN = 1e-3      # largest penalty energy / energy scale: an AccuracyWar
 PENALTY_RAISE = 1e-2     # ... a SolverError
 
 
-def accuracy_check(res: Result, cs: CompiledScene, groups, e: np.ndarray, mode: str, dt: float) -> str:
+def accuracy_check(res: Result, cs: CompiledScene, defl: "_Deflections", mode: str, dt: float) -> str:
     """stats["max_deflection_ratio"] (the largest penalty deflection of any joint over the run over
     the scene's length scale; rotational rows: their deflection in rad), stats["penalty_energy_share"]
     (the largest penalty energy over the energy scale max K + max|V - V0| + max|W| + max D +
     L x the largest joint reaction); an AccuracyWarning above DEFLECTION_WARN / PENALTY_WARN, the message of a SolverError
-    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). e: the penalty deflections per output and row."""
+    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). ``defl``: the deflections' maxima over
+    the run (_Deflections); the energies and reactions are read block by block (Result.row_blocks)."""
     L = length_scale(cs)
-    E = res.energy
-    viol = res.joint_violation / L
-    ang = np.zeros_like(viol)
-    for j, ((r0, n), (nt, nr)) in enumerate(zip(cs.joint_rows, groups)):
-        if nr:
-            ang[:, j] = np.linalg.norm(e[:, r0 + nt:r0 + n], axis=1)
-    ratio = np.maximum(viol, ang)
-    d_max = float(np.max(ratio, initial=0.0))
-    j, k = (np.unravel_index(int(np.argmax(ratio)), ratio.shape)[::-1] if ratio.size else (0, 0))
-    loads = L * float(np.max(np.linalg.norm(res.reaction_force, axis=-1), initial=0.0))
-    scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
-             + np.max(np.abs(E.dissipated)) + loads)
-    share = float(np.max(E.penalty) / scale) if scale > 0 else 0.0
-    kp = int(np.argmax(E.penalty))
+    d_max, j, k = max(defl.d_max, 0.0), defl.joint, defl.row
+    E = res.derived("energy", "reactions").energy
+    V0 = E.potential[0]
+    kmax = vmax = wmax = dmax = rmax = 0.0
+    pmax, kp = -math.inf, 0
+    for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
+        kmax = float(np.maximum(kmax, np.max(np.abs(E.kinetic[lo:hi]))))
+        vmax = float(np.maximum(vmax, np.max(np.abs(E.potential[lo:hi] - V0))))
+        wmax = float(np.maximum(wmax, np.max(np.abs(E.work[lo:hi]))))
+        dmax = float(np.maximum(dmax, np.max(np.abs(E.dissipated[lo:hi]))))
+        rmax = float(np.maximum(rmax, np.max(np.linalg.norm(res.reaction_force[lo:hi], axis=-1), initial=0.0)))
+        pen = E.penalty[lo:hi]
+        i = int(np.argmax(pen))
+        if pen[i] > pmax or (pen[i] != pen[i] and pmax == pmax):  # the first largest (or NaN), as np.argmax
+            pmax, kp = float(pen[i]), lo + i
+    loads = L * rmax
+    scale = kmax + vmax + wmax + dmax + loads
+    share = float(pmax / scale) if scale > 0 else 0.0
     res.stats.update(max_deflection_ratio=d_max, penalty_energy_share=share)
     if mode == "off" or (d_max <= DEFLECTION_WARN and share <= PENALTY_WARN):
         return ""
@@ -416,15 +422,115 @@ def accuracy_check(res: Result, cs: CompiledScene, groups, e: np.ndarray, mode: 
     return ""
 
 
+class _Deflections:
+    """The penalty deflections' maxima over a run, row block by row block (accuracy_check): the
+    largest of (a joint's translational deflection / the length scale, its rotational deflection in
+    rad) with where it is (the first such joint and row), and the largest rotational deflection per
+    joint. state() / restore(): as numbers, for the FE checkpoints."""
+
+    def __init__(self, cs: CompiledScene, groups, length: float):
+        self.cs, self.groups, self.length = cs, groups, length
+        self.rot = [j for j, (_, nr) in enumerate(groups) if nr]
+        self.d_max, self.joint, self.row, self.rows = -math.inf, 0, 0, 0
+        self.angles = np.zeros(len(cs.joint_names))
+
+    @property
+    def size(self) -> int:
+        return 4 + len(self.angles)
+
+    def update(self, sep: np.ndarray, e: np.ndarray) -> None:
+        n, nj = sep.shape
+        if n == 0:
+            return
+        ang = np.zeros_like(sep)
+        for j in self.rot:
+            (r0, nr), (nt, _) = self.cs.joint_rows[j], self.groups[j]
+            ang[:, j] = np.linalg.norm(e[:, r0 + nt:r0 + nr], axis=1)
+            self.angles[j] = max(self.angles[j], float(np.max(ang[:, j], initial=0.0)))
+        ratio = np.maximum(sep / self.length, ang)
+        if ratio.size:
+            i = int(np.argmax(ratio))
+            m = ratio.flat[i]
+            if m > self.d_max or (m != m and self.d_max == self.d_max):  # the first largest, as np.argmax
+                self.d_max, self.row, self.joint = float(m), self.rows + i // nj, i % nj
+        self.rows += n
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([[self.d_max, self.joint, self.row, self.rows], self.angles])
+
+    def restore(self, x: np.ndarray) -> None:
+        self.d_max, self.joint, self.row, self.rows = float(x[0]), int(x[1]), int(x[2]), int(x[3])
+        self.angles = np.array(x[4:], float)
+
+    def angle_maxima(self) -> dict:
+        return {self.cs.joint_names[j]: float(self.angles[j]) for j in self.rot}
+
+
+def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int = 1 << 16):
+    """The FE output rows, chunk by chunk: (steps, times). A row per distinct step nearest to a
+    requested time (np.rint((t - t0) / h)); its time t0 + step h, except that a requested time (a
+    breakpoint first: several requested times may round to its step) that is a step time up to
+    rounding (t0 + n dt in floating point) is reported as requested, so that outputs at
+    breakpoints carry the laws' right limits as on the MBD path. A chunk ends where the step
+    changes, so that every requested time nearest to its rows' step times is in it (plus one
+    requested time on either side: the neighbours a search of the whole grid would see)."""
+    n = len(grid)
+    i0 = 0
+    while i0 < n:
+        lo = max(0, i0 - 1)
+        i1 = min(n, i0 + size)
+        vals = grid.values(lo, min(n, i1 + 1))
+        st = np.rint((vals - t0) / h).astype(np.int64)
+        while i1 < n and st[i1 - lo] == st[i1 - 1 - lo]:  # the last step's requested times continue: take them
+            other = np.flatnonzero(st[i1 - lo:] != st[i1 - 1 - lo])
+            if len(other):
+                i1 += int(other[0])
+                break
+            i1 = lo + len(vals)
+            if i1 >= n:
+                break
+            more = grid.values(i1, min(n, i1 + size))
+            vals = np.concatenate([vals, more])
+            st = np.concatenate([st, np.rint((more - t0) / h).astype(np.int64)])
+        steps = np.unique(st[i0 - lo:i1 - lo])
+        times = t0 + steps * h
+        for cands in (bps, vals[:i1 + 1 - lo]):
+            if len(cands) == 0:
+                continue
+            near = np.minimum(np.clip(np.searchsorted(cands, times), 1, max(len(cands) - 1, 1)), len(cands) - 1)
+            near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
+            snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps * h)
+            times = np.where(snap, cands[near], times)
+        yield steps, times
+        i0 = i1
+
+
+def _chunks(pending: list, rows_iter):
+    """(steps, times, the step before them) of the rows still to run: ``pending`` first."""
+    prev = None
+    for steps, times, p in pending:
+        yield steps, times, p
+        prev = steps[-1] if len(steps) else p
+    for steps, times in rows_iter:
+        yield steps, times, prev
+        prev = steps[-1]
+
+
 def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, nv: int, nc: int, *,
-                max_steps: float, max_output_bytes: float) -> None:
-    """Refuse absurd requests (more than ``max_steps`` steps, outputs above ``max_output_bytes``)
-    with the estimate and how to override; print an estimate for long runs (stderr)."""
+                max_steps: float, max_output_bytes: float, keep: str = "memory", output=None) -> None:
+    """Refuse absurd requests (more than ``max_steps`` steps, outputs above ``max_output_bytes`` in
+    memory or above the free disk space in the file of keep="file") with the estimate and how to
+    override; print an estimate for long runs (stderr)."""
     import sys as _sys
+
+    from ..recorder import check_size
 
     nj, ns = len(cs.joint_names), len(cs.spring_names)
     per_row = 8 * (2 * nq + 2 * nv + 2 * nc + 5) + 8 * (nj * 12 + ns * 4 + 16)
     out_bytes = float(n_out) * per_row * 2  # the run's arrays and the derived outputs built from them
+    if keep == "file":  # memory holds one chunk; the file the stored columns
+        check_size(cs, "FE", n_out, 8 * (1 + nq + 2 * nv + nc + 3 + nj), keep, output, max_output_bytes)
+        out_bytes = 0.0
     est = (f"{n_steps:.3g} steps of dt = {h:.3g} s (about {n_steps * 0.3e-6 * max(1, nq / 12):.3g} s of CPU at "
            f"0.3 us per step and 12 coordinates), {n_out} outputs (about {out_bytes / 1e6:.3g} MB)")
     if n_steps > max_steps:
@@ -433,8 +539,9 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
                           f"--max-steps) to run it anyway.")
     if out_bytes > max_output_bytes:
         raise SolverError(f"scene {cs.scene.name!r}: the outputs of the FE run would not fit: {est}, above "
-                          f"max_output_bytes = {max_output_bytes:.3g} B. Ask for fewer output times, or pass "
-                          f"max_output_bytes= to run it anyway.")
+                          f"max_output_bytes = {max_output_bytes:.3g} B. Ask for fewer output times, stream them with "
+                          f"output='run.h5', keep='file' (memory then stays bounded), or pass max_output_bytes= to "
+                          "run it anyway.")
     if n_steps > LONG_STEPS:
         print(f"twinbody: FE run of scene {cs.scene.name!r}: {est}", file=_sys.stderr)
 
@@ -458,25 +565,6 @@ def _kp_text(kp) -> str:
     if isinstance(kp, dict):
         return "{" + ", ".join(f"{k}: {one(v)}" for k, v in kp.items()) + "}"
     return f"{one(kp)} N/m"
-
-
-def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=None) -> Result:
-    outs = (dae or _core.DaeSystem(cs.model)).outputs(t, Q, V, L)
-    sep = np.zeros((len(t), len(cs.joint_names)))
-    for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
-        sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + nt] ** 2, axis=1))
-    outs["violation"] = sep
-    from .. import __version__
-
-    from ..provenance import provenance
-
-    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
-                version=__version__, provenance=provenance())
-    return Result(t=t, q=Q, v=V, a=A, multipliers=L, outputs=outs, work=T[:, 0], dissipated=T[:, 1],
-                  names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
-                             joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names),
-                  joint_rows=cs.joint_rows, stats=stats, meta=meta, penalty_energy=T[:, 2],
-                  body_layout=cs.body_layout, body_kinds=cs.body_kinds)
 
 
 def plan(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_RATIO, safety: float = DEFAULT_SAFETY,

@@ -30,12 +30,13 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
-from ..result import Result
+from ..recorder import OutputGrid, RunRecorder, check_size, requested_times, stored_shapes
+from ..result import Deriver, Result
 from . import assembly as asm
-from .ida_backends import (CANDIDATE, LINEAR_SOLVERS, STRUCTURE, Outputs, choose_backend, implementation,
-                           make_integrator)
+from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator
 
 ALGEBRAIC_ATOL = 1e10
+MAX_OUTPUT_BYTES = 8e9  # runs whose outputs would take more memory than this are refused (recorder.check_size)
 
 
 def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
@@ -120,22 +121,6 @@ def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
         if val >= best[1]:
             best = (name, val)
     return best
-
-
-def output_grid(t0: float, t_end: float, output_times: Sequence[float] | None, interval: float | None,
-                breakpoints: Sequence[float]) -> np.ndarray:
-    """Output times: the requested ones (or a uniform grid), plus t0, t_end and every breakpoint."""
-    if output_times is None:
-        n = max(1, int(round((t_end - t0) / interval))) if interval else 500
-        ts = np.linspace(t0, t_end, n + 1)
-    else:
-        ts = np.asarray(output_times, float)
-        if ts.ndim != 1 or not np.all(np.isfinite(ts)):
-            raise SolverError("output_times must be a 1-D list of finite times")
-        if np.any(ts < t0) or np.any(ts > t_end):
-            raise SolverError(f"output_times must lie in [{t0:g}, {t_end:g}] s (t_end is the run's end time)")
-    extra = [t0, t_end] + [b for b in breakpoints if t0 < b < t_end]
-    return np.unique(np.concatenate([ts, extra]))
 
 
 def length_scale(cs: CompiledScene) -> float:
@@ -285,8 +270,10 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           redundant: str = "remove", singular: str = "relax",
           progress: Callable[[float], None] | None = None, output=None,
           flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
-          assembly: str = "raise", backend: str = "native") -> Result:
-    """Integrate a compiled scene on the MBD path; see the module docstring."""
+          assembly: str = "raise", backend: str = "native", keep: str = "memory",
+          max_output_bytes: float = MAX_OUTPUT_BYTES, _resume=None) -> Result:
+    """Integrate a compiled scene on the MBD path; see the module docstring. ``output``, ``keep``:
+    twinbody.recorder (``keep="file"``: the Result reads from the file)."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
     if linear_solver not in LINEAR_SOLVERS:
@@ -357,10 +344,10 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     def on_candidate(tp) -> None:
         """The monitor confirmed a singular passage at tp since the output before the last one."""
         if tp is not None and singular == "error":
-            part = _result(sys, cs, *out.views(), {}, dict(meta, status="failed"))
+            part = rec.result({}, dict(meta, status="failed"))
             raise SolverError(
                 f"scene {cs.scene.name!r} passed a singular configuration at t = {tp:.6g} s (seen at the output "
-                f"{out.T[out.count - 1]:.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
+                f"{float(rec.last('T')):.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
                 f"motion may change branch (formulation {formulation!r}, rtol {rtol:g}); singular='error' stops here. "
                 "Results up to that output are in .partial; singular='relax' (the default) goes on and lists the "
                 "passages in stats['singular_configurations'].", time=tp, partial=part)
@@ -371,8 +358,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         past the stall, then go on at rtol. Returns the next output index."""
         t_fail = float(r.t)
         loose = make_solver(SINGULAR_RTOL)
-        i = out.count - 1
-        t_last, y_last, yp_last = float(out.T[i]), out.Y[i].copy(), out.YP[i].copy()
+        t_last, y_last, yp_last = float(rec.last("T")), rec.last("Y").copy(), rec.last("YP").copy()
         r0 = loose.init(t_last, y_last, yp_last)
         if not r0.success:
             return None
@@ -385,7 +371,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             tout = float(grid[k]) if is_out else target
             r2 = loose.step(tout, b)
             if not r2.success:
-                _fail(sys, cs, r2, out, SINGULAR_RTOL, formulation, cpu0, wall0, meta, monitor)
+                _fail(sys, cs, r2, rec, SINGULAR_RTOL, formulation, cpu0, wall0, meta, monitor)
             if is_out:
                 out.append(r2.t, r2.y, r2.yp)
                 on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
@@ -403,51 +389,71 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         return k
 
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
-    grid = output_grid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
+    grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
     jumps = {b for b, jump in bps if jump}
-    bounds = [b for b, _ in bps] + [t_end]
-
-    out = Outputs(len(grid) + 1, L["n"])
-    out.append(t0, y0, yp0)
-    init = solver.init(t0, y0, yp0)
-    if not init.success:
-        raise SolverError(f"IDA could not start at t = {t0:g} s: {init.message}")
-    sys.start_counter(t0)
-    reinits, hit = 0, []
-    k = 0  # index of the next output in grid
-    while k < len(grid) and grid[k] <= t0:
-        k += 1
+    t_start = t0 if _resume is None else _resume.time
+    bounds = [b for b, _ in bps if b > t_start] + [t_end]
+    check_size(cs, "MBD", len(grid) + 1, 8 * (1 + 2 * L["n"]), keep, output, max_output_bytes)
+    if keep == "file":
+        check_size(cs, "MBD", len(grid) + 1, 8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3), keep, output,
+                   max_output_bytes)
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
                 atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
                 linear_solver_impl=linear_solver_used, backend=backend_used,
                 linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
                 options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
-                             output_times=None if output_times is None else np.asarray(output_times).tolist(),
+                             output_times=requested_times(output_times),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy, assembly=assembly, backend=backend),
+                             energy=energy, assembly=assembly, backend=backend, keep=keep),
                 assembly=assembled.as_meta(), redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
-    from ..stream import open_sink
+    if _resume is not None:
+        meta["resumed"] = _resume.note
 
-    sink = open_sink(output, flush_seconds)
+    def columns(lo: int, hi: int) -> dict:
+        T, Y, YP = rec.buf["T"][lo:hi], rec.buf["Y"][lo:hi], rec.buf["YP"][lo:hi]
+        zeros = np.zeros(hi - lo)
+        return {"t": T, "q": Y[:, L["iq"]:L["iq"] + sys.nq], "v": Y[:, L["iv"]:L["iv"] + sys.nv],
+                "a": YP[:, L["iv"]:L["iv"] + sys.nv], "multipliers": Y[:, L["il"]:L["il"] + sys.nc],
+                "energy/work": Y[:, L["iw"]] if L["iw"] >= 0 else zeros,
+                "energy/dissipated": Y[:, L["id"]] if L["id"] >= 0 else zeros, "energy/penalty": zeros}
 
-    def write(upto: int) -> None:
-        if sink is not None:
-            sink.write_upto(upto, lambda sl: _result(sys, cs, out.T[sl], out.Y[sl], out.YP[sl], {}, meta))
+    rec = RunRecorder(cs, buffers={"T": (), "Y": (L["n"],), "YP": (L["n"],)}, rows=len(grid) + 1, columns=columns,
+                      shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
+                      derive=Deriver(system=sys))
+    out = _Rows(rec)
+    if _resume is not None:
+        q, v = _resume.q, _resume.v
+        a, lam = accelerations(sys, cs, t_start, q, v)
+        y0, yp0 = _pack(sys, t_start, q, v, a, lam, energy=_resume.energy(L))
+        monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
+        rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
+    else:
+        out.append(t0, y0, yp0)
+    init = solver.init(t_start, y0, yp0)
+    if not init.success:
+        raise SolverError(f"IDA could not start at t = {t_start:g} s: {init.message}")
+    sys.start_counter(t_start)
+    reinits, hit = 0, []
+    k = grid.count_upto(t_start)  # index of the next output in grid
 
     from ..stream import RunInterrupted, catch_interrupt, interrupted_message
 
     interrupted = False
     try:
         with catch_interrupt() as stop_flag:
-            write(1)
+            rec.interrupt = stop_flag
+            rec.start(copy_from=None if _resume is None else _resume.store)
             try:
                 for b in bounds:
-                    kend = int(np.searchsorted(grid, b, side="right"))  # the outputs up to b
+                    kend = grid.count_upto(b)  # the outputs up to b
                     while k < kend:
-                        upto = kend if sink is None else min(kend, k + sink.room(out.count))
-                        k, status, code, r = solver.advance(grid, k, upto, b, out, monitor.active, DEPTH)
+                        rec.make_room()
+                        upto = min(kend, k + rec.room())
+                        k1, status, code, r = solver.advance(grid.values(k, upto), 0, upto - k, b, out,
+                                                             monitor.active, DEPTH)
+                        k += k1
                         if status < 0:
                             q_fail = np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]
                             if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and (
@@ -457,20 +463,18 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                                 if k_next is not None:
                                     k = k_next
                                     continue
-                            _fail(sys, cs, r, out, rtol, formulation, cpu0, wall0, meta, monitor)
+                            _fail(sys, cs, r, rec, rtol, formulation, cpu0, wall0, meta, monitor)
                         if status == CANDIDATE:
-                            on_candidate(monitor.confirm(code, float(out.T[out.count - 1])))
+                            on_candidate(monitor.confirm(code, float(rec.last("T"))))
                         if progress:
-                            progress((out.T[out.count - 1] - t0) / (t_end - t0))
+                            progress((float(rec.last("T")) - t0) / (t_end - t0))
                         if stop_flag.requested:
                             raise _Stop
-                        if sink is not None and sink.due(out.count):
-                            write(out.count)
                     sys.settle_counter(b)
                     if b < t_end:
-                        hit.append((b, float(out.T[out.count - 1])))
+                        hit.append((b, float(rec.last("T"))))
                         if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
-                            yb = out.Y[out.count - 1]
+                            yb = rec.last("Y")
                             qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
                             ab, lb = accelerations(sys, cs, b, qb, vb)
                             y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
@@ -482,16 +486,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             except _Stop:
                 interrupted = True
     except SolverError as e:
-        if sink is not None:
-            write(out.count)
-            part = e.partial if e.partial is not None else _result(sys, cs, *out.views(), {}, meta)
-            sink.close(part, "failed", str(e))
-            if e.partial is not None:
-                e.partial.meta["output"] = str(sink.path)
+        part = e.partial if e.partial is not None else rec.result({}, meta)
+        rec.close(part, "failed", str(e))
         raise
     except BaseException:
-        if sink is not None:
-            sink.abort()
+        rec.abort()
         raise
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
@@ -507,24 +506,46 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
         meta["singular_note"] = monitor.message(cs.scene.name, formulation, passages)
         warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
-    res = _result(sys, cs, *out.views(), stats, meta)
-    if sink is not None:
-        res.meta["output"] = str(sink.path)
-        write(out.count)
+    res = rec.result(stats, meta)
     if interrupted:
-        msg = interrupted_message(cs.scene.name, "MBD", float(out.T[out.count - 1]), out.count, sink and sink.path)
-        if sink is not None:
-            sink.close(res, "interrupted", msg)
-        raise RunInterrupted(msg, time=float(out.T[out.count - 1]), partial=res, output=sink and sink.path)
+        t_stop = float(rec.last("T"))
+        msg = interrupted_message(cs.scene.name, "MBD", t_stop, rec.rows, rec.output)
+        rec.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=t_stop, partial=res, output=rec.output)
     msg = energy_check(res, cs, formulation, rtol, atol, energy, velocity_scale)
     if msg:
         res.meta.update(status="failed", error=msg)
-        if sink is not None:
-            sink.close(res, "failed", msg)
+        rec.close(res, "failed", msg)
         raise SolverError(msg, time=res.stats["energy_balance_worst_time"], partial=res)
-    if sink is not None:
-        sink.close(res, "ok")
+    rec.close(res, "ok")
     return res
+
+
+class _Rows:
+    """A RunRecorder's buffers T, Y, YP as the integrators write them (ida_backends.Outputs):
+    rows 0 .. count - 1; committed to the recorder as they come."""
+
+    def __init__(self, rec):
+        self.rec = rec
+
+    T = property(lambda self: self.rec.buf["T"])
+    Y = property(lambda self: self.rec.buf["Y"])
+    YP = property(lambda self: self.rec.buf["YP"])
+
+    @property
+    def count(self) -> int:
+        return self.rec.count
+
+    @count.setter
+    def count(self, n: int) -> None:
+        self.rec.commit(n - self.rec.count)
+
+    def append(self, t, y, yp) -> None:
+        if self.rec.room() <= 0:
+            self.rec.make_room()
+        i = self.rec.count
+        self.T[i], self.Y[i], self.YP[i] = t, y, yp
+        self.rec.commit(1)
 
 
 # The a-posteriori check of every MBD run: the energy balance K + V - W + D (drive work W and
@@ -546,27 +567,40 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     forces (atol x (sum m |g| + the springs' largest forces): a short run whose motion is below the
     tolerance) plus the kinetic energy the velocity tolerance cannot resolve (sum m x atol_v^2: a
     scene at rest without gravity or springs, whose balance is all rounding)."""
-    E = res.energy
-    b = np.abs(E.balance - E.balance[0])
-    scale = (np.max(np.abs(E.kinetic)) + np.max(np.abs(E.potential - E.potential[0])) + np.max(np.abs(E.work))
-             + np.max(np.abs(E.dissipated)))
-    share = float(np.max(b) / scale) if scale > 0 and len(b) else 0.0
-    k = int(np.argmax(b)) if len(b) else 0
+    E = res.derived("energy", "springs").energy
+    bal, V = E.balance, E.potential
+    b0, V0 = bal[0], V[0]
+    bmax, k = -math.inf, 0
+    kmax = vmax = wmax = dmax = 0.0
+    springs = {n: 0.0 for n in res.names["springs"]}
+    for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
+        b = np.abs(bal[lo:hi] - b0)
+        i = int(np.argmax(b))
+        if b[i] > bmax or (b[i] != b[i] and bmax == bmax):  # the first largest (or NaN), as np.argmax
+            bmax, k = float(b[i]), lo + i
+        kmax = float(np.maximum(kmax, np.max(np.abs(E.kinetic[lo:hi]))))
+        vmax = float(np.maximum(vmax, np.max(np.abs(V[lo:hi] - V0))))
+        wmax = float(np.maximum(wmax, np.max(np.abs(E.work[lo:hi]))))
+        dmax = float(np.maximum(dmax, np.max(np.abs(E.dissipated[lo:hi]))))
+        for n in springs:
+            springs[n] = float(np.maximum(springs[n], np.max(np.abs(res.spring(n).force[lo:hi]))))
+    scale = kmax + vmax + wmax + dmax
+    share = float(bmax / scale) if scale > 0 and len(res) else 0.0
     a_pos = rtol * length_scale(cs) if atol is None else float(atol)
     g = float(np.linalg.norm(cs.model["gravity"]))
     forces = g * sum(float(bd["mass"]) for bd in cs.model["bodies"])
-    forces += sum(float(np.max(np.abs(res.spring(n).force))) for n in res.names["springs"])
+    forces += sum(springs.values())
     e_tol = a_pos * forces + sum(float(bd["mass"]) for bd in cs.model["bodies"]) * (a_pos * velocity_scale) ** 2
-    res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(b) else 0.0,
+    res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(res) else 0.0,
                      energy_balance_tolerance=e_tol)
-    if mode == "off" or share <= ENERGY_WARN or float(np.max(b, initial=0.0)) <= 10.0 * e_tol:
+    if mode == "off" or share <= ENERGY_WARN or max(bmax, 0.0) <= 10.0 * e_tol:
         return ""
     hint = {"index3": "index-3 does not control the velocities' error (IDA cannot: with them in its error test it "
                       "fails at the first step): use formulation 'ggl'",
             "index1": "index-1 drifts off the position constraints: use formulation 'ggl' (or Baumgarte terms)"}.get(
         formulation, "tighten rtol")
     msg = (f"the MBD run of scene {cs.scene.name!r} (formulation {formulation!r}, rtol {rtol:g}) does not keep its "
-           f"energy balance: K + V - W + D moved by {np.max(b):.3g} J = {share:.1%} of the energy scale "
+           f"energy balance: K + V - W + D moved by {bmax:.3g} J = {share:.1%} of the energy scale "
            f"({scale:.3g} J), the most at t = {res.t[k]:.6g} s, so the integration did not meet its tolerance; "
            f"{hint}")
     if mode == "raise" and share > ENERGY_RAISE:
@@ -602,7 +636,7 @@ def _pack(sys, t, q, v, a, lam, energy=None):
     return y, yp
 
 
-def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0, meta, monitor):
+def _fail(sys, cs: CompiledScene, r, rec, rtol, formulation, cpu0, wall0, meta, monitor):
     """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
     carrying the Result up to the last good output (with the singular passages seen before it:
     after one, the branch the run failed on is not guaranteed to be the physical one)."""
@@ -626,9 +660,8 @@ def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0, meta, 
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq])
     jname, jval = _worst_joint(cs, C)
     singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
-    T = out.T[:out.count]
-    partial = _result(sys, cs, *out.views(),
-                      dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0,
+    t_last = float(rec.last("T"))
+    partial = rec.result(dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0,
                            singular_configurations=[list(p) for p in monitor.passages],
                            singular_candidates=monitor.candidates),
                       dict(meta, method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
@@ -644,14 +677,14 @@ def _fail(sys, cs: CompiledScene, r, out, rtol, formulation, cpu0, wall0, meta, 
         raise SolverError(
             f"IDA stalled at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}) in a singular configuration "
             f"of scene {cs.scene.name!r}: {singular}. There the multipliers are not unique and the mechanism may "
-            f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {T[-1]:.6g} s are in "
+            f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {t_last:.6g} s are in "
             ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design."
             + before, time=t_fail, partial=partial)
     raise SolverError(
         f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
         f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components at t + h: {names}; largest "
         f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
-        f"or check the scene near t = {t_fail:.6g} s (results up to t = {T[-1]:.6g} s are in .partial)." + before,
+        f"or check the scene near t = {t_fail:.6g} s (results up to t = {t_last:.6g} s are in .partial)." + before,
         time=t_fail, partial=partial)
 
 
@@ -693,27 +726,3 @@ def _component_name(sys, cs: CompiledScene, i: int) -> str:
         rigid = [n for n, k in zip(cs.body_names, cs.body_kinds) if k != "particle"]
         return f"quaternion normalization of body {rigid[i - L['in']]!r}"
     return "energy integral"
-
-
-def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
-    L = sys.layout
-    q = Y[:, L["iq"]:L["iq"] + sys.nq]
-    v = Y[:, L["iv"]:L["iv"] + sys.nv]
-    a = YP[:, L["iv"]:L["iv"] + sys.nv]
-    lam = Y[:, L["il"]:L["il"] + sys.nc]
-    outs = sys.outputs(T, q, v, lam)
-    zeros = np.zeros(len(T))
-    work = Y[:, L["iw"]] if L["iw"] >= 0 else zeros
-    diss = Y[:, L["id"]] if L["id"] >= 0 else zeros
-    from .. import __version__
-
-    from ..provenance import provenance
-
-    meta = dict(meta, scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
-                version=__version__, provenance=provenance())
-    return Result(t=T, q=q, v=v, a=a, multipliers=lam, outputs=outs, work=work, dissipated=diss,
-                  names=dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
-                             joint_types=[j.type for j in cs.scene.joints],
-                             drives=cs.drive_names),
-                  joint_rows=cs.joint_rows, stats=stats, meta=meta, body_layout=cs.body_layout,
-                  body_kinds=cs.body_kinds)

@@ -1,0 +1,326 @@
+"""What both solvers share around their integration: the output grid and the run recorder.
+
+:class:`OutputGrid` is the sorted set of output times of a run: the requested ones (or a uniform
+grid, computed on demand: a grid of 10 million times takes no memory) plus t0, t_end and every
+breakpoint.
+
+:class:`RunRecorder` holds the buffers a solver writes its output rows into, streams the rows to
+an HDF5 file while the run goes on (twinbody.stream), handles Ctrl-C (the solvers look at
+``recorder.stop_requested`` between calls) and makes the Result at the end, the partial one of a
+failure or an interruption included. ``keep="memory"`` (default): every row stays in memory (and
+goes to the file too when there is one). ``keep="file"``: the buffers hold one chunk; each full
+chunk is written and the buffers reused, so memory does not grow with the run, and the Result
+reads from the file (Result.open).
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import SolverError
+
+KEEP = ("memory", "file")
+CHUNK_BYTES = 8 << 20  # keep="file": the buffers of one chunk hold about this much
+
+
+class OutputGrid:
+    """Output times: the requested ones (``output_times``) or a uniform grid (``interval``, else
+    500 intervals), plus t0, t_end and every breakpoint; sorted, without repeats.
+
+    A uniform grid is the values of ``np.linspace(t0, t_end, n + 1)`` (bit for bit: i * step + t0,
+    the last one t_end), made when asked for (``values``), with the extra times merged in."""
+
+    def __init__(self, t0: float, t_end: float, output_times: Sequence[float] | None, interval: float | None,
+                 breakpoints: Sequence[float] = ()):
+        self.t0, self.t_end = float(t0), float(t_end)
+        extra = [self.t0, self.t_end] + [float(b) for b in breakpoints if t0 < b < t_end]
+        if output_times is not None:
+            ts = np.asarray(output_times, float)
+            if ts.ndim != 1 or not np.all(np.isfinite(ts)):
+                raise SolverError("output_times must be a 1-D list of finite times")
+            if np.any(ts < t0) or np.any(ts > t_end):
+                raise SolverError(f"output_times must lie in [{t0:g}, {t_end:g}] s (t_end is the run's end time)")
+            self._given = np.unique(np.concatenate([ts, extra]))
+            self._n = len(self._given)
+            return
+        self._given = None
+        n = max(1, int(round((t_end - t0) / interval))) if interval else 500
+        if not n < 2 ** 53:
+            raise SolverError(f"an output grid of {n:.3g} intervals cannot be counted in floating point")
+        self._num = n + 1
+        self._step = (self.t_end - self.t0) / n
+        # the extra times that are not grid values, with their places among them
+        xs = [x for x in sorted(set(extra)) if self._lin(self._below(x)) != x or self._below(x) >= self._num]
+        self._extra = np.array(xs, float)
+        below = np.array([self._below(x) for x in xs], np.int64)
+        self._extra_at = below + np.arange(len(xs), dtype=np.int64)  # their indices in the merged grid
+        self._n = self._num + len(xs)
+
+    # ---- the uniform part ------------------------------------------------------------------------
+    def _lin(self, j):
+        """linspace value(s) of index j (np.linspace's arithmetic)."""
+        j = np.asarray(j)
+        y = j.astype(float) * self._step + self.t0
+        return np.where(j == self._num - 1, self.t_end, y) if y.ndim else (self.t_end if j == self._num - 1 else float(y))
+
+    def _below(self, x: float) -> int:
+        """How many linspace values are < x."""
+        j = int(min(max(math.ceil((x - self.t0) / self._step), 0), self._num)) if self._step > 0 else 0
+        while j < self._num and self._lin(j) < x:
+            j += 1
+        while j > 0 and self._lin(j - 1) >= x:
+            j -= 1
+        return j
+
+    # ---- the grid --------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def explicit(self) -> bool:
+        """Whether the times were given (output_times) rather than a uniform grid."""
+        return self._given is not None
+
+    def values(self, i0: int = 0, i1: int | None = None) -> np.ndarray:
+        """Times i0 .. i1 - 1 (a new array)."""
+        i1 = self._n if i1 is None else min(int(i1), self._n)
+        i0 = max(0, min(int(i0), i1))
+        if self._given is not None:
+            return self._given[i0:i1].copy()
+        idx = np.arange(i0, i1, dtype=np.int64)
+        at = self._extra_at
+        out = self._lin(idx - np.searchsorted(at, idx, side="left")) if len(at) else self._lin(idx)
+        out = np.asarray(out, float)
+        if len(at):
+            k0, k1 = np.searchsorted(at, [i0, i1])
+            out[at[k0:k1] - i0] = self._extra[k0:k1]
+        return out
+
+    def __getitem__(self, i: int) -> float:
+        i = int(i)
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        return float(self.values(i, i + 1)[0])
+
+    def count_upto(self, x: float) -> int:
+        """How many output times are <= x (searchsorted(..., side='right'))."""
+        if self._given is not None:
+            return int(np.searchsorted(self._given, x, side="right"))
+        lin = self._below(np.nextafter(x, math.inf)) if math.isfinite(x) else (self._num if x > 0 else 0)
+        return lin + int(np.searchsorted(self._extra, x, side="right"))
+
+    def chunks(self, size: int = 1 << 16, start: int = 0):
+        """(first index, times) over the grid in pieces of ``size``."""
+        for i in range(start, self._n, size):
+            yield i, self.values(i, i + size)
+
+
+def requested_times(output_times):
+    """The output times as a run's meta records them: a list, or for a long grid the array itself
+    (a results file keeps it in a dataset of its own: stream.meta_json)."""
+    if output_times is None:
+        return None
+    ts = np.asarray(output_times, float)
+    return ts.tolist() if len(ts) <= 100_000 else ts
+
+
+def run_meta(cs, meta: dict, model_options: dict | None = None) -> dict:
+    """A run's meta with what repeats it: the scene (text, hash), the options its model was
+    compiled with (a Result read from its file derives its columns through them), the version
+    and the provenance."""
+    from . import __version__
+    from .provenance import provenance
+
+    return dict(meta, scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
+                model_options=dict(model_options or {}), version=__version__, provenance=provenance())
+
+
+def make_result(cs, *, stats: dict, meta: dict, derive=None, columns: dict | None = None, store=None, outputs=None):
+    """The Result of a run of compiled scene ``cs`` (both solvers): stored columns in memory
+    (``columns``, result.STORED names) or a file's (``store``), derived ones through ``derive``."""
+    from .result import Result
+
+    c = columns or {}
+    if "joint_violation" in c:  # the FE path's penalty deflections
+        outputs = dict(outputs or {}, violation=c["joint_violation"])
+    return Result(t=c.get("t"), q=c.get("q"), v=c.get("v"), a=c.get("a"), multipliers=c.get("multipliers"),
+                  work=c.get("energy/work"), dissipated=c.get("energy/dissipated"),
+                  penalty_energy=c.get("energy/penalty"), outputs=outputs, store=store, derive=derive,
+                  names=names_of(cs), joint_rows=cs.joint_rows, stats=stats, meta=meta, body_layout=cs.body_layout,
+                  body_kinds=cs.body_kinds, dim=cs.dim)
+
+
+def names_of(cs) -> dict:
+    """The names a Result of compiled scene ``cs`` indexes by."""
+    return dict(bodies=cs.body_names, joints=cs.joint_names, springs=cs.spring_names,
+                joint_types=[j.type for j in cs.scene.joints], drives=cs.drive_names)
+
+
+def stored_shapes(cs, extra: dict | None = None) -> dict[str, tuple]:
+    """Row shapes of the stored columns of a run of compiled scene ``cs`` (plus ``extra``)."""
+    nq, nv = len(cs.q0), len(cs.v0)
+    nc = sum(n for _, n in cs.joint_rows)
+    out = {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "multipliers": (nc,), "energy/work": (),
+           "energy/dissipated": (), "energy/penalty": ()}
+    out.update(extra or {})
+    return out
+
+
+def check_size(cs, method: str, rows: int, row_bytes: int, keep: str, output, max_output_bytes: float) -> None:
+    """Refuse a run whose outputs would not fit before it allocates anything: in memory above
+    ``max_output_bytes``; in the file (keep="file") above the free space of its disk (and
+    ``max_output_bytes``), with the estimate and the way out."""
+    import shutil
+    from pathlib import Path
+
+    need = float(rows) * row_bytes
+    est = f"{rows:.4g} outputs of {row_bytes} bytes (about {need / 1e6:.4g} MB)"
+    if keep == "memory" and need > max_output_bytes:
+        raise SolverError(f"scene {cs.scene.name!r}: the outputs of the {method} run would not fit: {est}, above "
+                          f"max_output_bytes = {max_output_bytes:.3g} B. Ask for fewer output times, stream them to a "
+                          f"file with output='run.h5', keep='file' (memory then stays bounded), or pass "
+                          f"max_output_bytes= to run it anyway.")
+    if keep == "file":
+        folder = Path(output).resolve().parent
+        while not folder.exists():
+            folder = folder.parent
+        free = shutil.disk_usage(folder).free
+        limit = min(float(free), max_output_bytes)
+        if need > limit:
+            why = (f"the free space of {folder} ({free / 1e6:.4g} MB)" if free <= max_output_bytes else
+                   f"max_output_bytes = {max_output_bytes:.3g} B")
+            raise SolverError(f"scene {cs.scene.name!r}: the {method} run's file would not fit: {est}, above {why}. "
+                              "Ask for fewer output times, or free space (max_output_bytes= raises the limit of the "
+                              "estimate, not the disk's).")
+
+
+class RunRecorder:
+    """The rows of one run: buffers, the file they stream to, Ctrl-C, the Result (module docstring).
+
+    ``buffers``: name -> the shape of one row (the solver's own arrays: the FE path's q, v, a,
+    multipliers, deflections and totals; the MBD path's T, Y, Y'). ``columns(lo, hi)`` returns
+    the stored columns (result.STORED names, ``shapes``) of buffer rows lo .. hi - 1. ``rows``:
+    how many output rows the run makes at most (keep="memory": the buffers' size).
+    ``snapshot()``: the stepper's state at the last row (FE checkpoints). ``derive``: the
+    Result's Deriver."""
+
+    def __init__(self, cs, *, buffers: dict[str, tuple], rows: int, columns: Callable[[int, int], dict],
+                 shapes: dict[str, tuple], meta: dict, output=None, flush_seconds: float | None = None,
+                 keep: str = "memory", snapshot: Callable[[], np.ndarray] | None = None, derive=None,
+                 model_options: dict | None = None):
+        from .stream import open_sink
+
+        if keep not in KEEP:
+            raise SolverError(f"unknown keep={keep!r}: 'memory' (the Result holds every output) or 'file' (the Result "
+                              "reads from the output file; memory stays bounded)")
+        if keep == "file" and output is None:
+            raise SolverError("keep='file' needs an output file: output='run.h5'")
+        self.cs = cs
+        self.keep = keep
+        self.columns = columns
+        self.shapes = shapes
+        self.snapshot = snapshot
+        self.derive = derive
+        self.base_meta = run_meta(cs, {}, model_options)
+        self.meta = dict(meta, **self.base_meta)
+        self.sink = open_sink(output, flush_seconds)
+        per_row = sum(8 * int(np.prod(s, dtype=np.int64)) for s in buffers.values())
+        cap = rows if keep == "memory" else max(16, min(rows, CHUNK_BYTES // max(per_row, 1)))
+        self.capacity = int(cap)
+        self.buf = {k: np.empty((self.capacity, *s)) for k, s in buffers.items()}
+        self.base = 0     # global index of buffer row 0 (keep="file": the rows before went to the file)
+        self.count = 0    # rows in the buffers
+        self.written = 0  # global rows written to the file
+        self._last = {}   # the last row of each buffer, kept across reuse
+        self.interrupt = None  # the catch_interrupt flag while the run goes on
+
+    @property
+    def output(self):
+        return None if self.sink is None else self.sink.path
+
+    @property
+    def rows(self) -> int:
+        """Output rows recorded so far."""
+        return self.base + self.count
+
+    @property
+    def stop_requested(self) -> bool:
+        return self.interrupt is not None and self.interrupt.requested
+
+    def room(self) -> int:
+        """How many rows the solver may write into the buffers now (0: call :meth:`make_room`)."""
+        free = self.capacity - self.count
+        if self.sink is not None:
+            free = min(free, self.sink.room(self.rows))
+        return free
+
+    def commit(self, n: int) -> None:
+        """The solver wrote n more rows at buffer rows count .. count + n - 1."""
+        if n:
+            self.count += int(n)
+            for k, b in self.buf.items():
+                self._last[k] = b[self.count - 1].copy()
+
+    def seed_last(self, rows: dict) -> None:
+        """The last row before the buffers' first (a resumed run: the file's last row)."""
+        self._last.update({k: np.asarray(v, float) for k, v in rows.items()})
+
+    def last(self, name: str) -> np.ndarray:
+        """The last recorded row of a buffer (also after its chunk went to the file)."""
+        return self._last[name]
+
+    def start(self, snapshot_size: int = 0, copy_from=None) -> None:
+        """The file (when there is one), with the metadata and the rows recorded so far (the
+        initial state): it exists before the first step."""
+        if self.sink is None:
+            return
+        from .result import layout_attrs
+
+        cs = self.cs
+        attrs = layout_attrs(names_of(cs), cs.joint_rows, cs.body_layout, cs.body_kinds, cs.dim)
+        self.sink.start(attrs=attrs, meta=self.meta, columns=self.shapes, snapshot_size=snapshot_size,
+                        copy_from=copy_from)
+        self.written = self.base = self.sink.rows
+        self.flush()
+
+    def flush(self) -> None:
+        """Write the rows not yet in the file (keep="file": then reuse the buffers)."""
+        if self.sink is None or self.sink.closed:
+            return
+        lo = self.written - self.base
+        if self.rows > self.written:
+            self.sink.append(self.columns(lo, self.count), self.snapshot() if self.snapshot is not None else None)
+            self.written = self.rows
+        if self.keep == "file":
+            self.base += self.count
+            self.count = 0
+
+    def make_room(self) -> None:
+        """Flush when the solver cannot write another row or the file is due a chunk."""
+        if self.sink is not None and (self.room() <= 0 or self.sink.due(self.rows)):
+            self.flush()
+
+    def result(self, stats: dict, meta: dict | None = None):
+        """The Result of the rows so far: in memory, or read from the file (keep="file": its rows
+        flushed first)."""
+        meta = dict(meta or {}, **self.base_meta)
+        if self.sink is not None:
+            meta["output"] = str(self.sink.path)
+        if self.keep == "file":
+            self.flush()
+            return make_result(self.cs, stats=stats, meta=meta, derive=self.derive, store=self.sink.reader())
+        return make_result(self.cs, stats=stats, meta=meta, derive=self.derive, columns=self.columns(0, self.count))
+
+    def close(self, res, status: str, error: str | None = None) -> None:
+        """The run is over: its last rows, status and statistics to the file."""
+        if self.sink is not None:
+            self.flush()
+            self.sink.close(res.meta, res.stats, status, error)
+
+    def abort(self) -> None:
+        if self.sink is not None:
+            self.sink.abort()

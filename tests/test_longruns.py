@@ -1,0 +1,290 @@
+"""Long runs (issue 17): Results that read from their file (keep="file": memory bounded), files read
+while a run writes them, runs resumed after a kill (FE bit for bit, MBD within its tolerance),
+and a process that frees what its runs made."""
+from __future__ import annotations
+
+import os
+import pickle
+import random
+import signal
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import twinbody as tb
+import twinbody.stream  # noqa: F401  (tb.stream.status, tb.stream.RunInterrupted)
+from twinbody import result as result_mod
+from twinbody.recorder import OutputGrid
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _all_equal(res, ref) -> None:
+    for k in tb.Result._ARRAYS:
+        assert _same(getattr(res, k), getattr(ref, k)), k
+    for k in ("kinetic", "potential", "work", "dissipated", "penalty", "total", "balance"):
+        assert _same(getattr(res.energy, k), getattr(ref.energy, k)), k
+
+
+# ---- the output grid ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("n, extra", [(1, ()), (500, ()), (7, (0.3, 0.5)), (1000, (0.25, 0.2505, 0.999999))])
+def test_uniform_grid_is_linspace_with_the_extra_times(n, extra):
+    """OutputGrid computes a uniform grid on demand: the values np.linspace gives (bit for bit),
+    merged with t0, t_end and the breakpoints as np.unique does; windows and counts agree."""
+    t_end = 1.0
+    grid = OutputGrid(0.0, t_end, None, t_end / n, extra)
+    ref = np.unique(np.concatenate([np.linspace(0.0, t_end, n + 1), [0.0, t_end], list(extra)]))
+    assert len(grid) == len(ref) and _same(grid.values(), ref)
+    for i0, i1 in ((0, 1), (3, 5), (len(ref) - 2, len(ref) + 7)):
+        assert _same(grid.values(i0, i1), ref[i0:i1])
+    for x in (0.0, 0.25, 0.2505, 0.5, 1e-9, t_end, 2.0, -1.0):
+        assert grid.count_upto(x) == np.searchsorted(ref, x, side="right"), x
+
+
+def test_a_grid_of_a_billion_times_takes_no_memory():
+    grid = OutputGrid(0.0, 1.0, None, 1e-9, (0.5,))
+    assert len(grid) == 10 ** 9 + 1 and grid[-1] == 1.0 and grid[500_000_000] == 0.5
+    step = 1.0 / 10 ** 9  # np.linspace's values: j * step + start, the last one the end
+    assert _same(grid.values(10 ** 9 - 2, 10 ** 9 + 1), [(10 ** 9 - 2) * step, (10 ** 9 - 1) * step, 1.0])
+
+
+# ---- keep="file": the Result reads from the file ---------------------------------------------------------
+@pytest.mark.parametrize("method, opts", [("fe", dict(dt=2e-6)), ("mbd", dict(rtol=1e-7))])
+def test_file_backed_result_equals_the_one_in_memory(method, opts, tmp_path, monkeypatch):
+    """keep="file" returns a Result whose columns are read (and derived) from the file when
+    indexed; every array equals the in-memory run's bit for bit, also when read in blocks much
+    smaller than the run (the crank's rotation unwrapped across blocks: 15.9 rad by 0.03 s)."""
+    monkeypatch.setattr(result_mod, "BLOCK", 64)
+    ts = np.linspace(0, 0.03, 1001)
+    ref = tb.simulate("squeezer-testset", method=method, t_end=0.03, output_times=ts, **opts)
+    out = tmp_path / f"{method}.h5"
+    with tb.simulate("squeezer-testset", method=method, t_end=0.03, output_times=ts, output=out, keep="file",
+                     flush_seconds=0.02, **opts) as res:
+        assert res.file_backed and isinstance(res.q, result_mod.Column) and len(res) == len(ref)
+        assert res.meta["status"] == "ok" and res.stats["steps"] == ref.stats["steps"]
+        assert np.ptp(np.asarray(res.joint("O").coordinates)) > 4 * np.pi  # unwrapped over several turns
+        _all_equal(res, ref)
+        # slices load only their rows, derived ones included
+        assert _same(res.joint("B").force[300:305], ref.joint("B").force[300:305])
+        assert _same(res.body("K1").angle[-1], ref.body("K1").angle[-1])
+        assert _same(res.joint_coordinates[130:200:7, 0], ref.joint_coordinates[130:200:7, 0])
+        assert _same(res.spring("spring").force[[5, 900, 63]], ref.spring("spring").force[[5, 900, 63]])
+        assert res.at(0.00505) == ref.at(0.00505)
+        assert _same(res.energy.balance[::100], ref.energy.balance[::100])
+        # pickled, a file-backed Result is self-contained: it needs neither the file nor the scene
+        blob = pickle.dumps(res)
+    os.remove(out)
+    back = pickle.loads(blob)
+    assert not back.file_backed
+    _all_equal(back, ref)
+
+
+def test_pickled_result_carries_its_derived_columns(tmp_path):
+    """A Result in memory derives its columns when first read; pickled, it carries them all."""
+    res = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.002)
+    back = pickle.loads(pickle.dumps(res))
+    assert back._deriver is None and "reaction_force" in back._src
+    _all_equal(back, res)
+
+
+def test_a_result_pays_only_for_what_it_reads():
+    """An MBD run derives the energies and springs (its energy check), not the reactions or
+    coordinates until they are read; then they equal a pass over every group at once."""
+    res = tb.simulate("squeezer", t_end=0.002)
+    assert "energy/kinetic" in res._src and "spring_values" in res._src
+    assert "reaction_force" not in res._src and "joint_coordinates" not in res._src
+    F = res.joint("B").force
+    assert "reaction_force" in res._src and "joint_coordinates" not in res._src
+    outs = tb._core.DaeSystem(tb.model.compile_scene(tb.load_scene("squeezer")).model).outputs(
+        res.t, np.ascontiguousarray(res.q), np.ascontiguousarray(res.v), np.ascontiguousarray(res.multipliers))
+    assert _same(F, outs["reaction_force"][:, res.names["joints"].index("B")])
+    assert _same(res.energy.kinetic, outs["energy"][:, 0])
+
+
+# ---- reading a running file ------------------------------------------------------------------------------
+def test_a_reader_polls_a_running_fe_run(tmp_path):
+    """Another process reads the file while the run writes it (HDF5 SWMR): every poll sees whole
+    rows only (t increasing from 0, every column as long, finite), the status 'running' until
+    the end, and never disturbs the writer, whose file ends equal to an uninterrupted run."""
+    out = tmp_path / "run.h5"
+    p = subprocess.Popen([sys.executable, "-m", "twinbody.cli", "run", "squeezer", "--method", "fe", "--dt", "1e-6",
+                          "--t-end", "0.04", "-q", "-o", str(out), "--flush-seconds", "0.01", "--keep", "file"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen, polls = [], 0
+    while p.poll() is None or polls == 0:
+        try:
+            with tb.open_result(out) as r:
+                n = len(r)
+                if n:
+                    t = np.asarray(r.t)
+                    assert len(t) == n and t[0] == 0.0 and np.all(np.diff(t) > 0)
+                    for col in (r.q, r.v, r.multipliers, r.energy.work):
+                        block = np.asarray(col)
+                        assert len(block) == n and np.all(np.isfinite(block))
+                    assert r.meta["status"] in ("running", "ok")
+                    seen.append(n)
+        except tb.TwinbodyError:
+            pass  # not created yet
+        polls += 1
+        time.sleep(0.005)
+    assert p.wait(60) == 0, p.communicate()
+    assert len(set(seen)) >= 3 and seen == sorted(seen)  # several chunks seen, never fewer rows later
+    st = tb.stream.status(out)
+    ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.04)
+    assert st["status"] == "ok" and st["outputs"] == len(ref) and st["time"] == 0.04
+    back = tb.Result.load(out)
+    assert _same(back.q, ref.q) and _same(back.joint("B").force, ref.joint("B").force)
+
+
+def test_status_command(tmp_path, capsys):
+    from twinbody.cli import main
+
+    out = tmp_path / "s.h5"
+    tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.002, output=out)
+    assert main(["status", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "fe run of scene 'squeezer', status ok; t = 0.002 s of 0.002 s, 501 outputs on disk" in text
+    assert "K1.angle [rad]" in text and "energy.kinetic [J]" in text
+
+
+# ---- resume --------------------------------------------------------------------------------------------
+def _kill_and_resume(tmp_path, method, run, trials, seed, check):
+    """Fork a run streaming to a file (slowed by its progress callback, so that a kill lands in
+    it), SIGKILL it at a random time within the run's duration (measured first, in this process),
+    resume, check against the reference. Returns how many kills left rows to resume from."""
+    rng = random.Random(seed)
+    slow = lambda f: time.sleep(0.001)  # noqa: E731
+    durations = []
+    for k in range(2):  # the second one warm, as the forked runs are
+        t0 = time.perf_counter()
+        run(tmp_path / f"timed{k}.h5", slow)
+        durations.append(time.perf_counter() - t0)
+    duration = min(durations)
+    killed = 0
+    for trial in range(trials):
+        path = tmp_path / f"{method}-{trial}.h5"
+        pid = os.fork()
+        if pid == 0:  # the child: the run, then out without pytest's exit handlers
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    run(path, slow)
+            finally:
+                os._exit(0)
+        time.sleep(rng.uniform(0.05, 0.95) * duration)
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        try:
+            st = tb.stream.status(path)
+        except tb.TwinbodyError:
+            continue  # killed before the file was made: nothing to resume
+        if st["status"] == "ok":
+            continue  # it had finished
+        res = tb.resume(path)  # (no rows on disk yet: the run again)
+        assert res.meta["status"] == "ok" and tb.stream.status(path)["status"] == "ok"
+        if st["outputs"]:
+            killed += 1
+            assert res.meta["resumed"][-1]["from_row"] == st["outputs"]
+        check(res, st)
+    return killed
+
+
+def test_fe_run_killed_and_resumed_equals_the_uninterrupted_one(tmp_path):
+    """SIGKILL at 20 random times, resume: the FE result equals an uninterrupted run bit for bit
+    (the file holds the stepper's whole state at every chunk). (About 5 s: the 20 kills the issue
+    asks for, each a forked run and its resume.)"""
+    ts = np.linspace(0, 0.005, 101)
+    opts = dict(method="fe", dt=1e-6, t_end=0.005, output_times=ts)
+    ref = tb.simulate("squeezer", **opts)
+
+    def run(path, progress):
+        tb.simulate("squeezer", output=path, flush_seconds=0.01, progress=progress, **opts)
+
+    def check(res, st):
+        _all_equal(res, ref)
+        assert res.stats["steps"] == ref.stats["steps"] and not st["outputs"] or res.meta["resumed"]
+        for k in ("max_deflection_ratio", "penalty_energy_share", "kp_end"):
+            assert res.stats[k] == ref.stats[k], k
+
+    assert _kill_and_resume(tmp_path, "fe", run, 20, 17, check) >= 15
+
+
+def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
+    """SIGKILL at 20 random times, resume (IDA restarted at the last output on disk): the outputs
+    before the kill are the uninterrupted run's; the whole run meets the accuracy the uninterrupted
+    one is held to (test_mbd_squeezer.py: the 7 angles within 1e-7 normwise of the oracle at rtol
+    1e-10). (About 5 s: the 20 kills the issue asks for, each a forked run and its resume.)"""
+    from oracles import andrews as ao
+
+    check_t = (0.005, 0.01, 0.015)
+    ts = [k / 10000 for k in range(151)]
+    opts = dict(method="mbd", rtol=1e-10, output_times=ts)
+    ref = tb.simulate("squeezer-testset", **opts)
+    oracle = ao.solve((0.0,) + check_t)
+    bodies = [f"K{k}" for k in range(1, 8)]
+
+    def run(path, progress):
+        from twinbody.solvers import ida_backends
+
+        budget = ida_backends.BUDGET_SECONDS
+        ida_backends.BUDGET_SECONDS = 1e-3  # back to Python, and its progress, every ms
+        try:
+            tb.simulate("squeezer-testset", output=path, flush_seconds=0.01, progress=progress, **opts)
+        finally:
+            ida_backends.BUDGET_SECONDS = budget
+
+    def check(res, st):
+        n = st["outputs"]
+        assert _same(res.t, ref.t) and _same(res.q[:n], ref.q[:n])
+        assert not n or res.meta["resumed"][-1]["time"] == ref.t[n - 1]
+        phi = np.column_stack([np.asarray(res.body(b).angle) for b in bodies])
+        phi = phi[[int(np.flatnonzero(res.t == t)[0]) for t in check_t]]
+        want = oracle.phi[[int(np.flatnonzero(oracle.t == t)[0]) for t in check_t]]
+        norm = np.abs(phi - want).max(axis=1) / np.abs(want).max(axis=1)
+        assert np.all(norm < 1e-7), (n, norm)
+
+    assert _kill_and_resume(tmp_path, "mbd", run, 20, 21, check) >= 15
+
+
+def test_resume_refuses_finished_and_failed_runs(tmp_path):
+    out = tmp_path / "ok.h5"
+    tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.001, output=out)
+    with pytest.raises(tb.TwinbodyError, match="finished .status 'ok'.: there is nothing to resume"):
+        tb.resume(out)
+    from twinbody.solvers import explicit
+
+    plan = explicit.plan("squeezer", kp=1e6)
+    bad = tmp_path / "blow.h5"
+    with pytest.raises(tb.SolverError):
+        tb.simulate("squeezer", method="fe", kp=1e6, dt=1.2 * plan.critical_dt, allow_unstable=True, t_end=0.05,
+                    output=bad)
+    with pytest.raises(tb.TwinbodyError, match="failed .* resuming it would meet the same failure"):
+        tb.resume(bad)
+
+
+def test_interrupted_run_resumes_from_the_cli(tmp_path):
+    """Ctrl-C, then `twinbody run --resume`: the run goes on to its end, bit for bit (FE)."""
+    from twinbody.cli import main
+
+    out = tmp_path / "i.h5"
+    calls = []
+
+    def progress(f):
+        calls.append(f)
+        if len(calls) == 30:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(tb.stream.RunInterrupted):
+        tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005, output=out, progress=progress)
+    assert tb.stream.status(out)["status"] == "interrupted"
+    assert main(["run", "--resume", str(out), "-q"]) == 0
+    ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005)
+    back = tb.Result.load(out)
+    assert back.meta["status"] == "ok" and _same(back.q, ref.q) and _same(back.joint("B").force, ref.joint("B").force)
