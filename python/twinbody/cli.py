@@ -1,4 +1,5 @@
-"""The ``twinbody`` command line: ``scenes``, ``run``, ``status``, ``check``, ``compare``, ``bench``, ``sweep``.
+"""The ``twinbody`` command line: ``scenes``, ``run``, ``status``, ``check``, ``compare``, ``bench``, ``sweep``,
+``view``.
 
 Exit codes: 0 success, 1 a solver failed (partial results are still written; ``compare`` and
 ``bench`` write their report with the failure recorded), 2 bad input (scene file, options).
@@ -7,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -18,6 +18,8 @@ from .errors import AssemblyError, SceneError, SolverError, TwinbodyError
 _WHAT = {"positive": "a finite number > 0", "nonnegative": "a finite number >= 0",
          "fraction": "a number in (0, 1] (a fraction of the critical step)"}
 
+
+SCENE_HELP = "a built-in scene name, a scene file (.toml) or a URDF (.urdf) or MJCF (.xml) model"
 
 def _number(kind: str):
     """An argparse type: a float that is finite and positive, non-negative or a fraction in (0, 1]
@@ -368,6 +370,12 @@ def cmd_bench(args) -> int:
                          workers=args.workers, scheduler=args.scheduler, profile=profile)
     finally:
         bars.stop()
+    if args.peers:
+        bm.add_peers(study)
+        for p in study.peers:
+            print(f"  {p.setting:<28s} CPU {p.cpu_median:.4g} s  motion {p.motion:.3g}")
+        if study.peer_note:
+            print(f"twinbody bench: peers: {study.peer_note}", file=sys.stderr)
     w0 = time.perf_counter()
     write_report(bm.bench_report(study, command=_command_line(args.argv)), out)
     for r in study.runs:
@@ -389,8 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
 
     def solver_args(sp, optional_scene=False):
-        sp.add_argument("scene", nargs="?" if optional_scene else None,
-                        help="a built-in scene name or a scene file (.toml)")
+        sp.add_argument("scene", nargs="?" if optional_scene else None, help=SCENE_HELP)
         sp.add_argument("--method", choices=("mbd", "fe"), default="mbd")
         sp.add_argument("--rtol", type=POSITIVE, default=1e-6, help="MBD: relative tolerance (default 1e-6)")
         sp.add_argument("--atol", type=POSITIVE, default=None, help="MBD: absolute tolerance of positions, m")
@@ -441,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.set_defaults(func=cmd_check)
 
     cmp = sub.add_parser("compare", help="solve a scene on both paths and write the comparison report")
-    cmp.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    cmp.add_argument("scene", help=SCENE_HELP)
     cmp.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE/)")
     cmp.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
     cmp.add_argument("--rtol", type=POSITIVE, default=None, help="MBD: relative tolerance (default 1e-6)")
@@ -466,7 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.set_defaults(func=cmd_compare)
 
     bn = sub.add_parser("bench", help="speed against error: MBD over tolerances, FE over time steps")
-    bn.add_argument("scene", help="a built-in scene name or a scene file (.toml)")
+    bn.add_argument("scene", help=SCENE_HELP)
     bn.add_argument("--out", type=Path, default=None, help="report folder (default reports/SCENE-bench/)")
     bn.add_argument("--t-end", dest="t_end", type=POSITIVE, default=None, help="end time, s (default: the scene's)")
     bn.add_argument("--rtols", type=POSITIVE, nargs="+", default=None, help="MBD tolerances")
@@ -484,11 +491,17 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--workers", type=_count, default=None,
                     help="run the study on N local worker processes (twinbody sweep's executors; default: serial)")
     bn.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the study on a Dask cluster")
+    bn.add_argument("--peers", action="store_true",
+                    help="add the points of the installed peers (pip install \"twinbody[peers]\": MuJoCo, Exudyn, "
+                         "Drake) on the built-in squeezer, squeezer-testset and robot")
     bn.set_defaults(func=cmd_bench)
 
     from .sweep_cli import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
+    from .view.cli import add_parser as add_view_parser
+
+    add_view_parser(sub)
     return p
 
 
@@ -497,9 +510,9 @@ _python_showwarning = __import__("warnings").showwarning
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """twinbody's own warnings as one line on stderr ("warning: ..."), the others as Python prints them."""
-    from .errors import AccuracyWarning, AssemblyWarning, SingularPassageWarning
+    from .errors import TwinbodyWarning
 
-    if issubclass(category, (AccuracyWarning, AssemblyWarning, SingularPassageWarning)):
+    if issubclass(category, TwinbodyWarning):
         print(f"warning: {message}", file=sys.stderr if file is None else file)
     else:
         _python_showwarning(message, category, filename, lineno, file, line)

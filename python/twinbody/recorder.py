@@ -129,14 +129,12 @@ def requested_times(output_times):
 
 
 def run_meta(cs, meta: dict, model_options: dict | None = None) -> dict:
-    """A run's meta with what repeats it: the scene (text, hash), the options its model was
-    compiled with (a Result read from its file derives its columns through them), the version
-    and the provenance."""
-    from . import __version__
-    from .provenance import provenance
+    """A run's meta with what repeats it: result.scene_meta (the scene's text and hash, the version,
+    the provenance) and the options its model was compiled with (a Result read from its file
+    derives its columns through them)."""
+    from .result import scene_meta
 
-    return dict(meta, scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
-                model_options=dict(model_options or {}), version=__version__, provenance=provenance())
+    return dict(meta, **scene_meta(cs), model_options=dict(model_options or {}))
 
 
 def make_result(cs, *, stats: dict, meta: dict, derive=None, columns: dict | None = None, store=None, outputs=None):

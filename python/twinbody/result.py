@@ -75,6 +75,24 @@ class JointView:
     def _get(self, name: str, *key):
         return _sub(self._res._col(name), (self._j,) + key)
 
+    def _coordinates(self):
+        """(n, 4) translation, rotation and their rates; an imported model's joint in the file's
+        coordinates (its offsets, and the rotation on the branch the model starts on)."""
+        c = self._get("joint_coordinates")
+        model = self._res.meta.get("joint_coordinates", {}).get(self._res.names["joints"][self._j])
+        if model is None or not len(c):
+            return c
+        off, start = model["offset"], model["start"]
+        turns = 2 * math.pi * round((start[1] - (float(c[0, 1]) + off[1])) / (2 * math.pi))  # the branch it starts on
+
+        def move(x):
+            x = np.array(x, float)
+            x[:, 0] += off[0]
+            x[:, 1] += off[1]
+            x[:, 1] += turns
+            return x
+        return _combine(move, c)
+
     @property
     def force(self) -> np.ndarray:
         """(n, dim) N: constraint reaction of body1 (or ground) on body2 at the joint point, world."""
@@ -103,12 +121,12 @@ class JointView:
     @property
     def coordinates(self) -> np.ndarray:
         """(n, k) relative coordinates along/about the axis (m, rad; rotation unwrapped)."""
-        return self._get("joint_coordinates", self._idx)
+        return _sub(self._coordinates(), (self._idx,))
 
     @property
     def coordinate_rates(self) -> np.ndarray:
         """(n, k) their rates."""
-        return self._get("joint_coordinates", [2 + i for i in self._idx])
+        return _sub(self._coordinates(), ([2 + i for i in self._idx],))
 
     @property
     def actuator_force(self) -> np.ndarray:
@@ -693,6 +711,8 @@ class Result:
             if self.dim == 3:
                 for k, c in enumerate(xyz):
                     cols[f"joint {j}.M{c} [N m]"] = v.torque[:, k]
+            else:  # planar: the moment about z (a revolute joint's is zero to rounding; a prismatic joint's is not)
+                cols[f"joint {j}.Mz [N m]"] = v.torque
             types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
             for k, c in enumerate(JOINT_COORDINATES.get(types[self.names["joints"].index(j)], ())):
                 cols[f"joint {j}.{_COORDINATE[c]}"] = v.coordinates[:, k]
@@ -841,8 +861,9 @@ class Result:
         joints = [h[len("joint "):-len(".Fx [N]")] for h in header if h.startswith("joint ") and h.endswith(".Fx [N]")]
         force = np.stack([np.column_stack([col[f"joint {j}.F{c} [N]"] for c in xyz]) for j in joints], axis=1) \
             if joints else np.zeros((n, 0, dim))
-        torque = (np.stack([np.column_stack([col[f"joint {j}.M{c} [N m]"] for c in xyz]) for j in joints], axis=1)
-                  if dim == 3 and joints else np.zeros((n, len(joints), 3 if dim == 3 else 1)))
+        mz = ("xyz" if dim == 3 else "z")
+        torque = (np.stack([np.column_stack([col[f"joint {j}.M{c} [N m]"] for c in mz]) for j in joints], axis=1)
+                  if joints else np.zeros((n, 0, 3 if dim == 3 else 1)))
         coords, types = nan(len(joints), 4), []
         for i, j in enumerate(joints):
             have = [c for c, label in _COORDINATE.items() if f"joint {j}.{label}" in col]
@@ -870,6 +891,19 @@ class Result:
                    joint_rows=[(0, 0)] * len(joints), stats={},
                    meta=dict(format="csv", file=str(path), not_in_csv=list(cls.CSV_MISSING)),
                    penalty_energy=energy["penalty"], body_layout=layout, body_kinds=kinds)
+
+
+def scene_meta(cs) -> dict:
+    """What every Result's meta says about the compiled scene that ran (both solvers): name, hash,
+    TOML, version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
+    from . import __version__
+    from .provenance import provenance
+
+    meta = dict(scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml, version=__version__,
+                provenance=provenance())
+    if cs.scene.joint_space is not None:
+        meta["joint_coordinates"] = cs.scene.joint_space.coordinate_meta()
+    return meta
 
 
 def layout_attrs(names: dict, joint_rows, body_layout, body_kinds, dim: int) -> dict:
