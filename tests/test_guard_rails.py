@@ -39,3 +39,30 @@ def test_cli_max_steps(tmp_path):
 
     assert main(["run", "squeezer", "--method", "fe", "--dt", "1e-6", "--t-end", "0.002", "--max-steps", "100",
                  "-q"]) == 1
+
+
+def test_a_billion_outputs_are_refused_before_anything_is_allocated(tmp_path, time_limit):
+    """An output grid of 1e9 points (issue 17, hostile sizes): the grid is made as the run goes, so
+    nothing is allocated for it; the MBD run's outputs would take 1.4 TB in memory and 0.7 TB in a
+    file, refused at once with the estimate and the ways out. The FE path records at most one
+    output per step: the same grid runs in 250,001 rows."""
+    scene = tb.load_scene("squeezer")
+    scene.output_interval = 1e-9
+    with time_limit(60):
+        with pytest.raises(tb.SolverError, match=r"would not fit: 1e\+09 outputs .*keep='file'.*max_output_bytes="):
+            tb.simulate(scene, t_end=1.0)
+        with pytest.raises(tb.SolverError, match=r"run's file would not fit: 1e\+09 outputs .*free space"):
+            tb.simulate(scene, t_end=1.0, output=tmp_path / "big.h5", keep="file", max_output_bytes=1e30)
+        assert not (tmp_path / "big.h5").exists()
+        res = tb.simulate(scene, method="fe", dt=4e-6, t_end=1e-3)
+        assert len(res) == 251 and res.t[-1] == 1e-3
+
+
+def test_an_expression_of_100000_terms_is_refused_before_it_is_read(time_limit):
+    scene = tb.load_scene("squeezer")
+    scene.torques[0].value = "0.033 + " + " + ".join(f"{k % 7}e-9*t" for k in range(100_000))
+    with time_limit(10), pytest.raises(tb.SceneError) as ei:
+        tb.simulate(scene, t_end=1e-3)
+    msg = str(ei.value)
+    assert "torque" in msg and "100,001 terms" in msg and "MAX_EXPRESSION_LENGTH = 20,000" in msg
+    assert "table law" in msg

@@ -28,6 +28,7 @@ from __future__ import annotations
 import bisect
 import math
 import numbers
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, NamedTuple, Sequence
@@ -51,6 +52,12 @@ OPCODES: dict[str, int] = {
 OPNAMES: dict[int, str] = {v: k for k, v in OPCODES.items()}
 MAX_STACK = 32  # kLawMaxStack in timefn.hpp
 MAX_NESTING = 100  # parentheses / unary signs / calls nested deeper than this are refused
+# Expressions longer than this (characters; about 2,000 terms) are refused before they are read:
+# every evaluation runs the whole program, and reading and checking a law before a run (the parser,
+# the scene's checks, which evaluate it a few thousand times in Python) cost about 0.5 ms a term
+# (measured: a 10,000-term sum takes 1 s to parse, 2.3 s to check, 1.8 s for a 35-step run; a
+# 100,000-term one would take a minute before the first step). Sampled data belong in a table law.
+MAX_EXPRESSION_LENGTH = 20_000
 
 PUSH, T, ADD, SUB, MUL, DIV, POW, NEG = (OPCODES[k] for k in
                                          ("PUSH", "T", "ADD", "SUB", "MUL", "DIV", "POW", "NEG"))
@@ -441,6 +448,14 @@ def compile_expression(expr: str, path: str | None = None) -> Program:
     """Postfix program of one expression string (raises ExpressionError)."""
     if not isinstance(expr, str):
         raise ExpressionError(f"expected an expression string, got {expr!r}", path=path)
+    if len(expr) > MAX_EXPRESSION_LENGTH:
+        terms = 1 + sum(1 for _ in re.finditer(r"(?<![0-9.][eE])[+-]", expr))  # not an exponent's sign
+        raise ExpressionError(
+            f"the expression is {len(expr):,} characters long (about {terms:,} terms), more than "
+            f"twinbody.timelaw.MAX_EXPRESSION_LENGTH = {MAX_EXPRESSION_LENGTH:,}: reading and checking it "
+            f"before the run would take about {5e-4 * terms:.2g} s (0.5 ms a term), and every evaluation "
+            "runs all of it. Give sampled data as a table law ({table = {t = [...], value = [...]}}: one "
+            "lookup per evaluation), or raise that limit to accept it", path=path)
     try:
         code = _Parser(expr, path).parse()
     except RecursionError:

@@ -334,7 +334,6 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     def make_solver(rtol_):
         return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
 
-    solver = make_solver(rtol)
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
     from .. import dof
     from .singular import DEPTH, PassageMonitor
@@ -358,45 +357,47 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         past the stall, then go on at rtol. Returns the next output index."""
         t_fail = float(r.t)
         loose = make_solver(SINGULAR_RTOL)
-        t_last, y_last, yp_last = float(rec.last("T")), rec.last("Y").copy(), rec.last("YP").copy()
-        r0 = loose.init(t_last, y_last, yp_last)
-        if not r0.success:
-            return None
-        sys.start_counter(t_last)
-        delta = max(t_fail - t_last, 1e-9 * (t_end - t0))
-        target = t_fail
-        for _ in range(1000):
-            target = min(b, target + delta)
-            is_out = k < len(grid) and grid[k] <= target
-            tout = float(grid[k]) if is_out else target
-            r2 = loose.step(tout, b)
-            if not r2.success:
-                _fail(sys, cs, r2, rec, SINGULAR_RTOL, formulation, cpu0, wall0, meta, monitor)
-            if is_out:
-                out.append(r2.t, r2.y, r2.yp)
-                on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
-                k += 1
-            q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
-            if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
-                break
-            if r2.t >= b:
-                break
-        r3 = solver.init(float(r2.t), r2.y, r2.yp)
-        if not r3.success:
-            return None
-        sys.start_counter(float(r2.t))
-        passages.append((t_fail, float(r2.t), SINGULAR_RTOL))
-        return k
+        try:
+            t_last, y_last, yp_last = float(rec.last("T")), rec.last("Y").copy(), rec.last("YP").copy()
+            r0 = loose.init(t_last, y_last, yp_last)
+            if not r0.success:
+                return None
+            sys.start_counter(t_last)
+            delta = max(t_fail - t_last, 1e-9 * (t_end - t0))
+            target = t_fail
+            for _ in range(1000):
+                target = min(b, target + delta)
+                is_out = k < len(grid) and grid[k] <= target
+                tout = float(grid[k]) if is_out else target
+                r2 = loose.step(tout, b)
+                if not r2.success:
+                    _fail(sys, cs, r2, rec, SINGULAR_RTOL, formulation, cpu0, wall0, meta, monitor)
+                if is_out:
+                    out.append(r2.t, r2.y, r2.yp)
+                    on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
+                    k += 1
+                q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
+                if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
+                    break
+                if r2.t >= b:
+                    break
+            r3 = solver.init(float(r2.t), r2.y, r2.yp)
+            if not r3.success:
+                return None
+            sys.start_counter(float(r2.t))
+            passages.append((t_fail, float(r2.t), SINGULAR_RTOL))
+            return k
+        finally:
+            loose.close()  # its SUNDIALS objects, now (passages may be many)
 
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
     grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
     jumps = {b for b, jump in bps if jump}
     t_start = t0 if _resume is None else _resume.time
     bounds = [b for b, _ in bps if b > t_start] + [t_end]
-    check_size(cs, "MBD", len(grid) + 1, 8 * (1 + 2 * L["n"]), keep, output, max_output_bytes)
-    if keep == "file":
-        check_size(cs, "MBD", len(grid) + 1, 8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3), keep, output,
-                   max_output_bytes)
+    # a row in memory: t, y, y'; in the file: the stored columns (t, q, v, a, multipliers, 3 energies)
+    row_bytes = 8 * (1 + 2 * L["n"]) if keep == "memory" else 8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3)
+    check_size(cs, "MBD", len(grid) + 1, row_bytes, keep, output, max_output_bytes)
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
                 atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
                 linear_solver_impl=linear_solver_used, backend=backend_used,
@@ -431,8 +432,10 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
     else:
         out.append(t0, y0, yp0)
+    solver = make_solver(rtol)  # freed on every way out (close() below), not when an exception's frames go
     init = solver.init(t_start, y0, yp0)
     if not init.success:
+        solver.close()
         raise SolverError(f"IDA could not start at t = {t_start:g} s: {init.message}")
     sys.start_counter(t_start)
     reinits, hit = 0, []
@@ -492,6 +495,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     except BaseException:
         rec.abort()
         raise
+    finally:
+        solver.close()
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,

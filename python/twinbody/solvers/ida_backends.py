@@ -180,10 +180,21 @@ class NativeIntegrator:
                 return StepResult(True, 0, "", float(s.T[0]), s.Y[0].copy(), s.YP[0].copy())
 
     def stats(self) -> dict:
+        if self._ida is None:
+            return self._final
         out = self._ida.stats()
         if PROFILE:
             out["ida_profile"] = self._ida.profile()
         return out
+
+    def close(self) -> None:
+        """Free the SUNDIALS objects now (the driver was its only holder); stats() still answers.
+        An exception's traceback keeps the solve's frame, and with it this object, alive as long as
+        the exception is kept (pytest.raises, a sweep's list of failures): without close() the IDA
+        memory and the Jacobian would live that long too."""
+        if self._ida is not None:
+            self._final = self.stats()
+            self._ida = None
 
 
 class SksundaeIntegrator:
@@ -250,6 +261,10 @@ class SksundaeIntegrator:
 
     def stats(self) -> dict:
         return {}
+
+    def close(self) -> None:
+        """Free scikit-sundae's solver now (NativeIntegrator.close)."""
+        self._ida = None
 
 
 def make_integrator(backend: str, sys, **options):
