@@ -19,6 +19,16 @@ static void planar_coordinates(const Data& d, const JointDef& def, double* c) {
   c[3] = f1.w - f0.w;
 }
 
+// G v of a one-row joint (a motion): the rate of its coordinate
+static double row_rate(const Model& m, const Data& d, int j, const double* v) {
+  const JointDef& def = m.joints[j];
+  double Gv = 0.0;
+  for (int k = 0; k < 2; ++k)
+    if (def.body[k] != kGround)
+      for (int c = 0; c < d.joints[j].G[k].cols(); ++c) Gv += d.joints[j].G[k](0, c) * v[m.bodies[def.body[k]].iv + c];
+  return Gv;
+}
+
 // spatial: translation (R0 u0) . (p1 - p0), rotation from R0 n0 to R1 n1 about R0 u0, rates
 static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
   const auto &f0 = d.frame3(def.body[0]), &f1 = d.frame3(def.body[1]);
@@ -33,94 +43,122 @@ static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
 }
 
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
-                  OutputRow& out) {
+                  OutputRow& out, unsigned mask) {
   update_frames(m, d, q, v);
-  eval_joints(m, d, t);
-  eval_forces(m, d, t);
+  const int nj = m.scene_joints(), ntq = static_cast<int>(m.torques.size()), na = static_cast<int>(m.actuators.size());
+  const bool motions = m.nmotions > 0 && (mask & (kOutDrives | kOutPower));
+  const bool joints = (mask & (kOutReactions | kOutViolations)) || motions;
+  if (joints) eval_joints(m, d, t);
+  if (mask & kOutPower) eval_forces(m, d, t);
   const int dim = m.dim, nt = dim == 3 ? 3 : 1;
-  const int nj = m.scene_joints(), na = static_cast<int>(m.actuators.size()), ntq = static_cast<int>(m.torques.size());
-  double motion_power = 0.0;
-  for (int j = nj; j < static_cast<int>(m.joints.size()); ++j) {  // motions: -lambda along their coordinate
-    const JointDef& def = m.joints[j];
-    const JointEval& e = d.joints[j];
-    double Gv = 0.0;
-    for (int k = 0; k < 2; ++k)
-      if (def.body[k] != kGround)
-        for (int c = 0; c < e.G[k].cols(); ++c) Gv += e.G[k](0, c) * v[m.bodies[def.body[k]].iv + c];
-    const int i = ntq + na + (j - nj);
-    out.drive[i] = -lambda[def.row];
-    out.drive_power[i] = -lambda[def.row] * Gv;
-    motion_power += out.drive_power[i];
-  }
-  for (int j = 0; j < nj; ++j) {
-    const JointDef& def = m.joints[j];
-    const JointEval& e = d.joints[j];
-    // generalized constraint force on body k is -G_k^T lambda; report body[0] on body[1]
-    const int k = def.body[1] != kGround ? 1 : 0;
-    const double sign = k == 1 ? -1.0 : 1.0;
-    const JointBlock& G = e.G[k];
-    double R[6] = {0, 0, 0, 0, 0, 0};
-    for (int c = 0; c < G.cols(); ++c)
-      for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
-    double* F = out.reaction_force + dim * j;
-    double* M = out.reaction_torque + nt * j;
-    double* c4 = out.coordinates + 4 * j;
-    if (dim == 2) {
-      const Vec2 P = d.frame(def.body[k]).offset(def.s[k]);
-      F[0] = R[0], F[1] = R[1];
-      M[0] = R[2] - (P.x() * R[1] - P.y() * R[0]);
-      planar_coordinates(d, def, c4);
-    } else {
-      const auto& f = d.frame3(def.body[k]);
-      const Vec3 Fw(R[0], R[1], R[2]);
-      const Vec3 Mw = f.R * Vec3(R[3], R[4], R[5]) - (f.R * def.s[k]).cross(Fw);
-      for (int i = 0; i < 3; ++i) F[i] = Fw[i], M[i] = Mw[i];
-      spatial_coordinates(d, def, c4);
+  double motion_power = 0.0;  // motions: -lambda along their coordinate, power -lambda (G v)
+  if (motions)
+    for (int j = nj; j < static_cast<int>(m.joints.size()); ++j) {
+      const double f = -lambda[m.joints[j].row], p = f * row_rate(m, d, j, v);
+      motion_power += p;
+      if (mask & kOutDrives) {
+        out.drive[ntq + na + (j - nj)] = f;
+        out.drive_power[ntq + na + (j - nj)] = p;
+      }
     }
-    double* AF = out.actuator_force + dim * j;
-    double* AM = out.actuator_torque + nt * j;
-    std::fill(AF, AF + dim, 0.0);
-    std::fill(AM, AM + nt, 0.0);
-    double vmax = 0.0, vdmax = 0.0;
-    for (int r = 0; r < def.rows; ++r) {
-      vmax = std::max(vmax, std::abs(e.C[r]));
-      vdmax = std::max(vdmax, std::abs(e.Cd[r]));
-    }
-    out.violation[j] = vmax;
-    out.velocity_violation[j] = vdmax;
-  }
-  for (size_t i = 0; i < m.actuators.size(); ++i) {
-    const Actuator& a = m.actuators[i];
-    const JointDef& def = m.joints[a.joint];
-    const double val = m.law(a.law, t);
-    out.drive[m.torques.size() + i] = val;
-    out.drive_power[m.torques.size() + i] = val * out.coordinates[4 * a.joint + (a.kind == 0 ? 2 : 3)];
-    if (dim == 3) {
-      const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
-      double* X = a.kind == 0 ? out.actuator_force + 3 * a.joint : out.actuator_torque + 3 * a.joint;
-      for (int c = 0; c < 3; ++c) X[c] += val * u[c];
-    } else if (a.kind == 1) {
-      out.actuator_torque[a.joint] += val;
+  if (mask & (kOutReactions | kOutCoordinates | kOutViolations | kOutActuators)) {
+    for (int j = 0; j < nj; ++j) {
+      const JointDef& def = m.joints[j];
+      const int k = def.body[1] != kGround ? 1 : 0;
+      if (mask & kOutReactions) {
+        // generalized constraint force on body k is -G_k^T lambda; report body[0] on body[1]
+        const JointEval& e = d.joints[j];
+        const double sign = k == 1 ? -1.0 : 1.0;
+        const JointBlock& G = e.G[k];
+        double R[6] = {0, 0, 0, 0, 0, 0};
+        for (int c = 0; c < G.cols(); ++c)
+          for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
+        double* F = out.reaction_force + dim * j;
+        double* M = out.reaction_torque + nt * j;
+        if (dim == 2) {
+          const Vec2 P = d.frame(def.body[k]).offset(def.s[k]);
+          F[0] = R[0], F[1] = R[1];
+          M[0] = R[2] - (P.x() * R[1] - P.y() * R[0]);
+        } else {
+          const auto& f = d.frame3(def.body[k]);
+          const Vec3 Fw(R[0], R[1], R[2]);
+          const Vec3 Mw = f.R * Vec3(R[3], R[4], R[5]) - (f.R * def.s[k]).cross(Fw);
+          for (int i = 0; i < 3; ++i) F[i] = Fw[i], M[i] = Mw[i];
+        }
+      }
+      if (mask & kOutCoordinates) {
+        double* c4 = out.coordinates + 4 * j;
+        if (dim == 2)
+          planar_coordinates(d, def, c4);
+        else
+          spatial_coordinates(d, def, c4);
+      }
+      if (mask & kOutActuators) {
+        double* AF = out.actuator_force + dim * j;
+        double* AM = out.actuator_torque + nt * j;
+        std::fill(AF, AF + dim, 0.0);
+        std::fill(AM, AM + nt, 0.0);
+      }
+      if (mask & kOutViolations) {
+        const JointEval& e = d.joints[j];
+        double vmax = 0.0, vdmax = 0.0;
+        for (int r = 0; r < def.rows; ++r) {
+          vmax = std::max(vmax, std::abs(e.C[r]));
+          vdmax = std::max(vdmax, std::abs(e.Cd[r]));
+        }
+        out.violation[j] = vmax;
+        out.velocity_violation[j] = vdmax;
+      }
     }
   }
-  for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
-  for (size_t i = 0; i < m.torques.size(); ++i) {
-    const Torque& tq = m.torques[i];
-    out.drive[i] = m.law(tq.law, t);
-    double w = 0.0;  // the rate of the body's rotation against the reaction body, about the torque's axis
-    if (dim == 3) {
-      const Vec3 wb = tq.body == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.body).R * d.frame3(tq.body).w);
-      const Vec3 wr = tq.reaction == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.reaction).R * d.frame3(tq.reaction).w);
-      w = tq.axis.dot(wb - wr);
-    } else {
-      w = d.frame(tq.body).w - d.frame(tq.reaction).w;
+  if (mask & (kOutActuators | kOutDrives)) {
+    for (size_t i = 0; i < m.actuators.size(); ++i) {
+      const Actuator& a = m.actuators[i];
+      const JointDef& def = m.joints[a.joint];
+      const double val = m.law(a.law, t);
+      if (mask & kOutDrives) {
+        out.drive[ntq + i] = val;
+        double c4[4];  // the rate of the joint coordinate the actuator drives
+        if (dim == 2)
+          planar_coordinates(d, def, c4);
+        else
+          spatial_coordinates(d, def, c4);
+        out.drive_power[ntq + i] = val * c4[a.kind == 0 ? 2 : 3];
+      }
+      if (!(mask & kOutActuators)) continue;
+      if (dim == 3) {
+        const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
+        double* X = a.kind == 0 ? out.actuator_force + 3 * a.joint : out.actuator_torque + 3 * a.joint;
+        for (int c = 0; c < 3; ++c) X[c] += val * u[c];
+      } else if (a.kind == 1) {
+        out.actuator_torque[a.joint] += val;
+      }
     }
-    out.drive_power[i] = out.drive[i] * w;
   }
-  out.energy[0] = kinetic_energy(m, d);
-  out.energy[1] = potential_energy(m, d, t);
-  out.energy[2] = d.power + motion_power;
-  out.energy[3] = d.dissipation;
+  if (mask & kOutSprings)
+    for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
+  if (mask & kOutDrives)
+    for (int i = 0; i < ntq; ++i) {
+      const Torque& tq = m.torques[i];
+      out.drive[i] = m.law(tq.law, t);
+      double w = 0.0;  // the rate of the body's rotation against the reaction body, about the torque's axis
+      if (dim == 3) {
+        const Vec3 wb = tq.body == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.body).R * d.frame3(tq.body).w);
+        const Vec3 wr = tq.reaction == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.reaction).R * d.frame3(tq.reaction).w);
+        w = tq.axis.dot(wb - wr);
+      } else {
+        w = d.frame(tq.body).w - d.frame(tq.reaction).w;
+      }
+      out.drive_power[i] = out.drive[i] * w;
+    }
+  if (mask & kOutEnergy) {
+    out.energy[0] = kinetic_energy(m, d);
+    out.energy[1] = potential_energy(m, d, t);
+  }
+  if (mask & kOutPower) {
+    out.energy[2] = d.power + motion_power;
+    out.energy[3] = d.dissipation;
+  }
 }
 
 }  // namespace twinbody
