@@ -430,7 +430,7 @@ class _Deflections:
 
     def __init__(self, cs: CompiledScene, groups, length: float):
         self.cs, self.groups, self.length = cs, groups, length
-        self.rot = [j for j, (_, nr) in enumerate(groups) if nr]
+        self.rot = [j for j, (_, nr) in enumerate(groups[:len(cs.joint_names)]) if nr]  # (motions: drives)
         self.d_max, self.joint, self.row, self.rows = -math.inf, 0, 0, 0
         self.angles = np.zeros(len(cs.joint_names))
 
