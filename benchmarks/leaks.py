@@ -1,17 +1,21 @@
 """A process that never leaks (issue 17 item 4): many short runs in one process, both paths, both
-MBD backends, successes and provoked failures (an IDA failure, an FE blow-up, a refused scene, a
-refused run, Ctrl-C, a run streamed to a file read back from it), and what they leave behind: the
-growth of the resident memory after a warm-up, the open file descriptors, the SUNDIALS objects the
-native IDA drivers have not freed (``_core.ida_live_objects()``).
+MBD backends, successes and provoked failures (an IDA failure on either backend, an FE blow-up, a
+refused scene, a refused run, an exception from the progress callback, Ctrl-C, a run streamed to a
+file and read back from it), and what they leave behind after a warm-up: the growth of the
+resident memory and of the bytes malloc holds in use (glibc's mallinfo2: no page or arena noise),
+the open file descriptors and HDF5 objects, the SUNDIALS objects the native IDA drivers have not
+freed (``_core.ida_live_objects()``, checked after every run). tests/test_longruns.py runs a few
+rounds of the same cases.
 
-    python benchmarks/leaks.py [--runs 10000]           # RSS, descriptors, live solver objects
+    python benchmarks/leaks.py [--runs 10000]           # writes benchmarks/leaks.md
     python benchmarks/leaks.py --valgrind [--runs 300]  # the same under valgrind memcheck: the
                                                         # bytes definitely lost in twinbody's core
-                                                        # or SUNDIALS (writes benchmarks/leaks.md)
+                                                        # or SUNDIALS
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
 import gc
 import os
 import re
@@ -41,6 +45,35 @@ def rss_mb() -> float:
 
 def open_fds() -> int:
     return len(os.listdir("/proc/self/fd"))
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(k, ctypes.c_size_t) for k in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks",
+                                               "uordblks", "fordblks", "keepcost")]
+
+
+def malloc_in_use() -> float:
+    """Bytes malloc has handed out and not taken back (glibc: chunks in use plus mmapped ones), MB."""
+    libc = ctypes.CDLL(None)
+    libc.mallinfo2.restype = _Mallinfo2
+    m = libc.mallinfo2()
+    return (m.uordblks + m.hblkhd) / 2 ** 20
+
+
+def hdf5_objects() -> int:
+    """HDF5 files, datasets, groups and attributes open in this process (not h5py's datatypes)."""
+    from h5py import h5f
+
+    return h5f.get_obj_count(h5f.OBJ_ALL, h5f.OBJ_FILE | h5f.OBJ_DATASET | h5f.OBJ_GROUP | h5f.OBJ_ATTR)
+
+
+class CallbackError(Exception):
+    """What a user's progress callback raises in the case 'exception from the callback'."""
+
+
+def _raising(f):
+    if f > 0.3:
+        raise CallbackError("a progress callback that fails")
 
 
 def _interrupting(after: int):
@@ -79,19 +112,33 @@ def cases(folder: Path):
         "refused scene": lambda: tb.simulate(tb.Scene.from_dict(bad)),
         "refused run": lambda: tb.simulate("squeezer", method="fe", dt=1e-9, t_end=10.0),
         "fe Ctrl-C": lambda: tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.01, progress=_interrupting(3)),
+        "mbd native callback raises": lambda: tb.simulate("squeezer", t_end=0.01, progress=_raising),
+        "fe callback raises": lambda: tb.simulate("squeezer", method="fe", dt=4e-6, t_end=2e-3, progress=_raising),
         "mbd Ctrl-C": lambda: tb.simulate("squeezer", t_end=0.05, output_times=np.linspace(0, 0.05, 5),
                                           progress=_interrupting(1)),
         "fe streamed to a file": streamed,
     }
 
 
-def run_many(runs: int, report_every: int = 0) -> dict:
-    warnings.simplefilter("ignore")
-    folder = Path(tempfile.mkdtemp(prefix="twinbody-leaks-"))
-    todo = list(cases(folder).items())
+def state() -> dict:
+    gc.collect()
+    return dict(rss=rss_mb(), malloc=malloc_in_use(), fds=open_fds(), hdf5=hdf5_objects(), live=_core.ida_live_objects())
+
+
+def run_many(runs: int, warm: int | None = None, report_every: int = 0) -> dict:
+    """``runs`` runs, the cases in turn; the state after the first ``warm`` ones (default: a tenth,
+    at least 20 of each case) and at the end; ``live_after_runs``: the most SUNDIALS objects left
+    alive after any run."""
+    with warnings.catch_warnings(), tempfile.TemporaryDirectory(prefix="twinbody-leaks-") as folder:
+        warnings.simplefilter("ignore")
+        return _run_many(list(cases(Path(folder)).items()), runs, warm, report_every)
+
+
+def _run_many(todo, runs, warm, report_every) -> dict:
     outcomes: dict[str, set] = {name: set() for name, _ in todo}
-    warm = max(len(todo) * 20, runs // 10)
-    rss0 = fds0 = None
+    warm = max(len(todo) * 20, runs // 10) if warm is None else warm
+    before = None
+    live = 0
     t0 = time.perf_counter()
     samples = []
     for i in range(runs):
@@ -99,19 +146,16 @@ def run_many(runs: int, report_every: int = 0) -> dict:
         try:
             fn()
             outcomes[name].add("ok")
-        except (tb.TwinbodyError, KeyboardInterrupt) as e:
+        except (tb.TwinbodyError, KeyboardInterrupt, CallbackError) as e:
             outcomes[name].add(type(e).__name__)
+        live = max(live, _core.ida_live_objects())
         if i + 1 == warm:
-            gc.collect()
-            rss0, fds0 = rss_mb(), open_fds()
+            before = state()
         if report_every and (i + 1) % report_every == 0:
-            gc.collect()
-            samples.append((i + 1, rss_mb()))
-            print(f"{i + 1} runs: RSS {samples[-1][1]:.1f} MB, fds {open_fds()}, live SUNDIALS objects "
-                  f"{_core.ida_live_objects()}", flush=True)
-    gc.collect()
-    return dict(runs=runs, warm=warm, rss_after_warmup=rss0, rss_end=rss_mb(), growth=rss_mb() - (rss0 or 0.0),
-                fds_after_warmup=fds0, fds_end=open_fds(), live=_core.ida_live_objects(),
+            samples.append((i + 1, state()))
+            print(f"{i + 1} runs: " + ", ".join(f"{k} {v:.2f}" for k, v in samples[-1][1].items()), flush=True)
+    end = state()
+    return dict(runs=runs, warm=warm, before=before, end=end, live_after_runs=live,
                 peak=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, wall=time.perf_counter() - t0,
                 outcomes={k: sorted(v) for k, v in outcomes.items()}, samples=samples)
 
@@ -148,16 +192,21 @@ def main(argv=None) -> None:
         print(text)
         _write_section("Under valgrind", text)
         return
-    r = run_many(args.runs, 0 if args.quiet else max(1, args.runs // 10))
+    r = run_many(args.runs, report_every=0 if args.quiet else max(1, args.runs // 10))
     if args.quiet:
         return
-    text = (f"{r['runs']} short runs in one process, {r['wall']:.1f} s; the cases in turn: "
+    b, e = r["before"], r["end"]
+    text = (f"{r['runs']} short runs in one process, {r['wall']:.1f} s; the cases in turn (and how they ended): "
             + "; ".join(f"{k}: {', '.join(v)}" for k, v in r["outcomes"].items()) + "\n\n"
-            f"| after {r['warm']} runs (warm-up) | after {r['runs']} | growth | peak |\n|---|---|---|---|\n"
-            f"| RSS {r['rss_after_warmup']:.1f} MB, {r['fds_after_warmup']} fds | RSS {r['rss_end']:.1f} MB, "
-            f"{r['fds_end']} fds | {r['growth']:+.1f} MB, {r['fds_end'] - r['fds_after_warmup']:+d} fds | "
-            f"{r['peak']:.1f} MB |\n\nSUNDIALS objects left alive by the native drivers: {r['live']}\n\n"
-            "RSS on the way (MB): " + ", ".join(f"{n}: {m:.1f}" for n, m in r["samples"]) + "\n")
+            f"| | after {r['warm']} runs (warm-up) | after {r['runs']} | growth |\n|---|---:|---:|---:|\n"
+            f"| resident memory (RSS) | {b['rss']:.1f} MB | {e['rss']:.1f} MB | {e['rss'] - b['rss']:+.2f} MB |\n"
+            f"| malloc in use | {b['malloc']:.2f} MB | {e['malloc']:.2f} MB | {e['malloc'] - b['malloc']:+.3f} MB |\n"
+            f"| open file descriptors | {b['fds']} | {e['fds']} | {e['fds'] - b['fds']:+d} |\n"
+            f"| open HDF5 objects | {b['hdf5']} | {e['hdf5']} | {e['hdf5'] - b['hdf5']:+d} |\n\n"
+            f"Peak RSS {r['peak']:.1f} MB. SUNDIALS objects left alive by the native drivers after any run: "
+            f"{r['live_after_runs']}\n\n"
+            "RSS / malloc in use on the way (MB): "
+            + ", ".join(f"{n}: {m['rss']:.1f} / {m['malloc']:.2f}" for n, m in r["samples"]) + "\n")
     print(text)
     _write_section("Many runs in one process", text)
 

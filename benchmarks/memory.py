@@ -6,8 +6,8 @@
   outputs on both paths (an output every step of the FE run; the MBD run interpolates them), with
   the file's size. Memory then holds one chunk of outputs, whatever the run's length.
 
-    python benchmarks/memory.py [--outputs 10000000] [--scenes pendulum squeezer] [--quick]
-                                [--dir /tmp]            # writes benchmarks/memory.md
+    python benchmarks/memory.py [--outputs 10000000] [--scenes pendulum squeezer] [--methods fe mbd]
+                                [--quick] [--dir /tmp]  # writes benchmarks/memory.md
 """
 from __future__ import annotations
 
@@ -48,8 +48,11 @@ DT = {"pendulum": 1e-4, "squeezer": 1e-6, "robot": 3.75e-5}
 def measure(scene: str, method: str, n: int, t_end: float, dt: float, keep: str, folder: Path) -> dict:
     path = folder / f"{scene}-{method}-{n}.h5"
     try:
-        out = subprocess.run([sys.executable, "-c", CHILD, scene, method, str(n), str(t_end), str(dt), keep, str(path)],
-                             check=True, capture_output=True, text=True).stdout
+        p = subprocess.run([sys.executable, "-c", CHILD, scene, method, str(n), str(t_end), str(dt), keep, str(path)],
+                           capture_output=True, text=True)
+        if p.returncode:
+            raise SystemExit(f"{scene} {method} {n} outputs failed:\n{p.stderr}")
+        out = p.stdout
     finally:
         if path.exists():
             path.unlink()
@@ -60,6 +63,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--outputs", type=int, default=10_000_000, help="outputs of the streamed runs")
     ap.add_argument("--scenes", nargs="+", default=["pendulum", "squeezer"], help="scenes of the streamed runs")
+    ap.add_argument("--methods", nargs="+", default=["fe", "mbd"], help="paths of the streamed runs")
     ap.add_argument("--quick", action="store_true", help="skip the in-memory runs")
     ap.add_argument("--dir", type=Path, default=None, help="where the files go (default: a temporary folder)")
     args = ap.parse_args(argv)
@@ -71,12 +75,18 @@ def main(argv=None) -> None:
             print(rows[-1], flush=True)
     for scene in args.scenes:
         dt = DT.get(scene, 1e-5)
-        for method in ("fe", "mbd"):
+        for method in args.methods:
             t_end = dt * (args.outputs - 1)  # FE: an output every step
             rows.append(measure(scene, method, args.outputs, t_end, dt, "file", folder))
             print(rows[-1], flush=True)
+    write_table(rows)
+
+
+def write_table(rows: list[dict]) -> None:
+    """benchmarks/memory.md: one line per measured run."""
     lines = ["# Peak memory of long runs (fresh process each, ru_maxrss)", "",
-             f"{os.cpu_count()} cores; `python benchmarks/memory.py`", "",
+             f"{os.cpu_count()} cores; `python benchmarks/memory.py`. Wall times on a machine shared with other work (the "
+             "CPU column is the process's own); the file: what `output=` wrote.", "",
              "| scene | path | keep | outputs | steps | t_end [s] | peak RSS [MB] | RSS after import [MB] | file [MB] | "
              "wall [s] | CPU [s] |",
              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -88,7 +98,6 @@ def main(argv=None) -> None:
     text = "\n".join(lines) + "\n"
     Path(__file__).with_name("memory.md").write_text(text)
     print(text)
-
 
 if __name__ == "__main__":
     main()

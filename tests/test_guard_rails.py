@@ -66,3 +66,30 @@ def test_an_expression_of_100000_terms_is_refused_before_it_is_read(time_limit):
     msg = str(ei.value)
     assert "torque" in msg and "100,001 terms" in msg and "MAX_EXPRESSION_LENGTH = 20,000" in msg
     assert "table law" in msg
+
+
+def test_a_scene_of_100000_bodies_is_refused_before_it_is_compiled(monkeypatch, time_limit):
+    """A chain of 100,000 bodies (issue 17, hostile sizes) is refused before anything is built
+    for it (model._compile is never reached) on either path, with its counts, what compiling it
+    and each MBD output would cost (16 MB an output: t, y, y' over 300,000 coordinates and
+    velocities and 2 x 200,000 multipliers), and the override (twinbody.model.MAX_BODIES), which
+    lets it through."""
+    from twinbody import model
+
+    class Compiled(Exception):
+        pass
+
+    def compile_(*args, **kwargs):
+        raise Compiled
+
+    monkeypatch.setattr(model, "_compile", compile_)
+    scene = tb.load_scene("chain-100000")  # building the Scene: about 1 s
+    for method in ("mbd", "fe"):
+        with time_limit(10), pytest.raises(tb.SceneError) as ei:
+            tb.simulate(scene, method=method)
+        msg = str(ei.value)
+        assert msg.startswith("scene 'chain-100000': 100,000 bodies and 100,000 joints (300,000 coordinates, "
+                              "200,000 constraint rows), more than twinbody.model.MAX_BODIES = 20,000"), msg
+        assert "each output of an MBD run 16 MB in memory" in msg and "raise that limit" in msg
+    monkeypatch.setattr(model, "MAX_BODIES", 100_000)
+    model.check_scene_size(scene)  # (compiling it would take 10 s)

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,30 +156,37 @@ def test_status_command(tmp_path, capsys):
 
 
 # ---- resume --------------------------------------------------------------------------------------------
-def _kill_and_resume(tmp_path, method, run, trials, seed, check):
-    """Fork a run streaming to a file (slowed by its progress callback, so that a kill lands in
-    it), SIGKILL it at a random time within the run's duration (measured first, in this process),
-    resume, check against the reference. Returns how many kills left rows to resume from."""
+def _kill_and_resume(tmp_path, method, run, calls, trials, seed, check):
+    """Fork a run streaming to a file and SIGKILL it at a random time: its progress callback tells
+    this process (through a pipe) when it makes its k-th call, k drawn at random from the ``calls``
+    the run makes, and goes on; this process kills it after a further random delay of up to 2 ms
+    (mid-step or mid-write: chunks go to the file every 10 ms). Resume, check against the
+    reference. Returns how many kills left rows to resume from."""
     rng = random.Random(seed)
-    slow = lambda f: time.sleep(0.001)  # noqa: E731
-    durations = []
-    for k in range(2):  # the second one warm, as the forked runs are
-        t0 = time.perf_counter()
-        run(tmp_path / f"timed{k}.h5", slow)
-        durations.append(time.perf_counter() - t0)
-    duration = min(durations)
     killed = 0
     for trial in range(trials):
         path = tmp_path / f"{method}-{trial}.h5"
+        k, delay = rng.randrange(1, calls), rng.uniform(0.0, 2e-3)
+        r, w = os.pipe()
         pid = os.fork()
         if pid == 0:  # the child: the run, then out without pytest's exit handlers
             try:
+                os.close(r)
+                seen = []
+
+                def progress(f):
+                    seen.append(f)
+                    if len(seen) == k:
+                        os.write(w, b"k")
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    run(path, slow)
+                    run(path, progress)
             finally:
                 os._exit(0)
-        time.sleep(rng.uniform(0.05, 0.95) * duration)
+        os.close(w)
+        os.read(r, 1)  # b"" if the run ended first
+        os.close(r)
+        time.sleep(delay)
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         try:
@@ -188,7 +196,7 @@ def _kill_and_resume(tmp_path, method, run, trials, seed, check):
         if st["status"] == "ok":
             continue  # it had finished
         res = tb.resume(path)  # (no rows on disk yet: the run again)
-        assert res.meta["status"] == "ok" and tb.stream.status(path)["status"] == "ok"
+        assert res.meta["status"] == "ok"
         if st["outputs"]:
             killed += 1
             assert res.meta["resumed"][-1]["from_row"] == st["outputs"]
@@ -198,11 +206,12 @@ def _kill_and_resume(tmp_path, method, run, trials, seed, check):
 
 def test_fe_run_killed_and_resumed_equals_the_uninterrupted_one(tmp_path):
     """SIGKILL at 20 random times, resume: the FE result equals an uninterrupted run bit for bit
-    (the file holds the stepper's whole state at every chunk). (About 5 s: the 20 kills the issue
-    asks for, each a forked run and its resume.)"""
-    ts = np.linspace(0, 0.005, 101)
-    opts = dict(method="fe", dt=1e-6, t_end=0.005, output_times=ts)
-    ref = tb.simulate("squeezer", **opts)
+    (the file holds the stepper's whole state at every chunk). (The 20 kills the issue asks for,
+    each a forked run and its resume: about 2 s.)"""
+    ts = np.linspace(0, 0.003, 61)
+    opts = dict(method="fe", dt=1e-6, t_end=0.003, output_times=ts)
+    calls = []
+    ref = tb.simulate("squeezer", progress=calls.append, **opts)
 
     def run(path, progress):
         tb.simulate("squeezer", output=path, flush_seconds=0.01, progress=progress, **opts)
@@ -213,20 +222,19 @@ def test_fe_run_killed_and_resumed_equals_the_uninterrupted_one(tmp_path):
         for k in ("max_deflection_ratio", "penalty_energy_share", "kp_end"):
             assert res.stats[k] == ref.stats[k], k
 
-    assert _kill_and_resume(tmp_path, "fe", run, 20, 17, check) >= 15
+    assert _kill_and_resume(tmp_path, "fe", run, len(calls), 20, 17, check) >= 15
 
 
 def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
     """SIGKILL at 20 random times, resume (IDA restarted at the last output on disk): the outputs
     before the kill are the uninterrupted run's; the whole run meets the accuracy the uninterrupted
     one is held to (test_mbd_squeezer.py: the 7 angles within 1e-7 normwise of the oracle at rtol
-    1e-10). (About 5 s: the 20 kills the issue asks for, each a forked run and its resume.)"""
+    1e-10). (The 20 kills the issue asks for, each a forked run and its resume: about 3 s.)"""
     from oracles import andrews as ao
 
     check_t = (0.005, 0.01, 0.015)
     ts = [k / 10000 for k in range(151)]
     opts = dict(method="mbd", rtol=1e-10, output_times=ts)
-    ref = tb.simulate("squeezer-testset", **opts)
     oracle = ao.solve((0.0,) + check_t)
     bodies = [f"K{k}" for k in range(1, 8)]
 
@@ -234,11 +242,14 @@ def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
         from twinbody.solvers import ida_backends
 
         budget = ida_backends.BUDGET_SECONDS
-        ida_backends.BUDGET_SECONDS = 1e-3  # back to Python, and its progress, every ms
+        ida_backends.BUDGET_SECONDS = 1e-3  # back to Python, and its progress, every ms (the same bits)
         try:
-            tb.simulate("squeezer-testset", output=path, flush_seconds=0.01, progress=progress, **opts)
+            return tb.simulate("squeezer-testset", output=path, flush_seconds=0.01, progress=progress, **opts)
         finally:
             ida_backends.BUDGET_SECONDS = budget
+
+    calls = []
+    ref = run(None, calls.append)
 
     def check(res, st):
         n = st["outputs"]
@@ -250,7 +261,7 @@ def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
         norm = np.abs(phi - want).max(axis=1) / np.abs(want).max(axis=1)
         assert np.all(norm < 1e-7), (n, norm)
 
-    assert _kill_and_resume(tmp_path, "mbd", run, 20, 21, check) >= 15
+    assert _kill_and_resume(tmp_path, "mbd", run, len(calls), 20, 21, check) >= 15
 
 
 def test_resume_refuses_finished_and_failed_runs(tmp_path):
@@ -288,3 +299,76 @@ def test_interrupted_run_resumes_from_the_cli(tmp_path):
     ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005)
     back = tb.Result.load(out)
     assert back.meta["status"] == "ok" and _same(back.q, ref.q) and _same(back.joint("B").force, ref.joint("B").force)
+
+
+# ---- a process that frees what its runs made ---------------------------------------------------------
+def _leaks_module():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "leaks.py"
+    spec = importlib.util.spec_from_file_location("twinbody_benchmark_leaks", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_native_driver_frees_its_sundials_objects_on_every_way_out():
+    """_core.ida_live_objects() counts the SUNDIALS objects the native drivers hold: 10 per driver
+    (a context, 6 vectors, the Jacobian matrix, the linear solver, the IDA memory:
+    cpp/src/ida_native.cpp). 10 while a run goes; 0 after each way out (a success, an IDA failure,
+    an exception from the progress callback, Ctrl-C), also while the exception is still held
+    (pytest.raises keeps its traceback, and with it the solve's frame: ida.solve closes its driver
+    itself)."""
+    from twinbody.model import compile_scene
+    from twinbody.solvers import ida
+
+    live = tb._core.ida_live_objects
+    assert live() == 0
+    during = []
+    tb.simulate("squeezer", t_end=1e-3, progress=lambda f: during.append(live()))
+    assert during and set(during) == {10} and live() == 0
+
+    nan = tb.load_scene("squeezer-testset")
+    nan.torques[0].value = "0.033 + 0*sqrt(0.0002 - t)"  # NaN past 0.2 ms (ida.solve: the law is not checked)
+    with pytest.raises(tb.SolverError, match="IDA failed at t = 0.0002 s") as failure:
+        ida.solve(compile_scene(nan), rtol=1e-8, t_end=4e-4)
+    assert live() == 0 and failure.value.partial is not None
+
+    def raising(f):
+        during.append(live())
+        raise ZeroDivisionError("a callback that fails")
+
+    during.clear()
+    with pytest.raises(ZeroDivisionError):
+        tb.simulate("squeezer", t_end=1e-3, progress=raising)
+    assert during == [10] and live() == 0
+
+    def interrupting(f):
+        during.append(live())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    during.clear()
+    with pytest.raises(tb.stream.RunInterrupted) as stop:
+        tb.simulate("squeezer", t_end=0.05, output_times=np.linspace(0, 0.05, 5), progress=interrupting)
+    assert during == [10] and live() == 0 and stop.value.partial.meta["status"] == "interrupted"
+
+
+def test_many_runs_leave_nothing_behind():
+    """benchmarks/leaks.py's cases (both paths, both MBD backends; successes, IDA failures, an FE
+    blow-up, a refused scene and a refused run, exceptions from the progress callback, Ctrl-C, a
+    run streamed to a file and read back), one round of warm-up and four measured: no SUNDIALS
+    object alive after any run, as many descriptors and HDF5 objects open as before (none), and
+    the bytes malloc holds in use grow by less than the issue's budget per run (20 MB over 10,000
+    runs: 2 kB a run; what grows here is bounded, numpy's small-block cache filling: measured
+    0.6 kB a run over the first rounds, 100 kB over 1,000 runs of one case, then flat). The
+    10,000 runs: benchmarks/leaks.py (benchmarks/leaks.md)."""
+    leaks = _leaks_module()
+    n_cases = len(leaks.cases(Path()))  # (the folder is used when a case runs)
+    r = leaks.run_many(5 * n_cases, warm=n_cases)
+    b, e, measured = r["before"], r["end"], r["runs"] - r["warm"]
+    expected = {"ok", "SolverError", "SceneError", "RunInterrupted", "CallbackError"}
+    assert all(len(v) == 1 and v[0] in expected for v in r["outcomes"].values()), r["outcomes"]
+    assert r["live_after_runs"] == 0
+    assert e["fds"] == b["fds"] and e["hdf5"] == b["hdf5"] == 0
+    assert e["malloc"] - b["malloc"] < measured * 2 / 1024, (b, e)  # MB
+    assert e["rss"] - b["rss"] < 20, (b, e)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import functools
 import pickle
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,6 +102,13 @@ def _pt(p) -> list[float]:
 
 
 COMPILED_CACHE = 32  # compiled scenes kept (least recently used first out)
+# Scenes with more bodies than this are refused before they are compiled (issue 17, hostile
+# sizes): compiling and checking costs about 0.1 ms and 5 kB a body (measured: chain-20000 in
+# 2.1 s of CPU and 95 MB), the MBD run's state about 100 bytes a body per output (t, y, y' of a
+# planar chain), so a 100,000-body scene takes 10 s and 0.5 GB before its first step and 8 GB for
+# its default 501 outputs in memory. Raise it to run such a scene (with output='run.h5',
+# keep='file' or fewer output times).
+MAX_BODIES = 20_000
 _compiled: "OrderedDict[tuple, tuple[bytes, CompiledScene]]" = OrderedDict()
 
 
@@ -121,6 +128,7 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     integration (benchmarks/overhead.py). The CompiledScene holds a private copy of the scene, so
     editing the Scene afterwards changes what the next call compiles, never a compiled one.
     """
+    check_scene_size(scene)
     blob = pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL)
     key = (hash(blob), len(blob), startup_ramp, spring_ramp, ramp_shape)
     hit = _compiled.get(key)
@@ -132,6 +140,27 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     while len(_compiled) > COMPILED_CACHE:
         _compiled.popitem(last=False)
     return cs
+
+
+def check_scene_size(scene: Scene) -> None:
+    """Refuse a scene of more than MAX_BODIES bodies before anything is built for it, with what
+    it would cost (from its counts alone) and the override."""
+    n = len(scene.bodies)
+    if n <= MAX_BODIES:
+        return
+    dim = scene.dimension
+    particles = sum(b.kind == "particle" for b in scene.bodies)
+    nq = dim * particles + (n - particles) * (3 if dim == 2 else 7)
+    nv = dim * particles + (n - particles) * (3 if dim == 2 else 6)
+    types = Counter(j.type for j in scene.joints)
+    nc = sum(_core.joint_types.get(f"{t}/{dim}", (0, 0))[1] * k for t, k in types.items())
+    row = 8 * (1 + 2 * (nq + nv + 2 * nc + 2))  # an MBD output in memory: t, y, y' (GGL: 2 multipliers a row)
+    raise SceneError(
+        f"{n:,} bodies and {len(scene.joints):,} joints ({nq:,} coordinates, {nc:,} constraint rows), more than "
+        f"twinbody.model.MAX_BODIES = {MAX_BODIES:,}: compiling and checking the scene would take about "
+        f"{1e-4 * n:.2g} s and {5e3 * n / 1e6:.3g} MB before the first step (0.1 ms and 5 kB a body), and each "
+        f"output of an MBD run {row / 1e6:.3g} MB in memory. Split the model, or raise that limit to run it "
+        f"(with output='run.h5', keep='file' or few output times)", file=scene.source or f"scene {scene.name!r}")
 
 
 def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | None,

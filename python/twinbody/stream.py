@@ -105,6 +105,7 @@ class Sink:
         self._last = time.perf_counter()
         self.closed = False
         self._readers = []     # FileStores reading through this file while it is open
+        self._datasets = {}    # the open file's column datasets, looked up once
 
     def due(self, rows: int) -> bool:
         """Whether the outputs computed so far (``rows``) beyond those written should be written now."""
@@ -199,7 +200,7 @@ class Sink:
         n = len(cols["t"])
         if n:
             for k in self.header["columns"]:
-                d = f[k]
+                d = self._datasets.get(k) or self._datasets.setdefault(k, f[k])  # (a lookup costs as much as a write)
                 d.resize(self.rows + n, axis=0)
                 d[self.rows:] = cols[k]
                 d.flush()
