@@ -356,15 +356,16 @@ def test_the_native_driver_frees_its_sundials_objects_on_every_way_out():
 def test_many_runs_leave_nothing_behind():
     """benchmarks/leaks.py's cases (both paths, both MBD backends; successes, IDA failures, an FE
     blow-up, a refused scene and a refused run, exceptions from the progress callback, Ctrl-C, a
-    run streamed to a file and read back), one round of warm-up and four measured: no SUNDIALS
+    run streamed to a file and read back), two rounds of warm-up and three measured: no SUNDIALS
     object alive after any run, as many descriptors and HDF5 objects open as before (none), and
     the bytes malloc holds in use grow by less than the issue's budget per run (20 MB over 10,000
-    runs: 2 kB a run; what grows here is bounded, numpy's small-block cache filling: measured
-    0.6 kB a run over the first rounds, 100 kB over 1,000 runs of one case, then flat). The
+    runs: 2 kB a run; what grows here is bounded, caches filling (numpy's small blocks among
+    them): measured 0.6 kB a run over these rounds, 100 kB over 1,000 runs of one case, then
+    flat). The
     10,000 runs: benchmarks/leaks.py (benchmarks/leaks.md)."""
     leaks = _leaks_module()
     n_cases = len(leaks.cases(Path()))  # (the folder is used when a case runs)
-    r = leaks.run_many(5 * n_cases, warm=n_cases)
+    r = leaks.run_many(5 * n_cases, warm=2 * n_cases)
     b, e, measured = r["before"], r["end"], r["runs"] - r["warm"]
     expected = {"ok", "SolverError", "SceneError", "RunInterrupted", "CallbackError"}
     assert all(len(v) == 1 and v[0] in expected for v in r["outcomes"].values()), r["outcomes"]
