@@ -161,24 +161,44 @@ def _run_many(todo, runs, warm, report_every) -> dict:
 
 
 def valgrind(runs: int) -> str:
-    """This script's runs under valgrind memcheck; the loss records that involve twinbody's core or
-    SUNDIALS (Python's own allocations are not followed: PYTHONMALLOC=malloc, all of them are in
-    the report, most are interpreter caches)."""
+    """This script's runs under valgrind memcheck (PYTHONMALLOC=malloc: every allocation goes
+    through malloc and is followed), summarized by :func:`summarize`."""
     log = Path(tempfile.mkdtemp()) / "vg.log"
     env = dict(os.environ, PYTHONMALLOC="malloc")
     cmd = ["valgrind", "--tool=memcheck", "--leak-check=full", "--show-leak-kinds=definite", "--num-callers=30",
            f"--log-file={log}", sys.executable, __file__, "--runs", str(runs), "--quiet"]
     subprocess.run(cmd, env=env, check=True)
-    text = log.read_text()
-    ours, total = 0, re.search(r"definitely lost: ([\d,]+) bytes in ([\d,]+) blocks", text)
-    records = re.split(r"==\d+== \n", text)
-    mine = [r for r in records if "definitely lost" in r and re.search(r"_core\.cpython|libsundials|twinbody::", r)]
-    for r in mine:
-        m = re.search(r"([\d,]+) bytes in [\d,]+ blocks are definitely lost", r)
-        ours += int(m.group(1).replace(",", "")) if m else 0
-    return (f"valgrind memcheck, {runs} runs: definitely lost in total {total.group(1) if total else '0'} bytes "
-            f"(the interpreter's); in records through twinbody's core or SUNDIALS: {ours} bytes in {len(mine)} "
-            f"records" + ("".join("\n\n" + r.strip()[:3000] for r in mine[:3])))
+    return summarize(log.read_text(), runs)
+
+
+OURS = re.compile(r"_core\.cpython|libsundials|twinbody::")  # a frame in twinbody's core or SUNDIALS
+
+
+def summarize(text: str, runs: int) -> str:
+    """The loss records and the error records (invalid reads, uninitialised values...) of a
+    memcheck log, in all and those with a frame in twinbody's core or SUNDIALS (the others are
+    the interpreter's, the dynamic loader's and other extensions', which valgrind reports without
+    their suppression files), with the first few of ours in full."""
+    records = [r.strip() for r in re.split(r"==\d+== \n", text) if r.strip()]
+    lost = [r for r in records if "are definitely lost" in r]
+    errors = [r for r in records if re.search(r"==\d+== (Invalid|Use of uninit|Conditional jump|Mismatched|"
+                                              r"Syscall param|Source and destination|Argument)", r)]
+    mine_lost = [r for r in lost if OURS.search(r)]
+    mine_err = [r for r in errors if OURS.search(r)]
+
+    def nbytes(rs):
+        return sum(int(m.group(1).replace(",", "")) for r in rs
+                   for m in [re.search(r"([\d,]+) (?:\([\d,]+ direct, [\d,]+ indirect\) )?bytes in [\d,]+ blocks "
+                                       r"are definitely lost", r)] if m)
+
+    total = re.search(r"definitely lost: ([\d,]+) bytes in ([\d,]+) blocks", text)
+    summary = re.search(r"ERROR SUMMARY: ([\d,]+) errors from ([\d,]+) contexts", text)
+    return (f"valgrind memcheck, {runs} runs (every case above): definitely lost {total.group(1) if total else '0'} "
+            f"bytes in all ({len(lost)} records), {nbytes(mine_lost)} bytes in {len(mine_lost)} records through "
+            f"twinbody's core or SUNDIALS; {summary.group(1) if summary else '?'} errors from "
+            f"{summary.group(2) if summary else '?'} contexts in all ({len(errors)} error records), "
+            f"{len(mine_err)} with a frame in twinbody's core or SUNDIALS"
+            + "".join("\n\n```\n" + r[:3000] + "\n```" for r in (mine_lost + mine_err)[:3]))
 
 
 def main(argv=None) -> None:

@@ -156,12 +156,17 @@ def test_status_command(tmp_path, capsys):
 
 
 # ---- resume --------------------------------------------------------------------------------------------
-def _kill_and_resume(tmp_path, method, run, calls, trials, seed, check):
-    """Fork a run streaming to a file and SIGKILL it at a random time: its progress callback tells
-    this process (through a pipe) when it makes its k-th call, k drawn at random from the ``calls``
-    the run makes, and goes on; this process kills it after a further random delay of up to 2 ms
-    (mid-step or mid-write: chunks go to the file every 10 ms). Resume, check against the
-    reference. Returns how many kills left rows to resume from."""
+def _kill_and_resume(tmp_path, monkeypatch, method, run, rows, trials, seed, check):
+    """Fork a run streaming to a file in chunks of ``rows`` outputs (by count, not time: the same
+    chunks and progress calls on every machine) and SIGKILL it at a random time: its progress
+    callback tells this process (through a pipe) when it makes its k-th call, k drawn at random
+    from the calls the run makes, and goes on; this process kills it after a further random
+    delay of up to 2 ms (mid-step or mid-write). Resume, check against the reference (the run
+    that counted the calls). Returns how many kills left rows to resume from, and the reference."""
+    monkeypatch.setattr(tb.stream, "FLUSH_ROWS", rows)
+    calls = []
+    ref = run(tmp_path / "ref.h5", calls.append)
+    calls = len(calls)
     rng = random.Random(seed)
     killed = 0
     for trial in range(trials):
@@ -200,32 +205,33 @@ def _kill_and_resume(tmp_path, method, run, calls, trials, seed, check):
         if st["outputs"]:
             killed += 1
             assert res.meta["resumed"][-1]["from_row"] == st["outputs"]
-        check(res, st)
-    return killed
+        check(res, st, ref)
+    return killed, ref
 
 
-def test_fe_run_killed_and_resumed_equals_the_uninterrupted_one(tmp_path):
+def test_fe_run_killed_and_resumed_equals_the_uninterrupted_one(tmp_path, monkeypatch):
     """SIGKILL at 20 random times, resume: the FE result equals an uninterrupted run bit for bit
     (the file holds the stepper's whole state at every chunk). (The 20 kills the issue asks for,
     each a forked run and its resume: about 2 s.)"""
     ts = np.linspace(0, 0.003, 61)
     opts = dict(method="fe", dt=1e-6, t_end=0.003, output_times=ts)
-    calls = []
-    ref = tb.simulate("squeezer", progress=calls.append, **opts)
+    plain = tb.simulate("squeezer", **opts)
 
     def run(path, progress):
-        tb.simulate("squeezer", output=path, flush_seconds=0.01, progress=progress, **opts)
+        return tb.simulate("squeezer", output=path, flush_seconds=1e9, progress=progress, **opts)
 
-    def check(res, st):
+    def check(res, st, ref):
         _all_equal(res, ref)
         assert res.stats["steps"] == ref.stats["steps"] and not st["outputs"] or res.meta["resumed"]
         for k in ("max_deflection_ratio", "penalty_energy_share", "kp_end"):
             assert res.stats[k] == ref.stats[k], k
 
-    assert _kill_and_resume(tmp_path, "fe", run, len(calls), 20, 17, check) >= 15
+    killed, ref = _kill_and_resume(tmp_path, monkeypatch, "fe", run, 4, 20, 17, check)
+    assert killed >= 15
+    _all_equal(ref, plain)  # the reference, streamed in chunks, is the plain run
 
 
-def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
+def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path, monkeypatch):
     """SIGKILL at 20 random times, resume (IDA restarted at the last output on disk): the outputs
     before the kill are the uninterrupted run's; the whole run meets the accuracy the uninterrupted
     one is held to (test_mbd_squeezer.py: the 7 angles within 1e-7 normwise of the oracle at rtol
@@ -239,19 +245,9 @@ def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
     bodies = [f"K{k}" for k in range(1, 8)]
 
     def run(path, progress):
-        from twinbody.solvers import ida_backends
+        return tb.simulate("squeezer-testset", output=path, flush_seconds=1e9, progress=progress, **opts)
 
-        budget = ida_backends.BUDGET_SECONDS
-        ida_backends.BUDGET_SECONDS = 1e-3  # back to Python, and its progress, every ms (the same bits)
-        try:
-            return tb.simulate("squeezer-testset", output=path, flush_seconds=0.01, progress=progress, **opts)
-        finally:
-            ida_backends.BUDGET_SECONDS = budget
-
-    calls = []
-    ref = run(None, calls.append)
-
-    def check(res, st):
+    def check(res, st, ref):
         n = st["outputs"]
         assert _same(res.t, ref.t) and _same(res.q[:n], ref.q[:n])
         assert not n or res.meta["resumed"][-1]["time"] == ref.t[n - 1]
@@ -261,7 +257,7 @@ def test_mbd_run_killed_and_resumed_meets_its_tolerance(tmp_path):
         norm = np.abs(phi - want).max(axis=1) / np.abs(want).max(axis=1)
         assert np.all(norm < 1e-7), (n, norm)
 
-    assert _kill_and_resume(tmp_path, "mbd", run, len(calls), 20, 21, check) >= 15
+    assert _kill_and_resume(tmp_path, monkeypatch, "mbd", run, 8, 20, 21, check)[0] >= 15
 
 
 def test_resume_refuses_finished_and_failed_runs(tmp_path):

@@ -422,4 +422,4 @@ def open_sink(output, flush_seconds: float | None = None) -> "Sink | None":
     """The sink a solver streams to when the caller asked for a file (``output``), else None."""
     if output is None:
         return None
-    return Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    return Sink(output, flush_rows=FLUSH_ROWS, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
