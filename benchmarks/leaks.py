@@ -171,7 +171,7 @@ def valgrind(runs: int) -> str:
     return summarize(log.read_text(), runs)
 
 
-OURS = re.compile(r"_core\.cpython|libsundials|twinbody::")  # a frame in twinbody's core or SUNDIALS
+OURS = re.compile(r"twinbody/_core\.cpython|libsundials|twinbody::")  # a frame in twinbody's core or SUNDIALS
 
 
 def summarize(text: str, runs: int) -> str:
@@ -196,7 +196,8 @@ def summarize(text: str, runs: int) -> str:
     return (f"valgrind memcheck, {runs} runs (every case above): definitely lost {total.group(1) if total else '0'} "
             f"bytes in all ({len(lost)} records), {nbytes(mine_lost)} bytes in {len(mine_lost)} records through "
             f"twinbody's core or SUNDIALS; {summary.group(1) if summary else '?'} errors from "
-            f"{summary.group(2) if summary else '?'} contexts in all ({len(errors)} error records), "
+            f"{summary.group(2) if summary else '?'} contexts in all (the loss records counted; {len(errors)} error "
+            f"records), "
             f"{len(mine_err)} with a frame in twinbody's core or SUNDIALS"
             + "".join("\n\n```\n" + r[:3000] + "\n```" for r in (mine_lost + mine_err)[:3]))
 

@@ -24,7 +24,6 @@ sys.path.insert(0, str(ROOT / "tests"))
 import twinbody as tb  # noqa: E402
 from browser import Chromium  # noqa: E402
 from oracles import pendulum as exact  # noqa: E402
-from twinbody.compare import take  # noqa: E402
 from twinbody.view import drawing, tracks, view_data, write_page  # noqa: E402
 
 REDRAW = """(() => { const v = TwinbodyView.views[0], out = [];
@@ -38,9 +37,8 @@ def cases():
     pd = tb.load_scene("pendulum")
     runs = [tb.simulate(pd), tb.simulate(pd, method="fe", dt=4.3e-4)]
     yield "pendulum 2000 s, MBD + FE (dt 4.3e-4 s)", pd, runs, ["P1"]
-    big = take(runs[0], np.zeros(100_001, int))
-    big.t = np.linspace(0.0, 2000.0, 100_001)
-    big.q = exact.solve(big.t)[2]
+    t = np.linspace(0.0, 2000.0, 100_001)
+    big = runs[0].take(np.zeros(100_001, int)).with_columns(t=t, q=exact.solve(t)[2])
     yield "pendulum 2000 s, exact motion at 100,001 outputs", pd, [big], ["P1"]
 
 

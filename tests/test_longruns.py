@@ -95,6 +95,21 @@ def test_pickled_result_carries_its_derived_columns(tmp_path):
     _all_equal(back, res)
 
 
+def test_with_columns_derives_again_from_the_new_columns():
+    """Result.with_columns replaces recorded columns; what is derived follows them: twice the
+    velocities, four times the kinetic energy (scaling by a power of 2 is exact: bit for bit),
+    the potential energy (positions only) unchanged; a wrong name or shape is refused."""
+    res = tb.simulate("squeezer", t_end=0.002)
+    fast = res.with_columns(v=2 * np.asarray(res.v))
+    assert _same(fast.energy.kinetic, 4 * np.asarray(res.energy.kinetic))
+    assert _same(fast.energy.potential, res.energy.potential) and _same(fast.q, res.q)
+    assert _same(res.take([3, 1]).with_columns(t=[9.0, 8.0]).q, np.asarray(res.q)[[3, 1]])
+    with pytest.raises(tb.TwinbodyError, match="'kinetic' are not recorded columns"):
+        res.with_columns(kinetic=res.t)
+    with pytest.raises(tb.TwinbodyError, match=r"q has shape \(2,\)"):
+        res.with_columns(q=[1.0, 2.0])
+
+
 def test_a_result_pays_only_for_what_it_reads():
     """An MBD run derives the energies and springs (its energy check), not the reactions or
     coordinates until they are read; then they equal a pass over every group at once."""

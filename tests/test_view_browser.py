@@ -20,7 +20,6 @@ import pytest
 import twinbody as tb
 from browser import Chromium
 from oracles import pendulum as exact
-from twinbody.compare import take
 from twinbody.view import drawing, tracks, view_data, write_page
 
 WHITE = 255
@@ -109,10 +108,8 @@ def long_pendulum(mbd_run, n: int = 50_001):
     """A Result of the pendulum over its 2000 s at n outputs, on the exact motion (the view reads
     the times and positions only): a short run's arrays repeated, then t and q replaced."""
     short = mbd_run("pendulum", t_end=1.0)
-    res = take(short, np.zeros(n, int))
-    res.t = np.linspace(0.0, 2000.0, n)
-    _, _, pos, _ = exact.solve(res.t)
-    res.q = pos.copy()
+    t = np.linspace(0.0, 2000.0, n)
+    res = short.take(np.zeros(n, int)).with_columns(t=t, q=exact.solve(t)[2])
     res.meta = dict(res.meta, method="exact")
     return res
 

@@ -565,6 +565,24 @@ class Result:
         idx = np.asarray(idx)
         return full._with_columns({k: np.asarray(x)[idx] for k, x in full._src.items()})
 
+    def with_columns(self, **columns) -> "Result":
+        """A Result in memory with some recorded columns (``t``, ``q``, ``v``, ``a``,
+        ``multipliers``) replaced by arrays of the same shape; the columns derived from them
+        (reactions, coordinates, energies...) are derived again when read, or gone for a Result
+        without its model (one read from a CSV file)."""
+        unknown = sorted(set(columns) - {"t", "q", "v", "a", "multipliers"})
+        if unknown:
+            raise TwinbodyError(f"with_columns: {', '.join(map(repr, unknown))} are not recorded columns; give t, q, "
+                                "v, a or multipliers")
+        full = self.in_memory()
+        cols = {k: x for k, x in full._src.items() if k not in DERIVED}
+        for k, x in columns.items():
+            x = np.asarray(x, float)
+            if x.shape != np.shape(cols[k]):
+                raise TwinbodyError(f"with_columns: {k} has shape {x.shape}, the Result's {np.shape(cols[k])}")
+            cols[k] = x
+        return full._with_columns(cols)
+
     def close(self) -> None:
         """Close the file of a file-backed Result (its columns cannot be read after)."""
         if self._store is not None:
