@@ -65,7 +65,7 @@ def test_an_expression_of_100000_terms_is_refused_before_it_is_read(time_limit):
         tb.simulate(scene, t_end=1e-3)
     msg = str(ei.value)
     assert "torque" in msg and "100,001 terms" in msg and "MAX_EXPRESSION_LENGTH = 20,000" in msg
-    assert "table law" in msg
+    assert "table law" in msg and len(msg) < 600  # the expression is not echoed
 
 
 def test_a_scene_of_100000_bodies_is_refused_before_it_is_compiled(monkeypatch, time_limit):

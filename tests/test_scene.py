@@ -232,13 +232,14 @@ def test_messages_say_each_problem_once_and_briefly():
     joint type = 3 was reported twice (not a string; unknown type); a repeated body name added
     follow-on errors for what referred to it. Now: the expression by its length and a window of
     timelaw.SHOWN characters around the column, each problem once, and the repeated name with the
-    name no body has."""
+    name no body has. (9,000 levels here: 20,001 characters are now refused by their length,
+    timelaw.MAX_EXPRESSION_LENGTH, in as short a message: tests/test_guard_rails.py.)"""
     s = tb.load_scene("squeezer-testset")
-    s.torques[0].value = "(" * 10000 + "t" + ")" * 10000
+    s.torques[0].value = "(" * 9000 + "t" + ")" * 9000
     with pytest.raises(tb.SceneError) as e:
         s.validate()
     msg = str(e.value)
-    assert len(msg) < 600 and "bad expression of 20001 characters: expression nested more than 100 levels" in msg
+    assert len(msg) < 600 and "bad expression of 18001 characters: expression nested more than 100 levels" in msg
     d = tb.load_scene("squeezer-testset").to_dict()
     d["joint"][0]["type"] = 3
     with pytest.raises(tb.SceneError) as e:
