@@ -11,7 +11,6 @@ measured: 2-7 ms), a bound with a margin of more than ten for a loaded machine.
 """
 from __future__ import annotations
 
-import copy
 import time
 
 import numpy as np
