@@ -1,240 +1,553 @@
-// The IDA Jacobian of spatial scenes. Element by element (body, joint, force element), the same
-// templated code the residual runs is evaluated with forward-mode automatic differentiation over
-// the coordinates and velocities of the element's (at most two) bodies, x = [q0, v0, q1, v1]
-// (26 seeds); terms linear in multipliers and in y' are added directly.
+// The IDA Jacobian dF/dy + cj dF/dy' of spatial scenes, written out by hand (dae.hpp has F).
+//
+// Joints. Every row of a spatial joint type is f(x_1, .., x_m), x_p attached vectors: a point
+// x = r + R s or a direction x = R s of one of the joint's bodies (the row builder of
+// joints/rows.hpp: f a component of a difference, a dot product or a distance). With
+// J_p = dx_p/d(rdot, w_B), X_p = dx_p/d(r, e), xd_p = J_p v, jdv_p = Gdot v's part of x_p, and the
+// row's gradient g_p = df/dx_p and Hessian H_pq = d2f/dx_p dx_q:
+//   G       = sum_p g_p^T J_p                          dC/dq = sum_p g_p^T X_p
+//   d(G u)/dq = sum_p g_p^T d(J_p u)/dq + sum_pq (J_p u)^T H_pq X_q
+//   gamma   = -(sum_p g_p . jdv_p + sum_pq xd_p^T H_pq xd_q)   (distance: H depends on x, one more term)
+//   d(G^T w)/dq for body k = sum_{p on k} d(J_p^T)/dq (w g_p) + J_p^T sum_q w H_pq X_q,
+// where d(R c)/de, d(R^T c)/de are spatial.hpp's dR. Each attached vector (Prim) is built once
+// with its derivative blocks; each row chains through them and writes its own small dense blocks
+// (G, dC/dq, d(Gv)/dq, d gamma/dq, d gamma/dv per body); the multiplier terms G^T lambda and
+// B^T mu are gathered per attached vector (g_p weighted, sum_q H_pq X_q weighted) and written
+// when the joint is done.
+// Force elements (springs, torques, point forces, actuators) and the bodies' own rows (kinematics,
+// inertia, gyroscopic terms, normalization) by hand as well, in the same (r, e), (rdot, w_B).
 #include "twinbody/dae.hpp"
-#include "twinbody/dual.hpp"
 #include "twinbody/joint_list.hpp"
-#include "twinbody/spatial_forces.hpp"
 
 namespace twinbody {
 
 namespace {
 
 namespace sp = spatial;
+using M3 = Eigen::Matrix3d;
+using M34 = sp::M34;
+using M36 = Eigen::Matrix<double, 3, 6>;
+using M37 = Eigen::Matrix<double, 3, 7>;
+using M67 = Eigen::Matrix<double, 6, 7>;
+using R6 = Eigen::Matrix<double, 1, 6>;
+using R7 = Eigen::Matrix<double, 1, 7>;
+using V6 = Eigen::Matrix<double, 6, 1>;
 
-// The seeded state of an element's bodies, and where each seed lives in y. Seeds per rigid body
-// that is not the ground: 13 (7 coordinates + 6 velocities) or 7 (coordinates only, for
-// quantities whose velocity dependence is linear and known, such as G v); per particle 6 or 3.
-// The derivative vectors hold Bodies x PerBody seeds rounded up to a multiple of 4 (whole AVX
-// registers: the robot's Jacobian 72 -> 42 us against 14 and 26); nseeds the count in use (the
-// rest stay zero).
-template <int Bodies, int PerBody = 13>
-struct Element {
-  static constexpr int kSeeds = (Bodies * PerBody + 3) / 4 * 4;
-  static constexpr int N = kSeeds;
-  using AD = Dual<N>;
-  static constexpr bool kSeedsV = PerBody == 13;
-  int body[2];
-  sp::Frame<AD> f[2];
-  sp::Q4<AD> e[2];  // quaternions (ground, particles: unused)
-  int col[kSeeds];  // column in y of seed k
-  int nseeds = 0;
-
-  Element(const Model& m, const DaeLayout& L, int b0, int b1, const double* y) : body{b0, b1} {
-    int off = 0;
-    for (int k = 0; k < 2; ++k) {
-      if (body[k] == kGround) continue;
-      const Body& b = m.bodies[body[k]];
-      if (!b.rigid()) {  // particle: (r, rdot), identity rotation, zero angular velocity
-        for (int i = 0; i < 3; ++i) {
-          f[k].r[i] = AD(y[L.iq + b.iq + i], N, off + i);
-          col[off + i] = L.iq + b.iq + i;
-          if constexpr (kSeedsV) {
-            f[k].v[i] = AD(y[L.iv + b.iv + i], N, off + 3 + i);
-            col[off + 3 + i] = L.iv + b.iv + i;
-          } else {
-            f[k].v[i] = AD(y[L.iv + b.iv + i]);
-          }
-        }
-        off += kSeedsV ? 6 : 3;
-        continue;
-      }
-      AD q[7], v[6];
-      for (int i = 0; i < 7; ++i) {
-        q[i] = AD(y[L.iq + b.iq + i], N, off + i);
-        col[off + i] = L.iq + b.iq + i;
-      }
-      for (int i = 0; i < 6; ++i) {
-        if constexpr (kSeedsV) {
-          v[i] = AD(y[L.iv + b.iv + i], N, off + 7 + i);
-          col[off + 7 + i] = L.iv + b.iv + i;
-        } else {
-          v[i] = AD(y[L.iv + b.iv + i]);
-        }
-      }
-      f[k] = sp::make_frame<AD>(q, v);
-      e[k] = sp::Q4<AD>(q[3], q[4], q[5], q[6]);
-      off += PerBody;
-    }
-    nseeds = off;
-  }
-
-  // an active zero: sums start from it (fixed-size derivatives: all zero)
-  AD zero() const { return AD(0.0); }
-
-  // add scale * d(value)/dx to row `row` (fixed-size derivatives: a constant has zeros)
-  template <class Acc>
-  void add(Acc& acc, int row, const AD& value, double scale = 1.0) const {
-    for (int k = 0; k < nseeds; ++k) acc.add(row, col[k], scale * value.derivatives()[k]);
-  }
+// What a formulation's Jacobian needs of the rows' second-order terms.
+struct Needs {
+  bool rate;   // d(G v)/dq (GGL, index-1)
+  bool accel;  // d(G a)/dq, d gamma/d(q, v) (index-1)
+  bool mu;     // B^T mu in the kinematic rows (GGL)
 };
 
-template <class J, class E>
-void eval_rows(const JointDef& def, const E& el, sp::Rows<typename E::AD>& o) {
-  if constexpr (J::kDim == 3) J::eval(def, el.f[0], el.f[1], o);
+// One body of an element: where its coordinates and velocities are in y (ground: none).
+struct Slot {
+  const sp::Frame<double>* f;
+  int iq = 0, iv = 0, nq = 0, nv = 0;  // nq = 0: the ground
+  bool rigid = false;                  // has (e, w_B) (not a particle, not the ground)
+  Eigen::Vector4d e = Eigen::Vector4d::Zero();
+  Vec3 ra = Vec3::Zero(), wa = Vec3::Zero();  // accelerations from y' (index-1)
+  bool moving() const { return nq > 0; }
+};
+
+Slot make_slot(const Model& m, const Data& d, const DaeLayout& L, int body, const double* y, const double* yp) {
+  Slot s;
+  s.f = &d.frame3(body);
+  if (body == kGround) return s;
+  const Body& b = m.bodies[body];
+  s.iq = L.iq + b.iq;
+  s.iv = L.iv + b.iv;
+  s.nq = b.nq;
+  s.nv = b.nv;
+  s.rigid = b.rigid();
+  s.ra = Vec3(yp[s.iv], yp[s.iv + 1], yp[s.iv + 2]);
+  if (s.rigid) {
+    s.e = Eigen::Map<const Eigen::Vector4d>(y + s.iq + 3);
+    s.wa = Vec3(yp[s.iv + 3], yp[s.iv + 4], yp[s.iv + 5]);
+  }
+  return s;
 }
 
-template <class E>
-void joint_rows_ad(const JointDef& def, const E& el, sp::Rows<typename E::AD>& o) {
+// An attached vector x = delta r + R s (delta = 1: a point, 0: a direction) of slot k, with what the
+// Jacobian needs of it. Blocks over (r, e) are 3 x 7 (a particle: the first 3 columns), over
+// (rdot, w_B) 3 x 6 (a particle: the first 3).
+struct Prim {
+  int k = 0;
+  bool moving = false, rigid = false;
+  Vec3 s;
+  Vec3 x, xd, jdv, xa;  // value, rate J v, velocity-product term R (w x (w x s)), J a (index-1)
+  M36 J;                // dx/d(rdot, w)
+  M37 X;                // dx/d(r, e)
+  M34 Xde, Xae, Jdve;   // d(xd)/de, d(xa)/de, d(jdv)/de
+  M3 Jdvw;              // d(jdv)/dw
+};
+
+Prim make_prim(const Slot& S, int k, bool point, const Vec3& s, const Needs& n) {
+  Prim p;
+  const sp::Frame<double>& f = *S.f;
+  p.k = k;
+  p.moving = S.moving();
+  p.rigid = S.rigid;
+  p.s = s;
+  const Vec3 ws = f.w.cross(s), wws = f.w.cross(ws);
+  p.x = f.R * s;
+  p.xd = f.R * ws;
+  if (point) {
+    p.x += f.r;
+    p.xd += f.v;
+  }
+  p.jdv = f.R * wws;
+  if (!p.moving) return p;
+  p.J.setZero();
+  p.X.setZero();
+  if (point) {
+    p.J.leftCols<3>().setIdentity();
+    p.X.leftCols<3>().setIdentity();
+  }
+  if (n.accel) p.xa = (point ? S.ra : Vec3::Zero()) + f.R * S.wa.cross(s);
+  if (!p.rigid) return p;
+  p.J.rightCols<3>() = -f.R * sp::skew<double>(s);
+  p.X.rightCols<4>() = sp::dR(S.e, s);
+  if (n.rate) p.Xde = sp::dR(S.e, ws);
+  if (n.accel) {
+    p.Xae = sp::dR(S.e, S.wa.cross(s));
+    p.Jdve = sp::dR(S.e, wws);
+    // d(w x (w x s))/dw = (w . s) I + w s^T - 2 s w^T
+    p.Jdvw = f.R * (f.w.dot(s) * M3::Identity() + f.w * s.transpose() - 2.0 * s * f.w.transpose());
+  }
+  return p;
+}
+
+// c_0 x_p0 + c_1 x_p1 (n terms, at most 2), or a constant (n = 0)
+struct Lin {
+  int n = 0;
+  int p[2] = {0, 0};
+  double c[2] = {0.0, 0.0};
+  Vec3 x = Vec3::Zero(), xd = Vec3::Zero();
+};
+
+// a row's gradient and Hessian in the attached vectors: H_pq = h I (H null) or h H
+struct Row {
+  struct G {
+    int p;
+    Vec3 g;
+  } g[4];
+  struct Pair {
+    int p, q;
+    double h;
+  } pairs[8];
+  int ng = 0, npairs = 0;
+  const M3* H = nullptr;
+  void grad(int p, const Vec3& v) { g[ng++] = {p, v}; }
+  void pair(int p, int q, double h) { pairs[npairs++] = {p, q, h}; }
+};
+// a row's derivative blocks per body
+struct Blocks {
+  R6 G, Dgv;         // G, d gamma/dv
+  R7 Cq, Dv, Da, Dg;  // dC/dq, d(G v)/dq, d(G a)/dq, d gamma/dq
+  void zero() {
+    G.setZero();
+    Dgv.setZero();
+    Cq.setZero();
+    Dv.setZero();
+    Da.setZero();
+    Dg.setZero();
+  }
+};
+// per attached vector, the multiplier-weighted gradients and Hessian columns sum_q w H_pq X_q
+struct Weights {
+  Vec3 gl, gm;
+  M37 Yl[2], Ym[2];
+};
+
+// A joint's rows as the row builder of joints/rows.hpp: writes their derivatives into acc.
+template <class Acc>
+class JointJacobian {
+ public:
+  static constexpr int kMaxPrims = 8;
+
+  JointJacobian(const Model& m, const Data& d, const DaeLayout& L, const JointDef& def, const double* y,
+                const double* yp, double cj, const Needs& n, Acc& acc)
+      : L_(L), def_(def), cj_(cj), n_(n), acc_(acc), lam_(y + L.il + def.row),
+        mu_(L.im >= 0 ? y + L.im + def.row : nullptr) {
+    for (int k = 0; k < 2; ++k) {
+      S_[k] = make_slot(m, d, L, def.body[k], y, yp);
+      if (S_[k].rigid) Lt_[k] = sp::Lmat<double>(S_[k].e).transpose();
+      h_mu_[k].setZero();
+      D_[k].zero();
+    }
+  }
+
+  Lin point(int k, const Vec3& s) { return add_prim(k, true, s); }
+  Lin vector(int k, const Vec3& u) { return add_prim(k, false, u); }
+  Lin diff(const Lin& x1, const Lin& x0) const {
+    Lin d;
+    d.n = 2;
+    d.p[0] = x1.p[0], d.c[0] = 1.0;
+    d.p[1] = x0.p[0], d.c[1] = -1.0;
+    d.x = x1.x - x0.x;
+    d.xd = x1.xd - x0.xd;
+    return d;
+  }
+
+  void component(int row, const Lin& d, int i) {
+    Lin e;
+    e.x = Vec3::Unit(i);
+    dot(row, e, d);
+  }
+
+  // C = x . y: g = y for x's terms, x for y's; H = I between x's and y's terms
+  void dot(int row, const Lin& x, const Lin& y) {
+    Row r;
+    for (int a = 0; a < x.n; ++a) r.grad(x.p[a], x.c[a] * y.x);
+    for (int b = 0; b < y.n; ++b) r.grad(y.p[b], y.c[b] * x.x);
+    for (int a = 0; a < x.n; ++a)
+      for (int b = 0; b < y.n; ++b) {
+        r.pair(x.p[a], y.p[b], x.c[a] * y.c[b]);
+        r.pair(y.p[b], x.p[a], x.c[a] * y.c[b]);
+      }
+    emit(row, r);
+  }
+
+  // C = |d| - length: g = u, H = (I - u u^T) / L for every pair of d's terms; gamma's
+  // (|d'|^2 - (u . d')^2) / L part also depends on d itself
+  void distance(int row, const Lin& d, double /*length*/) {
+    Row r;
+    const double Ln = d.x.norm();
+    const Vec3 u = Ln > 0.0 ? Vec3(d.x / Ln) : Vec3(Vec3::UnitX());
+    const M3 P = Ln > 0.0 ? M3((M3::Identity() - u * u.transpose()) / Ln) : M3(M3::Zero());
+    for (int a = 0; a < d.n; ++a) r.grad(d.p[a], d.c[a] * u);
+    for (int a = 0; a < d.n; ++a)
+      for (int b = 0; b < d.n; ++b) r.pair(d.p[a], d.p[b], d.c[a] * d.c[b]);
+    r.H = &P;
+    Vec3 phi_d = Vec3::Zero();  // d/dd of (|d'|^2 - (u . d')^2) / L at fixed d'
+    if (Ln > 0.0) {
+      const double ud = u.dot(d.xd);
+      const double phi = (d.xd.squaredNorm() - ud * ud) / Ln;
+      phi_d = -phi / Ln * u - 2.0 * ud / Ln * (P * d.xd);
+    }
+    if (n_.accel)
+      for (int a = 0; a < d.n; ++a) {
+        const Prim& q = prim_[d.p[a]];
+        if (q.moving) D_[q.k].Dg -= d.c[a] * phi_d.transpose() * q.X;
+      }
+    emit(row, r);
+  }
+
+  // the multiplier terms d(G^T lambda)/dq (dynamics) and d(B^T mu)/dq (GGL kinematics)
+  void finish() {
+    M67 Hl[2][2], Hm[2][2];
+    for (int k = 0; k < 2; ++k)
+      for (int l = 0; l < 2; ++l) {
+        Hl[k][l].setZero();
+        Hm[k][l].setZero();
+      }
+    for (int i = 0; i < np_; ++i) {
+      const Prim& p = prim_[i];
+      if (!p.moving) continue;
+      const int k = p.k;
+      const Eigen::Matrix<double, 6, 3> Jt = p.J.transpose();
+      for (int l = 0; l < 2; ++l) {
+        if (!S_[l].moving()) continue;
+        Hl[k][l].noalias() += Jt * W_[i].Yl[l];
+        if (n_.mu) Hm[k][l].noalias() += Jt * W_[i].Ym[l];
+      }
+      if (!p.rigid) continue;  // J_p^T g = [delta g; s x R^T g]
+      const M3 S = sp::skew<double>(p.s);
+      Hl[k][k].block<3, 4>(3, 3) += S * sp::dR(S_[k].e, W_[i].gl, true);
+      if (n_.mu) Hm[k][k].block<3, 4>(3, 3) += S * sp::dR(S_[k].e, W_[i].gm, true);
+    }
+    for (int k = 0; k < 2; ++k) {
+      const Slot& a = S_[k];
+      if (!a.moving()) continue;
+      for (int l = 0; l < 2; ++l) {
+        const Slot& b = S_[l];
+        if (!b.moving()) continue;
+        for (int r = 0; r < a.nv; ++r)
+          for (int c = 0; c < b.nq; ++c) acc_.add(a.iv + r, b.iq + c, Hl[k][l](r, c));
+        if (!n_.mu) continue;
+        // B^T mu = [G_r^T mu; 2 L(e)^T G_w^T mu]
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < b.nq; ++c) acc_.add(a.iq + r, b.iq + c, Hm[k][l](r, c));
+        if (!a.rigid) continue;
+        Eigen::Matrix<double, 4, 7> Bq = 2.0 * Lt_[k] * Hm[k][l].bottomRows<3>();
+        if (l == k) Bq.rightCols<4>() += 2.0 * sp::dLT(h_mu_[k].tail<3>());
+        for (int r = 0; r < 4; ++r)
+          for (int c = 0; c < b.nq; ++c) acc_.add(a.iq + 3 + r, b.iq + c, Bq(r, c));
+      }
+    }
+  }
+
+ private:
+
+  Lin add_prim(int k, bool point, const Vec3& s) {
+    const int i = np_++;
+    prim_[i] = make_prim(S_[k], k, point, s, n_);
+    Weights& w = W_[i];
+    w.gl.setZero();
+    w.gm.setZero();
+    for (int l = 0; l < 2; ++l) {
+      w.Yl[l].setZero();
+      w.Ym[l].setZero();
+    }
+    Lin x;
+    x.n = 1;
+    x.p[0] = i;
+    x.c[0] = 1.0;
+    x.x = prim_[i].x;
+    x.xd = prim_[i].xd;
+    return x;
+  }
+
+  void emit(int row, const Row& r) {
+    const double lam = lam_[row], mu = mu_ ? mu_[row] : 0.0;
+    for (int a = 0; a < r.ng; ++a) {
+      const Prim& p = prim_[r.g[a].p];
+      if (!p.moving) continue;
+      const Eigen::RowVector3d g = r.g[a].g.transpose();
+      Blocks& B = D_[p.k];
+      B.G.noalias() += g * p.J;
+      B.Cq.noalias() += g * p.X;
+      if (p.rigid && n_.rate) B.Dv.tail<4>().noalias() += g * p.Xde;
+      if (p.rigid && n_.accel) {
+        B.Da.tail<4>().noalias() += g * p.Xae;
+        B.Dg.tail<4>().noalias() -= g * p.Jdve;
+        B.Dgv.tail<3>().noalias() -= g * p.Jdvw;
+      }
+      W_[r.g[a].p].gl += lam * r.g[a].g;
+      if (n_.mu) W_[r.g[a].p].gm += mu * r.g[a].g;
+    }
+    for (int a = 0; a < r.npairs; ++a) {
+      const Prim& p = prim_[r.pairs[a].p];
+      const Prim& q = prim_[r.pairs[a].q];
+      if (!p.moving || !q.moving) continue;
+      const double h = r.pairs[a].h;
+      const M37 HX = r.H ? M37(h * (*r.H) * q.X) : M37(h * q.X);
+      Blocks& B = D_[q.k];
+      if (n_.rate) B.Dv.noalias() += p.xd.transpose() * HX;
+      if (n_.accel) {
+        const Vec3 Hxd = r.H ? Vec3(h * (r.H->transpose() * p.xd)) : Vec3(h * p.xd);  // (xd_p^T H_pq)^T
+        B.Da.noalias() += p.xa.transpose() * HX;
+        B.Dg.noalias() -= p.jdv.transpose() * HX;
+        if (q.rigid) B.Dg.tail<4>().noalias() -= 2.0 * Hxd.transpose() * q.Xde;
+        B.Dgv.noalias() -= 2.0 * Hxd.transpose() * q.J;
+      }
+      W_[r.pairs[a].p].Yl[q.k] += lam * HX;
+      if (n_.mu) W_[r.pairs[a].p].Ym[q.k] += mu * HX;
+    }
+    write_row(row);
+  }
+
+  void write_row(int row) {
+    const double a2 = 2.0 * L_.alpha, b2 = L_.beta * L_.beta;
+    const int rg = def_.row + row;
+    const bool removed = L_.is_removed(rg);
+    for (int k = 0; k < 2; ++k) {
+      const Slot& S = S_[k];
+      Blocks& B = D_[k];
+      if (!S.moving()) continue;
+      for (int c = 0; c < S.nv; ++c) acc_.add(S.iv + c, L_.il + rg, B.G(c));  // G^T lambda
+      if (n_.mu) {                                                          // B^T mu
+        for (int c = 0; c < 3; ++c) acc_.add(S.iq + c, L_.im + rg, B.G(c));
+        if (S.rigid) {
+          const Eigen::Vector4d Be = 2.0 * Lt_[k] * B.G.tail<3>().transpose();
+          for (int i = 0; i < 4; ++i) acc_.add(S.iq + 3 + i, L_.im + rg, Be[i]);
+        }
+        h_mu_[k] += mu_[row] * B.G.transpose();
+      }
+      if (!removed) {
+        switch (L_.form) {
+          case Formulation::GGL:  // C, G v
+            for (int i = 0; i < S.nq; ++i) acc_.add(L_.il + rg, S.iq + i, B.Cq(i));
+            for (int i = 0; i < S.nq; ++i) acc_.add(L_.im + rg, S.iq + i, B.Dv(i));
+            for (int c = 0; c < S.nv; ++c) acc_.add(L_.im + rg, S.iv + c, B.G(c));
+            break;
+          case Formulation::Index3:
+            for (int i = 0; i < S.nq; ++i) acc_.add(L_.il + rg, S.iq + i, B.Cq(i));
+            break;
+          case Formulation::Index1:  // G v' - gamma + 2 alpha G v + beta^2 C
+            for (int c = 0; c < S.nv; ++c) acc_.add(L_.il + rg, S.iv + c, (cj_ + a2) * B.G(c) - B.Dgv(c));
+            for (int i = 0; i < S.nq; ++i)
+              acc_.add(L_.il + rg, S.iq + i, B.Da(i) - B.Dg(i) + a2 * B.Dv(i) + b2 * B.Cq(i));
+            break;
+        }
+      }
+      B.zero();
+    }
+  }
+
+  const DaeLayout& L_;
+  const JointDef& def_;
+  double cj_;
+  Needs n_;
+  Acc& acc_;
+  const double* lam_;
+  const double* mu_;
+  Slot S_[2];
+  Eigen::Matrix<double, 4, 3> Lt_[2];
+  V6 h_mu_[2];  // G_k^T mu
+  Prim prim_[kMaxPrims];
+  Weights W_[kMaxPrims];
+  int np_ = 0;
+  Blocks D_[2];  // the current row's (zeroed after each row)
+};
+
+template <class J, class Acc>
+void joint_rows(const JointDef& def, JointJacobian<Acc>& b) {
+  if constexpr (J::kDim == 3) J::rows(def, b);
+}
+
+template <class Acc>
+void joint_jacobian(const Model& m, const Data& d, const DaeLayout& L, const JointDef& def, const double* y,
+                    const double* yp, double cj, const Needs& n, Acc& acc) {
+  JointJacobian<Acc> b(m, d, L, def, y, yp, cj, n, acc);
   switch (def.type) {
-#define TB_JOINT_AD(id, T, kw, dim)    \
-  case id:                              \
-    eval_rows<joints::T, E>(def, el, o); \
+#define TB_JOINT_JAC(id, T, kw, dim)      \
+  case id:                                 \
+    joint_rows<joints::T, Acc>(def, b);    \
     break;
-    TWINBODY_JOINT_TYPES(TB_JOINT_AD)
-#undef TB_JOINT_AD
+    TWINBODY_JOINT_TYPES(TB_JOINT_JAC)
+#undef TB_JOINT_JAC
     default:
       break;
   }
+  b.finish();
 }
 
-// the generalized forces of one force element, as a function of its bodies' states
-template <class E, class Acc>
-void add_gen_force(const Model& m, const DaeLayout& L, const E& el, const sp::GenForce<typename E::AD>& g, Acc& acc) {
-  for (int k = 0; k < 2; ++k) {
-    if (el.body[k] == kGround) continue;
-    const Body& b = m.bodies[el.body[k]];
-    for (int c = 0; c < b.nv; ++c) el.add(acc, L.iv + b.iv + c, g.Q[k][c], -1.0);
-  }
-  if (L.iw >= 0) el.add(acc, L.iw, g.power, -1.0);
-  if (L.id >= 0) el.add(acc, L.id, g.dissipation, -1.0);
+// ---- force elements: Q (6 per body: world force, body-frame moment), power, dissipation ---------
+
+// The residual has -Q, -power, -dissipation: every block below is added with a minus sign.
+struct ForceRows {
+  int iw, id;  // rows of the drive work and the dissipation (-1: none)
+};
+
+// -dQ_k/dq_l of a world force F at attached point p of slot k, F depending on q_l by dF (3 x 7);
+// with the moment part's own dependence on e_k when l = k (Q_k = J_p^T F = [F; s x R^T F])
+template <class Acc>
+void add_point_force(const Slot& Sk, const Prim& p, const Vec3& F, const Slot& Sl, int l, const M37* dF, Acc& acc) {
+  M67 dQ = M67::Zero();
+  if (dF) dQ.noalias() = p.J.transpose() * (*dF);
+  if (p.rigid && l == p.k) dQ.block<3, 4>(3, 3) += sp::skew<double>(p.s) * sp::dR(Sk.e, F, true);
+  for (int r = 0; r < Sk.nv; ++r)
+    for (int c = 0; c < Sl.nq; ++c) acc.add(Sk.iv + r, Sl.iq + c, -dQ(r, c));
 }
 
-// the generalized forces of one force element
-template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const Spring& s, const E& el, Acc& acc) {
-  sp::GenForce<typename E::AD> g;
-  sp::spring_force(s, el.f[0], el.f[1], s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, g);
-  add_gen_force(m, L, el, g, acc);
-}
-template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const Torque& tq, const E& el, Acc& acc) {
-  sp::GenForce<typename E::AD> g;
-  sp::torque_force(tq.axis, el.f[0], el.f[1], m.law(tq.law, t), g);
-  add_gen_force(m, L, el, g, acc);
-}
-template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const PointForce& pf, const E& el, Acc& acc) {
-  sp::GenForce<typename E::AD> g;
-  sp::point_force(pf.s, Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), el.f[0], g);
-  add_gen_force(m, L, el, g, acc);
-}
-template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const Actuator& a, const E& el, Acc& acc) {
-  sp::GenForce<typename E::AD> g;
-  sp::actuator_force(m.joints[a.joint], a.kind, el.f[0], el.f[1], m.law(a.law, t), g);
-  add_gen_force(m, L, el, g, acc);
-}
-
-// one joint: G^T lambda in the dynamics, B^T mu in the kinematics (GGL), its constraint rows
-template <class E, class Acc>
-void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, const E& el, const double* y,
-                   const double* yp, double cj, Acc& acc) {
-  const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
-  using AD = typename E::AD;
-  {
-    sp::Rows<AD> o;
-    joint_rows_ad(def, el, o);
-    const double* lam = y + L.il + def.row;
-    const double* mu = L.im >= 0 ? y + L.im + def.row : nullptr;
+template <class Acc>
+void spring_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Spring& s, double L0, const double* y,
+                     const double* yp, const ForceRows& fr, Acc& acc) {
+  const Needs n{true, false, false};
+  const Slot S[2] = {make_slot(m, d, L, s.body[0], y, yp), make_slot(m, d, L, s.body[1], y, yp)};
+  const Prim p[2] = {make_prim(S[0], 0, true, s.s[0], n), make_prim(S[1], 1, true, s.s[1], n)};
+  const Vec3 dx = p[1].x - p[0].x, dd = p[1].xd - p[0].xd;
+  const double Ln = dx.norm();
+  const Vec3 u = Ln > 0.0 ? Vec3(dx / Ln) : Vec3(Vec3::UnitX());
+  const M3 P = Ln > 0.0 ? M3((M3::Identity() - u * u.transpose()) / Ln) : M3(M3::Zero());
+  const double Ld = u.dot(dd), f = s.k * (Ln - L0) + s.c * Ld;
+  const Vec3 F = f * u;  // on body 0 (body 1: -F)
+  for (int l = 0; l < 2; ++l) {
+    if (!S[l].moving()) continue;
+    const double sl = l == 1 ? 1.0 : -1.0;
+    const M37 Dq = sl * p[l].X;  // d(d)/dq_l
+    M37 Ddq = M37::Zero();       // d(d')/dq_l
+    if (p[l].rigid) Ddq.rightCols<4>() = sl * p[l].Xde;
+    const M36 Ddv = sl * p[l].J;  // d(d')/dv_l
+    const R7 dLq = dd.transpose() * P * Dq + u.transpose() * Ddq;
+    const R6 dLv = u.transpose() * Ddv;
+    const R7 dfq = s.k * u.transpose() * Dq + s.c * dLq;
+    const M37 dFq = u * dfq + f * P * Dq;
+    const M36 dFv = s.c * u * dLv;
     for (int k = 0; k < 2; ++k) {
-      if (def.body[k] == kGround) continue;
-      const Body& b = m.bodies[def.body[k]];
-      const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-      for (int c = 0; c < b.nv; ++c) {  // dynamics: G^T lambda
-        AD s = el.zero();
-        for (int r = 0; r < def.rows; ++r) {
-          s += G(r, c) * lam[r];
-          acc.add(L.iv + b.iv + c, L.il + def.row + r, G(r, c).value());
-        }
-        el.add(acc, L.iv + b.iv + c, s);
-      }
-      if (mu) {  // GGL kinematics: B^T mu,  B = [G_r, G_w 2 L(e)] (a particle: B = G_r)
-        for (int c = 0; c < 3; ++c) {
-          AD s = el.zero();
-          for (int r = 0; r < def.rows; ++r) {
-            s += G(r, c) * mu[r];
-            acc.add(L.iq + b.iq + c, L.im + def.row + r, G(r, c).value());
-          }
-          el.add(acc, L.iq + b.iq + c, s);
-        }
-      }
-      if (mu && b.rigid()) {
-        const sp::Q4<AD>& e = el.e[k];
-        const Eigen::Matrix<AD, 3, 4> Lk = sp::Lmat<AD>(e);
-        for (int i = 0; i < 4; ++i) {
-          AD s = el.zero();
-          for (int r = 0; r < def.rows; ++r) {
-            AD Bri = el.zero();
-            for (int c = 0; c < 3; ++c) Bri += G(r, 3 + c) * 2.0 * Lk(c, i);
-            s += Bri * mu[r];
-            acc.add(L.iq + b.iq + 3 + i, L.im + def.row + r, Bri.value());
-          }
-          el.add(acc, L.iq + b.iq + 3 + i, s);
-        }
-      }
+      if (!S[k].moving()) continue;
+      const double sk = k == 0 ? 1.0 : -1.0;
+      const M37 dFk = sk * dFq;
+      add_point_force(S[k], p[k], Vec3(sk * F), S[l], l, &dFk, acc);
+      const Eigen::Matrix<double, 6, 6> dQv = sk * p[k].J.transpose() * dFv;
+      for (int r = 0; r < S[k].nv; ++r)
+        for (int c = 0; c < S[l].nv; ++c) acc.add(S[k].iv + r, S[l].iv + c, -dQv(r, c));
     }
-    for (int r = 0; r < def.rows; ++r) {
-      const int row = def.row + r;
-      if (L.is_removed(row)) continue;  // lambda_row = 0 (add_removed_rows)
-      switch (L.form) {
-        case Formulation::GGL:
-          el.add(acc, L.il + row, o.C[r]);
-          el.add(acc, L.im + row, o.Cd[r]);  // d/dq (and d/dv when v is seeded)
-          if constexpr (!E::kSeedsV) {       // d(G v)/dv = G
-            for (int k = 0; k < 2; ++k) {
-              if (def.body[k] == kGround) continue;
-              const Body& b = m.bodies[def.body[k]];
-              const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-              for (int c = 0; c < b.nv; ++c) acc.add(L.im + row, L.iv + b.iv + c, G(r, c).value());
-            }
-          }
-          break;
-        case Formulation::Index3:
-          el.add(acc, L.il + row, o.C[r]);
-          break;
-        case Formulation::Index1: {
-          AD s = el.zero();
-          s += -o.gamma[r];
-          s += a2 * o.Cd[r];
-          s += b2 * o.C[r];
-          for (int k = 0; k < 2; ++k) {
-            if (def.body[k] == kGround) continue;
-            const Body& b = m.bodies[def.body[k]];
-            const Eigen::Matrix<AD, 6, 6>& G = k == 0 ? o.G0 : o.G1;
-            for (int c = 0; c < b.nv; ++c) {
-              s += G(r, c) * yp[L.iv + b.iv + c];
-              acc.add(L.il + row, L.iv + b.iv + c, cj * G(r, c).value());
-            }
-          }
-          el.add(acc, L.il + row, s);
-          break;
-        }
-      }
+    if (fr.id >= 0 && s.c != 0.0) {  // D = c Ld^2
+      for (int c = 0; c < S[l].nq; ++c) acc.add(fr.id, S[l].iq + c, -2.0 * s.c * Ld * dLq(c));
+      for (int c = 0; c < S[l].nv; ++c) acc.add(fr.id, S[l].iv + c, -2.0 * s.c * Ld * dLv(c));
     }
   }
-
 }
 
-template <class Elem, class Acc>
-void force_element(const Model& m, const DaeLayout& L, double t, const Elem& x, int b0, int b1, const double* y,
-                   Acc& acc) {
-  if (b0 == kGround && b1 == kGround) return;
-  if (b0 == kGround || b1 == kGround)
-    force_element_n(m, L, t, x, Element<1>(m, L, b0, b1, y), acc);
-  else
-    force_element_n(m, L, t, x, Element<2>(m, L, b0, b1, y), acc);
+// a world force F (constant in q, v) at a body point: Q = [F; s x R^T F], power F . p'
+template <class Acc>
+void point_force_jacobian(const Slot& S, const Vec3& s, const Vec3& F, const ForceRows& fr, Acc& acc) {
+  if (!S.moving()) return;
+  const Prim p = make_prim(S, 0, true, s, Needs{true, false, false});
+  add_point_force(S, p, F, S, 0, nullptr, acc);
+  if (fr.iw < 0) return;
+  if (p.rigid) {
+    const Eigen::RowVector4d dPe = F.transpose() * p.Xde;
+    for (int c = 0; c < 4; ++c) acc.add(fr.iw, S.iq + 3 + c, -dPe(c));
+  }
+  const R6 dPv = F.transpose() * p.J;
+  for (int c = 0; c < S.nv; ++c) acc.add(fr.iw, S.iv + c, -dPv(c));
+}
+
+// a world torque tau on slot S with sign sg (Q_w += sg R^T tau, power sg tau . R w); dtau: its
+// dependence on e of slot Se (3 x 4, or null)
+template <class Acc>
+void torque_on(const Slot& S, double sg, const Vec3& tau, const Slot& Se, const M34* dtau, const ForceRows& fr,
+               Acc& acc) {
+  if (!S.rigid) return;
+  const sp::Frame<double>& f = *S.f;
+  const M34 dQ = sg * sp::dR(S.e, tau, true);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) acc.add(S.iv + 3 + r, S.iq + 3 + c, -dQ(r, c));
+  if (dtau && Se.rigid) {
+    const M34 dQt = sg * f.R.transpose() * (*dtau);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c) acc.add(S.iv + 3 + r, Se.iq + 3 + c, -dQt(r, c));
+  }
+  if (fr.iw < 0) return;
+  const Eigen::RowVector4d dPe = sg * tau.transpose() * sp::dR(S.e, f.w);
+  for (int c = 0; c < 4; ++c) acc.add(fr.iw, S.iq + 3 + c, -dPe(c));
+  const Eigen::RowVector3d dPw = sg * tau.transpose() * f.R;
+  for (int c = 0; c < 3; ++c) acc.add(fr.iw, S.iv + 3 + c, -dPw(c));
+  if (dtau && Se.rigid) {
+    const Eigen::RowVector4d dPt = sg * (f.R * f.w).transpose() * (*dtau);
+    for (int c = 0; c < 4; ++c) acc.add(fr.iw, Se.iq + 3 + c, -dPt(c));
+  }
+}
+
+// force (kind 0) along / torque (kind 1) about u = R0 u0, on body 1 and reacting on body 0
+template <class Acc>
+void actuator_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Actuator& a, double value,
+                       const double* y, const double* yp, const ForceRows& fr, Acc& acc) {
+  const JointDef& j = m.joints[a.joint];
+  const Slot S[2] = {make_slot(m, d, L, j.body[0], y, yp), make_slot(m, d, L, j.body[1], y, yp)};
+  const Vec3 u = S[0].f->R * j.u[0];
+  const M34 du = S[0].rigid ? M34(value * sp::dR(S[0].e, j.u[0])) : M34(M34::Zero());  // d(value u)/de0
+  if (a.kind == 1) {
+    const Vec3 tau = value * u;
+    torque_on(S[1], 1.0, tau, S[0], &du, fr, acc);
+    torque_on(S[0], -1.0, tau, S[0], &du, fr, acc);
+    return;
+  }
+  const Needs n{true, false, false};
+  const Prim p[2] = {make_prim(S[0], 0, true, j.s[0], n), make_prim(S[1], 1, true, j.s[1], n)};
+  const Vec3 F = value * u, dd = p[1].xd - p[0].xd;
+  for (int l = 0; l < 2; ++l) {
+    if (!S[l].moving()) continue;
+    M37 dF = M37::Zero();  // dF/dq_l: only through u = R0 u0
+    if (l == 0) dF.rightCols<4>() = du;
+    for (int k = 0; k < 2; ++k) {
+      if (!S[k].moving()) continue;
+      const double sk = k == 1 ? 1.0 : -1.0;
+      const M37 dFk = sk * dF;
+      add_point_force(S[k], p[k], Vec3(sk * F), S[l], l, &dFk, acc);
+    }
+    if (fr.iw < 0) continue;  // power F . (p1' - p0')
+    const double sl = l == 1 ? 1.0 : -1.0;
+    R7 dPq = dd.transpose() * dF;
+    if (p[l].rigid) dPq.tail<4>() += sl * F.transpose() * p[l].Xde;
+    const R6 dPv = sl * F.transpose() * p[l].J;
+    for (int c = 0; c < S[l].nq; ++c) acc.add(fr.iw, S[l].iq + c, -dPq(c));
+    for (int c = 0; c < S[l].nv; ++c) acc.add(fr.iw, S[l].iv + c, -dPv(c));
+  }
 }
 
 }  // namespace
@@ -242,7 +555,8 @@ void force_element(const Model& m, const DaeLayout& L, double t, const Elem& x, 
 template <class Acc>
 void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                           double cj, Acc& acc) {
-  // bodies: kinematics, inertia, gyroscopic terms, normalization (by hand: simple and exact)
+  update_frames(m, d, y + L.iq, y + L.iv);
+  // bodies: kinematics, inertia, gyroscopic terms, normalization
   for (const Body& b : m.bodies) {
     const int rq = L.iq + b.iq, rv = L.iv + b.iv;
     for (int i = 0; i < 3; ++i) {
@@ -255,12 +569,10 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
     const Eigen::Map<const Vec3> w(y + rv + 3);
     const double mu_n = y[L.in + b.inorm];
     const Eigen::Matrix<double, 3, 4> Le = sp::Lmat<double>(e);
+    // ke = e' - 1/2 L(e)^T w + 2 mu_n e
+    const Eigen::Matrix4d De = -0.5 * sp::dLT(w);
     for (int i = 0; i < 4; ++i) {
-      // ke = e' - 1/2 L(e)^T w + 2 mu_n e;  L(e)^T w is linear in e
-      Eigen::Vector4d ei = Eigen::Vector4d::Zero();
-      ei[i] = 1.0;
-      const Eigen::Vector4d col = -0.5 * sp::Lmat<double>(ei).transpose() * w;
-      for (int r = 0; r < 4; ++r) acc.add(rq + 3 + r, rq + 3 + i, col[r] + (r == i ? cj + 2.0 * mu_n : 0.0));
+      for (int r = 0; r < 4; ++r) acc.add(rq + 3 + r, rq + 3 + i, De(r, i) + (r == i ? cj + 2.0 * mu_n : 0.0));
       acc.add(rq + 3 + i, L.in + b.inorm, 2.0 * e[i]);
       acc.add(L.in + b.inorm, rq + 3 + i, 2.0 * e[i]);
       for (int c = 0; c < 3; ++c) acc.add(rq + 3 + i, rv + 3 + c, -0.5 * Le(c, i));
@@ -271,30 +583,25 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
       for (int c = 0; c < 3; ++c) acc.add(rv + 3 + r, rv + 3 + c, cj * b.inertia3(r, c) + Dg(r, c));
   }
 
-  // joints: index-1 rows depend non-linearly on v (gamma): seed q and v; otherwise q only
-  for (const JointDef& def : m.joints) {
-    const bool one = def.body[0] == kGround || def.body[1] == kGround;
-    if (L.form == Formulation::Index1) {
-      if (one)
-        joint_element(m, L, def, Element<1>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
-      else
-        joint_element(m, L, def, Element<2>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
-    } else {
-      if (one)
-        joint_element(m, L, def, Element<1, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
-      else
-        joint_element(m, L, def, Element<2, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
-    }
+  const Needs n{L.form != Formulation::Index3, L.form == Formulation::Index1, L.form == Formulation::GGL};
+  for (const JointDef& def : m.joints) joint_jacobian(m, d, L, def, y, yp, cj, n, acc);
+
+  const ForceRows fr{L.iw, L.id};
+  for (const Spring& s : m.springs)
+    spring_jacobian(m, d, L, s, s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, y, yp, fr, acc);
+  for (const Torque& tq : m.torques) {
+    const Vec3 tau = m.law(tq.law, t) * tq.axis;
+    const Slot sb = make_slot(m, d, L, tq.body, y, yp), sr = make_slot(m, d, L, tq.reaction, y, yp);
+    torque_on(sb, 1.0, tau, sb, nullptr, fr, acc);
+    torque_on(sr, -1.0, tau, sr, nullptr, fr, acc);
   }
-  for (const Spring& sp_ : m.springs) force_element(m, L, t, sp_, sp_.body[0], sp_.body[1], y, acc);
-  for (const Torque& tq : m.torques) force_element(m, L, t, tq, tq.body, tq.reaction, y, acc);
-  for (const PointForce& pf : m.forces) force_element(m, L, t, pf, pf.body, kGround, y, acc);
-  for (const Actuator& a : m.actuators)
-    force_element(m, L, t, a, m.joints[a.joint].body[0], m.joints[a.joint].body[1], y, acc);
+  for (const PointForce& pf : m.forces)
+    point_force_jacobian(make_slot(m, d, L, pf.body, y, yp), pf.s,
+                         Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), fr, acc);
+  for (const Actuator& a : m.actuators) actuator_jacobian(m, d, L, a, m.law(a.law, t), y, yp, fr, acc);
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);
   add_removed_rows(L, acc);
-  (void)d;
 }
 
 template void dae_jacobian_spatial<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*,

@@ -1,9 +1,11 @@
 // The one list of joint types. Adding a joint type: write joints/<name>.hpp (a struct with kRows,
-// kDim, kPointRows (how many leading rows are a point coincidence p1 - p0, else 0) and eval(),
-// templated on the scalar (planar: over PlanarFrame<T> into PlanarRows<T>; spatial: over
-// spatial::Frame<T> into spatial::Rows<T>) so that the IDA Jacobian differentiates it
-// automatically; a planar type may instead give a double eval() and hand-coded second-order terms
-// second() (Revolute2D does); the equations in the header comment) and add one line here.
+// kDim, kPointRows (how many leading rows are a point coincidence p1 - p0, else 0) and its rows;
+// the equations in the header comment) and add one line here. Planar: an eval() templated on the
+// scalar (over PlanarFrame<T> into PlanarRows<T>) so that the IDA Jacobian differentiates it
+// automatically, or a double eval() with hand-coded second-order terms second() (Revolute2D does).
+// Spatial: derive from SpatialJoint<Type> and write rows() over the row builder of joints/rows.hpp
+// (points, directions, their differences; component, dot and distance rows): the residual, the FE
+// path and the IDA Jacobian's hand-coded derivatives follow from it.
 // Optional: kRotRows, how many trailing rows are dimensionless (rotational) rather than lengths
 // (the FE path's penalty stiffness per row group); types that do not say have none.
 // Bindings, the scene keyword table and the generic finite-difference tests pick it up.

@@ -1,5 +1,5 @@
-// Spatial rigid-body kinematics, templated on the scalar so that the IDA Jacobian can differentiate
-// the same code with forward-mode automatic differentiation (Eigen's AutoDiffScalar).
+// Spatial rigid-body kinematics, templated on the scalar (double; dual numbers in the FE path's
+// set-up), and the derivatives in the Euler parameters that the IDA Jacobian is written with.
 //
 // Coordinates of a spatial body: q = (r_W (3), e (4)), e = (e0, e1, e2, e3) a unit quaternion with
 // scalar part e0; velocities v = (rdot_W (3), w_B (3)), the angular velocity in the BODY frame.
@@ -8,6 +8,10 @@
 // Body point p_W = r + R s_B:   dp = dr - R [s]x dpi,   pdot = rdot + R (w x s),
 //   Gdot v = R (w x (w x s))  (what gamma = -Gdot v collects)
 // Body vector u_W = R u_B: the same without dr.
+// Derivatives in e (exact for any e: R(e) above is the quadratic form, |e|^2 times a rotation):
+//   d(R c)/de   = 2 [e0 c + eps x c | (eps.c) I + eps c^T - c eps^T - e0 [c]x]        (c fixed, 3 x 4)
+//   d(R^T c)/de = 2 [e0 c - eps x c | (eps.c) I + eps c^T - c eps^T + e0 [c]x]
+//   d(L(e)^T h)/de = [0 -h^T; h -[h]x]  (L is linear in e)
 #pragma once
 #include <Eigen/Dense>
 
@@ -41,6 +45,31 @@ Eigen::Matrix<T, 3, 4> Lmat(const Q4<T>& e) {
   Eigen::Matrix<T, 3, 4> L;
   L << -e[1], e[0], e[3], -e[2], -e[2], -e[3], e[0], e[1], -e[3], e[2], -e[1], e[0];
   return L;
+}
+
+using M34 = Eigen::Matrix<double, 3, 4>;
+
+// d(R(e) c)/de (transposed = false) or d(R(e)^T c)/de (transposed = true) for a fixed vector c
+inline M34 dR(const Eigen::Vector4d& e, const Eigen::Vector3d& c, bool transposed = false) {
+  const double e0 = transposed ? -e[0] : e[0];
+  const Eigen::Vector3d eps = e.tail<3>();
+  const double ec = eps.dot(c);
+  M34 D;
+  D.col(0) = 2.0 * (e[0] * c + (transposed ? c.cross(eps) : eps.cross(c)));
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) D(i, 1 + j) = 2.0 * ((i == j ? ec : 0.0) + eps[i] * c[j] - c[i] * eps[j]);
+  // - e0 [c]x
+  D(0, 2) += 2.0 * e0 * c[2], D(0, 3) -= 2.0 * e0 * c[1];
+  D(1, 1) -= 2.0 * e0 * c[2], D(1, 3) += 2.0 * e0 * c[0];
+  D(2, 1) += 2.0 * e0 * c[1], D(2, 2) -= 2.0 * e0 * c[0];
+  return D;
+}
+
+// d(L(e)^T h)/de (4 x 4)
+inline Eigen::Matrix4d dLT(const Eigen::Vector3d& h) {
+  Eigen::Matrix4d D;
+  D << 0.0, -h[0], -h[1], -h[2], h[0], 0.0, h[2], -h[1], h[1], -h[2], 0.0, h[0], h[2], h[1], -h[0], 0.0;
+  return D;
 }
 
 // Kinematic state of one spatial body (ground: identity at rest).

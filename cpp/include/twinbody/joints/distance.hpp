@@ -10,36 +10,14 @@
 //            spatial: j = Jdv1 - Jdv0 of spatial.hpp)
 // The multiplier is the rod force, tension positive: the constraint force -G^T lambda puts
 // -lambda u on body 1 and +lambda u on body 0 (the ends pulled together when lambda > 0).
-// Both types are templates on the scalar: the IDA Jacobian differentiates them automatically (the
-// planar one through joint_second(), the spatial one through dae_spatial.cpp). L = 0 is singular
+// The planar type is a template on the scalar (the IDA Jacobian differentiates it automatically,
+// joint_second()); the spatial one a distance row of the builder (rows.hpp: dae_spatial.cpp writes
+// its derivatives by hand, including those of the 1/L in gamma). L = 0 is singular
 // (the direction u is undefined); the scene validation asks for a positive length.
 #pragma once
-#include "../data.hpp"
-#include "../spatial.hpp"
+#include "rows.hpp"
 
 namespace twinbody::joints {
-
-// the distance row from the difference d of two points, its rate dd and the velocity-product part j of d''
-template <class T, int D>
-struct DistanceRow {
-  T C, Cd, gamma;
-  Eigen::Matrix<T, D, 1> u;
-  DistanceRow(const Eigen::Matrix<T, D, 1>& d, const Eigen::Matrix<T, D, 1>& dd, const Eigen::Matrix<T, D, 1>& j,
-              double length) {
-    using std::sqrt;
-    const T L = sqrt(d.squaredNorm());
-    if (L > T(0)) {
-      u = d / L;
-    } else {
-      u.setZero();
-      u[0] = T(1);
-    }
-    C = L - T(length);
-    Cd = u.dot(dd);
-    const T ud = Cd;
-    gamma = -(u.dot(j) + (L > T(0) ? T((dd.squaredNorm() - ud * ud) / L) : T(0)));
-  }
-};
 
 struct Distance2D {
   static constexpr int kRows = 1, kDim = 2;
@@ -66,21 +44,12 @@ struct Distance2D {
   }
 };
 
-struct Distance3D {
-  static constexpr int kRows = 1, kDim = 3;
+struct Distance3D : SpatialJoint<Distance3D> {
+  static constexpr int kRows = 1;
   static constexpr int kPointRows = 0;
-
-  template <class T>
-  static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1,
-                   spatial::Rows<T>& o) {
-    namespace sp = twinbody::spatial;
-    const auto d = sp::diff(sp::point(f1, sp::V3<T>(j.s[1].cast<T>())), sp::point(f0, sp::V3<T>(j.s[0].cast<T>())));
-    const DistanceRow<T, 3> row(d.x, d.xd, d.Jdv, j.par[0]);
-    o.C[0] = row.C;
-    o.Cd[0] = row.Cd;
-    o.gamma[0] = row.gamma;
-    o.G0.row(0) = row.u.transpose() * d.J0;
-    o.G1.row(0) = row.u.transpose() * d.J1;
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    b.distance(0, b.diff(b.point(1, j.s[1]), b.point(0, j.s[0])), j.par[0]);
   }
 };
 

@@ -1,6 +1,5 @@
-// Spatial joints, built from the attached-vector primitives of spatial.hpp. Each joint is the
-// first body (0) and the second body (1) with a point s_k and an axis u_k in each body frame, and
-// reference vectors n_k perpendicular to u_k (n_0 and n_1 coincide in the world when the joint
+// Spatial joints, written once over the row builder of rows.hpp. Each joint is the first body (0)
+// and the second body (1) with a point s_k and an axis u_k in each body frame, and reference vectors n_k perpendicular to u_k (n_0 and n_1 coincide in the world when the joint
 // angle is zero), and m_1: the body-1 vector that coincides with R0 (u0 x n0) at t0 (rotation locks).
 // With a0 = R0 n0, b0 = R0 (u0 x n0), u1w = R1 u1, m1w = R1 m1, d = p1 - p0:
 //
@@ -16,88 +15,78 @@
 // Joint coordinates (outputs, actuators): translation (R0 u0) . d, rotation
 // atan2(u . (a0 x R1 n1), a0 . R1 n1) about u = R0 u0.
 #pragma once
-#include "../data.hpp"
-#include "../spatial.hpp"
+#include "rows.hpp"
 
 namespace twinbody::joints {
 
-namespace sp = twinbody::spatial;
-
-template <class T>
-struct SpatialJointGeometry {
-  sp::Attached<T> p0, p1, a0, b0, u1;
-  sp::Diff<T> d;
-  SpatialJointGeometry(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1)
-      : p0(sp::point(f0, sp::V3<T>(j.s[0].cast<T>()))),
-        p1(sp::point(f1, sp::V3<T>(j.s[1].cast<T>()))),
-        a0(sp::vector(f0, sp::V3<T>(j.n[0].cast<T>()))),
-        b0(sp::vector(f0, sp::V3<T>(j.u[0].cross(j.n[0]).cast<T>()))),
-        u1(sp::vector(f1, sp::V3<T>(j.u[1].cast<T>()))),
-        d(sp::diff(p1, p0)) {}
-};
-
-struct Spherical {
+struct Spherical : SpatialJoint<Spherical> {
   static constexpr int kPointRows = 3;
-  static constexpr int kRows = 3, kDim = 3;
-  template <class T>
-  static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    const auto d = sp::diff(sp::point(f1, sp::V3<T>(j.s[1].cast<T>())), sp::point(f0, sp::V3<T>(j.s[0].cast<T>())));
-    for (int i = 0; i < 3; ++i) o.set(i, sp::component(d, i));
+  static constexpr int kRows = 3;
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    const auto d = b.diff(b.point(1, j.s[1]), b.point(0, j.s[0]));
+    for (int i = 0; i < 3; ++i) b.component(i, d, i);
   }
 };
 
-struct Revolute3D {
-  static constexpr int kPointRows = 3;
-  static constexpr int kRows = 5, kDim = 3;
-  static constexpr int kRotRows = 2;
-  template <class T>
-  static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    const SpatialJointGeometry<T> g(j, f0, f1);
-    for (int i = 0; i < 3; ++i) o.set(i, sp::component(g.d, i));
-    o.set(3, sp::dot(g.a0, 0, g.u1, 1));
-    o.set(4, sp::dot(g.b0, 0, g.u1, 1));
-  }
-};
-
-struct Cylindrical {
-  static constexpr int kPointRows = 0;
-  static constexpr int kRows = 4, kDim = 3;
-  static constexpr int kRotRows = 2;
-  template <class T>
-  static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    const SpatialJointGeometry<T> g(j, f0, f1);
-    o.set(0, sp::dot(g.a0, g.d));
-    o.set(1, sp::dot(g.b0, g.d));
-    o.set(2, sp::dot(g.a0, 0, g.u1, 1));
-    o.set(3, sp::dot(g.b0, 0, g.u1, 1));
-  }
-};
-
-// rotation lock about the axis: a0 . m1w = 0 (prismatic and fixed joints)
-template <class T>
-sp::Row<T> rotation_lock(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1) {
-  return sp::dot(sp::vector(f0, sp::V3<T>(j.n[0].cast<T>())), 0, sp::vector(f1, sp::V3<T>(j.m1.cast<T>())), 1);
+// the two perpendicularity rows a0 . u1w = 0, b0 . u1w = 0 (revolute, cylindrical, prismatic, fixed)
+template <class B, class X>
+void axis_rows(const JointDef& j, B& b, int row, const X& a0, const X& b0) {
+  const auto u1 = b.vector(1, j.u[1]);
+  b.dot(row, a0, u1);
+  b.dot(row + 1, b0, u1);
 }
 
-struct Prismatic {  // cylindrical + rotation lock
-  static constexpr int kPointRows = 0;
-  static constexpr int kRows = 5, kDim = 3;
-  static constexpr int kRotRows = 3;
-  template <class T>
-  static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    Cylindrical::eval(j, f0, f1, o);
-    o.set(4, rotation_lock(j, f0, f1));
+// rotation lock about the axis: a0 . m1w = 0 (prismatic and fixed joints)
+template <class B, class X>
+void rotation_lock(const JointDef& j, B& b, int row, const X& a0) {
+  b.dot(row, a0, b.vector(1, j.m1));
+}
+
+struct Revolute3D : SpatialJoint<Revolute3D> {
+  static constexpr int kPointRows = 3;
+  static constexpr int kRows = 5;
+  static constexpr int kRotRows = 2;
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    Spherical::rows(j, b);
+    axis_rows(j, b, 3, b.vector(0, j.n[0]), b.vector(0, j.u[0].cross(j.n[0])));
   }
 };
 
-struct Fixed {  // revolute + rotation lock
-  static constexpr int kPointRows = 3;
-  static constexpr int kRows = 6, kDim = 3;
+struct Cylindrical : SpatialJoint<Cylindrical> {
+  static constexpr int kPointRows = 0;
+  static constexpr int kRows = 4;
+  static constexpr int kRotRows = 2;
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    const auto a0 = b.vector(0, j.n[0]), b0 = b.vector(0, j.u[0].cross(j.n[0]));
+    const auto d = b.diff(b.point(1, j.s[1]), b.point(0, j.s[0]));
+    b.dot(0, a0, d);
+    b.dot(1, b0, d);
+    axis_rows(j, b, 2, a0, b0);
+  }
+};
+
+struct Prismatic : SpatialJoint<Prismatic> {  // cylindrical + rotation lock
+  static constexpr int kPointRows = 0;
+  static constexpr int kRows = 5;
   static constexpr int kRotRows = 3;
-  template <class T>
-  static void eval(const JointDef& j, const sp::Frame<T>& f0, const sp::Frame<T>& f1, sp::Rows<T>& o) {
-    Revolute3D::eval(j, f0, f1, o);
-    o.set(5, rotation_lock(j, f0, f1));
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    Cylindrical::rows(j, b);
+    rotation_lock(j, b, 4, b.vector(0, j.n[0]));
+  }
+};
+
+struct Fixed : SpatialJoint<Fixed> {  // revolute + rotation lock
+  static constexpr int kPointRows = 3;
+  static constexpr int kRows = 6;
+  static constexpr int kRotRows = 3;
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    Revolute3D::rows(j, b);
+    rotation_lock(j, b, 5, b.vector(0, j.n[0]));
   }
 };
 

@@ -1,0 +1,90 @@
+// What joint types are written with: the distance row (both dimensions) and, for spatial types,
+// a row builder.
+//
+// A spatial joint type derives from SpatialJoint<Type> and writes its rows once, as a template
+// over a builder B:
+//
+//   template <class B> static void rows(const JointDef& j, B& b);
+//
+// using only  b.point(k, s), b.vector(k, u)   a point / a direction fixed in body k (0 or 1);
+//             b.diff(x1, x0)                   x1 - x0 (x1 on body 1, x0 on body 0);
+//             b.component(row, d, i)           C = d_i;
+//             b.dot(row, x, y)                 C = x . y (x on body 0, y on body 1 or a difference);
+//             b.distance(row, d, length)       C = |d| - length.
+// RowValues<T> evaluates them (C, G, G v, gamma with the primitives of spatial.hpp, any scalar:
+// the residual, the FE path's set-up); the IDA Jacobian's builder (dae_spatial.cpp) writes their
+// hand-coded first and second derivatives. A new type composed of these primitives gets both.
+#pragma once
+#include <cmath>
+
+#include "../data.hpp"
+#include "../spatial.hpp"
+
+namespace twinbody::joints {
+
+// the distance row from the difference d of two points, its rate dd and the velocity-product part j of d''
+template <class T, int D>
+struct DistanceRow {
+  T C, Cd, gamma;
+  Eigen::Matrix<T, D, 1> u;
+  DistanceRow(const Eigen::Matrix<T, D, 1>& d, const Eigen::Matrix<T, D, 1>& dd, const Eigen::Matrix<T, D, 1>& j,
+              double length) {
+    using std::sqrt;
+    const T L = sqrt(d.squaredNorm());
+    if (L > T(0)) {
+      u = d / L;
+    } else {
+      u.setZero();
+      u[0] = T(1);
+    }
+    C = L - T(length);
+    Cd = u.dot(dd);
+    const T ud = Cd;
+    gamma = -(u.dot(j) + (L > T(0) ? T((dd.squaredNorm() - ud * ud) / L) : T(0)));
+  }
+};
+
+// the values of a spatial joint's rows at two frames
+template <class T>
+struct RowValues {
+  const spatial::Frame<T>& f0;
+  const spatial::Frame<T>& f1;
+  spatial::Rows<T>& o;
+
+  spatial::Attached<T> point(int k, const Vec3& s) const {
+    return spatial::point(k ? f1 : f0, spatial::V3<T>(s.cast<T>()));
+  }
+  spatial::Attached<T> vector(int k, const Vec3& u) const {
+    return spatial::vector(k ? f1 : f0, spatial::V3<T>(u.cast<T>()));
+  }
+  spatial::Diff<T> diff(const spatial::Attached<T>& x1, const spatial::Attached<T>& x0) const {
+    return spatial::diff(x1, x0);
+  }
+  void component(int row, const spatial::Diff<T>& d, int i) { o.set(row, spatial::component(d, i)); }
+  void dot(int row, const spatial::Attached<T>& x, const spatial::Attached<T>& y) {
+    o.set(row, spatial::dot(x, 0, y, 1));
+  }
+  void dot(int row, const spatial::Attached<T>& x, const spatial::Diff<T>& d) { o.set(row, spatial::dot(x, d)); }
+  void distance(int row, const spatial::Diff<T>& d, double length) {
+    const DistanceRow<T, 3> r(d.x, d.xd, d.Jdv, length);
+    o.C[row] = r.C;
+    o.Cd[row] = r.Cd;
+    o.gamma[row] = r.gamma;
+    o.G0.row(row) = r.u.transpose() * d.J0;
+    o.G1.row(row) = r.u.transpose() * d.J1;
+  }
+};
+
+// eval() of a spatial joint type from its rows()
+template <class J>
+struct SpatialJoint {
+  static constexpr int kDim = 3;
+  template <class T>
+  static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1,
+                   spatial::Rows<T>& o) {
+    RowValues<T> b{f0, f1, o};
+    J::rows(j, b);
+  }
+};
+
+}  // namespace twinbody::joints
