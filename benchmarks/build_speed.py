@@ -4,7 +4,7 @@ Kernels (thread CPU time, medians over --repeats):
 * FE bare loop (``ExplicitSystem.advance``, no outputs), us per step: the squeezer at dt = 4e-6 and
   the spatial robot at dt = 3.75e-5 (kp planned from dt);
 * MBD: one residual and one Jacobian call of the GGL DAE (``DaeSystem.residual`` / ``jacobian``),
-  us per call, for the squeezer (planar) and the robot (spatial: dual-number gradients).
+  us per call, for the squeezer (planar) and the robot (spatial), and the robot's index-1 Jacobian.
 
     python benchmarks/build_speed.py                       # the installed core
     python benchmarks/build_speed.py --vs OTHER/bin/python  # and another environment's core, in turn
@@ -28,7 +28,7 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 KERNELS = ("squeezer FE us/step", "robot FE us/step", "squeezer MBD residual us", "squeezer MBD Jacobian us",
-           "robot MBD residual us", "robot MBD Jacobian us")
+           "robot MBD residual us", "robot MBD Jacobian us", "robot MBD index-1 Jacobian us")
 
 
 def _fe_loop(name: str, dt: float, steps: int, repeats: int) -> float:
@@ -49,7 +49,7 @@ def _fe_loop(name: str, dt: float, steps: int, repeats: int) -> float:
     return 1e6 * statistics.median(per)
 
 
-def _dae_calls(name: str, calls: int, repeats: int) -> tuple[float, float]:
+def _dae_calls(name: str, calls: int, repeats: int, formulation: str = "ggl") -> tuple[float, float]:
     import numpy as np
 
     import twinbody as tb
@@ -57,7 +57,7 @@ def _dae_calls(name: str, calls: int, repeats: int) -> tuple[float, float]:
     from twinbody.model import FORMULATIONS, compile_scene
 
     cs = compile_scene(tb.load_scene(name))
-    dae = _core.DaeSystem(cs.model, FORMULATIONS["ggl"], 0.0, 0.0)
+    dae = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)
     rng = np.random.default_rng(0)
     L = dae.layout
     y, yp = rng.normal(size=dae.n), rng.normal(size=dae.n)
@@ -83,6 +83,7 @@ def measure(repeats: int) -> dict:
     r[KERNELS[1]] = _fe_loop("robot", 3.75e-5, 20_000, repeats)
     r[KERNELS[2]], r[KERNELS[3]] = _dae_calls("squeezer", 20_000, repeats)
     r[KERNELS[4]], r[KERNELS[5]] = _dae_calls("robot", 5_000, repeats)
+    r[KERNELS[6]] = _dae_calls("robot", 5_000, repeats, "index1")[1]
     return r
 
 

@@ -104,7 +104,7 @@ class Case:
         else:
             y, t = res.body("K1").angle[:, None], res.t
         return dict(error=self.error_of(t, y), cpu=statistics.median(cpu), steps=res.stats.get("steps"),
-                    jac=res.stats.get("jacobian_evals"))
+                    jac=res.stats.get("jacobian_evals"), stats=res.stats)
 
 
 def fastest_at(rows: list, err: float):

@@ -62,7 +62,7 @@ def _fd_check(cs, form, rng):
 @pytest.mark.parametrize("dim", [2, 3])
 def test_ida_jacobian_with_particles_and_distance_joints_matches_finite_differences(dim, form):
     """The IDA Jacobian (planar: hand-coded revolute terms plus the distance joint's terms by
-    forward AD; spatial: AD of the templated elements) against central differences of the residual
+    forward AD; spatial: hand-coded, dae_spatial.cpp) against central differences of the residual
     at a random state and cj; the sparse data equal the dense matrix on the recorded pattern, which
     holds every non-zero."""
     cs = compile_scene(_mixed_planar() if dim == 2 else _mixed_spatial())

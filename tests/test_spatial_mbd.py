@@ -3,6 +3,8 @@ Jacobian, the robot manipulator against its independent oracle (tests/oracles/ro
 spatial problems with analytic answers."""
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -75,9 +77,9 @@ def _robot_state(cs, rng):
 
 @pytest.mark.parametrize("form", ["ggl", "index1", "index3"])
 def test_spatial_ida_jacobian_matches_finite_differences(form):
-    """The robot's IDA Jacobian (automatic differentiation of the same templated code the residual
-    runs) against central differences of the residual, at a random state and cj; the sparse data
-    equal the dense matrix on the pattern and the pattern holds every non-zero."""
+    """The robot's IDA Jacobian (hand-coded, cpp/src/dae_spatial.cpp) against central differences
+    of the residual, at a random state and cj; the sparse data equal the dense matrix on the
+    pattern and the pattern holds every non-zero."""
     cs = compile_scene(tb.load_scene("robot"))
     rng = np.random.default_rng(7)
     sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
@@ -86,6 +88,64 @@ def test_spatial_ida_jacobian_matches_finite_differences(form):
     q, v = _robot_state(cs, rng)
     y[:sys.nq], y[sys.nq:sys.nq + sys.nv] = q, v
     check_ida_jacobian(sys, 0.7, y, yp, 13.7)
+
+
+SPATIAL_TYPES = sorted(k.split("/")[0] for k in JOINT_TYPES if k.endswith("/3"))
+
+
+def _all_elements_scene(jtype: str, rng) -> tb.Scene:
+    """Bodies A, B, C at random poses: the joint type between ground and A and between A and B
+    (the one-body and the two-body paths), a fixed joint B-C, damped springs A-B and C-ground, a
+    torque on A reacting on C about a skew axis, a point force on B, gravity, and where the joint
+    has an axis the actuators it takes (force, torque) on the A-B joint. Not assembled: the Jacobian's check
+    does not need the constraints satisfied."""
+    s = tb.Scene(f"all-{jtype}", dimension=3, gravity=[0.4, -9.81, 1.3])
+    s.add_ground_point("O", list(rng.normal(size=3)))
+    for name in ("A", "B", "C"):
+        s.add_body(name, mass=1.0 + rng.random(), inertia=list(1.0 + rng.random(3)), position=list(rng.normal(size=3)),
+                   orientation=_rand_quat(rng), points={"p": list(rng.normal(size=3)), "q": list(rng.normal(size=3))})
+    axis = {"axis": list(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))} \
+        if jtype in ("revolute", "cylindrical", "prismatic") else {}
+    s.add_joint("g", jtype, "ground", "A", point1="O", point2="p", **axis)
+    s.add_joint("j", jtype, "A", "B", point1="q", point2="p", **axis)
+    s.add_joint("k", "fixed", "B", "C", point1="q", point2="p")
+    s.add_spring("sAB", "A", "p", "B", "q", stiffness=40.0, damping=2.5, free_length=0.7)
+    s.add_spring("sC", "C", "q", "ground", "O", stiffness=25.0, damping=1.5)
+    s.add_torque("tq", "A", "2*sin(10*t) + 1", reaction_body="C").axis = [0.6, 0.0, -0.8]
+    s.add_force("f", "B", [0.1, 0.05, -0.2], ["1 + t", "-2*cos(t)", "0.5"])
+    if jtype in ("cylindrical", "prismatic"):
+        s.add_actuator("af", "j", "force", "3 + t")
+    if jtype in ("cylindrical", "revolute"):
+        s.add_actuator("at", "j", "torque", "-1.5 + t")
+    return s
+
+
+@pytest.mark.parametrize("form", ["ggl", "index1", "index3"])
+@pytest.mark.parametrize("jtype", SPATIAL_TYPES)
+def test_spatial_ida_jacobian_of_every_joint_type_and_force_element(jtype, form):
+    """Every spatial joint type (one-body and two-body), spring-dampers, a torque with reaction,
+    a point force, actuators, gravity, with Baumgarte terms (index-1) and the GGL multipliers:
+    the hand-coded IDA Jacobian against central differences of the residual at a random state
+    (velocities, multipliers, y' random) and cj, dense and sparse, tolerance of check_ida_jacobian."""
+    rng = np.random.default_rng(zlib.crc32(f"{jtype}/{form}".encode()))
+    cs = compile_scene(_all_elements_scene(jtype, rng))
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
+    y, yp = 3.0 * rng.normal(size=sys.n), rng.normal(size=sys.n)
+    y[:sys.nq] = ida.displace(cs, cs.q0 + 0.05 * rng.normal(size=sys.nq), np.zeros(sys.nv))
+    check_ida_jacobian(sys, 0.7, y, yp, 10.0 ** rng.uniform(0.0, 4.0))
+
+
+@pytest.mark.parametrize("form", ["ggl", "index1"])
+def test_spatial_ida_jacobian_with_removed_rows_matches_finite_differences(form):
+    """With a joint's rows taken out (their equations lambda = 0, mu = 0) the spatial Jacobian
+    still matches central differences."""
+    rng = np.random.default_rng(3)
+    cs = compile_scene(_all_elements_scene("revolute", rng))
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0, [1, 7])
+    assert sys.removed_rows == [1, 7]
+    y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
+    y[:sys.nq] = ida.displace(cs, cs.q0, np.zeros(sys.nv))
+    check_ida_jacobian(sys, 0.3, y, yp, 7.0)
 
 
 @pytest.fixture(scope="module")

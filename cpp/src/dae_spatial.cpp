@@ -127,7 +127,7 @@ struct Lin {
 };
 
 // a row's gradient and Hessian in the attached vectors: H_pq = h I (H null) or h H
-struct Row {
+struct RowTerms {
   struct G {
     int p;
     Vec3 g;
@@ -198,7 +198,7 @@ class JointJacobian {
 
   // C = x . y: g = y for x's terms, x for y's; H = I between x's and y's terms
   void dot(int row, const Lin& x, const Lin& y) {
-    Row r;
+    RowTerms r;
     for (int a = 0; a < x.n; ++a) r.grad(x.p[a], x.c[a] * y.x);
     for (int b = 0; b < y.n; ++b) r.grad(y.p[b], y.c[b] * x.x);
     for (int a = 0; a < x.n; ++a)
@@ -212,7 +212,7 @@ class JointJacobian {
   // C = |d| - length: g = u, H = (I - u u^T) / L for every pair of d's terms; gamma's
   // (|d'|^2 - (u . d')^2) / L part also depends on d itself
   void distance(int row, const Lin& d, double /*length*/) {
-    Row r;
+    RowTerms r;
     const double Ln = d.x.norm();
     const Vec3 u = Ln > 0.0 ? Vec3(d.x / Ln) : Vec3(Vec3::UnitX());
     const M3 P = Ln > 0.0 ? M3((M3::Identity() - u * u.transpose()) / Ln) : M3(M3::Zero());
@@ -299,7 +299,7 @@ class JointJacobian {
     return x;
   }
 
-  void emit(int row, const Row& r) {
+  void emit(int row, const RowTerms& r) {
     const double lam = lam_[row], mu = mu_ ? mu_[row] : 0.0;
     for (int a = 0; a < r.ng; ++a) {
       const Prim& p = prim_[r.g[a].p];

@@ -193,12 +193,14 @@ int IdaNative::init(double t0, const double* y0, const double* yp0) {
   check(a_.IDASetMaxConvFails(mem_, 10), "IDASetMaxConvFails");
   check(a_.IDASetId(mem_, id_), "IDASetId");
   if (o_.suppress_alg) check(a_.IDASetSuppressAlg(mem_, 1), "IDASetSuppressAlg");
-  check(a_.IDASetInitStep(mem_, 0.0), "IDASetInitStep");
+  check(a_.IDASetInitStep(mem_, o_.init_step), "IDASetInitStep");
   check(a_.IDASetMinStep(mem_, o_.min_step), "IDASetMinStep");
   check(a_.IDASetMaxStep(mem_, o_.max_step), "IDASetMaxStep");
   check(a_.IDASetMaxOrd(mem_, o_.max_order), "IDASetMaxOrd");
   check(a_.IDASetMaxNumSteps(mem_, o_.max_num_steps), "IDASetMaxNumSteps");
   if (o_.dcj_lsetup >= 0.0) check(a_.IDASetDeltaCjLSetup(mem_, o_.dcj_lsetup), "IDASetDeltaCjLSetup");
+  if (o_.nonlin_conv_coef > 0.0)
+    check(a_.IDASetNonlinConvCoef(mem_, o_.nonlin_conv_coef), "IDASetNonlinConvCoef");
   if (o_.eta_min_fx >= 0.0 || o_.eta_max_fx >= 0.0)
     check(a_.IDASetEtaFixedStepBounds(mem_, std::max(o_.eta_min_fx, 0.0), std::max(o_.eta_max_fx, 0.0)),
           "IDASetEtaFixedStepBounds");

@@ -151,6 +151,7 @@ struct Loader {
     get(a.IDASetStopTime, 6, "IDASetStopTime");
     get(a.IDASetEtaFixedStepBounds, 6, "IDASetEtaFixedStepBounds");
     get(a.IDASetDeltaCjLSetup, 6, "IDASetDeltaCjLSetup");
+    get(a.IDASetNonlinConvCoef, 6, "IDASetNonlinConvCoef");
     get(a.IDASolve, 6, "IDASolve");
     get(a.IDAGetSolution, 6, "IDAGetSolution");
     get(a.IDAGetNumSteps, 6, "IDAGetNumSteps");

@@ -86,8 +86,8 @@ void add_removed_rows(const DaeLayout& L, Acc& acc) {
   }
 }
 
-// spatial scenes (dae_spatial.cpp): the Jacobian by forward-mode automatic differentiation of the
-// same templated joint and force code the residual runs
+// spatial scenes (dae_spatial.cpp): the Jacobian written out by hand, the joints' terms from the
+// rows each joint type writes over the row builder of joints/rows.hpp
 template <class Acc>
 void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t, const double* y, const double* yp,
                           double cj, Acc& acc);

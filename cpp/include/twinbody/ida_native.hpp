@@ -31,6 +31,8 @@ struct IdaOptions {
   double max_step = 0.0, min_step = 0.0;
   LinearSolverKind linear_solver = LinearSolverKind::SundialsDense;
   double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
+  double nonlin_conv_coef = -1.0;             // IDASetNonlinConvCoef when > 0 (IDA's default 0.33)
+  double init_step = 0.0;                     // IDASetInitStep (0: IDA's own estimate)
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
   bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
 };

@@ -1,6 +1,7 @@
 // Generalized forces of spatial force elements, templated on the scalar (double in the residual,
-// AutoDiffScalar in the Jacobian). Body velocity coordinates (rdot_W, w_B): a world force F at
-// body point s gives (F, s x R^T F); a world torque tau gives (0, R^T tau).
+// dual numbers in the FE path's linearization; the IDA Jacobian's derivatives: dae_spatial.cpp).
+// Body velocity coordinates (rdot_W, w_B): a world force F at body point s gives (F, s x R^T F);
+// a world torque tau gives (0, R^T tau).
 #pragma once
 #include "model.hpp"
 #include "spatial.hpp"

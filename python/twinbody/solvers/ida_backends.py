@@ -53,6 +53,10 @@ DONE, CANDIDATE, BUDGET = 0, 1, 2  # advance() statuses (< 0: IDA's failure flag
 # outputs, and the Result's stats get "ida_profile" (seconds and call counts)
 PROFILE = False
 
+# benchmarks/ida_options.py sets this: IDA settings that users do not touch, passed to every native
+# integrator made (keys of NativeIntegrator: dcj, eta_fixed, nonlin_conv_coef, init_step)
+TUNING: dict = {}
+
 
 def implementation(backend: str, structure_or_name: str) -> str:
     """The linear solver a backend runs for linear_solver='dense'/'sparse' or an explicit name."""
@@ -137,7 +141,7 @@ class NativeIntegrator:
     """IDA driven from C++ (twinbody._core.IdaNative)."""
 
     def __init__(self, sys, *, rtol, atol, impl, max_order, max_num_steps, max_step, min_step,
-                 algebraic=None, dcj=-1.0, eta_fixed=(-1.0, -1.0)):
+                 algebraic=None, dcj=-1.0, eta_fixed=(-1.0, -1.0), nonlin_conv_coef=-1.0, init_step=0.0):
         self.sys = sys
         n = sys.n
         ident = np.ones(n)
@@ -146,7 +150,7 @@ class NativeIntegrator:
         self._ida = _core.IdaNative(sys, float(rtol), np.asarray(atol, float), ident, algebraic is not None,
                                     int(max_order), int(max_num_steps), float(max_step), float(min_step),
                                     _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]),
-                                    PROFILE)
+                                    float(nonlin_conv_coef), float(init_step), PROFILE)
         self._scratch = Outputs(1, n)
         self._one = np.empty(1)
 
@@ -253,5 +257,6 @@ class SksundaeIntegrator:
 
 
 def make_integrator(backend: str, sys, **options):
-    cls = NativeIntegrator if backend == "native" else SksundaeIntegrator
-    return cls(sys, **options)
+    if backend == "native":
+        return NativeIntegrator(sys, **{**TUNING, **options})
+    return SksundaeIntegrator(sys, **options)

@@ -1,5 +1,6 @@
 // Spatial joints, written once over the row builder of rows.hpp. Each joint is the first body (0)
-// and the second body (1) with a point s_k and an axis u_k in each body frame, and reference vectors n_k perpendicular to u_k (n_0 and n_1 coincide in the world when the joint
+// and the second body (1) with a point s_k and an axis u_k in each body frame, and reference
+// vectors n_k perpendicular to u_k (n_0 and n_1 coincide in the world when the joint
 // angle is zero), and m_1: the body-1 vector that coincides with R0 (u0 x n0) at t0 (rotation locks).
 // With a0 = R0 n0, b0 = R0 (u0 x n0), u1w = R1 u1, m1w = R1 m1, d = p1 - p0:
 //

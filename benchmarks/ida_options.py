@@ -1,0 +1,69 @@
+"""What IDA's options change on the spatial robot (issue 22 item 2): steps, residuals, Jacobians,
+Newton iterations, the error against the oracle and the CPU of the whole ``tb.simulate`` call
+(native driver, default linear solver, outputs every 0.05 s as in benchmarks/peers.py; CPU the
+median of --repeats), per formulation, rtol and setting:
+
+* max order 3 / 4 (IDA's default and maximum: 5);
+* the initial step (IDA's own estimate by default; also after the two restarts at the law jumps);
+* the nonlinear solver's convergence coefficient (IDASetNonlinConvCoef, default 0.33);
+* the Jacobian's reuse (IDASetDeltaCjLSetup, default 0.25: a new Jacobian when cj changed by more).
+
+IDA has no "maximum steps between Jacobians" (CVODE's); its set-up is driven by the change of cj
+and by convergence failures, hence the reuse row.
+
+    python benchmarks/ida_options.py [--repeats 5] [--rtols 1e-7 1e-9 1e-10] [--formulations index1 ggl]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from peers import Case  # noqa: E402  (benchmarks/peers.py: the robot's grid, oracle and error)
+
+from twinbody.solvers import ida_backends  # noqa: E402
+
+SETTINGS = [  # (label, simulate options, native tuning)
+    ("default", {}, {}),
+    ("max order 4", {"max_order": 4}, {}),
+    ("max order 3", {"max_order": 3}, {}),
+    ("initial step 1e-4", {}, {"init_step": 1e-4}),
+    ("initial step 1e-2", {}, {"init_step": 1e-2}),
+    ("nonlinear coefficient 0.1", {}, {"nonlin_conv_coef": 0.1}),
+    ("nonlinear coefficient 1.0", {}, {"nonlin_conv_coef": 1.0}),
+    ("Jacobian reuse dcj 0.5", {}, {"dcj": 0.5}),
+    ("Jacobian reuse dcj 0.9", {}, {"dcj": 0.9}),
+]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--rtols", nargs="+", type=float, default=[1e-7, 1e-9, 1e-10])
+    ap.add_argument("--formulations", nargs="+", default=["index1", "ggl"])
+    args = ap.parse_args(argv)
+    case = Case("robot")
+    print("| formulation | rtol | setting | steps | residuals | Jacobians | Newton | error | CPU ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for form in args.formulations:
+        for rtol in args.rtols:
+            for label, opts, tuning in SETTINGS:
+                ida_backends.TUNING = dict(tuning)
+                try:
+                    r = case.ours(args.repeats, rtol=rtol, formulation=form, energy="off", backend="native", **opts)
+                finally:
+                    ida_backends.TUNING = {}
+                if "failed" in r:
+                    print(f"| {form} | {rtol:.0e} | {label} | failed: {r['failed']} | | | | | |", flush=True)
+                    continue
+                st = r["stats"]
+                print(f"| {form} | {rtol:.0e} | {label} | {st['steps']} | {st['residual_evals']} | {st['jacobian_evals']} "
+                      f"| {st.get('ida_newton_iterations', '-')} | {r['error']:.1e} | {1e3 * r['cpu']:.2f} |",
+                      flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
