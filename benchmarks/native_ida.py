@@ -20,7 +20,8 @@ CPU is process time; every figure is the median over --repeats runs.
 --per-tolerance SCENE: for each formulation and rtol, IDA's counts (steps, residuals, Jacobians,
 Newton iterations, error-test failures) and the profile-mode cost per step of the residual, the
 Jacobian, the linear solver's set-up and solve and the rest ("own"), and the CPU of the whole
-``tb.simulate`` call, with the scene's default linear solver and outputs every 0.05 s.
+``tb.simulate`` call, with the scene's default linear solver and outputs every 0.05 s (the
+profile's parts: medians over --repeats profiled runs).
 """
 from __future__ import annotations
 
@@ -107,23 +108,28 @@ def per_tolerance(scene, rtols, formulations, repeats, linear_solver="auto"):
                 tb.simulate(sc, rtol=rtol, formulation=form, output_times=times, energy="off",
                             linear_solver=linear_solver)
                 cpu.append(time.process_time() - c0)
+            parts = []  # per profiled run: residual, Jacobian, set-up, solve, own (s), then s per Jacobian
             ida_backends.PROFILE = True
             try:
-                res = tb.simulate(sc, rtol=rtol, formulation=form, output_times=times, energy="off",
-                                  linear_solver=linear_solver)
+                for _ in range(repeats):
+                    res = tb.simulate(sc, rtol=rtol, formulation=form, output_times=times, energy="off",
+                                      linear_solver=linear_solver)
+                    p = res.stats["ida_profile"]
+                    reads = 2 * (p["residual_calls"] + p["jacobian_calls"] + p["setup_calls"] + p["solve_calls"]
+                                 + p["output_calls"])
+                    own = p["total"] - sum(p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs")) \
+                        - reads * CLOCK
+                    parts.append([p["residual"], p["jacobian"], p["setup"], p["solve"], own,
+                                  p["jacobian"] / max(1, p["jacobian_calls"])])
             finally:
                 ida_backends.PROFILE = False
-            st, p = res.stats, res.stats["ida_profile"]
+            st = res.stats
             n = st["steps"]
-            reads = 2 * (p["residual_calls"] + p["jacobian_calls"] + p["setup_calls"] + p["solve_calls"]
-                         + p["output_calls"])
-            own = p["total"] - sum(p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs")) - reads * CLOCK
+            med = [statistics.median(r[i] for r in parts) for i in range(6)]
             print(f"{form:11s} {rtol:7.0e} {n:6d} {st['residual_evals']:6d} {st['jacobian_evals']:5d} "
                   f"{st.get('ida_newton_iterations', '-')!s:>6s} {st.get('ida_error_test_fails', '-')!s:>4s} "
-                  + " ".join(f"{1e6 * x / n:{w}.2f}" for x, w in ((p["residual"], 7), (p["jacobian"], 7),
-                                                                  (p["setup"], 8), (p["solve"], 8), (own, 7)))
-                  + f" {1e6 * p['jacobian'] / max(1, p['jacobian_calls']):7.1f} {1e3 * statistics.median(cpu):7.2f}",
-                  flush=True)
+                  + " ".join(f"{1e6 * x / n:{w}.2f}" for x, w in zip(med[:5], (7, 7, 8, 8, 7)))
+                  + f" {1e6 * med[5]:7.1f} {1e3 * statistics.median(cpu):7.2f}", flush=True)
 
 
 def main(argv=None):

@@ -16,6 +16,9 @@
 // when the joint is done.
 // Force elements (springs, torques, point forces, actuators) and the bodies' own rows (kinematics,
 // inertia, gyroscopic terms, normalization) by hand as well, in the same (r, e), (rdot, w_B).
+#include <stdexcept>
+#include <string>
+
 #include "twinbody/dae.hpp"
 #include "twinbody/joint_list.hpp"
 
@@ -164,6 +167,8 @@ struct Weights {
 template <class Acc>
 class JointJacobian {
  public:
+  // attached vectors per joint (the fixed joint, the most: 7); a row of the builder has at most
+  // 2 x 2 terms, so RowTerms' 4 gradients and 8 pairs hold any
   static constexpr int kMaxPrims = 8;
 
   JointJacobian(const Model& m, const Data& d, const DaeLayout& L, const JointDef& def, const double* y,
@@ -281,6 +286,9 @@ class JointJacobian {
  private:
 
   Lin add_prim(int k, bool point, const Vec3& s) {
+    if (np_ == kMaxPrims)
+      throw std::logic_error("joint type " + std::to_string(def_.type) + " uses more than " +
+                             std::to_string(kMaxPrims) + " attached vectors: raise kMaxPrims in dae_spatial.cpp");
     const int i = np_++;
     prim_[i] = make_prim(S_[k], k, point, s, n_);
     Weights& w = W_[i];
