@@ -60,7 +60,10 @@ def jacobian(sys, q: np.ndarray):
 
 def mass_matrices(sys, cs: CompiledScene):
     """(M, M^-1) in velocity coordinates, sparse CSR: the masses on the diagonal, a spatial rigid
-    body's (constant, body-frame) inertia as a 3x3 block."""
+    body's (constant, body-frame) inertia as a 3x3 block. Made once per compiled scene (cs.memo:
+    the start and every restart of a run ask for them); callers do not modify them."""
+    if "mass_matrices" in cs.memo:
+        return cs.memo["mass_matrices"]
     import scipy.sparse as sp
 
     from ..scene import inertia_matrix
@@ -85,6 +88,7 @@ def mass_matrices(sys, cs: CompiledScene):
     n = len(m)
     M = sp.csr_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))), shape=(n, n))
     Minv = sp.csr_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(n, n))
+    cs.memo["mass_matrices"] = (M, Minv)
     return M, Minv
 
 
