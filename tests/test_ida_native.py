@@ -166,3 +166,17 @@ def test_sparse_is_our_sparse_lu_with_the_native_driver():
     assert nat.meta["linear_solver_option"] == "auto" and nat.meta["linear_solver"] == "sparse"
     assert nat.meta["linear_solver_impl"] == "eigen-sparse" and sks.meta["linear_solver_impl"] == "superlumt"
     assert np.max(np.abs(nat.q[-1] - sks.q[-1])) < 1e-5
+
+
+@pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"init_step": 1e-4}])
+def test_benchmark_settings_reach_ida(monkeypatch, tuning):
+    """ida_backends.TUNING (benchmarks/ida_options.py) reaches IDA: with each setting the robot's
+    counts differ from the default run's (identical counts would mean the setting was dropped),
+    and the result stays at the run's accuracy: within 100 rtol of the default run."""
+    kw = dict(rtol=1e-7, formulation="index1", t_end=0.5, output_times=[0.0, 0.25, 0.5], energy="off")
+    ref = tb.simulate("robot", **kw)
+    monkeypatch.setattr(ida_backends, "TUNING", dict(tuning))
+    res = tb.simulate("robot", **kw)
+    counts = ("steps", "residual_evals", "jacobian_evals")
+    assert [res.stats[k] for k in counts] != [ref.stats[k] for k in counts]
+    np.testing.assert_allclose(res.body("body3").position, ref.body("body3").position, rtol=0, atol=100 * 1e-7)
