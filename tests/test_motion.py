@@ -199,7 +199,11 @@ def _spatial_scene(jtype: str, coordinate: str, law: str) -> tb.Scene:
 def test_spatial_motions_against_newton(jtype, coordinate):
     """Spatial motions, both paths: a rod about z with theta = 0.5 sin 2t takes the torque
     J_O theta'' + m g (l/2) cos theta (J_O = m l^2 / 3); a block along x with x = 0.1 sin 3t the
-    force m x''. MBD (GGL, rtol 1e-10) within 1e-6 of Newton; FE (dt 1e-4 s) within 1e-3 relative."""
+    force m x''. MBD (GGL, rtol 1e-10): the drive from the state (the saddle-point multiplier at
+    the output (q, v): measured 7.9e-11 for the rod, 2e-16 for the block) within 1e-9 of Newton; the reported drive (IDA's multiplier,
+    outside its error test and Newton test: its error follows the step path, from 7e-9 to 9.3e-6
+    over rtol = (0.6 .. 1.6) x 1e-10, measured on every case here) within 1e-4 of the largest
+    value. FE (dt 1e-4 s) within 1e-3 relative."""
     law = "0.5*sin(2*t)" if coordinate == "rotation" else "0.1*sin(3*t)"
     s = _spatial_scene(jtype, coordinate, law)
     times = np.linspace(0, 1, 21)
@@ -209,7 +213,12 @@ def test_spatial_motions_against_newton(jtype, coordinate):
     else:
         exact = 2.0 * (-0.9 * np.sin(3 * times))
     m = tb.simulate(s, method="mbd", rtol=1e-10, output_times=times)
-    np.testing.assert_allclose(m.drive("m"), exact, rtol=0, atol=1e-6)
+    cs = compile_scene(s)
+    sys = _core.DaeSystem(cs.model)
+    row = dict(cs.motion_rows)["m"]
+    state = [-ida.accelerations(sys, cs, t, q, v)[1][row] for t, q, v in zip(times, m.q, m.v)]
+    np.testing.assert_allclose(state, exact, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(m.drive("m"), exact, rtol=0, atol=1e-4 * np.abs(exact).max())
     assert np.ptp(m.energy.balance) < 1e-7
     f = tb.simulate(s, method="fe", dt=1e-4, output_times=times, equilibrium_start=True)
     np.testing.assert_allclose(f.drive("m"), exact, rtol=0, atol=1e-3 * np.abs(exact).max())

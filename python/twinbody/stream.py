@@ -105,6 +105,7 @@ class Sink:
         self._last = time.perf_counter()
         self.closed = False
         self._readers = []     # FileStores reading through this file while it is open
+        self._datasets = {}    # the open file's column datasets, looked up once
 
     def due(self, rows: int) -> bool:
         """Whether the outputs computed so far (``rows``) beyond those written should be written now."""
@@ -199,7 +200,7 @@ class Sink:
         n = len(cols["t"])
         if n:
             for k in self.header["columns"]:
-                d = f[k]
+                d = self._datasets.get(k) or self._datasets.setdefault(k, f[k])  # (a lookup costs as much as a write)
                 d.resize(self.rows + n, axis=0)
                 d[self.rows:] = cols[k]
                 d.flush()
@@ -421,4 +422,4 @@ def open_sink(output, flush_seconds: float | None = None) -> "Sink | None":
     """The sink a solver streams to when the caller asked for a file (``output``), else None."""
     if output is None:
         return None
-    return Sink(output, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+    return Sink(output, flush_rows=FLUSH_ROWS, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))

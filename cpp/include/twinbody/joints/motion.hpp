@@ -15,37 +15,17 @@
 //   planar rotation      c = theta1 - theta0 = atan2(c0 s1 - s0 c1, c0 c1 + s0 s1);  G = (0, 0, -+1), gamma = 0
 //   planar translation   c = u . d, u = R0 u0, n = J u:  G0 = (-u, n . d - u . Q0), G1 = (u, u . Q1),
 //                        gamma = w0^2 c - 2 w0 (n . d') - u . (P0 w0^2 - P1 w1^2)
-//   spatial translation  c = (R0 u0) . (p1 - p0)
-//   spatial rotation     c = atan2(y, x), y = (R0 (u0 x n0)) . (R1 n1), x = (R0 n0) . (R1 n1):
-//                        G = (x G_y - y G_x) / r^2,  gamma = (x gamma_y - y gamma_x) / r^2
-//                        + 2 (x y' - y x') (x x' + y y') / r^4,  r^2 = x^2 + y^2
+//   spatial translation  c = (R0 u0) . (p1 - p0)                                  a dot row of rows.hpp
+//   spatial rotation     c = atan2(y, x), y = (R0 (u0 x n0)) . (R1 n1), x = (R0 n0) . (R1 n1)  an angle row
+// (the spatial types are written over the row builder: the residual, the FE set-up and the IDA
+// Jacobian's hand-coded derivatives come with it; dae_spatial.cpp adds the work row's lambda (G v)).
 #pragma once
 #include <cmath>
-#include <type_traits>
 
-#include "../data.hpp"
-#include "../spatial.hpp"
 #include "prismatic2d.hpp"
+#include "rows.hpp"
 
 namespace twinbody::joints {
-
-inline double value_of(double x) { return x; }
-template <class T>
-double value_of(const T& x) {
-  return value_of(x.value());
-}
-
-// atan2(y, x) as a scalar with first derivatives (the Jacobian needs no more of C): the value of
-// std::atan2, the derivative (x dy - y dx) / r^2
-template <class T>
-T atan2_first(const T& y, const T& x) {
-  const double yv = value_of(y), xv = value_of(x), r2 = xv * xv + yv * yv;
-  if constexpr (std::is_same_v<T, double>) {
-    return std::atan2(yv, xv);
-  } else {
-    return T(std::atan2(yv, xv)) + (xv * (y - T(yv)) - yv * (x - T(xv))) * (1.0 / r2);
-  }
-}
 
 struct MotionRotation2D {
   static constexpr int kRows = 1, kDim = 2, kPointRows = 0, kRotRows = 1;
@@ -79,35 +59,22 @@ struct MotionTranslation2D {
   }
 };
 
-struct MotionTranslation3D {
-  static constexpr int kRows = 1, kDim = 3, kPointRows = 0;
+struct MotionTranslation3D : SpatialJoint<MotionTranslation3D> {
+  static constexpr int kRows = 1, kPointRows = 0;
   static constexpr int kMotion = 1;
-  template <class T>
-  static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1, spatial::Rows<T>& o) {
-    namespace sp = twinbody::spatial;
-    const auto d = sp::diff(sp::point(f1, sp::V3<T>(j.s[1].cast<T>())), sp::point(f0, sp::V3<T>(j.s[0].cast<T>())));
-    o.set(0, sp::dot(sp::vector(f0, sp::V3<T>(j.u[0].cast<T>())), d));
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    b.dot(0, b.vector(0, j.u[0]), b.diff(b.point(1, j.s[1]), b.point(0, j.s[0])));
   }
 };
 
-struct MotionRotation3D {
-  static constexpr int kRows = 1, kDim = 3, kPointRows = 0, kRotRows = 1;
+struct MotionRotation3D : SpatialJoint<MotionRotation3D> {
+  static constexpr int kRows = 1, kPointRows = 0, kRotRows = 1;
   static constexpr int kMotion = 2;
-  template <class T>
-  static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1, spatial::Rows<T>& o) {
-    namespace sp = twinbody::spatial;
-    const auto b = sp::vector(f1, sp::V3<T>(j.n[1].cast<T>()));
-    const sp::Row<T> y = sp::dot(sp::vector(f0, sp::V3<T>(j.u[0].cross(j.n[0]).cast<T>())), 0, b, 1);
-    const sp::Row<T> x = sp::dot(sp::vector(f0, sp::V3<T>(j.n[0].cast<T>())), 0, b, 1);
-    const T r2 = x.C * x.C + y.C * y.C, k = T(1) / r2;
-    const T rate = (x.C * y.Cd - y.C * x.Cd) * k;
-    sp::Row<T> r;
-    r.C = atan2_first<T>(y.C, x.C);
-    r.Cd = rate;
-    r.G0 = (x.C * y.G0 - y.C * x.G0) * k;
-    r.G1 = (x.C * y.G1 - y.C * x.G1) * k;
-    r.gamma = (x.C * y.gamma - y.C * x.gamma) * k + T(2) * rate * (x.C * x.Cd + y.C * y.Cd) * k;
-    o.set(0, r);
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    const auto n1 = b.vector(1, j.n[1]);
+    b.angle(0, b.vector(0, j.u[0].cross(j.n[0])), n1, b.vector(0, j.n[0]), n1);
   }
 };
 
