@@ -163,3 +163,38 @@ def test_assembled_scene_is_the_start_the_solvers_use():
     with pytest.warns(tb.AssemblyWarning):
         b = tb.simulate(s, rtol=1e-8, output_times=[0.0, 0.1, 0.2], t_end=0.2, assembly="accept")
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("scene", ["robot", "squeezer", "four-bar-chain"])
+def test_dense_and_sparse_saddle_point_solves_agree(scene):
+    """assembly.saddle_solve: the dense LU (G dense, systems up to DENSE_SADDLE_MAX unknowns: every
+    start and restart of small scenes) and SuperLU (G sparse) solve K [a; lambda] = [Q; gamma],
+    K = [M G^T; G 0], alike. Both are LUs with pivoting, backward stable: the residual is within
+    c n eps ||K|| ||x|| (normwise, inf-norms; c = 10 covers the growth of the pivots), and the
+    accelerations agree to the same relative size. The four-bar chain's K is singular (its 243
+    rows are not independent; its runs remove the redundant rows first): a is still unique there,
+    lambda is not."""
+    from twinbody.solvers import ida
+
+    cs = compile_scene(tb.load_scene(scene))
+    sys = _core.DaeSystem(cs.model, ida.FORMULATIONS["index1"], 0.0, 0.0)
+    q, _, _ = assembly.project(sys, cs, 0.0, cs.q0, cs.v0)
+    Gd = assembly.jacobian(sys, q, dense=True)
+    v = np.random.default_rng(1).standard_normal(sys.nv)
+    v = v - np.linalg.pinv(Gd) @ (Gd @ v)  # a velocity on the joints
+    M, Minv = assembly.mass_matrices(sys, cs)
+    Q, _, _ = sys.applied_forces(0.0, q, v)
+    gamma = sys.gamma(q, v)
+    Gs = assembly.jacobian(sys, q)
+    assert np.array_equal(Gs.toarray(), Gd)
+    K = np.block([[M.toarray(), Gd.T], [Gd, np.zeros((sys.nc, sys.nc))]])
+    n, eps = K.shape[0], np.finfo(float).eps
+    out = {}
+    for name, G in (("sparse", Gs), ("dense", Gd)):
+        a, lam = assembly.saddle_solve(M, Minv, G, Q, gamma)
+        x = np.concatenate([a, lam])
+        r = K @ x - np.concatenate([Q, gamma])
+        assert np.abs(r).max() <= 10 * n * eps * np.abs(K).sum(axis=1).max() * np.abs(x).max(), name
+        out[name] = a
+    if scene != "four-bar-chain":
+        assert np.abs(out["dense"] - out["sparse"]).max() <= 10 * n * eps * np.linalg.cond(K) * np.abs(out["sparse"]).max()

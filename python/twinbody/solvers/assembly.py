@@ -50,11 +50,18 @@ REG = 1e-12          # regularization of G M^-1 G^T, x its largest diagonal entr
 MODES = ("raise", "accept")
 
 
-def jacobian(sys, q: np.ndarray):
-    """G = dC/dv at q as a sparse CSR matrix (nc x nv)."""
+DENSE_SADDLE_MAX = 400  # nv + nc up to which the saddle-point solve is dense (see saddle_solve)
+
+
+def jacobian(sys, q: np.ndarray, *, dense: bool = False):
+    """G = dC/dv at q as a sparse CSR matrix (nc x nv), or a dense array (the entries summed alike)."""
+    rows, cols, vals = sys.constraint_jacobian_coo(np.asarray(q, float))
+    if dense:
+        G = np.zeros((sys.nc, sys.nv))
+        np.add.at(G, (rows, cols), vals)
+        return G
     import scipy.sparse as sp
 
-    rows, cols, vals = sys.constraint_jacobian_coo(np.asarray(q, float))
     return sp.csr_matrix((vals, (rows, cols)), shape=(sys.nc, sys.nv))
 
 
@@ -372,8 +379,11 @@ def judge(rep: AssemblyReport, mode: str) -> None:
 
 
 def saddle_solve(M, Minv, G, top: np.ndarray, bottom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Solve [M G^T; G 0][x; y] = [top; bottom] (sparse M, M^-1, G) by a sparse LU. Where that
-    system is singular (dependent rows, a singular configuration) y comes from the regularized
+    """Solve [M G^T; G 0][x; y] = [top; bottom] (sparse M, M^-1; G sparse, or dense for a system of
+    at most DENSE_SADDLE_MAX unknowns) by an LU with pivoting: sparse (SuperLU), or dense (LAPACK)
+    where G is dense: scipy.sparse's assembly and SuperLU cost ~1 ms on the robot's 31 unknowns,
+    the dense LU ~20 us (the starts and restarts of every run solve this). Where that system is
+    singular (dependent rows, a singular configuration) y comes from the regularized
     (G M^-1 G^T + eps I) y = G M^-1 top - bottom instead (module docstring): a least-squares y."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
@@ -381,15 +391,24 @@ def saddle_solve(M, Minv, G, top: np.ndarray, bottom: np.ndarray) -> tuple[np.nd
     nv = M.shape[0]
     if G.shape[0] == 0:
         return Minv @ top, np.zeros(0)
-    K = sp.bmat([[M, G.T], [G, None]], format="csc")
+    rhs = np.concatenate([top, bottom])
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", spla.MatrixRankWarning)
-            x = spla.splu(K).solve(np.concatenate([top, bottom]))
+        if isinstance(G, np.ndarray):
+            K = np.zeros((nv + G.shape[0],) * 2)
+            K[:nv, :nv] = M.toarray()
+            K[:nv, nv:] = G.T
+            K[nv:, :nv] = G
+            x = np.linalg.solve(K, rhs)
+        else:
+            K = sp.bmat([[M, G.T], [G, None]], format="csc")
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", spla.MatrixRankWarning)
+                x = spla.splu(K).solve(rhs)
         if np.all(np.isfinite(x)):
             return x[:nv], x[nv:]
-    except (RuntimeError, spla.MatrixRankWarning):  # exactly singular
+    except (RuntimeError, spla.MatrixRankWarning, np.linalg.LinAlgError):  # exactly singular
         pass
+    G = sp.csr_matrix(G)
     y = _regularized(G @ Minv @ G.T)(G @ (Minv @ top) - bottom)
     return Minv @ (top - G.T @ y), y
 

@@ -102,7 +102,7 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
 def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray):
     """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v), sparse (least squares if redundant).
     Rows the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
-    G = asm.jacobian(sys, q)
+    G = asm.jacobian(sys, q, dense=sys.nv + sys.nc <= asm.DENSE_SADDLE_MAX)
     Q, _, _ = sys.applied_forces(t, q, v)
     nc = G.shape[0]
     keep = np.ones(nc, bool)
