@@ -33,10 +33,20 @@ Model model_from_dict(const py::dict& d) {
   Model m;
   m.dim = d["dim"].cast<int>();
   m.gravity = vec3(d["gravity"]);
+  if (d.contains("probes"))
+    for (auto p : d["probes"].cast<py::list>()) {
+      auto v = p.cast<std::vector<int>>();
+      if (v.size() != 3 || v[0] < 0 || v[0] > static_cast<int>(ProbeKind::SpringDd))
+        throw std::invalid_argument("probe: expected [kind 0..5, index, component]");
+      m.probes.push_back(Probe{static_cast<ProbeKind>(v[0]), v[1], v[2]});
+    }
+  const int nprobes = static_cast<int>(m.probes.size());
   for (auto law : d["laws"].cast<py::list>()) {
     auto l = law.cast<py::dict>();
     m.laws.push_back(make_time_law(l["seg_t0"].cast<std::vector<double>>(), l["seg_begin"].cast<std::vector<int>>(),
-                                   l["op"].cast<std::vector<int>>(), l["arg"].cast<std::vector<double>>()));
+                                   l["op"].cast<std::vector<int>>(), l["arg"].cast<std::vector<double>>(),
+                                   l.contains("vars") ? l["vars"].cast<std::vector<int>>() : std::vector<int>{},
+                                   nprobes));
   }
   for (auto b : d["bodies"].cast<py::list>()) {
     auto bd = b.cast<py::dict>();
@@ -143,6 +153,15 @@ Model model_from_dict(const py::dict& d) {
   for (auto& a : m.actuators) check_law(a.law);
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
+  for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
+    const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
+    const bool joint = p.kind == ProbeKind::JointQ || p.kind == ProbeKind::JointQd;
+    if (body && (p.index < 0 || p.index >= static_cast<int>(m.bodies.size()) || p.comp < 0 ||
+                 p.comp >= (m.dim == 3 ? 3 : (m.bodies[p.index].rigid() ? 3 : 2))))
+      throw std::invalid_argument("probe: body index or component out of range");
+    if (joint && (p.index < 0 || p.index >= static_cast<int>(m.joints.size()) || p.comp < 0 || p.comp > 1))
+      throw std::invalid_argument("probe: joint index or component out of range");
+  }
   m.finalize();
   return m;
 }

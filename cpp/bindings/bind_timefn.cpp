@@ -42,8 +42,12 @@ void bind_timefn(py::module_& m) {
   m.attr("LAW_MAX_STACK") = twinbody::kLawMaxStack;
 
   py::class_<TimeLaw>(m, "TimeLaw", "A compiled time law (see timefn.hpp for the encoding).")
-      .def(py::init(&twinbody::make_time_law), py::arg("seg_t0"), py::arg("seg_begin"),
-           py::arg("op"), py::arg("arg"))
+      .def(py::init([](std::vector<double> seg_t0, std::vector<int> seg_begin, std::vector<int> op,
+                       std::vector<double> arg) {
+             return twinbody::make_time_law(std::move(seg_t0), std::move(seg_begin), std::move(op), std::move(arg));
+           }),
+           py::arg("seg_t0"), py::arg("seg_begin"), py::arg("op"), py::arg("arg"),
+           "A law of t alone (a state law's VAR slots exist in a scene's model only).")
       .def_property_readonly("nseg", [](const TimeLaw& l) { return l.seg_t0.size(); })
       .def_readonly("seg_t0", &TimeLaw::seg_t0)
       .def_readonly("seg_begin", &TimeLaw::seg_begin)

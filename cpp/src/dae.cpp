@@ -158,6 +158,7 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
   }
   for (int i = 0; i < m.nv; ++i) acc.add(L.iv + i, L.iv + i, cj * mass[i]);
   add_force_jacobian(m, d, t, L.iv, L.iq, L.iv, L.iw, L.id, -1.0, acc);
+  if (!m.probes.empty()) add_state_law_jacobian(m, d, L, t, y, acc);
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);
 

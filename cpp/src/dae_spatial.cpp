@@ -113,27 +113,27 @@ void add_gen_force(const Model& m, const DaeLayout& L, const E& el, const sp::Ge
 
 // the generalized forces of one force element
 template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const Spring& s, const E& el, Acc& acc) {
+void force_element_n(const Model& m, const Data& d, const DaeLayout& L, double t, const Spring& s, const E& el, Acc& acc) {
   sp::GenForce<typename E::AD> g;
   sp::spring_force(s, el.f[0], el.f[1], s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, g);
   add_gen_force(m, L, el, g, acc);
 }
 template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const Torque& tq, const E& el, Acc& acc) {
+void force_element_n(const Model& m, const Data& d, const DaeLayout& L, double t, const Torque& tq, const E& el, Acc& acc) {
   sp::GenForce<typename E::AD> g;
-  sp::torque_force(tq.axis, el.f[0], el.f[1], m.law(tq.law, t), g);
+  sp::torque_force(tq.axis, el.f[0], el.f[1], law_value(m, d, tq.law, t), g);
   add_gen_force(m, L, el, g, acc);
 }
 template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const PointForce& pf, const E& el, Acc& acc) {
+void force_element_n(const Model& m, const Data& d, const DaeLayout& L, double t, const PointForce& pf, const E& el, Acc& acc) {
   sp::GenForce<typename E::AD> g;
-  sp::point_force(pf.s, Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), el.f[0], g);
+  sp::point_force(pf.s, Vec3(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t), law_value(m, d, pf.law[2], t)), el.f[0], g);
   add_gen_force(m, L, el, g, acc);
 }
 template <class E, class Acc>
-void force_element_n(const Model& m, const DaeLayout& L, double t, const Actuator& a, const E& el, Acc& acc) {
+void force_element_n(const Model& m, const Data& d, const DaeLayout& L, double t, const Actuator& a, const E& el, Acc& acc) {
   sp::GenForce<typename E::AD> g;
-  sp::actuator_force(m.joints[a.joint], a.kind, el.f[0], el.f[1], m.law(a.law, t), g);
+  sp::actuator_force(m.joints[a.joint], a.kind, el.f[0], el.f[1], law_value(m, d, a.law, t), g);
   add_gen_force(m, L, el, g, acc);
 }
 
@@ -228,13 +228,13 @@ void joint_element(const Model& m, const DaeLayout& L, const JointDef& def, cons
 }
 
 template <class Elem, class Acc>
-void force_element(const Model& m, const DaeLayout& L, double t, const Elem& x, int b0, int b1, const double* y,
-                   Acc& acc) {
+void force_element(const Model& m, const Data& d, const DaeLayout& L, double t, const Elem& x, int b0, int b1,
+                   const double* y, Acc& acc) {
   if (b0 == kGround && b1 == kGround) return;
   if (b0 == kGround || b1 == kGround)
-    force_element_n(m, L, t, x, Element<1>(m, L, b0, b1, y), acc);
+    force_element_n(m, d, L, t, x, Element<1>(m, L, b0, b1, y), acc);
   else
-    force_element_n(m, L, t, x, Element<2>(m, L, b0, b1, y), acc);
+    force_element_n(m, d, L, t, x, Element<2>(m, L, b0, b1, y), acc);
 }
 
 }  // namespace
@@ -286,15 +286,16 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
         joint_element(m, L, def, Element<2, 7>(m, L, def.body[0], def.body[1], y), y, yp, cj, acc);
     }
   }
-  for (const Spring& sp_ : m.springs) force_element(m, L, t, sp_, sp_.body[0], sp_.body[1], y, acc);
-  for (const Torque& tq : m.torques) force_element(m, L, t, tq, tq.body, tq.reaction, y, acc);
-  for (const PointForce& pf : m.forces) force_element(m, L, t, pf, pf.body, kGround, y, acc);
+  if (!m.probes.empty()) update_frames(m, d, y + L.iq, y + L.iv);  // the probes the state laws read
+  for (const Spring& sp_ : m.springs) force_element(m, d, L, t, sp_, sp_.body[0], sp_.body[1], y, acc);
+  for (const Torque& tq : m.torques) force_element(m, d, L, t, tq, tq.body, tq.reaction, y, acc);
+  for (const PointForce& pf : m.forces) force_element(m, d, L, t, pf, pf.body, kGround, y, acc);
   for (const Actuator& a : m.actuators)
-    force_element(m, L, t, a, m.joints[a.joint].body[0], m.joints[a.joint].body[1], y, acc);
+    force_element(m, d, L, t, a, m.joints[a.joint].body[0], m.joints[a.joint].body[1], y, acc);
+  if (!m.probes.empty()) add_state_law_jacobian(m, d, L, t, y, acc);
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);
   add_removed_rows(L, acc);
-  (void)d;
 }
 
 template void dae_jacobian_spatial<DenseAcc>(const Model&, Data&, const DaeLayout&, double, const double*,

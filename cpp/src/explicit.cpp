@@ -150,6 +150,7 @@ void ExplicitStepper::set_limits(double max_separation, double energy_growth, do
 template <bool kRecord>
 void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* tot) {
   if (spatial_) return eval_forces3<kRecord>(t, lam, e, tot);
+  if (!m_.probes.empty()) state_probes();
   ExBody* B = b_.data();
   const int nb1 = static_cast<int>(b_.size());
   for (int i = 0; i < nb1; ++i) {
@@ -243,7 +244,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
   const double h = 0.5 * dt_;
   for (const ExTorque& tq : torques_) {
-    const double T = laws_.value(tq.law, t, h);
+    const double T = drive(tq.law, t, h);
     B[tq.b].tq += T;
     B[tq.b].ptq += T;
     B[tq.r].tq -= T;
@@ -251,7 +252,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
   for (const ExForce& pf : forces_) {
     ExBody& A = B[pf.b];
-    const double Fx = laws_.value(pf.law[0], t, h), Fy = laws_.value(pf.law[1], t, h);
+    const double Fx = drive(pf.law[0], t, h), Fy = drive(pf.law[1], t, h);
     const double Px = A.c * pf.sx - A.s * pf.sy, Py = A.s * pf.sx + A.c * pf.sy;
     add_force(A, Px, Py, Fx, Fy);
     A.pfx += Fx;

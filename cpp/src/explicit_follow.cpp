@@ -69,6 +69,52 @@ void ExplicitStepper::sync_frames() {
   }
 }
 
+// (stepper state) => d_.probe at q_n and the predicted full-step velocities v~_n (the physical
+// dampers' ones, explicit.hpp), for the drive laws that read the state
+void ExplicitStepper::state_probes() {
+  if (spatial_) {
+    for (int i = 0; i < ground_; ++i) {
+      const ExBody3& B = b3_[i];
+      auto& f = d_.frames3[i];
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
+      f.r = Vec3(B.r[0], B.r[1], B.r[2]);
+      f.R = Rp * P_[i].transpose();
+      f.v = Vec3(B.pv[0], B.pv[1], B.pv[2]);
+      f.w = f.R.transpose() * Vec3(B.pwW[0], B.pwW[1], B.pwW[2]);
+    }
+    eval_probes(m_, d_, nullptr, nullptr);
+    return;
+  }
+  auto slot = [this](int b) -> const ExBody& { return b_[b == kGround ? ground_ : b]; };
+  for (size_t i = 0; i < m_.probes.size(); ++i) {
+    const Probe& p = m_.probes[i];
+    double x = 0.0;
+    switch (p.kind) {
+      case ProbeKind::BodyQ: {
+        const ExBody& B = b_[p.index];
+        x = p.comp == 0 ? B.x : p.comp == 1 ? B.y : B.th;
+        break;
+      }
+      case ProbeKind::BodyV: {
+        const ExBody& B = b_[p.index];
+        x = p.comp == 0 ? B.pvx : p.comp == 1 ? B.pvy : B.pw;
+        break;
+      }
+      case ProbeKind::JointQ:
+      case ProbeKind::JointQd: {  // planar revolute (eval_probes): theta1 - theta0, w1 - w0; particles: 0
+        if (p.comp != 1) break;
+        const JointDef& def = m_.joints[p.index];
+        const ExBody &A = slot(def.body[0]), &C = slot(def.body[1]);
+        x = p.kind == ProbeKind::JointQ ? C.th - A.th : C.pw - A.pw;
+        break;
+      }
+      case ProbeKind::SpringD:
+      case ProbeKind::SpringDd: break;
+    }
+    d_.probe[i] = x;
+  }
+}
+
 // (stepper state) => per joint m_eff = 1 / lambda_max(W_tt), I_eff = 1 / lambda_max(W_rr) (0: none);
 // leaves d_.joints evaluated at the current state
 void ExplicitStepper::group_masses(double* mt, double* mr) {

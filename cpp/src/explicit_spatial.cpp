@@ -339,6 +339,7 @@ inline void penalty3_dispatch(const ExJoint3& J, ExBody3* B, Flags& fl, double* 
 
 template <bool kRecord>
 void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* tot) {
+  if (!m_.probes.empty()) state_probes();
   ExBody3* B = b3_.data();
   const int nb1 = ground_ + 1;
   for (int i = 0; i < nb1; ++i) {
@@ -396,7 +397,7 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
   }
   const double h = 0.5 * dt_;
   for (const ExTorque& tq : torques_) {
-    const double T = laws_.value(tq.law, t, h);
+    const double T = drive(tq.law, t, h);
     for (int i = 0; i < 3; ++i) {
       const double x = T * tq.axis[i];
       B[tq.b].t[i] += x;
@@ -407,7 +408,7 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
   }
   for (const ExForce& pf : forces_) {
     ExBody3& A = B[pf.b];
-    const double F[3] = {laws_.value(pf.law[0], t, h), laws_.value(pf.law[1], t, h), laws_.value(pf.law[2], t, h)};
+    const double F[3] = {drive(pf.law[0], t, h), drive(pf.law[1], t, h), drive(pf.law[2], t, h)};
     double P[3];
     mul(A.R, pf.s3, P);
     add_at(A.f, A.t, P, F);
@@ -416,7 +417,7 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
   for (const ExActuator3& a : act3_) {
     ExBody3& A = B[a.b0];
     ExBody3& C = B[a.b1];
-    const double val = laws_.value(a.law, t, h);
+    const double val = drive(a.law, t, h);
     double u[3];
     if (a.g0)
       for (int i = 0; i < 3; ++i) u[i] = a.u0[i];

@@ -238,20 +238,20 @@ void penalty_linearization3(const Model& m, Data& d, double t, const double* q, 
   }
   for (const Torque& tq : m.torques) {
     sp::GenForce<AD> g;
-    sp::torque_force(tq.axis, frame(tq.body, 0), frame(tq.reaction, 1), m.law(tq.law, t), g);
+    sp::torque_force(tq.axis, frame(tq.body, 0), frame(tq.reaction, 1), law_value(m, d, tq.law, t), g);
     const int body[2] = {tq.body, tq.reaction};
     add_element(m, body, g.Q, true, true, K, C);
   }
   for (const PointForce& pf : m.forces) {
     sp::GenForce<AD> g;
-    sp::point_force(pf.s, Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), frame(pf.body, 0), g);
+    sp::point_force(pf.s, Vec3(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t), law_value(m, d, pf.law[2], t)), frame(pf.body, 0), g);
     const int body[2] = {pf.body, kGround};
     add_element(m, body, g.Q, true, true, K, C);
   }
   for (const Actuator& a : m.actuators) {
     const JointDef& j = m.joints[a.joint];
     sp::GenForce<AD> g;
-    sp::actuator_force(j, a.kind, frame(j.body[0], 0), frame(j.body[1], 1), m.law(a.law, t), g);
+    sp::actuator_force(j, a.kind, frame(j.body[0], 0), frame(j.body[1], 1), law_value(m, d, a.law, t), g);
     add_element(m, j.body, g.Q, true, true, K, C);
   }
 }

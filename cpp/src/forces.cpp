@@ -51,7 +51,7 @@ void eval_forces(const Model& m, Data& d, double t) {
     d.dissipation += sp.c * s.Ld * s.Ld;
   }
   for (const Torque& tq : m.torques) {
-    const double T = m.law(tq.law, t);
+    const double T = law_value(m, d, tq.law, t);
     // torques and actuators act on rigid bodies only (the scene validation refuses particles)
     if (tq.body != kGround && m.bodies[tq.body].rigid()) {
       d.Q[m.bodies[tq.body].iv + 2] += T;
@@ -64,7 +64,7 @@ void eval_forces(const Model& m, Data& d, double t) {
   }
   for (const Actuator& a : m.actuators) {  // planar: a torque about a revolute joint, body[0] on body[1]
     const JointDef& j = m.joints[a.joint];
-    const double T = m.law(a.law, t);
+    const double T = law_value(m, d, a.law, t);
     for (int k = 0; k < 2; ++k) {
       if (j.body[k] == kGround || !m.bodies[j.body[k]].rigid()) continue;
       const double s = k == 1 ? T : -T;
@@ -75,7 +75,7 @@ void eval_forces(const Model& m, Data& d, double t) {
   for (const PointForce& pf : m.forces) {
     if (pf.body == kGround) continue;
     const BodyFrame& f = d.frames[pf.body];
-    const Vec2 F(m.law(pf.law[0], t), m.law(pf.law[1], t));
+    const Vec2 F(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t));
     const Vec2 P = f.offset(pf.s);
     add_point_force(m, d, pf.body, P, F);
     d.power += F.dot(f.v + Vec2(-P.y(), P.x()) * f.w);

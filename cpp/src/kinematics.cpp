@@ -41,6 +41,7 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
       f.w = 0.0;
     }
   }
+  if (!m.probes.empty()) eval_probes(m, d, q, v);
 }
 
 void mass_diagonal(const Model& m, double* out) {

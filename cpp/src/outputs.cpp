@@ -1,4 +1,5 @@
 #include "twinbody/outputs.hpp"
+#include "twinbody/spatial_forces.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -14,18 +15,6 @@ static void planar_coordinates(const Data& d, const JointDef& def, double* c) {
   c[3] = f1.w - f0.w;
 }
 
-// spatial: translation (R0 u0) . (p1 - p0), rotation from R0 n0 to R1 n1 about R0 u0, rates
-static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
-  const auto &f0 = d.frame3(def.body[0]), &f1 = d.frame3(def.body[1]);
-  const auto p0 = spatial::point(f0, Vec3(def.s[0])), p1 = spatial::point(f1, Vec3(def.s[1]));
-  const auto u = spatial::vector(f0, Vec3(def.u[0]));
-  const Vec3 a = f0.R * def.n[0], b = f1.R * def.n[1];
-  const Vec3 dp = p1.x - p0.x;
-  c[0] = u.x.dot(dp);
-  c[1] = std::atan2(u.x.dot(a.cross(b)), a.dot(b));
-  c[2] = u.xd.dot(dp) + u.x.dot(p1.xd - p0.xd);
-  c[3] = u.x.dot(f1.R * f1.w - f0.R * f0.w);
-}
 
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out) {
@@ -56,7 +45,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
       const Vec3 Fw(R[0], R[1], R[2]);
       const Vec3 Mw = f.R * Vec3(R[3], R[4], R[5]) - (f.R * def.s[k]).cross(Fw);
       for (int i = 0; i < 3; ++i) F[i] = Fw[i], M[i] = Mw[i];
-      spatial_coordinates(d, def, c4);
+      spatial::joint_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
     }
     double* AF = out.actuator_force + dim * j;
     double* AM = out.actuator_torque + nt * j;
@@ -73,7 +62,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
   for (size_t i = 0; i < m.actuators.size(); ++i) {
     const Actuator& a = m.actuators[i];
     const JointDef& def = m.joints[a.joint];
-    const double val = m.law(a.law, t);
+    const double val = law_value(m, d, a.law, t);
     out.drive[m.torques.size() + i] = val;
     if (dim == 3) {
       const Vec3 u = d.frame3(def.body[0]).R * def.u[0];
@@ -84,7 +73,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     }
   }
   for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
-  for (size_t i = 0; i < m.torques.size(); ++i) out.drive[i] = m.law(m.torques[i].law, t);
+  for (size_t i = 0; i < m.torques.size(); ++i) out.drive[i] = law_value(m, d, m.torques[i].law, t);
   out.energy[0] = kinetic_energy(m, d);
   out.energy[1] = potential_energy(m, d, t);
   out.energy[2] = d.power;

@@ -38,14 +38,14 @@ void eval_forces_spatial(const Model& m, Data& d, double t) {
   }
   for (const Torque& tq : m.torques) {
     GenForce<double> g;
-    spatial::torque_force(tq.axis, d.frame3(tq.body), d.frame3(tq.reaction), m.law(tq.law, t), g);
+    spatial::torque_force(tq.axis, d.frame3(tq.body), d.frame3(tq.reaction), law_value(m, d, tq.law, t), g);
     add_gen(m, d, tq.body, g.Q[0]);
     add_gen(m, d, tq.reaction, g.Q[1]);
     d.power += g.power;
   }
   for (const PointForce& pf : m.forces) {
     GenForce<double> g;
-    const Vec3 F(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t));
+    const Vec3 F(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t), law_value(m, d, pf.law[2], t));
     spatial::point_force(pf.s, F, d.frame3(pf.body), g);
     add_gen(m, d, pf.body, g.Q[0]);
     d.power += g.power;
@@ -53,7 +53,7 @@ void eval_forces_spatial(const Model& m, Data& d, double t) {
   for (const Actuator& a : m.actuators) {
     const JointDef& j = m.joints[a.joint];
     GenForce<double> g;
-    spatial::actuator_force(j, a.kind, d.frame3(j.body[0]), d.frame3(j.body[1]), m.law(a.law, t), g);
+    spatial::actuator_force(j, a.kind, d.frame3(j.body[0]), d.frame3(j.body[1]), law_value(m, d, a.law, t), g);
     add_gen(m, d, j.body[0], g.Q[0]);
     add_gen(m, d, j.body[1], g.Q[1]);
     d.power += g.power;

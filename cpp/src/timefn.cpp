@@ -26,57 +26,10 @@ int TimeLaw::segment(double t) const {
   return it == seg_t0.begin() ? 0 : static_cast<int>(it - seg_t0.begin()) - 1;
 }
 
-double TimeLaw::eval(double t) const { return eval_segment(segment(t), t); }
-
-double TimeLaw::eval_segment(int k, double t) const {
-  if (seg_begin[k + 1] - seg_begin[k] == 1 && op[seg_begin[k]] == static_cast<int>(Op::PUSH))
-    return arg[seg_begin[k]];  // a constant segment
-  double s[kLawMaxStack];
-  int n = 0;  // number of values on the stack
-  const int end = seg_begin[k + 1];
-  for (int i = seg_begin[k]; i < end; ++i) {
-    switch (static_cast<Op>(op[i])) {
-      case Op::PUSH: s[n++] = arg[i]; break;
-      case Op::T: s[n++] = t; break;
-      case Op::ADD: --n; s[n - 1] = s[n - 1] + s[n]; break;
-      case Op::SUB: --n; s[n - 1] = s[n - 1] - s[n]; break;
-      case Op::MUL: --n; s[n - 1] = s[n - 1] * s[n]; break;
-      case Op::DIV: --n; s[n - 1] = s[n - 1] / s[n]; break;
-      case Op::POW: --n; s[n - 1] = std::pow(s[n - 1], s[n]); break;
-      case Op::MIN: {
-        --n;
-        const double a = s[n - 1], b = s[n];
-        s[n - 1] = (std::isnan(a) || std::isnan(b)) ? a + b : (b < a ? b : a);
-        break;
-      }
-      case Op::MAX: {
-        --n;
-        const double a = s[n - 1], b = s[n];
-        s[n - 1] = (std::isnan(a) || std::isnan(b)) ? a + b : (b > a ? b : a);
-        break;
-      }
-      case Op::ATAN2: --n; s[n - 1] = std::atan2(s[n - 1], s[n]); break;
-      case Op::NEG: s[n - 1] = -s[n - 1]; break;
-      case Op::SIN: s[n - 1] = std::sin(s[n - 1]); break;
-      case Op::COS: s[n - 1] = std::cos(s[n - 1]); break;
-      case Op::TAN: s[n - 1] = std::tan(s[n - 1]); break;
-      case Op::ASIN: s[n - 1] = std::asin(s[n - 1]); break;
-      case Op::ACOS: s[n - 1] = std::acos(s[n - 1]); break;
-      case Op::ATAN: s[n - 1] = std::atan(s[n - 1]); break;
-      case Op::EXP: s[n - 1] = std::exp(s[n - 1]); break;
-      case Op::LOG: s[n - 1] = std::log(s[n - 1]); break;
-      case Op::SQRT: s[n - 1] = std::sqrt(s[n - 1]); break;
-      case Op::ABS: s[n - 1] = std::fabs(s[n - 1]); break;
-      case Op::TANH: s[n - 1] = std::tanh(s[n - 1]); break;
-      case Op::SINH: s[n - 1] = std::sinh(s[n - 1]); break;
-      case Op::COSH: s[n - 1] = std::cosh(s[n - 1]); break;
-    }
-  }
-  return s[0];
-}
+double TimeLaw::eval(double t, const double* x) const { return eval_segment(segment(t), t, x); }
 
 TimeLaw make_time_law(std::vector<double> seg_t0, std::vector<int> seg_begin, std::vector<int> op,
-                      std::vector<double> arg) {
+                      std::vector<double> arg, std::vector<int> vars, int nprobes) {
   auto fail = [](const std::string& msg) { throw std::invalid_argument("time law: " + msg); };
   const std::size_t nseg = seg_t0.size();
   if (nseg == 0) fail("seg_t0 is empty (a law needs at least one segment)");
@@ -100,6 +53,10 @@ TimeLaw make_time_law(std::vector<double> seg_t0, std::vector<int> seg_begin, st
     for (int i = seg_begin[k]; i < seg_begin[k + 1]; ++i) {
       const int a = law_op_arity(op[i]);
       if (a < 0) fail(seg + ": unknown opcode " + std::to_string(op[i]) + " at " + std::to_string(i));
+      if (op[i] == static_cast<int>(Op::VAR) &&
+          !(arg[i] >= 0.0 && arg[i] < static_cast<double>(vars.size()) && arg[i] == std::floor(arg[i])))
+        fail(seg + ": VAR slot " + std::to_string(arg[i]) + " at op " + std::to_string(i) + " is not one of the " +
+             std::to_string(vars.size()) + " state slots");
       if (depth < std::max(a, 0) || (a == 0 && depth >= kLawMaxStack))
         fail(seg + ": stack " + (a == 0 ? "overflow (more than " + std::to_string(kLawMaxStack) +
                                               " values)"
@@ -110,7 +67,11 @@ TimeLaw make_time_law(std::vector<double> seg_t0, std::vector<int> seg_begin, st
     if (depth != 1)
       fail(seg + ": program leaves " + std::to_string(depth) + " values on the stack, expected 1");
   }
-  return TimeLaw{std::move(seg_t0), std::move(seg_begin), std::move(op), std::move(arg)};
+  if (vars.size() > static_cast<std::size_t>(kLawMaxVars))
+    fail(std::to_string(vars.size()) + " state slots, more than " + std::to_string(kLawMaxVars));
+  for (int v : vars)
+    if (v < 0 || v >= nprobes) fail("state slot probe " + std::to_string(v) + " out of range");
+  return TimeLaw{std::move(seg_t0), std::move(seg_begin), std::move(op), std::move(arg), std::move(vars)};
 }
 
 }  // namespace twinbody

@@ -15,6 +15,7 @@ import numpy as np
 from . import _core
 from .errors import SceneError
 from .scene import CENTRE, GROUND, Scene, inertia_matrix
+from .statelaw import resolve
 from .timelaw import CompiledLaw, compile_law
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -144,12 +145,21 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     bidx = {b.name: i for i, b in enumerate(scene.bodies)}
     bidx[GROUND] = -1
     laws: list[CompiledLaw] = []
+    probes: list[tuple[int, int, int]] = []  # (kind, index, component): the state the laws read
+    law_vars: list[list[int]] = []           # per law: the probe of each VAR slot
 
-    def law(spec, path: str) -> int:
-        c = compile_law(spec, path=path)
+    def law(spec, path: str, spring: bool = False) -> int:
+        c = compile_law(spec, path=path, state=True)
         if startup_ramp:
             c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
+        ids = []
+        for ref in c.refs:
+            p = resolve(ref, scene, path=path, spring=spring)
+            if p not in probes:
+                probes.append(p)
+            ids.append(probes.index(p))
         laws.append(c)
+        law_vars.append(ids)
         return len(laws) - 1
 
     spatial = scene.dimension == 3
@@ -202,6 +212,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                     {"piecewise": [[0.0, f"{L_init!r} + ({L0 - L_init!r})*(1 - cos({np.pi / T1!r}*t))*0.5"],
                                    [T1, L0]]})
             laws.append(compile_law(spec, path=f"spring[{i}].free_length"))
+            law_vars.append([])
             length_law = len(laws) - 1
         springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1],
                         "k": float(s.stiffness), "c": float(s.damping), "L0": L0, "length_law": length_law})
@@ -216,7 +227,8 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                "law": [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)]}
               for i, f in enumerate(scene.forces)]
     model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
-             "laws": [c.to_arrays() for c in laws],
+             "laws": [dict(c.to_arrays(), vars=np.asarray(ids, np.int32)) for c, ids in zip(laws, law_vars)],
+             "probes": [list(p) for p in probes],
              "bodies": [{"name": b.name, "mass": float(b.mass), "kind": b.kind,
                          "inertia": 0.0 if b.is_particle else
                          (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],

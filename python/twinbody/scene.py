@@ -715,7 +715,7 @@ class Scene:
             if not isinstance(f.value, list) or len(f.value) != dim:
                 p.add(f"{path}.value", f"{f.value!r}: must be a list of {dim} time laws (world components)")
         for path, law in self.laws():
-            _check_law(p, path, law)
+            _check_law(p, path, law, self)
         for path, name, first in repeated:
             missing = sorted({n for _, n in unresolved})
             also = (f"; the scene refers to {', '.join(map(repr, missing))} ({', '.join(q for q, _ in unresolved)}), "
@@ -833,9 +833,14 @@ def _short(law: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 5] + " ...'"
 
 
-def _check_law(p: _Problems, path: str, law: Any) -> None:
+def _check_law(p: _Problems, path: str, law: Any, scene: "Scene | None" = None, spring: bool = False) -> None:
+    """The law compiles; with ``scene``, it may read the state, and every joint or body it names exists."""
+    from .statelaw import resolve
+
     try:
-        compile_law(law, path=path)
+        c = compile_law(law, path=path, state=scene is not None)
+        for ref in c.refs:
+            resolve(ref, scene, path=path, spring=spring)
     except SceneError as e:
         p.add(path, str(e).split(": ", 1)[-1] if str(e).startswith(path) else str(e))
 

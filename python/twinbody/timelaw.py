@@ -17,7 +17,8 @@ Grammar (no Python eval anywhere: a tokenizer and a recursive-descent parser)::
     term    := unary (('*' | '/') unary)*
     unary   := ('-' | '+') unary | power           # so -2^2 = -4
     power   := primary (('^' | '**') unary)?        # right associative: 2^3^2 = 512
-    primary := NUMBER | 't' | 'pi' | 'e' | FUNC '(' expr (',' expr)* ')' | '(' expr ')'
+    primary := NUMBER | 't' | 'pi' | 'e' | FUNC '(' expr (',' expr)* ')' | '(' expr ')' | STATE
+    STATE   := SFUNC '(' QUOTED (',' INTEGER)? ')' | 'd' | 'dd'   # drive, force, spring laws: statelaw.py
 
 Every form compiles to one flat representation (:class:`CompiledLaw`): segments with start times,
 each with a postfix program, the encoding that ``cpp/include/twinbody/timefn.hpp`` evaluates.
@@ -35,6 +36,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from .errors import ExpressionError
+from .statelaw import ALLOWED_STATE, SPRING_VARIABLES, STATE_FUNCTIONS
 
 __all__ = [
     "CompiledLaw", "Breakpoint", "compile_law", "compile_expression", "eval_law", "first_nonfinite",
@@ -47,6 +49,7 @@ OPCODES: dict[str, int] = {
     "PUSH": 0, "T": 1, "ADD": 2, "SUB": 3, "MUL": 4, "DIV": 5, "POW": 6, "NEG": 7,
     "MIN": 8, "MAX": 9, "ATAN2": 10, "SIN": 11, "COS": 12, "TAN": 13, "ASIN": 14, "ACOS": 15,
     "ATAN": 16, "EXP": 17, "LOG": 18, "SQRT": 19, "ABS": 20, "TANH": 21, "SINH": 22, "COSH": 23,
+    "VAR": 24,  # state laws (statelaw.py): push state slot int(arg)
 }
 OPNAMES: dict[int, str] = {v: k for k, v in OPCODES.items()}
 MAX_STACK = 32  # kLawMaxStack in timefn.hpp
@@ -55,6 +58,7 @@ MAX_NESTING = 100  # parentheses / unary signs / calls nested deeper than this a
 PUSH, T, ADD, SUB, MUL, DIV, POW, NEG = (OPCODES[k] for k in
                                          ("PUSH", "T", "ADD", "SUB", "MUL", "DIV", "POW", "NEG"))
 MIN, MAX = OPCODES["MIN"], OPCODES["MAX"]
+VAR = OPCODES["VAR"]
 
 CONSTANTS = {"pi": math.pi, "e": math.e}
 FUNCTIONS_1 = ("sin", "cos", "tan", "asin", "acos", "atan", "exp", "log", "sqrt", "abs", "tanh",
@@ -66,7 +70,8 @@ FUNCTIONS: dict[str, tuple[int, int]] = {  # name -> (opcode, number of argument
 }
 ALLOWED = ("allowed: numbers (2, 0.5, .5, 1e-3), the variable t, the constants pi and e, "
            "operators + - * / ^ (or **) and parentheses, functions "
-           + " ".join(FUNCTIONS_1) + ", and min(a,b) max(a,b) atan2(y,x)")
+           + " ".join(FUNCTIONS_1) + ", and min(a,b) max(a,b) atan2(y,x); in drive, force and spring laws "
+           + ALLOWED_STATE)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -135,19 +140,21 @@ _BINARY = {
     ADD: lambda a, b: a + b, SUB: lambda a, b: a - b, MUL: lambda a, b: a * b,
     DIV: _div, POW: _pow, MIN: _min, MAX: _max, OPCODES["ATAN2"]: math.atan2,
 }
-ARITY: dict[int, int] = {PUSH: 0, T: 0, **{k: 1 for k in _UNARY}, **{k: 2 for k in _BINARY}}
+ARITY: dict[int, int] = {PUSH: 0, T: 0, VAR: 0, **{k: 1 for k in _UNARY}, **{k: 2 for k in _BINARY}}
 
 Program = tuple  # tuple of (opcode, arg) pairs
 
 
-def run_program(program: Sequence[tuple[int, float]], t: float) -> float:
-    """Value of one postfix program at time t (pure Python, for analysis and tests)."""
+def run_program(program: Sequence[tuple[int, float]], t: float, x: Sequence[float] = ()) -> float:
+    """Value of one postfix program at time t and state slots x (pure Python, for analysis and tests)."""
     stack: list[float] = []
     for op, arg in program:
         if op == PUSH:
             stack.append(arg)
         elif op == T:
             stack.append(t)
+        elif op == VAR:
+            stack.append(float(x[int(arg)]))
         elif op in _UNARY:
             stack.append(_UNARY[op](stack.pop()))
         else:
@@ -159,7 +166,7 @@ def run_program(program: Sequence[tuple[int, float]], t: float) -> float:
 def stack_depth(program: Sequence[tuple[int, float]]) -> int:
     depth = peak = 0
     for op, _ in program:
-        depth += (1 - ARITY[op]) if ARITY[op] else 1  # PUSH and T push one value
+        depth += (1 - ARITY[op]) if ARITY[op] else 1  # PUSH, T and VAR push one value
         peak = max(peak, depth)
     return peak
 
@@ -244,6 +251,12 @@ def _tokenize(expr: str, path: str | None) -> list[_Tok]:
         elif c in "(),":
             toks.append(_Tok(c, c, i))
             i += 1
+        elif c in "'\"":  # a quoted name: the argument of a state function (statelaw.py)
+            j = expr.find(c, i + 1)
+            if j < 0:
+                raise _error(expr, i, "unclosed quote", path, f"close the name with {c}")
+            toks.append(_Tok("str", expr[i + 1:j], i))
+            i = j + 1
         else:
             raise _error(expr, i, f"unexpected character {c!r}", path)
     toks.append(_Tok("end", "", n))
@@ -253,8 +266,9 @@ def _tokenize(expr: str, path: str | None) -> list[_Tok]:
 class _Parser:
     """Recursive descent producing postfix code; folds operations on constants as it goes."""
 
-    def __init__(self, expr: str, path: str | None):
+    def __init__(self, expr: str, path: str | None, refs: list | None = None):
         self.expr, self.path = expr, path
+        self.refs = refs  # state references of the law (statelaw.StateRef), VAR's slots; None: t only
         self.toks = _tokenize(expr, path)
         self.i = 0
         self.code: list[tuple[int, float]] = []
@@ -277,6 +291,8 @@ class _Parser:
             return f"number {tok.text!r}"
         if tok.kind == "name":
             return f"name {tok.text!r}"
+        if tok.kind == "str":
+            return f"quoted name {tok.text!r}"
         return f"{tok.text!r}"
 
     def enter(self, tok: _Tok) -> None:
@@ -370,6 +386,9 @@ class _Parser:
                 self.emit(PUSH, CONSTANTS[name])
             elif name in FUNCTIONS:
                 self.call(tok)
+            elif ((name in STATE_FUNCTIONS and (self.refs is not None or self.tok.kind == "("))
+                  or (name in SPRING_VARIABLES and self.refs is not None)):
+                self.state(tok)
             else:
                 hint = None
                 low = name.lower()
@@ -392,6 +411,46 @@ class _Parser:
             raise self.err(tok, "unmatched ')'")
         else:
             raise self.err(tok, f"unexpected {self.describe(tok)}", "an operand is missing")
+
+    def state(self, name_tok: _Tok) -> None:
+        """A state reference (statelaw.py): q('arm'), q('base', 1), x('body'), ..., or d, dd."""
+        from .statelaw import MAX_SLOTS, StateRef
+
+        name = name_tok.text
+        if self.refs is None:
+            raise self.err(name_tok, f"{name!r} reads the state, which this law cannot",
+                           hint="only drive, force and spring laws read the state")
+        if name in SPRING_VARIABLES:
+            ref = StateRef(name)
+        else:
+            usage = f"{name}('name')" + (f" or {name}('name', k)" if STATE_FUNCTIONS[name][0] == "joint" else "")
+            open_tok = self.tok
+            if open_tok.kind != "(":
+                raise self.err(open_tok if open_tok.kind != "end" else name_tok,
+                               f"state function {name!r} without parentheses", f"write {usage}")
+            self.i += 1
+            arg = self.tok
+            if arg.kind != "str" or not arg.text:
+                raise self.err(arg, f"state function {name!r} takes a quoted name", f"write {usage}")
+            self.i += 1
+            index = None
+            if self.tok.kind == "," and STATE_FUNCTIONS[name][0] == "joint":
+                self.i += 1
+                k = self.tok
+                if k.kind != "num" or k.value != int(k.value):
+                    raise self.err(k, "the coordinate index must be an integer number", f"write {usage}")
+                index = int(k.value)
+                self.i += 1
+            if self.tok.kind != ")":
+                raise self.err(self.tok, f"unexpected {self.describe(self.tok)}", f"write {usage}")
+            self.i += 1
+            ref = StateRef(name, arg.text, index)
+        if ref not in self.refs:
+            if len(self.refs) >= MAX_SLOTS:
+                raise self.err(name_tok, f"more than {MAX_SLOTS} distinct state quantities in one law",
+                               hint="split the law or read fewer quantities")
+            self.refs.append(ref)
+        self.emit(VAR, float(self.refs.index(ref)))
 
     def close(self, open_tok: _Tok) -> None:
         tok = self.tok
@@ -437,12 +496,14 @@ class _Parser:
         self.emit(opcode)
 
 
-def compile_expression(expr: str, path: str | None = None) -> Program:
-    """Postfix program of one expression string (raises ExpressionError)."""
+def compile_expression(expr: str, path: str | None = None, refs: list | None = None) -> Program:
+    """Postfix program of one expression string (raises ExpressionError). ``refs``: the law's list
+    of state references (statelaw.StateRef), extended by those the expression reads, whose
+    indices are the VAR slots; None: the expression may read t only."""
     if not isinstance(expr, str):
         raise ExpressionError(f"expected an expression string, got {expr!r}", path=path)
     try:
-        code = _Parser(expr, path).parse()
+        code = _Parser(expr, path, refs).parse()
     except RecursionError:
         raise ExpressionError(f"bad expression {_quoted(expr)}: nested too deeply", path=path) from None
     if len(code) == 1 and code[0][0] == PUSH and not math.isfinite(code[0][1]):
@@ -483,7 +544,8 @@ class CompiledLaw:
     and evaluates the postfix program programs[k] (tuples of (opcode, arg)).
 
     ``spec`` is the law as written; ``path`` its key path; ``startup_ramp`` the t_ramp of
-    :meth:`with_startup_ramp` (or None).
+    :meth:`with_startup_ramp` (or None); ``refs`` the state quantities it reads (statelaw.StateRef),
+    slot k of the opcode VAR being refs[k] (empty: a function of t alone).
     """
 
     spec: Any
@@ -491,6 +553,7 @@ class CompiledLaw:
     programs: tuple[Program, ...]
     path: str | None = None
     startup_ramp: float | None = None
+    refs: tuple = ()
 
     def __post_init__(self):
         assert len(self.seg_t0) == len(self.programs) and self.seg_t0
@@ -511,10 +574,11 @@ class CompiledLaw:
     def segment(self, t: float) -> int:
         return max(bisect.bisect_right(self.seg_t0, t) - 1, 0)
 
-    def eval_py(self, t: float) -> float:
-        """Value at a scalar t, in pure Python (analysis and tests; solvers use the C++ one)."""
+    def eval_py(self, t: float, x: Sequence[float] = ()) -> float:
+        """Value at a scalar t (and state slots x, one per refs), in pure Python (analysis and
+        tests; solvers use the C++ one)."""
         t = float(t)
-        return run_program(self.programs[self.segment(t)], t)
+        return run_program(self.programs[self.segment(t)], t, x)
 
     @cached_property
     def breakpoints(self) -> list[Breakpoint]:
@@ -523,6 +587,9 @@ class CompiledLaw:
         out = []
         for k in range(1, self.nseg):
             tb = self.seg_t0[k]
+            if self.refs:  # the limits depend on the state: a jump unless the program is the same
+                out.append(Breakpoint(tb, self.programs[k - 1] != self.programs[k]))
+                continue
             left = run_program(self.programs[k - 1], tb)
             right = run_program(self.programs[k], tb)
             if math.isfinite(left) and math.isfinite(right):
@@ -579,7 +646,7 @@ class CompiledLaw:
                 new.append(_fold_mul(p, ramp))
             else:
                 new.append(_fold_mul(p, _const(0.0)))
-        return CompiledLaw(self.spec, tuple(starts), tuple(new), self.path, t_ramp)
+        return CompiledLaw(self.spec, tuple(starts), tuple(new), self.path, t_ramp, self.refs)
 
     @staticmethod
     def _holder(starts: list[float], t: float) -> int:
@@ -591,7 +658,8 @@ class CompiledLaw:
     def __repr__(self) -> str:
         ramp = f", startup_ramp={self.startup_ramp!r}" if self.startup_ramp is not None else ""
         where = f", path={self.path!r}" if self.path else ""
-        return f"CompiledLaw({self.spec!r}{where}{ramp}, nseg={self.nseg})"
+        refs = f", refs={[r.text() for r in self.refs]}" if self.refs else ""
+        return f"CompiledLaw({self.spec!r}{where}{ramp}{refs}, nseg={self.nseg})"
 
 
 def _fold_mul(p: Program, q: Program) -> Program:
@@ -615,10 +683,10 @@ def _number(x: Any, path: str | None, what: str = "value") -> float:
     return v
 
 
-def _simple(law: Any, path: str | None) -> Program:
-    """Program of a number or an expression string."""
+def _simple(law: Any, path: str | None, refs: list | None = None) -> Program:
+    """Program of a number or an expression string (refs: as for compile_expression)."""
     if isinstance(law, str):
-        return compile_expression(law, path)
+        return compile_expression(law, path, refs)
     if isinstance(law, bool) or not isinstance(law, numbers.Real):
         raise ExpressionError(f"expected a number or an expression string of t, got {law!r}",
                               path=path)
@@ -638,17 +706,19 @@ def _keys(d: dict, path: str | None, required: Sequence[str], optional: Sequence
 FORMS = "a number, an expression string of t, {piecewise = [...]}, {ramp = {...}} or {table = {...}}"
 
 
-def compile_law(spec: Any, path: str | None = None) -> CompiledLaw:
+def compile_law(spec: Any, path: str | None = None, state: bool = False) -> CompiledLaw:
     """Compile a law as written (see the module docstring) into a :class:`CompiledLaw`.
 
     ``path`` is the key path of the law in its scene (e.g. ``torque[0].value``) used in errors.
+    ``state``: the law may read the state (statelaw.py; drive, force and spring laws).
     A CompiledLaw passes through unchanged.
     """
     if isinstance(spec, CompiledLaw):
         return spec
+    refs: list | None = [] if state else None
     ninf = -math.inf
     if isinstance(spec, (str, numbers.Real)) and not isinstance(spec, bool):
-        return CompiledLaw(spec, (ninf,), (_simple(spec, path),), path)
+        return CompiledLaw(spec, (ninf,), (_simple(spec, path, refs),), path, refs=tuple(refs or ()))
     if not isinstance(spec, dict):
         raise ExpressionError(f"a law must be {FORMS}; got {spec!r}", path=path)
     if len(spec) != 1 or next(iter(spec)) not in ("piecewise", "ramp", "table"):
@@ -657,13 +727,13 @@ def compile_law(spec: Any, path: str | None = None) -> CompiledLaw:
     (form, body), = spec.items()
     sub = _join(path, form)
     if form == "piecewise":
-        return CompiledLaw(spec, *_piecewise(body, sub), path)
+        return CompiledLaw(spec, *_piecewise(body, sub, refs), path, refs=tuple(refs or ()))
     if form == "ramp":
         return CompiledLaw(spec, *_ramp(body, sub), path)
     return CompiledLaw(spec, *_table(body, sub), path)
 
 
-def _piecewise(body: Any, path: str):
+def _piecewise(body: Any, path: str, refs: list | None = None):
     if not isinstance(body, (list, tuple)) or not body:
         raise ExpressionError(f"piecewise must be a non-empty list of [t_start, law] entries, "
                               f"got {body!r}", path=path)
@@ -679,7 +749,7 @@ def _piecewise(body: Any, path: str):
                 f"t_start {entry[0]!r} of entry {i} is not greater than {starts[-1]!r} of entry "
                 f"{i - 1}: start times must be strictly increasing", path=ep)
         starts.append(t0)
-        progs.append(_simple(entry[1], _join(ep, "[1]")))
+        progs.append(_simple(entry[1], _join(ep, "[1]"), refs))
     starts[0] = -math.inf  # the first segment also holds before its start
     return tuple(starts), tuple(progs)
 
@@ -742,7 +812,9 @@ def first_nonfinite(law: CompiledLaw | Any, t0: float, t1: float, n: int = LAW_G
     on a uniform grid of n intervals, and each boundary's left limit (the segment before, at its
     end) too. A check, not a proof: a law finite at all those times may still blow up between
     them (1/(t - 0.123456789))."""
-    law = compile_law(law)
+    law = compile_law(law, state=True)
+    if law.refs:  # its value depends on the state: the solvers check it as they go
+        return None
     cuts = [b for b in law.seg_t0[1:] if t0 <= b <= t1]
     ts = np.unique(np.concatenate([[t0, t1], np.linspace(t0, t1, n + 1), cuts]))
     vals = np.asarray(eval_law(law, ts), float)
@@ -760,6 +832,9 @@ def eval_law(compiled: CompiledLaw | Any, t):
     scalar t). ``compiled`` may also be an uncompiled spec."""
     from . import _core
     law = compile_law(compiled)
+    if law.refs:
+        raise ExpressionError(f"{law.spec!r} reads the state ({', '.join(r.text() for r in law.refs)}): it has no "
+                              "value as a function of t alone", path=law.path)
     a = law.to_arrays()
     out = _core.eval_law(a["seg_t0"], a["seg_begin"], a["op"], a["arg"],
                          np.asarray(t, dtype=np.float64))

@@ -86,6 +86,11 @@ void add_removed_rows(const DaeLayout& L, Acc& acc) {
   }
 }
 
+// both dimensions (state_laws.cpp): the terms of the drive laws that read the state, Qhat du/dy in
+// the dynamics and Phat du/dy in the work row (the frames and probes in d at y)
+template <class Acc>
+void add_state_law_jacobian(const Model& m, const Data& d, const DaeLayout& L, double t, const double* y, Acc& acc);
+
 // spatial scenes (dae_spatial.cpp): the Jacobian by forward-mode automatic differentiation of the
 // same templated joint and force code the residual runs
 template <class Acc>

@@ -58,13 +58,15 @@ struct Data {
   double power = 0.0;             // power of drives (torques, point forces): d(work)/dt
   double dissipation = 0.0;       // power dissipated by dampers
   Vec tmp_v;                      // nv scratch
+  std::vector<double> probe;      // values of the Model's probes at the current state (eval_probes)
 
   explicit Data(const Model& m)
       : frames(m.bodies.size()),
         frames3(m.bodies.size()),
         joints(m.joints.size()),
         Q(Vec::Zero(m.nv)),
-        tmp_v(Vec::Zero(m.nv)) {
+        tmp_v(Vec::Zero(m.nv)),
+        probe(m.probes.size(), 0.0) {
     for (size_t j = 0; j < m.joints.size(); ++j) {
       const auto& def = m.joints[j];
       for (int k = 0; k < 2; ++k) {

@@ -67,6 +67,11 @@ template <int N> inline Dual<N> abs(const Dual<N>& a) { return a.v < 0.0 ? -a : 
 template <int N> inline Dual<N> abs2(const Dual<N>& a) { return a * a; }
 template <int N> inline Dual<N> sin(const Dual<N>& a) { return Dual<N>(std::sin(a.v), a.d * std::cos(a.v)); }
 template <int N> inline Dual<N> cos(const Dual<N>& a) { return Dual<N>(std::cos(a.v), a.d * -std::sin(a.v)); }
+template <int N> inline Dual<N> atan2(const Dual<N>& y, const Dual<N>& x) {  // d = (x dy - y dx) / r^2
+  const double r2 = y.v * y.v + x.v * x.v;
+  const double iy = r2 > 0.0 ? x.v / r2 : 0.0, ix = r2 > 0.0 ? -y.v / r2 : 0.0;
+  return Dual<N>(std::atan2(y.v, x.v), y.d * iy + x.d * ix);
+}
 template <int N> inline Dual<N> conj(const Dual<N>& a) { return a; }
 template <int N> inline Dual<N> real(const Dual<N>& a) { return a; }
 template <int N> inline Dual<N> imag(const Dual<N>&) { return Dual<N>(0.0); }

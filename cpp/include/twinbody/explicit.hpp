@@ -40,6 +40,10 @@
 // energy differing from K + V_pen by O((omega dt)^2 / 4): the damper work counted differs from what
 // K + V_pen loses by that fraction (squeezer, dt = 4e-6: -32 uJ over 0.5 s, 7e-6 of the energy).
 //
+// Drive laws that read the state (timefn.hpp, "State laws") are evaluated at t_n with q_n and the
+// predicted full-step velocities v~_n, those of the physical dampers (no mean over the kick: their
+// value depends on the state of that step); the Result reports their value at the output's
+// (q_n, v_n).
 // Drive laws (torques, point forces, actuators) are applied as their mean over the kick interval
 // [t_n - dt/2, t_n + dt/2] when a segment boundary of the law (a jump such as the robot's at 0.5 s
 // and 1.5 s) falls inside it (midpoint rule on each side of the boundary), else at t_n: the
@@ -312,6 +316,11 @@ class ExplicitStepper {
   void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)
   void follow_masses();
   void push_penalty();  // kp_, cp_ into the fast-path structs
+  void state_probes();  // d_.probe at q_n and the predicted v~_n (state laws; explicit_follow.cpp)
+  // drive law i as the kick applies it: KickLaws' value, or a state law at t and d_.probe
+  double drive(int i, double t, double h) {
+    return m_.state_law(i) ? law_value(m_, d_, i, t) : laws_.value(i, t, h);
+  }
   void right_accelerations(double* a);
 
   const Model& m_;

@@ -73,7 +73,7 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
     if (pf.body == kGround) continue;
     const Body& b = m.bodies[pf.body];
     const BodyFrame& f = d.frames[pf.body];
-    const Vec2 F(m.law(pf.law[0], t), m.law(pf.law[1], t));
+    const Vec2 F(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t));
     const Vec2 P = f.offset(pf.s);
     const Vec2 Qp(-P.y(), P.x());
     const bool rot = b.nv == 3;  // particles: no theta column
@@ -88,12 +88,12 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
   if (row_power >= 0) {
     for (const Actuator& a : m.actuators) {
       const JointDef& j = m.joints[a.joint];
-      const double T = m.law(a.law, t);
+      const double T = law_value(m, d, a.law, t);
       for (int k = 0; k < 2; ++k)
         if (j.body[k] != kGround && m.bodies[j.body[k]].rigid()) acc.add(row_power, col_v + m.bodies[j.body[k]].iv + 2, scale * (k == 1 ? T : -T));
     }
     for (const Torque& tq : m.torques) {
-      const double T = m.law(tq.law, t);
+      const double T = law_value(m, d, tq.law, t);
       if (tq.body != kGround && m.bodies[tq.body].rigid()) acc.add(row_power, col_v + m.bodies[tq.body].iv + 2, scale * T);
       if (tq.reaction != kGround && m.bodies[tq.reaction].rigid()) acc.add(row_power, col_v + m.bodies[tq.reaction].iv + 2, -scale * T);
     }

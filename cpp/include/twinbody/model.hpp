@@ -85,6 +85,7 @@ struct Model {
   std::vector<PointForce> forces;
   std::vector<Actuator> actuators;
   std::vector<TimeLaw> laws;
+  std::vector<Probe> probes;  // the state the laws read (timefn.hpp, "State laws"); Data::probe holds their values
   Vec3 gravity = Vec3::Zero();
   int nq = 0, nv = 0, nc = 0;
   int nnorm = 0;  // spatial bodies: one quaternion normalization row each
@@ -93,7 +94,7 @@ struct Model {
   // offsets, row numbers and sizes from the lists above
   void finalize();
 
-  double law(int i, double t) const { return i < 0 ? 0.0 : laws[i].eval(t); }
+  bool state_law(int i) const { return i >= 0 && laws[i].has_state(); }
   bool has_drives() const { return !torques.empty() || !forces.empty() || !actuators.empty(); }
   bool has_dampers() const {
     for (const auto& s : springs)

@@ -71,6 +71,21 @@ void torque_force(const Vec3& axis, const Frame<T>& f0, const Frame<T>& f1, doub
   g.power += tau.dot(f0.R * f0.w - f1.R * f1.w);
 }
 
+// joint coordinates: translation (R0 u0) . (p1 - p0), rotation from R0 n0 to R1 n1 about R0 u0
+// (atan2: in (-pi, pi]), and their rates (outputs.hpp's coordinates; state laws' q() and qd())
+template <class T>
+void joint_coordinates(const JointDef& def, const Frame<T>& f0, const Frame<T>& f1, T* c) {
+  using std::atan2;
+  const Attached<T> p0 = point(f0, V3<T>(def.s[0].cast<T>())), p1 = point(f1, V3<T>(def.s[1].cast<T>()));
+  const Attached<T> u = vector(f0, V3<T>(def.u[0].cast<T>()));
+  const V3<T> a = f0.R * def.n[0].cast<T>(), b = f1.R * def.n[1].cast<T>();
+  const V3<T> dp = p1.x - p0.x;
+  c[0] = u.x.dot(dp);
+  c[1] = atan2(u.x.dot(a.cross(b)), a.dot(b));
+  c[2] = u.xd.dot(dp) + u.x.dot(p1.xd - p0.xd);
+  c[3] = u.x.dot(f1.R * f1.w - f0.R * f0.w);
+}
+
 // world force F at body point s
 template <class T>
 void point_force(const Vec3& sB, const Vec3& F, const Frame<T>& f, GenForce<T>& g) {

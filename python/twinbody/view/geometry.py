@@ -135,8 +135,9 @@ class Drawing:
         out = np.zeros((len(times), len(forces), self.dim))
         for i, d in enumerate(forces):
             for k, law in enumerate(d["laws"]):
-                f = compile_law(law)
-                out[:, i, k] = [f.eval_py(float(t)) for t in times]
+                f = compile_law(law, state=True)
+                # a law of the state has no value from the time alone: not drawn
+                out[:, i, k] = np.nan if f.refs else [f.eval_py(float(t)) for t in times]
         return out
 
 
