@@ -1,0 +1,223 @@
+"""State laws (python/twinbody/statelaw.py, cpp/src/state_laws.cpp): drive and force laws that read
+joint coordinates and rates, body positions and velocities.
+
+* the grammar and its errors (unknown joints and bodies named with the law's key path);
+* the MBD Jacobian's state-law terms against central finite differences of the residual
+  (planar and spatial, every formulation), as tests/test_mbd_jacobian.py does for the rest;
+* a PD-servoed pendulum on both paths against the linear second-order response for small
+  angles, within a bound derived from the small-angle error, and against the nonlinear
+  minimal-coordinate equation integrated by scipy at tight tolerance.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad, solve_ivp
+
+import twinbody as tb
+from twinbody import _core
+from twinbody.model import FORMULATIONS, compile_scene
+from twinbody.timelaw import compile_law
+
+from helpers import check_ida_jacobian
+
+
+# ------------------------------------------------------------------------------- grammar, errors
+def test_state_references_compile_to_slots():
+    law = compile_law("-800*(q('arm') - 0.3*sin(2*t)) - 40*qd('arm') + q('arm')", state=True)
+    assert [r.text() for r in law.refs] == ["q('arm')", "qd('arm')"]  # one slot per distinct quantity
+    # the pure-Python evaluator with the slots: -800 (0.1 - 0.3 sin 1) - 40 * 2 + 0.1
+    assert law.eval_py(0.5, [0.1, 2.0]) == pytest.approx(-800 * (0.1 - 0.3 * math.sin(1.0)) - 80 + 0.1, rel=1e-15)
+    assert compile_law("q('base', 1) + x(\"body3\")", state=True).refs[0].index == 1
+
+
+@pytest.mark.parametrize("expr,what", [
+    ("q(arm)", "takes a quoted name"),
+    ("q('arm'", "unexpected end of expression"),
+    ("q('arm', 0.5)", "must be an integer"),
+    ("x('a', 1)", "unexpected ','"),
+    ("q 'arm'", "without parentheses"),
+    ("q('a", "unclosed quote"),
+    ("+".join(f"x('b{i}')" for i in range(9)), "more than 8 distinct state quantities"),
+])
+def test_state_reference_syntax_errors(expr, what):
+    with pytest.raises(tb.ExpressionError) as e:
+        compile_law(expr, "torque[0].value", state=True)
+    assert what in str(e.value) and str(e.value).startswith("torque[0].value: bad expression")
+
+
+def test_a_time_law_cannot_read_the_state():
+    with pytest.raises(tb.ExpressionError, match="reads the state, which this law cannot"):
+        compile_law("q('arm')")
+    with pytest.raises(tb.ExpressionError, match="unknown name 'd'"):
+        compile_law("d*2")
+
+
+def _pendulum(value, *, t_end=2.0) -> tb.Scene:
+    """A bar (1 kg, 1 m, I = 1/12 kg m^2) hanging from a revolute joint 'hinge' at its top end,
+    at rest at angle 0, with an actuator 'servo' of the given torque law."""
+    s = tb.Scene("pd-pendulum", gravity=[0.0, -9.81], t_end=t_end, output_interval=0.01)
+    s.add_ground_point("P", [0.0, 0.0])
+    s.add_body("bar", mass=1.0, inertia=1.0 / 12.0, position=[0.0, -0.5], points={"top": [0.0, 0.5]})
+    s.add_revolute("hinge", "ground", "P", "bar", "top")
+    s.add_actuator("servo", "hinge", "torque", value)
+    return s
+
+
+@pytest.mark.parametrize("value,field,what", [
+    ("-20*q('hnge')", "actuator[0].value", "no joint is named 'hnge' (joints: 'hinge')"),
+    ("vx('barr')", "actuator[0].value", "no body is named 'barr'"),
+    ("z('bar')", "actuator[0].value", "a 2-D scene has no z coordinate"),
+    ("q('hinge', 1)", "actuator[0].value", "has coordinate 0 only"),
+    ("d", "actuator[0].value", "d and dd exist in a spring's tension law only"),
+])
+def test_validation_names_what_a_law_reads(value, field, what):
+    with pytest.raises(tb.SceneError) as e:
+        _pendulum(value).validate()
+    assert field in str(e.value) and what in str(e.value)
+
+
+def test_a_cylindrical_joint_needs_its_coordinate_index():
+    s = tb.load_scene("robot")
+    s.actuators[0].value = "-100*q('base')"
+    with pytest.raises(tb.SceneError, match=r"actuator\[0\].value.*has 2 coordinates: write q\('base', 0\) or "
+                                            r"q\('base', 1\)"):
+        s.validate()
+
+
+def test_a_law_of_the_state_has_no_value_of_t_alone():
+    from twinbody.timelaw import eval_law, first_nonfinite
+
+    with pytest.raises(tb.ExpressionError, match="reads the state"):
+        eval_law(compile_law("q('a')", state=True), 0.0)
+    assert first_nonfinite(compile_law("1/q('a')", state=True), 0.0, 1.0) is None  # checked by the solvers
+
+
+# ------------------------------------------------------------------------------- the MBD Jacobian
+def _planar_scene() -> tb.Scene:
+    """Every planar reader in nonlinear laws on every drive kind: a torque with a reaction body, a
+    joint actuator, both components of a point force."""
+    s = tb.Scene("state-forces", gravity=[0.3, -9.81], t_end=1.0)
+    s.add_ground_point("P", [0.0, 0.0])
+    s.add_body("a", mass=1.2, inertia=0.05, position=[0.5, 0.0], angle=0.1,
+               points={"o": [-0.5, 0.0], "e": [0.5, 0.0]})
+    s.add_body("b", mass=0.7, inertia=0.02, position=[1.3, 0.0], angle=-0.2,
+               points={"o": [-0.3, 0.0], "e": [0.3, 0.1]})
+    s.add_revolute("J0", "ground", "P", "a", "o")
+    s.add_revolute("J1", "a", "e", "b", "o")
+    s.add_torque("tq", "a", "2*sin(q('J0'))*qd('J1') + x('b')^2 - cos(t)", reaction_body="b")
+    s.add_actuator("act", "J1", "torque",
+                   "-5*(q('J1') - 0.1) - 0.3*qd('J1') + atan2(vy('a'), 1 + omega('b')^2)")
+    s.add_force("f", "b", [0.1, 0.05], ["max(vx('b'), 0.2) + exp(-angle('a'))*y('a')",
+                                         "sqrt(1 + vy('b')^2)*tanh(qd('J0'))/(2 + abs(x('a')))"])
+    return s
+
+
+def _spatial_scene() -> tb.Scene:
+    """The robot with every actuator's law reading the state (translations, rotations and their
+    rates, body positions and velocities), a torque and a point force that do too."""
+    s = tb.load_scene("robot")
+    laws = {"F1Z": "-1e4*(q('base', 0) - 2.3) - 100*qd('base', 0) + 50*z('body3')",
+            "L1Z": "-500*(q('base', 1) + 0.5) - 50*qd('base', 1)*vx('body2')",
+            "F2Y": "200*sqrt(1 + q('arm', 0)^2) - 30*qd('arm', 0)*cos(q('arm', 1))",
+            "L3X": "-40*sin(q('wrist')) - 3*qd('wrist')*(1 + qd('arm', 1)^2) + vy('body1')"}
+    for a in s.actuators:
+        a.value = laws[a.name]
+    s.add_torque("tq", "body3", "10*x('body3')*vz('body2')", reaction_body="body2")
+    s.add_force("f", "body3", "P", ["y('body2')*vx('body3')", "-5*qd('base', 1)", "exp(-z('body1'))"])
+    return s
+
+
+@pytest.mark.parametrize("form", list(FORMULATIONS))
+def test_planar_state_law_jacobian_matches_finite_differences(form):
+    cs = compile_scene(_planar_scene())
+    assert len(cs.model["probes"]) == 12  # distinct quantities read, over all laws
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
+    rng = np.random.default_rng(11)
+    L = sys.layout
+    for _ in range(3):
+        y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
+        y[L["iq"]:L["iq"] + sys.nq] = cs.q0 + 0.05 * rng.normal(size=sys.nq)
+        y[L["iv"]:L["iv"] + sys.nv] *= 3.0
+        check_ida_jacobian(sys, rng.uniform(0.0, 1.0), y, yp, 10.0 ** rng.uniform(0.0, 6.0))
+
+
+@pytest.mark.parametrize("form", list(FORMULATIONS))
+def test_spatial_state_law_jacobian_matches_finite_differences(form):
+    from twinbody.solvers import ida
+
+    cs = compile_scene(_spatial_scene())
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
+    rng = np.random.default_rng(5)
+    q, _, _, _ = ida.consistent_state(_core.DaeSystem(cs.model, 0, 0.0, 0.0), cs, 0.0, cs.q0, cs.v0)
+    y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
+    y[:sys.nq] = q + 0.01 * rng.normal(size=sys.nq)
+    check_ida_jacobian(sys, 0.7, y, yp, 13.7)
+
+
+# ------------------------------------------------------------------------------- a PD servo
+KP, KD, REF = 20.0, 1.0, 0.05         # N m/rad, N m s/rad, rad
+M, ARM, J = 1.0, 0.5, 1.0 / 12.0 + 0.25  # kg, m (pivot to centre), kg m^2 about the pivot
+MGL = M * 9.81 * ARM
+SERVO = f"-{KP!r}*(q('hinge') - {REF!r}) - {KD!r}*qd('hinge')"
+
+
+def _linear(t):
+    """J th'' + KD th' + (KP + MGL) th = KP REF from rest at 0 (sin th ~ th): the damped step."""
+    K = KP + MGL
+    sig = KD / (2 * J)
+    wd = math.sqrt(K / J - sig * sig)
+    ss = KP * REF / K
+    return ss * (1 - np.exp(-sig * t) * (np.cos(wd * t) + sig / wd * np.sin(wd * t)))
+
+
+def _small_angle_bound() -> float:
+    """|th - th_linear| <= ||h||_1 max |MGL (th - sin th)|: the nonlinear term is a disturbance
+    torque on the linear system, whose impulse response h(t) = exp(-sig t) sin(wd t) / (J wd) has
+    the L1 norm computed here; th - sin th <= th^3 / 6, th at most 1.1 x the linear response's peak
+    (the difference is below 1e-3 of it: the bound itself)."""
+    K = KP + MGL
+    sig = KD / (2 * J)
+    wd = math.sqrt(K / J - sig * sig)
+    h1 = quad(lambda s: abs(math.exp(-sig * s) * math.sin(wd * s)) / (J * wd), 0.0, 60.0, limit=2000)[0]
+    th = 1.1 * float(np.max(np.abs(_linear(np.linspace(0.0, 2.0, 4001)))))
+    return h1 * MGL * th ** 3 / 6
+
+
+def _nonlinear(t):
+    """The same pendulum in its one minimal coordinate, sin th kept, scipy at 1e-12."""
+    def f(_, y):
+        return [y[1], (-MGL * math.sin(y[0]) - KP * (y[0] - REF) - KD * y[1]) / J]
+
+    return solve_ivp(f, (0.0, float(t[-1])), [0.0, 0.0], t_eval=t, rtol=1e-12, atol=1e-14, method="DOP853").y
+
+
+@pytest.mark.parametrize("method,options", [("mbd", {"rtol": 1e-8}), ("fe", {"dt": 1e-4})])
+def test_pd_servo_pendulum_follows_the_linear_response(method, options):
+    """Both paths against the linear step response within the small-angle bound (4.9e-5 rad; the
+    response peaks at 0.063 rad) plus 1e-6 rad for the path's own error, which the second check
+    bounds against the nonlinear equation. MBD at rtol 1e-8: 1e-6 rad, 1e-5 rad/s (measured
+    1.5e-8 rad, 1.3e-7 rad/s). FE at dt = 1e-4 s: the central difference's phase error
+    ~ th w T (w dt)^2 / 24 = 3e-8 rad (w = 8.6 rad/s, T = 2 s) plus the angle the joint's penalty
+    deflection e allows, e / ARM (measured 5.1e-8 rad with e = 1.5e-7 m); the rates also carry the
+    penalty mode the torque step at t = 0 rings, at most w_pen e / ARM with w_pen < 2 / dt (the
+    stability limit; measured 6.6e-5 rad/s, halving with dt)."""
+    res = tb.simulate(_pendulum(SERVO), method=method, **options)
+    th = res.joint("hinge").coordinates[:, 0]
+    bound = _small_angle_bound()
+    assert 1e-5 < bound < 1e-4
+    assert np.max(np.abs(th - _linear(res.t))) < bound + 1e-6
+    ref = _nonlinear(res.t)
+    e = float(np.max(res.joint("hinge").violation))
+    tol_q, tol_v = (1e-6, 1e-5) if method == "mbd" else (1e-7 + e / ARM, 2 / options["dt"] * e / ARM)
+    assert tol_q <= 1e-6
+    assert np.max(np.abs(th - ref[0])) < tol_q
+    assert np.max(np.abs(res.joint("hinge").coordinate_rates[:, 0] - ref[1])) < tol_v
+    # the servo torque reported is the law at the output's state
+    assert np.max(np.abs(res.drive("servo") - (-KP * (ref[0] - REF) - KD * ref[1]))) < KP * tol_q + KD * tol_v
+    # the servo's work is drive work: the energy balance holds (K + V - W constant)
+    e = res.energy
+    bal = e.kinetic + e.potential - e.work + e.dissipated + e.penalty
+    assert np.max(np.abs(bal - bal[0])) < 1e-5 * MGL
