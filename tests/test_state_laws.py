@@ -221,3 +221,45 @@ def test_pd_servo_pendulum_follows_the_linear_response(method, options):
     e = res.energy
     bal = e.kinetic + e.potential - e.work + e.dissipated + e.penalty
     assert np.max(np.abs(bal - bal[0])) < 1e-5 * MGL
+
+
+# ------------------------------------------------------------------------------- robot-servo
+@pytest.fixture(scope="module")
+def robot_oracle():
+    from oracles import robot
+
+    return robot
+
+
+@pytest.mark.parametrize("method,options", [("mbd", {"rtol": 1e-8}), ("fe", {"dt": 3.75e-5})])
+def test_robot_servo_tracks_the_benchmark_with_the_papers_forces(method, options, robot_oracle):
+    """The built-in robot-servo (tools/derive_robot_servo.py): PD servos (critically damped at
+    w = 100 rad/s, no feed-forward) tracking the benchmark's joint trajectories.
+
+    Tracking: a PD loop holds the coordinate off its reference by the force it must produce over
+    its stiffness, |e| ~ |F| / kp, without overshoot (critically or over-damped): each error within
+    1.05 max|F_paper| / kp (5 % for the coupling between the loops; measured 1.27e-3 m, 9.3e-6 rad,
+    4.1e-4 m, 1.5e-3 rad, each equal to that ratio within 0.3 %).
+
+    Forces: the servos produce the paper's forces except while they catch up with a jump (t = 0,
+    0.5, 1.5 s: the loop's error decays as exp(-w s)(1 + w s)): beyond s = 0.1 s (w s = 10) of each
+    jump, within 5e-4 of the jump (the transient left) plus 2e-3 of the largest force (the
+    configuration the tracking error offsets, |e| / 1 m or rad <= 1.5e-3). Measured: MBD 0.84 N,
+    0.22 N m, 0.42 N, 0.032 N m; FE 2.2 N, 0.48 N m, 0.42 N, 0.055 N m."""
+    t = np.linspace(0.0, 2.0, 41)
+    res = tb.simulate("robot-servo", method=method, output_times=t, **options)
+    names = ("F1Z", "L1Z", "F2Y", "L3X")
+    paper = robot_oracle.drive_laws(res.t)[:, [0, 1, 2, 4]]
+    servo = np.stack([res.drive(n) for n in names], axis=1)
+    scene = tb.load_scene("robot-servo")
+    kp = [float(a.value["piecewise"][0][1].split("*")[0].lstrip("-")) for a in scene.actuators]
+    sol = robot_oracle.solve(res.t[::4])
+    q = np.stack([res.joint("base").coordinates[::4, 0], res.joint("base").coordinates[::4, 1],
+                  res.joint("arm").coordinates[::4, 0], res.joint("wrist").coordinates[::4, 0]], axis=1)
+    err = np.max(np.abs(q - sol.q[:, [0, 1, 2, 4]]), axis=0)
+    assert np.all(err <= 1.05 * np.max(np.abs(paper), axis=0) / np.asarray(kp)), err
+    settled = ~np.any([(res.t >= b) & (res.t < b + 0.1) for b in (0.0, 0.5, 1.5)], axis=0)
+    jumps = np.max(np.abs(np.diff(robot_oracle.drive_laws(np.array([0.0, 0.5, 1.5]))[:, [0, 1, 2, 4]], axis=0,
+                                  prepend=0.0)), axis=0)
+    bound = 5e-4 * jumps + 2e-3 * np.max(np.abs(paper), axis=0)
+    assert np.all(np.max(np.abs(servo - paper)[settled], axis=0) <= bound)
