@@ -166,6 +166,45 @@ def test_drive_law_in_a_short_run(time_limit, expr, method):
     _check_run(scene, method, time_limit)
 
 
+# ---------------------------------------------------------------------------- state laws
+# what a law may read on the squeezer (its joint O, bodies K1..K7), and what it may not
+STATE_LEAVES = st.sampled_from(["q('O')", "qd('O')", "q('E23')", "x('K1')", "vy('K3')", "angle('K2')",
+                                "omega('K7')", "q('nope')", "x('K9')", "q('O', 1)", "z('K1')", "q('O'",
+                                "q(O)", "q(\"O\")", "d", "dd", "q", "x('')", "vx('K1', 0)", "q('O', -1)"])
+
+
+def _state_expr(depth: int):
+    leaf = st.one_of(NUMBERS, NAMES, STATE_LEAVES)
+    if depth <= 0:
+        return leaf
+    sub = st.deferred(lambda: _state_expr(depth - 1))
+    return st.one_of(leaf, st.tuples(sub, st.sampled_from(["+", "-", "*", "/", "^"]), sub).map(" ".join),
+                     st.tuples(st.sampled_from(FUNCTIONS_1), sub).map(lambda a: f"{a[0]}({a[1]})"),
+                     st.tuples(st.sampled_from(FUNCTIONS_2), sub, sub).map(lambda a: f"{a[0]}({a[1]}, {a[2]})"),
+                     sub.map(lambda s: f"1/({s})"))
+
+
+STATE_EXPRESSIONS = st.one_of(_state_expr(3), st.text(alphabet="qdxv()'\",O0123456789.+-*/^ tK", max_size=40))
+
+
+@SIM
+@given(STATE_EXPRESSIONS, st.sampled_from(["mbd", "fe"]))
+@example("1/q('O')", "mbd")            # inf where the crank passes 0: the solver stops, no crash
+@example("1e300*qd('O')^3", "fe")      # overflow in the force loop
+@example("sqrt(-1 - x('K1')^2)", "fe")  # NaN from the first step
+def test_state_law_validates_and_runs_or_raises(time_limit, expr, method):
+    """A state law (state_laws.cpp): it validates or raises a SceneError naming the field; run,
+    a finite Result or a TwinbodyError, never a crash or a hang (NaN and inf from the state included)."""
+    scene = tb.load_scene(BASE)
+    scene.torques[0].value = expr
+    try:
+        scene.validate()
+    except tb.SceneError as e:
+        assert "torque[0].value" in str(e)
+        return
+    _check_run(scene, method, time_limit)
+
+
 # ---------------------------------------------------------------------------- mutated scenes
 def _paths(x, prefix=()):
     out = [prefix] if prefix else []
