@@ -180,6 +180,8 @@ void bind_explicit(py::module_& m) {
              d["e"] = e;
              return d;
            })
+      .def("set_input", [](ExplicitSystem& s, int k, double value) { s.stepper.set_input(k, value); },
+           py::arg("k"), py::arg("value"), "Input k := value from the current step on (F_n again).")
       .def("set_follow", [](ExplicitSystem& s, bool follow, double threshold) { s.stepper.set_follow(follow, threshold); },
            py::arg("follow"), py::arg("threshold"))
       .def("penalty_in_use",

@@ -36,11 +36,12 @@ Model model_from_dict(const py::dict& d) {
   if (d.contains("probes"))
     for (auto p : d["probes"].cast<py::list>()) {
       auto v = p.cast<std::vector<int>>();
-      if (v.size() != 3 || v[0] < 0 || v[0] > static_cast<int>(ProbeKind::SpringDd))
-        throw std::invalid_argument("probe: expected [kind 0..5, index, component]");
+      if (v.size() != 3 || v[0] < 0 || v[0] > static_cast<int>(ProbeKind::Input))
+        throw std::invalid_argument("probe: expected [kind 0..6, index, component]");
       m.probes.push_back(Probe{static_cast<ProbeKind>(v[0]), v[1], v[2]});
     }
   const int nprobes = static_cast<int>(m.probes.size());
+  if (d.contains("inputs")) m.input0 = d["inputs"].cast<std::vector<double>>();
   for (auto law : d["laws"].cast<py::list>()) {
     auto l = law.cast<py::dict>();
     m.laws.push_back(make_time_law(l["seg_t0"].cast<std::vector<double>>(), l["seg_begin"].cast<std::vector<int>>(),
@@ -161,6 +162,8 @@ Model model_from_dict(const py::dict& d) {
       throw std::invalid_argument("probe: body index or component out of range");
     if (joint && (p.index < 0 || p.index >= static_cast<int>(m.joints.size()) || p.comp < 0 || p.comp > 1))
       throw std::invalid_argument("probe: joint index or component out of range");
+    if (p.kind == ProbeKind::Input && (p.index < 0 || p.index >= static_cast<int>(m.input0.size())))
+      throw std::invalid_argument("probe: input index out of range");
   }
   m.finalize();
   return m;
@@ -367,6 +370,14 @@ void bind_system(py::module_& m) {
                for (int r = 0; r < s.model.joints[j].rows; ++r) g.mutable_at(s.model.joints[j].row + r) = s.data.joints[j].gamma[r];
              return g;
            })
+      .def(
+          "set_input",
+          [](DaeSystem& s, int k, double value) {
+            if (k < 0 || k >= static_cast<int>(s.data.input.size()))
+              throw std::invalid_argument("input index out of range");
+            s.data.input[k] = value;
+          },
+          py::arg("k"), py::arg("value"), "Input k := value (held: restart IDA after a change).")
       .def("applied_forces",
            [](DaeSystem& s, double t, DArr q, DArr v) {
              update_frames(s.model, s.data, q.data(), v.data());

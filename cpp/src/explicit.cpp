@@ -420,6 +420,12 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
   e_peak_ = 0.0;
 }
 
+void ExplicitStepper::set_input(int k, double value) {
+  if (k < 0 || k >= static_cast<int>(d_.input.size())) throw std::invalid_argument("input index out of range");
+  d_.input[k] = value;
+  eval_forces<false>(time(), nullptr, nullptr, nullptr);
+}
+
 long ExplicitStepper::advance(long nsteps) {
   if (status_ != ExStatus::Ok) return 0;
   if (spatial_) return advance3(nsteps);

@@ -110,6 +110,7 @@ void ExplicitStepper::state_probes() {
       }
       case ProbeKind::SpringD:
       case ProbeKind::SpringDd: break;
+      case ProbeKind::Input: x = d_.input[p.index]; break;
     }
     d_.probe[i] = x;
   }

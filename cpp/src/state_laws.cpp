@@ -48,6 +48,7 @@ void eval_probes(const Model& m, Data& d, const double* q, const double* v) {
       }
       case ProbeKind::SpringD:
       case ProbeKind::SpringDd: break;  // supplied by the spring that evaluates the law
+      case ProbeKind::Input: x = d.input[p.index]; break;
     }
     d.probe[i] = x;
   }
@@ -72,6 +73,7 @@ int probe_gradient(const Model& m, const Data& d, const DaeLayout& L, const Prob
       return 1;
     case ProbeKind::SpringD:
     case ProbeKind::SpringDd:
+    case ProbeKind::Input:  // held between restarts: a constant to IDA
       return 0;
     case ProbeKind::JointQ:
     case ProbeKind::JointQd:

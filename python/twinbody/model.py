@@ -15,7 +15,7 @@ import numpy as np
 from . import _core
 from .errors import SceneError
 from .scene import CENTRE, GROUND, Scene, inertia_matrix
-from .statelaw import resolve
+from .statelaw import INPUT, input_value, resolve
 from .timelaw import CompiledLaw, compile_law
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -38,6 +38,7 @@ class CompiledScene:
     # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (the C++
     # Model::finalize() layout: planar rigid 3/3, spatial rigid 7/6, particle dim/dim)
     body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
+    inputs: list[str] = field(default_factory=list)  # the drives declared as inputs ({input = v}), in index order
     # what the solvers derive from the scene alone, computed once per compiled scene (the assembled
     # start, the penalty plan, ...): keys name the derivation and its options (solvers/*.py)
     memo: dict = field(default_factory=dict, repr=False, compare=False)
@@ -147,14 +148,18 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     laws: list[CompiledLaw] = []
     probes: list[tuple[int, int, int]] = []  # (kind, index, component): the state the laws read
     law_vars: list[list[int]] = []           # per law: the probe of each VAR slot
+    inputs: dict[str, float] = {}            # drive name -> initial value, in input order
 
-    def law(spec, path: str, spring: bool = False) -> int:
+    def law(spec, path: str, spring: bool = False, name: str | None = None) -> int:
         c = compile_law(spec, path=path, state=True)
         if startup_ramp:
             c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
         ids = []
         for ref in c.refs:
             p = resolve(ref, scene, path=path, spring=spring)
+            if ref == INPUT:
+                inputs[name] = input_value(spec)
+                p = (p[0], list(inputs).index(name), 0)
             if p not in probes:
                 probes.append(p)
             ids.append(probes.index(p))
@@ -218,17 +223,17 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                         "k": float(s.stiffness), "c": float(s.damping), "L0": L0, "length_law": length_law})
     torques = [{"name": t.name, "body": bidx[t.body],
                 "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
-                "law": law(t.value, f"torque[{i}].value"), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
+                "law": law(t.value, f"torque[{i}].value", name=t.name), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
                for i, t in enumerate(scene.torques)]
     jidx = {j.name: i for i, j in enumerate(scene.joints)}
     actuators = [{"name": a.name, "joint": jidx[a.joint], "kind": 0 if a.kind == "force" else 1,
-                  "law": law(a.value, f"actuator[{i}].value")} for i, a in enumerate(scene.actuators)]
+                  "law": law(a.value, f"actuator[{i}].value", name=a.name)} for i, a in enumerate(scene.actuators)]
     forces = [{"name": f.name, "body": bidx[f.body], "s": _pt(scene.point(f.body, f.point)),
                "law": [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)]}
               for i, f in enumerate(scene.forces)]
     model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
              "laws": [dict(c.to_arrays(), vars=np.asarray(ids, np.int32)) for c, ids in zip(laws, law_vars)],
-             "probes": [list(p) for p in probes],
+             "probes": [list(p) for p in probes], "inputs": list(inputs.values()),
              "bodies": [{"name": b.name, "mass": float(b.mass), "kind": b.kind,
                          "inertia": 0.0 if b.is_particle else
                          (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],
@@ -245,7 +250,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     return CompiledScene(source, model, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
                          [t.name for t in scene.torques] + [a.name for a in scene.actuators], sorted(bps.items()),
-                         [b.kind for b in scene.bodies], layout)
+                         [b.kind for b in scene.bodies], layout, list(inputs))
 
 
 def composite_bodies(scene: Scene) -> Scene:

@@ -18,6 +18,7 @@ the scene, evaluated once per force evaluation (cpp/include/twinbody/timefn.hpp,
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from .errors import SceneError
@@ -53,7 +54,22 @@ class StateRef(NamedTuple):
 
 
 # probe kinds: mirror of the C++ ProbeKind (timefn.hpp)
-PROBE_KINDS = {"body_q": 0, "body_v": 1, "joint_q": 2, "joint_qd": 3, "spring_d": 4, "spring_dd": 5}
+PROBE_KINDS = {"body_q": 0, "body_v": 1, "joint_q": 2, "joint_qd": 3, "spring_d": 4, "spring_dd": 5, "input": 6}
+INPUT = StateRef("input")  # the reference of an input law: the drive's own input
+
+
+def input_law(spec: dict, path: str | None):
+    """``{input = VALUE}``: the drive is an input of a Simulation (Simulation.set_input(name, value)),
+    VALUE its value until the first set; one VAR slot that reads it."""
+    from .timelaw import VAR, CompiledLaw, _number
+
+    _number(spec["input"], f"{path}.input" if path else "input", "the input's initial value")
+    return CompiledLaw(spec, (-math.inf,), (((VAR, 0.0),),), path, refs=(INPUT,))
+
+
+def input_value(spec) -> float | None:
+    """The initial value of an input law as written, or None when the law is not one."""
+    return float(spec["input"]) if isinstance(spec, dict) and set(spec) == {"input"} else None
 
 
 def resolve(ref: StateRef, scene, *, path: str, spring: bool) -> tuple[int, int, int]:
@@ -62,6 +78,10 @@ def resolve(ref: StateRef, scene, *, path: str, spring: bool) -> tuple[int, int,
     from .result import JOINT_COORDINATES
 
     where = f"{ref.text()}"
+    if ref.func == "input":
+        if not (path or "").startswith(("torque[", "actuator[")):
+            raise SceneError("an input ({input = value}) drives a torque or an actuator only", path=path)
+        return PROBE_KINDS["input"], -1, 0  # compile_scene numbers the inputs
     if ref.func in SPRING_VARIABLES:
         if not spring:
             raise SceneError(f"{where}: the deflection variables d and dd exist in a spring's tension law only",

@@ -721,9 +721,13 @@ def compile_law(spec: Any, path: str | None = None, state: bool = False) -> Comp
         return CompiledLaw(spec, (ninf,), (_simple(spec, path, refs),), path, refs=tuple(refs or ()))
     if not isinstance(spec, dict):
         raise ExpressionError(f"a law must be {FORMS}; got {spec!r}", path=path)
+    if state and len(spec) == 1 and "input" in spec:  # an input the user sets (statelaw.py)
+        from .statelaw import input_law
+
+        return input_law(spec, path)
     if len(spec) != 1 or next(iter(spec)) not in ("piecewise", "ramp", "table"):
         raise ExpressionError(f"a law table must have exactly one of the keys piecewise, ramp, "
-                              f"table; got keys {list(spec)!r}", path=path)
+                              f"table{', input' if state else ''}; got keys {list(spec)!r}", path=path)
     (form, body), = spec.items()
     sub = _join(path, form)
     if form == "piecewise":

@@ -59,6 +59,7 @@ struct Data {
   double dissipation = 0.0;       // power dissipated by dampers
   Vec tmp_v;                      // nv scratch
   std::vector<double> probe;      // values of the Model's probes at the current state (eval_probes)
+  std::vector<double> input;      // the inputs' values, as last set (Model::input0 at first)
 
   explicit Data(const Model& m)
       : frames(m.bodies.size()),
@@ -66,7 +67,8 @@ struct Data {
         joints(m.joints.size()),
         Q(Vec::Zero(m.nv)),
         tmp_v(Vec::Zero(m.nv)),
-        probe(m.probes.size(), 0.0) {
+        probe(m.probes.size(), 0.0),
+        input(m.input0) {
     for (size_t j = 0; j < m.joints.size(); ++j) {
       const auto& def = m.joints[j];
       for (int k = 0; k < 2; ++k) {

@@ -292,6 +292,9 @@ class ExplicitStepper {
   void check_output(const ExTotals& t, const double* q, const double* v);
   const Model& model() const { return m_; }
   bool spatial() const { return spatial_; }
+  // input k := value from the current step on: F_n again, so that the next kick applies it (a
+  // zero-order hold from t_n; the work of the kick before is unchanged)
+  void set_input(int k, double value);
 
  private:
   template <bool kRecord>

@@ -86,6 +86,7 @@ struct Model {
   std::vector<Actuator> actuators;
   std::vector<TimeLaw> laws;
   std::vector<Probe> probes;  // the state the laws read (timefn.hpp, "State laws"); Data::probe holds their values
+  std::vector<double> input0;  // initial values of the inputs (Data::input)
   Vec3 gravity = Vec3::Zero();
   int nq = 0, nv = 0, nc = 0;
   int nnorm = 0;  // spatial bodies: one quaternion normalization row each

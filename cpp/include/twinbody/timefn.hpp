@@ -47,8 +47,9 @@ constexpr int kLawMaxVars = 8;    // state slots per law (statelaw.MAX_SLOTS)
 // What a probe reads (statelaw.PROBE_KINDS): body coordinate q[iq + comp] (planar x, y, angle;
 // spatial x, y, z) and velocity v[iv + comp]; joint coordinate comp (0 translation, 1 rotation:
 // outputs.hpp's coordinates) and its rate; a spring's deflection L - L0 and its rate (the
-// spring evaluating the law supplies them: index -1).
-enum class ProbeKind : int { BodyQ = 0, BodyV = 1, JointQ = 2, JointQd = 3, SpringD = 4, SpringDd = 5 };
+// spring evaluating the law supplies them: index -1); an input the user sets (Data::input[index],
+// held until the next set: a constant to the solvers).
+enum class ProbeKind : int { BodyQ = 0, BodyV = 1, JointQ = 2, JointQd = 3, SpringD = 4, SpringDd = 5, Input = 6 };
 struct Probe {
   ProbeKind kind = ProbeKind::BodyQ;
   int index = 0, comp = 0;
