@@ -263,3 +263,74 @@ def test_robot_servo_tracks_the_benchmark_with_the_papers_forces(method, options
                                   prepend=0.0)), axis=0)
     bound = 5e-4 * jumps + 2e-3 * np.max(np.abs(paper), axis=0)
     assert np.all(np.max(np.abs(servo - paper)[settled], axis=0) <= bound)
+
+
+# ------------------------------------------------------------------------------- Simulation
+def test_python_loop_equals_the_state_law_bitwise_on_fe():
+    """A controller in Python that reads the state every step and sets an input equals the same
+    law written as a state law, bit for bit: both sample at every step (the loop reads q_n from
+    sim.state after step n and sets the input for kick n; the stepper's law reads q_n for F_n), the
+    same IEEE operations in the same order (-20 (q - 0.05)). A law of q only: the stepper's laws
+    read the predicted v~_n, which the loop does not see (it reads v_n, which needs F_n). The
+    positions are equal bit for bit; the velocities of a row are reported before the loop's set
+    (v_n with the input held through t_n), off by the half kick dt/2 |du| / I of the input's change
+    du = 20 |dq| per step, I = 1/12 kg m^2 the bar's own inertia (the kick acts on the free body):
+    the undamped loop's rate is at most th_ss w (th_ss = 20 0.05 / (20 + MGL), w^2 = (20 + MGL) / J),
+    10 % margin (measured 4.16e-7 rad/s, the bound 4.6e-7)."""
+    dt, n = 1e-4, 3000
+    law = tb.simulate(_pendulum("-20*(q('hinge') - 0.05)", t_end=n * dt), method="fe", dt=dt,
+                      output_times=np.arange(0, n + 1, 100) * dt)
+    sim = tb.Simulation(_pendulum({"input": 0.0}), method="fe", dt=dt)
+    assert sim.inputs == ["servo"]
+    for _ in range(n):
+        sim.set_input("servo", -20 * (sim.state.q("hinge") - 0.05))
+        sim.step(1)
+    loop = sim.result()
+    assert len(loop.t) == n + 1
+    assert np.array_equal(loop.q[::100], law.q)
+    th_ss = 20 * 0.05 / (20 + MGL)
+    rate = 1.1 * th_ss * math.sqrt((20 + MGL) / J)
+    assert np.max(np.abs(loop.v[::100] - law.v)) < 0.5 * dt * 20 * rate * dt * 12.0
+
+
+def test_sampled_controller_on_both_paths():
+    """A PD controller sampled every 10 ms (zero-order hold), in a Python loop on both paths: the
+    MBD run restarts IDA at every set (100 restarts), its hold switching at the sample times; the
+    FE run applies a set from kick n, which begins dt/2 before t_n. Each switch du is then an
+    impulse du dt/2 early, moving the angle by at most du dt/2 / (J wd) (the impulse response's
+    peak): the runs agree within that sum plus the paths' own errors (1e-6 rad, as in the PD test
+    above; measured 1.9e-5 rad against a bound of about 5e-5)."""
+    runs = {}
+    for method, opts in (("mbd", {"rtol": 1e-8}), ("fe", {"dt": 1e-4})):
+        sim = tb.Simulation(_pendulum({"input": 0.0}), method=method, **opts)
+        for k in range(1, 101):
+            st = sim.state
+            sim.set_input("servo", -KP * (st.q("hinge") - REF) - KD * st.qd("hinge"))
+            sim.advance(to=0.01 * k)
+        runs[method] = sim.result()
+        if method == "mbd":
+            assert sim.restarts == 100
+    a, b = runs["mbd"], runs["fe"]
+    assert np.allclose(a.t, b.t, rtol=0, atol=1e-12) and len(a.t) == 101
+    wd = math.sqrt((KP + MGL) / J - (KD / (2 * J)) ** 2)
+    du = np.abs(np.diff(b.drive("servo")[1:]))  # the switches after the first (at t0: the start itself)
+    bound = float(np.sum(du)) * 0.5e-4 / (J * wd) + 1e-6
+    assert np.max(np.abs(a.joint("hinge").coordinates - b.joint("hinge").coordinates)) < bound < 1e-4
+    # the steady state of the sampled loop: the continuous law's KP REF / (KP + MGL) (sampling at
+    # 10 ms against the loop's 0.7 s period changes no static gain)
+    assert b.joint("hinge").coordinates[-1, 0] == pytest.approx(KP * REF / (KP + MGL), abs=0.01)
+
+
+def test_simulation_errors_name_what_to_do():
+    sim = tb.Simulation(_pendulum({"input": 0.0}), method="mbd")
+    with pytest.raises(tb.SolverError, match="'motor' is not an input.*'servo'"):
+        sim.set_input("motor", 1.0)
+    with pytest.raises(tb.SolverError, match="advance\\(to=t\\)"):
+        sim.step(3)
+    sim.advance(to=0.1)
+    with pytest.raises(tb.SolverError, match="not before the current time"):
+        sim.advance(to=0.05)
+    with pytest.raises(tb.SceneError, match=r"force\[0\].value\[0\].*input .* drives a torque or an actuator"):
+        s = _pendulum(0.0)
+        s.add_force("f", "bar", "top", [{"input": 1.0}, 0.0])
+        s.validate()

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 
 #include "twinbody/dae_system.hpp"
@@ -416,8 +417,12 @@ void bind_system(py::module_& m) {
              return out;
            })
       .def("outputs",
-           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L) {
+           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L, std::optional<DArr> inputs) {
              const auto n = t.shape(0);
+             const auto ni = static_cast<py::ssize_t>(s.data.input.size());
+             if (inputs && (inputs->ndim() != 2 || inputs->shape(0) != n || inputs->shape(1) != ni))
+               throw std::invalid_argument("outputs: inputs must be (n, number of inputs)");
+             const std::vector<double> held = s.data.input;
              const auto nj = static_cast<py::ssize_t>(s.model.joints.size());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
              const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size());
@@ -432,8 +437,10 @@ void bind_system(py::module_& m) {
                OutputRow row{rf.mutable_data(i), rt.mutable_data(i), af.mutable_data(i), at.mutable_data(i),
                              co.mutable_data(i), vi.mutable_data(i), vv.mutable_data(i), sp.mutable_data(i),
                              dr.mutable_data(i), en.mutable_data(i)};
+               if (inputs) std::copy(inputs->data(i), inputs->data(i) + ni, s.data.input.begin());
                eval_outputs(s.model, s.data, t.at(i), Q.data(i), V.data(i), L.data(i), row);
              }
+             s.data.input = held;
              py::dict d;
              d["reaction_force"] = rf;
              d["reaction_torque"] = rt;
@@ -446,5 +453,7 @@ void bind_system(py::module_& m) {
              d["drive"] = dr;
              d["energy"] = en;
              return d;
-           });
+           },
+           py::arg("t"), py::arg("q"), py::arg("v"), py::arg("lam"), py::arg("inputs") = py::none(),
+           "Output rows at stored states; inputs (n, ni): the inputs held at each row (default: as set now).");
 }

@@ -29,5 +29,6 @@ from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, Ass
 from .scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401
 from .simulate import simulate  # noqa: E402,F401
+from .simulation import Simulation  # noqa: E402,F401
 from . import sweep  # noqa: E402,F401  (callable: tb.sweep(...) runs a sweep)
 from . import importers  # noqa: E402,F401  (tb.importers.load_urdf, load_mjcf: docs/models.md)

@@ -142,6 +142,24 @@ class _Setup:
         self.cs.memo[key] = (self.q0, self.v0, self.lam0, self.assembly, self.plan)
 
 
+def configure(S: _Setup, *, max_separation, energy_growth, max_angle, max_dissipation, follow_masses,
+              generic) -> tuple[float, bool]:
+    """The stepper of a set-up given its penalties, limits and policy, and reset to the start (a
+    run's or a Simulation's); returns (max_separation used, follow_masses used)."""
+    cs, sys, plan = S.cs, S.sys, S.plan
+    sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
+    follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
+    sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
+    sys.set_follow(follow, plan.safety)
+    # the energy scale's floor: lifting the scene by its length scale (a pendulum released at rest
+    # at its potential's datum starts with no energy, yet moves)
+    floor = sum(b.mass for b in cs.scene.bodies) * float(np.linalg.norm(cs.scene.gravity)) * length_scale(cs)
+    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
+                   1e300 if max_dissipation is None else float(max_dissipation), floor)
+    sys.reset(S.t0, S.q0, S.v0, plan.dt)
+    return sep, follow
+
+
 def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, assembly: str = "raise"):
     """The scene's initial state assembled onto the joints as on the MBD path (solvers/assembly.py:
     nothing moves when the joints are closed, exact bodies are kept, what moved is reported and
@@ -187,17 +205,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise SolverError(f"dt = {plan.dt:.4g} s is longer than the run of scene {cs.scene.name!r} (t_end - t0 = "
                           f"{t_end - t0:g} s): it would not take a single step. Use a dt below the run's length "
                           f"(the critical step is {plan.critical_dt:.4g} s).", time=t0)
-    sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
-    follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
-    sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
-    sys.set_follow(follow, plan.safety)
-    # the energy scale's floor: lifting the scene by its length scale (a pendulum released at rest
-    # at its potential's datum starts with no energy, yet moves)
-    floor = sum(b.mass for b in cs.scene.bodies) * float(np.linalg.norm(cs.scene.gravity)) * length_scale(cs)
-    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
-                   1e300 if max_dissipation is None else float(max_dissipation), floor)
+    sep, follow = configure(S, max_separation=max_separation, energy_growth=energy_growth, max_angle=max_angle,
+                            max_dissipation=max_dissipation, follow_masses=follow_masses, generic=generic)
     h = plan.dt
-    sys.reset(t0, S.q0, S.v0, h)
 
     grid = output_grid(t0, t_end, output_times, cs.scene.output_interval,
                        [b for b, _ in cs.breakpoints if t0 < b < t_end])
@@ -315,29 +325,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise RunInterrupted(msg, time=float(times[-1]), partial=res, output=sink and sink.path)
     if failed:
         t_fail = float(sys.time)
-        j = sys.fail_joint
-        jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
-        what = _STATUS.get(sys.status, "unstable")
-        worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
-        if sys.status == 2:
-            detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
-        elif sys.status == 5:
-            detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
-        elif sys.status == 4:
-            detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
-                      f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
-                      f"max_dissipation=None to go on)")
-        elif jname == "-":
-            detail = worst
-        else:
-            detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
-        res.meta["error"] = what
-        res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
-        msg = (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
-               f"t = {t_fail:.6g} s (step {sys.steps}, "
-               f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-               f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {times[-1]:.6g} s "
-               f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
+        msg = failure_message(cs, sys, plan, res, dt=dt, kp=kp, sep=sep, max_dissipation=max_dissipation,
+                              t_last=float(times[-1]), sink=sink)
         if sink is not None:
             write(rows)
             sink.close(res, "failed", msg)
@@ -353,6 +342,37 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         write(rows)
         sink.close(res, "ok")
     return res
+
+
+def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, dt, kp, sep: float,
+                    max_dissipation, t_last: float, sink=None) -> str:
+    """The SolverError message of a stepper that stopped (sys.status != 0); notes the failure in
+    res.meta (the partial Result)."""
+    t_fail = float(sys.time)
+    h = plan.dt
+    j = sys.fail_joint
+    jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
+    what = _STATUS.get(sys.status, "unstable")
+    worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
+    if sys.status == 2:
+        detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
+    elif sys.status == 5:
+        detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
+    elif sys.status == 4:
+        detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
+                  f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
+                  f"max_dissipation=None to go on)")
+    elif jname == "-":
+        detail = worst
+    else:
+        detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
+    res.meta["error"] = what
+    res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
+    return (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
+            f"t = {t_fail:.6g} s (step {sys.steps}, "
+            f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
+            f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {t_last:.6g} s "
+            f"are in .partial" + (f" and in {sink.path}" if sink is not None else "") + ".")
 
 
 # The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
@@ -460,8 +480,8 @@ def _kp_text(kp) -> str:
     return f"{one(kp)} N/m"
 
 
-def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=None) -> Result:
-    outs = (dae or _core.DaeSystem(cs.model)).outputs(t, Q, V, L)
+def _result(cs: CompiledScene, t, Q, V, A, L, E, T, stats, meta, groups, dae=None, inputs=None) -> Result:
+    outs = (dae or _core.DaeSystem(cs.model)).outputs(t, Q, V, L, inputs)
     sep = np.zeros((len(t), len(cs.joint_names)))
     for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
         sep[:, j] = np.sqrt(np.sum(E[:, r0:r0 + nt] ** 2, axis=1))

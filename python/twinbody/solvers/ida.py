@@ -278,6 +278,44 @@ def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[li
                                 "grubler": rep.grubler, "mobility": rep.mobility}
 
 
+def integrator_maker(cs: CompiledScene, sys, *, formulation: str, rtol: float, atol, velocity_scale: float,
+                     backend: str, linear_solver: str, max_order: int, max_step: float, max_num_steps: int,
+                     t0: float, t_end: float):
+    """(make_solver(rtol) -> a fresh IDA integrator of sys with the run's tolerances and options, the
+    linear solver's implementation): what solve() and a Simulation integrate with."""
+    backend_used = backend
+    L = sys.layout
+    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
+    large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
+    algebraic = index3_error_test(sys, formulation, backend_used)
+
+    def atols(rtol_):
+        atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
+        atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["im"] >= 0:
+            atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["in"] >= 0:
+            atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
+        if formulation == "index3" and INDEX3_ERROR_TEST == "off":
+            atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+        return atol_arr
+
+    # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
+    # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
+    # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
+    min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
+    if not (isinstance(max_num_steps, int) and max_num_steps > 0):
+        raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
+    ida_opts = dict(impl=linear_solver_used, max_order=max_order, max_num_steps=int(max_num_steps),
+                    max_step=max_step if max_step > 0 else math.inf,
+                    min_step=min(min_step, max_step) if max_step > 0 else min_step, algebraic=algebraic)
+
+    def make_solver(rtol_):
+        return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
+
+    return make_solver, linear_solver_used
+
+
 def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
           output_times: Sequence[float] | None = None, linear_solver: str = "auto",
@@ -318,34 +356,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                                                                              assembly, redundant)
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
     L = sys.layout
-    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
-    large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
+    make_solver, linear_solver_used = integrator_maker(
+        cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
+        linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
+        t_end=t_end)
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
-    algebraic = index3_error_test(sys, formulation, backend_used)
-
-    def atols(rtol_):
-        atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
-        atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
-        if L["im"] >= 0:
-            atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
-        if L["in"] >= 0:
-            atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
-        if formulation == "index3" and INDEX3_ERROR_TEST == "off":
-            atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
-        return atol_arr
-
-    # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
-    # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
-    # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
-    min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
-    if not (isinstance(max_num_steps, int) and max_num_steps > 0):
-        raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
-    ida_opts = dict(impl=linear_solver_used, max_order=max_order, max_num_steps=int(max_num_steps),
-                    max_step=max_step if max_step > 0 else math.inf,
-                    min_step=min(min_step, max_step) if max_step > 0 else min_step, algebraic=algebraic)
-
-    def make_solver(rtol_):
-        return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
 
     solver = make_solver(rtol)
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
@@ -695,13 +710,13 @@ def _component_name(sys, cs: CompiledScene, i: int) -> str:
     return "energy integral"
 
 
-def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta) -> Result:
+def _result(sys, cs: CompiledScene, T, Y, YP, stats, meta, inputs=None) -> Result:
     L = sys.layout
     q = Y[:, L["iq"]:L["iq"] + sys.nq]
     v = Y[:, L["iv"]:L["iv"] + sys.nv]
     a = YP[:, L["iv"]:L["iv"] + sys.nv]
     lam = Y[:, L["il"]:L["il"] + sys.nc]
-    outs = sys.outputs(T, q, v, lam)
+    outs = sys.outputs(T, q, v, lam, inputs)
     zeros = np.zeros(len(T))
     work = Y[:, L["iw"]] if L["iw"] >= 0 else zeros
     diss = Y[:, L["id"]] if L["id"] >= 0 else zeros

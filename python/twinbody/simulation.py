@@ -1,0 +1,390 @@
+"""A simulation the user steps: ``sim = tb.Simulation(scene, method=...)``, ``sim.advance(to=t)``,
+``sim.step(n)`` (FE), ``sim.state``, ``sim.set_input(name, value)``, ``sim.result()``.
+
+Both paths reuse their solvers' machinery (solvers/explicit.py's set-up and stepper,
+solvers/ida.py's consistent start and integrator); every advance() or step() records one output
+row, so that result() is the usual Result of those rows. Inputs are the drives declared
+``value = {input = VALUE}`` in the scene (docs/scene-format.md), held until the next set: on the FE
+path from the current step on (F_n is recomputed, the next kick applies it: a zero-order hold from
+t_n), on the MBD path a restart of IDA at the current time (a breakpoint: fresh accelerations and
+multipliers). docs/python-api.md has the cost of a Python loop against a state law.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _core
+from .errors import SolverError
+from .model import FORMULATIONS, CompiledScene, compile_scene
+from .scene import Scene, load_scene
+
+CHUNK = 20000  # FE steps per C++ call between checks for Ctrl-C
+
+
+class State:
+    """The state at the last output of a Simulation, read with the names of the law grammar:
+    ``q(joint, k)``, ``qd(joint, k)``, ``x(body)`` .. ``vz(body)``, ``angle(body)``, ``omega(body)``;
+    ``t``, the coordinate and velocity vectors ``qvec``, ``vvec``, and ``result`` (a one-row Result:
+    body poses, joint reactions, drive values, energies). A planar revolute joint's ``q`` is the
+    bodies' angle difference, exactly the number a state law reads there (the law reads the FE
+    path's predicted velocities, ``qd`` the reported v_n: docs/python-api.md)."""
+
+    def __init__(self, sim: "Simulation"):
+        self._sim = sim
+        self.t = float(sim._T[-1])
+        self.qvec, self.vvec = sim._qv(-1)
+        self._res = None
+
+    @property
+    def result(self):
+        if self._res is None:
+            self._res = self._sim._result(slice(-1, None))
+        return self._res
+
+    def _joint(self, name: str, k, rate: bool) -> float:
+        cs = self._sim.cs
+        j = cs.joint_names.index(name) if name in cs.joint_names else None
+        if j is None:
+            raise SolverError(f"no joint is named {name!r} (joints: {', '.join(map(repr, cs.joint_names))})")
+        jt = cs.scene.joints[j]
+        if cs.dim == 2 and jt.type == "revolute":  # theta2 - theta1 (state_laws.cpp)
+            val = 0.0
+            for sign, b in ((-1.0, jt.body1), (1.0, jt.body2)):
+                if b == "ground" or cs.body_kinds[cs.body_names.index(b)] == "particle":
+                    continue
+                iq, _, iv, _ = cs.body_layout[cs.body_names.index(b)]
+                x = self.vvec[iv + 2] if rate else self.qvec[iq + 2]
+                val = val + x if sign > 0 else val - x
+            return float(val)
+        view = self.result.joint(name)
+        c = view.coordinate_rates if rate else view.coordinates
+        return float(c[0, 0 if k is None else k])
+
+    def q(self, joint: str, k: int | None = None) -> float:
+        return self._joint(joint, k, False)
+
+    def qd(self, joint: str, k: int | None = None) -> float:
+        return self._joint(joint, k, True)
+
+    def _body(self, name: str, velocity: bool, comp: int, planar_angle: bool = False) -> float:
+        cs = self._sim.cs
+        if name not in cs.body_names:
+            raise SolverError(f"no body is named {name!r} (bodies: {', '.join(map(repr, cs.body_names))})")
+        b = cs.body_names.index(name)
+        if planar_angle != (comp == 2 and cs.dim == 2) or (planar_angle and cs.body_kinds[b] == "particle"):
+            raise SolverError(f"body {name!r}: {'angle/omega read a planar rigid body' if planar_angle else 'a 2-D scene has no z'}")
+        iq, _, iv, _ = cs.body_layout[b]
+        return float(self.vvec[iv + comp] if velocity else self.qvec[iq + comp])
+
+    def x(self, body): return self._body(body, False, 0)  # noqa: E704
+    def y(self, body): return self._body(body, False, 1)  # noqa: E704
+    def z(self, body): return self._body(body, False, 2)  # noqa: E704
+    def vx(self, body): return self._body(body, True, 0)  # noqa: E704
+    def vy(self, body): return self._body(body, True, 1)  # noqa: E704
+    def vz(self, body): return self._body(body, True, 2)  # noqa: E704
+    def angle(self, body): return self._body(body, False, 2, True)  # noqa: E704
+    def omega(self, body): return self._body(body, True, 2, True)  # noqa: E704
+
+    def reaction(self, joint: str) -> np.ndarray:
+        """The joint's constraint reaction, body1 on body2 at the joint point, world frame (N)."""
+        return self.result.joint(joint).force[0]
+
+
+class Simulation:
+    """A run advanced by the caller (module docstring). ``method``: "mbd" or "fe"; ``options``:
+    those of ``tb.simulate`` for that path that concern the integration (MBD: rtol, atol,
+    formulation, baumgarte, linear_solver, velocity_scale, max_order, max_step, max_num_steps,
+    redundant, assembly, backend; FE: dt, kp, damping_ratio, safety, equilibrium_start,
+    max_separation, energy_growth, max_dissipation, max_angle, follow_masses, generic, assembly).
+    ``output=``: stream the rows to a file as ``simulate`` does (.h5 or .npz)."""
+
+    def __init__(self, scene, method: str = "mbd", *, output=None, flush_seconds: float | None = None, **options):
+        if not isinstance(scene, Scene):
+            scene = load_scene(scene)
+        if method not in ("mbd", "fe"):
+            raise SolverError(f"unknown method {method!r}: 'mbd' or 'fe'")
+        self.method = method
+        self._rows: list = []  # per output: (t, a, b, c, ...) arrays of the path
+        self._T: list[float] = []
+        self._inputs: list[np.ndarray] = []  # per row: the inputs held there
+        self.restarts = 0
+        self._interrupted = False
+        self._held = np.zeros(0)
+        if method == "fe":
+            self._init_fe(scene, options)
+        else:
+            self._init_mbd(scene, options)
+        from .stream import open_sink
+
+        self._sink = open_sink(output, flush_seconds)
+        self._write(1)
+
+    # ---- set-up
+    def _init_fe(self, scene, o):
+        from .solvers import explicit
+
+        known = {"dt", "kp", "damping_ratio", "safety", "equilibrium_start", "max_separation", "energy_growth",
+                 "max_dissipation", "max_angle", "follow_masses", "generic", "assembly", "critical_method"}
+        self._check(o, known)
+        S = explicit._Setup(scene, dt=o.get("dt"), kp=o.get("kp"),
+                            damping_ratio=o.get("damping_ratio", explicit.DEFAULT_DAMPING_RATIO),
+                            safety=o.get("safety", explicit.DEFAULT_SAFETY), smoothing=None,
+                            equilibrium_start=o.get("equilibrium_start", False), method=o.get("critical_method"),
+                            assembly=o.get("assembly", "raise"))
+        self.cs: CompiledScene = S.cs
+        self._S, self._sys = S, S.sys
+        self._held = np.asarray(self.cs.model["inputs"], float)
+        self._sep, follow = explicit.configure(
+            S, max_separation=o.get("max_separation"),
+            energy_growth=o.get("energy_growth", explicit.DEFAULT_ENERGY_GROWTH), max_angle=o.get("max_angle", explicit.MAX_ANGLE),
+            max_dissipation=o.get("max_dissipation", explicit.DEFAULT_MAX_DISSIPATION),
+            follow_masses=o.get("follow_masses"), generic=o.get("generic", False))
+        self._fe_opts = o
+        self._meta = dict(method="fe", dt=S.plan.dt, follow_masses=follow, status="running", simulation=True,
+                          assembly=S.assembly.as_meta())
+        first = self._sys.record()
+        self._append_fe(float(self._sys.time), first)
+        self._dae = _core.DaeSystem(self.cs.model)
+        self._groups = explicit.penalty.row_groups(self._sys)
+
+    def _init_mbd(self, scene, o):
+        from .solvers import ida
+
+        known = {"rtol", "atol", "formulation", "baumgarte", "linear_solver", "velocity_scale", "max_order",
+                 "max_step", "max_num_steps", "redundant", "assembly", "backend"}
+        self._check(o, known)
+        from .solvers.ida_backends import choose_backend
+
+        self.cs = cs = compile_scene(scene)
+        self._held = np.asarray(cs.model["inputs"], float)
+        form = o.get("formulation", "ggl")
+        if form not in FORMULATIONS:
+            raise SolverError(f"unknown formulation {form!r}; choose one of {sorted(FORMULATIONS)}")
+        baum = tuple(map(float, o.get("baumgarte", (0.0, 0.0))))
+        q, v, a, lam, assembled, removed, _, _ = ida.consistent_start(cs, form, baum, 0.0, o.get("assembly", "raise"),
+                                                                      o.get("redundant", "remove"))
+        self._sys = sys = _core.DaeSystem(cs.model, FORMULATIONS[form], baum[0], baum[1], removed)
+        rtol = float(o.get("rtol", 1e-6))
+        backend = choose_backend(o.get("backend", "native"))
+        make, impl = ida.integrator_maker(
+            cs, sys, formulation=form, rtol=rtol, atol=o.get("atol"), velocity_scale=o.get("velocity_scale", 1.0),
+            backend=backend, linear_solver=o.get("linear_solver", "auto"), max_order=o.get("max_order", 5),
+            max_step=o.get("max_step", 0.0), max_num_steps=o.get("max_num_steps", 10 ** 7), t0=0.0,
+            t_end=max(float(cs.scene.t_end), 1.0))
+        self._solver = make(rtol)
+        self._mbd_opts = dict(o, formulation=form, rtol=rtol)
+        self._meta = dict(method="mbd", formulation=form, rtol=rtol, backend=backend, linear_solver_impl=impl,
+                          status="running", simulation=True, assembly=assembled.as_meta())
+        y0, yp0 = ida._pack(sys, 0.0, q, v, a, lam)
+        self._init_ida(0.0, y0, yp0)
+        self._rows.append((y0.copy(), yp0.copy()))
+        self._T.append(0.0)
+        self._inputs.append(self._held.copy())
+        from .solvers.ida_backends import Outputs
+
+        self._one = Outputs(1, sys.layout["n"])
+
+    def _init_ida(self, t, y, yp):
+        r = self._solver.init(t, y, yp)
+        if not r.success:
+            raise SolverError(f"IDA could not (re)start at t = {t:g} s: {r.message}", time=t)
+        self._sys.start_counter(t)
+
+    @staticmethod
+    def _check(o: dict, known: set) -> None:
+        bad = sorted(set(o) - known)
+        if bad:
+            raise SolverError(f"unknown option{'s' if len(bad) > 1 else ''} {', '.join(bad)} for this method; "
+                              f"known: {', '.join(sorted(known))}")
+
+    # ---- rows
+    def _append_fe(self, t, rec):
+        self._rows.append(tuple(np.asarray(rec[k], float).copy() for k in ("q", "v", "a", "lam", "e")) +
+                          (np.array([rec[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]),))
+        self._T.append(t)
+        self._inputs.append(self._held.copy())
+
+    def _qv(self, i):
+        if self.method == "fe":
+            return self._rows[i][0], self._rows[i][1]
+        L = self._sys.layout
+        y = self._rows[i][0]
+        return y[L["iq"]:L["iq"] + self._sys.nq], y[L["iv"]:L["iv"] + self._sys.nv]
+
+    def _result(self, sl: slice):
+        T = np.asarray(self._T[sl], float)
+        rows = self._rows[sl]
+        inputs = np.asarray(self._inputs[sl], float).reshape(len(T), len(self._held))
+        if self.method == "fe":
+            from .solvers.explicit import _result
+
+            cols = [np.stack([r[k] for r in rows]) for k in range(6)]
+            return _result(self.cs, T, *cols, dict(steps=int(self._sys.steps)), dict(self._meta), self._groups,
+                           dae=self._dae, inputs=inputs)
+        from .solvers.ida import _result
+
+        Y = np.stack([r[0] for r in rows])
+        YP = np.stack([r[1] for r in rows])
+        return _result(self._sys, self.cs, T, Y, YP, dict(self._sys.counts, reinitializations=self.restarts),
+                       dict(self._meta), inputs=inputs)
+
+    def _write(self, upto: int) -> None:
+        if self._sink is not None:
+            self._sink.write_upto(upto, lambda sl: self._result(sl))
+
+    # ---- the user's calls
+    @property
+    def t(self) -> float:
+        return float(self._T[-1])
+
+    @property
+    def state(self) -> State:
+        return State(self)
+
+    @property
+    def inputs(self) -> list[str]:
+        return list(self.cs.inputs)
+
+    def step(self, n: int = 1) -> None:
+        """FE: n steps of dt, one output row at the end."""
+        if self.method != "fe":
+            raise SolverError("step(n) advances the FE path's fixed steps; on the MBD path use advance(to=t)")
+        if not (isinstance(n, (int, np.integer)) and n >= 1):
+            raise SolverError(f"step(n) takes a number of steps >= 1, got {n!r}")
+        self._fe_steps(int(n))
+
+    def advance(self, to: float) -> None:
+        """Integrate up to t = to (FE: the nearest step time) and record an output row there."""
+        to = float(to)
+        if not (math.isfinite(to) and to >= self.t):
+            raise SolverError(f"advance(to={to!r}): the target must be finite and not before the current time "
+                              f"{self.t:.9g} s", time=self.t)
+        if self.method == "fe":
+            n = int(np.rint((to - self._S.t0) / self._S.plan.dt)) - int(self._sys.steps)
+            if n > 0:
+                self._fe_steps(n)
+            return
+        self._mbd_to(to)
+
+    def set_input(self, name: str, value: float) -> None:
+        """Input ``name`` (a drive declared ``value = {input = ...}``) := value, held until the next set."""
+        if name not in self.cs.inputs:
+            raise SolverError(f"{name!r} is not an input of scene {self.cs.scene.name!r}: inputs are the torques "
+                              f"and actuators written value = {{input = VALUE}} "
+                              f"({', '.join(map(repr, self.cs.inputs)) or 'this scene has none'})")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SolverError(f"input {name!r}: the value must be finite, got {value!r}", time=self.t)
+        k = self.cs.inputs.index(name)
+        self._sys.set_input(k, value)
+        self._held[k] = value
+        if self.method == "fe" and int(self._sys.steps) == 0:  # before the first step: the start itself
+            self._sys.reset(self._S.t0, self._S.q0, self._S.v0, self._S.plan.dt)  # (v_{-1/2} with this input)
+            del self._rows[-1], self._T[-1], self._inputs[-1]
+            self._append_fe(float(self._sys.time), self._sys.record())
+        if self.method == "mbd":  # a breakpoint: restart from the last row with fresh a, lambda
+            from .solvers import ida
+
+            y = self._rows[-1][0]
+            q, v = self._qv(-1)
+            a, lam = ida.accelerations(self._sys, self.cs, self.t, q, v)
+            y1, yp1 = ida._pack(self._sys, self.t, q, v, a, lam, energy=y)
+            self._rows[-1] = (y1, yp1)  # the row at t carries the right limits, as at a jump
+            self._inputs[-1] = self._held.copy()
+            self._init_ida(self.t, y1, yp1)
+            self.restarts += 1
+
+    def result(self):
+        """The usual Result of the rows recorded so far (one per advance or step, and t0)."""
+        res = self._result(slice(None))
+        res.meta["status"] = "interrupted" if self._interrupted else "ok"
+        if self._sink is not None:
+            self._write(len(self._T))
+            res.meta["output"] = str(self._sink.path)
+        return res
+
+    def close(self) -> None:
+        """Finish the streamed file (output=) with the Result so far."""
+        if self._sink is not None:
+            self._sink.close(self.result(), "interrupted" if self._interrupted else "ok")
+            self._sink = None
+
+    # ---- the paths
+    def _interrupt(self, path: str):
+        from .stream import RunInterrupted, interrupted_message
+
+        self._interrupted = True
+        res = self.result()
+        msg = interrupted_message(self.cs.scene.name, path, self.t, len(self._T), self._sink and self._sink.path)
+        raise RunInterrupted(msg, time=self.t, partial=res, output=self._sink and self._sink.path)
+
+    def _fe_steps(self, n: int) -> None:
+        from .solvers import explicit
+        from .stream import catch_interrupt
+
+        sys, nq, nv, nc = self._sys, self._sys.nq, self._sys.nv, self._sys.nc
+        with catch_interrupt() as stop:
+            while n > 0:
+                m = min(n, CHUNK)
+                if m < n:
+                    done = sys.advance(m)
+                    ok = done == m and sys.status == 0
+                else:
+                    Q, V, A = np.empty((1, nq)), np.empty((1, nv)), np.empty((1, nv))
+                    L, E, T = np.empty((1, nc)), np.empty((1, nc)), np.empty((1, 5))
+                    ok = sys.run(np.array([m], np.int64), Q, V, A, L, E, T) == 1
+                    if ok:
+                        self._rows.append((Q[0], V[0], A[0], L[0], E[0], T[0]))
+                        self._T.append(float(sys.time))
+                        self._inputs.append(self._held.copy())
+                n -= m
+                if not ok:
+                    res = self.result()
+                    o = self._fe_opts
+                    msg = explicit.failure_message(self.cs, sys, self._S.plan, res, dt=o.get("dt"), kp=o.get("kp"),
+                                                   sep=self._sep, max_dissipation=o.get(
+                                                       "max_dissipation", explicit.DEFAULT_MAX_DISSIPATION),
+                                                   t_last=self.t, sink=self._sink)
+                    raise SolverError(msg, time=float(sys.time), partial=res)
+                if stop.requested:
+                    if n > 0:  # record where it stopped
+                        self._append_fe(float(sys.time), sys.record())
+                    self._interrupt("FE")
+        if self._sink is not None and self._sink.due(len(self._T)):
+            self._write(len(self._T))
+
+    def _mbd_to(self, to: float) -> None:
+        from .solvers import ida
+        from .solvers.singular import DEPTH
+        from .stream import catch_interrupt
+
+        cs, sys = self.cs, self._sys
+        jumps = {b for b, j in cs.breakpoints if j}
+        stops = [b for b, _ in cs.breakpoints if self.t < b < to] + [to]
+        L = sys.layout
+        with catch_interrupt() as stop:
+            for b in stops:
+                if b <= self.t:
+                    continue
+                self._one.count = 0
+                _, status, _, r = self._solver.advance(np.array([b]), 0, 1, b, self._one, False, DEPTH)
+                if status < 0:
+                    raise SolverError(f"IDA failed at t = {r.t:.6g} s in scene {cs.scene.name!r}: {r.message}",
+                                      time=float(r.t), partial=self.result())
+                if self._one.count == 1:
+                    y, yp = self._one.Y[0].copy(), self._one.YP[0].copy()
+                    if b in jumps:  # a jump in a drive law: fresh a, lambda (the right limits), restart BDF
+                        q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
+                        a, lam = ida.accelerations(sys, cs, b, q, v)
+                        y, yp = ida._pack(sys, b, q, v, a, lam, energy=y)
+                        self._init_ida(b, y, yp)
+                    if b == to:
+                        self._rows.append((y, yp))
+                        self._T.append(float(self._one.T[0]))
+                        self._inputs.append(self._held.copy())
+                if stop.requested:
+                    self._interrupt("MBD")
+        if self._sink is not None and self._sink.due(len(self._T)):
+            self._write(len(self._T))
