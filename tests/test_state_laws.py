@@ -334,3 +334,35 @@ def test_simulation_errors_name_what_to_do():
         s = _pendulum(0.0)
         s.add_force("f", "bar", "top", [{"input": 1.0}, 0.0])
         s.validate()
+
+
+def test_simulation_streams_and_stops_on_ctrl_c(tmp_path):
+    """output=: the rows on disk equal result(); Ctrl-C in a long advance raises RunInterrupted
+    with the rows so far (and the row where it stopped) in .partial and on disk."""
+    import os
+    import signal
+    import threading
+
+    from twinbody.stream import RunInterrupted
+
+    sim = tb.Simulation(_pendulum(SERVO), method="mbd", output=tmp_path / "s.h5", flush_seconds=0.0)
+    for k in range(1, 6):
+        sim.advance(to=0.1 * k)
+    res = sim.result()
+    sim.close()
+    back = tb.Result.load(tmp_path / "s.h5")
+    assert np.array_equal(back.t, res.t) and np.array_equal(back.q, res.q) and len(back.t) == 6
+
+    sim = tb.Simulation(_pendulum(SERVO), method="fe", dt=1e-7, output=tmp_path / "i.h5", flush_seconds=0.0)
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(RunInterrupted) as ei:
+            sim.advance(to=100.0)
+    finally:
+        timer.cancel()
+    e = ei.value
+    assert e.partial.meta["status"] == "interrupted" and 0 < e.time < 100.0 and len(e.partial.t) == 2
+    sim.close()
+    back = tb.Result.load(tmp_path / "i.h5")
+    assert np.array_equal(back.t, e.partial.t)

@@ -98,7 +98,7 @@ class Simulation:
     formulation, baumgarte, linear_solver, velocity_scale, max_order, max_step, max_num_steps,
     redundant, assembly, backend; FE: dt, kp, damping_ratio, safety, equilibrium_start,
     max_separation, energy_growth, max_dissipation, max_angle, follow_masses, generic, assembly).
-    ``output=``: stream the rows to a file as ``simulate`` does (.h5 or .npz)."""
+    ``output=``: stream the rows to an HDF5 file (.h5) as ``simulate`` does."""
 
     def __init__(self, scene, method: str = "mbd", *, output=None, flush_seconds: float | None = None, **options):
         if not isinstance(scene, Scene):
