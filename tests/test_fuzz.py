@@ -170,7 +170,7 @@ def test_drive_law_in_a_short_run(time_limit, expr, method):
 # what a law may read on the squeezer (its joint O, bodies K1..K7), and what it may not
 STATE_LEAVES = st.sampled_from(["q('O')", "qd('O')", "q('E23')", "x('K1')", "vy('K3')", "angle('K2')",
                                 "omega('K7')", "q('nope')", "x('K9')", "q('O', 1)", "z('K1')", "q('O'",
-                                "q(O)", "q(\"O\")", "d", "dd", "q", "x('')", "vx('K1', 0)", "q('O', -1)"])
+                                "q(O)", "q(\"O\")", "q", "x('')", "vx('K1', 0)", "q('O', -1)"])
 
 
 def _state_expr(depth: int):

@@ -71,7 +71,7 @@ def _pendulum(value, *, t_end=2.0) -> tb.Scene:
     ("vx('barr')", "actuator[0].value", "no body is named 'barr'"),
     ("z('bar')", "actuator[0].value", "a 2-D scene has no z coordinate"),
     ("q('hinge', 1)", "actuator[0].value", "has coordinate 0 only"),
-    ("d", "actuator[0].value", "d and dd exist in a spring's tension law only"),
+    ("d*2", "actuator[0].value", "unknown name 'd'"),
 ])
 def test_validation_names_what_a_law_reads(value, field, what):
     with pytest.raises(tb.SceneError) as e:
@@ -98,15 +98,14 @@ def test_a_law_of_the_state_has_no_value_of_t_alone():
 # ------------------------------------------------------------------------------- the MBD Jacobian
 def _planar_scene() -> tb.Scene:
     """Every planar reader in nonlinear laws on every drive kind: a torque with a reaction body, a
-    joint actuator, both components of a point force."""
-    s = tb.Scene("state-forces", gravity=[0.3, -9.81], t_end=1.0)
-    s.add_ground_point("P", [0.0, 0.0])
-    s.add_body("a", mass=1.2, inertia=0.05, position=[0.5, 0.0], angle=0.1,
-               points={"o": [-0.5, 0.0], "e": [0.5, 0.0]})
-    s.add_body("b", mass=0.7, inertia=0.02, position=[1.3, 0.0], angle=-0.2,
-               points={"o": [-0.3, 0.0], "e": [0.3, 0.1]})
-    s.add_revolute("J0", "ground", "P", "a", "o")
-    s.add_revolute("J1", "a", "e", "b", "o")
+    joint actuator, both components of a point force (the two bodies of test_mbd_jacobian's scene)."""
+    from test_mbd_jacobian import _forces_scene
+
+    s = _forces_scene()
+    s.name = "state-forces"
+    s.springs.clear()
+    s.torques.clear()
+    s.forces.clear()
     s.add_torque("tq", "a", "2*sin(q('J0'))*qd('J1') + x('b')^2 - cos(t)", reaction_body="b")
     s.add_actuator("act", "J1", "torque",
                    "-5*(q('J1') - 0.1) - 0.3*qd('J1') + atan2(vy('a'), 1 + omega('b')^2)")

@@ -38,7 +38,7 @@ Model model_from_dict(const py::dict& d) {
     for (auto p : d["probes"].cast<py::list>()) {
       auto v = p.cast<std::vector<int>>();
       if (v.size() != 3 || v[0] < 0 || v[0] > static_cast<int>(ProbeKind::Input))
-        throw std::invalid_argument("probe: expected [kind 0..6, index, component]");
+        throw std::invalid_argument("probe: expected [kind 0..4, index, component]");
       m.probes.push_back(Probe{static_cast<ProbeKind>(v[0]), v[1], v[2]});
     }
   const int nprobes = static_cast<int>(m.probes.size());

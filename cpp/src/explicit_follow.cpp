@@ -45,9 +45,10 @@ double lambda_max(const double* W, int n, int ld) {
 }
 }  // namespace
 
-// (stepper state) => the core's frames (positions, rotations; velocities v_{n-1/2}, w of Pi), so
-// that eval_joints() sees the stepper's bodies
-void ExplicitStepper::sync_frames() {
+// (stepper state) => the core's frames (positions, rotations; velocities v_{n-1/2}, w of Pi, or
+// with `predicted` (spatial) the predicted full-step v~_n, w~_n of the physical dampers), so that
+// eval_joints() and eval_probes() see the stepper's bodies
+void ExplicitStepper::sync_frames(bool predicted) {
   for (int i = 0; i < ground_; ++i) {
     if (spatial_) {
       const ExBody3& B = b3_[i];
@@ -55,8 +56,13 @@ void ExplicitStepper::sync_frames() {
       const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
       f.r = Vec3(B.r[0], B.r[1], B.r[2]);
       f.R = Rp * P_[i].transpose();
-      f.v = Vec3(B.v[0], B.v[1], B.v[2]);
-      f.w = P_[i] * Vec3(B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]);
+      if (predicted) {
+        f.v = Vec3(B.pv[0], B.pv[1], B.pv[2]);
+        f.w = f.R.transpose() * Vec3(B.pwW[0], B.pwW[1], B.pwW[2]);
+      } else {
+        f.v = Vec3(B.v[0], B.v[1], B.v[2]);
+        f.w = P_[i] * Vec3(B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]);
+      }
     } else {
       const ExBody& B = b_[i];
       BodyFrame& f = d_.frames[i];
@@ -73,15 +79,7 @@ void ExplicitStepper::sync_frames() {
 // dampers' ones, explicit.hpp), for the drive laws that read the state
 void ExplicitStepper::state_probes() {
   if (spatial_) {
-    for (int i = 0; i < ground_; ++i) {
-      const ExBody3& B = b3_[i];
-      auto& f = d_.frames3[i];
-      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
-      f.r = Vec3(B.r[0], B.r[1], B.r[2]);
-      f.R = Rp * P_[i].transpose();
-      f.v = Vec3(B.pv[0], B.pv[1], B.pv[2]);
-      f.w = f.R.transpose() * Vec3(B.pwW[0], B.pwW[1], B.pwW[2]);
-    }
+    sync_frames(true);
     eval_probes(m_, d_, nullptr, nullptr);
     return;
   }
@@ -108,8 +106,6 @@ void ExplicitStepper::state_probes() {
         x = p.kind == ProbeKind::JointQ ? C.th - A.th : C.pw - A.pw;
         break;
       }
-      case ProbeKind::SpringD:
-      case ProbeKind::SpringDd: break;
       case ProbeKind::Input: x = d_.input[p.index]; break;
     }
     d_.probe[i] = x;

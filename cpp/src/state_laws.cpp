@@ -46,8 +46,6 @@ void eval_probes(const Model& m, Data& d, const double* q, const double* v) {
         }
         break;
       }
-      case ProbeKind::SpringD:
-      case ProbeKind::SpringDd: break;  // supplied by the spring that evaluates the law
       case ProbeKind::Input: x = d.input[p.index]; break;
     }
     d.probe[i] = x;
@@ -71,8 +69,6 @@ int probe_gradient(const Model& m, const Data& d, const DaeLayout& L, const Prob
       col[0] = L.iv + m.bodies[p.index].iv + p.comp;
       val[0] = 1.0;
       return 1;
-    case ProbeKind::SpringD:
-    case ProbeKind::SpringDd:
     case ProbeKind::Input:  // held between restarts: a constant to IDA
       return 0;
     case ProbeKind::JointQ:
@@ -128,7 +124,7 @@ int law_gradient(const Model& m, const Data& d, const DaeLayout& L, int i, doubl
                  double* val) {
   const TimeLaw& law = m.laws[i];
   double x[kLawMaxVars];
-  law_slots(m, d, law, nullptr, x);
+  law_slots(d, law, x);
   using D = Dual<kLawMaxVars>;
   D xs[kLawMaxVars];
   const int nvars = static_cast<int>(law.vars.size());

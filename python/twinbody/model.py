@@ -150,13 +150,13 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     law_vars: list[list[int]] = []           # per law: the probe of each VAR slot
     inputs: dict[str, float] = {}            # drive name -> initial value, in input order
 
-    def law(spec, path: str, spring: bool = False, name: str | None = None) -> int:
+    def law(spec, path: str, name: str | None = None) -> int:
         c = compile_law(spec, path=path, state=True)
         if startup_ramp:
             c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
         ids = []
         for ref in c.refs:
-            p = resolve(ref, scene, path=path, spring=spring)
+            p = resolve(ref, scene, path=path)
             if ref == INPUT:
                 inputs[name] = input_value(spec)
                 p = (p[0], list(inputs).index(name), 0)

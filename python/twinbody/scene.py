@@ -833,14 +833,14 @@ def _short(law: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 5] + " ...'"
 
 
-def _check_law(p: _Problems, path: str, law: Any, scene: "Scene | None" = None, spring: bool = False) -> None:
+def _check_law(p: _Problems, path: str, law: Any, scene: "Scene | None" = None) -> None:
     """The law compiles; with ``scene``, it may read the state, and every joint or body it names exists."""
     from .statelaw import resolve
 
     try:
         c = compile_law(law, path=path, state=scene is not None)
         for ref in c.refs:
-            resolve(ref, scene, path=path, spring=spring)
+            resolve(ref, scene, path=path)
     except SceneError as e:
         p.add(path, str(e).split(": ", 1)[-1] if str(e).startswith(path) else str(e))
 

@@ -1,4 +1,4 @@
-"""State-dependent laws: the state a drive, force or spring law may read, and its resolution.
+"""State-dependent laws: the state a drive or force law may read, and its resolution.
 
 A law may read, besides the time ``t``::
 
@@ -8,8 +8,6 @@ A law may read, besides the time ``t``::
     x('body') y('body') z('body')    a body's centre of mass (world frame, m; z in 3-D scenes only)
     vx('body') vy('body') vz('body') its velocity (m/s)
     angle('body') omega('body')      a planar rigid body's angle and angular velocity (rad, rad/s)
-    d  dd                            in a spring's tension law only: its deflection L - free_length (m)
-                                     and its rate dL/dt (m/s)
 
 The parser (timelaw.py) turns each distinct reference of a law into a slot, read by the opcode
 VAR with the slot number; :class:`StateRef` is what a slot refers to. compile_scene resolves the
@@ -30,18 +28,15 @@ STATE_FUNCTIONS: dict[str, tuple[str, str]] = {
     "vx": ("body", "vx"), "vy": ("body", "vy"), "vz": ("body", "vz"),
     "angle": ("body", "angle"), "omega": ("body", "omega"),
 }
-# the spring-local variables (tension laws of springs only)
-SPRING_VARIABLES = ("d", "dd")
 MAX_SLOTS = 8  # distinct state references per law (kLawMaxVars in timefn.hpp)
 
 ALLOWED_STATE = ("state: q('joint') qd('joint') (q('joint', k) for coordinate k of a joint with several), "
-                 "x('body') y('body') z('body') vx('body') vy('body') vz('body') angle('body') omega('body'); "
-                 "in a spring's tension law also d (deflection) and dd (its rate)")
+                 "x('body') y('body') z('body') vx('body') vy('body') vz('body') angle('body') omega('body')")
 
 
 class StateRef(NamedTuple):
-    """One state quantity a law reads: ``func`` a key of STATE_FUNCTIONS or "d"/"dd", ``name`` the
-    joint or body (None for d, dd), ``index`` the coordinate index (joint functions; None: the
+    """One state quantity a law reads: ``func`` a key of STATE_FUNCTIONS or "input", ``name`` the
+    joint or body (None for an input), ``index`` the coordinate index (joint functions; None: the
     joint's only one)."""
     func: str
     name: str | None = None
@@ -54,7 +49,7 @@ class StateRef(NamedTuple):
 
 
 # probe kinds: mirror of the C++ ProbeKind (timefn.hpp)
-PROBE_KINDS = {"body_q": 0, "body_v": 1, "joint_q": 2, "joint_qd": 3, "spring_d": 4, "spring_dd": 5, "input": 6}
+PROBE_KINDS = {"body_q": 0, "body_v": 1, "joint_q": 2, "joint_qd": 3, "input": 4}
 INPUT = StateRef("input")  # the reference of an input law: the drive's own input
 
 
@@ -72,9 +67,9 @@ def input_value(spec) -> float | None:
     return float(spec["input"]) if isinstance(spec, dict) and set(spec) == {"input"} else None
 
 
-def resolve(ref: StateRef, scene, *, path: str, spring: bool) -> tuple[int, int, int]:
+def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
     """(probe kind, index, component) of one reference in a validated scene; a SceneError naming
-    the law's key path and what is wrong otherwise. ``spring``: the law is a spring's tension law."""
+    the law's key path and what is wrong otherwise."""
     from .result import JOINT_COORDINATES
 
     where = f"{ref.text()}"
@@ -82,11 +77,6 @@ def resolve(ref: StateRef, scene, *, path: str, spring: bool) -> tuple[int, int,
         if not (path or "").startswith(("torque[", "actuator[")):
             raise SceneError("an input ({input = value}) drives a torque or an actuator only", path=path)
         return PROBE_KINDS["input"], -1, 0  # compile_scene numbers the inputs
-    if ref.func in SPRING_VARIABLES:
-        if not spring:
-            raise SceneError(f"{where}: the deflection variables d and dd exist in a spring's tension law only",
-                             path=path)
-        return PROBE_KINDS["spring_d" if ref.func == "d" else "spring_dd"], -1, 0
     kind, what = STATE_FUNCTIONS[ref.func]
     dim = scene.dimension
     if kind == "joint":

@@ -18,7 +18,7 @@ Grammar (no Python eval anywhere: a tokenizer and a recursive-descent parser)::
     unary   := ('-' | '+') unary | power           # so -2^2 = -4
     power   := primary (('^' | '**') unary)?        # right associative: 2^3^2 = 512
     primary := NUMBER | 't' | 'pi' | 'e' | FUNC '(' expr (',' expr)* ')' | '(' expr ')' | STATE
-    STATE   := SFUNC '(' QUOTED (',' INTEGER)? ')' | 'd' | 'dd'   # drive, force, spring laws: statelaw.py
+    STATE   := SFUNC '(' QUOTED (',' INTEGER)? ')'   # drive and force laws: statelaw.py
 
 Every form compiles to one flat representation (:class:`CompiledLaw`): segments with start times,
 each with a postfix program, the encoding that ``cpp/include/twinbody/timefn.hpp`` evaluates.
@@ -36,7 +36,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from .errors import ExpressionError
-from .statelaw import ALLOWED_STATE, SPRING_VARIABLES, STATE_FUNCTIONS
+from .statelaw import ALLOWED_STATE, STATE_FUNCTIONS
 
 __all__ = [
     "CompiledLaw", "Breakpoint", "compile_law", "compile_expression", "eval_law", "first_nonfinite",
@@ -70,7 +70,7 @@ FUNCTIONS: dict[str, tuple[int, int]] = {  # name -> (opcode, number of argument
 }
 ALLOWED = ("allowed: numbers (2, 0.5, .5, 1e-3), the variable t, the constants pi and e, "
            "operators + - * / ^ (or **) and parentheses, functions "
-           + " ".join(FUNCTIONS_1) + ", and min(a,b) max(a,b) atan2(y,x); in drive, force and spring laws "
+           + " ".join(FUNCTIONS_1) + ", and min(a,b) max(a,b) atan2(y,x); in drive and force laws "
            + ALLOWED_STATE)
 
 
@@ -386,8 +386,7 @@ class _Parser:
                 self.emit(PUSH, CONSTANTS[name])
             elif name in FUNCTIONS:
                 self.call(tok)
-            elif ((name in STATE_FUNCTIONS and (self.refs is not None or self.tok.kind == "("))
-                  or (name in SPRING_VARIABLES and self.refs is not None)):
+            elif name in STATE_FUNCTIONS and (self.refs is not None or self.tok.kind == "("):
                 self.state(tok)
             else:
                 hint = None
@@ -413,38 +412,35 @@ class _Parser:
             raise self.err(tok, f"unexpected {self.describe(tok)}", "an operand is missing")
 
     def state(self, name_tok: _Tok) -> None:
-        """A state reference (statelaw.py): q('arm'), q('base', 1), x('body'), ..., or d, dd."""
+        """A state reference (statelaw.py): q('arm'), q('base', 1), x('body'), ..."""
         from .statelaw import MAX_SLOTS, StateRef
 
         name = name_tok.text
         if self.refs is None:
             raise self.err(name_tok, f"{name!r} reads the state, which this law cannot",
-                           hint="only drive, force and spring laws read the state")
-        if name in SPRING_VARIABLES:
-            ref = StateRef(name)
-        else:
-            usage = f"{name}('name')" + (f" or {name}('name', k)" if STATE_FUNCTIONS[name][0] == "joint" else "")
-            open_tok = self.tok
-            if open_tok.kind != "(":
-                raise self.err(open_tok if open_tok.kind != "end" else name_tok,
-                               f"state function {name!r} without parentheses", f"write {usage}")
+                           hint="only drive and force laws read the state")
+        usage = f"{name}('name')" + (f" or {name}('name', k)" if STATE_FUNCTIONS[name][0] == "joint" else "")
+        open_tok = self.tok
+        if open_tok.kind != "(":
+            raise self.err(open_tok if open_tok.kind != "end" else name_tok,
+                           f"state function {name!r} without parentheses", f"write {usage}")
+        self.i += 1
+        arg = self.tok
+        if arg.kind != "str" or not arg.text:
+            raise self.err(arg, f"state function {name!r} takes a quoted name", f"write {usage}")
+        self.i += 1
+        index = None
+        if self.tok.kind == "," and STATE_FUNCTIONS[name][0] == "joint":
             self.i += 1
-            arg = self.tok
-            if arg.kind != "str" or not arg.text:
-                raise self.err(arg, f"state function {name!r} takes a quoted name", f"write {usage}")
+            k = self.tok
+            if k.kind != "num" or k.value != int(k.value):
+                raise self.err(k, "the coordinate index must be an integer number", f"write {usage}")
+            index = int(k.value)
             self.i += 1
-            index = None
-            if self.tok.kind == "," and STATE_FUNCTIONS[name][0] == "joint":
-                self.i += 1
-                k = self.tok
-                if k.kind != "num" or k.value != int(k.value):
-                    raise self.err(k, "the coordinate index must be an integer number", f"write {usage}")
-                index = int(k.value)
-                self.i += 1
-            if self.tok.kind != ")":
-                raise self.err(self.tok, f"unexpected {self.describe(self.tok)}", f"write {usage}")
-            self.i += 1
-            ref = StateRef(name, arg.text, index)
+        if self.tok.kind != ")":
+            raise self.err(self.tok, f"unexpected {self.describe(self.tok)}", f"write {usage}")
+        self.i += 1
+        ref = StateRef(name, arg.text, index)
         if ref not in self.refs:
             if len(self.refs) >= MAX_SLOTS:
                 raise self.err(name_tok, f"more than {MAX_SLOTS} distinct state quantities in one law",

@@ -315,7 +315,7 @@ class ExplicitStepper {
   void check_energy();
   void check_totals(const ExTotals& t);
   int worst_joint(double* value);
-  void sync_frames();                          // stepper state => d_.frames / frames3 (explicit_follow.cpp)
+  void sync_frames(bool predicted = false);    // stepper state => d_.frames / frames3 (explicit_follow.cpp)
   void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)
   void follow_masses();
   void push_penalty();  // kp_, cp_ into the fast-path structs

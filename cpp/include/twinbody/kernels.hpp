@@ -23,23 +23,18 @@ void joint_second(const Model& m, const Data& d, int j, const double* w, const d
 // (q, v, frames) => Data.probe: the state the laws read (update_frames calls it; state_laws.cpp)
 void eval_probes(const Model& m, Data& d, const double* q, const double* v);
 
-// the state slots of law L from Data.probe; local = a spring's (deflection, rate) or null
-inline void law_slots(const Model& m, const Data& d, const TimeLaw& L, const double* local, double* x) {
-  for (size_t k = 0; k < L.vars.size(); ++k) {
-    const int p = L.vars[k];
-    const ProbeKind kind = m.probes[p].kind;
-    x[k] = kind == ProbeKind::SpringD ? (local ? local[0] : 0.0)
-           : kind == ProbeKind::SpringDd ? (local ? local[1] : 0.0) : d.probe[p];
-  }
+// the state slots of law L from Data.probe
+inline void law_slots(const Data& d, const TimeLaw& L, double* x) {
+  for (size_t k = 0; k < L.vars.size(); ++k) x[k] = d.probe[L.vars[k]];
 }
 
 // law i (i < 0: 0) at t and the state in Data.probe
-inline double law_value(const Model& m, const Data& d, int i, double t, const double* local = nullptr) {
+inline double law_value(const Model& m, const Data& d, int i, double t) {
   if (i < 0) return 0.0;
   const TimeLaw& L = m.laws[i];
   if (!L.has_state()) return L.eval(t);
   double x[kLawMaxVars];
-  law_slots(m, d, L, local, x);
+  law_slots(d, L, x);
   return L.eval(t, x);
 }
 

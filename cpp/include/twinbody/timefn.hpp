@@ -13,8 +13,8 @@
 //
 // State laws. A law may also read the state (statelaw.py): VAR pushes x[int(arg)], slot k of the
 // law's state vector, which the caller fills from vars[k], an index into the Model's probes (a
-// joint coordinate or rate, a body position or velocity, a spring's deflection or its rate: see
-// ProbeKind, evaluated once per force evaluation into Data::probe by eval_probes()). The
+// joint coordinate or rate, a body position or velocity, an input: see ProbeKind, evaluated once
+// per force evaluation into Data::probe by eval_probes()). The
 // evaluator is a template on the scalar: with T = Dual<kLawMaxVars> seeded on the slots it gives
 // the law's exact partial derivatives with respect to them (the MBD Jacobian, state_laws.cpp).
 // A law without state (vars empty) never reads x, which may then be null.
@@ -46,10 +46,9 @@ constexpr int kLawMaxVars = 8;    // state slots per law (statelaw.MAX_SLOTS)
 
 // What a probe reads (statelaw.PROBE_KINDS): body coordinate q[iq + comp] (planar x, y, angle;
 // spatial x, y, z) and velocity v[iv + comp]; joint coordinate comp (0 translation, 1 rotation:
-// outputs.hpp's coordinates) and its rate; a spring's deflection L - L0 and its rate (the
-// spring evaluating the law supplies them: index -1); an input the user sets (Data::input[index],
-// held until the next set: a constant to the solvers).
-enum class ProbeKind : int { BodyQ = 0, BodyV = 1, JointQ = 2, JointQd = 3, SpringD = 4, SpringDd = 5, Input = 6 };
+// outputs.hpp's coordinates) and its rate; an input the user sets (Data::input[index], held until
+// the next set: a constant to the solvers).
+enum class ProbeKind : int { BodyQ = 0, BodyV = 1, JointQ = 2, JointQd = 3, Input = 4 };
 struct Probe {
   ProbeKind kind = ProbeKind::BodyQ;
   int index = 0, comp = 0;
