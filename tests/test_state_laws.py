@@ -21,7 +21,7 @@ from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.timelaw import compile_law
 
-from helpers import check_ida_jacobian
+from helpers import check_ida_jacobian, sigint_at
 
 
 # ------------------------------------------------------------------------------- grammar, errors
@@ -365,3 +365,48 @@ def test_simulation_streams_and_stops_on_ctrl_c(tmp_path):
     sim.close()
     back = tb.Result.load(tmp_path / "i.h5")
     assert np.array_equal(back.t, e.partial.t)
+
+
+@pytest.mark.parametrize("method,opts,held", [("mbd", {}, [1, 2, 3, 4, 5, 5]), ("fe", {"dt": 1e-4}, [1, 1, 2, 3, 4, 5])])
+def test_held_inputs_are_a_stored_column(tmp_path, method, opts, held):
+    """The inputs held at each row are stored (in memory and in the file), so the drive values a
+    Result derives lazily are the held ones, also read back from the file in a fresh Result (whose
+    model, compiled from the scene's text, starts from the scene's input 0). Input k set before
+    advance k: the MBD row at the set's time is the restart's (the new input), the FE row keeps
+    the input its a_n was stepped with (the set acts from the kick at t_n on), except at t0."""
+    import h5py
+
+    path = tmp_path / f"{method}.h5"
+    sim = tb.Simulation(_pendulum({"input": 0.0}), method=method, output=path, flush_seconds=0.0, **opts)
+    for k in range(1, 6):
+        sim.set_input("servo", float(k))
+        sim.advance(to=0.1 * k)
+    res = sim.result()
+    sim.close()
+    assert np.array_equal(res.drive("servo"), held)
+    with h5py.File(path) as f:
+        assert np.array_equal(f["inputs"][:, 0], held)
+    with tb.Result.open(path) as back:
+        assert back.file_backed and np.array_equal(np.asarray(back.drive_values)[:, 0], held)
+
+
+def test_a_run_with_inputs_keeps_them_in_its_file_and_resumes(tmp_path):
+    """simulate() holds a scene's inputs at their values: the file's inputs column, keep='file'
+    and a resume after Ctrl-C (the column copied and continued) give the uninterrupted run's rows
+    bit for bit (FE), with the drive at the input's value."""
+    import h5py
+
+    from twinbody.stream import RunInterrupted
+
+    scene = _pendulum({"input": 2.5}, t_end=0.05)
+    scene.output_interval = 1e-4  # 500 rows: progress is called about 100 times
+    out = tmp_path / "r.h5"
+    with pytest.raises(RunInterrupted):
+        tb.simulate(scene, method="fe", dt=1e-5, output=out, keep="file", progress=sigint_at(30))
+    res = tb.resume(out, keep="file")
+    ref = tb.simulate(scene, method="fe", dt=1e-5)
+    assert res.file_backed and np.array_equal(np.asarray(res.q), ref.q)
+    assert np.all(np.asarray(res.drive_values) == 2.5)
+    res.close()
+    with h5py.File(out) as f:
+        assert f["inputs"].shape == (len(ref.t), 1) and np.all(f["inputs"][:] == 2.5)

@@ -3,8 +3,9 @@
 
 Both paths reuse their solvers' machinery (solvers/explicit.py's set-up and stepper,
 solvers/ida.py's consistent start and integrator); every advance() or step() records one output
-row, so that result() is the usual Result of those rows. Inputs are the drives declared
-``value = {input = VALUE}`` in the scene (docs/scene-format.md), held until the next set: on the FE
+row in a RunRecorder (twinbody.recorder: the rows, the file they stream to, the Result), with
+the inputs held at each row as a stored column, so that result() is the usual Result of those
+rows. Inputs are the drives declared ``value = {input = VALUE}`` in the scene (docs/scene-format.md), held until the next set: on the FE
 path from the current step on (F_n is recomputed, the next kick applies it: a zero-order hold from
 t_n), on the MBD path a restart of IDA at the current time (a breakpoint: fresh accelerations and
 multipliers). docs/python-api.md has the cost of a Python loop against a state law.
@@ -18,6 +19,8 @@ import numpy as np
 from . import _core
 from .errors import SolverError
 from .model import FORMULATIONS, CompiledScene, compile_scene
+from .recorder import RunRecorder, stored_shapes
+from .result import Deriver
 from .scene import Scene, load_scene
 
 CHUNK = 20000  # FE steps per C++ call between checks for Ctrl-C
@@ -33,14 +36,14 @@ class State:
 
     def __init__(self, sim: "Simulation"):
         self._sim = sim
-        self.t = float(sim._T[-1])
-        self.qvec, self.vvec = sim._qv(-1)
+        self.t = sim.t
+        self.qvec, self.vvec = (x.copy() for x in sim._qv(-1))
         self._res = None
 
     @property
     def result(self):
         if self._res is None:
-            self._res = self._sim._result(slice(-1, None))
+            self._res = self._sim._result(last=True)
         return self._res
 
     def _joint(self, name: str, k, rate: bool) -> float:
@@ -98,7 +101,8 @@ class Simulation:
     formulation, baumgarte, linear_solver, velocity_scale, max_order, max_step, max_num_steps,
     redundant, assembly, backend; FE: dt, kp, damping_ratio, safety, equilibrium_start,
     max_separation, energy_growth, max_dissipation, max_angle, follow_masses, generic, assembly).
-    ``output=``: stream the rows to an HDF5 file (.h5) as ``simulate`` does."""
+    ``output=``: stream the rows to an HDF5 file (.h5) as ``simulate`` does (every row but the
+    last as it goes: an input set at the last row's time still changes it; all of them at close())."""
 
     def __init__(self, scene, method: str = "mbd", *, output=None, flush_seconds: float | None = None, **options):
         if not isinstance(scene, Scene):
@@ -106,20 +110,26 @@ class Simulation:
         if method not in ("mbd", "fe"):
             raise SolverError(f"unknown method {method!r}: 'mbd' or 'fe'")
         self.method = method
-        self._rows: list = []  # per output: (t, a, b, c, ...) arrays of the path
-        self._T: list[float] = []
-        self._inputs: list[np.ndarray] = []  # per row: the inputs held there
         self.restarts = 0
         self._interrupted = False
-        self._held = np.zeros(0)
+        self._closed = False
         if method == "fe":
-            self._init_fe(scene, options)
+            buffers, path_columns, extra, derive = self._init_fe(scene, options)
         else:
-            self._init_mbd(scene, options)
-        from .stream import open_sink
+            buffers, path_columns, extra, derive = self._init_mbd(scene, options)
+        cs = self.cs
 
-        self._sink = open_sink(output, flush_seconds)
-        self._write(1)
+        def columns(lo: int, hi: int) -> dict:  # copies: the last row may change, the buffers grow
+            return {k: np.array(x) for k, x in path_columns(cs, self._rec.buf, lo, hi).items()}
+
+        self._rec = RunRecorder(cs, buffers=dict(buffers, inputs=(len(self._held),)), rows=64, columns=columns,
+                                shapes=stored_shapes(cs, extra), meta=self._meta, output=output,
+                                flush_seconds=flush_seconds, derive=derive)
+        self._rec.start()  # the file, before the first row
+        if method == "fe":
+            self._record_fe(float(self._sys.time), self._sys.record())
+        else:
+            self._record_mbd(0.0, self._y0, self._yp0)
 
     # ---- set-up
     def _init_fe(self, scene, o):
@@ -144,10 +154,10 @@ class Simulation:
         self._fe_opts = o
         self._meta = dict(method="fe", dt=S.plan.dt, follow_masses=follow, status="running", simulation=True,
                           assembly=S.assembly.as_meta())
-        first = self._sys.record()
-        self._append_fe(float(self._sys.time), first)
-        self._dae = _core.DaeSystem(self.cs.model)
         self._groups = explicit.penalty.row_groups(self._sys)
+        nj = len(self.cs.joint_names)
+        return (explicit.row_buffers(self._sys, nj), explicit.columns, {"joint_violation": (nj,)},
+                Deriver(model=self.cs.model))
 
     def _init_mbd(self, scene, o):
         from .solvers import ida
@@ -177,14 +187,13 @@ class Simulation:
         self._mbd_opts = dict(o, formulation=form, rtol=rtol)
         self._meta = dict(method="mbd", formulation=form, rtol=rtol, backend=backend, linear_solver_impl=impl,
                           status="running", simulation=True, assembly=assembled.as_meta())
-        y0, yp0 = ida._pack(sys, 0.0, q, v, a, lam)
-        self._init_ida(0.0, y0, yp0)
-        self._rows.append((y0.copy(), yp0.copy()))
-        self._T.append(0.0)
-        self._inputs.append(self._held.copy())
+        self._y0, self._yp0 = ida._pack(sys, 0.0, q, v, a, lam)
+        self._init_ida(0.0, self._y0, self._yp0)
         from .solvers.ida_backends import Outputs
 
         self._one = Outputs(1, sys.layout["n"])
+        return (ida.row_buffers(sys.layout), lambda cs_, B, lo, hi: ida.columns(sys, cs_, B, lo, hi), None,
+                Deriver(system=sys))
 
     def _init_ida(self, t, y, yp):
         r = self._solver.init(t, y, yp)
@@ -199,45 +208,70 @@ class Simulation:
             raise SolverError(f"unknown option{'s' if len(bad) > 1 else ''} {', '.join(bad)} for this method; "
                               f"known: {', '.join(sorted(known))}")
 
-    # ---- rows
-    def _append_fe(self, t, rec):
-        self._rows.append(tuple(np.asarray(rec[k], float).copy() for k in ("q", "v", "a", "lam", "e")) +
-                          (np.array([rec[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]),))
-        self._T.append(t)
-        self._inputs.append(self._held.copy())
+    # ---- rows (in the recorder's buffers; row i: buffer row i, keep="memory")
+    def _new_row(self) -> int:
+        """The buffer row the next output goes to (the buffers grown when full)."""
+        if self._rec.room() <= 0:
+            self._rec.grow()
+        return self._rec.count
+
+    def _commit(self, i: int) -> None:
+        """Row i (a new one, or the last one changed) is complete: its inputs, its deflections (FE)."""
+        B = self._rec.buf
+        B["inputs"][i] = self._held
+        if self.method == "fe":
+            from .solvers.explicit import deflections
+
+            B["sep"][i] = deflections(self.cs, self._groups, B["e"][i:i + 1])[0]
+        if i == self._rec.count:
+            self._rec.commit(1)
+            rec = self._rec
+            if rec.sink is not None and rec.sink.due(rec.rows):
+                rec.flush(rec.rows - 1)
+
+    def _record_fe(self, t, rec, i: int | None = None):
+        B = self._rec.buf
+        i = self._new_row() if i is None else i
+        B["t"][i] = t
+        for k, key in (("q", "q"), ("v", "v"), ("a", "a"), ("lam", "lam"), ("e", "e")):
+            B[k][i] = rec[key]
+        B["tot"][i] = [rec[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]
+        self._commit(i)
+
+    def _record_mbd(self, t, y, yp, i: int | None = None):
+        B = self._rec.buf
+        i = self._new_row() if i is None else i
+        B["T"][i], B["Y"][i], B["YP"][i] = t, y, yp
+        self._commit(i)
 
     def _qv(self, i):
+        B = self._rec.buf
+        i = i % self._rec.count
         if self.method == "fe":
-            return self._rows[i][0], self._rows[i][1]
+            return B["q"][i], B["v"][i]
         L = self._sys.layout
-        y = self._rows[i][0]
+        y = B["Y"][i]
         return y[L["iq"]:L["iq"] + self._sys.nq], y[L["iv"]:L["iv"] + self._sys.nv]
 
-    def _result(self, sl: slice):
-        T = np.asarray(self._T[sl], float)
-        rows = self._rows[sl]
-        inputs = np.asarray(self._inputs[sl], float).reshape(len(T), len(self._held))
+    def _stats(self) -> dict:
         if self.method == "fe":
-            from .solvers.explicit import _result
+            return dict(steps=int(self._sys.steps))
+        return dict(self._sys.counts, reinitializations=self.restarts)
 
-            cols = [np.stack([r[k] for r in rows]) for k in range(6)]
-            return _result(self.cs, T, *cols, dict(steps=int(self._sys.steps)), dict(self._meta), self._groups,
-                           dae=self._dae, inputs=inputs)
-        from .solvers.ida import _result
+    def _result(self, last: bool = False):
+        """The Result of every row (last: of the last row only)."""
+        rec = self._rec
+        if not last:
+            return rec.result(self._stats(), dict(self._meta))
+        from .recorder import make_result
 
-        Y = np.stack([r[0] for r in rows])
-        YP = np.stack([r[1] for r in rows])
-        return _result(self._sys, self.cs, T, Y, YP, dict(self._sys.counts, reinitializations=self.restarts),
-                       dict(self._meta), inputs=inputs)
-
-    def _write(self, upto: int) -> None:
-        if self._sink is not None:
-            self._sink.write_upto(upto, lambda sl: self._result(sl))
+        return make_result(self.cs, stats=self._stats(), meta=dict(self._meta, **rec.base_meta), derive=rec.derive,
+                           columns=rec.columns(rec.count - 1, rec.count))
 
     # ---- the user's calls
     @property
     def t(self) -> float:
-        return float(self._T[-1])
+        return float(self._rec.buf["t" if self.method == "fe" else "T"][self._rec.count - 1])
 
     @property
     def state(self) -> State:
@@ -280,36 +314,34 @@ class Simulation:
         k = self.cs.inputs.index(name)
         self._sys.set_input(k, value)
         self._held[k] = value
-        if self.method == "fe" and int(self._sys.steps) == 0:  # before the first step: the start itself
-            self._sys.reset(self._S.t0, self._S.q0, self._S.v0, self._S.plan.dt)  # (v_{-1/2} with this input)
-            del self._rows[-1], self._T[-1], self._inputs[-1]
-            self._append_fe(float(self._sys.time), self._sys.record())
-        if self.method == "mbd":  # a breakpoint: restart from the last row with fresh a, lambda
-            from .solvers import ida
+        last = self._rec.count - 1
+        if self.method == "fe":
+            if int(self._sys.steps) == 0:  # before the first step: the start itself (v_{-1/2} with this input)
+                self._sys.reset(self._S.t0, self._S.q0, self._S.v0, self._S.plan.dt)
+                self._record_fe(float(self._sys.time), self._sys.record(), i=last)
+            return  # (after it: the row at t_n keeps the input its a_n was stepped with)
+        # MBD: a breakpoint, a restart from the last row with fresh a, lambda
+        from .solvers import ida
 
-            y = self._rows[-1][0]
-            q, v = self._qv(-1)
-            a, lam = ida.accelerations(self._sys, self.cs, self.t, q, v)
-            y1, yp1 = ida._pack(self._sys, self.t, q, v, a, lam, energy=y)
-            self._rows[-1] = (y1, yp1)  # the row at t carries the right limits, as at a jump
-            self._inputs[-1] = self._held.copy()
-            self._init_ida(self.t, y1, yp1)
-            self.restarts += 1
+        y = self._rec.buf["Y"][last].copy()
+        q, v = self._qv(-1)
+        a, lam = ida.accelerations(self._sys, self.cs, self.t, q, v)
+        y1, yp1 = ida._pack(self._sys, self.t, q, v, a, lam, energy=y)
+        self._record_mbd(self.t, y1, yp1, i=last)  # the row at t carries the right limits, as at a jump
+        self._init_ida(self.t, y1, yp1)
+        self.restarts += 1
 
     def result(self):
         """The usual Result of the rows recorded so far (one per advance or step, and t0)."""
-        res = self._result(slice(None))
+        res = self._result()
         res.meta["status"] = "interrupted" if self._interrupted else "ok"
-        if self._sink is not None:
-            self._write(len(self._T))
-            res.meta["output"] = str(self._sink.path)
         return res
 
     def close(self) -> None:
-        """Finish the streamed file (output=) with the Result so far."""
-        if self._sink is not None:
-            self._sink.close(self.result(), "interrupted" if self._interrupted else "ok")
-            self._sink = None
+        """Finish the streamed file (output=) with every row so far."""
+        if not self._closed:
+            self._closed = True
+            self._rec.close(self.result(), "interrupted" if self._interrupted else "ok")
 
     # ---- the paths
     def _interrupt(self, path: str):
@@ -317,14 +349,14 @@ class Simulation:
 
         self._interrupted = True
         res = self.result()
-        msg = interrupted_message(self.cs.scene.name, path, self.t, len(self._T), self._sink and self._sink.path)
-        raise RunInterrupted(msg, time=self.t, partial=res, output=self._sink and self._sink.path)
+        msg = interrupted_message(self.cs.scene.name, path, self.t, self._rec.rows, self._rec.output)
+        raise RunInterrupted(msg, time=self.t, partial=res, output=self._rec.output)
 
     def _fe_steps(self, n: int) -> None:
         from .solvers import explicit
         from .stream import catch_interrupt
 
-        sys, nq, nv, nc = self._sys, self._sys.nq, self._sys.nv, self._sys.nc
+        sys = self._sys
         with catch_interrupt() as stop:
             while n > 0:
                 m = min(n, CHUNK)
@@ -332,28 +364,25 @@ class Simulation:
                     done = sys.advance(m)
                     ok = done == m and sys.status == 0
                 else:
-                    Q, V, A = np.empty((1, nq)), np.empty((1, nv)), np.empty((1, nv))
-                    L, E, T = np.empty((1, nc)), np.empty((1, nc)), np.empty((1, 5))
-                    ok = sys.run(np.array([m], np.int64), Q, V, A, L, E, T) == 1
+                    i, B = self._new_row(), self._rec.buf
+                    ok = sys.run(np.array([m], np.int64), B["q"][i:], B["v"][i:], B["a"][i:], B["lam"][i:],
+                                 B["e"][i:], B["tot"][i:]) == 1
                     if ok:
-                        self._rows.append((Q[0], V[0], A[0], L[0], E[0], T[0]))
-                        self._T.append(float(sys.time))
-                        self._inputs.append(self._held.copy())
+                        B["t"][i] = float(sys.time)
+                        self._commit(i)
                 n -= m
                 if not ok:
-                    res = self.result()
+                    res = self._result()
                     o = self._fe_opts
                     msg = explicit.failure_message(self.cs, sys, self._S.plan, res, dt=o.get("dt"), kp=o.get("kp"),
                                                    sep=self._sep, max_dissipation=o.get(
                                                        "max_dissipation", explicit.DEFAULT_MAX_DISSIPATION),
-                                                   t_last=self.t, sink=self._sink)
+                                                   t_last=self.t, output=self._rec.output)
                     raise SolverError(msg, time=float(sys.time), partial=res)
                 if stop.requested:
                     if n > 0:  # record where it stopped
-                        self._append_fe(float(sys.time), sys.record())
+                        self._record_fe(float(sys.time), sys.record())
                     self._interrupt("FE")
-        if self._sink is not None and self._sink.due(len(self._T)):
-            self._write(len(self._T))
 
     def _mbd_to(self, to: float) -> None:
         from .solvers import ida
@@ -381,10 +410,6 @@ class Simulation:
                         y, yp = ida._pack(sys, b, q, v, a, lam, energy=y)
                         self._init_ida(b, y, yp)
                     if b == to:
-                        self._rows.append((y, yp))
-                        self._T.append(float(self._one.T[0]))
-                        self._inputs.append(self._held.copy())
+                        self._record_mbd(float(self._one.T[0]), y, yp)
                 if stop.requested:
                     self._interrupt("MBD")
-        if self._sink is not None and self._sink.due(len(self._T)):
-            self._write(len(self._T))
