@@ -144,3 +144,18 @@ def write_file(folder: Path, text: str, name: str) -> Path:
     path = Path(folder) / name
     path.write_text(text)
     return path
+
+
+def sigint_at(call: int):
+    """A progress callback that sends this process SIGINT (Ctrl-C) at its call-th call."""
+    import os
+    import signal
+
+    calls = []
+
+    def progress(f):
+        calls.append(f)
+        if len(calls) == call:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    return progress

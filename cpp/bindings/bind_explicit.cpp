@@ -180,6 +180,8 @@ void bind_explicit(py::module_& m) {
              d["e"] = e;
              return d;
            })
+      .def("set_input", [](ExplicitSystem& s, int k, double value) { s.stepper.set_input(k, value); },
+           py::arg("k"), py::arg("value"), "Input k := value from the current step on (F_n again).")
       // the stepper's whole state (explicit.hpp: snapshot, restore): a resumed run continues bit for bit
       .def("snapshot",
            [](const ExplicitSystem& s) {

@@ -16,6 +16,8 @@
 // when the joint is done.
 // Force elements (springs, torques, point forces, actuators) and the bodies' own rows (kinematics,
 // inertia, gyroscopic terms, normalization) by hand as well, in the same (r, e), (rdot, w_B).
+// These hold each drive law's value u fixed; a law that reads the state adds Qhat du/dy
+// (state_laws.cpp, add_state_law_jacobian).
 #include <stdexcept>
 #include <string>
 
@@ -598,15 +600,18 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
   for (const Spring& s : m.springs)
     spring_jacobian(m, d, L, s, s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, y, yp, fr, acc);
   for (const Torque& tq : m.torques) {
-    const Vec3 tau = m.law(tq.law, t) * tq.axis;
+    const Vec3 tau = law_value(m, d, tq.law, t) * tq.axis;
     const Slot sb = make_slot(m, d, L, tq.body, y, yp), sr = make_slot(m, d, L, tq.reaction, y, yp);
     torque_on(sb, 1.0, tau, sb, nullptr, fr, acc);
     torque_on(sr, -1.0, tau, sr, nullptr, fr, acc);
   }
   for (const PointForce& pf : m.forces)
     point_force_jacobian(make_slot(m, d, L, pf.body, y, yp), pf.s,
-                         Vec3(m.law(pf.law[0], t), m.law(pf.law[1], t), m.law(pf.law[2], t)), fr, acc);
-  for (const Actuator& a : m.actuators) actuator_jacobian(m, d, L, a, m.law(a.law, t), y, yp, fr, acc);
+                         Vec3(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t),
+                              law_value(m, d, pf.law[2], t)),
+                         fr, acc);
+  for (const Actuator& a : m.actuators) actuator_jacobian(m, d, L, a, law_value(m, d, a.law, t), y, yp, fr, acc);
+  if (!m.probes.empty()) add_state_law_jacobian(m, d, L, t, y, acc);  // the laws' dependence on the state
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);
   add_removed_rows(L, acc);

@@ -150,6 +150,7 @@ void ExplicitStepper::set_limits(double max_separation, double energy_growth, do
 template <bool kRecord>
 void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* tot) {
   if (spatial_) return eval_forces3<kRecord>(t, lam, e, tot);
+  if (!m_.probes.empty()) state_probes();
   ExBody* B = b_.data();
   const int nb1 = static_cast<int>(b_.size());
   for (int i = 0; i < nb1; ++i) {
@@ -243,7 +244,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
   const double h = 0.5 * dt_;
   for (const ExTorque& tq : torques_) {
-    const double T = laws_.value(tq.law, t, h);
+    const double T = drive(tq.law, t, h);
     B[tq.b].tq += T;
     B[tq.b].ptq += T;
     B[tq.r].tq -= T;
@@ -251,7 +252,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
   for (const ExForce& pf : forces_) {
     ExBody& A = B[pf.b];
-    const double Fx = laws_.value(pf.law[0], t, h), Fy = laws_.value(pf.law[1], t, h);
+    const double Fx = drive(pf.law[0], t, h), Fy = drive(pf.law[1], t, h);
     const double Px = A.c * pf.sx - A.s * pf.sy, Py = A.s * pf.sx + A.c * pf.sy;
     add_force(A, Px, Py, Fx, Fy);
     A.pfx += Fx;
@@ -417,6 +418,12 @@ void ExplicitStepper::reset(double t0, const double* q, const double* v, double 
   e_scale_ = std::abs(tot.kinetic) + std::abs(tot.potential) + tot.penalty_energy;
   v_grav0_ = tot.gravity;
   e_peak_ = 0.0;
+}
+
+void ExplicitStepper::set_input(int k, double value) {
+  if (k < 0 || k >= static_cast<int>(d_.input.size())) throw std::invalid_argument("input index out of range");
+  d_.input[k] = value;
+  eval_forces<false>(time(), nullptr, nullptr, nullptr);
 }
 
 long ExplicitStepper::advance(long nsteps) {

@@ -146,7 +146,7 @@ def make_result(cs, *, stats: dict, meta: dict, derive=None, columns: dict | Non
     if "joint_violation" in c:  # the FE path's penalty deflections
         outputs = dict(outputs or {}, violation=c["joint_violation"])
     return Result(t=c.get("t"), q=c.get("q"), v=c.get("v"), a=c.get("a"), multipliers=c.get("multipliers"),
-                  work=c.get("energy/work"), dissipated=c.get("energy/dissipated"),
+                  inputs=c.get("inputs"), work=c.get("energy/work"), dissipated=c.get("energy/dissipated"),
                   penalty_energy=c.get("energy/penalty"), outputs=outputs, store=store, derive=derive,
                   names=names_of(cs), joint_rows=cs.joint_rows, stats=stats, meta=meta, body_layout=cs.body_layout,
                   body_kinds=cs.body_kinds, dim=cs.dim)
@@ -164,8 +164,21 @@ def stored_shapes(cs, extra: dict | None = None) -> dict[str, tuple]:
     nc = sum(n for _, n in cs.joint_rows)
     out = {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "multipliers": (nc,), "energy/work": (),
            "energy/dissipated": (), "energy/penalty": ()}
+    if cs.inputs:
+        out["inputs"] = (len(cs.inputs),)
     out.update(extra or {})
     return out
+
+
+def input_columns(cs, buf: dict, lo: int, hi: int) -> dict:
+    """The stored column of the inputs held at rows lo .. hi - 1 (scenes with ``{input = v}``
+    drives; the drive values derive from them): the buffer ``inputs`` (a Simulation sets them
+    between rows), else the scene's values (a run of simulate holds them throughout)."""
+    if not cs.inputs:
+        return {}
+    if "inputs" in buf:
+        return {"inputs": buf["inputs"][lo:hi]}
+    return {"inputs": np.broadcast_to(np.asarray(cs.model["inputs"], float), (hi - lo, len(cs.inputs)))}
 
 
 def check_size(cs, method: str, rows: int, row_bytes: int, keep: str, output, max_output_bytes: float) -> None:
@@ -285,17 +298,29 @@ class RunRecorder:
         self.written = self.base = self.sink.rows
         self.flush()
 
-    def flush(self) -> None:
-        """Write the rows not yet in the file (keep="file": then reuse the buffers)."""
+    def flush(self, upto: int | None = None) -> None:
+        """Write the rows not yet in the file (keep="file": then reuse the buffers); ``upto``
+        (keep="memory"): only the rows before that one (a Simulation's last row may still change)."""
         if self.sink is None or self.sink.closed:
             return
         lo = self.written - self.base
-        if self.rows > self.written:
-            self.sink.append(self.columns(lo, self.count), self.snapshot() if self.snapshot is not None else None)
-            self.written = self.rows
+        end = self.rows if upto is None or self.keep == "file" else min(int(upto), self.rows)
+        if end > self.written:
+            self.sink.append(self.columns(lo, end - self.base), self.snapshot() if self.snapshot is not None else None)
+            self.written = end
         if self.keep == "file":
             self.base += self.count
             self.count = 0
+
+    def grow(self) -> None:
+        """keep="memory": twice the buffers' rows (a run whose row count is not known ahead: a
+        Simulation)."""
+        cap = 2 * self.capacity
+        for k, b in self.buf.items():
+            nb = np.empty((cap, *b.shape[1:]))
+            nb[:self.count] = b[:self.count]
+            self.buf[k] = nb
+        self.capacity = cap
 
     def make_room(self) -> None:
         """Flush when the solver cannot write another row or the file is due a chunk."""

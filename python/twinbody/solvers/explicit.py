@@ -83,7 +83,7 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
-from ..recorder import OutputGrid, RunRecorder, requested_times, stored_shapes
+from ..recorder import OutputGrid, RunRecorder, input_columns, requested_times, stored_shapes
 from ..result import Deriver, Result
 from ..scene import Scene, load_scene
 from .assembly import assemble, judge
@@ -143,6 +143,24 @@ class _Setup:
         self.cs.memo[key] = (self.q0, self.v0, self.lam0, self.assembly, self.plan)
 
 
+def configure(S: _Setup, *, max_separation, energy_growth, max_angle, max_dissipation, follow_masses,
+              generic) -> tuple[float, bool]:
+    """The stepper of a set-up given its penalties, limits and policy, and reset to the start (a
+    run's or a Simulation's); returns (max_separation used, follow_masses used)."""
+    cs, sys, plan = S.cs, S.sys, S.plan
+    sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
+    follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
+    sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
+    sys.set_follow(follow, plan.safety)
+    # the energy scale's floor: lifting the scene by its length scale (a pendulum released at rest
+    # at its potential's datum starts with no energy, yet moves)
+    floor = sum(b.mass for b in cs.scene.bodies) * float(np.linalg.norm(cs.scene.gravity)) * length_scale(cs)
+    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
+                   1e300 if max_dissipation is None else float(max_dissipation), floor)
+    sys.reset(S.t0, S.q0, S.v0, plan.dt)
+    return sep, follow
+
+
 def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, assembly: str = "raise"):
     """The scene's initial state assembled onto the joints as on the MBD path (solvers/assembly.py:
     nothing moves when the joints are closed, exact bodies are kept, what moved is reported and
@@ -189,17 +207,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise SolverError(f"dt = {plan.dt:.4g} s is longer than the run of scene {cs.scene.name!r} (t_end - t0 = "
                           f"{t_end - t0:g} s): it would not take a single step. Use a dt below the run's length "
                           f"(the critical step is {plan.critical_dt:.4g} s).", time=t0)
-    sep = SEPARATION_FRACTION * length_scale(cs) if max_separation is None else float(max_separation)
-    follow = plan.policy == "dt" if follow_masses is None else bool(follow_masses)
-    sys.set_penalty(plan.kp_rows, plan.cp_rows, plan.offset, bool(generic))
-    sys.set_follow(follow, plan.safety)
-    # the energy scale's floor: lifting the scene by its length scale (a pendulum released at rest
-    # at its potential's datum starts with no energy, yet moves)
-    floor = sum(b.mass for b in cs.scene.bodies) * float(np.linalg.norm(cs.scene.gravity)) * length_scale(cs)
-    sys.set_limits(sep, float(energy_growth), DIRECTION_FLOOR * length_scale(cs), float(max_angle),
-                   1e300 if max_dissipation is None else float(max_dissipation), floor)
+    sep, follow = configure(S, max_separation=max_separation, energy_growth=energy_growth, max_angle=max_angle,
+                            max_dissipation=max_dissipation, follow_masses=follow_masses, generic=generic)
     h = plan.dt
-    sys.reset(t0, S.q0, S.v0, h)
     bps = np.array([b for b, _ in cs.breakpoints if t0 < b < t_end])
     grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, bps)
     n_total = int(np.rint((t_end - t0) / h))  # the step of the last output (t_end is one)
@@ -226,16 +236,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     defl = _Deflections(cs, groups, length_scale(cs))
     nj = len(cs.joint_names)
 
-    def columns(lo: int, hi: int) -> dict:
-        B = rec.buf
-        return {"t": B["t"][lo:hi], "q": B["q"][lo:hi], "v": B["v"][lo:hi], "a": B["a"][lo:hi],
-                "multipliers": B["lam"][lo:hi], "energy/work": B["tot"][lo:hi, 0],
-                "energy/dissipated": B["tot"][lo:hi, 1], "energy/penalty": B["tot"][lo:hi, 2],
-                "joint_violation": B["sep"][lo:hi]}
-
-    rec = RunRecorder(cs, buffers={"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,),
-                                   "tot": (5,), "sep": (nj,)},
-                      rows=n_out, columns=columns, shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
+    rec = RunRecorder(cs, buffers=row_buffers(sys, nj), rows=n_out,
+                      columns=lambda lo, hi: columns(cs, rec.buf, lo, hi),
+                      shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
                       output=output, flush_seconds=flush_seconds, keep=keep,
                       snapshot=lambda: np.concatenate([sys.snapshot(), defl.state()]), derive=Deriver(model=cs.model),
                       model_options=dict(startup_ramp=smoothing, spring_ramp=smoothing, ramp_shape=smoothing_shape))
@@ -244,8 +247,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     def recorded(c0: int, c1: int, times: np.ndarray) -> None:
         """Rows c0 .. c1 - 1 of the buffers were stepped to: their times, deflections, checks."""
         B["t"][c0:c1] = times
-        for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
-            B["sep"][c0:c1, j] = np.sqrt(np.sum(B["e"][c0:c1, r0:r0 + nt] ** 2, axis=1))
+        B["sep"][c0:c1] = deflections(cs, groups, B["e"][c0:c1])
         defl.update(B["sep"][c0:c1], B["e"][c0:c1])
         rec.commit(c1 - c0)
 
@@ -322,29 +324,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise RunInterrupted(msg, time=t_last, partial=res, output=rec.output)
     if failed:
         t_fail = float(sys.time)
-        j = sys.fail_joint
-        jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
-        what = _STATUS.get(sys.status, "unstable")
-        worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
-        if sys.status == 2:
-            detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
-        elif sys.status == 5:
-            detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
-        elif sys.status == 4:
-            detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
-                      f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
-                      f"max_dissipation=None to go on)")
-        elif jname == "-":
-            detail = worst
-        else:
-            detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
-        res.meta["error"] = what
-        res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
-        msg = (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
-               f"t = {t_fail:.6g} s (step {sys.steps}, "
-               f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-               f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {t_last:.6g} s "
-               f"are in .partial" + (f" and in {rec.output}" if rec.output is not None else "") + ".")
+        msg = failure_message(cs, sys, plan, res, dt=dt, kp=kp, sep=sep, max_dissipation=max_dissipation,
+                              t_last=t_last, output=rec.output)
         rec.close(res, "failed", msg)
         raise SolverError(msg, time=t_fail, partial=res)
     msg = accuracy_check(res, cs, defl, accuracy, h)
@@ -354,6 +335,61 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         raise SolverError(msg, time=t_last, partial=res)
     rec.close(res, "ok")
     return res
+
+
+def row_buffers(sys, nj: int) -> dict[str, tuple]:
+    """The RunRecorder buffers of an FE run (the rows stepper.run writes, their times, the joints'
+    penalty deflections) of a stepper ``sys`` with nj joints."""
+    nq, nv, nc = sys.nq, sys.nv, sys.nc
+    return {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,), "tot": (5,), "sep": (nj,)}
+
+
+def columns(cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
+    """The stored columns (result.STORED) of buffer rows lo .. hi - 1 of an FE run."""
+    return {"t": B["t"][lo:hi], "q": B["q"][lo:hi], "v": B["v"][lo:hi], "a": B["a"][lo:hi],
+            "multipliers": B["lam"][lo:hi], "energy/work": B["tot"][lo:hi, 0],
+            "energy/dissipated": B["tot"][lo:hi, 1], "energy/penalty": B["tot"][lo:hi, 2],
+            "joint_violation": B["sep"][lo:hi], **input_columns(cs, B, lo, hi)}
+
+
+def deflections(cs: CompiledScene, groups, e: np.ndarray) -> np.ndarray:
+    """Each joint's translational penalty deflection |e_t| (n, joints) from the rows e of the
+    penalty rows (penalty.row_groups order: the translations first)."""
+    out = np.empty((len(e), len(cs.joint_rows)))
+    for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
+        out[:, j] = np.sqrt(np.sum(e[:, r0:r0 + nt] ** 2, axis=1))
+    return out
+
+
+def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, dt, kp, sep: float,
+                    max_dissipation, t_last: float, output=None) -> str:
+    """The SolverError message of a stepper that stopped (sys.status != 0); notes the failure in
+    res.meta (the partial Result)."""
+    t_fail = float(sys.time)
+    h = plan.dt
+    j = sys.fail_joint
+    jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
+    what = _STATUS.get(sys.status, "unstable")
+    worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
+    if sys.status == 2:
+        detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
+    elif sys.status == 5:
+        detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
+    elif sys.status == 4:
+        detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
+                  f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
+                  f"max_dissipation=None to go on)")
+    elif jname == "-":
+        detail = worst
+    else:
+        detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
+    res.meta["error"] = what
+    res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
+    return (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
+            f"t = {t_fail:.6g} s (step {sys.steps}, "
+            f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
+            f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {t_last:.6g} s "
+            f"are in .partial" + (f" and in {output}" if output is not None else "") + ".")
 
 
 # The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
@@ -529,7 +565,8 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
     per_row = 8 * (2 * nq + 2 * nv + 2 * nc + 5) + 8 * (nj * 12 + ns * 4 + 16)
     out_bytes = float(n_out) * per_row * 2  # the run's arrays and the derived outputs built from them
     if keep == "file":  # memory holds one chunk; the file the stored columns
-        check_size(cs, "FE", n_out, 8 * (1 + nq + 2 * nv + nc + 3 + nj), keep, output, max_output_bytes)
+        check_size(cs, "FE", n_out, 8 * (1 + nq + 2 * nv + nc + 3 + nj + len(cs.inputs)), keep, output,
+                   max_output_bytes)
         out_bytes = 0.0
     est = (f"{n_steps:.3g} steps of dt = {h:.3g} s (about {n_steps * 0.3e-6 * max(1, nq / 12):.3g} s of CPU at "
            f"0.3 us per step and 12 coordinates), {n_out} outputs (about {out_bytes / 1e6:.3g} MB)")
