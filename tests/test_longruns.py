@@ -21,6 +21,8 @@ import twinbody.stream  # noqa: F401  (tb.stream.status, tb.stream.RunInterrupte
 from twinbody import result as result_mod
 from twinbody.recorder import OutputGrid
 
+from helpers import sigint_at
+
 
 def _same(a, b) -> bool:
     a, b = np.asarray(a), np.asarray(b)
@@ -296,15 +298,8 @@ def test_interrupted_run_resumes_from_the_cli(tmp_path):
     from twinbody.cli import main
 
     out = tmp_path / "i.h5"
-    calls = []
-
-    def progress(f):
-        calls.append(f)
-        if len(calls) == 30:
-            os.kill(os.getpid(), signal.SIGINT)
-
     with pytest.raises(tb.stream.RunInterrupted):
-        tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005, output=out, progress=progress)
+        tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005, output=out, progress=sigint_at(30))
     assert tb.stream.status(out)["status"] == "interrupted"
     assert main(["run", "--resume", str(out), "-q"]) == 0
     ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005)

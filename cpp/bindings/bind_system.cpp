@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 
 #include "twinbody/dae_system.hpp"
@@ -33,10 +34,21 @@ Model model_from_dict(const py::dict& d) {
   Model m;
   m.dim = d["dim"].cast<int>();
   m.gravity = vec3(d["gravity"]);
+  if (d.contains("probes"))
+    for (auto p : d["probes"].cast<py::list>()) {
+      auto v = p.cast<std::vector<int>>();
+      if (v.size() != 3 || v[0] < 0 || v[0] > static_cast<int>(ProbeKind::Input))
+        throw std::invalid_argument("probe: expected [kind 0..4, index, component]");
+      m.probes.push_back(Probe{static_cast<ProbeKind>(v[0]), v[1], v[2]});
+    }
+  const int nprobes = static_cast<int>(m.probes.size());
+  if (d.contains("inputs")) m.input0 = d["inputs"].cast<std::vector<double>>();
   for (auto law : d["laws"].cast<py::list>()) {
     auto l = law.cast<py::dict>();
     m.laws.push_back(make_time_law(l["seg_t0"].cast<std::vector<double>>(), l["seg_begin"].cast<std::vector<int>>(),
-                                   l["op"].cast<std::vector<int>>(), l["arg"].cast<std::vector<double>>()));
+                                   l["op"].cast<std::vector<int>>(), l["arg"].cast<std::vector<double>>(),
+                                   l.contains("vars") ? l["vars"].cast<std::vector<int>>() : std::vector<int>{},
+                                   nprobes));
   }
   for (auto b : d["bodies"].cast<py::list>()) {
     auto bd = b.cast<py::dict>();
@@ -146,6 +158,17 @@ Model model_from_dict(const py::dict& d) {
       for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
+  for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
+    const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
+    const bool joint = p.kind == ProbeKind::JointQ || p.kind == ProbeKind::JointQd;
+    if (body && (p.index < 0 || p.index >= static_cast<int>(m.bodies.size()) || p.comp < 0 ||
+                 p.comp >= (m.dim == 3 ? 3 : (m.bodies[p.index].rigid() ? 3 : 2))))
+      throw std::invalid_argument("probe: body index or component out of range");
+    if (joint && (p.index < 0 || p.index >= static_cast<int>(m.joints.size()) || p.comp < 0 || p.comp > 1))
+      throw std::invalid_argument("probe: joint index or component out of range");
+    if (p.kind == ProbeKind::Input && (p.index < 0 || p.index >= static_cast<int>(m.input0.size())))
+      throw std::invalid_argument("probe: input index out of range");
+  }
   m.finalize();
   return m;
 }
@@ -368,6 +391,14 @@ void bind_system(py::module_& m) {
              return row_values(s, q.data(), v.data(), t, &JointEval::gamma);
            },
            py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
+      .def(
+          "set_input",
+          [](DaeSystem& s, int k, double value) {
+            if (k < 0 || k >= static_cast<int>(s.data.input.size()))
+              throw std::invalid_argument("input index out of range");
+            s.data.input[k] = value;
+          },
+          py::arg("k"), py::arg("value"), "Input k := value (held: restart IDA after a change).")
       .def("applied_forces",
            [](DaeSystem& s, double t, DArr q, DArr v) {
              update_frames(s.model, s.data, q.data(), v.data());
@@ -406,8 +437,17 @@ void bind_system(py::module_& m) {
              return out;
            })
       .def("outputs",
-           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L, unsigned groups) {
+           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L, unsigned groups, std::optional<DArr> inputs) {
              const auto n = t.shape(0);
+             const auto ni = static_cast<py::ssize_t>(s.data.input.size());
+             if (inputs && (inputs->ndim() != 2 || inputs->shape(0) != n || inputs->shape(1) != ni))
+               throw std::invalid_argument("outputs: inputs must be (n, number of inputs)");
+             // the inputs as set now come back however the loop ends
+             struct Held {
+               std::vector<double>& into;
+               std::vector<double> was;
+               ~Held() { into = std::move(was); }
+             } held{s.data.input, s.data.input};
              const auto nj = static_cast<py::ssize_t>(s.model.scene_joints());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
              const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size() + s.model.nmotions);
@@ -446,6 +486,7 @@ void bind_system(py::module_& m) {
                  OutputRow row{at_row(rf, nj * dim), at_row(rt, nj * nt), at_row(af, nj * dim), at_row(at, nj * nt),
                                at_row(co, nj * 4), at_row(vi, nj), at_row(vv, nj), at_row(sp, ns * 4),
                                at_row(dr, nd), at_row(dp, nd), e4};
+                 if (inputs) std::copy(inputs->data(i), inputs->data(i) + ni, s.data.input.begin());
                  eval_outputs(s.model, s.data, tt[i], q + i * s.model.nq, v + i * s.model.nv, l + i * s.model.nc, row,
                               groups);
                  if (en) en[2 * i] = e4[0], en[2 * i + 1] = e4[1];
@@ -455,5 +496,7 @@ void bind_system(py::module_& m) {
              return d;
            },
            py::arg("t"), py::arg("q"), py::arg("v"), py::arg("lam"), py::arg("groups") = unsigned(kOutAll),
-           "derived outputs at stored states (outputs.hpp): the groups of the mask ``groups`` (OUTPUT_GROUPS)");
+           py::arg("inputs") = py::none(),
+           "derived outputs at stored states (outputs.hpp): the groups of the mask ``groups`` (OUTPUT_GROUPS); "
+           "inputs (n, number of inputs): the inputs held at each row (default: as set now)");
 }

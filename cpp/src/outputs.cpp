@@ -1,4 +1,5 @@
 #include "twinbody/outputs.hpp"
+#include "twinbody/spatial_forces.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -27,19 +28,6 @@ static double row_rate(const Model& m, const Data& d, int j, const double* v) {
     if (def.body[k] != kGround)
       for (int c = 0; c < d.joints[j].G[k].cols(); ++c) Gv += d.joints[j].G[k](0, c) * v[m.bodies[def.body[k]].iv + c];
   return Gv;
-}
-
-// spatial: translation (R0 u0) . (p1 - p0), rotation from R0 n0 to R1 n1 about R0 u0, rates
-static void spatial_coordinates(const Data& d, const JointDef& def, double* c) {
-  const auto &f0 = d.frame3(def.body[0]), &f1 = d.frame3(def.body[1]);
-  const auto p0 = spatial::point(f0, Vec3(def.s[0])), p1 = spatial::point(f1, Vec3(def.s[1]));
-  const auto u = spatial::vector(f0, Vec3(def.u[0]));
-  const Vec3 a = f0.R * def.n[0], b = f1.R * def.n[1];
-  const Vec3 dp = p1.x - p0.x;
-  c[0] = u.x.dot(dp);
-  c[1] = std::atan2(u.x.dot(a.cross(b)), a.dot(b));
-  c[2] = u.xd.dot(dp) + u.x.dot(p1.xd - p0.xd);
-  c[3] = u.x.dot(f1.R * f1.w - f0.R * f0.w);
 }
 
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
@@ -91,7 +79,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
         if (dim == 2)
           planar_coordinates(d, def, c4);
         else
-          spatial_coordinates(d, def, c4);
+          spatial::joint_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
       }
       if (mask & kOutActuators) {
         double* AF = out.actuator_force + dim * j;
@@ -115,14 +103,14 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     for (size_t i = 0; i < m.actuators.size(); ++i) {
       const Actuator& a = m.actuators[i];
       const JointDef& def = m.joints[a.joint];
-      const double val = m.law(a.law, t);
+      const double val = law_value(m, d, a.law, t);
       if (mask & kOutDrives) {
         out.drive[ntq + i] = val;
         double c4[4];  // the rate of the joint coordinate the actuator drives
         if (dim == 2)
           planar_coordinates(d, def, c4);
         else
-          spatial_coordinates(d, def, c4);
+          spatial::joint_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
         out.drive_power[ntq + i] = val * c4[a.kind == 0 ? 2 : 3];
       }
       if (!(mask & kOutActuators)) continue;
@@ -140,7 +128,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
   if (mask & kOutDrives)
     for (int i = 0; i < ntq; ++i) {
       const Torque& tq = m.torques[i];
-      out.drive[i] = m.law(tq.law, t);
+      out.drive[i] = law_value(m, d, tq.law, t);
       double w = 0.0;  // the rate of the body's rotation against the reaction body, about the torque's axis
       if (dim == 3) {
         const Vec3 wb = tq.body == kGround ? Vec3::Zero() : Vec3(d.frame3(tq.body).R * d.frame3(tq.body).w);

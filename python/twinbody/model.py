@@ -15,6 +15,7 @@ import numpy as np
 from . import _core
 from .errors import SceneError
 from .scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
+from .statelaw import INPUT, input_value, resolve
 from .timelaw import CompiledLaw, compile_law, derivative
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -39,6 +40,7 @@ class CompiledScene:
     body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
     # (name, constraint row) per [[motion]]: its one row follows the joints' rows
     motion_rows: list[tuple[str, int]] = field(default_factory=list)
+    inputs: list[str] = field(default_factory=list)  # the drives declared as inputs ({input = v}), in index order
     # what the solvers derive from the scene alone, computed once per compiled scene (the assembled
     # start, the penalty plan, ...): keys name the derivation and its options (solvers/*.py)
     memo: dict = field(default_factory=dict, repr=False, compare=False)
@@ -193,12 +195,25 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     bidx = {b.name: i for i, b in enumerate(scene.bodies)}
     bidx[GROUND] = -1
     laws: list[CompiledLaw] = []
+    probes: list[tuple[int, int, int]] = []  # (kind, index, component): the state the laws read
+    law_vars: list[list[int]] = []           # per law: the probe of each VAR slot
+    inputs: dict[str, float] = {}            # drive name -> initial value, in input order
 
-    def law(spec, path: str) -> int:
-        c = compile_law(spec, path=path)
+    def law(spec, path: str, name: str | None = None) -> int:
+        c = compile_law(spec, path=path, state=True)
         if startup_ramp:
             c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
+        ids = []
+        for ref in c.refs:
+            p = resolve(ref, scene, path=path)
+            if ref == INPUT:
+                inputs[name] = input_value(spec)
+                p = (p[0], list(inputs).index(name), 0)
+            if p not in probes:
+                probes.append(p)
+            ids.append(probes.index(p))
         laws.append(c)
+        law_vars.append(ids)
         return len(laws) - 1
 
     spatial = scene.dimension == 3
@@ -247,6 +262,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         L = compile_law(mo.value, path=path)  # never under the startup ramp: a ramp would make its rate jump
         rate = derivative(L)
         laws.extend([L, rate, derivative(rate)])
+        law_vars.extend([[], [], []])  # a motion's law is a function of t alone
         motion_joints.append(dict(base, name=mo.name, type=_core.joint_types[f"motion-{coordinate}/{scene.dimension}"][0],
                                   par=[len(laws) - 3, len(laws) - 2, len(laws) - 1]))
     joints += motion_joints
@@ -262,20 +278,22 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                     {"piecewise": [[0.0, f"{L_init!r} + ({L0 - L_init!r})*(1 - cos({np.pi / T1!r}*t))*0.5"],
                                    [T1, L0]]})
             laws.append(compile_law(spec, path=f"spring[{i}].free_length"))
+            law_vars.append([])
             length_law = len(laws) - 1
         springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1],
                         "k": float(s.stiffness), "c": float(s.damping), "L0": L0, "length_law": length_law})
     torques = [{"name": t.name, "body": bidx[t.body],
                 "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
-                "law": law(t.value, f"torque[{i}].value"), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
+                "law": law(t.value, f"torque[{i}].value", name=t.name), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
                for i, t in enumerate(scene.torques)]
     actuators = [{"name": a.name, "joint": jidx[a.joint], "kind": 0 if a.kind == "force" else 1,
-                  "law": law(a.value, f"actuator[{i}].value")} for i, a in enumerate(scene.actuators)]
+                  "law": law(a.value, f"actuator[{i}].value", name=a.name)} for i, a in enumerate(scene.actuators)]
     forces = [{"name": f.name, "body": bidx[f.body], "s": _pt(scene.point(f.body, f.point)),
                "law": [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)]}
               for i, f in enumerate(scene.forces)]
     model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
-             "laws": [c.to_arrays() for c in laws],
+             "laws": [dict(c.to_arrays(), vars=np.asarray(ids, np.int32)) for c, ids in zip(laws, law_vars, strict=True)],
+             "probes": [list(p) for p in probes], "inputs": list(inputs.values()),
              "bodies": [{"name": b.name, "mass": float(b.mass), "kind": b.kind,
                          "inertia": 0.0 if b.is_particle else
                          (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],
@@ -294,7 +312,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
                          [t.name for t in scene.torques] + [a.name for a in scene.actuators]
                          + [mo.name for mo in scene.motions], sorted(bps.items()),
-                         [b.kind for b in scene.bodies], layout, motion_rows)
+                         [b.kind for b in scene.bodies], layout, motion_rows, list(inputs))
 
 
 def composite_bodies(scene: Scene) -> Scene:

@@ -30,7 +30,8 @@ import numpy as np
 from .errors import TwinbodyError
 
 # the columns a solver records; names as in the HDF5 file
-STORED = ("t", "q", "v", "a", "multipliers", "energy/work", "energy/dissipated", "energy/penalty")
+STORED = ("t", "q", "v", "a", "multipliers", "energy/work", "energy/dissipated", "energy/penalty",
+          "inputs")  # (inputs: the values held at each row, scenes with {input = v} drives only)
 # derived columns: (output group of DaeSystem.outputs, its key, the component of that key or None)
 DERIVED = {"reaction_force": ("reactions", "reaction_force", None),
            "reaction_torque": ("reactions", "reaction_torque", None),
@@ -353,13 +354,14 @@ class Deriver:
             self._system = _core.DaeSystem(self._model)
         return self._system
 
-    def __call__(self, groups: tuple[str, ...], t, q, v, lam) -> dict:
+    def __call__(self, groups: tuple[str, ...], t, q, v, lam, inputs=None) -> dict:
+        """``inputs``: the inputs held at each row (None: the scene's values)."""
         from . import _core
 
         mask = 0
         for g in groups:
             mask |= _core.OUTPUT_GROUPS[g]
-        return self.system().outputs(t, q, v, lam, mask)
+        return self.system().outputs(t, q, v, lam, mask, inputs)
 
 
 def _planar_squeeze(a: np.ndarray) -> np.ndarray:
@@ -387,7 +389,7 @@ class Result:
 
     def __init__(self, *, t, q, v, a, multipliers, work, dissipated, names: dict, joint_rows, stats: dict, meta: dict,
                  outputs: dict | None = None, penalty_energy=None, body_layout=None, body_kinds=None,
-                 derive: Deriver | None = None, dim: int | None = None, store=None):
+                 derive: Deriver | None = None, dim: int | None = None, store=None, inputs=None):
         """Arrays in memory (``store`` None): the stored columns, ``outputs`` any derived ones
         (DaeSystem.outputs keys; joint coordinates raw, unwrapped here), the rest through
         ``derive``. ``store`` (twinbody.stream.FileStore): the columns are the file's."""
@@ -402,6 +404,8 @@ class Result:
             cols = {k: np.asarray(x, float) for k, x in cols.items()}
             n = len(cols["t"])
             cols["energy/penalty"] = np.zeros(n) if penalty_energy is None else np.asarray(penalty_energy, float)
+            if inputs is not None:
+                cols["inputs"] = np.asarray(inputs, float)
             for name in DERIVED:
                 x = _from_outputs(name, outputs or {})
                 if x is not None:
@@ -483,7 +487,7 @@ class Result:
     def _derive_all(self, *groups: str) -> None:
         """Memory: compute derived groups over every row (one pass through the model) and keep them."""
         s = self._src
-        outs = self._deriver(groups, s["t"], s["q"], s["v"], s["multipliers"])
+        outs = self._deriver(groups, s["t"], s["q"], s["v"], s["multipliers"], s.get("inputs"))
         for name, (g, _, _) in DERIVED.items():
             if g in groups and name not in s:
                 x = _from_outputs(name, outs)
@@ -501,7 +505,8 @@ class Result:
         lo, hi = b * BLOCK, min(len(self), (b + 1) * BLOCK)
         s = self._src
         rows = [np.asarray(s[k].rows(lo, hi)) for k in ("t", "q", "v", "multipliers")]
-        outs = self._deriver((group,), *rows)
+        held = s.get("inputs")
+        outs = self._deriver((group,), *rows, None if held is None else np.asarray(held.rows(lo, hi)))
         block = {name: _from_outputs(name, outs) for name, (g, _, _) in DERIVED.items() if g == group}
         if group == "coordinates" and block["joint_coordinates"].shape[1]:
             prev, carry = self._unwrap_state(b)
@@ -788,7 +793,8 @@ class Result:
 
         tmp = Path(str(path) + ".tmp")
         with h5py.File(tmp, "w") as f:
-            for k in self._ARRAYS + tuple("energy/" + e for e in ENERGY_KEYS):
+            keys = self._ARRAYS + tuple("energy/" + e for e in ENERGY_KEYS)
+            for k in keys + (("inputs",) if "inputs" in self._src else ()):
                 x = self._col(k)
                 if isinstance(x, Column):
                     d = f.create_dataset(k, shape=x.shape, dtype="f8")

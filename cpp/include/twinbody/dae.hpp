@@ -86,6 +86,11 @@ void add_removed_rows(const DaeLayout& L, Acc& acc) {
   }
 }
 
+// both dimensions (state_laws.cpp): the terms of the drive laws that read the state, Qhat du/dy in
+// the dynamics and Phat du/dy in the work row (the frames and probes in d at y)
+template <class Acc>
+void add_state_law_jacobian(const Model& m, const Data& d, const DaeLayout& L, double t, const double* y, Acc& acc);
+
 // spatial scenes (dae_spatial.cpp): the Jacobian written out by hand, the joints' terms from the
 // rows each joint type writes over the row builder of joints/rows.hpp
 template <class Acc>

@@ -40,6 +40,10 @@
 // energy differing from K + V_pen by O((omega dt)^2 / 4): the damper work counted differs from what
 // K + V_pen loses by that fraction (squeezer, dt = 4e-6: -32 uJ over 0.5 s, 7e-6 of the energy).
 //
+// Drive laws that read the state (timefn.hpp, "State laws") are evaluated at t_n with q_n and the
+// predicted full-step velocities v~_n, those of the physical dampers (no mean over the kick: their
+// value depends on the state of that step); the Result reports their value at the output's
+// (q_n, v_n).
 // Drive laws (torques, point forces, actuators) are applied as their mean over the kick interval
 // [t_n - dt/2, t_n + dt/2] when a segment boundary of the law (a jump such as the robot's at 0.5 s
 // and 1.5 s) falls inside it (midpoint rule on each side of the boundary), else at t_n: the
@@ -288,6 +292,9 @@ class ExplicitStepper {
   void check_output(const ExTotals& t, const double* q, const double* v);
   const Model& model() const { return m_; }
   bool spatial() const { return spatial_; }
+  // input k := value from the current step on: F_n again, so that the next kick applies it (a
+  // zero-order hold from t_n; the work of the kick before is unchanged)
+  void set_input(int k, double value);
   // The whole state that stepping changes (explicit_state.cpp): bodies with their half-step
   // velocities and forces F_n, the penalties in use (following the masses), the energy integrals,
   // the step count, the check references and status, as doubles; restore() after a reset() with
@@ -314,10 +321,15 @@ class ExplicitStepper {
   void check_energy();
   void check_totals(const ExTotals& t);
   int worst_joint(double* value);
-  void sync_frames();                          // stepper state => d_.frames / frames3 (explicit_follow.cpp)
+  void sync_frames(bool predicted = false);    // stepper state => d_.frames / frames3 (explicit_follow.cpp)
   void group_masses(double* mt, double* mr);  // per joint: current m_eff, I_eff (state of the stepper)
   void follow_masses();
   void push_penalty();  // kp_, cp_ into the fast-path structs
+  void state_probes();  // d_.probe at q_n and the predicted v~_n (state laws; explicit_follow.cpp)
+  // drive law i as the kick applies it: KickLaws' value, or a state law at t and d_.probe
+  double drive(int i, double t, double h) {
+    return m_.state_law(i) ? law_value(m_, d_, i, t) : laws_.value(i, t, h);
+  }
   void right_accelerations(double* a);
 
   const Model& m_;

@@ -30,7 +30,7 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
-from ..recorder import OutputGrid, RunRecorder, check_size, requested_times, stored_shapes
+from ..recorder import OutputGrid, RunRecorder, check_size, input_columns, requested_times, stored_shapes
 from ..result import Deriver, Result
 from . import assembly as asm
 from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator
@@ -102,7 +102,7 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
 def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray):
     """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v), sparse (least squares if redundant).
     Rows the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
-    G = asm.jacobian(sys, q)
+    G = asm.jacobian(sys, q, dense=sys.nv + sys.nc <= asm.DENSE_SADDLE_MAX)
     Q, _, _ = sys.applied_forces(t, q, v)
     nc = G.shape[0]
     keep = np.ones(nc, bool)
@@ -263,6 +263,46 @@ def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[li
                                 "grubler": rep.grubler, "mobility": rep.mobility}
 
 
+def integrator_maker(cs: CompiledScene, sys, *, formulation: str, rtol: float, atol, velocity_scale: float,
+                     backend: str, linear_solver: str, max_order: int, max_step: float, max_num_steps: int,
+                     t0: float, t_end: float):
+    """(make_solver(rtol) -> a fresh IDA integrator of sys with the run's tolerances and options, the
+    linear solver's implementation): what solve() and a Simulation integrate with."""
+    backend_used = backend
+    L = sys.layout
+    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
+    large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
+    algebraic = index3_error_test(sys, formulation, backend_used)
+
+    def atols(rtol_):
+        atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
+        atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["im"] >= 0:
+            atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
+        if L["in"] >= 0:
+            atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
+        if formulation == "index3" and INDEX3_ERROR_TEST == "off":
+            atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
+            if cs.motion_rows and L["iw"] >= 0:  # a motion's work rate is lambda (G v): out of the test as lambda is
+                atol_arr[L["iw"]] = ALGEBRAIC_ATOL
+        return atol_arr
+
+    # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
+    # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
+    # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
+    min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
+    if not (isinstance(max_num_steps, int) and max_num_steps > 0):
+        raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
+    ida_opts = dict(impl=linear_solver_used, max_order=max_order, max_num_steps=int(max_num_steps),
+                    max_step=max_step if max_step > 0 else math.inf,
+                    min_step=min(min_step, max_step) if max_step > 0 else min_step, algebraic=algebraic)
+
+    def make_solver(rtol_):
+        return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
+
+    return make_solver, linear_solver_used
+
+
 def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
           baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
           output_times: Sequence[float] | None = None, linear_solver: str = "auto",
@@ -305,36 +345,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                                                                              assembly, redundant)
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
     L = sys.layout
-    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
-    large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
+    make_solver, linear_solver_used = integrator_maker(
+        cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
+        linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
+        t_end=t_end)
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
-    algebraic = index3_error_test(sys, formulation, backend_used)
-
-    def atols(rtol_):
-        atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
-        atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
-        if L["im"] >= 0:
-            atol_arr[L["im"]:L["im"] + sys.nc] = ALGEBRAIC_ATOL
-        if L["in"] >= 0:
-            atol_arr[L["in"]:L["in"] + sys.nnorm] = ALGEBRAIC_ATOL
-        if formulation == "index3" and INDEX3_ERROR_TEST == "off":
-            atol_arr[L["iv"]:L["iv"] + sys.nv] = ALGEBRAIC_ATOL
-            if cs.motion_rows and L["iw"] >= 0:  # a motion's work rate is lambda (G v): out of the test as lambda is
-                atol_arr[L["iw"]] = ALGEBRAIC_ATOL
-        return atol_arr
-
-    # A step below the resolution of t does not advance t: without this floor IDA can loop for ever
-    # taking zero-length steps (e.g. a law that is NaN just past some t). With it, IDA fails instead.
-    # (scikit-sundae refuses max_step = 0, "unbounded", with a min_step: pass inf, which IDA takes alike.)
-    min_step = 4.0 * float(np.spacing(max(abs(t0), abs(t_end))))
-    if not (isinstance(max_num_steps, int) and max_num_steps > 0):
-        raise SolverError(f"max_num_steps must be a positive integer (IDA steps between two outputs), got {max_num_steps!r}")
-    ida_opts = dict(impl=linear_solver_used, max_order=max_order, max_num_steps=int(max_num_steps),
-                    max_step=max_step if max_step > 0 else math.inf,
-                    min_step=min(min_step, max_step) if max_step > 0 else min_step, algebraic=algebraic)
-
-    def make_solver(rtol_):
-        return make_integrator(backend_used, sys, rtol=rtol_, atol=atols(rtol_), **ida_opts)
 
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
     from .. import dof
@@ -397,8 +412,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     jumps = {b for b, jump in bps if jump}
     t_start = t0 if _resume is None else _resume.time
     bounds = [b for b, _ in bps if b > t_start] + [t_end]
-    # a row in memory: t, y, y'; in the file: the stored columns (t, q, v, a, multipliers, 3 energies)
-    row_bytes = 8 * (1 + 2 * L["n"]) if keep == "memory" else 8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3)
+    # a row in memory: t, y, y'; in the file: the stored columns (t, q, v, a, multipliers, 3 energies, inputs)
+    row_bytes = (8 * (1 + 2 * L["n"]) if keep == "memory" else
+                 8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3 + len(cs.inputs)))
     check_size(cs, "MBD", len(grid) + 1, row_bytes, keep, output, max_output_bytes)
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
                 atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
@@ -414,15 +430,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if _resume is not None:
         meta["resumed"] = _resume.note
 
-    def columns(lo: int, hi: int) -> dict:
-        T, Y, YP = rec.buf["T"][lo:hi], rec.buf["Y"][lo:hi], rec.buf["YP"][lo:hi]
-        zeros = np.zeros(hi - lo)
-        return {"t": T, "q": Y[:, L["iq"]:L["iq"] + sys.nq], "v": Y[:, L["iv"]:L["iv"] + sys.nv],
-                "a": YP[:, L["iv"]:L["iv"] + sys.nv], "multipliers": Y[:, L["il"]:L["il"] + sys.nc],
-                "energy/work": Y[:, L["iw"]] if L["iw"] >= 0 else zeros,
-                "energy/dissipated": Y[:, L["id"]] if L["id"] >= 0 else zeros, "energy/penalty": zeros}
-
-    rec = RunRecorder(cs, buffers={"T": (), "Y": (L["n"],), "YP": (L["n"],)}, rows=len(grid) + 1, columns=columns,
+    rec = RunRecorder(cs, buffers=row_buffers(L), rows=len(grid) + 1,
+                      columns=lambda lo, hi: columns(sys, cs, rec.buf, lo, hi),
                       shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
                       derive=Deriver(system=sys))
     out = _Rows(rec)
@@ -526,6 +535,23 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         raise SolverError(msg, time=res.stats["energy_balance_worst_time"], partial=res)
     rec.close(res, "ok")
     return res
+
+
+def row_buffers(L: dict) -> dict[str, tuple]:
+    """The RunRecorder buffers of an MBD run of layout L: times, y, y'."""
+    return {"T": (), "Y": (L["n"],), "YP": (L["n"],)}
+
+
+def columns(sys, cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
+    """The stored columns (result.STORED) of buffer rows lo .. hi - 1 of an MBD run."""
+    L = sys.layout
+    T, Y, YP = B["T"][lo:hi], B["Y"][lo:hi], B["YP"][lo:hi]
+    zeros = np.zeros(hi - lo)
+    return {"t": T, "q": Y[:, L["iq"]:L["iq"] + sys.nq], "v": Y[:, L["iv"]:L["iv"] + sys.nv],
+            "a": YP[:, L["iv"]:L["iv"] + sys.nv], "multipliers": Y[:, L["il"]:L["il"] + sys.nc],
+            "energy/work": Y[:, L["iw"]] if L["iw"] >= 0 else zeros,
+            "energy/dissipated": Y[:, L["id"]] if L["id"] >= 0 else zeros, "energy/penalty": zeros,
+            **input_columns(cs, B, lo, hi)}
 
 
 class _Rows:
