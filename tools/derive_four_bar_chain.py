@@ -19,6 +19,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 from twinbody.scenes.builders import four_bar_chain  # noqa: E402  (the installed package)
+from generated import write_or_check  # noqa: E402  (tools/generated.py)
 
 TARGET = REPO / "python" / "twinbody" / "scenes" / "four-bar-chain.toml"
 HEADER = """\
@@ -79,15 +80,7 @@ def main(argv=None) -> int:
     if worst > 1e-12:
         print(f"a joint does not close: worst gap {worst:.3g}")
         return 1
-    if args.check:
-        if not TARGET.exists() or TARGET.read_text() != t:
-            print(f"{TARGET} differs from what the builder writes; run {Path(__file__).name} without --check")
-            return 1
-        print(f"{TARGET.name}: up to date; joints close (worst position/velocity gap {worst:.2g})")
-        return 0
-    TARGET.write_text(t)
-    print(f"wrote {TARGET} (worst joint gap {worst:.2g})")
-    return 0
+    return write_or_check(TARGET, t, args.check, __file__, f"worst joint position/velocity gap {worst:.2g}")
 
 
 if __name__ == "__main__":

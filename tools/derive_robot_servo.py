@@ -34,6 +34,7 @@ sys.path.insert(0, str(REPO / "tests"))
 from oracles import robot as oracle  # noqa: E402  (the independent minimal-coordinate model)
 
 import twinbody as tb  # noqa: E402
+from generated import write_or_check  # noqa: E402  (tools/generated.py)
 
 TARGET = REPO / "python" / "twinbody" / "scenes" / "robot-servo.toml"
 DEGREE = 9
@@ -126,15 +127,7 @@ def main(argv=None) -> int:
         print("the polynomial fits are not accurate enough: raise DEGREE")
         return 1
     tb.Scene.from_dict(__import__("tomllib").loads(t)).validate()
-    if args.check:
-        if not TARGET.exists() or TARGET.read_text() != t:
-            print(f"{TARGET} differs from what the script writes; run {Path(__file__).name} without --check")
-            return 1
-        print(f"{TARGET.name} is up to date")
-        return 0
-    TARGET.write_text(t)
-    print(f"wrote {TARGET}")
-    return 0
+    return write_or_check(TARGET, t, args.check, __file__)
 
 
 if __name__ == "__main__":

@@ -80,11 +80,7 @@ def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
     kind, what = STATE_FUNCTIONS[ref.func]
     dim = scene.dimension
     if kind == "joint":
-        names = [j.name for j in scene.joints]
-        if ref.name not in names:
-            raise SceneError(f"{where}: no joint is named {ref.name!r} (joints: {', '.join(map(repr, names)) or 'none'})",
-                             path=path)
-        j = names.index(ref.name)
+        j = _named(where, path, "joint", ref.name, [j.name for j in scene.joints])
         joint = scene.joints[j]
         coords = JOINT_COORDINATES.get(joint.type, ())
         if dim == 2 and joint.type == "revolute":
@@ -108,11 +104,7 @@ def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
                                  path=path)
             comp = coords[ref.index]
         return PROBE_KINDS["joint_q" if what == "coordinate" else "joint_qd"], j, comp
-    names = [b.name for b in scene.bodies]
-    if ref.name not in names:
-        raise SceneError(f"{where}: no body is named {ref.name!r} (bodies: {', '.join(map(repr, names)) or 'none'})",
-                         path=path)
-    b = names.index(ref.name)
+    b = _named(where, path, "body", ref.name, [b.name for b in scene.bodies])
     body = scene.bodies[b]
     if what in ("angle", "omega"):
         if dim != 2 or body.is_particle:
@@ -123,3 +115,12 @@ def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
     if comp >= dim:
         raise SceneError(f"{where}: a {dim}-D scene has no z coordinate", path=path)
     return PROBE_KINDS["body_q" if what in ("x", "y", "z") else "body_v"], b, comp
+
+
+def _named(where: str, path: str, kind: str, name: str, names: list[str]) -> int:
+    """The index of the joint or body ``name``, or a SceneError listing the ones there are."""
+    if name not in names:
+        plural = {"joint": "joints", "body": "bodies"}[kind]
+        raise SceneError(f"{where}: no {kind} is named {name!r} ({plural}: {', '.join(map(repr, names)) or 'none'})",
+                         path=path)
+    return names.index(name)
