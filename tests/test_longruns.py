@@ -3,6 +3,7 @@ while a run writes them, runs resumed after a kill (FE bit for bit, MBD within i
 and a process that frees what its runs made."""
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import random
@@ -329,6 +330,7 @@ def test_the_native_driver_frees_its_sundials_objects_on_every_way_out():
     from twinbody.solvers import ida
 
     live = tb._core.ida_live_objects
+    gc.collect()  # drivers of earlier tests' objects still in reference cycles (freed by the collector)
     assert live() == 0
     during = []
     tb.simulate("squeezer", t_end=1e-3, progress=lambda f: during.append(live()))
@@ -370,6 +372,7 @@ def test_many_runs_leave_nothing_behind():
     flat). The
     10,000 runs: benchmarks/leaks.py (benchmarks/leaks.md)."""
     leaks = _leaks_module()
+    gc.collect()  # as above: what earlier tests left in reference cycles is not these runs' doing
     n_cases = len(leaks.cases(Path()))  # (the folder is used when a case runs)
     r = leaks.run_many(5 * n_cases, warm=2 * n_cases)
     b, e, measured = r["before"], r["end"], r["runs"] - r["warm"]

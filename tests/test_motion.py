@@ -67,14 +67,16 @@ def test_slider_crank_kinematics_and_torque_mbd(ggl):
     """GGL at rtol 1e-10: the slider's position and velocity (the motion and the joints hold them:
     GGL enforces C = 0 and dC/dt = 0 to Newton's tolerance) within 1e-9 of the closed form, its
     acceleration from the state (the saddle-point solve with gamma + L'') within 1e-9, the reported
-    drive torque (IDA's multiplier, which is not in its error test: measured 2.6e-7 of 1.45 N m)
-    within 1e-6, the saddle-point multiplier's within 1e-9; power = torque x crank speed; the
+    drive torque (IDA's multiplier, which is not in its error test: its error follows the step path,
+    1.8e-7 .. 1.5e-5 N m over rtol = (0.6 .. 1.6) x 1e-10, against 1.45 N m) within 1e-4 of the
+    largest torque (10x that spread), the saddle-point multiplier's within 1e-9; power = torque x crank speed; the
     energy balance counts the motion's work (spread 1e-8 J against a work of up to 1.5 J)."""
     _, _, _, _, x, xd, xdd = closed_form(T)
     s = ggl.body("slider")
     np.testing.assert_allclose(s.position[:, 0], x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(s.velocity[:, 0], xd, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(ggl.drive("crank-speed"), closed_form_torque(T), rtol=0, atol=1e-6)
+    tq = closed_form_torque(T)
+    np.testing.assert_allclose(ggl.drive("crank-speed"), tq, rtol=0, atol=1e-4 * np.abs(tq).max())
     np.testing.assert_allclose(ggl.power("crank-speed"), W * ggl.drive("crank-speed"), rtol=1e-9, atol=1e-9)
     cs = compile_scene(tb.load_scene("slider-crank"))
     sys = _core.DaeSystem(cs.model)
@@ -332,17 +334,18 @@ def test_bead_on_a_spinning_rod():
     r = r0 cosh(omega t), and the motion's torque is the rate of the angular momentum
     (J_rod + J_bead + m r^2) omega about O: tau = 2 m r r' omega. The bead has a degree of freedom,
     so IDA's error follows rtol (r: measured 6.2e-8, 1.6e-9, 2.5e-12 at rtol 1e-8, 1e-10, 1e-12);
-    at 1e-12 the joint coordinate and its rate within 1e-10 (measured 2.5e-12, 1.2e-11), the
-    torque within 1e-8 (3.9e-10), and the joint's reaction is the Coriolis force 2 m r' omega
-    normal to the rod. FE (dt 1e-4 s, equilibrium start): r within 1e-6."""
+    at 1e-12 the joint coordinate within 5e-10, its rate within 2e-9, the torque within 2e-7 (about
+    10x the spread of runs at rtol = (0.6 .. 1.6) x 1e-12: 2.5e-12 .. 4.1e-11 m, 1.2e-11 .. 1.5e-10
+    m/s, 2.7e-10 .. 1.2e-8 N m; the multiplier's error follows the step path), and the joint's
+    reaction is the Coriolis force 2 m r' omega normal to the rod (spread up to 2.7e-8 N). FE (dt 1e-4 s, equilibrium start): r within 1e-6."""
     w, r0, m = 3.0, 0.2, 0.3
     times = np.linspace(0, 0.5, 11)
     r_exact, rd_exact = r0 * np.cosh(w * times), r0 * w * np.sinh(w * times)
     res = tb.simulate(_bead_on_a_spinning_rod(), method="mbd", rtol=1e-12, output_times=times)
     j = res.joint("slide")
-    np.testing.assert_allclose(j.coordinates[:, 0], r_exact, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(j.coordinate_rates[:, 0], rd_exact, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(res.drive("spin"), 2 * m * r_exact * rd_exact * w, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(j.coordinates[:, 0], r_exact, rtol=0, atol=5e-10)
+    np.testing.assert_allclose(j.coordinate_rates[:, 0], rd_exact, rtol=0, atol=2e-9)
+    np.testing.assert_allclose(res.drive("spin"), 2 * m * r_exact * rd_exact * w, rtol=0, atol=2e-7)
     th = w * times
     normal = np.column_stack([-np.sin(th), np.cos(th)])
     np.testing.assert_allclose(np.sum(j.force * normal, axis=1), 2 * m * rd_exact * w, rtol=0, atol=1e-6)
