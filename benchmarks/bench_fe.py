@@ -39,11 +39,12 @@ def bare_loop(scene, dt, steps, repeats):
     S = explicit._Setup(scene, dt=dt, kp=None, damping_ratio=explicit.DEFAULT_DAMPING_RATIO,
                         safety=explicit.DEFAULT_SAFETY, smoothing=None, equilibrium_start=False)
     p, sys = S.plan, S.sys
-    sys.set_penalty(p.kp, p.cp, p.offset, False)
-    sys.set_limits(1e300, 1e300, 0.0)
+    # the penalties and limits a run sets (explicit.configure), the blow-up checks out of the way
+    explicit.configure(S, max_separation=1e300, energy_growth=1e300, max_angle=1e300, max_dissipation=None,
+                       follow_masses=None, generic=False)
     per = []
     for _ in range(repeats):
-        sys.reset(0.0, S.q0, S.v0, p.dt)
+        sys.reset(S.t0, S.q0, S.v0, p.dt)
         c0 = time.thread_time()
         done = sys.advance(steps)
         per.append((time.thread_time() - c0) / done)

@@ -32,21 +32,11 @@ KERNELS = ("squeezer FE us/step", "robot FE us/step", "squeezer MBD residual us"
 
 
 def _fe_loop(name: str, dt: float, steps: int, repeats: int) -> float:
+    """us per step of the FE bare loop (bench_fe.bare_loop: thread CPU time, median)."""
     import twinbody as tb
-    from twinbody.solvers import explicit
+    from bench_fe import bare_loop  # (benchmarks/ is on sys.path: this file runs as a script)
 
-    S = explicit._Setup(tb.load_scene(name), dt=dt, kp=None, damping_ratio=explicit.DEFAULT_DAMPING_RATIO,
-                        safety=explicit.DEFAULT_SAFETY, smoothing=None, equilibrium_start=False)
-    p, core = S.plan, S.sys
-    core.set_penalty(p.kp, p.cp, p.offset, False)
-    core.set_limits(1e300, 1e300, 0.0)
-    per = []
-    for _ in range(repeats):
-        core.reset(0.0, S.q0, S.v0, p.dt)
-        c0 = time.thread_time()
-        done = core.advance(steps)
-        per.append((time.thread_time() - c0) / done)
-    return 1e6 * statistics.median(per)
+    return 1e6 * bare_loop(tb.load_scene(name), dt, steps, repeats)[0]
 
 
 def _dae_calls(name: str, calls: int, repeats: int, formulation: str = "ggl") -> tuple[float, float]:

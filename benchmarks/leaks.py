@@ -20,7 +20,6 @@ import gc
 import os
 import re
 import resource
-import signal
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,9 @@ import twinbody as tb
 from twinbody import _core
 from twinbody.model import compile_scene
 from twinbody.solvers import explicit, ida
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from helpers import sigint_at  # noqa: E402  (tests/helpers.py: SIGINT at a progress call)
 
 HERE = Path(__file__).resolve().parent
 
@@ -76,16 +78,6 @@ def _raising(f):
         raise CallbackError("a progress callback that fails")
 
 
-def _interrupting(after: int):
-    calls = []
-
-    def progress(f):
-        calls.append(f)
-        if len(calls) == after:
-            os.kill(os.getpid(), signal.SIGINT)
-    return progress
-
-
 def cases(folder: Path):
     """name -> a function making one short run (it may raise a TwinbodyError: expected)."""
     nan_scene = tb.load_scene("squeezer-testset")
@@ -111,11 +103,11 @@ def cases(folder: Path):
                                           allow_unstable=True, t_end=0.01),
         "refused scene": lambda: tb.simulate(tb.Scene.from_dict(bad)),
         "refused run": lambda: tb.simulate("squeezer", method="fe", dt=1e-9, t_end=10.0),
-        "fe Ctrl-C": lambda: tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.01, progress=_interrupting(3)),
+        "fe Ctrl-C": lambda: tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.01, progress=sigint_at(3)),
         "mbd native callback raises": lambda: tb.simulate("squeezer", t_end=0.01, progress=_raising),
         "fe callback raises": lambda: tb.simulate("squeezer", method="fe", dt=4e-6, t_end=2e-3, progress=_raising),
         "mbd Ctrl-C": lambda: tb.simulate("squeezer", t_end=0.05, output_times=np.linspace(0, 0.05, 5),
-                                          progress=_interrupting(1)),
+                                          progress=sigint_at(1)),
         "fe streamed to a file": streamed,
     }
 
