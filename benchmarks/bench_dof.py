@@ -3,7 +3,7 @@
 
 For each N a fresh process (so that the peak memory is the case's own) runs
 
-* ``check``: ``twinbody.dof.analyse("chain-N")`` (scene building, compilation, assembly, the sparse
+* ``check``: ``twinbody.solvers.dof.analyse("chain-N")`` (scene building, compilation, assembly, the sparse
   Q-less QR of G in scene order): wall time, CPU time and the process's peak resident memory;
 * ``check, first joint doubled`` (``--redundant``): the same with the first joint repeated at the
   end, so that G is rank deficient (2 redundant rows) and the nearby state is probed too;

@@ -183,7 +183,7 @@ def four_bar_section(repeats: int, fe_dts=FB_FE_DTS):
 def bricard_section(repeats: int):
     out("## bricard: redundant loop (Grubler 0, mobility 1), 10 s from rest")
     out("")
-    from twinbody import dof
+    from twinbody.solvers import dof
 
     rep = dof.analyse("bricard")
     out("```")

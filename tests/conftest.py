@@ -73,7 +73,7 @@ def _perturbed_runs(request):
     import inspect
 
     from twinbody.solvers import explicit, ida
-    from twinbody.simulate import solver_options
+    from twinbody.solvers.simulate import solver_options
 
     mbd, fe = ida.solve, explicit.solve
     rtol0 = inspect.signature(mbd).parameters["rtol"].default

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody import bench as bm, cli
-from twinbody.profiles import profile_for
+from twinbody import cli
+from twinbody.studies import bench as bm
+from twinbody.studies.profiles import profile_for
 from oracles import andrews as ao
 
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)

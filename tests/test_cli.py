@@ -162,7 +162,7 @@ def test_check_fe_without_dt_recommends_one(tmp_path, capsys):
     path.write_text(s.to_toml())
     assert cli.main(["check", str(path), "--method", "fe", "-q"]) == 0
     out = capsys.readouterr().out
-    from twinbody.profiles import profile_for_run
+    from twinbody.studies.profiles import profile_for_run
 
     dt = profile_for_run(s, 2.0).fe_dts[0]
     assert f"recommended dt = {dt:.3g} s, the step `twinbody compare` takes (FE time step" in out

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody import cli, report
-from twinbody.profiles import Handbook
+from twinbody import cli
+from twinbody.studies import report
+from twinbody.studies.profiles import Handbook
 
 SHORT = ["--repeats", "2", "-q"]
 
@@ -273,8 +274,8 @@ def test_generic_fe_step_and_window_follow_the_scene():
     reaction follows MBD's within what the window was planned for: a centred average of width
     w <= DISTORTION T_r moves a smooth curve by about (w / T_r)^2 / 24 = 9.4e-4 of itself (the
     profiles module's argument); measured 9e-5 (portable build) to 1.0e-4 (FMA)."""
-    from twinbody import profiles
-    from twinbody.compare import compare, reaction_table
+    from twinbody.studies import profiles
+    from twinbody.studies.compare import compare, reaction_table
     from twinbody.model import compile_scene
     from twinbody.solvers import ida
 
@@ -297,7 +298,7 @@ def test_a_short_run_of_a_long_scene_gets_its_statistics(recwarn):
     the run, the window fits (at most a tenth of it), every statistic is a number, nothing warns."""
     import warnings
 
-    from twinbody.compare import compare, energy_table, reaction_table
+    from twinbody.studies.compare import compare, energy_table, reaction_table
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
@@ -315,8 +316,8 @@ def test_generic_report_of_a_spatial_scene_with_spherical_joints():
     top of each other had no difference plot, and the energy balance was not shown. Now: the bodies'
     centres are plotted and compared, the timing table has no paper columns, every figure row ends in
     an 'FE - MBD' panel that holds FE minus MBD at the MBD outputs, the energy balance is a figure."""
-    from twinbody.compare import compare, comparison_report
-    from twinbody.profiles import channel, values_at
+    from twinbody.studies.compare import compare, comparison_report
+    from twinbody.studies.profiles import channel, values_at
 
     s = tb.Scene("spherical-pendulum", dimension=3, gravity=[0.0, 0.0, -9.81], t_end=0.2)
     s.add_ground_point("O", [0.0, 0.0, 0.0])

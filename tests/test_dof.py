@@ -1,4 +1,4 @@
-"""The degree-of-freedom analysis at scale (twinbody.dof): the sparse Q-less QR in scene order
+"""The degree-of-freedom analysis at scale (twinbody.solvers.dof): the sparse Q-less QR in scene order
 against dense Gram-Schmidt, redundant rows found on 10,000 bodies, and the MBD set-up of a
 2000-body chain in seconds (benchmarks/bench_dof.py has the timings)."""
 from __future__ import annotations
@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody import cli, dof
+from twinbody import cli
+from twinbody.solvers import dof
 
 
 def gram_schmidt_dropped(G: np.ndarray, tol: float) -> list[int]:

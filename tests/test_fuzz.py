@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import twinbody as tb
-from twinbody.scene import _dump_toml
+from twinbody.scenes.scene import _dump_toml
 from twinbody.solvers import explicit
 from twinbody.timelaw import FUNCTIONS_1, FUNCTIONS_2, compile_law, eval_law
 

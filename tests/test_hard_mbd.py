@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody import _core, cli, dof
+from twinbody import _core, cli
+from twinbody.solvers import dof
 from twinbody.model import compile_scene
 from twinbody.scenes import builders
 from twinbody.solvers import ida

@@ -20,7 +20,7 @@ import pytest
 import twinbody as tb
 import twinbody.stream  # noqa: F401  (tb.stream.status, tb.stream.RunInterrupted)
 from twinbody import result as result_mod
-from twinbody.recorder import OutputGrid
+from twinbody.solvers.recorder import OutputGrid
 
 from helpers import sigint_at
 

@@ -218,7 +218,7 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
 def test_unknown_options_list_the_valid_ones(method, option, hint):
     """Issue 18: an unknown option gave "TypeError: solve() got an unexpected keyword argument
     'tolerance'"; now a SolverError that names it, suggests a near one and lists the valid ones."""
-    from twinbody.simulate import solver_options
+    from twinbody.solvers.simulate import solver_options
 
     with pytest.raises(tb.SolverError) as e:
         tb.simulate("squeezer-testset", method=method, **{option: 1e-6})

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody import _core, dof
+from twinbody import _core
+from twinbody.solvers import dof
 from twinbody.errors import SceneError
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import ida

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 
 import twinbody as tb
-from twinbody import dof
+from twinbody.solvers import dof
 
 RUN = ["run", "squeezer", "-q", "--t-end", "0.005"]
 

@@ -11,7 +11,7 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene, quat_to_matrix
-from twinbody.scene import AXIS_JOINTS
+from twinbody.scenes.scene import AXIS_JOINTS
 from twinbody.solvers import ida
 
 from helpers import check_ida_jacobian

@@ -29,7 +29,7 @@ import pytest
 
 import twinbody as tb
 from twinbody import cli
-from twinbody.sweep_table import TIMING_COLUMNS, journal_path
+from twinbody.sweep.table import TIMING_COLUMNS, journal_path
 from oracles import andrews as ao
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -365,8 +365,8 @@ def test_a_failed_reference_fails_only_the_error_metrics():
 
 def test_bench_runs_its_study_on_the_sweep_executors(tmp_path):
     """twinbody bench --workers 2: the same work-precision numbers as the serial study (CPU times aside)."""
-    from twinbody import bench as bm
-    from twinbody.profiles import profile_for
+    from twinbody.studies import bench as bm
+    from twinbody.studies.profiles import profile_for
 
     scene = tb.load_scene("squeezer-testset")
     cfg = bm.BenchConfig.for_profile(profile_for(scene), rtols=(1e-5, 1e-7), formulations=("ggl",),

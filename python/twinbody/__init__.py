@@ -26,9 +26,9 @@ except _PNF:  # pragma: no cover - running from a source tree without installati
 from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, AssemblyError, SolverError,  # noqa: E402,F401
                      TwinbodyWarning, SingularPassageWarning, AccuracyWarning, AssemblyWarning, BackendWarning,
                      ModelImportWarning)
-from .scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
+from .scenes.scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401
-from .simulate import open_result, resume, simulate  # noqa: E402,F401
-from .simulation import Simulation  # noqa: E402,F401
+from .solvers.simulate import open_result, resume, simulate  # noqa: E402,F401
+from .solvers.simulation import Simulation  # noqa: E402,F401
 from . import sweep  # noqa: E402,F401  (callable: tb.sweep(...) runs a sweep)
 from . import importers  # noqa: E402,F401  (tb.importers.load_urdf, load_mjcf: docs/models.md)

@@ -124,7 +124,7 @@ def _solver_options(args) -> dict:
 
 
 def cmd_scenes(args) -> int:
-    from .scene import builtin_scenes
+    from .scenes.scene import builtin_scenes
 
     for name, desc in builtin_scenes().items():
         print(f"{name:20s} {desc}")
@@ -132,8 +132,8 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .scene import load_scene
-    from .simulate import resume, simulate
+    from .scenes.scene import load_scene
+    from .solvers.simulate import resume, simulate
 
     if args.resume is not None:
         if args.scene is not None or args.output is not None:
@@ -230,8 +230,8 @@ def cmd_status(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from . import dof
-    from .scene import load_scene
+    from .solvers import dof
+    from .scenes.scene import load_scene
 
     scene = load_scene(args.scene).check_laws()
     print(f"{scene}: valid")
@@ -248,7 +248,7 @@ def cmd_check(args) -> int:
 
         opts = _solver_options(args)
         if args.dt is None and args.kp is None:  # the step `twinbody compare` would take
-            from .profiles import profile_for_run
+            from .studies.profiles import profile_for_run
 
             fe = {k: getattr(args, k) for k in ("safety", "damping_ratio") if getattr(args, k) is not None}
             prog, update = _progress_bar(f"{scene.name}: MBD run to plan the FE step",
@@ -307,10 +307,10 @@ def _command_line(argv) -> str:
 def cmd_compare(args) -> int:
     import time
 
-    from . import bench as bm
-    from .compare import compare, comparison_report
-    from .report import write_report
-    from .scene import load_scene
+    from .studies import bench as bm
+    from .studies.compare import compare, comparison_report
+    from .studies.report import write_report
+    from .scenes.scene import load_scene
 
     scene = load_scene(args.scene)
     out = args.out or Path("reports") / scene.name
@@ -348,10 +348,10 @@ def cmd_compare(args) -> int:
 def cmd_bench(args) -> int:
     import time
 
-    from . import bench as bm
-    from .profiles import profile_for_run
-    from .report import write_report
-    from .scene import load_scene
+    from .studies import bench as bm
+    from .studies.profiles import profile_for_run
+    from .studies.report import write_report
+    from .scenes.scene import load_scene
 
     scene = load_scene(args.scene)
     out = args.out or Path("reports") / f"{scene.name}-bench"
@@ -496,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "Drake) on the built-in squeezer, squeezer-testset and robot")
     bn.set_defaults(func=cmd_bench)
 
-    from .sweep_cli import add_parser as add_sweep_parser
+    from .sweep.cli import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
     from .view.cli import add_parser as add_view_parser

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
+from .scenes.scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
 from .statelaw import INPUT, input_value, resolve
 from .timelaw import CompiledLaw, compile_law, derivative
 

@@ -347,7 +347,7 @@ class Deriver:
                 import tomllib
 
                 from .model import compile_scene
-                from .scene import Scene
+                from .scenes.scene import Scene
 
                 text, opts = self._recipe
                 self._model = compile_scene(Scene.from_dict(tomllib.loads(text)), **opts).model

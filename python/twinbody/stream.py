@@ -2,7 +2,7 @@
 survive a kill; and Ctrl-C handling.
 
 ``simulate(..., output="run.h5")`` streams the run to an HDF5 file in HDF5's single-writer /
-multiple-reader mode (SWMR): the recorder (twinbody.recorder) appends a chunk of outputs every
+multiple-reader mode (SWMR): the recorder (twinbody.solvers.recorder) appends a chunk of outputs every
 ``flush_seconds`` (and every ``FLUSH_ROWS`` outputs), each stored column (result.STORED: the
 state the derived quantities come from) to a resizable dataset, then the count of complete rows
 to the dataset ``_rows``; SWMR flushes HDF5's metadata in dependency order, so the file on disk is

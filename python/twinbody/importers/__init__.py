@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SceneError
-from ..scene import Scene, _check_keys, _Problems, key_lines
+from ..scenes.scene import Scene, _check_keys, _Problems, key_lines
 from .tree import JointSpace, build_scene  # noqa: F401
 
 URDF_SUFFIXES = (".urdf",)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SceneError
-from ..scene import Scene, _Problems
+from ..scenes.scene import Scene, _Problems
 from . import xmlsafe
 from .tree import Actuator, Link, Tree, TreeJoint, quat_matrix
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ModelImportWarning, SceneError
-from ..scene import GROUND, Scene, _Problems
+from ..scenes.scene import GROUND, Scene, _Problems
 
 MOVING = {"revolute", "prismatic", "cylindrical", "spherical"}
 ROOT_JOINT = "root_joint"  # the free joint of base = "free" (Pinocchio's name for it)

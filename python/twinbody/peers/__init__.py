@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 PEERS = ("mujoco", "exudyn", "drake")
-# the comparison's channels (profiles.py's notation) per scene, in the order of PeerRun.y's columns
+# the comparison's channels (studies/profiles.py's notation) per scene, in the order of PeerRun.y's columns
 CHANNELS = {
     "squeezer": (("body", "K1", "angle"),),
     "squeezer-testset": (("body", "K1", "angle"),),
@@ -127,7 +127,7 @@ def robot_step_average(t0: float, h: float) -> np.ndarray:
 def planar_scene(name: str):
     """The planar scene's data a peer model needs: bodies, joints split into a spanning tree
     (breadth first from the ground) and loop closures, the spring, the drive torque."""
-    from ..scene import load_scene
+    from ..scenes.scene import load_scene
 
     sc = load_scene(name)
     bodies = {b.name: b for b in sc.bodies}

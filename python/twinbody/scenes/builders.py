@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 
-from ..scene import GROUND, Scene
+from .scene import GROUND, Scene
 
 CHAIN_NAME = re.compile(r"^chain-([1-9][0-9]*)$")
 
@@ -83,7 +83,7 @@ def stiff_squeezer(factor: float, *, keep_preload: bool = True) -> Scene:
     """The squeezer with its spring ``factor`` times stiffer. ``keep_preload``: the same force at
     t = 0 (free length moved towards the initial length by 1/factor), so only the stiffness
     changes, not the load; otherwise the same free length (preload x factor)."""
-    from ..scene import load_scene
+    from .scene import load_scene
 
     s = load_scene("squeezer")
     sp, = s.springs

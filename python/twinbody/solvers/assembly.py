@@ -73,7 +73,7 @@ def mass_matrices(sys, cs: CompiledScene):
         return cs.memo["mass_matrices"]
     import scipy.sparse as sp
 
-    from ..scene import inertia_matrix
+    from ..scenes.scene import inertia_matrix
 
     m = np.asarray(sys.mass(), float)
     diag = np.ones(len(m), bool)
@@ -420,7 +420,7 @@ def assembled_scene(scene, *, mode: str = "accept"):
     length they had as written (their default), so that the copy is the same mechanism."""
     from .. import _core
     from ..model import compile_scene
-    from ..scene import load_scene
+    from ..scenes.scene import load_scene
     from .ida import displace
 
     scene = load_scene(scene)

@@ -83,9 +83,9 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
-from ..recorder import OutputGrid, RunRecorder, input_columns, requested_times, stored_shapes
+from .recorder import OutputGrid, RunRecorder, input_columns, requested_times, stored_shapes
 from ..result import Deriver, Result
-from ..scene import Scene, load_scene
+from ..scenes.scene import Scene, load_scene
 from .assembly import assemble, judge
 from .ida import accelerations, length_scale
 from . import penalty
@@ -183,7 +183,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           accuracy: str = "raise", assembly: str = "raise", keep: str = "memory", _resume=None) -> Result:
     """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check).
-    ``output``, ``keep``: twinbody.recorder (``keep="file"``: the Result reads from the file)."""
+    ``output``, ``keep``: twinbody.solvers.recorder (``keep="file"``: the Result reads from the file)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
                equilibrium_start=equilibrium_start, method=critical_method, smoothing_shape=smoothing_shape,
@@ -559,7 +559,7 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
     override; print an estimate for long runs (stderr)."""
     import sys as _sys
 
-    from ..recorder import check_size
+    from .recorder import check_size
 
     nj, ns = len(cs.joint_names), len(cs.spring_names)
     per_row = 8 * (2 * nq + 2 * nv + 2 * nc + 5) + 8 * (nj * 12 + ns * 4 + 16)

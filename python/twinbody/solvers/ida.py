@@ -30,7 +30,7 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
-from ..recorder import OutputGrid, RunRecorder, check_size, input_columns, requested_times, stored_shapes
+from .recorder import OutputGrid, RunRecorder, check_size, input_columns, requested_times, stored_shapes
 from ..result import Deriver, Result
 from . import assembly as asm
 from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator
@@ -242,7 +242,7 @@ def large_dense_note(cs: CompiledScene, n: int, linear_solver: str) -> str | Non
 def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[list[int], dict]:
     """The rows to take out of the DAE at the assembled initial state q (rule "remove"), or a
     SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
-    from .. import dof
+    from . import dof
 
     if dof.clearly_full_rank(asm.jacobian(sys, q)):
         return [], {}
@@ -313,7 +313,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           assembly: str = "raise", backend: str = "native", keep: str = "memory",
           max_output_bytes: float = MAX_OUTPUT_BYTES, _resume=None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring. ``output``, ``keep``:
-    twinbody.recorder (``keep="file"``: the Result reads from the file)."""
+    twinbody.solvers.recorder (``keep="file"``: the Result reads from the file)."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
     if linear_solver not in LINEAR_SOLVERS:
@@ -352,7 +352,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
-    from .. import dof
+    from . import dof
     from .singular import DEPTH, PassageMonitor
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
@@ -724,7 +724,7 @@ def _fail(sys, cs: CompiledScene, r, rec, rtol, formulation, cpu0, wall0, meta, 
 def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray, cut: float = 1e-3) -> str:
     """'' unless q is (close to) a singular configuration: G has singular values below ``cut`` x
     the largest beyond the rows the DAE removed; then a sentence that says how many."""
-    from .. import dof
+    from . import dof
 
     try:
         G = sys.constraint_jacobian(np.asarray(q, float))

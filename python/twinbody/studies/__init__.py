@@ -1,1 +1,2 @@
-"""Built-in sweep files (studies): `twinbody sweep NAME`."""
+"""Both paths side by side: compare.py + profiles.py (the comparison of one scene), bench.py
+(speed against error), report.py (figures, HTML); the built-in sweep files (`twinbody sweep NAME`)."""

@@ -62,7 +62,7 @@ def cmd_view(args) -> int:
     from ..cli import BadOutput, check_output_folder
     from ..errors import TwinbodyError
     from ..result import Result
-    from ..scene import load_scene
+    from ..scenes.scene import load_scene
     from . import VISIBLE_ROLES, animated_gif, drawing, still_png, tracks, view_data, write_page
     from .page import MAX_FRAMES
 

@@ -1,7 +1,7 @@
 """The mechanism as it is drawn: outlines, points, joints, springs and drives of a scene, in body
 frames, and the poses of its bodies over time (the scene's initial pose or a Result's frames).
 
-Built once from a :class:`~twinbody.scene.Scene`; the page (viewer.js) and the stills
+Built once from a :class:`~twinbody.scenes.scene.Scene`; the page (viewer.js) and the stills
 (:mod:`twinbody.view.still`) both draw from it. Each body has one vertex array in its own frame
 (``Body.verts``): its outline's vertices, then its attachment points; joints, springs and drives
 refer to vertices by (body index, vertex index), or carry world coordinates on the ground (body
@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..model import body_rotation
-from ..scene import AXIS_JOINTS, GROUND, Scene, inertia_matrix
+from ..scenes.scene import AXIS_JOINTS, GROUND, Scene, inertia_matrix
 from ..timelaw import compile_law
 
 SPAN_SHARE = 0.25  # points spanning less than this share of the inertia box's diagonal: draw the box

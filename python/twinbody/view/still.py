@@ -193,7 +193,7 @@ class _Canvas:
         (x0, y0), (x1, y1) = self.lim
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
-        from ..compare import nice_step
+        from ..studies.compare import nice_step
 
         w = self.ax.get_xlim()[1] - self.ax.get_xlim()[0]
         length = nice_step(w / 5)

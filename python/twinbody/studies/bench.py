@@ -37,16 +37,16 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from . import analysis as an
+from .. import __version__
+from .. import analysis as an
 from .compare import report_grid
-from .errors import AssemblyError, SolverError
-from .model import compile_scene
+from ..errors import AssemblyError, SolverError
+from ..model import compile_scene
 from .profiles import Profile, profile_for_run, values_at
 from .report import Figure, Panel, Section, Series, Table, machine_info, machine_table
-from .result import Result
-from .scene import Scene, load_scene
-from .simulate import simulate
+from ..result import Result
+from ..scenes.scene import Scene, load_scene
+from ..solvers.simulate import simulate
 
 CACHE_SCHEMA = 1
 MARKERS = {"ggl": "o", "index1": "s", "index3": "^"}
@@ -259,7 +259,7 @@ def _run_parallel(scene: Scene, runs: list, cfg: BenchConfig, t_end: float, grid
                   profile: Profile, workers, scheduler, progress) -> None:
     """Every repeat of every run on the sweep executors (twinbody.sweep.map_runs): local worker
     processes or a Dask cluster. CPU times are each worker's process time of its solve."""
-    from .sweep import map_runs
+    from ..sweep import map_runs
 
     reps = max(1, cfg.repeats)
     jobs = [(r, i) for r in runs for i in range(reps)]
@@ -351,8 +351,8 @@ PEER_STYLE = {"mujoco": ("tab:blue", "v"), "exudyn": ("tab:green", "P"), "drake"
 def add_peers(b: Bench, progress: Callable[[str, float], None] | None = None) -> None:
     """The installed peers' points (``pip install ".[peers]"``) for a built-in scene they model, or
     b.peer_note saying why there are none."""
-    from . import peers
-    from .scene import load_scene as _builtin
+    from .. import peers
+    from ..scenes.scene import load_scene as _builtin
 
     name = b.scene.name
     if name not in peers.CHANNELS:

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import analysis
-from .errors import SweepError
+from .. import analysis
+from ..errors import SweepError
 
 # ---- key paths ----------------------------------------------------------------------------------
 

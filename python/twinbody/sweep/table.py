@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import SweepError
+from ..errors import SweepError
 
 FORMAT = "twinbody-sweep-table/1"
 TIMING_COLUMNS = ("cpu_time", "wall_time", "worker")  # differ between executors and machines by nature

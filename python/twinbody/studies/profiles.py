@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .scene import Scene
+from ..scenes.scene import Scene
 
 PAPER_MACHINE = "Dell Optiplex 760, Intel Core 2 Duo 3.16 GHz (2009)"
 
@@ -258,7 +258,7 @@ def generic(scene: Scene) -> Profile:
         plots.append(PlotSpec("velocities", "Particle velocities", "",
                               [(("body", b, "velocity"), k, f"{b} v{a} [m/s]") for b in particles
                                for k, a in enumerate(axes)]))
-    from .result import JOINT_COORDINATES
+    from ..result import JOINT_COORDINATES
 
     coords = [(j.name, k, "m" if c == 0 else "rad") for j in scene.joints
               for k, c in enumerate(JOINT_COORDINATES.get(j.type, ()))]
@@ -304,8 +304,8 @@ def _largest_reactions(cs, mbd, t_end: float) -> tuple[np.ndarray, str]:
     """Per constraint row, the largest |multiplier| over the MBD run (or at the assembled start)."""
     if mbd is not None and len(mbd.t) > 1:
         return np.max(np.abs(mbd.multipliers), axis=0), "the MBD run"
-    from . import _core
-    from .solvers import assembly, ida
+    from .. import _core
+    from ..solvers import assembly, ida
 
     sys = _core.DaeSystem(cs.model)
     q, v, _ = assembly.assemble(sys, cs, 0.0, mode="accept")
@@ -327,8 +327,8 @@ def _deflection(plan, lam_rows: np.ndarray, groups, ell: float) -> tuple[float, 
 
 def motion_time(cs, mbd) -> float:
     """T_m = max |v|_M / max |a|_M over the run (module docstring); inf when nothing moves."""
-    from . import _core
-    from .solvers import assembly
+    from .. import _core
+    from ..solvers import assembly
 
     M, _ = assembly.mass_matrices(_core.DaeSystem(cs.model), cs)
     vn = np.sqrt(np.max(np.einsum("ij,ij->i", mbd.v, (M @ mbd.v.T).T), initial=0.0))
@@ -343,7 +343,7 @@ def plan_fe(scene: Scene, t_end: float, mbd=None, *, dt: float | None = None, kp
     start, and no motion time scale). Module docstring."""
     import warnings
 
-    from .errors import AssemblyWarning
+    from ..errors import AssemblyWarning
 
     with warnings.catch_warnings():  # the run itself reports its assembly; planning repeats it
         warnings.simplefilter("ignore", AssemblyWarning)
@@ -352,9 +352,9 @@ def plan_fe(scene: Scene, t_end: float, mbd=None, *, dt: float | None = None, kp
 
 
 def _plan_fe(scene, t_end, mbd, *, dt, kp, safety, damping_ratio, reaction) -> FePlan:
-    from . import _core
-    from .model import compile_scene
-    from .solvers import explicit, ida, penalty
+    from .. import _core
+    from ..model import compile_scene
+    from ..solvers import explicit, ida, penalty
 
     cs = compile_scene(scene)
     ell = ida.length_scale(cs)
@@ -455,8 +455,8 @@ def profile_for_run(scene: Scene, t_end: float, progress=None, **options) -> Pro
     profile = profile_for(scene)
     if not profile.generic:
         return profile
-    from .errors import SolverError
-    from .simulate import simulate
+    from ..errors import SolverError
+    from ..solvers.simulate import simulate
 
     try:
         mbd = simulate(scene, t_end=t_end, rtol=profile.rtol, progress=progress)

@@ -3,7 +3,7 @@
 
 Both paths reuse their solvers' machinery (solvers/explicit.py's set-up and stepper,
 solvers/ida.py's consistent start and integrator); every advance() or step() records one output
-row in a RunRecorder (twinbody.recorder: the rows, the file they stream to, the Result), with
+row in a RunRecorder (twinbody.solvers.recorder: the rows, the file they stream to, the Result), with
 the inputs held at each row as a stored column, so that result() is the usual Result of those
 rows. Inputs are the drives declared ``value = {input = VALUE}`` in the scene (docs/scene-format.md), held until the next set: on the FE
 path from the current step on (F_n is recomputed, the next kick applies it: a zero-order hold from
@@ -16,12 +16,12 @@ import math
 
 import numpy as np
 
-from . import _core
-from .errors import SolverError
-from .model import FORMULATIONS, CompiledScene, compile_scene
+from .. import _core
+from ..errors import SolverError
+from ..model import FORMULATIONS, CompiledScene, compile_scene
 from .recorder import RunRecorder, stored_shapes
-from .result import Deriver
-from .scene import Scene, load_scene
+from ..result import Deriver
+from ..scenes.scene import Scene, load_scene
 
 CHUNK = 20000  # FE steps per C++ call between checks for Ctrl-C
 
@@ -133,7 +133,7 @@ class Simulation:
 
     # ---- set-up
     def _init_fe(self, scene, o):
-        from .solvers import explicit
+        from . import explicit
 
         known = {"dt", "kp", "damping_ratio", "safety", "equilibrium_start", "max_separation", "energy_growth",
                  "max_dissipation", "max_angle", "follow_masses", "generic", "assembly", "critical_method"}
@@ -160,12 +160,12 @@ class Simulation:
                 Deriver(model=self.cs.model))
 
     def _init_mbd(self, scene, o):
-        from .solvers import ida
+        from . import ida
 
         known = {"rtol", "atol", "formulation", "baumgarte", "linear_solver", "velocity_scale", "max_order",
                  "max_step", "max_num_steps", "redundant", "assembly", "backend"}
         self._check(o, known)
-        from .solvers.ida_backends import choose_backend
+        from .ida_backends import choose_backend
 
         self.cs = cs = compile_scene(scene)
         self._held = np.asarray(cs.model["inputs"], float)
@@ -189,7 +189,7 @@ class Simulation:
                           status="running", simulation=True, assembly=assembled.as_meta())
         self._y0, self._yp0 = ida._pack(sys, 0.0, q, v, a, lam)
         self._init_ida(0.0, self._y0, self._yp0)
-        from .solvers.ida_backends import Outputs
+        from .ida_backends import Outputs
 
         self._one = Outputs(1, sys.layout["n"])
         return (ida.row_buffers(sys.layout), lambda cs_, B, lo, hi: ida.columns(sys, cs_, B, lo, hi), None,
@@ -220,7 +220,7 @@ class Simulation:
         B = self._rec.buf
         B["inputs"][i] = self._held
         if self.method == "fe":
-            from .solvers.explicit import deflections
+            from .explicit import deflections
 
             B["sep"][i] = deflections(self.cs, self._groups, B["e"][i:i + 1])[0]
         if i == self._rec.count:
@@ -321,7 +321,7 @@ class Simulation:
                 self._record_fe(float(self._sys.time), self._sys.record(), i=last)
             return  # (after it: the row at t_n keeps the input its a_n was stepped with)
         # MBD: a breakpoint, a restart from the last row with fresh a, lambda
-        from .solvers import ida
+        from . import ida
 
         y = self._rec.buf["Y"][last].copy()
         q, v = self._qv(-1)
@@ -345,7 +345,7 @@ class Simulation:
 
     # ---- the paths
     def _interrupt(self, path: str):
-        from .stream import RunInterrupted, interrupted_message
+        from ..stream import RunInterrupted, interrupted_message
 
         self._interrupted = True
         res = self.result()
@@ -353,8 +353,8 @@ class Simulation:
         raise RunInterrupted(msg, time=self.t, partial=res, output=self._rec.output)
 
     def _fe_steps(self, n: int) -> None:
-        from .solvers import explicit
-        from .stream import catch_interrupt
+        from . import explicit
+        from ..stream import catch_interrupt
 
         sys = self._sys
         with catch_interrupt() as stop:
@@ -385,9 +385,9 @@ class Simulation:
                     self._interrupt("FE")
 
     def _mbd_to(self, to: float) -> None:
-        from .solvers import ida
-        from .solvers.singular import DEPTH
-        from .stream import catch_interrupt
+        from . import ida
+        from .singular import DEPTH
+        from ..stream import catch_interrupt
 
         cs, sys = self.cs, self._sys
         jumps = {b for b, j in cs.breakpoints if j}

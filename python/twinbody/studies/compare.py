@@ -2,7 +2,7 @@
 
 :func:`compare` runs the paths (MBD at one tolerance; FE at one or more time steps and, for the
 paper's Fig. 8, with smoothed inputs or an equilibrium start), times them honestly and builds the
-comparison as data; :func:`comparison_report` turns it into a :class:`twinbody.report.Report`.
+comparison as data; :func:`comparison_report` turns it into a :class:`twinbody.studies.report.Report`.
 
 Sampling. The MBD Result is kept on the report grid (``Profile.report_points`` intervals, plus
 breakpoints and the Handbook's times). The FE path's joint reactions oscillate at the penalty
@@ -29,16 +29,16 @@ from typing import Callable
 
 import numpy as np
 
-from . import analysis as an
-from . import _core
-from .errors import SolverError
-from .model import compile_scene
+from .. import analysis as an
+from .. import _core
+from ..errors import SolverError
+from ..model import compile_scene
 from .profiles import PAPER_MACHINE, Profile, channel, planned, profile_for, values_at
 from .report import COLORS, Figure, Panel, Report, Section, Series, Table, machine_info, machine_table
-from .result import Result
-from .scene import Scene, load_scene
-from .simulate import simulate
-from .view import report_view
+from ..result import Result
+from ..scenes.scene import Scene, load_scene
+from ..solvers.simulate import simulate
+from ..view import report_view
 
 SAMPLE_EVERY = 2           # FE: record every 2nd step (see the module docstring)
 MAX_DENSE_ROWS = 300_000   # FE: at most this many recorded samples per run (then fewer per step)
@@ -191,7 +191,7 @@ def execute(scene: Scene, spec: RunSpec, profile: Profile, t_end: float, grid: n
             run.cpu.append(res.stats["cpu_time"])
             keep, dense = res, res
         else:
-            from .solvers import explicit
+            from ..solvers import explicit
 
             dt = spec.options.get("dt")
             if "kp" in spec.options and dt is None:
@@ -249,7 +249,7 @@ def compare(scene: Scene | str, *, rtol=None, formulation: str = "ggl", dts=None
     if not (math.isfinite(t_end) and t_end > 0):
         raise SolverError(f"t_end must be a finite number of seconds > 0, got {t_end!r}")
     scene.check_laws(0.0, t_end)  # bad input: refused before any run (SceneError, AssemblyError)
-    from .solvers.assembly import assemble
+    from ..solvers.assembly import assemble
 
     assemble(_core.DaeSystem(cs.model), cs, 0.0, mode=assembly)
     extra = [b for b, _ in cs.breakpoints]

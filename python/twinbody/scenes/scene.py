@@ -18,8 +18,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .errors import SceneError
-from .timelaw import compile_law
+from ..errors import SceneError
+from ..timelaw import compile_law
 
 GROUND = "ground"
 
@@ -400,7 +400,7 @@ class Scene:
         """Build and validate a scene from the TOML layout; all problems are reported together
         (with ``text``, the TOML the dict came from, each with its line too)."""
         if isinstance(d, dict) and "model" in d:  # a URDF/MJCF model with additions (docs/models.md)
-            from .importers import scene_from_toml
+            from ..importers import scene_from_toml
 
             return scene_from_toml(d, file=file, text=text)
         p = _Problems(file, key_lines(text) if text is not None else None)
@@ -801,7 +801,7 @@ class Scene:
         """Every drive law finite over the run's interval [t0, t_end] (default: the scene's t_end),
         by :func:`twinbody.timelaw.first_nonfinite` (t0, t_end, both sides of every breakpoint and
         a grid of 1000 intervals); one SceneError naming each law that is not, by its key path."""
-        from .timelaw import LAW_GRID, derivative, first_nonfinite
+        from ..timelaw import LAW_GRID, derivative, first_nonfinite
 
         t1 = float(self.t_end if t_end is None else t_end)
         p = _Problems(self.source)
@@ -916,7 +916,7 @@ def _short(law: Any, limit: int = 60) -> str:
 def _check_motion_law(p: _Problems, path: str, mo: "Motion") -> None:
     """A motion's law has a rate and an acceleration (timelaw.derivative), and its value and rate are
     continuous at every segment boundary (a jump in either would need an impulse)."""
-    from .timelaw import derivative, run_program
+    from ..timelaw import derivative, run_program
 
     try:
         law = compile_law(mo.value, path=path)
@@ -940,7 +940,7 @@ def _check_motion_law(p: _Problems, path: str, mo: "Motion") -> None:
 
 def _check_law(p: _Problems, path: str, law: Any, scene: "Scene | None" = None) -> None:
     """The law compiles; with ``scene``, it may read the state, and every joint or body it names exists."""
-    from .statelaw import resolve
+    from ..statelaw import resolve
 
     try:
         c = compile_law(law, path=path, state=scene is not None)
@@ -969,11 +969,11 @@ def load_scene(name_or_path: str | Path) -> Scene:
     (``.urdf``) or MJCF (``.xml``, ``.mjcf``) model (:func:`twinbody.importers.load_model`)."""
     if isinstance(name_or_path, Scene):
         return name_or_path
-    from . import importers
+    from .. import importers
 
     if Path(name_or_path).suffix.lower() in importers.SUFFIXES:
         return importers.load_model(name_or_path)
-    from .scenes import builders
+    from . import builders
 
     m = builders.CHAIN_NAME.match(str(name_or_path))
     if m and not Path(name_or_path).exists():

@@ -28,9 +28,9 @@ from typing import Callable
 
 import numpy as np
 
-from . import _core
-from .model import CompiledScene, compile_scene
-from .scene import Scene, load_scene
+from .. import _core
+from ..model import CompiledScene, compile_scene
+from ..scenes.scene import Scene, load_scene
 
 RANK_TOL = 1e-8      # singular values (QR pivots) below RANK_TOL x ||G||_2 count as zero
 SVD_LIMIT = 600      # constraint rows up to which the rank comes from a dense SVD (and is printed with it)
@@ -148,7 +148,7 @@ def _rank(G, tol: float, norm: float) -> tuple[int, np.ndarray, list[int]]:
 
 def _nearby_state(sys, cs: CompiledScene, q: np.ndarray, rng) -> np.ndarray:
     """A small random motion compatible with the joints from q, projected back onto them."""
-    from .solvers import assembly, ida
+    from . import assembly, ida
 
     v = rng.normal(size=sys.nv)
     _, v, _ = assembly.project(sys, cs, 0.0, q, v)  # q is assembled: only v moves, onto G v = 0
@@ -165,7 +165,7 @@ def analyse(scene: Scene | CompiledScene | str, *, tol: float = RANK_TOL, q=None
     """Grubler's count, rank, mobility and redundant rows of a scene at its assembled initial state
     (assembled as the solvers do, ``assembly`` as their option; the report's ``.assembly`` says what
     moved) or at coordinates ``q``. ``progress(stage, fraction)`` is called as the stages go."""
-    from .solvers import assembly as asm
+    from . import assembly as asm
 
     def step(stage: str, fraction: float) -> None:
         if progress:

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from .errors import SolverError
-from .model import compile_scene
-from .scene import Scene, load_scene
+from ..errors import SolverError
+from ..model import compile_scene
+from ..scenes.scene import Scene, load_scene
 
 
 def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = None, output_times=None,
@@ -43,10 +43,10 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     cs = compile_scene(scene)  # cached: the same scene again costs a pickle (model.compile_scene)
     cs.check_laws(0.0, float(t_run))
     if method == "mbd":
-        from .solvers import ida
+        from . import ida
 
         return ida.solve(cs, t_end=t_end, output_times=output_times, progress=progress, **options)
-    from .solvers import explicit
+    from . import explicit
 
     return explicit.solve(scene, t_end=t_end, output_times=output_times, progress=progress, **options)
 
@@ -54,7 +54,7 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
 @functools.lru_cache(maxsize=None)
 def solver_options(method: str) -> list[str]:
     """The options ``simulate`` takes for a method (from the solvers' signatures)."""
-    from .solvers import explicit, ida
+    from . import explicit, ida
 
     fn = ida.solve if method == "mbd" else explicit.solve
     return [p for p in inspect.signature(fn).parameters if p not in ("cs", "scene", "progress") and not p.startswith("_")]
@@ -63,7 +63,7 @@ def solver_options(method: str) -> list[str]:
 def open_result(path):
     """The Result in a results file, its columns read when indexed (``Result.open``): also while
     a run writes the file, and after the process writing it was killed."""
-    from .result import Result
+    from ..result import Result
 
     return Result.open(path)
 
@@ -80,9 +80,9 @@ def resume(path, *, keep: str | None = None, progress=None, flush_seconds: float
     "memory" or "file" (the Result reads from the file)."""
     import tomllib
 
-    from .errors import TwinbodyError
-    from .scene import Scene
-    from .stream import FileStore
+    from ..errors import TwinbodyError
+    from ..scenes.scene import Scene
+    from ..stream import FileStore
 
     store = FileStore(path)
     meta = store.meta
@@ -108,11 +108,11 @@ def resume(path, *, keep: str | None = None, progress=None, flush_seconds: float
     point = _ResumeFE(store) if method == "fe" else _ResumeMBD(store)
     run = dict(opts, output=path, keep="file", progress=progress, flush_seconds=flush_seconds, _resume=point)
     if method == "fe":
-        from .solvers import explicit
+        from . import explicit
 
         res = explicit.solve(scene, **run)
     else:
-        from .solvers import ida
+        from . import ida
 
         res = ida.solve(compile_scene(scene), **run)
     return res.in_memory() if keep == "memory" else res
@@ -133,7 +133,7 @@ class _ResumeFE(_Resume):
     how = "the stepper's whole state restored from the file: bit for bit the uninterrupted run"
 
     def __init__(self, store):
-        from .errors import TwinbodyError
+        from ..errors import TwinbodyError
 
         super().__init__(store)
         cp = store.checkpoints()
@@ -146,7 +146,7 @@ class _ResumeFE(_Resume):
     def skip(self, sys, defl, first_steps, first_times, rows_iter) -> list:
         """Restore the stepper and the deflection maxima; the rows after the file's: (steps,
         times, step before) pieces."""
-        from .errors import TwinbodyError
+        from ..errors import TwinbodyError
 
         k = len(sys.snapshot())
         sys.restore(self.state[:k])

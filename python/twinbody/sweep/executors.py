@@ -29,8 +29,8 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from .errors import SweepError
-from .sweep_metrics import error_signals, evaluate
+from ..errors import SweepError
+from .metrics import error_signals, evaluate
 
 MAX_LOCAL_WORKERS = 32
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -237,7 +237,7 @@ def output_times(scene, options: dict, extra: list[float]) -> list[float] | None
     """The run's output times with the metrics' times added (None: leave the solver's default)."""
     if not extra:
         return options.get("output_times")
-    from .recorder import OutputGrid
+    from ..solvers.recorder import OutputGrid
 
     t_end = float(scene.t_end if options.get("t_end") is None else options["t_end"])
     base = options.get("output_times")
@@ -249,8 +249,8 @@ def output_times(scene, options: dict, extra: list[float]) -> list[float] | None
 def execute(payload: dict) -> dict:
     """Run one payload (plain data) and return its part of a row, with the signals that the error
     metrics compare (for a reference run only those). Never raises: a failure is a row with its message."""
-    from .scene import Scene
-    from .simulate import simulate
+    from ..scenes.scene import Scene
+    from ..solvers.simulate import simulate
 
     wall0 = time.perf_counter()
     out: dict = {"worker": worker_id(), "status": "ok", "error": "", "metrics": {}}
@@ -288,8 +288,8 @@ def execute(payload: dict) -> dict:
 
 def simulate_payload(payload: tuple) -> Any:
     """(scene dict, options with method, reduce or None) -> the Result, or reduce(Result)."""
-    from .scene import Scene
-    from .simulate import simulate
+    from ..scenes.scene import Scene
+    from ..solvers.simulate import simulate
 
     scene, options, reduce = payload
     opts = dict(options)

@@ -49,11 +49,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import SceneError, SweepError
-from .simulate import solver_options
-from .sweep_exec import execute, make_executor, simulate_payload
-from .sweep_metrics import Metric, error_value, parse_metric, parse_path
-from .sweep_table import TIMING_COLUMNS, Column, SweepTable, TableWriter, column_kind, read_table  # noqa: F401
+from ..errors import SceneError, SweepError
+from ..solvers.simulate import solver_options
+from .executors import execute, make_executor, simulate_payload
+from .metrics import Metric, error_value, parse_metric, parse_path
+from .table import TIMING_COLUMNS, Column, SweepTable, TableWriter, column_kind, read_table  # noqa: F401
 
 SCENE_SECTIONS = ("scene", "ground", "body", "joint", "spring", "torque", "force", "actuator")
 METHODS = ("mbd", "fe")
@@ -286,7 +286,7 @@ class Sweep:
 
     # parsing ------------------------------------------------------------------------------------
     def _parse(self, d: dict, base_dir: Path | None) -> None:
-        from .scene import load_scene
+        from ..scenes.scene import load_scene
 
         if not isinstance(d, dict):
             raise SweepError("a sweep must be a table")
@@ -405,7 +405,7 @@ class Sweep:
         return axes
 
     def _expand(self, top: _Part, parts: list, override: list) -> list[Run]:
-        from .scene import Scene
+        from ..scenes.scene import Scene
 
         runs: list[Run] = []
         by_key: dict[str, Run] = {}
@@ -508,7 +508,7 @@ class Sweep:
         return hashlib.sha256(canonical_json(spec).encode()).hexdigest()
 
     def meta(self) -> dict:
-        from . import __version__
+        from .. import __version__
 
         return {"name": self.name, "description": self.description, "scene": self.scene_ref,
                 "file": self.file, "version": __version__, "runs": len(self.runs),
@@ -709,7 +709,7 @@ def map_runs(runs: list, *, workers: int | None = None, scheduler: str | None = 
     the sweep's executors and yield ``(index, Result or the exception it raised)`` as they finish,
     in any order. ``reduce``: a picklable function of the Result, applied in the worker, whose value
     is yielded instead (to send back less). For callers that need whole Results (compare, bench)."""
-    from .scene import Scene
+    from ..scenes.scene import Scene
 
     payloads = [(s.to_dict() if isinstance(s, Scene) else _plain(s), _plain(o), reduce) for s, o in runs]
     executor = make_executor(workers, scheduler, client, len(payloads))

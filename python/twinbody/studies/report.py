@@ -1,6 +1,6 @@
 """The report: figures (matplotlib, Agg), tables (CSV, Markdown, HTML) and one self-contained HTML page.
 
-:mod:`twinbody.compare` and :mod:`twinbody.bench` build the content as plain data (:class:`Figure`,
+:mod:`twinbody.studies.compare` and :mod:`twinbody.studies.bench` build the content as plain data (:class:`Figure`,
 :class:`Table`, :class:`Section`); this module only renders and writes it. A report folder holds
 
 * ``index.html``: every figure embedded as a base64 PNG (no external file, style sheet or script:
@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import TwinbodyError
-from .result import _jsonable
+from ..errors import TwinbodyError
+from ..result import _jsonable
 
 # colours of the runs (the same run has the same colour in every figure)
 COLORS = {"mbd": "black", "fe": "tab:red", "fe2": "tab:blue", "fe-smooth": "tab:green", "fe-eq": "tab:purple"}

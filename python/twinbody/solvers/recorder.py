@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .errors import SolverError
+from ..errors import SolverError
 
 KEEP = ("memory", "file")
 CHUNK_BYTES = 8 << 20  # keep="file": the buffers of one chunk hold about this much
@@ -132,7 +132,7 @@ def run_meta(cs, meta: dict, model_options: dict | None = None) -> dict:
     """A run's meta with what repeats it: result.scene_meta (the scene's text and hash, the version,
     the provenance) and the options its model was compiled with (a Result read from its file
     derives its columns through them)."""
-    from .result import scene_meta
+    from ..result import scene_meta
 
     return dict(meta, **scene_meta(cs), model_options=dict(model_options or {}))
 
@@ -140,7 +140,7 @@ def run_meta(cs, meta: dict, model_options: dict | None = None) -> dict:
 def make_result(cs, *, stats: dict, meta: dict, derive=None, columns: dict | None = None, store=None, outputs=None):
     """The Result of a run of compiled scene ``cs`` (both solvers): stored columns in memory
     (``columns``, result.STORED names) or a file's (``store``), derived ones through ``derive``."""
-    from .result import Result
+    from ..result import Result
 
     c = columns or {}
     if "joint_violation" in c:  # the FE path's penalty deflections
@@ -223,7 +223,7 @@ class RunRecorder:
                  shapes: dict[str, tuple], meta: dict, output=None, flush_seconds: float | None = None,
                  keep: str = "memory", snapshot: Callable[[], np.ndarray] | None = None, derive=None,
                  model_options: dict | None = None):
-        from .stream import open_sink
+        from ..stream import open_sink
 
         if keep not in KEEP:
             raise SolverError(f"unknown keep={keep!r}: 'memory' (the Result holds every output) or 'file' (the Result "
@@ -289,7 +289,7 @@ class RunRecorder:
         initial state): it exists before the first step."""
         if self.sink is None:
             return
-        from .result import layout_attrs
+        from ..result import layout_attrs
 
         cs = self.cs
         attrs = layout_attrs(names_of(cs), cs.joint_rows, cs.body_layout, cs.body_kinds, cs.dim)

@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
 
 
 def _overrides(items: list[str]) -> dict:
-    from .errors import SweepError
+    from ..errors import SweepError
 
     out = {}
     for item in items:
@@ -73,7 +73,7 @@ def _label(row: dict, params: list[str]) -> str:
 
 
 def cmd_sweep(args) -> int:
-    from . import sweep as sw
+    from .. import sweep as sw
 
     if args.list:
         for name, desc in sw.studies().items():
