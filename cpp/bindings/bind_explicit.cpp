@@ -8,6 +8,7 @@
 #include <string>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/forces/spring.hpp"
 
 namespace py = pybind11;
 using namespace twinbody;
@@ -256,6 +257,24 @@ void bind_explicit(py::module_& m) {
               Ld.mutable_at(i) = sv[1];
             }
             return py::make_tuple(C, Cd, Ld);
+          },
+          py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
+      .def(
+          "spring_tangents",
+          [](ExplicitSystem& s, DArr q, DArr v, double t) {  // df/dL, df/dLd per spring (forces/spring.hpp)
+            const auto& m = s.model;
+            s.need(q, m.nq, "q");
+            s.need(v, m.nv, "v");
+            update_frames(m, s.data, q.data(), v.data());
+            py::array_t<double> kt(m.springs.size()), ct(m.springs.size());
+            for (size_t i = 0; i < m.springs.size(); ++i) {
+              double sv[4];
+              spring_values(m, s.data, static_cast<int>(i), t, sv);
+              const SpringTangent g = spring_tangent(m, m.springs[i], s.data.probe.data(), sv[0], sv[1], sv[3], t);
+              kt.mutable_at(i) = g.kt;
+              ct.mutable_at(i) = g.ct;
+            }
+            return py::make_tuple(kt, ct);
           },
           py::arg("q"), py::arg("v"), py::arg("t") = 0.0);
 }

@@ -113,6 +113,7 @@ Model model_from_dict(const py::dict& d) {
     sp.c = sd["c"].cast<double>();
     sp.L0 = sd["L0"].cast<double>();
     sp.length_law = sd["length_law"].cast<int>();
+    if (sd.contains("law")) sp.law = sd["law"].cast<int>();
     m.springs.push_back(sp);
   }
   for (auto t : d["torques"].cast<py::list>()) {
@@ -150,7 +151,16 @@ Model model_from_dict(const py::dict& d) {
   auto check_law = [nl](int i) {
     if (i < -1 || i >= nl) throw std::invalid_argument("time law index out of range");
   };
-  for (auto& s : m.springs) check_law(s.length_law);
+  auto own_slots = [&m](int i) {  // a spring's deflection and rate: only its own law reads them
+    if (i < 0) return false;
+    for (int v : m.laws[i].vars)
+      if (v < 0) return true;
+    return false;
+  };
+  for (auto& s : m.springs) {
+    check_law(s.length_law);
+    check_law(s.law);
+  }
   for (auto& t : m.torques) check_law(t.law);
   for (auto& a : m.actuators) check_law(a.law);
   for (auto& j : m.joints)
@@ -158,6 +168,15 @@ Model model_from_dict(const py::dict& d) {
       for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
+  for (auto& s : m.springs)
+    if (own_slots(s.length_law)) throw std::invalid_argument("spring '" + s.name + "': its free-length law reads d or v");
+  for (auto& t : m.torques)
+    if (own_slots(t.law)) throw std::invalid_argument("torque '" + t.name + "': its law reads a spring's d or v");
+  for (auto& a : m.actuators)
+    if (own_slots(a.law)) throw std::invalid_argument("actuator '" + a.name + "': its law reads a spring's d or v");
+  for (auto& f : m.forces)
+    for (int i : f.law)
+      if (own_slots(i)) throw std::invalid_argument("force '" + f.name + "': its law reads a spring's d or v");
   for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
     const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
     const bool joint = p.kind == ProbeKind::JointQ || p.kind == ProbeKind::JointQd;

@@ -22,6 +22,7 @@
 #include <string>
 
 #include "twinbody/dae.hpp"
+#include "twinbody/forces/spring.hpp"
 #include "twinbody/joint_list.hpp"
 
 namespace twinbody {
@@ -501,8 +502,8 @@ void add_point_force(const Slot& Sk, const Prim& p, const Vec3& F, const Slot& S
 }
 
 template <class Acc>
-void spring_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Spring& s, double L0, const double* y,
-                     const double* yp, const ForceRows& fr, Acc& acc) {
+void spring_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Spring& s, double L0, double t,
+                     const double* y, const double* yp, const ForceRows& fr, Acc& acc) {
   const Needs n{true, false, false};
   const Slot S[2] = {make_slot(m, d, L, s.body[0], y, yp), make_slot(m, d, L, s.body[1], y, yp)};
   const Prim p[2] = {make_prim(S[0], 0, true, s.s[0], n), make_prim(S[1], 1, true, s.s[1], n)};
@@ -510,7 +511,9 @@ void spring_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Sp
   const double Ln = dx.norm();
   const Vec3 u = Ln > 0.0 ? Vec3(dx / Ln) : Vec3(Vec3::UnitX());
   const M3 P = Ln > 0.0 ? M3((M3::Identity() - u * u.transpose()) / Ln) : M3(M3::Zero());
-  const double Ld = u.dot(dd), f = s.k * (Ln - L0) + s.c * Ld;
+  const double Ld = u.dot(dd);
+  const SpringTangent tg = spring_tangent(m, s, d.probe.data(), Ln, Ld, L0, t);  // f, df/dL, df/dLd
+  const double f = tg.f;
   const Vec3 F = f * u;  // on body 0 (body 1: -F)
   for (int l = 0; l < 2; ++l) {
     if (!S[l].moving()) continue;
@@ -521,9 +524,9 @@ void spring_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Sp
     const M36 Ddv = sl * p[l].J;  // d(d')/dv_l
     const R7 dLq = dd.transpose() * P * Dq + u.transpose() * Ddq;
     const R6 dLv = u.transpose() * Ddv;
-    const R7 dfq = s.k * u.transpose() * Dq + s.c * dLq;
+    const R7 dfq = tg.kt * u.transpose() * Dq + tg.ct * dLq;
     const M37 dFq = u * dfq + f * P * Dq;
-    const M36 dFv = s.c * u * dLv;
+    const M36 dFv = tg.ct * u * dLv;
     for (int k = 0; k < 2; ++k) {
       if (!S[k].moving()) continue;
       const double sk = k == 0 ? 1.0 : -1.0;
@@ -533,9 +536,15 @@ void spring_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Sp
       for (int r = 0; r < S[k].nv; ++r)
         for (int c = 0; c < S[l].nv; ++c) acc.add(S[k].iv + r, S[l].iv + c, -dQv(r, c));
     }
-    if (fr.id >= 0 && s.c != 0.0) {  // D = c Ld^2
+    if (fr.id >= 0 && s.law < 0 && s.c != 0.0) {  // D = c Ld^2
       for (int c = 0; c < S[l].nq; ++c) acc.add(fr.id, S[l].iq + c, -2.0 * s.c * Ld * dLq(c));
       for (int c = 0; c < S[l].nv; ++c) acc.add(fr.id, S[l].iv + c, -2.0 * s.c * Ld * dLv(c));
+    }
+    if (fr.iw >= 0 && s.law >= 0) {  // a law's power P = -f Ld
+      const R7 dPq = -dfq * Ld - f * dLq;
+      const R6 dPv = -(tg.ct * Ld + f) * dLv;
+      for (int c = 0; c < S[l].nq; ++c) acc.add(fr.iw, S[l].iq + c, -dPq(c));
+      for (int c = 0; c < S[l].nv; ++c) acc.add(fr.iw, S[l].iv + c, -dPv(c));
     }
   }
 }
@@ -656,7 +665,7 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
 
   const ForceRows fr{L.iw, L.id};
   for (const Spring& s : m.springs)
-    spring_jacobian(m, d, L, s, s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, y, yp, fr, acc);
+    spring_jacobian(m, d, L, s, free_length(m, s, t), t, y, yp, fr, acc);
   for (const Torque& tq : m.torques) {
     const Vec3 tau = law_value(m, d, tq.law, t) * tq.axis;
     const Slot sb = make_slot(m, d, L, tq.body, y, yp), sr = make_slot(m, d, L, tq.reaction, y, yp);

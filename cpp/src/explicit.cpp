@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "twinbody/forces/spring.hpp"
 #include "twinbody/joint_list.hpp"
 
 namespace twinbody {
@@ -232,11 +233,19 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
         s.L0_prev = L0;
       }
     }
-    const double f = s.k * (L - L0) + s.c * Ld;  // tension
+    const double f = spring_tension<double>(m_, m_.springs[s.i], d_.probe.data(), L, Ld, L0, t);  // tension
     const double fd = s.c * Ld;
     // tension pulls point 1 towards point 0: +f u on body 0, -f u on body 1
     add_force(A, P0x, P0y, f * ux, f * uy);
     add_force(C, P1x, P1y, -f * ux, -f * uy);
+    if (s.applied) {  // a tension law's force is drive work
+      A.pfx += f * ux;
+      A.pfy += f * uy;
+      A.ptq += f * (P0x * uy - P0y * ux);
+      C.pfx -= f * ux;
+      C.pfy -= f * uy;
+      C.ptq -= f * (P1x * uy - P1y * ux);
+    }
     A.dfx += fd * ux;
     A.dfy += fd * uy;
     A.dtq += fd * (P0x * uy - P0y * ux);

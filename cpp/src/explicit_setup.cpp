@@ -20,8 +20,10 @@ void ExplicitStepper::init_elements() {
     for (int k = 0; k < 3; ++k) dst[k] = x[k];
   };
   for (const Spring& sp : m.springs) {
-    if (sp.c != 0.0) physical_dampers_ = true;
+    if (sp.law < 0 && sp.c != 0.0) physical_dampers_ = true;  // a law's force is an applied one
     ExSpring s;
+    s.i = static_cast<int>(&sp - m.springs.data());
+    s.applied = sp.law >= 0;
     s.b0 = slot(sp.body[0]);
     s.b1 = slot(sp.body[1]);
     s.law = sp.length_law;
@@ -31,8 +33,8 @@ void ExplicitStepper::init_elements() {
     s.s1y = sp.s[1].y();
     set3(s.s03, prin(sp.body[0], sp.s[0]));
     set3(s.s13, prin(sp.body[1], sp.s[1]));
-    s.k = sp.k;
-    s.c = sp.c;
+    s.k = s.applied ? 0.0 : sp.k;  // a law has no potential and no damper part
+    s.c = s.applied ? 0.0 : sp.c;
     s.L0 = s.L0_prev = sp.L0;
     springs_.push_back(s);
   }

@@ -8,6 +8,7 @@
 #include <cmath>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/forces/spring.hpp"
 
 namespace twinbody {
 
@@ -385,7 +386,7 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
         s.L0_prev = L0;
       }
     }
-    const double f = s.k * (L - L0) + s.c * Ld, fd = s.c * Ld;
+    const double f = spring_tension<double>(m_, m_.springs[s.i], d_.probe.data(), L, Ld, L0, t), fd = s.c * Ld;
     // tension pulls point 1 towards point 0: +f u on body 0, -f u on body 1
     const double F[3] = {f * u[0], f * u[1], f * u[2]}, mF[3] = {-F[0], -F[1], -F[2]};
     const double D[3] = {fd * u[0], fd * u[1], fd * u[2]}, mD[3] = {-D[0], -D[1], -D[2]};
@@ -393,6 +394,10 @@ void ExplicitStepper::eval_forces3(double t, double* lam, double* e, ExTotals* t
     add_at(C.f, C.t, P1, mF);
     add_at(A.df, A.dt, P0, D);
     add_at(C.df, C.dt, P1, mD);
+    if (s.applied) {  // a tension law's force is drive work
+      add_at(A.pf, A.pt, P0, F);
+      add_at(C.pf, C.pt, P1, mF);
+    }
     if constexpr (kRecord) V += 0.5 * s.k * (L - L0) * (L - L0);
   }
   const double h = 0.5 * dt_;

@@ -232,8 +232,7 @@ void penalty_linearization3(const Model& m, Data& d, double t, const double* q, 
   auto frame = [&d](int b, int slot) { return seeded_frame(d, b, slot); };
   for (const Spring& s : m.springs) {
     sp::GenForce<AD> g;
-    sp::spring_force(s, frame(s.body[0], 0), frame(s.body[1], 1),
-                     s.length_law >= 0 ? m.laws[s.length_law].eval(t) : s.L0, g);
+    sp::spring_force(m, s, d.probe.data(), frame(s.body[0], 0), frame(s.body[1], 1), free_length(m, s, t), t, g);
     add_element(m, s.body, g.Q, true, true, K, C);
   }
   for (const Torque& tq : m.torques) {

@@ -1,6 +1,8 @@
 // Applied forces: springs-dampers, body torques, point forces, gravity.
 #include <cmath>
 
+#include "twinbody/dual.hpp"
+#include "twinbody/forces/spring.hpp"
 #include "twinbody/kernels.hpp"
 
 namespace twinbody {
@@ -17,9 +19,17 @@ SpringState spring_state(const Model& m, const Data& d, int i, double t) {
   s.L = dvec.norm();
   s.u = s.L > 0.0 ? Vec2(dvec / s.L) : Vec2(1.0, 0.0);
   s.Ld = s.u.dot(dd);
-  s.L0 = sp.length_law >= 0 ? m.laws[sp.length_law].eval(t) : sp.L0;
-  s.f = sp.k * (s.L - s.L0) + sp.c * s.Ld;
+  s.L0 = free_length(m, sp, t);
+  s.f = spring_tension<double>(m, sp, d.probe.data(), s.L, s.Ld, s.L0, t);
   return s;
+}
+
+SpringTangent spring_tangent(const Model& m, const Spring& sp, const double* probe, double L, double Ld, double L0,
+                             double t) {
+  if (sp.law < 0) return {sp.k * (L - L0) + sp.c * Ld, sp.k, sp.c};
+  using D = Dual<2>;
+  const D f = spring_tension<D>(m, sp, probe, D(L, 2, 0), D(Ld, 2, 1), L0, t);
+  return {f.v, f.d[0], f.d[1]};
 }
 
 // add a world force F at world offset P (from the centre of mass) to body b's generalized forces
@@ -48,7 +58,10 @@ void eval_forces(const Model& m, Data& d, double t) {
     // tension pulls point 1 towards point 0: force -f u on body 1, +f u on body 0
     add_point_force(m, d, sp.body[0], s.P0, s.f * s.u);
     add_point_force(m, d, sp.body[1], s.P1, -s.f * s.u);
-    d.dissipation += sp.c * s.Ld * s.Ld;
+    if (sp.law >= 0)
+      d.power -= s.f * s.Ld;  // a law's force is an applied force (forces/spring.hpp)
+    else
+      d.dissipation += sp.c * s.Ld * s.Ld;
   }
   for (const Torque& tq : m.torques) {
     const double T = law_value(m, d, tq.law, t);
@@ -88,6 +101,7 @@ double potential_energy(const Model& m, const Data& d, double t) {
   for (size_t b = 0; b < m.bodies.size(); ++b)
     V -= m.bodies[b].mass * (m.gravity.x() * d.frames[b].r.x() + m.gravity.y() * d.frames[b].r.y());
   for (size_t i = 0; i < m.springs.size(); ++i) {
+    if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
     const SpringState s = spring_state(m, d, static_cast<int>(i), t);
     V += 0.5 * m.springs[i].k * (s.L - s.L0) * (s.L - s.L0);
   }

@@ -1,4 +1,5 @@
 // Applied forces and energies of spatial scenes (the force elements are in spatial_forces.hpp).
+#include "twinbody/forces/spring.hpp"
 #include "twinbody/kernels.hpp"
 #include "twinbody/spatial_forces.hpp"
 
@@ -14,10 +15,6 @@ static void add_gen(const Model& m, Data& d, int body, const spatial::V6<double>
     d.Q.segment<3>(m.bodies[body].iv) += Q.head<3>();
 }
 
-static double free_length(const Model& m, const Spring& sp, double t) {
-  return sp.length_law >= 0 ? m.laws[sp.length_law].eval(t) : sp.L0;
-}
-
 // (t, frames) => Q (gravity, gyroscopic terms, springs, torques, point forces, actuators), power, dissipation
 void eval_forces_spatial(const Model& m, Data& d, double t) {
   d.Q.setZero();
@@ -31,10 +28,12 @@ void eval_forces_spatial(const Model& m, Data& d, double t) {
   }
   for (const Spring& sp : m.springs) {
     GenForce<double> g;
-    spatial::spring_force(sp, d.frame3(sp.body[0]), d.frame3(sp.body[1]), free_length(m, sp, t), g);
+    spatial::spring_force(m, sp, d.probe.data(), d.frame3(sp.body[0]), d.frame3(sp.body[1]), free_length(m, sp, t),
+                          t, g);
     add_gen(m, d, sp.body[0], g.Q[0]);
     add_gen(m, d, sp.body[1], g.Q[1]);
     d.dissipation += g.dissipation;
+    d.power += g.power;
   }
   for (const Torque& tq : m.torques) {
     GenForce<double> g;
@@ -64,6 +63,7 @@ double potential_energy_spatial(const Model& m, const Data& d, double t) {
   double V = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b) V -= m.bodies[b].mass * m.gravity.dot(d.frames3[b].r);
   for (size_t i = 0; i < m.springs.size(); ++i) {
+    if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work (forces/spring.hpp)
     double s[4];
     spring_values(m, d, static_cast<int>(i), t, s);
     V += 0.5 * m.springs[i].k * (s[0] - s[3]) * (s[0] - s[3]);
@@ -80,7 +80,8 @@ void spring_values(const Model& m, const Data& d, int i, double t, double out[4]
   }
   GenForce<double> g;
   out[3] = free_length(m, sp, t);
-  spatial::spring_force(sp, d.frame3(sp.body[0]), d.frame3(sp.body[1]), out[3], g, &out[0], &out[1], &out[2]);
+  spatial::spring_force(m, sp, d.probe.data(), d.frame3(sp.body[0]), d.frame3(sp.body[1]), out[3], t, g, &out[0],
+                        &out[1], &out[2]);
 }
 
 }  // namespace twinbody

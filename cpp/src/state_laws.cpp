@@ -9,6 +9,7 @@
 // joint-coordinate code (spatial joints, spatial_forces.hpp's joint_coordinates).
 #include "twinbody/dae.hpp"
 #include "twinbody/dual.hpp"
+#include "twinbody/forces/spring.hpp"
 #include "twinbody/spatial_forces.hpp"
 
 namespace twinbody {
@@ -119,12 +120,14 @@ int probe_gradient(const Model& m, const Data& d, const DaeLayout& L, const Prob
   return n;
 }
 
-// d(law i)/dy at t as (column, value) pairs (a column may repeat); returns their number
+// d(law i)/dy at t through the scene's probes, as (column, value) pairs (a column may repeat);
+// returns their number. own: a spring law's deflection and rate (their part: the spring's
+// Jacobian, forces/spring.hpp), else null.
 int law_gradient(const Model& m, const Data& d, const DaeLayout& L, int i, double t, const double* y, int* col,
-                 double* val) {
+                 double* val, const double* own = nullptr) {
   const TimeLaw& law = m.laws[i];
   double x[kLawMaxVars];
-  law_slots(d, law, x);
+  spring_slots<double>(law, d.probe.data(), own ? own[0] : 0.0, own ? own[1] : 0.0, x);
   using D = Dual<kLawMaxVars>;
   D xs[kLawMaxVars];
   const int nvars = static_cast<int>(law.vars.size());
@@ -132,6 +135,7 @@ int law_gradient(const Model& m, const Data& d, const DaeLayout& L, int i, doubl
   const D u = law.eval_segment_t<D>(law.segment(t), t, xs);
   int n = 0;
   for (int k = 0; k < nvars; ++k) {
+    if (law.vars[k] < 0) continue;  // the spring's own slots
     const int np = probe_gradient(m, d, L, m.probes[law.vars[k]], y, col + n, val + n);
     for (int j = 0; j < np; ++j) val[n + j] *= u.d[k];
     n += np;
@@ -180,6 +184,48 @@ UnitForce planar_torque(const Model& m, const Data& d, int b, int r) {
   return e;
 }
 
+// a unit tension of spring i: +u on body 0 at its point, -u on body 1 at its, the power -Ld; own
+// gets the deflection and its rate
+UnitForce spring_unit(const Model& m, const Data& d, int i, double t, double* own) {
+  const Spring& s = m.springs[i];
+  UnitForce e;
+  if (m.dim == 2) {
+    const SpringState st = spring_state(m, d, i, t);
+    const Vec2 P[2] = {st.P0, st.P1};
+    for (int k = 0; k < 2; ++k) {
+      if (s.body[k] == kGround) continue;
+      const double sg = k == 0 ? 1.0 : -1.0;
+      e.body[k] = s.body[k];
+      e.Q[k][0] = sg * st.u.x();
+      e.Q[k][1] = sg * st.u.y();
+      e.Q[k][2] = sg * (P[k].x() * st.u.y() - P[k].y() * st.u.x());  // a particle has no third row (nv = 2)
+    }
+    e.P = -st.Ld;
+    own[0] = st.L - st.L0;
+    own[1] = st.Ld;
+    return e;
+  }
+  const sp::Frame<double>&f0 = d.frame3(s.body[0]), &f1 = d.frame3(s.body[1]);
+  const sp::Attached<double> p0 = sp::point(f0, Vec3(s.s[0])), p1 = sp::point(f1, Vec3(s.s[1]));
+  const Vec3 dx = p1.x - p0.x;
+  const double Ln = dx.norm();
+  const Vec3 u = Ln > 0.0 ? Vec3(dx / Ln) : Vec3(Vec3::UnitX());
+  sp::GenForce<double> g;
+  sp::add_force_at(f0, Vec3(s.s[0]), u, g.Q[0]);
+  sp::add_force_at(f1, Vec3(s.s[1]), Vec3(-u), g.Q[1]);
+  from_gen(g, s.body[0], s.body[1], e);
+  own[1] = u.dot(p1.xd - p0.xd);
+  e.P = -own[1];
+  own[0] = Ln - free_length(m, s, t);
+  return e;
+}
+
+bool reads_probes(const TimeLaw& law) {
+  for (int v : law.vars)
+    if (v >= 0) return true;
+  return false;
+}
+
 }  // namespace
 
 template <class Acc>
@@ -211,6 +257,13 @@ void add_state_law_jacobian(const Model& m, const Data& d, const DaeLayout& L, d
       from_gen(g, j.body[0], j.body[1], e);
     }
     add_outer(m, L, e, law_gradient(m, d, L, a.law, t, y, col, val), col, val, acc);
+  }
+  for (size_t i = 0; i < m.springs.size(); ++i) {  // a tension law's dependence on the scene's probes
+    const int law = m.springs[i].law;
+    if (law < 0 || !reads_probes(m.laws[law])) continue;
+    double own[2];
+    const UnitForce e = spring_unit(m, d, static_cast<int>(i), t, own);
+    add_outer(m, L, e, law_gradient(m, d, L, law, t, y, col, val, own), col, val, acc);
   }
   for (const PointForce& pf : m.forces) {
     if (pf.body == kGround) continue;

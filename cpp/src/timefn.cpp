@@ -69,8 +69,8 @@ TimeLaw make_time_law(std::vector<double> seg_t0, std::vector<int> seg_begin, st
   }
   if (vars.size() > static_cast<std::size_t>(kLawMaxVars))
     fail(std::to_string(vars.size()) + " state slots, more than " + std::to_string(kLawMaxVars));
-  for (int v : vars)
-    if (v < 0 || v >= nprobes) fail("state slot probe " + std::to_string(v) + " out of range");
+  for (int v : vars)  // -1, -2: a spring law's own deflection and rate (forces/spring.hpp)
+    if (v < -2 || v >= nprobes) fail("state slot probe " + std::to_string(v) + " out of range");
   return TimeLaw{std::move(seg_t0), std::move(seg_begin), std::move(op), std::move(arg), std::move(vars)};
 }
 

@@ -15,7 +15,7 @@ import numpy as np
 from . import _core
 from .errors import SceneError
 from .scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
-from .statelaw import INPUT, input_value, resolve
+from .statelaw import INPUT, OWN_PROBES, input_value, resolve, spring_names
 from .timelaw import CompiledLaw, compile_law, derivative
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -199,12 +199,15 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     law_vars: list[list[int]] = []           # per law: the probe of each VAR slot
     inputs: dict[str, float] = {}            # drive name -> initial value, in input order
 
-    def law(spec, path: str, name: str | None = None) -> int:
-        c = compile_law(spec, path=path, state=True)
-        if startup_ramp:
+    def law(spec, path: str, name: str | None = None, names: dict | None = None) -> int:
+        c = compile_law(spec, path=path, state=True, names=names)
+        if startup_ramp and names is None:  # (a spring's tension law is not a drive: it is not ramped)
             c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
         ids = []
         for ref in c.refs:
+            if ref in OWN_PROBES:  # a spring law's deflection or rate
+                ids.append(OWN_PROBES[ref])
+                continue
             p = resolve(ref, scene, path=path)
             if ref == INPUT:
                 inputs[name] = input_value(spec)
@@ -280,8 +283,10 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
             laws.append(compile_law(spec, path=f"spring[{i}].free_length"))
             law_vars.append([])
             length_law = len(laws) - 1
-        springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1],
-                        "k": float(s.stiffness), "c": float(s.damping), "L0": L0, "length_law": length_law})
+        k, c = float(s.stiffness or 0.0), float(s.damping)
+        springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1], "k": k, "c": c,
+                        "L0": L0, "length_law": length_law,
+                        "law": -1 if s.law is None else law(s.law, f"spring[{i}].law", names=spring_names(k, c))})
     torques = [{"name": t.name, "body": bidx[t.body],
                 "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
                 "law": law(t.value, f"torque[{i}].value", name=t.name), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}

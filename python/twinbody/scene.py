@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import SceneError
+from .statelaw import spring_names
 from .timelaw import compile_law
 
 GROUND = "ground"
@@ -92,9 +93,10 @@ class Spring:
     point1: Any
     body2: str
     point2: Any
-    stiffness: float
+    stiffness: float | None = None  # N/m; with a law, a constant it may read (default 0)
     damping: float = 0.0
     free_length: float | None = None
+    law: Any = None  # tension law of d, v, t and the state (replaces stiffness (L - L0) + damping dL/dt)
 
 
 @dataclass
@@ -277,9 +279,9 @@ class Scene:
     def add_revolute(self, name: str, body1: str, point1, body2: str, point2) -> Joint:
         return self.add_joint(name, "revolute", body1, body2, point1=point1, point2=point2)
 
-    def add_spring(self, name: str, body1: str, point1, body2: str, point2, *, stiffness: float,
-                   damping: float = 0.0, free_length: float | None = None) -> Spring:
-        s = Spring(name, body1, point1, body2, point2, stiffness, damping, free_length)
+    def add_spring(self, name: str, body1: str, point1, body2: str, point2, *, stiffness: float | None = None,
+                   damping: float = 0.0, free_length: float | None = None, law=None) -> Spring:
+        s = Spring(name, body1, point1, body2, point2, stiffness, damping, free_length, law)
         self.springs.append(s)
         return s
 
@@ -528,11 +530,12 @@ class Scene:
                                   **{k: j.get(k) for k in spec["required"] + spec["optional"]}))
         for i, sp in enumerate(tables("spring")):
             path = f"spring[{i}]"
-            _check_keys(p, path, sp, required=("name", "body1", "point1", "body2", "point2", "stiffness"),
-                        optional=("damping", "free_length"))
+            stiff = () if "law" in sp else ("stiffness",)  # a tension law replaces it
+            _check_keys(p, path, sp, required=("name", "body1", "point1", "body2", "point2") + stiff,
+                        optional=("damping", "free_length", "law") + (("stiffness",) if not stiff else ()))
             s.springs.append(Spring(str(sp.get("name", f"spring{i}")), str(sp.get("body1", "")), sp.get("point1"),
-                                    str(sp.get("body2", "")), sp.get("point2"), sp.get("stiffness", 0.0),
-                                    sp.get("damping", 0.0), sp.get("free_length")))
+                                    str(sp.get("body2", "")), sp.get("point2"), sp.get("stiffness", 0.0 if stiff else None),
+                                    sp.get("damping", 0.0), sp.get("free_length"), sp.get("law")))
         for i, t in enumerate(tables("torque")):
             path = f"torque[{i}]"
             _check_keys(p, path, t, required=("name", "body", "value"),
@@ -703,8 +706,12 @@ class Scene:
             if s.body1 == s.body2 and s.point1 == s.point2:
                 p.add(f"{path}.point2", f"{s.point2!r}: spring {s.name!r} joins a point of body {s.body1!r} to "
                       "itself (it has no length and no direction)")
-            if not _finite(s.stiffness) or s.stiffness < 0:
+            if s.stiffness is None and s.law is None:
+                p.add(f"{path}.stiffness", f"spring {s.name!r} needs a stiffness (N/m) or a tension law")
+            elif s.stiffness is not None and (not _finite(s.stiffness) or s.stiffness < 0):
                 p.add(f"{path}.stiffness", f"{s.stiffness!r}: must be a number >= 0 N/m")
+            if s.law is not None:
+                _check_law(p, f"{path}.law", s.law, self, names=spring_names(s.stiffness, s.damping))
             if not _finite(s.damping) or s.damping < 0:
                 p.add(f"{path}.damping", f"{s.damping!r}: must be a number >= 0 N s/m")
             if s.free_length is not None and (not _finite(s.free_length) or s.free_length < 0):
@@ -938,14 +945,16 @@ def _check_motion_law(p: _Problems, path: str, mo: "Motion") -> None:
                 return
 
 
-def _check_law(p: _Problems, path: str, law: Any, scene: "Scene | None" = None) -> None:
-    """The law compiles; with ``scene``, it may read the state, and every joint or body it names exists."""
-    from .statelaw import resolve
+def _check_law(p: _Problems, path: str, law: Any, scene: "Scene | None" = None, names: dict | None = None) -> None:
+    """The law compiles; with ``scene``, it may read the state, and every joint or body it names exists;
+    ``names``: its element's own (statelaw.spring_names)."""
+    from .statelaw import OWN_PROBES, resolve
 
     try:
-        c = compile_law(law, path=path, state=scene is not None)
+        c = compile_law(law, path=path, state=scene is not None, names=names)
         for ref in c.refs:
-            resolve(ref, scene, path=path)
+            if ref not in OWN_PROBES:
+                resolve(ref, scene, path=path)
     except SceneError as e:
         p.add(path, str(e).split(": ", 1)[-1] if str(e).startswith(path) else str(e))
 

@@ -48,6 +48,18 @@ class StateRef(NamedTuple):
         return f"{self.func}({self.name!r}" + (f", {self.index}" if self.index is not None else "") + ")"
 
 
+# a spring's tension law reads its own deflection d = L - free_length and rate v = dL/dt through
+# these slots (probe indices -1, -2: cpp/include/twinbody/forces/spring.hpp)
+DEFLECTION, RATE = StateRef("d"), StateRef("v")
+OWN_PROBES = {DEFLECTION: -1, RATE: -2}
+
+
+def spring_names(stiffness, damping) -> dict:
+    """The names a spring's tension law reads besides t and the state functions: d (m) and v
+    (m/s), its deflection and rate, and its ``stiffness`` and ``damping`` keys as constants."""
+    return {"d": DEFLECTION, "v": RATE, "stiffness": float(stiffness or 0.0), "damping": float(damping or 0.0)}
+
+
 # probe kinds: mirror of the C++ ProbeKind (timefn.hpp)
 PROBE_KINDS = {"body_q": 0, "body_v": 1, "joint_q": 2, "joint_qd": 3, "input": 4}
 INPUT = StateRef("input")  # the reference of an input law: the drive's own input

@@ -273,9 +273,10 @@ def _tokenize(expr: str, path: str | None) -> list[_Tok]:
 class _Parser:
     """Recursive descent producing postfix code; folds operations on constants as it goes."""
 
-    def __init__(self, expr: str, path: str | None, refs: list | None = None):
+    def __init__(self, expr: str, path: str | None, refs: list | None = None, names: dict | None = None):
         self.expr, self.path = expr, path
         self.refs = refs  # state references of the law (statelaw.StateRef), VAR's slots; None: t only
+        self.names = names or {}  # the element's own names: a StateRef (a slot) or a number (a constant)
         self.toks = _tokenize(expr, path)
         self.i = 0
         self.code: list[tuple[int, float]] = []
@@ -387,6 +388,8 @@ class _Parser:
             name = tok.text
             if name == "t":
                 self.emit(T)
+            elif name in self.names:
+                self.own(tok)
             elif name in CONSTANTS:
                 if self.tok.kind == "(":
                     raise self.err(tok, f"{name!r} is a constant, not a function")
@@ -417,6 +420,18 @@ class _Parser:
             raise self.err(tok, "unmatched ')'")
         else:
             raise self.err(tok, f"unexpected {self.describe(tok)}", "an operand is missing")
+
+    def own(self, name_tok: _Tok) -> None:
+        """One of the element's own names (a spring law's d, v, stiffness, damping: statelaw.SPRING_NAMES)."""
+        what = self.names[name_tok.text]
+        if self.tok.kind == "(":
+            raise self.err(name_tok, f"{name_tok.text!r} is a variable, not a function")
+        if not isinstance(what, tuple):
+            self.emit(PUSH, float(what))
+            return
+        if what not in self.refs:
+            self.refs.append(what)
+        self.emit(VAR, float(self.refs.index(what)))
 
     def state(self, name_tok: _Tok) -> None:
         """A state reference (statelaw.py): q('arm'), q('base', 1), x('body'), ..."""
@@ -499,10 +514,12 @@ class _Parser:
         self.emit(opcode)
 
 
-def compile_expression(expr: str, path: str | None = None, refs: list | None = None) -> Program:
+def compile_expression(expr: str, path: str | None = None, refs: list | None = None,
+                       names: dict | None = None) -> Program:
     """Postfix program of one expression string (raises ExpressionError). ``refs``: the law's list
     of state references (statelaw.StateRef), extended by those the expression reads, whose
-    indices are the VAR slots; None: the expression may read t only."""
+    indices are the VAR slots; None: the expression may read t only. ``names``: the element's own
+    names (a StateRef, read through a slot, or a number)."""
     if not isinstance(expr, str):
         raise ExpressionError(f"expected an expression string, got {expr!r}", path=path)
     if len(expr) > MAX_EXPRESSION_LENGTH:
@@ -514,7 +531,7 @@ def compile_expression(expr: str, path: str | None = None, refs: list | None = N
             "runs all of it. Give sampled data as a table law ({table = {t = [...], value = [...]}}: one "
             "lookup per evaluation), or raise that limit to accept it", path=path)
     try:
-        code = _Parser(expr, path, refs).parse()
+        code = _Parser(expr, path, refs, names).parse()
     except RecursionError:
         raise ExpressionError(f"bad expression {_quoted(expr)}: nested too deeply", path=path) from None
     if len(code) == 1 and code[0][0] == PUSH and not math.isfinite(code[0][1]):
@@ -694,10 +711,10 @@ def _number(x: Any, path: str | None, what: str = "value") -> float:
     return v
 
 
-def _simple(law: Any, path: str | None, refs: list | None = None) -> Program:
-    """Program of a number or an expression string (refs: as for compile_expression)."""
+def _simple(law: Any, path: str | None, refs: list | None = None, names: dict | None = None) -> Program:
+    """Program of a number or an expression string (refs, names: as for compile_expression)."""
     if isinstance(law, str):
-        return compile_expression(law, path, refs)
+        return compile_expression(law, path, refs, names)
     if isinstance(law, bool) or not isinstance(law, numbers.Real):
         raise ExpressionError(f"expected a number or an expression string of t, got {law!r}",
                               path=path)
@@ -717,11 +734,12 @@ def _keys(d: dict, path: str | None, required: Sequence[str], optional: Sequence
 FORMS = "a number, an expression string of t, {piecewise = [...]}, {ramp = {...}} or {table = {...}}"
 
 
-def compile_law(spec: Any, path: str | None = None, state: bool = False) -> CompiledLaw:
+def compile_law(spec: Any, path: str | None = None, state: bool = False, names: dict | None = None) -> CompiledLaw:
     """Compile a law as written (see the module docstring) into a :class:`CompiledLaw`.
 
     ``path`` is the key path of the law in its scene (e.g. ``torque[0].value``) used in errors.
-    ``state``: the law may read the state (statelaw.py; drive, force and spring laws).
+    ``state``: the law may read the state (statelaw.py; drive, force and spring laws); ``names``
+    (with ``state``): its element's own names (statelaw.spring_names).
     A CompiledLaw passes through unchanged.
     """
     if isinstance(spec, CompiledLaw):
@@ -729,7 +747,7 @@ def compile_law(spec: Any, path: str | None = None, state: bool = False) -> Comp
     refs: list | None = [] if state else None
     ninf = -math.inf
     if isinstance(spec, (str, numbers.Real)) and not isinstance(spec, bool):
-        return CompiledLaw(spec, (ninf,), (_simple(spec, path, refs),), path, refs=tuple(refs or ()))
+        return CompiledLaw(spec, (ninf,), (_simple(spec, path, refs, names),), path, refs=tuple(refs or ()))
     if not isinstance(spec, dict):
         raise ExpressionError(f"a law must be {FORMS}; got {spec!r}", path=path)
     if state and len(spec) == 1 and "input" in spec:  # an input the user sets (statelaw.py)
@@ -742,13 +760,13 @@ def compile_law(spec: Any, path: str | None = None, state: bool = False) -> Comp
     (form, body), = spec.items()
     sub = _join(path, form)
     if form == "piecewise":
-        return CompiledLaw(spec, *_piecewise(body, sub, refs), path, refs=tuple(refs or ()))
+        return CompiledLaw(spec, *_piecewise(body, sub, refs, names), path, refs=tuple(refs or ()))
     if form == "ramp":
         return CompiledLaw(spec, *_ramp(body, sub), path)
     return CompiledLaw(spec, *_table(body, sub), path)
 
 
-def _piecewise(body: Any, path: str, refs: list | None = None):
+def _piecewise(body: Any, path: str, refs: list | None = None, names: dict | None = None):
     if not isinstance(body, (list, tuple)) or not body:
         raise ExpressionError(f"piecewise must be a non-empty list of [t_start, law] entries, "
                               f"got {body!r}", path=path)
@@ -764,7 +782,7 @@ def _piecewise(body: Any, path: str, refs: list | None = None):
                 f"t_start {entry[0]!r} of entry {i} is not greater than {starts[-1]!r} of entry "
                 f"{i - 1}: start times must be strictly increasing", path=ep)
         starts.append(t0)
-        progs.append(_simple(entry[1], _join(ep, "[1]"), refs))
+        progs.append(_simple(entry[1], _join(ep, "[1]"), refs, names))
     starts[0] = -math.inf  # the first segment also holds before its start
     return tuple(starts), tuple(progs)
 

@@ -165,8 +165,9 @@ struct ExJoint3 {
   double kp[kMaxJointRows] = {}, cp[kMaxJointRows] = {}, off[kMaxJointRows] = {};
 };
 
-struct ExSpring {
-  int b0 = 0, b1 = 0, law = -1;
+struct ExSpring {  // its law: the Model's spring i (forces/spring.hpp); k, c: a linear spring's (a law's: 0)
+  int i = 0, b0 = 0, b1 = 0, law = -1;
+  bool applied = false;  // a tension law: its force is an applied force (drive work), not a spring's
   double s0x = 0, s0y = 0, s1x = 0, s1y = 0;
   double s03[3] = {0, 0, 0}, s13[3] = {0, 0, 0};  // spatial: principal frames
   double k = 0, c = 0, L0 = 0, L0_prev = 0;

@@ -1,12 +1,16 @@
 // Derivatives of the applied forces, the drive power and the damper dissipation with respect to
 // q and v, added through an accumulator (accum.hpp) for the IDA Jacobian.
 //
-// Spring (planar), d = p1 - p0, L = |d|, u = d/L, Ld = u . dd/dt, f = k (L - L0) + c Ld, F = f u:
+// Spring (planar), d = p1 - p0, L = |d|, u = d/L, Ld = u . dd/dt, f(L, Ld) (forces/spring.hpp) with
+// the tangents k = df/dL, c = df/dLd (a linear spring's stiffness and damping), F = f u:
 //   dF = Kd dd + Kv d(dd/dt),  Kd = (f/L)(I - u u^T) + k u u^T + c u ((I - u u^T) dd/dt / L)^T,  Kv = c u u^T
 //   Q0 = (F, Q0 . F), Q1 = (-F, -Q1 . F);  dQ_k/dtheta_k gets the extra term -+P_k . F.
 //   dd/dq_k = +-G_k, d(dd/dt)/dtheta_k = -+P_k w_k, d(dd/dt)/dv_k = +-G_k   (upper sign body 1)
+// A linear spring's damper dissipates D = c Ld^2; a law's force has the power P = -f Ld (its
+// dependence on the scene's probes: state_laws.cpp).
 // A particle's blocks are the first two rows / columns (its P is zero, it has no theta).
 #pragma once
+#include "forces/spring.hpp"
 #include "kernels.hpp"
 
 namespace twinbody {
@@ -20,6 +24,7 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
   for (size_t i = 0; i < m.springs.size(); ++i) {
     const Spring& sp = m.springs[i];
     const SpringState s = spring_state(m, d, static_cast<int>(i), t);
+    const SpringTangent tg = spring_tangent(m, sp, d.probe.data(), s.L, s.Ld, s.L0, t);
     const BodyFrame* f[2] = {&d.frame(sp.body[0]), &d.frame(sp.body[1])};
     const Vec2 P[2] = {s.P0, s.P1};
     const Vec2 Qv[2] = {Vec2(-s.P0.y(), s.P0.x()), Vec2(-s.P1.y(), s.P1.x())};
@@ -28,8 +33,8 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
     const Mat2 Ip = Mat2::Identity() - uu;
     const double Linv = s.L > 0.0 ? 1.0 / s.L : 0.0;
     const Vec2 dLd_dd = Ip * ddot * Linv;  // d(Ld)/dd
-    const Mat2 Kd = s.f * Linv * Ip + sp.k * uu + sp.c * s.u * dLd_dd.transpose();
-    const Mat2 Kv = sp.c * uu;
+    const Mat2 Kd = s.f * Linv * Ip + tg.kt * uu + tg.ct * s.u * dLd_dd.transpose();
+    const Mat2 Kv = tg.ct * uu;
     const Vec2 F = s.f * s.u;
     for (int l = 0; l < 2; ++l) {  // derivative with respect to body l
       if (sp.body[l] == kGround) continue;
@@ -59,12 +64,21 @@ void add_force_jacobian(const Model& m, const Data& d, double t, int row_v, int 
             acc.add(row_v + bk.iv + r, col_v + bl.iv + c, scale * dQv(r, c));
           }
       }
-      if (row_diss >= 0 && sp.c != 0.0) {  // D = c Ld^2
-        const Eigen::Matrix<double, 1, 3> dLdq = dLd_dd.transpose() * Dq + s.u.transpose() * Ddq;
-        const Eigen::Matrix<double, 1, 3> dLdv = s.u.transpose() * Ddv;
+      const Eigen::Matrix<double, 1, 3> dLdq = dLd_dd.transpose() * Dq + s.u.transpose() * Ddq;
+      const Eigen::Matrix<double, 1, 3> dLdv = s.u.transpose() * Ddv;
+      if (row_diss >= 0 && sp.law < 0 && sp.c != 0.0) {  // D = c Ld^2
         for (int c = 0; c < bl.nv; ++c) {
           acc.add(row_diss, col_q + bl.iq + c, scale * 2.0 * sp.c * s.Ld * dLdq(c));
           acc.add(row_diss, col_v + bl.iv + c, scale * 2.0 * sp.c * s.Ld * dLdv(c));
+        }
+      }
+      if (row_power >= 0 && sp.law >= 0) {  // P = -f Ld, dL/dq_l = u^T Dq
+        const Eigen::Matrix<double, 1, 3> dLq = s.u.transpose() * Dq;
+        const Eigen::Matrix<double, 1, 3> dPq = -(tg.kt * dLq + tg.ct * dLdq) * s.Ld - s.f * dLdq;
+        const Eigen::Matrix<double, 1, 3> dPv = -(tg.ct * s.Ld + s.f) * dLdv;
+        for (int c = 0; c < bl.nv; ++c) {
+          acc.add(row_power, col_q + bl.iq + c, scale * dPq(c));
+          acc.add(row_power, col_v + bl.iv + c, scale * dPv(c));
         }
       }
     }

@@ -41,13 +41,15 @@ struct JointDef {
   double par[8] = {0, 0, 0, 0, 0, 0, 0, 0};
 };
 
-// Point-to-point linear spring-damper: f = k (L - L0(t)) + c dL/dt, tension positive.
+// Point-to-point spring-damper, tension positive: f = k (L - L0(t)) + c dL/dt, or a law of the
+// deflection, its rate and the state (forces/spring.hpp).
 struct Spring {
   std::string name;
   int body[2] = {kGround, kGround};
   Vec3 s[2] = {Vec3::Zero(), Vec3::Zero()};
   double k = 0.0, c = 0.0, L0 = 0.0;
   int length_law = -1;  // optional time law for the free length (replaces L0)
+  int law = -1;         // optional tension law (replaces k and c)
 };
 
 // Torque law(t) on `body` (spatial: about the world axis `axis`); the reaction -law(t) on
@@ -98,11 +100,16 @@ struct Model {
 
   double law(int i, double t) const { return i < 0 ? 0.0 : laws[i].eval(t); }
   bool state_law(int i) const { return i >= 0 && laws[i].has_state(); }
-  bool has_drives() const { return !torques.empty() || !forces.empty() || !actuators.empty() || nmotions > 0; }
-  int scene_joints() const { return static_cast<int>(joints.size()) - nmotions; }
-  bool has_dampers() const {
+  bool has_drives() const {  // elements with drive work (a spring's tension law among them)
+    if (!torques.empty() || !forces.empty() || !actuators.empty() || nmotions > 0) return true;
     for (const auto& s : springs)
-      if (s.c != 0.0) return true;
+      if (s.law >= 0) return true;
+    return false;
+  }
+  int scene_joints() const { return static_cast<int>(joints.size()) - nmotions; }
+  bool has_dampers() const {  // linear springs with damping (a law's force is an applied force)
+    for (const auto& s : springs)
+      if (s.law < 0 && s.c != 0.0) return true;
     return false;
   }
 };

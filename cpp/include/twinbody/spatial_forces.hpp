@@ -3,6 +3,7 @@
 // Body velocity coordinates (rdot_W, w_B): a world force F at body point s gives (F, s x R^T F);
 // a world torque tau gives (0, R^T tau).
 #pragma once
+#include "forces/spring.hpp"
 #include "model.hpp"
 #include "spatial.hpp"
 
@@ -24,20 +25,24 @@ void add_force_at(const Frame<T>& f, const V3<T>& sB, const V3<T>& F, V6<T>& Q) 
   Q.template tail<3>() += sB.cross(f.R.transpose() * F);
 }
 
-// spring-damper between points s0 (body 0) and s1 (body 1): tension f = k (L - L0) + c Ldot
+// spring-damper between points s0 (body 0) and s1 (body 1): tension f (forces/spring.hpp); a
+// linear spring's damper dissipates c Ld^2, a law's force has the power -f Ld
 template <class T>
-void spring_force(const Spring& sp, const Frame<T>& f0, const Frame<T>& f1, double L0, GenForce<T>& g,
-                  T* length = nullptr, T* rate = nullptr, T* tension = nullptr) {
+void spring_force(const Model& m, const Spring& sp, const double* probe, const Frame<T>& f0, const Frame<T>& f1,
+                  double L0, double t, GenForce<T>& g, T* length = nullptr, T* rate = nullptr, T* tension = nullptr) {
   const V3<T> s0 = sp.s[0].cast<T>(), s1 = sp.s[1].cast<T>();
   const Attached<T> p0 = point(f0, s0), p1 = point(f1, s1);
   const V3<T> d = p1.x - p0.x;
   const T L = d.norm();
   const V3<T> u = L > T(0) ? V3<T>(d / L) : V3<T>(V3<T>::UnitX());
   const T Ld = u.dot(p1.xd - p0.xd);
-  const T f = T(sp.k) * (L - T(L0)) + T(sp.c) * Ld;
+  const T f = spring_tension<T>(m, sp, probe, L, Ld, L0, t);
   add_force_at(f0, s0, V3<T>(f * u), g.Q[0]);
   add_force_at(f1, s1, V3<T>(-f * u), g.Q[1]);
-  g.dissipation += T(sp.c) * Ld * Ld;
+  if (sp.law >= 0)
+    g.power -= f * Ld;
+  else
+    g.dissipation += T(sp.c) * Ld * Ld;
   if (length) *length = L;
   if (rate) *rate = Ld;
   if (tension) *tension = f;

@@ -641,9 +641,8 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
             lines.append(f"                   {cs.joint_names[j]:<10s} {p.i_eff[j]:14.4g} {p.kp_rot[j]:13.4g} "
                          f"{p.cp_rot[j]:14.4g}")
     for i, name in enumerate(cs.spring_names):
-        sp = cs.model["springs"][i]
         share = p.shares.get(f"spring {name!r}", 0.0)
-        lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {sp['k']:11.4g} {sp['c']:11.4g} "
+        lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {p.spring_k[i]:11.4g} {p.spring_c[i]:11.4g} "
                      f"{p.spring_dt[i]:11.4g} {'':11s} {share:10.3f}")
     lines.append(f"  critical time step of the model at t0: {p.critical_dt:.5g} s ({p.method}); "
                  f"limited by {p.limiting}, its {p.limited_by} ({100 * p.limiting_share:.0f} % of the critical mode)")

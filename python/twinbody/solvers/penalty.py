@@ -144,6 +144,8 @@ class PenaltyPlan:
     i_eff: np.ndarray = None          # per joint, kg m^2 (nan: no rotational rows)
     kp_rows: np.ndarray = None        # per row: what the stepper takes
     cp_rows: np.ndarray = None
+    spring_k: np.ndarray = None       # per spring, N/m and N s/m: df/dL, df/dLd at t0 (a law's tangents)
+    spring_c: np.ndarray = None
 
     def as_stats(self) -> dict:
         rot = [k for k, x in enumerate(self.kp_rot) if np.isfinite(x)] if self.kp_rot is not None else []
@@ -343,10 +345,10 @@ def _critical_iterative(sys, t, q, v, kp, cp, offset) -> CriticalStep:
     return CriticalStep(1.0 / mu, y / (np.linalg.norm(y) or 1.0), mu, name)
 
 
-def energy_shares(sys, cs, q, x, kp, cp, mu) -> tuple[dict[str, float], dict[str, float]]:
+def energy_shares(sys, cs, q, x, kp, cp, mu, springs) -> tuple[dict[str, float], dict[str, float]]:
     """Share of each joint and spring in the mode x's x^T (K + 2 mu C_e) x (penalty and spring terms;
     a spring's damper counts twice in C_e), and the fraction of each element's term that is damping;
-    kp, cp per row."""
+    kp, cp per row; springs: their stiffness and damping (tangents at t0)."""
     model = cs.model
     _, Gx, Ld = sys.joint_values(q, x)
     stiff, damp = {}, {}
@@ -355,20 +357,19 @@ def energy_shares(sys, cs, q, x, kp, cp, mu) -> tuple[dict[str, float], dict[str
         stiff[cs.element_label(j)] = float(np.sum(kp[sl] * Gx[sl] ** 2))
         damp[cs.element_label(j)] = float(np.sum(2 * mu * cp[sl] * Gx[sl] ** 2))
     for i, name in enumerate(cs.spring_names):
-        sp = model["springs"][i]
-        stiff[f"spring {name!r}"] = sp["k"] * float(Ld[i]) ** 2
-        damp[f"spring {name!r}"] = 4 * mu * sp["c"] * float(Ld[i]) ** 2
+        stiff[f"spring {name!r}"] = springs[0][i] * float(Ld[i]) ** 2
+        damp[f"spring {name!r}"] = 4 * mu * springs[1][i] * float(Ld[i]) ** 2
     tot = sum(stiff.values()) + sum(damp.values()) or 1.0
     shares = {k: (stiff[k] + damp[k]) / tot for k in stiff}
     damping = {k: damp[k] / ((stiff[k] + damp[k]) or 1.0) for k in stiff}
     return shares, damping
 
 
-def _limiting(sys, cs, q, crit: CriticalStep, kp_rows, cp_rows) -> tuple[str, float, str, dict]:
+def _limiting(sys, cs, q, crit: CriticalStep, kp_rows, cp_rows, springs) -> tuple[str, float, str, dict]:
     """(element, its share, "stiffness" or "damping", all shares) of the critical mode."""
     if not math.isfinite(crit.dt):
         return "-", 0.0, "stiffness", {}
-    shares, damping = energy_shares(sys, cs, q, crit.mode, kp_rows, cp_rows, crit.mu)
+    shares, damping = energy_shares(sys, cs, q, crit.mode, kp_rows, cp_rows, crit.mu, springs)
     if not shares:
         return "-", 0.0, "stiffness", {}
     lim, share = max(shares.items(), key=lambda kv: kv[1])
@@ -442,7 +443,8 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         return off
 
     i_eff0 = np.where(has_rot, i_eff, 0.0)
-    spring_dt = np.array([solo_dt(m_s[i], sp["k"], 2.0 * sp["c"]) for i, sp in enumerate(cs.model["springs"])])
+    springs = tuple(np.asarray(a, float) for a in sys.spring_tangents(q0, v0, t0))  # linear: (k, c)
+    spring_dt = np.array([solo_dt(m_s[i], springs[0][i], 2.0 * springs[1][i]) for i in range(len(cs.spring_names))])
     if kp is None:
         policy = "dt"
         om = safety * stable_omega_dt(zeta) / dt
@@ -453,13 +455,13 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         if nj == 0:
             alpha, crit = 1.0, phys
             if dt > crit.dt:
-                lim, _, by, _ = _limiting(sys, cs, q0, crit, zero, zero)
+                lim, _, by, _ = _limiting(sys, cs, q0, crit, zero, zero, springs)
                 raise SolverError(f"dt = {dt:g} s is above the critical time step {crit.dt:.4g} s of scene "
                                   f"{cs.scene.name!r} ({_element_text(lim, by, cs, spring_dt)}; the scene has no "
                                   "joints to soften: its springs and dampers set the step); use a smaller dt")
         else:
             if not phys.dt * safety > dt:
-                lim, _, by, _ = _limiting(sys, cs, q0, phys, zero, zero)
+                lim, _, by, _ = _limiting(sys, cs, q0, phys, zero, zero, springs)
                 raise SolverError(
                     f"dt = {dt:g} s cannot be met with any penalty stiffness in scene {cs.scene.name!r}: without "
                     f"the joints the critical step is already {phys.dt:.4g} s ({_element_text(lim, by, cs, spring_dt)}), "
@@ -482,13 +484,13 @@ def plan_penalties(sys, cs, q0, v0, *, dt=None, kp=None, damping_ratio: float, s
         kpr, cpr = per_row(kpv, np.nan_to_num(kprot)), per_row(cpv, np.nan_to_num(cprot))
         crit = critical_step(sys, t0, q0, v0, kpr, cpr, offsets(kpr), method=method)
         dt_run = safety * crit.dt if dt is None else float(dt)
-    lim, share, by, shares = _limiting(sys, cs, q0, crit, kpr, cpr)
+    lim, share, by, shares = _limiting(sys, cs, q0, crit, kpr, cpr, springs)
     joint_dt = np.array([solo_dt(m_eff[j], kpv[j], cpv[j]) if np.isfinite(m_eff[j]) else np.inf for j in range(nj)])
     for j in np.flatnonzero(has_rot):  # a joint's own step: the smaller of its two groups'
         joint_dt[j] = min(joint_dt[j], solo_dt(i_eff[j], kprot[j], cprot[j]))
     return PenaltyPlan(policy, dt_run, kpv, cpv, offsets(kpr), zeta, float(safety), crit.dt, crit.method, lim,
                        share, by, shares, m_eff, joint_dt, m_s, spring_dt, alpha,
-                       list(cs.element_names), list(cs.spring_names), kprot, cprot, i_eff, kpr, cpr)
+                       list(cs.element_names), list(cs.spring_names), kprot, cprot, i_eff, kpr, cpr, *springs)
 
 
 def _element_text(lim: str, by: str, cs, spring_dt) -> str:
