@@ -80,6 +80,23 @@ def check_ida_jacobian(sys, t, y, yp, cj, tol=1e-6):
     return J
 
 
+def check_jacobian_near_start(cs, formulation: int, seed: int, states: int = 3) -> None:
+    """check_ida_jacobian at random states near a compiled scene's start (positions within ~0.05
+    of q0, spatial quaternions normalized, velocities ~3), for the given DAE formulation."""
+    sys = _core.DaeSystem(cs.model, formulation, 2.0, 3.0)
+    rng = np.random.default_rng(seed)
+    L = sys.layout
+    for _ in range(states):
+        y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
+        q = y[L["iq"]:L["iq"] + sys.nq]
+        q[:] = cs.q0 + 0.05 * rng.normal(size=sys.nq)
+        for iq, nq, _, _ in cs.body_layout:
+            if nq == 7:  # a spatial rigid body: a unit quaternion
+                q[iq + 3:iq + 7] /= np.linalg.norm(q[iq + 3:iq + 7])
+        y[L["iv"]:L["iv"] + sys.nv] *= 3.0
+        check_ida_jacobian(sys, rng.uniform(0.0, 1.0), y, yp, 10.0 ** rng.uniform(0.0, 6.0))
+
+
 def fe_allocations(args: list[str]) -> tuple[int, str]:
     """tools/check_fe_noalloc.py with these arguments: (exit code, what it printed)."""
     path = Path(__file__).resolve().parents[1] / "tools" / "check_fe_noalloc.py"

@@ -67,7 +67,7 @@ def test_csv_has_units_and_the_same_numbers(res, tmp_path):
     assert header == list(cols)
     assert all(h.endswith("]") and " [" in h for h in header), [h for h in header if not h.endswith("]")]
     for h in ("t [s]", "K1.angle [rad]", "K3.ax [m/s^2]", "joint B.Fx [N]", "spring spring.force [N]",
-              "energy.total [J]", "constraint_violation [m]"):
+              "drive drive.power [W]", "energy.total [J]", "constraint_violation [m]"):
         assert h in header
     assert body.shape == (len(res.t), len(header))
     for j, (name, values) in enumerate(cols.items()):
@@ -114,6 +114,8 @@ def test_csv_reads_back(case, tmp_path):
     for sp in res.names["springs"]:
         assert np.array_equal(back.spring(sp).force, res.spring(sp).force)
         assert np.all(np.isnan(back.spring(sp).rate))
+    for d in res.names["drives"]:  # each drive's value and its power (W), a column each
+        assert np.array_equal(back.drive(d), res.drive(d)) and np.array_equal(back.power(d), res.power(d))
     for k in ("kinetic", "potential", "work", "dissipated", "penalty", "total", "balance"):
         assert np.array_equal(getattr(back.energy, k), getattr(res.energy, k)), k
     assert back.meta["format"] == "csv" and "multipliers" in back.meta["not_in_csv"]

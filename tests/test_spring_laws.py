@@ -20,12 +20,11 @@ from scipy.integrate import quad
 from scipy.special import ellipk
 
 import twinbody as tb
-from twinbody import _core
 from twinbody.errors import SceneError
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import explicit
 
-from helpers import check_ida_jacobian
+from helpers import check_jacobian_near_start
 
 M, K1, K3, L0, A = 2.0, 400.0, 1e6, 0.5, 0.1   # kg, N/m, N/m^3, m (free length), m (amplitude)
 DUFFING = "stiffness*d + 1e6*d^3"
@@ -168,18 +167,7 @@ def _jacobian_scene(dim: int) -> tb.Scene:
 def test_spring_law_jacobian_matches_finite_differences(dim, form):
     """The exact tangents df/dd, df/dv (the law on dual numbers) and the probes' part, in the
     forces, the drive-power row and the damper row, against central differences (helpers)."""
-    cs = compile_scene(_jacobian_scene(dim))
-    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
-    rng = np.random.default_rng(17 + dim)
-    L = sys.layout
-    for _ in range(2):
-        y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
-        y[L["iq"]:L["iq"] + sys.nq] = cs.q0 + 0.05 * rng.normal(size=sys.nq)
-        if dim == 3:
-            for b in range(3):  # unit quaternions
-                e = y[L["iq"] + 7 * b + 3:L["iq"] + 7 * b + 7]
-                e /= np.linalg.norm(e)
-        check_ida_jacobian(sys, rng.uniform(0.0, 1.0), y, yp, 10.0 ** rng.uniform(0.0, 6.0))
+    check_jacobian_near_start(compile_scene(_jacobian_scene(dim)), FORMULATIONS[form], 17 + dim)
 
 
 @pytest.mark.parametrize("law, what", [

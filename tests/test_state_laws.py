@@ -21,7 +21,7 @@ from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.timelaw import compile_law
 
-from helpers import check_ida_jacobian, sigint_at
+from helpers import check_ida_jacobian, check_jacobian_near_start, sigint_at
 
 
 # ------------------------------------------------------------------------------- grammar, errors
@@ -133,14 +133,7 @@ def _spatial_scene() -> tb.Scene:
 def test_planar_state_law_jacobian_matches_finite_differences(form):
     cs = compile_scene(_planar_scene())
     assert len(cs.model["probes"]) == 12  # distinct quantities read, over all laws
-    sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
-    rng = np.random.default_rng(11)
-    L = sys.layout
-    for _ in range(3):
-        y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
-        y[L["iq"]:L["iq"] + sys.nq] = cs.q0 + 0.05 * rng.normal(size=sys.nq)
-        y[L["iv"]:L["iv"] + sys.nv] *= 3.0
-        check_ida_jacobian(sys, rng.uniform(0.0, 1.0), y, yp, 10.0 ** rng.uniform(0.0, 6.0))
+    check_jacobian_near_start(cs, FORMULATIONS[form], 11)
 
 
 @pytest.mark.parametrize("form", list(FORMULATIONS))
@@ -410,3 +403,71 @@ def test_a_run_with_inputs_keeps_them_in_its_file_and_resumes(tmp_path):
     res.close()
     with h5py.File(out) as f:
         assert f["inputs"].shape == (len(ref.t), 1) and np.all(f["inputs"][:] == 2.5)
+
+
+# ------------------------------------------------------------------------------- planar prismatic
+SK, SC, SM = 60.0, 1.2, 1.5          # N/m, N s/m, kg
+SQ0, SV0 = 0.05, 0.2                  # m, m/s along the axis
+SAXIS = (math.cos(math.pi / 6), math.sin(math.pi / 6))
+
+
+def _slider(law=None) -> tb.Scene:
+    """A slider on a planar prismatic joint to the ground along 30 degrees, pushed back along the
+    axis by a force that reads the joint's translation and rate: a damped oscillator in q."""
+    s = tb.Scene("slider-servo", gravity=[0.0, 0.0], t_end=2.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("s", mass=SM, inertia=0.01, position=[SQ0 * SAXIS[0], SQ0 * SAXIS[1]],
+               velocity=[SV0 * SAXIS[0], SV0 * SAXIS[1]])
+    s.add_joint("rail", "prismatic", "ground", "s", point1="O", point2="centre", axis=list(SAXIS))
+    f = law or f"-({SK!r}*q('rail') + {SC!r}*qd('rail'))"
+    s.add_force("push", "s", "centre", [f"({f})*{SAXIS[0]!r}", f"({f})*{SAXIS[1]!r}"])
+    return s
+
+
+def _damped(t):
+    """m q'' + c q' + k q = 0 from (q0, v0): q and q' in closed form."""
+    sig, w0 = SC / (2 * SM), math.sqrt(SK / SM)
+    wd = math.sqrt(w0 * w0 - sig * sig)
+    a, b = SQ0, (SV0 + sig * SQ0) / wd
+    e = np.exp(-sig * t)
+    q = e * (a * np.cos(wd * t) + b * np.sin(wd * t))
+    qd = -sig * q + e * (-a * wd * np.sin(wd * t) + b * wd * np.cos(wd * t))
+    return q, qd
+
+
+@pytest.mark.parametrize("method,options,tol", [
+    # MBD at rtol 1e-10: 200 rtol x the amplitude (measured 3.7e-11 m)
+    ("mbd", {"rtol": 1e-10, "atol": 1e-12}, 1e-9),
+    # FE, dt = 1e-4 s: the phase error q0 w T (w dt)^2 / 24 = 1.1e-8 m (w = 6.3 rad/s, T = 2 s;
+    # measured 5.5e-9 m, 1.4e-9 m at dt / 2: dt^2); the axis holds no penalty row; a 10x margin
+    ("fe", {"dt": 1e-4}, 1.1e-7),
+])
+def test_planar_prismatic_translation_in_a_state_law(method, options, tol):
+    """q('rail') and qd('rail') of a planar prismatic joint read its translation along the axis
+    (what res.joint(name).coordinates reports) and its rate: the slider is the closed-form damped
+    oscillator (MBD to IDA's tolerance; FE to the scheme's O(dt^2) bound), in q and in q' (the
+    rate's bound: that bound times 10 w, w = 6.3 rad/s)."""
+    res = tb.simulate(_slider(), method=method, output_times=np.linspace(0.0, 2.0, 41), **options)
+    q, qd = _damped(res.t)
+    c = res.joint("rail").coordinates[:, 0]
+    assert np.max(np.abs(c - q)) < tol
+    assert np.max(np.abs(res.joint("rail").coordinate_rates[:, 0] - qd)) < 10 * tol * math.sqrt(SK / SM)
+
+
+def _prismatic_jacobian_scene() -> tb.Scene:
+    """A slider on a planar prismatic joint on a swinging arm (the axis turns with the arm: the rate
+    has the w0 n . d part), laws on a torque and a force reading its translation and rate."""
+    s = tb.Scene("slide-on-arm", gravity=[0.0, -9.81], t_end=1.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("arm", mass=2.0, inertia=0.2, position=[0.5, 0.0], angle=0.2, points={"o": [-0.5, 0.0]})
+    s.add_body("s", mass=0.5, inertia=0.01, position=[0.7, 0.1], angle=0.2)
+    s.add_revolute("pin", "ground", "O", "arm", "o")
+    s.add_joint("p", "prismatic", "arm", "s", point1=[0.0, 0.1], point2="centre", axis1=[1.0, 0.0])
+    s.add_torque("tq", "arm", "-3*q('p')*qd('p') + sin(q('p'))", reaction_body="s")
+    s.add_force("f", "s", "centre", ["-40*q('p') - qd('p')^3", "2*qd('p')*q('pin')"])
+    return s
+
+
+@pytest.mark.parametrize("form", list(FORMULATIONS))
+def test_planar_prismatic_probe_jacobian_matches_finite_differences(form):
+    check_jacobian_near_start(compile_scene(_prismatic_jacobian_scene()), FORMULATIONS[form], 23)

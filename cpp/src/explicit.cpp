@@ -68,6 +68,19 @@ inline void add_force(ExBody& B, double Px, double Py, double Fx, double Fy) {
   B.tq += Px * Fy - Py * Fx;
 }
 
+// a part f of a spring's tension (f u at P0 on A, -f u at P1 on C) into one of the bodies' parts of
+// F_n (X, Y, Q: the damper's dfx, dfy, dtq or the drive's pfx, pfy, ptq)
+template <double ExBody::*X, double ExBody::*Y, double ExBody::*Q>
+inline void add_tension_part(ExBody& A, ExBody& C, double P0x, double P0y, double P1x, double P1y, double ux,
+                             double uy, double f) {
+  A.*X += f * ux;
+  A.*Y += f * uy;
+  A.*Q += f * (P0x * uy - P0y * ux);
+  C.*X -= f * ux;
+  C.*Y -= f * uy;
+  C.*Q -= f * (P1x * uy - P1y * ux);
+}
+
 }  // namespace
 
 ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
@@ -238,20 +251,9 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
     // tension pulls point 1 towards point 0: +f u on body 0, -f u on body 1
     add_force(A, P0x, P0y, f * ux, f * uy);
     add_force(C, P1x, P1y, -f * ux, -f * uy);
-    if (s.applied) {  // a tension law's force is drive work
-      A.pfx += f * ux;
-      A.pfy += f * uy;
-      A.ptq += f * (P0x * uy - P0y * ux);
-      C.pfx -= f * ux;
-      C.pfy -= f * uy;
-      C.ptq -= f * (P1x * uy - P1y * ux);
-    }
-    A.dfx += fd * ux;
-    A.dfy += fd * uy;
-    A.dtq += fd * (P0x * uy - P0y * ux);
-    C.dfx -= fd * ux;
-    C.dfy -= fd * uy;
-    C.dtq -= fd * (P1x * uy - P1y * ux);
+    if (s.applied)  // a tension law's force is drive work
+      add_tension_part<&ExBody::pfx, &ExBody::pfy, &ExBody::ptq>(A, C, P0x, P0y, P1x, P1y, ux, uy, f);
+    add_tension_part<&ExBody::dfx, &ExBody::dfy, &ExBody::dtq>(A, C, P0x, P0y, P1x, P1y, ux, uy, fd);
     if constexpr (kRecord) V += 0.5 * s.k * (L - L0) * (L - L0);
   }
   const double h = 0.5 * dt_;

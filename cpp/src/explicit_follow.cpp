@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/joints/prismatic2d.hpp"
 
 namespace twinbody {
 
@@ -99,11 +100,25 @@ void ExplicitStepper::state_probes() {
         break;
       }
       case ProbeKind::JointQ:
-      case ProbeKind::JointQd: {  // planar revolute (eval_probes): theta1 - theta0, w1 - w0; particles: 0
-        if (p.comp != 1) break;
+      case ProbeKind::JointQd: {  // as eval_probes: planar revolute theta1 - theta0, w1 - w0; prismatic u . d
         const JointDef& def = m_.joints[p.index];
         const ExBody &A = slot(def.body[0]), &C = slot(def.body[1]);
-        x = p.kind == ProbeKind::JointQ ? C.th - A.th : C.pw - A.pw;
+        if (p.comp == 1) {
+          x = p.kind == ProbeKind::JointQ ? C.th - A.th : C.pw - A.pw;
+          break;
+        }
+        auto frame = [](const ExBody& B) {  // at q_n and the predicted v~_n
+          BodyFrame f;
+          f.r = Vec2(B.x, B.y);
+          f.c = B.c;
+          f.s = B.s;
+          f.v = Vec2(B.pvx, B.pvy);
+          f.w = B.pw;
+          return f;
+        };
+        double c, cd;
+        joints::planar_translation(def, frame(A), frame(C), c, cd);
+        x = p.kind == ProbeKind::JointQ ? c : cd;
         break;
       }
       case ProbeKind::Input: x = d_.input[p.index]; break;

@@ -13,10 +13,8 @@ namespace twinbody {
 // and their rates
 static void planar_coordinates(const Data& d, const JointDef& def, double* c) {
   const BodyFrame &f0 = d.frame(def.body[0]), &f1 = d.frame(def.body[1]);
-  const joints::PlanarSlide<double> g(def, f0, f1);
-  c[0] = g.u.dot(g.d);
+  joints::planar_translation(def, f0, f1, c[0], c[2]);
   c[1] = std::atan2(f0.c * f1.s - f0.s * f1.c, f0.c * f1.c + f0.s * f1.s);
-  c[2] = g.u.dot(g.dd) + f0.w * g.n.dot(g.d);
   c[3] = f1.w - f0.w;
 }
 

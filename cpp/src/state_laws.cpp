@@ -10,6 +10,7 @@
 #include "twinbody/dae.hpp"
 #include "twinbody/dual.hpp"
 #include "twinbody/forces/spring.hpp"
+#include "twinbody/joints/prismatic2d.hpp"
 #include "twinbody/spatial_forces.hpp"
 
 namespace twinbody {
@@ -32,8 +33,11 @@ void eval_probes(const Model& m, Data& d, const double* q, const double* v) {
       case ProbeKind::JointQd: {
         const JointDef& def = m.joints[p.index];
         const bool rate = p.kind == ProbeKind::JointQd;
-        if (m.dim == 2) {  // planar revolute: theta1 - theta0 (continuous: the bodies' angles), w1 - w0
-          if (p.comp != 1) break;
+        if (m.dim == 2 && p.comp == 0) {  // planar prismatic: the translation u . d and its rate
+          double c, cd;
+          joints::planar_translation(def, d.frame(def.body[0]), d.frame(def.body[1]), c, cd);
+          x = rate ? cd : c;
+        } else if (m.dim == 2) {  // planar revolute: theta1 - theta0 (continuous: the bodies' angles), w1 - w0
           for (int k = 0; k < 2; ++k) {
             const int b = def.body[k];
             if (b == kGround || !m.bodies[b].rigid()) continue;
@@ -79,8 +83,40 @@ int probe_gradient(const Model& m, const Data& d, const DaeLayout& L, const Prob
   const JointDef& def = m.joints[p.index];
   const bool rate = p.kind == ProbeKind::JointQd;
   int n = 0;
+  if (m.dim == 2 && p.comp == 0) {  // the planar translation, by forward differentiation of its code
+    using AD = Dual<12>;
+    PlanarFrame<AD> f[2];
+    for (int k = 0; k < 2; ++k) {
+      const int b = def.body[k];
+      if (b == kGround) {
+        f[k].r = PlanarFrame<AD>::V2(AD(d.ground.r.x()), AD(d.ground.r.y()));
+        f[k].c = AD(d.ground.c);
+        f[k].s = AD(d.ground.s);
+        continue;
+      }
+      const Body& body = m.bodies[b];
+      AD qa[3], va[3];
+      for (int i = 0; i < body.nv; ++i) {
+        qa[i] = AD(y[L.iq + body.iq + i], 12, n);
+        col[n++] = L.iq + body.iq + i;
+        va[i] = AD(y[L.iv + body.iv + i], 12, n);
+        col[n++] = L.iv + body.iv + i;
+      }
+      f[k].r = PlanarFrame<AD>::V2(qa[0], qa[1]);
+      f[k].v = PlanarFrame<AD>::V2(va[0], va[1]);
+      if (body.rigid()) {
+        f[k].c = cos(qa[2]);
+        f[k].s = sin(qa[2]);
+        f[k].w = va[2];
+      }
+    }
+    AD c, cd;
+    joints::planar_translation(def, f[0], f[1], c, cd);
+    const AD& r = rate ? cd : c;
+    for (int i = 0; i < n; ++i) val[i] = r.d[i];
+    return n;
+  }
   if (m.dim == 2) {
-    if (p.comp != 1) return 0;
     for (int k = 0; k < 2; ++k) {
       const int b = def.body[k];
       if (b == kGround || !m.bodies[b].rigid()) continue;

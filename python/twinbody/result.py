@@ -755,6 +755,7 @@ class Result:
             cols[f"spring {s}.force [N]"] = v.force
         for d in self.names["drives"]:
             cols[f"drive {d} [N or N m]"] = self.drive(d)
+            cols[f"drive {d}.power [W]"] = self.power(d)
         e = self.energy
         cols["energy.kinetic [J]"], cols["energy.potential [J]"] = e.kinetic, e.potential
         cols["energy.work [J]"], cols["energy.dissipated [J]"] = e.work, e.dissipated
@@ -907,7 +908,8 @@ class Result:
         sv = nan(len(springs), 4)
         for i, sname in enumerate(springs):
             sv[:, i, 0], sv[:, i, 2] = col[f"spring {sname}.length [m]"], col[f"spring {sname}.force [N]"]
-        drives = [h[len("drive "):-len(" [N or N m]")] for h in header if h.startswith("drive ")]
+        drives = [h[len("drive "):-len(" [N or N m]")] for h in header if h.startswith("drive ") and h.endswith(" [N or N m]")]
+        power = [f"drive {d}.power [W]" for d in drives]
         energy = {k: col[f"energy.{k} [J]"] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
         outputs = {"reaction_force": force, "reaction_torque": torque, "actuator_force": nan(len(joints), dim),
                    "actuator_torque": nan(*((len(joints), 3) if dim == 3 else (len(joints), 1))),
@@ -916,6 +918,8 @@ class Result:
                    else np.zeros((n, 0)),
                    "velocity_violation": nan(len(joints)), "spring": sv,
                    "drive": np.column_stack([col[f"drive {d} [N or N m]"] for d in drives]) if drives else np.zeros((n, 0)),
+                   "drive_power": np.column_stack([col[p] if p in col else np.full(n, np.nan) for p in power])
+                   if drives else np.zeros((n, 0)),
                    "energy": np.column_stack([energy["kinetic"], energy["potential"]])}
         stack = lambda xs: np.concatenate(xs, axis=1) if xs else np.zeros((n, 0))  # noqa: E731
         return cls(t=col["t [s]"], q=stack(q), v=stack(v), a=stack(a), multipliers=np.zeros((n, 0)), outputs=outputs,

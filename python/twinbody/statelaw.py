@@ -99,8 +99,6 @@ def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
             by_name = {b.name: b for b in scene.bodies}
             if any(b in by_name and by_name[b].is_particle for b in (joint.body1, joint.body2)):
                 coords = ()  # on a particle a planar revolute joint is a point coincidence: no angle
-        if dim == 2:
-            coords = tuple(c for c in coords if c == 1)  # the core's planar probes read rotations (state_laws.cpp)
         if not coords:
             raise SceneError(f"{where}: joint {ref.name!r} ({joint.type}) has no coordinate to read", path=path)
         if ref.index is None:

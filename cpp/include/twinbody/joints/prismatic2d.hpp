@@ -22,6 +22,18 @@ namespace twinbody::joints {
 // joint points' offsets P_k = R_k s_k and Q_k = J P_k, the axis u = R0 u0 and its normal n = J u,
 // d = p1 - p0, its rate d' and the velocity-product part of d'' (P0 w0^2 - P1 w1^2)
 template <class T>
+struct PlanarSlide;
+
+// The joint's translation c = u . d along the axis and its rate c' = u . d' + w0 n . d (outputs,
+// state laws' q() and qd(); T a dual number for their derivatives)
+template <class T>
+void planar_translation(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, T& c, T& cd) {
+  const PlanarSlide<T> g(j, f0, f1);
+  c = g.u.dot(g.d);
+  cd = g.u.dot(g.dd) + f0.w * g.n.dot(g.d);
+}
+
+template <class T>
 struct PlanarSlide {
   using V2 = Eigen::Matrix<T, 2, 1>;
   V2 P0, P1, Q0, Q1, u, n, d, dd, jdv;
