@@ -337,3 +337,37 @@ def test_mujoco_compile_errors_and_hostile_xml(tmp_path):
         load(write(tmp_path, DOUBLE), controls={"nope": 1.0})
     with pytest.raises(tb.SceneError, match=r"gear 2: give its control as a number or an expression"):
         load(write(tmp_path, DOUBLE), controls={"m1": {"ramp": {"t0": 0, "t1": 1, "from": 0, "to": 1}}})
+
+
+REFS = """<mujoco model="refs"><option><flag contact="disable"/></option><worldbody>
+<body name="a" pos="0 0 1"><joint name="h" type="hinge" axis="0 1 0" ref="20"/>
+<geom type="capsule" fromto="0 0 0 0.5 0 0" size="0.05"/>
+<body name="e" pos="0.5 0 0"><joint name="s" type="slide" axis="1 0 0" ref="0.1"/>
+<geom type="box" size=".1 .2 .05"/></body></body></worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("method,options,tol", [("mbd", {"rtol": 1e-9}, 1e-9),
+                                                ("fe", {"dt": 1e-5}, 1e-7)])
+def test_motions_and_state_laws_read_the_files_coordinates(tmp_path, method, options, tol):
+    """A hinge with ref = 20 deg and a slide with ref = 0.1 m: the Result reports their coordinates
+    in the file's convention (20 deg and 0.1 m at the start), and so do motions and state laws
+    read them: motions 20 deg + t and 0.1 + 0.2 t are met from the start without assembling (MBD
+    to IDA's tolerance, FE to the penalty rows' deflection, measured 4e-8 rad at dt = 1e-5), and a
+    servo -100 (q('s') - 0.1) on the slide is zero at the start (it read 0, giving 10 N, before)."""
+    import warnings
+
+    path = write(tmp_path, REFS)
+    a0 = math.radians(20.0)
+    s = imported(path)
+    s.add_motion("mh", "h", f"{a0!r} + t")
+    s.add_motion("ms", "s", "0.1 + 0.2*t")
+    res = tb.simulate(s, method, t_end=0.5, output_times=np.linspace(0.0, 0.5, 6), **options)
+    assert np.max(np.abs(res.joint("h").coordinates[:, 0] - (a0 + res.t))) < tol
+    assert np.max(np.abs(res.joint("s").coordinates[:, 0] - (0.1 + 0.2 * res.t))) < tol
+    s = imported(path)
+    s.add_actuator("servo", "s", "force", "-100*(q('s') - 0.1) - 5*qd('s')")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", tb.AssemblyWarning)
+        res = tb.simulate(s, method, t_end=1e-3, output_times=[0.0, 1e-3], **options)
+    assert res.joint("s").coordinates[0, 0] == pytest.approx(0.1, abs=1e-15)
+    assert abs(res.drive("servo")[0]) < 1e-12

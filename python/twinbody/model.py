@@ -15,7 +15,7 @@ import numpy as np
 from . import _core
 from .errors import SceneError
 from .scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
-from .statelaw import INPUT, OWN_PROBES, input_value, resolve, spring_names
+from .statelaw import INPUT, OWN_PROBES, PROBE_KINDS, input_value, resolve, spring_names
 from .timelaw import CompiledLaw, compile_law, derivative
 
 FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
@@ -198,24 +198,32 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     probes: list[tuple[int, int, int]] = []  # (kind, index, component): the state the laws read
     law_vars: list[list[int]] = []           # per law: the probe of each VAR slot
     inputs: dict[str, float] = {}            # drive name -> initial value, in input order
+    # an imported model's joint coordinates are its file's: twinbody's plus the file's value at
+    # twinbody's zero (importers.tree.JointSpace.coordinate_meta), in laws that read them and motions
+    file_offsets = source.joint_space.coordinate_meta() if source.joint_space is not None else {}
+
+    def file_offset(joint: str, comp: int) -> float:
+        return float(file_offsets.get(joint, {}).get("offset", (0.0, 0.0))[comp])
 
     def law(spec, path: str, name: str | None = None, names: dict | None = None) -> int:
         c = compile_law(spec, path=path, state=True, names=names)
         if startup_ramp and names is None:  # (a spring's tension law is not a drive: it is not ramped)
             c = c.with_startup_ramp(startup_ramp, shape=ramp_shape)
-        ids = []
-        for ref in c.refs:
+        ids, shifts = [], {}
+        for k, ref in enumerate(c.refs):
             if ref in OWN_PROBES:  # a spring law's deflection or rate
                 ids.append(OWN_PROBES[ref])
                 continue
             p = resolve(ref, scene, path=path)
+            if p[0] == PROBE_KINDS["joint_q"]:
+                shifts[k] = file_offset(scene.joints[p[1]].name, p[2])
             if ref == INPUT:
                 inputs[name] = input_value(spec)
                 p = (p[0], list(inputs).index(name), 0)
             if p not in probes:
                 probes.append(p)
             ids.append(probes.index(p))
-        laws.append(c)
+        laws.append(c.shifted(slots=shifts) if any(shifts.values()) else c)
         law_vars.append(ids)
         return len(laws) - 1
 
@@ -263,6 +271,8 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         coordinate = mo.coordinate or MOTION_COORDINATES[scene.dimension][scene.joints[jidx[mo.joint]].type][0]
         path = f"motion[{i}].value"
         L = compile_law(mo.value, path=path)  # never under the startup ramp: a ramp would make its rate jump
+        off = file_offset(mo.joint, 0 if coordinate == "translation" else 1)
+        L = L.shifted(by=-off) if off else L
         rate = derivative(L)
         laws.extend([L, rate, derivative(rate)])
         law_vars.extend([[], [], []])  # a motion's law is a function of t alone

@@ -676,6 +676,20 @@ class CompiledLaw:
                 new.append(_fold_mul(p, _const(0.0)))
         return CompiledLaw(self.spec, tuple(starts), tuple(new), self.path, t_ramp, self.refs)
 
+    def shifted(self, by: float = 0.0, slots: dict[int, float] | None = None) -> "CompiledLaw":
+        """This law plus ``by``, reading slot k as x_k + slots[k] (model.py: an imported joint's
+        coordinate in its file's terms, its offset from twinbody's zero)."""
+        def shift(p: Program) -> Program:
+            out = []
+            for op, arg in p:
+                out.append((op, arg))
+                if op == VAR and slots and slots.get(int(arg)):
+                    out += [(PUSH, float(slots[int(arg)])), (ADD, 0.0)]
+            return tuple(out + ([(PUSH, float(by)), (ADD, 0.0)] if by else []))
+
+        return CompiledLaw(self.spec, self.seg_t0, tuple(shift(p) for p in self.programs), self.path,
+                           self.startup_ramp, self.refs)
+
     @staticmethod
     def _holder(starts: list[float], t: float) -> int:
         return max(bisect.bisect_right(starts, t) - 1, 0)
