@@ -422,7 +422,7 @@ class _Parser:
             raise self.err(tok, f"unexpected {self.describe(tok)}", "an operand is missing")
 
     def own(self, name_tok: _Tok) -> None:
-        """One of the element's own names (a spring law's d, v, stiffness, damping: statelaw.SPRING_NAMES)."""
+        """One of the element's own names (a spring law's d, v, stiffness, damping: statelaw.spring_names)."""
         what = self.names[name_tok.text]
         if self.tok.kind == "(":
             raise self.err(name_tok, f"{name_tok.text!r} is a variable, not a function")
