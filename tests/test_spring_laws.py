@@ -117,6 +117,18 @@ def test_fe_critical_step_uses_the_laws_tangent_stiffness():
         assert p.spring_dt[0] == pytest.approx(p.critical_dt, rel=1e-12)
 
 
+def test_a_stiffening_law_beyond_its_plan_names_the_spring():
+    """From d = 0 at 3 m/s the cubic spring's tangent grows from 400 N/m to k + 3 k3 d^2 ~ 2e4
+    N/m: a dt planned at the start (0.9 x 2 sqrt(m / k)) is unstable, and the error says which
+    spring's law planned it with what stiffness, and what dt its stiffest state needs."""
+    s = _duffing(2)
+    s.bodies[-1].position = [L0, 0.0]
+    s.bodies[-1].velocity = [3.0, 0.0]
+    dt = 0.9 * 2.0 * math.sqrt(M / K1)
+    with pytest.raises(tb.SolverError, match=r"went unstable.*spring 'k': 400 N/m on 2 kg\): a law that stiffens"):
+        tb.simulate(s, "fe", dt=dt, t_end=1.0)
+
+
 def test_a_linear_law_is_the_plain_spring():
     """law = "stiffness*d + damping*v" is the linear spring-damper: the FE run is the same bit for
     bit (the same operations in the same order), the MBD run the same to IDA's tolerance (its

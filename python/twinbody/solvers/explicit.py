@@ -388,8 +388,19 @@ def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, d
     return (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
             f"t = {t_fail:.6g} s (step {sys.steps}, "
             f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-            f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {t_last:.6g} s "
-            f"are in .partial" + (f" and in {output}" if output is not None else "") + ".")
+            f"({plan.limit_text}). {_advice(dt, kp, plan)}{_law_springs_text(cs, plan)}; results up to "
+            f"t = {t_last:.6g} s are in .partial" + (f" and in {output}" if output is not None else "") + ".")
+
+
+def _law_springs_text(cs: CompiledScene, plan: PenaltyPlan) -> str:
+    """For a failed run: the springs whose tension laws entered the plan by their stiffness at t0."""
+    laws = [i for i, sp in enumerate(cs.model["springs"]) if sp.get("law", -1) >= 0]
+    if not laws:
+        return ""
+    return ("; the step was planned with the tension laws' stiffness at t0 ("
+            + ", ".join(f"spring {cs.spring_names[i]!r}: {plan.spring_k[i]:.4g} N/m on {plan.spring_m_eff[i]:.4g} kg"
+                        for i in laws)
+            + "): a law that stiffens as it deflects needs dt below 2 sqrt(m / k) at its stiffest state")
 
 
 # The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
