@@ -12,6 +12,7 @@ a spring's tension as a law of its deflection d, its rate v, t and the state.
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -223,3 +224,20 @@ def test_a_spring_law_in_a_scene_file():
     del d["spring"][0]["law"]
     with pytest.raises(SceneError, match=r"spring\[0\].*stiffness"):
         tb.Scene.from_dict(d)
+
+
+def test_the_core_refuses_a_drive_law_that_reads_a_springs_slots():
+    """The compiler gives d and v to spring laws only; the core checks it too (a model built by
+    other means): a torque law whose slot is the spring's deflection (probe -1) is refused by name."""
+    from twinbody import _core
+
+    s = _duffing(2)
+    s.add_body("b", mass=1.0, inertia=0.1, position=[0.0, -1.0])
+    s.add_revolute("hinge", "ground", "O", "b", [0.0, 1.0])
+    s.add_torque("tq", "b", "-q('hinge')")
+    model = copy.deepcopy(compile_scene(s).model)  # (compile_scene caches its result)
+    _core.DaeSystem(model, FORMULATIONS["ggl"], 0.0, 0.0)
+    model["laws"][model["torques"][0]["law"]]["vars"] = np.array([-1], np.int32)
+    with pytest.raises(ValueError, match=r"torque 'tq': its law reads a spring's deflection or rate \(d, v\)"):
+        _core.DaeSystem(model, FORMULATIONS["ggl"], 0.0, 0.0)
+

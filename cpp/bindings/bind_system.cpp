@@ -151,11 +151,10 @@ Model model_from_dict(const py::dict& d) {
   auto check_law = [nl](int i) {
     if (i < -1 || i >= nl) throw std::invalid_argument("time law index out of range");
   };
-  auto own_slots = [&m](int i) {  // a spring's deflection and rate: only its own law reads them
-    if (i < 0) return false;
+  auto own_slots = [&m](const std::string& what, int i) {  // a spring's d and v: only its tension law reads them
+    if (i < 0) return;
     for (int v : m.laws[i].vars)
-      if (v < 0) return true;
-    return false;
+      if (v < 0) throw std::invalid_argument(what + ": its law reads a spring's deflection or rate (d, v)");
   };
   for (auto& s : m.springs) {
     check_law(s.length_law);
@@ -168,15 +167,14 @@ Model model_from_dict(const py::dict& d) {
       for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
-  for (auto& s : m.springs)
-    if (own_slots(s.length_law)) throw std::invalid_argument("spring '" + s.name + "': its free-length law reads d or v");
-  for (auto& t : m.torques)
-    if (own_slots(t.law)) throw std::invalid_argument("torque '" + t.name + "': its law reads a spring's d or v");
-  for (auto& a : m.actuators)
-    if (own_slots(a.law)) throw std::invalid_argument("actuator '" + a.name + "': its law reads a spring's d or v");
+  for (auto& s : m.springs) own_slots("spring '" + s.name + "' (free length)", s.length_law);
+  for (auto& t : m.torques) own_slots("torque '" + t.name + "'", t.law);
+  for (auto& a : m.actuators) own_slots("actuator '" + a.name + "'", a.law);
   for (auto& f : m.forces)
-    for (int i : f.law)
-      if (own_slots(i)) throw std::invalid_argument("force '" + f.name + "': its law reads a spring's d or v");
+    for (int i : f.law) own_slots("force '" + f.name + "'", i);
+  for (auto& j : m.joints)
+    if (joint_motion(j.type))
+      for (int k = 0; k < 3; ++k) own_slots("motion '" + j.name + "'", static_cast<int>(j.par[k]));
   for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
     const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
     const bool joint = p.kind == ProbeKind::JointQ || p.kind == ProbeKind::JointQd;
