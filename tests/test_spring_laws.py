@@ -68,9 +68,10 @@ def _deflection(res):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_duffing_period_and_energy_on_the_mbd_path(dim):
-    """At rtol 1e-10 the deflection at T/2 and T is -A and A to 1e-7 A (a global error of
-    ~1000 rtol over a period), and K + V(d) stays V(A) to 1e-7 of it; the Result counts the law's
-    work as drive work: W = V(A) - V(d) to the same bound, and no spring potential."""
+    """At rtol 1e-10 the deflection at T/2 and T is -A and A to 1e-7 A, and K + V(d) stays V(A)
+    to 1e-7 of it; the Result counts the law's work as drive work: W = V(A) - V(d) to the same
+    bound, and no spring potential. (Over rtol x (0.6 .. 1.6), planar and spatial, these errors
+    spread over 4e-12 .. 1.3e-8: the bound is ~10x their largest.)"""
     T = duffing_period()
     res = tb.simulate(_duffing(dim), rtol=1e-10, atol=1e-12, t_end=T, output_times=[0.0, T / 4, T / 2, T])
     d = _deflection(res)
@@ -91,7 +92,8 @@ def test_duffing_period_on_the_fe_path_converges_as_dt_squared(dim):
     """The state at the exact period T: the central-difference scheme's phase error delta is
     O((omega dt)^2), which shows in the rate there, v(T) = -A omega delta (the deflection's error
     is O(delta^2)): |v(T)| at dt / 2 is a quarter of that at dt (ratio 3.5 .. 4.5) and at
-    dt = T/400 below 1e-3 of the peak rate; the law's work is W = V(A) - V(d) to O(dt^2)."""
+    dt = T/400 below 1e-3 of the peak rate (measured 6.0e-5); the law's work is W = V(A) - V(d)
+    to O(dt^2): 1e-3 of V(A) (measured 4.3e-4 at T/200, 1.1e-4 at T/400; ratio 4.00)."""
     T = duffing_period()
     vmax = math.sqrt(2.0 * _v(A) / M)
     errs = []
