@@ -153,9 +153,27 @@ def test_a_linear_law_is_the_plain_spring():
     lost = -(Vs - Vs[0]) - plain.energy.dissipated
     # ((omega dt)^2 = 2e-6 for omega^2 = k / m; measured 1.1e-6: the bound is 50x that)
     assert np.max(np.abs(law.energy.work - lost)) < 1e-4 * np.max(np.abs(lost))
+    # MBD: the residual's equations of motion are the same bit for bit at any state
+    from twinbody import _core
+
+    rng = np.random.default_rng(2)
+    sys = [_core.DaeSystem(compile_scene(scene(x)).model, FORMULATIONS["ggl"], 0.0, 0.0)
+           for x in (None, "stiffness*d + damping*v")]
+    assert sys[0].n == sys[1].n  # a dissipation row there, a work row here
+    L = sys[0].layout
+    rows = slice(L["iv"], L["iv"] + sys[0].nv)
+    for _ in range(3):
+        y, yp = rng.normal(size=sys[0].n), rng.normal(size=sys[0].n)
+        r = [np.zeros(sys[0].n), np.zeros(sys[0].n)]
+        for k in range(2):
+            sys[k].residual(0.3, y, yp, r[k])
+        assert np.array_equal(r[0][rows], r[1][rows])
+    # and the runs agree to IDA's tolerance (its error test also sees the energy rows): measured
+    # 4e-9 .. 7e-9 m over rtol x (0.6 .. 1.6), as far apart as two plain runs at rtol and 1.3 rtol
+    # (7e-9 .. 2.9e-8 m); bound 10x the larger
     plain = tb.simulate(scene(None), rtol=1e-9, atol=1e-11, output_times=times)
     law = tb.simulate(scene("stiffness*d + damping*v"), rtol=1e-9, atol=1e-11, output_times=times)
-    assert np.max(np.abs(plain.q - law.q)) < 1e-6
+    assert np.max(np.abs(plain.q - law.q)) < 3e-7
 
 
 def _jacobian_scene(dim: int) -> tb.Scene:
