@@ -109,10 +109,11 @@ def test_duffing_period_on_the_fe_path_converges_as_dt_squared(dim):
 def test_fe_critical_step_uses_the_laws_tangent_stiffness():
     """A particle on the cubic spring at deflection A: the plan's critical step is the single
     oscillator's 2 / omega with omega^2 = (k + 3 k3 A^2) / m, df/dd at the start (1e-12: rounding
-    of the eigenproblem); a stiffer start (2 A) plans a shorter step by that formula too."""
-    for a in (A, 2 * A):
-        s = _duffing(2)
-        s.bodies[-1].position = [L0 + a, 0.0]
+    of the eigenproblem); a stiffer start (2 A) plans a shorter step by that formula too, and a
+    spatial scene (its linearization on dual numbers) the same."""
+    for dim, a in ((2, A), (2, 2 * A), (3, A)):
+        s = _duffing(dim)
+        s.bodies[-1].position = [float(x) for x in (L0 + a) * (np.array([1.0, 0.0]) if dim == 2 else AXIS3)]
         p = explicit.plan(s, dt=1e-4)
         assert p.critical_dt == pytest.approx(2.0 / math.sqrt((K1 + 3 * K3 * a ** 2) / M), rel=1e-12)
         assert p.limiting == "spring 'k'"
