@@ -106,6 +106,22 @@ def test_duffing_period_on_the_fe_path_converges_as_dt_squared(dim):
     assert errs[1] < 1e-3 * vmax
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("method,options", [("mbd", {"rtol": 1e-10, "atol": 1e-12}), ("fe", {"dt": 1e-4})])
+def test_a_law_reading_the_state_is_the_law_of_its_deflection(dim, method, options):
+    """The particle's distance from the anchor, read through x('m'), y('m') (and z('m')), is the
+    spring's length: the law 400 (|x| - L0) + 1e6 d^3 is the Duffing law, and the run the same to
+    rounding (IDA: to its tolerance, 1e-7 A, the probes entering its Jacobian; FE: 1e-9 A, the
+    same step sequence with the length computed two ways)."""
+    T = duffing_period()
+    r = "sqrt(" + " + ".join(f"{c}('m')^2" for c in "xyz"[:dim]) + ")"
+    base = tb.simulate(_duffing(dim), method, t_end=T, output_times=np.linspace(0.0, T, 5), **options)
+    res = tb.simulate(_duffing(dim, law=f"stiffness*({r} - {L0!r}) + 1e6*d^3"), method, t_end=T,
+                      output_times=np.linspace(0.0, T, 5), **options)
+    tol = 1e-7 * A if method == "mbd" else 1e-9 * A
+    assert np.max(np.abs(_deflection(res) - _deflection(base))) < tol
+
+
 def test_fe_critical_step_uses_the_laws_tangent_stiffness():
     """A particle on the cubic spring at deflection A: the plan's critical step is the single
     oscillator's 2 / omega with omega^2 = (k + 3 k3 A^2) / m, df/dd at the start (1e-12: rounding
