@@ -227,6 +227,25 @@ def test_toml_round_trip(make, tmp_path):
     assert tb.load_scene(path).to_dict() == s.to_dict()
 
 
+def test_toml_of_numpy_values():
+    """A scene built from numpy values (a parameter study's np.linspace, an array position) writes
+    valid TOML, the same text as the scene of the equal Python floats: numpy 2's repr of a float64 is
+    'np.float64(0.7)', which no TOML parser reads."""
+    import numpy as np
+
+    def make(num):
+        s = tb.Scene(name="np", dimension=2)
+        s.add_body("a", mass=num(0.7), inertia=num(0.02), position=np.array([1.3, 0.0]) if num is np.float64
+                   else [1.3, 0.0], points={"o": [num(-0.3), 0.0]})
+        s.add_revolute("J0", "ground", [0.0, 0.0], "a", "o")
+        s.add_spring("s", "a", [0.3, 0.0], "ground", [2.0, 1.0], stiffness=num(50.0), damping=np.int64(3))
+        return s
+    text = make(np.float64).to_toml()
+    back = tb.Scene.from_dict(tomllib.loads(text))
+    assert text == make(float).to_toml().replace("damping = 3.0", "damping = 3")
+    assert back.bodies[0].mass == 0.7 and back.springs[0].damping == 3
+
+
 def test_messages_say_each_problem_once_and_briefly():
     """Issue 18: a law of 10,000 nested parentheses echoed its 20,001 characters twice (40 KB);
     joint type = 3 was reported twice (not a string; unknown type); a repeated body name added
