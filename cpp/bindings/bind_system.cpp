@@ -113,6 +113,7 @@ Model model_from_dict(const py::dict& d) {
     sp.c = sd["c"].cast<double>();
     sp.L0 = sd["L0"].cast<double>();
     sp.length_law = sd["length_law"].cast<int>();
+    if (sd.contains("law")) sp.law = sd["law"].cast<int>();
     m.springs.push_back(sp);
   }
   for (auto t : d["torques"].cast<py::list>()) {
@@ -150,7 +151,15 @@ Model model_from_dict(const py::dict& d) {
   auto check_law = [nl](int i) {
     if (i < -1 || i >= nl) throw std::invalid_argument("time law index out of range");
   };
-  for (auto& s : m.springs) check_law(s.length_law);
+  auto own_slots = [&m](const std::string& what, int i) {  // a spring's d and v: only its tension law reads them
+    if (i < 0) return;
+    for (int v : m.laws[i].vars)
+      if (v < 0) throw std::invalid_argument(what + ": its law reads a spring's deflection or rate (d, v)");
+  };
+  for (auto& s : m.springs) {
+    check_law(s.length_law);
+    check_law(s.law);
+  }
   for (auto& t : m.torques) check_law(t.law);
   for (auto& a : m.actuators) check_law(a.law);
   for (auto& j : m.joints)
@@ -158,6 +167,14 @@ Model model_from_dict(const py::dict& d) {
       for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
+  for (auto& s : m.springs) own_slots("spring '" + s.name + "' (free length)", s.length_law);
+  for (auto& t : m.torques) own_slots("torque '" + t.name + "'", t.law);
+  for (auto& a : m.actuators) own_slots("actuator '" + a.name + "'", a.law);
+  for (auto& f : m.forces)
+    for (int i : f.law) own_slots("force '" + f.name + "'", i);
+  for (auto& j : m.joints)
+    if (joint_motion(j.type))
+      for (int k = 0; k < 3; ++k) own_slots("motion '" + j.name + "'", static_cast<int>(j.par[k]));
   for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
     const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
     const bool joint = p.kind == ProbeKind::JointQ || p.kind == ProbeKind::JointQd;
