@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 warnings.filterwarnings("ignore")
 
 import twinbody as tb  # noqa: E402
-from twinbody.scenes import builders  # noqa: E402
+from twinbody.scenes import registry  # noqa: E402
 from twinbody.solvers import explicit, ida, penalty  # noqa: E402
 from oracles import chain, four_bar, pendulum  # noqa: E402
 
@@ -222,7 +222,7 @@ def stiff_section(repeats: int):
     out("")
     out("| variant | rtol / dt | CPU k (s) | CPU 1000 k (s) | ratio | steps k | steps 1000 k | crank angle at 0.5 s, k / 1000 k (rad) |")
     out("|---|---|---|---|---|---|---|---|")
-    scene = builders.stiff_squeezer
+    scene = registry.stiff_squeezer
     fe = {}
     for method in ("mbd", "fe"):
         for keep in (True, False):

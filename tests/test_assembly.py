@@ -11,6 +11,7 @@ import twinbody as tb
 from twinbody import _core, cli
 from twinbody.model import compile_scene
 from twinbody.solvers import assembly
+from twinbody.solvers import constraints
 
 
 def double_pendulum(y2: float = 0.0) -> tb.Scene:
@@ -167,7 +168,7 @@ def test_assembled_scene_is_the_start_the_solvers_use():
 
 @pytest.mark.parametrize("scene", ["robot", "squeezer", "four-bar-chain"])
 def test_dense_and_sparse_saddle_point_solves_agree(scene):
-    """assembly.saddle_solve: the dense LU (G dense, systems up to DENSE_SADDLE_MAX unknowns: every
+    """constraints.saddle_solve: the dense LU (G dense, systems up to DENSE_SADDLE_MAX unknowns: every
     start and restart of small scenes) and SuperLU (G sparse) solve K [a; lambda] = [Q; gamma],
     K = [M G^T; G 0], alike. Both are LUs with pivoting, backward stable: the residual is within
     c n eps ||K|| ||x|| (normwise, inf-norms; c = 10 covers the growth of the pivots), and the
@@ -179,19 +180,19 @@ def test_dense_and_sparse_saddle_point_solves_agree(scene):
     cs = compile_scene(tb.load_scene(scene))
     sys = _core.DaeSystem(cs.model, ida.FORMULATIONS["index1"], 0.0, 0.0)
     q, _, _ = assembly.project(sys, cs, 0.0, cs.q0, cs.v0)
-    Gd = assembly.jacobian(sys, q, dense=True)
+    Gd = constraints.jacobian(sys, q, dense=True)
     v = np.random.default_rng(1).standard_normal(sys.nv)
     v = v - np.linalg.pinv(Gd) @ (Gd @ v)  # a velocity on the joints
-    M, Minv = assembly.mass_matrices(sys, cs)
+    M, Minv = constraints.mass_matrices(sys, cs)
     Q, _, _ = sys.applied_forces(0.0, q, v)
     gamma = sys.gamma(q, v)
-    Gs = assembly.jacobian(sys, q)
+    Gs = constraints.jacobian(sys, q)
     assert np.array_equal(Gs.toarray(), Gd)
     K = np.block([[M.toarray(), Gd.T], [Gd, np.zeros((sys.nc, sys.nc))]])
     n, eps = K.shape[0], np.finfo(float).eps
     out = {}
     for name, G in (("sparse", Gs), ("dense", Gd)):
-        a, lam = assembly.saddle_solve(M, Minv, G, Q, gamma)
+        a, lam = constraints.saddle_solve(M, Minv, G, Q, gamma)
         x = np.concatenate([a, lam])
         r = K @ x - np.concatenate([Q, gamma])
         assert np.abs(r).max() <= 10 * n * eps * np.abs(K).sum(axis=1).max() * np.abs(x).max(), name

@@ -275,15 +275,16 @@ def test_generic_fe_step_and_window_follow_the_scene():
     w <= DISTORTION T_r moves a smooth curve by about (w / T_r)^2 / 24 = 9.4e-4 of itself (the
     profiles module's argument); measured 9e-5 (portable build) to 1.0e-4 (FMA)."""
     from twinbody.studies import profiles
-    from twinbody.studies.compare import compare, reaction_table
+    from twinbody.studies.compare import compare
+    from twinbody.studies.comparison_report import reaction_table
     from twinbody.model import compile_scene
-    from twinbody.solvers import ida
+    from twinbody.solvers import constraints
 
     cmp = compare(_double_pendulum(2.0), repeats=1)
     plan, fe = cmp.profile.plan, cmp.runs["fe"].result
     assert fe.stats["dt"] == plan.dt == cmp.profile.fe_dts[0] and fe.stats["steps"] < 20000
     assert plan.dt_reason == "the reactions' time scale" and plan.deflection < profiles.DEFLECTION_TARGET
-    measured = fe.joint_violation.max() / ida.length_scale(compile_scene(cmp.scene))
+    measured = fe.joint_violation.max() / constraints.length_scale(compile_scene(cmp.scene))
     assert measured == pytest.approx(plan.deflection, rel=0.2)
     omega = fe.stats["safety"] * 2 * (np.sqrt(1 + fe.stats["damping_ratio"] ** 2) - fe.stats["damping_ratio"]) / plan.dt
     assert profiles.PENALTY_PERIODS * 2 * np.pi / omega <= plan.window * (1 + 1e-9)
@@ -298,7 +299,8 @@ def test_a_short_run_of_a_long_scene_gets_its_statistics(recwarn):
     the run, the window fits (at most a tenth of it), every statistic is a number, nothing warns."""
     import warnings
 
-    from twinbody.studies.compare import compare, energy_table, reaction_table
+    from twinbody.studies.compare import compare
+    from twinbody.studies.comparison_report import energy_table, reaction_table
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
@@ -316,7 +318,8 @@ def test_generic_report_of_a_spatial_scene_with_spherical_joints():
     top of each other had no difference plot, and the energy balance was not shown. Now: the bodies'
     centres are plotted and compared, the timing table has no paper columns, every figure row ends in
     an 'FE - MBD' panel that holds FE minus MBD at the MBD outputs, the energy balance is a figure."""
-    from twinbody.studies.compare import compare, comparison_report
+    from twinbody.studies.compare import compare
+    from twinbody.studies.comparison_report import comparison_report
     from twinbody.studies.profiles import channel, values_at
 
     s = tb.Scene("spherical-pendulum", dimension=3, gravity=[0.0, 0.0, -9.81], t_end=0.2)

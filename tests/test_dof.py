@@ -52,10 +52,10 @@ def test_norm_estimate_is_the_largest_singular_value():
     bound), the same number on every call."""
     from twinbody.model import compile_scene
     from twinbody import _core
-    from twinbody.solvers import assembly
+    from twinbody.solvers import constraints
 
     cs = compile_scene(tb.load_scene("four-bar-chain"))
-    G = assembly.jacobian(_core.DaeSystem(cs.model), cs.q0)
+    G = constraints.jacobian(_core.DaeSystem(cs.model), cs.q0)
     s0 = np.linalg.svd(G.toarray(), compute_uv=False)[0]
     est = dof.norm2(G)
     assert 0.99 * s0 <= est <= s0 * (1 + 1e-12) and dof.norm2(G) == est

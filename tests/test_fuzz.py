@@ -21,9 +21,10 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import twinbody as tb
-from twinbody.scenes.scene import _dump_toml
+from twinbody.scenes.toml import _dump_toml
 from twinbody.solvers import explicit
-from twinbody.timelaw import FUNCTIONS_1, FUNCTIONS_2, compile_law, eval_law
+from twinbody.expression import FUNCTIONS_1, FUNCTIONS_2
+from twinbody.timelaw import compile_law, eval_law
 
 from test_fe_critical import CASES, STEPS as CRITICAL_STEPS, damped_chain, run as fe_chain_run
 

@@ -17,7 +17,7 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import compile_scene
-from twinbody.scenes import builders
+from twinbody.scenes import registry
 from twinbody.solvers import explicit, penalty
 
 from oracles import chain, four_bar
@@ -107,7 +107,7 @@ def test_stiff_squeezer_fe_step_is_set_by_the_penalties():
     (ratio 1.0000, measured; joint 'B' limits it, the spring holds 7e-7 of the critical mode). The
     spring's own stable step 2 / sqrt(k / m_eff) shrinks by exactly sqrt(1000) (analytic: same m_eff,
     0.0213 kg), from 4.3e-3 to 1.37e-4 s, still 31 times the penalties' step, so it never limits."""
-    p1, p2 = (explicit.plan(builders.stiff_squeezer(f), dt=SQ_DT) for f in (1.0, 1000.0))
+    p1, p2 = (explicit.plan(registry.stiff_squeezer(f), dt=SQ_DT) for f in (1.0, 1000.0))
     assert p2.critical_dt / p1.critical_dt == pytest.approx(1.0, abs=1e-3)
     assert p1.limiting.startswith("joint") and p2.limiting.startswith("joint")
     assert p2.shares["spring 'spring'"] < 1e-3
@@ -124,7 +124,7 @@ def test_stiff_squeezer_fe_step_shrinks_by_sqrt_1000_only_where_the_spring_sets_
     t = 0.017 s: a deflection above max_separation, benchmarks/hard_cases.py)."""
     ratio = {}
     for kp in (1e9, 1e6, 1e4, 1e2):
-        p1, p2 = (explicit.plan(builders.stiff_squeezer(f), kp=kp) for f in (1.0, 1000.0))
+        p1, p2 = (explicit.plan(registry.stiff_squeezer(f), kp=kp) for f in (1.0, 1000.0))
         ratio[kp] = p2.critical_dt / p1.critical_dt
         if kp == 1e2:
             assert p1.limiting == p2.limiting == "spring 'spring'"
@@ -140,7 +140,7 @@ def test_stiff_squeezer_costs_the_fe_path_the_same_at_the_same_step():
     MBD at rtol 1e-10 is 0.35 rad with 1000 k against a 0.38 rad range of motion, benchmarks/hard_cases.py.)"""
     cpu, steps = {}, {}
     for f in (1.0, 1000.0):
-        runs = [tb.simulate(builders.stiff_squeezer(f), method="fe", dt=SQ_DT) for _ in range(3)]
+        runs = [tb.simulate(registry.stiff_squeezer(f), method="fe", dt=SQ_DT) for _ in range(3)]
         cpu[f] = min(r.stats["cpu_time_stepping"] for r in runs)
         steps[f] = runs[0].stats["steps"]
     assert steps[1.0] == steps[1000.0] == 125000
@@ -160,7 +160,7 @@ def test_stiff_squeezer_with_its_preload_x1000_jams_the_fe_path_and_it_stops():
     check refuses the run at its end (joint E23 opens by 1.8 % of the length scale: the limit is 1 %);
     with both off (accuracy='warn') it runs on into that wrong answer, with an AccuracyWarning.
     At dt = 1e-7 the dampers take 0.064 J in 0.05 s and it runs."""
-    scene = builders.stiff_squeezer(1000.0, keep_preload=False)
+    scene = registry.stiff_squeezer(1000.0, keep_preload=False)
     with pytest.raises(tb.SolverError, match="penalty dampers absorbed more than max_dissipation") as e:
         tb.simulate(scene, method="fe", dt=4e-6)
     assert 0.0 < e.value.time <= 2e-3 and e.value.partial is not None

@@ -14,7 +14,7 @@ import twinbody as tb
 from twinbody import _core, cli
 from twinbody.solvers import dof
 from twinbody.model import compile_scene
-from twinbody.scenes import builders
+from twinbody.scenes import builders, registry
 from twinbody.solvers import ida
 
 from oracles import four_bar, pendulum
@@ -356,7 +356,7 @@ def test_stiff_squeezer_costs_the_mbd_path_little():
     the motion: benchmarks/hard_cases.py.)"""
     cpu = {}
     for f in (1.0, 1000.0):
-        cpu[f] = min(tb.simulate(builders.stiff_squeezer(f), rtol=1e-6).stats["cpu_time"] for _ in range(2))
+        cpu[f] = min(tb.simulate(registry.stiff_squeezer(f), rtol=1e-6).stats["cpu_time"] for _ in range(2))
     assert cpu[1000.0] / cpu[1.0] < 2.0
 
 

@@ -22,7 +22,7 @@ from oracles import joint_space as js_oracle
 from twinbody import _core
 from twinbody.importers.tree import quat_matrix
 from twinbody.model import compile_scene
-from twinbody.solvers import ida
+from twinbody.solvers import constraints
 
 REL = 1e-9
 
@@ -62,7 +62,7 @@ def _twinbody_at(scene: tb.Scene, m: pin.Model, positions, rates, tau):
                                float(tau[iv]))
     cs = compile_scene(scene)
     sys = _core.DaeSystem(cs.model)
-    a, lam = ida.accelerations(sys, cs, 0.0, cs.q0, cs.v0)
+    a, lam = constraints.accelerations(sys, cs, 0.0, cs.q0, cs.v0)
     return scene, cs, sys, a, lam
 
 

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-import twinbody.stream  # noqa: F401  (tb.stream.status, tb.stream.RunInterrupted)
-from twinbody import result as result_mod
+import twinbody.stream  # noqa: F401  (tb.stream.RunInterrupted; tb.result.status)
+from twinbody import columns
 from twinbody.solvers.recorder import OutputGrid
 
 from helpers import sigint_at
@@ -65,13 +65,13 @@ def test_file_backed_result_equals_the_one_in_memory(method, opts, tmp_path, mon
     """keep="file" returns a Result whose columns are read (and derived) from the file when
     indexed; every array equals the in-memory run's bit for bit, also when read in blocks much
     smaller than the run (the crank's rotation unwrapped across blocks: 15.9 rad by 0.03 s)."""
-    monkeypatch.setattr(result_mod, "BLOCK", 64)
+    monkeypatch.setattr(columns, "BLOCK", 64)
     ts = np.linspace(0, 0.03, 1001)
     ref = tb.simulate("squeezer-testset", method=method, t_end=0.03, output_times=ts, **opts)
     out = tmp_path / f"{method}.h5"
     with tb.simulate("squeezer-testset", method=method, t_end=0.03, output_times=ts, output=out, keep="file",
                      flush_seconds=0.02, **opts) as res:
-        assert res.file_backed and isinstance(res.q, result_mod.Column) and len(res) == len(ref)
+        assert res.file_backed and isinstance(res.q, columns.Column) and len(res) == len(ref)
         assert res.meta["status"] == "ok" and res.stats["steps"] == ref.stats["steps"]
         assert np.ptp(np.asarray(res.joint("O").coordinates)) > 4 * np.pi  # unwrapped over several turns
         _all_equal(res, ref)
@@ -155,7 +155,7 @@ def test_a_reader_polls_a_running_fe_run(tmp_path):
         time.sleep(0.005)
     assert p.wait(60) == 0, p.communicate()
     assert len(set(seen)) >= 3 and seen == sorted(seen)  # several chunks seen, never fewer rows later
-    st = tb.stream.status(out)
+    st = tb.result.status(out)
     ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.04)
     assert st["status"] == "ok" and st["outputs"] == len(ref) and st["time"] == 0.04
     back = tb.Result.load(out)
@@ -213,7 +213,7 @@ def _kill_and_resume(tmp_path, monkeypatch, method, run, rows, trials, seed, che
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         try:
-            st = tb.stream.status(path)
+            st = tb.result.status(path)
         except tb.TwinbodyError:
             continue  # killed before the file was made: nothing to resume
         if st["status"] == "ok":
@@ -301,7 +301,7 @@ def test_interrupted_run_resumes_from_the_cli(tmp_path):
     out = tmp_path / "i.h5"
     with pytest.raises(tb.stream.RunInterrupted):
         tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005, output=out, progress=sigint_at(30))
-    assert tb.stream.status(out)["status"] == "interrupted"
+    assert tb.result.status(out)["status"] == "interrupted"
     assert main(["run", "--resume", str(out), "-q"]) == 0
     ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005)
     back = tb.Result.load(out)

@@ -47,7 +47,7 @@ def test_assembly_error_names_the_joint(edit):
 
 def test_body_far_away_is_refused_then_assembled_when_accepted():
     """Moving one body 7.1 m away (K5 to (5, 5) on a mechanism of 6.4 m, as measured by
-    ida.length_scale) is refused by default: more than assembly.RAISE_SHARE of the scene's size.
+    constraints.length_scale) is refused by default: more than assembly.RAISE_SHARE of the scene's size.
     Accepted, positions enter the constraints linearly, so the mass-weighted projection puts K5
     back where the mechanism holds it, and the Result's meta says by how much it moved."""
     scene = tb.load_scene("squeezer-testset")

@@ -10,7 +10,7 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
-from twinbody.solvers import ida
+from twinbody.solvers import constraints
 
 from helpers import check_ida_jacobian
 
@@ -53,7 +53,7 @@ def _fd_check(cs, form, rng):
     sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
     n = sys.n
     y, yp = rng.normal(size=n), rng.normal(size=n)
-    q = ida.displace(cs, cs.q0 + 0.05 * rng.normal(size=len(cs.q0)), np.zeros(sys.nv))
+    q = constraints.displace(cs, cs.q0 + 0.05 * rng.normal(size=len(cs.q0)), np.zeros(sys.nv))
     y[:sys.nq] = q
     check_ida_jacobian(sys, 0.7, y, yp, 13.7)
 
@@ -111,7 +111,7 @@ def test_point_joints_on_particles_match_finite_differences(jtype, dim, kinds):
     cs = compile_scene(s)
     sys = _core.DaeSystem(cs.model, 0, 0.0, 0.0)
     assert sys.nv == sum(dim if k == "particle" else (3 if dim == 2 else 6) for k in kinds)
-    q = ida.displace(cs, cs.q0, np.zeros(sys.nv))
+    q = constraints.displace(cs, cs.q0, np.zeros(sys.nv))
     v = rng.normal(size=sys.nv)
     qd = sys.qdot(q, v)
     G = sys.constraint_jacobian(q)

@@ -31,7 +31,7 @@ def test_two_processes_give_identical_bytes(tmp_path):
                            check=True, capture_output=True)
             files.append(out)
         a, b = _arrays(files[0]), _arrays(files[1])
-        # a streamed file holds the stored columns (result.STORED; derived ones come from them when read)
+        # a streamed file holds the stored columns (columns.STORED; derived ones come from them when read)
         assert sorted(a) == sorted(b) and {"t", "q", "v", "a", "multipliers", "energy/work"} <= set(a)
         for k in a:
             assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k

@@ -250,7 +250,7 @@ def test_messages_say_each_problem_once_and_briefly():
     """Issue 18: a law of 10,000 nested parentheses echoed its 20,001 characters twice (40 KB);
     joint type = 3 was reported twice (not a string; unknown type); a repeated body name added
     follow-on errors for what referred to it. Now: the expression by its length and a window of
-    timelaw.SHOWN characters around the column, each problem once, and the repeated name with the
+    expression.SHOWN characters around the column, each problem once, and the repeated name with the
     name no body has. (9,000 levels here: 20,001 characters are now refused by their length,
     timelaw.MAX_EXPRESSION_LENGTH, in as short a message: tests/test_guard_rails.py.)"""
     s = tb.load_scene("squeezer-testset")

@@ -10,7 +10,7 @@ from importlib import resources
 import pytest
 
 import twinbody as tb
-from twinbody.scenes.scene import _dump_toml, key_lines
+from twinbody.scenes.toml import _dump_toml, key_lines
 
 NAN, INF = math.nan, math.inf
 

@@ -11,8 +11,9 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene, quat_to_matrix
-from twinbody.scenes.scene import AXIS_JOINTS
+from twinbody.scenes.elements import AXIS_JOINTS
 from twinbody.solvers import ida
+from twinbody.solvers import constraints
 
 from helpers import check_ida_jacobian
 from oracles import robot as robot_oracle
@@ -64,7 +65,7 @@ def test_joint_rows_jacobian_and_gamma_match_finite_differences(key):
     rng = np.random.default_rng(sum(map(ord, key)))
     cs = compile_scene(_two_body_scene(jtype, rng, int(dim)))
     sys = _core.DaeSystem(cs.model, 0, 0.0, 0.0)
-    q = ida.displace(cs, cs.q0, np.zeros(sys.nv))
+    q = constraints.displace(cs, cs.q0, np.zeros(sys.nv))
     v = rng.normal(size=sys.nv)
     qd = sys.qdot(q, v)
     G = sys.constraint_jacobian(q)
@@ -153,7 +154,7 @@ def test_spatial_ida_jacobian_of_every_joint_type_and_force_element(jtype, form)
     cs = compile_scene(_all_elements_scene(jtype, rng))
     sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0)
     y, yp = 3.0 * rng.normal(size=sys.n), rng.normal(size=sys.n)
-    y[:sys.nq] = ida.displace(cs, cs.q0 + 0.05 * rng.normal(size=sys.nq), np.zeros(sys.nv))
+    y[:sys.nq] = constraints.displace(cs, cs.q0 + 0.05 * rng.normal(size=sys.nq), np.zeros(sys.nv))
     check_ida_jacobian(sys, 0.7, y, yp, 10.0 ** rng.uniform(0.0, 4.0))
 
 
@@ -166,7 +167,7 @@ def test_spatial_ida_jacobian_with_removed_rows_matches_finite_differences(form)
     sys = _core.DaeSystem(cs.model, FORMULATIONS[form], 2.0, 3.0, [1, 7])
     assert sys.removed_rows == [1, 7]
     y, yp = rng.normal(size=sys.n), rng.normal(size=sys.n)
-    y[:sys.nq] = ida.displace(cs, cs.q0, np.zeros(sys.nv))
+    y[:sys.nq] = constraints.displace(cs, cs.q0, np.zeros(sys.nv))
     check_ida_jacobian(sys, 0.3, y, yp, 7.0)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from twinbody import _core
-from twinbody import timelaw as tl
+from twinbody import expression as ex, timelaw as tl
 from twinbody.errors import ExpressionError, SceneError
 from twinbody.timelaw import compile_law, eval_law
 
@@ -30,11 +30,11 @@ def both(spec, t):
 
 
 def test_opcode_table_agrees_with_cpp():
-    assert tl.OPCODES == _core.law_opcodes()
-    assert tl.MAX_STACK == _core.LAW_MAX_STACK
-    for name, num in tl.OPCODES.items():
-        assert tl.ARITY[num] == _core.law_op_arity(num), name
-    assert _core.law_op_arity(max(tl.OPCODES.values()) + 1) == -1
+    assert ex.OPCODES == _core.law_opcodes()
+    assert ex.MAX_STACK == _core.LAW_MAX_STACK
+    for name, num in ex.OPCODES.items():
+        assert ex.ARITY[num] == _core.law_op_arity(num), name
+    assert _core.law_op_arity(max(ex.OPCODES.values()) + 1) == -1
 
 
 def test_to_arrays_encoding():
@@ -46,7 +46,7 @@ def test_to_arrays_encoding():
     assert a["seg_begin"][0] == 0 and a["seg_begin"][-1] == len(a["op"]) == len(a["arg"])
     assert len(a["seg_begin"]) == 4
     # "36*t + 986": PUSH 36, T, MUL, PUSH 986, ADD
-    o = tl.OPCODES
+    o = ex.OPCODES
     assert list(a["op"][:5]) == [o["PUSH"], o["T"], o["MUL"], o["PUSH"], o["ADD"]]
     assert list(a["arg"][:5]) == [36, 0, 0, 986, 0]
 
@@ -196,7 +196,7 @@ def test_values_and_precedence(expr, value):
 
 def test_constant_folding():
     prog = compile_law("2*pi*t + -5.5").programs[0]
-    ops = [tl.OPNAMES[o] for o, _ in prog]
+    ops = [ex.OPNAMES[o] for o, _ in prog]
     assert ops == ["PUSH", "T", "MUL", "PUSH", "ADD"]
     assert prog[0][1] == 2 * math.pi and prog[3][1] == -5.5
 
@@ -313,12 +313,12 @@ def test_stack_depth_limit():
     def right_nested(n):  # t+(t+(t+...)): needs n values on the stack at once
         return "+".join(["(t"] * (n - 1)) + "+t" + ")" * (n - 1)
 
-    ok = right_nested(tl.MAX_STACK)
+    ok = right_nested(ex.MAX_STACK)
     law = compile_law(ok)
-    assert law.max_stack == tl.MAX_STACK
-    assert eval_law(law, 2.0) == 2.0 * tl.MAX_STACK
-    msg = err(right_nested(tl.MAX_STACK + 1), "x")
-    assert f"stack of {tl.MAX_STACK + 1} values" in msg and f"the {tl.MAX_STACK} the C++" in msg
+    assert law.max_stack == ex.MAX_STACK
+    assert eval_law(law, 2.0) == 2.0 * ex.MAX_STACK
+    msg = err(right_nested(ex.MAX_STACK + 1), "x")
+    assert f"stack of {ex.MAX_STACK + 1} values" in msg and f"the {ex.MAX_STACK} the C++" in msg
     # the same sum written left to right needs two slots only
     assert compile_law("+".join(["t"] * 200)).max_stack == 2
 

@@ -26,7 +26,8 @@ except _PNF:  # pragma: no cover - running from a source tree without installati
 from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, AssemblyError, SolverError,  # noqa: E402,F401
                      TwinbodyWarning, SingularPassageWarning, AccuracyWarning, AssemblyWarning, BackendWarning,
                      ModelImportWarning)
-from .scenes.scene import Scene, load_scene, builtin_scenes  # noqa: E402,F401
+from .scenes.scene import Scene  # noqa: E402,F401
+from .scenes.registry import load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401
 from .solvers.simulate import open_result, resume, simulate  # noqa: E402,F401
 from .solvers.simulation import Simulation  # noqa: E402,F401

@@ -7,8 +7,11 @@ predicted by MBD"); these helpers take the time average over a stated window, th
 about it and its frequency. Signals are sampled at times ``t`` (s, increasing, not necessarily
 uniform); a signal is (n,) or (n, k) with time along axis 0. Averages are time averages of the
 piecewise-linear interpolant (trapezoidal rule), so they do not depend on the sampling.
+:func:`nice_step` rounds a step to 1, 2 or 5 x 10^k (the comparison's time grid, the view's scale bar).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -132,3 +135,13 @@ def energy_drift(t, energy, t_from: float) -> float:
     k = int(np.argmin(np.abs(t - t_from)))
     ref = E[k]
     return float(np.max(np.abs(E[k:] - ref)) / abs(ref))
+
+
+# ------------------------------------------------------------------------------------ grids
+def nice_step(x: float) -> float:
+    """The largest 1, 2 or 5 x 10^k not above x."""
+    e = math.floor(math.log10(x))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10.0 ** e <= x * (1 + 1e-12):
+            return m * 10.0 ** e
+    return 10.0 ** e

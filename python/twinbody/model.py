@@ -14,7 +14,8 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scenes.scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
+from .scenes.elements import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, inertia_matrix
+from .scenes.scene import Scene
 from .statelaw import INPUT, OWN_PROBES, PROBE_KINDS, input_value, resolve, spring_names
 from .timelaw import CompiledLaw, compile_law, derivative
 

@@ -1,4 +1,5 @@
-"""The Result both solution paths return, and its HDF5 and CSV files.
+"""The Result both solution paths return: arrays over the output times, the views of one body,
+joint or spring, the energies (its files: resultfile.py; file-backed and derived columns: columns.py).
 
 Everything is an array over the output times ``t`` (n,). Reaction forces are the force the joint's
 first body (or the ground) exerts on its second body at the joint point, world frame; spring
@@ -17,40 +18,18 @@ ones computed first): it needs neither the file nor the scene where it is unpick
 """
 from __future__ import annotations
 
-import csv
-import json
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 
+from . import columns as _columns
+from .columns import DERIVED, Column, Deriver, _combine, _from_outputs, _sub, unwrap_rows
 from .errors import TwinbodyError
-
-# the columns a solver records; names as in the HDF5 file
-STORED = ("t", "q", "v", "a", "multipliers", "energy/work", "energy/dissipated", "energy/penalty",
-          "inputs")  # (inputs: the values held at each row, scenes with {input = v} drives only)
-# derived columns: (output group of DaeSystem.outputs, its key, the component of that key or None)
-DERIVED = {"reaction_force": ("reactions", "reaction_force", None),
-           "reaction_torque": ("reactions", "reaction_torque", None),
-           "actuator_force": ("actuators", "actuator_force", None),
-           "actuator_torque": ("actuators", "actuator_torque", None),
-           "joint_coordinates": ("coordinates", "coordinates", None),
-           "joint_violation": ("violations", "violation", None),
-           "joint_velocity_violation": ("violations", "velocity_violation", None),
-           "spring_values": ("springs", "spring", None),
-           "drive_values": ("drives", "drive", None),
-           "drive_power": ("drives", "drive_power", None),
-           "energy/kinetic": ("energy", "energy", 0),
-           "energy/potential": ("energy", "energy", 1)}
-ENERGY_KEYS = ("kinetic", "potential", "work", "dissipated", "penalty")
-UNITS = {"t": "s", "q": "m, rad", "v": "m/s, rad/s", "a": "m/s^2, rad/s^2", "reaction_force": "N",
-         "reaction_torque": "N m", "joint_violation": "m", "spring_values": "m, m/s, N, m", "drive_values": "N m",
-         "energy": "J"}
-BLOCK = 1 << 15  # rows a file-backed column loads and derives at a time
-
+from .scenes.elements import JOINT_COORDINATES
+from .resultfile import csv_columns, load_file, open_file, read_csv, write_csv, write_hdf5
 
 @dataclass
 class BodyView:
@@ -150,12 +129,6 @@ class JointView:
         return self.torque + self.actuator_torque
 
 
-# which joint coordinates each joint type has: indices into (translation, rotation)
-JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": (),
-                     "distance": ()}
-_COORDINATE = {0: "translation [m]", 1: "rotation [rad]"}  # their CSV columns
-
-
 @dataclass
 class SpringView:
     length: np.ndarray   # (n,) m
@@ -188,196 +161,6 @@ class Energy:
         """total - work + dissipated: constant in an exact solution (J)."""
         return _combine(lambda k, v, p, w, d: k + v + p - w + d, self.kinetic, self.potential, self.penalty,
                         self.work, self.dissipated)
-
-
-class Column(np.lib.mixins.NDArrayOperatorsMixin):
-    """A column of a file-backed Result: ``col[i]``, ``col[a:b]``, ``col[a:b, k]`` load only those
-    rows (``fetch(lo, hi)`` gives rows lo .. hi - 1); ``np.asarray(col)``, arithmetic and numpy
-    functions load it whole."""
-
-    dtype = np.dtype(float)
-
-    def __init__(self, rows: int, row_shape: tuple, fetch: Callable[[int, int], np.ndarray], name: str = ""):
-        self.shape = (int(rows), *row_shape)
-        self._fetch = fetch
-        self.name = name
-
-    ndim = property(lambda self: len(self.shape))
-    size = property(lambda self: int(np.prod(self.shape, dtype=np.int64)))
-
-    def __len__(self) -> int:
-        return self.shape[0]
-
-    def __repr__(self) -> str:
-        return f"Column({self.name!r}, shape {self.shape}, read from the file when indexed)"
-
-    def rows(self, lo: int, hi: int) -> np.ndarray:
-        lo, hi = max(0, int(lo)), min(self.shape[0], int(hi))
-        if hi <= lo:
-            return np.empty((0, *self.shape[1:]))
-        return np.asarray(self._fetch(lo, hi), float)
-
-    def __getitem__(self, key):
-        if not isinstance(key, tuple):
-            key = (key,)
-        rk, rest = key[0], key[1:]
-        n = self.shape[0]
-        if rk is Ellipsis or rk is None:
-            return np.asarray(self)[key]
-        if isinstance(rk, (int, np.integer)):
-            i = int(rk) + (n if rk < 0 else 0)
-            if not 0 <= i < n:
-                raise IndexError(f"row {int(rk)} out of range for {n} rows")
-            row = self.rows(i, i + 1)[0]
-            return row[rest] if rest else row
-        if isinstance(rk, slice):
-            r = range(n)[rk]
-            if len(r) == 0:
-                out = np.empty((0, *self.shape[1:]))
-            else:
-                lo, hi = min(r[0], r[-1]), max(r[0], r[-1]) + 1
-                block = self.rows(lo, hi)
-                out = block if r.step == 1 else block[np.arange(len(r)) * r.step + (r[0] - lo)]
-        else:
-            idx = np.asarray(rk)
-            if idx.dtype == bool:
-                idx = np.flatnonzero(idx)
-            idx = np.where(idx < 0, idx + n, idx).astype(np.int64)
-            if len(idx) and (idx.min() < 0 or idx.max() >= n):
-                raise IndexError(f"row index out of range for {n} rows")
-            uniq, inv = np.unique(idx, return_inverse=True)
-            parts = [self.rows(a, b) for a, b in _runs(uniq)]
-            out = (np.concatenate(parts) if parts else np.empty((0, *self.shape[1:])))[inv]
-        return out[(slice(None),) + rest] if rest else out
-
-    def __array__(self, dtype=None, copy=None):
-        a = self.rows(0, self.shape[0])
-        return a if dtype is None else a.astype(dtype)
-
-    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
-        inputs = tuple(np.asarray(x) if isinstance(x, Column) else x for x in inputs)
-        if "out" in kwargs:
-            kwargs["out"] = tuple(np.asarray(x) if isinstance(x, Column) else x for x in kwargs["out"])
-        return getattr(ufunc, method)(*inputs, **kwargs)
-
-    def __iter__(self):
-        for lo in range(0, self.shape[0], BLOCK):
-            yield from self.rows(lo, lo + BLOCK)
-
-    def blocks(self, size: int = BLOCK):
-        """(first row, rows) over the column in blocks."""
-        for lo in range(0, self.shape[0], size):
-            yield lo, self.rows(lo, lo + size)
-
-    def copy(self) -> np.ndarray:
-        return np.asarray(self).copy()
-
-    def tolist(self) -> list:
-        return np.asarray(self).tolist()
-
-    def __getattr__(self, name):  # max, min, mean, sum, astype, ... of the loaded array
-        if name.startswith("_"):
-            raise AttributeError(name)
-        return getattr(np.asarray(self), name)
-
-
-def _runs(sorted_idx: np.ndarray):
-    """Contiguous runs (lo, hi) of sorted unique row indices."""
-    if not len(sorted_idx):
-        return []
-    cut = np.flatnonzero(np.diff(sorted_idx) != 1) + 1
-    starts = np.concatenate([[0], cut])
-    ends = np.concatenate([cut, [len(sorted_idx)]])
-    return [(int(sorted_idx[a]), int(sorted_idx[b - 1]) + 1) for a, b in zip(starts, ends)]
-
-
-def _combine(fn, *cols):
-    """fn of columns row by row: arrays in memory, a Column of a file-backed Result."""
-    if not any(isinstance(c, Column) for c in cols):
-        return fn(*cols)
-    c0 = cols[0]
-    return Column(len(c0), c0.shape[1:], lambda lo, hi: fn(*(np.asarray(c[lo:hi]) for c in cols)), "energy")
-
-
-def unwrap_rows(p: np.ndarray, prev: np.ndarray | None = None, carry: np.ndarray | None = None):
-    """np.unwrap(p, axis=0) (its arithmetic, bit for bit), continued from the row before (``prev``,
-    raw) whose accumulated correction was ``carry``: unwrapping a column block by block equals
-    unwrapping it whole. Returns (unwrapped, the accumulated correction at the last row)."""
-    period = 2 * np.pi
-    high = period / 2
-    low = -high
-    full = p if prev is None else np.concatenate([prev[None], p])
-    dd = np.diff(full, axis=0)
-    ddmod = np.mod(dd - low, period) + low
-    np.copyto(ddmod, high, where=(ddmod == low) & (dd > 0))
-    ph = ddmod - dd
-    np.copyto(ph, 0, where=abs(dd) < high)
-    up = np.array(p, copy=True, dtype=float)
-    if prev is None:
-        acc = ph.cumsum(axis=0)
-        up[1:] = p[1:] + acc
-    else:
-        acc = np.concatenate([carry[None], ph]).cumsum(axis=0)[1:]
-        up = p + acc
-    last = acc[-1] if len(acc) else (np.zeros(p.shape[1:]) if carry is None else carry)
-    return up, last
-
-
-def _sub(col, key: tuple):
-    """col[:, *key]: a numpy view, or a Column of those components (loaded when indexed)."""
-    if not isinstance(col, Column):
-        return col[(slice(None),) + key]
-    probe = np.empty((1, *col.shape[1:]))[(slice(None),) + key]
-    return Column(len(col), probe.shape[1:], lambda lo, hi: col.rows(lo, hi)[(slice(None),) + key], col.name)
-
-
-class Deriver:
-    """The derived groups of stored rows, through the core model: ``system`` (a DaeSystem of the
-    run), else one made from the compiled ``model`` dict, else from ``recipe`` (the scene text and
-    the compile options a Result's meta records: a file read in another process)."""
-
-    def __init__(self, system=None, model: dict | None = None, recipe: tuple[str, dict] | None = None):
-        self._system, self._model, self._recipe = system, model, recipe
-
-    def system(self):
-        if self._system is None:
-            from . import _core
-
-            if self._model is None:
-                import tomllib
-
-                from .model import compile_scene
-                from .scenes.scene import Scene
-
-                text, opts = self._recipe
-                self._model = compile_scene(Scene.from_dict(tomllib.loads(text)), **opts).model
-            self._system = _core.DaeSystem(self._model)
-        return self._system
-
-    def __call__(self, groups: tuple[str, ...], t, q, v, lam, inputs=None) -> dict:
-        """``inputs``: the inputs held at each row (None: the scene's values)."""
-        from . import _core
-
-        mask = 0
-        for g in groups:
-            mask |= _core.OUTPUT_GROUPS[g]
-        return self.system().outputs(t, q, v, lam, mask, inputs)
-
-
-def _planar_squeeze(a: np.ndarray) -> np.ndarray:
-    return a[..., 0] if a.ndim == 3 and a.shape[2] == 1 else a
-
-
-def _from_outputs(name: str, outs: dict) -> np.ndarray | None:
-    """Column ``name`` from a dict of DaeSystem.outputs arrays (None: not there)."""
-    _, key, comp = DERIVED[name]
-    a = outs.get(key)
-    if a is None:
-        return None
-    a = np.asarray(a, float)
-    if comp is not None:
-        return a[:, comp]
-    return _planar_squeeze(a) if name in ("reaction_torque", "actuator_torque") else a
 
 
 class Result:
@@ -496,13 +279,13 @@ class Result:
                 s[name] = x
 
     def _derive_block(self, group: str, b: int) -> dict:
-        """File-backed: the derived group over block b (rows b BLOCK ..), kept while recently used."""
+        """File-backed: the derived group over block b (rows b _columns.BLOCK ..), kept while recently used."""
         key = (group, b)
         hit = self._blocks.get(key)
         if hit is not None:
             self._blocks.move_to_end(key)
             return hit
-        lo, hi = b * BLOCK, min(len(self), (b + 1) * BLOCK)
+        lo, hi = b * _columns.BLOCK, min(len(self), (b + 1) * _columns.BLOCK)
         s = self._src
         rows = [np.asarray(s[k].rows(lo, hi)) for k in ("t", "q", "v", "multipliers")]
         held = s.get("inputs")
@@ -525,8 +308,8 @@ class Result:
         if self._carries is None:
             states = [(None, None)]
             s = self._src
-            for k in range(1, (len(self) + BLOCK - 1) // BLOCK):
-                lo, hi = (k - 1) * BLOCK, k * BLOCK
+            for k in range(1, (len(self) + _columns.BLOCK - 1) // _columns.BLOCK):
+                lo, hi = (k - 1) * _columns.BLOCK, k * _columns.BLOCK
                 rows = [np.asarray(s[c].rows(lo, hi)) for c in ("t", "q", "v", "multipliers")]
                 raw = _from_outputs("joint_coordinates", self._deriver(("coordinates",), *rows))[:, :, 1]
                 prev, carry = states[-1]
@@ -539,9 +322,9 @@ class Result:
     def _derived_rows(self, name: str, lo: int, hi: int) -> np.ndarray:
         group = DERIVED[name][0]
         parts = []
-        for b in range(lo // BLOCK, (hi - 1) // BLOCK + 1):
+        for b in range(lo // _columns.BLOCK, (hi - 1) // _columns.BLOCK + 1):
             x = self._derive_block(group, b)[name]
-            parts.append(x[max(lo - b * BLOCK, 0):hi - b * BLOCK])
+            parts.append(x[max(lo - b * _columns.BLOCK, 0):hi - b * _columns.BLOCK])
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def derived(self, *groups: str) -> "Result":
@@ -687,7 +470,7 @@ class Result:
         cands = [i for i in (lo - 1, lo) if 0 <= i < len(t)]
         return min(cands, key=lambda i: (abs(t[i] - time), i))
 
-    def row_blocks(self, size: int = BLOCK):
+    def row_blocks(self, size: int = _columns.BLOCK):
         """(lo, hi) row ranges covering the Result: one for a Result in memory, blocks of a
         file-backed one (reductions over a run then hold one block at a time)."""
         n = len(self)
@@ -705,64 +488,7 @@ class Result:
     # ---- tables ----------------------------------------------------------------------------------
     def columns(self) -> dict[str, np.ndarray]:
         """Flat columns with units in their names (the CSV layout; a file-backed Result is read whole)."""
-        self = self.in_memory()
-        cols: dict[str, np.ndarray] = {"t [s]": self.t}
-        xyz = "xyz"[:self.dim]
-        for b in self.names["bodies"]:
-            v = self.body(b)
-            if v.kind == "particle":
-                for k, c in enumerate(xyz):
-                    cols[f"{b}.{c} [m]"] = v.position[:, k]
-                for k, c in enumerate(xyz):
-                    cols[f"{b}.v{c} [m/s]"] = v.velocity[:, k]
-                for k, c in enumerate(xyz):
-                    cols[f"{b}.a{c} [m/s^2]"] = v.acceleration[:, k]
-                continue
-            for k, c in enumerate(xyz):
-                cols[f"{b}.{c} [m]"] = v.position[:, k]
-            if self.dim == 2:
-                cols[f"{b}.angle [rad]"] = v.angle
-            else:
-                for k in range(4):
-                    cols[f"{b}.e{k} [-]"] = v.orientation[:, k]
-            for k, c in enumerate(xyz):
-                cols[f"{b}.v{c} [m/s]"] = v.velocity[:, k]
-            if self.dim == 2:
-                cols[f"{b}.angular_velocity [rad/s]"] = v.angular_velocity
-            else:
-                for k, c in enumerate(xyz):
-                    cols[f"{b}.w{c} (body frame) [rad/s]"] = v.angular_velocity[:, k]
-            for k, c in enumerate(xyz):
-                cols[f"{b}.a{c} [m/s^2]"] = v.acceleration[:, k]
-            if self.dim == 2:
-                cols[f"{b}.angular_acceleration [rad/s^2]"] = v.angular_acceleration
-        for j in self.names["joints"]:
-            v = self.joint(j)
-            for k, c in enumerate(xyz):
-                cols[f"joint {j}.F{c} [N]"] = v.force[:, k]
-            if self.dim == 3:
-                for k, c in enumerate(xyz):
-                    cols[f"joint {j}.M{c} [N m]"] = v.torque[:, k]
-            else:  # planar: the moment about z (a revolute joint's is zero to rounding; a prismatic joint's is not)
-                cols[f"joint {j}.Mz [N m]"] = v.torque
-            types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
-            for k, c in enumerate(JOINT_COORDINATES.get(types[self.names["joints"].index(j)], ())):
-                cols[f"joint {j}.{_COORDINATE[c]}"] = v.coordinates[:, k]
-            cols[f"joint {j}.violation [m]"] = v.violation
-        for s in self.names["springs"]:
-            v = self.spring(s)
-            cols[f"spring {s}.length [m]"] = v.length
-            cols[f"spring {s}.force [N]"] = v.force
-        for d in self.names["drives"]:
-            cols[f"drive {d} [N or N m]"] = self.drive(d)
-            cols[f"drive {d}.power [W]"] = self.power(d)
-        e = self.energy
-        cols["energy.kinetic [J]"], cols["energy.potential [J]"] = e.kinetic, e.potential
-        cols["energy.work [J]"], cols["energy.dissipated [J]"] = e.work, e.dissipated
-        cols["energy.penalty [J]"] = e.penalty
-        cols["energy.total [J]"] = e.total
-        cols["constraint_violation [m]"] = self.constraint_violation
-        return cols
+        return csv_columns(self)
 
     def save(self, path: str | Path) -> Path:
         """Write to ``.h5`` (everything, with metadata) or ``.csv`` (the columns, units in names)."""
@@ -776,39 +502,12 @@ class Result:
         return path
 
     def to_csv(self, path: str | Path) -> None:
-        cols = self.columns()
-        tmp = Path(str(path) + ".tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(cols)
-            for row in np.column_stack(list(cols.values())):
-                w.writerow([repr(float(x)) for x in row])
-        tmp.replace(path)
+        write_csv(self, path)
 
     def to_hdf5(self, path: str | Path) -> None:
         """Every column (derived ones computed; a file-backed Result block by block) and the
         metadata, in a file that h5py (or any HDF5 reader) opens as it is."""
-        import h5py
-
-        from .stream import meta_json
-
-        tmp = Path(str(path) + ".tmp")
-        with h5py.File(tmp, "w") as f:
-            keys = self._ARRAYS + tuple("energy/" + e for e in ENERGY_KEYS)
-            for k in keys + (("inputs",) if "inputs" in self._src else ()):
-                x = self._col(k)
-                if isinstance(x, Column):
-                    d = f.create_dataset(k, shape=x.shape, dtype="f8")
-                    for lo, block in x.blocks():
-                        d[lo:lo + len(block)] = block
-                else:
-                    f.create_dataset(k, data=np.asarray(x))
-            for k, val in layout_attrs(self.names, self.joint_rows, self.body_layout, self.body_kinds,
-                                       self.dim).items():
-                f.attrs[k] = val
-            f.attrs["stats"] = json.dumps(_jsonable(self.stats))
-            f.attrs["meta"] = meta_json(f, self.meta)
-        tmp.replace(path)
+        write_hdf5(self, path)
 
     @classmethod
     def open(cls, path: str | Path) -> "Result":
@@ -816,42 +515,13 @@ class Result:
         file stays open until :meth:`close`); also a file a run is still writing (the rows on
         disk when opened: ``Result.open`` again sees more). Derived columns the file does not hold
         are computed from its rows through the scene it records."""
-        from .stream import FileStore
-
-        store = FileStore(path)
-        derive = None
-        if any(k not in store.columns for k in DERIVED) and store.meta.get("scene_toml"):
-            derive = Deriver(recipe=(store.meta["scene_toml"], store.meta.get("model_options") or {}))
-        return cls(t=None, q=None, v=None, a=None, multipliers=None, work=None, dissipated=None,
-                   names=store.attrs["names"], joint_rows=store.attrs["joint_rows"], stats=store.stats,
-                   meta=store.meta, body_layout=store.attrs.get("body_layout"),
-                   body_kinds=store.attrs.get("body_kinds"), dim=store.attrs.get("dim"), derive=derive, store=store)
+        return open_file(cls, path)
 
     @classmethod
     def load(cls, path: str | Path) -> "Result":
         """Read a Result back into memory: an .h5 file (finished, or streamed and partial: the
         outputs on disk) or a .csv file (what its columns hold: :meth:`from_csv`)."""
-        if Path(path).suffix == ".csv":
-            return cls.from_csv(path)
-        with cls.open(path) as lazy:
-            res = lazy.in_memory()
-        c = res._src.get("joint_coordinates")
-        if c is not None and len(c):  # files of earlier versions unwrapped chunk by chunk
-            c = c.copy()
-            c[:, :, 1] = unwrap_rows(c[:, :, 1])[0]
-            res._src["joint_coordinates"] = c
-        return res
-
-    # the columns a body may have in a CSV file (Result.columns), by suffix
-    _BODY_COLUMNS = {"x [m]": ("q", 0), "y [m]": ("q", 1), "z [m]": ("q", 2), "angle [rad]": ("q", 2),
-                     **{f"e{k} [-]": ("q", 3 + k) for k in range(4)},
-                     "vx [m/s]": ("v", 0), "vy [m/s]": ("v", 1), "vz [m/s]": ("v", 2),
-                     "angular_velocity [rad/s]": ("v", 2),
-                     **{f"w{c} (body frame) [rad/s]": ("v", 3 + k) for k, c in enumerate("xyz")},
-                     "ax [m/s^2]": ("a", 0), "ay [m/s^2]": ("a", 1), "az [m/s^2]": ("a", 2),
-                     "angular_acceleration [rad/s^2]": ("a", 2)}
-    CSV_MISSING = ("multipliers", "velocity_violation", "joint coordinate rates", "actuator loads",
-                   "spring rates and free lengths", "spatial angular accelerations", "stats")
+        return load_file(cls, path)
 
     @classmethod
     def from_csv(cls, path: str | Path) -> "Result":
@@ -860,107 +530,24 @@ class Result:
         CSV does not carry (``CSV_MISSING``) is NaN (multipliers: no rows) and listed in
         ``meta["not_in_csv"]``; joint types come from the coordinate columns (cylindrical,
         revolute, prismatic, else "unknown"). The .h5 file keeps everything."""
-        try:
-            with open(path, newline="") as f:
-                header = next(csv.reader(f))
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        except (OSError, StopIteration, ValueError) as e:
-            raise TwinbodyError(f"cannot read results file {path}: {e}") from None
-        col = {name: data[:, i] for i, name in enumerate(header)}
-        if "t [s]" not in col:
-            raise TwinbodyError(f"{path} is not a twinbody results file (no 't [s]' column)")
-        n = len(data)
-        nan = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
-        rest = ("joint ", "spring ", "drive ", "energy.", "constraint_violation")
-        bodies = []
-        for name in header[1:]:
-            if name.startswith(rest):
-                break
-            b = name.rsplit(".", 2)[0] if name.endswith(" (body frame) [rad/s]") else name.rsplit(".", 1)[0]
-            if b not in bodies:
-                bodies.append(b)
-        dim = 3 if any(f"{b}.z [m]" in col for b in bodies) else 2
-        kinds, layout, q, v, a = [], [], [], [], []
-        for b in bodies:
-            rigid = f"{b}.angle [rad]" in col or f"{b}.e0 [-]" in col
-            nq, nv = (7, 6) if rigid and dim == 3 else (3, 3) if rigid else (dim, dim)
-            blocks = {"q": nan(nq), "v": nan(nv), "a": nan(nv)}
-            for suffix, (which, k) in cls._BODY_COLUMNS.items():
-                if f"{b}.{suffix}" in col and k < blocks[which].shape[1]:
-                    blocks[which][:, k] = col[f"{b}.{suffix}"]
-            layout.append((sum(x.shape[1] for x in q), nq, sum(x.shape[1] for x in v), nv))
-            kinds.append("rigid" if rigid else "particle")
-            q.append(blocks["q"]), v.append(blocks["v"]), a.append(blocks["a"])
-        xyz = "xyz"[:dim]
-        joints = [h[len("joint "):-len(".Fx [N]")] for h in header if h.startswith("joint ") and h.endswith(".Fx [N]")]
-        force = np.stack([np.column_stack([col[f"joint {j}.F{c} [N]"] for c in xyz]) for j in joints], axis=1) \
-            if joints else np.zeros((n, 0, dim))
-        mz = ("xyz" if dim == 3 else "z")
-        torque = (np.stack([np.column_stack([col[f"joint {j}.M{c} [N m]"] for c in mz]) for j in joints], axis=1)
-                  if joints else np.zeros((n, 0, 3 if dim == 3 else 1)))
-        coords, types = nan(len(joints), 4), []
-        for i, j in enumerate(joints):
-            have = [c for c, label in _COORDINATE.items() if f"joint {j}.{label}" in col]
-            for c in have:
-                coords[:, i, c] = col[f"joint {j}.{_COORDINATE[c]}"]
-            types.append({(0, 1): "cylindrical", (1,): "revolute", (0,): "prismatic"}.get(tuple(have), "unknown"))
-        springs = [h[len("spring "):-len(".length [m]")] for h in header if h.startswith("spring ") and h.endswith(".length [m]")]
-        sv = nan(len(springs), 4)
-        for i, sname in enumerate(springs):
-            sv[:, i, 0], sv[:, i, 2] = col[f"spring {sname}.length [m]"], col[f"spring {sname}.force [N]"]
-        drives = [h[len("drive "):-len(" [N or N m]")] for h in header if h.startswith("drive ") and h.endswith(" [N or N m]")]
-        power = [f"drive {d}.power [W]" for d in drives]
-        energy = {k: col[f"energy.{k} [J]"] for k in ("kinetic", "potential", "work", "dissipated", "penalty")}
-        outputs = {"reaction_force": force, "reaction_torque": torque, "actuator_force": nan(len(joints), dim),
-                   "actuator_torque": nan(*((len(joints), 3) if dim == 3 else (len(joints), 1))),
-                   "coordinates": coords,
-                   "violation": np.column_stack([col[f"joint {j}.violation [m]"] for j in joints]) if joints
-                   else np.zeros((n, 0)),
-                   "velocity_violation": nan(len(joints)), "spring": sv,
-                   "drive": np.column_stack([col[f"drive {d} [N or N m]"] for d in drives]) if drives else np.zeros((n, 0)),
-                   "drive_power": np.column_stack([col[p] if p in col else np.full(n, np.nan) for p in power])
-                   if drives else np.zeros((n, 0)),
-                   "energy": np.column_stack([energy["kinetic"], energy["potential"]])}
-        stack = lambda xs: np.concatenate(xs, axis=1) if xs else np.zeros((n, 0))  # noqa: E731
-        return cls(t=col["t [s]"], q=stack(q), v=stack(v), a=stack(a), multipliers=np.zeros((n, 0)), outputs=outputs,
-                   work=energy["work"], dissipated=energy["dissipated"],
-                   names=dict(bodies=bodies, joints=joints, springs=springs, drives=drives, joint_types=types),
-                   joint_rows=[(0, 0)] * len(joints), stats={},
-                   meta=dict(format="csv", file=str(path), not_in_csv=list(cls.CSV_MISSING)),
-                   penalty_energy=energy["penalty"], body_layout=layout, body_kinds=kinds)
+        return read_csv(cls, path)
 
 
-def scene_meta(cs) -> dict:
-    """What every Result's meta says about the compiled scene that ran (both solvers): name, hash,
-    TOML, version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
-    from . import __version__
-    from .provenance import provenance
-
-    meta = dict(scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml, version=__version__,
-                provenance=provenance())
-    if cs.scene.joint_space is not None:
-        meta["joint_coordinates"] = cs.scene.joint_space.coordinate_meta()
-    return meta
-
-
-def layout_attrs(names: dict, joint_rows, body_layout, body_kinds, dim: int) -> dict:
-    """The HDF5 attributes that describe a results file's columns (names, layout, units)."""
-    return {"names": json.dumps(names), "joint_rows": json.dumps([list(r) for r in joint_rows]),
-            "body_layout": json.dumps([list(r) for r in body_layout]), "body_kinds": json.dumps(list(body_kinds)),
-            "dim": int(dim), "units": json.dumps(UNITS)}
-
-
-def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:
-    """Plain JSON types for metadata (numpy arrays and scalars converted); with
-    ``nonfinite_to_none`` non-finite float scalars become null (strict JSON)."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v, nonfinite_to_none) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v, nonfinite_to_none) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        x = x.item()
-    if nonfinite_to_none and isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+def status(path) -> dict:
+    """What a results file says right now (also while a run writes it): status, simulated time
+    reached, outputs on disk, the latest values, the error, the scene and method."""
+    with Result.open(path) as res:
+        n = len(res)
+        out = dict(path=str(path), status=res.meta.get("status", "?"), scene=res.meta.get("scene"),
+                   method=res.meta.get("method"), t_end=res.meta.get("t_end"), outputs=n,
+                   time=float(res.t[n - 1]) if n else None, error=res.meta.get("error"), latest={})
+        if n:
+            for b in res.names["bodies"]:
+                view = res.body(b)
+                out["latest"][f"{b}.position [m]"] = np.asarray(view.position[n - 1]).tolist()
+                if view.angle is not None:
+                    out["latest"][f"{b}.angle [rad]"] = float(view.angle[n - 1])
+            e = res.energy
+            for k in ("kinetic", "potential", "work", "dissipated"):
+                out["latest"][f"energy.{k} [J]"] = float(getattr(e, k)[n - 1])
+    return out

@@ -9,17 +9,17 @@ A law may read, besides the time ``t``::
     vx('body') vy('body') vz('body') its velocity (m/s)
     angle('body') omega('body')      a planar rigid body's angle and angular velocity (rad, rad/s)
 
-The parser (timelaw.py) turns each distinct reference of a law into a slot, read by the opcode
+The parser (expression.py) turns each distinct reference of a law into a slot, read by the opcode
 VAR with the slot number; :class:`StateRef` is what a slot refers to. compile_scene resolves the
 names to the C++ core's probes (model.py, :func:`resolve`): one probe per distinct reference in
 the scene, evaluated once per force evaluation (cpp/include/twinbody/timefn.hpp, "State laws").
 """
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 from .errors import SceneError
+from .scenes.elements import JOINT_COORDINATES
 
 # name -> (kind, what it reads); kinds: "joint" (a joint name, optional coordinate index), "body"
 STATE_FUNCTIONS: dict[str, tuple[str, str]] = {
@@ -65,15 +65,6 @@ PROBE_KINDS = {"body_q": 0, "body_v": 1, "joint_q": 2, "joint_qd": 3, "input": 4
 INPUT = StateRef("input")  # the reference of an input law: the drive's own input
 
 
-def input_law(spec: dict, path: str | None):
-    """``{input = VALUE}``: the drive is an input of a Simulation (Simulation.set_input(name, value)),
-    VALUE its value until the first set; one VAR slot that reads it."""
-    from .timelaw import VAR, CompiledLaw, _number
-
-    _number(spec["input"], f"{path}.input" if path else "input", "the input's initial value")
-    return CompiledLaw(spec, (-math.inf,), (((VAR, 0.0),),), path, refs=(INPUT,))
-
-
 def input_value(spec) -> float | None:
     """The initial value of an input law as written, or None when the law is not one."""
     return float(spec["input"]) if isinstance(spec, dict) and set(spec) == {"input"} else None
@@ -82,8 +73,6 @@ def input_value(spec) -> float | None:
 def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
     """(probe kind, index, component) of one reference in a validated scene; a SceneError naming
     the law's key path and what is wrong otherwise."""
-    from .result import JOINT_COORDINATES
-
     where = f"{ref.text()}"
     if ref.func == "input":
         if not (path or "").startswith(("torque[", "actuator[")):

@@ -3,7 +3,7 @@ survive a kill; and Ctrl-C handling.
 
 ``simulate(..., output="run.h5")`` streams the run to an HDF5 file in HDF5's single-writer /
 multiple-reader mode (SWMR): the recorder (twinbody.solvers.recorder) appends a chunk of outputs every
-``flush_seconds`` (and every ``FLUSH_ROWS`` outputs), each stored column (result.STORED: the
+``flush_seconds`` (and every ``FLUSH_ROWS`` outputs), each stored column (columns.STORED: the
 state the derived quantities come from) to a resizable dataset, then the count of complete rows
 to the dataset ``_rows``; SWMR flushes HDF5's metadata in dependency order, so the file on disk is
 always consistent: a reader (:class:`FileStore`, ``Result.open``, ``twinbody status``) opened at
@@ -23,15 +23,18 @@ itself; ``resume`` copies it to a fresh file (which clears the mark).
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from .columns import DERIVED, STORED, Column
 from .errors import TwinbodyError
 
 FLUSH_SECONDS = 1.0   # a chunk is written at least this often (wall clock) while outputs come in
@@ -64,8 +67,6 @@ def meta_json(f, meta: dict) -> str:
     """The meta as JSON for file ``f``: a list of more than BIG_LIST numbers (the output times of
     a long run) goes to the dataset ``_meta_<key>`` and the JSON holds ``"@_meta_<key>"`` instead
     (FileStore puts it back), so that attributes stay small."""
-    from .result import _jsonable
-
     def big(path: str, x):
         if isinstance(x, dict):
             return {k: big(f"{path}_{k}", v) for k, v in x.items()}
@@ -179,8 +180,6 @@ class Sink:
         self.rows = n
 
     def _write_json(self, key: str, value: dict) -> None:
-        from .result import _jsonable
-
         b = np.frombuffer(json.dumps(_jsonable(value)).encode(), np.uint8)
         d = self.file[key]
         d.resize(len(b), axis=0)
@@ -223,8 +222,6 @@ class Sink:
 
     def close(self, meta: dict, stats: dict, status: str, error: str | None = None) -> None:
         """Final metadata and statistics of the whole run, also as the file's attributes."""
-        from .result import _jsonable
-
         if self.closed or self.file is None:
             return
         meta = dict(meta, **self.extra_meta, status=status, streamed=True, chunks=self.chunks)
@@ -262,12 +259,10 @@ class Sink:
 
 class FileStore:
     """Reads a results file (streamed, finished, killed, or written by Result.save): its layout
-    attributes, metadata, statistics and columns (result.Column, loaded when indexed). Opens
+    attributes, metadata, statistics and columns (columns.Column, loaded when indexed). Opens
     without a lock and, for a file still (or last) open for writing, in SWMR read mode."""
 
     def __init__(self, path, file=None):
-        from .result import DERIVED, STORED, Column
-
         self.path = Path(path)
         self._f = file
         self._borrowed = file is not None
@@ -357,28 +352,6 @@ class FileStore:
         self._f, self._borrowed = None, False
 
 
-def status(path) -> dict:
-    """What a results file says right now (also while a run writes it): status, simulated time
-    reached, outputs on disk, the latest values, the error, the scene and method."""
-    from .result import Result
-
-    with Result.open(path) as res:
-        n = len(res)
-        out = dict(path=str(path), status=res.meta.get("status", "?"), scene=res.meta.get("scene"),
-                   method=res.meta.get("method"), t_end=res.meta.get("t_end"), outputs=n,
-                   time=float(res.t[n - 1]) if n else None, error=res.meta.get("error"), latest={})
-        if n:
-            for b in res.names["bodies"]:
-                view = res.body(b)
-                out["latest"][f"{b}.position [m]"] = np.asarray(view.position[n - 1]).tolist()
-                if view.angle is not None:
-                    out["latest"][f"{b}.angle [rad]"] = float(view.angle[n - 1])
-            e = res.energy
-            for k in ("kinetic", "potential", "work", "dissipated"):
-                out["latest"][f"energy.{k} [J]"] = float(getattr(e, k)[n - 1])
-    return out
-
-
 class Interrupt:
     """A flag set by SIGINT while a run is in progress (the solvers look at it between outputs and
     stop cleanly); a second Ctrl-C raises KeyboardInterrupt at once."""
@@ -423,3 +396,19 @@ def open_sink(output, flush_seconds: float | None = None) -> "Sink | None":
     if output is None:
         return None
     return Sink(output, flush_rows=FLUSH_ROWS, **({} if flush_seconds is None else {"flush_seconds": flush_seconds}))
+
+
+def _jsonable(x: Any, nonfinite_to_none: bool = False) -> Any:
+    """Plain JSON types for metadata (numpy arrays and scalars converted); with
+    ``nonfinite_to_none`` non-finite float scalars become null (strict JSON)."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v, nonfinite_to_none) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v, nonfinite_to_none) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        x = x.item()
+    if nonfinite_to_none and isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

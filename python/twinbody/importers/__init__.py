@@ -11,7 +11,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SceneError
-from ..scenes.scene import Scene, _check_keys, _Problems, key_lines
+from ..scenes.scene import Scene
+from ..scenes.toml import _Problems, key_lines
+from ..scenes.validation import _check_keys
 from .tree import JointSpace, build_scene  # noqa: F401
 
 URDF_SUFFIXES = (".urdf",)

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SceneError
-from ..scenes.scene import Scene, _Problems
+from ..scenes.scene import Scene
+from ..scenes.toml import _Problems
 from . import xmlsafe
 from .tree import Actuator, Link, Tree, TreeJoint, quat_matrix
 

@@ -31,7 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ModelImportWarning, SceneError
-from ..scenes.scene import GROUND, Scene, _Problems
+from ..scenes.elements import GROUND
+from ..scenes.scene import Scene
+from ..scenes.toml import _Problems
 
 MOVING = {"revolute", "prismatic", "cylindrical", "spherical"}
 ROOT_JOINT = "root_joint"  # the free joint of base = "free" (Pinocchio's name for it)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scenes.scene import _Problems
+from ..scenes.toml import _Problems
 from . import xmlsafe
 from .tree import Link, Tree, TreeJoint, check_structure, lines_of, rpy_matrix
 

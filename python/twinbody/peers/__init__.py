@@ -127,7 +127,7 @@ def robot_step_average(t0: float, h: float) -> np.ndarray:
 def planar_scene(name: str):
     """The planar scene's data a peer model needs: bodies, joints split into a spanning tree
     (breadth first from the ground) and loop closures, the spring, the drive torque."""
-    from ..scenes.scene import load_scene
+    from ..scenes.registry import load_scene
 
     sc = load_scene(name)
     bodies = {b.name: b for b in sc.bodies}

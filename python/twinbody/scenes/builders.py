@@ -2,15 +2,16 @@
 
 ``chain-N`` (any N >= 1) is a built-in scene name resolved by :func:`twinbody.load_scene` through
 :func:`chain_scene`; ``four-bar-chain.toml`` is written by :func:`four_bar_chain` (through
-tools/derive_four_bar_chain.py, which also checks the committed file). :func:`stiff_squeezer` is
-the squeezer with a stiffer spring (issue "hard cases").
+tools/derive_four_bar_chain.py, which also checks the committed file). The squeezer's variants
+(scenes.registry.stiff_squeezer) start from its file.
 """
 from __future__ import annotations
 
 import math
 import re
 
-from .scene import GROUND, Scene
+from .elements import GROUND
+from .scene import Scene
 
 CHAIN_NAME = re.compile(r"^chain-([1-9][0-9]*)$")
 
@@ -77,17 +78,3 @@ def four_bar_chain(n: int = 40, *, gravity: float = 9.81, speed: float = 1.0, t_
 
 
 SQUEEZER_SPRING_LENGTH = 0.052672516  # m: the squeezer's spring length at t = 0 (tests/test_scene_files_derived.py)
-
-
-def stiff_squeezer(factor: float, *, keep_preload: bool = True) -> Scene:
-    """The squeezer with its spring ``factor`` times stiffer. ``keep_preload``: the same force at
-    t = 0 (free length moved towards the initial length by 1/factor), so only the stiffness
-    changes, not the load; otherwise the same free length (preload x factor)."""
-    from .scene import load_scene
-
-    s = load_scene("squeezer")
-    sp, = s.springs
-    if keep_preload:
-        sp.free_length = SQUEEZER_SPRING_LENGTH + (sp.free_length - SQUEEZER_SPRING_LENGTH) / factor
-    sp.stiffness *= factor
-    return s

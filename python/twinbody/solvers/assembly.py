@@ -16,7 +16,7 @@ their positions and velocities: only the others move. Velocities: v <- v - M^-1 
 What it moved (:class:`AssemblyReport`, ``Result.meta["assembly"]``): per body the translation
 of its centre (m), its rotation (rad), the largest displacement of any of its points (centre,
 joint, spring and force points; m) and the largest change of a point's velocity (m/s). The
-largest point displacement over the scene's length scale (``ida.length_scale``) is judged:
+largest point displacement over the scene's length scale (``constraints.length_scale``) is judged:
 
 * above ``WARN_SHARE`` (1e-3) an :class:`~twinbody.errors.AssemblyWarning`: more than rounding the
   scene's numbers to 4 significant digits moves a point (measured: the squeezer 1.9e-4 of its
@@ -42,75 +42,12 @@ import numpy as np
 from .. import _core
 from ..errors import AssemblyError, AssemblyWarning, SolverError
 from ..model import CompiledScene
+from .constraints import _regularized, displace, jacobian, length_scale, mass_matrices, worst_joint
 
 WARN_SHARE = 1e-3    # of the length scale: an AssemblyWarning above this (module docstring)
 RAISE_SHARE = 1e-2   # ... and an AssemblyError above this, unless assembly="accept"
 LIST_SHARE = 1e-10   # bodies moved by less than this share of the length scale are not listed
-REG = 1e-12          # regularization of G M^-1 G^T, x its largest diagonal entry
 MODES = ("raise", "accept")
-
-
-DENSE_SADDLE_MAX = 400  # nv + nc up to which the saddle-point solve is dense (see saddle_solve)
-
-
-def jacobian(sys, q: np.ndarray, *, dense: bool = False):
-    """G = dC/dv at q as a sparse CSR matrix (nc x nv), or a dense array (the entries summed alike)."""
-    rows, cols, vals = sys.constraint_jacobian_coo(np.asarray(q, float))
-    if dense:
-        G = np.zeros((sys.nc, sys.nv))
-        np.add.at(G, (rows, cols), vals)
-        return G
-    import scipy.sparse as sp
-
-    return sp.csr_matrix((vals, (rows, cols)), shape=(sys.nc, sys.nv))
-
-
-def mass_matrices(sys, cs: CompiledScene):
-    """(M, M^-1) in velocity coordinates, sparse CSR: the masses on the diagonal, a spatial rigid
-    body's (constant, body-frame) inertia as a 3x3 block. Made once per compiled scene (cs.memo:
-    the start and every restart of a run ask for them); callers do not modify them."""
-    if "mass_matrices" in cs.memo:
-        return cs.memo["mass_matrices"]
-    import scipy.sparse as sp
-
-    from ..scenes.scene import inertia_matrix
-
-    m = np.asarray(sys.mass(), float)
-    diag = np.ones(len(m), bool)
-    r, c, v, ri, ci, vi = [], [], [], [], [], []
-    if cs.dim == 3:
-        for b, (_, _, iv, nv) in enumerate(cs.body_layout):
-            if cs.body_kinds[b] == "particle":
-                continue
-            J = np.array(inertia_matrix(cs.model["bodies"][b]["inertia"]), float)
-            Ji = np.linalg.inv(J)
-            idx = np.arange(iv + 3, iv + 6)
-            diag[idx] = False
-            rr, cc = np.meshgrid(idx, idx, indexing="ij")
-            r.append(rr.ravel()), c.append(cc.ravel()), v.append(J.ravel())
-            ri.append(rr.ravel()), ci.append(cc.ravel()), vi.append(Ji.ravel())
-    d = np.flatnonzero(diag)
-    r, c, ri, ci = ([d] + r, [d] + c, [d] + ri, [d] + ci)
-    v, vi = [m[d]] + v, [1.0 / m[d]] + vi
-    n = len(m)
-    M = sp.csr_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))), shape=(n, n))
-    Minv = sp.csr_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(n, n))
-    cs.memo["mass_matrices"] = (M, Minv)
-    return M, Minv
-
-
-def _regularized(A):
-    """b -> (A + eps I)^-1 b for the symmetric positive semi-definite sparse A (module docstring),
-    one sparse LU for every right-hand side."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    if A.shape[0] == 0:
-        return lambda b: np.zeros(0)
-    dmax = float(A.diagonal().max())
-    eps = REG * (dmax if dmax > 0 else 1.0)
-    lu = spla.splu((A + eps * sp.identity(A.shape[0], format="csr")).tocsc())
-    return lambda b: lu.solve(np.asarray(b, float))
 
 
 def _free_velocities(cs: CompiledScene, exact: set[str]) -> np.ndarray:
@@ -129,15 +66,13 @@ def project(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, *, e
     """Project (q, v) onto the position and velocity constraints, moving only the bodies not in
     ``exact`` (module docstring). Returns q, v and the number of Newton iterations; raises an
     AssemblyError when the positions cannot be closed."""
-    from .ida import _worst_joint, displace
-
     exact = set(exact)
     _, Minv = mass_matrices(sys, cs)
     free = _free_velocities(cs, exact)
     Mf = Minv[free][:, free]
     q = displace(cs, np.array(q, float), np.zeros(sys.nv))  # spatial: unit quaternions
     C = sys.constraints(q, t)
-    worst0 = _worst_joint(cs, C)
+    worst0 = worst_joint(cs, C)
     pos = np.concatenate([q[iq:iq + cs.dim] for iq, _, _, _ in cs.body_layout]) if cs.body_layout else np.zeros(0)
     scale = 1.0 + float(np.max(np.abs(pos))) if len(pos) else 1.0
     it = 0
@@ -159,7 +94,7 @@ def project(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray, *, e
             break
         q = displace(cs, q, dv)
     if not np.all(np.isfinite(C)) or np.max(np.abs(C), initial=0.0) > max(tol * scale, 1e-9):
-        name, val = _worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0), t))
+        name, val = worst_joint(cs, C if np.all(np.isfinite(C)) else sys.constraints(np.asarray(cs.q0), t))
         held = (f" Bodies held exact: {', '.join(map(repr, sorted(exact)))}; a joint between exact bodies (or an "
                 "exact body and the ground) must close as written.") if exact else ""
         raise AssemblyError(
@@ -289,8 +224,6 @@ def _point_velocities(cs: CompiledScene, q: np.ndarray, v: np.ndarray, b: int, P
 
 def measure(cs: CompiledScene, q0, v0, q, v, *, open_joints: dict, exact, iterations: int) -> AssemblyReport:
     """The report of an assembly from (q0, v0) to (q, v)."""
-    from .ida import length_scale
-
     ell = length_scale(cs)
     pts = _body_points(cs)
     moved, vscale = {}, 0.0
@@ -331,13 +264,9 @@ def _open_joints(sys, cs: CompiledScene, t: float, q, v, tol_pos: float) -> dict
 def assemble(sys, cs: CompiledScene, t0: float, *, mode: str = "raise", tol: float = 1e-12):
     """The assembled initial state (q, v) and its :class:`AssemblyReport`: the scene's exact
     bodies kept, the judgement of the module docstring applied (``mode`` "raise" or "accept")."""
-    from .ida import length_scale
-
     if mode not in MODES:
         raise SolverError(f"unknown assembly={mode!r}: 'raise' (an AssemblyError when assembling the initial state "
                           f"moves a point by more than {RAISE_SHARE:g} of the scene's size) or 'accept'")
-    from .ida import displace
-
     v0 = np.asarray(cs.v0, float)
     exact = exact_bodies(cs)
     q0n = displace(cs, np.array(cs.q0, float), np.zeros(sys.nv))  # spatial: unit quaternions
@@ -378,41 +307,6 @@ def judge(rep: AssemblyReport, mode: str) -> None:
                       stacklevel=4)
 
 
-def saddle_solve(M, Minv, G, top: np.ndarray, bottom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Solve [M G^T; G 0][x; y] = [top; bottom] (sparse M, M^-1; G sparse, or dense for a system of
-    at most DENSE_SADDLE_MAX unknowns) by an LU with pivoting: sparse (SuperLU), or dense (LAPACK)
-    where G is dense: scipy.sparse's assembly and SuperLU cost ~1 ms on the robot's 31 unknowns,
-    the dense LU ~20 us (the starts and restarts of every run solve this). Where that system is
-    singular (dependent rows, a singular configuration) y comes from the regularized
-    (G M^-1 G^T + eps I) y = G M^-1 top - bottom instead (module docstring): a least-squares y."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    nv = M.shape[0]
-    if G.shape[0] == 0:
-        return Minv @ top, np.zeros(0)
-    rhs = np.concatenate([top, bottom])
-    try:
-        if isinstance(G, np.ndarray):
-            K = np.zeros((nv + G.shape[0],) * 2)
-            K[:nv, :nv] = M.toarray()
-            K[:nv, nv:] = G.T
-            K[nv:, :nv] = G
-            x = np.linalg.solve(K, rhs)
-        else:
-            K = sp.bmat([[M, G.T], [G, None]], format="csc")
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", spla.MatrixRankWarning)
-                x = spla.splu(K).solve(rhs)
-        if np.all(np.isfinite(x)):
-            return x[:nv], x[nv:]
-    except (RuntimeError, spla.MatrixRankWarning, np.linalg.LinAlgError):  # exactly singular
-        pass
-    G = sp.csr_matrix(G)
-    y = _regularized(G @ Minv @ G.T)(G @ (Minv @ top) - bottom)
-    return Minv @ (top - G.T @ y), y
-
-
 def assembled_scene(scene, *, mode: str = "accept"):
     """A copy of ``scene`` whose initial poses and velocities are the assembled ones, the state both
     paths start from (the exact bodies as written): the scene to write back into a file once the
@@ -420,9 +314,7 @@ def assembled_scene(scene, *, mode: str = "accept"):
     length they had as written (their default), so that the copy is the same mechanism."""
     from .. import _core
     from ..model import compile_scene
-    from ..scenes.scene import load_scene
-    from .ida import displace
-
+    from ..scenes.registry import load_scene
     scene = load_scene(scene)
     cs = compile_scene(scene)
     with warnings.catch_warnings():

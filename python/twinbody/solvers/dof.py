@@ -30,7 +30,10 @@ import numpy as np
 
 from .. import _core
 from ..model import CompiledScene, compile_scene
-from ..scenes.scene import Scene, load_scene
+from . import assembly as asm
+from .constraints import displace, jacobian, length_scale
+from ..scenes.registry import load_scene
+from ..scenes.scene import Scene
 
 RANK_TOL = 1e-8      # singular values (QR pivots) below RANK_TOL x ||G||_2 count as zero
 SVD_LIMIT = 600      # constraint rows up to which the rank comes from a dense SVD (and is printed with it)
@@ -148,15 +151,13 @@ def _rank(G, tol: float, norm: float) -> tuple[int, np.ndarray, list[int]]:
 
 def _nearby_state(sys, cs: CompiledScene, q: np.ndarray, rng) -> np.ndarray:
     """A small random motion compatible with the joints from q, projected back onto them."""
-    from . import assembly, ida
-
     v = rng.normal(size=sys.nv)
-    _, v, _ = assembly.project(sys, cs, 0.0, q, v)  # q is assembled: only v moves, onto G v = 0
+    _, v, _ = asm.project(sys, cs, 0.0, q, v)  # q is assembled: only v moves, onto G v = 0
     nv = float(np.linalg.norm(v))
     if nv == 0:
         return q
-    dq = v / nv * PROBE_STEP * ida.length_scale(cs)
-    q1, _, _ = assembly.project(sys, cs, 0.0, ida.displace(cs, q, dq), np.zeros(sys.nv))
+    dq = v / nv * PROBE_STEP * length_scale(cs)
+    q1, _, _ = asm.project(sys, cs, 0.0, displace(cs, q, dq), np.zeros(sys.nv))
     return q1
 
 
@@ -165,8 +166,6 @@ def analyse(scene: Scene | CompiledScene | str, *, tol: float = RANK_TOL, q=None
     """Grubler's count, rank, mobility and redundant rows of a scene at its assembled initial state
     (assembled as the solvers do, ``assembly`` as their option; the report's ``.assembly`` says what
     moved) or at coordinates ``q``. ``progress(stage, fraction)`` is called as the stages go."""
-    from . import assembly as asm
-
     def step(stage: str, fraction: float) -> None:
         if progress:
             progress(stage, fraction)
@@ -179,7 +178,7 @@ def analyse(scene: Scene | CompiledScene | str, *, tol: float = RANK_TOL, q=None
         q, _, rep_asm = asm.assemble(sys, cs, 0.0, mode=assembly)
     q = np.asarray(q, float)
     step("rank of the constraint Jacobian", 0.25)
-    G = asm.jacobian(sys, q)
+    G = jacobian(sys, q)
     norm = norm2(G)
     rank, s, dropped_here = _rank(G, tol, norm)
     report = DofReport(cs.scene.name, sys.nv, sys.nc, sys.nv - sys.nc, rank, sys.nv - rank, s, [], [],
@@ -190,7 +189,7 @@ def analyse(scene: Scene | CompiledScene | str, *, tol: float = RANK_TOL, q=None
     step("a nearby assembled state", 0.5)
     q1 = _nearby_state(sys, cs, q, np.random.default_rng(seed))
     step("rank at the nearby state", 0.75)
-    G1 = asm.jacobian(sys, q1)
+    G1 = jacobian(sys, q1)
     report.generic_rank, _, dropped_near = _rank(G1, tol, norm2(G1))
     redundant = dropped_near if report.generic_rank < sys.nc else []
     report.redundant_rows = list(redundant)

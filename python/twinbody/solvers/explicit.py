@@ -84,10 +84,12 @@ from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
 from .recorder import OutputGrid, RunRecorder, input_columns, requested_times, stored_shapes
-from ..result import Deriver, Result
-from ..scenes.scene import Scene, load_scene
+from ..columns import Deriver
+from ..result import Result
+from ..scenes.registry import load_scene
+from ..scenes.scene import Scene
 from .assembly import assemble, judge
-from .ida import accelerations, length_scale
+from .constraints import accelerations, length_scale
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
 
@@ -345,7 +347,7 @@ def row_buffers(sys, nj: int) -> dict[str, tuple]:
 
 
 def columns(cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
-    """The stored columns (result.STORED) of buffer rows lo .. hi - 1 of an FE run."""
+    """The stored columns (columns.STORED) of buffer rows lo .. hi - 1 of an FE run."""
     return {"t": B["t"][lo:hi], "q": B["q"][lo:hi], "v": B["v"][lo:hi], "a": B["a"][lo:hi],
             "multipliers": B["lam"][lo:hi], "energy/work": B["tot"][lo:hi, 0],
             "energy/dissipated": B["tot"][lo:hi, 1], "energy/penalty": B["tot"][lo:hi, 2],

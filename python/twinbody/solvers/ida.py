@@ -31,36 +31,14 @@ from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
 from .recorder import OutputGrid, RunRecorder, check_size, input_columns, requested_times, stored_shapes
-from ..result import Deriver, Result
-from . import assembly as asm
+from ..columns import Deriver
+from ..result import Result
+from . import assembly as asm, dof
+from .constraints import accelerations, jacobian, length_scale, worst_joint
 from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator
 
 ALGEBRAIC_ATOL = 1e10
 MAX_OUTPUT_BYTES = 8e9  # runs whose outputs would take more memory than this are refused (recorder.check_size)
-
-
-def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
-    """q moved by a displacement dv given in velocity coordinates (spatial rigid bodies: dr in the
-    world, a rotation vector in the body frame, applied as e <- e * exp(dpi / 2); planar bodies and
-    particles: q + dv)."""
-    if cs.dim == 2:
-        return q + dv
-    q = np.array(q, float)
-    for b, (iq, nq, iv, nv) in enumerate(cs.body_layout):
-        if cs.body_kinds[b] == "particle":
-            q[iq:iq + nq] += dv[iv:iv + nv]
-            continue
-        q[iq:iq + 3] += dv[iv:iv + 3]
-        phi = dv[iv + 3:iv + 6]
-        ang = float(np.linalg.norm(phi))
-        d = np.concatenate([[np.cos(ang / 2)], np.sinc(ang / (2 * np.pi)) * 0.5 * phi])
-        e = q[iq + 3:iq + 7]
-        w0, x0, y0, z0 = e
-        w1, x1, y1, z1 = d
-        e = np.array([w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1, w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
-                      w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1])
-        q[iq + 3:iq + 7] = e / np.linalg.norm(e)
-    return q
 
 
 def consistent_start(cs: CompiledScene, formulation: str, baumgarte, t0: float, assembly: str, redundant: str):
@@ -97,40 +75,6 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     q, v, _ = asm.project(sys, cs, t, q, v, exact=exact, tol=tol, max_iter=max_iter)
     a, lam = accelerations(sys, cs, t, q, v)
     return q, v, a, lam
-
-
-def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray):
-    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v), sparse (least squares if redundant).
-    Rows the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
-    G = asm.jacobian(sys, q, dense=sys.nv + sys.nc <= asm.DENSE_SADDLE_MAX)
-    Q, _, _ = sys.applied_forces(t, q, v)
-    nc = G.shape[0]
-    keep = np.ones(nc, bool)
-    keep[list(getattr(sys, "removed_rows", []))] = False
-    M, Minv = asm.mass_matrices(sys, cs)
-    a, lk = asm.saddle_solve(M, Minv, G[keep], Q, sys.gamma(q, v, t)[keep])
-    lam = np.zeros(nc)
-    lam[keep] = lk
-    return a, lam
-
-
-def _worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:
-    best = ("-", 0.0)
-    for name, (r0, n) in zip(cs.element_names, cs.element_rows):
-        val = float(np.max(np.abs(C[r0:r0 + n]))) if n else 0.0
-        if val >= best[1]:
-            best = (name, val)
-    return best
-
-
-def length_scale(cs: CompiledScene) -> float:
-    """A characteristic length of the scene: the largest distance of a body centre or ground point
-    from their centroid (at least 1 mm)."""
-    if "length_scale" not in cs.memo:
-        pts = [b.position for b in cs.scene.bodies] + list(cs.scene.ground_points.values())
-        P = np.array(pts, float)
-        cs.memo["length_scale"] = max(1e-3, float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)))) if len(P) else 1.0
-    return cs.memo["length_scale"]
 
 
 def absolute_tolerances(cs: CompiledScene, sys, rtol: float, atol: float | None, velocity_scale: float):
@@ -242,9 +186,7 @@ def large_dense_note(cs: CompiledScene, n: int, linear_solver: str) -> str | Non
 def redundant_rows(sys, cs: CompiledScene, q: np.ndarray, rule: str) -> tuple[list[int], dict]:
     """The rows to take out of the DAE at the assembled initial state q (rule "remove"), or a
     SolverError naming them (rule "error"). Returns (rows, a description for the Result's meta)."""
-    from . import dof
-
-    if dof.clearly_full_rank(asm.jacobian(sys, q)):
+    if dof.clearly_full_rank(jacobian(sys, q)):
         return [], {}
     rep = dof.analyse(cs, q=q)
     if rep.singular:
@@ -543,7 +485,7 @@ def row_buffers(L: dict) -> dict[str, tuple]:
 
 
 def columns(sys, cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
-    """The stored columns (result.STORED) of buffer rows lo .. hi - 1 of an MBD run."""
+    """The stored columns (columns.STORED) of buffer rows lo .. hi - 1 of an MBD run."""
     L = sys.layout
     T, Y, YP = B["T"][lo:hi], B["Y"][lo:hi], B["YP"][lo:hi]
     zeros = np.zeros(hi - lo)
@@ -691,7 +633,7 @@ def _fail(sys, cs: CompiledScene, r, rec, rtol, formulation, cpu0, wall0, meta, 
     worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
     names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
     C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq], t_fail)
-    jname, jval = _worst_joint(cs, C)
+    jname, jval = worst_joint(cs, C)
     singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
     t_last = float(rec.last("T"))
     partial = rec.result(dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0,
@@ -724,8 +666,6 @@ def _fail(sys, cs: CompiledScene, r, rec, rtol, formulation, cpu0, wall0, meta, 
 def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray, cut: float = 1e-3) -> str:
     """'' unless q is (close to) a singular configuration: G has singular values below ``cut`` x
     the largest beyond the rows the DAE removed; then a sentence that says how many."""
-    from . import dof
-
     try:
         G = sys.constraint_jacobian(np.asarray(q, float))
         if not np.all(np.isfinite(G)) or G.shape[0] > dof.DENSE_LIMIT:

@@ -129,17 +129,17 @@ def requested_times(output_times):
 
 
 def run_meta(cs, meta: dict, model_options: dict | None = None) -> dict:
-    """A run's meta with what repeats it: result.scene_meta (the scene's text and hash, the version,
+    """A run's meta with what repeats it: resultfile.scene_meta (the scene's text and hash, the version,
     the provenance) and the options its model was compiled with (a Result read from its file
     derives its columns through them)."""
-    from ..result import scene_meta
+    from ..resultfile import scene_meta
 
     return dict(meta, **scene_meta(cs), model_options=dict(model_options or {}))
 
 
 def make_result(cs, *, stats: dict, meta: dict, derive=None, columns: dict | None = None, store=None, outputs=None):
     """The Result of a run of compiled scene ``cs`` (both solvers): stored columns in memory
-    (``columns``, result.STORED names) or a file's (``store``), derived ones through ``derive``."""
+    (``columns``, columns.STORED names) or a file's (``store``), derived ones through ``derive``."""
     from ..result import Result
 
     c = columns or {}
@@ -214,7 +214,7 @@ class RunRecorder:
 
     ``buffers``: name -> the shape of one row (the solver's own arrays: the FE path's q, v, a,
     multipliers, deflections and totals; the MBD path's T, Y, Y'). ``columns(lo, hi)`` returns
-    the stored columns (result.STORED names, ``shapes``) of buffer rows lo .. hi - 1. ``rows``:
+    the stored columns (columns.STORED names, ``shapes``) of buffer rows lo .. hi - 1. ``rows``:
     how many output rows the run makes at most (keep="memory": the buffers' size).
     ``snapshot()``: the stepper's state at the last row (FE checkpoints). ``derive``: the
     Result's Deriver."""
@@ -289,7 +289,7 @@ class RunRecorder:
         initial state): it exists before the first step."""
         if self.sink is None:
             return
-        from ..result import layout_attrs
+        from ..resultfile import layout_attrs
 
         cs = self.cs
         attrs = layout_attrs(names_of(cs), cs.joint_rows, cs.body_layout, cs.body_kinds, cs.dim)

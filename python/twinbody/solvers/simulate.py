@@ -9,7 +9,8 @@ import numpy as np
 
 from ..errors import SolverError
 from ..model import compile_scene
-from ..scenes.scene import Scene, load_scene
+from ..scenes.registry import load_scene
+from ..scenes.scene import Scene
 
 
 def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = None, output_times=None,

@@ -20,8 +20,10 @@ from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene, compile_scene
 from .recorder import RunRecorder, stored_shapes
-from ..result import Deriver
-from ..scenes.scene import Scene, load_scene
+from ..columns import Deriver
+from ..scenes.registry import load_scene
+from ..scenes.scene import Scene
+from . import constraints
 
 CHUNK = 20000  # FE steps per C++ call between checks for Ctrl-C
 
@@ -325,7 +327,7 @@ class Simulation:
 
         y = self._rec.buf["Y"][last].copy()
         q, v = self._qv(-1)
-        a, lam = ida.accelerations(self._sys, self.cs, self.t, q, v)
+        a, lam = constraints.accelerations(self._sys, self.cs, self.t, q, v)
         y1, yp1 = ida._pack(self._sys, self.t, q, v, a, lam, energy=y)
         self._record_mbd(self.t, y1, yp1, i=last)  # the row at t carries the right limits, as at a jump
         self._init_ida(self.t, y1, yp1)
@@ -406,7 +408,7 @@ class Simulation:
                     y, yp = self._one.Y[0].copy(), self._one.YP[0].copy()
                     if b in jumps:  # a jump in a drive law: fresh a, lambda (the right limits), restart BDF
                         q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
-                        a, lam = ida.accelerations(sys, cs, b, q, v)
+                        a, lam = constraints.accelerations(sys, cs, b, q, v)
                         y, yp = ida._pack(sys, b, q, v, a, lam, energy=y)
                         self._init_ida(b, y, yp)
                     if b == to:

@@ -45,7 +45,8 @@ from ..model import compile_scene
 from .profiles import Profile, profile_for_run, values_at
 from .report import Figure, Panel, Section, Series, Table, machine_info, machine_table
 from ..result import Result
-from ..scenes.scene import Scene, load_scene
+from ..scenes.registry import load_scene
+from ..scenes.scene import Scene
 from ..solvers.simulate import simulate
 
 CACHE_SCHEMA = 1
@@ -352,7 +353,7 @@ def add_peers(b: Bench, progress: Callable[[str, float], None] | None = None) ->
     """The installed peers' points (``pip install ".[peers]"``) for a built-in scene they model, or
     b.peer_note saying why there are none."""
     from .. import peers
-    from ..scenes.scene import load_scene as _builtin
+    from ..scenes.registry import load_scene as _builtin
 
     name = b.scene.name
     if name not in peers.CHANNELS:

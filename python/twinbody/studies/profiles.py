@@ -258,7 +258,7 @@ def generic(scene: Scene) -> Profile:
         plots.append(PlotSpec("velocities", "Particle velocities", "",
                               [(("body", b, "velocity"), k, f"{b} v{a} [m/s]") for b in particles
                                for k, a in enumerate(axes)]))
-    from ..result import JOINT_COORDINATES
+    from ..scenes.elements import JOINT_COORDINATES
 
     coords = [(j.name, k, "m" if c == 0 else "rad") for j in scene.joints
               for k, c in enumerate(JOINT_COORDINATES.get(j.type, ()))]
@@ -305,11 +305,11 @@ def _largest_reactions(cs, mbd, t_end: float) -> tuple[np.ndarray, str]:
     if mbd is not None and len(mbd.t) > 1:
         return np.max(np.abs(mbd.multipliers), axis=0), "the MBD run"
     from .. import _core
-    from ..solvers import assembly, ida
+    from ..solvers import assembly, constraints
 
     sys = _core.DaeSystem(cs.model)
     q, v, _ = assembly.assemble(sys, cs, 0.0, mode="accept")
-    return np.abs(ida.accelerations(sys, cs, 0.0, q, v)[1]), "the initial state"
+    return np.abs(constraints.accelerations(sys, cs, 0.0, q, v)[1]), "the initial state"
 
 
 def _deflection(plan, lam_rows: np.ndarray, groups, ell: float) -> tuple[float, str]:
@@ -328,9 +328,9 @@ def _deflection(plan, lam_rows: np.ndarray, groups, ell: float) -> tuple[float, 
 def motion_time(cs, mbd) -> float:
     """T_m = max |v|_M / max |a|_M over the run (module docstring); inf when nothing moves."""
     from .. import _core
-    from ..solvers import assembly
+    from ..solvers import constraints
 
-    M, _ = assembly.mass_matrices(_core.DaeSystem(cs.model), cs)
+    M, _ = constraints.mass_matrices(_core.DaeSystem(cs.model), cs)
     vn = np.sqrt(np.max(np.einsum("ij,ij->i", mbd.v, (M @ mbd.v.T).T), initial=0.0))
     an = np.sqrt(np.max(np.einsum("ij,ij->i", mbd.a, (M @ mbd.a.T).T), initial=0.0))
     return float(vn / an) if an > 0 else math.inf
@@ -354,10 +354,10 @@ def plan_fe(scene: Scene, t_end: float, mbd=None, *, dt: float | None = None, kp
 def _plan_fe(scene, t_end, mbd, *, dt, kp, safety, damping_ratio, reaction) -> FePlan:
     from .. import _core
     from ..model import compile_scene
-    from ..solvers import explicit, ida, penalty
+    from ..solvers import constraints, explicit, penalty
 
     cs = compile_scene(scene)
-    ell = ida.length_scale(cs)
+    ell = constraints.length_scale(cs)
     opts = {k: v for k, v in (("safety", safety), ("damping_ratio", damping_ratio)) if v is not None}
     opts["assembly"] = "accept"  # judged by the runs (and compare) themselves
     groups = penalty.row_groups(_core.ExplicitSystem(cs.model))

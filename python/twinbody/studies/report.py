@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import TwinbodyError
-from ..result import _jsonable
+from ..stream import _jsonable
 
 # colours of the runs (the same run has the same colour in every figure)
 COLORS = {"mbd": "black", "fe": "tab:red", "fe2": "tab:blue", "fe-smooth": "tab:green", "fe-eq": "tab:purple"}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
-    from ..cli import POSITIVE, _count
+    from ..cliargs import POSITIVE, _count
 
     sp = sub.add_parser("view", help="draw a scene (and animate results) in one self-contained HTML page; "
                         "--png/--gif for pictures",
@@ -50,7 +50,7 @@ def _report_results(folder: Path) -> list[tuple[Path, str, str]]:
         meta = json.loads((folder / "report.json").read_text()).get("runs", {})
     files = sorted((folder / "results").glob("*.h5")) if (folder / "results").is_dir() else []
     if not files:
-        from ..cli import BadOutput
+        from ..cliargs import BadOutput
 
         raise BadOutput(f"--result {folder}: a folder, but no report folder (no results/*.h5 in it)")
     order = {role: i for i, role in enumerate(meta)}
@@ -59,10 +59,10 @@ def _report_results(folder: Path) -> list[tuple[Path, str, str]]:
 
 
 def cmd_view(args) -> int:
-    from ..cli import BadOutput, check_output_folder
+    from ..cliargs import BadOutput, check_output_folder
     from ..errors import TwinbodyError
     from ..result import Result
-    from ..scenes.scene import load_scene
+    from ..scenes.registry import load_scene
     from . import VISIBLE_ROLES, animated_gif, drawing, still_png, tracks, view_data, write_page
     from .page import MAX_FRAMES
 

@@ -23,7 +23,8 @@ import numpy as np
 
 from ..errors import SceneError
 from ..model import body_rotation
-from ..scenes.scene import AXIS_JOINTS, GROUND, Scene, inertia_matrix
+from ..scenes.elements import AXIS_JOINTS, GROUND, inertia_matrix
+from ..scenes.scene import Scene
 from ..timelaw import compile_law
 
 SPAN_SHARE = 0.25  # points spanning less than this share of the inertia box's diagonal: draw the box

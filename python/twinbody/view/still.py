@@ -13,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..analysis import nice_step
 from .geometry import Drawing, rotations, subsample
 from .page import NAMES_UP_TO, SCENE_COLOR, Track, camera, named_elements, padded_bounds
 
@@ -193,8 +194,6 @@ class _Canvas:
         (x0, y0), (x1, y1) = self.lim
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
-        from ..studies.compare import nice_step
-
         w = self.ax.get_xlim()[1] - self.ax.get_xlim()[0]
         length = nice_step(w / 5)
         text = f"{length:g} m" if length >= 1 else (f"{100 * length:g} cm" if length >= 0.01 else f"{1000 * length:g} mm")

@@ -1,0 +1,1 @@
+import twinbody, twinbody.cli; print(twinbody.__file__)
