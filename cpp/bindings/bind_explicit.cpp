@@ -8,6 +8,7 @@
 #include <string>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/joints/meta.hpp"
 
 namespace py = pybind11;
 using namespace twinbody;
@@ -97,7 +98,7 @@ void bind_explicit(py::module_& m) {
            [](const ExplicitSystem& s) {
              py::list out;
              for (const auto& j : s.model.joints)
-               out.append(py::make_tuple(j.rows, joint_point_rows(j.type), joint_rot_rows(j.type)));
+               out.append(py::make_tuple(j.rows, joint_info(j.type).point_rows, joint_info(j.type).rot_rows));
              return out;
            })
       .def(

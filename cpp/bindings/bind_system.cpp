@@ -214,6 +214,43 @@ void bind_system(py::module_& m) {
   TWINBODY_JOINT_TYPES(TB_JOINT_TYPE)
 #undef TB_JOINT_TYPE
   m.attr("joint_types") = types;
+  // every joint type's description (joint_list.hpp, joints/meta.hpp), by "keyword/dimension"
+  py::dict infos;
+  auto words = [](const char* s, py::list out = py::list()) {
+    std::string w;
+    for (const char* c = s;; ++c) {
+      if (*c == ' ' || *c == '\0') {
+        if (!w.empty()) out.append(w);
+        w.clear();
+        if (*c == '\0') break;
+      } else {
+        w += *c;
+      }
+    }
+    return py::tuple(out);
+  };
+  for (const JointInfo& ji : joint_infos()) {
+    py::dict d;
+    d["id"] = ji.id;
+    d["dim"] = ji.dim;
+    d["rows"] = ji.rows;
+    d["point_rows"] = ji.point_rows;
+    d["rot_rows"] = ji.rot_rows;
+    d["motion"] = ji.motion;
+    py::list points;
+    points.append("point1");
+    points.append("point2");
+    d["required"] = words(ji.meta.required, points);
+    d["optional"] = words(ji.meta.optional);
+    py::list coords;
+    for (int k = 0; k < 2; ++k)
+      if (ji.meta.coordinates[k]) coords.append(py::make_tuple(ji.meta.coordinates[k], ji.meta.slot[k]));
+    d["coordinates"] = py::tuple(coords);
+    d["actuators"] = words(ji.meta.actuators);
+    d["particles"] = ji.meta.particles;
+    infos[py::str(std::string(ji.keyword) + "/" + std::to_string(ji.dim))] = d;
+  }
+  m.attr("joint_info") = infos;
   py::dict groups;  // DaeSystem.outputs(groups=...): the bits of outputs.hpp's OutputGroup
   groups["reactions"] = unsigned(kOutReactions);
   groups["actuators"] = unsigned(kOutActuators);

@@ -6,32 +6,9 @@
 #include <stdexcept>
 
 #include "twinbody/joint_list.hpp"
+#include "twinbody/penalty.hpp"
 
 namespace twinbody {
-
-int joint_point_rows(int type) {
-  switch (type) {
-#define TB_JOINT_PROWS(id, T, kw, dim) \
-  case id:                              \
-    return joints::T::kPointRows;
-    TWINBODY_JOINT_TYPES(TB_JOINT_PROWS)
-#undef TB_JOINT_PROWS
-    default:
-      return 0;
-  }
-}
-
-int joint_rot_rows(int type) {
-  switch (type) {
-#define TB_JOINT_RROWS(id, T, kw, dim) \
-  case id:                              \
-    return joints::RotRowsOf<joints::T>::value;
-    TWINBODY_JOINT_TYPES(TB_JOINT_RROWS)
-#undef TB_JOINT_RROWS
-    default:
-      return 0;
-  }
-}
 
 namespace {
 
@@ -80,7 +57,7 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   e_tmp_.assign(m.nc, 0.0);
   drive_tmp_.assign(6 * nb, 0.0);
   for (const JointDef& def : m.joints) {
-    nrot_.push_back(joint_rot_rows(def.type));
+    nrot_.push_back(joint_info(def.type).rot_rows);
     motion_.push_back(joint_motion(def.type));
   }
   if (m.dim == 3) {
@@ -116,7 +93,7 @@ void ExplicitStepper::set_penalty(const double* kp, const double* cp, const doub
   auto slot = [this](int b) { return b == kGround ? ground_ : b; };
   for (size_t j = 0; j < nj; ++j) {
     const JointDef& def = m_.joints[j];
-    const bool point_only = joint_point_rows(def.type) == 2 && def.rows == 2;
+    const bool point_only = joint_info(def.type).point_rows == 2 && def.rows == 2;
     if (generic || !point_only) {
       generic_.push_back(static_cast<int>(j));
       continue;
@@ -182,10 +159,9 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
       flag = p.j;
     }
     // eq. 6: lambda = kp e + cp (e_hat . d_dot) e_hat
-    const double den = e2 + eps2;
-    const double g = den > 0.0 ? p.cp * (ex * ddx + ey * ddy) / den : 0.0;
-    const double ldx = g * ex, ldy = g * ey;
-    const double lx = p.kp * ex + ldx, ly = p.kp * ey + ldy;
+    const double g = penalty::point_gain(p.cp, e2, ex * ddx + ey * ddy, eps2);
+    double ldx, ldy;
+    const double lx = penalty::point_row(p.kp, g, ex, ldx), ly = penalty::point_row(p.kp, g, ey, ldy);
     // -G^T lambda: -lambda at P1 on body 1, +lambda at P0 on body 0
     C.fx -= lx;
     C.fy -= ly;
@@ -204,7 +180,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
       lam[p.row + 1] = ly;
       e[p.row] = ex;
       e[p.row + 1] = ey;
-      vpen += 0.5 * p.kp * e2;
+      vpen += penalty::energy(p.kp, e2);
     }
   }
   if (!generic_.empty()) {
@@ -278,13 +254,12 @@ void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpe
   sync_frames();
   eval_joints(m_, d_, t);
   anchor_power_ = 0.0;
-  const int dim = m_.dim;
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
     const JointEval& ev = d_.joints[j];
     const double* kp = kp_.data() + def.row;
     const double* cp = cp_.data() + def.row;
-    const int pr = joint_point_rows(def.type);
+    const int pr = joint_info(def.type).point_rows;
     double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
     double e2 = 0.0;
     for (int r = 0; r < def.rows; ++r) {
@@ -292,22 +267,7 @@ void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpe
       e2 += ee[r] * ee[r];
     }
     if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
-    for (int r0 = 0; r0 < pr; r0 += dim) {  // eq. 6 on each point-coincidence group
-      double n2 = 0.0, dot = 0.0;
-      for (int r = r0; r < r0 + dim; ++r) {
-        n2 += ee[r] * ee[r];
-        dot += ee[r] * ev.Cd[r];
-      }
-      const double g = n2 + eps2_ > 0.0 ? cp[r0] * dot / (n2 + eps2_) : 0.0;
-      for (int r = r0; r < r0 + dim; ++r) {
-        ld[r] = g * ee[r];
-        l[r] = kp[r] * ee[r] + ld[r];
-      }
-    }
-    for (int r = pr; r < def.rows; ++r) {
-      ld[r] = cp[r] * ev.Cd[r];
-      l[r] = kp[r] * ee[r] + ld[r];
-    }
+    penalty::joint_rows<2>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
     if (!(e2 <= max_sep2_)) {
       if (!(e2 <= flag_val)) flag_val = e2;
       flag = j;
@@ -333,7 +293,7 @@ void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpe
       for (int r = 0; r < def.rows; ++r) {
         lam[def.row + r] = l[r];
         e[def.row + r] = ee[r];
-        vpen += 0.5 * kp[r] * ee[r] * ee[r];
+        vpen += penalty::row_energy(kp[r], ee[r]);
       }
     }
   }

@@ -8,6 +8,8 @@
 #include <cmath>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/joints/meta.hpp"
+#include "twinbody/penalty.hpp"
 
 namespace twinbody {
 
@@ -187,13 +189,14 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
       dd[i] = C.v[i] + w1[i] - A.v[i] - w0[i];
     }
   }
-  double a0[3], b0[3];
+  double aw[ExJoint3::kMaxVectors][3];  // the body-0 vectors a, world
   if constexpr (ND > 0 || NR > 0) {
-    if constexpr (G0) {
-      for (int i = 0; i < 3; ++i) a0[i] = J.n0[i], b0[i] = J.c0[i];
-    } else {
-      mul(A.R, J.n0, a0);
-      mul(A.R, J.c0, b0);
+    for (int k = 0; k < J.na; ++k) {
+      if constexpr (G0) {
+        for (int i = 0; i < 3; ++i) aw[k][i] = J.va[k][i];
+      } else {
+        mul(A.R, J.va[k], aw[k]);
+      }
     }
   }
   double Fp[3] = {0, 0, 0}, Fpd[3] = {0, 0, 0};  // point rows: on body 1 at p1, minus on body 0 at p0
@@ -205,10 +208,10 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
     double ee[3];
     for (int i = 0; i < 3; ++i) ee[i] = d[i] - J.off[i];
     const double n2 = dot(ee, ee);
-    const double den = n2 + fl.eps2;
-    const double g = den > 0.0 ? J.cp[0] * dot(ee, dd) / den : 0.0;
+    const double g = penalty::point_gain(J.cp[0], n2, dot(ee, dd), fl.eps2);
     for (int i = 0; i < 3; ++i) {
-      const double ld = g * ee[i], l = J.kp[0] * ee[i] + ld;
+      double ld;
+      const double l = penalty::point_row(J.kp[0], g, ee[i], ld);
       Fp[i] = -l;
       Fpd[i] = -ld;
       if constexpr (kRecord) {
@@ -217,10 +220,10 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
       }
     }
     et2 += n2;
-    if constexpr (kRecord) vpen += 0.5 * J.kp[0] * n2;
+    if constexpr (kRecord) vpen += penalty::energy(J.kp[0], n2);
     r = 3;
   }
-  if constexpr (ND == 2) {
+  if constexpr (ND > 0) {
     double vr[3];
     if constexpr (G0) {
       for (int i = 0; i < 3; ++i) vr[i] = dd[i];
@@ -228,11 +231,11 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
       cross(d, A.wW, vr);
       for (int i = 0; i < 3; ++i) vr[i] += dd[i];
     }
-    const double* ax[2] = {a0, b0};
-    for (int k = 0; k < 2; ++k, ++r) {
-      const double* av = ax[k];
+    for (int k = 0; k < ND; ++k, ++r) {
+      const double* av = aw[J.ia[r]];
       const double ee = dot(av, d) - J.off[r];
-      const double ld = J.cp[r] * dot(av, vr), l = J.kp[r] * ee + ld;
+      double ld;
+      const double l = penalty::row(J.kp[r], J.cp[r], ee, dot(av, vr), ld);
       for (int i = 0; i < 3; ++i) {
         Fa[i] -= l * av[i];
         Fad[i] -= ld * av[i];
@@ -241,23 +244,22 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
       if constexpr (kRecord) {
         lam[J.row + r] = l;
         e[J.row + r] = ee;
-        vpen += 0.5 * J.kp[r] * ee * ee;
+        vpen += penalty::row_energy(J.kp[r], ee);
       }
     }
   }
   if constexpr (NR > 0) {
-    double u1[3], m1[3];
-    mul(C.R, J.u1, u1);
-    if constexpr (NR == 3) mul(C.R, J.m1, m1);
+    double uw[ExJoint3::kMaxVectors][3];  // the body-1 vectors u, world
+    for (int k = 0; k < J.nu; ++k) mul(C.R, J.vu[k], uw[k]);
     double dw[3];
     for (int i = 0; i < 3; ++i) dw[i] = G0 ? -C.wW[i] : A.wW[i] - C.wW[i];
-    const double* av[3] = {a0, b0, a0};
-    const double* uv[3] = {u1, u1, m1};
     for (int k = 0; k < NR; ++k, ++r) {
+      const double *av = aw[J.ia[r]], *uv = uw[J.iu[r]];
       double axu[3];
-      cross(av[k], uv[k], axu);
-      const double ee = dot(av[k], uv[k]) - J.off[r];
-      const double ld = J.cp[r] * dot(dw, axu), l = J.kp[r] * ee + ld;
+      cross(av, uv, axu);
+      const double ee = dot(av, uv) - J.off[r];
+      double ld;
+      const double l = penalty::row(J.kp[r], J.cp[r], ee, dot(dw, axu), ld);
       for (int i = 0; i < 3; ++i) {
         Tc[i] += l * axu[i];
         Tcd[i] += ld * axu[i];
@@ -266,7 +268,7 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
       if constexpr (kRecord) {
         lam[J.row + r] = l;
         e[J.row + r] = ee;
-        vpen += 0.5 * J.kp[r] * ee * ee;
+        vpen += penalty::row_energy(J.kp[r], ee);
       }
     }
   }
@@ -313,16 +315,31 @@ inline void penalty3(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, doub
   }
 }
 
+// the kernel of a composition (np, nd, nr): every one the set-up may choose (np 0 or 3, nd <= 2,
+// nr <= 3; explicit_spatial_setup.cpp row_kinds), compiled once each
+template <bool kRecord, bool G0, int NP, int ND>
+inline void penalty3_nr(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
+  switch (J.nr) {
+    case 0: return penalty3<NP, ND, 0, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 1: return penalty3<NP, ND, 1, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 2: return penalty3<NP, ND, 2, G0, kRecord>(J, B, fl, lam, e, vpen);
+    default: return penalty3<NP, ND, 3, G0, kRecord>(J, B, fl, lam, e, vpen);
+  }
+}
+template <bool kRecord, bool G0, int NP>
+inline void penalty3_nd(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
+  switch (J.nd) {
+    case 0: return penalty3_nr<kRecord, G0, NP, 0>(J, B, fl, lam, e, vpen);
+    case 1: return penalty3_nr<kRecord, G0, NP, 1>(J, B, fl, lam, e, vpen);
+    default: return penalty3_nr<kRecord, G0, NP, 2>(J, B, fl, lam, e, vpen);
+  }
+}
 template <bool kRecord, bool G0>
 inline void penalty3_shape(const ExJoint3& J, ExBody3* B, Flags& fl, double* lam, double* e, double& vpen) {
-  switch (J.np * 100 + J.nd * 10 + J.nr) {
-    case 300: return penalty3<3, 0, 0, G0, kRecord>(J, B, fl, lam, e, vpen);
-    case 302: return penalty3<3, 0, 2, G0, kRecord>(J, B, fl, lam, e, vpen);
-    case 22: return penalty3<0, 2, 2, G0, kRecord>(J, B, fl, lam, e, vpen);
-    case 23: return penalty3<0, 2, 3, G0, kRecord>(J, B, fl, lam, e, vpen);
-    case 303: return penalty3<3, 0, 3, G0, kRecord>(J, B, fl, lam, e, vpen);
-    default: return;
-  }
+  if (J.np == 3)
+    penalty3_nd<kRecord, G0, 3>(J, B, fl, lam, e, vpen);
+  else
+    penalty3_nd<kRecord, G0, 0>(J, B, fl, lam, e, vpen);
 }
 
 template <bool kRecord>
@@ -471,7 +488,7 @@ void ExplicitStepper::eval_generic3(double t, double* lam, double* e, double& vp
     const JointEval& ev = d_.joints[j];
     const double* kp = kp_.data() + def.row;
     const double* cp = cp_.data() + def.row;
-    const int pr = joint_point_rows(def.type), nt = def.rows - nrot_[j];
+    const int pr = joint_info(def.type).point_rows, nt = def.rows - nrot_[j];
     double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
     double et2 = 0.0, er2 = 0.0;
     for (int r = 0; r < def.rows; ++r) {
@@ -479,22 +496,7 @@ void ExplicitStepper::eval_generic3(double t, double* lam, double* e, double& vp
       (r < nt ? et2 : er2) += ee[r] * ee[r];
     }
     if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
-    for (int r0 = 0; r0 < pr; r0 += 3) {  // eq. 6 on each point-coincidence group
-      double n2 = 0.0, dt = 0.0;
-      for (int r = r0; r < r0 + 3; ++r) {
-        n2 += ee[r] * ee[r];
-        dt += ee[r] * ev.Cd[r];
-      }
-      const double g = n2 + eps2_ > 0.0 ? cp[r0] * dt / (n2 + eps2_) : 0.0;
-      for (int r = r0; r < r0 + 3; ++r) {
-        ld[r] = g * ee[r];
-        l[r] = kp[r] * ee[r] + ld[r];
-      }
-    }
-    for (int r = pr; r < def.rows; ++r) {
-      ld[r] = cp[r] * ev.Cd[r];
-      l[r] = kp[r] * ee[r] + ld[r];
-    }
+    penalty::joint_rows<3>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
     if (!(et2 <= max_sep2_) || !(er2 <= max_ang2_)) {
       const double v = std::max(et2 / max_sep2_, er2 / max_ang2_);
       if (!(v <= flag_val)) flag_val = v;
@@ -524,7 +526,7 @@ void ExplicitStepper::eval_generic3(double t, double* lam, double* e, double& vp
       for (int r = 0; r < def.rows; ++r) {
         lam[def.row + r] = l[r];
         e[def.row + r] = ee[r];
-        vpen += 0.5 * kp[r] * ee[r] * ee[r];
+        vpen += penalty::row_energy(kp[r], ee[r]);
       }
     }
   }

@@ -91,29 +91,103 @@ void add_element(const Model& m, const int body[2], const sp::V6<AD> Q[2], bool 
   }
 }
 
-// Row composition of the spatial joint types that have a fast kernel (spatial_joints.hpp).
-struct Shape {
-  int np = 0, nd = 0, nr = 0;
-  bool fast = false;
+// The row kinds of a spatial joint type, read from its rows() (joints/rows.hpp) run over symbolic
+// handles: the FE path's fast kernel (ExJoint3) takes a joint whose rows are, in this order,
+// the three components of one difference d = p1 - p0 of the joint's points (np = 3, eq. 6),
+// rows a . d (a a direction of body 0), then rows a . u (a of body 0, u of body 1), the last ones
+// its kRotRows dimensionless rows; a distance or angle row, a motion (its row carries a time law)
+// or another composition goes through the generic rows (eval_joints, G).
+struct RowKinds {
+  struct Handle {
+    bool point = false;
+    int body = 0;
+    Vec3 x = Vec3::Zero();
+  };
+  struct Diff {
+    Vec3 s1 = Vec3::Zero(), s0 = Vec3::Zero();
+  };
+  enum Kind { kNone, kPoint, kAD, kAU };
+  Kind kind[kMaxJointRows] = {};
+  int ia[kMaxJointRows] = {}, iu[kMaxJointRows] = {};
+  Vec3 va[ExJoint3::kMaxVectors], vu[ExJoint3::kMaxVectors];
+  int na = 0, nu = 0;
+  Diff d;
+  bool have_d = false, ok = true;
+
+  Handle point(int k, const Vec3& s) const { return {true, k, s}; }
+  Handle vector(int k, const Vec3& u) const { return {false, k, u}; }
+  Diff diff(const Handle& x1, const Handle& x0) {
+    ok = ok && x1.point && x0.point && x1.body == 1 && x0.body == 0;
+    const Diff e{x1.x, x0.x};
+    if (have_d) ok = ok && e.s1 == d.s1 && e.s0 == d.s0;  // one difference per joint
+    d = e;
+    have_d = true;
+    return e;
+  }
+  // index of a direction in the table of its body (the same vector once)
+  int index(Vec3* v, int& n, const Vec3& x) {
+    for (int k = 0; k < n; ++k)
+      if (v[k] == x) return k;
+    if (n == ExJoint3::kMaxVectors) {
+      ok = false;
+      return 0;
+    }
+    v[n] = x;
+    return n++;
+  }
+  void set(int row, Kind k) {
+    ok = ok && row >= 0 && row < kMaxJointRows && kind[row] == kNone;
+    if (ok) kind[row] = k;
+  }
+  void component(int row, const Diff&, int i) {
+    ok = ok && i == row;
+    set(row, kPoint);
+  }
+  void dot(int row, const Handle& a, const Handle& u) {
+    ok = ok && !a.point && !u.point && a.body == 0 && u.body == 1;
+    set(row, kAU);
+    if (ok) {
+      ia[row] = index(va, na, a.x);
+      iu[row] = index(vu, nu, u.x);
+    }
+  }
+  void dot(int row, const Handle& a, const Diff&) {
+    ok = ok && !a.point && a.body == 0;
+    set(row, kAD);
+    if (ok) ia[row] = index(va, na, a.x);
+  }
+  void distance(int, const Diff&, double) { ok = false; }
+  void angle(int, const Handle&, const Handle&, const Handle&, const Handle&) { ok = false; }
+
+  // np, nd, nr of rows in the fast kernel's order (false: another composition)
+  bool composition(int rows, int rot_rows, int& np, int& nd, int& nr) const {
+    if (!ok) return false;
+    np = nd = nr = 0;
+    int r = 0;
+    while (r < rows && kind[r] == kPoint) ++np, ++r;
+    while (r < rows && kind[r] == kAD) ++nd, ++r;
+    while (r < rows && kind[r] == kAU) ++nr, ++r;
+    return r == rows && (np == 0 || np == 3) && nd <= 2 && nr <= 3 && nr == rot_rows;
+  }
 };
+
 template <class J>
-Shape shape_of() {
-  if constexpr (std::is_same_v<J, joints::Spherical>) return {3, 0, 0, true};
-  if constexpr (std::is_same_v<J, joints::Revolute3D>) return {3, 0, 2, true};
-  if constexpr (std::is_same_v<J, joints::Cylindrical>) return {0, 2, 2, true};
-  if constexpr (std::is_same_v<J, joints::Prismatic>) return {0, 2, 3, true};
-  if constexpr (std::is_same_v<J, joints::Fixed>) return {3, 0, 3, true};
-  return {};
+bool row_kinds_of(const JointDef& def, RowKinds& k) {
+  if constexpr (J::kDim == 3 && !joints::MotionOf<J>::value) {
+    J::rows(def, k);
+    return true;
+  }
+  return false;
 }
-Shape joint_shape(int type) {
-  switch (type) {
-#define TB_JOINT_SHAPE(id, T, kw, dim) \
+bool row_kinds(const JointDef& def, RowKinds& k) {
+  switch (def.type) {
+#define TB_JOINT_KINDS(id, T, kw, dim) \
   case id:                              \
-    return shape_of<joints::T>();
-    TWINBODY_JOINT_TYPES(TB_JOINT_SHAPE)
-#undef TB_JOINT_SHAPE
+    return row_kinds_of<joints::T>(def, k);
+    TWINBODY_JOINT_TYPES(TB_JOINT_KINDS)
+#undef TB_JOINT_KINDS
     default:
-      return {};
+      return false;
   }
 }
 
@@ -173,8 +247,9 @@ void ExplicitStepper::set_penalty3(bool generic) {
   auto prin = [this](int b, const Vec3& x) -> Vec3 { return b == kGround ? x : Vec3(P_[b].transpose() * x); };
   for (size_t j = 0; j < m_.joints.size(); ++j) {
     const JointDef& def = m_.joints[j];
-    const Shape sh = joint_shape(def.type);
-    if (generic || !sh.fast) {
+    RowKinds kinds;
+    int np = 0, nd = 0, nr = 0;
+    if (generic || !row_kinds(def, kinds) || !kinds.composition(def.rows, nrot_[j], np, nd, nr)) {
       generic_.push_back(static_cast<int>(j));
       continue;
     }
@@ -183,19 +258,22 @@ void ExplicitStepper::set_penalty3(bool generic) {
     x.b0 = slot(def.body[0]);
     x.b1 = slot(def.body[1]);
     x.row = def.row;
-    x.np = sh.np;
-    x.nd = sh.nd;
-    x.nr = sh.nr;
-    set3(x.s0, prin(def.body[0], def.s[0]));
-    set3(x.s1, prin(def.body[1], def.s[1]));
-    // spatial_joints.hpp: a0 = R0 n0, b0 = R0 (u0 x n0); u1, m1 on body 1
+    x.np = np;
+    x.nd = nd;
+    x.nr = nr;
+    set3(x.s0, prin(def.body[0], kinds.d.s0));
+    set3(x.s1, prin(def.body[1], kinds.d.s1));
     x.g0 = def.body[0] == kGround;
-    x.z0 = def.s[0].isZero(0.0);
-    x.z1 = def.s[1].isZero(0.0);
-    set3(x.n0, prin(def.body[0], def.n[0]));
-    set3(x.c0, prin(def.body[0], def.u[0].cross(def.n[0])));
-    set3(x.u1, prin(def.body[1], def.u[1]));
-    set3(x.m1, prin(def.body[1], def.m1));
+    x.z0 = kinds.d.s0.isZero(0.0);
+    x.z1 = kinds.d.s1.isZero(0.0);
+    x.na = kinds.na;
+    x.nu = kinds.nu;
+    for (int k = 0; k < kinds.na; ++k) set3(x.va[k], prin(def.body[0], kinds.va[k]));
+    for (int k = 0; k < kinds.nu; ++k) set3(x.vu[k], prin(def.body[1], kinds.vu[k]));
+    for (int r = 0; r < def.rows; ++r) {
+      x.ia[r] = kinds.ia[r];
+      x.iu[r] = kinds.iu[r];
+    }
     for (int r = 0; r < def.rows; ++r) {
       x.kp[r] = kp_[def.row + r];
       x.cp[r] = cp_[def.row + r];

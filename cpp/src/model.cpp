@@ -6,18 +6,6 @@
 
 namespace twinbody {
 
-static int joint_rows(int type) {
-  switch (type) {
-#define TB_JOINT_ROWS(id, T, kw, dim) \
-  case id:                             \
-    return joints::T::kRows;
-    TWINBODY_JOINT_TYPES(TB_JOINT_ROWS)
-#undef TB_JOINT_ROWS
-    default:
-      throw std::invalid_argument("unknown joint type id " + std::to_string(type));
-  }
-}
-
 void Model::finalize() {
   nq = nv = nc = nnorm = 0;
   for (Body& b : bodies) {
@@ -38,7 +26,7 @@ void Model::finalize() {
   }
   nmotions = 0;
   for (JointDef& j : joints) {
-    j.rows = joint_rows(j.type);
+    j.rows = joint_info(j.type).rows;
     j.row = nc;
     nc += j.rows;
     if (joint_motion(j.type)) {

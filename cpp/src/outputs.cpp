@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "twinbody/joints/prismatic2d.hpp"
+#include "twinbody/joint_list.hpp"
 
 namespace twinbody {
 
@@ -79,7 +79,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
         if (dim == 2)
           planar_coordinates(d, def, c4);
         else
-          spatial::joint_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
+          joints::spatial_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
       }
       if (mask & kOutActuators) {
         double* AF = out.actuator_force + dim * j;
@@ -110,7 +110,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
         if (dim == 2)
           planar_coordinates(d, def, c4);
         else
-          spatial::joint_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
+          joints::spatial_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c4);
         out.drive_power[ntq + i] = val * c4[a.kind == 0 ? 2 : 3];
       }
       if (!(mask & kOutActuators)) continue;

@@ -9,6 +9,7 @@
 // joint-coordinate code (spatial joints, spatial_forces.hpp's joint_coordinates).
 #include "twinbody/dae.hpp"
 #include "twinbody/dual.hpp"
+#include "twinbody/joint_list.hpp"
 #include "twinbody/spatial_forces.hpp"
 
 namespace twinbody {
@@ -41,7 +42,7 @@ void eval_probes(const Model& m, Data& d, const double* q, const double* v) {
           }
         } else {
           double c[4];
-          sp::joint_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c);
+          joints::spatial_coordinates(def, d.frame3(def.body[0]), d.frame3(def.body[1]), c);
           x = c[(rate ? 2 : 0) + p.comp];
         }
         break;
@@ -112,7 +113,7 @@ int probe_gradient(const Model& m, const Data& d, const DaeLayout& L, const Prob
     }
   }
   AD c[4];
-  sp::joint_coordinates(def, f[0], f[1], c);
+  joints::spatial_coordinates(def, f[0], f[1], c);
   const AD& r = c[(rate ? 2 : 0) + p.comp];
   for (int i = 0; i < n; ++i) val[i] = r.d[i];
   (void)d;

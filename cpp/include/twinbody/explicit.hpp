@@ -1,111 +1,18 @@
-// The FE path (paper, eqs. 1, 2, 6, 7): joints as penalty spring-dampers, bodies advanced by the
-// central-difference (explicit Newmark) scheme with half-step velocities and lumped masses.
+// The FE path's stepper (paper, eqs. 1, 2, 6, 7): joints as penalty spring-dampers
+// (penalty.hpp: lambda = kp e + cp e_dot per row, eq. 6 on point-coincidence groups; force -G^T lambda),
+// bodies advanced by the central-difference scheme with half-step velocities and lumped masses:
 //
-// Penalty forces. Joint j's rows C_j(q), minus a constant offset c_j (zero unless the run starts in
-// equilibrium, then c_j = -lambda_j(t0) / kp_j), give the penalty deflection e = C - c. The joint's
-// "multipliers" are
-//   point-coincidence rows (kPointRows; e = d = p1 - p0 - c, eq. 6-7):
-//       lambda = kp e + cp (e_hat . d_dot) e_hat          (|lambda| = kp |d| + cp d_hat . d_dot)
-//   other rows:   lambda = kp e + cp C_dot
-// and the generalized force on the bodies is -G^T lambda, exactly as for the MBD multipliers, so
-// eval_outputs() turns either into the same reaction (body[0] on body[1] at the joint point).
-// Penalty energy 1/2 kp |e|^2. At e = 0 the eq. 6 damping has no direction: it is computed as
-// cp (e . d_dot) e / (|e|^2 + eps^2) with eps a length floor far below any penalty deflection
-// (set_limits; 1e-10 x the scene's length scale from Python), so that a joint closed to rounding
-// (|e| ~ 1e-17 m at t0) gets no damping force in a random direction.
+//   v_{n+1/2} = v_{n-1/2} + dt M^-1 F_n      kick  (planar: I w' = T; spatial: the applied torque only)
+//   q_{n+1}   = q_n + dt v_{n+1/2}           drift (spatial: NO_SQUISH, exact rotations 1, 2, 3, 2, 1)
+//   F_{n+1}   = F(t_{n+1}, q_{n+1}, v)       penalty dampers see v_{n+1/2}, physical dampers and state
+//                                            laws the predicted v~_{n+1} = v_{n+1/2} + dt/2 M^-1 F_n
 //
-// Stepping n -> n+1 from (q_n, v_{n-1/2}, F_n = F(t_n, q_n, v_{n-1/2})):
-//   v_{n+1/2} = v_{n-1/2} + dt M^-1 F_n       kick (translation in the world frame, rotation in
-//                                             the body frame: planar I w' = T, eq. 2 in 2-D)
-//   q_{n+1}   = q_n + dt v_{n+1/2}            drift
-//   F_{n+1}   = F(t_{n+1}, q_{n+1}, v~_{n+1})  penalty dampers see the half step before, v_{n+1/2}
-//                                             (explicit, the paper's scheme); physical (spring)
-//                                             dampers the predicted full step v~_{n+1} = v_{n+1/2} +
-//                                             dt/2 M^-1 F_n, so that a damped scene stays second
-//                                             order (with v_{n+1/2} a damper's force is O(dt) off
-//                                             and the scheme first order: measured on a particle
-//                                             scene with a 0.7 N s/m damper, 1.8e-5 -> 9.2e-6 m per
-//                                             halving of dt; with v~: 4x per halving)
-// Full-step velocities (outputs): v_n = v_{n-1/2} + dt/2 M^-1 F_n = (v_{n-1/2} + v_{n+1/2}) / 2.
-// Start: v_{-1/2} = v_0 - dt/2 M^-1 F(t_0, q_0, v_{-1/2}), by fixed-point iteration (the penalty
-// dampers see v_{-1/2} as at every other step, the physical ones v_0; the reported v_0 is the
-// given one).
-// Energy bookkeeping: kick n changes the kinetic energy by exactly dt F_n . v_n, so the drive work
-// and the damper dissipation use the same rule, W += dt F_drive,n . v_n, D -= dt F_damp,n . v_n,
-// and at an output at step n they include the first half of kick n (dt/2 F_n . (v_{n-1/2} + v_n)/2),
-// matching the reported v_n. A spring free length that follows a time law does work
-// V(q_{n+1}, t_{n+1}) - V(q_{n+1}, t_n) per step, counted in W. The balance K + V + V_pen - W + D
-// is then constant up to the scheme's bounded O(dt^2) energy error; with penalty damping it also
-// drifts slowly, because a penalty mode near the stability limit (omega dt ~ 1.6) has a discrete
-// energy differing from K + V_pen by O((omega dt)^2 / 4): the damper work counted differs from what
-// K + V_pen loses by that fraction (squeezer, dt = 4e-6: -32 uJ over 0.5 s, 7e-6 of the energy).
-//
-// Drive laws that read the state (timefn.hpp, "State laws") are evaluated at t_n with q_n and the
-// predicted full-step velocities v~_n, those of the physical dampers (no mean over the kick: their
-// value depends on the state of that step); the Result reports their value at the output's
-// (q_n, v_n).
-// Drive laws (torques, point forces, actuators) are applied as their mean over the kick interval
-// [t_n - dt/2, t_n + dt/2] when a segment boundary of the law (a jump such as the robot's at 0.5 s
-// and 1.5 s) falls inside it (midpoint rule on each side of the boundary), else at t_n: the
-// impulse of a jump then lands in the right kick whatever the step grid, an O(dt^2) error in the
-// positions instead of O(dt) (a free body under a jumping force: exact half-step velocities, the
-// only error the drift's midpoint rule over the kink, <= |jump| dt^2 / 8 / m). v_n, the work
-// through t_n and the start (v_{-1/2}) use the mean over the first half [t_n - dt/2, t_n]
-// (KickLaws' left mode), a_n the mean over [t_n, t_n + dt/2] (right mode: at a jump, the right
-// limit, as the MBD path reports it); the second half of the kick carries the rest.
-//
-// Body update rules. A body kind supplies kick (velocity from its generalized force) and drift
-// (position and orientation); the stepper calls them per body. Planar: I w' = T, theta += dt w.
-// Spatial (paper eq. 2; explicit_spatial.cpp): the state is r, v_{n-1/2} (world), the unit
-// quaternion e of the body's principal frame and the body-frame angular momentum Pi = I w_B (the
-// stepper diagonalizes a non-principal inertia once and converts at reset/record). The rotation
-// is split as the symplectic "NO_SQUISH" / Dullweber-Reich-Leimkuhler scheme used by explicit MD
-// codes: the kick adds only the applied torque, Pi += dt R^T T_W (kinetic energy changes by
-// exactly dt T . w_n, as for translation); the gyroscopic term w x I w is the free rigid body
-// itself, integrated in the drift by the symmetric composition of exact rotations about the
-// principal axes 1, 2, 3, 2, 1 for dt/2, dt/2, dt, dt/2, dt/2 (each one the exact flow of
-// Pi_k^2 / 2 I_k: Pi rotates about e_k by -dt_k w_k, e <- e * (cos, sin e_k) of dt_k w_k / 2, so
-// |e| = 1 and |Pi| and the world angular momentum R Pi are kept exactly, up to rounding; e is
-// renormalized). Second order, time reversible, symplectic: the energy error of the free body is
-// bounded, O(dt^2), no drift. Measured on the Dzhanibekov body (I = 1, 2, 3, w = (1e-3, 2, 1e-3),
-// 20 s, dt = 1e-3): energy 2.8e-8 relative, |H - H0| 5e-13 relative; the plain explicit update
-// (w += dt I^-1 (T - w x I w) with the lagged w, e <- e * exp(dt w / 2)) drifts 2.3e-3 in energy
-// and 1.3e-3 in H, first order. A spatial scene's rows: the point-coincidence group (eq. 6, as in
-// 2-D), a . d rows (m) and a . u perpendicularity rows (dimensionless), each with its own kp, cp
-// (per row: translational rows one value, rotational rows another; Python plans them).
-//
-// Penalties that follow the effective masses (set_follow; the default when kp comes from dt):
-// joint j's effective masses m_eff (translational rows) and I_eff (rotational rows) change with
-// the configuration (the robot's arm: its transverse rows act at body 2's centre, at the lever
-// arm Y2 from body 1's centre, so m_eff falls from 59 to 6 kg as Y2 goes from 0.75 to 3.8 m and the
-// critical step at t0's kp from 4.2e-5 to 1.5e-5 s). Every kCheckEvery steps each group's kp and cp
-// are scaled by min(1, ratio / tau), ratio = m_eff(q) / m_eff(q0), tau = the safety factor: a
-// joint softens only where its effective mass fell below tau of its t0 value, its frequency then
-// staying within 1/sqrt(tau) of the planned one (stable: safety / sqrt(tau) < 1), and never gets
-// stiffer than planned (the squeezer's masses move by a few % both ways: it is left alone). The
-// robot's coupled critical step then stays within 4.13e-5 .. 4.21e-5 s (0.9 x: 3.75e-5). F_n is
-// recomputed, and the penalty energy the change moves, 1/2 (kp' - kp) e^2, is booked as
-// dissipated (energy the penalty model takes out), so the balance stays exact.
-//
-// Instability criterion (checked every step for separation; every kCheckEvery steps and at every
-// output for energy and finiteness, so that runs of any length are covered): the run stops when a
-// joint's penalty deflection exceeds max_separation (translational rows, m) or max_angle
-// (rotational rows, rad), when the energy balance (with the shadow kinetic energy, ExTotals) has
-// moved by more than energy_growth x (|K0| + |V0| + V_pen0 + |W| + |D| + |K| + |V| + V_pen) from its
-// start value, when K + V_pen + V_springs exceeds kRunaway x (|K0| + |V0| + V_pen0 + |W| + |D| +
-// |V_gravity - V_gravity0| + the energy floor) (a linear mode above its limit keeps the shadow
-// balance: its energy grows instead; a legitimate run at 0.9995 of the critical step swings by
-// 1e3 at most), when the dampers
-// have fed more than energy_growth x (|K0| + |V0| + V_pen0 + |W| + max(|K| + |V| + V_pen)) into the
-// motion (D < 0: a damper above its stability limit, e.g. a 1 kg particle on a 1000 N s/m damper
-// at dt > m/c = 1e-3 s, keeps the balance exact while K and -D grow together by 1e9 per 0.02 s,
-// which the balance test alone never sees), or when a state value is not finite. The state stays
-// at the failing step. In a scene without physical dampers every
-// joule dissipated went into the penalty dampers: when that exceeds max_dissipation x
-// (|K0| + |V0| + V_pen0 + |W| + max(|K| + |V| + V_pen)) (checked with the energy) the penalties have
-// absorbed the motion (a jammed mechanism: the stiff squeezer's preload at dt = 4e-6 loses 902 of
-// 1436 J in 0.05 s), and the run stops too. (|K| + |V| + V_pen: the largest value seen so far, so
-// that a pendulum at rest at its turning point does not look like a small energy.)
+// Outputs: v_n = (v_{n-1/2} + v_{n+1/2}) / 2; drive work W += dt F_drive,n . v_n, dissipation
+// D -= dt F_damp,n . v_n; drive laws at their mean over the kick where a segment boundary falls in
+// it (KickLaws). The run stops on separation, energy growth, runaway, damper injection, penalty
+// dissipation or a non-finite state (ExStatus). The whole scheme, its start, the penalties that follow
+// the effective masses, the instability criteria and the measurements behind each choice:
+// docs/fe-path.md.
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -152,16 +59,19 @@ struct ExPoint {
   double kp = 0, cp = 0;
 };
 
-// A spatial joint on the fast path, as a composition of row kinds (the rows of
-// joints/spatial_joints.hpp, in their order): np = 3 point-coincidence rows d = p1 - p0 (eq. 6),
-// nd = 2 rows a0 . d, b0 . d, nr = 2 rows a0 . u1, b0 . u1 (+ a0 . m1 when 3), with a0 = R0 n0,
-// b0 = R0 (u0 x n0), u1 = R1 u1, m1 = R1 m1. Body-frame vectors in the bodies' principal frames;
-// on the ground (body 0 only: g0) they are world vectors, used as they are.
+// A spatial joint on the fast path, as a composition of row kinds in this order, read from the
+// joint type's rows() (explicit_spatial_setup.cpp): np = 3 point-coincidence rows, the components
+// of d = p1 - p0 (eq. 6); nd rows a . d (a fixed in body 0); nr rows a . u (a fixed in body 0, u in
+// body 1). The distinct body-0 vectors are va[0 .. na), the body-1 vectors vu[0 .. nu); row r uses
+// va[ia[r]] (and vu[iu[r]]). Body-frame vectors in the bodies' principal frames; on the ground
+// (body 0 only: g0) they are world vectors, used as they are.
 struct ExJoint3 {
-  int j = 0, b0 = 0, b1 = 0, row = 0, np = 0, nd = 0, nr = 0;
+  static constexpr int kMaxVectors = 3;
+  int j = 0, b0 = 0, b1 = 0, row = 0, np = 0, nd = 0, nr = 0, na = 0, nu = 0;
   bool g0 = false, z0 = false, z1 = false;  // body 0 is the ground; s0, s1 are the centres
   double s0[3] = {0, 0, 0}, s1[3] = {0, 0, 0};
-  double n0[3] = {1, 0, 0}, c0[3] = {0, 1, 0}, u1[3] = {0, 0, 1}, m1[3] = {0, 1, 0};
+  double va[kMaxVectors][3] = {}, vu[kMaxVectors][3] = {};
+  int ia[kMaxJointRows] = {}, iu[kMaxJointRows] = {};
   double kp[kMaxJointRows] = {}, cp[kMaxJointRows] = {}, off[kMaxJointRows] = {};
 };
 
@@ -440,9 +350,5 @@ long ExplicitStepper::step_loop(Body* B, long nsteps, Forces forces) {
   }
   return nsteps;
 }
-
-// trailing rotational (dimensionless) rows of a joint type (joint_list.hpp)
-int joint_rot_rows(int type);
-int joint_point_rows(int type);
 
 }  // namespace twinbody

@@ -15,6 +15,7 @@
 // its derivatives by hand, including those of the 1/L in gamma). L = 0 is singular
 // (the direction u is undefined); the scene validation asks for a positive length.
 #pragma once
+#include "meta.hpp"
 #include "rows.hpp"
 
 namespace twinbody::joints {
@@ -22,6 +23,7 @@ namespace twinbody::joints {
 struct Distance2D {
   static constexpr int kRows = 1, kDim = 2;
   static constexpr int kPointRows = 0;
+  static constexpr Meta kMeta{"", "length", {}, {}, "", true};
 
   template <class T>
   static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
@@ -47,6 +49,7 @@ struct Distance2D {
 struct Distance3D : SpatialJoint<Distance3D> {
   static constexpr int kRows = 1;
   static constexpr int kPointRows = 0;
+  static constexpr Meta kMeta = Distance2D::kMeta;
   template <class B>
   static void rows(const JointDef& j, B& b) {
     b.distance(0, b.diff(b.point(1, j.s[1]), b.point(0, j.s[0])), j.par[0]);

@@ -15,6 +15,7 @@
 // translation u . d along the axis (outputs.cpp).
 #pragma once
 #include "../data.hpp"
+#include "meta.hpp"
 
 namespace twinbody::joints {
 
@@ -35,6 +36,7 @@ struct Prismatic2D {
   static constexpr int kRows = 2, kDim = 2;
   static constexpr int kPointRows = 0;
   static constexpr int kRotRows = 1;
+  static constexpr Meta kMeta{"", "axis axis1", {"translation", nullptr}, {0, 0}, "", false};
 
   template <class T>
   static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {

@@ -12,6 +12,7 @@
 // New planar types need not: a templated eval() gets them by automatic differentiation.
 #pragma once
 #include "../data.hpp"
+#include "meta.hpp"
 
 namespace twinbody::joints {
 
@@ -19,6 +20,7 @@ struct Revolute2D {
   static constexpr int kRows = 2, kDim = 2;
   // leading rows that are a point coincidence C = p1 - p0 (world): the FE path's penalty uses eq. 6 on them
   static constexpr int kPointRows = 2;
+  static constexpr Meta kMeta{"", "", {nullptr, "rotation"}, {0, 1}, "torque", true};
 
   // (frames, v) => C, G (all three columns of each body), G v, gamma
   static void eval(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, PlanarRows<double>& e) {

@@ -16,6 +16,7 @@
 // Joint coordinates (outputs, actuators): translation (R0 u0) . d, rotation
 // atan2(u . (a0 x R1 n1), a0 . R1 n1) about u = R0 u0.
 #pragma once
+#include "meta.hpp"
 #include "rows.hpp"
 
 namespace twinbody::joints {
@@ -23,6 +24,7 @@ namespace twinbody::joints {
 struct Spherical : SpatialJoint<Spherical> {
   static constexpr int kPointRows = 3;
   static constexpr int kRows = 3;
+  static constexpr Meta kMeta{"", "", {}, {}, "", true};
   template <class B>
   static void rows(const JointDef& j, B& b) {
     const auto d = b.diff(b.point(1, j.s[1]), b.point(0, j.s[0]));
@@ -48,6 +50,7 @@ struct Revolute3D : SpatialJoint<Revolute3D> {
   static constexpr int kPointRows = 3;
   static constexpr int kRows = 5;
   static constexpr int kRotRows = 2;
+  static constexpr Meta kMeta{"", "axis axis1", {"rotation", nullptr}, {1, 0}, "torque"};
   template <class B>
   static void rows(const JointDef& j, B& b) {
     Spherical::rows(j, b);
@@ -59,6 +62,7 @@ struct Cylindrical : SpatialJoint<Cylindrical> {
   static constexpr int kPointRows = 0;
   static constexpr int kRows = 4;
   static constexpr int kRotRows = 2;
+  static constexpr Meta kMeta{"", "axis axis1", {"translation", "rotation"}, {0, 1}, "force torque"};
   template <class B>
   static void rows(const JointDef& j, B& b) {
     const auto a0 = b.vector(0, j.n[0]), b0 = b.vector(0, j.u[0].cross(j.n[0]));
@@ -73,6 +77,7 @@ struct Prismatic : SpatialJoint<Prismatic> {  // cylindrical + rotation lock
   static constexpr int kPointRows = 0;
   static constexpr int kRows = 5;
   static constexpr int kRotRows = 3;
+  static constexpr Meta kMeta{"", "axis axis1", {"translation", nullptr}, {0, 0}, "force"};
   template <class B>
   static void rows(const JointDef& j, B& b) {
     Cylindrical::rows(j, b);
@@ -84,6 +89,7 @@ struct Fixed : SpatialJoint<Fixed> {  // revolute + rotation lock
   static constexpr int kPointRows = 3;
   static constexpr int kRows = 6;
   static constexpr int kRotRows = 3;
+  static constexpr Meta kMeta{};
   template <class B>
   static void rows(const JointDef& j, B& b) {
     Revolute3D::rows(j, b);

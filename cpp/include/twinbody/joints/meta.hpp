@@ -1,0 +1,40 @@
+// What a joint type declares besides its rows (static constexpr Meta kMeta; joint_list.hpp exports
+// it, Python's scene validation, compilation, Result and the generic tests read it):
+//   required, optional  the scene keys it takes beyond point1 and point2 (space-separated; the
+//                       keys' meanings: scene.py _KEY_MEANING, docs/scene-format.md)
+//   coordinates, slot   its joint coordinates: names, each in slot 0 or 1 of the outputs'
+//                       coordinate block (value c[slot], rate c[2 + slot]); a coordinate named
+//                       like a motion row type (motion-<name>, motion.hpp) may be prescribed by a
+//                       [[motion]], as it computes the same coordinate
+//   actuators           the actuator kinds it takes (force along / torque about its axis u = R0 u0)
+//   particles           its rows read points only, so that it may attach particles
+// A type that declares nothing has no keys, coordinates or actuators (the motion row types).
+#pragma once
+#include <vector>
+
+namespace twinbody::joints {
+
+struct Meta {
+  const char* required = "";
+  const char* optional = "";
+  const char* coordinates[2] = {nullptr, nullptr};
+  int slot[2] = {0, 0};
+  const char* actuators = "";
+  bool particles = false;
+};
+
+}  // namespace twinbody::joints
+
+namespace twinbody {
+
+// A joint type as the core describes it (joint_list.cpp: one entry per line of joint_list.hpp, by id)
+struct JointInfo {
+  int id = 0, dim = 0;
+  const char* keyword = "";
+  int rows = 0, point_rows = 0, rot_rows = 0, motion = 0;
+  joints::Meta meta;
+};
+const std::vector<JointInfo>& joint_infos();
+const JointInfo& joint_info(int type);  // throws std::invalid_argument for an unknown id
+
+}  // namespace twinbody
