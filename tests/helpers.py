@@ -36,6 +36,23 @@ def assert_same_arithmetic(a, b, scale=None):
     assert np.all(d <= tol), np.max(d - tol)
 
 
+def joint_fields(dim: int, jtype: str, axis, key: str = "axis") -> dict:
+    """The keys a joint type takes besides its points, as the core's joint list declares them
+    (scene.JOINT_FIELDS), for a joint with axis ``axis`` (``key`` "axis": the world frame at t = 0;
+    "axis1": body1's frame, then body1 must start unrotated where axis2 is needed): axis2 where the
+    type needs one, a unit vector perpendicular to the axis. Distances take their default length."""
+    from twinbody.scene import JOINT_FIELDS
+
+    spec = JOINT_FIELDS[dim][jtype]
+    keys = spec["required"] + spec["optional"]
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    out = {key: a.tolist()} if "axis" in keys else {}
+    if "axis2" in keys:
+        n = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        out["axis2"] = (n / np.linalg.norm(n)).tolist()
+    return out
+
+
 def fd_jacobian(sys, t, y, yp, cj):
     """dF/dy + cj dF/dy' by central differences, h = 1e-6 max(|y_j|, 0.01)."""
     n = sys.n

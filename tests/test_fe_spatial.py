@@ -16,11 +16,12 @@ import pytest
 
 import twinbody as tb
 from twinbody.model import quat_to_matrix
+from twinbody.scene import JOINT_INFO
 from twinbody.solvers import explicit, penalty
 
 from oracles import robot as robot_oracle
 from test_spatial_mbd import _double_pendulum, _free_body, _joint_coordinates
-from helpers import amplification_matrix, fe_allocations, flutter_radius
+from helpers import amplification_matrix, fe_allocations, flutter_radius, joint_fields
 
 DT = 3.75e-5              # the paper's FE step for the robot
 ROBOT_T = np.linspace(0.0, 2.0, 201)
@@ -342,16 +343,16 @@ def _chain(jtype: str) -> tb.Scene:
     s.add_body("A", mass=2.0, inertia=[0.05, 0.2, 0.22], position=[0.5, 0.0, 0.0], angular_velocity=[0.0, 0.0, 3.0],
                velocity=[0.0, 1.5, 0.0], points={"o": [-0.5, 0.0, 0.0], "p": [0.5, 0.0, 0.0]})
     axis = list(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
-    sb = [0.0, -0.4, 0.0] if jtype in ("spherical", "revolute", "fixed") else [0.0, 0.0, 0.0]
+    sb = [0.0, -0.4, 0.0] if JOINT_INFO[3][jtype]["point_rows"] else [0.0, 0.0, 0.0]
     s.add_body("B", mass=1.0, inertia=[0.03, 0.01, 0.035], position=[1.0 - sb[0], -sb[1], -sb[2]],
                velocity=[0.0, 3.0, 0.0], angular_velocity=[0.0, 0.0, 3.0], points={"p": sb})
     s.add_joint("pivot", "revolute", "ground", "A", point1="O", point2="o", axis=[0.0, 0.0, 1.0])
-    fields = {"axis1": axis} if jtype in ("revolute", "cylindrical", "prismatic") else {}
-    s.add_joint("j", jtype, "A", "B", point1="p", point2="p", **fields)
+    s.add_joint("j", jtype, "A", "B", point1="p", point2="p", **joint_fields(3, jtype, axis, key="axis1"))
     return s
 
 
-@pytest.mark.parametrize("jtype", ["spherical", "revolute", "cylindrical", "prismatic", "fixed"])
+# every spatial joint type of the joint list whose points coincide (a distance joint holds them apart)
+@pytest.mark.parametrize("jtype", sorted(kw for kw, i in JOINT_INFO[3].items() if "length" not in i["optional"]))
 def test_every_spatial_joint_type_against_the_mbd_path(jtype):
     """Each spatial joint type on the FE path (its fast kernel) against the MBD path (rtol 1e-9)
     and against the generic rows (eval_joints and G), 0.3 s at dt = 2e-5: B's position within

@@ -11,10 +11,10 @@ import pytest
 import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene, quat_to_matrix
-from twinbody.scene import AXIS_JOINTS
+from twinbody.scene import ACTUATOR_KINDS, MOTION_COORDINATES
 from twinbody.solvers import ida
 
-from helpers import check_ida_jacobian
+from helpers import check_ida_jacobian, joint_fields
 from oracles import robot as robot_oracle
 
 ROBOT_TIMES = [0.5, 1.0, 1.5, 2.0]
@@ -25,9 +25,11 @@ def _rand_quat(rng):
     return list(e / np.linalg.norm(e))
 
 
-# a motion row type's joint: one that has its coordinate (motion-rotation/3 on a cylindrical joint)
-MOTION_BASE = {("motion-rotation", 2): "revolute", ("motion-translation", 2): "prismatic",
-               ("motion-rotation", 3): "cylindrical", ("motion-translation", 3): "cylindrical"}
+# a motion row type's joint: one that has its coordinate, the one with the most coordinates
+# (motion-rotation/3 on a cylindrical joint; scene.MOTION_COORDINATES, from the joint list)
+MOTION_BASE = {(f"motion-{c}", dim): max((kw for kw, cs in MOTION_COORDINATES[dim].items() if c in cs),
+                                         key=lambda kw: (len(MOTION_COORDINATES[dim][kw]), kw))
+               for dim in (2, 3) for c in ("rotation", "translation")}
 
 
 def _two_body_scene(jtype: str, rng, dim: int) -> tb.Scene:
@@ -47,9 +49,7 @@ def _two_body_scene(jtype: str, rng, dim: int) -> tb.Scene:
         else:
             s.add_body(name, mass=1.0 + rng.random(), inertia=0.3, position=list(rng.normal(size=2)),
                        angle=float(rng.normal()), points={"p": list(rng.normal(size=2))})
-    axis = [0.3, -0.5, 0.8][:dim]
-    fields = {"axis": list(np.array(axis) / np.linalg.norm(axis))} if jtype in AXIS_JOINTS[dim] else {}
-    s.add_joint("j", jtype, "A", "B", point1="p", point2="p", **fields)
+    s.add_joint("j", jtype, "A", "B", point1="p", point2="p", **joint_fields(dim, jtype, [0.3, -0.5, 0.8][:dim]))
     return s
 
 
@@ -125,8 +125,7 @@ def _all_elements_scene(jtype: str, rng) -> tb.Scene:
     for name in ("A", "B", "C"):
         s.add_body(name, mass=1.0 + rng.random(), inertia=list(1.0 + rng.random(3)), position=list(rng.normal(size=3)),
                    orientation=_rand_quat(rng), points={"p": list(rng.normal(size=3)), "q": list(rng.normal(size=3))})
-    axis = {"axis": list(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))} \
-        if jtype in ("revolute", "cylindrical", "prismatic") else {}
+    axis = joint_fields(3, jtype, [0.3, -0.5, 0.8])
     s.add_joint("g", jtype, "ground", "A", point1="O", point2="p", **axis)
     s.add_joint("j", jtype, "A", "B", point1="q", point2="p", **axis)
     s.add_joint("k", "fixed", "B", "C", point1="q", point2="p")
@@ -134,9 +133,9 @@ def _all_elements_scene(jtype: str, rng) -> tb.Scene:
     s.add_spring("sC", "C", "q", "ground", "O", stiffness=25.0, damping=1.5)
     s.add_torque("tq", "A", "2*sin(10*t) + 1", reaction_body="C").axis = [0.6, 0.0, -0.8]
     s.add_force("f", "B", [0.1, 0.05, -0.2], ["1 + t", "-2*cos(t)", "0.5"])
-    if jtype in ("cylindrical", "prismatic"):
+    if "force" in ACTUATOR_KINDS[3][jtype]:
         s.add_actuator("af", "j", "force", "3 + t")
-    if jtype in ("cylindrical", "revolute"):
+    if "torque" in ACTUATOR_KINDS[3][jtype]:
         s.add_actuator("at", "j", "torque", "-1.5 + t")
     return s
 

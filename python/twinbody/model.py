@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scene import AXIS_JOINTS, CENTRE, GROUND, MOTION_COORDINATES, Scene, inertia_matrix
+from .scene import AXIS_JOINTS, CENTRE, GROUND, JOINT_FIELDS, MOTION_COORDINATES, Scene, inertia_matrix
 from .statelaw import INPUT, input_value, resolve
 from .timelaw import CompiledLaw, compile_law, derivative
 
@@ -243,11 +243,11 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         type_id, _rows = _core.joint_types[key]
         s0, s1 = _pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))
         jd = {"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]], "s": [s0, s1], "par": []}
-        if j.type == "distance":
+        if "length" in JOINT_FIELDS[scene.dimension][j.type]["optional"]:  # par[0]: default the initial distance
             L_init = float(np.linalg.norm(_world(scene, j.body2, s1) - _world(scene, j.body1, s0)))
             length = L_init if j.length is None else float(j.length)
             if not length > 0:
-                raise SceneError(f"the two points of distance joint {j.name!r} coincide at t = 0: give a "
+                raise SceneError(f"the two points of {j.type} joint {j.name!r} coincide at t = 0: give a "
                                  "positive length (a rod of zero length has no direction)",
                                  path=f"joint {j.name!r}.length")
             jd["par"] = [length]
@@ -416,7 +416,8 @@ def _perpendicular(u: np.ndarray) -> np.ndarray:
 
 def _axis_frames(scene: Scene, j) -> dict:
     """Axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp;
-    planar joints: prismatic2d.hpp)."""
+    planar joints: prismatic2d.hpp). The reference n is the joint's axis2 where it has one (a second
+    axis, world frame at t = 0), else the body axis least aligned with u."""
     R0, R1 = body_rotation(scene, j.body1), body_rotation(scene, j.body2)
     if getattr(j, "axis", None) is not None:
         uw = np.asarray(_pt(j.axis), float)
@@ -429,6 +430,15 @@ def _axis_frames(scene: Scene, j) -> dict:
     if scene.dimension == 2:  # planar (prismatic2d.hpp): m1 along the in-plane normal z x u at t = 0
         z = np.array([0.0, 0.0, 1.0])
         return {"u": [list(u0), list(u1)], "n": [list(z), list(z)], "m1": list(R1.T @ (R0 @ np.cross(z, u0)))}
-    n0, n1 = _perpendicular(u0), _perpendicular(u1)
+    if getattr(j, "axis2", None) is not None:
+        nw = np.asarray(_pt(j.axis2), float)
+        if abs(nw @ uw) > 1e-9 * np.linalg.norm(nw):
+            raise SceneError(f"axis2 {list(j.axis2)!r} of joint {j.name!r} is not perpendicular to its axis "
+                             f"{uw.tolist()!r} at t = 0 (their dot product is {nw @ uw:.3g}): give a direction "
+                             "perpendicular to it", path=f"joint {j.name!r}.axis2")
+        nw = nw / np.linalg.norm(nw)
+        n0, n1 = R0.T @ nw, R1.T @ nw
+    else:
+        n0, n1 = _perpendicular(u0), _perpendicular(u1)
     m1 = R1.T @ (R0 @ np.cross(u0, n0))
     return {"u": [list(u0), list(u1)], "n": [list(n0), list(n1)], "m1": list(m1)}

@@ -258,10 +258,10 @@ def generic(scene: Scene) -> Profile:
         plots.append(PlotSpec("velocities", "Particle velocities", "",
                               [(("body", b, "velocity"), k, f"{b} v{a} [m/s]") for b in particles
                                for k, a in enumerate(axes)]))
-    from .result import JOINT_COORDINATES
+    from .result import COORDINATE_LABELS
 
-    coords = [(j.name, k, "m" if c == 0 else "rad") for j in scene.joints
-              for k, c in enumerate(JOINT_COORDINATES.get(j.type, ()))]
+    coords = [(j.name, k, label.split("[")[1].rstrip("]")) for j in scene.joints
+              for k, label in enumerate(COORDINATE_LABELS.get(j.type, ()))]
     if not planar and coords:
         plots.append(PlotSpec("joint-coordinates", "Joint coordinates", "",
                               [(("coord", j, k), None, f"{j} coordinate {k} [{u}]") for j, k, u in coords[:6]]))

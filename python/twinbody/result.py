@@ -27,6 +27,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import _core
 from .errors import TwinbodyError
 
 # the columns a solver records; names as in the HDF5 file
@@ -150,10 +151,26 @@ class JointView:
         return self.torque + self.actuator_torque
 
 
-# which joint coordinates each joint type has: indices into (translation, rotation)
-JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": (),
-                     "distance": ()}
-_COORDINATE = {0: "translation [m]", 1: "rotation [rad]"}  # their CSV columns
+def _coordinate_tables():
+    """The joint coordinates each joint type has, as the core's joint list declares them
+    (_core.joint_info): slots into the coordinate block (slot 0, slot 1, their rates), in the type's
+    order, and their CSV labels ("<name> [m]" for translations, "<name> [rad]" for rotations). A
+    keyword names the same coordinates in both dimensions (the Result names types by keyword)."""
+    slots: dict[str, tuple[int, ...]] = {}
+    labels: dict[str, tuple[str, ...]] = {}
+    for key, info in _core.joint_info.items():
+        if info["motion"]:
+            continue
+        kw = key.rsplit("/", 1)[0]
+        s = tuple(slot for _, slot in info["coordinates"])
+        lab = tuple(f"{n} [{'m' if n.startswith('translation') else 'rad'}]" for n, _ in info["coordinates"])
+        if slots.setdefault(kw, s) != s or labels.setdefault(kw, lab) != lab:
+            raise AssertionError(f"joint type {kw!r} names other coordinates in 2-D and 3-D (joint_list.hpp)")
+    return slots, labels
+
+
+# which joint coordinates each joint type has: slots into (translation, rotation) of the coordinate block
+JOINT_COORDINATES, COORDINATE_LABELS = _coordinate_tables()
 
 
 @dataclass
@@ -746,8 +763,8 @@ class Result:
             else:  # planar: the moment about z (a revolute joint's is zero to rounding; a prismatic joint's is not)
                 cols[f"joint {j}.Mz [N m]"] = v.torque
             types = self.names.get("joint_types") or ["revolute"] * len(self.names["joints"])
-            for k, c in enumerate(JOINT_COORDINATES.get(types[self.names["joints"].index(j)], ())):
-                cols[f"joint {j}.{_COORDINATE[c]}"] = v.coordinates[:, k]
+            for k, label in enumerate(COORDINATE_LABELS.get(types[self.names["joints"].index(j)], ())):
+                cols[f"joint {j}.{label}"] = v.coordinates[:, k]
             cols[f"joint {j}.violation [m]"] = v.violation
         for s in self.names["springs"]:
             v = self.spring(s)
@@ -899,10 +916,14 @@ class Result:
                   if joints else np.zeros((n, 0, 3 if dim == 3 else 1)))
         coords, types = nan(len(joints), 4), []
         for i, j in enumerate(joints):
-            have = [c for c, label in _COORDINATE.items() if f"joint {j}.{label}" in col]
-            for c in have:
-                coords[:, i, c] = col[f"joint {j}.{_COORDINATE[c]}"]
-            types.append({(0, 1): "cylindrical", (1,): "revolute", (0,): "prismatic"}.get(tuple(have), "unknown"))
+            # the joint type whose coordinate labels the file has (none, or several alike: "unknown")
+            found = [kw for kw, labels in COORDINATE_LABELS.items()
+                     if labels and all(f"joint {j}.{label}" in col for label in labels)]
+            found = [kw for kw in found if len(COORDINATE_LABELS[kw]) == max(len(COORDINATE_LABELS[k]) for k in found)]
+            kw = found[0] if len(found) == 1 else "unknown"
+            for slot, label in zip(JOINT_COORDINATES.get(kw, ()), COORDINATE_LABELS.get(kw, ())):
+                coords[:, i, slot] = col[f"joint {j}.{label}"]
+            types.append(kw)
         springs = [h[len("spring "):-len(".length [m]")] for h in header if h.startswith("spring ") and h.endswith(".length [m]")]
         sv = nan(len(springs), 4)
         for i, sname in enumerate(springs):

@@ -18,32 +18,41 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import _core
 from .errors import SceneError
 from .timelaw import compile_law
 
 GROUND = "ground"
 
-# Joint keywords a scene may use per dimension, and the fields each takes besides name/body1/body2.
-# Joints with an axis (spatial ones, the planar prismatic) take it in the world frame at t = 0
-# (``axis``) or in body1's frame (``axis1``).
-_AXIS = {"required": ("point1", "point2"), "optional": ("axis", "axis1")}
-_DISTANCE = {"required": ("point1", "point2"), "optional": ("length",)}
-JOINT_FIELDS: dict[int, dict[str, dict[str, tuple[str, ...]]]] = {
-    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE,
-        "prismatic": _AXIS},
-    3: {"revolute": _AXIS, "cylindrical": _AXIS, "prismatic": _AXIS,
-        "spherical": {"required": ("point1", "point2"), "optional": ()},
-        "fixed": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE},
-}
-AXIS_JOINTS = {2: {"prismatic"}, 3: {"revolute", "cylindrical", "prismatic"}}
-# The joint coordinates a [[motion]] may prescribe, per dimension and joint type (the first is the
-# default when the motion names none)
-MOTION_COORDINATES = {2: {"revolute": ("rotation",), "prismatic": ("translation",)},
-                      3: {"revolute": ("rotation",), "cylindrical": ("translation", "rotation"),
-                          "prismatic": ("translation",)}}
+# Joint types come from the core's one joint list (cpp/include/twinbody/joint_list.hpp): each
+# type's header declares its scene keys, joint coordinates, actuator kinds and whether it constrains
+# points only, and the core exports them (_core.joint_info, "keyword/dimension"); the tables below
+# are read from it. Motion row types (motion-<coordinate>, joints/motion.hpp) are not scene keywords.
+# Keys: point1, point2; axis (world frame at t = 0) or axis1 (body1's frame), the joint axis;
+# axis2, a second direction perpendicular to it (world frame at t = 0); length (m).
+JOINT_INFO: dict[int, dict[str, dict]] = {2: {}, 3: {}}
+for _key, _info in _core.joint_info.items():
+    if not _info["motion"]:
+        JOINT_INFO[int(_key.rsplit("/", 1)[1])][_key.rsplit("/", 1)[0]] = _info
+# the fields each joint type takes besides name/body1/body2
+JOINT_FIELDS = {dim: {kw: {"required": i["required"], "optional": i["optional"]} for kw, i in t.items()}
+                for dim, t in JOINT_INFO.items()}
+AXIS_JOINTS = {dim: {kw for kw, i in t.items() if "axis" in i["optional"]} for dim, t in JOINT_INFO.items()}
+# The joint coordinates a [[motion]] may prescribe, per dimension and joint type: those with a motion
+# row type (the first is the default when the motion names none)
+MOTION_COORDINATES = {dim: {kw: c for kw, i in t.items()
+                            if (c := tuple(n for n, _ in i["coordinates"] if f"motion-{n}/{dim}" in _core.joint_info))}
+                      for dim, t in JOINT_INFO.items()}
 # Joint types that constrain only points, so that they may attach to particles (point masses
 # without orientation). A planar revolute qualifies too: on a particle it is a point coincidence.
-POINT_JOINTS = {2: {"revolute", "distance"}, 3: {"spherical", "distance"}}
+POINT_JOINTS = {dim: {kw for kw, i in t.items() if i["particles"]} for dim, t in JOINT_INFO.items()}
+# the actuator kinds (force along the axis, torque about it) each joint type takes
+ACTUATOR_KINDS = {dim: {kw: i["actuators"] for kw, i in t.items()} for dim, t in JOINT_INFO.items()}
+_KEY_MEANING = {"point1": "a point of body1", "point2": "a point of body2",
+                "axis": "the joint axis, world frame at t = 0", "axis1": "the joint axis in body1's frame",
+                "axis2": "a unit vector perpendicular to the axis, world frame at t = 0",
+                "length": "a length, m"}
+JOINT_KEYS = tuple(_KEY_MEANING)  # every key some joint type takes
 BODY_KINDS = ("rigid", "particle")
 CENTRE = "centre"  # the implicit point at every body's centre of mass (a particle's only point)
 
@@ -82,6 +91,7 @@ class Joint:
     point2: Any = None
     axis: Any = None    # spatial: joint axis, world frame at t = 0
     axis1: Any = None   # spatial: joint axis in body1's frame (instead of axis)
+    axis2: Any = None   # a second axis, perpendicular to the first, world frame at t = 0 (universal)
     length: Any = None  # distance joint: rod length, m (default: the initial distance)
 
 
@@ -520,7 +530,7 @@ class Scene:
                     p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
                           f"allowed: {sorted(JOINT_FIELDS[dim])}")
                 # an unknown type: check only the keys no joint type has (the fields of Joint)
-                spec = {"required": (), "optional": ("point1", "point2", "axis", "axis1", "length")}
+                spec = {"required": (), "optional": JOINT_KEYS}
             _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
                         optional=spec["optional"])
             s.joints.append(Joint(str(j.get("name", f"joint{i}")), str(jtype), str(j.get("body1", "")),
@@ -669,6 +679,15 @@ class Scene:
             unique("joint", path, j.name)
             if j.type not in JOINT_FIELDS[dim]:
                 continue
+            spec = JOINT_FIELDS[dim][j.type]
+            for k in spec["required"]:
+                if k not in ("point1", "point2") and getattr(j, k) is None:
+                    p.add(f"{path}.{k}", f"joint {j.name!r} ({j.type}) needs {k} ({_KEY_MEANING[k]})")
+            if "axis2" in spec["required"] + spec["optional"] and j.axis2 is not None \
+                    and _check_vector(p, f"{path}.axis2", j.axis2, dim):
+                nrm = math.sqrt(sum(x * x for x in j.axis2))
+                if abs(nrm - 1.0) > 1e-9:
+                    p.add(f"{path}.axis2", f"{j.axis2!r}: must be a unit vector (norm {nrm:.9g})")
             if j.type in AXIS_JOINTS[dim]:
                 given = [k for k in ("axis", "axis1") if getattr(j, k) is not None]
                 if len(given) != 1:
@@ -690,7 +709,7 @@ class Scene:
                 if particle(bn) and j.type not in POINT_JOINTS[dim]:
                     p.add(f"{path}.{k}", f"{bn!r} is a particle (no orientation): a {j.type} joint constrains "
                           f"rotations; particles take {' or '.join(sorted(POINT_JOINTS[dim]))} joints")
-            if j.type == "distance" and j.length is not None and (not _finite(j.length) or j.length <= 0):
+            if "length" in spec["optional"] and j.length is not None and (not _finite(j.length) or j.length <= 0):
                 p.add(f"{path}.length", f"{j.length!r}: must be a positive number of m (omit it to use the "
                       "initial distance between the two points)")
         for i, s in enumerate(self.springs):
@@ -737,9 +756,7 @@ class Scene:
             elif a.kind not in ("force", "torque"):
                 p.add(f"{path}.kind", f"{a.kind!r}: must be 'force' (along the joint axis) or 'torque' (about it)")
             else:
-                allowed = {2: {"revolute": ("torque",)},
-                           3: {"revolute": ("torque",), "cylindrical": ("force", "torque"),
-                               "prismatic": ("force",)}}[dim].get(j.type, ())
+                allowed = ACTUATOR_KINDS[dim].get(j.type, ())
                 if a.kind not in allowed:
                     p.add(f"{path}.kind", f"{a.kind!r}: a {j.type} joint ({a.joint!r}) takes "
                           f"{' or '.join(allowed) or 'no'} actuators")

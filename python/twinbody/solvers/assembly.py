@@ -420,7 +420,7 @@ def assembled_scene(scene, *, mode: str = "accept"):
     length they had as written (their default), so that the copy is the same mechanism."""
     from .. import _core
     from ..model import compile_scene
-    from ..scene import load_scene
+    from ..scene import JOINT_FIELDS, load_scene
     from .ida import displace
 
     scene = load_scene(scene)
@@ -444,7 +444,7 @@ def assembled_scene(scene, *, mode: str = "accept"):
         else:
             body.angle, body.angular_velocity = float(q[iq + 2]), float(v[iv + 2])
     for j, jd in zip(out.joints, cs.model["joints"]):
-        if j.type == "distance" and j.length is None:
+        if "length" in JOINT_FIELDS[d][j.type]["optional"] and j.length is None:
             j.length = float(jd["par"][0])
     for s, sd in zip(out.springs, cs.model["springs"]):
         if s.free_length is None:
