@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import twinbody as tb
+from twinbody.result import COORDINATE_LABELS
 
 GRID = tuple(k / 10000 for k in range(301))
 
@@ -104,8 +105,8 @@ def test_csv_reads_back(case, tmp_path):
     back = tb.Result.load(res.save(tmp_path / "run.csv"))
     assert back.names["bodies"] == res.names["bodies"] and back.body_kinds == res.body_kinds
     assert back.body_layout == res.body_layout and back.names["drives"] == res.names["drives"]
-    assert back.names["joint_types"] == [t if t in ("cylindrical", "revolute", "prismatic") else "unknown"
-                                         for t in res.names["joint_types"]]
+    # a CSV names a joint's type by its coordinate columns: types without coordinates are "unknown"
+    assert back.names["joint_types"] == [t if COORDINATE_LABELS.get(t) else "unknown" for t in res.names["joint_types"]]
     assert np.array_equal(back.t, res.t) and np.array_equal(back.q, res.q) and np.array_equal(back.v, res.v)
     for j in res.names["joints"]:
         for attr in ("force", "torque", "violation", "coordinates"):
