@@ -25,6 +25,7 @@
 #include "joints/prismatic2d.hpp"
 #include "joints/revolute2d.hpp"
 #include "joints/spatial_joints.hpp"
+#include "joints/universal.hpp"
 #include "spatial_forces.hpp"
 
 #include <type_traits>
@@ -70,7 +71,8 @@ struct OwnCoordinates<J, T,
   X(9, MotionRotation2D, "motion-rotation", 2)       \
   X(10, MotionTranslation2D, "motion-translation", 2) \
   X(11, MotionRotation3D, "motion-rotation", 3)       \
-  X(12, MotionTranslation3D, "motion-translation", 3)
+  X(12, MotionTranslation3D, "motion-translation", 3) \
+  X(13, Universal, "universal", 3)
 
 namespace twinbody::joints {
 
