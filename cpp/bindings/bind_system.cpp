@@ -154,7 +154,7 @@ Model model_from_dict(const py::dict& d) {
   for (auto& t : m.torques) check_law(t.law);
   for (auto& a : m.actuators) check_law(a.law);
   for (auto& j : m.joints)
-    if (joint_motion(j.type))
+    if (joint_info(j.type).motion)
       for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);

@@ -73,18 +73,6 @@ void eval_joints(const Model& m, Data& d, double t) {
   }
 }
 
-int joint_motion(int type) {
-  switch (type) {
-#define TB_JOINT_MOTION(id, T, kw, dim) \
-  case id:                               \
-    return MotionOf<T>::value;
-    TWINBODY_JOINT_TYPES(TB_JOINT_MOTION)
-#undef TB_JOINT_MOTION
-    default:
-      return 0;
-  }
-}
-
 // Does a planar joint type hand-code its second-order terms (a static second())?
 template <class J, class = void>
 struct HasSecond : std::false_type {};

@@ -177,7 +177,7 @@ class JointJacobian {
   JointJacobian(const Model& m, const Data& d, const DaeLayout& L, const JointDef& def, const double* y,
                 const double* yp, double cj, const Needs& n, Acc& acc)
       : L_(L), def_(def), cj_(cj), n_(n), acc_(acc), lam_(y + L.il + def.row),
-        mu_(L.im >= 0 ? y + L.im + def.row : nullptr), work_(L.iw >= 0 && joint_motion(def.type)) {
+        mu_(L.im >= 0 ? y + L.im + def.row : nullptr), work_(L.iw >= 0 && joint_info(def.type).motion) {
     if (work_) n_.rate = true;  // the work row's d(lambda G v)/dq
     for (int k = 0; k < 2; ++k) {
       S_[k] = make_slot(m, d, L, def.body[k], y, yp);

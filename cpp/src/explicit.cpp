@@ -58,7 +58,7 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   drive_tmp_.assign(6 * nb, 0.0);
   for (const JointDef& def : m.joints) {
     nrot_.push_back(joint_info(def.type).rot_rows);
-    motion_.push_back(joint_motion(def.type));
+    motion_.push_back(joint_info(def.type).motion);
   }
   if (m.dim == 3) {
     spatial_ = true;
@@ -249,6 +249,33 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
 }
 
+// A joint on the generic path (both body kinds), from its rows in d_.joints (eval_joints): the
+// deflections ee = C - c, the multipliers l and their damper parts ld (penalty.hpp), the motions'
+// anchor power
+void ExplicitStepper::generic_rows(int j, double t, double* ee, double* l, double* ld) {
+  const JointDef& def = m_.joints[j];
+  const JointEval& ev = d_.joints[j];
+  const double* kp = kp_.data() + def.row;
+  const double* cp = cp_.data() + def.row;
+  const int pr = joint_info(def.type).point_rows;
+  for (int r = 0; r < def.rows; ++r) ee[r] = ev.C[r] - off_[def.row + r];
+  if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
+  if (m_.dim == 3)
+    penalty::joint_rows<3>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
+  else
+    penalty::joint_rows<2>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
+}
+
+// record mode: a generic joint's multipliers, deflections and penalty energy
+void ExplicitStepper::generic_record(int j, const double* ee, const double* l, double* lam, double* e, double& vpen) const {
+  const JointDef& def = m_.joints[j];
+  for (int r = 0; r < def.rows; ++r) {
+    lam[def.row + r] = l[r];
+    e[def.row + r] = ee[r];
+    vpen += penalty::row_energy(kp_[def.row + r], ee[r]);
+  }
+}
+
 // Every joint type through the core: eval_joints() (C, G blocks, G v) and -G^T lambda.
 void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
   sync_frames();
@@ -257,17 +284,10 @@ void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpe
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
     const JointEval& ev = d_.joints[j];
-    const double* kp = kp_.data() + def.row;
-    const double* cp = cp_.data() + def.row;
-    const int pr = joint_info(def.type).point_rows;
     double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
+    generic_rows(j, t, ee, l, ld);
     double e2 = 0.0;
-    for (int r = 0; r < def.rows; ++r) {
-      ee[r] = ev.C[r] - off_[def.row + r];
-      e2 += ee[r] * ee[r];
-    }
-    if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
-    penalty::joint_rows<2>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
+    for (int r = 0; r < def.rows; ++r) e2 += ee[r] * ee[r];
     if (!(e2 <= max_sep2_)) {
       if (!(e2 <= flag_val)) flag_val = e2;
       flag = j;
@@ -289,13 +309,7 @@ void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpe
       B.dfy += fd[1];
       B.dtq += fd[2];
     }
-    if (record) {
-      for (int r = 0; r < def.rows; ++r) {
-        lam[def.row + r] = l[r];
-        e[def.row + r] = ee[r];
-        vpen += penalty::row_energy(kp[r], ee[r]);
-      }
-    }
+    if (record) generic_record(j, ee, l, lam, e, vpen);
   }
 }
 

@@ -8,7 +8,6 @@
 #include <cmath>
 
 #include "twinbody/explicit.hpp"
-#include "twinbody/joints/meta.hpp"
 #include "twinbody/penalty.hpp"
 
 namespace twinbody {
@@ -486,17 +485,11 @@ void ExplicitStepper::eval_generic3(double t, double* lam, double* e, double& vp
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
     const JointEval& ev = d_.joints[j];
-    const double* kp = kp_.data() + def.row;
-    const double* cp = cp_.data() + def.row;
-    const int pr = joint_info(def.type).point_rows, nt = def.rows - nrot_[j];
+    const int nt = def.rows - nrot_[j];
     double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
+    generic_rows(j, t, ee, l, ld);
     double et2 = 0.0, er2 = 0.0;
-    for (int r = 0; r < def.rows; ++r) {
-      ee[r] = ev.C[r] - off_[def.row + r];
-      (r < nt ? et2 : er2) += ee[r] * ee[r];
-    }
-    if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
-    penalty::joint_rows<3>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
+    for (int r = 0; r < def.rows; ++r) (r < nt ? et2 : er2) += ee[r] * ee[r];
     if (!(et2 <= max_sep2_) || !(er2 <= max_ang2_)) {
       const double v = std::max(et2 / max_sep2_, er2 / max_ang2_);
       if (!(v <= flag_val)) flag_val = v;
@@ -522,13 +515,7 @@ void ExplicitStepper::eval_generic3(double t, double* lam, double* e, double& vp
         B.dt[i] += tdw[i];
       }
     }
-    if (record) {
-      for (int r = 0; r < def.rows; ++r) {
-        lam[def.row + r] = l[r];
-        e[def.row + r] = ee[r];
-        vpen += penalty::row_energy(kp[r], ee[r]);
-      }
-    }
+    if (record) generic_record(j, ee, l, lam, e, vpen);
   }
 }
 

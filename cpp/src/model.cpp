@@ -29,7 +29,7 @@ void Model::finalize() {
     j.rows = joint_info(j.type).rows;
     j.row = nc;
     nc += j.rows;
-    if (joint_motion(j.type)) {
+    if (joint_info(j.type).motion) {
       ++nmotions;
     } else if (nmotions) {
       throw std::invalid_argument("joint '" + j.name + "' after a motion row: motions come after the joints");

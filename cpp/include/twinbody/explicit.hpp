@@ -218,6 +218,8 @@ class ExplicitStepper {
   template <bool kRecord>
   void eval_forces3(double t, double* lam, double* e, ExTotals* tot);  // explicit_spatial.cpp
   void eval_generic(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
+  void generic_rows(int j, double t, double* ee, double* l, double* ld);  // both body kinds (explicit.cpp)
+  void generic_record(int j, const double* ee, const double* l, double* lam, double* e, double& vpen) const;
   void eval_generic3(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val);
   void init_elements();                                                 // explicit_setup.cpp
   void init_spatial();                                                  // explicit_spatial.cpp
@@ -253,7 +255,7 @@ class ExplicitStepper {
   std::vector<ExJoint3> j3_;
   std::vector<int> generic_;  // joints on the generic path
   std::vector<int> nrot_;     // per joint: trailing rotational rows
-  std::vector<int> motion_;   // per joint: joint_motion() of its type
+  std::vector<int> motion_;   // per joint: JointInfo::motion of its type
   // the motions' anchor power at the last force evaluation (a work rate like F_drive . v_n)
   double anchor_power_ = 0.0;
   std::vector<double> kp_, cp_, off_;  // per row, in use

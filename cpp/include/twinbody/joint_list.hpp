@@ -32,22 +32,6 @@
 #include <utility>
 
 namespace twinbody::joints {
-template <class J, class = void>
-struct RotRowsOf {
-  static constexpr int value = 0;
-};
-template <class J>
-struct RotRowsOf<J, std::void_t<decltype(J::kRotRows)>> {
-  static constexpr int value = J::kRotRows;
-};
-template <class J, class = void>
-struct MetaOf {
-  static constexpr Meta value{};
-};
-template <class J>
-struct MetaOf<J, std::void_t<decltype(J::kMeta)>> {
-  static constexpr Meta value = J::kMeta;
-};
 template <class J, class T, class = void>
 struct OwnCoordinates : std::false_type {};
 template <class J, class T>

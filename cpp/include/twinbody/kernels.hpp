@@ -2,6 +2,7 @@
 #pragma once
 #include "accum.hpp"
 #include "data.hpp"
+#include "joints/meta.hpp"
 
 namespace twinbody {
 
@@ -11,9 +12,6 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v);
 // (t, frames) => Data.joints: C, G blocks, G v, gamma (t enters the motion rows only: their law
 // L(t) in C, L'(t) in G v, L''(t) in gamma; G and every derivative with respect to q, v are t-free)
 void eval_joints(const Model& m, Data& d, double t);
-
-// 0: a joint type that is not a motion row; 1: a translation motion, 2: a rotation motion
-int joint_motion(int type);
 
 // out(nv) += scale * G^T w         (w: nc multipliers)
 void add_GT(const Model& m, const Data& d, const double* w, double scale, double* out);

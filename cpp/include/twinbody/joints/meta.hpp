@@ -10,7 +10,20 @@
 //   particles           its rows read points only, so that it may attach particles
 // A type that declares nothing has no keys, coordinates or actuators (the motion row types).
 #pragma once
+#include <type_traits>
 #include <vector>
+
+// Name<J>::value: J::member where the joint type declares it, else fallback (the optional
+// declarations of a joint type: kRotRows, kMotion, kMeta)
+#define TWINBODY_JOINT_OPTIONAL(Name, member, Type, fallback)          \
+  template <class J, class = void>                                     \
+  struct Name {                                                        \
+    static constexpr Type value = fallback;                            \
+  };                                                                   \
+  template <class J>                                                   \
+  struct Name<J, std::void_t<decltype(J::member)>> {                   \
+    static constexpr Type value = J::member;                           \
+  };
 
 namespace twinbody::joints {
 
@@ -22,6 +35,10 @@ struct Meta {
   const char* actuators = "";
   bool particles = false;
 };
+
+TWINBODY_JOINT_OPTIONAL(RotRowsOf, kRotRows, int, 0)
+TWINBODY_JOINT_OPTIONAL(MotionOf, kMotion, int, 0)
+TWINBODY_JOINT_OPTIONAL(MetaOf, kMeta, Meta, Meta{})
 
 }  // namespace twinbody::joints
 

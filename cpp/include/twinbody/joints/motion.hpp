@@ -22,6 +22,7 @@
 #pragma once
 #include <cmath>
 
+#include "meta.hpp"
 #include "prismatic2d.hpp"
 #include "rows.hpp"
 
@@ -76,15 +77,6 @@ struct MotionRotation3D : SpatialJoint<MotionRotation3D> {
     const auto n1 = b.vector(1, j.n[1]);
     b.angle(0, b.vector(0, j.u[0].cross(j.n[0])), n1, b.vector(0, j.n[0]), n1);
   }
-};
-
-template <class J, class = void>
-struct MotionOf {
-  static constexpr int value = 0;
-};
-template <class J>
-struct MotionOf<J, std::void_t<decltype(J::kMotion)>> {
-  static constexpr int value = J::kMotion;
 };
 
 // the time law's part of a motion row (see the top): C -= L (wrapped for rotations), G v -= L',
