@@ -388,8 +388,19 @@ def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, d
     return (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
             f"t = {t_fail:.6g} s (step {sys.steps}, "
             f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-            f"({plan.limit_text}). {_advice(dt, kp, plan)}; results up to t = {t_last:.6g} s "
-            f"are in .partial" + (f" and in {output}" if output is not None else "") + ".")
+            f"({plan.limit_text}). {_advice(dt, kp, plan)}{_law_springs_text(cs, plan)}; results up to "
+            f"t = {t_last:.6g} s are in .partial" + (f" and in {output}" if output is not None else "") + ".")
+
+
+def _law_springs_text(cs: CompiledScene, plan: PenaltyPlan) -> str:
+    """For a failed run: the springs whose tension laws entered the plan by their stiffness at t0."""
+    laws = [i for i, sp in enumerate(cs.model["springs"]) if sp.get("law", -1) >= 0]
+    if not laws:
+        return ""
+    return ("; the step was planned with the tension laws' stiffness at t0 ("
+            + ", ".join(f"spring {cs.spring_names[i]!r}: {plan.spring_k[i]:.4g} N/m on {plan.spring_m_eff[i]:.4g} kg"
+                        for i in laws)
+            + "): a law that stiffens as it deflects needs dt below 2 sqrt(m / k) at its stiffest state")
 
 
 # The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
@@ -641,9 +652,8 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
             lines.append(f"                   {cs.joint_names[j]:<10s} {p.i_eff[j]:14.4g} {p.kp_rot[j]:13.4g} "
                          f"{p.cp_rot[j]:14.4g}")
     for i, name in enumerate(cs.spring_names):
-        sp = cs.model["springs"][i]
         share = p.shares.get(f"spring {name!r}", 0.0)
-        lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {sp['k']:11.4g} {sp['c']:11.4g} "
+        lines.append(f"  spring {name:<3s} {p.spring_m_eff[i]:11.4g} {p.spring_k[i]:11.4g} {p.spring_c[i]:11.4g} "
                      f"{p.spring_dt[i]:11.4g} {'':11s} {share:10.3f}")
     lines.append(f"  critical time step of the model at t0: {p.critical_dt:.5g} s ({p.method}); "
                  f"limited by {p.limiting}, its {p.limited_by} ({100 * p.limiting_share:.0f} % of the critical mode)")
