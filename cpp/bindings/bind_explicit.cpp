@@ -8,6 +8,7 @@
 #include <string>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/explicit_run.hpp"
 
 namespace py = pybind11;
 using namespace twinbody;
@@ -48,6 +49,21 @@ struct ExplicitSystem {
         !(a.flags() & py::array::c_style) || !a.writeable())
       throw std::invalid_argument(std::string(what) + " must be a C-contiguous array of at least " + std::to_string(n) +
                                   " x " + std::to_string(m) + " of float64");
+  }
+  // k output rows' arrays, checked (sep: one column per joint, at most nj)
+  ExRows rows_out(py::ssize_t k, OutArr& Q, OutArr& V, OutArr& A, OutArr& L, OutArr& E, OutArr& T, OutArr& S) const {
+    need2(Q, k, model.nq, "q");
+    need2(V, k, model.nv, "v");
+    need2(A, k, model.nv, "a");
+    need2(L, k, model.nc, "lam");
+    need2(E, k, model.nc, "e");
+    need2(T, k, 5, "totals");
+    if (S.ndim() != 2 || S.shape(1) > static_cast<py::ssize_t>(model.joints.size()))
+      throw std::invalid_argument("sep must be a 2-D array of at most nj = " + std::to_string(model.joints.size()) +
+                                  " columns");
+    need2(S, k, S.shape(1), "sep");
+    const auto p = [](OutArr& x) { return static_cast<double*>(x.mutable_data()); };
+    return {p(Q), p(V), p(A), p(L), p(E), p(T), p(S), static_cast<int>(S.shape(1))};
   }
 };
 
@@ -125,46 +141,28 @@ void bind_explicit(py::module_& m) {
       .def(
           "advance", [](ExplicitSystem& s, long n) { return s.stepper.advance(n); },
           py::arg("nsteps"), py::call_guard<py::gil_scoped_release>())
-      // hot path: advance steps[k] steps and record output row k, for k = 0.. (stops at a failure);
-      // returns the number of rows written. Arrays are checked before the GIL is released.
+      // hot path (explicit_run.hpp): advance steps[i] steps and record output row i, for i = 0..
+      // (stops at a failure or after budget seconds); returns the number of rows written. Arrays are
+      // checked before the GIL is released.
       .def(
           "run",
-          [](ExplicitSystem& s, LArr steps, OutArr Q, OutArr V, OutArr A, OutArr L, OutArr E, OutArr T) {
-            const py::ssize_t k = steps.shape(0);
-            const auto& m = s.model;
+          [](ExplicitSystem& s, LArr steps, OutArr Q, OutArr V, OutArr A, OutArr L, OutArr E, OutArr T, OutArr S,
+             double budget) {
             if (steps.ndim() != 1) throw std::invalid_argument("steps must be a 1-D integer array");
-            s.need2(Q, k, m.nq, "q");
-            s.need2(V, k, m.nv, "v");
-            s.need2(A, k, m.nv, "a");
-            s.need2(L, k, m.nc, "lam");
-            s.need2(E, k, m.nc, "e");
-            s.need2(T, k, 5, "totals");
+            const py::ssize_t k = steps.shape(0);
+            const ExRows out = s.rows_out(k, Q, V, A, L, E, T, S);
             const long long* st = steps.data();
-            double *q = static_cast<double*>(Q.mutable_data()), *v = static_cast<double*>(V.mutable_data()),
-                   *a = static_cast<double*>(A.mutable_data()), *l = static_cast<double*>(L.mutable_data()),
-                   *e = static_cast<double*>(E.mutable_data()), *t = static_cast<double*>(T.mutable_data());
-            py::ssize_t rows = 0;
-            {
-              py::gil_scoped_release release;
-              for (py::ssize_t i = 0; i < k; ++i) {
-                const long want = static_cast<long>(st[i]);
-                const long done = s.stepper.advance(want);
-                if (done < want || s.stepper.status() != ExStatus::Ok) break;
-                const ExTotals tot = s.stepper.record(q + i * m.nq, v + i * m.nv, a + i * m.nv, l + i * m.nc, e + i * m.nc);
-                s.stepper.check_output(tot, q + i * m.nq, v + i * m.nv);
-                if (s.stepper.status() != ExStatus::Ok) break;  // the row stays unreported
-                double* ti = t + 5 * i;
-                ti[0] = tot.work;
-                ti[1] = tot.dissipated;
-                ti[2] = tot.penalty_energy;
-                ti[3] = tot.kinetic;
-                ti[4] = tot.potential;
-                rows = i + 1;
-              }
-            }
-            return rows;
+            py::gil_scoped_release release;
+            return run_rows(s.stepper, st, static_cast<long>(k), out, budget);
           },
-          py::arg("steps"), py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("e"), py::arg("totals"))
+          py::arg("steps"), py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("e"), py::arg("totals"),
+          py::arg("sep"), py::arg("budget") = 1e300)
+      // row 0 of the arrays := the state now (explicit_run.hpp: record_row)
+      .def("record_into",
+           [](ExplicitSystem& s, OutArr Q, OutArr V, OutArr A, OutArr L, OutArr E, OutArr T, OutArr S) {
+             record_row(s.stepper, s.rows_out(1, Q, V, A, L, E, T, S), 0);
+           },
+           py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("e"), py::arg("totals"), py::arg("sep"))
       .def("record",
            [](ExplicitSystem& s) {
              const auto& m = s.model;

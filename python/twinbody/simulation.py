@@ -127,7 +127,7 @@ class Simulation:
                                 flush_seconds=flush_seconds, derive=derive)
         self._rec.start()  # the file, before the first row
         if method == "fe":
-            self._record_fe(float(self._sys.time), self._sys.record())
+            self._record_fe(float(self._sys.time))
         else:
             self._record_mbd(0.0, self._y0, self._yp0)
 
@@ -154,7 +154,6 @@ class Simulation:
         self._fe_opts = o
         self._meta = dict(method="fe", dt=S.plan.dt, follow_masses=follow, status="running", simulation=True,
                           assembly=S.assembly.as_meta())
-        self._groups = explicit.penalty.row_groups(self._sys)
         nj = len(self.cs.joint_names)
         return (explicit.row_buffers(self._sys, nj), explicit.columns, {"joint_violation": (nj,)},
                 Deriver(model=self.cs.model))
@@ -216,26 +215,22 @@ class Simulation:
         return self._rec.count
 
     def _commit(self, i: int) -> None:
-        """Row i (a new one, or the last one changed) is complete: its inputs, its deflections (FE)."""
+        """Row i (a new one, or the last one changed) is complete: its inputs."""
         B = self._rec.buf
         B["inputs"][i] = self._held
-        if self.method == "fe":
-            from .solvers.explicit import deflections
-
-            B["sep"][i] = deflections(self.cs, self._groups, B["e"][i:i + 1])[0]
         if i == self._rec.count:
             self._rec.commit(1)
             rec = self._rec
             if rec.sink is not None and rec.sink.due(rec.rows):
                 rec.flush(rec.rows - 1)
 
-    def _record_fe(self, t, rec, i: int | None = None):
+    def _record_fe(self, t, i: int | None = None):
+        from .solvers.explicit import rows_at
+
         B = self._rec.buf
         i = self._new_row() if i is None else i
         B["t"][i] = t
-        for k, key in (("q", "q"), ("v", "v"), ("a", "a"), ("lam", "lam"), ("e", "e")):
-            B[k][i] = rec[key]
-        B["tot"][i] = [rec[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]
+        self._sys.record_into(*rows_at(B, i))
         self._commit(i)
 
     def _record_mbd(self, t, y, yp, i: int | None = None):
@@ -318,7 +313,7 @@ class Simulation:
         if self.method == "fe":
             if int(self._sys.steps) == 0:  # before the first step: the start itself (v_{-1/2} with this input)
                 self._sys.reset(self._S.t0, self._S.q0, self._S.v0, self._S.plan.dt)
-                self._record_fe(float(self._sys.time), self._sys.record(), i=last)
+                self._record_fe(float(self._sys.time), i=last)
             return  # (after it: the row at t_n keeps the input its a_n was stepped with)
         # MBD: a breakpoint, a restart from the last row with fresh a, lambda
         from .solvers import ida
@@ -365,8 +360,7 @@ class Simulation:
                     ok = done == m and sys.status == 0
                 else:
                     i, B = self._new_row(), self._rec.buf
-                    ok = sys.run(np.array([m], np.int64), B["q"][i:], B["v"][i:], B["a"][i:], B["lam"][i:],
-                                 B["e"][i:], B["tot"][i:]) == 1
+                    ok = sys.run(np.array([m], np.int64), *explicit.rows_at(B, i)) == 1
                     if ok:
                         B["t"][i] = float(sys.time)
                         self._commit(i)
@@ -381,7 +375,7 @@ class Simulation:
                     raise SolverError(msg, time=float(sys.time), partial=res)
                 if stop.requested:
                     if n > 0:  # record where it stopped
-                        self._record_fe(float(sys.time), sys.record())
+                        self._record_fe(float(sys.time))
                     self._interrupt("FE")
 
     def _mbd_to(self, to: float) -> None:

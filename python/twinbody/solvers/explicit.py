@@ -97,6 +97,7 @@ DEFAULT_ENERGY_GROWTH = 0.5
 SEPARATION_FRACTION = 0.1  # default max_separation as a fraction of the scene's length scale
 DIRECTION_FLOOR = 1e-10    # eq. 6's damping direction: |e|^2 + eps^2, eps this x the length scale
 MAX_ANGLE = 0.1            # rad: default limit of a spatial joint's rotational penalty deflection
+CALL_SECONDS = 0.05  # a C++ run call returns after this much wall time at the latest (without progress)
 MAX_STEPS = 1e9          # runs of more steps are refused unless max_steps is raised (guard rails)
 MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory than this
 LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
@@ -245,9 +246,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     B = rec.buf
 
     def recorded(c0: int, c1: int, times: np.ndarray) -> None:
-        """Rows c0 .. c1 - 1 of the buffers were stepped to: their times, deflections, checks."""
+        """Rows c0 .. c1 - 1 of the buffers were stepped to: their times, deflection maxima."""
         B["t"][c0:c1] = times
-        B["sep"][c0:c1] = deflections(cs, groups, B["e"][c0:c1])
         defl.update(B["sep"][c0:c1], B["e"][c0:c1])
         rec.commit(c1 - c0)
 
@@ -256,9 +256,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     rows_iter = _step_rows(grid, t0, h, bps)
     first_steps, first_times = next(rows_iter)
     if _resume is None:
-        first = sys.record()
-        B["q"][0], B["v"][0], B["a"][0], B["lam"][0], B["e"][0] = first["q"], first["v"], first["a"], first["lam"], first["e"]
-        B["tot"][0] = [first[k] for k in ("work", "dissipated", "penalty_energy", "kinetic", "potential")]
+        sys.record_into(*rows_at(B, 0))
         recorded(0, 1, first_times[:1])
         pending = [(first_steps[1:], first_times[1:], int(first_steps[0]))]
     else:
@@ -266,7 +264,9 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         rec.seed_last({"t": _resume.time})
     cpu_step = 0.0
     interrupted = False
-    per_call = max(1, n_total // 100)  # steps per C++ call: progress and Ctrl-C within 1 % of the run
+    # steps per C++ call: with a progress callback 1 % of the run (the same calls on every machine),
+    # else a call returns after CALL_SECONDS (Ctrl-C and streaming are served between calls)
+    per_call = max(1, n_total // 100) if progress else n_total + 1
     try:
         with catch_interrupt() as stop_flag:
             rec.interrupt = stop_flag
@@ -283,12 +283,11 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                     deltas = np.diff(np.concatenate([[prev if j == 0 else steps[j - 1]], steps[j:j + k]]))
                     c0 = rec.count
                     t_c = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
-                    got = sys.run(deltas, B["q"][c0:], B["v"][c0:], B["a"][c0:], B["lam"][c0:], B["e"][c0:],
-                                  B["tot"][c0:])
+                    got = sys.run(deltas, *rows_at(B, c0), budget=CALL_SECONDS)
                     cpu_step += time.thread_time() - t_c
                     recorded(c0, c0 + got, times[j:j + got])
                     j += got
-                    failed = got < k
+                    failed = sys.status != 0
                     if progress:
                         progress(float(steps[j - 1]) / max(n_total, 1) if j else 0.0)
                     if stop_flag.requested:
@@ -344,21 +343,17 @@ def row_buffers(sys, nj: int) -> dict[str, tuple]:
     return {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,), "tot": (5,), "sep": (nj,)}
 
 
+def rows_at(B: dict, i: int) -> tuple:
+    """The buffers from row i on, in the order stepper.run and stepper.record_into write them."""
+    return B["q"][i:], B["v"][i:], B["a"][i:], B["lam"][i:], B["e"][i:], B["tot"][i:], B["sep"][i:]
+
+
 def columns(cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
     """The stored columns (result.STORED) of buffer rows lo .. hi - 1 of an FE run."""
     return {"t": B["t"][lo:hi], "q": B["q"][lo:hi], "v": B["v"][lo:hi], "a": B["a"][lo:hi],
             "multipliers": B["lam"][lo:hi], "energy/work": B["tot"][lo:hi, 0],
             "energy/dissipated": B["tot"][lo:hi, 1], "energy/penalty": B["tot"][lo:hi, 2],
             "joint_violation": B["sep"][lo:hi], **input_columns(cs, B, lo, hi)}
-
-
-def deflections(cs: CompiledScene, groups, e: np.ndarray) -> np.ndarray:
-    """Each joint's translational penalty deflection |e_t| (n, joints) from the rows e of the
-    penalty rows (penalty.row_groups order: the translations first)."""
-    out = np.empty((len(e), len(cs.joint_rows)))
-    for j, ((r0, n), (nt, _)) in enumerate(zip(cs.joint_rows, groups)):
-        out[:, j] = np.sqrt(np.sum(e[:, r0:r0 + nt] ** 2, axis=1))
-    return out
 
 
 def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, dt, kp, sep: float,
