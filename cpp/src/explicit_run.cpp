@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 
+#include "twinbody/joints/meta.hpp"
+
 namespace twinbody {
 
 ExTotals record_row(ExplicitStepper& s, const ExRows& out, long i) {
@@ -20,7 +22,7 @@ ExTotals record_row(ExplicitStepper& s, const ExRows& out, long i) {
   for (int j = 0; j < out.nsep; ++j) {
     const JointDef& J = m.joints[j];
     const double* ej = e + J.row;
-    const int nt = J.rows - joint_rot_rows(J.type);
+    const int nt = J.rows - joint_info(J.type).rot_rows;
     double sum = 0.0;
     for (int r = 0; r < nt; ++r) sum += ej[r] * ej[r];
     sep[j] = std::sqrt(sum);
