@@ -159,3 +159,15 @@ def test_reaction_of_a_body_hanging_at_rest(method):
     F, M = r.joint("u").force, r.joint("u").torque
     np.testing.assert_allclose(F, np.tile([0.0, 0.0, 9.81], (len(T), 1)), atol=1e-6 * 9.81)
     np.testing.assert_allclose(M, 0.0, atol=1e-6 * 9.81 * 0.5)
+
+
+@pytest.mark.parametrize("axis2,message", [(None, "needs axis2"), ([0.0, 0.5, 1.0], "must be a unit vector"),
+                                           ([0.6, 0.8, 0.0], "is not perpendicular to its axis")])
+def test_bad_second_axis_is_named(axis2, message):
+    """A universal joint without axis2, with one that is not a unit vector or not perpendicular to
+    the axis: a SceneError naming joint 'u'.axis2 and what to give."""
+    s = _hanging(None)
+    s.joints[0].axis2 = axis2
+    with pytest.raises(tb.SceneError, match=message) as e:
+        tb.simulate(s, t_end=0.01)
+    assert "axis2" in str(e.value) and "'u'" in str(e.value)

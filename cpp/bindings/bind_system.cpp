@@ -197,23 +197,6 @@ namespace {
 const double* rd(const py::array& a) { return static_cast<const double*>(a.data()); }
 double* wr(py::array& a) { return static_cast<double*>(a.mutable_data()); }
 
-// (q) => G = dC/dv: f(row, column, value) for every entry of the joints' blocks
-template <class F>
-void for_each_jacobian_entry(DaeSystem& s, const double* q, F&& f) {
-  update_frames(s.model, s.data, q, nullptr);
-  eval_joints(s.model, s.data, 0.0);  // G only
-  for (size_t j = 0; j < s.model.joints.size(); ++j) {
-    const auto& def = s.model.joints[j];
-    for (int k = 0; k < 2; ++k) {
-      if (def.body[k] == kGround) continue;
-      const int iv = s.model.bodies[def.body[k]].iv;
-      const auto& B = s.data.joints[j].G[k];
-      for (int r = 0; r < def.rows; ++r)
-        for (int c = 0; c < B.cols(); ++c) f(def.row + r, iv + c, B(r, c));
-    }
-  }
-}
-
 // (q, v, t) => one per-row quantity of every joint (C, G v + C_t or gamma) as an array of nc
 py::array_t<double> row_values(DaeSystem& s, const double* q, const double* v, double t,
                                double (JointEval::*field)[kMaxJointRows]) {
@@ -424,7 +407,7 @@ void bind_system(py::module_& m) {
              auto g = G.mutable_unchecked<2>();
              for (int i = 0; i < s.model.nc; ++i)
                for (int k = 0; k < s.model.nv; ++k) g(i, k) = 0.0;
-             for_each_jacobian_entry(s, q.data(), [&](int r, int c, double x) { g(r, c) += x; });
+             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) { g(r, c) += x; });
              return G;
            })
       .def("constraint_jacobian_coo",
@@ -433,7 +416,7 @@ void bind_system(py::module_& m) {
                throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
              std::vector<int> rows, cols;
              std::vector<double> vals;
-             for_each_jacobian_entry(s, q.data(), [&](int r, int c, double x) {
+             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) {
                if (x == 0.0) return;
                rows.push_back(r);
                cols.push_back(c);
@@ -467,29 +450,16 @@ void bind_system(py::module_& m) {
       .def("mass_matrix",
            [](DaeSystem& s) {
              py::array_t<double> M({s.model.nv, s.model.nv});
-             auto a = M.mutable_unchecked<2>();
-             for (int i = 0; i < s.model.nv; ++i)
-               for (int k = 0; k < s.model.nv; ++k) a(i, k) = i == k ? s.model.mass[i] : 0.0;
-             for (const auto& b : s.model.bodies)
-               if (b.kind == BodyKind::Spatial)
-                 for (int r = 0; r < 3; ++r)
-                   for (int c = 0; c < 3; ++c) a(b.iv + 3 + r, b.iv + 3 + c) = b.inertia3(r, c);
+             mass_matrix(s.model, M.mutable_data());
              return M;
            })
       .def("qdot",
            [](DaeSystem& s, DArr q, DArr v) {  // N(q) v
+             if (q.size() != s.model.nq || v.size() != s.model.nv)
+               throw std::invalid_argument("qdot: q must have " + std::to_string(s.model.nq) + " and v " +
+                                           std::to_string(s.model.nv) + " entries");
              py::array_t<double> out(s.model.nq);
-             double* o = out.mutable_data();
-             for (const auto& b : s.model.bodies) {
-               if (b.kind != BodyKind::Spatial) {  // planar bodies, particles: q' = v
-                 for (int i = 0; i < b.nq; ++i) o[b.iq + i] = v.at(b.iv + i);
-                 continue;
-               }
-               for (int i = 0; i < 3; ++i) o[b.iq + i] = v.at(b.iv + i);
-               const Eigen::Vector4d e(q.at(b.iq + 3), q.at(b.iq + 4), q.at(b.iq + 5), q.at(b.iq + 6));
-               const Eigen::Vector4d ed = 0.5 * spatial::Lmat<double>(e).transpose() * Vec3(v.at(b.iv + 3), v.at(b.iv + 4), v.at(b.iv + 5));
-               for (int i = 0; i < 4; ++i) o[b.iq + 3 + i] = ed[i];
-             }
+             coordinate_rates(s.model, q.data(), v.data(), out.mutable_data());
              return out;
            })
       .def("outputs",

@@ -1,4 +1,4 @@
-// Body frames and the mass matrix.
+// Body frames, coordinate rates and the mass matrix.
 #include <cmath>
 
 #include "twinbody/kernels.hpp"
@@ -59,6 +59,31 @@ void mass_diagonal(const Model& m, double* out) {
     out[b.iv + 1] = b.mass;
     out[b.iv + 2] = b.inertia;
   }
+}
+
+// (q, v) => q' = N(q) v: planar bodies and particles q' = v; spatial r' = v, e' = 1/2 L(e)^T w_B
+void coordinate_rates(const Model& m, const double* q, const double* v, double* qdot) {
+  for (const Body& b : m.bodies) {
+    if (b.kind != BodyKind::Spatial) {
+      for (int i = 0; i < b.nq; ++i) qdot[b.iq + i] = v[b.iv + i];
+      continue;
+    }
+    for (int i = 0; i < 3; ++i) qdot[b.iq + i] = v[b.iv + i];
+    const Eigen::Vector4d e(q[b.iq + 3], q[b.iq + 4], q[b.iq + 5], q[b.iq + 6]);
+    const Eigen::Vector4d ed = 0.5 * spatial::Lmat<double>(e).transpose() * Vec3(v[b.iv + 3], v[b.iv + 4], v[b.iv + 5]);
+    for (int i = 0; i < 4; ++i) qdot[b.iq + 3 + i] = ed[i];
+  }
+}
+
+// the whole mass matrix (nv x nv, row-major): the diagonal, and spatial bodies' inertia blocks J
+void mass_matrix(const Model& m, double* M) {
+  const int nv = m.nv;
+  for (int i = 0; i < nv; ++i)
+    for (int k = 0; k < nv; ++k) M[i * nv + k] = i == k ? m.mass[i] : 0.0;
+  for (const Body& b : m.bodies)
+    if (b.kind == BodyKind::Spatial)
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) M[(b.iv + 3 + r) * nv + b.iv + 3 + c] = b.inertia3(r, c);
 }
 
 double kinetic_energy(const Model& m, const Data& d) {

@@ -690,7 +690,8 @@ class Scene:
                     and _check_vector(p, f"{path}.axis2", j.axis2, dim):
                 nrm = math.sqrt(sum(x * x for x in j.axis2))
                 if abs(nrm - 1.0) > 1e-9:
-                    p.add(f"{path}.axis2", f"{j.axis2!r}: must be a unit vector (norm {nrm:.9g})")
+                    p.add(f"{path}.axis2", f"{j.axis2!r}: joint {j.name!r}'s second axis must be a unit vector "
+                          f"(norm {nrm:.9g})")
             if j.type in AXIS_JOINTS[dim]:
                 given = [k for k in ("axis", "axis1") if getattr(j, k) is not None]
                 if len(given) != 1:

@@ -82,7 +82,7 @@ def input_value(spec) -> float | None:
 def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
     """(probe kind, index, component) of one reference in a validated scene; a SceneError naming
     the law's key path and what is wrong otherwise."""
-    from .result import JOINT_COORDINATES
+    from .result import COORDINATE_LABELS, JOINT_COORDINATES
 
     where = f"{ref.text()}"
     if ref.func == "input":
@@ -105,7 +105,8 @@ def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
             if len(coords) > 1:
                 raise SceneError(f"{where}: joint {ref.name!r} ({joint.type}) has {len(coords)} coordinates: write "
                                  + " or ".join(f"{ref.func}({ref.name!r}, {k})" for k in range(len(coords)))
-                                 + " (0 the translation, 1 the rotation)", path=path)
+                                 + " (" + ", ".join(f"{k} the {label.split(' [')[0]}" for k, label
+                                                    in enumerate(COORDINATE_LABELS[joint.type])) + ")", path=path)
             comp = coords[0]
         else:
             if not 0 <= ref.index < len(coords):

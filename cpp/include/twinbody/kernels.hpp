@@ -51,6 +51,27 @@ void spring_values(const Model& m, const Data& d, int i, double t, double out[4]
 
 // diagonal of the (constant) mass matrix in velocity coordinates
 void mass_diagonal(const Model& m, double* out);
+// the whole mass matrix M (nv x nv, row-major; spatial bodies' inertia blocks in full)
+void mass_matrix(const Model& m, double* M);
+// (q, v) => q' = N(q) v (planar N = I; spatial e' = 1/2 L(e)^T w_B)
+void coordinate_rates(const Model& m, const double* q, const double* v, double* qdot);
+
+// (q) => every entry of G = dC/dv: f(row, column, value) for each joint block entry (zeros too)
+template <class F>
+void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
+  update_frames(m, d, q, nullptr);
+  eval_joints(m, d, 0.0);  // G only
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const auto& def = m.joints[j];
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const int iv = m.bodies[def.body[k]].iv;
+      const auto& B = d.joints[j].G[k];
+      for (int r = 0; r < def.rows; ++r)
+        for (int c = 0; c < B.cols(); ++c) f(def.row + r, iv + c, B(r, c));
+    }
+  }
+}
 
 // (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)
 double kinetic_energy(const Model& m, const Data& d);
