@@ -12,6 +12,7 @@ a spring's tension as a law of its deflection d, its rate v, t and the state.
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -67,9 +68,10 @@ def _deflection(res):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_duffing_period_and_energy_on_the_mbd_path(dim):
-    """At rtol 1e-10 the deflection at T/2 and T is -A and A to 1e-7 A (a global error of
-    ~1000 rtol over a period), and K + V(d) stays V(A) to 1e-7 of it; the Result counts the law's
-    work as drive work: W = V(A) - V(d) to the same bound, and no spring potential."""
+    """At rtol 1e-10 the deflection at T/2 and T is -A and A to 1e-7 A, and K + V(d) stays V(A)
+    to 1e-7 of it; the Result counts the law's work as drive work: W = V(A) - V(d) to the same
+    bound, and no spring potential. (Over rtol x (0.6 .. 1.6), planar and spatial, these errors
+    spread over 4e-12 .. 1.3e-8: the bound is ~10x their largest.)"""
     T = duffing_period()
     res = tb.simulate(_duffing(dim), rtol=1e-10, atol=1e-12, t_end=T, output_times=[0.0, T / 4, T / 2, T])
     d = _deflection(res)
@@ -90,7 +92,8 @@ def test_duffing_period_on_the_fe_path_converges_as_dt_squared(dim):
     """The state at the exact period T: the central-difference scheme's phase error delta is
     O((omega dt)^2), which shows in the rate there, v(T) = -A omega delta (the deflection's error
     is O(delta^2)): |v(T)| at dt / 2 is a quarter of that at dt (ratio 3.5 .. 4.5) and at
-    dt = T/400 below 1e-3 of the peak rate; the law's work is W = V(A) - V(d) to O(dt^2)."""
+    dt = T/400 below 1e-3 of the peak rate (measured 6.0e-5); the law's work is W = V(A) - V(d)
+    to O(dt^2): 1e-3 of V(A) (measured 4.3e-4 at T/200, 1.1e-4 at T/400; ratio 4.00)."""
     T = duffing_period()
     vmax = math.sqrt(2.0 * _v(A) / M)
     errs = []
@@ -103,13 +106,30 @@ def test_duffing_period_on_the_fe_path_converges_as_dt_squared(dim):
     assert errs[1] < 1e-3 * vmax
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("method,options", [("mbd", {"rtol": 1e-10, "atol": 1e-12}), ("fe", {"dt": 1e-4})])
+def test_a_law_reading_the_state_is_the_law_of_its_deflection(dim, method, options):
+    """The particle's distance from the anchor, read through x('m'), y('m') (and z('m')), is the
+    spring's length: the law 400 (|x| - L0) + 1e6 d^3 is the Duffing law, and the run the same to
+    rounding (IDA: to its tolerance, 1e-7 A, the probes entering its Jacobian; FE: 1e-9 A, the
+    same step sequence with the length computed two ways)."""
+    T = duffing_period()
+    r = "sqrt(" + " + ".join(f"{c}('m')^2" for c in "xyz"[:dim]) + ")"
+    base = tb.simulate(_duffing(dim), method, t_end=T, output_times=np.linspace(0.0, T, 5), **options)
+    res = tb.simulate(_duffing(dim, law=f"stiffness*({r} - {L0!r}) + 1e6*d^3"), method, t_end=T,
+                      output_times=np.linspace(0.0, T, 5), **options)
+    tol = 1e-7 * A if method == "mbd" else 1e-9 * A
+    assert np.max(np.abs(_deflection(res) - _deflection(base))) < tol
+
+
 def test_fe_critical_step_uses_the_laws_tangent_stiffness():
     """A particle on the cubic spring at deflection A: the plan's critical step is the single
     oscillator's 2 / omega with omega^2 = (k + 3 k3 A^2) / m, df/dd at the start (1e-12: rounding
-    of the eigenproblem); a stiffer start (2 A) plans a shorter step by that formula too."""
-    for a in (A, 2 * A):
-        s = _duffing(2)
-        s.bodies[-1].position = [L0 + a, 0.0]
+    of the eigenproblem); a stiffer start (2 A) plans a shorter step by that formula too, and a
+    spatial scene (its linearization on dual numbers) the same."""
+    for dim, a in ((2, A), (2, 2 * A), (3, A)):
+        s = _duffing(dim)
+        s.bodies[-1].position = [float(x) for x in (L0 + a) * (np.array([1.0, 0.0]) if dim == 2 else AXIS3)]
         p = explicit.plan(s, dt=1e-4)
         assert p.critical_dt == pytest.approx(2.0 / math.sqrt((K1 + 3 * K3 * a ** 2) / M), rel=1e-12)
         assert p.limiting == "spring 'k'"
@@ -150,9 +170,27 @@ def test_a_linear_law_is_the_plain_spring():
     lost = -(Vs - Vs[0]) - plain.energy.dissipated
     # ((omega dt)^2 = 2e-6 for omega^2 = k / m; measured 1.1e-6: the bound is 50x that)
     assert np.max(np.abs(law.energy.work - lost)) < 1e-4 * np.max(np.abs(lost))
+    # MBD: the residual's equations of motion are the same bit for bit at any state
+    from twinbody import _core
+
+    rng = np.random.default_rng(2)
+    sys = [_core.DaeSystem(compile_scene(scene(x)).model, FORMULATIONS["ggl"], 0.0, 0.0)
+           for x in (None, "stiffness*d + damping*v")]
+    assert sys[0].n == sys[1].n  # a dissipation row there, a work row here
+    L = sys[0].layout
+    rows = slice(L["iv"], L["iv"] + sys[0].nv)
+    for _ in range(3):
+        y, yp = rng.normal(size=sys[0].n), rng.normal(size=sys[0].n)
+        r = [np.zeros(sys[0].n), np.zeros(sys[0].n)]
+        for k in range(2):
+            sys[k].residual(0.3, y, yp, r[k])
+        assert np.array_equal(r[0][rows], r[1][rows])
+    # and the runs agree to IDA's tolerance (its error test also sees the energy rows): measured
+    # 4e-9 .. 7e-9 m over rtol x (0.6 .. 1.6), as far apart as two plain runs at rtol and 1.3 rtol
+    # (7e-9 .. 2.9e-8 m); bound 10x the larger
     plain = tb.simulate(scene(None), rtol=1e-9, atol=1e-11, output_times=times)
     law = tb.simulate(scene("stiffness*d + damping*v"), rtol=1e-9, atol=1e-11, output_times=times)
-    assert np.max(np.abs(plain.q - law.q)) < 1e-6
+    assert np.max(np.abs(plain.q - law.q)) < 3e-7
 
 
 def _jacobian_scene(dim: int) -> tb.Scene:
@@ -223,3 +261,20 @@ def test_a_spring_law_in_a_scene_file():
     del d["spring"][0]["law"]
     with pytest.raises(SceneError, match=r"spring\[0\].*stiffness"):
         tb.Scene.from_dict(d)
+
+
+def test_the_core_refuses_a_drive_law_that_reads_a_springs_slots():
+    """The compiler gives d and v to spring laws only; the core checks it too (a model built by
+    other means): a torque law whose slot is the spring's deflection (probe -1) is refused by name."""
+    from twinbody import _core
+
+    s = _duffing(2)
+    s.add_body("b", mass=1.0, inertia=0.1, position=[0.0, -1.0])
+    s.add_revolute("hinge", "ground", "O", "b", [0.0, 1.0])
+    s.add_torque("tq", "b", "-q('hinge')")
+    model = copy.deepcopy(compile_scene(s).model)  # (compile_scene caches its result)
+    _core.DaeSystem(model, FORMULATIONS["ggl"], 0.0, 0.0)
+    model["laws"][model["torques"][0]["law"]]["vars"] = np.array([-1], np.int32)
+    with pytest.raises(ValueError, match=r"torque 'tq': its law reads a spring's deflection or rate \(d, v\)"):
+        _core.DaeSystem(model, FORMULATIONS["ggl"], 0.0, 0.0)
+
