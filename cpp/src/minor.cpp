@@ -18,40 +18,43 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
     rmap_[rows[i]] = i;
     cmap_[cols[i]] = i;
   }
+  // where each entry of the joints' G blocks goes in the minor (once: assemble() only scatters)
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const JointDef& def = m.joints[j];
+    for (int k = 0; k < 2; ++k) {
+      if (def.body[k] == kGround) continue;
+      const int iv = m.bodies[def.body[k]].iv;
+      const int cols = static_cast<int>(d_.joints[j].G[k].cols());
+      for (int r = 0; r < def.rows; ++r) {
+        const int i = rmap_[def.row + r];
+        if (i < 0) continue;
+        for (int c = 0; c < cols; ++c) {
+          const int l = cmap_[iv + c];
+          if (l >= 0) scatter_.push_back({static_cast<int>(j), k, r, c, i, l});
+        }
+      }
+    }
+  }
   if (n_ <= kDenseMax) {
     D_.setZero(n_, n_);
     dlu_ = Eigen::PartialPivLU<Eigen::MatrixXd>(n_);
   } else {
     A_.resize(n_, n_);
+    trip_.reserve(scatter_.size());
   }
 }
 
 void MinorSign::assemble(const double* q) {
   update_frames(m_, d_, q, nullptr);
   eval_joints(m_, d_, 0.0);  // G only
-  const bool dense = n_ <= kDenseMax;
-  if (dense) D_.setZero();
-  trip_.clear();
-  for (size_t j = 0; j < m_.joints.size(); ++j) {
-    const JointDef& def = m_.joints[j];
-    for (int k = 0; k < 2; ++k) {
-      if (def.body[k] == kGround) continue;
-      const int iv = m_.bodies[def.body[k]].iv;
-      const JointBlock& B = d_.joints[j].G[k];
-      for (int r = 0; r < def.rows; ++r) {
-        const int i = rmap_[def.row + r];
-        if (i < 0) continue;
-        for (int c = 0; c < B.cols(); ++c) {
-          const int l = cmap_[iv + c];
-          if (l < 0) continue;
-          if (dense)
-            D_(i, l) += B(r, c);
-          else
-            trip_.emplace_back(i, l, B(r, c));  // explicit zeros kept: a fixed pattern
-        }
-      }
-    }
+  if (n_ <= kDenseMax) {
+    D_.setZero();
+    for (const Scatter& e : scatter_) D_(e.i, e.l) += d_.joints[e.joint].G[e.body](e.r, e.c);
+    return;
   }
+  trip_.clear();
+  for (const Scatter& e : scatter_)  // explicit zeros kept: a fixed pattern
+    trip_.emplace_back(e.i, e.l, d_.joints[e.joint].G[e.body](e.r, e.c));
 }
 
 std::pair<int, double> MinorSign::factor() {
@@ -121,14 +124,22 @@ int MinorSign::push(double t, const double* q, double depth) {
                                              hist_[(head_ + nhist_ - 2) % 3].logdet) > depth / 2;
   if (have_ref_ && !steep && wait_ == 0 && std::isfinite(depth)) {
     if (!have_inv_) {
-      ref_inv_ = dlu_.solve(Eigen::MatrixXd::Identity(n_, n_));  // dlu_ still holds the factors of ref_
-      ref_inv_norm_ = ref_inv_.norm();
+      // R^-T (dlu_ still holds the factors of ref_), stored so that one pass in memory order
+      // below gives both |E|_F and <R^-T, E>
+      ref_inv_t_ = dlu_.solve(Eigen::MatrixXd::Identity(n_, n_)).transpose();
+      ref_inv_norm_ = ref_inv_t_.norm();
       have_inv_ = std::isfinite(ref_inv_norm_);
     }
     if (have_inv_) {
-      E_ = D_ - ref_;
-      const double rho = ref_inv_norm_ * E_.norm();
-      if (rho <= 0.5 && std::abs(ref_inv_.transpose().cwiseProduct(E_).sum()) + rho * rho <= depth / 4) {
+      const double *g = D_.data(), *r = ref_.data(), *w = ref_inv_t_.data();
+      double e2 = 0.0, tr = 0.0;  // |E|_F^2, <R^-T, E> = tr(R^-1 E), E = G - R
+      for (long k = 0, nn = static_cast<long>(n_) * n_; k < nn; ++k) {
+        const double e = g[k] - r[k];
+        e2 += e * e;
+        tr += w[k] * e;
+      }
+      const double rho = ref_inv_norm_ * std::sqrt(e2);
+      if (rho <= 0.5 && std::abs(tr) + rho * rho <= depth / 4) {
         ++certified_;
         skipped_t_ = t;
         skipped_q_.assign(q, q + m_.nq);

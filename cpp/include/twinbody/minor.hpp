@@ -67,7 +67,12 @@ class MinorSign {
   void assemble(const double* q);               // G[rows, cols](q) into D_ (dense) or trip_ (sparse)
   std::pair<int, double> factor();              // (sign, log |det|) of what assemble() left
   int keep(double t, const double* q, std::pair<int, double> sl, double depth);  // the window test
-  Eigen::MatrixXd ref_, ref_inv_, E_, H_;
+  struct Scatter {
+    int joint, body, r, c;  // G block entry (r, c) of the joint's body (0 or 1)
+    int i, l;               // its place in the minor
+  };
+  std::vector<Scatter> scatter_;
+  Eigen::MatrixXd ref_, ref_inv_t_, H_;  // R, R^-T, a copy of D_
   double ref_inv_norm_ = 0.0;
   bool bounded_ = true, have_ref_ = false, have_inv_ = false, have_skipped_ = false;
   std::vector<double> skipped_q_;
