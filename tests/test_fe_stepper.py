@@ -205,6 +205,49 @@ def test_output_times_round_to_steps_and_progress():
     assert st["steps"] == 250 and set(st["kp"]) == set(r.names["joints"])
 
 
+def test_run_loop_rows_deflections_and_calls():
+    """explicit_run.cpp's row loop: each row's deflection |e_t| per joint is the Euclidean norm of
+    the joint's translational penalty rows of e (numpy on the rows the loop wrote: the same
+    products and sums, so equal to rounding, 1e-15 relative; a scene with spatial joints, whose
+    rotational rows must stay out); a call cut short by its wall-time budget leaves the stepper
+    where the next call goes on, bit for bit; and a run's chunks (one C++ call per 0.05 s, or per
+    1 % of the steps with a progress callback) do not change its result."""
+    S = explicit._Setup("bricard", dt=5e-5, kp=None, damping_ratio=0.1, safety=0.9, smoothing=None,
+                        equilibrium_start=False)
+    sys, nj = S.sys, len(S.cs.joint_names)
+    groups = penalty.row_groups(sys)
+    assert any(nr for _, nr in groups[:nj])
+
+    def rows(n):
+        return {k: np.zeros((n,) + shape) for k, shape in explicit.row_buffers(sys, nj).items()}
+
+    def configure():
+        explicit.configure(S, max_separation=None, energy_growth=0.5, max_angle=0.1, max_dissipation=0.1,
+                           follow_masses=None, generic=False)
+
+    steps = np.array([3, 1, 7, 2, 5] * 20, np.int64)
+    configure()
+    A = rows(len(steps))
+    assert sys.run(steps, *explicit.rows_at(A, 0)) == len(steps)
+    for j, ((r0, _), (nt, _)) in enumerate(zip(S.cs.joint_rows, groups)):
+        ref = np.sqrt(np.sum(A["e"][:, r0:r0 + nt] ** 2, axis=1))
+        assert np.allclose(A["sep"][:, j], ref, rtol=1e-15, atol=0) and np.all(ref > 0)
+    configure()
+    B, i = rows(len(steps)), 0
+    while i < len(steps):  # budget 0: every call returns after its first row
+        got = sys.run(steps[i:], *explicit.rows_at(B, i), budget=0.0)
+        assert got == 1
+        i += got
+    for k in A:
+        assert np.array_equal(A[k], B[k]), k
+    opts = dict(method="fe", dt=4e-6, t_end=2e-3, output_times=np.linspace(0, 2e-3, 301))
+    plain, seen = tb.simulate("squeezer", **opts), []
+    chunked = tb.simulate("squeezer", progress=seen.append, **opts)
+    assert len(seen) > 50 and np.array_equal(plain.q, chunked.q) and np.array_equal(plain.multipliers,
+                                                                                     chunked.multipliers)
+    assert np.array_equal(plain.joint("B").violation, chunked.joint("B").violation)
+
+
 def test_describe_and_cli_check(plan_kp):
     text = explicit.describe("squeezer", dt=4e-6)
     assert "critical time step of the model at t0: 4.4444e-06 s" in text and "limited by joint 'B'" in text
