@@ -180,3 +180,27 @@ def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     counts = ("steps", "residual_evals", "jacobian_evals")
     assert [res.stats[k] for k in counts] != [ref.stats[k] for k in counts]
     np.testing.assert_allclose(res.body("body3").position, ref.body("body3").position, rtol=0, atol=100 * 1e-7)
+
+
+def test_sparsity_pattern_is_kept_by_the_compiled_scene():
+    """A sparse run analyses the Jacobian's pattern once per compiled scene (~0.9 ms on the four-bar
+    chain's 970 unknowns) and later runs set it (DaeSystem.set_sparsity): a later run equals, bit
+    for bit and step for step, a run of a freshly compiled scene (its own analysis); a pattern that
+    is not a CSC pattern of the system's size is refused."""
+    from twinbody import model
+
+    opts = dict(t_end=0.02, output_times=np.linspace(0, 0.02, 41), linear_solver="eigen-sparse")
+    scene = tb.load_scene("four-bar-chain")
+    model._compiled.clear()
+    fresh = tb.simulate(scene, **opts)
+    cs = model.compile_scene(scene)
+    assert any(isinstance(k, tuple) and k[0] == "sparsity" for k in cs.memo)
+    again = tb.simulate(scene, **opts)
+    for name in ARRAYS:
+        assert np.array_equal(getattr(fresh, name), getattr(again, name)), name
+    assert all(fresh.stats[k] == again.stats[k] for k in COUNTS)
+    sys = _core.DaeSystem(cs.model, 0, 0.0, 0.0, [])
+    colptr, rowind = sys.sparsity()
+    for bad in ((colptr[:-1], rowind), (colptr, rowind[:-1]), (colptr, np.where(rowind == 0, sys.n, rowind))):
+        with pytest.raises(ValueError, match="CSC pattern of 970 columns"):
+            sys.set_sparsity(*bad)

@@ -296,6 +296,27 @@ void bind_system(py::module_& m) {
              return py::make_tuple(py::array_t<int>(s.colptr.size(), s.colptr.data()),
                                    py::array_t<int>(s.rowind.size(), s.rowind.data()));
            })
+      // a pattern sparsity() gave for a system of the same model, formulation and rows (kept by
+      // the compiled scene: analysing it again costs ~0.9 ms on the four-bar chain's 970 unknowns)
+      .def(
+          "set_sparsity",
+          [](DaeSystem& s, py::array_t<int, py::array::c_style | py::array::forcecast> colptr,
+             py::array_t<int, py::array::c_style | py::array::forcecast> rowind) {
+            const int n = s.layout.n;
+            const int* c = colptr.data();
+            const int* r = rowind.data();
+            const auto nnz = rowind.size();
+            bool ok = colptr.ndim() == 1 && rowind.ndim() == 1 && colptr.shape(0) == n + 1 && c[0] == 0 &&
+                      c[n] == nnz;
+            for (int j = 0; ok && j < n; ++j) ok = c[j] <= c[j + 1];
+            for (py::ssize_t k = 0; ok && k < nnz; ++k) ok = r[k] >= 0 && r[k] < n;
+            if (!ok)
+              throw std::invalid_argument("set_sparsity: not a CSC pattern of " + std::to_string(n) +
+                                          " columns (colptr of n + 1 nondecreasing offsets from 0 to len(rowind))");
+            s.colptr.assign(c, c + n + 1);
+            s.rowind.assign(r, r + nnz);
+          },
+          py::arg("colptr"), py::arg("rowind"))
       .def("start_counter", [](DaeSystem& s, double t0) { s.counter.start(t0); })
       .def("settle_counter", [](DaeSystem& s, double t) { s.counter.settle(t); })
       .def("reset_counter", [](DaeSystem& s) { s.counter = StepCounter{}; })

@@ -349,6 +349,15 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
         linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
         t_end=t_end)
+    if STRUCTURE[linear_solver_used] == "sparse":  # the Jacobian's pattern, once per compiled scene
+        key = ("sparsity", FORMULATIONS[formulation], float(alpha), float(beta), tuple(removed))
+        pattern = cs.memo.get(key)
+        if pattern is None:
+            cs.memo[key] = pattern = sys.sparsity()
+            for x in pattern:
+                x.setflags(write=False)  # shared by every run of the scene
+        else:
+            sys.set_sparsity(*pattern)
     y0, yp0 = _pack(sys, t0, q, v, a, lam)
 
     passages = []  # (t_stall, t_resumed, rtol of the crossing)
