@@ -7,7 +7,10 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   start, planning its penalties), "again" every later call of the same scene (model.compile_scene
   keeps what depends on the scene alone);
 * cost per output: (CPU with 1001 outputs - CPU with 2 outputs) / 999 over the same run (the same
-  IDA steps: the native driver interpolates the outputs; the same FE steps), monitors included.
+  IDA steps: the native driver interpolates the outputs; the same FE steps), monitors included;
+  then the share of it that the checks take: the singular-passage monitor (MBD; the run again with
+  the monitor inactive) and the a-posteriori check (MBD energy="off", FE accuracy="off": the energy
+  check's energies and springs, the FE check's energies and reactions, derived for every output).
 
     python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md]
 """
@@ -28,6 +31,7 @@ import numpy as np  # noqa: E402
 
 import twinbody as tb  # noqa: E402
 from twinbody import model  # noqa: E402
+from twinbody.solvers import singular  # noqa: E402
 
 # per scene: the FE step (s) and the stretch (s) over which the cost per output is measured
 SCENES = {"squeezer-testset": (4e-6, 0.003), "squeezer": (4e-6, 0.003), "robot": (3.75e-5, 0.2),
@@ -47,15 +51,28 @@ def measure(name: str, method: str, repeats: int) -> dict:
     opts = dict(dt=dt) if method == "fe" else {}
     short = 3 * dt if method == "fe" else 1e-6
 
-    def run(t_end, n_out):
-        return tb.simulate(scene, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, n_out), **opts)
+    def run(t_end, n_out, **more):
+        return tb.simulate(scene, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, n_out),
+                           **opts, **more)
+
+    def per_output(**more):
+        few = statistics.median(_cpu(lambda: run(stretch, 2, **more)) for _ in range(max(3, repeats // 3)))
+        many = statistics.median(_cpu(lambda: run(stretch, 1001, **more)) for _ in range(max(3, repeats // 3)))
+        return (many - few) / 999
 
     model._compiled.clear()
     first = _cpu(lambda: run(short, 2))
     again = statistics.median(_cpu(lambda: run(short, 2)) for _ in range(repeats))
-    few = statistics.median(_cpu(lambda: run(stretch, 2)) for _ in range(max(3, repeats // 3)))
-    many = statistics.median(_cpu(lambda: run(stretch, 1001)) for _ in range(max(3, repeats // 3)))
-    return dict(first=first, again=again, per_output=(many - few) / 999)
+    out = dict(first=first, again=again, per_output=per_output())
+    out["check"] = out["per_output"] - per_output(**({"energy": "off"} if method == "mbd" else {"accuracy": "off"}))
+    if method == "mbd":
+        partition = singular.PassageMonitor._partition
+        singular.PassageMonitor._partition = lambda self, q: False  # nothing to watch: the monitor is inactive
+        try:
+            out["monitor"] = out["per_output"] - per_output()
+        finally:
+            singular.PassageMonitor._partition = partition
+    return out
 
 
 def main(argv=None):
@@ -67,17 +84,19 @@ def main(argv=None):
     warnings.simplefilter("ignore")
     lines = [f"twinbody {tb.__version__}, core {dict(tb._core.build_info)}; process CPU, medians over "
              f"{args.repeats} calls", "",
-             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | per output [us] |",
-             "|---|---|---|---|---|"]
+             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | per output [us] | "
+             "of it the passage monitor [us] | of it the energy/accuracy check [us] |",
+             "|---|---|---|---|---|---|---|"]
     for name in args.scenes:
         for method in ("mbd", "fe"):
             try:
                 r = measure(name, method, args.repeats)
             except tb.TwinbodyError as e:
-                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | |")
+                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | | | |")
                 continue
+            mon = f"{1e6 * r['monitor']:.2f}" if "monitor" in r else "-"
             lines.append(f"| {name} | {method} | {1e3 * r['first']:.2f} | {1e3 * r['again']:.3f} | "
-                         f"{1e6 * r['per_output']:.2f} |")
+                         f"{1e6 * r['per_output']:.2f} | {mon} | {1e6 * r['check']:.2f} |")
             print(lines[-1], flush=True)
     text = "\n".join(lines)
     print(text)
