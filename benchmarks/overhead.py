@@ -6,8 +6,10 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   FE: 3 steps), two outputs; "first" is the first call of a scene (compiling it, assembling its
   start, planning its penalties), "again" every later call of the same scene (model.compile_scene
   keeps what depends on the scene alone);
-* cost per output: (CPU with 1001 outputs - CPU with 2 outputs) / 999 over the same run (the same
-  IDA steps: the native driver interpolates the outputs; the same FE steps), monitors included;
+* cost per output: (CPU with N outputs - CPU with 2 outputs) / (the rows the N outputs made - 2)
+  over the same run (the same IDA steps: the native driver interpolates the outputs; the same FE
+  steps, an output per step at most), N = --outputs, the two runs back to back, the median of the
+  differences; monitors included;
   then the share of it that the checks take: the singular-passage monitor (MBD; the run again with
   the monitor inactive) and the a-posteriori check (MBD energy="off", FE accuracy="off": the energy
   check's energies and springs, the FE check's energies and reactions, derived for every output).
@@ -34,7 +36,7 @@ from twinbody import model  # noqa: E402
 from twinbody.solvers import singular  # noqa: E402
 
 # per scene: the FE step (s) and the stretch (s) over which the cost per output is measured
-SCENES = {"squeezer-testset": (4e-6, 0.003), "squeezer": (4e-6, 0.003), "robot": (3.75e-5, 0.2),
+SCENES = {"squeezer-testset": (4e-6, 0.02), "squeezer": (4e-6, 0.02), "robot": (3.75e-5, 0.2),
           "pendulum": (1e-3, 2.0), "bricard": (5e-5, 0.1), "four-bar-chain": (1e-4, 0.1),
           "chain-100": (1e-5, 0.01)}
 
@@ -45,7 +47,7 @@ def _cpu(fn) -> float:
     return time.process_time() - c0
 
 
-def measure(name: str, method: str, repeats: int) -> dict:
+def measure(name: str, method: str, repeats: int, n_out: int) -> dict:
     dt, stretch = SCENES[name]
     scene = tb.load_scene(name)
     opts = dict(dt=dt) if method == "fe" else {}
@@ -55,15 +57,16 @@ def measure(name: str, method: str, repeats: int) -> dict:
         return tb.simulate(scene, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, n_out),
                            **opts, **more)
 
+    rows = len(run(stretch, n_out)) - 2
+
     def per_output(**more):
-        few = statistics.median(_cpu(lambda: run(stretch, 2, **more)) for _ in range(max(3, repeats // 3)))
-        many = statistics.median(_cpu(lambda: run(stretch, 1001, **more)) for _ in range(max(3, repeats // 3)))
-        return (many - few) / 999
+        return statistics.median(_cpu(lambda: run(stretch, n_out, **more)) - _cpu(lambda: run(stretch, 2, **more))
+                                 for _ in range(repeats)) / rows
 
     model._compiled.clear()
     first = _cpu(lambda: run(short, 2))
     again = statistics.median(_cpu(lambda: run(short, 2)) for _ in range(repeats))
-    out = dict(first=first, again=again, per_output=per_output())
+    out = dict(first=first, again=again, per_output=per_output(), rows=rows + 2)
     out["check"] = out["per_output"] - per_output(**({"energy": "off"} if method == "mbd" else {"accuracy": "off"}))
     if method == "mbd":
         partition = singular.PassageMonitor._partition
@@ -79,23 +82,24 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--outputs", type=int, default=4001, help="N: output times of the many-outputs run")
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     lines = [f"twinbody {tb.__version__}, core {dict(tb._core.build_info)}; process CPU, medians over "
-             f"{args.repeats} calls", "",
-             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | per output [us] | "
+             f"{args.repeats} calls; {args.outputs} output times", "",
+             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | rows | per output [us] | "
              "of it the passage monitor [us] | of it the energy/accuracy check [us] |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     for name in args.scenes:
         for method in ("mbd", "fe"):
             try:
-                r = measure(name, method, args.repeats)
+                r = measure(name, method, args.repeats, args.outputs)
             except tb.TwinbodyError as e:
-                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | | | |")
+                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | | | | |")
                 continue
             mon = f"{1e6 * r['monitor']:.2f}" if "monitor" in r else "-"
-            lines.append(f"| {name} | {method} | {1e3 * r['first']:.2f} | {1e3 * r['again']:.3f} | "
+            lines.append(f"| {name} | {method} | {1e3 * r['first']:.2f} | {1e3 * r['again']:.3f} | {r['rows']} | "
                          f"{1e6 * r['per_output']:.2f} | {mon} | {1e6 * r['check']:.2f} |")
             print(lines[-1], flush=True)
     text = "\n".join(lines)
