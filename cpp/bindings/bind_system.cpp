@@ -173,7 +173,7 @@ Model model_from_dict(const py::dict& d) {
   for (auto& f : m.forces)
     for (int i : f.law) own_slots("force '" + f.name + "'", i);
   for (auto& j : m.joints)
-    if (joint_motion(j.type))
+    if (joint_info(j.type).motion)
       for (int k = 0; k < 3; ++k) own_slots("motion '" + j.name + "'", static_cast<int>(j.par[k]));
   for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
     const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
