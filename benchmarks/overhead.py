@@ -10,9 +10,10 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   over the same run (the same IDA steps: the native driver interpolates the outputs; the same FE
   steps, an output per step at most), N = --outputs, the two runs back to back, the median of the
   differences; monitors included;
-  then the share of it that the checks take: the singular-passage monitor (MBD; the run again with
-  the monitor inactive) and the a-posteriori check (MBD energy="off", FE accuracy="off": the energy
-  check's energies and springs, the FE check's energies and reactions, derived for every output).
+  then the share of it that the checks take: the singular-passage monitor (MBD; the runs again with
+  the monitor inactive) and the a-posteriori check (the CPU of ida.energy_check / explicit.
+  accuracy_check in the same runs: the energies and springs, the FE check's energies and
+  reactions, derived for every output and kept by the Result).
 
     python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md]
 """
@@ -33,7 +34,7 @@ import numpy as np  # noqa: E402
 
 import twinbody as tb  # noqa: E402
 from twinbody import model  # noqa: E402
-from twinbody.solvers import singular  # noqa: E402
+from twinbody.solvers import explicit, ida, singular  # noqa: E402
 
 # per scene: the FE step (s) and the stretch (s) over which the cost per output is measured
 SCENES = {"squeezer-testset": (4e-6, 0.02), "squeezer": (4e-6, 0.02), "robot": (3.75e-5, 0.2),
@@ -58,23 +59,45 @@ def measure(name: str, method: str, repeats: int, n_out: int) -> dict:
                            **opts, **more)
 
     rows = len(run(stretch, n_out)) - 2
+    mod, check = (ida, "energy_check") if method == "mbd" else (explicit, "accuracy_check")
+    inner = getattr(mod, check)
+    spent = [0.0]
+
+    def timed(*a, **k):
+        c0 = time.process_time()
+        try:
+            return inner(*a, **k)
+        finally:
+            spent[0] += time.process_time() - c0
 
     def per_output(**more):
-        return statistics.median(_cpu(lambda: run(stretch, n_out, **more)) - _cpu(lambda: run(stretch, 2, **more))
-                                 for _ in range(repeats)) / rows
+        """(CPU per output of the run, of it the check's) over back-to-back pairs of runs."""
+        whole, checks = [], []
+        setattr(mod, check, timed)
+        try:
+            for _ in range(repeats):
+                spent[0] = 0.0
+                many = _cpu(lambda: run(stretch, n_out, **more))
+                c_many = spent[0]
+                few = _cpu(lambda: run(stretch, 2, **more))
+                whole.append(many - few)
+                checks.append(c_many - (spent[0] - c_many))
+        finally:
+            setattr(mod, check, inner)
+        return statistics.median(whole) / rows, statistics.median(checks) / rows
 
     model._compiled.clear()
     first = _cpu(lambda: run(short, 2))
     again = statistics.median(_cpu(lambda: run(short, 2)) for _ in range(repeats))
-    out = dict(first=first, again=again, per_output=per_output(), rows=rows + 2)
-    out["check"] = out["per_output"] - per_output(**({"energy": "off"} if method == "mbd" else {"accuracy": "off"}))
+    out = dict(first=first, again=again, rows=rows + 2)
+    out["per_output"], out["check"] = per_output()
     if method == "mbd":
-        partition = singular.PassageMonitor._partition
-        singular.PassageMonitor._partition = lambda self, q: False  # nothing to watch: the monitor is inactive
+        start = singular.PassageMonitor._start
+        singular.PassageMonitor._start = lambda self, cols, q, t: False  # no minor to watch: inactive
         try:
-            out["monitor"] = out["per_output"] - per_output()
+            out["monitor"] = out["per_output"] - per_output()[0]
         finally:
-            singular.PassageMonitor._partition = partition
+            singular.PassageMonitor._start = start
     return out
 
 
