@@ -15,7 +15,11 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   accuracy_check in the same runs: the energies and springs, the FE check's energies and
   reactions, derived for every output and kept by the Result).
 
-    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md]
+``--slope``: instead, the MBD runs of ``twinbody bench squeezer-testset`` (GGL, rtol 1e-4 .. 1e-10, over
+the bench's output grid: the coarse grid and the reaction windows), CPU against IDA steps and the
+fitted slope of the work-precision curve.
+
+    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md] [--slope]
 """
 from __future__ import annotations
 
@@ -101,14 +105,45 @@ def measure(name: str, method: str, repeats: int, n_out: int) -> dict:
     return out
 
 
+def slope(repeats: int) -> list[str]:
+    """The MBD work-precision data of ``twinbody bench squeezer-testset`` (module docstring)."""
+    from twinbody import bench
+    from twinbody.profiles import profile_for_run
+
+    scene = tb.load_scene("squeezer-testset")
+    t_end = float(scene.t_end)
+    prof = profile_for_run(scene, t_end)
+    cfg = bench.BenchConfig.for_profile(prof)
+    times = bench.bench_grids(prof, t_end, cfg.windows, [b for b, _ in model.compile_scene(scene).breakpoints]).times()
+    lines = [f"squeezer-testset, GGL, {len(times)} outputs (the bench's grid), CPU of the solve, median of {repeats}",
+             "", "| rtol | steps | CPU [ms] |", "|---|---|---|"]
+    tb.simulate(scene, method="mbd", t_end=t_end, output_times=times)  # the first call's compile and start
+    steps, cpu = [], []
+    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+        runs = [tb.simulate(scene, method="mbd", rtol=rtol, formulation="ggl", energy="off", t_end=t_end,
+                            output_times=times) for _ in range(repeats)]
+        steps.append(runs[-1].stats["steps"])
+        cpu.append(1e3 * statistics.median(r.stats["cpu_time"] for r in runs))
+        lines.append(f"| {rtol:g} | {steps[-1]} | {cpu[-1]:.2f} |")
+        print(lines[-1], flush=True)
+    b, a = np.polyfit(steps, cpu, 1)
+    ll = np.polyfit(np.log(steps), np.log(cpu), 1)[0]
+    lines += ["", f"CPU = {a:.2f} ms + {1e3 * b:.2f} us x steps; d log CPU / d log steps = {ll:.3f}"]
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
     ap.add_argument("--outputs", type=int, default=4001, help="N: output times of the many-outputs run")
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown)")
+    ap.add_argument("--slope", action="store_true", help="the MBD work-precision curve of the bench instead")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
+    if args.slope:
+        print("\n".join(slope(args.repeats)))
+        return
     lines = [f"twinbody {tb.__version__}, core {dict(tb._core.build_info)}; process CPU, medians over "
              f"{args.repeats} calls; {args.outputs} output times", "",
              "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | rows | per output [us] | "
