@@ -113,6 +113,62 @@ def test_eigen_linear_solvers_meet_the_oracle(linear_solver):
     assert np.all(np.abs(phi - ref) / np.abs(ref) < 1e-6)
 
 
+@pytest.mark.parametrize("scene,formulation,reduced", [
+    ("robot", "index1", 56 - 21 - 3),             # spatial: q (21) and the 3 quaternion-norm multipliers out
+    ("robot", "index3", 56 - 21 - 3),
+    ("squeezer-testset", "index1", 63 - 21),      # planar: q out
+    ("squeezer-testset", "index3", 63 - 21),
+    ("slider-crank", "index1", 28 - 9),
+    ("robot", "ggl", 69),                         # GGL's kinematic rows couple the bodies: nothing eliminated
+])
+def test_reduced_dense_solve_is_a_stable_solve(scene, formulation, reduced):
+    """The reduced dense solver ("eigen-schur", the native default for index 1 and 3) eliminates the
+    kinematic unknowns block by block and factorizes the rest: on the Newton matrix at random
+    states and cj from 10 to 1e6 its normwise backward error |J x - b| / (|J| |x| + |b|) is within
+    the bound of Gaussian elimination with partial pivoting, 2 n eps x a growth factor (allowed 10;
+    measured worst 0.03 n eps), and it agrees with LAPACK's LU (numpy) to the forward bound that
+    follows, 20 n eps cond(J)."""
+    from twinbody.model import FORMULATIONS, compile_scene
+
+    cs = compile_scene(tb.load_scene(scene))
+    sys_ = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)
+    n, eps = sys_.n, np.finfo(float).eps
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        y, yp, b = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+        for cj in (1e1, 1e3, 1e6):
+            J = np.zeros((n, n))
+            sys_.jacobian(0.1, y, yp, cj, J)
+            x, r = sys_.reduced_solve(0.1, y, yp, cj, b)
+            assert r == reduced
+            norm_j = np.max(np.abs(J).sum(axis=1))
+            backward = np.max(np.abs(J @ x - b)) / (norm_j * np.max(np.abs(x)) + np.max(np.abs(b)))
+            assert backward <= 20 * n * eps
+            ref = np.linalg.solve(J, b)
+            assert np.max(np.abs(x - ref)) <= 20 * n * eps * np.linalg.cond(J, np.inf) * np.max(np.abs(ref))
+
+
+def test_dense_is_the_reduced_solve_on_index1_and_index3():
+    """linear_solver='dense' (and 'auto' below the crossover) runs the reduced solve with the native
+    driver on index 1 and 3, SUNDIALS' dense LU on GGL and with scikit-sundae. The robot's index-1
+    run with it meets the minimal-coordinate oracle: its 5 joint coordinates on the 0.05 s grid
+    within 1e-6 (absolute, SI), the bound tests/test_spatial_mbd.py holds the GGL run at rtol 1e-8
+    to (measured here, rtol 1e-9: 2.2e-8 with either LU)."""
+    from oracles import robot as ro
+
+    ts = np.linspace(0.0, 2.0, 41)
+    res = tb.simulate("robot", rtol=1e-9, formulation="index1", output_times=ts)
+    assert res.meta["linear_solver_impl"] == "eigen-schur" and res.meta["linear_solver"] == "dense"
+    q = np.column_stack([res.joint("base").coordinates[:, 0], res.joint("base").coordinates[:, 1],
+                         res.joint("arm").coordinates[:, 0], res.joint("arm").coordinates[:, 1],
+                         res.joint("wrist").coordinates[:, 0]])
+    assert np.max(np.abs(q - ro.solve(ts).q)) < 1e-6
+    assert tb.simulate("robot", t_end=0.01, formulation="index3").meta["linear_solver_impl"] == "eigen-schur"
+    assert tb.simulate("robot", t_end=0.01).meta["linear_solver_impl"] == "sundials-dense"  # GGL
+    sks = tb.simulate("robot", t_end=0.01, formulation="index1", backend="sksundae")
+    assert sks.meta["linear_solver_impl"] == "sundials-dense"
+
+
 def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     """The monitor's bound between outputs (MinorSign::push) certifies outputs without a
     factorization only where no sign change and no dip can hide: on the 8-link four-bar chain

@@ -57,7 +57,7 @@ void bind_ida(py::module_& m) {
              o.max_num_steps = max_num_steps;
              o.max_step = max_step;
              o.min_step = min_step;
-             if (linear_solver < 0 || linear_solver > 3) throw std::invalid_argument("unknown linear solver");
+             if (linear_solver < 0 || linear_solver > 4) throw std::invalid_argument("unknown linear solver");
              o.linear_solver = static_cast<LinearSolverKind>(linear_solver);
              o.dcj_lsetup = dcj;
              o.eta_min_fx = eta_min_fx;

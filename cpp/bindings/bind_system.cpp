@@ -10,6 +10,7 @@
 
 #include "twinbody/dae_system.hpp"
 #include "twinbody/joint_list.hpp"
+#include "twinbody/linsol_eigen.hpp"
 #include "twinbody/outputs.hpp"
 
 namespace py = pybind11;
@@ -289,6 +290,20 @@ void bind_system(py::module_& m) {
              std::fill(D, D + s.rowind.size(), 0.0);
              SparseAcc acc{s.colptr.data(), s.rowind.data(), D};
              s.jacobian(t, rd(y), rd(yp), cj, acc);
+           })
+      // the Newton matrix J = dF/dy + cj dF/dy' at (t, y, y') solved for b by the reduced dense
+      // solver of the native driver (linear_solver="eigen-schur"): (x, size of the reduced system)
+      .def("reduced_solve",
+           [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, const py::array& b) {
+             const int n = s.layout.n;
+             if (s.colptr.empty()) s.analyse_sparsity();
+             std::vector<double> J(static_cast<size_t>(n) * n, 0.0);
+             DenseColAcc acc{J.data(), n};
+             s.jacobian(t, rd(y), rd(yp), cj, acc);
+             py::array_t<double> x(n);
+             const int r = reduced_dense_solve(n, J.data(), s.kinematic_unknowns(), s.colptr, s.rowind, rd(b), wr(x));
+             if (r < 0) throw std::runtime_error("reduced_solve: the Newton matrix is singular");
+             return py::make_tuple(x, r);
            })
       .def("sparsity",
            [](DaeSystem& s) {

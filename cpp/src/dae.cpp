@@ -273,4 +273,13 @@ void DaeSystem::analyse_sparsity() {
   for (int c = 0; c < n; ++c) colptr[c + 1] += colptr[c];
 }
 
+std::vector<int> DaeSystem::kinematic_unknowns() const {
+  std::vector<int> out;
+  if (layout.form == Formulation::GGL) return out;
+  for (int i = 0; i < model.nq; ++i) out.push_back(layout.iq + i);
+  if (layout.in >= 0)
+    for (int i = 0; i < model.nnorm; ++i) out.push_back(layout.in + i);
+  return out;
+}
+
 }  // namespace twinbody

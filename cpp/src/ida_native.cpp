@@ -35,7 +35,7 @@ IdaNative::IdaNative(DaeSystem& sys, const IdaOptions& o, const std::string& lib
   sparse_ = o_.linear_solver == LinearSolverKind::SuperLUMT || o_.linear_solver == LinearSolverKind::EigenSparse;
   if (o_.linear_solver == LinearSolverKind::SuperLUMT && !a_.SUNLinSol_SuperLUMT)
     throw std::runtime_error("the SUNDIALS in " + a_.libdir + " has no SuperLU_MT solver");
-  if (sparse_ && sys_.colptr.empty()) sys_.analyse_sparsity();
+  if ((sparse_ || o_.linear_solver == LinearSolverKind::EigenSchur) && sys_.colptr.empty()) sys_.analyse_sparsity();
   try {  // no destructor runs for a constructor that throws: free what was made
     make();
   } catch (...) {
@@ -83,6 +83,9 @@ void IdaNative::make() {
       break;
     case LinearSolverKind::EigenSparse:
       LS_ = make_eigen_linsol(a_, ctx_, n_, &sys_.colptr, &sys_.rowind);
+      break;
+    case LinearSolverKind::EigenSchur:
+      LS_ = make_eigen_schur_linsol(a_, ctx_, n_, sys_.kinematic_unknowns(), sys_.colptr, sys_.rowind);
       break;
   }
   if (!LS_) throw std::runtime_error("creating the linear solver failed: " + message_);

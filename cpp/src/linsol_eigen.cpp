@@ -214,13 +214,199 @@ class RefactorLU {
   bool factored_ = false;
 };
 
+
+// In-place LU with partial pivoting (row interchanges as LAPACK's dgetrf) of the column-major
+// n x n matrix a, and its solve: plain loops, for the small matrices of BlockSchur (Eigen's
+// PartialPivLU costs ~2x the instructions at these sizes: blocked code, its norm for rcond).
+// false: a zero or non-finite pivot.
+bool lu_factor(double* a, int n, int* piv) {
+  for (int k = 0; k < n; ++k) {
+    double* ck = a + static_cast<long>(k) * n;
+    int p = k;
+    double amax = std::abs(ck[k]);
+    for (int i = k + 1; i < n; ++i)
+      if (std::abs(ck[i]) > amax) amax = std::abs(ck[i]), p = i;
+    piv[k] = p;
+    if (!(amax > 0.0) || !std::isfinite(amax)) return false;
+    if (p != k)
+      for (int j = 0; j < n; ++j) std::swap(a[static_cast<long>(j) * n + k], a[static_cast<long>(j) * n + p]);
+    const double inv = 1.0 / ck[k];
+    for (int i = k + 1; i < n; ++i) ck[i] *= inv;
+    for (int j = k + 1; j < n; ++j) {
+      double* cj = a + static_cast<long>(j) * n;
+      const double f = cj[k];
+      if (f != 0.0)
+        for (int i = k + 1; i < n; ++i) cj[i] -= ck[i] * f;
+    }
+  }
+  return true;
+}
+
+void lu_solve(const double* a, int n, const int* piv, double* b) {
+  for (int k = 0; k < n; ++k)
+    if (piv[k] != k) std::swap(b[k], b[piv[k]]);
+  for (int k = 0; k < n; ++k) {
+    const double bk = b[k];
+    if (bk == 0.0) continue;
+    const double* ck = a + static_cast<long>(k) * n;
+    for (int i = k + 1; i < n; ++i) b[i] -= ck[i] * bk;
+  }
+  for (int k = n - 1; k >= 0; --k) {
+    const double* ck = a + static_cast<long>(k) * n;
+    b[k] /= ck[k];
+    const double bk = b[k];
+    if (bk == 0.0) continue;
+    for (int i = 0; i < k; ++i) b[i] -= ck[i] * bk;
+  }
+}
+
+// The dense Newton matrix of the index-1 and index-3 forms, reduced: their kinematic unknowns
+// (the coordinates q with their kinematic rows q' - N(q) v = 0, each body's quaternion-norm
+// multiplier with its row e.e - 1 = 0) couple only inside their own body, so J = [A B; C D] over
+// (eliminated E, rest R) has a block-diagonal A (the blocks are the connected components of the
+// pattern inside E: per spatial body three 1 x 1 for the position and a 5 x 5 for the quaternion
+// and its norm multiplier; planar bodies 1 x 1). The solve is the exact block elimination
+//   S = D - C A^-1 B (size |R|: the robot's index-1 system, 56 unknowns, becomes 32),
+//   x_R = S^-1 (b_R - C A^-1 b_E),  x_E = A^-1 b_E - (A^-1 B) x_R,
+// with a partial-pivoting LU of each block and of S. B's columns per block are those its pattern
+// touches (a body's own velocities).
+class BlockSchur {
+ public:
+  // E: the unknowns to eliminate (rows = columns); the pattern: CSC of every J
+  void analyse(int n, const std::vector<int>& E, const int* Ap, const int* Ai) {
+    n_ = n;
+    const int ne = static_cast<int>(E.size());
+    std::vector<int> pos(n, -1);  // position in E
+    for (int k = 0; k < ne; ++k) pos[E[k]] = k;
+    std::vector<int> parent(ne);
+    for (int k = 0; k < ne; ++k) parent[k] = k;
+    auto find = [&](int k) {
+      while (parent[k] != k) k = parent[k] = parent[parent[k]];
+      return k;
+    };
+    for (int c = 0; c < n; ++c)
+      for (int p = Ap[c]; p < Ap[c + 1]; ++p)
+        if (pos[c] >= 0 && pos[Ai[p]] >= 0) parent[find(pos[c])] = find(pos[Ai[p]]);
+    std::vector<int> root_block(ne, -1);
+    blocks_.clear();
+    for (int k = 0; k < ne; ++k) {
+      const int r = find(k);
+      if (root_block[r] < 0) root_block[r] = static_cast<int>(blocks_.size()), blocks_.emplace_back();
+      blocks_[root_block[r]].idx.push_back(E[k]);
+    }
+    std::vector<int> in_block(n, -1);
+    for (int b = 0; b < static_cast<int>(blocks_.size()); ++b)
+      for (int i : blocks_[b].idx) in_block[i] = b;
+    R_.clear();
+    std::vector<int> rpos(n, -1);
+    for (int i = 0; i < n; ++i)
+      if (in_block[i] < 0) rpos[i] = static_cast<int>(R_.size()), R_.push_back(i);
+    const int r = static_cast<int>(R_.size());
+    std::vector<std::vector<unsigned char>> touches(blocks_.size(), std::vector<unsigned char>(r, 0));
+    for (int c = 0; c < n; ++c)
+      for (int p = Ap[c]; p < Ap[c + 1]; ++p)
+        if (rpos[c] >= 0 && in_block[Ai[p]] >= 0) touches[in_block[Ai[p]]][rpos[c]] = 1;
+    for (int b = 0; b < static_cast<int>(blocks_.size()); ++b) {
+      Block& B = blocks_[b];
+      for (int j = 0; j < r; ++j)
+        if (touches[b][j]) B.cols.push_back(j);
+      const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
+      B.A.assign(static_cast<size_t>(m) * m, 0.0);
+      B.piv.assign(m, 0);
+      B.W.assign(static_cast<size_t>(m) * nc, 0.0);
+      B.C.assign(static_cast<size_t>(r) * m, 0.0);
+      B.y.assign(m, 0.0);
+    }
+    S_.assign(static_cast<size_t>(r) * r, 0.0);
+    spiv_.assign(r, 0);
+    xR_.assign(r, 0.0);
+  }
+  int reduced_size() const { return static_cast<int>(R_.size()); }
+
+  // J column-major n x n; false: a block or S is numerically singular
+  bool setup(const double* J) {
+    const long n = n_;
+    const int r = static_cast<int>(R_.size());
+    double* S = S_.data();
+    for (int j = 0; j < r; ++j) {
+      const double* Jc = J + R_[j] * n;
+      for (int i = 0; i < r; ++i) S[static_cast<long>(j) * r + i] = Jc[R_[i]];
+    }
+    for (Block& B : blocks_) {
+      const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
+      for (int j = 0; j < m; ++j) {
+        const double* Jc = J + B.idx[j] * n;
+        for (int i = 0; i < m; ++i) B.A[j * m + i] = Jc[B.idx[i]];
+        for (int i = 0; i < r; ++i) B.C[static_cast<long>(j) * r + i] = Jc[R_[i]];
+      }
+      if (!lu_factor(B.A.data(), m, B.piv.data())) return false;
+      for (int j = 0; j < nc; ++j) {  // W = A^-1 B, then S -= C W column by column
+        double* w = B.W.data() + static_cast<long>(j) * m;
+        const double* Jc = J + R_[B.cols[j]] * n;
+        for (int i = 0; i < m; ++i) w[i] = Jc[B.idx[i]];
+        lu_solve(B.A.data(), m, B.piv.data(), w);
+        double* Sc = S + static_cast<long>(B.cols[j]) * r;
+        for (int l = 0; l < m; ++l) {
+          const double f = w[l];
+          if (f == 0.0) continue;
+          const double* Cl = B.C.data() + static_cast<long>(l) * r;
+          for (int i = 0; i < r; ++i) Sc[i] -= Cl[i] * f;
+        }
+      }
+    }
+    return lu_factor(S, r, spiv_.data());
+  }
+
+  void solve(const double* b, double* x) {
+    const int r = static_cast<int>(R_.size());
+    double* xR = xR_.data();
+    for (int i = 0; i < r; ++i) xR[i] = b[R_[i]];
+    for (Block& B : blocks_) {
+      const int m = static_cast<int>(B.idx.size());
+      for (int i = 0; i < m; ++i) B.y[i] = b[B.idx[i]];
+      lu_solve(B.A.data(), m, B.piv.data(), B.y.data());
+      for (int l = 0; l < m; ++l) {
+        const double f = B.y[l];
+        if (f == 0.0) continue;
+        const double* Cl = B.C.data() + static_cast<long>(l) * r;
+        for (int i = 0; i < r; ++i) xR[i] -= Cl[i] * f;
+      }
+    }
+    lu_solve(S_.data(), r, spiv_.data(), xR);
+    for (int i = 0; i < r; ++i) x[R_[i]] = xR[i];
+    for (Block& B : blocks_) {
+      const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
+      for (int j = 0; j < nc; ++j) {
+        const double f = xR[B.cols[j]];
+        if (f == 0.0) continue;
+        const double* w = B.W.data() + static_cast<long>(j) * m;
+        for (int i = 0; i < m; ++i) B.y[i] -= w[i] * f;
+      }
+      for (int i = 0; i < m; ++i) x[B.idx[i]] = B.y[i];
+    }
+  }
+
+ private:
+  struct Block {
+    std::vector<int> idx;   // its unknowns (= its rows)
+    std::vector<int> cols;  // positions in R of the columns its rows touch
+    std::vector<int> piv;
+    std::vector<double> A, W, C, y;  // column-major: A m x m (its LU), W = A^-1 B m x |cols|, C |R| x m
+  };
+  int n_ = 0;
+  std::vector<Block> blocks_;
+  std::vector<int> R_, spiv_;
+  std::vector<double> S_, xR_;  // S |R| x |R| (its LU)
+};
+
 struct EigenLS {
   const sun::Api* api = nullptr;
   int n = 0;
-  bool sparse = false;
+  bool sparse = false, schur = false;
   long last_flag = 0;
   Eigen::PartialPivLU<Eigen::MatrixXd> dlu;  // dense
   RefactorLU slu;                            // sparse
+  BlockSchur bs;                             // dense, reduced
 };
 
 EigenLS* self(SUNLinearSolver S) { return static_cast<EigenLS*>(sun::ls_content(S)); }
@@ -230,7 +416,9 @@ int ls_gettype(SUNLinearSolver) { return sun::SUNLINEARSOLVER_DIRECT; }
 int ls_setup(SUNLinearSolver S, SUNMatrix J) {
   EigenLS* ls = self(S);
   try {
-    if (!ls->sparse) {
+    if (ls->schur) {
+      if (!ls->bs.setup(ls->api->SUNDenseMatrix_Data(J))) return static_cast<int>(ls->last_flag = sun::SUNLS_LUFACT_FAIL);
+    } else if (!ls->sparse) {
       const Eigen::Map<const Eigen::MatrixXd> Jm(ls->api->SUNDenseMatrix_Data(J), ls->n, ls->n);
       ls->dlu.compute(Jm);
       const auto d = ls->dlu.matrixLU().diagonal();
@@ -250,7 +438,9 @@ int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, double) {
   try {
     Eigen::Map<Eigen::VectorXd> xv(ls->api->N_VGetArrayPointer(x), ls->n);
     const Eigen::Map<const Eigen::VectorXd> bv(ls->api->N_VGetArrayPointer(b), ls->n);
-    if (!ls->sparse)
+    if (ls->schur)
+      ls->bs.solve(bv.data(), xv.data());
+    else if (!ls->sparse)
       xv = ls->dlu.solve(bv);
     else
       ls->slu.solve(bv.data(), xv.data());
@@ -273,16 +463,8 @@ int ls_free(SUNLinearSolver S) {
 
 }  // namespace
 
-SUNLinearSolver make_eigen_linsol(const sun::Api& a, sun::SUNContext ctx, int n, const std::vector<int>* colptr,
-                                  const std::vector<int>* rowind) {
-  auto ls = std::make_unique<EigenLS>();
-  ls->api = &a;
-  ls->n = n;
-  ls->sparse = colptr != nullptr;
-  if (ls->sparse)
-    ls->slu.analyse(n, colptr->data(), rowind->data());
-  else
-    ls->dlu = Eigen::PartialPivLU<Eigen::MatrixXd>(n);
+namespace {
+SUNLinearSolver wrap(const sun::Api& a, sun::SUNContext ctx, std::unique_ptr<EigenLS> ls) {
   SUNLinearSolver S = a.SUNLinSolNewEmpty(ctx);
   if (!S) throw std::runtime_error("SUNLinSolNewEmpty failed");
   void** ops = sun::ls_ops(S, a.slots);
@@ -293,6 +475,39 @@ SUNLinearSolver make_eigen_linsol(const sun::Api& a, sun::SUNContext ctx, int n,
   ops[a.slots.free] = reinterpret_cast<void*>(&ls_free);
   sun::ls_content(S) = ls.release();
   return S;
+}
+}  // namespace
+
+SUNLinearSolver make_eigen_linsol(const sun::Api& a, sun::SUNContext ctx, int n, const std::vector<int>* colptr,
+                                  const std::vector<int>* rowind) {
+  auto ls = std::make_unique<EigenLS>();
+  ls->api = &a;
+  ls->n = n;
+  ls->sparse = colptr != nullptr;
+  if (ls->sparse)
+    ls->slu.analyse(n, colptr->data(), rowind->data());
+  else
+    ls->dlu = Eigen::PartialPivLU<Eigen::MatrixXd>(n);
+  return wrap(a, ctx, std::move(ls));
+}
+
+int reduced_dense_solve(int n, const double* J, const std::vector<int>& eliminated, const std::vector<int>& colptr,
+                        const std::vector<int>& rowind, const double* b, double* x) {
+  BlockSchur bs;
+  bs.analyse(n, eliminated, colptr.data(), rowind.data());
+  if (!bs.setup(J)) return -1;
+  bs.solve(b, x);
+  return bs.reduced_size();
+}
+
+SUNLinearSolver make_eigen_schur_linsol(const sun::Api& a, sun::SUNContext ctx, int n, const std::vector<int>& eliminated,
+                                        const std::vector<int>& colptr, const std::vector<int>& rowind) {
+  auto ls = std::make_unique<EigenLS>();
+  ls->api = &a;
+  ls->n = n;
+  ls->schur = true;
+  ls->bs.analyse(n, eliminated, colptr.data(), rowind.data());
+  return wrap(a, ctx, std::move(ls));
 }
 
 }  // namespace twinbody

@@ -34,6 +34,11 @@ struct DaeSystem {
   }
   // records the Jacobian's CSC pattern (colptr, rowind) at a generic state
   void analyse_sparsity();
+  // The unknowns whose rows couple them only within one body (index-1 and index-3: the coordinates
+  // with the kinematic rows, the quaternion-norm multipliers with the norm rows; GGL's kinematic
+  // rows carry B^T mu, which couples the bodies: none), which the reduced dense solver eliminates
+  // first (linsol_eigen.hpp). Not the energy integrals: their rows read every body's q.
+  std::vector<int> kinematic_unknowns() const;
 };
 
 }  // namespace twinbody

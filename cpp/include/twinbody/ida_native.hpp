@@ -19,7 +19,7 @@
 
 namespace twinbody {
 
-enum class LinearSolverKind : int { SundialsDense = 0, SuperLUMT = 1, EigenDense = 2, EigenSparse = 3 };
+enum class LinearSolverKind : int { SundialsDense = 0, SuperLUMT = 1, EigenDense = 2, EigenSparse = 3, EigenSchur = 4 };
 
 struct IdaOptions {
   double rtol = 1e-6;

@@ -270,7 +270,7 @@ def integrator_maker(cs: CompiledScene, sys, *, formulation: str, rtol: float, a
     linear solver's implementation): what solve() and a Simulation integrate with."""
     backend_used = backend
     L = sys.layout
-    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]))
+    linear_solver_used = implementation(backend_used, choose_linear_solver(linear_solver, L["n"]), formulation)
     large_dense_note(cs, L["n"], STRUCTURE[linear_solver_used])
     algebraic = index3_error_test(sys, formulation, backend_used)
 

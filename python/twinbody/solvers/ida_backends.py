@@ -10,11 +10,15 @@
   one ``step()`` per output: the reference path. With the same options and linear solver both give
   bit-identical results and step counts (tests/test_ida_native.py).
 
-Linear solvers (``linear_solver=``): ``"dense"`` is SUNDIALS' dense LU in both backends;
+Linear solvers (``linear_solver=``): ``"dense"`` is SUNDIALS' dense LU in both backends, except
+index-1 and index-3 in the native backend: our reduced dense solve ``"eigen-schur"``
+(linsol_eigen.hpp: the kinematic unknowns, which couple only within their body, eliminated exactly
+block by block, then an LU of the rest: the robot's 56 unknowns become 32);
 ``"sparse"`` is our sparse LU ``"eigen-sparse"`` (COLAMD ordering, pivots and patterns found once,
 then one numeric refactorization per Jacobian) in the native backend and SuperLU_MT
 (``"superlumt"``) in scikit-sundae's; by name also ``"sundials-dense"``, ``"superlumt"`` (both
-backends) and ``"eigen-dense"`` (Eigen's partial-pivoting LU, native).
+backends), ``"eigen-dense"`` (Eigen's partial-pivoting LU, native) and ``"eigen-schur"`` (native;
+on GGL, whose kinematic rows couple the bodies, it is a plain LU).
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ import numpy as np
 from .. import _core
 
 BACKENDS = ("native", "sksundae")
-LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt", "eigen-dense", "eigen-sparse")
+LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt", "eigen-dense", "eigen-sparse", "eigen-schur")
 # The solver each backend runs for linear_solver="dense" / "sparse" (benchmarks/native_ida.py):
 # SUNDIALS' dense LU (our Eigen dense LU is no faster at these sizes) and, for "sparse", our
 # refactorizing sparse LU ("eigen-sparse", linsol_eigen.hpp) in the native backend, SuperLU_MT in
@@ -40,8 +44,9 @@ LINEAR_SOLVERS = ("auto", "dense", "sparse", "sundials-dense", "superlumt", "eig
 # branch at rtol 1e-7 and 1e-8 against the oracle, the crossings said) pass with it.
 _IMPL = {"native": {"dense": "sundials-dense", "sparse": "eigen-sparse"},
          "sksundae": {"dense": "sundials-dense", "sparse": "superlumt"}}
-_NATIVE_KIND = {"sundials-dense": 0, "superlumt": 1, "eigen-dense": 2, "eigen-sparse": 3}
-STRUCTURE = {"eigen-dense": "dense", "sundials-dense": "dense", "eigen-sparse": "sparse", "superlumt": "sparse"}
+_NATIVE_KIND = {"sundials-dense": 0, "superlumt": 1, "eigen-dense": 2, "eigen-sparse": 3, "eigen-schur": 4}
+STRUCTURE = {"eigen-dense": "dense", "sundials-dense": "dense", "eigen-sparse": "sparse", "superlumt": "sparse",
+             "eigen-schur": "dense"}
 
 # A native advance() returns to Python after this much wall time at the latest (Ctrl-C, progress,
 # streaming are served between calls).
@@ -58,8 +63,18 @@ PROFILE = False
 TUNING: dict = {}
 
 
-def implementation(backend: str, structure_or_name: str) -> str:
+# Native "dense" on index 1 and index 3: the reduced solve. Measured (callgrind, the native driver's
+# IDASolve, instructions per run, the two solvers in turn, same build): robot index-1 rtol 3e-7
+# 25.9 M -> 22.7 M (set-ups 106 k -> 71 k instructions each, solves 16.7 k -> 14.0 k), rtol 1e-10
+# 64.4 M -> 58.8 M; squeezer test set index-1 rtol 1e-9 124.2 M -> 114.6 M. On GGL it has nothing
+# to eliminate and its plain LU is slower than SUNDIALS' (robot rtol 1e-10: 104.5 M against 100.0 M).
+REDUCED_DENSE_FORMULATIONS = ("index1", "index3")
+
+
+def implementation(backend: str, structure_or_name: str, formulation: str = "ggl") -> str:
     """The linear solver a backend runs for linear_solver='dense'/'sparse' or an explicit name."""
+    if backend == "native" and structure_or_name == "dense" and formulation in REDUCED_DENSE_FORMULATIONS:
+        return "eigen-schur"
     name = _IMPL[backend].get(structure_or_name, structure_or_name)
     if backend == "sksundae" and name.startswith("eigen"):
         from ..errors import SolverError
