@@ -219,6 +219,11 @@ class RefactorLU {
 // n x n matrix a, and its solve: plain loops, for the small matrices of BlockSchur (Eigen's
 // PartialPivLU costs ~2x the instructions at these sizes: blocked code, its norm for rcond).
 // false: a zero or non-finite pivot.
+// y -= f x over len entries (x, y distinct: vectorized without run-time overlap checks)
+inline void axpy_sub(int len, double f, const double* __restrict x, double* __restrict y) {
+  for (int i = 0; i < len; ++i) y[i] -= x[i] * f;
+}
+
 bool lu_factor(double* a, int n, int* piv) {
   for (int k = 0; k < n; ++k) {
     double* ck = a + static_cast<long>(k) * n;
@@ -235,28 +240,28 @@ bool lu_factor(double* a, int n, int* piv) {
     for (int j = k + 1; j < n; ++j) {
       double* cj = a + static_cast<long>(j) * n;
       const double f = cj[k];
-      if (f != 0.0)
-        for (int i = k + 1; i < n; ++i) cj[i] -= ck[i] * f;
+      if (f != 0.0) axpy_sub(n - k - 1, f, ck + k + 1, cj + k + 1);
     }
   }
   return true;
 }
 
-void lu_solve(const double* a, int n, const int* piv, double* b) {
+void lu_solve(const double* __restrict a, int n, const int* __restrict piv, double* __restrict b) {
+  if (n == 1) {
+    b[0] /= a[0];
+    return;
+  }
   for (int k = 0; k < n; ++k)
     if (piv[k] != k) std::swap(b[k], b[piv[k]]);
   for (int k = 0; k < n; ++k) {
     const double bk = b[k];
-    if (bk == 0.0) continue;
-    const double* ck = a + static_cast<long>(k) * n;
-    for (int i = k + 1; i < n; ++i) b[i] -= ck[i] * bk;
+    if (bk != 0.0) axpy_sub(n - k - 1, bk, a + static_cast<long>(k) * n + k + 1, b + k + 1);
   }
   for (int k = n - 1; k >= 0; --k) {
     const double* ck = a + static_cast<long>(k) * n;
     b[k] /= ck[k];
     const double bk = b[k];
-    if (bk == 0.0) continue;
-    for (int i = 0; i < k; ++i) b[i] -= ck[i] * bk;
+    if (bk != 0.0) axpy_sub(k, bk, ck, b);
   }
 }
 
@@ -346,12 +351,8 @@ class BlockSchur {
         for (int i = 0; i < m; ++i) w[i] = Jc[B.idx[i]];
         lu_solve(B.A.data(), m, B.piv.data(), w);
         double* Sc = S + static_cast<long>(B.cols[j]) * r;
-        for (int l = 0; l < m; ++l) {
-          const double f = w[l];
-          if (f == 0.0) continue;
-          const double* Cl = B.C.data() + static_cast<long>(l) * r;
-          for (int i = 0; i < r; ++i) Sc[i] -= Cl[i] * f;
-        }
+        for (int l = 0; l < m; ++l)
+          if (w[l] != 0.0) axpy_sub(r, w[l], B.C.data() + static_cast<long>(l) * r, Sc);
       }
     }
     return lu_factor(S, r, spiv_.data());
@@ -365,23 +366,15 @@ class BlockSchur {
       const int m = static_cast<int>(B.idx.size());
       for (int i = 0; i < m; ++i) B.y[i] = b[B.idx[i]];
       lu_solve(B.A.data(), m, B.piv.data(), B.y.data());
-      for (int l = 0; l < m; ++l) {
-        const double f = B.y[l];
-        if (f == 0.0) continue;
-        const double* Cl = B.C.data() + static_cast<long>(l) * r;
-        for (int i = 0; i < r; ++i) xR[i] -= Cl[i] * f;
-      }
+      for (int l = 0; l < m; ++l)
+        if (B.y[l] != 0.0) axpy_sub(r, B.y[l], B.C.data() + static_cast<long>(l) * r, xR);
     }
     lu_solve(S_.data(), r, spiv_.data(), xR);
     for (int i = 0; i < r; ++i) x[R_[i]] = xR[i];
     for (Block& B : blocks_) {
       const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
-      for (int j = 0; j < nc; ++j) {
-        const double f = xR[B.cols[j]];
-        if (f == 0.0) continue;
-        const double* w = B.W.data() + static_cast<long>(j) * m;
-        for (int i = 0; i < m; ++i) B.y[i] -= w[i] * f;
-      }
+      for (int j = 0; j < nc; ++j)
+        if (xR[B.cols[j]] != 0.0) axpy_sub(m, xR[B.cols[j]], B.W.data() + static_cast<long>(j) * m, B.y.data());
       for (int i = 0; i < m; ++i) x[B.idx[i]] = B.y[i];
     }
   }
