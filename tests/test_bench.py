@@ -150,3 +150,19 @@ def test_cli_bench_writes_the_report(tmp_path):
     assert all(float(r["CPU min [s]"]) <= float(r["CPU median [s]"]) <= float(r["CPU max [s]"]) for r in rows)
     page = (out / "index.html").read_text()
     assert "data:image/png;base64," in page and "Intel" in page or "cpu" in page
+
+
+
+def test_bench_runs_the_native_driver(tmp_path, monkeypatch):
+    """Its MBD runs and its reference go through the native IDA driver, not scikit-sundae: with the
+    scikit-sundae integrator made unusable the study still finishes (the compare report's fixture,
+    tests/test_compare.py, checks the same)."""
+    from twinbody.solvers import ida_backends
+
+    def refuse(*a, **k):
+        raise AssertionError("the scikit-sundae path was used")
+
+    monkeypatch.setattr(ida_backends.SksundaeIntegrator, "__init__", refuse)
+    cfg = bm.BenchConfig(rtols=(1e-6,), formulations=("ggl", "index1"), dts=(1e-6,), repeats=1, windows=4)
+    b = bm.bench(tb.load_scene("squeezer-testset"), cfg, t_end=0.002, cache_dir=tmp_path)
+    assert len(b.runs) == 3 and all(r.ok for r in b.runs)

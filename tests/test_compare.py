@@ -33,10 +33,20 @@ def num(s: str) -> float:
     return float(s) if s != "" else float("nan")
 
 
+def _refuse_sksundae(*a, **k):
+    raise AssertionError("the scikit-sundae path was used")
+
+
 @pytest.fixture(scope="module")
 def testset_report(tmp_path_factory):
+    """The report's MBD runs go through the native IDA driver: the scikit-sundae integrator is
+    made unusable while it is written."""
+    from twinbody.solvers import ida_backends
+
     out = tmp_path_factory.mktemp("rep") / "squeezer-testset"
-    code = cli.main(["compare", "squeezer-testset", "--t-end", "0.016", "--out", str(out), *SHORT])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ida_backends.SksundaeIntegrator, "__init__", _refuse_sksundae)
+        code = cli.main(["compare", "squeezer-testset", "--t-end", "0.016", "--out", str(out), *SHORT])
     return code, out
 
 
