@@ -29,6 +29,8 @@ SETTINGS = [  # (label, simulate options, native tuning)
     ("default", {}, {}),
     ("max order 4", {"max_order": 4}, {}),
     ("max order 3", {"max_order": 3}, {}),
+    ("initial step 1e-6", {}, {"init_step": 1e-6}),
+    ("initial step 1e-5", {}, {"init_step": 1e-5}),
     ("initial step 1e-4", {}, {"init_step": 1e-4}),
     ("initial step 1e-2", {}, {"init_step": 1e-2}),
     ("nonlinear coefficient 0.1", {}, {"nonlin_conv_coef": 0.1}),

@@ -113,17 +113,18 @@ def test_eigen_linear_solvers_meet_the_oracle(linear_solver):
     assert np.all(np.abs(phi - ref) / np.abs(ref) < 1e-6)
 
 
-@pytest.mark.parametrize("scene,formulation,reduced", [
-    ("robot", "index1", 56 - 21 - 3),             # spatial: q (21) and the 3 quaternion-norm multipliers out
-    ("robot", "index3", 56 - 21 - 3),
-    ("squeezer-testset", "index1", 63 - 21),      # planar: q out
-    ("squeezer-testset", "index3", 63 - 21),
-    ("slider-crank", "index1", 28 - 9),
-    ("robot", "ggl", 69),                         # GGL's kinematic rows couple the bodies: nothing eliminated
+@pytest.mark.parametrize("scene,formulation,reduced,sparse", [
+    ("robot", "index1", 56 - 21 - 3, False),      # spatial: q (21) and the 3 quaternion-norm multipliers out
+    ("robot", "index3", 56 - 21 - 3, False),
+    ("squeezer-testset", "index1", 63 - 21, True),  # planar: q out; S's pattern fills 21 %: sparse LU
+    ("squeezer-testset", "index3", 63 - 21, True),
+    ("slider-crank", "index1", 28 - 9, False),
+    ("robot", "ggl", 69, False),                  # GGL's kinematic rows couple the bodies: nothing eliminated
 ])
-def test_reduced_dense_solve_is_a_stable_solve(scene, formulation, reduced):
+def test_reduced_dense_solve_is_a_stable_solve(scene, formulation, reduced, sparse):
     """The reduced dense solver ("eigen-schur", the native default for index 1 and 3) eliminates the
-    kinematic unknowns block by block and factorizes the rest: on the Newton matrix at random
+    kinematic unknowns block by block and factorizes the rest (dense, or with the refactorizing
+    sparse LU where the rest's pattern is sparse): on the Newton matrix at random
     states and cj from 10 to 1e6 its normwise backward error |J x - b| / (|J| |x| + |b|) is within
     the bound of Gaussian elimination with partial pivoting, 2 n eps x a growth factor (allowed 10;
     measured worst 0.03 n eps), and it agrees with LAPACK's LU (numpy) to the forward bound that
@@ -139,8 +140,8 @@ def test_reduced_dense_solve_is_a_stable_solve(scene, formulation, reduced):
         for cj in (1e1, 1e3, 1e6):
             J = np.zeros((n, n))
             sys_.jacobian(0.1, y, yp, cj, J)
-            x, r = sys_.reduced_solve(0.1, y, yp, cj, b)
-            assert r == reduced
+            x, r, is_sparse = sys_.reduced_solve(0.1, y, yp, cj, b)
+            assert (r, is_sparse) == (reduced, sparse)
             norm_j = np.max(np.abs(J).sum(axis=1))
             backward = np.max(np.abs(J @ x - b)) / (norm_j * np.max(np.abs(x)) + np.max(np.abs(b)))
             assert backward <= 20 * n * eps

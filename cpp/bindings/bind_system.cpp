@@ -292,7 +292,8 @@ void bind_system(py::module_& m) {
              s.jacobian(t, rd(y), rd(yp), cj, acc);
            })
       // the Newton matrix J = dF/dy + cj dF/dy' at (t, y, y') solved for b by the reduced dense
-      // solver of the native driver (linear_solver="eigen-schur"): (x, size of the reduced system)
+      // solver of the native driver (linear_solver="eigen-schur"): (x, size of the reduced system,
+      // whether it is factorized by the sparse LU)
       .def("reduced_solve",
            [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, const py::array& b) {
              const int n = s.layout.n;
@@ -301,9 +302,11 @@ void bind_system(py::module_& m) {
              DenseColAcc acc{J.data(), n};
              s.jacobian(t, rd(y), rd(yp), cj, acc);
              py::array_t<double> x(n);
-             const int r = reduced_dense_solve(n, J.data(), s.kinematic_unknowns(), s.colptr, s.rowind, rd(b), wr(x));
+             bool sparse = false;
+             const int r =
+                 reduced_dense_solve(n, J.data(), s.kinematic_unknowns(), s.colptr, s.rowind, rd(b), wr(x), &sparse);
              if (r < 0) throw std::runtime_error("reduced_solve: the Newton matrix is singular");
-             return py::make_tuple(x, r);
+             return py::make_tuple(x, r, sparse);
            })
       .def("sparsity",
            [](DaeSystem& s) {

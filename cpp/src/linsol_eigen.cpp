@@ -277,6 +277,11 @@ void lu_solve(const double* __restrict a, int n, const int* __restrict piv, doub
 // touches (a body's own velocities).
 class BlockSchur {
  public:
+  // S is factorized by the sparse RefactorLU when its pattern fills at most this fraction of
+  // |R|^2 (the squeezer test set, index-1: 365 of 42^2 = 21 %; the robot 52 %, the slider-crank
+  // 40 %), else by the dense LU (benchmarks/peers.md, "The reduced dense solve")
+  static constexpr double kSparseFill = 0.25;
+
   // E: the unknowns to eliminate (rows = columns); the pattern: CSC of every J
   void analyse(int n, const std::vector<int>& E, const int* Ap, const int* Ai) {
     n_ = n;
@@ -307,42 +312,93 @@ class BlockSchur {
     for (int i = 0; i < n; ++i)
       if (in_block[i] < 0) rpos[i] = static_cast<int>(R_.size()), R_.push_back(i);
     const int r = static_cast<int>(R_.size());
-    std::vector<std::vector<unsigned char>> touches(blocks_.size(), std::vector<unsigned char>(r, 0));
+    const size_t nb = blocks_.size();
+    // B's columns (R columns a block's rows touch) and C's rows (R rows that touch a block's columns)
+    std::vector<std::vector<unsigned char>> bcols(nb, std::vector<unsigned char>(r, 0)), crows = bcols;
+    std::vector<unsigned char> inS(static_cast<size_t>(r) * r, 0);
     for (int c = 0; c < n; ++c)
-      for (int p = Ap[c]; p < Ap[c + 1]; ++p)
-        if (rpos[c] >= 0 && in_block[Ai[p]] >= 0) touches[in_block[Ai[p]]][rpos[c]] = 1;
-    for (int b = 0; b < static_cast<int>(blocks_.size()); ++b) {
+      for (int p = Ap[c]; p < Ap[c + 1]; ++p) {
+        const int i = Ai[p];
+        if (rpos[c] >= 0 && in_block[i] >= 0) bcols[in_block[i]][rpos[c]] = 1;
+        if (in_block[c] >= 0 && rpos[i] >= 0) crows[in_block[c]][rpos[i]] = 1;
+        if (rpos[c] >= 0 && rpos[i] >= 0) inS[static_cast<size_t>(rpos[c]) * r + rpos[i]] = 1;
+      }
+    for (size_t b = 0; b < nb; ++b) {
       Block& B = blocks_[b];
-      for (int j = 0; j < r; ++j)
-        if (touches[b][j]) B.cols.push_back(j);
+      for (int j = 0; j < r; ++j) {
+        if (bcols[b][j]) B.cols.push_back(j);
+        if (crows[b][j]) B.crow.push_back(j);
+      }
+      for (int j : B.cols)
+        for (int i : B.crow) inS[static_cast<size_t>(j) * r + i] = 1;
+    }
+    long nnz = 0;
+    for (unsigned char v : inS) nnz += v;
+    sparse_ = nnz <= kSparseFill * r * r;
+    for (Block& B : blocks_) {
       const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
+      const int cr = sparse_ ? static_cast<int>(B.crow.size()) : r;  // dense: C holds every R row
       B.A.assign(static_cast<size_t>(m) * m, 0.0);
       B.piv.assign(m, 0);
       B.W.assign(static_cast<size_t>(m) * nc, 0.0);
-      B.C.assign(static_cast<size_t>(r) * m, 0.0);
+      B.C.assign(static_cast<size_t>(cr) * m, 0.0);
       B.y.assign(m, 0.0);
     }
-    S_.assign(static_cast<size_t>(r) * r, 0.0);
-    spiv_.assign(r, 0);
     xR_.assign(r, 0.0);
+    if (!sparse_) {
+      S_.assign(static_cast<size_t>(r) * r, 0.0);
+      spiv_.assign(r, 0);
+      return;
+    }
+    // S in CSC (rows sorted) and where each of its contributions goes
+    std::vector<int> Sp(r + 1, 0), Si, spos(static_cast<size_t>(r) * r, -1);
+    for (int j = 0; j < r; ++j) {
+      for (int i = 0; i < r; ++i)
+        if (inS[static_cast<size_t>(j) * r + i]) spos[static_cast<size_t>(j) * r + i] = static_cast<int>(Si.size()), Si.push_back(i);
+      Sp[j + 1] = static_cast<int>(Si.size());
+    }
+    dpos_.clear();
+    for (int c = 0; c < n; ++c)
+      for (int p = Ap[c]; p < Ap[c + 1]; ++p)
+        if (rpos[c] >= 0 && rpos[Ai[p]] >= 0)
+          dpos_.push_back({static_cast<long>(c) * n + Ai[p], spos[static_cast<size_t>(rpos[c]) * r + rpos[Ai[p]]]});
+    for (Block& B : blocks_) {
+      B.kpos.clear();
+      for (int j : B.cols)
+        for (int i : B.crow) B.kpos.push_back(spos[static_cast<size_t>(j) * r + i]);
+    }
+    Sx_.assign(Si.size(), 0.0);
+    xS_.assign(r, 0.0);
+    slu_.analyse(r, Sp.data(), Si.data());
   }
   int reduced_size() const { return static_cast<int>(R_.size()); }
+  bool sparse() const { return sparse_; }
 
   // J column-major n x n; false: a block or S is numerically singular
   bool setup(const double* J) {
     const long n = n_;
     const int r = static_cast<int>(R_.size());
-    double* S = S_.data();
-    for (int j = 0; j < r; ++j) {
-      const double* Jc = J + R_[j] * n;
-      for (int i = 0; i < r; ++i) S[static_cast<long>(j) * r + i] = Jc[R_[i]];
+    double* S = sparse_ ? Sx_.data() : S_.data();
+    if (sparse_) {
+      std::fill(Sx_.begin(), Sx_.end(), 0.0);
+      for (const auto& d : dpos_) S[d.s] = J[d.j];
+    } else {
+      for (int j = 0; j < r; ++j) {
+        const double* Jc = J + R_[j] * n;
+        for (int i = 0; i < r; ++i) S[static_cast<long>(j) * r + i] = Jc[R_[i]];
+      }
     }
     for (Block& B : blocks_) {
       const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
+      const int cr = sparse_ ? static_cast<int>(B.crow.size()) : r;
       for (int j = 0; j < m; ++j) {
         const double* Jc = J + B.idx[j] * n;
         for (int i = 0; i < m; ++i) B.A[j * m + i] = Jc[B.idx[i]];
-        for (int i = 0; i < r; ++i) B.C[static_cast<long>(j) * r + i] = Jc[R_[i]];
+        double* Cj = B.C.data() + static_cast<long>(j) * cr;
+        if (sparse_)
+          for (int i = 0; i < cr; ++i) Cj[i] = Jc[R_[B.crow[i]]];
+        else
+          for (int i = 0; i < r; ++i) Cj[i] = Jc[R_[i]];
       }
       if (!lu_factor(B.A.data(), m, B.piv.data())) return false;
       for (int j = 0; j < nc; ++j) {  // W = A^-1 B, then S -= C W column by column
@@ -350,12 +406,21 @@ class BlockSchur {
         const double* Jc = J + R_[B.cols[j]] * n;
         for (int i = 0; i < m; ++i) w[i] = Jc[B.idx[i]];
         lu_solve(B.A.data(), m, B.piv.data(), w);
-        double* Sc = S + static_cast<long>(B.cols[j]) * r;
-        for (int l = 0; l < m; ++l)
-          if (w[l] != 0.0) axpy_sub(r, w[l], B.C.data() + static_cast<long>(l) * r, Sc);
+        if (sparse_) {
+          const int* kp = B.kpos.data() + static_cast<long>(j) * cr;
+          for (int i = 0; i < cr; ++i) {
+            double acc = 0.0;
+            for (int l = 0; l < m; ++l) acc += B.C[static_cast<long>(l) * cr + i] * w[l];
+            S[kp[i]] -= acc;
+          }
+        } else {
+          double* Sc = S + static_cast<long>(B.cols[j]) * r;
+          for (int l = 0; l < m; ++l)
+            if (w[l] != 0.0) axpy_sub(r, w[l], B.C.data() + static_cast<long>(l) * r, Sc);
+        }
       }
     }
-    return lu_factor(S, r, spiv_.data());
+    return sparse_ ? slu_.setup(S) : lu_factor(S, r, spiv_.data());
   }
 
   void solve(const double* b, double* x) {
@@ -366,10 +431,25 @@ class BlockSchur {
       const int m = static_cast<int>(B.idx.size());
       for (int i = 0; i < m; ++i) B.y[i] = b[B.idx[i]];
       lu_solve(B.A.data(), m, B.piv.data(), B.y.data());
-      for (int l = 0; l < m; ++l)
-        if (B.y[l] != 0.0) axpy_sub(r, B.y[l], B.C.data() + static_cast<long>(l) * r, xR);
+      if (sparse_) {
+        const int cr = static_cast<int>(B.crow.size());
+        for (int l = 0; l < m; ++l) {
+          const double f = B.y[l];
+          if (f == 0.0) continue;
+          const double* Cl = B.C.data() + static_cast<long>(l) * cr;
+          for (int i = 0; i < cr; ++i) xR[B.crow[i]] -= Cl[i] * f;
+        }
+      } else {
+        for (int l = 0; l < m; ++l)
+          if (B.y[l] != 0.0) axpy_sub(r, B.y[l], B.C.data() + static_cast<long>(l) * r, xR);
+      }
     }
-    lu_solve(S_.data(), r, spiv_.data(), xR);
+    if (sparse_) {
+      slu_.solve(xR, xS_.data());
+      xR = xS_.data();
+    } else {
+      lu_solve(S_.data(), r, spiv_.data(), xR);
+    }
     for (int i = 0; i < r; ++i) x[R_[i]] = xR[i];
     for (Block& B : blocks_) {
       const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
@@ -383,13 +463,23 @@ class BlockSchur {
   struct Block {
     std::vector<int> idx;   // its unknowns (= its rows)
     std::vector<int> cols;  // positions in R of the columns its rows touch
-    std::vector<int> piv;
-    std::vector<double> A, W, C, y;  // column-major: A m x m (its LU), W = A^-1 B m x |cols|, C |R| x m
+    std::vector<int> crow;  // positions in R of the rows that touch its columns
+    std::vector<int> piv, kpos;  // kpos (sparse S): where C W's entry (crow i, cols j) goes in Sx
+    // column-major: A m x m (its LU), W = A^-1 B m x |cols|, C (|crow| sparse, |R| dense) x m
+    std::vector<double> A, W, C, y;
+  };
+  struct DPos {
+    long j;  // index in J
+    int s;   // index in Sx
   };
   int n_ = 0;
+  bool sparse_ = false;
   std::vector<Block> blocks_;
   std::vector<int> R_, spiv_;
-  std::vector<double> S_, xR_;  // S |R| x |R| (its LU)
+  std::vector<double> S_, xR_;  // dense: S |R| x |R| (its LU)
+  std::vector<DPos> dpos_;      // sparse: D's entries
+  std::vector<double> Sx_, xS_;
+  RefactorLU slu_;
 };
 
 struct EigenLS {
@@ -485,9 +575,10 @@ SUNLinearSolver make_eigen_linsol(const sun::Api& a, sun::SUNContext ctx, int n,
 }
 
 int reduced_dense_solve(int n, const double* J, const std::vector<int>& eliminated, const std::vector<int>& colptr,
-                        const std::vector<int>& rowind, const double* b, double* x) {
+                        const std::vector<int>& rowind, const double* b, double* x, bool* sparse) {
   BlockSchur bs;
   bs.analyse(n, eliminated, colptr.data(), rowind.data());
+  *sparse = bs.sparse();
   if (!bs.setup(J)) return -1;
   bs.solve(b, x);
   return bs.reduced_size();

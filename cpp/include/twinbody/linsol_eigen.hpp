@@ -7,7 +7,8 @@
 //           pivots and patterns are found once and reused by a numeric refactorization per setup
 //   dense, reduced (index-1 and index-3): J in a SUNDenseMatrix; the unknowns `eliminated` (whose
 //           pattern inside them is block diagonal, per body) are eliminated exactly block by block,
-//           and the rest is an LU of the Schur complement (BlockSchur in linsol_eigen.cpp)
+//           and the rest is an LU of the Schur complement, dense or (where its pattern is sparse)
+//           the refactorizing sparse LU (BlockSchur in linsol_eigen.cpp)
 #pragma once
 #include <vector>
 
@@ -27,8 +28,9 @@ sun::SUNLinearSolver make_eigen_schur_linsol(const sun::Api& a, sun::SUNContext 
                                              const std::vector<int>& rowind);
 
 // One solve J x = b (J column-major n x n) by the reduced dense solver's arithmetic: the size of the
-// reduced system, or -1 when it is singular (tests: against a full LU)
+// reduced system, or -1 when it is singular; *sparse: whether it factorized S with the sparse LU
+// (tests: against a full LU)
 int reduced_dense_solve(int n, const double* J, const std::vector<int>& eliminated, const std::vector<int>& colptr,
-                        const std::vector<int>& rowind, const double* b, double* x);
+                        const std::vector<int>& rowind, const double* b, double* x, bool* sparse);
 
 }  // namespace twinbody
