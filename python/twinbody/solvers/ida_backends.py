@@ -64,10 +64,12 @@ TUNING: dict = {}
 
 
 # Native "dense" on index 1 and index 3: the reduced solve. Measured (callgrind, the native driver's
-# IDASolve, instructions per run, the two solvers in turn, same build): robot index-1 rtol 3e-7
-# 25.9 M -> 22.7 M (set-ups 106 k -> 71 k instructions each, solves 16.7 k -> 14.0 k), rtol 1e-10
-# 64.4 M -> 58.8 M; squeezer test set index-1 rtol 1e-9 124.2 M -> 114.6 M. On GGL it has nothing
-# to eliminate and its plain LU is slower than SUNDIALS' (robot rtol 1e-10: 104.5 M against 100.0 M).
+# IDASolve, instructions per run, against SUNDIALS' dense LU, same build): robot index-1 rtol 1e-10
+# 64.4 M -> 51.2 M (set-ups 107 k -> 68 k instructions each, solves 17.1 k -> 13.2 k); squeezer
+# test set index-1 rtol 3e-9: 50 k per step (its S sparse; 58 k with a dense S, ~66 k with
+# SUNDIALS' LU at rtol 1e-9); CPU of a whole call
+# 0.87-0.985 x (benchmarks/peers.md). On GGL it has nothing to eliminate and its plain LU is
+# slower than SUNDIALS' (robot rtol 1e-10: 104.5 M against 100.0 M).
 REDUCED_DENSE_FORMULATIONS = ("index1", "index3")
 
 
