@@ -6,10 +6,20 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   FE: 3 steps), two outputs; "first" is the first call of a scene (compiling it, assembling its
   start, planning its penalties), "again" every later call of the same scene (model.compile_scene
   keeps what depends on the scene alone);
-* cost per output: (CPU with 1001 outputs - CPU with 2 outputs) / 999 over the same run (the same
-  IDA steps: the native driver interpolates the outputs; the same FE steps), monitors included.
+* cost per output: (CPU with N outputs - CPU with 2 outputs) / (the rows the N outputs made - 2)
+  over the same run (the same IDA steps: the native driver interpolates the outputs; the same FE
+  steps, an output per step at most), N = --outputs, the two runs back to back, the median of the
+  differences; monitors included;
+  then the share of it that the checks take: the singular-passage monitor (MBD; the runs again with
+  the monitor inactive) and the a-posteriori check (the CPU of ida.energy_check / explicit.
+  accuracy_check in the same runs: the energies and springs, the FE check's energies and
+  reactions, derived for every output and kept by the Result).
 
-    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md]
+``--slope``: instead, the MBD runs of ``twinbody bench squeezer-testset`` (GGL, rtol 1e-4 .. 1e-10, over
+the bench's output grid: the coarse grid and the reaction windows), CPU against IDA steps and the
+fitted slope of the work-precision curve.
+
+    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md] [--slope]
 """
 from __future__ import annotations
 
@@ -28,9 +38,10 @@ import numpy as np  # noqa: E402
 
 import twinbody as tb  # noqa: E402
 from twinbody import model  # noqa: E402
+from twinbody.solvers import explicit, ida, singular  # noqa: E402
 
 # per scene: the FE step (s) and the stretch (s) over which the cost per output is measured
-SCENES = {"squeezer-testset": (4e-6, 0.003), "squeezer": (4e-6, 0.003), "robot": (3.75e-5, 0.2),
+SCENES = {"squeezer-testset": (4e-6, 0.02), "squeezer": (4e-6, 0.02), "robot": (3.75e-5, 0.2),
           "pendulum": (1e-3, 2.0), "bricard": (5e-5, 0.1), "four-bar-chain": (1e-4, 0.1),
           "chain-100": (1e-5, 0.01)}
 
@@ -41,43 +52,113 @@ def _cpu(fn) -> float:
     return time.process_time() - c0
 
 
-def measure(name: str, method: str, repeats: int) -> dict:
+def measure(name: str, method: str, repeats: int, n_out: int) -> dict:
     dt, stretch = SCENES[name]
     scene = tb.load_scene(name)
     opts = dict(dt=dt) if method == "fe" else {}
     short = 3 * dt if method == "fe" else 1e-6
 
-    def run(t_end, n_out):
-        return tb.simulate(scene, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, n_out), **opts)
+    def run(t_end, n_out, **more):
+        return tb.simulate(scene, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, n_out),
+                           **opts, **more)
+
+    rows = len(run(stretch, n_out)) - 2
+    mod, check = (ida, "energy_check") if method == "mbd" else (explicit, "accuracy_check")
+    inner = getattr(mod, check)
+    spent = [0.0]
+
+    def timed(*a, **k):
+        c0 = time.process_time()
+        try:
+            return inner(*a, **k)
+        finally:
+            spent[0] += time.process_time() - c0
+
+    def per_output(**more):
+        """(CPU per output of the run, of it the check's) over back-to-back pairs of runs."""
+        whole, checks = [], []
+        setattr(mod, check, timed)
+        try:
+            for _ in range(repeats):
+                spent[0] = 0.0
+                many = _cpu(lambda: run(stretch, n_out, **more))
+                c_many = spent[0]
+                few = _cpu(lambda: run(stretch, 2, **more))
+                whole.append(many - few)
+                checks.append(c_many - (spent[0] - c_many))
+        finally:
+            setattr(mod, check, inner)
+        return statistics.median(whole) / rows, statistics.median(checks) / rows
 
     model._compiled.clear()
     first = _cpu(lambda: run(short, 2))
     again = statistics.median(_cpu(lambda: run(short, 2)) for _ in range(repeats))
-    few = statistics.median(_cpu(lambda: run(stretch, 2)) for _ in range(max(3, repeats // 3)))
-    many = statistics.median(_cpu(lambda: run(stretch, 1001)) for _ in range(max(3, repeats // 3)))
-    return dict(first=first, again=again, per_output=(many - few) / 999)
+    out = dict(first=first, again=again, rows=rows + 2)
+    out["per_output"], out["check"] = per_output()
+    if method == "mbd":
+        start = singular.PassageMonitor._start
+        singular.PassageMonitor._start = lambda self, cols, q, t: False  # no minor to watch: inactive
+        try:
+            out["monitor"] = out["per_output"] - per_output()[0]
+        finally:
+            singular.PassageMonitor._start = start
+    return out
+
+
+def slope(repeats: int) -> list[str]:
+    """The MBD work-precision data of ``twinbody bench squeezer-testset`` (module docstring)."""
+    from twinbody import bench
+    from twinbody.studies.profiles import profile_for_run
+
+    scene = tb.load_scene("squeezer-testset")
+    t_end = float(scene.t_end)
+    prof = profile_for_run(scene, t_end)
+    cfg = bench.BenchConfig.for_profile(prof)
+    times = bench.bench_grids(prof, t_end, cfg.windows, [b for b, _ in model.compile_scene(scene).breakpoints]).times()
+    lines = [f"squeezer-testset, GGL, {len(times)} outputs (the bench's grid), CPU of the solve, median of {repeats}",
+             "", "| rtol | steps | CPU [ms] |", "|---|---|---|"]
+    tb.simulate(scene, method="mbd", t_end=t_end, output_times=times)  # the first call's compile and start
+    steps, cpu = [], []
+    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+        runs = [tb.simulate(scene, method="mbd", rtol=rtol, formulation="ggl", energy="off", t_end=t_end,
+                            output_times=times) for _ in range(repeats)]
+        steps.append(runs[-1].stats["steps"])
+        cpu.append(1e3 * statistics.median(r.stats["cpu_time"] for r in runs))
+        lines.append(f"| {rtol:g} | {steps[-1]} | {cpu[-1]:.2f} |")
+        print(lines[-1], flush=True)
+    b, a = np.polyfit(steps, cpu, 1)
+    ll = np.polyfit(np.log(steps), np.log(cpu), 1)[0]
+    lines += ["", f"CPU = {a:.2f} ms + {1e3 * b:.2f} us x steps; d log CPU / d log steps = {ll:.3f}"]
+    return lines
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--outputs", type=int, default=4001, help="N: output times of the many-outputs run")
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown)")
+    ap.add_argument("--slope", action="store_true", help="the MBD work-precision curve of the bench instead")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
+    if args.slope:
+        print("\n".join(slope(args.repeats)))
+        return
     lines = [f"twinbody {tb.__version__}, core {dict(tb._core.build_info)}; process CPU, medians over "
-             f"{args.repeats} calls", "",
-             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | per output [us] |",
-             "|---|---|---|---|---|"]
+             f"{args.repeats} calls; {args.outputs} output times", "",
+             "| scene | path | fixed cost, first call [ms] | fixed cost, again [ms] | rows | per output [us] | "
+             "of it the passage monitor [us] | of it the energy/accuracy check [us] |",
+             "|---|---|---|---|---|---|---|---|"]
     for name in args.scenes:
         for method in ("mbd", "fe"):
             try:
-                r = measure(name, method, args.repeats)
+                r = measure(name, method, args.repeats, args.outputs)
             except tb.TwinbodyError as e:
-                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | |")
+                lines.append(f"| {name} | {method} | failed: {str(e)[:80]} | | | | | |")
                 continue
-            lines.append(f"| {name} | {method} | {1e3 * r['first']:.2f} | {1e3 * r['again']:.3f} | "
-                         f"{1e6 * r['per_output']:.2f} |")
+            mon = f"{1e6 * r['monitor']:.2f}" if "monitor" in r else "-"
+            lines.append(f"| {name} | {method} | {1e3 * r['first']:.2f} | {1e3 * r['again']:.3f} | {r['rows']} | "
+                         f"{1e6 * r['per_output']:.2f} | {mon} | {1e6 * r['check']:.2f} |")
             print(lines[-1], flush=True)
     text = "\n".join(lines)
     print(text)

@@ -113,6 +113,63 @@ def test_eigen_linear_solvers_meet_the_oracle(linear_solver):
     assert np.all(np.abs(phi - ref) / np.abs(ref) < 1e-6)
 
 
+@pytest.mark.parametrize("scene,formulation,reduced,sparse", [
+    ("robot", "index1", 56 - 21 - 3, False),      # spatial: q (21) and the 3 quaternion-norm multipliers out
+    ("robot", "index3", 56 - 21 - 3, False),
+    ("squeezer-testset", "index1", 63 - 21, True),  # planar: q out; S's pattern fills 21 %: sparse LU
+    ("squeezer-testset", "index3", 63 - 21, True),
+    ("slider-crank", "index1", 28 - 9, False),
+    ("robot", "ggl", 69, False),                  # GGL's kinematic rows couple the bodies: nothing eliminated
+])
+def test_reduced_dense_solve_is_a_stable_solve(scene, formulation, reduced, sparse):
+    """The reduced dense solver ("eigen-schur", the native default for index 1 and 3) eliminates the
+    kinematic unknowns block by block and factorizes the rest (dense, or with the refactorizing
+    sparse LU where the rest's pattern is sparse): on the Newton matrix at random
+    states and cj from 10 to 1e6 its normwise backward error |J x - b| / (|J| |x| + |b|) is within
+    the bound of Gaussian elimination with partial pivoting, 2 n eps x a growth factor (allowed 10;
+    measured worst 0.03 n eps), and it agrees with LAPACK's LU (numpy) to the forward bound that
+    follows, 20 n eps cond(J)."""
+    from twinbody.model import FORMULATIONS, compile_scene
+
+    cs = compile_scene(tb.load_scene(scene))
+    sys_ = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)
+    n, eps = sys_.n, np.finfo(float).eps
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        y, yp, b = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+        for cj in (1e1, 1e3, 1e6):
+            J = np.zeros((n, n))
+            sys_.jacobian(0.1, y, yp, cj, J)
+            x, r, is_sparse = sys_.reduced_solve(0.1, y, yp, cj, b)
+            assert (r, is_sparse) == (reduced, sparse)
+            norm_j = np.max(np.abs(J).sum(axis=1))
+            backward = np.max(np.abs(J @ x - b)) / (norm_j * np.max(np.abs(x)) + np.max(np.abs(b)))
+            assert backward <= 20 * n * eps
+            ref = np.linalg.solve(J, b)
+            assert np.max(np.abs(x - ref)) <= 20 * n * eps * np.linalg.cond(J, np.inf) * np.max(np.abs(ref))
+
+
+def test_dense_is_the_reduced_solve_on_index1_and_index3():
+    """linear_solver='dense' (and 'auto' below the crossover) runs the reduced solve with the native
+    driver on index 1 and 3, SUNDIALS' dense LU on GGL and with scikit-sundae. The robot's index-1
+    run with it meets the minimal-coordinate oracle: its 5 joint coordinates on the 0.05 s grid
+    within 1e-6 (absolute, SI), the bound tests/test_spatial_mbd.py holds the GGL run at rtol 1e-8
+    to (measured here, rtol 1e-9: 2.2e-8 with either LU)."""
+    from oracles import robot as ro
+
+    ts = np.linspace(0.0, 2.0, 41)
+    res = tb.simulate("robot", rtol=1e-9, formulation="index1", output_times=ts)
+    assert res.meta["linear_solver_impl"] == "eigen-schur" and res.meta["linear_solver"] == "dense"
+    q = np.column_stack([res.joint("base").coordinates[:, 0], res.joint("base").coordinates[:, 1],
+                         res.joint("arm").coordinates[:, 0], res.joint("arm").coordinates[:, 1],
+                         res.joint("wrist").coordinates[:, 0]])
+    assert np.max(np.abs(q - ro.solve(ts).q)) < 1e-6
+    assert tb.simulate("robot", t_end=0.01, formulation="index3").meta["linear_solver_impl"] == "eigen-schur"
+    assert tb.simulate("robot", t_end=0.01).meta["linear_solver_impl"] == "sundials-dense"  # GGL
+    sks = tb.simulate("robot", t_end=0.01, formulation="index1", backend="sksundae")
+    assert sks.meta["linear_solver_impl"] == "sundials-dense"
+
+
 def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     """The monitor's bound between outputs (MinorSign::push) certifies outputs without a
     factorization only where no sign change and no dip can hide: on the 8-link four-bar chain
@@ -180,3 +237,27 @@ def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     counts = ("steps", "residual_evals", "jacobian_evals")
     assert [res.stats[k] for k in counts] != [ref.stats[k] for k in counts]
     np.testing.assert_allclose(res.body("body3").position, ref.body("body3").position, rtol=0, atol=100 * 1e-7)
+
+
+def test_sparsity_pattern_is_kept_by_the_compiled_scene():
+    """A sparse run analyses the Jacobian's pattern once per compiled scene (~0.9 ms on the four-bar
+    chain's 970 unknowns) and later runs set it (DaeSystem.set_sparsity): a later run equals, bit
+    for bit and step for step, a run of a freshly compiled scene (its own analysis); a pattern that
+    is not a CSC pattern of the system's size is refused."""
+    from twinbody import model
+
+    opts = dict(t_end=0.02, output_times=np.linspace(0, 0.02, 41), linear_solver="eigen-sparse")
+    scene = tb.load_scene("four-bar-chain")
+    model._compiled.clear()
+    fresh = tb.simulate(scene, **opts)
+    cs = model.compile_scene(scene)
+    assert any(isinstance(k, tuple) and k[0] == "sparsity" for k in cs.memo)
+    again = tb.simulate(scene, **opts)
+    for name in ARRAYS:
+        assert np.array_equal(getattr(fresh, name), getattr(again, name)), name
+    assert all(fresh.stats[k] == again.stats[k] for k in COUNTS)
+    sys = _core.DaeSystem(cs.model, 0, 0.0, 0.0, [])
+    colptr, rowind = sys.sparsity()
+    for bad in ((colptr[:-1], rowind), (colptr, rowind[:-1]), (colptr, np.where(rowind == 0, sys.n, rowind))):
+        with pytest.raises(ValueError, match="CSC pattern of 970 columns"):
+            sys.set_sparsity(*bad)

@@ -11,10 +11,9 @@ import numpy as np
 
 from .columns import DERIVED, ENERGY_KEYS, UNITS, Column, Deriver, unwrap_rows
 from .errors import TwinbodyError
-from .scenes.elements import JOINT_COORDINATES
+from .scenes.elements import COORDINATE_LABELS, JOINT_COORDINATES
 from .stream import FileStore, _jsonable, meta_json
 
-_COORDINATE = {0: "translation [m]", 1: "rotation [rad]"}  # CSV columns of the joint coordinates (scenes.elements.JOINT_COORDINATES)
 # the columns a body may have in a CSV file (csv_columns), by suffix
 _BODY_COLUMNS = {"x [m]": ("q", 0), "y [m]": ("q", 1), "z [m]": ("q", 2), "angle [rad]": ("q", 2),
                  **{f"e{k} [-]": ("q", 3 + k) for k in range(4)},
@@ -70,8 +69,8 @@ def csv_columns(res) -> dict[str, np.ndarray]:
         else:  # planar: the moment about z (a revolute joint's is zero to rounding; a prismatic joint's is not)
             cols[f"joint {j}.Mz [N m]"] = v.torque
         types = res.names.get("joint_types") or ["revolute"] * len(res.names["joints"])
-        for k, c in enumerate(JOINT_COORDINATES.get(types[res.names["joints"].index(j)], ())):
-            cols[f"joint {j}.{_COORDINATE[c]}"] = v.coordinates[:, k]
+        for k, label in enumerate(COORDINATE_LABELS.get(types[res.names["joints"].index(j)], ())):
+            cols[f"joint {j}.{label}"] = v.coordinates[:, k]
         cols[f"joint {j}.violation [m]"] = v.violation
     for s in res.names["springs"]:
         v = res.spring(s)
@@ -200,10 +199,14 @@ def read_csv(cls: type, path: str | Path):
               if joints else np.zeros((n, 0, 3 if dim == 3 else 1)))
     coords, types = nan(len(joints), 4), []
     for i, j in enumerate(joints):
-        have = [c for c, label in _COORDINATE.items() if f"joint {j}.{label}" in col]
-        for c in have:
-            coords[:, i, c] = col[f"joint {j}.{_COORDINATE[c]}"]
-        types.append({(0, 1): "cylindrical", (1,): "revolute", (0,): "prismatic"}.get(tuple(have), "unknown"))
+        # the joint type whose coordinate labels the file has (none, or several alike: "unknown")
+        found = [kw for kw, labels in COORDINATE_LABELS.items()
+                 if labels and all(f"joint {j}.{label}" in col for label in labels)]
+        found = [kw for kw in found if len(COORDINATE_LABELS[kw]) == max(len(COORDINATE_LABELS[k]) for k in found)]
+        kw = found[0] if len(found) == 1 else "unknown"
+        for slot, label in zip(JOINT_COORDINATES.get(kw, ()), COORDINATE_LABELS.get(kw, ())):
+            coords[:, i, slot] = col[f"joint {j}.{label}"]
+        types.append(kw)
     springs = [h[len("spring "):-len(".length [m]")] for h in header if h.startswith("spring ") and h.endswith(".length [m]")]
     sv = nan(len(springs), 4)
     for i, sname in enumerate(springs):

@@ -19,7 +19,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from .errors import SceneError
-from .scenes.elements import JOINT_COORDINATES
+from .scenes.elements import COORDINATE_LABELS, JOINT_COORDINATES
 
 # name -> (kind, what it reads); kinds: "joint" (a joint name, optional coordinate index), "body"
 STATE_FUNCTIONS: dict[str, tuple[str, str]] = {
@@ -94,7 +94,8 @@ def resolve(ref: StateRef, scene, *, path: str) -> tuple[int, int, int]:
             if len(coords) > 1:
                 raise SceneError(f"{where}: joint {ref.name!r} ({joint.type}) has {len(coords)} coordinates: write "
                                  + " or ".join(f"{ref.func}({ref.name!r}, {k})" for k in range(len(coords)))
-                                 + " (0 the translation, 1 the rotation)", path=path)
+                                 + " (" + ", ".join(f"{k} the {label.split(' [')[0]}" for k, label
+                                                    in enumerate(COORDINATE_LABELS[joint.type])) + ")", path=path)
             comp = coords[0]
         else:
             if not 0 <= ref.index < len(coords):

@@ -6,32 +6,63 @@ from __future__ import annotations
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
+from .. import _core
+
 GROUND = "ground"
 
-# Joint keywords a scene may use per dimension, and the fields each takes besides name/body1/body2.
-# Joints with an axis (spatial ones, the planar prismatic) take it in the world frame at t = 0
-# (``axis``) or in body1's frame (``axis1``).
-_AXIS = {"required": ("point1", "point2"), "optional": ("axis", "axis1")}
-_DISTANCE = {"required": ("point1", "point2"), "optional": ("length",)}
-JOINT_FIELDS: dict[int, dict[str, dict[str, tuple[str, ...]]]] = {
-    2: {"revolute": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE,
-        "prismatic": _AXIS},
-    3: {"revolute": _AXIS, "cylindrical": _AXIS, "prismatic": _AXIS,
-        "spherical": {"required": ("point1", "point2"), "optional": ()},
-        "fixed": {"required": ("point1", "point2"), "optional": ()}, "distance": _DISTANCE},
-}
-AXIS_JOINTS = {2: {"prismatic"}, 3: {"revolute", "cylindrical", "prismatic"}}
-# The joint coordinates a [[motion]] may prescribe, per dimension and joint type (the first is the
-# default when the motion names none)
-MOTION_COORDINATES = {2: {"revolute": ("rotation",), "prismatic": ("translation",)},
-                      3: {"revolute": ("rotation",), "cylindrical": ("translation", "rotation"),
-                          "prismatic": ("translation",)}}
-# which joint coordinates each joint type has: indices into (translation, rotation)
-JOINT_COORDINATES = {"revolute": (1,), "cylindrical": (0, 1), "prismatic": (0,), "spherical": (), "fixed": (),
-                     "distance": ()}
+# Joint types come from the core's one joint list (cpp/include/twinbody/joint_list.hpp): each
+# type's header declares its scene keys, joint coordinates, actuator kinds and whether it constrains
+# points only, and the core exports them (_core.joint_info, "keyword/dimension"); the tables below
+# are read from it. Motion row types (motion-<coordinate>, joints/motion.hpp) are not scene keywords.
+# Keys: point1, point2; axis (world frame at t = 0) or axis1 (body1's frame), the joint axis;
+# axis2, a second direction perpendicular to it (world frame at t = 0); length (m).
+JOINT_INFO: dict[int, dict[str, dict]] = {2: {}, 3: {}}
+for _key, _info in _core.joint_info.items():
+    if not _info["motion"]:
+        JOINT_INFO[int(_key.rsplit("/", 1)[1])][_key.rsplit("/", 1)[0]] = _info
+# the fields each joint type takes besides name/body1/body2
+JOINT_FIELDS = {dim: {kw: {"required": i["required"], "optional": i["optional"]} for kw, i in t.items()}
+                for dim, t in JOINT_INFO.items()}
+AXIS_JOINTS = {dim: {kw for kw, i in t.items() if "axis" in i["optional"]} for dim, t in JOINT_INFO.items()}
+# The joint coordinates a [[motion]] may prescribe, per dimension and joint type: those with a motion
+# row type (the first is the default when the motion names none)
+MOTION_COORDINATES = {dim: {kw: c for kw, i in t.items()
+                            if (c := tuple(n for n, _ in i["coordinates"] if f"motion-{n}/{dim}" in _core.joint_info))}
+                      for dim, t in JOINT_INFO.items()}
 # Joint types that constrain only points, so that they may attach to particles (point masses
 # without orientation). A planar revolute qualifies too: on a particle it is a point coincidence.
-POINT_JOINTS = {2: {"revolute", "distance"}, 3: {"spherical", "distance"}}
+POINT_JOINTS = {dim: {kw for kw, i in t.items() if i["particles"]} for dim, t in JOINT_INFO.items()}
+# the actuator kinds (force along the axis, torque about it) each joint type takes
+ACTUATOR_KINDS = {dim: {kw: i["actuators"] for kw, i in t.items()} for dim, t in JOINT_INFO.items()}
+_KEY_MEANING = {"point1": "a point of body1", "point2": "a point of body2",
+                "axis": "the joint axis, world frame at t = 0", "axis1": "the joint axis in body1's frame",
+                "axis2": "a unit vector perpendicular to the axis, world frame at t = 0",
+                "length": "a length, m"}
+JOINT_KEYS = tuple(_KEY_MEANING)  # every key some joint type takes
+
+
+def _coordinate_tables():
+    """The joint coordinates each joint type has, as the core's joint list declares them
+    (_core.joint_info): slots into the coordinate block (slot 0, slot 1, their rates), in the type's
+    order, and their CSV labels ("<name> [m]" for translations, "<name> [rad]" for rotations). A
+    keyword names the same coordinates in both dimensions (the Result names types by keyword)."""
+    slots: dict[str, tuple[int, ...]] = {}
+    labels: dict[str, tuple[str, ...]] = {}
+    for key, info in _core.joint_info.items():
+        if info["motion"]:
+            continue
+        kw = key.rsplit("/", 1)[0]
+        s = tuple(slot for _, slot in info["coordinates"])
+        lab = tuple(f"{n} [{'m' if n.startswith('translation') else 'rad'}]" for n, _ in info["coordinates"])
+        if slots.setdefault(kw, s) != s or labels.setdefault(kw, lab) != lab:
+            raise AssertionError(f"joint type {kw!r} names other coordinates in 2-D and 3-D (joint_list.hpp)")
+    return slots, labels
+
+
+# which joint coordinates each joint type has: slots into (translation, rotation) of the coordinate
+# block, and their CSV labels
+JOINT_COORDINATES, COORDINATE_LABELS = _coordinate_tables()
+
 BODY_KINDS = ("rigid", "particle")
 CENTRE = "centre"  # the implicit point at every body's centre of mass (a particle's only point)
 
@@ -70,6 +101,7 @@ class Joint:
     point2: Any = None
     axis: Any = None    # spatial: joint axis, world frame at t = 0
     axis1: Any = None   # spatial: joint axis in body1's frame (instead of axis)
+    axis2: Any = None   # a second axis, perpendicular to the first, world frame at t = 0 (universal)
     length: Any = None  # distance joint: rod length, m (default: the initial distance)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 
 from ..errors import SceneError
-from .elements import BODY_KINDS, CENTRE, JOINT_FIELDS, Actuator, Body, Force, Joint, Motion, Spring, Torque
+from .elements import BODY_KINDS, CENTRE, JOINT_FIELDS, JOINT_KEYS, Actuator, Body, Force, Joint, Motion, Spring, Torque
 from .toml import _Problems, key_lines
 from .validation import _check_keys, _check_name, _check_vector, _finite, validate
 
@@ -135,7 +135,7 @@ def read_scene(cls: type, d: dict, *, file: str | None = None, text: str | None 
                 p.add(f"{path}.type", f"{jtype!r}: unknown joint type for a {dim}-D scene; "
                       f"allowed: {sorted(JOINT_FIELDS[dim])}")
             # an unknown type: check only the keys no joint type has (the fields of Joint)
-            spec = {"required": (), "optional": ("point1", "point2", "axis", "axis1", "length")}
+            spec = {"required": (), "optional": JOINT_KEYS}
         _check_keys(p, path, j, required=("name", "type", "body1", "body2") + spec["required"],
                     optional=spec["optional"])
         s.joints.append(Joint(str(j.get("name", f"joint{i}")), str(jtype), str(j.get("body1", "")),

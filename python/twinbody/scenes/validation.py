@@ -10,7 +10,8 @@ from ..errors import SceneError
 from ..expression import run_program
 from ..statelaw import OWN_PROBES, resolve, spring_names
 from ..timelaw import LAW_GRID, compile_law, derivative, first_nonfinite
-from .elements import AXIS_JOINTS, BODY_KINDS, CENTRE, GROUND, JOINT_FIELDS, MOTION_COORDINATES, POINT_JOINTS
+from .elements import (_KEY_MEANING, ACTUATOR_KINDS, AXIS_JOINTS, BODY_KINDS, CENTRE, GROUND, JOINT_FIELDS,
+                       MOTION_COORDINATES, POINT_JOINTS)
 from .toml import _Problems
 
 
@@ -124,6 +125,16 @@ def validate(scene, p: _Problems) -> None:
         unique("joint", path, j.name)
         if j.type not in JOINT_FIELDS[dim]:
             continue
+        spec = JOINT_FIELDS[dim][j.type]
+        for k in spec["required"]:
+            if k not in ("point1", "point2") and getattr(j, k) is None:
+                p.add(f"{path}.{k}", f"joint {j.name!r} ({j.type}) needs {k} ({_KEY_MEANING[k]})")
+        if "axis2" in spec["required"] + spec["optional"] and j.axis2 is not None \
+                and _check_vector(p, f"{path}.axis2", j.axis2, dim):
+            nrm = math.sqrt(sum(x * x for x in j.axis2))
+            if abs(nrm - 1.0) > 1e-9:
+                p.add(f"{path}.axis2", f"{j.axis2!r}: joint {j.name!r}'s second axis must be a unit vector "
+                      f"(norm {nrm:.9g})")
         if j.type in AXIS_JOINTS[dim]:
             given = [k for k in ("axis", "axis1") if getattr(j, k) is not None]
             if len(given) != 1:
@@ -145,7 +156,7 @@ def validate(scene, p: _Problems) -> None:
             if particle(bn) and j.type not in POINT_JOINTS[dim]:
                 p.add(f"{path}.{k}", f"{bn!r} is a particle (no orientation): a {j.type} joint constrains "
                       f"rotations; particles take {' or '.join(sorted(POINT_JOINTS[dim]))} joints")
-        if j.type == "distance" and j.length is not None and (not _finite(j.length) or j.length <= 0):
+        if "length" in spec["optional"] and j.length is not None and (not _finite(j.length) or j.length <= 0):
             p.add(f"{path}.length", f"{j.length!r}: must be a positive number of m (omit it to use the "
                   "initial distance between the two points)")
     for i, s in enumerate(scene.springs):
@@ -196,9 +207,7 @@ def validate(scene, p: _Problems) -> None:
         elif a.kind not in ("force", "torque"):
             p.add(f"{path}.kind", f"{a.kind!r}: must be 'force' (along the joint axis) or 'torque' (about it)")
         else:
-            allowed = {2: {"revolute": ("torque",)},
-                       3: {"revolute": ("torque",), "cylindrical": ("force", "torque"),
-                           "prismatic": ("force",)}}[dim].get(j.type, ())
+            allowed = ACTUATOR_KINDS[dim].get(j.type, ())
             if a.kind not in allowed:
                 p.add(f"{path}.kind", f"{a.kind!r}: a {j.type} joint ({a.joint!r}) takes "
                       f"{' or '.join(allowed) or 'no'} actuators")
