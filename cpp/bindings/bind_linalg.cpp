@@ -1,4 +1,4 @@
-// Sparse linear algebra for the set-up analyses (twinbody.dof): a thin numerical helper, no physics.
+// Sparse linear algebra for the set-up analyses (twinbody.solvers.dof): a thin numerical helper, no physics.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 

@@ -36,7 +36,7 @@ void bind_timefn(py::module_& m) {
 #undef TWINBODY_X
         return d;
       },
-      "Time-law opcodes: dict name -> number (the table timelaw.py mirrors).");
+      "Time-law opcodes: dict name -> number (the table expression.py mirrors).");
   m.def("law_op_arity", &twinbody::law_op_arity, py::arg("op"),
         "Values an opcode pops (0 for PUSH and T), -1 for an unknown opcode.");
   m.attr("LAW_MAX_STACK") = twinbody::kLawMaxStack;

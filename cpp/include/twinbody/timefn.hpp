@@ -19,7 +19,7 @@
 // the law's exact partial derivatives with respect to them (the MBD Jacobian, state_laws.cpp).
 // A law without state (vars empty) never reads x, which may then be null.
 //
-// The opcode numbers live only in TWINBODY_LAW_OPS below (mirrored in timelaw.py, checked by a
+// The opcode numbers live only in TWINBODY_LAW_OPS below (mirrored in expression.py, checked by a
 // test against _core.law_opcodes()).
 #pragma once
 #include <cmath>

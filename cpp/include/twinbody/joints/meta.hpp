@@ -1,7 +1,7 @@
 // What a joint type declares besides its rows (static constexpr Meta kMeta; joint_list.hpp exports
 // it, Python's scene validation, compilation, Result and the generic tests read it):
 //   required, optional  the scene keys it takes beyond point1 and point2 (space-separated; the
-//                       keys' meanings: scene.py _KEY_MEANING, docs/scene-format.md)
+//                       keys' meanings: scenes/elements.py _KEY_MEANING, docs/scene-format.md)
 //   coordinates, slot   its joint coordinates: names, each in slot 0 or 1 of the outputs'
 //                       coordinate block (value c[slot], rate c[2 + slot]); a coordinate named
 //                       like a motion row type (motion-<name>, motion.hpp) may be prescribed by a
