@@ -107,7 +107,7 @@ def measure(name: str, method: str, repeats: int, n_out: int) -> dict:
 
 def slope(repeats: int) -> list[str]:
     """The MBD work-precision data of ``twinbody bench squeezer-testset`` (module docstring)."""
-    from twinbody import bench
+    from twinbody.studies import bench
     from twinbody.studies.profiles import profile_for_run
 
     scene = tb.load_scene("squeezer-testset")

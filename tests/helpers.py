@@ -38,7 +38,7 @@ def assert_same_arithmetic(a, b, scale=None):
 
 def joint_fields(dim: int, jtype: str, axis, key: str = "axis") -> dict:
     """The keys a joint type takes besides its points, as the core's joint list declares them
-    (scene.JOINT_FIELDS), for a joint with axis ``axis`` (``key`` "axis": the world frame at t = 0;
+    (scenes.elements.JOINT_FIELDS), for a joint with axis ``axis`` (``key`` "axis": the world frame at t = 0;
     "axis1": body1's frame, then body1 must start unrotated where axis2 is needed): axis2 where the
     type needs one, a unit vector perpendicular to the axis. Distances take their default length."""
     from twinbody.scenes.elements import JOINT_FIELDS

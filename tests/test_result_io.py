@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody.result import COORDINATE_LABELS
+from twinbody.scenes.elements import COORDINATE_LABELS
 
 GRID = tuple(k / 10000 for k in range(301))
 
