@@ -271,3 +271,10 @@ def test_messages_say_each_problem_once_and_briefly():
     assert len(e.value.problems) == 1, e.value.problems
     assert e.value.problems[0].startswith("body[1].name: duplicate body name 'K1' (also body[0]); the scene refers "
                                           "to 'K2' (") and "was body[1] meant to be 'K2'?" in e.value.problems[0]
+
+
+def test_a_model_table_is_read_by_load_scene_not_by_from_dict():
+    """Scene.from_dict reads the scene layout; a [model] table (a URDF/MJCF file with additions,
+    docs/models.md) is the loader's: the error says where it is read."""
+    with pytest.raises(tb.SceneError, match=r"\[model\] table .* tb\.load_scene\(file\)"):
+        tb.Scene.from_dict({"scene": {"name": "arm"}, "model": {"file": "arm.urdf"}})
