@@ -3,7 +3,8 @@
 A user writes one of
 
 * a number: a constant, ``0.033``;
-* an expression string of ``t``: ``"148*exp(-5.5*(t - 0.5)) + 8"`` (grammar below);
+* an expression string of ``t``: ``"148*exp(-5.5*(t - 0.5)) + 8"`` (its grammar: twinbody.expression,
+  the tokenizer, the parser, postfix programs and their Python interpreter);
 * ``{piecewise = [[t_start, law], ...]}``: segment k holds for t_start_k <= t < t_start_{k+1}
   (and the first one also before t_start_0); each law a number or an expression string;
 * ``{ramp = {t0 = 0.0, t1 = 0.0005, from = 0.0, to = 0.033}}``: ``from`` up to t0, linear to ``to``
@@ -11,8 +12,7 @@ A user writes one of
 * ``{table = {t = [...], value = [...], interpolation = "linear"}}`` ("linear" or "step"), constant
   outside the table.
 
-The expression strings follow the grammar of twinbody.expression (tokenizer, parser, postfix
-programs and their Python interpreter). Every form compiles to one flat representation (:class:`CompiledLaw`): segments with start times,
+Every form compiles to one flat representation (:class:`CompiledLaw`): segments with start times,
 each with a postfix program, the encoding that ``cpp/include/twinbody/timefn.hpp`` evaluates.
 Constant subexpressions are folded at compile time.
 """

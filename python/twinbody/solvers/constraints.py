@@ -63,8 +63,9 @@ def mass_matrices(sys, cs: CompiledScene):
 
 
 def _regularized(A):
-    """b -> (A + eps I)^-1 b for the symmetric positive semi-definite sparse A (module docstring),
-    one sparse LU for every right-hand side."""
+    """b -> (A + eps I)^-1 b for the symmetric positive semi-definite sparse A, eps = REG x its
+    largest diagonal entry (why: solvers/assembly.py's module docstring), one sparse LU for every
+    right-hand side."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
@@ -82,7 +83,8 @@ def saddle_solve(M, Minv, G, top: np.ndarray, bottom: np.ndarray) -> tuple[np.nd
     where G is dense: scipy.sparse's assembly and SuperLU cost ~1 ms on the robot's 31 unknowns,
     the dense LU ~20 us (the starts and restarts of every run solve this). Where that system is
     singular (dependent rows, a singular configuration) y comes from the regularized
-    (G M^-1 G^T + eps I) y = G M^-1 top - bottom instead (module docstring): a least-squares y."""
+    (G M^-1 G^T + eps I) y = G M^-1 top - bottom instead (assembly.py's module docstring): a
+    least-squares y."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
