@@ -26,10 +26,11 @@ def _rand_quat(rng):
 
 
 # a motion row type's joint: one that has its coordinate, the one with the most coordinates
-# (motion-rotation/3 on a cylindrical joint; scene.MOTION_COORDINATES, from the joint list)
+# (motion-rotation/3 on a cylindrical joint, motion-rotation2/3 on a universal one;
+# scene.MOTION_COORDINATES, from the joint list)
 MOTION_BASE = {(f"motion-{c}", dim): max((kw for kw, cs in MOTION_COORDINATES[dim].items() if c in cs),
                                          key=lambda kw: (len(MOTION_COORDINATES[dim][kw]), kw))
-               for dim in (2, 3) for c in ("rotation", "translation")}
+               for dim in (2, 3) for c in {c for cs in MOTION_COORDINATES[dim].values() for c in cs}}
 
 
 def _two_body_scene(jtype: str, rng, dim: int) -> tb.Scene:

@@ -108,40 +108,44 @@ def test_cardan_shafts_fe_against_the_closed_form():
     assert np.all((ratio > 3) & (ratio < 5)), ratio
 
 
-def _hanging(motion: str | None) -> tb.Scene:
+def _hanging(motion: str | None, coordinate: str = "rotation") -> tb.Scene:
     """A rod (1 kg, centre 0.5 m below the joint) hung from the ground by a universal joint, arm a
     along x (the ground's), arm b along y (the rod's); gravity -z; a motion on the first Cardan
-    angle (the rod about x) where given, the rod then started on it and swinging about y."""
+    angle (the rod about x) where given, the rod then started on it and swinging about y; or on
+    the second (``coordinate="rotation2"``: the rod about its y), the rod then swinging about x."""
     s = tb.Scene("hung", dimension=3, gravity=[0.0, 0.0, -9.81], t_end=1.0)
     s.add_ground_point("O", [0.0, 0.0, 0.0])
-    w = [0.0, 0.0, 0.0] if motion is None else [0.6, 1.5, 0.0]  # the law's rate 0.6 rad/s about x at t = 0
+    # the law's rate 0.6 rad/s at t = 0 about x (first angle) or y (second)
+    w = [0.0, 0.0, 0.0] if motion is None else [0.6, 1.5, 0.0] if coordinate == "rotation" else [1.5, 0.6, 0.0]
     s.add_body("rod", mass=1.0, inertia=[0.09, 0.09, 0.01], position=[0.0, 0.0, -0.5], angular_velocity=w,
                velocity=list(np.cross(w, [0.0, 0.0, -0.5])), points={"top": [0.0, 0.0, 0.5]})
     s.add_joint("u", "universal", "ground", "rod", point1="O", point2="top", axis=[1.0, 0.0, 0.0],
                 axis2=[0.0, 1.0, 0.0])
     if motion is not None:
-        s.add_motion("m", "u", motion)
+        s.add_motion("m", "u", motion, coordinate=coordinate)
     return s
 
 
+@pytest.mark.parametrize("coordinate", ["rotation", "rotation2"])
 @pytest.mark.parametrize("method", ["mbd", "fe"])
-def test_motion_on_the_first_cardan_angle(method):
-    """A [[motion]] on the universal joint's first Cardan angle (its "rotation" coordinate, the one
-    with a motion row type): the angle follows the law (MBD: to the Newton tolerance, ~rtol; FE:
+def test_motion_on_a_cardan_angle(method, coordinate):
+    """A [[motion]] on either of the universal joint's Cardan angles ("rotation": the cross about
+    arm a, motion.hpp's spatial rotation row; "rotation2": body 1 about arm b, its own row type):
+    the angle follows the law (MBD: to the Newton tolerance, ~rtol; FE:
     to the penalty deflections, the motion row's like the joint's rows' set by the one kp planned
     from dt: held to 10 x the joint's largest), and the energy balance, with the motion's work,
     stays constant (MBD: to 1e-7 of the energies' scale at rtol 1e-10; FE: to the scheme's bounded
     O(dt^2) error, (omega dt)^2 = 2e-9 for the pendulum's 4.4 rad/s, and the penalty modes' share
     of their tiny energy: held to 1e-6 of the scale)."""
     law = "0.3*sin(2*t)"
-    s = _hanging(law)
+    s = _hanging(law, coordinate)
     T = np.linspace(0.0, 1.0, 21)
     opts = {"rtol": 1e-10} if method == "mbd" else {"dt": 1e-5}
     r = tb.simulate(s, method, output_times=T, **opts)
     c = r.joint("u").coordinates
     target = 0.3 * np.sin(2 * T)
     bound = 1e-8 if method == "mbd" else 10 * max(float(np.max(r.joint("u").violation)), 1e-12)
-    assert np.max(np.abs(c[:, 0] - target)) < bound
+    assert np.max(np.abs(c[:, 0 if coordinate == "rotation" else 1] - target)) < bound
     scale = np.max(np.abs(r.energy.kinetic)) + np.max(np.abs(r.energy.potential))
     assert np.ptp(r.energy.balance) < (1e-7 if method == "mbd" else 1e-6) * scale
     assert np.max(np.abs(r.energy.work)) > 1e-3 * scale  # the motion does work: the balance counts it

@@ -56,7 +56,8 @@ struct OwnCoordinates<J, T,
   X(10, MotionTranslation2D, "motion-translation", 2) \
   X(11, MotionRotation3D, "motion-rotation", 3)       \
   X(12, MotionTranslation3D, "motion-translation", 3) \
-  X(13, Universal, "universal", 3)
+  X(13, Universal, "universal", 3)                   \
+  X(14, MotionRotation2_3D, "motion-rotation2", 3)
 
 namespace twinbody::joints {
 

@@ -17,6 +17,7 @@
 //                        gamma = w0^2 c - 2 w0 (n . d') - u . (P0 w0^2 - P1 w1^2)
 //   spatial translation  c = (R0 u0) . (p1 - p0)                                  a dot row of rows.hpp
 //   spatial rotation     c = atan2(y, x), y = (R0 (u0 x n0)) . (R1 n1), x = (R0 n0) . (R1 n1)  an angle row
+//   spatial rotation2    the universal joint's second Cardan angle (below)                   an angle row
 // (the spatial types are written over the row builder: the residual, the FE set-up and the IDA
 // Jacobian's hand-coded derivatives come with it; dae_spatial.cpp adds the work row's lambda (G v)).
 #pragma once
@@ -76,6 +77,19 @@ struct MotionRotation3D : SpatialJoint<MotionRotation3D> {
   static void rows(const JointDef& j, B& b) {
     const auto n1 = b.vector(1, j.n[1]);
     b.angle(0, b.vector(0, j.u[0].cross(j.n[0])), n1, b.vector(0, j.n[0]), n1);
+  }
+};
+
+// the universal joint's second Cardan angle (universal.hpp, "rotation2": body 1 about b = R1 n1
+// against the cross): c = atan2(y, x), y = a . (R1 (u1 x n1)) = b . (a x e), x = a . e, a = R0 u0,
+// e = R1 u1                                                                      an angle row
+struct MotionRotation2_3D : SpatialJoint<MotionRotation2_3D> {
+  static constexpr int kRows = 1, kPointRows = 0, kRotRows = 1;
+  static constexpr int kMotion = 2;
+  template <class B>
+  static void rows(const JointDef& j, B& b) {
+    const auto a = b.vector(0, j.u[0]);
+    b.angle(0, a, b.vector(1, j.u[1].cross(j.n[1])), a, b.vector(1, j.u[1]));
   }
 };
 
