@@ -10,6 +10,7 @@
 #include "twinbody/explicit.hpp"
 #include "twinbody/explicit_run.hpp"
 #include "twinbody/forces/spring.hpp"
+#include "twinbody/joints/meta.hpp"
 
 namespace py = pybind11;
 using namespace twinbody;
@@ -114,7 +115,7 @@ void bind_explicit(py::module_& m) {
            [](const ExplicitSystem& s) {
              py::list out;
              for (const auto& j : s.model.joints)
-               out.append(py::make_tuple(j.rows, joint_point_rows(j.type), joint_rot_rows(j.type)));
+               out.append(py::make_tuple(j.rows, joint_info(j.type).point_rows, joint_info(j.type).rot_rows));
              return out;
            })
       .def(

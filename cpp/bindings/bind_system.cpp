@@ -10,6 +10,7 @@
 
 #include "twinbody/dae_system.hpp"
 #include "twinbody/joint_list.hpp"
+#include "twinbody/linsol_eigen.hpp"
 #include "twinbody/outputs.hpp"
 
 namespace py = pybind11;
@@ -163,7 +164,7 @@ Model model_from_dict(const py::dict& d) {
   for (auto& t : m.torques) check_law(t.law);
   for (auto& a : m.actuators) check_law(a.law);
   for (auto& j : m.joints)
-    if (joint_motion(j.type))
+    if (joint_info(j.type).motion)
       for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
   for (auto& f : m.forces)
     for (int i : f.law) check_law(i);
@@ -173,7 +174,7 @@ Model model_from_dict(const py::dict& d) {
   for (auto& f : m.forces)
     for (int i : f.law) own_slots("force '" + f.name + "'", i);
   for (auto& j : m.joints)
-    if (joint_motion(j.type))
+    if (joint_info(j.type).motion)
       for (int k = 0; k < 3; ++k) own_slots("motion '" + j.name + "'", static_cast<int>(j.par[k]));
   for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
     const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
@@ -195,23 +196,6 @@ namespace {
 const double* rd(const py::array& a) { return static_cast<const double*>(a.data()); }
 double* wr(py::array& a) { return static_cast<double*>(a.mutable_data()); }
 
-// (q) => G = dC/dv: f(row, column, value) for every entry of the joints' blocks
-template <class F>
-void for_each_jacobian_entry(DaeSystem& s, const double* q, F&& f) {
-  update_frames(s.model, s.data, q, nullptr);
-  eval_joints(s.model, s.data, 0.0);  // G only
-  for (size_t j = 0; j < s.model.joints.size(); ++j) {
-    const auto& def = s.model.joints[j];
-    for (int k = 0; k < 2; ++k) {
-      if (def.body[k] == kGround) continue;
-      const int iv = s.model.bodies[def.body[k]].iv;
-      const auto& B = s.data.joints[j].G[k];
-      for (int r = 0; r < def.rows; ++r)
-        for (int c = 0; c < B.cols(); ++c) f(def.row + r, iv + c, B(r, c));
-    }
-  }
-}
-
 // (q, v, t) => one per-row quantity of every joint (C, G v + C_t or gamma) as an array of nc
 py::array_t<double> row_values(DaeSystem& s, const double* q, const double* v, double t,
                                double (JointEval::*field)[kMaxJointRows]) {
@@ -231,6 +215,43 @@ void bind_system(py::module_& m) {
   TWINBODY_JOINT_TYPES(TB_JOINT_TYPE)
 #undef TB_JOINT_TYPE
   m.attr("joint_types") = types;
+  // every joint type's description (joint_list.hpp, joints/meta.hpp), by "keyword/dimension"
+  py::dict infos;
+  auto words = [](const char* s, py::list out = py::list()) {
+    std::string w;
+    for (const char* c = s;; ++c) {
+      if (*c == ' ' || *c == '\0') {
+        if (!w.empty()) out.append(w);
+        w.clear();
+        if (*c == '\0') break;
+      } else {
+        w += *c;
+      }
+    }
+    return py::tuple(out);
+  };
+  for (const JointInfo& ji : joint_infos()) {
+    py::dict d;
+    d["id"] = ji.id;
+    d["dim"] = ji.dim;
+    d["rows"] = ji.rows;
+    d["point_rows"] = ji.point_rows;
+    d["rot_rows"] = ji.rot_rows;
+    d["motion"] = ji.motion;
+    py::list points;
+    points.append("point1");
+    points.append("point2");
+    d["required"] = words(ji.meta.required, points);
+    d["optional"] = words(ji.meta.optional);
+    py::list coords;
+    for (int k = 0; k < 2; ++k)
+      if (ji.meta.coordinates[k]) coords.append(py::make_tuple(ji.meta.coordinates[k], ji.meta.slot[k]));
+    d["coordinates"] = py::tuple(coords);
+    d["actuators"] = words(ji.meta.actuators);
+    d["particles"] = ji.meta.particles;
+    infos[py::str(std::string(ji.keyword) + "/" + std::to_string(ji.dim))] = d;
+  }
+  m.attr("joint_info") = infos;
   py::dict groups;  // DaeSystem.outputs(groups=...): the bits of outputs.hpp's OutputGroup
   groups["reactions"] = unsigned(kOutReactions);
   groups["actuators"] = unsigned(kOutActuators);
@@ -306,6 +327,23 @@ void bind_system(py::module_& m) {
              std::fill(D, D + s.rowind.size(), 0.0);
              SparseAcc acc{s.colptr.data(), s.rowind.data(), D};
              s.jacobian(t, rd(y), rd(yp), cj, acc);
+           })
+      // the Newton matrix J = dF/dy + cj dF/dy' at (t, y, y') solved for b by the reduced dense
+      // solver of the native driver (linear_solver="eigen-schur"): (x, size of the reduced system,
+      // whether it is factorized by the sparse LU)
+      .def("reduced_solve",
+           [](DaeSystem& s, double t, const py::array& y, const py::array& yp, double cj, const py::array& b) {
+             const int n = s.layout.n;
+             if (s.colptr.empty()) s.analyse_sparsity();
+             std::vector<double> J(static_cast<size_t>(n) * n, 0.0);
+             DenseColAcc acc{J.data(), n};
+             s.jacobian(t, rd(y), rd(yp), cj, acc);
+             py::array_t<double> x(n);
+             bool sparse = false;
+             const int r =
+                 reduced_dense_solve(n, J.data(), s.kinematic_unknowns(), s.colptr, s.rowind, rd(b), wr(x), &sparse);
+             if (r < 0) throw std::runtime_error("reduced_solve: the Newton matrix is singular");
+             return py::make_tuple(x, r, sparse);
            })
       .def("sparsity",
            [](DaeSystem& s) {
@@ -406,7 +444,7 @@ void bind_system(py::module_& m) {
              auto g = G.mutable_unchecked<2>();
              for (int i = 0; i < s.model.nc; ++i)
                for (int k = 0; k < s.model.nv; ++k) g(i, k) = 0.0;
-             for_each_jacobian_entry(s, q.data(), [&](int r, int c, double x) { g(r, c) += x; });
+             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) { g(r, c) += x; });
              return G;
            })
       .def("constraint_jacobian_coo",
@@ -415,7 +453,7 @@ void bind_system(py::module_& m) {
                throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
              std::vector<int> rows, cols;
              std::vector<double> vals;
-             for_each_jacobian_entry(s, q.data(), [&](int r, int c, double x) {
+             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) {
                if (x == 0.0) return;
                rows.push_back(r);
                cols.push_back(c);
@@ -449,29 +487,16 @@ void bind_system(py::module_& m) {
       .def("mass_matrix",
            [](DaeSystem& s) {
              py::array_t<double> M({s.model.nv, s.model.nv});
-             auto a = M.mutable_unchecked<2>();
-             for (int i = 0; i < s.model.nv; ++i)
-               for (int k = 0; k < s.model.nv; ++k) a(i, k) = i == k ? s.model.mass[i] : 0.0;
-             for (const auto& b : s.model.bodies)
-               if (b.kind == BodyKind::Spatial)
-                 for (int r = 0; r < 3; ++r)
-                   for (int c = 0; c < 3; ++c) a(b.iv + 3 + r, b.iv + 3 + c) = b.inertia3(r, c);
+             mass_matrix(s.model, M.mutable_data());
              return M;
            })
       .def("qdot",
            [](DaeSystem& s, DArr q, DArr v) {  // N(q) v
+             if (q.size() != s.model.nq || v.size() != s.model.nv)
+               throw std::invalid_argument("qdot: q must have " + std::to_string(s.model.nq) + " and v " +
+                                           std::to_string(s.model.nv) + " entries");
              py::array_t<double> out(s.model.nq);
-             double* o = out.mutable_data();
-             for (const auto& b : s.model.bodies) {
-               if (b.kind != BodyKind::Spatial) {  // planar bodies, particles: q' = v
-                 for (int i = 0; i < b.nq; ++i) o[b.iq + i] = v.at(b.iv + i);
-                 continue;
-               }
-               for (int i = 0; i < 3; ++i) o[b.iq + i] = v.at(b.iv + i);
-               const Eigen::Vector4d e(q.at(b.iq + 3), q.at(b.iq + 4), q.at(b.iq + 5), q.at(b.iq + 6));
-               const Eigen::Vector4d ed = 0.5 * spatial::Lmat<double>(e).transpose() * Vec3(v.at(b.iv + 3), v.at(b.iv + 4), v.at(b.iv + 5));
-               for (int i = 0; i < 4; ++i) o[b.iq + 3 + i] = ed[i];
-             }
+             coordinate_rates(s.model, q.data(), v.data(), out.mutable_data());
              return out;
            })
       .def("outputs",

@@ -7,32 +7,9 @@
 
 #include "twinbody/forces/spring.hpp"
 #include "twinbody/joint_list.hpp"
+#include "twinbody/penalty.hpp"
 
 namespace twinbody {
-
-int joint_point_rows(int type) {
-  switch (type) {
-#define TB_JOINT_PROWS(id, T, kw, dim) \
-  case id:                              \
-    return joints::T::kPointRows;
-    TWINBODY_JOINT_TYPES(TB_JOINT_PROWS)
-#undef TB_JOINT_PROWS
-    default:
-      return 0;
-  }
-}
-
-int joint_rot_rows(int type) {
-  switch (type) {
-#define TB_JOINT_RROWS(id, T, kw, dim) \
-  case id:                              \
-    return joints::RotRowsOf<joints::T>::value;
-    TWINBODY_JOINT_TYPES(TB_JOINT_RROWS)
-#undef TB_JOINT_RROWS
-    default:
-      return 0;
-  }
-}
 
 namespace {
 
@@ -94,8 +71,8 @@ ExplicitStepper::ExplicitStepper(const Model& m) : m_(m), d_(m) {
   e_tmp_.assign(m.nc, 0.0);
   drive_tmp_.assign(6 * nb, 0.0);
   for (const JointDef& def : m.joints) {
-    nrot_.push_back(joint_rot_rows(def.type));
-    motion_.push_back(joint_motion(def.type));
+    nrot_.push_back(joint_info(def.type).rot_rows);
+    motion_.push_back(joint_info(def.type).motion);
   }
   if (m.dim == 3) {
     spatial_ = true;
@@ -130,7 +107,7 @@ void ExplicitStepper::set_penalty(const double* kp, const double* cp, const doub
   auto slot = [this](int b) { return b == kGround ? ground_ : b; };
   for (size_t j = 0; j < nj; ++j) {
     const JointDef& def = m_.joints[j];
-    const bool point_only = joint_point_rows(def.type) == 2 && def.rows == 2;
+    const bool point_only = joint_info(def.type).point_rows == 2 && def.rows == 2;
     if (generic || !point_only) {
       generic_.push_back(static_cast<int>(j));
       continue;
@@ -196,10 +173,9 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
       flag = p.j;
     }
     // eq. 6: lambda = kp e + cp (e_hat . d_dot) e_hat
-    const double den = e2 + eps2;
-    const double g = den > 0.0 ? p.cp * (ex * ddx + ey * ddy) / den : 0.0;
-    const double ldx = g * ex, ldy = g * ey;
-    const double lx = p.kp * ex + ldx, ly = p.kp * ey + ldy;
+    const double g = penalty::point_gain(p.cp, e2, ex * ddx + ey * ddy, eps2);
+    double ldx, ldy;
+    const double lx = penalty::point_row(p.kp, g, ex, ldx), ly = penalty::point_row(p.kp, g, ey, ldy);
     // -G^T lambda: -lambda at P1 on body 1, +lambda at P0 on body 0
     C.fx -= lx;
     C.fy -= ly;
@@ -218,7 +194,7 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
       lam[p.row + 1] = ly;
       e[p.row] = ex;
       e[p.row + 1] = ey;
-      vpen += 0.5 * p.kp * e2;
+      vpen += penalty::energy(p.kp, e2);
     }
   }
   if (!generic_.empty()) {
@@ -284,41 +260,45 @@ void ExplicitStepper::eval_forces(double t, double* lam, double* e, ExTotals* to
   }
 }
 
+// A joint on the generic path (both body kinds), from its rows in d_.joints (eval_joints): the
+// deflections ee = C - c, the multipliers l and their damper parts ld (penalty.hpp), the motions'
+// anchor power
+void ExplicitStepper::generic_rows(int j, double t, double* ee, double* l, double* ld) {
+  const JointDef& def = m_.joints[j];
+  const JointEval& ev = d_.joints[j];
+  const double* kp = kp_.data() + def.row;
+  const double* cp = cp_.data() + def.row;
+  const int pr = joint_info(def.type).point_rows;
+  for (int r = 0; r < def.rows; ++r) ee[r] = ev.C[r] - off_[def.row + r];
+  if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
+  if (m_.dim == 3)
+    penalty::joint_rows<3>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
+  else
+    penalty::joint_rows<2>(def.rows, pr, kp, cp, ee, ev.Cd, eps2_, l, ld);
+}
+
+// record mode: a generic joint's multipliers, deflections and penalty energy
+void ExplicitStepper::generic_record(int j, const double* ee, const double* l, double* lam, double* e, double& vpen) const {
+  const JointDef& def = m_.joints[j];
+  for (int r = 0; r < def.rows; ++r) {
+    lam[def.row + r] = l[r];
+    e[def.row + r] = ee[r];
+    vpen += penalty::row_energy(kp_[def.row + r], ee[r]);
+  }
+}
+
 // Every joint type through the core: eval_joints() (C, G blocks, G v) and -G^T lambda.
 void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpen, bool record, int& flag, double& flag_val) {
   sync_frames();
   eval_joints(m_, d_, t);
   anchor_power_ = 0.0;
-  const int dim = m_.dim;
   for (int j : generic_) {
     const JointDef& def = m_.joints[j];
     const JointEval& ev = d_.joints[j];
-    const double* kp = kp_.data() + def.row;
-    const double* cp = cp_.data() + def.row;
-    const int pr = joint_point_rows(def.type);
     double l[kMaxJointRows], ld[kMaxJointRows], ee[kMaxJointRows];
+    generic_rows(j, t, ee, l, ld);
     double e2 = 0.0;
-    for (int r = 0; r < def.rows; ++r) {
-      ee[r] = ev.C[r] - off_[def.row + r];
-      e2 += ee[r] * ee[r];
-    }
-    if (motion_[j]) anchor_power_ += anchor_power(m_, def, kp[0], ee[0], t);
-    for (int r0 = 0; r0 < pr; r0 += dim) {  // eq. 6 on each point-coincidence group
-      double n2 = 0.0, dot = 0.0;
-      for (int r = r0; r < r0 + dim; ++r) {
-        n2 += ee[r] * ee[r];
-        dot += ee[r] * ev.Cd[r];
-      }
-      const double g = n2 + eps2_ > 0.0 ? cp[r0] * dot / (n2 + eps2_) : 0.0;
-      for (int r = r0; r < r0 + dim; ++r) {
-        ld[r] = g * ee[r];
-        l[r] = kp[r] * ee[r] + ld[r];
-      }
-    }
-    for (int r = pr; r < def.rows; ++r) {
-      ld[r] = cp[r] * ev.Cd[r];
-      l[r] = kp[r] * ee[r] + ld[r];
-    }
+    for (int r = 0; r < def.rows; ++r) e2 += ee[r] * ee[r];
     if (!(e2 <= max_sep2_)) {
       if (!(e2 <= flag_val)) flag_val = e2;
       flag = j;
@@ -340,13 +320,7 @@ void ExplicitStepper::eval_generic(double t, double* lam, double* e, double& vpe
       B.dfy += fd[1];
       B.dtq += fd[2];
     }
-    if (record) {
-      for (int r = 0; r < def.rows; ++r) {
-        lam[def.row + r] = l[r];
-        e[def.row + r] = ee[r];
-        vpen += 0.5 * kp[r] * ee[r] * ee[r];
-      }
-    }
+    if (record) generic_record(j, ee, l, lam, e, vpen);
   }
 }
 
