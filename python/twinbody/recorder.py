@@ -269,6 +269,11 @@ class RunRecorder:
             free = min(free, self.sink.room(self.rows))
         return free
 
+    def budget(self, seconds: float) -> float:
+        """The wall time a solver's native call may run before it returns (``seconds``, or the file's
+        flush interval when that is shorter: a streamed run writes its chunks that often)."""
+        return seconds if self.sink is None else min(seconds, max(self.sink.flush_seconds, 0.0))
+
     def commit(self, n: int) -> None:
         """The solver wrote n more rows at buffer rows count .. count + n - 1."""
         if n:

@@ -265,7 +265,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     cpu_step = 0.0
     interrupted = False
     # steps per C++ call: with a progress callback 1 % of the run (the same calls on every machine),
-    # else a call returns after CALL_SECONDS (Ctrl-C and streaming are served between calls)
+    # else a call returns after CALL_SECONDS or a streamed file's flush interval (Ctrl-C and
+    # streaming are served between calls)
     per_call = max(1, n_total // 100) if progress else n_total + 1
     try:
         with catch_interrupt() as stop_flag:
@@ -283,7 +284,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                     deltas = np.diff(np.concatenate([[prev if j == 0 else steps[j - 1]], steps[j:j + k]]))
                     c0 = rec.count
                     t_c = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
-                    got = sys.run(deltas, *rows_at(B, c0), budget=CALL_SECONDS)
+                    got = sys.run(deltas, *rows_at(B, c0), budget=rec.budget(CALL_SECONDS))
                     cpu_step += time.thread_time() - t_c
                     recorded(c0, c0 + got, times[j:j + got])
                     j += got
