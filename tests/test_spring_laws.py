@@ -25,7 +25,7 @@ from twinbody.errors import SceneError
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import explicit
 
-from helpers import check_jacobian_near_start
+from helpers import assert_same_arithmetic, check_jacobian_near_start
 
 M, K1, K3, L0, A = 2.0, 400.0, 1e6, 0.5, 0.1   # kg, N/m, N/m^3, m (free length), m (amplitude)
 DUFFING = "stiffness*d + 1e6*d^3"
@@ -151,8 +151,10 @@ def test_a_stiffening_law_beyond_its_plan_names_the_spring():
 
 def test_a_linear_law_is_the_plain_spring():
     """law = "stiffness*d + damping*v" is the linear spring-damper: the FE run is the same bit for
-    bit (the same operations in the same order), the MBD run the same to IDA's tolerance (its
-    energy rows differ: the law's work is drive work, the damper's dissipation is not counted)."""
+    bit in the default build (the same operations in the same order; a build with FMA contraction
+    may fuse them differently: then to a few roundings, tests/helpers.assert_same_arithmetic), the
+    MBD run the same to IDA's tolerance (its energy rows differ: the law's work is drive work, the
+    damper's dissipation is not counted)."""
     def scene(law):
         s = tb.Scene("sd", gravity=[0.0, -9.81], t_end=0.5)
         s.add_ground_point("O", [0.0, 0.0])
@@ -162,8 +164,9 @@ def test_a_linear_law_is_the_plain_spring():
     times = np.linspace(0.0, 0.5, 11)
     plain = tb.simulate(scene(None), "fe", dt=1e-4, output_times=times)
     law = tb.simulate(scene("stiffness*d + damping*v"), "fe", dt=1e-4, output_times=times)
-    assert np.array_equal(plain.q, law.q) and np.array_equal(plain.v, law.v)
-    assert np.array_equal(plain.spring("k").force, law.spring("k").force)
+    assert_same_arithmetic(plain.q, law.q)  # bit for bit, or to a few roundings where FMA may fuse
+    assert_same_arithmetic(plain.v, law.v)  # one path's products and not the other's (tests/helpers.py)
+    assert_same_arithmetic(plain.spring("k").force, law.spring("k").force)
     # energy: the plain spring's potential and dissipation are the law's drive work, up to the
     # scheme's O(dt^2) in how each is counted (W sums dt F_n . v_n)
     Vs = 0.5 * 300.0 * (plain.spring("k").length - 0.3) ** 2
