@@ -10,6 +10,7 @@ importer, so it draws no edge.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "python" / "twinbody"
@@ -34,8 +35,9 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def import_graph() -> dict[str, dict[str, int]]:
-    """module -> {imported module: line of the first such import}."""
+    """module -> {imported module: line of the first such import} (read once; callers do not modify it)."""
     mods = _modules()
     graph: dict[str, dict[str, int]] = {}
     for name, path in mods.items():
