@@ -62,9 +62,9 @@ def squeezer_report(tmp_path_factory):
 
 SQUEEZER_FIGURES = ["fig03-angles", "fig04-angular-velocities", "fig05-spring-force", "fig06-reaction-B",
                     "fig07-reaction-B-two-dt", "fig08-reaction-B-smoothed", "fig09-potential-energy",
-                    "fig10-total-energy", "energy-balance"]
+                    "fig10-total-energy", "energy-balance", "drives"]
 SQUEEZER_TABLES = ["table1-timing", "solver-work", "table2-crank-angle", "reaction-B", "energy", "differences",
-                   "machine"]
+                   "drives", "machine"]
 
 
 @pytest.mark.parametrize("which", ["testset_report", "squeezer_report"])
@@ -361,3 +361,75 @@ def test_generic_report_of_a_spatial_scene_with_spherical_joints():
         np.testing.assert_array_equal(panel.series[0].y, expect)
     energy = [f.key for f in sections["Energy conservation"].figures]
     assert "energy-balance" in energy
+
+
+# ------------------------------------------------------------------------------- drive forces
+M_ROD, L_ROD, W_ROD, G = 2.0, 0.4, 3.0, 9.81
+
+
+def _driven_rod(reference) -> tb.Scene:
+    """A rod (2 kg, centre 0.4 m from its pivot, horizontal at t = 0) turned at a constant 3 rad/s by
+    a motion on its revolute joint to the ground, gravity -y: no angular acceleration, so the torque
+    the motion takes is the gravity moment's opposite, m g l cos(3 t) (closed form)."""
+    s = tb.Scene("driven-rod", dimension=2, gravity=[0.0, -G], t_end=1.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_body("rod", mass=M_ROD, inertia=0.03, position=[L_ROD, 0.0], velocity=[0.0, W_ROD * L_ROD],
+               angular_velocity=W_ROD, points={"pivot": [-L_ROD, 0.0]})
+    s.add_revolute("hinge", "ground", "O", "rod", "pivot")
+    s.add_motion("turn", "hinge", f"{W_ROD!r}*t", reference=reference)
+    return s
+
+
+def test_drive_forces_beside_their_reference_in_the_compare_report():
+    """Issue 19: the compare report shows each drive's force or torque on both paths beside the
+    scene's reference law. The motion's torque on MBD (its multiplier) against the closed form
+    m g l cos(w t), at rtol 1e-10: IDA's error test does not cover the multipliers, which converge
+    with rtol more slowly than the state (2.3e-4 of m g l at compare's default rtol 1e-6, 4.6e-5 at
+    1e-8, 5e-7 at 1e-10, on this scene); held to 1e-4 of m g l, which leaves rtol 1e-10 two orders
+    of margin on any build. The table's numbers are the Results' own, recomputed here from
+    res.drive and the law; the reference is drawn in the figure."""
+    from twinbody.studies.compare import compare
+    from twinbody.studies.comparison_report import comparison_report, drive_table
+    from twinbody.timelaw import eval_law
+
+    law = f"{M_ROD * G * L_ROD!r}*cos({W_ROD!r}*t)"
+    cmp = compare(_driven_rod(law), repeats=1, t_end=0.5, rtol=1e-10)
+    table = drive_table(cmp)
+    assert table.columns[:2] == ["run", "drive"]
+    by_run = {row[0]: dict(zip(table.columns, row)) for row in table.rows}
+    scale = M_ROD * G * L_ROD
+    for run in cmp.runs.values():
+        row, res = by_run[run.label], run.result
+        d = res.drive("turn") - eval_law(law, res.t)
+        assert row["drive"] == "turn [N m]"
+        assert row["RMS |value - reference|"] == pytest.approx(np.sqrt(np.mean(d ** 2)), rel=1e-12)
+        assert row["max |value - reference|"] == pytest.approx(np.max(np.abs(d)), rel=1e-12)
+        assert row["max |value|"] == pytest.approx(np.max(np.abs(res.drive("turn"))), rel=1e-12)
+    mbd = by_run[cmp.run("mbd").label]
+    assert mbd["max |value - reference|"] < 1e-4 * scale
+    assert mbd["RMS |value - MBD|"] is None
+    rep = comparison_report(cmp)
+    sec = next(s for s in rep.sections if s.title == "Drive forces")
+    fig = sec.figures[0]
+    labels = [se.label for se in fig.rows[0][0].series]
+    assert "reference" in labels and len(labels) == len(cmp.runs) + 1
+
+
+def test_drive_reference_is_a_time_law_of_its_drive():
+    """A reference is written with the scene (TOML round trip) and validated as a time law: one
+    that reads the state, or does not parse, is refused by its key path."""
+    s = _driven_rod("1 + t")
+    back = tb.Scene.from_dict(__import__("tomllib").loads(s.to_toml()))
+    assert back.motions[0].reference == "1 + t" and back.to_toml() == s.to_toml()
+    for bad, says in (("q('hinge')", "motion[0].reference"), ("1 +* t", "motion[0].reference")):
+        with pytest.raises(tb.SceneError, match=re.escape(says)):
+            _driven_rod(bad).validate()
+
+
+def test_robot_servo_references_are_the_published_laws():
+    """robot-servo's actuators carry the force laws of robot.toml (the paper's) as their references
+    (tools/derive_robot_servo.py), so its compare report puts the servo forces beside them."""
+    servo, robot = tb.load_scene("robot-servo"), tb.load_scene("robot")
+    assert [a.name for a in servo.actuators] == [a.name for a in robot.actuators]
+    for a, b in zip(servo.actuators, robot.actuators):
+        assert a.reference == b.value and a.value != b.value

@@ -59,7 +59,9 @@ HEADER = """\
 # each actuator is -kp (q - q_ref(t)) - kd (qd - qd_ref(t)), critically damped at {omega:g} rad/s.
 # q_ref: the independent oracle's motion (tests/oracles/robot.py) fitted per interval between the
 # laws' jumps by polynomials of degree {degree} in the interval's local time (largest residual
-# {resid:.2g} m or rad). Written by tools/derive_robot_servo.py; regenerate with it, verify with --check.
+# {resid:.2g} m or rad). Each actuator's reference is the published law it replaces (twinbody compare
+# robot-servo shows the servo forces beside it). Written by tools/derive_robot_servo.py; regenerate
+# with it, verify with --check.
 """
 
 
@@ -113,6 +115,7 @@ def text() -> tuple[str, float]:
         for (t0, _), c in zip(SEGMENTS, fits[a.name]):
             dc = np.polynomial.Polynomial(c).deriv().coef
             pieces.append([t0, f"-{kp!r}*({q} - ({_poly(c, t0)})) - {kd!r}*({qd} - ({_poly(dc, t0)}))"])
+        a.reference = a.value  # the published force law the servo replaces: the compare report's reference
         a.value = {"piecewise": pieces}
     return HEADER.format(omega=OMEGA, degree=DEGREE, resid=worst) + s.to_toml(), worst
 

@@ -125,6 +125,7 @@ class Torque:
     value: Any
     reaction_body: str | None = None
     axis: list | None = None  # spatial: world axis of the torque (default z)
+    reference: Any = None     # a time law reported beside the torque, not applied (REFERENCE)
 
 
 @dataclass
@@ -141,6 +142,7 @@ class Actuator:
     joint: str
     kind: str   # "force" along or "torque" about the joint axis
     value: Any
+    reference: Any = None  # a time law reported beside the drive's force, not applied (REFERENCE)
 
 
 @dataclass
@@ -151,6 +153,13 @@ class Motion:
     joint: str
     value: Any                    # the coordinate's law (m or rad); its rate and acceleration are derived
     coordinate: str | None = None  # "translation" or "rotation" (default: the joint's only one)
+    reference: Any = None          # a time law reported beside the force the motion takes (REFERENCE)
+
+
+# A drive's ``reference``: the force or torque the user expects it to produce, as a time law (e.g.
+# the published force law that a servo replaces): never applied; the compare report draws it beside
+# the drive's value on both paths and gives their differences from it (studies/comparison_report.py).
+REFERENCE = "reference"
 
 
 def inertia_matrix(J) -> list[list[float]]:

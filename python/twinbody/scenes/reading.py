@@ -152,9 +152,9 @@ def read_scene(cls: type, d: dict, *, file: str | None = None, text: str | None 
     for i, t in enumerate(tables("torque")):
         path = f"torque[{i}]"
         _check_keys(p, path, t, required=("name", "body", "value"),
-                    optional=("reaction_body",) + (("axis",) if dim == 3 else ()))
+                    optional=("reaction_body", "reference") + (("axis",) if dim == 3 else ()))
         s.torques.append(Torque(str(t.get("name", f"torque{i}")), str(t.get("body", "")), t.get("value", 0.0),
-                                t.get("reaction_body"), t.get("axis")))
+                                t.get("reaction_body"), t.get("axis"), t.get("reference")))
     for i, f in enumerate(tables("force")):
         path = f"force[{i}]"
         _check_keys(p, path, f, required=("name", "body", "point", "value"), optional=())
@@ -162,12 +162,12 @@ def read_scene(cls: type, d: dict, *, file: str | None = None, text: str | None 
                               f.get("value", [0.0] * dim)))
     for i, a in enumerate(tables("actuator")):
         path = f"actuator[{i}]"
-        _check_keys(p, path, a, required=("name", "joint", "kind", "value"), optional=())
+        _check_keys(p, path, a, required=("name", "joint", "kind", "value"), optional=("reference",))
         s.actuators.append(Actuator(str(a.get("name", f"actuator{i}")), str(a.get("joint", "")),
-                                    str(a.get("kind", "")), a.get("value", 0.0)))
+                                    str(a.get("kind", "")), a.get("value", 0.0), a.get("reference")))
     for i, m in enumerate(tables("motion")):
-        _check_keys(p, f"motion[{i}]", m, required=("name", "joint", "value"), optional=("coordinate",))
+        _check_keys(p, f"motion[{i}]", m, required=("name", "joint", "value"), optional=("coordinate", "reference"))
         s.motions.append(Motion(str(m.get("name", f"motion{i}")), str(m.get("joint", "")), m.get("value", 0.0),
-                                m.get("coordinate")))
+                                m.get("coordinate"), m.get("reference")))
     validate(s, p)
     return s

@@ -91,8 +91,10 @@ class Scene:
         self.springs.append(s)
         return s
 
-    def add_torque(self, name: str, body: str, value, reaction_body: str | None = None) -> Torque:
-        t = Torque(name, body, value, reaction_body)
+    def add_torque(self, name: str, body: str, value, reaction_body: str | None = None, *, reference=None) -> Torque:
+        """A torque on ``body`` (and its reaction on ``reaction_body``); ``reference``: a time law the
+        compare report shows beside it (never applied)."""
+        t = Torque(name, body, value, reaction_body, reference=reference)
         self.torques.append(t)
         return t
 
@@ -101,16 +103,19 @@ class Scene:
         self.forces.append(f)
         return f
 
-    def add_actuator(self, name: str, joint: str, kind: str, value) -> Actuator:
-        a = Actuator(name, joint, kind, value)
+    def add_actuator(self, name: str, joint: str, kind: str, value, *, reference=None) -> Actuator:
+        """A force along ("force") or torque about ("torque") a joint's axis; ``reference``: a time law
+        the compare report shows beside it (never applied)."""
+        a = Actuator(name, joint, kind, value, reference)
         self.actuators.append(a)
         return a
 
-    def add_motion(self, name: str, joint: str, value, coordinate: str | None = None) -> Motion:
+    def add_motion(self, name: str, joint: str, value, coordinate: str | None = None, *, reference=None) -> Motion:
         """Prescribe a joint's coordinate by a time law (m or rad from the joint's zero, as the
-        Result's joint coordinates); ``coordinate`` "translation" or "rotation" where the joint has
-        both (cylindrical)."""
-        m = Motion(name, joint, value, coordinate)
+        Result's joint coordinates); ``coordinate`` "translation", "rotation" or "rotation2" where
+        the joint has several (cylindrical, universal); ``reference``: a time law of the force or
+        torque it should take, which the compare report shows beside it."""
+        m = Motion(name, joint, value, coordinate, reference)
         self.motions.append(m)
         return m
 
@@ -198,7 +203,7 @@ class Scene:
         if self.forces:
             d["force"] = [dict(vars(f)) for f in self.forces]
         if self.actuators:
-            d["actuator"] = [dict(vars(a)) for a in self.actuators]
+            d["actuator"] = [{k: v for k, v in vars(a).items() if v is not None} for a in self.actuators]
         if self.motions:
             d["motion"] = [{k: v for k, v in vars(m).items() if v is not None} for m in self.motions]
         return copy.deepcopy(d)
@@ -223,6 +228,14 @@ class Scene:
         out += [(f"force[{i}].value[{k}]", law) for i, f in enumerate(self.forces)
                 if isinstance(f.value, list) and len(f.value) == self.dimension for k, law in enumerate(f.value)]
         return out
+
+    def references(self) -> list[tuple[str, Any]]:
+        """(key path, law) of every drive's ``reference`` (elements.REFERENCE), by drive name order
+        of the Result: torques, actuators, motions."""
+        out = [(f"torque[{i}].reference", t.reference) for i, t in enumerate(self.torques)]
+        out += [(f"actuator[{i}].reference", a.reference) for i, a in enumerate(self.actuators)]
+        out += [(f"motion[{i}].reference", m.reference) for i, m in enumerate(self.motions)]
+        return [(path, law) for path, law in out if law is not None]
 
     def check_laws(self, t0: float = 0.0, t_end: float | None = None) -> "Scene":
         """Every drive law finite over the run's interval [t0, t_end] (default: the scene's t_end),

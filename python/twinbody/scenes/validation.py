@@ -248,6 +248,8 @@ def validate(scene, p: _Problems) -> None:
             p.add(f"{path}.value", f"{f.value!r}: must be a list of {dim} time laws (world components)")
     for path, law in scene.laws():
         _check_law(p, path, law, scene)
+    for path, law in scene.references():
+        _check_law(p, path, law)  # a time law: the report evaluates it on the output times
     for path, name, first in repeated:
         missing = sorted({n for _, n in unresolved})
         also = (f"; the scene refers to {', '.join(map(repr, missing))} ({', '.join(q for q, _ in unresolved)}), "

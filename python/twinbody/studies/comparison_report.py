@@ -1,4 +1,4 @@
-"""The report of a comparison (compare.py): the timing, work, Handbook, reaction, energy and
+"""The report of a comparison (compare.py): the timing, work, Handbook, reaction, drive, energy and
 difference tables, the line and reaction figures (the paper's Figs. 5-8), and the report that
 holds them with the scene's view (:func:`comparison_report`)."""
 from __future__ import annotations
@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from .. import analysis as an
+from ..timelaw import eval_law
 from .compare import Comparison
 from .profiles import PAPER_MACHINE, channel, values_at
 from .report import COLORS, Figure, Panel, Report, Section, Series, Table, machine_info, machine_table
@@ -204,6 +205,80 @@ def difference_table(cmp: Comparison) -> Table | None:
                  caption="Over the report grid; FE values moved to the exact output times with their rates.")
 
 
+MAX_DRIVE_PANELS = 8  # the drive figure shows the first ones (the table lists every drive)
+
+
+def _drives(cmp: Comparison) -> list[tuple[str, str, object]]:
+    """(name, unit, reference law or None) of the scene's drives with one value each, in the Result's
+    order: torques (N m), actuators (N or N m), motions (N or N m, what the motion takes)."""
+    s = cmp.scene
+    joints = {j.name: j for j in s.joints}
+    out = [(t.name, "N m", t.reference) for t in s.torques]
+    out += [(a.name, "N" if a.kind == "force" else "N m", a.reference) for a in s.actuators]
+    for m in s.motions:
+        j = joints.get(m.joint)
+        translation = (m.coordinate or ("translation" if j is not None and j.type in ("prismatic", "cylindrical")
+                                        else "rotation")) == "translation"
+        out.append((m.name, "N" if translation else "N m", m.reference))
+    return out
+
+
+def drive_table(cmp: Comparison) -> Table | None:
+    """Per run and drive: the drive's largest value, its RMS difference from the MBD run's on the MBD
+    output times, and where the scene gives a ``reference`` law, its RMS and largest difference from
+    that law at the run's own output times."""
+    drives = _drives(cmp)
+    if not drives:
+        return None
+    mbd = cmp.run("mbd")
+    cols = ["run", "drive", "max |value|", "RMS |value - MBD|", "RMS |value - reference|", "max |value - reference|"]
+    rows = []
+    for r in cmp.runs.values():
+        if not r.ok:
+            continue
+        res = r.result
+        for name, unit, ref in drives:
+            f = res.drive(name)
+            vs_mbd = None
+            if mbd is not None and r.role != "mbd":
+                fm = mbd.result.drive(name)
+                vs_mbd = float(np.sqrt(np.mean((np.interp(mbd.result.t, res.t, f) - fm) ** 2)))
+            d = None if ref is None else f - eval_law(ref, res.t)
+            rows.append([r.label, f"{name} [{unit}]", float(np.max(np.abs(f))), vs_mbd,
+                         None if d is None else float(np.sqrt(np.mean(d ** 2))),
+                         None if d is None else float(np.max(np.abs(d)))])
+    return Table("drives", "Drive forces and torques of each run", cols, rows,
+                 caption="The value a drive applies (a torque or actuator: its law at the run's state) or takes "
+                         "(a motion: its multiplier on the MBD path, its penalty row's force on the FE path), at the "
+                         "recorded outputs. Reference: the drive's `reference` law where the scene gives one "
+                         "(e.g. the published force a servo replaces), never applied.")
+
+
+def drive_figure(cmp: Comparison) -> Figure | None:
+    """One panel per drive (the first MAX_DRIVE_PANELS): each run's value, the reference law dotted."""
+    drives = _drives(cmp)
+    if not drives:
+        return None
+    panels = []
+    for k, (name, unit, ref) in enumerate(drives[:MAX_DRIVE_PANELS]):
+        series = []
+        for ro, r in cmp.runs.items():
+            if not r.ok:
+                continue
+            is_mbd = ro == "mbd"
+            series.append(Series(r.label, r.result.t, r.result.drive(name), color=_color(ro),
+                                 lw=1.6 if is_mbd else 1.0, ls="--" if is_mbd else "-", z=3 if is_mbd else 2))
+        if ref is not None and series:
+            t = series[0].x
+            series.append(Series("reference", t, eval_law(ref, t), color="black", lw=1.0, ls=":", z=4))
+        panels.append([Panel(f"{name} [{unit}]", series, legend=k == 0,
+                             message=None if series else "no successful run to show")])
+    more = len(drives) - MAX_DRIVE_PANELS
+    cap = "Each drive's value over the run on both paths" + (", its reference law dotted" if any(
+        d[2] is not None for d in drives) else "") + "." + (f" {more} more drives in the table." if more > 0 else "")
+    return Figure("drives", "Drive forces and torques", cap + _failures_note(cmp, list(cmp.runs)), panels)
+
+
 # ------------------------------------------------------------------------------------ figures
 def _color(role: str) -> str | None:
     return COLORS.get(role)
@@ -358,6 +433,10 @@ def comparison_report(cmp: Comparison, *, command: str | None = None) -> Report:
                                 "The FE path's reactions are the penalty forces; they oscillate at the penalty "
                                 "frequencies about the MBD reactions, and their time average is what compares.",
                                 rf, [rt] if rt else []))
+    dt_, df = drive_table(cmp), drive_figure(cmp)
+    if dt_ is not None:
+        sections.append(Section("Drive forces", "What each drive applies or takes on both paths, beside the scene's "
+                                "reference laws where it gives them.", [df], [dt_]))
     sections.append(Section("Energy conservation", "", [lf[k] for k in energy_keys], [energy_table(cmp)]))
     notes = [f"Failed: {r.label}: {r.error}" for r in cmp.failed]
     results = {r.role: r.result for r in cmp.runs.values() if r.ok}
