@@ -1,1 +1,0 @@
-import twinbody, twinbody.cli; print(twinbody.__file__)
