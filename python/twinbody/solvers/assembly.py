@@ -312,7 +312,6 @@ def assembled_scene(scene, *, mode: str = "accept"):
     paths start from (the exact bodies as written): the scene to write back into a file once the
     assembly has been checked. Distance joints and springs without a given length get the
     length they had as written (their default), so that the copy is the same mechanism."""
-    from .. import _core
     from ..model import compile_scene
     from ..scenes.elements import JOINT_FIELDS
     from ..scenes.registry import load_scene

@@ -629,7 +629,7 @@ def describe(scene, *, dt=None, kp=None, damping_ratio: float = DEFAULT_DAMPING_
     S = _Setup(scene, dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
                equilibrium_start=equilibrium_start, smoothing_shape=smoothing_shape, assembly=assembly)
     p, cs = S.plan, S.cs
-    lines = [f"FE path (penalty joints, central differences), policy: "
+    lines = ["FE path (penalty joints, central differences), policy: "
              + ("kp from dt" if p.policy == "dt" else "dt from kp"),
              f"  damping ratio {p.damping_ratio:g} of critical, safety factor {p.safety:g}"
              + (f", {smoothing_shape} smoothing ramp {smoothing:g} s" if smoothing else "")

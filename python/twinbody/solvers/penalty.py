@@ -206,19 +206,6 @@ def effective_masses(sys, cs, q, *, rotational: bool = False):
     return (m_eff, m_s, i_eff) if rotational else (m_eff, m_s)
 
 
-def _inv_sqrt_mass(sys):
-    """M^-1/2 (sparse, block diagonal): 1/sqrt(m) on the diagonal, J^-1/2 on the inertia blocks."""
-    import scipy.sparse as sp
-
-    d = 1.0 / np.sqrt(np.asarray(sys.mass(), float))
-    S = sp.lil_matrix((sys.nv, sys.nv))
-    S.setdiag(d)
-    for i0, J in sys.inertia_blocks():
-        w, V = np.linalg.eigh(np.asarray(J))
-        S[i0:i0 + 3, i0:i0 + 3] = (V / np.sqrt(w)) @ V.T
-    return S.tocsr()
-
-
 def _matrices(sys, t, q, v, kp, cp, offset, *, dense: bool):
     """K and C_e = C_p + 2 C_d of the linearization (module docstring), symmetric, dense or sparse.
     C_d, the physical dampers, is the damping of the linearization without the penalty dampers."""
@@ -349,7 +336,6 @@ def energy_shares(sys, cs, q, x, kp, cp, mu, springs) -> tuple[dict[str, float],
     """Share of each joint and spring in the mode x's x^T (K + 2 mu C_e) x (penalty and spring terms;
     a spring's damper counts twice in C_e), and the fraction of each element's term that is damping;
     kp, cp per row; springs: their stiffness and damping (tangents at t0)."""
-    model = cs.model
     _, Gx, Ld = sys.joint_values(q, x)
     stiff, damp = {}, {}
     for j, (r0, nr) in enumerate(cs.element_rows):
