@@ -85,7 +85,7 @@ def key_lines(text: str) -> dict[str, int]:
 
 
 def _toml_value(v: Any) -> str:
-    if hasattr(v, "tolist") and not isinstance(v, (str, bytes)):  # numpy scalars and arrays as Python values
+    if hasattr(v, "tolist"):  # numpy scalars and arrays as the Python values they hold
         v = v.tolist()
     if isinstance(v, bool):
         return "true" if v else "false"

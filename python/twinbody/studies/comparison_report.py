@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from .. import analysis as an
+from ..scenes.elements import MOTION_COORDINATES
 from ..timelaw import eval_law
 from .compare import Comparison
 from .profiles import PAPER_MACHINE, channel, values_at
@@ -212,14 +213,12 @@ def _drives(cmp: Comparison) -> list[tuple[str, str, object]]:
     """(name, unit, reference law or None) of the scene's drives with one value each, in the Result's
     order: torques (N m), actuators (N or N m), motions (N or N m, what the motion takes)."""
     s = cmp.scene
-    joints = {j.name: j for j in s.joints}
+    jtype = {j.name: j.type for j in s.joints}
     out = [(t.name, "N m", t.reference) for t in s.torques]
     out += [(a.name, "N" if a.kind == "force" else "N m", a.reference) for a in s.actuators]
-    for m in s.motions:
-        j = joints.get(m.joint)
-        translation = (m.coordinate or ("translation" if j is not None and j.type in ("prismatic", "cylindrical")
-                                        else "rotation")) == "translation"
-        out.append((m.name, "N" if translation else "N m", m.reference))
+    for m in s.motions:  # its coordinate as compilation picks it (model.py): given, else the joint's first
+        coordinate = m.coordinate or MOTION_COORDINATES[s.dimension][jtype[m.joint]][0]
+        out.append((m.name, "N" if coordinate == "translation" else "N m", m.reference))
     return out
 
 
