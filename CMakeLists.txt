@@ -27,10 +27,9 @@ add_library(twinbody_core STATIC
   cpp/src/dae_spatial.cpp
   cpp/src/explicit.cpp
   cpp/src/explicit_follow.cpp
+  cpp/src/explicit_linearize.cpp
   cpp/src/explicit_run.cpp
   cpp/src/explicit_setup.cpp
-  cpp/src/explicit_spatial.cpp
-  cpp/src/explicit_spatial_setup.cpp
   cpp/src/explicit_state.cpp
   cpp/src/forces.cpp
   cpp/src/ida_native.cpp

@@ -26,8 +26,9 @@ using OutArr = py::array;  // written in place: checked to be C-contiguous, writ
 struct ExplicitSystem {
   Model model;
   Data data;  // for the set-up kernels (linearization, effective masses)
-  ExplicitStepper stepper;
-  explicit ExplicitSystem(const py::dict& d) : model(model_from_dict(d)), data(model), stepper(model) {}
+  std::unique_ptr<ExplicitStepper> stepper;  // of the model's body kind
+  explicit ExplicitSystem(const py::dict& d)
+      : model(model_from_dict(d)), data(model), stepper(make_explicit_stepper(model)) {}
 
   void need(const py::array& a, py::ssize_t n, const char* what) const {
     if (a.ndim() != 1 || a.shape(0) != n)
@@ -123,12 +124,12 @@ void bind_explicit(py::module_& m) {
           [](ExplicitSystem& s, DArr kp, DArr cp, DArr offset, bool generic) {
             const auto k = s.rows(kp, "kp"), c = s.rows(cp, "cp");
             s.need(offset, s.model.nc, "offset");
-            s.stepper.set_penalty(k.data(), c.data(), offset.data(), generic);
+            s.stepper->set_penalty(k.data(), c.data(), offset.data(), generic);
           },
           py::arg("kp"), py::arg("cp"), py::arg("offset"), py::arg("generic") = false)
       .def("set_limits",
            [](ExplicitSystem& s, double sep, double growth, double floor, double angle, double diss, double efloor) {
-             s.stepper.set_limits(sep, growth, floor, angle, diss, efloor);
+             s.stepper->set_limits(sep, growth, floor, angle, diss, efloor);
            },
            py::arg("max_separation"), py::arg("energy_growth"), py::arg("direction_floor") = 0.0,
            py::arg("max_angle") = 1e300, py::arg("max_dissipation") = 1e300, py::arg("energy_floor") = 0.0)
@@ -137,11 +138,11 @@ void bind_explicit(py::module_& m) {
           [](ExplicitSystem& s, double t0, DArr q, DArr v, double dt) {
             s.need(q, s.model.nq, "q");
             s.need(v, s.model.nv, "v");
-            s.stepper.reset(t0, q.data(), v.data(), dt);
+            s.stepper->reset(t0, q.data(), v.data(), dt);
           },
           py::arg("t0"), py::arg("q"), py::arg("v"), py::arg("dt"))
       .def(
-          "advance", [](ExplicitSystem& s, long n) { return s.stepper.advance(n); },
+          "advance", [](ExplicitSystem& s, long n) { return s.stepper->advance(n); },
           py::arg("nsteps"), py::call_guard<py::gil_scoped_release>())
       // hot path (explicit_run.hpp): advance steps[i] steps and record output row i, for i = 0..
       // (stops at a failure or after budget seconds); returns the number of rows written. Arrays are
@@ -155,24 +156,24 @@ void bind_explicit(py::module_& m) {
             const ExRows out = s.rows_out(k, Q, V, A, L, E, T, S);
             const long long* st = steps.data();
             py::gil_scoped_release release;
-            return run_rows(s.stepper, st, static_cast<long>(k), out, budget);
+            return run_rows(*s.stepper, st, static_cast<long>(k), out, budget);
           },
           py::arg("steps"), py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("e"), py::arg("totals"),
           py::arg("sep"), py::arg("budget") = 1e300)
       // row 0 of the arrays := the state now (explicit_run.hpp: record_row)
       .def("record_into",
            [](ExplicitSystem& s, OutArr Q, OutArr V, OutArr A, OutArr L, OutArr E, OutArr T, OutArr S) {
-             record_row(s.stepper, s.rows_out(1, Q, V, A, L, E, T, S), 0);
+             record_row(*s.stepper, s.rows_out(1, Q, V, A, L, E, T, S), 0);
            },
            py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("e"), py::arg("totals"), py::arg("sep"))
       .def("record",
            [](ExplicitSystem& s) {
              const auto& m = s.model;
              py::array_t<double> q(m.nq), v(m.nv), a(m.nv), l(m.nc), e(m.nc);
-             const ExTotals t = s.stepper.record(q.mutable_data(), v.mutable_data(), a.mutable_data(), l.mutable_data(),
+             const ExTotals t = s.stepper->record(q.mutable_data(), v.mutable_data(), a.mutable_data(), l.mutable_data(),
                                                  e.mutable_data());
              py::dict d = totals(t);
-             d["t"] = s.stepper.time();
+             d["t"] = s.stepper->time();
              d["q"] = q;
              d["v"] = v;
              d["a"] = a;
@@ -180,31 +181,31 @@ void bind_explicit(py::module_& m) {
              d["e"] = e;
              return d;
            })
-      .def("set_input", [](ExplicitSystem& s, int k, double value) { s.stepper.set_input(k, value); },
+      .def("set_input", [](ExplicitSystem& s, int k, double value) { s.stepper->set_input(k, value); },
            py::arg("k"), py::arg("value"), "Input k := value from the current step on (F_n again).")
       // the stepper's whole state (explicit.hpp: snapshot, restore): a resumed run continues bit for bit
       .def("snapshot",
            [](const ExplicitSystem& s) {
-             const std::vector<double> v = s.stepper.snapshot();
+             const std::vector<double> v = s.stepper->snapshot();
              return py::array_t<double>(v.size(), v.data());
            })
       .def(
-          "restore", [](ExplicitSystem& s, DArr state) { s.stepper.restore(state.data(), state.size()); },
+          "restore", [](ExplicitSystem& s, DArr state) { s.stepper->restore(state.data(), state.size()); },
           py::arg("state"))
-      .def("set_follow", [](ExplicitSystem& s, bool follow, double threshold) { s.stepper.set_follow(follow, threshold); },
+      .def("set_follow", [](ExplicitSystem& s, bool follow, double threshold) { s.stepper->set_follow(follow, threshold); },
            py::arg("follow"), py::arg("threshold"))
       .def("penalty_in_use",
            [](const ExplicitSystem& s) {
-             const auto &k = s.stepper.kp(), &c = s.stepper.cp();
+             const auto &k = s.stepper->kp(), &c = s.stepper->cp();
              return py::make_tuple(py::array_t<double>(k.size(), k.data()), py::array_t<double>(c.size(), c.data()));
            })
-      .def_property_readonly("time", [](const ExplicitSystem& s) { return s.stepper.time(); })
-      .def_property_readonly("steps", [](const ExplicitSystem& s) { return s.stepper.step_count(); })
-      .def_property_readonly("dt", [](const ExplicitSystem& s) { return s.stepper.dt(); })
-      .def_property_readonly("status", [](const ExplicitSystem& s) { return static_cast<int>(s.stepper.status()); })
-      .def_property_readonly("fail_joint", [](const ExplicitSystem& s) { return s.stepper.fail_joint(); })
-      .def_property_readonly("fail_value", [](const ExplicitSystem& s) { return s.stepper.fail_value(); })
-      .def("energy_balance", [](ExplicitSystem& s) { return s.stepper.energy_balance(); })
+      .def_property_readonly("time", [](const ExplicitSystem& s) { return s.stepper->time(); })
+      .def_property_readonly("steps", [](const ExplicitSystem& s) { return s.stepper->step_count(); })
+      .def_property_readonly("dt", [](const ExplicitSystem& s) { return s.stepper->dt(); })
+      .def_property_readonly("status", [](const ExplicitSystem& s) { return static_cast<int>(s.stepper->status()); })
+      .def_property_readonly("fail_joint", [](const ExplicitSystem& s) { return s.stepper->fail_joint(); })
+      .def_property_readonly("fail_value", [](const ExplicitSystem& s) { return s.stepper->fail_value(); })
+      .def("energy_balance", [](ExplicitSystem& s) { return s.stepper->energy_balance(); })
       // set-up kernels: linearized stiffness and damping, effective masses, joint rows and rates
       .def(
           "linearization",

@@ -5,22 +5,10 @@
 #include <algorithm>
 #include <cmath>
 
-#include "twinbody/explicit.hpp"
+#include "twinbody/explicit_stepper.hpp"
 #include "twinbody/joints/prismatic2d.hpp"
 
 namespace twinbody {
-
-void ExplicitStepper::push_penalty() {
-  for (ExPoint& p : pts_) {
-    p.kp = kp_[m_.joints[p.j].row];
-    p.cp = cp_[m_.joints[p.j].row];
-  }
-  for (ExJoint3& x : j3_)
-    for (int r = 0; r < m_.joints[x.j].rows; ++r) {
-      x.kp[r] = kp_[x.row + r];
-      x.cp[r] = cp_[x.row + r];
-    }
-}
 
 namespace {
 // largest eigenvalue of a symmetric n x n block (n <= 3 exactly; larger: the Gershgorin bound,
@@ -46,62 +34,34 @@ double lambda_max(const double* W, int n, int ld) {
 }
 }  // namespace
 
-// (stepper state) => the core's frames (positions, rotations; velocities v_{n-1/2}, w of Pi, or
-// with `predicted` (spatial) the predicted full-step v~_n, w~_n of the physical dampers), so that
-// eval_joints() and eval_probes() see the stepper's bodies
-void ExplicitStepper::sync_frames(bool predicted) {
-  for (int i = 0; i < ground_; ++i) {
-    if (spatial_) {
-      const ExBody3& B = b3_[i];
-      auto& f = d_.frames3[i];
-      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rp(B.R);
-      f.r = Vec3(B.r[0], B.r[1], B.r[2]);
-      f.R = Rp * P_[i].transpose();
-      if (predicted) {
-        f.v = Vec3(B.pv[0], B.pv[1], B.pv[2]);
-        f.w = f.R.transpose() * Vec3(B.pwW[0], B.pwW[1], B.pwW[2]);
-      } else {
-        f.v = Vec3(B.v[0], B.v[1], B.v[2]);
-        f.w = P_[i] * Vec3(B.iI[0] * B.p[0], B.iI[1] * B.p[1], B.iI[2] * B.p[2]);
-      }
-    } else {
-      const ExBody& B = b_[i];
-      BodyFrame& f = d_.frames[i];
-      f.r = Vec2(B.x, B.y);
-      f.c = B.c;
-      f.s = B.s;
-      f.v = Vec2(B.vx, B.vy);
-      f.w = B.w;
-    }
-  }
+// (stepper state) => the core's frames (positions, rotations; velocities v_{n-1/2}), so that
+// eval_joints() sees the stepper's bodies
+template <class Kind>
+void FeStepper<Kind>::sync_frames() {
+  for (int i = 0; i < ground_; ++i) Kind::sync_frame(b_[i], d_, pr_, i, false);
 }
 
-// (stepper state) => d_.probe at q_n and the predicted full-step velocities v~_n (the physical
-// dampers' ones, explicit.hpp), for the drive laws that read the state
-void ExplicitStepper::state_probes() {
-  if (spatial_) {
-    sync_frames(true);
-    eval_probes(m_, d_, nullptr, nullptr);
-    return;
-  }
-  auto slot = [this](int b) -> const ExBody& { return b_[b == kGround ? ground_ : b]; };
-  for (size_t i = 0; i < m_.probes.size(); ++i) {
-    const Probe& p = m_.probes[i];
+// (planar stepper state) => d.probe at q_n and the predicted full-step velocities v~_n (the
+// physical dampers' ones, explicit.hpp), for the drive laws that read the state
+void PlanarKind::probes(const Model& m, Data& d, const ExBody* b, int ground, const Principal&) {
+  auto slot = [b, ground](int k) -> const ExBody& { return b[k == kGround ? ground : k]; };
+  for (size_t i = 0; i < m.probes.size(); ++i) {
+    const Probe& p = m.probes[i];
     double x = 0.0;
     switch (p.kind) {
       case ProbeKind::BodyQ: {
-        const ExBody& B = b_[p.index];
+        const ExBody& B = b[p.index];
         x = p.comp == 0 ? B.x : p.comp == 1 ? B.y : B.th;
         break;
       }
       case ProbeKind::BodyV: {
-        const ExBody& B = b_[p.index];
+        const ExBody& B = b[p.index];
         x = p.comp == 0 ? B.pvx : p.comp == 1 ? B.pvy : B.pw;
         break;
       }
       case ProbeKind::JointQ:
       case ProbeKind::JointQd: {  // as eval_probes: planar revolute theta1 - theta0, w1 - w0; prismatic u . d
-        const JointDef& def = m_.joints[p.index];
+        const JointDef& def = m.joints[p.index];
         const ExBody &A = slot(def.body[0]), &C = slot(def.body[1]);
         if (p.comp == 1) {
           x = p.kind == ProbeKind::JointQ ? C.th - A.th : C.pw - A.pw;
@@ -121,15 +81,16 @@ void ExplicitStepper::state_probes() {
         x = p.kind == ProbeKind::JointQ ? c : cd;
         break;
       }
-      case ProbeKind::Input: x = d_.input[p.index]; break;
+      case ProbeKind::Input: x = d.input[p.index]; break;
     }
-    d_.probe[i] = x;
+    d.probe[i] = x;
   }
 }
 
 // (stepper state) => per joint m_eff = 1 / lambda_max(W_tt), I_eff = 1 / lambda_max(W_rr) (0: none);
 // leaves d_.joints evaluated at the current state
-void ExplicitStepper::group_masses(double* mt, double* mr) {
+template <class Kind>
+void FeStepper<Kind>::group_masses(double* mt, double* mr) {
   sync_frames();
   eval_joints(m_, d_, time());  // G, and C at the current time for follow_masses()
   for (size_t j = 0; j < m_.joints.size(); ++j) {
@@ -138,22 +99,9 @@ void ExplicitStepper::group_masses(double* mt, double* mr) {
     double W[kMaxJointRows * kMaxJointRows] = {};
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
-      const Body& b = m_.bodies[def.body[k]];
       const JointBlock& G = e.G[k];
       for (int r = 0; r < def.rows; ++r)
-        for (int s = 0; s < def.rows; ++s) {
-          double acc = 0.0;
-          if (spatial_) {
-            for (int c = 0; c < 3; ++c) acc += G(r, c) * G(s, c) / b.mass;
-            const Eigen::Matrix3d& Ji = Jinv_[def.body[k]];
-            if (b.rigid())
-              for (int c = 0; c < 3; ++c)
-              for (int c2 = 0; c2 < 3; ++c2) acc += G(r, 3 + c) * Ji(c, c2) * G(s, 3 + c2);
-          } else {
-            for (int c = 0; c < G.cols(); ++c) acc += G(r, c) * G(s, c) / m_.mass[b.iv + c];
-          }
-          W[r * kMaxJointRows + s] += acc;
-        }
+        for (int s = 0; s < def.rows; ++s) W[r * kMaxJointRows + s] += Kind::inv_mass(m_, pr_, def.body[k], G, r, s);
     }
     const int nt = def.rows - nrot_[j];
     const double lt = lambda_max(W, nt, kMaxJointRows);
@@ -165,7 +113,8 @@ void ExplicitStepper::group_masses(double* mt, double* mr) {
 
 // kp, cp of every row group scaled by min(1, m_eff(q) / (tau m_eff(q0))); F_n again; the penalty
 // energy that changes booked as dissipated
-void ExplicitStepper::follow_masses() {
+template <class Kind>
+void FeStepper<Kind>::follow_masses() {
   const size_t nj = m_.joints.size();
   group_masses(m_now_.data(), m_now_.data() + nj);
   double dV = 0.0;
@@ -189,5 +138,12 @@ void ExplicitStepper::follow_masses() {
   diss_ -= dV;
   eval_forces<false>(time(), nullptr, nullptr, nullptr);
 }
+
+#define TB_FE_FOLLOW(K)                                  \
+  template void FeStepper<K>::sync_frames();             \
+  template void FeStepper<K>::group_masses(double*, double*); \
+  template void FeStepper<K>::follow_masses();
+TWINBODY_FE_KINDS(TB_FE_FOLLOW)
+#undef TB_FE_FOLLOW
 
 }  // namespace twinbody

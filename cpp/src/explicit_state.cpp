@@ -7,7 +7,7 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "twinbody/explicit.hpp"
+#include "twinbody/explicit_stepper.hpp"
 
 namespace twinbody {
 
@@ -45,15 +45,17 @@ struct Reader {
 };
 }  // namespace
 
-std::vector<double> ExplicitStepper::snapshot() const {
+template <class Kind>
+std::vector<double> FeStepper<Kind>::snapshot() const {
+  const double nb = double(b_.size());  // the layout of version 2: planar, spatial body counts
   std::vector<double> s = {kMagic,
                            kVersion,
                            double(m_.nq),
                            double(m_.nc),
                            double(m_.joints.size()),
                            double(springs_.size()),
-                           double(b_.size()),
-                           double(b3_.size()),
+                           Kind::kDim == 2 ? nb : 0.0,
+                           Kind::kDim == 3 ? nb : 0.0,
                            double(m_ref_.size()),
                            t0_,
                            dt_,
@@ -76,16 +78,17 @@ std::vector<double> ExplicitStepper::snapshot() const {
   s.insert(s.end(), m_now_.begin(), m_now_.end());
   for (const ExSpring& sp : springs_) s.push_back(sp.L0_prev);
   put_raw(s, b_);
-  put_raw(s, b3_);
   return s;
 }
 
-void ExplicitStepper::restore(const double* p, size_t n) {
+template <class Kind>
+void FeStepper<Kind>::restore(const double* p, size_t n) {
   Reader r{p, n};
   if (r.next() != kMagic || r.next() != kVersion)
     throw std::invalid_argument("stepper state: not a snapshot of this version");
   const double sizes[] = {double(m_.nq), double(m_.nc), double(m_.joints.size()), double(springs_.size()),
-                          double(b_.size()), double(b3_.size()), double(m_ref_.size())};
+                          Kind::kDim == 2 ? double(b_.size()) : 0.0, Kind::kDim == 3 ? double(b_.size()) : 0.0,
+                          double(m_ref_.size())};
   for (double want : sizes)
     if (r.next() != want)
       throw std::invalid_argument("stepper state: the snapshot was made for another model or follow setting");
@@ -110,11 +113,16 @@ void ExplicitStepper::restore(const double* p, size_t n) {
   r.take(m_now_);
   for (ExSpring& sp : springs_) sp.L0_prev = r.next();
   r.raw(b_);
-  r.raw(b3_);
   if (r.at != n) throw std::invalid_argument("stepper state: the snapshot is too long");
   push_penalty();
   laws_.rewind();  // a cursor cache: values depend on t alone
   laws_.set_mode(KickLaws::Mode::Kick);
 }
+
+#define TB_FE_STATE(K)                                 \
+  template std::vector<double> FeStepper<K>::snapshot() const; \
+  template void FeStepper<K>::restore(const double*, size_t);
+TWINBODY_FE_KINDS(TB_FE_STATE)
+#undef TB_FE_STATE
 
 }  // namespace twinbody

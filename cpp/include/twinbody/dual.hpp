@@ -1,5 +1,5 @@
 // Forward-mode dual numbers with N derivative directions, for the FE path's linearization of spatial
-// elements (explicit_spatial_setup.cpp). A plain value + fixed-size gradient, no expression templates: several times
+// elements (explicit_linearize.cpp). A plain value + fixed-size gradient, no expression templates: several times
 // cheaper than Eigen's AutoDiffScalar for the small N (7 .. 26) used here, and never allocates.
 #pragma once
 #include <Eigen/Core>

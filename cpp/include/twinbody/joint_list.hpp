@@ -6,7 +6,7 @@
 // double eval() with hand-coded second-order terms second() (Revolute2D does). Spatial: derive from
 // SpatialJoint<Type> and write rows() over the row builder of joints/rows.hpp (points, directions,
 // their differences; component, dot, distance and angle rows): the residual, the FE path (its
-// fast kernels from the row kinds, explicit_spatial_setup.cpp) and the IDA Jacobian's hand-coded
+// fast kernels from the row kinds, explicit_setup.cpp) and the IDA Jacobian's hand-coded
 // derivatives follow from it.
 // Optional: kRotRows, how many trailing rows are dimensionless (rotational) rather than lengths
 // (the FE path's penalty stiffness per row group); types that do not say have none. A spatial type

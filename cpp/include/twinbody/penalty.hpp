@@ -1,5 +1,5 @@
 // The FE path's penalty law (paper, eqs. 6-7): the one home of a penalty row's multiplier, used by
-// the planar and spatial steppers' fast and generic loops (explicit.cpp, explicit_spatial.cpp).
+// the FE stepper's fast kernels and generic loop of both body kinds (explicit_kinds.hpp, explicit.cpp).
 //
 // Joint j's rows C_j(q) minus a constant offset c_j (zero unless the run starts in equilibrium,
 // then c_j = -lambda_j(t0) / kp_j) give the penalty deflection e = C - c. The multipliers are

@@ -1,7 +1,7 @@
 // The spring-damper law, its one home: the tension of a point-to-point spring from its length L,
 // the rate Ld = dL/dt and the time. Every user of the law calls these: the MBD residual (forces.cpp,
 // spatial_forces.hpp), its Jacobian (forces_jacobian.hpp, dae_spatial.cpp: the tangents), the FE
-// stepper (explicit.cpp, explicit_spatial.cpp) and the FE plan (its linearization, on dual numbers).
+// stepper (explicit.cpp) and the FE plan (its linearization, on dual numbers).
 //
 //   linear (Spring::law < 0):  f = k (L - L0(t)) + c Ld,   damper part c Ld, potential k (L - L0)^2 / 2
 //   a law (Spring::law >= 0):  f = law(t, d, v, state),   d = L - L0(t) the deflection, v = Ld
