@@ -315,3 +315,38 @@ def test_no_joints_a_mass_on_a_spring():
     assert np.ptp(E) < 2e-4 * E[0]                          # (omega dt)^2 / 8 = 5e-5 of the energy
     with pytest.raises(tb.SolverError, match="above the critical time step 0.1 s"):
         tb.simulate(s, method="fe", dt=0.15)
+
+
+# ----------------------------------------------------------------------------- output rows
+@pytest.mark.parametrize("name, dt, steps", [("squeezer", 4e-6, (1, 500, 511)),
+                                              ("robot", 3.75e-5, (13332, 13333, 13334))])
+def test_record_reuses_the_step(name, dt, steps):
+    """An output row at step n reuses the step's own force evaluation (lambda, e, the energies)
+    where no drive-law segment boundary falls in the kick interval (ExplicitStepper::record). The row
+    must equal, bit for bit, the row recorded after a restore of the same state, which evaluates
+    the forces afresh with the same operations, and the run must continue the same after a record
+    as without it. The robot's torques jump at t = 0.5 s: at dt = 3.75e-5 the kick of step 13333
+    (t = 0.49999875 s) holds the jump (the record evaluates the left, right and kick modes), those of
+    13332 and 13334 do not."""
+    S = explicit._Setup(name, dt=dt, kp=None, damping_ratio=explicit.DEFAULT_DAMPING_RATIO,
+                        safety=explicit.DEFAULT_SAFETY, smoothing=None, equilibrium_start=False)
+    explicit.configure(S, max_separation=1e300, energy_growth=1e300, max_angle=1e300, max_dissipation=None,
+                       follow_masses=None, generic=False)
+    sys = S.sys
+    keys = ("q", "v", "a", "lam", "e", "work", "dissipated", "penalty_energy", "kinetic", "potential")
+
+    def same(r1, r2):
+        for k in keys:
+            assert np.array_equal(np.asarray(r1[k]), np.asarray(r2[k])), k
+
+    for n in steps:
+        sys.reset(S.t0, S.q0, S.v0, S.plan.dt)
+        assert sys.advance(n) == n
+        row = sys.record()
+        sys.restore(sys.snapshot())  # same state, no kept evaluation
+        same(row, sys.record())
+        assert sys.advance(7) == 7
+        after = sys.record()
+        sys.reset(S.t0, S.q0, S.v0, S.plan.dt)
+        assert sys.advance(n + 7) == n + 7
+        same(after, sys.record())

@@ -217,7 +217,7 @@ std::unique_ptr<ExplicitStepper> make_explicit_stepper(const Model& m) {
 // drives; in record mode also lambda, e and the energies. Springs with a free-length law add
 // their actuator work (hot mode only).
 template <class Kind>
-template <bool kRecord>
+template <bool kRecord, bool kStep>
 void FeStepper<Kind>::eval_forces(double t, double* lam, double* e, ExTotals* tot) {
   constexpr int D = Kind::kDim;
   if (!m_.probes.empty()) Kind::probes(m_, d_, b_.data(), ground_, pr_);
@@ -246,7 +246,7 @@ void FeStepper<Kind>::eval_forces(double t, double* lam, double* e, ExTotals* to
     double L0 = s.L0;
     if (s.law >= 0) {
       L0 = m_.laws[s.law].eval(t);
-      if constexpr (!kRecord) {  // work of the free-length actuator over the last step, at q_{n+1}
+      if constexpr (kStep) {  // work of the free-length actuator over the last step, at q_{n+1}
         work_ += 0.5 * s.k * ((L - L0) * (L - L0) - (L - s.L0_prev) * (L - s.L0_prev));
         s.L0_prev = L0;
       }
@@ -267,6 +267,8 @@ void FeStepper<Kind>::eval_forces(double t, double* lam, double* e, ExTotals* to
     for (const ExActuator3& a : act3_) Kind::add_actuator(B[a.b0], B[a.b1], a, drive(a.law, t, h));
   sep_flag_ = fl.flag;
   sep_val_ = fl.flag_val;
+  if constexpr (!kRecord) rec_n_ = -1;  // F_n changed (or may have): a record evaluates again
+  if constexpr (kRecord && kStep) rec_n_ = n_;
   if constexpr (kRecord) {
     double Vg = 0.0;
     for (int i = 0; i < ground_; ++i) Vg -= Kind::gravity_potential(B[i]);
@@ -390,7 +392,11 @@ long FeStepper<Kind>::advance(long nsteps) {
     work_ += dt * (drive + anchor_power_);  // anchor_power_: of F_n (eval_forces below makes F_{n+1})
     diss_ -= dt * damp;
     ++n_;
-    eval_forces<false>(t0_ + static_cast<double>(n_) * dt, nullptr, nullptr, nullptr);
+    const double t = t0_ + static_cast<double>(n_) * dt;
+    if (k + 1 < nsteps)
+      eval_forces<false>(t, nullptr, nullptr, nullptr);
+    else  // the last step: also lambda, e and the energies, for the record that usually follows
+      eval_forces<true, true>(t, lam_tmp_.data(), e_tmp_.data(), &rec_tot_);
     if (sep_flag_ >= 0) {
       status_ = ExStatus::Separation;
       fail_joint_ = worst_joint(&fail_value_);
@@ -406,9 +412,26 @@ long FeStepper<Kind>::advance(long nsteps) {
   return nsteps;
 }
 
+// No force evaluation where no drive-law boundary falls in the kick interval (KickLaws::smooth:
+// the left mode's F_n, the right mode's a_n and the kick's F_n are then the same forces, those of
+// the step) and the step kept its lambda, e and energies (rec_n_; one evaluation where it did
+// not), else three: the left mode (v_n, the work through t_n, lambda_n), the right mode (a_n)
+// and the kick mode again (F_n for the next kick).
 template <class Kind>
 ExTotals FeStepper<Kind>::record(double* q, double* v, double* a, double* lam, double* e) {
   ExTotals tot;
+  const double h = 0.5 * dt_;
+  if (laws_.smooth(time(), h)) {
+    if (rec_n_ == n_) {  // the step's own evaluation (advance)
+      if (lam) std::copy(lam_tmp_.begin(), lam_tmp_.end(), lam);
+      if (e) std::copy(e_tmp_.begin(), e_tmp_.end(), e);
+      tot = rec_tot_;
+    } else {
+      eval_forces<true>(time(), lam ? lam : lam_tmp_.data(), e ? e : e_tmp_.data(), &tot);
+    }
+    record_bodies(q, v, a, tot);
+    return tot;
+  }
   laws_.set_mode(KickLaws::Mode::Left);
   eval_forces<true>(time(), lam ? lam : lam_tmp_.data(), e ? e : e_tmp_.data(), &tot);
   laws_.set_mode(KickLaws::Mode::Kick);
@@ -420,6 +443,14 @@ ExTotals FeStepper<Kind>::record(double* q, double* v, double* a, double* lam, d
       s.eval_forces<false>(s.time(), nullptr, nullptr, nullptr);
     }
   } restore{*this, a};
+  record_bodies(q, v, a, tot);
+  return tot;
+}
+
+// after a record-mode force evaluation: q_n, v_n, a_n, the kinetic energies and the integrals
+// through the first half of kick n
+template <class Kind>
+void FeStepper<Kind>::record_bodies(double* q, double* v, double* a, ExTotals& tot) const {
   const double h = 0.5 * dt_;
   double drive = 0.0, damp = 0.0, K = 0.0, Ks = 0.0;
   for (int i = 0; i < ground_; ++i)
@@ -428,7 +459,6 @@ ExTotals FeStepper<Kind>::record(double* q, double* v, double* a, double* lam, d
   tot.kinetic_shadow = Ks;
   tot.work = work_ + h * (drive + anchor_power_);
   tot.dissipated = diss_ - h * damp;
-  return tot;
 }
 
 // a (from the left-mode forces) += M^-1 (drive forces of the right mode - of the left mode)
@@ -525,8 +555,9 @@ int FeStepper<Kind>::worst_joint(double* value) {
 
 #define TB_FE_INSTANTIATE(K)                                                   \
   template class FeStepper<K>;                                                 \
-  template void FeStepper<K>::eval_forces<true>(double, double*, double*, ExTotals*); \
-  template void FeStepper<K>::eval_forces<false>(double, double*, double*, ExTotals*);
+  template void FeStepper<K>::eval_forces<true, false>(double, double*, double*, ExTotals*); \
+  template void FeStepper<K>::eval_forces<true, true>(double, double*, double*, ExTotals*); \
+  template void FeStepper<K>::eval_forces<false, true>(double, double*, double*, ExTotals*);
 TWINBODY_FE_KINDS(TB_FE_INSTANTIATE)
 #undef TB_FE_INSTANTIATE
 

@@ -321,6 +321,7 @@ void FeStepper<Kind>::set_penalty(const double* kp, const double* cp, const doub
   kp_set_ = kp_;
   cp_set_ = cp_;
   off_.assign(offset, offset + m_.nc);
+  rec_n_ = -1;  // the kept record-mode evaluation had the old penalties
   fast_.clear();
   generic_.clear();
   for (size_t j = 0; j < m_.joints.size(); ++j) {

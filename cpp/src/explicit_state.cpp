@@ -115,6 +115,7 @@ void FeStepper<Kind>::restore(const double* p, size_t n) {
   r.raw(b_);
   if (r.at != n) throw std::invalid_argument("stepper state: the snapshot is too long");
   push_penalty();
+  rec_n_ = -1;
   laws_.rewind();  // a cursor cache: values depend on t alone
   laws_.set_mode(KickLaws::Mode::Kick);
 }

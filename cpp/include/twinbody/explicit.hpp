@@ -58,6 +58,17 @@ class KickLaws {
     const Seg& s = segs_[c.seg0 + c.k - 1];  // T0[k-1] <= lo < t < T0[k]: segment k-1 holds t
     return s.affine ? s.a + s.b * t : (*laws_)[i].eval_segment(c.k - 1, t);
   }
+  // no segment boundary of any law inside the kick interval [t - h, t + h): the kick, left and
+  // right modes then give every law's value at t (ExplicitStepper::record needs one evaluation)
+  bool smooth(double t, double h) {
+    const double lo = t - h, hi = t + h;
+    for (size_t i = 0; i < cur_.size(); ++i) {
+      Cursor& c = cur_[i];
+      if (!(lo >= c.t_prev && lo < c.t_next)) seek(static_cast<int>(i), lo);
+      if (c.t_next < hi) return false;
+    }
+    return true;
+  }
   enum class Mode { Kick, Left, Right };
   void set_mode(Mode m) {
     mode_ = m;

@@ -48,8 +48,10 @@ class FeStepper final : public ExplicitStepper {
 
  private:
   // (t, bodies) => forces F_n with their damper and drive parts; in record mode also lambda, e and
-  // the energies
-  template <bool kRecord>
+  // the energies (which do not depend on KickLaws' mode); kStep: the evaluation of a step (a spring
+  // free-length law's work over it). The last step of advance() runs both: its lambda, e and
+  // energies (lam_tmp_, e_tmp_, rec_tot_; rec_n_ = that step) serve record() at that step.
+  template <bool kRecord, bool kStep = !kRecord>
   void eval_forces(double t, double* lam, double* e, ExTotals* tot);
   void eval_generic(double t, double* lam, double* e, double& vpen, bool record, ExFlags& fl);
   void init_elements();  // explicit_setup.cpp
@@ -65,6 +67,7 @@ class FeStepper final : public ExplicitStepper {
     return m_.state_law(i) ? law_value(m_, d_, i, t) : laws_.value(i, t, h);
   }
   void right_accelerations(double* a);
+  void record_bodies(double* q, double* v, double* a, ExTotals& tot) const;
 
   const Model& m_;
   Data d_;
@@ -99,6 +102,8 @@ class FeStepper final : public ExplicitStepper {
   double e_peak_ = 0;        // largest |K| + |V| + V_pen seen by the energy checks
   bool physical_dampers_ = false;
   std::vector<double> v0_;  // reset(): the given velocities (Kind::kV0 per body)
+  long rec_n_ = -1;     // the step whose record-mode quantities lam_tmp_, e_tmp_, rec_tot_ hold (-1: none)
+  ExTotals rec_tot_;
   int sep_flag_ = -1;  // joint whose deflection exceeded the limit in the last force evaluation
   double sep_val_ = 0;
   ExStatus status_ = ExStatus::Ok;

@@ -164,6 +164,15 @@ def configure(S: _Setup, *, max_separation, energy_growth, max_angle, max_dissip
     return sep, follow
 
 
+def derive_system(cs: CompiledScene):
+    """The DaeSystem that FE Results derive their groups with (energies, reactions: Deriver), made
+    once per compiled scene (0.1 ms of a short call's fixed cost)."""
+    key = ("fe", "derive system")
+    if key not in cs.memo:
+        cs.memo[key] = _core.DaeSystem(cs.model)
+    return cs.memo[key]
+
+
 def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, assembly: str = "raise"):
     """The scene's initial state assembled onto the joints as on the MBD path (solvers/assembly.py:
     nothing moves when the joints are closed, exact bodies are kept, what moved is reported and
@@ -243,7 +252,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                       columns=lambda lo, hi: columns(cs, rec.buf, lo, hi),
                       shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
                       output=output, flush_seconds=flush_seconds, keep=keep,
-                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state()]), derive=Deriver(model=cs.model),
+                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state()]), derive=Deriver(system=derive_system(cs)),
                       model_options=dict(startup_ramp=smoothing, spring_ramp=smoothing, ramp_shape=smoothing_shape))
     B = rec.buf
 
