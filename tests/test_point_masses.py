@@ -40,12 +40,12 @@ def test_point_mass_is_merged_by_the_parallel_axis_rule():
     2/12 + 2 (0.1)^2 + 0.5 (0.4)^2 = 0.27667 kg m^2 (hand computation), the same numbers as the
     body merged by hand; the reported position at t = 0 is that centre; the points stay put."""
     a, b = compile_scene(_pendulum(0.3)), compile_scene(_pendulum(0.3, merged_by_hand=True))
-    ba, bb = a.model["bodies"][0], b.model["bodies"][0]
-    assert ba["mass"] == pytest.approx(2.5, rel=1e-15)
-    assert ba["inertia"] == pytest.approx(2 / 12 + 2 * 0.01 + 0.5 * 0.16, rel=1e-14)
-    assert ba["inertia"] == pytest.approx(bb["inertia"], rel=1e-14)
+    ba, bb = a.model.bodies[0], b.model.bodies[0]
+    assert ba.mass == pytest.approx(2.5, rel=1e-15)
+    assert ba.inertia == pytest.approx(2 / 12 + 2 * 0.01 + 0.5 * 0.16, rel=1e-14)
+    assert ba.inertia == pytest.approx(bb.inertia, rel=1e-14)
     assert np.allclose(a.q0, b.q0, rtol=0, atol=1e-15)
-    assert np.allclose(a.model["joints"][0]["s"], b.model["joints"][0]["s"], rtol=0, atol=1e-15)
+    assert np.allclose(a.model.joints[0].s, b.model.joints[0].s, rtol=0, atol=1e-15)
     assert a.scene.bodies[0].point_masses  # the Result keeps the scene as written
 
 
@@ -91,7 +91,7 @@ def test_world_frame_angular_velocity_and_angular_momentum(method):
     s = _spinner("world", w_world)
     cs = compile_scene(s)
     R = quat_to_matrix(s.bodies[0].orientation)
-    J = np.asarray(cs.model["bodies"][0]["inertia"])
+    J = np.asarray(cs.model.bodies[0].inertia3)
     assert np.allclose(cs.v0[3:], R.T @ w_world, atol=1e-15)
     H0 = R @ J @ R.T @ w_world
     kw = dict(dt=1e-4) if method == "fe" else dict(rtol=1e-10)

@@ -12,7 +12,6 @@ a spring's tension as a law of its deflection d, its rate v, t and the state.
 """
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -24,6 +23,7 @@ import twinbody as tb
 from twinbody.errors import SceneError
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import explicit
+from twinbody.timelaw import compile_law
 
 from helpers import assert_same_arithmetic, check_jacobian_near_start
 
@@ -255,12 +255,14 @@ def test_a_spring_law_in_a_scene_file():
     text = s.to_toml()
     assert 'law = "stiffness*d + 1e6*d^3"' in text
     back = tb.Scene.from_dict(tomllib.loads(text))
-    assert compile_scene(back).model["springs"] == compile_scene(s).model["springs"]
+    springs = lambda cs: [(sp.name, sp.body, np.asarray(sp.s).tolist(), sp.k, sp.c, sp.L0, sp.length_law, sp.law)  # noqa: E731
+                          for sp in cs.model.springs]
+    assert springs(compile_scene(back)) == springs(compile_scene(s))
     d = tomllib.loads(text)
     del d["spring"][0]["stiffness"]
     d["spring"][0]["law"] = "400*d + 1e6*d^3"
-    assert compile_scene(tb.Scene.from_dict(d)).model["laws"][0]["op"].tolist() == \
-        compile_scene(s).model["laws"][0]["op"].tolist()
+    assert compile_scene(tb.Scene.from_dict(d)).laws[0].to_arrays()["op"].tolist() == \
+        compile_scene(s).laws[0].to_arrays()["op"].tolist()
     del d["spring"][0]["law"]
     with pytest.raises(SceneError, match=r"spring\[0\].*stiffness"):
         tb.Scene.from_dict(d)
@@ -271,13 +273,19 @@ def test_the_core_refuses_a_drive_law_that_reads_a_springs_slots():
     other means): a torque law whose slot is the spring's deflection (probe -1) is refused by name."""
     from twinbody import _core
 
-    s = _duffing(2)
-    s.add_body("b", mass=1.0, inertia=0.1, position=[0.0, -1.0])
-    s.add_revolute("hinge", "ground", "O", "b", [0.0, 1.0])
-    s.add_torque("tq", "b", "-q('hinge')")
-    model = copy.deepcopy(compile_scene(s).model)  # (compile_scene caches its result)
-    _core.DaeSystem(model, FORMULATIONS["ggl"], 0.0, 0.0)
-    model["laws"][model["torques"][0]["law"]]["vars"] = np.array([-1], np.int32)
+    law = compile_law("-q('hinge')", path="torque", state=True).to_arrays()  # one state slot
+
+    def model(slot: int):
+        m = _core.Model(2, [0.0, -9.81, 0.0])
+        m.add_body("b", False, 1.0, 0.1, np.zeros((3, 3)))
+        m.add_joint("hinge", _core.joint_types["revolute/2"][0], -1, 0, [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [])
+        m.add_probe(2, 0, 1)  # the hinge's angle (statelaw.PROBE_KINDS["joint_q"])
+        m.add_law(law["seg_t0"], law["seg_begin"], law["op"], law["arg"], [slot])
+        m.add_torque("tq", 0, -1, 0, [0.0, 0.0, 1.0])
+        m.finalize()
+        return m
+
+    _core.DaeSystem(model(0), FORMULATIONS["ggl"], 0.0, 0.0)
     with pytest.raises(ValueError, match=r"torque 'tq': its law reads a spring's deflection or rate \(d, v\)"):
-        _core.DaeSystem(model, FORMULATIONS["ggl"], 0.0, 0.0)
+        model(-1)
 

@@ -132,7 +132,7 @@ def _spatial_scene() -> tb.Scene:
 @pytest.mark.parametrize("form", list(FORMULATIONS))
 def test_planar_state_law_jacobian_matches_finite_differences(form):
     cs = compile_scene(_planar_scene())
-    assert len(cs.model["probes"]) == 12  # distinct quantities read, over all laws
+    assert cs.model.nprobes == 12  # distinct quantities read, over all laws
     check_jacobian_near_start(cs, FORMULATIONS[form], 11)
 
 

@@ -15,8 +15,6 @@
 namespace py = pybind11;
 using namespace twinbody;
 
-Model model_from_dict(const py::dict& d);  // bind_system.cpp
-
 namespace {
 
 using DArr = py::array_t<double, py::array::c_style | py::array::forcecast>;
@@ -27,7 +25,7 @@ struct ExplicitSystem {
   Model model;
   Data data;  // for the set-up kernels (linearization, effective masses)
   ExplicitStepper stepper;
-  explicit ExplicitSystem(const py::dict& d) : model(model_from_dict(d)), data(model), stepper(model) {}
+  explicit ExplicitSystem(const Model& m) : model(m.ready("ExplicitSystem")), data(model), stepper(model) {}
 
   void need(const py::array& a, py::ssize_t n, const char* what) const {
     if (a.ndim() != 1 || a.shape(0) != n)
@@ -89,7 +87,7 @@ py::tuple triplets(const Triplets& T, int n) {
 
 void bind_explicit(py::module_& m) {
   py::class_<ExplicitSystem>(m, "ExplicitSystem")
-      .def(py::init<const py::dict&>(), py::arg("model"))
+      .def(py::init<const Model&>(), py::arg("model"))
       .def_property_readonly("nq", [](const ExplicitSystem& s) { return s.model.nq; })
       .def_property_readonly("nv", [](const ExplicitSystem& s) { return s.model.nv; })
       .def_property_readonly("nc", [](const ExplicitSystem& s) { return s.model.nc; })

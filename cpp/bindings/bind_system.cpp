@@ -1,9 +1,11 @@
 // Bindings of the model and the MBD path's DAE: thin wrappers, no physics.
+#include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <array>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -20,176 +22,81 @@ namespace {
 
 using DArr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
-Vec3 vec3(const py::handle& h) {
-  auto v = h.cast<std::vector<double>>();
-  Vec3 out = Vec3::Zero();
-  for (size_t i = 0; i < v.size() && i < 3; ++i) out[i] = v[i];
+template <class T, size_t N>
+std::array<T, N> arr(const T (&a)[N]) {  // a C array member as a tuple
+  std::array<T, N> out;
+  std::copy(a, a + N, out.begin());
   return out;
 }
 
-}  // namespace
-
-// Builds a Model from the plain dict that twinbody.model.compile_scene() produces (names resolved
-// to indices there, ground = -1). Shared with bind_explicit.cpp (the FE path's system).
-Model model_from_dict(const py::dict& d) {
-  Model m;
-  m.dim = d["dim"].cast<int>();
-  m.gravity = vec3(d["gravity"]);
-  if (d.contains("probes"))
-    for (auto p : d["probes"].cast<py::list>()) {
-      auto v = p.cast<std::vector<int>>();
-      if (v.size() != 3 || v[0] < 0 || v[0] > static_cast<int>(ProbeKind::Input))
-        throw std::invalid_argument("probe: expected [kind 0..4, index, component]");
-      m.probes.push_back(Probe{static_cast<ProbeKind>(v[0]), v[1], v[2]});
-    }
-  const int nprobes = static_cast<int>(m.probes.size());
-  if (d.contains("inputs")) m.input0 = d["inputs"].cast<std::vector<double>>();
-  for (auto law : d["laws"].cast<py::list>()) {
-    auto l = law.cast<py::dict>();
-    m.laws.push_back(make_time_law(l["seg_t0"].cast<std::vector<double>>(), l["seg_begin"].cast<std::vector<int>>(),
-                                   l["op"].cast<std::vector<int>>(), l["arg"].cast<std::vector<double>>(),
-                                   l.contains("vars") ? l["vars"].cast<std::vector<int>>() : std::vector<int>{},
-                                   nprobes));
-  }
-  for (auto b : d["bodies"].cast<py::list>()) {
-    auto bd = b.cast<py::dict>();
-    Body body;
-    body.name = bd["name"].cast<std::string>();
-    body.mass = bd["mass"].cast<double>();
-    const std::string kind = bd.contains("kind") ? bd["kind"].cast<std::string>() : "rigid";
-    if (kind == "particle") {
-      body.kind = BodyKind::Particle;  // no inertia, no orientation
-    } else if (kind != "rigid") {
-      throw std::invalid_argument("body '" + body.name + "': unknown kind '" + kind + "' (rigid or particle)");
-    } else if (m.dim == 3) {
-      body.kind = BodyKind::Spatial;
-      auto J = bd["inertia"].cast<std::vector<std::vector<double>>>();
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) body.inertia3(r, c) = J.at(r).at(c);
-    } else {
-      body.inertia = bd["inertia"].cast<double>();
-    }
-    m.bodies.push_back(body);
-  }
-  const int nb = static_cast<int>(m.bodies.size());
-  auto body_index = [nb](const py::handle& h, const char* what) {
-    int i = h.cast<int>();
-    if (i < kGround || i >= nb) throw std::invalid_argument(std::string(what) + ": body index out of range");
-    return i;
-  };
-  for (auto j : d["joints"].cast<py::list>()) {
-    auto jd = j.cast<py::dict>();
-    JointDef def;
-    def.name = jd["name"].cast<std::string>();
-    def.type = jd["type"].cast<int>();
-    auto bodies = jd["body"].cast<py::list>();
-    def.body[0] = body_index(bodies[0], "joint");
-    def.body[1] = body_index(bodies[1], "joint");
-    auto pts = jd["s"].cast<py::list>();
-    def.s[0] = vec3(pts[0]);
-    def.s[1] = vec3(pts[1]);
-    if (jd.contains("u")) {
-      auto u = jd["u"].cast<py::list>(), n = jd["n"].cast<py::list>();
-      def.u[0] = vec3(u[0]);
-      def.u[1] = vec3(u[1]);
-      def.n[0] = vec3(n[0]);
-      def.n[1] = vec3(n[1]);
-      def.m1 = vec3(jd["m1"]);
-    }
-    auto par = jd["par"].cast<std::vector<double>>();
-    for (size_t i = 0; i < par.size() && i < 8; ++i) def.par[i] = par[i];
-    m.joints.push_back(def);
-  }
-  for (auto s : d["springs"].cast<py::list>()) {
-    auto sd = s.cast<py::dict>();
-    Spring sp;
-    sp.name = sd["name"].cast<std::string>();
-    auto bodies = sd["body"].cast<py::list>();
-    sp.body[0] = body_index(bodies[0], "spring");
-    sp.body[1] = body_index(bodies[1], "spring");
-    auto pts = sd["s"].cast<py::list>();
-    sp.s[0] = vec3(pts[0]);
-    sp.s[1] = vec3(pts[1]);
-    sp.k = sd["k"].cast<double>();
-    sp.c = sd["c"].cast<double>();
-    sp.L0 = sd["L0"].cast<double>();
-    sp.length_law = sd["length_law"].cast<int>();
-    if (sd.contains("law")) sp.law = sd["law"].cast<int>();
-    m.springs.push_back(sp);
-  }
-  for (auto t : d["torques"].cast<py::list>()) {
-    auto td = t.cast<py::dict>();
-    Torque tq;
-    tq.name = td["name"].cast<std::string>();
-    tq.body = body_index(td["body"], "torque");
-    tq.reaction = body_index(td["reaction"], "torque");
-    tq.law = td["law"].cast<int>();
-    if (td.contains("axis")) tq.axis = vec3(td["axis"]);
-    m.torques.push_back(tq);
-  }
-  for (auto f : d["forces"].cast<py::list>()) {
-    auto fd = f.cast<py::dict>();
-    PointForce pf;
-    pf.name = fd["name"].cast<std::string>();
-    pf.body = body_index(fd["body"], "force");
-    pf.s = vec3(fd["s"]);
-    auto laws = fd["law"].cast<std::vector<int>>();
-    for (size_t i = 0; i < laws.size() && i < 3; ++i) pf.law[i] = laws[i];
-    m.forces.push_back(pf);
-  }
-  for (auto a : d["actuators"].cast<py::list>()) {
-    auto ad = a.cast<py::dict>();
-    Actuator act;
-    act.name = ad["name"].cast<std::string>();
-    act.joint = ad["joint"].cast<int>();
-    act.kind = ad["kind"].cast<int>();
-    act.law = ad["law"].cast<int>();
-    if (act.joint < 0 || act.joint >= static_cast<int>(m.joints.size()))
-      throw std::invalid_argument("actuator: joint index out of range");
-    m.actuators.push_back(act);
-  }
-  const int nl = static_cast<int>(m.laws.size());
-  auto check_law = [nl](int i) {
-    if (i < -1 || i >= nl) throw std::invalid_argument("time law index out of range");
-  };
-  auto own_slots = [&m](const std::string& what, int i) {  // a spring's d and v: only its tension law reads them
-    if (i < 0) return;
-    for (int v : m.laws[i].vars)
-      if (v < 0) throw std::invalid_argument(what + ": its law reads a spring's deflection or rate (d, v)");
-  };
-  for (auto& s : m.springs) {
-    check_law(s.length_law);
-    check_law(s.law);
-  }
-  for (auto& t : m.torques) check_law(t.law);
-  for (auto& a : m.actuators) check_law(a.law);
-  for (auto& j : m.joints)
-    if (joint_info(j.type).motion)
-      for (int k = 0; k < 3; ++k) check_law(static_cast<int>(j.par[k]));
-  for (auto& f : m.forces)
-    for (int i : f.law) check_law(i);
-  for (auto& s : m.springs) own_slots("spring '" + s.name + "' (free length)", s.length_law);
-  for (auto& t : m.torques) own_slots("torque '" + t.name + "'", t.law);
-  for (auto& a : m.actuators) own_slots("actuator '" + a.name + "'", a.law);
-  for (auto& f : m.forces)
-    for (int i : f.law) own_slots("force '" + f.name + "'", i);
-  for (auto& j : m.joints)
-    if (joint_info(j.type).motion)
-      for (int k = 0; k < 3; ++k) own_slots("motion '" + j.name + "'", static_cast<int>(j.par[k]));
-  for (const Probe& p : m.probes) {  // what each probe reads exists (python/twinbody/statelaw.py resolves them)
-    const bool body = p.kind == ProbeKind::BodyQ || p.kind == ProbeKind::BodyV;
-    const bool joint = p.kind == ProbeKind::JointQ || p.kind == ProbeKind::JointQd;
-    if (body && (p.index < 0 || p.index >= static_cast<int>(m.bodies.size()) || p.comp < 0 ||
-                 p.comp >= (m.dim == 3 ? 3 : (m.bodies[p.index].rigid() ? 3 : 2))))
-      throw std::invalid_argument("probe: body index or component out of range");
-    if (joint && (p.index < 0 || p.index >= static_cast<int>(m.joints.size()) || p.comp < 0 || p.comp > 1))
-      throw std::invalid_argument("probe: joint index or component out of range");
-    if (p.kind == ProbeKind::Input && (p.index < 0 || p.index >= static_cast<int>(m.input0.size())))
-      throw std::invalid_argument("probe: input index out of range");
-  }
-  m.finalize();
-  return m;
+// the Model's builder (model.hpp), one call to one member, and its elements read back (read-only)
+void bind_model(py::module_& m) {
+  py::class_<Body>(m, "Body")
+      .def_readonly("name", &Body::name)
+      .def_property_readonly("particle", [](const Body& b) { return !b.rigid(); })
+      .def_readonly("mass", &Body::mass)
+      .def_readonly("inertia", &Body::inertia)
+      .def_readonly("inertia3", &Body::inertia3)
+      .def_readonly("iq", &Body::iq)
+      .def_readonly("nq", &Body::nq)
+      .def_readonly("iv", &Body::iv)
+      .def_readonly("nv", &Body::nv);
+  py::class_<JointDef>(m, "JointDef")
+      .def_readonly("name", &JointDef::name)
+      .def_readonly("type", &JointDef::type)
+      .def_property_readonly("body", [](const JointDef& j) { return arr(j.body); })
+      .def_property_readonly("s", [](const JointDef& j) { return arr(j.s); })
+      .def_property_readonly("par", [](const JointDef& j) { return arr(j.par); })
+      .def_readonly("row", &JointDef::row)
+      .def_readonly("rows", &JointDef::rows);
+  py::class_<Spring>(m, "Spring")
+      .def_readonly("name", &Spring::name)
+      .def_property_readonly("body", [](const Spring& s) { return arr(s.body); })
+      .def_property_readonly("s", [](const Spring& s) { return arr(s.s); })
+      .def_readonly("k", &Spring::k)
+      .def_readonly("c", &Spring::c)
+      .def_readonly("L0", &Spring::L0)
+      .def_readonly("length_law", &Spring::length_law)
+      .def_readonly("law", &Spring::law);
+  py::class_<PointForce>(m, "PointForce")
+      .def_readonly("name", &PointForce::name)
+      .def_readonly("body", &PointForce::body)
+      .def_readonly("s", &PointForce::s)
+      .def_property_readonly("law", [](const PointForce& f) { return arr(f.law); });
+  py::class_<Model>(m, "Model")
+      .def(py::init<int, const Vec3&>(), py::arg("dim"), py::arg("gravity"))
+      .def("add_input", &Model::add_input, py::arg("value"))
+      .def("add_probe", &Model::add_probe, py::arg("kind"), py::arg("index"), py::arg("comp"))
+      .def("add_law", &Model::add_law, py::arg("seg_t0"), py::arg("seg_begin"), py::arg("op"), py::arg("arg"),
+           py::arg("vars"))
+      .def("add_body", &Model::add_body, py::arg("name"), py::arg("particle"), py::arg("mass"), py::arg("inertia"),
+           py::arg("inertia3"))
+      .def("add_joint", &Model::add_joint, py::arg("name"), py::arg("type"), py::arg("body0"), py::arg("body1"),
+           py::arg("s0"), py::arg("s1"), py::arg("par"))
+      .def("set_joint_axes", &Model::set_joint_axes, py::arg("joint"), py::arg("u0"), py::arg("u1"), py::arg("n0"),
+           py::arg("n1"), py::arg("m1"))
+      .def("add_spring", &Model::add_spring, py::arg("name"), py::arg("body0"), py::arg("body1"), py::arg("s0"),
+           py::arg("s1"), py::arg("k"), py::arg("c"), py::arg("L0"), py::arg("length_law"), py::arg("law"))
+      .def("add_torque", &Model::add_torque, py::arg("name"), py::arg("body"), py::arg("reaction"), py::arg("law"),
+           py::arg("axis"))
+      .def("add_force", &Model::add_force, py::arg("name"), py::arg("body"), py::arg("s"), py::arg("laws"))
+      .def("add_actuator", &Model::add_actuator, py::arg("name"), py::arg("joint"), py::arg("kind"), py::arg("law"))
+      .def("finalize", &Model::finalize)
+      .def_readonly("finalized", &Model::finalized)
+      .def_readonly("dim", &Model::dim)
+      .def_readonly("gravity", &Model::gravity)
+      .def_readonly("inputs", &Model::input0)
+      .def_readonly("nq", &Model::nq)
+      .def_readonly("nv", &Model::nv)
+      .def_readonly("nc", &Model::nc)
+      .def_property_readonly("nprobes", [](const Model& m) { return m.probes.size(); })
+      .def_readonly("bodies", &Model::bodies)
+      .def_readonly("joints", &Model::joints)
+      .def_readonly("springs", &Model::springs)
+      .def_readonly("forces", &Model::forces);
 }
+
+}  // namespace
 
 namespace {
 
@@ -210,6 +117,7 @@ py::array_t<double> row_values(DaeSystem& s, const double* q, const double* v, d
 }  // namespace
 
 void bind_system(py::module_& m) {
+  bind_model(m);
   py::dict types;
 #define TB_JOINT_TYPE(id, T, kw, dim) types[py::str(std::string(kw) + "/" + std::to_string(dim))] = py::make_tuple(id, joints::T::kRows);
   TWINBODY_JOINT_TYPES(TB_JOINT_TYPE)
@@ -264,9 +172,8 @@ void bind_system(py::module_& m) {
   m.attr("OUTPUT_GROUPS") = groups;
 
   py::class_<DaeSystem>(m, "DaeSystem")
-      .def(py::init([](const py::dict& d, int form, double alpha, double beta, const std::vector<int>& removed) {
-             return std::make_unique<DaeSystem>(model_from_dict(d), static_cast<Formulation>(form), alpha, beta,
-                                                removed);
+      .def(py::init([](const Model& model, int form, double alpha, double beta, const std::vector<int>& removed) {
+             return std::make_unique<DaeSystem>(model.ready("DaeSystem"), static_cast<Formulation>(form), alpha, beta, removed);
            }),
            py::arg("model"),
            py::arg("formulation") = 0, py::arg("alpha") = 0.0, py::arg("beta") = 0.0,
@@ -279,12 +186,6 @@ void bind_system(py::module_& m) {
                                return out;
                              })
       .def_property_readonly("nnorm", [](const DaeSystem& s) { return s.model.nnorm; })
-      .def("bodies",
-           [](const DaeSystem& s) {  // (iq, nq, iv, nv) per body
-             py::list out;
-             for (const auto& b : s.model.bodies) out.append(py::make_tuple(b.iq, b.nq, b.iv, b.nv));
-             return out;
-           })
       .def_property_readonly("n", [](const DaeSystem& s) { return s.layout.n; })
       .def_property_readonly("nq", [](const DaeSystem& s) { return s.model.nq; })
       .def_property_readonly("nv", [](const DaeSystem& s) { return s.model.nv; })
@@ -302,12 +203,6 @@ void bind_system(py::module_& m) {
                                d["n"] = s.layout.n;
                                return d;
                              })
-      .def("joint_rows",
-           [](const DaeSystem& s) {
-             py::list out;
-             for (const auto& j : s.model.joints) out.append(py::make_tuple(j.row, j.rows));
-             return out;
-           })
       // hot path: IDA's residual, written in place into res (no checks, no copies)
       .def("residual",
            [](DaeSystem& s, double t, const py::array& y, const py::array& yp, py::array& res) {

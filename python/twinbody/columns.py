@@ -179,10 +179,10 @@ def _sub(col, key: tuple):
 
 class Deriver:
     """The derived groups of stored rows, through the core model: ``system`` (a DaeSystem of the
-    run), else one made from the compiled ``model`` dict, else from ``recipe`` (the scene text and
+    run), else one made from the compiled scene's ``model`` (a _core.Model), else from ``recipe`` (the scene text and
     the compile options a Result's meta records: a file read in another process)."""
 
-    def __init__(self, system=None, model: dict | None = None, recipe: tuple[str, dict] | None = None):
+    def __init__(self, system=None, model=None, recipe: tuple[str, dict] | None = None):
         self._system, self._model, self._recipe = system, model, recipe
 
     def system(self):

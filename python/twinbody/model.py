@@ -1,7 +1,8 @@
 """From a Scene to the numbers the C++ core holds (its Model), plus names and the initial state.
 
 Names are resolved to indices here, points to body-frame coordinates, drive laws to compiled
-programs; the result is plain data (dicts, lists, arrays), so it pickles and crosses processes.
+programs, and the core's Model is built through its builder (cpp/include/twinbody/model.hpp, one
+call per element: the model's one description); the systems of both paths copy it.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
 @dataclass
 class CompiledScene:
     scene: Scene
-    model: dict                      # the dict _core.DaeSystem / the explicit stepper take
+    model: _core.Model               # the core's model (model.hpp), what _core.DaeSystem / ExplicitSystem copy
     laws: list[CompiledLaw]
     q0: np.ndarray
     v0: np.ndarray
@@ -246,15 +247,18 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         layout.append((iq, len(q0l) - iq, iv, len(v0l) - iv))
     q0, v0 = np.array(q0l, float), np.array(v0l, float)
 
-    joints, motion_joints = [], []
+    core = _core.Model(scene.dimension, _pt(scene.gravity))
+    for b in scene.bodies:
+        J = np.zeros((3, 3)) if b.is_particle or not spatial else np.asarray(inertia_matrix(b.inertia), float)
+        core.add_body(b.name, b.is_particle, float(b.mass), 0.0 if b.is_particle or spatial else float(b.inertia), J)
+    axes = {}  # joint -> its axis frames (the motions on it take them too)
     for j in scene.joints:
         key = f"{j.type}/{scene.dimension}"
         if key not in _core.joint_types:
             raise SceneError(f"joint type {j.type!r} is not available in {scene.dimension}-D scenes",
                              path=f"joint {j.name!r}.type")
-        type_id, _rows = _core.joint_types[key]
         s0, s1 = _pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))
-        jd = {"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]], "s": [s0, s1], "par": []}
+        par = []
         if "length" in JOINT_FIELDS[scene.dimension][j.type]["optional"]:  # par[0]: default the initial distance
             L_init = float(np.linalg.norm(_world(scene, j.body2, s1) - _world(scene, j.body1, s0)))
             length = L_init if j.length is None else float(j.length)
@@ -262,14 +266,15 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                 raise SceneError(f"the two points of {j.type} joint {j.name!r} coincide at t = 0: give a "
                                  "positive length (a rod of zero length has no direction)",
                                  path=f"joint {j.name!r}.length")
-            jd["par"] = [length]
+            par = [length]
+        k = core.add_joint(j.name, _core.joint_types[key][0], bidx[j.body1], bidx[j.body2], s0, s1, par)
         if spatial or j.type in AXIS_JOINTS[2]:
-            jd.update(_axis_frames(scene, j))
-        joints.append(jd)
+            axes[j.name] = _axis_frames(scene, j)
+            core.set_joint_axes(k, *axes[j.name])
     jidx = {j.name: i for i, j in enumerate(scene.joints)}
     for i, mo in enumerate(scene.motions):  # one row each, after the joints' (joints/motion.hpp)
-        base = dict(joints[jidx[mo.joint]])
-        coordinate = mo.coordinate or MOTION_COORDINATES[scene.dimension][scene.joints[jidx[mo.joint]].type][0]
+        j = scene.joints[jidx[mo.joint]]
+        coordinate = mo.coordinate or MOTION_COORDINATES[scene.dimension][j.type][0]
         path = f"motion[{i}].value"
         L = compile_law(mo.value, path=path)  # never under the startup ramp: a ramp would make its rate jump
         off = file_offset(mo.joint, 0 if coordinate == "translation" else 1)
@@ -277,10 +282,11 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         rate = derivative(L)
         laws.extend([L, rate, derivative(rate)])
         law_vars.extend([[], [], []])  # a motion's law is a function of t alone
-        motion_joints.append(dict(base, name=mo.name, type=_core.joint_types[f"motion-{coordinate}/{scene.dimension}"][0],
-                                  par=[len(laws) - 3, len(laws) - 2, len(laws) - 1]))
-    joints += motion_joints
-    springs = []
+        k = core.add_joint(mo.name, _core.joint_types[f"motion-{coordinate}/{scene.dimension}"][0], bidx[j.body1],
+                           bidx[j.body2], _pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2)),
+                           [len(laws) - 3, len(laws) - 2, len(laws) - 1])
+        if j.name in axes:
+            core.set_joint_axes(k, *axes[j.name])
     for i, s in enumerate(scene.springs):
         s0, s1 = _pt(scene.point(s.body1, s.point1)), _pt(scene.point(s.body2, s.point2))
         L_init = float(np.linalg.norm(_world(scene, s.body2, s1) - _world(scene, s.body1, s0)))
@@ -295,25 +301,25 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
             law_vars.append([])
             length_law = len(laws) - 1
         k, c = float(s.stiffness or 0.0), float(s.damping)
-        springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1], "k": k, "c": c,
-                        "L0": L0, "length_law": length_law,
-                        "law": -1 if s.law is None else law(s.law, f"spring[{i}].law", names=spring_names(k, c))})
-    torques = [{"name": t.name, "body": bidx[t.body],
-                "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
-                "law": law(t.value, f"torque[{i}].value", name=t.name), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
-               for i, t in enumerate(scene.torques)]
-    actuators = [{"name": a.name, "joint": jidx[a.joint], "kind": 0 if a.kind == "force" else 1,
-                  "law": law(a.value, f"actuator[{i}].value", name=a.name)} for i, a in enumerate(scene.actuators)]
-    forces = [{"name": f.name, "body": bidx[f.body], "s": _pt(scene.point(f.body, f.point)),
-               "law": [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)]}
-              for i, f in enumerate(scene.forces)]
-    model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
-             "laws": [dict(c.to_arrays(), vars=np.asarray(ids, np.int32)) for c, ids in zip(laws, law_vars, strict=True)],
-             "probes": [list(p) for p in probes], "inputs": list(inputs.values()),
-             "bodies": [{"name": b.name, "mass": float(b.mass), "kind": b.kind,
-                         "inertia": 0.0 if b.is_particle else
-                         (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],
-             "joints": joints, "springs": springs, "torques": torques, "forces": forces, "actuators": actuators}
+        core.add_spring(s.name, bidx[s.body1], bidx[s.body2], s0, s1, k, c, L0, length_law,
+                        -1 if s.law is None else law(s.law, f"spring[{i}].law", names=spring_names(k, c)))
+    for i, t in enumerate(scene.torques):
+        core.add_torque(t.name, bidx[t.body], bidx[t.reaction_body] if t.reaction_body else -1,
+                        law(t.value, f"torque[{i}].value", name=t.name), _pt(t.axis or [0.0, 0.0, 1.0]))
+    for i, a in enumerate(scene.actuators):
+        core.add_actuator(a.name, jidx[a.joint], 0 if a.kind == "force" else 1,
+                          law(a.value, f"actuator[{i}].value", name=a.name))
+    for i, f in enumerate(scene.forces):
+        core.add_force(f.name, bidx[f.body], _pt(scene.point(f.body, f.point)),
+                       [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)])
+    for value in inputs.values():
+        core.add_input(value)
+    for p in probes:  # the probes before the laws that read them (model.hpp)
+        core.add_probe(*p)
+    for c, ids in zip(laws, law_vars, strict=True):
+        arrays = c.to_arrays()
+        core.add_law(arrays["seg_t0"], arrays["seg_begin"], arrays["op"], arrays["arg"], ids)
+    core.finalize()
     rows, r = [], 0
     for j in scene.joints:
         n = _core.joint_types[f"{j.type}/{scene.dimension}"][1]
@@ -324,7 +330,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     for c in laws:
         for bp in c.breakpoints:
             bps[bp.t] = bps.get(bp.t, False) or bp.is_jump
-    return CompiledScene(source, model, laws, q0, v0, [b.name for b in scene.bodies],
+    return CompiledScene(source, core, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
                          [t.name for t in scene.torques] + [a.name for a in scene.actuators]
                          + [mo.name for mo in scene.motions], sorted(bps.items()),
@@ -430,8 +436,8 @@ def _perpendicular(u: np.ndarray) -> np.ndarray:
     return n / np.linalg.norm(n)
 
 
-def _axis_frames(scene: Scene, j) -> dict:
-    """Axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp;
+def _axis_frames(scene: Scene, j) -> tuple[np.ndarray, ...]:
+    """(u0, u1, n0, n1, m1): axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp;
     planar joints: prismatic2d.hpp). The reference n is the joint's axis2 where it has one (a second
     axis, world frame at t = 0), else the body axis least aligned with u."""
     R0, R1 = body_rotation(scene, j.body1), body_rotation(scene, j.body2)
@@ -445,7 +451,7 @@ def _axis_frames(scene: Scene, j) -> dict:
     u0, u1 = R0.T @ uw, R1.T @ uw
     if scene.dimension == 2:  # planar (prismatic2d.hpp): m1 along the in-plane normal z x u at t = 0
         z = np.array([0.0, 0.0, 1.0])
-        return {"u": [list(u0), list(u1)], "n": [list(z), list(z)], "m1": list(R1.T @ (R0 @ np.cross(z, u0)))}
+        return u0, u1, z, z, R1.T @ (R0 @ np.cross(z, u0))
     if getattr(j, "axis2", None) is not None:
         nw = np.asarray(_pt(j.axis2), float)
         if abs(nw @ uw) > 1e-9 * np.linalg.norm(nw):
@@ -457,4 +463,4 @@ def _axis_frames(scene: Scene, j) -> dict:
     else:
         n0, n1 = _perpendicular(u0), _perpendicular(u1)
     m1 = R1.T @ (R0 @ np.cross(u0, n0))
-    return {"u": [list(u0), list(u1)], "n": [list(n0), list(n1)], "m1": list(m1)}
+    return u0, u1, n0, n1, m1

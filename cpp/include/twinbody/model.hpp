@@ -1,6 +1,9 @@
 // Model: the scene as numbers, immutable once built (bodies, joints, forces, sizes).
-// Built once from Python (bind_system.cpp); every kernel takes `const Model&`.
+// Built once from Python through the builder below (python/twinbody/model.py calls it, bound one
+// to one by bind_system.cpp: names resolved to indices, ground = kGround = -1), then finalize();
+// every kernel takes `const Model&`.
 #pragma once
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -95,8 +98,38 @@ struct Model {
   int nmotions = 0;  // the last nmotions joints are motion rows (joints/motion.hpp), one per [[motion]]
   Vec mass;  // diagonal of the (constant) mass matrix in velocity coordinates, set by finalize()
 
-  // offsets, row numbers and sizes from the lists above
+  // The builder: one call per element; the probes before the laws (a law's program reads probe
+  // slots, checked against the probes there are) and the bodies before what they carry; each
+  // checks its own indices and names the element it refuses. finalize() then checks what the
+  // elements refer to (laws, a spring's own slots) and computes the layout.
+  Model() = default;
+  Model(int dim, const Vec3& gravity);
+  void add_input(double value);  // input k: the k-th call (a probe of kind Input reads it)
+  void add_probe(int kind, int index, int comp);
+  void add_law(std::vector<double> seg_t0, std::vector<int> seg_begin, std::vector<int> op, std::vector<double> arg,
+               std::vector<int> vars);
+  // particle: no inertia (inertia, inertia3 ignored); else planar inertia, or spatial inertia3
+  void add_body(const std::string& name, bool particle, double mass, double inertia, const Eigen::Matrix3d& inertia3);
+  // returns the joint's index; par: the type's parameters (at most 8, joints/meta.hpp)
+  int add_joint(const std::string& name, int type, int body0, int body1, const Vec3& s0, const Vec3& s1,
+                const std::vector<double>& par);
+  // the axis frames of joint j (spatial joints and planar axis joints, model.py _axis_frames)
+  void set_joint_axes(int j, const Vec3& u0, const Vec3& u1, const Vec3& n0, const Vec3& n1, const Vec3& m1);
+  void add_spring(const std::string& name, int body0, int body1, const Vec3& s0, const Vec3& s1, double k, double c,
+                  double L0, int length_law, int law);
+  void add_torque(const std::string& name, int body, int reaction, int law, const Vec3& axis);
+  void add_force(const std::string& name, int body, const Vec3& s, const std::vector<int>& laws);
+  void add_actuator(const std::string& name, int joint, int kind, int law);
+
+  // checks, then the layout: each body's offsets iq, iv (and inorm) and sizes, each joint's rows
+  // (the one place the coordinate layout is computed: Python reads it back), the mass diagonal
   void finalize();
+  bool finalized = false;
+  // this model, for a system to copy: throws unless finalize() ran after the last element
+  const Model& ready(const char* system) const {
+    if (!finalized) throw std::invalid_argument(std::string(system) + ": call Model.finalize() first");
+    return *this;
+  }
 
   double law(int i, double t) const { return i < 0 ? 0.0 : laws[i].eval(t); }
   bool state_law(int i) const { return i >= 0 && laws[i].has_state(); }

@@ -186,14 +186,13 @@ class AssemblyReport:
 def _body_points(cs: CompiledScene) -> list[np.ndarray]:
     """Per body: its centre and every point a joint, spring or force uses, body frame (k x 3)."""
     pts = [[np.zeros(3)] for _ in cs.body_names]
-    for group in ("joints", "springs"):
-        for el in cs.model[group]:
-            for b, s in zip(el["body"], el["s"]):
-                if b >= 0:
-                    pts[b].append(np.asarray(s, float))
-    for f in cs.model["forces"]:
-        if f["body"] >= 0:
-            pts[f["body"]].append(np.asarray(f["s"], float))
+    for el in cs.model.joints + cs.model.springs:
+        for b, s in zip(el.body, el.s):
+            if b >= 0:
+                pts[b].append(np.asarray(s, float))
+    for f in cs.model.forces:
+        if f.body >= 0:
+            pts[f.body].append(np.asarray(f.s, float))
     return [np.unique(np.array(p), axis=0) for p in pts]
 
 
@@ -336,10 +335,10 @@ def assembled_scene(scene, *, mode: str = "accept"):
             body.orientation, body.angular_velocity = q[iq + 3:iq + 7].tolist(), v[iv + 3:iv + 6].tolist()
         else:
             body.angle, body.angular_velocity = float(q[iq + 2]), float(v[iv + 2])
-    for j, jd in zip(out.joints, cs.model["joints"]):
+    for j, jd in zip(out.joints, cs.model.joints):
         if "length" in JOINT_FIELDS[d][j.type]["optional"] and j.length is None:
-            j.length = float(jd["par"][0])
-    for s, sd in zip(out.springs, cs.model["springs"]):
+            j.length = float(jd.par[0])
+    for s, sd in zip(out.springs, cs.model.springs):
         if s.free_length is None:
-            s.free_length = float(sd["L0"])
+            s.free_length = float(sd.L0)
     return out

@@ -36,16 +36,14 @@ def mass_matrices(sys, cs: CompiledScene):
         return cs.memo["mass_matrices"]
     import scipy.sparse as sp
 
-    from ..scenes.elements import inertia_matrix
-
     m = np.asarray(sys.mass(), float)
     diag = np.ones(len(m), bool)
     r, c, v, ri, ci, vi = [], [], [], [], [], []
     if cs.dim == 3:
-        for b, (_, _, iv, nv) in enumerate(cs.body_layout):
-            if cs.body_kinds[b] == "particle":
+        for body in cs.model.bodies:
+            if body.particle:
                 continue
-            J = np.array(inertia_matrix(cs.model["bodies"][b]["inertia"]), float)
+            iv, J = body.iv, np.array(body.inertia3, float)
             Ji = np.linalg.inv(J)
             idx = np.arange(iv + 3, iv + 6)
             diag[idx] = False

@@ -392,7 +392,7 @@ def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, d
 
 def _law_springs_text(cs: CompiledScene, plan: PenaltyPlan) -> str:
     """For a failed run: the springs whose tension laws entered the plan by their stiffness at t0."""
-    laws = [i for i, sp in enumerate(cs.model["springs"]) if sp.get("law", -1) >= 0]
+    laws = [i for i, sp in enumerate(cs.model.springs) if sp.law >= 0]
     if not laws:
         return ""
     return ("; the step was planned with the tension laws' stiffness at t0 ("

@@ -571,10 +571,10 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     scale = kmax + vmax + wmax + dmax
     share = float(bmax / scale) if scale > 0 and len(res) else 0.0
     a_pos = rtol * length_scale(cs) if atol is None else float(atol)
-    g = float(np.linalg.norm(cs.model["gravity"]))
-    forces = g * sum(float(bd["mass"]) for bd in cs.model["bodies"])
-    forces += sum(springs.values())
-    e_tol = a_pos * forces + sum(float(bd["mass"]) for bd in cs.model["bodies"]) * (a_pos * velocity_scale) ** 2
+    g = float(np.linalg.norm(cs.model.gravity))
+    mass = sum(bd.mass for bd in cs.model.bodies)
+    forces = g * mass + sum(springs.values())
+    e_tol = a_pos * forces + mass * (a_pos * velocity_scale) ** 2
     res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(res) else 0.0,
                      energy_balance_tolerance=e_tol)
     if mode == "off" or share <= ENERGY_WARN or max(bmax, 0.0) <= 10.0 * e_tol:

@@ -178,7 +178,7 @@ def input_columns(cs, buf: dict, lo: int, hi: int) -> dict:
         return {}
     if "inputs" in buf:
         return {"inputs": buf["inputs"][lo:hi]}
-    return {"inputs": np.broadcast_to(np.asarray(cs.model["inputs"], float), (hi - lo, len(cs.inputs)))}
+    return {"inputs": np.broadcast_to(np.asarray(cs.model.inputs, float), (hi - lo, len(cs.inputs)))}
 
 
 def check_size(cs, method: str, rows: int, row_bytes: int, keep: str, output, max_output_bytes: float) -> None:

@@ -147,7 +147,7 @@ class Simulation:
                             assembly=o.get("assembly", "raise"))
         self.cs: CompiledScene = S.cs
         self._S, self._sys = S, S.sys
-        self._held = np.asarray(self.cs.model["inputs"], float)
+        self._held = np.asarray(self.cs.model.inputs, float)
         self._sep, follow = explicit.configure(
             S, max_separation=o.get("max_separation"),
             energy_growth=o.get("energy_growth", explicit.DEFAULT_ENERGY_GROWTH), max_angle=o.get("max_angle", explicit.MAX_ANGLE),
@@ -169,7 +169,7 @@ class Simulation:
         from .ida_backends import choose_backend
 
         self.cs = cs = compile_scene(scene)
-        self._held = np.asarray(cs.model["inputs"], float)
+        self._held = np.asarray(cs.model.inputs, float)
         form = o.get("formulation", "ggl")
         if form not in FORMULATIONS:
             raise SolverError(f"unknown formulation {form!r}; choose one of {sorted(FORMULATIONS)}")
