@@ -164,3 +164,37 @@ def test_streamed_spatial_scene_without_springs(tmp_path):
         back = tb.Result.load(out)
         assert back.meta["status"] == "ok" and back.spring_values.shape == (len(res.t), 0, 4)
         assert np.array_equal(back.t, res.t) and np.array_equal(back.joint("base").force, res.joint("base").force)
+
+
+def _datasets(path) -> dict:
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, x: out.__setitem__(name, x[()]) if isinstance(x, h5py.Dataset) else None)
+        return out, sorted(f.attrs)
+
+
+def test_a_saved_file_is_the_file_a_run_streams(tmp_path):
+    """Result.save writes through the writer a streamed run uses (stream.Sink, in one go): the same
+    datasets and attributes as the file the run streamed, the same recorded numbers, and both read
+    back to the same columns (the derived ones derived from the scene the file records); both
+    paths. A Result that records no scene (from a CSV file) keeps its derived columns as datasets."""
+    for method, opts in (("fe", dict(dt=1e-6, t_end=0.0005)), ("mbd", dict(t_end=0.002))):
+        out = tmp_path / f"{method}-streamed.h5"
+        res = tb.simulate("squeezer", method=method, output_times=np.linspace(0, opts["t_end"], 11),
+                          output=out, flush_seconds=0.0, **opts)
+        saved = res.save(tmp_path / f"{method}-saved.h5")
+        (a, attrs_a), (b, attrs_b) = _datasets(out), _datasets(saved)
+        assert sorted(a) == sorted(b) and attrs_a == attrs_b
+        assert "reaction_force" not in b and "q" in b and "energy/penalty" in b
+        for k in a:
+            if k != "_rows":
+                assert np.array_equal(a[k], b[k]), k
+        A, B = tb.Result.load(out), tb.Result.load(saved)
+        for k in tb.Result._ARRAYS:
+            assert np.array_equal(getattr(A, k), getattr(B, k)) and np.array_equal(getattr(B, k), getattr(res, k)), k
+        assert B.meta == json.loads(json.dumps(res.meta))
+    csv = tb.Result.load(res.save(tmp_path / "run.csv"))
+    again = tb.Result.load(csv.save(tmp_path / "from-csv.h5"))
+    assert "reaction_force" in _datasets(tmp_path / "from-csv.h5")[0]
+    assert np.array_equal(again.joint("B").force, csv.joint("B").force)
+    assert np.array_equal(again.joint("B").force, res.joint("B").force)

@@ -200,6 +200,8 @@ class Result:
         else:
             cols = dict(store.columns)
         self._src = cols
+        # what the solver recorded (or the file holds): Result.save writes these; the rest it derives
+        self._recorded = tuple(cols)
         self.names = {k: list(v) for k, v in names.items()}
         nb = len(self.names.get("bodies", []))
         if dim is None:

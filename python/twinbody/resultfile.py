@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .columns import DERIVED, ENERGY_KEYS, UNITS, Column, Deriver, unwrap_rows
+from .columns import BLOCK, DERIVED, UNITS, Column, Deriver, unwrap_rows
 from .errors import TwinbodyError
 from .scenes.elements import COORDINATE_LABELS, JOINT_COORDINATES
-from .stream import FileStore, _jsonable, meta_json
+from .stream import FileStore, Sink
 
 # the columns a body may have in a CSV file (csv_columns), by suffix
 _BODY_COLUMNS = {"x [m]": ("q", 0), "y [m]": ("q", 1), "z [m]": ("q", 2), "angle [rad]": ("q", 2),
@@ -100,26 +100,29 @@ def write_csv(res, path: str | Path) -> None:
 
 
 def write_hdf5(res, path: str | Path) -> None:
-    """Every column (derived ones computed; a file-backed Result block by block) and the
-    metadata, in a file that h5py (or any HDF5 reader) opens as it is."""
-    import h5py
-
-    tmp = Path(str(path) + ".tmp")
-    with h5py.File(tmp, "w") as f:
-        keys = res._ARRAYS + tuple("energy/" + e for e in ENERGY_KEYS)
-        for k in keys + (("inputs",) if "inputs" in res._src else ()):
-            x = res._col(k)
-            if isinstance(x, Column):
-                d = f.create_dataset(k, shape=x.shape, dtype="f8")
-                for lo, block in x.blocks():
-                    d[lo:lo + len(block)] = block
-            else:
-                f.create_dataset(k, data=np.asarray(x))
-        for k, val in layout_attrs(res.names, res.joint_rows, res.body_layout, res.body_kinds,
-                                   res.dim).items():
-            f.attrs[k] = val
-        f.attrs["stats"] = json.dumps(_jsonable(res.stats))
-        f.attrs["meta"] = meta_json(f, res.meta)
+    """The file a streamed run leaves (stream.Sink, written once here): the columns the solver
+    recorded (columns.STORED; the FE path's penalty deflections), the layout attributes and the
+    metadata; the derived columns are derived from them when the file is read, through the scene
+    its meta records. A Result that records no scene (one read from a CSV file) keeps the derived
+    columns it holds as datasets of their own. A file-backed Result is copied block by block."""
+    path = Path(path)
+    keep = [k for k in res._recorded if k in res._src]
+    if not res.meta.get("scene_toml"):
+        keep += [k for k in DERIVED if k in res._src and k not in keep]
+    cols = {k: res._col(k) for k in keep}
+    tmp = path.with_name(path.name + ".tmp" + path.suffix)
+    sink = Sink(tmp, streamed=False)
+    try:
+        sink.start(attrs=layout_attrs(res.names, res.joint_rows, res.body_layout, res.body_kinds, res.dim),
+                   meta=res.meta, columns={k: tuple(x.shape[1:]) for k, x in cols.items()})
+        for lo in range(0, len(res), BLOCK):
+            sink.append({k: x[lo:lo + BLOCK] if isinstance(x, Column) else np.asarray(x)[lo:lo + BLOCK]
+                         for k, x in cols.items()})
+        sink.close(res.meta, res.stats, status=res.meta.get("status", "ok"))
+    except BaseException:
+        sink.abort()
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(path)
 
 

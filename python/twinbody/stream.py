@@ -89,13 +89,16 @@ def _unbig(f, x):
 
 
 class Sink:
-    """Appends chunks of a run's stored columns to an HDF5 file in SWMR mode (module docstring)."""
+    """Appends chunks of a run's stored columns to an HDF5 file in SWMR mode (module docstring).
+    The one writer of results files: Result.save writes through it too, in one go
+    (``streamed=False``: the metadata as the Result has it, without the run's status keys)."""
 
     def __init__(self, path, *, flush_seconds: float = FLUSH_SECONDS, flush_rows: int = FLUSH_ROWS,
-                 extra_meta: dict | None = None):
+                 extra_meta: dict | None = None, streamed: bool = True):
         self.path = Path(path)
         if self.path.suffix not in (".h5", ".hdf5"):
             raise TwinbodyError(f"streamed output must be an HDF5 file (.h5), got {self.path}")
+        self.streamed = streamed
         self.flush_seconds = float(flush_seconds)
         self.flush_rows = int(flush_rows)
         self.extra_meta = dict(extra_meta or {})
@@ -134,7 +137,7 @@ class Sink:
             for k, v in attrs.items():
                 f.attrs[k] = v
             f.attrs["format"] = FORMAT
-            start_meta = dict(meta, **self.extra_meta, status="running", streamed=True)
+            start_meta = dict(meta, **self.extra_meta, status="running", streamed=True) if self.streamed else meta
             f.attrs["meta"] = meta_json(f, start_meta)
             f.attrs["stats"] = json.dumps({})
             f.attrs["rows"] = 0
@@ -224,9 +227,10 @@ class Sink:
         """Final metadata and statistics of the whole run, also as the file's attributes."""
         if self.closed or self.file is None:
             return
-        meta = dict(meta, **self.extra_meta, status=status, streamed=True, chunks=self.chunks)
-        if error:
-            meta["error"] = error
+        if self.streamed:
+            meta = dict(meta, **self.extra_meta, status=status, streamed=True, chunks=self.chunks)
+            if error:
+                meta["error"] = error
         self._write_json("_meta", meta)
         self._write_json("_stats", stats)
         self.file.close()
