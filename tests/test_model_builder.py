@@ -54,3 +54,27 @@ def test_motions_come_after_the_joints():
     m.add_joint("late", REVOLUTE, -1, 0, [0.0] * 3, [0.0] * 3, [])
     with pytest.raises(ValueError, match="joint 'late' after a motion row: motions come after the joints"):
         m.finalize()
+
+
+def test_the_layout_is_the_cores():
+    """A compiled scene's body layout, joint and motion rows and initial state are where the core's
+    Model::finalize puts them (the one place the layout is computed), with the sizes model.hpp
+    body_size gives: planar rigid (x, y, angle) 3/3, spatial rigid (r, e) 7/6, a particle dim/dim."""
+    assert _core.body_sizes == {"rigid/2": (3, 3), "rigid/3": (7, 6), "particle/2": (2, 2), "particle/3": (3, 3)}
+    s = tb.Scene("mixed", gravity=[0.0, -9.81], t_end=1.0)
+    s.add_ground_point("O", [0.0, 0.0])
+    s.add_particle("P", mass=0.7, position=[1.0, -0.8], velocity=[0.3, 0.1])
+    s.add_body("bar", mass=2.0, inertia=0.2, position=[0.5, 0.0], angle=0.25, velocity=[0.0, 0.5],
+               angular_velocity=-1.5, points={"a": [-0.5, 0.0], "b": [0.5, 0.0]})
+    s.add_revolute("pin", "ground", "O", "bar", "a")
+    s.add_distance("rod", "bar", "b", "P", "centre")
+    cs = compile_scene(s)
+    assert cs.body_layout == [(0, 2, 0, 2), (2, 3, 2, 3)]
+    assert cs.q0.tolist() == [1.0, -0.8, 0.5, 0.0, 0.25] and cs.v0.tolist() == [0.3, 0.1, 0.0, 0.5, -1.5]
+    assert cs.joint_rows == [(0, 2), (2, 1)] and cs.model.nc == 3
+    robot = compile_scene(tb.load_scene("robot"))  # spatial bodies
+    assert [(b.iq, b.nq, b.iv, b.nv) for b in robot.model.bodies] == robot.body_layout
+    assert [(7 * i, 7, 6 * i, 6) for i in range(len(robot.body_names))] == robot.body_layout
+    crank = compile_scene(tb.load_scene("slider-crank"))  # a [[motion]]: its row after the joints'
+    r0, n = crank.joint_rows[-1]
+    assert crank.motion_rows == [("crank-speed", r0 + n)] and crank.model.nc == r0 + n + 1

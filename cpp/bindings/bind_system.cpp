@@ -31,6 +31,17 @@ std::array<T, N> arr(const T (&a)[N]) {  // a C array member as a tuple
 
 // the Model's builder (model.hpp), one call to one member, and its elements read back (read-only)
 void bind_model(py::module_& m) {
+  py::dict sizes;  // (nq, nv) by "kind/dimension" (model.hpp body_size)
+  auto size = [](BodyKind k, int dim) {
+    int nq, nv;
+    body_size(k, dim, nq, nv);
+    return py::make_tuple(nq, nv);
+  };
+  sizes["rigid/2"] = size(BodyKind::Planar, 2);
+  sizes["rigid/3"] = size(BodyKind::Spatial, 3);
+  sizes["particle/2"] = size(BodyKind::Particle, 2);
+  sizes["particle/3"] = size(BodyKind::Particle, 3);
+  m.attr("body_sizes") = sizes;
   py::class_<Body>(m, "Body")
       .def_readonly("name", &Body::name)
       .def_property_readonly("particle", [](const Body& b) { return !b.rigid(); })

@@ -183,16 +183,8 @@ void Model::finalize() {
   check_probes(*this);
   nq = nv = nc = nnorm = 0;
   for (Body& b : bodies) {
-    if (b.kind == BodyKind::Spatial) {
-      b.nq = 7;
-      b.nv = 6;
-      b.inorm = nnorm++;
-    } else if (b.kind == BodyKind::Particle) {
-      b.nq = b.nv = dim;
-      b.inorm = -1;
-    } else {
-      b.nq = b.nv = 3;
-    }
+    body_size(b.kind, dim, b.nq, b.nv);
+    b.inorm = b.kind == BodyKind::Spatial ? nnorm++ : -1;
     b.iq = nq;
     b.iv = nv;
     nq += b.nq;

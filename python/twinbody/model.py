@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scenes.elements import AXIS_JOINTS, CENTRE, GROUND, JOINT_FIELDS, MOTION_COORDINATES, inertia_matrix
+from .scenes.elements import AXIS_JOINTS, BODY_SIZES, CENTRE, GROUND, JOINT_FIELDS, MOTION_COORDINATES, inertia_matrix
 from .scenes.scene import Scene
 from .statelaw import INPUT, OWN_PROBES, PROBE_KINDS, input_value, resolve, spring_names
 from .timelaw import CompiledLaw, compile_law, derivative
@@ -37,8 +37,8 @@ class CompiledScene:
     drive_names: list[str]          # torques, then actuators, then motions
     breakpoints: list[tuple[float, bool]] = field(default_factory=list)  # (time, is_jump), sorted
     body_kinds: list[str] = field(default_factory=list)  # "rigid" or "particle", per body
-    # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (the C++
-    # Model::finalize() layout: planar rigid 3/3, spatial rigid 7/6, particle dim/dim)
+    # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (read from
+    # the core's Model: Model::finalize() computes the layout, model.hpp body_size the sizes)
     body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
     # (name, constraint row) per [[motion]]: its one row follows the joints' rows
     motion_rows: list[tuple[str, int]] = field(default_factory=list)
@@ -173,9 +173,8 @@ def check_scene_size(scene: Scene) -> None:
     if n <= MAX_BODIES:
         return
     dim = scene.dimension
-    particles = sum(b.kind == "particle" for b in scene.bodies)
-    nq = dim * particles + (n - particles) * (3 if dim == 2 else 7)
-    nv = dim * particles + (n - particles) * (3 if dim == 2 else 6)
+    sizes = [BODY_SIZES["particle" if b.kind == "particle" else "rigid", dim] for b in scene.bodies]
+    nq, nv = sum(n for n, _ in sizes), sum(n for _, n in sizes)
     types = Counter(j.type for j in scene.joints)
     nc = sum(_core.joint_types.get(f"{t}/{dim}", (0, 0))[1] * k for t, k in types.items())
     row = 8 * (1 + 2 * (nq + nv + 2 * nc + 2))  # an MBD output in memory: t, y, y' (GGL: 2 multipliers a row)
@@ -230,23 +229,6 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         return len(laws) - 1
 
     spatial = scene.dimension == 3
-    q0l: list[float] = []
-    v0l: list[float] = []
-    layout = []
-    for b in scene.bodies:
-        iq, iv = len(q0l), len(v0l)
-        if b.is_particle:
-            q0l += list(b.position)
-            v0l += list(b.velocity)
-        elif spatial:
-            q0l += [*b.position, *_unit(b.orientation)]
-            v0l += [*b.velocity, *b.angular_velocity]
-        else:
-            q0l += [*b.position, b.angle]
-            v0l += [*b.velocity, b.angular_velocity]
-        layout.append((iq, len(q0l) - iq, iv, len(v0l) - iv))
-    q0, v0 = np.array(q0l, float), np.array(v0l, float)
-
     core = _core.Model(scene.dimension, _pt(scene.gravity))
     for b in scene.bodies:
         J = np.zeros((3, 3)) if b.is_particle or not spatial else np.asarray(inertia_matrix(b.inertia), float)
@@ -320,12 +302,20 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         arrays = c.to_arrays()
         core.add_law(arrays["seg_t0"], arrays["seg_begin"], arrays["op"], arrays["arg"], ids)
     core.finalize()
-    rows, r = [], 0
-    for j in scene.joints:
-        n = _core.joint_types[f"{j.type}/{scene.dimension}"][1]
-        rows.append((r, n))
-        r += n
-    motion_rows = [(mo.name, r + i) for i, mo in enumerate(scene.motions)]
+    # the layout is the core's (Model::finalize): each body's offsets, each joint's rows
+    layout = [(b.iq, b.nq, b.iv, b.nv) for b in core.bodies]
+    q0, v0 = np.empty(core.nq), np.empty(core.nv)
+    for b, (iq, nq, iv, nv) in zip(scene.bodies, layout, strict=True):
+        if b.is_particle:
+            q, v = list(b.position), list(b.velocity)
+        elif spatial:
+            q, v = [*b.position, *_unit(b.orientation)], [*b.velocity, *b.angular_velocity]
+        else:
+            q, v = [*b.position, b.angle], [*b.velocity, b.angular_velocity]
+        q0[iq:iq + nq], v0[iv:iv + nv] = q, v
+    elements = core.joints
+    rows = [(j.row, j.rows) for j in elements[:len(scene.joints)]]
+    motion_rows = [(mo.name, j.row) for mo, j in zip(scene.motions, elements[len(scene.joints):], strict=True)]
     bps: dict[float, bool] = {}
     for c in laws:
         for bp in c.breakpoints:

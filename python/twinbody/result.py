@@ -28,7 +28,7 @@ import numpy as np
 from . import columns as _columns
 from .columns import DERIVED, Column, Deriver, _combine, _from_outputs, _sub, unwrap_rows
 from .errors import TwinbodyError
-from .scenes.elements import JOINT_COORDINATES
+from .scenes.elements import BODY_SIZES, JOINT_COORDINATES
 from .resultfile import csv_columns, load_file, open_file, read_csv, write_csv, write_hdf5
 
 @dataclass
@@ -209,7 +209,7 @@ class Result:
             dim = rf.shape[2] if rf is not None and rf.ndim == 3 else 2
         self.dim = int(dim)
         if body_layout is None:  # every body rigid: the fixed layout of the dimension
-            nq, nv = (7, 6) if self.dim == 3 else (3, 3)
+            nq, nv = BODY_SIZES["rigid", self.dim]
             body_layout = [(nq * b, nq, nv * b, nv) for b in range(nb)]
         # (iq, nq, iv, nv) per body: its coordinates in q, its velocities in v
         self.body_layout = [tuple(int(x) for x in r) for r in body_layout]

@@ -11,7 +11,7 @@ import numpy as np
 
 from .columns import BLOCK, DERIVED, UNITS, Column, Deriver, unwrap_rows
 from .errors import TwinbodyError
-from .scenes.elements import COORDINATE_LABELS, JOINT_COORDINATES
+from .scenes.elements import BODY_SIZES, COORDINATE_LABELS, JOINT_COORDINATES
 from .stream import FileStore, Sink
 
 # the columns a body may have in a CSV file (csv_columns), by suffix
@@ -185,7 +185,7 @@ def read_csv(cls: type, path: str | Path):
     kinds, layout, q, v, a = [], [], [], [], []
     for b in bodies:
         rigid = f"{b}.angle [rad]" in col or f"{b}.e0 [-]" in col
-        nq, nv = (7, 6) if rigid and dim == 3 else (3, 3) if rigid else (dim, dim)
+        nq, nv = BODY_SIZES["rigid" if rigid else "particle", dim]
         blocks = {"q": nan(nq), "v": nan(nv), "a": nan(nv)}
         for suffix, (which, k) in _BODY_COLUMNS.items():
             if f"{b}.{suffix}" in col and k < blocks[which].shape[1]:

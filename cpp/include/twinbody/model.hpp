@@ -17,6 +17,19 @@ namespace twinbody {
 // its centre, its frame has the identity rotation and zero angular velocity.
 enum class BodyKind : int { Planar = 0, Spatial = 1, Particle = 2 };
 
+// (nq, nv) of a body of kind k in a dim-D scene: the one definition of the coordinate layout
+// (Model::finalize; Python reads it as _core.body_sizes)
+inline void body_size(BodyKind k, int dim, int& nq, int& nv) {
+  if (k == BodyKind::Spatial) {
+    nq = 7;  // (r, e): position and unit quaternion
+    nv = 6;  // (rdot, w_B)
+  } else if (k == BodyKind::Particle) {
+    nq = nv = dim;
+  } else {
+    nq = nv = 3;  // (x, y, theta), (vx, vy, omega)
+  }
+}
+
 struct Body {
   std::string name;
   BodyKind kind = BodyKind::Planar;

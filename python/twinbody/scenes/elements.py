@@ -9,6 +9,9 @@ from typing import Any
 from .. import _core
 
 GROUND = "ground"
+# (coordinates, velocities) of a body by (kind, dimension): the core's layout (model.hpp body_size;
+# a compiled scene reads each body's offsets from its Model)
+BODY_SIZES = {(k.split("/")[0], int(k.split("/")[1])): tuple(n) for k, n in _core.body_sizes.items()}
 
 # Joint types come from the core's one joint list (cpp/include/twinbody/joint_list.hpp): each
 # type's header declares its scene keys, joint coordinates, actuator kinds and whether it constrains

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..model import body_rotation
-from ..scenes.elements import AXIS_JOINTS, GROUND, inertia_matrix
+from ..scenes.elements import AXIS_JOINTS, BODY_SIZES, GROUND, inertia_matrix
 from ..scenes.scene import Scene
 from ..timelaw import compile_law
 
@@ -279,7 +279,7 @@ def drawing(scene: Scene) -> Drawing:
         points = [(name, ol.nverts + k) for k, (name, _) in enumerate(refs[b.name])]
         bodies.append(DrawBody(b.name, b.kind, float(b.mass), ol, verts, points))
         index[b.name] = i
-        n = dim if b.is_particle else (3 if dim == 2 else 7)
+        n = BODY_SIZES[b.kind, dim][0]
         layout.append((off, n))
         off += n
 
