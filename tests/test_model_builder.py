@@ -2,11 +2,10 @@
 element at a time: what it refuses, by the element's name, and the layout it computes."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import twinbody as tb
-from twinbody import _core
+from twinbody import _core, model
 from twinbody.model import compile_scene
 
 REVOLUTE = _core.joint_types["revolute/2"][0]
@@ -14,7 +13,7 @@ REVOLUTE = _core.joint_types["revolute/2"][0]
 
 def _pendulum() -> "_core.Model":
     m = _core.Model(2, [0.0, -9.81, 0.0])
-    m.add_body("bob", False, 1.0, 0.1, np.zeros((3, 3)))
+    m.add_body("bob", False, 1.0, 0.1, [0.0] * 9)
     m.add_joint("hinge", REVOLUTE, -1, 0, [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [])
     return m
 
@@ -26,7 +25,7 @@ def test_a_system_needs_a_finalized_model():
             system(m)
     m.finalize()
     assert _core.DaeSystem(m).nc == 2 and _core.ExplicitSystem(m).nq == 3
-    m.add_body("second", False, 1.0, 0.1, np.zeros((3, 3)))  # an element after finalize(): again
+    m.add_body("second", False, 1.0, 0.1, [0.0] * 9)  # an element after finalize(): again
     with pytest.raises(ValueError, match="finalize"):
         _core.DaeSystem(m)
 
@@ -78,3 +77,18 @@ def test_the_layout_is_the_cores():
     crank = compile_scene(tb.load_scene("slider-crank"))  # a [[motion]]: its row after the joints'
     r0, n = crank.joint_rows[-1]
     assert crank.motion_rows == [("crank-speed", r0 + n)] and crank.model.nc == r0 + n + 1
+
+
+def test_models_compare_by_every_number():
+    """Model == Model: the same elements and numbers exactly (test_scene compares two compilations
+    of one scene with it); any one number apart makes them differ."""
+    a, b = _pendulum(), _pendulum()
+    a.finalize(), b.finalize()
+    assert a == b
+    c = _core.Model(2, [0.0, -9.81, 0.0])
+    c.add_body("bob", False, 1.0, 0.1, [0.0] * 9)
+    c.add_joint("hinge", REVOLUTE, -1, 0, [0.0, 0.0, 0.0], [0.0, 1.0 + 2.0 ** -52, 0.0], [])
+    c.finalize()
+    assert a != c
+    again = model._compile(tb.load_scene("robot"), startup_ramp=None, spring_ramp=None, ramp_shape="linear")
+    assert again.model == compile_scene(tb.load_scene("robot")).model  # (compile_scene: cached, another object)

@@ -162,17 +162,6 @@ def _build_from_data(d: dict) -> tb.Scene:
     return s
 
 
-def _same(a, b) -> bool:
-    """Deep equality of nested dicts/lists/arrays (exact)."""
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.array_equal(np.asarray(a), np.asarray(b))
-    return a == b
-
-
 @pytest.mark.parametrize("name", ["squeezer-testset", "squeezer"])
 def test_builder_gives_the_same_model_as_the_file(name):
     built = _build_from_data(_data(name))
@@ -180,7 +169,7 @@ def test_builder_gives_the_same_model_as_the_file(name):
     assert built.to_dict() == loaded.to_dict()
     assert built.content_hash() == loaded.content_hash()
     a, b = compile_scene(built), compile_scene(loaded)
-    assert _same(a.model, b.model)
+    assert a.model == b.model
     assert np.array_equal(a.q0, b.q0) and np.array_equal(a.v0, b.v0)
     assert a.breakpoints == b.breakpoints
 
@@ -221,7 +210,7 @@ def test_toml_round_trip(make, tmp_path):
     assert back.to_dict() == s.to_dict()
     assert back.to_toml() == text
     assert back.content_hash() == s.content_hash()
-    assert _same(compile_scene(back).model, compile_scene(s).model)
+    assert compile_scene(back).model == compile_scene(s).model
     path = tmp_path / "scene.toml"
     path.write_text(text)
     assert tb.load_scene(path).to_dict() == s.to_dict()

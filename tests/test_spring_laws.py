@@ -277,7 +277,7 @@ def test_the_core_refuses_a_drive_law_that_reads_a_springs_slots():
 
     def model(slot: int):
         m = _core.Model(2, [0.0, -9.81, 0.0])
-        m.add_body("b", False, 1.0, 0.1, np.zeros((3, 3)))
+        m.add_body("b", False, 1.0, 0.1, [0.0] * 9)
         m.add_joint("hinge", _core.joint_types["revolute/2"][0], -1, 0, [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [])
         m.add_probe(2, 0, 1)  # the hinge's angle (statelaw.PROBE_KINDS["joint_q"])
         m.add_law(law["seg_t0"], law["seg_begin"], law["op"], law["arg"], [slot])

@@ -75,7 +75,7 @@ void bind_model(py::module_& m) {
       .def_readonly("s", &PointForce::s)
       .def_property_readonly("law", [](const PointForce& f) { return arr(f.law); });
   py::class_<Model>(m, "Model")
-      .def(py::init<int, const Vec3&>(), py::arg("dim"), py::arg("gravity"))
+      .def(py::init<int, const Arr3&>(), py::arg("dim"), py::arg("gravity"))
       .def("add_input", &Model::add_input, py::arg("value"))
       .def("add_probe", &Model::add_probe, py::arg("kind"), py::arg("index"), py::arg("comp"))
       .def("add_law", &Model::add_law, py::arg("seg_t0"), py::arg("seg_begin"), py::arg("op"), py::arg("arg"),
@@ -93,6 +93,9 @@ void bind_model(py::module_& m) {
       .def("add_force", &Model::add_force, py::arg("name"), py::arg("body"), py::arg("s"), py::arg("laws"))
       .def("add_actuator", &Model::add_actuator, py::arg("name"), py::arg("joint"), py::arg("kind"), py::arg("law"))
       .def("finalize", &Model::finalize)
+      .def("__eq__", [](const Model& a, const Model& b) { return a == b; }, py::is_operator())
+      .def("body_layout", &Model::body_layout)
+      .def("joint_rows", &Model::joint_rows)
       .def_readonly("finalized", &Model::finalized)
       .def_readonly("dim", &Model::dim)
       .def_readonly("gravity", &Model::gravity)
@@ -120,8 +123,7 @@ py::array_t<double> row_values(DaeSystem& s, const double* q, const double* v, d
   update_frames(s.model, s.data, q, v);
   eval_joints(s.model, s.data, t);
   py::array_t<double> out(s.model.nc);
-  for (size_t j = 0; j < s.model.joints.size(); ++j)
-    for (int r = 0; r < s.model.joints[j].rows; ++r) out.mutable_at(s.model.joints[j].row + r) = (s.data.joints[j].*field)[r];
+  joint_row_values(s.model, s.data, field, out.mutable_data());
   return out;
 }
 
@@ -347,10 +349,10 @@ void bind_system(py::module_& m) {
       .def("constraint_jacobian",
            [](DaeSystem& s, DArr q) {
              py::array_t<double> G({s.model.nc, s.model.nv});
-             auto g = G.mutable_unchecked<2>();
-             for (int i = 0; i < s.model.nc; ++i)
-               for (int k = 0; k < s.model.nv; ++k) g(i, k) = 0.0;
-             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) { g(r, c) += x; });
+             double* g = G.mutable_data();
+             std::fill(g, g + G.size(), 0.0);
+             const int nv = s.model.nv;
+             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) { g[r * nv + c] += x; });
              return G;
            })
       .def("constraint_jacobian_coo",

@@ -211,6 +211,11 @@ void add_GT(const Model& m, const Data& d, const double* w, double scale, double
   }
 }
 
+void joint_row_values(const Model& m, const Data& d, double (JointEval::*field)[kMaxJointRows], double* out) {
+  for (size_t j = 0; j < m.joints.size(); ++j)
+    for (int r = 0; r < m.joints[j].rows; ++r) out[m.joints[j].row + r] = (d.joints[j].*field)[r];
+}
+
 void apply_G(const Model& m, const Data& d, const double* u, double* out) {
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];

@@ -125,6 +125,7 @@ def _pt(p) -> list[float]:
     return p + [0.0] * (3 - len(p))
 
 
+_NO_INERTIA = (0.0,) * 9  # Model.add_body's inertia3 of a planar body or a particle
 COMPILED_CACHE = 32  # compiled scenes kept (least recently used first out)
 # Scenes with more bodies than this are refused before they are compiled (issue 17, hostile
 # sizes): compiling and checking costs about 0.1 ms and 5 kB a body (measured: chain-20000 in
@@ -231,7 +232,7 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     spatial = scene.dimension == 3
     core = _core.Model(scene.dimension, _pt(scene.gravity))
     for b in scene.bodies:
-        J = np.zeros((3, 3)) if b.is_particle or not spatial else np.asarray(inertia_matrix(b.inertia), float)
+        J = _NO_INERTIA if b.is_particle or not spatial else [x for row in inertia_matrix(b.inertia) for x in row]
         core.add_body(b.name, b.is_particle, float(b.mass), 0.0 if b.is_particle or spatial else float(b.inertia), J)
     axes = {}  # joint -> its axis frames (the motions on it take them too)
     for j in scene.joints:
@@ -299,12 +300,11 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
     for p in probes:  # the probes before the laws that read them (model.hpp)
         core.add_probe(*p)
     for c, ids in zip(laws, law_vars, strict=True):
-        arrays = c.to_arrays()
-        core.add_law(arrays["seg_t0"], arrays["seg_begin"], arrays["op"], arrays["arg"], ids)
+        core.add_law(*c.to_lists(), ids)
     core.finalize()
     # the layout is the core's (Model::finalize): each body's offsets, each joint's rows
-    layout = [(b.iq, b.nq, b.iv, b.nv) for b in core.bodies]
-    q0, v0 = np.empty(core.nq), np.empty(core.nv)
+    layout = [tuple(r) for r in core.body_layout()]
+    q0l, v0l = [0.0] * core.nq, [0.0] * core.nv
     for b, (iq, nq, iv, nv) in zip(scene.bodies, layout, strict=True):
         if b.is_particle:
             q, v = list(b.position), list(b.velocity)
@@ -312,10 +312,11 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
             q, v = [*b.position, *_unit(b.orientation)], [*b.velocity, *b.angular_velocity]
         else:
             q, v = [*b.position, b.angle], [*b.velocity, b.angular_velocity]
-        q0[iq:iq + nq], v0[iv:iv + nv] = q, v
-    elements = core.joints
-    rows = [(j.row, j.rows) for j in elements[:len(scene.joints)]]
-    motion_rows = [(mo.name, j.row) for mo, j in zip(scene.motions, elements[len(scene.joints):], strict=True)]
+        q0l[iq:iq + nq], v0l[iv:iv + nv] = q, v
+    q0, v0 = np.array(q0l, float), np.array(v0l, float)
+    elements = core.joint_rows()  # the joints', then the motions'
+    rows = [tuple(r) for r in elements[:len(scene.joints)]]
+    motion_rows = [(mo.name, r) for mo, (r, _) in zip(scene.motions, elements[len(scene.joints):], strict=True)]
     bps: dict[float, bool] = {}
     for c in laws:
         for bp in c.breakpoints:

@@ -124,17 +124,20 @@ class CompiledLaw:
             out.append(Breakpoint(tb, jump))
         return out
 
+    def to_lists(self) -> tuple[list, list, list, list]:
+        """The arrays of the C++ TimeLaw (timefn.hpp) as lists: seg_t0, seg_begin, op, arg (what
+        the core's Model.add_law takes at the least cost)."""
+        begin = [0]
+        for p in self.programs:
+            begin.append(begin[-1] + len(p))
+        flat = [x for p in self.programs for x in p]
+        return [float(t) for t in self.seg_t0], begin, [o for o, _ in flat], [float(a) for _, a in flat]
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         """The arrays of the C++ TimeLaw (timefn.hpp): seg_t0, seg_begin, op, arg."""
-        begin = np.zeros(self.nseg + 1, dtype=np.int32)
-        begin[1:] = np.cumsum([len(p) for p in self.programs])
-        flat = [x for p in self.programs for x in p]
-        return {
-            "seg_t0": np.asarray(self.seg_t0, dtype=np.float64),
-            "seg_begin": begin,
-            "op": np.asarray([o for o, _ in flat], dtype=np.int32),
-            "arg": np.asarray([a for _, a in flat], dtype=np.float64),
-        }
+        seg_t0, begin, op, arg = self.to_lists()
+        return {"seg_t0": np.asarray(seg_t0, dtype=np.float64), "seg_begin": np.asarray(begin, dtype=np.int32),
+                "op": np.asarray(op, dtype=np.int32), "arg": np.asarray(arg, dtype=np.float64)}
 
     def to_core(self):
         """The C++ object (_core.TimeLaw) of this law."""

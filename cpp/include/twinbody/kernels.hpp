@@ -19,6 +19,9 @@ void add_GT(const Model& m, const Data& d, const double* w, double scale, double
 // out(nc) = G u                    (u: nv)
 void apply_G(const Model& m, const Data& d, const double* u, double* out);
 
+// Data.joints => out(nc): one per-row quantity of every joint (&JointEval::C, Cd or gamma)
+void joint_row_values(const Model& m, const Data& d, double (JointEval::*field)[kMaxJointRows], double* out);
+
 // (frames, w, u) => joint second-order blocks of joint j (w: that joint's rows, u: nv vector or null)
 void joint_second(const Model& m, const Data& d, int j, const double* w, const double* u, JointSecond& o);
 

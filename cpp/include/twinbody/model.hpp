@@ -3,6 +3,7 @@
 // to one by bind_system.cpp: names resolved to indices, ground = kGround = -1), then finalize();
 // every kernel takes `const Model&`.
 #pragma once
+#include <array>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -94,6 +95,8 @@ struct PointForce {
   int law[3] = {-1, -1, -1};
 };
 
+using Arr3 = std::array<double, 3>;
+
 struct Model {
   int dim = 2;
   std::vector<Body> bodies;
@@ -116,27 +119,30 @@ struct Model {
   // checks its own indices and names the element it refuses. finalize() then checks what the
   // elements refer to (laws, a spring's own slots) and computes the layout.
   Model() = default;
-  Model(int dim, const Vec3& gravity);
+  Model(int dim, const Arr3& gravity);
   void add_input(double value);  // input k: the k-th call (a probe of kind Input reads it)
   void add_probe(int kind, int index, int comp);
   void add_law(std::vector<double> seg_t0, std::vector<int> seg_begin, std::vector<int> op, std::vector<double> arg,
                std::vector<int> vars);
-  // particle: no inertia (inertia, inertia3 ignored); else planar inertia, or spatial inertia3
-  void add_body(const std::string& name, bool particle, double mass, double inertia, const Eigen::Matrix3d& inertia3);
+  // particle: no inertia (inertia, inertia3 ignored); else planar inertia, or spatial inertia3 (row
+  // by row). Vectors come as plain arrays (Arr3: what Python's lists convert to at the least cost).
+  void add_body(const std::string& name, bool particle, double mass, double inertia, const std::array<double, 9>& inertia3);
   // returns the joint's index; par: the type's parameters (at most 8, joints/meta.hpp)
-  int add_joint(const std::string& name, int type, int body0, int body1, const Vec3& s0, const Vec3& s1,
+  int add_joint(const std::string& name, int type, int body0, int body1, const Arr3& s0, const Arr3& s1,
                 const std::vector<double>& par);
   // the axis frames of joint j (spatial joints and planar axis joints, model.py _axis_frames)
-  void set_joint_axes(int j, const Vec3& u0, const Vec3& u1, const Vec3& n0, const Vec3& n1, const Vec3& m1);
-  void add_spring(const std::string& name, int body0, int body1, const Vec3& s0, const Vec3& s1, double k, double c,
+  void set_joint_axes(int j, const Arr3& u0, const Arr3& u1, const Arr3& n0, const Arr3& n1, const Arr3& m1);
+  void add_spring(const std::string& name, int body0, int body1, const Arr3& s0, const Arr3& s1, double k, double c,
                   double L0, int length_law, int law);
-  void add_torque(const std::string& name, int body, int reaction, int law, const Vec3& axis);
-  void add_force(const std::string& name, int body, const Vec3& s, const std::vector<int>& laws);
+  void add_torque(const std::string& name, int body, int reaction, int law, const Arr3& axis);
+  void add_force(const std::string& name, int body, const Arr3& s, const std::vector<int>& laws);
   void add_actuator(const std::string& name, int joint, int kind, int law);
 
   // checks, then the layout: each body's offsets iq, iv (and inorm) and sizes, each joint's rows
   // (the one place the coordinate layout is computed: Python reads it back), the mass diagonal
   void finalize();
+  std::vector<std::array<int, 4>> body_layout() const;  // (iq, nq, iv, nv) per body
+  std::vector<std::array<int, 2>> joint_rows() const;   // (first row, rows) per joint, motions last
   bool finalized = false;
   // this model, for a system to copy: throws unless finalize() ran after the last element
   const Model& ready(const char* system) const {
@@ -159,5 +165,8 @@ struct Model {
     return false;
   }
 };
+
+// every element and number the same, exactly (two compilations of one scene)
+bool operator==(const Model& a, const Model& b);
 
 }  // namespace twinbody
