@@ -1,7 +1,8 @@
 """From a Scene to the numbers the C++ core holds (its Model), plus names and the initial state.
 
 Names are resolved to indices here, points to body-frame coordinates, drive laws to compiled
-programs; the result is plain data (dicts, lists, arrays), so it pickles and crosses processes.
+programs, and the core's Model is built through its builder (cpp/include/twinbody/model.hpp, one
+call per element: the model's one description); the systems of both paths copy it.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from . import _core
 from .errors import SceneError
-from .scenes.elements import AXIS_JOINTS, CENTRE, GROUND, JOINT_FIELDS, MOTION_COORDINATES, inertia_matrix
+from .scenes.elements import AXIS_JOINTS, BODY_SIZES, CENTRE, GROUND, JOINT_FIELDS, MOTION_COORDINATES, inertia_matrix
 from .scenes.scene import Scene
 from .statelaw import INPUT, OWN_PROBES, PROBE_KINDS, input_value, resolve, spring_names
 from .timelaw import CompiledLaw, compile_law, derivative
@@ -25,7 +26,7 @@ FORMULATIONS = {"ggl": 0, "index1": 1, "index3": 2}
 @dataclass
 class CompiledScene:
     scene: Scene
-    model: dict                      # the dict _core.DaeSystem / the explicit stepper take
+    model: _core.Model               # the core's model (model.hpp), what _core.DaeSystem / ExplicitSystem copy
     laws: list[CompiledLaw]
     q0: np.ndarray
     v0: np.ndarray
@@ -36,8 +37,8 @@ class CompiledScene:
     drive_names: list[str]          # torques, then actuators, then motions
     breakpoints: list[tuple[float, bool]] = field(default_factory=list)  # (time, is_jump), sorted
     body_kinds: list[str] = field(default_factory=list)  # "rigid" or "particle", per body
-    # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (the C++
-    # Model::finalize() layout: planar rigid 3/3, spatial rigid 7/6, particle dim/dim)
+    # (iq, nq, iv, nv) per body: where its coordinates sit in q and its velocities in v (read from
+    # the core's Model: Model::finalize() computes the layout, model.hpp body_size the sizes)
     body_layout: list[tuple[int, int, int, int]] = field(default_factory=list)
     # (name, constraint row) per [[motion]]: its one row follows the joints' rows
     motion_rows: list[tuple[str, int]] = field(default_factory=list)
@@ -124,6 +125,7 @@ def _pt(p) -> list[float]:
     return p + [0.0] * (3 - len(p))
 
 
+_NO_INERTIA = (0.0,) * 9  # Model.add_body's inertia3 of a planar body or a particle
 COMPILED_CACHE = 32  # compiled scenes kept (least recently used first out)
 # Scenes with more bodies than this are refused before they are compiled (issue 17, hostile
 # sizes): compiling and checking costs about 0.1 ms and 5 kB a body (measured: chain-20000 in
@@ -172,9 +174,8 @@ def check_scene_size(scene: Scene) -> None:
     if n <= MAX_BODIES:
         return
     dim = scene.dimension
-    particles = sum(b.kind == "particle" for b in scene.bodies)
-    nq = dim * particles + (n - particles) * (3 if dim == 2 else 7)
-    nv = dim * particles + (n - particles) * (3 if dim == 2 else 6)
+    sizes = [BODY_SIZES["particle" if b.kind == "particle" else "rigid", dim] for b in scene.bodies]
+    nq, nv = sum(n for n, _ in sizes), sum(n for _, n in sizes)
     types = Counter(j.type for j in scene.joints)
     nc = sum(_core.joint_types.get(f"{t}/{dim}", (0, 0))[1] * k for t, k in types.items())
     row = 8 * (1 + 2 * (nq + nv + 2 * nc + 2))  # an MBD output in memory: t, y, y' (GGL: 2 multipliers a row)
@@ -229,32 +230,18 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         return len(laws) - 1
 
     spatial = scene.dimension == 3
-    q0l: list[float] = []
-    v0l: list[float] = []
-    layout = []
+    core = _core.Model(scene.dimension, _pt(scene.gravity))
     for b in scene.bodies:
-        iq, iv = len(q0l), len(v0l)
-        if b.is_particle:
-            q0l += list(b.position)
-            v0l += list(b.velocity)
-        elif spatial:
-            q0l += [*b.position, *_unit(b.orientation)]
-            v0l += [*b.velocity, *b.angular_velocity]
-        else:
-            q0l += [*b.position, b.angle]
-            v0l += [*b.velocity, b.angular_velocity]
-        layout.append((iq, len(q0l) - iq, iv, len(v0l) - iv))
-    q0, v0 = np.array(q0l, float), np.array(v0l, float)
-
-    joints, motion_joints = [], []
+        J = _NO_INERTIA if b.is_particle or not spatial else [x for row in inertia_matrix(b.inertia) for x in row]
+        core.add_body(b.name, b.is_particle, float(b.mass), 0.0 if b.is_particle or spatial else float(b.inertia), J)
+    axes = {}  # joint -> its axis frames (the motions on it take them too)
     for j in scene.joints:
         key = f"{j.type}/{scene.dimension}"
         if key not in _core.joint_types:
             raise SceneError(f"joint type {j.type!r} is not available in {scene.dimension}-D scenes",
                              path=f"joint {j.name!r}.type")
-        type_id, _rows = _core.joint_types[key]
         s0, s1 = _pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2))
-        jd = {"name": j.name, "type": type_id, "body": [bidx[j.body1], bidx[j.body2]], "s": [s0, s1], "par": []}
+        par = []
         if "length" in JOINT_FIELDS[scene.dimension][j.type]["optional"]:  # par[0]: default the initial distance
             L_init = float(np.linalg.norm(_world(scene, j.body2, s1) - _world(scene, j.body1, s0)))
             length = L_init if j.length is None else float(j.length)
@@ -262,14 +249,15 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
                 raise SceneError(f"the two points of {j.type} joint {j.name!r} coincide at t = 0: give a "
                                  "positive length (a rod of zero length has no direction)",
                                  path=f"joint {j.name!r}.length")
-            jd["par"] = [length]
+            par = [length]
+        k = core.add_joint(j.name, _core.joint_types[key][0], bidx[j.body1], bidx[j.body2], s0, s1, par)
         if spatial or j.type in AXIS_JOINTS[2]:
-            jd.update(_axis_frames(scene, j))
-        joints.append(jd)
+            axes[j.name] = _axis_frames(scene, j)
+            core.set_joint_axes(k, *axes[j.name])
     jidx = {j.name: i for i, j in enumerate(scene.joints)}
     for i, mo in enumerate(scene.motions):  # one row each, after the joints' (joints/motion.hpp)
-        base = dict(joints[jidx[mo.joint]])
-        coordinate = mo.coordinate or MOTION_COORDINATES[scene.dimension][scene.joints[jidx[mo.joint]].type][0]
+        j = scene.joints[jidx[mo.joint]]
+        coordinate = mo.coordinate or MOTION_COORDINATES[scene.dimension][j.type][0]
         path = f"motion[{i}].value"
         L = compile_law(mo.value, path=path)  # never under the startup ramp: a ramp would make its rate jump
         off = file_offset(mo.joint, 0 if coordinate == "translation" else 1)
@@ -277,10 +265,11 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
         rate = derivative(L)
         laws.extend([L, rate, derivative(rate)])
         law_vars.extend([[], [], []])  # a motion's law is a function of t alone
-        motion_joints.append(dict(base, name=mo.name, type=_core.joint_types[f"motion-{coordinate}/{scene.dimension}"][0],
-                                  par=[len(laws) - 3, len(laws) - 2, len(laws) - 1]))
-    joints += motion_joints
-    springs = []
+        k = core.add_joint(mo.name, _core.joint_types[f"motion-{coordinate}/{scene.dimension}"][0], bidx[j.body1],
+                           bidx[j.body2], _pt(scene.point(j.body1, j.point1)), _pt(scene.point(j.body2, j.point2)),
+                           [len(laws) - 3, len(laws) - 2, len(laws) - 1])
+        if j.name in axes:
+            core.set_joint_axes(k, *axes[j.name])
     for i, s in enumerate(scene.springs):
         s0, s1 = _pt(scene.point(s.body1, s.point1)), _pt(scene.point(s.body2, s.point2))
         L_init = float(np.linalg.norm(_world(scene, s.body2, s1) - _world(scene, s.body1, s0)))
@@ -295,36 +284,44 @@ def _compile(scene: Scene, *, startup_ramp: float | None, spring_ramp: float | N
             law_vars.append([])
             length_law = len(laws) - 1
         k, c = float(s.stiffness or 0.0), float(s.damping)
-        springs.append({"name": s.name, "body": [bidx[s.body1], bidx[s.body2]], "s": [s0, s1], "k": k, "c": c,
-                        "L0": L0, "length_law": length_law,
-                        "law": -1 if s.law is None else law(s.law, f"spring[{i}].law", names=spring_names(k, c))})
-    torques = [{"name": t.name, "body": bidx[t.body],
-                "reaction": bidx[t.reaction_body] if t.reaction_body else -1,
-                "law": law(t.value, f"torque[{i}].value", name=t.name), "axis": _pt(t.axis or [0.0, 0.0, 1.0])}
-               for i, t in enumerate(scene.torques)]
-    actuators = [{"name": a.name, "joint": jidx[a.joint], "kind": 0 if a.kind == "force" else 1,
-                  "law": law(a.value, f"actuator[{i}].value", name=a.name)} for i, a in enumerate(scene.actuators)]
-    forces = [{"name": f.name, "body": bidx[f.body], "s": _pt(scene.point(f.body, f.point)),
-               "law": [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)]}
-              for i, f in enumerate(scene.forces)]
-    model = {"dim": scene.dimension, "gravity": _pt(scene.gravity),
-             "laws": [dict(c.to_arrays(), vars=np.asarray(ids, np.int32)) for c, ids in zip(laws, law_vars, strict=True)],
-             "probes": [list(p) for p in probes], "inputs": list(inputs.values()),
-             "bodies": [{"name": b.name, "mass": float(b.mass), "kind": b.kind,
-                         "inertia": 0.0 if b.is_particle else
-                         (inertia_matrix(b.inertia) if spatial else float(b.inertia))} for b in scene.bodies],
-             "joints": joints, "springs": springs, "torques": torques, "forces": forces, "actuators": actuators}
-    rows, r = [], 0
-    for j in scene.joints:
-        n = _core.joint_types[f"{j.type}/{scene.dimension}"][1]
-        rows.append((r, n))
-        r += n
-    motion_rows = [(mo.name, r + i) for i, mo in enumerate(scene.motions)]
+        core.add_spring(s.name, bidx[s.body1], bidx[s.body2], s0, s1, k, c, L0, length_law,
+                        -1 if s.law is None else law(s.law, f"spring[{i}].law", names=spring_names(k, c)))
+    for i, t in enumerate(scene.torques):
+        core.add_torque(t.name, bidx[t.body], bidx[t.reaction_body] if t.reaction_body else -1,
+                        law(t.value, f"torque[{i}].value", name=t.name), _pt(t.axis or [0.0, 0.0, 1.0]))
+    for i, a in enumerate(scene.actuators):
+        core.add_actuator(a.name, jidx[a.joint], 0 if a.kind == "force" else 1,
+                          law(a.value, f"actuator[{i}].value", name=a.name))
+    for i, f in enumerate(scene.forces):
+        core.add_force(f.name, bidx[f.body], _pt(scene.point(f.body, f.point)),
+                       [law(v, f"force[{i}].value[{k}]") for k, v in enumerate(f.value)])
+    for value in inputs.values():
+        core.add_input(value)
+    for p in probes:  # the probes before the laws that read them (model.hpp)
+        core.add_probe(*p)
+    for c, ids in zip(laws, law_vars, strict=True):
+        core.add_law(*c.to_lists(), ids)
+    core.finalize()
+    # the layout is the core's (Model::finalize): each body's offsets, each joint's rows
+    layout = [tuple(r) for r in core.body_layout()]
+    q0l, v0l = [0.0] * core.nq, [0.0] * core.nv
+    for b, (iq, nq, iv, nv) in zip(scene.bodies, layout, strict=True):
+        if b.is_particle:
+            q, v = list(b.position), list(b.velocity)
+        elif spatial:
+            q, v = [*b.position, *_unit(b.orientation)], [*b.velocity, *b.angular_velocity]
+        else:
+            q, v = [*b.position, b.angle], [*b.velocity, b.angular_velocity]
+        q0l[iq:iq + nq], v0l[iv:iv + nv] = q, v
+    q0, v0 = np.array(q0l, float), np.array(v0l, float)
+    elements = core.joint_rows()  # the joints', then the motions'
+    rows = [tuple(r) for r in elements[:len(scene.joints)]]
+    motion_rows = [(mo.name, r) for mo, (r, _) in zip(scene.motions, elements[len(scene.joints):], strict=True)]
     bps: dict[float, bool] = {}
     for c in laws:
         for bp in c.breakpoints:
             bps[bp.t] = bps.get(bp.t, False) or bp.is_jump
-    return CompiledScene(source, model, laws, q0, v0, [b.name for b in scene.bodies],
+    return CompiledScene(source, core, laws, q0, v0, [b.name for b in scene.bodies],
                          [j.name for j in scene.joints], rows, [s.name for s in scene.springs],
                          [t.name for t in scene.torques] + [a.name for a in scene.actuators]
                          + [mo.name for mo in scene.motions], sorted(bps.items()),
@@ -430,8 +427,8 @@ def _perpendicular(u: np.ndarray) -> np.ndarray:
     return n / np.linalg.norm(n)
 
 
-def _axis_frames(scene: Scene, j) -> dict:
-    """Axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp;
+def _axis_frames(scene: Scene, j) -> tuple[np.ndarray, ...]:
+    """(u0, u1, n0, n1, m1): axis u_k and reference vectors n_k in each body frame, and body-1's m1 (see spatial_joints.hpp;
     planar joints: prismatic2d.hpp). The reference n is the joint's axis2 where it has one (a second
     axis, world frame at t = 0), else the body axis least aligned with u."""
     R0, R1 = body_rotation(scene, j.body1), body_rotation(scene, j.body2)
@@ -445,7 +442,7 @@ def _axis_frames(scene: Scene, j) -> dict:
     u0, u1 = R0.T @ uw, R1.T @ uw
     if scene.dimension == 2:  # planar (prismatic2d.hpp): m1 along the in-plane normal z x u at t = 0
         z = np.array([0.0, 0.0, 1.0])
-        return {"u": [list(u0), list(u1)], "n": [list(z), list(z)], "m1": list(R1.T @ (R0 @ np.cross(z, u0)))}
+        return u0, u1, z, z, R1.T @ (R0 @ np.cross(z, u0))
     if getattr(j, "axis2", None) is not None:
         nw = np.asarray(_pt(j.axis2), float)
         if abs(nw @ uw) > 1e-9 * np.linalg.norm(nw):
@@ -457,4 +454,4 @@ def _axis_frames(scene: Scene, j) -> dict:
     else:
         n0, n1 = _perpendicular(u0), _perpendicular(u1)
     m1 = R1.T @ (R0 @ np.cross(u0, n0))
-    return {"u": [list(u0), list(u1)], "n": [list(n0), list(n1)], "m1": list(m1)}
+    return u0, u1, n0, n1, m1
