@@ -4,7 +4,9 @@ Newton iterations, the error against the oracle and the CPU of the whole ``tb.si
 median of --repeats), per formulation, rtol and setting:
 
 * max order 3 / 4 (IDA's default and maximum: 5);
-* the initial step (IDA's own estimate by default; also after the two restarts at the law jumps);
+* the first step at the start and the two restarts at the law jumps: IDA's own (0.5 / |y'|_wrms,
+  the default), the estimate of ida_backends.first_step (the order-1 local error at half the
+  error test's bound), fixed steps;
 * the nonlinear solver's convergence coefficient (IDASetNonlinConvCoef, default 0.33);
 * the Jacobian's reuse (IDASetDeltaCjLSetup, default 0.25: a new Jacobian when cj changed by more).
 
@@ -27,6 +29,7 @@ from twinbody.solvers import ida_backends  # noqa: E402
 
 SETTINGS = [  # (label, simulate options, native tuning)
     ("default", {}, {}),
+    ("first step estimated", {}, {"init_step": "estimate"}),
     ("max order 4", {"max_order": 4}, {}),
     ("max order 3", {"max_order": 3}, {}),
     ("initial step 1e-6", {}, {"init_step": 1e-6}),

@@ -225,7 +225,8 @@ def test_sparse_is_our_sparse_lu_with_the_native_driver():
     assert np.max(np.abs(nat.q[-1] - sks.q[-1])) < 1e-5
 
 
-@pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"init_step": 1e-4}])
+@pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"init_step": 1e-4},
+                                    {"init_step": "estimate"}])
 def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     """ida_backends.TUNING (benchmarks/ida_options.py) reaches IDA: with each setting the robot's
     counts differ from the default run's (identical counts would mean the setting was dropped),
@@ -237,6 +238,49 @@ def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     counts = ("steps", "residual_evals", "jacobian_evals")
     assert [res.stats[k] for k in counts] != [ref.stats[k] for k in counts]
     np.testing.assert_allclose(res.body("body3").position, ref.body("body3").position, rtol=0, atol=100 * 1e-7)
+
+
+def _start(scene: str, rtol: float, formulation: str = "index1"):
+    """(system, y0, yp0, atol) of a scene's consistent start, as solvers/ida.py builds them."""
+    from twinbody.model import FORMULATIONS, compile_scene
+    from twinbody.solvers import ida
+
+    cs = compile_scene(tb.load_scene(scene))
+    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)
+    L = sys.layout
+    q, v, a, lam = ida.consistent_state(sys, cs, 0.0, cs.q0, cs.v0)
+    y0, yp0 = ida._pack(sys, 0.0, q, v, a, lam)
+    atol = ida.absolute_tolerances(cs, sys, rtol, None, 1.0)
+    atol[L["il"]:L["il"] + sys.nc] = ida.ALGEBRAIC_ATOL
+    return sys, y0, yp0, atol
+
+
+def test_first_step_puts_the_order_one_error_at_half_the_bound():
+    """The estimated first step (ida_backends.first_step, init_step="estimate") is the h at which the
+    order-1 local error h^2 y'' has weighted RMS norm 1/2 in IDA's error weights. Pendulum released
+    at rest from the horizontal: y'' is known exactly (the positions' y'' is the acceleration
+    (0, -g), the velocities' y'' the jerk, 0 at rest: every term of it carries the angular rate; the
+    rod's multiplier is out of the test), so h = (0.5 / |(0, -g, 0, 0, 0) w|_rms)^(1/2). The estimate
+    takes y'' from one backward-Euler correction at IDA's own step delta = 0.5 / |y'|_wrms ~ 6e-8 s: its
+    error is O(delta y'''/y'') = 0 here, O(delta^2) ~ 1e-15 and rounding of the residual (1e-16
+    of terms ~ g, against a residual ~ delta g): ~1e-8 relative, so 1e-6. And it scales as
+    sqrt(rtol) (weights ~ 1/rtol, atol ~ rtol): on the robot, rtol 1e-10 against 1e-8 gives 1/10
+    within the O(delta) terms (delta < 1e-8 s against the motion's ~0.1 s: 1e-3 is ample)."""
+    sys, y0, yp0, atol = _start("pendulum", 1e-6)
+    w = 1.0 / (1e-6 * np.abs(y0) + atol)
+    ydd = np.zeros(sys.n)
+    ydd[sys.layout["iq"] + 1] = -9.81
+    exact = np.sqrt(0.5 / np.sqrt(np.mean((ydd * w) ** 2)))
+    h = ida_backends.first_step(sys, 0.0, y0, yp0, 1e-6, atol, "estimate")
+    assert h == pytest.approx(exact, rel=1e-6)
+    assert ida_backends.first_step(sys, 0.0, y0, yp0, 1e-6, atol, 0.0) == 0.0  # the default: IDA's own
+    hs = []
+    for r in (1e-8, 1e-10):
+        s, y, yp, at = _start("robot", r)
+        hs.append(ida_backends.first_step(s, 0.0, y, yp, r, at, "estimate"))
+    h8, h10 = hs
+    assert h10 / h8 == pytest.approx(0.1, rel=1e-3)
+    assert 1e-8 < h10 < h8 < 1e-4
 
 
 def test_sparsity_pattern_is_kept_by_the_compiled_scene():

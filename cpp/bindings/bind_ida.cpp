@@ -43,11 +43,22 @@ void bind_ida(py::module_& m) {
   m.def("ida_live_objects", &IdaNative::live_objects,
         "SUNDIALS objects the native drivers made and have not freed (0 when no driver is alive)");
 
+  m.def(
+      "ida_initial_step",
+      [](DaeSystem& sys, double t, const DArr& y, const DArr& yp, double rtol, const DArr& atol) {
+        const int n = sys.layout.n;
+        if (y.size() != n || yp.size() != n || atol.size() != n)
+          throw std::invalid_argument("ida_initial_step: y, yp, atol of length n");
+        return sys.initial_step(t, y.data(), yp.data(), rtol, atol.data());
+      },
+      py::arg("system"), py::arg("t"), py::arg("y"), py::arg("yp"), py::arg("rtol"), py::arg("atol"),
+      "IDA's first step at a consistent (t, y, y'): the order-1 local error h^2 y'' at half the error "
+      "test's bound (DaeSystem::initial_step); 0: let IDA estimate it");
+
   py::class_<IdaNative>(m, "IdaNative")
       .def(py::init([](DaeSystem& sys, double rtol, const DArr& atol, const DArr& id, bool suppress_alg, int max_order,
                        long max_num_steps, double max_step, double min_step, int linear_solver, double dcj,
-                       double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, double init_step,
-                       bool profile, const std::string& libdir) {
+                       double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, bool profile, const std::string& libdir) {
              IdaOptions o;
              o.rtol = rtol;
              o.atol = vec(atol);
@@ -63,21 +74,21 @@ void bind_ida(py::module_& m) {
              o.eta_min_fx = eta_min_fx;
              o.eta_max_fx = eta_max_fx;
              o.nonlin_conv_coef = nonlin_conv_coef;
-             o.init_step = init_step;
              o.profile = profile;
              return std::make_unique<IdaNative>(sys, o, libdir);
            }),
            py::arg("system"), py::arg("rtol"), py::arg("atol"), py::arg("id"), py::arg("suppress_alg"),
            py::arg("max_order"), py::arg("max_num_steps"), py::arg("max_step"), py::arg("min_step"),
            py::arg("linear_solver"), py::arg("dcj") = -1.0, py::arg("eta_min_fx") = -1.0,
-           py::arg("eta_max_fx") = -1.0, py::arg("nonlin_conv_coef") = -1.0, py::arg("init_step") = 0.0,
+           py::arg("eta_max_fx") = -1.0, py::arg("nonlin_conv_coef") = -1.0,
            py::arg("profile") = false, py::arg("libdir") = "",
            py::keep_alive<1, 2>())
       .def("init",
-           [](IdaNative& s, double t0, const DArr& y0, const DArr& yp0) {
+           [](IdaNative& s, double t0, const DArr& y0, const DArr& yp0, double h0) {
              if (y0.size() != s.n() || yp0.size() != s.n()) throw std::invalid_argument("init: y0, yp0 of length n");
-             return s.init(t0, y0.data(), yp0.data());
-           })
+             return s.init(t0, y0.data(), yp0.data(), h0);
+           },
+           py::arg("t0"), py::arg("y0"), py::arg("yp0"), py::arg("h0") = 0.0)
       .def("advance",
            [](IdaNative& s, const DArr& grid, int k, int kend, double tstop, py::array_t<double>& T,
               py::array_t<double>& Y, py::array_t<double>& YP, long row, bool monitor, double depth, double budget) {

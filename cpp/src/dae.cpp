@@ -6,6 +6,10 @@
 #include <string>
 
 #include "twinbody/dae_system.hpp"
+
+#include <Eigen/Dense>
+#include <Eigen/SparseLU>
+#include <cmath>
 #include "twinbody/forces_jacobian.hpp"
 
 namespace twinbody {
@@ -271,6 +275,55 @@ void DaeSystem::analyse_sparsity() {
     rowind.push_back(rc.first);
   }
   for (int c = 0; c < n; ++c) colptr[c + 1] += colptr[c];
+}
+
+double DaeSystem::initial_step(double t, const double* y, const double* yp, double rtol, const double* atol) {
+  const int n = layout.n;
+  Vec w(n), y1(n), r(n), r0(n), dy(n);
+  for (int i = 0; i < n; ++i) w[i] = 1.0 / (rtol * std::abs(y[i]) + atol[i]);
+  const auto wrms = [&](const double* v) {
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) s += (v[i] * w[i]) * (v[i] * w[i]);
+    return std::sqrt(s / n);
+  };
+  const double ypnorm = wrms(yp);
+  if (!(ypnorm > 0.0) || !std::isfinite(ypnorm)) return 0.0;
+  double delta = 0.5 / ypnorm;
+  // the Newton matrix: dense LU up to kDense unknowns, else the sparse LU on the fixed pattern
+  constexpr int kDense = 300;
+  if (n > kDense && colptr.empty()) analyse_sparsity();
+  // F at the start itself: what the start leaves of its rows (an assembly's 1e-12) is not y''
+  dae_residual(model, data, layout, t, y, yp, r0.data());
+  for (int pass = 0; pass < 2; ++pass) {
+    for (int i = 0; i < n; ++i) y1[i] = y[i] + delta * yp[i];
+    dae_residual(model, data, layout, t + delta, y1.data(), yp, r.data());
+    r -= r0;
+    if (n <= kDense) {
+      Eigen::MatrixXd J = Eigen::MatrixXd::Zero(n, n);
+      DenseColAcc acc{J.data(), n};
+      dae_jacobian(model, data, layout, t + delta, y1.data(), yp, 1.0 / delta, acc);
+      dy = J.partialPivLu().solve(-r);
+    } else {
+      std::vector<double> x(rowind.size(), 0.0);
+      SparseAcc acc{colptr.data(), rowind.data(), x.data()};
+      dae_jacobian(model, data, layout, t + delta, y1.data(), yp, 1.0 / delta, acc);
+      const Eigen::Map<const Eigen::SparseMatrix<double>> J(n, n, static_cast<long>(x.size()), colptr.data(),
+                                                            rowind.data(), x.data());
+      Eigen::SparseLU<Eigen::SparseMatrix<double>> lu(J);
+      if (lu.info() != Eigen::Success) return 0.0;
+      dy = lu.solve(-r);
+    }
+    const double e = wrms(dy.data());
+    if (!(e > 0.0) || !std::isfinite(e)) return 0.0;
+    const double h = delta * std::sqrt(0.5 / e);
+    // Once more at delta = h where the first pass was past the range where dy ~ delta^2 y'' (h <
+    // delta), and always on GGL and index 3: their J(cj) has a condition ~ cj^2 (index 2 and 3
+    // rows), so at IDA's own delta (~1e-9 s at rtol 1e-8) the solve leaves dy at the level of its
+    // rounding (two starts 1e-12 apart gave 2.6e-5 and 2.1e-5 s); index 1's ~ cj leaves 1e-7.
+    if (pass == 1 || (h >= delta && layout.form == Formulation::Index1)) return h;
+    delta = h;
+  }
+  return delta;
 }
 
 std::vector<int> DaeSystem::kinematic_unknowns() const {

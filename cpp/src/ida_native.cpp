@@ -202,13 +202,14 @@ int IdaNative::jac_fn(double t, double cj, N_Vector yy, N_Vector yp, N_Vector, S
   return -1;
 }
 
-int IdaNative::init(double t0, const double* y0, const double* yp0) {
+int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
   message_.clear();
   std::copy(y0, y0 + n_, a_.N_VGetArrayPointer(yy_));
   std::copy(yp0, yp0 + n_, a_.N_VGetArrayPointer(yp_));
   steps_since_output_ = 0;
   if (initialized_) {  // IDAReInit zeroes IDA's counters
     before_ += raw_stats();
+    check(a_.IDASetInitStep(mem_, h0), "IDASetInitStep");
     return a_.IDAReInit(mem_, t0, yy_, yp_);
   }
   // the calls and their order of scikit-sundae's IDA._setup
@@ -222,7 +223,7 @@ int IdaNative::init(double t0, const double* y0, const double* yp0) {
   check(a_.IDASetMaxConvFails(mem_, 10), "IDASetMaxConvFails");
   check(a_.IDASetId(mem_, id_), "IDASetId");
   if (o_.suppress_alg) check(a_.IDASetSuppressAlg(mem_, 1), "IDASetSuppressAlg");
-  check(a_.IDASetInitStep(mem_, o_.init_step), "IDASetInitStep");
+  check(a_.IDASetInitStep(mem_, h0), "IDASetInitStep");
   check(a_.IDASetMinStep(mem_, o_.min_step), "IDASetMinStep");
   check(a_.IDASetMaxStep(mem_, o_.max_step), "IDASetMaxStep");
   check(a_.IDASetMaxOrd(mem_, o_.max_order), "IDASetMaxOrd");

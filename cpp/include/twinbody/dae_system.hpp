@@ -39,6 +39,16 @@ struct DaeSystem {
   // rows carry B^T mu, which couples the bodies: none), which the reduced dense solver eliminates
   // first (linsol_eigen.hpp). Not the energy integrals: their rows read every body's q.
   std::vector<int> kinematic_unknowns() const;
+  // A first step for IDA at a consistent (t, y, y'): the h at which the first (order-1) step's
+  // local error y(t + h) - (y + h y') ~ h^2 y'' has weighted RMS norm 1/2 in IDA's error weights
+  // 1/(rtol |y| + atol) (algebraic components, atol 1e10, count as nothing). y'' (and the
+  // multipliers' rates) from one backward-Euler Newton correction of size delta from the
+  // predictor: J(1/delta) dy = -(F(t + delta, y + delta y', y') - F(t, y, y')) (less what the
+  // start leaves of its rows, an assembly's 1e-12, which is no part of y''), dy = delta^2 y'' + O(delta^3),
+  // delta IDA's own first step 0.5 / |y'|_wrms, then (GGL, index 3, or h < delta) once more at
+  // delta = h (dae.cpp says why).
+  // Neither counted as residual or Jacobian calls. 0 where y' or y'' vanish (IDA's own estimate).
+  double initial_step(double t, const double* y, const double* yp, double rtol, const double* atol);
 };
 
 }  // namespace twinbody

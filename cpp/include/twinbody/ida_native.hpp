@@ -32,7 +32,6 @@ struct IdaOptions {
   LinearSolverKind linear_solver = LinearSolverKind::SundialsDense;
   double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
   double nonlin_conv_coef = -1.0;             // IDASetNonlinConvCoef when > 0 (IDA's default 0.33)
-  double init_step = 0.0;                     // IDASetInitStep (0: IDA's own estimate)
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
   bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
 };
@@ -60,8 +59,9 @@ class IdaNative {
   IdaNative(const IdaNative&) = delete;
   IdaNative& operator=(const IdaNative&) = delete;
 
-  // start, or restart after a discontinuity, at (t0, y0, yp0); returns IDA's flag
-  int init(double t0, const double* y0, const double* yp0);
+  // start, or restart after a discontinuity, at (t0, y0, yp0) with first step h0 (0: IDA's own
+  // estimate; DaeSystem::initial_step); returns IDA's flag
+  int init(double t0, const double* y0, const double* yp0, double h0);
 
   struct Advance {
     int k;           // the next output index

@@ -59,7 +59,8 @@ DONE, CANDIDATE, BUDGET = 0, 1, 2  # advance() statuses (< 0: IDA's failure flag
 PROFILE = False
 
 # benchmarks/ida_options.py sets this: IDA settings that users do not touch, passed to every native
-# integrator made (keys of NativeIntegrator: dcj, eta_fixed, nonlin_conv_coef, init_step)
+# integrator made (keys of NativeIntegrator: dcj, eta_fixed, nonlin_conv_coef, init_step: the first
+# step at every start, a number or "estimate", first_step)
 TUNING: dict = {}
 
 
@@ -154,6 +155,21 @@ def choose_backend(backend: str) -> str:
     return backend
 
 
+def first_step(sys, t0, y0, yp0, rtol, atol, init_step) -> float:
+    """IDA's first step at a start or restart: ``init_step`` (0: IDA's own estimate, 0.5 /
+    |y'|_wrms, which at tight tolerances starts near 1e-10 s and then takes ~20 doublings; > 0: that
+    step), or with ``"estimate"`` (TUNING, benchmarks/ida_options.py) the step at which the order-1
+    local error h^2 y'' is half the error test's bound (``_core.ida_initial_step``; y'' from a
+    backward-Euler correction). Measured (benchmarks/native_ida.md, "The first step"): on the
+    robot it cuts steps 10-25 % and Jacobians 30-40 % at a given rtol, but the error at that rtol
+    grows about as much (IDA's tiny first steps make the transients after each restart far more
+    accurate than the tolerance asks), so the CPU at a given error is unchanged within the noise;
+    hence not the default."""
+    if init_step == "estimate":
+        return _core.ida_initial_step(sys, float(t0), y0, yp0, float(rtol), atol)
+    return float(init_step)
+
+
 class NativeIntegrator:
     """IDA driven from C++ (twinbody._core.IdaNative)."""
 
@@ -164,15 +180,17 @@ class NativeIntegrator:
         ident = np.ones(n)
         if algebraic is not None:
             ident[np.asarray(algebraic, int)] = 0.0
-        self._ida = _core.IdaNative(sys, float(rtol), np.asarray(atol, float), ident, algebraic is not None,
+        self._rtol, self._atol, self._init_step = float(rtol), np.asarray(atol, float), init_step
+        self._ida = _core.IdaNative(sys, self._rtol, self._atol, ident, algebraic is not None,
                                     int(max_order), int(max_num_steps), float(max_step), float(min_step),
                                     _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]),
-                                    float(nonlin_conv_coef), float(init_step), PROFILE)
+                                    float(nonlin_conv_coef), PROFILE)
         self._scratch = Outputs(1, n)
         self._one = np.empty(1)
 
     def init(self, t0, y0, yp0) -> StepResult:
-        flag = self._ida.init(float(t0), y0, yp0)
+        h0 = first_step(self.sys, t0, y0, yp0, self._rtol, self._atol, self._init_step)
+        flag = self._ida.init(float(t0), y0, yp0, h0)
         return StepResult(flag >= 0, flag, self._ida.message or "IDA (re)initialized", float(t0), y0, yp0)
 
     def _failure(self, status: int, t: float) -> StepResult:
