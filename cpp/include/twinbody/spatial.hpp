@@ -23,8 +23,6 @@ template <class T>
 using M3 = Eigen::Matrix<T, 3, 3>;
 template <class T>
 using Q4 = Eigen::Matrix<T, 4, 1>;
-template <class T>
-using J36 = Eigen::Matrix<T, 3, 6>;  // Jacobian of a world vector with respect to (rdot, w_B)
 
 template <class T>
 M3<T> skew(const V3<T>& a) {
@@ -93,26 +91,30 @@ Frame<T> make_frame(const T* q, const T* v) {
   return f;
 }
 
-// A world vector attached to a body (a point or a direction) with its velocity Jacobian,
-// its rate and the velocity-product term Gdot v.
+// A world vector attached to a body (a point x = r + R s or a direction x = R s) with its rate
+// and the velocity-product term Gdot v. Its velocity Jacobian dx/d(rdot, w_B) = [delta I | -R [s]x]
+// is applied, not stored: g^T dx/d(rdot, w_B) = [delta g^T | (s x R^T g)^T] (add_gradient; 15
+// multiplications where building the 3 x 6 block and multiplying by it took 45).
 template <class T>
 struct Attached {
-  V3<T> x;       // world value
-  J36<T> J;      // d x / d(rdot, w_B)
-  V3<T> xd;      // rate
-  V3<T> Jdv;     // Gdot v
+  V3<T> x;         // world value
+  V3<T> xd;        // rate
+  V3<T> Jdv;       // Gdot v
+  V3<T> s;         // the body-frame vector
+  const M3<T>* R;  // the body's rotation (its Frame outlives the row evaluation)
+  bool point;
 };
 
 template <class T>
 Attached<T> point(const Frame<T>& f, const V3<T>& sB) {
   Attached<T> a;
-  const V3<T> Rs = f.R * sB;
-  a.x = f.r + Rs;
-  a.J.template leftCols<3>().setIdentity();
-  a.J.template rightCols<3>() = -f.R * skew(sB);
+  a.x = f.r + f.R * sB;
   const V3<T> wxs = f.w.cross(sB);
   a.xd = f.v + f.R * wxs;
   a.Jdv = f.R * f.w.cross(wxs);
+  a.s = sB;
+  a.R = &f.R;
+  a.point = true;
   return a;
 }
 
@@ -120,12 +122,26 @@ template <class T>
 Attached<T> vector(const Frame<T>& f, const V3<T>& uB) {
   Attached<T> a;
   a.x = f.R * uB;
-  a.J.template leftCols<3>().setZero();
-  a.J.template rightCols<3>() = -f.R * skew(uB);
   const V3<T> wxu = f.w.cross(uB);
   a.xd = f.R * wxu;
   a.Jdv = f.R * f.w.cross(wxu);
+  a.s = uB;
+  a.R = &f.R;
+  a.point = false;
   return a;
+}
+
+// the rate of a body point, r' + R (w x s) (what the power of a force at it needs)
+template <class T>
+V3<T> point_rate(const Frame<T>& f, const V3<T>& sB) {
+  return f.v + f.R * f.w.cross(sB);
+}
+
+// G += g^T dx/d(rdot, w_B) for a world gradient g of the attached vector a
+template <class T>
+void add_gradient(const Attached<T>& a, const V3<T>& g, Eigen::Matrix<T, 1, 6>& G) {
+  if (a.point) G.template head<3>() += g.transpose();
+  G.template tail<3>() += a.s.cross(V3<T>(a.R->transpose() * g)).transpose();
 }
 
 // One scalar constraint row and its derivatives with respect to the two bodies' velocities.
@@ -145,17 +161,22 @@ Row<T> dot(const Attached<T>& a, int body_a, const Attached<T>& b, int body_b) {
   r.gamma = -(b.x.dot(a.Jdv) + a.x.dot(b.Jdv) + T(2) * a.xd.dot(b.xd));
   r.G0.setZero();
   r.G1.setZero();
-  (body_a == 0 ? r.G0 : r.G1) += b.x.transpose() * a.J;
-  (body_b == 0 ? r.G0 : r.G1) += a.x.transpose() * b.J;
+  add_gradient(a, b.x, body_a == 0 ? r.G0 : r.G1);
+  add_gradient(b, a.x, body_b == 0 ? r.G0 : r.G1);
   return r;
 }
 
 // Difference of two attached vectors d = x1 - x0 (x0 on body 0, x1 on body 1), as an attached
-// quantity whose Jacobian is split by body.
+// quantity whose velocity Jacobian is the two vectors' (dd/dv0 = -dx0/dv0, dd/dv1 = dx1/dv1).
 template <class T>
 struct Diff {
   V3<T> x, xd, Jdv;
-  J36<T> J0, J1;  // dd/dv0, dd/dv1
+  Attached<T> x1, x0;
+  // G0 += -g^T dx0/dv0, G1 += g^T dx1/dv1
+  void add_gradient(const V3<T>& g, Eigen::Matrix<T, 1, 6>& G0, Eigen::Matrix<T, 1, 6>& G1) const {
+    spatial::add_gradient(x0, V3<T>(-g), G0);
+    spatial::add_gradient(x1, g, G1);
+  }
 };
 
 template <class T>
@@ -164,8 +185,8 @@ Diff<T> diff(const Attached<T>& x1, const Attached<T>& x0) {
   d.x = x1.x - x0.x;
   d.xd = x1.xd - x0.xd;
   d.Jdv = x1.Jdv - x0.Jdv;
-  d.J0 = -x0.J;
-  d.J1 = x1.J;
+  d.x1 = x1;
+  d.x0 = x0;
   return d;
 }
 
@@ -176,8 +197,10 @@ Row<T> dot(const Attached<T>& a, const Diff<T>& d) {
   r.C = a.x.dot(d.x);
   r.Cd = a.xd.dot(d.x) + a.x.dot(d.xd);
   r.gamma = -(d.x.dot(a.Jdv) + a.x.dot(d.Jdv) + T(2) * a.xd.dot(d.xd));
-  r.G0 = d.x.transpose() * a.J + a.x.transpose() * d.J0;
-  r.G1 = a.x.transpose() * d.J1;
+  r.G0.setZero();
+  r.G1.setZero();
+  add_gradient(a, d.x, r.G0);
+  d.add_gradient(a.x, r.G0, r.G1);
   return r;
 }
 
@@ -188,8 +211,9 @@ Row<T> component(const Diff<T>& d, int i) {
   r.C = d.x[i];
   r.Cd = d.xd[i];
   r.gamma = -d.Jdv[i];
-  r.G0 = d.J0.row(i);
-  r.G1 = d.J1.row(i);
+  r.G0.setZero();
+  r.G1.setZero();
+  d.add_gradient(V3<T>::Unit(i), r.G0, r.G1);
   return r;
 }
 
@@ -201,7 +225,7 @@ namespace twinbody::spatial {
 template <class T>
 struct Rows {
   T C[6], Cd[6], gamma[6];
-  Eigen::Matrix<T, 6, 6> G0, G1;
+  Eigen::Matrix<T, 6, 6, Eigen::RowMajor> G0, G1;  // row-major: set() writes a row, eval_joints copies rows
   void set(int i, const Row<T>& r) {
     C[i] = r.C;
     Cd[i] = r.Cd;

@@ -59,7 +59,7 @@ void actuator_force(const JointDef& j, int kind, const Frame<T>& f0, const Frame
     const V3<T> F = T(value) * u;
     add_force_at(f1, s1, F, g.Q[1]);
     add_force_at(f0, s0, V3<T>(-F), g.Q[0]);
-    g.power += F.dot(point(f1, s1).xd - point(f0, s0).xd);
+    g.power += F.dot(point_rate(f1, s1) - point_rate(f0, s0));
   } else {
     const V3<T> tau = T(value) * u;
     g.Q[1].template tail<3>() += f1.R.transpose() * tau;
@@ -97,7 +97,7 @@ template <class T>
 void point_force(const Vec3& sB, const Vec3& F, const Frame<T>& f, GenForce<T>& g) {
   const V3<T> s = sB.cast<T>(), Fw = F.cast<T>();
   add_force_at(f, s, Fw, g.Q[0]);
-  g.power += Fw.dot(point(f, s).xd);
+  g.power += Fw.dot(point_rate(f, s));
 }
 
 }  // namespace twinbody::spatial

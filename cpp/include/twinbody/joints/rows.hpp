@@ -91,8 +91,10 @@ struct RowValues {
     o.C[row] = r.C;
     o.Cd[row] = r.Cd;
     o.gamma[row] = r.gamma;
-    o.G0.row(row) = r.u.transpose() * d.J0;
-    o.G1.row(row) = r.u.transpose() * d.J1;
+    Eigen::Matrix<T, 1, 6> G0 = Eigen::Matrix<T, 1, 6>::Zero(), G1 = Eigen::Matrix<T, 1, 6>::Zero();
+    d.add_gradient(r.u, G0, G1);
+    o.G0.row(row) = G0;
+    o.G1.row(row) = G1;
   }
   // C = atan2(y, x) of the dot rows y = y0 . y1, x = x0 . x1: G = (x G_y - y G_x) / r^2,
   // gamma = (x gamma_y - y gamma_x) / r^2 + 2 (x y' - y x') (x x' + y y') / r^4, r^2 = x^2 + y^2
