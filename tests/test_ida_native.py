@@ -195,6 +195,30 @@ def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
 
 
+def test_bounded_passage_monitor_on_a_sparse_minor_sees_what_the_exact_one_sees(monkeypatch):
+    """The same bound on a minor above MinorSign::kDenseMax (sparse LU): the 81-link four-bar
+    chain's 242-row minor, GGL at rtol 1e-7 with an output every 0.1 ms up to its first flat
+    position (0.72 s): bounded and factorizing at every output report the same passage, bit for
+    bit. Measured: 57 % of the outputs certified (R^-1 from the sparse factors once per reference;
+    |R^-1|_F is large for 242 rows, so the bound needs outputs this close: at 1 ms spacing 4 % are);
+    asserted a quarter. (Two runs of 4400 steps of 970 unknowns: ~4 s; the only test of the sparse
+    bounded path on a passage.)"""
+    from twinbody.solvers import singular
+
+    t = np.linspace(0.0, 0.75, 7501)
+    runs = {}
+    for bounded in (False, True):
+        monkeypatch.setattr(singular, "BOUNDED", bounded)
+        with pytest.warns(tb.SingularPassageWarning, match="passed 1 singular configuration"):
+            runs[bounded] = tb.simulate("four-bar-chain", rtol=1e-7, output_times=t)
+    exact, bounded = runs[False], runs[True]
+    assert bounded.stats["singular_configurations"] == exact.stats["singular_configurations"]
+    assert bounded.stats["singular_candidates"] == exact.stats["singular_candidates"] == 1
+    n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
+    assert exact.stats["singular_monitor_evaluations"][1] == 0
+    assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
+
+
 def test_index3_velocities_cannot_be_in_the_error_test(monkeypatch):
     """Item 4 of the native-IDA issue, measured (benchmarks/index3_error_test.py): the index-3
     velocities are index-2 variables; with them in IDA's error test at their tolerance the step

@@ -55,6 +55,37 @@ static void eval_one(const Model& m, const JointDef& def, const Data& d, double 
   }
 }
 
+// (frames) => the G blocks of joint j alone (the passage monitor's minor, minor.cpp): the rows are
+// evaluated into a local and only G is kept, so the inlined C, G v and gamma are dead code
+template <class J>
+static void eval_one_G(const JointDef& def, const Data& d, JointEval& e) {
+  if constexpr (J::kDim == 2) {
+    PlanarRows<double> o;
+    J::eval(def, d.frame(def.body[0]), d.frame(def.body[1]), o);
+    copy_block<J::kRows>(o.G0, e.G[0]);
+    copy_block<J::kRows>(o.G1, e.G[1]);
+  } else {
+    spatial::Rows<double> o;
+    J::eval(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);
+    if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
+    if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
+  }
+}
+
+void eval_joint_G(const Model& m, Data& d, int j) {
+  const JointDef& def = m.joints[j];
+  switch (def.type) {
+#define TB_JOINT_EVAL_G(id, T, kw, dim) \
+  case id:                               \
+    eval_one_G<T>(def, d, d.joints[j]);  \
+    break;
+    TWINBODY_JOINT_TYPES(TB_JOINT_EVAL_G)
+#undef TB_JOINT_EVAL_G
+    default:
+      break;
+  }
+}
+
 // (t, frames) => C, G, G v, gamma of every joint (t: the motions' laws)
 void eval_joints(const Model& m, Data& d, double t) {
   for (size_t j = 0; j < m.joints.size(); ++j) {

@@ -5,42 +5,45 @@
 
 namespace twinbody {
 
+// (q, v) => the frame of body b
+void update_frame(const Model& m, Data& d, int b, const double* q, const double* v) {
+  const Body& body = m.bodies[b];
+  if (body.kind == BodyKind::Spatial) {
+    d.frames3[b] = spatial::make_frame<double>(q + body.iq, v ? v + body.iv : nullptr);
+    return;
+  }
+  if (body.kind == BodyKind::Particle) {  // identity rotation, zero angular velocity
+    const double* qb = q + body.iq;
+    const double* vb = v ? v + body.iv : nullptr;
+    if (m.dim == 3) {
+      auto& f = d.frames3[b];
+      f.r = Vec3(qb[0], qb[1], qb[2]);
+      f.v = vb ? Vec3(vb[0], vb[1], vb[2]) : Vec3::Zero();
+    } else {
+      BodyFrame& f = d.frames[b];
+      f.r = Vec2(qb[0], qb[1]);
+      f.v = vb ? Vec2(vb[0], vb[1]) : Vec2::Zero();
+    }
+    return;
+  }
+  BodyFrame& f = d.frames[b];
+  const double* qb = q + body.iq;
+  f.r = Vec2(qb[0], qb[1]);
+  f.c = std::cos(qb[2]);
+  f.s = std::sin(qb[2]);
+  if (v) {
+    const double* vb = v + body.iv;
+    f.v = Vec2(vb[0], vb[1]);
+    f.w = vb[2];
+  } else {
+    f.v.setZero();
+    f.w = 0.0;
+  }
+}
+
 // (q, v) => frames
 void update_frames(const Model& m, Data& d, const double* q, const double* v) {
-  for (size_t b = 0; b < m.bodies.size(); ++b) {
-    const Body& body = m.bodies[b];
-    if (body.kind == BodyKind::Spatial) {
-      d.frames3[b] = spatial::make_frame<double>(q + body.iq, v ? v + body.iv : nullptr);
-      continue;
-    }
-    if (body.kind == BodyKind::Particle) {  // identity rotation, zero angular velocity
-      const double* qb = q + body.iq;
-      const double* vb = v ? v + body.iv : nullptr;
-      if (m.dim == 3) {
-        auto& f = d.frames3[b];
-        f.r = Vec3(qb[0], qb[1], qb[2]);
-        f.v = vb ? Vec3(vb[0], vb[1], vb[2]) : Vec3::Zero();
-      } else {
-        BodyFrame& f = d.frames[b];
-        f.r = Vec2(qb[0], qb[1]);
-        f.v = vb ? Vec2(vb[0], vb[1]) : Vec2::Zero();
-      }
-      continue;
-    }
-    BodyFrame& f = d.frames[b];
-    const double* qb = q + body.iq;
-    f.r = Vec2(qb[0], qb[1]);
-    f.c = std::cos(qb[2]);
-    f.s = std::sin(qb[2]);
-    if (v) {
-      const double* vb = v + body.iv;
-      f.v = Vec2(vb[0], vb[1]);
-      f.w = vb[2];
-    } else {
-      f.v.setZero();
-      f.w = 0.0;
-    }
-  }
+  for (size_t b = 0; b < m.bodies.size(); ++b) update_frame(m, d, static_cast<int>(b), q, v);
   if (!m.probes.empty()) eval_probes(m, d, q, v);
 }
 

@@ -18,9 +18,10 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
     rmap_[rows[i]] = i;
     cmap_[cols[i]] = i;
   }
-  // where each entry of the joints' G blocks goes in the minor (once: assemble() only scatters)
+  // where each entry of the joints' G blocks goes in the minor (once: values() only gathers)
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
+    const size_t before = scatter_.size();
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
       const int iv = m.bodies[def.body[k]].iv;
@@ -34,7 +35,24 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
         }
       }
     }
+    if (scatter_.size() > before) {
+      joints_.push_back(static_cast<int>(j));
+      for (int k = 0; k < 2; ++k)
+        if (def.body[k] != kGround) bodies_.push_back(def.body[k]);
+    }
   }
+  std::sort(bodies_.begin(), bodies_.end());
+  bodies_.erase(std::unique(bodies_.begin(), bodies_.end()), bodies_.end());
+  // column-major order: the bound's sums run over the entries as a pass over a dense matrix in
+  // memory order would (the entries outside the pattern add exact zeros)
+  std::sort(scatter_.begin(), scatter_.end(),
+            [](const Scatter& a, const Scatter& b) { return a.l != b.l ? a.l < b.l : a.i < b.i; });
+  for (const Scatter& e : scatter_) {  // JointBlock storage is inline and d_.joints never reallocates
+    const JointBlock& B = d_.joints[e.joint].G[e.body];
+    src_.push_back(B.data() + e.r * B.cols() + e.c);  // row-major
+  }
+  g_.resize(scatter_.size());
+  h_.resize(scatter_.size());
   if (n_ <= kDenseMax) {
     D_.setZero(n_, n_);
     dlu_ = Eigen::PartialPivLU<Eigen::MatrixXd>(n_);
@@ -44,21 +62,20 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
   }
 }
 
-void MinorSign::assemble(const double* q) {
-  update_frames(m_, d_, q, nullptr);
-  eval_joints(m_, d_, 0.0);  // G only
-  if (n_ <= kDenseMax) {
-    D_.setZero();
-    for (const Scatter& e : scatter_) D_(e.i, e.l) += d_.joints[e.joint].G[e.body](e.r, e.c);
-    return;
-  }
-  trip_.clear();
-  for (const Scatter& e : scatter_)  // explicit zeros kept: a fixed pattern
-    trip_.emplace_back(e.i, e.l, d_.joints[e.joint].G[e.body](e.r, e.c));
+void MinorSign::evaluate(const double* q) {
+  // the frames of the minor's joints' bodies, then those joints' G blocks
+  for (int b : bodies_) update_frame(m_, d_, b, q, nullptr);
+  for (int j : joints_) eval_joint_G(m_, d_, j);
+}
+
+void MinorSign::gather(std::vector<double>& g) const {
+  for (size_t s = 0, ns = src_.size(); s < ns; ++s) g[s] = *src_[s];
 }
 
 std::pair<int, double> MinorSign::factor() {
   if (n_ <= kDenseMax) {
+    D_.setZero();
+    for (size_t s = 0; s < scatter_.size(); ++s) D_(scatter_[s].i, scatter_[s].l) += g_[s];
     dlu_.compute(D_);
     const auto& U = dlu_.matrixLU();
     int sg = static_cast<int>(dlu_.permutationP().determinant());
@@ -71,6 +88,9 @@ std::pair<int, double> MinorSign::factor() {
     }
     return {sg, ld};
   }
+  trip_.clear();
+  for (size_t s = 0; s < scatter_.size(); ++s)  // explicit zeros kept: a fixed pattern
+    trip_.emplace_back(scatter_[s].i, scatter_[s].l, g_[s]);
   A_.setFromTriplets(trip_.begin(), trip_.end());
   if (!analysed_) {
     lu_.analyzePattern(A_);
@@ -83,7 +103,8 @@ std::pair<int, double> MinorSign::factor() {
 
 std::pair<int, double> MinorSign::eval(const double* q) {
   if (n_ == 0) return {1, 0.0};
-  assemble(q);
+  evaluate(q);
+  gather(g_);
   return factor();
 }
 
@@ -116,25 +137,30 @@ int MinorSign::keep(double t, const double* q, std::pair<int, double> sl, double
 }
 
 int MinorSign::push(double t, const double* q, double depth) {
-  const bool dense = n_ > 0 && n_ <= kDenseMax;
-  if (!dense || !bounded_) return keep(t, q, eval(q), depth);
-  assemble(q);
+  if (n_ == 0 || !bounded_) return keep(t, q, eval(q), depth);
+  evaluate(q);
   // the last two kept outputs far apart (a dip may be forming): evaluate exactly, as without the bound
   const bool steep = nhist_ >= 2 && std::abs(hist_[(head_ + nhist_ - 1) % 3].logdet -
                                              hist_[(head_ + nhist_ - 2) % 3].logdet) > depth / 2;
   if (have_ref_ && !steep && wait_ == 0 && std::isfinite(depth)) {
     if (!have_inv_) {
-      // R^-T (dlu_ still holds the factors of ref_), stored so that one pass in memory order
-      // below gives both |E|_F and <R^-T, E>
-      ref_inv_t_ = dlu_.solve(Eigen::MatrixXd::Identity(n_, n_)).transpose();
-      ref_inv_norm_ = ref_inv_t_.norm();
+      // R^-1 from the factors of R (dlu_ / lu_ still hold them): its norm, and R^-T at the pattern
+      const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n_, n_);
+      if (n_ <= kDenseMax)
+        inv_ = dlu_.solve(I);
+      else
+        inv_ = lu_.solve(I);
+      ref_inv_norm_ = inv_.norm();
+      ref_inv_t_.resize(scatter_.size());
+      for (size_t s = 0; s < scatter_.size(); ++s) ref_inv_t_[s] = inv_(scatter_[s].l, scatter_[s].i);
       have_inv_ = std::isfinite(ref_inv_norm_);
     }
     if (have_inv_) {
-      const double *g = D_.data(), *r = ref_.data(), *w = ref_inv_t_.data();
-      double e2 = 0.0, tr = 0.0;  // |E|_F^2, <R^-T, E> = tr(R^-1 E), E = G - R
-      for (long k = 0, nn = static_cast<long>(n_) * n_; k < nn; ++k) {
-        const double e = g[k] - r[k];
+      const double* const* g = src_.data();
+      const double *r = ref_.data(), *w = ref_inv_t_.data();
+      double e2 = 0.0, tr = 0.0;  // |E|_F^2, <R^-T, E> = tr(R^-1 E), E = G - R (zero off the pattern)
+      for (size_t k = 0, nn = src_.size(); k < nn; ++k) {
+        const double e = *g[k] - r[k];
         e2 += e * e;
         tr += w[k] * e;
       }
@@ -153,19 +179,21 @@ int MinorSign::push(double t, const double* q, double depth) {
   } else if (wait_ > 0) {
     --wait_;
   }
+  gather(g_);
   if (have_skipped_) {  // the last certified output first, then this one
     have_skipped_ = false;
-    H_ = D_;
-    assemble(skipped_q_.data());
+    h_.swap(g_);
+    evaluate(skipped_q_.data());
+    gather(g_);
     const int code = keep(skipped_t_, skipped_q_.data(), factor(), depth);
-    D_ = H_;
+    h_.swap(g_);
     if (code) {
       have_ref_ = false;  // the caller re-chooses or restarts
       return code;
     }
   }
   const int code = keep(t, q, factor(), depth);
-  ref_ = D_;  // dlu_ holds its factors
+  ref_ = g_;  // dlu_ / lu_ hold its factors
   have_ref_ = true;
   have_inv_ = false;
   return code;

@@ -8,10 +8,14 @@ namespace twinbody {
 
 // (q, v) => Data.frames            (v may be null: velocities set to zero)
 void update_frames(const Model& m, Data& d, const double* q, const double* v);
+// (q, v) => the frame of body b alone (no probes: what G needs)
+void update_frame(const Model& m, Data& d, int b, const double* q, const double* v);
 
 // (t, frames) => Data.joints: C, G blocks, G v, gamma (t enters the motion rows only: their law
 // L(t) in C, L'(t) in G v, L''(t) in gamma; G and every derivative with respect to q, v are t-free)
 void eval_joints(const Model& m, Data& d, double t);
+// (frames) => Data.joints[j].G alone (G is t-free): the passage monitor's minor (minor.cpp)
+void eval_joint_G(const Model& m, Data& d, int j);
 
 // out(nv) += scale * G^T w         (w: nc multipliers)
 void add_GT(const Model& m, const Data& d, const double* w, double scale, double* out);

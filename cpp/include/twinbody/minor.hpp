@@ -3,7 +3,8 @@
 // mechanism passes a configuration in which G loses rank by m, every maximal minor vanishes there
 // like |s - s*|^m along the path: its sign changes (m odd) and its log-magnitude dips. Dense LU
 // up to kDenseMax rows (the robot's 13: ~2 us per call), sparse LU above (pattern analysed once;
-// the 81-link four-bar chain's 242 rows: ~0.07 ms per call).
+// the 81-link four-bar chain's 242 rows: ~0.07 ms per call). Only the joints with an entry in the
+// minor are evaluated, and only their G (eval_joint_G).
 #pragma once
 #include <Eigen/Dense>
 #include <Eigen/SparseCore>
@@ -19,8 +20,10 @@ class MinorSign {
  public:
   static constexpr int kDenseMax = 64;
   // rows: constraint rows (the DAE's active ones), cols: as many velocity coordinates
-  // bounded: push() may certify outputs by the bound below instead of factorizing (dense minors)
+  // bounded: push() may certify outputs by the bound below instead of factorizing
   MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded = true);
+  MinorSign(const MinorSign&) = delete;  // src_ points into d_
+  MinorSign& operator=(const MinorSign&) = delete;
   // (+1 or -1, log |det|) of G[rows, cols](q); (0, -inf): numerically singular (the LU failed)
   std::pair<int, double> eval(const double* q);
 
@@ -28,14 +31,17 @@ class MinorSign {
   // outputs, and return 1 for a sign change between the last two, 2 for a dip of log |det| at the
   // middle one of three (the least of them and more than `depth` below one neighbour), else 0.
   //
-  // Bounded test (dense path): an output whose minor G = R + E is provably close to the last
-  // exactly evaluated one R is certified and not kept: with X = R^-1 E and rho = |R^-1|_F |E|_F
-  // <= 1/2, I + X is nonsingular (same sign of det) and |log|det G| - log|det R|| <= |tr X| +
-  // |X|_F^2 <= |<R^-T, E>| + rho^2 (for |lambda| <= 1/2, |log|1 + lambda| - Re lambda| <=
-  // |lambda|^2, and sum |lambda_i|^2 <= |X|_F^2); certified where that is <= depth / 4, so no
-  // sign change and no dip of `depth` can hide among certified outputs. When an output fails the
-  // bound, the last certified one is evaluated exactly first (the kept outputs stay adjacent).
-  // Near a passage det -> 0 and every output is evaluated, as without the bound.
+  // Bounded test (dense and sparse minors): an output whose minor G = R + E is provably close to
+  // the last exactly evaluated one R is certified and not kept: with X = R^-1 E and rho =
+  // |R^-1|_F |E|_F <= 1/2, I + X is nonsingular (same sign of det) and |log|det G| - log|det R||
+  // <= |tr X| + |X|_F^2 <= |<R^-T, E>| + rho^2 (for |lambda| <= 1/2, |log|1 + lambda| - Re lambda|
+  // <= |lambda|^2, and sum |lambda_i|^2 <= |X|_F^2); certified where that is <= depth / 4, so no
+  // sign change and no dip of `depth` can hide among certified outputs. E is zero outside the
+  // minor's fixed pattern (the joints' G entries that fall in it), so |E|_F and <R^-T, E> are sums
+  // over the pattern's entries (R^-T gathered there once per reference; |R^-1|_F from the whole
+  // inverse, once per reference). When an output fails the bound, the last certified one is
+  // evaluated exactly first (the kept outputs stay adjacent). Near a passage det -> 0 and every
+  // output is evaluated, as without the bound.
   int push(double t, const double* q, double depth);
   long exact_evaluations() const { return exact_; }
   long certified_outputs() const { return certified_; }
@@ -55,6 +61,14 @@ class MinorSign {
   Data d_;
   std::vector<int> rmap_, cmap_;  // global row / column -> index in the minor (-1: not in it)
   int n_ = 0;
+  struct Scatter {
+    int joint, body, r, c;  // G block entry (r, c) of the joint's body (0 or 1)
+    int i, l;               // its place in the minor
+  };
+  std::vector<Scatter> scatter_;  // the minor's pattern, in column-major order of (i, l)
+  std::vector<const double*> src_;  // each pattern entry's place in d_.joints[joint].G[body]
+  std::vector<int> joints_, bodies_;  // the joints with an entry in the minor, and their bodies
+  std::vector<double> g_, h_;     // G[rows, cols](q) at the pattern (values in scatter_'s order), a copy
   std::vector<Eigen::Triplet<double>> trip_;
   Eigen::MatrixXd D_;                      // dense path (n <= kDenseMax)
   Eigen::PartialPivLU<Eigen::MatrixXd> dlu_;
@@ -63,16 +77,14 @@ class MinorSign {
   bool analysed_ = false;
   Entry hist_[3];
   int nhist_ = 0, head_ = 0;  // entries in use; index of the oldest
-  // the bounded test: the last exact minor R (ref_), its inverse when computed, the last certified output
-  void assemble(const double* q);               // G[rows, cols](q) into D_ (dense) or trip_ (sparse)
-  std::pair<int, double> factor();              // (sign, log |det|) of what assemble() left
+  void evaluate(const double* q);               // the minor's joints' G blocks at q (into d_)
+  void gather(std::vector<double>& g) const;    // G[rows, cols] at the pattern from d_
+  std::pair<int, double> factor();         // (sign, log |det|) of the minor of g_ (dlu_ / lu_ keep its factors)
   int keep(double t, const double* q, std::pair<int, double> sl, double depth);  // the window test
-  struct Scatter {
-    int joint, body, r, c;  // G block entry (r, c) of the joint's body (0 or 1)
-    int i, l;               // its place in the minor
-  };
-  std::vector<Scatter> scatter_;
-  Eigen::MatrixXd ref_, ref_inv_t_, H_;  // R, R^-T, a copy of D_
+  // the bounded test: the last exact minor R at the pattern (ref_), R^-T there and |R^-1|_F when
+  // computed, the last certified output
+  std::vector<double> ref_, ref_inv_t_;
+  Eigen::MatrixXd inv_;  // R^-1 (scratch of the inverse)
   double ref_inv_norm_ = 0.0;
   bool bounded_ = true, have_ref_ = false, have_inv_ = false, have_skipped_ = false;
   std::vector<double> skipped_q_;
