@@ -158,6 +158,32 @@ def test_spatial_ida_jacobian_of_every_joint_type_and_force_element(jtype, form)
     check_ida_jacobian(sys, 0.7, y, yp, 10.0 ** rng.uniform(0.0, 4.0))
 
 
+@pytest.mark.parametrize("jtype", SPATIAL_TYPES)
+def test_passage_monitor_minor_of_every_joint_type_is_the_constraint_jacobians(jtype):
+    """The passage monitor evaluates its minor through the G-only row builder (joints/rows.hpp
+    RowG, eval_joint_G), not the residual's eval_joints: at random states near the start of the
+    all-elements scene, the minor's sign and log|det| equal numpy's slogdet of the same block of
+    constraint_jacobian (the full rows) to rows x eps x cond (the LU's backward error). A wrong
+    entry would move log|det| by O(1)."""
+    import scipy.linalg as sl
+
+    rng = np.random.default_rng(zlib.crc32(f"minor/{jtype}".encode()))
+    cs = compile_scene(_all_elements_scene(jtype, rng))
+    sys = _core.DaeSystem(cs.model)
+    rows = list(range(sys.nc))
+    for _ in range(3):
+        q = constraints.displace(cs, cs.q0 + 0.05 * rng.normal(size=sys.nq), np.zeros(sys.nv))
+        G = sys.constraint_jacobian(q)
+        _, _, P = sl.qr(G, pivoting=True, mode="economic")
+        cols = sorted(int(c) for c in P[:len(rows)])
+        sys.set_minor(rows, cols)
+        sign, logdet = sys.minor(q)
+        block = G[np.ix_(rows, cols)]
+        want_sign, want = np.linalg.slogdet(block)
+        assert sign == want_sign != 0
+        assert abs(logdet - want) <= len(rows) * np.finfo(float).eps * np.linalg.cond(block)
+
+
 @pytest.mark.parametrize("form", ["ggl", "index1"])
 def test_spatial_ida_jacobian_with_removed_rows_matches_finite_differences(form):
     """With a joint's rows taken out (their equations lambda = 0, mu = 0) the spatial Jacobian

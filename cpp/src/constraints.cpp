@@ -55,8 +55,9 @@ static void eval_one(const Model& m, const JointDef& def, const Data& d, double 
   }
 }
 
-// (frames) => the G blocks of joint j alone (the passage monitor's minor, minor.cpp): the rows are
-// evaluated into a local and only G is kept, so the inlined C, G v and gamma are dead code
+// (frames) => the G blocks of joint j alone (the passage monitor's minor, minor.cpp): planar rows
+// are evaluated into a local and only G is kept (the inlined C, G v and gamma are dead code);
+// spatial ones by the G-only row builder
 template <class J>
 static void eval_one_G(const JointDef& def, const Data& d, JointEval& e) {
   if constexpr (J::kDim == 2) {
@@ -66,7 +67,7 @@ static void eval_one_G(const JointDef& def, const Data& d, JointEval& e) {
     copy_block<J::kRows>(o.G1, e.G[1]);
   } else {
     spatial::Rows<double> o;
-    J::eval(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);
+    J::eval_G(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);  // joints/rows.hpp, RowG
     if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
     if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
   }

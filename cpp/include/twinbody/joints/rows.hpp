@@ -111,7 +111,76 @@ struct RowValues {
   }
 };
 
-// eval() of a spatial joint type from its rows()
+// G alone of a spatial joint's rows (the passage monitor's minor, eval_joint_G): the expressions
+// of spatial::point, vector, diff, component, dot and of RowValues' distance and angle for G,
+// without the rates and velocity products (o.C, o.Cd, o.gamma are not written)
+struct RowG {
+  const spatial::Frame<double>& f0;
+  const spatial::Frame<double>& f1;
+  spatial::Rows<double>& o;
+  struct X {  // an attached vector: world value, d x / d(rdot, w_B)
+    Vec3 x;
+    spatial::J36<double> J;
+  };
+  struct D {  // a difference x1 - x0 and its Jacobian by body
+    Vec3 x;
+    spatial::J36<double> J0, J1;
+  };
+
+  X point(int k, const Vec3& s) const {
+    const spatial::Frame<double>& f = k ? f1 : f0;
+    X a;
+    const Vec3 Rs = f.R * s;
+    a.x = f.r + Rs;
+    a.J.leftCols<3>().setIdentity();
+    a.J.rightCols<3>() = -f.R * spatial::skew<double>(s);
+    return a;
+  }
+  X vector(int k, const Vec3& u) const {
+    const spatial::Frame<double>& f = k ? f1 : f0;
+    X a;
+    a.x = f.R * u;
+    a.J.leftCols<3>().setZero();
+    a.J.rightCols<3>() = -f.R * spatial::skew<double>(u);
+    return a;
+  }
+  D diff(const X& x1, const X& x0) const {
+    D d;
+    d.x = x1.x - x0.x;
+    d.J0 = -x0.J;
+    d.J1 = x1.J;
+    return d;
+  }
+  void component(int row, const D& d, int i) {
+    o.G0.row(row) = d.J0.row(i);
+    o.G1.row(row) = d.J1.row(i);
+  }
+  void dot(int row, const X& a, const X& b) {  // a on body 0, b on body 1
+    o.G0.row(row) = b.x.transpose() * a.J;
+    o.G1.row(row) = a.x.transpose() * b.J;
+  }
+  void dot(int row, const X& a, const D& d) {
+    o.G0.row(row) = d.x.transpose() * a.J + a.x.transpose() * d.J0;
+    o.G1.row(row) = a.x.transpose() * d.J1;
+  }
+  void distance(int row, const D& d, double) {
+    const double L = std::sqrt(d.x.squaredNorm());
+    Vec3 u = Vec3::UnitX();
+    if (L > 0.0) u = d.x / L;
+    o.G0.row(row) = u.transpose() * d.J0;
+    o.G1.row(row) = u.transpose() * d.J1;
+  }
+  void angle(int row, const X& y0, const X& y1, const X& x0, const X& x1) {
+    const double y = y0.x.dot(y1.x), x = x0.x.dot(x1.x);
+    const double k = 1.0 / (x * x + y * y);
+    const Eigen::Matrix<double, 1, 6> yG0 = y1.x.transpose() * y0.J, yG1 = y0.x.transpose() * y1.J;
+    const Eigen::Matrix<double, 1, 6> xG0 = x1.x.transpose() * x0.J, xG1 = x0.x.transpose() * x1.J;
+    o.G0.row(row) = (x * yG0 - y * xG0) * k;
+    o.G1.row(row) = (x * yG1 - y * xG1) * k;
+  }
+};
+
+// eval() of a spatial joint type from its rows(); eval_G(): its G blocks alone
 template <class J>
 struct SpatialJoint {
   static constexpr int kDim = 3;
@@ -119,6 +188,11 @@ struct SpatialJoint {
   static void eval(const JointDef& j, const spatial::Frame<T>& f0, const spatial::Frame<T>& f1,
                    spatial::Rows<T>& o) {
     RowValues<T> b{f0, f1, o};
+    J::rows(j, b);
+  }
+  static void eval_G(const JointDef& j, const spatial::Frame<double>& f0, const spatial::Frame<double>& f1,
+                     spatial::Rows<double>& o) {
+    RowG b{f0, f1, o};
     J::rows(j, b);
   }
 };
