@@ -217,6 +217,13 @@ def integrator_maker(cs: CompiledScene, sys, *, formulation: str, rtol: float, a
     algebraic = index3_error_test(sys, formulation, backend_used)
 
     def atols(rtol_):
+        key = ("mbd-atol", formulation, tuple(getattr(sys, "removed_rows", [])), float(rtol_), rtol, atol,
+               velocity_scale, INDEX3_ERROR_TEST)
+        if key not in cs.memo:  # from the scene and the options alone: once per compiled scene
+            cs.memo[key] = tolerances(rtol_)
+        return cs.memo[key].copy()
+
+    def tolerances(rtol_):
         atol_arr = absolute_tolerances(cs, sys, rtol_, None if atol is None else atol * rtol_ / rtol, velocity_scale)
         atol_arr[L["il"]:L["il"] + sys.nc] = ALGEBRAIC_ATOL
         if L["im"] >= 0:
@@ -555,26 +562,26 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     bal, V = E.balance, E.potential
     b0, V0 = bal[0], V[0]
     bmax, k = -math.inf, 0
-    kmax = vmax = wmax = dmax = 0.0
-    springs = {n: 0.0 for n in res.names["springs"]}
+    names = res.names["springs"]
+    peaks = []  # per block: max |K|, |V - V0|, |W|, |D| and each spring's max |tension|
     for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
         b = np.abs(bal[lo:hi] - b0)
         i = int(np.argmax(b))
         if b[i] > bmax or (b[i] != b[i] and bmax == bmax):  # the first largest (or NaN), as np.argmax
             bmax, k = float(b[i]), lo + i
-        kmax = float(np.maximum(kmax, np.max(np.abs(E.kinetic[lo:hi]))))
-        vmax = float(np.maximum(vmax, np.max(np.abs(V[lo:hi] - V0))))
-        wmax = float(np.maximum(wmax, np.max(np.abs(E.work[lo:hi]))))
-        dmax = float(np.maximum(dmax, np.max(np.abs(E.dissipated[lo:hi]))))
-        for n in springs:
-            springs[n] = float(np.maximum(springs[n], np.max(np.abs(res.spring(n).force[lo:hi]))))
-    scale = kmax + vmax + wmax + dmax
+        cols = [E.kinetic[lo:hi], V[lo:hi] - V0, E.work[lo:hi], E.dissipated[lo:hi]]
+        peaks.append(np.max(np.abs(np.stack(cols + [res.spring(n).force[lo:hi] for n in names])), axis=1))
+    peak = np.max(peaks, axis=0).tolist()
+    scale = sum(peak[:4])
     share = float(bmax / scale) if scale > 0 and len(res) else 0.0
     a_pos = rtol * length_scale(cs) if atol is None else float(atol)
-    g = float(np.linalg.norm(cs.model["gravity"]))
-    forces = g * sum(float(bd["mass"]) for bd in cs.model["bodies"])
-    forces += sum(springs.values())
-    e_tol = a_pos * forces + sum(float(bd["mass"]) for bd in cs.model["bodies"]) * (a_pos * velocity_scale) ** 2
+    key = "energy-check-constants"
+    if key not in cs.memo:  # sum m |g| and sum m of the scene
+        mass = sum(float(bd["mass"]) for bd in cs.model["bodies"])
+        cs.memo[key] = (float(np.linalg.norm(cs.model["gravity"])) * mass, mass)
+    weight, mass = cs.memo[key]
+    forces = weight + sum(peak[4:])
+    e_tol = a_pos * forces + mass * (a_pos * velocity_scale) ** 2
     res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(res) else 0.0,
                      energy_balance_tolerance=e_tol)
     if mode == "off" or share <= ENERGY_WARN or max(bmax, 0.0) <= 10.0 * e_tol:
