@@ -170,53 +170,45 @@ def test_dense_is_the_reduced_solve_on_index1_and_index3():
     assert sks.meta["linear_solver_impl"] == "sundials-dense"
 
 
+def _bounded_against_exact(monkeypatch, scene, t, passages: int) -> None:
+    """GGL at rtol 1e-7 over output times t, the monitor bounded and factorizing at every output:
+    the same passages (bit for bit) and candidates, and more than a quarter of the outputs
+    certified, so the comparison is not vacuous."""
+    from twinbody.solvers import singular
+
+    runs = {}
+    for bounded in (False, True):
+        monkeypatch.setattr(singular, "BOUNDED", bounded)
+        with pytest.warns(tb.SingularPassageWarning, match=f"passed {passages} singular configuration"):
+            runs[bounded] = tb.simulate(scene, rtol=1e-7, output_times=t)
+    exact, bounded = runs[False], runs[True]
+    assert bounded.stats["singular_configurations"] == exact.stats["singular_configurations"]
+    assert bounded.stats["singular_candidates"] == exact.stats["singular_candidates"] == passages
+    n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
+    assert exact.stats["singular_monitor_evaluations"][1] == 0
+    assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
+
+
 def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     """The monitor's bound between outputs (MinorSign::push) certifies outputs without a
     factorization only where no sign change and no dip can hide: on the 8-link four-bar chain
     (GGL, rtol 1e-7, outputs every 1 ms over 10 s: 10 passages, a dense 26-row minor) it reports
     the same passages as factorizing at every output, bit for bit. Measured: about 45 % of the
     outputs certified (near the passages, where log|det| falls like 8 log|t - t*|, the bound fails
-    and the output is factorized, as it must); asserted a quarter, so the comparison is not
-    vacuous. (Two runs: ~4 s.)"""
+    and the output is factorized, as it must); asserted a quarter. (Two runs: ~4 s.)"""
     from twinbody.scenes import builders
-    from twinbody.solvers import singular
 
-    t = np.linspace(0.0, 10.0, 10001)
-    runs = {}
-    for bounded in (False, True):
-        monkeypatch.setattr(singular, "BOUNDED", bounded)
-        with pytest.warns(tb.SingularPassageWarning, match="passed 10 singular configuration"):
-            runs[bounded] = tb.simulate(builders.four_bar_chain(8, t_end=10.0), rtol=1e-7, output_times=t)
-    exact, bounded = runs[False], runs[True]
-    assert bounded.stats["singular_configurations"] == exact.stats["singular_configurations"]
-    assert bounded.stats["singular_candidates"] == exact.stats["singular_candidates"] == 10
-    n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
-    assert exact.stats["singular_monitor_evaluations"][1] == 0
-    assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
+    _bounded_against_exact(monkeypatch, builders.four_bar_chain(8, t_end=10.0), np.linspace(0.0, 10.0, 10001), 10)
 
 
 def test_bounded_passage_monitor_on_a_sparse_minor_sees_what_the_exact_one_sees(monkeypatch):
     """The same bound on a minor above MinorSign::kDenseMax (sparse LU): the 81-link four-bar
-    chain's 242-row minor, GGL at rtol 1e-7 with an output every 0.1 ms up to its first flat
-    position (0.72 s): bounded and factorizing at every output report the same passage, bit for
-    bit. Measured: 57 % of the outputs certified (R^-1 from the sparse factors once per reference;
-    |R^-1|_F is large for 242 rows, so the bound needs outputs this close: at 1 ms spacing 4 % are);
-    asserted a quarter. (Two runs of 4400 steps of 970 unknowns: ~4 s; the only test of the sparse
-    bounded path on a passage.)"""
-    from twinbody.solvers import singular
-
-    t = np.linspace(0.0, 0.75, 7501)
-    runs = {}
-    for bounded in (False, True):
-        monkeypatch.setattr(singular, "BOUNDED", bounded)
-        with pytest.warns(tb.SingularPassageWarning, match="passed 1 singular configuration"):
-            runs[bounded] = tb.simulate("four-bar-chain", rtol=1e-7, output_times=t)
-    exact, bounded = runs[False], runs[True]
-    assert bounded.stats["singular_configurations"] == exact.stats["singular_configurations"]
-    assert bounded.stats["singular_candidates"] == exact.stats["singular_candidates"] == 1
-    n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
-    assert exact.stats["singular_monitor_evaluations"][1] == 0
-    assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
+    chain's 242-row minor, with an output every 0.1 ms up to its first flat position (0.72 s).
+    Measured: 57 % of the outputs certified (R^-1 from the sparse factors once per reference;
+    |R^-1|_F is large for 242 rows, so the bound needs outputs this close: at 1 ms spacing 4 % are).
+    (Two runs of 4400 steps of 970 unknowns: ~4 s; the only test of the sparse bounded path on a
+    passage.)"""
+    _bounded_against_exact(monkeypatch, "four-bar-chain", np.linspace(0.0, 0.75, 7501), 1)
 
 
 def test_index3_velocities_cannot_be_in_the_error_test(monkeypatch):
