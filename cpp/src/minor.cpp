@@ -192,9 +192,10 @@ int MinorSign::push(double t, const double* q, double depth) {
       return code;
     }
   }
-  const int code = keep(t, q, factor(), depth);
+  const std::pair<int, double> sl = factor();
+  const int code = keep(t, q, sl, depth);
   ref_ = g_;  // dlu_ / lu_ hold its factors
-  have_ref_ = true;
+  have_ref_ = sl.first != 0;  // no inverse from a failed factorization: the next output is evaluated exactly
   have_inv_ = false;
   return code;
 }
