@@ -115,68 +115,77 @@ struct RowValues {
 
 // G alone of a spatial joint's rows (the passage monitor's minor, eval_joint_G): the expressions
 // of spatial::point, vector, diff, component, dot and of RowValues' distance and angle for G,
-// without the rates and velocity products (o.C, o.Cd, o.gamma are not written)
+// without the rates and velocity products (o.C, o.Cd, o.gamma are not written). The attached
+// vectors carry their body-frame vector and rotation; their velocity Jacobians are applied
+// (spatial::add_gradient), not stored.
 struct RowG {
   const spatial::Frame<double>& f0;
   const spatial::Frame<double>& f1;
   spatial::Rows<double>& o;
-  struct X {  // an attached vector: world value, d x / d(rdot, w_B)
+  using X = spatial::Attached<double>;  // only x, s, R, point are set
+  struct D {                            // a difference x1 - x0
     Vec3 x;
-    spatial::J36<double> J;
+    X x1, x0;
   };
-  struct D {  // a difference x1 - x0 and its Jacobian by body
-    Vec3 x;
-    spatial::J36<double> J0, J1;
-  };
+  using G6 = Eigen::Matrix<double, 1, 6>;
 
   X point(int k, const Vec3& s) const {
     const spatial::Frame<double>& f = k ? f1 : f0;
     X a;
-    const Vec3 Rs = f.R * s;
-    a.x = f.r + Rs;
-    a.J.leftCols<3>().setIdentity();
-    a.J.rightCols<3>() = -f.R * spatial::skew<double>(s);
+    a.x = f.r + f.R * s;
+    a.s = s;
+    a.R = &f.R;
+    a.point = true;
     return a;
   }
   X vector(int k, const Vec3& u) const {
     const spatial::Frame<double>& f = k ? f1 : f0;
     X a;
     a.x = f.R * u;
-    a.J.leftCols<3>().setZero();
-    a.J.rightCols<3>() = -f.R * spatial::skew<double>(u);
+    a.s = u;
+    a.R = &f.R;
+    a.point = false;
     return a;
   }
-  D diff(const X& x1, const X& x0) const {
-    D d;
-    d.x = x1.x - x0.x;
-    d.J0 = -x0.J;
-    d.J1 = x1.J;
-    return d;
+  D diff(const X& x1, const X& x0) const { return D{x1.x - x0.x, x1, x0}; }
+  // G0 = -g^T dx0/dv0, G1 = g^T dx1/dv1 of the row g . d
+  void gradient(int row, const D& d, const Vec3& g) {
+    G6 G0 = G6::Zero(), G1 = G6::Zero();
+    spatial::add_gradient(d.x0, Vec3(-g), G0);
+    spatial::add_gradient(d.x1, g, G1);
+    o.G0.row(row) = G0;
+    o.G1.row(row) = G1;
   }
-  void component(int row, const D& d, int i) {
-    o.G0.row(row) = d.J0.row(i);
-    o.G1.row(row) = d.J1.row(i);
-  }
+  void component(int row, const D& d, int i) { gradient(row, d, Vec3::Unit(i)); }
   void dot(int row, const X& a, const X& b) {  // a on body 0, b on body 1
-    o.G0.row(row) = b.x.transpose() * a.J;
-    o.G1.row(row) = a.x.transpose() * b.J;
+    G6 G0 = G6::Zero(), G1 = G6::Zero();
+    spatial::add_gradient(a, b.x, G0);
+    spatial::add_gradient(b, a.x, G1);
+    o.G0.row(row) = G0;
+    o.G1.row(row) = G1;
   }
   void dot(int row, const X& a, const D& d) {
-    o.G0.row(row) = d.x.transpose() * a.J + a.x.transpose() * d.J0;
-    o.G1.row(row) = a.x.transpose() * d.J1;
+    G6 G0 = G6::Zero(), G1 = G6::Zero();
+    spatial::add_gradient(a, d.x, G0);
+    spatial::add_gradient(d.x0, Vec3(-a.x), G0);
+    spatial::add_gradient(d.x1, a.x, G1);
+    o.G0.row(row) = G0;
+    o.G1.row(row) = G1;
   }
   void distance(int row, const D& d, double) {
     const double L = std::sqrt(d.x.squaredNorm());
     Vec3 u = Vec3::UnitX();
     if (L > 0.0) u = d.x / L;
-    o.G0.row(row) = u.transpose() * d.J0;
-    o.G1.row(row) = u.transpose() * d.J1;
+    gradient(row, d, u);
   }
   void angle(int row, const X& y0, const X& y1, const X& x0, const X& x1) {
     const double y = y0.x.dot(y1.x), x = x0.x.dot(x1.x);
     const double k = 1.0 / (x * x + y * y);
-    const Eigen::Matrix<double, 1, 6> yG0 = y1.x.transpose() * y0.J, yG1 = y0.x.transpose() * y1.J;
-    const Eigen::Matrix<double, 1, 6> xG0 = x1.x.transpose() * x0.J, xG1 = x0.x.transpose() * x1.J;
+    G6 yG0 = G6::Zero(), yG1 = G6::Zero(), xG0 = G6::Zero(), xG1 = G6::Zero();
+    spatial::add_gradient(y0, y1.x, yG0);
+    spatial::add_gradient(y1, y0.x, yG1);
+    spatial::add_gradient(x0, x1.x, xG0);
+    spatial::add_gradient(x1, x0.x, xG1);
     o.G0.row(row) = (x * yG0 - y * xG0) * k;
     o.G1.row(row) = (x * yG1 - y * xG1) * k;
   }
