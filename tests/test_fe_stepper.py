@@ -262,6 +262,31 @@ def test_describe_and_cli_check(plan_kp):
     assert rc == 1
 
 
+@pytest.mark.parametrize("name, dt", [("robot", 3.75e-5), ("bricard", 5e-5)])
+def test_a_reused_stepper_runs_as_a_new_one(name, dt):
+    """solve() hands its stepper back to the compiled scene (explicit._Setup.release) and the next
+    run takes it: after runs with other penalties, the generic joint path, an equilibrium start and
+    followed masses, a run equals, bit for bit, the same run on a new stepper (the same operations
+    in the same order from the same state), and the stepper is the same object."""
+    from twinbody.model import compile_scene
+
+    scene = tb.load_scene(name)
+    idle = compile_scene(scene).memo.setdefault(("fe", "idle steppers"), [])
+    idle.clear()
+    opts = dict(method="fe", dt=dt, t_end=200 * dt, output_times=np.linspace(0.0, 200 * dt, 21))
+    fresh = tb.simulate(scene, **opts)
+    (stepper,) = idle
+    tb.simulate(scene, **dict(opts, dt=dt / 2, generic=True, equilibrium_start=True, follow_masses=True))
+    tb.simulate(scene, **dict(opts, kp=1e7, dt=None, damping_ratio=0.3))
+    again = tb.simulate(scene, **opts)
+    assert idle == [stepper]
+    for group in ("q", "v", "a", "multipliers"):
+        assert np.array_equal(getattr(again, group), getattr(fresh, group)), group
+    for f in ("kinetic", "potential", "work", "dissipated", "penalty"):
+        assert np.array_equal(getattr(again.energy, f), getattr(fresh.energy, f)), f
+    assert again.stats["kp_end"] == fresh.stats["kp_end"]
+
+
 # ----------------------------------------------------------------------------- chains
 def test_chain_scene_and_its_energy():
     """The chain builder, and a falling chain on the FE path: no drives, no physical dampers, so

@@ -115,18 +115,25 @@ class _Setup:
 
     def __init__(self, scene, *, dt, kp, damping_ratio, safety, smoothing, equilibrium_start, method=None,
                  smoothing_shape="linear", assembly="raise"):
-        if not isinstance(scene, Scene):
+        if isinstance(scene, CompiledScene):  # simulate() compiled it already (a pickle of the scene saved)
+            scene = scene if smoothing is None else scene.scene
+        elif not isinstance(scene, Scene):
             scene = load_scene(scene)
         if smoothing is not None and not (smoothing > 0 and math.isfinite(smoothing)):
             raise SolverError(f"smoothing must be a ramp time > 0 s (or None), got {smoothing!r}")
         if smoothing_shape not in ("linear", "cosine"):
             raise SolverError(f"smoothing_shape must be 'linear' (the paper's ramp) or 'cosine', got {smoothing_shape!r}")
-        self.cs: CompiledScene = compile_scene(scene, startup_ramp=smoothing, spring_ramp=smoothing,
-                                               ramp_shape=smoothing_shape)
+        self.cs: CompiledScene = scene if isinstance(scene, CompiledScene) else compile_scene(
+            scene, startup_ramp=smoothing, spring_ramp=smoothing, ramp_shape=smoothing_shape)
+        # a stepper of an earlier run of this compiled scene (released()), else a new one (0.08-0.14 ms)
+        idle = self.cs.memo.setdefault(("fe", "idle steppers"), [])
         try:
-            self.sys = _core.ExplicitSystem(self.cs.model)
-        except ValueError as e:  # what the stepper does not support (spatial bodies, actuators)
-            raise SolverError(f"scene {self.cs.scene.name!r}: {e}; use method='mbd'") from None
+            self.sys = idle.pop()
+        except IndexError:
+            try:
+                self.sys = _core.ExplicitSystem(self.cs.model)
+            except ValueError as e:  # what the stepper does not support (spatial bodies, actuators)
+                raise SolverError(f"scene {self.cs.scene.name!r}: {e}; use method='mbd'") from None
         self.t0 = 0.0
         # the start and the plan depend on the scene and these options alone: once per compiled scene
         key = ("fe-setup", dt, repr(sorted(kp.items())) if isinstance(kp, dict) else repr(kp), damping_ratio,
@@ -144,6 +151,16 @@ class _Setup:
         for x in (self.q0, self.v0) + ((self.lam0,) if self.lam0 is not None else ()):
             x.setflags(write=False)  # shared by every run of this set-up
         self.cs.memo[key] = (self.q0, self.v0, self.lam0, self.assembly, self.plan)
+
+    def release(self) -> None:
+        """The stepper back to the compiled scene's idle ones once a run is over: configure() sets
+        everything a run reads (penalties, limits, policy, reset()), so the next run of any options
+        starts from the same state as on a new stepper (bit for bit: tests/test_fe_stepper.py).
+        solve() alone releases (a Simulation keeps its stepper and its inputs); a pop per run, so
+        runs in threads at the same time never share one."""
+        idle = self.cs.memo[("fe", "idle steppers")]
+        if len(idle) < 4:
+            idle.append(self.sys)
 
 
 def configure(S: _Setup, *, max_separation, energy_growth, max_angle, max_dissipation, follow_masses,
@@ -193,7 +210,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
           follow_masses: bool | None = None, output=None, flush_seconds: float | None = None,
           max_steps: float = MAX_STEPS, max_output_bytes: float = MAX_OUTPUT_BYTES,
           accuracy: str = "raise", assembly: str = "raise", keep: str = "memory", _resume=None) -> Result:
-    """Run a scene on the FE path (module docstring). ``generic`` routes every joint through the
+    """Run a scene (a Scene, a built-in scene's name or simulate()'s CompiledScene) on the FE path
+    (module docstring). ``generic`` routes every joint through the
     core's generic joint evaluation instead of the specialised point-coincidence loop (a cross-check).
     ``output``, ``keep``: twinbody.solvers.recorder (``keep="file"``: the Result reads from the file)."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -345,6 +363,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         rec.close(res, "failed", msg)
         raise SolverError(msg, time=t_last, partial=res)
     rec.close(res, "ok")
+    S.release()
     return res
 
 
@@ -442,10 +461,10 @@ def accuracy_check(res: Result, cs: CompiledScene, defl: "_Deflections", mode: s
     kmax = vmax = wmax = dmax = rmax = 0.0
     pmax, kp = -math.inf, 0
     for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
-        kmax = float(np.maximum(kmax, np.max(np.abs(E.kinetic[lo:hi]))))
-        vmax = float(np.maximum(vmax, np.max(np.abs(E.potential[lo:hi] - V0))))
-        wmax = float(np.maximum(wmax, np.max(np.abs(E.work[lo:hi]))))
-        dmax = float(np.maximum(dmax, np.max(np.abs(E.dissipated[lo:hi]))))
+        kmax = float(np.maximum(kmax, np.abs(E.kinetic[lo:hi]).max()))
+        vmax = float(np.maximum(vmax, np.abs(E.potential[lo:hi] - V0).max()))
+        wmax = float(np.maximum(wmax, np.abs(E.work[lo:hi]).max()))
+        dmax = float(np.maximum(dmax, np.abs(E.dissipated[lo:hi]).max()))
         rmax = float(np.maximum(rmax, np.max(np.linalg.norm(res.reaction_force[lo:hi], axis=-1), initial=0.0)))
         pen = E.penalty[lo:hi]
         i = int(np.argmax(pen))
@@ -483,8 +502,11 @@ class _Deflections:
     joint. state() / restore(): as numbers, for the FE checkpoints."""
 
     def __init__(self, cs: CompiledScene, groups, length: float):
-        self.cs, self.groups, self.length = cs, groups, length
+        self.cs, self.length = cs, length
         self.rot = [j for j, (_, nr) in enumerate(groups[:len(cs.joint_names)]) if nr]  # (motions: drives)
+        if self.rot:  # the rotational rows of those joints side by side, and where each joint's begin in them
+            cols = [np.arange(cs.joint_rows[j][0] + groups[j][0], sum(cs.joint_rows[j])) for j in self.rot]
+            self._cols, self._starts = np.concatenate(cols), np.cumsum([0] + [len(c) for c in cols[:-1]])
         self.d_max, self.joint, self.row, self.rows = -math.inf, 0, 0, 0
         self.angles = np.zeros(len(cs.joint_names))
 
@@ -496,12 +518,12 @@ class _Deflections:
         n, nj = sep.shape
         if n == 0:
             return
-        ang = np.zeros_like(sep)
-        for j in self.rot:
-            (r0, nr), (nt, _) = self.cs.joint_rows[j], self.groups[j]
-            ang[:, j] = np.linalg.norm(e[:, r0 + nt:r0 + nr], axis=1)
-            self.angles[j] = max(self.angles[j], float(np.max(ang[:, j], initial=0.0)))
-        ratio = np.maximum(sep / self.length, ang)
+        ratio = sep / self.length
+        if self.rot:  # |e| over each joint's rotational rows (as np.linalg.norm: the root of the summed squares)
+            x = e[:, self._cols]
+            ang = np.sqrt(np.add.reduceat(x * x, self._starts, axis=1))
+            self.angles[self.rot] = np.fmax(self.angles[self.rot], ang.max(axis=0))  # (a NaN row: d_max has it)
+            ratio[:, self.rot] = np.maximum(ratio[:, self.rot], ang)
         if ratio.size:
             i = int(np.argmax(ratio))
             m = ratio.flat[i]
@@ -546,7 +568,8 @@ def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int
             more = grid.values(i1, min(n, i1 + size))
             vals = np.concatenate([vals, more])
             st = np.concatenate([st, np.rint((more - t0) / h).astype(np.int64)])
-        steps = np.unique(st[i0 - lo:i1 - lo])
+        st_rows = st[i0 - lo:i1 - lo]  # non-decreasing (the grid is): its distinct values, as np.unique
+        steps = st_rows[np.concatenate(([True], st_rows[1:] != st_rows[:-1]))] if len(st_rows) else st_rows
         times = t0 + steps * h
         for cands in (bps, vals[:i1 + 1 - lo]):
             if len(cands) == 0:
@@ -586,6 +609,8 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
         check_size(cs, "FE", n_out, 8 * (1 + nq + 2 * nv + nc + 3 + nj + len(cs.inputs)), keep, output,
                    max_output_bytes)
         out_bytes = 0.0
+    if n_steps <= min(max_steps, LONG_STEPS) and out_bytes <= max_output_bytes:
+        return  # (the estimate's text costs 20 us: made only when it is needed)
     est = (f"{n_steps:.3g} steps of dt = {h:.3g} s (about {n_steps * 0.3e-6 * max(1, nq / 12):.3g} s of CPU at "
            f"0.3 us per step and 12 coordinates), {n_out} outputs (about {out_bytes / 1e6:.3g} MB)")
     if n_steps > max_steps:

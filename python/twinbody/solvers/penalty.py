@@ -148,6 +148,14 @@ class PenaltyPlan:
     spring_c: np.ndarray = None
 
     def as_stats(self) -> dict:
+        """The plan in a Result's stats: a new dict (of new dicts) each call, made from the one
+        built at the first (a plan is not changed once made: explicit._Setup shares it)."""
+        made = self.__dict__.get("_stats")
+        if made is None:
+            made = self.__dict__["_stats"] = self._stats()
+        return {k: dict(v) if isinstance(v, dict) else v for k, v in made.items()}
+
+    def _stats(self) -> dict:
         rot = [k for k, x in enumerate(self.kp_rot) if np.isfinite(x)] if self.kp_rot is not None else []
         out = dict(policy=self.policy, dt=self.dt, critical_dt=self.critical_dt, limiting=self.limiting,
                    limiting_share=self.limiting_share, limited_by=self.limited_by, damping_ratio=self.damping_ratio, safety=self.safety,

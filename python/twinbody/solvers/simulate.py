@@ -49,7 +49,7 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
         return ida.solve(cs, t_end=t_end, output_times=output_times, progress=progress, **options)
     from . import explicit
 
-    return explicit.solve(scene, t_end=t_end, output_times=output_times, progress=progress, **options)
+    return explicit.solve(cs, t_end=t_end, output_times=output_times, progress=progress, **options)
 
 
 @functools.lru_cache(maxsize=None)
