@@ -2,8 +2,10 @@
 steps (penalties planned from them too soft for the motion) no longer pass silently."""
 from __future__ import annotations
 
+import math
 import warnings
 
+import numpy as np
 import pytest
 
 import twinbody as tb
@@ -45,3 +47,17 @@ def test_a_step_longer_than_the_run_is_refused():
         tb.simulate("pendulum", method="fe", dt=1.0, t_end=0.2)
     with pytest.raises(tb.SolverError, match="unknown accuracy='loose'"):
         tb.simulate("pendulum", method="fe", dt=1e-3, t_end=0.2, accuracy="loose")
+
+
+@pytest.mark.parametrize("shape", [(400, 10, 2), (400, 3, 3), (5, 2, 1), (6, 0, 3), (0, 4, 3)])
+def test_largest_reaction_norm_is_numpys(shape):
+    """The check's largest joint reaction (explicit._largest_norm) is np.max of np.linalg.norm over
+    the last axis, bit for bit (the squares summed in the same order; sqrt is monotonic and
+    correctly rounded, so the root of the largest square is the largest root), 0 without joints,
+    NaN when a reaction is NaN: magnitudes over 16 decades."""
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal(shape) * 10.0 ** rng.integers(-8, 8, shape)
+    assert explicit._largest_norm(x) == float(np.max(np.linalg.norm(x, axis=-1), initial=0.0))
+    if x.size:
+        x.flat[x.size // 2] = np.nan
+        assert math.isnan(explicit._largest_norm(x))

@@ -470,3 +470,37 @@ def test_critical_step_of_a_spatial_chain_dense_and_modal():
     assert modal.dt == pytest.approx(p.critical_dt, rel=1e-8)
     r = tb.simulate(s, method="fe", dt=1e-5)
     assert r.constraint_violation.max() < 1e-6 and np.ptp(r.energy.balance) < 1e-8
+
+
+@pytest.mark.parametrize("name", ["bricard", "robot"])
+@pytest.mark.parametrize("uneven", [False, True])
+def test_deflection_maxima_are_the_joint_norms(name, uneven):
+    """The run's deflection maxima (explicit._Deflections, vectorised over the joints) against
+    np.linalg.norm of each joint's rotational rows and the translational ratio, joint by joint:
+    bit for bit (the same squares summed in the same order), over two blocks of rows of random
+    deflections spanning 12 decades; ``uneven``: every other joint with one rotational row fewer
+    (joints with 1, 2 and 3 such rows side by side)."""
+    S = explicit._Setup(name, dt=None, kp=1e6, damping_ratio=0.1, safety=0.9, smoothing=None,
+                        equilibrium_start=False)
+    cs, groups = S.cs, penalty.row_groups(S.sys)
+    if uneven:
+        groups = [(nt + 1, nr - 1) if j % 2 and nr else (nt, nr) for j, (nt, nr) in enumerate(groups)]
+    L, nj = 0.7, len(cs.joint_names)
+    d = explicit._Deflections(cs, groups, L)
+    rng = np.random.default_rng(11)
+    blocks = [(rng.random((n, nj)) * 10.0 ** rng.integers(-6, 0, (n, nj)),
+               rng.standard_normal((n, S.sys.nc)) * 10.0 ** rng.integers(-6, 6, (n, S.sys.nc))) for n in (37, 50)]
+    for sep, e in blocks:
+        d.update(sep, e)
+    sep, e = (np.concatenate(x) for x in zip(*blocks))
+    ratio, angles = sep / L, np.zeros(nj)
+    for j in range(nj):
+        (r0, n), (nt, nr) = cs.joint_rows[j], groups[j]
+        if nr:
+            ang = np.linalg.norm(e[:, r0 + nt:r0 + n], axis=1)
+            angles[j] = ang.max()
+            ratio[:, j] = np.maximum(ratio[:, j], ang)
+    assert d.rot and (not uneven or len({groups[j][1] for j in d.rot}) > 1)
+    assert np.array_equal(d.angles, angles)
+    i = int(np.argmax(ratio))
+    assert (d.d_max, d.row, d.joint) == (ratio.flat[i], i // nj, i % nj)

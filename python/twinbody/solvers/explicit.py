@@ -465,7 +465,7 @@ def accuracy_check(res: Result, cs: CompiledScene, defl: "_Deflections", mode: s
         vmax = float(np.maximum(vmax, np.abs(E.potential[lo:hi] - V0).max()))
         wmax = float(np.maximum(wmax, np.abs(E.work[lo:hi]).max()))
         dmax = float(np.maximum(dmax, np.abs(E.dissipated[lo:hi]).max()))
-        rmax = float(np.maximum(rmax, np.max(np.linalg.norm(res.reaction_force[lo:hi], axis=-1), initial=0.0)))
+        rmax = float(np.maximum(rmax, _largest_norm(res.reaction_force[lo:hi])))
         pen = E.penalty[lo:hi]
         i = int(np.argmax(pen))
         if pen[i] > pmax or (pen[i] != pen[i] and pmax == pmax):  # the first largest (or NaN), as np.argmax
@@ -495,6 +495,16 @@ def accuracy_check(res: Result, cs: CompiledScene, defl: "_Deflections", mode: s
     return ""
 
 
+def _largest_norm(x: np.ndarray) -> float:
+    """max |x[..., :]| over the leading axes (0 for none; NaN propagates), as np.linalg.norm(x, axis=-1)
+    then np.max computes it (the squares summed in order, the root of the largest) without numpy's
+    reduction over a short last axis (0.4 us a row of the squeezer's 10 joints)."""
+    sq = x[..., 0] * x[..., 0] if x.shape[-1] else np.zeros(x.shape[:-1])
+    for i in range(1, x.shape[-1]):
+        sq = sq + x[..., i] * x[..., i]
+    return math.sqrt(float(np.max(sq, initial=0.0)))
+
+
 class _Deflections:
     """The penalty deflections' maxima over a run, row block by row block (accuracy_check): the
     largest of (a joint's translational deflection / the length scale, its rotational deflection in
@@ -504,9 +514,14 @@ class _Deflections:
     def __init__(self, cs: CompiledScene, groups, length: float):
         self.cs, self.length = cs, length
         self.rot = [j for j, (_, nr) in enumerate(groups[:len(cs.joint_names)]) if nr]  # (motions: drives)
-        if self.rot:  # the rotational rows of those joints side by side, and where each joint's begin in them
-            cols = [np.arange(cs.joint_rows[j][0] + groups[j][0], sum(cs.joint_rows[j])) for j in self.rot]
-            self._cols, self._starts = np.concatenate(cols), np.cumsum([0] + [len(c) for c in cols[:-1]])
+        # the rotational rows of those joints: the first of each, then per further row k (which of
+        # those joints have a k-th, its row), for np.linalg.norm's sum of squares in its order
+        first = [cs.joint_rows[j][0] + groups[j][0] for j in self.rot]
+        self._first = np.array(first, np.intp)
+        self._more = []
+        for k in range(1, max((groups[j][1] for j in self.rot), default=0)):
+            have = [i for i, j in enumerate(self.rot) if groups[j][1] > k]
+            self._more.append((np.array(have, np.intp), self._first[have] + k))
         self.d_max, self.joint, self.row, self.rows = -math.inf, 0, 0, 0
         self.angles = np.zeros(len(cs.joint_names))
 
@@ -519,9 +534,13 @@ class _Deflections:
         if n == 0:
             return
         ratio = sep / self.length
-        if self.rot:  # |e| over each joint's rotational rows (as np.linalg.norm: the root of the summed squares)
-            x = e[:, self._cols]
-            ang = np.sqrt(np.add.reduceat(x * x, self._starts, axis=1))
+        if self.rot:  # |e| over each joint's rotational rows, as np.linalg.norm (0.1 us a row of the robot)
+            x = e[:, self._first]
+            sq = x * x
+            for have, rows in self._more:
+                x = e[:, rows]
+                sq[:, have] += x * x
+            ang = np.sqrt(sq)
             self.angles[self.rot] = np.fmax(self.angles[self.rot], ang.max(axis=0))  # (a NaN row: d_max has it)
             ratio[:, self.rot] = np.maximum(ratio[:, self.rot], ang)
         if ratio.size:
