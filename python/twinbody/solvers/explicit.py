@@ -593,7 +593,7 @@ def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int
         for cands in (bps, vals[:i1 + 1 - lo]):
             if len(cands) == 0:
                 continue
-            near = np.minimum(np.clip(np.searchsorted(cands, times), 1, max(len(cands) - 1, 1)), len(cands) - 1)
+            near = np.minimum(np.maximum(np.searchsorted(cands, times), 1), len(cands) - 1)  # (np.clip: 15 us)
             near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
             snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps * h)
             times = np.where(snap, cands[near], times)
