@@ -1,4 +1,4 @@
-"""The FE path's a-posteriori accuracy check (solvers/explicit.py, accuracy_check): too coarse
+"""The FE path's a-posteriori accuracy check (solvers/explicit_checks.py, accuracy_check): too coarse
 steps (penalties planned from them too soft for the motion) no longer pass silently."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import warnings
 import pytest
 
 import twinbody as tb
-from twinbody.solvers import explicit
+from twinbody.solvers import explicit_checks
 
 
 def test_squeezer_at_a_coarse_step_is_refused():
@@ -21,7 +21,7 @@ def test_squeezer_at_a_coarse_step_is_refused():
         tb.simulate("squeezer", method="fe", dt=1e-4, t_end=0.05, max_dissipation=None)
     part = ei.value.partial
     assert part.meta["status"] == "failed" and part.t[-1] == pytest.approx(0.05)
-    assert explicit.DEFLECTION_RAISE < part.stats["max_deflection_ratio"] < 0.03
+    assert explicit_checks.DEFLECTION_RAISE < part.stats["max_deflection_ratio"] < 0.03
 
 
 def test_squeezer_at_a_marginal_step_warns_and_at_the_papers_step_is_quiet():
@@ -30,13 +30,13 @@ def test_squeezer_at_a_marginal_step_warns_and_at_the_papers_step_is_quiet():
     (the paper's): 3.7e-5 and 2.4e-5, no warning."""
     with pytest.warns(tb.AccuracyWarning, match="did not hold its joints"):
         r = tb.simulate("squeezer", method="fe", dt=3e-5, t_end=0.05)
-    assert explicit.DEFLECTION_WARN < r.stats["max_deflection_ratio"] < explicit.DEFLECTION_RAISE
+    assert explicit_checks.DEFLECTION_WARN < r.stats["max_deflection_ratio"] < explicit_checks.DEFLECTION_RAISE
     with warnings.catch_warnings():
         warnings.simplefilter("error", tb.AccuracyWarning)
         r = tb.simulate("squeezer", method="fe", dt=4e-6, t_end=0.05)
     assert r.stats["max_deflection_ratio"] < 1e-4 and r.stats["penalty_energy_share"] < 1e-4
     off = tb.simulate("squeezer", method="fe", dt=1e-4, t_end=0.05, max_dissipation=None, accuracy="off")
-    assert off.meta["status"] == "ok" and off.stats["max_deflection_ratio"] > explicit.DEFLECTION_RAISE
+    assert off.meta["status"] == "ok" and off.stats["max_deflection_ratio"] > explicit_checks.DEFLECTION_RAISE
 
 
 def test_a_step_longer_than_the_run_is_refused():

@@ -265,7 +265,7 @@ def _start(scene: str, rtol: float, formulation: str = "index1"):
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)
     L = sys.layout
     q, v, a, lam = ida.consistent_state(sys, cs, 0.0, cs.q0, cs.v0)
-    y0, yp0 = ida._pack(sys, 0.0, q, v, a, lam)
+    y0, yp0 = ida_backends.pack(sys, 0.0, q, v, a, lam)
     atol = ida.absolute_tolerances(cs, sys, rtol, None, 1.0)
     atol[L["il"]:L["il"] + sys.nc] = ida.ALGEBRAIC_ATOL
     return sys, y0, yp0, atol

@@ -16,13 +16,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "python" / "twinbody"
 MAX_LINES = 600
 # modules allowed above MAX_LINES, each with the reason it stays one module
-LONG_MODULES: dict[str, str] = {
-    "twinbody.solvers.ida": "the MBD path: its start, integrator set-up and run loop (ida.solve and its closures); "
-                            "issue 14 gives both paths one run loop (streaming, Ctrl-C, the partial Result), which "
-                            "takes the loop's half of this module and of explicit.py",
-    "twinbody.solvers.explicit": "the FE path: planning, set-up and its run loop; the same shared run loop takes "
-                                 "the loop's half (issue 14)",
-}
+LONG_MODULES: dict[str, str] = {}
 
 
 def _modules() -> dict[str, Path]:

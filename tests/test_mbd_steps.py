@@ -29,7 +29,7 @@ def onestep_reference(scene: str, *, rtol: float, formulation: str, t_end: float
     L = sys.layout
     t_end = cs.scene.t_end if t_end is None else t_end
     q, v, a, lam = ida.consistent_state(sys, cs, 0.0, cs.q0, cs.v0)
-    y0, yp0 = ida._pack(sys, 0.0, q, v, a, lam)
+    y0, yp0 = ida.pack(sys, 0.0, q, v, a, lam)
     atol = ida.absolute_tolerances(cs, sys, rtol, None, 1.0)
     atol[L["il"]:L["il"] + sys.nc] = ida.ALGEBRAIC_ATOL
     if L["im"] >= 0:
@@ -56,7 +56,7 @@ def onestep_reference(scene: str, *, rtol: float, formulation: str, t_end: float
         if b < t_end and b in jumps:
             qb, vb = r.y[L["iq"]:L["iq"] + sys.nq], r.y[L["iv"]:L["iv"] + sys.nv]
             ab, lb = constraints.accelerations(sys, cs, b, qb, vb)
-            y1, yp1 = ida._pack(sys, b, qb, vb, ab, lb, energy=r.y)
+            y1, yp1 = ida.pack(sys, b, qb, vb, ab, lb, energy=r.y)
             assert solver.init_step(b, y1, yp1).success
     return steps, nfev, njev
 

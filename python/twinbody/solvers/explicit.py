@@ -56,7 +56,7 @@ Options of :func:`solve` (and ``tb.simulate(scene, method="fe", ...)``):
   |K| + |V| + V_pen), when the dampers feed energy in or the energy runs away, or when the state is
   not finite (checked every 256 steps and at every output: runs of any length). The Result up to
   the last output before that is in ``.partial``.
-* ``accuracy`` (default "raise"; "warn", "off"): the a-posteriori check of the run (accuracy_check:
+* ``accuracy`` (default "raise"; "warn", "off"): the a-posteriori check of the run (explicit_checks.accuracy_check:
   the joints' largest deflection and the penalties' largest energy against the scene's length and
   energy scales; an AccuracyWarning above 1e-3, a SolverError with ``.partial`` above 1e-2).
 * ``critical_method``: "dense" or "lanczos" (penalty.py; default by the model's size).
@@ -73,9 +73,9 @@ Euclidean over the joint's translational rows: the distance between the joint's 
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
-import warnings
 from typing import Callable, Sequence
 
 import numpy as np
@@ -83,7 +83,7 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
-from .recorder import OutputGrid, RunRecorder, input_columns, requested_times, stored_shapes
+from .recorder import OutputGrid, RunRecorder, finish, input_columns, requested_times, run, stored_shapes
 from ..columns import Deriver
 from ..result import Result
 from ..scenes.registry import load_scene
@@ -92,6 +92,7 @@ from .assembly import assemble, judge
 from .constraints import accelerations, length_scale
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
+from .explicit_checks import Deflections, accuracy_check, failure_message
 
 DEFAULT_DAMPING_RATIO = 0.1
 DEFAULT_SAFETY = 0.9
@@ -103,10 +104,6 @@ CALL_SECONDS = 0.05  # a C++ run call returns after this much wall time at the l
 MAX_STEPS = 1e9          # runs of more steps are refused unless max_steps is raised (guard rails)
 MAX_OUTPUT_BYTES = 8e9   # ... and runs whose outputs would take more memory than this
 LONG_STEPS = 5e7         # runs of more steps get a cost estimate on stderr before they start
-_STATUS = {1: "a joint's penalty deflection exceeded max_separation", 2: "the energy balance grew without bound",
-           3: "the state is no longer finite (NaN or inf)",
-           4: "the penalty dampers absorbed more than max_dissipation of the energy (the joints jammed the motion)",
-           5: "the dampers fed energy into the motion (negative dissipation: the step is above a damper's stability limit)"}
 DEFAULT_MAX_DISSIPATION = 0.1  # of the energy scale; scenes with physical dampers are not checked
 
 
@@ -245,7 +242,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
     groups = penalty.row_groups(sys)
-    defl = _Deflections(cs, groups, length_scale(cs))
+    defl = Deflections(cs, groups, length_scale(cs))
     nj = len(cs.joint_names)
 
     rec = RunRecorder(cs, buffers=row_buffers(sys, nj), rows=n_out,
@@ -262,8 +259,6 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         defl.update(B["sep"][c0:c1], B["e"][c0:c1])
         rec.commit(c1 - c0)
 
-    from ..stream import catch_interrupt
-
     rows_iter = _step_rows(grid, t0, h, bps)
     first_steps, first_times = next(rows_iter)
     if _resume is None:
@@ -273,48 +268,17 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     else:
         pending = _resume.skip(sys, defl, first_steps, first_times, rows_iter)
         rec.seed_last({"t": _resume.time})
-    cpu_step = 0.0
-    interrupted = False
     # steps per C++ call: with a progress callback 1 % of the run (the same calls on every machine),
     # else a call returns after CALL_SECONDS or a streamed file's flush interval (Ctrl-C and
     # streaming are served between calls)
     per_call = max(1, n_total // 100) if progress else n_total + 1
-    try:
-        with catch_interrupt() as stop_flag:
-            rec.interrupt = stop_flag
-            rec.start(snapshot_size=len(sys.snapshot()) + defl.size,
-                      copy_from=None if _resume is None else _resume.store)  # before the first step
-            failed = False
-            for steps, times, prev in _chunks(pending, rows_iter):
-                j = 0
-                while j < len(steps) and not failed:
-                    if rec.room() <= 0:
-                        rec.make_room()
-                    k = min(rec.room(), len(steps) - j,
-                            max(1, int(np.searchsorted(steps, steps[j] + per_call, side="right")) - j))
-                    deltas = np.diff(np.concatenate([[prev if j == 0 else steps[j - 1]], steps[j:j + k]]))
-                    c0 = rec.count
-                    t_c = time.thread_time()  # the C++ loop runs on this thread (BLAS helper threads not counted)
-                    got = sys.run(deltas, *rows_at(B, c0), budget=rec.budget(CALL_SECONDS))
-                    cpu_step += time.thread_time() - t_c
-                    recorded(c0, c0 + got, times[j:j + got])
-                    j += got
-                    failed = sys.status != 0
-                    if progress:
-                        progress(float(steps[j - 1]) / max(n_total, 1) if j else 0.0)
-                    if stop_flag.requested:
-                        interrupted = True
-                        break
-                    rec.make_room()
-                if failed or interrupted:
-                    break
-    except BaseException:
-        rec.abort()
-        raise
+    stepping = _Stepping(sys, rec, recorded, _chunks(pending, rows_iter), per_call, n_total)
+    interrupted = run(rec, stepping, progress, snapshot_size=len(sys.snapshot()) + defl.size,
+                      copy_from=None if _resume is None else _resume.store)  # the file before the first step
     failed = sys.status != 0
     stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
-                 wall_time=time.perf_counter() - wall0, cpu_time_stepping=cpu_step,
-                 us_per_step=1e6 * cpu_step / max(int(sys.steps), 1), max_separation=sep,
+                 wall_time=time.perf_counter() - wall0, cpu_time_stepping=stepping.cpu,
+                 us_per_step=1e6 * stepping.cpu / max(int(sys.steps), 1), max_separation=sep,
                  energy_growth=float(energy_growth), **plan.as_stats())
     stats["follow_masses"] = follow
     kp_end, _ = sys.penalty_in_use()
@@ -325,27 +289,50 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     meta["status"] = "failed" if failed else ("interrupted" if interrupted else "ok")
     if _resume is not None:
         meta["resumed"] = _resume.note
-    res = rec.result(stats, meta)
     t_last = float(rec.last("t")[()])
-    if interrupted:
-        from ..stream import RunInterrupted, interrupted_message
 
-        msg = interrupted_message(cs.scene.name, "FE", t_last, rec.rows, rec.output)
-        rec.close(res, "interrupted", msg)
-        raise RunInterrupted(msg, time=t_last, partial=res, output=rec.output)
-    if failed:
-        t_fail = float(sys.time)
-        msg = failure_message(cs, sys, plan, res, dt=dt, kp=kp, sep=sep, max_dissipation=max_dissipation,
-                              t_last=t_last, output=rec.output)
-        rec.close(res, "failed", msg)
-        raise SolverError(msg, time=t_fail, partial=res)
-    msg = accuracy_check(res, cs, defl, accuracy, h)
-    if msg:
-        res.meta.update(status="failed", error=msg)
-        rec.close(res, "failed", msg)
-        raise SolverError(msg, time=t_last, partial=res)
-    rec.close(res, "ok")
-    return res
+    def failure(res):
+        return failure_message(cs, sys, plan, res, dt=dt, kp=kp, sep=sep, max_dissipation=max_dissipation,
+                               t_last=t_last, output=rec.output), float(sys.time)
+
+    return finish(rec, stats, meta, method="FE", t_last=t_last, interrupted=interrupted,
+                  failure=failure if failed else None,
+                  check=functools.partial(accuracy_check, cs=cs, defl=defl, mode=accuracy, dt=h))
+
+
+class _Stepping:
+    """The stepping of an FE run, as recorder.run drives it: the step rows chunk by chunk to the C++
+    stepper, at most ``per_call`` steps (and the buffers' room) a call, until the stepper fails
+    (sys.status != 0) or the rows end. Each item: the share of the run done. ``cpu``: the stepping's
+    CPU time (this thread's: the C++ loop runs on it; BLAS helper threads are not counted)."""
+
+    def __init__(self, sys, rec, recorded: Callable[[int, int, np.ndarray], None], chunks, per_call: int,
+                 n_total: int):
+        self.sys, self.rec, self.recorded, self.chunks = sys, rec, recorded, chunks
+        self.per_call, self.n_total = per_call, n_total
+        self.cpu = 0.0
+
+    def __iter__(self):
+        sys, rec = self.sys, self.rec
+        B = rec.buf
+        for steps, times, prev in self.chunks:
+            j = 0
+            while j < len(steps):
+                if rec.room() <= 0:
+                    rec.make_room()
+                k = min(rec.room(), len(steps) - j,
+                        max(1, int(np.searchsorted(steps, steps[j] + self.per_call, side="right")) - j))
+                deltas = np.diff(np.concatenate([[prev if j == 0 else steps[j - 1]], steps[j:j + k]]))
+                c0 = rec.count
+                t_c = time.thread_time()
+                got = sys.run(deltas, *rows_at(B, c0), budget=rec.budget(CALL_SECONDS))
+                self.cpu += time.thread_time() - t_c
+                self.recorded(c0, c0 + got, times[j:j + got])
+                j += got
+                yield float(steps[j - 1]) / max(self.n_total, 1) if j else 0.0
+                rec.make_room()
+                if sys.status != 0:
+                    return
 
 
 def row_buffers(sys, nj: int) -> dict[str, tuple]:
@@ -366,158 +353,6 @@ def columns(cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
             "multipliers": B["lam"][lo:hi], "energy/work": B["tot"][lo:hi, 0],
             "energy/dissipated": B["tot"][lo:hi, 1], "energy/penalty": B["tot"][lo:hi, 2],
             "joint_violation": B["sep"][lo:hi], **input_columns(cs, B, lo, hi)}
-
-
-def failure_message(cs: CompiledScene, sys, plan: PenaltyPlan, res: Result, *, dt, kp, sep: float,
-                    max_dissipation, t_last: float, output=None) -> str:
-    """The SolverError message of a stepper that stopped (sys.status != 0); notes the failure in
-    res.meta (the partial Result)."""
-    t_fail = float(sys.time)
-    h = plan.dt
-    j = sys.fail_joint
-    jname = cs.joint_names[j] if 0 <= j < len(cs.joint_names) else "-"
-    what = _STATUS.get(sys.status, "unstable")
-    worst = f"joint {jname!r} has the largest penalty deflection" if jname != "-" else "the scene has no joints"
-    if sys.status == 2:
-        detail = f"the energy balance moved by {sys.fail_value:.3g} J; {worst}"
-    elif sys.status == 5:
-        detail = f"{-sys.fail_value:.3g} J fed in by the dampers; {worst}"
-    elif sys.status == 4:
-        detail = (f"{sys.fail_value:.3g} J dissipated by the penalty dampers, the largest penalty deflection at "
-                  f"joint {jname!r} (max_dissipation={max_dissipation:g} of the energy; a smaller dt, or "
-                  f"max_dissipation=None to go on)")
-    elif jname == "-":
-        detail = worst
-    else:
-        detail = f"{worst}, {sys.fail_value:.3g} m (limit {sep:.3g} m)"
-    res.meta["error"] = what
-    res.meta.update(fail_time=t_fail, fail_joint=jname, fail_step=int(sys.steps))
-    return (f"the FE run of scene {cs.scene.name!r} {'stopped' if sys.status == 4 else 'went unstable'} at "
-            f"t = {t_fail:.6g} s (step {sys.steps}, "
-            f"dt = {h:.4g} s): {what}; {detail}. The critical step estimated at t0 is {plan.critical_dt:.4g} s "
-            f"({plan.limit_text}). {_advice(dt, kp, plan)}{_law_springs_text(cs, plan)}; results up to "
-            f"t = {t_last:.6g} s are in .partial" + (f" and in {output}" if output is not None else "") + ".")
-
-
-def _law_springs_text(cs: CompiledScene, plan: PenaltyPlan) -> str:
-    """For a failed run: the springs whose tension laws entered the plan by their stiffness at t0."""
-    laws = [i for i, sp in enumerate(cs.model.springs) if sp.law >= 0]
-    if not laws:
-        return ""
-    return ("; the step was planned with the tension laws' stiffness at t0 ("
-            + ", ".join(f"spring {cs.spring_names[i]!r}: {plan.spring_k[i]:.4g} N/m on {plan.spring_m_eff[i]:.4g} kg"
-                        for i in laws)
-            + "): a law that stiffens as it deflects needs dt below 2 sqrt(m / k) at its stiffest state")
-
-
-# The a-posteriori accuracy check of every FE run (accuracy="raise"): where the penalties are too
-# soft for the motion (kp planned from a coarse dt), the joints open, the penalty springs hold a
-# share of the energy, and the run is a compliant mechanism, not the rigid one. Two measures: the
-# largest joint deflection over the scene's length scale L (rotational rows: rad), and the largest
-# penalty energy over the energy scale max K + max|V - V0| + max|W| + max D + L x the largest joint
-# reaction (the work the joint loads do over the scene's size, so that the reactions a short run
-# builds up do not look like a large share; then V_pen ~ 1/2 load x deflection: about half the
-# deflection ratio). Measured on the squeezer over 0.05 s (crank angle error against MBD at rtol
-# 1e-9; deflection ratio; energy share): dt = 4e-6: 0.0077 rad, 3.7e-5, 2.4e-5; 1e-5: 0.050 rad,
-# 2.3e-4, 1.5e-4; 2e-5: 0.21 rad, 9.9e-4, 6.5e-4; 3e-5: 0.53 rad, 2.3e-3, 1.5e-3; 1e-4 (the issue's
-# 22.7 rad against 33.8): 1.9e-2, 1.3e-2; the pendulum at dt 1e-2: 0.034 m, 2.0e-3. The built-in
-# scenes at their usual steps: below 2.1e-4 (Bricard at 1e-4), robot 9e-7, four-bar chain 2.7e-7.
-DEFLECTION_WARN = 1e-3   # largest joint deflection / length scale (rotational rows: rad): an AccuracyWarning
-DEFLECTION_RAISE = 1e-2  # ... a SolverError: the joints no longer hold the geometry to 1 %
-PENALTY_WARN = 1e-3      # largest penalty energy / energy scale: an AccuracyWarning
-PENALTY_RAISE = 1e-2     # ... a SolverError
-
-
-def accuracy_check(res: Result, cs: CompiledScene, defl: "_Deflections", mode: str, dt: float) -> str:
-    """stats["max_deflection_ratio"] (the largest penalty deflection of any joint over the run over
-    the scene's length scale; rotational rows: their deflection in rad), stats["penalty_energy_share"]
-    (the largest penalty energy over the energy scale max K + max|V - V0| + max|W| + max D +
-    L x the largest joint reaction); an AccuracyWarning above DEFLECTION_WARN / PENALTY_WARN, the message of a SolverError
-    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). ``defl``: the deflections' maxima over
-    the run (_Deflections); the energies and reactions are read block by block (Result.row_blocks)."""
-    L = length_scale(cs)
-    d_max, j, k = max(defl.d_max, 0.0), defl.joint, defl.row
-    E = res.derived("energy", "reactions").energy
-    V0 = E.potential[0]
-    kmax = vmax = wmax = dmax = rmax = 0.0
-    pmax, kp = -math.inf, 0
-    for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
-        kmax = float(np.maximum(kmax, np.max(np.abs(E.kinetic[lo:hi]))))
-        vmax = float(np.maximum(vmax, np.max(np.abs(E.potential[lo:hi] - V0))))
-        wmax = float(np.maximum(wmax, np.max(np.abs(E.work[lo:hi]))))
-        dmax = float(np.maximum(dmax, np.max(np.abs(E.dissipated[lo:hi]))))
-        rmax = float(np.maximum(rmax, np.max(np.linalg.norm(res.reaction_force[lo:hi], axis=-1), initial=0.0)))
-        pen = E.penalty[lo:hi]
-        i = int(np.argmax(pen))
-        if pen[i] > pmax or (pen[i] != pen[i] and pmax == pmax):  # the first largest (or NaN), as np.argmax
-            pmax, kp = float(pen[i]), lo + i
-    loads = L * rmax
-    scale = kmax + vmax + wmax + dmax + loads
-    share = float(pmax / scale) if scale > 0 else 0.0
-    res.stats.update(max_deflection_ratio=d_max, penalty_energy_share=share)
-    if mode == "off" or (d_max <= DEFLECTION_WARN and share <= PENALTY_WARN):
-        return ""
-    what = []
-    if d_max > DEFLECTION_WARN:
-        what.append(f"joint {cs.joint_names[j]!r} opened by {d_max:.3g} of the scene's length scale ({L:.3g} m; "
-                    f"rotational rows: rad) at t = {res.t[k]:.6g} s (limits {DEFLECTION_WARN:g} for a warning, "
-                    f"{DEFLECTION_RAISE:g} for an error)")
-    if share > PENALTY_WARN:
-        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at t = {res.t[kp]:.6g} s "
-                    f"(limits {PENALTY_WARN:g}, {PENALTY_RAISE:g})")
-    msg = (f"the FE run of scene {cs.scene.name!r} (dt = {dt:.4g} s) did not hold its joints: " + "; ".join(what)
-           + ", so the positions are not better than that: the penalties are too soft for this motion. Use a "
-           "smaller dt (kp follows from it) or a larger kp")
-    if mode == "raise" and (d_max > DEFLECTION_RAISE or share > PENALTY_RAISE):
-        return msg + ". The results are in .partial; accuracy='warn' returns them."
-    from ..errors import AccuracyWarning
-
-    warnings.warn(msg + ".", AccuracyWarning, stacklevel=3)
-    return ""
-
-
-class _Deflections:
-    """The penalty deflections' maxima over a run, row block by row block (accuracy_check): the
-    largest of (a joint's translational deflection / the length scale, its rotational deflection in
-    rad) with where it is (the first such joint and row), and the largest rotational deflection per
-    joint. state() / restore(): as numbers, for the FE checkpoints."""
-
-    def __init__(self, cs: CompiledScene, groups, length: float):
-        self.cs, self.groups, self.length = cs, groups, length
-        self.rot = [j for j, (_, nr) in enumerate(groups[:len(cs.joint_names)]) if nr]  # (motions: drives)
-        self.d_max, self.joint, self.row, self.rows = -math.inf, 0, 0, 0
-        self.angles = np.zeros(len(cs.joint_names))
-
-    @property
-    def size(self) -> int:
-        return 4 + len(self.angles)
-
-    def update(self, sep: np.ndarray, e: np.ndarray) -> None:
-        n, nj = sep.shape
-        if n == 0:
-            return
-        ang = np.zeros_like(sep)
-        for j in self.rot:
-            (r0, nr), (nt, _) = self.cs.joint_rows[j], self.groups[j]
-            ang[:, j] = np.linalg.norm(e[:, r0 + nt:r0 + nr], axis=1)
-            self.angles[j] = max(self.angles[j], float(np.max(ang[:, j], initial=0.0)))
-        ratio = np.maximum(sep / self.length, ang)
-        if ratio.size:
-            i = int(np.argmax(ratio))
-            m = ratio.flat[i]
-            if m > self.d_max or (m != m and self.d_max == self.d_max):  # the first largest, as np.argmax
-                self.d_max, self.row, self.joint = float(m), self.rows + i // nj, i % nj
-        self.rows += n
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([[self.d_max, self.joint, self.row, self.rows], self.angles])
-
-    def restore(self, x: np.ndarray) -> None:
-        self.d_max, self.joint, self.row, self.rows = float(x[0]), int(x[1]), int(x[2]), int(x[3])
-        self.angles = np.array(x[4:], float)
-
-    def angle_maxima(self) -> dict:
-        return {self.cs.joint_names[j]: float(self.angles[j]) for j in self.rot}
 
 
 def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int = 1 << 16):
@@ -599,18 +434,6 @@ def guard_rails(cs: CompiledScene, n_steps: int, n_out: int, h: float, nq: int, 
                           "run it anyway.")
     if n_steps > LONG_STEPS:
         print(f"twinbody: FE run of scene {cs.scene.name!r}: {est}", file=_sys.stderr)
-
-
-def _advice(dt, kp, plan: PenaltyPlan) -> str:
-    if not plan.joint_names:
-        return f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the critical step)"
-    if kp is not None and dt is not None:
-        return (f"Use dt <= {plan.safety * plan.critical_dt:.4g} s (the safety factor {plan.safety:g} of the "
-                f"critical step) or a smaller kp")
-    if kp is not None:
-        return f"Try a smaller safety factor (now {plan.safety:g}) or a smaller kp"
-    return (f"Try a smaller safety factor (now {plan.safety:g}; kp follows from dt and it) or a smaller dt; "
-            f"if the configuration changes a lot during the run, the critical step at t0 may not hold later")
 
 
 def _kp_text(kp) -> str:

@@ -2,7 +2,8 @@
 (variable-order BDF), driven from C++ (``backend="native"``, the default) or through
 scikit-sundae's Python interface (``backend="sksundae"``): ida_backends.py. Residual and
 Jacobian are one call into C++ each; this module drives the run (consistent start, redundant
-rows, breakpoints and restarts, singular passages, the energy check, streaming, Ctrl-C, the Result).
+rows, breakpoints and restarts, singular passages) through recorder.run and recorder.finish
+(streaming, Ctrl-C, the Result); ida_checks.py holds the energy check and the report of a failure.
 
 Formulations (``formulation=``):
 
@@ -20,6 +21,7 @@ algebraic, and their accuracy follows from that of positions and velocities.
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -30,12 +32,14 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
-from .recorder import OutputGrid, RunRecorder, check_size, input_columns, requested_times, stored_shapes
+from .recorder import OutputGrid, RunRecorder, check_size, finish, input_columns, requested_times, run, stored_shapes
 from ..columns import Deriver
 from ..result import Result
 from . import assembly as asm, dof
-from .constraints import accelerations, jacobian, length_scale, worst_joint
-from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator
+from .constraints import accelerations, jacobian, length_scale
+from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator, pack
+from .ida_checks import ENERGY_RAISE, ENERGY_WARN, energy_check, raise_failure
+from .singular import DEPTH, PassageMonitor, diagnosis
 
 ALGEBRAIC_ATOL = 1e10
 MAX_OUTPUT_BYTES = 8e9  # runs whose outputs would take more memory than this are refused (recorder.check_size)
@@ -307,69 +311,12 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                 x.setflags(write=False)  # shared by every run of the scene
         else:
             sys.set_sparsity(*pattern)
-    y0, yp0 = _pack(sys, t0, q, v, a, lam)
-
-    passages = []  # (t_stall, t_resumed, rtol of the crossing)
-    from . import dof
-    from .singular import DEPTH, PassageMonitor
+    y0, yp0 = pack(sys, t0, q, v, a, lam)
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
-
-    def on_candidate(tp) -> None:
-        """The monitor confirmed a singular passage at tp since the output before the last one."""
-        if tp is not None and singular == "error":
-            part = rec.result({}, dict(meta, status="failed"))
-            raise SolverError(
-                f"scene {cs.scene.name!r} passed a singular configuration at t = {tp:.6g} s (seen at the output "
-                f"{float(rec.last('T')):.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
-                f"motion may change branch (formulation {formulation!r}, rtol {rtol:g}); singular='error' stops here. "
-                "Results up to that output are in .partial; singular='relax' (the default) goes on and lists the "
-                "passages in stats['singular_configurations'].", time=tp, partial=part)
-
-    def cross_singular(r, k, b):
-        """IDA stalled in a singular configuration: redo the stretch from the last output with the
-        looser rtol SINGULAR_RTOL (larger steps step across the passage) until G is regular again
-        past the stall, then go on at rtol. Returns the next output index."""
-        t_fail = float(r.t)
-        loose = make_solver(SINGULAR_RTOL)
-        try:
-            t_last, y_last, yp_last = float(rec.last("T")), rec.last("Y").copy(), rec.last("YP").copy()
-            r0 = loose.init(t_last, y_last, yp_last)
-            if not r0.success:
-                return None
-            sys.start_counter(t_last)
-            delta = max(t_fail - t_last, 1e-9 * (t_end - t0))
-            target = t_fail
-            for _ in range(1000):
-                target = min(b, target + delta)
-                is_out = k < len(grid) and grid[k] <= target
-                tout = float(grid[k]) if is_out else target
-                r2 = loose.step(tout, b)
-                if not r2.success:
-                    _fail(sys, cs, r2, rec, SINGULAR_RTOL, formulation, cpu0, wall0, meta, monitor)
-                if is_out:
-                    out.append(r2.t, r2.y, r2.yp)
-                    on_candidate(monitor.check(r2.t, r2.y, L["iq"]))
-                    k += 1
-                q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
-                if r2.t > t_fail and not _singular_diagnosis(sys, cs, q_, cut=RESUME_CUT):
-                    break
-                if r2.t >= b:
-                    break
-            r3 = solver.init(float(r2.t), r2.y, r2.yp)
-            if not r3.success:
-                return None
-            sys.start_counter(float(r2.t))
-            passages.append((t_fail, float(r2.t), SINGULAR_RTOL))
-            return k
-        finally:
-            loose.close()  # its SUNDIALS objects, now (passages may be many)
-
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
     grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
-    jumps = {b for b, jump in bps if jump}
     t_start = t0 if _resume is None else _resume.time
-    bounds = [b for b, _ in bps if b > t_start] + [t_end]
     # a row in memory: t, y, y'; in the file: the stored columns (t, q, v, a, multipliers, 3 energies, inputs)
     row_bytes = (8 * (1 + 2 * L["n"]) if keep == "memory" else
                  8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3 + len(cs.inputs)))
@@ -396,7 +343,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if _resume is not None:
         q, v = _resume.q, _resume.v
         a, lam = accelerations(sys, cs, t_start, q, v)
-        y0, yp0 = _pack(sys, t_start, q, v, a, lam, energy=_resume.energy(L))
+        y0, yp0 = pack(sys, t_start, q, v, a, lam, energy=_resume.energy(L))
         monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
         rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
     else:
@@ -407,69 +354,19 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         solver.close()
         raise SolverError(f"IDA could not start at t = {t_start:g} s: {init.message}")
     sys.start_counter(t_start)
-    reinits, hit = 0, []
-    k = grid.count_upto(t_start)  # index of the next output in grid
-
-    from ..stream import RunInterrupted, catch_interrupt, interrupted_message
-
-    interrupted = False
+    stepping = _Stepping(sys, cs, rec, out, solver, make_solver, monitor, grid, grid.count_upto(t_start),
+                         bounds=[b for b, _ in bps if b > t_start] + [t_end], jumps={b for b, jump in bps if jump},
+                         t0=t0, t_end=t_end, rtol=rtol, formulation=formulation, singular=singular,
+                         cpu0=cpu0, wall0=wall0, meta=meta)
     try:
-        with catch_interrupt() as stop_flag:
-            rec.interrupt = stop_flag
-            rec.start(copy_from=None if _resume is None else _resume.store)
-            try:
-                for b in bounds:
-                    kend = grid.count_upto(b)  # the outputs up to b
-                    while k < kend:
-                        rec.make_room()
-                        upto = min(kend, k + rec.room())
-                        k1, status, code, r = solver.advance(grid.values(k, upto), 0, upto - k, b, out,
-                                                             monitor.active, DEPTH)
-                        k += k1
-                        if status < 0:
-                            q_fail = np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]
-                            if singular == "relax" and rtol < SINGULAR_RTOL and len(passages) < 10000 and (
-                                    _singular_diagnosis(sys, cs, q_fail) or
-                                    (monitor.passages and _singular_diagnosis(sys, cs, q_fail, cut=NEAR_CUT))):
-                                k_next = cross_singular(r, k, b)
-                                if k_next is not None:
-                                    k = k_next
-                                    continue
-                            _fail(sys, cs, r, rec, rtol, formulation, cpu0, wall0, meta, monitor)
-                        if status == CANDIDATE:
-                            on_candidate(monitor.confirm(code, float(rec.last("T"))))
-                        if progress:
-                            progress((float(rec.last("T")) - t0) / (t_end - t0))
-                        if stop_flag.requested:
-                            raise _Stop
-                    sys.settle_counter(b)
-                    if b < t_end:
-                        hit.append((b, float(rec.last("T"))))
-                        if b in jumps:  # a jump in a drive law: accelerations and multipliers jump, restart BDF
-                            yb = rec.last("Y")
-                            qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
-                            ab, lb = accelerations(sys, cs, b, qb, vb)
-                            y1, yp1 = _pack(sys, b, qb, vb, ab, lb, energy=yb)
-                            r = solver.init(b, y1, yp1)
-                            if not r.success:
-                                raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
-                            sys.start_counter(b)
-                            reinits += 1
-            except _Stop:
-                interrupted = True
-    except SolverError as e:
-        part = e.partial if e.partial is not None else rec.result({}, meta)
-        rec.close(part, "failed", str(e))
-        raise
-    except BaseException:
-        rec.abort()
-        raise
+        interrupted = run(rec, stepping, progress, copy_from=None if _resume is None else _resume.store)
     finally:
         solver.close()
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
-    stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=reinits,
-                 breakpoints=[b for b, _ in hit], breakpoints_reached=[t for _, t in hit],
+    passages = stepping.passages
+    stats = dict(sys.counts, cpu_time=cpu, wall_time=wall, reinitializations=stepping.reinits,
+                 breakpoints=[b for b, _ in stepping.hit], breakpoints_reached=[t for _, t in stepping.hit],
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages],
                  singular_configurations=[list(p) for p in monitor.passages],
                  singular_candidates=monitor.candidates, singular_monitor_evaluations=list(monitor.evaluations()),
@@ -480,19 +377,125 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
         meta["singular_note"] = monitor.message(cs.scene.name, formulation, passages)
         warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
-    res = rec.result(stats, meta)
-    if interrupted:
-        t_stop = float(rec.last("T"))
-        msg = interrupted_message(cs.scene.name, "MBD", t_stop, rec.rows, rec.output)
-        rec.close(res, "interrupted", msg)
-        raise RunInterrupted(msg, time=t_stop, partial=res, output=rec.output)
-    msg = energy_check(res, cs, formulation, rtol, atol, energy, velocity_scale)
-    if msg:
-        res.meta.update(status="failed", error=msg)
-        rec.close(res, "failed", msg)
-        raise SolverError(msg, time=res.stats["energy_balance_worst_time"], partial=res)
-    rec.close(res, "ok")
-    return res
+    return finish(rec, stats, meta, method="MBD", t_last=float(rec.last("T")), interrupted=interrupted,
+                  check=functools.partial(energy_check, cs=cs, formulation=formulation, rtol=rtol, atol=atol,
+                                          mode=energy, velocity_scale=velocity_scale),
+                  check_time=lambda res: res.stats["energy_balance_worst_time"])
+
+
+class _Stepping:
+    """The integration of an MBD run, as recorder.run drives it: native calls of the integrator over
+    the outputs up to each breakpoint, IDA restarted at a breakpoint where a drive law jumps, a stall
+    in a singular configuration crossed at SINGULAR_RTOL (singular="relax"), a confirmed singular
+    passage refused (singular="error"). Each item: the share of the run done."""
+
+    def __init__(self, sys, cs: CompiledScene, rec, out, solver, make_solver, monitor, grid: OutputGrid, k: int, *,
+                 bounds, jumps, t0, t_end, rtol, formulation, singular, cpu0, wall0, meta):
+        self.sys, self.cs, self.rec, self.out, self.solver, self.make_solver = sys, cs, rec, out, solver, make_solver
+        self.monitor, self.grid, self.k, self.bounds, self.jumps = monitor, grid, k, bounds, jumps
+        self.t0, self.t_end, self.rtol, self.formulation, self.singular = t0, t_end, rtol, formulation, singular
+        self.cpu0, self.wall0, self.meta = cpu0, wall0, meta
+        self.passages = []  # (t_stall, t_resumed, rtol of the crossing)
+        self.reinits, self.hit = 0, []  # restarts; (breakpoint, the output time reached there)
+
+    def __iter__(self):
+        sys, rec, grid, monitor = self.sys, self.rec, self.grid, self.monitor
+        L = sys.layout
+        k = self.k  # index of the next output in grid
+        for b in self.bounds:
+            kend = grid.count_upto(b)  # the outputs up to b
+            while k < kend:
+                rec.make_room()
+                upto = min(kend, k + rec.room())
+                k1, status, code, r = self.solver.advance(grid.values(k, upto), 0, upto - k, b, self.out,
+                                                          monitor.active, DEPTH)
+                k += k1
+                if status < 0:
+                    q_fail = np.asarray(r.y)[L["iq"]:L["iq"] + sys.nq]
+                    if self.singular == "relax" and self.rtol < SINGULAR_RTOL and len(self.passages) < 10000 and (
+                            diagnosis(sys, q_fail) or
+                            (monitor.passages and diagnosis(sys, q_fail, cut=NEAR_CUT))):
+                        k_next = self.cross_singular(r, k, b)
+                        if k_next is not None:
+                            k = k_next
+                            continue
+                    self.fail(r, self.rtol)
+                if status == CANDIDATE:
+                    self.on_candidate(monitor.confirm(code, float(rec.last("T"))))
+                yield (float(rec.last("T")) - self.t0) / (self.t_end - self.t0)
+            sys.settle_counter(b)
+            if b < self.t_end:
+                self.hit.append((b, float(rec.last("T"))))
+                if b in self.jumps:
+                    self.restart(b)
+
+    def fail(self, r, rtol: float):
+        raise_failure(self.sys, self.cs, r, self.rec, rtol, self.formulation, self.cpu0, self.wall0, self.meta, self.monitor)
+
+    def restart(self, b: float) -> None:
+        """A jump in a drive law at breakpoint b: the accelerations and multipliers jump, restart BDF."""
+        sys, L = self.sys, self.sys.layout
+        yb = self.rec.last("Y")
+        qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
+        ab, lb = accelerations(sys, self.cs, b, qb, vb)
+        y1, yp1 = pack(sys, b, qb, vb, ab, lb, energy=yb)
+        r = self.solver.init(b, y1, yp1)
+        if not r.success:
+            raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
+        sys.start_counter(b)
+        self.reinits += 1
+
+    def on_candidate(self, tp) -> None:
+        """The monitor confirmed a singular passage at tp since the output before the last one."""
+        if tp is not None and self.singular == "error":
+            rec = self.rec
+            part = rec.result({}, dict(self.meta, status="failed"))
+            raise SolverError(
+                f"scene {self.cs.scene.name!r} passed a singular configuration at t = {tp:.6g} s (seen at the output "
+                f"{float(rec.last('T')):.6g} s): the constraint Jacobian loses rank there, the mobility jumps and the "
+                f"motion may change branch (formulation {self.formulation!r}, rtol {self.rtol:g}); singular='error' "
+                "stops here. Results up to that output are in .partial; singular='relax' (the default) goes on and "
+                "lists the passages in stats['singular_configurations'].", time=tp, partial=part)
+
+    def cross_singular(self, r, k: int, b: float):
+        """IDA stalled in a singular configuration: redo the stretch from the last output with the
+        looser rtol SINGULAR_RTOL (larger steps step across the passage) until G is regular again
+        past the stall, then go on at rtol. Returns the next output index."""
+        sys, rec, grid, L = self.sys, self.rec, self.grid, self.sys.layout
+        t_fail = float(r.t)
+        loose = self.make_solver(SINGULAR_RTOL)
+        try:
+            t_last, y_last, yp_last = float(rec.last("T")), rec.last("Y").copy(), rec.last("YP").copy()
+            r0 = loose.init(t_last, y_last, yp_last)
+            if not r0.success:
+                return None
+            sys.start_counter(t_last)
+            delta = max(t_fail - t_last, 1e-9 * (self.t_end - self.t0))
+            target = t_fail
+            for _ in range(1000):
+                target = min(b, target + delta)
+                is_out = k < len(grid) and grid[k] <= target
+                tout = float(grid[k]) if is_out else target
+                r2 = loose.step(tout, b)
+                if not r2.success:
+                    self.fail(r2, SINGULAR_RTOL)
+                if is_out:
+                    self.out.append(r2.t, r2.y, r2.yp)
+                    self.on_candidate(self.monitor.check(r2.t, r2.y, L["iq"]))
+                    k += 1
+                q_ = r2.y[L["iq"]:L["iq"] + sys.nq]
+                if r2.t > t_fail and not diagnosis(sys, q_, cut=RESUME_CUT):
+                    break
+                if r2.t >= b:
+                    break
+            r3 = self.solver.init(float(r2.t), r2.y, r2.yp)
+            if not r3.success:
+                return None
+            sys.start_counter(float(r2.t))
+            self.passages.append((t_fail, float(r2.t), SINGULAR_RTOL))
+            return k
+        finally:
+            loose.close()  # its SUNDIALS objects, now (passages may be many)
 
 
 def row_buffers(L: dict) -> dict[str, tuple]:
@@ -537,181 +540,3 @@ class _Rows:
         i = self.rec.count
         self.T[i], self.Y[i], self.YP[i] = t, y, yp
         self.rec.commit(1)
-
-
-# The a-posteriori check of every MBD run: the energy balance K + V - W + D (drive work W and
-# damper dissipation D integrated with the DAE) is constant in an exact solution, whatever the
-# scene. Measured (largest drift / energy scale): GGL 2.4e-6 .. 4e-4 at rtol 1e-6 on the built-in
-# scenes (the four-bar chain 2.7e-4), 0.14 on the squeezer at the paper's 1e-3 (63 rad of phase
-# error over 0.5 s); index-3 0.1-0.34 on the squeezer at rtol 1e-6 (its velocities are not
-# error-controlled through scikit-sundae), index-1 and index-3 0.084 on the four-bar chain at 1e-6
-# (B0 2 m off, the oracle's chain moves 20 m), index-1 0.94 on the pendulum at 1e-3.
-ENERGY_WARN = 0.01    # an AccuracyWarning above this share of the energy scale
-ENERGY_RAISE = 0.05   # a SolverError above this one (energy="raise", the default)
-
-
-def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, atol: float | None,
-                 mode: str, velocity_scale: float = 1.0) -> str:
-    """stats["energy_balance_error"] (largest |balance - balance(t0)| / energy scale, the scale being
-    max|K| + max|V - V0| + max|W| + max|D|) and its time; a warning or the message of a SolverError.
-    A drift within 10 x what the tolerances allow is not reported: the position tolerance times the
-    forces (atol x (sum m |g| + the springs' largest forces): a short run whose motion is below the
-    tolerance) plus the kinetic energy the velocity tolerance cannot resolve (sum m x atol_v^2: a
-    scene at rest without gravity or springs, whose balance is all rounding)."""
-    E = res.derived("energy", "springs").energy
-    bal, V = E.balance, E.potential
-    b0, V0 = bal[0], V[0]
-    bmax, k = -math.inf, 0
-    names = res.names["springs"]
-    peaks = []  # per block: max |K|, |V - V0|, |W|, |D| and each spring's max |tension|
-    for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
-        b = np.abs(bal[lo:hi] - b0)
-        i = int(np.argmax(b))
-        if b[i] > bmax or (b[i] != b[i] and bmax == bmax):  # the first largest (or NaN), as np.argmax
-            bmax, k = float(b[i]), lo + i
-        cols = [E.kinetic[lo:hi], V[lo:hi] - V0, E.work[lo:hi], E.dissipated[lo:hi]]
-        peaks.append(np.max(np.abs(np.stack(cols + [res.spring(n).force[lo:hi] for n in names])), axis=1))
-    peak = np.max(peaks, axis=0).tolist()
-    scale = sum(peak[:4])
-    share = float(bmax / scale) if scale > 0 and len(res) else 0.0
-    a_pos = rtol * length_scale(cs) if atol is None else float(atol)
-    key = "energy-check-constants"
-    if key not in cs.memo:  # sum m |g| and sum m of the scene
-        mass = sum(bd.mass for bd in cs.model.bodies)
-        cs.memo[key] = (float(np.linalg.norm(cs.model.gravity)) * mass, mass)
-    weight, mass = cs.memo[key]
-    forces = weight + sum(peak[4:])
-    e_tol = a_pos * forces + mass * (a_pos * velocity_scale) ** 2
-    res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(res) else 0.0,
-                     energy_balance_tolerance=e_tol)
-    if mode == "off" or share <= ENERGY_WARN or max(bmax, 0.0) <= 10.0 * e_tol:
-        return ""
-    hint = {"index3": "index-3 does not control the velocities' error (IDA cannot: with them in its error test it "
-                      "fails at the first step): use formulation 'ggl'",
-            "index1": "index-1 drifts off the position constraints: use formulation 'ggl' (or Baumgarte terms)"}.get(
-        formulation, "tighten rtol")
-    msg = (f"the MBD run of scene {cs.scene.name!r} (formulation {formulation!r}, rtol {rtol:g}) does not keep its "
-           f"energy balance: K + V - W + D moved by {bmax:.3g} J = {share:.1%} of the energy scale "
-           f"({scale:.3g} J), the most at t = {res.t[k]:.6g} s, so the integration did not meet its tolerance; "
-           f"{hint}")
-    if mode == "raise" and share > ENERGY_RAISE:
-        return msg + ". The results are in .partial; energy='warn' returns them."
-    from ..errors import AccuracyWarning
-
-    warnings.warn(msg + ".", AccuracyWarning, stacklevel=4)
-    return ""
-
-
-class _Stop(Exception):
-    """Ctrl-C was pressed: leave the output loop."""
-
-
-
-
-def _pack(sys, t, q, v, a, lam, energy=None):
-    L = sys.layout
-    y, yp = np.zeros(L["n"]), np.zeros(L["n"])
-    y[L["iq"]:L["iq"] + sys.nq], yp[L["iq"]:L["iq"] + sys.nq] = q, sys.qdot(q, v)
-    y[L["iv"]:L["iv"] + sys.nv], yp[L["iv"]:L["iv"] + sys.nv] = v, a
-    y[L["il"]:L["il"] + sys.nc] = lam
-    if energy is not None:  # carry the work / dissipation integrals across a restart
-        for key in ("iw", "id"):
-            if L[key] >= 0:
-                y[L[key]] = energy[L[key]]
-    if L["iw"] >= 0 or L["id"] >= 0:
-        _, power, dissipation = sys.applied_forces(t, q, v)
-        if L["iw"] >= 0:
-            yp[L["iw"]] = power
-        if L["id"] >= 0:
-            yp[L["id"]] = dissipation
-    return y, yp
-
-
-def _fail(sys, cs: CompiledScene, r, rec, rtol, formulation, cpu0, wall0, meta, monitor):
-    """IDA gave up: raise a SolverError with the time, step size, flag and the worst components,
-    carrying the Result up to the last good output (with the singular passages seen before it:
-    after one, the branch the run failed on is not guaranteed to be the physical one)."""
-    counts = sys.counts
-    t_fail = float(r.t)
-    y = np.asarray(r.y, float)
-    L = sys.layout
-    h = sys.last_attempt_step
-    # The y' IDA hands back after a failure is not consistent with y (its kinematics rows fail):
-    # rebuild it from the state, and evaluate the residual where IDA was trying to step to, t + h.
-    q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
-    try:
-        a, _ = accelerations(sys, cs, t_fail, q, v)
-        _, yp = _pack(sys, t_fail, q, v, a, y[L["il"]:L["il"] + sys.nc], energy=y)
-    except (np.linalg.LinAlgError, ValueError):
-        yp = np.asarray(r.yp, float)
-    res = np.zeros(sys.n)
-    sys.residual(t_fail + h, y, yp, res)
-    worst = np.argsort(-np.abs(np.nan_to_num(res, nan=np.inf)))[:3]
-    names = ", ".join(f"{_component_name(sys, cs, int(i))} ({res[i]:.3g})" for i in worst)
-    C = sys.constraints(y[L["iq"]:L["iq"] + sys.nq], t_fail)
-    jname, jval = worst_joint(cs, C)
-    singular = _singular_diagnosis(sys, cs, y[L["iq"]:L["iq"] + sys.nq])
-    t_last = float(rec.last("T"))
-    partial = rec.result(dict(counts, cpu_time=time.process_time() - cpu0, wall_time=time.perf_counter() - wall0,
-                           singular_configurations=[list(p) for p in monitor.passages],
-                           singular_candidates=monitor.candidates),
-                      dict(meta, method="mbd", formulation=formulation, rtol=rtol, status="failed", error=r.message,
-                           **({"singular_passage": t_fail} if singular else {}),
-                           **({"singular_note": monitor.message(cs.scene.name, formulation)} if monitor.passages
-                              else {})))
-    before = ""
-    if monitor.passages:
-        ts = ", ".join(f"{p[0]:.4g}" for p in monitor.passages[:5]) + (", ..." if len(monitor.passages) > 5 else "")
-        before = (f" The run had passed {len(monitor.passages)} singular configuration(s) before (t = {ts} s): the "
-                  "branch it failed on is not guaranteed to be the physical one.")
-    if singular:
-        raise SolverError(
-            f"IDA stalled at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}) in a singular configuration "
-            f"of scene {cs.scene.name!r}: {singular}. There the multipliers are not unique and the mechanism may "
-            f"change branch; formulation {formulation!r}, rtol {rtol:g}. Results up to t = {t_last:.6g} s are in "
-            ".partial; a looser rtol (larger steps) may step across the passage, the FE path passes it by design."
-            + before, time=t_fail, partial=partial)
-    raise SolverError(
-        f"IDA failed at t = {t_fail:.6g} s (step size {h:.3g} s, flag {r.status}: {r.message}) with "
-        f"formulation {formulation!r}, rtol {rtol:g}. Largest residual components at t + h: {names}; largest "
-        f"constraint violation: joint {jname!r} ({jval:.3g} m). Try a looser rtol, another formulation, "
-        f"or check the scene near t = {t_fail:.6g} s (results up to t = {t_last:.6g} s are in .partial)." + before,
-        time=t_fail, partial=partial)
-
-
-def _singular_diagnosis(sys, cs: CompiledScene, q: np.ndarray, cut: float = 1e-3) -> str:
-    """'' unless q is (close to) a singular configuration: G has singular values below ``cut`` x
-    the largest beyond the rows the DAE removed; then a sentence that says how many."""
-    try:
-        G = sys.constraint_jacobian(np.asarray(q, float))
-        if not np.all(np.isfinite(G)) or G.shape[0] > dof.DENSE_LIMIT:
-            return ""
-        s = np.linalg.svd(G, compute_uv=False)
-        if not len(s):
-            return ""
-        # ranks at a looser cut: near (not only at) the singular point
-        rank_here = int(np.sum(s > cut * s[0]))
-        generic = G.shape[0] - len(getattr(sys, "removed_rows", []))
-        if rank_here < generic:
-            return (f"the constraint Jacobian has {generic - rank_here} singular values below {cut:g} of the largest "
-                    f"({s[rank_here]:.2g} of {s[0]:.3g}), so the mobility jumps from {sys.nv - generic} to about "
-                    f"{sys.nv - rank_here}")
-    except Exception:  # a diagnosis must never hide the original failure
-        return ""
-    return ""
-
-
-def _component_name(sys, cs: CompiledScene, i: int) -> str:
-    L = sys.layout
-    if i < L["iv"]:
-        return "kinematics of " + cs.coordinate_name(i - L["iq"])
-    if i < L["il"]:
-        return "dynamics of " + cs.coordinate_name(i - L["iv"], velocity=True)
-    if i < L["il"] + sys.nc:
-        return "constraint " + cs.row_name(i - L["il"])
-    if L["im"] >= 0 and L["im"] <= i < L["im"] + sys.nc:
-        return "velocity constraint " + cs.row_name(i - L["im"])
-    if L["in"] >= 0 and L["in"] <= i < L["in"] + sys.nnorm:
-        rigid = [n for n, k in zip(cs.body_names, cs.body_kinds) if k != "particle"]
-        return f"quaternion normalization of body {rigid[i - L['in']]!r}"
-    return "energy integral"

@@ -310,3 +310,24 @@ def make_integrator(backend: str, sys, **options):
     if backend == "native":
         return NativeIntegrator(sys, **{**TUNING, **options})
     return SksundaeIntegrator(sys, **options)
+
+
+def pack(sys, t, q, v, a, lam, energy=None):
+    """The DAE vectors y, y' of system sys at state (q, v), accelerations a and multipliers lam at
+    time t; ``energy`` (a y): the work and dissipation integrals carried across a restart."""
+    L = sys.layout
+    y, yp = np.zeros(L["n"]), np.zeros(L["n"])
+    y[L["iq"]:L["iq"] + sys.nq], yp[L["iq"]:L["iq"] + sys.nq] = q, sys.qdot(q, v)
+    y[L["iv"]:L["iv"] + sys.nv], yp[L["iv"]:L["iv"] + sys.nv] = v, a
+    y[L["il"]:L["il"] + sys.nc] = lam
+    if energy is not None:  # carry the work / dissipation integrals across a restart
+        for key in ("iw", "id"):
+            if L[key] >= 0:
+                y[L[key]] = energy[L[key]]
+    if L["iw"] >= 0 or L["id"] >= 0:
+        _, power, dissipation = sys.applied_forces(t, q, v)
+        if L["iw"] >= 0:
+            yp[L["iw"]] = power
+        if L["id"] >= 0:
+            yp[L["id"]] = dissipation
+    return y, yp

@@ -15,7 +15,7 @@ reads from the file (Result.open).
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -352,3 +352,60 @@ class RunRecorder:
     def abort(self) -> None:
         if self.sink is not None:
             self.sink.abort()
+
+
+def run(rec: RunRecorder, stepping: Iterable[float], progress: Callable[[float], None] | None = None, *,
+        snapshot_size: int = 0, copy_from=None) -> bool:
+    """The run loop of both solvers. ``stepping`` is a solver's integration as an iterable: each item
+    is one native call's rows written into the buffers (the solver makes room before a call), and
+    yields the share of the run done; between items the loop calls ``progress`` and looks at Ctrl-C.
+    The file is started first (its metadata and the rows recorded so far exist before the first
+    step). A SolverError raised inside closes the file as failed, with the error's partial Result (or
+    the rows so far); any other exception aborts the file. Returns whether Ctrl-C stopped the run."""
+    from ..stream import catch_interrupt
+
+    try:
+        with catch_interrupt() as stop_flag:
+            rec.interrupt = stop_flag
+            rec.start(snapshot_size=snapshot_size, copy_from=copy_from)
+            for done in stepping:
+                if progress:
+                    progress(done)
+                if stop_flag.requested:
+                    return True
+            return False
+    except SolverError as e:
+        part = e.partial if e.partial is not None else rec.result({}, rec.meta)
+        rec.close(part, "failed", str(e))
+        raise
+    except BaseException:
+        rec.abort()
+        raise
+
+
+def finish(rec: RunRecorder, stats: dict, meta: dict, *, method: str, t_last: float, interrupted: bool,
+           failure: Callable[[object], tuple[str, float]] | None = None, check: Callable[[object], str] | None = None,
+           check_time: Callable[[object], float] | None = None):
+    """The end of both solvers' runs: the Result of the rows recorded, then in this order Ctrl-C
+    (RunInterrupted), the stepper's failure (``failure(res)`` -> (message, time of the failure): a
+    SolverError) and the a-posteriori ``check(res)`` (a message: a SolverError at ``check_time(res)``,
+    else at ``t_last``), each carrying the partial Result with the file closed with its status; else
+    the file closed "ok" and the Result returned. ``method``: "MBD" or "FE" (in the messages)."""
+    from ..stream import RunInterrupted, interrupted_message
+
+    res = rec.result(stats, meta)
+    if interrupted:
+        msg = interrupted_message(rec.cs.scene.name, method, t_last, rec.rows, rec.output)
+        rec.close(res, "interrupted", msg)
+        raise RunInterrupted(msg, time=t_last, partial=res, output=rec.output)
+    if failure is not None:
+        msg, t_fail = failure(res)
+        rec.close(res, "failed", msg)
+        raise SolverError(msg, time=t_fail, partial=res)
+    msg = check(res) if check is not None else ""
+    if msg:
+        res.meta.update(status="failed", error=msg)
+        rec.close(res, "failed", msg)
+        raise SolverError(msg, time=check_time(res) if check_time is not None else t_last, partial=res)
+    rec.close(res, "ok")
+    return res

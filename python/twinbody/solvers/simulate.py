@@ -177,7 +177,7 @@ class _ResumeMBD(_Resume):
         self.work, self.dissipated = float(c["energy/work"][n - 1]), float(c["energy/dissipated"][n - 1])
 
     def energy(self, L) -> np.ndarray:
-        """A state vector holding the energy integrals where layout L puts them (ida._pack)."""
+        """A state vector holding the energy integrals where layout L puts them (ida_backends.pack)."""
         y = np.zeros(L["n"])
         if L["iw"] >= 0:
             y[L["iw"]] = self.work

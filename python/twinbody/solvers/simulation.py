@@ -24,6 +24,7 @@ from ..columns import Deriver
 from ..scenes.registry import load_scene
 from ..scenes.scene import Scene
 from . import constraints
+from .ida_backends import pack
 
 CHUNK = 20000  # FE steps per C++ call between checks for Ctrl-C
 
@@ -188,7 +189,7 @@ class Simulation:
         self._mbd_opts = dict(o, formulation=form, rtol=rtol)
         self._meta = dict(method="mbd", formulation=form, rtol=rtol, backend=backend, linear_solver_impl=impl,
                           status="running", simulation=True, assembly=assembled.as_meta())
-        self._y0, self._yp0 = ida._pack(sys, 0.0, q, v, a, lam)
+        self._y0, self._yp0 = pack(sys, 0.0, q, v, a, lam)
         self._init_ida(0.0, self._y0, self._yp0)
         from .ida_backends import Outputs
 
@@ -318,12 +319,10 @@ class Simulation:
                 self._record_fe(float(self._sys.time), i=last)
             return  # (after it: the row at t_n keeps the input its a_n was stepped with)
         # MBD: a breakpoint, a restart from the last row with fresh a, lambda
-        from . import ida
-
         y = self._rec.buf["Y"][last].copy()
         q, v = self._qv(-1)
         a, lam = constraints.accelerations(self._sys, self.cs, self.t, q, v)
-        y1, yp1 = ida._pack(self._sys, self.t, q, v, a, lam, energy=y)
+        y1, yp1 = pack(self._sys, self.t, q, v, a, lam, energy=y)
         self._record_mbd(self.t, y1, yp1, i=last)  # the row at t carries the right limits, as at a jump
         self._init_ida(self.t, y1, yp1)
         self.restarts += 1
@@ -351,6 +350,7 @@ class Simulation:
 
     def _fe_steps(self, n: int) -> None:
         from . import explicit
+        from .explicit_checks import failure_message
         from ..stream import catch_interrupt
 
         sys = self._sys
@@ -370,10 +370,10 @@ class Simulation:
                 if not ok:
                     res = self._result()
                     o = self._fe_opts
-                    msg = explicit.failure_message(self.cs, sys, self._S.plan, res, dt=o.get("dt"), kp=o.get("kp"),
-                                                   sep=self._sep, max_dissipation=o.get(
-                                                       "max_dissipation", explicit.DEFAULT_MAX_DISSIPATION),
-                                                   t_last=self.t, output=self._rec.output)
+                    msg = failure_message(self.cs, sys, self._S.plan, res, dt=o.get("dt"), kp=o.get("kp"),
+                                          sep=self._sep, max_dissipation=o.get(
+                                              "max_dissipation", explicit.DEFAULT_MAX_DISSIPATION),
+                                          t_last=self.t, output=self._rec.output)
                     raise SolverError(msg, time=float(sys.time), partial=res)
                 if stop.requested:
                     if n > 0:  # record where it stopped
@@ -381,7 +381,6 @@ class Simulation:
                     self._interrupt("FE")
 
     def _mbd_to(self, to: float) -> None:
-        from . import ida
         from .singular import DEPTH
         from ..stream import catch_interrupt
 
@@ -403,7 +402,7 @@ class Simulation:
                     if b in jumps:  # a jump in a drive law: fresh a, lambda (the right limits), restart BDF
                         q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
                         a, lam = constraints.accelerations(sys, cs, b, q, v)
-                        y, yp = ida._pack(sys, b, q, v, a, lam, energy=y)
+                        y, yp = pack(sys, b, q, v, a, lam, energy=y)
                         self._init_ida(b, y, yp)
                     if b == to:
                         self._record_mbd(float(self._one.T[0]), y, yp)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SingularPassageWarning  # noqa: F401  (raised by ida.solve with message())
+from .dof import DENSE_LIMIT
 
 CUT = 1e-2     # singular where the smallest singular value of G is below this x the largest (at the chord point)
 DEPTH = 4.6    # a dip of log|det| by this much (a factor 100) below a neighbouring output is a candidate
@@ -166,3 +167,25 @@ class PassageMonitor:
                 "The branch of the motion after a passage is not guaranteed: check the result, e.g. against the "
                 "GGL formulation at a tighter rtol or the FE path; stats['singular_configurations'] lists them, "
                 "singular='error' stops at the first one." + loose)
+
+
+def diagnosis(sys, q: np.ndarray, cut: float = 1e-3) -> str:
+    """'' unless q is (close to) a singular configuration: G has singular values below ``cut`` x
+    the largest beyond the rows the DAE removed; then a sentence that says how many."""
+    try:
+        G = sys.constraint_jacobian(np.asarray(q, float))
+        if not np.all(np.isfinite(G)) or G.shape[0] > DENSE_LIMIT:
+            return ""
+        s = np.linalg.svd(G, compute_uv=False)
+        if not len(s):
+            return ""
+        # ranks at a looser cut: near (not only at) the singular point
+        rank_here = int(np.sum(s > cut * s[0]))
+        generic = G.shape[0] - len(getattr(sys, "removed_rows", []))
+        if rank_here < generic:
+            return (f"the constraint Jacobian has {generic - rank_here} singular values below {cut:g} of the largest "
+                    f"({s[rank_here]:.2g} of {s[0]:.3g}), so the mobility jumps from {sys.nv - generic} to about "
+                    f"{sys.nv - rank_here}")
+    except Exception:  # a diagnosis must never hide the original failure
+        return ""
+    return ""
