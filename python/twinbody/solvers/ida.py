@@ -256,17 +256,9 @@ def integrator_maker(cs: CompiledScene, sys, *, formulation: str, rtol: float, a
     return make_solver, linear_solver_used
 
 
-def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
-          baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
-          output_times: Sequence[float] | None = None, linear_solver: str = "auto",
-          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
-          redundant: str = "remove", singular: str = "relax",
-          progress: Callable[[float], None] | None = None, output=None,
-          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
-          assembly: str = "raise", backend: str = "native", keep: str = "memory",
-          max_output_bytes: float = MAX_OUTPUT_BYTES, _resume=None) -> Result:
-    """Integrate a compiled scene on the MBD path; see the module docstring. ``output``, ``keep``:
-    twinbody.solvers.recorder (``keep="file"``: the Result reads from the file)."""
+def check_options(*, formulation: str, linear_solver: str, singular: str, energy: str, redundant: str,
+                  rtol: float) -> None:
+    """A SolverError for an option of solve() that names no choice it has, or an rtol it cannot meet."""
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
     if linear_solver not in LINEAR_SOLVERS:
@@ -286,6 +278,34 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         raise SolverError(f"rtol {rtol:g} is below what double-precision arithmetic can resolve ({RTOL_FLOOR:.2g}, "
                           "100 x the machine epsilon: IDA's error estimates are rounding there, and whether it fails at "
                           f"once or crawls depends on the last bits); use rtol >= {RTOL_FLOOR:.2g}")
+
+
+def share_sparsity(cs: CompiledScene, sys, formulation: str, alpha: float, beta: float, removed) -> None:
+    """The sparse Jacobian's pattern of sys: found once per compiled scene and options (cs.memo), then
+    handed to every later run's system."""
+    key = ("sparsity", FORMULATIONS[formulation], float(alpha), float(beta), tuple(removed))
+    pattern = cs.memo.get(key)
+    if pattern is None:
+        cs.memo[key] = pattern = sys.sparsity()
+        for x in pattern:
+            x.setflags(write=False)  # shared by every run of the scene
+    else:
+        sys.set_sparsity(*pattern)
+
+
+def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, formulation: str = "ggl",
+          baumgarte: tuple[float, float] = (0.0, 0.0), t_end: float | None = None,
+          output_times: Sequence[float] | None = None, linear_solver: str = "auto",
+          velocity_scale: float = 1.0, max_order: int = 5, max_step: float = 0.0,
+          redundant: str = "remove", singular: str = "relax",
+          progress: Callable[[float], None] | None = None, output=None,
+          flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
+          assembly: str = "raise", backend: str = "native", keep: str = "memory",
+          max_output_bytes: float = MAX_OUTPUT_BYTES, _resume=None) -> Result:
+    """Integrate a compiled scene on the MBD path; see the module docstring. ``output``, ``keep``:
+    twinbody.solvers.recorder (``keep="file"``: the Result reads from the file)."""
+    check_options(formulation=formulation, linear_solver=linear_solver, singular=singular, energy=energy,
+                  redundant=redundant, rtol=rtol)
     backend_used = choose_backend(backend)
 
     t0 = 0.0
@@ -302,15 +322,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
         linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
         t_end=t_end)
-    if STRUCTURE[linear_solver_used] == "sparse":  # the Jacobian's pattern, once per compiled scene
-        key = ("sparsity", FORMULATIONS[formulation], float(alpha), float(beta), tuple(removed))
-        pattern = cs.memo.get(key)
-        if pattern is None:
-            cs.memo[key] = pattern = sys.sparsity()
-            for x in pattern:
-                x.setflags(write=False)  # shared by every run of the scene
-        else:
-            sys.set_sparsity(*pattern)
+    if STRUCTURE[linear_solver_used] == "sparse":
+        share_sparsity(cs, sys, formulation, alpha, beta, removed)
     y0, yp0 = pack(sys, t0, q, v, a, lam)
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
