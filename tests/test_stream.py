@@ -198,3 +198,33 @@ def test_a_saved_file_is_the_file_a_run_streams(tmp_path):
     assert "reaction_force" in _datasets(tmp_path / "from-csv.h5")[0]
     assert np.array_equal(again.joint("B").force, csv.joint("B").force)
     assert np.array_equal(again.joint("B").force, res.joint("B").force)
+
+
+@pytest.mark.parametrize("method", ["mbd", "fe"])
+def test_an_error_between_calls_closes_the_file_by_its_kind(tmp_path, method):
+    """The shared run loop (recorder.run) on both paths: a SolverError raised between two native
+    calls (here by the progress callback, after the first) closes the file as failed, with its
+    message and the rows before it; any other exception leaves it as a kill would (status
+    'running', every row written so far readable)."""
+    opts = dict(dt=1e-3) if method == "fe" else {}
+
+    def stop_with(exc):
+        def progress(done):
+            if done > 0:
+                raise exc
+        return progress
+
+    out = tmp_path / "failed.h5"
+    with pytest.raises(tb.SolverError, match="stopped by the caller"):
+        tb.simulate("pendulum", method=method, t_end=1.0, output=out, flush_seconds=0.0,
+                    progress=stop_with(tb.SolverError("stopped by the caller")), **opts)
+    back = tb.Result.load(out)
+    assert back.meta["status"] == "failed" and back.meta["error"] == "stopped by the caller"
+    assert 1 < len(back.t) and back.t[-1] <= 1.0
+
+    out = tmp_path / "aborted.h5"
+    with pytest.raises(ValueError, match="not a SolverError"):
+        tb.simulate("pendulum", method=method, t_end=1.0, output=out, flush_seconds=0.0,
+                    progress=stop_with(ValueError("not a SolverError")), **opts)
+    back = tb.Result.load(out)
+    assert back.meta["status"] == "running" and len(back.t) >= 1
