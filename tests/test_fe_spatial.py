@@ -17,7 +17,7 @@ import pytest
 import twinbody as tb
 from twinbody.model import quat_to_matrix
 from twinbody.scenes.elements import JOINT_INFO
-from twinbody.solvers import explicit, penalty
+from twinbody.solvers import explicit, explicit_checks, penalty
 
 from oracles import robot as robot_oracle
 from test_spatial_mbd import _double_pendulum, _free_body, _joint_coordinates
@@ -475,7 +475,7 @@ def test_critical_step_of_a_spatial_chain_dense_and_modal():
 @pytest.mark.parametrize("name", ["bricard", "robot"])
 @pytest.mark.parametrize("uneven", [False, True])
 def test_deflection_maxima_are_the_joint_norms(name, uneven):
-    """The run's deflection maxima (explicit._Deflections, vectorised over the joints) against
+    """The run's deflection maxima (explicit_checks.Deflections, vectorised over the joints) against
     np.linalg.norm of each joint's rotational rows and the translational ratio, joint by joint:
     bit for bit (the same squares summed in the same order), over two blocks of rows of random
     deflections spanning 12 decades; ``uneven``: every other joint with one rotational row fewer
@@ -486,7 +486,7 @@ def test_deflection_maxima_are_the_joint_norms(name, uneven):
     if uneven:
         groups = [(nt + 1, nr - 1) if j % 2 and nr else (nt, nr) for j, (nt, nr) in enumerate(groups)]
     L, nj = 0.7, len(cs.joint_names)
-    d = explicit._Deflections(cs, groups, L)
+    d = explicit_checks.Deflections(cs, groups, L)
     rng = np.random.default_rng(11)
     blocks = [(rng.random((n, nj)) * 10.0 ** rng.integers(-6, 0, (n, nj)),
                rng.standard_normal((n, S.sys.nc)) * 10.0 ** rng.integers(-6, 6, (n, S.sys.nc))) for n in (37, 50)]
