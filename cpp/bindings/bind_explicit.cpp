@@ -1,5 +1,6 @@
 // Bindings of the FE path's stepper (explicit.hpp): thin wrappers, no physics. The stepping calls
 // release the GIL, as MuJoCo's mj_step(m, d, nstep) does.
+#include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -9,8 +10,6 @@
 
 #include "twinbody/explicit.hpp"
 #include "twinbody/explicit_run.hpp"
-#include "twinbody/forces/spring.hpp"
-#include "twinbody/joints/meta.hpp"
 
 namespace py = pybind11;
 using namespace twinbody;
@@ -41,8 +40,7 @@ struct ExplicitSystem {
                                   " (per joint)");
     if (a.shape(0) == model.nc) return std::vector<double>(a.data(), a.data() + model.nc);
     std::vector<double> out(model.nc);
-    for (size_t j = 0; j < model.joints.size(); ++j)
-      for (int r = 0; r < model.joints[j].rows; ++r) out[model.joints[j].row + r] = a.at(j);
+    expand_joint_values(model, a.data(), out.data());
     return out;
   }
   void need2(const py::array& a, py::ssize_t n, py::ssize_t m, const char* what) const {
@@ -96,27 +94,10 @@ void bind_explicit(py::module_& m) {
       .def("mass", [](const ExplicitSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
       // the mass matrix in velocity coordinates: its diagonal plus, for spatial bodies, the 3x3
       // inertia blocks as (first velocity index, block) pairs (off-diagonal inertia included)
-      .def("inertia_blocks",
-           [](const ExplicitSystem& s) {
-             py::list out;
-             for (const auto& b : s.model.bodies) {
-               if (b.kind != BodyKind::Spatial) continue;
-               py::array_t<double> J({3, 3});
-               for (int r = 0; r < 3; ++r)
-                 for (int c = 0; c < 3; ++c) J.mutable_at(r, c) = b.inertia3(r, c);
-               out.append(py::make_tuple(b.iv + 3, J));
-             }
-             return out;
-           })
+      .def("inertia_blocks", [](const ExplicitSystem& s) { return py::cast(inertia_blocks(s.model)); })
       .def_property_readonly("dim", [](const ExplicitSystem& s) { return s.model.dim; })
       // per joint: (number of rows, leading point-coincidence rows, trailing rotational rows)
-      .def("row_groups",
-           [](const ExplicitSystem& s) {
-             py::list out;
-             for (const auto& j : s.model.joints)
-               out.append(py::make_tuple(j.rows, joint_info(j.type).point_rows, joint_info(j.type).rot_rows));
-             return out;
-           })
+      .def("row_groups", [](const ExplicitSystem& s) { return py::cast(joint_row_groups(s.model)); })
       .def(
           "set_penalty",
           [](ExplicitSystem& s, DArr kp, DArr cp, DArr offset, bool generic) {
@@ -224,15 +205,7 @@ void bind_explicit(py::module_& m) {
             s.need(q, s.model.nq, "q");
             std::vector<double> W, ws;
             inverse_effective_masses(s.model, s.data, q.data(), W, ws);
-            py::list out;
-            size_t at = 0;
-            for (const auto& j : s.model.joints) {
-              py::array_t<double> w({j.rows, j.rows});
-              std::copy(W.begin() + at, W.begin() + at + j.rows * j.rows, w.mutable_data());
-              at += j.rows * j.rows;
-              out.append(w);
-            }
-            return py::make_tuple(out, py::array_t<double>(ws.size(), ws.data()));
+            return py::make_tuple(py::cast(joint_blocks(s.model, W)), py::array_t<double>(ws.size(), ws.data()));
           },
           py::arg("q"))
       .def(
@@ -244,16 +217,9 @@ void bind_explicit(py::module_& m) {
             update_frames(m, s.data, q.data(), v.data());
             eval_joints(m, s.data, t);
             py::array_t<double> C(m.nc), Cd(m.nc), Ld(m.springs.size());
-            for (size_t j = 0; j < m.joints.size(); ++j)
-              for (int r = 0; r < m.joints[j].rows; ++r) {
-                C.mutable_at(m.joints[j].row + r) = s.data.joints[j].C[r];
-                Cd.mutable_at(m.joints[j].row + r) = s.data.joints[j].Cd[r];
-              }
-            for (size_t i = 0; i < m.springs.size(); ++i) {
-              double sv[4];
-              spring_values(m, s.data, static_cast<int>(i), 0.0, sv);
-              Ld.mutable_at(i) = sv[1];
-            }
+            joint_row_values(m, s.data, &JointEval::C, C.mutable_data());
+            joint_row_values(m, s.data, &JointEval::Cd, Cd.mutable_data());
+            spring_rates(m, s.data, Ld.mutable_data());
             return py::make_tuple(C, Cd, Ld);
           },
           py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
@@ -265,13 +231,7 @@ void bind_explicit(py::module_& m) {
             s.need(v, m.nv, "v");
             update_frames(m, s.data, q.data(), v.data());
             py::array_t<double> kt(m.springs.size()), ct(m.springs.size());
-            for (size_t i = 0; i < m.springs.size(); ++i) {
-              double sv[4];
-              spring_values(m, s.data, static_cast<int>(i), t, sv);
-              const SpringTangent g = spring_tangent(m, m.springs[i], s.data.probe.data(), sv[0], sv[1], sv[3], t);
-              kt.mutable_at(i) = g.kt;
-              ct.mutable_at(i) = g.ct;
-            }
+            spring_tangents(m, s.data, t, kt.mutable_data(), ct.mutable_data());
             return py::make_tuple(kt, ct);
           },
           py::arg("q"), py::arg("v"), py::arg("t") = 0.0);

@@ -138,18 +138,10 @@ void bind_system(py::module_& m) {
   m.attr("joint_types") = types;
   // every joint type's description (joint_list.hpp, joints/meta.hpp), by "keyword/dimension"
   py::dict infos;
-  auto words = [](const char* s, py::list out = py::list()) {
-    std::string w;
-    for (const char* c = s;; ++c) {
-      if (*c == ' ' || *c == '\0') {
-        if (!w.empty()) out.append(w);
-        w.clear();
-        if (*c == '\0') break;
-      } else {
-        w += *c;
-      }
-    }
-    return py::tuple(out);
+  auto words = [](const char* list, std::vector<std::string> before = {}) {  // as a tuple
+    const std::vector<std::string> w = meta_words(list);
+    before.insert(before.end(), w.begin(), w.end());
+    return py::tuple(py::cast(before));
   };
   for (const JointInfo& ji : joint_infos()) {
     py::dict d;
@@ -159,10 +151,7 @@ void bind_system(py::module_& m) {
     d["point_rows"] = ji.point_rows;
     d["rot_rows"] = ji.rot_rows;
     d["motion"] = ji.motion;
-    py::list points;
-    points.append("point1");
-    points.append("point2");
-    d["required"] = words(ji.meta.required, points);
+    d["required"] = words(ji.meta.required, {"point1", "point2"});
     d["optional"] = words(ji.meta.optional);
     py::list coords;
     for (int k = 0; k < 2; ++k)
@@ -191,13 +180,7 @@ void bind_system(py::module_& m) {
            py::arg("model"),
            py::arg("formulation") = 0, py::arg("alpha") = 0.0, py::arg("beta") = 0.0,
            py::arg("removed_rows") = std::vector<int>{})
-      .def_property_readonly("removed_rows",
-                             [](const DaeSystem& s) {
-                               std::vector<int> out;
-                               for (int r = 0; r < static_cast<int>(s.layout.removed.size()); ++r)
-                                 if (s.layout.removed[r]) out.push_back(r);
-                               return out;
-                             })
+      .def_property_readonly("removed_rows", &DaeSystem::removed_rows)
       .def_property_readonly("nnorm", [](const DaeSystem& s) { return s.model.nnorm; })
       .def_property_readonly("n", [](const DaeSystem& s) { return s.layout.n; })
       .def_property_readonly("nq", [](const DaeSystem& s) { return s.model.nq; })
@@ -265,19 +248,8 @@ void bind_system(py::module_& m) {
           "set_sparsity",
           [](DaeSystem& s, py::array_t<int, py::array::c_style | py::array::forcecast> colptr,
              py::array_t<int, py::array::c_style | py::array::forcecast> rowind) {
-            const int n = s.layout.n;
-            const int* c = colptr.data();
-            const int* r = rowind.data();
-            const auto nnz = rowind.size();
-            bool ok = colptr.ndim() == 1 && rowind.ndim() == 1 && colptr.shape(0) == n + 1 && c[0] == 0 &&
-                      c[n] == nnz;
-            for (int j = 0; ok && j < n; ++j) ok = c[j] <= c[j + 1];
-            for (py::ssize_t k = 0; ok && k < nnz; ++k) ok = r[k] >= 0 && r[k] < n;
-            if (!ok)
-              throw std::invalid_argument("set_sparsity: not a CSC pattern of " + std::to_string(n) +
-                                          " columns (colptr of n + 1 nondecreasing offsets from 0 to len(rowind))");
-            s.colptr.assign(c, c + n + 1);
-            s.rowind.assign(r, r + nnz);
+            const bool flat = colptr.ndim() == 1 && rowind.ndim() == 1;  // else no pattern: length -1
+            s.set_sparsity(colptr.data(), flat ? colptr.shape(0) : -1, rowind.data(), rowind.size());
           },
           py::arg("colptr"), py::arg("rowind"))
       .def("start_counter", [](DaeSystem& s, double t0) { s.counter.start(t0); })
@@ -349,10 +321,7 @@ void bind_system(py::module_& m) {
       .def("constraint_jacobian",
            [](DaeSystem& s, DArr q) {
              py::array_t<double> G({s.model.nc, s.model.nv});
-             double* g = G.mutable_data();
-             std::fill(g, g + G.size(), 0.0);
-             const int nv = s.model.nv;
-             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) { g[r * nv + c] += x; });
+             constraint_jacobian_dense(s.model, s.data, q.data(), G.mutable_data());
              return G;
            })
       .def("constraint_jacobian_coo",
@@ -361,12 +330,7 @@ void bind_system(py::module_& m) {
                throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
              std::vector<int> rows, cols;
              std::vector<double> vals;
-             for_each_G_entry(s.model, s.data, q.data(), [&](int r, int c, double x) {
-               if (x == 0.0) return;
-               rows.push_back(r);
-               cols.push_back(c);
-               vals.push_back(x);
-             });
+             constraint_jacobian_coo(s.model, s.data, q.data(), rows, cols, vals);
              return py::make_tuple(py::array_t<int>(rows.size(), rows.data()), py::array_t<int>(cols.size(), cols.data()),
                                    py::array_t<double>(vals.size(), vals.data()));
            })
@@ -413,12 +377,6 @@ void bind_system(py::module_& m) {
              const auto ni = static_cast<py::ssize_t>(s.data.input.size());
              if (inputs && (inputs->ndim() != 2 || inputs->shape(0) != n || inputs->shape(1) != ni))
                throw std::invalid_argument("outputs: inputs must be (n, number of inputs)");
-             // the inputs as set now come back however the loop ends
-             struct Held {
-               std::vector<double>& into;
-               std::vector<double> was;
-               ~Held() { into = std::move(was); }
-             } held{s.data.input, s.data.input};
              const auto nj = static_cast<py::ssize_t>(s.model.scene_joints());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
              const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size() + s.model.nmotions);
@@ -448,22 +406,10 @@ void bind_system(py::module_& m) {
              double* dp = make(kOutDrives, "drive_power", {nd});
              double* en = make(kOutEnergy, "energy", {2});
              double* pw = make(kOutPower, "power", {2});
-             double e4[4];
-             const double* tt = t.data();
-             const double *q = Q.data(), *v = V.data(), *l = L.data();
-             {  // (the GIL stays held: s.data is this system's scratch)
-               for (py::ssize_t i = 0; i < n; ++i) {
-                 auto at_row = [i](double* p, py::ssize_t width) { return p ? p + i * width : nullptr; };
-                 OutputRow row{at_row(rf, nj * dim), at_row(rt, nj * nt), at_row(af, nj * dim), at_row(at, nj * nt),
-                               at_row(co, nj * 4), at_row(vi, nj), at_row(vv, nj), at_row(sp, ns * 4),
-                               at_row(dr, nd), at_row(dp, nd), e4};
-                 if (inputs) std::copy(inputs->data(i), inputs->data(i) + ni, s.data.input.begin());
-                 eval_outputs(s.model, s.data, tt[i], q + i * s.model.nq, v + i * s.model.nv, l + i * s.model.nc, row,
-                              groups);
-                 if (en) en[2 * i] = e4[0], en[2 * i + 1] = e4[1];
-                 if (pw) pw[2 * i] = e4[2], pw[2 * i + 1] = e4[3];
-               }
-             }
+             const OutputArrays out{rf, rt, af, at, co, vi, vv, sp, dr, dp, en, pw};
+             // (the GIL stays held: s.data is this system's scratch)
+             eval_output_rows(s.model, s.data, n, t.data(), Q.data(), V.data(), L.data(),
+                              inputs ? inputs->data() : nullptr, out, groups);
              return d;
            },
            py::arg("t"), py::arg("q"), py::arg("v"), py::arg("lam"), py::arg("groups") = unsigned(kOutAll),

@@ -19,7 +19,7 @@ py::array_t<double> eval_array(const TimeLaw& law, const DArr& t) {
   const py::ssize_t n = t.size();
   {
     py::gil_scoped_release release;
-    for (py::ssize_t i = 0; i < n; ++i) v[i] = law.eval(tin[i]);
+    law.eval(tin, static_cast<long>(n), v);
   }
   return out;
 }

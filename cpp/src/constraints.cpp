@@ -1,4 +1,5 @@
 // Joint rows: the switch on joint type, generated from the joint list.
+#include <algorithm>
 #include <stdexcept>
 #include <type_traits>
 
@@ -246,6 +247,33 @@ void add_GT(const Model& m, const Data& d, const double* w, double scale, double
 void joint_row_values(const Model& m, const Data& d, double (JointEval::*field)[kMaxJointRows], double* out) {
   for (size_t j = 0; j < m.joints.size(); ++j)
     for (int r = 0; r < m.joints[j].rows; ++r) out[m.joints[j].row + r] = (d.joints[j].*field)[r];
+}
+
+void expand_joint_values(const Model& m, const double* per_joint, double* out) {
+  for (size_t j = 0; j < m.joints.size(); ++j)
+    for (int r = 0; r < m.joints[j].rows; ++r) out[m.joints[j].row + r] = per_joint[j];
+}
+
+void constraint_jacobian_dense(const Model& m, Data& d, const double* q, double* G) {
+  const int nv = m.nv;
+  std::fill(G, G + static_cast<long>(m.nc) * nv, 0.0);
+  for_each_G_entry(m, d, q, [&](int r, int c, double x) { G[r * nv + c] += x; });
+}
+
+void constraint_jacobian_coo(const Model& m, Data& d, const double* q, std::vector<int>& rows,
+                             std::vector<int>& cols, std::vector<double>& vals) {
+  for_each_G_entry(m, d, q, [&](int r, int c, double x) {
+    if (x == 0.0) return;
+    rows.push_back(r);
+    cols.push_back(c);
+    vals.push_back(x);
+  });
+}
+
+std::vector<std::tuple<int, int, int>> joint_row_groups(const Model& m) {
+  std::vector<std::tuple<int, int, int>> out;
+  for (const JointDef& j : m.joints) out.emplace_back(j.rows, joint_info(j.type).point_rows, joint_info(j.type).rot_rows);
+  return out;
 }
 
 void apply_G(const Model& m, const Data& d, const double* u, double* out) {

@@ -277,6 +277,25 @@ void DaeSystem::analyse_sparsity() {
   for (int c = 0; c < n; ++c) colptr[c + 1] += colptr[c];
 }
 
+void DaeSystem::set_sparsity(const int* c, long ncolptr, const int* r, long nnz) {
+  const int n = layout.n;
+  bool ok = ncolptr == n + 1 && c[0] == 0 && c[n] == nnz;
+  for (int j = 0; ok && j < n; ++j) ok = c[j] <= c[j + 1];
+  for (long k = 0; ok && k < nnz; ++k) ok = r[k] >= 0 && r[k] < n;
+  if (!ok)
+    throw std::invalid_argument("set_sparsity: not a CSC pattern of " + std::to_string(n) +
+                                " columns (colptr of n + 1 nondecreasing offsets from 0 to len(rowind))");
+  colptr.assign(c, c + n + 1);
+  rowind.assign(r, r + nnz);
+}
+
+std::vector<int> DaeSystem::removed_rows() const {
+  std::vector<int> out;
+  for (int r = 0; r < static_cast<int>(layout.removed.size()); ++r)
+    if (layout.removed[r]) out.push_back(r);
+  return out;
+}
+
 double DaeSystem::initial_step(double t, const double* y, const double* yp, double rtol, const double* atol) {
   const int n = layout.n;
   Vec w(n), y1(n), r(n), r0(n), dy(n);

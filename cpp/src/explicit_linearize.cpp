@@ -14,6 +14,7 @@
 // it sets no stability limit. Planar: the penalty rows' G^T kp G plus joint_second's geometric
 // term, the force elements through add_force_jacobian.
 #include <Eigen/Dense>
+#include <algorithm>
 #include <type_traits>
 
 #include "twinbody/dual.hpp"
@@ -279,6 +280,18 @@ void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vec
     effective_masses_spatial(m, d, q, W, ws);
   else
     effective_masses_planar(m, d, q, W, ws);
+}
+
+std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> joint_blocks(
+    const Model& m, const std::vector<double>& W) {
+  std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> out;
+  size_t at = 0;  // W_j's first entry: the blocks before it, concatenated
+  for (const JointDef& j : m.joints) {
+    out.emplace_back(j.rows, j.rows);
+    std::copy(W.begin() + at, W.begin() + at + j.rows * j.rows, out.back().data());
+    at += j.rows * j.rows;
+  }
+  return out;
 }
 
 }  // namespace twinbody

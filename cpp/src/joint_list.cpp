@@ -28,4 +28,19 @@ const JointInfo& joint_info(int type) {
   return v[type];
 }
 
+std::vector<std::string> meta_words(const char* list) {
+  std::vector<std::string> out;
+  std::string w;
+  for (const char* c = list;; ++c) {
+    if (*c == ' ' || *c == '\0') {
+      if (!w.empty()) out.push_back(w);
+      w.clear();
+      if (*c == '\0') break;
+    } else {
+      w += *c;
+    }
+  }
+  return out;
+}
+
 }  // namespace twinbody

@@ -89,6 +89,13 @@ void mass_matrix(const Model& m, double* M) {
         for (int c = 0; c < 3; ++c) M[(b.iv + 3 + r) * nv + b.iv + 3 + c] = b.inertia3(r, c);
 }
 
+std::vector<std::pair<int, Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>> inertia_blocks(const Model& m) {
+  std::vector<std::pair<int, Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>> out;
+  for (const Body& b : m.bodies)
+    if (b.kind == BodyKind::Spatial) out.emplace_back(b.iv + 3, b.inertia3);
+  return out;
+}
+
 double kinetic_energy(const Model& m, const Data& d) {
   double T = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b) {

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
+#include <vector>
 
 #include "twinbody/joint_list.hpp"
 
@@ -144,6 +146,33 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
   if (mask & kOutPower) {
     out.energy[2] = d.power + motion_power;
     out.energy[3] = d.dissipation;
+  }
+}
+
+void eval_output_rows(const Model& m, Data& d, long n, const double* t, const double* q, const double* v,
+                      const double* lambda, const double* inputs, const OutputArrays& o, unsigned mask) {
+  struct Held {  // the inputs as set now come back however the loop ends
+    std::vector<double>& into;
+    std::vector<double> was;
+    ~Held() { into = std::move(was); }
+  } held{d.input, d.input};
+  const long ni = static_cast<long>(d.input.size()), nj = m.scene_joints(),
+             ns = static_cast<long>(m.springs.size()),
+             nd = static_cast<long>(m.torques.size() + m.actuators.size() + m.nmotions);
+  const long dim = m.dim, nt = dim == 3 ? 3 : 1;
+  double e4[4];
+  for (long i = 0; i < n; ++i) {
+    auto at_row = [i](double* p, long width) { return p ? p + i * width : nullptr; };
+    OutputRow row{at_row(o.reaction_force, nj * dim), at_row(o.reaction_torque, nj * nt),
+                  at_row(o.actuator_force, nj * dim), at_row(o.actuator_torque, nj * nt),
+                  at_row(o.coordinates, nj * 4),      at_row(o.violation, nj),
+                  at_row(o.velocity_violation, nj),   at_row(o.spring, ns * 4),
+                  at_row(o.drive, nd),                at_row(o.drive_power, nd),
+                  e4};
+    if (inputs) std::copy(inputs + i * ni, inputs + (i + 1) * ni, d.input.begin());
+    eval_outputs(m, d, t[i], q + i * m.nq, v + i * m.nv, lambda + i * m.nc, row, mask);
+    if (o.energy) o.energy[2 * i] = e4[0], o.energy[2 * i + 1] = e4[1];
+    if (o.power) o.power[2 * i] = e4[2], o.power[2 * i + 1] = e4[3];
   }
 }
 

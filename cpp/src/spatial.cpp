@@ -84,4 +84,22 @@ void spring_values(const Model& m, const Data& d, int i, double t, double out[4]
                         &out[1], &out[2]);
 }
 
+void spring_rates(const Model& m, const Data& d, double* out) {
+  for (size_t i = 0; i < m.springs.size(); ++i) {
+    double sv[4];
+    spring_values(m, d, static_cast<int>(i), 0.0, sv);  // Ld is geometric: t-free
+    out[i] = sv[1];
+  }
+}
+
+void spring_tangents(const Model& m, const Data& d, double t, double* kt, double* ct) {
+  for (size_t i = 0; i < m.springs.size(); ++i) {
+    double sv[4];
+    spring_values(m, d, static_cast<int>(i), t, sv);
+    const SpringTangent g = spring_tangent(m, m.springs[i], d.probe.data(), sv[0], sv[1], sv[3], t);
+    kt[i] = g.kt;
+    ct[i] = g.ct;
+  }
+}
+
 }  // namespace twinbody

@@ -28,6 +28,10 @@ int TimeLaw::segment(double t) const {
 
 double TimeLaw::eval(double t, const double* x) const { return eval_segment(segment(t), t, x); }
 
+void TimeLaw::eval(const double* t, long n, double* out) const {
+  for (long i = 0; i < n; ++i) out[i] = eval(t[i]);
+}
+
 TimeLaw make_time_law(std::vector<double> seg_t0, std::vector<int> seg_begin, std::vector<int> op,
                       std::vector<double> arg, std::vector<int> vars, int nprobes) {
   auto fail = [](const std::string& msg) { throw std::invalid_argument("time law: " + msg); };

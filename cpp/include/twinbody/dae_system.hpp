@@ -34,6 +34,12 @@ struct DaeSystem {
   }
   // records the Jacobian's CSC pattern (colptr, rowind) at a generic state
   void analyse_sparsity();
+  // takes a pattern analyse_sparsity() gave for a system of the same model, formulation and rows
+  // (ncolptr offsets, nnz row indices); throws std::invalid_argument unless it is a CSC pattern of
+  // n columns: n + 1 nondecreasing offsets from 0 to nnz, row indices in [0, n)
+  void set_sparsity(const int* colptr, long ncolptr, const int* rowind, long nnz);
+  // the rows taken out of the DAE (layout.removed), ascending
+  std::vector<int> removed_rows() const;
   // The unknowns whose rows couple them only within one body (index-1 and index-3: the coordinates
   // with the kinematic rows, the quaternion-norm multipliers with the norm rows; GGL's kinematic
   // rows carry B^T mu, which couples the bodies: none), which the reduced dense solver eliminates

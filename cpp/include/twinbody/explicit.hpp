@@ -168,6 +168,9 @@ void penalty_linearization(const Model& m, Data& d, double t, const double* q, c
 // spring w_s = G_s M^-1 G_s^T along the spring (inverse effective masses; spatial: full J^-1)
 void inverse_effective_masses(const Model& m, Data& d, const double* q, std::vector<double>& W,
                               std::vector<double>& ws);
+// inverse_effective_masses' W split into its per-joint blocks W_j (rows_j x rows_j each, copies)
+std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> joint_blocks(
+    const Model& m, const std::vector<double>& W);
 
 // A motion's penalty row is a spring kp e^2 / 2 on its joint coordinate, e = c(q) - L(t) - offset,
 // whose anchor moves with the law: the anchor feeds it the power -kp e L'(t) (d/dt of the spring's

@@ -1,5 +1,10 @@
-// Stage kernels of the core, free functions over (const Model&, Data&). None of them allocates.
+// Stage kernels of the core, free functions over (const Model&, Data&). None of them allocates,
+// except the set-up queries at the end (marked: they return fresh containers).
 #pragma once
+#include <tuple>
+#include <utility>
+#include <vector>
+
 #include "accum.hpp"
 #include "data.hpp"
 #include "joints/meta.hpp"
@@ -25,6 +30,8 @@ void apply_G(const Model& m, const Data& d, const double* u, double* out);
 
 // Data.joints => out(nc): one per-row quantity of every joint (&JointEval::C, Cd or gamma)
 void joint_row_values(const Model& m, const Data& d, double (JointEval::*field)[kMaxJointRows], double* out);
+// per joint (nj) => per row (nc): out[row_j + r] = per_joint[j] for each of joint j's rows r
+void expand_joint_values(const Model& m, const double* per_joint, double* out);
 
 // (frames, w, u) => joint second-order blocks of joint j (w: that joint's rows, u: nv vector or null)
 void joint_second(const Model& m, const Data& d, int j, const double* w, const double* u, JointSecond& o);
@@ -55,6 +62,11 @@ void eval_forces_spatial(const Model& m, Data& d, double t);
 double potential_energy_spatial(const Model& m, const Data& d, double t);
 // spring i's length, rate, tension and free length at t (either dimension)
 void spring_values(const Model& m, const Data& d, int i, double t, double out[4]);
+// (frames) => out(ns): every spring's length rate Ld (spring_values' out[1]; t-free)
+void spring_rates(const Model& m, const Data& d, double* out);
+// (t, frames, Data.probe) => per spring the tangents kt = df/dL, ct = df/dLd of its tension law
+// f(L, Ld, t) (forces/spring.hpp: spring_tangent at spring_values' L, Ld, L0)
+void spring_tangents(const Model& m, const Data& d, double t, double* kt, double* ct);
 
 // diagonal of the (constant) mass matrix in velocity coordinates
 void mass_diagonal(const Model& m, double* out);
@@ -90,5 +102,18 @@ struct SpringState {
   Vec2 u, P0, P1;
 };
 SpringState spring_state(const Model& m, const Data& d, int i, double t);
+
+// --- set-up queries (not hot: fresh containers) ---
+
+// (q) => G = dC/dv (nc x nv, row-major) into G: zeroed, then every for_each_G_entry entry added
+void constraint_jacobian_dense(const Model& m, Data& d, const double* q, double* G);
+// (q) => the nonzeros of G = dC/dv as (row, column, value) triplets, in for_each_G_entry's order
+void constraint_jacobian_coo(const Model& m, Data& d, const double* q, std::vector<int>& rows,
+                             std::vector<int>& cols, std::vector<double>& vals);
+// the mass matrix's spatial inertia blocks: per spatial body (first velocity index of its angular
+// velocity iv + 3, its 3x3 inertia J about the centre of mass in body axes, off-diagonal included)
+std::vector<std::pair<int, Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>> inertia_blocks(const Model& m);
+// per joint: (number of rows, leading point-coincidence rows, trailing rotational rows) (JointInfo)
+std::vector<std::tuple<int, int, int>> joint_row_groups(const Model& m);
 
 }  // namespace twinbody

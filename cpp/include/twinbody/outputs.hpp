@@ -41,4 +41,19 @@ struct OutputRow {  // pointers into the caller's arrays for one output time (th
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out, unsigned mask = kOutAll);
 
+// The arrays of n output rows (row-major, row i at i times the row's width; null: group not asked
+// for): the joint arrays of nj = Model::scene_joints() joints, forces dim and torques (1 | 3) wide,
+// coordinates 4; spring ns x 4; drive, drive_power nt + na + nm; energy (kinetic, potential) and
+// power (drive power, dissipation power) 2 each (OutputRow.energy's four, split).
+struct OutputArrays {
+  double *reaction_force, *reaction_torque, *actuator_force, *actuator_torque, *coordinates, *violation,
+      *velocity_violation, *spring, *drive, *drive_power, *energy, *power;
+};
+
+// (t_i, q_i, v_i, lambda_i), i < n (row-major nq, nv, nc wide) => row i of every array of out:
+// eval_outputs at each, with the inputs held at row i from ``inputs`` (n x number of inputs,
+// row-major; null: the inputs as set now). Data.input comes back as it was however the loop ends.
+void eval_output_rows(const Model& m, Data& d, long n, const double* t, const double* q, const double* v,
+                      const double* lambda, const double* inputs, const OutputArrays& out, unsigned mask = kOutAll);
+
 }  // namespace twinbody

@@ -63,6 +63,7 @@ struct TimeLaw {
 
   int segment(double t) const;  // index of the segment holding t
   double eval(double t, const double* x = nullptr) const;  // value at t: no allocation, no throw
+  void eval(const double* t, long n, double* out) const;   // out[i] = eval(t[i]), i < n (no state)
   double eval_segment(int k, double t, const double* x = nullptr) const {  // segment k's program at t
     return eval_segment_t<double>(k, t, x);
   }

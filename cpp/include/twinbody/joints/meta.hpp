@@ -10,6 +10,7 @@
 //   particles           its rows read points only, so that it may attach particles
 // A type that declares nothing has no keys, coordinates or actuators (the motion row types).
 #pragma once
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -53,5 +54,7 @@ struct JointInfo {
 };
 const std::vector<JointInfo>& joint_infos();
 const JointInfo& joint_info(int type);  // throws std::invalid_argument for an unknown id
+// a Meta list (required, optional, actuators: keywords separated by spaces) as its words, in order
+std::vector<std::string> meta_words(const char* list);
 
 }  // namespace twinbody
