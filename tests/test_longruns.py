@@ -131,10 +131,12 @@ def test_a_result_pays_only_for_what_it_reads():
 def test_a_reader_polls_a_running_fe_run(tmp_path):
     """Another process reads the file while the run writes it (HDF5 SWMR): every poll sees whole
     rows only (t increasing from 0, every column as long, finite), the status 'running' until
-    the end, and never disturbs the writer, whose file ends equal to an uninterrupted run."""
+    the end, and never disturbs the writer, whose file ends equal to an uninterrupted run. 0.2 s of
+    the squeezer (200,000 steps, ~0.1-0.2 s of writing in 0.01 s flushes): with 0.04 s the writer
+    finished within two polls on a loaded machine once the FE output rows got cheaper."""
     out = tmp_path / "run.h5"
     p = subprocess.Popen([sys.executable, "-m", "twinbody.cli", "run", "squeezer", "--method", "fe", "--dt", "1e-6",
-                          "--t-end", "0.04", "-q", "-o", str(out), "--flush-seconds", "0.01", "--keep", "file"],
+                          "--t-end", "0.2", "-q", "-o", str(out), "--flush-seconds", "0.01", "--keep", "file"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen, polls = [], 0
     while p.poll() is None or polls == 0:
@@ -156,8 +158,8 @@ def test_a_reader_polls_a_running_fe_run(tmp_path):
     assert p.wait(60) == 0, p.communicate()
     assert len(set(seen)) >= 3 and seen == sorted(seen)  # several chunks seen, never fewer rows later
     st = tb.result.status(out)
-    ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.04)
-    assert st["status"] == "ok" and st["outputs"] == len(ref) and st["time"] == 0.04
+    ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.2)
+    assert st["status"] == "ok" and st["outputs"] == len(ref) and st["time"] == 0.2
     back = tb.Result.load(out)
     assert _same(back.q, ref.q) and _same(back.joint("B").force, ref.joint("B").force)
 
