@@ -11,6 +11,7 @@ import pytest
 
 import twinbody as tb
 from twinbody.model import compile_scene
+from twinbody.scenes.elements import JOINT_FIELDS
 
 
 def _text(name: str) -> str:
@@ -75,7 +76,9 @@ def test_unknown_names():
     msg = str(e)
     assert "joint[0].body2: 'K9': no such body; bodies: ['K1', 'K2', 'K3', 'K4', 'K5', 'K6', 'K7'] or 'ground'" in msg
     assert "joint[1].point1: 'Z': body 'K1' has no such point; points: ['F', 'O']" in msg
-    assert "joint[3].type: 'hinge': unknown joint type" in msg and "allowed: ['distance', 'prismatic', 'revolute']" in msg
+    planar = sorted(JOINT_FIELDS[2])  # the 2-D joint types of the core's one joint list
+    assert {"distance", "prismatic", "revolute"} <= set(planar)
+    assert "joint[3].type: 'hinge': unknown joint type" in msg and f"allowed: {planar}" in msg
     assert "spring[0].point2: 'Q': body 'ground' has no such point; points: ['A', 'B', 'C', 'O']" in msg
     assert "torque[0].body: 'crank': no such body" in msg
     assert len(e.problems) == 5

@@ -11,7 +11,7 @@ import numpy as np
 
 from .columns import BLOCK, DERIVED, UNITS, Column, Deriver, unwrap_rows
 from .errors import TwinbodyError
-from .scenes.elements import BODY_SIZES, COORDINATE_LABELS, JOINT_COORDINATES
+from .scenes.elements import BODY_SIZES, COORDINATE_LABELS, JOINT_COORDINATES, JOINT_FIELDS
 from .stream import FileStore, Sink
 
 # the columns a body may have in a CSV file (csv_columns), by suffix
@@ -202,9 +202,10 @@ def read_csv(cls: type, path: str | Path):
               if joints else np.zeros((n, 0, 3 if dim == 3 else 1)))
     coords, types = nan(len(joints), 4), []
     for i, j in enumerate(joints):
-        # the joint type whose coordinate labels the file has (none, or several alike: "unknown")
+        # the joint type of the file's dimension whose coordinate labels the file has (none, or
+        # several alike: "unknown")
         found = [kw for kw, labels in COORDINATE_LABELS.items()
-                 if labels and all(f"joint {j}.{label}" in col for label in labels)]
+                 if kw in JOINT_FIELDS[dim] and labels and all(f"joint {j}.{label}" in col for label in labels)]
         found = [kw for kw in found if len(COORDINATE_LABELS[kw]) == max(len(COORDINATE_LABELS[k]) for k in found)]
         kw = found[0] if len(found) == 1 else "unknown"
         for slot, label in zip(JOINT_COORDINATES.get(kw, ()), COORDINATE_LABELS.get(kw, ())):
