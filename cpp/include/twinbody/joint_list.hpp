@@ -26,6 +26,7 @@
 #include "joints/revolute2d.hpp"
 #include "joints/spatial_joints.hpp"
 #include "joints/universal.hpp"
+#include "joints/slot2d.hpp"
 #include "spatial_forces.hpp"
 
 #include <type_traits>
@@ -57,7 +58,8 @@ struct OwnCoordinates<J, T,
   X(11, MotionRotation3D, "motion-rotation", 3)       \
   X(12, MotionTranslation3D, "motion-translation", 3) \
   X(13, Universal, "universal", 3)                   \
-  X(14, MotionRotation2_3D, "motion-rotation2", 3)
+  X(14, MotionRotation2_3D, "motion-rotation2", 3) \
+  X(15, Slot2D, "slot", 2)
 
 namespace twinbody::joints {
 
