@@ -44,6 +44,22 @@ struct PlanarSlide {
         dd(f1.v + Q1 * f1.w - f0.v - Q0 * f0.w), jdv(P0 * (f0.w * f0.w) - P1 * (f1.w * f1.w)) {}
 };
 
+// The slide's perpendicular-offset row C = n . d into row 0 of e (G, Cd, gamma as in the header
+// comment): the prismatic joint's first row and the pin-in-slot joint's only one (slot2d.hpp)
+template <class T>
+void slide_offset_row(const PlanarSlide<T>& g, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
+  const auto &u = g.u, &n = g.n, &d = g.d;
+  e.C[0] = n.dot(d);
+  e.G0(0, 0) = -n.x();
+  e.G0(0, 1) = -n.y();
+  e.G0(0, 2) = -u.dot(d) - n.dot(g.Q0);
+  e.G1(0, 0) = n.x();
+  e.G1(0, 1) = n.y();
+  e.G1(0, 2) = n.dot(g.Q1);
+  e.Cd[0] = -n.dot(f0.v) + e.G0(0, 2) * f0.w + n.dot(f1.v) + e.G1(0, 2) * f1.w;
+  e.gamma[0] = f0.w * f0.w * e.C[0] + T(2) * f0.w * u.dot(g.dd) - n.dot(g.jdv);
+}
+
 struct Prismatic2D {
   static constexpr int kRows = 2, kDim = 2;
   static constexpr int kPointRows = 0;
@@ -54,22 +70,14 @@ struct Prismatic2D {
   static void eval(const JointDef& j, const PlanarFrame<T>& f0, const PlanarFrame<T>& f1, PlanarRows<T>& e) {
     using V2 = Eigen::Matrix<T, 2, 1>;
     const PlanarSlide<T> g(j, f0, f1);
-    const V2 &u = g.u, &n = g.n, &d = g.d;
+    const V2 &u = g.u, &n = g.n;
     const V2 m = f1.offset(j.m1), Jm(-m.y(), m.x());
-    e.C[0] = n.dot(d);
+    slide_offset_row(g, f0, f1, e);
     e.C[1] = u.dot(m);
-    e.G0(0, 0) = -n.x();
-    e.G0(0, 1) = -n.y();
-    e.G0(0, 2) = -u.dot(d) - n.dot(g.Q0);
-    e.G1(0, 0) = n.x();
-    e.G1(0, 1) = n.y();
-    e.G1(0, 2) = n.dot(g.Q1);
     e.G0(1, 0) = e.G0(1, 1) = e.G1(1, 0) = e.G1(1, 1) = T(0);
     e.G0(1, 2) = n.dot(m);
     e.G1(1, 2) = u.dot(Jm);
-    e.Cd[0] = -n.dot(f0.v) + e.G0(0, 2) * f0.w + n.dot(f1.v) + e.G1(0, 2) * f1.w;
     e.Cd[1] = e.G0(1, 2) * f0.w + e.G1(1, 2) * f1.w;
-    e.gamma[0] = f0.w * f0.w * e.C[0] + T(2) * f0.w * u.dot(g.dd) - n.dot(g.jdv);
     const T wr = f1.w - f0.w;
     e.gamma[1] = wr * wr * e.C[1];
   }
