@@ -43,9 +43,13 @@ INITIAL = {"panda": {**{f"panda_joint{k + 1}": v for k, v in enumerate(READY)},
            "solo12": {**{f"{leg}_HFE": 0.8 for leg in ("FL", "FR", "HL", "HR")},
                       **{f"{leg}_KFE": -1.6 for leg in ("FL", "FR", "HL", "HR")}}}
 TORQUE = {"panda": 0.05, "solo12": 0.02}
-# the MBD path as a user gets it, and its fastest options here (index-1, our sparse LU: measured on
-# the panda at rtol 1e-8, 0.25 s against 0.44 s for the default)
-MBD = {"twinbody MBD": {}, "twinbody MBD index1 eigen-sparse": {"formulation": "index1", "linear_solver": "eigen-sparse"}}
+# the MBD path as a user gets it, and its fastest options here: index-1 with our sparse LU (measured on
+# the panda at rtol 1e-8, 0.25 s against 0.44 s for the default), and index-1 with the block
+# elimination of the kinematic unknowns (eigen-schur) and atol = 1e-2 rtol ("atol_rtol": the default
+# atol, rtol x the length scale, limits the panda's accuracy: at rtol 1e-9 4.5e-5 rad against 3.8e-6)
+MBD = {"twinbody MBD": {}, "twinbody MBD index1 eigen-sparse": {"formulation": "index1", "linear_solver": "eigen-sparse"},
+       "twinbody MBD index1 eigen-schur atol 1e-2 rtol": {"formulation": "index1", "linear_solver": "eigen-schur",
+                                                          "atol_rtol": 1e-2}}
 T_END = 1.0
 T_OUT = np.linspace(0.0, T_END, 21)
 REPEATS = 3
@@ -143,7 +147,10 @@ def bench_model(name: str, quick: bool, tmp: Path) -> dict:
     for label, opts in MBD.items():
         for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
             def run(rtol=rtol, opts=opts):
-                res = tb.simulate(scene, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **opts)
+                kw = {k: v for k, v in opts.items() if k != "atol_rtol"}
+                if "atol_rtol" in opts:
+                    kw["atol"] = opts["atol_rtol"] * rtol
+                res = tb.simulate(scene, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
                 return res, res.stats["cpu_time"]
             res, cpu = median_run(run)
             rows.append((label, f"rtol {rtol:g}", float(np.max(np.abs(twinbody_coordinates(m, scene, res) - ref))), cpu))
