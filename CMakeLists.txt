@@ -41,6 +41,7 @@ add_library(twinbody_core STATIC
   cpp/src/model.cpp
   cpp/src/outputs.cpp
   cpp/src/row_rank.cpp
+  cpp/src/saddle.cpp
   cpp/src/spatial.cpp
   cpp/src/state_laws.cpp
   cpp/src/sundials_api.cpp

@@ -166,36 +166,120 @@ def test_assembled_scene_is_the_start_the_solvers_use():
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-8)
 
 
-@pytest.mark.parametrize("scene", ["robot", "squeezer", "four-bar-chain"])
-def test_dense_and_sparse_saddle_point_solves_agree(scene):
-    """constraints.saddle_solve: the dense LU (G dense, systems up to DENSE_SADDLE_MAX unknowns: every
-    start and restart of small scenes) and SuperLU (G sparse) solve K [a; lambda] = [Q; gamma],
-    K = [M G^T; G 0], alike. Both are LUs with pivoting, backward stable: the residual is within
-    c n eps ||K|| ||x|| (normwise, inf-norms; c = 10 covers the growth of the pivots), and the
-    accelerations agree to the same relative size. The four-bar chain's K is singular (its 243
-    rows are not independent; its runs remove the redundant rows first): a is still unique there,
-    lambda is not."""
+def _state_on_the_joints(cs, formulation="index1", removed=()):
+    """A system of compiled scene cs, its assembled q and a random velocity on the joints (G v = 0)."""
     from twinbody.solvers import ida
 
-    cs = compile_scene(tb.load_scene(scene))
-    sys = _core.DaeSystem(cs.model, ida.FORMULATIONS["index1"], 0.0, 0.0)
+    sys = _core.DaeSystem(cs.model, ida.FORMULATIONS[formulation], 0.0, 0.0, list(removed))
     q, _, _ = assembly.project(sys, cs, 0.0, cs.q0, cs.v0)
-    Gd = constraints.jacobian(sys, q, dense=True)
+    G = constraints.jacobian(sys, q, dense=True)
     v = np.random.default_rng(1).standard_normal(sys.nv)
-    v = v - np.linalg.pinv(Gd) @ (Gd @ v)  # a velocity on the joints
-    M, Minv = constraints.mass_matrices(sys, cs)
-    Q, _, _ = sys.applied_forces(0.0, q, v)
-    gamma = sys.gamma(q, v)
-    Gs = constraints.jacobian(sys, q)
-    assert np.array_equal(Gs.toarray(), Gd)
-    K = np.block([[M.toarray(), Gd.T], [Gd, np.zeros((sys.nc, sys.nc))]])
+    return sys, q, v - np.linalg.pinv(G) @ (G @ v), G
+
+
+@pytest.mark.parametrize("scene", ["robot", "squeezer", "four-bar-chain"])
+def test_dense_and_sparse_saddle_point_solves_agree(scene):
+    """DaeSystem.accelerations (saddle.cpp): the dense LU (systems up to kDenseSaddleMax = 400
+    unknowns: every start and restart of small scenes) and the sparse LU solve K [a; lambda] =
+    [Q; gamma], K = [M G^T; G 0] (M, G, Q, gamma from the core's own kernels, assembled here in numpy),
+    alike. Both are LUs with pivoting, backward stable: the residual is within c n eps ||K|| ||x||
+    (normwise, inf-norms; c = 10 covers the growth of the pivots), and the accelerations agree with
+    numpy's LAPACK solve of the same K to eps x cond(K) (c n of it). The four-bar chain's K is
+    singular (its 243 rows are not independent; its runs remove the redundant rows first): a is
+    still unique there, lambda is not, and the sparse LU finds it singular and solves it by least
+    squares (the residual bound holds all the same)."""
+    cs = compile_scene(tb.load_scene(scene))
+    sys, q, v, Gd = _state_on_the_joints(cs)
+    t = 0.37
+    Q, _, _ = sys.applied_forces(t, q, v)
+    gamma = sys.gamma(q, v, t)
+    K = np.block([[sys.mass_matrix(), Gd.T], [Gd, np.zeros((sys.nc, sys.nc))]])
+    rhs = np.concatenate([Q, gamma])
     n, eps = K.shape[0], np.finfo(float).eps
     out = {}
-    for name, G in (("sparse", Gs), ("dense", Gd)):
-        a, lam = constraints.saddle_solve(M, Minv, G, Q, gamma)
+    for sparse in (True, False):
+        a, lam = sys.accelerations(t, q, v, sparse=sparse)
         x = np.concatenate([a, lam])
-        r = K @ x - np.concatenate([Q, gamma])
-        assert np.abs(r).max() <= 10 * n * eps * np.abs(K).sum(axis=1).max() * np.abs(x).max(), name
-        out[name] = a
+        r = K @ x - rhs
+        assert np.abs(r).max() <= 10 * n * eps * np.abs(K).sum(axis=1).max() * np.abs(x).max(), sparse
+        out[sparse] = a
+    bound = 10 * n * eps * np.linalg.cond(K)
     if scene != "four-bar-chain":
-        assert np.abs(out["dense"] - out["sparse"]).max() <= 10 * n * eps * np.linalg.cond(K) * np.abs(out["sparse"]).max()
+        assert np.abs(out[False] - out[True]).max() <= bound * np.abs(out[True]).max()
+        ref = np.linalg.solve(K, rhs)[:sys.nv]
+        assert np.abs(out[False] - ref).max() <= bound * np.abs(ref).max()
+    # by size: the robot and the squeezer dense, the four-bar chain (243 + 242 unknowns) sparse, bit for bit
+    auto = sys.accelerations(t, q, v)[0]
+    assert np.array_equal(auto, out[sys.nv + sys.nc > 400])
+
+
+def test_removed_rows_get_zero_multipliers_and_the_rest_carry_the_load():
+    """Bricard's loop: one redundant row (joint j6 row 4) taken out of the DAE. DaeSystem.accelerations
+    then solves over the 29 kept rows: the removed row's multiplier is exactly 0, the kept system
+    [M G_k^T; G_k 0] [a; lambda_k] = [Q; gamma_k] holds to the LU's backward error, and the removed
+    row's constraint G_r a = gamma_r holds as well (it depends on the others: the motion is
+    unique), to the same size. A dense solve with the row in place is exactly singular in exact
+    arithmetic; its least-squares answer (numpy's lstsq) has the same a, to eps x cond(K_k)."""
+    cs = compile_scene(tb.load_scene("bricard"))
+    full = _core.DaeSystem(cs.model, 1, 0.0, 0.0)
+    from twinbody.solvers import ida
+
+    q, v, *_ = ida.consistent_start(cs, "index1", (0.0, 0.0), 0.0, "accept", "remove")
+    removed = ida.consistent_start(cs, "index1", (0.0, 0.0), 0.0, "accept", "remove")[5]
+    assert len(removed) == 1
+    sys, q, v, G = _state_on_the_joints(cs, removed=removed)
+    t = 0.21
+    a, lam = sys.accelerations(t, q, v)
+    assert lam[removed[0]] == 0.0
+    keep = np.ones(sys.nc, bool)
+    keep[removed] = False
+    Q, _, _ = sys.applied_forces(t, q, v)
+    gamma = sys.gamma(q, v, t)
+    Kk = np.block([[sys.mass_matrix(), G[keep].T], [G[keep], np.zeros((keep.sum(), keep.sum()))]])
+    x = np.concatenate([a, lam[keep]])
+    n, eps = Kk.shape[0], np.finfo(float).eps
+    scale = np.abs(Kk).sum(axis=1).max() * np.abs(x).max()
+    assert np.abs(Kk @ x - np.concatenate([Q, gamma[keep]])).max() <= 10 * n * eps * scale
+    assert abs(G[removed[0]] @ a - gamma[removed[0]]) <= 10 * n * eps * np.linalg.cond(Kk) * np.abs(G).sum(axis=1).max() * np.abs(a).max()
+    K = np.block([[sys.mass_matrix(), G.T], [G, np.zeros((sys.nc, sys.nc))]])
+    ref = np.linalg.lstsq(K, np.concatenate([Q, gamma]), rcond=None)[0][:sys.nv]
+    assert np.abs(a - ref).max() <= 10 * n * eps * np.linalg.cond(Kk) * np.abs(ref).max()
+    del full
+
+
+def test_an_exactly_singular_saddle_point_system_is_solved_by_least_squares():
+    """A bar hung by two identical revolute joints: G has two equal row pairs and K is singular.
+    Its accelerations are unique, its multipliers are not: only each pair's sum is (the single
+    joint's reaction). Analytic: the bar swinging from rest at angle theta about its end,
+    theta'' = -m g (l/2) cos(theta) / I_O. The dense LU meets an exactly zero pivot and falls back
+    to the regularized normal equations (saddle.cpp; eps = 1e-12 of the largest diagonal entry of
+    G M^-1 G^T), whose answer splits the reaction equally by symmetry: lambda_1 = lambda_2 =
+    lambda / 2, up to the round-off of its right-hand side in the null space of G M^-1 G^T amplified
+    by 1 / eps: relative c x 2.2e-16 / 1e-12 (c = 10; the sums and a do not see that component, G^T
+    maps it to zero). The sparse LU's elimination
+    order meets a round-off pivot instead and returns one admissible split: a and the sums hold to
+    its backward error (1e-11 relative covers c n eps cond of the regular part)."""
+    def pendulum(joints):
+        s = tb.Scene("p2", gravity=[0.0, -9.81], t_end=0.1)
+        s.add_ground_point("O", [0.0, 0.0])
+        th = 0.3
+        s.add_body("bar", mass=2.0, inertia=2.0 / 12, position=[0.5 * np.cos(th), 0.5 * np.sin(th)], angle=th,
+                   points={"a": [-0.5, 0.0]})
+        for k in range(joints):
+            s.add_revolute(f"j{k}", "ground", "O", "bar", "a")
+        return s
+
+    one, two = (compile_scene(pendulum(k)) for k in (1, 2))
+    s1, s2 = _core.DaeSystem(one.model, 1, 0.0, 0.0), _core.DaeSystem(two.model, 1, 0.0, 0.0)
+    a1, l1 = s1.accelerations(0.0, one.q0, one.v0)
+    I_O = 2.0 / 12 + 2.0 * 0.25
+    assert abs(a1[2] - (-2.0 * 9.81 * 0.5 * np.cos(0.3) / I_O)) <= 1e-13 * abs(a1[2])
+    tol = dict(rtol=1e-11, atol=1e-11 * np.abs(l1).max())
+    for sparse in (False, True):
+        a2, l2 = s2.accelerations(0.0, two.q0, two.v0, sparse=sparse)
+        np.testing.assert_allclose(a2, a1, rtol=1e-11, atol=1e-11 * np.abs(a1).max())
+        np.testing.assert_allclose(l2[:2] + l2[2:], l1, **tol)
+        if not sparse:  # the least-squares split
+            split = dict(rtol=0, atol=10 * np.finfo(float).eps / 1e-12 * np.abs(l1).max())
+            np.testing.assert_allclose(l2[:2], l1 / 2, **split)
+            np.testing.assert_allclose(l2[2:], l1 / 2, **split)

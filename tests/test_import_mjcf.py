@@ -24,7 +24,6 @@ from helpers import imported, write_file
 from twinbody import _core
 from twinbody.importers.tree import quat_matrix
 from twinbody.model import compile_scene
-from twinbody.solvers import constraints
 
 TREE = """<mujoco model="tree">
   <option><flag contact="disable"/></option>
@@ -99,7 +98,7 @@ def _twinbody_accelerations(scene, positions, rates):
     scene.joint_space.set_state(scene, positions, rates)
     cs = compile_scene(scene)
     sys = _core.DaeSystem(cs.model)
-    a, _ = constraints.accelerations(sys, cs, 0.0, cs.q0, cs.v0)
+    a, _ = sys.accelerations(0.0, cs.q0, cs.v0)
     return cs, a
 
 
@@ -160,7 +159,7 @@ def test_weld_against_mujoco_on_the_merged_model(tmp_path):
     s = load(welded)
     assert [j.type for j in s.joints] == ["revolute", "fixed"]
     cs = compile_scene(s.joint_space.set_state(s, {"h1": 0.4}, {"h1": 1.5}))
-    a, _ = constraints.accelerations(_core.DaeSystem(cs.model), cs, 0.0, cs.q0, cs.v0)
+    a, _ = _core.DaeSystem(cs.model).accelerations(0.0, cs.q0, cs.v0)
     m = mujoco.MjModel.from_xml_path(str(merged))
     d = mujoco.MjData(m)
     d.qpos[0], d.qvel[0] = 0.4, 1.5

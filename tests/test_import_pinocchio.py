@@ -22,7 +22,6 @@ from oracles import joint_space as js_oracle
 from twinbody import _core
 from twinbody.importers.tree import quat_matrix
 from twinbody.model import compile_scene
-from twinbody.solvers import constraints
 
 REL = 1e-9
 
@@ -62,7 +61,7 @@ def _twinbody_at(scene: tb.Scene, m: pin.Model, positions, rates, tau):
                                float(tau[iv]))
     cs = compile_scene(scene)
     sys = _core.DaeSystem(cs.model)
-    a, lam = constraints.accelerations(sys, cs, 0.0, cs.q0, cs.v0)
+    a, lam = sys.accelerations(0.0, cs.q0, cs.v0)
     return scene, cs, sys, a, lam
 
 

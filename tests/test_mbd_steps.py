@@ -19,7 +19,6 @@ import twinbody as tb
 from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import ida
-from twinbody.solvers import constraints
 
 
 def onestep_reference(scene: str, *, rtol: float, formulation: str, t_end: float | None = None):
@@ -55,7 +54,7 @@ def onestep_reference(scene: str, *, rtol: float, formulation: str, t_end: float
         nfev, njev = nfev + r.nfev, njev + r.njev   # IDA's counters restart with each init_step
         if b < t_end and b in jumps:
             qb, vb = r.y[L["iq"]:L["iq"] + sys.nq], r.y[L["iv"]:L["iv"] + sys.nv]
-            ab, lb = constraints.accelerations(sys, cs, b, qb, vb)
+            ab, lb = sys.accelerations(b, qb, vb)
             y1, yp1 = ida.pack(sys, b, qb, vb, ab, lb, energy=r.y)
             assert solver.init_step(b, y1, yp1).success
     return steps, nfev, njev

@@ -84,7 +84,7 @@ def test_slider_crank_kinematics_and_torque_mbd(ggl):
     slider = cs.body_slices(2)[1].start
     motion_row = cs.motion_rows[0][1]
     for k in range(0, len(T), 8):
-        a, lam = constraints.accelerations(sys, cs, T[k], ggl.q[k], ggl.v[k])
+        a, lam = sys.accelerations(T[k], ggl.q[k], ggl.v[k])
         assert abs(a[slider] - xdd[k]) < 1e-9
         assert abs(-lam[motion_row] - closed_form_torque(T[k])) < 1e-9
     np.testing.assert_allclose(ggl.joint("rail").coordinates[:, 0], x, rtol=0, atol=1e-9)  # the prismatic's
@@ -219,7 +219,7 @@ def test_spatial_motions_against_newton(jtype, coordinate):
     cs = compile_scene(s)
     sys = _core.DaeSystem(cs.model)
     row = dict(cs.motion_rows)["m"]
-    state = [-constraints.accelerations(sys, cs, t, q, v)[1][row] for t, q, v in zip(times, m.q, m.v)]
+    state = [-sys.accelerations(t, q, v)[1][row] for t, q, v in zip(times, m.q, m.v)]
     np.testing.assert_allclose(state, exact, rtol=0, atol=1e-9)
     np.testing.assert_allclose(m.drive("m"), exact, rtol=0, atol=1e-4 * np.abs(exact).max())
     assert np.ptp(m.energy.balance) < 1e-7

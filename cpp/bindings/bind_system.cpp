@@ -356,6 +356,19 @@ void bind_system(py::module_& m) {
              return py::make_tuple(Q, s.data.power, s.data.dissipation);
            })
       .def("mass", [](const DaeSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
+      .def(
+          "accelerations",
+          [](DaeSystem& s, double t, DArr q, DArr v, std::optional<bool> sparse) {
+            if (q.ndim() != 1 || q.shape(0) != s.model.nq || v.ndim() != 1 || v.shape(0) != s.model.nv)
+              throw std::invalid_argument("accelerations: q must have " + std::to_string(s.model.nq) + " and v " +
+                                          std::to_string(s.model.nv) + " entries");
+            py::array_t<double> a(s.model.nv), lam(s.model.nc);
+            s.accelerations(t, q.data(), v.data(), a.mutable_data(), lam.mutable_data(), sparse ? int(*sparse) : -1);
+            return py::make_tuple(a, lam);
+          },
+          py::arg("t"), py::arg("q"), py::arg("v"), py::arg("sparse") = py::none(),
+          "(a, lambda) solving [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v) over the kept rows (removed rows: "
+          "lambda = 0; least squares where singular); sparse: the sparse LU (True), the dense one (False), by size (None)")
       .def("mass_matrix",
            [](DaeSystem& s) {
              py::array_t<double> M({s.model.nv, s.model.nv});

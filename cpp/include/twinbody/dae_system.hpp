@@ -55,6 +55,12 @@ struct DaeSystem {
   // delta = h (dae.cpp says why).
   // Neither counted as residual or Jacobian calls. 0 where y' or y'' vanish (IDA's own estimate).
   double initial_step(double t, const double* y, const double* yp, double rtol, const double* atol);
+  // The consistent accelerations a (nv) and multipliers lambda (nc) at (t, q, v): the saddle-point
+  // system [M G^T; G 0][a; lambda] = [Q; gamma] over the rows kept (removed rows: lambda = 0), least
+  // squares where it is singular (saddle.cpp). structure: 0 dense LU, 1 sparse LU, -1 dense up to
+  // kDenseSaddleMax unknowns (nv + nc). Not hot (starts and restarts): allocates.
+  void accelerations(double t, const double* q, const double* v, double* a, double* lambda, int structure = -1);
+  static constexpr int kDenseSaddleMax = 400;
 };
 
 }  // namespace twinbody

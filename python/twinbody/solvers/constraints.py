@@ -1,19 +1,15 @@
 """The constrained system at one state, shared by the assembly, both paths and the DOF analysis:
-the constraint Jacobian G, the mass matrices, the saddle-point solve [M G^T; G 0] for the
-accelerations and multipliers, coordinates displaced along a velocity-space step, the joint that
-is most open, and the scene's length scale (the yardstick of the assembly's and the DOF
-analysis' tolerances)."""
+the constraint Jacobian G, the mass matrices, coordinates displaced along a velocity-space step,
+the joint that is most open, and the scene's length scale (the yardstick of the assembly's and the
+DOF analysis' tolerances). The accelerations and multipliers at a state, the saddle-point solve
+[M G^T; G 0], are the core's: ``DaeSystem.accelerations`` (cpp/src/saddle.cpp)."""
 from __future__ import annotations
-
-import warnings
 
 import numpy as np
 
 from ..model import CompiledScene
 
-REG = 1e-12          # regularization of G M^-1 G^T, x its largest diagonal entry
-
-DENSE_SADDLE_MAX = 400  # nv + nc up to which the saddle-point solve is dense (see saddle_solve)
+REG = 1e-12          # regularization of G M^-1 G^T, x its largest diagonal entry (saddle.cpp: the same)
 
 
 def jacobian(sys, q: np.ndarray, *, dense: bool = False):
@@ -31,7 +27,7 @@ def jacobian(sys, q: np.ndarray, *, dense: bool = False):
 def mass_matrices(sys, cs: CompiledScene):
     """(M, M^-1) in velocity coordinates, sparse CSR: the masses on the diagonal, a spatial rigid
     body's (constant, body-frame) inertia as a 3x3 block. Made once per compiled scene (cs.memo:
-    the start and every restart of a run ask for them); callers do not modify them."""
+    the assembly's projections ask for them); callers do not modify them."""
     if "mass_matrices" in cs.memo:
         return cs.memo["mass_matrices"]
     import scipy.sparse as sp
@@ -75,42 +71,6 @@ def _regularized(A):
     return lambda b: lu.solve(np.asarray(b, float))
 
 
-def saddle_solve(M, Minv, G, top: np.ndarray, bottom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Solve [M G^T; G 0][x; y] = [top; bottom] (sparse M, M^-1; G sparse, or dense for a system of
-    at most DENSE_SADDLE_MAX unknowns) by an LU with pivoting: sparse (SuperLU), or dense (LAPACK)
-    where G is dense: scipy.sparse's assembly and SuperLU cost ~1 ms on the robot's 31 unknowns,
-    the dense LU ~20 us (the starts and restarts of every run solve this). Where that system is
-    singular (dependent rows, a singular configuration) y comes from the regularized
-    (G M^-1 G^T + eps I) y = G M^-1 top - bottom instead (assembly.py's module docstring): a
-    least-squares y."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    nv = M.shape[0]
-    if G.shape[0] == 0:
-        return Minv @ top, np.zeros(0)
-    rhs = np.concatenate([top, bottom])
-    try:
-        if isinstance(G, np.ndarray):
-            K = np.zeros((nv + G.shape[0],) * 2)
-            K[:nv, :nv] = M.toarray()
-            K[:nv, nv:] = G.T
-            K[nv:, :nv] = G
-            x = np.linalg.solve(K, rhs)
-        else:
-            K = sp.bmat([[M, G.T], [G, None]], format="csc")
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", spla.MatrixRankWarning)
-                x = spla.splu(K).solve(rhs)
-        if np.all(np.isfinite(x)):
-            return x[:nv], x[nv:]
-    except (RuntimeError, spla.MatrixRankWarning, np.linalg.LinAlgError):  # exactly singular
-        pass
-    G = sp.csr_matrix(G)
-    y = _regularized(G @ Minv @ G.T)(G @ (Minv @ top) - bottom)
-    return Minv @ (top - G.T @ y), y
-
-
 def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
     """q moved by a displacement dv given in velocity coordinates (spatial rigid bodies: dr in the
     world, a rotation vector in the body frame, applied as e <- e * exp(dpi / 2); planar bodies and
@@ -133,21 +93,6 @@ def displace(cs: CompiledScene, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
                       w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1])
         q[iq + 3:iq + 7] = e / np.linalg.norm(e)
     return q
-
-
-def accelerations(sys, cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray):
-    """Solve [M G^T; G 0][a; lambda] = [Q; gamma] at (t, q, v), sparse (least squares if redundant).
-    Rows the system has removed (sys.removed_rows) get lambda = 0 and are left out of the solve."""
-    G = jacobian(sys, q, dense=sys.nv + sys.nc <= DENSE_SADDLE_MAX)
-    Q, _, _ = sys.applied_forces(t, q, v)
-    nc = G.shape[0]
-    keep = np.ones(nc, bool)
-    keep[list(getattr(sys, "removed_rows", []))] = False
-    M, Minv = mass_matrices(sys, cs)
-    a, lk = saddle_solve(M, Minv, G[keep], Q, sys.gamma(q, v, t)[keep])
-    lam = np.zeros(nc)
-    lam[keep] = lk
-    return a, lam
 
 
 def worst_joint(cs: CompiledScene, C: np.ndarray) -> tuple[str, float]:

@@ -89,7 +89,7 @@ from ..result import Result
 from ..scenes.registry import load_scene
 from ..scenes.scene import Scene
 from .assembly import assemble, judge
-from .constraints import accelerations, length_scale
+from .constraints import length_scale
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
 from .explicit_checks import Deflections, accuracy_check, failure_message
@@ -193,7 +193,7 @@ def initial_state(cs: CompiledScene, sys, t0: float, *, need_lambda: bool, assem
     judged); with ``need_lambda`` also the MBD multipliers at t0. Returns q, v, lambda, the report."""
     dae = _core.DaeSystem(cs.model)
     q, v, report = assemble(dae, cs, t0, mode=assembly)
-    lam = accelerations(dae, cs, t0, q, v)[1] if need_lambda else None
+    lam = dae.accelerations(t0, q, v)[1] if need_lambda else None
     return q, v, lam, report
 
 

@@ -36,7 +36,7 @@ from .recorder import OutputGrid, RunRecorder, check_size, finish, input_columns
 from ..columns import Deriver
 from ..result import Result
 from . import assembly as asm, dof
-from .constraints import accelerations, jacobian, length_scale
+from .constraints import jacobian, length_scale
 from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator, pack
 from .ida_checks import ENERGY_RAISE, ENERGY_WARN, energy_check, raise_failure
 from .singular import DEPTH, PassageMonitor, diagnosis
@@ -64,7 +64,7 @@ def consistent_start(cs: CompiledScene, formulation: str, baumgarte, t0: float, 
     cpu_check = time.process_time() - cpu_check
     if removed:
         sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], alpha, beta, removed)
-    a, lam = accelerations(sys, cs, t0, q, v)
+    a, lam = sys.accelerations(t0, q, v)
     for x in (q, v, a, lam):
         x.setflags(write=False)  # shared by every run of this start
     cs.memo[key] = start = (q, v, a, lam, assembled, removed, red_meta, cpu_check)
@@ -77,7 +77,7 @@ def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.
     bodies not in ``exact``, solvers/assembly.py) and solve the accelerations and multipliers at t.
     Returns q, v, a, lambda."""
     q, v, _ = asm.project(sys, cs, t, q, v, exact=exact, tol=tol, max_iter=max_iter)
-    a, lam = accelerations(sys, cs, t, q, v)
+    a, lam = sys.accelerations(t, q, v)
     return q, v, a, lam
 
 
@@ -355,7 +355,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     out = _Rows(rec)
     if _resume is not None:
         q, v = _resume.q, _resume.v
-        a, lam = accelerations(sys, cs, t_start, q, v)
+        a, lam = sys.accelerations(t_start, q, v)
         y0, yp0 = pack(sys, t_start, q, v, a, lam, energy=_resume.energy(L))
         monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
         rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
@@ -450,7 +450,7 @@ class _Stepping:
         sys, L = self.sys, self.sys.layout
         yb = self.rec.last("Y")
         qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
-        ab, lb = accelerations(sys, self.cs, b, qb, vb)
+        ab, lb = sys.accelerations(b, qb, vb)
         y1, yp1 = pack(sys, b, qb, vb, ab, lb, energy=yb)
         r = self.solver.init(b, y1, yp1)
         if not r.success:

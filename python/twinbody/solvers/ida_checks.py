@@ -13,7 +13,7 @@ import numpy as np
 from ..errors import SolverError
 from ..model import CompiledScene
 from ..result import Result
-from .constraints import accelerations, length_scale, worst_joint
+from .constraints import length_scale, worst_joint
 from .ida_backends import pack
 from .singular import diagnosis
 
@@ -94,7 +94,7 @@ def raise_failure(sys, cs: CompiledScene, r, rec, rtol, formulation, cpu0, wall0
     # rebuild it from the state, and evaluate the residual where IDA was trying to step to, t + h.
     q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
     try:
-        a, _ = accelerations(sys, cs, t_fail, q, v)
+        a, _ = sys.accelerations(t_fail, q, v)
         _, yp = pack(sys, t_fail, q, v, a, y[L["il"]:L["il"] + sys.nc], energy=y)
     except (np.linalg.LinAlgError, ValueError):
         yp = np.asarray(r.yp, float)

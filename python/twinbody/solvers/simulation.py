@@ -23,7 +23,6 @@ from .recorder import RunRecorder, stored_shapes
 from ..columns import Deriver
 from ..scenes.registry import load_scene
 from ..scenes.scene import Scene
-from . import constraints
 from .ida_backends import pack
 
 CHUNK = 20000  # FE steps per C++ call between checks for Ctrl-C
@@ -321,7 +320,7 @@ class Simulation:
         # MBD: a breakpoint, a restart from the last row with fresh a, lambda
         y = self._rec.buf["Y"][last].copy()
         q, v = self._qv(-1)
-        a, lam = constraints.accelerations(self._sys, self.cs, self.t, q, v)
+        a, lam = self._sys.accelerations(self.t, q, v)
         y1, yp1 = pack(self._sys, self.t, q, v, a, lam, energy=y)
         self._record_mbd(self.t, y1, yp1, i=last)  # the row at t carries the right limits, as at a jump
         self._init_ida(self.t, y1, yp1)
@@ -401,7 +400,7 @@ class Simulation:
                     y, yp = self._one.Y[0].copy(), self._one.YP[0].copy()
                     if b in jumps:  # a jump in a drive law: fresh a, lambda (the right limits), restart BDF
                         q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
-                        a, lam = constraints.accelerations(sys, cs, b, q, v)
+                        a, lam = sys.accelerations(b, q, v)
                         y, yp = pack(sys, b, q, v, a, lam, energy=y)
                         self._init_ida(b, y, yp)
                     if b == to:

@@ -305,11 +305,11 @@ def _largest_reactions(cs, mbd, t_end: float) -> tuple[np.ndarray, str]:
     if mbd is not None and len(mbd.t) > 1:
         return np.max(np.abs(mbd.multipliers), axis=0), "the MBD run"
     from .. import _core
-    from ..solvers import assembly, constraints
+    from ..solvers import assembly
 
     sys = _core.DaeSystem(cs.model)
     q, v, _ = assembly.assemble(sys, cs, 0.0, mode="accept")
-    return np.abs(constraints.accelerations(sys, cs, 0.0, q, v)[1]), "the initial state"
+    return np.abs(sys.accelerations(0.0, q, v)[1]), "the initial state"
 
 
 def _deflection(plan, lam_rows: np.ndarray, groups, ell: float) -> tuple[float, str]:
