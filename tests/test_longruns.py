@@ -52,6 +52,26 @@ def test_uniform_grid_is_linspace_with_the_extra_times(n, extra):
         assert grid.count_upto(x) == np.searchsorted(ref, x, side="right"), x
 
 
+@pytest.mark.parametrize("n", [0, 1, 2, 63, 64, 65, 200])
+def test_given_times_are_merged_as_np_unique_does_on_either_side_of_the_short_grid(n):
+    """OutputGrid with output_times: up to recorder.SHORT_GRID (64) of them are checked and merged in
+    Python floats, more through numpy; both give np.unique's array of the times with t0, t_end and
+    the breakpoints, bit for bit (repeats, times equal to t0 and to a breakpoint, unsorted input
+    included)."""
+    from twinbody.solvers import recorder
+
+    assert recorder.SHORT_GRID == 64
+    rng = np.random.default_rng(n)
+    ts = np.round(rng.uniform(0.0, 1.0, n), 2)  # repeats
+    if n:
+        ts[0], ts[-1] = 0.0, 0.5
+    bps = (0.5, 0.25, 0.999)
+    grid = OutputGrid(0.0, 1.0, ts, None, bps)
+    ref = np.unique(np.concatenate([ts, [0.0, 1.0], list(bps)]))
+    assert len(grid) == len(ref) and _same(grid.values(), ref)
+    assert grid.count_upto(0.5) == np.searchsorted(ref, 0.5, side="right")
+
+
 def test_a_grid_of_a_billion_times_takes_no_memory():
     grid = OutputGrid(0.0, 1.0, None, 1e-9, (0.5,))
     assert len(grid) == 10 ** 9 + 1 and grid[-1] == 1.0 and grid[500_000_000] == 0.5

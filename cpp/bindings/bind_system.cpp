@@ -295,6 +295,7 @@ void bind_system(py::module_& m) {
              if (q.ndim() != 1 || q.shape(0) != s.model.nq)
                throw std::invalid_argument("q must be a 1-D array of length " + std::to_string(s.model.nq));
              s.minor->restart(t, q.data());
+             return s.minor->history().back()->sign;  // of the minor at q (restart evaluated it)
            })
       .def(
           "minor_push",

@@ -240,11 +240,14 @@ def read_csv(cls: type, path: str | Path):
 def scene_meta(cs) -> dict:
     """What every Result's meta says about the compiled scene that ran (both solvers): name, hash,
     TOML, version, provenance, and for an imported model its joints' coordinates (Result.joint)."""
-    from . import __version__
     from .provenance import provenance
 
-    meta = dict(scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml, version=__version__,
-                provenance=provenance())
+    if "scene-meta" not in cs.memo:  # the scene's part, from the compiled scene alone: once per compiled scene
+        from . import __version__
+
+        cs.memo["scene-meta"] = dict(scene=cs.scene.name, scene_hash=cs.scene_hash, scene_toml=cs.scene_toml,
+                                     version=__version__)
+    meta = dict(cs.memo["scene-meta"], provenance=provenance())  # (each Result its own nested dicts)
     if cs.scene.joint_space is not None:
         meta["joint_coordinates"] = cs.scene.joint_space.coordinate_meta()
     return meta

@@ -71,6 +71,19 @@ def consistent_start(cs: CompiledScene, formulation: str, baumgarte, t0: float, 
     return start
 
 
+def start_vectors(cs: CompiledScene, sys, formulation: str, baumgarte, t0: float, assembly: str, redundant: str,
+                  q, v, a, lam) -> tuple[np.ndarray, np.ndarray]:
+    """IDA's y, y' at the consistent start (q, v, a, lambda of consistent_start with these options),
+    packed once per compiled scene and options (cs.memo; read-only: the runs copy them)."""
+    key = ("mbd-start-vectors", formulation, tuple(map(float, baumgarte)), float(t0), assembly, redundant)
+    if key not in cs.memo:
+        y0, yp0 = pack(sys, t0, q, v, a, lam)
+        for x in (y0, yp0):
+            x.setflags(write=False)
+        cs.memo[key] = (y0, yp0)
+    return cs.memo[key]
+
+
 def consistent_state(sys: "_core.DaeSystem", cs: CompiledScene, t: float, q: np.ndarray, v: np.ndarray,
                      *, exact=(), tol: float = 1e-12, max_iter: int = 50):
     """Project (q, v) onto the position and velocity constraints (mass-weighted least change of the
@@ -324,7 +337,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         t_end=t_end)
     if STRUCTURE[linear_solver_used] == "sparse":
         share_sparsity(cs, sys, formulation, alpha, beta, removed)
-    y0, yp0 = pack(sys, t0, q, v, a, lam)
+    y0, yp0 = start_vectors(cs, sys, formulation, baumgarte, t0, assembly, redundant, q, v, a, lam)
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]

@@ -185,8 +185,7 @@ class NativeIntegrator:
                                     int(max_order), int(max_num_steps), float(max_step), float(min_step),
                                     _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]),
                                     float(nonlin_conv_coef), PROFILE)
-        self._scratch = Outputs(1, n)
-        self._one = np.empty(1)
+        self._scratch = None  # step()'s one-row outputs, made when first used (a singular crossing)
 
     def init(self, t0, y0, yp0) -> StepResult:
         h0 = first_step(self.sys, t0, y0, yp0, self._rtol, self._atol, self._init_step)
@@ -207,6 +206,8 @@ class NativeIntegrator:
 
     def step(self, tout: float, tstop: float) -> StepResult:
         """One output at tout, not recorded (scikit-sundae's step(tout, tstop=...))."""
+        if self._scratch is None:
+            self._scratch, self._one = Outputs(1, self.sys.n), np.empty(1)
         self._one[0] = tout
         s = self._scratch
         s.count = 0

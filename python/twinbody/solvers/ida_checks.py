@@ -45,12 +45,13 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     peaks = []  # per block: max |K|, |V - V0|, |W|, |D| and each spring's max |tension|
     for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
         b = np.abs(bal[lo:hi] - b0)
-        i = int(np.argmax(b))
+        i = int(b.argmax())
         if b[i] > bmax or (b[i] != b[i] and bmax == bmax):  # the first largest (or NaN), as np.argmax
             bmax, k = float(b[i]), lo + i
         cols = [E.kinetic[lo:hi], V[lo:hi] - V0, E.work[lo:hi], E.dissipated[lo:hi]]
-        peaks.append(np.max(np.abs(np.stack(cols + [res.spring(n).force[lo:hi] for n in names])), axis=1))
-    peak = np.max(peaks, axis=0).tolist()
+        # (the array methods: np.max's wrapper costs ~5 us a call, this check's fixed cost)
+        peaks.append(np.abs(np.stack(cols + [res.spring(n).force[lo:hi] for n in names])).max(axis=1))
+    peak = (peaks[0] if len(peaks) == 1 else np.max(peaks, axis=0)).tolist()
     scale = sum(peak[:4])
     share = float(bmax / scale) if scale > 0 and len(res) else 0.0
     a_pos = rtol * length_scale(cs) if atol is None else float(atol)

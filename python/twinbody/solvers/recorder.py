@@ -23,6 +23,9 @@ from ..errors import SolverError
 
 KEEP = ("memory", "file")
 CHUNK_BYTES = 8 << 20  # keep="file": the buffers of one chunk hold about this much
+# output_times of at most this many values are checked and merged in Python floats (OutputGrid:
+# numpy's unique, isfinite and comparisons cost ~60 us a grid of two times, the floats ~3 us)
+SHORT_GRID = 64
 
 
 class OutputGrid:
@@ -38,11 +41,21 @@ class OutputGrid:
         extra = [self.t0, self.t_end] + [float(b) for b in breakpoints if t0 < b < t_end]
         if output_times is not None:
             ts = np.asarray(output_times, float)
-            if ts.ndim != 1 or not np.all(np.isfinite(ts)):
+            if ts.ndim != 1:
                 raise SolverError("output_times must be a 1-D list of finite times")
-            if np.any(ts < t0) or np.any(ts > t_end):
+            if len(ts) <= SHORT_GRID:  # in Python floats: numpy's calls cost more than the work here
+                vals = ts.tolist()
+                if not all(map(math.isfinite, vals)):
+                    raise SolverError("output_times must be a 1-D list of finite times")
+                out_of = bool(vals) and (min(vals) < t0 or max(vals) > t_end)
+            else:
+                if not np.all(np.isfinite(ts)):
+                    raise SolverError("output_times must be a 1-D list of finite times")
+                out_of = bool(np.any(ts < t0) or np.any(ts > t_end))
+            if out_of:
                 raise SolverError(f"output_times must lie in [{t0:g}, {t_end:g}] s (t_end is the run's end time)")
-            self._given = np.unique(np.concatenate([ts, extra]))
+            self._given = (np.array(sorted(set(vals + extra)), float) if len(ts) <= SHORT_GRID else
+                           np.unique(np.concatenate([ts, extra])))
             self._n = len(self._given)
             return
         self._given = None
@@ -185,12 +198,14 @@ def check_size(cs, method: str, rows: int, row_bytes: int, keep: str, output, ma
     """Refuse a run whose outputs would not fit before it allocates anything: in memory above
     ``max_output_bytes``; in the file (keep="file") above the free space of its disk (and
     ``max_output_bytes``), with the estimate and the way out."""
+    need = float(rows) * row_bytes
+    if keep == "memory" and need <= max_output_bytes:
+        return
     import shutil
     from pathlib import Path
 
-    need = float(rows) * row_bytes
     est = f"{rows:.4g} outputs of {row_bytes} bytes (about {need / 1e6:.4g} MB)"
-    if keep == "memory" and need > max_output_bytes:
+    if keep == "memory":
         raise SolverError(f"scene {cs.scene.name!r}: the outputs of the {method} run would not fit: {est}, above "
                           f"max_output_bytes = {max_output_bytes:.3g} B. Ask for fewer output times, stream them to a "
                           f"file with output='run.h5', keep='file' (memory then stays bounded), or pass "
@@ -239,7 +254,7 @@ class RunRecorder:
         self.base_meta = run_meta(cs, {}, model_options)
         self.meta = dict(meta, **self.base_meta)
         self.sink = open_sink(output, flush_seconds)
-        per_row = sum(8 * int(np.prod(s, dtype=np.int64)) for s in buffers.values())
+        per_row = sum(8 * math.prod(s) for s in buffers.values())  # (math.prod: np.prod costs ~9 us a call)
         cap = rows if keep == "memory" else max(16, min(rows, CHUNK_BYTES // max(per_row, 1)))
         self.capacity = int(cap)
         self.buf = {k: np.empty((self.capacity, *s)) for k, s in buffers.items()}

@@ -81,8 +81,7 @@ class PassageMonitor:
             return False
         self._counts = list(self.evaluations())
         self.sys.set_minor(self.rows, cols, BOUNDED)
-        self.sys.minor_restart(t, q)
-        return self.sys.minor(q)[0] != 0
+        return self.sys.minor_restart(t, q) != 0  # the sign of the minor at q
 
     def _choose(self, q, t) -> bool:
         """A new partition (the best-conditioned at q); the history restarts at (t, q)."""
