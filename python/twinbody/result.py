@@ -212,7 +212,7 @@ class Result:
             nq, nv = BODY_SIZES["rigid", self.dim]
             body_layout = [(nq * b, nq, nv * b, nv) for b in range(nb)]
         # (iq, nq, iv, nv) per body: its coordinates in q, its velocities in v
-        self.body_layout = [tuple(int(x) for x in r) for r in body_layout]
+        self.body_layout = [tuple(map(int, r)) for r in body_layout]
         self.body_kinds = list(body_kinds) if body_kinds is not None else ["rigid"] * nb
         self.joint_rows = [tuple(r) for r in joint_rows]
         self.stats = dict(stats)
@@ -332,8 +332,8 @@ class Result:
     def derived(self, *groups: str) -> "Result":
         """Compute these derived groups now (all: no argument) in one pass, in memory; returns self."""
         if self._store is None and self._deriver is not None:
-            todo = [g for g in dict.fromkeys(groups or [g for g, _, _ in DERIVED.values()])
-                    if any(gg == g and n not in self._src for n, (gg, _, _) in DERIVED.items())]
+            missing = {g for n, (g, _, _) in DERIVED.items() if n not in self._src}  # groups with a column to derive
+            todo = [g for g in dict.fromkeys(groups or [g for g, _, _ in DERIVED.values()]) if g in missing]
             if todo:
                 self._derive_all(*todo)
         return self

@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
+import _signal  # signal's C functions: signal.signal/getsignal wrap them in enum conversions (catch_interrupt: 33 -> 5 us a run)
 import threading
 import time
 from contextlib import contextmanager
@@ -370,23 +370,23 @@ def catch_interrupt():
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
-    previous = signal.getsignal(signal.SIGINT)
+    previous = _signal.getsignal(_signal.SIGINT)
 
     def handler(signum, frame):
         if flag.requested:
-            signal.signal(signal.SIGINT, previous)
+            _signal.signal(_signal.SIGINT, previous)
             raise KeyboardInterrupt
         flag.requested = True
 
     try:
-        signal.signal(signal.SIGINT, handler)
+        _signal.signal(_signal.SIGINT, handler)
     except ValueError:  # not possible here (e.g. embedded interpreter)
         yield flag
         return
     try:
         yield flag
     finally:
-        signal.signal(signal.SIGINT, previous)
+        _signal.signal(_signal.SIGINT, previous)
 
 
 def interrupted_message(scene: str, method: str, t_stop: float, rows: int, output) -> str:
