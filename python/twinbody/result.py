@@ -189,8 +189,8 @@ class Result:
             cols["energy/penalty"] = np.zeros(n) if penalty_energy is None else np.asarray(penalty_energy, float)
             if inputs is not None:
                 cols["inputs"] = np.asarray(inputs, float)
-            for name in DERIVED:
-                x = _from_outputs(name, outputs or {})
+            for name in DERIVED if outputs else ():
+                x = _from_outputs(name, outputs)
                 if x is not None:
                     cols[name] = x
             if "joint_coordinates" in cols and len(cols["joint_coordinates"]):
