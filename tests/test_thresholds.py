@@ -50,9 +50,14 @@ def test_critical_step_dense_and_lanczos_agree(scene):
 @pytest.mark.parametrize("n", [14, 15])
 def test_mbd_dense_and_sparse_linear_solvers_agree(n):
     """chain-14 (below SPARSE_CROSSOVER DAE unknowns: dense by default) and chain-15 (sparse),
-    0.1 s at rtol 1e-8, run with both linear solvers: the same solution to 1 % of the integration
-    error (each run's distance from an rtol 1e-11 reference, ~2e-7 m): the linear solver changes
-    only the rounding of the Newton corrections (measured 5e-12 m and 9e-13 m)."""
+    0.1 s at rtol 1e-8, run with both linear solvers: the linear solver changes only the rounding of
+    the Newton corrections. Where both runs take the same steps that is all that differs: the same
+    solution to 1 % of the integration error (each run's distance from an rtol 1e-11 reference,
+    ~2e-7 m; measured 5e-12 m and 9e-13 m). A rounding-level difference may also tip an error test
+    that sits on its bound the other way (chain-15 from the core's consistent start, whose last bits
+    differ from the Python solve's: 263 steps with 10 failures dense, 260 with 8 sparse, 2.5e-9 m
+    apart): then they are two integrations of the same tolerance, each within err of the reference,
+    so within 2 err of each other (the triangle inequality), and no closer bound holds."""
     name, ts = f"chain-{n}", [0.0, 0.05, 0.1]
     runs = {ls: tb.simulate(name, method="mbd", output_times=ts, t_end=0.1, rtol=1e-8, linear_solver=ls)
             for ls in ("dense", "sparse", "auto")}
@@ -60,7 +65,9 @@ def test_mbd_dense_and_sparse_linear_solvers_agree(n):
     ref = tb.simulate(name, method="mbd", output_times=ts, t_end=0.1, rtol=1e-11)
     err = max(np.max(np.abs(runs[ls].q - ref.q)) for ls in ("dense", "sparse"))
     assert 0 < err < 1e-5
-    assert np.max(np.abs(runs["dense"].q - runs["sparse"].q)) < 0.01 * err
+    d = np.max(np.abs(runs["dense"].q - runs["sparse"].q))
+    same_steps = all(runs["dense"].stats[k] == runs["sparse"].stats[k] for k in ("steps", "failed_steps"))
+    assert d < (0.01 if same_steps else 2.0) * err
 
 
 @pytest.mark.parametrize("n", [10, 11])
