@@ -71,6 +71,14 @@ void IdaNative::make() {
     J_ = counted(a_.SUNDenseMatrix(n_, n_, ctx_));
   }
   if (!J_) throw std::runtime_error("creating the SUNDIALS matrix failed");
+  // Our dense solvers read J without overwriting it, and the Jacobian writes only its recorded
+  // pattern: J is zeroed once here and the Jacobian function zeroes the pattern, instead of IDA
+  // zeroing all n^2 entries before each Jacobian (SUNMatZero: 25 k instructions on the robot's 56)
+  zero_pattern_ = o_.linear_solver == LinearSolverKind::EigenSchur;
+  if (zero_pattern_) {
+    std::fill(a_.SUNDenseMatrix_Data(J_), a_.SUNDenseMatrix_Data(J_) + static_cast<long>(n_) * n_, 0.0);
+    sun::mat_ops(J_)[a_.mat_zero_slot] = reinterpret_cast<void*>(&IdaNative::keep_zero);
+  }
   switch (o_.linear_solver) {
     case LinearSolverKind::SundialsDense:
       LS_ = a_.SUNLinSol_Dense(yy_, J_, ctx_);
@@ -152,6 +160,8 @@ int IdaNative::prof_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b
   return flag;
 }
 
+int IdaNative::keep_zero(SUNMatrix) { return 0; }
+
 int IdaNative::res_fn(double t, N_Vector yy, N_Vector yp, N_Vector rr, void* self) {
   auto* s = static_cast<IdaNative*>(self);
   try {
@@ -179,8 +189,16 @@ int IdaNative::jac_fn(double t, double cj, N_Vector yy, N_Vector yp, N_Vector, S
   try {
     const double* y = s->a_.N_VGetArrayPointer(yy);
     const double* ypd = s->a_.N_VGetArrayPointer(yp);
-    if (!s->sparse_) {  // IDA has zeroed J
-      DenseColAcc acc{s->a_.SUNDenseMatrix_Data(J), s->n_};
+    if (!s->sparse_) {  // IDA has zeroed J, or (zero_pattern_) its pattern is zeroed here
+      double* Jd = s->a_.SUNDenseMatrix_Data(J);
+      if (s->zero_pattern_) {
+        const DaeSystem& d = s->sys_;
+        for (int c = 0; c < s->n_; ++c) {
+          double* col = Jd + static_cast<long>(c) * s->n_;
+          for (int p = d.colptr[c]; p < d.colptr[c + 1]; ++p) col[d.rowind[p]] = 0.0;
+        }
+      }
+      DenseColAcc acc{Jd, s->n_};
       s->sys_.jacobian(t, y, ypd, cj, acc);
     } else {  // IDA has zeroed J, pattern included: write the fixed pattern, then the values
       DaeSystem& d = s->sys_;

@@ -205,7 +205,7 @@ struct Loader {
                                a.libdir + " does not fit the native driver: " + problem);
   }
 
-  // The SUNLinearSolver ops slots, read off SUNDIALS' own dense solver.
+  // The SUNLinearSolver ops slots, read off SUNDIALS' own dense solver, and the dense matrix's zero slot.
   std::string probe_slots(SUNContext ctx) {
     N_Vector y = a.N_VNew_Serial(2, ctx);
     SUNMatrix A = a.SUNDenseMatrix(2, 2, ctx);
@@ -240,6 +240,15 @@ struct Loader {
         a.slots = s;
       }
       a.SUNLinSolFree(LS);
+    }
+    if (A && problem.empty()) {  // the dense matrix's ops table: its zero slot
+      void* getid = sym(2, "SUNMatGetID_Dense");
+      void* zero = sym(2, "SUNMatZero_Dense");
+      void** ops = mat_ops(A);
+      if (ops && ops[0] == getid)
+        for (int i = 1; i < 8; ++i)
+          if (ops[i] == zero) a.mat_zero_slot = i;
+      if (a.mat_zero_slot < 0) problem = "its SUNMatrix object or operations table has an unknown layout";
     }
     if (A) a.SUNMatDestroy(A);
     if (y) a.N_VDestroy(y);

@@ -104,6 +104,7 @@ class IdaNative {
   IdaOptions o_;
   int n_ = 0;
   bool sparse_ = false;
+  bool zero_pattern_ = false;  // J's zeroing: the Jacobian's pattern in jac_fn, not IDA's SUNMatZero
   bool initialized_ = false;
   long steps_since_output_ = 0;
   std::string message_;
@@ -111,6 +112,7 @@ class IdaNative {
   IdaProfile prof_;
   void* ls_setup_ = nullptr;  // the linear solver's own setup and solve (profile mode wraps them)
   void* ls_solve_ = nullptr;
+  static int keep_zero(sun::SUNMatrix);  // J's zero operation when zero_pattern_
   static int prof_setup(sun::SUNLinearSolver S, sun::SUNMatrix A);
   static int prof_solve(sun::SUNLinearSolver S, sun::SUNMatrix A, sun::N_Vector x, sun::N_Vector b, double tol);
   // SUNDIALS objects, freed in reverse order by release() on every path out: the destructor, or a

@@ -48,6 +48,9 @@ struct LinSolSlots {
   int gettype = 0, setup = -1, solve = -1, lastflag = -1, free = -1;
 };
 inline void*& ls_content(SUNLinearSolver S) { return reinterpret_cast<void**>(S)[0]; }
+// A SUNMatrix is {content, ops, sunctx}; the zero operation's slot in its ops table (probed on the
+// dense matrix of the loaded build).
+inline void** mat_ops(SUNMatrix A) { return static_cast<void**>(reinterpret_cast<void**>(A)[1]); }
 inline void** ls_ops(SUNLinearSolver S, const LinSolSlots& s) {
   return static_cast<void**>(reinterpret_cast<void**>(S)[s.ops_word]);
 }
@@ -56,6 +59,7 @@ struct Api {
   int major = 0, minor = 0, patch = 0;
   std::string libdir;  // where the libraries were found
   LinSolSlots slots;
+  int mat_zero_slot = -1;
 
   // core
   int (*SUNContext_Create)(SUNComm, SUNContext*);
