@@ -1,7 +1,8 @@
-"""What IDA's options change on the spatial robot (issue 22 item 2): steps, residuals, Jacobians,
-Newton iterations, the error against the oracle and the CPU of the whole ``tb.simulate`` call
-(native driver, default linear solver, outputs every 0.05 s as in benchmarks/peers.py; CPU the
-median of --repeats), per formulation, rtol and setting:
+"""What IDA's options change on the spatial robot and the squeezer test set (issue 22 item 2):
+steps, residuals, Jacobians, Newton iterations, the error against the oracle and the CPU of the
+whole ``tb.simulate`` call (native driver, default linear solver, the outputs of benchmarks/peers.py:
+robot every 0.05 s, squeezer test set t0 and t_end; CPU the median of --repeats), per case,
+formulation, rtol and setting:
 
 * max order 3 / 4 (IDA's default and maximum: 5);
 * the first step at the start and the two restarts at the law jumps: IDA's own (0.5 / |y'|_wrms,
@@ -13,7 +14,8 @@ median of --repeats), per formulation, rtol and setting:
 IDA has no "maximum steps between Jacobians" (CVODE's); its set-up is driven by the change of cj
 and by convergence failures, hence the reuse row.
 
-    python benchmarks/ida_options.py [--repeats 5] [--rtols 1e-7 1e-9 1e-10] [--formulations index1 ggl]
+    python benchmarks/ida_options.py [--cases robot squeezer-testset] [--repeats 5] [--rtols 1e-7 1e-9 1e-10]
+        [--formulations index1 ggl] [--settings default "initial step 1e-5"]
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ SETTINGS = [  # (label, simulate options, native tuning)
     ("initial step 1e-5", {}, {"init_step": 1e-5}),
     ("initial step 1e-4", {}, {"init_step": 1e-4}),
     ("initial step 1e-2", {}, {"init_step": 1e-2}),
+    ("initial step 1e-5, nonlinear coefficient 0.1", {}, {"init_step": 1e-5, "nonlin_conv_coef": 0.1}),
     ("nonlinear coefficient 0.1", {}, {"nonlin_conv_coef": 0.1}),
     ("nonlinear coefficient 1.0", {}, {"nonlin_conv_coef": 1.0}),
     ("Jacobian reuse dcj 0.5", {}, {"dcj": 0.5}),
@@ -48,25 +51,31 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--rtols", nargs="+", type=float, default=[1e-7, 1e-9, 1e-10])
     ap.add_argument("--formulations", nargs="+", default=["index1", "ggl"])
+    ap.add_argument("--cases", nargs="+", default=["robot"], choices=["robot", "squeezer-testset"])
+    ap.add_argument("--settings", nargs="+", default=None, help="labels of SETTINGS to run (default: all)")
     args = ap.parse_args(argv)
-    case = Case("robot")
-    print("| formulation | rtol | setting | steps | residuals | Jacobians | Newton | error | CPU ms |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for form in args.formulations:
-        for rtol in args.rtols:
-            for label, opts, tuning in SETTINGS:
-                ida_backends.TUNING = dict(tuning)
-                try:
-                    r = case.ours(args.repeats, rtol=rtol, formulation=form, energy="off", backend="native", **opts)
-                finally:
-                    ida_backends.TUNING = {}
-                if "failed" in r:
-                    print(f"| {form} | {rtol:.0e} | {label} | failed: {r['failed']} | | | | | |", flush=True)
-                    continue
-                st = r["stats"]
-                print(f"| {form} | {rtol:.0e} | {label} | {st['steps']} | {st['residual_evals']} | {st['jacobian_evals']} "
-                      f"| {st.get('ida_newton_iterations', '-')} | {r['error']:.1e} | {1e3 * r['cpu']:.2f} |",
-                      flush=True)
+    settings = [s for s in SETTINGS if args.settings is None or s[0] in args.settings]
+    print("| case | formulation | rtol | setting | steps | residuals | Jacobians | Newton | error | CPU ms |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name in args.cases:
+        case = Case(name)
+        for form in args.formulations:
+            for rtol in args.rtols:
+                for label, opts, tuning in settings:
+                    ida_backends.TUNING = dict(tuning)
+                    try:
+                        r = case.ours(args.repeats, rtol=rtol, formulation=form, energy="off", backend="native",
+                                      **opts)
+                    finally:
+                        ida_backends.TUNING = {}
+                    row = f"| {name} | {form} | {rtol:.0e} | {label} |"
+                    if "failed" in r:
+                        print(f"{row} failed: {r['failed']} | | | | | |", flush=True)
+                        continue
+                    st = r["stats"]
+                    print(f"{row} {st['steps']} | {st['residual_evals']} | {st['jacobian_evals']} "
+                          f"| {st.get('ida_newton_iterations', '-')} | {r['error']:.1e} | {1e3 * r['cpu']:.2f} |",
+                          flush=True)
     return 0
 
 

@@ -14,13 +14,18 @@ Drake (the robot only), modelled as twinbody/peers/*_models.py says. Ours: the M
 index-1 over a range of rtol) and the FE path (over a range of dt), each the CPU of the whole
 ``tb.simulate`` call (the scene loaded before the clock starts) with the outputs the error reads.
 "Ours" in a row is the fastest MBD setting whose error is at most the peer's; the FE column
-likewise. CPU is process time, the median of --repeats.
+likewise. CPU is process time, the median of --repeats. The MBD settings: formulation x rtol x
+IDA_SETTINGS (IDA's defaults, and the settings of the native driver that benchmarks/ida_options.py
+found better at equal error on the robot and the squeezer test set; the label names the setting);
+each target's verdict also gives the ratio with IDA's defaults only.
 
     python benchmarks/peers.py [--repeats 5] [--cases robot squeezer-testset squeezer] [--out FILE]
+        [--ida-settings default "first step 1e-5"]
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import sys
 import time
@@ -32,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import twinbody as tb  # noqa: E402
 from twinbody import peers  # noqa: E402
+from twinbody.solvers import ida_backends  # noqa: E402
 
 TESTSET_BETA = 0.1581077119629904e+02  # IVP test set "andrews", beta(0.03) (tests/test_oracle_andrews.py)
 
@@ -41,6 +47,18 @@ CASES = {
     "squeezer": dict(rtols=[1e-6, 1e-7, 1e-8, 1e-9], dts=[]),
     "robot": dict(rtols=[1e-4, 1e-5, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 3e-11, 1e-11],
                   dts=[7.5e-5, 3.75e-5, 1.875e-5, 9.375e-6]),
+}
+# The native driver's settings (ida_backends.TUNING) our MBD rows run at, besides IDA's defaults:
+# label -> TUNING. benchmarks/ida_options.py (benchmarks/native_ida.md, "IDA's options, swept"):
+# IDA's own first step at tight tolerances is ~1e-10 s, then ~20 doublings each with a Jacobian at
+# every start and restart; a first step of 1e-5 s (too long steps are cut by IDA's error test) and a
+# tighter Newton convergence test (coefficient 0.1 for 0.33: fewer error-test failures) take
+# fewer steps and Jacobians at equal error on both scenes.
+IDA_SETTINGS = {
+    "default": {},
+    "first step 1e-5": {"init_step": 1e-5},
+    "nonlinear coefficient 0.1": {"nonlin_conv_coef": 0.1},
+    "first step 1e-5, nonlinear coefficient 0.1": {"init_step": 1e-5, "nonlin_conv_coef": 0.1},
 }
 # (scene, peer, setting) -> the largest ratio ours / peer the issues set as target
 TARGETS = {
@@ -119,6 +137,8 @@ def main(argv=None) -> int:
     ap.add_argument("--formulations", nargs="+", default=["ggl", "index1"])
     ap.add_argument("--no-fe", action="store_true", help="leave the FE path out")
     ap.add_argument("--out", type=Path, default=None, help="also write the tables (markdown) here")
+    ap.add_argument("--ida-settings", nargs="+", default=list(IDA_SETTINGS), choices=list(IDA_SETTINGS),
+                    help="the native driver's settings the MBD rows run at (IDA_SETTINGS)")
     args = ap.parse_args(argv)
     have = peers.available()
     lines = [f"twinbody {tb.__version__}; peers installed: {', '.join(have) or 'none'}"
@@ -135,14 +155,19 @@ def main(argv=None) -> int:
                 prs.append(dict(label=r.setting, cpu=r.cpu_median, error=case.error_of(r.t, r.y), steps=r.steps))
                 print(f"  {name}: {r.setting}: {1e3 * prs[-1]['cpu']:.2f} ms, error {prs[-1]['error']:.2g}", flush=True)
         mbd = []
-        for f in args.formulations:
-            for rtol in CASES[name]["rtols"]:
+        for setting, f, rtol in itertools.product(args.ida_settings, args.formulations, CASES[name]["rtols"]):
+            ida_backends.TUNING = dict(IDA_SETTINGS[setting])
+            try:
                 r = case.ours(args.repeats if name != "squeezer" else max(1, args.repeats // 2), method="mbd",
                               formulation=f, rtol=rtol, energy="off")
-                r["label"] = f"{'GGL' if f == 'ggl' else f} rtol {rtol:g}"
-                mbd.append(r)
-                print(f"  {name}: MBD {r['label']}: {1e3 * r['cpu']:.2f} ms, error {r['error']:.2g}"
-                      + (f" ({r['failed']})" if "failed" in r else ""), flush=True)
+            finally:
+                ida_backends.TUNING = {}
+            r["label"] = f"{'GGL' if f == 'ggl' else f} rtol {rtol:g}" + ("" if setting == "default" else
+                                                                          f", {setting}")
+            r["default"] = setting == "default"
+            mbd.append(r)
+            print(f"  {name}: MBD {r['label']}: {1e3 * r['cpu']:.2f} ms, error {r['error']:.2g}"
+                  + (f" ({r['failed']})" if "failed" in r else ""), flush=True)
         fe = []
         for dt in ([] if args.no_fe else CASES[name]["dts"]):
             r = case.ours(max(1, args.repeats // 2), method="fe", dt=dt)
@@ -163,8 +188,12 @@ def main(argv=None) -> int:
             tgt = TARGETS.get((name, pr["label"]))
             if tgt is not None:
                 got = o["cpu"] / pr["cpu"] if o else float("inf")
-                verdicts.append(f"{name} at {pr['label']}'s error ({pr['error']:.2g}): ours/peer {got:.2f}, "
-                                f"target <= {tgt:g}: {'met' if got <= tgt else 'missed'}")
+                od = fastest_at([r for r in mbd_ok if r["default"]], pr["error"])
+                dflt = (f"; IDA's defaults only: {od['cpu'] / pr['cpu']:.2f} ({od['label']})" if od else
+                        "; IDA's defaults only: not reached")
+                verdicts.append(f"{name} at {pr['label']}'s error ({pr['error']:.2g}): ours/peer {got:.2f}"
+                                f"{' (' + o['label'] + ')' if o else ''}, target <= {tgt:g}: "
+                                f"{'met' if got <= tgt else 'missed'}{dflt}")
         lines += ["", "| ours | CPU ms | error | steps | Jacobians |", "|---|---|---|---|---|"]
         for r in mbd + fe:
             lines.append(f"| {r['label']} | " + (f"failed: {r['failed']} | | | |" if "failed" in r else
