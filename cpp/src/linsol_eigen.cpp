@@ -224,6 +224,15 @@ inline void axpy_sub(int len, double f, const double* __restrict x, double* __re
   for (int i = 0; i < len; ++i) y[i] -= x[i] * f;
 }
 
+// y0 -= f0 x and y1 -= f1 x in one pass (x loaded once; each entry's operation that of axpy_sub)
+inline void axpy_sub_cols(int len, const double* __restrict x, double f0, double* __restrict y0, double f1,
+                          double* __restrict y1) {
+  for (int i = 0; i < len; ++i) {
+    y0[i] -= x[i] * f0;
+    y1[i] -= x[i] * f1;
+  }
+}
+
 bool lu_factor(double* a, int n, int* piv) {
   for (int k = 0; k < n; ++k) {
     double* ck = a + static_cast<long>(k) * n;
@@ -237,13 +246,37 @@ bool lu_factor(double* a, int n, int* piv) {
       for (int j = 0; j < n; ++j) std::swap(a[static_cast<long>(j) * n + k], a[static_cast<long>(j) * n + p]);
     const double inv = 1.0 / ck[k];
     for (int i = k + 1; i < n; ++i) ck[i] *= inv;
-    for (int j = k + 1; j < n; ++j) {
+    const int len = n - k - 1;
+    const double* x = ck + k + 1;
+    int j = k + 1;
+    for (; j + 1 < n; j += 2) {  // two columns a pass where both multipliers are nonzero (the same bits)
+      double* y0 = a + static_cast<long>(j) * n;
+      double* y1 = y0 + n;
+      const double f0 = y0[k], f1 = y1[k];
+      if (f0 != 0.0 && f1 != 0.0)
+        axpy_sub_cols(len, x, f0, y0 + k + 1, f1, y1 + k + 1);
+      else if (f0 != 0.0)
+        axpy_sub(len, f0, x, y0 + k + 1);
+      else if (f1 != 0.0)
+        axpy_sub(len, f1, x, y1 + k + 1);
+    }
+    if (j < n) {
       double* cj = a + static_cast<long>(j) * n;
       const double f = cj[k];
-      if (f != 0.0) axpy_sub(n - k - 1, f, ck + k + 1, cj + k + 1);
+      if (f != 0.0) axpy_sub(len, f, x, cj + k + 1);
     }
   }
   return true;
+}
+
+// y -= f0 x0, then y -= f1 x1, entry by entry in one pass (each entry's operations and their order
+// those of two axpy_sub calls: the same bits, y loaded and stored once)
+inline void axpy2_sub(int len, double f0, const double* __restrict x0, double f1, const double* __restrict x1,
+                      double* __restrict y) {
+  for (int i = 0; i < len; ++i) {
+    double v = y[i] - x0[i] * f0;
+    y[i] = v - x1[i] * f1;
+  }
 }
 
 void lu_solve(const double* __restrict a, int n, const int* __restrict piv, double* __restrict b) {
@@ -253,16 +286,42 @@ void lu_solve(const double* __restrict a, int n, const int* __restrict piv, doub
   }
   for (int k = 0; k < n; ++k)
     if (piv[k] != k) std::swap(b[k], b[piv[k]]);
-  for (int k = 0; k < n; ++k) {
-    const double bk = b[k];
-    if (bk != 0.0) axpy_sub(n - k - 1, bk, a + static_cast<long>(k) * n + k + 1, b + k + 1);
+  // forward (unit lower), the columns k and k + 1 of L in one pass where both multipliers are nonzero
+  int k = 0;
+  for (; k + 1 < n; k += 2) {
+    const double* c0 = a + static_cast<long>(k) * n;
+    const double* c1 = c0 + n;
+    const double b0 = b[k];
+    if (b0 != 0.0) b[k + 1] -= c0[k + 1] * b0;
+    const double b1 = b[k + 1];
+    const int len = n - k - 2;
+    if (b0 != 0.0 && b1 != 0.0)
+      axpy2_sub(len, b0, c0 + k + 2, b1, c1 + k + 2, b + k + 2);
+    else if (b0 != 0.0)
+      axpy_sub(len, b0, c0 + k + 2, b + k + 2);
+    else if (b1 != 0.0)
+      axpy_sub(len, b1, c1 + k + 2, b + k + 2);
   }
-  for (int k = n - 1; k >= 0; --k) {
-    const double* ck = a + static_cast<long>(k) * n;
-    b[k] /= ck[k];
-    const double bk = b[k];
-    if (bk != 0.0) axpy_sub(k, bk, ck, b);
+  // (k = n - 1 here for odd n: its column of L is empty)
+  // backward (upper), the columns k and k - 1 of U in one pass likewise
+  k = n - 1;
+  for (; k >= 1; k -= 2) {
+    const double* c0 = a + static_cast<long>(k) * n;
+    const double* c1 = c0 - n;
+    b[k] /= c0[k];
+    const double b0 = b[k];
+    if (b0 != 0.0) b[k - 1] -= c0[k - 1] * b0;
+    b[k - 1] /= c1[k - 1];
+    const double b1 = b[k - 1];
+    const int len = k - 1;
+    if (b0 != 0.0 && b1 != 0.0)
+      axpy2_sub(len, b0, c0, b1, c1, b);
+    else if (b0 != 0.0)
+      axpy_sub(len, b0, c0, b);
+    else if (b1 != 0.0)
+      axpy_sub(len, b1, c1, b);
   }
+  if (k == 0) b[0] /= a[0];
 }
 
 // The dense Newton matrix of the index-1 and index-3 forms, reduced: their kinematic unknowns
