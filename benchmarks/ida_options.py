@@ -15,7 +15,7 @@ IDA has no "maximum steps between Jacobians" (CVODE's); its set-up is driven by 
 and by convergence failures, hence the reuse row.
 
     python benchmarks/ida_options.py [--cases robot squeezer-testset] [--repeats 5] [--rtols 1e-7 1e-9 1e-10]
-        [--formulations index1 ggl] [--settings default "initial step 1e-5"]
+        [--formulations index1 ggl] [--settings default "initial step 1e-5"] [--first-steps 3e-6 1e-5 5e-5]
 """
 from __future__ import annotations
 
@@ -53,8 +53,12 @@ def main(argv=None) -> int:
     ap.add_argument("--formulations", nargs="+", default=["index1", "ggl"])
     ap.add_argument("--cases", nargs="+", default=["robot"], choices=["robot", "squeezer-testset"])
     ap.add_argument("--settings", nargs="+", default=None, help="labels of SETTINGS to run (default: all)")
+    ap.add_argument("--first-steps", nargs="+", type=float, default=None,
+                    help="instead of SETTINGS: IDA's own first step and these fixed ones (the error's scatter)")
     args = ap.parse_args(argv)
     settings = [s for s in SETTINGS if args.settings is None or s[0] in args.settings]
+    if args.first_steps:
+        settings = [("default", {}, {})] + [(f"initial step {h:g}", {}, {"init_step": h}) for h in args.first_steps]
     print("| case | formulation | rtol | setting | steps | residuals | Jacobians | Newton | error | CPU ms |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in args.cases:
