@@ -9,6 +9,7 @@ formulation, rtol and setting:
   the default), the estimate of ida_backends.first_step (the order-1 local error at half the
   error test's bound), fixed steps;
 * the nonlinear solver's convergence coefficient (IDASetNonlinConvCoef, default 0.33);
+* the largest step growth (IDASetEtaMax, default 2: IDA's start doubles the step regardless);
 * the Jacobian's reuse (IDASetDeltaCjLSetup, default 0.25: a new Jacobian when cj changed by more).
 
 IDA has no "maximum steps between Jacobians" (CVODE's); its set-up is driven by the change of cj
@@ -41,6 +42,7 @@ SETTINGS = [  # (label, simulate options, native tuning)
     ("initial step 1e-5, nonlinear coefficient 0.1", {}, {"init_step": 1e-5, "nonlin_conv_coef": 0.1}),
     ("nonlinear coefficient 0.1", {}, {"nonlin_conv_coef": 0.1}),
     ("nonlinear coefficient 1.0", {}, {"nonlin_conv_coef": 1.0}),
+    ("step growth 4", {}, {"eta_max": 4.0}),
     ("Jacobian reuse dcj 0.5", {}, {"dcj": 0.5}),
     ("Jacobian reuse dcj 0.9", {}, {"dcj": 0.9}),
 ]

@@ -241,7 +241,7 @@ def test_sparse_is_our_sparse_lu_with_the_native_driver():
     assert np.max(np.abs(nat.q[-1] - sks.q[-1])) < 1e-5
 
 
-@pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"init_step": 1e-4},
+@pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"eta_max": 4.0}, {"init_step": 1e-4},
                                     {"init_step": "estimate"}])
 def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     """ida_backends.TUNING (benchmarks/ida_options.py) reaches IDA: with each setting the robot's

@@ -58,7 +58,8 @@ void bind_ida(py::module_& m) {
   py::class_<IdaNative>(m, "IdaNative")
       .def(py::init([](DaeSystem& sys, double rtol, const DArr& atol, const DArr& id, bool suppress_alg, int max_order,
                        long max_num_steps, double max_step, double min_step, int linear_solver, double dcj,
-                       double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, bool profile, const std::string& libdir) {
+                       double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, double eta_max, bool profile,
+                       const std::string& libdir) {
              IdaOptions o;
              o.rtol = rtol;
              o.atol = vec(atol);
@@ -74,13 +75,14 @@ void bind_ida(py::module_& m) {
              o.eta_min_fx = eta_min_fx;
              o.eta_max_fx = eta_max_fx;
              o.nonlin_conv_coef = nonlin_conv_coef;
+             o.eta_max = eta_max;
              o.profile = profile;
              return std::make_unique<IdaNative>(sys, o, libdir);
            }),
            py::arg("system"), py::arg("rtol"), py::arg("atol"), py::arg("id"), py::arg("suppress_alg"),
            py::arg("max_order"), py::arg("max_num_steps"), py::arg("max_step"), py::arg("min_step"),
            py::arg("linear_solver"), py::arg("dcj") = -1.0, py::arg("eta_min_fx") = -1.0,
-           py::arg("eta_max_fx") = -1.0, py::arg("nonlin_conv_coef") = -1.0,
+           py::arg("eta_max_fx") = -1.0, py::arg("nonlin_conv_coef") = -1.0, py::arg("eta_max") = -1.0,
            py::arg("profile") = false, py::arg("libdir") = "",
            py::keep_alive<1, 2>())
       .def("init",

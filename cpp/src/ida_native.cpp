@@ -249,6 +249,7 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
   if (o_.dcj_lsetup >= 0.0) check(a_.IDASetDeltaCjLSetup(mem_, o_.dcj_lsetup), "IDASetDeltaCjLSetup");
   if (o_.nonlin_conv_coef > 0.0)
     check(a_.IDASetNonlinConvCoef(mem_, o_.nonlin_conv_coef), "IDASetNonlinConvCoef");
+  if (o_.eta_max > 0.0) check(a_.IDASetEtaMax(mem_, o_.eta_max), "IDASetEtaMax");
   if (o_.eta_min_fx >= 0.0 || o_.eta_max_fx >= 0.0)
     check(a_.IDASetEtaFixedStepBounds(mem_, std::max(o_.eta_min_fx, 0.0), std::max(o_.eta_max_fx, 0.0)),
           "IDASetEtaFixedStepBounds");

@@ -152,6 +152,7 @@ struct Loader {
     get(a.IDASetEtaFixedStepBounds, 6, "IDASetEtaFixedStepBounds");
     get(a.IDASetDeltaCjLSetup, 6, "IDASetDeltaCjLSetup");
     get(a.IDASetNonlinConvCoef, 6, "IDASetNonlinConvCoef");
+    get(a.IDASetEtaMax, 6, "IDASetEtaMax");
     get(a.IDASolve, 6, "IDASolve");
     get(a.IDAGetSolution, 6, "IDAGetSolution");
     get(a.IDAGetNumSteps, 6, "IDAGetNumSteps");

@@ -32,6 +32,7 @@ struct IdaOptions {
   LinearSolverKind linear_solver = LinearSolverKind::SundialsDense;
   double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
   double nonlin_conv_coef = -1.0;             // IDASetNonlinConvCoef when > 0 (IDA's default 0.33)
+  double eta_max = -1.0;                      // IDASetEtaMax when > 0: the largest step growth (IDA's default 2)
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
   bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
 };

@@ -104,6 +104,7 @@ struct Api {
   int (*IDASetEtaFixedStepBounds)(void*, sunrealtype, sunrealtype);
   int (*IDASetDeltaCjLSetup)(void*, sunrealtype);
   int (*IDASetNonlinConvCoef)(void*, sunrealtype);
+  int (*IDASetEtaMax)(void*, sunrealtype);
   int (*IDASolve)(void*, sunrealtype, sunrealtype*, N_Vector, N_Vector, int);
   int (*IDAGetSolution)(void*, sunrealtype, N_Vector, N_Vector);
   int (*IDAGetNumSteps)(void*, long*);
