@@ -32,6 +32,7 @@ struct IdaOptions {
   LinearSolverKind linear_solver = LinearSolverKind::SundialsDense;
   double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
   double nonlin_conv_coef = -1.0;             // IDASetNonlinConvCoef when > 0 (IDA's default 0.33)
+  double eta_max = -1.0;                      // IDASetEtaMax when > 0: the largest step growth (IDA's default 2)
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
   bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
 };
@@ -104,6 +105,7 @@ class IdaNative {
   IdaOptions o_;
   int n_ = 0;
   bool sparse_ = false;
+  bool zero_pattern_ = false;  // J's zeroing: the Jacobian's pattern in jac_fn, not IDA's SUNMatZero
   bool initialized_ = false;
   long steps_since_output_ = 0;
   std::string message_;
@@ -111,6 +113,7 @@ class IdaNative {
   IdaProfile prof_;
   void* ls_setup_ = nullptr;  // the linear solver's own setup and solve (profile mode wraps them)
   void* ls_solve_ = nullptr;
+  static int keep_zero(sun::SUNMatrix);  // J's zero operation when zero_pattern_
   static int prof_setup(sun::SUNLinearSolver S, sun::SUNMatrix A);
   static int prof_solve(sun::SUNLinearSolver S, sun::SUNMatrix A, sun::N_Vector x, sun::N_Vector b, double tol);
   // SUNDIALS objects, freed in reverse order by release() on every path out: the destructor, or a
