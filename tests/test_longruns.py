@@ -127,6 +127,31 @@ def test_a_result_pays_only_for_what_it_reads():
     assert _same(res.energy.kinetic, outs["energy"][:, 0])
 
 
+@pytest.mark.parametrize("scene", ["squeezer", "robot"])
+def test_derived_reactions_from_the_joints_G_alone(scene):
+    """The reactions derived alone evaluate only the joints' G (eval_joint_G: the same expressions as
+    eval_joints, which the violations need): they equal the reactions of a pass over the joints'
+    whole rows up to rounding (exactly on the baseline build; a fused multiply-add may round a
+    term of the sum G^T lambda differently: 1e-13 of the largest reaction, some 500 ulp). The
+    stored rows are read in place: column ranges of the MBD path's rows of y (a row stride wider
+    than the row) give what contiguous copies of them give, bit for bit."""
+    res = tb.simulate(scene, t_end=0.01, output_times=np.linspace(0.0, 0.01, 21))
+    sys_ = tb._core.DaeSystem(tb.model.compile_scene(tb.load_scene(scene)).model)
+    g = tb._core.OUTPUT_GROUPS
+    args = (res.t, res.q, res.v, res.multipliers)
+    assert res.q.strides[0] > 8 * res.q.shape[1]  # (views into the rows of y)
+    alone = sys_.outputs(*args, g["reactions"])
+    full = sys_.outputs(*args, g["reactions"] | g["violations"])
+    assert np.max(np.abs(full["reaction_force"])) > 0
+    for key in ("reaction_force", "reaction_torque"):  # (the squeezer's revolute joints carry no torque)
+        assert np.max(np.abs(alone[key] - full[key])) <= 1e-13 * np.max(np.abs(full[key]))
+    copies = sys_.outputs(*(np.ascontiguousarray(x) for x in args), g["reactions"] | g["energy"])
+    strided = sys_.outputs(*args, g["reactions"] | g["energy"])
+    assert all(_same(strided[k], copies[k]) for k in copies)
+    with pytest.raises(ValueError, match=r"outputs: v must be \(n, \d+\)"):
+        sys_.outputs(res.t, res.q, res.v[:, :2], res.multipliers, g["energy"])
+
+
 # ---- reading a running file ------------------------------------------------------------------------------
 def test_a_reader_polls_a_running_fe_run(tmp_path):
     """Another process reads the file while the run writes it (HDF5 SWMR): every poll sees whole

@@ -22,6 +22,29 @@ namespace {
 
 using DArr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
+// n stored rows of `width` doubles (DaeSystem.outputs' q, v, lam, inputs): read in place when each
+// row's entries are contiguous doubles, whatever the row stride (the MBD path's q, v and lambda
+// are column ranges of its rows of y: no copy), else copied once; `keep` holds the array read
+struct RowsArg {
+  py::array keep;
+  RowsIn rows;
+};
+
+RowsArg rows_arg(py::array a, py::ssize_t n, py::ssize_t width, const char* what) {
+  constexpr auto w = static_cast<py::ssize_t>(sizeof(double));
+  const bool in_place = a.dtype().is(py::dtype::of<double>()) && a.ndim() == 2 &&
+                        (a.shape(1) <= 1 || a.strides(1) == w) && a.strides(0) >= 0 && a.strides(0) % w == 0;
+  if (!in_place) {
+    auto c = DArr::ensure(a);
+    if (!c) throw py::error_already_set();
+    a = std::move(c);
+  }
+  if (a.ndim() != 2 || a.shape(0) != n || a.shape(1) != width)
+    throw std::invalid_argument(std::string("outputs: ") + what + " must be (n, " + std::to_string(width) +
+                                ") for n output times");
+  return {a, RowsIn{static_cast<const double*>(a.data()), static_cast<long>(a.strides(0) / w)}};
+}
+
 template <class T, size_t N>
 std::array<T, N> arr(const T (&a)[N]) {  // a C array member as a tuple
   std::array<T, N> out;
@@ -372,18 +395,17 @@ void bind_system(py::module_& m) {
              return out;
            })
       .def("outputs",
-           [](DaeSystem& s, DArr t, DArr Q, DArr V, DArr L, unsigned groups, std::optional<DArr> inputs) {
+           [](DaeSystem& s, DArr t, py::array Q, py::array V, py::array L, unsigned groups,
+              std::optional<py::array> inputs) {
              const auto n = t.shape(0);
              const auto ni = static_cast<py::ssize_t>(s.data.input.size());
-             if (inputs && (inputs->ndim() != 2 || inputs->shape(0) != n || inputs->shape(1) != ni))
-               throw std::invalid_argument("outputs: inputs must be (n, number of inputs)");
+             const RowsArg q = rows_arg(Q, n, s.model.nq, "q"), v = rows_arg(V, n, s.model.nv, "v"),
+                           lam = rows_arg(L, n, s.model.nc, "lam");
+             const RowsArg in = inputs ? rows_arg(*inputs, n, ni, "inputs (number of inputs)") : RowsArg{};
              const auto nj = static_cast<py::ssize_t>(s.model.scene_joints());
              const auto ns = static_cast<py::ssize_t>(s.model.springs.size());
              const auto nd = static_cast<py::ssize_t>(s.model.torques.size() + s.model.actuators.size() + s.model.nmotions);
              const py::ssize_t dim = s.model.dim, nt = dim == 3 ? 3 : 1;
-             if (Q.ndim() != 2 || Q.shape(0) != n || Q.shape(1) != s.model.nq || V.shape(0) != n ||
-                 V.shape(1) != s.model.nv || L.shape(0) != n || L.shape(1) != s.model.nc)
-               throw std::invalid_argument("outputs: array shapes do not match the model");
              groups &= kOutAll;
              py::dict d;
              // the arrays of the groups asked for, and a row of pointers into them
@@ -408,8 +430,7 @@ void bind_system(py::module_& m) {
              double* pw = make(kOutPower, "power", {2});
              const OutputArrays out{rf, rt, af, at, co, vi, vv, sp, dr, dp, en, pw};
              // (the GIL stays held: s.data is this system's scratch)
-             eval_output_rows(s.model, s.data, n, t.data(), Q.data(), V.data(), L.data(),
-                              inputs ? inputs->data() : nullptr, out, groups);
+             eval_output_rows(s.model, s.data, n, t.data(), q.rows, v.rows, lam.rows, in.rows, out, groups);
              return d;
            },
            py::arg("t"), py::arg("q"), py::arg("v"), py::arg("lam"), py::arg("groups") = unsigned(kOutAll),

@@ -35,8 +35,12 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
   update_frames(m, d, q, v);
   const int nj = m.scene_joints(), ntq = static_cast<int>(m.torques.size()), na = static_cast<int>(m.actuators.size());
   const bool motions = m.nmotions > 0 && (mask & (kOutDrives | kOutPower));
-  const bool joints = (mask & (kOutReactions | kOutViolations)) || motions;
-  if (joints) eval_joints(m, d, t);
+  if (mask & kOutViolations) {  // C and G v: every joint's rows
+    eval_joints(m, d, t);
+  } else {  // G alone (the same expressions: the reactions of the scene's joints, the motions' rates)
+    const int from = mask & kOutReactions ? 0 : nj, to = motions ? static_cast<int>(m.joints.size()) : nj;
+    for (int j = from; j < to; ++j) eval_joint_G(m, d, j);
+  }
   if (mask & kOutPower) eval_forces(m, d, t);
   const int dim = m.dim, nt = dim == 3 ? 3 : 1;
   double motion_power = 0.0;  // motions: -lambda along their coordinate, power -lambda (G v)
@@ -149,8 +153,8 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
   }
 }
 
-void eval_output_rows(const Model& m, Data& d, long n, const double* t, const double* q, const double* v,
-                      const double* lambda, const double* inputs, const OutputArrays& o, unsigned mask) {
+void eval_output_rows(const Model& m, Data& d, long n, const double* t, RowsIn q, RowsIn v, RowsIn lambda,
+                      RowsIn inputs, const OutputArrays& o, unsigned mask) {
   struct Held {  // the inputs as set now come back however the loop ends
     std::vector<double>& into;
     std::vector<double> was;
@@ -169,8 +173,8 @@ void eval_output_rows(const Model& m, Data& d, long n, const double* t, const do
                   at_row(o.velocity_violation, nj),   at_row(o.spring, ns * 4),
                   at_row(o.drive, nd),                at_row(o.drive_power, nd),
                   e4};
-    if (inputs) std::copy(inputs + i * ni, inputs + (i + 1) * ni, d.input.begin());
-    eval_outputs(m, d, t[i], q + i * m.nq, v + i * m.nv, lambda + i * m.nc, row, mask);
+    if (inputs.p) std::copy(inputs.row(i), inputs.row(i) + ni, d.input.begin());
+    eval_outputs(m, d, t[i], q.row(i), v.row(i), lambda.row(i), row, mask);
     if (o.energy) o.energy[2 * i] = e4[0], o.energy[2 * i + 1] = e4[1];
     if (o.power) o.power[2 * i] = e4[2], o.power[2 * i + 1] = e4[3];
   }

@@ -7,8 +7,9 @@
 namespace twinbody {
 
 // What eval_outputs computes (a mask of these bits): a Result derives only the groups it reads.
-// Frames are always updated; the joints' C, G and G v (eval_joints) only for reactions and
-// violations; the applied forces (eval_forces) only for the power terms.
+// Frames are always updated; the joints' C, G and G v (eval_joints) only for violations, their G
+// alone (eval_joint_G) for reactions and the motions' drive values; the applied forces
+// (eval_forces) only for the power terms.
 enum OutputGroup : unsigned {
   kOutReactions = 1u,    // reaction_force, reaction_torque
   kOutActuators = 2u,    // actuator_force, actuator_torque
@@ -50,10 +51,18 @@ struct OutputArrays {
       *velocity_violation, *spring, *drive, *drive_power, *energy, *power;
 };
 
-// (t_i, q_i, v_i, lambda_i), i < n (row-major nq, nv, nc wide) => row i of every array of out:
-// eval_outputs at each, with the inputs held at row i from ``inputs`` (n x number of inputs,
-// row-major; null: the inputs as set now). Data.input comes back as it was however the loop ends.
-void eval_output_rows(const Model& m, Data& d, long n, const double* t, const double* q, const double* v,
-                      const double* lambda, const double* inputs, const OutputArrays& out, unsigned mask = kOutAll);
+// Where row i of a stored column starts: p + i * stride (a row's entries contiguous; the stride
+// may exceed the row's width: the MBD path's q, v, lambda are column ranges of its rows of y).
+struct RowsIn {
+  const double* p;
+  long stride;
+  const double* row(long i) const { return p + i * stride; }
+};
+
+// (t_i, q_i, v_i, lambda_i), i < n => row i of every array of out: eval_outputs at each, with the
+// inputs held at row i from ``inputs`` (null p: the inputs as set now). Data.input comes back as
+// it was however the loop ends.
+void eval_output_rows(const Model& m, Data& d, long n, const double* t, RowsIn q, RowsIn v, RowsIn lambda,
+                      RowsIn inputs, const OutputArrays& out, unsigned mask = kOutAll);
 
 }  // namespace twinbody
