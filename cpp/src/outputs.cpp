@@ -30,6 +30,40 @@ static double row_rate(const Model& m, const Data& d, int j, const double* v) {
   return Gv;
 }
 
+// R[c] += sign G(r, c) lambda_r over the joint's rows r in order, c < the body's columns (G is
+// row-major, as wide as its columns: 2 a planar particle, 3 a planar body or a spatial particle,
+// 6 a spatial body): the counts known at compile time (the loop over runtime sizes cost ~250
+// instructions a joint, most of a planar reaction)
+template <int Cols, int Rows>
+static void reaction_sum(const double* G, double sign, const double* lam, double* R) {
+  for (int c = 0; c < Cols; ++c)
+    for (int r = 0; r < Rows; ++r) R[c] += sign * G[r * Cols + c] * lam[r];
+}
+
+template <int Cols>
+static void reaction_sum(const double* G, int rows, double sign, const double* lam, double* R) {
+  static_assert(kMaxJointRows == 6);
+  switch (rows) {
+    case 1: return reaction_sum<Cols, 1>(G, sign, lam, R);
+    case 2: return reaction_sum<Cols, 2>(G, sign, lam, R);
+    case 3: return reaction_sum<Cols, 3>(G, sign, lam, R);
+    case 4: return reaction_sum<Cols, 4>(G, sign, lam, R);
+    case 5: return reaction_sum<Cols, 5>(G, sign, lam, R);
+    case 6: return reaction_sum<Cols, 6>(G, sign, lam, R);
+    default: return;  // (no rows: nothing to add)
+  }
+}
+
+static void reaction_sum(const JointBlock& G, int rows, double sign, const double* lam, double* R) {
+  static_assert(kMaxBodyDofs == 6);
+  switch (G.cols()) {
+    case 2: return reaction_sum<2>(G.data(), rows, sign, lam, R);
+    case 3: return reaction_sum<3>(G.data(), rows, sign, lam, R);
+    case 6: return reaction_sum<6>(G.data(), rows, sign, lam, R);
+    default: return;  // (the ground: no columns)
+  }
+}
+
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out, unsigned mask) {
   update_frames(m, d, q, v);
@@ -63,8 +97,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
         const double sign = k == 1 ? -1.0 : 1.0;
         const JointBlock& G = e.G[k];
         double R[6] = {0, 0, 0, 0, 0, 0};
-        for (int c = 0; c < G.cols(); ++c)
-          for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
+        reaction_sum(G, def.rows, sign, lambda + def.row, R);
         double* F = out.reaction_force + dim * j;
         double* M = out.reaction_torque + nt * j;
         if (dim == 2) {
