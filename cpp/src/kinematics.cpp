@@ -29,8 +29,9 @@ void update_frame(const Model& m, Data& d, int b, const double* q, const double*
   BodyFrame& f = d.frames[b];
   const double* qb = q + body.iq;
   f.r = Vec2(qb[0], qb[1]);
-  f.c = std::cos(qb[2]);
-  f.s = std::sin(qb[2]);
+  const double theta = qb[2];  // read once: the compiler then makes cos and sin one sincos call
+  f.c = std::cos(theta);       // (f.c could alias qb[2]: it read it again for sin, two calls)
+  f.s = std::sin(theta);
   if (v) {
     const double* vb = v + body.iv;
     f.v = Vec2(vb[0], vb[1]);
