@@ -30,13 +30,51 @@ static double row_rate(const Model& m, const Data& d, int j, const double* v) {
   return Gv;
 }
 
+// R[c] += sign G(r, c) lambda_r over the joint's rows r in order, c < the body's columns (G is
+// row-major, as wide as its columns: 2 a planar particle, 3 a planar body or a spatial particle,
+// 6 a spatial body): the counts known at compile time (the loop over runtime sizes cost ~250
+// instructions a joint, most of a planar reaction)
+template <int Cols, int Rows>
+static void reaction_sum(const double* G, double sign, const double* lam, double* R) {
+  for (int c = 0; c < Cols; ++c)
+    for (int r = 0; r < Rows; ++r) R[c] += sign * G[r * Cols + c] * lam[r];
+}
+
+template <int Cols>
+static void reaction_sum(const double* G, int rows, double sign, const double* lam, double* R) {
+  static_assert(kMaxJointRows == 6);
+  switch (rows) {
+    case 1: return reaction_sum<Cols, 1>(G, sign, lam, R);
+    case 2: return reaction_sum<Cols, 2>(G, sign, lam, R);
+    case 3: return reaction_sum<Cols, 3>(G, sign, lam, R);
+    case 4: return reaction_sum<Cols, 4>(G, sign, lam, R);
+    case 5: return reaction_sum<Cols, 5>(G, sign, lam, R);
+    case 6: return reaction_sum<Cols, 6>(G, sign, lam, R);
+    default: return;  // (no rows: nothing to add)
+  }
+}
+
+static void reaction_sum(const JointBlock& G, int rows, double sign, const double* lam, double* R) {
+  static_assert(kMaxBodyDofs == 6);
+  switch (G.cols()) {
+    case 2: return reaction_sum<2>(G.data(), rows, sign, lam, R);
+    case 3: return reaction_sum<3>(G.data(), rows, sign, lam, R);
+    case 6: return reaction_sum<6>(G.data(), rows, sign, lam, R);
+    default: return;  // (the ground: no columns)
+  }
+}
+
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out, unsigned mask) {
   update_frames(m, d, q, v);
   const int nj = m.scene_joints(), ntq = static_cast<int>(m.torques.size()), na = static_cast<int>(m.actuators.size());
   const bool motions = m.nmotions > 0 && (mask & (kOutDrives | kOutPower));
-  const bool joints = (mask & (kOutReactions | kOutViolations)) || motions;
-  if (joints) eval_joints(m, d, t);
+  if (mask & kOutViolations) {  // C and G v: every joint's rows
+    eval_joints(m, d, t);
+  } else {  // G alone (the same expressions: the reactions of the scene's joints, the motions' rates)
+    const int from = mask & kOutReactions ? 0 : nj, to = motions ? static_cast<int>(m.joints.size()) : nj;
+    for (int j = from; j < to; ++j) eval_joint_G(m, d, j);
+  }
   if (mask & kOutPower) eval_forces(m, d, t);
   const int dim = m.dim, nt = dim == 3 ? 3 : 1;
   double motion_power = 0.0;  // motions: -lambda along their coordinate, power -lambda (G v)
@@ -59,8 +97,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
         const double sign = k == 1 ? -1.0 : 1.0;
         const JointBlock& G = e.G[k];
         double R[6] = {0, 0, 0, 0, 0, 0};
-        for (int c = 0; c < G.cols(); ++c)
-          for (int r = 0; r < def.rows; ++r) R[c] += sign * G(r, c) * lambda[def.row + r];
+        reaction_sum(G, def.rows, sign, lambda + def.row, R);
         double* F = out.reaction_force + dim * j;
         double* M = out.reaction_torque + nt * j;
         if (dim == 2) {
@@ -149,8 +186,8 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
   }
 }
 
-void eval_output_rows(const Model& m, Data& d, long n, const double* t, const double* q, const double* v,
-                      const double* lambda, const double* inputs, const OutputArrays& o, unsigned mask) {
+void eval_output_rows(const Model& m, Data& d, long n, const double* t, RowsIn q, RowsIn v, RowsIn lambda,
+                      RowsIn inputs, const OutputArrays& o, unsigned mask) {
   struct Held {  // the inputs as set now come back however the loop ends
     std::vector<double>& into;
     std::vector<double> was;
@@ -169,8 +206,8 @@ void eval_output_rows(const Model& m, Data& d, long n, const double* t, const do
                   at_row(o.velocity_violation, nj),   at_row(o.spring, ns * 4),
                   at_row(o.drive, nd),                at_row(o.drive_power, nd),
                   e4};
-    if (inputs) std::copy(inputs + i * ni, inputs + (i + 1) * ni, d.input.begin());
-    eval_outputs(m, d, t[i], q + i * m.nq, v + i * m.nv, lambda + i * m.nc, row, mask);
+    if (inputs.p) std::copy(inputs.row(i), inputs.row(i) + ni, d.input.begin());
+    eval_outputs(m, d, t[i], q.row(i), v.row(i), lambda.row(i), row, mask);
     if (o.energy) o.energy[2 * i] = e4[0], o.energy[2 * i + 1] = e4[1];
     if (o.power) o.power[2 * i] = e4[2], o.power[2 * i + 1] = e4[3];
   }
