@@ -172,14 +172,20 @@ void penalty3(const ExJoint3& J, ExBody3* B, ExFlags& fl, double* lam, double* e
 }
 
 // the kernel of a composition (np, nd, nr): every one the set-up may choose (np 0 or 3, nd <= 2,
-// nr <= 3; RowKinds::composition), compiled once each
+// nr <= 3, np + nd + nr = the joint's rows <= kMaxJointRows; RowKinds::composition), compiled once
+// each; the compositions with more rows than a joint has are not compiled (their rows would index
+// past ExJoint3's arrays)
+template <bool kRecord, bool G0, int NP, int ND, int NR>
+void penalty3_fit(const ExJoint3& J, ExBody3* B, ExFlags& fl, double* lam, double* e, double& vpen) {
+  if constexpr (NP + ND + NR <= kMaxJointRows) penalty3<NP, ND, NR, G0, kRecord>(J, B, fl, lam, e, vpen);
+}
 template <bool kRecord, bool G0, int NP, int ND>
 void penalty3_nr(const ExJoint3& J, ExBody3* B, ExFlags& fl, double* lam, double* e, double& vpen) {
   switch (J.nr) {
-    case 0: return penalty3<NP, ND, 0, G0, kRecord>(J, B, fl, lam, e, vpen);
-    case 1: return penalty3<NP, ND, 1, G0, kRecord>(J, B, fl, lam, e, vpen);
-    case 2: return penalty3<NP, ND, 2, G0, kRecord>(J, B, fl, lam, e, vpen);
-    default: return penalty3<NP, ND, 3, G0, kRecord>(J, B, fl, lam, e, vpen);
+    case 0: return penalty3_fit<kRecord, G0, NP, ND, 0>(J, B, fl, lam, e, vpen);
+    case 1: return penalty3_fit<kRecord, G0, NP, ND, 1>(J, B, fl, lam, e, vpen);
+    case 2: return penalty3_fit<kRecord, G0, NP, ND, 2>(J, B, fl, lam, e, vpen);
+    default: return penalty3_fit<kRecord, G0, NP, ND, 3>(J, B, fl, lam, e, vpen);
   }
 }
 template <bool kRecord, bool G0, int NP>
