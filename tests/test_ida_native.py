@@ -211,6 +211,18 @@ def test_bounded_passage_monitor_on_a_sparse_minor_sees_what_the_exact_one_sees(
     _bounded_against_exact(monkeypatch, "four-bar-chain", np.linspace(0.0, 0.75, 7501), 1)
 
 
+def test_a_sparse_minor_is_evaluated_exactly_once_before_its_inverse_is_bought():
+    """After a (re)start the monitor evaluates a sparse minor's next output exactly before it
+    computes R^-1 for the bound (MinorSign::restart: the inverse of the four-bar chain's 242-row
+    minor costs about fifteen exact evaluations), so a two-output run never pays it: both outputs
+    factorized, none certified; with more outputs close together the bound certifies again."""
+    two = tb.simulate("four-bar-chain", t_end=1e-6, output_times=[0.0, 1e-6])
+    assert list(two.stats["singular_monitor_evaluations"]) == [2, 0]
+    many = tb.simulate("four-bar-chain", t_end=1e-5, output_times=np.linspace(0.0, 1e-5, 11))
+    n_exact, n_cert = many.stats["singular_monitor_evaluations"]
+    assert n_exact >= 2 and n_cert >= 1 and n_exact + n_cert == 11
+
+
 def test_index3_velocities_cannot_be_in_the_error_test(monkeypatch):
     """Item 4 of the native-IDA issue, measured (benchmarks/index3_error_test.py): the index-3
     velocities are index-2 variables; with them in IDA's error test at their tolerance the step

@@ -115,6 +115,10 @@ void MinorSign::restart(double t, const double* q) {
   wait_ = 0;
   backoff_ = 1;
   push(t, q, HUGE_VAL);
+  // a sparse minor's inverse (the bound's |R^-1|_F and R^-T) costs about fifteen exact evaluations
+  // (the four-bar chain's 242 rows: 10 M instructions against 0.65 M): after a (re)start the next
+  // output is evaluated exactly before one is bought, so that a run of two outputs never pays it
+  if (n_ > kDenseMax) wait_ = 1;
 }
 
 int MinorSign::keep(double t, const double* q, std::pair<int, double> sl, double depth) {
