@@ -17,7 +17,11 @@ index-1 over a range of rtol) and the FE path (over a range of dt), each the CPU
 likewise. CPU is process time, the median of --repeats. The MBD settings: formulation x rtol x
 IDA_SETTINGS (IDA's defaults, and the settings of the native driver that benchmarks/ida_options.py
 found better at equal error on the robot and the squeezer test set; the label names the setting);
-each target's verdict also gives the ratio with IDA's defaults only.
+each target's verdict also gives the ratio with IDA's defaults only. An MBD row is rated by the
+largest of its own error and those of its neighbours at rtol x NEAR (same formulation and setting,
+one run each): the squeezer test set's error at one time scatters 10-100x between neighbouring
+settings (benchmarks/native_ida.md, "IDA's options, swept"), so a single run can be a lucky point
+that no user could choose in advance; the error near a setting is what its user gets.
 
     python benchmarks/peers.py [--repeats 5] [--cases robot squeezer-testset squeezer] [--out FILE]
         [--ida-settings default "first step 1e-5"]
@@ -60,6 +64,8 @@ IDA_SETTINGS = {
     "nonlinear coefficient 0.1": {"nonlin_conv_coef": 0.1},
     "first step 1e-5, nonlinear coefficient 0.1": {"init_step": 1e-5, "nonlin_conv_coef": 0.1},
 }
+NEAR = (0.8, 1.25)  # an MBD row's neighbours (rtol factors) whose errors rate it with its own
+
 # (scene, peer, setting) -> the largest ratio ours / peer the issues set as target
 TARGETS = {
     ("squeezer-testset", "MuJoCo RK4 dt 3e-05"): 0.4,
@@ -125,8 +131,8 @@ class Case:
                     jac=res.stats.get("jacobian_evals"), stats=res.stats)
 
 
-def fastest_at(rows: list, err: float):
-    ok = [r for r in rows if r["error"] <= err]
+def fastest_at(rows: list, err: float, key: str = "error"):
+    ok = [r for r in rows if r[key] <= err]
     return min(ok, key=lambda r: r["cpu"]) if ok else None
 
 
@@ -160,6 +166,11 @@ def main(argv=None) -> int:
             try:
                 r = case.ours(args.repeats if name != "squeezer" else max(1, args.repeats // 2), method="mbd",
                               formulation=f, rtol=rtol, energy="off")
+                if "failed" not in r:  # the errors near it (a failed neighbour: not rated)
+                    near = [case.ours(1, method="mbd", formulation=f, rtol=rtol * k, energy="off")["error"]
+                            for k in NEAR]
+                    errs = [r["error"], *near]
+                    r["error_near"] = np.inf if any(e != e for e in errs) else max(errs)
             finally:
                 ida_backends.TUNING = {}
             r["label"] = f"{'GGL' if f == 'ggl' else f} rtol {rtol:g}" + ("" if setting == "default" else
@@ -167,7 +178,7 @@ def main(argv=None) -> int:
             r["default"] = setting == "default"
             mbd.append(r)
             print(f"  {name}: MBD {r['label']}: {1e3 * r['cpu']:.2f} ms, error {r['error']:.2g}"
-                  + (f" ({r['failed']})" if "failed" in r else ""), flush=True)
+                  + (f" ({r['failed']})" if "failed" in r else f", near it {r['error_near']:.2g}"), flush=True)
         fe = []
         for dt in ([] if args.no_fe else CASES[name]["dts"]):
             r = case.ours(max(1, args.repeats // 2), method="fe", dt=dt)
@@ -178,9 +189,10 @@ def main(argv=None) -> int:
         lines += [f"## {name}", "", "| peer setting | peer CPU ms, error | ours (fastest MBD at that error) | ratio | "
                   "FE path at that error |", "|---|---|---|---|---|"]
         for pr in prs:
-            o = fastest_at(mbd_ok, pr["error"])
+            o = fastest_at(mbd_ok, pr["error"], "error_near")
             f = fastest_at([r for r in fe if "failed" not in r], pr["error"])
-            ours = f"{o['label']}: {1e3 * o['cpu']:.2f} ms, {o['error']:.2g}" if o else "not reached"
+            ours = (f"{o['label']}: {1e3 * o['cpu']:.2f} ms, {o['error']:.2g} (near it {o['error_near']:.2g})" if o
+                    else "not reached")
             ratio = f"{o['cpu'] / pr['cpu']:.2f}" if o else "-"
             fe_txt = (f"{f['label']}: {1e3 * f['cpu']:.1f} ms, {f['error']:.2g}" if f else
                       ("not reached at dt >= " + f"{CASES[name]['dts'][-1]:g}" if fe else "-"))
@@ -188,16 +200,18 @@ def main(argv=None) -> int:
             tgt = TARGETS.get((name, pr["label"]))
             if tgt is not None:
                 got = o["cpu"] / pr["cpu"] if o else float("inf")
-                od = fastest_at([r for r in mbd_ok if r["default"]], pr["error"])
+                od = fastest_at([r for r in mbd_ok if r["default"]], pr["error"], "error_near")
                 dflt = (f"; IDA's defaults only: {od['cpu'] / pr['cpu']:.2f} ({od['label']})" if od else
                         "; IDA's defaults only: not reached")
                 verdicts.append(f"{name} at {pr['label']}'s error ({pr['error']:.2g}): ours/peer {got:.2f}"
                                 f"{' (' + o['label'] + ')' if o else ''}, target <= {tgt:g}: "
                                 f"{'met' if got <= tgt else 'missed'}{dflt}")
-        lines += ["", "| ours | CPU ms | error | steps | Jacobians |", "|---|---|---|---|---|"]
+        lines += ["", "| ours | CPU ms | error | error near it (rtol x 0.8, 1.25) | steps | Jacobians |",
+                  "|---|---|---|---|---|---|"]
         for r in mbd + fe:
-            lines.append(f"| {r['label']} | " + (f"failed: {r['failed']} | | | |" if "failed" in r else
-                                                 f"{1e3 * r['cpu']:.2f} | {r['error']:.2g} | {r.get('steps')} | "
+            near = f"{r['error_near']:.2g}" if "error_near" in r else "-"
+            lines.append(f"| {r['label']} | " + (f"failed: {r['failed']} | | | | |" if "failed" in r else
+                                                 f"{1e3 * r['cpu']:.2f} | {r['error']:.2g} | {near} | {r.get('steps')} | "
                                                  f"{r.get('jac') if r.get('jac') is not None else '-'} |"))
         lines.append("")
         print("\n".join(lines[lines.index(f"## {name}"):]), flush=True)
