@@ -22,6 +22,13 @@ Newton iterations, error-test failures) and the profile-mode cost per step of th
 Jacobian, the linear solver's set-up and solve and the rest ("own"), and the CPU of the whole
 ``tb.simulate`` call, with the scene's default linear solver and outputs every 0.05 s (the
 profile's parts: medians over --repeats profiled runs).
+
+    python benchmarks/native_ida.py --scaling [--ns 30 100 300 1000] [--t-end 1]
+
+--scaling: issue 13's chain-N target with the sparse solver: chain-N (GGL, rtol 1e-6, our sparse
+LU) over --t-end s for each N, CPU per simulated second, steps, Jacobians, CPU per step, and the
+least-squares exponents of CPU per simulated second, CPU per step and steps against nq (3 N
+coordinates); one run each (the CPU is seconds, not microseconds).
 """
 from __future__ import annotations
 
@@ -132,6 +139,31 @@ def per_tolerance(scene, rtols, formulations, repeats, linear_solver="auto"):
                   + f" {1e6 * med[5]:7.1f} {1e3 * statistics.median(cpu):7.2f}", flush=True)
 
 
+def scaling(ns, t_end: float) -> None:
+    import math
+
+    import numpy as np
+
+    print(f"chain-N, GGL rtol 1e-6, linear_solver='sparse', {t_end:g} s; CPU per simulated second [s]")
+    print(f"{'N':>5s} {'nq':>5s} {'CPU/s':>8s} {'steps':>6s} {'Jacobians':>9s} {'us/step':>9s}  linear solver")
+    rows = []
+    for n in ns:
+        scene = tb.load_scene(f"chain-{n}")
+        tb.simulate(scene, rtol=1e-6, t_end=1e-4, linear_solver="sparse")  # compiled, the start memoized
+        c0 = time.process_time()
+        r = tb.simulate(scene, rtol=1e-6, t_end=t_end, linear_solver="sparse")
+        cpu = time.process_time() - c0
+        st = r.stats
+        rows.append((3 * n, cpu / t_end, st["steps"]))
+        print(f"{n:5d} {3 * n:5d} {cpu / t_end:8.4g} {st['steps']:6d} {st['jacobian_evals']:9d} "
+              f"{1e6 * cpu / st['steps']:9.1f}  {r.meta['linear_solver_impl']}", flush=True)
+    lq = [math.log(x[0]) for x in rows]
+    fit = {k: float(np.polyfit(lq, [math.log(f(x)) for x in rows], 1)[0])
+           for k, f in (("CPU/s", lambda x: x[1]), ("CPU/step", lambda x: x[1] / x[2]), ("steps", lambda x: x[2]))}
+    print("least squares over N = " + ", ".join(map(str, ns)) + ": "
+          + ", ".join(f"{k} ~ nq^{v:.2f}" for k, v in fit.items()) + " (target: CPU/s no faster than nq^1.2)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--per-tolerance", dest="per_tolerance", default=None, metavar="SCENE")
@@ -141,10 +173,16 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--outputs", type=int, default=3000)
     ap.add_argument("--cases", nargs="+", default=["squeezer-testset", "robot", "chain-20"], choices=sorted(CASES))
+    ap.add_argument("--scaling", action="store_true", help="chain-N with the sparse solver (issue 13's target)")
+    ap.add_argument("--ns", nargs="+", type=int, default=[30, 100, 300, 1000])
+    ap.add_argument("--t-end", dest="t_end", type=float, default=1.0)
     args = ap.parse_args(argv)
     global CLOCK
     CLOCK = clock_cost()
     tb.simulate("pendulum", t_end=0.01)  # imports, library loading
+    if args.scaling:
+        scaling(args.ns, args.t_end)
+        return
     if args.per_tolerance:
         per_tolerance(args.per_tolerance, args.rtols, args.formulations, args.repeats, args.linear_solver)
         return
