@@ -45,6 +45,7 @@ SETTINGS = [  # (label, simulate options, native tuning)
     ("step growth 4", {}, {"eta_max": 4.0}),
     ("Jacobian reuse dcj 0.5", {}, {"dcj": 0.5}),
     ("Jacobian reuse dcj 0.9", {}, {"dcj": 0.9}),
+    ("start-up dcj 0.9", {}, {"startup_dcj": 0.9}),
 ]
 
 

@@ -254,7 +254,7 @@ def test_sparse_is_our_sparse_lu_with_the_native_driver():
 
 
 @pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"eta_max": 4.0}, {"init_step": 1e-4},
-                                    {"init_step": "estimate"}])
+                                    {"init_step": "estimate"}, {"startup_dcj": 0.9}])
 def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     """ida_backends.TUNING (benchmarks/ida_options.py) reaches IDA: with each setting the robot's
     counts differ from the default run's (identical counts would mean the setting was dropped),
@@ -266,6 +266,20 @@ def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     counts = ("steps", "residual_evals", "jacobian_evals")
     assert [res.stats[k] for k in counts] != [ref.stats[k] for k in counts]
     np.testing.assert_allclose(res.body("body3").position, ref.body("body3").position, rtol=0, atol=100 * 1e-7)
+
+
+def test_startup_dcj_holds_the_jacobian_only_while_the_step_doubles(monkeypatch):
+    """TUNING startup_dcj (benchmarks/ida_options.py): IDASetDeltaCjLSetup from each (re)start until
+    the step stops growing. Over the squeezer's first 1e-6 s IDA's step doubles from ~1e-9 s, so cj
+    halves at every step: IDA's dcj 0.25 (|0.5 - 1| > 0.25) asks for a new Jacobian at nearly every
+    step, dcj 0.9 only when cj has moved by more than 90 % (0.5^4 = 0.06: at most every fourth
+    doubling), so at most half as many. (Not a default: the stale Jacobians change the step history
+    after the start-up; measured over 0.01 s: 189 steps against 161.)"""
+    kw = dict(t_end=1e-6, output_times=[0.0, 1e-6])
+    ref = tb.simulate("squeezer", **kw)
+    monkeypatch.setattr(ida_backends, "TUNING", {"startup_dcj": 0.9})
+    res = tb.simulate("squeezer", **kw)
+    assert ref.stats["jacobian_evals"] >= 6 and 2 * res.stats["jacobian_evals"] <= ref.stats["jacobian_evals"]
 
 
 def _start(scene: str, rtol: float, formulation: str = "index1"):

@@ -58,7 +58,7 @@ void bind_ida(py::module_& m) {
   py::class_<IdaNative>(m, "IdaNative")
       .def(py::init([](DaeSystem& sys, double rtol, const DArr& atol, const DArr& id, bool suppress_alg, int max_order,
                        long max_num_steps, double max_step, double min_step, int linear_solver, double dcj,
-                       double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, double eta_max, bool profile,
+                       double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, double eta_max, double startup_dcj, bool profile,
                        const std::string& libdir) {
              IdaOptions o;
              o.rtol = rtol;
@@ -76,6 +76,7 @@ void bind_ida(py::module_& m) {
              o.eta_max_fx = eta_max_fx;
              o.nonlin_conv_coef = nonlin_conv_coef;
              o.eta_max = eta_max;
+             o.startup_dcj = startup_dcj;
              o.profile = profile;
              return std::make_unique<IdaNative>(sys, o, libdir);
            }),
@@ -83,7 +84,7 @@ void bind_ida(py::module_& m) {
            py::arg("max_order"), py::arg("max_num_steps"), py::arg("max_step"), py::arg("min_step"),
            py::arg("linear_solver"), py::arg("dcj") = -1.0, py::arg("eta_min_fx") = -1.0,
            py::arg("eta_max_fx") = -1.0, py::arg("nonlin_conv_coef") = -1.0, py::arg("eta_max") = -1.0,
-           py::arg("profile") = false, py::arg("libdir") = "",
+           py::arg("startup_dcj") = -1.0, py::arg("profile") = false, py::arg("libdir") = "",
            py::keep_alive<1, 2>())
       .def("init",
            [](IdaNative& s, double t0, const DArr& y0, const DArr& yp0, double h0) {

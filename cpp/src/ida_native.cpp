@@ -250,6 +250,10 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
   if (o_.nonlin_conv_coef > 0.0)
     check(a_.IDASetNonlinConvCoef(mem_, o_.nonlin_conv_coef), "IDASetNonlinConvCoef");
   if (o_.eta_max > 0.0) check(a_.IDASetEtaMax(mem_, o_.eta_max), "IDASetEtaMax");
+  startup_ = o_.startup_dcj >= 0.0;
+  h_last_ = 0.0;
+  startup_steps_ = 0;
+  if (startup_) check(a_.IDASetDeltaCjLSetup(mem_, o_.startup_dcj), "IDASetDeltaCjLSetup");
   if (o_.eta_min_fx >= 0.0 || o_.eta_max_fx >= 0.0)
     check(a_.IDASetEtaFixedStepBounds(mem_, std::max(o_.eta_min_fx, 0.0), std::max(o_.eta_max_fx, 0.0)),
           "IDASetEtaFixedStepBounds");
@@ -315,6 +319,18 @@ IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, doubl
     if (flag < 0) return {k, flag, 0, tret};
     ++steps_since_output_;
     a_.IDAGetCurrentTime(mem_, &tn);
+    if (startup_) {  // the start-up ends with the first step not longer than the one before (IDA's
+      // second step repeats its first: then doubling)
+      double h = 0.0;
+      a_.IDAGetLastStep(mem_, &h);
+      ++startup_steps_;
+      if (std::abs(h) < h_last_ || (startup_steps_ > 2 && std::abs(h) <= h_last_)) {
+        startup_ = false;
+        a_.IDASetDeltaCjLSetup(mem_, o_.dcj_lsetup >= 0.0 ? o_.dcj_lsetup : 0.25);
+      } else {
+        h_last_ = std::abs(h);
+      }
+    }
     if (over()) return {k, kBudget, 0, tn};
   }
   return {k, kDone, 0, tn};

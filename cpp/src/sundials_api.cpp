@@ -153,6 +153,7 @@ struct Loader {
     get(a.IDASetDeltaCjLSetup, 6, "IDASetDeltaCjLSetup");
     get(a.IDASetNonlinConvCoef, 6, "IDASetNonlinConvCoef");
     get(a.IDASetEtaMax, 6, "IDASetEtaMax");
+    get(a.IDAGetLastStep, 6, "IDAGetLastStep");
     get(a.IDASolve, 6, "IDASolve");
     get(a.IDAGetSolution, 6, "IDAGetSolution");
     get(a.IDAGetNumSteps, 6, "IDAGetNumSteps");

@@ -33,6 +33,9 @@ struct IdaOptions {
   double dcj_lsetup = -1.0;                   // IDASetDeltaCjLSetup when >= 0 (IDA's default 0.25)
   double nonlin_conv_coef = -1.0;             // IDASetNonlinConvCoef when > 0 (IDA's default 0.33)
   double eta_max = -1.0;                      // IDASetEtaMax when > 0: the largest step growth (IDA's default 2)
+  // IDASetDeltaCjLSetup from each (re)start until the step stops growing, when >= 0; then
+  // dcj_lsetup (or IDA's 0.25): fewer Jacobians while the step doubles from IDA's tiny first one
+  double startup_dcj = -1.0;
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
   bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
 };
@@ -105,7 +108,10 @@ class IdaNative {
   IdaOptions o_;
   int n_ = 0;
   bool sparse_ = false;
-  bool zero_pattern_ = false;  // J's zeroing: the Jacobian's pattern in jac_fn, not IDA's SUNMatZero
+  bool zero_pattern_ = false;
+  bool startup_ = false;  // startup_dcj in force: the step has grown at every step since the (re)start
+  double h_last_ = 0.0;
+  int startup_steps_ = 0;  // J's zeroing: the Jacobian's pattern in jac_fn, not IDA's SUNMatZero
   bool initialized_ = false;
   long steps_since_output_ = 0;
   std::string message_;

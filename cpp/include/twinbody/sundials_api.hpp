@@ -115,6 +115,7 @@ struct Api {
   int (*IDAGetNumNonlinSolvIters)(void*, long*);
   int (*IDAGetNumNonlinSolvConvFails)(void*, long*);
   int (*IDAGetCurrentTime)(void*, sunrealtype*);
+  int (*IDAGetLastStep)(void*, sunrealtype*);
   void (*IDAFree)(void**);
 };
 

@@ -59,7 +59,7 @@ DONE, CANDIDATE, BUDGET = 0, 1, 2  # advance() statuses (< 0: IDA's failure flag
 PROFILE = False
 
 # benchmarks/ida_options.py sets this: IDA settings that users do not touch, passed to every native
-# integrator made (keys of NativeIntegrator: dcj, eta_fixed, nonlin_conv_coef, eta_max, init_step: the first
+# integrator made (keys of NativeIntegrator: dcj, eta_fixed, nonlin_conv_coef, eta_max, startup_dcj, init_step: the first
 # step at every start, a number or "estimate", first_step)
 TUNING: dict = {}
 
@@ -175,7 +175,7 @@ class NativeIntegrator:
 
     def __init__(self, sys, *, rtol, atol, impl, max_order, max_num_steps, max_step, min_step,
                  algebraic=None, dcj=-1.0, eta_fixed=(-1.0, -1.0), nonlin_conv_coef=-1.0, eta_max=-1.0,
-                 init_step=0.0):
+                 startup_dcj=-1.0, init_step=0.0):
         self.sys = sys
         n = sys.n
         ident = np.ones(n)
@@ -185,7 +185,7 @@ class NativeIntegrator:
         self._ida = _core.IdaNative(sys, self._rtol, self._atol, ident, algebraic is not None,
                                     int(max_order), int(max_num_steps), float(max_step), float(min_step),
                                     _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]),
-                                    float(nonlin_conv_coef), float(eta_max), PROFILE)
+                                    float(nonlin_conv_coef), float(eta_max), float(startup_dcj), PROFILE)
         self._scratch = None  # step()'s one-row outputs, made when first used (a singular crossing)
 
     def init(self, t0, y0, yp0) -> StepResult:
