@@ -57,16 +57,6 @@ def cpu_of(scene, backend, ls, t_end, rtol, outputs):
     return res.stats["cpu_time"], res.stats["steps"], res
 
 
-def clock_cost() -> float:
-    """Seconds per read of the steady clock (Python's monotonic is the same clock; the C++ read
-    is cheaper, so this over-subtracts slightly)."""
-    n = 200000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        time.monotonic()
-    return (time.perf_counter() - t0) / n
-
-
 def measure(scene, backend, ls, repeats, n_out):
     t_end, rtol = CASES[scene]
     per_step, per_out, steps = [], [], None
@@ -92,7 +82,7 @@ def breakdown(scene, ls, repeats, n_out):
             reads = 2 * (p["residual_calls"] + p["jacobian_calls"] + p["setup_calls"] + p["solve_calls"]
                          + p["output_calls"])
             parts = {k: p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs")}
-            parts["own"] = p["total"] - sum(parts.values()) - reads * CLOCK
+            parts["own"] = p["total"] - sum(parts.values()) - reads * p["clock_read"]
             rows.append({k: v / steps for k, v in parts.items()})
         return {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     finally:
@@ -125,7 +115,7 @@ def per_tolerance(scene, rtols, formulations, repeats, linear_solver="auto"):
                     reads = 2 * (p["residual_calls"] + p["jacobian_calls"] + p["setup_calls"] + p["solve_calls"]
                                  + p["output_calls"])
                     own = p["total"] - sum(p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs")) \
-                        - reads * CLOCK
+                        - reads * p["clock_read"]
                     parts.append([p["residual"], p["jacobian"], p["setup"], p["solve"], own,
                                   p["jacobian"] / max(1, p["jacobian_calls"])])
             finally:
@@ -177,8 +167,6 @@ def main(argv=None):
     ap.add_argument("--ns", nargs="+", type=int, default=[30, 100, 300, 1000])
     ap.add_argument("--t-end", dest="t_end", type=float, default=1.0)
     args = ap.parse_args(argv)
-    global CLOCK
-    CLOCK = clock_cost()
     tb.simulate("pendulum", t_end=0.01)  # imports, library loading
     if args.scaling:
         scaling(args.ns, args.t_end)
@@ -209,8 +197,6 @@ def main(argv=None):
                   " ".join(f"{1e6 * b[k]:8.2f}" for k in ("residual", "jacobian", "setup", "solve", "outputs", "own")),
                   flush=True)
 
-
-CLOCK = 0.0
 
 if __name__ == "__main__":
     main()

@@ -268,6 +268,18 @@ def test_benchmark_settings_reach_ida(monkeypatch, tuning):
     np.testing.assert_allclose(res.body("body3").position, ref.body("body3").position, rtol=0, atol=100 * 1e-7)
 
 
+def test_the_profile_parts_lie_inside_its_total(monkeypatch):
+    """Profile mode (benchmarks/native_ida.py's breakdown): every timed part runs inside advance()'s
+    total, so the parts sum to at most the total, and the clock's own cost per read (measured in
+    C++, subtracted by the benchmark) is positive and far below a microsecond's scale (a steady-clock
+    read is tens of ns: 10 us would mean the measurement is broken)."""
+    monkeypatch.setattr(ida_backends, "PROFILE", True)
+    p = tb.simulate("squeezer-testset", rtol=1e-7, energy="off").stats["ida_profile"]
+    parts = sum(p[k] for k in ("residual", "jacobian", "setup", "solve", "outputs"))
+    assert p["residual_calls"] > 0 and p["solve_calls"] > 0 and 0 < parts <= p["total"]
+    assert 0 < p["clock_read"] < 1e-5
+
+
 def test_startup_dcj_holds_the_jacobian_only_while_the_step_doubles(monkeypatch):
     """TUNING startup_dcj (benchmarks/ida_options.py): IDASetDeltaCjLSetup from each (re)start until
     the step stops growing. Over the squeezer's first 1e-6 s IDA's step doubles from ~1e-9 s, so cj

@@ -129,6 +129,7 @@ void bind_ida(py::module_& m) {
              d["setup_calls"] = p.setup_calls;
              d["solve_calls"] = p.solve_calls;
              d["output_calls"] = p.output_calls;
+             d["clock_read"] = p.clock_read;
              return d;
            })
       .def("stats", [](const IdaNative& s) {

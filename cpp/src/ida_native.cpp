@@ -104,6 +104,11 @@ void IdaNative::make() {
     ls_solve_ = ops[a_.slots.solve];
     ops[a_.slots.setup] = reinterpret_cast<void*>(&IdaNative::prof_setup);
     ops[a_.slots.solve] = reinterpret_cast<void*>(&IdaNative::prof_solve);
+    constexpr int kReads = 20000;  // the cost of one read, for the benchmark to subtract
+    const auto t0 = Clock::now();
+    Clock::time_point t = t0;
+    for (int i = 0; i < kReads; ++i) t = Clock::now();
+    prof_.clock_read = std::chrono::duration<double>(t - t0).count() / kReads;
   }
   mem_ = counted(a_.IDACreate(ctx_));
   if (!mem_) throw std::runtime_error("IDACreate failed: " + message_);

@@ -45,6 +45,7 @@ struct IdaOptions {
 struct IdaProfile {
   double total = 0, residual = 0, jacobian = 0, setup = 0, solve = 0, outputs = 0;
   long residual_calls = 0, jacobian_calls = 0, setup_calls = 0, solve_calls = 0, output_calls = 0;
+  double clock_read = 0;  // seconds per read of the steady clock, measured here (what each timing adds)
 };
 
 struct IdaStats {  // IDA's counters, summed over restarts
