@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "twinbody/dae_system.hpp"
+#include "twinbody/kernels.hpp"
 
 namespace twinbody {
 
@@ -29,14 +30,13 @@ using Triplets = std::vector<Eigen::Triplet<double>>;
 Triplets mass_triplets(const Model& m, bool inverse = false) {
   Triplets t;
   std::vector<bool> block(m.nv, false);
-  for (const Body& b : m.bodies)
-    if (b.kind == BodyKind::Spatial) {
-      const Eigen::Matrix3d J = inverse ? Eigen::Matrix3d(b.inertia3.inverse()) : Eigen::Matrix3d(b.inertia3);
-      for (int r = 0; r < 3; ++r) {
-        block[b.iv + 3 + r] = true;
-        for (int c = 0; c < 3; ++c) t.emplace_back(b.iv + 3 + r, b.iv + 3 + c, J(r, c));
-      }
+  for (const auto& [iv, J] : inertia_blocks(m)) {
+    const Eigen::Matrix3d B = inverse ? Eigen::Matrix3d(J.inverse()) : Eigen::Matrix3d(J);
+    for (int r = 0; r < 3; ++r) {
+      block[iv + r] = true;
+      for (int c = 0; c < 3; ++c) t.emplace_back(iv + r, iv + c, B(r, c));
     }
+  }
   for (int i = 0; i < m.nv; ++i)
     if (!block[i]) t.emplace_back(i, i, inverse ? 1.0 / m.mass[i] : m.mass[i]);
   return t;
@@ -80,21 +80,15 @@ void DaeSystem::accelerations(double t, const double* q, const double* v, double
   for (int r = 0; r < nc; ++r)
     if (!layout.is_removed(r)) kept[r] = nk++;
   Vec gamma(nk);
-  Triplets gt;
-  for (size_t j = 0; j < m.joints.size(); ++j) {
-    const JointDef& def = m.joints[j];
-    const JointEval& e = data.joints[j];
-    for (int r = 0; r < def.rows; ++r) {
-      const int row = kept[def.row + r];
-      if (row < 0) continue;
-      gamma[row] = e.gamma[r];
-      for (int k = 0; k < 2; ++k) {
-        if (def.body[k] == kGround) continue;
-        const int iv = m.bodies[def.body[k]].iv;
-        for (int c = 0; c < e.G[k].cols(); ++c) gt.emplace_back(row, iv + c, e.G[k](r, c));
-      }
+  for (size_t j = 0; j < m.joints.size(); ++j)
+    for (int r = 0; r < m.joints[j].rows; ++r) {
+      const int row = kept[m.joints[j].row + r];
+      if (row >= 0) gamma[row] = data.joints[j].gamma[r];
     }
-  }
+  Triplets gt;
+  for_each_G_block_entry(m, data, [&](int r, int c, double x) {
+    if (kept[r] >= 0) gt.emplace_back(kept[r], c, x);
+  });
   const bool dense = structure == 0 || (structure < 0 && nv + nc <= kDenseSaddleMax);
   const int n = nv + nk;
   Vec rhs(n);

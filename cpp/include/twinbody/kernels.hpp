@@ -75,11 +75,10 @@ void mass_matrix(const Model& m, double* M);
 // (q, v) => q' = N(q) v (planar N = I; spatial e' = 1/2 L(e)^T w_B)
 void coordinate_rates(const Model& m, const double* q, const double* v, double* qdot);
 
-// (q) => every entry of G = dC/dv: f(row, column, value) for each joint block entry (zeros too)
+// every entry of G = dC/dv as the joints' blocks in d hold it (eval_joints or eval_joint_G done):
+// f(row, column, value) for each joint block entry (zeros too)
 template <class F>
-void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
-  update_frames(m, d, q, nullptr);
-  eval_joints(m, d, 0.0);  // G only
+void for_each_G_block_entry(const Model& m, const Data& d, F&& f) {
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const auto& def = m.joints[j];
     for (int k = 0; k < 2; ++k) {
@@ -90,6 +89,14 @@ void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
         for (int c = 0; c < B.cols(); ++c) f(def.row + r, iv + c, B(r, c));
     }
   }
+}
+
+// (q) => every entry of G = dC/dv: f(row, column, value) for each joint block entry (zeros too)
+template <class F>
+void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
+  update_frames(m, d, q, nullptr);
+  eval_joints(m, d, 0.0);  // G only
+  for_each_G_block_entry(m, d, f);
 }
 
 // (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)

@@ -41,20 +41,17 @@ class OutputGrid:
         extra = [self.t0, self.t_end] + [float(b) for b in breakpoints if t0 < b < t_end]
         if output_times is not None:
             ts = np.asarray(output_times, float)
-            if ts.ndim != 1:
+            vals = ts.tolist() if ts.ndim == 1 and len(ts) <= SHORT_GRID else None  # (Python floats: cheaper)
+            finite, lo, hi = False, t0, t0
+            if vals is not None:
+                finite, lo, hi = all(map(math.isfinite, vals)), min(vals, default=t0), max(vals, default=t0)
+            elif ts.ndim == 1:
+                finite, lo, hi = bool(np.all(np.isfinite(ts))), float(ts.min(initial=t0)), float(ts.max(initial=t0))
+            if not finite:
                 raise SolverError("output_times must be a 1-D list of finite times")
-            if len(ts) <= SHORT_GRID:  # in Python floats: numpy's calls cost more than the work here
-                vals = ts.tolist()
-                if not all(map(math.isfinite, vals)):
-                    raise SolverError("output_times must be a 1-D list of finite times")
-                out_of = bool(vals) and (min(vals) < t0 or max(vals) > t_end)
-            else:
-                if not np.all(np.isfinite(ts)):
-                    raise SolverError("output_times must be a 1-D list of finite times")
-                out_of = bool(np.any(ts < t0) or np.any(ts > t_end))
-            if out_of:
+            if lo < t0 or hi > t_end:
                 raise SolverError(f"output_times must lie in [{t0:g}, {t_end:g}] s (t_end is the run's end time)")
-            self._given = (np.array(sorted(set(vals + extra)), float) if len(ts) <= SHORT_GRID else
+            self._given = (np.array(sorted(set(vals + extra)), float) if vals is not None else
                            np.unique(np.concatenate([ts, extra])))
             self._n = len(self._given)
             return
