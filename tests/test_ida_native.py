@@ -171,9 +171,10 @@ def test_dense_is_the_reduced_solve_on_index1_and_index3():
 
 
 def _bounded_against_exact(monkeypatch, scene, t, passages: int) -> None:
-    """GGL at rtol 1e-7 over output times t, the monitor bounded and factorizing at every output:
-    the same passages (bit for bit) and candidates, and more than a quarter of the outputs
-    certified, so the comparison is not vacuous."""
+    """GGL at rtol 1e-7 over output times t, the monitor bounded (and deferring the outputs inside
+    an IDA step after a certified one, singular.DEFER) and factorizing at every output: the same
+    passages (bit for bit) and candidates, and more than a quarter of the outputs certified or
+    deferred and more than a tenth deferred, so the comparison is not vacuous for either."""
     from twinbody.solvers import singular
 
     runs = {}
@@ -184,18 +185,19 @@ def _bounded_against_exact(monkeypatch, scene, t, passages: int) -> None:
     exact, bounded = runs[False], runs[True]
     assert bounded.stats["singular_configurations"] == exact.stats["singular_configurations"]
     assert bounded.stats["singular_candidates"] == exact.stats["singular_candidates"] == passages
-    n_exact, n_cert = bounded.stats["singular_monitor_evaluations"]
-    assert exact.stats["singular_monitor_evaluations"][1] == 0
-    assert n_cert > len(t) / 4 and n_exact + n_cert >= len(t) - 1
+    n_exact, n_cert, n_def = bounded.stats["singular_monitor_evaluations"]
+    assert list(exact.stats["singular_monitor_evaluations"][1:]) == [0, 0]
+    assert n_cert + n_def > len(t) / 4 and n_def > len(t) / 10 and n_exact + n_cert + n_def >= len(t) - 1
 
 
 def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     """The monitor's bound between outputs (MinorSign::push) certifies outputs without a
     factorization only where no sign change and no dip can hide: on the 8-link four-bar chain
     (GGL, rtol 1e-7, outputs every 1 ms over 10 s: 10 passages, a dense 26-row minor) it reports
-    the same passages as factorizing at every output, bit for bit. Measured: about 45 % of the
-    outputs certified (near the passages, where log|det| falls like 8 log|t - t*|, the bound fails
-    and the output is factorized, as it must); asserted a quarter. (Two runs: ~4 s.)"""
+    the same passages as factorizing at every output, bit for bit. Measured: 2348 of the 10001
+    outputs certified, 2504 deferred (2770 IDA steps: about 3.6 outputs a step; near the passages,
+    where log|det| falls like 8 log|t - t*|, the bound fails and every output is factorized, as it
+    must). (Two runs: ~4 s.)"""
     from twinbody.scenes import builders
 
     _bounded_against_exact(monkeypatch, builders.four_bar_chain(8, t_end=10.0), np.linspace(0.0, 10.0, 10001), 10)
@@ -204,8 +206,8 @@ def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
 def test_bounded_passage_monitor_on_a_sparse_minor_sees_what_the_exact_one_sees(monkeypatch):
     """The same bound on a minor above MinorSign::kDenseMax (sparse LU): the 81-link four-bar
     chain's 242-row minor, with an output every 0.1 ms up to its first flat position (0.72 s).
-    Measured: 57 % of the outputs certified (R^-1 from the sparse factors once per reference;
-    |R^-1|_F is large for 242 rows, so the bound needs outputs this close: at 1 ms spacing 4 % are).
+    Measured: 1421 of the 7501 outputs certified, 2855 deferred (R^-1 from the sparse factors once
+    per reference; |R^-1|_F is large for 242 rows, so the bound needs outputs this close).
     (Two runs of 4400 steps of 970 unknowns: ~4 s; the only test of the sparse bounded path on a
     passage.)"""
     _bounded_against_exact(monkeypatch, "four-bar-chain", np.linspace(0.0, 0.75, 7501), 1)
@@ -217,10 +219,10 @@ def test_a_sparse_minor_is_evaluated_exactly_once_before_its_inverse_is_bought()
     minor costs about fifteen exact evaluations), so a two-output run never pays it: both outputs
     factorized, none certified; with more outputs close together the bound certifies again."""
     two = tb.simulate("four-bar-chain", t_end=1e-6, output_times=[0.0, 1e-6])
-    assert list(two.stats["singular_monitor_evaluations"]) == [2, 0]
+    assert list(two.stats["singular_monitor_evaluations"]) == [2, 0, 0]
     many = tb.simulate("four-bar-chain", t_end=1e-5, output_times=np.linspace(0.0, 1e-5, 11))
-    n_exact, n_cert = many.stats["singular_monitor_evaluations"]
-    assert n_exact >= 2 and n_cert >= 1 and n_exact + n_cert == 11
+    n_exact, n_cert, n_def = many.stats["singular_monitor_evaluations"]
+    assert n_exact >= 2 and n_cert >= 1 and n_exact + n_cert + n_def == 11
 
 
 def test_index3_velocities_cannot_be_in_the_error_test(monkeypatch):

@@ -300,11 +300,12 @@ void bind_system(py::module_& m) {
           py::arg("q"), py::arg("v"), py::arg("t") = 0.0)
       .def(
           "set_minor",
-          [](DaeSystem& s, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded) {
-            s.minor = std::make_unique<MinorSign>(s.model, rows, cols, bounded);
+          [](DaeSystem& s, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded, bool deferring) {
+            s.minor = std::make_unique<MinorSign>(s.model, rows, cols, bounded, deferring);
           },
-          py::arg("rows"), py::arg("cols"), py::arg("bounded") = true,
-          "the square minor G[rows, cols] whose determinant minor() evaluates (bounded: minor_push may certify outputs)")
+          py::arg("rows"), py::arg("cols"), py::arg("bounded") = true, py::arg("deferring") = true,
+          "the square minor G[rows, cols] whose determinant minor() evaluates (bounded: minor_push may certify "
+          "outputs; deferring: the native driver may defer outputs inside an IDA step, MinorSign::push)")
       .def("minor",
            [](DaeSystem& s, DArr q) {
              if (!s.minor) throw std::invalid_argument("minor: call set_minor(rows, cols) first");
@@ -330,9 +331,10 @@ void bind_system(py::module_& m) {
           },
           "after an output: 0, or 1 (sign change) / 2 (dip) for a candidate singular passage")
       .def("minor_counts",
-           [](const DaeSystem& s) {  // (outputs evaluated exactly, outputs certified by the bound)
-             return s.minor ? py::make_tuple(s.minor->exact_evaluations(), s.minor->certified_outputs())
-                            : py::make_tuple(0L, 0L);
+           [](const DaeSystem& s) {  // (outputs evaluated exactly, certified by the bound, deferred)
+             return s.minor ? py::make_tuple(s.minor->exact_evaluations(), s.minor->certified_outputs(),
+                                             s.minor->deferred_outputs())
+                            : py::make_tuple(0L, 0L, 0L);
            })
       .def("minor_history",
            [](const DaeSystem& s) {

@@ -300,14 +300,19 @@ IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, doubl
       emit(tout, T, Y, YP, row);
       steps_since_output_ = 0;
       ++k;
-      const int code = minor ? minor->push(tout, Y + row * n_ + iq, depth) : 0;
+      // another output before IDA's next step: the monitor may defer this one (MinorSign::push)
+      const bool defer = k < kend && grid[k] <= tn;
+      const int code = minor ? minor->push(tout, Y + row * n_ + iq, depth, defer) : 0;
       if (o_.profile) {
         prof_.outputs += since(t_out);
         ++prof_.output_calls;
       }
       if (code) return {k, kCandidate, code, tn};
       ++row;
-      if ((++outputs & 31) == 0 && over()) return {k, kBudget, 0, tn};
+      if ((++outputs & 31) == 0 && over()) {
+        const int late = minor ? minor->flush(depth) : 0;  // its deferred outputs point into Y
+        return {k, late ? kCandidate : kBudget, late, tn};
+      }
       continue;
     }
     if (steps_since_output_ >= o_.max_num_steps) {  // IDA_NORMAL's per-call limit

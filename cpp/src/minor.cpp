@@ -9,8 +9,15 @@
 
 namespace twinbody {
 
-MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded)
-    : m_(m), d_(m), rmap_(m.nc, -1), cmap_(m.nv, -1), n_(static_cast<int>(rows.size())), bounded_(bounded) {
+MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded,
+                     bool deferring)
+    : m_(m),
+      d_(m),
+      rmap_(m.nc, -1),
+      cmap_(m.nv, -1),
+      n_(static_cast<int>(rows.size())),
+      bounded_(bounded),
+      deferring_(bounded && deferring) {
   if (rows.size() != cols.size()) throw std::invalid_argument("MinorSign: as many columns as rows");
   for (int i = 0; i < n_; ++i) {
     if (rows[i] < 0 || rows[i] >= m.nc || cols[i] < 0 || cols[i] >= m.nv)
@@ -111,7 +118,8 @@ std::pair<int, double> MinorSign::eval(const double* q) {
 void MinorSign::restart(double t, const double* q) {
   nhist_ = 0;
   head_ = 0;
-  have_ref_ = have_skipped_ = false;
+  have_ref_ = have_skipped_ = certified_last_ = false;
+  deferred_.clear();
   wait_ = 0;
   backoff_ = 1;
   push(t, q, HUGE_VAL);
@@ -140,7 +148,79 @@ int MinorSign::keep(double t, const double* q, std::pair<int, double> sl, double
   return b < a && b <= c && std::max(a, c) - b > depth ? 2 : 0;
 }
 
-int MinorSign::push(double t, const double* q, double depth) {
+bool MinorSign::certifies(double depth) const {
+  const double* const* g = src_.data();
+  const double *r = ref_.data(), *w = ref_inv_t_.data();
+  double e2 = 0.0, tr = 0.0;  // |E|_F^2, <R^-T, E> = tr(R^-1 E), E = G - R (zero off the pattern)
+  for (size_t k = 0, nn = src_.size(); k < nn; ++k) {
+    const double e = *g[k] - r[k];
+    e2 += e * e;
+    tr += w[k] * e;
+  }
+  const double rho = ref_inv_norm_ * std::sqrt(e2);
+  return rho <= 0.5 && std::abs(tr) + rho * rho <= depth / 4;
+}
+
+void MinorSign::skip(double t, const double* q) {
+  ++certified_;
+  skipped_t_ = t;
+  skipped_q_.assign(q, q + m_.nq);
+  have_skipped_ = true;
+}
+
+int MinorSign::push(double t, const double* q, double depth, bool defer) {
+  if (defer && deferring_ && certified_last_) {  // tested with the next output that may not be deferred
+    deferred_.push_back({t, q});  // capacity kept: no allocation after the first steps
+    return 0;
+  }
+  while (!deferred_.empty()) {
+    // The deferred outputs lie between the last certified output and this one, inside one IDA
+    // step, and the state is the one that certified the last (no other test ran since): this one
+    // certified against the same reference, they are skipped.
+    evaluate(q);
+    if (certifies(depth)) {
+      deferred_out_ += static_cast<long>(deferred_.size());
+      deferred_.clear();
+      skip(t, q);
+      return 0;
+    }
+    // Else the last of them that the bound certifies (bisection: lo certified or -1, the last
+    // certified output; hi fails or is this one) is the last certified output, the ones before it
+    // skipped; the next one is pushed as without deferral, then the rest of the step again.
+    replay_.swap(deferred_);
+    const int m = static_cast<int>(replay_.size());
+    int lo = -1, hi = m;
+    while (hi - lo > 1) {
+      const int mid = lo + (hi - lo) / 2;
+      evaluate(replay_[mid].q);
+      (certifies(depth) ? lo : hi) = mid;
+    }
+    if (lo >= 0) {
+      deferred_out_ += lo;
+      skip(replay_[lo].t, replay_[lo].q);
+    }
+    int code = 0;
+    for (int i = hi; i < m && !code; ++i)  // deferred again after a certified one (deferred_ is empty)
+      code = i == hi ? push_one(replay_[i].t, replay_[i].q, depth) : push(replay_[i].t, replay_[i].q, depth, true);
+    replay_.clear();
+    if (code) {  // a candidate at that output: the caller confirms it there
+      deferred_.clear();
+      certified_last_ = false;
+      return code;
+    }
+  }
+  return push_one(t, q, depth);
+}
+
+int MinorSign::flush(double depth) {
+  if (deferred_.empty()) return 0;
+  const Deferred last = deferred_.back();
+  deferred_.pop_back();
+  return push(last.t, last.q, depth, false);
+}
+
+int MinorSign::push_one(double t, const double* q, double depth) {
+  certified_last_ = false;
   if (n_ == 0 || !bounded_) return keep(t, q, eval(q), depth);
   evaluate(q);
   // the last two kept outputs far apart (a dip may be forming): evaluate exactly, as without the bound
@@ -160,21 +240,10 @@ int MinorSign::push(double t, const double* q, double depth) {
       have_inv_ = std::isfinite(ref_inv_norm_);
     }
     if (have_inv_) {
-      const double* const* g = src_.data();
-      const double *r = ref_.data(), *w = ref_inv_t_.data();
-      double e2 = 0.0, tr = 0.0;  // |E|_F^2, <R^-T, E> = tr(R^-1 E), E = G - R (zero off the pattern)
-      for (size_t k = 0, nn = src_.size(); k < nn; ++k) {
-        const double e = *g[k] - r[k];
-        e2 += e * e;
-        tr += w[k] * e;
-      }
-      const double rho = ref_inv_norm_ * std::sqrt(e2);
-      if (rho <= 0.5 && std::abs(tr) + rho * rho <= depth / 4) {
-        ++certified_;
-        skipped_t_ = t;
-        skipped_q_.assign(q, q + m_.nq);
-        have_skipped_ = true;
+      if (certifies(depth)) {
+        skip(t, q);
         backoff_ = 1;
+        certified_last_ = true;
         return 0;
       }
       backoff_ = std::min(2 * backoff_, 16);  // motion too fast for the bound: try again later

@@ -20,8 +20,10 @@ class MinorSign {
  public:
   static constexpr int kDenseMax = 64;
   // rows: constraint rows (the DAE's active ones), cols: as many velocity coordinates
-  // bounded: push() may certify outputs by the bound below instead of factorizing
-  MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded = true);
+  // bounded: push() may certify outputs by the bound below instead of factorizing; deferring
+  // (bounded only): push(..., defer = true) may leave an output untested (below)
+  MinorSign(const Model& m, const std::vector<int>& rows, const std::vector<int>& cols, bool bounded = true,
+            bool deferring = true);
   MinorSign(const MinorSign&) = delete;  // src_ points into d_
   MinorSign& operator=(const MinorSign&) = delete;
   // (+1 or -1, log |det|) of G[rows, cols](q); (0, -inf): numerically singular (the LU failed)
@@ -42,9 +44,22 @@ class MinorSign {
   // inverse, once per reference). When an output fails the bound, the last certified one is
   // evaluated exactly first (the kept outputs stay adjacent). Near a passage det -> 0 and every
   // output is evaluated, as without the bound.
-  int push(double t, const double* q, double depth);
+  //
+  // Deferred outputs (the native driver's, python/twinbody/solvers/singular.py): defer = true says
+  // that another output follows before IDA's next step, i.e. within the same step's interpolant.
+  // After a certified output such an output is not evaluated; q must stay valid until the next
+  // push with defer = false or flush(), which tests the next output against the same reference:
+  // certified, the deferred ones between two certified outputs one step apart are skipped (the
+  // monitor's resolution there is IDA's step, where the bound holds with room at both ends);
+  // not, every deferred output is pushed as without deferral, in order, then this one (so near a
+  // passage, where the bound fails, every output is evaluated as before and a candidate is found
+  // at the output where push() without deferral finds it). A dense output grid then costs about
+  // one evaluation per IDA step where the minor is far from singular.
+  int push(double t, const double* q, double depth, bool defer = false);
+  int flush(double depth);  // the deferred outputs tested now (the driver, before it returns)
   long exact_evaluations() const { return exact_; }
   long certified_outputs() const { return certified_; }
+  long deferred_outputs() const { return deferred_out_; }
   // forget the history but (t, q)
   void restart(double t, const double* q);
   struct Entry {
@@ -81,6 +96,9 @@ class MinorSign {
   void gather(std::vector<double>& g) const;    // G[rows, cols] at the pattern from d_
   std::pair<int, double> factor();         // (sign, log |det|) of the minor of g_ (dlu_ / lu_ keep its factors)
   int keep(double t, const double* q, std::pair<int, double> sl, double depth);  // the window test
+  int push_one(double t, const double* q, double depth);  // push() of one output, no deferral
+  bool certifies(double depth) const;  // the bound at the evaluated output against the reference
+  void skip(double t, const double* q);  // a certified output: the last skipped one
   // the bounded test: the last exact minor R at the pattern (ref_), R^-T there and |R^-1|_F when
   // computed, the last certified output
   std::vector<double> ref_, ref_inv_t_;
@@ -90,7 +108,13 @@ class MinorSign {
   std::vector<double> skipped_q_;
   double skipped_t_ = 0.0;
   int wait_ = 0, backoff_ = 1;  // outputs to evaluate exactly before the next certification attempt
-  long exact_ = 0, certified_ = 0;
+  long exact_ = 0, certified_ = 0, deferred_out_ = 0;
+  bool deferring_ = true, certified_last_ = false;  // the last push_one() certified its output
+  struct Deferred {
+    double t;
+    const double* q;  // into the caller's buffer
+  };
+  std::vector<Deferred> deferred_, replay_;
 };
 
 }  // namespace twinbody

@@ -9,7 +9,9 @@ another branch of the motion with nothing to show for it. The monitor makes ever
 * At the start it picks a square minor of G (the active rows, and as many velocity coordinates:
   the pivot columns of a QR with column pivoting, the best-conditioned coordinate partition).
 * At every output it evaluates the minor's determinant (C++ MinorSign, sparse LU: sign and
-  log-magnitude). Where G loses rank by m, every maximal minor vanishes like |s - s*|^m along the
+  log-magnitude), or certifies it by a bound against the last one factorized; the native driver
+  skips the outputs inside one IDA step between two certified ones (``DEFER``; near a passage the
+  bound fails and every output is evaluated). Where G loses rank by m, every maximal minor vanishes like |s - s*|^m along the
   path: the sign changes between two outputs (m odd), or log|det| dips at an output (m even, as
   the four-bar chain's flat position, m = N = 40) by far more than it moves between outputs
   elsewhere. A candidate is a sign change, or an output whose log|det| is the least of it and its
@@ -36,6 +38,9 @@ CUT = 1e-2     # singular where the smallest singular value of G is below this x
 DEPTH = 4.6    # a dip of log|det| by this much (a factor 100) below a neighbouring output is a candidate
 GOLDEN = 30    # golden-section steps along the chord
 BOUNDED = True  # certify outputs by the bound of MinorSign::push (minor.hpp) instead of factorizing each
+# the native driver defers the outputs inside one IDA step after a certified one (MinorSign::push):
+# a dense output grid costs about an evaluation per step where the minor is far from singular
+DEFER = True
 
 
 class PassageMonitor:
@@ -50,7 +55,7 @@ class PassageMonitor:
         self.active = 0 < len(self.rows) <= dense_limit and len(self.rows) <= sys.nv
         self.passages: list[tuple[float, float, float]] = []
         self.candidates = 0
-        self._counts = [0, 0]  # outputs evaluated exactly / certified by the bound, of minors replaced
+        self._counts = [0, 0, 0]  # outputs evaluated exactly / certified by the bound / deferred, of minors replaced
         if self.active:
             q0 = np.asarray(q0, float)
             key = ("minor-partition", tuple(self.rows), q0.tobytes())
@@ -80,17 +85,17 @@ class PassageMonitor:
         if cols is False:
             return False
         self._counts = list(self.evaluations())
-        self.sys.set_minor(self.rows, cols, BOUNDED)
+        self.sys.set_minor(self.rows, cols, BOUNDED, DEFER)
         return self.sys.minor_restart(t, q) != 0  # the sign of the minor at q
 
     def _choose(self, q, t) -> bool:
         """A new partition (the best-conditioned at q); the history restarts at (t, q)."""
         return self._start(self._partition(q), q, t)
 
-    def evaluations(self) -> tuple[int, int]:
-        """(outputs whose minor was factorized, outputs certified by the bound) so far."""
-        exact, certified = self.sys.minor_counts()
-        return self._counts[0] + exact, self._counts[1] + certified
+    def evaluations(self) -> tuple[int, int, int]:
+        """(outputs whose minor was factorized, outputs certified by the bound, outputs deferred and
+        skipped: inside an IDA step between two certified ones) so far."""
+        return tuple(c + n for c, n in zip(self._counts, self.sys.minor_counts()))
 
     def _logdet(self, q) -> float:
         return self.sys.minor(np.ascontiguousarray(q, dtype=float))[1]
