@@ -33,6 +33,7 @@ add_library(twinbody_core STATIC
   cpp/src/explicit_state.cpp
   cpp/src/forces.cpp
   cpp/src/ida_native.cpp
+  cpp/src/ida_lincomb.cpp
   cpp/src/joint_list.cpp
   cpp/src/kick_laws.cpp
   cpp/src/kinematics.cpp
@@ -99,4 +100,7 @@ foreach(_tb_target twinbody_core _core)
   target_compile_definitions(${_tb_target} PRIVATE TWINBODY_BUILD_NATIVE=${_tb_native}
                              TWINBODY_BUILD_FP_CONTRACT=${_tb_contract})
 endforeach()
+# the outputs' one-pass interpolation gives the bits of SUNDIALS' own (not contracted) operations
+# in every build (cpp/src/ida_lincomb.cpp)
+set_source_files_properties(cpp/src/ida_lincomb.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 install(TARGETS _core LIBRARY DESTINATION twinbody)

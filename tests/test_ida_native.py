@@ -42,6 +42,27 @@ def test_backends_give_the_same_bits_and_step_counts(scene, t_end, rtol, linear_
     assert nat.stats["reinitializations"] == sks.stats["reinitializations"] > 0  # restarts at drive-law jumps
 
 
+@pytest.mark.parametrize("scene,t_end,rtol,n", [("squeezer", 0.15, 1e-4, 20001), ("robot", 0.5, 1e-7, 2001)])
+def test_one_pass_output_interpolation_gives_the_same_bits(monkeypatch, scene, t_end, rtol, n):
+    """The outputs' interpolation in one pass over the unknowns (cpp/src/ida_lincomb.cpp, installed
+    in the output vectors' operations table) sums the same products in the same order as IDA's
+    own scale-and-axpy passes: every output array equal bit for bit with it off, on a planar and a
+    spatial scene with outputs at every order IDA uses (several in most steps: the squeezer 4593
+    steps for 20001 outputs, the robot 65 for 2001) and through the squeezer's restart at 0.1 s. It must be in use here (the slot was found in the
+    SUNDIALS that scikit-sundae ships), or the comparison is vacuous."""
+    from twinbody import _core
+
+    t = np.linspace(0.0, t_end, n)
+    runs = {}
+    for one_pass in (True, False):
+        monkeypatch.setattr(ida_backends, "ONE_PASS_OUTPUTS", one_pass)
+        runs[one_pass] = tb.simulate(scene, t_end=t_end, rtol=rtol, output_times=t)
+    assert _core.sundials_info()["one_pass_outputs"]  # (loaded by the runs)
+    assert runs[True].stats["steps"] < len(t) / 2
+    for k in ARRAYS:
+        assert np.array_equal(getattr(runs[True], k), getattr(runs[False], k)), k
+
+
 def test_chunked_advance_gives_the_same_bits(monkeypatch):
     """Returning to Python after every IDA step (a zero time budget: what a slow stretch between
     two outputs does every 50 ms, so that Ctrl-C and progress are served) changes nothing."""

@@ -35,6 +35,7 @@ void bind_ida(py::module_& m) {
         d["version"] = std::to_string(a.major) + "." + std::to_string(a.minor) + "." + std::to_string(a.patch);
         d["libdir"] = a.libdir;
         d["superlumt"] = a.SUNLinSol_SuperLUMT != nullptr;
+        d["one_pass_outputs"] = a.nv_lincomb_slot >= 0;  // the vector ops slot found (ida_lincomb.cpp)
         return d;
       },
       py::arg("libdir") = "",
@@ -59,7 +60,7 @@ void bind_ida(py::module_& m) {
       .def(py::init([](DaeSystem& sys, double rtol, const DArr& atol, const DArr& id, bool suppress_alg, int max_order,
                        long max_num_steps, double max_step, double min_step, int linear_solver, double dcj,
                        double eta_min_fx, double eta_max_fx, double nonlin_conv_coef, double eta_max, double startup_dcj, bool profile,
-                       const std::string& libdir) {
+                       const std::string& libdir, bool one_pass_outputs) {
              IdaOptions o;
              o.rtol = rtol;
              o.atol = vec(atol);
@@ -78,6 +79,7 @@ void bind_ida(py::module_& m) {
              o.eta_max = eta_max;
              o.startup_dcj = startup_dcj;
              o.profile = profile;
+             o.one_pass_outputs = one_pass_outputs;
              return std::make_unique<IdaNative>(sys, o, libdir);
            }),
            py::arg("system"), py::arg("rtol"), py::arg("atol"), py::arg("id"), py::arg("suppress_alg"),
@@ -85,7 +87,7 @@ void bind_ida(py::module_& m) {
            py::arg("linear_solver"), py::arg("dcj") = -1.0, py::arg("eta_min_fx") = -1.0,
            py::arg("eta_max_fx") = -1.0, py::arg("nonlin_conv_coef") = -1.0, py::arg("eta_max") = -1.0,
            py::arg("startup_dcj") = -1.0, py::arg("profile") = false, py::arg("libdir") = "",
-           py::keep_alive<1, 2>())
+           py::arg("one_pass_outputs") = true, py::keep_alive<1, 2>())
       .def("init",
            [](IdaNative& s, double t0, const DArr& y0, const DArr& yp0, double h0) {
              if (y0.size() != s.n() || yp0.size() != s.n()) throw std::invalid_argument("init: y0, yp0 of length n");

@@ -57,6 +57,10 @@ void IdaNative::make() {
   yout_ = counted(a_.N_VNew_Serial(n_, ctx_));
   ypout_ = counted(a_.N_VNew_Serial(n_, ctx_));
   if (!yy_ || !yp_ || !atol_ || !id_ || !yout_ || !ypout_) throw std::runtime_error("N_VNew_Serial failed");
+  if (o_.one_pass_outputs) {  // the outputs' interpolation in one pass (ida_lincomb.cpp); IDA's own vectors keep theirs
+    sun::use_lincomb(a_, yout_);
+    sun::use_lincomb(a_, ypout_);
+  }
   yout_own_ = a_.N_VGetArrayPointer(yout_);
   ypout_own_ = a_.N_VGetArrayPointer(ypout_);
   std::copy(o_.atol.begin(), o_.atol.end(), a_.N_VGetArrayPointer(atol_));

@@ -124,6 +124,8 @@ struct Loader {
     get(a.SUNLinSolFree, 0, "SUNLinSolFree");
     get(a.SUNMatDestroy, 0, "SUNMatDestroy");
     get(a.N_VNew_Serial, 1, "N_VNew_Serial");
+    get(a.N_VGetLength, 0, "N_VGetLength");
+    get(a.N_VEnableLinearCombination_Serial, 1, "N_VEnableLinearCombination_Serial", false);
     get(a.SUNDenseMatrix, 2, "SUNDenseMatrix");
     get(a.SUNDenseMatrix_Data, 2, "SUNDenseMatrix_Data");
     get(a.SUNSparseMatrix, 3, "SUNSparseMatrix");
@@ -251,6 +253,23 @@ struct Loader {
         for (int i = 1; i < 8; ++i)
           if (ops[i] == zero) a.mat_zero_slot = i;
       if (a.mat_zero_slot < 0) problem = "its SUNMatrix object or operations table has an unknown layout";
+    }
+    if (y && a.N_VEnableLinearCombination_Serial) {  // optional: without it IDA's own operations
+      void* getid = sym(1, "N_VGetVectorID_Serial", false);
+      void* lincomb = sym(1, "N_VLinearCombination_Serial", false);
+      void** words = reinterpret_cast<void**>(y);
+      int word = -1;
+      for (int w = 1; w < 4 && word < 0 && getid; ++w)
+        if (words[w] && words[w] != static_cast<void*>(ctx) && static_cast<void**>(words[w])[0] == getid) word = w;
+      if (word > 0 && lincomb && a.N_VEnableLinearCombination_Serial(y, 1) == 0) {
+        void** ops = nv_ops(y, word);
+        for (int i = 1; i < 64; ++i)
+          if (ops[i] == lincomb) {
+            a.nv_ops_word = word;
+            a.nv_lincomb_slot = i;
+            break;
+          }
+      }
     }
     if (A) a.SUNMatDestroy(A);
     if (y) a.N_VDestroy(y);

@@ -38,6 +38,7 @@ struct IdaOptions {
   double startup_dcj = -1.0;
   double eta_min_fx = -1.0, eta_max_fx = -1.0;  // IDASetEtaFixedStepBounds when >= 0
   bool profile = false;  // time the residual, Jacobian, linear solver and outputs (benchmarks)
+  bool one_pass_outputs = true;  // the outputs' interpolation in one pass (ida_lincomb.cpp; same bits)
 };
 
 // Where the time of advance() went (profile mode; seconds). "own" = total - the rest: IDA's own

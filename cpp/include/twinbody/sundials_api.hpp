@@ -47,6 +47,7 @@ struct LinSolSlots {
   int ops_word = -1;
   int gettype = 0, setup = -1, solve = -1, lastflag = -1, free = -1;
 };
+inline void** nv_ops(N_Vector v, int word) { return static_cast<void**>(reinterpret_cast<void**>(v)[word]); }
 inline void*& ls_content(SUNLinearSolver S) { return reinterpret_cast<void**>(S)[0]; }
 // A SUNMatrix is {content, ops, sunctx}; the zero operation's slot in its ops table (probed on the
 // dense matrix of the loaded build).
@@ -60,6 +61,9 @@ struct Api {
   std::string libdir;  // where the libraries were found
   LinSolSlots slots;
   int mat_zero_slot = -1;
+  // a serial N_Vector's ops table: its word in the object and the linear-combination slot (-1:
+  // not found, IDA's own operations are used; ida_lincomb.cpp)
+  int nv_ops_word = -1, nv_lincomb_slot = -1;
 
   // core
   int (*SUNContext_Create)(SUNComm, SUNContext*);
@@ -75,6 +79,8 @@ struct Api {
   void (*SUNMatDestroy)(SUNMatrix);
   // nvecserial, sunmatrix, sunlinsol
   N_Vector (*N_VNew_Serial)(sunindextype, SUNContext);
+  sunindextype (*N_VGetLength)(N_Vector);
+  SUNErrCode (*N_VEnableLinearCombination_Serial)(N_Vector, sunbooleantype);
   SUNMatrix (*SUNDenseMatrix)(sunindextype, sunindextype, SUNContext);
   sunrealtype* (*SUNDenseMatrix_Data)(SUNMatrix);
   SUNMatrix (*SUNSparseMatrix)(sunindextype, sunindextype, sunindextype, int, SUNContext);
@@ -118,6 +124,11 @@ struct Api {
   int (*IDAGetLastStep)(void*, sunrealtype*);
   void (*IDAFree)(void**);
 };
+
+// z = c[0] X[0] + ... + c[nvec - 1] X[nvec - 1] in one pass, element by element the operations of
+// SUNDIALS' own N_VLinearCombination (a scale, then one axpy per vector): the same bits
+// (ida_lincomb.cpp, compiled without contraction); installed on the native driver's output vectors
+void use_lincomb(const Api& a, N_Vector v);
 
 // The loaded API (loads once; later calls return the same). libdir: where to look when no copy is
 // mapped yet (scikit-sundae's scikit_sundae.libs). Throws std::runtime_error with the reason.

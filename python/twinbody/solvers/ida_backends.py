@@ -58,6 +58,10 @@ DONE, CANDIDATE, BUDGET = 0, 1, 2  # advance() statuses (< 0: IDA's failure flag
 # outputs, and the Result's stats get "ida_profile" (seconds and call counts)
 PROFILE = False
 
+# The outputs' interpolation in one pass over the unknowns (cpp/src/ida_lincomb.cpp: the bits of
+# IDA's own; off: IDA's scale and axpys, for the comparison in tests/test_ida_native.py)
+ONE_PASS_OUTPUTS = True
+
 # benchmarks/ida_options.py sets this: IDA settings that users do not touch, passed to every native
 # integrator made (keys of NativeIntegrator: dcj, eta_fixed, nonlin_conv_coef, eta_max, startup_dcj, init_step: the first
 # step at every start, a number or "estimate", first_step)
@@ -185,7 +189,8 @@ class NativeIntegrator:
         self._ida = _core.IdaNative(sys, self._rtol, self._atol, ident, algebraic is not None,
                                     int(max_order), int(max_num_steps), float(max_step), float(min_step),
                                     _NATIVE_KIND[impl], float(dcj), float(eta_fixed[0]), float(eta_fixed[1]),
-                                    float(nonlin_conv_coef), float(eta_max), float(startup_dcj), PROFILE)
+                                    float(nonlin_conv_coef), float(eta_max), float(startup_dcj), PROFILE,
+                                    one_pass_outputs=ONE_PASS_OUTPUTS)
         self._scratch = None  # step()'s one-row outputs, made when first used (a singular crossing)
 
     def init(self, t0, y0, yp0) -> StepResult:
