@@ -20,10 +20,13 @@ namespace {
 const Api* lib = nullptr;  // the process' loaded SUNDIALS (one per process: sundials_api.cpp)
 
 template <int K>
-void one_pass(int n, const double* c, const double* const* x, double* z) {
-  for (int j = 0; j < n; ++j) {
-    double acc = c[0] * x[0][j];
-    for (int i = 1; i < K; ++i) acc += c[i] * x[i][j];
+void one_pass(int n, const double* c, const double* const* x, double* __restrict z) {
+  const double* __restrict xs[K];
+  double cs[K];
+  for (int i = 0; i < K; ++i) xs[i] = x[i], cs[i] = c[i];
+  for (int j = 0; j < n; ++j) {  // z apart from every x (checked): vectorized
+    double acc = cs[0] * xs[0][j];
+    for (int i = 1; i < K; ++i) acc += cs[i] * xs[i][j];
     z[j] = acc;
   }
 }
@@ -36,9 +39,9 @@ SUNErrCode lincomb(int nvec, sunrealtype* c, N_Vector* X, N_Vector z) {
   bool alias = nvec < 1 || nvec > kMax;
   for (int i = 0; i < nvec && !alias; ++i) {
     x[i] = lib->N_VGetArrayPointer(X[i]);
-    alias = i > 0 && X[i] == z;  // z = X[0] is fine element by element, a later one is not
+    alias = X[i] == z;  // (IDAGetSolution's never is one of them)
   }
-  if (alias) {  // pass by pass, as SUNDIALS' fallback
+  if (alias) {  // pass by pass, as SUNDIALS' fallback (element by element the same when z = X[0])
     if (nvec < 1) return 0;
     const double* x0 = lib->N_VGetArrayPointer(X[0]);
     for (int j = 0; j < n; ++j) zd[j] = c[0] * x0[j];

@@ -66,7 +66,11 @@ static void reaction_sum(const JointBlock& G, int rows, double sign, const doubl
 
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out, unsigned mask) {
-  update_frames(m, d, q, v);
+  // the energies and springs alone (the MBD path's check): no rotation for a body without a spring
+  if (m.dim == 2 && m.probes.empty() && v && (mask & ~(kOutEnergy | kOutSprings)) == 0u)
+    update_frames_for_energies(m, d, q, v);
+  else
+    update_frames(m, d, q, v);
   const int nj = m.scene_joints(), ntq = static_cast<int>(m.torques.size()), na = static_cast<int>(m.actuators.size());
   const bool motions = m.nmotions > 0 && (mask & (kOutDrives | kOutPower));
   if (mask & kOutViolations) {  // C and G v: every joint's rows
