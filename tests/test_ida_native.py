@@ -382,3 +382,27 @@ def test_sparsity_pattern_is_kept_by_the_compiled_scene():
     for bad in ((colptr[:-1], rowind), (colptr, rowind[:-1]), (colptr, np.where(rowind == 0, sys.n, rowind))):
         with pytest.raises(ValueError, match="CSC pattern of 970 columns"):
             sys.set_sparsity(*bad)
+
+
+def test_kept_linear_solver_analyses_give_the_bits_of_a_fresh_one(tmp_path):
+    """The reduced (eigen-schur) and sparse solvers' symbolic analyses are kept per pattern and
+    copied for the next run (cpp/src/linsol_eigen.cpp, AnalysisCache; the reduced solver's pattern
+    shared through the compiled scene like the sparse one's): a run made from kept analyses, here
+    after two others of the same scenes, gives the bits of one in a fresh process, which analyses
+    from nothing (the robot index-1 on the reduced solver, the four-bar chain on the sparse one)."""
+    code = ("import sys, numpy as np, twinbody as tb\n"
+            "r = tb.simulate('robot', formulation='index1', rtol=1e-7, t_end=0.5)\n"
+            "f = tb.simulate('four-bar-chain', t_end=0.05)\n"
+            "np.savez(sys.argv[1], rq=r.q, ra=r.a, rl=r.multipliers, fq=f.q, fl=f.multipliers,\n"
+            "         impl=[r.meta['linear_solver_impl'], f.meta['linear_solver_impl']])\n")
+    out = tmp_path / "fresh.npz"
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out)])
+    for _ in range(2):
+        r = tb.simulate("robot", formulation="index1", rtol=1e-7, t_end=0.5)
+        f = tb.simulate("four-bar-chain", t_end=0.05)
+    assert proc.wait(timeout=120) == 0
+    with np.load(out) as z:
+        assert list(z["impl"]) == ["eigen-schur", "eigen-sparse"] == [r.meta["linear_solver_impl"],
+                                                                      f.meta["linear_solver_impl"]]
+        for k, x in (("rq", r.q), ("ra", r.a), ("rl", r.multipliers), ("fq", f.q), ("fl", f.multipliers)):
+            assert np.array_equal(z[k], x), k

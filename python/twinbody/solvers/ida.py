@@ -335,7 +335,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
         linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
         t_end=t_end)
-    if STRUCTURE[linear_solver_used] == "sparse":
+    if STRUCTURE[linear_solver_used] == "sparse" or linear_solver_used == "eigen-schur":  # (its blocks: the pattern)
         share_sparsity(cs, sys, formulation, alpha, beta, removed)
     y0, yp0 = start_vectors(cs, sys, formulation, baumgarte, t0, assembly, redundant, q, v, a, lam)
 
