@@ -406,3 +406,42 @@ def test_kept_linear_solver_analyses_give_the_bits_of_a_fresh_one(tmp_path):
                                                                       f.meta["linear_solver_impl"]]
         for k, x in (("rq", r.q), ("ra", r.a), ("rl", r.multipliers), ("fq", f.q), ("fl", f.multipliers)):
             assert np.array_equal(z[k], x), k
+
+
+def test_rows_of_accelerations_hold_the_bits_of_whole_rows(monkeypatch):
+    """A run's rows keep of y' only the accelerations (ida.row_buffers: the rest of y' was half an
+    MBD row's bytes): the native driver writing rows of nv accelerations gives the y rows and the
+    velocities' block of the y' rows it writes whole, bit for bit, and last_yp() is the whole y' of
+    the last output (what a singular crossing restarts the loose integrator from). Two integrators
+    of the squeezer's run, the same start, 50 outputs over 0.01 s."""
+    import math
+
+    made = {}
+    init, make = ida_backends.NativeIntegrator.init, ida_backends.NativeIntegrator.__init__
+
+    def record_make(self, sys, **kw):
+        made.setdefault("make", (sys, kw))
+        make(self, sys, **kw)
+
+    def record_init(self, t0, y0, yp0):
+        made.setdefault("init", (t0, np.array(y0), np.array(yp0)))
+        return init(self, t0, y0, yp0)
+
+    monkeypatch.setattr(ida_backends.NativeIntegrator, "__init__", record_make)
+    monkeypatch.setattr(ida_backends.NativeIntegrator, "init", record_init)
+    tb.simulate("squeezer", t_end=1e-3)
+    sys, kw = made["make"]
+    t0, y0, yp0 = made["init"]
+    n, nv, iv = sys.n, sys.nv, sys.layout["iv"]
+    grid = np.linspace(t0, 0.01, 51)[1:]  # (the start is a run's first row, from Python)
+    whole, part = (ida_backends.NativeIntegrator(sys, **kw) for _ in range(2))
+    T1, Y1, YP1 = np.empty(50), np.empty((50, n)), np.empty((50, n))
+    T2, Y2, A2 = np.empty(50), np.empty((50, n)), np.empty((50, nv))
+    for it, (T, Y, YP) in ((whole, (T1, Y1, YP1)), (part, (T2, Y2, A2))):
+        it.init(t0, y0, yp0)
+        assert it._ida.advance(grid, 0, 50, 0.01, T, Y, YP, 0, False, 0.0, math.inf)[:2] == (50, 0)
+    assert np.array_equal(T1, T2) and np.array_equal(Y1, Y2)
+    assert np.array_equal(A2, YP1[:, iv:iv + nv])
+    assert np.array_equal(part._ida.last_yp(), YP1[-1])
+    with pytest.raises(ValueError, match="y' rows of n or nv"):
+        part._ida.advance(grid, 0, 50, 0.01, T2, Y2, np.empty((50, nv + 1)), 0, False, 0.0, math.inf)

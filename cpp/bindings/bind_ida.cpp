@@ -101,13 +101,20 @@ void bind_ida(py::module_& m) {
              const long need = row + (kend - k);
              double* t = rows(T, need, 0, "T");
              double* y = rows(Y, need, s.n(), "Y");
-             double* yp = rows(YP, need, s.n(), "YP");
+             const int ypw = YP.ndim() == 2 ? static_cast<int>(YP.shape(1)) : s.n();  // n, or nv: the accelerations
+             double* yp = rows(YP, need, ypw, "YP");
              IdaNative::Advance r;
              {
                py::gil_scoped_release release;
-               r = s.advance(grid.data(), k, kend, tstop, t, y, yp, row, monitor, depth, budget);
+               r = s.advance(grid.data(), k, kend, tstop, t, y, yp, ypw, row, monitor, depth, budget);
              }
              return py::make_tuple(r.k, r.status, r.candidate, r.t);
+           })
+      .def("last_yp",
+           [](const IdaNative& s) {  // y' at the last output of an advance() into rows of accelerations
+             py::array_t<double> yp(s.n());
+             std::copy(s.last_yp(), s.last_yp() + s.n(), yp.mutable_data());
+             return yp;
            })
       .def("state",
            [](const IdaNative& s) {

@@ -269,16 +269,23 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
   return flag;
 }
 
-void IdaNative::emit(double tout, double* T, double* Y, double* YP, long row) {
+void IdaNative::emit(double tout, double* T, double* Y, double* YP, int yp_width, long row) {
   a_.N_VSetArrayPointer(Y + row * n_, yout_);
-  a_.N_VSetArrayPointer(YP + row * n_, ypout_);
-  a_.IDAGetSolution(mem_, tout, yout_, ypout_);
+  if (yp_width == n_) {
+    a_.N_VSetArrayPointer(YP + row * n_, ypout_);
+    a_.IDAGetSolution(mem_, tout, yout_, ypout_);
+  } else {  // ypout_ keeps its own array: the velocities' block of y' into the row
+    a_.IDAGetSolution(mem_, tout, yout_, ypout_);
+    std::copy(ypout_own_ + sys_.layout.iv, ypout_own_ + sys_.layout.iv + yp_width, YP + row * yp_width);
+  }
   T[row] = tout;
 }
 
 IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, double tstop, double* T, double* Y,
-                                      double* YP, long row, bool monitor, double depth, double budget_s) {
+                                      double* YP, int yp_width, long row, bool monitor, double depth, double budget_s) {
   message_.clear();
+  if (yp_width != n_ && yp_width != sys_.model.nv) throw std::invalid_argument("advance: y' rows of n or nv");
+  a_.N_VSetArrayPointer(ypout_own_, ypout_);  // (a whole-row call before may have left it on a row)
   const auto t_start = Clock::now();
   const auto over = [&] { return since(t_start) > budget_s; };
   struct Total {  // profile mode: the wall time of this call, on every way out
@@ -301,7 +308,7 @@ IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, doubl
     const double tout = grid[k];
     if (tn >= tout) {  // the last step passed tout: interpolate (what IDA_NORMAL returns there)
       const auto t_out = o_.profile ? Clock::now() : t_start;
-      emit(tout, T, Y, YP, row);
+      emit(tout, T, Y, YP, yp_width, row);
       steps_since_output_ = 0;
       ++k;
       // another output before IDA's next step: the monitor may defer this one (MinorSign::push)

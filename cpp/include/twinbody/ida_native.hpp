@@ -75,12 +75,17 @@ class IdaNative {
     int candidate;   // the monitor's code (MinorSign::push) when status == kCandidate
     double t;        // IDA's time on return (the failure time when status < 0)
   };
-  // Outputs grid[k], ..., grid[kend - 1] (all <= tstop), written to T[row], Y[row * n], YP[row * n],
-  // row, row + 1, ...; after each output the monitor's push(depth) when monitor is set. Returns
-  // early after budget_s seconds of wall time (kBudget) or at a monitor candidate. Call without
-  // the GIL: nothing here touches Python.
-  Advance advance(const double* grid, int k, int kend, double tstop, double* T, double* Y, double* YP, long row,
-                  bool monitor, double depth, double budget_s);
+  // Outputs grid[k], ..., grid[kend - 1] (all <= tstop), written to T[row], Y[row * n], YP[row *
+  // yp_width], row, row + 1, ...: yp_width n the whole y', or the velocities' block nv alone (the
+  // accelerations, what a run's rows keep: the rest of y' is half an MBD row's bytes, and first
+  // touching them costs more than the interpolation here; last_yp() has the last output's whole
+  // y'); after each output the monitor's push(depth) when monitor is set. Returns early after
+  // budget_s seconds of wall time (kBudget) or at a monitor candidate. Call without the GIL:
+  // nothing here touches Python.
+  Advance advance(const double* grid, int k, int kend, double tstop, double* T, double* Y, double* YP, int yp_width,
+                  long row, bool monitor, double depth, double budget_s);
+  // y' at the last output advance() wrote with yp_width < n (of length n)
+  const double* last_yp() const { return ypout_own_; }
 
   // IDA's current solution y(tn), y'(tn) (after a failure: where IDA stopped)
   void state(double* y, double* yp) const;
@@ -102,7 +107,7 @@ class IdaNative {
   void check(int flag, const char* what);
   void make();     // the SUNDIALS objects (constructor)
   void release();  // free every SUNDIALS object made so far, in reverse order (destructor, failed constructor)
-  void emit(double tout, double* T, double* Y, double* YP, long row);
+  void emit(double tout, double* T, double* Y, double* YP, int yp_width, long row);
   IdaStats raw_stats() const;  // since the last (re)initialization
 
   const sun::Api& a_;

@@ -361,11 +361,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if _resume is not None:
         meta["resumed"] = _resume.note
 
-    rec = RunRecorder(cs, buffers=row_buffers(L), rows=len(grid) + 1,
+    rec = RunRecorder(cs, buffers=row_buffers(L, sys.nv), rows=len(grid) + 1,
                       columns=lambda lo, hi: columns(sys, cs, rec.buf, lo, hi),
                       shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
                       derive=Deriver(system=sys))
-    out = _Rows(rec)
+    out = _Rows(rec, L["iv"], sys.nv)
     if _resume is not None:
         q, v = _resume.q, _resume.v
         a, lam = sys.accelerations(t_start, q, v)
@@ -524,33 +524,37 @@ class _Stepping:
             loose.close()  # its SUNDIALS objects, now (passages may be many)
 
 
-def row_buffers(L: dict) -> dict[str, tuple]:
-    """The RunRecorder buffers of an MBD run of layout L: times, y, y'."""
-    return {"T": (), "Y": (L["n"],), "YP": (L["n"],)}
+def row_buffers(L: dict, nv: int) -> dict[str, tuple]:
+    """The RunRecorder buffers of an MBD run of layout L: times, y, and of y' the accelerations
+    (its velocities' block: the rest of y' is not kept, and would be half an MBD row's bytes, whose
+    first touch costs more per output than the interpolation; rec.last("YP") has the last output's
+    whole y', through _Rows and _Stepping)."""
+    return {"T": (), "Y": (L["n"],), "A": (nv,)}
 
 
 def columns(sys, cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
     """The stored columns (columns.STORED) of buffer rows lo .. hi - 1 of an MBD run."""
     L = sys.layout
-    T, Y, YP = B["T"][lo:hi], B["Y"][lo:hi], B["YP"][lo:hi]
+    T, Y = B["T"][lo:hi], B["Y"][lo:hi]
     zeros = np.zeros(hi - lo)
     return {"t": T, "q": Y[:, L["iq"]:L["iq"] + sys.nq], "v": Y[:, L["iv"]:L["iv"] + sys.nv],
-            "a": YP[:, L["iv"]:L["iv"] + sys.nv], "multipliers": Y[:, L["il"]:L["il"] + sys.nc],
+            "a": B["A"][lo:hi], "multipliers": Y[:, L["il"]:L["il"] + sys.nc],
             "energy/work": Y[:, L["iw"]] if L["iw"] >= 0 else zeros,
             "energy/dissipated": Y[:, L["id"]] if L["id"] >= 0 else zeros, "energy/penalty": zeros,
             **input_columns(cs, B, lo, hi)}
 
 
 class _Rows:
-    """A RunRecorder's buffers T, Y, YP as the integrators write them (ida_backends.Outputs):
-    rows 0 .. count - 1; committed to the recorder as they come."""
+    """A RunRecorder's buffers T, Y and the accelerations (YP: y''s velocities' block) as the
+    integrators write them (ida_backends.Outputs): rows 0 .. count - 1; committed to the recorder
+    as they come."""
 
-    def __init__(self, rec):
-        self.rec = rec
+    def __init__(self, rec, iv: int, nv: int):
+        self.rec, self.iv, self.nv = rec, iv, nv
 
     T = property(lambda self: self.rec.buf["T"])
     Y = property(lambda self: self.rec.buf["Y"])
-    YP = property(lambda self: self.rec.buf["YP"])
+    YP = property(lambda self: self.rec.buf["A"])
 
     @property
     def count(self) -> int:
@@ -564,5 +568,10 @@ class _Rows:
         if self.rec.room() <= 0:
             self.rec.make_room()
         i = self.rec.count
-        self.T[i], self.Y[i], self.YP[i] = t, y, yp
+        self.T[i], self.Y[i], self.YP[i] = t, y, yp[self.iv:self.iv + self.nv]
         self.rec.commit(1)
+        self.take_last_yp(np.array(yp, float))
+
+    def take_last_yp(self, yp) -> None:
+        """The whole y' of the last row (a singular crossing restarts from it)."""
+        self.rec.seed_last({"YP": yp})

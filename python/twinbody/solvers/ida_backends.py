@@ -208,6 +208,8 @@ class NativeIntegrator:
         k1, status, code, t = self._ida.advance(grid, k, kend, float(tstop), out.T, out.Y, out.YP, row,
                                                 bool(monitor), float(depth), BUDGET_SECONDS)
         out.count = row + (k1 - k)
+        if k1 > k and out.YP.shape[1] != self.sys.n:  # rows of accelerations: the last whole y' apart
+            out.take_last_yp(self._ida.last_yp())
         return k1, status, code, (self._failure(status, t) if status < 0 else None)
 
     def step(self, tout: float, tstop: float) -> StepResult:

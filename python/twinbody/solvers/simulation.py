@@ -193,7 +193,7 @@ class Simulation:
         from .ida_backends import Outputs
 
         self._one = Outputs(1, sys.layout["n"])
-        return (ida.row_buffers(sys.layout), lambda cs_, B, lo, hi: ida.columns(sys, cs_, B, lo, hi), None,
+        return (ida.row_buffers(sys.layout, sys.nv), lambda cs_, B, lo, hi: ida.columns(sys, cs_, B, lo, hi), None,
                 Deriver(system=sys))
 
     def _init_ida(self, t, y, yp):
@@ -238,7 +238,8 @@ class Simulation:
     def _record_mbd(self, t, y, yp, i: int | None = None):
         B = self._rec.buf
         i = self._new_row() if i is None else i
-        B["T"][i], B["Y"][i], B["YP"][i] = t, y, yp
+        iv = self._sys.layout["iv"]
+        B["T"][i], B["Y"][i], B["A"][i] = t, y, yp[iv:iv + self._sys.nv]
         self._commit(i)
 
     def _qv(self, i):
