@@ -15,11 +15,16 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   accuracy_check in the same runs: the energies and springs, the FE check's energies and
   reactions, derived for every output and kept by the Result).
 
+``--cold``: instead, the cost per output of a process's first many-outputs run (a fresh process
+each time: two short runs, then the 2-output and the N-output run of the same stretch, one each;
+the median over --repeats processes): the rows' pages are touched for the first time there, as in
+a user's single run, where the table above (one process for every scene) mostly reuses freed ones.
+
 ``--slope``: instead, the MBD runs of ``twinbody bench squeezer-testset`` (GGL, rtol 1e-4 .. 1e-10, over
 the bench's output grid: the coarse grid and the reaction windows), CPU against IDA steps and the
 fitted slope of the work-precision curve.
 
-    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md] [--slope]
+    python benchmarks/overhead.py [--repeats 15] [--scenes squeezer robot ...] [--out overhead.md] [--slope | --cold]
 """
 from __future__ import annotations
 
@@ -132,6 +137,41 @@ def slope(repeats: int) -> list[str]:
     return lines
 
 
+def cold_one(name: str, method: str, n_out: int) -> float:
+    """Seconds per output of this process's first N-output run (--cold)."""
+    dt, stretch = SCENES[name]
+    scene = tb.load_scene(name)
+    opts = dict(dt=dt) if method == "fe" else {}
+    few = np.linspace(0.0, stretch, 2)
+    for _ in range(2):
+        tb.simulate(scene, t_end=stretch, method=method, output_times=few, **opts)
+    a = _cpu(lambda: tb.simulate(scene, t_end=stretch, method=method, output_times=few, **opts))
+    res = []
+    b = _cpu(lambda: res.append(tb.simulate(scene, t_end=stretch, method=method,
+                                            output_times=np.linspace(0.0, stretch, n_out), **opts)))
+    return (b - a) / (len(res[0].t) - 2)
+
+
+def cold(scenes, repeats: int, n_out: int) -> list[str]:
+    import subprocess
+    import sys
+
+    lines = [f"cost per output of a process's first {n_out}-output run [us], median of {repeats} fresh processes", "",
+             "| scene | MBD | FE |", "|---|---|---|"]
+    for name in scenes:
+        row = []
+        for method in ("mbd", "fe"):
+            code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import warnings; "
+                    f"warnings.simplefilter('ignore'); import overhead; "
+                    f"print(overhead.cold_one({name!r}, {method!r}, {n_out}))")
+            out = [float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                        check=True).stdout.split()[-1]) for _ in range(repeats)]
+            row.append(f"{1e6 * statistics.median(out):.2f}")
+        lines.append(f"| {name} | {row[0]} | {row[1]} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
@@ -139,10 +179,17 @@ def main(argv=None):
     ap.add_argument("--outputs", type=int, default=4001, help="N: output times of the many-outputs run")
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown)")
     ap.add_argument("--slope", action="store_true", help="the MBD work-precision curve of the bench instead")
+    ap.add_argument("--cold", action="store_true", help="the cost per output of a fresh process's first run instead")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     if args.slope:
         print("\n".join(slope(args.repeats)))
+        return
+    if args.cold:
+        text = "\n".join(cold(args.scenes, args.repeats, args.outputs))
+        print(text)
+        if args.out:
+            args.out.write_text(text + "\n")
         return
     lines = [f"twinbody {tb.__version__}, core {dict(tb._core.build_info)}; process CPU, medians over "
              f"{args.repeats} calls; {args.outputs} output times", "",
