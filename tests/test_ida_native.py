@@ -445,3 +445,26 @@ def test_rows_of_accelerations_hold_the_bits_of_whole_rows(monkeypatch):
     assert np.array_equal(part._ida.last_yp(), YP1[-1])
     with pytest.raises(ValueError, match="y' rows of n or nv"):
         part._ida.advance(grid, 0, 50, 0.01, T2, Y2, np.empty((50, nv + 1)), 0, False, 0.0, math.inf)
+
+
+def test_deferred_outputs_flushed_at_every_return_see_the_same_passages(monkeypatch):
+    """The native driver returns to Python after each IDA step when its time budget is zero (what a
+    slow stretch does every 50 ms), and within a step after every 32 outputs; outputs the monitor
+    deferred are tested before it returns (MinorSign::flush: their q point into the driver's
+    buffers). The 8-link four-bar chain over 1.5 s (GGL, rtol 1e-7, 30001 outputs: ~65 a step, 2
+    passages) reports the same passages, bit for bit, with the same results, as the run that
+    returns only when its outputs are done. Measured: the flushes certify 2774 outputs against
+    2180 (the outputs they test would otherwise have been skipped): the path is exercised."""
+    from twinbody.scenes import builders
+
+    scene = builders.four_bar_chain(8, t_end=1.5)
+    t = np.linspace(0.0, 1.5, 30001)
+    runs = []
+    for budget in (ida_backends.BUDGET_SECONDS, 0.0):
+        monkeypatch.setattr(ida_backends, "BUDGET_SECONDS", budget)
+        with pytest.warns(tb.SingularPassageWarning, match="passed 2 singular configuration"):
+            runs.append(tb.simulate(scene, rtol=1e-7, output_times=t))
+    a, b = runs
+    assert a.stats["singular_configurations"] == b.stats["singular_configurations"]
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.multipliers, b.multipliers)
+    assert b.stats["singular_monitor_evaluations"][1] > a.stats["singular_monitor_evaluations"][1]
