@@ -48,7 +48,7 @@ TESTSET_BETA = 0.1581077119629904e+02  # IVP test set "andrews", beta(0.03) (tes
 CASES = {
     "squeezer-testset": dict(rtols=[1e-5, 1e-6, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 1e-11],
                              dts=[4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7]),
-    "squeezer": dict(rtols=[1e-6, 1e-7, 1e-8, 1e-9], dts=[]),
+    "squeezer": dict(rtols=[1e-6, 1e-7, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10], dts=[]),
     "robot": dict(rtols=[1e-4, 1e-5, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 3e-11, 1e-11],
                   dts=[7.5e-5, 3.75e-5, 1.875e-5, 9.375e-6]),
 }
