@@ -343,8 +343,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
     grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
     t_start = t0 if _resume is None else _resume.time
-    # a row in memory: t, y, y'; in the file: the stored columns (t, q, v, a, multipliers, 3 energies, inputs)
-    row_bytes = (8 * (1 + 2 * L["n"]) if keep == "memory" else
+    # a row in memory: t, y, the accelerations; in the file: the stored columns (t, q, v, a, multipliers,
+    # 3 energies, inputs)
+    row_bytes = (8 * (1 + L["n"] + sys.nv) if keep == "memory" else
                  8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3 + len(cs.inputs)))
     check_size(cs, "MBD", len(grid) + 1, row_bytes, keep, output, max_output_bytes)
     meta = dict(method="mbd", formulation=formulation, rtol=rtol,
