@@ -51,10 +51,12 @@ class MinorSign {
   // push with defer = false or flush(), which tests the next output against the same reference:
   // certified, the deferred ones between two certified outputs one step apart are skipped (the
   // monitor's resolution there is IDA's step, where the bound holds with room at both ends);
-  // not, every deferred output is pushed as without deferral, in order, then this one (so near a
-  // passage, where the bound fails, every output is evaluated as before and a candidate is found
-  // at the output where push() without deferral finds it). A dense output grid then costs about
-  // one evaluation per IDA step where the minor is far from singular.
+  // not, the last deferred output the bound still certifies is found by bisection (those before
+  // it are skipped, as between two certified outputs), and from the next one on every output is
+  // pushed as without deferral, in order (so near a passage, where the bound fails, every output
+  // is evaluated as before, and a candidate is found at an output where push() without deferral
+  // finds it). A dense output grid then costs about one evaluation per IDA step where the minor
+  // is far from singular.
   int push(double t, const double* q, double depth, bool defer = false);
   int flush(double depth);  // the deferred outputs tested now (the driver, before it returns)
   long exact_evaluations() const { return exact_; }
