@@ -453,8 +453,9 @@ def test_deferred_outputs_flushed_at_every_return_see_the_same_passages(monkeypa
     deferred are tested before it returns (MinorSign::flush: their q point into the driver's
     buffers). The 8-link four-bar chain over 1.5 s (GGL, rtol 1e-7, 30001 outputs: ~65 a step, 2
     passages) reports the same passages, bit for bit, with the same results, as the run that
-    returns only when its outputs are done. Measured: the flushes certify 2774 outputs against
-    2180 (the outputs they test would otherwise have been skipped): the path is exercised."""
+    returns only when its outputs are done. That the flushes happen: each one tests an output the
+    undisturbed run skips, and with ~65 outputs a step there is one at every 32nd output of a step
+    (~465 steps here), so the zero-budget run certifies more outputs; measured 2774 against 2180."""
     from twinbody.scenes import builders
 
     scene = builders.four_bar_chain(8, t_end=1.5)

@@ -209,6 +209,15 @@ struct Loader {
                                a.libdir + " does not fit the native driver: " + problem);
   }
 
+  // The word of a SUNDIALS object ({content, [python], ops, sunctx}) that points at its operations
+  // table, known by the table's first entry (its get-type/get-id function); -1: not found.
+  static int ops_word(void* object, SUNContext ctx, void* first_op) {
+    void** words = static_cast<void**>(object);
+    for (int w = 1; w < 4; ++w)
+      if (words[w] && words[w] != static_cast<void*>(ctx) && static_cast<void**>(words[w])[0] == first_op) return w;
+    return -1;
+  }
+
   // The SUNLinearSolver ops slots, read off SUNDIALS' own dense solver, and the dense matrix's zero slot.
   std::string probe_slots(SUNContext ctx) {
     N_Vector y = a.N_VNew_Serial(2, ctx);
@@ -225,9 +234,7 @@ struct Loader {
       void* fr = sym(4, "SUNLinSolFree_Dense");
       LinSolSlots s;
       void** words = reinterpret_cast<void**>(LS);
-      for (int w = 1; w < 4 && s.ops_word < 0; ++w)  // the word after content that points at the table
-        if (words[w] && words[w] != static_cast<void*>(ctx) && static_cast<void**>(words[w])[0] == gettype)
-          s.ops_word = w;
+      s.ops_word = ops_word(LS, ctx, gettype);
       void** ops = s.ops_word > 0 ? static_cast<void**>(words[s.ops_word]) : nullptr;
       for (int i = 1; ops && i < 20; ++i) {
         if (ops[i] == setup) s.setup = i;
@@ -257,10 +264,7 @@ struct Loader {
     if (y && a.N_VEnableLinearCombination_Serial) {  // optional: without it IDA's own operations
       void* getid = sym(1, "N_VGetVectorID_Serial", false);
       void* lincomb = sym(1, "N_VLinearCombination_Serial", false);
-      void** words = reinterpret_cast<void**>(y);
-      int word = -1;
-      for (int w = 1; w < 4 && word < 0 && getid; ++w)
-        if (words[w] && words[w] != static_cast<void*>(ctx) && static_cast<void**>(words[w])[0] == getid) word = w;
+      const int word = getid ? ops_word(y, ctx, getid) : -1;
       if (word > 0 && lincomb && a.N_VEnableLinearCombination_Serial(y, 1) == 0) {
         void** ops = nv_ops(y, word);
         for (int i = 1; i < 64; ++i)
