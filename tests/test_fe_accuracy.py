@@ -49,15 +49,27 @@ def test_a_step_longer_than_the_run_is_refused():
         tb.simulate("pendulum", method="fe", dt=1e-3, t_end=0.2, accuracy="loose")
 
 
-@pytest.mark.parametrize("shape", [(400, 10, 2), (400, 3, 3), (5, 2, 1), (6, 0, 3), (0, 4, 3)])
-def test_largest_reaction_norm_is_numpys(shape):
-    """The check's largest joint reaction (explicit_checks._largest_norm) is np.max of np.linalg.norm over
-    the last axis, bit for bit (the squares summed in the same order; sqrt is monotonic and
-    correctly rounded, so the root of the largest square is the largest root), 0 without joints,
-    NaN when a reaction is NaN: magnitudes over 16 decades."""
-    rng = np.random.default_rng(7)
-    x = rng.standard_normal(shape) * 10.0 ** rng.integers(-8, 8, shape)
-    assert explicit_checks._largest_norm(x) == float(np.max(np.linalg.norm(x, axis=-1), initial=0.0))
-    if x.size:
-        x.flat[x.size // 2] = np.nan
-        assert math.isnan(explicit_checks._largest_norm(x))
+@pytest.mark.parametrize("name, dt, t_end", [("squeezer", 4e-6, 0.01), ("slider-crank", 1e-4, 0.2),
+                                             ("robot", 3.75e-5, 0.1), ("bricard", 1e-4, 0.1)])
+def test_check_maxima_are_those_of_the_result_columns(name, dt, t_end):
+    """The check's energy scale and penalty share (explicit_checks.EnergyMaxima: the stepper's own
+    energies and largest joint reaction at each row, kept while recording) against the same maxima
+    taken over the Result's derived columns (max |K|, max |V - V0|, max |W|, max D, the largest
+    |reaction_force| times the length scale): the same quantities evaluated in another order, so
+    equal to rounding: within 64 eps of the sum of the terms' magnitudes (measured: equal, or 1 ulp
+    apart). Planar point joints (the fast kernel), a prismatic joint and a motion (the generic rows;
+    the motion's force is no reaction), spatial joints; row block by row block (a progress callback:
+    a C++ call per 1 % of the run)."""
+    ts = np.linspace(0.0, t_end, 301)
+    calls = []
+    r = tb.simulate(name, method="fe", dt=dt, t_end=t_end, output_times=ts, progress=calls.append)
+    assert len(calls) > 50
+    E, L = r.energy, explicit_checks.length_scale(tb.model.compile_scene(tb.load_scene(name)))
+    F = np.asarray(r.reaction_force)
+    terms = [np.abs(E.kinetic).max(), np.abs(E.potential - E.potential[0]).max(), np.abs(E.work).max(),
+             np.abs(E.dissipated).max(), L * np.sqrt(np.sum(F * F, axis=-1)).max()]
+    scale = sum(terms)
+    big = sum(np.abs(x).max() for x in (E.kinetic, E.potential, E.work, E.dissipated)) + terms[-1]
+    share = E.penalty.max() / scale
+    assert scale > 0 and terms[-1] > 0 and share > 0
+    assert abs(r.stats["penalty_energy_share"] - share) <= 64 * np.finfo(float).eps * big / scale * share

@@ -412,8 +412,11 @@ def test_rows_of_accelerations_hold_the_bits_of_whole_rows(monkeypatch):
     """A run's rows keep of y' only the accelerations (ida.row_buffers: the rest of y' was half an
     MBD row's bytes): the native driver writing rows of nv accelerations gives the y rows and the
     velocities' block of the y' rows it writes whole, bit for bit, and last_yp() is the whole y' of
-    the last output (what a singular crossing restarts the loose integrator from). Two integrators
-    of the squeezer's run, the same start, 50 outputs over 0.01 s."""
+    the last output (what a singular crossing restarts the loose integrator from). An output with
+    another one before IDA's next step interpolates that block alone (IdaNative::emit); the last
+    output before a step, or before a return, the whole y'. Integrators of the squeezer's run from
+    the same start, 2000 outputs over 0.01 s (~7 an IDA step): in one call, and returning after
+    every IDA step and every 32 outputs (a zero time budget), last_yp() checked at each return."""
     import math
 
     made = {}
@@ -433,18 +436,31 @@ def test_rows_of_accelerations_hold_the_bits_of_whole_rows(monkeypatch):
     sys, kw = made["make"]
     t0, y0, yp0 = made["init"]
     n, nv, iv = sys.n, sys.nv, sys.layout["iv"]
-    grid = np.linspace(t0, 0.01, 51)[1:]  # (the start is a run's first row, from Python)
-    whole, part = (ida_backends.NativeIntegrator(sys, **kw) for _ in range(2))
-    T1, Y1, YP1 = np.empty(50), np.empty((50, n)), np.empty((50, n))
-    T2, Y2, A2 = np.empty(50), np.empty((50, n)), np.empty((50, nv))
+    N = 2000
+    grid = np.linspace(t0, 0.01, N + 1)[1:]  # (the start is a run's first row, from Python)
+    whole, part, returning = (ida_backends.NativeIntegrator(sys, **kw) for _ in range(3))
+    T1, Y1, YP1 = np.empty(N), np.empty((N, n)), np.empty((N, n))
+    T2, Y2, A2 = np.empty(N), np.empty((N, n)), np.empty((N, nv))
     for it, (T, Y, YP) in ((whole, (T1, Y1, YP1)), (part, (T2, Y2, A2))):
         it.init(t0, y0, yp0)
-        assert it._ida.advance(grid, 0, 50, 0.01, T, Y, YP, 0, False, 0.0, math.inf)[:2] == (50, 0)
+        assert it._ida.advance(grid, 0, N, 0.01, T, Y, YP, 0, False, 0.0, math.inf)[:2] == (N, 0)
+    assert whole._ida.stats()["ida_steps"] < N / 5  # most outputs have another one before the next step
     assert np.array_equal(T1, T2) and np.array_equal(Y1, Y2)
     assert np.array_equal(A2, YP1[:, iv:iv + nv])
     assert np.array_equal(part._ida.last_yp(), YP1[-1])
+    T3, Y3, A3 = np.empty(N), np.empty((N, n)), np.empty((N, nv))
+    returning.init(t0, y0, yp0)
+    k = calls = within = 0
+    while k < N:
+        k1, status, _, t = returning._ida.advance(grid, k, N, 0.01, T3, Y3, A3, k, False, 0.0, 0.0)
+        calls += 1
+        if k1 > k:
+            within += k1 < N and grid[k1] <= t  # returned between two outputs of one step
+            assert np.array_equal(returning._ida.last_yp(), YP1[k1 - 1]), k1
+        k = k1
+    assert within > 10 and np.array_equal(Y3, Y1) and np.array_equal(A3, A2)
     with pytest.raises(ValueError, match="y' rows of n or nv"):
-        part._ida.advance(grid, 0, 50, 0.01, T2, Y2, np.empty((50, nv + 1)), 0, False, 0.0, math.inf)
+        part._ida.advance(grid, 0, N, 0.01, T2, Y2, np.empty((N, nv + 1)), 0, False, 0.0, math.inf)
 
 
 def test_deferred_outputs_flushed_at_every_return_see_the_same_passages(monkeypatch):

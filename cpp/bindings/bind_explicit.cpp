@@ -24,8 +24,10 @@ struct ExplicitSystem {
   Model model;
   Data data;  // for the set-up kernels (linearization, effective masses)
   std::unique_ptr<ExplicitStepper> stepper;  // of the model's body kind
+  std::vector<int> sep_rows;  // ExRows::nt: each joint's translational rows
   explicit ExplicitSystem(const Model& m)
-      : model(m.ready("ExplicitSystem")), data(model), stepper(make_explicit_stepper(model)) {}
+      : model(m.ready("ExplicitSystem")), data(model), stepper(make_explicit_stepper(model)),
+        sep_rows(translational_rows(model)) {}
 
   void need(const py::array& a, py::ssize_t n, const char* what) const {
     if (a.ndim() != 1 || a.shape(0) != n)
@@ -56,13 +58,13 @@ struct ExplicitSystem {
     need2(A, k, model.nv, "a");
     need2(L, k, model.nc, "lam");
     need2(E, k, model.nc, "e");
-    need2(T, k, 5, "totals");
+    need2(T, k, kTotalsWidth, "totals");
     if (S.ndim() != 2 || S.shape(1) > static_cast<py::ssize_t>(model.joints.size()))
       throw std::invalid_argument("sep must be a 2-D array of at most nj = " + std::to_string(model.joints.size()) +
                                   " columns");
     need2(S, k, S.shape(1), "sep");
     const auto p = [](OutArr& x) { return static_cast<double*>(x.mutable_data()); };
-    return {p(Q), p(V), p(A), p(L), p(E), p(T), p(S), static_cast<int>(S.shape(1))};
+    return {p(Q), p(V), p(A), p(L), p(E), p(T), p(S), static_cast<int>(S.shape(1)), sep_rows.data()};
   }
 };
 
@@ -73,6 +75,7 @@ py::dict totals(const ExTotals& t) {
   d["penalty_energy"] = t.penalty_energy;
   d["kinetic"] = t.kinetic;
   d["potential"] = t.potential;
+  d["reaction"] = t.reaction;
   return d;
 }
 
@@ -85,6 +88,7 @@ py::tuple triplets(const Triplets& T, int n) {
 }  // namespace
 
 void bind_explicit(py::module_& m) {
+  m.attr("FE_TOTALS_WIDTH") = kTotalsWidth;  // the totals row's width (explicit_run.hpp)
   py::class_<ExplicitSystem>(m, "ExplicitSystem")
       .def(py::init<const Model&>(), py::arg("model"))
       .def_property_readonly("nq", [](const ExplicitSystem& s) { return s.model.nq; })

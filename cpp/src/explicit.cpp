@@ -138,6 +138,7 @@ void penalty3(const ExJoint3& J, ExBody3* B, ExFlags& fl, double* lam, double* e
     F[i] = Fp[i] + Fa[i];
     Fd[i] = Fpd[i] + Fad[i];
   }
+  if constexpr (kRecord) fl.reaction(J.j, F[0] * F[0] + F[1] * F[1] + F[2] * F[2]);
   double m1[3] = {0, 0, 0}, md1[3] = {0, 0, 0};
   if (!J.z1) {
     cross(P1, F, m1);
@@ -232,6 +233,7 @@ void FeStepper<Kind>::eval_forces(double t, double* lam, double* e, ExTotals* to
   for (int i = 0; i < nb1; ++i) Kind::clear(B[i]);
   double vpen = 0.0;
   ExFlags fl{eps2_, max_sep2_, max_ang2_};
+  if constexpr (kRecord) fl.nj = m_.scene_joints();
   for (const Joint& J : fast_) Kind::template penalty<kRecord>(J, B, fl, lam, e, vpen);
   if (!generic_.empty()) {
     double vg = 0.0;
@@ -281,6 +283,7 @@ void FeStepper<Kind>::eval_forces(double t, double* lam, double* e, ExTotals* to
     tot->potential = V + Vg;
     tot->gravity = Vg;
     tot->penalty_energy = vpen;
+    tot->reaction = std::sqrt(fl.react2);
   }
 }
 
@@ -305,6 +308,7 @@ void FeStepper<Kind>::eval_generic(double t, double* lam, double* e, double& vpe
     double et2 = 0.0, er2 = 0.0;
     for (int r = 0; r < def.rows; ++r) (r < nt ? et2 : er2) += ee[r] * ee[r];
     fl.check(j, et2, er2);
+    const int kr = def.body[1] != kGround ? 1 : 0;  // the body the reaction is reported on (outputs.cpp)
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
       const JointBlock& G = ev.G[k];
@@ -314,6 +318,7 @@ void FeStepper<Kind>::eval_generic(double t, double* lam, double* e, double& vpe
           f[c] -= G(r, c) * l[r];
           fd[c] -= G(r, c) * ld[r];
         }
+      if (record && k == kr) fl.reaction(j, fe::dot<Kind::kDim>(f, f));  // (the leading kDim: the force)
       Kind::add_generalized(b_[def.body[k]], d_, def.body[k], f, fd);
     }
     if (record)

@@ -19,6 +19,14 @@ namespace {
 
 const Api* lib = nullptr;  // the process' loaded SUNDIALS (one per process: sundials_api.cpp)
 
+// lincomb_range: this thread's restricted target (z null: none)
+struct Range {
+  N_Vector z = nullptr;
+  int lo = 0, hi = 0;
+  double* out = nullptr;
+};
+thread_local Range range;
+
 template <int K>
 void one_pass(int n, const double* c, const double* const* x, double* __restrict z) {
   const double* __restrict xs[K];
@@ -33,20 +41,26 @@ void one_pass(int n, const double* c, const double* const* x, double* __restrict
 
 SUNErrCode lincomb(int nvec, sunrealtype* c, N_Vector* X, N_Vector z) {
   constexpr int kMax = 8;  // IDA's history: at most its maximum order + 1 = 6 vectors
-  const int n = lib->N_VGetLength(z);
+  int n = lib->N_VGetLength(z);
   double* zd = lib->N_VGetArrayPointer(z);
+  int lo = 0;
+  if (z == range.z) {  // elements lo .. hi - 1 alone, into range.out (apart from every x)
+    lo = range.lo;
+    n = range.hi - range.lo;
+    zd = range.out;
+  }
   const double* x[kMax];
   bool alias = nvec < 1 || nvec > kMax;
   for (int i = 0; i < nvec && !alias; ++i) {
-    x[i] = lib->N_VGetArrayPointer(X[i]);
+    x[i] = lib->N_VGetArrayPointer(X[i]) + lo;
     alias = X[i] == z;  // (IDAGetSolution's never is one of them)
   }
   if (alias) {  // pass by pass, as SUNDIALS' fallback (element by element the same when z = X[0])
     if (nvec < 1) return 0;
-    const double* x0 = lib->N_VGetArrayPointer(X[0]);
+    const double* x0 = lib->N_VGetArrayPointer(X[0]) + lo;
     for (int j = 0; j < n; ++j) zd[j] = c[0] * x0[j];
     for (int i = 1; i < nvec; ++i) {
-      const double* xi = lib->N_VGetArrayPointer(X[i]);
+      const double* xi = lib->N_VGetArrayPointer(X[i]) + lo;
       for (int j = 0; j < n; ++j) zd[j] += c[i] * xi[j];
     }
     return 0;
@@ -66,11 +80,14 @@ SUNErrCode lincomb(int nvec, sunrealtype* c, N_Vector* X, N_Vector z) {
 
 }  // namespace
 
-void use_lincomb(const Api& a, N_Vector v) {
-  if (a.nv_lincomb_slot < 0 || !v) return;
+bool use_lincomb(const Api& a, N_Vector v) {
+  if (a.nv_lincomb_slot < 0 || !v) return false;
   lib = &a;
   nv_ops(v, a.nv_ops_word)[a.nv_lincomb_slot] = reinterpret_cast<void*>(&lincomb);
+  return true;
 }
+
+void lincomb_range(N_Vector z, int lo, int hi, double* out) { range = Range{z, lo, hi, out}; }
 
 }  // namespace sun
 }  // namespace twinbody

@@ -59,7 +59,7 @@ void IdaNative::make() {
   if (!yy_ || !yp_ || !atol_ || !id_ || !yout_ || !ypout_) throw std::runtime_error("N_VNew_Serial failed");
   if (o_.one_pass_outputs) {  // the outputs' interpolation in one pass (ida_lincomb.cpp); IDA's own vectors keep theirs
     sun::use_lincomb(a_, yout_);
-    sun::use_lincomb(a_, ypout_);
+    part_yp_ = sun::use_lincomb(a_, ypout_);
   }
   yout_own_ = a_.N_VGetArrayPointer(yout_);
   ypout_own_ = a_.N_VGetArrayPointer(ypout_);
@@ -269,16 +269,30 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
   return flag;
 }
 
-void IdaNative::emit(double tout, double* T, double* Y, double* YP, int yp_width, long row) {
+void IdaNative::emit(double tout, double* T, double* Y, double* YP, int yp_width, long row, bool more) {
   a_.N_VSetArrayPointer(Y + row * n_, yout_);
   if (yp_width == n_) {
     a_.N_VSetArrayPointer(YP + row * n_, ypout_);
     a_.IDAGetSolution(mem_, tout, yout_, ypout_);
-  } else {  // ypout_ keeps its own array: the velocities' block of y' into the row
+  } else if (more && part_yp_) {  // the velocities' block of y' alone, into the row (ida_lincomb.cpp)
+    const int iv = sys_.layout.iv;
+    sun::lincomb_range(ypout_, iv, iv + yp_width, YP + row * yp_width);
+    a_.IDAGetSolution(mem_, tout, yout_, ypout_);
+    sun::lincomb_range(nullptr, 0, 0, nullptr);
+    yp_part_t_ = tout;
+  } else {  // ypout_ keeps its own array: the whole y' (last_yp), its velocities' block into the row
     a_.IDAGetSolution(mem_, tout, yout_, ypout_);
     std::copy(ypout_own_ + sys_.layout.iv, ypout_own_ + sys_.layout.iv + yp_width, YP + row * yp_width);
+    yp_part_t_ = std::numeric_limits<double>::quiet_NaN();
   }
   T[row] = tout;
+}
+
+void IdaNative::whole_last_yp() {
+  if (yp_part_t_ != yp_part_t_) return;  // (NaN: last_yp is whole)
+  a_.N_VSetArrayPointer(yout_own_, yout_);  // (y again, into the driver's own array)
+  a_.IDAGetSolution(mem_, yp_part_t_, yout_, ypout_);
+  yp_part_t_ = std::numeric_limits<double>::quiet_NaN();
 }
 
 IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, double tstop, double* T, double* Y,
@@ -308,19 +322,24 @@ IdaNative::Advance IdaNative::advance(const double* grid, int k, int kend, doubl
     const double tout = grid[k];
     if (tn >= tout) {  // the last step passed tout: interpolate (what IDA_NORMAL returns there)
       const auto t_out = o_.profile ? Clock::now() : t_start;
-      emit(tout, T, Y, YP, yp_width, row);
+      // another output before IDA's next step: this one's y' may be partial (emit), the monitor
+      // may defer it (MinorSign::push)
+      const bool more = k + 1 < kend && grid[k + 1] <= tn;
+      emit(tout, T, Y, YP, yp_width, row, more);
       steps_since_output_ = 0;
       ++k;
-      // another output before IDA's next step: the monitor may defer this one (MinorSign::push)
-      const bool defer = k < kend && grid[k] <= tn;
-      const int code = minor ? minor->push(tout, Y + row * n_ + iq, depth, defer) : 0;
+      const int code = minor ? minor->push(tout, Y + row * n_ + iq, depth, more) : 0;
       if (o_.profile) {
         prof_.outputs += since(t_out);
         ++prof_.output_calls;
       }
-      if (code) return {k, kCandidate, code, tn};
+      if (code) {
+        whole_last_yp();
+        return {k, kCandidate, code, tn};
+      }
       ++row;
       if ((++outputs & 31) == 0 && over()) {
+        whole_last_yp();
         const int late = minor ? minor->flush(depth) : 0;  // its deferred outputs point into Y
         return {k, late ? kCandidate : kBudget, late, tn};
       }

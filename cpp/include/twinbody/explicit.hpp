@@ -28,6 +28,9 @@ enum class ExStatus : int { Ok = 0, Separation = 1, Energy = 2, NotFinite = 3, D
 // What an output row holds besides q, v, a, lambda, e.
 struct ExTotals {
   double work = 0, dissipated = 0, penalty_energy = 0, kinetic = 0, potential = 0;
+  // the largest joint reaction |F| (over the scene's joints, F the translational force of a
+  // joint's penalty on its body, reaction_force's norm): for the accuracy check's energy scale
+  double reaction = 0;
   // for the instability checks only: the shadow kinetic energy 1/2 v_{n-1/2} . M v_{n+1/2}
   // (= K(v_n) - dt^2/8 a_n . M a_n; with it K + V is exactly conserved by the scheme for linear
   // springs, also near the stability limit where K(v_n) + V swings by 1 / (1 - (omega dt / 2)^2)),

@@ -113,12 +113,19 @@ struct ExFlags {
   double eps2, lim2, ang2;
   int flag = -1;
   double flag_val = 0.0;
+  // record mode: the largest |F|^2 of the scene's joints j < nj, F the translational force of a
+  // joint's penalty on its body (the Result's reaction_force; NaN kept once seen, as np.max)
+  int nj = 0;
+  double react2 = 0.0;
   void check(int j, double et2, double er2) {
     if (!(et2 <= lim2) || !(er2 <= ang2)) {
       const double v = std::max(et2 / lim2, er2 / ang2);
       if (!(v <= flag_val)) flag_val = v;
       flag = j;
     }
+  }
+  void reaction(int j, double f2) {
+    if (j < nj && (f2 > react2 || f2 != f2)) react2 = f2;
   }
 };
 
@@ -304,6 +311,7 @@ struct PlanarKind {
       e[p.row] = ex;
       e[p.row + 1] = ey;
       vpen += penalty::energy(p.kp, e2);
+      fl.reaction(p.j, lx * lx + ly * ly);
     }
   }
   static void set_gains(Joint& p, const double* kp, const double* cp, int) {

@@ -3,18 +3,25 @@
 // Python (solvers/explicit.py) drives it chunk by chunk (Ctrl-C, streaming, progress between
 // calls) and builds the Result.
 #pragma once
+#include <vector>
+
 #include "explicit.hpp"
 
 namespace twinbody {
 
-// Where the rows go: row i of each (row-major, C-contiguous) array. tot: 5 per row (work,
-// dissipated, penalty energy, kinetic, potential); sep: nsep per row, the translational penalty
+// Where the rows go: row i of each (row-major, C-contiguous) array. tot: kTotalsWidth per row
+// (work, dissipated, penalty energy, kinetic, potential, the largest joint reaction |F|); sep: nsep per row, the translational penalty
 // deflection |e_t| of joints 0 .. nsep - 1 (the Euclidean norm of each joint's leading
 // non-rotational rows of e, summed left to right).
+constexpr int kTotalsWidth = 6;
 struct ExRows {
   double *q = nullptr, *v = nullptr, *a = nullptr, *lam = nullptr, *e = nullptr, *tot = nullptr, *sep = nullptr;
   int nsep = 0;
+  const int* nt = nullptr;  // each joint's leading non-rotational rows (translational_rows)
 };
+
+// Per joint of m: its rows less its type's rotational rows (ExRows::nt).
+std::vector<int> translational_rows(const Model& m);
 
 // Row i := the stepper's state now (ExplicitStepper::record, the totals, the deflections).
 ExTotals record_row(ExplicitStepper& s, const ExRows& out, long i);

@@ -11,6 +11,7 @@
 // output as IDA_NORMAL's per-call count does.
 #pragma once
 #include <chrono>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -107,7 +108,8 @@ class IdaNative {
   void check(int flag, const char* what);
   void make();     // the SUNDIALS objects (constructor)
   void release();  // free every SUNDIALS object made so far, in reverse order (destructor, failed constructor)
-  void emit(double tout, double* T, double* Y, double* YP, int yp_width, long row);
+  // output row := y(tout), y'(tout) (more: another output follows before IDA's next step)
+  void emit(double tout, double* T, double* Y, double* YP, int yp_width, long row, bool more);
   IdaStats raw_stats() const;  // since the last (re)initialization
 
   const sun::Api& a_;
@@ -134,6 +136,12 @@ class IdaNative {
   sun::SUNContext ctx_ = nullptr;
   sun::N_Vector yy_ = nullptr, yp_ = nullptr, atol_ = nullptr, id_ = nullptr, yout_ = nullptr, ypout_ = nullptr;
   double *yout_own_ = nullptr, *ypout_own_ = nullptr;
+  // rows of accelerations: an output with another one before IDA's next step interpolates the
+  // velocities' block of y' alone (part_yp_: the one-pass combination is installed); yp_part_t_
+  // its time while last_yp() is not whole yet (whole_last_yp() on the ways out after it), else NaN
+  bool part_yp_ = false;
+  double yp_part_t_ = std::numeric_limits<double>::quiet_NaN();
+  void whole_last_yp();
   sun::SUNMatrix J_ = nullptr;
   sun::SUNLinearSolver LS_ = nullptr;
   void* mem_ = nullptr;

@@ -128,7 +128,11 @@ struct Api {
 // z = c[0] X[0] + ... + c[nvec - 1] X[nvec - 1] in one pass, element by element the operations of
 // SUNDIALS' own N_VLinearCombination (a scale, then one axpy per vector): the same bits
 // (ida_lincomb.cpp, compiled without contraction); installed on the native driver's output vectors
-void use_lincomb(const Api& a, N_Vector v);
+// (false: the library has no such slot, v keeps SUNDIALS' own)
+bool use_lincomb(const Api& a, N_Vector v);
+// On this thread, until the next call: a linear combination into z (a vector use_lincomb set up)
+// forms its elements lo .. hi - 1 alone, the same bits, into out[0 .. hi - lo - 1]; z null: none
+void lincomb_range(N_Vector z, int lo, int hi, double* out);
 
 // The loaded API (loads once; later calls return the same). libdir: where to look when no copy is
 // mapped yet (scikit-sundae's scikit_sundae.libs). Throws std::runtime_error with the reason.

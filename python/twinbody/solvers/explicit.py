@@ -92,7 +92,7 @@ from .assembly import assemble, judge
 from .constraints import length_scale
 from . import penalty
 from .penalty import PenaltyPlan, plan_penalties
-from .explicit_checks import Deflections, accuracy_check, failure_message
+from .explicit_checks import Deflections, EnergyMaxima, accuracy_check, failure_message
 
 DEFAULT_DAMPING_RATIO = 0.1
 DEFAULT_SAFETY = 0.9
@@ -260,21 +260,22 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                 velocity="full-step v_n = (v_{n-1/2} + v_{n+1/2})/2; penalty damping uses v_{n-1/2}",
                 output_times="nearest step times (at most dt/2 from the requested ones)")
     groups = penalty.row_groups(sys)
-    defl = Deflections(cs, groups, length_scale(cs))
+    defl, energies = Deflections(cs, groups, length_scale(cs)), EnergyMaxima()
     nj = len(cs.joint_names)
 
     rec = RunRecorder(cs, buffers=row_buffers(sys, nj), rows=n_out,
                       columns=lambda lo, hi: columns(cs, rec.buf, lo, hi),
                       shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
                       output=output, flush_seconds=flush_seconds, keep=keep,
-                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state()]), derive=Deriver(system=derive_system(cs)),
+                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state(), energies.state()]), derive=Deriver(system=derive_system(cs)),
                       model_options=dict(startup_ramp=smoothing, spring_ramp=smoothing, ramp_shape=smoothing_shape))
     B = rec.buf
 
     def recorded(c0: int, c1: int, times: np.ndarray) -> None:
-        """Rows c0 .. c1 - 1 of the buffers were stepped to: their times, deflection maxima."""
+        """Rows c0 .. c1 - 1 of the buffers were stepped to: their times, the check's maxima."""
         B["t"][c0:c1] = times
         defl.update(B["sep"][c0:c1], B["e"][c0:c1])
+        energies.update(B["tot"][c0:c1])
         rec.commit(c1 - c0)
 
     rows_iter = _step_rows(grid, t0, h, bps)
@@ -284,14 +285,14 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
         recorded(0, 1, first_times[:1])
         pending = [(first_steps[1:], first_times[1:], int(first_steps[0]))]
     else:
-        pending = _resume.skip(sys, defl, first_steps, first_times, rows_iter)
+        pending = _resume.skip(sys, (defl, energies), first_steps, first_times, rows_iter)
         rec.seed_last({"t": _resume.time})
     # steps per C++ call: with a progress callback 1 % of the run (the same calls on every machine),
     # else a call returns after CALL_SECONDS or a streamed file's flush interval (Ctrl-C and
     # streaming are served between calls)
     per_call = max(1, n_total // 100) if progress else n_total + 1
     stepping = _Stepping(sys, rec, recorded, _chunks(pending, rows_iter), per_call, n_total)
-    interrupted = run(rec, stepping, progress, snapshot_size=len(sys.snapshot()) + defl.size,
+    interrupted = run(rec, stepping, progress, snapshot_size=len(sys.snapshot()) + defl.size + energies.size,
                       copy_from=None if _resume is None else _resume.store)  # the file before the first step
     failed = sys.status != 0
     stats = dict(steps=int(sys.steps), cpu_time=time.process_time() - cpu0,
@@ -315,7 +316,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
 
     res = finish(rec, stats, meta, method="FE", t_last=t_last, interrupted=interrupted,
                  failure=failure if failed else None,
-                 check=functools.partial(accuracy_check, cs=cs, defl=defl, mode=accuracy, dt=h))
+                 check=functools.partial(accuracy_check, cs=cs, defl=defl, energies=energies, mode=accuracy, dt=h))
     S.release()  # (a run that raised keeps its stepper: the next run makes a new one)
     return res
 
@@ -359,7 +360,7 @@ def row_buffers(sys, nj: int) -> dict[str, tuple]:
     """The RunRecorder buffers of an FE run (the rows stepper.run writes, their times, the joints'
     penalty deflections) of a stepper ``sys`` with nj joints."""
     nq, nv, nc = sys.nq, sys.nv, sys.nc
-    return {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,), "tot": (5,), "sep": (nj,)}
+    return {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,), "tot": (_core.FE_TOTALS_WIDTH,), "sep": (nj,)}
 
 
 def rows_at(B: dict, i: int) -> tuple:

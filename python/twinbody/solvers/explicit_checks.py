@@ -1,7 +1,7 @@
 """What the FE path checks and how it reports: the message of a run the stepper stopped
 (failure_message: the reason by the stepper's status, the critical step, what to try) and the
 a-posteriori accuracy check of every run (accuracy_check: joint deflections and penalty energy,
-from the deflections' maxima kept along the run by :class:`Deflections`)."""
+from the maxima kept along the run by :class:`Deflections` and :class:`EnergyMaxima`)."""
 from __future__ import annotations
 
 import math
@@ -80,32 +80,20 @@ PENALTY_WARN = 1e-3      # largest penalty energy / energy scale: an AccuracyWar
 PENALTY_RAISE = 1e-2     # ... a SolverError
 
 
-def accuracy_check(res: Result, cs: CompiledScene, defl: "Deflections", mode: str, dt: float) -> str:
+def accuracy_check(res: Result, cs: CompiledScene, defl: "Deflections", energies: "EnergyMaxima", mode: str,
+                   dt: float) -> str:
     """stats["max_deflection_ratio"] (the largest penalty deflection of any joint over the run over
     the scene's length scale; rotational rows: their deflection in rad), stats["penalty_energy_share"]
     (the largest penalty energy over the energy scale max K + max|V - V0| + max|W| + max D +
     L x the largest joint reaction); an AccuracyWarning above DEFLECTION_WARN / PENALTY_WARN, the message of a SolverError
-    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). ``defl``: the deflections' maxima over
-    the run (Deflections); the energies and reactions are read block by block (Result.row_blocks)."""
+    above DEFLECTION_RAISE / PENALTY_RAISE (mode "raise"). ``defl``, ``energies``: the maxima over
+    the run (Deflections, EnergyMaxima: the stepper's own energies and reactions at every output
+    row, kept as the rows are recorded, so the check derives no column)."""
     L = length_scale(cs)
     d_max, j, k = max(defl.d_max, 0.0), defl.joint, defl.row
-    E = res.derived("energy", "reactions").energy
-    V0 = E.potential[0]
-    kmax = vmax = wmax = dmax = rmax = 0.0
-    pmax, kp = -math.inf, 0
-    for lo, hi in res.row_blocks():  # maxima block by block (NaN propagates, as np.max over the run)
-        kmax = float(np.maximum(kmax, np.abs(E.kinetic[lo:hi]).max()))
-        vmax = float(np.maximum(vmax, np.abs(E.potential[lo:hi] - V0).max()))
-        wmax = float(np.maximum(wmax, np.abs(E.work[lo:hi]).max()))
-        dmax = float(np.maximum(dmax, np.abs(E.dissipated[lo:hi]).max()))
-        rmax = float(np.maximum(rmax, _largest_norm(res.reaction_force[lo:hi])))
-        pen = E.penalty[lo:hi]
-        i = int(np.argmax(pen))
-        if pen[i] > pmax or (pen[i] != pen[i] and pmax == pmax):  # the first largest (or NaN), as np.argmax
-            pmax, kp = float(pen[i]), lo + i
-    loads = L * rmax
-    scale = kmax + vmax + wmax + dmax + loads
-    share = float(pmax / scale) if scale > 0 else 0.0
+    E = energies
+    scale = E.kinetic + E.potential + E.work + E.dissipated + L * E.reaction
+    share = float(E.penalty / scale) if scale > 0 else 0.0
     res.stats.update(max_deflection_ratio=d_max, penalty_energy_share=share)
     if mode == "off" or (d_max <= DEFLECTION_WARN and share <= PENALTY_WARN):
         return ""
@@ -115,7 +103,7 @@ def accuracy_check(res: Result, cs: CompiledScene, defl: "Deflections", mode: st
                     f"rotational rows: rad) at t = {res.t[k]:.6g} s (limits {DEFLECTION_WARN:g} for a warning, "
                     f"{DEFLECTION_RAISE:g} for an error)")
     if share > PENALTY_WARN:
-        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at t = {res.t[kp]:.6g} s "
+        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at t = {res.t[E.penalty_row]:.6g} s "
                     f"(limits {PENALTY_WARN:g}, {PENALTY_RAISE:g})")
     msg = (f"the FE run of scene {cs.scene.name!r} (dt = {dt:.4g} s) did not hold its joints: " + "; ".join(what)
            + ", so the positions are not better than that: the penalties are too soft for this motion. Use a "
@@ -128,14 +116,44 @@ def accuracy_check(res: Result, cs: CompiledScene, defl: "Deflections", mode: st
     return ""
 
 
-def _largest_norm(x: np.ndarray) -> float:
-    """max |x[..., :]| over the leading axes (0 for none; NaN propagates), as np.linalg.norm(x, axis=-1)
-    then np.max computes it (the squares summed in order, the root of the largest) without numpy's
-    reduction over a short last axis (0.4 us a row of the squeezer's 10 joints)."""
-    sq = x[..., 0] * x[..., 0] if x.shape[-1] else np.zeros(x.shape[:-1])
-    for i in range(1, x.shape[-1]):
-        sq = sq + x[..., i] * x[..., i]
-    return math.sqrt(float(np.max(sq, initial=0.0)))
+class EnergyMaxima:
+    """The energy scale's maxima over a run, row block by row block (accuracy_check), from the
+    stepper's totals rows (explicit_run.hpp: work, dissipated, penalty energy, kinetic, potential,
+    the largest joint reaction |F|): max |K|, max |V - V0| (V0: the first row's), max |W|, max |D|,
+    the largest reaction, the largest penalty energy and its (first) row. NaN propagates, as np.max
+    over the run. state() / restore(): as numbers, for the FE checkpoints."""
+
+    def __init__(self):
+        self.kinetic = self.potential = self.work = self.dissipated = self.reaction = 0.0
+        self.penalty, self.penalty_row, self.rows, self.v0 = -math.inf, 0, 0, math.nan
+
+    def update(self, tot: np.ndarray) -> None:
+        n = len(tot)
+        if n == 0:
+            return
+        if self.rows == 0:
+            self.v0 = float(tot[0, 4])
+        a = np.abs(tot[:, :5])
+        a[:, 4] = np.abs(tot[:, 4] - self.v0)
+        m = a.max(axis=0)
+        self.work, self.dissipated = (float(np.maximum(x, y)) for x, y in ((self.work, m[0]), (self.dissipated, m[1])))
+        self.kinetic, self.potential = (float(np.maximum(x, y)) for x, y in ((self.kinetic, m[3]), (self.potential, m[4])))
+        self.reaction = float(np.maximum(self.reaction, tot[:, 5].max()))
+        pen = tot[:, 2]
+        i = int(np.argmax(pen))
+        if pen[i] > self.penalty or (pen[i] != pen[i] and self.penalty == self.penalty):  # the first largest (or NaN)
+            self.penalty, self.penalty_row = float(pen[i]), self.rows + i
+        self.rows += n
+
+    _FIELDS = ("kinetic", "potential", "work", "dissipated", "reaction", "penalty", "penalty_row", "rows", "v0")
+    size = len(_FIELDS)
+
+    def state(self) -> np.ndarray:
+        return np.array([getattr(self, f) for f in self._FIELDS], float)
+
+    def restore(self, x: np.ndarray) -> None:
+        for f, v in zip(self._FIELDS, x):
+            setattr(self, f, int(v) if f in ("penalty_row", "rows") else float(v))
 
 
 class Deflections:

@@ -144,14 +144,20 @@ class _ResumeFE(_Resume):
                                 "version?): the FE run cannot be continued bit for bit; run it again")
         self.state = cp[-1, 1:]
 
-    def skip(self, sys, defl, first_steps, first_times, rows_iter) -> list:
-        """Restore the stepper and the deflection maxima; the rows after the file's: (steps,
-        times, step before) pieces."""
+    def skip(self, sys, maxima, first_steps, first_times, rows_iter) -> list:
+        """Restore the stepper and the accuracy check's maxima (each with size, restore); the rows
+        after the file's: (steps, times, step before) pieces."""
         from ..errors import TwinbodyError
 
         k = len(sys.snapshot())
+        if len(self.state) != k + sum(m.size for m in maxima):
+            raise TwinbodyError(f"{self.store.path}: its stepper state holds {len(self.state)} numbers where this "
+                                f"version keeps {k + sum(m.size for m in maxima)} (a file of another version?): the FE "
+                                "run cannot be continued bit for bit; run it again")
         sys.restore(self.state[:k])
-        defl.restore(self.state[k:])
+        for m in maxima:
+            m.restore(self.state[k:k + m.size])
+            k += m.size
         n, done = self.rows, 0
         chunk = (first_steps, first_times)
         while chunk is not None and done + len(chunk[0]) < n:
