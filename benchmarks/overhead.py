@@ -12,8 +12,9 @@ For every built-in scene and both paths (process CPU time, medians over --repeat
   differences; monitors included;
   then the share of it that the checks take: the singular-passage monitor (MBD; the runs again with
   the monitor inactive) and the a-posteriori check (the CPU of ida.energy_check / explicit.
-  accuracy_check in the same runs: the energies and springs, the FE check's energies and
-  reactions, derived for every output and kept by the Result).
+  accuracy_check in the same runs: the MBD check's energies and springs, derived for every
+  output and kept by the Result; the FE check reads maxima its run kept while recording, from
+  the stepper's own energies and reactions: their cost is in the rows', not in this column).
 
 ``--cold``: instead, the cost per output of a process's first many-outputs run (a fresh process
 each time: two short runs, then the 2-output and the N-output run of the same stretch, one each;

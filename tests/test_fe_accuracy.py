@@ -49,20 +49,22 @@ def test_a_step_longer_than_the_run_is_refused():
         tb.simulate("pendulum", method="fe", dt=1e-3, t_end=0.2, accuracy="loose")
 
 
+@pytest.mark.parametrize("generic", [False, True])
 @pytest.mark.parametrize("name, dt, t_end", [("squeezer", 4e-6, 0.01), ("slider-crank", 1e-4, 0.2),
                                              ("robot", 3.75e-5, 0.1), ("bricard", 1e-4, 0.1)])
-def test_check_maxima_are_those_of_the_result_columns(name, dt, t_end):
+def test_check_maxima_are_those_of_the_result_columns(name, dt, t_end, generic):
     """The check's energy scale and penalty share (explicit_checks.EnergyMaxima: the stepper's own
     energies and largest joint reaction at each row, kept while recording) against the same maxima
     taken over the Result's derived columns (max |K|, max |V - V0|, max |W|, max D, the largest
     |reaction_force| times the length scale): the same quantities evaluated in another order, so
     equal to rounding: within 64 eps of the sum of the terms' magnitudes (measured: equal, or 1 ulp
     apart). Planar point joints (the fast kernel), a prismatic joint and a motion (the generic rows;
-    the motion's force is no reaction), spatial joints; row block by row block (a progress callback:
-    a C++ call per 1 % of the run)."""
+    the motion's force is no reaction), spatial joints; ``generic``: every joint on the generic
+    rows (the core's joint evaluation); row block by row block (a progress callback: a C++ call per
+    1 % of the run)."""
     ts = np.linspace(0.0, t_end, 301)
     calls = []
-    r = tb.simulate(name, method="fe", dt=dt, t_end=t_end, output_times=ts, progress=calls.append)
+    r = tb.simulate(name, method="fe", dt=dt, t_end=t_end, output_times=ts, progress=calls.append, generic=generic)
     assert len(calls) > 50
     E, L = r.energy, explicit_checks.length_scale(tb.model.compile_scene(tb.load_scene(name)))
     F = np.asarray(r.reaction_force)

@@ -7,6 +7,7 @@ import gc
 import os
 import pickle
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -353,6 +354,26 @@ def test_interrupted_run_resumes_from_the_cli(tmp_path):
     ref = tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005)
     back = tb.Result.load(out)
     assert back.meta["status"] == "ok" and _same(back.q, ref.q) and _same(back.joint("B").force, ref.joint("B").force)
+
+
+def test_resume_refuses_a_checkpoint_of_another_size(tmp_path, monkeypatch):
+    """A file whose FE checkpoint holds another count of numbers than this version keeps (the
+    stepper's state and the accuracy check's maxima, explicit_checks.EnergyMaxima: as a file of an
+    older version would) is refused with both counts, not read into the wrong fields."""
+    from twinbody.solvers import explicit_checks
+
+    out = tmp_path / "i.h5"
+    with pytest.raises(tb.stream.RunInterrupted):
+        tb.simulate("squeezer", method="fe", dt=1e-6, t_end=0.005, output=out, progress=sigint_at(30))
+    size = explicit_checks.EnergyMaxima.size
+    monkeypatch.setattr(explicit_checks.EnergyMaxima, "size", size + 1)
+    with pytest.raises(tb.TwinbodyError, match=r"stepper state holds (\d+) numbers where this version keeps (\d+) "
+                                               r".*run it again") as ei:
+        tb.resume(out)
+    held, kept = map(int, re.search(r"holds (\d+) numbers where this version keeps (\d+)", str(ei.value)).groups())
+    assert kept == held + 1
+    monkeypatch.setattr(explicit_checks.EnergyMaxima, "size", size)
+    assert tb.resume(out).meta["status"] == "ok"
 
 
 # ---- a process that frees what its runs made ---------------------------------------------------------

@@ -10,9 +10,9 @@
 namespace twinbody {
 
 // Where the rows go: row i of each (row-major, C-contiguous) array. tot: kTotalsWidth per row
-// (work, dissipated, penalty energy, kinetic, potential, the largest joint reaction |F|); sep: nsep per row, the translational penalty
-// deflection |e_t| of joints 0 .. nsep - 1 (the Euclidean norm of each joint's leading
-// non-rotational rows of e, summed left to right).
+// (work, dissipated, penalty energy, kinetic, potential, the largest joint reaction |F|); sep:
+// nsep per row, the translational penalty deflection |e_t| of joints 0 .. nsep - 1 (the
+// Euclidean norm of each joint's leading non-rotational rows of e, summed left to right).
 constexpr int kTotalsWidth = 6;
 struct ExRows {
   double *q = nullptr, *v = nullptr, *a = nullptr, *lam = nullptr, *e = nullptr, *tot = nullptr, *sep = nullptr;

@@ -267,7 +267,8 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                       columns=lambda lo, hi: columns(cs, rec.buf, lo, hi),
                       shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
                       output=output, flush_seconds=flush_seconds, keep=keep,
-                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state(), energies.state()]), derive=Deriver(system=derive_system(cs)),
+                      snapshot=lambda: np.concatenate([sys.snapshot(), defl.state(), energies.state()]),
+                      derive=Deriver(system=derive_system(cs)),
                       model_options=dict(startup_ramp=smoothing, spring_ramp=smoothing, ramp_shape=smoothing_shape))
     B = rec.buf
 
@@ -360,7 +361,8 @@ def row_buffers(sys, nj: int) -> dict[str, tuple]:
     """The RunRecorder buffers of an FE run (the rows stepper.run writes, their times, the joints'
     penalty deflections) of a stepper ``sys`` with nj joints."""
     nq, nv, nc = sys.nq, sys.nv, sys.nc
-    return {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,), "tot": (_core.FE_TOTALS_WIDTH,), "sep": (nj,)}
+    return {"t": (), "q": (nq,), "v": (nv,), "a": (nv,), "lam": (nc,), "e": (nc,), "tot": (_core.FE_TOTALS_WIDTH,),
+            "sep": (nj,)}
 
 
 def rows_at(B: dict, i: int) -> tuple:

@@ -103,8 +103,8 @@ def accuracy_check(res: Result, cs: CompiledScene, defl: "Deflections", energies
                     f"rotational rows: rad) at t = {res.t[k]:.6g} s (limits {DEFLECTION_WARN:g} for a warning, "
                     f"{DEFLECTION_RAISE:g} for an error)")
     if share > PENALTY_WARN:
-        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at t = {res.t[E.penalty_row]:.6g} s "
-                    f"(limits {PENALTY_WARN:g}, {PENALTY_RAISE:g})")
+        what.append(f"the penalties held {share:.3g} of the energy scale ({scale:.3g} J) at "
+                    f"t = {res.t[E.penalty_row]:.6g} s (limits {PENALTY_WARN:g}, {PENALTY_RAISE:g})")
     msg = (f"the FE run of scene {cs.scene.name!r} (dt = {dt:.4g} s) did not hold its joints: " + "; ".join(what)
            + ", so the positions are not better than that: the penalties are too soft for this motion. Use a "
            "smaller dt (kp follows from it) or a larger kp")
@@ -133,12 +133,13 @@ class EnergyMaxima:
             return
         if self.rows == 0:
             self.v0 = float(tot[0, 4])
-        a = np.abs(tot[:, :5])
+        a = np.abs(tot[:, :5])  # |W|, |D|, (penalty), |K|, then |V - V0|
         a[:, 4] = np.abs(tot[:, 4] - self.v0)
         m = a.max(axis=0)
-        self.work, self.dissipated = (float(np.maximum(x, y)) for x, y in ((self.work, m[0]), (self.dissipated, m[1])))
-        self.kinetic, self.potential = (float(np.maximum(x, y)) for x, y in ((self.kinetic, m[3]), (self.potential, m[4])))
-        self.reaction = float(np.maximum(self.reaction, tot[:, 5].max()))
+        top = lambda old, new: float(np.maximum(old, new))  # noqa: E731  (np.maximum: NaN propagates)
+        self.work, self.dissipated = top(self.work, m[0]), top(self.dissipated, m[1])
+        self.kinetic, self.potential = top(self.kinetic, m[3]), top(self.potential, m[4])
+        self.reaction = top(self.reaction, tot[:, 5].max())
         pen = tot[:, 2]
         i = int(np.argmax(pen))
         if pen[i] > self.penalty or (pen[i] != pen[i] and self.penalty == self.penalty):  # the first largest (or NaN)
