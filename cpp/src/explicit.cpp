@@ -497,10 +497,12 @@ void FeStepper<Kind>::check_energy() {
 
 template <class Kind>
 void FeStepper<Kind>::check_output(const ExTotals& t, const double* q, const double* v) {
-  bool finite = true;
-  for (int i = 0; i < m_.nq; ++i) finite = finite && std::isfinite(q[i]);
-  for (int i = 0; i < m_.nv; ++i) finite = finite && std::isfinite(v[i]);
-  if (!finite) {
+  // x * 0 is NaN for an infinite or NaN x, else 0: their sum is NaN iff one is not finite (no
+  // branch per value: the loop vectorizes)
+  double z = 0.0;
+  for (int i = 0; i < m_.nq; ++i) z += q[i] * 0.0;
+  for (int i = 0; i < m_.nv; ++i) z += v[i] * 0.0;
+  if (z != z) {
     status_ = ExStatus::NotFinite;
     fail_joint_ = worst_joint(&fail_value_);
     return;
