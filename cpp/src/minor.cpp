@@ -61,8 +61,10 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
   g_.resize(scatter_.size());
   h_.resize(scatter_.size());
   if (n_ <= kDenseMax) {
-    D_.setZero(n_, n_);
-    dlu_ = Eigen::PartialPivLU<Eigen::MatrixXd>(n_);
+    lu_d_.assign(static_cast<size_t>(n_) * n_, 0.0);
+    inv_d_.assign(static_cast<size_t>(n_) * n_, 0.0);
+    piv_.assign(n_, 0);
+    nzc_.assign(n_, 0);
   } else {
     A_.resize(n_, n_);
     trip_.reserve(scatter_.size());
@@ -79,22 +81,78 @@ void MinorSign::gather(std::vector<double>& g) const {
   for (size_t s = 0, ns = src_.size(); s < ns; ++s) g[s] = *src_[s];
 }
 
-std::pair<int, double> MinorSign::factor() {
-  if (n_ <= kDenseMax) {
-    D_.setZero();
-    for (size_t s = 0; s < scatter_.size(); ++s) D_(scatter_[s].i, scatter_[s].l) += g_[s];
-    dlu_.compute(D_);
-    const auto& U = dlu_.matrixLU();
-    int sg = static_cast<int>(dlu_.permutationP().determinant());
-    double ld = 0.0;
-    for (int i = 0; i < n_; ++i) {
-      const double u = U(i, i);
-      if (u == 0.0 || !std::isfinite(u)) return {0, -HUGE_VAL};
-      if (u < 0.0) sg = -sg;
-      ld += std::log(std::abs(u));
+// The dense minor (n <= kDenseMax): an unblocked LU with partial pivoting in place, row-major,
+// whole rows swapped (LAPACK's getrf order: P A = L U, piv_[k] the row swapped with k). For these
+// sizes (the squeezer's 20, the panda's 45) Eigen's blocked PartialPivLU and its GEMM kernels cost
+// ~5x more (38 k instructions a 20 x 20 factorization); the minors are sparse (2-6 entries a row):
+// the updates skip zero multipliers.
+std::pair<int, double> MinorSign::factor_dense() {
+  const int n = n_;
+  double* A = lu_d_.data();
+  std::fill(lu_d_.begin(), lu_d_.end(), 0.0);
+  for (size_t s = 0; s < scatter_.size(); ++s) A[scatter_[s].i * n + scatter_[s].l] += g_[s];
+  int sg = 1;
+  double ld = 0.0;
+  for (int k = 0; k < n; ++k) {
+    int p = k;
+    double best = std::abs(A[k * n + k]);
+    for (int i = k + 1; i < n; ++i) {
+      const double a = std::abs(A[i * n + k]);
+      if (a > best) best = a, p = i;
     }
-    return {sg, ld};
+    piv_[k] = p;
+    if (p != k) {
+      std::swap_ranges(A + k * n, A + (k + 1) * n, A + p * n);
+      sg = -sg;
+    }
+    const double u = A[k * n + k];
+    if (u == 0.0 || !std::isfinite(u)) return {0, -HUGE_VAL};
+    if (u < 0.0) sg = -sg;
+    ld += std::log(std::abs(u));
+    const double* Uk = A + k * n;
+    int nz = 0;  // row k's nonzeros right of the pivot (a zero's update is exact: skipped)
+    for (int j = k + 1; j < n; ++j)
+      if (Uk[j] != 0.0) nzc_[nz++] = j;
+    for (int i = k + 1; i < n; ++i) {
+      double* Ai = A + i * n;
+      if (Ai[k] == 0.0) continue;
+      const double l = Ai[k] / u;
+      Ai[k] = l;
+      for (int c = 0; c < nz; ++c) Ai[nzc_[c]] -= l * Uk[nzc_[c]];
+    }
   }
+  return {sg, ld};
+}
+
+// R^-1 from factor_dense()'s factors, column by column (inv_d_ column-major): |R^-1|_F
+double MinorSign::inverse_dense() {
+  const int n = n_;
+  const double* A = lu_d_.data();
+  double sq = 0.0;
+  for (int c = 0; c < n; ++c) {
+    double* x = inv_d_.data() + static_cast<size_t>(c) * n;
+    std::fill(x, x + n, 0.0);
+    x[c] = 1.0;
+    for (int k = 0; k < n; ++k)
+      if (piv_[k] != k) std::swap(x[k], x[piv_[k]]);
+    // L y = P e_c (unit lower), then U x = y, column by column: a zero of x adds nothing (skipped)
+    for (int j = 0; j < n; ++j) {
+      const double xj = x[j];
+      if (xj == 0.0) continue;
+      for (int i = j + 1; i < n; ++i) x[i] -= A[i * n + j] * xj;
+    }
+    for (int j = n - 1; j >= 0; --j) {
+      if (x[j] == 0.0) continue;
+      const double xj = x[j] /= A[j * n + j];
+      for (int i = 0; i < j; ++i) x[i] -= A[i * n + j] * xj;
+    }
+    for (int i = 0; i < n; ++i) sq += x[i] * x[i];
+  }
+  return std::sqrt(sq);
+}
+
+std::pair<int, double> MinorSign::factor() {
+  if (n_ <= kDenseMax) return factor_dense();
   trip_.clear();
   for (size_t s = 0; s < scatter_.size(); ++s)  // explicit zeros kept: a fixed pattern
     trip_.emplace_back(scatter_[s].i, scatter_[s].l, g_[s]);
@@ -228,15 +286,17 @@ int MinorSign::push_one(double t, const double* q, double depth) {
                                              hist_[(head_ + nhist_ - 2) % 3].logdet) > depth / 2;
   if (have_ref_ && !steep && wait_ == 0 && std::isfinite(depth)) {
     if (!have_inv_) {
-      // R^-1 from the factors of R (dlu_ / lu_ still hold them): its norm, and R^-T at the pattern
-      const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n_, n_);
-      if (n_ <= kDenseMax)
-        inv_ = dlu_.solve(I);
-      else
-        inv_ = lu_.solve(I);
-      ref_inv_norm_ = inv_.norm();
+      // R^-1 from the factors of R (lu_d_ / lu_ still hold them): its norm, and R^-T at the pattern
       ref_inv_t_.resize(scatter_.size());
-      for (size_t s = 0; s < scatter_.size(); ++s) ref_inv_t_[s] = inv_(scatter_[s].l, scatter_[s].i);
+      if (n_ <= kDenseMax) {
+        ref_inv_norm_ = inverse_dense();
+        for (size_t s = 0; s < scatter_.size(); ++s)
+          ref_inv_t_[s] = inv_d_[static_cast<size_t>(scatter_[s].i) * n_ + scatter_[s].l];
+      } else {
+        inv_ = lu_.solve(Eigen::MatrixXd::Identity(n_, n_));
+        ref_inv_norm_ = inv_.norm();
+        for (size_t s = 0; s < scatter_.size(); ++s) ref_inv_t_[s] = inv_(scatter_[s].l, scatter_[s].i);
+      }
       have_inv_ = std::isfinite(ref_inv_norm_);
     }
     if (have_inv_) {
@@ -267,7 +327,7 @@ int MinorSign::push_one(double t, const double* q, double depth) {
   }
   const std::pair<int, double> sl = factor();
   const int code = keep(t, q, sl, depth);
-  ref_ = g_;  // dlu_ / lu_ hold its factors
+  ref_ = g_;  // lu_d_ / lu_ hold its factors
   have_ref_ = sl.first != 0;  // no inverse from a failed factorization: the next output is evaluated exactly
   have_inv_ = false;
   return code;

@@ -87,8 +87,9 @@ class MinorSign {
   std::vector<int> joints_, bodies_;  // the joints with an entry in the minor, and their bodies
   std::vector<double> g_, h_;     // G[rows, cols](q) at the pattern (values in scatter_'s order), a copy
   std::vector<Eigen::Triplet<double>> trip_;
-  Eigen::MatrixXd D_;                      // dense path (n <= kDenseMax)
-  Eigen::PartialPivLU<Eigen::MatrixXd> dlu_;
+  // dense path (n <= kDenseMax): the LU factors in place (row-major), the row swaps, R^-1 (column-major)
+  std::vector<double> lu_d_, inv_d_;
+  std::vector<int> piv_, nzc_;  // (nzc_: scratch of factor_dense)
   Eigen::SparseMatrix<double> A_;
   Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> lu_;
   bool analysed_ = false;
@@ -96,7 +97,9 @@ class MinorSign {
   int nhist_ = 0, head_ = 0;  // entries in use; index of the oldest
   void evaluate(const double* q);               // the minor's joints' G blocks at q (into d_)
   void gather(std::vector<double>& g) const;    // G[rows, cols] at the pattern from d_
-  std::pair<int, double> factor();         // (sign, log |det|) of the minor of g_ (dlu_ / lu_ keep its factors)
+  std::pair<int, double> factor();         // (sign, log |det|) of the minor of g_ (lu_d_ / lu_ keep its factors)
+  std::pair<int, double> factor_dense();   // factor() of a dense minor
+  double inverse_dense();                  // R^-1 into inv_d_ from factor_dense()'s factors: |R^-1|_F
   int keep(double t, const double* q, std::pair<int, double> sl, double depth);  // the window test
   int push_one(double t, const double* q, double depth);  // push() of one output, no deferral
   bool certifies(double depth) const;  // the bound at the evaluated output against the reference
@@ -104,7 +107,7 @@ class MinorSign {
   // the bounded test: the last exact minor R at the pattern (ref_), R^-T there and |R^-1|_F when
   // computed, the last certified output
   std::vector<double> ref_, ref_inv_t_;
-  Eigen::MatrixXd inv_;  // R^-1 (scratch of the inverse)
+  Eigen::MatrixXd inv_;  // R^-1 of a sparse minor (scratch of the inverse)
   double ref_inv_norm_ = 0.0;
   bool bounded_ = true, have_ref_ = false, have_inv_ = false, have_skipped_ = false;
   std::vector<double> skipped_q_;
