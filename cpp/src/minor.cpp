@@ -83,9 +83,10 @@ void MinorSign::gather(std::vector<double>& g) const {
 
 // The dense minor (n <= kDenseMax): an unblocked LU with partial pivoting in place, row-major,
 // whole rows swapped (LAPACK's getrf order: P A = L U, piv_[k] the row swapped with k). For these
-// sizes (the squeezer's 20, the panda's 45) Eigen's blocked PartialPivLU and its GEMM kernels cost
-// ~5x more (38 k instructions a 20 x 20 factorization); the minors are sparse (2-6 entries a row):
-// the updates skip zero multipliers.
+// sizes (the squeezer's 20, the panda's 45) Eigen's blocked PartialPivLU and its GEMM and
+// triangular-solve kernels cost ~1.8x more with the inverse (the squeezer's monitor: 1,120 -> 630
+// instructions an output); the minors are sparse (2-6 entries a row): zero multipliers and the
+// pivot row's zeros are skipped (their updates are exact).
 std::pair<int, double> MinorSign::factor_dense() {
   const int n = n_;
   double* A = lu_d_.data();
