@@ -746,17 +746,23 @@ struct SpatialKind {
       for (int k = 0; k < 3; ++k) q[body.iq + k] = B.r[k];
       for (int k = 0; k < 4; ++k) q[body.iq + 3 + k] = eb[k];
     }
+    const double* P = pr.P[i].data();  // column-major: P x in the order of Eigen's 3 x 3 product
+    const auto times_P = [P](const double* x, double* y) {
+      for (int r = 0; r < 3; ++r) y[r] = P[r] * x[0] + P[3 + r] * x[1] + P[6 + r] * x[2];
+    };
     if (v) {
-      const Vec3 w = pr.P[i] * Vec3(wn[0], wn[1], wn[2]);
+      double w[3];
+      times_P(wn, w);
       for (int k = 0; k < 3; ++k) {
         v[body.iv + k] = vn[k];
         v[body.iv + 3 + k] = w[k];
       }
     }
     if (a) {  // Euler: J w' = T_B - w x J w, at v_n
-      double g[3];
+      double g[3], x[3], al[3];
       cross(wn, pn, g);
-      const Vec3 al = pr.P[i] * Vec3(B.iI[0] * (TB[0] - g[0]), B.iI[1] * (TB[1] - g[1]), B.iI[2] * (TB[2] - g[2]));
+      for (int k = 0; k < 3; ++k) x[k] = B.iI[k] * (TB[k] - g[k]);
+      times_P(x, al);
       for (int k = 0; k < 3; ++k) {
         a[body.iv + k] = B.im * B.f[k];
         a[body.iv + 3 + k] = al[k];
