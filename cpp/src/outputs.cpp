@@ -182,7 +182,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     }
   if (mask & kOutEnergy) {
     out.energy[0] = kinetic_energy(m, d);
-    out.energy[1] = potential_energy(m, d, t);
+    out.energy[1] = potential_energy(m, d, t, mask & kOutSprings ? out.spring : nullptr);  // (springs: above)
   }
   if (mask & kOutPower) {
     out.energy[2] = d.power + motion_power;

@@ -103,9 +103,10 @@ void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
   for_each_G_block_entry(m, d, f);
 }
 
-// (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)
+// (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity; planar:
+// ``springs`` the springs' spring_values rows at these frames when made already, else null)
 double kinetic_energy(const Model& m, const Data& d);
-double potential_energy(const Model& m, const Data& d, double t);
+double potential_energy(const Model& m, const Data& d, double t, const double* springs = nullptr);
 
 // Spring state: length, rate, tension f = k (L - L0(t)) + c Ldot; unit vector from point 0 to 1.
 struct SpringState {
