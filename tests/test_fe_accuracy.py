@@ -2,7 +2,6 @@
 steps (penalties planned from them too soft for the motion) no longer pass silently."""
 from __future__ import annotations
 
-import math
 import warnings
 
 import numpy as np
