@@ -95,21 +95,15 @@ void eval_forces(const Model& m, Data& d, double t) {
   }
 }
 
-double potential_energy(const Model& m, const Data& d, double t, const double* springs) {
+double potential_energy(const Model& m, const Data& d, double t) {
   if (m.dim == 3) return potential_energy_spatial(m, d, t);
   double V = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b)
     V -= m.bodies[b].mass * (m.gravity.x() * d.frames[b].r.x() + m.gravity.y() * d.frames[b].r.y());
   for (size_t i = 0; i < m.springs.size(); ++i) {
     if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
-    double L, L0;
-    if (springs) {  // spring_values' row of this spring at these frames: L, Ld, f, L0
-      L = springs[4 * i], L0 = springs[4 * i + 3];
-    } else {
-      const SpringState s = spring_state(m, d, static_cast<int>(i), t);
-      L = s.L, L0 = s.L0;
-    }
-    V += 0.5 * m.springs[i].k * (L - L0) * (L - L0);
+    const SpringState s = spring_state(m, d, static_cast<int>(i), t);
+    V += 0.5 * m.springs[i].k * (s.L - s.L0) * (s.L - s.L0);
   }
   return V;
 }

@@ -48,21 +48,6 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
   if (!m.probes.empty()) eval_probes(m, d, q, v);
 }
 
-void update_frames_for_energies(const Model& m, Data& d, const double* q, const double* v) {
-  for (size_t b = 0; b < m.bodies.size(); ++b) {
-    const Body& body = m.bodies[b];
-    BodyFrame& f = d.frames[b];
-    const double* qb = q + body.iq;
-    const double* vb = v + body.iv;
-    f.r = Vec2(qb[0], qb[1]);
-    f.v = Vec2(vb[0], vb[1]);
-    f.w = body.kind == BodyKind::Particle ? 0.0 : vb[2];
-  }
-  for (const Spring& sp : m.springs)
-    for (int k = 0; k < 2; ++k)
-      if (sp.body[k] != kGround) update_frame(m, d, sp.body[k], q, v);
-}
-
 void mass_diagonal(const Model& m, double* out) {
   for (const Body& b : m.bodies) {
     if (b.kind == BodyKind::Particle) {

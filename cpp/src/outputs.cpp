@@ -64,13 +64,48 @@ static void reaction_sum(const JointBlock& G, int rows, double sign, const doubl
   }
 }
 
+// The energies and springs alone of a planar scene without probes (the MBD path's check): the
+// frames of the springs' bodies only (the others keep stale values: every other entry point updates
+// the frames first), the energies from q and v (the expressions of kinetic_energy and
+// potential_energy over frames that copy them: the same bits)
+static void planar_energy_outputs(const Model& m, Data& d, double t, const double* q, const double* v,
+                                  OutputRow& out, unsigned mask) {
+  for (const Spring& sp : m.springs)
+    for (int k = 0; k < 2; ++k)
+      if (sp.body[k] != kGround) update_frame(m, d, sp.body[k], q, v);
+  if (mask & kOutSprings)
+    for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
+  if (!(mask & kOutEnergy)) return;
+  double T = 0.0, V = 0.0;
+  for (const Body& b : m.bodies) {
+    const double *qb = q + b.iq, *vb = v + b.iv;
+    const double v2 = vb[0] * vb[0] + vb[1] * vb[1];
+    if (b.kind == BodyKind::Particle)
+      T += 0.5 * b.mass * v2;
+    else
+      T += 0.5 * (b.mass * v2 + b.inertia * vb[2] * vb[2]);
+    V -= b.mass * (m.gravity.x() * qb[0] + m.gravity.y() * qb[1]);
+  }
+  for (size_t i = 0; i < m.springs.size(); ++i) {
+    if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
+    double L, L0;
+    if (mask & kOutSprings) {
+      L = out.spring[4 * i], L0 = out.spring[4 * i + 3];
+    } else {
+      const SpringState s = spring_state(m, d, static_cast<int>(i), t);
+      L = s.L, L0 = s.L0;
+    }
+    V += 0.5 * m.springs[i].k * (L - L0) * (L - L0);
+  }
+  out.energy[0] = T;
+  out.energy[1] = V;
+}
+
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,
                   OutputRow& out, unsigned mask) {
-  // the energies and springs alone (the MBD path's check): no rotation for a body without a spring
   if (m.dim == 2 && m.probes.empty() && v && (mask & ~(kOutEnergy | kOutSprings)) == 0u)
-    update_frames_for_energies(m, d, q, v);
-  else
-    update_frames(m, d, q, v);
+    return planar_energy_outputs(m, d, t, q, v, out, mask);
+  update_frames(m, d, q, v);
   const int nj = m.scene_joints(), ntq = static_cast<int>(m.torques.size()), na = static_cast<int>(m.actuators.size());
   const bool motions = m.nmotions > 0 && (mask & (kOutDrives | kOutPower));
   if (mask & kOutViolations) {  // C and G v: every joint's rows
@@ -182,7 +217,7 @@ void eval_outputs(const Model& m, Data& d, double t, const double* q, const doub
     }
   if (mask & kOutEnergy) {
     out.energy[0] = kinetic_energy(m, d);
-    out.energy[1] = potential_energy(m, d, t, mask & kOutSprings ? out.spring : nullptr);  // (springs: above)
+    out.energy[1] = potential_energy(m, d, t);
   }
   if (mask & kOutPower) {
     out.energy[2] = d.power + motion_power;

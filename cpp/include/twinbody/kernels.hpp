@@ -15,10 +15,6 @@ namespace twinbody {
 void update_frames(const Model& m, Data& d, const double* q, const double* v);
 // (q, v) => the frame of body b alone (no probes: what G needs)
 void update_frame(const Model& m, Data& d, int b, const double* q, const double* v);
-// What the energies and springs read (planar, no probes): every body's position and velocities,
-// the rotation (cos, sin) only of the springs' bodies (the others' keep stale values: only
-// eval_outputs' energy rows call it, and every other entry point updates the frames first)
-void update_frames_for_energies(const Model& m, Data& d, const double* q, const double* v);
 
 // (t, frames) => Data.joints: C, G blocks, G v, gamma (t enters the motion rows only: their law
 // L(t) in C, L'(t) in G v, L''(t) in gamma; G and every derivative with respect to q, v are t-free)
@@ -103,10 +99,9 @@ void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
   for_each_G_block_entry(m, d, f);
 }
 
-// (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity; planar:
-// ``springs`` the springs' spring_values rows at these frames when made already, else null)
+// (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)
 double kinetic_energy(const Model& m, const Data& d);
-double potential_energy(const Model& m, const Data& d, double t, const double* springs = nullptr);
+double potential_energy(const Model& m, const Data& d, double t);
 
 // Spring state: length, rate, tension f = k (L - L0(t)) + c Ldot; unit vector from point 0 to 1.
 struct SpringState {
