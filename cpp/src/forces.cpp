@@ -99,11 +99,11 @@ double potential_energy(const Model& m, const Data& d, double t) {
   if (m.dim == 3) return potential_energy_spatial(m, d, t);
   double V = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b)
-    V -= m.bodies[b].mass * (m.gravity.x() * d.frames[b].r.x() + m.gravity.y() * d.frames[b].r.y());
+    V -= planar_gravity_potential(m, m.bodies[b], d.frames[b].r.x(), d.frames[b].r.y());
   for (size_t i = 0; i < m.springs.size(); ++i) {
     if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
     const SpringState s = spring_state(m, d, static_cast<int>(i), t);
-    V += 0.5 * m.springs[i].k * (s.L - s.L0) * (s.L - s.L0);
+    V += spring_potential(m.springs[i].k, s.L, s.L0);
   }
   return V;
 }

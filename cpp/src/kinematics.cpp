@@ -48,6 +48,18 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
   if (!m.probes.empty()) eval_probes(m, d, q, v);
 }
 
+// (noinline: one compiled body for every caller, also under link-time optimization)
+[[gnu::noinline]] double planar_kinetic(const Body& b, double vx, double vy, double w) {
+  const double v2 = vx * vx + vy * vy;
+  return b.kind == BodyKind::Particle ? 0.5 * b.mass * v2 : 0.5 * (b.mass * v2 + b.inertia * w * w);
+}
+
+[[gnu::noinline]] double planar_gravity_potential(const Model& m, const Body& b, double x, double y) {
+  return b.mass * (m.gravity.x() * x + m.gravity.y() * y);
+}
+
+[[gnu::noinline]] double spring_potential(double k, double L, double L0) { return 0.5 * k * (L - L0) * (L - L0); }
+
 void mass_diagonal(const Model& m, double* out) {
   for (const Body& b : m.bodies) {
     if (b.kind == BodyKind::Particle) {
@@ -101,7 +113,10 @@ double kinetic_energy(const Model& m, const Data& d) {
   double T = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b) {
     if (m.bodies[b].kind == BodyKind::Particle) {
-      T += 0.5 * m.bodies[b].mass * (m.dim == 3 ? d.frames3[b].v.squaredNorm() : d.frames[b].v.squaredNorm());
+      if (m.dim == 3)
+        T += 0.5 * m.bodies[b].mass * d.frames3[b].v.squaredNorm();
+      else
+        T += planar_kinetic(m.bodies[b], d.frames[b].v.x(), d.frames[b].v.y(), 0.0);
       continue;
     }
     if (m.bodies[b].kind == BodyKind::Spatial) {
@@ -110,7 +125,7 @@ double kinetic_energy(const Model& m, const Data& d) {
       continue;
     }
     const BodyFrame& f = d.frames[b];
-    T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + m.bodies[b].inertia * f.w * f.w);
+    T += planar_kinetic(m.bodies[b], f.v.x(), f.v.y(), f.w);
   }
   return T;
 }

@@ -79,12 +79,8 @@ static void planar_energy_outputs(const Model& m, Data& d, double t, const doubl
   double T = 0.0, V = 0.0;
   for (const Body& b : m.bodies) {
     const double *qb = q + b.iq, *vb = v + b.iv;
-    const double v2 = vb[0] * vb[0] + vb[1] * vb[1];
-    if (b.kind == BodyKind::Particle)
-      T += 0.5 * b.mass * v2;
-    else
-      T += 0.5 * (b.mass * v2 + b.inertia * vb[2] * vb[2]);
-    V -= b.mass * (m.gravity.x() * qb[0] + m.gravity.y() * qb[1]);
+    T += planar_kinetic(b, vb[0], vb[1], b.kind == BodyKind::Particle ? 0.0 : vb[2]);
+    V -= planar_gravity_potential(m, b, qb[0], qb[1]);
   }
   for (size_t i = 0; i < m.springs.size(); ++i) {
     if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
@@ -95,7 +91,7 @@ static void planar_energy_outputs(const Model& m, Data& d, double t, const doubl
       const SpringState s = spring_state(m, d, static_cast<int>(i), t);
       L = s.L, L0 = s.L0;
     }
-    V += 0.5 * m.springs[i].k * (L - L0) * (L - L0);
+    V += spring_potential(m.springs[i].k, L, L0);
   }
   out.energy[0] = T;
   out.energy[1] = V;

@@ -102,6 +102,12 @@ void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
 // (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)
 double kinetic_energy(const Model& m, const Data& d);
 double potential_energy(const Model& m, const Data& d, double t);
+// A planar body's terms of them and a spring's potential, compiled once (kinematics.cpp) for
+// every caller (kinetic_energy, potential_energy, the energy rows of eval_outputs), so that a build
+// that contracts them into fused multiply-adds contracts them alike: the same bits from every path
+double planar_kinetic(const Body& b, double vx, double vy, double w);
+double planar_gravity_potential(const Model& m, const Body& b, double x, double y);  // (subtracted)
+double spring_potential(double k, double L, double L0);
 
 // Spring state: length, rate, tension f = k (L - L0(t)) + c Ldot; unit vector from point 0 to 1.
 struct SpringState {
