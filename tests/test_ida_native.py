@@ -458,6 +458,8 @@ def test_rows_of_accelerations_hold_the_bits_of_whole_rows(monkeypatch):
             within += k1 < N and grid[k1] <= t  # returned between two outputs of one step
             assert np.array_equal(returning._ida.last_yp(), YP1[k1 - 1]), k1
         k = k1
+    # a return after every IDA step (> N / 32 of them) and after every 32nd output, which with ~7
+    # outputs a step falls between two outputs of one step about 6 times in 7 (~50 of the 62)
     assert calls > N / 32 and within > 10 and np.array_equal(Y3, Y1) and np.array_equal(A3, A2)
     with pytest.raises(ValueError, match="y' rows of n or nv"):
         part._ida.advance(grid, 0, N, 0.01, T2, Y2, np.empty((N, nv + 1)), 0, False, 0.0, math.inf)

@@ -95,17 +95,27 @@ void eval_forces(const Model& m, Data& d, double t) {
   }
 }
 
-double potential_energy(const Model& m, const Data& d, double t) {
-  if (m.dim == 3) return potential_energy_spatial(m, d, t);
+double planar_potential(const Model& m, const Data& d, double t, const double* q, const double* spring_rows) {
   double V = 0.0;
-  for (size_t b = 0; b < m.bodies.size(); ++b)
-    V -= planar_gravity_potential(m, m.bodies[b], d.frames[b].r.x(), d.frames[b].r.y());
+  for (size_t b = 0; b < m.bodies.size(); ++b) {
+    const double* x = q ? q + m.bodies[b].iq : nullptr;
+    V -= planar_gravity_potential(m, m.bodies[b], x ? x[0] : d.frames[b].r.x(), x ? x[1] : d.frames[b].r.y());
+  }
   for (size_t i = 0; i < m.springs.size(); ++i) {
     if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
-    const SpringState s = spring_state(m, d, static_cast<int>(i), t);
-    V += spring_potential(m.springs[i].k, s.L, s.L0);
+    if (spring_rows) {  // spring_values' row: L, Ld, f, L0
+      V += spring_potential(m.springs[i].k, spring_rows[4 * i], spring_rows[4 * i + 3]);
+    } else {
+      const SpringState s = spring_state(m, d, static_cast<int>(i), t);
+      V += spring_potential(m.springs[i].k, s.L, s.L0);
+    }
   }
   return V;
+}
+
+double potential_energy(const Model& m, const Data& d, double t) {
+  if (m.dim == 3) return potential_energy_spatial(m, d, t);
+  return planar_potential(m, d, t, nullptr, nullptr);
 }
 
 }  // namespace twinbody

@@ -76,25 +76,13 @@ static void planar_energy_outputs(const Model& m, Data& d, double t, const doubl
   if (mask & kOutSprings)
     for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
   if (!(mask & kOutEnergy)) return;
-  double T = 0.0, V = 0.0;
+  double T = 0.0;
   for (const Body& b : m.bodies) {
-    const double *qb = q + b.iq, *vb = v + b.iv;
+    const double* vb = v + b.iv;
     T += planar_kinetic(b, vb[0], vb[1], b.kind == BodyKind::Particle ? 0.0 : vb[2]);
-    V -= planar_gravity_potential(m, b, qb[0], qb[1]);
-  }
-  for (size_t i = 0; i < m.springs.size(); ++i) {
-    if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work
-    double L, L0;
-    if (mask & kOutSprings) {
-      L = out.spring[4 * i], L0 = out.spring[4 * i + 3];
-    } else {
-      const SpringState s = spring_state(m, d, static_cast<int>(i), t);
-      L = s.L, L0 = s.L0;
-    }
-    V += spring_potential(m.springs[i].k, L, L0);
   }
   out.energy[0] = T;
-  out.energy[1] = V;
+  out.energy[1] = planar_potential(m, d, t, q, mask & kOutSprings ? out.spring : nullptr);
 }
 
 void eval_outputs(const Model& m, Data& d, double t, const double* q, const double* v, const double* lambda,

@@ -129,10 +129,10 @@ _NO_INERTIA = (0.0,) * 9  # Model.add_body's inertia3 of a planar body or a part
 COMPILED_CACHE = 32  # compiled scenes kept (least recently used first out)
 # Scenes with more bodies than this are refused before they are compiled (issue 17, hostile
 # sizes): compiling and checking costs about 0.1 ms and 5 kB a body (measured: chain-20000 in
-# 2.1 s of CPU and 95 MB), the MBD run's state about 100 bytes a body per output (t, y, y' of a
-# planar chain; 70 since a row keeps of y' the accelerations), so a 100,000-body scene takes 10 s
-# and 0.5 GB before its first step and 8 GB (now ~5.5) for its default 501 outputs in memory. Raise it to run such a scene (with output='run.h5',
-# keep='file' or fewer output times).
+# 2.1 s of CPU and 95 MB), the MBD run's state about 70 bytes a body per output (t, y and the
+# accelerations of a planar chain), so a 100,000-body scene takes 10 s and 0.5 GB before its first
+# step and ~5.5 GB for its default 501 outputs in memory. Raise it to run such a scene (with
+# output='run.h5', keep='file' or fewer output times).
 MAX_BODIES = 20_000
 _compiled: "OrderedDict[tuple, tuple[bytes, CompiledScene]]" = OrderedDict()
 

@@ -108,6 +108,9 @@ double potential_energy(const Model& m, const Data& d, double t);
 double planar_kinetic(const Body& b, double vx, double vy, double w);
 double planar_gravity_potential(const Model& m, const Body& b, double x, double y);  // (subtracted)
 double spring_potential(double k, double L, double L0);
+// potential_energy of a planar scene: gravity at q's positions (null: the frames'), the springs at
+// spring_rows' L and L0 (spring_values rows at the springs' current frames; null: evaluated)
+double planar_potential(const Model& m, const Data& d, double t, const double* q, const double* spring_rows);
 
 // Spring state: length, rate, tension f = k (L - L0(t)) + c Ldot; unit vector from point 0 to 1.
 struct SpringState {

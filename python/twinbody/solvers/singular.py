@@ -14,8 +14,9 @@ another branch of the motion with nothing to show for it. The monitor makes ever
   bound fails and every output is evaluated). Where G loses rank by m, every maximal minor
   vanishes like |s - s*|^m along the path: the sign changes between two outputs (m odd), or
   log|det| dips at an output (m even, as the four-bar chain's flat position, m = N = 40) by far
-  more than it moves between outputs elsewhere. A candidate is a sign change, or an output whose log|det| is the least of it and its
-  two neighbours and at least ``DEPTH`` (natural log units) below one of them.
+  more than it moves between outputs elsewhere. A candidate is a sign change, or an output whose
+  log|det| is the least of it and its two neighbours and at least ``DEPTH`` (natural log units)
+  below one of them.
 * A candidate is confirmed where G itself is singular, not only the chosen partition: log|det| is
   minimized along the chord through the outputs around it (golden section), and there G's
   smallest singular value must be below ``CUT`` of the largest. Otherwise the partition is
