@@ -63,7 +63,11 @@ IDA_SETTINGS = {
     "first step 1e-5": {"init_step": 1e-5},
     "nonlinear coefficient 0.1": {"nonlin_conv_coef": 0.1},
     "first step 1e-5, nonlinear coefficient 0.1": {"init_step": 1e-5, "nonlin_conv_coef": 0.1},
+    # + the first-order Newton matrix (simulate's jacobian="first-order", not a TUNING key)
+    "first step 1e-5, nonlinear coefficient 0.1, first-order Jacobian": {"init_step": 1e-5, "nonlin_conv_coef": 0.1,
+                                                                        "jacobian": "first-order"},
 }
+OPTION_KEYS = ("jacobian",)  # IDA_SETTINGS keys that are simulate() options
 NEAR = (0.8, 1.25)  # an MBD row's neighbours (rtol factors) whose errors rate it with its own
 
 # (scene, peer, setting) -> the largest ratio ours / peer the issues set as target
@@ -162,12 +166,13 @@ def main(argv=None) -> int:
                 print(f"  {name}: {r.setting}: {1e3 * prs[-1]['cpu']:.2f} ms, error {prs[-1]['error']:.2g}", flush=True)
         mbd = []
         for setting, f, rtol in itertools.product(args.ida_settings, args.formulations, CASES[name]["rtols"]):
-            ida_backends.TUNING = dict(IDA_SETTINGS[setting])
+            ida_backends.TUNING = {k: v for k, v in IDA_SETTINGS[setting].items() if k not in OPTION_KEYS}
+            opts = {k: v for k, v in IDA_SETTINGS[setting].items() if k in OPTION_KEYS}
             try:
                 r = case.ours(args.repeats if name != "squeezer" else max(1, args.repeats // 2), method="mbd",
-                              formulation=f, rtol=rtol, energy="off")
+                              formulation=f, rtol=rtol, energy="off", **opts)
                 if "failed" not in r:  # the errors near it (a failed neighbour: not rated)
-                    near = [case.ours(1, method="mbd", formulation=f, rtol=rtol * k, energy="off")["error"]
+                    near = [case.ours(1, method="mbd", formulation=f, rtol=rtol * k, energy="off", **opts)["error"]
                             for k in NEAR]
                     errs = [r["error"], *near]
                     r["error_near"] = np.inf if any(e != e for e in errs) else max(errs)

@@ -213,6 +213,25 @@ def test_energy_balance_check_refuses_a_wrong_answer(tmp_path):
     assert err3 > 10 * errg, (err3, errg)
 
 
+def test_energy_check_off_derives_nothing():
+    """energy='off': no check (the index-3 run above that 'raise' refuses returns), no
+    energy_balance_* stats, the same motion bit for bit as energy='warn' (the check only reads the
+    rows), and the balance still derived when read: its drift the one the check measures."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", tb.AccuracyWarning)
+        w = tb.simulate("squeezer", rtol=1e-6, formulation="index3", energy="warn", t_end=0.2)
+    off = tb.simulate("squeezer", rtol=1e-6, formulation="index3", energy="off", t_end=0.2)
+    assert not any(k.startswith("energy_balance") for k in off.stats)
+    assert np.array_equal(off.q, w.q) and np.array_equal(off.v, w.v)
+    bal = off.energy.balance
+    e = off.energy
+    scale = (np.max(np.abs(e.kinetic)) + np.max(np.abs(e.potential - e.potential[0])) + np.max(np.abs(e.work))
+             + np.max(np.abs(e.dissipated)))
+    assert np.max(np.abs(bal - bal[0])) / scale == w.stats["energy_balance_error"]
+
+
 @pytest.mark.parametrize("method,option,hint", [("mbd", "tolerance", ""), ("mbd", "rtl", " ('rtl': did you mean 'rtol'?)"),
                                                 ("fe", "time_step", "")])
 def test_unknown_options_list_the_valid_ones(method, option, hint):

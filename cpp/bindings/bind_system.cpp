@@ -204,6 +204,11 @@ void bind_system(py::module_& m) {
            py::arg("formulation") = 0, py::arg("alpha") = 0.0, py::arg("beta") = 0.0,
            py::arg("removed_rows") = std::vector<int>{})
       .def_property_readonly("removed_rows", &DaeSystem::removed_rows)
+      // the Newton matrix without the joints' second-order terms (DaeLayout::first_order); set it
+      // before sparsity(): the pattern is that of the Jacobian written
+      .def_property(
+          "first_order_jacobian", [](const DaeSystem& s) { return s.layout.first_order; },
+          [](DaeSystem& s, bool v) { s.layout.first_order = v; })
       .def_property_readonly("nnorm", [](const DaeSystem& s) { return s.model.nnorm; })
       .def_property_readonly("n", [](const DaeSystem& s) { return s.layout.n; })
       .def_property_readonly("nq", [](const DaeSystem& s) { return s.model.nq; })

@@ -44,6 +44,7 @@ struct Needs {
   bool rate;   // d(G v)/dq (GGL, index-1)
   bool accel;  // d(G a)/dq, d gamma/d(q, v) (index-1)
   bool mu;     // B^T mu in the kinematic rows (GGL)
+  bool second = true;  // the rows' second-order terms (false: DaeLayout::first_order)
 };
 
 // One body of an element: where its coordinates and velocities are in y (ground: none).
@@ -179,7 +180,7 @@ class JointJacobian {
                 const double* yp, double cj, const Needs& n, Acc& acc)
       : L_(L), def_(def), cj_(cj), n_(n), acc_(acc), lam_(y + L.il + def.row),
         mu_(L.im >= 0 ? y + L.im + def.row : nullptr), work_(L.iw >= 0 && joint_info(def.type).motion) {
-    if (work_) n_.rate = true;  // the work row's d(lambda G v)/dq
+    if (work_ && n_.second) n_.rate = true;  // the work row's d(lambda G v)/dq
     for (int k = 0; k < 2; ++k) {
       S_[k] = make_slot(m, d, L, def.body[k], y, yp);
       if (S_[k].rigid) Lt_[k] = sp::Lmat<double>(S_[k].e).transpose();
@@ -292,6 +293,7 @@ class JointJacobian {
 
   // the multiplier terms d(G^T lambda)/dq (dynamics) and d(B^T mu)/dq (GGL kinematics)
   void finish() {
+    if (!n_.second) return;
     M67 Hl[2][2], Hm[2][2];
     for (int k = 0; k < 2; ++k)
       for (int l = 0; l < 2; ++l) {
@@ -378,7 +380,7 @@ class JointJacobian {
       W_[r.g[a].p].gl += lam * r.g[a].g;
       if (n_.mu) W_[r.g[a].p].gm += mu * r.g[a].g;
     }
-    for (int a = 0; a < r.npairs; ++a) {
+    for (int a = 0; a < (n_.second ? r.npairs : 0); ++a) {  // (the pairs' terms: all second-order)
       const Prim& p = prim_[r.pairs[a].p];
       const Prim& q = prim_[r.pairs[a].q];
       if (!p.moving || !q.moving) continue;
@@ -660,7 +662,9 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
       for (int c = 0; c < 3; ++c) acc.add(rv + 3 + r, rv + 3 + c, cj * b.inertia3(r, c) + Dg(r, c));
   }
 
-  const Needs n{L.form != Formulation::Index3, L.form == Formulation::Index1, L.form == Formulation::GGL};
+  const Needs n = L.first_order ? Needs{false, false, L.form == Formulation::GGL, false}
+                                : Needs{L.form != Formulation::Index3, L.form == Formulation::Index1,
+                                        L.form == Formulation::GGL};
   for (const JointDef& def : m.joints) joint_jacobian(m, d, L, def, y, yp, cj, n, acc);
 
   const ForceRows fr{L.iw, L.id};

@@ -30,6 +30,11 @@ struct DaeLayout {
   // remaining, independent rows carry the whole reaction (one admissible distribution of it).
   std::vector<unsigned char> removed;
   bool is_removed(int row) const { return !removed.empty() && removed[row]; }
+  // The Newton matrix without the joints' second-order terms (jacobian="first-order"): d(G^T
+  // lambda)/dq, d(B^T mu)/dq, d(G v)/dq, d(G a)/dq and d gamma/d(q, v) left out; cj M, G, the
+  // kinematic and normalization rows and every force element's derivatives kept. The residual is
+  // unchanged, so is the solution IDA's Newton iteration converges to; the matrix sets how fast.
+  bool first_order = false;
 };
 
 DaeLayout make_layout(const Model& m, Formulation f, double alpha, double beta,

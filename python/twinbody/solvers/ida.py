@@ -270,8 +270,9 @@ def integrator_maker(cs: CompiledScene, sys, *, formulation: str, rtol: float, a
 
 
 def check_options(*, formulation: str, linear_solver: str, singular: str, energy: str, redundant: str,
-                  rtol: float) -> None:
+                  rtol: float, jacobian: str = "exact") -> None:
     """A SolverError for an option of solve() that names no choice it has, or an rtol it cannot meet."""
+    check_jacobian(jacobian)
     if formulation not in FORMULATIONS:
         raise SolverError(f"unknown formulation {formulation!r}; choose one of {sorted(FORMULATIONS)}")
     if linear_solver not in LINEAR_SOLVERS:
@@ -293,10 +294,28 @@ def check_options(*, formulation: str, linear_solver: str, singular: str, energy
                           f"once or crawls depends on the last bits); use rtol >= {RTOL_FLOOR:.2g}")
 
 
-def share_sparsity(cs: CompiledScene, sys, formulation: str, alpha: float, beta: float, removed) -> None:
+def set_jacobian(sys, jacobian: str) -> None:
+    """The Newton matrix IDA iterates with (option ``jacobian``): "exact" (dF/dy + cj dF/dy') or
+    "first-order" (without the joints' second-order terms: d(G^T lambda)/dq, d(G v)/dq, d(G a)/dq,
+    d gamma/d(q, v); DaeLayout::first_order). The residual is the same, so is the solution Newton
+    converges to within IDA's tests; the matrix changes how fast it converges and what a Jacobian
+    costs (benchmarks/native_ida.md, "The first-order Newton matrix")."""
+    check_jacobian(jacobian)
+    sys.first_order_jacobian = jacobian == "first-order"
+
+
+def check_jacobian(jacobian: str) -> None:
+    if jacobian not in ("exact", "first-order"):
+        raise SolverError(f"unknown jacobian={jacobian!r}: 'exact' (the Newton matrix dF/dy + cj dF/dy') or "
+                          "'first-order' (without the joints' second-order terms: cheaper Jacobians, the same "
+                          "solution, maybe more Newton iterations)")
+
+
+def share_sparsity(cs: CompiledScene, sys, formulation: str, alpha: float, beta: float, removed,
+                   jacobian: str = "exact") -> None:
     """The sparse Jacobian's pattern of sys: found once per compiled scene and options (cs.memo), then
     handed to every later run's system."""
-    key = ("sparsity", FORMULATIONS[formulation], float(alpha), float(beta), tuple(removed))
+    key = ("sparsity", FORMULATIONS[formulation], float(alpha), float(beta), tuple(removed), jacobian)
     pattern = cs.memo.get(key)
     if pattern is None:
         cs.memo[key] = pattern = sys.sparsity()
@@ -314,11 +333,11 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
           progress: Callable[[float], None] | None = None, output=None,
           flush_seconds: float | None = None, max_num_steps: int = 10 ** 7, energy: str = "raise",
           assembly: str = "raise", backend: str = "native", keep: str = "memory",
-          max_output_bytes: float = MAX_OUTPUT_BYTES, _resume=None) -> Result:
+          max_output_bytes: float = MAX_OUTPUT_BYTES, jacobian: str = "exact", _resume=None) -> Result:
     """Integrate a compiled scene on the MBD path; see the module docstring. ``output``, ``keep``:
     twinbody.solvers.recorder (``keep="file"``: the Result reads from the file)."""
     check_options(formulation=formulation, linear_solver=linear_solver, singular=singular, energy=energy,
-                  redundant=redundant, rtol=rtol)
+                  redundant=redundant, rtol=rtol, jacobian=jacobian)
     backend_used = choose_backend(backend)
 
     t0 = 0.0
@@ -330,13 +349,14 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     q, v, a, lam, assembled, removed, red_meta, cpu_check = consistent_start(cs, formulation, baumgarte, t0,
                                                                              assembly, redundant)
     sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
+    set_jacobian(sys, jacobian)
     L = sys.layout
     make_solver, linear_solver_used = integrator_maker(
         cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
         linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
         t_end=t_end)
     if STRUCTURE[linear_solver_used] == "sparse" or linear_solver_used == "eigen-schur":  # (its blocks: the pattern)
-        share_sparsity(cs, sys, formulation, alpha, beta, removed)
+        share_sparsity(cs, sys, formulation, alpha, beta, removed, jacobian)
     y0, yp0 = start_vectors(cs, sys, formulation, baumgarte, t0, assembly, redundant, q, v, a, lam)
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
@@ -356,7 +376,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                              output_times=requested_times(output_times),
                              linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                              max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy, assembly=assembly, backend=backend, keep=keep),
+                             energy=energy, assembly=assembly, backend=backend, keep=keep, jacobian=jacobian),
                 assembly=assembled.as_meta(), redundant_rows=red_meta.get("redundant_rows", []),
                 **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
     if _resume is not None:
@@ -405,8 +425,9 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         meta["singular_note"] = monitor.message(cs.scene.name, formulation, passages)
         warnings.warn(meta["singular_note"], SingularPassageWarning, stacklevel=3)
     return finish(rec, stats, meta, method="MBD", t_last=float(rec.last("T")), interrupted=interrupted,
-                  check=functools.partial(energy_check, cs=cs, formulation=formulation, rtol=rtol, atol=atol,
-                                          mode=energy, velocity_scale=velocity_scale),
+                  check=None if energy == "off" else  # (no check: no energy column derived, no stats)
+                  functools.partial(energy_check, cs=cs, formulation=formulation, rtol=rtol, atol=atol, mode=energy,
+                                    velocity_scale=velocity_scale),
                   check_time=lambda res: res.stats["energy_balance_worst_time"])
 
 

@@ -64,7 +64,7 @@ def energy_check(res: Result, cs: CompiledScene, formulation: str, rtol: float, 
     e_tol = a_pos * forces + mass * (a_pos * velocity_scale) ** 2
     res.stats.update(energy_balance_error=share, energy_balance_worst_time=float(res.t[k]) if len(res) else 0.0,
                      energy_balance_tolerance=e_tol)
-    if mode == "off" or share <= ENERGY_WARN or max(bmax, 0.0) <= 10.0 * e_tol:
+    if share <= ENERGY_WARN or max(bmax, 0.0) <= 10.0 * e_tol:
         return ""
     hint = {"index3": "index-3 does not control the velocities' error (IDA cannot: with them in its error test it "
                       "fails at the first step): use formulation 'ggl'",

@@ -164,7 +164,7 @@ class Simulation:
         from . import ida
 
         known = {"rtol", "atol", "formulation", "baumgarte", "linear_solver", "velocity_scale", "max_order",
-                 "max_step", "max_num_steps", "redundant", "assembly", "backend"}
+                 "max_step", "max_num_steps", "redundant", "assembly", "backend", "jacobian"}
         self._check(o, known)
         from .ida_backends import choose_backend
 
@@ -177,6 +177,7 @@ class Simulation:
         q, v, a, lam, assembled, removed, _, _ = ida.consistent_start(cs, form, baum, 0.0, o.get("assembly", "raise"),
                                                                       o.get("redundant", "remove"))
         self._sys = sys = _core.DaeSystem(cs.model, FORMULATIONS[form], baum[0], baum[1], removed)
+        ida.set_jacobian(sys, o.get("jacobian", "exact"))
         rtol = float(o.get("rtol", 1e-6))
         backend = choose_backend(o.get("backend", "native"))
         make, impl = ida.integrator_maker(
