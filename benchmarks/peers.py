@@ -64,6 +64,7 @@ IDA_SETTINGS = {
     "nonlinear coefficient 0.1": {"nonlin_conv_coef": 0.1},
     "first step 1e-5, nonlinear coefficient 0.1": {"init_step": 1e-5, "nonlin_conv_coef": 0.1},
     # + the first-order Newton matrix (simulate's jacobian="first-order", not a TUNING key)
+    "first step 1e-5, first-order Jacobian": {"init_step": 1e-5, "jacobian": "first-order"},
     "first step 1e-5, nonlinear coefficient 0.1, first-order Jacobian": {"init_step": 1e-5, "nonlin_conv_coef": 0.1,
                                                                         "jacobian": "first-order"},
 }

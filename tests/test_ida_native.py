@@ -276,6 +276,33 @@ def test_sparse_is_our_sparse_lu_with_the_native_driver():
     assert np.max(np.abs(nat.q[-1] - sks.q[-1])) < 1e-5
 
 
+@pytest.mark.parametrize("scene,t_end,formulation,tuning", [
+    ("robot", None, "index1", {"init_step": 1e-5}), ("robot", None, "ggl", {"init_step": "estimate"}),
+    ("squeezer", 0.15, "ggl", {}), ("squeezer", 0.15, "index1", {"init_step": 1e-6})])
+def test_native_restart_is_the_python_one(monkeypatch, scene, t_end, formulation, tuning):
+    """IdaNative::restart (the accelerations, multipliers and y' at a drive law's jump, packed in
+    C++) against the same restart in Python (DaeSystem.accelerations, ida_backends.pack, init with
+    the first step of ida_backends.first_step): the same bits, counts and restarts; IDA's own
+    first step, a fixed one and the estimate; the squeezer's drive work integral carried over."""
+    monkeypatch.setattr(ida_backends, "TUNING", dict(tuning))
+    kw = dict(t_end=t_end, rtol=1e-7, formulation=formulation, energy="off")
+    nat = tb.simulate(scene, **kw)
+
+    def python_restart(self, t, y_last):
+        L, sys = self.sys.layout, self.sys
+        q, v = y_last[L["iq"]:L["iq"] + sys.nq], y_last[L["iv"]:L["iv"] + sys.nv]
+        a, lam = sys.accelerations(t, q, v)
+        return self.init(t, *ida_backends.pack(sys, t, q, v, a, lam, energy=y_last))
+
+    monkeypatch.setattr(ida_backends.NativeIntegrator, "restart", python_restart)
+    py = tb.simulate(scene, **kw)
+    assert nat.stats["reinitializations"] == py.stats["reinitializations"] > 0
+    for k in ARRAYS:
+        assert np.array_equal(getattr(nat, k), getattr(py, k)), k
+    for k in COUNTS:
+        assert nat.stats[k] == py.stats[k], k
+
+
 @pytest.mark.parametrize("tuning", [{"dcj": 0.9}, {"nonlin_conv_coef": 0.1}, {"eta_max": 4.0}, {"init_step": 1e-4},
                                     {"init_step": "estimate"}, {"startup_dcj": 0.9}])
 def test_benchmark_settings_reach_ida(monkeypatch, tuning):

@@ -94,6 +94,12 @@ void bind_ida(py::module_& m) {
              return s.init(t0, y0.data(), yp0.data(), h0);
            },
            py::arg("t0"), py::arg("y0"), py::arg("yp0"), py::arg("h0") = 0.0)
+      .def("restart",
+           [](IdaNative& s, double t, const DArr& y_last, double h0) {
+             if (y_last.size() != s.n()) throw std::invalid_argument("restart: y_last of length n");
+             return s.restart(t, y_last.data(), h0);
+           },
+           py::arg("t"), py::arg("y_last"), py::arg("h0"))
       .def("advance",
            [](IdaNative& s, const DArr& grid, int k, int kend, double tstop, py::array_t<double>& T,
               py::array_t<double>& Y, py::array_t<double>& YP, long row, bool monitor, double depth, double budget) {

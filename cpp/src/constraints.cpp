@@ -227,6 +227,33 @@ void joint_second(const Model& m, const Data& d, int j, const double* w, const d
   }
 }
 
+namespace {
+
+// out[c] += scale * sum_r G(r, c) w[r] over the rows of one body's block (nc columns: a compile-time
+// count for the common bodies, the same sums in the same order)
+template <int NC>
+inline void block_GT(const JointBlock& G, int rows, const double* w, double scale, double* o, int nc = NC) {
+  const double* g = G.data();
+  for (int c = 0; c < nc; ++c) {
+    double acc = 0.0;
+    for (int r = 0; r < rows; ++r) acc += g[r * nc + c] * w[r];
+    o[c] += scale * acc;
+  }
+}
+
+// out[r] += sum_c G(r, c) u[c] (likewise)
+template <int NC>
+inline void block_G(const JointBlock& G, int rows, const double* u, double* out, int nc = NC) {
+  const double* g = G.data();
+  for (int r = 0; r < rows; ++r) {
+    double acc = 0.0;
+    for (int c = 0; c < nc; ++c) acc += g[r * nc + c] * u[c];
+    out[r] += acc;
+  }
+}
+
+}  // namespace
+
 void add_GT(const Model& m, const Data& d, const double* w, double scale, double* out) {
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
@@ -235,10 +262,11 @@ void add_GT(const Model& m, const Data& d, const double* w, double scale, double
       if (def.body[k] == kGround) continue;
       double* o = out + m.bodies[def.body[k]].iv;
       const JointBlock& G = e.G[k];
-      for (int c = 0; c < G.cols(); ++c) {
-        double acc = 0.0;
-        for (int r = 0; r < def.rows; ++r) acc += G(r, c) * w[def.row + r];
-        o[c] += scale * acc;
+      const double* wj = w + def.row;
+      switch (G.cols()) {  // (RowMajor, compact: row r at G.data() + r * cols)
+        case 6: block_GT<6>(G, def.rows, wj, scale, o); break;
+        case 3: block_GT<3>(G, def.rows, wj, scale, o); break;
+        default: block_GT<0>(G, def.rows, wj, scale, o, static_cast<int>(G.cols()));
       }
     }
   }
@@ -280,15 +308,16 @@ void apply_G(const Model& m, const Data& d, const double* u, double* out) {
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
     const JointEval& e = d.joints[j];
-    for (int r = 0; r < def.rows; ++r) out[def.row + r] = 0.0;
+    double* oj = out + def.row;
+    for (int r = 0; r < def.rows; ++r) oj[r] = 0.0;
     for (int k = 0; k < 2; ++k) {
       if (def.body[k] == kGround) continue;
       const double* uk = u + m.bodies[def.body[k]].iv;
       const JointBlock& G = e.G[k];
-      for (int r = 0; r < def.rows; ++r) {
-        double acc = 0.0;
-        for (int c = 0; c < G.cols(); ++c) acc += G(r, c) * uk[c];
-        out[def.row + r] += acc;
+      switch (G.cols()) {
+        case 6: block_G<6>(G, def.rows, uk, oj); break;
+        case 3: block_G<3>(G, def.rows, uk, oj); break;
+        default: block_G<0>(G, def.rows, uk, oj, static_cast<int>(G.cols()));
       }
     }
   }

@@ -428,7 +428,8 @@ class JointJacobian {
         switch (L_.form) {
           case Formulation::GGL:  // C, G v
             for (int i = 0; i < S.nq; ++i) acc_.add(L_.il + rg, S.iq + i, B.Cq(i));
-            for (int i = 0; i < S.nq; ++i) acc_.add(L_.im + rg, S.iq + i, B.Dv(i));
+            if (n_.second)  // (first-order: d(G v)/dq left out, not in the pattern)
+              for (int i = 0; i < S.nq; ++i) acc_.add(L_.im + rg, S.iq + i, B.Dv(i));
             for (int c = 0; c < S.nv; ++c) acc_.add(L_.im + rg, S.iv + c, B.G(c));
             break;
           case Formulation::Index3:
@@ -436,8 +437,9 @@ class JointJacobian {
             break;
           case Formulation::Index1:  // G v' - gamma + 2 alpha G v + beta^2 C
             for (int c = 0; c < S.nv; ++c) acc_.add(L_.il + rg, S.iv + c, (cj_ + a2) * B.G(c) - B.Dgv(c));
-            for (int i = 0; i < S.nq; ++i)
-              acc_.add(L_.il + rg, S.iq + i, B.Da(i) - B.Dg(i) + a2 * B.Dv(i) + b2 * B.Cq(i));
+            if (n_.second || b2 != 0.0)  // (first-order without beta: the row has no q entry)
+              for (int i = 0; i < S.nq; ++i)
+                acc_.add(L_.il + rg, S.iq + i, B.Da(i) - B.Dg(i) + a2 * B.Dv(i) + b2 * B.Cq(i));
             break;
         }
       }

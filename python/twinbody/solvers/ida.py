@@ -482,15 +482,10 @@ class _Stepping:
 
     def restart(self, b: float) -> None:
         """A jump in a drive law at breakpoint b: the accelerations and multipliers jump, restart BDF."""
-        sys, L = self.sys, self.sys.layout
-        yb = self.rec.last("Y")
-        qb, vb = yb[L["iq"]:L["iq"] + sys.nq], yb[L["iv"]:L["iv"] + sys.nv]
-        ab, lb = sys.accelerations(b, qb, vb)
-        y1, yp1 = pack(sys, b, qb, vb, ab, lb, energy=yb)
-        r = self.solver.init(b, y1, yp1)
+        r = self.solver.restart(b, self.rec.last("Y"))
         if not r.success:
             raise SolverError(f"IDA could not restart at the breakpoint t = {b:g} s: {r.message}")
-        sys.start_counter(b)
+        self.sys.start_counter(b)
         self.reinits += 1
 
     def on_candidate(self, tp) -> None:

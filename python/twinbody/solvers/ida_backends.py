@@ -198,6 +198,14 @@ class NativeIntegrator:
         flag = self._ida.init(float(t0), y0, yp0, h0)
         return StepResult(flag >= 0, flag, self._ida.message or "IDA (re)initialized", float(t0), y0, yp0)
 
+    def restart(self, t, y_last) -> StepResult:
+        """IDA restarted at a breakpoint t where a drive law jumps, from the (q, v) and the energy
+        integrals of y_last (IdaNative::restart: the accelerations, multipliers and y' of pack(),
+        in C++)."""
+        h0 = -1.0 if self._init_step == "estimate" else float(self._init_step)
+        flag = self._ida.restart(float(t), y_last, h0)
+        return StepResult(flag >= 0, flag, self._ida.message or "IDA restarted", float(t), None, None)
+
     def _failure(self, status: int, t: float) -> StepResult:
         y, yp = self._ida.state()
         return StepResult(False, status, self._ida.message or f"IDA returned flag {status}", t, y, yp)
@@ -285,6 +293,13 @@ class SksundaeIntegrator:
     def init(self, t0, y0, yp0) -> StepResult:
         r = self._ida.init_step(t0, y0, yp0)
         return StepResult(bool(r.success), int(r.status), r.message, float(r.t), r.y, r.yp)
+
+    def restart(self, t, y_last) -> StepResult:
+        """NativeIntegrator.restart in Python (the same vectors)."""
+        L, sys = self.sys.layout, self.sys
+        q, v = y_last[L["iq"]:L["iq"] + sys.nq], y_last[L["iv"]:L["iv"] + sys.nv]
+        a, lam = sys.accelerations(t, q, v)
+        return self.init(t, *pack(sys, t, q, v, a, lam, energy=y_last))
 
     def step(self, tout: float, tstop: float) -> StepResult:
         r = self._ida.step(float(tout), tstop=tstop)
