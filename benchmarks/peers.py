@@ -22,9 +22,13 @@ largest of its own error and those of its neighbours at rtol x NEAR (same formul
 one run each): the squeezer test set's error at one time scatters 10-100x between neighbouring
 settings (benchmarks/native_ida.md, "IDA's options, swept"), so a single run can be a lucky point
 that no user could choose in advance; the error near a setting is what its user gets.
+A target's verdict (and its IDA's-defaults ratio) is then the median ratio of --paired alternating
+pairs of blocks (3 peer solves, then 3 simulate calls of the row chosen; each block the median of
+its last two): the separate medians are minutes apart, and on this shared machine the load moves
+between them by up to 2x (both are printed).
 
     python benchmarks/peers.py [--repeats 5] [--cases robot squeezer-testset squeezer] [--out FILE]
-        [--ida-settings default "first step 1e-5"]
+        [--ida-settings default "first step 1e-5"] [--paired 9]
 """
 from __future__ import annotations
 
@@ -136,6 +140,36 @@ class Case:
                     jac=res.stats.get("jacobian_evals"), stats=res.stats)
 
 
+def paired_ratio(case: Case, name: str, pr: dict, o: dict, n: int, block: int = 3) -> float:
+    """Our row o against the peer's row pr in n alternating pairs of blocks (``block`` peer solves,
+    then ``block`` simulate calls of the row, each timed alone; a block's time: the median of its
+    runs after the first, so each side runs warm as in the tables): the median of the pairs'
+    ratios. Both sides of a ratio see the same load (the machine is shared; the tables' separate
+    medians are minutes apart)."""
+    solver = peers.module(pr["peer"]).build(name, pr["setting"], None)
+    setting, f, rtol = o["opts"]
+    tuning = {k: v for k, v in IDA_SETTINGS[setting].items() if k not in OPTION_KEYS}
+    opts = {k: v for k, v in IDA_SETTINGS[setting].items() if k in OPTION_KEYS}
+
+    def ours():
+        ida_backends.TUNING = tuning
+        try:
+            tb.simulate(case.scene, output_times=case.times, method="mbd", formulation=f, rtol=rtol, energy="off",
+                        **opts)
+        finally:
+            ida_backends.TUNING = {}
+
+    def timed(fn):
+        cpu = []
+        for _ in range(block):
+            c0 = time.process_time()
+            fn()
+            cpu.append(time.process_time() - c0)
+        return statistics.median(cpu[1:] if block > 1 else cpu)
+
+    return statistics.median(timed(ours) / timed(solver) for _ in range(n))
+
+
 def fastest_at(rows: list, err: float, key: str = "error"):
     ok = [r for r in rows if r[key] <= err]
     return min(ok, key=lambda r: r["cpu"]) if ok else None
@@ -144,6 +178,8 @@ def fastest_at(rows: list, err: float, key: str = "error"):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--paired", type=int, default=9,
+                    help="a target's verdict: the median ratio of this many alternating peer / ours runs (0: off)")
     ap.add_argument("--cases", nargs="+", default=["robot", "squeezer-testset", "squeezer"], choices=sorted(CASES))
     ap.add_argument("--formulations", nargs="+", default=["ggl", "index1"])
     ap.add_argument("--no-fe", action="store_true", help="leave the FE path out")
@@ -163,7 +199,8 @@ def main(argv=None) -> int:
         for p in have:
             for st in peers.settings(p, name):
                 r = peers.run(p, name, st, repeats=args.repeats)
-                prs.append(dict(label=r.setting, cpu=r.cpu_median, error=case.error_of(r.t, r.y), steps=r.steps))
+                prs.append(dict(label=r.setting, cpu=r.cpu_median, error=case.error_of(r.t, r.y), steps=r.steps,
+                                peer=p, setting=st))
                 print(f"  {name}: {r.setting}: {1e3 * prs[-1]['cpu']:.2f} ms, error {prs[-1]['error']:.2g}", flush=True)
         mbd = []
         for setting, f, rtol in itertools.product(args.ida_settings, args.formulations, CASES[name]["rtols"]):
@@ -182,6 +219,7 @@ def main(argv=None) -> int:
             r["label"] = f"{'GGL' if f == 'ggl' else f} rtol {rtol:g}" + ("" if setting == "default" else
                                                                           f", {setting}")
             r["default"] = setting == "default"
+            r["opts"] = (setting, f, rtol)
             mbd.append(r)
             print(f"  {name}: MBD {r['label']}: {1e3 * r['cpu']:.2f} ms, error {r['error']:.2g}"
                   + (f" ({r['failed']})" if "failed" in r else f", near it {r['error_near']:.2g}"), flush=True)
@@ -206,11 +244,19 @@ def main(argv=None) -> int:
             tgt = TARGETS.get((name, pr["label"]))
             if tgt is not None:
                 got = o["cpu"] / pr["cpu"] if o else float("inf")
+                sep = ""
+                if o and args.paired:  # the machine's load moves between the peer's runs and ours: pair them
+                    sep = f" (separate medians {got:.2f})"
+                    got = paired_ratio(case, name, pr, o, args.paired)
                 od = fastest_at([r for r in mbd_ok if r["default"]], pr["error"], "error_near")
-                dflt = (f"; IDA's defaults only: {od['cpu'] / pr['cpu']:.2f} ({od['label']})" if od else
+                od_ratio = (paired_ratio(case, name, pr, od, args.paired) if od and args.paired else
+                            od["cpu"] / pr["cpu"] if od else None)
+                dflt = (f"; IDA's defaults only: {od_ratio:.2f} ({od['label']})" if od else
                         "; IDA's defaults only: not reached")
                 verdicts.append(f"{name} at {pr['label']}'s error ({pr['error']:.2g}): ours/peer {got:.2f}"
-                                f"{' (' + o['label'] + ')' if o else ''}, target <= {tgt:g}: "
+                                f"{' (' + o['label'] + ')' if o else ''}"
+                                f"{', the median of ' + str(args.paired) + ' alternating pairs' + sep if sep else ''}, "
+                                f"target <= {tgt:g}: "
                                 f"{'met' if got <= tgt else 'missed'}{dflt}")
         lines += ["", "| ours | CPU ms | error | error near it (rtol x 0.8, 1.25) | steps | Jacobians |",
                   "|---|---|---|---|---|---|"]
