@@ -49,7 +49,11 @@ TORQUE = {"panda": 0.05, "solo12": 0.02}
 # atol, rtol x the length scale, limits the panda's accuracy: at rtol 1e-9 4.5e-5 rad against 3.8e-6)
 MBD = {"twinbody MBD": {}, "twinbody MBD index1 eigen-sparse": {"formulation": "index1", "linear_solver": "eigen-sparse"},
        "twinbody MBD index1 eigen-schur atol 1e-2 rtol": {"formulation": "index1", "linear_solver": "eigen-schur",
-                                                          "atol_rtol": 1e-2}}
+                                                          "atol_rtol": 1e-2},
+       # and with the first-order Newton matrix (benchmarks/native_ida.md, "The first-order Newton matrix")
+       "twinbody MBD index1 eigen-schur atol 1e-2 rtol first-order": {"formulation": "index1",
+                                                                      "linear_solver": "eigen-schur",
+                                                                      "atol_rtol": 1e-2, "jacobian": "first-order"}}
 T_END = 1.0
 T_OUT = np.linspace(0.0, T_END, 21)
 REPEATS = 3

@@ -183,12 +183,12 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
 
   const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
   JointSecond s1, s2;
+  const bool second = !L.first_order;
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
     const JointEval& e = d.joints[j];
     const double* lam = y + L.il + def.row;
-    const bool second = !L.first_order;  // (first-order: s1, s2 unused)
-    if (second) {
+    if (second) {  // (first-order: s1, s2 unused; the entries they give are left out of the pattern)
       joint_second(m, d, static_cast<int>(j), lam, L.form == Formulation::Index1 ? a : v, s1);
       if (L.form == Formulation::GGL) joint_second(m, d, static_cast<int>(j), y + L.im + def.row, nullptr, s2);
       if (L.form == Formulation::Index1) joint_second(m, d, static_cast<int>(j), lam, v, s2);
@@ -209,7 +209,7 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
       if (motion_work)
         for (int c = 0; c < bk.nv; ++c) {
           acc.add(L.iw, L.iv + bk.iv + c, lam[0] * G(0, c));
-          acc.add(L.iw, L.iq + bk.iq + c, second ? lam[0] * sv.Du[k](0, c) : 0.0);
+          if (second) acc.add(L.iw, L.iq + bk.iq + c, lam[0] * sv.Du[k](0, c));
         }
       for (int r = 0; r < def.rows; ++r) {
         const int row = def.row + r;
@@ -225,16 +225,18 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
               acc.add(L.il + row, L.iq + bk.iq + c, G(r, c));        // dC/dq
               acc.add(L.iq + bk.iq + c, L.im + row, G(r, c));        // G^T mu in the kinematics
               acc.add(L.im + row, L.iv + bk.iv + c, G(r, c));        // d(G v)/dv
-              acc.add(L.im + row, L.iq + bk.iq + c, second ? s1.Du[k](r, c) : 0.0);  // d(G v)/dq
+              if (second) acc.add(L.im + row, L.iq + bk.iq + c, s1.Du[k](r, c));  // d(G v)/dq
               break;
             case Formulation::Index3:
               acc.add(L.il + row, L.iq + bk.iq + c, G(r, c));
               break;
             case Formulation::Index1:
               acc.add(L.il + row, L.iv + bk.iv + c, (cj + a2) * G(r, c) - (second ? s1.Dgv[k](r, c) : 0.0));
-              acc.add(L.il + row, L.iq + bk.iq + c,
-                      second ? s1.Du[k](r, c) - s1.Dgq[k](r, c) + a2 * s2.Du[k](r, c) + b2 * G(r, c)
-                             : b2 * G(r, c));
+              if (second)
+                acc.add(L.il + row, L.iq + bk.iq + c,
+                        s1.Du[k](r, c) - s1.Dgq[k](r, c) + a2 * s2.Du[k](r, c) + b2 * G(r, c));
+              else if (b2 != 0.0)  // (first-order: only beta's term; without it no entry, as spatial)
+                acc.add(L.il + row, L.iq + bk.iq + c, b2 * G(r, c));
               break;
           }
         }
