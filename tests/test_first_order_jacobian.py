@@ -140,3 +140,9 @@ def test_first_order_runs_meet_the_oracles():
         assert abs(r.body("K1").angle[-1] - beta) < 100 * 1e-8 * abs(beta), jac
     with pytest.raises(tb.SolverError, match="unknown jacobian='second'.*'first-order'"):
         tb.simulate("robot", jacobian="second", t_end=1e-3)
+    # a stepped run (tb.Simulation) takes the option too: the robot to 0.5 s against the oracle
+    sim = tb.Simulation("robot", formulation="index1", rtol=1e-8, jacobian="first-order")
+    sim.advance(to=0.5)
+    assert sim._sys.first_order_jacobian
+    q, _ = _joint_coordinates(sim.result())
+    np.testing.assert_allclose(q[-1], oracle.q[1], rtol=0, atol=1e-6)
