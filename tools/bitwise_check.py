@@ -20,6 +20,8 @@ RUNS = {"bricard": (0.05, 1e-5), "four-bar-chain": (0.05, 1e-4), "pendulum": (0.
         "robot": (0.05, 3.75e-5), "robot-servo": (0.05, 3.75e-5), "slider-crank": (0.05, 1e-5),
         "squeezer": (0.002, 4e-6), "squeezer-testset": (0.002, 4e-6)}
 GENERIC = ("robot", "bricard", "slider-crank")  # also with every joint on the FE path's generic rows
+# MBD runs through drive laws' jumps (IDA restarted there: IdaNative::restart), end times
+RESTARTS = {"robot": 2.0, "squeezer": 0.15}
 
 
 def arrays(res, prefix: str) -> dict[str, np.ndarray]:
@@ -54,6 +56,11 @@ def run_all() -> dict[str, np.ndarray]:
             res = tb.simulate(name, label[:3].rstrip("-"), t_end=t_end, output_times=T, **opts)
             out.update(arrays(res, f"{name}/{label}"))
             print(name, label, "ok", flush=True)
+    for name, t_end in RESTARTS.items():
+        res = tb.simulate(name, "mbd", t_end=t_end, output_times=np.linspace(0, t_end, 11), energy="off")
+        assert res.stats["reinitializations"] > 0, name
+        out.update(arrays(res, f"{name}/mbd-restarts"))
+        print(name, "mbd through its restarts ok", flush=True)
     return out
 
 
@@ -65,12 +72,12 @@ def main(argv: list[str]) -> int:
         print(f"{len(now)} arrays saved to {path}")
         return 0
     before = dict(np.load(path))
-    bad = [k for k in sorted(set(before) | set(now))
-           if k not in before or k not in now or before[k].shape != now[k].shape
-           or not np.array_equal(before[k], now[k], equal_nan=True)]
+    new = sorted(set(now) - set(before))  # runs added to this tool after the file was saved
+    bad = [k for k in sorted(before)
+           if k not in now or before[k].shape != now[k].shape or not np.array_equal(before[k], now[k], equal_nan=True)]
     for k in bad:
         print("DIFFERS:", k)
-    print(f"{len(now)} arrays, {len(bad)} differ")
+    print(f"{len(now)} arrays, {len(bad)} differ" + (f"; {len(new)} not in the saved file (new runs)" if new else ""))
     return 1 if bad else 0
 
 
