@@ -39,6 +39,10 @@ def test_run_options_and_csv(tmp_path):
     assert header[0] == "t [s]" and "K1.angle [rad]" in header
     t = np.loadtxt(out, delimiter=",", skiprows=1)[:, 0]
     assert t[0] == 0.0 and t[-1] == 0.01
+    h5 = tmp_path / "fo.h5"  # --jacobian reaches the run: its options say so
+    assert cli.main(["run", "squeezer-testset", "--formulation", "index1", "--jacobian", "first-order", "--t-end",
+                     "0.002", "-o", str(h5), "-q"]) == 0
+    assert tb.Result.load(h5).meta["options"]["jacobian"] == "first-order"
 
 
 def test_check(capsys):

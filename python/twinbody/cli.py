@@ -38,6 +38,8 @@ def _solver_options(args) -> dict:
     if args.method == "mbd":
         opts.update(rtol=args.rtol, formulation=args.formulation, linear_solver=args.linear_solver,
                     redundant=args.redundant)
+        if args.jacobian != "exact":
+            opts["jacobian"] = args.jacobian
         if args.atol is not None:
             opts["atol"] = args.atol
     else:
@@ -330,6 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--formulation", choices=("ggl", "index1", "index3"), default="ggl")
         sp.add_argument("--linear-solver", dest="linear_solver", choices=("auto", "dense", "sparse"), default="auto",
                         help="MBD: IDA's linear solver (auto: sparse for large scenes)")
+        sp.add_argument("--jacobian", choices=("exact", "first-order"), default="exact",
+                        help="MBD: IDA's Newton matrix, exact (default) or without the joints' second-order terms")
         sp.add_argument("--redundant", choices=("remove", "error"), default="remove",
                         help="MBD: take redundant constraint rows out (default) or refuse such scenes")
         sp.add_argument("--dt", type=POSITIVE, default=None, help="FE: time step, s")
