@@ -73,6 +73,12 @@ IDA_SETTINGS = {
                                                                         "jacobian": "first-order"},
 }
 OPTION_KEYS = ("jacobian",)  # IDA_SETTINGS keys that are simulate() options
+
+
+def split_setting(setting: str) -> tuple[dict, dict]:
+    """(ida_backends.TUNING, simulate() options) of an IDA_SETTINGS entry."""
+    st = IDA_SETTINGS[setting]
+    return ({k: v for k, v in st.items() if k not in OPTION_KEYS}, {k: v for k, v in st.items() if k in OPTION_KEYS})
 NEAR = (0.8, 1.25)  # an MBD row's neighbours (rtol factors) whose errors rate it with its own
 
 # (scene, peer, setting) -> the largest ratio ours / peer the issues set as target
@@ -148,8 +154,7 @@ def paired_ratio(case: Case, name: str, pr: dict, o: dict, n: int, block: int = 
     medians are minutes apart)."""
     solver = peers.module(pr["peer"]).build(name, pr["setting"], None)
     setting, f, rtol = o["opts"]
-    tuning = {k: v for k, v in IDA_SETTINGS[setting].items() if k not in OPTION_KEYS}
-    opts = {k: v for k, v in IDA_SETTINGS[setting].items() if k in OPTION_KEYS}
+    tuning, opts = split_setting(setting)
 
     def ours():
         ida_backends.TUNING = tuning
@@ -204,8 +209,7 @@ def main(argv=None) -> int:
                 print(f"  {name}: {r.setting}: {1e3 * prs[-1]['cpu']:.2f} ms, error {prs[-1]['error']:.2g}", flush=True)
         mbd = []
         for setting, f, rtol in itertools.product(args.ida_settings, args.formulations, CASES[name]["rtols"]):
-            ida_backends.TUNING = {k: v for k, v in IDA_SETTINGS[setting].items() if k not in OPTION_KEYS}
-            opts = {k: v for k, v in IDA_SETTINGS[setting].items() if k in OPTION_KEYS}
+            ida_backends.TUNING, opts = split_setting(setting)
             try:
                 r = case.ours(args.repeats if name != "squeezer" else max(1, args.repeats // 2), method="mbd",
                               formulation=f, rtol=rtol, energy="off", **opts)

@@ -280,10 +280,11 @@ def test_sparse_is_our_sparse_lu_with_the_native_driver():
     ("robot", None, "index1", {"init_step": 1e-5}), ("robot", None, "ggl", {"init_step": "estimate"}),
     ("squeezer", 0.15, "ggl", {}), ("squeezer", 0.15, "index1", {"init_step": 1e-6})])
 def test_native_restart_is_the_python_one(monkeypatch, scene, t_end, formulation, tuning):
-    """IdaNative::restart (the accelerations, multipliers and y' at a drive law's jump, packed in
-    C++) against the same restart in Python (DaeSystem.accelerations, ida_backends.pack, init with
-    the first step of ida_backends.first_step): the same bits, counts and restarts; IDA's own
-    first step, a fixed one and the estimate; the squeezer's drive work integral carried over."""
+    """IdaNative::restart (DaeSystem::restart_vectors at a drive law's jump, IDAReInit, the first
+    step in C++) against the restart composed from Python (DaeSystem.accelerations, then
+    ida_backends.pack, then init with the first step of ida_backends.first_step): the same bits,
+    counts and restarts; IDA's own first step, a fixed one and the estimate; the squeezer's drive
+    work integral carried over."""
     monkeypatch.setattr(ida_backends, "TUNING", dict(tuning))
     kw = dict(t_end=t_end, rtol=1e-7, formulation=formulation, energy="off")
     nat = tb.simulate(scene, **kw)

@@ -386,6 +386,33 @@ void bind_system(py::module_& m) {
              std::copy(s.data.Q.data(), s.data.Q.data() + s.model.nv, Q.mutable_data());
              return py::make_tuple(Q, s.data.power, s.data.dissipation);
            })
+      .def(
+          "pack",
+          [](DaeSystem& s, double t, DArr q, DArr v, DArr a, DArr lam, std::optional<DArr> energy) {
+            const Model& m = s.model;
+            if (q.size() != m.nq || v.size() != m.nv || a.size() != m.nv || lam.size() != m.nc ||
+                (energy && energy->size() != s.layout.n))
+              throw std::invalid_argument("pack: q, v, a, lambda of " + std::to_string(m.nq) + ", " +
+                                          std::to_string(m.nv) + ", " + std::to_string(m.nv) + ", " +
+                                          std::to_string(m.nc) + " entries, energy a y of " +
+                                          std::to_string(s.layout.n));
+            py::array_t<double> y(s.layout.n), yp(s.layout.n);
+            s.pack(t, q.data(), v.data(), a.data(), lam.data(), energy ? energy->data() : nullptr, y.mutable_data(),
+                   yp.mutable_data());
+            return py::make_tuple(y, yp);
+          },
+          py::arg("t"), py::arg("q"), py::arg("v"), py::arg("a"), py::arg("lam"), py::arg("energy") = py::none(),
+          "IDA's (y, y') at a state (DaeSystem::pack): the integrals carried over from energy (a y)")
+      .def(
+          "restart_vectors",
+          [](DaeSystem& s, double t, DArr y_last) {
+            if (y_last.size() != s.layout.n) throw std::invalid_argument("restart_vectors: y_last of length n");
+            py::array_t<double> y(s.layout.n), yp(s.layout.n);
+            s.restart_vectors(t, y_last.data(), y.mutable_data(), yp.mutable_data());
+            return py::make_tuple(y, yp);
+          },
+          py::arg("t"), py::arg("y_last"),
+          "(y, y') of a restart at a drive law's jump: pack() with the consistent a, lambda at y_last's (q, v)")
       .def("mass", [](const DaeSystem& s) { return py::array_t<double>(s.model.nv, s.model.mass.data()); })
       .def(
           "accelerations",

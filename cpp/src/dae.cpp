@@ -295,6 +295,36 @@ void DaeSystem::set_sparsity(const int* c, long ncolptr, const int* r, long nnz)
   rowind.assign(r, r + nnz);
 }
 
+void DaeSystem::pack(double t, const double* q, const double* v, const double* a, const double* lambda,
+                     const double* energy, double* y, double* yp) {
+  const DaeLayout& L = layout;
+  std::fill(y, y + L.n, 0.0);
+  std::fill(yp, yp + L.n, 0.0);
+  std::copy(q, q + model.nq, y + L.iq);
+  coordinate_rates(model, q, v, yp + L.iq);
+  std::copy(v, v + model.nv, y + L.iv);
+  std::copy(a, a + model.nv, yp + L.iv);
+  std::copy(lambda, lambda + model.nc, y + L.il);
+  if (energy) {
+    if (L.iw >= 0) y[L.iw] = energy[L.iw];
+    if (L.id >= 0) y[L.id] = energy[L.id];
+  }
+  if (L.iw >= 0 || L.id >= 0) {
+    update_frames(model, data, q, v);
+    eval_forces(model, data, t);
+    if (L.iw >= 0) yp[L.iw] = data.power;
+    if (L.id >= 0) yp[L.id] = data.dissipation;
+  }
+}
+
+void DaeSystem::restart_vectors(double t, const double* y_last, double* y, double* yp) {
+  const double* q = y_last + layout.iq;
+  const double* v = y_last + layout.iv;
+  std::vector<double> a(model.nv), lam(model.nc);
+  accelerations(t, q, v, a.data(), lam.data());
+  pack(t, q, v, a.data(), lam.data(), y_last, y, yp);
+}
+
 std::vector<int> DaeSystem::removed_rows() const {
   std::vector<int> out;
   for (int r = 0; r < static_cast<int>(layout.removed.size()); ++r)

@@ -6,7 +6,6 @@
 #include <cstdio>
 #include <stdexcept>
 
-#include "twinbody/kernels.hpp"
 #include "twinbody/linsol_eigen.hpp"
 
 namespace twinbody {
@@ -271,28 +270,11 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
 }
 
 int IdaNative::restart(double t, const double* y_last, double h0) {
-  const DaeLayout& L = sys_.layout;
-  const Model& m = sys_.model;
-  restart_y_.assign(n_, 0.0);
-  restart_yp_.assign(n_, 0.0);
-  double* y = restart_y_.data();
-  double* yp = restart_yp_.data();
-  const double* q = y_last + L.iq;
-  const double* v = y_last + L.iv;
-  std::copy(q, q + m.nq, y + L.iq);
-  std::copy(v, v + m.nv, y + L.iv);
-  coordinate_rates(m, q, v, yp + L.iq);
-  sys_.accelerations(t, q, v, yp + L.iv, y + L.il);
-  if (L.iw >= 0) y[L.iw] = y_last[L.iw];
-  if (L.id >= 0) y[L.id] = y_last[L.id];
-  if (L.iw >= 0 || L.id >= 0) {
-    update_frames(m, sys_.data, q, v);
-    eval_forces(m, sys_.data, t);
-    if (L.iw >= 0) yp[L.iw] = sys_.data.power;
-    if (L.id >= 0) yp[L.id] = sys_.data.dissipation;
-  }
-  if (h0 < 0.0) h0 = sys_.initial_step(t, y, yp, o_.rtol, o_.atol.data());
-  return init(t, y, yp, h0);
+  restart_y_.resize(n_);
+  restart_yp_.resize(n_);
+  sys_.restart_vectors(t, y_last, restart_y_.data(), restart_yp_.data());
+  if (h0 < 0.0) h0 = sys_.initial_step(t, restart_y_.data(), restart_yp_.data(), o_.rtol, o_.atol.data());
+  return init(t, restart_y_.data(), restart_yp_.data(), h0);
 }
 
 void IdaNative::emit(double tout, double* T, double* Y, double* YP, int yp_width, long row, bool more) {

@@ -61,6 +61,15 @@ struct DaeSystem {
   // kDenseSaddleMax unknowns (nv + nc). Not hot (starts and restarts): allocates.
   void accelerations(double t, const double* q, const double* v, double* a, double* lambda, int structure = -1);
   static constexpr int kDenseSaddleMax = 400;
+  // IDA's y, y' (n each) at the state (q, v), accelerations a, multipliers lambda and time t: y' of
+  // q the rates N(q) v, the other multipliers (GGL's mu, the norm multipliers) 0; with energy (a y)
+  // the work and dissipation integrals carried over from it, their rates the applied forces' power
+  // and dissipation at t
+  void pack(double t, const double* q, const double* v, const double* a, const double* lambda, const double* energy,
+            double* y, double* yp);
+  // A restart at a drive law's jump: pack() at the (q, v) of y_last with the consistent a, lambda
+  // there (accelerations()), the integrals carried over from y_last
+  void restart_vectors(double t, const double* y_last, double* y, double* yp);
 };
 
 }  // namespace twinbody

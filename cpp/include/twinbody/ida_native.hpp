@@ -69,11 +69,9 @@ class IdaNative {
   // start, or restart after a discontinuity, at (t0, y0, yp0) with first step h0 (0: IDA's own
   // estimate; DaeSystem::initial_step); returns IDA's flag
   int init(double t0, const double* y0, const double* yp0, double h0);
-  // restart at a breakpoint t where a drive law jumps (ida.py's _Stepping.restart): the consistent
-  // accelerations and multipliers at the (q, v) of y_last (DaeSystem::accelerations), y and y'
-  // packed as ida_backends.pack packs them (the work and dissipation integrals carried over from
-  // y_last, their rates the applied forces' power and dissipation at t), then init() with first
-  // step h0 (h0 < 0: DaeSystem::initial_step's estimate); returns IDA's flag
+  // restart at a breakpoint t where a drive law jumps (ida.py's _Stepping.restart): init() at
+  // DaeSystem::restart_vectors(t, y_last) with first step h0 (h0 < 0: DaeSystem::initial_step's
+  // estimate); returns IDA's flag
   int restart(double t, const double* y_last, double h0);
 
   struct Advance {

@@ -200,8 +200,7 @@ class NativeIntegrator:
 
     def restart(self, t, y_last) -> StepResult:
         """IDA restarted at a breakpoint t where a drive law jumps, from the (q, v) and the energy
-        integrals of y_last (IdaNative::restart: the accelerations, multipliers and y' of pack(),
-        in C++)."""
+        integrals of y_last (IdaNative::restart: DaeSystem::restart_vectors, in C++)."""
         h0 = -1.0 if self._init_step == "estimate" else float(self._init_step)
         flag = self._ida.restart(float(t), y_last, h0)
         return StepResult(flag >= 0, flag, self._ida.message or "IDA restarted", float(t), None, None)
@@ -295,11 +294,8 @@ class SksundaeIntegrator:
         return StepResult(bool(r.success), int(r.status), r.message, float(r.t), r.y, r.yp)
 
     def restart(self, t, y_last) -> StepResult:
-        """NativeIntegrator.restart in Python (the same vectors)."""
-        L, sys = self.sys.layout, self.sys
-        q, v = y_last[L["iq"]:L["iq"] + sys.nq], y_last[L["iv"]:L["iv"] + sys.nv]
-        a, lam = sys.accelerations(t, q, v)
-        return self.init(t, *pack(sys, t, q, v, a, lam, energy=y_last))
+        """NativeIntegrator.restart's vectors (DaeSystem.restart_vectors), through scikit-sundae."""
+        return self.init(t, *self.sys.restart_vectors(t, y_last))
 
     def step(self, tout: float, tstop: float) -> StepResult:
         r = self._ida.step(float(tout), tstop=tstop)
@@ -338,20 +334,6 @@ def make_integrator(backend: str, sys, **options):
 
 def pack(sys, t, q, v, a, lam, energy=None):
     """The DAE vectors y, y' of system sys at state (q, v), accelerations a and multipliers lam at
-    time t; ``energy`` (a y): the work and dissipation integrals carried across a restart."""
-    L = sys.layout
-    y, yp = np.zeros(L["n"]), np.zeros(L["n"])
-    y[L["iq"]:L["iq"] + sys.nq], yp[L["iq"]:L["iq"] + sys.nq] = q, sys.qdot(q, v)
-    y[L["iv"]:L["iv"] + sys.nv], yp[L["iv"]:L["iv"] + sys.nv] = v, a
-    y[L["il"]:L["il"] + sys.nc] = lam
-    if energy is not None:  # carry the work / dissipation integrals across a restart
-        for key in ("iw", "id"):
-            if L[key] >= 0:
-                y[L[key]] = energy[L[key]]
-    if L["iw"] >= 0 or L["id"] >= 0:
-        _, power, dissipation = sys.applied_forces(t, q, v)
-        if L["iw"] >= 0:
-            yp[L["iw"]] = power
-        if L["id"] >= 0:
-            yp[L["id"]] = dissipation
-    return y, yp
+    time t; ``energy`` (a y): the work and dissipation integrals carried across a restart
+    (DaeSystem::pack, the one the native restarts use)."""
+    return sys.pack(t, q, v, a, lam, energy)

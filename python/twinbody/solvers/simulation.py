@@ -320,10 +320,7 @@ class Simulation:
                 self._record_fe(float(self._sys.time), i=last)
             return  # (after it: the row at t_n keeps the input its a_n was stepped with)
         # MBD: a breakpoint, a restart from the last row with fresh a, lambda
-        y = self._rec.buf["Y"][last].copy()
-        q, v = self._qv(-1)
-        a, lam = self._sys.accelerations(self.t, q, v)
-        y1, yp1 = pack(self._sys, self.t, q, v, a, lam, energy=y)
+        y1, yp1 = self._sys.restart_vectors(self.t, self._rec.buf["Y"][last])
         self._record_mbd(self.t, y1, yp1, i=last)  # the row at t carries the right limits, as at a jump
         self._init_ida(self.t, y1, yp1)
         self.restarts += 1
@@ -388,7 +385,6 @@ class Simulation:
         cs, sys = self.cs, self._sys
         jumps = {b for b, j in cs.breakpoints if j}
         stops = [b for b, _ in cs.breakpoints if self.t < b < to] + [to]
-        L = sys.layout
         with catch_interrupt() as stop:
             for b in stops:
                 if b <= self.t:
@@ -401,9 +397,7 @@ class Simulation:
                 if self._one.count == 1:
                     y, yp = self._one.Y[0].copy(), self._one.YP[0].copy()
                     if b in jumps:  # a jump in a drive law: fresh a, lambda (the right limits), restart BDF
-                        q, v = y[L["iq"]:L["iq"] + sys.nq], y[L["iv"]:L["iv"] + sys.nv]
-                        a, lam = sys.accelerations(b, q, v)
-                        y, yp = pack(sys, b, q, v, a, lam, energy=y)
+                        y, yp = sys.restart_vectors(b, y)
                         self._init_ida(b, y, yp)
                     if b == to:
                         self._record_mbd(float(self._one.T[0]), y, yp)
