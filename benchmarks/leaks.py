@@ -4,8 +4,9 @@ refused scene, a refused run, an exception from the progress callback, Ctrl-C, a
 file and read back from it), and what they leave behind after a warm-up: the growth of the
 resident memory and of the bytes malloc holds in use (glibc's mallinfo2: no page or arena noise),
 the open file descriptors and HDF5 objects, the SUNDIALS objects the native IDA drivers have not
-freed (``_core.ida_live_objects()``, checked after every run). tests/test_longruns.py runs a few
-rounds of the same cases.
+freed (``_core.ida_live_objects()``, checked after every run, beyond the 10 of each driver a
+compiled scene keeps for its next run: ida.DriverPool). tests/test_longruns.py runs a few rounds
+of the same cases.
 
     python benchmarks/leaks.py [--runs 10000]           # writes benchmarks/leaks.md
     python benchmarks/leaks.py --valgrind [--runs 300]  # the same under valgrind memcheck: the
@@ -112,15 +113,23 @@ def cases(folder: Path):
     }
 
 
+def unkept_objects() -> int:
+    """SUNDIALS objects alive beyond those of the drivers kept for the next runs (10 each,
+    ida.DriverPool: bounded by its SIZE per compiled scene and the compiled scenes' cache)."""
+    from twinbody.solvers.ida import DriverPool
+
+    return _core.ida_live_objects() - 10 * DriverPool.count()
+
+
 def state() -> dict:
     gc.collect()
-    return dict(rss=rss_mb(), malloc=malloc_in_use(), fds=open_fds(), hdf5=hdf5_objects(), live=_core.ida_live_objects())
+    return dict(rss=rss_mb(), malloc=malloc_in_use(), fds=open_fds(), hdf5=hdf5_objects(), live=unkept_objects())
 
 
 def run_many(runs: int, warm: int | None = None, report_every: int = 0) -> dict:
     """``runs`` runs, the cases in turn; the state after the first ``warm`` ones (default: a tenth,
     at least 20 of each case) and at the end; ``live_after_runs``: the most SUNDIALS objects left
-    alive after any run."""
+    alive after any run beyond the kept drivers' (unkept_objects)."""
     with warnings.catch_warnings(), tempfile.TemporaryDirectory(prefix="twinbody-leaks-") as folder:
         warnings.simplefilter("ignore")
         return _run_many(list(cases(Path(folder)).items()), runs, warm, report_every)
@@ -140,7 +149,7 @@ def _run_many(todo, runs, warm, report_every) -> dict:
             outcomes[name].add("ok")
         except (tb.TwinbodyError, KeyboardInterrupt, CallbackError) as e:
             outcomes[name].add(type(e).__name__)
-        live = max(live, _core.ida_live_objects())
+        live = max(live, unkept_objects())
         if i + 1 == warm:
             before = state()
         if report_every and (i + 1) % report_every == 0:
@@ -216,7 +225,7 @@ def main(argv=None) -> None:
             f"| malloc in use | {b['malloc']:.2f} MB | {e['malloc']:.2f} MB | {e['malloc'] - b['malloc']:+.3f} MB |\n"
             f"| open file descriptors | {b['fds']} | {e['fds']} | {e['fds'] - b['fds']:+d} |\n"
             f"| open HDF5 objects | {b['hdf5']} | {e['hdf5']} | {e['hdf5'] - b['hdf5']:+d} |\n\n"
-            f"Peak RSS {r['peak']:.1f} MB. SUNDIALS objects left alive by the native drivers after any run: "
+            f"Peak RSS {r['peak']:.1f} MB. SUNDIALS objects left alive by the native drivers after any run (beyond the drivers kept for the next runs): "
             f"{r['live_after_runs']}\n\n"
             "RSS / malloc in use on the way (MB): "
             + ", ".join(f"{n}: {m['rss']:.1f} / {m['malloc']:.2f}" for n, m in r["samples"]) + "\n")

@@ -390,19 +390,25 @@ def _leaks_module():
 def test_the_native_driver_frees_its_sundials_objects_on_every_way_out():
     """_core.ida_live_objects() counts the SUNDIALS objects the native drivers hold: 10 per driver
     (a context, 6 vectors, the Jacobian matrix, the linear solver, the IDA memory:
-    cpp/src/ida_native.cpp). 10 while a run goes; 0 after each way out (a success, an IDA failure,
-    an exception from the progress callback, Ctrl-C), also while the exception is still held
+    cpp/src/ida_native.cpp). 10 while a run goes; after a run that ends well, its driver is kept
+    for the next run of the same compiled scene and options (ida.DriverPool: 10 each) and the next
+    such run takes it (still 10); after every other way out (an IDA failure, an exception from the
+    progress callback, Ctrl-C) the run's driver is freed, also while the exception is still held
     (pytest.raises keeps its traceback, and with it the solve's frame: ida.solve closes its driver
-    itself)."""
+    itself); DriverPool.release() frees the kept ones: 0."""
     from twinbody.model import compile_scene
     from twinbody.solvers import ida
 
     live = tb._core.ida_live_objects
+    ida.DriverPool.release()
     gc.collect()  # drivers of earlier tests' objects still in reference cycles (freed by the collector)
     assert live() == 0
     during = []
     tb.simulate("squeezer", t_end=1e-3, progress=lambda f: during.append(live()))
-    assert during and set(during) == {10} and live() == 0
+    assert during and set(during) == {10} and live() == 10 and ida.DriverPool.count() == 1
+    tb.simulate("squeezer", t_end=1e-3, progress=lambda f: during.append(live()))  # the kept driver again
+    assert set(during) == {10} and live() == 10 and ida.DriverPool.count() == 1
+    assert ida.DriverPool.release() == 1 and live() == 0
 
     nan = tb.load_scene("squeezer-testset")
     nan.torques[0].value = "0.033 + 0*sqrt(0.0002 - t)"  # NaN past 0.2 ms (ida.solve: the law is not checked)
@@ -446,7 +452,7 @@ def test_many_runs_leave_nothing_behind():
     b, e, measured = r["before"], r["end"], r["runs"] - r["warm"]
     expected = {"ok", "SolverError", "SceneError", "RunInterrupted", "CallbackError"}
     assert all(len(v) == 1 and v[0] in expected for v in r["outcomes"].values()), r["outcomes"]
-    assert r["live_after_runs"] == 0
+    assert r["live_after_runs"] == 0  # beyond the kept drivers' (leaks.unkept_objects)
     assert e["fds"] == b["fds"] and e["hdf5"] == b["hdf5"] == 0
     assert e["malloc"] - b["malloc"] < measured * 2 / 1024, (b, e)  # MB
     assert e["rss"] - b["rss"] < 20, (b, e)

@@ -94,6 +94,7 @@ void bind_ida(py::module_& m) {
              return s.init(t0, y0.data(), yp0.data(), h0);
            },
            py::arg("t0"), py::arg("y0"), py::arg("yp0"), py::arg("h0") = 0.0)
+      .def("begin_run", &IdaNative::begin_run)
       .def("restart",
            [](IdaNative& s, double t, const DArr& y_last, double h0) {
              if (y_last.size() != s.n()) throw std::invalid_argument("restart: y_last of length n");

@@ -282,7 +282,8 @@ void bind_system(py::module_& m) {
           py::arg("colptr"), py::arg("rowind"))
       .def("start_counter", [](DaeSystem& s, double t0) { s.counter.start(t0); })
       .def("settle_counter", [](DaeSystem& s, double t) { s.counter.settle(t); })
-      .def("reset_counter", [](DaeSystem& s) { s.counter = StepCounter{}; })
+      .def("begin_run", &DaeSystem::begin_run,
+           "another run on this system (ida.py's DriverPool): the state of a new one (counters, data, no minor)")
       .def_property_readonly("last_attempt_step", [](const DaeSystem& s) { return s.counter.last_step(); })
       .def_property_readonly("counts",
                              [](const DaeSystem& s) {

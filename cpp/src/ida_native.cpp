@@ -235,7 +235,8 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
   std::copy(yp0, yp0 + n_, a_.N_VGetArrayPointer(yp_));
   steps_since_output_ = 0;
   if (initialized_) {  // IDAReInit zeroes IDA's counters
-    before_ += raw_stats();
+    if (!new_run_) before_ += raw_stats();
+    new_run_ = false;
     check(a_.IDASetInitStep(mem_, h0), "IDASetInitStep");
     return a_.IDAReInit(mem_, t0, yy_, yp_);
   }
@@ -267,6 +268,24 @@ int IdaNative::init(double t0, const double* y0, const double* yp0, double h0) {
     check(a_.IDASetEtaFixedStepBounds(mem_, std::max(o_.eta_min_fx, 0.0), std::max(o_.eta_max_fx, 0.0)),
           "IDASetEtaFixedStepBounds");
   return flag;
+}
+
+void IdaNative::begin_run() {
+  before_ = IdaStats{};
+  new_run_ = initialized_;
+  const double clock_read = prof_.clock_read;
+  prof_ = IdaProfile{};
+  prof_.clock_read = clock_read;
+  message_.clear();
+  a_.N_VSetArrayPointer(yout_own_, yout_);  // (the last run's rows)
+  a_.N_VSetArrayPointer(ypout_own_, ypout_);
+  yp_part_t_ = std::numeric_limits<double>::quiet_NaN();
+  startup_ = o_.startup_dcj >= 0.0;  // the start-up's Jacobian rule, as the first init() sets it
+  h_last_ = 0.0;
+  startup_steps_ = 0;
+  if (initialized_ && startup_) check(a_.IDASetDeltaCjLSetup(mem_, o_.startup_dcj), "IDASetDeltaCjLSetup");
+  if (o_.linear_solver == LinearSolverKind::EigenSparse || o_.linear_solver == LinearSolverKind::EigenSchur)
+    forget_eigen_factorization(LS_);  // (its pivots are the last run's)
 }
 
 int IdaNative::restart(double t, const double* y_last, double h0) {

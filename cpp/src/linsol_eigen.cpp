@@ -55,6 +55,8 @@ class RefactorLU {
     factored_ = false;
   }
 
+  void forget() { factored_ = false; }
+
   // Newton matrix values in the pattern's order; false: numerically singular
   bool setup(const double* Ax) {
     if (factored_ && refactor(Ax)) return true;
@@ -433,6 +435,7 @@ class BlockSchur {
     slu_.analyse(r, Sp.data(), Si.data());
   }
   int reduced_size() const { return static_cast<int>(R_.size()); }
+  void forget() { slu_.forget(); }
   bool sparse() const { return sparse_; }
 
   // J column-major n x n; false: a block or S is numerically singular
@@ -606,6 +609,12 @@ int ls_free(SUNLinearSolver S) {
 }
 
 }  // namespace
+
+void forget_eigen_factorization(SUNLinearSolver S) {
+  EigenLS* ls = self(S);
+  ls->slu.forget();
+  ls->bs.forget();
+}
 
 namespace {
 SUNLinearSolver wrap(const sun::Api& a, sun::SUNContext ctx, std::unique_ptr<EigenLS> ls) {

@@ -29,6 +29,7 @@ from .errors import (TwinbodyError, SceneError, SweepError, ExpressionError, Ass
 from .scenes.scene import Scene  # noqa: E402,F401
 from .scenes.registry import load_scene, builtin_scenes  # noqa: E402,F401
 from .result import Result  # noqa: E402,F401
+from .model import CompiledScene, compile_scene  # noqa: E402,F401
 from .solvers.simulate import open_result, resume, simulate  # noqa: E402,F401
 from .solvers.simulation import Simulation  # noqa: E402,F401
 from . import sweep  # noqa: E402,F401  (callable: tb.sweep(...) runs a sweep)

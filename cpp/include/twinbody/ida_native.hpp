@@ -73,6 +73,10 @@ class IdaNative {
   // DaeSystem::restart_vectors(t, y_last) with first step h0 (h0 < 0: DaeSystem::initial_step's
   // estimate); returns IDA's flag
   int restart(double t, const double* y_last, double h0);
+  // a new run on this driver (ida.py keeps a run's driver for the next run of the same compiled
+  // scene and options): the next init() starts as a new driver's first one does (the stats and
+  // the profile from zero, IDA re-initialized with the options set at the first)
+  void begin_run();
 
   struct Advance {
     int k;           // the next output index
@@ -127,6 +131,7 @@ class IdaNative {
   double h_last_ = 0.0;
   int startup_steps_ = 0;  // J's zeroing: the Jacobian's pattern in jac_fn, not IDA's SUNMatZero
   bool initialized_ = false;
+  bool new_run_ = false;  // begin_run() since the last init(): IDAReInit's counters are the last run's
   long steps_since_output_ = 0;
   std::string message_;
   IdaStats before_;  // of the segments before the last restart

@@ -32,13 +32,15 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
-from .recorder import OutputGrid, RunRecorder, check_size, finish, input_columns, requested_times, run, stored_shapes
+from .mbd_rows import Rows, columns, row_buffers
+from .recorder import OutputGrid, RunRecorder, check_size, finish, requested_times, run, stored_shapes
 from ..columns import Deriver
 from ..result import Result
 from . import assembly as asm, dof
 from .constraints import jacobian, length_scale
 from .ida_backends import CANDIDATE, LINEAR_SOLVERS, STRUCTURE, choose_backend, implementation, make_integrator, pack
 from .ida_checks import ENERGY_RAISE, ENERGY_WARN, energy_check, raise_failure
+from .driver_pool import DriverPool
 from .singular import DEPTH, PassageMonitor, diagnosis
 
 ALGEBRAIC_ATOL = 1e10
@@ -348,15 +350,28 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     wall0, cpu0 = time.perf_counter(), time.process_time()
     q, v, a, lam, assembled, removed, red_meta, cpu_check = consistent_start(cs, formulation, baumgarte, t0,
                                                                              assembly, redundant)
-    sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
-    set_jacobian(sys, jacobian)
+    # a driver kept by the last run of these options (DriverPool), else a new system and driver
+    pool_key = None if _resume is not None or backend_used != "native" else DriverPool.key(
+        formulation, float(alpha), float(beta), tuple(removed), jacobian, float(rtol), atol, velocity_scale,
+        linear_solver, max_order, max_step, type(max_num_steps), max_num_steps, float(t_end), INDEX3_ERROR_TEST,
+        ALGEBRAIC_ATOL, SPARSE_CROSSOVER)
+    kept = DriverPool.take(cs, pool_key)
+    if kept is None:
+        sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
+        set_jacobian(sys, jacobian)
+        make_solver, linear_solver_used = integrator_maker(
+            cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
+            linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
+            t_end=t_end)
+        if STRUCTURE[linear_solver_used] == "sparse" or linear_solver_used == "eigen-schur":  # (its blocks: the pattern)
+            share_sparsity(cs, sys, formulation, alpha, beta, removed, jacobian)
+        solver = None
+    else:
+        sys, make_solver, linear_solver_used, solver = kept.sys, kept.make_solver, kept.linear_solver_used, kept.solver
+        large_dense_note(cs, sys.n, STRUCTURE[linear_solver_used])  # (as a new driver's run says it)
+        sys.begin_run()
+        solver.begin_run()
     L = sys.layout
-    make_solver, linear_solver_used = integrator_maker(
-        cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
-        linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
-        t_end=t_end)
-    if STRUCTURE[linear_solver_used] == "sparse" or linear_solver_used == "eigen-schur":  # (its blocks: the pattern)
-        share_sparsity(cs, sys, formulation, alpha, beta, removed, jacobian)
     y0, yp0 = start_vectors(cs, sys, formulation, baumgarte, t0, assembly, redundant, q, v, a, lam)
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
@@ -386,7 +401,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                       columns=lambda lo, hi: columns(sys, cs, rec.buf, lo, hi),
                       shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
                       derive=Deriver(system=sys))
-    out = _Rows(rec, L["iv"], sys.nv)
+    out = Rows(rec, L["iv"], sys.nv)
     if _resume is not None:
         q, v = _resume.q, _resume.v
         a, lam = sys.accelerations(t_start, q, v)
@@ -395,7 +410,8 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
     else:
         out.append(t0, y0, yp0)
-    solver = make_solver(rtol)  # freed on every way out (close() below), not when an exception's frames go
+    if solver is None:
+        solver = make_solver(rtol)  # freed on every way out (close() below) but a kept one, not when an exception's frames go
     init = solver.init(t_start, y0, yp0)
     if not init.success:
         solver.close()
@@ -405,10 +421,14 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                          bounds=[b for b, _ in bps if b > t_start] + [t_end], jumps={b for b, jump in bps if jump},
                          t0=t0, t_end=t_end, rtol=rtol, formulation=formulation, singular=singular,
                          cpu0=cpu0, wall0=wall0, meta=meta)
+    interrupted = True
     try:
         interrupted = run(rec, stepping, progress, copy_from=None if _resume is None else _resume.store)
+        ida_stats = solver.stats()
     finally:
-        solver.close()
+        if interrupted or pool_key is None or not DriverPool.keep(cs, pool_key, sys, make_solver, linear_solver_used,
+                                                                 solver):
+            solver.close()
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     passages = stepping.passages
@@ -417,7 +437,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                  redundancy_check_cpu=cpu_check, singular_passages=[list(p) for p in passages],
                  singular_configurations=[list(p) for p in monitor.passages],
                  singular_candidates=monitor.candidates, singular_monitor_evaluations=list(monitor.evaluations()),
-                 **solver.stats())
+                 **ida_stats)
     meta["status"] = "interrupted" if interrupted else "ok"
     if monitor.passages:
         from ..errors import SingularPassageWarning
@@ -539,56 +559,3 @@ class _Stepping:
             return k
         finally:
             loose.close()  # its SUNDIALS objects, now (passages may be many)
-
-
-def row_buffers(L: dict, nv: int) -> dict[str, tuple]:
-    """The RunRecorder buffers of an MBD run of layout L: times, y, and of y' the accelerations
-    (its velocities' block: the rest of y' is not kept, and would be half an MBD row's bytes, whose
-    first touch costs more per output than the interpolation; rec.last("YP") has the last output's
-    whole y', through _Rows and _Stepping)."""
-    return {"T": (), "Y": (L["n"],), "A": (nv,)}
-
-
-def columns(sys, cs: CompiledScene, B: dict, lo: int, hi: int) -> dict:
-    """The stored columns (columns.STORED) of buffer rows lo .. hi - 1 of an MBD run."""
-    L = sys.layout
-    T, Y = B["T"][lo:hi], B["Y"][lo:hi]
-    zeros = np.zeros(hi - lo)
-    return {"t": T, "q": Y[:, L["iq"]:L["iq"] + sys.nq], "v": Y[:, L["iv"]:L["iv"] + sys.nv],
-            "a": B["A"][lo:hi], "multipliers": Y[:, L["il"]:L["il"] + sys.nc],
-            "energy/work": Y[:, L["iw"]] if L["iw"] >= 0 else zeros,
-            "energy/dissipated": Y[:, L["id"]] if L["id"] >= 0 else zeros, "energy/penalty": zeros,
-            **input_columns(cs, B, lo, hi)}
-
-
-class _Rows:
-    """A RunRecorder's buffers T, Y and the accelerations (YP: y''s velocities' block) as the
-    integrators write them (ida_backends.Outputs): rows 0 .. count - 1; committed to the recorder
-    as they come."""
-
-    def __init__(self, rec, iv: int, nv: int):
-        self.rec, self.iv, self.nv = rec, iv, nv
-
-    T = property(lambda self: self.rec.buf["T"])
-    Y = property(lambda self: self.rec.buf["Y"])
-    YP = property(lambda self: self.rec.buf["A"])
-
-    @property
-    def count(self) -> int:
-        return self.rec.count
-
-    @count.setter
-    def count(self, n: int) -> None:
-        self.rec.commit(n - self.rec.count)
-
-    def append(self, t, y, yp) -> None:
-        if self.rec.room() <= 0:
-            self.rec.make_room()
-        i = self.rec.count
-        self.T[i], self.Y[i], self.YP[i] = t, y, yp[self.iv:self.iv + self.nv]
-        self.rec.commit(1)
-        self.take_last_yp(np.array(yp, float))
-
-    def take_last_yp(self, yp) -> None:
-        """The whole y' of the last row (a singular crossing restarts from it)."""
-        self.rec.seed_last({"YP": yp})

@@ -193,6 +193,16 @@ class NativeIntegrator:
                                     one_pass_outputs=ONE_PASS_OUTPUTS)
         self._scratch = None  # step()'s one-row outputs, made when first used (a singular crossing)
 
+    @property
+    def alive(self) -> bool:
+        """Whether its SUNDIALS objects are still there (not close()d)."""
+        return self._ida is not None
+
+    def begin_run(self) -> None:
+        """Another run on this driver (ida.DriverPool): the next init() starts as a new driver's
+        first one (IdaNative::begin_run: stats and profile from zero)."""
+        self._ida.begin_run()
+
     def init(self, t0, y0, yp0) -> StepResult:
         h0 = first_step(self.sys, t0, y0, yp0, self._rtol, self._atol, self._init_step)
         flag = self._ida.init(float(t0), y0, yp0, h0)

@@ -8,12 +8,12 @@ import math
 import numpy as np
 
 from ..errors import SolverError
-from ..model import compile_scene
+from ..model import CompiledScene, compile_scene
 from ..scenes.registry import load_scene
 from ..scenes.scene import Scene
 
 
-def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = None, output_times=None,
+def simulate(scene: Scene | CompiledScene | str, method: str = "mbd", *, t_end: float | None = None, output_times=None,
              progress=None, **options):
     """Run a scene on the MBD path (``method="mbd"``, options of :func:`twinbody.solvers.ida.solve`:
     rtol, atol, formulation, baumgarte, linear_solver ("auto" (default): dense below
@@ -24,7 +24,12 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
     the stretch is redone at ``ida.SINGULAR_RTOL`` and the run goes on, listed in
     ``stats["singular_passages"]``; every passage, stalled or not, is listed in
     ``stats["singular_configurations"]`` with a SingularPassageWarning; "error": raise at the first), max_order, max_step, max_num_steps (IDA steps between two outputs, default 1e7), output (an .h5 file streamed while the run goes on, twinbody.stream)) or the FE path (``method="fe"``). Returns a
-    :class:`twinbody.Result`."""
+    :class:`twinbody.Result`.
+
+    ``scene``: a Scene, a built-in scene's name or file path, or a CompiledScene
+    (``tb.compile_scene(scene)``): compiled once and run many times, as a Drake diagram is built
+    once and simulated from many states; a Scene is compiled here (cached by its content, which
+    costs a pickle of it per call: model.compile_scene)."""
     if method not in ("mbd", "fe"):
         raise SolverError(f"unknown method {method!r}: use 'mbd' (constraints + IDA) or 'fe' (penalty + explicit)")
     unknown = sorted(set(options) - set(solver_options(method)))
@@ -36,12 +41,13 @@ def simulate(scene: Scene | str, method: str = "mbd", *, t_end: float | None = N
         raise SolverError(f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))} for "
                           f"method {method!r}{hints}; its options: {', '.join(solver_options(method))} "
                           "(docs/python-api.md)")
-    if not isinstance(scene, Scene):
-        scene = load_scene(scene)
-    t_run = scene.t_end if t_end is None else t_end
+    if isinstance(scene, CompiledScene):
+        cs = scene
+    else:
+        cs = compile_scene(scene if isinstance(scene, Scene) else load_scene(scene))  # cached: a pickle of it
+    t_run = cs.scene.t_end if t_end is None else t_end
     if not (isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0):
         raise SolverError(f"t_end must be a finite number of seconds > 0, got {t_end!r}")
-    cs = compile_scene(scene)  # cached: the same scene again costs a pickle (model.compile_scene)
     cs.check_laws(0.0, float(t_run))
     if method == "mbd":
         from . import ida

@@ -161,7 +161,7 @@ class Simulation:
                 Deriver(model=self.cs.model))
 
     def _init_mbd(self, scene, o):
-        from . import ida
+        from . import ida, mbd_rows
 
         known = {"rtol", "atol", "formulation", "baumgarte", "linear_solver", "velocity_scale", "max_order",
                  "max_step", "max_num_steps", "redundant", "assembly", "backend", "jacobian"}
@@ -194,7 +194,7 @@ class Simulation:
         from .ida_backends import Outputs
 
         self._one = Outputs(1, sys.layout["n"])
-        return (ida.row_buffers(sys.layout, sys.nv), lambda cs_, B, lo, hi: ida.columns(sys, cs_, B, lo, hi), None,
+        return (mbd_rows.row_buffers(sys.layout, sys.nv), lambda cs_, B, lo, hi: mbd_rows.columns(sys, cs_, B, lo, hi), None,
                 Deriver(system=sys))
 
     def _init_ida(self, t, y, yp):

@@ -1,0 +1,80 @@
+"""The native IDA drivers a compiled scene keeps for its next runs (ida.solve)."""
+from __future__ import annotations
+
+import weakref
+
+from ..model import CompiledScene
+
+
+class DriverPool:
+    """The native IDA drivers kept on a compiled scene for its next runs (cs.memo["ida-drivers"]):
+    a run that ends well leaves its DaeSystem and driver there, under a key of every option that
+    shaped them, and the next run of those options takes them (DaeSystem::begin_run,
+    IdaNative::begin_run: the state of new ones; the same results bit for bit,
+    tests/test_driver_pool.py) instead of making a system, a driver and IDA's memory again (as a
+    Drake simulator is built once and advanced from many states). A failed or interrupted run
+    frees its driver; a run taking a kept driver owns it alone until it ends (threads running one
+    compiled scene each make their own). At most SIZE option sets per compiled scene (the oldest
+    freed), none above MAX_N unknowns (their memory); release() frees every kept driver."""
+
+    SIZE = 4
+    MAX_N = 2000
+    _kept = weakref.WeakSet()  # every kept entry (release)
+
+    class Entry:
+        __slots__ = ("sys", "make_solver", "linear_solver_used", "solver", "__weakref__")
+
+    @staticmethod
+    def key(*options):
+        """The pool's key of a run's options (ida.solve passes every option and module setting its
+        system and driver are made from; ida_backends' own are added here), or None (an option that
+        does not hash: that run makes its own)."""
+        from . import ida_backends as ib
+
+        key = (*options, tuple(sorted(ib.TUNING.items())), ib.PROFILE, ib.ONE_PASS_OUTPUTS)
+        try:
+            hash(key)
+        except TypeError:
+            return None
+        return key
+
+    @classmethod
+    def take(cls, cs: CompiledScene, key):
+        """The entry kept for key (now this run's alone), or None."""
+        pool = cs.memo.get("ida-drivers")
+        entry = pool.pop(key, None) if pool and key is not None else None
+        if entry is None or not entry.solver.alive:
+            return None
+        cls._kept.discard(entry)
+        return entry
+
+    @classmethod
+    def keep(cls, cs: CompiledScene, key, sys, make_solver, linear_solver_used, solver) -> bool:
+        """Keep a run's system and driver for the next run of key; False: not kept (the caller frees it)."""
+        if sys.n > cls.MAX_N:
+            return False
+        entry = cls.Entry()
+        entry.sys, entry.make_solver, entry.linear_solver_used, entry.solver = sys, make_solver, linear_solver_used, solver
+        pool = cs.memo.setdefault("ida-drivers", {})
+        old = pool.pop(key, None)  # (another run of key kept its own meanwhile)
+        pool[key] = entry
+        cls._kept.add(entry)
+        if old is not None:
+            old.solver.close()
+        while len(pool) > cls.SIZE:
+            pool.pop(next(iter(pool))).solver.close()
+        return True
+
+    @classmethod
+    def release(cls) -> int:
+        """Free every kept driver (their SUNDIALS objects); returns how many."""
+        entries = list(cls._kept)
+        for e in entries:
+            e.solver.close()
+        cls._kept.clear()
+        return len(entries)
+
+    @classmethod
+    def count(cls) -> int:
+        """Drivers kept (alive) over every compiled scene."""
+        return sum(1 for e in list(cls._kept) if e.solver.alive)
