@@ -73,6 +73,30 @@ def test_given_times_are_merged_as_np_unique_does_on_either_side_of_the_short_gr
     assert grid.count_upto(0.5) == np.searchsorted(ref, 0.5, side="right")
 
 
+def test_a_compiled_scene_keeps_its_last_output_grids():
+    """recorder.output_grid: the same times (their bytes), end and breakpoints give the grid made
+    before (an OutputGrid is never changed); other times a new one; at most GRIDS_KEPT kept; more
+    than SHORT_GRID given times are not kept; bad times are refused every time."""
+    from twinbody.solvers import recorder
+
+    cs = tb.compile_scene(tb.load_scene("robot"))
+    ts = np.linspace(0.0, 2.0, 41)
+    g = recorder.output_grid(cs, 0.0, 2.0, ts, (0.5, 1.5))
+    assert recorder.output_grid(cs, 0.0, 2.0, list(ts), (0.5, 1.5)) is g
+    assert recorder.output_grid(cs, 0.0, 2.0, ts, (0.5,)) is not g
+    assert recorder.output_grid(cs, 0.0, 1.5, ts[ts <= 1.5], (0.5,)) is not g
+    assert recorder.output_grid(cs, 0.0, 2.0, None) is recorder.output_grid(cs, 0.0, 2.0, None)
+    for k in range(2 * recorder.GRIDS_KEPT):
+        recorder.output_grid(cs, 0.0, 2.0, ts[: k + 2])
+    assert len(cs.memo["output-grids"]) == recorder.GRIDS_KEPT
+    long = np.linspace(0.0, 2.0, recorder.SHORT_GRID + 1)
+    assert recorder.output_grid(cs, 0.0, 2.0, long) is not recorder.output_grid(cs, 0.0, 2.0, long)
+    for _ in range(2):
+        with pytest.raises(tb.SolverError, match="must lie in"):
+            recorder.output_grid(cs, 0.0, 2.0, [0.0, 3.0])
+    assert _same(g.values(), np.unique(np.concatenate([ts, [0.5, 1.5]])))
+
+
 def test_a_grid_of_a_billion_times_takes_no_memory():
     grid = OutputGrid(0.0, 1.0, None, 1e-9, (0.5,))
     assert len(grid) == 10 ** 9 + 1 and grid[-1] == 1.0 and grid[500_000_000] == 0.5

@@ -15,7 +15,10 @@ using namespace joints;
 template <int Rows, class Src>
 static inline void copy_block(const Src& src, JointBlock& dst) {
   const int cols = static_cast<int>(dst.cols());
-  if (cols == 3) {
+  if (cols == 6) {
+    for (int r = 0; r < Rows; ++r)
+      for (int c = 0; c < 6; ++c) dst.coeffRef(r, c) = src.coeff(r, c);
+  } else if (cols == 3) {
     for (int r = 0; r < Rows; ++r)
       for (int c = 0; c < 3; ++c) dst.coeffRef(r, c) = src.coeff(r, c);
   } else if (cols) {
@@ -34,8 +37,9 @@ static void eval_one(const Model& m, const JointDef& def, const Data& d, double 
       e.Cd[i] = o.Cd[i];
       e.gamma[i] = o.gamma[i];
     }
-    // the columns each body has: 3 (x, y, theta), 2 (a particle), 0 (the ground); the blocks are
-    // sized once (Data), so copy entry by entry with compile-time row counts
+    // the columns each body has: 3 (x, y, theta), 2 (a particle), 0 (the ground); spatial: 6, 3 or
+    // 0; the blocks are sized once (Data), so copy entry by entry with compile-time row counts
+    // (an Eigen block assignment of run-time size cost ~17 % of a spatial joint's evaluation)
     copy_block<J::kRows>(o.G0, e.G[0]);
     copy_block<J::kRows>(o.G1, e.G[1]);
   } else {
@@ -46,8 +50,8 @@ static void eval_one(const Model& m, const JointDef& def, const Data& d, double 
       e.Cd[i] = o.Cd[i];
       e.gamma[i] = o.gamma[i];
     }
-    if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
-    if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
+    copy_block<J::kRows>(o.G0, e.G[0]);
+    copy_block<J::kRows>(o.G1, e.G[1]);
   }
   if constexpr (MotionOf<J>::value != 0) {
     const double L[3] = {m.law(static_cast<int>(def.par[0]), t), m.law(static_cast<int>(def.par[1]), t),
@@ -69,8 +73,8 @@ static void eval_one_G(const JointDef& def, const Data& d, JointEval& e) {
   } else {
     spatial::Rows<double> o;
     J::eval_G(def, d.frame3(def.body[0]), d.frame3(def.body[1]), o);  // joints/rows.hpp, RowG
-    if (e.G[0].cols()) e.G[0] = o.G0.topLeftCorner(J::kRows, e.G[0].cols());
-    if (e.G[1].cols()) e.G[1] = o.G1.topLeftCorner(J::kRows, e.G[1].cols());
+    copy_block<J::kRows>(o.G0, e.G[0]);
+    copy_block<J::kRows>(o.G1, e.G[1]);
   }
 }
 
@@ -230,25 +234,49 @@ void joint_second(const Model& m, const Data& d, int j, const double* w, const d
 namespace {
 
 // out[c] += scale * sum_r G(r, c) w[r] over the rows of one body's block (nc columns: a compile-time
-// count for the common bodies, the same sums in the same order)
-template <int NC>
+// count for the common bodies, the same sums in the same order); NR > 0: the row count at compile
+// time too (the loops unrolled: the sums of the run-time loop, in its order)
+template <int NC, int NR = 0>
 inline void block_GT(const JointBlock& G, int rows, const double* w, double scale, double* o, int nc = NC) {
   const double* g = G.data();
-  for (int c = 0; c < nc; ++c) {
-    double acc = 0.0;
-    for (int r = 0; r < rows; ++r) acc += g[r * nc + c] * w[r];
-    o[c] += scale * acc;
+  if constexpr (NR > 0 && NC > 0) {
+    double acc[NC] = {};
+    for (int r = 0; r < NR; ++r)
+      for (int c = 0; c < NC; ++c) acc[c] += g[r * NC + c] * w[r];
+    for (int c = 0; c < NC; ++c) o[c] += scale * acc[c];
+  } else {
+    for (int c = 0; c < nc; ++c) {
+      double acc = 0.0;
+      for (int r = 0; r < rows; ++r) acc += g[r * nc + c] * w[r];
+      o[c] += scale * acc;
+    }
   }
 }
 
 // out[r] += sum_c G(r, c) u[c] (likewise)
-template <int NC>
+template <int NC, int NR = 0>
 inline void block_G(const JointBlock& G, int rows, const double* u, double* out, int nc = NC) {
   const double* g = G.data();
-  for (int r = 0; r < rows; ++r) {
+  const int nr = NR > 0 ? NR : rows;
+  for (int r = 0; r < nr; ++r) {
     double acc = 0.0;
     for (int c = 0; c < nc; ++c) acc += g[r * nc + c] * u[c];
     out[r] += acc;
+  }
+}
+
+// block_GT / block_G of a block with NC columns, its row count (1 .. kMaxJointRows) made a
+// compile-time one
+template <int NC, class F>
+inline void with_rows(int rows, F&& f) {
+  switch (rows) {
+    case 1: f(std::integral_constant<int, 1>{}); break;
+    case 2: f(std::integral_constant<int, 2>{}); break;
+    case 3: f(std::integral_constant<int, 3>{}); break;
+    case 4: f(std::integral_constant<int, 4>{}); break;
+    case 5: f(std::integral_constant<int, 5>{}); break;
+    case 6: f(std::integral_constant<int, 6>{}); break;
+    default: f(std::integral_constant<int, 0>{});
   }
 }
 
@@ -264,8 +292,8 @@ void add_GT(const Model& m, const Data& d, const double* w, double scale, double
       const JointBlock& G = e.G[k];
       const double* wj = w + def.row;
       switch (G.cols()) {  // (RowMajor, compact: row r at G.data() + r * cols)
-        case 6: block_GT<6>(G, def.rows, wj, scale, o); break;
-        case 3: block_GT<3>(G, def.rows, wj, scale, o); break;
+        case 6: with_rows<6>(def.rows, [&](auto nr) { block_GT<6, decltype(nr)::value>(G, def.rows, wj, scale, o); }); break;
+        case 3: with_rows<3>(def.rows, [&](auto nr) { block_GT<3, decltype(nr)::value>(G, def.rows, wj, scale, o); }); break;
         default: block_GT<0>(G, def.rows, wj, scale, o, static_cast<int>(G.cols()));
       }
     }
@@ -315,8 +343,8 @@ void apply_G(const Model& m, const Data& d, const double* u, double* out) {
       const double* uk = u + m.bodies[def.body[k]].iv;
       const JointBlock& G = e.G[k];
       switch (G.cols()) {
-        case 6: block_G<6>(G, def.rows, uk, oj); break;
-        case 3: block_G<3>(G, def.rows, uk, oj); break;
+        case 6: with_rows<6>(def.rows, [&](auto nr) { block_G<6, decltype(nr)::value>(G, def.rows, uk, oj); }); break;
+        case 3: with_rows<3>(def.rows, [&](auto nr) { block_G<3, decltype(nr)::value>(G, def.rows, uk, oj); }); break;
         default: block_G<0>(G, def.rows, uk, oj, static_cast<int>(G.cols()));
       }
     }

@@ -83,7 +83,7 @@ import numpy as np
 from .. import _core
 from ..errors import SolverError
 from ..model import CompiledScene, compile_scene
-from .recorder import OutputGrid, RunRecorder, finish, input_columns, requested_times, run, stored_shapes
+from .recorder import OutputGrid, RunRecorder, finish, input_columns, output_grid, requested_times, run, stored_shapes
 from ..columns import Deriver
 from ..result import Result
 from ..scenes.registry import load_scene
@@ -238,7 +238,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                             max_dissipation=max_dissipation, follow_masses=follow_masses, generic=generic)
     h = plan.dt
     bps = np.array([b for b, _ in cs.breakpoints if t0 < b < t_end])
-    grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, bps)
+    grid = output_grid(cs, t0, t_end, output_times, bps)
     n_total = int(np.rint((t_end - t0) / h))  # the step of the last output (t_end is one)
     n_out = min(len(grid), n_total + 1)       # rows at most: one per requested time, one per step
     nq, nv, nc = sys.nq, sys.nv, sys.nc

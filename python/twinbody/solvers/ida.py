@@ -33,7 +33,7 @@ from .. import _core
 from ..errors import SolverError
 from ..model import FORMULATIONS, CompiledScene
 from .mbd_rows import Rows, columns, row_buffers
-from .recorder import OutputGrid, RunRecorder, check_size, finish, requested_times, run, stored_shapes
+from .recorder import OutputGrid, RunRecorder, check_size, finish, output_grid, requested_times, run, stored_shapes
 from ..columns import Deriver
 from ..result import Result
 from . import assembly as asm, dof
@@ -376,7 +376,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
 
     monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
     bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
-    grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, [b for b, _ in bps])
+    grid = output_grid(cs, t0, t_end, output_times, [b for b, _ in bps])
     t_start = t0 if _resume is None else _resume.time
     # a row in memory: t, y, the accelerations; in the file: the stored columns (t, q, v, a, multipliers,
     # 3 energies, inputs)

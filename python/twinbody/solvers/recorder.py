@@ -129,6 +129,31 @@ class OutputGrid:
             yield i, self.values(i, i + size)
 
 
+GRIDS_KEPT = 8  # output grids a compiled scene keeps (output_grid)
+
+
+def output_grid(cs, t0: float, t_end: float, output_times, breakpoints=()) -> OutputGrid:
+    """The OutputGrid of a run of compiled scene ``cs`` (its output_interval), kept on it for the
+    next runs with the same times (cs.memo: the last GRIDS_KEPT; an OutputGrid is never changed);
+    given times are keyed by their bytes, up to SHORT_GRID of them (longer ones are made anew)."""
+    if output_times is None:
+        times = None
+    else:
+        ts = np.asarray(output_times, float)
+        if ts.ndim != 1 or len(ts) > SHORT_GRID:
+            return OutputGrid(t0, t_end, output_times, cs.scene.output_interval, breakpoints)
+        times = ts.tobytes()
+    key = (float(t0), float(t_end), tuple(breakpoints), times)
+    kept = cs.memo.setdefault("output-grids", {})
+    grid = kept.get(key)
+    if grid is None:
+        grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, breakpoints)
+        kept[key] = grid
+        while len(kept) > GRIDS_KEPT:
+            kept.pop(next(iter(kept)))
+    return grid
+
+
 def requested_times(output_times):
     """The output times as a run's meta records them: a list, or for a long grid the array itself
     (a results file keeps it in a dataset of its own: stream.meta_json)."""
