@@ -487,6 +487,30 @@ void joint_jacobian(const Model& m, const Data& d, const DaeLayout& L, const Joi
   b.finish();
 }
 
+// A joint's entries in the first-order index-1 Newton matrix without Baumgarte terms (what
+// JointJacobian writes there: DaeLayout::first_order drops d(G a)/dq, d(G^T lambda)/dq and
+// d gamma/d(q, v)): G^T in its multipliers' columns, cj G in its rows (a removed row: its column
+// alone, add_removed_rows its row), G as the residual's rows have it (eval_joint_G, from the frames)
+// instead of the builder's primitives and their position derivatives (~8 x the instructions).
+template <class Acc>
+void first_order_joint_rows(const Model& m, Data& d, const DaeLayout& L, int j, double cj, Acc& acc) {
+  eval_joint_G(m, d, j);
+  const JointDef& def = m.joints[j];
+  const JointEval& e = d.joints[j];
+  for (int k = 0; k < 2; ++k) {
+    if (def.body[k] == kGround) continue;
+    const int iv = L.iv + m.bodies[def.body[k]].iv;
+    const JointBlock& G = e.G[k];
+    const int nv = static_cast<int>(G.cols());
+    for (int i = 0; i < def.rows; ++i) {
+      const int rg = def.row + i;
+      for (int c = 0; c < nv; ++c) acc.add(iv + c, L.il + rg, G(i, c));
+      if (!L.is_removed(rg))
+        for (int c = 0; c < nv; ++c) acc.add(L.il + rg, iv + c, cj * G(i, c));
+    }
+  }
+}
+
 // ---- force elements: Q (6 per body: world force, body-frame moment), power, dissipation ---------
 
 // The residual has -Q, -power, -dissipation: every block below is added with a minus sign.
@@ -667,7 +691,16 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
   const Needs n = L.first_order ? Needs{false, false, L.form == Formulation::GGL, false}
                                 : Needs{L.form != Formulation::Index3, L.form == Formulation::Index1,
                                         L.form == Formulation::GGL};
-  for (const JointDef& def : m.joints) joint_jacobian(m, d, L, def, y, yp, cj, n, acc);
+  // first-order index-1 without Baumgarte terms: a joint's entries are G^T and cj G alone (a
+  // motion's with a work row have more: the builder's)
+  const bool g_only = L.first_order && L.form == Formulation::Index1 && L.alpha == 0.0 && L.beta == 0.0;
+  for (size_t j = 0; j < m.joints.size(); ++j) {
+    const bool motion_work = L.iw >= 0 && static_cast<int>(j) >= m.scene_joints();
+    if (g_only && !motion_work)
+      first_order_joint_rows(m, d, L, static_cast<int>(j), cj, acc);
+    else
+      joint_jacobian(m, d, L, m.joints[j], y, yp, cj, n, acc);
+  }
 
   const ForceRows fr{L.iw, L.id};
   for (const Spring& s : m.springs)
