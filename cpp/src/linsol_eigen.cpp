@@ -375,6 +375,13 @@ class BlockSchur {
     for (int i = 0; i < n; ++i)
       if (in_block[i] < 0) rpos[i] = static_cast<int>(R_.size()), R_.push_back(i);
     const int r = static_cast<int>(R_.size());
+    runs_.clear();  // R_ as runs of consecutive unknowns (the velocities, the multipliers, ...)
+    for (int i = 0; i < r; ++i) {
+      if (i > 0 && R_[i] == R_[i - 1] + 1)
+        ++runs_.back().len;
+      else
+        runs_.push_back({R_[i], i, 1});
+    }
     const size_t nb = blocks_.size();
     // B's columns (R columns a block's rows touch) and C's rows (R rows that touch a block's columns)
     std::vector<std::vector<unsigned char>> bcols(nb, std::vector<unsigned char>(r, 0)), crows = bcols;
@@ -394,6 +401,13 @@ class BlockSchur {
       }
       for (int j : B.cols)
         for (int i : B.crow) inS[static_cast<size_t>(j) * r + i] = 1;
+      B.cruns.clear();  // the rows of C that can be nonzero, as runs (dense S: C's other rows are zeros)
+      for (size_t t = 0; t < B.crow.size(); ++t) {
+        if (t > 0 && B.crow[t] == B.crow[t - 1] + 1)
+          ++B.cruns.back().len;
+        else
+          B.cruns.push_back({B.crow[t], B.crow[t], 1});
+      }
     }
     long nnz = 0;
     for (unsigned char v : inS) nnz += v;
@@ -448,8 +462,7 @@ class BlockSchur {
       for (const auto& d : dpos_) S[d.s] = J[d.j];
     } else {
       for (int j = 0; j < r; ++j) {
-        const double* Jc = J + R_[j] * n;
-        for (int i = 0; i < r; ++i) S[static_cast<long>(j) * r + i] = Jc[R_[i]];
+        gather_R(J + R_[j] * n, S + static_cast<long>(j) * r);
       }
     }
     for (Block& B : blocks_) {
@@ -462,7 +475,7 @@ class BlockSchur {
         if (sparse_)
           for (int i = 0; i < cr; ++i) Cj[i] = Jc[R_[B.crow[i]]];
         else
-          for (int i = 0; i < r; ++i) Cj[i] = Jc[R_[i]];
+          gather_R(Jc, Cj);
       }
       if (!lu_factor(B.A.data(), m, B.piv.data())) return false;
       for (int j = 0; j < nc; ++j) {  // W = A^-1 B, then S -= C W column by column
@@ -480,7 +493,7 @@ class BlockSchur {
         } else {
           double* Sc = S + static_cast<long>(B.cols[j]) * r;
           for (int l = 0; l < m; ++l)
-            if (w[l] != 0.0) axpy_sub(r, w[l], B.C.data() + static_cast<long>(l) * r, Sc);
+            if (w[l] != 0.0) C_sub(B, l, w[l], Sc);
         }
       }
     }
@@ -490,7 +503,7 @@ class BlockSchur {
   void solve(const double* b, double* x) {
     const int r = static_cast<int>(R_.size());
     double* xR = xR_.data();
-    for (int i = 0; i < r; ++i) xR[i] = b[R_[i]];
+    gather_R(b, xR);
     for (Block& B : blocks_) {
       const int m = static_cast<int>(B.idx.size());
       for (int i = 0; i < m; ++i) B.y[i] = b[B.idx[i]];
@@ -505,7 +518,7 @@ class BlockSchur {
         }
       } else {
         for (int l = 0; l < m; ++l)
-          if (B.y[l] != 0.0) axpy_sub(r, B.y[l], B.C.data() + static_cast<long>(l) * r, xR);
+          if (B.y[l] != 0.0) C_sub(B, l, B.y[l], xR);
       }
     }
     if (sparse_) {
@@ -514,7 +527,8 @@ class BlockSchur {
     } else {
       lu_solve(S_.data(), r, spiv_.data(), xR);
     }
-    for (int i = 0; i < r; ++i) x[R_[i]] = xR[i];
+    for (const Run& u : runs_)
+      for (int t = 0; t < u.len; ++t) x[u.src + t] = xR[u.dst + t];
     for (Block& B : blocks_) {
       const int m = static_cast<int>(B.idx.size()), nc = static_cast<int>(B.cols.size());
       for (int j = 0; j < nc; ++j)
@@ -524,10 +538,23 @@ class BlockSchur {
   }
 
  private:
+  struct Run {  // R_[dst + t] = src + t, t < len
+    int src, dst, len;
+  };
+  struct Block;
+  // y -= f C(:, l) of a block's dense C over the rows that can be nonzero (the others are zeros, whose
+  // products change no value)
+  void C_sub(const Block& B, int l, double f, double* y) const;
+  // out[i] = v[R_[i]], run by run (a copy: the same values)
+  void gather_R(const double* __restrict v, double* __restrict out) const {
+    for (const Run& u : runs_)
+      for (int t = 0; t < u.len; ++t) out[u.dst + t] = v[u.src + t];
+  }
   struct Block {
     std::vector<int> idx;   // its unknowns (= its rows)
     std::vector<int> cols;  // positions in R of the columns its rows touch
     std::vector<int> crow;  // positions in R of the rows that touch its columns
+    std::vector<Run> cruns;  // crow as runs (src = dst: the first position)
     std::vector<int> piv, kpos;  // kpos (sparse S): where C W's entry (crow i, cols j) goes in Sx
     // column-major: A m x m (its LU), W = A^-1 B m x |cols|, C (|crow| sparse, |R| dense) x m
     std::vector<double> A, W, C, y;
@@ -540,11 +567,17 @@ class BlockSchur {
   bool sparse_ = false;
   std::vector<Block> blocks_;
   std::vector<int> R_, spiv_;
+  std::vector<Run> runs_;
   std::vector<double> S_, xR_;  // dense: S |R| x |R| (its LU)
   std::vector<DPos> dpos_;      // sparse: D's entries
   std::vector<double> Sx_, xS_;
   RefactorLU slu_;
 };
+
+void BlockSchur::C_sub(const Block& B, int l, double f, double* y) const {
+  const double* Cl = B.C.data() + static_cast<long>(l) * static_cast<long>(R_.size());
+  for (const Run& u : B.cruns) axpy_sub(u.len, f, Cl + u.dst, y + u.dst);
+}
 
 struct EigenLS {
   const sun::Api* api = nullptr;
