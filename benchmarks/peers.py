@@ -12,7 +12,8 @@ Cases and errors (against the independent references of tests/oracles/, never ag
 Peers (``pip install ".[peers]"``; those not installed are left out and said so): MuJoCo, Exudyn,
 Drake (the robot only), modelled as twinbody/peers/*_models.py says. Ours: the MBD path (GGL and
 index-1 over a range of rtol) and the FE path (over a range of dt), each the CPU of the whole
-``tb.simulate`` call (the scene loaded before the clock starts) with the outputs the error reads.
+``tb.simulate`` call (the scene loaded and compiled before the clock starts, ``tb.compile_scene``,
+as each peer's model is built before its clock starts) with the outputs the error reads.
 "Ours" in a row is the fastest MBD setting whose error is at most the peer's; the FE column
 likewise. CPU is process time, the median of --repeats. The MBD settings: formulation x rtol x
 IDA_SETTINGS (IDA's defaults, and the settings of the native driver that benchmarks/ida_options.py
@@ -97,7 +98,9 @@ class Case:
 
     def __init__(self, name: str):
         self.name = name
-        self.scene = tb.load_scene(name)
+        # compiled once, as each peer's model is built once (a Drake diagram, a MuJoCo model): the
+        # timed calls pay for the run, not for compiling the scene again (tb.compile_scene)
+        self.scene = tb.compile_scene(tb.load_scene(name))
         self.t_end = peers.end_time(name, None)
         if name == "robot":
             from oracles import robot
