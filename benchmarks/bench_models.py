@@ -1,4 +1,5 @@
-"""Speed against error on real robots: twinbody (both paths) beside MuJoCo RK4 on the same MJCF.
+"""Speed against error on real robots: twinbody (both paths) beside MuJoCo RK4 on the same MJCF and
+Drake on the same URDF.
 
     python benchmarks/bench_models.py [--quick]    # writes benchmarks/models.md
 
@@ -11,13 +12,24 @@ the same model.
 
 twinbody's MBD path runs with its default options and with the fastest found here (MBD above).
 
+Drake (the peers extra, when installed) loads the same stripped URDF with its own parser
+(pydrake's Parser: a MultibodyPlant in continuous time, minimal coordinates; the fixed base's root
+link welded to the world, the floating one free) and applies the same constant joint torques
+through the plant's applied-generalized-force port; its integrators at fixed steps (RK5, BS3, as
+on the robot: benchmarks/peers.md) and error-controlled RK3, built before the clock starts.
+
 Motion: 1 s from INITIAL (panda's ready pose, solo12 crouched, at rest) under gravity with
 constant controls (TORQUE on every revolute joint, the fingers free): MuJoCo can then step with mj_step(m, d, nstep) between outputs (no Python
 per step). Reference: MuJoCo RK4 at dt 1e-5 (its difference to dt 2e-5 is printed: a fourth-order
 method's error is 1/15 of it). Error: max over the 0.05 s output grid of |q - q_ref| over the joint
 coordinates (rad, m; the floating base's position too). CPU: process time around the solve only,
-median of REPEATS runs. Ratio: twinbody MBD CPU at MuJoCo's error (log-log interpolation along
-the MBD curve) over MuJoCo's CPU, per MuJoCo step size; measured in one process.
+median of REPEATS runs. Ratio: twinbody MBD CPU at a peer's error (log-log interpolation along
+the MBD curve) over the peer's CPU, per peer setting; measured in one process.
+
+The URDF section (the panda; fixed base: the oracle's): the URDF stripped alike but keeping its
+joint limits (URDF readers require them; none of the continuous-time models here enforces them),
+Drake reading it with its parser, twinbody with its URDF importer, and the reference Pinocchio's
+ABA on it integrated by DOP853 at 1e-12 (tests/oracles/joint_space.py), independent of both.
 """
 from __future__ import annotations
 
@@ -54,6 +66,7 @@ MBD = {"twinbody MBD": {}, "twinbody MBD index1 eigen-sparse": {"formulation": "
        "twinbody MBD index1 eigen-schur atol 1e-2 rtol first-order": {"formulation": "index1",
                                                                       "linear_solver": "eigen-schur",
                                                                       "atol_rtol": 1e-2, "jacobian": "first-order"}}
+PEERS = ("MuJoCo", "Drake")  # the rows that are peers (the ratio table)
 T_END = 1.0
 T_OUT = np.linspace(0.0, T_END, 21)
 REPEATS = 3
@@ -81,6 +94,122 @@ def mjcf_from_urdf(urdf: Path, free: bool, out: Path) -> Path:
     s = s.replace("</mujoco>", f'<option><flag contact="disable"/></option><actuator>{motors}</actuator></mujoco>')
     xml.write_text(s)
     return xml
+
+
+def stripped_urdf(urdf: Path, out: Path) -> Path:
+    """The URDF without what neither twinbody nor the peers here model (as mjcf_from_urdf strips it),
+    but its joint limits (which URDF readers require of revolute joints, and none of the three
+    continuous-time models here enforces)."""
+    text = urdf.read_text()
+    for tag in ("visual", "collision", "transmission", "gazebo"):
+        text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
+    for tag in ("dynamics", "mimic", "safety_controller", "calibration"):
+        text = re.sub(rf"<{tag}\b[^>]*/>", "", text, flags=re.S)
+    out = out.with_name(out.name + "-drake.urdf")
+    out.write_text(text)
+    return out
+
+
+# Drake's settings: (integrator, fixed step or None, target accuracy or None)
+DRAKE = [("RK5", 1e-2, None), ("RK5", 5e-3, None), ("RK5", 2e-3, None), ("BS3", 5e-3, None), ("BS3", 2e-3, None),
+         ("BS3", 1e-3, None), ("RK3", None, 1e-6), ("RK3", None, 1e-8)]
+
+
+def drake_available() -> bool:
+    try:
+        import pydrake.multibody.plant  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def drake_solver(name: str, urdf: Path, root: str, names: list[str], setting):
+    """(label, setting text, solve): solve() -> (the positions of the 1-dof joints ``names`` on T_OUT,
+    CPU s) of Drake at ``setting`` on the URDF as Drake's parser reads it, the link ``root`` welded
+    to the world, from INITIAL with constant controls; the plant and simulator built here, once."""
+    from pydrake.all import MultibodyPlant, Parser, ResetIntegratorFromFlags, Simulator
+    from pydrake.multibody.tree import JointIndex
+
+    integrator, h, accuracy = setting
+    plant = MultibodyPlant(time_step=0.0)
+    Parser(plant).AddModels(str(urdf))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(root))
+    plant.Finalize()
+    joints = {plant.get_joint(JointIndex(i)).name(): plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())}
+    sim = Simulator(plant)
+    ctx = sim.get_mutable_context()
+    tau = np.zeros(plant.num_velocities())
+    for jname, jt in joints.items():
+        if jt.type_name() == "revolute":
+            tau[jt.velocity_start()] = control(name, jname)
+    plant.get_applied_generalized_force_input_port().FixValue(ctx, tau)
+    q0 = plant.GetPositions(ctx).copy()
+    for jname, value in INITIAL[name].items():
+        q0[joints[jname].position_start()] = value
+    integ = ResetIntegratorFromFlags(sim, {"RK5": "runge_kutta5", "BS3": "bogacki_shampine3",
+                                           "RK3": "runge_kutta3"}[integrator], h if h is not None else 0.1)
+    if h is not None:
+        integ.set_fixed_step_mode(True)
+    else:
+        integ.set_target_accuracy(accuracy)
+    cols = [joints[n].position_start() for n in names]
+
+    def solve():
+        ctx.SetTime(0.0)
+        plant.SetPositions(ctx, q0)
+        plant.SetVelocities(ctx, np.zeros(plant.num_velocities()))
+        sim.Initialize()
+        out = [plant.GetPositions(ctx)[cols]]
+        c0 = time.process_time()
+        for t in T_OUT[1:]:
+            sim.AdvanceTo(float(t))
+            out.append(plant.GetPositions(ctx)[cols])
+        return np.array(out), time.process_time() - c0
+
+    return f"Drake {integrator}", (f"h {h:g}" if h is not None else f"accuracy {accuracy:g}"), solve
+
+
+def bench_urdf(name: str, quick: bool, tmp: Path) -> dict:
+    """twinbody (its URDF importer) and Drake (its URDF parser) on the same stripped URDF of a
+    fixed-base robot, against the joint-space oracle (tests/oracles/joint_space.py: Pinocchio's
+    ABA on that URDF, DOP853 at 1e-12); the same rows and ratios as bench_model's."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from oracles import joint_space
+    import pinocchio as pin
+
+    urdf = stripped_urdf(Path(ROBOTS / MODELS[name][0]), tmp / name)
+    pm = pin.buildModelFromUrdf(str(urdf))
+    names = [n for n, *_ in joint_space.joints(pm)]
+    q0 = np.array([INITIAL[name].get(n, 0.0) for n in names])
+    tau = np.array([0.0 if joint_space.is_prismatic(pm, n) else control(name, n) for n in names])
+    ref = joint_space.simulate(pm, q0, np.zeros(len(names)), lambda t: tau, T_OUT).q
+    rows = []
+    for setting in ([("RK5", 5e-3, None), ("BS3", 2e-3, None)] if quick else DRAKE):
+        label, text, solve = drake_solver(name, urdf, ROOT[name], names, setting)
+        q, cpu = median_run(solve)
+        rows.append((label, text, float(np.max(np.abs(q - ref))), cpu))
+    scene = tb.importers.load_urdf(urdf, positions=INITIAL[name])
+    for n in names:
+        if not joint_space.is_prismatic(pm, n):
+            scene.add_actuator(f"m_{n}", n, "torque", control(name, n))
+    cs = tb.compile_scene(scene)
+    for label, opts in MBD.items():
+        for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
+            def run(rtol=rtol, opts=opts):
+                kw = {k: v for k, v in opts.items() if k != "atol_rtol"}
+                if "atol_rtol" in opts:
+                    kw["atol"] = opts["atol_rtol"] * rtol
+                res = tb.simulate(cs, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
+                return res, res.stats["cpu_time"]
+            res, cpu = median_run(run)
+            q = np.column_stack([res.joint(n).coordinates[:, 0] for n in names])
+            rows.append((label, f"rtol {rtol:g}", float(np.max(np.abs(q - ref))), cpu))
+    return {"name": f"{name} from its URDF (Drake's parser, twinbody's importer; the Pinocchio oracle)",
+            "free": False, "nq": pm.nq, "nv": pm.nv, "nbody": len(scene.bodies), "ref_err": None, "rows": rows,
+            "ratios": ratios_of(rows)}
+
+
+ROOT = {"panda": "panda_link0"}  # the URDF's root link (welded to the world)
 
 
 def control(model: str, joint: str) -> float:
@@ -148,19 +277,20 @@ def bench_model(name: str, quick: bool, tmp: Path) -> dict:
         scene = tb.importers.load_mjcf(xml, positions=INITIAL[name],
                                        controls={f"m_{m.joint(i).name}": control(name, m.joint(i).name)
                                                  for i in range(m.njnt) if m.jnt_type[i] != 0})
+    cs = tb.compile_scene(scene)  # (once, as each peer's model is built once)
     for label, opts in MBD.items():
         for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
             def run(rtol=rtol, opts=opts):
                 kw = {k: v for k, v in opts.items() if k != "atol_rtol"}
                 if "atol_rtol" in opts:
                     kw["atol"] = opts["atol_rtol"] * rtol
-                res = tb.simulate(scene, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
+                res = tb.simulate(cs, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
                 return res, res.stats["cpu_time"]
             res, cpu = median_run(run)
             rows.append((label, f"rtol {rtol:g}", float(np.max(np.abs(twinbody_coordinates(m, scene, res) - ref))), cpu))
     for dt in ([2e-5] if quick else [4e-5, 2e-5, 1e-5]):
         def run(dt=dt):
-            res = tb.simulate(scene, "fe", dt=dt, output_times=T_OUT, t_end=T_END)
+            res = tb.simulate(cs, "fe", dt=dt, output_times=T_OUT, t_end=T_END)
             return res, res.stats["cpu_time"]
         try:
             res, cpu = median_run(run)
@@ -169,37 +299,44 @@ def bench_model(name: str, quick: bool, tmp: Path) -> dict:
             err, cpu = float("nan"), float("nan")
             print(f"  FE dt {dt:g}: {str(e).splitlines()[0][:120]}", file=sys.stderr)
         rows.append(("twinbody FE", f"dt {dt:g}", err, cpu))
+    return {"name": name, "free": free, "nq": m.nq, "nv": m.nv, "nbody": len(scene.bodies), "ref_err": ref_err,
+            "rows": rows, "ratios": ratios_of(rows)}
+
+
+def ratios_of(rows: list) -> list:
+    """Per peer row: (setting, its error, its CPU, each MBD setting's CPU at that error (log-log
+    interpolation along its curve, nan outside it), and their ratios to the peer's CPU)."""
     ratios = []
     for s, setting, e, c in rows:
-        if s != "MuJoCo RK4":
+        if not s.startswith(PEERS) or not np.isfinite(e):
             continue
         at = []
         for label in MBD:
             curve = sorted((x, y) for s2, _, x, y in rows if s2 == label and np.isfinite(x) and x > 0)
             es, cs = np.log([x[0] for x in curve]), np.log([x[1] for x in curve])
             at.append(float(np.exp(np.interp(np.log(e), es, cs))) if es[0] <= np.log(e) <= es[-1] else float("nan"))
-        ratios.append((setting, e, c, *at, *(a / c for a in at)))
-    return {"name": name, "free": free, "nq": m.nq, "nv": m.nv, "nbody": len(scene.bodies), "ref_err": ref_err,
-            "rows": rows, "ratios": ratios}
+        ratios.append((f"{s} {setting}", e, c, *at, *(a / c for a in at)))
+    return ratios
 
 
 def report(results: list[dict]) -> str:
-    out = ["# Real robots: twinbody beside MuJoCo RK4 on the same MJCF", "",
+    out = ["# Real robots: twinbody beside MuJoCo RK4 on the same MJCF and Drake on the same URDF", "",
            f"`python benchmarks/bench_models.py` ({time.strftime('%Y-%m-%d')}); see its docstring for the setup. "
            f"CPU: median of {REPEATS}, process time of the solve; the machine is shared, so compare within a table.", ""]
     for r in results:
         out += [f"## {r['name']} ({'floating base, ' if r['free'] else ''}{r['nbody']} bodies, nq {r['nq']}, "
                 f"nv {r['nv']})", "",
-                f"Reference MuJoCo RK4 dt 1e-5; its difference to dt 2e-5: {r['ref_err']:.2g}.", "",
+                (f"Reference MuJoCo RK4 dt 1e-5; its difference to dt 2e-5: {r['ref_err']:.2g}." if r["ref_err"] is not None
+                 else "Reference: Pinocchio's ABA on the same URDF, DOP853 at rtol = atol = 1e-12."), "",
                 "| solver | setting | max error (rad, m) | CPU s |", "|---|---|---:|---:|"]
         out += [f"| {s} | {setting} | {e:.3g} | {c:.4g} |" for s, setting, e, c in r["rows"]]
-        out += ["", "| MuJoCo RK4 | its error | its CPU s | " + " | ".join(f"{k} CPU at that error" for k in MBD)
-                + " | " + " | ".join(f"ratio {k} / MuJoCo" for k in MBD) + " |",
+        out += ["", "| peer setting | its error | its CPU s | " + " | ".join(f"{k} CPU at that error" for k in MBD)
+                + " | " + " | ".join(f"ratio {k} / peer" for k in MBD) + " |",
                 "|---|---:|---:|" + "---:|" * (2 * len(MBD))]
         out += [f"| {x[0]} | {x[1]:.3g} | {x[2]:.4g} | " + " | ".join(f"{v:.4g}" for v in x[3:3 + len(MBD)]) + " | "
                 + " | ".join(f"{v:.3g}" for v in x[3 + len(MBD):]) + " |" for x in r["ratios"]]
         out.append("")
-        out.append("Ratios only where MuJoCo's error lies inside the MBD curve's range (else nan).")
+        out.append("Ratios only where the peer's error lies inside the MBD curve's range (else nan).")
         out.append("")
     return "\n".join(out)
 
@@ -208,6 +345,8 @@ def main() -> None:
     quick = "--quick" in sys.argv
     with tempfile.TemporaryDirectory() as tmp:
         results = [bench_model(n, quick, Path(tmp)) for n in MODELS]
+        if drake_available():
+            results.append(bench_urdf("panda", quick, Path(tmp)))
     text = report(results)
     print(text)
     if not quick:
