@@ -192,18 +192,8 @@ def bench_urdf(name: str, quick: bool, tmp: Path) -> dict:
     for n in names:
         if not joint_space.is_prismatic(pm, n):
             scene.add_actuator(f"m_{n}", n, "torque", control(name, n))
-    cs = tb.compile_scene(scene)
-    for label, opts in MBD.items():
-        for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
-            def run(rtol=rtol, opts=opts):
-                kw = {k: v for k, v in opts.items() if k != "atol_rtol"}
-                if "atol_rtol" in opts:
-                    kw["atol"] = opts["atol_rtol"] * rtol
-                res = tb.simulate(cs, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
-                return res, res.stats["cpu_time"]
-            res, cpu = median_run(run)
-            q = np.column_stack([res.joint(n).coordinates[:, 0] for n in names])
-            rows.append((label, f"rtol {rtol:g}", float(np.max(np.abs(q - ref))), cpu))
+    rows += mbd_rows(tb.compile_scene(scene), quick,
+                     lambda res: np.max(np.abs(np.column_stack([res.joint(n).coordinates[:, 0] for n in names]) - ref)))
     return {"name": f"{name} from its URDF (Drake's parser, twinbody's importer; the Pinocchio oracle)",
             "free": False, "nq": pm.nq, "nv": pm.nv, "nbody": len(scene.bodies), "ref_err": None, "rows": rows,
             "ratios": ratios_of(rows)}
@@ -255,6 +245,22 @@ def twinbody_coordinates(m, scene, res) -> np.ndarray:
     return np.hstack(cols)
 
 
+def mbd_rows(cs, quick: bool, error) -> list:
+    """(label, setting, error(res), CPU) of the MBD settings (MBD) over the rtols, compiled scene cs."""
+    rows = []
+    for label, opts in MBD.items():
+        for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
+            def run(rtol=rtol, opts=opts):
+                kw = {k: v for k, v in opts.items() if k != "atol_rtol"}
+                if "atol_rtol" in opts:
+                    kw["atol"] = opts["atol_rtol"] * rtol
+                res = tb.simulate(cs, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
+                return res, res.stats["cpu_time"]
+            res, cpu = median_run(run)
+            rows.append((label, f"rtol {rtol:g}", float(error(res)), cpu))
+    return rows
+
+
 def median_run(fn):
     runs = [fn() for _ in range(REPEATS)]
     return runs[0][0], float(np.median([r[1] for r in runs]))
@@ -278,16 +284,7 @@ def bench_model(name: str, quick: bool, tmp: Path) -> dict:
                                        controls={f"m_{m.joint(i).name}": control(name, m.joint(i).name)
                                                  for i in range(m.njnt) if m.jnt_type[i] != 0})
     cs = tb.compile_scene(scene)  # (once, as each peer's model is built once)
-    for label, opts in MBD.items():
-        for rtol in ([1e-5, 1e-7] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]):
-            def run(rtol=rtol, opts=opts):
-                kw = {k: v for k, v in opts.items() if k != "atol_rtol"}
-                if "atol_rtol" in opts:
-                    kw["atol"] = opts["atol_rtol"] * rtol
-                res = tb.simulate(cs, "mbd", rtol=rtol, output_times=T_OUT, t_end=T_END, **kw)
-                return res, res.stats["cpu_time"]
-            res, cpu = median_run(run)
-            rows.append((label, f"rtol {rtol:g}", float(np.max(np.abs(twinbody_coordinates(m, scene, res) - ref))), cpu))
+    rows += mbd_rows(cs, quick, lambda res: np.max(np.abs(twinbody_coordinates(m, scene, res) - ref)))
     for dt in ([2e-5] if quick else [4e-5, 2e-5, 1e-5]):
         def run(dt=dt):
             res = tb.simulate(cs, "fe", dt=dt, output_times=T_OUT, t_end=T_END)
