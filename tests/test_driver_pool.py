@@ -102,6 +102,13 @@ def test_the_pool_is_bounded_and_released():
         ida.solve(ncs, rtol=1e-8, t_end=4e-4)
     assert live() - base == 40 and "ida-drivers" not in ncs.memo
     assert ida.DriverPool.release() == 4 and live() == base
+    # a run that takes a kept driver and is refused before it integrates frees it (while its
+    # exception is still held, as pytest.raises holds it)
+    tb.simulate(cs, rtol=1e-6, t_end=1e-3)
+    assert live() - base == 10
+    with pytest.raises(tb.SolverError, match="output_times must lie in") as refused:
+        tb.simulate(cs, rtol=1e-6, t_end=1e-3, output_times=[0.0, 1.0])
+    assert live() == base and refused.value is not None and ida.DriverPool.count() == 0
 
 
 def test_simulate_takes_a_compiled_scene():

@@ -61,8 +61,10 @@ class DriverPool:
         cls._kept.add(entry)
         if old is not None:
             old.solver.close()
-        while len(pool) > cls.SIZE:
-            pool.pop(next(iter(pool))).solver.close()
+        for k in list(pool)[:-cls.SIZE]:  # the oldest beyond SIZE (a copy of the keys: other threads may add)
+            gone = pool.pop(k, None)
+            if gone is not None:
+                gone.solver.close()
         return True
 
     @classmethod

@@ -372,46 +372,52 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         sys.begin_run()
         solver.begin_run()
     L = sys.layout
-    y0, yp0 = start_vectors(cs, sys, formulation, baumgarte, t0, assembly, redundant, q, v, a, lam)
+    try:  # the driver is freed on every way out (here, and close() below) but into the pool, not when an
+        # exception's frames go
+        y0, yp0 = start_vectors(cs, sys, formulation, baumgarte, t0, assembly, redundant, q, v, a, lam)
 
-    monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
-    bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
-    grid = output_grid(cs, t0, t_end, output_times, [b for b, _ in bps])
-    t_start = t0 if _resume is None else _resume.time
-    # a row in memory: t, y, the accelerations; in the file: the stored columns (t, q, v, a, multipliers,
-    # 3 energies, inputs)
-    row_bytes = (8 * (1 + L["n"] + sys.nv) if keep == "memory" else
-                 8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3 + len(cs.inputs)))
-    check_size(cs, "MBD", len(grid) + 1, row_bytes, keep, output, max_output_bytes)
-    meta = dict(method="mbd", formulation=formulation, rtol=rtol,
-                atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
-                linear_solver_impl=linear_solver_used, backend=backend_used,
-                linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
-                options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
-                             output_times=requested_times(output_times),
-                             linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
-                             max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
-                             energy=energy, assembly=assembly, backend=backend, keep=keep, jacobian=jacobian),
-                assembly=assembled.as_meta(), redundant_rows=red_meta.get("redundant_rows", []),
-                **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
-    if _resume is not None:
-        meta["resumed"] = _resume.note
+        monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT, memo=cs.memo)
+        bps = [(b, jump) for b, jump in cs.breakpoints if t0 < b < t_end]
+        grid = output_grid(cs, t0, t_end, output_times, [b for b, _ in bps])
+        t_start = t0 if _resume is None else _resume.time
+        # a row in memory: t, y, the accelerations; in the file: the stored columns (t, q, v, a, multipliers,
+        # 3 energies, inputs)
+        row_bytes = (8 * (1 + L["n"] + sys.nv) if keep == "memory" else
+                     8 * (1 + sys.nq + 2 * sys.nv + sys.nc + 3 + len(cs.inputs)))
+        check_size(cs, "MBD", len(grid) + 1, row_bytes, keep, output, max_output_bytes)
+        meta = dict(method="mbd", formulation=formulation, rtol=rtol,
+                    atol=atol, velocity_scale=velocity_scale, linear_solver=STRUCTURE[linear_solver_used],
+                    linear_solver_impl=linear_solver_used, backend=backend_used,
+                    linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
+                    options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
+                                 output_times=requested_times(output_times),
+                                 linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
+                                 max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
+                                 energy=energy, assembly=assembly, backend=backend, keep=keep, jacobian=jacobian),
+                    assembly=assembled.as_meta(), redundant_rows=red_meta.get("redundant_rows", []),
+                    **{k: v for k, v in red_meta.items() if k != "redundant_rows"})
+        if _resume is not None:
+            meta["resumed"] = _resume.note
 
-    rec = RunRecorder(cs, buffers=row_buffers(L, sys.nv), rows=len(grid) + 1,
-                      columns=lambda lo, hi: columns(sys, cs, rec.buf, lo, hi),
-                      shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
-                      derive=Deriver(system=sys))
-    out = Rows(rec, L["iv"], sys.nv)
-    if _resume is not None:
-        q, v = _resume.q, _resume.v
-        a, lam = sys.accelerations(t_start, q, v)
-        y0, yp0 = pack(sys, t_start, q, v, a, lam, energy=_resume.energy(L))
-        monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
-        rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
-    else:
-        out.append(t0, y0, yp0)
-    if solver is None:
-        solver = make_solver(rtol)  # freed on every way out (close() below) but a kept one, not when an exception's frames go
+        rec = RunRecorder(cs, buffers=row_buffers(L, sys.nv), rows=len(grid) + 1,
+                          columns=lambda lo, hi: columns(sys, cs, rec.buf, lo, hi),
+                          shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
+                          derive=Deriver(system=sys))
+        out = Rows(rec, L["iv"], sys.nv)
+        if _resume is not None:
+            q, v = _resume.q, _resume.v
+            a, lam = sys.accelerations(t_start, q, v)
+            y0, yp0 = pack(sys, t_start, q, v, a, lam, energy=_resume.energy(L))
+            monitor = PassageMonitor(sys, q, dof.DENSE_LIMIT)
+            rec.seed_last({"T": np.float64(t_start), "Y": y0, "YP": yp0})
+        else:
+            out.append(t0, y0, yp0)
+        if solver is None:
+            solver = make_solver(rtol)
+    except BaseException:
+        if solver is not None:
+            solver.close()
+        raise
     init = solver.init(t_start, y0, yp0)
     if not init.success:
         solver.close()

@@ -149,8 +149,8 @@ def output_grid(cs, t0: float, t_end: float, output_times, breakpoints=()) -> Ou
     if grid is None:
         grid = OutputGrid(t0, t_end, output_times, cs.scene.output_interval, breakpoints)
         kept[key] = grid
-        while len(kept) > GRIDS_KEPT:
-            kept.pop(next(iter(kept)))
+        for k in list(kept)[:-GRIDS_KEPT]:  # the oldest beyond GRIDS_KEPT
+            kept.pop(k, None)
     return grid
 
 
