@@ -109,6 +109,11 @@ def test_the_pool_is_bounded_and_released():
     with pytest.raises(tb.SolverError, match="output_times must lie in") as refused:
         tb.simulate(cs, rtol=1e-6, t_end=1e-3, output_times=[0.0, 1.0])
     assert live() == base and refused.value is not None and ida.DriverPool.count() == 0
+    # nor is a large dense driver kept (its n^2 Jacobian: DriverPool.MAX_N_DENSE)
+    chain = tb.compile_scene(tb.load_scene("chain-60"))
+    r = tb.simulate(chain, linear_solver="dense", t_end=1e-4)
+    assert r.meta["linear_solver"] == "dense" and ida.DriverPool.count() == 0 and live() == base
+    assert tb._core.DaeSystem(chain.model, 0, 0.0, 0.0, []).n > ida.DriverPool.MAX_N_DENSE
 
 
 def test_simulate_takes_a_compiled_scene():

@@ -15,10 +15,12 @@ class DriverPool:
     Drake simulator is built once and advanced from many states). A failed or interrupted run
     frees its driver; a run taking a kept driver owns it alone until it ends (threads running one
     compiled scene each make their own). At most SIZE option sets per compiled scene (the oldest
-    freed), none above MAX_N unknowns (their memory); release() frees every kept driver."""
+    freed), none above MAX_N unknowns, MAX_N_DENSE with a dense Jacobian (their memory); release()
+    frees every kept driver."""
 
     SIZE = 4
-    MAX_N = 2000
+    MAX_N = 2000       # DAE unknowns above which a driver is not kept (its vectors and sparse matrix)
+    MAX_N_DENSE = 400  # likewise with a dense Jacobian (8 n^2 bytes: 1.3 MB at 400)
     _kept = weakref.WeakSet()  # every kept entry (release)
 
     class Entry:
@@ -51,7 +53,9 @@ class DriverPool:
     @classmethod
     def keep(cls, cs: CompiledScene, key, sys, make_solver, linear_solver_used, solver) -> bool:
         """Keep a run's system and driver for the next run of key; False: not kept (the caller frees it)."""
-        if sys.n > cls.MAX_N:
+        from .ida_backends import STRUCTURE
+
+        if sys.n > (cls.MAX_N_DENSE if STRUCTURE[linear_solver_used] == "dense" else cls.MAX_N):
             return False
         entry = cls.Entry()
         entry.sys, entry.make_solver, entry.linear_solver_used, entry.solver = sys, make_solver, linear_solver_used, solver
