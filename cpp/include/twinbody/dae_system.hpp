@@ -32,7 +32,6 @@ struct DaeSystem {
     ++counter.jacobians;
     dae_jacobian(model, data, layout, t, y, yp, cj, acc);
   }
-  // records the Jacobian's CSC pattern (colptr, rowind) at a generic state
   // another run on this system (ida.py's DriverPool keeps it with its driver): the state a new
   // system starts from (the counters, the evaluation data, no minor); the layout, the Jacobian's
   // mode and pattern are the options'
@@ -41,6 +40,7 @@ struct DaeSystem {
     data = Data(model);
     minor.reset();
   }
+  // records the Jacobian's CSC pattern (colptr, rowind) at a generic state
   void analyse_sparsity();
   // takes a pattern analyse_sparsity() gave for a system of the same model, formulation and rows
   // (ncolptr offsets, nnz row indices); throws std::invalid_argument unless it is a CSC pattern of

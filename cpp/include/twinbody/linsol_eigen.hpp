@@ -27,14 +27,14 @@ sun::SUNLinearSolver make_eigen_schur_linsol(const sun::Api& a, sun::SUNContext 
                                              const std::vector<int>& eliminated, const std::vector<int>& colptr,
                                              const std::vector<int>& rowind);
 
-// One solve J x = b (J column-major n x n) by the reduced dense solver's arithmetic: the size of the
-// reduced system, or -1 when it is singular; *sparse: whether it factorized S with the sparse LU
-// (tests: against a full LU)
 // One of the solvers above forgets its factorization: its next setup factors afresh, choosing its
 // pivots as a new solver's first does (a sparse LU otherwise refactors with the pivots it chose
 // before; IdaNative::begin_run, for a new run on a kept driver)
 void forget_eigen_factorization(sun::SUNLinearSolver S);
 
+// One solve J x = b (J column-major n x n) by the reduced dense solver's arithmetic: the size of the
+// reduced system, or -1 when it is singular; *sparse: whether it factorized S with the sparse LU
+// (tests: against a full LU)
 int reduced_dense_solve(int n, const double* J, const std::vector<int>& eliminated, const std::vector<int>& colptr,
                         const std::vector<int>& rowind, const double* b, double* x, bool* sparse);
 
