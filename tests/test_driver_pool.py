@@ -123,6 +123,9 @@ def test_simulate_takes_a_compiled_scene():
     cs = tb.compile_scene(scene)
     for method, opts in (("mbd", dict(t_end=0.02)), ("fe", dict(t_end=0.002, dt=2e-6))):
         assert same(tb.simulate(scene, method, **opts), tb.simulate(cs, method, **opts))
+    assert tb.compile_scene(cs) is cs
+    with pytest.raises(TypeError, match="compiled already"):
+        tb.compile_scene(cs, startup_ramp=0.1)
     before = tb.simulate(cs, t_end=0.02)
     scene.torques[0].value = 0.05
     assert same(before, tb.simulate(cs, t_end=0.02))

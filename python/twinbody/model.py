@@ -137,7 +137,7 @@ MAX_BODIES = 20_000
 _compiled: "OrderedDict[tuple, tuple[bytes, CompiledScene]]" = OrderedDict()
 
 
-def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
+def compile_scene(scene: Scene | CompiledScene, *, startup_ramp: float | None = None,
                   spring_ramp: float | None = None, ramp_shape: str = "linear") -> CompiledScene:
     """Resolve a validated scene to core numbers.
 
@@ -151,8 +151,14 @@ def compile_scene(scene: Scene, *, startup_ramp: float | None = None,
     options) gives the same CompiledScene object back, with what the solvers derived from it
     (``memo``: the assembled start, the penalty plan): a second run of a scene pays only for its
     integration (benchmarks/overhead.py). The CompiledScene holds a private copy of the scene, so
-    editing the Scene afterwards changes what the next call compiles, never a compiled one.
+    editing the Scene afterwards changes what the next call compiles, never a compiled one. A
+    CompiledScene given is returned as it is.
     """
+    if isinstance(scene, CompiledScene):  # compiled already: itself (its own options stay)
+        if startup_ramp is not None or spring_ramp is not None or ramp_shape != "linear":
+            raise TypeError("compile_scene: this scene is compiled already; its ramps are fixed: compile the Scene "
+                            "(compiled.scene) with the ramp options instead")
+        return scene
     check_scene_size(scene)
     blob = pickle.dumps(scene, protocol=pickle.HIGHEST_PROTOCOL)
     key = (hash(blob), len(blob), startup_ramp, spring_ramp, ramp_shape)
