@@ -45,6 +45,7 @@ import mujoco
 import numpy as np
 
 import twinbody as tb
+from twinbody import peers
 
 ROBOTS = distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data/robots")
 MODELS = {"panda": ("panda_description/urdf/panda.urdf", False), "solo12": ("solo_description/robots/solo12.urdf", True)}
@@ -72,12 +73,18 @@ T_OUT = np.linspace(0.0, T_END, 21)
 REPEATS = 3
 
 
-def mjcf_from_urdf(urdf: Path, free: bool, out: Path) -> Path:
-    text = urdf.read_text()
+def strip(text: str, keep_limits: bool = False) -> str:
+    """A URDF's text without what neither twinbody nor the peers here model (geometry, transmissions,
+    damping and friction, mimic tags; the joint limits too unless keep_limits)."""
     for tag in ("visual", "collision", "transmission", "gazebo"):
         text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
-    for tag in ("limit", "dynamics", "mimic", "safety_controller", "calibration"):
+    for tag in ("dynamics", "mimic", "safety_controller", "calibration") + (() if keep_limits else ("limit",)):
         text = re.sub(rf"<{tag}\b[^>]*/>", "", text, flags=re.S)
+    return text
+
+
+def mjcf_from_urdf(urdf: Path, free: bool, out: Path) -> Path:
+    text = strip(urdf.read_text())
     text = text.replace("</robot>", '<mujoco><compiler discardvisual="true" fusestatic="false"/></mujoco></robot>')
     stripped = out.with_suffix(".urdf")
     stripped.write_text(text)
@@ -100,13 +107,8 @@ def stripped_urdf(urdf: Path, out: Path) -> Path:
     """The URDF without what neither twinbody nor the peers here model (as mjcf_from_urdf strips it),
     but its joint limits (which URDF readers require of revolute joints, and none of the three
     continuous-time models here enforces)."""
-    text = urdf.read_text()
-    for tag in ("visual", "collision", "transmission", "gazebo"):
-        text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
-    for tag in ("dynamics", "mimic", "safety_controller", "calibration"):
-        text = re.sub(rf"<{tag}\b[^>]*/>", "", text, flags=re.S)
     out = out.with_name(out.name + "-drake.urdf")
-    out.write_text(text)
+    out.write_text(strip(urdf.read_text(), keep_limits=True))
     return out
 
 
@@ -115,19 +117,11 @@ DRAKE = [("RK5", 1e-2, None), ("RK5", 5e-3, None), ("RK5", 2e-3, None), ("BS3", 
          ("BS3", 1e-3, None), ("RK3", None, 1e-6), ("RK3", None, 1e-8)]
 
 
-def drake_available() -> bool:
-    try:
-        import pydrake.multibody.plant  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def drake_solver(name: str, urdf: Path, root: str, names: list[str], setting):
     """(label, setting text, solve): solve() -> (the positions of the 1-dof joints ``names`` on T_OUT,
     CPU s) of Drake at ``setting`` on the URDF as Drake's parser reads it, the link ``root`` welded
     to the world, from INITIAL with constant controls; the plant and simulator built here, once."""
-    from pydrake.all import MultibodyPlant, Parser, ResetIntegratorFromFlags, Simulator
+    from pydrake.all import MultibodyPlant, Parser, Simulator
     from pydrake.multibody.tree import JointIndex
 
     integrator, h, accuracy = setting
@@ -146,12 +140,7 @@ def drake_solver(name: str, urdf: Path, root: str, names: list[str], setting):
     q0 = plant.GetPositions(ctx).copy()
     for jname, value in INITIAL[name].items():
         q0[joints[jname].position_start()] = value
-    integ = ResetIntegratorFromFlags(sim, {"RK5": "runge_kutta5", "BS3": "bogacki_shampine3",
-                                           "RK3": "runge_kutta3"}[integrator], h if h is not None else 0.1)
-    if h is not None:
-        integ.set_fixed_step_mode(True)
-    else:
-        integ.set_target_accuracy(accuracy)
+    peers.module("drake").set_integrator(sim, integrator, h, accuracy)
     cols = [joints[n].position_start() for n in names]
 
     def solve():
@@ -342,7 +331,7 @@ def main() -> None:
     quick = "--quick" in sys.argv
     with tempfile.TemporaryDirectory() as tmp:
         results = [bench_model(n, quick, Path(tmp)) for n in MODELS]
-        if drake_available():
+        if peers.module("drake").available():
             results.append(bench_urdf("panda", quick, Path(tmp)))
     text = report(results)
     print(text)

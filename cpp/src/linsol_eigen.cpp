@@ -375,13 +375,7 @@ class BlockSchur {
     for (int i = 0; i < n; ++i)
       if (in_block[i] < 0) rpos[i] = static_cast<int>(R_.size()), R_.push_back(i);
     const int r = static_cast<int>(R_.size());
-    runs_.clear();  // R_ as runs of consecutive unknowns (the velocities, the multipliers, ...)
-    for (int i = 0; i < r; ++i) {
-      if (i > 0 && R_[i] == R_[i - 1] + 1)
-        ++runs_.back().len;
-      else
-        runs_.push_back({R_[i], i, 1});
-    }
+    runs_ = runs_of(R_);  // (the velocities, the multipliers, ...)
     const size_t nb = blocks_.size();
     // B's columns (R columns a block's rows touch) and C's rows (R rows that touch a block's columns)
     std::vector<std::vector<unsigned char>> bcols(nb, std::vector<unsigned char>(r, 0)), crows = bcols;
@@ -401,13 +395,7 @@ class BlockSchur {
       }
       for (int j : B.cols)
         for (int i : B.crow) inS[static_cast<size_t>(j) * r + i] = 1;
-      B.cruns.clear();  // the rows of C that can be nonzero, as runs (dense S: C's other rows are zeros)
-      for (size_t t = 0; t < B.crow.size(); ++t) {
-        if (t > 0 && B.crow[t] == B.crow[t - 1] + 1)
-          ++B.cruns.back().len;
-        else
-          B.cruns.push_back({B.crow[t], B.crow[t], 1});
-      }
+      B.cruns = runs_of(B.crow);  // the rows of C that can be nonzero (dense S: C's other rows are zeros)
     }
     long nnz = 0;
     for (unsigned char v : inS) nnz += v;
@@ -538,13 +526,20 @@ class BlockSchur {
   }
 
  private:
-  struct Run {  // R_[dst + t] = src + t, t < len
+  struct Run {  // idx[dst + t] = src + t, t < len (runs_of)
     int src, dst, len;
   };
-  struct Block;
-  // y -= f C(:, l) of a block's dense C over the rows that can be nonzero (the others are zeros, whose
-  // products change no value)
-  void C_sub(const Block& B, int l, double f, double* y) const;
+  // the sorted indices idx as runs of consecutive values
+  static std::vector<Run> runs_of(const std::vector<int>& idx) {
+    std::vector<Run> out;
+    for (int i = 0; i < static_cast<int>(idx.size()); ++i) {
+      if (i > 0 && idx[i] == idx[i - 1] + 1)
+        ++out.back().len;
+      else
+        out.push_back({idx[i], i, 1});
+    }
+    return out;
+  }
   // out[i] = v[R_[i]], run by run (a copy: the same values)
   void gather_R(const double* __restrict v, double* __restrict out) const {
     for (const Run& u : runs_)
@@ -554,11 +549,17 @@ class BlockSchur {
     std::vector<int> idx;   // its unknowns (= its rows)
     std::vector<int> cols;  // positions in R of the columns its rows touch
     std::vector<int> crow;  // positions in R of the rows that touch its columns
-    std::vector<Run> cruns;  // crow as runs (src = dst: the first position)
+    std::vector<Run> cruns;  // crow as runs (src: positions in R)
     std::vector<int> piv, kpos;  // kpos (sparse S): where C W's entry (crow i, cols j) goes in Sx
     // column-major: A m x m (its LU), W = A^-1 B m x |cols|, C (|crow| sparse, |R| dense) x m
     std::vector<double> A, W, C, y;
   };
+  // y -= f C(:, l) of a block's dense C over the rows that can be nonzero (the others are zeros, whose
+  // products change no value)
+  void C_sub(const Block& B, int l, double f, double* y) const {
+    const double* Cl = B.C.data() + static_cast<long>(l) * static_cast<long>(R_.size());
+    for (const Run& u : B.cruns) axpy_sub(u.len, f, Cl + u.src, y + u.src);
+  }
   struct DPos {
     long j;  // index in J
     int s;   // index in Sx
@@ -573,11 +574,6 @@ class BlockSchur {
   std::vector<double> Sx_, xS_;
   RefactorLU slu_;
 };
-
-void BlockSchur::C_sub(const Block& B, int l, double f, double* y) const {
-  const double* Cl = B.C.data() + static_cast<long>(l) * static_cast<long>(R_.size());
-  for (const Run& u : B.cruns) axpy_sub(u.len, f, Cl + u.dst, y + u.dst);
-}
 
 struct EigenLS {
   const sun::Api* api = nullptr;

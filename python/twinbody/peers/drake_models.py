@@ -38,11 +38,24 @@ def available() -> bool:
     return True
 
 
+def set_integrator(sim, integrator: str, h: float | None, accuracy: float | None):
+    """The simulator's integrator (RK5, BS3, RK3) at fixed step h, or error-controlled at accuracy."""
+    from pydrake.all import ResetIntegratorFromFlags
+
+    scheme = {"RK5": "runge_kutta5", "BS3": "bogacki_shampine3", "RK3": "runge_kutta3"}[integrator]
+    integ = ResetIntegratorFromFlags(sim, scheme, h if h is not None else 0.1)
+    if h is not None:
+        integ.set_fixed_step_mode(True)
+    else:
+        integ.set_target_accuracy(accuracy)
+    return integ
+
+
 def build(scene: str, setting, t_end: float | None = None):
     if scene != "robot":
         raise ValueError(f"the Drake peer models the robot only, not {scene!r}")
     from pydrake.all import (DiagramBuilder, FixedOffsetFrame, LogVectorOutput, MultibodyPlant, PrismaticJoint,
-                             ResetIntegratorFromFlags, RevoluteJoint, RigidTransform, RotationalInertia, Simulator,
+                             RevoluteJoint, RigidTransform, RotationalInertia, Simulator,
                              SpatialInertia, SymbolicVectorSystem, Variable)
     from pydrake.symbolic import exp
 
@@ -84,12 +97,7 @@ def build(scene: str, setting, t_end: float | None = None):
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
-    scheme = {"RK5": "runge_kutta5", "BS3": "bogacki_shampine3", "RK3": "runge_kutta3"}[integrator]
-    integ = ResetIntegratorFromFlags(sim, scheme, h if h is not None else 0.1)
-    if h is not None:
-        integ.set_fixed_step_mode(True)
-    else:
-        integ.set_target_accuracy(accuracy)
+    integ = set_integrator(sim, integrator, h, accuracy)
     pctx = plant.GetMyMutableContextFromRoot(ctx)
     dctx = drives.GetMyMutableContextFromRoot(ctx)
     label = f"Drake {integrator} " + (f"fixed h {h:g}" if h is not None else f"accuracy {accuracy:g}")

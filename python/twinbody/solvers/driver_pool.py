@@ -23,8 +23,8 @@ class DriverPool:
     MAX_N_DENSE = 400  # likewise with a dense Jacobian (8 n^2 bytes: 1.3 MB at 400)
     _kept = weakref.WeakSet()  # every kept entry (release)
 
-    class Entry:
-        __slots__ = ("sys", "make_solver", "linear_solver_used", "solver", "__weakref__")
+    class Entry:  # (the run's integrator_maker is made again: a kept closure over cs would be a cycle)
+        __slots__ = ("sys", "solver", "__weakref__")
 
     @staticmethod
     def key(*options):
@@ -51,14 +51,14 @@ class DriverPool:
         return entry
 
     @classmethod
-    def keep(cls, cs: CompiledScene, key, sys, make_solver, linear_solver_used, solver) -> bool:
+    def keep(cls, cs: CompiledScene, key, sys, solver, linear_solver_used: str) -> bool:
         """Keep a run's system and driver for the next run of key; False: not kept (the caller frees it)."""
         from .ida_backends import STRUCTURE
 
         if sys.n > (cls.MAX_N_DENSE if STRUCTURE[linear_solver_used] == "dense" else cls.MAX_N):
             return False
         entry = cls.Entry()
-        entry.sys, entry.make_solver, entry.linear_solver_used, entry.solver = sys, make_solver, linear_solver_used, solver
+        entry.sys, entry.solver = sys, solver
         pool = cs.memo.setdefault("ida-drivers", {})
         old = pool.pop(key, None)  # (another run of key kept its own meanwhile)
         pool[key] = entry

@@ -359,18 +359,17 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
     if kept is None:
         sys = _core.DaeSystem(cs.model, FORMULATIONS[formulation], float(alpha), float(beta), removed)
         set_jacobian(sys, jacobian)
-        make_solver, linear_solver_used = integrator_maker(
-            cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
-            linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
-            t_end=t_end)
-        if STRUCTURE[linear_solver_used] == "sparse" or linear_solver_used == "eigen-schur":  # (its blocks: the pattern)
-            share_sparsity(cs, sys, formulation, alpha, beta, removed, jacobian)
         solver = None
     else:
-        sys, make_solver, linear_solver_used, solver = kept.sys, kept.make_solver, kept.linear_solver_used, kept.solver
-        large_dense_note(cs, sys.n, STRUCTURE[linear_solver_used])  # (as a new driver's run says it)
+        sys, solver = kept.sys, kept.solver
         sys.begin_run()
         solver.begin_run()
+    make_solver, linear_solver_used = integrator_maker(
+        cs, sys, formulation=formulation, rtol=rtol, atol=atol, velocity_scale=velocity_scale, backend=backend_used,
+        linear_solver=linear_solver, max_order=max_order, max_step=max_step, max_num_steps=max_num_steps, t0=t0,
+        t_end=t_end)
+    if kept is None and (STRUCTURE[linear_solver_used] == "sparse" or linear_solver_used == "eigen-schur"):
+        share_sparsity(cs, sys, formulation, alpha, beta, removed, jacobian)  # (its blocks: the pattern)
     L = sys.layout
     try:  # the driver is freed on every way out (here, and close() below) but into the pool, not when an
         # exception's frames go
@@ -432,8 +431,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
         interrupted = run(rec, stepping, progress, copy_from=None if _resume is None else _resume.store)
         ida_stats = solver.stats()
     finally:
-        if interrupted or pool_key is None or not DriverPool.keep(cs, pool_key, sys, make_solver, linear_solver_used,
-                                                                 solver):
+        if interrupted or pool_key is None or not DriverPool.keep(cs, pool_key, sys, solver, linear_solver_used):
             solver.close()
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0

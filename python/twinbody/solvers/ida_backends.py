@@ -199,7 +199,7 @@ class NativeIntegrator:
         return self._ida is not None
 
     def begin_run(self) -> None:
-        """Another run on this driver (ida.DriverPool): the next init() starts as a new driver's
+        """Another run on this driver (driver_pool.DriverPool): the next init() starts as a new driver's
         first one (IdaNative::begin_run: stats and profile from zero)."""
         self._ida.begin_run()
 
