@@ -480,3 +480,28 @@ def test_many_runs_leave_nothing_behind():
     assert e["fds"] == b["fds"] and e["hdf5"] == b["hdf5"] == 0
     assert e["malloc"] - b["malloc"] < measured * 2 / 1024, (b, e)  # MB
     assert e["rss"] - b["rss"] < 20, (b, e)
+
+
+@pytest.mark.parametrize("scene,method,opts", [("squeezer", "mbd", {}), ("squeezer", "fe", dict(dt=4e-6)),
+                                               ("robot", "mbd", {}), ("robot", "fe", dict(dt=3.75e-5))])
+def test_a_result_is_freed_when_its_last_reference_goes(scene, method, opts):
+    """A run and its Result make no reference cycle: with the cyclic collector off, dropping the
+    Result frees its rows at once (a cycle held a 4,001-output squeezer run's 3.4 MB of buffers
+    until the collector ran, and every next run's rows came on fresh pages: 900 page faults, half
+    of the MBD cost per output on this machine). The Result's energies, reactions and joint views
+    are read first, as a user does."""
+    cs = tb.compile_scene(tb.load_scene(scene))
+    t_end = 0.002 if scene == "squeezer" else 0.02
+    res = tb.simulate(cs, method=method, t_end=t_end, **opts)  # (imports, caches: before the count)
+    del res
+    gc.collect()
+    gc.disable()
+    try:
+        res = tb.simulate(cs, method=method, t_end=t_end, **opts)
+        assert np.all(np.isfinite(res.energy.balance)) and np.all(np.isfinite(res.reaction_force))
+        res.joint(res.names["joints"][0]).coordinates
+        res.body(res.names["bodies"][0])
+        del res
+        assert gc.collect() == 0
+    finally:
+        gc.enable()

@@ -217,7 +217,6 @@ class Result:
         self.joint_rows = [tuple(r) for r in joint_rows]
         self.stats = dict(stats)
         self.meta = dict(meta)
-        self.energy = Energy(self)
 
     # ---- columns ---------------------------------------------------------------------------------
     t = property(lambda self: self._col("t"))
@@ -348,7 +347,7 @@ class Result:
         new = Result.__new__(Result)
         new.__dict__.update(self.__dict__)
         new._store, new._src, new._lazy, new._blocks, new._carries = None, cols, {}, OrderedDict(), None
-        new.stats, new.meta, new.energy = dict(self.stats), dict(self.meta), Energy(new)
+        new.stats, new.meta = dict(self.stats), dict(self.meta)
         return new
 
     def take(self, idx) -> "Result":
@@ -394,12 +393,17 @@ class Result:
         state = dict(full.__dict__)
         state.update(_deriver=None, _store=None, _lazy={}, _blocks=OrderedDict(), _carries=None)
         state["_src"] = {k: np.asarray(x) for k, x in full._src.items()}
-        del state["energy"]
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self.energy = Energy(self)
+
+    @property
+    def energy(self) -> Energy:
+        """The energies (J, over the output times), read when asked for. (Made at each access: an
+        Energy kept on the Result would be a reference cycle, the Result's buffers held until the
+        cyclic collector runs.)"""
+        return Energy(self)
 
     # ---- views by name ---------------------------------------------------------------------------
     def _index(self, kind: str, name: str) -> int:

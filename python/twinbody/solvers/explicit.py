@@ -264,7 +264,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
     nj = len(cs.joint_names)
 
     rec = RunRecorder(cs, buffers=row_buffers(sys, nj), rows=n_out,
-                      columns=lambda lo, hi: columns(cs, rec.buf, lo, hi),
+                      columns=functools.partial(columns, cs),
                       shapes=stored_shapes(cs, {"joint_violation": (nj,)}), meta=meta,
                       output=output, flush_seconds=flush_seconds, keep=keep,
                       snapshot=lambda: np.concatenate([sys.snapshot(), defl.state(), energies.state()]),

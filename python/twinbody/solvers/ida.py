@@ -399,7 +399,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
             meta["resumed"] = _resume.note
 
         rec = RunRecorder(cs, buffers=row_buffers(L, sys.nv), rows=len(grid) + 1,
-                          columns=lambda lo, hi: columns(sys, cs, rec.buf, lo, hi),
+                          columns=functools.partial(columns, sys, cs),
                           shapes=stored_shapes(cs), meta=meta, output=output, flush_seconds=flush_seconds, keep=keep,
                           derive=Deriver(system=sys))
         out = Rows(rec, L["iv"], sys.nv)

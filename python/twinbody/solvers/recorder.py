@@ -251,12 +251,15 @@ class RunRecorder:
 
     ``buffers``: name -> the shape of one row (the solver's own arrays: the FE path's q, v, a,
     multipliers, deflections and totals; the MBD path's T, Y, Y'). ``columns(lo, hi)`` returns
-    the stored columns (columns.STORED names, ``shapes``) of buffer rows lo .. hi - 1. ``rows``:
+    the stored columns (columns.STORED names, ``shapes``) of buffer rows lo .. hi - 1 of the
+    buffers it is given (``columns(buf, lo, hi)``: a closure over the recorder itself would be a
+    reference cycle that keeps the run's buffers, megabytes, until the cyclic collector runs, and the
+    next run's buffers on fresh pages). ``rows``:
     how many output rows the run makes at most (keep="memory": the buffers' size).
     ``snapshot()``: the stepper's state at the last row (FE checkpoints). ``derive``: the
     Result's Deriver."""
 
-    def __init__(self, cs, *, buffers: dict[str, tuple], rows: int, columns: Callable[[int, int], dict],
+    def __init__(self, cs, *, buffers: dict[str, tuple], rows: int, columns: Callable[[dict, int, int], dict],
                  shapes: dict[str, tuple], meta: dict, output=None, flush_seconds: float | None = None,
                  keep: str = "memory", snapshot: Callable[[], np.ndarray] | None = None, derive=None,
                  model_options: dict | None = None):
@@ -348,7 +351,7 @@ class RunRecorder:
         lo = self.written - self.base
         end = self.rows if upto is None or self.keep == "file" else min(int(upto), self.rows)
         if end > self.written:
-            self.sink.append(self.columns(lo, end - self.base), self.snapshot() if self.snapshot is not None else None)
+            self.sink.append(self.columns(self.buf, lo, end - self.base), self.snapshot() if self.snapshot is not None else None)
             self.written = end
         if self.keep == "file":
             self.base += self.count
@@ -378,7 +381,7 @@ class RunRecorder:
         if self.keep == "file":
             self.flush()
             return make_result(self.cs, stats=stats, meta=meta, derive=self.derive, store=self.sink.reader())
-        return make_result(self.cs, stats=stats, meta=meta, derive=self.derive, columns=self.columns(0, self.count))
+        return make_result(self.cs, stats=stats, meta=meta, derive=self.derive, columns=self.columns(self.buf, 0, self.count))
 
     def close(self, res, status: str, error: str | None = None) -> None:
         """The run is over: its last rows, status and statistics to the file."""

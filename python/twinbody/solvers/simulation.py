@@ -121,8 +121,8 @@ class Simulation:
             buffers, path_columns, extra, derive = self._init_mbd(scene, options)
         cs = self.cs
 
-        def columns(lo: int, hi: int) -> dict:  # copies: the last row may change, the buffers grow
-            return {k: np.array(x) for k, x in path_columns(cs, self._rec.buf, lo, hi).items()}
+        def columns(buf: dict, lo: int, hi: int) -> dict:  # copies: the last row may change, the buffers grow
+            return {k: np.array(x) for k, x in path_columns(cs, buf, lo, hi).items()}
 
         self._rec = RunRecorder(cs, buffers=dict(buffers, inputs=(len(self._held),)), rows=64, columns=columns,
                                 shapes=stored_shapes(cs, extra), meta=self._meta, output=output,
@@ -265,7 +265,7 @@ class Simulation:
         from .recorder import make_result
 
         return make_result(self.cs, stats=self._stats(), meta=dict(self._meta, **rec.base_meta), derive=rec.derive,
-                           columns=rec.columns(rec.count - 1, rec.count))
+                           columns=rec.columns(rec.buf, rec.count - 1, rec.count))
 
     # ---- the user's calls
     @property
