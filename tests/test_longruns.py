@@ -505,3 +505,99 @@ def test_a_result_is_freed_when_its_last_reference_goes(scene, method, opts):
         assert gc.collect() == 0
     finally:
         gc.enable()
+
+
+def test_large_row_buffers_share_one_block_that_later_runs_reuse_after_its_last_view_goes():
+    """solvers/row_blocks.py: buffers of BLOCK_MIN bytes or more are views of one block (each
+    64-byte aligned, the first on a huge-page boundary); the block is kept for a later run only once
+    no view of it is alive, never handed out while a Result holds it, and not to a run under half
+    its size; POOL_BYTES bounds what is kept; smaller buffers are numpy's own."""
+    from twinbody.solvers import row_blocks as rb
+
+    rb.release()
+    small = rb.buffers(10, {"T": (), "Y": (84,)})
+    assert all(b.flags.owndata for b in small.values()) and rb.kept_bytes() == 0
+    shapes = {"T": (), "Y": (84,), "A": (21,)}
+    rows = 4001  # the squeezer's 4,001-output MBD run: 3.4 MB
+    b1 = rb.buffers(rows, shapes)
+    base = b1["T"].base
+    assert all(b.base is base and b.ctypes.data % rb.ALIGN == 0 for b in b1.values())
+    assert b1["T"].ctypes.data % rb.HUGE == 0
+    ends = sorted((b.ctypes.data, b.ctypes.data + b.nbytes) for b in b1.values())
+    assert all(e0 <= s1 for (_, e0), (s1, _) in zip(ends, ends[1:]))  # no overlap
+    for k in b1:
+        b1[k][...] = len(k)
+    assert _huge_page_eligible(b1["Y"].ctypes.data) == _huge_pages_on()
+    y = b1["Y"][10:20]  # a view of a view (a Result's column) keeps the block
+    del b1, base
+    assert rb.kept_bytes() == 0
+    b2 = rb.buffers(rows, shapes)  # the first block still in use: a new one
+    assert not np.shares_memory(b2["Y"], y) and np.all(y == 1)
+    addr = b2["T"].ctypes.data
+    del y
+    assert rb.kept_bytes() == 4 << 20  # the first block: 3.4 MB in whole huge pages
+    del b2
+    assert rb.kept_bytes() == 8 << 20
+    b3 = rb.buffers(rows, shapes)  # one of the two kept blocks
+    assert rb.kept_bytes() == 4 << 20
+    del b3
+    rb.release()
+    eight = rb.buffers(10_000, {"Y": (84,)})  # 6.7 MB: an 8 MB block
+    del eight
+    tiny = rb.buffers(1000, {"Y": (84,)})  # 0.67 MB (a 2 MB block): not given the 8 MB one
+    assert rb.kept_bytes() == 8 << 20
+    del tiny
+    assert rb.kept_bytes() == 10 << 20
+    big = [rb.buffers(60_000, {"Y": (84,)}) for _ in range(2)]  # 40 MB each: above POOL_BYTES, not kept
+    del big
+    assert rb.kept_bytes() <= rb.POOL_BYTES
+    rb.release()
+    assert rb.kept_bytes() == 0
+
+
+def test_a_result_held_keeps_its_rows_while_later_runs_reuse_freed_blocks():
+    """Runs whose rows come in blocks (4,001 outputs of the squeezer, both paths): a Result still
+    held never shares memory with a later run's, and its values stay as they were; once dropped,
+    its block serves the next run (solvers/row_blocks.py)."""
+    from twinbody.solvers import row_blocks as rb
+
+    cs = tb.compile_scene(tb.load_scene("squeezer"))
+    for method, opts in (("mbd", {}), ("fe", dict(dt=4e-6))):
+        def run(t_end):
+            return tb.simulate(cs, method=method, t_end=t_end, output_times=np.linspace(0.0, t_end, 4001), **opts)
+        rb.release()
+        r1 = run(0.02)  # (the FE path: a row per step of dt, at most: 4,001 here)
+        q1 = r1.q.copy()
+        r2 = run(0.016)  # other values in the same shapes
+        assert not np.shares_memory(r1.q, r2.q) and np.array_equal(r1.q, q1) and not np.array_equal(r2.q, q1)
+        kept = rb.kept_bytes()
+        del r1
+        assert rb.kept_bytes() > kept
+        r3 = run(0.016)
+        assert rb.kept_bytes() == kept and np.array_equal(r3.q, r2.q)
+        del r2, r3
+
+
+def _huge_pages_on() -> bool:
+    """Whether this kernel gives transparent huge pages to a mapping that asks (madvise or always)."""
+    try:
+        return "[never]" not in Path("/sys/kernel/mm/transparent_hugepage/enabled").read_text()
+    except OSError:  # (no such kernel: not Linux, or built without them)
+        return False
+
+
+def _huge_page_eligible(addr: int) -> bool:
+    """Whether the mapping holding address addr may be backed by huge pages (/proc/self/smaps)."""
+    try:
+        text = Path("/proc/self/smaps").read_text()
+    except OSError:
+        return False
+    inside = False
+    for line in text.splitlines():
+        head = line.split()[0]
+        if "-" in head and ":" not in head:
+            lo, hi = (int(x, 16) for x in head.split("-"))
+            inside = lo <= addr < hi
+        elif inside and head == "THPeligible:":
+            return line.split()[1] == "1"
+    return False

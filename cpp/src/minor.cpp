@@ -125,30 +125,42 @@ std::pair<int, double> MinorSign::factor_dense() {
   return {sg, ld};
 }
 
-// R^-1 from factor_dense()'s factors, column by column (inv_d_ column-major): |R^-1|_F
+// R^-1 from factor_dense()'s factors (inv_d_ row-major): |R^-1|_F. All columns at once, row by
+// row (X = P I, then L Y = X, then U X = Y): each row of X is updated by whole rows of X, the
+// factors' zeros skipped (the minors are sparse, so are their factors), the rows contiguous. Every
+// element gets the same updates in the same order as column-by-column substitutions (forward: j
+// increasing; backward: j decreasing, then the division), so the same bits.
 double MinorSign::inverse_dense() {
   const int n = n_;
   const double* A = lu_d_.data();
-  double sq = 0.0;
-  for (int c = 0; c < n; ++c) {
-    double* x = inv_d_.data() + static_cast<size_t>(c) * n;
-    std::fill(x, x + n, 0.0);
-    x[c] = 1.0;
-    for (int k = 0; k < n; ++k)
-      if (piv_[k] != k) std::swap(x[k], x[piv_[k]]);
-    // L y = P e_c (unit lower), then U x = y, column by column: a zero of x adds nothing (skipped)
-    for (int j = 0; j < n; ++j) {
-      const double xj = x[j];
-      if (xj == 0.0) continue;
-      for (int i = j + 1; i < n; ++i) x[i] -= A[i * n + j] * xj;
+  double* X = inv_d_.data();
+  std::fill(inv_d_.begin(), inv_d_.end(), 0.0);
+  for (int i = 0; i < n; ++i) X[i * n + i] = 1.0;
+  for (int k = 0; k < n; ++k)
+    if (piv_[k] != k) std::swap_ranges(X + k * n, X + (k + 1) * n, X + piv_[k] * n);
+  for (int i = 1; i < n; ++i) {  // L (unit lower)
+    double* Xi = X + i * n;
+    for (int j = 0; j < i; ++j) {
+      const double l = A[i * n + j];
+      if (l == 0.0) continue;
+      const double* Xj = X + j * n;
+      for (int c = 0; c < n; ++c) Xi[c] -= l * Xj[c];
     }
-    for (int j = n - 1; j >= 0; --j) {
-      if (x[j] == 0.0) continue;
-      const double xj = x[j] /= A[j * n + j];
-      for (int i = 0; i < j; ++i) x[i] -= A[i * n + j] * xj;
-    }
-    for (int i = 0; i < n; ++i) sq += x[i] * x[i];
   }
+  for (int i = n - 1; i >= 0; --i) {  // U
+    double* Xi = X + i * n;
+    for (int j = n - 1; j > i; --j) {
+      const double u = A[i * n + j];
+      if (u == 0.0) continue;
+      const double* Xj = X + j * n;
+      for (int c = 0; c < n; ++c) Xi[c] -= u * Xj[c];
+    }
+    const double d = A[i * n + i];
+    for (int c = 0; c < n; ++c) Xi[c] /= d;
+  }
+  double sq = 0.0;  // (column by column, as the substitutions summed it)
+  for (int c = 0; c < n; ++c)
+    for (int i = 0; i < n; ++i) sq += X[i * n + c] * X[i * n + c];
   return std::sqrt(sq);
 }
 
@@ -292,7 +304,7 @@ int MinorSign::push_one(double t, const double* q, double depth) {
       if (n_ <= kDenseMax) {
         ref_inv_norm_ = inverse_dense();
         for (size_t s = 0; s < scatter_.size(); ++s)
-          ref_inv_t_[s] = inv_d_[static_cast<size_t>(scatter_[s].i) * n_ + scatter_[s].l];
+          ref_inv_t_[s] = inv_d_[static_cast<size_t>(scatter_[s].l) * n_ + scatter_[s].i];
       } else {
         inv_ = lu_.solve(Eigen::MatrixXd::Identity(n_, n_));
         ref_inv_norm_ = inv_.norm();

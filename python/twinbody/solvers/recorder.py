@@ -20,6 +20,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from ..errors import SolverError
+from . import row_blocks
 
 KEEP = ("memory", "file")
 CHUNK_BYTES = 8 << 20  # keep="file": the buffers of one chunk hold about this much
@@ -282,7 +283,7 @@ class RunRecorder:
         per_row = sum(8 * math.prod(s) for s in buffers.values())  # (math.prod: np.prod costs ~9 us a call)
         cap = rows if keep == "memory" else max(16, min(rows, CHUNK_BYTES // max(per_row, 1)))
         self.capacity = int(cap)
-        self.buf = {k: np.empty((self.capacity, *s)) for k, s in buffers.items()}
+        self.buf = row_blocks.buffers(self.capacity, buffers)  # (large ones: one block of huge pages)
         self.base = 0     # global index of buffer row 0 (keep="file": the rows before went to the file)
         self.count = 0    # rows in the buffers
         self.written = 0  # global rows written to the file
