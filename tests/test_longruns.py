@@ -76,7 +76,8 @@ def test_given_times_are_merged_as_np_unique_does_on_either_side_of_the_short_gr
 def test_a_compiled_scene_keeps_its_last_output_grids():
     """recorder.output_grid: the same times (their bytes), end and breakpoints give the grid made
     before (an OutputGrid is never changed); other times a new one; at most GRIDS_KEPT kept; more
-    than SHORT_GRID given times are not kept; bad times are refused every time."""
+    than KEPT_GRID given times are not kept; bad times are refused every time. The meta's list of
+    requested times is a new list each run, of the grid's floats (no 4,001 new floats a run)."""
     from twinbody.solvers import recorder
 
     cs = tb.compile_scene(tb.load_scene("robot"))
@@ -89,8 +90,16 @@ def test_a_compiled_scene_keeps_its_last_output_grids():
     for k in range(2 * recorder.GRIDS_KEPT):
         recorder.output_grid(cs, 0.0, 2.0, ts[: k + 2])
     assert len(cs.memo["output-grids"]) == recorder.GRIDS_KEPT
-    long = np.linspace(0.0, 2.0, recorder.SHORT_GRID + 1)
+    many = np.linspace(0.0, 2.0, 4001)
+    g1 = recorder.output_grid(cs, 0.0, 2.0, many)
+    assert recorder.output_grid(cs, 0.0, 2.0, many.copy()) is g1
+    m1, m2 = recorder.requested_times(g1), recorder.requested_times(g1)
+    assert m1 == many.tolist() and m1 is not m2 and all(a is b for a, b in zip(m1, m2))
+    assert recorder.requested_times(recorder.output_grid(cs, 0.0, 2.0, None)) is None
+    long = np.linspace(0.0, 2.0, recorder.KEPT_GRID + 1)
     assert recorder.output_grid(cs, 0.0, 2.0, long) is not recorder.output_grid(cs, 0.0, 2.0, long)
+    huge = recorder.OutputGrid(0.0, 2.0, np.linspace(0.0, 2.0, recorder.META_LIST + 1), None)
+    assert isinstance(recorder.requested_times(huge), np.ndarray) and len(recorder.requested_times(huge)) == len(huge)
     for _ in range(2):
         with pytest.raises(tb.SolverError, match="must lie in"):
             recorder.output_grid(cs, 0.0, 2.0, [0.0, 3.0])

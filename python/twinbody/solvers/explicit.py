@@ -250,7 +250,7 @@ def solve(scene, *, dt: float | None = None, kp=None, damping_ratio: float = DEF
                 generic=bool(generic), follow_masses=follow, t_end=t_end, status="running",
                 options=dict(dt=dt, kp=kp, damping_ratio=damping_ratio, safety=safety, smoothing=smoothing,
                              smoothing_shape=smoothing_shape, equilibrium_start=equilibrium_start, t_end=t_end,
-                             output_times=requested_times(output_times),
+                             output_times=requested_times(grid),
                              allow_unstable=allow_unstable, max_separation=max_separation,
                              energy_growth=energy_growth, generic=generic, critical_method=critical_method,
                              max_angle=max_angle, follow_masses=follow_masses, max_dissipation=max_dissipation,

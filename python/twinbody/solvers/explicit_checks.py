@@ -181,7 +181,14 @@ class Deflections:
     def size(self) -> int:
         return 4 + len(self.angles)
 
+    ROWS = 512  # rows at a time: the temporaries below stay small (a 4,001-row chunk's took ~0.6 MB
+    #             of heap that glibc gave back after each run and faulted in again at the next)
+
     def update(self, sep: np.ndarray, e: np.ndarray) -> None:
+        for i in range(0, len(sep), self.ROWS):  # (the first largest over pieces: that of the whole)
+            self._update(sep[i:i + self.ROWS], e[i:i + self.ROWS])
+
+    def _update(self, sep: np.ndarray, e: np.ndarray) -> None:
         n, nj = sep.shape
         if n == 0:
             return

@@ -389,7 +389,7 @@ def solve(cs: CompiledScene, *, rtol: float = 1e-6, atol: float | None = None, f
                     linear_solver_impl=linear_solver_used, backend=backend_used,
                     linear_solver_option=linear_solver, baumgarte=list(baumgarte), t_end=t_end, status="running",
                     options=dict(rtol=rtol, atol=atol, formulation=formulation, baumgarte=list(baumgarte), t_end=t_end,
-                                 output_times=requested_times(output_times),
+                                 output_times=requested_times(grid),
                                  linear_solver=linear_solver, velocity_scale=velocity_scale, max_order=max_order,
                                  max_step=max_step, redundant=redundant, singular=singular, max_num_steps=max_num_steps,
                                  energy=energy, assembly=assembly, backend=backend, keep=keep, jacobian=jacobian),

@@ -27,6 +27,11 @@ CHUNK_BYTES = 8 << 20  # keep="file": the buffers of one chunk hold about this m
 # output_times of at most this many values are checked and merged in Python floats (OutputGrid:
 # numpy's unique, isfinite and comparisons cost ~60 us a grid of two times, the floats ~3 us)
 SHORT_GRID = 64
+# given output times of at most this many values: the grid is kept on the compiled scene for the next
+# runs with the same times (output_grid), their Python floats for the meta with it (requested_times)
+KEPT_GRID = 10_000
+# the meta records up to this many requested times as a list of floats, more as an array
+META_LIST = 100_000
 
 
 class OutputGrid:
@@ -40,6 +45,7 @@ class OutputGrid:
                  breakpoints: Sequence[float] = ()):
         self.t0, self.t_end = float(t0), float(t_end)
         extra = [self.t0, self.t_end] + [float(b) for b in breakpoints if t0 < b < t_end]
+        self._asked = None  # the requested times as the meta records them (requested_times)
         if output_times is not None:
             ts = np.asarray(output_times, float)
             vals = ts.tolist() if ts.ndim == 1 and len(ts) <= SHORT_GRID else None  # (Python floats: cheaper)
@@ -55,6 +61,7 @@ class OutputGrid:
             self._given = (np.array(sorted(set(vals + extra)), float) if vals is not None else
                            np.unique(np.concatenate([ts, extra])))
             self._n = len(self._given)
+            self._asked = tuple(vals if vals is not None else ts.tolist()) if len(ts) <= META_LIST else ts.copy()
             return
         self._given = None
         n = max(1, int(round((t_end - t0) / interval))) if interval else 500
@@ -136,12 +143,12 @@ GRIDS_KEPT = 8  # output grids a compiled scene keeps (output_grid)
 def output_grid(cs, t0: float, t_end: float, output_times, breakpoints=()) -> OutputGrid:
     """The OutputGrid of a run of compiled scene ``cs`` (its output_interval), kept on it for the
     next runs with the same times (cs.memo: the last GRIDS_KEPT; an OutputGrid is never changed);
-    given times are keyed by their bytes, up to SHORT_GRID of them (longer ones are made anew)."""
+    given times are keyed by their bytes, up to KEPT_GRID of them (longer ones are made anew)."""
     if output_times is None:
         times = None
     else:
         ts = np.asarray(output_times, float)
-        if ts.ndim != 1 or len(ts) > SHORT_GRID:
+        if ts.ndim != 1 or len(ts) > KEPT_GRID:
             return OutputGrid(t0, t_end, output_times, cs.scene.output_interval, breakpoints)
         times = ts.tobytes()
     key = (float(t0), float(t_end), tuple(breakpoints), times)
@@ -155,13 +162,14 @@ def output_grid(cs, t0: float, t_end: float, output_times, breakpoints=()) -> Ou
     return grid
 
 
-def requested_times(output_times):
-    """The output times as a run's meta records them: a list, or for a long grid the array itself
-    (a results file keeps it in a dataset of its own: stream.meta_json)."""
-    if output_times is None:
-        return None
-    ts = np.asarray(output_times, float)
-    return ts.tolist() if len(ts) <= 100_000 else ts
+def requested_times(grid: OutputGrid):
+    """The output times a run of ``grid`` was asked for, as its meta records them: None (a uniform
+    grid), a new list of up to META_LIST floats, else an array (a results file keeps it in a dataset
+    of its own: stream.meta_json). The floats are the grid's, made once per grid (a run's 4,001
+    new floats, dropped with its Result, cost ~0.07 us an output in allocations and the heap pages
+    they take)."""
+    asked = grid._asked
+    return list(asked) if isinstance(asked, tuple) else asked
 
 
 def run_meta(cs, meta: dict, model_options: dict | None = None) -> dict:
