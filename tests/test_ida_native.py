@@ -215,8 +215,8 @@ def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
     """The monitor's bound between outputs (MinorSign::push) certifies outputs without a
     factorization only where no sign change and no dip can hide: on the 8-link four-bar chain
     (GGL, rtol 1e-7, outputs every 1 ms over 10 s: 10 passages, a dense 26-row minor) it reports
-    the same passages as factorizing at every output, bit for bit. Measured: 2348 of the 10001
-    outputs certified, 2504 deferred (2770 IDA steps: about 3.6 outputs a step; near the passages,
+    the same passages as factorizing at every output, bit for bit. Measured: 2562 of the 10001
+    outputs certified, 5706 deferred (2770 IDA steps: about 3.6 outputs a step; near the passages,
     where log|det| falls like 8 log|t - t*|, the bound fails and every output is factorized, as it
     must). (Two runs: ~4 s.)"""
     from twinbody.scenes import builders
@@ -227,11 +227,49 @@ def test_bounded_passage_monitor_sees_what_the_exact_one_sees(monkeypatch):
 def test_bounded_passage_monitor_on_a_sparse_minor_sees_what_the_exact_one_sees(monkeypatch):
     """The same bound on a minor above MinorSign::kDenseMax (sparse LU): the 81-link four-bar
     chain's 242-row minor, with an output every 0.1 ms up to its first flat position (0.72 s).
-    Measured: 1421 of the 7501 outputs certified, 2855 deferred (R^-1 from the sparse factors once
-    per reference; |R^-1|_F is large for 242 rows, so the bound needs outputs this close).
-    (Two runs of 4400 steps of 970 unknowns: ~4 s; the only test of the sparse bounded path on a
-    passage.)"""
+    Measured: 367 of the 7501 outputs certified, 6586 deferred, 702 factorized (R^-1 from the
+    sparse factors once per reference, and the Gram matrices of its columns at the pattern's rows
+    for |R^-1 E|_F; with the coarser |R^-1|_F |E|_F, large for 242 rows, 1421 certified and 2855
+    deferred). (Two runs of 4600 steps of 970 unknowns: ~4 s; the only test of the sparse bounded
+    path on a passage.)"""
     _bounded_against_exact(monkeypatch, "four-bar-chain", np.linspace(0.0, 0.75, 7501), 1)
+
+
+def test_a_certified_output_is_within_the_bound_of_r_inverse_e():
+    """MinorSign::certifies (minor.hpp): an output is certified without a factorization only where
+    X = R^-1 (G - R), R the minor at the last exactly evaluated output, has |X|_F <= 1/2 and
+    |tr X| + |X|_F^2 <= depth/4 (then det G has R's sign and log|det G| lies within depth/4 of
+    log|det R|). Checked with numpy's solve at every certified output of a squeezer run pushed one
+    by one (no deferral), to 1e-12 relative (rounding of both sums). And the bound from X itself is
+    what certifies them: some certified outputs have |R^-1|_F |E|_F > 1/2, where the coarser bound
+    (before) would have factorized."""
+    from twinbody.solvers import singular
+
+    cs = tb.compile_scene(tb.load_scene("squeezer"))
+    res = tb.simulate(cs, t_end=0.01, output_times=np.linspace(0.0, 0.01, 1001))
+    sys = _core.DaeSystem(cs.model)
+    rows = list(range(sys.nc))
+    G0 = sys.constraint_jacobian(res.q[0])
+    cols = singular.PassageMonitor._partition(type("S", (), {"sys": sys, "rows": rows})(), res.q[0])
+    sys.set_minor(rows, cols, True, False)
+    sys.minor_restart(0.0, res.q[0])
+    minor = lambda q: sys.constraint_jacobian(q)[np.ix_(rows, cols)]  # noqa: E731
+    assert G0.shape == (sys.nc, sys.nv)
+    certified = coarse = 0
+    for t, q in zip(res.t[1:], res.q[1:]):
+        before = sys.minor_counts()[1]
+        ref_q = sys.minor_history()[-1][1]  # the last exactly evaluated output: the reference
+        assert sys.minor_push(float(t), q, 0, singular.DEPTH) == 0  # no passage in this stretch
+        if sys.minor_counts()[1] == before:
+            continue
+        certified += 1
+        R, E = minor(ref_q), minor(q) - minor(ref_q)
+        X = np.linalg.solve(R, E)
+        rho = np.linalg.norm(X)
+        assert rho <= 0.5 * (1 + 1e-12)
+        assert abs(np.trace(X)) + rho ** 2 <= singular.DEPTH / 4 * (1 + 1e-12)
+        coarse += np.linalg.norm(np.linalg.inv(R)) * np.linalg.norm(E) > 0.5
+    assert certified > len(res) / 4 and coarse > 0
 
 
 def test_a_sparse_minor_is_evaluated_exactly_once_before_its_inverse_is_bought():

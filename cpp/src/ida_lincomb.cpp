@@ -28,7 +28,8 @@ struct Range {
 thread_local Range range;
 
 template <int K>
-void one_pass(int n, const double* c, const double* const* x, double* __restrict z) {
+inline __attribute__((always_inline)) void one_pass_body(int n, const double* c, const double* const* x,
+                                                         double* __restrict z) {
   const double* __restrict xs[K];
   double cs[K];
   for (int i = 0; i < K; ++i) xs[i] = x[i], cs[i] = c[i];
@@ -38,6 +39,37 @@ void one_pass(int n, const double* c, const double* const* x, double* __restrict
     z[j] = acc;
   }
 }
+
+template <int K>
+void one_pass(int n, const double* c, const double* const* x, double* __restrict z) {
+  one_pass_body<K>(n, c, x, z);
+}
+
+// The same loop in 4-wide AVX2 where the CPU has it (chosen at run time: the build stays portable).
+// Each element's products and sums are the same operations in the same order whatever the vector
+// width, and this file is compiled without contraction (AVX2 alone has no fused multiply-add):
+// the same bits (tests/test_ida_native.py's backends, bitwise).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__AVX2__)
+#define TWINBODY_LINCOMB_AVX2 1
+template <int K>
+__attribute__((target("avx2"))) void one_pass_avx2(int n, const double* c, const double* const* x,
+                                                   double* __restrict z) {
+  one_pass_body<K>(n, c, x, z);
+}
+const bool has_avx2 = __builtin_cpu_supports("avx2");
+#endif
+
+#define TWINBODY_ONE_PASS_SWITCH(fn)              \
+  switch (nvec) {                                 \
+    case 1: fn<1>(n, c, x, zd); break;            \
+    case 2: fn<2>(n, c, x, zd); break;            \
+    case 3: fn<3>(n, c, x, zd); break;            \
+    case 4: fn<4>(n, c, x, zd); break;            \
+    case 5: fn<5>(n, c, x, zd); break;            \
+    case 6: fn<6>(n, c, x, zd); break;            \
+    case 7: fn<7>(n, c, x, zd); break;            \
+    default: fn<8>(n, c, x, zd); break;           \
+  }
 
 SUNErrCode lincomb(int nvec, sunrealtype* c, N_Vector* X, N_Vector z) {
   constexpr int kMax = 8;  // IDA's history: at most its maximum order + 1 = 6 vectors
@@ -65,16 +97,13 @@ SUNErrCode lincomb(int nvec, sunrealtype* c, N_Vector* X, N_Vector z) {
     }
     return 0;
   }
-  switch (nvec) {
-    case 1: one_pass<1>(n, c, x, zd); break;
-    case 2: one_pass<2>(n, c, x, zd); break;
-    case 3: one_pass<3>(n, c, x, zd); break;
-    case 4: one_pass<4>(n, c, x, zd); break;
-    case 5: one_pass<5>(n, c, x, zd); break;
-    case 6: one_pass<6>(n, c, x, zd); break;
-    case 7: one_pass<7>(n, c, x, zd); break;
-    default: one_pass<8>(n, c, x, zd); break;
+#ifdef TWINBODY_LINCOMB_AVX2
+  if (has_avx2) {
+    TWINBODY_ONE_PASS_SWITCH(one_pass_avx2)
+    return 0;
   }
+#endif
+  TWINBODY_ONE_PASS_SWITCH(one_pass)
   return 0;
 }
 

@@ -54,12 +54,24 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
   // memory order would (the entries outside the pattern add exact zeros)
   std::sort(scatter_.begin(), scatter_.end(),
             [](const Scatter& a, const Scatter& b) { return a.l != b.l ? a.l < b.l : a.i < b.i; });
+  for (size_t k = 0; k < scatter_.size(); ++k) {  // the pattern's columns (certifies)
+    pat_i_.push_back(scatter_[k].i);
+    if (k == 0 || scatter_[k].l != scatter_[k - 1].l) col_start_.push_back(static_cast<int>(k));
+  }
+  col_start_.push_back(static_cast<int>(scatter_.size()));
+  size_t gram = 0;
+  for (size_t j = 0; j + 1 < col_start_.size(); ++j) {
+    const size_t m = static_cast<size_t>(col_start_[j + 1] - col_start_[j]);
+    gram += m * m;
+  }
+  ref_gram_.resize(gram);
   for (const Scatter& e : scatter_) {  // JointBlock storage is inline and d_.joints never reallocates
     const JointBlock& B = d_.joints[e.joint].G[e.body];
     src_.push_back(B.data() + e.r * B.cols() + e.c);  // row-major
   }
   g_.resize(scatter_.size());
   h_.resize(scatter_.size());
+  e_.resize(scatter_.size());
   if (n_ <= kDenseMax) {
     lu_d_.assign(static_cast<size_t>(n_) * n_, 0.0);
     inv_d_.assign(static_cast<size_t>(n_) * n_, 0.0);
@@ -222,14 +234,40 @@ int MinorSign::keep(double t, const double* q, std::pair<int, double> sl, double
 bool MinorSign::certifies(double depth) const {
   const double* const* g = src_.data();
   const double *r = ref_.data(), *w = ref_inv_t_.data();
+  double* ev = e_.data();
   double e2 = 0.0, tr = 0.0;  // |E|_F^2, <R^-T, E> = tr(R^-1 E), E = G - R (zero off the pattern)
   for (size_t k = 0, nn = src_.size(); k < nn; ++k) {
     const double e = *g[k] - r[k];
+    ev[k] = e;
     e2 += e * e;
     tr += w[k] * e;
   }
-  const double rho = ref_inv_norm_ * std::sqrt(e2);
-  return rho <= 0.5 && std::abs(tr) + rho * rho <= depth / 4;
+  const double lim = std::min(0.25, depth / 4 - std::abs(tr));  // rho^2 within both conditions
+  if (!(lim >= 0.0)) return false;
+  if (ref_inv_norm_ * ref_inv_norm_ * e2 <= lim) return true;  // rho = |R^-1|_F |E|_F
+  // Else rho = |X|_F itself (X = R^-1 E; |X|_F <= |R^-1|_F |E|_F, often by far: the squeezer's
+  // references renewed ~3x less often): |X|_F^2 = sum over the pattern's columns l of e_l^T W_l e_l,
+  // e_l the column's entries of E and W_l the Gram matrix of the columns of R^-1 at their rows
+  // (ref_gram_, once a reference), nonnegative each
+  double x2 = 0.0;
+  const double* W = ref_gram_.data();
+  for (size_t j = 0, nl = col_start_.size() - 1; j < nl; ++j) {
+    const int k0 = col_start_[j], m = col_start_[j + 1] - k0;
+    const double* e = ev + k0;
+    bool zero = true;  // (constant entries, as a revolute joint's x and y columns: E is zero there)
+    for (int p = 0; p < m && zero; ++p) zero = e[p] == 0.0;
+    if (zero) {
+      W += m * m;
+      continue;
+    }
+    for (int p = 0; p < m; ++p, W += m) {  // (W_l symmetric: its upper triangle twice)
+      double t = 0.5 * W[p] * e[p];
+      for (int q = p + 1; q < m; ++q) t += W[q] * e[q];
+      x2 += 2.0 * e[p] * t;
+    }
+    if (x2 > lim) return false;
+  }
+  return true;
 }
 
 void MinorSign::skip(double t, const double* q) {
@@ -301,14 +339,32 @@ int MinorSign::push_one(double t, const double* q, double depth) {
     if (!have_inv_) {
       // R^-1 from the factors of R (lu_d_ / lu_ still hold them): its norm, and R^-T at the pattern
       ref_inv_t_.resize(scatter_.size());
+      const size_t n = static_cast<size_t>(n_);
+      const double* Rc;  // R^-1 column-major
       if (n_ <= kDenseMax) {
         ref_inv_norm_ = inverse_dense();
         for (size_t s = 0; s < scatter_.size(); ++s)
           ref_inv_t_[s] = inv_d_[static_cast<size_t>(scatter_[s].l) * n_ + scatter_[s].i];
+        for (size_t i = 0; i < n; ++i)  // (row-major: transposed in place, no longer needed as it was)
+          for (size_t c = i + 1; c < n; ++c) std::swap(inv_d_[i * n + c], inv_d_[c * n + i]);
+        Rc = inv_d_.data();
       } else {
         inv_ = lu_.solve(Eigen::MatrixXd::Identity(n_, n_));
         ref_inv_norm_ = inv_.norm();
         for (size_t s = 0; s < scatter_.size(); ++s) ref_inv_t_[s] = inv_(scatter_[s].l, scatter_[s].i);
+        Rc = inv_.data();
+      }
+      double* W = ref_gram_.data();  // each pattern column's Gram matrix of R^-1's columns at its rows
+      for (size_t j = 0; j + 1 < col_start_.size(); ++j) {
+        const int k0 = col_start_[j], m = col_start_[j + 1] - k0;
+        for (int p = 0; p < m; ++p)
+          for (int q = p; q < m; ++q) {
+            const double *a = Rc + pat_i_[k0 + p] * n, *b = Rc + pat_i_[k0 + q] * n;
+            double dot = 0.0;
+            for (size_t c = 0; c < n; ++c) dot += a[c] * b[c];
+            W[p * m + q] = W[q * m + p] = dot;
+          }
+        W += m * m;
       }
       have_inv_ = std::isfinite(ref_inv_norm_);
     }

@@ -34,14 +34,17 @@ class MinorSign {
   // middle one of three (the least of them and more than `depth` below one neighbour), else 0.
   //
   // Bounded test (dense and sparse minors): an output whose minor G = R + E is provably close to
-  // the last exactly evaluated one R is certified and not kept: with X = R^-1 E and rho =
-  // |R^-1|_F |E|_F <= 1/2, I + X is nonsingular (same sign of det) and |log|det G| - log|det R||
-  // <= |tr X| + |X|_F^2 <= |<R^-T, E>| + rho^2 (for |lambda| <= 1/2, |log|1 + lambda| - Re lambda|
-  // <= |lambda|^2, and sum |lambda_i|^2 <= |X|_F^2); certified where that is <= depth / 4, so no
+  // the last exactly evaluated one R is certified and not kept: with X = R^-1 E and rho = |X|_F
+  // <= 1/2, I + X is nonsingular (same sign of det) and |log|det G| - log|det R|| <= |tr X| +
+  // |X|_F^2 = |<R^-T, E>| + rho^2 (for |lambda| <= 1/2, |log|1 + lambda| - Re lambda| <=
+  // |lambda|^2, and sum |lambda_i|^2 <= |X|_F^2); certified where that is <= depth / 4, so no
   // sign change and no dip of `depth` can hide among certified outputs. E is zero outside the
   // minor's fixed pattern (the joints' G entries that fall in it), so |E|_F and <R^-T, E> are sums
-  // over the pattern's entries (R^-T gathered there once per reference; |R^-1|_F from the whole
-  // inverse, once per reference). When an output fails the bound, the last certified one is
+  // over the pattern's entries (R^-T gathered there once per reference). rho is taken as
+  // |R^-1|_F |E|_F where that bound already suffices, else exactly: |X|_F^2 = sum over the
+  // pattern's columns of e^T W e, W the Gram matrix of R^-1's columns at that column's rows (once
+  // per reference; the coarse bound renewed the squeezer's reference ~3x as often, the 81-link
+  // chain's 27x). When an output fails the bound, the last certified one is
   // evaluated exactly first (the kept outputs stay adjacent). Near a passage det -> 0 and every
   // output is evaluated, as without the bound.
   //
@@ -86,6 +89,8 @@ class MinorSign {
   std::vector<const double*> src_;  // each pattern entry's place in d_.joints[joint].G[body]
   std::vector<int> joints_, bodies_;  // the joints with an entry in the minor, and their bodies
   std::vector<double> g_, h_;     // G[rows, cols](q) at the pattern (values in scatter_'s order), a copy
+  mutable std::vector<double> e_;  // certifies(): E at the pattern
+  std::vector<int> pat_i_, col_start_;  // each pattern entry's row i; where each of its columns l starts
   std::vector<Eigen::Triplet<double>> trip_;
   // dense path (n <= kDenseMax): the LU factors in place (row-major), the row swaps, R^-1 (column-major)
   std::vector<double> lu_d_, inv_d_;
@@ -107,6 +112,7 @@ class MinorSign {
   // the bounded test: the last exact minor R at the pattern (ref_), R^-T there and |R^-1|_F when
   // computed, the last certified output
   std::vector<double> ref_, ref_inv_t_;
+  std::vector<double> ref_gram_;  // per pattern column l: W_l(p, q) = <R^-1(:, i_p), R^-1(:, i_q)> (certifies)
   Eigen::MatrixXd inv_;  // R^-1 of a sparse minor (scratch of the inverse)
   double ref_inv_norm_ = 0.0;
   bool bounded_ = true, have_ref_ = false, have_inv_ = false, have_skipped_ = false;
