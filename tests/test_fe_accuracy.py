@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import twinbody as tb
+from twinbody import _core
 from twinbody.solvers import explicit_checks
 
 
@@ -74,3 +75,50 @@ def test_check_maxima_are_those_of_the_result_columns(name, dt, t_end, generic):
     share = E.penalty.max() / scale
     assert scale > 0 and terms[-1] > 0 and share > 0
     assert abs(r.stats["penalty_energy_share"] - share) <= 64 * np.finfo(float).eps * big / scale * share
+
+
+def _deflections_numpy(sep, e, length, rot, first, count, angles):
+    """The deflection maxima as numpy forms them (the Python check before it moved into C++):
+    ratio = sep / length, np.maximum with each rotational joint's np.linalg.norm of its rows,
+    np.argmax over the rows flattened, the angles' largest by np.fmax."""
+    ratio = sep / length
+    for a, j in enumerate(rot):
+        ang = np.linalg.norm(e[:, first[a]:first[a] + count[a]], axis=1)
+        angles[j] = np.fmax(angles[j], np.fmax.reduce(ang))
+        ratio[:, j] = np.maximum(ratio[:, j], ang)
+    i = int(np.argmax(ratio)) if ratio.size else -1
+    return (float(ratio.flat[i]) if i >= 0 else -np.inf), i
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_the_deflection_maxima_are_numpys(case):
+    """_core.deflection_maxima (explicit_run.cpp), the FE accuracy check's pass over its rows,
+    against numpy's forms of the same maxima on random rows: the same largest ratio and index (first
+    largest; a NaN first, as np.argmax), and the same angle maxima (NaN rows skipped, as np.fmax), to
+    the bit for the values (the same divisions, squares summed in row order, square roots). Cases
+    with ties, NaN rows and joints without rotational rows."""
+    rng = np.random.default_rng(case)
+    n, nj = int(rng.integers(1, 40)), int(rng.integers(1, 9))
+    counts = [int(c) for c in rng.integers(0, 4, nj)]
+    rot = [j for j in range(nj) if counts[j]]
+    first, ne = [], 0
+    for j in range(nj):
+        ne += int(rng.integers(0, 3))
+        if counts[j]:
+            first.append(ne)
+            ne += counts[j]
+    sep, e = rng.random((n, nj)), rng.normal(size=(n, ne)) * 0.3
+    if case % 2:
+        sep[rng.integers(0, n), :] = sep.max()  # ties: the first wins
+    if case >= 4:
+        e[rng.integers(0, n), :] = np.nan  # a NaN row: it wins the ratio, the angles skip it
+        sep[rng.integers(0, n), 0] = np.nan
+    count = [counts[j] for j in rot]
+    a_cpp, a_np = np.zeros(nj), np.zeros(nj)
+    got = _core.deflection_maxima(sep, e, 0.7, rot, first, count, a_cpp)
+    want = _deflections_numpy(sep, e, 0.7, rot, first, count, a_np)
+    assert got[1] == want[1]
+    assert (got[0] == want[0]) or (np.isnan(got[0]) and np.isnan(want[0]))
+    np.testing.assert_array_equal(a_cpp, a_np)
+    with pytest.raises(ValueError, match="out of range"):
+        _core.deflection_maxima(sep, e, 0.7, [0], [ne], [1], a_cpp)

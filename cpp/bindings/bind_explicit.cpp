@@ -239,4 +239,28 @@ void bind_explicit(py::module_& m) {
             return py::make_tuple(kt, ct);
           },
           py::arg("q"), py::arg("v"), py::arg("t") = 0.0);
+  m.def(
+      "deflection_maxima",
+      [](DArr sep, DArr e, double length, const std::vector<int>& rot, const std::vector<int>& first,
+         const std::vector<int>& count, py::array_t<double> angles) {
+        if (sep.ndim() != 2 || e.ndim() != 2 || sep.shape(0) != e.shape(0))
+          throw std::invalid_argument("deflection_maxima: sep and e are n x nj and n x ne");
+        const long n = static_cast<long>(sep.shape(0));
+        const int nj = static_cast<int>(sep.shape(1)), ne = static_cast<int>(e.shape(1));
+        if (rot.size() != first.size() || rot.size() != count.size() || angles.ndim() != 1 ||
+            (angles.shape(0) > 1 && angles.strides(0) != sizeof(double)) || !angles.writeable())
+          throw std::invalid_argument("deflection_maxima: rot, first, count alike; angles a writeable float64 vector");
+        for (size_t a = 0; a < rot.size(); ++a)
+          if (rot[a] < 0 || rot[a] >= nj || rot[a] >= angles.shape(0) || count[a] < 1 || first[a] < 0 ||
+              first[a] + count[a] > ne)
+            throw std::invalid_argument("deflection_maxima: a rotational joint's rows out of range");
+        const auto r = deflection_maxima(sep.data(), e.data(), n, nj, ne, length, rot.data(), first.data(),
+                                         count.data(), static_cast<int>(rot.size()), angles.mutable_data());
+        return py::make_tuple(r.first, r.second);
+      },
+      py::arg("sep"), py::arg("e"), py::arg("length"), py::arg("rot"), py::arg("first"), py::arg("count"),
+      py::arg("angles").noconvert(),
+      "the FE accuracy check's deflection maxima over rows (explicit_run.hpp): (the first largest ratio, "
+      "its index row * nj + joint); angles (float64, contiguous, indexed by joint) takes each rotational "
+      "joint's largest angle");
 }

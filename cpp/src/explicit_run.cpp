@@ -36,6 +36,31 @@ std::vector<int> translational_rows(const Model& m) {
   return nt;
 }
 
+std::pair<double, long> deflection_maxima(const double* sep, const double* e, long n, int nj, int ne, double length,
+                                          const int* rot, const int* first, const int* count, int nrot,
+                                          double* angles) {
+  std::vector<double> ratio(static_cast<size_t>(nj));
+  double best = -HUGE_VAL;
+  long at = -1;
+  for (long i = 0; i < n; ++i) {
+    const double* s = sep + i * nj;
+    const double* er = e + i * ne;
+    for (int j = 0; j < nj; ++j) ratio[j] = s[j] / length;
+    for (int a = 0; a < nrot; ++a) {
+      double sq = er[first[a]] * er[first[a]];
+      for (int k = 1; k < count[a]; ++k) sq += er[first[a] + k] * er[first[a] + k];
+      const double ang = std::sqrt(sq), r = ratio[rot[a]];
+      ratio[rot[a]] = r >= ang || r != r ? r : ang;
+      angles[rot[a]] = std::fmax(angles[rot[a]], ang);
+    }
+    for (int j = 0; j < nj; ++j) {
+      const double v = ratio[j];
+      if (at < 0 || v > best || (v != v && best == best)) best = v, at = i * nj + j;
+    }
+  }
+  return {best, at};
+}
+
 long run_rows(ExplicitStepper& s, const long long* steps, long k, const ExRows& out, double budget_s) {
   const auto t0 = std::chrono::steady_clock::now();
   const Model& m = s.model();

@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 
+from .. import _core
 from ..model import CompiledScene
 from ..result import Result
 from .constraints import length_scale
@@ -166,14 +167,9 @@ class Deflections:
     def __init__(self, cs: CompiledScene, groups, length: float):
         self.cs, self.length = cs, length
         self.rot = [j for j, (_, nr) in enumerate(groups[:len(cs.joint_names)]) if nr]  # (motions: drives)
-        # the rotational rows of those joints: the first of each, then per further row k (which of
-        # those joints have a k-th, its row), for np.linalg.norm's sum of squares in its order
-        first = [cs.joint_rows[j][0] + groups[j][0] for j in self.rot]
-        self._first = np.array(first, np.intp)
-        self._more = []
-        for k in range(1, max((groups[j][1] for j in self.rot), default=0)):
-            have = [i for i, j in enumerate(self.rot) if groups[j][1] > k]
-            self._more.append((np.array(have, np.intp), self._first[have] + k))
+        # their rotational rows in e: the first of each, and how many
+        self._first = [cs.joint_rows[j][0] + groups[j][0] for j in self.rot]
+        self._count = [groups[j][1] for j in self.rot]
         self.d_max, self.joint, self.row, self.rows = -math.inf, 0, 0, 0
         self.angles = np.zeros(len(cs.joint_names))
 
@@ -181,32 +177,16 @@ class Deflections:
     def size(self) -> int:
         return 4 + len(self.angles)
 
-    ROWS = 512  # rows at a time: the temporaries below stay small (a 4,001-row chunk's took ~0.6 MB
-    #             of heap that glibc gave back after each run and faulted in again at the next)
-
     def update(self, sep: np.ndarray, e: np.ndarray) -> None:
-        for i in range(0, len(sep), self.ROWS):  # (the first largest over pieces: that of the whole)
-            self._update(sep[i:i + self.ROWS], e[i:i + self.ROWS])
-
-    def _update(self, sep: np.ndarray, e: np.ndarray) -> None:
+        """Rows of the deflections sep (rows x joints) and e (rows x constraint rows): in C++
+        (_core.deflection_maxima, one pass: numpy's column gathers and maxima cost ~0.27 us a robot
+        row), with np.argmax's first largest and np.maximum's NaN."""
         n, nj = sep.shape
         if n == 0:
             return
-        ratio = sep / self.length
-        if self.rot:  # |e| over each joint's rotational rows, as np.linalg.norm (0.1 us a row of the robot)
-            x = e[:, self._first]
-            sq = x * x
-            for have, rows in self._more:
-                x = e[:, rows]
-                sq[:, have] += x * x
-            ang = np.sqrt(sq)
-            self.angles[self.rot] = np.fmax(self.angles[self.rot], ang.max(axis=0))  # (a NaN row: d_max has it)
-            ratio[:, self.rot] = np.maximum(ratio[:, self.rot], ang)
-        if ratio.size:
-            i = int(np.argmax(ratio))
-            m = ratio.flat[i]
-            if m > self.d_max or (m != m and self.d_max == self.d_max):  # the first largest, as np.argmax
-                self.d_max, self.row, self.joint = float(m), self.rows + i // nj, i % nj
+        m, i = _core.deflection_maxima(sep, e, self.length, self.rot, self._first, self._count, self.angles)
+        if i >= 0 and (m > self.d_max or (m != m and self.d_max == self.d_max)):  # the first largest (or NaN)
+            self.d_max, self.row, self.joint = float(m), self.rows + i // nj, i % nj
         self.rows += n
 
     def state(self) -> np.ndarray:
