@@ -122,3 +122,28 @@ def test_the_deflection_maxima_are_numpys(case):
     np.testing.assert_array_equal(a_cpp, a_np)
     with pytest.raises(ValueError, match="out of range"):
         _core.deflection_maxima(sep, e, 0.7, [0], [ne], [1], a_cpp)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_the_energy_maxima_are_numpys(case):
+    """_core.energy_maxima (explicit_run.cpp), the FE accuracy check's pass over its totals rows
+    (work, dissipated, penalty energy, kinetic, potential, reaction), against numpy: np.max of
+    |W|, |D|, |K|, |V - V0| and the reaction (a NaN propagates), np.argmax of the penalty energy
+    (first largest, or the first NaN); the same values bit for bit (abs, one subtraction, maxima)."""
+    rng = np.random.default_rng(100 + case)
+    n = int(rng.integers(1, 50))
+    tot = rng.normal(size=(n, 6))
+    if case % 2:
+        tot[rng.integers(0, n), 2] = tot[:, 2].max()  # a tie: the first wins
+    if case >= 2:
+        tot[rng.integers(0, n), int(rng.integers(0, 6))] = np.nan
+    v0 = float(tot[0, 4])
+    got = _core.energy_maxima(tot, v0)
+    a = np.abs(tot[:, :5])
+    a[:, 4] = np.abs(tot[:, 4] - v0)
+    m = a.max(axis=0)
+    want = (m[0], m[1], m[3], m[4], tot[:, 5].max(), tot[int(np.argmax(tot[:, 2])), 2], int(np.argmax(tot[:, 2])))
+    np.testing.assert_array_equal(np.array(got[:6]), np.array(want[:6]))
+    assert got[6] == want[6]
+    with pytest.raises(ValueError, match="n x 6"):
+        _core.energy_maxima(tot[:, :5], v0)

@@ -263,4 +263,15 @@ void bind_explicit(py::module_& m) {
       "the FE accuracy check's deflection maxima over rows (explicit_run.hpp): (the first largest ratio, "
       "its index row * nj + joint); angles (float64, contiguous, indexed by joint) takes each rotational "
       "joint's largest angle");
+  m.def(
+      "energy_maxima",
+      [](DArr tot, double v0) {
+        if (tot.ndim() != 2 || tot.shape(1) != kTotalsWidth || tot.shape(0) < 1)
+          throw std::invalid_argument("energy_maxima: tot is n x " + std::to_string(kTotalsWidth) + ", n >= 1");
+        const EnergyPeaks p = energy_maxima(tot.data(), static_cast<long>(tot.shape(0)), v0);
+        return py::make_tuple(p.work, p.dissipated, p.kinetic, p.potential, p.reaction, p.penalty, p.penalty_row);
+      },
+      py::arg("tot"), py::arg("v0"),
+      "the FE accuracy check's energy maxima over totals rows (explicit_run.hpp): (max |W|, max |D|, max |K|, "
+      "max |V - v0|, the largest reaction, the largest penalty energy, its row)");
 }

@@ -43,4 +43,14 @@ std::pair<double, long> deflection_maxima(const double* sep, const double* e, lo
                                           const int* rot, const int* first, const int* count, int nrot,
                                           double* angles);
 
+// The energy scale's maxima over rows 0 .. n - 1 of the totals (n x kTotalsWidth, record_row),
+// for the FE accuracy check (explicit_checks.py, EnergyMaxima): max |W|, max |D|, max |K|,
+// max |V - v0|, the largest reaction, each NaN once a row has one (as np.max), and the largest
+// penalty energy with its row (the first largest, or the first NaN, as np.argmax); n >= 1.
+struct EnergyPeaks {
+  double work, dissipated, kinetic, potential, reaction, penalty;
+  long penalty_row;
+};
+EnergyPeaks energy_maxima(const double* tot, long n, double v0);
+
 }  // namespace twinbody

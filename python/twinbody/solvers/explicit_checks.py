@@ -134,17 +134,14 @@ class EnergyMaxima:
             return
         if self.rows == 0:
             self.v0 = float(tot[0, 4])
-        a = np.abs(tot[:, :5])  # |W|, |D|, (penalty), |K|, then |V - V0|
-        a[:, 4] = np.abs(tot[:, 4] - self.v0)
-        m = a.max(axis=0)
+        # (in C++, one pass: numpy's strided maxima cost ~0.1 us a robot row)
+        w, d, k, v, r, pen, i = _core.energy_maxima(tot, self.v0)
         top = lambda old, new: float(np.maximum(old, new))  # noqa: E731  (np.maximum: NaN propagates)
-        self.work, self.dissipated = top(self.work, m[0]), top(self.dissipated, m[1])
-        self.kinetic, self.potential = top(self.kinetic, m[3]), top(self.potential, m[4])
-        self.reaction = top(self.reaction, tot[:, 5].max())
-        pen = tot[:, 2]
-        i = int(np.argmax(pen))
-        if pen[i] > self.penalty or (pen[i] != pen[i] and self.penalty == self.penalty):  # the first largest (or NaN)
-            self.penalty, self.penalty_row = float(pen[i]), self.rows + i
+        self.work, self.dissipated = top(self.work, w), top(self.dissipated, d)
+        self.kinetic, self.potential = top(self.kinetic, k), top(self.potential, v)
+        self.reaction = top(self.reaction, r)
+        if pen > self.penalty or (pen != pen and self.penalty == self.penalty):  # the first largest (or NaN)
+            self.penalty, self.penalty_row = float(pen), self.rows + i
         self.rows += n
 
     _FIELDS = ("kinetic", "potential", "work", "dissipated", "reaction", "penalty", "penalty_row", "rows", "v0")
