@@ -475,7 +475,7 @@ def test_critical_step_of_a_spatial_chain_dense_and_modal():
 @pytest.mark.parametrize("name", ["bricard", "robot"])
 @pytest.mark.parametrize("uneven", [False, True])
 def test_deflection_maxima_are_the_joint_norms(name, uneven):
-    """The run's deflection maxima (explicit_checks.Deflections, vectorised over the joints) against
+    """The run's deflection maxima (explicit_checks.Deflections: one C++ pass, _core.deflection_maxima) against
     np.linalg.norm of each joint's rotational rows and the translational ratio, joint by joint:
     bit for bit (the same squares summed in the same order), over two blocks of rows of random
     deflections spanning 12 decades; ``uneven``: every other joint with one rotational row fewer

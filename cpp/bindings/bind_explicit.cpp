@@ -9,6 +9,7 @@
 #include <string>
 
 #include "twinbody/explicit.hpp"
+#include "twinbody/explicit_checks.hpp"
 #include "twinbody/explicit_run.hpp"
 
 namespace py = pybind11;
