@@ -56,7 +56,8 @@ __attribute__((target("avx2"))) void one_pass_avx2(int n, const double* c, const
                                                    double* __restrict z) {
   one_pass_body<K>(n, c, x, z);
 }
-const bool has_avx2 = __builtin_cpu_supports("avx2");
+// (__builtin_cpu_init first: this initializer may run before libgcc's own, GCC's manual says)
+const bool has_avx2 = (__builtin_cpu_init(), __builtin_cpu_supports("avx2"));
 #endif
 
 #define TWINBODY_ONE_PASS_SWITCH(fn)              \
