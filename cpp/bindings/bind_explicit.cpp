@@ -261,7 +261,7 @@ void bind_explicit(py::module_& m) {
       },
       py::arg("sep"), py::arg("e"), py::arg("length"), py::arg("rot"), py::arg("first"), py::arg("count"),
       py::arg("angles").noconvert(),
-      "the FE accuracy check's deflection maxima over rows (explicit_run.hpp): (the first largest ratio, "
+      "the FE accuracy check's deflection maxima over rows (explicit_checks.hpp): (the first largest ratio, "
       "its index row * nj + joint); angles (float64, contiguous, indexed by joint) takes each rotational "
       "joint's largest angle");
   m.def(
@@ -273,6 +273,6 @@ void bind_explicit(py::module_& m) {
         return py::make_tuple(p.work, p.dissipated, p.kinetic, p.potential, p.reaction, p.penalty, p.penalty_row);
       },
       py::arg("tot"), py::arg("v0"),
-      "the FE accuracy check's energy maxima over totals rows (explicit_run.hpp): (max |W|, max |D|, max |K|, "
+      "the FE accuracy check's energy maxima over totals rows (explicit_checks.hpp): (max |W|, max |D|, max |K|, "
       "max |V - v0|, the largest reaction, the largest penalty energy, its row)");
 }

@@ -40,11 +40,6 @@ inline __attribute__((always_inline)) void one_pass_body(int n, const double* c,
   }
 }
 
-template <int K>
-void one_pass(int n, const double* c, const double* const* x, double* __restrict z) {
-  one_pass_body<K>(n, c, x, z);
-}
-
 // The same loop in 4-wide AVX2 where the CPU has it (chosen at run time: the build stays portable).
 // Each element's products and sums are the same operations in the same order whatever the vector
 // width, and this file is compiled without contraction (AVX2 alone has no fused multiply-add):
@@ -104,7 +99,7 @@ SUNErrCode lincomb(int nvec, sunrealtype* c, N_Vector* X, N_Vector z) {
     return 0;
   }
 #endif
-  TWINBODY_ONE_PASS_SWITCH(one_pass)
+  TWINBODY_ONE_PASS_SWITCH(one_pass_body)
   return 0;
 }
 

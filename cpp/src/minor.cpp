@@ -54,10 +54,8 @@ MinorSign::MinorSign(const Model& m, const std::vector<int>& rows, const std::ve
   // memory order would (the entries outside the pattern add exact zeros)
   std::sort(scatter_.begin(), scatter_.end(),
             [](const Scatter& a, const Scatter& b) { return a.l != b.l ? a.l < b.l : a.i < b.i; });
-  for (size_t k = 0; k < scatter_.size(); ++k) {  // the pattern's columns (certifies)
-    pat_i_.push_back(scatter_[k].i);
+  for (size_t k = 0; k < scatter_.size(); ++k)  // the pattern's columns (certifies)
     if (k == 0 || scatter_[k].l != scatter_[k - 1].l) col_start_.push_back(static_cast<int>(k));
-  }
   col_start_.push_back(static_cast<int>(scatter_.size()));
   size_t gram = 0;
   for (size_t j = 0; j + 1 < col_start_.size(); ++j) {
@@ -340,26 +338,25 @@ int MinorSign::push_one(double t, const double* q, double depth) {
       // R^-1 from the factors of R (lu_d_ / lu_ still hold them): its norm, and R^-T at the pattern
       ref_inv_t_.resize(scatter_.size());
       const size_t n = static_cast<size_t>(n_);
-      const double* Rc;  // R^-1 column-major
+      const double* Rc;  // R^-1 column-major: R^-1(c, i) = Rc[i * n + c]
       if (n_ <= kDenseMax) {
         ref_inv_norm_ = inverse_dense();
-        for (size_t s = 0; s < scatter_.size(); ++s)
-          ref_inv_t_[s] = inv_d_[static_cast<size_t>(scatter_[s].l) * n_ + scatter_[s].i];
-        for (size_t i = 0; i < n; ++i)  // (row-major: transposed in place, no longer needed as it was)
+        for (size_t i = 0; i < n; ++i)  // (inverse_dense's row-major R^-1, transposed in place)
           for (size_t c = i + 1; c < n; ++c) std::swap(inv_d_[i * n + c], inv_d_[c * n + i]);
         Rc = inv_d_.data();
       } else {
         inv_ = lu_.solve(Eigen::MatrixXd::Identity(n_, n_));
         ref_inv_norm_ = inv_.norm();
-        for (size_t s = 0; s < scatter_.size(); ++s) ref_inv_t_[s] = inv_(scatter_[s].l, scatter_[s].i);
         Rc = inv_.data();
       }
+      for (size_t s = 0; s < scatter_.size(); ++s)  // R^-T(i, l) = R^-1(l, i)
+        ref_inv_t_[s] = Rc[static_cast<size_t>(scatter_[s].i) * n + scatter_[s].l];
       double* W = ref_gram_.data();  // each pattern column's Gram matrix of R^-1's columns at its rows
       for (size_t j = 0; j + 1 < col_start_.size(); ++j) {
         const int k0 = col_start_[j], m = col_start_[j + 1] - k0;
         for (int p = 0; p < m; ++p)
           for (int q = p; q < m; ++q) {
-            const double *a = Rc + pat_i_[k0 + p] * n, *b = Rc + pat_i_[k0 + q] * n;
+            const double *a = Rc + scatter_[k0 + p].i * n, *b = Rc + scatter_[k0 + q].i * n;
             double dot = 0.0;
             for (size_t c = 0; c < n; ++c) dot += a[c] * b[c];
             W[p * m + q] = W[q * m + p] = dot;

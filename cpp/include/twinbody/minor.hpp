@@ -90,9 +90,10 @@ class MinorSign {
   std::vector<int> joints_, bodies_;  // the joints with an entry in the minor, and their bodies
   std::vector<double> g_, h_;     // G[rows, cols](q) at the pattern (values in scatter_'s order), a copy
   mutable std::vector<double> e_;  // certifies(): E at the pattern
-  std::vector<int> pat_i_, col_start_;  // each pattern entry's row i; where each of its columns l starts
+  std::vector<int> col_start_;  // where each of the pattern's columns l starts in scatter_ (and one past the end)
   std::vector<Eigen::Triplet<double>> trip_;
-  // dense path (n <= kDenseMax): the LU factors in place (row-major), the row swaps, R^-1 (column-major)
+  // dense path (n <= kDenseMax): the LU factors in place (row-major), the row swaps, R^-1 (row-major
+  // from inverse_dense, then column-major for the bound)
   std::vector<double> lu_d_, inv_d_;
   std::vector<int> piv_, nzc_;  // (nzc_: scratch of factor_dense)
   Eigen::SparseMatrix<double> A_;
