@@ -228,3 +228,45 @@ def test_an_error_between_calls_closes_the_file_by_its_kind(tmp_path, method):
                     progress=stop_with(ValueError("not a SolverError")), **opts)
     back = tb.Result.load(out)
     assert back.meta["status"] == "running" and len(back.t) >= 1
+
+
+_REWRITER = r"""
+import sys, time
+import numpy as np
+from twinbody.stream import Sink
+s = Sink(sys.argv[1])
+s.start(attrs=dict(names='{"bodies": []}'), meta=dict(i=0), columns=dict(t=()))
+s.append(dict(t=np.zeros(1)))
+print("started", flush=True)
+for i in range(1, int(sys.argv[2])):
+    s._write_json("_meta", dict(i=i, pad="x" * (i * 7919 % 20000)))  # lengths up and down
+    s._write_json("_stats", dict(i=i))
+s.close(dict(i=-1), dict(i=-1), "ok")
+"""
+
+
+def test_a_reader_never_sees_a_half_rewritten_metadata(tmp_path):
+    """A writer rewrites the running file's metadata and statistics 1,500 times with lengths
+    going up and down (as a run's start and end do once) while this process reads the file again
+    and again: every read parses and sees the versions in order, then the final one. Rewriting the
+    bytes in place, a reader could get the new bytes under the old length (an unterminated JSON
+    string: seen once in CI's poll of a running FE run)."""
+    out = tmp_path / "m.h5"
+    p = subprocess.Popen([sys.executable, "-c", _REWRITER, str(out), "1500"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "started", p.communicate()
+    from twinbody.stream import FileStore
+    seen = []
+    while p.poll() is None:
+        st = FileStore(out)
+        try:
+            assert st.stats.get("i", 0) >= 0 or st.meta["i"] == -1
+            seen.append(st.meta["i"])
+        finally:
+            st.close()
+    assert p.wait(60) == 0, p.communicate()
+    final = FileStore(out)
+    assert final.meta["i"] == -1 and final.meta["status"] == "ok" and final.stats == {"i": -1}
+    final.close()
+    running = [i for i in seen if i >= 0]
+    assert running == sorted(running) and len(set(running)) >= 10, seen[-20:]

@@ -10,7 +10,11 @@ always consistent: a reader (:class:`FileStore`, ``Result.open``, ``twinbody sta
 any moment sees every chunk up to ``_rows`` whole and never a half-written one, holds no lock and
 never writes, and a file left by a killed process (SIGKILL) holds every chunk written before. The
 run's metadata is in the attribute ``meta`` from the start (``status`` "running") and in the
-dataset ``_meta`` as it changes ("ok", "failed" with ``error``, "interrupted"); at the end of the
+dataset ``_meta`` as it changes ("ok", "failed" with ``error``, "interrupted"): each version is
+appended to the bytes before it and ``_json_at`` then points at it (``_stats`` likewise), so a
+reader never sees bytes rewritten under it. A reader that meets a file between steps a writer
+takes outside SWMR (created, not yet in SWMR mode; the final attributes) tries again
+(READ_ATTEMPTS, READ_PAUSE apart). At the end of the
 run the attributes ``meta``, ``stats`` and ``rows`` get their final values and the datasets only a
 running file needs go, so that a finished file reads like one :meth:`Result.save` wrote. FE runs also append the stepper's whole state at
 the end of every chunk (``_checkpoint``: the output row, then ExplicitSystem.snapshot()), which
@@ -37,6 +41,8 @@ import numpy as np
 from .columns import DERIVED, STORED, Column
 from .errors import TwinbodyError
 
+JSON_LOGS = ("_meta", "_stats")  # a running file's metadata and statistics, each an append-only byte log
+READ_ATTEMPTS, READ_PAUSE = 5, 0.01  # FileStore: tries to read a file a writer is between steps of
 FLUSH_SECONDS = 1.0   # a chunk is written at least this often (wall clock) while outputs come in
 FLUSH_ROWS = 10000    # ... and whenever this many outputs are waiting
 FORMAT = "twinbody-results-2"
@@ -152,8 +158,9 @@ class Sink:
                 f.create_dataset("_checkpoint", shape=(0, 1 + snapshot_size), maxshape=(None, 1 + snapshot_size),
                                  dtype="f8", chunks=(4, 1 + snapshot_size))
             f.create_dataset("_rows", data=np.zeros(1, np.int64))
-            for k in ("_meta", "_stats"):
+            for k in JSON_LOGS:
                 f.create_dataset(k, shape=(0,), maxshape=(None,), dtype="u1", chunks=(1 << 14,))
+            f.create_dataset("_json_at", data=np.zeros((len(JSON_LOGS), 2), np.int64))
             self.file = f
             if copy_from is not None:
                 self._copy(copy_from)
@@ -183,11 +190,18 @@ class Sink:
         self.rows = n
 
     def _write_json(self, key: str, value: dict) -> None:
+        """Append the JSON after the versions before it, flush, then point ``_json_at`` at it: bytes a
+        reader may be reading are never overwritten (rewriting them in place, a reader saw the new
+        bytes under the old length), and SWMR flushes the bytes before the pointer."""
         b = np.frombuffer(json.dumps(_jsonable(value)).encode(), np.uint8)
         d = self.file[key]
-        d.resize(len(b), axis=0)
-        d[:] = b
+        lo = d.shape[0]
+        d.resize(lo + len(b), axis=0)
+        d[lo:] = b
         d.flush()
+        at = self.file["_json_at"]
+        at[JSON_LOGS.index(key)] = (lo, lo + len(b))
+        at.flush()
 
     def _commit(self) -> None:
         self.file["_rows"][0] = self.rows
@@ -244,7 +258,7 @@ class Sink:
             f.attrs["rows"] = self.rows
             # what only a running file needs goes (the datasets left are the results); the checkpoints
             # stay in an interrupted one, which resume continues
-            for k in ("_meta", "_stats") + (() if status == "interrupted" else ("_checkpoint",)):
+            for k in JSON_LOGS + ("_json_at",) + (() if status == "interrupted" else ("_checkpoint",)):
                 if k in f:
                     del f[k]
         finally:
@@ -269,15 +283,31 @@ class FileStore:
     def __init__(self, path, file=None):
         self.path = Path(path)
         self._f = file
-        self._borrowed = file is not None
-        f = self.file
+        self._borrowed = borrowed = file is not None
+        for attempt in range(READ_ATTEMPTS):
+            try:
+                self._load()
+                return
+            except (OSError, KeyError, ValueError) as e:
+                # a file caught between a writer's steps outside SWMR (created but not yet in SWMR
+                # mode, or the attributes a finished run gets): those steps take milliseconds
+                self.close()
+                if borrowed or attempt == READ_ATTEMPTS - 1 or not self.path.exists():
+                    raise TwinbodyError(f"cannot read results file {self.path}: {type(e).__name__}: {e} "
+                                        f"({READ_ATTEMPTS} attempts {READ_PAUSE * 1e3:g} ms apart)") from e
+                time.sleep(READ_PAUSE)
+
+    def _load(self) -> None:
+        if self._f is None:
+            self._open()
+        f = self._f
         try:
             a = f.attrs
             self.attrs = {k: json.loads(a[k]) for k in ("names", "joint_rows", "body_layout", "body_kinds") if k in a}
             if "dim" in a:
                 self.attrs["dim"] = int(a["dim"])
             if "names" not in self.attrs or "t" not in f:
-                raise TwinbodyError(f"{path} is not a twinbody results file (no names or no t)")
+                raise TwinbodyError(f"{self.path} is not a twinbody results file (no names or no t)")
             self.meta = self._json("_meta", "meta")
             self.stats = self._json("_stats", "stats")
             self.rows = self._count()
@@ -294,21 +324,31 @@ class FileStore:
     def file(self):
         if self._f is None:
             try:
-                try:
-                    self._f = _h5open(self.path, "r")
-                except OSError:  # open for writing, or killed while it was: SWMR read
-                    self._f = _h5open(self.path, "r", libver="latest", swmr=True)
+                self._open()
             except OSError as e:
                 raise TwinbodyError(f"cannot read results file {self.path}: {e}") from None
         return self._f
 
+    def _open(self) -> None:
+        try:
+            self._f = _h5open(self.path, "r")
+        except OSError:  # open for writing, or killed while it was: SWMR read
+            self._f = _h5open(self.path, "r", libver="latest", swmr=True)
+
     def _json(self, dset: str, attr: str) -> dict:
+        """The latest version of a running file's JSON log (``_json_at`` says where it is; read
+        before the bytes, which SWMR flushed before it), else the attribute of a finished file."""
         f = self.file
-        if dset in f and f[dset].shape[0]:
-            d = f[dset]
+        if dset in f and "_json_at" in f:
+            at = f["_json_at"]
             if self.swmr:
-                d.refresh()
-            return _unbig(f, json.loads(bytes(d[:]).decode()))
+                at.refresh()
+            lo, hi = (int(x) for x in at[JSON_LOGS.index(dset)])
+            if hi > lo:
+                d = f[dset]
+                if self.swmr and d.shape[0] < hi:
+                    d.refresh()
+                return _unbig(f, json.loads(bytes(d[lo:hi]).decode()))
         return _unbig(f, json.loads(f.attrs[attr])) if attr in f.attrs else {}
 
     @property
