@@ -29,6 +29,7 @@ add_library(twinbody_core STATIC
   cpp/src/explicit_checks.cpp
   cpp/src/explicit_follow.cpp
   cpp/src/explicit_linearize.cpp
+  cpp/src/explicit_rows.cpp
   cpp/src/explicit_run.cpp
   cpp/src/explicit_setup.cpp
   cpp/src/explicit_state.cpp
@@ -102,6 +103,8 @@ foreach(_tb_target twinbody_core _core)
                              TWINBODY_BUILD_FP_CONTRACT=${_tb_contract})
 endforeach()
 # the outputs' one-pass interpolation gives the bits of SUNDIALS' own (not contracted) operations
-# in every build (cpp/src/ida_lincomb.cpp), the FE check's passes numpy's (cpp/src/explicit_checks.cpp)
-set_source_files_properties(cpp/src/ida_lincomb.cpp cpp/src/explicit_checks.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# in every build (cpp/src/ida_lincomb.cpp), the FE check's passes and output rows numpy's
+# (cpp/src/explicit_checks.cpp, explicit_rows.cpp)
+set_source_files_properties(cpp/src/ida_lincomb.cpp cpp/src/explicit_checks.cpp cpp/src/explicit_rows.cpp
+                            PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 install(TARGETS _core LIBRARY DESTINATION twinbody)

@@ -205,6 +205,55 @@ def test_output_times_round_to_steps_and_progress():
     assert st["steps"] == 250 and set(st["kp"]) == set(r.names["joints"])
 
 
+def _numpy_rows(vals, i0, i1, nc, t0, h, bps):
+    """The FE output rows as _step_rows formed them with numpy before explicit_rows.cpp: the
+    distinct rint((t - t0) / h), their times t0 + n h snapped to the nearest breakpoint, then to the
+    nearest requested time of vals[:nc], within 1e-9 h and only where still the plain step time."""
+    st = np.rint((vals[i0:i1] - t0) / h).astype(np.int64)
+    steps = st[np.concatenate(([True], st[1:] != st[:-1]))] if len(st) else st
+    times = t0 + steps * h
+    for cands in (bps, vals[:nc]):
+        if len(cands) == 0:
+            continue
+        near = np.minimum(np.maximum(np.searchsorted(cands, times), 1), len(cands) - 1)
+        near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
+        snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps * h)
+        times = np.where(snap, cands[near], times)
+    return steps, times
+
+
+def test_fe_output_rows_are_the_numpy_rows():
+    """explicit_rows.cpp's one pass gives numpy's steps and times bit for bit (no contraction in that
+    file): random grids with several requested times a step (ties at half steps among them),
+    requested times one rounding off a step time (snapped), breakpoints on and off the grid, one
+    or no candidate, chunks starting inside the grid."""
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        h = float(rng.choice([1e-6, 4e-6, 3.75e-5, 0.1 / 3]))
+        t0 = float(rng.choice([0.0, 0.25, -1e-3]))
+        n = int(rng.integers(1, 400))
+        kind = trial % 3
+        if kind == 0:    # on step times up to an ulp or two
+            k = np.sort(rng.integers(0, 3 * n, n))
+            vals = t0 + k * h
+            vals = vals + rng.integers(-2, 3, n) * np.spacing(np.abs(vals) + h)
+        elif kind == 1:  # denser than the steps, halves among them (ties to even)
+            vals = t0 + np.sort(rng.integers(0, 4 * n, n)) * (h / 4)
+        else:            # anywhere
+            vals = t0 + np.sort(rng.uniform(0, n * h, n))
+        vals = np.maximum.accumulate(vals)
+        nb = int(rng.integers(0, 4))
+        bps = np.sort(np.concatenate([rng.choice(vals, min(nb, n)), t0 + rng.integers(0, 3 * n, nb) * h]))
+        i0 = int(rng.integers(0, n))
+        i1 = int(rng.integers(i0 + 1, n + 1))
+        nc = int(rng.integers(0, n + 1)) if trial % 10 == 0 else min(n, i1 + 1)
+        want = _numpy_rows(vals, i0, i1, nc, t0, h, bps)
+        got = _core.fe_output_rows(vals, i0, i1, nc, t0, h, bps)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]), (trial, h, t0)
+    with pytest.raises(ValueError, match="fe_output_rows"):
+        _core.fe_output_rows(np.zeros(3), 2, 1, 3, 0.0, 1e-3, np.zeros(0))
+
+
 def test_run_loop_rows_deflections_and_calls():
     """explicit_run.cpp's row loop: each row's deflection |e_t| per joint is the Euclidean norm of
     the joint's translational penalty rows of e (numpy on the rows the loop wrote: the same

@@ -10,6 +10,7 @@
 
 #include "twinbody/explicit.hpp"
 #include "twinbody/explicit_checks.hpp"
+#include "twinbody/explicit_rows.hpp"
 #include "twinbody/explicit_run.hpp"
 
 namespace py = pybind11;
@@ -264,6 +265,23 @@ void bind_explicit(py::module_& m) {
       "the FE accuracy check's deflection maxima over rows (explicit_checks.hpp): (the first largest ratio, "
       "its index row * nj + joint); angles (float64, contiguous, indexed by joint) takes each rotational "
       "joint's largest angle");
+  m.def(
+      "fe_output_rows",
+      [](DArr vals, long i0, long i1, long nc, double t0, double h, DArr bps) {
+        if (vals.ndim() != 1 || bps.ndim() != 1 || i0 < 0 || i1 < i0 || i1 > vals.shape(0) || nc < 0 ||
+            nc > vals.shape(0) || !(h > 0.0))
+          throw std::invalid_argument("fe_output_rows: vals and bps are vectors, 0 <= i0 <= i1 <= len(vals), "
+                                      "0 <= nc <= len(vals), h > 0");
+        py::array_t<long long> steps(i1 - i0);
+        py::array_t<double> times(i1 - i0);
+        const long n = fe_output_rows(vals.data(), i0, i1, nc, t0, h, bps.data(), static_cast<long>(bps.shape(0)),
+                                      steps.mutable_data(), times.mutable_data());
+        const py::slice rows(0, n, 1);
+        return py::make_tuple(steps[rows], times[rows]);
+      },
+      py::arg("vals"), py::arg("i0"), py::arg("i1"), py::arg("nc"), py::arg("t0"), py::arg("h"), py::arg("bps"),
+      "the FE output rows of requested times vals[i0:i1] (explicit_rows.hpp): (their distinct steps, the "
+      "times they report, snapped to bps and then to vals[:nc])");
   m.def(
       "energy_maxima",
       [](DArr tot, double v0) {

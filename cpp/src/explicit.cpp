@@ -495,14 +495,21 @@ void FeStepper<Kind>::check_energy() {
   check_totals(record(nullptr, nullptr, nullptr, nullptr, nullptr));
 }
 
+// x * 0 is NaN for an infinite or NaN x, else 0: the sums are NaN iff one is not finite. No branch
+// per value, and eight sums side by side (one sum's additions wait for each other: 3-4 cycles each)
+static bool all_finite(const double* x, int n) {
+  double z[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  int i = 0;
+  for (; i + 8 <= n; i += 8)
+    for (int k = 0; k < 8; ++k) z[k] += x[i + k] * 0.0;
+  for (int k = 0; i < n; ++i, ++k) z[k] += x[i] * 0.0;
+  const double s = ((z[0] + z[1]) + (z[2] + z[3])) + ((z[4] + z[5]) + (z[6] + z[7]));
+  return s == s;
+}
+
 template <class Kind>
 void FeStepper<Kind>::check_output(const ExTotals& t, const double* q, const double* v) {
-  // x * 0 is NaN for an infinite or NaN x, else 0: their sum is NaN iff one is not finite (no
-  // branch per value: the loop vectorizes)
-  double z = 0.0;
-  for (int i = 0; i < m_.nq; ++i) z += q[i] * 0.0;
-  for (int i = 0; i < m_.nv; ++i) z += v[i] * 0.0;
-  if (z != z) {
+  if (!all_finite(q, m_.nq) || !all_finite(v, m_.nv)) {
     status_ = ExStatus::NotFinite;
     fail_joint_ = worst_joint(&fail_value_);
     return;

@@ -135,6 +135,7 @@ void init_bodies(const Model& m, std::vector<ExBody3>& b, SpatialKind::Principal
   const int nb = static_cast<int>(b.size()) - 1;
   pr.P.assign(nb + 1, Eigen::Matrix3d::Identity());
   pr.pq.assign(nb + 1, Eigen::Vector4d(1, 0, 0, 0));
+  pr.axes.assign(nb + 1, 0);
   for (int i = 0; i < nb; ++i) {
     const Body& body = m.bodies[i];
     if (body.kind == BodyKind::Planar)
@@ -158,6 +159,7 @@ void init_bodies(const Model& m, std::vector<ExBody3>& b, SpatialKind::Principal
       Ip = es.eigenvalues();
       const Eigen::Quaterniond qP(P);
       pr.pq[i] = Eigen::Vector4d(qP.w(), qP.x(), qP.y(), qP.z());
+      pr.axes[i] = 1;
     }
     pr.Jinv.push_back(J.inverse());
     for (int k = 0; k < 3; ++k) {

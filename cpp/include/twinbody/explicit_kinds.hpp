@@ -497,6 +497,7 @@ struct SpatialKind {
     std::vector<Eigen::Matrix3d> P;
     std::vector<Eigen::Vector4d> pq;
     std::vector<Eigen::Matrix3d> Jinv;
+    std::vector<unsigned char> axes;  // 1: P is not the identity (an inertia with products), else the body frame
   };
 
   static void clear(Body& b) {
@@ -739,15 +740,24 @@ struct SpatialKind {
       }
       return;
     }
+    // a body whose frame is principal (P = I: a diagonal inertia) skips the products with P, which
+    // would give the same numbers (up to the sign of a zero)
+    const bool axes = pr.axes[i];
     if (q) {
-      const double pc[4] = {pr.pq[i][0], -pr.pq[i][1], -pr.pq[i][2], -pr.pq[i][3]};
-      double eb[4];
-      qmul(B.e, pc, eb);
       for (int k = 0; k < 3; ++k) q[body.iq + k] = B.r[k];
-      for (int k = 0; k < 4; ++k) q[body.iq + 3 + k] = eb[k];
+      if (axes) {
+        const double pc[4] = {pr.pq[i][0], -pr.pq[i][1], -pr.pq[i][2], -pr.pq[i][3]};
+        qmul(B.e, pc, q + body.iq + 3);
+      } else {
+        for (int k = 0; k < 4; ++k) q[body.iq + 3 + k] = B.e[k];
+      }
     }
     const double* P = pr.P[i].data();  // column-major: P x in the order of Eigen's 3 x 3 product
-    const auto times_P = [P](const double* x, double* y) {
+    const auto times_P = [P, axes](const double* x, double* y) {
+      if (!axes) {
+        for (int r = 0; r < 3; ++r) y[r] = x[r];
+        return;
+      }
       for (int r = 0; r < 3; ++r) y[r] = P[r] * x[0] + P[3 + r] * x[1] + P[6 + r] * x[2];
     };
     if (v) {

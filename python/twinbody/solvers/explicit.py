@@ -392,29 +392,23 @@ def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int
         lo = max(0, i0 - 1)
         i1 = min(n, i0 + size)
         vals = grid.values(lo, min(n, i1 + 1))
-        st = np.rint((vals - t0) / h).astype(np.int64)
-        while i1 < n and st[i1 - lo] == st[i1 - 1 - lo]:  # the last step's requested times continue: take them
-            other = np.flatnonzero(st[i1 - lo:] != st[i1 - 1 - lo])
-            if len(other):
-                i1 += int(other[0])
-                break
-            i1 = lo + len(vals)
-            if i1 >= n:
-                break
-            more = grid.values(i1, min(n, i1 + size))
-            vals = np.concatenate([vals, more])
-            st = np.concatenate([st, np.rint((more - t0) / h).astype(np.int64)])
-        st_rows = st[i0 - lo:i1 - lo]  # non-decreasing (the grid is): its distinct values, as np.unique
-        steps = st_rows[np.concatenate(([True], st_rows[1:] != st_rows[:-1]))] if len(st_rows) else st_rows
-        times = t0 + steps * h
-        for cands in (bps, vals[:i1 + 1 - lo]):
-            if len(cands) == 0:
-                continue
-            near = np.minimum(np.maximum(np.searchsorted(cands, times), 1), len(cands) - 1)  # (np.clip: 15 us)
-            near = np.where(np.abs(cands[near - 1] - times) <= np.abs(cands[near] - times), near - 1, near)
-            snap = (np.abs(cands[near] - times) <= 1e-9 * h) & (times == t0 + steps * h)
-            times = np.where(snap, cands[near], times)
-        yield steps, times
+        if i1 < n and np.rint((vals[i1 - lo] - t0) / h) == np.rint((vals[i1 - 1 - lo] - t0) / h):
+            # the last step's requested times continue past the chunk: take them
+            st = np.rint((vals - t0) / h).astype(np.int64)
+            while i1 < n and st[i1 - lo] == st[i1 - 1 - lo]:
+                other = np.flatnonzero(st[i1 - lo:] != st[i1 - 1 - lo])
+                if len(other):
+                    i1 += int(other[0])
+                    break
+                i1 = lo + len(vals)
+                if i1 >= n:
+                    break
+                more = grid.values(i1, min(n, i1 + size))
+                vals = np.concatenate([vals, more])
+                st = np.concatenate([st, np.rint((more - t0) / h).astype(np.int64)])
+        # the distinct steps of vals[i0 - lo:i1 - lo], their times snapped to the breakpoints, then to
+        # vals[:i1 + 1 - lo] (one pass in C++: explicit_rows.hpp)
+        yield _core.fe_output_rows(vals, i0 - lo, i1 - lo, min(len(vals), i1 + 1 - lo), t0, h, bps)
         i0 = i1
 
 
