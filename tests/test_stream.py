@@ -260,13 +260,15 @@ def test_a_reader_never_sees_a_half_rewritten_metadata(tmp_path):
     while p.poll() is None:
         st = FileStore(out)
         try:
-            assert st.stats.get("i", 0) >= 0 or st.meta["i"] == -1
-            seen.append(st.meta["i"])
+            # two logs read one after the other: the writer wrote stats i - 1 before meta i, so the
+            # stats read after meta i are at least version i - 1 (the final ones, i = -1, count as 1,500)
+            m, s = (1500 if x == -1 else x for x in (st.meta["i"], st.stats.get("i", 0)))
+            assert s >= m - 1, (m, s)
+            seen.append(m)
         finally:
             st.close()
     assert p.wait(60) == 0, p.communicate()
     final = FileStore(out)
     assert final.meta["i"] == -1 and final.meta["status"] == "ok" and final.stats == {"i": -1}
     final.close()
-    running = [i for i in seen if i >= 0]
-    assert running == sorted(running) and len(set(running)) >= 10, seen[-20:]
+    assert seen == sorted(seen) and len(set(seen)) >= 10, seen[-20:]
