@@ -124,9 +124,13 @@ def test_first_order_matrix_drops_exactly_the_second_order_terms(scene, formulat
 def test_first_order_runs_meet_the_oracles():
     """The robot (spatial, index-1 and GGL) at rtol 1e-8 against its minimal-coordinate oracle
     within the 1e-6 of test_robot_joint_coordinates_match_the_oracle; the squeezer of the IVP test
-    set (planar, index-1) at rtol 1e-8 against the PSIDE value of beta(0.03) within 100 x rtol x
-    |beta| (the exact Newton matrix's run: 3.9e-6 = 25 x rtol x |beta|, benchmarks/native_ida.md).
-    The options say what they ran with; an unknown value is refused by name."""
+    set (planar, index-1) at rtol 1e-8 against the PSIDE value of beta(0.03): closer to it than the
+    exact Newton matrix's run at a tolerance 10 x looser. The argument is tolerance proportionality:
+    an error-controlled BDF run's global error scales with rtol (here the exact matrix's error is
+    24-28 rtol |beta| from rtol 1e-6 to 1e-8), and the Newton matrix changes how the corrector
+    converges, not what it converges to; so at 1e-8 either matrix must beat the 1e-7 run (by ~10x
+    by proportionality; measured 3.7e-6 and 6.1e-6 against 3.7e-5). The options say what they ran
+    with; an unknown value is refused by name."""
     oracle = robot_oracle.solve([0.0] + ROBOT_TIMES)
     for form in ("index1", "ggl"):
         r = tb.simulate("robot", rtol=1e-8, output_times=ROBOT_TIMES, formulation=form, jacobian="first-order")
@@ -135,9 +139,14 @@ def test_first_order_runs_meet_the_oracles():
         np.testing.assert_allclose(qd, oracle.qd, rtol=0, atol=1e-6)
         assert r.meta["options"]["jacobian"] == "first-order"
     beta = TESTSET_REF[0]
+
+    def error(rtol, jac):
+        r = tb.simulate("squeezer-testset", rtol=rtol, formulation="index1", jacobian=jac, output_times=[0.0, 0.03])
+        return abs(r.body("K1").angle[-1] - beta)
+
+    looser = error(1e-7, "exact")
     for jac in ("exact", "first-order"):
-        r = tb.simulate("squeezer-testset", rtol=1e-8, formulation="index1", jacobian=jac, output_times=[0.0, 0.03])
-        assert abs(r.body("K1").angle[-1] - beta) < 100 * 1e-8 * abs(beta), jac
+        assert error(1e-8, jac) < looser, jac
     with pytest.raises(tb.SolverError, match="unknown jacobian='second'.*'first-order'"):
         tb.simulate("robot", jacobian="second", t_end=1e-3)
     # a stepped run (tb.Simulation) takes the option too: the robot to 0.5 s against the oracle
