@@ -23,7 +23,7 @@ import twinbody.stream  # noqa: F401  (tb.stream.RunInterrupted; tb.result.statu
 from twinbody import columns
 from twinbody.solvers.recorder import OutputGrid
 
-from helpers import sigint_at
+from helpers import CONTRACTED, sigint_at
 
 
 def _same(a, b) -> bool:
@@ -184,7 +184,7 @@ def test_a_result_pays_only_for_what_it_reads():
 @pytest.mark.parametrize("scene", ["squeezer", "robot"])
 def test_derived_reactions_from_the_joints_G_alone(scene):
     """The reactions derived alone evaluate only the joints' G (eval_joint_G: the same expressions as
-    eval_joints, which the violations need): they equal the reactions of a pass over the joints'
+    eval_joints, which the violations need; a type's own G() where it has one): they equal the reactions of a pass over the joints'
     whole rows up to rounding (exactly on the baseline build; a fused multiply-add may round a
     term of the sum G^T lambda differently: 1e-13 of the largest reaction, some 500 ulp). The
     stored rows are read in place: column ranges of the MBD path's rows of y (a row stride wider
@@ -199,6 +199,8 @@ def test_derived_reactions_from_the_joints_G_alone(scene):
     assert np.max(np.abs(full["reaction_force"])) > 0
     for key in ("reaction_force", "reaction_torque"):  # (the squeezer's revolute joints carry no torque)
         assert np.max(np.abs(alone[key] - full[key])) <= 1e-13 * np.max(np.abs(full[key]))
+        # (the planar revolute joint's own G(), joints/revolute2d.hpp, writes eval()'s entries)
+        assert CONTRACTED or np.array_equal(alone[key], full[key]), key
     copies = sys_.outputs(*(np.ascontiguousarray(x) for x in args), g["reactions"] | g["energy"])
     strided = sys_.outputs(*args, g["reactions"] | g["energy"])
     assert all(_same(strided[k], copies[k]) for k in copies)

@@ -12,8 +12,9 @@ namespace twinbody {
 
 using namespace joints;
 
+// (always inlined: as a call, under link-time optimization, ~19 instructions a block)
 template <int Rows, class Src>
-static inline void copy_block(const Src& src, JointBlock& dst) {
+static inline __attribute__((always_inline)) void copy_block(const Src& src, JointBlock& dst) {
   const int cols = static_cast<int>(dst.cols());
   if (cols == 6) {
     for (int r = 0; r < Rows; ++r)
@@ -60,12 +61,20 @@ static void eval_one(const Model& m, const JointDef& def, const Data& d, double 
   }
 }
 
-// (frames) => the G blocks of joint j alone (the passage monitor's minor, minor.cpp): planar rows
-// are evaluated into a local and only G is kept (the inlined C, G v and gamma are dead code);
-// spatial ones by the G-only row builder
+// Does a planar joint type hand-code its G alone (a static G(), into the bodies' blocks)?
+template <class J, class = void>
+struct HasG : std::false_type {};
+template <class J>
+struct HasG<J, std::void_t<decltype(&J::G)>> : std::true_type {};
+
+// (frames) => the G blocks of joint j alone (the passage monitor's minor, minor.cpp; the
+// reactions): a planar type's own G() where it has one, else its rows evaluated into a local and
+// only G kept (the inlined C, G v and gamma are dead code); spatial ones by the G-only row builder
 template <class J>
 static void eval_one_G(const JointDef& def, const Data& d, JointEval& e) {
-  if constexpr (J::kDim == 2) {
+  if constexpr (J::kDim == 2 && HasG<J>::value) {
+    J::G(def, d.frame(def.body[0]), d.frame(def.body[1]), e.G[0], e.G[1]);
+  } else if constexpr (J::kDim == 2) {
     PlanarRows<double> o;
     J::eval(def, d.frame(def.body[0]), d.frame(def.body[1]), o);
     copy_block<J::kRows>(o.G0, e.G[0]);

@@ -38,6 +38,25 @@ struct Revolute2D {
     e.G1.topRows<2>() << 1, 0, Q1.x(), 0, 1, Q1.y();
   }
 
+  // (frames) => G alone, into the bodies' blocks (columns x, y, theta; a particle's x, y; the
+  // ground's none): eval()'s entries (-Q0 = (P0.y, -P0.x), Q1 = (-P1.y, P1.x)), without its other
+  // rows and the copy (the passage monitor evaluates the minor's G every IDA step)
+  static void G(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, JointBlock& G0, JointBlock& G1) {
+    const Vec2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
+    put(G0, -1.0, P0.y(), -P0.x());
+    put(G1, 1.0, -P1.y(), P1.x());
+  }
+  static void put(JointBlock& B, double sg, double qx, double qy) {
+    double* b = B.data();  // row-major, 2 rows of B.cols()
+    if (B.cols() == 3) {
+      b[0] = sg, b[1] = 0.0, b[2] = qx;
+      b[3] = 0.0, b[4] = sg, b[5] = qy;
+    } else if (B.cols() == 2) {
+      b[0] = sg, b[1] = 0.0;
+      b[2] = 0.0, b[3] = sg;
+    }
+  }
+
   // (frames, w, u) => second-order blocks (only the theta columns are non-zero)
   static void second(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, const double* w,
                      const double* u0, const double* u1, JointSecond& o) {
