@@ -95,11 +95,15 @@ void eval_forces(const Model& m, Data& d, double t) {
   }
 }
 
-double planar_potential(const Model& m, const Data& d, double t, const double* q, const double* spring_rows) {
+// (noinline: one compiled body for every caller, kernels.hpp)
+[[gnu::noinline]] double planar_potential(const Model& m, const Data& d, double t, const double* q,
+                                          const double* spring_rows) {
   double V = 0.0;
-  for (size_t b = 0; b < m.bodies.size(); ++b) {
-    const double* x = q ? q + m.bodies[b].iq : nullptr;
-    V -= planar_gravity_potential(m, m.bodies[b], x ? x[0] : d.frames[b].r.x(), x ? x[1] : d.frames[b].r.y());
+  const double gx = m.gravity.x(), gy = m.gravity.y();
+  for (size_t b = 0, nb = m.bodies.size(); b < nb; ++b) {
+    const Body& body = m.bodies[b];
+    const double* x = q ? q + body.iq : nullptr;
+    V -= body.mass * (gx * (x ? x[0] : d.frames[b].r.x()) + gy * (x ? x[1] : d.frames[b].r.y()));
   }
   for (size_t i = 0; i < m.springs.size(); ++i) {
     if (m.springs[i].law >= 0) continue;  // no potential: its work is drive work

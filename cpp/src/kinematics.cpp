@@ -48,14 +48,24 @@ void update_frames(const Model& m, Data& d, const double* q, const double* v) {
   if (!m.probes.empty()) eval_probes(m, d, q, v);
 }
 
-// (noinline: one compiled body for every caller, also under link-time optimization)
-[[gnu::noinline]] double planar_kinetic(const Body& b, double vx, double vy, double w) {
-  const double v2 = vx * vx + vy * vy;
-  return b.kind == BodyKind::Particle ? 0.5 * b.mass * v2 : 0.5 * (b.mass * v2 + b.inertia * w * w);
-}
-
-[[gnu::noinline]] double planar_gravity_potential(const Model& m, const Body& b, double x, double y) {
-  return b.mass * (m.gravity.x() * x + m.gravity.y() * y);
+// (noinline: one compiled body for every caller, also under link-time optimization; the whole sum
+// in it, a call a body cost ~30 instructions more than the term)
+[[gnu::noinline]] double planar_kinetic_sum(const Model& m, const Data& d, const double* v) {
+  double T = 0.0;
+  for (const Body& b : m.bodies) {
+    const bool particle = b.kind == BodyKind::Particle;
+    double vx, vy, w;
+    if (v) {
+      const double* vb = v + b.iv;
+      vx = vb[0], vy = vb[1], w = particle ? 0.0 : vb[2];
+    } else {
+      const BodyFrame& f = d.frames[&b - m.bodies.data()];
+      vx = f.v.x(), vy = f.v.y(), w = particle ? 0.0 : f.w;
+    }
+    const double v2 = vx * vx + vy * vy;
+    T += particle ? 0.5 * b.mass * v2 : 0.5 * (b.mass * v2 + b.inertia * w * w);
+  }
+  return T;
 }
 
 [[gnu::noinline]] double spring_potential(double k, double L, double L0) { return 0.5 * k * (L - L0) * (L - L0); }
@@ -110,22 +120,15 @@ std::vector<std::pair<int, Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>> inerti
 }
 
 double kinetic_energy(const Model& m, const Data& d) {
+  if (m.dim == 2) return planar_kinetic_sum(m, d, nullptr);
   double T = 0.0;
   for (size_t b = 0; b < m.bodies.size(); ++b) {
     if (m.bodies[b].kind == BodyKind::Particle) {
-      if (m.dim == 3)
-        T += 0.5 * m.bodies[b].mass * d.frames3[b].v.squaredNorm();
-      else
-        T += planar_kinetic(m.bodies[b], d.frames[b].v.x(), d.frames[b].v.y(), 0.0);
+      T += 0.5 * m.bodies[b].mass * d.frames3[b].v.squaredNorm();
       continue;
     }
-    if (m.bodies[b].kind == BodyKind::Spatial) {
-      const auto& f = d.frames3[b];
-      T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + f.w.dot(m.bodies[b].inertia3 * f.w));
-      continue;
-    }
-    const BodyFrame& f = d.frames[b];
-    T += planar_kinetic(m.bodies[b], f.v.x(), f.v.y(), f.w);
+    const auto& f = d.frames3[b];  // (a spatial scene's bodies are spatial or particles: Model::add_body)
+    T += 0.5 * (m.bodies[b].mass * f.v.squaredNorm() + f.w.dot(m.bodies[b].inertia3 * f.w));
   }
   return T;
 }

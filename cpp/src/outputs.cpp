@@ -76,12 +76,7 @@ static void planar_energy_outputs(const Model& m, Data& d, double t, const doubl
   if (mask & kOutSprings)
     for (size_t i = 0; i < m.springs.size(); ++i) spring_values(m, d, static_cast<int>(i), t, out.spring + 4 * i);
   if (!(mask & kOutEnergy)) return;
-  double T = 0.0;
-  for (const Body& b : m.bodies) {
-    const double* vb = v + b.iv;
-    T += planar_kinetic(b, vb[0], vb[1], b.kind == BodyKind::Particle ? 0.0 : vb[2]);
-  }
-  out.energy[0] = T;
+  out.energy[0] = planar_kinetic_sum(m, d, v);
   out.energy[1] = planar_potential(m, d, t, q, mask & kOutSprings ? out.spring : nullptr);
 }
 

@@ -102,11 +102,11 @@ void for_each_G_entry(const Model& m, Data& d, const double* q, F&& f) {
 // (frames) => kinetic energy, potential energy (springs at free length L0(t), gravity)
 double kinetic_energy(const Model& m, const Data& d);
 double potential_energy(const Model& m, const Data& d, double t);
-// A planar body's terms of them and a spring's potential, compiled once (kinematics.cpp) for
-// every caller (kinetic_energy, potential_energy, the energy rows of eval_outputs), so that a build
-// that contracts them into fused multiply-adds contracts them alike: the same bits from every path
-double planar_kinetic(const Body& b, double vx, double vy, double w);
-double planar_gravity_potential(const Model& m, const Body& b, double x, double y);  // (subtracted)
+// A planar scene's kinetic energy (from v, or null: the frames' velocities), a spring's potential
+// and planar_potential below, each compiled once (kinematics.cpp, forces.cpp: noinline) for every
+// caller (kinetic_energy, potential_energy, the energy rows of eval_outputs), so that a build that
+// contracts them into fused multiply-adds contracts them alike: the same bits from every path
+double planar_kinetic_sum(const Model& m, const Data& d, const double* v);
 double spring_potential(double k, double L, double L0);
 // potential_energy of a planar scene: gravity at q's positions (null: the frames'), the springs at
 // spring_rows' L and L0 (spring_values rows at the springs' current frames; null: evaluated)
