@@ -69,10 +69,13 @@ struct HasG<J, std::void_t<decltype(&J::G)>> : std::true_type {};
 
 // (frames) => the G blocks of joint j alone (the passage monitor's minor, minor.cpp; the
 // reactions): a planar type's own G() where it has one, else its rows evaluated into a local and
-// only G kept (the inlined C, G v and gamma are dead code); spatial ones by the G-only row builder
+// only G kept (the inlined C, G v and gamma are dead code); spatial ones by the G-only row builder.
+// G() gives eval()'s bits only without contraction: with it the compiler may fold G()'s negations
+// into fused multiply-adds that eval() rounds otherwise, and a Result's reactions must not depend
+// on which pass derived them (tests/test_longruns.py), so a contracting build keeps eval().
 template <class J>
 static void eval_one_G(const JointDef& def, const Data& d, JointEval& e) {
-  if constexpr (J::kDim == 2 && HasG<J>::value) {
+  if constexpr (J::kDim == 2 && HasG<J>::value && !TWINBODY_BUILD_FP_CONTRACT) {
     J::G(def, d.frame(def.body[0]), d.frame(def.body[1]), e.G[0], e.G[1]);
   } else if constexpr (J::kDim == 2) {
     PlanarRows<double> o;

@@ -40,7 +40,8 @@ struct Revolute2D {
 
   // (frames) => G alone, into the bodies' blocks (columns x, y, theta; a particle's x, y; the
   // ground's none): eval()'s entries (-Q0 = (P0.y, -P0.x), Q1 = (-P1.y, P1.x)), without its other
-  // rows and the copy (the passage monitor evaluates the minor's G every IDA step)
+  // rows and the copy (the passage monitor evaluates the minor's G every IDA step); used in builds
+  // without contraction (constraints.cpp, eval_one_G)
   static void G(const JointDef& j, const BodyFrame& f0, const BodyFrame& f1, JointBlock& G0, JointBlock& G1) {
     const Vec2 P0 = f0.offset(j.s[0]), P1 = f1.offset(j.s[1]);
     put(G0, -1.0, P0.y(), -P0.x());
