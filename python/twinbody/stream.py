@@ -290,8 +290,8 @@ class FileStore:
                 return
             except (OSError, KeyError, ValueError) as e:
                 # a file caught between a writer's steps outside SWMR (created but not yet in SWMR
-                # mode, or the attributes a finished run gets): those steps take milliseconds
-                self.close()
+                # mode, or the attributes a finished run gets): those steps take milliseconds (_load
+                # closed the file)
                 if borrowed or attempt == READ_ATTEMPTS - 1 or not self.path.exists():
                     raise TwinbodyError(f"cannot read results file {self.path}: {type(e).__name__}: {e} "
                                         f"({READ_ATTEMPTS} attempts {READ_PAUSE * 1e3:g} ms apart)") from e

@@ -386,15 +386,18 @@ def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int
     breakpoints carry the laws' right limits as on the MBD path. A chunk ends where the step
     changes, so that every requested time nearest to its rows' step times is in it (plus one
     requested time on either side: the neighbours a search of the whole grid would see)."""
+    def step_of(t):  # the step nearest to requested time(s) t (the same in fe_output_rows)
+        return np.rint((t - t0) / h).astype(np.int64)
+
     n = len(grid)
     i0 = 0
     while i0 < n:
         lo = max(0, i0 - 1)
         i1 = min(n, i0 + size)
         vals = grid.values(lo, min(n, i1 + 1))
-        if i1 < n and np.rint((vals[i1 - lo] - t0) / h) == np.rint((vals[i1 - 1 - lo] - t0) / h):
+        if i1 < n and step_of(vals[i1 - lo]) == step_of(vals[i1 - 1 - lo]):
             # the last step's requested times continue past the chunk: take them
-            st = np.rint((vals - t0) / h).astype(np.int64)
+            st = step_of(vals)
             while i1 < n and st[i1 - lo] == st[i1 - 1 - lo]:
                 other = np.flatnonzero(st[i1 - lo:] != st[i1 - 1 - lo])
                 if len(other):
@@ -405,7 +408,7 @@ def _step_rows(grid: OutputGrid, t0: float, h: float, bps: np.ndarray, size: int
                     break
                 more = grid.values(i1, min(n, i1 + size))
                 vals = np.concatenate([vals, more])
-                st = np.concatenate([st, np.rint((more - t0) / h).astype(np.int64)])
+                st = np.concatenate([st, step_of(more)])
         # the distinct steps of vals[i0 - lo:i1 - lo], their times snapped to the breakpoints, then to
         # vals[:i1 + 1 - lo] (one pass in C++: explicit_rows.hpp)
         yield _core.fe_output_rows(vals, i0 - lo, i1 - lo, min(len(vals), i1 + 1 - lo), t0, h, bps)
