@@ -137,10 +137,10 @@ def test_eigen_linear_solvers_meet_the_oracle(linear_solver):
 @pytest.mark.parametrize("scene,formulation,reduced,sparse", [
     ("robot", "index1", 56 - 21 - 3, False),      # spatial: q (21) and the 3 quaternion-norm multipliers out
     ("robot", "index3", 56 - 21 - 3, False),
-    ("squeezer-testset", "index1", 63 - 21, True),  # planar: q out; S's pattern fills 21 %: sparse LU
+    ("squeezer-testset", "index1", 63 - 21, True),  # planar: q out; S's pattern fills 9 %: sparse LU
     ("squeezer-testset", "index3", 63 - 21, True),
-    ("slider-crank", "index1", 28 - 9, False),
-    ("robot", "ggl", 69, False),                  # GGL's kinematic rows couple the bodies: nothing eliminated
+    ("slider-crank", "index1", 28 - 9, True),     # 54 of 19^2, 15 %: sparse (the robot's 31 %: dense)
+    ("robot", "ggl", 69, True),                   # GGL's kinematic rows couple the bodies: nothing eliminated (J fills 19 %: sparse)
 ])
 def test_reduced_dense_solve_is_a_stable_solve(scene, formulation, reduced, sparse):
     """The reduced dense solver ("eigen-schur", the native default for index 1 and 3) eliminates the

@@ -184,6 +184,7 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
   const double a2 = 2.0 * L.alpha, b2 = L.beta * L.beta;
   JointSecond s1, s2;
   const bool second = !L.first_order;
+  by_value(acc, true);
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const JointDef& def = m.joints[j];
     const JointEval& e = d.joints[j];
@@ -252,6 +253,7 @@ void dae_jacobian(const Model& m, Data& d, const DaeLayout& L, double t, const d
       }
     }
   }
+  by_value(acc, false);
   add_removed_rows(L, acc);
 }
 
@@ -265,11 +267,18 @@ template void dae_jacobian<PatternAcc>(const Model&, Data&, const DaeLayout&, do
                                        const double*, double, PatternAcc&);
 
 void DaeSystem::analyse_sparsity() {
-  // the pattern at a generic state (every structural entry is added regardless of its value)
+  // the pattern at two generic states (irregular values: no symmetry that zeroes an entry, such as
+  // w x w; every structural entry is added regardless of its value but the joints', accum.hpp)
   const int n = layout.n;
-  Vec y = Vec::Constant(n, 0.3), yp = Vec::Constant(n, 0.2);
   PatternAcc pat;
-  dae_jacobian(model, data, layout, 0.0, y.data(), yp.data(), 1.0, pat);
+  for (int s = 0; s < 2; ++s) {
+    Vec y(n), yp(n);
+    for (int i = 0; i < n; ++i) {
+      y[i] = 0.3 + 0.2 * std::sin(1.7 * i + 0.4 + s);
+      yp[i] = 0.2 + 0.1 * std::cos(2.3 * i + 0.9 * s);
+    }
+    dae_jacobian(model, data, layout, 0.0, y.data(), yp.data(), 1.0 + s, pat);
+  }
   auto& e = pat.entries;
   std::sort(e.begin(), e.end(),
             [](auto& a, auto& b) { return a.second != b.second ? a.second < b.second : a.first < b.first; });

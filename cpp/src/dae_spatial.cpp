@@ -694,6 +694,7 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
   // first-order index-1 without Baumgarte terms: a joint's entries are G^T and cj G alone (a
   // motion's with a work row have more: the builder's)
   const bool g_only = L.first_order && L.form == Formulation::Index1 && L.alpha == 0.0 && L.beta == 0.0;
+  by_value(acc, true);
   for (size_t j = 0; j < m.joints.size(); ++j) {
     const bool motion_work = L.iw >= 0 && static_cast<int>(j) >= m.scene_joints();
     if (g_only && !motion_work)
@@ -701,6 +702,7 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
     else
       joint_jacobian(m, d, L, m.joints[j], y, yp, cj, n, acc);
   }
+  by_value(acc, false);
 
   const ForceRows fr{L.iw, L.id};
   for (const Spring& s : m.springs)
@@ -716,7 +718,11 @@ void dae_jacobian_spatial(const Model& m, Data& d, const DaeLayout& L, double t,
                          Vec3(law_value(m, d, pf.law[0], t), law_value(m, d, pf.law[1], t),
                               law_value(m, d, pf.law[2], t)),
                          fr, acc);
-  for (const Actuator& a : m.actuators) actuator_jacobian(m, d, L, a, law_value(m, d, a.law, t), y, yp, fr, acc);
+  for (const Actuator& a : m.actuators) {
+    by_value(acc, constant_law(m, a.law));
+    actuator_jacobian(m, d, L, a, law_value(m, d, a.law, t), y, yp, fr, acc);
+  }
+  by_value(acc, false);
   if (!m.probes.empty()) add_state_law_jacobian(m, d, L, t, y, acc);  // the laws' dependence on the state
   if (L.iw >= 0) acc.add(L.iw, L.iw, cj);
   if (L.id >= 0) acc.add(L.id, L.id, cj);

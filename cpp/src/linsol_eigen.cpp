@@ -341,8 +341,9 @@ void lu_solve(const double* __restrict a, int n, const int* __restrict piv, doub
 class BlockSchur {
  public:
   // S is factorized by the sparse RefactorLU when its pattern fills at most this fraction of
-  // |R|^2 (the squeezer test set, index-1: 365 of 42^2 = 21 %; the robot 52 %, the slider-crank
-  // 40 %), else by the dense LU (benchmarks/peers.md, "The reduced dense solve")
+  // |R|^2 (the squeezer test set, index-1: 157 of 42^2 = 9 %, the slider-crank 15 %; the robot
+  // 31 %), else by the dense LU (benchmarks/peers.md, "The reduced dense solve"; the fractions
+  // since the joints' constant zeros left the pattern, accum.hpp)
   static constexpr double kSparseFill = 0.25;
 
   // E: the unknowns to eliminate (rows = columns); the pattern: CSC of every J

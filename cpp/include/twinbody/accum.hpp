@@ -1,6 +1,11 @@
 // Jacobian accumulators: one assembly code writes the dense matrix, the CSC data array of a fixed
 // sparsity pattern, or records that pattern. Every structural entry is added on every call, even
-// when its value is zero, so the recorded pattern is complete.
+// when its value is zero, so the recorded pattern is complete; but the entries of the joints and of
+// the actuators with a constant law are recorded only where they are nonzero at generic states
+// (by_value): they are smooth functions of the state alone, so an entry zero at a generic state is
+// zero at every state (the identity's zeros in G's translation columns, the rotation columns of a
+// joint attached at its body's origin, every entry of an actuator whose law is 0: an imported
+// model's idle motors), and an accumulator of a fixed pattern drops the adds outside it (zeros).
 #pragma once
 #include <algorithm>
 #include <utility>
@@ -22,11 +27,20 @@ struct DenseColAcc {
   void add(int r, int c, double v) { J[static_cast<long>(c) * n + r] += v; }
 };
 
-// Records (row, col) pairs.
+// Records (row, col) pairs; while values_only, only those whose value is nonzero.
 struct PatternAcc {
   std::vector<std::pair<int, int>> entries;
-  void add(int r, int c, double) { entries.emplace_back(r, c); }
+  bool values_only = false;
+  void add(int r, int c, double v) {
+    if (!values_only || v != 0.0) entries.emplace_back(r, c);
+  }
 };
+
+// Around such entries of a Jacobian assembly: a PatternAcc records them by value (above); the other
+// accumulators write every entry.
+inline void by_value(PatternAcc& acc, bool on) { acc.values_only = on; }
+template <class Acc>
+inline void by_value(Acc&, bool) {}
 
 // CSC data of a fixed pattern: colptr/rowind sorted, as scipy's csc_matrix with sorted indices.
 struct SparseAcc {
@@ -37,7 +51,7 @@ struct SparseAcc {
     const int* b = rowind + colptr[c];
     const int* e = rowind + colptr[c + 1];
     const int* it = std::lower_bound(b, e, r);
-    data[it - rowind] += v;  // the pattern was recorded by this same assembly: r is present
+    if (it != e && *it == r) data[it - rowind] += v;  // (else a joint's entry that is zero at every state)
   }
 };
 
