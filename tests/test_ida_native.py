@@ -450,6 +450,54 @@ def test_sparsity_pattern_is_kept_by_the_compiled_scene():
             sys.set_sparsity(*bad)
 
 
+def _pattern(sys_) -> np.ndarray:
+    n = sys_.n
+    colptr, rowind = sys_.sparsity()
+    pattern = np.zeros((n, n), bool)
+    for c in range(n):
+        pattern[rowind[colptr[c]:colptr[c + 1]], c] = True
+    return pattern
+
+
+@pytest.mark.parametrize("scene,formulation", [("robot", "index1"), ("robot", "ggl"), ("bricard", "index1"),
+                                                ("squeezer", "ggl"), ("slider-crank", "index3")])
+def test_sparsity_pattern_holds_the_joints_generic_nonzeros_alone(scene, formulation):
+    """The Jacobian's recorded pattern (DaeSystem::analyse_sparsity) holds every entry nonzero at
+    three random states (random y, y', cj and time; completeness is also every Jacobian test's,
+    helpers.check_ida_jacobian), and in the joints' rows and columns (the constraint rows, the
+    multipliers' columns: only joints write there) nothing else: each of those entries is nonzero
+    at one of the states, for the first-order and the exact Newton matrix. (The joints' constant
+    zeros are out of the pattern; the force elements' entries stay structural, as their laws may
+    vanish at some times only.) And an actuator whose law is 0 adds no entry: the robot with an
+    idle wrist torque has the robot's pattern."""
+    from twinbody.model import FORMULATIONS, compile_scene
+
+    cs = compile_scene(tb.load_scene(scene))
+    rng = np.random.default_rng(11)
+    for first_order in (False, True):
+        sys_ = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)
+        sys_.first_order_jacobian = first_order
+        n, L = sys_.n, sys_.layout
+        pattern, seen = _pattern(sys_), np.zeros((n, n), bool)
+        for _ in range(3):
+            J = np.zeros((n, n))
+            sys_.jacobian(float(rng.uniform(0.0, 1.0)), rng.standard_normal(n), rng.standard_normal(n),
+                          float(rng.uniform(10.0, 1e3)), J)
+            seen |= J != 0.0
+        assert not np.any(seen & ~pattern), "a nonzero outside the pattern"
+        joint = np.zeros(n, bool)
+        for k in ("il", "im"):
+            if L[k] >= 0:
+                joint[L[k]:L[k] + sys_.nc] = True
+        idle = pattern & ~seen
+        assert not np.any(idle[joint, :]) and not np.any(idle[:, joint]), "a joint entry zero at every state"
+    if scene == "robot":
+        sc = tb.load_scene("robot")
+        sc.add_actuator("idle", "wrist", "torque", 0.0)
+        with_idle = _core.DaeSystem(compile_scene(sc).model, FORMULATIONS[formulation], 0.0, 0.0)
+        assert np.array_equal(_pattern(with_idle), _pattern(_core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)))
+
+
 def test_kept_linear_solver_analyses_give_the_bits_of_a_fresh_one(tmp_path):
     """The reduced (eigen-schur) and sparse solvers' symbolic analyses are kept per pattern and
     copied for the next run (cpp/src/linsol_eigen.cpp, AnalysisCache; the reduced solver's pattern
