@@ -51,8 +51,12 @@ struct SparseAcc {
     const int* b = rowind + colptr[c];
     const int* e = rowind + colptr[c + 1];
     const int* it = std::lower_bound(b, e, r);
-    if (it != e && *it == r) data[it - rowind] += v;  // (else a joint's entry that is zero at every state)
+    // (an entry outside the pattern is a joint's that is zero at every state: into sink. One
+    // unconditional add, as DenseAcc's: a contracting build fuses both alike)
+    double& slot = it != e && *it == r ? data[it - rowind] : sink;
+    slot += v;
   }
+  double sink = 0.0;
 };
 
 }  // namespace twinbody
