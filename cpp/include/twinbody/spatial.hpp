@@ -137,11 +137,20 @@ V3<T> point_rate(const Frame<T>& f, const V3<T>& sB) {
   return f.v + f.R * f.w.cross(sB);
 }
 
-// G += g^T dx/d(rdot, w_B) for a world gradient g of the attached vector a
-template <class T>
-void add_gradient(const Attached<T>& a, const V3<T>& g, Eigen::Matrix<T, 1, 6>& G) {
+// G += g^T dx/d(rdot, w_B) for a world gradient g of the attached vector a (G: a 1 x 6 row, or a
+// row of a Rows' block)
+template <class T, class GRow>
+void add_gradient(const Attached<T>& a, const V3<T>& g, GRow&& G) {
   if (a.point) G.template head<3>() += g.transpose();
   G.template tail<3>() += a.s.cross(V3<T>(a.R->transpose() * g)).transpose();
+}
+
+// the same for g = sign e_i (the component rows): R^T g is sign R's row i (the products with g's
+// zeros added nothing)
+template <class T, class GRow>
+void add_unit_gradient(const Attached<T>& a, int i, double sign, GRow&& G) {
+  if (a.point) G(i) += T(sign);
+  G.template tail<3>() += a.s.cross(V3<T>(T(sign) * a.R->row(i).transpose())).transpose();
 }
 
 // One scalar constraint row and its derivatives with respect to the two bodies' velocities.
@@ -152,17 +161,24 @@ struct Row {
 };
 
 // C = a . b with a attached to body 0 and b to body 1 (or a difference of attached vectors)
-// Cd = ad . b + a . bd;  gamma = -(b . Gdot_a v + a . Gdot_b v + 2 ad . bd)
+// Cd = ad . b + a . bd;  gamma = -(b . Gdot_a v + a . Gdot_b v + 2 ad . bd); written into (C, Cd,
+// gamma, G0, G1): a Row's or a Rows' row (dot_into)
+template <class T, class GRow>
+void dot_into(const Attached<T>& a, int body_a, const Attached<T>& b, int body_b, T& C, T& Cd, T& gamma, GRow&& G0,
+              GRow&& G1) {
+  C = a.x.dot(b.x);
+  Cd = a.xd.dot(b.x) + a.x.dot(b.xd);
+  gamma = -(b.x.dot(a.Jdv) + a.x.dot(b.Jdv) + T(2) * a.xd.dot(b.xd));
+  G0.setZero();
+  G1.setZero();
+  add_gradient(a, b.x, body_a == 0 ? G0 : G1);
+  add_gradient(b, a.x, body_b == 0 ? G0 : G1);
+}
+
 template <class T>
 Row<T> dot(const Attached<T>& a, int body_a, const Attached<T>& b, int body_b) {
   Row<T> r;
-  r.C = a.x.dot(b.x);
-  r.Cd = a.xd.dot(b.x) + a.x.dot(b.xd);
-  r.gamma = -(b.x.dot(a.Jdv) + a.x.dot(b.Jdv) + T(2) * a.xd.dot(b.xd));
-  r.G0.setZero();
-  r.G1.setZero();
-  add_gradient(a, b.x, body_a == 0 ? r.G0 : r.G1);
-  add_gradient(b, a.x, body_b == 0 ? r.G0 : r.G1);
+  dot_into(a, body_a, b, body_b, r.C, r.Cd, r.gamma, r.G0, r.G1);
   return r;
 }
 
@@ -173,7 +189,8 @@ struct Diff {
   V3<T> x, xd, Jdv;
   Attached<T> x1, x0;
   // G0 += -g^T dx0/dv0, G1 += g^T dx1/dv1
-  void add_gradient(const V3<T>& g, Eigen::Matrix<T, 1, 6>& G0, Eigen::Matrix<T, 1, 6>& G1) const {
+  template <class GRow>
+  void add_gradient(const V3<T>& g, GRow&& G0, GRow&& G1) const {
     spatial::add_gradient(x0, V3<T>(-g), G0);
     spatial::add_gradient(x1, g, G1);
   }
@@ -191,30 +208,27 @@ Diff<T> diff(const Attached<T>& x1, const Attached<T>& x0) {
 }
 
 // C = a . d with a attached to body 0 and d a difference (body 1 minus body 0)
-template <class T>
-Row<T> dot(const Attached<T>& a, const Diff<T>& d) {
-  Row<T> r;
-  r.C = a.x.dot(d.x);
-  r.Cd = a.xd.dot(d.x) + a.x.dot(d.xd);
-  r.gamma = -(d.x.dot(a.Jdv) + a.x.dot(d.Jdv) + T(2) * a.xd.dot(d.xd));
-  r.G0.setZero();
-  r.G1.setZero();
-  add_gradient(a, d.x, r.G0);
-  d.add_gradient(a.x, r.G0, r.G1);
-  return r;
+template <class T, class GRow>
+void dot_into(const Attached<T>& a, const Diff<T>& d, T& C, T& Cd, T& gamma, GRow&& G0, GRow&& G1) {
+  C = a.x.dot(d.x);
+  Cd = a.xd.dot(d.x) + a.x.dot(d.xd);
+  gamma = -(d.x.dot(a.Jdv) + a.x.dot(d.Jdv) + T(2) * a.xd.dot(d.xd));
+  G0.setZero();
+  G1.setZero();
+  add_gradient(a, d.x, G0);
+  d.add_gradient(a.x, G0, G1);
 }
 
 // the i-th component of a difference: C = d_i
-template <class T>
-Row<T> component(const Diff<T>& d, int i) {
-  Row<T> r;
-  r.C = d.x[i];
-  r.Cd = d.xd[i];
-  r.gamma = -d.Jdv[i];
-  r.G0.setZero();
-  r.G1.setZero();
-  d.add_gradient(V3<T>::Unit(i), r.G0, r.G1);
-  return r;
+template <class T, class GRow>
+void component_into(const Diff<T>& d, int i, T& C, T& Cd, T& gamma, GRow&& G0, GRow&& G1) {
+  C = d.x[i];
+  Cd = d.xd[i];
+  gamma = -d.Jdv[i];
+  G0.setZero();
+  G1.setZero();
+  add_unit_gradient(d.x0, i, -1.0, G0);
+  add_unit_gradient(d.x1, i, 1.0, G1);
 }
 
 }  // namespace twinbody::spatial

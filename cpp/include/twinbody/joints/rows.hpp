@@ -81,11 +81,16 @@ struct RowValues {
   spatial::Diff<T> diff(const spatial::Attached<T>& x1, const spatial::Attached<T>& x0) const {
     return spatial::diff(x1, x0);
   }
-  void component(int row, const spatial::Diff<T>& d, int i) { o.set(row, spatial::component(d, i)); }
-  void dot(int row, const spatial::Attached<T>& x, const spatial::Attached<T>& y) {
-    o.set(row, spatial::dot(x, 0, y, 1));
+  // (written into o's row: no Row temporary)
+  void component(int row, const spatial::Diff<T>& d, int i) {
+    spatial::component_into(d, i, o.C[row], o.Cd[row], o.gamma[row], o.G0.row(row), o.G1.row(row));
   }
-  void dot(int row, const spatial::Attached<T>& x, const spatial::Diff<T>& d) { o.set(row, spatial::dot(x, d)); }
+  void dot(int row, const spatial::Attached<T>& x, const spatial::Attached<T>& y) {
+    spatial::dot_into(x, 0, y, 1, o.C[row], o.Cd[row], o.gamma[row], o.G0.row(row), o.G1.row(row));
+  }
+  void dot(int row, const spatial::Attached<T>& x, const spatial::Diff<T>& d) {
+    spatial::dot_into(x, d, o.C[row], o.Cd[row], o.gamma[row], o.G0.row(row), o.G1.row(row));
+  }
   void distance(int row, const spatial::Diff<T>& d, double length) {
     const DistanceRow<T, 3> r(d.x, d.xd, d.Jdv, length);
     o.C[row] = r.C;
