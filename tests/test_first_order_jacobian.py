@@ -23,7 +23,7 @@ from twinbody import _core
 from twinbody.model import FORMULATIONS, compile_scene
 from twinbody.solvers import constraints
 
-from helpers import check_ida_jacobian
+from helpers import assert_same_arithmetic, check_ida_jacobian
 from oracles import robot as robot_oracle
 from test_mbd_jacobian import _forces_scene
 from test_oracle_andrews import TESTSET_REF
@@ -100,7 +100,9 @@ def test_first_order_matrix_drops_exactly_the_second_order_terms(scene, formulat
     _, first0 = _matrices(sys, t, y0, yp0, cj)
     scale0 = np.maximum(np.max(np.abs(exact0), axis=1, keepdims=True), 1e-300)
     assert np.max(np.abs(exact0 - first0) / scale0) <= 1e-14
-    # its sparse data are the dense matrix on its own pattern, which holds every non-zero
+    # its sparse data are the dense matrix on its own pattern, which holds every non-zero (bit for bit
+    # but where the build contracts: the sparse accumulator's add and the product before it are fused
+    # or not otherwise than the dense one's)
     sys.first_order_jacobian = True
     check_sparse = _core.DaeSystem(cs.model, FORMULATIONS[formulation], 2.0, 3.0)
     check_sparse.first_order_jacobian = True
@@ -111,7 +113,8 @@ def test_first_order_matrix_drops_exactly_the_second_order_terms(scene, formulat
     for c in range(sys.n):
         rows = rowind[colptr[c]:colptr[c + 1]]
         S[rows, c], mask[rows, c] = data[colptr[c]:colptr[c + 1]], True
-    assert np.array_equal(S[mask], first[mask]) and not np.any(first[~mask])
+    assert_same_arithmetic(np.where(mask, S, 0.0), np.where(mask, first, 0.0))
+    assert not np.any(first[~mask])
     # and the residual is the exact one's
     r1, r2 = np.zeros(sys.n), np.zeros(sys.n)
     sys.first_order_jacobian = False
