@@ -468,8 +468,9 @@ def test_sparsity_pattern_holds_the_joints_generic_nonzeros_alone(scene, formula
     multipliers' columns: only joints write there) nothing else: each of those entries is nonzero
     at one of the states, for the first-order and the exact Newton matrix. (The joints' constant
     zeros are out of the pattern; the force elements' entries stay structural, as their laws may
-    vanish at some times only.) And an actuator whose law is 0 adds no entry: the robot with an
-    idle wrist torque has the robot's pattern."""
+    vanish at some times only.) And an actuator whose law is 0 adds no entry (the Bricard mechanism
+    with an idle torque on a joint has its pattern, besides its work integral's cj), one whose law
+    is 0 at t = 0 only does."""
     from twinbody.model import FORMULATIONS, compile_scene
 
     cs = compile_scene(tb.load_scene(scene))
@@ -491,11 +492,20 @@ def test_sparsity_pattern_holds_the_joints_generic_nonzeros_alone(scene, formula
                 joint[L[k]:L[k] + sys_.nc] = True
         idle = pattern & ~seen
         assert not np.any(idle[joint, :]) and not np.any(idle[:, joint]), "a joint entry zero at every state"
-    if scene == "robot":
-        sc = tb.load_scene("robot")
-        sc.add_actuator("idle", "wrist", "torque", 0.0)
-        with_idle = _core.DaeSystem(compile_scene(sc).model, FORMULATIONS[formulation], 0.0, 0.0)
-        assert np.array_equal(_pattern(with_idle), _pattern(_core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0)))
+    if scene == "bricard":  # (no force elements of its own)
+        def with_torque(law):
+            sc = tb.load_scene("bricard")
+            sc.add_actuator("m", "j2", "torque", law)
+            s2 = _core.DaeSystem(compile_scene(sc).model, FORMULATIONS[formulation], 0.0, 0.0)
+            return _pattern(s2), s2.layout["iw"]
+
+        plain = _pattern(_core.DaeSystem(cs.model, FORMULATIONS[formulation], 0.0, 0.0))
+        idle, iw = with_torque(0.0)
+        keep = np.arange(len(idle)) != iw  # (a scene with an actuator has a work integral: its row)
+        assert np.array_equal(idle[np.ix_(keep, keep)], plain) and np.count_nonzero(idle[iw]) == 1
+        # but a torque whose law is 0 at the analysis' t = 0 alone keeps its entries
+        driven, _ = with_torque("sin(3*t)")
+        assert np.all(driven >= idle) and np.count_nonzero(driven[np.ix_(keep, keep)] & ~plain) > 0
 
 
 def test_kept_linear_solver_analyses_give_the_bits_of_a_fresh_one(tmp_path):

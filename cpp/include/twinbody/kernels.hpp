@@ -44,7 +44,6 @@ inline void law_slots(const Data& d, const TimeLaw& L, double* x) {
   for (size_t k = 0; k < L.vars.size(); ++k) x[k] = d.probe[L.vars[k]];
 }
 
-// law i (i < 0: 0) at t and the state in Data.probe
 // whether law i (-1: none, 0) has one value at every time and state: one segment, one constant
 inline bool constant_law(const Model& m, int i) {
   if (i < 0) return true;
@@ -52,6 +51,7 @@ inline bool constant_law(const Model& m, int i) {
   return L.seg_t0.size() == 1 && L.seg_begin[1] - L.seg_begin[0] == 1 && L.op[L.seg_begin[0]] == static_cast<int>(Op::PUSH);
 }
 
+// law i (i < 0: 0) at t and the state in Data.probe
 inline double law_value(const Model& m, const Data& d, int i, double t) {
   if (i < 0) return 0.0;
   const TimeLaw& L = m.laws[i];

@@ -105,6 +105,18 @@ struct Attached {
   bool point;
 };
 
+// R [s, w x s, w x (w x s)] of a body-frame vector s: its world direction, rate and velocity
+// product, in one 3 x 3 product (each column R times it, as three products with R would give;
+// fewer instructions for vector() below, not for point(), measured)
+template <class T>
+M3<T> rotated_rates(const Frame<T>& f, const V3<T>& sB) {
+  M3<T> X;
+  X.col(0) = sB;
+  X.col(1) = f.w.cross(sB);
+  X.col(2) = f.w.cross(V3<T>(X.col(1)));
+  return (f.R * X).eval();
+}
+
 template <class T>
 Attached<T> point(const Frame<T>& f, const V3<T>& sB) {
   Attached<T> a;
@@ -121,10 +133,10 @@ Attached<T> point(const Frame<T>& f, const V3<T>& sB) {
 template <class T>
 Attached<T> vector(const Frame<T>& f, const V3<T>& uB) {
   Attached<T> a;
-  a.x = f.R * uB;
-  const V3<T> wxu = f.w.cross(uB);
-  a.xd = f.R * wxu;
-  a.Jdv = f.R * f.w.cross(wxu);
+  const M3<T> Y = rotated_rates(f, uB);
+  a.x = Y.col(0);
+  a.xd = Y.col(1);
+  a.Jdv = Y.col(2);
   a.s = uB;
   a.R = &f.R;
   a.point = false;
