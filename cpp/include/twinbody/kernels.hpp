@@ -48,7 +48,7 @@ inline void law_slots(const Data& d, const TimeLaw& L, double* x) {
 inline bool constant_law(const Model& m, int i) {
   if (i < 0) return true;
   const TimeLaw& L = m.laws[i];
-  return L.seg_t0.size() == 1 && L.seg_begin[1] - L.seg_begin[0] == 1 && L.op[L.seg_begin[0]] == static_cast<int>(Op::PUSH);
+  return L.seg_t0.size() == 1 && L.constant_segment(0);
 }
 
 // law i (i < 0: 0) at t and the state in Data.probe

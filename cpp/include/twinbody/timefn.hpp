@@ -70,6 +70,10 @@ struct TimeLaw {
   template <class T>
   T eval_segment_t(int k, double t, const T* x) const;
   bool has_state() const { return !vars.empty(); }
+  // segment k's program is one constant (PUSH)
+  bool constant_segment(int k) const {
+    return seg_begin[k + 1] - seg_begin[k] == 1 && op[seg_begin[k]] == static_cast<int>(Op::PUSH);
+  }
 };
 
 namespace law_detail {
@@ -96,8 +100,7 @@ template <class T>
 T TimeLaw::eval_segment_t(int k, double t, const T* x) const {
   using namespace law_detail;
   constexpr bool kD = std::is_same_v<T, double>;
-  if (seg_begin[k + 1] - seg_begin[k] == 1 && op[seg_begin[k]] == static_cast<int>(Op::PUSH))
-    return T(arg[seg_begin[k]]);  // a constant segment
+  if (constant_segment(k)) return T(arg[seg_begin[k]]);
   T s[kLawMaxStack];
   int n = 0;  // number of values on the stack
   const int end = seg_begin[k + 1];
